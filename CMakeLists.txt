@@ -1,0 +1,46 @@
+cmake_minimum_required(VERSION 3.25)
+project(bondgraph VERSION 0.1.0 DESCRIPTION "Bond-graph modelling, causality and simulation" LANGUAGES CXX)
+
+option(BONDGRAPH_WERROR "Treat compiler warnings as errors" OFF)
+option(BONDGRAPH_BUILD_TESTS "Build the doctest suite and register it with ctest" ON)
+option(BONDGRAPH_BUILD_BENCHMARKS "Build the Google Benchmark programs (never run by ctest)" ON)
+option(BONDGRAPH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+# Every dependency comes from the system (Debian 12 packages; see tools/setup.sh).
+find_package(Boost 1.74 REQUIRED)  # Boost.Graph is header-only for what we use
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(pegtl 3.2 REQUIRED)
+find_package(SUNDIALS 6.4 REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+
+# Warnings apply to the project's own targets only, through this interface target.
+add_library(bondgraph_warnings INTERFACE)
+target_compile_options(bondgraph_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+                                                    -Wno-sign-conversion -Wnon-virtual-dtor)
+if(BONDGRAPH_WERROR)
+  target_compile_options(bondgraph_warnings INTERFACE -Werror)
+endif()
+if(BONDGRAPH_SANITIZE)
+  target_compile_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined
+                                                      -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  target_link_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
+add_subdirectory(libbondgraph)
+add_subdirectory(tools)
+
+if(BONDGRAPH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

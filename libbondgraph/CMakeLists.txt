@@ -1,0 +1,32 @@
+add_library(bondgraph
+  src/bond_graph.cpp
+  src/causality.cpp
+  src/diagnostic.cpp
+  src/element.cpp
+  src/examples.cpp
+  src/expression.cpp
+  src/suggest.cpp
+)
+add_library(bondgraph::bondgraph ALIAS bondgraph)
+target_include_directories(bondgraph
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE src)
+target_compile_features(bondgraph PUBLIC cxx_std_20)
+# Boost.Graph stays out of the public headers, so consumers do not need Boost.
+target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:bondgraph_warnings>)
+set_target_properties(bondgraph PROPERTIES EXPORT_NAME bondgraph POSITION_INDEPENDENT_CODE ON)
+
+install(TARGETS bondgraph EXPORT bondgraphTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/bondgraph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT bondgraphTargets NAMESPACE bondgraph:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bondgraph)
+configure_package_config_file(cmake/bondgraphConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bondgraph)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bondgraph)

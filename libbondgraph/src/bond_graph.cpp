@@ -1,0 +1,488 @@
+#include "bondgraph/bond_graph.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include <boost/graph/connected_components.hpp>
+
+#include "bondgraph/suggest.hpp"
+#include "topology.hpp"
+
+namespace bondgraph {
+
+std::string_view port_name(Port port) {
+  switch (port) {
+    case Port::kP1: return "p1";
+    case Port::kP2: return "p2";
+    case Port::kNoPort: break;
+  }
+  return {};
+}
+
+BondId BondGraph::bond_at(ElementId element, Port port) const {
+  for (BondId b : bonds_of(element)) {
+    const Bond& bond = bonds_[b];
+    if ((bond.tail == element && bond.tail_port == port) ||
+        (bond.head == element && bond.head_port == port)) {
+      return b;
+    }
+  }
+  return kInvalidId;
+}
+
+std::optional<ElementId> BondGraph::find_element(std::string_view name) const {
+  auto it = element_index_.find(std::string(name));
+  if (it == element_index_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<BondId> BondGraph::find_bond(std::string_view name) const {
+  auto it = bond_index_.find(std::string(name));
+  if (it == bond_index_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<double> BondGraph::parameter_value(std::string_view name) const {
+  for (const Parameter& p : parameters_) {
+    if (p.name == name) return p.value;
+  }
+  return std::nullopt;
+}
+
+std::string BondGraph::describe_element(ElementId id) const {
+  const Element& e = elements_.at(id);
+  return "'" + e.name + "' (" + std::string(kind_name(e.kind)) + ")";
+}
+
+std::string BondGraph::describe_bond(BondId id) const {
+  const Bond& b = bonds_.at(id);
+  auto end = [this](ElementId e, Port p) {
+    std::string s = elements_[e].name;
+    if (p != Port::kNoPort) {
+      s += '.';
+      s += port_name(p);
+    }
+    return s;
+  };
+  return "bond '" + b.name + "' (" + end(b.tail, b.tail_port) + " -> " + end(b.head, b.head_port) +
+         ")";
+}
+
+BondGraphBuilder& BondGraphBuilder::add_parameter(std::string name, double value,
+                                                  SourceLocation location) {
+  parameters_.push_back({std::move(name), value, std::move(location)});
+  return *this;
+}
+
+BondGraphBuilder& BondGraphBuilder::add_element(Element element) {
+  elements_.push_back(std::move(element));
+  return *this;
+}
+
+BondGraphBuilder& BondGraphBuilder::add_element(std::string name, ElementKind kind, Expr parameter,
+                                                SourceLocation location) {
+  Element e;
+  e.name = std::move(name);
+  e.kind = kind;
+  e.parameter = std::move(parameter);
+  e.location = std::move(location);
+  return add_element(std::move(e));
+}
+
+BondGraphBuilder& BondGraphBuilder::add_storage_or_r(std::string name, ElementKind kind,
+                                                     ConstitutiveLaw law, SourceLocation location) {
+  Element e;
+  e.name = std::move(name);
+  e.kind = kind;
+  e.law = std::move(law);
+  e.location = std::move(location);
+  return add_element(std::move(e));
+}
+
+BondGraphBuilder& BondGraphBuilder::add_junction(std::string name, ElementKind kind,
+                                                 SourceLocation location) {
+  return add_element(std::move(name), kind, {}, std::move(location));
+}
+
+BondGraphBuilder& BondGraphBuilder::add_bond(Endpoint tail, Endpoint head, BondOptions options) {
+  bonds_.push_back({std::move(tail), std::move(head), std::move(options)});
+  return *this;
+}
+
+BondGraphBuilder& BondGraphBuilder::set_hint(std::string element, CausalityHint hint) {
+  hints_.push_back({std::move(element), hint});
+  return *this;
+}
+
+namespace {
+
+// Collects diagnostics with the element or bond they concern.
+class Reporter {
+ public:
+  void error(std::string message, SourceLocation location, std::vector<Diagnostic> notes = {}) {
+    out.push_back({Severity::kError, std::move(message), std::move(location), std::move(notes)});
+  }
+  void warning(std::string message, SourceLocation location) {
+    out.push_back({Severity::kWarning, std::move(message), std::move(location), {}});
+  }
+  static Diagnostic note(std::string message, SourceLocation location) {
+    return {Severity::kNote, std::move(message), std::move(location), {}};
+  }
+  std::vector<Diagnostic> out;
+};
+
+std::string with_suggestion(std::string message, std::string_view name,
+                            std::span<const std::string> candidates) {
+  if (auto m = closest_match(name, candidates)) message += "; did you mean '" + *m + "'?";
+  return message;
+}
+
+std::string article(std::string_view kind) {
+  // "an I", "an R", "an MTF", "an Se", "an Sf", "a C", "a TF", "a GY", "a 0-junction"
+  const char c = kind.empty() ? 'x' : kind.front();
+  const bool vowel_sound = c == 'I' || c == 'R' || c == 'M' || c == 'S';
+  return std::string(vowel_sound ? "an " : "a ") + std::string(kind);
+}
+
+std::string kind_phrase(ElementKind kind) {
+  if (kind == ElementKind::kZero) return "a 0-junction";
+  if (kind == ElementKind::kOne) return "a 1-junction";
+  return article(kind_name(kind));
+}
+
+std::string list_bonds(const std::vector<BondId>& ids, const std::vector<Bond>& bonds) {
+  std::string out;
+  for (BondId b : ids) {
+    if (!out.empty()) out += ", ";
+    out += bonds[b].name;
+  }
+  return out;
+}
+
+// Value of a coefficient whose symbols must all be parameters; reports unknown names.
+std::optional<double> evaluate_coefficient(const Expr& e, const Element& element,
+                                           const std::unordered_map<std::string, double>& values,
+                                           std::span<const std::string> parameter_names,
+                                           std::string_view port_var, Reporter& report) {
+  bool ok = true;
+  for (const std::string& s : e.symbols()) {
+    if (s == port_var || values.count(s) != 0) continue;
+    report.error(with_suggestion("element '" + element.name + "' (" +
+                                     std::string(kind_name(element.kind)) +
+                                     "): unknown parameter '" + s + "'",
+                                 s, parameter_names),
+                 element.location);
+    ok = false;
+  }
+  if (!ok || !port_var.empty()) return std::nullopt;
+  return e.evaluate(values);
+}
+
+}  // namespace
+
+std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
+  Reporter report;
+
+  // Parameters.
+  std::unordered_map<std::string, double> values;
+  std::unordered_map<std::string, std::size_t> parameter_at;
+  std::vector<std::string> parameter_names;
+  for (std::size_t i = 0; i < parameters_.size(); ++i) {
+    const Parameter& p = parameters_[i];
+    if (p.name.empty()) {
+      report.error("parameter with an empty name", p.location);
+      continue;
+    }
+    if (auto [it, fresh] = parameter_at.emplace(p.name, i); !fresh) {
+      report.error("duplicate parameter '" + p.name + "'", p.location,
+                   {Reporter::note("'" + p.name + "' first defined here",
+                                   parameters_[it->second].location)});
+      continue;
+    }
+    if (!std::isfinite(p.value)) {
+      report.error("parameter '" + p.name + "' is not finite (" + format_number(p.value) + ")",
+                   p.location);
+    }
+    values.emplace(p.name, p.value);
+    parameter_names.push_back(p.name);
+    g.parameters_.push_back(p);
+  }
+
+  // Elements: names must be present and unique.
+  g.elements_ = elements_;
+  std::vector<std::string> element_names;
+  std::vector<bool> named(g.elements_.size(), false);  // later checks skip badly named elements
+  for (ElementId id = 0; id < g.elements_.size(); ++id) {
+    const Element& e = g.elements_[id];
+    if (e.name.empty()) {
+      report.error("element #" + std::to_string(id + 1) + " (" + std::string(kind_name(e.kind)) +
+                       ") has an empty name",
+                   e.location);
+      continue;
+    }
+    auto [it, fresh] = g.element_index_.emplace(e.name, id);
+    if (!fresh) {
+      report.error("duplicate element name '" + e.name + "'", e.location,
+                   {Reporter::note("'" + e.name + "' first defined here",
+                                   g.elements_[it->second].location)});
+      continue;
+    }
+    element_names.push_back(e.name);
+    named[id] = true;
+  }
+  auto lookup = [&](const std::string& name, const SourceLocation& where,
+                    const std::string& context) -> std::optional<ElementId> {
+    auto it = g.element_index_.find(name);
+    if (it != g.element_index_.end()) return it->second;
+    report.error(with_suggestion(context + "unknown element '" + name + "'", name, element_names),
+                 where);
+    return std::nullopt;
+  };
+
+  // Hints.
+  for (const PendingHint& h : hints_) {
+    auto id = lookup(h.element, {}, "causality hint: ");
+    if (!id) continue;
+    Element& e = g.elements_[*id];
+    if (!is_storage(e.kind) && e.kind != ElementKind::kR) {
+      report.error("causality hint on '" + e.name + "' (" + std::string(kind_name(e.kind)) +
+                       "): only I, C and R elements take element hints; put the hint on a bond",
+                   e.location);
+      continue;
+    }
+    e.hint = h.hint;
+  }
+
+  // Bonds: resolve endpoints and ports.
+  std::vector<std::array<std::vector<BondId>, 3>> at_port(g.elements_.size());  // [element][port]
+  std::vector<std::vector<BondId>> attached(g.elements_.size());
+  struct Unported {
+    BondId bond;
+    bool is_head;
+  };
+  std::vector<std::vector<Unported>> unported(g.elements_.size());
+  std::unordered_map<std::string, BondId> bond_names;
+  for (const PendingBond& pending : bonds_) {
+    const BondId id = static_cast<BondId>(g.bonds_.size());
+    Bond bond;
+    bond.name = pending.options.name;
+    if (bond.name.empty()) bond.name = std::string("b").append(std::to_string(id + 1));
+    bond.hint = pending.options.hint;
+    bond.location = pending.options.location;
+    const std::string context = "bond '" + bond.name + "': ";
+    if (auto [it, fresh] = bond_names.emplace(bond.name, id); !fresh) {
+      report.error("duplicate bond name '" + bond.name + "'", bond.location,
+                   {Reporter::note("'" + bond.name + "' first defined here",
+                                   g.bonds_[it->second].location)});
+    }
+    auto tail = lookup(pending.tail.element, bond.location, context);
+    auto head = lookup(pending.head.element, bond.location, context);
+    g.bonds_.push_back(bond);
+    if (!tail || !head) continue;
+    Bond& b = g.bonds_.back();
+    b.tail = *tail;
+    b.head = *head;
+    if (b.tail == b.head) {
+      report.error(context + "connects " + g.describe_element(b.tail) + " to itself",
+                   b.location);
+      continue;
+    }
+    bool ports_ok = true;
+    auto resolve_port = [&](ElementId e, const std::string& port, bool is_head) -> Port {
+      const Element& el = g.elements_[e];
+      if (port.empty()) {
+        if (is_two_port(el.kind)) unported[e].push_back({id, is_head});
+        return Port::kNoPort;
+      }
+      if (!is_two_port(el.kind)) {
+        report.error(context + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
+                         ") has no port '" + port + "'; it has no named ports",
+                     b.location);
+        ports_ok = false;
+        return Port::kNoPort;
+      }
+      if (port == "p1") return Port::kP1;
+      if (port == "p2") return Port::kP2;
+      report.error(context + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
+                       ") has no port '" + port + "'; ports are: p1, p2",
+                   b.location);
+      ports_ok = false;
+      return Port::kNoPort;
+    };
+    b.tail_port = resolve_port(b.tail, pending.tail.port, false);
+    b.head_port = resolve_port(b.head, pending.head.port, true);
+    if (!ports_ok) continue;
+    attached[b.tail].push_back(id);
+    attached[b.head].push_back(id);
+    at_port[b.tail][static_cast<std::size_t>(b.tail_port)].push_back(id);
+    at_port[b.head][static_cast<std::size_t>(b.head_port)].push_back(id);
+  }
+  for (const auto& [name, id] : bond_names) g.bond_index_.emplace(name, id);
+
+  // Unnamed ports of two-ports: power in goes to p1, power out to p2, else the free one.
+  for (ElementId e = 0; e < g.elements_.size(); ++e) {
+    for (const Unported& u : unported[e]) {
+      auto& p1 = at_port[e][1];
+      auto& p2 = at_port[e][2];
+      Port chosen = u.is_head ? Port::kP1 : Port::kP2;
+      if (!(chosen == Port::kP1 ? p1 : p2).empty() && (chosen == Port::kP1 ? p2 : p1).empty()) {
+        chosen = chosen == Port::kP1 ? Port::kP2 : Port::kP1;
+      }
+      (chosen == Port::kP1 ? p1 : p2).push_back(u.bond);
+      at_port[e][0].erase(std::remove(at_port[e][0].begin(), at_port[e][0].end(), u.bond),
+                          at_port[e][0].end());
+      Bond& b = g.bonds_[u.bond];
+      (u.is_head ? b.head_port : b.tail_port) = chosen;
+    }
+  }
+
+  // Per-element checks: bond counts, ports, laws.
+  for (ElementId id = 0; id < g.elements_.size(); ++id) {
+    if (!named[id]) continue;
+    const Element& e = g.elements_[id];
+    const std::string kind(kind_name(e.kind));
+    const std::string who = "element '" + e.name + "' (" + kind + ")";
+    const auto& mine = attached[id];
+    const std::size_t n = mine.size();
+    if (is_one_port(e.kind) && n != 1) {
+      report.error(n == 0 ? who + " has no bond; " + kind_phrase(e.kind) + " takes exactly one"
+                          : who + " has " + std::to_string(n) + " bonds (" +
+                                list_bonds(mine, g.bonds_) + "); " + kind_phrase(e.kind) +
+                                " takes exactly one",
+                   e.location);
+    } else if (is_two_port(e.kind)) {
+      if (n != 2) {
+        report.error(who + " has " + (n == 0 ? std::string("no bond") : std::to_string(n) +
+                                      (n == 1 ? " bond (" : " bonds (") +
+                                      list_bonds(mine, g.bonds_) + ")") +
+                         "; " + kind_phrase(e.kind) + " takes exactly two, one on p1 and one on p2",
+                     e.location);
+      } else {
+        for (Port p : {Port::kP1, Port::kP2}) {
+          const auto& on = at_port[id][static_cast<std::size_t>(p)];
+          if (on.size() > 1) {
+            report.error(who + ": port " + std::string(port_name(p)) + " has " +
+                             std::to_string(on.size()) + " bonds (" + list_bonds(on, g.bonds_) +
+                             "); each port takes exactly one",
+                         e.location);
+          }
+        }
+      }
+    } else if (is_junction(e.kind)) {
+      if (n == 0) {
+        report.error("junction '" + e.name + "' (" + kind + ") has no bond", e.location);
+      } else if (n == 1) {
+        report.warning("junction '" + e.name + "' (" + kind + ") has a single bond (" +
+                           g.bonds_[mine[0]].name + "); it forces that bond's " +
+                           (e.kind == ElementKind::kZero ? "flow" : "effort") + " to zero",
+                       e.location);
+      }
+    }
+
+    if (is_storage(e.kind) || e.kind == ElementKind::kR) {
+      const ConstitutiveLaw& law = e.law;
+      const std::string_view var = port_variable(e.kind, law.form);
+      if (law.form == ConstitutiveLaw::Form::kEffortOf && e.kind == ElementKind::kI) {
+        report.error(who + ": a nonlinear I law gives the flow as a function of the momentum "
+                           "(f = phi(p))",
+                     e.location);
+        continue;
+      }
+      if (law.form == ConstitutiveLaw::Form::kFlowOf && e.kind == ElementKind::kC) {
+        report.error(who + ": a nonlinear C law gives the effort as a function of the "
+                           "displacement (e = phi(q))",
+                     e.location);
+        continue;
+      }
+      auto v = evaluate_coefficient(law.expression, e, values, parameter_names, var, report);
+      if (!v) continue;
+      const char* what = e.kind == ElementKind::kI   ? "inertia"
+                         : e.kind == ElementKind::kC ? "compliance"
+                                                     : "resistance";
+      if (!std::isfinite(*v)) {
+        report.error(who + ": " + what + " must be finite, got " + format_number(*v), e.location);
+      } else if (is_storage(e.kind) && *v <= 0.0) {
+        report.error(who + ": " + what + " must be positive, got " + format_number(*v),
+                     e.location);
+      } else if (e.kind == ElementKind::kR && *v < 0.0) {
+        report.warning(who + ": negative resistance " + format_number(*v) +
+                           " generates power instead of dissipating it",
+                       e.location);
+      }
+    } else if (e.kind == ElementKind::kTF || e.kind == ElementKind::kGY) {
+      auto v = evaluate_coefficient(e.parameter, e, values, parameter_names, {}, report);
+      if (v && !std::isfinite(*v)) {
+        report.error(who + ": modulus must be finite, got " + format_number(*v), e.location);
+      }
+    }
+  }
+
+  bool has_error = std::any_of(report.out.begin(), report.out.end(),
+                               [](const Diagnostic& d) { return d.severity == Severity::kError; });
+  if (has_error) return std::move(report.out);
+
+  // Topology: Boost.Graph adjacency, CSR incidence in bond order, connected parts.
+  auto topology = std::make_shared<detail::Topology>(g.elements_.size());
+  for (BondId b = 0; b < g.bonds_.size(); ++b) {
+    boost::add_edge(g.bonds_[b].tail, g.bonds_[b].head, b, topology->graph);
+  }
+  g.offsets_.assign(g.elements_.size() + 1, 0);
+  for (ElementId e = 0; e < g.elements_.size(); ++e) {
+    g.offsets_[e + 1] = g.offsets_[e] + static_cast<std::uint32_t>(boost::out_degree(e, topology->graph));
+  }
+  g.incidence_.resize(g.offsets_.back());
+  for (ElementId e = 0; e < g.elements_.size(); ++e) {
+    std::uint32_t k = g.offsets_[e];
+    for (auto [it, end] = boost::out_edges(e, topology->graph); it != end; ++it) {
+      g.incidence_[k++] = topology->graph[*it];
+    }
+  }
+  std::vector<int> component(g.elements_.size());
+  const int parts = g.elements_.empty()
+                        ? 0
+                        : boost::connected_components(topology->graph, component.data());
+  if (parts > 1) {
+    // Name the members of each part after the first, so the user sees what is cut off.
+    std::string detail;
+    for (int part = 1; part < parts && part <= 3; ++part) {
+      std::string members;
+      int shown = 0;
+      for (ElementId e = 0; e < g.elements_.size(); ++e) {
+        if (component[e] != part) continue;
+        if (shown++ == 4) {
+          members += ", ...";
+          break;
+        }
+        if (!members.empty()) members += ", ";
+        members += g.elements_[e].name;
+      }
+      detail += "; part " + std::to_string(part + 1) + ": " + members;
+    }
+    report.warning("the graph has " + std::to_string(parts) + " disconnected parts" + detail, {});
+  }
+  g.topology_ = std::move(topology);
+  return std::move(report.out);
+}
+
+std::vector<Diagnostic> BondGraphBuilder::check() const {
+  BondGraph g;
+  return assemble(g);
+}
+
+BondGraph BondGraphBuilder::build() const {
+  BondGraph g;
+  std::vector<Diagnostic> diagnostics = assemble(g);
+  std::vector<Diagnostic> errors;
+  for (Diagnostic& d : diagnostics) {
+    if (d.severity == Severity::kError) {
+      errors.push_back(std::move(d));
+    } else {
+      g.warnings_.push_back(std::move(d));
+    }
+  }
+  if (!errors.empty()) throw ModelError(std::move(errors));
+  return g;
+}
+
+}  // namespace bondgraph

@@ -1,0 +1,721 @@
+#include "bondgraph/expression.hpp"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cassert>
+#include <charconv>
+#include <cmath>
+#include <unordered_set>
+
+#include "bondgraph/diagnostic.hpp"
+
+namespace bondgraph {
+
+struct Expr::Node {
+  Kind kind = Kind::kNumber;
+  Function function = Function::kSin;
+  double value = 0.0;
+  std::string name;
+  std::vector<Expr> operands;
+  std::size_t hash = 0;
+};
+
+// Grants the free functions of this file access to the private node constructor.
+struct ExprAccess {
+  static Expr make(Expr::Node node) {
+    std::size_t h = std::hash<int>{}(static_cast<int>(node.kind));
+    auto mix = [&h](std::size_t v) { h ^= v + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2); };
+    switch (node.kind) {
+      case Expr::Kind::kNumber:
+        mix(std::hash<double>{}(node.value == 0.0 ? 0.0 : node.value));  // +0 and −0 alike
+        break;
+      case Expr::Kind::kSymbol:
+        mix(std::hash<std::string>{}(node.name));
+        break;
+      case Expr::Kind::kCall:
+        mix(static_cast<std::size_t>(node.function));
+        [[fallthrough]];
+      default:
+        for (const Expr& op : node.operands) mix(op.node_->hash);
+    }
+    node.hash = h;
+    return Expr(std::make_shared<const Expr::Node>(std::move(node)));
+  }
+  static const Expr::Node& node(const Expr& e) { return *e.node_; }
+  static const void* id(const Expr& e) { return e.node_.get(); }
+};
+
+namespace {
+
+using Kind = Expr::Kind;
+
+struct FunctionInfo {
+  Function function;
+  std::string_view name;
+  int arity;
+};
+
+constexpr std::array kFunctions = {
+    FunctionInfo{Function::kSin, "sin", 1},     FunctionInfo{Function::kCos, "cos", 1},
+    FunctionInfo{Function::kTan, "tan", 1},     FunctionInfo{Function::kAsin, "asin", 1},
+    FunctionInfo{Function::kAcos, "acos", 1},   FunctionInfo{Function::kAtan, "atan", 1},
+    FunctionInfo{Function::kSinh, "sinh", 1},   FunctionInfo{Function::kCosh, "cosh", 1},
+    FunctionInfo{Function::kTanh, "tanh", 1},   FunctionInfo{Function::kExp, "exp", 1},
+    FunctionInfo{Function::kLog, "log", 1},     FunctionInfo{Function::kSqrt, "sqrt", 1},
+    FunctionInfo{Function::kAbs, "abs", 1},     FunctionInfo{Function::kSign, "sign", 1},
+    FunctionInfo{Function::kAtan2, "atan2", 2}, FunctionInfo{Function::kMin, "min", 2},
+    FunctionInfo{Function::kMax, "max", 2},
+};
+
+const FunctionInfo& info(Function f) { return kFunctions.at(static_cast<std::size_t>(f)); }
+
+double apply(Function f, std::span<const double> x) {
+  switch (f) {
+    case Function::kSin: return std::sin(x[0]);
+    case Function::kCos: return std::cos(x[0]);
+    case Function::kTan: return std::tan(x[0]);
+    case Function::kAsin: return std::asin(x[0]);
+    case Function::kAcos: return std::acos(x[0]);
+    case Function::kAtan: return std::atan(x[0]);
+    case Function::kSinh: return std::sinh(x[0]);
+    case Function::kCosh: return std::cosh(x[0]);
+    case Function::kTanh: return std::tanh(x[0]);
+    case Function::kExp: return std::exp(x[0]);
+    case Function::kLog: return std::log(x[0]);
+    case Function::kSqrt: return std::sqrt(x[0]);
+    case Function::kAbs: return std::fabs(x[0]);
+    case Function::kSign: return x[0] > 0.0 ? 1.0 : (x[0] < 0.0 ? -1.0 : 0.0);
+    case Function::kAtan2: return std::atan2(x[0], x[1]);
+    case Function::kMin: return std::fmin(x[0], x[1]);
+    case Function::kMax: return std::fmax(x[0], x[1]);
+  }
+  return 0.0;  // unreachable: every enumerator is handled above
+}
+
+Expr make_number(double v) {
+  Expr::Node n;
+  n.kind = Kind::kNumber;
+  n.value = v;
+  return ExprAccess::make(std::move(n));
+}
+
+Expr make_nary(Kind kind, std::vector<Expr> operands) {
+  Expr::Node n;
+  n.kind = kind;
+  n.operands = std::move(operands);
+  return ExprAccess::make(std::move(n));
+}
+
+bool is_integer(double v) { return std::isfinite(v) && v == std::floor(v); }
+
+// A term of a sum as coefficient × rest (rest is 1 for a pure number).
+std::pair<double, Expr> split_coefficient(const Expr& term) {
+  if (term.is_number()) return {term.value(), Expr(1.0)};
+  if (term.kind() == Kind::kMul) {
+    auto ops = term.operands();
+    if (ops.front().is_number()) {
+      if (ops.size() == 2) return {ops.front().value(), ops[1]};
+      return {ops.front().value(), make_nary(Kind::kMul, {ops.begin() + 1, ops.end()})};
+    }
+  }
+  return {1.0, term};
+}
+
+// A factor of a product as base ^ exponent.
+std::pair<Expr, Expr> split_power(const Expr& factor) {
+  if (factor.kind() == Kind::kPow) return {factor.operands()[0], factor.operands()[1]};
+  return {factor, Expr(1.0)};
+}
+
+// Groups equal expressions in order of first appearance, keyed by structural hash.
+class Grouper {
+ public:
+  std::size_t index_of(const Expr& e) {
+    auto [first, last] = index_.equal_range(e.hash());
+    for (auto it = first; it != last; ++it) {
+      if (keys_[it->second].identical(e)) return it->second;
+    }
+    index_.emplace(e.hash(), keys_.size());
+    keys_.push_back(e);
+    return keys_.size() - 1;
+  }
+  [[nodiscard]] const std::vector<Expr>& keys() const { return keys_; }
+
+ private:
+  std::unordered_multimap<std::size_t, std::size_t> index_;
+  std::vector<Expr> keys_;
+};
+
+}  // namespace
+
+std::string_view function_name(Function function) { return info(function).name; }
+
+std::optional<Function> function_from_name(std::string_view name) {
+  for (const auto& f : kFunctions) {
+    if (f.name == name) return f.function;
+  }
+  return std::nullopt;
+}
+
+int function_arity(Function function) { return info(function).arity; }
+
+std::string format_number(double value) {
+  if (value == 0.0) return "0";  // also −0
+  if (std::isnan(value)) return "nan";
+  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
+  std::array<char, 64> buf{};
+  auto result = std::to_chars(buf.data(), buf.data() + buf.size(), value);
+  return {buf.data(), result.ptr};
+}
+
+Expr::Expr() : Expr(0.0) {}
+
+Expr::Expr(double value) : node_(make_number(value).node_) {}
+
+Expr Expr::symbol(std::string name) {
+  if (name.empty()) throw Error("a symbol needs a name");
+  Node n;
+  n.kind = Kind::kSymbol;
+  n.name = std::move(name);
+  return ExprAccess::make(std::move(n));
+}
+
+Expr Expr::call(Function function, std::vector<Expr> args) {
+  if (static_cast<int>(args.size()) != function_arity(function)) {
+    throw Error(std::string(function_name(function)) + " takes " +
+                std::to_string(function_arity(function)) + " argument(s), got " +
+                std::to_string(args.size()));
+  }
+  if (std::all_of(args.begin(), args.end(), [](const Expr& a) { return a.is_number(); })) {
+    std::array<double, 2> x{};
+    for (std::size_t i = 0; i < args.size(); ++i) x[i] = args[i].value();
+    double v = apply(function, {x.data(), args.size()});
+    if (std::isfinite(v)) return v;
+  }
+  Node n;
+  n.kind = Kind::kCall;
+  n.function = function;
+  n.operands = std::move(args);
+  return ExprAccess::make(std::move(n));
+}
+
+Expr::Kind Expr::kind() const { return node_->kind; }
+bool Expr::is_number(double value) const { return is_number() && node_->value == value; }
+double Expr::value() const {
+  assert(is_number());
+  return node_->value;
+}
+const std::string& Expr::name() const {
+  assert(is_symbol());
+  return node_->name;
+}
+Function Expr::function() const {
+  assert(kind() == Kind::kCall);
+  return node_->function;
+}
+std::span<const Expr> Expr::operands() const { return node_->operands; }
+std::size_t Expr::hash() const { return node_->hash; }
+
+bool Expr::identical(const Expr& other) const {
+  if (node_ == other.node_) return true;
+  const Node& a = *node_;
+  const Node& b = *other.node_;
+  if (a.hash != b.hash || a.kind != b.kind || a.operands.size() != b.operands.size()) return false;
+  switch (a.kind) {
+    case Kind::kNumber: return a.value == b.value;
+    case Kind::kSymbol: return a.name == b.name;
+    case Kind::kCall:
+      if (a.function != b.function) return false;
+      break;
+    default: break;
+  }
+  for (std::size_t i = 0; i < a.operands.size(); ++i) {
+    if (!a.operands[i].identical(b.operands[i])) return false;
+  }
+  return true;
+}
+
+Expr sum(std::vector<Expr> terms) {
+  // Flatten nested sums, then collect like terms: 2*x + 3*x → 5*x, numbers into one constant.
+  std::vector<Expr> flat;
+  flat.reserve(terms.size());
+  for (Expr& t : terms) {
+    if (t.kind() == Kind::kAdd) {
+      flat.insert(flat.end(), t.operands().begin(), t.operands().end());
+    } else {
+      flat.push_back(std::move(t));
+    }
+  }
+  double constant = 0.0;
+  Grouper groups;
+  std::vector<double> coefficients;
+  for (const Expr& t : flat) {
+    if (t.is_number()) {
+      constant += t.value();
+      continue;
+    }
+    auto [c, rest] = split_coefficient(t);
+    std::size_t g = groups.index_of(rest);
+    if (g == coefficients.size()) coefficients.push_back(0.0);
+    coefficients[g] += c;
+  }
+  std::vector<Expr> out;
+  for (std::size_t g = 0; g < coefficients.size(); ++g) {
+    const double c = coefficients[g];
+    const Expr& rest = groups.keys()[g];
+    if (c == 0.0) continue;
+    if (c == 1.0) {
+      out.push_back(rest);
+    } else if (rest.kind() == Kind::kMul) {
+      std::vector<Expr> f{Expr(c)};
+      f.insert(f.end(), rest.operands().begin(), rest.operands().end());
+      out.push_back(make_nary(Kind::kMul, std::move(f)));
+    } else {
+      out.push_back(make_nary(Kind::kMul, {Expr(c), rest}));
+    }
+  }
+  if (constant != 0.0 || std::isnan(constant)) out.emplace_back(constant);
+  if (out.empty()) return 0.0;
+  if (out.size() == 1) return out.front();
+  return make_nary(Kind::kAdd, std::move(out));
+}
+
+Expr pow(const Expr& base, const Expr& exponent) {
+  if (exponent.is_number(0.0)) return 1.0;
+  if (exponent.is_number(1.0)) return base;
+  if (base.is_number(1.0)) return 1.0;
+  if (base.is_number() && exponent.is_number()) {
+    double v = std::pow(base.value(), exponent.value());
+    if (std::isfinite(v)) return v;
+  }
+  if (exponent.is_number() && is_integer(exponent.value())) {
+    // (x^a)^n = x^(a n) and (x y)^n = x^n y^n hold for every integer n.
+    if (base.kind() == Kind::kPow) return pow(base.operands()[0], base.operands()[1] * exponent);
+    if (base.kind() == Kind::kMul) {
+      std::vector<Expr> f;
+      for (const Expr& op : base.operands()) f.push_back(pow(op, exponent));
+      return product(std::move(f));
+    }
+  }
+  return make_nary(Kind::kPow, {base, exponent});
+}
+
+Expr product(std::vector<Expr> factors) {
+  // Flatten nested products, multiply numbers, add exponents of equal bases: x * x^2 → x^3.
+  double coefficient = 1.0;
+  Grouper bases;
+  std::vector<std::vector<Expr>> exponents;
+  auto add_factor = [&](const Expr& f) {
+    if (f.is_number()) {
+      coefficient *= f.value();
+      return;
+    }
+    auto [b, e] = split_power(f);
+    std::size_t g = bases.index_of(b);
+    if (g == exponents.size()) exponents.emplace_back();
+    exponents[g].push_back(e);
+  };
+  for (const Expr& f : factors) {
+    if (f.kind() == Kind::kMul) {
+      for (const Expr& op : f.operands()) add_factor(op);
+    } else {
+      add_factor(f);
+    }
+  }
+  if (coefficient == 0.0) return 0.0;
+  std::vector<Expr> out;
+  for (std::size_t g = 0; g < exponents.size(); ++g) {
+    Expr e = exponents[g].size() == 1 ? exponents[g].front() : sum(exponents[g]);
+    Expr p = pow(bases.keys()[g], e);
+    if (p.is_number()) {
+      coefficient *= p.value();
+    } else if (p.kind() == Kind::kMul) {  // a power that distributed over a product
+      for (const Expr& op : p.operands()) {
+        if (op.is_number()) {
+          coefficient *= op.value();
+        } else {
+          out.push_back(op);
+        }
+      }
+    } else {
+      out.push_back(p);
+    }
+  }
+  if (coefficient == 0.0) return 0.0;
+  if (out.empty()) return coefficient;
+  if (out.size() == 1 && out.front().kind() == Kind::kAdd && coefficient != 1.0) {
+    // A number times a sum is distributed, so that signs and constants end up on the terms:
+    // −(x + y) → −x − y, 2(x + 1) → 2x + 2.
+    std::vector<Expr> terms;
+    for (const Expr& t : out.front().operands()) terms.push_back(product({Expr(coefficient), t}));
+    return sum(std::move(terms));
+  }
+  if (coefficient != 1.0) out.insert(out.begin(), Expr(coefficient));
+  if (out.size() == 1) return out.front();
+  return make_nary(Kind::kMul, std::move(out));
+}
+
+Expr operator+(const Expr& a, const Expr& b) { return sum({a, b}); }
+Expr operator-(const Expr& a, const Expr& b) { return sum({a, -b}); }
+Expr operator*(const Expr& a, const Expr& b) { return product({a, b}); }
+Expr operator/(const Expr& a, const Expr& b) { return product({a, pow(b, -1.0)}); }
+Expr operator-(const Expr& a) { return product({Expr(-1.0), a}); }
+
+Expr sin(const Expr& x) { return Expr::call(Function::kSin, {x}); }
+Expr cos(const Expr& x) { return Expr::call(Function::kCos, {x}); }
+Expr tan(const Expr& x) { return Expr::call(Function::kTan, {x}); }
+Expr exp(const Expr& x) { return Expr::call(Function::kExp, {x}); }
+Expr log(const Expr& x) { return Expr::call(Function::kLog, {x}); }
+Expr sqrt(const Expr& x) { return Expr::call(Function::kSqrt, {x}); }
+Expr abs(const Expr& x) { return Expr::call(Function::kAbs, {x}); }
+Expr sign(const Expr& x) { return Expr::call(Function::kSign, {x}); }
+Expr tanh(const Expr& x) { return Expr::call(Function::kTanh, {x}); }
+
+double Expr::evaluate(const std::function<double(const std::string&)>& lookup) const {
+  const Node& n = *node_;
+  switch (n.kind) {
+    case Kind::kNumber: return n.value;
+    case Kind::kSymbol: return lookup(n.name);
+    case Kind::kAdd: {
+      double s = 0.0;
+      for (const Expr& op : n.operands) s += op.evaluate(lookup);
+      return s;
+    }
+    case Kind::kMul: {
+      double p = 1.0;
+      for (const Expr& op : n.operands) p *= op.evaluate(lookup);
+      return p;
+    }
+    case Kind::kPow: {
+      const double b = n.operands[0].evaluate(lookup);
+      const Expr& e = n.operands[1];
+      if (e.is_number(-1.0)) return 1.0 / b;
+      if (e.is_number(2.0)) return b * b;
+      return std::pow(b, e.evaluate(lookup));
+    }
+    case Kind::kCall: {
+      std::array<double, 2> x{};
+      for (std::size_t i = 0; i < n.operands.size(); ++i) x[i] = n.operands[i].evaluate(lookup);
+      return apply(n.function, {x.data(), n.operands.size()});
+    }
+  }
+  return 0.0;  // unreachable
+}
+
+double Expr::evaluate(const std::unordered_map<std::string, double>& values) const {
+  return evaluate([&values](const std::string& name) {
+    auto it = values.find(name);
+    if (it == values.end()) throw EvaluationError("unknown symbol '" + name + "'");
+    return it->second;
+  });
+}
+
+std::set<std::string> Expr::symbols() const {
+  std::set<std::string> out;
+  std::unordered_set<const void*> seen;
+  std::vector<const Expr*> stack{this};
+  while (!stack.empty()) {
+    const Expr* e = stack.back();
+    stack.pop_back();
+    if (!seen.insert(ExprAccess::id(*e)).second) continue;
+    if (e->is_symbol()) out.insert(e->name());
+    for (const Expr& op : e->operands()) stack.push_back(&op);
+  }
+  return out;
+}
+
+bool Expr::depends_on(std::string_view symbol) const {
+  if (is_symbol()) return name() == symbol;
+  return std::any_of(operands().begin(), operands().end(),
+                     [symbol](const Expr& op) { return op.depends_on(symbol); });
+}
+
+std::size_t Expr::node_count() const {
+  std::unordered_set<const void*> seen;
+  std::vector<const Expr*> stack{this};
+  while (!stack.empty()) {
+    const Expr* e = stack.back();
+    stack.pop_back();
+    if (!seen.insert(ExprAccess::id(*e)).second) continue;
+    for (const Expr& op : e->operands()) stack.push_back(&op);
+  }
+  return seen.size();
+}
+
+namespace {
+
+// Rebuilds a node of the same kind from new operands, re-simplifying.
+Expr rebuild(const Expr& e, std::vector<Expr> ops) {
+  switch (e.kind()) {
+    case Kind::kAdd: return sum(std::move(ops));
+    case Kind::kMul: return product(std::move(ops));
+    case Kind::kPow: return pow(ops[0], ops[1]);
+    case Kind::kCall: return Expr::call(e.function(), std::move(ops));
+    default: return e;
+  }
+}
+
+template <typename Leaf>
+Expr transform(const Expr& e, std::unordered_map<const void*, Expr>& memo, const Leaf& leaf) {
+  if (auto it = memo.find(ExprAccess::id(e)); it != memo.end()) return it->second;
+  Expr out = e;
+  if (e.is_symbol()) {
+    out = leaf(e);
+  } else if (!e.operands().empty()) {
+    std::vector<Expr> ops;
+    ops.reserve(e.operands().size());
+    bool changed = false;
+    for (const Expr& op : e.operands()) {
+      ops.push_back(transform(op, memo, leaf));
+      changed = changed || ExprAccess::id(ops.back()) != ExprAccess::id(op);
+    }
+    if (changed) out = rebuild(e, std::move(ops));
+  }
+  memo.emplace(ExprAccess::id(e), out);
+  return out;
+}
+
+Expr differentiate(const Expr& e, std::string_view x, std::unordered_map<const void*, Expr>& memo) {
+  if (auto it = memo.find(ExprAccess::id(e)); it != memo.end()) return it->second;
+  auto d = [&](const Expr& sub) { return differentiate(sub, x, memo); };
+  Expr out;
+  auto ops = e.operands();
+  switch (e.kind()) {
+    case Kind::kNumber: out = 0.0; break;
+    case Kind::kSymbol: out = e.name() == x ? 1.0 : 0.0; break;
+    case Kind::kAdd: {
+      std::vector<Expr> terms;
+      for (const Expr& op : ops) terms.push_back(d(op));
+      out = sum(std::move(terms));
+      break;
+    }
+    case Kind::kMul: {
+      std::vector<Expr> terms;
+      for (std::size_t i = 0; i < ops.size(); ++i) {
+        Expr di = d(ops[i]);
+        if (di.is_number(0.0)) continue;
+        std::vector<Expr> f(ops.begin(), ops.end());
+        f[i] = di;
+        terms.push_back(product(std::move(f)));
+      }
+      out = sum(std::move(terms));
+      break;
+    }
+    case Kind::kPow: {
+      const Expr& b = ops[0];
+      const Expr& n = ops[1];
+      Expr db = d(b);
+      Expr dn = d(n);
+      if (dn.is_number(0.0)) {
+        out = product({n, pow(b, n - 1.0), db});
+      } else {
+        out = pow(b, n) * (dn * log(b) + n * db / b);
+      }
+      break;
+    }
+    case Kind::kCall: {
+      const Expr& u = ops[0];
+      Expr du = d(u);
+      switch (e.function()) {
+        case Function::kSin: out = cos(u) * du; break;
+        case Function::kCos: out = -sin(u) * du; break;
+        case Function::kTan: out = (1.0 + pow(tan(u), 2.0)) * du; break;
+        case Function::kAsin: out = du / sqrt(1.0 - pow(u, 2.0)); break;
+        case Function::kAcos: out = -du / sqrt(1.0 - pow(u, 2.0)); break;
+        case Function::kAtan: out = du / (1.0 + pow(u, 2.0)); break;
+        case Function::kSinh: out = Expr::call(Function::kCosh, {u}) * du; break;
+        case Function::kCosh: out = Expr::call(Function::kSinh, {u}) * du; break;
+        case Function::kTanh: out = (1.0 - pow(tanh(u), 2.0)) * du; break;
+        case Function::kExp: out = e * du; break;
+        case Function::kLog: out = du / u; break;
+        case Function::kSqrt: out = du / (2.0 * e); break;
+        case Function::kAbs: out = sign(u) * du; break;
+        case Function::kSign: out = 0.0; break;
+        case Function::kAtan2: {
+          const Expr& v = ops[1];
+          out = (v * du - u * d(v)) / (pow(u, 2.0) + pow(v, 2.0));
+          break;
+        }
+        case Function::kMin:
+        case Function::kMax: {
+          // max(u, v) = (u + v + |u − v|)/2, min(u, v) = (u + v − |u − v|)/2
+          const Expr& v = ops[1];
+          Expr dv = d(v);
+          double s = e.function() == Function::kMax ? 1.0 : -1.0;
+          out = 0.5 * (du + dv + s * sign(u - v) * (du - dv));
+          break;
+        }
+      }
+      break;
+    }
+  }
+  memo.emplace(ExprAccess::id(e), out);
+  return out;
+}
+
+// Precedence levels for the printer.
+constexpr int kPrecSum = 1;
+constexpr int kPrecProduct = 2;
+constexpr int kPrecPower = 3;
+constexpr int kPrecAtom = 4;
+
+int precedence(const Expr& e) {
+  switch (e.kind()) {
+    case Kind::kAdd: return kPrecSum;
+    case Kind::kMul: return kPrecProduct;
+    case Kind::kPow: return kPrecPower;
+    case Kind::kNumber: return e.value() < 0.0 ? kPrecSum : kPrecAtom;
+    default: return kPrecAtom;
+  }
+}
+
+void print(const Expr& e, std::string& out);
+
+void print_at(const Expr& e, int min_prec, std::string& out) {
+  if (precedence(e) < min_prec) {
+    out += '(';
+    print(e, out);
+    out += ')';
+  } else {
+    print(e, out);
+  }
+}
+
+// Prints a product whose numeric coefficient is `coefficient` (its sign already handled by the
+// caller when `coefficient` is negative and `absolute` is set).
+void print_product(std::span<const Expr> factors, std::string& out) {
+  std::vector<Expr> numerator;
+  std::vector<Expr> denominator;
+  for (const Expr& f : factors) {
+    if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0.0) {
+      denominator.push_back(pow(f.operands()[0], -f.operands()[1].value()));
+    } else {
+      numerator.push_back(f);
+    }
+  }
+  if (numerator.empty()) {
+    out += '1';
+  } else if (numerator.size() == 1 && numerator[0].is_number() && numerator[0].value() < 0.0) {
+    out += format_number(numerator[0].value());
+  } else {
+    for (std::size_t i = 0; i < numerator.size(); ++i) {
+      if (i > 0) out += '*';
+      if (i == 0 && numerator[i].is_number()) {
+        out += format_number(numerator[i].value());
+      } else {
+        print_at(numerator[i], kPrecProduct, out);
+      }
+    }
+  }
+  if (denominator.empty()) return;
+  out += '/';
+  if (denominator.size() == 1) {
+    print_at(denominator[0], kPrecPower, out);
+  } else {
+    out += '(';
+    print_product(denominator, out);
+    out += ')';
+  }
+}
+
+void print(const Expr& e, std::string& out) {
+  switch (e.kind()) {
+    case Kind::kNumber: out += format_number(e.value()); return;
+    case Kind::kSymbol: out += e.name(); return;
+    case Kind::kAdd: {
+      bool first = true;
+      for (const Expr& term : e.operands()) {
+        auto [c, rest] = split_coefficient(term);
+        const bool negative = c < 0.0;
+        if (first) {
+          if (negative) out += '-';
+        } else {
+          out += negative ? " - " : " + ";
+        }
+        first = false;
+        const double magnitude = std::fabs(c);
+        if (rest.is_number(1.0)) {
+          out += format_number(magnitude);
+        } else if (magnitude == 1.0) {
+          if (rest.kind() == Kind::kMul) {
+            print_product(rest.operands(), out);
+          } else {
+            print_at(rest, kPrecProduct, out);
+          }
+        } else {
+          std::vector<Expr> f{Expr(magnitude)};
+          if (rest.kind() == Kind::kMul) {
+            f.insert(f.end(), rest.operands().begin(), rest.operands().end());
+          } else {
+            f.push_back(rest);
+          }
+          print_product(f, out);
+        }
+      }
+      return;
+    }
+    case Kind::kMul: {
+      auto ops = e.operands();
+      if (ops.front().is_number(-1.0)) {
+        out += '-';
+        std::vector<Expr> rest(ops.begin() + 1, ops.end());
+        if (rest.size() == 1) {
+          print_at(rest[0], kPrecPower, out);
+        } else {
+          print_product(rest, out);
+        }
+        return;
+      }
+      print_product(ops, out);
+      return;
+    }
+    case Kind::kPow: {
+      const Expr& b = e.operands()[0];
+      const Expr& n = e.operands()[1];
+      if (n.is_number() && n.value() < 0.0) {
+        print_product(std::span<const Expr>(&e, 1), out);
+        return;
+      }
+      print_at(b, kPrecAtom, out);
+      out += '^';
+      print_at(n, kPrecAtom, out);
+      return;
+    }
+    case Kind::kCall: {
+      out += function_name(e.function());
+      out += '(';
+      bool first = true;
+      for (const Expr& a : e.operands()) {
+        if (!first) out += ", ";
+        first = false;
+        print(a, out);
+      }
+      out += ')';
+      return;
+    }
+  }
+}
+
+}  // namespace
+
+Expr Expr::substitute(const std::map<std::string, Expr, std::less<>>& replacements) const {
+  std::unordered_map<const void*, Expr> memo;
+  return transform(*this, memo, [&replacements](const Expr& s) {
+    auto it = replacements.find(s.name());
+    return it == replacements.end() ? s : it->second;
+  });
+}
+
+Expr Expr::derivative(std::string_view symbol) const {
+  std::unordered_map<const void*, Expr> memo;
+  return differentiate(*this, symbol, memo);
+}
+
+std::string Expr::to_string() const {
+  std::string out;
+  print(*this, out);
+  return out;
+}
+
+}  // namespace bondgraph

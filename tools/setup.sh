@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages that building and testing libbondgraph needs, and nothing else.
+# Idempotent: when every package is already installed it prints one line and changes nothing.
+set -euo pipefail
+
+packages=(
+  # toolchain: g++ for the Release build, clang for the sanitized one
+  g++ make cmake clang libclang-rt-14-dev
+  # the design card's libraries
+  libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
+  # diagrams and benchmarks
+  graphviz libbenchmark-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  status=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)
+  [[ "$status" == "install ok installed" ]] || missing+=("$p")
+done
+
+if [[ ${#missing[@]} -eq 0 ]]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+echo "setup: installing ${missing[*]}"
+sudo=()
+if [[ $(id -u) -ne 0 ]]; then
+  command -v sudo >/dev/null || { echo "setup: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
+  sudo=(sudo)
+fi
+export DEBIAN_FRONTEND=noninteractive
+# A fresh machine has no package lists; refresh them when they are missing or a day old.
+if [[ -z $(find /var/lib/apt/lists -maxdepth 1 -name '*Packages*' -mtime -1 2>/dev/null | head -n 1) ]]; then
+  "${sudo[@]}" apt-get update -q
+fi
+"${sudo[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
