@@ -181,7 +181,7 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
 
 }  // namespace
 
-std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
+std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Element> elements) const {
   Reporter report;
 
   // Parameters.
@@ -210,8 +210,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
   }
 
   // Elements: names must be present and unique.
-  g.elements_ = elements_;
-  std::vector<std::string> element_names;
+  g.elements_ = std::move(elements);
+  g.element_index_.reserve(g.elements_.size());
   std::vector<bool> named(g.elements_.size(), false);  // later checks skip badly named elements
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
     const Element& e = g.elements_[id];
@@ -228,14 +228,17 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
                                    g.elements_[it->second].location)});
       continue;
     }
-    element_names.push_back(e.name);
     named[id] = true;
   }
   auto lookup = [&](const std::string& name, const SourceLocation& where,
                     const std::string& context) -> std::optional<ElementId> {
     auto it = g.element_index_.find(name);
     if (it != g.element_index_.end()) return it->second;
-    report.error(with_suggestion(context + "unknown element '" + name + "'", name, element_names),
+    std::vector<std::string> candidates;  // only on this error path: suggestions cost a full scan
+    for (ElementId e = 0; e < g.elements_.size(); ++e) {
+      if (named[e]) candidates.push_back(g.elements_[e].name);
+    }
+    report.error(with_suggestion(context + "unknown element '" + name + "'", name, candidates),
                  where);
     return std::nullopt;
   };
@@ -254,15 +257,19 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
     e.hint = h.hint;
   }
 
-  // Bonds: resolve endpoints and ports.
-  std::vector<std::array<std::vector<BondId>, 3>> at_port(g.elements_.size());  // [element][port]
-  std::vector<std::vector<BondId>> attached(g.elements_.size());
+  // Bonds: resolve endpoints and ports. Flat per-element counters; bond lists are built as one
+  // CSR array afterwards, so that large graphs cost a few allocations rather than one per element.
+  const std::size_t n_elements = g.elements_.size();
+  std::vector<std::array<std::uint32_t, 3>> port_use(n_elements, {0, 0, 0});  // [element][port]
   struct Unported {
+    ElementId element;
     BondId bond;
     bool is_head;
   };
-  std::vector<std::vector<Unported>> unported(g.elements_.size());
-  std::unordered_map<std::string, BondId> bond_names;
+  std::vector<Unported> unported;
+  std::vector<bool> attached(bonds_.size(), false);  // both ends resolved and ports valid
+  g.bonds_.reserve(bonds_.size());
+  g.bond_index_.reserve(bonds_.size());
   for (const PendingBond& pending : bonds_) {
     const BondId id = static_cast<BondId>(g.bonds_.size());
     Bond bond;
@@ -271,14 +278,14 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
     bond.hint = pending.options.hint;
     bond.location = pending.options.location;
     const std::string context = "bond '" + bond.name + "': ";
-    if (auto [it, fresh] = bond_names.emplace(bond.name, id); !fresh) {
+    if (auto [it, fresh] = g.bond_index_.emplace(bond.name, id); !fresh) {
       report.error("duplicate bond name '" + bond.name + "'", bond.location,
                    {Reporter::note("'" + bond.name + "' first defined here",
                                    g.bonds_[it->second].location)});
     }
     auto tail = lookup(pending.tail.element, bond.location, context);
     auto head = lookup(pending.head.element, bond.location, context);
-    g.bonds_.push_back(bond);
+    g.bonds_.push_back(std::move(bond));
     if (!tail || !head) continue;
     Bond& b = g.bonds_.back();
     b.tail = *tail;
@@ -292,7 +299,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
     auto resolve_port = [&](ElementId e, const std::string& port, bool is_head) -> Port {
       const Element& el = g.elements_[e];
       if (port.empty()) {
-        if (is_two_port(el.kind)) unported[e].push_back({id, is_head});
+        if (is_two_port(el.kind)) unported.push_back({e, id, is_head});
         return Port::kNoPort;
       }
       if (!is_two_port(el.kind)) {
@@ -310,32 +317,57 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
       ports_ok = false;
       return Port::kNoPort;
     };
+    const std::size_t unported_before = unported.size();
     b.tail_port = resolve_port(b.tail, pending.tail.port, false);
     b.head_port = resolve_port(b.head, pending.head.port, true);
-    if (!ports_ok) continue;
-    attached[b.tail].push_back(id);
-    attached[b.head].push_back(id);
-    at_port[b.tail][static_cast<std::size_t>(b.tail_port)].push_back(id);
-    at_port[b.head][static_cast<std::size_t>(b.head_port)].push_back(id);
+    if (!ports_ok) {
+      unported.resize(unported_before);
+      continue;
+    }
+    attached[id] = true;
+    ++port_use[b.tail][static_cast<std::size_t>(b.tail_port)];
+    ++port_use[b.head][static_cast<std::size_t>(b.head_port)];
   }
-  for (const auto& [name, id] : bond_names) g.bond_index_.emplace(name, id);
 
   // Unnamed ports of two-ports: power in goes to p1, power out to p2, else the free one.
-  for (ElementId e = 0; e < g.elements_.size(); ++e) {
-    for (const Unported& u : unported[e]) {
-      auto& p1 = at_port[e][1];
-      auto& p2 = at_port[e][2];
-      Port chosen = u.is_head ? Port::kP1 : Port::kP2;
-      if (!(chosen == Port::kP1 ? p1 : p2).empty() && (chosen == Port::kP1 ? p2 : p1).empty()) {
-        chosen = chosen == Port::kP1 ? Port::kP2 : Port::kP1;
-      }
-      (chosen == Port::kP1 ? p1 : p2).push_back(u.bond);
-      at_port[e][0].erase(std::remove(at_port[e][0].begin(), at_port[e][0].end(), u.bond),
-                          at_port[e][0].end());
-      Bond& b = g.bonds_[u.bond];
-      (u.is_head ? b.head_port : b.tail_port) = chosen;
+  for (const Unported& u : unported) {
+    auto& use = port_use[u.element];
+    Port chosen = u.is_head ? Port::kP1 : Port::kP2;
+    const Port alternative = chosen == Port::kP1 ? Port::kP2 : Port::kP1;
+    if (use[static_cast<std::size_t>(chosen)] != 0 && use[static_cast<std::size_t>(alternative)] == 0) {
+      chosen = alternative;
+    }
+    --use[0];
+    ++use[static_cast<std::size_t>(chosen)];
+    Bond& b = g.bonds_[u.bond];
+    (u.is_head ? b.head_port : b.tail_port) = chosen;
+  }
+
+  // Incidence in bond order, as CSR: offsets_[e] .. offsets_[e + 1] index incidence_.
+  g.offsets_.assign(n_elements + 1, 0);
+  for (BondId b = 0; b < g.bonds_.size(); ++b) {
+    if (!attached[b]) continue;
+    ++g.offsets_[g.bonds_[b].tail + 1];
+    ++g.offsets_[g.bonds_[b].head + 1];
+  }
+  for (std::size_t e = 0; e < n_elements; ++e) g.offsets_[e + 1] += g.offsets_[e];
+  g.incidence_.resize(g.offsets_.back());
+  {
+    std::vector<std::uint32_t> fill(g.offsets_.begin(), g.offsets_.end() - 1);
+    for (BondId b = 0; b < g.bonds_.size(); ++b) {
+      if (!attached[b]) continue;
+      g.incidence_[fill[g.bonds_[b].tail]++] = b;
+      g.incidence_[fill[g.bonds_[b].head]++] = b;
     }
   }
+  auto bonds_on = [&g](ElementId e, std::optional<Port> port) {
+    std::vector<BondId> out;
+    for (BondId b : g.bonds_of(e)) {
+      const Bond& bond = g.bonds_[b];
+      if (!port || (bond.tail == e ? bond.tail_port : bond.head_port) == *port) out.push_back(b);
+    }
+    return out;
+  };
 
   // Per-element checks: bond counts, ports, laws.
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
@@ -343,25 +375,25 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
     const Element& e = g.elements_[id];
     const std::string kind(kind_name(e.kind));
     const std::string who = "element '" + e.name + "' (" + kind + ")";
-    const auto& mine = attached[id];
-    const std::size_t n = mine.size();
+    const std::size_t n = g.offsets_[id + 1] - g.offsets_[id];
+    auto mine = [&] { return bonds_on(id, std::nullopt); };
     if (is_one_port(e.kind) && n != 1) {
       report.error(n == 0 ? who + " has no bond; " + kind_phrase(e.kind) + " takes exactly one"
                           : who + " has " + std::to_string(n) + " bonds (" +
-                                list_bonds(mine, g.bonds_) + "); " + kind_phrase(e.kind) +
+                                list_bonds(mine(), g.bonds_) + "); " + kind_phrase(e.kind) +
                                 " takes exactly one",
                    e.location);
     } else if (is_two_port(e.kind)) {
       if (n != 2) {
         report.error(who + " has " + (n == 0 ? std::string("no bond") : std::to_string(n) +
                                       (n == 1 ? " bond (" : " bonds (") +
-                                      list_bonds(mine, g.bonds_) + ")") +
+                                      list_bonds(mine(), g.bonds_) + ")") +
                          "; " + kind_phrase(e.kind) + " takes exactly two, one on p1 and one on p2",
                      e.location);
       } else {
         for (Port p : {Port::kP1, Port::kP2}) {
-          const auto& on = at_port[id][static_cast<std::size_t>(p)];
-          if (on.size() > 1) {
+          if (port_use[id][static_cast<std::size_t>(p)] > 1) {
+            const auto on = bonds_on(id, p);
             report.error(who + ": port " + std::string(port_name(p)) + " has " +
                              std::to_string(on.size()) + " bonds (" + list_bonds(on, g.bonds_) +
                              "); each port takes exactly one",
@@ -374,7 +406,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
         report.error("junction '" + e.name + "' (" + kind + ") has no bond", e.location);
       } else if (n == 1) {
         report.warning("junction '" + e.name + "' (" + kind + ") has a single bond (" +
-                           g.bonds_[mine[0]].name + "); it forces that bond's " +
+                           g.bonds_[g.bonds_of(id)[0]].name + "); it forces that bond's " +
                            (e.kind == ElementKind::kZero ? "flow" : "effort") + " to zero",
                        e.location);
       }
@@ -422,21 +454,10 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
                                [](const Diagnostic& d) { return d.severity == Severity::kError; });
   if (has_error) return std::move(report.out);
 
-  // Topology: Boost.Graph adjacency, CSR incidence in bond order, connected parts.
+  // Topology: the Boost.Graph view, and its connected parts.
   auto topology = std::make_shared<detail::Topology>(g.elements_.size());
   for (BondId b = 0; b < g.bonds_.size(); ++b) {
     boost::add_edge(g.bonds_[b].tail, g.bonds_[b].head, b, topology->graph);
-  }
-  g.offsets_.assign(g.elements_.size() + 1, 0);
-  for (ElementId e = 0; e < g.elements_.size(); ++e) {
-    g.offsets_[e + 1] = g.offsets_[e] + static_cast<std::uint32_t>(boost::out_degree(e, topology->graph));
-  }
-  g.incidence_.resize(g.offsets_.back());
-  for (ElementId e = 0; e < g.elements_.size(); ++e) {
-    std::uint32_t k = g.offsets_[e];
-    for (auto [it, end] = boost::out_edges(e, topology->graph); it != end; ++it) {
-      g.incidence_[k++] = topology->graph[*it];
-    }
   }
   std::vector<int> component(g.elements_.size());
   const int parts = g.elements_.empty()
@@ -467,12 +488,22 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g) const {
 
 std::vector<Diagnostic> BondGraphBuilder::check() const {
   BondGraph g;
-  return assemble(g);
+  return assemble(g, elements_);
 }
 
-BondGraph BondGraphBuilder::build() const {
+BondGraph BondGraphBuilder::build() const& {
   BondGraph g;
-  std::vector<Diagnostic> diagnostics = assemble(g);
+  std::vector<Diagnostic> diagnostics = assemble(g, elements_);
+  return finish(std::move(g), std::move(diagnostics));
+}
+
+BondGraph BondGraphBuilder::build() && {
+  BondGraph g;
+  std::vector<Diagnostic> diagnostics = assemble(g, std::move(elements_));
+  return finish(std::move(g), std::move(diagnostics));
+}
+
+BondGraph BondGraphBuilder::finish(BondGraph g, std::vector<Diagnostic> diagnostics) {
   std::vector<Diagnostic> errors;
   for (Diagnostic& d : diagnostics) {
     if (d.severity == Severity::kError) {

@@ -130,7 +130,7 @@ class Assigner {
       assign(b, setter, cause, phase);
       propagate();
     } else if (setter_[b] != setter && cause.kind == CauseKind::kFixedHint) {
-      conflict_against(b, cause);
+      conflict_against(b, setter, cause);
     }
   }
 
@@ -208,7 +208,7 @@ class Assigner {
       const bool wants_effort_out = is_effort_source(k);
       if ((setter_[b] == e) != wants_effort_out) {
         conflicted_[e] = true;
-        conflict_against(b, {CauseKind::kSource, e, kInvalidId});
+        conflict_against(b, wants_effort_out ? e : other(b, e), {CauseKind::kSource, e, kInvalidId});
       }
     }
   }
@@ -229,7 +229,7 @@ class Assigner {
     return g_.describe_element(origin);
   }
 
-  std::string suggest(const std::vector<ElementId>& origins, ElementKind at) const {
+  std::string suggest(const std::vector<ElementId>& origins) const {
     auto all = [&](auto pred) {
       return !origins.empty() && std::all_of(origins.begin(), origins.end(), [&](ElementId o) {
         return o != kInvalidId && pred(g_.element(o));
@@ -244,12 +244,17 @@ class Assigner {
              "inertia (I) between them, or drop the fixed hint so that one of them takes "
              "derivative causality";
     }
+    if (all([](const Element& e) { return is_effort_source(e.kind); })) {
+      return "two effort sources cannot both impose the effort: remove one, or put a resistance (R) "
+             "or an inertia (I) between them";
+    }
+    if (all([](const Element& e) { return is_source(e.kind) && !is_effort_source(e.kind); })) {
+      return "two flow sources cannot both impose the flow: remove one, or put a resistance (R) "
+             "or a compliance (C) between them";
+    }
     if (all([](const Element& e) { return is_source(e.kind); })) {
-      const bool effort = at == ElementKind::kZero;
-      return std::string("two sources cannot both impose the ") + (effort ? "effort" : "flow") +
-             ": remove one, or put " + (effort ? "a resistance (R) or an inertia (I)"
-                                               : "a resistance (R) or a compliance (C)") +
-             " between them";
+      return "these sources fix both the effort and the flow of one port: remove one, or put a "
+             "storage or R element between them";
     }
     if (std::any_of(origins.begin(), origins.end(), [](ElementId o) { return o == kInvalidId; })) {
       return "a fixed hint on a bond contradicts the rest of the graph: make it preferred or drop it";
@@ -280,7 +285,7 @@ class Assigner {
       c.message = "causality conflict at " + place(g_, e) + ": no bond sets its " + var +
                   " (bonds " + names + " all take it from the junction)";
     }
-    c.suggestion = suggest(c.origins, el.kind);
+    c.suggestion = suggest(c.origins);
     record(std::move(c));
   }
 
@@ -307,13 +312,13 @@ class Assigner {
                   g_.bond(bonds[0]).name + "', " + describe_origin(bonds[1]) + " on bond '" +
                   g_.bond(bonds[1]).name + "')";
     }
-    c.suggestion = suggest(c.origins, el.kind);
+    c.suggestion = suggest(c.origins);
     record(std::move(c));
   }
 
   // A demand on bond `b` (a source's or a fixed hint's, described by `demand`) that its present
   // causality contradicts. Reported where the contradicting causality came from.
-  void conflict_against(BondId b, BondCause demand) {
+  void conflict_against(BondId b, ElementId wanted_setter, BondCause demand) {
     const BondCause& got = cause_[b];
     const std::string demander = demand.via != kInvalidId
                                      ? g_.describe_element(demand.via)
@@ -321,26 +326,44 @@ class Assigner {
     if (got.kind == CauseKind::kPropagated) {
       const ElementId at = got.via;
       const Element& el = g_.element(at);
-      if (conflicted_[at] && is_junction(el.kind)) return;  // already reported there
+      if (conflicted_[at]) return;  // already reported there
       conflicted_[at] = true;
       CausalityConflict c;
       c.where = at;
       c.bonds = {got.from, b};
       c.origins = {root(got.from).first, demand.via};
-      std::string var;
+      const std::string bonds = " (bonds " + g_.bond(got.from).name + ", " + g_.bond(b).name + ")";
+      const std::string here = "causality conflict at " + place(g_, at) + ": ";
       if (is_junction(el.kind)) {
-        var = el.kind == ElementKind::kZero ? "effort" : "flow";
+        const bool zero = el.kind == ElementKind::kZero;
+        const std::string var = zero ? "effort" : "flow";
         c.rule = "a " + junction_word(el.kind) + " takes its " + var + " from exactly one bond";
+        // Would the demanded causality make `b` a second strong bond, or leave none?
+        const bool demand_strong = zero ? wanted_setter != at : wanted_setter == at;
+        c.message = demand_strong ? here + "both " + describe_origin(got.from) + " and " + demander +
+                                        " impose " + var + bonds
+                                  : here + "no bond sets its " + var + " (" +
+                                        describe_origin(got.from) + " and " + demander +
+                                        " both take it from the junction)" + bonds;
       } else {
-        var = "effort";
         c.rule = is_transformer(el.kind)
                      ? "a " + std::string(kind_name(el.kind)) + " takes effort in on exactly one port"
-                     : "a " + std::string(kind_name(el.kind)) + " takes effort in on both ports or on neither";
+                     : "a " + std::string(kind_name(el.kind)) +
+                           " takes effort in on both ports or on neither";
+        const ElementId first = c.origins[0];
+        const bool same_sources = first != kInvalidId && demand.via != kInvalidId &&
+                                  is_source(g_.element(first).kind) &&
+                                  is_source(g_.element(demand.via).kind) &&
+                                  is_effort_source(g_.element(first).kind) ==
+                                      is_effort_source(g_.element(demand.via).kind);
+        c.message = same_sources
+                        ? here + "both " + describe_origin(got.from) + " and " + demander +
+                              " impose " +
+                              (is_effort_source(g_.element(first).kind) ? "effort" : "flow") + bonds
+                        : here + describe_origin(got.from) + " and " + demander +
+                              " demand incompatible causality" + bonds;
       }
-      c.message = "causality conflict at " + place(g_, at) + ": both " + describe_origin(got.from) +
-                  " and " + demander + " impose " + var + " (bonds " + g_.bond(got.from).name +
-                  ", " + g_.bond(b).name + ")";
-      c.suggestion = suggest(c.origins, el.kind);
+      c.suggestion = suggest(c.origins);
       record(std::move(c));
       return;
     }
@@ -359,7 +382,7 @@ class Assigner {
       c.message = "causality conflict on " + g_.describe_bond(b) + ": " + demander +
                   " contradicts the causality imposed by " + first;
     }
-    c.suggestion = suggest(c.origins, g_.element(c.where).kind);
+    c.suggestion = suggest(c.origins);
     record(std::move(c));
   }
 

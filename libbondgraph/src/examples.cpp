@@ -35,7 +35,7 @@ BondGraph quarter_car() {
       .add_bond("deflection", "cs")
       .add_bond("strut", "body")
       .add_bond("body", "ms");
-  return b.build();
+  return std::move(b).build();
 }
 
 BondGraph mass_spring_damper_chain(std::size_t cells) {
@@ -59,7 +59,7 @@ BondGraph mass_spring_damper_chain(std::size_t cells) {
     b.add_bond("dv" + n, "c" + n);
     previous = "F" + n;
   }
-  return b.build();
+  return std::move(b).build();
 }
 
 }  // namespace bondgraph::examples

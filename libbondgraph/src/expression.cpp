@@ -171,7 +171,21 @@ std::string format_number(double value) {
 
 Expr::Expr() : Expr(0.0) {}
 
-Expr::Expr(double value) : node_(make_number(value).node_) {}
+Expr::Expr(double value) {
+  // The numbers every model is full of share one node each (immutable, so sharing is safe).
+  static const Expr zero = make_number(0.0);
+  static const Expr one = make_number(1.0);
+  static const Expr minus_one = make_number(-1.0);
+  if (value == 0.0 && !std::signbit(value)) {
+    node_ = zero.node_;
+  } else if (value == 1.0) {
+    node_ = one.node_;
+  } else if (value == -1.0) {
+    node_ = minus_one.node_;
+  } else {
+    node_ = make_number(value).node_;
+  }
+}
 
 Expr Expr::symbol(std::string name) {
   if (name.empty()) throw Error("a symbol needs a name");

@@ -1,1 +1,4 @@
+# Benchmarks are built with the project but never run by ctest: speed is measured, not asserted.
 find_package(benchmark REQUIRED)
+add_executable(causality_bench causality_bench.cpp)
+target_link_libraries(causality_bench PRIVATE bondgraph::bondgraph benchmark::benchmark bondgraph_warnings)

@@ -142,7 +142,9 @@ class BondGraphBuilder {
   /// Every problem found, errors and warnings, without building.
   [[nodiscard]] std::vector<Diagnostic> check() const;
   /// The validated graph. Throws ModelError with all error diagnostics if there is any.
-  [[nodiscard]] BondGraph build() const;
+  [[nodiscard]] BondGraph build() const&;
+  /// As build(), moving the collected elements into the graph instead of copying them.
+  [[nodiscard]] BondGraph build() &&;
 
  private:
   struct PendingBond {
@@ -155,7 +157,8 @@ class BondGraphBuilder {
     CausalityHint hint;
   };
   // Does all the checking; fills `graph` as far as the input allows.
-  std::vector<Diagnostic> assemble(BondGraph& graph) const;
+  std::vector<Diagnostic> assemble(BondGraph& graph, std::vector<Element> elements) const;
+  static BondGraph finish(BondGraph graph, std::vector<Diagnostic> diagnostics);
 
   std::vector<Parameter> parameters_;
   std::vector<Element> elements_;

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The project's two entry points (see README.md):
+#   tools/build.sh run    install what is missing, build Release, run the main job
+#   tools/build.sh test   install what is missing, build and run the whole test suite:
+#                         Release (g++) and AddressSanitizer + UndefinedBehaviorSanitizer (clang)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=${1:-}
+case "$mode" in
+  run | test) ;;
+  *) echo "usage: tools/build.sh run|test" >&2; exit 2 ;;
+esac
+
+tools/setup.sh
+
+build() {  # configure (once) and build one preset
+  cmake --preset "$1" >/dev/null
+  cmake --build --preset "$1"
+}
+
+if [[ $mode == run ]]; then
+  build release
+  # The main job: the most complete demonstration that exists so far.
+  exec build/release/tools/bgsim/bgsim demo quarter-car
+fi
+
+build release
+ctest --preset release
+build asan
+ctest --preset asan
