@@ -5,6 +5,7 @@ add_executable(core_tests
   main.cpp
   core/bond_graph_test.cpp
   core/causality_test.cpp
+  core/equations_test.cpp
   core/expression_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

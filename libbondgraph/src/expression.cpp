@@ -721,6 +721,15 @@ Expr Expr::substitute(const std::map<std::string, Expr, std::less<>>& replacemen
   });
 }
 
+Expr Expr::substitute(
+    const std::function<std::optional<Expr>(const std::string&)>& lookup) const {
+  std::unordered_map<const void*, Expr> memo;
+  return transform(*this, memo, [&lookup](const Expr& s) {
+    std::optional<Expr> v = lookup(s.name());
+    return v ? *v : s;
+  });
+}
+
 Expr Expr::derivative(std::string_view symbol) const {
   std::unordered_map<const void*, Expr> memo;
   return differentiate(*this, symbol, memo);

@@ -71,6 +71,9 @@ class Expr {
   [[nodiscard]] bool depends_on(std::string_view symbol) const;
   /// The expression with the given symbols replaced, re-simplified.
   [[nodiscard]] Expr substitute(const std::map<std::string, Expr, std::less<>>& replacements) const;
+  /// The expression with each symbol for which `lookup` returns a value replaced by it.
+  [[nodiscard]] Expr substitute(
+      const std::function<std::optional<Expr>(const std::string&)>& lookup) const;
   /// Symbolic partial derivative with respect to `symbol`, simplified.
   /// d|x|/dx is sign(x), d sign(x)/dx is 0; min and max differentiate piecewise via sign.
   [[nodiscard]] Expr derivative(std::string_view symbol) const;

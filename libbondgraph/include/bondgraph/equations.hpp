@@ -1,0 +1,184 @@
+#pragma once
+/// @file
+/// State equations derived from a causally completed bond graph.
+///
+/// Sign conventions (see docs/equations.md): every bond carries effort e and flow f, positive in
+/// the bond's power direction. A one-port's port flow is the bond flow when the bond points into
+/// it (storage, R) or out of it (sources), and its negative otherwise. TF ports follow the
+/// standard p1-in / p2-out convention in the same way: e1 = m e2, f2 = m f1; GY: e1 = r f2,
+/// e2 = r f1.
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Eigen/SparseCore>
+
+#include "bondgraph/bond_graph.hpp"
+#include "bondgraph/causality.hpp"
+#include "bondgraph/expression.hpp"
+
+namespace bondgraph {
+
+/// A state: the momentum of an I or the displacement of a C in integral causality.
+struct StateVariable {
+  std::string name;  ///< "p_<element>" or "q_<element>"
+  ElementId element = kInvalidId;
+  BondId bond = kInvalidId;
+};
+
+/// An input: a source's effort or flow, or a signal that modulates an element.
+struct InputVariable {
+  std::string name;                ///< the source element's name, or the signal's name
+  ElementId element = kInvalidId;  ///< the source, or the first element it modulates
+  /// What drives it: the source's parameter expression (a number, parameters, or a signal name
+  /// for the simulator to supply), or the signal symbol itself for modulations.
+  Expr signal;
+};
+
+/// An output the caller asks for.
+struct OutputRequest {
+  enum class Kind : std::uint8_t {
+    kEffort,           ///< effort of `target`: a bond name, or a one-port element's name
+    kFlow,             ///< flow of `target`, likewise
+    kState,            ///< the state named `target`
+    kStateDerivative,  ///< the derivative of the state named `target` (an acceleration is ṗ/m)
+    kExpression,       ///< `expression` over states, inputs, parameters, bond variables and der_*
+  };
+  std::string name;
+  Kind kind = Kind::kEffort;
+  std::string target;
+  Expr expression;
+};
+
+/// One step of the assignment program: `name := value`, in evaluation order.
+struct Assignment {
+  std::string name;  ///< "e_<bond>" or "f_<bond>"
+  Expr value;        ///< over parameters, states, inputs and earlier assignments
+};
+
+/// A storage element in derivative causality, eliminated exactly.
+struct EliminatedStorage {
+  ElementId element = kInvalidId;
+  std::vector<std::string> coupled_states;  ///< the states its momentum or charge follows
+  std::string message;
+};
+
+/// An algebraic loop met during derivation and how it was solved.
+struct SolvedLoop {
+  std::vector<std::string> unknowns;  ///< bond variables solved for together
+  bool symbolic = false;              ///< solved symbolically (small loops) or numerically
+  std::string message;
+};
+
+/// ẋ = A x + B u + F u̇, y = C x + D u + G u̇. F and G are zero unless derivative causality ties
+/// a storage element to a source (an inertia driven by a flow source needs the source's rate).
+struct LinearModel {
+  Eigen::MatrixXd A, B, C, D, F, G;  ///< dense; empty above DerivationOptions::dense_limit
+  Eigen::SparseMatrix<double, Eigen::RowMajor> A_sparse, B_sparse, C_sparse, D_sparse, F_sparse,
+      G_sparse;
+  /// Outputs that are not linear in x and u; their rows of C, D, G are zero.
+  std::vector<std::string> nonlinear_outputs;
+  [[nodiscard]] bool has_input_derivatives() const {
+    return F_sparse.nonZeros() != 0 || G_sparse.nonZeros() != 0;
+  }
+};
+
+struct DerivationOptions {
+  std::vector<OutputRequest> outputs;
+  /// Symbolic forms (explicit equations, symbolic matrix entries) are built up to this many
+  /// bonds; above it only the assignment program and the numeric matrices exist, so that size
+  /// stays linear in the number of bonds. [bonds]
+  std::size_t symbolic_limit = 2000;
+  /// Dense A, B, C, D are filled up to this many states; sparse ones always. [states]
+  std::size_t dense_limit = 2000;
+};
+
+/// The state equations of a bond graph: immutable once derived.
+class EquationSystem {
+ public:
+  [[nodiscard]] const std::vector<StateVariable>& states() const { return states_; }
+  [[nodiscard]] const std::vector<InputVariable>& inputs() const { return inputs_; }
+  [[nodiscard]] const std::vector<OutputRequest>& outputs() const { return outputs_; }
+  [[nodiscard]] const std::vector<Parameter>& parameters() const { return parameters_; }
+  [[nodiscard]] std::unordered_map<std::string, double> parameter_values() const;
+
+  /// Bond-variable assignments in evaluation order (linear in the number of bonds).
+  [[nodiscard]] const std::vector<Assignment>& program() const { return program_; }
+  /// ẋ_i over the program's variables, states, inputs and parameters.
+  [[nodiscard]] const std::vector<Expr>& state_derivatives() const { return state_derivatives_; }
+  /// y_j, likewise.
+  [[nodiscard]] const std::vector<Expr>& output_values() const { return output_values_; }
+
+  /// Whether the symbolic explicit forms below exist (the model is within symbolic_limit).
+  [[nodiscard]] bool has_explicit_form() const { return has_explicit_; }
+  /// ẋ = f(x, u) with every bond variable substituted, over states, inputs and parameters.
+  [[nodiscard]] const std::vector<Expr>& explicit_state_equations() const { return explicit_f_; }
+  /// y = g(x, u), likewise.
+  [[nodiscard]] const std::vector<Expr>& explicit_outputs() const { return explicit_g_; }
+
+  /// Linear with constant coefficients: every law linear, no modulation.
+  [[nodiscard]] bool is_linear() const { return linear_.has_value(); }
+  /// Throws Error when the model is not linear.
+  [[nodiscard]] const LinearModel& linear() const;
+  /// Symbolic A, B, C, D entries (row-major), for small linear models; empty otherwise.
+  [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_A() const { return sym_a_; }
+  [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_B() const { return sym_b_; }
+
+  [[nodiscard]] const std::vector<EliminatedStorage>& eliminated_storage() const { return eliminated_; }
+  [[nodiscard]] const std::vector<SolvedLoop>& solved_loops() const { return loops_; }
+
+  /// Stored energy H(x) [J]. Symbolic for linear laws; nonlinear laws are integrated
+  /// numerically (20-point Gauss–Legendre) from 0 to the state.
+  [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
+  /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W].
+  [[nodiscard]] const Expr& storage_power() const { return storage_power_; }
+  /// Power dissipated by R elements, Σ e f (positive for passive R) [W].
+  [[nodiscard]] const Expr& dissipated_power() const { return dissipated_power_; }
+  /// Power delivered by sources into the graph [W].
+  [[nodiscard]] const Expr& supplied_power() const { return supplied_power_; }
+
+  /// Evaluates ẋ and y at (x, u, t) through the assignment program. Slow reference path for
+  /// tests and checks; simulation uses compiled forms.
+  void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
+                Eigen::VectorXd* y = nullptr) const;
+  /// Every program variable, state, input and parameter at (x, u, t), by name.
+  [[nodiscard]] std::unordered_map<std::string, double> evaluate_all(const Eigen::VectorXd& x,
+                                                                     const Eigen::VectorXd& u,
+                                                                     double t) const;
+
+ private:
+  friend class Deriver;
+  std::vector<StateVariable> states_;
+  std::vector<InputVariable> inputs_;
+  std::vector<OutputRequest> outputs_;
+  std::vector<Parameter> parameters_;
+  std::vector<Assignment> program_;
+  std::vector<Expr> state_derivatives_;
+  std::vector<Expr> output_values_;
+  bool has_explicit_ = false;
+  std::vector<Expr> explicit_f_;
+  std::vector<Expr> explicit_g_;
+  std::optional<LinearModel> linear_;
+  std::vector<std::vector<Expr>> sym_a_, sym_b_;
+  std::vector<EliminatedStorage> eliminated_;
+  std::vector<SolvedLoop> loops_;
+  struct StorageLaw {
+    ConstitutiveLaw law;  // of the storage element
+    std::string port_variable;
+  };
+  std::vector<StorageLaw> storage_laws_;  // per state
+  Expr storage_power_, dissipated_power_, supplied_power_;
+};
+
+/// Derives the state equations. Throws ModelError when causality has conflicts, and Error for
+/// what this version cannot derive yet (nonlinear derivative causality, nonlinear loops), naming
+/// the element or bonds concerned.
+[[nodiscard]] EquationSystem derive_equations(const BondGraph& graph, const CausalityResult& causality,
+                                              const DerivationOptions& options = {});
+
+}  // namespace bondgraph
