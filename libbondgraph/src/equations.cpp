@@ -4,8 +4,10 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <limits>
+#include <map>
 #include <set>
-#include <unordered_set>
+#include <span>
 
 #include <Eigen/LU>
 #include <boost/graph/compressed_sparse_row_graph.hpp>
@@ -15,17 +17,6 @@
 #include "symbolic_solve.hpp"
 
 namespace bondgraph {
-
-std::unordered_map<std::string, double> EquationSystem::parameter_values() const {
-  std::unordered_map<std::string, double> v;
-  for (const Parameter& p : parameters_) v.emplace(p.name, p.value);
-  return v;
-}
-
-const LinearModel& EquationSystem::linear() const {
-  if (!linear_) throw Error("the model is not linear with constant coefficients");
-  return *linear_;
-}
 
 namespace {
 
@@ -39,26 +30,114 @@ constexpr std::array<double, 10> kGaussWeights = {
     0.1181945319615184, 0.1019301198172404, 0.0832767415767048, 0.0626720483341091,
     0.0406014298003869, 0.0176140071391521};
 
+constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
+
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// EquationSystem
+
+std::unordered_map<std::string, double> EquationSystem::parameter_values() const {
+  std::unordered_map<std::string, double> v;
+  for (const Parameter& p : parameters_) v.emplace(p.name, p.value);
+  return v;
+}
+
+const LinearModel& EquationSystem::linear() const {
+  if (!linear_) throw Error("the model is not linear with constant coefficients");
+  return *linear_;
+}
+
+std::string EquationSystem::symbol_name(std::uint32_t symbol) const {
+  const auto nb = static_cast<std::uint32_t>(2 * bond_names_.size());
+  const auto n = static_cast<std::uint32_t>(states_.size());
+  const auto m = static_cast<std::uint32_t>(inputs_.size());
+  if (symbol < nb) return (symbol % 2 == 0 ? "e_" : "f_") + bond_names_[symbol / 2];
+  symbol -= nb;
+  if (symbol < n) return states_[symbol].name;
+  if (symbol < n + m) return inputs_[symbol - n].name;
+  if (symbol < 2 * n + m) return "der_" + states_[symbol - n - m].name;
+  return "der_" + inputs_[symbol - 2 * n - m].name;
+}
+
+std::vector<Assignment> EquationSystem::program() const {
+  std::vector<Assignment> out;
+  out.reserve(steps_.size());
+  for (const Step& s : steps_) {
+    std::vector<Expr> terms;
+    for (std::uint32_t k = s.begin; k < s.end; ++k) {
+      if (operands_[k].coefficient == kDependency) continue;
+      terms.push_back(coefficients_[operands_[k].coefficient] * Expr::symbol(symbol_name(operands_[k].symbol)));
+    }
+    if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
+    out.push_back({symbol_name(s.target), sum(std::move(terms))});
+  }
+  return out;
+}
+
+Expr EquationSystem::power_sum(PowerTerm::Kind kind) const {
+  std::vector<Expr> terms;
+  for (const PowerTerm& p : power_terms_) {
+    if (p.kind != kind) continue;
+    terms.push_back(p.sign * Expr::symbol(symbol_name(2 * p.bond)) *
+                    Expr::symbol(symbol_name(2 * p.bond + 1)));
+  }
+  return sum(std::move(terms));
+}
+
+void EquationSystem::run_program(std::vector<double>& values, double t) const {
+  const auto params = parameter_values();
+  for (const Step& s : steps_) {
+    double v = 0.0;
+    for (std::uint32_t k = s.begin; k < s.end; ++k) {
+      const Operand& op = operands_[k];
+      if (op.coefficient == kDependency) continue;
+      double c = coefficient_values_[op.coefficient];
+      if (std::isnan(c)) {  // a modulated coefficient: its signals are inputs, states or t
+        c = coefficients_[op.coefficient].evaluate([&](const std::string& name) {
+          if (name == "t") return t;
+          if (auto it = params.find(name); it != params.end()) return it->second;
+          for (std::size_t j = 0; j < inputs_.size(); ++j) {
+            if (inputs_[j].name == name) return values[2 * bond_names_.size() + states_.size() + j];
+          }
+          throw EvaluationError("unknown symbol '" + name + "'");
+        });
+      }
+      v += c * values[op.symbol];
+    }
+    if (s.general >= 0) {
+      const General& gen = generals_[static_cast<std::size_t>(s.general)];
+      v += gen.expression.evaluate([&](const std::string& name) {
+        if (name == "t") return t;
+        auto it = std::lower_bound(gen.symbols.begin(), gen.symbols.end(), name,
+                                   [](const auto& a, const std::string& b) { return a.first < b; });
+        if (it != gen.symbols.end() && it->first == name) return values[it->second];
+        if (auto p = params.find(name); p != params.end()) return p->second;
+        throw EvaluationError("unknown symbol '" + name + "'");
+      });
+    }
+    values[s.target] = v;
+  }
+}
 
 std::unordered_map<std::string, double> EquationSystem::evaluate_all(const Eigen::VectorXd& x,
                                                                      const Eigen::VectorXd& u,
                                                                      double t) const {
-  if (static_cast<std::size_t>(x.size()) != states_.size() ||
-      static_cast<std::size_t>(u.size()) != inputs_.size()) {
-    throw Error("evaluate: expected " + std::to_string(states_.size()) + " states and " +
-                std::to_string(inputs_.size()) + " inputs, got " + std::to_string(x.size()) +
-                " and " + std::to_string(u.size()));
+  const std::size_t nb = 2 * bond_names_.size(), n = states_.size(), m = inputs_.size();
+  if (static_cast<std::size_t>(x.size()) != n || static_cast<std::size_t>(u.size()) != m) {
+    throw Error("evaluate: expected " + std::to_string(n) + " states and " + std::to_string(m) +
+                " inputs, got " + std::to_string(x.size()) + " and " + std::to_string(u.size()));
   }
-  std::unordered_map<std::string, double> v = parameter_values();
-  v["t"] = t;
-  for (std::size_t i = 0; i < states_.size(); ++i) v[states_[i].name] = x[static_cast<Eigen::Index>(i)];
-  for (std::size_t j = 0; j < inputs_.size(); ++j) {
-    v[inputs_[j].name] = u[static_cast<Eigen::Index>(j)];
-    v["der_" + inputs_[j].name] = 0.0;  // inputs held constant in this reference evaluation
+  std::vector<double> values(nb + 2 * (n + m), 0.0);
+  for (std::size_t i = 0; i < n; ++i) values[nb + i] = x[static_cast<Eigen::Index>(i)];
+  for (std::size_t j = 0; j < m; ++j) values[nb + n + j] = u[static_cast<Eigen::Index>(j)];
+  run_program(values, t);
+  std::unordered_map<std::string, double> out = parameter_values();
+  out["t"] = t;
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    out[symbol_name(static_cast<std::uint32_t>(k))] = values[k];
   }
-  for (const Assignment& a : program_) v[a.name] = a.value.evaluate(v);
-  return v;
+  return out;
 }
 
 void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
@@ -96,14 +175,80 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
       });
     };
     const double half = 0.5 * xi;
-    double sum = 0.0;
+    double total = 0.0;
     for (std::size_t k = 0; k < kGaussNodes.size(); ++k) {
-      sum += kGaussWeights[k] * (phi(half * (1.0 + kGaussNodes[k])) + phi(half * (1.0 - kGaussNodes[k])));
+      total += kGaussWeights[k] *
+               (phi(half * (1.0 + kGaussNodes[k])) + phi(half * (1.0 - kGaussNodes[k])));
     }
-    h += half * sum;
+    h += half * total;
   }
   return h;
 }
+
+// ---------------------------------------------------------------------------------------------
+// Derivation
+
+namespace {
+
+// Strongly connected components of the dependency graph (edges dependency → dependent) in
+// topological order, as one flat array: members[begin[c] .. begin[c + 1]) is component c.
+struct Components {
+  std::vector<std::uint32_t> members;
+  std::vector<std::uint32_t> begin;
+};
+
+Components ordered_components(std::size_t n,
+                              const std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
+  using Graph = boost::compressed_sparse_row_graph<boost::directedS>;
+  const Graph graph(boost::edges_are_unsorted_multi_pass, edges.begin(), edges.end(), n);
+  std::vector<std::uint32_t> component(n);
+  const auto count = static_cast<std::uint32_t>(boost::strong_components(
+      graph, boost::make_iterator_property_map(component.begin(), boost::get(boost::vertex_index, graph))));
+  // Kahn's algorithm on the condensation, with its edges in CSR form.
+  std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
+  for (const auto& [from, to] : edges) {
+    if (component[from] != component[to]) ++succ_begin[component[from] + 1];
+  }
+  for (std::uint32_t c = 0; c < count; ++c) succ_begin[c + 1] += succ_begin[c];
+  succ.resize(succ_begin.back());
+  {
+    std::vector<std::uint32_t> fill(succ_begin.begin(), succ_begin.end() - 1);
+    for (const auto& [from, to] : edges) {
+      if (component[from] == component[to]) continue;
+      succ[fill[component[from]]++] = component[to];
+      ++indegree[component[to]];
+    }
+  }
+  std::vector<std::uint32_t> member_begin(count + 1, 0), members(n);
+  for (std::uint32_t v = 0; v < n; ++v) ++member_begin[component[v] + 1];
+  for (std::uint32_t c = 0; c < count; ++c) member_begin[c + 1] += member_begin[c];
+  {
+    std::vector<std::uint32_t> fill(member_begin.begin(), member_begin.end() - 1);
+    for (std::uint32_t v = 0; v < n; ++v) members[fill[component[v]]++] = v;
+  }
+  Components out;
+  out.members.reserve(n);
+  out.begin.reserve(count + 1);
+  std::vector<std::uint32_t> ready;
+  for (std::uint32_t c = 0; c < count; ++c) {
+    if (indegree[c] == 0) ready.push_back(c);
+  }
+  while (!ready.empty()) {
+    const std::uint32_t c = ready.back();
+    ready.pop_back();
+    out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+    out.members.insert(out.members.end(), members.begin() + member_begin[c],
+                       members.begin() + member_begin[c + 1]);
+    for (std::uint32_t k = succ_begin[c]; k < succ_begin[c + 1]; ++k) {
+      if (--indegree[succ[k]] == 0) ready.push_back(succ[k]);
+    }
+  }
+  assert(out.begin.size() == count);
+  out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+  return out;
+}
+
+}  // namespace
 
 // Builds an EquationSystem; one use.
 class Deriver {
@@ -114,57 +259,55 @@ class Deriver {
   EquationSystem run();
 
  private:
-  // Index spaces: bond variables v = 2b (effort) and 2b + 1 (flow); leaves for linear rows are
-  // x (n) | u (m) | ẋ (n) | u̇ (m).
+  using Operand = EquationSystem::Operand;
+  using Step = EquationSystem::Step;
+
+  // The definition of one bond variable: Σ coefficient · symbol over operands_[begin, end),
+  // or factor · d/dt(derivative_of), or a nonlinear `general` expression (its bond-variable
+  // dependencies listed as operands with coefficient kDependency).
+  struct Definition {
+    ElementId by = kInvalidId;
+    std::uint32_t begin = 0, end = 0;
+    std::uint32_t derivative_of = kInvalidId;
+    std::uint32_t factor = 0;
+    std::int32_t general = -1;
+  };
+  static constexpr std::uint32_t kDependency = EquationSystem::kDependency;
+
   static std::uint32_t effort(BondId b) { return 2 * b; }
   static std::uint32_t flow(BondId b) { return 2 * b + 1; }
+  std::uint32_t leaf(std::uint32_t l) const { return nb_ + l; }  // symbol of leaf l
+  std::uint32_t state_symbol(std::uint32_t i) const { return leaf(i); }
+  std::uint32_t input_symbol(std::uint32_t j) const { return leaf(static_cast<std::uint32_t>(n_) + j); }
 
-  // The definition of one bond variable.
-  struct Definition {
-    ElementId by = kInvalidId;                          // the element that computes it
-    std::vector<std::pair<std::uint32_t, Expr>> vars;   // Σ coefficient · bond variable
-    std::vector<std::pair<std::uint32_t, Expr>> leaves; // Σ coefficient · leaf
-    // value = factor · d/dt (bond variable `derivative_of`), for storage in derivative causality
-    std::uint32_t derivative_of = kInvalidId;
-    Expr factor;
-    // A nonlinear law: value = general, an expression over symbols; its bond-variable
-    // dependencies are listed in `vars` with empty coefficients.
-    std::optional<Expr> general;
-    bool defined = false;
-  };
-
-  std::string var_name(std::uint32_t v) const {
-    return (v % 2 == 0 ? "e_" : "f_") + g_.bond(v / 2).name;
-  }
-  Expr var_symbol(std::uint32_t v) const { return Expr::symbol(var_name(v)); }
-
-  // +1 when the bond points into `e` (storage, R, junction, TF p1) ...
+  // +1 when the bond points into `e` (storage, R, junction, TF p1).
   int into(BondId b, ElementId e) const { return g_.bond(b).head == e ? 1 : -1; }
 
-  Definition& define(std::uint32_t v, ElementId by) {
-    Definition& d = defs_[v];
-    assert(!d.defined && "each bond variable has exactly one defining element");
-    d.defined = true;
-    d.by = by;
-    return d;
-  }
-
-  Expr coefficient_of(const Element& e) const { return e.law.expression; }
+  std::uint32_t intern(const Expr& c);
+  double value_of(std::uint32_t coefficient) const { return sys_.coefficient_values_[coefficient]; }
+  const Expr& symbol(std::uint32_t s);
   bool depends_on_signals(const Expr& e) const {
     for (const std::string& s : e.symbols()) {
       if (param_values_.count(s) == 0) return true;
     }
     return false;
   }
+  // Emits the definition of `v`: Σ c·s over `terms`.
+  void emit(std::uint32_t v, ElementId by, std::initializer_list<std::pair<std::uint32_t, Expr>> terms);
+  void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
+  void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
+  std::int32_t add_general(Expr e);
 
   void collect_states_and_inputs();
-  void define_all();
   void define_element(ElementId e);
   void order_and_solve();
-  void build_linear_model();
+  void solve_derivative_coupling();
+  void report_eliminated();
   void build_outputs();
+  void build_linear_model();
   void build_explicit();
   void build_energy();
+  Expr expand(const Expr& e) const;
   [[noreturn]] void unsupported(const std::string& what, ElementId e) const;
 
   const BondGraph& g_;
@@ -172,21 +315,23 @@ class Deriver {
   const DerivationOptions& o_;
   EquationSystem sys_;
   std::unordered_map<std::string, double> param_values_;
+  std::uint32_t nb_ = 0;  // number of bond variables, 2B
+  std::size_t n_ = 0, m_ = 0;
   std::vector<Definition> defs_;
   std::vector<std::uint32_t> state_of_element_;  // kInvalidId if none
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
+  std::unordered_multimap<std::size_t, std::uint32_t> coefficient_index_;
+  std::unordered_map<std::uint32_t, Expr> symbols_;  // made on first use; few in large models
   bool lti_ = true;        // linear with constant coefficients so far
   bool symbolic_ = false;  // build symbolic forms
-  std::size_t n_ = 0, m_ = 0;
-  detail::RowStore rows_;                  // numeric rows of bond variables over leaves (LTI only)
-  std::vector<detail::Row> xdot_rows_;     // per state, over x | u | u̇ once solved
-  std::vector<std::uint32_t> order_;       // bond variables in evaluation order
-  std::unordered_map<std::string, Expr> expansion_;  // symbolic values (small models)
-  std::vector<detail::Row> order_rows_;    // per bond variable (LTI only)
-  std::vector<bool> has_row_;
-  std::vector<detail::Row> output_rows_;   // per output, over x | u | u̇ (LTI only)
+  detail::RowStore rows_;  // numeric rows over leaves (LTI only)
+  std::vector<detail::Row> row_;         // per bond variable
+  std::vector<detail::Row> xdot_rows_;   // per state, over x | u | u̇ once solved
+  std::vector<detail::Row> output_rows_;
   std::vector<std::string> nonlinear_outputs_;
+  std::unordered_map<std::string, Expr> expansion_;  // symbolic values (small models)
+  std::vector<bool> coupled_;  // states whose derivatives are solved jointly
 };
 
 void Deriver::unsupported(const std::string& what, ElementId e) const {
@@ -195,11 +340,75 @@ void Deriver::unsupported(const std::string& what, ElementId e) const {
   throw Error((where.empty() ? "" : where + ": ") + "error: " + g_.describe_element(e) + ": " + what);
 }
 
+std::uint32_t Deriver::intern(const Expr& c) {
+  auto [first, last] = coefficient_index_.equal_range(c.hash());
+  for (auto it = first; it != last; ++it) {
+    if (sys_.coefficients_[it->second].identical(c)) return it->second;
+  }
+  const auto index = static_cast<std::uint32_t>(sys_.coefficients_.size());
+  sys_.coefficients_.push_back(c);
+  sys_.coefficient_values_.push_back(c.is_number() ? c.value()
+                                     : depends_on_signals(c) ? kNotConstant
+                                                             : c.evaluate(param_values_));
+  coefficient_index_.emplace(c.hash(), index);
+  return index;
+}
+
+const Expr& Deriver::symbol(std::uint32_t s) {
+  auto it = symbols_.find(s);
+  if (it == symbols_.end()) it = symbols_.emplace(s, Expr::symbol(sys_.symbol_name(s))).first;
+  return it->second;
+}
+
+void Deriver::emit(std::uint32_t v, ElementId by,
+                   std::initializer_list<std::pair<std::uint32_t, Expr>> terms) {
+  Definition& d = defs_[v];
+  assert(d.by == kInvalidId && "each bond variable has exactly one defining element");
+  d.by = by;
+  d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
+  for (const auto& [s, c] : terms) sys_.operands_.push_back({s, intern(c)});
+  d.end = static_cast<std::uint32_t>(sys_.operands_.size());
+}
+
+std::int32_t Deriver::add_general(Expr e) {
+  EquationSystem::General gen;
+  for (const std::string& name : e.symbols()) {
+    if (param_values_.count(name) != 0 || name == "t") continue;
+    gen.symbols.emplace_back(name, kInvalidId);  // resolved once every name has a symbol
+  }
+  gen.expression = std::move(e);
+  sys_.generals_.push_back(std::move(gen));
+  return static_cast<std::int32_t>(sys_.generals_.size() - 1);
+}
+
+void Deriver::emit_general(std::uint32_t v, ElementId by, Expr general,
+                           std::vector<std::uint32_t> deps) {
+  Definition& d = defs_[v];
+  assert(d.by == kInvalidId);
+  d.by = by;
+  d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
+  for (std::uint32_t s : deps) sys_.operands_.push_back({s, kDependency});
+  d.end = static_cast<std::uint32_t>(sys_.operands_.size());
+  d.general = add_general(std::move(general));
+  lti_ = false;
+}
+
+void Deriver::emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor) {
+  Definition& d = defs_[v];
+  assert(d.by == kInvalidId);
+  d.by = by;
+  d.derivative_of = of;
+  d.factor = intern(factor);
+}
+
 void Deriver::collect_states_and_inputs() {
   for (const Parameter& p : g_.parameters()) {
     sys_.parameters_.push_back(p);
     param_values_.emplace(p.name, p.value);
   }
+  sys_.bond_names_.reserve(g_.num_bonds());
+  for (const Bond& b : g_.bonds()) sys_.bond_names_.push_back(b.name);
+  nb_ = static_cast<std::uint32_t>(2 * g_.num_bonds());
   state_of_element_.assign(g_.num_elements(), kInvalidId);
   for (ElementId e : c_.integral_storage) {
     const Element& el = g_.element(e);
@@ -226,6 +435,7 @@ void Deriver::collect_states_and_inputs() {
   }
   n_ = sys_.states_.size();
   m_ = sys_.inputs_.size();
+  defs_.assign(nb_, {});
 }
 
 void Deriver::define_element(ElementId e) {
@@ -234,16 +444,13 @@ void Deriver::define_element(ElementId e) {
   using F = ConstitutiveLaw::Form;
   switch (el.kind) {
     case ElementKind::kSe:
-    case ElementKind::kMSe: {
-      const BondId b = bonds[0];
-      define(effort(b), e).leaves.emplace_back(n_ + input_of_source_[e], Expr(1.0));
+    case ElementKind::kMSe:
+      emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(1.0)}});
       return;
-    }
     case ElementKind::kSf:
     case ElementKind::kMSf: {
-      const BondId b = bonds[0];
-      const double s = g_.bond(b).tail == e ? 1.0 : -1.0;  // sources deliver power outwards
-      define(flow(b), e).leaves.emplace_back(n_ + input_of_source_[e], Expr(s));
+      const double s = g_.bond(bonds[0]).tail == e ? 1.0 : -1.0;  // sources deliver power outwards
+      emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(s)}});
       return;
     }
     case ElementKind::kI:
@@ -254,16 +461,14 @@ void Deriver::define_element(ElementId e) {
       const std::uint32_t state = state_of_element_[e];
       // Integral: I gives the flow f = φ(p), C the effort e = φ(q). Derivative: the other one.
       const std::uint32_t out = inertia == (state != kInvalidId) ? flow(b) : effort(b);
-      Definition& d = define(out, e);
       const double port_sign = out == flow(b) ? s : 1.0;  // port flow = s · bond flow
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
-          d.leaves.emplace_back(state, port_sign / coefficient_of(el));
+          emit(out, e, {{state_symbol(state), port_sign / el.law.expression}});
         } else {
           const Expr phi = el.law.expression.substitute(
               {{std::string(port_variable(el.kind, el.law.form)), Expr::symbol(sys_.states_[state].name)}});
-          d.general = port_sign * phi;
-          lti_ = false;
+          emit_general(out, e, port_sign * phi, {});
         }
         return;
       }
@@ -273,8 +478,7 @@ void Deriver::define_element(ElementId e) {
                     e);
       }
       // I: p = I·(s f), e = ṗ = I s ḟ.  C: q = C e, s f = q̇ = C ė, f = s C ė.
-      d.derivative_of = inertia ? flow(b) : effort(b);
-      d.factor = s * coefficient_of(el);
+      emit_derivative(out, e, inertia ? flow(b) : effort(b), s * el.law.expression);
       return;
     }
     case ElementKind::kR: {
@@ -283,11 +487,12 @@ void Deriver::define_element(ElementId e) {
       const bool resistance = c_.effort_setter[b] == e;
       if (el.law.form == F::kLinear) {
         if (resistance) {
-          define(effort(b), e).vars.emplace_back(flow(b), s * coefficient_of(el));
+          emit(effort(b), e, {{flow(b), s * el.law.expression}});
         } else {
-          const double r = coefficient_of(el).evaluate(param_values_);
-          if (r == 0.0) unsupported("zero resistance in conductance causality (f = e/R)", e);
-          define(flow(b), e).vars.emplace_back(effort(b), s / coefficient_of(el));
+          if (el.law.expression.evaluate(param_values_) == 0.0) {
+            unsupported("zero resistance in conductance causality (f = e/R)", e);
+          }
+          emit(flow(b), e, {{effort(b), s / el.law.expression}});
         }
         return;
       }
@@ -299,16 +504,11 @@ void Deriver::define_element(ElementId e) {
                         "does not have",
                     e);
       }
-      lti_ = false;
       const std::string var(port_variable(el.kind, el.law.form));
       if (resistance) {
-        Definition& d = define(effort(b), e);
-        d.general = el.law.expression.substitute({{var, s * var_symbol(flow(b))}});
-        d.vars.emplace_back(flow(b), Expr());
+        emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}), {flow(b)});
       } else {
-        Definition& d = define(flow(b), e);
-        d.general = s * el.law.expression.substitute({{var, var_symbol(effort(b))}});
-        d.vars.emplace_back(effort(b), Expr());
+        emit_general(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}), {effort(b)});
       }
       return;
     }
@@ -323,17 +523,22 @@ void Deriver::define_element(ElementId e) {
       assert(strong != kInvalidId);
       const double sk = into(strong, e);
       // 0: common effort from the strong bond, its flow from the sum. 1: dual.
-      Definition& sum_def = define(zero ? flow(strong) : effort(strong), e);
       for (BondId b : bonds) {
         if (b == strong) continue;
         if (zero) {
-          define(effort(b), e).vars.emplace_back(effort(strong), Expr(1.0));
-          sum_def.vars.emplace_back(flow(b), Expr(-sk * into(b, e)));
+          emit(effort(b), e, {{effort(strong), Expr(1.0)}});
         } else {
-          define(flow(b), e).vars.emplace_back(flow(strong), Expr(1.0));
-          sum_def.vars.emplace_back(effort(b), Expr(-sk * into(b, e)));
+          emit(flow(b), e, {{flow(strong), Expr(1.0)}});
         }
       }
+      Definition& d = defs_[zero ? flow(strong) : effort(strong)];
+      d.by = e;
+      d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
+      for (BondId b : bonds) {
+        if (b == strong) continue;
+        sys_.operands_.push_back({zero ? flow(b) : effort(b), intern(Expr(-sk * into(b, e)))});
+      }
+      d.end = static_cast<std::uint32_t>(sys_.operands_.size());
       return;
     }
     case ElementKind::kTF:
@@ -348,80 +553,58 @@ void Deriver::define_element(ElementId e) {
       if (depends_on_signals(m)) lti_ = false;
       if (is_transformer(el.kind)) {
         if (c_.effort_setter[b1] != e) {  // effort enters on p1
-          define(effort(b2), e).vars.emplace_back(effort(b1), 1.0 / m);
-          define(flow(b1), e).vars.emplace_back(flow(b2), s1 * s2 / m);
+          emit(effort(b2), e, {{effort(b1), 1.0 / m}});
+          emit(flow(b1), e, {{flow(b2), s1 * s2 / m}});
         } else {
-          define(effort(b1), e).vars.emplace_back(effort(b2), m);
-          define(flow(b2), e).vars.emplace_back(flow(b1), s1 * s2 * m);
+          emit(effort(b1), e, {{effort(b2), m}});
+          emit(flow(b2), e, {{flow(b1), s1 * s2 * m}});
         }
       } else if (c_.effort_setter[b1] == e) {  // the gyrator sets both efforts
-        define(effort(b1), e).vars.emplace_back(flow(b2), s2 * m);
-        define(effort(b2), e).vars.emplace_back(flow(b1), s1 * m);
+        emit(effort(b1), e, {{flow(b2), s2 * m}});
+        emit(effort(b2), e, {{flow(b1), s1 * m}});
       } else {
-        define(flow(b1), e).vars.emplace_back(effort(b2), s1 / m);
-        define(flow(b2), e).vars.emplace_back(effort(b1), s2 / m);
+        emit(flow(b1), e, {{effort(b2), s1 / m}});
+        emit(flow(b2), e, {{effort(b1), s2 / m}});
       }
       return;
     }
   }
 }
 
-void Deriver::define_all() {
-  defs_.assign(2 * g_.num_bonds(), {});
-  for (ElementId e = 0; e < g_.num_elements(); ++e) define_element(e);
-  for (std::uint32_t v = 0; v < defs_.size(); ++v) {
-    assert(defs_[v].defined && "causality leaves no bond variable undefined");
-  }
+Expr Deriver::expand(const Expr& e) const {
+  return e.substitute([this](const std::string& name) -> std::optional<Expr> {
+    auto it = expansion_.find(name);
+    if (it == expansion_.end()) return std::nullopt;
+    return it->second;
+  });
 }
-
-
-namespace {
-
-// Topological order of the strongly connected components of the dependency graph
-// (edges dependency → dependent). Returns the components, each a list of bond variables.
-std::vector<std::vector<std::uint32_t>> ordered_components(
-    std::size_t n, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
-  using Graph = boost::compressed_sparse_row_graph<boost::directedS>;
-  Graph graph(boost::edges_are_unsorted_multi_pass, edges.begin(), edges.end(), n);
-  std::vector<std::uint32_t> component(n);
-  const std::size_t count = boost::strong_components(
-      graph, boost::make_iterator_property_map(component.begin(), boost::get(boost::vertex_index, graph)));
-  // Kahn's algorithm on the condensation.
-  std::vector<std::uint32_t> indegree(count, 0);
-  std::vector<std::vector<std::uint32_t>> successors(count);
-  for (const auto& [from, to] : edges) {
-    if (component[from] == component[to]) continue;
-    successors[component[from]].push_back(component[to]);
-    ++indegree[component[to]];
-  }
-  std::vector<std::vector<std::uint32_t>> members(count);
-  for (std::uint32_t v = 0; v < n; ++v) members[component[v]].push_back(v);
-  std::vector<std::uint32_t> ready;
-  for (std::uint32_t c = 0; c < count; ++c) {
-    if (indegree[c] == 0) ready.push_back(c);
-  }
-  std::vector<std::vector<std::uint32_t>> out;
-  out.reserve(count);
-  while (!ready.empty()) {
-    const std::uint32_t c = ready.back();
-    ready.pop_back();
-    out.push_back(std::move(members[c]));
-    for (std::uint32_t s : successors[c]) {
-      if (--indegree[s] == 0) ready.push_back(s);
-    }
-  }
-  assert(out.size() == count);
-  return out;
-}
-
-}  // namespace
 
 EquationSystem Deriver::run() {
   collect_states_and_inputs();
   sys_.outputs_ = o_.outputs;
   symbolic_ = g_.num_bonds() <= o_.symbolic_limit;
-  define_all();
+  for (ElementId e = 0; e < g_.num_elements(); ++e) define_element(e);
+  for (const Definition& d : defs_) {
+    (void)d;
+    assert(d.by != kInvalidId && "causality leaves no bond variable undefined");
+  }
   order_and_solve();
+  solve_derivative_coupling();
+  report_eliminated();
+  // Resolve the symbols of nonlinear expressions to indices for the numeric program.
+  std::unordered_map<std::string, std::uint32_t> names;
+  for (auto& gen : sys_.generals_) {
+    for (auto& [name, index] : gen.symbols) names.emplace(name, kInvalidId);
+  }
+  if (!names.empty()) {
+    for (std::uint32_t s = 0; s < nb_ + 2 * (n_ + m_); ++s) {
+      auto it = names.find(sys_.symbol_name(s));
+      if (it != names.end()) it->second = s;
+    }
+    for (auto& gen : sys_.generals_) {
+      for (auto& [name, index] : gen.symbols) index = names.at(name);
+    }
+  }
   build_outputs();
   if (lti_) build_linear_model();
   if (symbolic_) build_explicit();
@@ -430,181 +613,204 @@ EquationSystem Deriver::run() {
 }
 
 void Deriver::order_and_solve() {
-  const std::size_t nv = defs_.size();
-  const std::uint32_t leaves = static_cast<std::uint32_t>(2 * (n_ + m_));
-  auto leaf_symbol = [this](std::uint32_t leaf) {
-    if (leaf < n_) return Expr::symbol(sys_.states_[leaf].name);
-    if (leaf < n_ + m_) return Expr::symbol(sys_.inputs_[leaf - n_].name);
-    if (leaf < 2 * n_ + m_) return Expr::symbol("der_" + sys_.states_[leaf - n_ - m_].name);
-    return Expr::symbol("der_" + sys_.inputs_[leaf - 2 * n_ - m_].name);
-  };
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> edges;
-  edges.reserve(2 * nv);
-  for (std::uint32_t v = 0; v < nv; ++v) {
-    for (const auto& [dep, coefficient] : defs_[v].vars) edges.emplace_back(dep, v);
-    if (defs_[v].derivative_of != kInvalidId) edges.emplace_back(defs_[v].derivative_of, v);
+  edges.reserve(sys_.operands_.size() + 16);
+  for (std::uint32_t v = 0; v < nb_; ++v) {
+    const Definition& d = defs_[v];
+    for (std::uint32_t k = d.begin; k < d.end; ++k) {
+      if (sys_.operands_[k].symbol < nb_) edges.emplace_back(sys_.operands_[k].symbol, v);
+    }
+    if (d.derivative_of != kInvalidId) edges.emplace_back(d.derivative_of, v);
   }
-  const auto components = ordered_components(nv, edges);
+  const Components components = ordered_components(nb_, edges);
 
-  rows_ = detail::RowStore(leaves);
-  std::vector<detail::Row> row(nv);
-  std::vector<bool> has_row(nv, false);
-  auto num = [this](const Expr& c) { return c.is_number() ? c.value() : c.evaluate(param_values_); };
-  auto expansion_of = [this](std::uint32_t v) -> const Expr& { return expansion_.at(var_name(v)); };
-  auto substitute_expansions = [this](const Expr& e) {
-    return e.substitute([this](const std::string& name) -> std::optional<Expr> {
-      auto it = expansion_.find(name);
-      if (it == expansion_.end()) return std::nullopt;
-      return it->second;
-    });
-  };
+  rows_ = detail::RowStore(2 * nm);
+  row_.assign(nb_, {});
+  auto& steps = sys_.steps_;
+  auto& ops = sys_.operands_;  // definitions' operands are reused as program operands in place
+  steps.reserve(nb_);
   // d/dt of an expression over states and inputs, as an expression over der_ symbols.
   auto time_derivative = [&](const Expr& e) {
     std::vector<Expr> terms;
-    for (std::uint32_t leaf = 0; leaf < n_ + m_; ++leaf) {
-      const Expr s = leaf_symbol(leaf);
+    for (std::uint32_t l = 0; l < nm; ++l) {
+      const Expr& s = symbol(leaf(l));
       if (!e.depends_on(s.name())) continue;
-      terms.push_back(e.derivative(s.name()) * leaf_symbol(leaf + static_cast<std::uint32_t>(n_ + m_)));
+      terms.push_back(e.derivative(s.name()) * symbol(leaf(l + nm)));
     }
     return sum(std::move(terms));
   };
+  auto program_term = [&](const Operand& op) { return sys_.coefficients_[op.coefficient] * symbol(op.symbol); };
+  auto add_row = [&](const Operand& op, double c) {
+    if (op.symbol < nb_) {
+      rows_.add(row_[op.symbol], c);
+    } else {
+      rows_.add_leaf(op.symbol - nb_, c);
+    }
+  };
 
-  sys_.program_.reserve(nv);
-  order_.reserve(nv);
-  for (const auto& comp : components) {
+  for (std::size_t ci = 0; ci + 1 < components.begin.size(); ++ci) {
+    const std::span<const std::uint32_t> comp(components.members.data() + components.begin[ci],
+                                              components.begin[ci + 1] - components.begin[ci]);
     const std::uint32_t v0 = comp.front();
-    const bool self_loop = std::any_of(defs_[v0].vars.begin(), defs_[v0].vars.end(),
-                                       [v0](const auto& t) { return t.first == v0; });
+    const Definition& d0 = defs_[v0];
+    bool self_loop = false;
+    for (std::uint32_t k = d0.begin; k < d0.end; ++k) self_loop = self_loop || sys_.operands_[k].symbol == v0;
     if (comp.size() == 1 && !self_loop) {
-      const Definition& d = defs_[v0];
-      Expr value;
+      const Definition& d = d0;
+      Step step{v0, static_cast<std::uint32_t>(ops.size()), 0, d.general};
       if (d.derivative_of != kInvalidId) {
+        // value = factor · Σ (∂ source/∂ leaf) · d(leaf)/dt, from the source's row (numeric) or
+        // its expansion (symbolic).
+        if (!lti_ && !symbolic_) {
+          unsupported("derivative causality in a model that is neither linear nor small enough to "
+                      "derive symbolically",
+                      d.by);
+        }
         if (lti_) {
-          for (const detail::RowEntry& en : rows_.entries(row[d.derivative_of])) {
-            if (en.leaf >= n_ + m_) {
+          for (const detail::RowEntry& en : rows_.entries(row_[d.derivative_of])) {
+            if (en.leaf >= nm) {
               unsupported("derivative causality whose flow or effort depends on another "
                           "derivative-causality element (index above 1) is not supported",
                           d.by);
             }
-            rows_.add_leaf(en.leaf + static_cast<std::uint32_t>(n_ + m_), num(d.factor) * en.value);
+            rows_.add_leaf(en.leaf + nm, value_of(d.factor) * en.value);
           }
-          row[v0] = rows_.commit();
-          has_row[v0] = true;
+          row_[v0] = rows_.commit();
         }
         if (symbolic_) {
-          value = d.factor * time_derivative(expansion_of(d.derivative_of));
+          Expr value = sys_.coefficients_[d.factor] *
+                       time_derivative(expansion_.at(sys_.symbol_name(d.derivative_of)));
+          expansion_.emplace(sys_.symbol_name(v0), value);
+          step.general = add_general(std::move(value));
         } else {
-          std::vector<Expr> terms;  // LTI is guaranteed here: nonlinear storage was rejected
-          for (const detail::RowEntry& en : rows_.entries(row[v0])) terms.push_back(en.value * leaf_symbol(en.leaf));
-          value = sum(std::move(terms));
+          for (const detail::RowEntry& en : rows_.entries(row_[v0])) {
+            ops.push_back({leaf(en.leaf), intern(Expr(en.value))});
+          }
         }
-        if (symbolic_) expansion_.emplace(var_name(v0), value);
       } else {
-        std::vector<Expr> terms;
-        if (d.general) {
-          terms.push_back(*d.general);
-        } else {
-          for (const auto& [dep, c] : d.vars) terms.push_back(c * var_symbol(dep));
-        }
-        for (const auto& [leaf, c] : d.leaves) terms.push_back(c * leaf_symbol(leaf));
-        value = sum(std::move(terms));
+        step.begin = d.begin;
+        step.end = d.end;
         if (lti_) {
-          for (const auto& [dep, c] : d.vars) rows_.add(row[dep], num(c));
-          for (const auto& [leaf, c] : d.leaves) rows_.add_leaf(leaf, num(c));
-          row[v0] = rows_.commit();
-          has_row[v0] = true;
+          for (std::uint32_t k = d.begin; k < d.end; ++k) add_row(sys_.operands_[k], value_of(sys_.operands_[k].coefficient));
+          row_[v0] = rows_.commit();
         }
-        if (symbolic_) expansion_.emplace(var_name(v0), substitute_expansions(value));
+        if (symbolic_) {
+          std::vector<Expr> terms;
+          for (std::uint32_t k = step.begin; k < step.end; ++k) {
+            if (ops[k].coefficient != kDependency) terms.push_back(program_term(ops[k]));
+          }
+          if (d.general >= 0) terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
+          expansion_.emplace(sys_.symbol_name(v0), expand(sum(std::move(terms))));
+        }
+        steps.push_back(step);
+        continue;
       }
-      sys_.program_.push_back({var_name(v0), value});
-      order_.push_back(v0);
+      step.end = static_cast<std::uint32_t>(ops.size());
+      steps.push_back(step);
       continue;
     }
 
-    // An algebraic loop: the members depend on each other. Linear loops are solved exactly.
+    // An algebraic loop: the members depend on each other. Linear loops are solved exactly:
+    // v = M v + r, with r over variables outside the loop and leaves.
+    const std::size_t k = comp.size();
     std::unordered_map<std::uint32_t, std::size_t> index;
-    for (std::size_t k = 0; k < comp.size(); ++k) index.emplace(comp[k], k);
+    for (std::size_t i = 0; i < k; ++i) index.emplace(comp[i], i);
     std::vector<std::string> unknowns;
     for (std::uint32_t v : comp) {
       const Definition& d = defs_[v];
-      if (d.general || d.derivative_of != kInvalidId) {
-        unsupported("it takes part in a nonlinear algebraic loop (" + var_name(v) +
+      if (d.general >= 0 || d.derivative_of != kInvalidId) {
+        unsupported("it takes part in a nonlinear algebraic loop (" + sys_.symbol_name(v) +
                         "); this version solves linear loops only",
                     d.by);
       }
-      unknowns.push_back(var_name(v));
+      unknowns.push_back(sys_.symbol_name(v));
     }
-    const std::size_t k = comp.size();
-    // v = M v + r, with r over variables outside the loop and leaves.
     std::vector<std::vector<Expr>> a(k, std::vector<Expr>(k, Expr(0.0)));
-    std::vector<Expr> r(k, Expr(0.0));
+    std::vector<std::vector<Operand>> outside(k);
     for (std::size_t i = 0; i < k; ++i) {
       a[i][i] = 1.0;
-      std::vector<Expr> rhs;
-      for (const auto& [dep, c] : defs_[comp[i]].vars) {
-        auto it = index.find(dep);
+      const Definition& d = defs_[comp[i]];
+      for (std::uint32_t q = d.begin; q < d.end; ++q) {
+        const Operand& op = sys_.operands_[q];
+        auto it = index.find(op.symbol);
         if (it != index.end()) {
-          a[i][it->second] = a[i][it->second] - c;
+          a[i][it->second] = a[i][it->second] - sys_.coefficients_[op.coefficient];
         } else {
-          rhs.push_back(c * var_symbol(dep));
+          outside[i].push_back(op);
         }
       }
-      for (const auto& [leaf, c] : defs_[comp[i]].leaves) rhs.push_back(c * leaf_symbol(leaf));
-      r[i] = sum(std::move(rhs));
     }
-    std::vector<Expr> solution;
-    bool symbolic_solution = symbolic_ && k <= 8;
+    const bool symbolic_solution = symbolic_ && k <= 8;
     Eigen::MatrixXd inverse;
     if (lti_) {
       Eigen::MatrixXd an(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(k));
       for (std::size_t i = 0; i < k; ++i) {
-        for (std::size_t j = 0; j < k; ++j) an(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = num(a[i][j]);
+        for (std::size_t j = 0; j < k; ++j) {
+          an(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = a[i][j].evaluate(param_values_);
+        }
       }
       Eigen::FullPivLU<Eigen::MatrixXd> lu(an);
-      if (!lu.isInvertible()) unsupported("it takes part in a singular algebraic loop", defs_[v0].by);
+      if (!lu.isInvertible()) unsupported("it takes part in a singular algebraic loop", d0.by);
       inverse = lu.inverse();
     } else if (!symbolic_solution) {
       unsupported("it takes part in an algebraic loop with modulated coefficients in a model too "
                   "large to solve it symbolically",
-                  defs_[v0].by);
+                  d0.by);
     }
+    std::vector<Expr> solution;
     if (symbolic_solution) {
+      std::vector<Expr> r(k);
+      for (std::size_t i = 0; i < k; ++i) {
+        std::vector<Expr> terms;
+        for (const Operand& op : outside[i]) terms.push_back(program_term(op));
+        r[i] = sum(std::move(terms));
+      }
       try {
         solution = detail::solve_linear(a, r);
       } catch (const Error&) {
-        unsupported("it takes part in a singular algebraic loop", defs_[v0].by);
-      }
-    } else {
-      for (std::size_t i = 0; i < k; ++i) {
-        std::vector<Expr> terms;
-        for (std::size_t j = 0; j < k; ++j) {
-          terms.push_back(inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) * r[j]);
-        }
-        solution.push_back(sum(std::move(terms)));
+        unsupported("it takes part in a singular algebraic loop", d0.by);
       }
     }
+    std::vector<detail::Row> rhs_rows(k);
     if (lti_) {
-      // Rows of the right-hand sides, then rows of the members.
-      std::vector<detail::Row> rhs_rows(k);
       for (std::size_t i = 0; i < k; ++i) {
-        for (const auto& [dep, c] : defs_[comp[i]].vars) {
-          if (index.count(dep) == 0) rows_.add(row[dep], num(c));
-        }
-        for (const auto& [leaf, c] : defs_[comp[i]].leaves) rows_.add_leaf(leaf, num(c));
+        for (const Operand& op : outside[i]) add_row(op, value_of(op.coefficient));
         rhs_rows[i] = rows_.commit();
-      }
-      for (std::size_t i = 0; i < k; ++i) {
-        for (std::size_t j = 0; j < k; ++j) {
-          rows_.add(rhs_rows[j], inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
-        }
-        row[comp[i]] = rows_.commit();
-        has_row[comp[i]] = true;
       }
     }
     for (std::size_t i = 0; i < k; ++i) {
-      sys_.program_.push_back({unknowns[i], solution[i]});
-      order_.push_back(comp[i]);
-      if (symbolic_) expansion_.emplace(unknowns[i], substitute_expansions(solution[i]));
+      Step step{comp[i], static_cast<std::uint32_t>(ops.size()), 0, -1};
+      if (symbolic_solution) {
+        step.general = add_general(solution[i]);
+      } else {
+        // Numeric: v_i = Σ_j inverse(i, j) · r_j, merged per outside symbol.
+        std::map<std::uint32_t, double> merged;
+        for (std::size_t j = 0; j < k; ++j) {
+          const double w = inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+          for (const Operand& op : outside[j]) merged[op.symbol] += w * value_of(op.coefficient);
+        }
+        for (const auto& [s, c] : merged) {
+          if (c != 0.0) ops.push_back({s, intern(Expr(c))});
+        }
+      }
+      step.end = static_cast<std::uint32_t>(ops.size());
+      steps.push_back(step);
+      if (lti_) {
+        for (std::size_t j = 0; j < k; ++j) {
+          rows_.add(rhs_rows[j], inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
+        }
+        row_[comp[i]] = rows_.commit();
+      }
+    }
+    if (symbolic_) {
+      for (std::size_t i = 0; i < k; ++i) {
+        const Step& st = steps[steps.size() - k + i];
+        std::vector<Expr> terms;
+        for (std::uint32_t q = st.begin; q < st.end; ++q) terms.push_back(program_term(ops[q]));
+        if (st.general >= 0) terms.push_back(sys_.generals_[static_cast<std::size_t>(st.general)].expression);
+        expansion_.emplace(unknowns[i], expand(sum(std::move(terms))));
+      }
     }
     std::string names;
     for (const std::string& u : unknowns) names += (names.empty() ? "" : ", ") + u;
@@ -612,119 +818,116 @@ void Deriver::order_and_solve() {
                            "algebraic loop in " + names + " solved " +
                                (symbolic_solution ? "symbolically" : "numerically")});
   }
+}
 
+void Deriver::solve_derivative_coupling() {
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
   // State derivatives: ṗ = e (port effort) for I, q̇ = s f (port flow) for C.
   std::vector<detail::Row> xrow(n_);
-  for (std::size_t i = 0; i < n_; ++i) {
+  for (std::uint32_t i = 0; i < n_; ++i) {
     const StateVariable& st = sys_.states_[i];
     const bool inertia = g_.element(st.element).kind == ElementKind::kI;
     const std::uint32_t v = inertia ? effort(st.bond) : flow(st.bond);
     const double s = inertia ? 1.0 : into(st.bond, st.element);
-    sys_.state_derivatives_.push_back(s * var_symbol(v));
+    sys_.state_derivatives_.push_back(s * symbol(v));
     if (lti_) {
-      rows_.add(row[v], s);
+      rows_.add(row_[v], s);
       xrow[i] = rows_.commit();
     }
   }
+  xdot_rows_ = xrow;
+  coupled_.assign(n_, false);
+  bool any = false;
+  for (const Definition& d : defs_) any = any || d.derivative_of != kInvalidId;
+  if (!any) return;
 
   // Derivative causality: the state derivatives depend on each other, (I − E) ẋ = R.
-  std::vector<bool> coupled(n_, false);
-  bool any_coupling = false;
+  std::vector<Step> head;
   if (lti_) {
     for (std::size_t i = 0; i < n_; ++i) {
       for (const detail::RowEntry& en : rows_.entries(xrow[i])) {
-        if (en.leaf >= n_ + m_ && en.leaf < 2 * n_ + m_) {
-          coupled[i] = coupled[en.leaf - n_ - m_] = true;
-          any_coupling = true;
-        }
+        if (en.leaf >= nm && en.leaf < nm + n_) coupled_[i] = coupled_[en.leaf - nm] = true;
       }
     }
-  } else {
-    for (const Definition& d : defs_) any_coupling = any_coupling || d.derivative_of != kInvalidId;
-  }
-  xdot_rows_ = xrow;
-  std::vector<Expr> solved_der(n_);  // explicit ẋ for coupled states (symbolic or numeric)
-  if (any_coupling) {
     std::vector<std::uint32_t> kset;
-    if (lti_) {
-      for (std::uint32_t i = 0; i < n_; ++i) {
-        if (coupled[i]) kset.push_back(i);
-      }
-      const auto kk = static_cast<Eigen::Index>(kset.size());
-      std::vector<Eigen::Index> pos(n_, -1);
-      for (Eigen::Index a = 0; a < kk; ++a) pos[kset[static_cast<std::size_t>(a)]] = a;
-      Eigen::MatrixXd ie = Eigen::MatrixXd::Identity(kk, kk);
-      std::vector<detail::Row> rest(kset.size());
-      for (Eigen::Index a = 0; a < kk; ++a) {
-        for (const detail::RowEntry& en : rows_.entries(xrow[kset[static_cast<std::size_t>(a)]])) {
-          if (en.leaf >= n_ + m_ && en.leaf < 2 * n_ + m_) {
-            ie(a, pos[en.leaf - n_ - m_]) -= en.value;
-          } else {
-            rows_.add_leaf(en.leaf, en.value);
-          }
-        }
-        rest[static_cast<std::size_t>(a)] = rows_.commit();
-      }
-      Eigen::FullPivLU<Eigen::MatrixXd> lu(ie);
-      if (!lu.isInvertible()) {
-        throw Error("error: the storage elements in derivative causality make the state equations "
-                    "singular");
-      }
-      const Eigen::MatrixXd inv = lu.inverse();
-      for (Eigen::Index a = 0; a < kk; ++a) {
-        for (Eigen::Index b = 0; b < kk; ++b) rows_.add(rest[static_cast<std::size_t>(b)], inv(a, b));
-        xdot_rows_[kset[static_cast<std::size_t>(a)]] = rows_.commit();
-      }
+    for (std::uint32_t i = 0; i < n_; ++i) {
+      if (coupled_[i]) kset.push_back(i);
     }
-    if (symbolic_) {
-      // The same solve with symbolic coefficients.
-      std::vector<Expr> f(n_);
-      std::vector<std::uint32_t> ks;
-      for (std::uint32_t i = 0; i < n_; ++i) {
-        f[i] = substitute_expansions(sys_.state_derivatives_[i]);
-        for (std::uint32_t j = 0; j < n_; ++j) {
-          if (f[i].depends_on("der_" + sys_.states_[j].name)) {
-            if (std::find(ks.begin(), ks.end(), i) == ks.end()) ks.push_back(i);
-            if (std::find(ks.begin(), ks.end(), j) == ks.end()) ks.push_back(j);
-          }
+    const auto kk = static_cast<Eigen::Index>(kset.size());
+    std::vector<Eigen::Index> pos(n_, -1);
+    for (Eigen::Index a = 0; a < kk; ++a) pos[kset[static_cast<std::size_t>(a)]] = a;
+    Eigen::MatrixXd ie = Eigen::MatrixXd::Identity(kk, kk);
+    std::vector<detail::Row> rest(kset.size());
+    for (Eigen::Index a = 0; a < kk; ++a) {
+      for (const detail::RowEntry& en : rows_.entries(xrow[kset[static_cast<std::size_t>(a)]])) {
+        if (en.leaf >= nm && en.leaf < nm + n_) {
+          ie(a, pos[en.leaf - nm]) -= en.value;
+        } else {
+          rows_.add_leaf(en.leaf, en.value);
         }
       }
-      std::sort(ks.begin(), ks.end());
-      std::vector<std::vector<Expr>> a(ks.size(), std::vector<Expr>(ks.size()));
-      std::vector<Expr> b(ks.size());
-      std::map<std::string, Expr, std::less<>> zero;
-      for (std::uint32_t j : ks) zero.emplace("der_" + sys_.states_[j].name, Expr(0.0));
-      for (std::size_t r = 0; r < ks.size(); ++r) {
-        for (std::size_t c = 0; c < ks.size(); ++c) {
-          const Expr dfdx = f[ks[r]].derivative("der_" + sys_.states_[ks[c]].name);
-          a[r][c] = (r == c ? Expr(1.0) : Expr(0.0)) - dfdx;
+      rest[static_cast<std::size_t>(a)] = rows_.commit();
+    }
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(ie);
+    if (!lu.isInvertible()) {
+      throw Error("error: the storage elements in derivative causality make the state equations "
+                  "singular");
+    }
+    const Eigen::MatrixXd inv = lu.inverse();
+    for (Eigen::Index a = 0; a < kk; ++a) {
+      for (Eigen::Index b = 0; b < kk; ++b) rows_.add(rest[static_cast<std::size_t>(b)], inv(a, b));
+      const std::uint32_t i = kset[static_cast<std::size_t>(a)];
+      xdot_rows_[i] = rows_.commit();
+      if (!symbolic_) {
+        Step step{leaf(nm + i), static_cast<std::uint32_t>(sys_.operands_.size()), 0, -1};
+        for (const detail::RowEntry& en : rows_.entries(xdot_rows_[i])) {
+          sys_.operands_.push_back({leaf(en.leaf), intern(Expr(en.value))});
         }
-        b[r] = f[ks[r]].substitute(zero);
+        step.end = static_cast<std::uint32_t>(sys_.operands_.size());
+        head.push_back(step);
       }
-      const std::vector<Expr> sol = detail::solve_linear(a, b);
-      for (std::size_t r = 0; r < ks.size(); ++r) solved_der[ks[r]] = sol[r];
-      std::vector<Assignment> head;
-      for (std::size_t r = 0; r < ks.size(); ++r) {
-        const std::string name = "der_" + sys_.states_[ks[r]].name;
-        head.push_back({name, sol[r]});
-        expansion_.emplace(name, sol[r]);
-      }
-      // Expansions made before the solve still mention der_ symbols: resolve them.
-      for (auto& [name, value] : expansion_) value = substitute_expansions(value);
-      sys_.program_.insert(sys_.program_.begin(), head.begin(), head.end());
-    } else {
-      std::vector<Assignment> head;
-      for (std::uint32_t i = 0; i < n_; ++i) {
-        if (!coupled[i]) continue;
-        std::vector<Expr> terms;
-        for (const detail::RowEntry& en : rows_.entries(xdot_rows_[i])) terms.push_back(en.value * leaf_symbol(en.leaf));
-        head.push_back({"der_" + sys_.states_[i].name, sum(std::move(terms))});
-      }
-      sys_.program_.insert(sys_.program_.begin(), head.begin(), head.end());
     }
   }
+  if (symbolic_) {
+    // The same solve with symbolic coefficients.
+    std::vector<Expr> f(n_);
+    std::vector<std::uint32_t> ks;
+    for (std::uint32_t i = 0; i < n_; ++i) {
+      f[i] = expand(sys_.state_derivatives_[i]);
+      for (std::uint32_t j = 0; j < n_; ++j) {
+        if (f[i].depends_on(symbol(leaf(nm + j)).name())) {
+          coupled_[i] = coupled_[j] = true;
+        }
+      }
+    }
+    for (std::uint32_t i = 0; i < n_; ++i) {
+      if (coupled_[i]) ks.push_back(i);
+    }
+    std::vector<std::vector<Expr>> a(ks.size(), std::vector<Expr>(ks.size()));
+    std::vector<Expr> b(ks.size());
+    std::map<std::string, Expr, std::less<>> zero;
+    for (std::uint32_t j : ks) zero.emplace(symbol(leaf(nm + j)).name(), Expr(0.0));
+    for (std::size_t r = 0; r < ks.size(); ++r) {
+      for (std::size_t c = 0; c < ks.size(); ++c) {
+        const Expr dfdx = f[ks[r]].derivative(symbol(leaf(nm + ks[c])).name());
+        a[r][c] = (r == c ? Expr(1.0) : Expr(0.0)) - dfdx;
+      }
+      b[r] = f[ks[r]].substitute(zero);
+    }
+    const std::vector<Expr> sol = detail::solve_linear(a, b);
+    for (std::size_t r = 0; r < ks.size(); ++r) {
+      const std::uint32_t target = leaf(nm + ks[r]);
+      head.push_back({target, static_cast<std::uint32_t>(sys_.operands_.size()),
+                      static_cast<std::uint32_t>(sys_.operands_.size()), add_general(sol[r])});
+      expansion_.emplace(sys_.symbol_name(target), sol[r]);
+    }
+    // Expansions made before the solve still mention der_ symbols: resolve them.
+    for (auto& [name, value] : expansion_) value = expand(value);
+  }
+  sys_.steps_.insert(sys_.steps_.begin(), head.begin(), head.end());
+}
 
-  // Report each eliminated storage element and expose its momentum or charge as an output.
+void Deriver::report_eliminated() {
   for (const DerivativeStorage& ds : c_.derivative_storage) {
     const Element& el = g_.element(ds.element);
     const BondId b = g_.bonds_of(ds.element)[0];
@@ -734,12 +937,12 @@ void Deriver::order_and_solve() {
     es.element = ds.element;
     std::set<std::string> coupled_names;
     if (lti_) {
-      for (const detail::RowEntry& en : rows_.entries(row[v])) {
+      for (const detail::RowEntry& en : rows_.entries(row_[v])) {
         if (en.leaf < n_) coupled_names.insert(sys_.states_[en.leaf].name);
       }
     } else if (symbolic_) {
       for (const StateVariable& st : sys_.states_) {
-        if (expansion_.at(var_name(v)).depends_on(st.name)) coupled_names.insert(st.name);
+        if (expansion_.at(sys_.symbol_name(v)).depends_on(st.name)) coupled_names.insert(st.name);
       }
     }
     es.coupled_states.assign(coupled_names.begin(), coupled_names.end());
@@ -751,17 +954,14 @@ void Deriver::order_and_solve() {
                  (inertia ? "flow" : "effort") + " follows " + (list.empty() ? "the inputs" : list) +
                  "; its " + (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
     sys_.eliminated_.push_back(std::move(es));
+    // I: p = I · (s f);  C: q = C e.
     const double s = inertia ? into(b, ds.element) : 1.0;
-    sys_.outputs_.push_back({stored, OutputRequest::Kind::kExpression, {},
-                             s * el.law.expression * var_symbol(v)});
+    sys_.outputs_.push_back({stored, OutputRequest::Kind::kExpression, {}, s * el.law.expression * symbol(v)});
   }
-  order_rows_ = std::move(row);
-  has_row_ = std::move(has_row);
-  (void)solved_der;
 }
 
 void Deriver::build_outputs() {
-  const std::uint32_t nm = static_cast<std::uint32_t>(n_ + m_);
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
   std::unordered_map<std::string, std::uint32_t> state_index;
   for (std::uint32_t i = 0; i < n_; ++i) state_index.emplace(sys_.states_[i].name, i);
   auto fail = [](const OutputRequest& r, const std::string& why) -> Error {
@@ -786,15 +986,11 @@ void Deriver::build_outputs() {
     throw fail(r, "no state is called '" + r.target + "'");
   };
   // der_<state> of uncoupled states is not in the program: it is the state derivative itself.
-  std::set<std::string> program_names;
-  for (const Assignment& a : sys_.program_) {
-    if (a.name.rfind("der_", 0) == 0) program_names.insert(a.name);
-  }
   auto resolve_der = [&](const Expr& e) {
     return e.substitute([&](const std::string& name) -> std::optional<Expr> {
-      if (name.rfind("der_", 0) != 0 || program_names.count(name) != 0) return std::nullopt;
+      if (name.rfind("der_", 0) != 0) return std::nullopt;
       auto it = state_index.find(name.substr(4));
-      if (it == state_index.end()) return std::nullopt;
+      if (it == state_index.end() || coupled_[it->second]) return std::nullopt;
       return sys_.state_derivatives_[it->second];
     });
   };
@@ -802,12 +998,10 @@ void Deriver::build_outputs() {
   for (const OutputRequest& r : sys_.outputs_) {
     Expr value;
     switch (r.kind) {
-      case OutputRequest::Kind::kEffort: value = var_symbol(effort(bond_of(r))); break;
-      case OutputRequest::Kind::kFlow: value = var_symbol(flow(bond_of(r))); break;
-      case OutputRequest::Kind::kState: value = Expr::symbol(sys_.states_[state_named(r)].name); break;
-      case OutputRequest::Kind::kStateDerivative:
-        value = sys_.state_derivatives_[state_named(r)];
-        break;
+      case OutputRequest::Kind::kEffort: value = symbol(effort(bond_of(r))); break;
+      case OutputRequest::Kind::kFlow: value = symbol(flow(bond_of(r))); break;
+      case OutputRequest::Kind::kState: value = symbol(state_symbol(state_named(r))); break;
+      case OutputRequest::Kind::kStateDerivative: value = sys_.state_derivatives_[state_named(r)]; break;
       case OutputRequest::Kind::kExpression: value = resolve_der(r.expression); break;
     }
     sys_.output_values_.push_back(value);
@@ -838,14 +1032,14 @@ void Deriver::build_outputs() {
         rows_.add(xdot_rows_[state_index.at(sym.substr(4))], cv);
       } else if ((sym.rfind("e_", 0) == 0 || sym.rfind("f_", 0) == 0) && g_.find_bond(sym.substr(2))) {
         const BondId b = *g_.find_bond(sym.substr(2));
-        rows_.add(order_rows_[sym[0] == 'e' ? effort(b) : flow(b)], cv);
+        rows_.add(row_[sym[0] == 'e' ? effort(b) : flow(b)], cv);
       } else {
         throw fail(r, "unknown name '" + sym + "'");
       }
     }
     // An affine offset (a constant added to the output) is not part of y = C x + D u either.
     if (linear && value.substitute(zero).evaluate(param_values_) != 0.0) linear = false;
-    detail::Row raw = rows_.commit();
+    const detail::Row raw = rows_.commit();
     // Replace ẋ leaves by the solved state derivatives.
     for (const detail::RowEntry& en : rows_.entries(raw)) {
       if (en.leaf >= nm && en.leaf < nm + n_) {
@@ -864,7 +1058,7 @@ void Deriver::build_linear_model() {
   const auto n = static_cast<Eigen::Index>(n_);
   const auto m = static_cast<Eigen::Index>(m_);
   const auto p = static_cast<Eigen::Index>(sys_.outputs_.size());
-  const std::uint32_t nm = static_cast<std::uint32_t>(n_ + m_);
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
   using Triplets = std::vector<Eigen::Triplet<double>>;
   auto split = [&](const std::vector<detail::Row>& rows, Triplets& x, Triplets& u, Triplets& du) {
     for (std::size_t i = 0; i < rows.size(); ++i) {
@@ -883,20 +1077,19 @@ void Deriver::build_linear_model() {
     }
   };
   Triplets ta, tb, tf, tc, td, tg;
+  ta.reserve(3 * n_);
   split(xdot_rows_, ta, tb, tf);
   split(output_rows_, tc, td, tg);
-  lm.A_sparse.resize(n, n);
-  lm.A_sparse.setFromTriplets(ta.begin(), ta.end());
-  lm.B_sparse.resize(n, m);
-  lm.B_sparse.setFromTriplets(tb.begin(), tb.end());
-  lm.F_sparse.resize(n, m);
-  lm.F_sparse.setFromTriplets(tf.begin(), tf.end());
-  lm.C_sparse.resize(p, n);
-  lm.C_sparse.setFromTriplets(tc.begin(), tc.end());
-  lm.D_sparse.resize(p, m);
-  lm.D_sparse.setFromTriplets(td.begin(), td.end());
-  lm.G_sparse.resize(p, m);
-  lm.G_sparse.setFromTriplets(tg.begin(), tg.end());
+  auto make = [](auto& mat, Eigen::Index rows, Eigen::Index cols, const Triplets& t) {
+    mat.resize(rows, cols);
+    mat.setFromTriplets(t.begin(), t.end());
+  };
+  make(lm.A_sparse, n, n, ta);
+  make(lm.B_sparse, n, m, tb);
+  make(lm.F_sparse, n, m, tf);
+  make(lm.C_sparse, p, n, tc);
+  make(lm.D_sparse, p, m, td);
+  make(lm.G_sparse, p, m, tg);
   if (n_ <= o_.dense_limit) {
     lm.A = Eigen::MatrixXd(lm.A_sparse);
     lm.B = Eigen::MatrixXd(lm.B_sparse);
@@ -910,16 +1103,8 @@ void Deriver::build_linear_model() {
 }
 
 void Deriver::build_explicit() {
-  auto expand = [this](const Expr& e) {
-    return e.substitute([this](const std::string& name) -> std::optional<Expr> {
-      auto it = expansion_.find(name);
-      if (it == expansion_.end()) return std::nullopt;
-      return it->second;
-    });
-  };
   for (const Expr& f : sys_.state_derivatives_) sys_.explicit_f_.push_back(expand(f));
-  // der_<state> in outputs of uncoupled states were resolved in build_outputs; expand again.
-  for (const Expr& y : sys_.output_values_) sys_.explicit_g_.push_back(expand(expand(y)));
+  for (const Expr& y : sys_.output_values_) sys_.explicit_g_.push_back(expand(y));
   sys_.has_explicit_ = true;
   if (!lti_) return;
   for (const Expr& f : sys_.explicit_f_) {
@@ -932,21 +1117,18 @@ void Deriver::build_explicit() {
 }
 
 void Deriver::build_energy() {
-  std::vector<Expr> storage, dissipated, supplied;
+  using Kind = EquationSystem::PowerTerm::Kind;
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
     if (!is_one_port(el.kind)) continue;
     const BondId b = g_.bonds_of(e)[0];
-    const Expr power = var_symbol(effort(b)) * var_symbol(flow(b));
     if (is_source(el.kind)) {
-      supplied.push_back(g_.bond(b).tail == e ? power : -power);
+      sys_.power_terms_.push_back({Kind::kSupplied, b, g_.bond(b).tail == e ? 1.0 : -1.0});
     } else {
-      (el.kind == ElementKind::kR ? dissipated : storage).push_back(into(b, e) * power);
+      sys_.power_terms_.push_back({el.kind == ElementKind::kR ? Kind::kDissipated : Kind::kStorage, b,
+                                   static_cast<double>(into(b, e))});
     }
   }
-  sys_.storage_power_ = sum(std::move(storage));
-  sys_.dissipated_power_ = sum(std::move(dissipated));
-  sys_.supplied_power_ = sum(std::move(supplied));
 }
 
 EquationSystem derive_equations(const BondGraph& graph, const CausalityResult& causality,

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <unordered_set>
 
+#include <boost/container/small_vector.hpp>
+
 #include "bondgraph/diagnostic.hpp"
 
 namespace bondgraph {
@@ -128,23 +130,38 @@ std::pair<Expr, Expr> split_power(const Expr& factor) {
   return {factor, Expr(1.0)};
 }
 
-// Groups equal expressions in order of first appearance, keyed by structural hash.
+// Groups equal expressions in order of first appearance. Sums and products are mostly short, so
+// a linear scan over hashes serves them; a hash index is built only past kScanLimit keys.
 class Grouper {
  public:
   std::size_t index_of(const Expr& e) {
-    auto [first, last] = index_.equal_range(e.hash());
-    for (auto it = first; it != last; ++it) {
-      if (keys_[it->second].identical(e)) return it->second;
+    const std::size_t h = e.hash();
+    if (keys_.size() < kScanLimit) {
+      for (std::size_t i = 0; i < keys_.size(); ++i) {
+        if (hashes_[i] == h && keys_[i].identical(e)) return i;
+      }
+    } else {
+      if (index_.empty()) {
+        for (std::size_t i = 0; i < keys_.size(); ++i) index_.emplace(hashes_[i], i);
+      }
+      auto [first, last] = index_.equal_range(h);
+      for (auto it = first; it != last; ++it) {
+        if (keys_[it->second].identical(e)) return it->second;
+      }
+      index_.emplace(h, keys_.size());
     }
-    index_.emplace(e.hash(), keys_.size());
     keys_.push_back(e);
+    hashes_.push_back(h);
     return keys_.size() - 1;
   }
-  [[nodiscard]] const std::vector<Expr>& keys() const { return keys_; }
+  [[nodiscard]] const Expr& key(std::size_t i) const { return keys_[i]; }
 
  private:
+  static constexpr std::size_t kScanLimit = 16;
   std::unordered_multimap<std::size_t, std::size_t> index_;
-  std::vector<Expr> keys_;
+  // Inline storage: building a short sum or product allocates nothing here.
+  boost::container::small_vector<Expr, 8> keys_;
+  boost::container::small_vector<std::size_t, 8> hashes_;
 };
 
 }  // namespace
@@ -252,19 +269,23 @@ bool Expr::identical(const Expr& other) const {
 
 Expr sum(std::vector<Expr> terms) {
   // Flatten nested sums, then collect like terms: 2*x + 3*x → 5*x, numbers into one constant.
+  const bool nested = std::any_of(terms.begin(), terms.end(),
+                                  [](const Expr& t) { return t.kind() == Kind::kAdd; });
   std::vector<Expr> flat;
-  flat.reserve(terms.size());
-  for (Expr& t : terms) {
-    if (t.kind() == Kind::kAdd) {
-      flat.insert(flat.end(), t.operands().begin(), t.operands().end());
-    } else {
-      flat.push_back(std::move(t));
+  if (nested) {
+    for (Expr& t : terms) {
+      if (t.kind() == Kind::kAdd) {
+        flat.insert(flat.end(), t.operands().begin(), t.operands().end());
+      } else {
+        flat.push_back(std::move(t));
+      }
     }
   }
+  const std::vector<Expr>& all = nested ? flat : terms;
   double constant = 0.0;
   Grouper groups;
-  std::vector<double> coefficients;
-  for (const Expr& t : flat) {
+  boost::container::small_vector<double, 8> coefficients;
+  for (const Expr& t : all) {
     if (t.is_number()) {
       constant += t.value();
       continue;
@@ -275,9 +296,10 @@ Expr sum(std::vector<Expr> terms) {
     coefficients[g] += c;
   }
   std::vector<Expr> out;
+  out.reserve(coefficients.size() + 1);
   for (std::size_t g = 0; g < coefficients.size(); ++g) {
     const double c = coefficients[g];
-    const Expr& rest = groups.keys()[g];
+    const Expr& rest = groups.key(g);
     if (c == 0.0) continue;
     if (c == 1.0) {
       out.push_back(rest);
@@ -319,7 +341,7 @@ Expr product(std::vector<Expr> factors) {
   // Flatten nested products, multiply numbers, add exponents of equal bases: x * x^2 → x^3.
   double coefficient = 1.0;
   Grouper bases;
-  std::vector<std::vector<Expr>> exponents;
+  boost::container::small_vector<Expr, 8> exponents;
   auto add_factor = [&](const Expr& f) {
     if (f.is_number()) {
       coefficient *= f.value();
@@ -327,8 +349,11 @@ Expr product(std::vector<Expr> factors) {
     }
     auto [b, e] = split_power(f);
     std::size_t g = bases.index_of(b);
-    if (g == exponents.size()) exponents.emplace_back();
-    exponents[g].push_back(e);
+    if (g == exponents.size()) {
+      exponents.push_back(e);
+    } else {
+      exponents[g] = sum({exponents[g], e});
+    }
   };
   for (const Expr& f : factors) {
     if (f.kind() == Kind::kMul) {
@@ -339,9 +364,9 @@ Expr product(std::vector<Expr> factors) {
   }
   if (coefficient == 0.0) return 0.0;
   std::vector<Expr> out;
+  out.reserve(exponents.size() + 1);
   for (std::size_t g = 0; g < exponents.size(); ++g) {
-    Expr e = exponents[g].size() == 1 ? exponents[g].front() : sum(exponents[g]);
-    Expr p = pow(bases.keys()[g], e);
+    Expr p = pow(bases.key(g), exponents[g]);
     if (p.is_number()) {
       coefficient *= p.value();
     } else if (p.kind() == Kind::kMul) {  // a power that distributed over a product

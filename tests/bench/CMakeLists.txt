@@ -2,3 +2,5 @@
 find_package(benchmark REQUIRED)
 add_executable(causality_bench causality_bench.cpp)
 target_link_libraries(causality_bench PRIVATE bondgraph::bondgraph benchmark::benchmark bondgraph_warnings)
+add_executable(equations_bench equations_bench.cpp)
+target_link_libraries(equations_bench PRIVATE bondgraph::bondgraph benchmark::benchmark bondgraph_warnings)

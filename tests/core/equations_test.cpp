@@ -68,12 +68,12 @@ void check_system(const EquationSystem& s,
     const double dissipated = s.dissipated_power().evaluate(v);
     // Tolerance relative to the size of the individual power terms, which cancel.
     double magnitude = 0.0;
-    for (const Expr* e : {&s.supplied_power(), &s.storage_power(), &s.dissipated_power()}) {
-      if (e->kind() != Expr::Kind::kAdd) {
-        magnitude += std::abs(e->evaluate(v));
+    for (const Expr& e : {s.supplied_power(), s.storage_power(), s.dissipated_power()}) {
+      if (e.kind() != Expr::Kind::kAdd) {
+        magnitude += std::abs(e.evaluate(v));
         continue;
       }
-      for (const Expr& term : e->operands()) magnitude += std::abs(term.evaluate(v));
+      for (const Expr& term : e.operands()) magnitude += std::abs(term.evaluate(v));
     }
     CHECK(std::abs(supplied - stored - dissipated) <= 1e-13 * magnitude);
     // dH/dt along ẋ by a central difference of the energy oracle.
@@ -343,6 +343,7 @@ TEST_CASE("Equations: large models keep the program and sparse matrices, small o
   CHECK(small.has_explicit_form());
   CHECK_FALSE(large.has_explicit_form());
   CHECK(Eigen::MatrixXd(small.linear().A_sparse).isApprox(Eigen::MatrixXd(large.linear().A_sparse)));
+  CHECK(large.program_size() == 2 * g.num_bonds());
   CHECK(large.program().size() == 2 * g.num_bonds());
   check_system(large, [&](const Eigen::VectorXd& x, const Eigen::VectorXd& u) -> Eigen::VectorXd {
     return small.linear().A * x + small.linear().B * u;

@@ -107,8 +107,11 @@ class EquationSystem {
   [[nodiscard]] const std::vector<Parameter>& parameters() const { return parameters_; }
   [[nodiscard]] std::unordered_map<std::string, double> parameter_values() const;
 
-  /// Bond-variable assignments in evaluation order (linear in the number of bonds).
-  [[nodiscard]] const std::vector<Assignment>& program() const { return program_; }
+  /// Bond-variable assignments in evaluation order (linear in the number of bonds). Built from
+  /// the compact internal program on each call: O(bonds) time and memory.
+  [[nodiscard]] std::vector<Assignment> program() const;
+  /// Number of steps in program().
+  [[nodiscard]] std::size_t program_size() const { return steps_.size(); }
   /// ẋ_i over the program's variables, states, inputs and parameters.
   [[nodiscard]] const std::vector<Expr>& state_derivatives() const { return state_derivatives_; }
   /// y_j, likewise.
@@ -135,15 +138,16 @@ class EquationSystem {
   /// Stored energy H(x) [J]. Symbolic for linear laws; nonlinear laws are integrated
   /// numerically (20-point Gauss–Legendre) from 0 to the state.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
-  /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W].
-  [[nodiscard]] const Expr& storage_power() const { return storage_power_; }
+  /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W], over program
+  /// variables. Built on each call.
+  [[nodiscard]] Expr storage_power() const { return power_sum(PowerTerm::Kind::kStorage); }
   /// Power dissipated by R elements, Σ e f (positive for passive R) [W].
-  [[nodiscard]] const Expr& dissipated_power() const { return dissipated_power_; }
+  [[nodiscard]] Expr dissipated_power() const { return power_sum(PowerTerm::Kind::kDissipated); }
   /// Power delivered by sources into the graph [W].
-  [[nodiscard]] const Expr& supplied_power() const { return supplied_power_; }
+  [[nodiscard]] Expr supplied_power() const { return power_sum(PowerTerm::Kind::kSupplied); }
 
-  /// Evaluates ẋ and y at (x, u, t) through the assignment program. Slow reference path for
-  /// tests and checks; simulation uses compiled forms.
+  /// Evaluates ẋ and y at (x, u, t) by running the assignment program on numbers; input
+  /// derivatives are taken as zero. A reference path for checks; simulation compiles its own.
   void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
                 Eigen::VectorXd* y = nullptr) const;
   /// Every program variable, state, input and parameter at (x, u, t), by name.
@@ -153,11 +157,46 @@ class EquationSystem {
 
  private:
   friend class Deriver;
+
+  // The assignment program, compactly: step k sets symbol `target` to
+  // Σ coefficient[c] · symbol[s] over its operands, plus generals_[general] if general >= 0.
+  // Operands whose coefficient is kDependency only record what a general expression reads.
+  // Symbols: bond variables 0 .. 2B−1 (effort 2b, flow 2b+1), then x, u, ẋ, u̇.
+  struct Operand {
+    std::uint32_t symbol;
+    std::uint32_t coefficient;
+  };
+  static constexpr std::uint32_t kDependency = 0xffffffffU;
+  struct Step {
+    std::uint32_t target;
+    std::uint32_t begin;
+    std::uint32_t end;
+    std::int32_t general;
+  };
+  struct General {
+    Expr expression;
+    std::vector<std::pair<std::string, std::uint32_t>> symbols;  // sorted by name; params excluded
+  };
+  struct PowerTerm {
+    enum class Kind : std::uint8_t { kStorage, kDissipated, kSupplied } kind;
+    std::uint32_t bond;
+    double sign;
+  };
+  [[nodiscard]] std::string symbol_name(std::uint32_t symbol) const;
+  [[nodiscard]] Expr power_sum(PowerTerm::Kind kind) const;
+  void run_program(std::vector<double>& values, double t) const;
+
   std::vector<StateVariable> states_;
   std::vector<InputVariable> inputs_;
   std::vector<OutputRequest> outputs_;
   std::vector<Parameter> parameters_;
-  std::vector<Assignment> program_;
+  std::vector<std::string> bond_names_;
+  std::vector<Expr> coefficients_;
+  std::vector<double> coefficient_values_;  // NaN where a coefficient is not a constant
+  std::vector<Operand> operands_;
+  std::vector<Step> steps_;
+  std::vector<General> generals_;
+  std::vector<PowerTerm> power_terms_;
   std::vector<Expr> state_derivatives_;
   std::vector<Expr> output_values_;
   bool has_explicit_ = false;
@@ -172,7 +211,6 @@ class EquationSystem {
     std::string port_variable;
   };
   std::vector<StorageLaw> storage_laws_;  // per state
-  Expr storage_power_, dissipated_power_, supplied_power_;
 };
 
 /// Derives the state equations. Throws ModelError when causality has conflicts, and Error for
