@@ -5,6 +5,7 @@ add_library(bondgraph
   src/element.cpp
   src/equations.cpp
   src/examples.cpp
+  src/export.cpp
   src/expression.cpp
   src/suggest.cpp
 )
@@ -14,7 +15,7 @@ target_include_directories(bondgraph
   PRIVATE src)
 target_compile_features(bondgraph PUBLIC cxx_std_20)
 # Boost.Graph stays out of the public headers, so consumers do not need Boost.
-target_link_libraries(bondgraph PUBLIC Eigen3::Eigen PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:bondgraph_warnings>)
+target_link_libraries(bondgraph PUBLIC Eigen3::Eigen PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)
 set_target_properties(bondgraph PROPERTIES EXPORT_NAME bondgraph POSITION_INDEPENDENT_CODE ON)
 
 install(TARGETS bondgraph EXPORT bondgraphTargets

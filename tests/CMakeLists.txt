@@ -6,10 +6,15 @@ add_executable(core_tests
   core/bond_graph_test.cpp
   core/causality_test.cpp
   core/equations_test.cpp
+  core/export_test.cpp
   core/expression_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph doctest::doctest bondgraph_warnings)
+# The C export is compiled by a test with the system's C compiler, as a user would.
+find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)
+target_compile_definitions(core_tests PRIVATE BONDGRAPH_CC="${BONDGRAPH_CC}")
+target_link_libraries(core_tests PRIVATE nlohmann_json::nlohmann_json)
 doctest_discover_tests(core_tests)
 
 # The installed package must work for a consumer: install into the build tree, then configure,
@@ -28,6 +33,14 @@ add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.bad_command COMMAND bgsim frobnicate)
 set_tests_properties(bgsim.bad_command PROPERTIES WILL_FAIL TRUE)
+add_test(NAME bgsim.bad_format COMMAND bgsim demo --format pdf)
+set_tests_properties(bgsim.bad_format PROPERTIES WILL_FAIL TRUE)
+add_test(NAME bgsim.demo_latex COMMAND bgsim demo --format latex)
+set_tests_properties(bgsim.demo_latex PROPERTIES PASS_REGULAR_EXPRESSION "begin\\{align\\}")
+# The exported C of the quarter car compiles as a user would compile it.
+add_test(NAME bgsim.demo_c_compiles
+  COMMAND sh -c "rm -rf out && mkdir out && '$<TARGET_FILE:bgsim>' demo --format c -o out/qcar.c && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c out/qcar.c -o out/qcar.o"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
 if(BONDGRAPH_BUILD_BENCHMARKS)
   add_subdirectory(bench)

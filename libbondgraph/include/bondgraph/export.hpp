@@ -1,0 +1,42 @@
+#pragma once
+/// @file
+/// Exports of derived state equations: JSON, LaTeX, C and Octave/MATLAB.
+///
+/// Every export carries the same names: states, inputs, outputs and parameters keep their
+/// names; where a target language needs identifiers, the name is mapped by c_identifier() and
+/// the original is kept beside it (JSON field "c_name", comments in C and Octave).
+
+#include <string>
+#include <string_view>
+
+#include "bondgraph/equations.hpp"
+
+namespace bondgraph {
+
+/// A valid C (and Octave) identifier for `name`: characters outside [A-Za-z0-9_] become '_',
+/// and a leading digit gets a leading '_'. "front.spring" → "front_spring", "1a" → "_1a".
+[[nodiscard]] std::string c_identifier(std::string_view name);
+
+/// JSON with the schema of docs/equations-json.md.
+[[nodiscard]] std::string export_json(const EquationSystem& system);
+
+/// A LaTeX `align` environment: the explicit state equations and outputs when they exist,
+/// otherwise the assignment program followed by the state equations.
+[[nodiscard]] std::string export_latex(const EquationSystem& system);
+
+/// A self-contained C99 pair: `<prefix>_rhs` computes ẋ and y, `<prefix>_jacobian` computes
+/// ∂f/∂x (row-major, n × n) derived symbolically through the assignment program; parameters are
+/// a struct with defaults `<prefix>_default_params`. Compiles with `cc -std=c99 -Wall -Werror -c`.
+struct CExport {
+  std::string header;  ///< contents of <prefix>.h
+  std::string source;  ///< contents of <prefix>.c, which includes "<prefix>.h"
+};
+[[nodiscard]] CExport export_c(const EquationSystem& system, std::string_view prefix = "model");
+
+/// An Octave/MATLAB function file `<name>.m`: `xdot = name(t, x, u, p)`, with `u` and `p`
+/// optional (zero inputs, default parameters), so that `ode45(@(t, x) name(t, x), ...)` works;
+/// a second return value gives y.
+[[nodiscard]] std::string export_octave(const EquationSystem& system,
+                                        std::string_view function_name = "model_rhs");
+
+}  // namespace bondgraph

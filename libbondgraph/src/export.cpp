@@ -1,0 +1,803 @@
+#include "bondgraph/export.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <map>
+#include <set>
+#include <unordered_map>
+
+#include <nlohmann/json.hpp>
+
+namespace bondgraph {
+
+std::string c_identifier(std::string_view name) {
+  std::string out;
+  out.reserve(name.size() + 1);
+  for (char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+    out += ok ? c : '_';
+  }
+  if (out.empty() || (out[0] >= '0' && out[0] <= '9')) out.insert(out.begin(), '_');
+  return out;
+}
+
+namespace {
+
+using Kind = Expr::Kind;
+
+// What a symbol of an exported expression stands for.
+struct Symbols {
+  std::unordered_map<std::string, std::string> target;  // name → text in the target language
+
+  [[nodiscard]] std::string operator()(const std::string& name) const {
+    auto it = target.find(name);
+    return it == target.end() ? c_identifier(name) : it->second;
+  }
+};
+
+// Infix printing for C and Octave; LaTeX has its own printer below.
+struct Dialect {
+  bool octave = false;
+  const Symbols* symbols = nullptr;
+};
+
+std::string c_number(double v) {
+  if (std::isinf(v)) return v > 0 ? "HUGE_VAL" : "(-HUGE_VAL)";
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  std::string s = buf;
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+int precedence(const Expr& e) {
+  switch (e.kind()) {
+    case Kind::kAdd: return 1;
+    case Kind::kMul: return 2;
+    case Kind::kPow: return 3;
+    case Kind::kNumber: return e.value() < 0 ? 1 : 4;
+    default: return 4;
+  }
+}
+
+void print(const Expr& e, const Dialect& d, std::string& out);
+
+void print_at(const Expr& e, int min_prec, const Dialect& d, std::string& out) {
+  if (precedence(e) < min_prec) {
+    out += '(';
+    print(e, d, out);
+    out += ')';
+  } else {
+    print(e, d, out);
+  }
+}
+
+void print_factors(const std::vector<Expr>& factors, const Dialect& d, std::string& out) {
+  std::vector<Expr> num, den;
+  for (const Expr& f : factors) {
+    if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0) {
+      den.push_back(pow(f.operands()[0], -f.operands()[1].value()));
+    } else {
+      num.push_back(f);
+    }
+  }
+  if (num.empty()) out += d.octave ? "1" : "1.0";
+  for (std::size_t i = 0; i < num.size(); ++i) {
+    if (i > 0) out += '*';
+    print_at(num[i], 2, d, out);
+  }
+  if (den.empty()) return;
+  out += '/';
+  if (den.size() == 1) {
+    print_at(den[0], 3, d, out);
+  } else {
+    out += '(';
+    print_factors(den, d, out);
+    out += ')';
+  }
+}
+
+void print(const Expr& e, const Dialect& d, std::string& out) {
+  switch (e.kind()) {
+    case Kind::kNumber:
+      out += d.octave ? format_number(e.value()) : c_number(e.value());
+      return;
+    case Kind::kSymbol: out += (*d.symbols)(e.name()); return;
+    case Kind::kAdd: {
+      bool first = true;
+      for (const Expr& t : e.operands()) {
+        double c = 1.0;
+        Expr rest = t;
+        if (t.is_number()) {
+          c = t.value();
+          rest = 1.0;
+        } else if (t.kind() == Kind::kMul && t.operands().front().is_number()) {
+          c = t.operands().front().value();
+          std::vector<Expr> f(t.operands().begin() + 1, t.operands().end());
+          rest = f.size() == 1 ? f[0] : product(f);
+        }
+        out += first ? (c < 0 ? "-" : "") : (c < 0 ? " - " : " + ");
+        first = false;
+        const double mag = std::fabs(c);
+        std::vector<Expr> factors;
+        if (mag != 1.0 || rest.is_number(1.0)) factors.emplace_back(mag);
+        if (!rest.is_number(1.0)) {
+          if (rest.kind() == Kind::kMul) {
+            factors.insert(factors.end(), rest.operands().begin(), rest.operands().end());
+          } else {
+            factors.push_back(rest);
+          }
+        }
+        print_factors(factors, d, out);
+      }
+      return;
+    }
+    case Kind::kMul: {
+      std::vector<Expr> f(e.operands().begin(), e.operands().end());
+      if (f.front().is_number() && f.front().value() < 0) {
+        out += '-';
+        f.front() = Expr(-f.front().value());
+        if (f.front().is_number(1.0)) f.erase(f.begin());
+        std::string inner;
+        print_factors(f, d, inner);
+        out += '(' + inner + ')';
+        return;
+      }
+      print_factors(f, d, out);
+      return;
+    }
+    case Kind::kPow: {
+      const Expr& b = e.operands()[0];
+      const Expr& n = e.operands()[1];
+      if (n.is_number() && n.value() < 0) {
+        print_factors({e}, d, out);
+        return;
+      }
+      if (d.octave) {
+        print_at(b, 4, d, out);
+        out += '^';
+        print_at(n, 4, d, out);
+        return;
+      }
+      if (n.is_number(2.0)) {
+        out += '(';
+        print_at(b, 3, d, out);
+        out += '*';
+        print_at(b, 3, d, out);
+        out += ')';
+      } else if (n.is_number(0.5)) {
+        out += "sqrt(";
+        print(b, d, out);
+        out += ')';
+      } else {
+        out += "pow(";
+        print(b, d, out);
+        out += ", ";
+        print(n, d, out);
+        out += ')';
+      }
+      return;
+    }
+    case Kind::kCall: {
+      std::string name(function_name(e.function()));
+      if (!d.octave) {
+        if (e.function() == Function::kAbs) name = "fabs";
+        if (e.function() == Function::kSign) name = "bg_sign";
+        if (e.function() == Function::kMin) name = "fmin";
+        if (e.function() == Function::kMax) name = "fmax";
+      }
+      out += name + '(';
+      bool first = true;
+      for (const Expr& a : e.operands()) {
+        if (!first) out += ", ";
+        first = false;
+        print(a, d, out);
+      }
+      out += ')';
+      return;
+    }
+  }
+}
+
+std::string print_c(const Expr& e, const Symbols& s) {
+  std::string out;
+  print(e, {false, &s}, out);
+  return out;
+}
+
+std::string print_octave(const Expr& e, const Symbols& s) {
+  std::string out;
+  print(e, {true, &s}, out);
+  return out;
+}
+
+// LaTeX: p_L → p_{L}; names with several underscores keep the rest upright.
+std::string latex_symbol(const std::string& name) {
+  auto escape = [](std::string_view s) {
+    std::string o;
+    for (char c : s) {
+      if (c == '_') {
+        o += "\\_";
+      } else {
+        o += c;
+      }
+    }
+    return o;
+  };
+  auto body = [&](std::string_view s) {
+    return s.size() == 1 ? std::string(s) : "\\mathrm{" + escape(s) + "}";
+  };
+  // der_p_m → \dot{p}_{m}: the dot sits on the base letter, the subscript stays outside.
+  const bool dot = name.rfind("der_", 0) == 0;
+  const std::string_view plain = dot ? std::string_view(name).substr(4) : std::string_view(name);
+  const auto us = plain.find('_');
+  std::string base = body(plain.substr(0, us));
+  if (dot) base = "\\dot{" + base + "}";
+  if (us == std::string::npos) return base;
+  return base + "_{" + body(plain.substr(us + 1)) + "}";
+}
+
+void latex(const Expr& e, std::string& out);
+
+void latex_at(const Expr& e, int min_prec, std::string& out) {
+  if (precedence(e) < min_prec) {
+    out += "\\left(";
+    latex(e, out);
+    out += "\\right)";
+  } else {
+    latex(e, out);
+  }
+}
+
+void latex_factors(const std::vector<Expr>& factors, std::string& out) {
+  std::vector<Expr> num, den;
+  for (const Expr& f : factors) {
+    if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0) {
+      den.push_back(pow(f.operands()[0], -f.operands()[1].value()));
+    } else {
+      num.push_back(f);
+    }
+  }
+  auto join = [](const std::vector<Expr>& fs, std::string& o) {
+    if (fs.empty()) o += "1";
+    for (std::size_t i = 0; i < fs.size(); ++i) {
+      if (i > 0) o += " \\, ";
+      latex_at(fs[i], 2, o);
+    }
+  };
+  if (den.empty()) {
+    join(num, out);
+    return;
+  }
+  out += "\\frac{";
+  join(num, out);
+  out += "}{";
+  join(den, out);
+  out += "}";
+}
+
+void latex(const Expr& e, std::string& out) {
+  switch (e.kind()) {
+    case Kind::kNumber: {
+      std::string s = format_number(e.value());
+      const auto ep = s.find('e');
+      if (ep != std::string::npos) {
+        const int exponent = std::stoi(s.substr(ep + 1));
+        s = s.substr(0, ep) + " \\cdot 10^{" + std::to_string(exponent) + "}";
+      }
+      out += s;
+      return;
+    }
+    case Kind::kSymbol: out += latex_symbol(e.name()); return;
+    case Kind::kAdd: {
+      bool first = true;
+      for (const Expr& t : e.operands()) {
+        const bool negative = (t.is_number() && t.value() < 0) ||
+                              (t.kind() == Kind::kMul && t.operands().front().is_number() &&
+                               t.operands().front().value() < 0);
+        out += first ? (negative ? "-" : "") : (negative ? " - " : " + ");
+        first = false;
+        latex_at(negative ? -t : t, 2, out);
+      }
+      return;
+    }
+    case Kind::kMul: {
+      std::vector<Expr> f(e.operands().begin(), e.operands().end());
+      if (f.front().is_number(-1.0)) {
+        out += '-';
+        f.erase(f.begin());
+      }
+      latex_factors(f, out);
+      return;
+    }
+    case Kind::kPow: {
+      const Expr& n = e.operands()[1];
+      if (n.is_number() && n.value() < 0) {
+        latex_factors({e}, out);
+        return;
+      }
+      if (n.is_number(0.5)) {
+        out += "\\sqrt{";
+        latex(e.operands()[0], out);
+        out += "}";
+        return;
+      }
+      latex_at(e.operands()[0], 4, out);
+      out += "^{";
+      latex(n, out);
+      out += "}";
+      return;
+    }
+    case Kind::kCall: {
+      const Function f = e.function();
+      if (f == Function::kAbs) {
+        out += "\\left|";
+        latex(e.operands()[0], out);
+        out += "\\right|";
+        return;
+      }
+      static const std::set<Function> named = {Function::kSin,  Function::kCos,  Function::kTan,
+                                               Function::kSinh, Function::kCosh, Function::kTanh,
+                                               Function::kExp,  Function::kLog,  Function::kMin,
+                                               Function::kMax};
+      if (f == Function::kSqrt) {
+        out += "\\sqrt{";
+        latex(e.operands()[0], out);
+        out += "}";
+        return;
+      }
+      out += named.count(f) != 0 ? "\\" + std::string(function_name(f))
+                                 : "\\operatorname{" + std::string(function_name(f)) + "}";
+      out += "\\left(";
+      bool first = true;
+      for (const Expr& a : e.operands()) {
+        if (!first) out += ", ";
+        first = false;
+        latex(a, out);
+      }
+      out += "\\right)";
+      return;
+    }
+  }
+}
+
+std::string print_latex(const Expr& e) {
+  std::string out;
+  latex(e, out);
+  return out;
+}
+
+nlohmann::json tree(const Expr& e) {
+  using nlohmann::json;
+  switch (e.kind()) {
+    case Kind::kNumber: return json{{"num", e.value()}};
+    case Kind::kSymbol: return json{{"sym", e.name()}};
+    default: break;
+  }
+  json args = json::array();
+  for (const Expr& a : e.operands()) args.push_back(tree(a));
+  switch (e.kind()) {
+    case Kind::kAdd: return json{{"op", "add"}, {"args", args}};
+    case Kind::kMul: return json{{"op", "mul"}, {"args", args}};
+    case Kind::kPow: return json{{"op", "pow"}, {"args", args}};
+    default: return json{{"op", "call"}, {"fn", std::string(function_name(e.function()))}, {"args", args}};
+  }
+}
+
+const char* output_kind(OutputRequest::Kind k) {
+  switch (k) {
+    case OutputRequest::Kind::kEffort: return "effort";
+    case OutputRequest::Kind::kFlow: return "flow";
+    case OutputRequest::Kind::kState: return "state";
+    case OutputRequest::Kind::kStateDerivative: return "state_derivative";
+    case OutputRequest::Kind::kExpression: return "expression";
+  }
+  return "expression";
+}
+
+nlohmann::json matrix(const Eigen::MatrixXd& m) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    nlohmann::json row = nlohmann::json::array();
+    for (Eigen::Index j = 0; j < m.cols(); ++j) row.push_back(m(i, j));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+nlohmann::json sparse(const Eigen::SparseMatrix<double, Eigen::RowMajor>& m) {
+  nlohmann::json entries = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < m.outerSize(); ++i) {
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(m, i); it; ++it) {
+      entries.push_back({it.row(), it.col(), it.value()});
+    }
+  }
+  return {{"rows", m.rows()}, {"cols", m.cols()}, {"entries", entries}};
+}
+
+// Forward-mode derivatives of the program with respect to the states: for each program variable
+// v and state j with ∂v/∂x_j ≠ 0, an assignment d_<v>_<j> := expression over earlier d_ symbols,
+// program variables, states, inputs and parameters. Sparse: the work is proportional to the
+// number of nonzero partials, which for bond graphs of local structure is linear in bonds.
+struct Tangents {
+  std::vector<Assignment> steps;
+  std::vector<std::map<std::size_t, Expr>> jacobian;  // per state derivative: column → ∂f_i/∂x_j
+};
+
+Tangents tangents(const EquationSystem& s, const std::vector<Assignment>& program) {
+  std::unordered_map<std::string, std::size_t> state_index;
+  for (std::size_t j = 0; j < s.states().size(); ++j) state_index.emplace(s.states()[j].name, j);
+  std::unordered_map<std::string, std::map<std::size_t, Expr>> grad;  // program var → sparse row
+  auto gradient_of = [&](const Expr& value) {
+    std::map<std::size_t, std::vector<Expr>> acc;
+    for (const std::string& sym : value.symbols()) {
+      if (auto st = state_index.find(sym); st != state_index.end()) {
+        acc[st->second].push_back(value.derivative(sym));
+        continue;
+      }
+      auto g = grad.find(sym);
+      if (g == grad.end() || g->second.empty()) continue;
+      const Expr partial = value.derivative(sym);
+      if (partial.is_number(0.0)) continue;
+      for (const auto& [j, d] : g->second) acc[j].push_back(partial * d);
+    }
+    std::map<std::size_t, Expr> out;
+    for (auto& [j, terms] : acc) {
+      Expr e = sum(std::move(terms));
+      if (!e.is_number(0.0)) out.emplace(j, e);
+    }
+    return out;
+  };
+  Tangents t;
+  for (const Assignment& a : program) {
+    std::map<std::size_t, Expr> row = gradient_of(a.value);
+    std::map<std::size_t, Expr> named;
+    for (const auto& [j, d] : row) {
+      const std::string name = "d_" + c_identifier(a.name) + "_" + std::to_string(j);
+      t.steps.push_back({name, d});
+      named.emplace(j, Expr::symbol(name));
+    }
+    grad.emplace(a.name, std::move(named));
+  }
+  for (const Expr& f : s.state_derivatives()) t.jacobian.push_back(gradient_of(f));
+  // Keep only the tangent steps the Jacobian entries need, walking back from them.
+  std::set<std::string> needed;
+  for (const auto& row : t.jacobian) {
+    for (const auto& [j, e] : row) {
+      for (const std::string& name : e.symbols()) needed.insert(name);
+    }
+  }
+  std::vector<Assignment> kept;
+  for (auto it = t.steps.rbegin(); it != t.steps.rend(); ++it) {
+    if (needed.count(it->name) == 0) continue;
+    for (const std::string& name : it->value.symbols()) needed.insert(name);
+    kept.push_back(*it);
+  }
+  t.steps.assign(kept.rbegin(), kept.rend());
+  return t;
+}
+
+}  // namespace
+
+std::string export_json(const EquationSystem& s) {
+  using nlohmann::json;
+  json j;
+  j["format"] = "bondgraph-equations";
+  j["version"] = 1;
+  json params = json::array();
+  for (const Parameter& p : s.parameters()) params.push_back({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
+  j["parameters"] = params;
+  json states = json::array();
+  for (const StateVariable& st : s.states()) {
+    const bool momentum = st.name.rfind("p_", 0) == 0;
+    states.push_back({{"name", st.name}, {"c_name", c_identifier(st.name)}, {"element", st.name.substr(2)},
+                      {"kind", momentum ? "momentum" : "displacement"}});
+  }
+  j["states"] = states;
+  json inputs = json::array();
+  for (const InputVariable& in : s.inputs()) {
+    inputs.push_back({{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
+  }
+  j["inputs"] = inputs;
+  json outputs = json::array();
+  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+    const OutputRequest& o = s.outputs()[k];
+    outputs.push_back({{"name", o.name}, {"c_name", c_identifier(o.name)}, {"kind", output_kind(o.kind)},
+                       {"target", o.target}, {"value", s.output_values()[k].to_string()},
+                       {"tree", tree(s.output_values()[k])}});
+  }
+  j["outputs"] = outputs;
+  json program = json::array();
+  for (const Assignment& a : s.program()) {
+    program.push_back({{"name", a.name}, {"value", a.value.to_string()}, {"tree", tree(a.value)}});
+  }
+  j["program"] = program;
+  json equations = json::array();
+  for (std::size_t i = 0; i < s.states().size(); ++i) {
+    json eq = {{"state", s.states()[i].name},
+               {"value", s.state_derivatives()[i].to_string()},
+               {"tree", tree(s.state_derivatives()[i])}};
+    if (s.has_explicit_form()) {
+      eq["explicit"] = s.explicit_state_equations()[i].to_string();
+      eq["explicit_tree"] = tree(s.explicit_state_equations()[i]);
+    }
+    equations.push_back(eq);
+  }
+  j["state_equations"] = equations;
+  if (s.has_explicit_form()) {
+    json ys = json::array();
+    for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+      ys.push_back({{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
+    }
+    j["explicit_outputs"] = ys;
+  }
+  if (s.is_linear()) {
+    const LinearModel& lm = s.linear();
+    json lin;
+    if (lm.A.size() == lm.A_sparse.rows() * lm.A_sparse.cols()) {
+      lin["A"] = matrix(lm.A);
+      lin["B"] = matrix(lm.B);
+      lin["C"] = matrix(lm.C);
+      lin["D"] = matrix(lm.D);
+      if (lm.has_input_derivatives()) {
+        lin["F"] = matrix(lm.F);
+        lin["G"] = matrix(lm.G);
+      }
+    }
+    lin["sparse"] = {{"A", sparse(lm.A_sparse)}, {"B", sparse(lm.B_sparse)},
+                     {"C", sparse(lm.C_sparse)}, {"D", sparse(lm.D_sparse)},
+                     {"F", sparse(lm.F_sparse)}, {"G", sparse(lm.G_sparse)}};
+    lin["nonlinear_outputs"] = lm.nonlinear_outputs;
+    if (!s.symbolic_A().empty()) {
+      json a = json::array(), b = json::array();
+      for (const auto& row : s.symbolic_A()) {
+        json r = json::array();
+        for (const Expr& e : row) r.push_back(e.to_string());
+        a.push_back(r);
+      }
+      for (const auto& row : s.symbolic_B()) {
+        json r = json::array();
+        for (const Expr& e : row) r.push_back(e.to_string());
+        b.push_back(r);
+      }
+      lin["symbolic"] = {{"A", a}, {"B", b}};
+    }
+    j["linear"] = lin;
+  }
+  json eliminated = json::array();
+  for (const EliminatedStorage& e : s.eliminated_storage()) {
+    eliminated.push_back({{"coupled_states", e.coupled_states}, {"message", e.message}});
+  }
+  j["eliminated_storage"] = eliminated;
+  json loops = json::array();
+  for (const SolvedLoop& l : s.solved_loops()) {
+    loops.push_back({{"unknowns", l.unknowns}, {"symbolic", l.symbolic}, {"message", l.message}});
+  }
+  j["algebraic_loops"] = loops;
+  j["energy"] = {{"storage_power", s.storage_power().to_string()},
+                 {"dissipated_power", s.dissipated_power().to_string()},
+                 {"supplied_power", s.supplied_power().to_string()}};
+  return j.dump(2) + "\n";
+}
+
+std::string export_latex(const EquationSystem& s) {
+  std::string out = "\\begin{align}\n";
+  std::vector<std::string> lines;
+  if (s.has_explicit_form()) {
+    for (std::size_t i = 0; i < s.states().size(); ++i) {
+      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) + " &= " +
+                      print_latex(s.explicit_state_equations()[i]));
+    }
+    for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+      lines.push_back("  " + latex_symbol(s.outputs()[k].name) + " &= " + print_latex(s.explicit_outputs()[k]));
+    }
+  } else {
+    for (const Assignment& a : s.program()) lines.push_back("  " + latex_symbol(a.name) + " &= " + print_latex(a.value));
+    for (std::size_t i = 0; i < s.states().size(); ++i) {
+      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) + " &= " +
+                      print_latex(s.state_derivatives()[i]));
+    }
+  }
+  for (std::size_t i = 0; i < lines.size(); ++i) out += lines[i] + (i + 1 < lines.size() ? " \\\\\n" : "\n");
+  out += "\\end{align}\n";
+  return out;
+}
+
+namespace {
+
+// Names in C: parameters through the struct, states and inputs by index, program variables as
+// locals of their own names.
+Symbols c_symbols(const EquationSystem& s, bool octave) {
+  Symbols sym;
+  auto index = [octave](const char* array, std::size_t i) {
+    return std::string(array) + (octave ? "(" + std::to_string(i + 1) + ")" : "[" + std::to_string(i) + "]");
+  };
+  for (const Parameter& p : s.parameters()) sym.target.emplace(p.name, "p." + c_identifier(p.name));
+  if (!octave) {
+    for (const Parameter& p : s.parameters()) sym.target[p.name] = "p->" + c_identifier(p.name);
+  }
+  for (std::size_t i = 0; i < s.states().size(); ++i) sym.target.emplace(s.states()[i].name, index("x", i));
+  for (std::size_t j = 0; j < s.inputs().size(); ++j) {
+    sym.target.emplace(s.inputs()[j].name, index("u", j));
+    sym.target.emplace("der_" + s.inputs()[j].name, index("du", j));
+  }
+  sym.target.emplace("t", "t");
+  return sym;
+}
+
+std::string comment_names(const EquationSystem& s, const std::string& lead) {
+  std::string out;
+  for (std::size_t i = 0; i < s.states().size(); ++i) {
+    out += lead + "x[" + std::to_string(i) + "] " + s.states()[i].name + "\n";
+  }
+  for (std::size_t j = 0; j < s.inputs().size(); ++j) {
+    out += lead + "u[" + std::to_string(j) + "] " + s.inputs()[j].name + " (signal: " +
+           s.inputs()[j].signal.to_string() + ")\n";
+  }
+  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+    out += lead + "y[" + std::to_string(k) + "] " + s.outputs()[k].name + "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
+  const std::string prefix = c_identifier(prefix_view);
+  std::string upper;
+  for (char c : prefix) upper += static_cast<char>(c >= 'a' && c <= 'z' ? c - 'a' + 'A' : c);
+  const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
+  const Symbols sym = c_symbols(s, false);
+
+  CExport out;
+  std::string& h = out.header;
+  h += "/* " + prefix + ".h: state equations exported by libbondgraph. Self-contained C99. */\n";
+  h += "#ifndef " + upper + "_H\n#define " + upper + "_H\n\n";
+  h += "#define " + upper + "_NUM_STATES " + std::to_string(n) + "\n";
+  h += "#define " + upper + "_NUM_INPUTS " + std::to_string(m) + "\n";
+  h += "#define " + upper + "_NUM_OUTPUTS " + std::to_string(p) + "\n\n";
+  h += "/*\n" + comment_names(s, " * ") + " */\n\n";
+  h += "typedef struct {\n";
+  if (s.parameters().empty()) h += "  double unused; /* the model has no parameters */\n";
+  for (const Parameter& par : s.parameters()) h += "  double " + c_identifier(par.name) + "; /* " + par.name + " */\n";
+  h += "} " + prefix + "_params;\n\n";
+  h += "extern const " + prefix + "_params " + prefix + "_default_params;\n\n";
+  h += "/* xdot[n] = f(t, x, u); y[p] = g(t, x, u) unless y is NULL. du holds the input rates, or\n"
+       " * NULL for zero rates; only models with storage in derivative causality read it. */\n";
+  h += "void " + prefix + "_rhs(double t, const double* x, const double* u, const double* du,\n"
+       "    const " + prefix + "_params* p, double* xdot, double* y);\n\n";
+  h += "/* jac[i*n + j] = d f_i / d x_j, derived symbolically. */\n";
+  h += "void " + prefix + "_jacobian(double t, const double* x, const double* u, const double* du,\n"
+       "    const " + prefix + "_params* p, double* jac);\n\n";
+  h += "#endif\n";
+
+  std::string& c = out.source;
+  c += "/* " + prefix + ".c: state equations exported by libbondgraph. Self-contained C99. */\n";
+  c += "#include \"" + prefix + ".h\"\n\n#include <math.h>\n#include <stddef.h>\n\n";
+  c += "const " + prefix + "_params " + prefix + "_default_params = {";
+  if (s.parameters().empty()) c += "0.0";
+  for (std::size_t i = 0; i < s.parameters().size(); ++i) {
+    c += (i ? ", " : "") + c_number(s.parameters()[i].value);
+  }
+  c += "};\n\n";
+  c += "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n\n";
+  const std::vector<Assignment> program = s.program();
+  // Emits the program steps that the expressions in `uses` need, in order.
+  auto body = [&](std::string& o, const std::vector<Expr>& uses) {
+    std::set<std::string> needed;
+    for (const Expr& e : uses) {
+      for (const std::string& name : e.symbols()) needed.insert(name);
+    }
+    std::vector<const Assignment*> kept;
+    for (auto it = program.rbegin(); it != program.rend(); ++it) {
+      if (needed.count(it->name) == 0) continue;
+      for (const std::string& name : it->value.symbols()) needed.insert(name);
+      kept.push_back(&*it);
+    }
+    bool uses_rates = false;
+    for (const InputVariable& in : s.inputs()) uses_rates = uses_rates || needed.count("der_" + in.name) != 0;
+    if (uses_rates) {
+      o += "  static const double zero_rates[" + std::to_string(m) + "] = {0.0};\n";
+      o += "  if (du == NULL) du = zero_rates;\n";
+    }
+    o += "  (void)t;\n  (void)x;\n  (void)u;\n  (void)du;\n  (void)p;\n";
+    for (auto it = kept.rbegin(); it != kept.rend(); ++it) {
+      o += "  const double " + c_identifier((*it)->name) + " = " + print_c((*it)->value, sym) + ";\n";
+    }
+  };
+  c += "void " + prefix + "_rhs(double t, const double* x, const double* u, const double* du,\n"
+       "    const " + prefix + "_params* p, double* xdot, double* y) {\n";
+  {
+    std::vector<Expr> uses = s.state_derivatives();
+    uses.insert(uses.end(), s.output_values().begin(), s.output_values().end());
+    body(c, uses);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    c += "  xdot[" + std::to_string(i) + "] = " + print_c(s.state_derivatives()[i], sym) + ";\n";
+  }
+  if (p > 0) {
+    c += "  if (y != NULL) {\n";
+    for (std::size_t k = 0; k < p; ++k) {
+      c += "    y[" + std::to_string(k) + "] = " + print_c(s.output_values()[k], sym) + ";\n";
+    }
+    c += "  }\n";
+  } else {
+    c += "  (void)y;\n";
+  }
+  c += "}\n\n";
+
+  const Tangents tg = tangents(s, program);
+  c += "void " + prefix + "_jacobian(double t, const double* x, const double* u, const double* du,\n"
+       "    const " + prefix + "_params* p, double* jac) {\n";
+  {
+    std::vector<Expr> uses;
+    for (const Assignment& a : tg.steps) uses.push_back(a.value);
+    for (const auto& row : tg.jacobian) {
+      for (const auto& [j, e] : row) uses.push_back(e);
+    }
+    body(c, uses);
+  }
+  for (const Assignment& a : tg.steps) {
+    c += "  const double " + a.name + " = " + print_c(a.value, sym) + ";\n";
+  }
+  if (n > 0) {
+    c += "  for (int k = 0; k < " + std::to_string(n * n) + "; ++k) jac[k] = 0.0;\n";
+  } else {
+    c += "  (void)jac;\n";
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    for (const auto& [j, e] : tg.jacobian[i]) {
+      c += "  jac[" + std::to_string(i * n + j) + "] = " + print_c(e, sym) + ";\n";
+    }
+  }
+  c += "}\n";
+  return out;
+}
+
+std::string export_octave(const EquationSystem& s, std::string_view function_name_view) {
+  const std::string name = c_identifier(function_name_view);
+  const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
+  const Symbols sym = c_symbols(s, true);
+  std::string o;
+  o += "function [xdot, y] = " + name + "(t, x, u, p)\n";
+  o += "  % " + name + ": state equations exported by libbondgraph.\n";
+  o += "  % xdot = " + name + "(t, x, u, p); u and p are optional (zero inputs, default parameters),\n";
+  o += "  % so that ode45(@(t, x) " + name + "(t, x), tspan, x0) works. y holds the outputs.\n";
+  o += "  %\n";
+  std::string names = comment_names(s, "  %   ");
+  // Octave indexes from 1: rewrite x[0] → x(1) in the comment listing.
+  std::string fixed;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if ((names[i] == 'x' || names[i] == 'u' || names[i] == 'y') && i + 1 < names.size() && names[i + 1] == '[') {
+      const auto close = names.find(']', i);
+      fixed += names[i];
+      fixed += "(" + std::to_string(std::stoi(names.substr(i + 2, close - i - 2)) + 1) + ")";
+      i = close;
+    } else {
+      fixed += names[i];
+    }
+  }
+  o += fixed;
+  o += "  if nargin < 3 || isempty(u)\n    u = zeros(" + std::to_string(m) + ", 1);\n  end\n";
+  o += "  if nargin < 4 || isempty(p)\n";
+  for (const Parameter& par : s.parameters()) {
+    o += "    p." + c_identifier(par.name) + " = " + format_number(par.value) + ";\n";
+  }
+  if (s.parameters().empty()) o += "    p = struct();\n";
+  o += "  end\n";
+  if (m > 0) o += "  du = zeros(" + std::to_string(m) + ", 1);\n";
+  for (const Assignment& a : s.program()) o += "  " + c_identifier(a.name) + " = " + print_octave(a.value, sym) + ";\n";
+  o += "  xdot = zeros(" + std::to_string(n) + ", 1);\n";
+  for (std::size_t i = 0; i < n; ++i) {
+    o += "  xdot(" + std::to_string(i + 1) + ") = " + print_octave(s.state_derivatives()[i], sym) + ";\n";
+  }
+  o += "  y = zeros(" + std::to_string(p) + ", 1);\n";
+  for (std::size_t k = 0; k < p; ++k) {
+    o += "  y(" + std::to_string(k + 1) + ") = " + print_octave(s.output_values()[k], sym) + ";\n";
+  }
+  o += "end\n";
+  return o;
+}
+
+}  // namespace bondgraph
