@@ -1,6 +1,7 @@
 add_library(bondgraph
   src/bond_graph.cpp
   src/causality.cpp
+  src/compiled.cpp
   src/diagnostic.cpp
   src/element.cpp
   src/equations.cpp

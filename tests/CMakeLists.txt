@@ -5,6 +5,7 @@ add_executable(core_tests
   main.cpp
   core/bond_graph_test.cpp
   core/causality_test.cpp
+  core/compiled_test.cpp
   core/equations_test.cpp
   core/export_test.cpp
   core/expression_test.cpp

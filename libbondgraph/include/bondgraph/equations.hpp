@@ -157,6 +157,7 @@ class EquationSystem {
 
  private:
   friend class Deriver;
+  friend class CompiledSystem;
 
   // The assignment program, compactly: step k sets symbol `target` to
   // Σ coefficient[c] · symbol[s] over its operands, plus generals_[general] if general >= 0.

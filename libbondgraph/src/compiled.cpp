@@ -1,0 +1,362 @@
+#include "bondgraph/compiled.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+
+namespace bondgraph {
+
+namespace {
+constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+
+double apply(std::uint8_t f, const double* a) {
+  switch (static_cast<Function>(f)) {
+    case Function::kSin: return std::sin(a[0]);
+    case Function::kCos: return std::cos(a[0]);
+    case Function::kTan: return std::tan(a[0]);
+    case Function::kAsin: return std::asin(a[0]);
+    case Function::kAcos: return std::acos(a[0]);
+    case Function::kAtan: return std::atan(a[0]);
+    case Function::kSinh: return std::sinh(a[0]);
+    case Function::kCosh: return std::cosh(a[0]);
+    case Function::kTanh: return std::tanh(a[0]);
+    case Function::kExp: return std::exp(a[0]);
+    case Function::kLog: return std::log(a[0]);
+    case Function::kSqrt: return std::sqrt(a[0]);
+    case Function::kAbs: return std::fabs(a[0]);
+    case Function::kSign: return a[0] > 0.0 ? 1.0 : (a[0] < 0.0 ? -1.0 : 0.0);
+    case Function::kAtan2: return std::atan2(a[0], a[1]);
+    case Function::kMin: return std::fmin(a[0], a[1]);
+    case Function::kMax: return std::fmax(a[0], a[1]);
+  }
+  return 0.0;
+}
+}  // namespace
+
+CompiledSystem::Program CompiledSystem::compile(const Expr& e,
+                                                const std::unordered_map<std::string, std::uint32_t>& slots,
+                                                const std::unordered_map<std::string, double>& params) {
+  Program p{static_cast<std::uint32_t>(ops_.size()), 0};
+  // Post-order: operands first, then the operator.
+  auto emit = [&](auto& self, const Expr& x) -> void {
+    switch (x.kind()) {
+      case Expr::Kind::kNumber:
+        ops_.push_back({Op::Code::kConst, 0, static_cast<std::uint32_t>(constants_.size())});
+        constants_.push_back(x.value());
+        return;
+      case Expr::Kind::kSymbol: {
+        if (auto it = params.find(x.name()); it != params.end()) {
+          ops_.push_back({Op::Code::kConst, 0, static_cast<std::uint32_t>(constants_.size())});
+          constants_.push_back(it->second);
+          return;
+        }
+        auto it = slots.find(x.name());
+        if (it == slots.end()) throw Error("compile: unknown symbol '" + x.name() + "'");
+        ops_.push_back({Op::Code::kSlot, 0, it->second});
+        return;
+      }
+      default: break;
+    }
+    for (const Expr& a : x.operands()) self(self, a);
+    const auto count = static_cast<std::uint32_t>(x.operands().size());
+    switch (x.kind()) {
+      case Expr::Kind::kAdd: ops_.push_back({Op::Code::kAdd, 0, count}); return;
+      case Expr::Kind::kMul: ops_.push_back({Op::Code::kMul, 0, count}); return;
+      case Expr::Kind::kPow: ops_.push_back({Op::Code::kPow, 0, 2}); return;
+      default:
+        ops_.push_back({Op::Code::kCall, static_cast<std::uint8_t>(x.function()), count});
+        return;
+    }
+  };
+  emit(emit, e);
+  p.end = static_cast<std::uint32_t>(ops_.size());
+  return p;
+}
+
+double CompiledSystem::run(const Program& p, const EvaluationWorkspace& w) const {
+  // The stack lives in the workspace, sized at construction for the deepest program.
+  double* stack = const_cast<double*>(w.stack.data());  // NOLINT: scratch owned by the caller
+  std::size_t top = 0;
+  for (std::uint32_t k = p.begin; k < p.end; ++k) {
+    const Op& op = ops_[k];
+    switch (op.code) {
+      case Op::Code::kConst: stack[top++] = constants_[op.arg]; break;
+      case Op::Code::kSlot: stack[top++] = w.slots[op.arg]; break;
+      case Op::Code::kAdd: {
+        double s = 0.0;
+        for (std::uint32_t i = 0; i < op.arg; ++i) s += stack[top - op.arg + i];
+        top -= op.arg;
+        stack[top++] = s;
+        break;
+      }
+      case Op::Code::kMul: {
+        double s = 1.0;
+        for (std::uint32_t i = 0; i < op.arg; ++i) s *= stack[top - op.arg + i];
+        top -= op.arg;
+        stack[top++] = s;
+        break;
+      }
+      case Op::Code::kPow: {
+        const double e = stack[--top];
+        const double b = stack[top - 1];
+        stack[top - 1] = e == 2.0 ? b * b : (e == -1.0 ? 1.0 / b : std::pow(b, e));
+        break;
+      }
+      case Op::Code::kNeg: stack[top - 1] = -stack[top - 1]; break;
+      case Op::Code::kCall: {
+        top -= op.arg;
+        stack[top] = apply(op.function, stack + top);
+        ++top;
+        break;
+      }
+    }
+  }
+  assert(top == 1);
+  return stack[0];
+}
+
+CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map<std::string, double>& overrides)
+    : n_(s.states_.size()), m_(s.inputs_.size()) {
+  std::unordered_map<std::string, double> params = s.parameter_values();
+  for (const auto& [name, value] : overrides) {
+    auto it = params.find(name);
+    if (it == params.end()) throw Error("unknown parameter '" + name + "'");
+    it->second = value;
+  }
+  const auto nb = static_cast<std::uint32_t>(2 * s.bond_names_.size());
+  x_slot_ = nb;
+  u_slot_ = x_slot_ + static_cast<std::uint32_t>(n_);
+  dx_slot_ = u_slot_ + static_cast<std::uint32_t>(m_);
+  du_slot_ = dx_slot_ + static_cast<std::uint32_t>(n_);
+  t_slot_ = du_slot_ + static_cast<std::uint32_t>(m_);
+  num_slots_ = t_slot_ + 1;
+
+  // Names of the slots that expressions read, built only if some expression needs them.
+  std::unordered_map<std::string, std::uint32_t> names;
+  auto ensure_names = [&] {
+    if (!names.empty()) return;
+    for (std::uint32_t k = 0; k < t_slot_; ++k) names.emplace(s.symbol_name(k), k);
+    names.emplace("t", t_slot_);
+  };
+
+  // Coefficients: numbers where constant, bytecode where modulated.
+  constant_coefficients_.resize(s.coefficients_.size());
+  for (std::size_t c = 0; c < s.coefficients_.size(); ++c) {
+    const double v = s.coefficient_values_[c];
+    if (!std::isnan(v) && overrides.empty()) {
+      constant_coefficients_[c] = v;
+    } else if (std::none_of(s.coefficients_[c].symbols().begin(), s.coefficients_[c].symbols().end(),
+                            [&](const std::string& name) { return params.count(name) == 0; })) {
+      constant_coefficients_[c] = s.coefficients_[c].evaluate(params);
+    } else {
+      ensure_names();
+      constant_coefficients_[c] = 0.0;
+      variable_coefficients_.emplace_back(static_cast<std::uint32_t>(c), compile(s.coefficients_[c], names, params));
+    }
+  }
+  std::vector<bool> variable(s.coefficients_.size(), false);
+  for (const auto& [c, prog] : variable_coefficients_) variable[c] = true;
+
+  // Aliases: a step v := c · w (constant c, nothing else) makes v an alias of w scaled by c.
+  std::vector<std::uint32_t> alias(num_slots_);
+  std::vector<double> scale(num_slots_, 1.0);
+  for (std::uint32_t k = 0; k < num_slots_; ++k) alias[k] = k;
+  struct Pending {
+    std::uint32_t target;
+    std::vector<std::pair<std::uint32_t, double>> constant_terms;  // resolved slot, value
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> variable_terms;  // resolved slot, coefficient
+    std::int32_t general;
+  };
+  std::vector<Pending> pending;
+  pending.reserve(s.steps_.size());
+  for (const EquationSystem::Step& st : s.steps_) {
+    Pending p{st.target, {}, {}, -1};
+    std::vector<std::pair<std::uint32_t, double>> terms;
+    bool has_variable = false;
+    for (std::uint32_t k = st.begin; k < st.end; ++k) {
+      const EquationSystem::Operand& op = s.operands_[k];
+      if (op.coefficient == EquationSystem::kDependency) continue;
+      const std::uint32_t base = alias[op.symbol];
+      if (variable[op.coefficient]) {
+        // A modulated coefficient reads its operand's own slot, materialised below if aliased.
+        p.variable_terms.emplace_back(op.symbol, op.coefficient);
+        has_variable = true;
+        continue;
+      }
+      const double c = constant_coefficients_[op.coefficient] * scale[op.symbol];
+      auto it = std::find_if(terms.begin(), terms.end(), [base](const auto& t) { return t.first == base; });
+      if (it == terms.end()) {
+        terms.emplace_back(base, c);
+      } else {
+        it->second += c;
+      }
+    }
+    if (st.general < 0 && !has_variable && terms.size() == 1) {
+      alias[st.target] = terms[0].first;
+      scale[st.target] = terms[0].second;
+      continue;
+    }
+    if (st.general < 0 && !has_variable && terms.empty()) {  // identically zero
+      alias[st.target] = t_slot_;
+      scale[st.target] = 0.0;
+      continue;
+    }
+    p.constant_terms = std::move(terms);
+    if (st.general >= 0) {
+      ensure_names();
+      p.general = static_cast<std::int32_t>(generals_.size());
+      generals_.push_back(compile(s.generals_[static_cast<std::size_t>(st.general)].expression, names, params));
+    }
+    pending.push_back(std::move(p));
+  }
+  // Slots read by modulated coefficients' operands or by bytecode must hold their own value even
+  // when they are aliases: such slots are materialised (slot := scale · alias) before use.
+  std::vector<bool> materialise(num_slots_, false);
+  for (const Pending& p : pending) {
+    for (const auto& [slot, c] : p.variable_terms) {
+      if (alias[slot] != slot) materialise[slot] = true;
+    }
+  }
+
+  // ẋ: each state derivative is c · (one bond variable) in every derivation; resolve it.
+  std::vector<Program> xdot_programs;
+  for (std::size_t i = 0; i < n_; ++i) {
+    const Expr& f = s.state_derivatives_[i];
+    double c = 1.0;
+    const Expr* v = &f;
+    if (f.kind() == Expr::Kind::kMul && f.operands().size() == 2 && f.operands()[0].is_number()) {
+      c = f.operands()[0].value();
+      v = &f.operands()[1];
+    }
+    assert(v->is_symbol());
+    const std::string& name = v->name();
+    const bool effort = name[0] == 'e';
+    // The program names bond variables e_<bond>/f_<bond>; find the bond by the state's bond.
+    const std::uint32_t slot = 2 * s.states_[i].bond + (effort ? 0 : 1);
+    xdot_.push_back({alias[slot], 0});
+    constant_coefficients_.push_back(c * scale[slot]);
+    xdot_.back().coefficient = static_cast<std::uint32_t>(constant_coefficients_.size() - 1);
+  }
+  for (const Expr& y : s.output_values_) {
+    ensure_names();
+    outputs_.push_back(compile(y, names, params));
+  }
+
+  // Dead-code elimination: keep the steps whose targets are read by ẋ, outputs, generals,
+  // modulated coefficients or kept steps; aliased targets that bytecode reads are materialised.
+  std::vector<bool> needed(num_slots_, false);
+  for (const Term& t : xdot_) needed[t.slot] = true;
+  auto mark_program = [&](const Program& p) {
+    for (std::uint32_t k = p.begin; k < p.end; ++k) {
+      if (ops_[k].code == Op::Code::kSlot) {
+        const std::uint32_t slot = ops_[k].arg;
+        needed[slot] = true;
+        if (alias[slot] != slot) {
+          materialise[slot] = true;
+          needed[alias[slot]] = true;
+        }
+      }
+    }
+  };
+  for (const Program& p : outputs_) mark_program(p);
+  for (const auto& [c, p] : variable_coefficients_) mark_program(p);
+  for (const Program& p : generals_) mark_program(p);
+  for (std::uint32_t k = 0; k < num_slots_; ++k) {
+    if (materialise[k]) needed[alias[k]] = true;
+  }
+  std::vector<bool> keep(pending.size(), false);
+  for (std::size_t k = pending.size(); k-- > 0;) {
+    const Pending& p = pending[k];
+    if (!needed[p.target]) continue;
+    keep[k] = true;
+    for (const auto& [slot, c] : p.constant_terms) needed[slot] = true;
+    for (const auto& [slot, c] : p.variable_terms) {
+      needed[slot] = true;
+      needed[alias[slot]] = true;
+    }
+    if (p.general >= 0) mark_program(generals_[static_cast<std::size_t>(p.general)]);
+  }
+  // Materialisation steps (slot := scale · alias) go right after their source is computed; the
+  // simplest correct place is before the first kept step that reads them, so emit them in
+  // program order as we go.
+  std::vector<std::int64_t> computed_at(num_slots_, -1);
+  for (std::size_t k = 0; k < pending.size(); ++k) {
+    if (!keep[k]) continue;
+    const Pending& p = pending[k];
+    auto read = [&](std::uint32_t slot) {
+      if (alias[slot] == slot || !materialise[slot] || computed_at[slot] >= 0) return;
+      const std::uint32_t c = static_cast<std::uint32_t>(constant_coefficients_.size());
+      constant_coefficients_.push_back(scale[slot]);
+      steps_.push_back({slot, static_cast<std::uint32_t>(terms_.size()), 0, -1});
+      terms_.push_back({alias[slot], c});
+      steps_.back().end = static_cast<std::uint32_t>(terms_.size());
+      computed_at[slot] = 1;
+    };
+    for (const auto& [slot, c] : p.variable_terms) read(slot);
+    if (p.general >= 0) {
+      const Program& g = generals_[static_cast<std::size_t>(p.general)];
+      for (std::uint32_t q = g.begin; q < g.end; ++q) {
+        if (ops_[q].code == Op::Code::kSlot) read(ops_[q].arg);
+      }
+    }
+    Step step{p.target, static_cast<std::uint32_t>(terms_.size()), 0, p.general};
+    for (const auto& [slot, value] : p.constant_terms) {
+      terms_.push_back({slot, static_cast<std::uint32_t>(constant_coefficients_.size())});
+      constant_coefficients_.push_back(value);
+    }
+    for (const auto& [slot, c] : p.variable_terms) terms_.push_back({slot, c});
+    step.end = static_cast<std::uint32_t>(terms_.size());
+    steps_.push_back(step);
+  }
+  // Slots that outputs read through an alias, computed after the program.
+  for (std::uint32_t slot = 0; slot < num_slots_; ++slot) {
+    if (!materialise[slot] || computed_at[slot] >= 0) continue;
+    const std::uint32_t c = static_cast<std::uint32_t>(constant_coefficients_.size());
+    constant_coefficients_.push_back(scale[slot]);
+    steps_.push_back({slot, static_cast<std::uint32_t>(terms_.size()), 0, -1});
+    terms_.push_back({alias[slot], c});
+    steps_.back().end = static_cast<std::uint32_t>(terms_.size());
+  }
+}
+
+EvaluationWorkspace CompiledSystem::workspace() const {
+  EvaluationWorkspace w;
+  w.slots.assign(num_slots_, 0.0);
+  w.coefficients = constant_coefficients_;
+  std::size_t depth = 1;
+  for (const Op& op : ops_) depth += op.code == Op::Code::kConst || op.code == Op::Code::kSlot ? 1 : 0;
+  w.stack.assign(std::min<std::size_t>(depth, 1 << 16) + 8, 0.0);
+  return w;
+}
+
+void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> u,
+                         std::span<const double> du, std::span<double> xdot, EvaluationWorkspace& w) const {
+  assert(x.size() == n_ && u.size() == m_ && xdot.size() == n_);
+  double* slots = w.slots.data();
+  std::copy(x.begin(), x.end(), slots + x_slot_);
+  std::copy(u.begin(), u.end(), slots + u_slot_);
+  if (du.empty()) {
+    std::fill(slots + du_slot_, slots + du_slot_ + m_, 0.0);
+  } else {
+    std::copy(du.begin(), du.end(), slots + du_slot_);
+  }
+  slots[t_slot_] = t;
+  for (const auto& [c, p] : variable_coefficients_) w.coefficients[c] = run(p, w);
+  const double* coefficients = w.coefficients.data();
+  const Term* terms = terms_.data();
+  for (const Step& st : steps_) {
+    double v = 0.0;
+    for (std::uint32_t k = st.begin; k < st.end; ++k) v += coefficients[terms[k].coefficient] * slots[terms[k].slot];
+    if (st.general >= 0) v += run(generals_[static_cast<std::size_t>(st.general)], w);
+    slots[st.target] = v;
+  }
+  for (std::size_t i = 0; i < n_; ++i) xdot[i] = coefficients[xdot_[i].coefficient] * slots[xdot_[i].slot];
+}
+
+void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {
+  assert(y.size() == outputs_.size());
+  for (std::size_t k = 0; k < outputs_.size(); ++k) y[k] = run(outputs_[k], w);
+}
+
+}  // namespace bondgraph
