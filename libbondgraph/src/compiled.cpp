@@ -8,7 +8,6 @@
 namespace bondgraph {
 
 namespace {
-constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
 
 double apply(std::uint8_t f, const double* a) {
   switch (static_cast<Function>(f)) {
