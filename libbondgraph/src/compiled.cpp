@@ -4,6 +4,7 @@
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <set>
 
 namespace bondgraph {
 
@@ -145,7 +146,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     const double v = s.coefficient_values_[c];
     if (!std::isnan(v) && overrides.empty()) {
       constant_coefficients_[c] = v;
-    } else if (std::none_of(s.coefficients_[c].symbols().begin(), s.coefficients_[c].symbols().end(),
+    } else if (const std::set<std::string> names_in = s.coefficients_[c].symbols();
+               std::none_of(names_in.begin(), names_in.end(),
                             [&](const std::string& name) { return params.count(name) == 0; })) {
       constant_coefficients_[c] = s.coefficients_[c].evaluate(params);
     } else {
