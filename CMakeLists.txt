@@ -38,6 +38,7 @@ if(BONDGRAPH_SANITIZE)
 endif()
 
 add_subdirectory(libbondgraph)
+add_subdirectory(parser)
 add_subdirectory(tools)
 
 if(BONDGRAPH_BUILD_TESTS)

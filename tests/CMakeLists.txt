@@ -9,9 +9,11 @@ add_executable(core_tests
   core/equations_test.cpp
   core/export_test.cpp
   core/expression_test.cpp
+  parser/parser_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(core_tests PRIVATE bondgraph::bondgraph doctest::doctest bondgraph_warnings)
+target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser doctest::doctest bondgraph_warnings)
+target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.
 find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_CC="${BONDGRAPH_CC}")
@@ -30,6 +32,12 @@ add_test(NAME install.consumer
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install.consumer PROPERTIES TIMEOUT 300)
 
+add_test(NAME bgsim.check_examples
+  COMMAND sh -c "for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg; do '$<TARGET_FILE:bgsim>' check \"$f\" || exit 1; done")
+add_test(NAME bgsim.check_fails COMMAND bgsim check ${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/causality_conflict.bg)
+set_tests_properties(bgsim.check_fails PROPERTIES WILL_FAIL TRUE)
+add_test(NAME bgsim.equations_json COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --format json)
+set_tests_properties(bgsim.equations_json PROPERTIES PASS_REGULAR_EXPRESSION "\"format\": \"bondgraph-equations\"")
 add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.bad_command COMMAND bgsim frobnicate)

@@ -21,8 +21,10 @@ build() {  # configure (once) and build one preset
 
 if [[ $mode == run ]]; then
   build release
-  # The main job: the most complete demonstration that exists so far.
-  exec build/release/tools/bgsim/bgsim demo quarter-car
+  # The main job: the most complete demonstration that exists so far — the quarter-car model
+  # file checked, its causality assigned and its state equations derived.
+  build/release/tools/bgsim/bgsim check models/examples/quarter_car.bg
+  exec build/release/tools/bgsim/bgsim equations models/examples/quarter_car.bg
 fi
 
 build release

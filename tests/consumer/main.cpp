@@ -1,23 +1,35 @@
-// Builds a series RLC circuit through the installed headers and checks its causality.
+// Uses the installed package as an outside project would: parses a series RLC circuit written in
+// the .bg language, checks its causality and derives its state equations.
 #include <bondgraph/causality.hpp>
+#include <bondgraph/equations.hpp>
+#include <bondgraph/parser.hpp>
 
 #include <iostream>
 
 int main() {
-  using bondgraph::ElementKind;
-  using bondgraph::Expr;
-  bondgraph::BondGraphBuilder b;
-  b.add_element("V", ElementKind::kSe, Expr::symbol("V"))
-      .add_junction("loop", ElementKind::kOne)
-      .add_storage_or_r("R", ElementKind::kR, bondgraph::ConstitutiveLaw::linear(2.0))
-      .add_storage_or_r("L", ElementKind::kI, bondgraph::ConstitutiveLaw::linear(1.0))
-      .add_storage_or_r("C", ElementKind::kC, bondgraph::ConstitutiveLaw::linear(0.25))
-      .add_bond("V", "loop")
-      .add_bond("loop", "R")
-      .add_bond("loop", "L")
-      .add_bond("loop", "C");
-  const bondgraph::BondGraph graph = b.build();
-  const bondgraph::CausalityResult result = bondgraph::assign_causality(graph);
-  std::cout << bondgraph::format_causality(graph, result);
-  return result.classification == bondgraph::CausalityClass::kIntegral && result.num_states() == 2 ? 0 : 1;
+  const char* text =
+      "bondgraph 1\n"
+      "Se V = u\n"
+      "1 loop\n"
+      "R R = 2 [Ohm]\n"
+      "I L = 1 [H]\n"
+      "C C = 0.25 [F]\n"
+      "bond V -> loop -> R\n"
+      "bond loop -> L\n"
+      "bond loop -> C\n";
+  bondgraph::SourceManager sources;
+  try {
+    const bondgraph::Model model = bondgraph::parse_model(text, "rlc.bg", sources);
+    const bondgraph::CausalityResult result = bondgraph::assign_causality(model.graph);
+    std::cout << bondgraph::format_causality(model.graph, result);
+    const bondgraph::EquationSystem eq = bondgraph::derive_equations(model.graph, result);
+    // ẋ = A x + B u with A = [[-R/L, -1/C], [1/L, 0]] = [[-2, -4], [1, 0]].
+    const auto& a = eq.linear().A;
+    const bool ok = result.classification == bondgraph::CausalityClass::kIntegral && result.num_states() == 2 &&
+                    a(0, 0) == -2.0 && a(0, 1) == -4.0 && a(1, 0) == 1.0 && a(1, 1) == 0.0;
+    return ok ? 0 : 1;
+  } catch (const bondgraph::ModelError& e) {
+    std::cerr << sources.render(e.diagnostics());
+    return 1;
+  }
 }

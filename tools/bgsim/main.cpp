@@ -3,9 +3,9 @@
 // Exit codes: 0 success, 1 the model has errors (diagnostics printed), 2 bad command line,
 // 4 an output file could not be written.
 
-#include <cstdio>
-#include <cstdlib>
 #include <unistd.h>
+
+#include <cstdlib>
 #include <exception>
 #include <filesystem>
 #include <fstream>
@@ -19,18 +19,22 @@
 #include "bondgraph/equations.hpp"
 #include "bondgraph/examples.hpp"
 #include "bondgraph/export.hpp"
+#include "bondgraph/parser.hpp"
 
 namespace {
 
 constexpr std::string_view kUsage = R"(usage: bgsim <command> [arguments]
 
 commands:
+  check MODEL [--set NAME=VALUE]...
+        parse and check a .bg model, assign causality, print a summary
+  equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
+        derive the state equations; F is text (default), json, latex, c or octave;
+        with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   demo [quarter-car | chain N] [--format F] [-o FILE]
-        build a built-in model, assign causality and derive its state equations;
-        F is one of: text (default: causality table and equations), json, latex, c, octave.
-        With -o the result is written to FILE (for c: FILE.c and FILE.h), atomically.
-  help                           show this text
-  version                        print the version
+        the same for a built-in model
+  help [COMMAND]    show this text, or a command's
+  version           print the version
 
 exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line,
             4 an output file could not be written
@@ -39,6 +43,44 @@ exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line
 struct UsageError {
   std::string message;
 };
+
+struct Options {
+  std::vector<std::string> positional;
+  std::string format = "text";
+  std::optional<std::string> file;
+  bondgraph::ParseOptions parse;
+};
+
+Options parse_options(const std::vector<std::string>& args, bool allow_set) {
+  Options o;
+  auto needs_value = [&](std::size_t i) {
+    if (i + 1 == args.size()) throw UsageError{args[i] + " needs a value"};
+    return args[i + 1];
+  };
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--format") {
+      o.format = needs_value(i++);
+    } else if (a.rfind("--format=", 0) == 0) {
+      o.format = a.substr(9);
+    } else if (a == "-o" || a == "--output") {
+      o.file = needs_value(i++);
+    } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
+      const std::string kv = a == "--set" ? needs_value(i++) : a.substr(6);
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0) throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
+      o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else if (a.size() > 1 && a[0] == '-') {
+      throw UsageError{"unknown option '" + a + "'"};
+    } else {
+      o.positional.push_back(a);
+    }
+  }
+  if (o.format != "text" && o.format != "json" && o.format != "latex" && o.format != "c" && o.format != "octave") {
+    throw UsageError{"unknown format '" + o.format + "'; formats are: text, json, latex, c, octave"};
+  }
+  return o;
+}
 
 // Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
 // failure never leaves a half-written file where a good one was expected.
@@ -72,96 +114,122 @@ int emit(const std::string& text, const std::optional<std::string>& file) {
   return 0;
 }
 
-std::string text_report(const bondgraph::BondGraph& graph, const bondgraph::CausalityResult& causality,
-                        const std::optional<bondgraph::EquationSystem>& system) {
-  std::string out = bondgraph::format_causality(graph, causality);
-  if (!system) return out;
-  out += "\nstate equations:\n";
-  const auto& s = *system;
+std::string equations_text(const bondgraph::EquationSystem& s) {
+  std::string out = "state equations:\n";
   for (std::size_t i = 0; i < s.states().size(); ++i) {
     const bondgraph::Expr& f = s.has_explicit_form() ? s.explicit_state_equations()[i] : s.state_derivatives()[i];
     out += "  d" + s.states()[i].name + "/dt = " + f.to_string() + "\n";
   }
-  for (const auto& e : s.eliminated_storage()) out += "  note: " + e.message + "\n";
-  for (const auto& l : s.solved_loops()) out += "  note: " + l.message + "\n";
+  if (!s.outputs().empty()) out += "outputs:\n";
+  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+    const bondgraph::Expr& y = s.has_explicit_form() ? s.explicit_outputs()[k] : s.output_values()[k];
+    out += "  " + s.outputs()[k].name + " = " + y.to_string() + "\n";
+  }
+  for (const auto& e : s.eliminated_storage()) out += "note: " + e.message + "\n";
+  for (const auto& l : s.solved_loops()) out += "note: " + l.message + "\n";
   return out;
 }
 
-int demo(const std::vector<std::string>& args) {
-  std::vector<std::string> positional;
-  std::string format = "text";
-  std::optional<std::string> file;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    if (args[i] == "--format" || args[i] == "-o") {
-      if (i + 1 == args.size()) throw UsageError{args[i] + " needs a value"};
-      if (args[i] == "-o") {
-        file = args[i + 1];
-      } else {
-        format = args[i + 1];
-      }
-      ++i;
-    } else if (args[i].rfind("--format=", 0) == 0) {
-      format = args[i].substr(9);
-    } else if (!args[i].empty() && args[i][0] == '-') {
-      throw UsageError{"unknown option '" + args[i] + "'"};
-    } else {
-      positional.push_back(args[i]);
-    }
-  }
-  if (format != "text" && format != "json" && format != "latex" && format != "c" && format != "octave") {
-    throw UsageError{"unknown format '" + format + "'; formats are: text, json, latex, c, octave"};
-  }
-  const std::string which = positional.empty() ? "quarter-car" : positional[0];
-  std::optional<bondgraph::BondGraph> graph;
-  std::string title;
-  if (which == "quarter-car") {
-    if (positional.size() > 1) throw UsageError{"demo quarter-car takes no further arguments"};
-    graph = bondgraph::examples::quarter_car();
-    title = "quarter car";
-  } else if (which == "chain") {
-    if (positional.size() != 2) throw UsageError{"demo chain needs the number of cells"};
-    std::size_t pos = 0;
-    unsigned long cells = 0;
-    try {
-      cells = std::stoul(positional[1], &pos);
-    } catch (const std::exception&) {
-      pos = 0;
-    }
-    if (pos != positional[1].size() || cells == 0 || cells > 10'000'000UL) {
-      throw UsageError{"demo chain: '" + positional[1] + "' is not a cell count from 1 to 10000000"};
-    }
-    graph = bondgraph::examples::mass_spring_damper_chain(cells);
-    title = "chain of " + positional[1] + " mass-spring-damper cells";
-  } else {
-    throw UsageError{"unknown demo '" + which + "'; demos are: quarter-car, chain"};
-  }
-
-  for (const bondgraph::Diagnostic& d : graph->warnings()) std::cerr << d.to_string() << '\n';
-  const bondgraph::CausalityResult causality = bondgraph::assign_causality(*graph);
-  if (causality.has_conflicts()) {
-    for (const bondgraph::Diagnostic& d : causality.diagnostics(*graph)) std::cerr << d.to_string() << '\n';
-    if (format == "text") std::cout << bondgraph::format_causality(*graph, causality);
-    return 1;
-  }
-  const bondgraph::EquationSystem system = bondgraph::derive_equations(*graph, causality);
-  if (format == "text") {
-    const std::string header = title + ": " + std::to_string(graph->num_elements()) + " elements, " +
-                               std::to_string(graph->num_bonds()) + " bonds\n\n";
-    return emit(header + text_report(*graph, causality, system), file);
-  }
-  if (format == "json") return emit(bondgraph::export_json(system), file);
-  if (format == "latex") return emit(bondgraph::export_latex(system), file);
-  if (format == "octave") return emit(bondgraph::export_octave(system, file ? std::filesystem::path(*file).stem().string() : "model_rhs"), file);
-  // C: a header and a source file.
-  const std::string stem = file ? std::filesystem::path(*file).stem().string() : "model";
+// Prints the result of a derivation in the requested format.
+int write_equations(const bondgraph::EquationSystem& system, const Options& o, const std::string& text_header) {
+  if (o.format == "text") return emit(text_header + equations_text(system), o.file);
+  if (o.format == "json") return emit(bondgraph::export_json(system), o.file);
+  if (o.format == "latex") return emit(bondgraph::export_latex(system), o.file);
+  const std::string stem = o.file ? std::filesystem::path(*o.file).stem().string()
+                                  : (o.format == "c" ? "model" : "model_rhs");
+  if (o.format == "octave") return emit(bondgraph::export_octave(system, stem), o.file);
   const bondgraph::CExport c = bondgraph::export_c(system, stem);
-  if (!file) {
+  if (!o.file) {
     std::cout << c.header << '\n' << c.source;
     return 0;
   }
-  const std::filesystem::path base = std::filesystem::path(*file).replace_extension();
+  const std::filesystem::path base = std::filesystem::path(*o.file).replace_extension();
   const int rc = emit(c.header, base.string() + ".h");
   return rc != 0 ? rc : emit(c.source, base.string() + ".c");
+}
+
+// Loads a model file; on errors prints them with their source lines and returns nothing.
+std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {
+  if (o.positional.size() != 1) throw UsageError{"expected exactly one MODEL file"};
+  try {
+    bondgraph::Model m = bondgraph::load_model(o.positional[0], sources, o.parse);
+    std::cerr << sources.render(m.warnings);
+    return m;
+  } catch (const bondgraph::ModelError& e) {
+    std::cerr << sources.render(e.diagnostics());
+    return std::nullopt;
+  }
+}
+
+// Causality with its diagnostics printed; nothing when it has conflicts.
+std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& g, const bondgraph::SourceManager& sources) {
+  bondgraph::CausalityResult r = bondgraph::assign_causality(g);
+  std::cerr << sources.render(r.diagnostics(g));
+  if (r.has_conflicts()) return std::nullopt;
+  return r;
+}
+
+int check(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, true);
+  bondgraph::SourceManager sources;
+  const auto model = load(o, sources);
+  if (!model) return 1;
+  const bondgraph::BondGraph& g = model->graph;
+  const bondgraph::CausalityResult r = bondgraph::assign_causality(g);
+  std::cerr << sources.render(r.diagnostics(g));
+  std::size_t storage = 0;
+  for (const auto& e : g.elements()) storage += bondgraph::is_storage(e.kind) ? 1 : 0;
+  std::cout << o.positional[0] << ": " << g.num_elements() << " elements, " << g.num_bonds() << " bonds, "
+            << storage << " storage elements, " << r.num_states() << " states, " << model->outputs.size()
+            << " outputs; causality: " << bondgraph::to_string(r.classification) << "\n";
+  return r.has_conflicts() ? 1 : 0;
+}
+
+int equations(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, true);
+  bondgraph::SourceManager sources;
+  const auto model = load(o, sources);
+  if (!model) return 1;
+  const auto r = causality(model->graph, sources);
+  if (!r) return 1;
+  bondgraph::DerivationOptions d;
+  d.outputs = model->outputs;
+  return write_equations(bondgraph::derive_equations(model->graph, *r, d), o, "");
+}
+
+int demo(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, false);
+  const std::string which = o.positional.empty() ? "quarter-car" : o.positional[0];
+  std::optional<bondgraph::BondGraph> graph;
+  std::string title;
+  if (which == "quarter-car") {
+    if (o.positional.size() > 1) throw UsageError{"demo quarter-car takes no further arguments"};
+    graph = bondgraph::examples::quarter_car();
+    title = "quarter car";
+  } else if (which == "chain") {
+    if (o.positional.size() != 2) throw UsageError{"demo chain needs the number of cells"};
+    std::size_t pos = 0;
+    unsigned long cells = 0;
+    try {
+      cells = std::stoul(o.positional[1], &pos);
+    } catch (const std::exception&) {
+      pos = 0;
+    }
+    if (pos != o.positional[1].size() || cells == 0 || cells > 10'000'000UL) {
+      throw UsageError{"demo chain: '" + o.positional[1] + "' is not a cell count from 1 to 10000000"};
+    }
+    graph = bondgraph::examples::mass_spring_damper_chain(cells);
+    title = "chain of " + o.positional[1] + " mass-spring-damper cells";
+  } else {
+    throw UsageError{"unknown demo '" + which + "'; demos are: quarter-car, chain"};
+  }
+  const bondgraph::SourceManager none;
+  const auto r = causality(*graph, none);
+  if (!r) return 1;
+  const std::string header = title + ": " + std::to_string(graph->num_elements()) + " elements, " +
+                             std::to_string(graph->num_bonds()) + " bonds\n\n" +
+                             bondgraph::format_causality(*graph, *r) + "\n";
+  return write_equations(bondgraph::derive_equations(*graph, *r), o, header);
 }
 
 }  // namespace
@@ -172,16 +240,19 @@ int main(int argc, char** argv) {
     if (args.empty()) throw UsageError{"no command given"};
     const std::string& command = args[0];
     const std::vector<std::string> rest(args.begin() + 1, args.end());
-    if (command == "demo") return demo(rest);
-    if (command == "help" || command == "--help" || command == "-h") {
+    const bool wants_help = !rest.empty() && (rest[0] == "--help" || rest[0] == "-h");
+    if (command == "help" || command == "--help" || command == "-h" || wants_help) {
       std::cout << kUsage;
       return 0;
     }
+    if (command == "check") return check(rest);
+    if (command == "equations") return equations(rest);
+    if (command == "demo") return demo(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'"};
+    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, demo, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;

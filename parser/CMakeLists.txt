@@ -1,0 +1,13 @@
+add_library(bondgraph_parser src/parser.cpp)
+add_library(bondgraph::parser ALIAS bondgraph_parser)
+target_include_directories(bondgraph_parser
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE src)
+# PEGTL stays out of the public header, so consumers do not need it.
+target_link_libraries(bondgraph_parser PUBLIC bondgraph::bondgraph
+  PRIVATE $<BUILD_INTERFACE:taocpp::pegtl> $<BUILD_INTERFACE:bondgraph_warnings>)
+set_target_properties(bondgraph_parser PROPERTIES EXPORT_NAME parser POSITION_INDEPENDENT_CODE ON)
+install(TARGETS bondgraph_parser EXPORT bondgraphTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/bondgraph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -1,0 +1,70 @@
+#pragma once
+/// @file
+/// The .bg model language: parsing text into a checked BondGraph, and diagnostics that show the
+/// source line. See docs/language.md.
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "bondgraph/bond_graph.hpp"
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/equations.hpp"
+
+namespace bondgraph {
+
+/// The texts of every file read, so that diagnostics can show their lines.
+class SourceManager {
+ public:
+  void add(std::string path, std::string text);
+  /// The text of `path`, or nullptr if it was never added.
+  [[nodiscard]] const std::string* text(const std::string& path) const;
+  /// The diagnostic as a compiler prints it: "file:line:col: error: message", then the source
+  /// line and a caret under the column; notes likewise.
+  [[nodiscard]] std::string render(const Diagnostic& d) const;
+  [[nodiscard]] std::string render(const std::vector<Diagnostic>& ds) const;
+
+ private:
+  std::map<std::string, std::string> files_;
+};
+
+/// The simulation block of a model, every value overridable with --set. SI units.
+struct SimulationSettings {
+  double t_end = 10.0;              ///< [s] end time; 10 s, the length of the paper's runs
+  double dt = 1e-3;                 ///< [s] output step; 1 ms resolves the truck's modes (< 100 Hz)
+  std::string solver = "cvode-bdf"; ///< stiff BDF by default: bond graphs are often stiff
+  double rtol = 1e-6;               ///< relative tolerance
+  double atol = 1e-9;               ///< absolute tolerance
+};
+
+/// A parsed model: the graph, what to output, how to simulate.
+struct Model {
+  BondGraph graph;
+  std::vector<OutputRequest> outputs;
+  SimulationSettings simulation;
+  int format_version = 1;
+  std::vector<Diagnostic> warnings;
+};
+
+struct ParseOptions {
+  /// `--set name=value` overrides of parameters and simulation settings, in order. A value is an
+  /// expression with an optional unit ("2.5", "100 [km/h]", "cvode-adams" for the solver).
+  std::vector<std::pair<std::string, std::string>> overrides;
+};
+
+/// The format version this library reads and writes.
+inline constexpr int kFormatVersion = 1;
+
+/// Parses a model from text; `file_name` names it in diagnostics and resolves includes.
+/// Throws ModelError carrying every error found (render them with `sources`).
+[[nodiscard]] Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
+                                const ParseOptions& options = {});
+
+/// Reads and parses the model file `path`.
+[[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,
+                               const ParseOptions& options = {});
+
+}  // namespace bondgraph

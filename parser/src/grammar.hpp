@@ -1,0 +1,177 @@
+#pragma once
+// The .bg grammar (PEGTL). One statement per line; each line is parsed on its own, so that a
+// file with several syntax errors reports all of them. Error messages live in one table below,
+// keyed by rule: a rule with a message raises it when it fails (PEGTL must_if).
+
+#include <tao/pegtl.hpp>
+
+namespace bondgraph::bg {
+
+namespace pegtl = tao::pegtl;
+using namespace pegtl;  // NOLINT(google-build-using-namespace): grammar vocabulary
+
+// --- lexical ---------------------------------------------------------------------------------
+// Rules named expect_* carry an error message and raise it when they fail: they stand where the
+// grammar has committed (after a keyword or an operator). Every other rule fails quietly.
+struct comment : seq<one<'#'>, until<eolf>> {};
+struct sp : star<blank> {};
+struct sp1 : plus<blank> {};
+
+struct identifier : seq<ranges<'a', 'z', 'A', 'Z', '_'>, star<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
+template <typename Key>
+struct keyword : seq<Key, not_at<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
+
+struct digits : plus<digit> {};
+struct expect_digits : digits {};
+struct exponent : seq<one<'e', 'E'>, opt<one<'+', '-'>>, expect_digits> {};
+struct number : seq<sor<seq<digits, opt<one<'.'>, star<digit>>>, seq<one<'.'>, digits>>, opt<exponent>> {};
+
+// --- units: [kg], [N/m], [N*s/m], [m/s^2], [km/h] -------------------------------------------
+struct unit_name : plus<ranges<'a', 'z', 'A', 'Z'>> {};
+struct unit_power : seq<one<'^'>, opt<one<'-'>>, expect_digits> {};
+struct unit_factor : sor<seq<unit_name, opt<unit_power>>, one<'1'>> {};
+struct unit_operator : one<'*', '/'> {};
+struct unit_body : seq<sp, unit_factor, star<sp, unit_operator, sp, unit_factor>, sp> {};
+struct unit_close : one<']'> {};
+struct unit : if_must<one<'['>, unit_body, unit_close> {};
+
+// --- expressions -----------------------------------------------------------------------------
+struct expression;
+struct expect_expression;
+struct open_paren : one<'('> {};
+struct close_paren : one<')'> {};
+struct argument_list : opt<expression, star<sp, one<','>, sp, expect_expression>> {};
+struct call : seq<identifier, sp, open_paren, sp, argument_list, sp, must<close_paren>> {};
+struct symbol : identifier {};
+struct parenthesised : if_must<open_paren, sp, expect_expression, sp, close_paren> {};
+struct operand : sor<number, call, symbol, parenthesised> {};
+struct unary;
+struct expect_operand;
+struct power_operator : one<'^'> {};
+struct power : seq<operand, opt<sp, power_operator, sp, expect_operand>> {};
+struct negate : one<'-'> {};
+struct unary : sor<seq<negate, sp, expect_operand>, seq<one<'+'>, sp, expect_operand>, power> {};
+struct expect_operand : unary {};
+struct product_operator : one<'*', '/'> {};
+struct product : seq<unary, star<sp, product_operator, sp, expect_operand>> {};
+struct sum_operator : one<'+', '-'> {};
+struct expect_product : product {};
+struct sum : seq<product, star<sp, sum_operator, sp, expect_product>> {};
+// A wrapper, not a synonym: deriving from sum would make the node an "expression" and let the
+// parse tree drop the sum node that the lowering reads.
+struct expression : seq<sum> {};
+struct expect_expression : expression {};
+struct value : seq<expression, opt<sp, unit>> {};
+struct expect_value : value {};
+
+// --- statements ------------------------------------------------------------------------------
+struct version : digits {};
+struct expect_version : version {};
+struct header : seq<keyword<TAO_PEGTL_STRING("bondgraph")>, sp1, expect_version> {};
+
+struct string_literal : seq<one<'"'>, star<not_one<'"', '\n'>>, one<'"'>> {};
+struct include_path : string_literal {};
+struct include_stmt : if_must<keyword<TAO_PEGTL_STRING("include")>, sp, include_path> {};
+
+struct name : identifier {};
+struct expect_name : name {};
+struct assign : one<'='> {};
+struct expect_equals : assign {};
+struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, sp1, expect_name, sp, expect_equals, sp, expect_value> {};
+
+struct kind : sor<TAO_PEGTL_STRING("MSe"), TAO_PEGTL_STRING("MSf"), TAO_PEGTL_STRING("MTF"),
+                  TAO_PEGTL_STRING("MGY"), TAO_PEGTL_STRING("Se"), TAO_PEGTL_STRING("Sf"),
+                  TAO_PEGTL_STRING("TF"), TAO_PEGTL_STRING("GY"), one<'I', 'C', 'R', '0', '1'>> {};
+struct law_variable : one<'e', 'f'> {};
+struct law : seq<law_variable, sp, expect_equals, sp, expect_expression> {};
+struct expect_law : law {};
+struct colon : one<':'> {};
+struct element_value : sor<seq<assign, sp, expect_value>, seq<colon, sp, expect_law>> {};
+struct element_stmt : seq<kind, sp1, expect_name, sp, opt<element_value>> {};
+
+struct port : identifier {};
+struct expect_port : port {};
+struct endpoint : seq<identifier, opt<one<'.'>, expect_port>> {};
+struct expect_endpoint : endpoint {};
+struct link_stroke_head : TAO_PEGTL_STRING("->|") {};
+struct link_stroke_tail : TAO_PEGTL_STRING("|->") {};
+struct link_plain : TAO_PEGTL_STRING("->") {};
+struct link : sor<link_stroke_head, link_stroke_tail, link_plain> {};
+struct bond_name : seq<identifier, sp, colon> {};
+struct fixed : keyword<TAO_PEGTL_STRING("fixed")> {};
+struct bond_chain : seq<expect_endpoint, plus<sp, link, sp, expect_endpoint>> {};
+struct expect_bond_chain : bond_chain {};
+struct bond_stmt
+    : if_must<keyword<TAO_PEGTL_STRING("bond")>, sp1, opt<bond_name, sp>, expect_bond_chain, opt<sp1, fixed>> {};
+
+struct hint_causality : sor<keyword<TAO_PEGTL_STRING("integral")>, keyword<TAO_PEGTL_STRING("derivative")>,
+                            keyword<TAO_PEGTL_STRING("resistance")>, keyword<TAO_PEGTL_STRING("conductance")>> {};
+struct expect_hint_causality : hint_causality {};
+struct hint_strength : sor<keyword<TAO_PEGTL_STRING("fixed")>, keyword<TAO_PEGTL_STRING("preferred")>,
+                           keyword<TAO_PEGTL_STRING("indifferent")>> {};
+struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1, expect_hint_causality,
+                           opt<sp1, hint_strength>> {};
+
+struct output_stmt
+    : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
+
+struct setting_value : value {};
+struct expect_setting_value : setting_value {};
+struct setting : seq<expect_name, sp, expect_equals, sp, expect_setting_value> {};
+struct simulate_stmt
+    : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
+
+struct statement_body
+    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, simulate_stmt, element_stmt> {};
+struct statement_end : seq<sp, sor<comment, eolf>> {};
+struct expect_statement_end : statement_end {};
+struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
+
+// --- error messages, one table ---------------------------------------------------------------
+template <typename>
+inline constexpr const char* error_message = nullptr;
+template <> inline constexpr auto error_message<expect_version> = "expected the format version after 'bondgraph' (e.g. 'bondgraph 1')";
+template <> inline constexpr auto error_message<include_path> = "expected a quoted file name after 'include'";
+template <> inline constexpr auto error_message<expect_name> = "expected a name";
+template <> inline constexpr auto error_message<expect_equals> = "expected '='";
+template <> inline constexpr auto error_message<expect_value> = "expected an expression";
+template <> inline constexpr auto error_message<expect_expression> = "expected an expression";
+template <> inline constexpr auto error_message<expect_operand> = "expected an operand: a number, a name, a call or '('";
+template <> inline constexpr auto error_message<expect_product> = "expected an operand: a number, a name, a call or '('";
+template <> inline constexpr auto error_message<close_paren> = "expected ')'";
+template <> inline constexpr auto error_message<unit_body> = "expected a unit, e.g. [kg], [N/m], [m/s^2]";
+template <> inline constexpr auto error_message<unit_close> = "expected ']' to close the unit (powers are written m^2, products N*s)";
+template <> inline constexpr auto error_message<expect_digits> = "expected digits";
+template <> inline constexpr auto error_message<expect_law> = "expected a law 'e = ...' or 'f = ...'";
+template <> inline constexpr auto error_message<expect_port> = "expected a port name after '.'";
+template <> inline constexpr auto error_message<expect_endpoint> = "expected an element name";
+template <> inline constexpr auto error_message<expect_bond_chain> = "expected a bond 'a -> b', optionally chained 'a -> b -> c'";
+template <> inline constexpr auto error_message<expect_hint_causality> = "expected integral, derivative, resistance or conductance";
+template <> inline constexpr auto error_message<expect_setting_value> = "expected a value";
+template <> inline constexpr auto error_message<expect_statement_end> =
+    "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf I C R "
+    "TF MTF GY MGY 0 1), bond, hint, output, simulate";
+
+struct errors {
+  template <typename Rule>
+  static constexpr auto message = error_message<Rule>;
+};
+// Rules without a message fail quietly instead of raising (the third argument).
+template <typename Rule>
+using control = must_if<errors, normal, false>::control<Rule>;
+
+// The nodes the parse tree keeps; all other rules are transparent.
+template <typename Rule>
+using selector = parse_tree::selector<
+    Rule,
+    parse_tree::store_content::on<version, expect_version, include_path, name, expect_name, kind, law_variable,
+                                  value, expect_value, setting_value, expect_setting_value, unit, unit_name,
+                                  unit_power, unit_operator, number, symbol, call, identifier, negate, power,
+                                  product, expect_product, sum, product_operator, sum_operator, endpoint,
+                                  expect_endpoint, port, expect_port, expect_hint_causality,
+                                  link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
+                                  hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
+                                  element_stmt, bond_stmt, hint_stmt, output_stmt, simulate_stmt, law, expect_law,
+                                  assign, colon>>;
+
+}  // namespace bondgraph::bg

@@ -1,0 +1,796 @@
+#include "bondgraph/parser.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+
+#include <tao/pegtl/contrib/parse_tree.hpp>
+
+#include "bondgraph/suggest.hpp"
+#include "grammar.hpp"
+#include "units.hpp"
+
+namespace bondgraph {
+
+// ---------------------------------------------------------------------------------------------
+// SourceManager
+
+void SourceManager::add(std::string path, std::string text) { files_[std::move(path)] = std::move(text); }
+
+const std::string* SourceManager::text(const std::string& path) const {
+  auto it = files_.find(path);
+  return it == files_.end() ? nullptr : &it->second;
+}
+
+std::string SourceManager::render(const Diagnostic& d) const {
+  std::string out = d.location.to_string();
+  if (!out.empty()) out += ": ";
+  out += to_string(d.severity);
+  out += ": " + d.message + "\n";
+  if (d.location.known()) {
+    if (const std::string* t = text(d.location.file)) {
+      std::size_t begin = 0;
+      for (std::uint32_t line = 1; line < d.location.line && begin != std::string::npos; ++line) {
+        begin = t->find('\n', begin);
+        if (begin != std::string::npos) ++begin;
+      }
+      if (begin != std::string::npos && begin <= t->size()) {
+        const std::size_t end = std::min(t->find('\n', begin), t->size());
+        const std::string line = t->substr(begin, end - begin);
+        out += "  " + line + "\n  ";
+        // Keep tabs so the caret lines up under the column in a terminal.
+        for (std::uint32_t c = 1; c < d.location.column && c - 1 < line.size(); ++c) {
+          out += line[c - 1] == '\t' ? '\t' : ' ';
+        }
+        out += "^\n";
+      }
+    }
+  }
+  for (const Diagnostic& n : d.notes) out += render(n);
+  return out;
+}
+
+std::string SourceManager::render(const std::vector<Diagnostic>& ds) const {
+  std::string out;
+  for (const Diagnostic& d : ds) out += render(d);
+  return out;
+}
+
+namespace {
+
+using Node = tao::pegtl::parse_tree::node;
+namespace g = bg;
+
+template <typename... Rules>
+bool is(const Node& n) {
+  return (n.is_type<Rules>() || ...);
+}
+
+// Element declarations as written, before the builder sees them.
+struct ElementDecl {
+  std::string name;
+  ElementKind kind;
+  std::optional<Expr> value;      // "= expr [unit]"
+  std::optional<char> law_var;    // ": e = ..." or ": f = ..."
+  std::optional<Expr> law;
+  SourceLocation location;
+};
+
+struct ParamDecl {
+  std::string name;
+  Expr expression;
+  double scale = 1.0;
+  SourceLocation location;
+  std::optional<double> value;
+  bool evaluating = false;
+};
+
+struct Endpoint_ {
+  std::string element;
+  std::string port;
+  SourceLocation location;
+};
+
+struct BondDecl {
+  Endpoint_ tail, head;
+  std::string name;
+  CausalityHint hint;
+  SourceLocation location;
+};
+
+struct HintDecl {
+  std::string element;
+  std::string causality;
+  HintStrength strength = HintStrength::kPreferred;
+  SourceLocation location;
+};
+
+struct OutputDecl {
+  std::string name;
+  Expr expression;
+  SourceLocation location;
+};
+
+struct SettingDecl {
+  std::string name;
+  const Node* value = nullptr;  // valid while its file's trees live
+  Expr expression;
+  double scale = 1.0;
+  std::string text;
+  SourceLocation location;
+};
+
+const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
+const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
+
+class Parser {
+ public:
+  Parser(SourceManager& sources, const ParseOptions& options) : sources_(sources), options_(options) {}
+
+  Model run(std::string_view text, const std::string& file) {
+    parse_file(std::string(text), file);
+    return finish();
+  }
+
+ private:
+  SourceLocation at(const Node& n) const {
+    const auto p = n.begin();
+    return {p.source, static_cast<std::uint32_t>(p.line), static_cast<std::uint32_t>(p.column)};
+  }
+  void error(std::string message, SourceLocation loc, std::vector<Diagnostic> notes = {}) {
+    errors_.push_back({Severity::kError, std::move(message), std::move(loc), std::move(notes)});
+  }
+
+  void parse_file(const std::string& text, const std::string& file);
+  void missing_format(const std::string& file, int line, std::string_view text);
+  void statement(const Node& n, const std::string& file, bool& header_seen, int line);
+  Expr expression(const Node& n);
+  Expr product(const Node& n);
+  Expr unary(const std::vector<std::unique_ptr<Node>>& children, std::size_t& i);
+  Expr operand(const Node& n);
+  std::pair<Expr, double> value(const Node& n);
+  double unit_scale(const Node& unit);
+  double parameter_value(ParamDecl& p);
+  Model finish();
+  static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
+  Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
+
+  SourceManager& sources_;
+  const ParseOptions& options_;
+  std::vector<Diagnostic> errors_;
+  std::vector<Diagnostic> warnings_;
+  std::vector<std::string> include_stack_;
+  std::vector<ParamDecl> params_;
+  std::vector<ElementDecl> elements_;
+  std::vector<BondDecl> bonds_;
+  std::vector<HintDecl> hints_;
+  std::vector<OutputDecl> outputs_;
+  std::vector<SettingDecl> settings_;
+  std::vector<std::unique_ptr<Node>> trees_;  // kept alive for SettingDecl::value
+  int version_ = kFormatVersion;
+};
+
+void Parser::missing_format(const std::string& file, int line, std::string_view text) {
+  Diagnostic d{Severity::kError,
+               "missing format line: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'",
+               {file, static_cast<std::uint32_t>(line), 1}, {}};
+  // Another bond-graph tool writes YAML into files named .bg: recognise it and say so.
+  const bool yaml = text.rfind("---", 0) == 0 || text.find(": ") != std::string_view::npos ||
+                    (!text.empty() && text.back() == ':');
+  if (yaml) {
+    d.notes.push_back({Severity::kNote,
+                       "this looks like YAML, as another bond-graph tool writes into .bg files; bgsim "
+                       "reads only its own format",
+                       {}, {}});
+  }
+  errors_.push_back(std::move(d));
+}
+
+void Parser::parse_file(const std::string& text, const std::string& file) {
+  sources_.add(file, text);
+  include_stack_.push_back(file);
+  bool header_seen = false;
+  bool first_statement = true;
+  std::size_t begin = 0;
+  int line = 1;
+  while (begin <= text.size()) {
+    std::size_t end = text.find('\n', begin);
+    if (end == std::string::npos) end = text.size();
+    const char* b = text.data() + begin;
+    const char* e = text.data() + end;
+    tao::pegtl::memory_input<> in(b, e, file, begin, static_cast<std::size_t>(line), 1);
+    try {
+      auto root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in);
+      if (root && !root->children.empty()) {
+        const Node& st = *root->children.front();
+        if (first_statement && !is<g::header>(st)) {
+          missing_format(file, line, std::string_view(b, static_cast<std::size_t>(e - b)));
+          include_stack_.pop_back();
+          return;  // not our format: reading on would only produce noise
+        }
+        first_statement = false;
+        statement(st, file, header_seen, line);
+        trees_.push_back(std::move(root));
+      }
+    } catch (const tao::pegtl::parse_error& pe) {
+      const auto& pos = pe.positions().front();
+      if (first_statement) {
+        // The first statement must be the format line; say that rather than what else went wrong.
+        missing_format(file, line, std::string_view(b, static_cast<std::size_t>(e - b)));
+        include_stack_.pop_back();
+        return;
+      }
+      error(std::string(pe.message()), {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
+    }
+    if (end == text.size()) break;
+    begin = end + 1;
+    ++line;
+  }
+  if (first_statement) {
+    error("empty model: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'", {file, 1, 1});
+  }
+  include_stack_.pop_back();
+}
+
+void Parser::statement(const Node& st, const std::string& file, bool& header_seen, int line) {
+  const auto& c = st.children;
+  if (is<g::header>(st)) {
+    const int v = std::stoi(c[0]->string());
+    if (header_seen) {
+      error("a second format line", at(st));
+    } else if (v != kFormatVersion) {
+      error("unsupported format version " + c[0]->string() + "; this bgsim reads version " +
+                std::to_string(kFormatVersion),
+            at(*c[0]));
+    }
+    header_seen = true;
+    version_ = v;
+    return;
+  }
+  if (is<g::include_stmt>(st)) {
+    const std::string quoted = c[0]->string();
+    const std::string rel = quoted.substr(1, quoted.size() - 2);
+    const std::filesystem::path path = std::filesystem::path(file).parent_path() / rel;
+    const std::string key = path.lexically_normal().string();
+    for (const std::string& open : include_stack_) {
+      if (std::filesystem::path(open).lexically_normal().string() == key) {
+        std::string chain;
+        for (const std::string& f : include_stack_) chain += f + " -> ";
+        error("include cycle: " + chain + key, at(*c[0]));
+        return;
+      }
+    }
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+      error("cannot open included file '" + key + "'", at(*c[0]));
+      return;
+    }
+    std::stringstream buffer;
+    buffer << in.rdbuf();
+    parse_file(buffer.str(), key);
+    return;
+  }
+  if (is<g::param_stmt>(st)) {
+    auto [expr, scale] = value(*c[1]);
+    params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false});
+    return;
+  }
+  if (is<g::element_stmt>(st)) {
+    ElementDecl d;
+    d.kind = *kind_from_name(c[0]->string());
+    d.name = c[1]->string();
+    d.location = at(*c[1]);
+    if (c.size() > 2) {
+      if (is<g::assign>(*c[2])) {
+        auto [expr, scale] = value(*c[3]);
+        d.value = scale == 1.0 ? expr : expr * scale;
+      } else {  // colon, law
+        const Node& law = *c[3];
+        d.law_var = law.children[0]->string()[0];
+        d.law = expression(*law.children[1]);
+      }
+    }
+    elements_.push_back(std::move(d));
+    return;
+  }
+  if (is<g::bond_stmt>(st)) {
+    std::size_t i = 0;
+    std::string bond_name;
+    SourceLocation name_loc;
+    if (is<g::bond_name>(*c[0])) {
+      bond_name = c[0]->children[0]->string();
+      name_loc = at(*c[0]);
+      i = 1;
+    }
+    const bool fixed = is<g::fixed>(*c.back());
+    const std::size_t last = fixed ? c.size() - 1 : c.size();
+    auto endpoint = [this](const Node& n) {
+      Endpoint_ ep{n.children[0]->string(), n.children.size() > 1 ? n.children[1]->string() : "", at(n)};
+      return ep;
+    };
+    std::vector<BondDecl> chain;
+    bool any_stroke = false;
+    for (std::size_t k = i; k + 2 < last + 1 && k + 1 < last; k += 2) {
+      BondDecl bd;
+      bd.tail = endpoint(*c[k]);
+      bd.head = endpoint(*c[k + 2]);
+      bd.location = bd.tail.location;
+      const Node& link = *c[k + 1];
+      if (!is<g::link_plain>(link)) {
+        bd.hint.strength = fixed ? HintStrength::kFixed : HintStrength::kPreferred;
+        // ->| puts the causal stroke at the head: the head receives the effort, the tail sets it.
+        bd.hint.sets_effort = is<g::link_stroke_head>(link);
+      }
+      any_stroke = any_stroke || !is<g::link_plain>(link);
+      chain.push_back(bd);
+    }
+    if (fixed && !any_stroke) {
+      error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'", at(*c.back()));
+    }
+    if (!bond_name.empty()) {
+      if (chain.size() != 1) {
+        error("a bond name names one bond; this chain has " + std::to_string(chain.size()), name_loc);
+      } else {
+        chain[0].name = bond_name;
+      }
+    }
+    bonds_.insert(bonds_.end(), chain.begin(), chain.end());
+    return;
+  }
+  if (is<g::hint_stmt>(st)) {
+    HintDecl h{c[0]->string(), c[1]->string(), HintStrength::kPreferred, at(*c[0])};
+    if (c.size() > 2) {
+      const std::string s = c[2]->string();
+      h.strength = s == "fixed" ? HintStrength::kFixed : s == "indifferent" ? HintStrength::kIndifferent
+                                                                             : HintStrength::kPreferred;
+    }
+    hints_.push_back(h);
+    return;
+  }
+  if (is<g::output_stmt>(st)) {
+    outputs_.push_back({c[0]->string(), expression(*c[1]), at(*c[0])});
+    return;
+  }
+  if (is<g::simulate_stmt>(st)) {
+    for (const auto& s : c) {
+      SettingDecl sd;
+      sd.name = s->children[0]->string();
+      sd.location = at(*s->children[0]);
+      const Node& v = *s->children[1];
+      sd.text = v.string();
+      auto [expr, scale] = value(v);
+      sd.expression = expr;
+      sd.scale = scale;
+      settings_.push_back(std::move(sd));
+    }
+    return;
+  }
+  (void)line;
+}
+
+std::pair<Expr, double> Parser::value(const Node& n) {
+  // value: expression [unit]
+  const Node& e = *n.children[0];
+  Expr expr = expression(e);
+  double scale = 1.0;
+  if (n.children.size() > 1) scale = unit_scale(*n.children[1]);
+  return {expr, scale};
+}
+
+double Parser::unit_scale(const Node& unit) {
+  double scale = 1.0;
+  bool divide = false;
+  for (std::size_t k = 0; k < unit.children.size(); ++k) {
+    const Node& f = *unit.children[k];
+    if (is<g::unit_operator>(f)) {
+      divide = f.string() == "/";
+      continue;
+    }
+    if (!is<g::unit_name>(f)) continue;
+    int power = 1;
+    if (k + 1 < unit.children.size() && is<g::unit_power>(*unit.children[k + 1])) {
+      power = std::stoi(unit.children[k + 1]->string().substr(1));
+    }
+    const std::string name = f.string();
+    const auto u = units::find(name);
+    if (!u) {
+      std::vector<std::string> names = units::names();
+      std::string msg = "unknown unit '" + name + "'";
+      if (auto m = closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, at(f));
+      continue;
+    }
+    const double factor = std::pow(u->scale, power);
+    scale = divide ? scale / factor : scale * factor;
+  }
+  return scale;
+}
+
+Expr Parser::expression(const Node& n) {
+  // sum: product (sum_operator product)*
+  if (!is<g::sum>(n)) return operand(n);
+  Expr out = product(*n.children[0]);
+  for (std::size_t k = 1; k + 1 < n.children.size(); k += 2) {
+    const Expr rhs = product(*n.children[k + 1]);
+    out = n.children[k]->string() == "+" ? out + rhs : out - rhs;
+  }
+  return out;
+}
+
+Expr Parser::product(const Node& n) {
+  // product: unary (product_operator unary)*, where a unary is negate* power
+  std::size_t i = 0;
+  Expr out = unary(n.children, i);
+  while (i < n.children.size()) {
+    const bool divide = n.children[i]->string() == "/";
+    ++i;
+    const Expr rhs = unary(n.children, i);
+    out = divide ? out / rhs : out * rhs;
+  }
+  return out;
+}
+
+Expr Parser::unary(const std::vector<std::unique_ptr<Node>>& children, std::size_t& i) {
+  bool negative = false;
+  while (i < children.size() && is<g::negate>(*children[i])) {
+    negative = !negative;
+    ++i;
+  }
+  const Node& p = *children[i++];
+  // power: operand [negate* power]
+  Expr base = operand(*p.children[0]);
+  if (p.children.size() > 1) {
+    std::size_t j = 1;
+    base = pow(base, unary(p.children, j));
+  }
+  return negative ? -base : base;
+}
+
+Expr Parser::operand(const Node& n) {
+  if (is<g::number>(n)) return std::stod(n.string());
+  if (is<g::symbol>(n)) return Expr::symbol(n.string());
+  if (is<g::sum>(n)) return expression(n);
+  if (is<g::product, g::expect_product>(n)) return product(n);
+  if (is<g::power>(n)) {
+    Expr base = operand(*n.children[0]);
+    if (n.children.size() > 1) {
+      std::size_t j = 1;
+      base = pow(base, unary(n.children, j));
+    }
+    return base;
+  }
+  if (is<g::call>(n)) {
+    const std::string fname = n.children[0]->string();
+    std::vector<Expr> args;
+    for (std::size_t k = 1; k < n.children.size(); ++k) args.push_back(expression(*n.children[k]));
+    // Bond-graph accessors, resolved once the graph exists: effort(x), flow(x), state(x), der(x).
+    if (fname == "effort" || fname == "flow" || fname == "state" || fname == "der") {
+      if (args.size() != 1 || !args[0].is_symbol()) {
+        error(fname + "() takes one name: a bond, an element or a state", at(n));
+        return 0.0;
+      }
+      return Expr::symbol("@" + fname + ":" + args[0].name() + ":" + std::to_string(at(n).line) + ":" +
+                          std::to_string(at(n).column));
+    }
+    const auto f = function_from_name(fname);
+    if (!f) {
+      std::vector<std::string> names = {"effort", "flow", "state", "der"};
+      for (int k = 0; k <= static_cast<int>(Function::kMax); ++k) {
+        names.emplace_back(function_name(static_cast<Function>(k)));
+      }
+      std::string msg = "unknown function '" + fname + "'";
+      if (auto m = closest_match(fname, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, at(*n.children[0]));
+      return 0.0;
+    }
+    if (static_cast<int>(args.size()) != function_arity(*f)) {
+      error(fname + " takes " + std::to_string(function_arity(*f)) + " argument(s), got " +
+                std::to_string(args.size()),
+            at(n));
+      return 0.0;
+    }
+    return Expr::call(*f, std::move(args));
+  }
+  error("internal: unexpected expression node " + std::string(n.type), at(n));
+  return 0.0;
+}
+
+double Parser::parameter_value(ParamDecl& p) {
+  if (p.value) return *p.value;
+  if (p.evaluating) {
+    error("parameter '" + p.name + "' depends on itself", p.location);
+    p.value = 0.0;
+    return 0.0;
+  }
+  p.evaluating = true;
+  std::vector<std::string> names;
+  for (const ParamDecl& q : params_) names.push_back(q.name);
+  const double v = p.expression.evaluate([&](const std::string& name) {
+    for (ParamDecl& q : params_) {
+      if (q.name == name) return parameter_value(q);
+    }
+    std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
+    if (auto m = closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+    error(msg, p.location);
+    return 0.0;
+  }) * p.scale;
+  p.evaluating = false;
+  p.value = v;
+  return v;
+}
+
+Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where) {
+  return e.substitute([&](const std::string& name) -> std::optional<Expr> {
+    if (name.empty() || name[0] != '@') return std::nullopt;
+    const auto c1 = name.find(':');
+    const auto c2 = name.find(':', c1 + 1);
+    const std::string fn = name.substr(1, c1 - 1);
+    const std::string target = name.substr(c1 + 1, c2 - c1 - 1);
+    if (fn == "effort" || fn == "flow") {
+      std::optional<BondId> b = graph.find_bond(target);
+      if (!b) {
+        if (auto el = graph.find_element(target); el && graph.bonds_of(*el).size() == 1) b = graph.bonds_of(*el)[0];
+      }
+      if (!b) {
+        error(fn + "(" + target + "): no bond, and no element with a single bond, is called '" + target + "'", where);
+        return Expr(0.0);
+      }
+      return Expr::symbol((fn == "effort" ? "e_" : "f_") + graph.bond(*b).name);
+    }
+    // state(x) and der(x): x is a state name or a storage element's name.
+    std::string state = target;
+    if (auto el = graph.find_element(target); el && is_storage(graph.element(*el).kind)) {
+      state = (graph.element(*el).kind == ElementKind::kI ? "p_" : "q_") + target;
+    }
+    return Expr::symbol(fn == "der" ? "der_" + state : state);
+  });
+}
+
+// An element whose declaration had an error still exists for the bonds that name it, so that
+// one mistake gives one message; the model is rejected anyway.
+void Parser::placeholder(BondGraphBuilder& b, const ElementDecl& d) {
+  if (is_storage(d.kind) || d.kind == ElementKind::kR) {
+    b.add_storage_or_r(d.name, d.kind, ConstitutiveLaw::linear(1.0), d.location);
+  } else {
+    b.add_element(d.name, d.kind, 1.0, d.location);
+  }
+}
+
+Model Parser::finish() {
+  // Overrides: parameters and settings.
+  for (const auto& [key, text] : options_.overrides) {
+    const std::string line = "param " + key + " = " + text;
+    tao::pegtl::memory_input<> in(line, "--set");
+    std::unique_ptr<Node> root;
+    try {
+      root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in);
+    } catch (const tao::pegtl::parse_error& pe) {
+      error("--set " + key + "=" + text + ": " + std::string(pe.message()), {});
+      continue;
+    }
+    if (!root || root->children.empty() || !is<g::param_stmt>(*root->children[0])) {
+      error("--set " + key + "=" + text + ": expected name=value", {});
+      continue;
+    }
+    const Node& st = *root->children[0];
+    bool found = false;
+    for (ParamDecl& p : params_) {
+      if (p.name != key) continue;
+      auto [expr, scale] = value(*st.children[1]);
+      p.expression = expr;
+      p.scale = scale;
+      found = true;
+    }
+    if (!found && kSettings.count(key) != 0) {
+      SettingDecl sd;
+      sd.name = key;
+      sd.text = st.children[1]->string();
+      auto [expr, scale] = value(*st.children[1]);
+      sd.expression = expr;
+      sd.scale = scale;
+      settings_.push_back(std::move(sd));
+      found = true;
+    }
+    if (!found) {
+      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+      for (const ParamDecl& p : params_) names.push_back(p.name);
+      std::string msg = "--set: no parameter or setting is called '" + key + "'";
+      if (auto m = closest_match(key, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, {});
+    }
+    trees_.push_back(std::move(root));
+  }
+
+  BondGraphBuilder b;
+  for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
+  for (const ElementDecl& d : elements_) {
+    const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
+    if (is_storage(d.kind) || d.kind == ElementKind::kR) {
+      ConstitutiveLaw law;
+      if (d.value) {
+        law = ConstitutiveLaw::linear(*d.value);
+      } else if (d.law) {
+        const char var = *d.law_var;
+        if (d.kind == ElementKind::kI && var != 'f') {
+          error(who + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'", d.location);
+          placeholder(b, d);
+          continue;
+        }
+        if (d.kind == ElementKind::kC && var != 'e') {
+          error(who + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'", d.location);
+          placeholder(b, d);
+          continue;
+        }
+        law = var == 'e' ? ConstitutiveLaw::effort(*d.law) : ConstitutiveLaw::flow(*d.law);
+      } else {
+        const char* what = d.kind == ElementKind::kI ? "inertia" : d.kind == ElementKind::kC ? "compliance" : "resistance";
+        error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" + what +
+                  ">' or a law '" + std::string(kind_name(d.kind)) + " " + d.name + " : " +
+                  (d.kind == ElementKind::kI ? "f" : "e") + " = ...'",
+              d.location);
+        placeholder(b, d);
+        continue;
+      }
+      b.add_storage_or_r(d.name, d.kind, law, d.location);
+      continue;
+    }
+    if (d.law) {
+      error(who + " takes a value '= ...', not a law", d.location);
+      placeholder(b, d);
+      continue;
+    }
+    if (is_junction(d.kind)) {
+      if (d.value) error("junction '" + d.name + "' takes no value", d.location);
+      b.add_junction(d.name, d.kind, d.location);
+      continue;
+    }
+    if (!d.value) {
+      error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+                (is_source(d.kind) ? "source value or signal" : "modulus") + ">'",
+            d.location);
+      placeholder(b, d);
+      continue;
+    }
+    b.add_element(d.name, d.kind, *d.value, d.location);
+  }
+  for (const BondDecl& bd : bonds_) {
+    b.add_bond({bd.tail.element, bd.tail.port}, {bd.head.element, bd.head.port}, {bd.name, bd.hint, bd.location});
+  }
+  std::unordered_map<std::string, const ElementDecl*> by_name;
+  for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
+  for (const HintDecl& h : hints_) {
+    auto it = by_name.find(h.element);
+    if (it == by_name.end()) {
+      b.set_hint(h.element, {});  // the builder reports the unknown name with a suggestion
+      continue;
+    }
+    const ElementKind k = it->second->kind;
+    const bool storage_word = h.causality == "integral" || h.causality == "derivative";
+    if ((is_storage(k) && !storage_word) || (k == ElementKind::kR && storage_word) ||
+        (!is_storage(k) && k != ElementKind::kR)) {
+      error("hint '" + h.causality + "' does not apply to '" + h.element + "' (" + std::string(kind_name(k)) +
+                "); I and C take integral or derivative, R takes resistance or conductance",
+            h.location);
+      continue;
+    }
+    CausalityHint hint;
+    if (h.causality == "integral") hint = CausalityHint::integral(k, h.strength);
+    if (h.causality == "derivative") hint = CausalityHint::derivative(k, h.strength);
+    if (h.causality == "resistance") hint = {h.strength, true};
+    if (h.causality == "conductance") hint = {h.strength, false};
+    b.set_hint(h.element, hint);
+  }
+
+  SimulationSettings simulation;
+  for (const SettingDecl& s : settings_) {
+    if (kSettings.count(s.name) == 0) {
+      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+      std::string msg = "unknown simulation setting '" + s.name + "'";
+      if (auto m = closest_match(s.name, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, s.location);
+      continue;
+    }
+    if (s.name == "solver") {
+      // A solver name like cvode-bdf parses as the expression cvode − bdf: take the text.
+      std::string name = s.text;
+      name.erase(std::remove_if(name.begin(), name.end(), [](char ch) { return ch == ' ' || ch == '\t'; }), name.end());
+      if (kSolvers.count(name) == 0) {
+        std::vector<std::string> names(kSolvers.begin(), kSolvers.end());
+        std::string msg = "unknown solver '" + name + "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida";
+        error(msg, s.location);
+        continue;
+      }
+      simulation.solver = name;
+      continue;
+    }
+    double v = 0.0;
+    try {
+      std::unordered_map<std::string, double> values;
+      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+      v = s.expression.evaluate(values) * s.scale;
+    } catch (const EvaluationError& e) {
+      error("simulation setting '" + s.name + "': " + e.what(), s.location);
+      continue;
+    }
+    if (!std::isfinite(v) || v <= 0.0) {
+      error("simulation setting '" + s.name + "' must be positive, got " + format_number(v), s.location);
+      continue;
+    }
+    if (s.name == "t_end") simulation.t_end = v;
+    if (s.name == "dt") simulation.dt = v;
+    if (s.name == "rtol") simulation.rtol = v;
+    if (s.name == "atol") simulation.atol = v;
+  }
+  std::optional<BondGraph> graph;
+  try {
+    graph = std::move(b).build();
+  } catch (const ModelError& e) {
+    errors_.insert(errors_.end(), e.diagnostics().begin(), e.diagnostics().end());
+  }
+  if (!graph) throw ModelError(std::move(errors_));
+  Model model{std::move(*graph), {}, simulation, version_, {}};
+  for (const OutputDecl& o : outputs_) {
+    OutputRequest r;
+    r.name = o.name;
+    const Expr& e = o.expression;
+    if (e.is_symbol() && e.name()[0] == '@') {
+      const std::string& n = e.name();
+      const auto c1 = n.find(':');
+      const auto c2 = n.find(':', c1 + 1);
+      const std::string fn = n.substr(1, c1 - 1);
+      r.target = n.substr(c1 + 1, c2 - c1 - 1);
+      r.kind = fn == "effort"  ? OutputRequest::Kind::kEffort
+               : fn == "flow"  ? OutputRequest::Kind::kFlow
+               : fn == "state" ? OutputRequest::Kind::kState
+                               : OutputRequest::Kind::kStateDerivative;
+      const BondGraph& g = model.graph;
+      if (r.kind == OutputRequest::Kind::kState || r.kind == OutputRequest::Kind::kStateDerivative) {
+        if (auto el = g.find_element(r.target); el && is_storage(g.element(*el).kind)) {
+          r.target = (g.element(*el).kind == ElementKind::kI ? "p_" : "q_") + r.target;
+        } else if (!((r.target.rfind("p_", 0) == 0 || r.target.rfind("q_", 0) == 0) &&
+                     g.find_element(r.target.substr(2)) &&
+                     is_storage(g.element(*g.find_element(r.target.substr(2))).kind))) {
+          error(fn + "(" + r.target + "): no storage element or state is called '" + r.target + "'", o.location);
+        }
+      } else {
+        const auto el = g.find_element(r.target);
+        if (!g.find_bond(r.target) && !(el && g.bonds_of(*el).size() == 1)) {
+          error(fn + "(" + r.target + "): no bond, and no element with a single bond, is called '" + r.target + "'",
+                o.location);
+        }
+      }
+    } else {
+      r.kind = OutputRequest::Kind::kExpression;
+      r.expression = resolve_placeholders(e, model.graph, o.location);
+    }
+    model.outputs.push_back(std::move(r));
+  }
+  if (!errors_.empty()) throw ModelError(std::move(errors_));
+  model.warnings = model.graph.warnings();
+  return model;
+}
+
+}  // namespace
+
+Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
+                  const ParseOptions& options) {
+  return Parser(sources, options).run(text, file_name);
+}
+
+Model load_model(const std::filesystem::path& path, SourceManager& sources, const ParseOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw ModelError({{Severity::kError, "cannot open '" + path.string() + "'", {}, {}}});
+  }
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return parse_model(buffer.str(), path.string(), sources, options);
+}
+
+}  // namespace bondgraph

@@ -1,0 +1,245 @@
+#include "bondgraph/parser.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <doctest/doctest.h>
+
+#include "bondgraph/causality.hpp"
+#include "bondgraph/equations.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path kSource = BONDGRAPH_SOURCE_DIR;
+
+std::string read(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+Model parse(const std::string& text, ParseOptions o = {}) {
+  SourceManager sources;
+  try {
+    return parse_model(text, "m.bg", sources, o);
+  } catch (const ModelError& e) {
+    FAIL(sources.render(e.diagnostics()));
+    throw;
+  }
+}
+
+std::string errors(const std::string& text, ParseOptions o = {}) {
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources, o);
+  } catch (const ModelError& e) {
+    return sources.render(e.diagnostics());
+  }
+  return "";
+}
+
+double param(const Model& m, const std::string& name) { return *m.graph.parameter_value(name); }
+
+// What `bgsim check` reports, followed by the explicit equations: the golden text of a model.
+std::string describe(const Model& m) {
+  const CausalityResult c = assign_causality(m.graph);
+  std::string out = std::to_string(m.graph.num_elements()) + " elements, " + std::to_string(m.graph.num_bonds()) +
+                    " bonds, " + std::to_string(c.num_states()) + " states; causality: " + to_string(c.classification) + "\n";
+  DerivationOptions o;
+  o.outputs = m.outputs;
+  const EquationSystem s = derive_equations(m.graph, c, o);
+  for (std::size_t i = 0; i < s.states().size(); ++i) {
+    out += "d" + s.states()[i].name + "/dt = " + s.explicit_state_equations()[i].to_string() + "\n";
+  }
+  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+    out += s.outputs()[k].name + " = " + s.explicit_outputs()[k].to_string() + "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("Language: expressions keep the usual precedence and associativity") {
+  const Model m = parse(
+      "bondgraph 1\n"
+      "param a = 2 - 3 - 4\n"       // left associative: −5
+      "param b = 2 ^ 3 ^ 2\n"       // right associative: 512
+      "param c = -2 ^ 2\n"          // −(2²) = −4
+      "param d = 2 * (3 + 4) / 7\n" // 2
+      "param e = sqrt(16) + abs(-3) + atan2(0, 1)\n"
+      "param f = .5e1 + 1.\n"       // 6
+      "param g = a * b\n");         // parameters may use parameters
+  CHECK(param(m, "a") == -5.0);
+  CHECK(param(m, "b") == 512.0);
+  CHECK(param(m, "c") == -4.0);
+  CHECK(param(m, "d") == 2.0);
+  CHECK(param(m, "e") == 7.0);
+  CHECK(param(m, "f") == 6.0);
+  CHECK(param(m, "g") == -2560.0);
+}
+
+TEST_CASE("Language: units scale values to SI") {
+  const Model m = parse(
+      "bondgraph 1\n"
+      "param v = 100 [km/h]\n"
+      "param k = 375 [kN/m]\n"
+      "param c = 31.895 [kN*s/m]\n"
+      "param a = 1 [m/s^2]\n"
+      "param w = 60 [rpm]\n"
+      "param x = 3 [mm]\n");
+  CHECK(param(m, "v") == doctest::Approx(100.0 / 3.6));
+  CHECK(param(m, "k") == doctest::Approx(375e3));
+  CHECK(param(m, "c") == doctest::Approx(31895.0));
+  CHECK(param(m, "a") == 1.0);
+  CHECK(param(m, "w") == doctest::Approx(2 * M_PI));
+  CHECK(param(m, "x") == doctest::Approx(3e-3));
+}
+
+TEST_CASE("Language: outputs naming nothing are errors with the name") {
+  CHECK(errors("bondgraph 1\nSe F = 1\nI m = 1\nbond F -> m\noutput v = flow(nowhere)\n") ==
+        "m.bg:5:8: error: flow(nowhere): no bond, and no element with a single bond, is called 'nowhere'\n"
+        "  output v = flow(nowhere)\n"
+        "         ^\n");
+}
+
+TEST_CASE("Language: a model's parts arrive in the graph as written") {
+  const Model m = parse(
+      "bondgraph 1\n"
+      "param c = 2\n"
+      "Se F = force\n"
+      "1 v\n"
+      "I mass = 3 [kg]\n"
+      "C spring : e = 4*q + q^3\n"
+      "R damper : e = c*f + 0.5*f*abs(f)\n"
+      "TF lever = 2\n"
+      "1 tip\n"
+      "R tipdamp = 1\n"
+      "bond F ->| v -> mass\n"
+      "bond v -> spring\n"
+      "bond v -> damper\n"
+      "bond lin: v -> lever.p1\n"
+      "bond lever.p2 ->| tip -> tipdamp fixed\n"
+      "hint mass integral fixed\n"
+      "output a = der(mass) / 3\n"
+      "output s = effort(spring)\n"
+      "output w = flow(lin)\n"
+      "simulate t_end = 2 [min], dt = 5 [ms], solver = cvode-adams, rtol = 1e-8\n");
+  const BondGraph& g = m.graph;
+  CHECK(g.num_elements() == 8);
+  REQUIRE(g.num_bonds() == 7);
+  // F ->| v: the stroke at v, so F sets the effort, preferred.
+  CHECK(g.bond(0).hint.strength == HintStrength::kPreferred);
+  CHECK(g.bond(0).hint.sets_effort);
+  CHECK_FALSE(g.bond(1).hint.active());
+  CHECK(g.bond(4).name == "lin");
+  CHECK(g.bond(4).head_port == Port::kP1);
+  CHECK(g.bond(5).tail_port == Port::kP2);
+  CHECK(g.bond(5).hint.strength == HintStrength::kFixed);  // 'fixed' applies to the stroked link
+  CHECK_FALSE(g.bond(6).hint.active());
+  const Element& spring = g.element(*g.find_element("spring"));
+  CHECK(spring.law.form == ConstitutiveLaw::Form::kEffortOf);
+  CHECK(spring.law.expression.to_string() == "4*q + q^3");
+  const Element& damper = g.element(*g.find_element("damper"));
+  CHECK(damper.law.expression.to_string() == "c*f + 0.5*f*abs(f)");
+  CHECK(g.element(*g.find_element("mass")).hint.strength == HintStrength::kFixed);
+  REQUIRE(m.outputs.size() == 3);
+  CHECK(m.outputs[0].kind == OutputRequest::Kind::kExpression);
+  CHECK(m.outputs[0].expression.to_string() == "0.3333333333333333*der_p_mass");
+  CHECK(m.outputs[1].kind == OutputRequest::Kind::kEffort);
+  CHECK(m.outputs[1].target == "spring");
+  CHECK(m.outputs[2].kind == OutputRequest::Kind::kFlow);
+  CHECK(m.simulation.t_end == 120.0);
+  CHECK(m.simulation.dt == doctest::Approx(5e-3));
+  CHECK(m.simulation.solver == "cvode-adams");
+  CHECK(m.simulation.rtol == 1e-8);
+}
+
+TEST_CASE("Language: --set overrides parameters and settings, with units") {
+  ParseOptions o;
+  o.overrides = {{"k", "20 [kN/m]"}, {"t_end", "3"}, {"solver", "rk4"}};
+  const Model m = parse("bondgraph 1\nparam k = 1\nsimulate t_end = 10\n", o);
+  CHECK(param(m, "k") == 20e3);
+  CHECK(m.simulation.t_end == 3.0);
+  CHECK(m.simulation.solver == "rk4");
+  ParseOptions bad;
+  bad.overrides = {{"kk", "1"}};
+  CHECK(errors("bondgraph 1\nparam k = 1\n", bad) ==
+        "error: --set: no parameter or setting is called 'kk'; did you mean 'k'?\n");
+}
+
+TEST_CASE("Language: includes are read relative to the including file") {
+  const fs::path dir = fs::temp_directory_path() / "bondgraph_include_test";
+  fs::create_directories(dir / "parts");
+  std::ofstream(dir / "parts" / "params.bg") << "bondgraph 1\nparam m = 2 [kg]\n";
+  std::ofstream(dir / "model.bg") << "bondgraph 1\ninclude \"parts/params.bg\"\nSe F = 1\nI mass = m\nbond F -> mass\n";
+  SourceManager sources;
+  const Model m = load_model(dir / "model.bg", sources);
+  CHECK(param(m, "m") == 2.0);
+  CHECK(m.graph.num_bonds() == 1);
+  fs::remove_all(dir);
+}
+
+// Every file in tests/parser/fail is a model with mistakes; beside it, the exact diagnostics.
+TEST_CASE("Language: the failing models give exactly their expected diagnostics") {
+  const fs::path dir = kSource / "tests" / "parser" / "fail";
+  const fs::path saved = fs::current_path();
+  fs::current_path(dir);  // diagnostics name files as given: relative to this folder
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".bg") continue;
+    ++count;
+    const std::string name = entry.path().filename().string();
+    SourceManager sources;
+    std::string got;
+    try {
+      const Model m = load_model(name, sources);
+      got = sources.render(m.warnings);
+      const CausalityResult c = assign_causality(m.graph);
+      got += sources.render(c.diagnostics(m.graph));
+    } catch (const ModelError& e) {
+      got = sources.render(e.diagnostics());
+    }
+    INFO("model ", name);
+    CHECK(got == read(entry.path().parent_path() / (entry.path().stem().string() + ".expected")));
+  }
+  fs::current_path(saved);
+  CHECK(count >= 19);
+}
+
+// Every model in models/examples parses, and gives the equations written beside it in
+// tests/parser/expected (checked by hand against the physics; tests/core derives the same
+// systems from graphs built in code).
+TEST_CASE("Language: the example models give their expected equations") {
+  const fs::path dir = kSource / "models" / "examples";
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".bg") continue;
+    ++count;
+    SourceManager sources;
+    INFO("model ", entry.path().filename().string());
+    try {
+      const Model m = load_model(entry.path(), sources);
+      CHECK(describe(m) == read(kSource / "tests" / "parser" / "expected" / (entry.path().stem().string() + ".txt")));
+    } catch (const ModelError& e) {
+      FAIL(sources.render(e.diagnostics()));
+    }
+  }
+  CHECK(count >= 8);
+}
+
+TEST_CASE("Language: the series RLC file reproduces the closed-form natural frequency") {
+  SourceManager sources;
+  const Model m = load_model(kSource / "models" / "examples" / "series_rlc.bg", sources);
+  const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph));
+  // ẍ + (R/L) ẋ + x/(LC) = 0 with R = 2, L = 1, C = 0.25: λ = −1 ± j√3.
+  const Eigen::MatrixXd a = s.linear().A;
+  CHECK(a.trace() == doctest::Approx(-2.0));
+  CHECK(a.determinant() == doctest::Approx(4.0));
+}
