@@ -5,6 +5,7 @@ option(BONDGRAPH_WERROR "Treat compiler warnings as errors" OFF)
 option(BONDGRAPH_BUILD_TESTS "Build the doctest suite and register it with ctest" ON)
 option(BONDGRAPH_BUILD_BENCHMARKS "Build the Google Benchmark programs (never run by ctest)" ON)
 option(BONDGRAPH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(BONDGRAPH_FUZZ "Build the libFuzzer targets (clang only)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -35,6 +36,13 @@ if(BONDGRAPH_SANITIZE)
   target_compile_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined
                                                       -fno-sanitize-recover=all -fno-omit-frame-pointer)
   target_link_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(BONDGRAPH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "BONDGRAPH_FUZZ needs clang (libFuzzer)")
+  endif()
+  # Coverage for libFuzzer in the libraries; the fuzz target itself links the fuzzer.
+  target_compile_options(bondgraph_warnings INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 
 add_subdirectory(libbondgraph)

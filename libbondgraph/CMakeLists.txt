@@ -3,6 +3,7 @@ add_library(bondgraph
   src/causality.cpp
   src/compiled.cpp
   src/diagnostic.cpp
+  src/diagram.cpp
   src/element.cpp
   src/equations.cpp
   src/examples.cpp

@@ -6,6 +6,7 @@ add_executable(core_tests
   core/bond_graph_test.cpp
   core/causality_test.cpp
   core/compiled_test.cpp
+  core/diagram_test.cpp
   core/equations_test.cpp
   core/export_test.cpp
   core/expression_test.cpp
@@ -38,6 +39,10 @@ add_test(NAME bgsim.check_fails COMMAND bgsim check ${CMAKE_CURRENT_SOURCE_DIR}/
 set_tests_properties(bgsim.check_fails PROPERTIES WILL_FAIL TRUE)
 add_test(NAME bgsim.equations_json COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --format json)
 set_tests_properties(bgsim.equations_json PROPERTIES PASS_REGULAR_EXPRESSION "\"format\": \"bondgraph-equations\"")
+# A real Graphviz run: the SVG exists and is an SVG.
+add_test(NAME bgsim.draw_svg
+  COMMAND sh -c "rm -f qcar.svg && '$<TARGET_FILE:bgsim>' draw '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o qcar.svg && grep -q '<svg' qcar.svg"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.bad_command COMMAND bgsim frobnicate)
@@ -50,6 +55,10 @@ set_tests_properties(bgsim.demo_latex PROPERTIES PASS_REGULAR_EXPRESSION "begin\
 add_test(NAME bgsim.demo_c_compiles
   COMMAND sh -c "rm -rf out && mkdir out && '$<TARGET_FILE:bgsim>' demo --format c -o out/qcar.c && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c out/qcar.c -o out/qcar.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+
+if(BONDGRAPH_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(BONDGRAPH_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -3,6 +3,8 @@
 // file with several syntax errors reports all of them. Error messages live in one table below,
 // keyed by rule: a rule with a message raises it when it fails (PEGTL must_if).
 
+#include <type_traits>
+
 #include <tao/pegtl.hpp>
 
 namespace bondgraph::bg {
@@ -156,9 +158,57 @@ struct errors {
   template <typename Rule>
   static constexpr auto message = error_message<Rule>;
 };
-// Rules without a message fail quietly instead of raising (the third argument).
+// Nesting depth of expressions, bounded so that no input can exhaust the stack: every level of
+// parentheses, unary sign or power costs a few recursive calls of the parser.
+struct nesting {
+  int depth = 0;
+  static constexpr int kLimit = 200;
+};
+
+template <typename T, typename First, typename... Rest>
+T* find_state(First& first, Rest&... rest) {
+  if constexpr (std::is_same_v<std::decay_t<First>, T>) {
+    return &first;
+  } else if constexpr (sizeof...(Rest) > 0) {
+    return find_state<T>(rest...);
+  } else {
+    return nullptr;
+  }
+}
+
+// Rules without a message fail quietly instead of raising (the third argument to must_if).
 template <typename Rule>
-using control = must_if<errors, normal, false>::control<Rule>;
+struct control : must_if<errors, normal, false>::control<Rule> {
+  using base = must_if<errors, normal, false>::control<Rule>;
+  static constexpr bool counted = std::is_same_v<Rule, unary> || std::is_same_v<Rule, expect_operand>;
+
+  template <typename ParseInput, typename... States>
+  static void start(const ParseInput& in, States&... st) {
+    base::start(in, st...);
+    if constexpr (counted) {
+      if (nesting* n = find_state<nesting>(st...); n != nullptr && ++n->depth > nesting::kLimit) {
+        n->depth = 0;
+        throw parse_error("expression nested too deeply (more than 200 levels)", in);
+      }
+    }
+  }
+  template <typename ParseInput, typename... States>
+  static void success(const ParseInput& in, States&... st) {
+    if constexpr (counted) leave(st...);
+    base::success(in, st...);
+  }
+  template <typename ParseInput, typename... States>
+  static void failure(const ParseInput& in, States&... st) {
+    if constexpr (counted) leave(st...);
+    base::failure(in, st...);
+  }
+
+ private:
+  template <typename... States>
+  static void leave(States&... st) {
+    if (nesting* n = find_state<nesting>(st...); n != nullptr && n->depth > 0) --n->depth;
+  }
+};
 
 // The nodes the parse tree keeps; all other rules are transparent.
 template <typename Rule>
@@ -172,6 +222,9 @@ using selector = parse_tree::selector<
                                   link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
                                   hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
                                   element_stmt, bond_stmt, hint_stmt, output_stmt, simulate_stmt, law, expect_law,
-                                  assign, colon>>;
+                                  assign, colon>,
+    // Selected so that the nesting counter in `control` sees them; folded away when they hold a
+    // single child, so that the tree keeps its shape.
+    parse_tree::fold_one::on<unary, expect_operand>>;
 
 }  // namespace bondgraph::bg

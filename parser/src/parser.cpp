@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -67,6 +68,21 @@ namespace {
 using Node = tao::pegtl::parse_tree::node;
 namespace g = bg;
 
+// Conversions that report overflow instead of throwing.
+std::optional<int> to_int(const std::string& text) {
+  int v = 0;
+  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (ec != std::errc() || ptr != text.data() + text.size()) return std::nullopt;
+  return v;
+}
+
+std::optional<double> to_double(const std::string& text) {
+  double v = 0.0;
+  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
 template <typename... Rules>
 bool is(const Node& n) {
   return (n.is_type<Rules>() || ...);
@@ -126,6 +142,10 @@ struct SettingDecl {
   SourceLocation location;
 };
 
+constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;  // a model larger than this is not a model
+constexpr std::size_t kMaxIncludeDepth = 64;
+constexpr int kMaxParameterDepth = 1000;  // parameters defined through parameters, this deep
+
 const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
 const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
 
@@ -174,6 +194,7 @@ class Parser {
   std::vector<SettingDecl> settings_;
   std::vector<std::unique_ptr<Node>> trees_;  // kept alive for SettingDecl::value
   int version_ = kFormatVersion;
+  int parameter_depth_ = 0;
 };
 
 void Parser::missing_format(const std::string& file, int line, std::string_view text) {
@@ -206,7 +227,8 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
     const char* e = text.data() + end;
     tao::pegtl::memory_input<> in(b, e, file, begin, static_cast<std::size_t>(line), 1);
     try {
-      auto root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in);
+      g::nesting depth;
+      auto root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in, depth);
       if (root && !root->children.empty()) {
         const Node& st = *root->children.front();
         if (first_statement && !is<g::header>(st)) {
@@ -241,7 +263,7 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
 void Parser::statement(const Node& st, const std::string& file, bool& header_seen, int line) {
   const auto& c = st.children;
   if (is<g::header>(st)) {
-    const int v = std::stoi(c[0]->string());
+    const int v = to_int(c[0]->string()).value_or(-1);
     if (header_seen) {
       error("a second format line", at(st));
     } else if (v != kFormatVersion) {
@@ -265,6 +287,15 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         error("include cycle: " + chain + key, at(*c[0]));
         return;
       }
+    }
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+      error("cannot include '" + key + "': not a regular file", at(*c[0]));
+      return;
+    }
+    if (std::filesystem::file_size(path, ec) > kMaxFileBytes || include_stack_.size() >= kMaxIncludeDepth) {
+      error("cannot include '" + key + "': larger than 64 MiB or nested more than 64 deep", at(*c[0]));
+      return;
     }
     std::ifstream in(path, std::ios::binary);
     if (!in) {
@@ -395,7 +426,12 @@ double Parser::unit_scale(const Node& unit) {
     if (!is<g::unit_name>(f)) continue;
     int power = 1;
     if (k + 1 < unit.children.size() && is<g::unit_power>(*unit.children[k + 1])) {
-      power = std::stoi(unit.children[k + 1]->string().substr(1));
+      const auto p = to_int(unit.children[k + 1]->string().substr(1));
+      if (!p || *p > 64 || *p < -64) {
+        error("unit power out of range (at most 64)", at(*unit.children[k + 1]));
+        continue;
+      }
+      power = *p;
     }
     const std::string name = f.string();
     const auto u = units::find(name);
@@ -443,17 +479,29 @@ Expr Parser::unary(const std::vector<std::unique_ptr<Node>>& children, std::size
     ++i;
   }
   const Node& p = *children[i++];
-  // power: operand [negate* power]
-  Expr base = operand(*p.children[0]);
-  if (p.children.size() > 1) {
-    std::size_t j = 1;
-    base = pow(base, unary(p.children, j));
+  Expr base;
+  if (is<g::unary, g::expect_operand>(p)) {  // a signed operand kept as a node: negate ... operand
+    std::size_t j = 0;
+    base = unary(p.children, j);
+  } else {  // power: operand [exponent, itself a unary]
+    base = operand(*p.children[0]);
+    if (p.children.size() > 1) {
+      std::size_t j = 1;
+      base = pow(base, unary(p.children, j));
+    }
   }
   return negative ? -base : base;
 }
 
 Expr Parser::operand(const Node& n) {
-  if (is<g::number>(n)) return std::stod(n.string());
+  if (is<g::number>(n)) {
+    const auto v = to_double(n.string());
+    if (!v) {
+      error("number out of range: " + n.string(), at(n));
+      return 0.0;
+    }
+    return *v;
+  }
   if (is<g::symbol>(n)) return Expr::symbol(n.string());
   if (is<g::sum>(n)) return expression(n);
   if (is<g::product, g::expect_product>(n)) return product(n);
@@ -508,6 +556,12 @@ double Parser::parameter_value(ParamDecl& p) {
     p.value = 0.0;
     return 0.0;
   }
+  if (++parameter_depth_ > kMaxParameterDepth) {
+    error("parameter '" + p.name + "' is defined through more than 1000 levels of other parameters", p.location);
+    p.value = 0.0;
+    --parameter_depth_;
+    return 0.0;
+  }
   p.evaluating = true;
   std::vector<std::string> names;
   for (const ParamDecl& q : params_) names.push_back(q.name);
@@ -522,6 +576,7 @@ double Parser::parameter_value(ParamDecl& p) {
   }) * p.scale;
   p.evaluating = false;
   p.value = v;
+  --parameter_depth_;
   return v;
 }
 
@@ -569,7 +624,8 @@ Model Parser::finish() {
     tao::pegtl::memory_input<> in(line, "--set");
     std::unique_ptr<Node> root;
     try {
-      root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in);
+      g::nesting depth;
+      root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in, depth);
     } catch (const tao::pegtl::parse_error& pe) {
       error("--set " + key + "=" + text + ": " + std::string(pe.message()), {});
       continue;

@@ -243,3 +243,31 @@ TEST_CASE("Language: the series RLC file reproduces the closed-form natural freq
   CHECK(a.trace() == doctest::Approx(-2.0));
   CHECK(a.determinant() == doctest::Approx(4.0));
 }
+
+// Inputs that once broke the parser (or were written to try): each must end in a model or a
+// ModelError, never a crash, a hang or a stack overflow.
+TEST_CASE("Language: fuzz regressions parse or fail cleanly") {
+  const fs::path dir = kSource / "tests" / "parser" / "fuzz_regressions";
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    ++count;
+    SourceManager sources;
+    INFO("input ", entry.path().filename().string());
+    try {
+      const Model m = parse_model(read(entry.path()), entry.path().filename().string(), sources);
+      (void)assign_causality(m.graph);
+    } catch (const ModelError& e) {
+      CHECK_FALSE(e.diagnostics().empty());
+    }
+  }
+  CHECK(count >= 6);
+}
+
+TEST_CASE("Language: nesting is bounded with a clear error") {
+  CHECK(errors("bondgraph 1\nparam a = " + std::string(300, '(') + "1" + std::string(300, ')') + "\n")
+            .rfind("m.bg:2:211: error: expression nested too deeply (more than 200 levels)\n", 0) == 0);
+  CHECK(errors("bondgraph 1\ninclude \"/dev/zero\"\n") ==
+        "m.bg:2:9: error: cannot include '/dev/zero': not a regular file\n"
+        "  include \"/dev/zero\"\n"
+        "          ^\n");
+}

@@ -3,6 +3,8 @@
 // Exit codes: 0 success, 1 the model has errors (diagnostics printed), 2 bad command line,
 // 4 an output file could not be written.
 
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -16,6 +18,7 @@
 #include <vector>
 
 #include "bondgraph/causality.hpp"
+#include "bondgraph/diagram.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/examples.hpp"
 #include "bondgraph/export.hpp"
@@ -31,13 +34,16 @@ commands:
   equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
+  draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot [--set NAME=VALUE]...
+        draw the bond graph with Graphviz: half-arrows for power, causal strokes,
+        conflicts in red
   demo [quarter-car | chain N] [--format F] [-o FILE]
         the same for a built-in model
   help [COMMAND]    show this text, or a command's
   version           print the version
 
 exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line,
-            4 an output file could not be written
+            4 an output file could not be written (or Graphviz failed)
 )";
 
 struct UsageError {
@@ -197,6 +203,63 @@ int equations(const std::vector<std::string>& args) {
   return write_equations(bondgraph::derive_equations(model->graph, *r, d), o, "");
 }
 
+// Runs Graphviz `dot` on `dot_text`, writing FILE atomically (dot writes a temporary file that is
+// renamed into place only when dot succeeded).
+int render_with_dot(const std::string& dot_text, const std::string& file) {
+  const std::filesystem::path out(file);
+  const std::string ext = out.extension().string();
+  if (ext == ".dot" || ext == ".gv") return emit(dot_text, file);
+  if (ext != ".svg" && ext != ".png" && ext != ".pdf") {
+    throw UsageError{"draw: unknown output type '" + ext + "'; use .svg, .png, .pdf or .dot"};
+  }
+  const std::string pid = std::to_string(::getpid());
+  const std::string source = file + ".tmp" + pid + ".dot";
+  const std::string target = file + ".tmp" + pid + ext;
+  if (!write_atomically(source, dot_text)) {
+    std::cerr << "bgsim: error: cannot write '" << source << "'\n";
+    return 4;
+  }
+  const std::string type = "-T" + ext.substr(1);
+  std::vector<std::string> argv_s = {"dot", type, "-o", target, source};
+  std::vector<char*> argv;
+  for (std::string& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t child = 0;
+  int status = 0;
+  const int spawned = posix_spawnp(&child, "dot", nullptr, nullptr, argv.data(), environ);
+  if (spawned == 0) waitpid(child, &status, 0);
+  std::error_code ec;
+  std::filesystem::remove(source, ec);
+  if (spawned != 0) {
+    std::cerr << "bgsim: error: cannot run Graphviz 'dot' (is graphviz installed? tools/setup.sh installs it)\n";
+    return 4;
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::filesystem::remove(target, ec);
+    std::cerr << "bgsim: error: Graphviz 'dot' failed drawing '" << file << "'\n";
+    return 4;
+  }
+  std::filesystem::rename(target, file, ec);
+  if (ec) {
+    std::filesystem::remove(target, ec);
+    std::cerr << "bgsim: error: cannot write '" << file << "'\n";
+    return 4;
+  }
+  return 0;
+}
+
+int draw(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, true);
+  if (!o.file) throw UsageError{"draw needs -o FILE (.svg, .png, .pdf or .dot)"};
+  bondgraph::SourceManager sources;
+  const auto model = load(o, sources);
+  if (!model) return 1;
+  const bondgraph::CausalityResult r = bondgraph::assign_causality(model->graph);
+  std::cerr << sources.render(r.diagnostics(model->graph));
+  const int rc = render_with_dot(bondgraph::to_dot(model->graph, &r), *o.file);
+  return rc != 0 ? rc : (r.has_conflicts() ? 1 : 0);
+}
+
 int demo(const std::vector<std::string>& args) {
   const Options o = parse_options(args, false);
   const std::string which = o.positional.empty() ? "quarter-car" : o.positional[0];
@@ -247,12 +310,13 @@ int main(int argc, char** argv) {
     }
     if (command == "check") return check(rest);
     if (command == "equations") return equations(rest);
+    if (command == "draw") return draw(rest);
     if (command == "demo") return demo(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, demo, help, version"};
+    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, draw, demo, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;
