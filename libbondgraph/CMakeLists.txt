@@ -7,6 +7,7 @@ add_library(bondgraph
   src/element.cpp
   src/equations.cpp
   src/examples.cpp
+  src/simulation.cpp
   src/export.cpp
   src/expression.cpp
   src/suggest.cpp
@@ -17,7 +18,12 @@ target_include_directories(bondgraph
   PRIVATE src)
 target_compile_features(bondgraph PUBLIC cxx_std_20)
 # Boost.Graph stays out of the public headers, so consumers do not need Boost.
-target_link_libraries(bondgraph PUBLIC Eigen3::Eigen PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)
+# SUNDIALS stays out of the public headers; the static library still needs it at link time.
+target_link_libraries(bondgraph PUBLIC Eigen3::Eigen
+  PRIVATE SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared SUNDIALS::sunmatrixdense_shared
+          SUNDIALS::sunmatrixsparse_shared SUNDIALS::sunlinsoldense_shared SUNDIALS::sunlinsolklu_shared
+          SUNDIALS::sunnonlinsolfixedpoint_shared)
+target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)
 set_target_properties(bondgraph PROPERTIES EXPORT_NAME bondgraph POSITION_INDEPENDENT_CODE ON)
 
 install(TARGETS bondgraph EXPORT bondgraphTargets

@@ -24,7 +24,10 @@ if [[ $mode == run ]]; then
   # The main job: the most complete demonstration that exists so far — the quarter-car model
   # file checked, its causality assigned and its state equations derived.
   build/release/tools/bgsim/bgsim check models/examples/quarter_car.bg
-  exec build/release/tools/bgsim/bgsim equations models/examples/quarter_car.bg
+  build/release/tools/bgsim/bgsim equations models/examples/quarter_car.bg
+  mkdir -p build/results
+  build/release/tools/bgsim/bgsim simulate models/examples/quarter_car.bg -o build/results/quarter_car.csv --stats
+  exec build/release/tools/bgsim/bgsim simulate models/examples/quarter_car.bg --summary
 fi
 
 build release

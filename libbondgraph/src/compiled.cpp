@@ -29,6 +29,7 @@ double apply(std::uint8_t f, const double* a) {
     case Function::kAtan2: return std::atan2(a[0], a[1]);
     case Function::kMin: return std::fmin(a[0], a[1]);
     case Function::kMax: return std::fmax(a[0], a[1]);
+    case Function::kStep: return a[0] >= 0.0 ? 1.0 : 0.0;
   }
   return 0.0;
 }

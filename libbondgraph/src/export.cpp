@@ -186,6 +186,12 @@ void print(const Expr& e, const Dialect& d, std::string& out) {
         if (e.function() == Function::kSign) name = "bg_sign";
         if (e.function() == Function::kMin) name = "fmin";
         if (e.function() == Function::kMax) name = "fmax";
+        if (e.function() == Function::kStep) name = "bg_step";
+      } else if (e.function() == Function::kStep) {
+        out += "double((";
+        print(e.operands()[0], d, out);
+        out += ") >= 0)";
+        return;
       }
       out += name + '(';
       bool first = true;
@@ -681,7 +687,8 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
     c += (i ? ", " : "") + c_number(s.parameters()[i].value);
   }
   c += "};\n\n";
-  c += "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n\n";
+  c += "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n";
+  c += "static inline double bg_step(double v) { return v >= 0.0 ? 1.0 : 0.0; }\n\n";
   const std::vector<Assignment> program = s.program();
   // Emits the program steps that the expressions in `uses` need, in order.
   auto body = [&](std::string& o, const std::vector<Expr>& uses) {

@@ -67,7 +67,7 @@ constexpr std::array kFunctions = {
     FunctionInfo{Function::kLog, "log", 1},     FunctionInfo{Function::kSqrt, "sqrt", 1},
     FunctionInfo{Function::kAbs, "abs", 1},     FunctionInfo{Function::kSign, "sign", 1},
     FunctionInfo{Function::kAtan2, "atan2", 2}, FunctionInfo{Function::kMin, "min", 2},
-    FunctionInfo{Function::kMax, "max", 2},
+    FunctionInfo{Function::kMax, "max", 2},     FunctionInfo{Function::kStep, "step", 1},
 };
 
 const FunctionInfo& info(Function f) { return kFunctions.at(static_cast<std::size_t>(f)); }
@@ -91,6 +91,7 @@ double apply(Function f, std::span<const double> x) {
     case Function::kAtan2: return std::atan2(x[0], x[1]);
     case Function::kMin: return std::fmin(x[0], x[1]);
     case Function::kMax: return std::fmax(x[0], x[1]);
+    case Function::kStep: return x[0] >= 0.0 ? 1.0 : 0.0;
   }
   return 0.0;  // unreachable: every enumerator is handled above
 }
@@ -570,7 +571,8 @@ Expr differentiate(const Expr& e, std::string_view x, std::unordered_map<const v
         case Function::kLog: out = du / u; break;
         case Function::kSqrt: out = du / (2.0 * e); break;
         case Function::kAbs: out = sign(u) * du; break;
-        case Function::kSign: out = 0.0; break;
+        case Function::kSign:
+        case Function::kStep: out = 0.0; break;
         case Function::kAtan2: {
           const Expr& v = ops[1];
           out = (v * du - u * d(v)) / (pow(u, 2.0) + pow(v, 2.0));

@@ -117,6 +117,9 @@ struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, 
 struct output_stmt
     : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
 
+struct input_stmt
+    : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
+
 struct setting_value : value {};
 struct expect_setting_value : setting_value {};
 struct setting : seq<expect_name, sp, expect_equals, sp, expect_setting_value> {};
@@ -124,7 +127,8 @@ struct simulate_stmt
     : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
 
 struct statement_body
-    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, simulate_stmt, element_stmt> {};
+    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, simulate_stmt,
+          element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -152,7 +156,7 @@ template <> inline constexpr auto error_message<expect_hint_causality> = "expect
 template <> inline constexpr auto error_message<expect_setting_value> = "expected a value";
 template <> inline constexpr auto error_message<expect_statement_end> =
     "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf I C R "
-    "TF MTF GY MGY 0 1), bond, hint, output, simulate";
+    "TF MTF GY MGY 0 1), bond, hint, input, output, simulate";
 
 struct errors {
   template <typename Rule>
@@ -221,7 +225,7 @@ using selector = parse_tree::selector<
                                   expect_endpoint, port, expect_port, expect_hint_causality,
                                   link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
                                   hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
-                                  element_stmt, bond_stmt, hint_stmt, output_stmt, simulate_stmt, law, expect_law,
+                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, simulate_stmt, law, expect_law,
                                   assign, colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.

@@ -191,6 +191,7 @@ class Parser {
   std::vector<BondDecl> bonds_;
   std::vector<HintDecl> hints_;
   std::vector<OutputDecl> outputs_;
+  std::vector<Signal> signals_;
   std::vector<SettingDecl> settings_;
   std::vector<std::unique_ptr<Node>> trees_;  // kept alive for SettingDecl::value
   int version_ = kFormatVersion;
@@ -309,6 +310,10 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
   }
   if (is<g::param_stmt>(st)) {
     auto [expr, scale] = value(*c[1]);
+    if (c[0]->string() == "pi") {
+      error("'pi' is a built-in constant and cannot be redefined", at(*c[0]));
+      return;
+    }
     params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false});
     return;
   }
@@ -386,6 +391,10 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
   }
   if (is<g::output_stmt>(st)) {
     outputs_.push_back({c[0]->string(), expression(*c[1]), at(*c[0])});
+    return;
+  }
+  if (is<g::input_stmt>(st)) {
+    signals_.push_back({c[0]->string(), expression(*c[1]), at(*c[0])});
     return;
   }
   if (is<g::simulate_stmt>(st)) {
@@ -502,7 +511,10 @@ Expr Parser::operand(const Node& n) {
     }
     return *v;
   }
-  if (is<g::symbol>(n)) return Expr::symbol(n.string());
+  if (is<g::symbol>(n)) {
+    if (n.string() == "pi") return M_PI;  // the one built-in constant
+    return Expr::symbol(n.string());
+  }
   if (is<g::sum>(n)) return expression(n);
   if (is<g::product, g::expect_product>(n)) return product(n);
   if (is<g::power>(n)) {
@@ -529,7 +541,7 @@ Expr Parser::operand(const Node& n) {
     const auto f = function_from_name(fname);
     if (!f) {
       std::vector<std::string> names = {"effort", "flow", "state", "der"};
-      for (int k = 0; k <= static_cast<int>(Function::kMax); ++k) {
+      for (int k = 0; k <= static_cast<int>(Function::kStep); ++k) {
         names.emplace_back(function_name(static_cast<Function>(k)));
       }
       std::string msg = "unknown function '" + fname + "'";
@@ -790,7 +802,47 @@ Model Parser::finish() {
     errors_.insert(errors_.end(), e.diagnostics().begin(), e.diagnostics().end());
   }
   if (!graph) throw ModelError(std::move(errors_));
-  Model model{std::move(*graph), {}, simulation, version_, {}};
+  // Signals: expressions of t, the parameters and other signals, without cycles.
+  {
+    std::unordered_map<std::string, const Signal*> by_signal;
+    for (const Signal& sig : signals_) {
+      if (auto [it, fresh] = by_signal.emplace(sig.name, &sig); !fresh) {
+        error("duplicate input '" + sig.name + "'", sig.location,
+              {{Severity::kNote, "'" + sig.name + "' first defined here", it->second->location, {}}});
+      }
+    }
+    std::vector<std::string> known;
+    for (const ParamDecl& p : params_) known.push_back(p.name);
+    for (const Signal& sig : signals_) known.push_back(sig.name);
+    known.emplace_back("t");
+    for (const Signal& sig : signals_) {
+      for (const std::string& name : sig.expression.symbols()) {
+        if (std::find(known.begin(), known.end(), name) != known.end()) continue;
+        std::string msg = "input '" + sig.name + "': unknown name '" + name + "' (an input is an expression of t, "
+                          "the parameters and other inputs)";
+        if (auto m = closest_match(name, known)) msg += "; did you mean '" + *m + "'?";
+        error(msg, sig.location);
+      }
+    }
+    // Cycles: depth-first over the signal references.
+    std::unordered_map<std::string, int> mark;  // 1 visiting, 2 done
+    std::function<bool(const Signal&)> visit = [&](const Signal& sig) {
+      int& m = mark[sig.name];
+      if (m == 2) return true;
+      if (m == 1) return false;
+      m = 1;
+      for (const std::string& name : sig.expression.symbols()) {
+        auto it = by_signal.find(name);
+        if (it != by_signal.end() && !visit(*it->second)) return false;
+      }
+      mark[sig.name] = 2;
+      return true;
+    };
+    for (const Signal& sig : signals_) {
+      if (mark[sig.name] == 0 && !visit(sig)) error("input '" + sig.name + "' depends on itself", sig.location);
+    }
+  }
+  Model model{std::move(*graph), {}, signals_, simulation, version_, {}};
   for (const OutputDecl& o : outputs_) {
     OutputRequest r;
     r.name = o.name;
@@ -833,6 +885,42 @@ Model Parser::finish() {
 }
 
 }  // namespace
+
+InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
+  std::unordered_map<std::string, Expr> signals;
+  for (const Signal& sig : model.signals) signals.emplace(sig.name, sig.expression);
+  std::unordered_map<std::string, double> params;
+  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  std::vector<Expr> expressions;
+  for (const InputVariable& in : system.inputs()) {
+    Expr e = in.signal;
+    // Replace signal names by their expressions until none is left (the parser rejected cycles).
+    for (int round = 0; round < 64; ++round) {
+      bool replaced = false;
+      e = e.substitute([&](const std::string& name) -> std::optional<Expr> {
+        auto it = signals.find(name);
+        if (it == signals.end()) return std::nullopt;
+        replaced = true;
+        return it->second;
+      });
+      if (!replaced) break;
+    }
+    for (const std::string& name : e.symbols()) {
+      if (name == "t" || params.count(name) != 0) continue;
+      throw Error("error: input '" + in.name + "' uses the signal '" + name + "', which no 'input' statement defines; "
+                  "add 'input " + name + " = <expression of t>'");
+    }
+    expressions.push_back(e);
+  }
+  return [expressions, params](double t, std::span<double> u) {
+    for (std::size_t j = 0; j < expressions.size(); ++j) {
+      u[j] = expressions[j].evaluate([&](const std::string& name) {
+        if (name == "t") return t;
+        return params.at(name);
+      });
+    }
+  };
+}
 
 Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
                   const ParseOptions& options) {

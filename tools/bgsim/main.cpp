@@ -7,6 +7,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <exception>
 #include <filesystem>
@@ -23,6 +26,7 @@
 #include "bondgraph/examples.hpp"
 #include "bondgraph/export.hpp"
 #include "bondgraph/parser.hpp"
+#include "bondgraph/simulation.hpp"
 
 namespace {
 
@@ -34,6 +38,11 @@ commands:
   equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
+  simulate MODEL [-o FILE.csv] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
+           [--set NAME=VALUE]... [--stats] [--summary]
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams); writes t and every output
+        and state as CSV (to stdout without -o); a solver failure keeps the results so far
+        and exits with 3; --summary prints min, max, mean and RMS of every output
   draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot [--set NAME=VALUE]...
         draw the bond graph with Graphviz: half-arrows for power, causal strokes,
         conflicts in red
@@ -43,7 +52,7 @@ commands:
   version           print the version
 
 exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line,
-            4 an output file could not be written (or Graphviz failed)
+            3 the solver failed, 4 an output file could not be written (or Graphviz failed)
 )";
 
 struct UsageError {
@@ -52,6 +61,9 @@ struct UsageError {
 
 struct Options {
   std::vector<std::string> positional;
+  std::vector<std::pair<std::string, std::string>> simulation;  // --t-end, --dt, ... in order
+  bool stats = false;
+  bool summary = false;
   std::string format = "text";
   std::optional<std::string> file;
   bondgraph::ParseOptions parse;
@@ -71,6 +83,15 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
       o.format = a.substr(9);
     } else if (a == "-o" || a == "--output") {
       o.file = needs_value(i++);
+    } else if (allow_set && (a == "--t-end" || a == "--dt" || a == "--solver" || a == "--rtol" || a == "--atol")) {
+      // Simulation settings are --set overrides under their own names: t_end, dt, ...
+      std::string key = a.substr(2);
+      std::replace(key.begin(), key.end(), '-', '_');
+      o.parse.overrides.emplace_back(key, needs_value(i++));
+    } else if (allow_set && a == "--stats") {
+      o.stats = true;
+    } else if (allow_set && a == "--summary") {
+      o.summary = true;
     } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
       const std::string kv = a == "--set" ? needs_value(i++) : a.substr(6);
       const auto eq = kv.find('=');
@@ -203,6 +224,81 @@ int equations(const std::vector<std::string>& args) {
   return write_equations(bondgraph::derive_equations(model->graph, *r, d), o, "");
 }
 
+std::string to_csv(const bondgraph::SimulationResult& r) {
+  std::string out = "t";
+  for (const std::string& name : r.names) out += "," + name;
+  out += "\n";
+  char buf[32];
+  for (std::size_t i = 0; i < r.time.size(); ++i) {
+    std::snprintf(buf, sizeof buf, "%.10g", r.time[i]);
+    out += buf;
+    for (const auto& column : r.columns) {
+      std::snprintf(buf, sizeof buf, ",%.10g", column[i]);
+      out += buf;
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+int simulate(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, true);
+  bondgraph::SourceManager sources;
+  const auto model = load(o, sources);
+  if (!model) return 1;
+  const auto r = causality(model->graph, sources);
+  if (!r) return 1;
+  bondgraph::DerivationOptions d;
+  d.outputs = model->outputs;
+  const bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
+  const bondgraph::InputFunction inputs = bondgraph::signal_inputs(*model, system);
+  bondgraph::SimulationOptions so;
+  so.t_end = model->simulation.t_end;
+  so.dt = model->simulation.dt;
+  so.rtol = model->simulation.rtol;
+  so.atol = model->simulation.atol;
+  const std::string& solver = model->simulation.solver;
+  if (solver == "cvode-bdf") {
+    so.solver = bondgraph::Solver::kCvodeBdf;
+  } else if (solver == "cvode-adams") {
+    so.solver = bondgraph::Solver::kCvodeAdams;
+  } else {
+    std::cerr << "bgsim: error: the solver '" << solver << "' is not available yet; use cvode-bdf or cvode-adams\n";
+    return 2;
+  }
+  const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
+  if (o.stats) {
+    const auto& st = result.statistics;
+    std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, " << st.rhs_evaluations
+              << " right-hand sides, " << st.jacobian_evaluations << " Jacobians, " << st.error_test_failures
+              << " error-test failures, " << st.nonlinear_failures << " nonlinear failures\n";
+  }
+  if (o.summary) {
+    std::printf("%-24s %14s %14s %14s %14s\n", "output", "min", "max", "mean", "rms");
+    for (std::size_t k = 0; k < system.outputs().size(); ++k) {
+      const auto& v = result.columns[k];
+      if (v.empty()) continue;
+      double lo = v[0], hi = v[0], sum = 0.0, sq = 0.0;
+      for (double x : v) {
+        lo = std::min(lo, x);
+        hi = std::max(hi, x);
+        sum += x;
+        sq += x * x;
+      }
+      const auto count = static_cast<double>(v.size());
+      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", result.names[k].c_str(), lo, hi, sum / count,
+                  std::sqrt(sq / count));
+    }
+    std::fflush(stdout);
+  }
+  const int rc = (o.summary && !o.file) ? 0 : emit(to_csv(result), o.file);
+  if (!result.ok) {
+    std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached << " s kept\n";
+    return 3;
+  }
+  return rc;
+}
+
 // Runs Graphviz `dot` on `dot_text`, writing FILE atomically (dot writes a temporary file that is
 // renamed into place only when dot succeeded).
 int render_with_dot(const std::string& dot_text, const std::string& file) {
@@ -310,13 +406,14 @@ int main(int argc, char** argv) {
     }
     if (command == "check") return check(rest);
     if (command == "equations") return equations(rest);
+    if (command == "simulate") return simulate(rest);
     if (command == "draw") return draw(rest);
     if (command == "demo") return demo(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, draw, demo, help, version"};
+    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, draw, demo, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;

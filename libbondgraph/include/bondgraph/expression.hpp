@@ -26,6 +26,7 @@ namespace bondgraph {
 enum class Function : std::uint8_t {
   kSin, kCos, kTan, kAsin, kAcos, kAtan, kSinh, kCosh, kTanh,
   kExp, kLog, kSqrt, kAbs, kSign, kAtan2, kMin, kMax,
+  kStep,  ///< Heaviside step: 1 for x ≥ 0, else 0 (its derivative is taken as 0)
 };
 
 /// The name used in text ("sin", "atan2", ...).
@@ -75,7 +76,8 @@ class Expr {
   [[nodiscard]] Expr substitute(
       const std::function<std::optional<Expr>(const std::string&)>& lookup) const;
   /// Symbolic partial derivative with respect to `symbol`, simplified.
-  /// d|x|/dx is sign(x), d sign(x)/dx is 0; min and max differentiate piecewise via sign.
+  /// d|x|/dx is sign(x), d sign(x)/dx and d step(x)/dx are 0; min and max differentiate
+  /// piecewise via sign.
   [[nodiscard]] Expr derivative(std::string_view symbol) const;
 
   /// Readable infix text with the fewest parentheses that keep its meaning: `c*f + c2*f*abs(f)`.

@@ -13,6 +13,7 @@
 #include "bondgraph/bond_graph.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/simulation.hpp"
 
 namespace bondgraph {
 
@@ -40,10 +41,18 @@ struct SimulationSettings {
   double atol = 1e-9;               ///< absolute tolerance
 };
 
+/// A named input signal: an expression of time `t` and the parameters (`input u = step(t - 1)`).
+struct Signal {
+  std::string name;
+  Expr expression;
+  SourceLocation location;
+};
+
 /// A parsed model: the graph, what to output, how to simulate.
 struct Model {
   BondGraph graph;
   std::vector<OutputRequest> outputs;
+  std::vector<Signal> signals;
   SimulationSettings simulation;
   int format_version = 1;
   std::vector<Diagnostic> warnings;
@@ -62,6 +71,11 @@ inline constexpr int kFormatVersion = 1;
 /// Throws ModelError carrying every error found (render them with `sources`).
 [[nodiscard]] Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
                                 const ParseOptions& options = {});
+
+/// The inputs of `system` as functions of time, from the model's `input` statements: each
+/// source's value, with signal names replaced by their expressions, must come down to an
+/// expression of t and the parameters. Throws Error naming a source whose signal is undefined.
+[[nodiscard]] InputFunction signal_inputs(const Model& model, const EquationSystem& system);
 
 /// Reads and parses the model file `path`.
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,

@@ -1,0 +1,63 @@
+#pragma once
+/// @file
+/// Time-domain simulation of derived state equations with SUNDIALS.
+
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "bondgraph/equations.hpp"
+
+namespace bondgraph {
+
+enum class Solver : std::uint8_t {
+  kCvodeBdf,    ///< CVODE, variable-order BDF with Newton iteration: stiff problems (the default)
+  kCvodeAdams,  ///< CVODE, Adams–Moulton with fixed-point iteration: non-stiff problems
+};
+
+/// "cvode-bdf", "cvode-adams".
+[[nodiscard]] const char* to_string(Solver s);
+
+struct SimulationOptions {
+  double t_start = 0.0;      ///< [s]
+  double t_end = 10.0;       ///< [s]
+  double dt = 1e-3;          ///< [s] output step; results are interpolated by the solver there
+  Solver solver = Solver::kCvodeBdf;
+  double rtol = 1e-6;        ///< relative tolerance
+  double atol = 1e-9;        ///< absolute tolerance, every state
+  double max_step = 0.0;     ///< [s] 0: no limit
+  double initial_step = 0.0; ///< [s] 0: the solver's estimate
+  long max_steps = 100000;   ///< internal steps allowed between two output times
+  std::vector<double> x0;    ///< initial state; empty means zero
+};
+
+struct SolverStatistics {
+  long steps = 0;
+  long rhs_evaluations = 0;
+  long jacobian_evaluations = 0;
+  long error_test_failures = 0;
+  long nonlinear_failures = 0;
+};
+
+/// Results at the output times: time, then one column per output and per state.
+struct SimulationResult {
+  std::vector<std::string> names;  ///< outputs first, then states
+  std::vector<double> time;        ///< [s]
+  std::vector<std::vector<double>> columns;  ///< columns[k][i] is names[k] at time[i]
+  bool ok = true;
+  std::string message;       ///< on failure: "CVODE failed at t = 0.4999 s in CVode: ..."
+  double t_reached = 0.0;    ///< [s] the last time the solution is known
+  SolverStatistics statistics;
+};
+
+/// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
+using InputFunction = std::function<void(double t, std::span<double> u)>;
+
+/// Simulates from t_start to t_end. A solver failure is not thrown: the result says where and
+/// why, and keeps every output time reached. Throws Error for invalid options.
+[[nodiscard]] SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
+                                        const SimulationOptions& options);
+
+}  // namespace bondgraph

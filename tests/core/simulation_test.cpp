@@ -1,0 +1,204 @@
+#include "bondgraph/simulation.hpp"
+
+#include <cmath>
+
+#include <doctest/doctest.h>
+
+#include "bondgraph/examples.hpp"
+#include "bondgraph/parser.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+
+namespace {
+
+struct Run {
+  Model model;
+  EquationSystem system;
+  SimulationResult result;
+};
+
+Run run(const std::string& text, SimulationOptions o = {}) {
+  SourceManager sources;
+  Model m = [&] {
+    try {
+      return parse_model(text, "m.bg", sources);
+    } catch (const ModelError& e) {
+      FAIL(sources.render(e.diagnostics()));
+      throw;
+    }
+  }();
+  DerivationOptions d;
+  d.outputs = m.outputs;
+  EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+  const InputFunction inputs = signal_inputs(m, s);
+  SimulationResult r = simulate(s, inputs, o);
+  return {std::move(m), std::move(s), std::move(r)};
+}
+
+const std::vector<double>& column(const SimulationResult& r, const std::string& name) {
+  for (std::size_t k = 0; k < r.names.size(); ++k) {
+    if (r.names[k] == name) return r.columns[k];
+  }
+  FAIL("no column " << name);
+  throw;
+}
+
+const char* kSeriesRlc =
+    "bondgraph 1\n"
+    "param R = 2\nparam L = 1\nparam C = 0.25\n"
+    "input u = step(t)\n"
+    "Se V = u\n1 loop\nR resistor = R\nI inductor = L\nC capacitor = C\n"
+    "bond V -> loop -> resistor\nbond loop -> inductor\nbond loop -> capacitor\n"
+    "output v_C = effort(capacitor)\n"
+    "output P_in = effort(V) * flow(V)\n"
+    "output P_R = effort(resistor) * flow(resistor)\n";
+
+}  // namespace
+
+TEST_CASE("Simulation: series RLC step response matches the closed form to 1e-6") {
+  SimulationOptions o;
+  o.t_end = 10.0;
+  o.dt = 0.01;
+  o.rtol = 1e-10;
+  o.atol = 1e-12;
+  for (Solver solver : {Solver::kCvodeBdf, Solver::kCvodeAdams}) {
+    o.solver = solver;
+    const Run r = run(kSeriesRlc, o);
+    REQUIRE(r.result.ok);
+    REQUIRE(r.result.time.size() == 1001);
+    const auto& v = column(r.result, "v_C");
+    double worst = 0.0;
+    for (std::size_t i = 0; i < r.result.time.size(); ++i) {
+      const double t = r.result.time[i];
+      // v_C(t) = 1 − e^(−t) (cos √3 t + sin(√3 t)/√3)  (physics brief §6)
+      const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) + std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
+      worst = std::max(worst, std::abs(v[i] - exact));
+    }
+    INFO("solver ", to_string(solver));
+    CHECK(worst < 1e-6);
+    CHECK(r.result.statistics.steps > 0);
+  }
+}
+
+TEST_CASE("Simulation: energy balance along the RLC trajectory") {
+  SimulationOptions o;
+  o.t_end = 4.0;
+  o.dt = 1e-3;
+  o.rtol = 1e-10;
+  o.atol = 1e-12;
+  const Run r = run(kSeriesRlc, o);
+  REQUIRE(r.result.ok);
+  const auto& p_in = column(r.result, "P_in");
+  const auto& p_r = column(r.result, "P_R");
+  const auto& p = column(r.result, "p_inductor");
+  const auto& q = column(r.result, "q_capacitor");
+  // H(T) − H(0) = ∫ (P_in − P_R) dt, by Simpson's rule on the output grid.
+  const std::size_t n = r.result.time.size();
+  REQUIRE(n % 2 == 1);
+  double integral = 0.0;
+  for (std::size_t i = 0; i + 2 < n; i += 2) {
+    integral += o.dt / 3.0 * ((p_in[i] - p_r[i]) + 4 * (p_in[i + 1] - p_r[i + 1]) + (p_in[i + 2] - p_r[i + 2]));
+  }
+  const double h_end = p[n - 1] * p[n - 1] / 2.0 + q[n - 1] * q[n - 1] / (2 * 0.25);
+  // The step switches the source on at t = 0: the first sample has P_in = 0 · i = 0 anyway.
+  CHECK(integral == doctest::Approx(h_end).epsilon(1e-6));
+}
+
+TEST_CASE("Simulation: free vibration of a mass-spring-damper from an initial displacement") {
+  SimulationOptions o;
+  o.t_end = 5.0;
+  o.dt = 0.01;
+  o.rtol = 1e-10;
+  o.atol = 1e-12;
+  o.x0 = {0.0, 0.01};  // p = 0, q = 1 cm
+  const Run r = run(
+      "bondgraph 1\nparam m = 2\nparam k = 200\nparam c = 4\n"
+      "Se F = 0\n1 v\nI mass = m\nC spring = 1 / k\nR damper = c\n"
+      "bond F -> v -> mass\nbond v -> spring\nbond v -> damper\noutput x = state(spring)\n",
+      o);
+  REQUIRE(r.result.ok);
+  const double wn = std::sqrt(200.0 / 2.0), zeta = 4.0 / (2.0 * std::sqrt(200.0 * 2.0));
+  const double wd = wn * std::sqrt(1 - zeta * zeta);
+  const auto& x = column(r.result, "x");
+  double worst = 0.0;
+  for (std::size_t i = 0; i < r.result.time.size(); ++i) {
+    const double t = r.result.time[i];
+    const double exact = 0.01 * std::exp(-zeta * wn * t) * (std::cos(wd * t) + zeta / std::sqrt(1 - zeta * zeta) * std::sin(wd * t));
+    worst = std::max(worst, std::abs(x[i] - exact));
+  }
+  CHECK(worst < 1e-8);
+}
+
+TEST_CASE("Simulation: an inertia driven by a velocity source needs the source's rate") {
+  SimulationOptions o;
+  o.t_end = 2.0;
+  o.dt = 0.1;
+  const Run r = run(
+      "bondgraph 1\nparam m = 4\nparam c = 0.5\ninput v = sin(t)\n"
+      "Sf drive = v\n1 j\nI mass = m\nR damper = c\n"
+      "bond d: drive -> j\nbond j -> mass\nbond j -> damper\noutput force = effort(d)\n",
+      o);
+  REQUIRE(r.result.ok);
+  const auto& f = column(r.result, "force");
+  for (std::size_t i = 0; i < r.result.time.size(); ++i) {
+    const double t = r.result.time[i];
+    CHECK(f[i] == doctest::Approx(4.0 * std::cos(t) + 0.5 * std::sin(t)).epsilon(1e-6));
+  }
+}
+
+TEST_CASE("Simulation: a solver failure says when and why, and keeps the results up to then") {
+  // ṗ = p³ from p = 1 escapes to infinity at t = 1/2: CVODE must fail there.
+  SimulationOptions o;
+  o.t_end = 2.0;
+  o.dt = 0.01;
+  o.x0 = {1.0};
+  const Run r = run(
+      "bondgraph 1\nSe F = 0\n1 v\nI mass = 1\nR antidamper : e = -f^3\n"
+      "bond F -> v -> mass\nbond v -> antidamper\n",
+      o);
+  CHECK_FALSE(r.result.ok);
+  CHECK(r.result.message.rfind("CVODE failed at t = 0.", 0) == 0);
+  CHECK(r.result.t_reached > 0.45);
+  CHECK(r.result.t_reached <= 0.5);
+  REQUIRE(r.result.time.size() >= 45);
+  CHECK(r.result.time.back() < 0.5);
+  // The kept part is right: p(t) = 1/sqrt(1 − 2t).
+  const auto& p = column(r.result, "p_mass");
+  CHECK(p[20] == doctest::Approx(1.0 / std::sqrt(1.0 - 2 * 0.2)).epsilon(1e-4));
+}
+
+TEST_CASE("Simulation: large linear models take the sparse KLU path") {
+  // 1001 cells: 2001 states, past the dense limit. Compare with Adams (no linear algebra).
+  const BondGraph g = examples::mass_spring_damper_chain(1001);
+  const EquationSystem s = derive_equations(g, assign_causality(g));
+  const InputFunction force = [](double t, std::span<double> u) { u[0] = std::sin(50 * t); };
+  SimulationOptions o;
+  o.t_end = 0.05;
+  o.dt = 0.01;
+  o.rtol = 1e-9;
+  o.atol = 1e-12;
+  const SimulationResult bdf = simulate(s, force, o);
+  o.solver = Solver::kCvodeAdams;
+  const SimulationResult adams = simulate(s, force, o);
+  REQUIRE(bdf.ok);
+  REQUIRE(adams.ok);
+  CHECK(bdf.statistics.jacobian_evaluations > 0);
+  const std::size_t last = bdf.time.size() - 1;
+  for (std::size_t k = 0; k < 5; ++k) {
+    CHECK(bdf.columns[k][last] == doctest::Approx(adams.columns[k][last]).epsilon(1e-5).scale(1e-9));
+  }
+}
+
+TEST_CASE("Simulation: undefined signals and bad options are errors") {
+  SourceManager sources;
+  const Model m = parse_model("bondgraph 1\nSf road = zdot\nI m = 1\nbond road -> m\n", "m.bg", sources);
+  const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph));
+  CHECK_THROWS_WITH_AS((void)signal_inputs(m, s),
+                       "error: input 'road' uses the signal 'zdot', which no 'input' statement defines; add "
+                       "'input zdot = <expression of t>'",
+                       Error);
+  SimulationOptions o;
+  o.dt = 0.0;
+  CHECK_THROWS_AS((void)simulate(s, [](double, std::span<double>) {}, o), Error);
+}
