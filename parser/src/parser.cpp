@@ -135,7 +135,6 @@ struct OutputDecl {
 
 struct SettingDecl {
   std::string name;
-  const Node* value = nullptr;  // valid while its file's trees live
   Expr expression;
   double scale = 1.0;
   std::string text;
@@ -193,7 +192,6 @@ class Parser {
   std::vector<OutputDecl> outputs_;
   std::vector<Signal> signals_;
   std::vector<SettingDecl> settings_;
-  std::vector<std::unique_ptr<Node>> trees_;  // kept alive for SettingDecl::value
   int version_ = kFormatVersion;
   int parameter_depth_ = 0;
 };
@@ -239,7 +237,6 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
         }
         first_statement = false;
         statement(st, file, header_seen, line);
-        trees_.push_back(std::move(root));
       }
     } catch (const tao::pegtl::parse_error& pe) {
       const auto& pos = pe.positions().front();
@@ -672,7 +669,6 @@ Model Parser::finish() {
       if (auto m = closest_match(key, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, {});
     }
-    trees_.push_back(std::move(root));
   }
 
   BondGraphBuilder b;
