@@ -8,33 +8,6 @@
 
 namespace bondgraph {
 
-namespace {
-
-double apply(std::uint8_t f, const double* a) {
-  switch (static_cast<Function>(f)) {
-    case Function::kSin: return std::sin(a[0]);
-    case Function::kCos: return std::cos(a[0]);
-    case Function::kTan: return std::tan(a[0]);
-    case Function::kAsin: return std::asin(a[0]);
-    case Function::kAcos: return std::acos(a[0]);
-    case Function::kAtan: return std::atan(a[0]);
-    case Function::kSinh: return std::sinh(a[0]);
-    case Function::kCosh: return std::cosh(a[0]);
-    case Function::kTanh: return std::tanh(a[0]);
-    case Function::kExp: return std::exp(a[0]);
-    case Function::kLog: return std::log(a[0]);
-    case Function::kSqrt: return std::sqrt(a[0]);
-    case Function::kAbs: return std::fabs(a[0]);
-    case Function::kSign: return a[0] > 0.0 ? 1.0 : (a[0] < 0.0 ? -1.0 : 0.0);
-    case Function::kAtan2: return std::atan2(a[0], a[1]);
-    case Function::kMin: return std::fmin(a[0], a[1]);
-    case Function::kMax: return std::fmax(a[0], a[1]);
-    case Function::kStep: return a[0] >= 0.0 ? 1.0 : 0.0;
-  }
-  return 0.0;
-}
-}  // namespace
-
 CompiledSystem::Program CompiledSystem::compile(const Expr& e,
                                                 const std::unordered_map<std::string, std::uint32_t>& slots,
                                                 const std::unordered_map<std::string, double>& params) {
@@ -107,7 +80,7 @@ double CompiledSystem::run(const Program& p, const EvaluationWorkspace& w) const
       case Op::Code::kNeg: stack[top - 1] = -stack[top - 1]; break;
       case Op::Code::kCall: {
         top -= op.arg;
-        stack[top] = apply(op.function, stack + top);
+        stack[top] = apply_function(static_cast<Function>(op.function), stack + top);
         ++top;
         break;
       }

@@ -73,7 +73,8 @@ void print_at(const Expr& e, int min_prec, const Dialect& d, std::string& out) {
   }
 }
 
-void print_factors(const std::vector<Expr>& factors, const Dialect& d, std::string& out) {
+// Factors with a negative numeric exponent go to the denominator, with the exponent negated.
+std::pair<std::vector<Expr>, std::vector<Expr>> split_fraction(const std::vector<Expr>& factors) {
   std::vector<Expr> num, den;
   for (const Expr& f : factors) {
     if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0) {
@@ -82,6 +83,11 @@ void print_factors(const std::vector<Expr>& factors, const Dialect& d, std::stri
       num.push_back(f);
     }
   }
+  return {std::move(num), std::move(den)};
+}
+
+void print_factors(const std::vector<Expr>& factors, const Dialect& d, std::string& out) {
+  const auto [num, den] = split_fraction(factors);
   if (num.empty()) out += d.octave ? "1" : "1.0";
   for (std::size_t i = 0; i < num.size(); ++i) {
     if (i > 0) out += '*';
@@ -257,14 +263,7 @@ void latex_at(const Expr& e, int min_prec, std::string& out) {
 }
 
 void latex_factors(const std::vector<Expr>& factors, std::string& out) {
-  std::vector<Expr> num, den;
-  for (const Expr& f : factors) {
-    if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0) {
-      den.push_back(pow(f.operands()[0], -f.operands()[1].value()));
-    } else {
-      num.push_back(f);
-    }
-  }
+  const auto [num, den] = split_fraction(factors);
   auto join = [](const std::vector<Expr>& fs, std::string& o) {
     if (fs.empty()) o += "1";
     for (std::size_t i = 0; i < fs.size(); ++i) {

@@ -72,7 +72,7 @@ constexpr std::array kFunctions = {
 
 const FunctionInfo& info(Function f) { return kFunctions.at(static_cast<std::size_t>(f)); }
 
-double apply(Function f, std::span<const double> x) {
+double apply(Function f, const double* x) {
   switch (f) {
     case Function::kSin: return std::sin(x[0]);
     case Function::kCos: return std::cos(x[0]);
@@ -178,6 +178,8 @@ std::optional<Function> function_from_name(std::string_view name) {
 
 int function_arity(Function function) { return info(function).arity; }
 
+double apply_function(Function function, const double* args) { return apply(function, args); }
+
 std::string format_number(double value) {
   if (value == 0.0) return "0";  // also −0
   if (std::isnan(value)) return "nan";
@@ -222,7 +224,7 @@ Expr Expr::call(Function function, std::vector<Expr> args) {
   if (std::all_of(args.begin(), args.end(), [](const Expr& a) { return a.is_number(); })) {
     std::array<double, 2> x{};
     for (std::size_t i = 0; i < args.size(); ++i) x[i] = args[i].value();
-    double v = apply(function, {x.data(), args.size()});
+    double v = apply(function, x.data());
     if (std::isfinite(v)) return v;
   }
   Node n;
@@ -437,7 +439,7 @@ double Expr::evaluate(const std::function<double(const std::string&)>& lookup) c
     case Kind::kCall: {
       std::array<double, 2> x{};
       for (std::size_t i = 0; i < n.operands.size(); ++i) x[i] = n.operands[i].evaluate(lookup);
-      return apply(n.function, {x.data(), n.operands.size()});
+      return apply(n.function, x.data());
     }
   }
   return 0.0;  // unreachable

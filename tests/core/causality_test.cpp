@@ -6,11 +6,11 @@
 #include "test_util.hpp"
 
 using namespace bondgraph;
+using namespace bondgraph::test;
 using K = ElementKind;
 
 namespace {
 
-ConstitutiveLaw lin(double v) { return ConstitutiveLaw::linear(v); }
 
 // Name of the element that sets the effort on the bond named `bond`.
 std::string setter(const BondGraph& g, const CausalityResult& r, std::string_view bond) {

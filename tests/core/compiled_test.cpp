@@ -8,12 +8,11 @@
 #include "test_util.hpp"
 
 using namespace bondgraph;
+using namespace bondgraph::test;
 using K = ElementKind;
 
 namespace {
 
-Expr sym(const std::string& s) { return Expr::symbol(s); }
-ConstitutiveLaw lin(const std::string& p) { return ConstitutiveLaw::linear(Expr::symbol(p)); }
 
 // The compiled evaluator must agree with the reference evaluation of the program.
 void check_compiled(const EquationSystem& s, unsigned seed = 11) {
@@ -37,9 +36,6 @@ void check_compiled(const EquationSystem& s, unsigned seed = 11) {
   }
 }
 
-EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
-  return derive_equations(g, assign_causality(g), o);
-}
 
 }  // namespace
 

@@ -10,16 +10,12 @@
 #include "test_util.hpp"
 
 using namespace bondgraph;
+using namespace bondgraph::test;
 using K = ElementKind;
 
 namespace {
 
-ConstitutiveLaw lin(const std::string& p) { return ConstitutiveLaw::linear(Expr::symbol(p)); }
-Expr sym(const std::string& s) { return Expr::symbol(s); }
 
-EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
-  return derive_equations(g, assign_causality(g), o);
-}
 
 // Values of the parameters, plus the given states and inputs, for evaluating expressions.
 std::unordered_map<std::string, double> point(const EquationSystem& s, const Eigen::VectorXd& x,

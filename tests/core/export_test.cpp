@@ -13,16 +13,12 @@
 #include "test_util.hpp"
 
 using namespace bondgraph;
+using namespace bondgraph::test;
 using K = ElementKind;
 
 namespace {
 
-Expr sym(const std::string& s) { return Expr::symbol(s); }
-ConstitutiveLaw lin(const std::string& p) { return ConstitutiveLaw::linear(Expr::symbol(p)); }
 
-EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
-  return derive_equations(g, assign_causality(g), o);
-}
 
 BondGraph series_rlc() {
   BondGraphBuilder b;

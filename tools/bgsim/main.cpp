@@ -212,16 +212,28 @@ int check(const std::vector<std::string>& args) {
   return r.has_conflicts() ? 1 : 0;
 }
 
-int equations(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, true);
+// A model file taken as far as its state equations, diagnostics printed on the way.
+struct Derived {
+  bondgraph::Model model;
+  bondgraph::EquationSystem system;
+};
+
+std::optional<Derived> derive(const Options& o) {
   bondgraph::SourceManager sources;
-  const auto model = load(o, sources);
-  if (!model) return 1;
+  auto model = load(o, sources);
+  if (!model) return std::nullopt;
   const auto r = causality(model->graph, sources);
-  if (!r) return 1;
+  if (!r) return std::nullopt;
   bondgraph::DerivationOptions d;
   d.outputs = model->outputs;
-  return write_equations(bondgraph::derive_equations(model->graph, *r, d), o, "");
+  bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
+  return Derived{std::move(*model), std::move(system)};
+}
+
+int equations(const std::vector<std::string>& args) {
+  const Options o = parse_options(args, true);
+  const auto d = derive(o);
+  return d ? write_equations(d->system, o, "") : 1;
 }
 
 std::string to_csv(const bondgraph::SimulationResult& r) {
@@ -243,14 +255,10 @@ std::string to_csv(const bondgraph::SimulationResult& r) {
 
 int simulate(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
-  bondgraph::SourceManager sources;
-  const auto model = load(o, sources);
-  if (!model) return 1;
-  const auto r = causality(model->graph, sources);
-  if (!r) return 1;
-  bondgraph::DerivationOptions d;
-  d.outputs = model->outputs;
-  const bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
+  const auto derived = derive(o);
+  if (!derived) return 1;
+  const bondgraph::Model* model = &derived->model;
+  const bondgraph::EquationSystem& system = derived->system;
   const bondgraph::InputFunction inputs = bondgraph::signal_inputs(*model, system);
   bondgraph::SimulationOptions so;
   so.t_end = model->simulation.t_end;

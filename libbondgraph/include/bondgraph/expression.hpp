@@ -35,6 +35,8 @@ enum class Function : std::uint8_t {
 [[nodiscard]] std::optional<Function> function_from_name(std::string_view name);
 /// Number of arguments `function` takes (1 or 2).
 [[nodiscard]] int function_arity(Function function);
+/// `function` applied to its arguments (function_arity(function) of them).
+[[nodiscard]] double apply_function(Function function, const double* args);
 
 class Expr {
  public:
