@@ -33,4 +33,21 @@ inline EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
   return derive_equations(g, assign_causality(g), o);
 }
 
+/// Series RLC on a voltage source V: R = 2, L = 1, C = 0.25 as parameters R, L, C.
+inline BondGraph series_rlc() {
+  using K = ElementKind;
+  BondGraphBuilder b;
+  b.add_parameter("R", 2.0).add_parameter("L", 1.0).add_parameter("C", 0.25);
+  b.add_element("V", K::kSe, sym("V"))
+      .add_junction("loop", K::kOne)
+      .add_storage_or_r("R", K::kR, lin("R"))
+      .add_storage_or_r("L", K::kI, lin("L"))
+      .add_storage_or_r("C", K::kC, lin("C"))
+      .add_bond("V", "loop")
+      .add_bond("loop", "R")
+      .add_bond("loop", "L")
+      .add_bond("loop", "C");
+  return b.build();
+}
+
 }  // namespace bondgraph::test

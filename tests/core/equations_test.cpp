@@ -80,20 +80,6 @@ void check_system(const EquationSystem& s,
   }
 }
 
-BondGraph series_rlc() {
-  BondGraphBuilder b;
-  b.add_parameter("R", 2.0).add_parameter("L", 1.0).add_parameter("C", 0.25);
-  b.add_element("V", K::kSe, sym("V"))
-      .add_junction("loop", K::kOne)
-      .add_storage_or_r("R", K::kR, lin("R"))
-      .add_storage_or_r("L", K::kI, lin("L"))
-      .add_storage_or_r("C", K::kC, lin("C"))
-      .add_bond("V", "loop")
-      .add_bond("loop", "R")
-      .add_bond("loop", "L")
-      .add_bond("loop", "C");
-  return b.build();
-}
 
 }  // namespace
 
