@@ -7,6 +7,7 @@ add_library(bondgraph
   src/element.cpp
   src/equations.cpp
   src/examples.cpp
+  src/road.cpp
   src/simulation.cpp
   src/export.cpp
   src/expression.cpp

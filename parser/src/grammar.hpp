@@ -117,12 +117,14 @@ struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, 
 struct output_stmt
     : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
 
-struct input_stmt
-    : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
-
 struct setting_value : value {};
 struct expect_setting_value : setting_value {};
 struct setting : seq<expect_name, sp, expect_equals, sp, expect_setting_value> {};
+struct road_call : seq<keyword<TAO_PEGTL_STRING("iso8608")>, sp, open_paren, sp,
+                       opt<setting, star<sp, one<','>, sp, setting>>, sp, must<close_paren>> {};
+struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp,
+                            sor<road_call, expect_expression>> {};
+
 struct simulate_stmt
     : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
 
@@ -225,7 +227,8 @@ using selector = parse_tree::selector<
                                   expect_endpoint, port, expect_port, expect_hint_causality,
                                   link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
                                   hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
-                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, simulate_stmt, law, expect_law,
+                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, road_call, simulate_stmt, law,
+                                  expect_law,
                                   assign, colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.

@@ -167,6 +167,8 @@ class Parser {
   }
 
   void parse_file(const std::string& text, const std::string& file);
+  static const Node* lone_call(const Node& sum);
+  void road_signal(const Node& call, Signal& sig);
   void missing_format(const std::string& file, int line, std::string_view text);
   void statement(const Node& n, const std::string& file, bool& header_seen, int line);
   Expr expression(const Node& n);
@@ -391,7 +393,29 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     return;
   }
   if (is<g::input_stmt>(st)) {
-    signals_.push_back({c[0]->string(), expression(*c[1]), at(*c[0])});
+    Signal sig;
+    sig.name = c[0]->string();
+    sig.location = at(*c[0]);
+    if (is<g::road_call>(*c[1])) {
+      road_signal(*c[1], sig);
+    } else if (const Node* call = lone_call(*c[1]); call != nullptr && (call->children[0]->string() == "delay" ||
+                                                                         call->children[0]->string() == "rate")) {
+      const bool delay = call->children[0]->string() == "delay";
+      const std::size_t args = call->children.size() - 1;
+      const Expr first = args >= 1 ? expression(*call->children[1]) : Expr(0.0);
+      if (args != (delay ? 2U : 1U) || !first.is_symbol()) {
+        error(delay ? "delay() takes a signal name and a delay: delay(front, wheelbase / speed)"
+                    : "rate() takes one signal name: rate(front)",
+              at(*call));
+        return;
+      }
+      sig.kind = delay ? Signal::Kind::kDelay : Signal::Kind::kRate;
+      sig.source = first.name();
+      if (delay) sig.expression = expression(*call->children[2]);
+    } else {
+      sig.expression = expression(*c[1]);
+    }
+    signals_.push_back(std::move(sig));
     return;
   }
   if (is<g::simulate_stmt>(st)) {
@@ -409,6 +433,82 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     return;
   }
   (void)line;
+}
+
+// The call a lone expression consists of (`delay(a, 1)`), or nullptr.
+const Node* Parser::lone_call(const Node& sum) {
+  if (!is<g::sum>(sum) || sum.children.size() != 1) return nullptr;
+  const Node& product = *sum.children[0];
+  if (product.children.size() != 1) return nullptr;
+  const Node& power = *product.children[0];
+  if (!is<g::power>(power) || power.children.size() != 1 || !is<g::call>(*power.children[0])) return nullptr;
+  return power.children[0].get();
+}
+
+void Parser::road_signal(const Node& call, Signal& sig) {
+  static const std::vector<std::string> keys = {"class", "speed", "seed", "length", "harmonics",
+                                                "waviness", "n_min", "n_max", "convention"};
+  sig.kind = Signal::Kind::kRoad;
+  bool has_speed = false;
+  for (const auto& child : call.children) {
+    const Node& setting = *child;
+    if (!is<g::setting>(setting)) continue;
+    const std::string key = setting.children[0]->string();
+    const Node& v = *setting.children[1];
+    std::string text = v.string();
+    text.erase(std::remove_if(text.begin(), text.end(), [](char ch) { return ch == ' ' || ch == '\t'; }), text.end());
+    auto number = [&]() -> std::optional<double> {
+      auto [expr, scale] = value(v);
+      std::unordered_map<std::string, double> values;
+      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+      try {
+        return expr.evaluate(values) * scale;
+      } catch (const EvaluationError& e) {
+        error("iso8608 " + key + ": " + e.what(), at(setting));
+        return std::nullopt;
+      }
+    };
+    if (key == "class") {
+      if (text.size() != 1 || text[0] < 'A' || text[0] > 'H') {
+        error("iso8608 class must be a letter from A to H, got '" + text + "'", at(setting));
+        continue;
+      }
+      sig.road.road_class = text[0];
+    } else if (key == "convention") {
+      if (text != "paper" && text != "mean") {
+        error("iso8608 convention is 'paper' (class upper bound, the paper's reading) or 'mean' (ISO class mean), got '" +
+                  text + "'",
+              at(setting));
+        continue;
+      }
+      sig.road.convention = text == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
+    } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
+      const auto x = number();
+      if (!x) continue;
+      if (key == "speed") {
+        sig.speed = *x;
+        has_speed = true;
+      }
+      if (key == "seed") sig.road.seed = static_cast<std::uint64_t>(std::llround(std::max(0.0, *x)));
+      if (key == "length") sig.road.length_m = *x;
+      if (key == "harmonics") sig.road.harmonics = static_cast<int>(std::llround(std::clamp(*x, 0.0, 2e6)));
+      if (key == "waviness") sig.road.waviness = *x;
+      if (key == "n_min") sig.road.n_min = *x;
+      if (key == "n_max") sig.road.n_max = *x;
+    } else {
+      std::string msg = "iso8608: unknown setting '" + key + "'";
+      if (auto m = closest_match(key, keys)) msg += "; did you mean '" + *m + "'?";
+      error(msg + "; settings are: class, speed, seed, length, harmonics, waviness, n_min, n_max, convention",
+            at(setting));
+    }
+  }
+  if (!has_speed) error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", at(call));
+  try {
+    const RoadProfile check(sig.road);  // validates the spec now, with the location
+    (void)check;
+  } catch (const Error& e) {
+    error(std::string("iso8608: ") + e.what(), at(call));
+  }
 }
 
 std::pair<Expr, double> Parser::value(const Node& n) {
@@ -811,8 +911,13 @@ Model Parser::finish() {
     for (const ParamDecl& p : params_) known.push_back(p.name);
     for (const Signal& sig : signals_) known.push_back(sig.name);
     known.emplace_back("t");
+    auto deps = [](const Signal& sig) {
+      std::set<std::string> d = sig.expression.symbols();
+      if (!sig.source.empty()) d.insert(sig.source);
+      return d;
+    };
     for (const Signal& sig : signals_) {
-      for (const std::string& name : sig.expression.symbols()) {
+      for (const std::string& name : deps(sig)) {
         if (std::find(known.begin(), known.end(), name) != known.end()) continue;
         std::string msg = "input '" + sig.name + "': unknown name '" + name + "' (an input is an expression of t, "
                           "the parameters and other inputs)";
@@ -827,7 +932,7 @@ Model Parser::finish() {
       if (m == 2) return true;
       if (m == 1) return false;
       m = 1;
-      for (const std::string& name : sig.expression.symbols()) {
+      for (const std::string& name : deps(sig)) {
         auto it = by_signal.find(name);
         if (it != by_signal.end() && !visit(*it->second)) return false;
       }
@@ -882,39 +987,98 @@ Model Parser::finish() {
 
 }  // namespace
 
+namespace {
+
+// Evaluates a model's signals by name at a time: values and exact time derivatives.
+class SignalBank {
+ public:
+  SignalBank(const Model& model) {
+    for (const Parameter& p : model.graph.parameters()) params_.emplace(p.name, p.value);
+    for (const Signal& sig : model.signals) {
+      Entry e{sig, std::nullopt, 0.0};
+      if (sig.kind == Signal::Kind::kRoad) e.road.emplace(sig.road);
+      if (sig.kind == Signal::Kind::kDelay) e.delay = evaluate(sig.expression, 0.0);
+      signals_.emplace(sig.name, std::move(e));
+    }
+  }
+
+  [[nodiscard]] bool has(const std::string& name) const { return signals_.count(name) != 0; }
+  [[nodiscard]] bool has_param(const std::string& name) const { return params_.count(name) != 0; }
+
+  double value(const std::string& name, double t) const {
+    const Entry& e = signals_.at(name);
+    switch (e.signal.kind) {
+      case Signal::Kind::kExpression: return evaluate(e.signal.expression, t);
+      case Signal::Kind::kRoad: return e.road->height(e.signal.speed * t);
+      case Signal::Kind::kDelay: return value(e.signal.source, t - e.delay);
+      case Signal::Kind::kRate: return rate(e.signal.source, t);
+    }
+    return 0.0;
+  }
+
+  double rate(const std::string& name, double t) const {
+    const Entry& e = signals_.at(name);
+    switch (e.signal.kind) {
+      case Signal::Kind::kExpression: return rate_of(e.signal.expression, t);
+      case Signal::Kind::kRoad: return e.signal.speed * e.road->slope(e.signal.speed * t);
+      case Signal::Kind::kDelay: return rate(e.signal.source, t - e.delay);
+      case Signal::Kind::kRate:
+        throw Error("error: input '" + name + "': the rate of a rate is not available");
+    }
+    return 0.0;
+  }
+
+  double evaluate(const Expr& e, double t) const {
+    return e.evaluate([&](const std::string& n) {
+      if (n == "t") return t;
+      if (auto p = params_.find(n); p != params_.end()) return p->second;
+      return value(n, t);
+    });
+  }
+
+  // d/dt E(t, s1(t), ...) = ∂E/∂t + Σ ∂E/∂s_j · ṡ_j.
+  double rate_of(const Expr& e, double t) const {
+    double r = evaluate(e.derivative("t"), t);
+    for (const std::string& n : e.symbols()) {
+      if (signals_.count(n) != 0) r += evaluate(e.derivative(n), t) * rate(n, t);
+    }
+    return r;
+  }
+
+ private:
+  struct Entry {
+    Signal signal;
+    std::optional<RoadProfile> road;
+    double delay;
+  };
+  std::unordered_map<std::string, Entry> signals_;
+  std::unordered_map<std::string, double> params_;
+};
+
+}  // namespace
+
 InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
-  std::unordered_map<std::string, Expr> signals;
-  for (const Signal& sig : model.signals) signals.emplace(sig.name, sig.expression);
-  std::unordered_map<std::string, double> params;
-  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  auto bank = std::make_shared<const SignalBank>(model);
   std::vector<Expr> expressions;
   for (const InputVariable& in : system.inputs()) {
-    Expr e = in.signal;
-    // Replace signal names by their expressions until none is left (the parser rejected cycles).
-    for (int round = 0; round < 64; ++round) {
-      bool replaced = false;
-      e = e.substitute([&](const std::string& name) -> std::optional<Expr> {
-        auto it = signals.find(name);
-        if (it == signals.end()) return std::nullopt;
-        replaced = true;
-        return it->second;
-      });
-      if (!replaced) break;
-    }
-    for (const std::string& name : e.symbols()) {
-      if (name == "t" || params.count(name) != 0) continue;
+    for (const std::string& name : in.signal.symbols()) {
+      if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
       throw Error("error: input '" + in.name + "' uses the signal '" + name + "', which no 'input' statement defines; "
                   "add 'input " + name + " = <expression of t>'");
     }
-    expressions.push_back(e);
+    expressions.push_back(in.signal);
   }
-  return [expressions, params](double t, std::span<double> u) {
-    for (std::size_t j = 0; j < expressions.size(); ++j) {
-      u[j] = expressions[j].evaluate([&](const std::string& name) {
-        if (name == "t") return t;
-        return params.at(name);
-      });
+  for (const Signal& sig : model.signals) {
+    if (sig.kind == Signal::Kind::kRate) {
+      const auto it = std::find_if(model.signals.begin(), model.signals.end(),
+                                   [&](const Signal& other) { return other.name == sig.source; });
+      if (it != model.signals.end() && it->kind == Signal::Kind::kRate) {
+        throw Error("error: input '" + sig.name + "': the rate of a rate is not available");
+      }
     }
+  }
+  return [expressions, bank](double t, std::span<double> u) {
+    for (std::size_t j = 0; j < expressions.size(); ++j) u[j] = bank->evaluate(expressions[j], t);
   };
 }
 

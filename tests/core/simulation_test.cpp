@@ -202,3 +202,48 @@ TEST_CASE("Simulation: undefined signals and bad options are errors") {
   o.dt = 0.0;
   CHECK_THROWS_AS((void)simulate(s, [](double, std::span<double>) {}, o), Error);
 }
+
+TEST_CASE("Simulation: quarter car on an ISO 8608 road matches the white-noise closed forms") {
+  // With waviness 2 the road velocity is white, E[ż(t) ż(t+τ)] = q δ(τ), q = 2π² n0² Gd(n0) V
+  // (physics brief §6). The harmonic road is white up to n_max; 0.02…8 cycles/m at 10 m/s covers
+  // 0.2–80 Hz, past the wheel hop (≈ 11 Hz). Over one period L/V of the road, after the transient,
+  // the mean square of the response is deterministic (the phases only shift the harmonics).
+  const double ms = 250, mu = 35, ks = 16e3, cs = 1e3, kt = 160e3, v = 10.0;
+  const double gd = 256e-6;  // class C, ISO mean
+  const double q = 2 * M_PI * M_PI * 0.01 * gd * v;
+  const double acc_closed = std::sqrt(q * (kt * cs * cs + ks * ks * (ms + mu)) / (2 * cs * ms * ms));
+  const double deflection_closed = std::sqrt(q * (ms + mu) / (2 * cs));
+  SimulationOptions o;
+  o.t_end = 15.0;  // 5 s of transient, then one 10 s period of the 100 m road
+  o.dt = 1e-3;
+  o.rtol = 1e-8;
+  o.atol = 1e-10;
+  o.max_step = 2e-3;  // resolve the 80 Hz end of the road spectrum
+  const Run r = run(
+      "bondgraph 1\n"
+      "param ms = 250\nparam mu = 35\nparam ks = 16000\nparam cs = 1000\nparam kt = 160000\n"
+      "input z = iso8608(class = C, convention = mean, speed = 10, length = 100, harmonics = 800, seed = 11)\n"
+      "input zdot = rate(z)\n"
+      "Sf road = zdot\n0 tyre\nC kt_spring = 1 / kt\n1 wheel\nI wheel_mass = mu\n0 strut\n1 deflection\n"
+      "C spring = 1 / ks\nR damper = cs\n1 body\nI body_mass = ms\n"
+      "bond road -> tyre -> kt_spring\nbond tyre -> wheel -> wheel_mass\n"
+      "bond wheel -> strut -> deflection -> spring\nbond deflection -> damper\nbond strut -> body -> body_mass\n"
+      "output acc = der(body_mass) / ms\noutput deflection = state(spring)\n",
+      o);
+  REQUIRE(r.result.ok);
+  auto rms_after = [&](const std::vector<double>& v_col, double t0) {
+    double sum = 0.0;
+    int count = 0;
+    for (std::size_t i = 0; i < r.result.time.size(); ++i) {
+      if (r.result.time[i] <= t0 + 1e-9) continue;
+      sum += v_col[i] * v_col[i];
+      ++count;
+    }
+    return std::sqrt(sum / count);
+  };
+  const double acc = rms_after(column(r.result, "acc"), 5.0);
+  const double deflection = rms_after(column(r.result, "deflection"), 5.0);
+  INFO("acc rms ", acc, " closed ", acc_closed, "; deflection rms ", deflection, " closed ", deflection_closed);
+  CHECK(acc == doctest::Approx(acc_closed).epsilon(0.03));
+  CHECK(deflection == doctest::Approx(deflection_closed).epsilon(0.03));
+}

@@ -13,6 +13,7 @@
 #include "bondgraph/bond_graph.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
 
 namespace bondgraph {
@@ -41,10 +42,20 @@ struct SimulationSettings {
   double atol = 1e-9;               ///< absolute tolerance
 };
 
-/// A named input signal: an expression of time `t` and the parameters (`input u = step(t - 1)`).
+/// A named input signal (`input NAME = ...`).
 struct Signal {
+  enum class Kind : std::uint8_t {
+    kExpression,  ///< an expression of t, the parameters and other signals: `step(t - 1)`
+    kRoad,        ///< an ISO 8608 road seen at a speed: `iso8608(class = A, speed = 100 [km/h])`
+    kDelay,       ///< another signal delayed: `delay(front, wheelbase / speed)`
+    kRate,        ///< the exact time derivative of another signal: `rate(front)`
+  };
+  Kind kind = Kind::kExpression;
   std::string name;
-  Expr expression;
+  Expr expression;     ///< kExpression: the value; kDelay: the delay [s]
+  std::string source;  ///< kDelay, kRate: the signal delayed or differentiated
+  RoadSpec road;       ///< kRoad
+  double speed = 0.0;  ///< kRoad [m/s]
   SourceLocation location;
 };
 

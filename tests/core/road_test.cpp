@@ -1,0 +1,141 @@
+#include "bondgraph/road.hpp"
+
+#include <cmath>
+#include <complex>
+#include <random>
+
+#include <doctest/doctest.h>
+
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/parser.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+
+TEST_CASE("Road: class limits and means map to Gd(n0)") {
+  using C = RoadSpec::Convention;
+  // Paper (class upper bounds): 2^(2k−1)·10⁻⁶ with k = 3 for A: 32, 128, 512, 2048 ·10⁻⁶.
+  CHECK(iso8608_gd('A', C::kPaper) == 32e-6);
+  CHECK(iso8608_gd('B', C::kPaper) == 128e-6);
+  CHECK(iso8608_gd('C', C::kPaper) == 512e-6);
+  CHECK(iso8608_gd('D', C::kPaper) == 2048e-6);
+  // ISO 8608 geometric class means: 16, 64, 256, 1024, 4096 ·10⁻⁶.
+  CHECK(iso8608_gd('A', C::kMean) == 16e-6);
+  CHECK(iso8608_gd('B', C::kMean) == 64e-6);
+  CHECK(iso8608_gd('E', C::kMean) == 4096e-6);
+  CHECK_THROWS_WITH_AS((void)iso8608_gd('I', C::kPaper), "ISO 8608 road class 'I': classes are A to H", Error);
+}
+
+TEST_CASE("Road: amplitudes are the paper's Eq. 49 with the i = 0 term skipped") {
+  RoadSpec spec;  // class A, paper convention, L = 250 m, N = 100
+  const RoadProfile road(spec);
+  REQUIRE(road.amplitudes().size() == 100);
+  const double dn = 1.0 / 250.0;
+  for (int i = 1; i <= 100; ++i) {
+    // A_i = sqrt(Δn) · 2^k · 10⁻³ · n0/(i Δn), k = 3
+    const double eq49 = std::sqrt(dn) * 8.0 * 1e-3 * (0.1 / (i * dn));
+    CHECK(road.amplitudes()[static_cast<std::size_t>(i - 1)] == doctest::Approx(eq49).epsilon(1e-14));
+  }
+  CHECK(road.frequencies().back() == doctest::Approx(0.4));
+}
+
+TEST_CASE("Road: the periodogram of a sampled profile is Gd(n) at every harmonic") {
+  RoadSpec spec;
+  spec.road_class = 'C';
+  spec.convention = RoadSpec::Convention::kMean;
+  spec.seed = 42;
+  const RoadProfile road(spec);
+  const int m = 8192;  // samples over one road length: the profile is periodic in L
+  const double dx = spec.length_m / m;
+  std::vector<double> h(m);
+  for (int k = 0; k < m; ++k) h[static_cast<std::size_t>(k)] = road.height(k * dx);
+  const double dn = 1.0 / spec.length_m;
+  double worst = 0.0;
+  for (int i = 1; i <= spec.harmonics; ++i) {
+    std::complex<double> x = 0.0;
+    for (int k = 0; k < m; ++k) x += h[static_cast<std::size_t>(k)] * std::polar(1.0, -2.0 * M_PI * i * k / m);
+    const double amplitude = 2.0 * std::abs(x) / m;
+    const double periodogram = amplitude * amplitude / (2.0 * dn);  // one-sided PSD estimate [m³]
+    worst = std::max(worst, std::abs(periodogram / road.psd(i * dn) - 1.0));
+  }
+  // Exact to rounding: each harmonic falls on one DFT bin. Tolerance for 8192-term sums.
+  CHECK(worst < 1e-9);
+  // And Gd(n) itself: Gd(n0) (n/n0)^-2 with Gd(n0) = 256e-6 for class C (mean).
+  CHECK(road.psd(0.1) == doctest::Approx(256e-6));
+  CHECK(road.psd(0.2) == doctest::Approx(64e-6));
+}
+
+TEST_CASE("Road: the same seed gives the same road, on every machine") {
+  // The phases come from std::mt19937_64, whose sequence the C++ standard fixes: its 10000th
+  // output from the default seed is 9981545732273789042 on every conforming library.
+  std::mt19937_64 reference;
+  reference.discard(9999);
+  CHECK(reference() == 9981545732273789042ULL);
+  RoadSpec a, b;
+  a.seed = b.seed = 7;
+  const RoadProfile r1(a), r2(b);
+  CHECK(r1.phases() == r2.phases());
+  CHECK(r1.height(123.4) == r2.height(123.4));
+  b.seed = 8;
+  CHECK(RoadProfile(b).phases() != r1.phases());
+  // A band keeps the phases of the harmonics it keeps.
+  RoadSpec banded = a;
+  banded.n_min = 0.2;
+  const RoadProfile r3(banded);
+  CHECK(r3.phases().front() == r1.phases()[49]);
+}
+
+TEST_CASE("Road: signals in the language — profile, delayed rear axle, exact rate") {
+  SourceManager sources;
+  const Model m = parse_model(
+      "bondgraph 1\n"
+      "param v = 72 [km/h]\n"
+      "param wheelbase = 2.8 [m]\n"
+      "input front = iso8608(class = B, speed = v, seed = 3, convention = mean)\n"
+      "input rear = delay(front, wheelbase / v)\n"
+      "input front_rate = rate(front)\n"
+      "input twice = 2 * rear + t\n"
+      "input twice_rate = rate(twice)\n"
+      "Sf a = front\nSf b = rear\nSf c = front_rate\nSf d = twice_rate\n"
+      "0 j\nC k = 1\nbond a -> j\nbond b -> j\nbond c -> j\nbond d -> j\nbond j -> k\n",
+      "m.bg", sources);
+  const EquationSystem s = test::derive(m.graph);
+  const InputFunction u = signal_inputs(m, s);
+  RoadSpec spec;
+  spec.road_class = 'B';
+  spec.convention = RoadSpec::Convention::kMean;
+  spec.seed = 3;
+  const RoadProfile road(spec);
+  const double v = 20.0, delay = 2.8 / 20.0;
+  std::vector<double> values(4), plus(4), minus(4);
+  for (double t : {0.0, 0.37, 1.5, 7.25}) {
+    u(t, values);
+    CHECK(values[0] == doctest::Approx(road.height(v * t)).epsilon(1e-14));
+    CHECK(values[1] == doctest::Approx(road.height(v * (t - delay))).epsilon(1e-14));
+    const double h = 1e-6;
+    u(t + h, plus);
+    u(t - h, minus);
+    CHECK(values[2] == doctest::Approx((plus[0] - minus[0]) / (2 * h)).epsilon(1e-6));
+    CHECK(values[3] == doctest::Approx(2.0 * v * road.slope(v * (t - delay)) + 1.0).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("Road: mistakes in a road signal are located errors") {
+  SourceManager sources;
+  try {
+    (void)parse_model("bondgraph 1\ninput z = iso8608(class = J, seed = 1, lenght = 100)\n", "m.bg", sources);
+    FAIL("expected errors");
+  } catch (const ModelError& e) {
+    CHECK(sources.render(e.diagnostics()) ==
+          "m.bg:2:19: error: iso8608 class must be a letter from A to H, got 'J'\n"
+          "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
+          "                    ^\n"
+          "m.bg:2:40: error: iso8608: unknown setting 'lenght'; did you mean 'length'?; settings are: class, speed, "
+          "seed, length, harmonics, waviness, n_min, n_max, convention\n"
+          "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
+          "                                         ^\n"
+          "m.bg:2:11: error: iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])\n"
+          "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
+          "            ^\n");
+  }
+}
