@@ -45,6 +45,13 @@ set_tests_properties(bgsim.equations_json PROPERTIES PASS_REGULAR_EXPRESSION "\"
 add_test(NAME bgsim.draw_svg
   COMMAND sh -c "rm -f qcar.svg && '$<TARGET_FILE:bgsim>' draw '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o qcar.svg && grep -q '<svg' qcar.svg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.road_profile COMMAND bgsim road --class B --length 100 --dx 1)
+set_tests_properties(bgsim.road_profile PROPERTIES PASS_REGULAR_EXPRESSION "^x,h\n0,")
+add_test(NAME bgsim.road_bad_class COMMAND bgsim road --class Z)
+set_tests_properties(bgsim.road_bad_class PROPERTIES WILL_FAIL TRUE)
+add_test(NAME bgsim.simulate_failure_exit_3
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/blowup.bg' -o blowup.csv; rc=$?; test $rc -eq 3 && grep -q '^0.4' blowup.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.bad_command COMMAND bgsim frobnicate)

@@ -26,6 +26,7 @@
 #include "bondgraph/examples.hpp"
 #include "bondgraph/export.hpp"
 #include "bondgraph/parser.hpp"
+#include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
 
 namespace {
@@ -43,6 +44,10 @@ commands:
         simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams); writes t and every output
         and state as CSV (to stdout without -o); a solver failure keeps the results so far
         and exits with 3; --summary prints min, max, mean and RMS of every output
+  road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
+       [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
+        an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with
+        --speed [m/s] the time signal (t, z, zdot) seen by a wheel
   draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot [--set NAME=VALUE]...
         draw the bond graph with Graphviz: half-arrows for power, causal strokes,
         conflicts in red
@@ -307,6 +312,78 @@ int simulate(const std::vector<std::string>& args) {
   return rc;
 }
 
+int road(const std::vector<std::string>& args) {
+  bondgraph::RoadSpec spec;
+  std::optional<std::string> file;
+  std::optional<double> speed;
+  double t_end = 10.0, dt = 1e-3, dx = 0.05;
+  auto number = [](const std::string& option, const std::string& text) {
+    std::size_t pos = 0;
+    double v = 0.0;
+    try {
+      v = std::stod(text, &pos);
+    } catch (const std::exception&) {
+      pos = 0;
+    }
+    if (pos != text.size() || !std::isfinite(v)) throw UsageError{option + " needs a number, got '" + text + "'"};
+    return v;
+  };
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (i + 1 == args.size()) throw UsageError{"road: " + a + " needs a value"};
+    const std::string& v = args[++i];
+    if (a == "--class") {
+      if (v.size() != 1) throw UsageError{"--class takes one letter, A to H"};
+      spec.road_class = v[0];
+    } else if (a == "--convention") {
+      if (v != "paper" && v != "mean") throw UsageError{"--convention is paper or mean"};
+      spec.convention = v == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+    } else if (a == "--length") {
+      spec.length_m = number(a, v);
+    } else if (a == "--harmonics") {
+      spec.harmonics = static_cast<int>(number(a, v));
+    } else if (a == "--seed") {
+      spec.seed = static_cast<std::uint64_t>(number(a, v));
+    } else if (a == "--speed") {
+      speed = number(a, v);
+    } else if (a == "--t-end") {
+      t_end = number(a, v);
+    } else if (a == "--dt") {
+      dt = number(a, v);
+    } else if (a == "--dx") {
+      dx = number(a, v);
+    } else if (a == "-o") {
+      file = v;
+    } else {
+      throw UsageError{"road: unknown option '" + a + "'"};
+    }
+  }
+  const bondgraph::RoadProfile profile(spec);
+  std::string out;
+  char buf[96];
+  if (speed) {
+    if (!(*speed > 0.0) || !(dt > 0.0) || !(t_end > 0.0)) throw UsageError{"road: --speed, --dt and --t-end must be positive"};
+    out = "t,z,zdot\n";
+    const auto n = static_cast<long>(std::floor(t_end / dt + 1e-9));
+    for (long k = 0; k <= n; ++k) {
+      const double t = static_cast<double>(k) * dt;
+      std::snprintf(buf, sizeof buf, "%.10g,%.10g,%.10g\n", t, profile.height(*speed * t),
+                    *speed * profile.slope(*speed * t));
+      out += buf;
+    }
+  } else {
+    if (!(dx > 0.0)) throw UsageError{"road: --dx must be positive"};
+    out = "x,h\n";
+    const auto n = static_cast<long>(std::floor(spec.length_m / dx + 1e-9));
+    for (long k = 0; k <= n; ++k) {
+      const double x = static_cast<double>(k) * dx;
+      std::snprintf(buf, sizeof buf, "%.10g,%.10g\n", x, profile.height(x));
+      out += buf;
+    }
+  }
+  return emit(out, file);
+}
+
 // Runs Graphviz `dot` on `dot_text`, writing FILE atomically (dot writes a temporary file that is
 // renamed into place only when dot succeeded).
 int render_with_dot(const std::string& dot_text, const std::string& file) {
@@ -416,12 +493,13 @@ int main(int argc, char** argv) {
     if (command == "equations") return equations(rest);
     if (command == "simulate") return simulate(rest);
     if (command == "draw") return draw(rest);
+    if (command == "road") return road(rest);
     if (command == "demo") return demo(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, draw, demo, help, version"};
+    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, road, draw, demo, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;
