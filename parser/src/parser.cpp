@@ -411,7 +411,16 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       }
       sig.kind = delay ? Signal::Kind::kDelay : Signal::Kind::kRate;
       sig.source = first.name();
-      if (delay) sig.expression = expression(*call->children[2]);
+      if (delay) {
+        sig.expression = expression(*call->children[2]);
+        for (const std::string& name : sig.expression.symbols()) {
+          if (std::none_of(params_.begin(), params_.end(), [&](const ParamDecl& p) { return p.name == name; })) {
+            error("delay of '" + sig.name + "': the delay must be an expression of parameters, and '" + name +
+                      "' is not a parameter (declared before this line)",
+                  at(*call->children[2]));
+          }
+        }
+      }
     } else {
       sig.expression = expression(*c[1]);
     }
@@ -997,8 +1006,12 @@ class SignalBank {
     for (const Signal& sig : model.signals) {
       Entry e{sig, std::nullopt, 0.0};
       if (sig.kind == Signal::Kind::kRoad) e.road.emplace(sig.road);
-      if (sig.kind == Signal::Kind::kDelay) e.delay = evaluate(sig.expression, 0.0);
       signals_.emplace(sig.name, std::move(e));
+    }
+    // Delays are constants of the parameters (the parser checked): evaluate them once, now that
+    // every signal is known.
+    for (auto& [name, e] : signals_) {
+      if (e.signal.kind == Signal::Kind::kDelay) e.delay = evaluate(e.signal.expression, 0.0);
     }
   }
 
