@@ -5,6 +5,9 @@
 #include <memory>
 #include <utility>
 
+#include <arkode/arkode_arkstep.h>
+#include <arkode/arkode_butcher.h>
+#include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -22,6 +25,8 @@ const char* to_string(Solver s) {
   switch (s) {
     case Solver::kCvodeBdf: return "cvode-bdf";
     case Solver::kCvodeAdams: return "cvode-adams";
+    case Solver::kArkodeErk: return "arkode-erk";
+    case Solver::kRk4: return "rk4";
   }
   return "cvode-bdf";
 }
@@ -56,6 +61,28 @@ struct Integrator {
   ~Integrator() { CVodeFree(&mem); }
   Integrator(const Integrator&) = delete;
   Integrator& operator=(const Integrator&) = delete;
+};
+struct ExplicitIntegrator {
+  void* mem = nullptr;
+  bool ark = false;  // ARKStep (explicit table) rather than ERKStep
+  ExplicitIntegrator(void* m, bool arkstep) : mem(m), ark(arkstep) {
+    if (mem == nullptr) throw Error(ark ? "ARKStepCreate failed" : "ERKStepCreate failed");
+  }
+  ~ExplicitIntegrator() {
+    if (ark) {
+      ARKStepFree(&mem);
+    } else {
+      ERKStepFree(&mem);
+    }
+  }
+  ExplicitIntegrator(const ExplicitIntegrator&) = delete;
+  ExplicitIntegrator& operator=(const ExplicitIntegrator&) = delete;
+};
+struct ButcherTable {
+  ARKodeButcherTable table = nullptr;
+  ~ButcherTable() {
+    if (table != nullptr) ARKodeButcherTable_Free(table);
+  }
 };
 struct Matrix {
   SUNMatrix m = nullptr;
@@ -197,6 +224,79 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   Context ctx;
   Vector state(static_cast<sunindextype>(n), ctx.ctx);
   std::copy(x.begin(), x.end(), state.data());
+  if (o.solver == Solver::kArkodeErk || o.solver == Solver::kRk4) {
+    // Adaptive explicit RK through ERKStep (Dormand–Prince 5(4), FSAL). The classical RK4 goes
+    // through ARKStep with an explicit table only: SUNDIALS 6.4's ERKStep reuses the last stage of
+    // this non-FSAL table as the next first stage (3 evaluations a step) and the method drops to
+    // third order (measured: error ratio 7.5 per halving of h); ARKStep gives the fourth order.
+    const bool rk4 = o.solver == Solver::kRk4;
+    ExplicitIntegrator erk(rk4 ? ARKStepCreate(rhs, nullptr, o.t_start, state.v, ctx.ctx)
+                               : ERKStepCreate(rhs, o.t_start, state.v, ctx.ctx),
+                           rk4);
+    ButcherTable table;
+    if (rk4) {
+      sunrealtype c[4] = {0.0, 0.5, 0.5, 1.0};
+      sunrealtype a[16] = {0, 0, 0, 0, 0.5, 0, 0, 0, 0, 0.5, 0, 0, 0, 0, 1.0, 0};
+      sunrealtype b[4] = {1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6};
+      table.table = ARKodeButcherTable_Create(4, 4, 0, c, a, b, nullptr);
+      if (table.table == nullptr) throw Error("ARKodeButcherTable_Create failed");
+      check(ARKStepSetUserData(erk.mem, &p), "ARKStepSetUserData");
+      check(ARKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ARKStepSetErrHandlerFn");
+      check(ARKStepSetMaxNumSteps(erk.mem, o.max_steps), "ARKStepSetMaxNumSteps");
+      check(ARKStepSetTables(erk.mem, 4, 0, nullptr, table.table), "ARKStepSetTables");
+      // A fixed step: the output step, or max_step when that is smaller.
+      check(ARKStepSetFixedStep(erk.mem, o.max_step > 0.0 ? std::min(o.max_step, o.dt) : o.dt), "ARKStepSetFixedStep");
+    } else {
+      check(ERKStepSetUserData(erk.mem, &p), "ERKStepSetUserData");
+      check(ERKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ERKStepSetErrHandlerFn");
+      check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps");
+      check(ERKStepSetStopTime(erk.mem, o.t_end), "ERKStepSetStopTime");
+      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances");
+      if (o.max_step > 0.0) check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep");
+      if (o.initial_step > 0.0) check(ERKStepSetInitStep(erk.mem, o.initial_step), "ERKStepSetInitStep");
+    }
+    for (long k = 1; k <= steps; ++k) {
+      const double tout = o.t_start + static_cast<double>(k) * o.dt;
+      sunrealtype treturn = o.t_start;
+      int flag = 0;
+      if (rk4) {
+        // Fixed steps land on the output times: no interpolation between them.
+        check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime");
+        flag = ARKStepEvolve(erk.mem, tout, state.v, &treturn, ARK_NORMAL);
+      } else {
+        flag = ERKStepEvolve(erk.mem, tout, state.v, &treturn, ARK_NORMAL);
+      }
+      if (flag < 0) {
+        char* name = rk4 ? ARKStepGetReturnFlagName(flag) : ERKStepGetReturnFlagName(flag);
+        r.ok = false;
+        r.t_reached = treturn;
+        r.message = "ARKODE failed at t = " + format_number(treturn) + " s in " +
+                    (rk4 ? "ARKStepEvolve: " : "ERKStepEvolve: ") +
+                    (name != nullptr ? std::string(name) : std::to_string(flag)) +
+                    (p.last_error.empty() ? "" : " (" + p.last_error + ")");
+        std::free(name);  // NOLINT: allocated by SUNDIALS with malloc
+        break;
+      }
+      std::copy(state.data(), state.data() + n, x.begin());
+      record(tout);
+      r.t_reached = tout;
+    }
+    long value = 0, implicit_evaluations = 0;
+    if (rk4) {
+      ARKStepGetNumSteps(erk.mem, &value);
+      r.statistics.steps = value;
+      ARKStepGetNumRhsEvals(erk.mem, &value, &implicit_evaluations);
+      r.statistics.rhs_evaluations = value;
+    } else {
+      ERKStepGetNumSteps(erk.mem, &value);
+      r.statistics.steps = value;
+      ERKStepGetNumRhsEvals(erk.mem, &value);
+      r.statistics.rhs_evaluations = value;
+      ERKStepGetNumErrTestFails(erk.mem, &value);
+      r.statistics.error_test_failures = value;
+    }
+    return r;
+  }
   Integrator cvode(CVodeCreate(o.solver == Solver::kCvodeBdf ? CV_BDF : CV_ADAMS, ctx.ctx));
   check(CVodeInit(cvode.mem, rhs, o.t_start, state.v), "CVodeInit");
   check(CVodeSetUserData(cvode.mem, &p), "CVodeSetUserData");

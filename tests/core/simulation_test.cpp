@@ -62,7 +62,7 @@ TEST_CASE("Simulation: series RLC step response matches the closed form to 1e-6"
   o.dt = 0.01;
   o.rtol = 1e-10;
   o.atol = 1e-12;
-  for (Solver solver : {Solver::kCvodeBdf, Solver::kCvodeAdams}) {
+  for (Solver solver : {Solver::kCvodeBdf, Solver::kCvodeAdams, Solver::kArkodeErk}) {
     o.solver = solver;
     const Run r = run(kSeriesRlc, o);
     REQUIRE(r.result.ok);
@@ -79,6 +79,26 @@ TEST_CASE("Simulation: series RLC step response matches the closed form to 1e-6"
     CHECK(worst < 1e-6);
     CHECK(r.result.statistics.steps > 0);
   }
+}
+
+TEST_CASE("Simulation: fixed-step RK4 converges at fourth order") {
+  // Error at t = 2 of the RLC step response for h and h/2: the ratio must be near 2^4 = 16.
+  auto error_at_2 = [](double h) {
+    SimulationOptions o;
+    o.t_end = 2.0;
+    o.dt = h;
+    o.solver = Solver::kRk4;
+    const Run r = run(kSeriesRlc, o);
+    REQUIRE(r.result.ok);
+    const double t = r.result.time.back();
+    const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) + std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
+    return std::abs(column(r.result, "v_C").back() - exact);
+  };
+  const double e1 = error_at_2(0.05), e2 = error_at_2(0.025);
+  INFO("errors ", e1, " ", e2);
+  CHECK(e1 / e2 > 14.0);
+  CHECK(e1 / e2 < 18.0);
+  CHECK(e2 < 1e-6);
 }
 
 TEST_CASE("Simulation: energy balance along the RLC trajectory") {

@@ -41,7 +41,7 @@ commands:
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   simulate MODEL [-o FILE.csv] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--set NAME=VALUE]... [--stats] [--summary]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams); writes t and every output
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4); writes t and every output
         and state as CSV (to stdout without -o); a solver failure keeps the results so far
         and exits with 3; --summary prints min, max, mean and RMS of every output
   road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
@@ -275,8 +275,13 @@ int simulate(const std::vector<std::string>& args) {
     so.solver = bondgraph::Solver::kCvodeBdf;
   } else if (solver == "cvode-adams") {
     so.solver = bondgraph::Solver::kCvodeAdams;
+  } else if (solver == "arkode-erk") {
+    so.solver = bondgraph::Solver::kArkodeErk;
+  } else if (solver == "rk4") {
+    so.solver = bondgraph::Solver::kRk4;
   } else {
-    std::cerr << "bgsim: error: the solver '" << solver << "' is not available yet; use cvode-bdf or cvode-adams\n";
+    std::cerr << "bgsim: error: the solver '" << solver
+              << "' is not available yet; use cvode-bdf, cvode-adams, arkode-erk or rk4\n";
     return 2;
   }
   const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);

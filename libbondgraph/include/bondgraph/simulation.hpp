@@ -15,9 +15,11 @@ namespace bondgraph {
 enum class Solver : std::uint8_t {
   kCvodeBdf,    ///< CVODE, variable-order BDF with Newton iteration: stiff problems (the default)
   kCvodeAdams,  ///< CVODE, Adams–Moulton with fixed-point iteration: non-stiff problems
+  kArkodeErk,   ///< ARKODE explicit Runge–Kutta, adaptive (Dormand–Prince order 5(4) by default)
+  kRk4,         ///< classical fourth-order Runge–Kutta at a fixed step (min(dt, max_step))
 };
 
-/// "cvode-bdf", "cvode-adams".
+/// "cvode-bdf", "cvode-adams", "arkode-erk", "rk4".
 [[nodiscard]] const char* to_string(Solver s);
 
 struct SimulationOptions {
