@@ -114,6 +114,8 @@ struct hint_strength : sor<keyword<TAO_PEGTL_STRING("fixed")>, keyword<TAO_PEGTL
 struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1, expect_hint_causality,
                            opt<sp1, hint_strength>> {};
 
+struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_name, sp, expect_equals, sp, expect_value> {};
+
 struct output_stmt
     : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
 
@@ -129,8 +131,8 @@ struct simulate_stmt
     : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
 
 struct statement_body
-    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, simulate_stmt,
-          element_stmt> {};
+    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
+          simulate_stmt, element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -158,7 +160,7 @@ template <> inline constexpr auto error_message<expect_hint_causality> = "expect
 template <> inline constexpr auto error_message<expect_setting_value> = "expected a value";
 template <> inline constexpr auto error_message<expect_statement_end> =
     "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf I C R "
-    "TF MTF GY MGY 0 1), bond, hint, input, output, simulate";
+    "TF MTF GY MGY 0 1), bond, hint, input, init, output, simulate";
 
 struct errors {
   template <typename Rule>
@@ -227,7 +229,8 @@ using selector = parse_tree::selector<
                                   expect_endpoint, port, expect_port, expect_hint_causality,
                                   link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
                                   hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
-                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, road_call, simulate_stmt, law,
+                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt, road_call,
+                                  simulate_stmt, law,
                                   expect_law,
                                   assign, colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a

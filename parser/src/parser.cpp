@@ -193,6 +193,12 @@ class Parser {
   std::vector<HintDecl> hints_;
   std::vector<OutputDecl> outputs_;
   std::vector<Signal> signals_;
+  struct InitDecl {
+    std::string name;
+    Expr value;
+    SourceLocation location;
+  };
+  std::vector<InitDecl> inits_;
   std::vector<SettingDecl> settings_;
   int version_ = kFormatVersion;
   int parameter_depth_ = 0;
@@ -390,6 +396,11 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
   }
   if (is<g::output_stmt>(st)) {
     outputs_.push_back({c[0]->string(), expression(*c[1]), at(*c[0])});
+    return;
+  }
+  if (is<g::init_stmt>(st)) {
+    auto [expr, scale] = value(*c[1]);
+    inits_.push_back({c[0]->string(), expr * scale, at(*c[0])});
     return;
   }
   if (is<g::input_stmt>(st)) {
@@ -952,7 +963,29 @@ Model Parser::finish() {
       if (mark[sig.name] == 0 && !visit(sig)) error("input '" + sig.name + "' depends on itself", sig.location);
     }
   }
-  Model model{std::move(*graph), {}, signals_, simulation, version_, {}};
+  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}};
+  for (const InitDecl& init : inits_) {
+    std::string state = init.name;
+    if (auto el = model.graph.find_element(init.name)) {
+      const Element& e = model.graph.element(*el);
+      if (!is_storage(e.kind)) {
+        error("init: '" + init.name + "' (" + std::string(kind_name(e.kind)) + ") has no state; only I and C elements do",
+              init.location);
+        continue;
+      }
+      state = (e.kind == ElementKind::kI ? "p_" : "q_") + init.name;
+    } else if (!((state.rfind("p_", 0) == 0 || state.rfind("q_", 0) == 0) && model.graph.find_element(state.substr(2)))) {
+      error("init: no storage element or state is called '" + init.name + "'", init.location);
+      continue;
+    }
+    std::unordered_map<std::string, double> values;
+    for (const Parameter& p : model.graph.parameters()) values.emplace(p.name, p.value);
+    try {
+      model.initial.emplace_back(state, init.value.evaluate(values));
+    } catch (const EvaluationError& e) {
+      error("init '" + init.name + "': " + e.what(), init.location);
+    }
+  }
   for (const OutputDecl& o : outputs_) {
     OutputRequest r;
     r.name = o.name;
@@ -1069,6 +1102,19 @@ class SignalBank {
 };
 
 }  // namespace
+
+std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
+  std::vector<double> x0(system.states().size(), 0.0);
+  for (const auto& [name, value] : model.initial) {
+    const auto it = std::find_if(system.states().begin(), system.states().end(),
+                                 [&](const StateVariable& s) { return s.name == name; });
+    if (it == system.states().end()) {
+      throw Error("error: init '" + name + "': this element is in derivative causality, so it has no state of its own");
+    }
+    x0[static_cast<std::size_t>(it - system.states().begin())] = value;
+  }
+  return x0;
+}
 
 InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   auto bank = std::make_shared<const SignalBank>(model);

@@ -150,6 +150,34 @@ TEST_CASE("Simulation: free vibration of a mass-spring-damper from an initial di
   CHECK(worst < 1e-8);
 }
 
+TEST_CASE("Simulation: initial conditions from the model's init statements") {
+  SourceManager sources;
+  const Model m = parse_model(
+      "bondgraph 1\nparam m = 2\nparam k = 200\nSe F = 0\n1 v\nI mass = m\nC spring = 1 / k\n"
+      "bond F -> v -> mass\nbond v -> spring\ninit spring = 1 [cm]\ninit p_mass = 0.5\n",
+      "m.bg", sources);
+  const EquationSystem s = test::derive(m.graph);
+  const std::vector<double> x0 = initial_state(m, s);
+  REQUIRE(x0.size() == 2);
+  CHECK(x0[0] == 0.5);   // p_mass
+  CHECK(x0[1] == 0.01);  // q_spring, from centimetres
+  SimulationOptions o;
+  o.t_end = 1.0;
+  o.dt = 0.1;
+  o.rtol = 1e-10;
+  o.atol = 1e-12;
+  o.x0 = x0;
+  const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+  // Undamped: q(t) = q0 cos ωt + (p0/(m ω)) sin ωt, ω = 10 rad/s.
+  const auto& q = column(r, "q_spring");
+  for (std::size_t i = 0; i < r.time.size(); ++i) {
+    const double t = r.time[i];
+    CHECK(q[i] == doctest::Approx(0.01 * std::cos(10 * t) + 0.5 / 20.0 * std::sin(10 * t)).epsilon(1e-7));
+  }
+  CHECK_THROWS_WITH_AS((void)parse_model("bondgraph 1\nSe F = 1\n1 v\nbond F -> v\ninit v = 1\n", "m.bg", sources),
+                       "m.bg:5:6: error: init: 'v' (1) has no state; only I and C elements do", ModelError);
+}
+
 TEST_CASE("Simulation: an inertia driven by a velocity source needs the source's rate") {
   SimulationOptions o;
   o.t_end = 2.0;

@@ -270,6 +270,7 @@ int simulate(const std::vector<std::string>& args) {
   so.dt = model->simulation.dt;
   so.rtol = model->simulation.rtol;
   so.atol = model->simulation.atol;
+  so.x0 = bondgraph::initial_state(*model, system);
   const std::string& solver = model->simulation.solver;
   if (solver == "cvode-bdf") {
     so.solver = bondgraph::Solver::kCvodeBdf;

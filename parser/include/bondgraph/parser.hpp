@@ -64,6 +64,8 @@ struct Model {
   BondGraph graph;
   std::vector<OutputRequest> outputs;
   std::vector<Signal> signals;
+  /// `init NAME = VALUE`: initial states, by state name (p_<element>, q_<element>). SI units.
+  std::vector<std::pair<std::string, double>> initial;
   SimulationSettings simulation;
   int format_version = 1;
   std::vector<Diagnostic> warnings;
@@ -87,6 +89,10 @@ inline constexpr int kFormatVersion = 1;
 /// source's value, with signal names replaced by their expressions, must come down to an
 /// expression of t and the parameters. Throws Error naming a source whose signal is undefined.
 [[nodiscard]] InputFunction signal_inputs(const Model& model, const EquationSystem& system);
+
+/// The initial state of `system` from the model's `init` statements (zero elsewhere). Throws
+/// Error naming an `init` whose element has no state (not storage, or in derivative causality).
+[[nodiscard]] std::vector<double> initial_state(const Model& model, const EquationSystem& system);
 
 /// Reads and parses the model file `path`.
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,
