@@ -118,6 +118,7 @@ struct Problem {
   mutable EvaluationWorkspace workspace;
   const InputFunction* inputs = nullptr;
   std::vector<double> u, du;
+  std::vector<double> up, um;  // scratch for the input rates, kept to avoid allocating per call
   bool needs_rates = false;
   const Eigen::MatrixXd* dense_a = nullptr;
   const Eigen::SparseMatrix<double, Eigen::RowMajor>* sparse_a = nullptr;
@@ -129,7 +130,8 @@ struct Problem {
     // Input rates by a central difference of the input functions: exact for the linear and
     // polynomial signals of the language to rounding, and only used by derivative causality.
     const double h = 1e-6 * std::max(1.0, std::abs(t));
-    std::vector<double> up(u.size()), um(u.size());
+    up.resize(u.size());
+    um.resize(u.size());
     (*inputs)(t + h, up);
     (*inputs)(t - h, um);
     for (std::size_t j = 0; j < u.size(); ++j) du[j] = (up[j] - um[j]) / (2 * h);
