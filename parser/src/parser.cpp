@@ -1105,13 +1105,14 @@ class SignalBank {
 
 std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
   std::vector<double> x0(system.states().size(), 0.0);
-  for (const auto& [name, value] : model.initial) {
+  for (const auto& init : model.initial) {  // not a structured binding: clang 14 cannot capture one
+    const std::string& name = init.first;
     const auto it = std::find_if(system.states().begin(), system.states().end(),
-                                 [&](const StateVariable& s) { return s.name == name; });
+                                 [&name](const StateVariable& s) { return s.name == name; });
     if (it == system.states().end()) {
       throw Error("error: init '" + name + "': this element is in derivative causality, so it has no state of its own");
     }
-    x0[static_cast<std::size_t>(it - system.states().begin())] = value;
+    x0[static_cast<std::size_t>(it - system.states().begin())] = init.second;
   }
   return x0;
 }
