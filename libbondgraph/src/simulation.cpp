@@ -103,13 +103,21 @@ struct NonlinearSolver {
   }
 };
 
-// Every SUNDIALS setup call goes through here: a failure names the call and the flag.
-void check(int flag, const char* call) {
-  if (flag >= 0) return;
-  char* name = CVodeGetReturnFlagName(flag);
-  const std::string text = name != nullptr ? name : std::to_string(flag);
+using FlagName = char* (*)(long int);
+
+// The name SUNDIALS gives a return flag; its functions allocate the string with malloc.
+std::string flag_text(int flag, FlagName names) {
+  char* name = names(flag);
+  std::string text = name != nullptr ? name : std::to_string(flag);
   std::free(name);  // NOLINT: allocated by SUNDIALS with malloc
-  throw Error(std::string(call) + " failed: " + text);
+  return text;
+}
+
+// Every SUNDIALS setup call goes through here: a failure names the call and the flag, in the
+// vocabulary of the package the call belongs to.
+void check(int flag, const char* call, FlagName names = CVodeGetReturnFlagName) {
+  if (flag >= 0) return;
+  throw Error(std::string(call) + " failed: " + flag_text(flag, names));
 }
 
 struct Problem {
@@ -226,6 +234,25 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   Context ctx;
   Vector state(static_cast<sunindextype>(n), ctx.ctx);
   std::copy(x.begin(), x.end(), state.data());
+  // Steps output time by output time with `evolve`; a failure ends the run with its time and
+  // reason, keeping every output time already reached.
+  auto advance = [&](const char* package, const char* function, FlagName names, const auto& evolve) {
+    for (long k = 1; k <= steps; ++k) {
+      const double tout = o.t_start + static_cast<double>(k) * o.dt;
+      sunrealtype treturn = o.t_start;
+      const int flag = evolve(tout, &treturn);
+      if (flag < 0) {
+        r.ok = false;
+        r.t_reached = treturn;
+        r.message = std::string(package) + " failed at t = " + format_number(treturn) + " s in " + function + ": " +
+                    flag_text(flag, names) + (p.last_error.empty() ? "" : " (" + p.last_error + ")");
+        return;
+      }
+      std::copy(state.data(), state.data() + n, x.begin());
+      record(tout);
+      r.t_reached = tout;
+    }
+  };
   if (o.solver == Solver::kArkodeErk || o.solver == Solver::kRk4) {
     // Adaptive explicit RK through ERKStep (Dormand–Prince 5(4), FSAL). The classical RK4 goes
     // through ARKStep with an explicit table only: SUNDIALS 6.4's ERKStep reuses the last stage of
@@ -242,46 +269,31 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       sunrealtype b[4] = {1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6};
       table.table = ARKodeButcherTable_Create(4, 4, 0, c, a, b, nullptr);
       if (table.table == nullptr) throw Error("ARKodeButcherTable_Create failed");
-      check(ARKStepSetUserData(erk.mem, &p), "ARKStepSetUserData");
-      check(ARKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ARKStepSetErrHandlerFn");
-      check(ARKStepSetMaxNumSteps(erk.mem, o.max_steps), "ARKStepSetMaxNumSteps");
-      check(ARKStepSetTables(erk.mem, 4, 0, nullptr, table.table), "ARKStepSetTables");
+      check(ARKStepSetUserData(erk.mem, &p), "ARKStepSetUserData", ARKStepGetReturnFlagName);
+      check(ARKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ARKStepSetErrHandlerFn", ARKStepGetReturnFlagName);
+      check(ARKStepSetMaxNumSteps(erk.mem, o.max_steps), "ARKStepSetMaxNumSteps", ARKStepGetReturnFlagName);
+      check(ARKStepSetTables(erk.mem, 4, 0, nullptr, table.table), "ARKStepSetTables", ARKStepGetReturnFlagName);
       // A fixed step: the output step, or max_step when that is smaller.
-      check(ARKStepSetFixedStep(erk.mem, o.max_step > 0.0 ? std::min(o.max_step, o.dt) : o.dt), "ARKStepSetFixedStep");
+      check(ARKStepSetFixedStep(erk.mem, o.max_step > 0.0 ? std::min(o.max_step, o.dt) : o.dt), "ARKStepSetFixedStep", ARKStepGetReturnFlagName);
     } else {
-      check(ERKStepSetUserData(erk.mem, &p), "ERKStepSetUserData");
-      check(ERKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ERKStepSetErrHandlerFn");
-      check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps");
-      check(ERKStepSetStopTime(erk.mem, o.t_end), "ERKStepSetStopTime");
-      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances");
-      if (o.max_step > 0.0) check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep");
-      if (o.initial_step > 0.0) check(ERKStepSetInitStep(erk.mem, o.initial_step), "ERKStepSetInitStep");
+      check(ERKStepSetUserData(erk.mem, &p), "ERKStepSetUserData", ERKStepGetReturnFlagName);
+      check(ERKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ERKStepSetErrHandlerFn", ERKStepGetReturnFlagName);
+      check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps", ERKStepGetReturnFlagName);
+      check(ERKStepSetStopTime(erk.mem, o.t_end), "ERKStepSetStopTime", ERKStepGetReturnFlagName);
+      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances", ERKStepGetReturnFlagName);
+      if (o.max_step > 0.0) check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep", ERKStepGetReturnFlagName);
+      if (o.initial_step > 0.0) check(ERKStepSetInitStep(erk.mem, o.initial_step), "ERKStepSetInitStep", ERKStepGetReturnFlagName);
     }
-    for (long k = 1; k <= steps; ++k) {
-      const double tout = o.t_start + static_cast<double>(k) * o.dt;
-      sunrealtype treturn = o.t_start;
-      int flag = 0;
-      if (rk4) {
+    if (rk4) {
+      advance("ARKODE", "ARKStepEvolve", ARKStepGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
         // Fixed steps land on the output times: no interpolation between them.
-        check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime");
-        flag = ARKStepEvolve(erk.mem, tout, state.v, &treturn, ARK_NORMAL);
-      } else {
-        flag = ERKStepEvolve(erk.mem, tout, state.v, &treturn, ARK_NORMAL);
-      }
-      if (flag < 0) {
-        char* name = rk4 ? ARKStepGetReturnFlagName(flag) : ERKStepGetReturnFlagName(flag);
-        r.ok = false;
-        r.t_reached = treturn;
-        r.message = "ARKODE failed at t = " + format_number(treturn) + " s in " +
-                    (rk4 ? "ARKStepEvolve: " : "ERKStepEvolve: ") +
-                    (name != nullptr ? std::string(name) : std::to_string(flag)) +
-                    (p.last_error.empty() ? "" : " (" + p.last_error + ")");
-        std::free(name);  // NOLINT: allocated by SUNDIALS with malloc
-        break;
-      }
-      std::copy(state.data(), state.data() + n, x.begin());
-      record(tout);
-      r.t_reached = tout;
+        check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime", ARKStepGetReturnFlagName);
+        return ARKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+      });
+    } else {
+      advance("ARKODE", "ERKStepEvolve", ERKStepGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
+        return ERKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+      });
     }
     long value = 0, implicit_evaluations = 0;
     if (rk4) {
@@ -339,24 +351,9 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     check(CVodeSetNonlinearSolver(cvode.mem, nls.s), "CVodeSetNonlinearSolver");
   }
 
-  for (long k = 1; k <= steps; ++k) {
-    const double tout = o.t_start + static_cast<double>(k) * o.dt;
-    sunrealtype treturn = o.t_start;
-    const int flag = CVode(cvode.mem, tout, state.v, &treturn, CV_NORMAL);
-    if (flag < 0) {
-      char* name = CVodeGetReturnFlagName(flag);
-      r.ok = false;
-      r.t_reached = treturn;
-      r.message = "CVODE failed at t = " + format_number(treturn) + " s in CVode: " +
-                  (name != nullptr ? std::string(name) : std::to_string(flag)) +
-                  (p.last_error.empty() ? "" : " (" + p.last_error + ")");
-      std::free(name);  // NOLINT: allocated by SUNDIALS with malloc
-      break;
-    }
-    std::copy(state.data(), state.data() + n, x.begin());
-    record(tout);
-    r.t_reached = tout;
-  }
+  advance("CVODE", "CVode", CVodeGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
+    return CVode(cvode.mem, tout, state.v, treturn, CV_NORMAL);
+  });
   long value = 0;
   CVodeGetNumSteps(cvode.mem, &value);
   r.statistics.steps = value;

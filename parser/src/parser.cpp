@@ -170,7 +170,7 @@ class Parser {
   static const Node* lone_call(const Node& sum);
   void road_signal(const Node& call, Signal& sig);
   void missing_format(const std::string& file, int line, std::string_view text);
-  void statement(const Node& n, const std::string& file, bool& header_seen, int line);
+  void statement(const Node& n, const std::string& file, bool& header_seen);
   Expr expression(const Node& n);
   Expr product(const Node& n);
   Expr unary(const std::vector<std::unique_ptr<Node>>& children, std::size_t& i);
@@ -244,7 +244,7 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
           return;  // not our format: reading on would only produce noise
         }
         first_statement = false;
-        statement(st, file, header_seen, line);
+        statement(st, file, header_seen);
       }
     } catch (const tao::pegtl::parse_error& pe) {
       const auto& pos = pe.positions().front();
@@ -266,7 +266,7 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
   include_stack_.pop_back();
 }
 
-void Parser::statement(const Node& st, const std::string& file, bool& header_seen, int line) {
+void Parser::statement(const Node& st, const std::string& file, bool& header_seen) {
   const auto& c = st.children;
   if (is<g::header>(st)) {
     const int v = to_int(c[0]->string()).value_or(-1);
@@ -452,7 +452,6 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     }
     return;
   }
-  (void)line;
 }
 
 // The call a lone expression consists of (`delay(a, 1)`), or nullptr.
