@@ -1,6 +1,9 @@
 add_library(bondgraph
+  src/analysis.cpp
+  src/beam.cpp
   src/bond_graph.cpp
   src/causality.cpp
+  src/comfort.cpp
   src/compiled.cpp
   src/diagnostic.cpp
   src/diagram.cpp
@@ -12,6 +15,7 @@ add_library(bondgraph
   src/export.cpp
   src/expression.cpp
   src/suggest.cpp
+  src/truck.cpp
 )
 add_library(bondgraph::bondgraph ALIAS bondgraph)
 target_include_directories(bondgraph

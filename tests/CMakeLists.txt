@@ -3,8 +3,10 @@ include(doctest)
 
 add_executable(core_tests
   main.cpp
+  core/beam_test.cpp
   core/bond_graph_test.cpp
   core/causality_test.cpp
+  core/comfort_test.cpp
   core/compiled_test.cpp
   core/diagram_test.cpp
   core/equations_test.cpp

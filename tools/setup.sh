@@ -9,7 +9,7 @@ packages=(
   # the design card's libraries
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks
-  graphviz libbenchmark-dev
+  graphviz gnuplot-nox libbenchmark-dev
 )
 
 missing=()

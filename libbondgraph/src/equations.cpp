@@ -6,8 +6,10 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <span>
+#include <string_view>
 
 #include <Eigen/LU>
 #include <boost/graph/compressed_sparse_row_graph.hpp>
@@ -19,6 +21,20 @@
 namespace bondgraph {
 
 namespace {
+
+// The constant coefficient k when `law` is k·var (linear through the origin, k free of var and of
+// signals), else nothing.
+std::optional<Expr> linear_coefficient(const Expr& law, std::string_view var) {
+  const std::string v(var);
+  const Expr k = law.derivative(v);
+  for (const std::string& name : k.symbols()) {
+    if (name == v) return std::nullopt;
+  }
+  const Expr offset = law.substitute({{v, Expr(0.0)}});
+  if (!offset.is_number() || offset.value() != 0.0) return std::nullopt;
+  return k;
+}
+
 
 // 20-point Gauss–Legendre nodes and weights on [−1, 1] (half of them; the rule is symmetric).
 constexpr std::array<double, 10> kGaussNodes = {
@@ -465,6 +481,11 @@ void Deriver::define_element(ElementId e) {
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
           emit(out, e, {{state_symbol(state), port_sign / el.law.expression}});
+        } else if (const auto k = linear_coefficient(el.law.expression, port_variable(el.kind, el.law.form));
+                   k && !depends_on_signals(*k)) {
+          // A law written as an expression but linear in its variable (`e = k*q`, even `e = 0*q`)
+          // keeps the model linear.
+          emit(out, e, {{state_symbol(state), port_sign * *k}});
         } else {
           const Expr phi = el.law.expression.substitute(
               {{std::string(port_variable(el.kind, el.law.form)), Expr::symbol(sys_.states_[state].name)}});
@@ -505,7 +526,9 @@ void Deriver::define_element(ElementId e) {
                     e);
       }
       const std::string var(port_variable(el.kind, el.law.form));
-      if (resistance) {
+      if (const auto k = linear_coefficient(el.law.expression, var); k && !depends_on_signals(*k)) {
+        emit(resistance ? effort(b) : flow(b), e, {{resistance ? flow(b) : effort(b), s * *k}});
+      } else if (resistance) {
         emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}), {flow(b)});
       } else {
         emit_general(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}), {effort(b)});

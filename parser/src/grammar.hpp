@@ -116,8 +116,11 @@ struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, 
 
 struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_name, sp, expect_equals, sp, expect_value> {};
 
+// Output names may be dotted ("cab.acc"): generated models group outputs by point.
+struct output_name : seq<identifier, star<one<'.'>, identifier>> {};
+struct expect_output_name : output_name {};
 struct output_stmt
-    : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_name, sp, expect_equals, sp, expect_expression> {};
+    : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_output_name, sp, expect_equals, sp, expect_expression> {};
 
 struct setting_value : value {};
 struct expect_setting_value : setting_value {};
@@ -143,6 +146,7 @@ inline constexpr const char* error_message = nullptr;
 template <> inline constexpr auto error_message<expect_version> = "expected the format version after 'bondgraph' (e.g. 'bondgraph 1')";
 template <> inline constexpr auto error_message<include_path> = "expected a quoted file name after 'include'";
 template <> inline constexpr auto error_message<expect_name> = "expected a name";
+template <> inline constexpr auto error_message<expect_output_name> = "expected an output name (letters, digits, '_', parts joined by '.')";
 template <> inline constexpr auto error_message<expect_equals> = "expected '='";
 template <> inline constexpr auto error_message<expect_value> = "expected an expression";
 template <> inline constexpr auto error_message<expect_expression> = "expected an expression";
@@ -222,7 +226,7 @@ struct control : must_if<errors, normal, false>::control<Rule> {
 template <typename Rule>
 using selector = parse_tree::selector<
     Rule,
-    parse_tree::store_content::on<version, expect_version, include_path, name, expect_name, kind, law_variable,
+    parse_tree::store_content::on<version, expect_version, include_path, name, expect_name, expect_output_name, kind, law_variable,
                                   value, expect_value, setting_value, expect_setting_value, unit, unit_name,
                                   unit_power, unit_operator, number, symbol, call, identifier, negate, power,
                                   product, expect_product, sum, product_operator, sum_operator, endpoint,

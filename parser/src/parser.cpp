@@ -169,6 +169,15 @@ class Parser {
   void parse_file(const std::string& text, const std::string& file);
   static const Node* lone_call(const Node& sum);
   void road_signal(const Node& call, Signal& sig);
+  static void apply_road_setting(Signal& sig, const std::string& key, double x);
+  // A numeric iso8608 setting, re-evaluated once --set overrides are applied.
+  struct PendingRoadSetting {
+    std::string signal;
+    std::string key;
+    Expr value;
+    SourceLocation where;
+  };
+  std::vector<PendingRoadSetting> pending_road_;
   void missing_format(const std::string& file, int line, std::string_view text);
   void statement(const Node& n, const std::string& file, bool& header_seen);
   Expr expression(const Node& n);
@@ -464,6 +473,16 @@ const Node* Parser::lone_call(const Node& sum) {
   return power.children[0].get();
 }
 
+void Parser::apply_road_setting(Signal& sig, const std::string& key, double x) {
+  if (key == "speed") sig.speed = x;
+  if (key == "seed") sig.road.seed = static_cast<std::uint64_t>(std::llround(std::clamp(x, 0.0, 9e18)));
+  if (key == "length") sig.road.length_m = x;
+  if (key == "harmonics") sig.road.harmonics = static_cast<int>(std::llround(std::clamp(x, 0.0, 2e6)));
+  if (key == "waviness") sig.road.waviness = x;
+  if (key == "n_min") sig.road.n_min = x;
+  if (key == "n_max") sig.road.n_max = x;
+}
+
 void Parser::road_signal(const Node& call, Signal& sig) {
   static const std::vector<std::string> keys = {"class", "speed", "seed", "length", "harmonics",
                                                 "waviness", "n_min", "n_max", "convention"};
@@ -504,16 +523,10 @@ void Parser::road_signal(const Node& call, Signal& sig) {
     } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
       const auto x = number();
       if (!x) continue;
-      if (key == "speed") {
-        sig.speed = *x;
-        has_speed = true;
-      }
-      if (key == "seed") sig.road.seed = static_cast<std::uint64_t>(std::llround(std::max(0.0, *x)));
-      if (key == "length") sig.road.length_m = *x;
-      if (key == "harmonics") sig.road.harmonics = static_cast<int>(std::llround(std::clamp(*x, 0.0, 2e6)));
-      if (key == "waviness") sig.road.waviness = *x;
-      if (key == "n_min") sig.road.n_min = *x;
-      if (key == "n_max") sig.road.n_max = *x;
+      has_speed = has_speed || key == "speed";
+      apply_road_setting(sig, key, *x);
+      auto [expr, scale] = value(v);
+      pending_road_.push_back({sig.name, key, expr * scale, at(setting)});
     } else {
       std::string msg = "iso8608: unknown setting '" + key + "'";
       if (auto m = closest_match(key, keys)) msg += "; did you mean '" + *m + "'?";
@@ -522,6 +535,7 @@ void Parser::road_signal(const Node& call, Signal& sig) {
     }
   }
   if (!has_speed) error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", at(call));
+  if (has_speed && !(sig.speed > 0.0)) error("iso8608: the speed must be positive", at(call));
   try {
     const RoadProfile check(sig.road);  // validates the spec now, with the location
     (void)check;
@@ -790,6 +804,10 @@ Model Parser::finish() {
     }
   }
 
+  // Values computed while reading (road settings, delays) predate the overrides: recompute all.
+  if (!options_.overrides.empty()) {
+    for (ParamDecl& p : params_) p.value.reset();
+  }
   BondGraphBuilder b;
   for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
   for (const ElementDecl& d : elements_) {
@@ -961,6 +979,35 @@ Model Parser::finish() {
     for (const Signal& sig : signals_) {
       if (mark[sig.name] == 0 && !visit(sig)) error("input '" + sig.name + "' depends on itself", sig.location);
     }
+  }
+  // Road settings that are expressions of parameters take the parameters' final values, after
+  // --set: `iso8608(speed = speed)` follows `--set speed=80 [km/h]`.
+  if (!pending_road_.empty() && !options_.overrides.empty()) {
+    std::unordered_map<std::string, double> values;
+    for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+    for (const PendingRoadSetting& r : pending_road_) {
+      const auto it = std::find_if(signals_.begin(), signals_.end(), [&](const Signal& sig) { return sig.name == r.signal; });
+      if (it == signals_.end()) continue;
+      double x = 0.0;
+      try {
+        x = r.value.evaluate(values);
+      } catch (const EvaluationError& e) {
+        error("iso8608 " + r.key + ": " + e.what(), r.where);
+        continue;
+      }
+      apply_road_setting(*it, r.key, x);
+    }
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kRoad) continue;
+      try {
+        const RoadProfile check(sig.road);
+        (void)check;
+      } catch (const Error& e) {
+        error(std::string("iso8608: ") + e.what(), sig.location);
+      }
+      if (!(sig.speed > 0.0)) error("iso8608: the speed must be positive, got " + std::to_string(sig.speed) + " m/s", sig.location);
+    }
+    if (!errors_.empty()) throw ModelError(std::move(errors_));
   }
   Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}};
   for (const InitDecl& init : inits_) {
@@ -1139,6 +1186,69 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   return [expressions, bank](double t, std::span<double> u) {
     for (std::size_t j = 0; j < expressions.size(); ++j) u[j] = bank->evaluate(expressions[j], t);
   };
+}
+
+RoadExcitation road_excitation(const Model& model, const EquationSystem& system) {
+  RoadExcitation result;
+  for (const Signal& sig : model.signals) {
+    if (sig.kind != Signal::Kind::kRoad) continue;
+    if (result.road != nullptr) {
+      throw Error("error: the model has two iso8608 roads, '" + result.road->name + "' and '" + sig.name +
+                  "'; frequency-domain analysis needs the axles on one road");
+    }
+    result.road = &sig;
+  }
+  if (result.road == nullptr) throw Error("error: the model has no iso8608 road input (input z = iso8608(...))");
+  std::unordered_map<std::string, double> params;
+  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  auto find = [&](const std::string& name) -> const Signal* {
+    for (const Signal& sig : model.signals) {
+      if (sig.name == name) return &sig;
+    }
+    return nullptr;
+  };
+  for (std::size_t k = 0; k < system.inputs().size(); ++k) {
+    const InputVariable& in = system.inputs()[k];
+    const Expr& e = in.signal;
+    if (e.kind() != Expr::Kind::kSymbol || find(e.name()) == nullptr) {
+      result.other_inputs.push_back(in.name);
+      continue;
+    }
+    ExcitationChannel channel;
+    channel.input = k;
+    const Signal* sig = find(e.name());
+    std::string path = in.name;
+    for (int guard = 0; sig != nullptr && guard < 64; ++guard) {
+      path += " <- " + sig->name;
+      if (sig->kind == Signal::Kind::kRoad) break;
+      if (sig->kind == Signal::Kind::kRate) {
+        ++channel.derivative;
+      } else if (sig->kind == Signal::Kind::kDelay) {
+        channel.delay += sig->expression.evaluate(params);
+      } else if (sig->expression.kind() == Expr::Kind::kSymbol && find(sig->expression.name()) != nullptr) {
+        sig = find(sig->expression.name());
+        continue;
+      } else {
+        sig = nullptr;
+        break;
+      }
+      sig = find(sig->source);
+    }
+    if (sig == nullptr) {
+      // Not the road: a constant load or a function of time. It shifts the mean, not the spectrum,
+      // unless it uses the road: then the analysis cannot represent it.
+      bool uses_road = false;
+      for (const std::string& n : e.symbols()) uses_road = uses_road || n == result.road->name;
+      if (uses_road) {
+        throw Error("error: input '" + in.name + "' uses the road through an expression (" + path +
+                    "); frequency-domain analysis takes only delays and rates of the road");
+      }
+      result.other_inputs.push_back(in.name);
+      continue;
+    }
+    result.channels.push_back(channel);
+  }
+  return result;
 }
 
 Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,

@@ -28,6 +28,9 @@
 #include "bondgraph/parser.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
+#include "common.hpp"
+
+namespace bgsim {
 
 namespace {
 
@@ -53,6 +56,24 @@ commands:
         conflicts in red
   demo [quarter-car | chain N] [--format F] [-o FILE]
         the same for a built-in model
+  beam SPEC.json [-o MODEL.bg] [--check]
+        generate the modal bond graph of a flexible chassis on suspensions from its JSON
+        spec (docs/truck-study.md); --check exits 1 when MODEL.bg is not what SPEC generates
+  modes MODEL [--json] [-o FILE] [--set NAME=VALUE]...
+        eigenvalues of A: natural and damped frequencies, damping ratios, the dominant state,
+        mode shapes at the displacement outputs; zero eigenvalues listed apart
+  response MODEL --input NAME --output NAME[,NAME...] [--f-min F] [--f-max F] [--points N]
+           [--json] [-o FILE] [--plot FILE.svg|png|pdf]
+        frequency response (magnitude, phase) on a logarithmic grid, CSV by default
+  rms MODEL [--road iso8608] [--class A..H] [--speed V] [--convention paper|mean]
+      [--band N_MIN,N_MAX] [--output NAME,...] [--weighting none|wk|wd]
+      [--method integral|harmonics] [--json] [--psd FILE.csv] [--psd-plot FILE.svg]
+        stationary RMS of the outputs on the model's ISO 8608 road, exactly in the frequency
+        domain (axle delays included); V may carry a unit (100km/h); with wk or wd the ISO
+        2631-1 weighted RMS and the comfort reaction of acceleration outputs
+  study STUDY.json [-o DIR] [--jobs N]
+        the truck study: sine test, random-road grid (time domain and spectral), comfort;
+        writes CSV, Markdown tables, plots and report.md into DIR
   help [COMMAND]    show this text, or a command's
   version           print the version
 
@@ -60,19 +81,7 @@ exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line
             3 the solver failed, 4 an output file could not be written (or Graphviz failed)
 )";
 
-struct UsageError {
-  std::string message;
-};
-
-struct Options {
-  std::vector<std::string> positional;
-  std::vector<std::pair<std::string, std::string>> simulation;  // --t-end, --dt, ... in order
-  bool stats = false;
-  bool summary = false;
-  std::string format = "text";
-  std::optional<std::string> file;
-  bondgraph::ParseOptions parse;
-};
+}  // namespace
 
 Options parse_options(const std::vector<std::string>& args, bool allow_set) {
   Options o;
@@ -146,6 +155,8 @@ int emit(const std::string& text, const std::optional<std::string>& file) {
   return 0;
 }
 
+namespace {
+
 std::string equations_text(const bondgraph::EquationSystem& s) {
   std::string out = "state equations:\n";
   for (std::size_t i = 0; i < s.states().size(); ++i) {
@@ -217,11 +228,7 @@ int check(const std::vector<std::string>& args) {
   return r.has_conflicts() ? 1 : 0;
 }
 
-// A model file taken as far as its state equations, diagnostics printed on the way.
-struct Derived {
-  bondgraph::Model model;
-  bondgraph::EquationSystem system;
-};
+}  // namespace
 
 std::optional<Derived> derive(const Options& o) {
   bondgraph::SourceManager sources;
@@ -234,6 +241,16 @@ std::optional<Derived> derive(const Options& o) {
   bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
   return Derived{std::move(*model), std::move(system)};
 }
+
+std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
+  if (solver == "cvode-bdf") return bondgraph::Solver::kCvodeBdf;
+  if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;
+  if (solver == "arkode-erk") return bondgraph::Solver::kArkodeErk;
+  if (solver == "rk4") return bondgraph::Solver::kRk4;
+  return std::nullopt;
+}
+
+namespace {
 
 int equations(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
@@ -272,14 +289,8 @@ int simulate(const std::vector<std::string>& args) {
   so.atol = model->simulation.atol;
   so.x0 = bondgraph::initial_state(*model, system);
   const std::string& solver = model->simulation.solver;
-  if (solver == "cvode-bdf") {
-    so.solver = bondgraph::Solver::kCvodeBdf;
-  } else if (solver == "cvode-adams") {
-    so.solver = bondgraph::Solver::kCvodeAdams;
-  } else if (solver == "arkode-erk") {
-    so.solver = bondgraph::Solver::kArkodeErk;
-  } else if (solver == "rk4") {
-    so.solver = bondgraph::Solver::kRk4;
+  if (const auto s = solver_from_name(solver)) {
+    so.solver = *s;
   } else {
     std::cerr << "bgsim: error: the solver '" << solver
               << "' is not available yet; use cvode-bdf, cvode-adams, arkode-erk or rk4\n";
@@ -484,7 +495,10 @@ int demo(const std::vector<std::string>& args) {
 
 }  // namespace
 
+}  // namespace bgsim
+
 int main(int argc, char** argv) {
+  using namespace bgsim;  // NOLINT(google-build-using-namespace): the commands live there
   const std::vector<std::string> args(argv + 1, argv + argc);
   try {
     if (args.empty()) throw UsageError{"no command given"};
@@ -501,11 +515,16 @@ int main(int argc, char** argv) {
     if (command == "draw") return draw(rest);
     if (command == "road") return road(rest);
     if (command == "demo") return demo(rest);
+    if (command == "beam") return beam_command(rest);
+    if (command == "modes") return modes_command(rest);
+    if (command == "response") return response_command(rest);
+    if (command == "rms") return rms_command(rest);
+    if (command == "study") return study_command(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, road, draw, demo, help, version"};
+    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, road, draw, demo, beam, modes, response, rms, study, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;

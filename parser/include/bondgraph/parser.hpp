@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "bondgraph/analysis.hpp"
 #include "bondgraph/bond_graph.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/equations.hpp"
@@ -93,6 +94,18 @@ inline constexpr int kFormatVersion = 1;
 /// The initial state of `system` from the model's `init` statements (zero elsewhere). Throws
 /// Error naming an `init` whose element has no state (not storage, or in derivative causality).
 [[nodiscard]] std::vector<double> initial_state(const Model& model, const EquationSystem& system);
+
+/// How a model's inputs follow its one ISO 8608 road, for frequency-domain analysis: each input
+/// whose signal comes down to the road through `delay` and `rate` is a channel
+/// u_k(t) = dⁿz/dtⁿ(t − τ_k) of the road height z(t).
+struct RoadExcitation {
+  const Signal* road = nullptr;             ///< the model's iso8608 signal
+  std::vector<ExcitationChannel> channels;  ///< one per road-driven input
+  std::vector<std::string> other_inputs;    ///< inputs not driven by the road (constant loads, ...)
+};
+/// Throws Error when the model has no iso8608 input or more than one, or an input uses the road
+/// in a way that is not a delay or a rate of it (a sum, a product, a function).
+[[nodiscard]] RoadExcitation road_excitation(const Model& model, const EquationSystem& system);
 
 /// Reads and parses the model file `path`.
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,

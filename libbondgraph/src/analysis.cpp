@@ -1,0 +1,288 @@
+#include "bondgraph/analysis.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <queue>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SparseLU>
+#include <boost/math/quadrature/gauss_kronrod.hpp>
+
+#include "bondgraph/diagnostic.hpp"
+
+namespace bondgraph {
+
+namespace {
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+using Complex = std::complex<double>;
+
+}  // namespace
+
+ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& options) {
+  const auto n = model.A_sparse.rows();
+  if (model.A.rows() != n) {
+    throw Error("error: modal analysis needs the dense A matrix; this model has " + std::to_string(n) +
+                " states, above the dense limit");
+  }
+  ModalAnalysis result;
+  if (n == 0) return result;
+  const Eigen::EigenSolver<Eigen::MatrixXd> solver(model.A, true);
+  if (solver.info() != Eigen::Success) throw Error("error: the eigenvalues of A did not converge");
+  const Eigen::VectorXcd& lambda = solver.eigenvalues();
+  const double scale = std::max(1.0, lambda.cwiseAbs().maxCoeff());
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Complex l = lambda(i);
+    const double magnitude = std::abs(l);
+    const bool pair = std::abs(l.imag()) > 1e-12 * std::max(magnitude, 1e-300);
+    if (pair && l.imag() < 0.0) continue;  // keep the upper member of each pair
+    Mode mode;
+    mode.eigenvalue = pair ? l : Complex(l.real(), 0.0);
+    mode.oscillatory = pair;
+    mode.natural_frequency_hz = magnitude / kTwoPi;
+    mode.damped_frequency_hz = pair ? l.imag() / kTwoPi : 0.0;
+    mode.damping_ratio = magnitude > 0.0 ? -l.real() / magnitude : 0.0;
+    mode.vector = solver.eigenvectors().col(i);
+    Eigen::Index k = 0;
+    mode.vector.cwiseAbs().maxCoeff(&k);
+    mode.dominant_state = static_cast<std::size_t>(k);
+    mode.vector /= mode.vector(k);
+    if (magnitude <= options.zero_tolerance * scale) {
+      mode.eigenvalue = 0.0;
+      mode.natural_frequency_hz = mode.damped_frequency_hz = mode.damping_ratio = 0.0;
+      result.zero_modes.push_back(std::move(mode));
+    } else {
+      result.modes.push_back(std::move(mode));
+    }
+  }
+  std::stable_sort(result.modes.begin(), result.modes.end(), [](const Mode& a, const Mode& b) {
+    if (a.natural_frequency_hz != b.natural_frequency_hz) return a.natural_frequency_hz < b.natural_frequency_hz;
+    return a.damping_ratio < b.damping_ratio;
+  });
+  return result;
+}
+
+FrequencyResponse::FrequencyResponse(const LinearModel& model) : model_(model) {}
+
+std::size_t FrequencyResponse::outputs() const { return static_cast<std::size_t>(model_.C_sparse.rows()); }
+std::size_t FrequencyResponse::inputs() const { return static_cast<std::size_t>(model_.B_sparse.cols()); }
+
+Eigen::VectorXcd FrequencyResponse::response(double frequency_hz, const Eigen::VectorXcd& input_phasor) const {
+  const Eigen::Index n = model_.A_sparse.rows();
+  if (input_phasor.size() != model_.B_sparse.cols()) {
+    throw Error("error: the input phasor has " + std::to_string(input_phasor.size()) + " entries for " +
+                std::to_string(model_.B_sparse.cols()) + " inputs");
+  }
+  const Complex s(0.0, kTwoPi * frequency_hz);
+  const Eigen::SparseMatrix<Complex, Eigen::RowMajor> b = model_.B_sparse.cast<Complex>();
+  Eigen::VectorXcd rhs = b * input_phasor;
+  if (model_.F_sparse.nonZeros() != 0) rhs += s * (model_.F_sparse.cast<Complex>() * input_phasor);
+  Eigen::VectorXcd x(n);
+  auto singular = [&]() {
+    return Error("error: j2πf is an eigenvalue of A at f = " + std::to_string(frequency_hz) +
+                 " Hz: the response is unbounded there");
+  };
+  if (n == 0) {
+    x.resize(0);
+  } else if (model_.A.rows() == n) {
+    Eigen::MatrixXcd m = -model_.A.cast<Complex>();
+    m.diagonal().array() += s;
+    const Eigen::PartialPivLU<Eigen::MatrixXcd> lu(m);
+    if (!(lu.rcond() > 1e-15)) throw singular();
+    x = lu.solve(rhs);
+  } else {
+    Eigen::SparseMatrix<Complex> m = -model_.A_sparse.cast<Complex>();
+    for (Eigen::Index i = 0; i < n; ++i) m.coeffRef(i, i) += s;
+    m.makeCompressed();
+    Eigen::SparseLU<Eigen::SparseMatrix<Complex>> lu;
+    lu.compute(m);
+    if (lu.info() != Eigen::Success) throw singular();
+    x = lu.solve(rhs);
+  }
+  Eigen::VectorXcd y = model_.C_sparse.cast<Complex>() * x + model_.D_sparse.cast<Complex>() * input_phasor;
+  if (model_.G_sparse.nonZeros() != 0) y += s * (model_.G_sparse.cast<Complex>() * input_phasor);
+  return y;
+}
+
+Eigen::MatrixXcd FrequencyResponse::matrix(double frequency_hz) const {
+  const auto m = static_cast<Eigen::Index>(inputs());
+  Eigen::MatrixXcd h(static_cast<Eigen::Index>(outputs()), m);
+  for (Eigen::Index j = 0; j < m; ++j) h.col(j) = response(frequency_hz, Eigen::VectorXcd::Unit(m, j));
+  return h;
+}
+
+namespace {
+
+// The input phasor of the channels at f for a unit excitation phasor.
+Eigen::VectorXcd channel_phasor(const std::vector<ExcitationChannel>& channels, std::size_t inputs, double f) {
+  Eigen::VectorXcd w = Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(inputs));
+  const double omega = kTwoPi * f;
+  for (const ExcitationChannel& c : channels) {
+    Complex factor = c.gain * std::exp(Complex(0.0, -omega * c.delay));
+    for (int d = 0; d < c.derivative; ++d) factor *= Complex(0.0, omega);
+    w(static_cast<Eigen::Index>(c.input)) += factor;
+  }
+  return w;
+}
+
+void check_channels(const LinearModel& model, const std::vector<ExcitationChannel>& channels) {
+  for (const ExcitationChannel& c : channels) {
+    if (c.input >= static_cast<std::size_t>(model.B_sparse.cols())) {
+      throw Error("error: excitation channel names input " + std::to_string(c.input) + " of a model with " +
+                  std::to_string(model.B_sparse.cols()) + " inputs");
+    }
+    if (c.derivative < 0 || c.derivative > 2) throw Error("error: excitation channels take derivatives of order 0 to 2");
+  }
+}
+
+// One Gauss–Kronrod 7–15 interval, every output at once.
+struct Interval {
+  double a = 0.0, b = 0.0;
+  Eigen::VectorXd kronrod, error;
+  double score = 0.0;
+};
+
+}  // namespace
+
+SpectralResult random_response(const LinearModel& model, const std::vector<ExcitationChannel>& channels,
+                               const std::function<double(double)>& psd, const SpectralOptions& options) {
+  if (!(options.f_max > options.f_min) || !(options.f_min >= 0.0)) {
+    throw Error("error: the frequency band must satisfy 0 <= f_min < f_max, got [" + std::to_string(options.f_min) +
+                ", " + std::to_string(options.f_max) + "] Hz");
+  }
+  check_channels(model, channels);
+  const FrequencyResponse fr(model);
+  const auto outputs = static_cast<Eigen::Index>(fr.outputs());
+  auto integrand = [&](double f) -> Eigen::VectorXd {
+    const double g = psd(f) * (options.weighting_squared ? options.weighting_squared(f) : 1.0);
+    if (g == 0.0) return Eigen::VectorXd::Zero(outputs);
+    return fr.response(f, channel_phasor(channels, fr.inputs(), f)).cwiseAbs2() * g;
+  };
+
+  using Rule = boost::math::quadrature::gauss_kronrod<double, 15>;
+  using Gauss = boost::math::quadrature::gauss<double, 7>;
+  auto evaluate = [&](double a, double b) {
+    Interval iv;
+    iv.a = a;
+    iv.b = b;
+    const double mid = (a + b) / 2.0;
+    const double half = (b - a) / 2.0;
+    const auto& x = Rule::abscissa();
+    const auto& wk = Rule::weights();
+    const auto& wg = Gauss::weights();
+    Eigen::VectorXd centre = integrand(mid);
+    Eigen::VectorXd k = centre * wk[0];
+    Eigen::VectorXd g = centre * wg[0];
+    for (std::size_t i = 1; i < x.size(); ++i) {
+      const Eigen::VectorXd sum = integrand(mid - half * x[i]) + integrand(mid + half * x[i]);
+      k += sum * wk[i];
+      if (i % 2 == 0) g += sum * wg[i / 2];
+    }
+    iv.kronrod = k * half;
+    iv.error = ((k - g) * half).cwiseAbs();
+    return iv;
+  };
+
+  // Breakpoints: the band, a logarithmic grid, and each lightly damped mode's peak and
+  // half-power points, so that no resonance falls between the first nodes.
+  std::vector<double> points = {options.f_min, options.f_max};
+  const double f_low = std::max(options.f_min, options.f_max * 1e-6);
+  if (f_low > options.f_min) points.push_back(f_low);
+  const int decades = static_cast<int>(std::ceil(std::log10(options.f_max / f_low) * 8.0));
+  for (int i = 1; i < decades; ++i) points.push_back(f_low * std::pow(options.f_max / f_low, double(i) / decades));
+  if (model.A.rows() == model.A_sparse.rows() && model.A.rows() > 0 && model.A.rows() <= 400) {
+    for (const Mode& m : modal_analysis(model).modes) {
+      if (!m.oscillatory) continue;
+      const double bandwidth = std::max(m.damping_ratio, 1e-6) * m.natural_frequency_hz;
+      for (const double k : {-3.0, -1.0, 0.0, 1.0, 3.0}) {
+        const double f = m.damped_frequency_hz + k * bandwidth;
+        if (f > options.f_min && f < options.f_max) points.push_back(f);
+      }
+    }
+  }
+  std::sort(points.begin(), points.end());
+  points.erase(std::unique(points.begin(), points.end()), points.end());
+
+  Eigen::VectorXd total = Eigen::VectorXd::Zero(outputs);
+  Eigen::VectorXd total_error = Eigen::VectorXd::Zero(outputs);
+  auto score = [&](const Interval& iv) {
+    double s = 0.0;
+    for (Eigen::Index i = 0; i < outputs; ++i) s = std::max(s, iv.error(i) / std::max(std::abs(total(i)), 1e-300));
+    return s;
+  };
+  auto less = [](const Interval& l, const Interval& r) { return l.score < r.score; };
+  std::priority_queue<Interval, std::vector<Interval>, decltype(less)> queue(less);
+  std::vector<Interval> initial;
+  for (std::size_t i = 0; i + 1 < points.size(); ++i) {
+    initial.push_back(evaluate(points[i], points[i + 1]));
+    total += initial.back().kronrod;
+    total_error += initial.back().error;
+  }
+  for (Interval& iv : initial) {
+    iv.score = score(iv);
+    queue.push(std::move(iv));
+  }
+  auto worst = [&]() {
+    double w = 0.0;
+    for (Eigen::Index i = 0; i < outputs; ++i) {
+      if (total(i) > 0.0) w = std::max(w, total_error(i) / total(i));
+    }
+    return w;
+  };
+  std::size_t count = queue.size();
+  while (!queue.empty() && worst() > options.relative_tolerance) {
+    if (count >= options.max_intervals) {
+      throw Error("error: the spectral integral did not converge within " + std::to_string(options.max_intervals) +
+                  " intervals (relative error " + std::to_string(worst()) + ")");
+    }
+    Interval top = queue.top();
+    queue.pop();
+    total -= top.kronrod;
+    total_error -= top.error;
+    const double mid = (top.a + top.b) / 2.0;
+    for (auto [a, b] : {std::pair{top.a, mid}, std::pair{mid, top.b}}) {
+      Interval half = evaluate(a, b);
+      total += half.kronrod;
+      total_error += half.error;
+      half.score = score(half);
+      queue.push(std::move(half));
+    }
+    ++count;
+  }
+
+  SpectralResult result;
+  result.intervals = count;
+  result.estimated_relative_error = worst();
+  result.rms.resize(static_cast<std::size_t>(outputs));
+  for (Eigen::Index i = 0; i < outputs; ++i) result.rms[static_cast<std::size_t>(i)] = std::sqrt(std::max(0.0, total(i)));
+  if (!options.psd_frequencies.empty()) {
+    result.psd.assign(static_cast<std::size_t>(outputs), std::vector<double>(options.psd_frequencies.size()));
+    for (std::size_t k = 0; k < options.psd_frequencies.size(); ++k) {
+      const Eigen::VectorXd v = integrand(options.psd_frequencies[k]);
+      for (Eigen::Index i = 0; i < outputs; ++i) result.psd[static_cast<std::size_t>(i)][k] = v(i);
+    }
+  }
+  return result;
+}
+
+std::vector<double> harmonic_response_rms(const LinearModel& model, const std::vector<ExcitationChannel>& channels,
+                                          const std::vector<double>& frequencies_hz, const std::vector<double>& amplitudes,
+                                          const std::function<double(double)>& weighting_squared) {
+  if (frequencies_hz.size() != amplitudes.size()) throw Error("error: harmonics need one amplitude per frequency");
+  check_channels(model, channels);
+  const FrequencyResponse fr(model);
+  Eigen::VectorXd variance = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(fr.outputs()));
+  for (std::size_t i = 0; i < frequencies_hz.size(); ++i) {
+    const double f = frequencies_hz[i];
+    const double w = weighting_squared ? weighting_squared(f) : 1.0;
+    variance += fr.response(f, channel_phasor(channels, fr.inputs(), f)).cwiseAbs2() * (amplitudes[i] * amplitudes[i] / 2.0 * w);
+  }
+  std::vector<double> rms(static_cast<std::size_t>(variance.size()));
+  for (Eigen::Index i = 0; i < variance.size(); ++i) rms[static_cast<std::size_t>(i)] = std::sqrt(variance(i));
+  return rms;
+}
+
+}  // namespace bondgraph

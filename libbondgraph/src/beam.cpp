@@ -1,0 +1,196 @@
+#include "bondgraph/beam.hpp"
+
+#include <cmath>
+#include <numbers>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+#include <boost/math/quadrature/gauss.hpp>
+
+#include "bondgraph/diagnostic.hpp"
+
+namespace bondgraph {
+
+BeamTheory parse_beam_theory(std::string_view name) {
+  if (name == "euler-bernoulli") return BeamTheory::kEulerBernoulli;
+  if (name == "rayleigh") return BeamTheory::kRayleigh;
+  throw Error("error: beam theory '" + std::string(name) + "' is unknown; use 'euler-bernoulli' or 'rayleigh'");
+}
+
+ShapeNormalization parse_shape_normalization(std::string_view name) {
+  if (name == "length") return ShapeNormalization::kLength;
+  if (name == "mass") return ShapeNormalization::kUnitMass;
+  if (name == "end") return ShapeNormalization::kUnitEnd;
+  throw Error("error: mode-shape normalisation '" + std::string(name) +
+              "' is unknown; use 'length' (∫W² dx = L), 'mass' (modal mass 1 kg) or 'end' (W(0) = 1)");
+}
+
+const char* to_string(BeamTheory t) {
+  return t == BeamTheory::kRayleigh ? "rayleigh" : "euler-bernoulli";
+}
+
+const char* to_string(ShapeNormalization n) {
+  switch (n) {
+    case ShapeNormalization::kLength: return "length";
+    case ShapeNormalization::kUnitMass: return "mass";
+    case ShapeNormalization::kUnitEnd: return "end";
+  }
+  return "length";
+}
+
+double FlexibleMode::frequency_hz() const { return omega / (2.0 * std::numbers::pi); }
+
+double free_free_root(int n) {
+  if (n < 1) throw Error("error: free-free mode numbers start at 1, got " + std::to_string(n));
+  // cos x cosh x = 1  ⇔  g(x) = cos x − 1/cosh x = 0; the root lies within 0.02 of (2n+1)π/2 and g
+  // is monotone there, so Newton from that guess converges quadratically.
+  double x = (2.0 * n + 1.0) * std::numbers::pi / 2.0;
+  for (int it = 0; it < 50; ++it) {
+    const double g = std::cos(x) - 1.0 / std::cosh(x);
+    const double dg = -std::sin(x) + std::tanh(x) / std::cosh(x);
+    const double step = g / dg;
+    x -= step;
+    if (std::abs(step) <= 1e-16 * x) break;
+  }
+  return x;
+}
+
+namespace {
+
+// Composite Gauss–Legendre nodes and weights on [0, L]: exact far beyond the polynomial degree
+// the shapes need (a 20-point rule per panel, enough panels for the highest wavenumber).
+void quadrature(double length, int panels, std::vector<double>& nodes, std::vector<double>& weights) {
+  using Rule = boost::math::quadrature::gauss<double, 20>;
+  const auto& abscissa = Rule::abscissa();  // non-negative half of the symmetric rule
+  const auto& weight = Rule::weights();
+  const double h = length / panels;
+  for (int p = 0; p < panels; ++p) {
+    const double mid = (p + 0.5) * h;
+    for (std::size_t i = 0; i < abscissa.size(); ++i) {
+      const double dx = abscissa[i] * h / 2.0;
+      const double w = weight[i] * h / 2.0;
+      if (abscissa[i] == 0.0) {
+        nodes.push_back(mid);
+        weights.push_back(w);
+      } else {
+        nodes.push_back(mid - dx);
+        weights.push_back(w);
+        nodes.push_back(mid + dx);
+        weights.push_back(w);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+double FreeFreeBeam::eb_shape(int m, double x, int derivative) const {
+  const double beta = beta_[static_cast<std::size_t>(m - 1)];
+  const double bl = beta * beam_.length;
+  const double b = beta * x;
+  // σ = (cosh βL − cos βL)/(sinh βL − sin βL) is 1 − O(e^−βL); the hyperbolic part
+  // cosh βx − σ sinh βx is written with exponentials so that it never cancels catastrophically.
+  const double denominator = std::sinh(bl) - std::sin(bl);
+  const double sigma = (std::cosh(bl) - std::cos(bl)) / denominator;
+  const double one_minus_sigma = (std::cos(bl) - std::sin(bl) - std::exp(-bl)) / denominator;
+  const double one_plus_sigma = 1.0 + sigma;
+  const double grow = one_minus_sigma * std::exp(b);
+  const double decay = one_plus_sigma * std::exp(-b);
+  const double h0 = (grow + decay) / 2.0;  // cosh βx − σ sinh βx
+  const double h1 = (grow - decay) / 2.0;  // sinh βx − σ cosh βx
+  const double c = std::cos(b);
+  const double s = std::sin(b);
+  switch (derivative) {
+    case 0: return h0 + c - sigma * s;
+    case 1: return beta * (h1 - s - sigma * c);
+    default: return beta * beta * (h0 - c + sigma * s);
+  }
+}
+
+double FreeFreeBeam::combined(int n, double x, int derivative) const {
+  const auto col = coefficients_.col(n - 1);
+  double v = 0.0;
+  if (derivative == 0) v = col(0) + col(1) * (x - beam_.length / 2.0);
+  if (derivative == 1) v = col(1);
+  for (Eigen::Index m = 2; m < col.size(); ++m) {
+    if (col(m) != 0.0) v += col(m) * eb_shape(static_cast<int>(m - 1), x, derivative);
+  }
+  return v;
+}
+
+FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormalization normalization)
+    : beam_(beam) {
+  if (!(beam.length > 0.0) || !(beam.mass > 0.0) || !(beam.EI > 0.0)) {
+    throw Error("error: beam length, mass and EI must be positive");
+  }
+  if (!(beam.radius_of_gyration >= 0.0)) throw Error("error: beam radius of gyration must be zero or positive");
+  if (count < 0 || count > 100) throw Error("error: the number of flexible modes must be 0 to 100, got " + std::to_string(count));
+  const bool rayleigh = beam.theory == BeamTheory::kRayleigh && beam.radius_of_gyration > 0.0;
+  const int basis = rayleigh ? count + kExtraRitzShapes : count;
+  for (int m = 1; m <= basis; ++m) beta_.push_back(free_free_root(m) / beam.length);
+
+  const double m_per_length = beam.mass / beam.length;
+  const Eigen::Index size = basis + 2;
+  Eigen::MatrixXd mass = Eigen::MatrixXd::Zero(size, size);
+  Eigen::MatrixXd stiffness = Eigen::MatrixXd::Zero(size, size);
+  if (!rayleigh) {
+    // Euler–Bernoulli shapes are the exact modes: no Ritz step.
+    coefficients_ = Eigen::MatrixXd::Identity(size, size).rightCols(count);
+    for (int m = 1; m <= count; ++m) {
+      mass(m + 1, m + 1) = m_per_length * beam.length;
+      stiffness(m + 1, m + 1) = beam.EI * std::pow(beta_[static_cast<std::size_t>(m - 1)], 4) * beam.length;
+    }
+  } else {
+    std::vector<double> nodes, weights;
+    quadrature(beam.length, 4 * (basis + 2), nodes, weights);
+    const double r2 = beam.radius_of_gyration * beam.radius_of_gyration;
+    Eigen::MatrixXd value(size, 1), slope(size, 1), curvature(size, 1);
+    for (std::size_t q = 0; q < nodes.size(); ++q) {
+      const double x = nodes[q];
+      value(0) = 1.0;
+      value(1) = x - beam.length / 2.0;
+      slope(0) = 0.0;
+      slope(1) = 1.0;
+      curvature(0) = curvature(1) = 0.0;
+      for (int m = 1; m <= basis; ++m) {
+        value(m + 1) = eb_shape(m, x, 0);
+        slope(m + 1) = eb_shape(m, x, 1);
+        curvature(m + 1) = eb_shape(m, x, 2);
+      }
+      mass.noalias() += weights[q] * m_per_length * (value * value.transpose() + r2 * slope * slope.transpose());
+      stiffness.noalias() += weights[q] * beam.EI * curvature * curvature.transpose();
+    }
+    // Ritz: K c = ω² M c over the basis; the two smallest eigenvalues are the rigid modes.
+    const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> solver(stiffness, mass);
+    if (solver.info() != Eigen::Success) throw Error("error: the Rayleigh-Ritz eigenproblem did not converge");
+    coefficients_ = solver.eigenvectors().middleCols(2, count);
+  }
+  for (int n = 1; n <= count; ++n) {
+    auto c = coefficients_.col(n - 1);
+    if (combined(n, 0.0, 0) < 0.0) c = -c;  // W(0) > 0, as the classical shapes
+    double scale = 1.0;
+    switch (normalization) {
+      case ShapeNormalization::kLength: {
+        // ∫Φ² dx over the basis: the E–B shapes are orthonormal to L, the rigid shapes to them.
+        const double rigid = c(0) * c(0) * beam.length + c(1) * c(1) * std::pow(beam.length, 3) / 12.0;
+        const double flexible = c.tail(c.size() - 2).squaredNorm() * beam.length;
+        scale = std::sqrt(beam.length / (rigid + flexible));
+        break;
+      }
+      case ShapeNormalization::kUnitMass: scale = 1.0 / std::sqrt(c.dot(mass * c)); break;
+      case ShapeNormalization::kUnitEnd: scale = 1.0 / combined(n, 0.0, 0); break;
+    }
+    c *= scale;
+    FlexibleMode mode;
+    mode.index = n;
+    mode.modal_mass = c.dot(mass * c);
+    mode.modal_stiffness = c.dot(stiffness * c);
+    mode.omega = std::sqrt(mode.modal_stiffness / mode.modal_mass);
+    modes_.push_back(mode);
+  }
+}
+
+double FreeFreeBeam::shape(int n, double x) const { return combined(n, x, 0); }
+double FreeFreeBeam::slope(int n, double x) const { return combined(n, x, 1); }
+
+}  // namespace bondgraph

@@ -1,0 +1,75 @@
+#pragma once
+// Shared pieces of the bgsim commands: options, atomic output, loading and deriving a model.
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bondgraph/equations.hpp"
+#include "bondgraph/parser.hpp"
+#include "bondgraph/simulation.hpp"
+
+namespace bgsim {
+
+/// A bad command line: printed with the usage, exit code 2.
+struct UsageError {
+  std::string message;
+};
+
+struct Options {
+  std::vector<std::string> positional;
+  std::vector<std::pair<std::string, std::string>> simulation;  // --t-end, --dt, ... in order
+  bool stats = false;
+  bool summary = false;
+  std::string format = "text";
+  std::optional<std::string> file;
+  bondgraph::ParseOptions parse;
+};
+
+/// The options of check/equations/simulate/draw (`allow_set`: --set and the simulation flags).
+Options parse_options(const std::vector<std::string>& args, bool allow_set);
+
+/// A generic command line: positional arguments, `--name value` / `--name=value` options from a
+/// known list, bare flags from another, and any number of `--set NAME=VALUE`.
+struct Arguments {
+  std::vector<std::string> positional;
+  std::vector<std::pair<std::string, std::string>> values;  // in order
+  std::vector<std::string> flags;
+  bondgraph::ParseOptions parse;
+  [[nodiscard]] std::optional<std::string> value(const std::string& name) const;
+  [[nodiscard]] bool flag(const std::string& name) const;
+  /// The value as a number, with an optional unit suffix ("100km/h", "2 [m]"); UsageError if bad.
+  [[nodiscard]] std::optional<double> number(const std::string& name) const;
+};
+/// Throws UsageError for an unknown option or a missing value; names a close known option.
+Arguments parse_arguments(const std::vector<std::string>& args, const std::vector<std::string>& value_options,
+                          const std::vector<std::string>& flag_options);
+/// Splits "a,b,c".
+std::vector<std::string> split_list(const std::string& text);
+
+/// Writes `text` to `path` through a temporary file in the same folder and a rename.
+bool write_atomically(const std::filesystem::path& path, const std::string& text);
+/// `text` to stdout, or atomically to `file`; 4 when the file cannot be written.
+int emit(const std::string& text, const std::optional<std::string>& file);
+
+/// A model file taken as far as its state equations, diagnostics printed on the way.
+struct Derived {
+  bondgraph::Model model;
+  bondgraph::EquationSystem system;
+};
+/// Loads o.positional[0] and derives it; nothing (diagnostics printed) on model errors.
+std::optional<Derived> derive(const Options& o);
+
+/// "cvode-bdf" … "rk4"; nothing for an unknown name.
+std::optional<bondgraph::Solver> solver_from_name(const std::string& solver);
+
+// Commands in their own files.
+int beam_command(const std::vector<std::string>& args);      // beam_command.cpp
+int modes_command(const std::vector<std::string>& args);     // linear_commands.cpp
+int response_command(const std::vector<std::string>& args);  // linear_commands.cpp
+int rms_command(const std::vector<std::string>& args);       // linear_commands.cpp
+int study_command(const std::vector<std::string>& args);     // study.cpp
+
+}  // namespace bgsim

@@ -1,0 +1,429 @@
+// bgsim modes, response, rms: linear analysis of a model's A, B, C, D.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <numbers>
+
+#include <nlohmann/json.hpp>
+
+#include "bondgraph/analysis.hpp"
+#include "bondgraph/comfort.hpp"
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/road.hpp"
+#include "bondgraph/suggest.hpp"
+#include "common.hpp"
+#include "linear_commands.hpp"
+#include "plot.hpp"
+
+namespace bgsim {
+
+namespace {
+
+std::optional<Derived> derive_linear(const Arguments& a, const char* command) {
+  if (a.positional.size() != 1) throw UsageError{std::string(command) + ": expected exactly one MODEL file"};
+  Options o;
+  o.positional = a.positional;
+  o.parse = a.parse;
+  auto d = derive(o);
+  if (d && !d->system.is_linear()) {
+    throw bondgraph::Error("error: " + std::string(command) + " needs a linear model; '" + a.positional[0] +
+                           "' has nonlinear laws or modulations");
+  }
+  return d;
+}
+
+std::size_t find_name(const std::vector<std::string>& names, const std::string& name, const char* what) {
+  const auto it = std::find(names.begin(), names.end(), name);
+  if (it != names.end()) return static_cast<std::size_t>(it - names.begin());
+  std::string msg = std::string("error: no ") + what + " named '" + name + "'";
+  if (auto m = bondgraph::closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+  std::string all;
+  for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
+  throw bondgraph::Error(msg + " (" + what + "s: " + all + ")");
+}
+
+std::vector<std::string> output_names(const bondgraph::EquationSystem& s) {
+  std::vector<std::string> names;
+  for (const auto& o : s.outputs()) names.push_back(o.name);
+  return names;
+}
+
+std::vector<std::string> input_names(const bondgraph::EquationSystem& s) {
+  std::vector<std::string> names;
+  for (const auto& i : s.inputs()) names.push_back(i.name);
+  return names;
+}
+
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+std::string g(double x, int digits = 6) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+  return buf;
+}
+
+}  // namespace
+
+std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system, const bondgraph::Mode& mode) {
+  const bondgraph::LinearModel& lin = system.linear();
+  std::vector<ModeShape> shape;
+  const Eigen::VectorXcd y = lin.C_sparse.cast<std::complex<double>>() * mode.vector;
+  double largest = 0.0;
+  std::complex<double> reference = 1.0;
+  for (std::size_t k = 0; k < system.outputs().size(); ++k) {
+    if (!ends_with(system.outputs()[k].name, ".disp")) continue;
+    const auto v = y(static_cast<Eigen::Index>(k));
+    if (std::abs(v) > largest) {
+      largest = std::abs(v);
+      reference = v;
+    }
+  }
+  for (std::size_t k = 0; k < system.outputs().size(); ++k) {
+    if (!ends_with(system.outputs()[k].name, ".disp")) continue;
+    const auto v = y(static_cast<Eigen::Index>(k));
+    // Phase-aligned to the largest point and scaled to it: a real shape for a lightly damped mode.
+    shape.push_back({system.outputs()[k].name, largest > 0.0 ? (v / reference).real() : 0.0});
+  }
+  return shape;
+}
+
+int modes_command(const std::vector<std::string>& args) {
+  const Arguments a = parse_arguments(args, {"output-file"}, {"json"});
+  const auto d = derive_linear(a, "modes");
+  if (!d) return 1;
+  const bondgraph::EquationSystem& s = d->system;
+  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(s.linear());
+  if (a.flag("json")) {
+    nlohmann::ordered_json j;
+    j["model"] = a.positional[0];
+    j["states"] = s.states().size();
+    j["modes"] = nlohmann::ordered_json::array();
+    for (const auto& mode : m.modes) {
+      nlohmann::ordered_json e;
+      e["frequency_hz"] = mode.natural_frequency_hz;
+      e["damped_frequency_hz"] = mode.damped_frequency_hz;
+      e["damping_ratio"] = mode.damping_ratio;
+      e["oscillatory"] = mode.oscillatory;
+      e["eigenvalue"] = {mode.eigenvalue.real(), mode.eigenvalue.imag()};
+      e["dominant_state"] = s.states()[mode.dominant_state].name;
+      const auto shape = mode_shapes(s, mode);
+      if (!shape.empty()) {
+        nlohmann::ordered_json sh;
+        for (const auto& p : shape) sh[p.output] = p.value;
+        e["shape"] = sh;
+      }
+      j["modes"].push_back(e);
+    }
+    j["zero_modes"] = nlohmann::ordered_json::array();
+    for (const auto& mode : m.zero_modes) j["zero_modes"].push_back({{"dominant_state", s.states()[mode.dominant_state].name}});
+    return emit(j.dump(2) + "\n", a.value("output-file"));
+  }
+  std::string out = a.positional[0] + ": " + std::to_string(s.states().size()) + " states, " +
+                    std::to_string(m.modes.size()) + " modes, " + std::to_string(m.zero_modes.size()) +
+                    " zero eigenvalues\n";
+  char line[256];
+  std::snprintf(line, sizeof line, "%4s %14s %14s %12s  %s\n", "#", "f_n [Hz]", "f_d [Hz]", "zeta", "dominant state");
+  out += line;
+  for (std::size_t i = 0; i < m.modes.size(); ++i) {
+    const auto& mode = m.modes[i];
+    std::snprintf(line, sizeof line, "%4zu %14.6g %14s %12.6g  %s\n", i + 1, mode.natural_frequency_hz,
+                  mode.oscillatory ? g(mode.damped_frequency_hz).c_str() : "(real)", mode.damping_ratio,
+                  s.states()[mode.dominant_state].name.c_str());
+    out += line;
+  }
+  if (!m.zero_modes.empty()) {
+    out += "zero eigenvalues (rigid-body motion or pure integrators):";
+    for (const auto& mode : m.zero_modes) out += " " + s.states()[mode.dominant_state].name;
+    out += "\n";
+  }
+  bool header = false;
+  for (std::size_t i = 0; i < m.modes.size(); ++i) {
+    if (!m.modes[i].oscillatory) continue;
+    const auto shape = mode_shapes(s, m.modes[i]);
+    if (shape.empty()) break;
+    if (!header) {
+      out += "mode shapes at the displacement outputs (largest = 1):\n    #";
+      for (const auto& p : shape) {
+        std::snprintf(line, sizeof line, " %12s", p.output.c_str());
+        out += line;
+      }
+      out += "\n";
+      header = true;
+    }
+    std::snprintf(line, sizeof line, "%5zu", i + 1);
+    out += line;
+    for (const auto& p : shape) {
+      std::snprintf(line, sizeof line, " %12.4f", p.value);
+      out += line;
+    }
+    out += "\n";
+  }
+  return emit(out, a.value("output-file"));
+}
+
+int response_command(const std::vector<std::string>& args) {
+  const Arguments a = parse_arguments(args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot"}, {"json"});
+  const auto d = derive_linear(a, "response");
+  if (!d) return 1;
+  const bondgraph::EquationSystem& s = d->system;
+  if (!a.value("input")) throw UsageError{"response needs --input NAME (a source of the model)"};
+  const std::size_t input = find_name(input_names(s), *a.value("input"), "input");
+  std::vector<std::size_t> outputs;
+  if (!a.value("output")) throw UsageError{"response needs --output NAME[,NAME...]"};
+  for (const auto& name : split_list(*a.value("output"))) outputs.push_back(find_name(output_names(s), name, "output"));
+  const double f_min = a.number("f-min").value_or(0.1);
+  const double f_max = a.number("f-max").value_or(100.0);
+  const double points_value = a.number("points").value_or(400);
+  if (!(f_min > 0.0) || !(f_max > f_min)) throw UsageError{"response needs 0 < --f-min < --f-max"};
+  if (!(points_value >= 2 && points_value <= 1e6)) throw UsageError{"--points must be 2 to 10^6"};
+  const auto points = static_cast<std::size_t>(points_value);
+  const bondgraph::FrequencyResponse fr(s.linear());
+  const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()), static_cast<Eigen::Index>(input));
+  std::vector<double> f(points);
+  std::vector<std::vector<double>> magnitude(outputs.size(), std::vector<double>(points));
+  std::vector<std::vector<double>> phase(outputs.size(), std::vector<double>(points));
+  for (std::size_t k = 0; k < points; ++k) {
+    f[k] = f_min * std::pow(f_max / f_min, static_cast<double>(k) / static_cast<double>(points - 1));
+    const Eigen::VectorXcd y = fr.response(f[k], unit);
+    for (std::size_t j = 0; j < outputs.size(); ++j) {
+      const auto h = y(static_cast<Eigen::Index>(outputs[j]));
+      magnitude[j][k] = std::abs(h);
+      phase[j][k] = std::arg(h) * 180.0 / std::numbers::pi;
+    }
+  }
+  // Unwrap the phase so that the Bode plot is continuous.
+  for (auto& p : phase) {
+    for (std::size_t k = 1; k < p.size(); ++k) {
+      while (p[k] - p[k - 1] > 180.0) p[k] -= 360.0;
+      while (p[k] - p[k - 1] < -180.0) p[k] += 360.0;
+    }
+  }
+  const std::string input_name = s.inputs()[input].name;
+  if (const auto plot_file = a.value("plot")) {
+    Figure fig;
+    fig.title = "Frequency response from " + input_name;
+    Panel mag{"magnitude", "frequency [Hz]", "|H|", true, true, {}};
+    Panel ph{"phase", "frequency [Hz]", "phase [deg]", true, false, {}};
+    for (std::size_t j = 0; j < outputs.size(); ++j) {
+      mag.series.push_back({s.outputs()[outputs[j]].name, f, magnitude[j]});
+      ph.series.push_back({s.outputs()[outputs[j]].name, f, phase[j]});
+    }
+    fig.panels = {mag, ph};
+    if (const std::string err = plot(fig, *plot_file); !err.empty()) {
+      std::cerr << "bgsim: error: " << err << "\n";
+      return 4;
+    }
+  }
+  std::string out;
+  if (a.flag("json")) {
+    nlohmann::ordered_json j;
+    j["input"] = input_name;
+    j["frequency_hz"] = f;
+    for (std::size_t k = 0; k < outputs.size(); ++k) {
+      j["outputs"][s.outputs()[outputs[k]].name] = {{"magnitude", magnitude[k]}, {"phase_deg", phase[k]}};
+    }
+    out = j.dump(1) + "\n";
+  } else {
+    out = "frequency_hz";
+    for (std::size_t idx : outputs) out += "," + s.outputs()[idx].name + ".magnitude," + s.outputs()[idx].name + ".phase_deg";
+    out += "\n";
+    for (std::size_t k = 0; k < points; ++k) {
+      out += g(f[k], 10);
+      for (std::size_t j = 0; j < outputs.size(); ++j) {
+        out.append(",").append(g(magnitude[j][k], 10)).append(",").append(g(phase[j][k], 8));
+      }
+      out += "\n";
+    }
+  }
+  return emit(out, a.value("output-file"));
+}
+
+RoadCase road_case_from(const Arguments& a) {
+  RoadCase c;
+  if (const auto road = a.value("road"); road && *road != "iso8608") {
+    throw UsageError{"--road: only 'iso8608' is implemented, got '" + *road + "'"};
+  }
+  if (const auto cls = a.value("class")) {
+    if (cls->size() != 1 || (*cls)[0] < 'A' || (*cls)[0] > 'H') throw UsageError{"--class must be a letter A to H"};
+    c.road_class = (*cls)[0];
+  }
+  if (const auto conv = a.value("convention")) {
+    if (*conv != "paper" && *conv != "mean") throw UsageError{"--convention is 'paper' or 'mean'"};
+    c.convention = *conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+  }
+  c.speed = a.number("speed");
+  if (c.speed && !(*c.speed > 0.0)) throw UsageError{"--speed must be positive"};
+  if (const auto band = a.value("band")) {
+    const auto parts = split_list(*band);
+    char* end = nullptr;
+    if (parts.size() != 2) throw UsageError{"--band needs n_min,n_max in cycles/m"};
+    const double lo = std::strtod(parts[0].c_str(), &end);
+    const double hi = std::strtod(parts[1].c_str(), &end);
+    if (!(lo >= 0.0) || !(hi > lo)) throw UsageError{"--band needs 0 <= n_min < n_max [cycles/m]"};
+    c.band = {lo, hi};
+  }
+  if (const auto method = a.value("method")) {
+    if (*method != "integral" && *method != "harmonics") throw UsageError{"--method is 'integral' or 'harmonics'"};
+    c.harmonics = *method == "harmonics";
+  }
+  if (const auto w = a.value("weighting")) c.weighting = bondgraph::parse_weighting(*w);
+  return c;
+}
+
+RandomRoadResult random_road_rms(const bondgraph::Model& model, const bondgraph::EquationSystem& system,
+                                 const RoadCase& c, const std::vector<double>& psd_frequencies) {
+  const bondgraph::RoadExcitation ex = bondgraph::road_excitation(model, system);
+  bondgraph::RoadSpec spec = ex.road->road;
+  if (c.road_class) spec.road_class = *c.road_class;
+  if (c.convention) spec.convention = *c.convention;
+  const double speed = ex.road->speed;  // the caller set `speed` through the model's parameter
+  RandomRoadResult r;
+  r.road = spec;
+  r.speed = speed;
+  r.excitation = ex;
+  const double gd0 = bondgraph::iso8608_gd(spec.road_class, spec.convention);
+  // The band: the caller's, else the one the model's harmonic road realises, [1/L, N/L] within
+  // its own n_min/n_max.
+  double n_lo = 1.0 / spec.length_m;
+  double n_hi = spec.harmonics / spec.length_m;
+  if (spec.n_min > 0.0) n_lo = std::max(n_lo, spec.n_min);
+  if (spec.n_max > 0.0) n_hi = std::min(n_hi, spec.n_max);
+  if (c.band) {
+    n_lo = c.band->first;
+    n_hi = c.band->second;
+  }
+  r.band = {n_lo, n_hi};
+  std::function<double(double)> weighting;
+  if (c.weighting != bondgraph::Weighting::kNone) {
+    const auto w = c.weighting;
+    weighting = [w](double f) { return std::norm(bondgraph::weighting_response(w, f)); };
+  }
+  const bondgraph::LinearModel& lin = system.linear();
+  if (c.harmonics) {
+    spec.n_min = n_lo;
+    spec.n_max = n_hi;
+    const bondgraph::RoadProfile profile(spec);
+    std::vector<double> f;
+    for (double n : profile.frequencies()) f.push_back(n * speed);
+    r.rms = bondgraph::harmonic_response_rms(lin, ex.channels, f, profile.amplitudes(), weighting);
+  } else {
+    const double n0 = 0.1;
+    const double w = spec.waviness;
+    // Temporal PSD at speed V: G(f) = Gd(f/V) / V.
+    auto psd = [gd0, n0, w, speed](double f) {
+      if (f <= 0.0) return 0.0;
+      return gd0 * std::pow((f / speed) / n0, -w) / speed;
+    };
+    bondgraph::SpectralOptions so;
+    so.f_min = n_lo * speed;
+    so.f_max = n_hi * speed;
+    so.weighting_squared = weighting;
+    so.psd_frequencies = psd_frequencies;
+    const bondgraph::SpectralResult sr = bondgraph::random_response(lin, ex.channels, psd, so);
+    r.rms = sr.rms;
+    r.psd = sr.psd;
+  }
+  return r;
+}
+
+int rms_command(const std::vector<std::string>& args) {
+  Arguments a = parse_arguments(args,
+                                {"output-file", "road", "class", "speed", "convention", "band", "output", "weighting",
+                                 "method", "psd", "psd-plot"},
+                                {"json"});
+  const RoadCase c = road_case_from(a);
+  if (c.speed) {
+    // The speed is the model's `speed` parameter: it sets the road's speed and the axle delays.
+    a.parse.overrides.emplace_back("speed", g(*c.speed, 17));
+  }
+  const auto d = derive_linear(a, "rms");
+  if (!d) return 1;
+  const bondgraph::EquationSystem& s = d->system;
+  if (c.speed && std::none_of(s.parameters().begin(), s.parameters().end(),
+                              [](const bondgraph::Parameter& p) { return p.name == "speed"; })) {
+    throw bondgraph::Error("error: --speed sets the model's parameter 'speed', which this model does not have");
+  }
+  std::vector<std::size_t> selected;
+  if (const auto list = a.value("output")) {
+    for (const auto& name : split_list(*list)) selected.push_back(find_name(output_names(s), name, "output"));
+  } else {
+    for (std::size_t k = 0; k < s.outputs().size(); ++k) selected.push_back(k);
+  }
+  std::vector<double> psd_f;
+  if (a.value("psd") || a.value("psd-plot")) {
+    if (c.harmonics) throw UsageError{"--psd needs --method integral"};
+    for (int k = 0; k <= 600; ++k) psd_f.push_back(0.1 * std::pow(1000.0, k / 600.0));  // 0.1 to 100 Hz
+  }
+  const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f);
+  const bool comfort = c.weighting != bondgraph::Weighting::kNone;
+  if (!psd_f.empty()) {
+    if (const auto file = a.value("psd")) {
+      std::string csv = "frequency_hz";
+      for (std::size_t k : selected) csv += "," + s.outputs()[k].name;
+      csv += "\n";
+      for (std::size_t i = 0; i < psd_f.size(); ++i) {
+        csv += g(psd_f[i], 8);
+        for (std::size_t k : selected) csv.append(",").append(g(r.psd[k][i], 8));
+        csv += "\n";
+      }
+      if (const int rc = emit(csv, *file); rc != 0) return rc;
+    }
+    if (const auto file = a.value("psd-plot")) {
+      Figure fig;
+      fig.title = std::string("Output PSDs, ISO 8608 class ") + r.road.road_class + " at " + g(r.speed * 3.6, 4) + " km/h";
+      Panel p{"", "frequency [Hz]", "one-sided PSD [unit^2/Hz]", true, true, {}};
+      for (std::size_t k : selected) p.series.push_back({s.outputs()[k].name, psd_f, r.psd[k]});
+      fig.panels = {p};
+      if (const std::string err = plot(fig, *file); !err.empty()) {
+        std::cerr << "bgsim: error: " << err << "\n";
+        return 4;
+      }
+    }
+  }
+  std::string out;
+  if (a.flag("json")) {
+    nlohmann::ordered_json j;
+    j["model"] = a.positional[0];
+    j["road"] = {{"class", std::string(1, r.road.road_class)},
+                 {"convention", r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean"},
+                 {"gd_n0_m3", bondgraph::iso8608_gd(r.road.road_class, r.road.convention)},
+                 {"speed_m_s", r.speed},
+                 {"band_cycles_per_m", {r.band.first, r.band.second}},
+                 {"band_hz", {r.band.first * r.speed, r.band.second * r.speed}}};
+    j["method"] = c.harmonics ? "harmonics" : "integral";
+    j["weighting"] = bondgraph::to_string(c.weighting);
+    for (std::size_t k : selected) j["rms"][s.outputs()[k].name] = r.rms[k];
+    if (comfort) {
+      for (std::size_t k : selected) {
+        if (ends_with(s.outputs()[k].name, ".acc")) j["comfort"][s.outputs()[k].name] = bondgraph::comfort_reaction(r.rms[k]);
+      }
+    }
+    out = j.dump(2) + "\n";
+  } else {
+    out = "ISO 8608 class " + std::string(1, r.road.road_class) + " (" +
+          (r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean") + ", Gd(n0) = " +
+          g(bondgraph::iso8608_gd(r.road.road_class, r.road.convention)) + " m^3) at " + g(r.speed * 3.6) +
+          " km/h; band " + g(r.band.first) + " to " + g(r.band.second) + " cycles/m (" + g(r.band.first * r.speed) +
+          " to " + g(r.band.second * r.speed) + " Hz); " + (c.harmonics ? "harmonic sum" : "spectral integral") +
+          (comfort ? std::string(", weighting ") + bondgraph::to_string(c.weighting) : "") + "\n";
+    char line[256];
+    for (std::size_t k : selected) {
+      std::snprintf(line, sizeof line, "  %-24s %14.6g", s.outputs()[k].name.c_str(), r.rms[k]);
+      out += line;
+      if (comfort && ends_with(s.outputs()[k].name, ".acc")) out += "  " + bondgraph::comfort_reaction(r.rms[k]);
+      out += "\n";
+    }
+    if (!r.excitation.other_inputs.empty()) {
+      out += "not random (they move the mean, not the RMS about it):";
+      for (const auto& n : r.excitation.other_inputs) out += " " + n;
+      out += "\n";
+    }
+  }
+  return emit(out, a.value("output-file"));
+}
+
+}  // namespace bgsim

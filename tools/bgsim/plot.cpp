@@ -1,0 +1,109 @@
+#include "plot.hpp"
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "common.hpp"
+
+namespace bgsim {
+
+int run_program(const std::vector<std::string>& argv_strings) {
+  std::vector<std::string> copy = argv_strings;
+  std::vector<char*> argv;
+  for (std::string& a : copy) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t child = 0;
+  if (posix_spawnp(&child, argv[0], nullptr, nullptr, argv.data(), environ) != 0) return -1;
+  int status = 0;
+  if (waitpid(child, &status, 0) < 0) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+}
+
+namespace {
+
+// gnuplot's string syntax: single quotes, a quote written twice.
+std::string quoted(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) {
+    out += c;
+    if (c == '\'') out += '\'';
+  }
+  return out + "'";
+}
+
+}  // namespace
+
+std::string plot(const Figure& figure, const std::filesystem::path& path) {
+  const std::string ext = path.extension().string();
+  std::string terminal;
+  const int height = figure.panel_height * static_cast<int>(std::max<std::size_t>(1, figure.panels.size()));
+  const std::string size = std::to_string(figure.width) + "," + std::to_string(height);
+  if (ext == ".svg") {
+    terminal = "svg size " + size + " dynamic enhanced font 'sans,11' background rgb 'white'";
+  } else if (ext == ".png") {
+    terminal = "pngcairo size " + size + " enhanced font 'sans,10'";
+  } else if (ext == ".pdf") {
+    terminal = "pdfcairo size " + std::to_string(figure.width / 100.0) + "in," + std::to_string(height / 100.0) +
+               "in enhanced font 'sans,9'";
+  } else {
+    return "unknown plot type '" + ext + "'; use .svg, .png or .pdf";
+  }
+  const std::string pid = std::to_string(::getpid());
+  const std::filesystem::path target = path.string() + ".tmp" + pid + ext;
+  const std::filesystem::path script_path = path.string() + ".tmp" + pid + ".gp";
+  std::string s;
+  s += "set terminal " + terminal + "\n";
+  s += "set output " + quoted(target.string()) + "\n";
+  s += "set grid\nset key top right\nset mxtics\n";
+  // The data travel inside the script as datablocks: one file, nothing to clean up but it.
+  std::size_t block = 0;
+  char buf[64];
+  for (const Panel& p : figure.panels) {
+    for (const Series& series : p.series) {
+      s += "$d" + std::to_string(block++) + " << EOD\n";
+      for (std::size_t i = 0; i < series.x.size() && i < series.y.size(); ++i) {
+        std::snprintf(buf, sizeof buf, "%.9g %.9g\n", series.x[i], series.y[i]);
+        s += buf;
+      }
+      s += "EOD\n";
+    }
+  }
+  s += "set multiplot layout " + std::to_string(std::max<std::size_t>(1, figure.panels.size())) + ",1";
+  if (!figure.title.empty()) s += " title " + quoted(figure.title) + " font 'sans,13'";
+  s += "\n";
+  block = 0;
+  for (const Panel& p : figure.panels) {
+    s += "set title " + quoted(p.title) + "\n";
+    s += "set xlabel " + quoted(p.x_label) + "\nset ylabel " + quoted(p.y_label) + "\n";
+    s += p.log_x ? "set logscale x\n" : "unset logscale x\n";
+    s += p.log_y ? "set logscale y\n" : "unset logscale y\n";
+    s += "plot ";
+    for (std::size_t k = 0; k < p.series.size(); ++k) {
+      if (k != 0) s += ", ";
+      s += "$d" + std::to_string(block++) + " using 1:2 with lines lw 1.5 title " + quoted(p.series[k].title);
+    }
+    if (p.series.empty()) s += "NaN notitle";
+    s += "\n";
+  }
+  s += "unset multiplot\nset output\n";
+  if (!write_atomically(script_path, s)) return "cannot write '" + script_path.string() + "'";
+  const int status = run_program({"gnuplot", script_path.string()});
+  std::error_code ec;
+  std::filesystem::remove(script_path, ec);
+  if (status != 0) {
+    std::filesystem::remove(target, ec);
+    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)" : "gnuplot failed drawing '" + path.string() + "'";
+  }
+  std::filesystem::rename(target, path, ec);
+  if (ec) {
+    std::filesystem::remove(target, ec);
+    return "cannot write '" + path.string() + "'";
+  }
+  return "";
+}
+
+}  // namespace bgsim

@@ -1,0 +1,39 @@
+#pragma once
+// Plots drawn by gnuplot: a figure of stacked panels, each with one or more line series.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace bgsim {
+
+struct Series {
+  std::string title;
+  std::vector<double> x, y;
+};
+
+struct Panel {
+  std::string title;
+  std::string x_label, y_label;  ///< with units: "frequency [Hz]"
+  bool log_x = false;
+  bool log_y = false;
+  std::vector<Series> series;
+};
+
+struct Figure {
+  std::string title;
+  std::vector<Panel> panels;  ///< stacked top to bottom
+  int width = 900;            ///< [px]
+  int panel_height = 320;     ///< [px] per panel
+};
+
+/// Draws `figure` into `path` (.svg, .png or .pdf) with gnuplot, atomically: gnuplot writes a
+/// temporary file that is renamed into place only when it succeeded. Returns an error message, or
+/// an empty string on success.
+[[nodiscard]] std::string plot(const Figure& figure, const std::filesystem::path& path);
+
+/// Runs a program found on PATH with these arguments and waits; its exit status, or -1 when it
+/// could not be started.
+int run_program(const std::vector<std::string>& argv);
+
+}  // namespace bgsim
