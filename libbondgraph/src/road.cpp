@@ -1,6 +1,7 @@
 #include "bondgraph/road.hpp"
 
 #include <cmath>
+#include <complex>
 #include <random>
 
 #include "bondgraph/diagnostic.hpp"
@@ -40,21 +41,40 @@ RoadProfile::RoadProfile(const RoadSpec& spec) : spec_(spec), gd0_(iso8608_gd(sp
     a_.push_back(std::sqrt(2.0 * psd(n) * dn));
     phi_.push_back(2.0 * M_PI * u);
     k_.push_back(2.0 * M_PI * n);
+    c_.push_back(std::polar(a_.back(), phi_.back()));
+    index_.push_back(i);
   }
 }
 
 double RoadProfile::psd(double n) const { return gd0_ * std::pow(n / kN0, -spec_.waviness); }
 
-double RoadProfile::height(double x) const {
-  double h = 0.0;
-  for (std::size_t i = 0; i < a_.size(); ++i) h += a_[i] * std::cos(k_[i] * x + phi_[i]);
-  return h;
+// Σ a_i e^{j(k_i x + φ_i)}. The harmonics are consecutive multiples of Δn, so e^{j k_i x} follows
+// from its predecessor by one complex multiplication instead of a sine and a cosine; the rotation
+// is re-anchored with std::polar every 32 harmonics so that rounding cannot accumulate. x is
+// reduced modulo the road length first (the profile repeats after it), which keeps the phase
+// accurate on long runs.
+std::complex<double> RoadProfile::phasor_sum(double x, bool slope) const {
+  const double length = spec_.length_m;
+  x = std::fmod(x, length);
+  if (x < 0.0) x += length;
+  const double theta = 2.0 * M_PI * x / length;  // k_i x = i θ for harmonic number i
+  std::complex<double> sum = 0.0;
+  const std::complex<double> step = std::polar(1.0, theta);
+  std::complex<double> w;
+  for (std::size_t i = 0; i < c_.size(); ++i) {
+    if (i % 32 == 0) {
+      w = std::polar(1.0, std::fmod(static_cast<double>(index_[i]) * theta, 2.0 * M_PI));
+    } else {
+      w *= step;
+    }
+    sum += (slope ? c_[i] * k_[i] : c_[i]) * w;
+  }
+  return sum;
 }
 
-double RoadProfile::slope(double x) const {
-  double s = 0.0;
-  for (std::size_t i = 0; i < a_.size(); ++i) s -= a_[i] * k_[i] * std::sin(k_[i] * x + phi_[i]);
-  return s;
-}
+double RoadProfile::height(double x) const { return phasor_sum(x, false).real(); }
+
+// d/dx Re(c e^{jkx}) = Re(j k c e^{jkx}) = −Im(k c e^{jkx}).
+double RoadProfile::slope(double x) const { return -phasor_sum(x, true).imag(); }
 
 }  // namespace bondgraph

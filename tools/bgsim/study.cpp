@@ -1,12 +1,886 @@
 // bgsim study: the paper's truck study (see docs/truck-study.md).
 
+#include "study.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <numbers>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "bondgraph/analysis.hpp"
+#include "bondgraph/causality.hpp"
+#include "bondgraph/comfort.hpp"
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/parser.hpp"
+#include "bondgraph/simulation.hpp"
+#include "bondgraph/suggest.hpp"
 #include "common.hpp"
+#include "linear_commands.hpp"
+#include "plot.hpp"
 
 namespace bgsim {
 
+namespace {
+
+using Json = nlohmann::json;
+using bondgraph::Error;
+
+// ---------------------------------------------------------------------------------------------
+// The study file
+
+void check_keys(const Json& j, const std::string& where, const std::vector<std::string>& keys) {
+  if (!j.is_object()) throw Error(where + ": expected an object");
+  for (const auto& item : j.items()) {
+    if (std::find(keys.begin(), keys.end(), item.key()) != keys.end()) continue;
+    std::string msg = where + ": unknown key '" + item.key() + "'";
+    if (auto m = bondgraph::closest_match(item.key(), keys)) msg += "; did you mean '" + *m + "'?";
+    throw Error(msg);
+  }
+}
+
+double number(const Json& j, const std::string& key, const std::string& where, double fallback, bool positive = true) {
+  if (!j.contains(key)) return fallback;
+  const Json& v = j.at(key);
+  if (!v.is_number() || (positive && !(v.get<double>() > 0.0)) || (!positive && !(v.get<double>() >= 0.0))) {
+    throw Error(where + "." + key + ": expected a " + (positive ? "positive" : "non-negative") + " number, got " + v.dump());
+  }
+  return v.get<double>();
+}
+
+std::vector<std::string> strings(const Json& j, const std::string& key, const std::string& where,
+                                 std::vector<std::string> fallback) {
+  if (!j.contains(key)) return fallback;
+  const Json& v = j.at(key);
+  if (!v.is_array() || v.empty()) throw Error(where + "." + key + ": expected a non-empty array of strings");
+  std::vector<std::string> out;
+  for (const Json& e : v) {
+    if (!e.is_string()) throw Error(where + "." + key + ": expected strings, got " + e.dump());
+    out.push_back(e.get<std::string>());
+  }
+  return out;
+}
+
+bondgraph::TruckSpec::Damping read_damping(const Json& j, const std::string& where, const bondgraph::TruckSpec& spec) {
+  check_keys(j, where, {"eta", "mu_I", "E", "zeta1"});
+  // The spec parser owns the rules (exactly one way, E with mu_I); reuse it on a copy.
+  Json spec_json = {{"name", "damping"},
+                    {"beam", {{"length", spec.beam.length}, {"mass", spec.beam.mass}, {"pitch_inertia", spec.pitch_inertia},
+                              {"EI", spec.beam.EI}, {"modes", std::max(spec.modes, 1)}}},
+                    {"damping", j},
+                    {"suspensions", Json::array({{{"name", "s"}, {"x", 0.0}, {"k", 1.0}, {"c", 0.0}}})}};
+  try {
+    return bondgraph::parse_truck_spec(spec_json.dump(), where).damping;
+  } catch (const Error& e) {
+    throw Error(std::string(e.what()));
+  }
+}
+
+}  // namespace
+
+StudyConfig load_study(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("error: cannot open '" + path.string() + "'");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string file = path.string();
+  Json j;
+  try {
+    j = Json::parse(buffer.str());
+  } catch (const Json::parse_error& e) {
+    throw Error(file + ": error: invalid JSON: " + e.what());
+  }
+  StudyConfig c;
+  check_keys(j, file, {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs", "comfort_outputs",
+                       "plots", "description"});
+  if (!j.contains("spec") || !j.at("spec").is_string()) throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
+  c.name = j.value("name", path.stem().string());
+  c.spec_path = path.parent_path() / j.at("spec").get<std::string>();
+  c.spec = bondgraph::load_truck_spec(c.spec_path.string());
+  if (!j.contains("damped")) throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
+  c.damped = read_damping(j.at("damped"), file + ": damped", c.spec);
+  if (j.contains("damping_sweep_zeta1")) {
+    const Json& v = j.at("damping_sweep_zeta1");
+    if (!v.is_array()) throw Error(file + ".damping_sweep_zeta1: expected an array of damping ratios");
+    c.damping_sweep_zeta1.clear();
+    for (const Json& e : v) {
+      if (!e.is_number() || !(e.get<double>() >= 0.0)) throw Error(file + ".damping_sweep_zeta1: expected non-negative numbers");
+      c.damping_sweep_zeta1.push_back(e.get<double>());
+    }
+  }
+  if (j.contains("sine")) {
+    const Json& s = j.at("sine");
+    const std::string w = file + ": sine";
+    check_keys(s, w, {"enabled", "amplitude", "frequency_hz", "speed_kmh", "t_end", "dt"});
+    c.sine.enabled = s.value("enabled", true);
+    c.sine.amplitude = number(s, "amplitude", w, c.sine.amplitude);
+    c.sine.frequency_hz = number(s, "frequency_hz", w, c.sine.frequency_hz);
+    c.sine.speed = number(s, "speed_kmh", w, c.sine.speed * 3.6) / 3.6;
+    c.sine.t_end = number(s, "t_end", w, c.sine.t_end);
+    c.sine.dt = number(s, "dt", w, c.sine.dt);
+  }
+  c.random.road = c.spec.road.iso;
+  if (j.contains("random")) {
+    const Json& r = j.at("random");
+    const std::string w = file + ": random";
+    check_keys(r, w, {"classes", "speeds_kmh", "convention", "length", "harmonics", "seed", "t_end", "dt", "long_t_end",
+                      "long_settle", "long_dt", "wide_band"});
+    if (r.contains("classes")) {
+      c.random.classes.clear();
+      for (const std::string& cls : strings(r, "classes", w, {})) {
+        if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H') throw Error(w + ".classes: '" + cls + "' is not a class A to H");
+        c.random.classes.push_back(cls[0]);
+      }
+    }
+    if (r.contains("speeds_kmh")) {
+      c.random.speeds.clear();
+      const Json& v = r.at("speeds_kmh");
+      if (!v.is_array() || v.empty()) throw Error(w + ".speeds_kmh: expected a non-empty array");
+      for (const Json& e : v) {
+        if (!e.is_number() || !(e.get<double>() > 0.0)) throw Error(w + ".speeds_kmh: expected positive numbers");
+        c.random.speeds.push_back(e.get<double>() / 3.6);
+      }
+    }
+    if (r.contains("convention")) {
+      const std::string conv = r.at("convention").is_string() ? r.at("convention").get<std::string>() : "";
+      if (conv != "paper" && conv != "mean") throw Error(w + ".convention: expected 'paper' or 'mean'");
+      c.random.road.convention = conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+    }
+    c.random.road.length_m = number(r, "length", w, c.random.road.length_m);
+    c.random.road.harmonics = static_cast<int>(number(r, "harmonics", w, c.random.road.harmonics));
+    c.random.road.seed = static_cast<std::uint64_t>(number(r, "seed", w, static_cast<double>(c.random.road.seed), false));
+    c.random.t_end = number(r, "t_end", w, c.random.t_end);
+    c.random.dt = number(r, "dt", w, c.random.dt);
+    c.random.long_t_end = number(r, "long_t_end", w, c.random.long_t_end, false);
+    c.random.long_settle = number(r, "long_settle", w, c.random.long_settle, false);
+    c.random.long_dt = number(r, "long_dt", w, c.random.long_dt);
+    if (c.random.long_t_end > 0.0 && c.random.long_t_end <= c.random.long_settle) {
+      throw Error(w + ".long_t_end: must exceed long_settle");
+    }
+    if (r.contains("wide_band")) {
+      const Json& b = r.at("wide_band");
+      if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number() || !(b[0].get<double>() > 0.0) ||
+          !(b[1].get<double>() > b[0].get<double>())) {
+        throw Error(w + ".wide_band: expected [n_min, n_max] in cycles/m with 0 < n_min < n_max");
+      }
+      c.random.wide_n_min = b[0].get<double>();
+      c.random.wide_n_max = b[1].get<double>();
+    }
+  }
+  c.outputs = strings(j, "outputs", file, c.outputs);
+  c.comfort_outputs = strings(j, "comfort_outputs", file, c.comfort_outputs);
+  c.plots = j.value("plots", true);
+  return c;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// One model, generated, parsed and derived
+
+struct Built {
+  std::string text;
+  bondgraph::Model model;
+  bondgraph::EquationSystem system;
+};
+
+Built build(const bondgraph::TruckSpec& spec, const std::string& label) {
+  std::string text = bondgraph::generate_truck_model(spec);
+  bondgraph::SourceManager sources;
+  auto model = [&]() {
+    try {
+      return bondgraph::parse_model(text, label + ".bg", sources);
+    } catch (const bondgraph::ModelError& e) {
+      throw Error("error: the generated model '" + label + "' does not parse (a generator bug):\n" +
+                  sources.render(e.diagnostics()));
+    }
+  }();
+  const bondgraph::CausalityResult r = bondgraph::assign_causality(model.graph);
+  if (r.has_conflicts()) throw Error("error: the generated model '" + label + "' has causality conflicts");
+  bondgraph::DerivationOptions d;
+  d.outputs = model.outputs;
+  bondgraph::EquationSystem system = bondgraph::derive_equations(model.graph, r, d);
+  return Built{std::move(text), std::move(model), std::move(system)};
+}
+
+std::size_t output_index(const bondgraph::EquationSystem& s, const std::string& name) {
+  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
+    if (s.outputs()[k].name == name) return k;
+  }
+  std::vector<std::string> names;
+  for (const auto& o : s.outputs()) names.push_back(o.name);
+  std::string msg = "error: the study asks for output '" + name + "', which the model does not have";
+  if (auto m = bondgraph::closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+  throw Error(msg);
+}
+
+struct TimeRun {
+  bool ok = true;
+  std::string message;
+  std::vector<double> rms;   // per study output
+  std::vector<double> peak;  // max |y|
+  std::vector<double> time;
+  std::vector<std::vector<double>> series;  // per study output (kept only when asked)
+  long steps = 0;
+};
+
+TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end, double dt, double settle,
+                      bool keep_series, const bondgraph::TruckSpec::Simulation& sim) {
+  bondgraph::SimulationOptions so;
+  so.t_end = t_end;
+  so.dt = dt;
+  so.rtol = sim.rtol;
+  so.atol = sim.atol;
+  so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
+  const bondgraph::SimulationResult r = bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
+  TimeRun t;
+  t.ok = r.ok;
+  t.message = r.message;
+  t.steps = r.statistics.steps;
+  for (std::size_t k : outputs) {
+    const auto& v = r.columns[k];
+    double sq = 0.0, peak = 0.0;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      if (r.time[i] < settle - 1e-12) continue;
+      sq += v[i] * v[i];
+      peak = std::max(peak, std::abs(v[i]));
+      ++n;
+    }
+    t.rms.push_back(n ? std::sqrt(sq / static_cast<double>(n)) : 0.0);
+    t.peak.push_back(peak);
+    if (keep_series) t.series.push_back(v);
+  }
+  if (keep_series) t.time = r.time;
+  return t;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The cases
+
+struct RandomCase {
+  char road_class = 'A';
+  double speed = 0.0;
+  bool damped = false;
+  TimeRun paper;      // 10 s from rest, as the paper
+  TimeRun longer;     // long run, RMS after the settling time
+  std::vector<double> spectral;       // integral over the road's band
+  std::vector<double> harmonic;       // exact steady state of the same harmonic road
+  std::vector<double> wide;           // integral over the ISO classification band
+  std::vector<double> weighted;       // Wk, integral over the road's band (comfort outputs)
+  std::vector<double> weighted_wide;  // Wk, ISO band
+};
+
+struct SineCase {
+  bool damped = false;
+  TimeRun run;
+};
+
+std::string fmt(double x, int digits = 4) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+  return buf;
+}
+
+std::string fixed(double x, int decimals) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, x);
+  return buf;
+}
+
+double reduction_percent(double undamped, double damped) {
+  return undamped > 0.0 ? 100.0 * (undamped - damped) / undamped : 0.0;
+}
+
+std::string kmh(double speed) { return fmt(speed * 3.6, 4); }
+
+// Runs tasks on `jobs` threads with a progress bar on a terminal.
+void run_parallel(std::vector<std::function<void()>>& tasks, unsigned jobs, bool progress) {
+  std::atomic<std::size_t> next{0}, done{0};
+  std::mutex error_mutex;
+  std::string first_error;
+  const bool bar = progress && ::isatty(STDERR_FILENO) != 0;
+  auto worker = [&]() {
+    for (;;) {
+      const std::size_t i = next.fetch_add(1);
+      if (i >= tasks.size()) return;
+      try {
+        tasks[i]();
+      } catch (const std::exception& e) {
+        const std::lock_guard<std::mutex> lock(error_mutex);
+        if (first_error.empty()) first_error = e.what();
+      }
+      const std::size_t d = done.fetch_add(1) + 1;
+      if (bar) {
+        const std::lock_guard<std::mutex> lock(error_mutex);
+        const int width = 40;
+        const auto filled = static_cast<int>(width * d / tasks.size());
+        std::fprintf(stderr, "\r  [%s%s] %zu/%zu", std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                     std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), d, tasks.size());
+        std::fflush(stderr);
+      }
+    }
+  };
+  const unsigned n = std::max(1U, std::min<unsigned>(jobs, static_cast<unsigned>(tasks.size())));
+  std::vector<std::thread> threads;
+  for (unsigned t = 1; t < n; ++t) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  if (bar) std::fprintf(stderr, "\n");
+  if (!first_error.empty()) throw Error(first_error);
+}
+
+// Writes every file of the results folder into `dir`.
+class Folder {
+ public:
+  explicit Folder(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  void write(const std::string& name, const std::string& text) {
+    if (!write_atomically(dir_ / name, text)) throw Error("error: cannot write '" + (dir_ / name).string() + "'");
+    files_.push_back(name);
+  }
+  void draw(const std::string& name, const Figure& figure) {
+    const std::string err = plot(figure, dir_ / name);
+    if (!err.empty()) throw Error("error: " + err);
+    files_.push_back(name);
+  }
+  [[nodiscard]] const std::filesystem::path& dir() const { return dir_; }
+
+ private:
+  std::filesystem::path dir_;
+  std::vector<std::string> files_;
+};
+
+}  // namespace
+
+int run_study(const StudyConfig& c, const StudyOptions& options) {
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  const unsigned jobs = options.jobs != 0 ? options.jobs : std::max(1U, std::thread::hardware_concurrency());
+
+  // The two models: the spec as given (undamped in the paper's spec) and with the study's damping.
+  bondgraph::TruckSpec undamped_spec = c.spec;
+  bondgraph::TruckSpec damped_spec = c.spec;
+  damped_spec.damping = c.damped;
+  if (damped_spec.damping.given == bondgraph::TruckSpec::Damping::Given::kZeta1) {
+    const bondgraph::FreeFreeBeam beam = bondgraph::truck_beam(damped_spec);
+    damped_spec.damping.eta = 2.0 * damped_spec.damping.zeta1 / beam.modes().front().omega;
+  }
+  const bondgraph::FreeFreeBeam beam = bondgraph::truck_beam(c.spec);
+
+  auto with_road = [&](bondgraph::TruckSpec spec, char cls, double speed) {
+    spec.road.kind = bondgraph::TruckSpec::Road::Kind::kIso8608;
+    spec.road.iso = c.random.road;
+    spec.road.iso.road_class = cls;
+    spec.road.speed = speed;
+    return spec;
+  };
+  auto with_sine = [&](bondgraph::TruckSpec spec) {
+    spec.road.kind = bondgraph::TruckSpec::Road::Kind::kSine;
+    spec.road.amplitude = c.sine.amplitude;
+    spec.road.frequency_hz = c.sine.frequency_hz;
+    spec.road.speed = c.sine.speed;
+    return spec;
+  };
+
+  // Output indices, checked once on a model of the spec.
+  const Built probe = build(with_road(undamped_spec, 'A', c.random.speeds.front()), c.name + "-probe");
+  std::vector<std::size_t> outputs, comfort;
+  for (const auto& name : c.outputs) outputs.push_back(output_index(probe.system, name));
+  for (const auto& name : c.comfort_outputs) comfort.push_back(output_index(probe.system, name));
+  const std::size_t headline = outputs.front();
+
+  // Modal analysis of both models.
+  const bondgraph::ModalAnalysis modes_undamped = bondgraph::modal_analysis(probe.system.linear());
+  const Built probe_damped = build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
+  const bondgraph::ModalAnalysis modes_damped = bondgraph::modal_analysis(probe_damped.system.linear());
+
+  // Every case is a task.
+  std::vector<RandomCase> grid;
+  for (char cls : c.random.classes) {
+    for (double v : c.random.speeds) {
+      for (bool damped : {false, true}) grid.push_back({cls, v, damped, {}, {}, {}, {}, {}, {}, {}});
+    }
+  }
+  std::vector<SineCase> sine;
+  if (c.sine.enabled) sine = {{false, {}}, {true, {}}};
+  std::vector<std::function<void()>> tasks, long_tasks;
+  for (RandomCase& rc : grid) {
+    tasks.emplace_back([&, p = &rc]() {
+      const std::string label = c.name + "-" + std::string(1, p->road_class) + "-" + kmh(p->speed) + (p->damped ? "-damped" : "");
+      const Built b = build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+      const bool showcase = p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
+      p->paper = simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
+      RoadCase rcase;
+      const RandomRoadResult spectral = random_road_rms(b.model, b.system, rcase);
+      rcase.harmonics = true;
+      const RandomRoadResult harmonic = random_road_rms(b.model, b.system, rcase);
+      rcase.harmonics = false;
+      rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
+      const RandomRoadResult wide = random_road_rms(b.model, b.system, rcase);
+      rcase.weighting = bondgraph::Weighting::kWk;
+      const RandomRoadResult weighted_wide = random_road_rms(b.model, b.system, rcase);
+      rcase.band.reset();
+      const RandomRoadResult weighted = random_road_rms(b.model, b.system, rcase);
+      for (std::size_t k : outputs) {
+        p->spectral.push_back(spectral.rms[k]);
+        p->harmonic.push_back(harmonic.rms[k]);
+        p->wide.push_back(wide.rms[k]);
+      }
+      for (std::size_t k : comfort) {
+        p->weighted.push_back(weighted.rms[k]);
+        p->weighted_wide.push_back(weighted_wide.rms[k]);
+      }
+    });
+    if (c.random.long_t_end > 0.0) {
+      long_tasks.emplace_back([&, p = &rc]() {
+        const std::string label = c.name + "-long";
+        const Built b = build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+        p->longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt, c.random.long_settle, false, c.spec.simulation);
+      });
+    }
+  }
+  for (SineCase& sc : sine) {
+    tasks.emplace_back([&, p = &sc]() {
+      const Built b = build(with_sine(p->damped ? damped_spec : undamped_spec), c.name + "-sine");
+      p->run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true, c.spec.simulation);
+    });
+  }
+  // Long runs first: they take longest, so the threads finish together.
+  tasks.insert(tasks.begin(), long_tasks.begin(), long_tasks.end());
+  run_parallel(tasks, jobs, options.progress);
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+
+  // Damping sweep (spectral, headline output, the paper's band and the ISO band), beyond the paper.
+  struct SweepRow {
+    double zeta1, eta;
+    std::vector<double> rms, wide;  // per class at the top speed
+  };
+  std::vector<SweepRow> sweep;
+  for (double z : c.damping_sweep_zeta1) {
+    SweepRow row{z, 0.0, {}, {}};
+    bondgraph::TruckSpec s = c.spec;
+    s.damping.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
+    s.damping.zeta1 = z;
+    s.damping.eta = 2.0 * z / beam.modes().front().omega;
+    row.eta = s.damping.eta;
+    for (char cls : c.random.classes) {
+      const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep");
+      RoadCase rcase;
+      row.rms.push_back(random_road_rms(b.model, b.system, rcase).rms[headline]);
+      rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
+      row.wide.push_back(random_road_rms(b.model, b.system, rcase).rms[headline]);
+    }
+    sweep.push_back(std::move(row));
+  }
+
+  bool failed = false;
+  for (const RandomCase& rc : grid) failed = failed || !rc.paper.ok || !rc.longer.ok;
+  for (const SineCase& sc : sine) failed = failed || !sc.run.ok;
+
+  // ------------------------------------------------------------------------------------------
+  // Files, built in a sibling folder and renamed into place at the end.
+  const std::filesystem::path target = options.output_dir;
+  const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
+  std::error_code ec;
+  std::filesystem::remove_all(tmp, ec);
+  if (!std::filesystem::create_directories(tmp, ec) || ec) {
+    std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
+    return 4;
+  }
+  try {
+    Folder out(tmp);
+    out.write("model-undamped.bg", probe.text);
+    out.write("model-damped.bg", probe_damped.text);
+
+    // Modes.
+    {
+      std::string csv = "model,index,frequency_hz,damped_frequency_hz,damping_ratio,dominant_state\n";
+      for (int m = 0; m < 2; ++m) {
+        const auto& ma = m == 0 ? modes_undamped : modes_damped;
+        const auto& sys = m == 0 ? probe.system : probe_damped.system;
+        for (std::size_t i = 0; i < ma.modes.size(); ++i) {
+          const auto& mode = ma.modes[i];
+          csv += std::string(m == 0 ? "undamped" : "damped") + "," + std::to_string(i + 1) + "," +
+                 fmt(mode.natural_frequency_hz, 8) + "," + fmt(mode.damped_frequency_hz, 8) + "," +
+                 fmt(mode.damping_ratio, 6) + "," + sys.states()[mode.dominant_state].name + "\n";
+        }
+      }
+      out.write("modes.csv", csv);
+    }
+
+    // Random grid.
+    {
+      std::string csv = "class,speed_kmh,damping,output,rms_time_paper,peak_time_paper,rms_time_long,rms_spectral,"
+                        "rms_harmonic,rms_spectral_iso_band\n";
+      for (const RandomCase& rc : grid) {
+        for (std::size_t k = 0; k < outputs.size(); ++k) {
+          csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," + (rc.damped ? "damped" : "undamped") + "," +
+                 c.outputs[k] + "," + fmt(rc.paper.rms[k], 8) + "," + fmt(rc.paper.peak[k], 8) + "," +
+                 (rc.longer.rms.empty() ? "" : fmt(rc.longer.rms[k], 8)) + "," + fmt(rc.spectral[k], 8) + "," +
+                 fmt(rc.harmonic[k], 8) + "," + fmt(rc.wide[k], 8) + "\n";
+        }
+      }
+      out.write("random_grid.csv", csv);
+      std::string comfort_csv = "class,speed_kmh,damping,output,wk_rms,comfort,wk_rms_iso_band,comfort_iso_band\n";
+      for (const RandomCase& rc : grid) {
+        for (std::size_t k = 0; k < comfort.size(); ++k) {
+          comfort_csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," + (rc.damped ? "damped" : "undamped") + "," +
+                         c.comfort_outputs[k] + "," + fmt(rc.weighted[k], 8) + "," + bondgraph::comfort_reaction(rc.weighted[k]) +
+                         "," + fmt(rc.weighted_wide[k], 8) + "," + bondgraph::comfort_reaction(rc.weighted_wide[k]) + "\n";
+        }
+      }
+      out.write("comfort.csv", comfort_csv);
+    }
+    if (!sine.empty()) {
+      std::string csv = "damping,output,rms_steady,peak_steady\n";
+      for (const SineCase& sc : sine) {
+        for (std::size_t k = 0; k < outputs.size(); ++k) {
+          csv += std::string(sc.damped ? "damped" : "undamped") + "," + c.outputs[k] + "," + fmt(sc.run.rms[k], 8) + "," +
+                 fmt(sc.run.peak[k], 8) + "\n";
+        }
+      }
+      out.write("sine.csv", csv);
+    }
+    {
+      std::string csv = "zeta1,eta_s";
+      for (char cls : c.random.classes) csv += std::string(",rms_") + cls + ",rms_iso_band_" + cls;
+      csv += "\n";
+      for (const SweepRow& r : sweep) {
+        csv += fmt(r.zeta1, 6) + "," + fmt(r.eta, 6);
+        for (std::size_t i = 0; i < r.rms.size(); ++i) csv += "," + fmt(r.rms[i], 8) + "," + fmt(r.wide[i], 8);
+        csv += "\n";
+      }
+      out.write("damping_sweep.csv", csv);
+    }
+
+    // Plots.
+    std::vector<std::string> figures;
+    if (c.plots) {
+      // Road profiles per class, as time signals at each speed (the paper's Figs. 4-7).
+      for (char cls : c.random.classes) {
+        bondgraph::RoadSpec rs = c.random.road;
+        rs.road_class = cls;
+        const bondgraph::RoadProfile road(rs);
+        Figure fig;
+        fig.title = std::string("ISO 8608 class ") + cls + " road under the front axle (seed " + std::to_string(rs.seed) + ")";
+        fig.panel_height = 170;
+        for (double v : c.random.speeds) {
+          Series s{kmh(v) + " km/h", {}, {}};
+          for (double t = 0.0; t <= c.random.t_end + 1e-9; t += 0.01) {
+            s.x.push_back(t);
+            s.y.push_back(road.height(v * t));
+          }
+          fig.panels.push_back({"", "time [s]", "height [m]", false, false, {s}});
+        }
+        const std::string name = std::string("road_class_") + cls + ".svg";
+        out.draw(name, fig);
+        figures.push_back(name);
+      }
+      // RMS against speed per class.
+      for (int band = 0; band < 2; ++band) {
+        Figure fig;
+        fig.title = std::string("RMS ") + c.outputs.front() + (band == 0 ? " (the paper's road band)" : " (ISO band " +
+                    fmt(c.random.wide_n_min) + "-" + fmt(c.random.wide_n_max) + " cycles/m, spectral)");
+        fig.panel_height = 260;
+        for (char cls : c.random.classes) {
+          Panel p{std::string("class ") + cls, "speed [km/h]", "RMS [m/s^2]", false, false, {}};
+          for (bool damped : {false, true}) {
+            Series time_series{std::string(damped ? "damped" : "undamped") + ", time domain 10 s", {}, {}};
+            Series spec_series{std::string(damped ? "damped" : "undamped") + ", spectral", {}, {}};
+            for (const RandomCase& rc : grid) {
+              if (rc.road_class != cls || rc.damped != damped) continue;
+              time_series.x.push_back(rc.speed * 3.6);
+              time_series.y.push_back(rc.paper.rms[0]);
+              spec_series.x.push_back(rc.speed * 3.6);
+              spec_series.y.push_back(band == 0 ? rc.spectral[0] : rc.wide[0]);
+            }
+            if (band == 0) p.series.push_back(time_series);
+            p.series.push_back(spec_series);
+          }
+          fig.panels.push_back(p);
+        }
+        const std::string name = band == 0 ? "rms_vs_speed.svg" : "rms_vs_speed_iso_band.svg";
+        out.draw(name, fig);
+        figures.push_back(name);
+      }
+      // Acceleration over time, showcase case.
+      for (const RandomCase& rc : grid) {
+        if (rc.paper.series.empty() || rc.damped) continue;
+        const RandomCase* damped = nullptr;
+        for (const RandomCase& other : grid) {
+          if (other.damped && other.road_class == rc.road_class && other.speed == rc.speed) damped = &other;
+        }
+        Figure fig;
+        fig.title = std::string("Class ") + rc.road_class + " at " + kmh(rc.speed) + " km/h, from rest";
+        fig.panel_height = 230;
+        for (std::size_t k = 0; k < std::min<std::size_t>(2, outputs.size()); ++k) {
+          Panel p{c.outputs[k], "time [s]", c.outputs[k] + (c.outputs[k] == "pitch.acc" ? " [rad/s^2]" : " [m/s^2]"), false, false, {}};
+          p.series.push_back({"undamped", rc.paper.time, rc.paper.series[k]});
+          if (damped != nullptr && !damped->paper.series.empty()) p.series.push_back({"damped", damped->paper.time, damped->paper.series[k]});
+          fig.panels.push_back(p);
+        }
+        out.draw("acceleration_random.svg", fig);
+        figures.push_back("acceleration_random.svg");
+      }
+      if (!sine.empty()) {
+        Figure fig;
+        fig.title = "Sine test (" + fmt(c.sine.amplitude) + " m, " + fmt(c.sine.frequency_hz) + " Hz), last 0.2 s";
+        fig.panel_height = 230;
+        for (std::size_t k = 0; k < std::min<std::size_t>(2, outputs.size()); ++k) {
+          Panel p{c.outputs[k], "time [s]", c.outputs[k], false, false, {}};
+          for (const SineCase& sc : sine) {
+            Series s{sc.damped ? "damped" : "undamped", {}, {}};
+            for (std::size_t i = 0; i < sc.run.time.size(); ++i) {
+              if (sc.run.time[i] < c.sine.t_end - 0.2) continue;
+              s.x.push_back(sc.run.time[i]);
+              s.y.push_back(sc.run.series[k][i]);
+            }
+            p.series.push_back(s);
+          }
+          fig.panels.push_back(p);
+        }
+        out.draw("acceleration_sine.svg", fig);
+        figures.push_back("acceleration_sine.svg");
+      }
+      // Output PSD of the headline at the top speed, first class.
+      {
+        const Built und = build(with_road(undamped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
+        const Built dam = build(with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
+        std::vector<double> f;
+        for (int k = 0; k <= 500; ++k) f.push_back(0.1 * std::pow(2000.0, k / 500.0));  // 0.1 to 200 Hz
+        RoadCase rcase;
+        rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
+        Figure fig;
+        fig.title = std::string("PSD of ") + c.outputs.front() + ", class " + c.random.classes.front() + " at " +
+                    kmh(c.random.speeds.back()) + " km/h (ISO band)";
+        Panel p{"", "frequency [Hz]", "PSD [(m/s^2)^2/Hz]", true, true, {}};
+        p.series.push_back({"undamped", f, random_road_rms(und.model, und.system, rcase, f).psd[headline]});
+        p.series.push_back({"damped", f, random_road_rms(dam.model, dam.system, rcase, f).psd[headline]});
+        fig.panels.push_back(p);
+        out.draw("psd.svg", fig);
+        figures.push_back("psd.svg");
+      }
+    }
+
+    // ----------------------------------------------------------------------------------------
+    // The report.
+    std::ostringstream r;
+    const auto& sim = c.spec.simulation;
+    r << "# " << c.name << ": flexible truck chassis on ISO 8608 roads\n\n";
+    r << "Generated by `bgsim study` from `" << c.spec_path.filename().string() << "` in " << fixed(seconds, 2) << " s on "
+      << jobs << " thread" << (jobs == 1 ? "" : "s") << ". The physics, the readings of the paper and the comparison are "
+      << "explained in `docs/truck-study.md`; every number below is computed, none is copied.\n\n";
+    r << "## Model\n\n";
+    r << "- Beam: free-free " << bondgraph::to_string(c.spec.beam.theory) << ", L = " << fmt(c.spec.beam.length) << " m, M = "
+      << fmt(c.spec.beam.mass) << " kg, J = " << fmt(c.spec.pitch_inertia) << " kg m², EI = " << fmt(c.spec.beam.EI)
+      << " N m², " << c.spec.modes << " flexible modes.\n";
+    r << "- Suspensions:";
+    for (const auto& s : c.spec.suspensions) r << " " << s.name << " at " << fmt(s.x) << " m (k " << fmt(s.k) << " N/m, c " << fmt(s.c) << " N s/m);";
+    r << " road velocity straight into spring and damper (paper Eqs. 31–32) unless the spec adds a wheel and tyre.\n";
+    r << "- Undamped: η = " << fmt(c.spec.damping.eta) << " s. Damped: η = " << fmt(damped_spec.damping.eta, 6) << " s";
+    if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1) r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
+    r << "; ζ_n = η ω_n / 2.\n";
+    r << "- Solver " << sim.solver << ", rtol " << fmt(sim.rtol) << ", atol " << fmt(sim.atol) << "; the time-domain runs start from rest (zero initial state), as the paper's.\n";
+    r << "- Models: [model-undamped.bg](model-undamped.bg), [model-damped.bg](model-damped.bg).\n\n";
+
+    r << "## Modes\n\n";
+    r << "| mode (dominant state) | bare beam f_n [Hz] | on suspensions, undamped: f_n [Hz] (ζ) | damped: f_n [Hz] (ζ) | paper [Hz] |\n"
+         "|---|---|---|---|---|\n";
+    const std::vector<std::string> paper_modes = {"34.4", "86.89", "174.8"};
+    for (const auto& mu : modes_undamped.modes) {
+      const std::string state = probe.system.states()[mu.dominant_state].name;
+      // Flexible mode n dominates through its momentum p_mode<n>.
+      int n = 0;
+      if (state.rfind("p_mode", 0) == 0) n = std::atoi(state.c_str() + 6);
+      r << "| " << state << " | "
+        << (n >= 1 && static_cast<std::size_t>(n) <= beam.modes().size() ? fixed(beam.modes()[static_cast<std::size_t>(n - 1)].frequency_hz(), 3) : "—")
+        << " | " << fixed(mu.natural_frequency_hz, 3) << " (" << fixed(mu.damping_ratio, 4) << ") | ";
+      for (const auto& md : modes_damped.modes) {
+        if (probe_damped.system.states()[md.dominant_state].name == state) {
+          r << fixed(md.natural_frequency_hz, 3) << " (" << fixed(md.damping_ratio, 4) << ")";
+          break;
+        }
+      }
+      r << " | " << (n >= 1 && static_cast<std::size_t>(n) <= paper_modes.size() ? paper_modes[static_cast<std::size_t>(n - 1)] : "—") << " |\n";
+    }
+    r << "\nThe dominant state of each mode is in [modes.csv](modes.csv). The paper's frequencies do not follow from its "
+         "Table 1 (see docs/truck-study.md).\n\n";
+
+    if (!sine.empty()) {
+      r << "## Sine test (paper Eqs. 39–40)\n\n";
+      r << "Road height A(1 − cos ωt) under the front axle, A = " << fmt(c.sine.amplitude) << " m, ω = 2π·" << fmt(c.sine.frequency_hz)
+        << " rad/s, the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; " << fmt(c.sine.t_end)
+        << " s from rest; RMS and peak over the second half (steady state).\n\n";
+      r << "| output | undamped RMS | damped RMS | reduction | undamped peak | damped peak | reduction |\n|---|---|---|---|---|---|---|\n";
+      for (std::size_t k = 0; k < outputs.size(); ++k) {
+        const TimeRun& u = sine[0].run;
+        const TimeRun& d = sine[1].run;
+        r << "| " << c.outputs[k] << " | " << fmt(u.rms[k]) << " | " << fmt(d.rms[k]) << " | " << fixed(reduction_percent(u.rms[k], d.rms[k]), 1)
+          << " % | " << fmt(u.peak[k]) << " | " << fmt(d.peak[k]) << " | " << fixed(reduction_percent(u.peak[k], d.peak[k]), 1) << " % |\n";
+      }
+      r << "\nThe paper reports 12–15 % lower vertical and up to 20 % lower pitch acceleration with damping, at 0.8 m/s² undamped.\n\n";
+    }
+
+    r << "## Random roads: RMS " << c.outputs.front() << " [m/s²]\n\n";
+    r << "ISO 8608 by harmonic superposition (paper Eq. 49), convention '"
+      << (c.random.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper (class upper bound)" : "mean") << "', road length "
+      << fmt(c.random.road.length_m) << " m, " << c.random.road.harmonics << " harmonics (band " << fmt(1.0 / c.random.road.length_m) << "–"
+      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m), seed " << c.random.road.seed
+      << ". Time domain: " << fmt(c.random.t_end) << " s from rest (the paper's runs)";
+    if (c.random.long_t_end > 0.0) r << " and " << fmt(c.random.long_t_end) << " s with the first " << fmt(c.random.long_settle) << " s left out";
+    r << ". Spectral: the exact stationary RMS over the same band from H(jω), the road PSD and the axle delay; "
+         "harmonic: the exact steady state of this very road (sum over its harmonics).\n\n";
+    r << "| class | km/h | undamped 10 s | damped 10 s | reduction | undamped long | undamped spectral | undamped harmonic | damped spectral | reduction (spectral) |\n"
+         "|---|---|---|---|---|---|---|---|---|---|\n";
+    auto find_case = [&](char cls, double v, bool damped) -> const RandomCase& {
+      for (const RandomCase& rc : grid) {
+        if (rc.road_class == cls && rc.speed == v && rc.damped == damped) return rc;
+      }
+      throw Error("internal: missing case");
+    };
+    for (char cls : c.random.classes) {
+      for (double v : c.random.speeds) {
+        const RandomCase& u = find_case(cls, v, false);
+        const RandomCase& d = find_case(cls, v, true);
+        r << "| " << cls << " | " << kmh(v) << " | " << fixed(u.paper.rms[0], 4) << " | " << fixed(d.paper.rms[0], 4) << " | "
+          << fixed(reduction_percent(u.paper.rms[0], d.paper.rms[0]), 1) << " % | "
+          << (u.longer.rms.empty() ? "—" : fixed(u.longer.rms[0], 4)) << " | " << fixed(u.spectral[0], 4) << " | "
+          << fixed(u.harmonic[0], 4) << " | " << fixed(d.spectral[0], 4) << " | "
+          << fixed(reduction_percent(u.spectral[0], d.spectral[0]), 1) << " % |\n";
+      }
+    }
+    r << "\nPaper (Fig. 11, class A = H1): 0.25 m/s² at 40 km/h and 0.65 at 100 km/h undamped, 0.22 and 0.58 damped; damping lowers the "
+         "peak by about 10, 5, 7, 5 % on classes A, B, C, D.\n\n";
+
+    // Trends, computed.
+    bool rises_speed = true, rises_class = true;
+    for (char cls : c.random.classes) {
+      for (std::size_t i = 1; i < c.random.speeds.size(); ++i) {
+        rises_speed = rises_speed && find_case(cls, c.random.speeds[i], false).spectral[0] > find_case(cls, c.random.speeds[i - 1], false).spectral[0];
+      }
+    }
+    for (std::size_t i = 1; i < c.random.classes.size(); ++i) {
+      for (double v : c.random.speeds) {
+        rises_class = rises_class && find_case(c.random.classes[i], v, false).spectral[0] > find_case(c.random.classes[i - 1], v, false).spectral[0];
+      }
+    }
+    r << "Trends (spectral, undamped): RMS " << (rises_speed ? "rises" : "does NOT always rise") << " with speed in every class; "
+      << (rises_class ? "rises" : "does NOT always rise") << " with the class at every speed (by 2× per class: Gd(n0) quadruples).\n\n";
+
+    r << "### Flexible modes and the band\n\n";
+    r << "| class | km/h | output | undamped spectral | damped spectral | reduction | undamped, ISO band | damped, ISO band | reduction |\n|---|---|---|---|---|---|---|---|---|\n";
+    for (char cls : {c.random.classes.front()}) {
+      for (double v : {c.random.speeds.front(), c.random.speeds.back()}) {
+        const RandomCase& u = find_case(cls, v, false);
+        const RandomCase& d = find_case(cls, v, true);
+        for (std::size_t k = 0; k < outputs.size(); ++k) {
+          r << "| " << cls << " | " << kmh(v) << " | " << c.outputs[k] << " | " << fmt(u.spectral[k]) << " | " << fmt(d.spectral[k]) << " | "
+            << fixed(reduction_percent(u.spectral[k], d.spectral[k]), 1) << " % | " << fmt(u.wide[k]) << " | " << fmt(d.wide[k]) << " | "
+            << fixed(reduction_percent(u.wide[k], d.wide[k]), 1) << " % |\n";
+        }
+      }
+    }
+    r << "\nThe paper's road (" << c.random.road.harmonics << " harmonics over " << fmt(c.random.road.length_m) << " m) stops at "
+      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m, i.e. "
+      << fmt(c.random.road.harmonics / c.random.road.length_m * c.random.speeds.back(), 3) << " Hz at " << kmh(c.random.speeds.back())
+      << " km/h, below the first flexible mode; structural damping can then act only through the modes' off-resonance response. "
+         "The ISO classification band (to " << fmt(c.random.wide_n_max) << " cycles/m) reaches the flexible modes.\n\n";
+
+    r << "## Ride comfort (ISO 2631-1, Wk), beyond the paper\n\n";
+    r << "| class | km/h | output | undamped a_w | comfort | damped a_w | undamped a_w, ISO band | comfort (ISO band) |\n|---|---|---|---|---|---|---|---|\n";
+    for (char cls : c.random.classes) {
+      for (double v : c.random.speeds) {
+        const RandomCase& u = find_case(cls, v, false);
+        const RandomCase& d = find_case(cls, v, true);
+        for (std::size_t k = 0; k < comfort.size(); ++k) {
+          r << "| " << cls << " | " << kmh(v) << " | " << c.comfort_outputs[k] << " | " << fixed(u.weighted[k], 3) << " | "
+            << bondgraph::comfort_reaction(u.weighted[k]) << " | " << fixed(d.weighted[k], 3) << " | " << fixed(u.weighted_wide[k], 3)
+            << " | " << bondgraph::comfort_reaction(u.weighted_wide[k]) << " |\n";
+        }
+      }
+    }
+    r << "\n## Damping sweep (spectral, " << c.outputs.front() << " at " << kmh(c.random.speeds.back()) << " km/h), beyond the paper\n\n";
+    r << "| ζ₁ | η [s] |";
+    for (char cls : c.random.classes) r << " class " << cls << " | class " << cls << ", ISO band |";
+    r << "\n|---|---|";
+    for (std::size_t i = 0; i < c.random.classes.size(); ++i) r << "---|---|";
+    r << "\n";
+    for (const SweepRow& s : sweep) {
+      r << "| " << fmt(s.zeta1) << " | " << fmt(s.eta, 4) << " |";
+      for (std::size_t i = 0; i < s.rms.size(); ++i) r << " " << fixed(s.rms[i], 4) << " | " << fixed(s.wide[i], 4) << " |";
+      r << "\n";
+    }
+    r << "\n## Files\n\n";
+    r << "- [random_grid.csv](random_grid.csv): every output, class, speed and damping: RMS and peak of the 10 s run, RMS of the long run, spectral, harmonic and ISO-band RMS\n";
+    r << "- [comfort.csv](comfort.csv), [modes.csv](modes.csv), [damping_sweep.csv](damping_sweep.csv)";
+    if (!sine.empty()) r << ", [sine.csv](sine.csv)";
+    r << "\n";
+    for (const std::string& f : figures) r << "- ![" << f << "](" << f << ")\n";
+    if (failed) {
+      r << "\n**Some simulations failed:**\n";
+      for (const RandomCase& rc : grid) {
+        if (!rc.paper.ok) r << "- class " << rc.road_class << " " << kmh(rc.speed) << " km/h: " << rc.paper.message << "\n";
+        if (!rc.longer.ok) r << "- class " << rc.road_class << " " << kmh(rc.speed) << " km/h (long): " << rc.longer.message << "\n";
+      }
+    }
+    out.write("report.md", r.str());
+  } catch (const Error& e) {
+    std::filesystem::remove_all(tmp, ec);
+    std::cerr << e.what() << "\n";
+    return 4;
+  }
+  // Into place: the old folder is moved aside first, so that a reader never sees a mixture.
+  const std::filesystem::path old = target.string() + ".old" + std::to_string(::getpid());
+  if (std::filesystem::exists(target)) std::filesystem::rename(target, old, ec);
+  std::filesystem::rename(tmp, target, ec);
+  if (ec) {
+    std::cerr << "bgsim: error: cannot move the results into '" << target.string() << "'\n";
+    return 4;
+  }
+  std::filesystem::remove_all(old, ec);
+
+  // Summary on stdout.
+  std::printf("%s: %zu time-domain runs and %zu spectral cases in %.2f s on %u threads -> %s/report.md\n", c.name.c_str(),
+              tasks.size(), grid.size(), seconds, jobs, target.string().c_str());
+  std::printf("  RMS %s [m/s^2] undamped/damped: 10 s time domain (spectral)\n", c.outputs.front().c_str());
+  for (char cls : c.random.classes) {
+    std::printf("  class %c:", cls);
+    for (double v : c.random.speeds) {
+      const RandomCase* u = nullptr;
+      const RandomCase* d = nullptr;
+      for (const RandomCase& rc : grid) {
+        if (rc.road_class == cls && rc.speed == v) (rc.damped ? d : u) = &rc;
+      }
+      std::printf("  %s km/h %.3f/%.3f (%.3f/%.3f)", kmh(v).c_str(), u->paper.rms[0], d->paper.rms[0], u->spectral[0], d->spectral[0]);
+    }
+    std::printf("\n");
+  }
+  return failed ? 3 : 0;
+}
+
 int study_command(const std::vector<std::string>& args) {
-  (void)args;
-  throw UsageError{"study: not built yet"};
+  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress"});
+  if (a.positional.size() != 1) throw UsageError{"study: expected exactly one STUDY.json"};
+  const StudyConfig config = load_study(a.positional[0]);
+  StudyOptions o;
+  o.output_dir = a.value("output-file").value_or(config.name + "-results");
+  if (const auto jobs = a.number("jobs")) {
+    if (!(*jobs >= 1 && *jobs <= 256)) throw UsageError{"--jobs must be 1 to 256"};
+    o.jobs = static_cast<unsigned>(*jobs);
+  }
+  o.progress = !a.flag("no-progress");
+  return run_study(config, o);
 }
 
 }  // namespace bgsim

@@ -7,6 +7,7 @@
 /// With w = 2 and the paper's convention this is the paper's Eq. 49:
 /// A_i = sqrt(Δn) 2^k 10⁻³ n0/(i Δn), Gd(n0) = 2^(2k−1) 10⁻⁶ m³, k = 3 for class A … 10 for H.
 
+#include <complex>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -49,9 +50,13 @@ class RoadProfile {
   [[nodiscard]] double psd(double n) const;
 
  private:
+  [[nodiscard]] std::complex<double> phasor_sum(double x, bool slope) const;
+
   RoadSpec spec_;
   double gd0_ = 0.0;
   std::vector<double> n_, a_, phi_, k_;  // k_ = 2π n_
+  std::vector<std::complex<double>> c_;  // a_i e^{jφ_i}
+  std::vector<int> index_;               // harmonic number i: n_i = i / L
 };
 
 }  // namespace bondgraph
