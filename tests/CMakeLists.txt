@@ -14,10 +14,13 @@ add_executable(core_tests
   core/expression_test.cpp
   core/road_test.cpp
   core/simulation_test.cpp
+  core/analysis_test.cpp
+  core/truck_test.cpp
   parser/parser_test.cpp
+  truck/study_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser doctest::doctest bondgraph_warnings)
+target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.
 find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)

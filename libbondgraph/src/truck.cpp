@@ -23,7 +23,8 @@ using Json = nlohmann::json;
 // Reads one JSON object strictly: every key must be known, required keys present, values typed.
 class ObjectReader {
  public:
-  ObjectReader(const Json& j, std::string path, const std::string& file, std::vector<std::string> keys)
+  ObjectReader(const Json& j, std::string path, const std::string& file,
+               std::vector<std::string> keys)
       : j_(j), path_(std::move(path)), file_(file), keys_(std::move(keys)) {
     if (!j_.is_object()) fail("expected an object");
     for (const auto& item : j_.items()) {
@@ -50,7 +51,9 @@ class ObjectReader {
     if (!std::isfinite(x)) throw Error(where(key) + "expected a finite number");
     return x;
   }
-  [[nodiscard]] double number(const std::string& key, double fallback) const { return has(key) ? number(key) : fallback; }
+  [[nodiscard]] double number(const std::string& key, double fallback) const {
+    return has(key) ? number(key) : fallback;
+  }
   [[nodiscard]] double positive(const std::string& key) const {
     const double x = number(key);
     if (!(x > 0.0)) throw Error(where(key) + "expected a positive number, got " + at(key).dump());
@@ -59,7 +62,8 @@ class ObjectReader {
   [[nodiscard]] double non_negative(const std::string& key, double fallback) const {
     if (!has(key)) return fallback;
     const double x = number(key);
-    if (!(x >= 0.0)) throw Error(where(key) + "expected zero or a positive number, got " + at(key).dump());
+    if (!(x >= 0.0))
+      throw Error(where(key) + "expected zero or a positive number, got " + at(key).dump());
     return x;
   }
   [[nodiscard]] std::string text(const std::string& key) const {
@@ -74,8 +78,8 @@ class ObjectReader {
     if (!has(key)) return fallback;
     const Json& v = at(key);
     if (!v.is_number_integer() || v.get<long long>() < lo || v.get<long long>() > hi) {
-      throw Error(where(key) + "expected an integer from " + std::to_string(lo) + " to " + std::to_string(hi) +
-                  ", got " + v.dump());
+      throw Error(where(key) + "expected an integer from " + std::to_string(lo) + " to " +
+                  std::to_string(hi) + ", got " + v.dump());
     }
     return static_cast<int>(v.get<long long>());
   }
@@ -83,7 +87,9 @@ class ObjectReader {
     return file_ + ": " + (path_.empty() ? "" : path_ + ".") + key + ": ";
   }
   [[noreturn]] void fail(const std::string& msg) const { throw Error(prefix() + msg); }
-  [[nodiscard]] std::string prefix() const { return file_ + ": " + (path_.empty() ? "" : path_ + ": "); }
+  [[nodiscard]] std::string prefix() const {
+    return file_ + ": " + (path_.empty() ? "" : path_ + ": ");
+  }
   [[nodiscard]] const std::string& path() const { return path_; }
 
  private:
@@ -95,11 +101,16 @@ class ObjectReader {
 
 // A name usable in a .bg file and unique among the spec's points.
 void check_name(const std::string& name, const std::string& where, std::set<std::string>& seen) {
-  const bool ok = !name.empty() && (std::isalpha(static_cast<unsigned char>(name[0])) != 0 || name[0] == '_') &&
-                  std::all_of(name.begin(), name.end(),
-                              [](char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_'; });
-  if (!ok) throw Error(where + "'" + name + "' is not a name (letters, digits, '_', not starting with a digit)");
-  static const std::set<std::string> reserved = {"bounce", "pitch", "road", "speed", "t", "pi", "L", "M", "J", "EI", "eta"};
+  const bool ok = !name.empty() &&
+                  (std::isalpha(static_cast<unsigned char>(name[0])) != 0 || name[0] == '_') &&
+                  std::all_of(name.begin(), name.end(), [](char c) {
+                    return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_';
+                  });
+  if (!ok)
+    throw Error(where + "'" + name +
+                "' is not a name (letters, digits, '_', not starting with a digit)");
+  static const std::set<std::string> reserved = {"bounce", "pitch", "road", "speed", "t",  "pi",
+                                                 "L",      "M",     "J",    "EI",    "eta"};
   if (reserved.count(name) != 0 || name.rfind("mode", 0) == 0) {
     throw Error(where + "'" + name + "' is reserved for the generated model; choose another name");
   }
@@ -111,13 +122,16 @@ void read_road(const ObjectReader& r, TruckSpec::Road& road) {
   if (type == "iso8608") {
     road.kind = TruckSpec::Road::Kind::kIso8608;
     const std::string cls = r.text("class", "A");
-    if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H') throw Error(r.where("class") + "expected a letter from A to H");
+    if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H')
+      throw Error(r.where("class") + "expected a letter from A to H");
     road.iso.road_class = cls[0];
     const std::string convention = r.text("convention", "paper");
     if (convention != "paper" && convention != "mean") {
-      throw Error(r.where("convention") + "expected 'paper' (class upper bound) or 'mean' (ISO class mean)");
+      throw Error(r.where("convention") +
+                  "expected 'paper' (class upper bound) or 'mean' (ISO class mean)");
     }
-    road.iso.convention = convention == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
+    road.iso.convention =
+        convention == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
     road.iso.length_m = r.has("length") ? r.positive("length") : road.iso.length_m;
     road.iso.harmonics = r.integer("harmonics", road.iso.harmonics, 1, 2000000);
     road.iso.waviness = r.number("waviness", road.iso.waviness);
@@ -157,22 +171,26 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   } catch (const Json::parse_error& e) {
     // Turn the byte offset into line:col, as a compiler would.
     const std::size_t byte = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());
-    const std::size_t line = 1 + static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(byte), '\n'));
+    const std::size_t line = 1 + static_cast<std::size_t>(std::count(
+                                     text.begin(), text.begin() + static_cast<long>(byte), '\n'));
     const std::size_t last_newline = text.rfind('\n', byte == 0 ? 0 : byte - 1);
-    const std::size_t col = byte - (last_newline == std::string_view::npos ? 0 : last_newline + 1) + 1;
+    const std::size_t col =
+        byte - (last_newline == std::string_view::npos ? 0 : last_newline + 1) + 1;
     std::string what = e.what();
     if (auto p = what.find("parse error"); p != std::string::npos) what = what.substr(p);
-    throw Error(file_name + ":" + std::to_string(line) + ":" + std::to_string(col) + ": error: invalid JSON: " + what);
+    throw Error(file_name + ":" + std::to_string(line) + ":" + std::to_string(col) +
+                ": error: invalid JSON: " + what);
   }
   TruckSpec spec;
   spec.source = file_name;
   const ObjectReader top(j, "", file_name,
-                         {"name", "beam", "damping", "suspensions", "loads", "outputs", "road", "simulation", "description"});
+                         {"name", "beam", "damping", "suspensions", "loads", "outputs", "road",
+                          "simulation", "description"});
   spec.name = top.text("name");
   if (spec.name.empty()) throw Error(top.where("name") + "expected a non-empty name");
   const ObjectReader beam(top.at("beam"), "beam", file_name,
-                          {"length", "mass", "pitch_inertia", "EI", "radius_of_gyration", "theory", "modes",
-                           "normalization", "cg", "support"});
+                          {"length", "mass", "pitch_inertia", "EI", "radius_of_gyration", "theory",
+                           "modes", "normalization", "cg", "support"});
   spec.beam.length = beam.positive("length");
   spec.beam.mass = beam.positive("mass");
   spec.pitch_inertia = beam.positive("pitch_inertia");
@@ -189,16 +207,22 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   }
   spec.modes = beam.integer("modes", 3, 0, 100);
   spec.cg = beam.number("cg", spec.beam.length / 2.0);
-  if (spec.cg < 0.0 || spec.cg > spec.beam.length) throw Error(beam.where("cg") + "must lie on the beam, 0 to length");
+  if (spec.cg < 0.0 || spec.cg > spec.beam.length)
+    throw Error(beam.where("cg") + "must lie on the beam, 0 to length");
   if (beam.has("support") && beam.text("support") != "free-free") {
-    throw Error(beam.where("support") + "only 'free-free' is implemented (the chassis is a free beam on springs); got '" +
+    throw Error(beam.where("support") +
+                "only 'free-free' is implemented (the chassis is a free beam on springs); got '" +
                 beam.text("support") + "'");
   }
 
-  const ObjectReader damping(top.at("damping"), "damping", file_name, {"eta", "mu_I", "E", "zeta1"});
-  const int given = (damping.has("eta") ? 1 : 0) + (damping.has("mu_I") ? 1 : 0) + (damping.has("zeta1") ? 1 : 0);
-  if (given != 1) throw Error(damping.prefix() + "give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'");
-  if (damping.has("E") && !damping.has("mu_I")) throw Error(damping.prefix() + "'E' is only used with 'mu_I'");
+  const ObjectReader damping(top.at("damping"), "damping", file_name,
+                             {"eta", "mu_I", "E", "zeta1"});
+  const int given =
+      (damping.has("eta") ? 1 : 0) + (damping.has("mu_I") ? 1 : 0) + (damping.has("zeta1") ? 1 : 0);
+  if (given != 1)
+    throw Error(damping.prefix() + "give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'");
+  if (damping.has("E") && !damping.has("mu_I"))
+    throw Error(damping.prefix() + "'E' is only used with 'mu_I'");
   if (damping.has("eta")) {
     spec.damping.given = TruckSpec::Damping::Given::kEta;
     spec.damping.eta = damping.non_negative("eta", 0.0);
@@ -216,11 +240,13 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   std::set<std::string> names;
   auto on_beam = [&](const ObjectReader& r) {
     const double x = r.number("x");
-    if (x < 0.0 || x > spec.beam.length) throw Error(r.where("x") + "must lie on the beam, 0 to " + num(spec.beam.length) + " m");
+    if (x < 0.0 || x > spec.beam.length)
+      throw Error(r.where("x") + "must lie on the beam, 0 to " + num(spec.beam.length) + " m");
     return x;
   };
   const Json& suspensions = top.at("suspensions");
-  if (!suspensions.is_array() || suspensions.empty()) throw Error(top.where("suspensions") + "expected a non-empty array");
+  // An empty list is a bare (free-floating) beam: no road, rigid modes at zero frequency.
+  if (!suspensions.is_array()) throw Error(top.where("suspensions") + "expected an array");
   for (std::size_t i = 0; i < suspensions.size(); ++i) {
     const ObjectReader r(suspensions[i], "suspensions[" + std::to_string(i) + "]", file_name,
                          {"name", "x", "k", "c", "unsprung_mass", "tyre_k", "tyre_c"});
@@ -235,9 +261,12 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     if (r.has("tyre_k")) s.tyre_k = r.positive("tyre_k");
     if (r.has("tyre_c")) s.tyre_c = r.non_negative("tyre_c", 0.0);
     if (s.unsprung_mass.has_value() != s.tyre_k.has_value()) {
-      throw Error(r.prefix() + "'unsprung_mass' and 'tyre_k' go together (a wheel on a tyre spring); give both or neither");
+      throw Error(r.prefix() +
+                  "'unsprung_mass' and 'tyre_k' go together (a wheel on a tyre spring); give both "
+                  "or neither");
     }
-    if (s.tyre_c && !s.tyre_k) throw Error(r.where("tyre_c") + "needs 'tyre_k' and 'unsprung_mass'");
+    if (s.tyre_c && !s.tyre_k)
+      throw Error(r.where("tyre_c") + "needs 'tyre_k' and 'unsprung_mass'");
     spec.suspensions.push_back(s);
   }
   std::stable_sort(spec.suspensions.begin(), spec.suspensions.end(),
@@ -246,7 +275,8 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     const Json& loads = top.at("loads");
     if (!loads.is_array()) throw Error(top.where("loads") + "expected an array");
     for (std::size_t i = 0; i < loads.size(); ++i) {
-      const ObjectReader r(loads[i], "loads[" + std::to_string(i) + "]", file_name, {"name", "x", "force"});
+      const ObjectReader r(loads[i], "loads[" + std::to_string(i) + "]", file_name,
+                           {"name", "x", "force"});
       TruckSpec::Load l;
       l.name = r.text("name");
       check_name(l.name, r.where("name"), names);
@@ -259,7 +289,8 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     const Json& outputs = top.at("outputs");
     if (!outputs.is_array()) throw Error(top.where("outputs") + "expected an array");
     for (std::size_t i = 0; i < outputs.size(); ++i) {
-      const ObjectReader r(outputs[i], "outputs[" + std::to_string(i) + "]", file_name, {"name", "x"});
+      const ObjectReader r(outputs[i], "outputs[" + std::to_string(i) + "]", file_name,
+                           {"name", "x"});
       TruckSpec::Point p;
       p.name = r.text("name");
       check_name(p.name, r.where("name"), names);
@@ -269,12 +300,13 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   }
   if (top.has("road")) {
     const ObjectReader r(top.at("road"), "road", file_name,
-                         {"type", "class", "convention", "speed_kmh", "seed", "length", "harmonics", "waviness", "n_min",
-                          "n_max", "amplitude", "frequency_hz"});
+                         {"type", "class", "convention", "speed_kmh", "seed", "length", "harmonics",
+                          "waviness", "n_min", "n_max", "amplitude", "frequency_hz"});
     read_road(r, spec.road);
   }
   if (top.has("simulation")) {
-    const ObjectReader r(top.at("simulation"), "simulation", file_name, {"t_end", "dt", "solver", "rtol", "atol"});
+    const ObjectReader r(top.at("simulation"), "simulation", file_name,
+                         {"t_end", "dt", "solver", "rtol", "atol"});
     if (r.has("t_end")) spec.simulation.t_end = r.positive("t_end");
     if (r.has("dt")) spec.simulation.dt = r.positive("dt");
     spec.simulation.solver = r.text("solver", spec.simulation.solver);
@@ -296,7 +328,9 @@ TruckSpec load_truck_spec(const std::string& path) {
   return parse_truck_spec(buffer.str(), path);
 }
 
-FreeFreeBeam truck_beam(const TruckSpec& spec) { return FreeFreeBeam(spec.beam, spec.modes, spec.normalization); }
+FreeFreeBeam truck_beam(const TruckSpec& spec) {
+  return FreeFreeBeam(spec.beam, spec.modes, spec.normalization);
+}
 
 std::string generate_truck_model(const TruckSpec& spec) {
   const FreeFreeBeam beam = truck_beam(spec);
@@ -305,35 +339,43 @@ std::string generate_truck_model(const TruckSpec& spec) {
   std::ostringstream o;
   const std::string spec_file = std::filesystem::path(spec.source).filename().string();
   o << "bondgraph 1\n";
-  o << "# " << spec.name << ": modal (Karnopp) bond graph of a flexible chassis on its suspensions.\n";
+  o << "# " << spec.name
+    << ": modal (Karnopp) bond graph of a flexible chassis on its suspensions.\n";
   o << "# Generated by `bgsim beam " << (spec_file.empty() ? "SPEC.json" : spec_file)
     << "`; edit the spec and regenerate rather than editing this file.\n";
   o << "#\n";
-  o << "# Beam: free-free, " << to_string(spec.beam.theory) << ", L = " << num(spec.beam.length) << " m, mass "
-    << num(spec.beam.mass) << " kg (" << num(spec.beam.mass / spec.beam.length) << " kg/m), EI = " << num(spec.beam.EI)
-    << " N m^2";
-  if (spec.beam.theory == BeamTheory::kRayleigh) o << ", radius of gyration " << num(spec.beam.radius_of_gyration) << " m";
+  o << "# Beam: free-free, " << to_string(spec.beam.theory) << ", L = " << num(spec.beam.length)
+    << " m, mass " << num(spec.beam.mass) << " kg (" << num(spec.beam.mass / spec.beam.length)
+    << " kg/m), EI = " << num(spec.beam.EI) << " N m^2";
+  if (spec.beam.theory == BeamTheory::kRayleigh)
+    o << ", radius of gyration " << num(spec.beam.radius_of_gyration) << " m";
   o << ".\n";
-  o << "# Rigid modes: bounce (mass M) and pitch about xG = " << num(spec.cg) << " m (inertia J).\n";
+  o << "# Rigid modes: bounce (mass M) and pitch about xG = " << num(spec.cg)
+    << " m (inertia J).\n";
   o << "# Mode shapes normalised by '" << to_string(spec.normalization) << "'";
-  if (spec.normalization == ShapeNormalization::kLength) o << " (integral of W^2 over the beam = L)";
+  if (spec.normalization == ShapeNormalization::kLength)
+    o << " (integral of W^2 over the beam = L)";
   o << ".\n";
   o << "# Structural (Kelvin-Voigt) damping: eta = mu_I/E = " << num(eta) << " s, ";
   switch (spec.damping.given) {
     case TruckSpec::Damping::Given::kEta: o << "given as eta"; break;
     case TruckSpec::Damping::Given::kMuIWithE:
-      o << "from mu_I = " << num(spec.damping.mu_I) << " Pa s and E = " << num(spec.damping.E) << " Pa";
+      o << "from mu_I = " << num(spec.damping.mu_I) << " Pa s and E = " << num(spec.damping.E)
+        << " Pa";
       break;
-    case TruckSpec::Damping::Given::kZeta1: o << "from zeta_1 = " << num(spec.damping.zeta1) << " on mode 1"; break;
+    case TruckSpec::Damping::Given::kZeta1:
+      o << "from zeta_1 = " << num(spec.damping.zeta1) << " on mode 1";
+      break;
   }
   o << "; R_n = eta k_n, zeta_n = eta omega_n / 2.\n#\n";
   if (!modes.empty()) {
     o << "# mode   f_n [Hz]      m_n [kg]       k_n [N/m]        R_n [N s/m]      zeta_n\n";
     for (const FlexibleMode& m : modes) {
       char line[200];
-      std::snprintf(line, sizeof line, "#  %2d   %-12s  %-13s  %-15s  %-15s  %s\n", m.index, fixed(m.frequency_hz(), 4).c_str(),
-                    num(m.modal_mass, 8).c_str(), num(m.modal_stiffness, 8).c_str(),
-                    num(eta * m.modal_stiffness, 8).c_str(), num(eta * m.omega / 2.0, 6).c_str());
+      std::snprintf(line, sizeof line, "#  %2d   %-12s  %-13s  %-15s  %-15s  %s\n", m.index,
+                    fixed(m.frequency_hz(), 4).c_str(), num(m.modal_mass, 8).c_str(),
+                    num(m.modal_stiffness, 8).c_str(), num(eta * m.modal_stiffness, 8).c_str(),
+                    num(eta * m.omega / 2.0, 6).c_str());
       o << line;
     }
     o << "#\n";
@@ -373,32 +415,39 @@ std::string generate_truck_model(const TruckSpec& spec) {
   o << "param M = " << num(spec.beam.mass) << " [kg]           # bounce: the whole frame\n";
   o << "param J = " << num(spec.pitch_inertia) << " [kg*m^2]      # pitch inertia about xG\n";
   o << "param EI = " << num(spec.beam.EI) << " [N*m^2]\n";
-  o << "param eta = " << num(eta) << " [s]              # structural damping mu_I/E; 0 is undamped\n";
-  o << "param speed = " << num(spec.road.speed * 3.6) << " [km/h]\n";
+  o << "param eta = " << num(eta)
+    << " [s]              # structural damping mu_I/E; 0 is undamped\n";
+  if (!spec.suspensions.empty()) o << "param speed = " << num(spec.road.speed * 3.6) << " [km/h]\n";
 
-  o << "\n# The road. Its height under the front axle is 'road'; each axle takes its velocity, the\n"
-       "# later axles delayed by their distance behind the first over the speed.\n";
-  const auto& first = spec.suspensions.front();
-  if (spec.road.kind == TruckSpec::Road::Kind::kIso8608) {
-    const RoadSpec& r = spec.road.iso;
-    o << "input road = iso8608(class = " << r.road_class << ", convention = "
-      << (r.convention == RoadSpec::Convention::kPaper ? "paper" : "mean") << ", speed = speed, seed = " << r.seed
-      << ", length = " << num(r.length_m) << ", harmonics = " << r.harmonics;
-    if (r.waviness != 2.0) o << ", waviness = " << num(r.waviness);
-    if (r.n_min > 0.0) o << ", n_min = " << num(r.n_min);
-    if (r.n_max > 0.0) o << ", n_max = " << num(r.n_max);
-    o << ")\n";
-  } else {
-    o << "param sine_amplitude = " << num(spec.road.amplitude) << " [m]\n";
-    o << "param sine_frequency = " << num(spec.road.frequency_hz) << " [Hz]\n";
-    o << "# Paper Eqs. 39-40: road velocity A w sin(w t), w = 2 pi f, so the height is A (1 - cos w t).\n";
-    o << "input road = sine_amplitude * (1 - cos(2 * pi * sine_frequency * t))\n";
-  }
-  o << "input " << first.name << " = rate(road)\n";
-  for (std::size_t i = 1; i < spec.suspensions.size(); ++i) {
-    const auto& s = spec.suspensions[i];
-    o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]      # behind '" << first.name << "'\n";
-    o << "input " << s.name << " = delay(" << first.name << ", " << s.name << "_lag / speed)\n";
+  if (!spec.suspensions.empty()) {
+    o << "\n# The road. Its height under the front axle is 'road'; each axle takes its velocity, "
+         "the\n"
+         "# later axles delayed by their distance behind the first over the speed.\n";
+    const auto& first = spec.suspensions.front();
+    if (spec.road.kind == TruckSpec::Road::Kind::kIso8608) {
+      const RoadSpec& r = spec.road.iso;
+      o << "input road = iso8608(class = " << r.road_class
+        << ", convention = " << (r.convention == RoadSpec::Convention::kPaper ? "paper" : "mean")
+        << ", speed = speed, seed = " << r.seed << ", length = " << num(r.length_m)
+        << ", harmonics = " << r.harmonics;
+      if (r.waviness != 2.0) o << ", waviness = " << num(r.waviness);
+      if (r.n_min > 0.0) o << ", n_min = " << num(r.n_min);
+      if (r.n_max > 0.0) o << ", n_max = " << num(r.n_max);
+      o << ")\n";
+    } else {
+      o << "param sine_amplitude = " << num(spec.road.amplitude) << " [m]\n";
+      o << "param sine_frequency = " << num(spec.road.frequency_hz) << " [Hz]\n";
+      o << "# Paper Eqs. 39-40: road velocity A w sin(w t), w = 2 pi f, so the height is A (1 - "
+           "cos w t).\n";
+      o << "input road = sine_amplitude * (1 - cos(2 * pi * sine_frequency * t))\n";
+    }
+    o << "input " << first.name << " = rate(road)\n";
+    for (std::size_t i = 1; i < spec.suspensions.size(); ++i) {
+      const auto& s = spec.suspensions[i];
+      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]      # behind '"
+        << first.name << "'\n";
+      o << "input " << s.name << " = delay(" << first.name << ", " << s.name << "_lag / speed)\n";
+    }
   }
 
   o << "\n# Rigid modes. The zero-stiffness C elements only integrate the velocity, so that\n"
@@ -410,8 +459,8 @@ std::string generate_truck_model(const TruckSpec& spec) {
 
   for (const FlexibleMode& m : modes) {
     const std::string n = std::to_string(m.index);
-    o << "\n# Flexible mode " << n << ": f = " << fixed(m.frequency_hz(), 4) << " Hz undamped, zeta = "
-      << num(eta * m.omega / 2.0, 6) << ".\n";
+    o << "\n# Flexible mode " << n << ": f = " << fixed(m.frequency_hz(), 4)
+      << " Hz undamped, zeta = " << num(eta * m.omega / 2.0, 6) << ".\n";
     o << "param m" << n << " = " << num(m.modal_mass) << " [kg]\n";
     o << "param k" << n << " = " << num(m.modal_stiffness) << " [N/m]\n";
     o << "I mode" << n << " = m" << n << "\n";
@@ -430,12 +479,16 @@ std::string generate_truck_model(const TruckSpec& spec) {
       o << "param W" << m.index << "_" << name << " = " << num(beam.shape(m.index, x)) << "\n";
     }
     o << "TF " << name << "_bounce = 1\nTF " << name << "_pitch = " << name << "_arm\n";
-    for (const FlexibleMode& m : modes) o << "TF " << name << "_mode" << m.index << " = W" << m.index << "_" << name << "\n";
-    o << "bond " << name << "_point -> " << name << "_bounce.p2\nbond " << name << "_bounce.p1 -> bounce_v\n";
-    o << "bond " << name << "_point -> " << name << "_pitch.p2\nbond " << name << "_pitch.p1 -> pitch_v\n";
+    for (const FlexibleMode& m : modes)
+      o << "TF " << name << "_mode" << m.index << " = W" << m.index << "_" << name << "\n";
+    o << "bond " << name << "_point -> " << name << "_bounce.p2\nbond " << name
+      << "_bounce.p1 -> bounce_v\n";
+    o << "bond " << name << "_point -> " << name << "_pitch.p2\nbond " << name
+      << "_pitch.p1 -> pitch_v\n";
     for (const FlexibleMode& m : modes) {
       const std::string tf = name + "_mode" + std::to_string(m.index);
-      o << "bond " << name << "_point -> " << tf << ".p2\nbond " << tf << ".p1 -> mode" << m.index << "_v\n";
+      o << "bond " << name << "_point -> " << tf << ".p2\nbond " << tf << ".p1 -> mode" << m.index
+        << "_v\n";
     }
   };
 
@@ -443,7 +496,8 @@ std::string generate_truck_model(const TruckSpec& spec) {
     const std::string& n = s.name;
     o << "\n# Suspension '" << n << "' at x = " << num(s.x) << " m";
     if (s.unsprung_mass) {
-      o << ": tyre spring" << (s.tyre_c ? " and damper" : "") << ", wheel mass, then spring and damper to the frame.\n";
+      o << ": tyre spring" << (s.tyre_c ? " and damper" : "")
+        << ", wheel mass, then spring and damper to the frame.\n";
       o << "param " << n << "_kt = " << num(*s.tyre_k) << " [N/m]\n";
       if (s.tyre_c) o << "param " << n << "_ct = " << num(*s.tyre_c) << " [N*s/m]\n";
       o << "param " << n << "_mu = " << num(*s.unsprung_mass) << " [kg]\n";
@@ -454,25 +508,30 @@ std::string generate_truck_model(const TruckSpec& spec) {
     o << "param " << n << "_c = " << num(s.c) << " [N*s/m]\n";
     o << "Sf " << n << "_road = " << n << "\n";
     if (s.unsprung_mass) {
-      o << "0 " << n << "_tyre\n1 " << n << "_tyre_deflection\nC " << n << "_tyre_spring = 1 / " << n << "_kt\n";
+      o << "0 " << n << "_tyre\n1 " << n << "_tyre_deflection\nC " << n << "_tyre_spring = 1 / "
+        << n << "_kt\n";
       if (s.tyre_c) o << "R " << n << "_tyre_damper = " << n << "_ct\n";
       o << "1 " << n << "_wheel\nI " << n << "_wheel_mass = " << n << "_mu\n";
     }
     o << "0 " << n << "_point\n1 " << n << "_deflection\n";
     o << "C " << n << "_spring = 1 / " << n << "_k\nR " << n << "_damper = " << n << "_c\n";
     if (s.unsprung_mass) {
-      o << "bond " << n << "_road -> " << n << "_tyre -> " << n << "_tyre_deflection -> " << n << "_tyre_spring\n";
+      o << "bond " << n << "_road -> " << n << "_tyre -> " << n << "_tyre_deflection -> " << n
+        << "_tyre_spring\n";
       if (s.tyre_c) o << "bond " << n << "_tyre_deflection -> " << n << "_tyre_damper\n";
       o << "bond " << n << "_tyre -> " << n << "_wheel -> " << n << "_wheel_mass\n";
-      o << "bond " << n << "_wheel -> " << n << "_point -> " << n << "_deflection -> " << n << "_spring\n";
+      o << "bond " << n << "_wheel -> " << n << "_point -> " << n << "_deflection -> " << n
+        << "_spring\n";
     } else {
-      o << "bond " << n << "_road -> " << n << "_point -> " << n << "_deflection -> " << n << "_spring\n";
+      o << "bond " << n << "_road -> " << n << "_point -> " << n << "_deflection -> " << n
+        << "_spring\n";
     }
     o << "bond " << n << "_deflection -> " << n << "_damper\n";
     ties(n, s.x);
   }
   for (const auto& l : spec.loads) {
-    o << "\n# Load '" << l.name << "' at x = " << num(l.x) << " m: a constant force, positive upward.\n";
+    o << "\n# Load '" << l.name << "' at x = " << num(l.x)
+      << " m: a constant force, positive upward.\n";
     o << "param " << l.name << "_force = " << num(l.force) << " [N]\n";
     o << "Se " << l.name << " = " << l.name << "_force\n0 " << l.name << "_point\n";
     o << "bond " << l.name << " -> " << l.name << "_point\n";
@@ -506,8 +565,9 @@ std::string generate_truck_model(const TruckSpec& spec) {
     o << "output mode" << m.index << ".acc = der(mode" << m.index << ") / m" << m.index << "\n";
   }
   const auto& sim = spec.simulation;
-  o << "\nsimulate t_end = " << num(sim.t_end) << " [s], dt = " << num(sim.dt) << " [s], solver = " << sim.solver
-    << ", rtol = " << num(sim.rtol) << ", atol = " << num(sim.atol) << "\n";
+  o << "\nsimulate t_end = " << num(sim.t_end) << " [s], dt = " << num(sim.dt)
+    << " [s], solver = " << sim.solver << ", rtol = " << num(sim.rtol)
+    << ", atol = " << num(sim.atol) << "\n";
   return o.str();
 }
 
