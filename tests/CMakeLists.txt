@@ -70,6 +70,28 @@ add_test(NAME bgsim.demo_c_compiles
   COMMAND sh -c "rm -rf out && mkdir out && '$<TARGET_FILE:bgsim>' demo --format c -o out/qcar.c && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c out/qcar.c -o out/qcar.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
+# The truck: the committed model is what its spec generates; the analysis commands and the study.
+add_test(NAME truck.paper_bg_fresh
+  COMMAND bgsim beam ${PROJECT_SOURCE_DIR}/models/truck/paper.json -o ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --check --quiet)
+add_test(NAME truck.bad_spec COMMAND bgsim beam ${CMAKE_CURRENT_SOURCE_DIR}/truck/bad-spec.json)
+set_tests_properties(truck.bad_spec PROPERTIES
+  PASS_REGULAR_EXPRESSION "bad-spec.json: beam: unknown key 'lenght'; did you mean 'length'\\?")
+add_test(NAME truck.modes_json COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --json)
+set_tests_properties(truck.modes_json PROPERTIES
+  PASS_REGULAR_EXPRESSION "\"modes\": \\[\n    {\n      \"frequency_hz\": 1\\.5[0-9]*,\n      \"damped_frequency_hz\"")
+add_test(NAME truck.rms_json
+  COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --class A --speed 100km/h --output cg.acc --weighting wk --json)
+set_tests_properties(truck.rms_json PROPERTIES PASS_REGULAR_EXPRESSION "\"rms\": {\n    \"cg.acc\": 0\\.[0-9]+")
+add_test(NAME truck.rms_unknown_output COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --output cg.accel)
+set_tests_properties(truck.rms_unknown_output PROPERTIES PASS_REGULAR_EXPRESSION "did you mean 'cg.acc'")
+add_test(NAME truck.response_plot
+  COMMAND sh -c "rm -f bode.svg && '$<TARGET_FILE:bgsim>' response '${PROJECT_SOURCE_DIR}/models/truck/paper.bg' --input front_road --output cg.acc,cab.acc --points 50 --plot bode.svg -o bode.csv && grep -q '<svg' bode.svg && test $(wc -l < bode.csv) -eq 51"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME truck.mini_study
+  COMMAND sh -c "rm -rf mini-study && '$<TARGET_FILE:bgsim>' study '${CMAKE_CURRENT_SOURCE_DIR}/truck/mini-study.json' -o mini-study --no-progress && test -s mini-study/report.md && test -s mini-study/rms_vs_speed.svg && test $(wc -l < mini-study/random_grid.csv) -eq 25 && ! ls mini-study.tmp* 2>/dev/null"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(truck.mini_study PROPERTIES TIMEOUT 300)
+
 if(BONDGRAPH_FUZZ)
   add_subdirectory(fuzz)
 endif()

@@ -21,13 +21,13 @@ build() {  # configure (once) and build one preset
 
 if [[ $mode == run ]]; then
   build release
-  # The main job: the most complete demonstration that exists so far — the quarter-car model
-  # file checked, its causality assigned and its state equations derived.
-  build/release/tools/bgsim/bgsim check models/examples/quarter_car.bg
-  build/release/tools/bgsim/bgsim equations models/examples/quarter_car.bg
-  mkdir -p build/results
-  build/release/tools/bgsim/bgsim simulate models/examples/quarter_car.bg -o build/results/quarter_car.csv --stats
-  exec build/release/tools/bgsim/bgsim simulate models/examples/quarter_car.bg --summary
+  # The main job: the paper's flexible-truck study on the built-in default model. The committed
+  # model must be what its spec generates; then the sine test, the random-road grid (time domain
+  # and spectral), comfort and the damping sweep, into build/results/paper-study/report.md.
+  bgsim=build/release/tools/bgsim/bgsim
+  "$bgsim" beam models/truck/paper.json -o models/truck/paper.bg --check
+  "$bgsim" modes models/truck/paper.bg
+  exec "$bgsim" study models/truck/paper-study.json -o build/results/paper-study
 fi
 
 build release

@@ -22,7 +22,9 @@ namespace bondgraph {
 // ---------------------------------------------------------------------------------------------
 // SourceManager
 
-void SourceManager::add(std::string path, std::string text) { files_[std::move(path)] = std::move(text); }
+void SourceManager::add(std::string path, std::string text) {
+  files_[std::move(path)] = std::move(text);
+}
 
 const std::string* SourceManager::text(const std::string& path) const {
   auto it = files_.find(path);
@@ -79,7 +81,8 @@ std::optional<int> to_int(const std::string& text) {
 std::optional<double> to_double(const std::string& text) {
   double v = 0.0;
   const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v)) return std::nullopt;
+  if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v))
+    return std::nullopt;
   return v;
 }
 
@@ -92,8 +95,8 @@ bool is(const Node& n) {
 struct ElementDecl {
   std::string name;
   ElementKind kind;
-  std::optional<Expr> value;      // "= expr [unit]"
-  std::optional<char> law_var;    // ": e = ..." or ": f = ..."
+  std::optional<Expr> value;    // "= expr [unit]"
+  std::optional<char> law_var;  // ": e = ..." or ": f = ..."
   std::optional<Expr> law;
   SourceLocation location;
 };
@@ -150,7 +153,8 @@ const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk"
 
 class Parser {
  public:
-  Parser(SourceManager& sources, const ParseOptions& options) : sources_(sources), options_(options) {}
+  Parser(SourceManager& sources, const ParseOptions& options)
+      : sources_(sources), options_(options) {}
 
   Model run(std::string_view text, const std::string& file) {
     parse_file(std::string(text), file);
@@ -215,16 +219,20 @@ class Parser {
 
 void Parser::missing_format(const std::string& file, int line, std::string_view text) {
   Diagnostic d{Severity::kError,
-               "missing format line: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'",
-               {file, static_cast<std::uint32_t>(line), 1}, {}};
+               "missing format line: a bgsim model starts with 'bondgraph " +
+                   std::to_string(kFormatVersion) + "'",
+               {file, static_cast<std::uint32_t>(line), 1},
+               {}};
   // Another bond-graph tool writes YAML into files named .bg: recognise it and say so.
   const bool yaml = text.rfind("---", 0) == 0 || text.find(": ") != std::string_view::npos ||
                     (!text.empty() && text.back() == ':');
   if (yaml) {
-    d.notes.push_back({Severity::kNote,
-                       "this looks like YAML, as another bond-graph tool writes into .bg files; bgsim "
-                       "reads only its own format",
-                       {}, {}});
+    d.notes.push_back(
+        {Severity::kNote,
+         "this looks like YAML, as another bond-graph tool writes into .bg files; bgsim "
+         "reads only its own format",
+         {},
+         {}});
   }
   errors_.push_back(std::move(d));
 }
@@ -244,7 +252,9 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
     tao::pegtl::memory_input<> in(b, e, file, begin, static_cast<std::size_t>(line), 1);
     try {
       g::nesting depth;
-      auto root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in, depth);
+      auto root =
+          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+              in, depth);
       if (root && !root->children.empty()) {
         const Node& st = *root->children.front();
         if (first_statement && !is<g::header>(st)) {
@@ -263,14 +273,17 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
         include_stack_.pop_back();
         return;
       }
-      error(std::string(pe.message()), {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
+      error(std::string(pe.message()),
+            {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
     }
     if (end == text.size()) break;
     begin = end + 1;
     ++line;
   }
   if (first_statement) {
-    error("empty model: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'", {file, 1, 1});
+    error(
+        "empty model: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'",
+        {file, 1, 1});
   }
   include_stack_.pop_back();
 }
@@ -308,8 +321,10 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       error("cannot include '" + key + "': not a regular file", at(*c[0]));
       return;
     }
-    if (std::filesystem::file_size(path, ec) > kMaxFileBytes || include_stack_.size() >= kMaxIncludeDepth) {
-      error("cannot include '" + key + "': larger than 64 MiB or nested more than 64 deep", at(*c[0]));
+    if (std::filesystem::file_size(path, ec) > kMaxFileBytes ||
+        include_stack_.size() >= kMaxIncludeDepth) {
+      error("cannot include '" + key + "': larger than 64 MiB or nested more than 64 deep",
+            at(*c[0]));
       return;
     }
     std::ifstream in(path, std::ios::binary);
@@ -361,7 +376,8 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     const bool fixed = is<g::fixed>(*c.back());
     const std::size_t last = fixed ? c.size() - 1 : c.size();
     auto endpoint = [this](const Node& n) {
-      Endpoint_ ep{n.children[0]->string(), n.children.size() > 1 ? n.children[1]->string() : "", at(n)};
+      Endpoint_ ep{n.children[0]->string(), n.children.size() > 1 ? n.children[1]->string() : "",
+                   at(n)};
       return ep;
     };
     std::vector<BondDecl> chain;
@@ -381,11 +397,13 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       chain.push_back(bd);
     }
     if (fixed && !any_stroke) {
-      error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'", at(*c.back()));
+      error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'",
+            at(*c.back()));
     }
     if (!bond_name.empty()) {
       if (chain.size() != 1) {
-        error("a bond name names one bond; this chain has " + std::to_string(chain.size()), name_loc);
+        error("a bond name names one bond; this chain has " + std::to_string(chain.size()),
+              name_loc);
       } else {
         chain[0].name = bond_name;
       }
@@ -397,8 +415,9 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     HintDecl h{c[0]->string(), c[1]->string(), HintStrength::kPreferred, at(*c[0])};
     if (c.size() > 2) {
       const std::string s = c[2]->string();
-      h.strength = s == "fixed" ? HintStrength::kFixed : s == "indifferent" ? HintStrength::kIndifferent
-                                                                             : HintStrength::kPreferred;
+      h.strength = s == "fixed"         ? HintStrength::kFixed
+                   : s == "indifferent" ? HintStrength::kIndifferent
+                                        : HintStrength::kPreferred;
     }
     hints_.push_back(h);
     return;
@@ -418,8 +437,9 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     sig.location = at(*c[0]);
     if (is<g::road_call>(*c[1])) {
       road_signal(*c[1], sig);
-    } else if (const Node* call = lone_call(*c[1]); call != nullptr && (call->children[0]->string() == "delay" ||
-                                                                         call->children[0]->string() == "rate")) {
+    } else if (const Node* call = lone_call(*c[1]);
+               call != nullptr &&
+               (call->children[0]->string() == "delay" || call->children[0]->string() == "rate")) {
       const bool delay = call->children[0]->string() == "delay";
       const std::size_t args = call->children.size() - 1;
       const Expr first = args >= 1 ? expression(*call->children[1]) : Expr(0.0);
@@ -434,8 +454,10 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       if (delay) {
         sig.expression = expression(*call->children[2]);
         for (const std::string& name : sig.expression.symbols()) {
-          if (std::none_of(params_.begin(), params_.end(), [&](const ParamDecl& p) { return p.name == name; })) {
-            error("delay of '" + sig.name + "': the delay must be an expression of parameters, and '" + name +
+          if (std::none_of(params_.begin(), params_.end(),
+                           [&](const ParamDecl& p) { return p.name == name; })) {
+            error("delay of '" + sig.name +
+                      "': the delay must be an expression of parameters, and '" + name +
                       "' is not a parameter (declared before this line)",
                   at(*call->children[2]));
           }
@@ -469,23 +491,26 @@ const Node* Parser::lone_call(const Node& sum) {
   const Node& product = *sum.children[0];
   if (product.children.size() != 1) return nullptr;
   const Node& power = *product.children[0];
-  if (!is<g::power>(power) || power.children.size() != 1 || !is<g::call>(*power.children[0])) return nullptr;
+  if (!is<g::power>(power) || power.children.size() != 1 || !is<g::call>(*power.children[0]))
+    return nullptr;
   return power.children[0].get();
 }
 
 void Parser::apply_road_setting(Signal& sig, const std::string& key, double x) {
   if (key == "speed") sig.speed = x;
-  if (key == "seed") sig.road.seed = static_cast<std::uint64_t>(std::llround(std::clamp(x, 0.0, 9e18)));
+  if (key == "seed")
+    sig.road.seed = static_cast<std::uint64_t>(std::llround(std::clamp(x, 0.0, 9e18)));
   if (key == "length") sig.road.length_m = x;
-  if (key == "harmonics") sig.road.harmonics = static_cast<int>(std::llround(std::clamp(x, 0.0, 2e6)));
+  if (key == "harmonics")
+    sig.road.harmonics = static_cast<int>(std::llround(std::clamp(x, 0.0, 2e6)));
   if (key == "waviness") sig.road.waviness = x;
   if (key == "n_min") sig.road.n_min = x;
   if (key == "n_max") sig.road.n_max = x;
 }
 
 void Parser::road_signal(const Node& call, Signal& sig) {
-  static const std::vector<std::string> keys = {"class", "speed", "seed", "length", "harmonics",
-                                                "waviness", "n_min", "n_max", "convention"};
+  static const std::vector<std::string> keys = {
+      "class", "speed", "seed", "length", "harmonics", "waviness", "n_min", "n_max", "convention"};
   sig.kind = Signal::Kind::kRoad;
   bool has_speed = false;
   for (const auto& child : call.children) {
@@ -494,7 +519,9 @@ void Parser::road_signal(const Node& call, Signal& sig) {
     const std::string key = setting.children[0]->string();
     const Node& v = *setting.children[1];
     std::string text = v.string();
-    text.erase(std::remove_if(text.begin(), text.end(), [](char ch) { return ch == ' ' || ch == '\t'; }), text.end());
+    text.erase(
+        std::remove_if(text.begin(), text.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+        text.end());
     auto number = [&]() -> std::optional<double> {
       auto [expr, scale] = value(v);
       std::unordered_map<std::string, double> values;
@@ -514,12 +541,15 @@ void Parser::road_signal(const Node& call, Signal& sig) {
       sig.road.road_class = text[0];
     } else if (key == "convention") {
       if (text != "paper" && text != "mean") {
-        error("iso8608 convention is 'paper' (class upper bound, the paper's reading) or 'mean' (ISO class mean), got '" +
-                  text + "'",
-              at(setting));
+        error(
+            "iso8608 convention is 'paper' (class upper bound, the paper's reading) or 'mean' (ISO "
+            "class mean), got '" +
+                text + "'",
+            at(setting));
         continue;
       }
-      sig.road.convention = text == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
+      sig.road.convention =
+          text == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
     } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
       const auto x = number();
       if (!x) continue;
@@ -530,11 +560,14 @@ void Parser::road_signal(const Node& call, Signal& sig) {
     } else {
       std::string msg = "iso8608: unknown setting '" + key + "'";
       if (auto m = closest_match(key, keys)) msg += "; did you mean '" + *m + "'?";
-      error(msg + "; settings are: class, speed, seed, length, harmonics, waviness, n_min, n_max, convention",
+      error(msg +
+                "; settings are: class, speed, seed, length, harmonics, waviness, n_min, n_max, "
+                "convention",
             at(setting));
     }
   }
-  if (!has_speed) error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", at(call));
+  if (!has_speed)
+    error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", at(call));
   if (has_speed && !(sig.speed > 0.0)) error("iso8608: the speed must be positive", at(call));
   try {
     const RoadProfile check(sig.road);  // validates the spec now, with the location
@@ -665,8 +698,8 @@ Expr Parser::operand(const Node& n) {
         error(fname + "() takes one name: a bond, an element or a state", at(n));
         return 0.0;
       }
-      return Expr::symbol("@" + fname + ":" + args[0].name() + ":" + std::to_string(at(n).line) + ":" +
-                          std::to_string(at(n).column));
+      return Expr::symbol("@" + fname + ":" + args[0].name() + ":" + std::to_string(at(n).line) +
+                          ":" + std::to_string(at(n).column));
     }
     const auto f = function_from_name(fname);
     if (!f) {
@@ -699,7 +732,8 @@ double Parser::parameter_value(ParamDecl& p) {
     return 0.0;
   }
   if (++parameter_depth_ > kMaxParameterDepth) {
-    error("parameter '" + p.name + "' is defined through more than 1000 levels of other parameters", p.location);
+    error("parameter '" + p.name + "' is defined through more than 1000 levels of other parameters",
+          p.location);
     p.value = 0.0;
     --parameter_depth_;
     return 0.0;
@@ -722,7 +756,8 @@ double Parser::parameter_value(ParamDecl& p) {
   return v;
 }
 
-Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where) {
+Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph,
+                                  const SourceLocation& where) {
   return e.substitute([&](const std::string& name) -> std::optional<Expr> {
     if (name.empty() || name[0] != '@') return std::nullopt;
     const auto c1 = name.find(':');
@@ -732,10 +767,13 @@ Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph, const S
     if (fn == "effort" || fn == "flow") {
       std::optional<BondId> b = graph.find_bond(target);
       if (!b) {
-        if (auto el = graph.find_element(target); el && graph.bonds_of(*el).size() == 1) b = graph.bonds_of(*el)[0];
+        if (auto el = graph.find_element(target); el && graph.bonds_of(*el).size() == 1)
+          b = graph.bonds_of(*el)[0];
       }
       if (!b) {
-        error(fn + "(" + target + "): no bond, and no element with a single bond, is called '" + target + "'", where);
+        error(fn + "(" + target + "): no bond, and no element with a single bond, is called '" +
+                  target + "'",
+              where);
         return Expr(0.0);
       }
       return Expr::symbol((fn == "effort" ? "e_" : "f_") + graph.bond(*b).name);
@@ -767,7 +805,9 @@ Model Parser::finish() {
     std::unique_ptr<Node> root;
     try {
       g::nesting depth;
-      root = tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(in, depth);
+      root =
+          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+              in, depth);
     } catch (const tao::pegtl::parse_error& pe) {
       error("--set " + key + "=" + text + ": " + std::string(pe.message()), {});
       continue;
@@ -819,20 +859,24 @@ Model Parser::finish() {
       } else if (d.law) {
         const char var = *d.law_var;
         if (d.kind == ElementKind::kI && var != 'f') {
-          error(who + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'", d.location);
+          error(who + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'",
+                d.location);
           placeholder(b, d);
           continue;
         }
         if (d.kind == ElementKind::kC && var != 'e') {
-          error(who + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'", d.location);
+          error(who + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'",
+                d.location);
           placeholder(b, d);
           continue;
         }
         law = var == 'e' ? ConstitutiveLaw::effort(*d.law) : ConstitutiveLaw::flow(*d.law);
       } else {
-        const char* what = d.kind == ElementKind::kI ? "inertia" : d.kind == ElementKind::kC ? "compliance" : "resistance";
-        error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" + what +
-                  ">' or a law '" + std::string(kind_name(d.kind)) + " " + d.name + " : " +
+        const char* what = d.kind == ElementKind::kI   ? "inertia"
+                           : d.kind == ElementKind::kC ? "compliance"
+                                                       : "resistance";
+        error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+                  what + ">' or a law '" + std::string(kind_name(d.kind)) + " " + d.name + " : " +
                   (d.kind == ElementKind::kI ? "f" : "e") + " = ...'",
               d.location);
         placeholder(b, d);
@@ -861,7 +905,8 @@ Model Parser::finish() {
     b.add_element(d.name, d.kind, *d.value, d.location);
   }
   for (const BondDecl& bd : bonds_) {
-    b.add_bond({bd.tail.element, bd.tail.port}, {bd.head.element, bd.head.port}, {bd.name, bd.hint, bd.location});
+    b.add_bond({bd.tail.element, bd.tail.port}, {bd.head.element, bd.head.port},
+               {bd.name, bd.hint, bd.location});
   }
   std::unordered_map<std::string, const ElementDecl*> by_name;
   for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
@@ -875,7 +920,8 @@ Model Parser::finish() {
     const bool storage_word = h.causality == "integral" || h.causality == "derivative";
     if ((is_storage(k) && !storage_word) || (k == ElementKind::kR && storage_word) ||
         (!is_storage(k) && k != ElementKind::kR)) {
-      error("hint '" + h.causality + "' does not apply to '" + h.element + "' (" + std::string(kind_name(k)) +
+      error("hint '" + h.causality + "' does not apply to '" + h.element + "' (" +
+                std::string(kind_name(k)) +
                 "); I and C take integral or derivative, R takes resistance or conductance",
             h.location);
       continue;
@@ -900,10 +946,13 @@ Model Parser::finish() {
     if (s.name == "solver") {
       // A solver name like cvode-bdf parses as the expression cvode − bdf: take the text.
       std::string name = s.text;
-      name.erase(std::remove_if(name.begin(), name.end(), [](char ch) { return ch == ' ' || ch == '\t'; }), name.end());
+      name.erase(
+          std::remove_if(name.begin(), name.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+          name.end());
       if (kSolvers.count(name) == 0) {
         std::vector<std::string> names(kSolvers.begin(), kSolvers.end());
-        std::string msg = "unknown solver '" + name + "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida";
+        std::string msg = "unknown solver '" + name +
+                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida";
         error(msg, s.location);
         continue;
       }
@@ -920,7 +969,8 @@ Model Parser::finish() {
       continue;
     }
     if (!std::isfinite(v) || v <= 0.0) {
-      error("simulation setting '" + s.name + "' must be positive, got " + format_number(v), s.location);
+      error("simulation setting '" + s.name + "' must be positive, got " + format_number(v),
+            s.location);
       continue;
     }
     if (s.name == "t_end") simulation.t_end = v;
@@ -940,8 +990,9 @@ Model Parser::finish() {
     std::unordered_map<std::string, const Signal*> by_signal;
     for (const Signal& sig : signals_) {
       if (auto [it, fresh] = by_signal.emplace(sig.name, &sig); !fresh) {
-        error("duplicate input '" + sig.name + "'", sig.location,
-              {{Severity::kNote, "'" + sig.name + "' first defined here", it->second->location, {}}});
+        error(
+            "duplicate input '" + sig.name + "'", sig.location,
+            {{Severity::kNote, "'" + sig.name + "' first defined here", it->second->location, {}}});
       }
     }
     std::vector<std::string> known;
@@ -956,7 +1007,8 @@ Model Parser::finish() {
     for (const Signal& sig : signals_) {
       for (const std::string& name : deps(sig)) {
         if (std::find(known.begin(), known.end(), name) != known.end()) continue;
-        std::string msg = "input '" + sig.name + "': unknown name '" + name + "' (an input is an expression of t, "
+        std::string msg = "input '" + sig.name + "': unknown name '" + name +
+                          "' (an input is an expression of t, "
                           "the parameters and other inputs)";
         if (auto m = closest_match(name, known)) msg += "; did you mean '" + *m + "'?";
         error(msg, sig.location);
@@ -977,7 +1029,8 @@ Model Parser::finish() {
       return true;
     };
     for (const Signal& sig : signals_) {
-      if (mark[sig.name] == 0 && !visit(sig)) error("input '" + sig.name + "' depends on itself", sig.location);
+      if (mark[sig.name] == 0 && !visit(sig))
+        error("input '" + sig.name + "' depends on itself", sig.location);
     }
   }
   // Road settings that are expressions of parameters take the parameters' final values, after
@@ -986,7 +1039,8 @@ Model Parser::finish() {
     std::unordered_map<std::string, double> values;
     for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
     for (const PendingRoadSetting& r : pending_road_) {
-      const auto it = std::find_if(signals_.begin(), signals_.end(), [&](const Signal& sig) { return sig.name == r.signal; });
+      const auto it = std::find_if(signals_.begin(), signals_.end(),
+                                   [&](const Signal& sig) { return sig.name == r.signal; });
       if (it == signals_.end()) continue;
       double x = 0.0;
       try {
@@ -1005,7 +1059,9 @@ Model Parser::finish() {
       } catch (const Error& e) {
         error(std::string("iso8608: ") + e.what(), sig.location);
       }
-      if (!(sig.speed > 0.0)) error("iso8608: the speed must be positive, got " + std::to_string(sig.speed) + " m/s", sig.location);
+      if (!(sig.speed > 0.0))
+        error("iso8608: the speed must be positive, got " + std::to_string(sig.speed) + " m/s",
+              sig.location);
     }
     if (!errors_.empty()) throw ModelError(std::move(errors_));
   }
@@ -1015,12 +1071,14 @@ Model Parser::finish() {
     if (auto el = model.graph.find_element(init.name)) {
       const Element& e = model.graph.element(*el);
       if (!is_storage(e.kind)) {
-        error("init: '" + init.name + "' (" + std::string(kind_name(e.kind)) + ") has no state; only I and C elements do",
+        error("init: '" + init.name + "' (" + std::string(kind_name(e.kind)) +
+                  ") has no state; only I and C elements do",
               init.location);
         continue;
       }
       state = (e.kind == ElementKind::kI ? "p_" : "q_") + init.name;
-    } else if (!((state.rfind("p_", 0) == 0 || state.rfind("q_", 0) == 0) && model.graph.find_element(state.substr(2)))) {
+    } else if (!((state.rfind("p_", 0) == 0 || state.rfind("q_", 0) == 0) &&
+                 model.graph.find_element(state.substr(2)))) {
       error("init: no storage element or state is called '" + init.name + "'", init.location);
       continue;
     }
@@ -1047,18 +1105,21 @@ Model Parser::finish() {
                : fn == "state" ? OutputRequest::Kind::kState
                                : OutputRequest::Kind::kStateDerivative;
       const BondGraph& g = model.graph;
-      if (r.kind == OutputRequest::Kind::kState || r.kind == OutputRequest::Kind::kStateDerivative) {
+      if (r.kind == OutputRequest::Kind::kState ||
+          r.kind == OutputRequest::Kind::kStateDerivative) {
         if (auto el = g.find_element(r.target); el && is_storage(g.element(*el).kind)) {
           r.target = (g.element(*el).kind == ElementKind::kI ? "p_" : "q_") + r.target;
         } else if (!((r.target.rfind("p_", 0) == 0 || r.target.rfind("q_", 0) == 0) &&
                      g.find_element(r.target.substr(2)) &&
                      is_storage(g.element(*g.find_element(r.target.substr(2))).kind))) {
-          error(fn + "(" + r.target + "): no storage element or state is called '" + r.target + "'", o.location);
+          error(fn + "(" + r.target + "): no storage element or state is called '" + r.target + "'",
+                o.location);
         }
       } else {
         const auto el = g.find_element(r.target);
         if (!g.find_bond(r.target) && !(el && g.bonds_of(*el).size() == 1)) {
-          error(fn + "(" + r.target + "): no bond, and no element with a single bond, is called '" + r.target + "'",
+          error(fn + "(" + r.target + "): no bond, and no element with a single bond, is called '" +
+                    r.target + "'",
                 o.location);
         }
       }
@@ -1156,7 +1217,8 @@ std::vector<double> initial_state(const Model& model, const EquationSystem& syst
     const auto it = std::find_if(system.states().begin(), system.states().end(),
                                  [&name](const StateVariable& s) { return s.name == name; });
     if (it == system.states().end()) {
-      throw Error("error: init '" + name + "': this element is in derivative causality, so it has no state of its own");
+      throw Error("error: init '" + name +
+                  "': this element is in derivative causality, so it has no state of its own");
     }
     x0[static_cast<std::size_t>(it - system.states().begin())] = init.second;
   }
@@ -1169,8 +1231,10 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   for (const InputVariable& in : system.inputs()) {
     for (const std::string& name : in.signal.symbols()) {
       if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
-      throw Error("error: input '" + in.name + "' uses the signal '" + name + "', which no 'input' statement defines; "
-                  "add 'input " + name + " = <expression of t>'");
+      throw Error("error: input '" + in.name + "' uses the signal '" + name +
+                  "', which no 'input' statement defines; "
+                  "add 'input " +
+                  name + " = <expression of t>'");
     }
     expressions.push_back(in.signal);
   }
@@ -1188,17 +1252,25 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   };
 }
 
-RoadExcitation road_excitation(const Model& model, const EquationSystem& system) {
+RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
+                               const std::string& base) {
   RoadExcitation result;
   for (const Signal& sig : model.signals) {
+    if (!base.empty()) {
+      if (sig.name == base) result.road = &sig;
+      continue;
+    }
     if (sig.kind != Signal::Kind::kRoad) continue;
     if (result.road != nullptr) {
-      throw Error("error: the model has two iso8608 roads, '" + result.road->name + "' and '" + sig.name +
-                  "'; frequency-domain analysis needs the axles on one road");
+      throw Error("error: the model has two iso8608 roads, '" + result.road->name + "' and '" +
+                  sig.name + "'; frequency-domain analysis needs the axles on one road");
     }
     result.road = &sig;
   }
-  if (result.road == nullptr) throw Error("error: the model has no iso8608 road input (input z = iso8608(...))");
+  if (result.road == nullptr && !base.empty())
+    throw Error("error: the model has no input '" + base + "'");
+  if (result.road == nullptr)
+    throw Error("error: the model has no iso8608 road input (input z = iso8608(...))");
   std::unordered_map<std::string, double> params;
   for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
   auto find = [&](const std::string& name) -> const Signal* {
@@ -1207,10 +1279,30 @@ RoadExcitation road_excitation(const Model& model, const EquationSystem& system)
     }
     return nullptr;
   };
+  // Whether the input reaches the road through any chain of signals.
+  std::function<bool(const std::string&, int)> reaches = [&](const std::string& name, int depth) {
+    if (name == result.road->name) return true;
+    const Signal* s = find(name);
+    if (s == nullptr || depth > 64) return false;
+    if (!s->source.empty() && reaches(s->source, depth + 1)) return true;
+    for (const std::string& n : s->expression.symbols()) {
+      if (reaches(n, depth + 1)) return true;
+    }
+    return false;
+  };
+  auto refuse_if_road = [&](const InputVariable& in, const std::string& path) {
+    for (const std::string& n : in.signal.symbols()) {
+      if (reaches(n, 0)) {
+        throw Error("error: input '" + in.name + "' uses the road through an expression (" + path +
+                    "); frequency-domain analysis takes only delays and rates of the road");
+      }
+    }
+  };
   for (std::size_t k = 0; k < system.inputs().size(); ++k) {
     const InputVariable& in = system.inputs()[k];
     const Expr& e = in.signal;
     if (e.kind() != Expr::Kind::kSymbol || find(e.name()) == nullptr) {
+      refuse_if_road(in, in.name + " = " + e.to_string());
       result.other_inputs.push_back(in.name);
       continue;
     }
@@ -1220,12 +1312,13 @@ RoadExcitation road_excitation(const Model& model, const EquationSystem& system)
     std::string path = in.name;
     for (int guard = 0; sig != nullptr && guard < 64; ++guard) {
       path += " <- " + sig->name;
-      if (sig->kind == Signal::Kind::kRoad) break;
+      if (sig == result.road) break;
       if (sig->kind == Signal::Kind::kRate) {
         ++channel.derivative;
       } else if (sig->kind == Signal::Kind::kDelay) {
         channel.delay += sig->expression.evaluate(params);
-      } else if (sig->expression.kind() == Expr::Kind::kSymbol && find(sig->expression.name()) != nullptr) {
+      } else if (sig->expression.kind() == Expr::Kind::kSymbol &&
+                 find(sig->expression.name()) != nullptr) {
         sig = find(sig->expression.name());
         continue;
       } else {
@@ -1237,12 +1330,7 @@ RoadExcitation road_excitation(const Model& model, const EquationSystem& system)
     if (sig == nullptr) {
       // Not the road: a constant load or a function of time. It shifts the mean, not the spectrum,
       // unless it uses the road: then the analysis cannot represent it.
-      bool uses_road = false;
-      for (const std::string& n : e.symbols()) uses_road = uses_road || n == result.road->name;
-      if (uses_road) {
-        throw Error("error: input '" + in.name + "' uses the road through an expression (" + path +
-                    "); frequency-domain analysis takes only delays and rates of the road");
-      }
+      refuse_if_road(in, path);
       result.other_inputs.push_back(in.name);
       continue;
     }
@@ -1256,7 +1344,8 @@ Model parse_model(std::string_view text, const std::string& file_name, SourceMan
   return Parser(sources, options).run(text, file_name);
 }
 
-Model load_model(const std::filesystem::path& path, SourceManager& sources, const ParseOptions& options) {
+Model load_model(const std::filesystem::path& path, SourceManager& sources,
+                 const ParseOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     throw ModelError({{Severity::kError, "cannot open '" + path.string() + "'", {}, {}}});

@@ -18,10 +18,11 @@ int beam_command(const std::vector<std::string>& args) {
   const std::string text = bondgraph::generate_truck_model(spec);
   if (!a.flag("quiet")) {
     const bondgraph::FreeFreeBeam beam = bondgraph::truck_beam(spec);
-    std::fprintf(stderr, "%s: %zu flexible modes (%s), eta = %g s\n", spec.name.c_str(), beam.modes().size(),
-                 bondgraph::to_string(spec.beam.theory), spec.damping.eta);
+    std::fprintf(stderr, "%s: %zu flexible modes (%s), eta = %g s\n", spec.name.c_str(),
+                 beam.modes().size(), bondgraph::to_string(spec.beam.theory), spec.damping.eta);
     for (const auto& m : beam.modes()) {
-      std::fprintf(stderr, "  mode %d: %.4f Hz, zeta %.6g\n", m.index, m.frequency_hz(), spec.damping.eta * m.omega / 2.0);
+      std::fprintf(stderr, "  mode %d: %.4f Hz, zeta %.6g\n", m.index, m.frequency_hz(),
+                   spec.damping.eta * m.omega / 2.0);
     }
   }
   const auto file = a.value("output-file");
@@ -32,7 +33,8 @@ int beam_command(const std::vector<std::string>& args) {
     existing << in.rdbuf();
     if (!in || existing.str() != text) {
       std::cerr << "bgsim: error: '" << *file << "' is stale: it is not what '" << a.positional[0]
-                << "' generates; regenerate with: bgsim beam " << a.positional[0] << " -o " << *file << "\n";
+                << "' generates; regenerate with: bgsim beam " << a.positional[0] << " -o " << *file
+                << "\n";
       return 1;
     }
     return 0;

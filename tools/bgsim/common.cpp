@@ -3,7 +3,12 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
+#include <fstream>
+#include <iostream>
 
+#include <unistd.h>
+
+#include "bondgraph/causality.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/suggest.hpp"
 
@@ -31,20 +36,26 @@ std::optional<double> Arguments::number(const std::string& name) const {
   const double x = std::strtod(begin, &end);
   if (end == begin) throw UsageError{"--" + name + " needs a number, got '" + *text + "'"};
   std::string unit(end);
-  unit.erase(std::remove_if(unit.begin(), unit.end(), [](unsigned char c) { return std::isspace(c) != 0; }), unit.end());
+  unit.erase(std::remove_if(unit.begin(), unit.end(),
+                            [](unsigned char c) { return std::isspace(c) != 0; }),
+             unit.end());
   if (unit.empty()) return x;
   if (unit.front() != '[') unit = "[" + unit + "]";
   bondgraph::SourceManager sources;
   try {
-    const std::string model = "bondgraph 1\nparam value = " + std::string(begin, static_cast<std::size_t>(end - begin)) + " " + unit + "\n";
+    const std::string model =
+        "bondgraph 1\nparam value = " + std::string(begin, static_cast<std::size_t>(end - begin)) +
+        " " + unit + "\n";
     const bondgraph::Model m = bondgraph::parse_model(model, "--" + name, sources);
     return m.graph.parameters().front().value;
   } catch (const bondgraph::Error&) {
-    throw UsageError{"--" + name + ": cannot read '" + *text + "' as a number with a unit (like 100km/h or 2.5 [m])"};
+    throw UsageError{"--" + name + ": cannot read '" + *text +
+                     "' as a number with a unit (like 100km/h or 2.5 [m])"};
   }
 }
 
-Arguments parse_arguments(const std::vector<std::string>& args, const std::vector<std::string>& value_options,
+Arguments parse_arguments(const std::vector<std::string>& args,
+                          const std::vector<std::string>& value_options,
                           const std::vector<std::string>& flag_options) {
   Arguments a;
   std::vector<std::string> known;
@@ -71,19 +82,139 @@ Arguments parse_arguments(const std::vector<std::string>& args, const std::vecto
     if (name == "set") {
       const std::string kv = take();
       const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0) throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
+      if (eq == std::string::npos || eq == 0)
+        throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
       a.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
     } else if (std::find(value_options.begin(), value_options.end(), name) != value_options.end()) {
       a.values.emplace_back(name, take());
-    } else if (std::find(flag_options.begin(), flag_options.end(), name) != flag_options.end() && !inline_value) {
+    } else if (std::find(flag_options.begin(), flag_options.end(), name) != flag_options.end() &&
+               !inline_value) {
       a.flags.push_back(name);
     } else {
       std::string msg = "unknown option '" + arg + "'";
-      if (auto m = bondgraph::closest_match("--" + name, known)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = bondgraph::closest_match("--" + name, known))
+        msg += "; did you mean '" + *m + "'?";
       throw UsageError{msg};
     }
   }
   return a;
+}
+
+Options parse_options(const std::vector<std::string>& args, bool allow_set) {
+  Options o;
+  auto needs_value = [&](std::size_t i) {
+    if (i + 1 == args.size()) throw UsageError{args[i] + " needs a value"};
+    return args[i + 1];
+  };
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--format") {
+      o.format = needs_value(i++);
+    } else if (a.rfind("--format=", 0) == 0) {
+      o.format = a.substr(9);
+    } else if (a == "-o" || a == "--output") {
+      o.file = needs_value(i++);
+    } else if (allow_set && (a == "--t-end" || a == "--dt" || a == "--solver" || a == "--rtol" ||
+                             a == "--atol")) {
+      // Simulation settings are --set overrides under their own names: t_end, dt, ...
+      std::string key = a.substr(2);
+      std::replace(key.begin(), key.end(), '-', '_');
+      o.parse.overrides.emplace_back(key, needs_value(i++));
+    } else if (allow_set && a == "--stats") {
+      o.stats = true;
+    } else if (allow_set && a == "--summary") {
+      o.summary = true;
+    } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
+      const std::string kv = a == "--set" ? needs_value(i++) : a.substr(6);
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
+      o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else if (a.size() > 1 && a[0] == '-') {
+      throw UsageError{"unknown option '" + a + "'"};
+    } else {
+      o.positional.push_back(a);
+    }
+  }
+  if (o.format != "text" && o.format != "json" && o.format != "latex" && o.format != "c" &&
+      o.format != "octave") {
+    throw UsageError{"unknown format '" + o.format +
+                     "'; formats are: text, json, latex, c, octave"};
+  }
+  return o;
+}
+
+// Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
+// failure never leaves a half-written file where a good one was expected.
+bool write_atomically(const std::filesystem::path& path, const std::string& text) {
+  const std::filesystem::path tmp = path.string() + ".tmp" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out << text;
+    out.flush();
+    if (!out) {
+      std::error_code ignored;
+      std::filesystem::remove(tmp, ignored);
+      return false;
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) std::filesystem::remove(tmp, ec);
+  return !ec;
+}
+
+int emit(const std::string& text, const std::optional<std::string>& file) {
+  if (!file) {
+    std::cout << text;
+    return 0;
+  }
+  if (!write_atomically(*file, text)) {
+    std::cerr << "bgsim: error: cannot write '" << *file << "'\n";
+    return 4;
+  }
+  return 0;
+}
+
+std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {
+  if (o.positional.size() != 1) throw UsageError{"expected exactly one MODEL file"};
+  try {
+    bondgraph::Model m = bondgraph::load_model(o.positional[0], sources, o.parse);
+    std::cerr << sources.render(m.warnings);
+    return m;
+  } catch (const bondgraph::ModelError& e) {
+    std::cerr << sources.render(e.diagnostics());
+    return std::nullopt;
+  }
+}
+
+// Causality with its diagnostics printed; nothing when it has conflicts.
+std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& g,
+                                                    const bondgraph::SourceManager& sources) {
+  bondgraph::CausalityResult r = bondgraph::assign_causality(g);
+  std::cerr << sources.render(r.diagnostics(g));
+  if (r.has_conflicts()) return std::nullopt;
+  return r;
+}
+
+std::optional<Derived> derive(const Options& o) {
+  bondgraph::SourceManager sources;
+  auto model = load(o, sources);
+  if (!model) return std::nullopt;
+  const auto r = causality(model->graph, sources);
+  if (!r) return std::nullopt;
+  bondgraph::DerivationOptions d;
+  d.outputs = model->outputs;
+  bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
+  return Derived{std::move(*model), std::move(system)};
+}
+
+std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
+  if (solver == "cvode-bdf") return bondgraph::Solver::kCvodeBdf;
+  if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;
+  if (solver == "arkode-erk") return bondgraph::Solver::kArkodeErk;
+  if (solver == "rk4") return bondgraph::Solver::kRk4;
+  return std::nullopt;
 }
 
 std::vector<std::string> split_list(const std::string& text) {

@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
@@ -44,7 +45,8 @@ struct Arguments {
   [[nodiscard]] std::optional<double> number(const std::string& name) const;
 };
 /// Throws UsageError for an unknown option or a missing value; names a close known option.
-Arguments parse_arguments(const std::vector<std::string>& args, const std::vector<std::string>& value_options,
+Arguments parse_arguments(const std::vector<std::string>& args,
+                          const std::vector<std::string>& value_options,
                           const std::vector<std::string>& flag_options);
 /// Splits "a,b,c".
 std::vector<std::string> split_list(const std::string& text);
@@ -53,6 +55,12 @@ std::vector<std::string> split_list(const std::string& text);
 bool write_atomically(const std::filesystem::path& path, const std::string& text);
 /// `text` to stdout, or atomically to `file`; 4 when the file cannot be written.
 int emit(const std::string& text, const std::optional<std::string>& file);
+
+/// Loads o.positional[0]; on errors prints them with their source lines and returns nothing.
+std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources);
+/// Causality with its diagnostics printed; nothing when it has conflicts.
+std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& g,
+                                                    const bondgraph::SourceManager& sources);
 
 /// A model file taken as far as its state equations, diagnostics printed on the way.
 struct Derived {

@@ -22,19 +22,21 @@ namespace bgsim {
 namespace {
 
 std::optional<Derived> derive_linear(const Arguments& a, const char* command) {
-  if (a.positional.size() != 1) throw UsageError{std::string(command) + ": expected exactly one MODEL file"};
+  if (a.positional.size() != 1)
+    throw UsageError{std::string(command) + ": expected exactly one MODEL file"};
   Options o;
   o.positional = a.positional;
   o.parse = a.parse;
   auto d = derive(o);
   if (d && !d->system.is_linear()) {
-    throw bondgraph::Error("error: " + std::string(command) + " needs a linear model; '" + a.positional[0] +
-                           "' has nonlinear laws or modulations");
+    throw bondgraph::Error("error: " + std::string(command) + " needs a linear model; '" +
+                           a.positional[0] + "' has nonlinear laws or modulations");
   }
   return d;
 }
 
-std::size_t find_name(const std::vector<std::string>& names, const std::string& name, const char* what) {
+std::size_t find_name(const std::vector<std::string>& names, const std::string& name,
+                      const char* what) {
   const auto it = std::find(names.begin(), names.end(), name);
   if (it != names.end()) return static_cast<std::size_t>(it - names.begin());
   std::string msg = std::string("error: no ") + what + " named '" + name + "'";
@@ -57,7 +59,8 @@ std::vector<std::string> input_names(const bondgraph::EquationSystem& s) {
 }
 
 bool ends_with(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
 std::string g(double x, int digits = 6) {
@@ -68,7 +71,8 @@ std::string g(double x, int digits = 6) {
 
 }  // namespace
 
-std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system, const bondgraph::Mode& mode) {
+std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
+                                   const bondgraph::Mode& mode) {
   const bondgraph::LinearModel& lin = system.linear();
   std::vector<ModeShape> shape;
   const Eigen::VectorXcd y = lin.C_sparse.cast<std::complex<double>>() * mode.vector;
@@ -119,20 +123,23 @@ int modes_command(const std::vector<std::string>& args) {
       j["modes"].push_back(e);
     }
     j["zero_modes"] = nlohmann::ordered_json::array();
-    for (const auto& mode : m.zero_modes) j["zero_modes"].push_back({{"dominant_state", s.states()[mode.dominant_state].name}});
+    for (const auto& mode : m.zero_modes)
+      j["zero_modes"].push_back({{"dominant_state", s.states()[mode.dominant_state].name}});
     return emit(j.dump(2) + "\n", a.value("output-file"));
   }
   std::string out = a.positional[0] + ": " + std::to_string(s.states().size()) + " states, " +
-                    std::to_string(m.modes.size()) + " modes, " + std::to_string(m.zero_modes.size()) +
-                    " zero eigenvalues\n";
+                    std::to_string(m.modes.size()) + " modes, " +
+                    std::to_string(m.zero_modes.size()) + " zero eigenvalues\n";
   char line[256];
-  std::snprintf(line, sizeof line, "%4s %14s %14s %12s  %s\n", "#", "f_n [Hz]", "f_d [Hz]", "zeta", "dominant state");
+  std::snprintf(line, sizeof line, "%4s %14s %14s %12s  %s\n", "#", "f_n [Hz]", "f_d [Hz]", "zeta",
+                "dominant state");
   out += line;
   for (std::size_t i = 0; i < m.modes.size(); ++i) {
     const auto& mode = m.modes[i];
-    std::snprintf(line, sizeof line, "%4zu %14.6g %14s %12.6g  %s\n", i + 1, mode.natural_frequency_hz,
-                  mode.oscillatory ? g(mode.damped_frequency_hz).c_str() : "(real)", mode.damping_ratio,
-                  s.states()[mode.dominant_state].name.c_str());
+    std::snprintf(line, sizeof line, "%4zu %14.6g %14s %12.6g  %s\n", i + 1,
+                  mode.natural_frequency_hz,
+                  mode.oscillatory ? g(mode.damped_frequency_hz).c_str() : "(real)",
+                  mode.damping_ratio, s.states()[mode.dominant_state].name.c_str());
     out += line;
   }
   if (!m.zero_modes.empty()) {
@@ -166,7 +173,8 @@ int modes_command(const std::vector<std::string>& args) {
 }
 
 int response_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot"}, {"json"});
+  const Arguments a = parse_arguments(
+      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot"}, {"json"});
   const auto d = derive_linear(a, "response");
   if (!d) return 1;
   const bondgraph::EquationSystem& s = d->system;
@@ -174,7 +182,8 @@ int response_command(const std::vector<std::string>& args) {
   const std::size_t input = find_name(input_names(s), *a.value("input"), "input");
   std::vector<std::size_t> outputs;
   if (!a.value("output")) throw UsageError{"response needs --output NAME[,NAME...]"};
-  for (const auto& name : split_list(*a.value("output"))) outputs.push_back(find_name(output_names(s), name, "output"));
+  for (const auto& name : split_list(*a.value("output")))
+    outputs.push_back(find_name(output_names(s), name, "output"));
   const double f_min = a.number("f-min").value_or(0.1);
   const double f_max = a.number("f-max").value_or(100.0);
   const double points_value = a.number("points").value_or(400);
@@ -182,12 +191,14 @@ int response_command(const std::vector<std::string>& args) {
   if (!(points_value >= 2 && points_value <= 1e6)) throw UsageError{"--points must be 2 to 10^6"};
   const auto points = static_cast<std::size_t>(points_value);
   const bondgraph::FrequencyResponse fr(s.linear());
-  const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()), static_cast<Eigen::Index>(input));
+  const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()),
+                                                       static_cast<Eigen::Index>(input));
   std::vector<double> f(points);
   std::vector<std::vector<double>> magnitude(outputs.size(), std::vector<double>(points));
   std::vector<std::vector<double>> phase(outputs.size(), std::vector<double>(points));
   for (std::size_t k = 0; k < points; ++k) {
-    f[k] = f_min * std::pow(f_max / f_min, static_cast<double>(k) / static_cast<double>(points - 1));
+    f[k] =
+        f_min * std::pow(f_max / f_min, static_cast<double>(k) / static_cast<double>(points - 1));
     const Eigen::VectorXcd y = fr.response(f[k], unit);
     for (std::size_t j = 0; j < outputs.size(); ++j) {
       const auto h = y(static_cast<Eigen::Index>(outputs[j]));
@@ -224,12 +235,14 @@ int response_command(const std::vector<std::string>& args) {
     j["input"] = input_name;
     j["frequency_hz"] = f;
     for (std::size_t k = 0; k < outputs.size(); ++k) {
-      j["outputs"][s.outputs()[outputs[k]].name] = {{"magnitude", magnitude[k]}, {"phase_deg", phase[k]}};
+      j["outputs"][s.outputs()[outputs[k]].name] = {{"magnitude", magnitude[k]},
+                                                    {"phase_deg", phase[k]}};
     }
     out = j.dump(1) + "\n";
   } else {
     out = "frequency_hz";
-    for (std::size_t idx : outputs) out += "," + s.outputs()[idx].name + ".magnitude," + s.outputs()[idx].name + ".phase_deg";
+    for (std::size_t idx : outputs)
+      out += "," + s.outputs()[idx].name + ".magnitude," + s.outputs()[idx].name + ".phase_deg";
     out += "\n";
     for (std::size_t k = 0; k < points; ++k) {
       out += g(f[k], 10);
@@ -248,12 +261,14 @@ RoadCase road_case_from(const Arguments& a) {
     throw UsageError{"--road: only 'iso8608' is implemented, got '" + *road + "'"};
   }
   if (const auto cls = a.value("class")) {
-    if (cls->size() != 1 || (*cls)[0] < 'A' || (*cls)[0] > 'H') throw UsageError{"--class must be a letter A to H"};
+    if (cls->size() != 1 || (*cls)[0] < 'A' || (*cls)[0] > 'H')
+      throw UsageError{"--class must be a letter A to H"};
     c.road_class = (*cls)[0];
   }
   if (const auto conv = a.value("convention")) {
     if (*conv != "paper" && *conv != "mean") throw UsageError{"--convention is 'paper' or 'mean'"};
-    c.convention = *conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+    c.convention = *conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper
+                                    : bondgraph::RoadSpec::Convention::kMean;
   }
   c.speed = a.number("speed");
   if (c.speed && !(*c.speed > 0.0)) throw UsageError{"--speed must be positive"};
@@ -267,15 +282,17 @@ RoadCase road_case_from(const Arguments& a) {
     c.band = {lo, hi};
   }
   if (const auto method = a.value("method")) {
-    if (*method != "integral" && *method != "harmonics") throw UsageError{"--method is 'integral' or 'harmonics'"};
+    if (*method != "integral" && *method != "harmonics")
+      throw UsageError{"--method is 'integral' or 'harmonics'"};
     c.harmonics = *method == "harmonics";
   }
   if (const auto w = a.value("weighting")) c.weighting = bondgraph::parse_weighting(*w);
   return c;
 }
 
-RandomRoadResult random_road_rms(const bondgraph::Model& model, const bondgraph::EquationSystem& system,
-                                 const RoadCase& c, const std::vector<double>& psd_frequencies) {
+RandomRoadResult random_road_rms(const bondgraph::Model& model,
+                                 const bondgraph::EquationSystem& system, const RoadCase& c,
+                                 const std::vector<double>& psd_frequencies) {
   const bondgraph::RoadExcitation ex = bondgraph::road_excitation(model, system);
   bondgraph::RoadSpec spec = ex.road->road;
   if (c.road_class) spec.road_class = *c.road_class;
@@ -332,8 +349,8 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model, const bondgraph:
 
 int rms_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(args,
-                                {"output-file", "road", "class", "speed", "convention", "band", "output", "weighting",
-                                 "method", "psd", "psd-plot"},
+                                {"output-file", "road", "class", "speed", "convention", "band",
+                                 "output", "weighting", "method", "psd", "psd-plot"},
                                 {"json"});
   const RoadCase c = road_case_from(a);
   if (c.speed) {
@@ -345,18 +362,21 @@ int rms_command(const std::vector<std::string>& args) {
   const bondgraph::EquationSystem& s = d->system;
   if (c.speed && std::none_of(s.parameters().begin(), s.parameters().end(),
                               [](const bondgraph::Parameter& p) { return p.name == "speed"; })) {
-    throw bondgraph::Error("error: --speed sets the model's parameter 'speed', which this model does not have");
+    throw bondgraph::Error(
+        "error: --speed sets the model's parameter 'speed', which this model does not have");
   }
   std::vector<std::size_t> selected;
   if (const auto list = a.value("output")) {
-    for (const auto& name : split_list(*list)) selected.push_back(find_name(output_names(s), name, "output"));
+    for (const auto& name : split_list(*list))
+      selected.push_back(find_name(output_names(s), name, "output"));
   } else {
     for (std::size_t k = 0; k < s.outputs().size(); ++k) selected.push_back(k);
   }
   std::vector<double> psd_f;
   if (a.value("psd") || a.value("psd-plot")) {
     if (c.harmonics) throw UsageError{"--psd needs --method integral"};
-    for (int k = 0; k <= 600; ++k) psd_f.push_back(0.1 * std::pow(1000.0, k / 600.0));  // 0.1 to 100 Hz
+    for (int k = 0; k <= 600; ++k)
+      psd_f.push_back(0.1 * std::pow(1000.0, k / 600.0));  // 0.1 to 100 Hz
   }
   const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f);
   const bool comfort = c.weighting != bondgraph::Weighting::kNone;
@@ -374,7 +394,8 @@ int rms_command(const std::vector<std::string>& args) {
     }
     if (const auto file = a.value("psd-plot")) {
       Figure fig;
-      fig.title = std::string("Output PSDs, ISO 8608 class ") + r.road.road_class + " at " + g(r.speed * 3.6, 4) + " km/h";
+      fig.title = std::string("Output PSDs, ISO 8608 class ") + r.road.road_class + " at " +
+                  g(r.speed * 3.6, 4) + " km/h";
       Panel p{"", "frequency [Hz]", "one-sided PSD [unit^2/Hz]", true, true, {}};
       for (std::size_t k : selected) p.series.push_back({s.outputs()[k].name, psd_f, r.psd[k]});
       fig.panels = {p};
@@ -389,7 +410,8 @@ int rms_command(const std::vector<std::string>& args) {
     nlohmann::ordered_json j;
     j["model"] = a.positional[0];
     j["road"] = {{"class", std::string(1, r.road.road_class)},
-                 {"convention", r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean"},
+                 {"convention",
+                  r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean"},
                  {"gd_n0_m3", bondgraph::iso8608_gd(r.road.road_class, r.road.convention)},
                  {"speed_m_s", r.speed},
                  {"band_cycles_per_m", {r.band.first, r.band.second}},
@@ -399,22 +421,26 @@ int rms_command(const std::vector<std::string>& args) {
     for (std::size_t k : selected) j["rms"][s.outputs()[k].name] = r.rms[k];
     if (comfort) {
       for (std::size_t k : selected) {
-        if (ends_with(s.outputs()[k].name, ".acc")) j["comfort"][s.outputs()[k].name] = bondgraph::comfort_reaction(r.rms[k]);
+        if (ends_with(s.outputs()[k].name, ".acc"))
+          j["comfort"][s.outputs()[k].name] = bondgraph::comfort_reaction(r.rms[k]);
       }
     }
     out = j.dump(2) + "\n";
   } else {
     out = "ISO 8608 class " + std::string(1, r.road.road_class) + " (" +
-          (r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean") + ", Gd(n0) = " +
-          g(bondgraph::iso8608_gd(r.road.road_class, r.road.convention)) + " m^3) at " + g(r.speed * 3.6) +
-          " km/h; band " + g(r.band.first) + " to " + g(r.band.second) + " cycles/m (" + g(r.band.first * r.speed) +
-          " to " + g(r.band.second * r.speed) + " Hz); " + (c.harmonics ? "harmonic sum" : "spectral integral") +
+          (r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean") +
+          ", Gd(n0) = " + g(bondgraph::iso8608_gd(r.road.road_class, r.road.convention)) +
+          " m^3) at " + g(r.speed * 3.6) + " km/h; band " + g(r.band.first) + " to " +
+          g(r.band.second) + " cycles/m (" + g(r.band.first * r.speed) + " to " +
+          g(r.band.second * r.speed) + " Hz); " +
+          (c.harmonics ? "harmonic sum" : "spectral integral") +
           (comfort ? std::string(", weighting ") + bondgraph::to_string(c.weighting) : "") + "\n";
     char line[256];
     for (std::size_t k : selected) {
       std::snprintf(line, sizeof line, "  %-24s %14.6g", s.outputs()[k].name.c_str(), r.rms[k]);
       out += line;
-      if (comfort && ends_with(s.outputs()[k].name, ".acc")) out += "  " + bondgraph::comfort_reaction(r.rms[k]);
+      if (comfort && ends_with(s.outputs()[k].name, ".acc"))
+        out += "  " + bondgraph::comfort_reaction(r.rms[k]);
       out += "\n";
     }
     if (!r.excitation.other_inputs.empty()) {

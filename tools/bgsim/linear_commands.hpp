@@ -19,15 +19,16 @@ struct ModeShape {
   std::string output;
   double value = 0.0;
 };
-std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system, const bondgraph::Mode& mode);
+std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
+                                   const bondgraph::Mode& mode);
 
 /// What `bgsim rms` was asked for; unset members keep the model's own road.
 struct RoadCase {
   std::optional<char> road_class;
   std::optional<bondgraph::RoadSpec::Convention> convention;
-  std::optional<double> speed;                     ///< [m/s] applied by the caller as `--set speed=`
-  std::optional<std::pair<double, double>> band;   ///< [cycles/m]
-  bool harmonics = false;                          ///< sum over the road's harmonics, not the integral
+  std::optional<double> speed;                    ///< [m/s] applied by the caller as `--set speed=`
+  std::optional<std::pair<double, double>> band;  ///< [cycles/m]
+  bool harmonics = false;  ///< sum over the road's harmonics, not the integral
   bondgraph::Weighting weighting = bondgraph::Weighting::kNone;
 };
 RoadCase road_case_from(const Arguments& a);
@@ -36,13 +37,14 @@ struct RandomRoadResult {
   std::vector<double> rms;               ///< per model output
   std::vector<std::vector<double>> psd;  ///< per model output, at the requested frequencies
   bondgraph::RoadSpec road;
-  double speed = 0.0;                    ///< [m/s]
-  std::pair<double, double> band;        ///< [cycles/m]
+  double speed = 0.0;              ///< [m/s]
+  std::pair<double, double> band;  ///< [cycles/m]
   bondgraph::RoadExcitation excitation;
 };
 /// The stationary RMS of every output of a linear model on its ISO 8608 road, exactly in the
 /// frequency domain (the axles' delays and cross-spectra included).
-RandomRoadResult random_road_rms(const bondgraph::Model& model, const bondgraph::EquationSystem& system,
-                                 const RoadCase& c, const std::vector<double>& psd_frequencies = {});
+RandomRoadResult random_road_rms(const bondgraph::Model& model,
+                                 const bondgraph::EquationSystem& system, const RoadCase& c,
+                                 const std::vector<double>& psd_frequencies = {});
 
 }  // namespace bgsim

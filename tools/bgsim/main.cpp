@@ -81,91 +81,17 @@ exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line
             3 the solver failed, 4 an output file could not be written (or Graphviz failed)
 )";
 
-}  // namespace
-
-Options parse_options(const std::vector<std::string>& args, bool allow_set) {
-  Options o;
-  auto needs_value = [&](std::size_t i) {
-    if (i + 1 == args.size()) throw UsageError{args[i] + " needs a value"};
-    return args[i + 1];
-  };
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a == "--format") {
-      o.format = needs_value(i++);
-    } else if (a.rfind("--format=", 0) == 0) {
-      o.format = a.substr(9);
-    } else if (a == "-o" || a == "--output") {
-      o.file = needs_value(i++);
-    } else if (allow_set && (a == "--t-end" || a == "--dt" || a == "--solver" || a == "--rtol" || a == "--atol")) {
-      // Simulation settings are --set overrides under their own names: t_end, dt, ...
-      std::string key = a.substr(2);
-      std::replace(key.begin(), key.end(), '-', '_');
-      o.parse.overrides.emplace_back(key, needs_value(i++));
-    } else if (allow_set && a == "--stats") {
-      o.stats = true;
-    } else if (allow_set && a == "--summary") {
-      o.summary = true;
-    } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
-      const std::string kv = a == "--set" ? needs_value(i++) : a.substr(6);
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0) throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
-      o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
-    } else if (a.size() > 1 && a[0] == '-') {
-      throw UsageError{"unknown option '" + a + "'"};
-    } else {
-      o.positional.push_back(a);
-    }
-  }
-  if (o.format != "text" && o.format != "json" && o.format != "latex" && o.format != "c" && o.format != "octave") {
-    throw UsageError{"unknown format '" + o.format + "'; formats are: text, json, latex, c, octave"};
-  }
-  return o;
-}
-
-// Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
-// failure never leaves a half-written file where a good one was expected.
-bool write_atomically(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.flush();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      return false;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) std::filesystem::remove(tmp, ec);
-  return !ec;
-}
-
-int emit(const std::string& text, const std::optional<std::string>& file) {
-  if (!file) {
-    std::cout << text;
-    return 0;
-  }
-  if (!write_atomically(*file, text)) {
-    std::cerr << "bgsim: error: cannot write '" << *file << "'\n";
-    return 4;
-  }
-  return 0;
-}
-
-namespace {
-
 std::string equations_text(const bondgraph::EquationSystem& s) {
   std::string out = "state equations:\n";
   for (std::size_t i = 0; i < s.states().size(); ++i) {
-    const bondgraph::Expr& f = s.has_explicit_form() ? s.explicit_state_equations()[i] : s.state_derivatives()[i];
+    const bondgraph::Expr& f =
+        s.has_explicit_form() ? s.explicit_state_equations()[i] : s.state_derivatives()[i];
     out += "  d" + s.states()[i].name + "/dt = " + f.to_string() + "\n";
   }
   if (!s.outputs().empty()) out += "outputs:\n";
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-    const bondgraph::Expr& y = s.has_explicit_form() ? s.explicit_outputs()[k] : s.output_values()[k];
+    const bondgraph::Expr& y =
+        s.has_explicit_form() ? s.explicit_outputs()[k] : s.output_values()[k];
     out += "  " + s.outputs()[k].name + " = " + y.to_string() + "\n";
   }
   for (const auto& e : s.eliminated_storage()) out += "note: " + e.message + "\n";
@@ -174,7 +100,8 @@ std::string equations_text(const bondgraph::EquationSystem& s) {
 }
 
 // Prints the result of a derivation in the requested format.
-int write_equations(const bondgraph::EquationSystem& system, const Options& o, const std::string& text_header) {
+int write_equations(const bondgraph::EquationSystem& system, const Options& o,
+                    const std::string& text_header) {
   if (o.format == "text") return emit(text_header + equations_text(system), o.file);
   if (o.format == "json") return emit(bondgraph::export_json(system), o.file);
   if (o.format == "latex") return emit(bondgraph::export_latex(system), o.file);
@@ -192,26 +119,6 @@ int write_equations(const bondgraph::EquationSystem& system, const Options& o, c
 }
 
 // Loads a model file; on errors prints them with their source lines and returns nothing.
-std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {
-  if (o.positional.size() != 1) throw UsageError{"expected exactly one MODEL file"};
-  try {
-    bondgraph::Model m = bondgraph::load_model(o.positional[0], sources, o.parse);
-    std::cerr << sources.render(m.warnings);
-    return m;
-  } catch (const bondgraph::ModelError& e) {
-    std::cerr << sources.render(e.diagnostics());
-    return std::nullopt;
-  }
-}
-
-// Causality with its diagnostics printed; nothing when it has conflicts.
-std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& g, const bondgraph::SourceManager& sources) {
-  bondgraph::CausalityResult r = bondgraph::assign_causality(g);
-  std::cerr << sources.render(r.diagnostics(g));
-  if (r.has_conflicts()) return std::nullopt;
-  return r;
-}
-
 int check(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
   bondgraph::SourceManager sources;
@@ -222,35 +129,12 @@ int check(const std::vector<std::string>& args) {
   std::cerr << sources.render(r.diagnostics(g));
   std::size_t storage = 0;
   for (const auto& e : g.elements()) storage += bondgraph::is_storage(e.kind) ? 1 : 0;
-  std::cout << o.positional[0] << ": " << g.num_elements() << " elements, " << g.num_bonds() << " bonds, "
-            << storage << " storage elements, " << r.num_states() << " states, " << model->outputs.size()
+  std::cout << o.positional[0] << ": " << g.num_elements() << " elements, " << g.num_bonds()
+            << " bonds, " << storage << " storage elements, " << r.num_states() << " states, "
+            << model->outputs.size()
             << " outputs; causality: " << bondgraph::to_string(r.classification) << "\n";
   return r.has_conflicts() ? 1 : 0;
 }
-
-}  // namespace
-
-std::optional<Derived> derive(const Options& o) {
-  bondgraph::SourceManager sources;
-  auto model = load(o, sources);
-  if (!model) return std::nullopt;
-  const auto r = causality(model->graph, sources);
-  if (!r) return std::nullopt;
-  bondgraph::DerivationOptions d;
-  d.outputs = model->outputs;
-  bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
-  return Derived{std::move(*model), std::move(system)};
-}
-
-std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
-  if (solver == "cvode-bdf") return bondgraph::Solver::kCvodeBdf;
-  if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;
-  if (solver == "arkode-erk") return bondgraph::Solver::kArkodeErk;
-  if (solver == "rk4") return bondgraph::Solver::kRk4;
-  return std::nullopt;
-}
-
-namespace {
 
 int equations(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
@@ -299,9 +183,10 @@ int simulate(const std::vector<std::string>& args) {
   const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
   if (o.stats) {
     const auto& st = result.statistics;
-    std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, " << st.rhs_evaluations
-              << " right-hand sides, " << st.jacobian_evaluations << " Jacobians, " << st.error_test_failures
-              << " error-test failures, " << st.nonlinear_failures << " nonlinear failures\n";
+    std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
+              << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
+              << " Jacobians, " << st.error_test_failures << " error-test failures, "
+              << st.nonlinear_failures << " nonlinear failures\n";
   }
   if (o.summary) {
     std::printf("%-24s %14s %14s %14s %14s\n", "output", "min", "max", "mean", "rms");
@@ -316,14 +201,15 @@ int simulate(const std::vector<std::string>& args) {
         sq += x * x;
       }
       const auto count = static_cast<double>(v.size());
-      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", result.names[k].c_str(), lo, hi, sum / count,
-                  std::sqrt(sq / count));
+      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", result.names[k].c_str(), lo, hi,
+                  sum / count, std::sqrt(sq / count));
     }
     std::fflush(stdout);
   }
   const int rc = (o.summary && !o.file) ? 0 : emit(to_csv(result), o.file);
   if (!result.ok) {
-    std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached << " s kept\n";
+    std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached
+              << " s kept\n";
     return 3;
   }
   return rc;
@@ -342,7 +228,8 @@ int road(const std::vector<std::string>& args) {
     } catch (const std::exception&) {
       pos = 0;
     }
-    if (pos != text.size() || !std::isfinite(v)) throw UsageError{option + " needs a number, got '" + text + "'"};
+    if (pos != text.size() || !std::isfinite(v))
+      throw UsageError{option + " needs a number, got '" + text + "'"};
     return v;
   };
   for (std::size_t i = 0; i < args.size(); ++i) {
@@ -354,7 +241,8 @@ int road(const std::vector<std::string>& args) {
       spec.road_class = v[0];
     } else if (a == "--convention") {
       if (v != "paper" && v != "mean") throw UsageError{"--convention is paper or mean"};
-      spec.convention = v == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+      spec.convention = v == "paper" ? bondgraph::RoadSpec::Convention::kPaper
+                                     : bondgraph::RoadSpec::Convention::kMean;
     } else if (a == "--length") {
       spec.length_m = number(a, v);
     } else if (a == "--harmonics") {
@@ -379,7 +267,8 @@ int road(const std::vector<std::string>& args) {
   std::string out;
   char buf[96];
   if (speed) {
-    if (!(*speed > 0.0) || !(dt > 0.0) || !(t_end > 0.0)) throw UsageError{"road: --speed, --dt and --t-end must be positive"};
+    if (!(*speed > 0.0) || !(dt > 0.0) || !(t_end > 0.0))
+      throw UsageError{"road: --speed, --dt and --t-end must be positive"};
     out = "t,z,zdot\n";
     const auto n = static_cast<long>(std::floor(t_end / dt + 1e-9));
     for (long k = 0; k <= n; ++k) {
@@ -429,7 +318,8 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
   std::error_code ec;
   std::filesystem::remove(source, ec);
   if (spawned != 0) {
-    std::cerr << "bgsim: error: cannot run Graphviz 'dot' (is graphviz installed? tools/setup.sh installs it)\n";
+    std::cerr << "bgsim: error: cannot run Graphviz 'dot' (is graphviz installed? tools/setup.sh "
+                 "installs it)\n";
     return 4;
   }
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
@@ -477,7 +367,8 @@ int demo(const std::vector<std::string>& args) {
       pos = 0;
     }
     if (pos != o.positional[1].size() || cells == 0 || cells > 10'000'000UL) {
-      throw UsageError{"demo chain: '" + o.positional[1] + "' is not a cell count from 1 to 10000000"};
+      throw UsageError{"demo chain: '" + o.positional[1] +
+                       "' is not a cell count from 1 to 10000000"};
     }
     graph = bondgraph::examples::mass_spring_damper_chain(cells);
     title = "chain of " + o.positional[1] + " mass-spring-damper cells";
@@ -524,7 +415,9 @@ int main(int argc, char** argv) {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command + "'; commands are: check, equations, simulate, road, draw, demo, beam, modes, response, rms, study, help, version"};
+    throw UsageError{"unknown command '" + command +
+                     "'; commands are: check, equations, simulate, road, draw, demo, beam, modes, "
+                     "response, rms, study, help, version"};
   } catch (const UsageError& e) {
     std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
     return 2;

@@ -40,15 +40,16 @@ std::string quoted(const std::string& text) {
 std::string plot(const Figure& figure, const std::filesystem::path& path) {
   const std::string ext = path.extension().string();
   std::string terminal;
-  const int height = figure.panel_height * static_cast<int>(std::max<std::size_t>(1, figure.panels.size()));
+  const int height =
+      figure.panel_height * static_cast<int>(std::max<std::size_t>(1, figure.panels.size()));
   const std::string size = std::to_string(figure.width) + "," + std::to_string(height);
   if (ext == ".svg") {
     terminal = "svg size " + size + " dynamic enhanced font 'sans,11' background rgb 'white'";
   } else if (ext == ".png") {
     terminal = "pngcairo size " + size + " enhanced font 'sans,10'";
   } else if (ext == ".pdf") {
-    terminal = "pdfcairo size " + std::to_string(figure.width / 100.0) + "in," + std::to_string(height / 100.0) +
-               "in enhanced font 'sans,9'";
+    terminal = "pdfcairo size " + std::to_string(figure.width / 100.0) + "in," +
+               std::to_string(height / 100.0) + "in enhanced font 'sans,9'";
   } else {
     return "unknown plot type '" + ext + "'; use .svg, .png or .pdf";
   }
@@ -72,7 +73,8 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
       s += "EOD\n";
     }
   }
-  s += "set multiplot layout " + std::to_string(std::max<std::size_t>(1, figure.panels.size())) + ",1";
+  s += "set multiplot layout " + std::to_string(std::max<std::size_t>(1, figure.panels.size())) +
+       ",1";
   if (!figure.title.empty()) s += " title " + quoted(figure.title) + " font 'sans,13'";
   s += "\n";
   block = 0;
@@ -84,7 +86,8 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     s += "plot ";
     for (std::size_t k = 0; k < p.series.size(); ++k) {
       if (k != 0) s += ", ";
-      s += "$d" + std::to_string(block++) + " using 1:2 with lines lw 1.5 title " + quoted(p.series[k].title);
+      s += "$d" + std::to_string(block++) + " using 1:2 with lines lw 1.5 title " +
+           quoted(p.series[k].title);
     }
     if (p.series.empty()) s += "NaN notitle";
     s += "\n";
@@ -96,7 +99,8 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
   std::filesystem::remove(script_path, ec);
   if (status != 0) {
     std::filesystem::remove(target, ec);
-    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)" : "gnuplot failed drawing '" + path.string() + "'";
+    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)"
+                      : "gnuplot failed drawing '" + path.string() + "'";
   }
   std::filesystem::rename(target, path, ec);
   if (ec) {

@@ -50,11 +50,14 @@ void check_keys(const Json& j, const std::string& where, const std::vector<std::
   }
 }
 
-double number(const Json& j, const std::string& key, const std::string& where, double fallback, bool positive = true) {
+double number(const Json& j, const std::string& key, const std::string& where, double fallback,
+              bool positive = true) {
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
-  if (!v.is_number() || (positive && !(v.get<double>() > 0.0)) || (!positive && !(v.get<double>() >= 0.0))) {
-    throw Error(where + "." + key + ": expected a " + (positive ? "positive" : "non-negative") + " number, got " + v.dump());
+  if (!v.is_number() || (positive && !(v.get<double>() > 0.0)) ||
+      (!positive && !(v.get<double>() >= 0.0))) {
+    throw Error(where + "." + key + ": expected a " + (positive ? "positive" : "non-negative") +
+                " number, got " + v.dump());
   }
   return v.get<double>();
 }
@@ -63,7 +66,8 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
                                  std::vector<std::string> fallback) {
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
-  if (!v.is_array() || v.empty()) throw Error(where + "." + key + ": expected a non-empty array of strings");
+  if (!v.is_array() || v.empty())
+    throw Error(where + "." + key + ": expected a non-empty array of strings");
   std::vector<std::string> out;
   for (const Json& e : v) {
     if (!e.is_string()) throw Error(where + "." + key + ": expected strings, got " + e.dump());
@@ -72,14 +76,20 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
   return out;
 }
 
-bondgraph::TruckSpec::Damping read_damping(const Json& j, const std::string& where, const bondgraph::TruckSpec& spec) {
+bondgraph::TruckSpec::Damping read_damping(const Json& j, const std::string& where,
+                                           const bondgraph::TruckSpec& spec) {
   check_keys(j, where, {"eta", "mu_I", "E", "zeta1"});
   // The spec parser owns the rules (exactly one way, E with mu_I); reuse it on a copy.
-  Json spec_json = {{"name", "damping"},
-                    {"beam", {{"length", spec.beam.length}, {"mass", spec.beam.mass}, {"pitch_inertia", spec.pitch_inertia},
-                              {"EI", spec.beam.EI}, {"modes", std::max(spec.modes, 1)}}},
-                    {"damping", j},
-                    {"suspensions", Json::array({{{"name", "s"}, {"x", 0.0}, {"k", 1.0}, {"c", 0.0}}})}};
+  Json spec_json = {
+      {"name", "damping"},
+      {"beam",
+       {{"length", spec.beam.length},
+        {"mass", spec.beam.mass},
+        {"pitch_inertia", spec.pitch_inertia},
+        {"EI", spec.beam.EI},
+        {"modes", std::max(spec.modes, 1)}}},
+      {"damping", j},
+      {"suspensions", Json::array({{{"name", "s"}, {"x", 0.0}, {"k", 1.0}, {"c", 0.0}}})}};
   try {
     return bondgraph::parse_truck_spec(spec_json.dump(), where).damping;
   } catch (const Error& e) {
@@ -102,20 +112,25 @@ StudyConfig load_study(const std::filesystem::path& path) {
     throw Error(file + ": error: invalid JSON: " + e.what());
   }
   StudyConfig c;
-  check_keys(j, file, {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs", "comfort_outputs",
-                       "plots", "description"});
-  if (!j.contains("spec") || !j.at("spec").is_string()) throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
+  check_keys(j, file,
+             {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs",
+              "comfort_outputs", "plots", "description"});
+  if (!j.contains("spec") || !j.at("spec").is_string())
+    throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
   c.name = j.value("name", path.stem().string());
   c.spec_path = path.parent_path() / j.at("spec").get<std::string>();
   c.spec = bondgraph::load_truck_spec(c.spec_path.string());
-  if (!j.contains("damped")) throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
+  if (!j.contains("damped"))
+    throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
   c.damped = read_damping(j.at("damped"), file + ": damped", c.spec);
   if (j.contains("damping_sweep_zeta1")) {
     const Json& v = j.at("damping_sweep_zeta1");
-    if (!v.is_array()) throw Error(file + ".damping_sweep_zeta1: expected an array of damping ratios");
+    if (!v.is_array())
+      throw Error(file + ".damping_sweep_zeta1: expected an array of damping ratios");
     c.damping_sweep_zeta1.clear();
     for (const Json& e : v) {
-      if (!e.is_number() || !(e.get<double>() >= 0.0)) throw Error(file + ".damping_sweep_zeta1: expected non-negative numbers");
+      if (!e.is_number() || !(e.get<double>() >= 0.0))
+        throw Error(file + ".damping_sweep_zeta1: expected non-negative numbers");
       c.damping_sweep_zeta1.push_back(e.get<double>());
     }
   }
@@ -134,12 +149,14 @@ StudyConfig load_study(const std::filesystem::path& path) {
   if (j.contains("random")) {
     const Json& r = j.at("random");
     const std::string w = file + ": random";
-    check_keys(r, w, {"classes", "speeds_kmh", "convention", "length", "harmonics", "seed", "t_end", "dt", "long_t_end",
-                      "long_settle", "long_dt", "wide_band"});
+    check_keys(r, w,
+               {"classes", "speeds_kmh", "convention", "length", "harmonics", "seed", "t_end", "dt",
+                "long_t_end", "long_settle", "long_dt", "wide_band"});
     if (r.contains("classes")) {
       c.random.classes.clear();
       for (const std::string& cls : strings(r, "classes", w, {})) {
-        if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H') throw Error(w + ".classes: '" + cls + "' is not a class A to H");
+        if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H')
+          throw Error(w + ".classes: '" + cls + "' is not a class A to H");
         c.random.classes.push_back(cls[0]);
       }
     }
@@ -148,18 +165,23 @@ StudyConfig load_study(const std::filesystem::path& path) {
       const Json& v = r.at("speeds_kmh");
       if (!v.is_array() || v.empty()) throw Error(w + ".speeds_kmh: expected a non-empty array");
       for (const Json& e : v) {
-        if (!e.is_number() || !(e.get<double>() > 0.0)) throw Error(w + ".speeds_kmh: expected positive numbers");
+        if (!e.is_number() || !(e.get<double>() > 0.0))
+          throw Error(w + ".speeds_kmh: expected positive numbers");
         c.random.speeds.push_back(e.get<double>() / 3.6);
       }
     }
     if (r.contains("convention")) {
-      const std::string conv = r.at("convention").is_string() ? r.at("convention").get<std::string>() : "";
-      if (conv != "paper" && conv != "mean") throw Error(w + ".convention: expected 'paper' or 'mean'");
-      c.random.road.convention = conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper : bondgraph::RoadSpec::Convention::kMean;
+      const std::string conv =
+          r.at("convention").is_string() ? r.at("convention").get<std::string>() : "";
+      if (conv != "paper" && conv != "mean")
+        throw Error(w + ".convention: expected 'paper' or 'mean'");
+      c.random.road.convention = conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper
+                                                 : bondgraph::RoadSpec::Convention::kMean;
     }
     c.random.road.length_m = number(r, "length", w, c.random.road.length_m);
     c.random.road.harmonics = static_cast<int>(number(r, "harmonics", w, c.random.road.harmonics));
-    c.random.road.seed = static_cast<std::uint64_t>(number(r, "seed", w, static_cast<double>(c.random.road.seed), false));
+    c.random.road.seed = static_cast<std::uint64_t>(
+        number(r, "seed", w, static_cast<double>(c.random.road.seed), false));
     c.random.t_end = number(r, "t_end", w, c.random.t_end);
     c.random.dt = number(r, "dt", w, c.random.dt);
     c.random.long_t_end = number(r, "long_t_end", w, c.random.long_t_end, false);
@@ -170,8 +192,8 @@ StudyConfig load_study(const std::filesystem::path& path) {
     }
     if (r.contains("wide_band")) {
       const Json& b = r.at("wide_band");
-      if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number() || !(b[0].get<double>() > 0.0) ||
-          !(b[1].get<double>() > b[0].get<double>())) {
+      if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number() ||
+          !(b[0].get<double>() > 0.0) || !(b[1].get<double>() > b[0].get<double>())) {
         throw Error(w + ".wide_band: expected [n_min, n_max] in cycles/m with 0 < n_min < n_max");
       }
       c.random.wide_n_min = b[0].get<double>();
@@ -207,7 +229,8 @@ Built build(const bondgraph::TruckSpec& spec, const std::string& label) {
     }
   }();
   const bondgraph::CausalityResult r = bondgraph::assign_causality(model.graph);
-  if (r.has_conflicts()) throw Error("error: the generated model '" + label + "' has causality conflicts");
+  if (r.has_conflicts())
+    throw Error("error: the generated model '" + label + "' has causality conflicts");
   bondgraph::DerivationOptions d;
   d.outputs = model.outputs;
   bondgraph::EquationSystem system = bondgraph::derive_equations(model.graph, r, d);
@@ -220,7 +243,8 @@ std::size_t output_index(const bondgraph::EquationSystem& s, const std::string& 
   }
   std::vector<std::string> names;
   for (const auto& o : s.outputs()) names.push_back(o.name);
-  std::string msg = "error: the study asks for output '" + name + "', which the model does not have";
+  std::string msg =
+      "error: the study asks for output '" + name + "', which the model does not have";
   if (auto m = bondgraph::closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
   throw Error(msg);
 }
@@ -235,15 +259,17 @@ struct TimeRun {
   long steps = 0;
 };
 
-TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end, double dt, double settle,
-                      bool keep_series, const bondgraph::TruckSpec::Simulation& sim) {
+TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end,
+                      double dt, double settle, bool keep_series,
+                      const bondgraph::TruckSpec::Simulation& sim) {
   bondgraph::SimulationOptions so;
   so.t_end = t_end;
   so.dt = dt;
   so.rtol = sim.rtol;
   so.atol = sim.atol;
   so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
-  const bondgraph::SimulationResult r = bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
+  const bondgraph::SimulationResult r =
+      bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
   TimeRun t;
   t.ok = r.ok;
   t.message = r.message;
@@ -273,8 +299,8 @@ struct RandomCase {
   char road_class = 'A';
   double speed = 0.0;
   bool damped = false;
-  TimeRun paper;      // 10 s from rest, as the paper
-  TimeRun longer;     // long run, RMS after the settling time
+  TimeRun paper;                      // 10 s from rest, as the paper
+  TimeRun longer;                     // long run, RMS after the settling time
   std::vector<double> spectral;       // integral over the road's band
   std::vector<double> harmonic;       // exact steady state of the same harmonic road
   std::vector<double> wide;           // integral over the ISO classification band
@@ -303,7 +329,9 @@ double reduction_percent(double undamped, double damped) {
   return undamped > 0.0 ? 100.0 * (undamped - damped) / undamped : 0.0;
 }
 
-std::string kmh(double speed) { return fmt(speed * 3.6, 4); }
+std::string kmh(double speed) {
+  return fmt(speed * 3.6, 4);
+}
 
 // Runs tasks on `jobs` threads with a progress bar on a terminal.
 void run_parallel(std::vector<std::function<void()>>& tasks, unsigned jobs, bool progress) {
@@ -326,8 +354,10 @@ void run_parallel(std::vector<std::function<void()>>& tasks, unsigned jobs, bool
         const std::lock_guard<std::mutex> lock(error_mutex);
         const int width = 40;
         const auto filled = static_cast<int>(width * d / tasks.size());
-        std::fprintf(stderr, "\r  [%s%s] %zu/%zu", std::string(static_cast<std::size_t>(filled), '#').c_str(),
-                     std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), d, tasks.size());
+        std::fprintf(stderr, "\r  [%s%s] %zu/%zu",
+                     std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                     std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), d,
+                     tasks.size());
         std::fflush(stderr);
       }
     }
@@ -346,7 +376,8 @@ class Folder {
  public:
   explicit Folder(std::filesystem::path dir) : dir_(std::move(dir)) {}
   void write(const std::string& name, const std::string& text) {
-    if (!write_atomically(dir_ / name, text)) throw Error("error: cannot write '" + (dir_ / name).string() + "'");
+    if (!write_atomically(dir_ / name, text))
+      throw Error("error: cannot write '" + (dir_ / name).string() + "'");
     files_.push_back(name);
   }
   void draw(const std::string& name, const Figure& figure) {
@@ -366,7 +397,8 @@ class Folder {
 int run_study(const StudyConfig& c, const StudyOptions& options) {
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
-  const unsigned jobs = options.jobs != 0 ? options.jobs : std::max(1U, std::thread::hardware_concurrency());
+  const unsigned jobs =
+      options.jobs != 0 ? options.jobs : std::max(1U, std::thread::hardware_concurrency());
 
   // The two models: the spec as given (undamped in the paper's spec) and with the study's damping.
   bondgraph::TruckSpec undamped_spec = c.spec;
@@ -394,7 +426,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   };
 
   // Output indices, checked once on a model of the spec.
-  const Built probe = build(with_road(undamped_spec, 'A', c.random.speeds.front()), c.name + "-probe");
+  const Built probe =
+      build(with_road(undamped_spec, 'A', c.random.speeds.front()), c.name + "-probe");
   std::vector<std::size_t> outputs, comfort;
   for (const auto& name : c.outputs) outputs.push_back(output_index(probe.system, name));
   for (const auto& name : c.comfort_outputs) comfort.push_back(output_index(probe.system, name));
@@ -402,14 +435,17 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 
   // Modal analysis of both models.
   const bondgraph::ModalAnalysis modes_undamped = bondgraph::modal_analysis(probe.system.linear());
-  const Built probe_damped = build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
-  const bondgraph::ModalAnalysis modes_damped = bondgraph::modal_analysis(probe_damped.system.linear());
+  const Built probe_damped =
+      build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
+  const bondgraph::ModalAnalysis modes_damped =
+      bondgraph::modal_analysis(probe_damped.system.linear());
 
   // Every case is a task.
   std::vector<RandomCase> grid;
   for (char cls : c.random.classes) {
     for (double v : c.random.speeds) {
-      for (bool damped : {false, true}) grid.push_back({cls, v, damped, {}, {}, {}, {}, {}, {}, {}});
+      for (bool damped : {false, true})
+        grid.push_back({cls, v, damped, {}, {}, {}, {}, {}, {}, {}});
     }
   }
   std::vector<SineCase> sine;
@@ -417,10 +453,14 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   std::vector<std::function<void()>> tasks, long_tasks;
   for (RandomCase& rc : grid) {
     tasks.emplace_back([&, p = &rc]() {
-      const std::string label = c.name + "-" + std::string(1, p->road_class) + "-" + kmh(p->speed) + (p->damped ? "-damped" : "");
-      const Built b = build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
-      const bool showcase = p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
-      p->paper = simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
+      const std::string label = c.name + "-" + std::string(1, p->road_class) + "-" + kmh(p->speed) +
+                                (p->damped ? "-damped" : "");
+      const Built b =
+          build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+      const bool showcase =
+          p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
+      p->paper =
+          simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
       RoadCase rcase;
       const RandomRoadResult spectral = random_road_rms(b.model, b.system, rcase);
       rcase.harmonics = true;
@@ -445,15 +485,18 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (c.random.long_t_end > 0.0) {
       long_tasks.emplace_back([&, p = &rc]() {
         const std::string label = c.name + "-long";
-        const Built b = build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
-        p->longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt, c.random.long_settle, false, c.spec.simulation);
+        const Built b = build(
+            with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+        p->longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt,
+                                  c.random.long_settle, false, c.spec.simulation);
       });
     }
   }
   for (SineCase& sc : sine) {
     tasks.emplace_back([&, p = &sc]() {
       const Built b = build(with_sine(p->damped ? damped_spec : undamped_spec), c.name + "-sine");
-      p->run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true, c.spec.simulation);
+      p->run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true,
+                             c.spec.simulation);
     });
   }
   // Long runs first: they take longest, so the threads finish together.
@@ -505,7 +548,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 
     // Modes.
     {
-      std::string csv = "model,index,frequency_hz,damped_frequency_hz,damping_ratio,dominant_state\n";
+      std::string csv =
+          "model,index,frequency_hz,damped_frequency_hz,damping_ratio,dominant_state\n";
       for (int m = 0; m < 2; ++m) {
         const auto& ma = m == 0 ? modes_undamped : modes_damped;
         const auto& sys = m == 0 ? probe.system : probe_damped.system;
@@ -521,23 +565,31 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 
     // Random grid.
     {
-      std::string csv = "class,speed_kmh,damping,output,rms_time_paper,peak_time_paper,rms_time_long,rms_spectral,"
-                        "rms_harmonic,rms_spectral_iso_band\n";
+      std::string csv =
+          "class,speed_kmh,damping,output,rms_time_paper,peak_time_paper,rms_time_long,rms_"
+          "spectral,"
+          "rms_harmonic,rms_spectral_iso_band\n";
       for (const RandomCase& rc : grid) {
         for (std::size_t k = 0; k < outputs.size(); ++k) {
-          csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," + (rc.damped ? "damped" : "undamped") + "," +
-                 c.outputs[k] + "," + fmt(rc.paper.rms[k], 8) + "," + fmt(rc.paper.peak[k], 8) + "," +
-                 (rc.longer.rms.empty() ? "" : fmt(rc.longer.rms[k], 8)) + "," + fmt(rc.spectral[k], 8) + "," +
-                 fmt(rc.harmonic[k], 8) + "," + fmt(rc.wide[k], 8) + "\n";
+          csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," +
+                 (rc.damped ? "damped" : "undamped") + "," + c.outputs[k] + "," +
+                 fmt(rc.paper.rms[k], 8) + "," + fmt(rc.paper.peak[k], 8) + "," +
+                 (rc.longer.rms.empty() ? "" : fmt(rc.longer.rms[k], 8)) + "," +
+                 fmt(rc.spectral[k], 8) + "," + fmt(rc.harmonic[k], 8) + "," + fmt(rc.wide[k], 8) +
+                 "\n";
         }
       }
       out.write("random_grid.csv", csv);
-      std::string comfort_csv = "class,speed_kmh,damping,output,wk_rms,comfort,wk_rms_iso_band,comfort_iso_band\n";
+      std::string comfort_csv =
+          "class,speed_kmh,damping,output,wk_rms,comfort,wk_rms_iso_band,comfort_iso_band\n";
       for (const RandomCase& rc : grid) {
         for (std::size_t k = 0; k < comfort.size(); ++k) {
-          comfort_csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," + (rc.damped ? "damped" : "undamped") + "," +
-                         c.comfort_outputs[k] + "," + fmt(rc.weighted[k], 8) + "," + bondgraph::comfort_reaction(rc.weighted[k]) +
-                         "," + fmt(rc.weighted_wide[k], 8) + "," + bondgraph::comfort_reaction(rc.weighted_wide[k]) + "\n";
+          comfort_csv += std::string(1, rc.road_class) + "," + kmh(rc.speed) + "," +
+                         (rc.damped ? "damped" : "undamped") + "," + c.comfort_outputs[k] + "," +
+                         fmt(rc.weighted[k], 8) + "," +
+                         bondgraph::comfort_reaction(rc.weighted[k]) + "," +
+                         fmt(rc.weighted_wide[k], 8) + "," +
+                         bondgraph::comfort_reaction(rc.weighted_wide[k]) + "\n";
         }
       }
       out.write("comfort.csv", comfort_csv);
@@ -546,8 +598,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       std::string csv = "damping,output,rms_steady,peak_steady\n";
       for (const SineCase& sc : sine) {
         for (std::size_t k = 0; k < outputs.size(); ++k) {
-          csv += std::string(sc.damped ? "damped" : "undamped") + "," + c.outputs[k] + "," + fmt(sc.run.rms[k], 8) + "," +
-                 fmt(sc.run.peak[k], 8) + "\n";
+          csv += std::string(sc.damped ? "damped" : "undamped") + "," + c.outputs[k] + "," +
+                 fmt(sc.run.rms[k], 8) + "," + fmt(sc.run.peak[k], 8) + "\n";
         }
       }
       out.write("sine.csv", csv);
@@ -558,7 +610,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       csv += "\n";
       for (const SweepRow& r : sweep) {
         csv += fmt(r.zeta1, 6) + "," + fmt(r.eta, 6);
-        for (std::size_t i = 0; i < r.rms.size(); ++i) csv += "," + fmt(r.rms[i], 8) + "," + fmt(r.wide[i], 8);
+        for (std::size_t i = 0; i < r.rms.size(); ++i)
+          csv += "," + fmt(r.rms[i], 8) + "," + fmt(r.wide[i], 8);
         csv += "\n";
       }
       out.write("damping_sweep.csv", csv);
@@ -573,7 +626,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         rs.road_class = cls;
         const bondgraph::RoadProfile road(rs);
         Figure fig;
-        fig.title = std::string("ISO 8608 class ") + cls + " road under the front axle (seed " + std::to_string(rs.seed) + ")";
+        fig.title = std::string("ISO 8608 class ") + cls + " road under the front axle (seed " +
+                    std::to_string(rs.seed) + ")";
         fig.panel_height = 170;
         for (double v : c.random.speeds) {
           Series s{kmh(v) + " km/h", {}, {}};
@@ -590,13 +644,16 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       // RMS against speed per class.
       for (int band = 0; band < 2; ++band) {
         Figure fig;
-        fig.title = std::string("RMS ") + c.outputs.front() + (band == 0 ? " (the paper's road band)" : " (ISO band " +
-                    fmt(c.random.wide_n_min) + "-" + fmt(c.random.wide_n_max) + " cycles/m, spectral)");
+        fig.title = std::string("RMS ") + c.outputs.front() +
+                    (band == 0 ? " (the paper's road band)"
+                               : " (ISO band " + fmt(c.random.wide_n_min) + "-" +
+                                     fmt(c.random.wide_n_max) + " cycles/m, spectral)");
         fig.panel_height = 260;
         for (char cls : c.random.classes) {
           Panel p{std::string("class ") + cls, "speed [km/h]", "RMS [m/s^2]", false, false, {}};
           for (bool damped : {false, true}) {
-            Series time_series{std::string(damped ? "damped" : "undamped") + ", time domain 10 s", {}, {}};
+            Series time_series{
+                std::string(damped ? "damped" : "undamped") + ", time domain 10 s", {}, {}};
             Series spec_series{std::string(damped ? "damped" : "undamped") + ", spectral", {}, {}};
             for (const RandomCase& rc : grid) {
               if (rc.road_class != cls || rc.damped != damped) continue;
@@ -619,15 +676,23 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         if (rc.paper.series.empty() || rc.damped) continue;
         const RandomCase* damped = nullptr;
         for (const RandomCase& other : grid) {
-          if (other.damped && other.road_class == rc.road_class && other.speed == rc.speed) damped = &other;
+          if (other.damped && other.road_class == rc.road_class && other.speed == rc.speed)
+            damped = &other;
         }
         Figure fig;
-        fig.title = std::string("Class ") + rc.road_class + " at " + kmh(rc.speed) + " km/h, from rest";
+        fig.title =
+            std::string("Class ") + rc.road_class + " at " + kmh(rc.speed) + " km/h, from rest";
         fig.panel_height = 230;
         for (std::size_t k = 0; k < std::min<std::size_t>(2, outputs.size()); ++k) {
-          Panel p{c.outputs[k], "time [s]", c.outputs[k] + (c.outputs[k] == "pitch.acc" ? " [rad/s^2]" : " [m/s^2]"), false, false, {}};
+          Panel p{c.outputs[k],
+                  "time [s]",
+                  c.outputs[k] + (c.outputs[k] == "pitch.acc" ? " [rad/s^2]" : " [m/s^2]"),
+                  false,
+                  false,
+                  {}};
           p.series.push_back({"undamped", rc.paper.time, rc.paper.series[k]});
-          if (damped != nullptr && !damped->paper.series.empty()) p.series.push_back({"damped", damped->paper.time, damped->paper.series[k]});
+          if (damped != nullptr && !damped->paper.series.empty())
+            p.series.push_back({"damped", damped->paper.time, damped->paper.series[k]});
           fig.panels.push_back(p);
         }
         out.draw("acceleration_random.svg", fig);
@@ -635,7 +700,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       }
       if (!sine.empty()) {
         Figure fig;
-        fig.title = "Sine test (" + fmt(c.sine.amplitude) + " m, " + fmt(c.sine.frequency_hz) + " Hz), last 0.2 s";
+        fig.title = "Sine test (" + fmt(c.sine.amplitude) + " m, " + fmt(c.sine.frequency_hz) +
+                    " Hz), last 0.2 s";
         fig.panel_height = 230;
         for (std::size_t k = 0; k < std::min<std::size_t>(2, outputs.size()); ++k) {
           Panel p{c.outputs[k], "time [s]", c.outputs[k], false, false, {}};
@@ -655,18 +721,24 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       }
       // Output PSD of the headline at the top speed, first class.
       {
-        const Built und = build(with_road(undamped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
-        const Built dam = build(with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
+        const Built und = build(
+            with_road(undamped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
+        const Built dam =
+            build(with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
         std::vector<double> f;
-        for (int k = 0; k <= 500; ++k) f.push_back(0.1 * std::pow(2000.0, k / 500.0));  // 0.1 to 200 Hz
+        for (int k = 0; k <= 500; ++k)
+          f.push_back(0.1 * std::pow(2000.0, k / 500.0));  // 0.1 to 200 Hz
         RoadCase rcase;
         rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
         Figure fig;
-        fig.title = std::string("PSD of ") + c.outputs.front() + ", class " + c.random.classes.front() + " at " +
-                    kmh(c.random.speeds.back()) + " km/h (ISO band)";
+        fig.title = std::string("PSD of ") + c.outputs.front() + ", class " +
+                    c.random.classes.front() + " at " + kmh(c.random.speeds.back()) +
+                    " km/h (ISO band)";
         Panel p{"", "frequency [Hz]", "PSD [(m/s^2)^2/Hz]", true, true, {}};
-        p.series.push_back({"undamped", f, random_road_rms(und.model, und.system, rcase, f).psd[headline]});
-        p.series.push_back({"damped", f, random_road_rms(dam.model, dam.system, rcase, f).psd[headline]});
+        p.series.push_back(
+            {"undamped", f, random_road_rms(und.model, und.system, rcase, f).psd[headline]});
+        p.series.push_back(
+            {"damped", f, random_road_rms(dam.model, dam.system, rcase, f).psd[headline]});
         fig.panels.push_back(p);
         out.draw("psd.svg", fig);
         figures.push_back("psd.svg");
@@ -678,24 +750,34 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     std::ostringstream r;
     const auto& sim = c.spec.simulation;
     r << "# " << c.name << ": flexible truck chassis on ISO 8608 roads\n\n";
-    r << "Generated by `bgsim study` from `" << c.spec_path.filename().string() << "` in " << fixed(seconds, 2) << " s on "
-      << jobs << " thread" << (jobs == 1 ? "" : "s") << ". The physics, the readings of the paper and the comparison are "
+    r << "Generated by `bgsim study` from `" << c.spec_path.filename().string() << "` in "
+      << fixed(seconds, 2) << " s on " << jobs << " thread" << (jobs == 1 ? "" : "s")
+      << ". The physics, the readings of the paper and the comparison are "
       << "explained in `docs/truck-study.md`; every number below is computed, none is copied.\n\n";
     r << "## Model\n\n";
-    r << "- Beam: free-free " << bondgraph::to_string(c.spec.beam.theory) << ", L = " << fmt(c.spec.beam.length) << " m, M = "
-      << fmt(c.spec.beam.mass) << " kg, J = " << fmt(c.spec.pitch_inertia) << " kg m², EI = " << fmt(c.spec.beam.EI)
+    r << "- Beam: free-free " << bondgraph::to_string(c.spec.beam.theory)
+      << ", L = " << fmt(c.spec.beam.length) << " m, M = " << fmt(c.spec.beam.mass)
+      << " kg, J = " << fmt(c.spec.pitch_inertia) << " kg m², EI = " << fmt(c.spec.beam.EI)
       << " N m², " << c.spec.modes << " flexible modes.\n";
     r << "- Suspensions:";
-    for (const auto& s : c.spec.suspensions) r << " " << s.name << " at " << fmt(s.x) << " m (k " << fmt(s.k) << " N/m, c " << fmt(s.c) << " N s/m);";
-    r << " road velocity straight into spring and damper (paper Eqs. 31–32) unless the spec adds a wheel and tyre.\n";
-    r << "- Undamped: η = " << fmt(c.spec.damping.eta) << " s. Damped: η = " << fmt(damped_spec.damping.eta, 6) << " s";
-    if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1) r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
+    for (const auto& s : c.spec.suspensions)
+      r << " " << s.name << " at " << fmt(s.x) << " m (k " << fmt(s.k) << " N/m, c " << fmt(s.c)
+        << " N s/m);";
+    r << " road velocity straight into spring and damper (paper Eqs. 31–32) unless the spec adds a "
+         "wheel and tyre.\n";
+    r << "- Undamped: η = " << fmt(c.spec.damping.eta)
+      << " s. Damped: η = " << fmt(damped_spec.damping.eta, 6) << " s";
+    if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1)
+      r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
     r << "; ζ_n = η ω_n / 2.\n";
-    r << "- Solver " << sim.solver << ", rtol " << fmt(sim.rtol) << ", atol " << fmt(sim.atol) << "; the time-domain runs start from rest (zero initial state), as the paper's.\n";
-    r << "- Models: [model-undamped.bg](model-undamped.bg), [model-damped.bg](model-damped.bg).\n\n";
+    r << "- Solver " << sim.solver << ", rtol " << fmt(sim.rtol) << ", atol " << fmt(sim.atol)
+      << "; the time-domain runs start from rest (zero initial state), as the paper's.\n";
+    r << "- Models: [model-undamped.bg](model-undamped.bg), "
+         "[model-damped.bg](model-damped.bg).\n\n";
 
     r << "## Modes\n\n";
-    r << "| mode (dominant state) | bare beam f_n [Hz] | on suspensions, undamped: f_n [Hz] (ζ) | damped: f_n [Hz] (ζ) | paper [Hz] |\n"
+    r << "| mode (dominant state) | bare beam f_n [Hz] | on suspensions, undamped: f_n [Hz] (ζ) | "
+         "damped: f_n [Hz] (ζ) | paper [Hz] |\n"
          "|---|---|---|---|---|\n";
     const std::vector<std::string> paper_modes = {"34.4", "86.89", "174.8"};
     for (const auto& mu : modes_undamped.modes) {
@@ -704,44 +786,66 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       int n = 0;
       if (state.rfind("p_mode", 0) == 0) n = std::atoi(state.c_str() + 6);
       r << "| " << state << " | "
-        << (n >= 1 && static_cast<std::size_t>(n) <= beam.modes().size() ? fixed(beam.modes()[static_cast<std::size_t>(n - 1)].frequency_hz(), 3) : "—")
-        << " | " << fixed(mu.natural_frequency_hz, 3) << " (" << fixed(mu.damping_ratio, 4) << ") | ";
+        << (n >= 1 && static_cast<std::size_t>(n) <= beam.modes().size()
+                ? fixed(beam.modes()[static_cast<std::size_t>(n - 1)].frequency_hz(), 3)
+                : "—")
+        << " | " << fixed(mu.natural_frequency_hz, 3) << " (" << fixed(mu.damping_ratio, 4)
+        << ") | ";
       for (const auto& md : modes_damped.modes) {
         if (probe_damped.system.states()[md.dominant_state].name == state) {
           r << fixed(md.natural_frequency_hz, 3) << " (" << fixed(md.damping_ratio, 4) << ")";
           break;
         }
       }
-      r << " | " << (n >= 1 && static_cast<std::size_t>(n) <= paper_modes.size() ? paper_modes[static_cast<std::size_t>(n - 1)] : "—") << " |\n";
+      r << " | "
+        << (n >= 1 && static_cast<std::size_t>(n) <= paper_modes.size()
+                ? paper_modes[static_cast<std::size_t>(n - 1)]
+                : "—")
+        << " |\n";
     }
-    r << "\nThe dominant state of each mode is in [modes.csv](modes.csv). The paper's frequencies do not follow from its "
+    r << "\nThe dominant state of each mode is in [modes.csv](modes.csv). The paper's frequencies "
+         "do not follow from its "
          "Table 1 (see docs/truck-study.md).\n\n";
 
     if (!sine.empty()) {
       r << "## Sine test (paper Eqs. 39–40)\n\n";
-      r << "Road height A(1 − cos ωt) under the front axle, A = " << fmt(c.sine.amplitude) << " m, ω = 2π·" << fmt(c.sine.frequency_hz)
-        << " rad/s, the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; " << fmt(c.sine.t_end)
+      r << "Road height A(1 − cos ωt) under the front axle, A = " << fmt(c.sine.amplitude)
+        << " m, ω = 2π·" << fmt(c.sine.frequency_hz)
+        << " rad/s, the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; "
+        << fmt(c.sine.t_end)
         << " s from rest; RMS and peak over the second half (steady state).\n\n";
-      r << "| output | undamped RMS | damped RMS | reduction | undamped peak | damped peak | reduction |\n|---|---|---|---|---|---|---|\n";
+      r << "| output | undamped RMS | damped RMS | reduction | undamped peak | damped peak | "
+           "reduction |\n|---|---|---|---|---|---|---|\n";
       for (std::size_t k = 0; k < outputs.size(); ++k) {
         const TimeRun& u = sine[0].run;
         const TimeRun& d = sine[1].run;
-        r << "| " << c.outputs[k] << " | " << fmt(u.rms[k]) << " | " << fmt(d.rms[k]) << " | " << fixed(reduction_percent(u.rms[k], d.rms[k]), 1)
-          << " % | " << fmt(u.peak[k]) << " | " << fmt(d.peak[k]) << " | " << fixed(reduction_percent(u.peak[k], d.peak[k]), 1) << " % |\n";
+        r << "| " << c.outputs[k] << " | " << fmt(u.rms[k]) << " | " << fmt(d.rms[k]) << " | "
+          << fixed(reduction_percent(u.rms[k], d.rms[k]), 1) << " % | " << fmt(u.peak[k]) << " | "
+          << fmt(d.peak[k]) << " | " << fixed(reduction_percent(u.peak[k], d.peak[k]), 1)
+          << " % |\n";
       }
-      r << "\nThe paper reports 12–15 % lower vertical and up to 20 % lower pitch acceleration with damping, at 0.8 m/s² undamped.\n\n";
+      r << "\nThe paper reports 12–15 % lower vertical and up to 20 % lower pitch acceleration "
+           "with damping, at 0.8 m/s² undamped.\n\n";
     }
 
     r << "## Random roads: RMS " << c.outputs.front() << " [m/s²]\n\n";
     r << "ISO 8608 by harmonic superposition (paper Eq. 49), convention '"
-      << (c.random.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper (class upper bound)" : "mean") << "', road length "
-      << fmt(c.random.road.length_m) << " m, " << c.random.road.harmonics << " harmonics (band " << fmt(1.0 / c.random.road.length_m) << "–"
-      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m), seed " << c.random.road.seed
-      << ". Time domain: " << fmt(c.random.t_end) << " s from rest (the paper's runs)";
-    if (c.random.long_t_end > 0.0) r << " and " << fmt(c.random.long_t_end) << " s with the first " << fmt(c.random.long_settle) << " s left out";
-    r << ". Spectral: the exact stationary RMS over the same band from H(jω), the road PSD and the axle delay; "
+      << (c.random.road.convention == bondgraph::RoadSpec::Convention::kPaper
+              ? "paper (class upper bound)"
+              : "mean")
+      << "', road length " << fmt(c.random.road.length_m) << " m, " << c.random.road.harmonics
+      << " harmonics (band " << fmt(1.0 / c.random.road.length_m) << "–"
+      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m), seed "
+      << c.random.road.seed << ". Time domain: " << fmt(c.random.t_end)
+      << " s from rest (the paper's runs)";
+    if (c.random.long_t_end > 0.0)
+      r << " and " << fmt(c.random.long_t_end) << " s with the first " << fmt(c.random.long_settle)
+        << " s left out";
+    r << ". Spectral: the exact stationary RMS over the same band from H(jω), the road PSD and the "
+         "axle delay; "
          "harmonic: the exact steady state of this very road (sum over its harmonics).\n\n";
-    r << "| class | km/h | undamped 10 s | damped 10 s | reduction | undamped long | undamped spectral | undamped harmonic | damped spectral | reduction (spectral) |\n"
+    r << "| class | km/h | undamped 10 s | damped 10 s | reduction | undamped long | undamped "
+         "spectral | undamped harmonic | damped spectral | reduction (spectral) |\n"
          "|---|---|---|---|---|---|---|---|---|---|\n";
     auto find_case = [&](char cls, double v, bool damped) -> const RandomCase& {
       for (const RandomCase& rc : grid) {
@@ -753,64 +857,80 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       for (double v : c.random.speeds) {
         const RandomCase& u = find_case(cls, v, false);
         const RandomCase& d = find_case(cls, v, true);
-        r << "| " << cls << " | " << kmh(v) << " | " << fixed(u.paper.rms[0], 4) << " | " << fixed(d.paper.rms[0], 4) << " | "
+        r << "| " << cls << " | " << kmh(v) << " | " << fixed(u.paper.rms[0], 4) << " | "
+          << fixed(d.paper.rms[0], 4) << " | "
           << fixed(reduction_percent(u.paper.rms[0], d.paper.rms[0]), 1) << " % | "
-          << (u.longer.rms.empty() ? "—" : fixed(u.longer.rms[0], 4)) << " | " << fixed(u.spectral[0], 4) << " | "
-          << fixed(u.harmonic[0], 4) << " | " << fixed(d.spectral[0], 4) << " | "
+          << (u.longer.rms.empty() ? "—" : fixed(u.longer.rms[0], 4)) << " | "
+          << fixed(u.spectral[0], 4) << " | " << fixed(u.harmonic[0], 4) << " | "
+          << fixed(d.spectral[0], 4) << " | "
           << fixed(reduction_percent(u.spectral[0], d.spectral[0]), 1) << " % |\n";
       }
     }
-    r << "\nPaper (Fig. 11, class A = H1): 0.25 m/s² at 40 km/h and 0.65 at 100 km/h undamped, 0.22 and 0.58 damped; damping lowers the "
+    r << "\nPaper (Fig. 11, class A = H1): 0.25 m/s² at 40 km/h and 0.65 at 100 km/h undamped, "
+         "0.22 and 0.58 damped; damping lowers the "
          "peak by about 10, 5, 7, 5 % on classes A, B, C, D.\n\n";
 
     // Trends, computed.
     bool rises_speed = true, rises_class = true;
     for (char cls : c.random.classes) {
       for (std::size_t i = 1; i < c.random.speeds.size(); ++i) {
-        rises_speed = rises_speed && find_case(cls, c.random.speeds[i], false).spectral[0] > find_case(cls, c.random.speeds[i - 1], false).spectral[0];
+        rises_speed = rises_speed && find_case(cls, c.random.speeds[i], false).spectral[0] >
+                                         find_case(cls, c.random.speeds[i - 1], false).spectral[0];
       }
     }
     for (std::size_t i = 1; i < c.random.classes.size(); ++i) {
       for (double v : c.random.speeds) {
-        rises_class = rises_class && find_case(c.random.classes[i], v, false).spectral[0] > find_case(c.random.classes[i - 1], v, false).spectral[0];
+        rises_class = rises_class && find_case(c.random.classes[i], v, false).spectral[0] >
+                                         find_case(c.random.classes[i - 1], v, false).spectral[0];
       }
     }
-    r << "Trends (spectral, undamped): RMS " << (rises_speed ? "rises" : "does NOT always rise") << " with speed in every class; "
-      << (rises_class ? "rises" : "does NOT always rise") << " with the class at every speed (by 2× per class: Gd(n0) quadruples).\n\n";
+    r << "Trends (spectral, undamped): RMS " << (rises_speed ? "rises" : "does NOT always rise")
+      << " with speed in every class; " << (rises_class ? "rises" : "does NOT always rise")
+      << " with the class at every speed (by 2× per class: Gd(n0) quadruples).\n\n";
 
     r << "### Flexible modes and the band\n\n";
-    r << "| class | km/h | output | undamped spectral | damped spectral | reduction | undamped, ISO band | damped, ISO band | reduction |\n|---|---|---|---|---|---|---|---|---|\n";
+    r << "| class | km/h | output | undamped spectral | damped spectral | reduction | undamped, "
+         "ISO band | damped, ISO band | reduction |\n|---|---|---|---|---|---|---|---|---|\n";
     for (char cls : {c.random.classes.front()}) {
       for (double v : {c.random.speeds.front(), c.random.speeds.back()}) {
         const RandomCase& u = find_case(cls, v, false);
         const RandomCase& d = find_case(cls, v, true);
         for (std::size_t k = 0; k < outputs.size(); ++k) {
-          r << "| " << cls << " | " << kmh(v) << " | " << c.outputs[k] << " | " << fmt(u.spectral[k]) << " | " << fmt(d.spectral[k]) << " | "
-            << fixed(reduction_percent(u.spectral[k], d.spectral[k]), 1) << " % | " << fmt(u.wide[k]) << " | " << fmt(d.wide[k]) << " | "
+          r << "| " << cls << " | " << kmh(v) << " | " << c.outputs[k] << " | "
+            << fmt(u.spectral[k]) << " | " << fmt(d.spectral[k]) << " | "
+            << fixed(reduction_percent(u.spectral[k], d.spectral[k]), 1) << " % | "
+            << fmt(u.wide[k]) << " | " << fmt(d.wide[k]) << " | "
             << fixed(reduction_percent(u.wide[k], d.wide[k]), 1) << " % |\n";
         }
       }
     }
-    r << "\nThe paper's road (" << c.random.road.harmonics << " harmonics over " << fmt(c.random.road.length_m) << " m) stops at "
+    r << "\nThe paper's road (" << c.random.road.harmonics << " harmonics over "
+      << fmt(c.random.road.length_m) << " m) stops at "
       << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m, i.e. "
-      << fmt(c.random.road.harmonics / c.random.road.length_m * c.random.speeds.back(), 3) << " Hz at " << kmh(c.random.speeds.back())
-      << " km/h, below the first flexible mode; structural damping can then act only through the modes' off-resonance response. "
-         "The ISO classification band (to " << fmt(c.random.wide_n_max) << " cycles/m) reaches the flexible modes.\n\n";
+      << fmt(c.random.road.harmonics / c.random.road.length_m * c.random.speeds.back(), 3)
+      << " Hz at " << kmh(c.random.speeds.back())
+      << " km/h, below the first flexible mode; structural damping can then act only through the "
+         "modes' off-resonance response. "
+         "The ISO classification band (to "
+      << fmt(c.random.wide_n_max) << " cycles/m) reaches the flexible modes.\n\n";
 
     r << "## Ride comfort (ISO 2631-1, Wk), beyond the paper\n\n";
-    r << "| class | km/h | output | undamped a_w | comfort | damped a_w | undamped a_w, ISO band | comfort (ISO band) |\n|---|---|---|---|---|---|---|---|\n";
+    r << "| class | km/h | output | undamped a_w | comfort | damped a_w | undamped a_w, ISO band | "
+         "comfort (ISO band) |\n|---|---|---|---|---|---|---|---|\n";
     for (char cls : c.random.classes) {
       for (double v : c.random.speeds) {
         const RandomCase& u = find_case(cls, v, false);
         const RandomCase& d = find_case(cls, v, true);
         for (std::size_t k = 0; k < comfort.size(); ++k) {
-          r << "| " << cls << " | " << kmh(v) << " | " << c.comfort_outputs[k] << " | " << fixed(u.weighted[k], 3) << " | "
-            << bondgraph::comfort_reaction(u.weighted[k]) << " | " << fixed(d.weighted[k], 3) << " | " << fixed(u.weighted_wide[k], 3)
-            << " | " << bondgraph::comfort_reaction(u.weighted_wide[k]) << " |\n";
+          r << "| " << cls << " | " << kmh(v) << " | " << c.comfort_outputs[k] << " | "
+            << fixed(u.weighted[k], 3) << " | " << bondgraph::comfort_reaction(u.weighted[k])
+            << " | " << fixed(d.weighted[k], 3) << " | " << fixed(u.weighted_wide[k], 3) << " | "
+            << bondgraph::comfort_reaction(u.weighted_wide[k]) << " |\n";
         }
       }
     }
-    r << "\n## Damping sweep (spectral, " << c.outputs.front() << " at " << kmh(c.random.speeds.back()) << " km/h), beyond the paper\n\n";
+    r << "\n## Damping sweep (spectral, " << c.outputs.front() << " at "
+      << kmh(c.random.speeds.back()) << " km/h), beyond the paper\n\n";
     r << "| ζ₁ | η [s] |";
     for (char cls : c.random.classes) r << " class " << cls << " | class " << cls << ", ISO band |";
     r << "\n|---|---|";
@@ -818,20 +938,27 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     r << "\n";
     for (const SweepRow& s : sweep) {
       r << "| " << fmt(s.zeta1) << " | " << fmt(s.eta, 4) << " |";
-      for (std::size_t i = 0; i < s.rms.size(); ++i) r << " " << fixed(s.rms[i], 4) << " | " << fixed(s.wide[i], 4) << " |";
+      for (std::size_t i = 0; i < s.rms.size(); ++i)
+        r << " " << fixed(s.rms[i], 4) << " | " << fixed(s.wide[i], 4) << " |";
       r << "\n";
     }
     r << "\n## Files\n\n";
-    r << "- [random_grid.csv](random_grid.csv): every output, class, speed and damping: RMS and peak of the 10 s run, RMS of the long run, spectral, harmonic and ISO-band RMS\n";
-    r << "- [comfort.csv](comfort.csv), [modes.csv](modes.csv), [damping_sweep.csv](damping_sweep.csv)";
+    r << "- [random_grid.csv](random_grid.csv): every output, class, speed and damping: RMS and "
+         "peak of the 10 s run, RMS of the long run, spectral, harmonic and ISO-band RMS\n";
+    r << "- [comfort.csv](comfort.csv), [modes.csv](modes.csv), "
+         "[damping_sweep.csv](damping_sweep.csv)";
     if (!sine.empty()) r << ", [sine.csv](sine.csv)";
     r << "\n";
     for (const std::string& f : figures) r << "- ![" << f << "](" << f << ")\n";
     if (failed) {
       r << "\n**Some simulations failed:**\n";
       for (const RandomCase& rc : grid) {
-        if (!rc.paper.ok) r << "- class " << rc.road_class << " " << kmh(rc.speed) << " km/h: " << rc.paper.message << "\n";
-        if (!rc.longer.ok) r << "- class " << rc.road_class << " " << kmh(rc.speed) << " km/h (long): " << rc.longer.message << "\n";
+        if (!rc.paper.ok)
+          r << "- class " << rc.road_class << " " << kmh(rc.speed) << " km/h: " << rc.paper.message
+            << "\n";
+        if (!rc.longer.ok)
+          r << "- class " << rc.road_class << " " << kmh(rc.speed)
+            << " km/h (long): " << rc.longer.message << "\n";
       }
     }
     out.write("report.md", r.str());
@@ -851,9 +978,11 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   std::filesystem::remove_all(old, ec);
 
   // Summary on stdout.
-  std::printf("%s: %zu time-domain runs and %zu spectral cases in %.2f s on %u threads -> %s/report.md\n", c.name.c_str(),
-              tasks.size(), grid.size(), seconds, jobs, target.string().c_str());
-  std::printf("  RMS %s [m/s^2] undamped/damped: 10 s time domain (spectral)\n", c.outputs.front().c_str());
+  std::printf(
+      "%s: %zu time-domain runs and %zu spectral cases in %.2f s on %u threads -> %s/report.md\n",
+      c.name.c_str(), tasks.size(), grid.size(), seconds, jobs, target.string().c_str());
+  std::printf("  RMS %s [m/s^2] undamped/damped: 10 s time domain (spectral)\n",
+              c.outputs.front().c_str());
   for (char cls : c.random.classes) {
     std::printf("  class %c:", cls);
     for (double v : c.random.speeds) {
@@ -862,7 +991,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       for (const RandomCase& rc : grid) {
         if (rc.road_class == cls && rc.speed == v) (rc.damped ? d : u) = &rc;
       }
-      std::printf("  %s km/h %.3f/%.3f (%.3f/%.3f)", kmh(v).c_str(), u->paper.rms[0], d->paper.rms[0], u->spectral[0], d->spectral[0]);
+      std::printf("  %s km/h %.3f/%.3f (%.3f/%.3f)", kmh(v).c_str(), u->paper.rms[0],
+                  d->paper.rms[0], u->spectral[0], d->spectral[0]);
     }
     std::printf("\n");
   }

@@ -15,7 +15,8 @@ struct StudyConfig {
   std::filesystem::path spec_path;  ///< the truck spec, relative to the study file
   bondgraph::TruckSpec spec;
   bondgraph::TruckSpec::Damping damped;  ///< the "with internal damping" case
-  std::vector<double> damping_sweep_zeta1 = {0.01, 0.02, 0.05, 0.1};  ///< spectral only, beyond the paper
+  std::vector<double> damping_sweep_zeta1 = {0.01, 0.02, 0.05,
+                                             0.1};  ///< spectral only, beyond the paper
 
   struct Sine {
     bool enabled = true;
@@ -29,19 +30,20 @@ struct StudyConfig {
   struct Random {
     std::vector<char> classes = {'A', 'B', 'C', 'D'};
     std::vector<double> speeds = {40 / 3.6, 60 / 3.6, 80 / 3.6, 90 / 3.6, 100 / 3.6};  ///< [m/s]
-    bondgraph::RoadSpec road;    ///< convention, length, harmonics, seed (class set per case)
-    double t_end = 10.0;         ///< [s] the paper's run, from zero initial conditions
-    double dt = 1e-3;            ///< [s]
-    double long_t_end = 100.0;   ///< [s] a longer run; 0 skips it
-    double long_settle = 10.0;   ///< [s] the start of the long run left out of its RMS
-    double long_dt = 2e-3;       ///< [s]
-    double wide_n_min = 0.011;   ///< [cycles/m] the ISO classification band, beyond the paper's
+    bondgraph::RoadSpec road;   ///< convention, length, harmonics, seed (class set per case)
+    double t_end = 10.0;        ///< [s] the paper's run, from zero initial conditions
+    double dt = 1e-3;           ///< [s]
+    double long_t_end = 100.0;  ///< [s] a longer run; 0 skips it
+    double long_settle = 10.0;  ///< [s] the start of the long run left out of its RMS
+    double long_dt = 2e-3;      ///< [s]
+    double wide_n_min = 0.011;  ///< [cycles/m] the ISO classification band, beyond the paper's
     double wide_n_max = 2.83;
   } random;
 
   /// Outputs reported (model output names); the first is the headline (the paper's CG
   /// acceleration).
-  std::vector<std::string> outputs = {"cg.acc", "pitch.acc", "cab.acc", "mode1.acc", "mode2.acc", "mode3.acc"};
+  std::vector<std::string> outputs = {"cg.acc",    "pitch.acc", "cab.acc",
+                                      "mode1.acc", "mode2.acc", "mode3.acc"};
   /// Outputs given an ISO 2631-1 Wk weighted RMS and comfort reaction.
   std::vector<std::string> comfort_outputs = {"cg.acc", "cab.acc"};
   bool plots = true;
@@ -52,8 +54,8 @@ StudyConfig load_study(const std::filesystem::path& path);
 
 struct StudyOptions {
   std::filesystem::path output_dir;
-  unsigned jobs = 0;       ///< 0: every core
-  bool progress = true;    ///< a progress bar, only when stderr is a terminal
+  unsigned jobs = 0;     ///< 0: every core
+  bool progress = true;  ///< a progress bar, only when stderr is a terminal
 };
 
 /// Runs the study and writes its folder atomically (built beside it, renamed into place).

@@ -103,9 +103,11 @@ struct RoadExcitation {
   std::vector<ExcitationChannel> channels;  ///< one per road-driven input
   std::vector<std::string> other_inputs;    ///< inputs not driven by the road (constant loads, ...)
 };
-/// Throws Error when the model has no iso8608 input or more than one, or an input uses the road
-/// in a way that is not a delay or a rate of it (a sum, a product, a function).
-[[nodiscard]] RoadExcitation road_excitation(const Model& model, const EquationSystem& system);
+/// `base` names the excitation signal; empty means the model's one iso8608 road. Throws Error when
+/// there is no such signal (or more than one road), or an input uses it in a way that is not a
+/// delay or a rate of it (a sum, a product, a function).
+[[nodiscard]] RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
+                                             const std::string& base = {});
 
 /// Reads and parses the model file `path`.
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,
