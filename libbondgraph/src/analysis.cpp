@@ -261,7 +261,9 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   if (!options.psd_frequencies.empty()) {
     result.psd.assign(static_cast<std::size_t>(outputs), std::vector<double>(options.psd_frequencies.size()));
     for (std::size_t k = 0; k < options.psd_frequencies.size(); ++k) {
-      const Eigen::VectorXd v = integrand(options.psd_frequencies[k]);
+      const double f = options.psd_frequencies[k];
+      if (f < options.f_min || f > options.f_max) continue;  // outside the band: zero
+      const Eigen::VectorXd v = integrand(f);
       for (Eigen::Index i = 0; i < outputs; ++i) result.psd[static_cast<std::size_t>(i)][k] = v(i);
     }
   }

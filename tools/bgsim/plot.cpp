@@ -59,7 +59,7 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
   std::string s;
   s += "set terminal " + terminal + "\n";
   s += "set output " + quoted(target.string()) + "\n";
-  s += "set grid\nset key top right\nset mxtics\n";
+  s += "set grid\nset key top right opaque\nset mxtics\n";
   // The data travel inside the script as datablocks: one file, nothing to clean up but it.
   std::size_t block = 0;
   char buf[64];
@@ -81,8 +81,8 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
   for (const Panel& p : figure.panels) {
     s += "set title " + quoted(p.title) + "\n";
     s += "set xlabel " + quoted(p.x_label) + "\nset ylabel " + quoted(p.y_label) + "\n";
-    s += p.log_x ? "set logscale x\n" : "unset logscale x\n";
-    s += p.log_y ? "set logscale y\n" : "unset logscale y\n";
+    s += p.log_x ? "set logscale x\nset format x '%g'\n" : "unset logscale x\nset format x '% h'\n";
+    s += p.log_y ? "set logscale y\nset format y '10^{%L}'\n" : "unset logscale y\nset format y '% h'\n";
     s += "plot ";
     for (std::size_t k = 0; k < p.series.size(); ++k) {
       if (k != 0) s += ", ";

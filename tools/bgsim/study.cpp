@@ -114,7 +114,7 @@ StudyConfig load_study(const std::filesystem::path& path) {
   StudyConfig c;
   check_keys(j, file,
              {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs",
-              "comfort_outputs", "plots", "description"});
+              "comfort_outputs", "plots", "plot_format", "description"});
   if (!j.contains("spec") || !j.at("spec").is_string())
     throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
   c.name = j.value("name", path.stem().string());
@@ -203,6 +203,10 @@ StudyConfig load_study(const std::filesystem::path& path) {
   c.outputs = strings(j, "outputs", file, c.outputs);
   c.comfort_outputs = strings(j, "comfort_outputs", file, c.comfort_outputs);
   c.plots = j.value("plots", true);
+  c.plot_format = j.value("plot_format", std::string("svg"));
+  if (c.plot_format != "svg" && c.plot_format != "png" && c.plot_format != "pdf") {
+    throw Error(file + ".plot_format: expected 'svg', 'png' or 'pdf'");
+  }
   return c;
 }
 
@@ -619,6 +623,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 
     // Plots.
     std::vector<std::string> figures;
+    const std::string ext = "." + c.plot_format;
     if (c.plots) {
       // Road profiles per class, as time signals at each speed (the paper's Figs. 4-7).
       for (char cls : c.random.classes) {
@@ -637,7 +642,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           }
           fig.panels.push_back({"", "time [s]", "height [m]", false, false, {s}});
         }
-        const std::string name = std::string("road_class_") + cls + ".svg";
+        const std::string name = std::string("road_class_") + cls + ext;
         out.draw(name, fig);
         figures.push_back(name);
       }
@@ -667,7 +672,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           }
           fig.panels.push_back(p);
         }
-        const std::string name = band == 0 ? "rms_vs_speed.svg" : "rms_vs_speed_iso_band.svg";
+        const std::string name = std::string(band == 0 ? "rms_vs_speed" : "rms_vs_speed_iso_band") + ext;
         out.draw(name, fig);
         figures.push_back(name);
       }
@@ -695,8 +700,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
             p.series.push_back({"damped", damped->paper.time, damped->paper.series[k]});
           fig.panels.push_back(p);
         }
-        out.draw("acceleration_random.svg", fig);
-        figures.push_back("acceleration_random.svg");
+        out.draw("acceleration_random" + ext, fig);
+        figures.push_back("acceleration_random" + ext);
       }
       if (!sine.empty()) {
         Figure fig;
@@ -716,8 +721,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           }
           fig.panels.push_back(p);
         }
-        out.draw("acceleration_sine.svg", fig);
-        figures.push_back("acceleration_sine.svg");
+        out.draw("acceleration_sine" + ext, fig);
+        figures.push_back("acceleration_sine" + ext);
       }
       // Output PSD of the headline at the top speed, first class.
       {
@@ -740,8 +745,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         p.series.push_back(
             {"damped", f, random_road_rms(dam.model, dam.system, rcase, f).psd[headline]});
         fig.panels.push_back(p);
-        out.draw("psd.svg", fig);
-        figures.push_back("psd.svg");
+        out.draw("psd" + ext, fig);
+        figures.push_back("psd" + ext);
       }
     }
 
@@ -810,8 +815,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (!sine.empty()) {
       r << "## Sine test (paper Eqs. 39–40)\n\n";
       r << "Road height A(1 − cos ωt) under the front axle, A = " << fmt(c.sine.amplitude)
-        << " m, ω = 2π·" << fmt(c.sine.frequency_hz)
-        << " rad/s, the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; "
+        << " m, f = " << fmt(c.sine.frequency_hz) << " Hz (ω = 2πf = " << fmt(2.0 * std::numbers::pi * c.sine.frequency_hz)
+        << " rad/s), so the road velocity is Aω sin ωt; the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; "
         << fmt(c.sine.t_end)
         << " s from rest; RMS and peak over the second half (steady state).\n\n";
       r << "| output | undamped RMS | damped RMS | reduction | undamped peak | damped peak | "

@@ -47,6 +47,7 @@ struct StudyConfig {
   /// Outputs given an ISO 2631-1 Wk weighted RMS and comfort reaction.
   std::vector<std::string> comfort_outputs = {"cg.acc", "cab.acc"};
   bool plots = true;
+  std::string plot_format = "svg";  ///< "svg", "png" or "pdf"
 };
 
 /// Reads a study file. Throws bondgraph::Error naming the file and key for anything wrong.

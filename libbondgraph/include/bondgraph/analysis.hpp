@@ -77,7 +77,7 @@ struct SpectralOptions {
   double relative_tolerance = 1e-7;
   std::size_t max_intervals = 200000;  ///< refinement budget; exceeding it is an Error
   /// Also return the one-sided output PSDs at these frequencies [Hz] (weighted when a weighting
-  /// is set).
+  /// is set; zero outside the band).
   std::vector<double> psd_frequencies;
 };
 
