@@ -1,0 +1,83 @@
+// The truck study's cost: the paper's grid (classes A-D x 40-100 km/h x undamped/damped = 40
+// time-domain runs of 10 s, plus the spectral RMS, harmonic sum, ISO band and Wk weighting for
+// each), and its parts: one 10 s simulation, one spectral RMS.
+//
+//   build/release/tests/bench/truck_bench
+//
+// Issue target: the grid under 2 s on the 2-core machine.
+
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+#include <thread>
+
+#include "bondgraph/causality.hpp"
+#include "bondgraph/simulation.hpp"
+#include "bondgraph/truck.hpp"
+#include "linear_commands.hpp"
+#include "study.hpp"
+
+namespace {
+
+const std::filesystem::path kStudy = BONDGRAPH_SOURCE_DIR "/models/truck/paper-study.json";
+
+void BM_PaperGrid(benchmark::State& state) {
+  bgsim::StudyConfig c = bgsim::load_study(kStudy);
+  c.random.long_t_end = 0.0;  // the paper's grid only: 10 s runs
+  c.sine.enabled = false;
+  c.damping_sweep_zeta1.clear();
+  c.plots = false;
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "bondgraph-truck-bench";
+  bgsim::StudyOptions o;
+  o.output_dir = dir;
+  o.jobs = static_cast<unsigned>(state.range(0));
+  o.progress = false;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(bgsim::run_study(c, o));
+  }
+  std::filesystem::remove_all(dir);
+}
+BENCHMARK(BM_PaperGrid)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+struct Truck {
+  bondgraph::Model model;
+  bondgraph::EquationSystem system;
+};
+
+Truck paper_truck() {
+  bondgraph::TruckSpec spec = bondgraph::load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/paper.json");
+  bondgraph::SourceManager sources;
+  bondgraph::Model m = bondgraph::parse_model(bondgraph::generate_truck_model(spec), "paper.bg", sources);
+  bondgraph::DerivationOptions d;
+  d.outputs = m.outputs;
+  bondgraph::EquationSystem s = bondgraph::derive_equations(m.graph, bondgraph::assign_causality(m.graph), d);
+  return {std::move(m), std::move(s)};
+}
+
+void BM_Simulate10s(benchmark::State& state) {
+  const Truck t = paper_truck();
+  const bondgraph::InputFunction inputs = bondgraph::signal_inputs(t.model, t.system);
+  bondgraph::SimulationOptions o;
+  o.t_end = 10.0;
+  o.dt = 1e-3;
+  long steps = 0;
+  for (auto _ : state) {
+    const bondgraph::SimulationResult r = bondgraph::simulate(t.system, inputs, o);
+    steps = r.statistics.steps;
+    benchmark::DoNotOptimize(r.columns.data());
+  }
+  state.counters["steps"] = static_cast<double>(steps);
+}
+BENCHMARK(BM_Simulate10s)->Unit(benchmark::kMillisecond);
+
+void BM_SpectralRms(benchmark::State& state) {
+  const Truck t = paper_truck();
+  bgsim::RoadCase c;
+  if (state.range(0) == 1) c.band = std::pair{0.011, 2.83};
+  for (auto _ : state) benchmark::DoNotOptimize(bgsim::random_road_rms(t.model, t.system, c).rms.data());
+}
+BENCHMARK(BM_SpectralRms)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
