@@ -34,10 +34,14 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
   if (solver.info() != Eigen::Success) throw Error("error: the eigenvalues of A did not converge");
   const Eigen::VectorXcd& lambda = solver.eigenvalues();
   const double scale = std::max(1.0, lambda.cwiseAbs().maxCoeff());
+  const bool weighted = options.state_weights.size() == n;
   for (Eigen::Index i = 0; i < n; ++i) {
     const Complex l = lambda(i);
     const double magnitude = std::abs(l);
-    const bool pair = std::abs(l.imag()) > 1e-12 * std::max(magnitude, 1e-300);
+    const bool zero = magnitude <= options.zero_tolerance * scale;
+    // A multiple zero eigenvalue may come out as a tiny complex pair: zeros count with their
+    // multiplicity, so they are recognised before pairs are halved.
+    const bool pair = !zero && std::abs(l.imag()) > 1e-12 * std::max(magnitude, 1e-300);
     if (pair && l.imag() < 0.0) continue;  // keep the upper member of each pair
     Mode mode;
     mode.eigenvalue = pair ? l : Complex(l.real(), 0.0);
@@ -48,14 +52,42 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
     mode.vector = solver.eigenvectors().col(i);
     Eigen::Index k = 0;
     mode.vector.cwiseAbs().maxCoeff(&k);
+    mode.vector /= mode.vector(k);  // largest component 1
+    if (weighted && !zero) {
+      // The first state holding at least 90 % of the largest energy share: a momentum and its
+      // displacement share an oscillation's energy equally, and the momentum comes first. Zero
+      // modes (integrators, rigid motion) keep the unweighted choice: their states store nothing.
+      const Eigen::VectorXd energy = options.state_weights.cwiseProduct(mode.vector.cwiseAbs2());
+      const double top = energy.maxCoeff();
+      if (top > 0.0) {
+        for (Eigen::Index i2 = 0; i2 < n; ++i2) {
+          if (energy(i2) >= 0.9 * top) {
+            k = i2;
+            break;
+          }
+        }
+      }
+    }
     mode.dominant_state = static_cast<std::size_t>(k);
-    mode.vector /= mode.vector(k);
-    if (magnitude <= options.zero_tolerance * scale) {
+    if (zero) {
       mode.eigenvalue = 0.0;
       mode.natural_frequency_hz = mode.damped_frequency_hz = mode.damping_ratio = 0.0;
       result.zero_modes.push_back(std::move(mode));
     } else {
       result.modes.push_back(std::move(mode));
+    }
+  }
+  // A multiple zero eigenvalue has a whole eigenspace, and the solver's basis vectors for it can
+  // share their largest component; name distinct states, each vector's largest not yet named.
+  std::vector<bool> named(static_cast<std::size_t>(n), false);
+  for (Mode& z : result.zero_modes) {
+    Eigen::Index best = -1;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (!named[static_cast<std::size_t>(i)] && (best < 0 || std::abs(z.vector(i)) > std::abs(z.vector(best)))) best = i;
+    }
+    if (best >= 0) {
+      z.dominant_state = static_cast<std::size_t>(best);
+      named[static_cast<std::size_t>(best)] = true;
     }
   }
   std::stable_sort(result.modes.begin(), result.modes.end(), [](const Mode& a, const Mode& b) {
@@ -65,7 +97,32 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
   return result;
 }
 
-FrequencyResponse::FrequencyResponse(const LinearModel& model) : model_(model) {}
+Eigen::VectorXd storage_weights(const EquationSystem& system) {
+  const auto n = static_cast<Eigen::Index>(system.states().size());
+  Eigen::VectorXd w(n);
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    x(i) = 1.0;
+    w(i) = 2.0 * system.stored_energy(x);  // H = ½ w x² for a linear law
+    x(i) = 0.0;
+  }
+  return w;
+}
+
+FrequencyResponse::FrequencyResponse(const LinearModel& model)
+    : model_(model),
+      dense_(model.A.rows() == model.A_sparse.rows()),
+      b_(model.B_sparse.cast<Complex>()),
+      c_(model.C_sparse.cast<Complex>()),
+      d_(model.D_sparse.cast<Complex>()),
+      f_(model.F_sparse.cast<Complex>()),
+      g_(model.G_sparse.cast<Complex>()) {
+  if (dense_ && model.A.rows() > 0) {
+    a_ = model.A.cast<Complex>();
+    const Eigen::EigenSolver<Eigen::MatrixXd> solver(model.A, false);
+    if (solver.info() == Eigen::Success) poles_ = solver.eigenvalues();
+  }
+}
 
 std::size_t FrequencyResponse::outputs() const { return static_cast<std::size_t>(model_.C_sparse.rows()); }
 std::size_t FrequencyResponse::inputs() const { return static_cast<std::size_t>(model_.B_sparse.cols()); }
@@ -77,22 +134,25 @@ Eigen::VectorXcd FrequencyResponse::response(double frequency_hz, const Eigen::V
                 std::to_string(model_.B_sparse.cols()) + " inputs");
   }
   const Complex s(0.0, kTwoPi * frequency_hz);
-  const Eigen::SparseMatrix<Complex, Eigen::RowMajor> b = model_.B_sparse.cast<Complex>();
-  Eigen::VectorXcd rhs = b * input_phasor;
-  if (model_.F_sparse.nonZeros() != 0) rhs += s * (model_.F_sparse.cast<Complex>() * input_phasor);
-  Eigen::VectorXcd x(n);
   auto singular = [&]() {
     return Error("error: j2πf is an eigenvalue of A at f = " + std::to_string(frequency_hz) +
                  " Hz: the response is unbounded there");
   };
+  // On a pole (to rounding): an undamped mode driven at its frequency.
+  for (Eigen::Index i = 0; i < poles_.size(); ++i) {
+    if (std::abs(s - poles_(i)) <= 1e-12 * std::max(1.0, std::abs(poles_(i)))) throw singular();
+  }
+  Eigen::VectorXcd rhs = b_ * input_phasor;
+  if (f_.nonZeros() != 0) rhs += s * (f_ * input_phasor);
+  Eigen::VectorXcd x(n);
   if (n == 0) {
     x.resize(0);
-  } else if (model_.A.rows() == n) {
-    Eigen::MatrixXcd m = -model_.A.cast<Complex>();
+  } else if (dense_) {
+    // No condition-number test: the states' units (momenta and displacements) make the matrix
+    // badly scaled although the solve is accurate; a true pole was recognised above.
+    Eigen::MatrixXcd m = -a_;
     m.diagonal().array() += s;
-    const Eigen::PartialPivLU<Eigen::MatrixXcd> lu(m);
-    if (!(lu.rcond() > 1e-15)) throw singular();
-    x = lu.solve(rhs);
+    x = Eigen::PartialPivLU<Eigen::MatrixXcd>(m).solve(rhs);
   } else {
     Eigen::SparseMatrix<Complex> m = -model_.A_sparse.cast<Complex>();
     for (Eigen::Index i = 0; i < n; ++i) m.coeffRef(i, i) += s;
@@ -102,8 +162,9 @@ Eigen::VectorXcd FrequencyResponse::response(double frequency_hz, const Eigen::V
     if (lu.info() != Eigen::Success) throw singular();
     x = lu.solve(rhs);
   }
-  Eigen::VectorXcd y = model_.C_sparse.cast<Complex>() * x + model_.D_sparse.cast<Complex>() * input_phasor;
-  if (model_.G_sparse.nonZeros() != 0) y += s * (model_.G_sparse.cast<Complex>() * input_phasor);
+  if (!x.allFinite()) throw singular();
+  Eigen::VectorXcd y = c_ * x + d_ * input_phasor;
+  if (g_.nonZeros() != 0) y += s * (g_ * input_phasor);
   return y;
 }
 

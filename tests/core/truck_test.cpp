@@ -232,9 +232,9 @@ TEST_CASE("paper spec: normalisations 'length', 'mass', 'end' give the same eige
   for (std::size_t k = 1; k < built.size(); ++k) {
     INFO("normalisation ", to_string(built[k].spec.normalization));
     const ModalAnalysis ma = modal_analysis(built[k].system.linear());
-    // Two zero eigenvalues each (the displacement integrators), counted with multiplicity here:
-    // modal_analysis's zero_modes is not used for this (see the may_fail case below).
+    // Two zero eigenvalues each (the displacement integrators), counted with multiplicity.
     CHECK(zero_eigenvalues(built[k].system.linear()) == 2);
+    CHECK(ma.zero_modes.size() == 2);
     REQUIRE(ma.modes.size() == reference.modes.size());
     for (std::size_t i = 0; i < ma.modes.size(); ++i) {
       const std::complex<double> a = reference.modes[i].eigenvalue, e = ma.modes[i].eigenvalue;
@@ -259,11 +259,9 @@ TEST_CASE("paper spec: normalisations 'length', 'mass', 'end' give the same eige
   }
 }
 
-// modal_analysis drops the lower member of every complex pair before it tests for zero, so a
-// double zero eigenvalue that rounding returns as a tiny pair (±5.8e-14 i here) is one zero mode,
-// not two. Reported; remove may_fail once zero eigenvalues are counted with multiplicity.
-TEST_CASE("modal_analysis lists both zero eigenvalues of the paper model, 'mass' normalisation" *
-          doctest::may_fail()) {
+// A double zero eigenvalue that rounding returns as a tiny complex pair (±5.8e-14 i here) must
+// still count twice: zeros are recognised before pairs are halved.
+TEST_CASE("modal_analysis lists both zero eigenvalues of the paper model, 'mass' normalisation") {
   Json j = paper_spec();
   j["beam"]["normalization"] = "mass";
   const Built b = build(j);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <complex>
 #include <numbers>
+#include <set>
 
 #include <doctest/doctest.h>
 
@@ -226,4 +227,45 @@ TEST_SUITE("truck study") {
     for (const ExcitationChannel& c : ex.channels) delay = std::max(delay, c.delay);
     CHECK(delay == doctest::Approx(2.8 / (40.0 / 3.6)).epsilon(1e-12));
   }
+
+  TEST_CASE("wheel and tyre: badly scaled but accurate near a lightly damped mode; dominant states by energy") {
+    // With a wheel between tyre and suspension the first flexible mode keeps ζ ≈ 5e-4: its
+    // response 0.26 rad/s off the pole must still come out (the matrix mixes momenta and
+    // displacements, entries from 1e-4 to 5e7, so condition estimates would refuse it).
+    TruckSpec spec = load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/full.json");
+    const Built b = build_spec(spec);
+    ModalOptions mo;
+    mo.state_weights = storage_weights(b.system);
+    const ModalAnalysis m = modal_analysis(b.system.linear(), mo);
+    const Mode* mode1 = nullptr;
+    for (const Mode& mode : m.modes) {
+      if (b.system.states()[mode.dominant_state].name == "p_mode1") mode1 = &mode;
+    }
+    REQUIRE(mode1 != nullptr);
+    CHECK(mode1->damping_ratio < 1e-3);
+    // Every flexible mode is named after its own momentum, the wheels after theirs.
+    std::set<std::string> names;
+    for (const Mode& mode : m.modes) names.insert(b.system.states()[mode.dominant_state].name);
+    for (const char* n : {"p_mode1", "p_mode2", "p_mode3", "p_front_wheel_mass", "p_rear_wheel_mass", "p_pitch", "p_bounce"}) {
+      CHECK(names.count(n) == 1);
+    }
+    CHECK(m.zero_modes.size() == 2);
+    const FrequencyResponse fr(b.system.linear());
+    const double f = (mode1->damped_frequency_hz * 2.0 * std::numbers::pi - 0.26) / (2.0 * std::numbers::pi);
+    const Eigen::VectorXcd u = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()), 0);
+    const Eigen::VectorXcd y = fr.response(f, u);
+    // The same response independently: (jωI − A) x = B u solved by partial pivoting and the
+    // residual checked. (Full pivoting with its default rank threshold calls this matrix rank
+    // deficient and returns a wrong x: the scaling, not the physics, is extreme.)
+    const Eigen::MatrixXd& A = b.system.linear().A;
+    Eigen::MatrixXcd M = -A.cast<std::complex<double>>();
+    M.diagonal().array() += std::complex<double>(0.0, 2.0 * std::numbers::pi * f);
+    const Eigen::VectorXcd rhs = b.system.linear().B.cast<std::complex<double>>() * u;
+    const Eigen::VectorXcd x = M.partialPivLu().solve(rhs);
+    CHECK((M * x - rhs).norm() <= 1e-9 * (M.norm() * x.norm()));
+    const Eigen::VectorXcd y2 = b.system.linear().C.cast<std::complex<double>>() * x + b.system.linear().D.cast<std::complex<double>>() * u;
+    CHECK((y - y2).norm() <= 1e-9 * y2.norm());
+    CHECK(y.allFinite());
+  }
 }
+

@@ -100,7 +100,9 @@ int modes_command(const std::vector<std::string>& args) {
   const auto d = derive_linear(a, "modes");
   if (!d) return 1;
   const bondgraph::EquationSystem& s = d->system;
-  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(s.linear());
+  bondgraph::ModalOptions mo;
+  mo.state_weights = bondgraph::storage_weights(s);  // dominance by energy, not by raw units
+  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(s.linear(), mo);
   if (a.flag("json")) {
     nlohmann::ordered_json j;
     j["model"] = a.positional[0];

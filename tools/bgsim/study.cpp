@@ -241,6 +241,12 @@ Built build(const bondgraph::TruckSpec& spec, const std::string& label) {
   return Built{std::move(text), std::move(model), std::move(system)};
 }
 
+bondgraph::ModalAnalysis modal_analysis_weighted(const bondgraph::EquationSystem& s) {
+  bondgraph::ModalOptions o;
+  o.state_weights = bondgraph::storage_weights(s);
+  return bondgraph::modal_analysis(s.linear(), o);
+}
+
 std::size_t output_index(const bondgraph::EquationSystem& s, const std::string& name) {
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
     if (s.outputs()[k].name == name) return k;
@@ -438,11 +444,11 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   const std::size_t headline = outputs.front();
 
   // Modal analysis of both models.
-  const bondgraph::ModalAnalysis modes_undamped = bondgraph::modal_analysis(probe.system.linear());
+  const bondgraph::ModalAnalysis modes_undamped = modal_analysis_weighted(probe.system);
   const Built probe_damped =
       build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
   const bondgraph::ModalAnalysis modes_damped =
-      bondgraph::modal_analysis(probe_damped.system.linear());
+      modal_analysis_weighted(probe_damped.system);
 
   // Every case is a task.
   std::vector<RandomCase> grid;
@@ -789,7 +795,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       const std::string state = probe.system.states()[mu.dominant_state].name;
       // Flexible mode n dominates through its momentum p_mode<n>.
       int n = 0;
-      if (state.rfind("p_mode", 0) == 0) n = std::atoi(state.c_str() + 6);
+      if (state.rfind("p_mode", 0) == 0 || state.rfind("q_mode", 0) == 0) n = std::atoi(state.c_str() + 6);
       r << "| " << state << " | "
         << (n >= 1 && static_cast<std::size_t>(n) <= beam.modes().size()
                 ? fixed(beam.modes()[static_cast<std::size_t>(n - 1)].frequency_hz(), 3)

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/SparseCore>
 
 #include "bondgraph/equations.hpp"
 
@@ -30,7 +31,16 @@ struct ModalOptions {
   /// |λ| ≤ zero_tolerance · max(1, max |λ|) counts as a zero eigenvalue (rigid-body motion or a
   /// pure integrator); relative, so that the unit of time does not matter.
   double zero_tolerance = 1e-9;
+  /// Per-state weights for Mode::dominant_state: the state with the largest weight·|v_i|² wins.
+  /// States have different units (momenta, displacements), so unweighted components mislead;
+  /// the stored-energy weights ∂²H/∂x_i² (storage_weights()) compare them as energies. Empty:
+  /// unweighted. A mode whose weighted components are all zero falls back to unweighted.
+  Eigen::VectorXd state_weights;
 };
+
+/// ∂²H/∂x_i² at x = 0 for every state of a linear model (1/m for a momentum, k for a
+/// displacement): the weights that make Mode::dominant_state an energy comparison.
+[[nodiscard]] Eigen::VectorXd storage_weights(const EquationSystem& system);
 
 struct ModalAnalysis {
   std::vector<Mode> modes;       ///< nonzero eigenvalues, by natural frequency then damping
@@ -45,6 +55,7 @@ struct ModalAnalysis {
 /// to the dense limit, sparse LU beyond. Holds references: the model must outlive it.
 class FrequencyResponse {
  public:
+  /// Computes the eigenvalues of a dense A once, to recognise a frequency on a pole.
   explicit FrequencyResponse(const LinearModel& model);
   [[nodiscard]] std::size_t outputs() const;
   [[nodiscard]] std::size_t inputs() const;
@@ -56,6 +67,10 @@ class FrequencyResponse {
 
  private:
   const LinearModel& model_;
+  bool dense_ = false;
+  Eigen::MatrixXcd a_;  // dense A, when the model has it
+  Eigen::SparseMatrix<std::complex<double>, Eigen::RowMajor> b_, c_, d_, f_, g_;
+  Eigen::VectorXcd poles_;
 };
 
 /// One model input driven by a shared scalar excitation s(t):
