@@ -119,6 +119,10 @@ FrequencyResponse::FrequencyResponse(const LinearModel& model)
       g_(model.G_sparse.cast<Complex>()) {
   if (dense_ && model.A.rows() > 0) {
     a_ = model.A.cast<Complex>();
+  }
+  // The poles, to refuse a frequency on one; an eigen-solve is O(n³) with a large constant, so
+  // only for small models (the LU's non-finite result catches an exact pole on the others).
+  if (dense_ && model.A.rows() > 0 && model.A.rows() <= 400) {
     const Eigen::EigenSolver<Eigen::MatrixXd> solver(model.A, false);
     if (solver.info() == Eigen::Success) poles_ = solver.eigenvalues();
   }

@@ -251,6 +251,7 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       std::copy(state.data(), state.data() + n, x.begin());
       record(tout);
       r.t_reached = tout;
+      if (o.progress) o.progress(tout);
     }
   };
   if (o.solver == Solver::kArkodeErk || o.solver == Solver::kRk4) {

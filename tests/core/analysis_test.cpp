@@ -1,6 +1,5 @@
 #include "bondgraph/analysis.hpp"
 
-#include <chrono>
 #include <cmath>
 #include <complex>
 #include <functional>
@@ -198,6 +197,27 @@ TEST_CASE("modal_analysis: modes are sorted by natural frequency") {
   // Decoupled: the slow mode does not move oscillator a at all.
   CHECK(std::abs(r.modes[0].vector(static_cast<Eigen::Index>(d.state_index("p_mass_a")))) < 1e-12);
   CHECK(std::abs(r.modes[0].vector(static_cast<Eigen::Index>(d.state_index("q_spring_a")))) < 1e-12);
+}
+
+TEST_CASE("modal_analysis: storage_weights make dominant_state an energy comparison") {
+  // Overdamped m = 2, k = 800, c = 200: eigenvector (p, q) with q = p/(m λ). Unweighted, the momentum
+  // is the larger component in both modes; by energy (p²/m against k q², ratio k/(m λ²)) the slow
+  // mode (λ ≈ −4.17: ratio 23) lives in the spring and the fast one (λ ≈ −95.8: ratio 0.04) in the mass.
+  const Derived d = derive_text(msd_text(2, 800, 200));
+  const Eigen::VectorXd w = storage_weights(d.system);
+  REQUIRE(w.size() == 2);
+  CHECK(w(static_cast<Eigen::Index>(d.state_index("p_mass"))) == doctest::Approx(1.0 / 2.0).epsilon(1e-12));
+  CHECK(w(static_cast<Eigen::Index>(d.state_index("q_spring"))) == doctest::Approx(800.0).epsilon(1e-12));
+  const ModalAnalysis plain = modal_analysis(d.linear());
+  ModalOptions o;
+  o.state_weights = w;
+  const ModalAnalysis weighted = modal_analysis(d.linear(), o);
+  REQUIRE(plain.modes.size() == 2);
+  REQUIRE(weighted.modes.size() == 2);
+  CHECK(plain.modes[0].dominant_state == d.state_index("p_mass"));
+  CHECK(plain.modes[1].dominant_state == d.state_index("p_mass"));
+  CHECK(weighted.modes[0].dominant_state == d.state_index("q_spring"));
+  CHECK(weighted.modes[1].dominant_state == d.state_index("p_mass"));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -533,78 +553,123 @@ struct Chain {
   EquationSystem system;
 };
 
+// examples::mass_spring_damper_chain(cells): m = 1, k = 1e4, c = 10; 2 cells − 1 states.
 Chain derive_chain(std::size_t cells, std::size_t dense_limit) {
   using K = OutputRequest::Kind;
   std::string last = "m";  // (not "m" + to_string(): GCC 12's -Wrestrict false positive)
   last += std::to_string(cells);
   DerivationOptions d;
   d.dense_limit = dense_limit;
-  d.outputs = {request("p1", K::kState, "m1"), request("v1", K::kFlow, "m1"), request("a1", K::kStateDerivative, "m1"),
+  d.outputs = {request("p1", K::kState, "m1"), request("v1", K::kFlow, "m1"), request("dp1", K::kStateDerivative, "m1"),
                request("x1", K::kState, "k1"), request("v_last", K::kFlow, last)};
   BondGraph g = examples::mass_spring_damper_chain(cells);
   EquationSystem s = derive_equations(g, assign_causality(g), d);
   return {std::move(g), std::move(s)};
 }
 
-// Sparse against dense: every output to rel 1e-9 of the output vector's norm, and the outputs at
-// the driven mass (which dominate it) each to rel 1e-9.
-void check_agree(const FrequencyResponse& sparse, const FrequencyResponse& dense, double f) {
-  const Eigen::VectorXcd ys = sparse.response(f, Eigen::VectorXcd::Ones(1));
-  const Eigen::VectorXcd yd = dense.response(f, Eigen::VectorXcd::Ones(1));
-  INFO("f = ", f);
-  REQUIRE(ys.size() == yd.size());
-  CHECK((ys - yd).norm() <= 1e-9 * yd.norm());
-  for (Eigen::Index i = 0; i < 4; ++i) CHECK(rel_err(ys(i), yd(i)) < 1e-9);
+// The chain's outputs in closed form, by impedances from the free end: Z_N = jωm,
+// Z_i = jωm + 1/(1/Z_link + 1/Z_{i+1}) with Z_link = k/(jω) + c (spring ∥ damper); v_1 = F/Z_1,
+// the force passed on by mass i is F_i − jωm v_i, and v_{i+1} = v_i − (that force)/Z_link.
+// Outputs: p1 = m v1, v1, ṗ1 = jωm v1, x1 = (v1 − v2)/(jω), v_N; for a unit force.
+Eigen::VectorXcd chain_closed_form(std::size_t cells, double f) {
+  const double m = 1.0, k = 1e4, c = 10.0;
+  const Complex jw(0.0, kTwoPi * f);
+  const Complex z_link = k / jw + c;
+  std::vector<Complex> z(cells), v(cells);
+  z[cells - 1] = jw * m;
+  for (std::size_t i = cells - 1; i-- > 0;) z[i] = jw * m + 1.0 / (1.0 / z_link + 1.0 / z[i + 1]);
+  Complex force = 1.0;
+  for (std::size_t i = 0; i < cells; ++i) {
+    v[i] = force / z[i];
+    force -= jw * m * v[i];
+  }
+  Eigen::VectorXcd y(5);
+  y << m * v[0], v[0], jw * m * v[0], (v[0] - v[1]) / jw, v[cells - 1];
+  return y;
+}
+
+void check_each(const Eigen::VectorXcd& got, const Eigen::VectorXcd& expected, double tol) {
+  REQUIRE(got.size() == expected.size());
+  for (Eigen::Index i = 0; i < got.size(); ++i) {
+    INFO("output ", i, ": got ", got(i), ", expected ", expected(i));
+    CHECK((got(i) == expected(i) || rel_err(got(i), expected(i)) < tol));  // == : both underflow to 0 far down a chain
+  }
 }
 
 }  // namespace
 
-TEST_CASE("FrequencyResponse: the sparse path past dense_limit agrees with the dense path (rel 1e-9)") {
-  SUBCASE("8 cells (15 states) with dense_limit = 10") {
-    const Chain sparse = derive_chain(8, 10);
-    const Chain dense = derive_chain(8, DerivationOptions{}.dense_limit);
+TEST_CASE("FrequencyResponse: the sparse path (dense_limit = 10) agrees with the dense path (rel 1e-9)") {
+  for (const std::size_t cells : {std::size_t{8}, std::size_t{200}}) {
+    INFO(cells, " cells");
+    const Chain sparse = derive_chain(cells, 10);
+    const Chain dense = derive_chain(cells, DerivationOptions{}.dense_limit);
     const LinearModel& ls = sparse.system.linear();
     const LinearModel& ld = dense.system.linear();
-    REQUIRE(ls.A_sparse.rows() == 15);
+    const auto n = static_cast<Eigen::Index>(2 * cells - 1);
+    REQUIRE(ls.A_sparse.rows() == n);
     REQUIRE(ls.A.rows() == 0);  // no dense A: FrequencyResponse takes the sparse LU
-    REQUIRE(ld.A.rows() == 15);
+    REQUIRE(ld.A.rows() == n);
     const FrequencyResponse fs(ls), fd(ld);
-    for (const double f : {0.01, 1.0, 5.0, 12.0, 30.0, 300.0}) check_agree(fs, fd, f);
-    // Only the dense model has modes.
+    for (const double f : {0.01, 0.5, 5.0, 12.0, 20.0, 300.0}) {
+      INFO("f = ", f);
+      const Eigen::VectorXcd yd = fd.response(f, Eigen::VectorXcd::Ones(1));
+      check_each(fs.response(f, Eigen::VectorXcd::Ones(1)), yd, 1e-9);
+      check_each(yd, chain_closed_form(cells, f), 1e-9);
+    }
+    // Only the dense model has modes: a free chain has one rigid-body mode and cells − 1 pairs.
     CHECK_THROWS_AS((void)modal_analysis(ls), Error);
-    CHECK(modal_analysis(ld).modes.size() == 7);  // 8 masses, 7 springs: one rigid-body mode, 7 pairs
-    CHECK(modal_analysis(ld).zero_modes.size() == 1);
-    // random_response takes the sparse path too (no modal breakpoints there), and agrees.
-    SpectralOptions o;
-    o.f_min = 0.01;
-    o.f_max = 100.0;
-    o.relative_tolerance = 1e-9;
-    const auto white = [](double) { return 1.0; };
-    const SpectralResult rs = random_response(ls, {ExcitationChannel{}}, white, o);
-    const SpectralResult rd = random_response(ld, {ExcitationChannel{}}, white, o);
-    for (std::size_t i = 0; i < rs.rms.size(); ++i) CHECK(rs.rms[i] == doctest::Approx(rd.rms[i]).epsilon(1e-6));
+    const ModalAnalysis modes = modal_analysis(ld);
+    CHECK(modes.modes.size() == cells - 1);
+    CHECK(modes.zero_modes.size() == 1);
+    // The rigid-body pole: f = 0 is unbounded on the dense path.
+    CHECK_THROWS_AS((void)fd.response(0.0, Eigen::VectorXcd::Ones(1)), Error);
   }
-  SUBCASE("1001 cells: 2001 states, past the default dense limit of 2000") {
-    const Chain sparse = derive_chain(1001, DerivationOptions{}.dense_limit);
-    const LinearModel& ls = sparse.system.linear();
-    REQUIRE(ls.A_sparse.rows() == 2001);
-    REQUIRE(ls.A.rows() == 0);
-    CHECK_THROWS_AS((void)modal_analysis(ls), Error);
-    auto t0 = std::chrono::steady_clock::now();
-    const Chain dense = derive_chain(1001, 2001);
-    auto t1 = std::chrono::steady_clock::now();
-    const LinearModel& ld = dense.system.linear();
-    REQUIRE(ld.A.rows() == 2001);
-    const FrequencyResponse fs(ls), fd(ld);
-    (void)fs.response(0.5, Eigen::VectorXcd::Ones(1));
-    auto t2 = std::chrono::steady_clock::now();
-    (void)fs.response(0.5, Eigen::VectorXcd::Ones(1));
-    MESSAGE("second sparse ", std::chrono::duration<double>(std::chrono::steady_clock::now() - t2).count());
-    t2 = std::chrono::steady_clock::now();
-    (void)fd.response(0.5, Eigen::VectorXcd::Ones(1));
-    auto t3 = std::chrono::steady_clock::now();
-    MESSAGE("derive ", std::chrono::duration<double>(t1 - t0).count(), " sparse ", std::chrono::duration<double>(t2 - t1).count(), " dense ", std::chrono::duration<double>(t3 - t2).count());
-    for (const double f : {0.5, 20.0}) check_agree(fs, fd, f);
+  // random_response and harmonic_response_rms take the sparse path too (no modal breakpoints there).
+  const Chain sparse = derive_chain(8, 10);
+  const Chain dense = derive_chain(8, DerivationOptions{}.dense_limit);
+  SpectralOptions o;
+  o.f_min = 0.01;
+  o.f_max = 100.0;
+  o.relative_tolerance = 1e-9;
+  const auto white = [](double) { return 1.0; };
+  const SpectralResult rs = random_response(sparse.system.linear(), {ExcitationChannel{}}, white, o);
+  const SpectralResult rd = random_response(dense.system.linear(), {ExcitationChannel{}}, white, o);
+  REQUIRE(rs.rms.size() == rd.rms.size());
+  for (std::size_t i = 0; i < rs.rms.size(); ++i) CHECK(rs.rms[i] == doctest::Approx(rd.rms[i]).epsilon(1e-6));
+}
+
+TEST_CASE("FrequencyResponse: 2001 states, past the default dense limit, on the sparse path (closed form, rel 1e-9)") {
+  // 1001 cells: 2001 states > DerivationOptions::dense_limit = 2000.
+  const std::size_t cells = 1001;
+  const Chain chain = derive_chain(cells, DerivationOptions{}.dense_limit);
+  const LinearModel& l = chain.system.linear();
+  REQUIRE(l.A_sparse.rows() == 2001);
+  REQUIRE(l.A.rows() == 0);
+  CHECK_THROWS_AS((void)modal_analysis(l), Error);
+  const FrequencyResponse fr(l);
+  // Up to 20 Hz (inside the pass band 2√(k/m)/2π ≈ 32 Hz); v_last is ~1e-46 at 20 Hz and still right.
+  for (const double f : {0.01, 0.5, 5.0, 20.0}) {
+    INFO("f = ", f);
+    check_each(fr.response(f, Eigen::VectorXcd::Ones(1)), chain_closed_form(cells, f), 1e-9);
+  }
+  const std::vector<double> rms = harmonic_response_rms(l, {ExcitationChannel{}}, {5.0}, {2.0});
+  const Eigen::VectorXcd h = chain_closed_form(cells, 5.0);
+  for (std::size_t i = 0; i < rms.size(); ++i) {
+    CHECK(rms[i] == doctest::Approx(2.0 / std::sqrt(2.0) * std::abs(h(static_cast<Eigen::Index>(i)))).epsilon(1e-9));
+  }
+}
+
+// Skipped by default: since FrequencyResponse's constructor eigen-decomposes a dense A, the dense
+// model of 2001 states costs ~40 s here. Run with -ts=analysis --no-skip.
+TEST_CASE("FrequencyResponse: 2001 states, sparse against dense (rel 1e-9)" * doctest::skip()) {
+  const Chain sparse = derive_chain(1001, DerivationOptions{}.dense_limit);
+  const Chain dense = derive_chain(1001, 2001);
+  REQUIRE(sparse.system.linear().A.rows() == 0);
+  REQUIRE(dense.system.linear().A.rows() == 2001);
+  const FrequencyResponse fs(sparse.system.linear()), fd(dense.system.linear());
+  for (const double f : {0.5, 20.0}) {
+    INFO("f = ", f);
+    check_each(fs.response(f, Eigen::VectorXcd::Ones(1)), fd.response(f, Eigen::VectorXcd::Ones(1)), 1e-9);
   }
 }
 

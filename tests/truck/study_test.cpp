@@ -94,7 +94,7 @@ TEST_SUITE("truck study") {
     const Built b = build_text(
         "bondgraph 1\ninput z = iso8608(class = A, speed = 10)\ninput zdot = rate(z)\n"
         "Sf road = 2 * zdot\n1 body\nI m = 1\nR d = 1\nbond road -> body -> m\nbond body -> d\n");
-    CHECK_THROWS_WITH_AS(road_excitation(b.model, b.system), doctest::Contains("through an expression"), Error);
+    CHECK_THROWS_WITH_AS((void)road_excitation(b.model, b.system), doctest::Contains("through an expression"), Error);
   }
 
   TEST_CASE("spectral RMS equals a long simulation on the same road") {

@@ -29,12 +29,16 @@ bool Arguments::flag(const std::string& name) const {
 std::optional<double> Arguments::number(const std::string& name) const {
   const auto text = value(name);
   if (!text) return std::nullopt;
+  return parse_quantity(*text, "--" + name);
+}
+
+double parse_quantity(const std::string& text, const std::string& what) {
   // A number with an optional unit: "100", "100km/h", "100 [km/h]". The unit is read by the model
   // language's own unit grammar, so the command line and .bg files agree on every unit.
-  const char* begin = text->c_str();
+  const char* begin = text.c_str();
   char* end = nullptr;
   const double x = std::strtod(begin, &end);
-  if (end == begin) throw UsageError{"--" + name + " needs a number, got '" + *text + "'"};
+  if (end == begin) throw UsageError{what + " needs a number, got '" + text + "'"};
   std::string unit(end);
   unit.erase(std::remove_if(unit.begin(), unit.end(),
                             [](unsigned char c) { return std::isspace(c) != 0; }),
@@ -46,10 +50,10 @@ std::optional<double> Arguments::number(const std::string& name) const {
     const std::string model =
         "bondgraph 1\nparam value = " + std::string(begin, static_cast<std::size_t>(end - begin)) +
         " " + unit + "\n";
-    const bondgraph::Model m = bondgraph::parse_model(model, "--" + name, sources);
+    const bondgraph::Model m = bondgraph::parse_model(model, what, sources);
     return m.graph.parameters().front().value;
   } catch (const bondgraph::Error&) {
-    throw UsageError{"--" + name + ": cannot read '" + *text +
+    throw UsageError{what + ": cannot read '" + text +
                      "' as a number with a unit (like 100km/h or 2.5 [m])"};
   }
 }

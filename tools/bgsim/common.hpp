@@ -48,6 +48,8 @@ struct Arguments {
 Arguments parse_arguments(const std::vector<std::string>& args,
                           const std::vector<std::string>& value_options,
                           const std::vector<std::string>& flag_options);
+/// A number with an optional unit ("100", "100km/h", "2.5 [m]") in SI; UsageError naming `what`.
+double parse_quantity(const std::string& text, const std::string& what);
 /// Splits "a,b,c".
 std::vector<std::string> split_list(const std::string& text);
 
@@ -74,6 +76,7 @@ std::optional<Derived> derive(const Options& o);
 std::optional<bondgraph::Solver> solver_from_name(const std::string& solver);
 
 // Commands in their own files.
+int simulate_command(const std::vector<std::string>& args);  // simulate_command.cpp
 int beam_command(const std::vector<std::string>& args);      // beam_command.cpp
 int modes_command(const std::vector<std::string>& args);     // linear_commands.cpp
 int response_command(const std::vector<std::string>& args);  // linear_commands.cpp

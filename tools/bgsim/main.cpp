@@ -42,11 +42,14 @@ commands:
   equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
-  simulate MODEL [-o FILE.csv] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
-           [--set NAME=VALUE]... [--stats] [--summary]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4); writes t and every output
-        and state as CSV (to stdout without -o); a solver failure keeps the results so far
-        and exits with 3; --summary prints min, max, mean and RMS of every output
+  simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
+           [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--set NAME=VALUE]...
+           [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4); writes t and the
+        outputs and states (all, or those of --output) as CSV to stdout or FILE, or as JSON with
+        the run's metadata for FILE.json; a solver failure keeps the results so far and exits with 3;
+        --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one
+        panel per column or overlaid; a progress bar on a terminal for runs over a second
   road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
        [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
         an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with
@@ -140,79 +143,6 @@ int equations(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
   const auto d = derive(o);
   return d ? write_equations(d->system, o, "") : 1;
-}
-
-std::string to_csv(const bondgraph::SimulationResult& r) {
-  std::string out = "t";
-  for (const std::string& name : r.names) out += "," + name;
-  out += "\n";
-  char buf[32];
-  for (std::size_t i = 0; i < r.time.size(); ++i) {
-    std::snprintf(buf, sizeof buf, "%.10g", r.time[i]);
-    out += buf;
-    for (const auto& column : r.columns) {
-      std::snprintf(buf, sizeof buf, ",%.10g", column[i]);
-      out += buf;
-    }
-    out += "\n";
-  }
-  return out;
-}
-
-int simulate(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, true);
-  const auto derived = derive(o);
-  if (!derived) return 1;
-  const bondgraph::Model* model = &derived->model;
-  const bondgraph::EquationSystem& system = derived->system;
-  const bondgraph::InputFunction inputs = bondgraph::signal_inputs(*model, system);
-  bondgraph::SimulationOptions so;
-  so.t_end = model->simulation.t_end;
-  so.dt = model->simulation.dt;
-  so.rtol = model->simulation.rtol;
-  so.atol = model->simulation.atol;
-  so.x0 = bondgraph::initial_state(*model, system);
-  const std::string& solver = model->simulation.solver;
-  if (const auto s = solver_from_name(solver)) {
-    so.solver = *s;
-  } else {
-    std::cerr << "bgsim: error: the solver '" << solver
-              << "' is not available yet; use cvode-bdf, cvode-adams, arkode-erk or rk4\n";
-    return 2;
-  }
-  const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
-  if (o.stats) {
-    const auto& st = result.statistics;
-    std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
-              << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
-              << " Jacobians, " << st.error_test_failures << " error-test failures, "
-              << st.nonlinear_failures << " nonlinear failures\n";
-  }
-  if (o.summary) {
-    std::printf("%-24s %14s %14s %14s %14s\n", "output", "min", "max", "mean", "rms");
-    for (std::size_t k = 0; k < system.outputs().size(); ++k) {
-      const auto& v = result.columns[k];
-      if (v.empty()) continue;
-      double lo = v[0], hi = v[0], sum = 0.0, sq = 0.0;
-      for (double x : v) {
-        lo = std::min(lo, x);
-        hi = std::max(hi, x);
-        sum += x;
-        sq += x * x;
-      }
-      const auto count = static_cast<double>(v.size());
-      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", result.names[k].c_str(), lo, hi,
-                  sum / count, std::sqrt(sq / count));
-    }
-    std::fflush(stdout);
-  }
-  const int rc = (o.summary && !o.file) ? 0 : emit(to_csv(result), o.file);
-  if (!result.ok) {
-    std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached
-              << " s kept\n";
-    return 3;
-  }
-  return rc;
 }
 
 int road(const std::vector<std::string>& args) {
@@ -402,7 +332,7 @@ int main(int argc, char** argv) {
     }
     if (command == "check") return check(rest);
     if (command == "equations") return equations(rest);
-    if (command == "simulate") return simulate(rest);
+    if (command == "simulate") return simulate_command(rest);
     if (command == "draw") return draw(rest);
     if (command == "road") return road(rest);
     if (command == "demo") return demo(rest);

@@ -44,12 +44,12 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
       figure.panel_height * static_cast<int>(std::max<std::size_t>(1, figure.panels.size()));
   const std::string size = std::to_string(figure.width) + "," + std::to_string(height);
   if (ext == ".svg") {
-    terminal = "svg size " + size + " dynamic enhanced font 'sans,11' background rgb 'white'";
+    terminal = "svg size " + size + " dynamic noenhanced font 'sans,11' background rgb 'white'";
   } else if (ext == ".png") {
-    terminal = "pngcairo size " + size + " enhanced font 'sans,10'";
+    terminal = "pngcairo size " + size + " noenhanced font 'sans,10'";
   } else if (ext == ".pdf") {
     terminal = "pdfcairo size " + std::to_string(figure.width / 100.0) + "in," +
-               std::to_string(height / 100.0) + "in enhanced font 'sans,9'";
+               std::to_string(height / 100.0) + "in noenhanced font 'sans,9'";
   } else {
     return "unknown plot type '" + ext + "'; use .svg, .png or .pdf";
   }
@@ -82,7 +82,8 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     s += "set title " + quoted(p.title) + "\n";
     s += "set xlabel " + quoted(p.x_label) + "\nset ylabel " + quoted(p.y_label) + "\n";
     s += p.log_x ? "set logscale x\nset format x '%g'\n" : "unset logscale x\nset format x '% h'\n";
-    s += p.log_y ? "set logscale y\nset format y '10^{%L}'\n" : "unset logscale y\nset format y '% h'\n";
+    s += p.log_y ? "set logscale y\nset format y '%.0e'\n"
+                 : "unset logscale y\nset format y '% h'\n";
     s += "plot ";
     for (std::size_t k = 0; k < p.series.size(); ++k) {
       if (k != 0) s += ", ";

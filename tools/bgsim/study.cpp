@@ -447,8 +447,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   const bondgraph::ModalAnalysis modes_undamped = modal_analysis_weighted(probe.system);
   const Built probe_damped =
       build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
-  const bondgraph::ModalAnalysis modes_damped =
-      modal_analysis_weighted(probe_damped.system);
+  const bondgraph::ModalAnalysis modes_damped = modal_analysis_weighted(probe_damped.system);
 
   // Every case is a task.
   std::vector<RandomCase> grid;
@@ -678,7 +677,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           }
           fig.panels.push_back(p);
         }
-        const std::string name = std::string(band == 0 ? "rms_vs_speed" : "rms_vs_speed_iso_band") + ext;
+        const std::string name =
+            std::string(band == 0 ? "rms_vs_speed" : "rms_vs_speed_iso_band") + ext;
         out.draw(name, fig);
         figures.push_back(name);
       }
@@ -795,7 +795,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       const std::string state = probe.system.states()[mu.dominant_state].name;
       // Flexible mode n dominates through its momentum p_mode<n>.
       int n = 0;
-      if (state.rfind("p_mode", 0) == 0 || state.rfind("q_mode", 0) == 0) n = std::atoi(state.c_str() + 6);
+      if (state.rfind("p_mode", 0) == 0 || state.rfind("q_mode", 0) == 0)
+        n = std::atoi(state.c_str() + 6);
       r << "| " << state << " | "
         << (n >= 1 && static_cast<std::size_t>(n) <= beam.modes().size()
                 ? fixed(beam.modes()[static_cast<std::size_t>(n - 1)].frequency_hz(), 3)
@@ -821,9 +822,10 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (!sine.empty()) {
       r << "## Sine test (paper Eqs. 39–40)\n\n";
       r << "Road height A(1 − cos ωt) under the front axle, A = " << fmt(c.sine.amplitude)
-        << " m, f = " << fmt(c.sine.frequency_hz) << " Hz (ω = 2πf = " << fmt(2.0 * std::numbers::pi * c.sine.frequency_hz)
-        << " rad/s), so the road velocity is Aω sin ωt; the rear axle delayed by the wheelbase at " << kmh(c.sine.speed) << " km/h; "
-        << fmt(c.sine.t_end)
+        << " m, f = " << fmt(c.sine.frequency_hz)
+        << " Hz (ω = 2πf = " << fmt(2.0 * std::numbers::pi * c.sine.frequency_hz)
+        << " rad/s), so the road velocity is Aω sin ωt; the rear axle delayed by the wheelbase at "
+        << kmh(c.sine.speed) << " km/h; " << fmt(c.sine.t_end)
         << " s from rest; RMS and peak over the second half (steady state).\n\n";
       r << "| output | undamped RMS | damped RMS | reduction | undamped peak | damped peak | "
            "reduction |\n|---|---|---|---|---|---|---|\n";

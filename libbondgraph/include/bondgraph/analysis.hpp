@@ -55,7 +55,8 @@ struct ModalAnalysis {
 /// to the dense limit, sparse LU beyond. Holds references: the model must outlive it.
 class FrequencyResponse {
  public:
-  /// Computes the eigenvalues of a dense A once, to recognise a frequency on a pole.
+  /// Computes the eigenvalues of a dense A once (up to 400 states), to recognise a frequency on
+  /// a pole; larger models rely on the solve's non-finite result at an exact pole.
   explicit FrequencyResponse(const LinearModel& model);
   [[nodiscard]] std::size_t outputs() const;
   [[nodiscard]] std::size_t inputs() const;
@@ -74,12 +75,12 @@ class FrequencyResponse {
 };
 
 /// One model input driven by a shared scalar excitation s(t):
-/// u_k(t) = gain · dⁿs/dtⁿ (t − delay), n = derivative (0 or 1).
+/// u_k(t) = gain · dⁿs/dtⁿ (t − delay), n = derivative (0, 1 or 2).
 /// Two axles on one road are two channels with delays 0 and wheelbase / speed.
 struct ExcitationChannel {
   std::size_t input = 0;  ///< index into EquationSystem::inputs()
   double delay = 0.0;     ///< [s]
-  int derivative = 0;     ///< 0: s itself; 1: its rate ṡ
+  int derivative = 0;     ///< 0: s itself; 1: its rate ṡ; 2: s̈
   double gain = 1.0;
 };
 

@@ -33,6 +33,9 @@ struct SimulationOptions {
   double initial_step = 0.0; ///< [s] 0: the solver's estimate
   long max_steps = 100000;   ///< internal steps allowed between two output times
   std::vector<double> x0;    ///< initial state; empty means zero
+  /// Called after each output time with that time (a progress bar); empty: nothing. Must not
+  /// throw.
+  std::function<void(double t)> progress;
 };
 
 struct SolverStatistics {
