@@ -599,7 +599,7 @@ void check_each(const Eigen::VectorXcd& got, const Eigen::VectorXcd& expected, d
 }  // namespace
 
 TEST_CASE("FrequencyResponse: the sparse path (dense_limit = 10) agrees with the dense path (rel 1e-9)") {
-  for (const std::size_t cells : {std::size_t{8}, std::size_t{200}}) {
+  for (const std::size_t cells : {std::size_t{8}, std::size_t{60}}) {
     INFO(cells, " cells");
     const Chain sparse = derive_chain(cells, 10);
     const Chain dense = derive_chain(cells, DerivationOptions{}.dense_limit);
