@@ -492,41 +492,45 @@ std::string generate_truck_model(const TruckSpec& spec) {
     }
   };
 
+  // The suspensions: one submodel per kind in use, one instance per axle. An instance X's
+  // elements are X_point, X_spring, ...; its parameters X_k, X_c, ...; X.point is its port.
+  const bool any_direct = std::any_of(spec.suspensions.begin(), spec.suspensions.end(),
+                                      [](const auto& s) { return !s.unsprung_mass; });
+  const bool any_wheel = std::any_of(spec.suspensions.begin(), spec.suspensions.end(),
+                                     [](const auto& s) { return s.unsprung_mass.has_value(); });
+  if (any_direct) {
+    o << "\n# A suspension as the paper's Eqs. 31-32: the road velocity enters at 'point' (the frame's\n"
+         "# attachment, common force); spring and damper in parallel take road minus frame velocity.\n";
+    o << "submodel suspension(k, c)\n";
+    o << "  0 point\n  1 deflection\n  C spring = 1 / k\n  R damper = c\n";
+    o << "  bond point -> deflection -> spring\n  bond deflection -> damper\n  port point\nend\n";
+  }
+  if (any_wheel) {
+    o << "\n# A suspension with its wheel: the road velocity enters at 'tyre'; tyre spring (and damper),\n"
+         "# wheel mass, then spring and damper in parallel up to 'point' on the frame.\n";
+    o << "submodel wheel_suspension(k, c, mu, kt, ct = 0 [N*s/m])\n";
+    o << "  0 tyre\n  1 tyre_deflection\n  C tyre_spring = 1 / kt\n  R tyre_damper = ct\n";
+    o << "  1 wheel\n  I wheel_mass = mu\n";
+    o << "  0 point\n  1 deflection\n  C spring = 1 / k\n  R damper = c\n";
+    o << "  bond tyre -> tyre_deflection -> tyre_spring\n  bond tyre_deflection -> tyre_damper\n";
+    o << "  bond tyre -> wheel -> wheel_mass\n";
+    o << "  bond wheel -> point -> deflection -> spring\n  bond deflection -> damper\n";
+    o << "  port tyre, point\nend\n";
+  }
   for (const auto& s : spec.suspensions) {
     const std::string& n = s.name;
-    o << "\n# Suspension '" << n << "' at x = " << num(s.x) << " m";
-    if (s.unsprung_mass) {
-      o << ": tyre spring" << (s.tyre_c ? " and damper" : "")
-        << ", wheel mass, then spring and damper to the frame.\n";
-      o << "param " << n << "_kt = " << num(*s.tyre_k) << " [N/m]\n";
-      if (s.tyre_c) o << "param " << n << "_ct = " << num(*s.tyre_c) << " [N*s/m]\n";
-      o << "param " << n << "_mu = " << num(*s.unsprung_mass) << " [kg]\n";
-    } else {
-      o << ": spring and damper between road and frame (paper Eqs. 31-32).\n";
-    }
-    o << "param " << n << "_k = " << num(s.k) << " [N/m]\n";
-    o << "param " << n << "_c = " << num(s.c) << " [N*s/m]\n";
+    o << "\n# Suspension '" << n << "' at x = " << num(s.x) << " m.\n";
     o << "Sf " << n << "_road = " << n << "\n";
     if (s.unsprung_mass) {
-      o << "0 " << n << "_tyre\n1 " << n << "_tyre_deflection\nC " << n << "_tyre_spring = 1 / "
-        << n << "_kt\n";
-      if (s.tyre_c) o << "R " << n << "_tyre_damper = " << n << "_ct\n";
-      o << "1 " << n << "_wheel\nI " << n << "_wheel_mass = " << n << "_mu\n";
-    }
-    o << "0 " << n << "_point\n1 " << n << "_deflection\n";
-    o << "C " << n << "_spring = 1 / " << n << "_k\nR " << n << "_damper = " << n << "_c\n";
-    if (s.unsprung_mass) {
-      o << "bond " << n << "_road -> " << n << "_tyre -> " << n << "_tyre_deflection -> " << n
-        << "_tyre_spring\n";
-      if (s.tyre_c) o << "bond " << n << "_tyre_deflection -> " << n << "_tyre_damper\n";
-      o << "bond " << n << "_tyre -> " << n << "_wheel -> " << n << "_wheel_mass\n";
-      o << "bond " << n << "_wheel -> " << n << "_point -> " << n << "_deflection -> " << n
-        << "_spring\n";
+      o << "instance " << n << " = wheel_suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c)
+        << " [N*s/m], mu = " << num(*s.unsprung_mass) << " [kg], kt = " << num(*s.tyre_k) << " [N/m]";
+      if (s.tyre_c) o << ", ct = " << num(*s.tyre_c) << " [N*s/m]";
+      o << ")\n";
+      o << "bond " << n << "_road -> " << n << ".tyre\n";
     } else {
-      o << "bond " << n << "_road -> " << n << "_point -> " << n << "_deflection -> " << n
-        << "_spring\n";
+      o << "instance " << n << " = suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c) << " [N*s/m])\n";
+      o << "bond " << n << "_road -> " << n << ".point\n";
     }
-    o << "bond " << n << "_deflection -> " << n << "_damper\n";
     ties(n, s.x);
   }
   for (const auto& l : spec.loads) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -171,6 +172,29 @@ class Parser {
   }
 
   void parse_file(const std::string& text, const std::string& file);
+  // One line through the grammar and into statement(); false when the file is not ours.
+  bool parse_line(std::string_view text, const std::string& file, std::size_t byte, int line,
+                  bool& first_statement, bool& header_seen);
+
+  // Submodels: `submodel NAME(P, Q = DEFAULT)` ... `end` records body lines; `instance X =
+  // NAME(P = ...)` replays them with every local name prefixed "X_" (ports reached as X.port
+  // in bonds). A text-level expansion, so that every statement keeps its full meaning inside.
+  struct SubmodelLine {
+    std::string text;
+    int line = 0;
+  };
+  struct Submodel {
+    std::string name;
+    std::vector<std::pair<std::string, std::string>> params;  // name, default text ("" = none)
+    std::vector<SubmodelLine> lines;
+    SourceLocation location;
+  };
+  bool submodel_line(std::string_view text, const std::string& file, int line);
+  void instantiate(const std::string& text, const std::string& file, int line, int depth);
+  std::map<std::string, Submodel> submodels_;
+  std::optional<Submodel> open_submodel_;
+  std::map<std::string, std::map<std::string, std::string>> instance_ports_;  // instance → port → element
+  std::map<std::string, SourceLocation> instances_;
   static const Node* lone_call(const Node& sum);
   void road_signal(const Node& call, Signal& sig);
   static void apply_road_setting(Signal& sig, const std::string& key, double x);
@@ -247,38 +271,20 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
   while (begin <= text.size()) {
     std::size_t end = text.find('\n', begin);
     if (end == std::string::npos) end = text.size();
-    const char* b = text.data() + begin;
-    const char* e = text.data() + end;
-    tao::pegtl::memory_input<> in(b, e, file, begin, static_cast<std::size_t>(line), 1);
-    try {
-      g::nesting depth;
-      auto root =
-          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
-              in, depth);
-      if (root && !root->children.empty()) {
-        const Node& st = *root->children.front();
-        if (first_statement && !is<g::header>(st)) {
-          missing_format(file, line, std::string_view(b, static_cast<std::size_t>(e - b)));
-          include_stack_.pop_back();
-          return;  // not our format: reading on would only produce noise
-        }
-        first_statement = false;
-        statement(st, file, header_seen);
-      }
-    } catch (const tao::pegtl::parse_error& pe) {
-      const auto& pos = pe.positions().front();
-      if (first_statement) {
-        // The first statement must be the format line; say that rather than what else went wrong.
-        missing_format(file, line, std::string_view(b, static_cast<std::size_t>(e - b)));
+    const std::string_view this_line(text.data() + begin, end - begin);
+    if (first_statement || !submodel_line(this_line, file, line)) {
+      if (!parse_line(this_line, file, begin, line, first_statement, header_seen)) {
         include_stack_.pop_back();
-        return;
+        return;  // not our format: reading on would only produce noise
       }
-      error(std::string(pe.message()),
-            {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
     }
     if (end == text.size()) break;
     begin = end + 1;
     ++line;
+  }
+  if (open_submodel_) {
+    error("submodel '" + open_submodel_->name + "' has no 'end'", open_submodel_->location);
+    open_submodel_.reset();
   }
   if (first_statement) {
     error(
@@ -286,6 +292,375 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
         {file, 1, 1});
   }
   include_stack_.pop_back();
+}
+
+bool Parser::parse_line(std::string_view text, const std::string& file, std::size_t byte, int line,
+                        bool& first_statement, bool& header_seen) {
+  const char* b = text.data();
+  const char* e = text.data() + text.size();
+  tao::pegtl::memory_input<> in(b, e, file, byte, static_cast<std::size_t>(line), 1);
+  try {
+    g::nesting depth;
+    auto root =
+        tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+            in, depth);
+    if (root && !root->children.empty()) {
+      const Node& st = *root->children.front();
+      if (first_statement && !is<g::header>(st)) {
+        missing_format(file, line, text);
+        return false;
+      }
+      first_statement = false;
+      statement(st, file, header_seen);
+    }
+  } catch (const tao::pegtl::parse_error& pe) {
+    const auto& pos = pe.positions().front();
+    if (first_statement) {
+      // The first statement must be the format line; say that rather than what else went wrong.
+      missing_format(file, line, text);
+      return false;
+    }
+    error(std::string(pe.message()),
+          {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
+  }
+  return true;
+}
+
+namespace {
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  return s;
+}
+
+// The line without its comment (a '#' outside a string).
+std::string_view code_of(std::string_view s) {
+  bool in_string = false;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '"') in_string = !in_string;
+    if (s[i] == '#' && !in_string) return trim(s.substr(0, i));
+  }
+  return trim(s);
+}
+
+bool is_ident_start(char c) { return std::isalpha(static_cast<unsigned char>(c)) != 0 || c == '_'; }
+bool is_ident(char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_'; }
+
+// "word rest": the leading identifier and what follows it.
+std::pair<std::string, std::string_view> leading_word(std::string_view s) {
+  std::size_t i = 0;
+  while (i < s.size() && (is_ident(s[i]))) ++i;
+  return {std::string(s.substr(0, i)), trim(s.substr(i))};
+}
+
+// Splits at commas outside parentheses and brackets.
+std::vector<std::string> split_top_level(std::string_view s) {
+  std::vector<std::string> out;
+  int depth = 0;
+  std::size_t start = 0;
+  for (std::size_t i = 0; i <= s.size(); ++i) {
+    if (i == s.size() || (s[i] == ',' && depth == 0)) {
+      const std::string_view part = trim(s.substr(start, i - start));
+      if (!part.empty()) out.emplace_back(part);
+      start = i + 1;
+    } else if (s[i] == '(' || s[i] == '[') {
+      ++depth;
+    } else if (s[i] == ')' || s[i] == ']') {
+      --depth;
+    }
+  }
+  return out;
+}
+
+// Names the language keeps for itself inside laws and signals: never renamed.
+const std::set<std::string> kUnrenamed = {"e", "f", "p", "q", "t", "pi"};
+
+// Every identifier of `line` that is in `local` gets `prefix`, outside comments, strings, unit
+// brackets and after a '.' (ports, dotted output names).
+std::string rename_locals(std::string_view line, const std::set<std::string>& local, const std::string& prefix) {
+  std::string out;
+  std::size_t i = 0;
+  int bracket = 0;
+  bool in_string = false;
+  while (i < line.size()) {
+    const char c = line[i];
+    if (in_string) {
+      out += c;
+      in_string = c != '"';
+      ++i;
+    } else if (c == '"') {
+      in_string = true;
+      out += c;
+      ++i;
+    } else if (c == '#') {
+      out.append(line.substr(i));
+      break;
+    } else if (c == '[' || c == ']') {
+      bracket += c == '[' ? 1 : -1;
+      out += c;
+      ++i;
+    } else if (is_ident_start(c) && (i == 0 || !is_ident(line[i - 1]))) {
+      std::size_t j = i;
+      while (j < line.size() && is_ident(line[j])) ++j;
+      const std::string word(line.substr(i, j - i));
+      const bool after_dot = i > 0 && line[i - 1] == '.';
+      // A local name, or a name inside a nested instance (its prefix "inner_" is in `local`).
+      bool rename = local.count(word) != 0;
+      for (auto it = local.begin(); !rename && it != local.end(); ++it) {
+        rename = it->back() == '_' && word.size() > it->size() && word.compare(0, it->size(), *it) == 0;
+      }
+      if (bracket == 0 && !after_dot && rename && kUnrenamed.count(word) == 0) out += prefix;
+      out += word;
+      i = j;
+    } else {
+      out += c;
+      ++i;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+// Handles submodel definitions and instances; false for any other line.
+bool Parser::submodel_line(std::string_view text, const std::string& file, int line) {
+  const std::string_view code = code_of(text);
+  const auto [word, rest] = leading_word(code);
+  const auto column = [&](std::string_view part) {
+    return static_cast<std::uint32_t>(part.data() - text.data() + 1);
+  };
+  if (open_submodel_) {
+    if (word == "end" && rest.empty()) {
+      submodels_[open_submodel_->name] = std::move(*open_submodel_);
+      open_submodel_.reset();
+    } else if (word == "submodel") {
+      error("a submodel cannot be defined inside another; close '" + open_submodel_->name + "' with 'end' first",
+            {file, static_cast<std::uint32_t>(line), column(code)});
+    } else if (word == "include") {
+      error("'include' inside a submodel is not allowed", {file, static_cast<std::uint32_t>(line), column(code)});
+    } else {
+      open_submodel_->lines.push_back({std::string(text), line});
+    }
+    return true;
+  }
+  if (word == "submodel") {
+    // submodel NAME(P, Q = default, ...)
+    const SourceLocation where{file, static_cast<std::uint32_t>(line), column(code)};
+    const auto [name, after] = leading_word(rest);
+    Submodel sub;
+    sub.name = name;
+    sub.location = where;
+    if (name.empty() || !is_ident_start(name[0])) {
+      error("expected a submodel name: submodel NAME(PARAM, PARAM = DEFAULT)", where);
+      return true;
+    }
+    if (!after.empty()) {
+      if (after.front() != '(' || after.back() != ')') {
+        error("expected the parameters in parentheses after the submodel name", where);
+        return true;
+      }
+      for (const std::string& p : split_top_level(after.substr(1, after.size() - 2))) {
+        const auto eq = p.find('=');
+        const std::string pname(trim(std::string_view(p).substr(0, eq)));
+        if (pname.empty() || !is_ident_start(pname[0]) ||
+            !std::all_of(pname.begin(), pname.end(), is_ident)) {
+          error("submodel '" + name + "': '" + p + "' is not a parameter (NAME or NAME = DEFAULT)", where);
+          continue;
+        }
+        sub.params.emplace_back(pname, eq == std::string::npos ? "" : std::string(trim(std::string_view(p).substr(eq + 1))));
+      }
+    }
+    if (submodels_.count(name) != 0) {
+      error("duplicate submodel '" + name + "'", where,
+            {{Severity::kNote, "'" + name + "' first defined here", submodels_.at(name).location, {}}});
+    }
+    open_submodel_ = std::move(sub);
+    return true;
+  }
+  if (word == "instance") {
+    instantiate(std::string(text), file, line, 0);
+    return true;
+  }
+  if (word == "end" && rest.empty()) {
+    error("'end' without a submodel", {file, static_cast<std::uint32_t>(line), column(code)});
+    return true;
+  }
+  return false;
+}
+
+void Parser::instantiate(const std::string& text, const std::string& file, int line, int depth) {
+  const std::string_view code = code_of(text);
+  const SourceLocation where{file, static_cast<std::uint32_t>(line),
+                             static_cast<std::uint32_t>(code.data() - text.data() + 1)};
+  // instance X = NAME(P = value, ...)
+  const auto [instance, after_keyword] = leading_word(leading_word(code).second);
+  const std::string_view rest = after_keyword;
+  if (instance.empty() || rest.empty() || rest.front() != '=') {
+    error("expected 'instance NAME = SUBMODEL(PARAM = VALUE, ...)'", where);
+    return;
+  }
+  const auto [sub_name, call] = leading_word(trim(rest.substr(1)));
+  const auto it = submodels_.find(sub_name);
+  if (it == submodels_.end()) {
+    std::vector<std::string> names;
+    for (const auto& [n, unused] : submodels_) names.push_back(n);
+    std::string msg = "unknown submodel '" + sub_name + "'";
+    if (auto m = closest_match(sub_name, names)) msg += "; did you mean '" + *m + "'?";
+    error(msg + " (submodels are defined before use: submodel NAME(...) ... end)", where);
+    return;
+  }
+  if (depth > 16) {
+    error("instance '" + instance + "': submodels nested more than 16 deep (does '" + sub_name + "' contain itself?)",
+          where);
+    return;
+  }
+  if (auto [prev, fresh] = instances_.emplace(instance, where); !fresh) {
+    error("duplicate instance '" + instance + "'", where,
+          {{Severity::kNote, "'" + instance + "' first defined here", prev->second, {}}});
+    return;
+  }
+  const Submodel& sub = it->second;
+  std::map<std::string, std::string> args;
+  if (!call.empty()) {
+    if (call.front() != '(' || call.back() != ')') {
+      error("expected the arguments in parentheses: " + sub_name + "(PARAM = VALUE, ...)", where);
+      return;
+    }
+    for (const std::string& a : split_top_level(call.substr(1, call.size() - 2))) {
+      const auto eq = a.find('=');
+      const std::string name(trim(std::string_view(a).substr(0, eq == std::string::npos ? 0 : eq)));
+      if (eq == std::string::npos || name.empty()) {
+        error("instance '" + instance + "': arguments are named, PARAM = VALUE; got '" + a + "'", where);
+        continue;
+      }
+      std::vector<std::string> known;
+      for (const auto& [p, unused] : sub.params) known.push_back(p);
+      if (std::find(known.begin(), known.end(), name) == known.end()) {
+        std::string msg = "instance '" + instance + "': submodel '" + sub_name + "' has no parameter '" + name + "'";
+        if (auto m = closest_match(name, known)) msg += "; did you mean '" + *m + "'?";
+        error(msg, where, {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
+        continue;
+      }
+      args[name] = std::string(trim(std::string_view(a).substr(eq + 1)));
+    }
+  }
+  // The local names: parameters, and every name the body declares.
+  static const std::set<std::string> kinds = {"Se", "Sf", "MSe", "MSf", "I", "C", "R", "TF", "MTF", "GY", "MGY", "0", "1"};
+  std::set<std::string> local;
+  for (const auto& [p, unused] : sub.params) local.insert(p);
+  for (const SubmodelLine& l : sub.lines) {
+    const auto [w, rest_of_line] = leading_word(code_of(l.text));
+    if (w == "param" || w == "input" || w == "instance" || kinds.count(w) != 0) {
+      local.insert(leading_word(rest_of_line).first);
+      if (w == "instance") local.insert(leading_word(rest_of_line).first + "_");  // its elements
+    } else if (w == "bond") {
+      const auto [maybe_name, after] = leading_word(rest_of_line);
+      if (!after.empty() && after.front() == ':') local.insert(maybe_name);
+    }
+  }
+  const std::string prefix = instance + "_";
+  // The expansion lives in a file of its own, so that a diagnostic shows the expanded line with
+  // its caret; its lines are numbered as the submodel's body in the defining file.
+  const std::string virtual_file = file + "[" + instance + "]";
+  std::vector<std::pair<int, std::string>> expanded;
+  std::vector<std::string> parameters;  // in a file of their own: "file[instance](parameters)"
+  for (const auto& [p, fallback] : sub.params) {
+    const auto a = args.find(p);
+    if (a == args.end() && fallback.empty()) {
+      error("instance '" + instance + "': submodel '" + sub_name + "' needs the parameter '" + p + "'", where,
+            {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
+      continue;
+    }
+    // Arguments are read where the instance stands; defaults where the submodel is defined.
+    const std::string value = a != args.end() ? a->second : rename_locals(fallback, local, prefix);
+    parameters.push_back("param " + prefix + p + " = " + value);
+  }
+  for (const SubmodelLine& l : sub.lines) {
+    const auto [w, rest_of_line] = leading_word(code_of(l.text));
+    if (w == "port") {
+      for (const std::string& port : split_top_level(rest_of_line)) {
+        if (local.count(port) == 0) {
+          error("submodel '" + sub_name + "': port '" + port + "' is not one of its elements", {sub.location.file, static_cast<std::uint32_t>(l.line), 1});
+          continue;
+        }
+        instance_ports_[instance][port] = prefix + port;
+      }
+      continue;
+    }
+    std::string renamed = rename_locals(l.text, local, prefix);
+    if (w == "instance") {
+      // A nested instance: its name and argument values are local; its argument names belong to
+      // the inner submodel and its submodel name is global.
+      const std::string_view code_line = code_of(l.text);
+      const auto [kw, after_kw] = leading_word(code_line);
+      const auto [inner, after_inner] = leading_word(after_kw);
+      std::string rebuilt = "instance " + prefix + inner + " ";
+      const std::string_view rhs = after_inner;  // "= SUB(args)"
+      const std::size_t open = rhs.find('(');
+      if (open == std::string_view::npos || rhs.back() != ')') {
+        rebuilt += std::string(rhs);
+      } else {
+        rebuilt += std::string(rhs.substr(0, open + 1));
+        bool first_arg = true;
+        for (const std::string& arg : split_top_level(rhs.substr(open + 1, rhs.size() - open - 2))) {
+          const auto eq = arg.find('=');
+          rebuilt += first_arg ? "" : ", ";
+          first_arg = false;
+          if (eq == std::string::npos) {
+            rebuilt += rename_locals(arg, local, prefix);
+          } else {
+            rebuilt += std::string(trim(std::string_view(arg).substr(0, eq))) + " = " +
+                       rename_locals(trim(std::string_view(arg).substr(eq + 1)), local, prefix);
+          }
+        }
+        rebuilt += ")";
+      }
+      (void)kw;
+      renamed = std::string(static_cast<std::size_t>(code_line.data() - l.text.data()), ' ') + rebuilt;
+    }
+    if (w == "output") {
+      // Outputs of an instance are named INSTANCE.NAME.
+      const std::string_view code_line = code_of(renamed);
+      const auto [kw, after] = leading_word(code_line);
+      const auto [name, rest2] = leading_word(after);
+      if (!name.empty()) {
+        const std::size_t at_name = static_cast<std::size_t>(after.data() - renamed.data());
+        renamed.replace(at_name, name.size(), instance + "." + name);
+      }
+      (void)kw;
+      (void)rest2;
+    }
+    expanded.emplace_back(l.line, renamed);
+  }
+  std::string virtual_text;
+  int at_line = 1;
+  for (const auto& [n, t] : expanded) {
+    while (at_line < n) {
+      virtual_text += "\n";
+      ++at_line;
+    }
+    virtual_text += t + "\n";
+    ++at_line;
+  }
+  sources_.add(virtual_file, virtual_text);
+  bool first = false;
+  bool header = true;
+  const std::string parameter_file = virtual_file + "(parameters)";
+  std::string parameter_text;
+  for (const std::string& line_text : parameters) parameter_text += line_text + "\n";
+  sources_.add(parameter_file, parameter_text);
+  for (std::size_t i = 0; i < parameters.size(); ++i) {
+    parse_line(parameters[i], parameter_file, 0, static_cast<int>(i + 1), first, header);
+  }
+  for (const auto& [n, t] : expanded) {
+    const std::string_view c = code_of(t);
+    if (leading_word(c).first == "instance") {
+      instantiate(t, virtual_file, n, depth + 1);
+      continue;
+    }
+    parse_line(t, virtual_file, 0, n, first, header);
+  }
 }
 
 void Parser::statement(const Node& st, const std::string& file, bool& header_seen) {
@@ -904,7 +1279,35 @@ Model Parser::finish() {
     }
     b.add_element(d.name, d.kind, *d.value, d.location);
   }
-  for (const BondDecl& bd : bonds_) {
+  for (BondDecl& bd : bonds_) {
+    // INSTANCE.PORT names the instance's port element.
+    bool bad_port = false;
+    for (Endpoint_* end : {&bd.tail, &bd.head}) {
+      const auto inst = instance_ports_.find(end->element);
+      if (inst == instance_ports_.end() && instances_.count(end->element) == 0) continue;
+      const std::map<std::string, std::string> none;
+      const auto& ports = inst == instance_ports_.end() ? none : inst->second;
+      const auto port = ports.find(end->port);
+      if (port == ports.end()) {
+        std::vector<std::string> names;
+        for (const auto& [n, unused] : ports) names.push_back(n);
+        std::string list;
+        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+        std::string msg = "'" + end->element + "' is an instance; its ports are: " + (list.empty() ? "(none)" : list);
+        if (end->port.empty()) {
+          msg = "bond to instance '" + end->element + "' needs a port, " + end->element + ".PORT; ports: " +
+                (list.empty() ? "(none)" : list);
+        } else if (auto m = closest_match(end->port, names)) {
+          msg = "instance '" + end->element + "' has no port '" + end->port + "'; did you mean '" + *m + "'?";
+        }
+        error(msg, end->location);
+        bad_port = true;
+        continue;
+      }
+      end->element = port->second;
+      end->port.clear();
+    }
+    if (bad_port) continue;
     b.add_bond({bd.tail.element, bd.tail.port}, {bd.head.element, bd.head.port},
                {bd.name, bd.hint, bd.location});
   }

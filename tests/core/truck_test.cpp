@@ -424,8 +424,10 @@ TEST_CASE("generator: unsprung_mass with tyre_k adds a wheel mass and a tyre spr
     CHECK(states.count(name) == 1);
   }
   CHECK(b.system.states().size() == 4 + 2 * 3 + 2 + 4);
+  // Both axles come from one wheel_suspension submodel; without tyre_c the tyre damper is 0.
   CHECK(b.model.graph.find_element("rear_tyre_damper").has_value());
-  CHECK_FALSE(b.model.graph.find_element("front_tyre_damper").has_value());
+  CHECK(b.system.parameter_values().at("front_ct") == 0.0);
+  CHECK(b.system.parameter_values().at("rear_ct") > 0.0);
   // On springs and dampers every nonzero eigenvalue is damped.
   const ModalAnalysis ma = modal_analysis(b.system.linear());
   CHECK(ma.zero_modes.size() == 2);

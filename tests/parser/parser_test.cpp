@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include <doctest/doctest.h>
@@ -270,4 +271,109 @@ TEST_CASE("Language: nesting is bounded with a clear error") {
         "m.bg:2:9: error: cannot include '/dev/zero': not a regular file\n"
         "  include \"/dev/zero\"\n"
         "          ^\n");
+}
+
+TEST_SUITE("submodels") {
+  // Two quarter-car corners from one submodel, with defaults, a local parameter, an output and a
+  // nested instance; checked against the same model written out by hand.
+  const char* kCorners =
+      "bondgraph 1\n"
+      "param ms = 250\n"
+      "submodel spring_damper(k, c = 1000)\n"
+      "  1 deflection\n  C spring = 1 / k\n  R damper = c\n"
+      "  bond deflection -> spring\n  bond deflection -> damper\n"
+      "  port deflection\n"
+      "end\n"
+      "submodel corner(k, c = 1000, mu = 35, kt = 160000)\n"
+      "  param m_wheel = mu * 1   # local, from an argument\n"
+      "  0 tyre\n  C tyre_spring = 1 / kt\n  1 wheel\n  I wheel_mass = m_wheel\n  0 strut\n"
+      "  instance sd = spring_damper(k = k, c = c)\n"
+      "  bond tyre -> tyre_spring\n  bond tyre -> wheel -> wheel_mass\n"
+      "  bond wheel -> strut -> sd.deflection\n"
+      "  port tyre, strut\n"
+      "  output defl = state(sd_spring)\n"
+      "end\n"
+      "input zf = 0.01 * sin(2 * pi * t)\n"
+      "input zr = delay(zf, 0.2)\n"
+      "Sf front_road = zf\nSf rear_road = zr\n"
+      "instance front = corner(k = 16000)\n"
+      "instance rear = corner(k = 20 [kN/m], c = 1200, mu = 40)\n"
+      "1 body\nI body_mass = ms\n"
+      "bond front_road -> front.tyre\nbond rear_road -> rear.tyre\n"
+      "bond front.strut -> body\nbond rear.strut -> body\nbond body -> body_mass\n"
+      "output acc = der(body_mass) / ms\n";
+
+  TEST_CASE("instances: prefixed names, arguments and defaults, nested instances, outputs INSTANCE.NAME") {
+    const Model m = parse(kCorners);
+    for (const char* e : {"front_tyre", "front_wheel_mass", "front_sd_spring", "front_sd_damper", "rear_sd_spring",
+                          "rear_wheel_mass"}) {
+      CAPTURE(e);
+      CHECK(m.graph.find_element(e).has_value());
+    }
+    std::map<std::string, double> p;
+    for (const Parameter& q : m.graph.parameters()) p[q.name] = q.value;
+    CHECK(p.at("front_k") == 16000.0);
+    CHECK(p.at("front_c") == 1000.0);   // the default
+    CHECK(p.at("rear_k") == 20000.0);   // with its unit
+    CHECK(p.at("rear_mu") == 40.0);
+    CHECK(p.at("rear_m_wheel") == 40.0);  // a local parameter of the body
+    CHECK(p.at("front_sd_k") == 16000.0);  // the nested instance's, from the outer argument
+    CHECK(p.at("rear_sd_c") == 1200.0);
+    std::vector<std::string> outputs;
+    for (const auto& o : m.outputs) outputs.push_back(o.name);
+    CHECK(outputs == std::vector<std::string>{"front.defl", "rear.defl", "acc"});
+  }
+
+  TEST_CASE("an expanded model derives the same equations as the one written out") {
+    const char* written =
+        "bondgraph 1\n"
+        "param ms = 250\n"
+        "param front_k = 16000\nparam front_c = 1000\nparam front_mu = 35\nparam front_kt = 160000\n"
+        "param rear_k = 20000\nparam rear_c = 1200\nparam rear_mu = 40\nparam rear_kt = 160000\n"
+        "input zf = 0.01 * sin(2 * pi * t)\ninput zr = delay(zf, 0.2)\n"
+        "Sf front_road = zf\nSf rear_road = zr\n"
+        "0 front_tyre\nC front_tyre_spring = 1 / front_kt\n1 front_wheel\nI front_wheel_mass = front_mu\n"
+        "0 front_strut\n1 front_sd_deflection\nC front_sd_spring = 1 / front_k\nR front_sd_damper = front_c\n"
+        "0 rear_tyre\nC rear_tyre_spring = 1 / rear_kt\n1 rear_wheel\nI rear_wheel_mass = rear_mu\n"
+        "0 rear_strut\n1 rear_sd_deflection\nC rear_sd_spring = 1 / rear_k\nR rear_sd_damper = rear_c\n"
+        "bond front_tyre -> front_tyre_spring\nbond front_tyre -> front_wheel -> front_wheel_mass\n"
+        "bond front_wheel -> front_strut -> front_sd_deflection -> front_sd_spring\nbond front_sd_deflection -> front_sd_damper\n"
+        "bond rear_tyre -> rear_tyre_spring\nbond rear_tyre -> rear_wheel -> rear_wheel_mass\n"
+        "bond rear_wheel -> rear_strut -> rear_sd_deflection -> rear_sd_spring\nbond rear_sd_deflection -> rear_sd_damper\n"
+        "1 body\nI body_mass = ms\n"
+        "bond front_road -> front_tyre\nbond rear_road -> rear_tyre\n"
+        "bond front_strut -> body\nbond rear_strut -> body\nbond body -> body_mass\n"
+        "output acc = der(body_mass) / ms\n";
+    auto linear = [](const Model& m) {
+      DerivationOptions d;
+      d.outputs = m.outputs;
+      return derive_equations(m.graph, assign_causality(m.graph), d);
+    };
+    const Model a = parse(kCorners);
+    const Model b = parse(written);
+    const EquationSystem sa = linear(a);
+    const EquationSystem sb = linear(b);
+    REQUIRE(sa.states().size() == sb.states().size());
+    for (std::size_t i = 0; i < sa.states().size(); ++i) CHECK(sa.states()[i].name == sb.states()[i].name);
+    CHECK((sa.linear().A - sb.linear().A).norm() == 0.0);
+    CHECK((sa.linear().B - sb.linear().B).norm() == 0.0);
+    // The last output, acc, is row 2 of the expanded model and row 0 of the written one.
+    CHECK((sa.linear().C.row(2) - sb.linear().C.row(0)).norm() == 0.0);
+  }
+
+  TEST_CASE("a submodel that instantiates itself is stopped") {
+    const std::string e = errors(
+        "bondgraph 1\nsubmodel loop(k)\n  instance inner = loop(k = k)\n  C c = 1 / k\nend\ninstance x = loop(k = 1)\n");
+    CHECK(e.find("nested more than 16 deep") != std::string::npos);
+  }
+
+  TEST_CASE("--set reaches an instance's parameter by its prefixed name") {
+    ParseOptions o;
+    o.overrides = {{"rear_c", "900"}};
+    const Model m = parse(kCorners, o);
+    for (const Parameter& q : m.graph.parameters()) {
+      if (q.name == "rear_c") CHECK(q.value == 900.0);
+      if (q.name == "rear_sd_c") CHECK(q.value == 900.0);  // follows: its argument is rear_c
+    }
+  }
 }

@@ -349,7 +349,14 @@ int main(int argc, char** argv) {
                      "'; commands are: check, equations, simulate, road, draw, demo, beam, modes, "
                      "response, rms, study, help, version"};
   } catch (const UsageError& e) {
-    std::cerr << "bgsim: error: " << e.message << "\n\n" << kUsage;
+    // The whole usage for a missing or unknown command; one line pointing at it otherwise.
+    const bool no_command = args.empty() || e.message.rfind("unknown command", 0) == 0;
+    std::cerr << "bgsim: error: " << e.message << "\n";
+    if (no_command) {
+      std::cerr << "\n" << kUsage;
+    } else {
+      std::cerr << "(bgsim help lists the commands and their options)\n";
+    }
     return 2;
   } catch (const bondgraph::Error& e) {
     std::cerr << e.what() << '\n';
