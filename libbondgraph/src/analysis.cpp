@@ -25,8 +25,8 @@ using Complex = std::complex<double>;
 ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& options) {
   const auto n = model.A_sparse.rows();
   if (model.A.rows() != n) {
-    throw Error("error: modal analysis needs the dense A matrix; this model has " + std::to_string(n) +
-                " states, above the dense limit");
+    throw Error("error: modal analysis needs the dense A matrix; this model has " +
+                std::to_string(n) + " states, above the dense limit");
   }
   ModalAnalysis result;
   if (n == 0) return result;
@@ -83,7 +83,9 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
   for (Mode& z : result.zero_modes) {
     Eigen::Index best = -1;
     for (Eigen::Index i = 0; i < n; ++i) {
-      if (!named[static_cast<std::size_t>(i)] && (best < 0 || std::abs(z.vector(i)) > std::abs(z.vector(best)))) best = i;
+      if (!named[static_cast<std::size_t>(i)] &&
+          (best < 0 || std::abs(z.vector(i)) > std::abs(z.vector(best))))
+        best = i;
     }
     if (best >= 0) {
       z.dominant_state = static_cast<std::size_t>(best);
@@ -91,7 +93,8 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
     }
   }
   std::stable_sort(result.modes.begin(), result.modes.end(), [](const Mode& a, const Mode& b) {
-    if (a.natural_frequency_hz != b.natural_frequency_hz) return a.natural_frequency_hz < b.natural_frequency_hz;
+    if (a.natural_frequency_hz != b.natural_frequency_hz)
+      return a.natural_frequency_hz < b.natural_frequency_hz;
     return a.damping_ratio < b.damping_ratio;
   });
   return result;
@@ -128,14 +131,19 @@ FrequencyResponse::FrequencyResponse(const LinearModel& model)
   }
 }
 
-std::size_t FrequencyResponse::outputs() const { return static_cast<std::size_t>(model_.C_sparse.rows()); }
-std::size_t FrequencyResponse::inputs() const { return static_cast<std::size_t>(model_.B_sparse.cols()); }
+std::size_t FrequencyResponse::outputs() const {
+  return static_cast<std::size_t>(model_.C_sparse.rows());
+}
+std::size_t FrequencyResponse::inputs() const {
+  return static_cast<std::size_t>(model_.B_sparse.cols());
+}
 
-Eigen::VectorXcd FrequencyResponse::response(double frequency_hz, const Eigen::VectorXcd& input_phasor) const {
+Eigen::VectorXcd FrequencyResponse::response(double frequency_hz,
+                                             const Eigen::VectorXcd& input_phasor) const {
   const Eigen::Index n = model_.A_sparse.rows();
   if (input_phasor.size() != model_.B_sparse.cols()) {
-    throw Error("error: the input phasor has " + std::to_string(input_phasor.size()) + " entries for " +
-                std::to_string(model_.B_sparse.cols()) + " inputs");
+    throw Error("error: the input phasor has " + std::to_string(input_phasor.size()) +
+                " entries for " + std::to_string(model_.B_sparse.cols()) + " inputs");
   }
   const Complex s(0.0, kTwoPi * frequency_hz);
   auto singular = [&]() {
@@ -175,14 +183,16 @@ Eigen::VectorXcd FrequencyResponse::response(double frequency_hz, const Eigen::V
 Eigen::MatrixXcd FrequencyResponse::matrix(double frequency_hz) const {
   const auto m = static_cast<Eigen::Index>(inputs());
   Eigen::MatrixXcd h(static_cast<Eigen::Index>(outputs()), m);
-  for (Eigen::Index j = 0; j < m; ++j) h.col(j) = response(frequency_hz, Eigen::VectorXcd::Unit(m, j));
+  for (Eigen::Index j = 0; j < m; ++j)
+    h.col(j) = response(frequency_hz, Eigen::VectorXcd::Unit(m, j));
   return h;
 }
 
 namespace {
 
 // The input phasor of the channels at f for a unit excitation phasor.
-Eigen::VectorXcd channel_phasor(const std::vector<ExcitationChannel>& channels, std::size_t inputs, double f) {
+Eigen::VectorXcd channel_phasor(const std::vector<ExcitationChannel>& channels, std::size_t inputs,
+                                double f) {
   Eigen::VectorXcd w = Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(inputs));
   const double omega = kTwoPi * f;
   for (const ExcitationChannel& c : channels) {
@@ -196,10 +206,11 @@ Eigen::VectorXcd channel_phasor(const std::vector<ExcitationChannel>& channels, 
 void check_channels(const LinearModel& model, const std::vector<ExcitationChannel>& channels) {
   for (const ExcitationChannel& c : channels) {
     if (c.input >= static_cast<std::size_t>(model.B_sparse.cols())) {
-      throw Error("error: excitation channel names input " + std::to_string(c.input) + " of a model with " +
-                  std::to_string(model.B_sparse.cols()) + " inputs");
+      throw Error("error: excitation channel names input " + std::to_string(c.input) +
+                  " of a model with " + std::to_string(model.B_sparse.cols()) + " inputs");
     }
-    if (c.derivative < 0 || c.derivative > 2) throw Error("error: excitation channels take derivatives of order 0 to 2");
+    if (c.derivative < 0 || c.derivative > 2)
+      throw Error("error: excitation channels take derivatives of order 0 to 2");
   }
 }
 
@@ -212,11 +223,13 @@ struct Interval {
 
 }  // namespace
 
-SpectralResult random_response(const LinearModel& model, const std::vector<ExcitationChannel>& channels,
-                               const std::function<double(double)>& psd, const SpectralOptions& options) {
+SpectralResult random_response(const LinearModel& model,
+                               const std::vector<ExcitationChannel>& channels,
+                               const std::function<double(double)>& psd,
+                               const SpectralOptions& options) {
   if (!(options.f_max > options.f_min) || !(options.f_min >= 0.0)) {
-    throw Error("error: the frequency band must satisfy 0 <= f_min < f_max, got [" + std::to_string(options.f_min) +
-                ", " + std::to_string(options.f_max) + "] Hz");
+    throw Error("error: the frequency band must satisfy 0 <= f_min < f_max, got [" +
+                std::to_string(options.f_min) + ", " + std::to_string(options.f_max) + "] Hz");
   }
   check_channels(model, channels);
   const FrequencyResponse fr(model);
@@ -257,7 +270,8 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   const double f_low = std::max(options.f_min, options.f_max * 1e-6);
   if (f_low > options.f_min) points.push_back(f_low);
   const int decades = static_cast<int>(std::ceil(std::log10(options.f_max / f_low) * 8.0));
-  for (int i = 1; i < decades; ++i) points.push_back(f_low * std::pow(options.f_max / f_low, double(i) / decades));
+  for (int i = 1; i < decades; ++i)
+    points.push_back(f_low * std::pow(options.f_max / f_low, double(i) / decades));
   if (model.A.rows() == model.A_sparse.rows() && model.A.rows() > 0 && model.A.rows() <= 400) {
     for (const Mode& m : modal_analysis(model).modes) {
       if (!m.oscillatory) continue;
@@ -275,7 +289,8 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   Eigen::VectorXd total_error = Eigen::VectorXd::Zero(outputs);
   auto score = [&](const Interval& iv) {
     double s = 0.0;
-    for (Eigen::Index i = 0; i < outputs; ++i) s = std::max(s, iv.error(i) / std::max(std::abs(total(i)), 1e-300));
+    for (Eigen::Index i = 0; i < outputs; ++i)
+      s = std::max(s, iv.error(i) / std::max(std::abs(total(i)), 1e-300));
     return s;
   };
   auto less = [](const Interval& l, const Interval& r) { return l.score < r.score; };
@@ -300,8 +315,9 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   std::size_t count = queue.size();
   while (!queue.empty() && worst() > options.relative_tolerance) {
     if (count >= options.max_intervals) {
-      throw Error("error: the spectral integral did not converge within " + std::to_string(options.max_intervals) +
-                  " intervals (relative error " + std::to_string(worst()) + ")");
+      throw Error("error: the spectral integral did not converge within " +
+                  std::to_string(options.max_intervals) + " intervals (relative error " +
+                  std::to_string(worst()) + ")");
     }
     Interval top = queue.top();
     queue.pop();
@@ -322,9 +338,11 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   result.intervals = count;
   result.estimated_relative_error = worst();
   result.rms.resize(static_cast<std::size_t>(outputs));
-  for (Eigen::Index i = 0; i < outputs; ++i) result.rms[static_cast<std::size_t>(i)] = std::sqrt(std::max(0.0, total(i)));
+  for (Eigen::Index i = 0; i < outputs; ++i)
+    result.rms[static_cast<std::size_t>(i)] = std::sqrt(std::max(0.0, total(i)));
   if (!options.psd_frequencies.empty()) {
-    result.psd.assign(static_cast<std::size_t>(outputs), std::vector<double>(options.psd_frequencies.size()));
+    result.psd.assign(static_cast<std::size_t>(outputs),
+                      std::vector<double>(options.psd_frequencies.size()));
     for (std::size_t k = 0; k < options.psd_frequencies.size(); ++k) {
       const double f = options.psd_frequencies[k];
       if (f < options.f_min || f > options.f_max) continue;  // outside the band: zero
@@ -335,20 +353,25 @@ SpectralResult random_response(const LinearModel& model, const std::vector<Excit
   return result;
 }
 
-std::vector<double> harmonic_response_rms(const LinearModel& model, const std::vector<ExcitationChannel>& channels,
-                                          const std::vector<double>& frequencies_hz, const std::vector<double>& amplitudes,
+std::vector<double> harmonic_response_rms(const LinearModel& model,
+                                          const std::vector<ExcitationChannel>& channels,
+                                          const std::vector<double>& frequencies_hz,
+                                          const std::vector<double>& amplitudes,
                                           const std::function<double(double)>& weighting_squared) {
-  if (frequencies_hz.size() != amplitudes.size()) throw Error("error: harmonics need one amplitude per frequency");
+  if (frequencies_hz.size() != amplitudes.size())
+    throw Error("error: harmonics need one amplitude per frequency");
   check_channels(model, channels);
   const FrequencyResponse fr(model);
   Eigen::VectorXd variance = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(fr.outputs()));
   for (std::size_t i = 0; i < frequencies_hz.size(); ++i) {
     const double f = frequencies_hz[i];
     const double w = weighting_squared ? weighting_squared(f) : 1.0;
-    variance += fr.response(f, channel_phasor(channels, fr.inputs(), f)).cwiseAbs2() * (amplitudes[i] * amplitudes[i] / 2.0 * w);
+    variance += fr.response(f, channel_phasor(channels, fr.inputs(), f)).cwiseAbs2() *
+                (amplitudes[i] * amplitudes[i] / 2.0 * w);
   }
   std::vector<double> rms(static_cast<std::size_t>(variance.size()));
-  for (Eigen::Index i = 0; i < variance.size(); ++i) rms[static_cast<std::size_t>(i)] = std::sqrt(variance(i));
+  for (Eigen::Index i = 0; i < variance.size(); ++i)
+    rms[static_cast<std::size_t>(i)] = std::sqrt(variance(i));
   return rms;
 }
 

@@ -499,14 +499,17 @@ std::string generate_truck_model(const TruckSpec& spec) {
   const bool any_wheel = std::any_of(spec.suspensions.begin(), spec.suspensions.end(),
                                      [](const auto& s) { return s.unsprung_mass.has_value(); });
   if (any_direct) {
-    o << "\n# A suspension as the paper's Eqs. 31-32: the road velocity enters at 'point' (the frame's\n"
-         "# attachment, common force); spring and damper in parallel take road minus frame velocity.\n";
+    o << "\n# A suspension as the paper's Eqs. 31-32: the road velocity enters at 'point' (the "
+         "frame's\n"
+         "# attachment, common force); spring and damper in parallel take road minus frame "
+         "velocity.\n";
     o << "submodel suspension(k, c)\n";
     o << "  0 point\n  1 deflection\n  C spring = 1 / k\n  R damper = c\n";
     o << "  bond point -> deflection -> spring\n  bond deflection -> damper\n  port point\nend\n";
   }
   if (any_wheel) {
-    o << "\n# A suspension with its wheel: the road velocity enters at 'tyre'; tyre spring (and damper),\n"
+    o << "\n# A suspension with its wheel: the road velocity enters at 'tyre'; tyre spring (and "
+         "damper),\n"
          "# wheel mass, then spring and damper in parallel up to 'point' on the frame.\n";
     o << "submodel wheel_suspension(k, c, mu, kt, ct = 0 [N*s/m])\n";
     o << "  0 tyre\n  1 tyre_deflection\n  C tyre_spring = 1 / kt\n  R tyre_damper = ct\n";
@@ -523,12 +526,14 @@ std::string generate_truck_model(const TruckSpec& spec) {
     o << "Sf " << n << "_road = " << n << "\n";
     if (s.unsprung_mass) {
       o << "instance " << n << " = wheel_suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c)
-        << " [N*s/m], mu = " << num(*s.unsprung_mass) << " [kg], kt = " << num(*s.tyre_k) << " [N/m]";
+        << " [N*s/m], mu = " << num(*s.unsprung_mass) << " [kg], kt = " << num(*s.tyre_k)
+        << " [N/m]";
       if (s.tyre_c) o << ", ct = " << num(*s.tyre_c) << " [N*s/m]";
       o << ")\n";
       o << "bond " << n << "_road -> " << n << ".tyre\n";
     } else {
-      o << "instance " << n << " = suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c) << " [N*s/m])\n";
+      o << "instance " << n << " = suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c)
+        << " [N*s/m])\n";
       o << "bond " << n << "_road -> " << n << ".point\n";
     }
     ties(n, s.x);

@@ -9,6 +9,7 @@
 #include <map>
 #include <optional>
 #include <set>
+#include <span>
 #include <sstream>
 #include <unordered_map>
 
@@ -167,8 +168,24 @@ class Parser {
     const auto p = n.begin();
     return {p.source, static_cast<std::uint32_t>(p.line), static_cast<std::uint32_t>(p.column)};
   }
+  // Errors beyond this many are counted, not kept: a file of a million mistakes still ends fast
+  // (and the did-you-mean searches, linear in the names each, stop too).
+  static constexpr std::size_t kMaxErrors = 200;
   void error(std::string message, SourceLocation loc, std::vector<Diagnostic> notes = {}) {
+    if (errors_.size() > kMaxErrors) return;
+    if (errors_.size() == kMaxErrors) {
+      errors_.push_back({Severity::kError,
+                         "too many errors; the first " + std::to_string(kMaxErrors) + " are shown",
+                         std::move(loc),
+                         {}});
+      return;
+    }
     errors_.push_back({Severity::kError, std::move(message), std::move(loc), std::move(notes)});
+  }
+  [[nodiscard]] std::optional<std::string> suggest(std::string_view name,
+                                                   std::span<const std::string> candidates) const {
+    if (errors_.size() >= kMaxErrors) return std::nullopt;
+    return closest_match(name, candidates);
   }
 
   void parse_file(const std::string& text, const std::string& file);
@@ -193,8 +210,14 @@ class Parser {
   void instantiate(const std::string& text, const std::string& file, int line, int depth);
   std::map<std::string, Submodel> submodels_;
   std::optional<Submodel> open_submodel_;
-  std::map<std::string, std::map<std::string, std::string>> instance_ports_;  // instance → port → element
+  std::map<std::string, std::map<std::string, std::string>>
+      instance_ports_;  // instance → port → element
   std::map<std::string, SourceLocation> instances_;
+  // Instances multiply: a budget on the lines they expand to keeps every input bounded.
+  static constexpr std::size_t kMaxExpandedLines = 500000;
+  static constexpr std::size_t kMaxInstances = 50000;
+  std::size_t expanded_lines_ = 0;
+  bool expansion_exhausted_ = false;
   static const Node* lone_call(const Node& sum);
   void road_signal(const Node& call, Signal& sig);
   static void apply_road_setting(Signal& sig, const std::string& key, double x);
@@ -225,6 +248,7 @@ class Parser {
   std::vector<Diagnostic> warnings_;
   std::vector<std::string> include_stack_;
   std::vector<ParamDecl> params_;
+  std::unordered_map<std::string, std::size_t> param_index_;  // name → first declaration in params_
   std::vector<ElementDecl> elements_;
   std::vector<BondDecl> bonds_;
   std::vector<HintDecl> hints_;
@@ -330,7 +354,8 @@ namespace {
 
 std::string_view trim(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
   return s;
 }
 
@@ -344,8 +369,12 @@ std::string_view code_of(std::string_view s) {
   return trim(s);
 }
 
-bool is_ident_start(char c) { return std::isalpha(static_cast<unsigned char>(c)) != 0 || c == '_'; }
-bool is_ident(char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_'; }
+bool is_ident_start(char c) {
+  return std::isalpha(static_cast<unsigned char>(c)) != 0 || c == '_';
+}
+bool is_ident(char c) {
+  return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_';
+}
 
 // "word rest": the leading identifier and what follows it.
 std::pair<std::string, std::string_view> leading_word(std::string_view s) {
@@ -373,16 +402,30 @@ std::vector<std::string> split_top_level(std::string_view s) {
   return out;
 }
 
-// Names the language keeps for itself inside laws and signals: never renamed.
-const std::set<std::string> kUnrenamed = {"e", "f", "p", "q", "t", "pi"};
+// Names the language keeps for itself: time and π never renamed, the law variables e f p q not
+// inside a law (after the ':' of an element statement).
+const std::set<std::string> kUnrenamed = {"t", "pi"};
+const std::set<std::string> kLawVariables = {"e", "f", "p", "q"};
+const std::set<std::string> kElementKinds = {"Se", "Sf",  "MSe", "MSf", "I", "C", "R",
+                                             "TF", "MTF", "GY",  "MGY", "0", "1"};
 
 // Every identifier of `line` that is in `local` gets `prefix`, outside comments, strings, unit
 // brackets and after a '.' (ports, dotted output names).
-std::string rename_locals(std::string_view line, const std::set<std::string>& local, const std::string& prefix) {
+std::string rename_locals(std::string_view line, const std::set<std::string>& local,
+                          const std::string& prefix) {
   std::string out;
   std::size_t i = 0;
   int bracket = 0;
   bool in_string = false;
+  // Where an element statement's law begins: its law variables are not names.
+  std::size_t law_start = std::string_view::npos;
+  {
+    std::size_t k = 0;
+    while (k < line.size() && (line[k] == ' ' || line[k] == '\t')) ++k;
+    std::size_t w = k;
+    while (w < line.size() && is_ident(line[w])) ++w;
+    if (kElementKinds.count(std::string(line.substr(k, w - k))) != 0) law_start = line.find(':', w);
+  }
   while (i < line.size()) {
     const char c = line[i];
     if (in_string) {
@@ -408,9 +451,13 @@ std::string rename_locals(std::string_view line, const std::set<std::string>& lo
       // A local name, or a name inside a nested instance (its prefix "inner_" is in `local`).
       bool rename = local.count(word) != 0;
       for (auto it = local.begin(); !rename && it != local.end(); ++it) {
-        rename = it->back() == '_' && word.size() > it->size() && word.compare(0, it->size(), *it) == 0;
+        rename =
+            it->back() == '_' && word.size() > it->size() && word.compare(0, it->size(), *it) == 0;
       }
-      if (bracket == 0 && !after_dot && rename && kUnrenamed.count(word) == 0) out += prefix;
+      const bool law_variable =
+          law_start != std::string_view::npos && i > law_start && kLawVariables.count(word) != 0;
+      if (bracket == 0 && !after_dot && rename && kUnrenamed.count(word) == 0 && !law_variable)
+        out += prefix;
       out += word;
       i = j;
     } else {
@@ -435,10 +482,12 @@ bool Parser::submodel_line(std::string_view text, const std::string& file, int l
       submodels_[open_submodel_->name] = std::move(*open_submodel_);
       open_submodel_.reset();
     } else if (word == "submodel") {
-      error("a submodel cannot be defined inside another; close '" + open_submodel_->name + "' with 'end' first",
+      error("a submodel cannot be defined inside another; close '" + open_submodel_->name +
+                "' with 'end' first",
             {file, static_cast<std::uint32_t>(line), column(code)});
     } else if (word == "include") {
-      error("'include' inside a submodel is not allowed", {file, static_cast<std::uint32_t>(line), column(code)});
+      error("'include' inside a submodel is not allowed",
+            {file, static_cast<std::uint32_t>(line), column(code)});
     } else {
       open_submodel_->lines.push_back({std::string(text), line});
     }
@@ -465,15 +514,21 @@ bool Parser::submodel_line(std::string_view text, const std::string& file, int l
         const std::string pname(trim(std::string_view(p).substr(0, eq)));
         if (pname.empty() || !is_ident_start(pname[0]) ||
             !std::all_of(pname.begin(), pname.end(), is_ident)) {
-          error("submodel '" + name + "': '" + p + "' is not a parameter (NAME or NAME = DEFAULT)", where);
+          error("submodel '" + name + "': '" + p + "' is not a parameter (NAME or NAME = DEFAULT)",
+                where);
           continue;
         }
-        sub.params.emplace_back(pname, eq == std::string::npos ? "" : std::string(trim(std::string_view(p).substr(eq + 1))));
+        sub.params.emplace_back(pname, eq == std::string::npos
+                                           ? ""
+                                           : std::string(trim(std::string_view(p).substr(eq + 1))));
       }
     }
     if (submodels_.count(name) != 0) {
       error("duplicate submodel '" + name + "'", where,
-            {{Severity::kNote, "'" + name + "' first defined here", submodels_.at(name).location, {}}});
+            {{Severity::kNote,
+              "'" + name + "' first defined here",
+              submodels_.at(name).location,
+              {}}});
     }
     open_submodel_ = std::move(sub);
     return true;
@@ -506,12 +561,13 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     std::vector<std::string> names;
     for (const auto& [n, unused] : submodels_) names.push_back(n);
     std::string msg = "unknown submodel '" + sub_name + "'";
-    if (auto m = closest_match(sub_name, names)) msg += "; did you mean '" + *m + "'?";
+    if (auto m = suggest(sub_name, names)) msg += "; did you mean '" + *m + "'?";
     error(msg + " (submodels are defined before use: submodel NAME(...) ... end)", where);
     return;
   }
   if (depth > 16) {
-    error("instance '" + instance + "': submodels nested more than 16 deep (does '" + sub_name + "' contain itself?)",
+    error("instance '" + instance + "': submodels nested more than 16 deep (does '" + sub_name +
+              "' contain itself?)",
           where);
     return;
   }
@@ -521,6 +577,18 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     return;
   }
   const Submodel& sub = it->second;
+  expanded_lines_ += sub.lines.size() + sub.params.size();
+  if (expanded_lines_ > kMaxExpandedLines || instances_.size() > kMaxInstances) {
+    if (!expansion_exhausted_) {
+      error("instances expand to more than " + std::to_string(kMaxExpandedLines) + " lines or " +
+                std::to_string(kMaxInstances) +
+                " instances; a model this large is more likely a mistake in nesting",
+            where);
+    }
+    expansion_exhausted_ = true;
+    // Stop here: the instances not expanded would only add errors about their missing names.
+    throw ModelError(std::move(errors_));
+  }
   std::map<std::string, std::string> args;
   if (!call.empty()) {
     if (call.front() != '(' || call.back() != ')') {
@@ -531,27 +599,29 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
       const auto eq = a.find('=');
       const std::string name(trim(std::string_view(a).substr(0, eq == std::string::npos ? 0 : eq)));
       if (eq == std::string::npos || name.empty()) {
-        error("instance '" + instance + "': arguments are named, PARAM = VALUE; got '" + a + "'", where);
+        error("instance '" + instance + "': arguments are named, PARAM = VALUE; got '" + a + "'",
+              where);
         continue;
       }
       std::vector<std::string> known;
       for (const auto& [p, unused] : sub.params) known.push_back(p);
       if (std::find(known.begin(), known.end(), name) == known.end()) {
-        std::string msg = "instance '" + instance + "': submodel '" + sub_name + "' has no parameter '" + name + "'";
-        if (auto m = closest_match(name, known)) msg += "; did you mean '" + *m + "'?";
-        error(msg, where, {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
+        std::string msg = "instance '" + instance + "': submodel '" + sub_name +
+                          "' has no parameter '" + name + "'";
+        if (auto m = suggest(name, known)) msg += "; did you mean '" + *m + "'?";
+        error(msg, where,
+              {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
         continue;
       }
       args[name] = std::string(trim(std::string_view(a).substr(eq + 1)));
     }
   }
   // The local names: parameters, and every name the body declares.
-  static const std::set<std::string> kinds = {"Se", "Sf", "MSe", "MSf", "I", "C", "R", "TF", "MTF", "GY", "MGY", "0", "1"};
   std::set<std::string> local;
   for (const auto& [p, unused] : sub.params) local.insert(p);
   for (const SubmodelLine& l : sub.lines) {
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
-    if (w == "param" || w == "input" || w == "instance" || kinds.count(w) != 0) {
+    if (w == "param" || w == "input" || w == "instance" || kElementKinds.count(w) != 0) {
       local.insert(leading_word(rest_of_line).first);
       if (w == "instance") local.insert(leading_word(rest_of_line).first + "_");  // its elements
     } else if (w == "bond") {
@@ -568,8 +638,9 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
   for (const auto& [p, fallback] : sub.params) {
     const auto a = args.find(p);
     if (a == args.end() && fallback.empty()) {
-      error("instance '" + instance + "': submodel '" + sub_name + "' needs the parameter '" + p + "'", where,
-            {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
+      error("instance '" + instance + "': submodel '" + sub_name + "' needs the parameter '" + p +
+                "'",
+            where, {{Severity::kNote, "'" + sub_name + "' is defined here", sub.location, {}}});
       continue;
     }
     // Arguments are read where the instance stands; defaults where the submodel is defined.
@@ -581,7 +652,8 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     if (w == "port") {
       for (const std::string& port : split_top_level(rest_of_line)) {
         if (local.count(port) == 0) {
-          error("submodel '" + sub_name + "': port '" + port + "' is not one of its elements", {sub.location.file, static_cast<std::uint32_t>(l.line), 1});
+          error("submodel '" + sub_name + "': port '" + port + "' is not one of its elements",
+                {sub.location.file, static_cast<std::uint32_t>(l.line), 1});
           continue;
         }
         instance_ports_[instance][port] = prefix + port;
@@ -603,7 +675,8 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
       } else {
         rebuilt += std::string(rhs.substr(0, open + 1));
         bool first_arg = true;
-        for (const std::string& arg : split_top_level(rhs.substr(open + 1, rhs.size() - open - 2))) {
+        for (const std::string& arg :
+             split_top_level(rhs.substr(open + 1, rhs.size() - open - 2))) {
           const auto eq = arg.find('=');
           rebuilt += first_arg ? "" : ", ";
           first_arg = false;
@@ -617,7 +690,8 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
         rebuilt += ")";
       }
       (void)kw;
-      renamed = std::string(static_cast<std::size_t>(code_line.data() - l.text.data()), ' ') + rebuilt;
+      renamed =
+          std::string(static_cast<std::size_t>(code_line.data() - l.text.data()), ' ') + rebuilt;
     }
     if (w == "output") {
       // Outputs of an instance are named INSTANCE.NAME.
@@ -718,6 +792,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       error("'pi' is a built-in constant and cannot be redefined", at(*c[0]));
       return;
     }
+    param_index_.emplace(c[0]->string(), params_.size());  // the first declaration wins
     params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false});
     return;
   }
@@ -934,7 +1009,7 @@ void Parser::road_signal(const Node& call, Signal& sig) {
       pending_road_.push_back({sig.name, key, expr * scale, at(setting)});
     } else {
       std::string msg = "iso8608: unknown setting '" + key + "'";
-      if (auto m = closest_match(key, keys)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(key, keys)) msg += "; did you mean '" + *m + "'?";
       error(msg +
                 "; settings are: class, speed, seed, length, harmonics, waviness, n_min, n_max, "
                 "convention",
@@ -985,7 +1060,7 @@ double Parser::unit_scale(const Node& unit) {
     if (!u) {
       std::vector<std::string> names = units::names();
       std::string msg = "unknown unit '" + name + "'";
-      if (auto m = closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, at(f));
       continue;
     }
@@ -1083,7 +1158,7 @@ Expr Parser::operand(const Node& n) {
         names.emplace_back(function_name(static_cast<Function>(k)));
       }
       std::string msg = "unknown function '" + fname + "'";
-      if (auto m = closest_match(fname, names)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(fname, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, at(*n.children[0]));
       return 0.0;
     }
@@ -1114,14 +1189,13 @@ double Parser::parameter_value(ParamDecl& p) {
     return 0.0;
   }
   p.evaluating = true;
-  std::vector<std::string> names;
-  for (const ParamDecl& q : params_) names.push_back(q.name);
   const double v = p.expression.evaluate([&](const std::string& name) {
-    for (ParamDecl& q : params_) {
-      if (q.name == name) return parameter_value(q);
-    }
+    if (const auto it = param_index_.find(name); it != param_index_.end())
+      return parameter_value(params_[it->second]);
+    std::vector<std::string> names;
+    for (const ParamDecl& q : params_) names.push_back(q.name);
     std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
-    if (auto m = closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
+    if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
     error(msg, p.location);
     return 0.0;
   }) * p.scale;
@@ -1214,7 +1288,7 @@ Model Parser::finish() {
       std::vector<std::string> names(kSettings.begin(), kSettings.end());
       for (const ParamDecl& p : params_) names.push_back(p.name);
       std::string msg = "--set: no parameter or setting is called '" + key + "'";
-      if (auto m = closest_match(key, names)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(key, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, {});
     }
   }
@@ -1293,12 +1367,14 @@ Model Parser::finish() {
         for (const auto& [n, unused] : ports) names.push_back(n);
         std::string list;
         for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-        std::string msg = "'" + end->element + "' is an instance; its ports are: " + (list.empty() ? "(none)" : list);
+        std::string msg = "'" + end->element +
+                          "' is an instance; its ports are: " + (list.empty() ? "(none)" : list);
         if (end->port.empty()) {
-          msg = "bond to instance '" + end->element + "' needs a port, " + end->element + ".PORT; ports: " +
-                (list.empty() ? "(none)" : list);
-        } else if (auto m = closest_match(end->port, names)) {
-          msg = "instance '" + end->element + "' has no port '" + end->port + "'; did you mean '" + *m + "'?";
+          msg = "bond to instance '" + end->element + "' needs a port, " + end->element +
+                ".PORT; ports: " + (list.empty() ? "(none)" : list);
+        } else if (auto m = suggest(end->port, names)) {
+          msg = "instance '" + end->element + "' has no port '" + end->port + "'; did you mean '" +
+                *m + "'?";
         }
         error(msg, end->location);
         bad_port = true;
@@ -1342,7 +1418,7 @@ Model Parser::finish() {
     if (kSettings.count(s.name) == 0) {
       std::vector<std::string> names(kSettings.begin(), kSettings.end());
       std::string msg = "unknown simulation setting '" + s.name + "'";
-      if (auto m = closest_match(s.name, names)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(s.name, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, s.location);
       continue;
     }
@@ -1385,7 +1461,13 @@ Model Parser::finish() {
   try {
     graph = std::move(b).build();
   } catch (const ModelError& e) {
-    errors_.insert(errors_.end(), e.diagnostics().begin(), e.diagnostics().end());
+    for (const Diagnostic& d : e.diagnostics()) {
+      if (errors_.size() >= kMaxErrors) {
+        error("", d.location);  // the "too many errors" line, once
+        break;
+      }
+      errors_.push_back(d);
+    }
   }
   if (!graph) throw ModelError(std::move(errors_));
   // Signals: expressions of t, the parameters and other signals, without cycles.
@@ -1413,7 +1495,7 @@ Model Parser::finish() {
         std::string msg = "input '" + sig.name + "': unknown name '" + name +
                           "' (an input is an expression of t, "
                           "the parameters and other inputs)";
-        if (auto m = closest_match(name, known)) msg += "; did you mean '" + *m + "'?";
+        if (auto m = suggest(name, known)) msg += "; did you mean '" + *m + "'?";
         error(msg, sig.location);
       }
     }

@@ -46,13 +46,17 @@ std::string errors(const std::string& text, ParseOptions o = {}) {
   return "";
 }
 
-double param(const Model& m, const std::string& name) { return *m.graph.parameter_value(name); }
+double param(const Model& m, const std::string& name) {
+  return *m.graph.parameter_value(name);
+}
 
 // What `bgsim check` reports, followed by the explicit equations: the golden text of a model.
 std::string describe(const Model& m) {
   const CausalityResult c = assign_causality(m.graph);
-  std::string out = std::to_string(m.graph.num_elements()) + " elements, " + std::to_string(m.graph.num_bonds()) +
-                    " bonds, " + std::to_string(c.num_states()) + " states; causality: " + to_string(c.classification) + "\n";
+  std::string out = std::to_string(m.graph.num_elements()) + " elements, " +
+                    std::to_string(m.graph.num_bonds()) + " bonds, " +
+                    std::to_string(c.num_states()) +
+                    " states; causality: " + to_string(c.classification) + "\n";
   DerivationOptions o;
   o.outputs = m.outputs;
   const EquationSystem s = derive_equations(m.graph, c, o);
@@ -70,13 +74,13 @@ std::string describe(const Model& m) {
 TEST_CASE("Language: expressions keep the usual precedence and associativity") {
   const Model m = parse(
       "bondgraph 1\n"
-      "param a = 2 - 3 - 4\n"       // left associative: −5
-      "param b = 2 ^ 3 ^ 2\n"       // right associative: 512
-      "param c = -2 ^ 2\n"          // −(2²) = −4
-      "param d = 2 * (3 + 4) / 7\n" // 2
+      "param a = 2 - 3 - 4\n"        // left associative: −5
+      "param b = 2 ^ 3 ^ 2\n"        // right associative: 512
+      "param c = -2 ^ 2\n"           // −(2²) = −4
+      "param d = 2 * (3 + 4) / 7\n"  // 2
       "param e = sqrt(16) + abs(-3) + atan2(0, 1)\n"
-      "param f = .5e1 + 1.\n"       // 6
-      "param g = a * b\n");         // parameters may use parameters
+      "param f = .5e1 + 1.\n"  // 6
+      "param g = a * b\n");    // parameters may use parameters
   CHECK(param(m, "a") == -5.0);
   CHECK(param(m, "b") == 512.0);
   CHECK(param(m, "c") == -4.0);
@@ -105,7 +109,8 @@ TEST_CASE("Language: units scale values to SI") {
 
 TEST_CASE("Language: outputs naming nothing are errors with the name") {
   CHECK(errors("bondgraph 1\nSe F = 1\nI m = 1\nbond F -> m\noutput v = flow(nowhere)\n") ==
-        "m.bg:5:8: error: flow(nowhere): no bond, and no element with a single bond, is called 'nowhere'\n"
+        "m.bg:5:8: error: flow(nowhere): no bond, and no element with a single bond, is called "
+        "'nowhere'\n"
         "  output v = flow(nowhere)\n"
         "         ^\n");
 }
@@ -179,7 +184,8 @@ TEST_CASE("Language: includes are read relative to the including file") {
   const fs::path dir = fs::temp_directory_path() / "bondgraph_include_test";
   fs::create_directories(dir / "parts");
   std::ofstream(dir / "parts" / "params.bg") << "bondgraph 1\nparam m = 2 [kg]\n";
-  std::ofstream(dir / "model.bg") << "bondgraph 1\ninclude \"parts/params.bg\"\nSe F = 1\nI mass = m\nbond F -> mass\n";
+  std::ofstream(dir / "model.bg")
+      << "bondgraph 1\ninclude \"parts/params.bg\"\nSe F = 1\nI mass = m\nbond F -> mass\n";
   SourceManager sources;
   const Model m = load_model(dir / "model.bg", sources);
   CHECK(param(m, "m") == 2.0);
@@ -227,7 +233,8 @@ TEST_CASE("Language: the example models give their expected equations") {
     INFO("model ", entry.path().filename().string());
     try {
       const Model m = load_model(entry.path(), sources);
-      CHECK(describe(m) == read(kSource / "tests" / "parser" / "expected" / (entry.path().stem().string() + ".txt")));
+      CHECK(describe(m) == read(kSource / "tests" / "parser" / "expected" /
+                                (entry.path().stem().string() + ".txt")));
     } catch (const ModelError& e) {
       FAIL(sources.render(e.diagnostics()));
     }
@@ -265,8 +272,10 @@ TEST_CASE("Language: fuzz regressions parse or fail cleanly") {
 }
 
 TEST_CASE("Language: nesting is bounded with a clear error") {
-  CHECK(errors("bondgraph 1\nparam a = " + std::string(300, '(') + "1" + std::string(300, ')') + "\n")
-            .rfind("m.bg:2:211: error: expression nested too deeply (more than 200 levels)\n", 0) == 0);
+  CHECK(
+      errors("bondgraph 1\nparam a = " + std::string(300, '(') + "1" + std::string(300, ')') + "\n")
+          .rfind("m.bg:2:211: error: expression nested too deeply (more than 200 levels)\n", 0) ==
+      0);
   CHECK(errors("bondgraph 1\ninclude \"/dev/zero\"\n") ==
         "m.bg:2:9: error: cannot include '/dev/zero': not a regular file\n"
         "  include \"/dev/zero\"\n"
@@ -303,20 +312,22 @@ TEST_SUITE("submodels") {
       "bond front.strut -> body\nbond rear.strut -> body\nbond body -> body_mass\n"
       "output acc = der(body_mass) / ms\n";
 
-  TEST_CASE("instances: prefixed names, arguments and defaults, nested instances, outputs INSTANCE.NAME") {
+  TEST_CASE(
+      "instances: prefixed names, arguments and defaults, nested instances, outputs "
+      "INSTANCE.NAME") {
     const Model m = parse(kCorners);
-    for (const char* e : {"front_tyre", "front_wheel_mass", "front_sd_spring", "front_sd_damper", "rear_sd_spring",
-                          "rear_wheel_mass"}) {
+    for (const char* e : {"front_tyre", "front_wheel_mass", "front_sd_spring", "front_sd_damper",
+                          "rear_sd_spring", "rear_wheel_mass"}) {
       CAPTURE(e);
       CHECK(m.graph.find_element(e).has_value());
     }
     std::map<std::string, double> p;
     for (const Parameter& q : m.graph.parameters()) p[q.name] = q.value;
     CHECK(p.at("front_k") == 16000.0);
-    CHECK(p.at("front_c") == 1000.0);   // the default
-    CHECK(p.at("rear_k") == 20000.0);   // with its unit
+    CHECK(p.at("front_c") == 1000.0);  // the default
+    CHECK(p.at("rear_k") == 20000.0);  // with its unit
     CHECK(p.at("rear_mu") == 40.0);
-    CHECK(p.at("rear_m_wheel") == 40.0);  // a local parameter of the body
+    CHECK(p.at("rear_m_wheel") == 40.0);   // a local parameter of the body
     CHECK(p.at("front_sd_k") == 16000.0);  // the nested instance's, from the outer argument
     CHECK(p.at("rear_sd_c") == 1200.0);
     std::vector<std::string> outputs;
@@ -328,18 +339,24 @@ TEST_SUITE("submodels") {
     const char* written =
         "bondgraph 1\n"
         "param ms = 250\n"
-        "param front_k = 16000\nparam front_c = 1000\nparam front_mu = 35\nparam front_kt = 160000\n"
+        "param front_k = 16000\nparam front_c = 1000\nparam front_mu = 35\nparam front_kt = "
+        "160000\n"
         "param rear_k = 20000\nparam rear_c = 1200\nparam rear_mu = 40\nparam rear_kt = 160000\n"
         "input zf = 0.01 * sin(2 * pi * t)\ninput zr = delay(zf, 0.2)\n"
         "Sf front_road = zf\nSf rear_road = zr\n"
-        "0 front_tyre\nC front_tyre_spring = 1 / front_kt\n1 front_wheel\nI front_wheel_mass = front_mu\n"
-        "0 front_strut\n1 front_sd_deflection\nC front_sd_spring = 1 / front_k\nR front_sd_damper = front_c\n"
+        "0 front_tyre\nC front_tyre_spring = 1 / front_kt\n1 front_wheel\nI front_wheel_mass = "
+        "front_mu\n"
+        "0 front_strut\n1 front_sd_deflection\nC front_sd_spring = 1 / front_k\nR front_sd_damper "
+        "= front_c\n"
         "0 rear_tyre\nC rear_tyre_spring = 1 / rear_kt\n1 rear_wheel\nI rear_wheel_mass = rear_mu\n"
-        "0 rear_strut\n1 rear_sd_deflection\nC rear_sd_spring = 1 / rear_k\nR rear_sd_damper = rear_c\n"
+        "0 rear_strut\n1 rear_sd_deflection\nC rear_sd_spring = 1 / rear_k\nR rear_sd_damper = "
+        "rear_c\n"
         "bond front_tyre -> front_tyre_spring\nbond front_tyre -> front_wheel -> front_wheel_mass\n"
-        "bond front_wheel -> front_strut -> front_sd_deflection -> front_sd_spring\nbond front_sd_deflection -> front_sd_damper\n"
+        "bond front_wheel -> front_strut -> front_sd_deflection -> front_sd_spring\nbond "
+        "front_sd_deflection -> front_sd_damper\n"
         "bond rear_tyre -> rear_tyre_spring\nbond rear_tyre -> rear_wheel -> rear_wheel_mass\n"
-        "bond rear_wheel -> rear_strut -> rear_sd_deflection -> rear_sd_spring\nbond rear_sd_deflection -> rear_sd_damper\n"
+        "bond rear_wheel -> rear_strut -> rear_sd_deflection -> rear_sd_spring\nbond "
+        "rear_sd_deflection -> rear_sd_damper\n"
         "1 body\nI body_mass = ms\n"
         "bond front_road -> front_tyre\nbond rear_road -> rear_tyre\n"
         "bond front_strut -> body\nbond rear_strut -> body\nbond body -> body_mass\n"
@@ -354,7 +371,8 @@ TEST_SUITE("submodels") {
     const EquationSystem sa = linear(a);
     const EquationSystem sb = linear(b);
     REQUIRE(sa.states().size() == sb.states().size());
-    for (std::size_t i = 0; i < sa.states().size(); ++i) CHECK(sa.states()[i].name == sb.states()[i].name);
+    for (std::size_t i = 0; i < sa.states().size(); ++i)
+      CHECK(sa.states()[i].name == sb.states()[i].name);
     CHECK((sa.linear().A - sb.linear().A).norm() == 0.0);
     CHECK((sa.linear().B - sb.linear().B).norm() == 0.0);
     // The last output, acc, is row 2 of the expanded model and row 0 of the written one.
@@ -363,7 +381,8 @@ TEST_SUITE("submodels") {
 
   TEST_CASE("a submodel that instantiates itself is stopped") {
     const std::string e = errors(
-        "bondgraph 1\nsubmodel loop(k)\n  instance inner = loop(k = k)\n  C c = 1 / k\nend\ninstance x = loop(k = 1)\n");
+        "bondgraph 1\nsubmodel loop(k)\n  instance inner = loop(k = k)\n  C c = 1 / "
+        "k\nend\ninstance x = loop(k = 1)\n");
     CHECK(e.find("nested more than 16 deep") != std::string::npos);
   }
 
@@ -375,5 +394,39 @@ TEST_SUITE("submodels") {
       if (q.name == "rear_c") CHECK(q.value == 900.0);
       if (q.name == "rear_sd_c") CHECK(q.value == 900.0);  // follows: its argument is rear_c
     }
+  }
+}
+
+TEST_CASE("Language: errors stop at 200, the last line says so") {
+  std::string text = "bondgraph 1\n";
+  for (int i = 0; i < 500; ++i)
+    text += "C c" + std::to_string(i) + " = 1 / unknown" + std::to_string(i) + "\n";
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources);
+    FAIL("expected errors");
+  } catch (const ModelError& e) {
+    CHECK(e.diagnostics().size() == 201);
+    CHECK(e.diagnostics().back().message == "too many errors; the first 200 are shown");
+  }
+}
+
+TEST_CASE("submodels: instances that multiply without bound are stopped with one error") {
+  std::string text = "bondgraph 1\nsubmodel a0(k)\n  C c = 1 / k\nend\n";
+  for (int i = 1; i <= 12; ++i) {
+    text += "submodel a" + std::to_string(i) + "(k)\n";
+    for (int j = 0; j < 10; ++j)
+      text += "  instance x" + std::to_string(j) + " = a" + std::to_string(i - 1) + "(k = k)\n";
+    text += "end\n";
+  }
+  text += "instance top = a12(k = 1)\n";
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources);
+    FAIL("expected an error");
+  } catch (const ModelError& e) {
+    REQUIRE(e.diagnostics().size() == 1);
+    CHECK(e.diagnostics().front().message.find("instances expand to more than") !=
+          std::string::npos);
   }
 }

@@ -24,7 +24,8 @@ struct Built {
   EquationSystem system;
 };
 
-Built build_text(const std::string& text, const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
+Built build_text(const std::string& text,
+                 const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
   SourceManager sources;
   ParseOptions po;
   po.overrides = overrides;
@@ -42,7 +43,9 @@ Built build_text(const std::string& text, const std::vector<std::pair<std::strin
   return {std::move(m), std::move(s)};
 }
 
-TruckSpec paper_spec() { return load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/paper.json"); }
+TruckSpec paper_spec() {
+  return load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/paper.json");
+}
 
 TruckSpec on_road(TruckSpec spec, char road_class, double speed_kmh) {
   spec.road.kind = TruckSpec::Road::Kind::kIso8608;
@@ -51,7 +54,9 @@ TruckSpec on_road(TruckSpec spec, char road_class, double speed_kmh) {
   return spec;
 }
 
-Built build_spec(const TruckSpec& spec) { return build_text(generate_truck_model(spec)); }
+Built build_spec(const TruckSpec& spec) {
+  return build_text(generate_truck_model(spec));
+}
 
 std::size_t output(const EquationSystem& s, const std::string& name) {
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
@@ -85,7 +90,8 @@ TEST_SUITE("truck study") {
       const std::string& input = b.system.inputs()[c.input].name;
       CHECK(c.derivative == 1);  // the road's velocity drives the axles (paper Eqs. 31-32)
       if (input == "front_road") CHECK(c.delay == 0.0);
-      if (input == "rear_road") CHECK(c.delay == doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));
+      if (input == "rear_road")
+        CHECK(c.delay == doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));
     }
     CHECK(ex.other_inputs == std::vector<std::string>{"dead"});
   }
@@ -94,7 +100,8 @@ TEST_SUITE("truck study") {
     const Built b = build_text(
         "bondgraph 1\ninput z = iso8608(class = A, speed = 10)\ninput zdot = rate(z)\n"
         "Sf road = 2 * zdot\n1 body\nI m = 1\nR d = 1\nbond road -> body -> m\nbond body -> d\n");
-    CHECK_THROWS_WITH_AS((void)road_excitation(b.model, b.system), doctest::Contains("through an expression"), Error);
+    CHECK_THROWS_WITH_AS((void)road_excitation(b.model, b.system),
+                         doctest::Contains("through an expression"), Error);
   }
 
   TEST_CASE("spectral RMS equals a long simulation on the same road") {
@@ -123,17 +130,21 @@ TEST_SUITE("truck study") {
 
   TEST_CASE("quarter car on an ISO road: spectral RMS against the closed forms of the brief") {
     // White road velocity of two-sided intensity q = 2π² n0² Gd(n0) V (waviness 2):
-    // σ²(sprung acc) = q (kt cs² + ks² (ms + mu)) / (2 cs ms²), σ²(deflection) = q (ms + mu)/(2 cs).
-    // The band 1e-5 to 1e3 cycles/m at 20 m/s (2e-4 to 2e4 Hz) leaves out less than 1e-4 of either.
+    // σ²(sprung acc) = q (kt cs² + ks² (ms + mu)) / (2 cs ms²), σ²(deflection) = q (ms + mu)/(2
+    // cs). The band 1e-5 to 1e3 cycles/m at 20 m/s (2e-4 to 2e4 Hz) leaves out less than 1e-4 of
+    // either.
     const char* model =
         "bondgraph 1\n"
-        "param ms = 250\nparam mu = 35\nparam ks = 16000\nparam cs = 1000\nparam kt = 160000\nparam speed = 20\n"
+        "param ms = 250\nparam mu = 35\nparam ks = 16000\nparam cs = 1000\nparam kt = "
+        "160000\nparam speed = 20\n"
         "input z = iso8608(class = C, convention = mean, speed = speed, seed = 3)\n"
         "input zdot = rate(z)\n"
-        "Sf road = zdot\n0 tyre\nC kt_spring = 1 / kt\n1 wheel\nI wheel_mass = mu\n0 strut\n1 deflection\n"
+        "Sf road = zdot\n0 tyre\nC kt_spring = 1 / kt\n1 wheel\nI wheel_mass = mu\n0 strut\n1 "
+        "deflection\n"
         "C spring = 1 / ks\nR damper = cs\n1 body\nI body_mass = ms\n"
         "bond road -> tyre -> kt_spring\nbond tyre -> wheel -> wheel_mass\n"
-        "bond wheel -> strut -> deflection -> spring\nbond deflection -> damper\nbond strut -> body -> body_mass\n"
+        "bond wheel -> strut -> deflection -> spring\nbond deflection -> damper\nbond strut -> "
+        "body -> body_mass\n"
         "output acc = der(body_mass) / ms\noutput defl = state(spring)\n";
     const Built b = build_text(model);
     bgsim::RoadCase c;
@@ -167,9 +178,11 @@ TEST_SUITE("truck study") {
     const FrequencyResponse fr(b.system.linear());
     const double omega = 2.0 * std::numbers::pi * spec.road.frequency_hz;
     const RoadExcitation ex = road_excitation(b.model, b.system, "road");
-    Eigen::VectorXcd u = Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(b.system.inputs().size()));
+    Eigen::VectorXcd u =
+        Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(b.system.inputs().size()));
     for (const ExcitationChannel& ch : ex.channels) {
-      u(static_cast<Eigen::Index>(ch.input)) = std::exp(std::complex<double>(0.0, -omega * ch.delay));
+      u(static_cast<Eigen::Index>(ch.input)) =
+          std::exp(std::complex<double>(0.0, -omega * ch.delay));
     }
     const Eigen::VectorXcd y = fr.response(spec.road.frequency_hz, u);
     for (const char* name : {"cg.acc", "cab.acc", "pitch.acc", "mode1.acc", "mode2.acc"}) {
@@ -179,11 +192,15 @@ TEST_SUITE("truck study") {
       for (std::size_t i = 0; i < r.time.size(); ++i) {
         if (r.time[i] >= 12.0) peak = std::max(peak, std::abs(r.columns[k][i]));
       }
-      CHECK(peak == doctest::Approx(std::abs(y(static_cast<Eigen::Index>(k))) * spec.road.amplitude * omega).epsilon(1e-3));
+      CHECK(peak ==
+            doctest::Approx(std::abs(y(static_cast<Eigen::Index>(k))) * spec.road.amplitude * omega)
+                .epsilon(1e-3));
     }
   }
 
-  TEST_CASE("trends: RMS rises with speed and class; structural damping lowers the flexible modes' response") {
+  TEST_CASE(
+      "trends: RMS rises with speed and class; structural damping lowers the flexible modes' "
+      "response") {
     const TruckSpec base = paper_spec();
     TruckSpec damped = base;
     damped.damping.eta = 2.0 * 0.05 / truck_beam(base).modes().front().omega;  // ζ1 = 0.05
@@ -192,7 +209,8 @@ TEST_SUITE("truck study") {
       double previous_speed = 0.0;
       for (double v : {40.0, 60.0, 80.0, 90.0, 100.0}) {
         const Built b = build_spec(on_road(base, cls, v));
-        const double rms = bgsim::random_road_rms(b.model, b.system, {}).rms[output(b.system, "cg.acc")];
+        const double rms =
+            bgsim::random_road_rms(b.model, b.system, {}).rms[output(b.system, "cg.acc")];
         CAPTURE(cls);
         CAPTURE(v);
         CHECK(rms > previous_speed);
@@ -220,7 +238,8 @@ TEST_SUITE("truck study") {
     const std::string text = generate_truck_model(on_road(paper_spec(), 'A', 100.0));
     const Built b = build_text(text, {{"speed", "40 [km/h]"}});
     for (const Signal& s : b.model.signals) {
-      if (s.kind == Signal::Kind::kRoad) CHECK(s.speed == doctest::Approx(40.0 / 3.6).epsilon(1e-14));
+      if (s.kind == Signal::Kind::kRoad)
+        CHECK(s.speed == doctest::Approx(40.0 / 3.6).epsilon(1e-14));
     }
     const RoadExcitation ex = road_excitation(b.model, b.system);
     double delay = 0.0;
@@ -228,7 +247,9 @@ TEST_SUITE("truck study") {
     CHECK(delay == doctest::Approx(2.8 / (40.0 / 3.6)).epsilon(1e-12));
   }
 
-  TEST_CASE("wheel and tyre: badly scaled but accurate near a lightly damped mode; dominant states by energy") {
+  TEST_CASE(
+      "wheel and tyre: badly scaled but accurate near a lightly damped mode; dominant states by "
+      "energy") {
     // With a wheel between tyre and suspension the first flexible mode keeps ζ ≈ 5e-4: its
     // response 0.26 rad/s off the pole must still come out (the matrix mixes momenta and
     // displacements, entries from 1e-4 to 5e7, so condition estimates would refuse it).
@@ -246,12 +267,14 @@ TEST_SUITE("truck study") {
     // Every flexible mode is named after its own momentum, the wheels after theirs.
     std::set<std::string> names;
     for (const Mode& mode : m.modes) names.insert(b.system.states()[mode.dominant_state].name);
-    for (const char* n : {"p_mode1", "p_mode2", "p_mode3", "p_front_wheel_mass", "p_rear_wheel_mass", "p_pitch", "p_bounce"}) {
+    for (const char* n : {"p_mode1", "p_mode2", "p_mode3", "p_front_wheel_mass",
+                          "p_rear_wheel_mass", "p_pitch", "p_bounce"}) {
       CHECK(names.count(n) == 1);
     }
     CHECK(m.zero_modes.size() == 2);
     const FrequencyResponse fr(b.system.linear());
-    const double f = (mode1->damped_frequency_hz * 2.0 * std::numbers::pi - 0.26) / (2.0 * std::numbers::pi);
+    const double f =
+        (mode1->damped_frequency_hz * 2.0 * std::numbers::pi - 0.26) / (2.0 * std::numbers::pi);
     const Eigen::VectorXcd u = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()), 0);
     const Eigen::VectorXcd y = fr.response(f, u);
     // The same response independently: (jωI − A) x = B u solved by partial pivoting and the
@@ -263,9 +286,9 @@ TEST_SUITE("truck study") {
     const Eigen::VectorXcd rhs = b.system.linear().B.cast<std::complex<double>>() * u;
     const Eigen::VectorXcd x = M.partialPivLu().solve(rhs);
     CHECK((M * x - rhs).norm() <= 1e-9 * (M.norm() * x.norm()));
-    const Eigen::VectorXcd y2 = b.system.linear().C.cast<std::complex<double>>() * x + b.system.linear().D.cast<std::complex<double>>() * u;
+    const Eigen::VectorXcd y2 = b.system.linear().C.cast<std::complex<double>>() * x +
+                                b.system.linear().D.cast<std::complex<double>>() * u;
     CHECK((y - y2).norm() <= 1e-9 * y2.norm());
     CHECK(y.allFinite());
   }
 }
-
