@@ -8,6 +8,7 @@
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/parser.hpp"
 
 namespace doctest {
 // Lists of messages print one per line when a check fails.
@@ -31,6 +32,27 @@ inline ConstitutiveLaw lin(double value) { return ConstitutiveLaw::linear(value)
 /// Causality and state equations in one call.
 inline EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
   return derive_equations(g, assign_causality(g), o);
+}
+
+/// A .bg text parsed (a failed parse fails the test with the rendered diagnostics) and derived
+/// with the model's outputs.
+struct ParsedModel {
+  Model model;
+  EquationSystem system;
+};
+inline ParsedModel parse_and_derive(const std::string& text, DerivationOptions d = {}, const ParseOptions& po = {}) {
+  SourceManager sources;
+  Model m = [&] {
+    try {
+      return parse_model(text, "m.bg", sources, po);
+    } catch (const ModelError& e) {
+      FAIL(sources.render(e.diagnostics()));
+      throw;
+    }
+  }();
+  d.outputs = m.outputs;
+  EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+  return {std::move(m), std::move(s)};
 }
 
 /// Series RLC on a voltage source V: R = 2, L = 1, C = 0.25 as parameters R, L, C.

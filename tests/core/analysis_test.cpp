@@ -37,20 +37,10 @@ struct Derived {
 
 // parse_model → assign_causality → derive_equations with the model's outputs.
 Derived derive_text(const std::string& text, std::size_t dense_limit = DerivationOptions{}.dense_limit) {
-  SourceManager sources;
-  Model m = [&] {
-    try {
-      return parse_model(text, "m.bg", sources);
-    } catch (const ModelError& e) {
-      FAIL(sources.render(e.diagnostics()));
-      throw;
-    }
-  }();
   DerivationOptions d;
-  d.outputs = m.outputs;
   d.dense_limit = dense_limit;
-  EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-  return {std::move(m), std::move(s)};
+  test::ParsedModel p = test::parse_and_derive(text, d);
+  return {std::move(p.model), std::move(p.system)};
 }
 
 // Mass–spring–damper m ẍ + c ẋ + k x = F; outputs x, v, a.

@@ -19,21 +19,10 @@ struct Run {
 };
 
 Run run(const std::string& text, SimulationOptions o = {}) {
-  SourceManager sources;
-  Model m = [&] {
-    try {
-      return parse_model(text, "m.bg", sources);
-    } catch (const ModelError& e) {
-      FAIL(sources.render(e.diagnostics()));
-      throw;
-    }
-  }();
-  DerivationOptions d;
-  d.outputs = m.outputs;
-  EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-  const InputFunction inputs = signal_inputs(m, s);
-  SimulationResult r = simulate(s, inputs, o);
-  return {std::move(m), std::move(s), std::move(r)};
+  test::ParsedModel p = test::parse_and_derive(text);
+  const InputFunction inputs = signal_inputs(p.model, p.system);
+  SimulationResult r = simulate(p.system, inputs, o);
+  return {std::move(p.model), std::move(p.system), std::move(r)};
 }
 
 const std::vector<double>& column(const SimulationResult& r, const std::string& name) {

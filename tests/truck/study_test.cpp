@@ -14,6 +14,7 @@
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/truck.hpp"
 #include "linear_commands.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 
@@ -24,23 +25,11 @@ struct Built {
   EquationSystem system;
 };
 
-Built build_text(const std::string& text,
-                 const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
-  SourceManager sources;
+Built build_text(const std::string& text, const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
   ParseOptions po;
   po.overrides = overrides;
-  Model m = [&] {
-    try {
-      return parse_model(text, "m.bg", sources, po);
-    } catch (const ModelError& e) {
-      FAIL(sources.render(e.diagnostics()));
-      throw;
-    }
-  }();
-  DerivationOptions d;
-  d.outputs = m.outputs;
-  EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-  return {std::move(m), std::move(s)};
+  test::ParsedModel p = test::parse_and_derive(text, {}, po);
+  return {std::move(p.model), std::move(p.system)};
 }
 
 TruckSpec paper_spec() {
