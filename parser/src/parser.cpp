@@ -451,8 +451,8 @@ std::string rename_locals(std::string_view line, const std::set<std::string>& lo
       // A local name, or a name inside a nested instance (its prefix "inner_" is in `local`).
       bool rename = local.count(word) != 0;
       for (auto it = local.begin(); !rename && it != local.end(); ++it) {
-        rename =
-            it->back() == '_' && word.size() > it->size() && word.compare(0, it->size(), *it) == 0;
+        rename = !it->empty() && it->back() == '_' && word.size() > it->size() &&
+                 word.compare(0, it->size(), *it) == 0;
       }
       const bool law_variable =
           law_start != std::string_view::npos && i > law_start && kLawVariables.count(word) != 0;
@@ -622,11 +622,13 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
   for (const SubmodelLine& l : sub.lines) {
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
     if (w == "param" || w == "input" || w == "instance" || kElementKinds.count(w) != 0) {
-      local.insert(leading_word(rest_of_line).first);
-      if (w == "instance") local.insert(leading_word(rest_of_line).first + "_");  // its elements
+      const std::string declared = leading_word(rest_of_line).first;
+      if (declared.empty()) continue;  // not a name: the statement's own error will say so
+      local.insert(declared);
+      if (w == "instance") local.insert(declared + "_");  // its elements
     } else if (w == "bond") {
       const auto [maybe_name, after] = leading_word(rest_of_line);
-      if (!after.empty() && after.front() == ':') local.insert(maybe_name);
+      if (!after.empty() && after.front() == ':' && !maybe_name.empty()) local.insert(maybe_name);
     }
   }
   const std::string prefix = instance + "_";
