@@ -314,6 +314,31 @@ int demo(const std::vector<std::string>& args) {
   return write_equations(bondgraph::derive_equations(*graph, *r), o, header);
 }
 
+// The lines of kUsage that describe `command`: from "  command " to the next command's line.
+std::string command_usage(const std::string& command) {
+  if (command.empty()) return "";
+  const std::string_view usage = kUsage;
+  const std::string start = "\n  " + command + " ";
+  std::size_t at = usage.find(start);
+  if (at == std::string_view::npos) at = usage.find("\n  " + command + "\n");
+  if (at == std::string_view::npos) return "";
+  ++at;
+  std::size_t end = at;
+  for (;;) {
+    const std::size_t next = usage.find('\n', end);
+    if (next == std::string_view::npos || next + 1 >= usage.size()) break;
+    const std::string_view line = usage.substr(next + 1, usage.find('\n', next + 1) - next - 1);
+    // A command line starts with two spaces and a letter; continuation lines are indented more.
+    const bool new_command = line.size() > 2 && line[0] == ' ' && line[1] == ' ' && line[2] != ' ';
+    if (line.empty() || new_command) {
+      end = next;
+      break;
+    }
+    end = next + 1 + line.size();
+  }
+  return "usage: bgsim " + std::string(usage.substr(at + 2, end - at - 2)) + "\n";
+}
+
 }  // namespace
 
 }  // namespace bgsim
@@ -325,9 +350,15 @@ int main(int argc, char** argv) {
     if (args.empty()) throw UsageError{"no command given"};
     const std::string& command = args[0];
     const std::vector<std::string> rest(args.begin() + 1, args.end());
-    const bool wants_help = !rest.empty() && (rest[0] == "--help" || rest[0] == "-h");
+    const bool wants_help = std::any_of(
+        rest.begin(), rest.end(), [](const std::string& a) { return a == "--help" || a == "-h"; });
     if (command == "help" || command == "--help" || command == "-h" || wants_help) {
-      std::cout << kUsage;
+      // `bgsim help simulate` and `bgsim simulate --help` print that command's part of the usage.
+      const std::string topic = wants_help ? command : (rest.empty() ? "" : rest[0]);
+      const std::string section = command_usage(topic);
+      if (!topic.empty() && section.empty())
+        throw UsageError{"help: unknown command '" + topic + "'"};
+      std::cout << (section.empty() ? std::string(kUsage) : section);
       return 0;
     }
     if (command == "check") return check(rest);
