@@ -99,6 +99,32 @@ class ObjectReader {
   std::vector<std::string> keys_;
 };
 
+const std::vector<std::string> kDampingKeys = {"eta", "mu_I", "E", "zeta1"};
+
+// The damping object: exactly one of eta, mu_I with E, or zeta1. η from zeta1 needs the beam:
+// with_damping resolves it.
+TruckSpec::Damping read_damping(const ObjectReader& damping) {
+  const int given =
+      (damping.has("eta") ? 1 : 0) + (damping.has("mu_I") ? 1 : 0) + (damping.has("zeta1") ? 1 : 0);
+  if (given != 1)
+    throw Error(damping.prefix() + "give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'");
+  if (damping.has("E") && !damping.has("mu_I"))
+    throw Error(damping.prefix() + "'E' is only used with 'mu_I'");
+  TruckSpec::Damping d;
+  if (damping.has("eta")) {
+    d.given = TruckSpec::Damping::Given::kEta;
+    d.eta = damping.non_negative("eta", 0.0);
+  } else if (damping.has("mu_I")) {
+    d.given = TruckSpec::Damping::Given::kMuIWithE;
+    d.mu_I = damping.non_negative("mu_I", 0.0);
+    d.E = damping.positive("E");
+  } else {
+    d.given = TruckSpec::Damping::Given::kZeta1;
+    d.zeta1 = damping.non_negative("zeta1", 0.0);
+  }
+  return d;
+}
+
 // A name usable in a .bg file and unique among the spec's points.
 void check_name(const std::string& name, const std::string& where, std::set<std::string>& seen) {
   const bool ok = !name.empty() &&
@@ -215,27 +241,7 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
                 beam.text("support") + "'");
   }
 
-  const ObjectReader damping(top.at("damping"), "damping", file_name,
-                             {"eta", "mu_I", "E", "zeta1"});
-  const int given =
-      (damping.has("eta") ? 1 : 0) + (damping.has("mu_I") ? 1 : 0) + (damping.has("zeta1") ? 1 : 0);
-  if (given != 1)
-    throw Error(damping.prefix() + "give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'");
-  if (damping.has("E") && !damping.has("mu_I"))
-    throw Error(damping.prefix() + "'E' is only used with 'mu_I'");
-  if (damping.has("eta")) {
-    spec.damping.given = TruckSpec::Damping::Given::kEta;
-    spec.damping.eta = damping.non_negative("eta", 0.0);
-  } else if (damping.has("mu_I")) {
-    spec.damping.given = TruckSpec::Damping::Given::kMuIWithE;
-    spec.damping.mu_I = damping.non_negative("mu_I", 0.0);
-    spec.damping.E = damping.positive("E");
-    spec.damping.eta = spec.damping.mu_I / spec.damping.E;
-  } else {
-    spec.damping.given = TruckSpec::Damping::Given::kZeta1;
-    spec.damping.zeta1 = damping.non_negative("zeta1", 0.0);
-    if (spec.modes < 1) throw Error(damping.where("zeta1") + "needs at least one flexible mode");
-  }
+  const TruckSpec::Damping damping = read_damping(ObjectReader(top.at("damping"), "damping", file_name, kDampingKeys));
 
   std::set<std::string> names;
   auto on_beam = [&](const ObjectReader& r) {
@@ -313,9 +319,33 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     if (r.has("rtol")) spec.simulation.rtol = r.positive("rtol");
     if (r.has("atol")) spec.simulation.atol = r.positive("atol");
   }
-  if (spec.damping.given == TruckSpec::Damping::Given::kZeta1) {
-    const FreeFreeBeam beam_modes = truck_beam(spec);
-    spec.damping.eta = 2.0 * spec.damping.zeta1 / beam_modes.modes().front().omega;
+  try {
+    return with_damping(std::move(spec), damping);
+  } catch (const Error& e) {
+    throw Error(file_name + ": damping: " + std::string(e.what()).substr(7));  // drop "error: "
+  }
+}
+
+TruckSpec::Damping parse_truck_damping(std::string_view json, const std::string& where) {
+  Json j;
+  try {
+    j = Json::parse(json.begin(), json.end());
+  } catch (const Json::parse_error& e) {
+    throw Error(where + ": error: invalid JSON: " + e.what());
+  }
+  return read_damping(ObjectReader(j, "", where, kDampingKeys));
+}
+
+TruckSpec with_damping(TruckSpec spec, const TruckSpec::Damping& damping) {
+  spec.damping = damping;
+  switch (damping.given) {
+    case TruckSpec::Damping::Given::kEta: break;
+    case TruckSpec::Damping::Given::kMuIWithE: spec.damping.eta = damping.mu_I / damping.E; break;
+    case TruckSpec::Damping::Given::kZeta1:
+      // ζ_n = η ω_n / 2 on the first flexible mode of this very beam (theory and normalisation).
+      if (spec.modes < 1) throw Error("error: 'zeta1' needs at least one flexible mode");
+      spec.damping.eta = 2.0 * damping.zeta1 / truck_beam(spec).modes().front().omega;
+      break;
   }
   return spec;
 }

@@ -280,4 +280,23 @@ TEST_SUITE("truck study") {
     CHECK((y - y2).norm() <= 1e-9 * y2.norm());
     CHECK(y.allFinite());
   }
+
+  TEST_CASE("a damping object alone: the spec's rules, η resolved on the spec's own beam") {
+    TruckSpec spec = paper_spec();
+    spec.beam.theory = BeamTheory::kRayleigh;
+    spec.beam.radius_of_gyration = 0.5;  // ω₁ below the Euler–Bernoulli one
+    const TruckSpec damped = with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "study: damped"));
+    const double omega1 = truck_beam(spec).modes().front().omega;
+    CHECK(omega1 < 2.0 * std::numbers::pi * 17.49);
+    CHECK(damped.damping.eta * omega1 / 2.0 == doctest::Approx(0.05).epsilon(1e-14));
+    CHECK(with_damping(spec, parse_truck_damping(R"({"mu_I": 2e8, "E": 2e11})", "d")).damping.eta ==
+          doctest::Approx(1e-3).epsilon(1e-15));
+    CHECK_THROWS_WITH_AS((void)parse_truck_damping(R"({"eta": 1, "zeta1": 0.1})", "study: damped"),
+                         "study: damped: give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'", Error);
+    CHECK_THROWS_WITH_AS((void)parse_truck_damping(R"({"zeta_1": 0.1})", "study: damped"),
+                         doctest::Contains("unknown key 'zeta_1'; did you mean 'zeta1'?"), Error);
+    spec.modes = 0;
+    CHECK_THROWS_AS((void)with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "d")), Error);
+  }
 }
+

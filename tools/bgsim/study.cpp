@@ -76,27 +76,6 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
   return out;
 }
 
-bondgraph::TruckSpec::Damping read_damping(const Json& j, const std::string& where,
-                                           const bondgraph::TruckSpec& spec) {
-  check_keys(j, where, {"eta", "mu_I", "E", "zeta1"});
-  // The spec parser owns the rules (exactly one way, E with mu_I); reuse it on a copy.
-  Json spec_json = {
-      {"name", "damping"},
-      {"beam",
-       {{"length", spec.beam.length},
-        {"mass", spec.beam.mass},
-        {"pitch_inertia", spec.pitch_inertia},
-        {"EI", spec.beam.EI},
-        {"modes", std::max(spec.modes, 1)}}},
-      {"damping", j},
-      {"suspensions", Json::array({{{"name", "s"}, {"x", 0.0}, {"k", 1.0}, {"c", 0.0}}})}};
-  try {
-    return bondgraph::parse_truck_spec(spec_json.dump(), where).damping;
-  } catch (const Error& e) {
-    throw Error(std::string(e.what()));
-  }
-}
-
 }  // namespace
 
 StudyConfig load_study(const std::filesystem::path& path) {
@@ -122,7 +101,8 @@ StudyConfig load_study(const std::filesystem::path& path) {
   c.spec = bondgraph::load_truck_spec(c.spec_path.string());
   if (!j.contains("damped"))
     throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
-  c.damped = read_damping(j.at("damped"), file + ": damped", c.spec);
+  c.damped = bondgraph::parse_truck_damping(j.at("damped").dump(), file + ": damped");
+  (void)bondgraph::with_damping(c.spec, c.damped);  // zeta1 needs a flexible mode: say so now
   if (j.contains("damping_sweep_zeta1")) {
     const Json& v = j.at("damping_sweep_zeta1");
     if (!v.is_array())
@@ -412,12 +392,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 
   // The two models: the spec as given (undamped in the paper's spec) and with the study's damping.
   bondgraph::TruckSpec undamped_spec = c.spec;
-  bondgraph::TruckSpec damped_spec = c.spec;
-  damped_spec.damping = c.damped;
-  if (damped_spec.damping.given == bondgraph::TruckSpec::Damping::Given::kZeta1) {
-    const bondgraph::FreeFreeBeam beam = bondgraph::truck_beam(damped_spec);
-    damped_spec.damping.eta = 2.0 * damped_spec.damping.zeta1 / beam.modes().front().omega;
-  }
+  const bondgraph::TruckSpec damped_spec = bondgraph::with_damping(c.spec, c.damped);
   const bondgraph::FreeFreeBeam beam = bondgraph::truck_beam(c.spec);
 
   auto with_road = [&](bondgraph::TruckSpec spec, char cls, double speed) {
@@ -521,10 +496,10 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   std::vector<SweepRow> sweep;
   for (double z : c.damping_sweep_zeta1) {
     SweepRow row{z, 0.0, {}, {}};
-    bondgraph::TruckSpec s = c.spec;
-    s.damping.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
-    s.damping.zeta1 = z;
-    s.damping.eta = 2.0 * z / beam.modes().front().omega;
+    bondgraph::TruckSpec::Damping d;
+    d.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
+    d.zeta1 = z;
+    const bondgraph::TruckSpec s = bondgraph::with_damping(c.spec, d);
     row.eta = s.damping.eta;
     for (char cls : c.random.classes) {
       const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep");

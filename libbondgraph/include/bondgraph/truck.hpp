@@ -83,6 +83,13 @@ struct TruckSpec {
 /// Reads and parses a spec file.
 [[nodiscard]] TruckSpec load_truck_spec(const std::string& path);
 
+/// A damping object on its own (`{"zeta1": 0.05}`), by the spec's rules; `where` names it in
+/// messages. Its η is resolved by with_damping.
+[[nodiscard]] TruckSpec::Damping parse_truck_damping(std::string_view json, const std::string& where);
+/// `spec` with this damping, η resolved: μ_I/E, or 2ζ₁/ω₁ on the spec's own beam. Throws Error
+/// for zeta1 on a beam without flexible modes.
+[[nodiscard]] TruckSpec with_damping(TruckSpec spec, const TruckSpec::Damping& damping);
+
 /// The beam's modes for this spec.
 [[nodiscard]] FreeFreeBeam truck_beam(const TruckSpec& spec);
 
