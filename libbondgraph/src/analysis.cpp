@@ -272,14 +272,15 @@ SpectralResult random_response(const LinearModel& model,
   const int decades = static_cast<int>(std::ceil(std::log10(options.f_max / f_low) * 8.0));
   for (int i = 1; i < decades; ++i)
     points.push_back(f_low * std::pow(options.f_max / f_low, double(i) / decades));
-  if (model.A.rows() == model.A_sparse.rows() && model.A.rows() > 0 && model.A.rows() <= 400) {
-    for (const Mode& m : modal_analysis(model).modes) {
-      if (!m.oscillatory) continue;
-      const double bandwidth = std::max(m.damping_ratio, 1e-6) * m.natural_frequency_hz;
-      for (const double k : {-3.0, -1.0, 0.0, 1.0, 3.0}) {
-        const double f = m.damped_frequency_hz + k * bandwidth;
-        if (f > options.f_min && f < options.f_max) points.push_back(f);
-      }
+  // The poles the frequency response already found (small dense models): a pair λ = −ζω ± jω_d
+  // peaks at ω_d with half-power half-width ζω = −Re λ.
+  const Eigen::VectorXcd& poles = fr.poles();
+  for (Eigen::Index i = 0; i < poles.size(); ++i) {
+    if (!(poles(i).imag() > 0.0)) continue;
+    const double bandwidth = std::max(-poles(i).real(), 1e-6 * std::abs(poles(i))) / kTwoPi;
+    for (const double k : {-3.0, -1.0, 0.0, 1.0, 3.0}) {
+      const double f = poles(i).imag() / kTwoPi + k * bandwidth;
+      if (f > options.f_min && f < options.f_max) points.push_back(f);
     }
   }
   std::sort(points.begin(), points.end());

@@ -65,6 +65,8 @@ class FrequencyResponse {
   [[nodiscard]] Eigen::VectorXcd response(double frequency_hz, const Eigen::VectorXcd& input_phasor) const;
   /// The outputs × inputs matrix H(j2πf).
   [[nodiscard]] Eigen::MatrixXcd matrix(double frequency_hz) const;
+  /// The eigenvalues of A for models up to 400 states with a dense A; empty otherwise.
+  [[nodiscard]] const Eigen::VectorXcd& poles() const { return poles_; }
 
  private:
   const LinearModel& model_;
