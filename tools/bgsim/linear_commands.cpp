@@ -304,7 +304,6 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
   r.road = spec;
   r.speed = speed;
   r.excitation = ex;
-  const double gd0 = bondgraph::iso8608_gd(spec.road_class, spec.convention);
   // The band: the caller's, else the one the model's harmonic road realises, [1/L, N/L] within
   // its own n_min/n_max.
   double n_lo = 1.0 / spec.length_m;
@@ -330,13 +329,9 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
     for (double n : profile.frequencies()) f.push_back(n * speed);
     r.rms = bondgraph::harmonic_response_rms(lin, ex.channels, f, profile.amplitudes(), weighting);
   } else {
-    const double n0 = 0.1;
-    const double w = spec.waviness;
-    // Temporal PSD at speed V: G(f) = Gd(f/V) / V.
-    auto psd = [gd0, n0, w, speed](double f) {
-      if (f <= 0.0) return 0.0;
-      return gd0 * std::pow((f / speed) / n0, -w) / speed;
-    };
+    // Temporal PSD at speed V: G(f) = Gd(f/V) / V, with the road's own Gd(n).
+    const bondgraph::RoadProfile road(spec);
+    auto psd = [&road, speed](double f) { return f > 0.0 ? road.psd(f / speed) / speed : 0.0; };
     bondgraph::SpectralOptions so;
     so.f_min = n_lo * speed;
     so.f_max = n_hi * speed;
