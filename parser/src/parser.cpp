@@ -409,9 +409,22 @@ const std::set<std::string> kLawVariables = {"e", "f", "p", "q"};
 const std::set<std::string> kElementKinds = {"Se", "Sf",  "MSe", "MSf", "I", "C", "R",
                                              "TF", "MTF", "GY",  "MGY", "0", "1"};
 
-// Every identifier of `line` that is in `local` gets `prefix`, outside comments, strings, unit
+// The names a submodel body declares, and the nested instances whose elements it names
+// `inner_element`.
+struct LocalNames {
+  std::set<std::string> names;
+  std::vector<std::string> nested_prefixes;  // "inner_" for each nested instance
+  [[nodiscard]] bool contains(const std::string& word) const {
+    if (names.count(word) != 0) return true;
+    return std::any_of(nested_prefixes.begin(), nested_prefixes.end(), [&](const std::string& p) {
+      return word.size() > p.size() && word.compare(0, p.size(), p) == 0;
+    });
+  }
+};
+
+// Every identifier of `line` that is local gets `prefix`, outside comments, strings, unit
 // brackets and after a '.' (ports, dotted output names).
-std::string rename_locals(std::string_view line, const std::set<std::string>& local,
+std::string rename_locals(std::string_view line, const LocalNames& local,
                           const std::string& prefix) {
   std::string out;
   std::size_t i = 0;
@@ -448,12 +461,7 @@ std::string rename_locals(std::string_view line, const std::set<std::string>& lo
       while (j < line.size() && is_ident(line[j])) ++j;
       const std::string word(line.substr(i, j - i));
       const bool after_dot = i > 0 && line[i - 1] == '.';
-      // A local name, or a name inside a nested instance (its prefix "inner_" is in `local`).
-      bool rename = local.count(word) != 0;
-      for (auto it = local.begin(); !rename && it != local.end(); ++it) {
-        rename = !it->empty() && it->back() == '_' && word.size() > it->size() &&
-                 word.compare(0, it->size(), *it) == 0;
-      }
+      const bool rename = local.contains(word);
       const bool law_variable =
           law_start != std::string_view::npos && i > law_start && kLawVariables.count(word) != 0;
       if (bracket == 0 && !after_dot && rename && kUnrenamed.count(word) == 0 && !law_variable)
@@ -617,18 +625,19 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     }
   }
   // The local names: parameters, and every name the body declares.
-  std::set<std::string> local;
-  for (const auto& [p, unused] : sub.params) local.insert(p);
+  LocalNames local;
+  for (const auto& [p, unused] : sub.params) local.names.insert(p);
   for (const SubmodelLine& l : sub.lines) {
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
     if (w == "param" || w == "input" || w == "instance" || kElementKinds.count(w) != 0) {
       const std::string declared = leading_word(rest_of_line).first;
       if (declared.empty()) continue;  // not a name: the statement's own error will say so
-      local.insert(declared);
-      if (w == "instance") local.insert(declared + "_");  // its elements
+      local.names.insert(declared);
+      if (w == "instance") local.nested_prefixes.push_back(declared + "_");
     } else if (w == "bond") {
       const auto [maybe_name, after] = leading_word(rest_of_line);
-      if (!after.empty() && after.front() == ':' && !maybe_name.empty()) local.insert(maybe_name);
+      if (!after.empty() && after.front() == ':' && !maybe_name.empty())
+        local.names.insert(maybe_name);
     }
   }
   const std::string prefix = instance + "_";
@@ -653,7 +662,7 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
     if (w == "port") {
       for (const std::string& port : split_top_level(rest_of_line)) {
-        if (local.count(port) == 0) {
+        if (local.names.count(port) == 0) {
           error("submodel '" + sub_name + "': port '" + port + "' is not one of its elements",
                 {sub.location.file, static_cast<std::uint32_t>(l.line), 1});
           continue;
