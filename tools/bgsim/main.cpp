@@ -3,8 +3,6 @@
 // Exit codes: 0 success, 1 the model has errors (diagnostics printed), 2 bad command line,
 // 4 an output file could not be written.
 
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -29,6 +27,7 @@
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
 #include "common.hpp"
+#include "plot.hpp"
 
 namespace bgsim {
 
@@ -236,23 +235,15 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
     std::cerr << "bgsim: error: cannot write '" << source << "'\n";
     return 4;
   }
-  const std::string type = "-T" + ext.substr(1);
-  std::vector<std::string> argv_s = {"dot", type, "-o", target, source};
-  std::vector<char*> argv;
-  for (std::string& a : argv_s) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t child = 0;
-  int status = 0;
-  const int spawned = posix_spawnp(&child, "dot", nullptr, nullptr, argv.data(), environ);
-  if (spawned == 0) waitpid(child, &status, 0);
+  const int status = run_program({"dot", "-T" + ext.substr(1), "-o", target, source});
   std::error_code ec;
   std::filesystem::remove(source, ec);
-  if (spawned != 0) {
+  if (status < 0) {
     std::cerr << "bgsim: error: cannot run Graphviz 'dot' (is graphviz installed? tools/setup.sh "
                  "installs it)\n";
     return 4;
   }
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+  if (status != 0) {
     std::filesystem::remove(target, ec);
     std::cerr << "bgsim: error: Graphviz 'dot' failed drawing '" << file << "'\n";
     return 4;
