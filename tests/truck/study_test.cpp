@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <complex>
+#include <map>
 #include <numbers>
 #include <set>
 
@@ -75,13 +76,14 @@ TEST_SUITE("truck study") {
     REQUIRE(ex.road != nullptr);
     CHECK(ex.road->name == "road");
     REQUIRE(ex.channels.size() == 2);
+    std::map<std::string, double> delay;
     for (const ExcitationChannel& c : ex.channels) {
-      const std::string& input = b.system.inputs()[c.input].name;
       CHECK(c.derivative == 1);  // the road's velocity drives the axles (paper Eqs. 31-32)
-      if (input == "front_road") CHECK(c.delay == 0.0);
-      if (input == "rear_road")
-        CHECK(c.delay == doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));
+      delay[b.system.inputs()[c.input].name] = c.delay;
     }
+    REQUIRE(delay.size() == 2);
+    CHECK(delay.at("front_road") == 0.0);
+    CHECK(delay.at("rear_road") == doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));  // 72 km/h
     CHECK(ex.other_inputs == std::vector<std::string>{"dead"});
   }
 
