@@ -78,30 +78,21 @@ struct ExplicitIntegrator {
   ExplicitIntegrator(const ExplicitIntegrator&) = delete;
   ExplicitIntegrator& operator=(const ExplicitIntegrator&) = delete;
 };
-struct ButcherTable {
-  ARKodeButcherTable table = nullptr;
-  ~ButcherTable() {
-    if (table != nullptr) ARKodeButcherTable_Free(table);
+// A SUNDIALS handle that `Free` releases, if it was ever set.
+template <typename Handle, auto Free>
+struct Owned {
+  Handle h = nullptr;
+  Owned() = default;
+  ~Owned() {
+    if (h != nullptr) Free(h);
   }
+  Owned(const Owned&) = delete;
+  Owned& operator=(const Owned&) = delete;
 };
-struct Matrix {
-  SUNMatrix m = nullptr;
-  ~Matrix() {
-    if (m != nullptr) SUNMatDestroy(m);
-  }
-};
-struct LinearSolver {
-  SUNLinearSolver s = nullptr;
-  ~LinearSolver() {
-    if (s != nullptr) SUNLinSolFree(s);
-  }
-};
-struct NonlinearSolver {
-  SUNNonlinearSolver s = nullptr;
-  ~NonlinearSolver() {
-    if (s != nullptr) SUNNonlinSolFree(s);
-  }
-};
+using ButcherTable = Owned<ARKodeButcherTable, ARKodeButcherTable_Free>;
+using Matrix = Owned<SUNMatrix, SUNMatDestroy>;
+using LinearSolver = Owned<SUNLinearSolver, SUNLinSolFree>;
+using NonlinearSolver = Owned<SUNNonlinearSolver, SUNNonlinSolFree>;
 
 using FlagName = char* (*)(long int);
 
@@ -150,14 +141,17 @@ int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* data) {
   auto* p = static_cast<Problem*>(data);
   const auto n = static_cast<std::size_t>(N_VGetLength(y));
   p->eval_inputs(t);
-  p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->u, p->du, {N_VGetArrayPointer(ydot), n}, p->workspace);
+  p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->u, p->du, {N_VGetArrayPointer(ydot), n},
+                   p->workspace);
   for (std::size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(N_VGetArrayPointer(ydot)[i])) return 1;  // recoverable: the step is retried smaller
+    if (!std::isfinite(N_VGetArrayPointer(ydot)[i]))
+      return 1;  // recoverable: the step is retried smaller
   }
   return 0;
 }
 
-int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector, N_Vector) {
+int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector,
+                   N_Vector) {
   const auto* p = static_cast<Problem*>(data);
   const Eigen::MatrixXd& a = *p->dense_a;
   for (Eigen::Index j = 0; j < a.cols(); ++j) {
@@ -167,7 +161,8 @@ int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N
   return 0;
 }
 
-int sparse_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector, N_Vector) {
+int sparse_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector,
+                    N_Vector) {
   const auto* p = static_cast<Problem*>(data);
   const auto& a = *p->sparse_a;  // row-major: CSR, as the SUNDIALS matrix
   sunindextype* row_ptr = SUNSparseMatrix_IndexPointers(jac);
@@ -188,14 +183,16 @@ void error_handler(int, const char* module, const char* function, char* msg, voi
 
 }  // namespace
 
-SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs, const SimulationOptions& o) {
+SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
+                          const SimulationOptions& o) {
   const std::size_t n = system.states().size();
   const std::size_t m = system.inputs().size();
   if (!(o.dt > 0.0) || !(o.t_end > o.t_start) || !(o.rtol > 0.0) || !(o.atol > 0.0)) {
     throw Error("simulate: need dt > 0, t_end > t_start, rtol > 0 and atol > 0");
   }
   if (!o.x0.empty() && o.x0.size() != n) {
-    throw Error("simulate: " + std::to_string(o.x0.size()) + " initial values for " + std::to_string(n) + " states");
+    throw Error("simulate: " + std::to_string(o.x0.size()) + " initial values for " +
+                std::to_string(n) + " states");
   }
   const CompiledSystem compiled(system);
   Problem p;
@@ -236,7 +233,8 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   std::copy(x.begin(), x.end(), state.data());
   // Steps output time by output time with `evolve`; a failure ends the run with its time and
   // reason, keeping every output time already reached.
-  auto advance = [&](const char* package, const char* function, FlagName names, const auto& evolve) {
+  auto advance = [&](const char* package, const char* function, FlagName names,
+                     const auto& evolve) {
     for (long k = 1; k <= steps; ++k) {
       const double tout = o.t_start + static_cast<double>(k) * o.dt;
       sunrealtype treturn = o.t_start;
@@ -244,8 +242,9 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       if (flag < 0) {
         r.ok = false;
         r.t_reached = treturn;
-        r.message = std::string(package) + " failed at t = " + format_number(treturn) + " s in " + function + ": " +
-                    flag_text(flag, names) + (p.last_error.empty() ? "" : " (" + p.last_error + ")");
+        r.message = std::string(package) + " failed at t = " + format_number(treturn) + " s in " +
+                    function + ": " + flag_text(flag, names) +
+                    (p.last_error.empty() ? "" : " (" + p.last_error + ")");
         return;
       }
       std::copy(state.data(), state.data() + n, x.begin());
@@ -268,33 +267,47 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       sunrealtype c[4] = {0.0, 0.5, 0.5, 1.0};
       sunrealtype a[16] = {0, 0, 0, 0, 0.5, 0, 0, 0, 0, 0.5, 0, 0, 0, 0, 1.0, 0};
       sunrealtype b[4] = {1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6};
-      table.table = ARKodeButcherTable_Create(4, 4, 0, c, a, b, nullptr);
-      if (table.table == nullptr) throw Error("ARKodeButcherTable_Create failed");
+      table.h = ARKodeButcherTable_Create(4, 4, 0, c, a, b, nullptr);
+      if (table.h == nullptr) throw Error("ARKodeButcherTable_Create failed");
       check(ARKStepSetUserData(erk.mem, &p), "ARKStepSetUserData", ARKStepGetReturnFlagName);
-      check(ARKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ARKStepSetErrHandlerFn", ARKStepGetReturnFlagName);
-      check(ARKStepSetMaxNumSteps(erk.mem, o.max_steps), "ARKStepSetMaxNumSteps", ARKStepGetReturnFlagName);
-      check(ARKStepSetTables(erk.mem, 4, 0, nullptr, table.table), "ARKStepSetTables", ARKStepGetReturnFlagName);
+      check(ARKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ARKStepSetErrHandlerFn",
+            ARKStepGetReturnFlagName);
+      check(ARKStepSetMaxNumSteps(erk.mem, o.max_steps), "ARKStepSetMaxNumSteps",
+            ARKStepGetReturnFlagName);
+      check(ARKStepSetTables(erk.mem, 4, 0, nullptr, table.h), "ARKStepSetTables",
+            ARKStepGetReturnFlagName);
       // A fixed step: the output step, or max_step when that is smaller.
-      check(ARKStepSetFixedStep(erk.mem, o.max_step > 0.0 ? std::min(o.max_step, o.dt) : o.dt), "ARKStepSetFixedStep", ARKStepGetReturnFlagName);
+      check(ARKStepSetFixedStep(erk.mem, o.max_step > 0.0 ? std::min(o.max_step, o.dt) : o.dt),
+            "ARKStepSetFixedStep", ARKStepGetReturnFlagName);
     } else {
       check(ERKStepSetUserData(erk.mem, &p), "ERKStepSetUserData", ERKStepGetReturnFlagName);
-      check(ERKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ERKStepSetErrHandlerFn", ERKStepGetReturnFlagName);
-      check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps", ERKStepGetReturnFlagName);
+      check(ERKStepSetErrHandlerFn(erk.mem, error_handler, &p), "ERKStepSetErrHandlerFn",
+            ERKStepGetReturnFlagName);
+      check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps",
+            ERKStepGetReturnFlagName);
       check(ERKStepSetStopTime(erk.mem, o.t_end), "ERKStepSetStopTime", ERKStepGetReturnFlagName);
-      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances", ERKStepGetReturnFlagName);
-      if (o.max_step > 0.0) check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep", ERKStepGetReturnFlagName);
-      if (o.initial_step > 0.0) check(ERKStepSetInitStep(erk.mem, o.initial_step), "ERKStepSetInitStep", ERKStepGetReturnFlagName);
+      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances",
+            ERKStepGetReturnFlagName);
+      if (o.max_step > 0.0)
+        check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep",
+              ERKStepGetReturnFlagName);
+      if (o.initial_step > 0.0)
+        check(ERKStepSetInitStep(erk.mem, o.initial_step), "ERKStepSetInitStep",
+              ERKStepGetReturnFlagName);
     }
     if (rk4) {
-      advance("ARKODE", "ARKStepEvolve", ARKStepGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
-        // Fixed steps land on the output times: no interpolation between them.
-        check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime", ARKStepGetReturnFlagName);
-        return ARKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
-      });
+      advance("ARKODE", "ARKStepEvolve", ARKStepGetReturnFlagName,
+              [&](double tout, sunrealtype* treturn) {
+                // Fixed steps land on the output times: no interpolation between them.
+                check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime",
+                      ARKStepGetReturnFlagName);
+                return ARKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+              });
     } else {
-      advance("ARKODE", "ERKStepEvolve", ERKStepGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
-        return ERKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
-      });
+      advance("ARKODE", "ERKStepEvolve", ERKStepGetReturnFlagName,
+              [&](double tout, sunrealtype* treturn) {
+                return ERKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+              });
     }
     long value = 0, implicit_evaluations = 0;
     if (rk4) {
@@ -330,26 +343,27 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     const bool linear = system.is_linear();
     if (linear && n > 2000) {
       p.sparse_a = &system.linear().A_sparse;
-      jac.m = SUNSparseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n),
+      jac.h = SUNSparseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n),
                               std::max<sunindextype>(1, p.sparse_a->nonZeros()), CSR_MAT, ctx.ctx);
-      ls.s = SUNLinSol_KLU(state.v, jac.m, ctx.ctx);
-      if (jac.m == nullptr || ls.s == nullptr) throw Error("SUNDIALS KLU setup failed");
-      check(CVodeSetLinearSolver(cvode.mem, ls.s, jac.m), "CVodeSetLinearSolver");
+      ls.h = SUNLinSol_KLU(state.v, jac.h, ctx.ctx);
+      if (jac.h == nullptr || ls.h == nullptr) throw Error("SUNDIALS KLU setup failed");
+      check(CVodeSetLinearSolver(cvode.mem, ls.h, jac.h), "CVodeSetLinearSolver");
       check(CVodeSetJacFn(cvode.mem, sparse_jacobian), "CVodeSetJacFn");
     } else {
-      jac.m = SUNDenseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n), ctx.ctx);
-      ls.s = SUNLinSol_Dense(state.v, jac.m, ctx.ctx);
-      if (jac.m == nullptr || ls.s == nullptr) throw Error("SUNDIALS dense linear solver setup failed");
-      check(CVodeSetLinearSolver(cvode.mem, ls.s, jac.m), "CVodeSetLinearSolver");
+      jac.h = SUNDenseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n), ctx.ctx);
+      ls.h = SUNLinSol_Dense(state.v, jac.h, ctx.ctx);
+      if (jac.h == nullptr || ls.h == nullptr)
+        throw Error("SUNDIALS dense linear solver setup failed");
+      check(CVodeSetLinearSolver(cvode.mem, ls.h, jac.h), "CVodeSetLinearSolver");
       if (linear && system.linear().A.size() > 0) {
         p.dense_a = &system.linear().A;
         check(CVodeSetJacFn(cvode.mem, dense_jacobian), "CVodeSetJacFn");
       }
     }
   } else {
-    nls.s = SUNNonlinSol_FixedPoint(state.v, 0, ctx.ctx);
-    if (nls.s == nullptr) throw Error("SUNNonlinSol_FixedPoint failed");
-    check(CVodeSetNonlinearSolver(cvode.mem, nls.s), "CVodeSetNonlinearSolver");
+    nls.h = SUNNonlinSol_FixedPoint(state.v, 0, ctx.ctx);
+    if (nls.h == nullptr) throw Error("SUNNonlinSol_FixedPoint failed");
+    check(CVodeSetNonlinearSolver(cvode.mem, nls.h), "CVodeSetNonlinearSolver");
   }
 
   advance("CVODE", "CVode", CVodeGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
