@@ -226,10 +226,7 @@ int response_command(const std::vector<std::string>& args) {
       ph.series.push_back({s.outputs()[outputs[j]].name, f, phase[j]});
     }
     fig.panels = {mag, ph};
-    if (const std::string err = plot(fig, *plot_file); !err.empty()) {
-      std::cerr << "bgsim: error: " << err << "\n";
-      return 4;
-    }
+    if (const int rc = plot_or_report(fig, *plot_file); rc != 0) return rc;
   }
   std::string out;
   if (a.flag("json")) {
@@ -396,10 +393,7 @@ int rms_command(const std::vector<std::string>& args) {
       Panel p{"", "frequency [Hz]", "one-sided PSD [unit^2/Hz]", true, true, {}};
       for (std::size_t k : selected) p.series.push_back({s.outputs()[k].name, psd_f, r.psd[k]});
       fig.panels = {p};
-      if (const std::string err = plot(fig, *file); !err.empty()) {
-        std::cerr << "bgsim: error: " << err << "\n";
-        return 4;
-      }
+      if (const int rc = plot_or_report(fig, *file); rc != 0) return rc;
     }
   }
   std::string out;

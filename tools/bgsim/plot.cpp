@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <iostream>
 
 #include "common.hpp"
 
@@ -109,6 +110,13 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     return "cannot write '" + path.string() + "'";
   }
   return "";
+}
+
+int plot_or_report(const Figure& figure, const std::filesystem::path& path) {
+  const std::string err = plot(figure, path);
+  if (err.empty()) return 0;
+  std::cerr << "bgsim: error: " << err << "\n";
+  return 4;
 }
 
 }  // namespace bgsim

@@ -32,6 +32,9 @@ struct Figure {
 /// an empty string on success.
 [[nodiscard]] std::string plot(const Figure& figure, const std::filesystem::path& path);
 
+/// plot(), with a failure printed as "bgsim: error: ..." on stderr: 0, or the exit code 4.
+int plot_or_report(const Figure& figure, const std::filesystem::path& path);
+
 /// Runs a program found on PATH with these arguments and waits; its exit status, or -1 when it
 /// could not be started.
 int run_program(const std::vector<std::string>& argv);

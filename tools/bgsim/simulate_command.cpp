@@ -252,10 +252,7 @@ int simulate_command(const std::vector<std::string>& args) {
                               {{result.names[k], result.time, result.columns[k]}}});
       }
     }
-    if (const std::string err = plot(fig, *file); !err.empty()) {
-      std::cerr << "bgsim: error: " << err << "\n";
-      rc = 4;
-    }
+    rc = plot_or_report(fig, *file);  // the data are still written below
   }
   const auto file = a.value("output-file");
   const bool wants_file = file && *file != "-";
