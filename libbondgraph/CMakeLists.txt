@@ -25,7 +25,7 @@ target_compile_features(bondgraph PUBLIC cxx_std_20)
 # Boost.Graph stays out of the public headers, so consumers do not need Boost.
 # SUNDIALS stays out of the public headers; the static library still needs it at link time.
 target_link_libraries(bondgraph PUBLIC Eigen3::Eigen
-  PRIVATE SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared SUNDIALS::sunmatrixdense_shared
+  PRIVATE SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::ida_shared SUNDIALS::kinsol_shared SUNDIALS::nvecserial_shared SUNDIALS::sunmatrixdense_shared
           SUNDIALS::sunmatrixsparse_shared SUNDIALS::sunlinsoldense_shared SUNDIALS::sunlinsolklu_shared
           SUNDIALS::sunnonlinsolfixedpoint_shared)
 target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)

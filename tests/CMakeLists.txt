@@ -8,6 +8,7 @@ add_executable(core_tests
   core/causality_test.cpp
   core/comfort_test.cpp
   core/compiled_test.cpp
+  core/dae_test.cpp
   core/diagram_test.cpp
   core/equations_test.cpp
   core/export_test.cpp

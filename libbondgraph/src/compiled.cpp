@@ -8,9 +8,9 @@
 
 namespace bondgraph {
 
-CompiledSystem::Program CompiledSystem::compile(const Expr& e,
-                                                const std::unordered_map<std::string, std::uint32_t>& slots,
-                                                const std::unordered_map<std::string, double>& params) {
+CompiledSystem::Program CompiledSystem::compile(
+    const Expr& e, const std::unordered_map<std::string, std::uint32_t>& slots,
+    const std::unordered_map<std::string, double>& params) {
   Program p{static_cast<std::uint32_t>(ops_.size()), 0};
   // Post-order: operands first, then the operator.
   auto emit = [&](auto& self, const Expr& x) -> void {
@@ -90,7 +90,8 @@ double CompiledSystem::run(const Program& p, const EvaluationWorkspace& w) const
   return stack[0];
 }
 
-CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map<std::string, double>& overrides)
+CompiledSystem::CompiledSystem(const EquationSystem& s,
+                               const std::unordered_map<std::string, double>& overrides)
     : n_(s.states_.size()), m_(s.inputs_.size()) {
   std::unordered_map<std::string, double> params = s.parameter_values();
   for (const auto& [name, value] : overrides) {
@@ -104,7 +105,10 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
   dx_slot_ = u_slot_ + static_cast<std::uint32_t>(m_);
   du_slot_ = dx_slot_ + static_cast<std::uint32_t>(n_);
   t_slot_ = du_slot_ + static_cast<std::uint32_t>(m_);
-  num_slots_ = t_slot_ + 1;
+  // Algebraic storage states (symbols after u̇) live after the time slot.
+  num_slots_ = t_slot_ + 1 + static_cast<std::uint32_t>(s.extra_names_.size());
+  auto slot_of = [this](std::uint32_t symbol) { return symbol < t_slot_ ? symbol : symbol + 1; };
+  for (std::uint32_t symbol : s.algebraic_symbols_) algebraic_slots_.push_back(slot_of(symbol));
 
   // Names of the slots that expressions read, built only if some expression needs them.
   std::unordered_map<std::string, std::uint32_t> names;
@@ -112,6 +116,9 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     if (!names.empty()) return;
     for (std::uint32_t k = 0; k < t_slot_; ++k) names.emplace(s.symbol_name(k), k);
     names.emplace("t", t_slot_);
+    for (std::size_t k = 0; k < s.extra_names_.size(); ++k) {
+      names.emplace(s.extra_names_[k], t_slot_ + 1 + static_cast<std::uint32_t>(k));
+    }
   };
 
   // Coefficients: numbers where constant, bytecode where modulated.
@@ -127,7 +134,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     } else {
       ensure_names();
       constant_coefficients_[c] = 0.0;
-      variable_coefficients_.emplace_back(static_cast<std::uint32_t>(c), compile(s.coefficients_[c], names, params));
+      variable_coefficients_.emplace_back(static_cast<std::uint32_t>(c),
+                                          compile(s.coefficients_[c], names, params));
     }
   }
   std::vector<bool> variable(s.coefficients_.size(), false);
@@ -140,7 +148,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
   struct Pending {
     std::uint32_t target;
     std::vector<std::pair<std::uint32_t, double>> constant_terms;  // resolved slot, value
-    std::vector<std::pair<std::uint32_t, std::uint32_t>> variable_terms;  // resolved slot, coefficient
+    std::vector<std::pair<std::uint32_t, std::uint32_t>>
+        variable_terms;  // resolved slot, coefficient
     std::int32_t general;
   };
   std::vector<Pending> pending;
@@ -160,7 +169,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
         continue;
       }
       const double c = constant_coefficients_[op.coefficient] * scale[op.symbol];
-      auto it = std::find_if(terms.begin(), terms.end(), [base](const auto& t) { return t.first == base; });
+      auto it = std::find_if(terms.begin(), terms.end(),
+                             [base](const auto& t) { return t.first == base; });
       if (it == terms.end()) {
         terms.emplace_back(base, c);
       } else {
@@ -181,7 +191,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     if (st.general >= 0) {
       ensure_names();
       p.general = static_cast<std::int32_t>(generals_.size());
-      generals_.push_back(compile(s.generals_[static_cast<std::size_t>(st.general)].expression, names, params));
+      generals_.push_back(
+          compile(s.generals_[static_cast<std::size_t>(st.general)].expression, names, params));
     }
     pending.push_back(std::move(p));
   }
@@ -217,6 +228,11 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     ensure_names();
     outputs_.push_back(compile(y, names, params));
   }
+  for (std::int32_t g : s.residual_generals_) {
+    ensure_names();
+    residuals_.push_back(
+        compile(s.generals_[static_cast<std::size_t>(g)].expression, names, params));
+  }
 
   // Dead-code elimination: keep the steps whose targets are read by ẋ, outputs, generals,
   // modulated coefficients or kept steps; aliased targets that bytecode reads are materialised.
@@ -235,6 +251,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s, const std::unordered_map
     }
   };
   for (const Program& p : outputs_) mark_program(p);
+  for (const Program& p : residuals_) mark_program(p);
   for (const auto& [c, p] : variable_coefficients_) mark_program(p);
   for (const Program& p : generals_) mark_program(p);
   for (std::uint32_t k = 0; k < num_slots_; ++k) {
@@ -300,13 +317,32 @@ EvaluationWorkspace CompiledSystem::workspace() const {
   w.slots.assign(num_slots_, 0.0);
   w.coefficients = constant_coefficients_;
   std::size_t depth = 1;
-  for (const Op& op : ops_) depth += op.code == Op::Code::kConst || op.code == Op::Code::kSlot ? 1 : 0;
+  for (const Op& op : ops_)
+    depth += op.code == Op::Code::kConst || op.code == Op::Code::kSlot ? 1 : 0;
   w.stack.assign(std::min<std::size_t>(depth, 1 << 16) + 8, 0.0);
   return w;
 }
 
 void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> u,
-                         std::span<const double> du, std::span<double> xdot, EvaluationWorkspace& w) const {
+                         std::span<const double> du, std::span<double> xdot,
+                         EvaluationWorkspace& w) const {
+  assert(algebraic_slots_.empty() && "a DAE needs its algebraic values");
+  run_steps(t, x, u, du, xdot, w);
+}
+
+void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> z,
+                         std::span<const double> u, std::span<const double> du,
+                         std::span<double> xdot, std::span<double> residual,
+                         EvaluationWorkspace& w) const {
+  assert(z.size() == algebraic_slots_.size() && residual.size() == algebraic_slots_.size());
+  for (std::size_t k = 0; k < z.size(); ++k) w.slots[algebraic_slots_[k]] = z[k];
+  run_steps(t, x, u, du, xdot, w);
+  for (std::size_t k = 0; k < residuals_.size(); ++k) residual[k] = run(residuals_[k], w);
+}
+
+void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<const double> u,
+                               std::span<const double> du, std::span<double> xdot,
+                               EvaluationWorkspace& w) const {
   assert(x.size() == n_ && u.size() == m_ && xdot.size() == n_);
   double* slots = w.slots.data();
   std::copy(x.begin(), x.end(), slots + x_slot_);
@@ -322,11 +358,13 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
   const Term* terms = terms_.data();
   for (const Step& st : steps_) {
     double v = 0.0;
-    for (std::uint32_t k = st.begin; k < st.end; ++k) v += coefficients[terms[k].coefficient] * slots[terms[k].slot];
+    for (std::uint32_t k = st.begin; k < st.end; ++k)
+      v += coefficients[terms[k].coefficient] * slots[terms[k].slot];
     if (st.general >= 0) v += run(generals_[static_cast<std::size_t>(st.general)], w);
     slots[st.target] = v;
   }
-  for (std::size_t i = 0; i < n_; ++i) xdot[i] = coefficients[xdot_[i].coefficient] * slots[xdot_[i].slot];
+  for (std::size_t i = 0; i < n_; ++i)
+    xdot[i] = coefficients[xdot_[i].coefficient] * slots[xdot_[i].slot];
 }
 
 void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {

@@ -35,7 +35,6 @@ std::optional<Expr> linear_coefficient(const Expr& law, std::string_view var) {
   return k;
 }
 
-
 // 20-point Gauss–Legendre nodes and weights on [−1, 1] (half of them; the rule is symmetric).
 constexpr std::array<double, 10> kGaussNodes = {
     0.0765265211334973, 0.2277858511416451, 0.3737060887154195, 0.5108670019508271,
@@ -73,7 +72,8 @@ std::string EquationSystem::symbol_name(std::uint32_t symbol) const {
   if (symbol < n) return states_[symbol].name;
   if (symbol < n + m) return inputs_[symbol - n].name;
   if (symbol < 2 * n + m) return "der_" + states_[symbol - n - m].name;
-  return "der_" + inputs_[symbol - 2 * n - m].name;
+  if (symbol < 2 * n + 2 * m) return "der_" + inputs_[symbol - 2 * n - m].name;
+  return extra_names_[symbol - 2 * n - 2 * m];
 }
 
 std::vector<Assignment> EquationSystem::program() const {
@@ -83,7 +83,8 @@ std::vector<Assignment> EquationSystem::program() const {
     std::vector<Expr> terms;
     for (std::uint32_t k = s.begin; k < s.end; ++k) {
       if (operands_[k].coefficient == kDependency) continue;
-      terms.push_back(coefficients_[operands_[k].coefficient] * Expr::symbol(symbol_name(operands_[k].symbol)));
+      terms.push_back(coefficients_[operands_[k].coefficient] *
+                      Expr::symbol(symbol_name(operands_[k].symbol)));
     }
     if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
     out.push_back({symbol_name(s.target), sum(std::move(terms))});
@@ -136,17 +137,28 @@ void EquationSystem::run_program(std::vector<double>& values, double t) const {
   }
 }
 
-std::unordered_map<std::string, double> EquationSystem::evaluate_all(const Eigen::VectorXd& x,
-                                                                     const Eigen::VectorXd& u,
-                                                                     double t) const {
+std::unordered_map<std::string, double> EquationSystem::evaluate_all(
+    const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, const Eigen::VectorXd& z) const {
   const std::size_t nb = 2 * bond_names_.size(), n = states_.size(), m = inputs_.size();
   if (static_cast<std::size_t>(x.size()) != n || static_cast<std::size_t>(u.size()) != m) {
     throw Error("evaluate: expected " + std::to_string(n) + " states and " + std::to_string(m) +
                 " inputs, got " + std::to_string(x.size()) + " and " + std::to_string(u.size()));
   }
-  std::vector<double> values(nb + 2 * (n + m), 0.0);
+  if (static_cast<std::size_t>(z.size()) != algebraic_.size() &&
+      (z.size() != 0 || !algebraic_.empty())) {
+    throw Error("evaluate: expected " + std::to_string(algebraic_.size()) +
+                " algebraic values, got " + std::to_string(z.size()));
+  }
+  if (z.size() == 0 && !algebraic_.empty()) {
+    throw Error("evaluate: the equations are a DAE; give the values of its " +
+                std::to_string(algebraic_.size()) + " algebraic variables");
+  }
+  std::vector<double> values(nb + 2 * (n + m) + extra_names_.size(), 0.0);
   for (std::size_t i = 0; i < n; ++i) values[nb + i] = x[static_cast<Eigen::Index>(i)];
   for (std::size_t j = 0; j < m; ++j) values[nb + n + j] = u[static_cast<Eigen::Index>(j)];
+  for (std::size_t k = 0; k < algebraic_.size(); ++k) {
+    values[algebraic_symbols_[k]] = z[static_cast<Eigen::Index>(k)];
+  }
   run_program(values, t);
   std::unordered_map<std::string, double> out = parameter_values();
   out["t"] = t;
@@ -154,6 +166,27 @@ std::unordered_map<std::string, double> EquationSystem::evaluate_all(const Eigen
     out[symbol_name(static_cast<std::uint32_t>(k))] = values[k];
   }
   return out;
+}
+
+void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z,
+                              const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
+                              Eigen::VectorXd& residual, Eigen::VectorXd* y) const {
+  const auto v = evaluate_all(x, u, t, z);
+  xdot.resize(static_cast<Eigen::Index>(states_.size()));
+  for (std::size_t i = 0; i < states_.size(); ++i) {
+    xdot[static_cast<Eigen::Index>(i)] = state_derivatives_[i].evaluate(v);
+  }
+  residual.resize(static_cast<Eigen::Index>(algebraic_.size()));
+  for (std::size_t k = 0; k < algebraic_.size(); ++k) {
+    residual[static_cast<Eigen::Index>(k)] =
+        generals_[static_cast<std::size_t>(residual_generals_[k])].expression.evaluate(v);
+  }
+  if (y != nullptr) {
+    y->resize(static_cast<Eigen::Index>(outputs_.size()));
+    for (std::size_t k = 0; k < outputs_.size(); ++k) {
+      (*y)[static_cast<Eigen::Index>(k)] = output_values_[k].evaluate(v);
+    }
+  }
 }
 
 void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
@@ -171,32 +204,48 @@ void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u
   }
 }
 
+namespace {
+
+// The energy ∫₀ˣ φ(ξ) dξ stored at state x by a storage law; exact for linear laws, 20-point
+// Gauss–Legendre for nonlinear ones.
+double storage_energy(const ConstitutiveLaw& law, const std::string& port_variable, double x,
+                      const std::unordered_map<std::string, double>& params) {
+  if (law.form == ConstitutiveLaw::Form::kLinear)
+    return 0.5 * x * x / law.expression.evaluate(params);
+  auto phi = [&](double xi) {
+    return law.expression.evaluate([&](const std::string& name) {
+      if (name == port_variable) return xi;
+      auto it = params.find(name);
+      if (it == params.end()) throw EvaluationError("unknown symbol '" + name + "'");
+      return it->second;
+    });
+  };
+  const double half = 0.5 * x;
+  double total = 0.0;
+  for (std::size_t k = 0; k < kGaussNodes.size(); ++k) {
+    total += kGaussWeights[k] *
+             (phi(half * (1.0 + kGaussNodes[k])) + phi(half * (1.0 - kGaussNodes[k])));
+  }
+  return half * total;
+}
+
+}  // namespace
+
+double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const {
+  double h = stored_energy(x);
+  const auto params = parameter_values();
+  for (const AlgebraicStorage& s : algebraic_storage_) {
+    h += storage_energy(s.law, s.port_variable, z[static_cast<Eigen::Index>(s.algebraic)], params);
+  }
+  return h;
+}
+
 double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
   const auto params = parameter_values();
   double h = 0.0;
   for (std::size_t i = 0; i < states_.size(); ++i) {
-    const double xi = x[static_cast<Eigen::Index>(i)];
     const StorageLaw& s = storage_laws_[i];
-    if (s.law.form == ConstitutiveLaw::Form::kLinear) {
-      h += 0.5 * xi * xi / s.law.expression.evaluate(params);
-      continue;
-    }
-    // H = ∫₀ˣ φ(ξ) dξ by Gauss–Legendre on [0, x].
-    auto phi = [&](double xi_value) {
-      return s.law.expression.evaluate([&](const std::string& name) {
-        if (name == s.port_variable) return xi_value;
-        auto it = params.find(name);
-        if (it == params.end()) throw EvaluationError("unknown symbol '" + name + "'");
-        return it->second;
-      });
-    };
-    const double half = 0.5 * xi;
-    double total = 0.0;
-    for (std::size_t k = 0; k < kGaussNodes.size(); ++k) {
-      total += kGaussWeights[k] *
-               (phi(half * (1.0 + kGaussNodes[k])) + phi(half * (1.0 - kGaussNodes[k])));
-    }
-    h += half * total;
+    h += storage_energy(s.law, s.port_variable, x[static_cast<Eigen::Index>(i)], params);
   }
   return h;
 }
@@ -219,7 +268,8 @@ Components ordered_components(std::size_t n,
   const Graph graph(boost::edges_are_unsorted_multi_pass, edges.begin(), edges.end(), n);
   std::vector<std::uint32_t> component(n);
   const auto count = static_cast<std::uint32_t>(boost::strong_components(
-      graph, boost::make_iterator_property_map(component.begin(), boost::get(boost::vertex_index, graph))));
+      graph, boost::make_iterator_property_map(component.begin(),
+                                               boost::get(boost::vertex_index, graph))));
   // Kahn's algorithm on the condensation, with its edges in CSR form.
   std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
   for (const auto& [from, to] : edges) {
@@ -287,6 +337,7 @@ class Deriver {
     std::uint32_t derivative_of = kInvalidId;
     std::uint32_t factor = 0;
     std::int32_t general = -1;
+    bool algebraic = false;  // an unknown of the DAE: no step computes it
   };
   static constexpr std::uint32_t kDependency = EquationSystem::kDependency;
 
@@ -294,7 +345,9 @@ class Deriver {
   static std::uint32_t flow(BondId b) { return 2 * b + 1; }
   std::uint32_t leaf(std::uint32_t l) const { return nb_ + l; }  // symbol of leaf l
   std::uint32_t state_symbol(std::uint32_t i) const { return leaf(i); }
-  std::uint32_t input_symbol(std::uint32_t j) const { return leaf(static_cast<std::uint32_t>(n_) + j); }
+  std::uint32_t input_symbol(std::uint32_t j) const {
+    return leaf(static_cast<std::uint32_t>(n_) + j);
+  }
 
   // +1 when the bond points into `e` (storage, R, junction, TF p1).
   int into(BondId b, ElementId e) const { return g_.bond(b).head == e ? 1 : -1; }
@@ -309,10 +362,22 @@ class Deriver {
     return false;
   }
   // Emits the definition of `v`: Σ c·s over `terms`.
-  void emit(std::uint32_t v, ElementId by, std::initializer_list<std::pair<std::uint32_t, Expr>> terms);
+  void emit(std::uint32_t v, ElementId by,
+            std::initializer_list<std::pair<std::uint32_t, Expr>> terms);
   void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
   void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
   std::int32_t add_general(Expr e);
+  // Makes `v` (a bond variable, or a new symbol when v is kInvalidId) an algebraic variable
+  // determined by 0 = residual; returns its symbol.
+  std::uint32_t add_algebraic(std::uint32_t v, AlgebraicVariable var);
+  void tear_nonlinear_loops(Components& components,
+                            std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges);
+  bool depends_on_algebraic(const Expr& e) const {
+    for (const std::string& s : e.symbols()) {
+      if (algebraic_names_.count(s) != 0) return true;
+    }
+    return false;
+  }
 
   void collect_states_and_inputs();
   void define_element(ElementId e);
@@ -339,21 +404,23 @@ class Deriver {
   std::vector<std::uint32_t> input_of_source_;
   std::unordered_multimap<std::size_t, std::uint32_t> coefficient_index_;
   std::unordered_map<std::uint32_t, Expr> symbols_;  // made on first use; few in large models
-  bool lti_ = true;        // linear with constant coefficients so far
-  bool symbolic_ = false;  // build symbolic forms
-  detail::RowStore rows_;  // numeric rows over leaves (LTI only)
-  std::vector<detail::Row> row_;         // per bond variable
-  std::vector<detail::Row> xdot_rows_;   // per state, over x | u | u̇ once solved
+  bool lti_ = true;                                  // linear with constant coefficients so far
+  bool symbolic_ = false;                            // build symbolic forms
+  detail::RowStore rows_;                            // numeric rows over leaves (LTI only)
+  std::vector<detail::Row> row_;                     // per bond variable
+  std::vector<detail::Row> xdot_rows_;               // per state, over x | u | u̇ once solved
   std::vector<detail::Row> output_rows_;
   std::vector<std::string> nonlinear_outputs_;
   std::unordered_map<std::string, Expr> expansion_;  // symbolic values (small models)
-  std::vector<bool> coupled_;  // states whose derivatives are solved jointly
+  std::vector<bool> coupled_;                        // states whose derivatives are solved jointly
+  std::set<std::string, std::less<>> algebraic_names_;
 };
 
 void Deriver::unsupported(const std::string& what, ElementId e) const {
   const Element& el = g_.element(e);
   std::string where = el.location.to_string();
-  throw Error((where.empty() ? "" : where + ": ") + "error: " + g_.describe_element(e) + ": " + what);
+  throw Error((where.empty() ? "" : where + ": ") + "error: " + g_.describe_element(e) + ": " +
+              what);
 }
 
 std::uint32_t Deriver::intern(const Expr& c) {
@@ -363,7 +430,7 @@ std::uint32_t Deriver::intern(const Expr& c) {
   }
   const auto index = static_cast<std::uint32_t>(sys_.coefficients_.size());
   sys_.coefficients_.push_back(c);
-  sys_.coefficient_values_.push_back(c.is_number() ? c.value()
+  sys_.coefficient_values_.push_back(c.is_number()           ? c.value()
                                      : depends_on_signals(c) ? kNotConstant
                                                              : c.evaluate(param_values_));
   coefficient_index_.emplace(c.hash(), index);
@@ -395,6 +462,21 @@ std::int32_t Deriver::add_general(Expr e) {
   gen.expression = std::move(e);
   sys_.generals_.push_back(std::move(gen));
   return static_cast<std::int32_t>(sys_.generals_.size() - 1);
+}
+
+std::uint32_t Deriver::add_algebraic(std::uint32_t v, AlgebraicVariable var) {
+  if (v == kInvalidId) {
+    v = static_cast<std::uint32_t>(nb_ + 2 * (n_ + m_) + sys_.extra_names_.size());
+    sys_.extra_names_.push_back(var.name);
+  } else {
+    var.name = sys_.symbol_name(v);
+  }
+  algebraic_names_.insert(var.name);
+  sys_.algebraic_symbols_.push_back(v);
+  sys_.residual_generals_.push_back(add_general(var.residual));
+  sys_.algebraic_.push_back(std::move(var));
+  lti_ = false;
+  return v;
 }
 
 void Deriver::emit_general(std::uint32_t v, ElementId by, Expr general,
@@ -429,7 +511,8 @@ void Deriver::collect_states_and_inputs() {
   for (ElementId e : c_.integral_storage) {
     const Element& el = g_.element(e);
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
-    sys_.states_.push_back({(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
+    sys_.states_.push_back(
+        {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
     sys_.storage_laws_.push_back({el.law, std::string(port_variable(el.kind, el.law.form))});
   }
   input_of_source_.assign(g_.num_elements(), kInvalidId);
@@ -481,22 +564,42 @@ void Deriver::define_element(ElementId e) {
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
           emit(out, e, {{state_symbol(state), port_sign / el.law.expression}});
-        } else if (const auto k = linear_coefficient(el.law.expression, port_variable(el.kind, el.law.form));
+        } else if (const auto k =
+                       linear_coefficient(el.law.expression, port_variable(el.kind, el.law.form));
                    k && !depends_on_signals(*k)) {
           // A law written as an expression but linear in its variable (`e = k*q`, even `e = 0*q`)
           // keeps the model linear.
           emit(out, e, {{state_symbol(state), port_sign * *k}});
         } else {
-          const Expr phi = el.law.expression.substitute(
-              {{std::string(port_variable(el.kind, el.law.form)), Expr::symbol(sys_.states_[state].name)}});
+          const Expr phi =
+              el.law.expression.substitute({{std::string(port_variable(el.kind, el.law.form)),
+                                             Expr::symbol(sys_.states_[state].name)}});
           emit_general(out, e, port_sign * phi, {});
         }
         return;
       }
       if (el.law.form != F::kLinear) {
-        unsupported("derivative causality on a nonlinear storage element needs a DAE solver; "
-                    "this version eliminates linear storage only",
-                    e);
+        // Nonlinear: the state x is algebraic, φ(x) = the port flow (I) or effort (C) that the
+        // graph imposes, and the other port variable is s·(d imposed/dt) / φ'(x).
+        const std::string var(port_variable(el.kind, el.law.form));
+        const std::string name = (inertia ? "p_" : "q_") + el.name;
+        const Expr x = Expr::symbol(name);
+        const Expr phi = el.law.expression.substitute({{var, x}});
+        const Expr imposed = inertia ? s * symbol(flow(b)) : symbol(effort(b));
+        AlgebraicVariable av;
+        av.name = name;
+        av.kind = AlgebraicVariable::Kind::kStorageState;
+        av.element = e;
+        av.residual = phi - imposed;
+        av.message = "storage " + g_.describe_element(e) +
+                     " is in derivative causality with a nonlinear law: its " +
+                     (inertia ? "momentum " : "displacement ") + name +
+                     " is an algebraic variable, " + "fixed by its law and the " +
+                     (inertia ? "flow" : "effort") + " the graph imposes";
+        add_algebraic(kInvalidId, std::move(av));
+        sys_.algebraic_storage_.push_back({sys_.algebraic_.size() - 1, el.law, var});
+        emit_derivative(out, e, inertia ? flow(b) : effort(b), s / phi.derivative(name));
+        return;
       }
       // I: p = I·(s f), e = ṗ = I s ḟ.  C: q = C e, s f = q̇ = C ė, f = s C ė.
       emit_derivative(out, e, inertia ? flow(b) : effort(b), s * el.law.expression);
@@ -518,20 +621,38 @@ void Deriver::define_element(ElementId e) {
         return;
       }
       const bool explicit_form = (el.law.form == F::kEffortOf) == resistance;
-      if (!explicit_form) {
-        unsupported(std::string("its law gives the ") + (resistance ? "flow" : "effort") +
-                        " but causality needs the " + (resistance ? "effort" : "flow") +
-                        ": inverting a nonlinear law needs an implicit solver, which this version "
-                        "does not have",
-                    e);
-      }
       const std::string var(port_variable(el.kind, el.law.form));
+      if (!explicit_form) {
+        // The law gives the variable causality does not need: the needed one is an algebraic
+        // variable and the law its residual. Resistance causality with f = φ(e):
+        // 0 = s·f_b − φ(e_b); conductance causality with e = φ(f): 0 = e_b − φ(s·f_b).
+        const std::uint32_t unknown = resistance ? effort(b) : flow(b);
+        Definition& d = defs_[unknown];
+        d.by = e;
+        d.begin = d.end = static_cast<std::uint32_t>(sys_.operands_.size());
+        d.algebraic = true;
+        AlgebraicVariable av;
+        av.kind = AlgebraicVariable::Kind::kInvertedLaw;
+        av.element = e;
+        av.residual =
+            resistance
+                ? s * symbol(flow(b)) - el.law.expression.substitute({{var, symbol(effort(b))}})
+                : symbol(effort(b)) - el.law.expression.substitute({{var, s * symbol(flow(b))}});
+        av.message = g_.describe_element(e) + ": its law gives the " +
+                     (resistance ? "flow" : "effort") + " but causality needs the " +
+                     (resistance ? "effort" : "flow") + ", so " + sys_.symbol_name(unknown) +
+                     " is an algebraic variable solved from the law at run time";
+        add_algebraic(unknown, std::move(av));
+        return;
+      }
       if (const auto k = linear_coefficient(el.law.expression, var); k && !depends_on_signals(*k)) {
         emit(resistance ? effort(b) : flow(b), e, {{resistance ? flow(b) : effort(b), s * *k}});
       } else if (resistance) {
-        emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}), {flow(b)});
+        emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}),
+                     {flow(b)});
       } else {
-        emit_general(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}), {effort(b)});
+        emit_general(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}),
+                     {effort(b)});
       }
       return;
     }
@@ -620,7 +741,8 @@ EquationSystem Deriver::run() {
     for (auto& [name, index] : gen.symbols) names.emplace(name, kInvalidId);
   }
   if (!names.empty()) {
-    for (std::uint32_t s = 0; s < nb_ + 2 * (n_ + m_); ++s) {
+    const auto total = static_cast<std::uint32_t>(nb_ + 2 * (n_ + m_) + sys_.extra_names_.size());
+    for (std::uint32_t s = 0; s < total; ++s) {
       auto it = names.find(sys_.symbol_name(s));
       if (it != names.end()) it->second = s;
     }
@@ -632,6 +754,26 @@ EquationSystem Deriver::run() {
   if (lti_) build_linear_model();
   if (symbolic_) build_explicit();
   build_energy();
+  // Input rates: read by a program operand or a nonlinear expression.
+  const auto rates_begin = static_cast<std::uint32_t>(nb_ + 2 * n_ + m_);
+  const auto rates_end = rates_begin + static_cast<std::uint32_t>(m_);
+  auto is_rate = [&](std::uint32_t s) { return s >= rates_begin && s < rates_end; };
+  for (const Step& st : sys_.steps_) {
+    for (std::uint32_t k = st.begin; k < st.end; ++k) {
+      if (is_rate(sys_.operands_[k].symbol)) sys_.uses_input_rates_ = true;
+    }
+  }
+  for (const auto& gen : sys_.generals_) {
+    for (const auto& [name, index] : gen.symbols) {
+      if (is_rate(index)) sys_.uses_input_rates_ = true;
+    }
+  }
+  for (const Expr& y : sys_.output_values_) {
+    for (const std::string& name : y.symbols()) {
+      if (name.rfind("der_", 0) == 0 && input_index_.count(name.substr(4)) != 0)
+        sys_.uses_input_rates_ = true;
+    }
+  }
   return std::move(sys_);
 }
 
@@ -646,7 +788,8 @@ void Deriver::order_and_solve() {
     }
     if (d.derivative_of != kInvalidId) edges.emplace_back(d.derivative_of, v);
   }
-  const Components components = ordered_components(nb_, edges);
+  Components components = ordered_components(nb_, edges);
+  tear_nonlinear_loops(components, edges);
 
   rows_ = detail::RowStore(2 * nm);
   row_.assign(nb_, {});
@@ -663,7 +806,9 @@ void Deriver::order_and_solve() {
     }
     return sum(std::move(terms));
   };
-  auto program_term = [&](const Operand& op) { return sys_.coefficients_[op.coefficient] * symbol(op.symbol); };
+  auto program_term = [&](const Operand& op) {
+    return sys_.coefficients_[op.coefficient] * symbol(op.symbol);
+  };
   auto add_row = [&](const Operand& op, double c) {
     if (op.symbol < nb_) {
       rows_.add(row_[op.symbol], c);
@@ -678,7 +823,9 @@ void Deriver::order_and_solve() {
     const std::uint32_t v0 = comp.front();
     const Definition& d0 = defs_[v0];
     bool self_loop = false;
-    for (std::uint32_t k = d0.begin; k < d0.end; ++k) self_loop = self_loop || sys_.operands_[k].symbol == v0;
+    for (std::uint32_t k = d0.begin; k < d0.end; ++k)
+      self_loop = self_loop || sys_.operands_[k].symbol == v0;
+    if (comp.size() == 1 && d0.algebraic) continue;  // supplied by the DAE solver
     if (comp.size() == 1 && !self_loop) {
       const Definition& d = d0;
       Step step{v0, static_cast<std::uint32_t>(ops.size()), 0, d.general};
@@ -686,24 +833,33 @@ void Deriver::order_and_solve() {
         // value = factor · Σ (∂ source/∂ leaf) · d(leaf)/dt, from the source's row (numeric) or
         // its expansion (symbolic).
         if (!lti_ && !symbolic_) {
-          unsupported("derivative causality in a model that is neither linear nor small enough to "
-                      "derive symbolically",
-                      d.by);
+          unsupported(
+              "derivative causality in a model that is neither linear nor small enough to "
+              "derive symbolically",
+              d.by);
         }
         if (lti_) {
           for (const detail::RowEntry& en : rows_.entries(row_[d.derivative_of])) {
             if (en.leaf >= nm) {
-              unsupported("derivative causality whose flow or effort depends on another "
-                          "derivative-causality element (index above 1) is not supported",
-                          d.by);
+              unsupported(
+                  "derivative causality whose flow or effort depends on another "
+                  "derivative-causality element (index above 1) is not supported",
+                  d.by);
             }
             rows_.add_leaf(en.leaf + nm, value_of(d.factor) * en.value);
           }
           row_[v0] = rows_.commit();
         }
         if (symbolic_) {
-          Expr value = sys_.coefficients_[d.factor] *
-                       time_derivative(expansion_.at(sys_.symbol_name(d.derivative_of)));
+          const auto source = expansion_.find(sys_.symbol_name(d.derivative_of));
+          if (source == expansion_.end() || depends_on_algebraic(source->second)) {
+            unsupported("derivative causality whose " + sys_.symbol_name(d.derivative_of) +
+                            " depends on an algebraic variable of the DAE (a nonlinear loop, an "
+                            "inverted law or another nonlinear storage element) has index above "
+                            "one, which this version does not reduce",
+                        d.by);
+          }
+          Expr value = sys_.coefficients_[d.factor] * time_derivative(source->second);
           expansion_.emplace(sys_.symbol_name(v0), value);
           step.general = add_general(std::move(value));
         } else {
@@ -715,7 +871,8 @@ void Deriver::order_and_solve() {
         step.begin = d.begin;
         step.end = d.end;
         if (lti_) {
-          for (std::uint32_t k = d.begin; k < d.end; ++k) add_row(sys_.operands_[k], value_of(sys_.operands_[k].coefficient));
+          for (std::uint32_t k = d.begin; k < d.end; ++k)
+            add_row(sys_.operands_[k], value_of(sys_.operands_[k].coefficient));
           row_[v0] = rows_.commit();
         }
         if (symbolic_) {
@@ -723,7 +880,8 @@ void Deriver::order_and_solve() {
           for (std::uint32_t k = step.begin; k < step.end; ++k) {
             if (ops[k].coefficient != kDependency) terms.push_back(program_term(ops[k]));
           }
-          if (d.general >= 0) terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
+          if (d.general >= 0)
+            terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
           expansion_.emplace(sys_.symbol_name(v0), expand(sum(std::move(terms))));
         }
         steps.push_back(step);
@@ -770,16 +928,18 @@ void Deriver::order_and_solve() {
       Eigen::MatrixXd an(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(k));
       for (std::size_t i = 0; i < k; ++i) {
         for (std::size_t j = 0; j < k; ++j) {
-          an(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = a[i][j].evaluate(param_values_);
+          an(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) =
+              a[i][j].evaluate(param_values_);
         }
       }
       Eigen::FullPivLU<Eigen::MatrixXd> lu(an);
       if (!lu.isInvertible()) unsupported("it takes part in a singular algebraic loop", d0.by);
       inverse = lu.inverse();
     } else if (!symbolic_solution) {
-      unsupported("it takes part in an algebraic loop with modulated coefficients in a model too "
-                  "large to solve it symbolically",
-                  d0.by);
+      unsupported(
+          "it takes part in an algebraic loop with modulated coefficients in a model too "
+          "large to solve it symbolically",
+          d0.by);
     }
     std::vector<Expr> solution;
     if (symbolic_solution) {
@@ -821,7 +981,8 @@ void Deriver::order_and_solve() {
       steps.push_back(step);
       if (lti_) {
         for (std::size_t j = 0; j < k; ++j) {
-          rows_.add(rhs_rows[j], inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
+          rows_.add(rhs_rows[j],
+                    inverse(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
         }
         row_[comp[i]] = rows_.commit();
       }
@@ -831,7 +992,8 @@ void Deriver::order_and_solve() {
         const Step& st = steps[steps.size() - k + i];
         std::vector<Expr> terms;
         for (std::uint32_t q = st.begin; q < st.end; ++q) terms.push_back(program_term(ops[q]));
-        if (st.general >= 0) terms.push_back(sys_.generals_[static_cast<std::size_t>(st.general)].expression);
+        if (st.general >= 0)
+          terms.push_back(sys_.generals_[static_cast<std::size_t>(st.general)].expression);
         expansion_.emplace(unknowns[i], expand(sum(std::move(terms))));
       }
     }
@@ -841,6 +1003,55 @@ void Deriver::order_and_solve() {
                            "algebraic loop in " + names + " solved " +
                                (symbolic_solution ? "symbolically" : "numerically")});
   }
+}
+
+void Deriver::tear_nonlinear_loops(Components& components,
+                                   std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
+  // A loop that contains a nonlinear definition is torn there: each nonlinear member becomes an
+  // algebraic variable (its definition the residual), which cuts every cycle through it. What
+  // remains of the loop is linear and solved exactly below.
+  bool torn = false;
+  for (std::size_t ci = 0; ci + 1 < components.begin.size(); ++ci) {
+    const std::span<const std::uint32_t> comp(components.members.data() + components.begin[ci],
+                                              components.begin[ci + 1] - components.begin[ci]);
+    const Definition& d0 = defs_[comp.front()];
+    bool cyclic = comp.size() > 1;
+    for (std::uint32_t k = d0.begin; k < d0.end && !cyclic; ++k)
+      cyclic = sys_.operands_[k].symbol == comp.front();
+    if (!cyclic) continue;
+    if (std::none_of(comp.begin(), comp.end(),
+                     [&](std::uint32_t v) { return defs_[v].general >= 0; }))
+      continue;
+    std::set<std::string> bond_set;
+    for (std::uint32_t v : comp) bond_set.insert(sys_.bond_names_[v / 2]);
+    std::string list;
+    for (const std::string& b : bond_set) list += (list.empty() ? "" : ", ") + b;
+    for (std::uint32_t v : comp) {
+      Definition& d = defs_[v];
+      if (d.general < 0) continue;
+      std::vector<Expr> terms;
+      for (std::uint32_t k = d.begin; k < d.end; ++k) {
+        const Operand& op = sys_.operands_[k];
+        if (op.coefficient != kDependency)
+          terms.push_back(sys_.coefficients_[op.coefficient] * symbol(op.symbol));
+      }
+      terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
+      d.algebraic = true;
+      AlgebraicVariable av;
+      av.kind = AlgebraicVariable::Kind::kLoop;
+      av.element = d.by;
+      av.bonds.assign(bond_set.begin(), bond_set.end());
+      av.residual = symbol(v) - sum(std::move(terms));
+      av.message = "nonlinear algebraic loop through bonds " + list + ": " + sys_.symbol_name(v) +
+                   " (the law of " + g_.describe_element(d.by) +
+                   ") is an algebraic variable solved at run time";
+      add_algebraic(v, std::move(av));
+      torn = true;
+    }
+  }
+  if (!torn) return;
+  std::erase_if(edges, [&](const auto& edge) { return defs_[edge.second].algebraic; });
+  components = ordered_components(nb_, edges);
 }
 
 void Deriver::solve_derivative_coupling() {
@@ -893,8 +1104,9 @@ void Deriver::solve_derivative_coupling() {
     }
     Eigen::FullPivLU<Eigen::MatrixXd> lu(ie);
     if (!lu.isInvertible()) {
-      throw Error("error: the storage elements in derivative causality make the state equations "
-                  "singular");
+      throw Error(
+          "error: the storage elements in derivative causality make the state equations "
+          "singular");
     }
     const Eigen::MatrixXd inv = lu.inverse();
     for (Eigen::Index a = 0; a < kk; ++a) {
@@ -974,12 +1186,23 @@ void Deriver::report_eliminated() {
     const std::string stored = (inertia ? "p_" : "q_") + el.name;
     es.message = "storage " + g_.describe_element(ds.element) +
                  " is in derivative causality and eliminated exactly: its " +
-                 (inertia ? "flow" : "effort") + " follows " + (list.empty() ? "the inputs" : list) +
-                 "; its " + (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
+                 (inertia ? "flow" : "effort") + " follows " +
+                 (list.empty() ? "the inputs" : list) + "; its " +
+                 (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
+    if (el.law.form != ConstitutiveLaw::Form::kLinear) {
+      es.message = "storage " + g_.describe_element(ds.element) +
+                   " is in derivative causality with a nonlinear law: its " +
+                   (inertia ? "momentum" : "displacement") +
+                   " is the algebraic variable and output '" + stored + "'";
+      sys_.eliminated_.push_back(std::move(es));
+      sys_.outputs_.push_back({stored, OutputRequest::Kind::kExpression, {}, Expr::symbol(stored)});
+      continue;
+    }
     sys_.eliminated_.push_back(std::move(es));
     // I: p = I · (s f);  C: q = C e.
     const double s = inertia ? into(b, ds.element) : 1.0;
-    sys_.outputs_.push_back({stored, OutputRequest::Kind::kExpression, {}, s * el.law.expression * symbol(v)});
+    sys_.outputs_.push_back(
+        {stored, OutputRequest::Kind::kExpression, {}, s * el.law.expression * symbol(v)});
   }
 }
 
@@ -1024,7 +1247,9 @@ void Deriver::build_outputs() {
       case OutputRequest::Kind::kEffort: value = symbol(effort(bond_of(r))); break;
       case OutputRequest::Kind::kFlow: value = symbol(flow(bond_of(r))); break;
       case OutputRequest::Kind::kState: value = symbol(state_symbol(state_named(r))); break;
-      case OutputRequest::Kind::kStateDerivative: value = sys_.state_derivatives_[state_named(r)]; break;
+      case OutputRequest::Kind::kStateDerivative:
+        value = sys_.state_derivatives_[state_named(r)];
+        break;
       case OutputRequest::Kind::kExpression: value = resolve_der(r.expression); break;
     }
     sys_.output_values_.push_back(value);
@@ -1053,7 +1278,8 @@ void Deriver::build_outputs() {
         rows_.add_leaf(nm + static_cast<std::uint32_t>(n_) + input_index_.at(sym.substr(4)), cv);
       } else if (sym.rfind("der_", 0) == 0 && state_index.count(sym.substr(4)) != 0) {
         rows_.add(xdot_rows_[state_index.at(sym.substr(4))], cv);
-      } else if ((sym.rfind("e_", 0) == 0 || sym.rfind("f_", 0) == 0) && g_.find_bond(sym.substr(2))) {
+      } else if ((sym.rfind("e_", 0) == 0 || sym.rfind("f_", 0) == 0) &&
+                 g_.find_bond(sym.substr(2))) {
         const BondId b = *g_.find_bond(sym.substr(2));
         rows_.add(row_[sym[0] == 'e' ? effort(b) : flow(b)], cv);
       } else {
@@ -1128,6 +1354,10 @@ void Deriver::build_linear_model() {
 void Deriver::build_explicit() {
   for (const Expr& f : sys_.state_derivatives_) sys_.explicit_f_.push_back(expand(f));
   for (const Expr& y : sys_.output_values_) sys_.explicit_g_.push_back(expand(y));
+  for (std::size_t k = 0; k < sys_.algebraic_.size(); ++k) {
+    sys_.algebraic_[k].residual =
+        expand(sys_.generals_[static_cast<std::size_t>(sys_.residual_generals_[k])].expression);
+  }
   sys_.has_explicit_ = true;
   if (!lti_) return;
   for (const Expr& f : sys_.explicit_f_) {
@@ -1148,8 +1378,8 @@ void Deriver::build_energy() {
     if (is_source(el.kind)) {
       sys_.power_terms_.push_back({Kind::kSupplied, b, g_.bond(b).tail == e ? 1.0 : -1.0});
     } else {
-      sys_.power_terms_.push_back({el.kind == ElementKind::kR ? Kind::kDissipated : Kind::kStorage, b,
-                                   static_cast<double>(into(b, e))});
+      sys_.power_terms_.push_back({el.kind == ElementKind::kR ? Kind::kDissipated : Kind::kStorage,
+                                   b, static_cast<double>(into(b, e))});
     }
   }
 }

@@ -1,14 +1,19 @@
 #include "bondgraph/simulation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <memory>
+#include <optional>
+#include <string_view>
 #include <utility>
 
 #include <arkode/arkode_arkstep.h>
 #include <arkode/arkode_butcher.h>
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
+#include <ida/ida.h>
+#include <kinsol/kinsol.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>
@@ -27,6 +32,7 @@ const char* to_string(Solver s) {
     case Solver::kCvodeAdams: return "cvode-adams";
     case Solver::kArkodeErk: return "arkode-erk";
     case Solver::kRk4: return "rk4";
+    case Solver::kIda: return "ida";
   }
   return "cvode-bdf";
 }
@@ -53,14 +59,21 @@ struct Vector {
   Vector& operator=(const Vector&) = delete;
   double* data() const { return N_VGetArrayPointer(v); }
 };
-struct Integrator {
+// The memory block of a CVODE, IDA or KINSOL solver, freed by `Free`.
+template <auto Free>
+struct Memory {
   void* mem = nullptr;
-  explicit Integrator(void* m) : mem(m) {
-    if (mem == nullptr) throw Error("CVodeCreate failed");
+  Memory() = default;
+  Memory(void* m, const char* create) { reset(m, create); }
+  void reset(void* m, const char* create) {
+    if (m == nullptr) throw Error(std::string(create) + " failed");
+    mem = m;
   }
-  ~Integrator() { CVodeFree(&mem); }
-  Integrator(const Integrator&) = delete;
-  Integrator& operator=(const Integrator&) = delete;
+  ~Memory() {
+    if (mem != nullptr) Free(&mem);
+  }
+  Memory(const Memory&) = delete;
+  Memory& operator=(const Memory&) = delete;
 };
 struct ExplicitIntegrator {
   void* mem = nullptr;
@@ -123,6 +136,15 @@ struct Problem {
   const Eigen::SparseMatrix<double, Eigen::RowMajor>* sparse_a = nullptr;
   std::string last_error;
 
+  // DAEs. z holds the algebraic values: the last solution, and the next KINSOL solve's guess.
+  std::vector<double> z, residual, xdot;
+  void* kinsol = nullptr;  // set when an ODE solver runs a DAE
+  N_Vector z_vector = nullptr, z_scale = nullptr;
+  double t_now = 0.0;
+  const double* x_now = nullptr;
+  long algebraic_solves = 0, algebraic_iterations = 0;
+  std::string algebraic_error;  // why the last failed KINSOL solve failed
+
   void eval_inputs(double t) {
     (*inputs)(t, u);
     if (!needs_rates) return;
@@ -135,17 +157,92 @@ struct Problem {
     (*inputs)(t - h, um);
     for (std::size_t j = 0; j < u.size(); ++j) du[j] = (up[j] - um[j]) / (2 * h);
   }
+
+  // Solves the algebraic equations g(t, x, z) = 0 for z with KINSOL, from the last z; the
+  // inputs at t must be current. False when KINSOL fails (last_error says why).
+  bool solve_algebraic(double t, const double* x);
 };
 
+// KINSOL's system function: the residuals at z for the Problem's current t and x.
+int algebraic_system(N_Vector zz, N_Vector ff, void* data) {
+  auto* p = static_cast<Problem*>(data);
+  const std::size_t nz = p->z.size();
+  const std::span<double> f(N_VGetArrayPointer(ff), nz);
+  p->compiled->rhs(p->t_now, {p->x_now, p->xdot.size()}, {N_VGetArrayPointer(zz), nz}, p->u, p->du,
+                   p->xdot, f, p->workspace);
+  for (double v : f) {
+    if (!std::isfinite(v)) return 1;  // recoverable: KINSOL's line search steps back
+  }
+  return 0;
+}
+
+bool Problem::solve_algebraic(double t, const double* x) {
+  t_now = t;
+  x_now = x;
+  double* zv = N_VGetArrayPointer(z_vector);
+  double* scale = N_VGetArrayPointer(z_scale);
+  for (std::size_t k = 0; k < z.size(); ++k) {
+    zv[k] = z[k];
+    scale[k] = 1.0 / std::max(1.0, std::abs(z[k]));  // steps measured relative to the values
+  }
+  N_Vector ones = N_VClone(z_scale);
+  N_VConst(1.0, ones);
+  const int flag = KINSol(kinsol, z_vector, KIN_LINESEARCH, z_scale, ones);
+  N_VDestroy(ones);
+  long iterations = 0;
+  KINGetNumNonlinSolvIters(kinsol, &iterations);
+  ++algebraic_solves;
+  algebraic_iterations += iterations;
+  // KIN_SUCCESS, KIN_INITIAL_GUESS_OK, or KIN_STEP_LT_STPTOL: the step fell below the relative
+  // step tolerance, i.e. the iteration is at rounding level.
+  if (flag < 0) {
+    algebraic_error =
+        "the algebraic equations have no solution near the last one at t = " + format_number(t) +
+        " s: " + flag_text(flag, KINGetReturnFlagName) +
+        (last_error.empty() ? "" : " (" + last_error + ")");
+    last_error.clear();
+    return false;
+  }
+  std::copy(zv, zv + z.size(), z.begin());
+  return true;
+}
+
+// The right-hand side for CVODE and ARKODE; a DAE first solves its algebraic equations.
 int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* data) {
   auto* p = static_cast<Problem*>(data);
   const auto n = static_cast<std::size_t>(N_VGetLength(y));
   p->eval_inputs(t);
-  p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->u, p->du, {N_VGetArrayPointer(ydot), n},
-                   p->workspace);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(N_VGetArrayPointer(ydot)[i]))
-      return 1;  // recoverable: the step is retried smaller
+  const std::span<double> out(N_VGetArrayPointer(ydot), n);
+  if (p->kinsol != nullptr) {
+    if (!p->solve_algebraic(t, N_VGetArrayPointer(y))) return 1;
+    p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->z, p->u, p->du, out, p->residual,
+                     p->workspace);
+  } else {
+    p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->u, p->du, out, p->workspace);
+  }
+  for (double v : out) {
+    if (!std::isfinite(v)) return 1;  // recoverable: the step is retried smaller
+  }
+  return 0;
+}
+
+// IDA's residual F(t, y, ẏ) with y = (x, z): ẋ − f(t, x, z) for the states, g(t, x, z) for the
+// algebraic variables.
+int ida_residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void* data) {
+  auto* p = static_cast<Problem*>(data);
+  const std::size_t n = p->xdot.size(), nz = p->z.size();
+  const double* y = N_VGetArrayPointer(yy);
+  const double* dy = N_VGetArrayPointer(yp);
+  double* r = N_VGetArrayPointer(rr);
+  p->eval_inputs(t);
+  if (nz > 0) {
+    p->compiled->rhs(t, {y, n}, {y + n, nz}, p->u, p->du, p->xdot, {r + n, nz}, p->workspace);
+  } else {
+    p->compiled->rhs(t, {y, n}, p->u, p->du, p->xdot, p->workspace);
+  }
+  for (std::size_t i = 0; i < n; ++i) r[i] = dy[i] - p->xdot[i];
+  for (std::size_t i = 0; i < n + nz; ++i) {
+    if (!std::isfinite(r[i])) return 1;
   }
   return 0;
 }
@@ -157,6 +254,18 @@ int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N
   for (Eigen::Index j = 0; j < a.cols(); ++j) {
     sunrealtype* col = SUNDenseMatrix_Column(jac, j);
     for (Eigen::Index i = 0; i < a.rows(); ++i) col[i] = a(i, j);
+  }
+  return 0;
+}
+
+// IDA's iteration matrix ∂F/∂y + cj ∂F/∂ẏ = cj I − A for a linear ODE.
+int ida_dense_jacobian(sunrealtype, sunrealtype cj, N_Vector, N_Vector, N_Vector, SUNMatrix jac,
+                       void* data, N_Vector, N_Vector, N_Vector) {
+  const auto* p = static_cast<Problem*>(data);
+  const Eigen::MatrixXd& a = *p->dense_a;
+  for (Eigen::Index j = 0; j < a.cols(); ++j) {
+    sunrealtype* col = SUNDenseMatrix_Column(jac, j);
+    for (Eigen::Index i = 0; i < a.rows(); ++i) col[i] = (i == j ? cj : 0.0) - a(i, j);
   }
   return 0;
 }
@@ -187,12 +296,17 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
                           const SimulationOptions& o) {
   const std::size_t n = system.states().size();
   const std::size_t m = system.inputs().size();
+  const std::size_t nz = system.algebraic().size();
   if (!(o.dt > 0.0) || !(o.t_end > o.t_start) || !(o.rtol > 0.0) || !(o.atol > 0.0)) {
     throw Error("simulate: need dt > 0, t_end > t_start, rtol > 0 and atol > 0");
   }
   if (!o.x0.empty() && o.x0.size() != n) {
     throw Error("simulate: " + std::to_string(o.x0.size()) + " initial values for " +
                 std::to_string(n) + " states");
+  }
+  if (!o.z0.empty() && o.z0.size() != nz) {
+    throw Error("simulate: " + std::to_string(o.z0.size()) + " initial guesses for " +
+                std::to_string(nz) + " algebraic variables");
   }
   const CompiledSystem compiled(system);
   Problem p;
@@ -202,57 +316,219 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   p.inputs = &inputs;
   p.u.assign(m, 0.0);
   p.du.assign(m, 0.0);
-  p.needs_rates = system.is_linear() && system.linear().has_input_derivatives();
+  p.needs_rates =
+      system.uses_input_rates() || (system.is_linear() && system.linear().has_input_derivatives());
+  p.z = o.z0.empty() ? std::vector<double>(nz, 0.0) : o.z0;
+  p.residual.assign(nz, 0.0);
+  p.xdot.assign(n, 0.0);
 
   SimulationResult r;
   for (const OutputRequest& out : system.outputs()) r.names.push_back(out.name);
   for (const StateVariable& st : system.states()) r.names.push_back(st.name);
+  std::vector<std::size_t> z_columns;  // algebraic variables that are not outputs already
+  for (std::size_t k = 0; k < nz; ++k) {
+    const std::string& name = system.algebraic()[k].name;
+    if (std::find(r.names.begin(), r.names.end(), name) != r.names.end()) continue;
+    z_columns.push_back(k);
+    r.names.push_back(name);
+  }
   r.columns.assign(r.names.size(), {});
   std::vector<double> x = o.x0.empty() ? std::vector<double>(n, 0.0) : o.x0;
   std::vector<double> y(system.outputs().size()), xdot(n);
+  Context ctx;
+  // With an ODE solver (or no states), KINSOL solves a DAE's algebraic equations wherever the
+  // right-hand side or the outputs are evaluated.
+  const bool use_ida = o.solver == Solver::kIda && n > 0;
+  Memory<KINFree> kinsol;
+  std::optional<Vector> z_vector, z_scale;
+  Matrix kinsol_matrix;
+  LinearSolver kinsol_solver;
+  if (nz > 0 && !use_ida) {
+    kinsol.reset(KINCreate(ctx.ctx), "KINCreate");
+    z_vector.emplace(static_cast<sunindextype>(nz), ctx.ctx);
+    z_scale.emplace(static_cast<sunindextype>(nz), ctx.ctx);
+    std::copy(p.z.begin(), p.z.end(), z_vector->data());
+    check(KINInit(kinsol.mem, algebraic_system, z_vector->v), "KINInit", KINGetReturnFlagName);
+    check(KINSetUserData(kinsol.mem, &p), "KINSetUserData", KINGetReturnFlagName);
+    check(KINSetErrHandlerFn(kinsol.mem, error_handler, &p), "KINSetErrHandlerFn",
+          KINGetReturnFlagName);
+    kinsol_matrix.h =
+        SUNDenseMatrix(static_cast<sunindextype>(nz), static_cast<sunindextype>(nz), ctx.ctx);
+    kinsol_solver.h = SUNLinSol_Dense(z_vector->v, kinsol_matrix.h, ctx.ctx);
+    if (kinsol_matrix.h == nullptr || kinsol_solver.h == nullptr) {
+      throw Error("SUNDIALS dense linear solver setup failed");
+    }
+    check(KINSetLinearSolver(kinsol.mem, kinsol_solver.h, kinsol_matrix.h), "KINSetLinearSolver",
+          KINGetReturnFlagName);
+    // Full Newton (a fresh difference-quotient Jacobian every iteration): the systems are small
+    // and the solve runs from a close guess, so two or three iterations are the norm.
+    check(KINSetMaxSetupCalls(kinsol.mem, 1), "KINSetMaxSetupCalls", KINGetReturnFlagName);
+    check(KINSetNumMaxIters(kinsol.mem, 100), "KINSetNumMaxIters", KINGetReturnFlagName);
+    check(KINSetFuncNormTol(kinsol.mem, 1e-10), "KINSetFuncNormTol", KINGetReturnFlagName);
+    check(KINSetScaledStepTol(kinsol.mem, 1e-13), "KINSetScaledStepTol", KINGetReturnFlagName);
+    p.kinsol = kinsol.mem;
+    p.z_vector = z_vector->v;
+    p.z_scale = z_scale->v;
+  }
+  auto fail = [&](const char* package, const char* function, double t, const std::string& why) {
+    r.ok = false;
+    r.t_reached = t;
+    r.message = std::string(package) + " failed at t = " + format_number(t) + " s in " + function +
+                ": " + why;
+    if (!p.algebraic_error.empty() && std::string_view(package) != "KINSOL") {
+      r.message += "; KINSOL: " + p.algebraic_error;
+    }
+  };
+  // A failed algebraic solve where the outputs are recorded: the solution is known up to the
+  // last recorded time.
+  auto fail_algebraic = [&](double t) {
+    fail("KINSOL", "KINSol", t, p.algebraic_error);
+    r.t_reached = r.time.empty() ? o.t_start : r.time.back();
+  };
+  // Appends the row at time t from x (and z); false if a DAE's algebraic solve fails there.
   auto record = [&](double t) {
     p.eval_inputs(t);
-    compiled.rhs(t, x, p.u, p.du, xdot, p.workspace);
+    if (nz > 0) {
+      if (p.kinsol != nullptr && !p.solve_algebraic(t, x.data())) return false;
+      compiled.rhs(t, x, p.z, p.u, p.du, xdot, p.residual, p.workspace);
+    } else {
+      compiled.rhs(t, x, p.u, p.du, xdot, p.workspace);
+    }
     compiled.outputs(y, p.workspace);
     r.time.push_back(t);
     for (std::size_t k = 0; k < y.size(); ++k) r.columns[k].push_back(y[k]);
     for (std::size_t i = 0; i < n; ++i) r.columns[y.size() + i].push_back(x[i]);
+    for (std::size_t c = 0; c < z_columns.size(); ++c)
+      r.columns[y.size() + n + c].push_back(p.z[z_columns[c]]);
+    return true;
+  };
+  auto finish_statistics = [&] {
+    r.statistics.algebraic_solves = p.algebraic_solves;
+    r.statistics.algebraic_iterations = p.algebraic_iterations;
   };
   // Output times t_start + k dt, computed by multiplication so that they do not drift.
   const auto steps = static_cast<long>(std::floor((o.t_end - o.t_start) / o.dt + 1e-9));
-  record(o.t_start);
   r.t_reached = o.t_start;
+  if (!use_ida && !record(o.t_start)) {
+    fail_algebraic(o.t_start);
+    return r;
+  }
   if (n == 0) {  // nothing to integrate: outputs of the inputs alone
-    for (long k = 1; k <= steps; ++k) record(o.t_start + static_cast<double>(k) * o.dt);
-    r.t_reached = r.time.back();
+    for (long k = 1; k <= steps; ++k) {
+      const double t = o.t_start + static_cast<double>(k) * o.dt;
+      if (!record(t)) {
+        fail_algebraic(t);
+        break;
+      }
+      r.t_reached = t;
+    }
+    finish_statistics();
     return r;
   }
 
-  Context ctx;
   Vector state(static_cast<sunindextype>(n), ctx.ctx);
   std::copy(x.begin(), x.end(), state.data());
   // Steps output time by output time with `evolve`; a failure ends the run with its time and
-  // reason, keeping every output time already reached.
-  auto advance = [&](const char* package, const char* function, FlagName names,
-                     const auto& evolve) {
+  // reason, keeping every output time already reached. `sync` copies the solver's state to x
+  // (and z).
+  auto advance = [&](const char* package, const char* function, FlagName names, const auto& evolve,
+                     const auto& sync) {
     for (long k = 1; k <= steps; ++k) {
       const double tout = o.t_start + static_cast<double>(k) * o.dt;
       sunrealtype treturn = o.t_start;
       const int flag = evolve(tout, &treturn);
       if (flag < 0) {
-        r.ok = false;
-        r.t_reached = treturn;
-        r.message = std::string(package) + " failed at t = " + format_number(treturn) + " s in " +
-                    function + ": " + flag_text(flag, names) +
-                    (p.last_error.empty() ? "" : " (" + p.last_error + ")");
+        fail(package, function, treturn,
+             flag_text(flag, names) + (p.last_error.empty() ? "" : " (" + p.last_error + ")"));
         return;
       }
-      std::copy(state.data(), state.data() + n, x.begin());
-      record(tout);
+      sync();
+      if (!record(tout)) {
+        fail_algebraic(tout);
+        return;
+      }
       r.t_reached = tout;
       if (o.progress) o.progress(tout);
     }
   };
+  auto sync_state = [&] { std::copy(state.data(), state.data() + n, x.begin()); };
+  if (use_ida) {
+    // y = (x, z), ẏ = (ẋ, ż); the algebraic components are marked 0 in the id vector.
+    const auto ny = static_cast<sunindextype>(n + nz);
+    Vector yy(ny, ctx.ctx), yp(ny, ctx.ctx), id(ny, ctx.ctx);
+    std::copy(x.begin(), x.end(), yy.data());
+    std::copy(p.z.begin(), p.z.end(), yy.data() + n);
+    p.eval_inputs(o.t_start);
+    if (nz > 0) {
+      compiled.rhs(o.t_start, x, p.z, p.u, p.du, p.xdot, p.residual, p.workspace);
+    } else {
+      compiled.rhs(o.t_start, x, p.u, p.du, p.xdot, p.workspace);
+    }
+    for (std::size_t i = 0; i < n + nz; ++i) {
+      yp.data()[i] = i < n ? p.xdot[i] : 0.0;
+      id.data()[i] = i < n ? 1.0 : 0.0;
+    }
+    Memory<IDAFree> ida(IDACreate(ctx.ctx), "IDACreate");
+    check(IDAInit(ida.mem, ida_residual, o.t_start, yy.v, yp.v), "IDAInit", IDAGetReturnFlagName);
+    check(IDASetUserData(ida.mem, &p), "IDASetUserData", IDAGetReturnFlagName);
+    check(IDASetErrHandlerFn(ida.mem, error_handler, &p), "IDASetErrHandlerFn",
+          IDAGetReturnFlagName);
+    check(IDASStolerances(ida.mem, o.rtol, o.atol), "IDASStolerances", IDAGetReturnFlagName);
+    check(IDASetMaxNumSteps(ida.mem, o.max_steps), "IDASetMaxNumSteps", IDAGetReturnFlagName);
+    check(IDASetStopTime(ida.mem, o.t_end), "IDASetStopTime", IDAGetReturnFlagName);
+    check(IDASetId(ida.mem, id.v), "IDASetId", IDAGetReturnFlagName);
+    if (o.max_step > 0.0)
+      check(IDASetMaxStep(ida.mem, o.max_step), "IDASetMaxStep", IDAGetReturnFlagName);
+    if (o.initial_step > 0.0)
+      check(IDASetInitStep(ida.mem, o.initial_step), "IDASetInitStep", IDAGetReturnFlagName);
+    Matrix jac;
+    LinearSolver ls;
+    jac.h = SUNDenseMatrix(ny, ny, ctx.ctx);
+    ls.h = SUNLinSol_Dense(yy.v, jac.h, ctx.ctx);
+    if (jac.h == nullptr || ls.h == nullptr)
+      throw Error("SUNDIALS dense linear solver setup failed");
+    check(IDASetLinearSolver(ida.mem, ls.h, jac.h), "IDASetLinearSolver", IDAGetReturnFlagName);
+    if (nz == 0 && system.is_linear() && system.linear().A.size() > 0) {
+      p.dense_a = &system.linear().A;
+      check(IDASetJacFn(ida.mem, ida_dense_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+    }
+    auto sync_ida = [&] {
+      std::copy(yy.data(), yy.data() + n, x.begin());
+      std::copy(yy.data() + n, yy.data() + n + nz, p.z.begin());
+    };
+    if (nz > 0) {
+      // Consistent initial values: the algebraic variables and ẋ from the given states.
+      const int flag = IDACalcIC(ida.mem, IDA_YA_YDP_INIT, o.t_start + o.dt);
+      if (flag < 0) {
+        fail("IDA", "IDACalcIC", o.t_start,
+             flag_text(flag, IDAGetReturnFlagName) +
+                 (p.last_error.empty() ? "" : " (" + p.last_error + ")"));
+        return r;
+      }
+      check(IDAGetConsistentIC(ida.mem, yy.v, yp.v), "IDAGetConsistentIC", IDAGetReturnFlagName);
+      sync_ida();
+    }
+    record(o.t_start);
+    advance(
+        "IDA", "IDASolve", IDAGetReturnFlagName,
+        [&](double tout, sunrealtype* treturn) {
+          return IDASolve(ida.mem, tout, treturn, yy.v, yp.v, IDA_NORMAL);
+        },
+        sync_ida);
+    long value = 0;
+    IDAGetNumSteps(ida.mem, &value);
+    r.statistics.steps = value;
+    IDAGetNumResEvals(ida.mem, &value);
+    r.statistics.rhs_evaluations = value;
+    IDAGetNumJacEvals(ida.mem, &value);
+    r.statistics.jacobian_evaluations = value;
+    IDAGetNumErrTestFails(ida.mem, &value);
+    r.statistics.error_test_failures = value;
+    IDAGetNumNonlinSolvConvFails(ida.mem, &value);
+    r.statistics.nonlinear_failures = value;
+    finish_statistics();
+    return r;
+  }
   if (o.solver == Solver::kArkodeErk || o.solver == Solver::kRk4) {
     // Adaptive explicit RK through ERKStep (Dormand–Prince 5(4), FSAL). The classical RK4 goes
     // through ARKStep with an explicit table only: SUNDIALS 6.4's ERKStep reuses the last stage of
@@ -296,18 +572,22 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
               ERKStepGetReturnFlagName);
     }
     if (rk4) {
-      advance("ARKODE", "ARKStepEvolve", ARKStepGetReturnFlagName,
-              [&](double tout, sunrealtype* treturn) {
-                // Fixed steps land on the output times: no interpolation between them.
-                check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime",
-                      ARKStepGetReturnFlagName);
-                return ARKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
-              });
+      advance(
+          "ARKODE", "ARKStepEvolve", ARKStepGetReturnFlagName,
+          [&](double tout, sunrealtype* treturn) {
+            // Fixed steps land on the output times: no interpolation between them.
+            check(ARKStepSetStopTime(erk.mem, tout), "ARKStepSetStopTime",
+                  ARKStepGetReturnFlagName);
+            return ARKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+          },
+          sync_state);
     } else {
-      advance("ARKODE", "ERKStepEvolve", ERKStepGetReturnFlagName,
-              [&](double tout, sunrealtype* treturn) {
-                return ERKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
-              });
+      advance(
+          "ARKODE", "ERKStepEvolve", ERKStepGetReturnFlagName,
+          [&](double tout, sunrealtype* treturn) {
+            return ERKStepEvolve(erk.mem, tout, state.v, treturn, ARK_NORMAL);
+          },
+          sync_state);
     }
     long value = 0, implicit_evaluations = 0;
     if (rk4) {
@@ -323,9 +603,11 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       ERKStepGetNumErrTestFails(erk.mem, &value);
       r.statistics.error_test_failures = value;
     }
+    finish_statistics();
     return r;
   }
-  Integrator cvode(CVodeCreate(o.solver == Solver::kCvodeBdf ? CV_BDF : CV_ADAMS, ctx.ctx));
+  Memory<CVodeFree> cvode(CVodeCreate(o.solver == Solver::kCvodeBdf ? CV_BDF : CV_ADAMS, ctx.ctx),
+                          "CVodeCreate");
   check(CVodeInit(cvode.mem, rhs, o.t_start, state.v), "CVodeInit");
   check(CVodeSetUserData(cvode.mem, &p), "CVodeSetUserData");
   check(CVodeSetErrHandlerFn(cvode.mem, error_handler, &p), "CVodeSetErrHandlerFn");
@@ -366,9 +648,12 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     check(CVodeSetNonlinearSolver(cvode.mem, nls.h), "CVodeSetNonlinearSolver");
   }
 
-  advance("CVODE", "CVode", CVodeGetReturnFlagName, [&](double tout, sunrealtype* treturn) {
-    return CVode(cvode.mem, tout, state.v, treturn, CV_NORMAL);
-  });
+  advance(
+      "CVODE", "CVode", CVodeGetReturnFlagName,
+      [&](double tout, sunrealtype* treturn) {
+        return CVode(cvode.mem, tout, state.v, treturn, CV_NORMAL);
+      },
+      sync_state);
   long value = 0;
   CVodeGetNumSteps(cvode.mem, &value);
   r.statistics.steps = value;
@@ -382,6 +667,7 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     CVodeGetNumJacEvals(cvode.mem, &value);
     r.statistics.jacobian_evaluations = value;
   }
+  finish_statistics();
   return r;
 }
 

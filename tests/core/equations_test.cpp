@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Eigenvalues>
 #include <doctest/doctest.h>
+#include <Eigen/Eigenvalues>
 
 #include "bondgraph/examples.hpp"
 #include "test_util.hpp"
@@ -15,13 +15,12 @@ using K = ElementKind;
 
 namespace {
 
-
-
 // Values of the parameters, plus the given states and inputs, for evaluating expressions.
 std::unordered_map<std::string, double> point(const EquationSystem& s, const Eigen::VectorXd& x,
                                               const Eigen::VectorXd& u) {
   auto v = s.parameter_values();
-  for (std::size_t i = 0; i < s.states().size(); ++i) v[s.states()[i].name] = x[static_cast<Eigen::Index>(i)];
+  for (std::size_t i = 0; i < s.states().size(); ++i)
+    v[s.states()[i].name] = x[static_cast<Eigen::Index>(i)];
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
     v[s.inputs()[j].name] = u[static_cast<Eigen::Index>(j)];
     v["der_" + s.inputs()[j].name] = 0.0;
@@ -32,9 +31,10 @@ std::unordered_map<std::string, double> point(const EquationSystem& s, const Eig
 // Checks, at random states and inputs, that
 //  - the program, the explicit equations and (if linear) A x + B u agree with `expected`;
 //  - power balance holds: supplied = dH/dt + dissipated, with dH/dt = ∇H·ẋ from stored_energy.
-void check_system(const EquationSystem& s,
-                  const std::function<Eigen::VectorXd(const Eigen::VectorXd&, const Eigen::VectorXd&)>& expected,
-                  unsigned seed = 7) {
+void check_system(
+    const EquationSystem& s,
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&, const Eigen::VectorXd&)>& expected,
+    unsigned seed = 7) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> d(-2.0, 2.0);
   const auto n = static_cast<Eigen::Index>(s.states().size());
@@ -56,7 +56,8 @@ void check_system(const EquationSystem& s,
     }
     if (s.is_linear()) {
       const Eigen::VectorXd lin = s.linear().A_sparse * x + s.linear().B_sparse * u;
-      for (Eigen::Index i = 0; i < n; ++i) CHECK(lin[i] == doctest::Approx(want[i]).epsilon(1e-12).scale(1.0));
+      for (Eigen::Index i = 0; i < n; ++i)
+        CHECK(lin[i] == doctest::Approx(want[i]).epsilon(1e-12).scale(1.0));
     }
     const auto v = s.evaluate_all(x, u, 0.0);
     const double supplied = s.supplied_power().evaluate(v);
@@ -79,7 +80,6 @@ void check_system(const EquationSystem& s,
     if (!has_eliminated) CHECK(dh == doctest::Approx(stored).epsilon(1e-6).scale(1.0));
   }
 }
-
 
 }  // namespace
 
@@ -113,9 +113,9 @@ TEST_CASE("Equations: quarter car A and B against an independent assembly") {
   const double ms = 250, mu = 35, ks = 16e3, cs = 1e3, kt = 160e3;
   // x = (q_kt, p_mu, q_ks, p_ms): tyre deflection, wheel momentum, spring deflection, body momentum
   Eigen::MatrixXd a(4, 4), b(4, 1);
-  a << 0, -1 / mu, 0, 0,                    //
-      kt, -cs / mu, -ks, cs / ms,           //
-      0, 1 / mu, 0, -1 / ms,                //
+  a << 0, -1 / mu, 0, 0,           //
+      kt, -cs / mu, -ks, cs / ms,  //
+      0, 1 / mu, 0, -1 / ms,       //
       0, cs / mu, ks, -cs / ms;
   b << 1, 0, 0, 0;
   CHECK(s.linear().A.isApprox(a, 1e-14));
@@ -127,8 +127,11 @@ TEST_CASE("Equations: quarter car A and B against an independent assembly") {
 
 TEST_CASE("Equations: DC motor couples the two domains through the gyrator") {
   BondGraphBuilder g;
-  g.add_parameter("Ra", 1.2).add_parameter("La", 0.5e-3).add_parameter("Km", 0.05)
-      .add_parameter("J", 1e-4).add_parameter("b", 1e-5);
+  g.add_parameter("Ra", 1.2)
+      .add_parameter("La", 0.5e-3)
+      .add_parameter("Km", 0.05)
+      .add_parameter("J", 1e-4)
+      .add_parameter("b", 1e-5);
   g.add_element("V", K::kSe, sym("V"))
       .add_junction("i", K::kOne)
       .add_storage_or_r("Ra", K::kR, lin("Ra"))
@@ -138,8 +141,14 @@ TEST_CASE("Equations: DC motor couples the two domains through the gyrator") {
       .add_storage_or_r("J", K::kI, lin("J"))
       .add_storage_or_r("b", K::kR, lin("b"))
       .add_element("load", K::kSe, sym("tau"))
-      .add_bond("V", "i").add_bond("i", "Ra").add_bond("i", "La").add_bond("i", "K")
-      .add_bond("K", "w").add_bond("w", "J").add_bond("w", "b").add_bond("load", "w");
+      .add_bond("V", "i")
+      .add_bond("i", "Ra")
+      .add_bond("i", "La")
+      .add_bond("i", "K")
+      .add_bond("K", "w")
+      .add_bond("w", "J")
+      .add_bond("w", "b")
+      .add_bond("load", "w");
   const EquationSystem s = derive(g.build());
   // L di/dt = V − Ra i − K ω,  J dω/dt = K i − b ω + τ
   check_system(s, [](const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
@@ -152,7 +161,10 @@ TEST_CASE("Equations: DC motor couples the two domains through the gyrator") {
 
 TEST_CASE("Equations: the lever transformer scales force and velocity") {
   BondGraphBuilder g;
-  g.add_parameter("m", 2.0).add_parameter("n", 3.0).add_parameter("Ck", 1e-3).add_parameter("c", 5.0);
+  g.add_parameter("m", 2.0)
+      .add_parameter("n", 3.0)
+      .add_parameter("Ck", 1e-3)
+      .add_parameter("c", 5.0);
   g.add_element("F", K::kSe, sym("F"))
       .add_junction("a", K::kOne)
       .add_storage_or_r("m", K::kI, lin("m"))
@@ -160,8 +172,12 @@ TEST_CASE("Equations: the lever transformer scales force and velocity") {
       .add_junction("tip", K::kOne)
       .add_storage_or_r("k", K::kC, lin("Ck"))
       .add_storage_or_r("c", K::kR, lin("c"))
-      .add_bond("F", "a").add_bond("a", "m").add_bond("a", "lever").add_bond("lever", "tip")
-      .add_bond("tip", "k").add_bond("tip", "c");
+      .add_bond("F", "a")
+      .add_bond("a", "m")
+      .add_bond("a", "lever")
+      .add_bond("lever", "tip")
+      .add_bond("tip", "k")
+      .add_bond("tip", "c");
   const EquationSystem s = derive(g.build());
   // e1 = n e2, f2 = n f1:  tip velocity 3 v, force at the mass 3 × tip force.
   check_system(s, [](const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
@@ -180,14 +196,17 @@ TEST_CASE("Equations: two rigidly joined inertias merge into one state") {
       .add_junction("v", K::kOne)
       .add_storage_or_r("m1", K::kI, lin("m1"))
       .add_storage_or_r("m2", K::kI, lin("m2"))
-      .add_bond("F", "v").add_bond("v", "m1").add_bond("v", "m2");
+      .add_bond("F", "v")
+      .add_bond("v", "m1")
+      .add_bond("v", "m2");
   const EquationSystem s = derive(g.build());
   REQUIRE(s.states().size() == 1);
   REQUIRE(s.eliminated_storage().size() == 1);
   CHECK(s.eliminated_storage()[0].coupled_states == std::vector<std::string>{"p_m1"});
-  CHECK(s.eliminated_storage()[0].message ==
-        "storage 'm2' (I) is in derivative causality and eliminated exactly: its flow follows p_m1; "
-        "its momentum is the output 'p_m2'");
+  CHECK(
+      s.eliminated_storage()[0].message ==
+      "storage 'm2' (I) is in derivative causality and eliminated exactly: its flow follows p_m1; "
+      "its momentum is the output 'p_m2'");
   // The common velocity v = p1/m1 obeys (m1 + m2) dv/dt = F.
   check_system(s, [](const Eigen::VectorXd&, const Eigen::VectorXd& u) {
     Eigen::VectorXd f(1);
@@ -209,14 +228,23 @@ TEST_CASE("Equations: two rigidly joined inertias merge into one state") {
 
 TEST_CASE("Equations: a loop of resistors is solved exactly") {
   BondGraphBuilder g;
-  g.add_parameter("R1", 1.0).add_parameter("R2", 2.0).add_parameter("R3", 3.0).add_parameter("L", 0.5);
+  g.add_parameter("R1", 1.0).add_parameter("R2", 2.0).add_parameter("R3", 3.0).add_parameter("L",
+                                                                                             0.5);
   g.add_element("E", K::kSe, sym("E"))
-      .add_junction("1a", K::kOne).add_storage_or_r("R1", K::kR, lin("R1"))
-      .add_junction("0b", K::kZero).add_storage_or_r("R2", K::kR, lin("R2"))
-      .add_junction("1c", K::kOne).add_storage_or_r("R3", K::kR, lin("R3"))
+      .add_junction("1a", K::kOne)
+      .add_storage_or_r("R1", K::kR, lin("R1"))
+      .add_junction("0b", K::kZero)
+      .add_storage_or_r("R2", K::kR, lin("R2"))
+      .add_junction("1c", K::kOne)
+      .add_storage_or_r("R3", K::kR, lin("R3"))
       .add_storage_or_r("L", K::kI, lin("L"))
-      .add_bond("E", "1a").add_bond("1a", "R1").add_bond("1a", "0b").add_bond("0b", "R2")
-      .add_bond("0b", "1c").add_bond("1c", "R3").add_bond("1c", "L");
+      .add_bond("E", "1a")
+      .add_bond("1a", "R1")
+      .add_bond("1a", "0b")
+      .add_bond("0b", "R2")
+      .add_bond("0b", "1c")
+      .add_bond("1c", "R3")
+      .add_bond("1c", "L");
   const EquationSystem s = derive(g.build());
   REQUIRE(s.solved_loops().size() == 1);
   CHECK(s.solved_loops()[0].symbolic);
@@ -295,14 +323,20 @@ TEST_CASE("Equations: reversing bond directions changes signs, not physics") {
 TEST_CASE("Equations: nonlinear spring and damper laws, with the energy oracle integrating them") {
   BondGraphBuilder g;
   const Expr q = sym("q"), f = sym("f");
-  g.add_parameter("m", 1.0).add_parameter("k", 4.0).add_parameter("k3", 2.0)
-      .add_parameter("c", 0.2).add_parameter("c2", 0.1);
+  g.add_parameter("m", 1.0)
+      .add_parameter("k", 4.0)
+      .add_parameter("k3", 2.0)
+      .add_parameter("c", 0.2)
+      .add_parameter("c2", 0.1);
   g.add_element("F", K::kSe, sym("F"))
       .add_junction("v", K::kOne)
       .add_storage_or_r("m", K::kI, lin("m"))
       .add_storage_or_r("k", K::kC, ConstitutiveLaw::effort(sym("k") * q + sym("k3") * pow(q, 3.0)))
       .add_storage_or_r("d", K::kR, ConstitutiveLaw::effort(sym("c") * f + sym("c2") * f * abs(f)))
-      .add_bond("F", "v").add_bond("v", "m").add_bond("v", "k").add_bond("v", "d");
+      .add_bond("F", "v")
+      .add_bond("v", "m")
+      .add_bond("v", "k")
+      .add_bond("v", "d");
   const EquationSystem s = derive(g.build());
   CHECK_FALSE(s.is_linear());
   check_system(s, [](const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
@@ -314,17 +348,20 @@ TEST_CASE("Equations: nonlinear spring and damper laws, with the energy oracle i
   Eigen::VectorXd x(2);
   x << 0.3, 1.1;
   // H = p²/2m + k q²/2 + k3 q⁴/4
-  CHECK(s.stored_energy(x) == doctest::Approx(0.045 + 2.0 * 1.21 + 0.5 * std::pow(1.1, 4)).epsilon(1e-12));
+  CHECK(s.stored_energy(x) ==
+        doctest::Approx(0.045 + 2.0 * 1.21 + 0.5 * std::pow(1.1, 4)).epsilon(1e-12));
 }
 
-TEST_CASE("Equations: large models keep the program and sparse matrices, small ones also symbolic") {
+TEST_CASE(
+    "Equations: large models keep the program and sparse matrices, small ones also symbolic") {
   const BondGraph g = examples::mass_spring_damper_chain(40);
   DerivationOptions big;
   big.symbolic_limit = 10;  // force the large-model path
   const EquationSystem small = derive(g), large = derive(g, big);
   CHECK(small.has_explicit_form());
   CHECK_FALSE(large.has_explicit_form());
-  CHECK(Eigen::MatrixXd(small.linear().A_sparse).isApprox(Eigen::MatrixXd(large.linear().A_sparse)));
+  CHECK(
+      Eigen::MatrixXd(small.linear().A_sparse).isApprox(Eigen::MatrixXd(large.linear().A_sparse)));
   CHECK(large.program_size() == 2 * g.num_bonds());
   CHECK(large.program().size() == 2 * g.num_bonds());
   check_system(large, [&](const Eigen::VectorXd& x, const Eigen::VectorXd& u) -> Eigen::VectorXd {
@@ -361,18 +398,30 @@ TEST_CASE("Equations: outputs of efforts, flows, states, derivatives and express
 
 TEST_CASE("Equations: conflicts and unsupported cases are errors that name the element") {
   BondGraphBuilder g;
-  g.add_element("v1", K::kSf, 1.0).add_element("v2", K::kSf, 1.0).add_junction("J", K::kOne)
+  g.add_element("v1", K::kSf, 1.0)
+      .add_element("v2", K::kSf, 1.0)
+      .add_junction("J", K::kOne)
       .add_storage_or_r("R", K::kR, ConstitutiveLaw::linear(1.0))
-      .add_bond("v1", "J").add_bond("v2", "J").add_bond("J", "R");
+      .add_bond("v1", "J")
+      .add_bond("v2", "J")
+      .add_bond("J", "R");
   CHECK_THROWS_AS((void)derive(g.build()), ModelError);
 
   BondGraphBuilder n;
-  n.add_element("F", K::kSe, 1.0).add_junction("v", K::kOne)
+  n.add_element("F", K::kSe, 1.0)
+      .add_junction("v", K::kOne)
       .add_storage_or_r("m1", K::kI, ConstitutiveLaw::linear(1.0))
       .add_storage_or_r("m2", K::kI, ConstitutiveLaw::flow(sym("p") * sym("p")), {"x.bg", 3, 1})
-      .add_bond("F", "v").add_bond("v", "m1").add_bond("v", "m2");
-  CHECK_THROWS_WITH_AS((void)derive(n.build()),
-                       "x.bg:3:1: error: 'm2' (I): derivative causality on a nonlinear storage "
-                       "element needs a DAE solver; this version eliminates linear storage only",
+      .add_bond("F", "v")
+      .add_bond("v", "m1")
+      .add_bond("v", "m2");
+  // Small enough to derive symbolically, this is a DAE (tests/core/dae_test.cpp); above the
+  // symbolic limit the index reduction it needs is not available, and the error says so.
+  CHECK(derive(n.build()).is_dae());
+  DerivationOptions numeric;
+  numeric.symbolic_limit = 0;
+  CHECK_THROWS_WITH_AS((void)derive(n.build(), numeric),
+                       "x.bg:3:1: error: 'm2' (I): derivative causality in a model that is neither "
+                       "linear nor small enough to derive symbolically",
                        Error);
 }

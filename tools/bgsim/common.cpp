@@ -218,6 +218,7 @@ std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
   if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;
   if (solver == "arkode-erk") return bondgraph::Solver::kArkodeErk;
   if (solver == "rk4") return bondgraph::Solver::kRk4;
+  if (solver == "ida") return bondgraph::Solver::kIda;
   return std::nullopt;
 }
 

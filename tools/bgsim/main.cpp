@@ -44,7 +44,7 @@ commands:
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--set NAME=VALUE]...
            [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4); writes t and the
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and the
         outputs and states (all, or those of --output) as CSV to stdout or FILE, or as JSON with
         the run's metadata for FILE.json; a solver failure keeps the results so far and exits with 3;
         --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one

@@ -177,7 +177,7 @@ int simulate_command(const std::vector<std::string>& args) {
     so.solver = *s;
   } else {
     std::cerr << "bgsim: error: the solver '" << model.simulation.solver
-              << "' is not available yet; use cvode-bdf, cvode-adams, arkode-erk or rk4\n";
+              << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4 or ida\n";
     return 2;
   }
   Progress progress(so.t_start, so.t_end);

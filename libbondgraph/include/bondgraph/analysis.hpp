@@ -18,13 +18,13 @@ namespace bondgraph {
 
 /// One eigenvalue of A (for a complex pair, the member with Im λ > 0).
 struct Mode {
-  std::complex<double> eigenvalue;   ///< λ [1/s]
-  double natural_frequency_hz = 0.0; ///< |λ| / 2π
-  double damped_frequency_hz = 0.0;  ///< Im λ / 2π; 0 for a real eigenvalue
-  double damping_ratio = 0.0;        ///< −Re λ / |λ|; 1 for a real negative eigenvalue
-  bool oscillatory = false;          ///< a complex pair
-  std::size_t dominant_state = 0;    ///< the state with the largest |component| of the eigenvector
-  Eigen::VectorXcd vector;           ///< right eigenvector over the states, largest component 1
+  std::complex<double> eigenvalue;    ///< λ [1/s]
+  double natural_frequency_hz = 0.0;  ///< |λ| / 2π
+  double damped_frequency_hz = 0.0;   ///< Im λ / 2π; 0 for a real eigenvalue
+  double damping_ratio = 0.0;         ///< −Re λ / |λ|; 1 for a real negative eigenvalue
+  bool oscillatory = false;           ///< a complex pair
+  std::size_t dominant_state = 0;     ///< the state with the largest |component| of the eigenvector
+  Eigen::VectorXcd vector;            ///< right eigenvector over the states, largest component 1
 };
 
 struct ModalOptions {
@@ -49,7 +49,8 @@ struct ModalAnalysis {
 
 /// Eigen-analysis of the dense A. Throws Error when A is not available densely (more states than
 /// DerivationOptions::dense_limit) or the eigensolver fails.
-[[nodiscard]] ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& options = {});
+[[nodiscard]] ModalAnalysis modal_analysis(const LinearModel& model,
+                                           const ModalOptions& options = {});
 
 /// Frequency response H(j2πf) = C (j2πf I − A)⁻¹ (B + j2πf F) + D + j2πf G. Dense complex LU up
 /// to the dense limit, sparse LU beyond. Holds references: the model must outlive it.
@@ -62,7 +63,8 @@ class FrequencyResponse {
   [[nodiscard]] std::size_t inputs() const;
   /// Every output for the input phasor u = w (one complex amplitude per input) at f [Hz].
   /// Throws Error when j2πf is an eigenvalue of A (the response is unbounded there).
-  [[nodiscard]] Eigen::VectorXcd response(double frequency_hz, const Eigen::VectorXcd& input_phasor) const;
+  [[nodiscard]] Eigen::VectorXcd response(double frequency_hz,
+                                          const Eigen::VectorXcd& input_phasor) const;
   /// The outputs × inputs matrix H(j2πf).
   [[nodiscard]] Eigen::MatrixXcd matrix(double frequency_hz) const;
   /// The eigenvalues of A for models up to 400 states with a dense A; empty otherwise.
@@ -107,10 +109,11 @@ struct SpectralResult {
 };
 
 /// The stationary variance of every output under a random excitation s whose one-sided PSD is
-/// `psd(f)` [unit²/Hz]: σ_y² = ∫ |Σ_k H_yk(j2πf) gain_k (j2πf)^n_k e^(−j2πf τ_k)|² |W(f)|² G_s(f) df
-/// over [f_min, f_max]; the delays' cross-spectra are exact. Throws Error for an empty band or
+/// `psd(f)` [unit²/Hz]: σ_y² = ∫ |Σ_k H_yk(j2πf) gain_k (j2πf)^n_k e^(−j2πf τ_k)|² |W(f)|² G_s(f)
+/// df over [f_min, f_max]; the delays' cross-spectra are exact. Throws Error for an empty band or
 /// channels naming inputs that do not exist.
-[[nodiscard]] SpectralResult random_response(const LinearModel& model, const std::vector<ExcitationChannel>& channels,
+[[nodiscard]] SpectralResult random_response(const LinearModel& model,
+                                             const std::vector<ExcitationChannel>& channels,
                                              const std::function<double(double frequency_hz)>& psd,
                                              const SpectralOptions& options);
 
@@ -118,7 +121,8 @@ struct SpectralResult {
 /// s(t) = Σ_i a_i cos(2π f_i t + φ_i): σ_y² = Σ_i a_i²/2 |Σ_k H_yk(j2πf_i) …|² (|W(f_i)|² too).
 /// The exact mean-square over a common period of a harmonic road such as RoadProfile's.
 [[nodiscard]] std::vector<double> harmonic_response_rms(
-    const LinearModel& model, const std::vector<ExcitationChannel>& channels, const std::vector<double>& frequencies_hz,
-    const std::vector<double>& amplitudes, const std::function<double(double frequency_hz)>& weighting_squared = {});
+    const LinearModel& model, const std::vector<ExcitationChannel>& channels,
+    const std::vector<double>& frequencies_hz, const std::vector<double>& amplitudes,
+    const std::function<double(double frequency_hz)>& weighting_squared = {});
 
 }  // namespace bondgraph

@@ -1,17 +1,18 @@
 #pragma once
 /// @file
-/// Modal description of a uniform free–free beam (Euler–Bernoulli or Rayleigh), the flexible part of
-/// a modal (Karnopp) bond graph: each flexible mode n is a 1-junction with a modal mass m_n, a modal
-/// stiffness k_n and, with Kelvin–Voigt damping, a resistance R_n = η k_n; the beam's points are tied
-/// to it by transformers whose moduli are the mode shapes there. See docs/truck-study.md.
+/// Modal description of a uniform free–free beam (Euler–Bernoulli or Rayleigh), the flexible part
+/// of a modal (Karnopp) bond graph: each flexible mode n is a 1-junction with a modal mass m_n, a
+/// modal stiffness k_n and, with Kelvin–Voigt damping, a resistance R_n = η k_n; the beam's points
+/// are tied to it by transformers whose moduli are the mode shapes there. See docs/truck-study.md.
 ///
-/// Euler–Bernoulli shapes: W_n(x) = cosh βx + cos βx − σ_n (sinh βx + sin βx) with cos βL cosh βL = 1,
-/// ∫₀ᴸ W_n² dx = L and ∫₀ᴸ W_n''² dx = β_n⁴ L, so m_n = m' L and k_n = EI β_n⁴ L.
+/// Euler–Bernoulli shapes: W_n(x) = cosh βx + cos βx − σ_n (sinh βx + sin βx) with cos βL cosh βL =
+/// 1, ∫₀ᴸ W_n² dx = L and ∫₀ᴸ W_n''² dx = β_n⁴ L, so m_n = m' L and k_n = EI β_n⁴ L.
 ///
-/// Rayleigh beam (rotary inertia ρI = m' r²): a Rayleigh–Ritz solution over the two rigid shapes and
-/// the first Euler–Bernoulli shapes, with the kinetic energy ½∫(m' ẇ² + m' r² ẇ'²) dx. Its flexible
-/// shapes are combinations of Euler–Bernoulli shapes (and of the rigid ones, since rotary inertia
-/// couples the slope of pitch to the even modes), orthogonal in the Rayleigh mass inner product.
+/// Rayleigh beam (rotary inertia ρI = m' r²): a Rayleigh–Ritz solution over the two rigid shapes
+/// and the first Euler–Bernoulli shapes, with the kinetic energy ½∫(m' ẇ² + m' r² ẇ'²) dx. Its
+/// flexible shapes are combinations of Euler–Bernoulli shapes (and of the rigid ones, since rotary
+/// inertia couples the slope of pitch to the even modes), orthogonal in the Rayleigh mass inner
+/// product.
 
 #include <cstdint>
 #include <string_view>

@@ -106,7 +106,7 @@ class BondGraph {
 struct Endpoint {
   std::string element;
   std::string port;  ///< empty: the only port, or for a two-port the next free one
-  Endpoint(const char* name) : element(name) {}  // NOLINT(google-explicit-constructor)
+  Endpoint(const char* name) : element(name) {}             // NOLINT(google-explicit-constructor)
   Endpoint(std::string name) : element(std::move(name)) {}  // NOLINT(google-explicit-constructor)
   Endpoint(std::string name, std::string port_name)
       : element(std::move(name)), port(std::move(port_name)) {}

@@ -16,7 +16,8 @@ namespace bondgraph {
 enum class CausalityClass : std::uint8_t {
   kIntegral,       ///< every storage element in integral causality: one state per storage
   kDerivative,     ///< some storage forced into derivative causality (dependent states)
-  kAlgebraicLoop,  ///< some R elements (or junction structure) left undetermined: implicit equations
+  kAlgebraicLoop,  ///< some R elements (or junction structure) left undetermined: implicit
+                   ///< equations
   kConflict,       ///< a causal rule cannot be met: no state equations exist
 };
 
@@ -24,13 +25,13 @@ enum class CausalityClass : std::uint8_t {
 
 /// Why a bond got its causality.
 enum class CauseKind : std::uint8_t {
-  kSource,          ///< a source's own causality
-  kFixedHint,       ///< a fixed hint on the element or the bond
-  kPreferredHint,   ///< a preferred hint on the element or the bond
-  kStorage,         ///< integral causality chosen for a storage element
-  kResistor,        ///< an arbitrary choice for an R element (starts an algebraic loop)
-  kArbitrary,       ///< an arbitrary choice for a bond nothing else decided
-  kPropagated,      ///< forced by a junction, TF or GY rule from another bond
+  kSource,         ///< a source's own causality
+  kFixedHint,      ///< a fixed hint on the element or the bond
+  kPreferredHint,  ///< a preferred hint on the element or the bond
+  kStorage,        ///< integral causality chosen for a storage element
+  kResistor,       ///< an arbitrary choice for an R element (starts an algebraic loop)
+  kArbitrary,      ///< an arbitrary choice for a bond nothing else decided
+  kPropagated,     ///< forced by a junction, TF or GY rule from another bond
 };
 
 struct BondCause {
@@ -58,12 +59,12 @@ struct AlgebraicLoop {
 
 /// A causal rule that cannot be met.
 struct CausalityConflict {
-  ElementId where = kInvalidId;   ///< junction, TF/GY or source at which the rule broke
-  std::vector<BondId> bonds;      ///< the bonds in conflict
-  std::vector<ElementId> origins; ///< the elements (sources, hinted storage) whose demands collide
-  std::string rule;               ///< the rule broken, e.g. "a 1-junction takes its flow from exactly one bond"
-  std::string suggestion;         ///< what usually fixes it
-  std::string message;            ///< one line naming the place, the elements and the bonds
+  ElementId where = kInvalidId;    ///< junction, TF/GY or source at which the rule broke
+  std::vector<BondId> bonds;       ///< the bonds in conflict
+  std::vector<ElementId> origins;  ///< the elements (sources, hinted storage) whose demands collide
+  std::string rule;  ///< the rule broken, e.g. "a 1-junction takes its flow from exactly one bond"
+  std::string suggestion;  ///< what usually fixes it
+  std::string message;     ///< one line naming the place, the elements and the bonds
 };
 
 /// The outcome of causality assignment. Complete even with conflicts: every bond gets a causality.

@@ -39,6 +39,8 @@ class CompiledSystem {
   [[nodiscard]] std::size_t num_states() const { return n_; }
   [[nodiscard]] std::size_t num_inputs() const { return m_; }
   [[nodiscard]] std::size_t num_outputs() const { return outputs_.size(); }
+  /// Number of algebraic variables (EquationSystem::algebraic()); 0 for an explicit ODE.
+  [[nodiscard]] std::size_t num_algebraic() const { return algebraic_slots_.size(); }
   /// Number of tape operations after compilation (for reporting).
   [[nodiscard]] std::size_t tape_size() const { return steps_.size(); }
 
@@ -47,6 +49,11 @@ class CompiledSystem {
   /// ẋ = f(t, x, u, u̇). `du` may be empty (input rates taken as zero).
   void rhs(double t, std::span<const double> x, std::span<const double> u,
            std::span<const double> du, std::span<double> xdot, EvaluationWorkspace& w) const;
+  /// For a DAE: ẋ = f(t, x, z, u, u̇) and the residuals g(t, x, z, u, u̇) (zero on the solution)
+  /// at algebraic values z.
+  void rhs(double t, std::span<const double> x, std::span<const double> z,
+           std::span<const double> u, std::span<const double> du, std::span<double> xdot,
+           std::span<double> residual, EvaluationWorkspace& w) const;
   /// y = g(t, x, u, u̇), after rhs() on the same workspace and arguments.
   void outputs(std::span<double> y, EvaluationWorkspace& w) const;
 
@@ -72,6 +79,8 @@ class CompiledSystem {
   Program compile(const Expr& e, const std::unordered_map<std::string, std::uint32_t>& slots,
                   const std::unordered_map<std::string, double>& params);
   double run(const Program& p, const EvaluationWorkspace& w) const;
+  void run_steps(double t, std::span<const double> x, std::span<const double> u,
+                 std::span<const double> du, std::span<double> xdot, EvaluationWorkspace& w) const;
 
   std::size_t n_ = 0, m_ = 0;
   std::uint32_t x_slot_ = 0, u_slot_ = 0, dx_slot_ = 0, du_slot_ = 0, t_slot_ = 0, num_slots_ = 0;
@@ -84,6 +93,8 @@ class CompiledSystem {
   std::vector<double> constants_;
   std::vector<Term> xdot_;  // ẋ_i = coefficient · slot
   std::vector<Program> outputs_;
+  std::vector<std::uint32_t> algebraic_slots_;
+  std::vector<Program> residuals_;
 };
 
 }  // namespace bondgraph

@@ -11,9 +11,9 @@ namespace bondgraph {
 
 /// Where a model element came from. A default-constructed location means "built in code".
 struct SourceLocation {
-  std::string file;         ///< path as the user gave it; empty when built in code
-  std::uint32_t line = 0;   ///< 1-based; 0 when unknown
-  std::uint32_t column = 0; ///< 1-based; 0 when unknown
+  std::string file;          ///< path as the user gave it; empty when built in code
+  std::uint32_t line = 0;    ///< 1-based; 0 when unknown
+  std::uint32_t column = 0;  ///< 1-based; 0 when unknown
 
   [[nodiscard]] bool known() const { return line != 0; }
   /// "file:line:col", "file", or "" when nothing is known.
@@ -25,9 +25,9 @@ enum class Severity : std::uint8_t { kNote, kWarning, kError };
 /// One message about a model, in the format of a compiler's diagnostic.
 struct Diagnostic {
   Severity severity = Severity::kError;
-  std::string message;             ///< one line, no trailing period, no location
-  SourceLocation location;         ///< of the element or bond concerned
-  std::vector<Diagnostic> notes;   ///< follow-up notes ("note: first declared here")
+  std::string message;            ///< one line, no trailing period, no location
+  SourceLocation location;        ///< of the element or bond concerned
+  std::vector<Diagnostic> notes;  ///< follow-up notes ("note: first declared here")
 
   /// "file:line:col: error: message", followed by the notes on their own lines. The source line
   /// and caret are added by whoever holds the source text (the parser's renderer).

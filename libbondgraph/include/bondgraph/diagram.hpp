@@ -13,6 +13,7 @@ namespace bondgraph {
 /// at its head (the power direction) and, when `causality` is given, the causal stroke at the
 /// end that receives the effort; bonds in a conflict are red, bonds that force derivative
 /// causality orange. Lay it out with `dot` (bgsim draw does).
-[[nodiscard]] std::string to_dot(const BondGraph& graph, const CausalityResult* causality = nullptr);
+[[nodiscard]] std::string to_dot(const BondGraph& graph,
+                                 const CausalityResult* causality = nullptr);
 
 }  // namespace bondgraph

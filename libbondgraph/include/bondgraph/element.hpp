@@ -52,7 +52,9 @@ enum class ElementKind : std::uint8_t {
 [[nodiscard]] constexpr bool is_gyrator(ElementKind k) {
   return k == ElementKind::kGY || k == ElementKind::kMGY;
 }
-[[nodiscard]] constexpr bool is_two_port(ElementKind k) { return is_transformer(k) || is_gyrator(k); }
+[[nodiscard]] constexpr bool is_two_port(ElementKind k) {
+  return is_transformer(k) || is_gyrator(k);
+}
 [[nodiscard]] constexpr bool is_modulated(ElementKind k) {
   return k == ElementKind::kMSe || k == ElementKind::kMSf || k == ElementKind::kMTF ||
          k == ElementKind::kMGY;
@@ -80,7 +82,9 @@ struct ConstitutiveLaw {
   [[nodiscard]] static ConstitutiveLaw linear(Expr coefficient) {
     return {Form::kLinear, std::move(coefficient)};
   }
-  [[nodiscard]] static ConstitutiveLaw effort(Expr law) { return {Form::kEffortOf, std::move(law)}; }
+  [[nodiscard]] static ConstitutiveLaw effort(Expr law) {
+    return {Form::kEffortOf, std::move(law)};
+  }
   [[nodiscard]] static ConstitutiveLaw flow(Expr law) { return {Form::kFlowOf, std::move(law)}; }
 };
 

@@ -75,6 +75,29 @@ struct SolvedLoop {
   std::string message;
 };
 
+/// An algebraic variable of a semi-explicit DAE: a quantity the derivation cannot write
+/// explicitly, determined at run time by its residual equation 0 = residual (by IDA, or by KINSOL
+/// inside the right-hand side of an ODE solver).
+struct AlgebraicVariable {
+  enum class Kind : std::uint8_t {
+    /// A bond variable torn out of a nonlinear algebraic loop: the loop's other members follow
+    /// from it explicitly, and the residual is its own definition, value − definition.
+    kLoop,
+    /// The output of an R whose nonlinear law is written for the other causality (`f = φ(e)` in
+    /// resistance causality): the residual is the law itself.
+    kInvertedLaw,
+    /// The momentum or displacement of a nonlinear storage element in derivative causality,
+    /// fixed by its law and the flow or effort the rest of the graph imposes: φ(x) − imposed.
+    kStorageState,
+  };
+  std::string name;  ///< "f_<bond>", "e_<bond>", or "p_<element>" / "q_<element>"
+  Kind kind = Kind::kLoop;
+  ElementId element = kInvalidId;  ///< the element whose law the residual is
+  std::vector<std::string> bonds;  ///< kLoop: the loop's member bonds, sorted
+  Expr residual;        ///< over program variables, states, inputs and algebraic variables
+  std::string message;  ///< what it is and why, in one sentence
+};
+
 /// ẋ = A x + B u + F u̇, y = C x + D u + G u̇. F and G are zero unless derivative causality ties
 /// a storage element to a source (an inertia driven by a flow source needs the source's rate).
 struct LinearModel {
@@ -132,12 +155,23 @@ class EquationSystem {
   [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_A() const { return sym_a_; }
   [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_B() const { return sym_b_; }
 
-  [[nodiscard]] const std::vector<EliminatedStorage>& eliminated_storage() const { return eliminated_; }
+  [[nodiscard]] const std::vector<EliminatedStorage>& eliminated_storage() const {
+    return eliminated_;
+  }
   [[nodiscard]] const std::vector<SolvedLoop>& solved_loops() const { return loops_; }
+
+  /// The algebraic variables z when the equations are a semi-explicit DAE
+  /// ẋ = f(x, z, u), 0 = g(x, z, u); empty for an explicit ODE.
+  [[nodiscard]] const std::vector<AlgebraicVariable>& algebraic() const { return algebraic_; }
+  [[nodiscard]] bool is_dae() const { return !algebraic_.empty(); }
+  /// Whether ẋ or y read input rates u̇ (derivative causality tied to a source).
+  [[nodiscard]] bool uses_input_rates() const { return uses_input_rates_; }
 
   /// Stored energy H(x) [J]. Symbolic for linear laws; nonlinear laws are integrated
   /// numerically (20-point Gauss–Legendre) from 0 to the state.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
+  /// H(x, z) of a DAE: storage whose state is algebraic (kStorageState) adds its energy at z.
+  [[nodiscard]] double stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const;
   /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W], over program
   /// variables. Built on each call.
   [[nodiscard]] Expr storage_power() const { return power_sum(PowerTerm::Kind::kStorage); }
@@ -150,10 +184,15 @@ class EquationSystem {
   /// derivatives are taken as zero. A reference path for checks; simulation compiles its own.
   void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
                 Eigen::VectorXd* y = nullptr) const;
-  /// Every program variable, state, input and parameter at (x, u, t), by name.
-  [[nodiscard]] std::unordered_map<std::string, double> evaluate_all(const Eigen::VectorXd& x,
-                                                                     const Eigen::VectorXd& u,
-                                                                     double t) const;
+  /// The same for a DAE at algebraic values z (in algebraic() order), also giving the residuals.
+  void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z, const Eigen::VectorXd& u,
+                double t, Eigen::VectorXd& xdot, Eigen::VectorXd& residual,
+                Eigen::VectorXd* y = nullptr) const;
+  /// Every program variable, state, input, algebraic variable and parameter at (x, z, u, t), by
+  /// name; `z` may be empty for an ODE.
+  [[nodiscard]] std::unordered_map<std::string, double> evaluate_all(
+      const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
+      const Eigen::VectorXd& z = {}) const;
 
  private:
   friend class Deriver;
@@ -162,7 +201,8 @@ class EquationSystem {
   // The assignment program, compactly: step k sets symbol `target` to
   // Σ coefficient[c] · symbol[s] over its operands, plus generals_[general] if general >= 0.
   // Operands whose coefficient is kDependency only record what a general expression reads.
-  // Symbols: bond variables 0 .. 2B−1 (effort 2b, flow 2b+1), then x, u, ẋ, u̇.
+  // Symbols: bond variables 0 .. 2B−1 (effort 2b, flow 2b+1), then x, u, ẋ, u̇, then the
+  // algebraic storage states (kStorageState) that are not bond variables.
   struct Operand {
     std::uint32_t symbol;
     std::uint32_t coefficient;
@@ -207,6 +247,17 @@ class EquationSystem {
   std::vector<std::vector<Expr>> sym_a_, sym_b_;
   std::vector<EliminatedStorage> eliminated_;
   std::vector<SolvedLoop> loops_;
+  std::vector<AlgebraicVariable> algebraic_;
+  std::vector<std::uint32_t> algebraic_symbols_;  // per algebraic variable
+  std::vector<std::int32_t> residual_generals_;   // per algebraic variable, into generals_
+  std::vector<std::string> extra_names_;          // names of the symbols after u̇
+  bool uses_input_rates_ = false;
+  struct AlgebraicStorage {  // energy of kStorageState variables
+    std::size_t algebraic;
+    ConstitutiveLaw law;
+    std::string port_variable;
+  };
+  std::vector<AlgebraicStorage> algebraic_storage_;
   struct StorageLaw {
     ConstitutiveLaw law;  // of the storage element
     std::string port_variable;
@@ -214,10 +265,13 @@ class EquationSystem {
   std::vector<StorageLaw> storage_laws_;  // per state
 };
 
-/// Derives the state equations. Throws ModelError when causality has conflicts, and Error for
-/// what this version cannot derive yet (nonlinear derivative causality, nonlinear loops), naming
-/// the element or bonds concerned.
-[[nodiscard]] EquationSystem derive_equations(const BondGraph& graph, const CausalityResult& causality,
+/// Derives the state equations. Nonlinear algebraic loops, R laws written for the other
+/// causality and nonlinear storage in derivative causality give a semi-explicit DAE (see
+/// AlgebraicVariable). Throws ModelError when causality has conflicts, and Error for what this
+/// version cannot derive (derivative causality of index above one, nonlinear derivative
+/// causality in models above symbolic_limit), naming the element or bonds concerned.
+[[nodiscard]] EquationSystem derive_equations(const BondGraph& graph,
+                                              const CausalityResult& causality,
                                               const DerivationOptions& options = {});
 
 }  // namespace bondgraph

@@ -24,8 +24,23 @@ namespace bondgraph {
 
 /// The functions an expression may call. All are real-valued functions of real arguments.
 enum class Function : std::uint8_t {
-  kSin, kCos, kTan, kAsin, kAcos, kAtan, kSinh, kCosh, kTanh,
-  kExp, kLog, kSqrt, kAbs, kSign, kAtan2, kMin, kMax,
+  kSin,
+  kCos,
+  kTan,
+  kAsin,
+  kAcos,
+  kAtan,
+  kSinh,
+  kCosh,
+  kTanh,
+  kExp,
+  kLog,
+  kSqrt,
+  kAbs,
+  kSign,
+  kAtan2,
+  kMin,
+  kMax,
   kStep,  ///< Heaviside step: 1 for x ≥ 0, else 0 (its derivative is taken as 0)
 };
 

@@ -22,12 +22,12 @@ struct RoadSpec {
   };
   char road_class = 'A';  ///< 'A' … 'H'
   Convention convention = Convention::kPaper;
-  double length_m = 250.0;     ///< [m] road length L; Δn = 1/L; the profile repeats after L
-  int harmonics = 100;         ///< N; the paper's 100 with L = 250 m gives n_max = 0.4 cycles/m
-  double waviness = 2.0;       ///< w
-  double n_min = 0.0;          ///< [cycles/m] harmonics below are left out (0: none)
-  double n_max = 0.0;          ///< [cycles/m] harmonics above are left out (0: none)
-  std::uint64_t seed = 1;      ///< the phases' seed: the same seed gives the same road everywhere
+  double length_m = 250.0;  ///< [m] road length L; Δn = 1/L; the profile repeats after L
+  int harmonics = 100;      ///< N; the paper's 100 with L = 250 m gives n_max = 0.4 cycles/m
+  double waviness = 2.0;    ///< w
+  double n_min = 0.0;       ///< [cycles/m] harmonics below are left out (0: none)
+  double n_max = 0.0;       ///< [cycles/m] harmonics above are left out (0: none)
+  std::uint64_t seed = 1;   ///< the phases' seed: the same seed gives the same road everywhere
 };
 
 /// Gd(n0) [m³] of `road_class` under `convention`. Throws Error for a letter outside A–H.
@@ -43,9 +43,9 @@ class RoadProfile {
   /// dh/dx [m/m] at x.
   [[nodiscard]] double slope(double x) const;
 
-  [[nodiscard]] const std::vector<double>& frequencies() const { return n_; }   ///< [cycles/m]
-  [[nodiscard]] const std::vector<double>& amplitudes() const { return a_; }    ///< [m]
-  [[nodiscard]] const std::vector<double>& phases() const { return phi_; }      ///< [rad]
+  [[nodiscard]] const std::vector<double>& frequencies() const { return n_; }  ///< [cycles/m]
+  [[nodiscard]] const std::vector<double>& amplitudes() const { return a_; }   ///< [m]
+  [[nodiscard]] const std::vector<double>& phases() const { return phi_; }     ///< [rad]
   /// The one-sided displacement PSD the profile realises, Gd(n) [m³].
   [[nodiscard]] double psd(double n) const;
 

@@ -15,24 +15,31 @@ namespace bondgraph {
 enum class Solver : std::uint8_t {
   kCvodeBdf,    ///< CVODE, variable-order BDF with Newton iteration: stiff problems (the default)
   kCvodeAdams,  ///< CVODE, Adams–Moulton with fixed-point iteration: non-stiff problems
-  kArkodeErk,   ///< ARKODE explicit Runge–Kutta, adaptive (Dormand–Prince order 5(4) by default)
-  kRk4,         ///< classical fourth-order Runge–Kutta at a fixed step (min(dt, max_step))
+  kArkodeErk,  ///< ARKODE explicit Runge–Kutta, adaptive (Dormand–Prince order 5(4) by default)
+  kRk4,        ///< classical fourth-order Runge–Kutta at a fixed step (min(dt, max_step))
+  /// IDA, variable-order BDF on the residual form F(t, y, ẏ) = 0: DAEs (the states and the
+  /// algebraic variables together, with a consistent-initialisation step), and ODEs too.
+  kIda,
 };
 
-/// "cvode-bdf", "cvode-adams", "arkode-erk", "rk4".
+/// "cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida".
 [[nodiscard]] const char* to_string(Solver s);
 
 struct SimulationOptions {
-  double t_start = 0.0;      ///< [s]
-  double t_end = 10.0;       ///< [s]
-  double dt = 1e-3;          ///< [s] output step; results are interpolated by the solver there
+  double t_start = 0.0;  ///< [s]
+  double t_end = 10.0;   ///< [s]
+  double dt = 1e-3;      ///< [s] output step; results are interpolated by the solver there
   Solver solver = Solver::kCvodeBdf;
-  double rtol = 1e-6;        ///< relative tolerance
-  double atol = 1e-9;        ///< absolute tolerance, every state
-  double max_step = 0.0;     ///< [s] 0: no limit
-  double initial_step = 0.0; ///< [s] 0: the solver's estimate
-  long max_steps = 100000;   ///< internal steps allowed between two output times
-  std::vector<double> x0;    ///< initial state; empty means zero
+  double rtol = 1e-6;         ///< relative tolerance
+  double atol = 1e-9;         ///< absolute tolerance, every state
+  double max_step = 0.0;      ///< [s] 0: no limit
+  double initial_step = 0.0;  ///< [s] 0: the solver's estimate
+  long max_steps = 100000;    ///< internal steps allowed between two output times
+  std::vector<double> x0;     ///< initial state; empty means zero
+  /// Initial guesses of a DAE's algebraic variables (EquationSystem::algebraic() order); empty
+  /// means zero. The consistent values are solved from them: by IDACalcIC with kIda, by KINSOL
+  /// with the ODE solvers.
+  std::vector<double> z0;
   /// Called after each output time with that time (a progress bar); empty: nothing. Must not
   /// throw.
   std::function<void(double t)> progress;
@@ -44,24 +51,30 @@ struct SolverStatistics {
   long jacobian_evaluations = 0;
   long error_test_failures = 0;
   long nonlinear_failures = 0;
+  /// DAEs under an ODE solver: KINSOL solves of the algebraic equations, and their iterations.
+  long algebraic_solves = 0;
+  long algebraic_iterations = 0;
 };
 
-/// Results at the output times: time, then one column per output and per state.
+/// Results at the output times: time, then one column per output, per state and per algebraic
+/// variable not already an output.
 struct SimulationResult {
-  std::vector<std::string> names;  ///< outputs first, then states
+  std::vector<std::string> names;  ///< outputs first, then states, then algebraic variables
   std::vector<double> time;        ///< [s]
   std::vector<std::vector<double>> columns;  ///< columns[k][i] is names[k] at time[i]
   bool ok = true;
-  std::string message;       ///< on failure: "CVODE failed at t = 0.4999 s in CVode: ..."
-  double t_reached = 0.0;    ///< [s] the last time the solution is known
+  std::string message;     ///< on failure: "CVODE failed at t = 0.4999 s in CVode: ..."
+  double t_reached = 0.0;  ///< [s] the last time the solution is known
   SolverStatistics statistics;
 };
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;
 
-/// Simulates from t_start to t_end. A solver failure is not thrown: the result says where and
-/// why, and keeps every output time reached. Throws Error for invalid options.
+/// Simulates from t_start to t_end. A DAE (EquationSystem::is_dae()) runs under IDA, or under an
+/// ODE solver with KINSOL solving the algebraic equations at every right-hand-side evaluation
+/// (warm-started from the last solution). A solver failure is not thrown: the result says where
+/// and why, and keeps every output time reached. Throws Error for invalid options.
 [[nodiscard]] SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
                                         const SimulationOptions& options);
 

@@ -39,9 +39,10 @@ struct TruckSpec {
     double x = 0.0;  ///< [m] from the front end
     double k = 0.0;  ///< [N/m]
     double c = 0.0;  ///< [N s/m]
-    std::optional<double> unsprung_mass;  ///< [kg]; with tyre_k: wheel and tyre, else the paper's Eqs. 31–32
-    std::optional<double> tyre_k;         ///< [N/m]
-    std::optional<double> tyre_c;         ///< [N s/m]
+    std::optional<double>
+        unsprung_mass;  ///< [kg]; with tyre_k: wheel and tyre, else the paper's Eqs. 31–32
+    std::optional<double> tyre_k;  ///< [N/m]
+    std::optional<double> tyre_c;  ///< [N s/m]
   };
   std::vector<Suspension> suspensions;
 
@@ -61,10 +62,11 @@ struct TruckSpec {
   /// The road the generated model drives the axles with (the study replaces it per case).
   struct Road {
     enum class Kind : std::uint8_t { kIso8608, kSine } kind = Kind::kIso8608;
-    RoadSpec iso;                 ///< class, convention, length, harmonics, waviness, band, seed
-    double speed = 60.0 / 3.6;    ///< [m/s]
-    double amplitude = 0.01;      ///< [m] sine: road height A (1 − cos ωt), so the velocity is A ω sin ωt
-    double frequency_hz = 50.0;   ///< [Hz] sine: the paper's "50 Hz", read as ω = 2π·50 rad/s
+    RoadSpec iso;               ///< class, convention, length, harmonics, waviness, band, seed
+    double speed = 60.0 / 3.6;  ///< [m/s]
+    double amplitude =
+        0.01;  ///< [m] sine: road height A (1 − cos ωt), so the velocity is A ω sin ωt
+    double frequency_hz = 50.0;  ///< [Hz] sine: the paper's "50 Hz", read as ω = 2π·50 rad/s
   } road;
 
   struct Simulation {
@@ -85,7 +87,8 @@ struct TruckSpec {
 
 /// A damping object on its own (`{"zeta1": 0.05}`), by the spec's rules; `where` names it in
 /// messages. Its η is resolved by with_damping.
-[[nodiscard]] TruckSpec::Damping parse_truck_damping(std::string_view json, const std::string& where);
+[[nodiscard]] TruckSpec::Damping parse_truck_damping(std::string_view json,
+                                                     const std::string& where);
 /// `spec` with this damping, η resolved: μ_I/E, or 2ζ₁/ω₁ on the spec's own beam. Throws Error
 /// for zeta1 on a beam without flexible modes.
 [[nodiscard]] TruckSpec with_damping(TruckSpec spec, const TruckSpec::Damping& damping);
