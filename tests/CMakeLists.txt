@@ -16,6 +16,7 @@ add_executable(core_tests
   core/simulation_test.cpp
   core/analysis_test.cpp
   core/truck_test.cpp
+  parser/format_test.cpp
   parser/parser_test.cpp
   truck/study_test.cpp
 )
