@@ -76,6 +76,26 @@ add_test(NAME bgsim.demo_c_compiles
   COMMAND sh -c "rm -rf out && mkdir out && '$<TARGET_FILE:bgsim>' demo --format c -o out/qcar.c && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c out/qcar.c -o out/qcar.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
+# bgsim fmt: --check on a messy copy (which it must leave alone), in-place rewrite to exactly the
+# expected text, stdout, a broken file.
+add_test(NAME fmt.check_messy
+  COMMAND sh -c "rm -rf fmt-check && mkdir fmt-check && cp '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' fmt-check/ && '$<TARGET_FILE:bgsim>' fmt --check fmt-check/messy.bg; rc=$?; test $rc -eq 1 && cmp fmt-check/messy.bg '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' && echo check-messy-ok"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(fmt.check_messy PROPERTIES PASS_REGULAR_EXPRESSION
+  "fmt-check/messy.bg: not in canonical form\n  @@ line 2 @@\n  -# A quarter car, written in a hurry\\.\\\\t\n  \\+# A quarter car, written in a hurry\\.\n1 file is not in canonical form.*check-messy-ok")
+add_test(NAME fmt.rewrite
+  COMMAND sh -c "rm -rf fmt-rewrite && mkdir fmt-rewrite && cp '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' fmt-rewrite/ && '$<TARGET_FILE:bgsim>' fmt fmt-rewrite/messy.bg && '$<TARGET_FILE:bgsim>' fmt --check fmt-rewrite/messy.bg && cmp fmt-rewrite/messy.bg '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.canonical' && test $(ls fmt-rewrite | wc -l) -eq 1 && '$<TARGET_FILE:bgsim>' check fmt-rewrite/messy.bg"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME fmt.stdout
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' -o - | cmp - '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.canonical'")
+add_test(NAME fmt.broken
+  COMMAND sh -c "rm -rf fmt-broken && mkdir fmt-broken && cp '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' fmt-broken/ && '$<TARGET_FILE:bgsim>' fmt fmt-broken/several_syntax_errors.bg 2> fmt-broken/err; rc=$?; cat fmt-broken/err; test $rc -eq 1 && cmp fmt-broken/several_syntax_errors.bg '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' && grep -q '^fmt-broken/several_syntax_errors.bg:[0-9]*:[0-9]*: error: ' fmt-broken/err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME fmt.help COMMAND bgsim fmt --help)
+set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\. \\[--check\\]")
+add_test(NAME fmt.usage
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt a.bg b.bg -o out.bg; test $? -eq 2 && '$<TARGET_FILE:bgsim>' fmt; test $? -eq 2")
+
 # The truck: the committed model is what its spec generates; the analysis commands and the study.
 add_test(NAME truck.paper_bg_fresh
   COMMAND bgsim beam ${PROJECT_SOURCE_DIR}/models/truck/paper.json -o ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --check --quiet)

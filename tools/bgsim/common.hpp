@@ -82,5 +82,6 @@ int modes_command(const std::vector<std::string>& args);     // linear_commands.
 int response_command(const std::vector<std::string>& args);  // linear_commands.cpp
 int rms_command(const std::vector<std::string>& args);       // linear_commands.cpp
 int study_command(const std::vector<std::string>& args);     // study.cpp
+int fmt_command(const std::vector<std::string>& args);       // fmt_command.cpp
 
 }  // namespace bgsim

@@ -38,6 +38,11 @@ constexpr std::string_view kUsage = R"(usage: bgsim <command> [arguments]
 commands:
   check MODEL [--set NAME=VALUE]...
         parse and check a .bg model, assign causality, print a summary
+  fmt FILE... [--check] [-o OUT|-]
+        rewrite .bg files in canonical form (docs/language.md, "Canonical form"), each in place
+        and atomically when it changes; --check writes nothing and exits 1 naming the files that
+        would change, with their first differing line; -o writes one FILE's canonical form to
+        OUT, or to stdout for -
   equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
@@ -353,6 +358,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (command == "check") return check(rest);
+    if (command == "fmt") return fmt_command(rest);
     if (command == "equations") return equations(rest);
     if (command == "simulate") return simulate_command(rest);
     if (command == "draw") return draw(rest);
@@ -368,8 +374,8 @@ int main(int argc, char** argv) {
       return 0;
     }
     throw UsageError{"unknown command '" + command +
-                     "'; commands are: check, equations, simulate, road, draw, demo, beam, modes, "
-                     "response, rms, study, help, version"};
+                     "'; commands are: check, fmt, equations, simulate, road, draw, demo, beam, "
+                     "modes, response, rms, study, help, version"};
   } catch (const UsageError& e) {
     // The whole usage for a missing or unknown command; one line pointing at it otherwise.
     const bool no_command = args.empty() || e.message.rfind("unknown command", 0) == 0;
