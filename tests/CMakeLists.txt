@@ -76,8 +76,9 @@ add_test(NAME bgsim.demo_c_compiles
   COMMAND sh -c "rm -rf out && mkdir out && '$<TARGET_FILE:bgsim>' demo --format c -o out/qcar.c && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c out/qcar.c -o out/qcar.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
-# bgsim fmt: --check on a messy copy (which it must leave alone), in-place rewrite to exactly the
-# expected text, stdout, a broken file.
+# bgsim fmt: --check on a canonical file, on a messy copy (which it must leave alone), in-place
+# rewrite to exactly the expected text, stdout, a broken file, and every committed model.
+add_test(NAME fmt.check_canonical COMMAND bgsim fmt --check ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg)
 add_test(NAME fmt.check_messy
   COMMAND sh -c "rm -rf fmt-check && mkdir fmt-check && cp '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' fmt-check/ && '$<TARGET_FILE:bgsim>' fmt --check fmt-check/messy.bg; rc=$?; test $rc -eq 1 && cmp fmt-check/messy.bg '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' && echo check-messy-ok"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
@@ -95,6 +96,14 @@ add_test(NAME fmt.help COMMAND bgsim fmt --help)
 set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\. \\[--check\\]")
 add_test(NAME fmt.usage
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt a.bg b.bg -o out.bg; test $? -eq 2 && '$<TARGET_FILE:bgsim>' fmt; test $? -eq 2")
+# The repository's own models, and the models shown in the docs, stay canonical.
+add_test(NAME fmt.repository_models
+  COMMAND sh -c "find models -name '*.bg' -exec '$<TARGET_FILE:bgsim>' fmt --check {} +"
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME fmt.docs_examples
+  COMMAND ${CMAKE_COMMAND} -DBGSIM=$<TARGET_FILE:bgsim> -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/fmt-docs
+    "-DDOCS=${PROJECT_SOURCE_DIR}/README.md;${PROJECT_SOURCE_DIR}/docs"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/format/check_docs.cmake)
 
 # The truck: the committed model is what its spec generates; the analysis commands and the study.
 add_test(NAME truck.paper_bg_fresh

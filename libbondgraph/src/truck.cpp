@@ -442,11 +442,10 @@ std::string generate_truck_model(const TruckSpec& spec) {
   }
 
   o << "\nparam L = " << num(spec.beam.length) << " [m]\n";
-  o << "param M = " << num(spec.beam.mass) << " [kg]           # bounce: the whole frame\n";
-  o << "param J = " << num(spec.pitch_inertia) << " [kg*m^2]      # pitch inertia about xG\n";
+  o << "param M = " << num(spec.beam.mass) << " [kg]  # bounce: the whole frame\n";
+  o << "param J = " << num(spec.pitch_inertia) << " [kg*m^2]  # pitch inertia about xG\n";
   o << "param EI = " << num(spec.beam.EI) << " [N*m^2]\n";
-  o << "param eta = " << num(eta)
-    << " [s]              # structural damping mu_I/E; 0 is undamped\n";
+  o << "param eta = " << num(eta) << " [s]  # structural damping mu_I/E; 0 is undamped\n";
   if (!spec.suspensions.empty()) o << "param speed = " << num(spec.road.speed * 3.6) << " [km/h]\n";
 
   if (!spec.suspensions.empty()) {
@@ -474,7 +473,7 @@ std::string generate_truck_model(const TruckSpec& spec) {
     o << "input " << first.name << " = rate(road)\n";
     for (std::size_t i = 1; i < spec.suspensions.size(); ++i) {
       const auto& s = spec.suspensions[i];
-      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]      # behind '"
+      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]  # behind '"
         << first.name << "'\n";
       o << "input " << s.name << " = delay(" << first.name << ", " << s.name << "_lag / speed)\n";
     }
@@ -504,7 +503,7 @@ std::string generate_truck_model(const TruckSpec& spec) {
 
   // The point's ties to every mode: the TF's p2 side is the point (flow W·U̇), p1 the mode.
   auto ties = [&](const std::string& name, double x) {
-    o << "param " << name << "_arm = " << num(x - spec.cg) << " [m]        # x - xG\n";
+    o << "param " << name << "_arm = " << num(x - spec.cg) << " [m]  # x - xG\n";
     for (const FlexibleMode& m : modes) {
       o << "param W" << m.index << "_" << name << " = " << num(beam.shape(m.index, x)) << "\n";
     }
@@ -580,7 +579,7 @@ std::string generate_truck_model(const TruckSpec& spec) {
   o << "\n# Outputs: vertical motion of each output point (rigid and flexible parts), the rigid\n"
        "# accelerations and the modal accelerations.\n";
   for (const auto& p : spec.outputs) {
-    o << "param " << p.name << "_arm = " << num(p.x - spec.cg) << " [m]        # x - xG\n";
+    o << "param " << p.name << "_arm = " << num(p.x - spec.cg) << " [m]  # x - xG\n";
     for (const FlexibleMode& m : modes) {
       o << "param W" << m.index << "_" << p.name << " = " << num(beam.shape(m.index, p.x)) << "\n";
     }
