@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <random>
 #include <sstream>
 
 #include <doctest/doctest.h>
@@ -185,6 +186,57 @@ TEST_CASE("fmt: every model in the repository formats to the identical model, id
     }
   }
   CHECK(compared >= repository_models + 1);  // the models, and at least blowup.bg
+}
+
+TEST_CASE("fmt: any spelling of a repository model formats back to the committed file") {
+  // The committed models are canonical; respelling one with blanks the language ignores (runs of
+  // spaces and tabs, none beside punctuation, indentation, trailing blanks, extra blank lines,
+  // CRLF) must give the committed text back: the canonical form depends on the tokens alone.
+  std::mt19937 random(20240601);
+  auto chance = [&](int percent) {
+    return std::uniform_int_distribution<int>(0, 99)(random) < percent;
+  };
+  auto blanks = [&]() {
+    std::string b;
+    const int n = std::uniform_int_distribution<int>(1, 3)(random);
+    for (int i = 0; i < n; ++i) b += chance(30) ? '\t' : ' ';
+    return b;
+  };
+  auto punctuation = [](char c) {
+    return std::string_view("=+-*/^,()[]:>|").find(c) != std::string_view::npos;
+  };
+  for (const fs::path& path : models_under(kSource / "models")) {
+    CAPTURE(path.string());
+    const std::string committed = read(path);
+    for (int round = 0; round < 4; ++round) {
+      std::string respelled;
+      const bool crlf = chance(50);
+      std::istringstream in(committed);
+      std::string line;
+      while (std::getline(in, line)) {
+        const std::size_t hash = line.find('#');
+        const std::string code = line.substr(0, hash);
+        const std::string comment = hash == std::string::npos ? "" : line.substr(hash);
+        std::string out = chance(20) ? blanks() : "";
+        for (std::size_t i = 0; i < code.size(); ++i) {
+          if (code[i] != ' ') {
+            out += code[i];
+            continue;
+          }
+          const bool optional = (i > 0 && punctuation(code[i - 1])) ||
+                                (i + 1 < code.size() && punctuation(code[i + 1]));
+          if (!(optional && chance(40))) out += blanks();
+        }
+        out += comment;
+        if (chance(20)) out += blanks();
+        respelled += out + (crlf ? "\r\n" : "\n");
+        if (line.empty() && chance(50)) respelled += crlf ? "\r\n" : "\n";
+      }
+      if (chance(50)) respelled += "\n\n";
+      CAPTURE(respelled);
+      CHECK(format(respelled) == committed);
+    }
+  }
 }
 
 TEST_CASE("fmt: the model comparison sees any change of meaning") {
