@@ -245,14 +245,15 @@ TEST_CASE("fmt: the model comparison sees any change of meaning") {
   const std::string base = read(kSource / "models" / "examples" / "quarter_car.bg");
   SourceManager s0;
   const std::string reference = fingerprint(parse_model(base, "q.bg", s0));
-  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+  for (const auto& change : std::vector<std::pair<std::string, std::string>>{
            {"param ms = 250 [kg]", "param ms = 251 [kg]"},
            {"bond deflection -> damper", "bond deflection ->| damper"},
            {"solver = cvode-bdf", "solver = cvode-adams"},
            {"1 - step(t - 1)", "1 + step(t - 1)"},
            {"der(body_mass) / ms", "der(body_mass) / mu"},
            {"param kt = 160 [kN/m]", "param kt = 160 [N/m]"}}) {
-    CAPTURE(to);
+    const auto& [from, to] = change;
+    CAPTURE(change.second);
     std::string changed = base;
     const auto at = changed.find(from);
     REQUIRE(at != std::string::npos);
