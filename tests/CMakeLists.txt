@@ -59,6 +59,16 @@ set_tests_properties(bgsim.road_bad_class PROPERTIES WILL_FAIL TRUE)
 add_test(NAME bgsim.simulate_failure_exit_3
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/blowup.bg' -o blowup.csv; rc=$?; test $rc -eq 3 && grep -q '^0.4' blowup.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A DAE end to end: IDA (the model's solver) and CVODE with KINSOL; the algebraic variable is a
+# column, and the C export refuses the DAE with exit code 1.
+add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
+set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n0,0,0,0\.5\n")
+add_test(NAME bgsim.simulate_dae_kinsol
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
+set_tests_properties(bgsim.simulate_dae_kinsol PROPERTIES PASS_REGULAR_EXPRESSION "KINSOL: [0-9]+ solves")
+add_test(NAME bgsim.equations_c_refuses_dae
+  COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --format c)
+set_tests_properties(bgsim.equations_c_refuses_dae PROPERTIES WILL_FAIL TRUE)
 add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.command_help COMMAND bgsim simulate --help)

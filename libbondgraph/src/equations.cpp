@@ -465,6 +465,7 @@ std::int32_t Deriver::add_general(Expr e) {
 }
 
 std::uint32_t Deriver::add_algebraic(std::uint32_t v, AlgebraicVariable var) {
+  var.element_name = g_.element(var.element).name;
   if (v == kInvalidId) {
     v = static_cast<std::uint32_t>(nb_ + 2 * (n_ + m_) + sys_.extra_names_.size());
     sys_.extra_names_.push_back(var.name);

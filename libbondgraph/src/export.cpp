@@ -15,7 +15,8 @@ std::string c_identifier(std::string_view name) {
   std::string out;
   out.reserve(name.size() + 1);
   for (char c : name) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
     out += ok ? c : '_';
   }
   if (out.empty() || (out[0] >= '0' && out[0] <= '9')) out.insert(out.begin(), '_');
@@ -106,9 +107,7 @@ void print_factors(const std::vector<Expr>& factors, const Dialect& d, std::stri
 
 void print(const Expr& e, const Dialect& d, std::string& out) {
   switch (e.kind()) {
-    case Kind::kNumber:
-      out += d.octave ? format_number(e.value()) : c_number(e.value());
-      return;
+    case Kind::kNumber: out += d.octave ? format_number(e.value()) : c_number(e.value()); return;
     case Kind::kSymbol: out += (*d.symbols)(e.name()); return;
     case Kind::kAdd: {
       bool first = true;
@@ -342,10 +341,9 @@ void latex(const Expr& e, std::string& out) {
         out += "\\right|";
         return;
       }
-      static const std::set<Function> named = {Function::kSin,  Function::kCos,  Function::kTan,
-                                               Function::kSinh, Function::kCosh, Function::kTanh,
-                                               Function::kExp,  Function::kLog,  Function::kMin,
-                                               Function::kMax};
+      static const std::set<Function> named = {
+          Function::kSin,  Function::kCos, Function::kTan, Function::kSinh, Function::kCosh,
+          Function::kTanh, Function::kExp, Function::kLog, Function::kMin,  Function::kMax};
       if (f == Function::kSqrt) {
         out += "\\sqrt{";
         latex(e.operands()[0], out);
@@ -386,8 +384,29 @@ nlohmann::json tree(const Expr& e) {
     case Kind::kAdd: return json{{"op", "add"}, {"args", args}};
     case Kind::kMul: return json{{"op", "mul"}, {"args", args}};
     case Kind::kPow: return json{{"op", "pow"}, {"args", args}};
-    default: return json{{"op", "call"}, {"fn", std::string(function_name(e.function()))}, {"args", args}};
+    default:
+      return json{{"op", "call"}, {"fn", std::string(function_name(e.function()))}, {"args", args}};
   }
+}
+
+const char* algebraic_kind(AlgebraicVariable::Kind k) {
+  switch (k) {
+    case AlgebraicVariable::Kind::kLoop: return "loop";
+    case AlgebraicVariable::Kind::kInvertedLaw: return "inverted_law";
+    case AlgebraicVariable::Kind::kStorageState: return "storage_state";
+  }
+  return "loop";
+}
+
+// C and Octave functions compute ẋ from x alone; a DAE also needs its algebraic values solved.
+void refuse_dae(const EquationSystem& s, const char* what) {
+  if (!s.is_dae()) return;
+  std::string names;
+  for (const AlgebraicVariable& z : s.algebraic()) names += (names.empty() ? "" : ", ") + z.name;
+  throw Error(std::string("error: the equations are a DAE with algebraic variables ") + names +
+              "; the " + what +
+              " export writes explicit ODEs only: export JSON or LaTeX, which carry the residual "
+              "equations, or simulate with bgsim (IDA, or KINSOL inside an ODE solver)");
 }
 
 const char* output_kind(OutputRequest::Kind k) {
@@ -491,25 +510,32 @@ std::string export_json(const EquationSystem& s) {
   j["format"] = "bondgraph-equations";
   j["version"] = 1;
   json params = json::array();
-  for (const Parameter& p : s.parameters()) params.push_back({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
+  for (const Parameter& p : s.parameters())
+    params.push_back({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
   j["parameters"] = params;
   json states = json::array();
   for (const StateVariable& st : s.states()) {
     const bool momentum = st.name.rfind("p_", 0) == 0;
-    states.push_back({{"name", st.name}, {"c_name", c_identifier(st.name)}, {"element", st.name.substr(2)},
+    states.push_back({{"name", st.name},
+                      {"c_name", c_identifier(st.name)},
+                      {"element", st.name.substr(2)},
                       {"kind", momentum ? "momentum" : "displacement"}});
   }
   j["states"] = states;
   json inputs = json::array();
   for (const InputVariable& in : s.inputs()) {
-    inputs.push_back({{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
+    inputs.push_back(
+        {{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
   }
   j["inputs"] = inputs;
   json outputs = json::array();
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
     const OutputRequest& o = s.outputs()[k];
-    outputs.push_back({{"name", o.name}, {"c_name", c_identifier(o.name)}, {"kind", output_kind(o.kind)},
-                       {"target", o.target}, {"value", s.output_values()[k].to_string()},
+    outputs.push_back({{"name", o.name},
+                       {"c_name", c_identifier(o.name)},
+                       {"kind", output_kind(o.kind)},
+                       {"target", o.target},
+                       {"value", s.output_values()[k].to_string()},
                        {"tree", tree(s.output_values()[k])}});
   }
   j["outputs"] = outputs;
@@ -533,7 +559,8 @@ std::string export_json(const EquationSystem& s) {
   if (s.has_explicit_form()) {
     json ys = json::array();
     for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-      ys.push_back({{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
+      ys.push_back(
+          {{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
     }
     j["explicit_outputs"] = ys;
   }
@@ -580,6 +607,18 @@ std::string export_json(const EquationSystem& s) {
     loops.push_back({{"unknowns", l.unknowns}, {"symbolic", l.symbolic}, {"message", l.message}});
   }
   j["algebraic_loops"] = loops;
+  json algebraic = json::array();
+  for (const AlgebraicVariable& z : s.algebraic()) {
+    algebraic.push_back({{"name", z.name},
+                         {"c_name", c_identifier(z.name)},
+                         {"kind", algebraic_kind(z.kind)},
+                         {"element", z.element_name},
+                         {"bonds", z.bonds},
+                         {"residual", z.residual.to_string()},
+                         {"tree", tree(z.residual)},
+                         {"message", z.message}});
+  }
+  j["algebraic"] = algebraic;
   j["energy"] = {{"storage_power", s.storage_power().to_string()},
                  {"dissipated_power", s.dissipated_power().to_string()},
                  {"supplied_power", s.supplied_power().to_string()}};
@@ -591,20 +630,25 @@ std::string export_latex(const EquationSystem& s) {
   std::vector<std::string> lines;
   if (s.has_explicit_form()) {
     for (std::size_t i = 0; i < s.states().size(); ++i) {
-      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) + " &= " +
-                      print_latex(s.explicit_state_equations()[i]));
+      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) +
+                      " &= " + print_latex(s.explicit_state_equations()[i]));
     }
     for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-      lines.push_back("  " + latex_symbol(s.outputs()[k].name) + " &= " + print_latex(s.explicit_outputs()[k]));
+      lines.push_back("  " + latex_symbol(s.outputs()[k].name) +
+                      " &= " + print_latex(s.explicit_outputs()[k]));
     }
   } else {
-    for (const Assignment& a : s.program()) lines.push_back("  " + latex_symbol(a.name) + " &= " + print_latex(a.value));
+    for (const Assignment& a : s.program())
+      lines.push_back("  " + latex_symbol(a.name) + " &= " + print_latex(a.value));
     for (std::size_t i = 0; i < s.states().size(); ++i) {
-      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) + " &= " +
-                      print_latex(s.state_derivatives()[i]));
+      lines.push_back("  " + latex_symbol("der_" + s.states()[i].name) +
+                      " &= " + print_latex(s.state_derivatives()[i]));
     }
   }
-  for (std::size_t i = 0; i < lines.size(); ++i) out += lines[i] + (i + 1 < lines.size() ? " \\\\\n" : "\n");
+  for (const AlgebraicVariable& z : s.algebraic())
+    lines.push_back("  0 &= " + print_latex(z.residual));
+  for (std::size_t i = 0; i < lines.size(); ++i)
+    out += lines[i] + (i + 1 < lines.size() ? " \\\\\n" : "\n");
   out += "\\end{align}\n";
   return out;
 }
@@ -616,13 +660,15 @@ namespace {
 Symbols c_symbols(const EquationSystem& s, bool octave) {
   Symbols sym;
   auto index = [octave](const char* array, std::size_t i) {
-    return std::string(array) + (octave ? "(" + std::to_string(i + 1) + ")" : "[" + std::to_string(i) + "]");
+    return std::string(array) +
+           (octave ? "(" + std::to_string(i + 1) + ")" : "[" + std::to_string(i) + "]");
   };
   for (const Parameter& p : s.parameters()) sym.target.emplace(p.name, "p." + c_identifier(p.name));
   if (!octave) {
     for (const Parameter& p : s.parameters()) sym.target[p.name] = "p->" + c_identifier(p.name);
   }
-  for (std::size_t i = 0; i < s.states().size(); ++i) sym.target.emplace(s.states()[i].name, index("x", i));
+  for (std::size_t i = 0; i < s.states().size(); ++i)
+    sym.target.emplace(s.states()[i].name, index("x", i));
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
     sym.target.emplace(s.inputs()[j].name, index("u", j));
     sym.target.emplace("der_" + s.inputs()[j].name, index("du", j));
@@ -637,8 +683,8 @@ std::string comment_names(const EquationSystem& s, const std::string& lead) {
     out += lead + "x[" + std::to_string(i) + "] " + s.states()[i].name + "\n";
   }
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
-    out += lead + "u[" + std::to_string(j) + "] " + s.inputs()[j].name + " (signal: " +
-           s.inputs()[j].signal.to_string() + ")\n";
+    out += lead + "u[" + std::to_string(j) + "] " + s.inputs()[j].name +
+           " (signal: " + s.inputs()[j].signal.to_string() + ")\n";
   }
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
     out += lead + "y[" + std::to_string(k) + "] " + s.outputs()[k].name + "\n";
@@ -649,6 +695,7 @@ std::string comment_names(const EquationSystem& s, const std::string& lead) {
 }  // namespace
 
 CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
+  refuse_dae(s, "C");
   const std::string prefix = c_identifier(prefix_view);
   std::string upper;
   for (char c : prefix) upper += static_cast<char>(c >= 'a' && c <= 'z' ? c - 'a' + 'A' : c);
@@ -665,16 +712,21 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
   h += "/*\n" + comment_names(s, " * ") + " */\n\n";
   h += "typedef struct {\n";
   if (s.parameters().empty()) h += "  double unused; /* the model has no parameters */\n";
-  for (const Parameter& par : s.parameters()) h += "  double " + c_identifier(par.name) + "; /* " + par.name + " */\n";
+  for (const Parameter& par : s.parameters())
+    h += "  double " + c_identifier(par.name) + "; /* " + par.name + " */\n";
   h += "} " + prefix + "_params;\n\n";
   h += "extern const " + prefix + "_params " + prefix + "_default_params;\n\n";
   h += "/* xdot[n] = f(t, x, u); y[p] = g(t, x, u) unless y is NULL. du holds the input rates, or\n"
        " * NULL for zero rates; only models with storage in derivative causality read it. */\n";
-  h += "void " + prefix + "_rhs(double t, const double* x, const double* u, const double* du,\n"
-       "    const " + prefix + "_params* p, double* xdot, double* y);\n\n";
+  h += "void " + prefix +
+       "_rhs(double t, const double* x, const double* u, const double* du,\n"
+       "    const " +
+       prefix + "_params* p, double* xdot, double* y);\n\n";
   h += "/* jac[i*n + j] = d f_i / d x_j, derived symbolically. */\n";
-  h += "void " + prefix + "_jacobian(double t, const double* x, const double* u, const double* du,\n"
-       "    const " + prefix + "_params* p, double* jac);\n\n";
+  h += "void " + prefix +
+       "_jacobian(double t, const double* x, const double* u, const double* du,\n"
+       "    const " +
+       prefix + "_params* p, double* jac);\n\n";
   h += "#endif\n";
 
   std::string& c = out.source;
@@ -686,7 +738,8 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
     c += (i ? ", " : "") + c_number(s.parameters()[i].value);
   }
   c += "};\n\n";
-  c += "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n";
+  c +=
+      "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n";
   c += "static inline double bg_step(double v) { return v >= 0.0 ? 1.0 : 0.0; }\n\n";
   const std::vector<Assignment> program = s.program();
   // Emits the program steps that the expressions in `uses` need, in order.
@@ -702,18 +755,22 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
       kept.push_back(&*it);
     }
     bool uses_rates = false;
-    for (const InputVariable& in : s.inputs()) uses_rates = uses_rates || needed.count("der_" + in.name) != 0;
+    for (const InputVariable& in : s.inputs())
+      uses_rates = uses_rates || needed.count("der_" + in.name) != 0;
     if (uses_rates) {
       o += "  static const double zero_rates[" + std::to_string(m) + "] = {0.0};\n";
       o += "  if (du == NULL) du = zero_rates;\n";
     }
     o += "  (void)t;\n  (void)x;\n  (void)u;\n  (void)du;\n  (void)p;\n";
     for (auto it = kept.rbegin(); it != kept.rend(); ++it) {
-      o += "  const double " + c_identifier((*it)->name) + " = " + print_c((*it)->value, sym) + ";\n";
+      o += "  const double " + c_identifier((*it)->name) + " = " + print_c((*it)->value, sym) +
+           ";\n";
     }
   };
-  c += "void " + prefix + "_rhs(double t, const double* x, const double* u, const double* du,\n"
-       "    const " + prefix + "_params* p, double* xdot, double* y) {\n";
+  c += "void " + prefix +
+       "_rhs(double t, const double* x, const double* u, const double* du,\n"
+       "    const " +
+       prefix + "_params* p, double* xdot, double* y) {\n";
   {
     std::vector<Expr> uses = s.state_derivatives();
     uses.insert(uses.end(), s.output_values().begin(), s.output_values().end());
@@ -734,8 +791,10 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
   c += "}\n\n";
 
   const Tangents tg = tangents(s, program);
-  c += "void " + prefix + "_jacobian(double t, const double* x, const double* u, const double* du,\n"
-       "    const " + prefix + "_params* p, double* jac) {\n";
+  c += "void " + prefix +
+       "_jacobian(double t, const double* x, const double* u, const double* du,\n"
+       "    const " +
+       prefix + "_params* p, double* jac) {\n";
   {
     std::vector<Expr> uses;
     for (const Assignment& a : tg.steps) uses.push_back(a.value);
@@ -762,20 +821,23 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
 }
 
 std::string export_octave(const EquationSystem& s, std::string_view function_name_view) {
+  refuse_dae(s, "Octave");
   const std::string name = c_identifier(function_name_view);
   const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
   const Symbols sym = c_symbols(s, true);
   std::string o;
   o += "function [xdot, y] = " + name + "(t, x, u, p)\n";
   o += "  % " + name + ": state equations exported by libbondgraph.\n";
-  o += "  % xdot = " + name + "(t, x, u, p); u and p are optional (zero inputs, default parameters),\n";
+  o += "  % xdot = " + name +
+       "(t, x, u, p); u and p are optional (zero inputs, default parameters),\n";
   o += "  % so that ode45(@(t, x) " + name + "(t, x), tspan, x0) works. y holds the outputs.\n";
   o += "  %\n";
   std::string names = comment_names(s, "  %   ");
   // Octave indexes from 1: rewrite x[0] → x(1) in the comment listing.
   std::string fixed;
   for (std::size_t i = 0; i < names.size(); ++i) {
-    if ((names[i] == 'x' || names[i] == 'u' || names[i] == 'y') && i + 1 < names.size() && names[i + 1] == '[') {
+    if ((names[i] == 'x' || names[i] == 'u' || names[i] == 'y') && i + 1 < names.size() &&
+        names[i + 1] == '[') {
       const auto close = names.find(']', i);
       fixed += names[i];
       fixed += "(" + std::to_string(std::stoi(names.substr(i + 2, close - i - 2)) + 1) + ")";
@@ -793,10 +855,12 @@ std::string export_octave(const EquationSystem& s, std::string_view function_nam
   if (s.parameters().empty()) o += "    p = struct();\n";
   o += "  end\n";
   if (m > 0) o += "  du = zeros(" + std::to_string(m) + ", 1);\n";
-  for (const Assignment& a : s.program()) o += "  " + c_identifier(a.name) + " = " + print_octave(a.value, sym) + ";\n";
+  for (const Assignment& a : s.program())
+    o += "  " + c_identifier(a.name) + " = " + print_octave(a.value, sym) + ";\n";
   o += "  xdot = zeros(" + std::to_string(n) + ", 1);\n";
   for (std::size_t i = 0; i < n; ++i) {
-    o += "  xdot(" + std::to_string(i + 1) + ") = " + print_octave(s.state_derivatives()[i], sym) + ";\n";
+    o += "  xdot(" + std::to_string(i + 1) + ") = " + print_octave(s.state_derivatives()[i], sym) +
+         ";\n";
   }
   o += "  y = zeros(" + std::to_string(p) + ", 1);\n";
   for (std::size_t k = 0; k < p; ++k) {

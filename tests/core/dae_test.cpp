@@ -9,7 +9,9 @@
 #include <random>
 
 #include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
 
+#include "bondgraph/export.hpp"
 #include "bondgraph/simulation.hpp"
 #include "test_util.hpp"
 
@@ -383,4 +385,27 @@ TEST_CASE("DAE: an algebraic equation without a solution fails with the time and
   // Results up to the failure are kept: t = 0 .. 0.5 with i = 1.
   REQUIRE(r.result.time.size() == 6);
   for (double i : column(r.result, "i")) CHECK(i == doctest::Approx(1.0).epsilon(1e-8));
+}
+
+TEST_CASE("DAE: the JSON and LaTeX exports carry the residuals; C and Octave refuse a DAE") {
+  const test::ParsedModel p = test::parse_and_derive(kLoopTorn);
+  const nlohmann::json j = nlohmann::json::parse(export_json(p.system));
+  REQUIRE(j["algebraic"].size() == 1);
+  CHECK(j["algebraic"][0]["name"] == "f_b4");
+  CHECK(j["algebraic"][0]["kind"] == "loop");
+  CHECK(j["algebraic"][0]["element"] == "r2");
+  CHECK(j["algebraic"][0]["bonds"] == nlohmann::json::array({"b2", "b3", "b4"}));
+  CHECK(j["algebraic"][0]["residual"] == p.system.algebraic()[0].residual.to_string());
+  const std::string latex = export_latex(p.system);
+  CHECK(latex.find("  0 &= f_{\\mathrm{b4}} - ") != std::string::npos);
+  CHECK_THROWS_WITH_AS((void)export_c(p.system),
+                       "error: the equations are a DAE with algebraic variables f_b4; the C export "
+                       "writes explicit ODEs only: export JSON or LaTeX, which carry the residual "
+                       "equations, or simulate with bgsim (IDA, or KINSOL inside an ODE solver)",
+                       Error);
+  CHECK_THROWS_AS((void)export_octave(p.system), Error);
+  // An explicit ODE has an empty list.
+  const test::ParsedModel ode =
+      test::parse_and_derive("bondgraph 1\nSe f = 1\nI m = 2\nbond f -> m\n");
+  CHECK(nlohmann::json::parse(export_json(ode.system))["algebraic"].empty());
 }

@@ -66,6 +66,7 @@ std::string describe(const Model& m) {
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
     out += s.outputs()[k].name + " = " + s.explicit_outputs()[k].to_string() + "\n";
   }
+  for (const AlgebraicVariable& z : s.algebraic()) out += "0 = " + z.residual.to_string() + "\n";
   return out;
 }
 

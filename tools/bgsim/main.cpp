@@ -140,7 +140,18 @@ int check(const std::vector<std::string>& args) {
             << " bonds, " << storage << " storage elements, " << r.num_states() << " states, "
             << model->outputs.size()
             << " outputs; causality: " << bondgraph::to_string(r.classification) << "\n";
-  return r.has_conflicts() ? 1 : 0;
+  if (r.has_conflicts()) return 1;
+  // What the derivation leaves implicit, one line per algebraic variable.
+  bondgraph::DerivationOptions d;
+  d.outputs = model->outputs;
+  const bondgraph::EquationSystem system = bondgraph::derive_equations(g, r, d);
+  if (system.is_dae()) {
+    std::cout << "semi-explicit DAE, " << system.algebraic().size() << " algebraic variable"
+              << (system.algebraic().size() == 1 ? "" : "s") << ":\n";
+    for (const bondgraph::AlgebraicVariable& z : system.algebraic())
+      std::cout << "  " << z.message << "\n";
+  }
+  return 0;
 }
 
 int equations(const std::vector<std::string>& args) {

@@ -208,6 +208,10 @@ int simulate_command(const std::vector<std::string>& args) {
               << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
               << " Jacobians, " << st.error_test_failures << " error-test failures, "
               << st.nonlinear_failures << " nonlinear failures\n";
+    if (st.algebraic_solves > 0) {
+      std::cerr << "KINSOL: " << st.algebraic_solves << " solves of the algebraic equations, "
+                << st.algebraic_iterations << " Newton iterations\n";
+    }
   }
   const double settle = a.number("settle").value_or(so.t_start);
   if (a.flag("summary")) {

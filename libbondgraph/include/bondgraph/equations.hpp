@@ -93,6 +93,7 @@ struct AlgebraicVariable {
   std::string name;  ///< "f_<bond>", "e_<bond>", or "p_<element>" / "q_<element>"
   Kind kind = Kind::kLoop;
   ElementId element = kInvalidId;  ///< the element whose law the residual is
+  std::string element_name;        ///< its name
   std::vector<std::string> bonds;  ///< kLoop: the loop's member bonds, sorted
   Expr residual;        ///< over program variables, states, inputs and algebraic variables
   std::string message;  ///< what it is and why, in one sentence
