@@ -619,12 +619,32 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   Matrix jac;
   LinearSolver ls;
   NonlinearSolver nls;
+  Eigen::SparseMatrix<double, Eigen::RowMajor> jacobian_pattern;  // lives as long as CVODE
   if (o.solver == Solver::kCvodeBdf) {
     // Newton iteration needs a Jacobian: the analytic A of linear models (dense when small,
     // sparse KLU when large); nonlinear models use CVODE's difference quotients for now.
     const bool linear = system.is_linear();
-    if (linear && n > 2000) {
-      p.sparse_a = &system.linear().A_sparse;
+    // Dense LU costs n³/3 a factorisation: 2.7 GFLOP at 2000 states, where the chain benchmark
+    // spent 4.4 s of a 1 s run in it. KLU takes over once the matrix is large and sparse.
+    const bool sparse =
+        linear && n > 100 &&
+        system.linear().A_sparse.nonZeros() <= static_cast<Eigen::Index>(n * n / 10);
+    if (sparse) {
+      // The pattern holds every diagonal entry, explicit zeros included: CVODE forms I − γJ in
+      // place, and SUNDIALS 6.4's SUNMatScaleAddI_Sparse rebuilds the whole matrix for each
+      // missing diagonal (92 % of a 10⁴-cell chain's run before this, quadratic in N).
+      const auto& a = system.linear().A_sparse;
+      std::vector<Eigen::Triplet<double>> entries;
+      entries.reserve(static_cast<std::size_t>(a.nonZeros()) + n);
+      for (Eigen::Index i = 0; i < a.outerSize(); ++i) {
+        entries.emplace_back(i, i, 0.0);
+        for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(a, i); it; ++it) {
+          entries.emplace_back(i, it.col(), it.value());
+        }
+      }
+      jacobian_pattern.resize(a.rows(), a.cols());
+      jacobian_pattern.setFromTriplets(entries.begin(), entries.end());
+      p.sparse_a = &jacobian_pattern;
       jac.h = SUNSparseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n),
                               std::max<sunindextype>(1, p.sparse_a->nonZeros()), CSR_MAT, ctx.ctx);
       ls.h = SUNLinSol_KLU(state.v, jac.h, ctx.ctx);

@@ -9,3 +9,5 @@ target_link_libraries(parser_bench PRIVATE bondgraph::parser benchmark::benchmar
 add_executable(truck_bench truck_bench.cpp)
 target_link_libraries(truck_bench PRIVATE bgsim_commands benchmark::benchmark bondgraph_warnings)
 target_compile_definitions(truck_bench PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(simulation_bench simulation_bench.cpp)
+target_link_libraries(simulation_bench PRIVATE bondgraph::bondgraph benchmark::benchmark bondgraph_warnings)
