@@ -252,6 +252,22 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
   };
   for (const Program& p : outputs_) mark_program(p);
   for (const Program& p : residuals_) mark_program(p);
+  // ∂f/∂x of explicit nonlinear ODEs: the nonzero symbolic derivatives, over x, u, u̇ and t only
+  // (the explicit equations have every bond variable substituted), so no step feeds them.
+  if (s.has_explicit_ && !s.linear_ && s.algebraic_.empty() && n_ <= 400) {
+    ensure_names();
+    for (std::size_t i = 0; i < n_; ++i) {
+      const Expr& f = s.explicit_f_[i];
+      for (std::size_t j = 0; j < n_; ++j) {
+        const std::string& xj = s.states_[j].name;
+        if (!f.depends_on(xj)) continue;
+        const Expr d = f.derivative(xj);
+        if (d.is_number() && d.value() == 0.0) continue;
+        jacobian_.push_back({static_cast<std::uint32_t>(j * n_ + i), compile(d, names, params)});
+      }
+    }
+    has_jacobian_ = true;
+  }
   for (const auto& [c, p] : variable_coefficients_) mark_program(p);
   for (const Program& p : generals_) mark_program(p);
   for (std::uint32_t k = 0; k < num_slots_; ++k) {
@@ -365,6 +381,23 @@ void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<co
   }
   for (std::size_t i = 0; i < n_; ++i)
     xdot[i] = coefficients[xdot_[i].coefficient] * slots[xdot_[i].slot];
+}
+
+void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<const double> u,
+                              std::span<const double> du, std::span<double> jac,
+                              EvaluationWorkspace& w) const {
+  assert(has_jacobian_ && jac.size() == n_ * n_);
+  double* slots = w.slots.data();
+  std::copy(x.begin(), x.end(), slots + x_slot_);
+  std::copy(u.begin(), u.end(), slots + u_slot_);
+  if (du.empty()) {
+    std::fill(slots + du_slot_, slots + du_slot_ + m_, 0.0);
+  } else {
+    std::copy(du.begin(), du.end(), slots + du_slot_);
+  }
+  slots[t_slot_] = t;
+  std::fill(jac.begin(), jac.end(), 0.0);
+  for (const JacobianEntry& e : jacobian_) jac[e.index] = run(e.program, w);
 }
 
 void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {

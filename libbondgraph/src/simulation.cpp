@@ -258,6 +258,34 @@ int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N
   return 0;
 }
 
+// ∂f/∂x of a nonlinear ODE from its compiled symbolic derivatives.
+int nonlinear_jacobian(sunrealtype t, N_Vector y, N_Vector, SUNMatrix jac, void* data, N_Vector,
+                       N_Vector, N_Vector) {
+  auto* p = static_cast<Problem*>(data);
+  const auto n = static_cast<std::size_t>(N_VGetLength(y));
+  p->eval_inputs(t);
+  // A dense SUNDIALS matrix is column-major and contiguous, as jacobian() writes.
+  p->compiled->jacobian(t, {N_VGetArrayPointer(y), n}, p->u, p->du,
+                        {SUNDenseMatrix_Data(jac), n * n}, p->workspace);
+  for (std::size_t k = 0; k < n * n; ++k) {
+    if (!std::isfinite(SUNDenseMatrix_Data(jac)[k])) return 1;
+  }
+  return 0;
+}
+
+// IDA's iteration matrix cj I − ∂f/∂x for a nonlinear ODE.
+int ida_nonlinear_jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector, N_Vector,
+                           SUNMatrix jac, void* data, N_Vector, N_Vector, N_Vector) {
+  auto* p = static_cast<Problem*>(data);
+  const auto n = static_cast<std::size_t>(N_VGetLength(yy));
+  p->eval_inputs(t);
+  double* j = SUNDenseMatrix_Data(jac);
+  p->compiled->jacobian(t, {N_VGetArrayPointer(yy), n}, p->u, p->du, {j, n * n}, p->workspace);
+  for (std::size_t k = 0; k < n * n; ++k) j[k] = -j[k];
+  for (std::size_t i = 0; i < n; ++i) j[i * n + i] += cj;
+  return 0;
+}
+
 // IDA's iteration matrix ∂F/∂y + cj ∂F/∂ẏ = cj I − A for a linear ODE.
 int ida_dense_jacobian(sunrealtype, sunrealtype cj, N_Vector, N_Vector, N_Vector, SUNMatrix jac,
                        void* data, N_Vector, N_Vector, N_Vector) {
@@ -491,6 +519,8 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     if (nz == 0 && system.is_linear() && system.linear().A.size() > 0) {
       p.dense_a = &system.linear().A;
       check(IDASetJacFn(ida.mem, ida_dense_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+    } else if (compiled.has_jacobian()) {
+      check(IDASetJacFn(ida.mem, ida_nonlinear_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
     }
     auto sync_ida = [&] {
       std::copy(yy.data(), yy.data() + n, x.begin());
@@ -622,7 +652,8 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   Eigen::SparseMatrix<double, Eigen::RowMajor> jacobian_pattern;  // lives as long as CVODE
   if (o.solver == Solver::kCvodeBdf) {
     // Newton iteration needs a Jacobian: the analytic A of linear models (dense when small,
-    // sparse KLU when large); nonlinear models use CVODE's difference quotients for now.
+    // sparse KLU when large); for nonlinear models the compiled symbolic ∂f/∂x where it exists
+    // (explicit ODEs up to 400 states), CVODE's difference quotients otherwise.
     const bool linear = system.is_linear();
     // Dense LU costs n³/3 a factorisation: 2.7 GFLOP at 2000 states, where the chain benchmark
     // spent 4.4 s of a 1 s run in it. KLU takes over once the matrix is large and sparse.
@@ -660,6 +691,8 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       if (linear && system.linear().A.size() > 0) {
         p.dense_a = &system.linear().A;
         check(CVodeSetJacFn(cvode.mem, dense_jacobian), "CVodeSetJacFn");
+      } else if (compiled.has_jacobian() && !o.difference_quotients) {
+        check(CVodeSetJacFn(cvode.mem, nonlinear_jacobian), "CVodeSetJacFn");
       }
     }
   } else {

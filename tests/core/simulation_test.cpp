@@ -4,6 +4,7 @@
 
 #include <doctest/doctest.h>
 
+#include "bondgraph/compiled.hpp"
 #include "bondgraph/examples.hpp"
 #include "bondgraph/parser.hpp"
 #include "test_util.hpp"
@@ -61,7 +62,8 @@ TEST_CASE("Simulation: series RLC step response matches the closed form to 1e-6"
     for (std::size_t i = 0; i < r.result.time.size(); ++i) {
       const double t = r.result.time[i];
       // v_C(t) = 1 − e^(−t) (cos √3 t + sin(√3 t)/√3)  (physics brief §6)
-      const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) + std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
+      const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) +
+                                                 std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
       worst = std::max(worst, std::abs(v[i] - exact));
     }
     INFO("solver ", to_string(solver));
@@ -80,7 +82,8 @@ TEST_CASE("Simulation: fixed-step RK4 converges at fourth order") {
     const Run r = run(kSeriesRlc, o);
     REQUIRE(r.result.ok);
     const double t = r.result.time.back();
-    const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) + std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
+    const double exact = 1.0 - std::exp(-t) * (std::cos(std::sqrt(3.0) * t) +
+                                               std::sin(std::sqrt(3.0) * t) / std::sqrt(3.0));
     return std::abs(column(r.result, "v_C").back() - exact);
   };
   const double e1 = error_at_2(0.05), e2 = error_at_2(0.025);
@@ -107,7 +110,8 @@ TEST_CASE("Simulation: energy balance along the RLC trajectory") {
   REQUIRE(n % 2 == 1);
   double integral = 0.0;
   for (std::size_t i = 0; i + 2 < n; i += 2) {
-    integral += o.dt / 3.0 * ((p_in[i] - p_r[i]) + 4 * (p_in[i + 1] - p_r[i + 1]) + (p_in[i + 2] - p_r[i + 2]));
+    integral += o.dt / 3.0 *
+                ((p_in[i] - p_r[i]) + 4 * (p_in[i + 1] - p_r[i + 1]) + (p_in[i + 2] - p_r[i + 2]));
   }
   const double h_end = p[n - 1] * p[n - 1] / 2.0 + q[n - 1] * q[n - 1] / (2 * 0.25);
   // The step switches the source on at t = 0: the first sample has P_in = 0 · i = 0 anyway.
@@ -121,11 +125,11 @@ TEST_CASE("Simulation: free vibration of a mass-spring-damper from an initial di
   o.rtol = 1e-10;
   o.atol = 1e-12;
   o.x0 = {0.0, 0.01};  // p = 0, q = 1 cm
-  const Run r = run(
-      "bondgraph 1\nparam m = 2\nparam k = 200\nparam c = 4\n"
-      "Se F = 0\n1 v\nI mass = m\nC spring = 1 / k\nR damper = c\n"
-      "bond F -> v -> mass\nbond v -> spring\nbond v -> damper\noutput x = state(spring)\n",
-      o);
+  const Run r =
+      run("bondgraph 1\nparam m = 2\nparam k = 200\nparam c = 4\n"
+          "Se F = 0\n1 v\nI mass = m\nC spring = 1 / k\nR damper = c\n"
+          "bond F -> v -> mass\nbond v -> spring\nbond v -> damper\noutput x = state(spring)\n",
+          o);
   REQUIRE(r.result.ok);
   const double wn = std::sqrt(200.0 / 2.0), zeta = 4.0 / (2.0 * std::sqrt(200.0 * 2.0));
   const double wd = wn * std::sqrt(1 - zeta * zeta);
@@ -133,7 +137,8 @@ TEST_CASE("Simulation: free vibration of a mass-spring-damper from an initial di
   double worst = 0.0;
   for (std::size_t i = 0; i < r.result.time.size(); ++i) {
     const double t = r.result.time[i];
-    const double exact = 0.01 * std::exp(-zeta * wn * t) * (std::cos(wd * t) + zeta / std::sqrt(1 - zeta * zeta) * std::sin(wd * t));
+    const double exact = 0.01 * std::exp(-zeta * wn * t) *
+                         (std::cos(wd * t) + zeta / std::sqrt(1 - zeta * zeta) * std::sin(wd * t));
     worst = std::max(worst, std::abs(x[i] - exact));
   }
   CHECK(worst < 1e-8);
@@ -161,21 +166,23 @@ TEST_CASE("Simulation: initial conditions from the model's init statements") {
   const auto& q = column(r, "q_spring");
   for (std::size_t i = 0; i < r.time.size(); ++i) {
     const double t = r.time[i];
-    CHECK(q[i] == doctest::Approx(0.01 * std::cos(10 * t) + 0.5 / 20.0 * std::sin(10 * t)).epsilon(1e-7));
+    CHECK(q[i] ==
+          doctest::Approx(0.01 * std::cos(10 * t) + 0.5 / 20.0 * std::sin(10 * t)).epsilon(1e-7));
   }
-  CHECK_THROWS_WITH_AS((void)parse_model("bondgraph 1\nSe F = 1\n1 v\nbond F -> v\ninit v = 1\n", "m.bg", sources),
-                       "m.bg:5:6: error: init: 'v' (1) has no state; only I and C elements do", ModelError);
+  CHECK_THROWS_WITH_AS(
+      (void)parse_model("bondgraph 1\nSe F = 1\n1 v\nbond F -> v\ninit v = 1\n", "m.bg", sources),
+      "m.bg:5:6: error: init: 'v' (1) has no state; only I and C elements do", ModelError);
 }
 
 TEST_CASE("Simulation: an inertia driven by a velocity source needs the source's rate") {
   SimulationOptions o;
   o.t_end = 2.0;
   o.dt = 0.1;
-  const Run r = run(
-      "bondgraph 1\nparam m = 4\nparam c = 0.5\ninput v = sin(t)\n"
-      "Sf drive = v\n1 j\nI mass = m\nR damper = c\n"
-      "bond d: drive -> j\nbond j -> mass\nbond j -> damper\noutput force = effort(d)\n",
-      o);
+  const Run r =
+      run("bondgraph 1\nparam m = 4\nparam c = 0.5\ninput v = sin(t)\n"
+          "Sf drive = v\n1 j\nI mass = m\nR damper = c\n"
+          "bond d: drive -> j\nbond j -> mass\nbond j -> damper\noutput force = effort(d)\n",
+          o);
   REQUIRE(r.result.ok);
   const auto& f = column(r.result, "force");
   for (std::size_t i = 0; i < r.result.time.size(); ++i) {
@@ -190,10 +197,10 @@ TEST_CASE("Simulation: a solver failure says when and why, and keeps the results
   o.t_end = 2.0;
   o.dt = 0.01;
   o.x0 = {1.0};
-  const Run r = run(
-      "bondgraph 1\nSe F = 0\n1 v\nI mass = 1\nR antidamper : e = -f^3\n"
-      "bond F -> v -> mass\nbond v -> antidamper\n",
-      o);
+  const Run r =
+      run("bondgraph 1\nSe F = 0\n1 v\nI mass = 1\nR antidamper : e = -f^3\n"
+          "bond F -> v -> mass\nbond v -> antidamper\n",
+          o);
   CHECK_FALSE(r.result.ok);
   CHECK(r.result.message.rfind("CVODE failed at t = 0.", 0) == 0);
   CHECK(r.result.t_reached > 0.45);
@@ -223,21 +230,26 @@ TEST_CASE("Simulation: large linear models take the sparse KLU path") {
   CHECK(bdf.statistics.jacobian_evaluations > 0);
   const std::size_t last = bdf.time.size() - 1;
   for (std::size_t k = 0; k < 5; ++k) {
-    CHECK(bdf.columns[k][last] == doctest::Approx(adams.columns[k][last]).epsilon(1e-5).scale(1e-9));
+    CHECK(bdf.columns[k][last] ==
+          doctest::Approx(adams.columns[k][last]).epsilon(1e-5).scale(1e-9));
   }
 }
 
 TEST_CASE("Simulation: undefined signals and bad options are errors") {
   SourceManager sources;
-  const Model m = parse_model("bondgraph 1\nSf road = zdot\nI m = 1\nbond road -> m\n", "m.bg", sources);
+  const Model m =
+      parse_model("bondgraph 1\nSf road = zdot\nI m = 1\nbond road -> m\n", "m.bg", sources);
   const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph));
-  CHECK_THROWS_WITH_AS((void)signal_inputs(m, s),
-                       "error: input 'road' uses the signal 'zdot', which no 'input' statement defines; add "
-                       "'input zdot = <expression of t>'",
-                       Error);
+  CHECK_THROWS_WITH_AS(
+      (void)signal_inputs(m, s),
+      "error: input 'road' uses the signal 'zdot', which no 'input' statement defines; add "
+      "'input zdot = <expression of t>'",
+      Error);
   SimulationOptions o;
   o.dt = 0.0;
-  CHECK_THROWS_AS((void)simulate(s, [](double, std::span<double>) {}, o), Error);
+  CHECK_THROWS_AS((void)simulate(
+                      s, [](double, std::span<double>) {}, o),
+                  Error);
 }
 
 TEST_CASE("Simulation: quarter car on an ISO 8608 road matches the white-noise closed forms") {
@@ -248,7 +260,8 @@ TEST_CASE("Simulation: quarter car on an ISO 8608 road matches the white-noise c
   const double ms = 250, mu = 35, ks = 16e3, cs = 1e3, kt = 160e3, v = 10.0;
   const double gd = 256e-6;  // class C, ISO mean
   const double q = 2 * M_PI * M_PI * 0.01 * gd * v;
-  const double acc_closed = std::sqrt(q * (kt * cs * cs + ks * ks * (ms + mu)) / (2 * cs * ms * ms));
+  const double acc_closed =
+      std::sqrt(q * (kt * cs * cs + ks * ks * (ms + mu)) / (2 * cs * ms * ms));
   const double deflection_closed = std::sqrt(q * (ms + mu) / (2 * cs));
   SimulationOptions o;
   o.t_end = 15.0;  // 5 s of transient, then one 10 s period of the 100 m road
@@ -256,17 +269,20 @@ TEST_CASE("Simulation: quarter car on an ISO 8608 road matches the white-noise c
   o.rtol = 1e-8;
   o.atol = 1e-10;
   o.max_step = 2e-3;  // resolve the 80 Hz end of the road spectrum
-  const Run r = run(
-      "bondgraph 1\n"
-      "param ms = 250\nparam mu = 35\nparam ks = 16000\nparam cs = 1000\nparam kt = 160000\n"
-      "input z = iso8608(class = C, convention = mean, speed = 10, length = 100, harmonics = 800, seed = 11)\n"
-      "input zdot = rate(z)\n"
-      "Sf road = zdot\n0 tyre\nC kt_spring = 1 / kt\n1 wheel\nI wheel_mass = mu\n0 strut\n1 deflection\n"
-      "C spring = 1 / ks\nR damper = cs\n1 body\nI body_mass = ms\n"
-      "bond road -> tyre -> kt_spring\nbond tyre -> wheel -> wheel_mass\n"
-      "bond wheel -> strut -> deflection -> spring\nbond deflection -> damper\nbond strut -> body -> body_mass\n"
-      "output acc = der(body_mass) / ms\noutput deflection = state(spring)\n",
-      o);
+  const Run r =
+      run("bondgraph 1\n"
+          "param ms = 250\nparam mu = 35\nparam ks = 16000\nparam cs = 1000\nparam kt = 160000\n"
+          "input z = iso8608(class = C, convention = mean, speed = 10, length = 100, harmonics = "
+          "800, seed = 11)\n"
+          "input zdot = rate(z)\n"
+          "Sf road = zdot\n0 tyre\nC kt_spring = 1 / kt\n1 wheel\nI wheel_mass = mu\n0 strut\n1 "
+          "deflection\n"
+          "C spring = 1 / ks\nR damper = cs\n1 body\nI body_mass = ms\n"
+          "bond road -> tyre -> kt_spring\nbond tyre -> wheel -> wheel_mass\n"
+          "bond wheel -> strut -> deflection -> spring\nbond deflection -> damper\nbond strut -> "
+          "body -> body_mass\n"
+          "output acc = der(body_mass) / ms\noutput deflection = state(spring)\n",
+          o);
   REQUIRE(r.result.ok);
   auto rms_after = [&](const std::vector<double>& v_col, double t0) {
     double sum = 0.0;
@@ -280,7 +296,65 @@ TEST_CASE("Simulation: quarter car on an ISO 8608 road matches the white-noise c
   };
   const double acc = rms_after(column(r.result, "acc"), 5.0);
   const double deflection = rms_after(column(r.result, "deflection"), 5.0);
-  INFO("acc rms ", acc, " closed ", acc_closed, "; deflection rms ", deflection, " closed ", deflection_closed);
+  INFO("acc rms ", acc, " closed ", acc_closed, "; deflection rms ", deflection, " closed ",
+       deflection_closed);
   CHECK(acc == doctest::Approx(acc_closed).epsilon(0.03));
   CHECK(deflection == doctest::Approx(deflection_closed).epsilon(0.03));
+}
+
+TEST_CASE("Simulation: nonlinear models get the symbolic Jacobian, equal to difference quotients") {
+  // A Duffing oscillator: hardening spring e = k1 q + k3 q³, quadratic damper, harmonic force.
+  const char* model =
+      "bondgraph 1\nparam m = 2\nparam k1 = 50\nparam k3 = 4000\nparam c = 1\nparam c2 = 3\n"
+      "input F = 10*sin(7*t)\n"
+      "Se force = F\n1 v\nI mass = m\nC spring : e = k1*q + k3*q^3\nR damper : e = c*f + "
+      "c2*f*abs(f)\n"
+      "bond force -> v -> mass\nbond v -> spring\nbond v -> damper\n"
+      "output x = state(spring)\n";
+  const test::ParsedModel p = test::parse_and_derive(model);
+  REQUIRE_FALSE(p.system.is_linear());
+  const CompiledSystem c(p.system);
+  REQUIRE(c.has_jacobian());
+  EvaluationWorkspace w = c.workspace();
+  // Against central differences of the compiled f at a few states (step 1e-6, rel 1e-6).
+  for (const auto& [q, mom] : {std::pair{0.1, -0.4}, std::pair{-0.05, 0.9}, std::pair{0.3, 0.02}}) {
+    const std::vector<double> x{mom, q}, u{2.0};
+    std::vector<double> jac(4), fp(2), fm(2);
+    c.jacobian(0.0, x, u, {}, jac, w);
+    for (std::size_t j = 0; j < 2; ++j) {
+      std::vector<double> xp = x, xm = x;
+      xp[j] += 1e-6;
+      xm[j] -= 1e-6;
+      c.rhs(0.0, xp, u, {}, fp, w);
+      c.rhs(0.0, xm, u, {}, fm, w);
+      for (std::size_t i = 0; i < 2; ++i) {
+        CAPTURE(i);
+        CAPTURE(j);
+        CHECK(jac[j * 2 + i] == doctest::Approx((fp[i] - fm[i]) / 2e-6).epsilon(1e-6).scale(1.0));
+      }
+    }
+  }
+  // The same trajectory with either Jacobian (to 1e-7 m on a 5 mm response, the integration
+  // error at rtol 1e-9 over 5 s).
+  SimulationOptions o;
+  o.t_end = 5.0;
+  o.dt = 0.01;
+  o.rtol = 1e-9;
+  o.atol = 1e-12;
+  const InputFunction inputs = signal_inputs(p.model, p.system);
+  const SimulationResult symbolic = simulate(p.system, inputs, o);
+  o.difference_quotients = true;
+  const SimulationResult dq = simulate(p.system, inputs, o);
+  REQUIRE(symbolic.ok);
+  REQUIRE(dq.ok);
+  const auto& xs = column(symbolic, "x");
+  const auto& xd = column(dq, "x");
+  for (std::size_t k = 0; k < xs.size(); ++k) CHECK(std::abs(xs[k] - xd[k]) < 1e-7);
+  CHECK(symbolic.statistics.jacobian_evaluations > 0);
+  // IDA takes the same Jacobian.
+  o.solver = Solver::kIda;
+  const SimulationResult ida = simulate(p.system, inputs, o);
+  REQUIRE(ida.ok);
+  const auto& xi = column(ida, "x");
+  for (std::size_t k = 0; k < xs.size(); ++k) CHECK(std::abs(xi[k] - xs[k]) < 1e-7);
 }

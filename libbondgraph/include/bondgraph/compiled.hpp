@@ -54,6 +54,14 @@ class CompiledSystem {
   void rhs(double t, std::span<const double> x, std::span<const double> z,
            std::span<const double> u, std::span<const double> du, std::span<double> xdot,
            std::span<double> residual, EvaluationWorkspace& w) const;
+  /// Whether jacobian() is available: an explicit nonlinear ODE of at most 400 states small
+  /// enough to have explicit equations (EquationSystem::has_explicit_form()). Linear models use
+  /// A itself.
+  [[nodiscard]] bool has_jacobian() const { return has_jacobian_; }
+  /// ∂f/∂x at (t, x, u, u̇), column-major n × n into `jac`, from the symbolic derivatives of the
+  /// explicit equations compiled like the rest.
+  void jacobian(double t, std::span<const double> x, std::span<const double> u,
+                std::span<const double> du, std::span<double> jac, EvaluationWorkspace& w) const;
   /// y = g(t, x, u, u̇), after rhs() on the same workspace and arguments.
   void outputs(std::span<double> y, EvaluationWorkspace& w) const;
 
@@ -94,6 +102,12 @@ class CompiledSystem {
   std::vector<Term> xdot_;  // ẋ_i = coefficient · slot
   std::vector<Program> outputs_;
   std::vector<std::uint32_t> algebraic_slots_;
+  struct JacobianEntry {
+    std::uint32_t index;  // j·n + i
+    Program program;
+  };
+  bool has_jacobian_ = false;
+  std::vector<JacobianEntry> jacobian_;
   std::vector<Program> residuals_;
 };
 

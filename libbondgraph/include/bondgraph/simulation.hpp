@@ -35,7 +35,10 @@ struct SimulationOptions {
   double max_step = 0.0;      ///< [s] 0: no limit
   double initial_step = 0.0;  ///< [s] 0: the solver's estimate
   long max_steps = 100000;    ///< internal steps allowed between two output times
-  std::vector<double> x0;     ///< initial state; empty means zero
+  /// CVODE BDF on a nonlinear model: use CVODE's difference-quotient Jacobian instead of the
+  /// symbolic one (for comparison; the symbolic one is used whenever it exists).
+  bool difference_quotients = false;
+  std::vector<double> x0;  ///< initial state; empty means zero
   /// Initial guesses of a DAE's algebraic variables (EquationSystem::algebraic() order); empty
   /// means zero. The consistent values are solved from them: by IDACalcIC with kIda, by KINSOL
   /// with the ODE solvers.
