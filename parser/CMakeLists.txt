@@ -1,4 +1,4 @@
-add_library(bondgraph_parser src/parser.cpp)
+add_library(bondgraph_parser src/parser.cpp src/table.cpp)
 add_library(bondgraph::parser ALIAS bondgraph_parser)
 target_include_directories(bondgraph_parser
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>

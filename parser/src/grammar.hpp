@@ -127,8 +127,14 @@ struct expect_setting_value : setting_value {};
 struct setting : seq<expect_name, sp, expect_equals, sp, expect_setting_value> {};
 struct road_call : seq<keyword<TAO_PEGTL_STRING("iso8608")>, sp, open_paren, sp,
                        opt<setting, star<sp, one<','>, sp, setting>>, sp, must<close_paren>> {};
+// table("file.csv", column = "force", interpolation = hold, extrapolate = error)
+struct table_file : string_literal {};
+struct setting_text : string_literal {};
+struct table_setting : seq<expect_name, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
+struct table_call : seq<keyword<TAO_PEGTL_STRING("table")>, sp, open_paren, sp, table_file,
+                        star<sp, one<','>, sp, table_setting>, sp, must<close_paren>> {};
 struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp,
-                            sor<road_call, expect_expression>> {};
+                            sor<road_call, table_call, expect_expression>> {};
 
 struct simulate_stmt
     : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
@@ -145,6 +151,7 @@ template <typename>
 inline constexpr const char* error_message = nullptr;
 template <> inline constexpr auto error_message<expect_version> = "expected the format version after 'bondgraph' (e.g. 'bondgraph 1')";
 template <> inline constexpr auto error_message<include_path> = "expected a quoted file name after 'include'";
+template <> inline constexpr auto error_message<table_file> = "expected the quoted name of a CSV file: table(\"file.csv\", column = \"name\")";
 template <> inline constexpr auto error_message<expect_name> = "expected a name";
 template <> inline constexpr auto error_message<expect_output_name> = "expected an output name (letters, digits, '_', parts joined by '.')";
 template <> inline constexpr auto error_message<expect_equals> = "expected '='";
@@ -234,7 +241,7 @@ using selector = parse_tree::selector<
                                   link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
                                   hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
                                   element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt, road_call,
-                                  simulate_stmt, law,
+                                  simulate_stmt, law, table_call, table_file, table_setting, setting_text,
                                   expect_law,
                                   assign, colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a

@@ -16,6 +16,7 @@
 #include <tao/pegtl/contrib/parse_tree.hpp>
 
 #include "bondgraph/suggest.hpp"
+#include "csv.hpp"
 #include "grammar.hpp"
 #include "units.hpp"
 
@@ -153,6 +154,77 @@ constexpr int kMaxParameterDepth = 1000;  // parameters defined through paramete
 const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
 const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
 
+// The tables that do not extrapolate and are read outside their rows by a simulation from t0 to
+// t1: every signal is read over [t0, t1], and a delay reads its source over the span it is read
+// over, shifted by the delay. In order from the signals nobody reads to the ones they read.
+std::vector<Diagnostic> table_span_errors(const std::vector<Signal>& signals,
+                                          const std::unordered_map<std::string, double>& params,
+                                          double t0, double t1) {
+  const std::size_t n = signals.size();
+  std::unordered_map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < n; ++i) index.emplace(signals[i].name, i);
+  std::vector<std::vector<std::pair<std::size_t, double>>> reads(n);  // signal read, delay
+  std::vector<std::size_t> readers(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Signal& s = signals[i];
+    std::set<std::string> names;
+    if (s.kind == Signal::Kind::kExpression) names = s.expression.symbols();
+    if (!s.source.empty()) names.insert(s.source);
+    double delay = 0.0;
+    if (s.kind == Signal::Kind::kDelay) {
+      try {
+        delay = s.expression.evaluate(params);
+      } catch (const EvaluationError&) {
+        delay = 0.0;  // reported with the delay's own statement
+      }
+      if (!std::isfinite(delay)) delay = 0.0;
+    }
+    for (const std::string& name : names) {
+      const auto it = index.find(name);
+      if (it == index.end() || it->second == i) continue;
+      reads[i].emplace_back(it->second, delay);
+      ++readers[it->second];
+    }
+  }
+  std::vector<double> lo(n, t0);
+  std::vector<double> hi(n, t1);
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (readers[i] == 0) order.push_back(i);
+  }
+  for (std::size_t q = 0; q < order.size(); ++q) {  // signals in a cycle are never reached
+    const std::size_t i = order[q];
+    for (const auto& [j, delay] : reads[i]) {
+      lo[j] = std::min(lo[j], lo[i] - delay);
+      hi[j] = std::max(hi[j], hi[i] - delay);
+      if (--readers[j] == 0) order.push_back(j);
+    }
+  }
+  std::vector<Diagnostic> out;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Signal& s = signals[i];
+    if (s.kind != Signal::Kind::kTable || !s.table ||
+        s.table->extrapolation() != TimeTable::Extrapolation::kError)
+      continue;
+    const TimeTable& table = *s.table;
+    const double slack = 1e-12 * std::max({1.0, std::abs(lo[i]), std::abs(hi[i])});
+    if (lo[i] >= table.t_first() - slack && hi[i] <= table.t_last() + slack) continue;
+    std::string message = "input '" + s.name + "': the table '" + s.table_file +
+                          "' covers t = " + format_number(table.t_first()) + " .. " +
+                          format_number(table.t_last()) + " s, but the simulation ";
+    if (lo[i] == t0 && hi[i] == t1) {
+      message += "runs over t = " + format_number(t0) + " .. " + format_number(t1) + " s";
+    } else {
+      message += "(t = " + format_number(t0) + " .. " + format_number(t1) +
+                 " s) reads it over t = " + format_number(lo[i]) + " .. " + format_number(hi[i]) +
+                 " s through delays";
+    }
+    message += "; extend the table, shorten the simulation, or choose extrapolate = hold or linear";
+    out.push_back({Severity::kError, std::move(message), s.location, {}});
+  }
+  return out;
+}
+
 class Parser {
  public:
   Parser(SourceManager& sources, const ParseOptions& options)
@@ -229,6 +301,11 @@ class Parser {
     SourceLocation where;
   };
   std::vector<PendingRoadSetting> pending_road_;
+  void table_signal(const Node& call, const std::string& file, Signal& sig);
+  std::shared_ptr<const CsvData> read_table_file(const std::string& path,
+                                                 const SourceLocation& named_at, const Signal& sig);
+  // Each CSV file is read once, however many inputs use it (nullptr: it had errors).
+  std::map<std::string, std::shared_ptr<const CsvData>> csv_files_;
   void missing_format(const std::string& file, int line, std::string_view text);
   void statement(const Node& n, const std::string& file, bool& header_seen);
   Expr expression(const Node& n);
@@ -898,6 +975,8 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     sig.location = at(*c[0]);
     if (is<g::road_call>(*c[1])) {
       road_signal(*c[1], sig);
+    } else if (is<g::table_call>(*c[1])) {
+      table_signal(*c[1], file, sig);
     } else if (const Node* call = lone_call(*c[1]);
                call != nullptr &&
                (call->children[0]->string() == "delay" || call->children[0]->string() == "rate")) {
@@ -1035,6 +1114,205 @@ void Parser::road_signal(const Node& call, Signal& sig) {
     (void)check;
   } catch (const Error& e) {
     error(std::string("iso8608: ") + e.what(), at(call));
+  }
+}
+
+std::shared_ptr<const CsvData> Parser::read_table_file(const std::string& path,
+                                                       const SourceLocation& named_at,
+                                                       const Signal& sig) {
+  if (const auto it = csv_files_.find(path); it != csv_files_.end()) return it->second;
+  std::shared_ptr<const CsvData>& cached = csv_files_[path];  // nullptr until read
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(status)) {
+    error("cannot read the table '" + path + "': no such file", named_at);
+    return nullptr;
+  }
+  if (!std::filesystem::is_regular_file(status)) {
+    error("cannot read the table '" + path + "': not a regular file", named_at);
+    return nullptr;
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    error("cannot read the table '" + path + "': it cannot be opened", named_at);
+    return nullptr;
+  }
+  // Read in pieces, to the limit: some files (in /proc) claim a size of zero and never end.
+  std::string text;
+  std::array<char, 1 << 16> buffer{};
+  while (in.read(buffer.data(), buffer.size()) || in.gcount() > 0) {
+    text.append(buffer.data(), static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxFileBytes) {
+      error("cannot read the table '" + path + "': larger than 64 MiB", named_at);
+      return nullptr;
+    }
+  }
+  if (in.bad()) {
+    error("cannot read the table '" + path + "': a read error", named_at);
+    return nullptr;
+  }
+  sources_.add(path, text);
+  std::vector<Diagnostic> found;
+  std::optional<CsvData> data = read_csv(text, path, found);
+  for (Diagnostic& d : found) {
+    d.notes.push_back({Severity::kNote, "in the table of input '" + sig.name + "'", named_at, {}});
+    error(std::move(d.message), std::move(d.location), std::move(d.notes));
+  }
+  if (data) cached = std::make_shared<const CsvData>(std::move(*data));
+  return cached;
+}
+
+void Parser::table_signal(const Node& call, const std::string& file, Signal& sig) {
+  static const std::vector<std::string> keys = {"column", "interpolation", "extrapolate"};
+  sig.kind = Signal::Kind::kTable;
+  const Node& file_node = *call.children[0];
+  const std::string quoted = file_node.string();
+  sig.table_file = quoted.substr(1, quoted.size() - 2);
+  const std::string& name = sig.table_file;
+  const SourceLocation file_at = at(file_node);
+  auto interpolation = TimeTable::Interpolation::kLinear;
+  auto extrapolation = TimeTable::Extrapolation::kError;
+  std::optional<std::string> column_name;
+  std::optional<std::size_t> column_number;
+  SourceLocation column_at;
+  bool ok = true;
+  std::set<std::string> seen;
+  for (std::size_t k = 1; k < call.children.size(); ++k) {
+    const Node& setting = *call.children[k];
+    if (!is<g::table_setting>(setting)) continue;
+    const std::string key = setting.children[0]->string();
+    const Node& v = *setting.children[1];
+    const SourceLocation where = at(setting);
+    const bool quoted_value = is<g::setting_text>(v);
+    std::string word = v.string();
+    word.erase(
+        std::remove_if(word.begin(), word.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+        word.end());
+    if (std::find(keys.begin(), keys.end(), key) == keys.end()) {
+      std::string msg = "table: unknown setting '" + key + "'";
+      if (auto m = suggest(key, keys)) msg += "; did you mean '" + *m + "'?";
+      error(msg + "; settings are: column, interpolation, extrapolate", where);
+      ok = false;
+      continue;
+    }
+    if (!seen.insert(key).second) {
+      error("table: the setting '" + key + "' is given twice", where);
+      ok = false;
+      continue;
+    }
+    if (key == "column") {
+      column_at = where;
+      if (quoted_value) {
+        column_name = word.substr(1, word.size() - 2);
+        continue;
+      }
+      auto [expr, scale] = value(v);
+      std::unordered_map<std::string, double> values;
+      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+      double x = 0.0;
+      try {
+        x = expr.evaluate(values) * scale;
+      } catch (const EvaluationError&) {
+        x = -1.0;  // a name that is not a parameter: said below
+      }
+      if (!(x >= 1.0 && x <= 1e9 && x == std::floor(x))) {
+        error("table column is a quoted header name or a column number (1 is the time), got '" +
+                  word + "'",
+              where);
+        ok = false;
+        continue;
+      }
+      column_number = static_cast<std::size_t>(x);
+    } else if (key == "interpolation") {
+      if (quoted_value || (word != "linear" && word != "hold")) {
+        error("table interpolation is 'linear' (the default) or 'hold', got '" + word + "'", where);
+        ok = false;
+        continue;
+      }
+      interpolation =
+          word == "hold" ? TimeTable::Interpolation::kHold : TimeTable::Interpolation::kLinear;
+    } else {  // extrapolate
+      if (quoted_value || (word != "error" && word != "hold" && word != "linear")) {
+        error("table extrapolate is 'error' (the default), 'hold' or 'linear', got '" + word + "'",
+              where);
+        ok = false;
+        continue;
+      }
+      extrapolation = word == "hold"     ? TimeTable::Extrapolation::kHold
+                      : word == "linear" ? TimeTable::Extrapolation::kLinear
+                                         : TimeTable::Extrapolation::kError;
+    }
+  }
+  if (interpolation == TimeTable::Interpolation::kHold &&
+      extrapolation == TimeTable::Extrapolation::kLinear) {
+    error("table: extrapolate = linear needs interpolation = linear", at(call));
+    ok = false;
+  }
+  // The file, relative to the model file that names it.
+  const std::filesystem::path path = std::filesystem::path(file).parent_path() / name;
+  const std::shared_ptr<const CsvData> data =
+      read_table_file(path.lexically_normal().string(), file_at, sig);
+  if (!data || !ok) return;
+  const std::size_t columns = data->columns.size();
+  if (columns < 2) {
+    error("table '" + name + "' has one column; the first column is the time, the next the values",
+          file_at);
+    return;
+  }
+  if (data->rows < 2) {
+    error("table '" + name + "' has " + std::to_string(data->rows) + " row" +
+              (data->rows == 1 ? "" : "s") + " of data; a table needs at least 2",
+          file_at);
+    return;
+  }
+  std::string names;  // "time, force, torque" or "" without a header
+  for (const std::string& h : data->header) names += (names.empty() ? "" : ", ") + h;
+  std::size_t column = 1;  // 0-based: the first value column
+  if (column_name) {
+    if (data->header.empty()) {
+      error("table '" + name +
+                "' has no header row, so its columns have no names; choose one by number: "
+                "column = 2",
+            column_at);
+      return;
+    }
+    const auto it = std::find(data->header.begin() + 1, data->header.end(), *column_name);
+    if (it == data->header.end()) {
+      std::string msg = *column_name == data->header[0]
+                            ? "table '" + name + "': '" + *column_name +
+                                  "' is the time column; the values are in the columns after it"
+                            : "table '" + name + "' has no column '" + *column_name + "'";
+      const std::vector<std::string> values(data->header.begin() + 1, data->header.end());
+      if (*column_name != data->header[0]) {
+        if (auto m = suggest(*column_name, values)) msg += "; did you mean '" + *m + "'?";
+      }
+      error(msg + " (columns: " + names + ")", column_at);
+      return;
+    }
+    column = static_cast<std::size_t>(it - data->header.begin());
+  } else if (column_number) {
+    if (*column_number == 1 || *column_number > columns) {
+      error("table '" + name + "': column " + std::to_string(*column_number) +
+                (*column_number == 1 ? " is the time" : " does not exist") +
+                "; the values are in columns 2 to " + std::to_string(columns),
+            column_at);
+      return;
+    }
+    column = *column_number - 1;
+  } else if (columns > 2) {
+    const std::string example =
+        data->header.empty() ? "column = 2" : "column = \"" + data->header[1] + "\" or column = 2";
+    error("table '" + name + "' has " + std::to_string(columns - 1) + " value columns" +
+              (names.empty() ? "" : " (" + names.substr(names.find(", ") + 2) + ")") +
+              "; choose one: " + example,
+          at(call));
+    return;
+  }
+  try {
+    sig.table = std::make_shared<const TimeTable>(data->columns[0], data->columns[column],
+                                                  interpolation, extrapolation);
+  } catch (const Error& e) {
+    error(e.what(), at(call));  // read_csv checked the rows: not expected
   }
 }
 
@@ -1528,6 +1806,34 @@ Model Parser::finish() {
       if (mark[sig.name] == 0 && !visit(sig))
         error("input '" + sig.name + "' depends on itself", sig.location);
     }
+    // A hold table jumps: the rate of a signal made from one does not exist.
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kRate) continue;
+      std::vector<std::string> todo{sig.source};
+      std::set<std::string> seen;
+      while (!todo.empty()) {
+        const std::string name = todo.back();
+        todo.pop_back();
+        const auto it = by_signal.find(name);
+        if (!seen.insert(name).second || it == by_signal.end()) continue;
+        const Signal& s = *it->second;
+        if (s.kind == Signal::Kind::kTable && s.table &&
+            s.table->interpolation() == TimeTable::Interpolation::kHold) {
+          error("input '" + sig.name + "': " +
+                    (s.name == sig.source ? "the rate of the table '" + s.name + "'"
+                                          : "the rate of '" + sig.source +
+                                                "' needs the rate of "
+                                                "the table '" +
+                                                s.name + "'") +
+                    ", which holds its values (interpolation = hold) and so jumps; a rate needs "
+                    "interpolation = linear",
+                sig.location);
+          break;
+        }
+        if (s.kind == Signal::Kind::kRate) continue;  // a rate of a rate is refused on its own
+        for (const std::string& n : deps(s)) todo.push_back(n);
+      }
+    }
   }
   // Road settings that are expressions of parameters take the parameters' final values, after
   // --set: `iso8608(speed = speed)` follows `--set speed=80 [km/h]`.
@@ -1560,6 +1866,13 @@ Model Parser::finish() {
               sig.location);
     }
     if (!errors_.empty()) throw ModelError(std::move(errors_));
+  }
+  // Tables that do not extrapolate cover the simulation's span, from 0 to t_end.
+  {
+    std::unordered_map<std::string, double> values;
+    for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+    for (Diagnostic& d : table_span_errors(signals_, values, 0.0, simulation.t_end))
+      error(std::move(d.message), std::move(d.location));
   }
   Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}};
   for (const InitDecl& init : inits_) {
@@ -1642,6 +1955,8 @@ class SignalBank {
     for (const Signal& sig : model.signals) {
       Entry e{sig, std::nullopt, 0.0};
       if (sig.kind == Signal::Kind::kRoad) e.road.emplace(sig.road);
+      if (sig.kind == Signal::Kind::kTable && !sig.table)
+        throw Error("error: input '" + sig.name + "' is a table input without its table");
       signals_.emplace(sig.name, std::move(e));
     }
     // Delays are constants of the parameters (the parser checked): evaluate them once, now that
@@ -1661,6 +1976,7 @@ class SignalBank {
       case Signal::Kind::kRoad: return e.road->height(e.signal.speed * t);
       case Signal::Kind::kDelay: return value(e.signal.source, t - e.delay);
       case Signal::Kind::kRate: return rate(e.signal.source, t);
+      case Signal::Kind::kTable: return e.signal.table->value(t);
     }
     return 0.0;
   }
@@ -1673,6 +1989,7 @@ class SignalBank {
       case Signal::Kind::kDelay: return rate(e.signal.source, t - e.delay);
       case Signal::Kind::kRate:
         throw Error("error: input '" + name + "': the rate of a rate is not available");
+      case Signal::Kind::kTable: return e.signal.table->rate(t);
     }
     return 0.0;
   }
@@ -1746,6 +2063,13 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   return [expressions, bank](double t, std::span<double> u) {
     for (std::size_t j = 0; j < expressions.size(); ++j) u[j] = bank->evaluate(expressions[j], t);
   };
+}
+
+void check_table_spans(const Model& model, double t_start, double t_end) {
+  std::unordered_map<std::string, double> params;
+  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  std::vector<Diagnostic> errors = table_span_errors(model.signals, params, t_start, t_end);
+  if (!errors.empty()) throw ModelError(std::move(errors));
 }
 
 RoadExcitation road_excitation(const Model& model, const EquationSystem& system,

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -16,6 +17,7 @@
 #include "bondgraph/equations.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
+#include "bondgraph/table.hpp"
 
 namespace bondgraph {
 
@@ -50,6 +52,7 @@ struct Signal {
     kRoad,        ///< an ISO 8608 road seen at a speed: `iso8608(class = A, speed = 100 [km/h])`
     kDelay,       ///< another signal delayed: `delay(front, wheelbase / speed)`
     kRate,        ///< the exact time derivative of another signal: `rate(front)`
+    kTable,       ///< a column of a CSV file against its first: `table("road.csv", column = 2)`
   };
   Kind kind = Kind::kExpression;
   std::string name;
@@ -57,6 +60,8 @@ struct Signal {
   std::string source;  ///< kDelay, kRate: the signal delayed or differentiated
   RoadSpec road;       ///< kRoad
   double speed = 0.0;  ///< kRoad [m/s]
+  std::shared_ptr<const TimeTable> table;  ///< kTable
+  std::string table_file;                  ///< kTable: the file as the model names it
   SourceLocation location;
 };
 
@@ -90,6 +95,13 @@ inline constexpr int kFormatVersion = 1;
 /// source's value, with signal names replaced by their expressions, must come down to an
 /// expression of t and the parameters. Throws Error naming a source whose signal is undefined.
 [[nodiscard]] InputFunction signal_inputs(const Model& model, const EquationSystem& system);
+
+/// Every table input that does not extrapolate (`extrapolate = error`, the default) must cover
+/// the times a simulation from `t_start` to `t_end` reads it at: that span, shifted by the
+/// delays through which other inputs read it. Throws ModelError with one diagnostic per table
+/// that does not, located at its `table(...)`. parse_model checks the model's own span, from 0 to
+/// its `t_end` (after --set); call this for another.
+void check_table_spans(const Model& model, double t_start, double t_end);
 
 /// The initial state of `system` from the model's `init` statements (zero elsewhere). Throws
 /// Error naming an `init` whose element has no state (not storage, or in derivative causality).
