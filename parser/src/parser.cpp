@@ -1899,7 +1899,13 @@ Model Parser::finish() {
       error("init '" + init.name + "': " + e.what(), init.location);
     }
   }
+  std::unordered_map<std::string, const OutputDecl*> output_names;
   for (const OutputDecl& o : outputs_) {
+    if (auto [it, fresh] = output_names.emplace(o.name, &o); !fresh) {
+      error("duplicate output '" + o.name + "'", o.location,
+            {{Severity::kNote, "'" + o.name + "' first defined here", it->second->location, {}}});
+      continue;
+    }
     OutputRequest r;
     r.name = o.name;
     const Expr& e = o.expression;
