@@ -18,6 +18,7 @@ add_executable(core_tests
   core/truck_test.cpp
   parser/parser_test.cpp
   parser/table_test.cpp
+  parser/loop_test.cpp
   truck/study_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

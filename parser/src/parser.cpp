@@ -11,6 +11,7 @@
 #include <set>
 #include <span>
 #include <sstream>
+#include <tuple>
 #include <unordered_map>
 
 #include <tao/pegtl/contrib/parse_tree.hpp>
@@ -25,13 +26,13 @@ namespace bondgraph {
 // ---------------------------------------------------------------------------------------------
 // SourceManager
 
-void SourceManager::add(std::string path, std::string text) {
-  files_[std::move(path)] = std::move(text);
+void SourceManager::add(std::string path, std::string text, std::uint32_t first_line) {
+  files_[std::move(path)][std::max<std::uint32_t>(first_line, 1)] = std::move(text);
 }
 
 const std::string* SourceManager::text(const std::string& path) const {
   auto it = files_.find(path);
-  return it == files_.end() ? nullptr : &it->second;
+  return it == files_.end() || it->second.empty() ? nullptr : &it->second.begin()->second;
 }
 
 std::string SourceManager::render(const Diagnostic& d) const {
@@ -39,10 +40,17 @@ std::string SourceManager::render(const Diagnostic& d) const {
   if (!out.empty()) out += ": ";
   out += to_string(d.severity);
   out += ": " + d.message + "\n";
-  if (d.location.known()) {
-    if (const std::string* t = text(d.location.file)) {
+  const auto file = files_.find(d.location.file);
+  // The part of the file that holds the line: the last one that starts at or before it.
+  const auto part = file == files_.end() ? std::map<std::uint32_t, std::string>::const_iterator{}
+                                         : file->second.upper_bound(d.location.line);
+  if (d.location.known() && file != files_.end() && part != file->second.begin()) {
+    const auto& [first_line, text_of_part] = *std::prev(part);
+    const std::string* t = &text_of_part;
+    {
       std::size_t begin = 0;
-      for (std::uint32_t line = 1; line < d.location.line && begin != std::string::npos; ++line) {
+      for (std::uint32_t line = first_line; line < d.location.line && begin != std::string::npos;
+           ++line) {
         begin = t->find('\n', begin);
         if (begin != std::string::npos) ++begin;
       }
@@ -278,10 +286,42 @@ class Parser {
     std::vector<SubmodelLine> lines;
     SourceLocation location;
   };
-  bool submodel_line(std::string_view text, const std::string& file, int line);
+  // `for VAR = FIRST .. LAST` ... `end`: the body's lines, replayed once for each value with the
+  // variable replaced by the number and each `{EXPR}` in a name by its whole-number value, in a
+  // virtual file FILE[VAR=VALUE] per iteration so that diagnostics show the expanded line.
+  struct Loop {
+    std::string var;
+    std::string first, last;  // the bounds' texts
+    std::uint32_t first_column = 0, last_column = 0;
+    SourceLocation location;
+    bool valid = true;  // a header with errors: the body is skipped
+    std::vector<SubmodelLine> lines;
+  };
+  // One sequence of lines: a file, an instance's body, a loop's iteration. A submodel definition
+  // or a loop body is recorded until its `end`.
+  struct Stream {
+    std::string file;
+    bool header_seen = true;
+    bool in_loop = false;  // a loop's iteration: its `{EXPR}` are read already
+    std::vector<std::pair<std::string, SourceLocation>> loop_vars;  // of the loops around
+    std::optional<Submodel> submodel;
+    std::optional<Loop> loop;
+    int nesting = 0;  // for ... end inside the block recorded
+  };
+  void process_line(Stream& s, std::string_view text, int line, int depth);
+  void close_stream(Stream& s);
+  void open_submodel(Stream& s, std::string_view text, std::string_view rest, int line);
+  void open_loop(Stream& s, std::string_view text, std::string_view rest, int line);
+  void expand_loop(const Loop& loop, const Stream& s, int depth);
+  std::optional<std::string> interpolate(std::string_view text, const std::string& file, int line);
+  std::optional<double> declared_constant(const std::string& name);
+  std::optional<double> constant_expression(std::string_view text, const std::string& file,
+                                            int line, std::uint32_t column,
+                                            const std::string& what);
+  void spend_expansion(std::size_t lines, const SourceLocation& where);
+  std::optional<std::pair<Expr, double>> early_override(const std::string& name);
   void instantiate(const std::string& text, const std::string& file, int line, int depth);
   std::map<std::string, Submodel> submodels_;
-  std::optional<Submodel> open_submodel_;
   std::map<std::string, std::map<std::string, std::string>>
       instance_ports_;  // instance → port → element
   std::map<std::string, SourceLocation> instances_;
@@ -365,7 +405,9 @@ void Parser::missing_format(const std::string& file, int line, std::string_view 
 void Parser::parse_file(const std::string& text, const std::string& file) {
   sources_.add(file, text);
   include_stack_.push_back(file);
-  bool header_seen = false;
+  Stream stream;
+  stream.file = file;
+  stream.header_seen = false;
   bool first_statement = true;
   std::size_t begin = 0;
   int line = 1;
@@ -373,20 +415,19 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
     std::size_t end = text.find('\n', begin);
     if (end == std::string::npos) end = text.size();
     const std::string_view this_line(text.data() + begin, end - begin);
-    if (first_statement || !submodel_line(this_line, file, line)) {
-      if (!parse_line(this_line, file, begin, line, first_statement, header_seen)) {
+    if (first_statement) {
+      if (!parse_line(this_line, file, begin, line, first_statement, stream.header_seen)) {
         include_stack_.pop_back();
         return;  // not our format: reading on would only produce noise
       }
+    } else {
+      process_line(stream, this_line, line, 0);
     }
     if (end == text.size()) break;
     begin = end + 1;
     ++line;
   }
-  if (open_submodel_) {
-    error("submodel '" + open_submodel_->name + "' has no 'end'", open_submodel_->location);
-    open_submodel_.reset();
-  }
+  close_stream(stream);
   if (first_statement) {
     error(
         "empty model: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'",
@@ -491,6 +532,10 @@ const std::set<std::string> kElementKinds = {"Se", "Sf",  "MSe", "MSf", "I", "C"
 struct LocalNames {
   std::set<std::string> names;
   std::vector<std::string> nested_prefixes;  // "inner_" for each nested instance
+  // Names written with `{EXPR}` inside a loop of the body: the word before the first '{' of
+  // each ("m" for m{n}), and the whole pattern ("m{n}") for ports.
+  std::set<std::string> stems;
+  std::vector<std::string> patterns;
   [[nodiscard]] bool contains(const std::string& word) const {
     if (names.count(word) != 0) return true;
     return std::any_of(nested_prefixes.begin(), nested_prefixes.end(), [&](const std::string& p) {
@@ -498,6 +543,27 @@ struct LocalNames {
     });
   }
 };
+
+// Whether `name` is what the pattern `m{n}` (or `a{i}b{j}`) gives for some whole numbers.
+bool matches_pattern(std::string_view name, std::string_view pattern) {
+  std::size_t i = 0;
+  std::size_t j = 0;
+  while (i < pattern.size()) {
+    if (pattern[i] == '{') {
+      const std::size_t close = pattern.find('}', i);
+      if (close == std::string_view::npos) return false;
+      const std::size_t digits_start = j;
+      while (j < name.size() && std::isdigit(static_cast<unsigned char>(name[j])) != 0) ++j;
+      if (j == digits_start) return false;
+      i = close + 1;
+    } else {
+      if (j >= name.size() || name[j] != pattern[i]) return false;
+      ++i;
+      ++j;
+    }
+  }
+  return j == name.size();
+}
 
 // Every identifier of `line` that is local gets `prefix`, outside comments, strings, unit
 // brackets and after a '.' (ports, dotted output names).
@@ -537,11 +603,18 @@ std::string rename_locals(std::string_view line, const LocalNames& local,
       std::size_t j = i;
       while (j < line.size() && is_ident(line[j])) ++j;
       const std::string word(line.substr(i, j - i));
-      const bool after_dot = i > 0 && line[i - 1] == '.';
-      const bool rename = local.contains(word);
+      // The rest of a name with `{EXPR}` in it (the "b" of a{n}b) is not a name of its own.
+      const bool after_dot = i > 0 && (line[i - 1] == '.' || line[i - 1] == '}');
+      const bool stem = j < line.size() && line[j] == '{';
+      const bool rename = stem ? local.stems.count(word) != 0 : local.contains(word);
+      const bool from_loop =
+          !stem && !rename &&
+          std::any_of(local.patterns.begin(), local.patterns.end(),
+                      [&](const std::string& pattern) { return matches_pattern(word, pattern); });
       const bool law_variable =
           law_start != std::string_view::npos && i > law_start && kLawVariables.count(word) != 0;
-      if (bracket == 0 && !after_dot && rename && kUnrenamed.count(word) == 0 && !law_variable)
+      if (bracket == 0 && !after_dot && (rename || from_loop) && kUnrenamed.count(word) == 0 &&
+          !law_variable)
         out += prefix;
       out += word;
       i = j;
@@ -553,80 +626,560 @@ std::string rename_locals(std::string_view line, const LocalNames& local,
   return out;
 }
 
+// "name rest": the leading name, with the `{EXPR}` parts of a loop's names (m{n+1}_x).
+std::pair<std::string, std::string_view> leading_name(std::string_view s) {
+  std::size_t i = 0;
+  while (i < s.size()) {
+    if (is_ident(s[i])) {
+      ++i;
+    } else if (s[i] == '{' && i > 0) {
+      const std::size_t close = s.find('}', i);
+      if (close == std::string_view::npos) break;
+      i = close + 1;
+    } else {
+      break;
+    }
+  }
+  return {std::string(s.substr(0, i)), trim(s.substr(i))};
+}
+
+// Words a loop variable cannot be: they would be replaced where they mean something else.
+const std::set<std::string> kStatementWords = {
+    "bondgraph", "include",  "param",    "bond",     "hint", "output", "input",
+    "init",      "simulate", "submodel", "instance", "port", "end",    "for",
+    "fixed",     "table",    "iso8608",  "delay",    "rate"};
+
+// `line` with every use of the loop variable `var` replaced by `value`: outside comments,
+// strings and unit brackets, not after a '.', not in a name written with `{}` (the m of m{n}),
+// and not as the variable of a nested loop's header (which is an error of its own).
+std::string substitute_variable(std::string_view line, const std::string& var,
+                                const std::string& value) {
+  std::string out;
+  out.reserve(line.size() + 8);
+  int bracket = 0;
+  bool in_string = false;
+  std::size_t skip_at = std::string_view::npos;  // the variable of `for VAR = ...`
+  {
+    const std::string_view code = trim(line);
+    if (leading_word(code).first == "for") {
+      const std::string_view after = leading_word(code).second;
+      skip_at = static_cast<std::size_t>(after.data() - line.data());
+    }
+  }
+  std::size_t i = 0;
+  while (i < line.size()) {
+    const char c = line[i];
+    if (in_string) {
+      out += c;
+      in_string = c != '"';
+      ++i;
+    } else if (c == '"') {
+      in_string = true;
+      out += c;
+      ++i;
+    } else if (c == '#') {
+      out.append(line.substr(i));
+      break;
+    } else if (c == '[' || c == ']') {
+      bracket += c == '[' ? 1 : -1;
+      out += c;
+      ++i;
+    } else if (is_ident_start(c) && (i == 0 || !is_ident(line[i - 1]))) {
+      std::size_t j = i;
+      while (j < line.size() && is_ident(line[j])) ++j;
+      const std::string_view word = line.substr(i, j - i);
+      const bool part_of_name = (i > 0 && (line[i - 1] == '.' || line[i - 1] == '}')) ||
+                                (j < line.size() && line[j] == '{');
+      if (word == var && bracket == 0 && !part_of_name && i != skip_at) {
+        out += value;
+      } else {
+        out += word;
+      }
+      i = j;
+    } else {
+      out += c;
+      ++i;
+    }
+  }
+  return out;
+}
+
+// The arithmetic of `{EXPR}` in a name: numbers, names (`lookup`), + - * / ^, parentheses.
+// Throws std::string, the message, on a mistake.
+class NameArithmetic {
+ public:
+  NameArithmetic(std::string_view text,
+                 const std::function<std::optional<double>(const std::string&)>& lookup)
+      : text_(text), lookup_(lookup) {}
+  double run() {
+    const double v = sum();
+    skip();
+    if (pos_ != text_.size()) throw "unexpected '" + std::string(text_.substr(pos_, 1)) + "'";
+    return v;
+  }
+
+ private:
+  void skip() {
+    while (pos_ < text_.size() && (text_[pos_] == ' ' || text_[pos_] == '\t')) ++pos_;
+  }
+  bool take(char c) {
+    skip();
+    if (pos_ < text_.size() && text_[pos_] == c) {
+      ++pos_;
+      return true;
+    }
+    return false;
+  }
+  double sum() {
+    double v = product();
+    while (true) {
+      if (take('+')) {
+        v += product();
+      } else if (take('-')) {
+        v -= product();
+      } else {
+        return v;
+      }
+    }
+  }
+  double product() {
+    double v = unary();
+    while (true) {
+      if (take('*')) {
+        v *= unary();
+      } else if (take('/')) {
+        v /= unary();
+      } else {
+        return v;
+      }
+    }
+  }
+  double unary() {
+    if (++depth_ > 50) throw std::string("nested too deeply");
+    double v = 0.0;
+    if (take('-')) {
+      v = -unary();
+    } else if (take('+')) {
+      v = unary();
+    } else {
+      v = operand();
+      if (take('^')) v = std::pow(v, unary());
+    }
+    --depth_;
+    return v;
+  }
+  double operand() {
+    skip();
+    if (take('(')) {
+      const double v = sum();
+      if (!take(')')) throw std::string("expected ')'");
+      return v;
+    }
+    const std::size_t start = pos_;
+    if (pos_ < text_.size() && is_ident_start(text_[pos_])) {
+      while (pos_ < text_.size() && is_ident(text_[pos_])) ++pos_;
+      const std::string name(text_.substr(start, pos_ - start));
+      if (const auto v = lookup_(name)) return *v;
+      throw "'" + name + "' is not a loop variable or a parameter declared before this line";
+    }
+    while (pos_ < text_.size() &&
+           (std::isdigit(static_cast<unsigned char>(text_[pos_])) != 0 || text_[pos_] == '.'))
+      ++pos_;
+    if (pos_ == start) throw std::string("expected a number, a name or '('");
+    const auto v = to_double(std::string(text_.substr(start, pos_ - start)));
+    if (!v) throw "'" + std::string(text_.substr(start, pos_ - start)) + "' is not a number";
+    return *v;
+  }
+
+  std::string_view text_;
+  const std::function<std::optional<double>(const std::string&)>& lookup_;
+  std::size_t pos_ = 0;
+  int depth_ = 0;
+};
+
 }  // namespace
 
-// Handles submodel definitions and instances; false for any other line.
-bool Parser::submodel_line(std::string_view text, const std::string& file, int line) {
+// Every line of a file, an instance's body or a loop's iteration comes through here: submodel
+// definitions and loop bodies are recorded until their `end`, instances and loops expanded, the
+// other statements parsed.
+void Parser::process_line(Stream& s, std::string_view text, int line, int depth) {
   const std::string_view code = code_of(text);
   const auto [word, rest] = leading_word(code);
+  const SourceLocation where{s.file, static_cast<std::uint32_t>(line),
+                             static_cast<std::uint32_t>(code.data() - text.data() + 1)};
+  const bool end = word == "end" && rest.empty();
+  if (s.submodel || s.loop) {
+    // Recording a block; `for` ... `end` inside it are the block's own lines.
+    const std::string what = s.submodel ? "a submodel" : "a for loop";
+    if (word == "for") {
+      ++s.nesting;
+    } else if (end && s.nesting > 0) {
+      --s.nesting;
+    } else if (end) {
+      if (s.submodel) {
+        submodels_[s.submodel->name] = std::move(*s.submodel);
+        s.submodel.reset();
+      } else {
+        const Loop loop = std::move(*s.loop);
+        s.loop.reset();
+        expand_loop(loop, s, depth);
+      }
+      return;
+    } else if (word == "submodel") {
+      error(s.submodel ? "a submodel cannot be defined inside another; close '" + s.submodel->name +
+                             "' with 'end' first"
+                       : std::string("a submodel cannot be defined inside a for loop"),
+            where);
+      return;
+    } else if (word == "include") {
+      error("'include' inside " + what + " is not allowed", where);
+      return;
+    }
+    auto& lines = s.submodel ? s.submodel->lines : s.loop->lines;
+    lines.push_back({std::string(text), line});
+    return;
+  }
+  if (word == "submodel") {
+    open_submodel(s, text, rest, line);
+    return;
+  }
+  if (word == "for") {
+    open_loop(s, text, rest, line);
+    return;
+  }
+  if (end) {
+    error("'end' without a submodel or a for loop", where);
+    return;
+  }
+  if (!s.in_loop) {
+    // `{EXPR}` outside a loop would be a syntax error far from its cause: say what it is.
+    bool in_string = false;
+    for (std::size_t i = 0; i < code.size(); ++i) {
+      in_string = code[i] == '"' ? !in_string : in_string;
+      if (code[i] == '{' && !in_string) {
+        error("'{...}' in a name is read only inside a for loop",
+              {s.file, static_cast<std::uint32_t>(line),
+               static_cast<std::uint32_t>(code.data() - text.data() + 1 + i)});
+        return;
+      }
+    }
+  }
+  if (word == "instance") {
+    instantiate(std::string(text), s.file, line, depth);
+    return;
+  }
+  bool first = false;
+  parse_line(text, s.file, 0, line, first, s.header_seen);
+}
+
+void Parser::close_stream(Stream& s) {
+  if (s.submodel) error("submodel '" + s.submodel->name + "' has no 'end'", s.submodel->location);
+  if (s.loop) error("for loop '" + s.loop->var + "' has no 'end'", s.loop->location);
+  s.submodel.reset();
+  s.loop.reset();
+}
+
+void Parser::open_submodel(Stream& s, std::string_view text, std::string_view rest, int line) {
+  // submodel NAME(P, Q = default, ...)
+  const std::string_view code = code_of(text);
+  const SourceLocation where{s.file, static_cast<std::uint32_t>(line),
+                             static_cast<std::uint32_t>(code.data() - text.data() + 1)};
+  const auto [name, after] = leading_word(rest);
+  Submodel sub;
+  sub.name = name;
+  sub.location = where;
+  if (name.empty() || !is_ident_start(name[0])) {
+    error("expected a submodel name: submodel NAME(PARAM, PARAM = DEFAULT)", where);
+    return;
+  }
+  if (!after.empty()) {
+    if (after.front() != '(' || after.back() != ')') {
+      error("expected the parameters in parentheses after the submodel name", where);
+      return;
+    }
+    for (const std::string& p : split_top_level(after.substr(1, after.size() - 2))) {
+      const auto eq = p.find('=');
+      const std::string pname(trim(std::string_view(p).substr(0, eq)));
+      if (pname.empty() || !is_ident_start(pname[0]) ||
+          !std::all_of(pname.begin(), pname.end(), is_ident)) {
+        error("submodel '" + name + "': '" + p + "' is not a parameter (NAME or NAME = DEFAULT)",
+              where);
+        continue;
+      }
+      sub.params.emplace_back(pname, eq == std::string::npos
+                                         ? ""
+                                         : std::string(trim(std::string_view(p).substr(eq + 1))));
+    }
+  }
+  if (submodels_.count(name) != 0) {
+    error(
+        "duplicate submodel '" + name + "'", where,
+        {{Severity::kNote, "'" + name + "' first defined here", submodels_.at(name).location, {}}});
+  }
+  s.submodel = std::move(sub);
+  s.nesting = 0;
+}
+
+void Parser::open_loop(Stream& s, std::string_view text, std::string_view rest, int line) {
+  // for VAR = FIRST .. LAST
+  const std::string_view code = code_of(text);
   const auto column = [&](std::string_view part) {
     return static_cast<std::uint32_t>(part.data() - text.data() + 1);
   };
-  if (open_submodel_) {
-    if (word == "end" && rest.empty()) {
-      submodels_[open_submodel_->name] = std::move(*open_submodel_);
-      open_submodel_.reset();
-    } else if (word == "submodel") {
-      error("a submodel cannot be defined inside another; close '" + open_submodel_->name +
-                "' with 'end' first",
-            {file, static_cast<std::uint32_t>(line), column(code)});
-    } else if (word == "include") {
-      error("'include' inside a submodel is not allowed",
-            {file, static_cast<std::uint32_t>(line), column(code)});
+  Loop loop;
+  loop.location = {s.file, static_cast<std::uint32_t>(line), column(code)};
+  const auto [var, after_var] = leading_word(rest);
+  loop.var = var;
+  const std::size_t dots = after_var.find("..");
+  if (var.empty() || !is_ident_start(var[0]) || after_var.empty() || after_var.front() != '=' ||
+      dots == std::string_view::npos) {
+    error("expected 'for NAME = FIRST .. LAST'", loop.location);
+    loop.valid = false;
+  } else {
+    const std::string_view first = trim(after_var.substr(1, dots - 1));
+    const std::string_view last = trim(after_var.substr(dots + 2));
+    loop.first = std::string(first);
+    loop.last = std::string(last);
+    loop.first_column = first.empty() ? column(after_var) : column(first);
+    loop.last_column = last.empty() ? column(after_var.substr(dots)) : column(last);
+    const SourceLocation var_at{s.file, static_cast<std::uint32_t>(line), column(rest)};
+    std::vector<Diagnostic> notes;
+    std::string problem;
+    if (kUnrenamed.count(var) != 0 || kLawVariables.count(var) != 0 ||
+        kStatementWords.count(var) != 0 || kElementKinds.count(var) != 0) {
+      problem = "'" + var + "' is a word of the language";
+    } else if (const auto p = param_index_.find(var); p != param_index_.end()) {
+      problem = "'" + var + "' is a parameter";
+      notes.push_back(
+          {Severity::kNote, "'" + var + "' is declared here", params_[p->second].location, {}});
     } else {
-      open_submodel_->lines.push_back({std::string(text), line});
-    }
-    return true;
-  }
-  if (word == "submodel") {
-    // submodel NAME(P, Q = default, ...)
-    const SourceLocation where{file, static_cast<std::uint32_t>(line), column(code)};
-    const auto [name, after] = leading_word(rest);
-    Submodel sub;
-    sub.name = name;
-    sub.location = where;
-    if (name.empty() || !is_ident_start(name[0])) {
-      error("expected a submodel name: submodel NAME(PARAM, PARAM = DEFAULT)", where);
-      return true;
-    }
-    if (!after.empty()) {
-      if (after.front() != '(' || after.back() != ')') {
-        error("expected the parameters in parentheses after the submodel name", where);
-        return true;
+      for (const auto& [outer, at_outer] : s.loop_vars) {
+        if (outer != var) continue;
+        problem = "'" + var + "' is the variable of an enclosing loop";
+        notes.push_back({Severity::kNote, "the enclosing loop", at_outer, {}});
       }
-      for (const std::string& p : split_top_level(after.substr(1, after.size() - 2))) {
-        const auto eq = p.find('=');
-        const std::string pname(trim(std::string_view(p).substr(0, eq)));
-        if (pname.empty() || !is_ident_start(pname[0]) ||
-            !std::all_of(pname.begin(), pname.end(), is_ident)) {
-          error("submodel '" + name + "': '" + p + "' is not a parameter (NAME or NAME = DEFAULT)",
-                where);
-          continue;
+    }
+    if (!problem.empty()) {
+      error("loop variable '" + var + "': " + problem + "; choose another name", var_at,
+            std::move(notes));
+      loop.valid = false;
+    }
+  }
+  s.loop = std::move(loop);
+  s.nesting = 0;
+}
+
+std::optional<double> Parser::declared_constant(const std::string& name) {
+  const auto it = param_index_.find(name);
+  if (it == param_index_.end()) return std::nullopt;
+  // Only with every parameter it depends on declared already: a later one is not known yet.
+  std::vector<std::size_t> todo{it->second};
+  std::set<std::size_t> seen;
+  while (!todo.empty()) {
+    const std::size_t k = todo.back();
+    todo.pop_back();
+    if (!seen.insert(k).second || params_[k].value) continue;
+    for (const std::string& n : params_[k].expression.symbols()) {
+      const auto j = param_index_.find(n);
+      if (j == param_index_.end()) return std::nullopt;
+      todo.push_back(j->second);
+    }
+  }
+  return parameter_value(params_[it->second]);
+}
+
+std::optional<double> Parser::constant_expression(std::string_view text, const std::string& file,
+                                                  int line, std::uint32_t column,
+                                                  const std::string& what) {
+  const SourceLocation where{file, static_cast<std::uint32_t>(line), column};
+  tao::pegtl::memory_input<> in(text.data(), text.data() + text.size(), file, 0,
+                                static_cast<std::size_t>(line), column);
+  std::unique_ptr<Node> root;
+  try {
+    g::nesting depth;
+    root = tao::pegtl::parse_tree::parse<tao::pegtl::seq<g::expression, tao::pegtl::eof>,
+                                         g::selector, tao::pegtl::nothing, g::control>(in, depth);
+  } catch (const tao::pegtl::parse_error& pe) {
+    const auto& pos = pe.positions().front();
+    error(what + ": " + std::string(pe.message()),
+          {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
+    return std::nullopt;
+  }
+  if (!root || root->children.empty()) {
+    error(what + ": expected an expression of parameters", where);
+    return std::nullopt;
+  }
+  const std::size_t errors_before = errors_.size();
+  const Expr e = expression(*root->children.front());
+  if (errors_.size() != errors_before) return std::nullopt;
+  try {
+    return e.evaluate([&](const std::string& name) {
+      if (const auto v = declared_constant(name)) return *v;
+      throw EvaluationError("'" + name + "' is not a parameter declared before this line");
+    });
+  } catch (const EvaluationError& ex) {
+    error(what + ": " + ex.what(), where);
+    return std::nullopt;
+  }
+}
+
+std::optional<std::pair<Expr, double>> Parser::early_override(const std::string& name) {
+  std::optional<std::pair<Expr, double>> found;
+  for (const auto& [key, text] : options_.overrides) {  // the last one wins, as in finish()
+    if (key != name) continue;
+    const std::string line = "param " + key + " = " + text;
+    tao::pegtl::memory_input<> in(line, "--set");
+    try {
+      g::nesting depth;
+      const auto root =
+          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+              in, depth);
+      if (!root || root->children.empty() || !is<g::param_stmt>(*root->children[0])) continue;
+      const std::size_t errors_before = errors_.size();
+      auto v = value(*root->children[0]->children[1]);
+      if (errors_.size() != errors_before) {
+        errors_.resize(errors_before);  // finish() reports them
+        continue;
+      }
+      found = std::move(v);
+    } catch (const tao::pegtl::parse_error&) {
+      continue;  // finish() reports it
+    }
+  }
+  return found;
+}
+
+// Instances and loops multiply: a budget on the lines they expand to keeps every input bounded.
+void Parser::spend_expansion(std::size_t lines, const SourceLocation& where) {
+  expanded_lines_ += lines;
+  if (expanded_lines_ <= kMaxExpandedLines && instances_.size() <= kMaxInstances) return;
+  if (!expansion_exhausted_) {
+    error("instances and loops expand to more than " + std::to_string(kMaxExpandedLines) +
+              " lines or " + std::to_string(kMaxInstances) +
+              " instances; a model this large is more likely a mistake in nesting",
+          where);
+  }
+  expansion_exhausted_ = true;
+  // Stop here: what is not expanded would only add errors about its missing names.
+  throw ModelError(std::move(errors_));
+}
+
+std::optional<std::string> Parser::interpolate(std::string_view text, const std::string& file,
+                                               int line) {
+  std::string out;
+  bool in_string = false;
+  const auto lookup = [this](const std::string& name) { return declared_constant(name); };
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '"') in_string = !in_string;
+    if (c == '#' && !in_string) {
+      out.append(text.substr(i));
+      break;
+    }
+    if (c != '{' || in_string) {
+      out += c;
+      continue;
+    }
+    const SourceLocation where{file, static_cast<std::uint32_t>(line),
+                               static_cast<std::uint32_t>(i + 1)};
+    const std::size_t close = text.find_first_of("{}", i + 1);
+    if (close == std::string_view::npos || text[close] != '}') {
+      error("'{' in a name needs its '}'", where);
+      return std::nullopt;
+    }
+    const std::string_view inside = text.substr(i + 1, close - i - 1);
+    double v = 0.0;
+    try {
+      v = NameArithmetic(inside, lookup).run();
+    } catch (const std::string& message) {
+      error("{" + std::string(inside) + "}: " + message, where);
+      return std::nullopt;
+    }
+    if (!(v >= 0.0 && v < 1e15) || v != std::floor(v)) {
+      error("{" + std::string(inside) + "} is " + format_number(v) +
+                "; a name takes whole numbers from 0",
+            where);
+      return std::nullopt;
+    }
+    out += std::to_string(static_cast<long long>(v));
+    i = close;
+  }
+  return out;
+}
+
+void Parser::expand_loop(const Loop& loop, const Stream& s, int depth) {
+  if (!loop.valid) return;
+  if (s.loop_vars.size() >= 16) {
+    error("for loops nested more than 16 deep", loop.location);
+    return;
+  }
+  const std::string what = "for " + loop.var;
+  const int line = static_cast<int>(loop.location.line);
+  const auto first = constant_expression(loop.first, s.file, line, loop.first_column, what);
+  const auto last = constant_expression(loop.last, s.file, line, loop.last_column, what);
+  if (!first || !last) return;
+  for (const auto& [bound, column] :
+       {std::pair{*first, loop.first_column}, {*last, loop.last_column}}) {
+    if (bound != std::floor(bound) || std::abs(bound) > 1e9) {
+      error("for " + loop.var + ": the bound " + format_number(bound) +
+                (std::abs(bound) > 1e9 ? " is out of range (at most 10^9 in size)"
+                                       : " is not a whole number"),
+            {s.file, static_cast<std::uint32_t>(line), column});
+      return;
+    }
+  }
+  const auto from = static_cast<long long>(*first);
+  const auto to = static_cast<long long>(*last);
+  if (to < from) return;  // an empty range: no iteration
+  const auto count = static_cast<std::size_t>(to - from + 1);
+  const std::size_t per_iteration = std::max<std::size_t>(loop.lines.size(), 1);
+  if (count > kMaxExpandedLines / per_iteration) {
+    error("for " + loop.var + " = " + std::to_string(from) + " .. " + std::to_string(to) + ": " +
+              std::to_string(count) + " iterations of " + std::to_string(loop.lines.size()) +
+              " lines are more than the " + std::to_string(kMaxExpandedLines) +
+              " lines a model may expand to",
+          loop.location);
+    throw ModelError(std::move(errors_));
+  }
+  auto vars = s.loop_vars;
+  vars.emplace_back(loop.var, loop.location);
+  for (long long v = from; v <= to; ++v) {
+    spend_expansion(per_iteration, loop.location);
+    const std::string value = v < 0 ? "(" + std::to_string(v) + ")" : std::to_string(v);
+    Stream iteration;
+    iteration.file = s.file + "[" + loop.var + "=" + std::to_string(v) + "]";
+    iteration.in_loop = true;
+    iteration.loop_vars = vars;
+    // The body with the variable replaced; its own statements' `{EXPR}` read now, those of the
+    // loops inside it when they expand.
+    std::vector<std::pair<int, std::string>> lines;
+    std::vector<bool> parse;
+    int nesting = 0;
+    for (const SubmodelLine& l : loop.lines) {
+      std::string t = substitute_variable(l.text, loop.var, value);
+      const auto [w, rest] = leading_word(code_of(t));
+      bool ok = true;
+      if (nesting == 0 && w != "for") {
+        if (auto e = interpolate(t, iteration.file, l.line)) {
+          t = std::move(*e);
+        } else {
+          ok = false;
         }
-        sub.params.emplace_back(pname, eq == std::string::npos
-                                           ? ""
-                                           : std::string(trim(std::string_view(p).substr(eq + 1))));
       }
+      if (w == "for") ++nesting;
+      if (w == "end" && rest.empty() && nesting > 0) --nesting;
+      lines.emplace_back(l.line, std::move(t));
+      parse.push_back(ok);
     }
-    if (submodels_.count(name) != 0) {
-      error("duplicate submodel '" + name + "'", where,
-            {{Severity::kNote,
-              "'" + name + "' first defined here",
-              submodels_.at(name).location,
-              {}}});
+    std::string text;
+    for (const auto& [n, t] : lines) text += t + "\n";
+    sources_.add(iteration.file, std::move(text),
+                 lines.empty() ? 1U : static_cast<std::uint32_t>(lines.front().first));
+    for (std::size_t k = 0; k < lines.size(); ++k) {
+      if (parse[k]) process_line(iteration, lines[k].second, lines[k].first, depth);
     }
-    open_submodel_ = std::move(sub);
-    return true;
+    close_stream(iteration);
   }
-  if (word == "instance") {
-    instantiate(std::string(text), file, line, 0);
-    return true;
-  }
-  if (word == "end" && rest.empty()) {
-    error("'end' without a submodel", {file, static_cast<std::uint32_t>(line), column(code)});
-    return true;
-  }
-  return false;
 }
 
 void Parser::instantiate(const std::string& text, const std::string& file, int line, int depth) {
@@ -662,18 +1215,7 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     return;
   }
   const Submodel& sub = it->second;
-  expanded_lines_ += sub.lines.size() + sub.params.size();
-  if (expanded_lines_ > kMaxExpandedLines || instances_.size() > kMaxInstances) {
-    if (!expansion_exhausted_) {
-      error("instances expand to more than " + std::to_string(kMaxExpandedLines) + " lines or " +
-                std::to_string(kMaxInstances) +
-                " instances; a model this large is more likely a mistake in nesting",
-            where);
-    }
-    expansion_exhausted_ = true;
-    // Stop here: the instances not expanded would only add errors about their missing names.
-    throw ModelError(std::move(errors_));
-  }
+  spend_expansion(sub.lines.size() + sub.params.size(), where);
   std::map<std::string, std::string> args;
   if (!call.empty()) {
     if (call.front() != '(' || call.back() != ')') {
@@ -704,17 +1246,24 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
   // The local names: parameters, and every name the body declares.
   LocalNames local;
   for (const auto& [p, unused] : sub.params) local.names.insert(p);
+  const auto declare = [&local](const std::string& declared, bool nested) {
+    if (const std::size_t brace = declared.find('{'); brace != std::string::npos) {
+      local.stems.insert(declared.substr(0, brace));  // m{n}, written in a loop of the body
+      local.patterns.push_back(declared);
+      return;
+    }
+    local.names.insert(declared);
+    if (nested) local.nested_prefixes.push_back(declared + "_");
+  };
   for (const SubmodelLine& l : sub.lines) {
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
     if (w == "param" || w == "input" || w == "instance" || kElementKinds.count(w) != 0) {
-      const std::string declared = leading_word(rest_of_line).first;
+      const std::string declared = leading_name(rest_of_line).first;
       if (declared.empty()) continue;  // not a name: the statement's own error will say so
-      local.names.insert(declared);
-      if (w == "instance") local.nested_prefixes.push_back(declared + "_");
+      declare(declared, w == "instance");
     } else if (w == "bond") {
-      const auto [maybe_name, after] = leading_word(rest_of_line);
-      if (!after.empty() && after.front() == ':' && !maybe_name.empty())
-        local.names.insert(maybe_name);
+      const auto [maybe_name, after] = leading_name(rest_of_line);
+      if (!after.empty() && after.front() == ':' && !maybe_name.empty()) declare(maybe_name, false);
     }
   }
   const std::string prefix = instance + "_";
@@ -739,7 +1288,10 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     const auto [w, rest_of_line] = leading_word(code_of(l.text));
     if (w == "port") {
       for (const std::string& port : split_top_level(rest_of_line)) {
-        if (local.names.count(port) == 0) {
+        const bool from_loop =
+            std::any_of(local.patterns.begin(), local.patterns.end(),
+                        [&](const std::string& pattern) { return matches_pattern(port, pattern); });
+        if (local.names.count(port) == 0 && !from_loop) {
           error("submodel '" + sub_name + "': port '" + port + "' is not one of its elements",
                 {sub.location.file, static_cast<std::uint32_t>(l.line), 1});
           continue;
@@ -754,8 +1306,8 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
       // the inner submodel and its submodel name is global.
       const std::string_view code_line = code_of(l.text);
       const auto [kw, after_kw] = leading_word(code_line);
-      const auto [inner, after_inner] = leading_word(after_kw);
-      std::string rebuilt = "instance " + prefix + inner + " ";
+      const auto [inner, after_inner] = leading_name(after_kw);
+      std::string rebuilt = "instance " + rename_locals(inner, local, prefix) + " ";
       const std::string_view rhs = after_inner;  // "= SUB(args)"
       const std::size_t open = rhs.find('(');
       if (open == std::string_view::npos || rhs.back() != ')') {
@@ -796,7 +1348,7 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     expanded.emplace_back(l.line, renamed);
   }
   std::string virtual_text;
-  int at_line = 1;
+  int at_line = expanded.empty() ? 1 : expanded.front().first;
   for (const auto& [n, t] : expanded) {
     while (at_line < n) {
       virtual_text += "\n";
@@ -805,7 +1357,8 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
     virtual_text += t + "\n";
     ++at_line;
   }
-  sources_.add(virtual_file, virtual_text);
+  sources_.add(virtual_file, virtual_text,
+               expanded.empty() ? 1U : static_cast<std::uint32_t>(expanded.front().first));
   bool first = false;
   bool header = true;
   const std::string parameter_file = virtual_file + "(parameters)";
@@ -815,14 +1368,10 @@ void Parser::instantiate(const std::string& text, const std::string& file, int l
   for (std::size_t i = 0; i < parameters.size(); ++i) {
     parse_line(parameters[i], parameter_file, 0, static_cast<int>(i + 1), first, header);
   }
-  for (const auto& [n, t] : expanded) {
-    const std::string_view c = code_of(t);
-    if (leading_word(c).first == "instance") {
-      instantiate(t, virtual_file, n, depth + 1);
-      continue;
-    }
-    parse_line(t, virtual_file, 0, n, first, header);
-  }
+  Stream body;
+  body.file = virtual_file;
+  for (const auto& [n, t] : expanded) process_line(body, t, n, depth + 1);
+  close_stream(body);
 }
 
 void Parser::statement(const Node& st, const std::string& file, bool& header_seen) {
@@ -880,6 +1429,9 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       error("'pi' is a built-in constant and cannot be redefined", at(*c[0]));
       return;
     }
+    // A --set override takes effect at once, so that a loop's bounds follow it (finish()
+    // applies it again, reporting its mistakes).
+    if (const auto o = early_override(c[0]->string())) std::tie(expr, scale) = *o;
     param_index_.emplace(c[0]->string(), params_.size());  // the first declaration wins
     params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false});
     return;
@@ -1789,17 +2341,35 @@ Model Parser::finish() {
       }
     }
     // Cycles: depth-first over the signal references.
+    // An explicit stack: a loop can write a chain of inputs far longer than the call stack.
     std::unordered_map<std::string, int> mark;  // 1 visiting, 2 done
-    std::function<bool(const Signal&)> visit = [&](const Signal& sig) {
-      int& m = mark[sig.name];
-      if (m == 2) return true;
-      if (m == 1) return false;
-      m = 1;
-      for (const std::string& name : deps(sig)) {
-        auto it = by_signal.find(name);
-        if (it != by_signal.end() && !visit(*it->second)) return false;
+    auto visit = [&](const Signal& root) {
+      struct Frame {
+        const Signal* signal;
+        std::vector<std::string> deps;
+        std::size_t next = 0;
+      };
+      std::vector<Frame> stack;
+      mark[root.name] = 1;
+      stack.push_back({&root, {}, 0});
+      const std::set<std::string> root_deps = deps(root);
+      stack.back().deps.assign(root_deps.begin(), root_deps.end());
+      while (!stack.empty()) {
+        Frame& f = stack.back();
+        if (f.next == f.deps.size()) {
+          mark[f.signal->name] = 2;
+          stack.pop_back();
+          continue;
+        }
+        const auto it = by_signal.find(f.deps[f.next++]);
+        if (it == by_signal.end()) continue;
+        int& m = mark[it->second->name];
+        if (m == 2) continue;
+        if (m == 1) return false;
+        m = 1;
+        const std::set<std::string> d = deps(*it->second);
+        stack.push_back({it->second, {d.begin(), d.end()}, 0});
       }
-      mark[sig.name] = 2;
       return true;
     };
     for (const Signal& sig : signals_) {

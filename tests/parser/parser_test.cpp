@@ -426,7 +426,7 @@ TEST_CASE("submodels: instances that multiply without bound are stopped with one
     FAIL("expected an error");
   } catch (const ModelError& e) {
     REQUIRE(e.diagnostics().size() == 1);
-    CHECK(e.diagnostics().front().message.find("instances expand to more than") !=
+    CHECK(e.diagnostics().front().message.find("instances and loops expand to more than") !=
           std::string::npos);
   }
 }
