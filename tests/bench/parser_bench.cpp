@@ -1,9 +1,10 @@
 // Parsing and building a generated .bg model: a chain of N mass-spring-damper cells written out
-// statement by statement (about 4N elements, 6N bonds).
+// statement by statement (6N elements, 6N bonds), and the same chain written with a for loop.
 //
 //   build/release/tests/bench/parser_bench
 //
-// Issue target: 10^5 elements under 1 s, memory linear.
+// Issue target: 10^5 elements under 1 s, memory linear. Peak memory of one size:
+//   /usr/bin/time -v build/release/tests/bench/parser_bench --benchmark_filter='LoopChain/16667'
 
 #include <benchmark/benchmark.h>
 
@@ -14,19 +15,59 @@
 namespace {
 
 std::string chain_model(std::size_t cells) {
-  std::string s = "bondgraph 1\nparam m = 1 [kg]\nparam k = 10 [kN/m]\nparam c = 10 [N*s/m]\nSe F = force\n";
+  std::string s =
+      "bondgraph 1\nparam m = 1 [kg]\nparam k = 10 [kN/m]\nparam c = 10 [N*s/m]\nSe F = force\n";
   std::string previous = "F";
   for (std::size_t i = 1; i <= cells; ++i) {
     const std::string n = std::to_string(i);
     s += "1 v" + n + "\nI m" + n + " = m\nbond " + previous + " -> v" + n + " -> m" + n + "\n";
     if (i == cells) break;
     s += "0 F" + n + "\n1 dv" + n + "\nC k" + n + " = 1 / k\nR c" + n + " = c\n";
-    s += "bond v" + n + " -> F" + n + " -> dv" + n + " -> k" + n + "\nbond dv" + n + " -> c" + n + "\n";
+    s += "bond v" + n + " -> F" + n + " -> dv" + n + " -> k" + n + "\nbond dv" + n + " -> c" + n +
+         "\n";
     previous = "F" + n;
   }
   s += "input force = step(t)\n";
   return s;
 }
+
+// The same chain written with two loops: cells 1 .. N−1 whole, the last one without its spring.
+std::string loop_chain_model(std::size_t cells) {
+  return "bondgraph 1\nparam cells = " + std::to_string(cells) +
+         "\nparam m = 1 [kg]\nparam k = 10 [kN/m]\nparam c = 10 [N*s/m]\nSe F0 = force\n"
+         "for n = 1 .. cells - 1\n"
+         "  1 v{n}\n"
+         "  I m{n} = m\n"
+         "  bond F{n-1} -> v{n} -> m{n}\n"
+         "  0 F{n}\n"
+         "  1 dv{n}\n"
+         "  C k{n} = 1 / k\n"
+         "  R c{n} = c\n"
+         "  bond v{n} -> F{n} -> dv{n} -> k{n}\n"
+         "  bond dv{n} -> c{n}\n"
+         "end\n"
+         "for n = cells .. cells\n"
+         "  1 v{n}\n"
+         "  I m{n} = m\n"
+         "  bond F{n-1} -> v{n} -> m{n}\n"
+         "end\n"
+         "input force = step(t)\n";
+}
+
+void BM_ParseLoopChain(benchmark::State& state) {
+  const auto cells = static_cast<std::size_t>(state.range(0));
+  const std::string text = loop_chain_model(cells);
+  std::size_t elements = 0;
+  for (auto _ : state) {
+    bondgraph::SourceManager sources;
+    const bondgraph::Model m = bondgraph::parse_model(text, "loop_chain.bg", sources);
+    elements = m.graph.num_elements();
+    benchmark::DoNotOptimize(elements);
+  }
+  state.counters["elements"] = static_cast<double>(elements);
+}
+// 10^3, 10^4 and 10^5 elements (six a cell)
+BENCHMARK(BM_ParseLoopChain)->Arg(167)->Arg(1667)->Arg(16667)->Unit(benchmark::kMillisecond);
 
 void BM_ParseChain(benchmark::State& state) {
   const auto cells = static_cast<std::size_t>(state.range(0));
@@ -41,7 +82,11 @@ void BM_ParseChain(benchmark::State& state) {
   state.counters["elements"] = static_cast<double>(elements);
   state.counters["MB"] = static_cast<double>(text.size()) / 1e6;
 }
-BENCHMARK(BM_ParseChain)->Arg(1667)->Arg(16667)->Unit(benchmark::kMillisecond);  // 10^4 and 10^5 elements
+BENCHMARK(BM_ParseChain)
+    ->Arg(167)
+    ->Arg(1667)
+    ->Arg(16667)
+    ->Unit(benchmark::kMillisecond);  // 10^4 and 10^5 elements
 
 }  // namespace
 
