@@ -355,6 +355,13 @@ class Parser {
   std::pair<Expr, double> value(const Node& n);
   double unit_scale(const Node& unit);
   double parameter_value(ParamDecl& p);
+  // A declared parameter's value, for evaluating an expression: without building a map of all
+  // the parameters for each statement. Throws EvaluationError for another name.
+  double known_parameter(const std::string& name) {
+    const auto it = param_index_.find(name);
+    if (it == param_index_.end()) throw EvaluationError("unknown symbol '" + name + "'");
+    return parameter_value(params_[it->second]);
+  }
   Model finish();
   static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
   Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
@@ -1051,6 +1058,8 @@ std::optional<std::pair<Expr, double>> Parser::early_override(const std::string&
 
 // Instances and loops multiply: a budget on the lines they expand to keeps every input bounded.
 void Parser::spend_expansion(std::size_t lines, const SourceLocation& where) {
+  // Past the error limit the model is refused anyway: expanding more would only take time.
+  if (errors_.size() > kMaxErrors) throw ModelError(std::move(errors_));
   expanded_lines_ += lines;
   if (expanded_lines_ <= kMaxExpandedLines && instances_.size() <= kMaxInstances) return;
   if (!expansion_exhausted_) {
@@ -1616,10 +1625,8 @@ void Parser::road_signal(const Node& call, Signal& sig) {
         text.end());
     auto number = [&]() -> std::optional<double> {
       auto [expr, scale] = value(v);
-      std::unordered_map<std::string, double> values;
-      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
       try {
-        return expr.evaluate(values) * scale;
+        return expr.evaluate([this](const std::string& n) { return known_parameter(n); }) * scale;
       } catch (const EvaluationError& e) {
         error("iso8608 " + key + ": " + e.what(), at(setting));
         return std::nullopt;
@@ -1759,11 +1766,9 @@ void Parser::table_signal(const Node& call, const std::string& file, Signal& sig
         continue;
       }
       auto [expr, scale] = value(v);
-      std::unordered_map<std::string, double> values;
-      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
       double x = 0.0;
       try {
-        x = expr.evaluate(values) * scale;
+        x = expr.evaluate([this](const std::string& n) { return known_parameter(n); }) * scale;
       } catch (const EvaluationError&) {
         x = -1.0;  // a name that is not a parameter: said below
       }
@@ -2281,9 +2286,8 @@ Model Parser::finish() {
     }
     double v = 0.0;
     try {
-      std::unordered_map<std::string, double> values;
-      for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
-      v = s.expression.evaluate(values) * s.scale;
+      v = s.expression.evaluate([this](const std::string& n) { return known_parameter(n); }) *
+          s.scale;
     } catch (const EvaluationError& e) {
       error("simulation setting '" + s.name + "': " + e.what(), s.location);
       continue;
@@ -2445,6 +2449,7 @@ Model Parser::finish() {
       error(std::move(d.message), std::move(d.location));
   }
   Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}};
+  std::unordered_map<std::string, double> init_values;  // the parameters, once
   for (const InitDecl& init : inits_) {
     std::string state = init.name;
     if (auto el = model.graph.find_element(init.name)) {
@@ -2461,10 +2466,11 @@ Model Parser::finish() {
       error("init: no storage element or state is called '" + init.name + "'", init.location);
       continue;
     }
-    std::unordered_map<std::string, double> values;
-    for (const Parameter& p : model.graph.parameters()) values.emplace(p.name, p.value);
+    if (init_values.empty()) {
+      for (const Parameter& p : model.graph.parameters()) init_values.emplace(p.name, p.value);
+    }
     try {
-      model.initial.emplace_back(state, init.value.evaluate(values));
+      model.initial.emplace_back(state, init.value.evaluate(init_values));
     } catch (const EvaluationError& e) {
       error("init '" + init.name + "': " + e.what(), init.location);
     }
