@@ -13,6 +13,7 @@
 #include <sstream>
 #include <tuple>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <tao/pegtl/contrib/parse_tree.hpp>
 
@@ -56,7 +57,8 @@ std::string SourceManager::render(const Diagnostic& d) const {
       }
       if (begin != std::string::npos && begin <= t->size()) {
         const std::size_t end = std::min(t->find('\n', begin), t->size());
-        const std::string line = t->substr(begin, end - begin);
+        std::string line = t->substr(begin, end - begin);
+        if (!line.empty() && line.back() == '\r') line.pop_back();
         out += "  " + line + "\n  ";
         // Keep tabs so the caret lines up under the column in a terminal.
         for (std::uint32_t c = 1; c < d.location.column && c - 1 < line.size(); ++c) {
@@ -421,7 +423,9 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
   while (begin <= text.size()) {
     std::size_t end = text.find('\n', begin);
     if (end == std::string::npos) end = text.size();
-    const std::string_view this_line(text.data() + begin, end - begin);
+    // CRLF files (written on Windows) read as LF files: the '\r' is not part of the line.
+    const std::size_t stop = end > begin && text[end - 1] == '\r' ? end - 1 : end;
+    const std::string_view this_line(text.data() + begin, stop - begin);
     if (first_statement) {
       if (!parse_line(this_line, file, begin, line, first_statement, stream.header_seen)) {
         include_stack_.pop_back();
@@ -2329,6 +2333,7 @@ Model Parser::finish() {
     for (const ParamDecl& p : params_) known.push_back(p.name);
     for (const Signal& sig : signals_) known.push_back(sig.name);
     known.emplace_back("t");
+    const std::unordered_set<std::string> known_set(known.begin(), known.end());
     auto deps = [](const Signal& sig) {
       std::set<std::string> d = sig.expression.symbols();
       if (!sig.source.empty()) d.insert(sig.source);
@@ -2336,7 +2341,7 @@ Model Parser::finish() {
     };
     for (const Signal& sig : signals_) {
       for (const std::string& name : deps(sig)) {
-        if (std::find(known.begin(), known.end(), name) != known.end()) continue;
+        if (known_set.count(name) != 0) continue;
         std::string msg = "input '" + sig.name + "': unknown name '" + name +
                           "' (an input is an expression of t, "
                           "the parameters and other inputs)";

@@ -431,3 +431,25 @@ TEST_CASE("submodels: instances that multiply without bound are stopped with one
           std::string::npos);
   }
 }
+
+TEST_CASE("Language: a file with CRLF line endings is the same model as with LF") {
+  const std::string lf =
+      "bondgraph 1\nparam k = 2\nSe F = 1\n1 v\nI m = 3\nC s = 1 / k\nbond F -> v -> m\nbond v -> s\n"
+      "output x = state(s)\n";
+  std::string crlf;
+  for (char c : lf) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+  const test::ParsedModel a = test::parse_and_derive(lf);
+  const test::ParsedModel b = test::parse_and_derive(crlf);
+  CHECK(a.system.linear().A.isApprox(b.system.linear().A));
+  CHECK(b.model.outputs.size() == 1);
+  // A diagnostic shows the line without its '\r'.
+  SourceManager sources;
+  try {
+    (void)parse_model("bondgraph 1\r\nI m = nowhere\r\n", "crlf.bg", sources);
+    FAIL("expected an error");
+  } catch (const ModelError& e) {
+    const std::string text = sources.render(e.diagnostics());
+    CHECK(text.find('\r') == std::string::npos);
+    CHECK(text.rfind("crlf.bg:2:", 0) == 0);
+  }
+}
