@@ -1497,7 +1497,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         bd.hint.sets_effort = is<g::link_stroke_head>(link);
       }
       any_stroke = any_stroke || !is<g::link_plain>(link);
-      chain.push_back(bd);
+      chain.push_back(std::move(bd));
     }
     if (fixed && !any_stroke) {
       error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'",
@@ -1511,7 +1511,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         chain[0].name = bond_name;
       }
     }
-    bonds_.insert(bonds_.end(), chain.begin(), chain.end());
+    bonds_.insert(bonds_.end(), std::make_move_iterator(chain.begin()), std::make_move_iterator(chain.end()));
     return;
   }
   if (is<g::hint_stmt>(st)) {
