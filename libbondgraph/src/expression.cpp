@@ -6,6 +6,7 @@
 #include <cassert>
 #include <charconv>
 #include <cmath>
+#include <span>
 #include <unordered_set>
 
 #include <boost/container/small_vector.hpp>
@@ -32,12 +33,8 @@ struct ExprAccess {
       case Expr::Kind::kNumber:
         mix(std::hash<double>{}(node.value == 0.0 ? 0.0 : node.value));  // +0 and −0 alike
         break;
-      case Expr::Kind::kSymbol:
-        mix(std::hash<std::string>{}(node.name));
-        break;
-      case Expr::Kind::kCall:
-        mix(static_cast<std::size_t>(node.function));
-        [[fallthrough]];
+      case Expr::Kind::kSymbol: mix(std::hash<std::string>{}(node.name)); break;
+      case Expr::Kind::kCall: mix(static_cast<std::size_t>(node.function)); [[fallthrough]];
       default:
         for (const Expr& op : node.operands) mix(op.node_->hash);
     }
@@ -70,7 +67,9 @@ constexpr std::array kFunctions = {
     FunctionInfo{Function::kMax, "max", 2},     FunctionInfo{Function::kStep, "step", 1},
 };
 
-const FunctionInfo& info(Function f) { return kFunctions.at(static_cast<std::size_t>(f)); }
+const FunctionInfo& info(Function f) {
+  return kFunctions.at(static_cast<std::size_t>(f));
+}
 
 double apply(Function f, const double* x) {
   switch (f) {
@@ -110,7 +109,9 @@ Expr make_nary(Kind kind, std::vector<Expr> operands) {
   return ExprAccess::make(std::move(n));
 }
 
-bool is_integer(double v) { return std::isfinite(v) && v == std::floor(v); }
+bool is_integer(double v) {
+  return std::isfinite(v) && v == std::floor(v);
+}
 
 // A term of a sum as coefficient × rest (rest is 1 for a pure number).
 std::pair<double, Expr> split_coefficient(const Expr& term) {
@@ -167,7 +168,9 @@ class Grouper {
 
 }  // namespace
 
-std::string_view function_name(Function function) { return info(function).name; }
+std::string_view function_name(Function function) {
+  return info(function).name;
+}
 
 std::optional<Function> function_from_name(std::string_view name) {
   for (const auto& f : kFunctions) {
@@ -176,9 +179,13 @@ std::optional<Function> function_from_name(std::string_view name) {
   return std::nullopt;
 }
 
-int function_arity(Function function) { return info(function).arity; }
+int function_arity(Function function) {
+  return info(function).arity;
+}
 
-double apply_function(Function function, const double* args) { return apply(function, args); }
+double apply_function(Function function, const double* args) {
+  return apply(function, args);
+}
 
 std::string format_number(double value) {
   if (value == 0.0) return "0";  // also −0
@@ -234,8 +241,12 @@ Expr Expr::call(Function function, std::vector<Expr> args) {
   return ExprAccess::make(std::move(n));
 }
 
-Expr::Kind Expr::kind() const { return node_->kind; }
-bool Expr::is_number(double value) const { return is_number() && node_->value == value; }
+Expr::Kind Expr::kind() const {
+  return node_->kind;
+}
+bool Expr::is_number(double value) const {
+  return is_number() && node_->value == value;
+}
 double Expr::value() const {
   assert(is_number());
   return node_->value;
@@ -248,8 +259,12 @@ Function Expr::function() const {
   assert(kind() == Kind::kCall);
   return node_->function;
 }
-std::span<const Expr> Expr::operands() const { return node_->operands; }
-std::size_t Expr::hash() const { return node_->hash; }
+std::span<const Expr> Expr::operands() const {
+  return node_->operands;
+}
+std::size_t Expr::hash() const {
+  return node_->hash;
+}
 
 bool Expr::identical(const Expr& other) const {
   if (node_ == other.node_) return true;
@@ -272,8 +287,8 @@ bool Expr::identical(const Expr& other) const {
 
 Expr sum(std::vector<Expr> terms) {
   // Flatten nested sums, then collect like terms: 2*x + 3*x → 5*x, numbers into one constant.
-  const bool nested = std::any_of(terms.begin(), terms.end(),
-                                  [](const Expr& t) { return t.kind() == Kind::kAdd; });
+  const bool nested =
+      std::any_of(terms.begin(), terms.end(), [](const Expr& t) { return t.kind() == Kind::kAdd; });
   std::vector<Expr> flat;
   if (nested) {
     for (Expr& t : terms) {
@@ -398,21 +413,118 @@ Expr product(std::vector<Expr> factors) {
   return make_nary(Kind::kMul, std::move(out));
 }
 
-Expr operator+(const Expr& a, const Expr& b) { return sum({a, b}); }
-Expr operator-(const Expr& a, const Expr& b) { return sum({a, -b}); }
-Expr operator*(const Expr& a, const Expr& b) { return product({a, b}); }
-Expr operator/(const Expr& a, const Expr& b) { return product({a, pow(b, -1.0)}); }
-Expr operator-(const Expr& a) { return product({Expr(-1.0), a}); }
+Expr operator+(const Expr& a, const Expr& b) {
+  return sum({a, b});
+}
+Expr operator-(const Expr& a, const Expr& b) {
+  return sum({a, -b});
+}
+Expr operator*(const Expr& a, const Expr& b) {
+  return product({a, b});
+}
+Expr operator/(const Expr& a, const Expr& b) {
+  return product({a, pow(b, -1.0)});
+}
 
-Expr sin(const Expr& x) { return Expr::call(Function::kSin, {x}); }
-Expr cos(const Expr& x) { return Expr::call(Function::kCos, {x}); }
-Expr tan(const Expr& x) { return Expr::call(Function::kTan, {x}); }
-Expr exp(const Expr& x) { return Expr::call(Function::kExp, {x}); }
-Expr log(const Expr& x) { return Expr::call(Function::kLog, {x}); }
-Expr sqrt(const Expr& x) { return Expr::call(Function::kSqrt, {x}); }
-Expr abs(const Expr& x) { return Expr::call(Function::kAbs, {x}); }
-Expr sign(const Expr& x) { return Expr::call(Function::kSign, {x}); }
-Expr tanh(const Expr& x) { return Expr::call(Function::kTanh, {x}); }
+Expr together(const Expr& e) {
+  switch (e.kind()) {
+    case Kind::kNumber:
+    case Kind::kSymbol: return e;
+    case Kind::kCall: {
+      std::vector<Expr> args;
+      for (const Expr& a : e.operands()) args.push_back(together(a));
+      return Expr::call(e.function(), std::move(args));
+    }
+    case Kind::kPow: return pow(together(e.operands()[0]), e.operands()[1]);
+    case Kind::kMul: {
+      std::vector<Expr> f;
+      for (const Expr& a : e.operands()) f.push_back(together(a));
+      return product(std::move(f));
+    }
+    case Kind::kAdd: break;
+  }
+  // A sum: split each term into its factors and its denominator (powers with negative integer
+  // exponents); the common denominator takes each base at its highest power.
+  struct Term {
+    std::vector<Expr> numerator;
+    std::vector<std::pair<Expr, double>> denominator;
+  };
+  std::vector<Term> terms;
+  std::vector<std::pair<Expr, double>> common;
+  auto find = [](std::vector<std::pair<Expr, double>>& v, const Expr& base) {
+    return std::find_if(v.begin(), v.end(), [&](const auto& p) { return p.first.identical(base); });
+  };
+  for (const Expr& op : e.operands()) {
+    const Expr t = together(op);
+    Term term;
+    const std::span<const Expr> factors =
+        t.kind() == Kind::kMul ? t.operands() : std::span<const Expr>(&t, 1);
+    for (const Expr& f : factors) {
+      if (f.kind() == Kind::kPow && f.operands()[1].is_number() && f.operands()[1].value() < 0.0 &&
+          is_integer(f.operands()[1].value())) {
+        const Expr& base = f.operands()[0];
+        const double power = -f.operands()[1].value();
+        term.denominator.emplace_back(base, power);
+        if (auto it = find(common, base); it == common.end()) {
+          common.emplace_back(base, power);
+        } else {
+          it->second = std::max(it->second, power);
+        }
+      } else {
+        term.numerator.push_back(f);
+      }
+    }
+    terms.push_back(std::move(term));
+  }
+  if (common.empty()) {
+    std::vector<Expr> plain;
+    for (Term& t : terms) plain.push_back(product(std::move(t.numerator)));
+    return sum(std::move(plain));
+  }
+  std::vector<Expr> numerator;
+  for (Term& t : terms) {
+    for (const auto& [base, power] : common) {
+      const auto it = find(t.denominator, base);
+      const double missing = power - (it == t.denominator.end() ? 0.0 : it->second);
+      if (missing > 0.0) t.numerator.push_back(pow(base, missing));
+    }
+    numerator.push_back(product(std::move(t.numerator)));
+  }
+  std::vector<Expr> denominator;
+  for (const auto& [base, power] : common) denominator.push_back(pow(base, power));
+  return sum(std::move(numerator)) / product(std::move(denominator));
+}
+Expr operator-(const Expr& a) {
+  return product({Expr(-1.0), a});
+}
+
+Expr sin(const Expr& x) {
+  return Expr::call(Function::kSin, {x});
+}
+Expr cos(const Expr& x) {
+  return Expr::call(Function::kCos, {x});
+}
+Expr tan(const Expr& x) {
+  return Expr::call(Function::kTan, {x});
+}
+Expr exp(const Expr& x) {
+  return Expr::call(Function::kExp, {x});
+}
+Expr log(const Expr& x) {
+  return Expr::call(Function::kLog, {x});
+}
+Expr sqrt(const Expr& x) {
+  return Expr::call(Function::kSqrt, {x});
+}
+Expr abs(const Expr& x) {
+  return Expr::call(Function::kAbs, {x});
+}
+Expr sign(const Expr& x) {
+  return Expr::call(Function::kSign, {x});
+}
+Expr tanh(const Expr& x) {
+  return Expr::call(Function::kTanh, {x});
+}
 
 double Expr::evaluate(const std::function<double(const std::string&)>& lookup) const {
   const Node& n = *node_;
@@ -750,8 +862,7 @@ Expr Expr::substitute(const std::map<std::string, Expr, std::less<>>& replacemen
   });
 }
 
-Expr Expr::substitute(
-    const std::function<std::optional<Expr>(const std::string&)>& lookup) const {
+Expr Expr::substitute(const std::function<std::optional<Expr>(const std::string&)>& lookup) const {
   std::unordered_map<const void*, Expr> memo;
   return transform(*this, memo, [&lookup](const Expr& s) {
     std::optional<Expr> v = lookup(s.name());

@@ -29,7 +29,10 @@ inline std::vector<Expr> solve_linear(std::vector<std::vector<Expr>> a, std::vec
   for (std::size_t i = n; i-- > 0;) {
     Expr s = b[i];
     for (std::size_t k = i + 1; k < n; ++k) s = s - a[i][k] * x[k];
-    x[i] = s / a[i][i];
+    // One fraction where that is simpler: J1·T/(J1 + J2) rather than T/(J1·(J2/J1 + 1)).
+    const Expr plain = s / a[i][i];
+    const Expr joined = together(plain);
+    x[i] = joined.node_count() < plain.node_count() ? joined : plain;
   }
   return x;
 }

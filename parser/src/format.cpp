@@ -120,7 +120,8 @@ Line lex(std::string_view s, std::uint32_t number) {
       std::string_view comment = s.substr(i);
       // Trailing '\r's go with the blanks: printed, the last one would read as a CRLF ending
       // (a fuzz find: "# x\r\r \n" did not format to itself).
-      while (!comment.empty() && (is_blank(comment.back()) || comment.back() == '\r')) comment.remove_suffix(1);
+      while (!comment.empty() && (is_blank(comment.back()) || comment.back() == '\r'))
+        comment.remove_suffix(1);
       line.comment = std::string(comment);
       break;
     } else if (is_name_start(c)) {

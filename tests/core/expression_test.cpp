@@ -1,7 +1,7 @@
 #include "bondgraph/expression.hpp"
 
-#include <cmath>
 #include <doctest/doctest.h>
+#include <cmath>
 #include <random>
 
 #include "bondgraph/diagnostic.hpp"
@@ -59,7 +59,8 @@ TEST_CASE("Expression: evaluation binds symbols and reports unknown ones") {
   const Expr e = c * x + 2.0 * pow(y, 3.0) - sqrt(x) / y;
   const std::unordered_map<std::string, double> v{{"x", 4.0}, {"y", 2.0}, {"c", 0.5}};
   CHECK(e.evaluate(v) == doctest::Approx(0.5 * 4.0 + 2.0 * 8.0 - 2.0 / 2.0).epsilon(1e-15));
-  CHECK_THROWS_WITH_AS((void)e.evaluate({{"x", 1.0}, {"c", 1.0}}), "unknown symbol 'y'", bondgraph::EvaluationError);
+  CHECK_THROWS_WITH_AS((void)e.evaluate({{"x", 1.0}, {"c", 1.0}}), "unknown symbol 'y'",
+                       bondgraph::EvaluationError);
   CHECK(e.symbols() == std::set<std::string>{"c", "x", "y"});
   CHECK(e.depends_on("c"));
   CHECK_FALSE(e.depends_on("z"));
@@ -74,13 +75,22 @@ TEST_CASE("Expression: substitution replaces symbols and re-simplifies") {
 TEST_CASE("Expression: derivatives agree with central differences") {
   // Every function with a derivative, at points where all are smooth.
   const std::vector<Expr> cases = {
-      c * x + 2.0 * pow(x, 3.0),   sin(x) * cos(x),     Expr::call(Function::kTan, {x}),
-      exp(c * x) / (1.0 + x * x),  log(x) * sqrt(x),    abs(x - 3.0) * x,
-      Expr::call(Function::kAsin, {x / 4.0}), Expr::call(Function::kAcos, {x / 4.0}),
-      Expr::call(Function::kAtan, {x}),       Expr::call(Function::kSinh, {x}),
-      Expr::call(Function::kCosh, {x}),       tanh(x),
-      Expr::call(Function::kAtan2, {x, c}),   Expr::call(Function::kMax, {x, c * 2.0}),
-      Expr::call(Function::kMin, {x, c * 2.0}), pow(x, x),
+      c * x + 2.0 * pow(x, 3.0),
+      sin(x) * cos(x),
+      Expr::call(Function::kTan, {x}),
+      exp(c * x) / (1.0 + x * x),
+      log(x) * sqrt(x),
+      abs(x - 3.0) * x,
+      Expr::call(Function::kAsin, {x / 4.0}),
+      Expr::call(Function::kAcos, {x / 4.0}),
+      Expr::call(Function::kAtan, {x}),
+      Expr::call(Function::kSinh, {x}),
+      Expr::call(Function::kCosh, {x}),
+      tanh(x),
+      Expr::call(Function::kAtan2, {x, c}),
+      Expr::call(Function::kMax, {x, c * 2.0}),
+      Expr::call(Function::kMin, {x, c * 2.0}),
+      pow(x, x),
   };
   std::mt19937 rng(12345);
   std::uniform_real_distribution<double> point(0.3, 2.5);
@@ -111,4 +121,21 @@ TEST_CASE("Expression: wrong use is an error, not a crash") {
   CHECK_THROWS_WITH((void)Expr::call(Function::kAtan2, {x}), "atan2 takes 2 argument(s), got 1");
   CHECK(bondgraph::function_from_name("tanh") == Function::kTanh);
   CHECK_FALSE(bondgraph::function_from_name("tanhh").has_value());
+}
+
+TEST_CASE("Expressions: together puts a sum of fractions over one denominator") {
+  const Expr a = Expr::symbol("a"), b = Expr::symbol("b"), t = Expr::symbol("t");
+  CHECK(together(1.0 + b / a).to_string() == "(b + a)/a");
+  // The two-inertia solve: T/(1 + b/a) → a·T/(a + b).
+  const Expr joined = together(t / (1.0 + b / a));
+  CHECK(joined.to_string() == "t*a/(b + a)");
+  // Equal in value everywhere it is defined.
+  const std::unordered_map<std::string, double> at{{"a", 0.7}, {"b", -2.3}, {"t", 1.9}};
+  CHECK(joined.evaluate(at) == doctest::Approx((t / (1.0 + b / a)).evaluate(at)).epsilon(1e-15));
+  // Powers: the common denominator takes each base at its highest power.
+  const Expr mixed = together(1.0 / (a * a) + 1.0 / (a * b));
+  CHECK(mixed.evaluate(at) == doctest::Approx(1 / (0.7 * 0.7) + 1 / (0.7 * -2.3)).epsilon(1e-14));
+  CHECK(mixed.to_string() == "(b + a)/(a^2*b)");
+  // Nothing to join: unchanged.
+  CHECK(together(a + b).identical(a + b));
 }

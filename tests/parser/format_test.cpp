@@ -502,7 +502,8 @@ TEST_CASE("fmt: carriage returns at the end of a comment go with the trailing bl
   // A fuzz find (tests/parser/fuzz_regressions/format_comment_cr.bg): "# x\r\r \n" kept one '\r',
   // which the next run read as a CRLF ending, so the canonical form was not its own.
   SourceManager sources;
-  const std::string once = format_model("bondgraph 1\n# x\r\r\r \nparam a = 1  # y\r\r\n", "cr.bg", sources);
+  const std::string once =
+      format_model("bondgraph 1\n# x\r\r\r \nparam a = 1  # y\r\r\n", "cr.bg", sources);
   CHECK(once == "bondgraph 1\n# x\nparam a = 1  # y\n");
   CHECK(format_model(once, "cr.bg", sources) == once);
 }

@@ -125,6 +125,11 @@ class Expr {
 [[nodiscard]] Expr sum(std::vector<Expr> terms);
 /// Product of `factors`, flattened and with numbers and equal bases collected.
 [[nodiscard]] Expr product(std::vector<Expr> factors);
+/// `e` with every sum of fractions over one common denominator, bottom up: 1 + b/a → (a + b)/a,
+/// and so T/(1 + b/a) → a·T/(a + b). The denominators are the powers with negative integer
+/// exponents; the common one takes each base at its highest power. Nothing is expanded or
+/// cancelled beyond what product() and sum() do.
+[[nodiscard]] Expr together(const Expr& e);
 
 [[nodiscard]] Expr sin(const Expr& x);
 [[nodiscard]] Expr cos(const Expr& x);
