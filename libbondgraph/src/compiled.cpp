@@ -356,10 +356,8 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
   for (std::size_t k = 0; k < residuals_.size(); ++k) residual[k] = run(residuals_[k], w);
 }
 
-void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<const double> u,
-                               std::span<const double> du, std::span<double> xdot,
-                               EvaluationWorkspace& w) const {
-  assert(x.size() == n_ && u.size() == m_ && xdot.size() == n_);
+void CompiledSystem::load_leaves(double t, std::span<const double> x, std::span<const double> u,
+                                 std::span<const double> du, EvaluationWorkspace& w) const {
   double* slots = w.slots.data();
   std::copy(x.begin(), x.end(), slots + x_slot_);
   std::copy(u.begin(), u.end(), slots + u_slot_);
@@ -369,6 +367,14 @@ void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<co
     std::copy(du.begin(), du.end(), slots + du_slot_);
   }
   slots[t_slot_] = t;
+}
+
+void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<const double> u,
+                               std::span<const double> du, std::span<double> xdot,
+                               EvaluationWorkspace& w) const {
+  assert(x.size() == n_ && u.size() == m_ && xdot.size() == n_);
+  load_leaves(t, x, u, du, w);
+  double* slots = w.slots.data();
   for (const auto& [c, p] : variable_coefficients_) w.coefficients[c] = run(p, w);
   const double* coefficients = w.coefficients.data();
   const Term* terms = terms_.data();
@@ -387,15 +393,7 @@ void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<con
                               std::span<const double> du, std::span<double> jac,
                               EvaluationWorkspace& w) const {
   assert(has_jacobian_ && jac.size() == n_ * n_);
-  double* slots = w.slots.data();
-  std::copy(x.begin(), x.end(), slots + x_slot_);
-  std::copy(u.begin(), u.end(), slots + u_slot_);
-  if (du.empty()) {
-    std::fill(slots + du_slot_, slots + du_slot_ + m_, 0.0);
-  } else {
-    std::copy(du.begin(), du.end(), slots + du_slot_);
-  }
-  slots[t_slot_] = t;
+  load_leaves(t, x, u, du, w);
   std::fill(jac.begin(), jac.end(), 0.0);
   for (const JacobianEntry& e : jacobian_) jac[e.index] = run(e.program, w);
 }

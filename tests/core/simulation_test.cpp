@@ -13,26 +13,13 @@ using namespace bondgraph;
 
 namespace {
 
-struct Run {
-  Model model;
-  EquationSystem system;
-  SimulationResult result;
-};
+using Run = test::SimulatedModel;
 
-Run run(const std::string& text, SimulationOptions o = {}) {
-  test::ParsedModel p = test::parse_and_derive(text);
-  const InputFunction inputs = signal_inputs(p.model, p.system);
-  SimulationResult r = simulate(p.system, inputs, o);
-  return {std::move(p.model), std::move(p.system), std::move(r)};
+Run run(const std::string& text, const SimulationOptions& o = {}) {
+  return test::parse_and_simulate(text, o);
 }
 
-const std::vector<double>& column(const SimulationResult& r, const std::string& name) {
-  for (std::size_t k = 0; k < r.names.size(); ++k) {
-    if (r.names[k] == name) return r.columns[k];
-  }
-  FAIL("no column " << name);
-  throw;
-}
+using test::column;
 
 const char* kSeriesRlc =
     "bondgraph 1\n"

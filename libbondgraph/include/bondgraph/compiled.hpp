@@ -87,6 +87,9 @@ class CompiledSystem {
   Program compile(const Expr& e, const std::unordered_map<std::string, std::uint32_t>& slots,
                   const std::unordered_map<std::string, double>& params);
   double run(const Program& p, const EvaluationWorkspace& w) const;
+  // Copies t, x, u and u̇ (zero when du is empty) into their slots.
+  void load_leaves(double t, std::span<const double> x, std::span<const double> u,
+                   std::span<const double> du, EvaluationWorkspace& w) const;
   void run_steps(double t, std::span<const double> x, std::span<const double> u,
                  std::span<const double> du, std::span<double> xdot, EvaluationWorkspace& w) const;
 
