@@ -139,7 +139,7 @@ struct Problem {
   // DAEs. z holds the algebraic values: the last solution, and the next KINSOL solve's guess.
   std::vector<double> z, residual, xdot;
   void* kinsol = nullptr;  // set when an ODE solver runs a DAE
-  N_Vector z_vector = nullptr, z_scale = nullptr;
+  N_Vector z_vector = nullptr, z_scale = nullptr, f_scale = nullptr;  // f_scale: all ones
   double t_now = 0.0;
   const double* x_now = nullptr;
   long algebraic_solves = 0, algebraic_iterations = 0;
@@ -185,10 +185,7 @@ bool Problem::solve_algebraic(double t, const double* x) {
     zv[k] = z[k];
     scale[k] = 1.0 / std::max(1.0, std::abs(z[k]));  // steps measured relative to the values
   }
-  N_Vector ones = N_VClone(z_scale);
-  N_VConst(1.0, ones);
-  const int flag = KINSol(kinsol, z_vector, KIN_LINESEARCH, z_scale, ones);
-  N_VDestroy(ones);
+  const int flag = KINSol(kinsol, z_vector, KIN_LINESEARCH, z_scale, f_scale);
   long iterations = 0;
   KINGetNumNonlinSolvIters(kinsol, &iterations);
   ++algebraic_solves;
@@ -368,13 +365,15 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   // right-hand side or the outputs are evaluated.
   const bool use_ida = o.solver == Solver::kIda && n > 0;
   Memory<KINFree> kinsol;
-  std::optional<Vector> z_vector, z_scale;
+  std::optional<Vector> z_vector, z_scale, f_scale;
   Matrix kinsol_matrix;
   LinearSolver kinsol_solver;
   if (nz > 0 && !use_ida) {
     kinsol.reset(KINCreate(ctx.ctx), "KINCreate");
     z_vector.emplace(static_cast<sunindextype>(nz), ctx.ctx);
     z_scale.emplace(static_cast<sunindextype>(nz), ctx.ctx);
+    f_scale.emplace(static_cast<sunindextype>(nz), ctx.ctx);
+    N_VConst(1.0, f_scale->v);
     std::copy(p.z.begin(), p.z.end(), z_vector->data());
     check(KINInit(kinsol.mem, algebraic_system, z_vector->v), "KINInit", KINGetReturnFlagName);
     check(KINSetUserData(kinsol.mem, &p), "KINSetUserData", KINGetReturnFlagName);
@@ -397,6 +396,7 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     p.kinsol = kinsol.mem;
     p.z_vector = z_vector->v;
     p.z_scale = z_scale->v;
+    p.f_scale = f_scale->v;
   }
   auto fail = [&](const char* package, const char* function, double t, const std::string& why) {
     r.ok = false;
