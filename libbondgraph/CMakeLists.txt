@@ -7,6 +7,7 @@ add_library(bondgraph
   src/compiled.cpp
   src/diagnostic.cpp
   src/diagram.cpp
+  src/dimensions.cpp
   src/element.cpp
   src/equations.cpp
   src/examples.cpp

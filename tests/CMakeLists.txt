@@ -64,7 +64,7 @@ add_test(NAME bgsim.simulate_failure_exit_3
 # A DAE end to end: IDA (the model's solver) and CVODE with KINSOL; the algebraic variable is a
 # column, and the C export refuses the DAE with exit code 1.
 add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
-set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n0,0,0,0\.5\n")
+set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n# units: s,A,V\\*s,A\n0,0,0,0\.5\n")
 add_test(NAME bgsim.simulate_dae_kinsol
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
 set_tests_properties(bgsim.simulate_dae_kinsol PROPERTIES PASS_REGULAR_EXPRESSION "KINSOL: [0-9]+ solves")

@@ -109,6 +109,7 @@ struct ElementDecl {
   std::string name;
   ElementKind kind;
   std::optional<Expr> value;    // "= expr [unit]"
+  std::optional<Dimension> unit;  // of the value, when written
   std::optional<char> law_var;  // ": e = ..." or ": f = ..."
   std::optional<Expr> law;
   SourceLocation location;
@@ -121,6 +122,8 @@ struct ParamDecl {
   SourceLocation location;
   std::optional<double> value;
   bool evaluating = false;
+  std::optional<Dimension> unit;     // as written: [kg]
+  std::optional<Quantity> quantity;  // the dimensional check's, once worked out
 };
 
 struct Endpoint_ {
@@ -153,6 +156,7 @@ struct SettingDecl {
   std::string name;
   Expr expression;
   double scale = 1.0;
+  std::optional<Dimension> unit;
   std::string text;
   SourceLocation location;
 };
@@ -341,6 +345,7 @@ class Parser {
     std::string key;
     Expr value;
     SourceLocation where;
+    std::optional<Dimension> unit;
   };
   std::vector<PendingRoadSetting> pending_road_;
   void table_signal(const Node& call, const std::string& file, Signal& sig);
@@ -356,6 +361,21 @@ class Parser {
   Expr operand(const Node& n);
   std::pair<Expr, double> value(const Node& n);
   double unit_scale(const Node& unit);
+  // The dimension of the unit written after a value ("expression [unit]"), if any; unknown unit
+  // names are reported by unit_scale and skipped here.
+  static std::optional<Dimension> value_unit(const Node& value);
+  // The dimensional check (docs/language.md, Units): quantities of parameters and inputs, worked
+  // out on demand and reported once.
+  Quantity parameter_quantity(ParamDecl& p);
+  Quantity signal_quantity(const std::string& name);
+  std::optional<Quantity> symbol_quantity(const std::string& name);
+  Quantity value_quantity(const Expr& expression, const std::optional<Dimension>& unit,
+                          const SourceLocation& where, const std::string& what,
+                          const QuantityLookup& lookup);
+  void check_dimensions(Model& model);
+  std::unordered_map<std::string, std::size_t> signal_index_;
+  std::unordered_map<std::string, Quantity> signal_quantities_;
+  std::unordered_set<std::string> signals_inferring_;
   double parameter_value(ParamDecl& p);
   // A declared parameter's value, for evaluating an expression: without building a map of all
   // the parameters for each statement. Throws EvaluationError for another name.
@@ -384,6 +404,7 @@ class Parser {
     std::string name;
     Expr value;
     SourceLocation location;
+    std::optional<Dimension> unit;
   };
   std::vector<InitDecl> inits_;
   std::vector<SettingDecl> settings_;
@@ -1446,7 +1467,8 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     // applies it again, reporting its mistakes).
     if (const auto o = early_override(c[0]->string())) std::tie(expr, scale) = *o;
     param_index_.emplace(c[0]->string(), params_.size());  // the first declaration wins
-    params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false});
+    params_.push_back({c[0]->string(), expr, scale, at(*c[0]), std::nullopt, false,
+                       value_unit(*c[1]), std::nullopt});
     return;
   }
   if (is<g::element_stmt>(st)) {
@@ -1458,6 +1480,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       if (is<g::assign>(*c[2])) {
         auto [expr, scale] = value(*c[3]);
         d.value = scale == 1.0 ? expr : expr * scale;
+        d.unit = value_unit(*c[3]);
       } else {  // colon, law
         const Node& law = *c[3];
         d.law_var = law.children[0]->string()[0];
@@ -1531,7 +1554,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
   }
   if (is<g::init_stmt>(st)) {
     auto [expr, scale] = value(*c[1]);
-    inits_.push_back({c[0]->string(), expr * scale, at(*c[0])});
+    inits_.push_back({c[0]->string(), expr * scale, at(*c[0]), value_unit(*c[1])});
     return;
   }
   if (is<g::input_stmt>(st)) {
@@ -1584,6 +1607,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       auto [expr, scale] = value(v);
       sd.expression = expr;
       sd.scale = scale;
+      sd.unit = value_unit(v);
       settings_.push_back(std::move(sd));
     }
     return;
@@ -1659,7 +1683,7 @@ void Parser::road_signal(const Node& call, Signal& sig) {
       has_speed = has_speed || key == "speed";
       apply_road_setting(sig, key, *x);
       auto [expr, scale] = value(v);
-      pending_road_.push_back({sig.name, key, expr * scale, at(setting)});
+      pending_road_.push_back({sig.name, key, expr * scale, at(setting), value_unit(v)});
     } else {
       std::string msg = "iso8608: unknown setting '" + key + "'";
       if (auto m = suggest(key, keys)) msg += "; did you mean '" + *m + "'?";
@@ -1920,6 +1944,32 @@ double Parser::unit_scale(const Node& unit) {
   return scale;
 }
 
+std::optional<Dimension> Parser::value_unit(const Node& value) {
+  if (value.children.size() < 2) return std::nullopt;
+  const Node& unit = *value.children[1];
+  Dimension d;
+  bool divide = false;
+  for (std::size_t k = 0; k < unit.children.size(); ++k) {
+    const Node& f = *unit.children[k];
+    if (is<g::unit_operator>(f)) {
+      divide = f.string() == "/";
+      continue;
+    }
+    if (!is<g::unit_name>(f)) continue;
+    int power = 1;
+    if (k + 1 < unit.children.size() && is<g::unit_power>(*unit.children[k + 1])) {
+      const auto p = to_int(unit.children[k + 1]->string().substr(1));
+      if (!p || *p > 64 || *p < -64) continue;
+      power = *p;
+    }
+    const auto u = units::find(f.string());
+    if (!u) continue;
+    const Dimension factor = *u->dimension.pow(power);  // |power| <= 64 of a base unit: fits
+    d = divide ? d / factor : d * factor;
+  }
+  return d;
+}
+
 Expr Parser::expression(const Node& n) {
   // sum: product (sum_operator product)*
   if (!is<g::sum>(n)) return operand(n);
@@ -2123,6 +2173,14 @@ Model Parser::finish() {
       p.expression = expr;
       p.scale = scale;
       found = true;
+      const auto unit = value_unit(*st.children[1]);
+      if (!unit) continue;  // a plain number: in SI, of the declared unit
+      if (p.unit && !(*p.unit == *unit)) {
+        error("--set " + key + "=" + text + ": '" + key + "' is in " + p.unit->to_string() +
+                  ", not " + unit->to_string(),
+              {}, {{Severity::kNote, "'" + key + "' declared here", p.location, {}}});
+      }
+      p.unit = unit;
     }
     if (!found && kSettings.count(key) != 0) {
       SettingDecl sd;
@@ -2131,6 +2189,7 @@ Model Parser::finish() {
       auto [expr, scale] = value(*st.children[1]);
       sd.expression = expr;
       sd.scale = scale;
+      sd.unit = value_unit(*st.children[1]);
       settings_.push_back(std::move(sd));
       found = true;
     }
@@ -2453,7 +2512,7 @@ Model Parser::finish() {
     for (Diagnostic& d : table_span_errors(signals_, values, 0.0, simulation.t_end))
       error(std::move(d.message), std::move(d.location));
   }
-  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}};
+  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}, {}, {}};
   std::unordered_map<std::string, double> init_values;  // the parameters, once
   for (const InitDecl& init : inits_) {
     std::string state = init.name;
@@ -2525,9 +2584,177 @@ Model Parser::finish() {
     }
     model.outputs.push_back(std::move(r));
   }
+  check_dimensions(model);
   if (!errors_.empty()) throw ModelError(std::move(errors_));
   model.warnings = model.graph.warnings();
   return model;
+}
+
+Quantity Parser::value_quantity(const Expr& expression, const std::optional<Dimension>& unit,
+                                const SourceLocation& where, const std::string& what,
+                                const QuantityLookup& lookup) {
+  std::string problem;
+  const Quantity q = infer_quantity(expression, lookup, problem);
+  if (!problem.empty()) error(what + ": " + problem, where);
+  if (!unit) return q;  // written without a unit: only as known as the names it uses
+  if (problem.empty() && q.is_known() && !(q.dimension == *unit)) {
+    error(what + ": '" + expression.to_string() + "' is in " + q.dimension.to_string() +
+              ", but its unit is " + unit->to_string(),
+          where);
+  }
+  return Quantity::known(*unit);
+}
+
+Quantity Parser::parameter_quantity(ParamDecl& p) {
+  if (p.quantity) return *p.quantity;
+  p.quantity = Quantity::unknown();  // while it is worked out: a cycle (reported already) stops
+  Quantity q = value_quantity(p.expression, p.unit, p.location, "parameter '" + p.name + "'",
+                              [this](const std::string& n) { return symbol_quantity(n); });
+  // `param k = 2` says nothing of k's unit: a parameter written without one is not checked.
+  if (q.kind == Quantity::Kind::kNumber) q = Quantity::unknown();
+  p.quantity = q;
+  return *p.quantity;
+}
+
+std::optional<Quantity> Parser::symbol_quantity(const std::string& name) {
+  if (const auto it = param_index_.find(name); it != param_index_.end())
+    return parameter_quantity(params_[it->second]);
+  if (signal_index_.count(name) != 0) return signal_quantity(name);
+  return std::nullopt;
+}
+
+Quantity Parser::signal_quantity(const std::string& name) {
+  if (const auto it = signal_quantities_.find(name); it != signal_quantities_.end())
+    return it->second;
+  const auto at_index = signal_index_.find(name);
+  if (at_index == signal_index_.end() || !signals_inferring_.insert(name).second)
+    return Quantity::unknown();  // not a signal, or a cycle (reported already)
+  const Signal& sig = signals_[at_index->second];
+  const QuantityLookup lookup = [this](const std::string& n) { return symbol_quantity(n); };
+  const std::string what = "input '" + sig.name + "'";
+  Quantity q = Quantity::unknown();
+  switch (sig.kind) {
+    case Signal::Kind::kExpression:
+      q = value_quantity(sig.expression, std::nullopt, sig.location, what, lookup);
+      break;
+    case Signal::Kind::kRoad: q = Quantity::known(Dimension::of(0, 1, 0)); break;
+    case Signal::Kind::kDelay: {
+      q = signal_quantity(sig.source);
+      const Quantity delay =
+          value_quantity(sig.expression, std::nullopt, sig.location, what, lookup);
+      if (delay.is_known() && !(delay.dimension == Dimension::of(0, 0, 1))) {
+        error(what + ": the delay '" + sig.expression.to_string() + "' is in " +
+                  delay.dimension.to_string() + ", not s",
+              sig.location);
+      }
+      break;
+    }
+    case Signal::Kind::kRate:
+      q = signal_quantity(sig.source);
+      if (q.has_dimension()) q.dimension = q.dimension / Dimension::of(0, 0, 1);
+      break;
+    case Signal::Kind::kTable: break;  // a CSV column carries no unit
+  }
+  signals_inferring_.erase(name);
+  signal_quantities_.emplace(name, q);
+  return q;
+}
+
+void Parser::check_dimensions(Model& model) {
+  for (std::size_t i = 0; i < signals_.size(); ++i) signal_index_.emplace(signals_[i].name, i);
+  const QuantityLookup lookup = [this](const std::string& n) { return symbol_quantity(n); };
+  const Dimension second = Dimension::of(0, 0, 1);
+  auto expect = [&](const Quantity& q, const Dimension& needed, const std::string& what,
+                    const SourceLocation& where) {
+    if (q.is_known() && !(q.dimension == needed)) {
+      error(what + " is in " + q.dimension.to_string() + ", not " + needed.to_string(), where);
+    }
+  };
+  for (ParamDecl& p : params_) (void)parameter_quantity(p);
+  for (const Signal& sig : signals_) (void)signal_quantity(sig.name);
+  for (const SettingDecl& sd : settings_) {
+    if (sd.name == "solver" || kSettings.count(sd.name) == 0) continue;
+    const std::string what = "simulation setting '" + sd.name + "'";
+    const Quantity q = value_quantity(sd.expression, sd.unit, sd.location, what, lookup);
+    if (sd.name == "t_end" || sd.name == "dt") expect(q, second, what, sd.location);
+    if (sd.name == "rtol") expect(q, Dimension(), what, sd.location);
+  }
+  for (const PendingRoadSetting& r : pending_road_) {
+    const std::string what = "iso8608 " + r.key;
+    const Quantity q = value_quantity(r.value, r.unit, r.where, what, lookup);
+    if (r.key == "speed") expect(q, Dimension::of(0, 1, -1), what, r.where);
+    if (r.key == "length") expect(q, Dimension::of(0, 1, 0), what, r.where);
+    if (r.key == "n_min" || r.key == "n_max") expect(q, Dimension::of(0, -1, 0), what, r.where);
+    if (r.key == "seed" || r.key == "harmonics" || r.key == "waviness")
+      expect(q, Dimension(), what, r.where);
+  }
+
+  // Elements against the domains of their bonds.
+  std::unordered_map<std::string, Dimension> declared;
+  for (const ElementDecl& d : elements_) {
+    if (!d.unit || !d.value) continue;
+    (void)value_quantity(*d.value, d.unit, d.location,
+                         "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")",
+                         lookup);
+    declared.emplace(d.name, *d.unit);
+  }
+  DomainAnalysis domains = analyse_domains(model.graph, lookup, declared);
+  for (Diagnostic& d : domains.errors) error(std::move(d.message), d.location, std::move(d.notes));
+  model.bond_domains = std::move(domains.bond_domains);
+  const BondGraph& graph = model.graph;
+  const auto& bond_domains = model.bond_domains;
+  const QuantityLookup variables = [&](const std::string& n) -> std::optional<Quantity> {
+    if (auto q = symbol_quantity(n)) return q;
+    if (auto d = variable_dimension(graph, bond_domains, n)) return Quantity::known(*d);
+    return std::nullopt;
+  };
+
+  for (const InitDecl& init : inits_) {
+    std::string state = init.name;
+    if (auto el = graph.find_element(init.name); el && is_storage(graph.element(*el).kind))
+      state = (graph.element(*el).kind == ElementKind::kI ? "p_" : "q_") + init.name;
+    const std::string what = "init '" + init.name + "'";
+    const Quantity q = value_quantity(init.value, init.unit, init.location, what, lookup);
+    if (const auto d = variable_dimension(graph, bond_domains, state))
+      expect(q, *d, what + " (the state " + state + ")", init.location);
+  }
+
+  std::unordered_map<std::string, SourceLocation> output_at;
+  for (const OutputDecl& o : outputs_) output_at.emplace(o.name, o.location);
+  for (const OutputRequest& r : model.outputs) {
+    std::optional<Dimension> d;
+    switch (r.kind) {
+      case OutputRequest::Kind::kEffort:
+      case OutputRequest::Kind::kFlow: {
+        std::optional<BondId> b = graph.find_bond(r.target);
+        if (auto el = graph.find_element(r.target); !b && el && graph.bonds_of(*el).size() == 1)
+          b = graph.bonds_of(*el)[0];
+        if (b) {
+          d = variable_dimension(graph, bond_domains,
+                                 (r.kind == OutputRequest::Kind::kEffort ? "e_" : "f_") +
+                                     graph.bond(*b).name);
+        }
+        break;
+      }
+      case OutputRequest::Kind::kState: d = variable_dimension(graph, bond_domains, r.target); break;
+      case OutputRequest::Kind::kStateDerivative:
+        d = variable_dimension(graph, bond_domains, "der_" + r.target);
+        break;
+      case OutputRequest::Kind::kExpression: {
+        const Quantity q = value_quantity(r.expression, std::nullopt, output_at[r.name],
+                                          "output '" + r.name + "'", variables);
+        if (q.is_known()) d = q.dimension;
+        break;
+      }
+    }
+    if (d) model.dimensions.emplace(r.name, *d);
+  }
+  for (ParamDecl& p : params_) {
+    if (p.quantity && p.quantity->is_known()) model.dimensions.emplace(p.name, p.quantity->dimension);
+  }
+  for (const auto& [name, q] : signal_quantities_) {
+    if (q.is_known()) model.dimensions.emplace(name, q.dimension);
+  }
 }
 
 }  // namespace
@@ -2609,6 +2836,13 @@ class SignalBank {
 };
 
 }  // namespace
+
+std::optional<Dimension> quantity_dimension(const Model& model, std::string_view name) {
+  if (const auto it = model.dimensions.find(std::string(name)); it != model.dimensions.end())
+    return it->second;
+  if (name == "t") return Dimension::of(0, 0, 1);
+  return variable_dimension(model.graph, model.bond_domains, name);
+}
 
 std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
   std::vector<double> x0(system.states().size(), 0.0);

@@ -96,7 +96,8 @@ TEST_CASE("Road: signals in the language — profile, delayed rear axle, exact r
       "input front_rate = rate(front)\n"
       "input twice = 2 * rear + t\n"
       "input twice_rate = rate(twice)\n"
-      "Sf a = front\nSf b = rear\nSf c = front_rate\nSf d = twice_rate\n"
+      "param per_s = 1 [1/s]\n"  // a road height is a displacement; a flow source takes a velocity
+      "Sf a = per_s * front\nSf b = per_s * rear\nSf c = front_rate\nSf d = twice_rate\n"
       "0 j\nC k = 1\nbond a -> j\nbond b -> j\nbond c -> j\nbond d -> j\nbond j -> k\n",
       "m.bg", sources);
   const EquationSystem s = test::derive(m.graph);

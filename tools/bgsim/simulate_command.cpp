@@ -19,9 +19,25 @@ namespace bgsim {
 
 namespace {
 
-std::string csv(const bondgraph::SimulationResult& r, const std::vector<std::size_t>& columns) {
+// The SI unit of each result column, as far as the model's units determine it ("" otherwise).
+std::vector<std::string> column_units(const bondgraph::SimulationResult& r,
+                                      const bondgraph::Model& model) {
+  std::vector<std::string> units;
+  for (const std::string& name : r.names) {
+    const auto d = bondgraph::quantity_dimension(model, name);
+    units.push_back(d ? d->to_string() : "");
+  }
+  return units;
+}
+
+// A header row of names, then a comment row of their units ("# units: s,m/s^2,,N"; empty where
+// the model gives none), then the data.
+std::string csv(const bondgraph::SimulationResult& r, const std::vector<std::size_t>& columns,
+                const std::vector<std::string>& units) {
   std::string out = "t";
   for (std::size_t k : columns) out.append(",").append(r.names[k]);
+  out += "\n# units: s";
+  for (std::size_t k : columns) out.append(",").append(units[k]);
   out += "\n";
   char buf[32];
   for (std::size_t i = 0; i < r.time.size(); ++i) {
@@ -37,8 +53,8 @@ std::string csv(const bondgraph::SimulationResult& r, const std::vector<std::siz
 }
 
 std::string json(const bondgraph::SimulationResult& r, const std::vector<std::size_t>& columns,
-                 const Derived& d, const bondgraph::SimulationOptions& so,
-                 const std::string& model_file) {
+                 const std::vector<std::string>& units, const Derived& d,
+                 const bondgraph::SimulationOptions& so, const std::string& model_file) {
   nlohmann::ordered_json j;
   j["format"] = "bondgraph-results";
   j["version"] = 1;
@@ -82,6 +98,11 @@ std::string json(const bondgraph::SimulationResult& r, const std::vector<std::si
   j["time"] = r.time;
   j["columns"] = nlohmann::ordered_json::object();
   for (std::size_t k : columns) j["columns"][r.names[k]] = r.columns[k];
+  j["units"] = nlohmann::ordered_json::object();
+  j["units"]["t"] = "s";
+  for (std::size_t k : columns) {
+    if (!units[k].empty()) j["units"][r.names[k]] = units[k];
+  }
   return j.dump() + "\n";
 }
 
@@ -236,21 +257,27 @@ int simulate_command(const std::vector<std::string>& args) {
     if (settle > so.t_start) std::printf("(statistics from t = %g s)\n", settle);
     std::fflush(stdout);
   }
+  const std::vector<std::string> units = column_units(result, model);
+  auto label = [&](std::size_t k) {
+    return units[k].empty() ? result.names[k] : result.names[k] + " [" + units[k] + "]";
+  };
   int rc = 0;
   if (const auto file = a.value("plot")) {
     Figure fig;
     fig.title = o.positional[0];
     if (a.flag("overlay")) {
-      Panel p{"", "time [s]", "", false, false, {}};
-      for (std::size_t k : columns)
-        p.series.push_back({result.names[k], result.time, result.columns[k]});
+      // One y axis for every series: labelled with their unit when they share one.
+      std::string unit = columns.empty() ? "" : units[columns[0]];
+      for (std::size_t k : columns) unit = units[k] == unit ? unit : "";
+      Panel p{"", "time [s]", unit.empty() ? "" : "[" + unit + "]", false, false, {}};
+      for (std::size_t k : columns) p.series.push_back({label(k), result.time, result.columns[k]});
       fig.panels.push_back(p);
     } else {
       fig.panel_height = columns.size() > 4 ? 180 : 260;
       for (std::size_t k : columns) {
         fig.panels.push_back({"",
                               "time [s]",
-                              result.names[k],
+                              label(k),
                               false,
                               false,
                               {{result.names[k], result.time, result.columns[k]}}});
@@ -263,7 +290,8 @@ int simulate_command(const std::vector<std::string>& args) {
   if (!a.flag("summary") || file) {
     const bool as_json = wants_file && std::filesystem::path(*file).extension() == ".json";
     const std::string text =
-        as_json ? json(result, columns, *derived, so, o.positional[0]) : csv(result, columns);
+        as_json ? json(result, columns, units, *derived, so, o.positional[0])
+                : csv(result, columns, units);
     const int written = emit(text, wants_file ? file : std::nullopt);
     rc = rc != 0 ? rc : written;
   }

@@ -8,12 +8,14 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/bond_graph.hpp"
 #include "bondgraph/diagnostic.hpp"
+#include "bondgraph/dimensions.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
@@ -77,7 +79,17 @@ struct Model {
   SimulationSettings simulation;
   int format_version = 1;
   std::vector<Diagnostic> warnings;
+  /// The physical domain of each bond (by BondId), where the model's units determine it; see
+  /// docs/language.md, Units.
+  std::vector<std::optional<Domain>> bond_domains;
+  /// The dimension of each parameter, input and output whose units the model determines.
+  std::unordered_map<std::string, Dimension> dimensions;
 };
+
+/// The dimension of a quantity of `model` by name: `t`, a parameter, an input, an output, a
+/// state (`p_X`, `q_X`), a state derivative (`der_p_X`), a bond variable (`e_B`, `f_B`); nullopt
+/// when the model's units do not say.
+[[nodiscard]] std::optional<Dimension> quantity_dimension(const Model& model, std::string_view name);
 
 struct ParseOptions {
   /// `--set name=value` overrides of parameters and simulation settings, in order. A value is an
