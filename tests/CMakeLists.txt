@@ -62,15 +62,24 @@ add_test(NAME bgsim.simulate_failure_exit_3
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/blowup.bg' -o blowup.csv; rc=$?; test $rc -eq 3 && grep -q '^0.4' blowup.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A DAE end to end: IDA (the model's solver) and CVODE with KINSOL; the algebraic variable is a
-# column, and the C export refuses the DAE with exit code 1.
+# column; the C export of the DAE takes z and compiles as a user would compile it, and the
+# Octave export is an ode15i residual.
 add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
 set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n0,0,0,0\.5\n")
 add_test(NAME bgsim.simulate_dae_kinsol
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
 set_tests_properties(bgsim.simulate_dae_kinsol PROPERTIES PASS_REGULAR_EXPRESSION "KINSOL: [0-9]+ solves")
-add_test(NAME bgsim.equations_c_refuses_dae
+add_test(NAME bgsim.equations_c_dae
   COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --format c)
-set_tests_properties(bgsim.equations_c_refuses_dae PROPERTIES WILL_FAIL TRUE)
+set_tests_properties(bgsim.equations_c_dae PROPERTIES PASS_REGULAR_EXPRESSION
+  "#define MODEL_NUM_ALGEBRAIC 1\n.*void model_residual\\(double t, const double\\* x, const double\\* z,")
+add_test(NAME bgsim.equations_c_dae_compiles
+  COMMAND sh -c "rm -rf dae-c && mkdir dae-c && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg' --format c -o dae-c/loop.c && test -s dae-c/loop.h && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c dae-c/loop.c -o dae-c/loop.o"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.equations_octave_dae
+  COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --format octave)
+set_tests_properties(bgsim.equations_octave_dae PROPERTIES PASS_REGULAR_EXPRESSION
+  "function \\[res, out\\] = model_rhs\\(t, y, yp, u, p\\)\n.*decic\\(@model_rhs, ")
 add_test(NAME bgsim.demo COMMAND bgsim demo quarter-car)
 set_tests_properties(bgsim.demo PROPERTIES PASS_REGULAR_EXPRESSION "causality: integral; 4 state")
 add_test(NAME bgsim.command_help COMMAND bgsim simulate --help)

@@ -398,17 +398,6 @@ const char* algebraic_kind(AlgebraicVariable::Kind k) {
   return "loop";
 }
 
-// C and Octave functions compute ẋ from x alone; a DAE also needs its algebraic values solved.
-void refuse_dae(const EquationSystem& s, const char* what) {
-  if (!s.is_dae()) return;
-  std::string names;
-  for (const AlgebraicVariable& z : s.algebraic()) names += (names.empty() ? "" : ", ") + z.name;
-  throw Error(std::string("error: the equations are a DAE with algebraic variables ") + names +
-              "; the " + what +
-              " export writes explicit ODEs only: export JSON or LaTeX, which carry the residual "
-              "equations, or simulate with bgsim (IDA, or KINSOL inside an ODE solver)");
-}
-
 const char* output_kind(OutputRequest::Kind k) {
   switch (k) {
     case OutputRequest::Kind::kEffort: return "effort";
@@ -440,18 +429,20 @@ nlohmann::json sparse(const Eigen::SparseMatrix<double, Eigen::RowMajor>& m) {
   return {{"rows", m.rows()}, {"cols", m.cols()}, {"entries", entries}};
 }
 
-// Forward-mode derivatives of the program with respect to the states: for each program variable
-// v and state j with ∂v/∂x_j ≠ 0, an assignment d_<v>_<j> := expression over earlier d_ symbols,
+// Forward-mode derivatives of the program with respect to the independent variables `wrt` (the
+// states, and for a DAE the algebraic variables after them): for each program variable v and
+// column j with ∂v/∂w_j ≠ 0, an assignment d_<v>_<j> := expression over earlier d_ symbols,
 // program variables, states, inputs and parameters. Sparse: the work is proportional to the
 // number of nonzero partials, which for bond graphs of local structure is linear in bonds.
 struct Tangents {
   std::vector<Assignment> steps;
-  std::vector<std::map<std::size_t, Expr>> jacobian;  // per state derivative: column → ∂f_i/∂x_j
+  std::vector<std::map<std::size_t, Expr>> jacobian;  // per row of `rows`: column → ∂row/∂w_j
 };
 
-Tangents tangents(const EquationSystem& s, const std::vector<Assignment>& program) {
+Tangents tangents(const std::vector<Assignment>& program, const std::vector<std::string>& wrt,
+                  const std::vector<Expr>& rows) {
   std::unordered_map<std::string, std::size_t> state_index;
-  for (std::size_t j = 0; j < s.states().size(); ++j) state_index.emplace(s.states()[j].name, j);
+  for (std::size_t j = 0; j < wrt.size(); ++j) state_index.emplace(wrt[j], j);
   std::unordered_map<std::string, std::map<std::size_t, Expr>> grad;  // program var → sparse row
   auto gradient_of = [&](const Expr& value) {
     std::map<std::size_t, std::vector<Expr>> acc;
@@ -484,7 +475,7 @@ Tangents tangents(const EquationSystem& s, const std::vector<Assignment>& progra
     }
     grad.emplace(a.name, std::move(named));
   }
-  for (const Expr& f : s.state_derivatives()) t.jacobian.push_back(gradient_of(f));
+  for (const Expr& f : rows) t.jacobian.push_back(gradient_of(f));
   // Keep only the tangent steps the Jacobian entries need, walking back from them.
   std::set<std::string> needed;
   for (const auto& row : t.jacobian) {
@@ -655,8 +646,9 @@ std::string export_latex(const EquationSystem& s) {
 
 namespace {
 
-// Names in C: parameters through the struct, states and inputs by index, program variables as
-// locals of their own names.
+// Names in C: parameters through the struct, states, algebraic variables and inputs by index,
+// program variables as locals of their own names. Octave indexes from 1 and reads x and z out
+// of ode15i's y = [x; z] before the program runs.
 Symbols c_symbols(const EquationSystem& s, bool octave) {
   Symbols sym;
   auto index = [octave](const char* array, std::size_t i) {
@@ -669,6 +661,8 @@ Symbols c_symbols(const EquationSystem& s, bool octave) {
   }
   for (std::size_t i = 0; i < s.states().size(); ++i)
     sym.target.emplace(s.states()[i].name, index("x", i));
+  for (std::size_t k = 0; k < s.algebraic().size(); ++k)
+    sym.target.emplace(s.algebraic()[k].name, index("z", k));
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
     sym.target.emplace(s.inputs()[j].name, index("u", j));
     sym.target.emplace("der_" + s.inputs()[j].name, index("du", j));
@@ -677,17 +671,61 @@ Symbols c_symbols(const EquationSystem& s, bool octave) {
   return sym;
 }
 
-std::string comment_names(const EquationSystem& s, const std::string& lead) {
+// Text that stays inside a one-line C or Octave comment, whatever names a builder gave.
+std::string comment_text(std::string_view text) {
   std::string out;
-  for (std::size_t i = 0; i < s.states().size(); ++i) {
-    out += lead + "x[" + std::to_string(i) + "] " + s.states()[i].name + "\n";
+  out.reserve(text.size());
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    out += c == '\n' || c == '\r' ? ' ' : c;
+    if (c == '*' && i + 1 < text.size() && text[i + 1] == '/') out += ' ';  // no "*/"
+  }
+  return out;
+}
+
+// "x[0]" in C, "x(1)" in Octave.
+std::string comment_index(const char* array, std::size_t i, bool octave) {
+  return std::string(array) +
+         (octave ? "(" + std::to_string(i + 1) + ")" : "[" + std::to_string(i) + "]");
+}
+
+// What an algebraic variable is, in a few words for a file comment.
+std::string algebraic_note(const AlgebraicVariable& z) {
+  switch (z.kind) {
+    case AlgebraicVariable::Kind::kLoop: return "nonlinear loop torn at '" + z.element_name + "'";
+    case AlgebraicVariable::Kind::kInvertedLaw:
+      return "law of '" + z.element_name + "' solved for it";
+    case AlgebraicVariable::Kind::kStorageState:
+      return "state of '" + z.element_name + "' in derivative causality";
+  }
+  return z.element_name;
+}
+
+// The listing of states, inputs and outputs for the file comment. A DAE in Octave lists ode15i's
+// y = [x; z] and names the outputs `out`.
+std::string comment_names(const EquationSystem& s, const std::string& lead, bool octave) {
+  const bool dae_octave = octave && s.is_dae();
+  const std::size_t n = s.states().size();
+  std::string out;
+  for (std::size_t i = 0; i < n; ++i) {
+    out += lead + comment_index(dae_octave ? "y" : "x", i, octave) + " " +
+           comment_text(s.states()[i].name) +
+           (dae_octave ? " (state " + comment_index("x", i, true) + ")" : "") + "\n";
+  }
+  for (std::size_t k = 0; k < s.algebraic().size(); ++k) {
+    const AlgebraicVariable& z = s.algebraic()[k];
+    out += lead + comment_index(dae_octave ? "y" : "z", dae_octave ? n + k : k, octave) + " " +
+           comment_text(z.name) + " (algebraic" +
+           (dae_octave ? " " + comment_index("z", k, true) : std::string()) + ", " +
+           comment_text(algebraic_note(z)) + ")\n";
   }
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
-    out += lead + "u[" + std::to_string(j) + "] " + s.inputs()[j].name +
-           " (signal: " + s.inputs()[j].signal.to_string() + ")\n";
+    out += lead + comment_index("u", j, octave) + " " + comment_text(s.inputs()[j].name) +
+           " (signal: " + comment_text(s.inputs()[j].signal.to_string()) + ")\n";
   }
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-    out += lead + "y[" + std::to_string(k) + "] " + s.outputs()[k].name + "\n";
+    out += lead + comment_index(dae_octave ? "out" : "y", k, octave) + " " +
+           comment_text(s.outputs()[k].name) + "\n";
   }
   return out;
 }
@@ -695,38 +733,71 @@ std::string comment_names(const EquationSystem& s, const std::string& lead) {
 }  // namespace
 
 CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
-  refuse_dae(s, "C");
   const std::string prefix = c_identifier(prefix_view);
   std::string upper;
   for (char c : prefix) upper += static_cast<char>(c >= 'a' && c <= 'z' ? c - 'a' + 'A' : c);
   const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
+  const std::size_t nz = s.algebraic().size();
+  const bool dae = s.is_dae();
   const Symbols sym = c_symbols(s, false);
+  // The argument lists: a DAE's functions also take the algebraic values z.
+  const std::string args = dae ? "double t, const double* x, const double* z, const double* u,\n"
+                                 "    const double* du, const " +
+                                     prefix + "_params* p"
+                               : "double t, const double* x, const double* u, const double* du,\n"
+                                 "    const " +
+                                     prefix + "_params* p";
 
   CExport out;
   std::string& h = out.header;
   h += "/* " + prefix + ".h: state equations exported by libbondgraph. Self-contained C99. */\n";
   h += "#ifndef " + upper + "_H\n#define " + upper + "_H\n\n";
   h += "#define " + upper + "_NUM_STATES " + std::to_string(n) + "\n";
+  if (dae) h += "#define " + upper + "_NUM_ALGEBRAIC " + std::to_string(nz) + "\n";
   h += "#define " + upper + "_NUM_INPUTS " + std::to_string(m) + "\n";
   h += "#define " + upper + "_NUM_OUTPUTS " + std::to_string(p) + "\n\n";
-  h += "/*\n" + comment_names(s, " * ") + " */\n\n";
+  h += "/*\n" + comment_names(s, " * ", false) + " */\n\n";
   h += "typedef struct {\n";
   if (s.parameters().empty()) h += "  double unused; /* the model has no parameters */\n";
   for (const Parameter& par : s.parameters())
-    h += "  double " + c_identifier(par.name) + "; /* " + par.name + " */\n";
+    h += "  double " + c_identifier(par.name) + "; /* " + comment_text(par.name) + " */\n";
   h += "} " + prefix + "_params;\n\n";
   h += "extern const " + prefix + "_params " + prefix + "_default_params;\n\n";
-  h += "/* xdot[n] = f(t, x, u); y[p] = g(t, x, u) unless y is NULL. du holds the input rates, or\n"
-       " * NULL for zero rates; only models with storage in derivative causality read it. */\n";
-  h += "void " + prefix +
-       "_rhs(double t, const double* x, const double* u, const double* du,\n"
-       "    const " +
-       prefix + "_params* p, double* xdot, double* y);\n\n";
-  h += "/* jac[i*n + j] = d f_i / d x_j, derived symbolically. */\n";
-  h += "void " + prefix +
-       "_jacobian(double t, const double* x, const double* u, const double* du,\n"
-       "    const " +
-       prefix + "_params* p, double* jac);\n\n";
+  if (!dae) {
+    h += "/* xdot[n] = f(t, x, u); y[p] = g(t, x, u) unless y is NULL. du holds the input rates, "
+         "or\n"
+         " * NULL for zero rates; only models with storage in derivative causality read it. */\n";
+    h += "void " + prefix + "_rhs(" + args + ", double* xdot, double* y);\n\n";
+    h += "/* jac[i*n + j] = d f_i / d x_j, derived symbolically. */\n";
+    h += "void " + prefix + "_jacobian(" + args + ", double* jac);\n\n";
+  } else {
+    // Kept in lines of their own so that a long prefix only lengthens the lines that name it.
+    h += "/* A semi-explicit DAE: xdot = f(t, x, z, u), 0 = g(t, x, z, u), with the n states x\n"
+         " * and the nz algebraic variables z listed above:\n"
+         " *   n = " +
+         upper + "_NUM_STATES, nz = " + upper +
+         "_NUM_ALGEBRAIC.\n"
+         " * z is an argument, not computed here. Either solve g = 0 for z at every evaluation\n"
+         " * of f (Newton on the z columns of the g rows of " +
+         prefix +
+         "_jacobian,\n"
+         " * warm-started at the last z), or integrate w = [x; z] with a DAE solver. For IDA,\n"
+         " *   F(t, w, wp) = 0 with F[i] = wp[i] - xdot[i] (i < n), F[n + k] = res[k] (k < nz),\n"
+         " * and its iteration matrix dF/dw + cj dF/dwp is cj I - jac in the x rows and x\n"
+         " * columns, -jac in the x rows and z columns, and jac in the z rows. Initial values\n"
+         " * must be consistent, g = 0 at t0 (IDACalcIC with IDA_YA_YDP_INIT, id = 1 for x and\n"
+         " * 0 for z). du holds the input rates, or NULL for zero rates; only models with storage\n"
+         " * in derivative causality read it. */\n\n";
+    h += "/* xdot[n] = f(t, x, z, u); y[p] = the outputs unless y is NULL. */\n";
+    h += "void " + prefix + "_rhs(" + args + ", double* xdot, double* y);\n\n";
+    h +=
+        "/* res[nz] = g(t, x, z, u): one residual per algebraic variable, zero at a solution. */\n";
+    h += "void " + prefix + "_residual(" + args + ", double* res);\n\n";
+    h += "/* jac[i*(n + nz) + j] = d F_i / d w_j for F = [f; g] and w = [x; z], row-major,\n"
+         " * (n + nz) x (n + nz): rows 0..n-1 are f, rows n..n+nz-1 are g. Derived symbolically. "
+         "*/\n";
+    h += "void " + prefix + "_jacobian(" + args + ", double* jac);\n\n";
+  }
   h += "#endif\n";
 
   std::string& c = out.source;
@@ -761,16 +832,14 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
       o += "  static const double zero_rates[" + std::to_string(m) + "] = {0.0};\n";
       o += "  if (du == NULL) du = zero_rates;\n";
     }
-    o += "  (void)t;\n  (void)x;\n  (void)u;\n  (void)du;\n  (void)p;\n";
+    o += dae ? "  (void)t;\n  (void)x;\n  (void)z;\n  (void)u;\n  (void)du;\n  (void)p;\n"
+             : "  (void)t;\n  (void)x;\n  (void)u;\n  (void)du;\n  (void)p;\n";
     for (auto it = kept.rbegin(); it != kept.rend(); ++it) {
       o += "  const double " + c_identifier((*it)->name) + " = " + print_c((*it)->value, sym) +
            ";\n";
     }
   };
-  c += "void " + prefix +
-       "_rhs(double t, const double* x, const double* u, const double* du,\n"
-       "    const " +
-       prefix + "_params* p, double* xdot, double* y) {\n";
+  c += "void " + prefix + "_rhs(" + args + ", double* xdot, double* y) {\n";
   {
     std::vector<Expr> uses = s.state_derivatives();
     uses.insert(uses.end(), s.output_values().begin(), s.output_values().end());
@@ -779,6 +848,7 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
   for (std::size_t i = 0; i < n; ++i) {
     c += "  xdot[" + std::to_string(i) + "] = " + print_c(s.state_derivatives()[i], sym) + ";\n";
   }
+  if (n == 0 && dae) c += "  (void)xdot;\n";
   if (p > 0) {
     c += "  if (y != NULL) {\n";
     for (std::size_t k = 0; k < p; ++k) {
@@ -790,11 +860,25 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
   }
   c += "}\n\n";
 
-  const Tangents tg = tangents(s, program);
-  c += "void " + prefix +
-       "_jacobian(double t, const double* x, const double* u, const double* du,\n"
-       "    const " +
-       prefix + "_params* p, double* jac) {\n";
+  std::vector<Expr> residuals;
+  for (const AlgebraicVariable& z : s.algebraic()) residuals.push_back(z.residual);
+  if (dae) {
+    c += "void " + prefix + "_residual(" + args + ", double* res) {\n";
+    body(c, residuals);
+    for (std::size_t k = 0; k < nz; ++k)
+      c += "  res[" + std::to_string(k) + "] = " + print_c(residuals[k], sym) + ";\n";
+    c += "}\n\n";
+  }
+
+  // The Jacobian of f with respect to x; for a DAE of [f; g] with respect to [x; z].
+  std::vector<std::string> wrt;
+  for (const StateVariable& st : s.states()) wrt.push_back(st.name);
+  for (const AlgebraicVariable& z : s.algebraic()) wrt.push_back(z.name);
+  std::vector<Expr> rows = s.state_derivatives();
+  rows.insert(rows.end(), residuals.begin(), residuals.end());
+  const Tangents tg = tangents(program, wrt, rows);
+  const std::size_t cols = wrt.size();
+  c += "void " + prefix + "_jacobian(" + args + ", double* jac) {\n";
   {
     std::vector<Expr> uses;
     for (const Assignment& a : tg.steps) uses.push_back(a.value);
@@ -806,14 +890,14 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
   for (const Assignment& a : tg.steps) {
     c += "  const double " + a.name + " = " + print_c(a.value, sym) + ";\n";
   }
-  if (n > 0) {
-    c += "  for (int k = 0; k < " + std::to_string(n * n) + "; ++k) jac[k] = 0.0;\n";
+  if (cols > 0) {
+    c += "  for (int k = 0; k < " + std::to_string(cols * cols) + "; ++k) jac[k] = 0.0;\n";
   } else {
     c += "  (void)jac;\n";
   }
-  for (std::size_t i = 0; i < n; ++i) {
+  for (std::size_t i = 0; i < rows.size(); ++i) {
     for (const auto& [j, e] : tg.jacobian[i]) {
-      c += "  jac[" + std::to_string(i * n + j) + "] = " + print_c(e, sym) + ";\n";
+      c += "  jac[" + std::to_string(i * cols + j) + "] = " + print_c(e, sym) + ";\n";
     }
   }
   c += "}\n";
@@ -821,39 +905,57 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
 }
 
 std::string export_octave(const EquationSystem& s, std::string_view function_name_view) {
-  refuse_dae(s, "Octave");
   const std::string name = c_identifier(function_name_view);
   const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
+  const std::size_t nz = s.algebraic().size();
+  const bool dae = s.is_dae();
   const Symbols sym = c_symbols(s, true);
   std::string o;
-  o += "function [xdot, y] = " + name + "(t, x, u, p)\n";
-  o += "  % " + name + ": state equations exported by libbondgraph.\n";
-  o += "  % xdot = " + name +
-       "(t, x, u, p); u and p are optional (zero inputs, default parameters),\n";
-  o += "  % so that ode45(@(t, x) " + name + "(t, x), tspan, x0) works. y holds the outputs.\n";
-  o += "  %\n";
-  std::string names = comment_names(s, "  %   ");
-  // Octave indexes from 1: rewrite x[0] → x(1) in the comment listing.
-  std::string fixed;
-  for (std::size_t i = 0; i < names.size(); ++i) {
-    if ((names[i] == 'x' || names[i] == 'u' || names[i] == 'y') && i + 1 < names.size() &&
-        names[i + 1] == '[') {
-      const auto close = names.find(']', i);
-      fixed += names[i];
-      fixed += "(" + std::to_string(std::stoi(names.substr(i + 2, close - i - 2)) + 1) + ")";
-      i = close;
-    } else {
-      fixed += names[i];
-    }
+  if (!dae) {
+    o += "function [xdot, y] = " + name + "(t, x, u, p)\n";
+    o += "  % " + name + ": state equations exported by libbondgraph.\n";
+    o += "  % xdot = " + name +
+         "(t, x, u, p); u and p are optional (zero inputs, default parameters),\n";
+    o += "  % so that ode45(@(t, x) " + name + "(t, x), tspan, x0) works. y holds the outputs.\n";
+  } else {
+    const std::string nn = std::to_string(n), nt = std::to_string(n + nz);
+    auto count = [](std::size_t k, const char* what) {
+      return std::to_string(k) + " " + what + (k == 1 ? "" : "s");
+    };
+    o += "function [res, out] = " + name + "(t, y, yp, u, p)\n";
+    o += "  % " + name + ": a semi-explicit DAE exported by libbondgraph, xdot = f(t, x, z, u),\n";
+    o += "  % 0 = g(t, x, z, u), in the implicit form of ode15i: res = F(t, y, yp) with\n";
+    o += "  % y = [x; z] (" + count(n, "state") + ", then " + count(nz, "algebraic variable") +
+         "), res = [yp(1:" + nn + ") - f; g].\n";
+    o += "  % u and p are optional (zero inputs, default parameters); out holds the outputs.\n";
+    o += "  %\n";
+    o += "  % Initial values must be consistent (g = 0, yp(1:" + nn +
+         ") = f). Give the states x0 and a guess\n";
+    o += "  % z0 for the algebraic values near the wanted solution, and let decic solve the rest\n";
+    o += "  % with the states held fixed:\n";
+    o += "  %   y0 = [x0; z0]; yp0 = zeros(" + nt + ", 1);\n";
+    o += "  %   [y0, yp0] = decic(@" + name + ", 0, y0, [ones(" + nn + ", 1); zeros(" +
+         std::to_string(nz) + ", 1)], yp0, zeros(" + nt + ", 1));\n";
+    o += "  %   [t, y] = ode15i(@" + name + ", [0, t_end], y0, yp0);\n";
+    o += "  % With inputs or other parameters, pass @(t, y, yp) " + name +
+         "(t, y, yp, u, p) to both.\n";
+    o += "  % ode15i estimates the Jacobian by differences; the C export carries the exact "
+         "one.\n";
   }
-  o += fixed;
-  o += "  if nargin < 3 || isempty(u)\n    u = zeros(" + std::to_string(m) + ", 1);\n  end\n";
-  o += "  if nargin < 4 || isempty(p)\n";
+  o += "  %\n";
+  o += comment_names(s, "  %   ", true);
+  o += "  if nargin < " + std::string(dae ? "4" : "3") + " || isempty(u)\n    u = zeros(" +
+       std::to_string(m) + ", 1);\n  end\n";
+  o += "  if nargin < " + std::string(dae ? "5" : "4") + " || isempty(p)\n";
   for (const Parameter& par : s.parameters()) {
     o += "    p." + c_identifier(par.name) + " = " + format_number(par.value) + ";\n";
   }
   if (s.parameters().empty()) o += "    p = struct();\n";
   o += "  end\n";
+  if (dae) {
+    o += "  x = y(1:" + std::to_string(n) + ");\n";
+    o += "  z = y(" + std::to_string(n + 1) + ":" + std::to_string(n + nz) + ");\n";
+  }
   if (m > 0) o += "  du = zeros(" + std::to_string(m) + ", 1);\n";
   for (const Assignment& a : s.program())
     o += "  " + c_identifier(a.name) + " = " + print_octave(a.value, sym) + ";\n";
@@ -862,9 +964,20 @@ std::string export_octave(const EquationSystem& s, std::string_view function_nam
     o += "  xdot(" + std::to_string(i + 1) + ") = " + print_octave(s.state_derivatives()[i], sym) +
          ";\n";
   }
-  o += "  y = zeros(" + std::to_string(p) + ", 1);\n";
+  const std::string outputs = dae ? "out" : "y";
+  o += "  " + outputs + " = zeros(" + std::to_string(p) + ", 1);\n";
   for (std::size_t k = 0; k < p; ++k) {
-    o += "  y(" + std::to_string(k + 1) + ") = " + print_octave(s.output_values()[k], sym) + ";\n";
+    o += "  " + outputs + "(" + std::to_string(k + 1) +
+         ") = " + print_octave(s.output_values()[k], sym) + ";\n";
+  }
+  if (dae) {
+    o += "  res = zeros(" + std::to_string(n + nz) + ", 1);\n";
+    if (n > 0)
+      o += "  res(1:" + std::to_string(n) + ") = yp(1:" + std::to_string(n) + ") - xdot;\n";
+    for (std::size_t k = 0; k < nz; ++k) {
+      o += "  res(" + std::to_string(n + k + 1) +
+           ") = " + print_octave(s.algebraic()[k].residual, sym) + ";\n";
+    }
   }
   o += "end\n";
   return o;

@@ -374,7 +374,7 @@ TEST_CASE("DAE: an algebraic equation without a solution fails with the time and
   for (double i : column(r.result, "i")) CHECK(i == doctest::Approx(1.0).epsilon(1e-8));
 }
 
-TEST_CASE("DAE: the JSON and LaTeX exports carry the residuals; C and Octave refuse a DAE") {
+TEST_CASE("DAE: every export carries the residuals") {
   const test::ParsedModel p = test::parse_and_derive(kLoopTorn);
   const nlohmann::json j = nlohmann::json::parse(export_json(p.system));
   REQUIRE(j["algebraic"].size() == 1);
@@ -385,12 +385,13 @@ TEST_CASE("DAE: the JSON and LaTeX exports carry the residuals; C and Octave ref
   CHECK(j["algebraic"][0]["residual"] == p.system.algebraic()[0].residual.to_string());
   const std::string latex = export_latex(p.system);
   CHECK(latex.find("  0 &= f_{\\mathrm{b4}} - ") != std::string::npos);
-  CHECK_THROWS_WITH_AS((void)export_c(p.system),
-                       "error: the equations are a DAE with algebraic variables f_b4; the C export "
-                       "writes explicit ODEs only: export JSON or LaTeX, which carry the residual "
-                       "equations, or simulate with bgsim (IDA, or KINSOL inside an ODE solver)",
-                       Error);
-  CHECK_THROWS_AS((void)export_octave(p.system), Error);
+  // C and Octave take z as an argument and compute the residual (tests/core/export_test.cpp
+  // compiles the C and compares it with evaluate()).
+  const CExport c = export_c(p.system);
+  CHECK(c.header.find("#define MODEL_NUM_ALGEBRAIC 1\n") != std::string::npos);
+  CHECK(c.source.find("void model_residual(") != std::string::npos);
+  CHECK(export_octave(p.system, "loop").rfind("function [res, out] = loop(t, y, yp, u, p)\n", 0) ==
+        0);
   // An explicit ODE has an empty list.
   const test::ParsedModel ode =
       test::parse_and_derive("bondgraph 1\nSe f = 1\nI m = 2\nbond f -> m\n");

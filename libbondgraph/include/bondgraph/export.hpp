@@ -27,6 +27,12 @@ namespace bondgraph {
 /// A self-contained C99 pair: `<prefix>_rhs` computes ẋ and y, `<prefix>_jacobian` computes
 /// ∂f/∂x (row-major, n × n) derived symbolically through the assignment program; parameters are
 /// a struct with defaults `<prefix>_default_params`. Compiles with `cc -std=c99 -Wall -Werror -c`.
+///
+/// For a DAE (system.is_dae()) every function also takes the algebraic values z (in algebraic()
+/// order, after x): `<prefix>_rhs` computes ẋ = f(t, x, z, u) and y, `<prefix>_residual` computes
+/// g(t, x, z, u), and `<prefix>_jacobian` the (n + nz) × (n + nz) row-major Jacobian of [f; g]
+/// with respect to [x; z]; `<PREFIX>_NUM_ALGEBRAIC` gives nz. The header says how to drive IDA
+/// or a Newton solve for z with them (docs/equations.md, "Exports").
 struct CExport {
   std::string header;  ///< contents of <prefix>.h
   std::string source;  ///< contents of <prefix>.c, which includes "<prefix>.h"
@@ -35,7 +41,9 @@ struct CExport {
 
 /// An Octave/MATLAB function file `<name>.m`: `xdot = name(t, x, u, p)`, with `u` and `p`
 /// optional (zero inputs, default parameters), so that `ode45(@(t, x) name(t, x), ...)` works;
-/// a second return value gives y.
+/// a second return value gives y. For a DAE, the implicit form of `ode15i` instead:
+/// `[res, out] = name(t, y, yp, u, p)` with y = [x; z] and res = [yp(1:n) − f; g]; its comment
+/// shows the `decic` call that makes initial values consistent.
 [[nodiscard]] std::string export_octave(const EquationSystem& system,
                                         std::string_view function_name = "model_rhs");
 
