@@ -1,9 +1,13 @@
 #include "bondgraph/export.hpp"
 
+#include <algorithm>
+#include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include <doctest/doctest.h>
@@ -140,6 +144,175 @@ void check_c_export(const EquationSystem& s, const std::string& name) {
   }
 }
 
+// The C export of a DAE, compiled with a driver that reads points (x, z, u) from a file and
+// prints, for each, ẋ, y, the residual g and the Jacobian of [f; g] with respect to [x; z].
+std::vector<double> run_exported_dae(const EquationSystem& s,
+                                     const std::vector<Eigen::VectorXd>& points,
+                                     const std::string& name) {
+  const auto dir = temp_dir(name);
+  const CExport c = export_c(s, "model");
+  write(dir / "model.h", c.header);
+  write(dir / "model.c", c.source);
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Wextra -Werror -pedantic -c " +
+      (dir / "model.c").string() + " -o " + (dir / "model.o").string());
+  write(dir / "driver.c", R"(#include <stdio.h>
+#include "model.h"
+#define N MODEL_NUM_STATES
+#define NZ MODEL_NUM_ALGEBRAIC
+#define M MODEL_NUM_INPUTS
+int main(void) {
+  double in[N + NZ + M + 1], xdot[N + 1], y[MODEL_NUM_OUTPUTS + 1], res[NZ + 1];
+  double jac[(N + NZ) * (N + NZ)];
+  for (;;) {
+    for (int k = 0; k < N + NZ + M; ++k) {
+      if (scanf("%lf", &in[k]) != 1) return 0;
+    }
+    model_rhs(0.0, in, in + N, in + N + NZ, NULL, &model_default_params, xdot, y);
+    model_residual(0.0, in, in + N, in + N + NZ, NULL, &model_default_params, res);
+    model_jacobian(0.0, in, in + N, in + N + NZ, NULL, &model_default_params, jac);
+    for (int i = 0; i < N; ++i) printf("%.17g\n", xdot[i]);
+    for (int k = 0; k < MODEL_NUM_OUTPUTS; ++k) printf("%.17g\n", y[k]);
+    for (int k = 0; k < NZ; ++k) printf("%.17g\n", res[k]);
+    for (int k = 0; k < (N + NZ) * (N + NZ); ++k) printf("%.17g\n", jac[k]);
+  }
+}
+)");
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Werror -O1 " + (dir / "driver.c").string() +
+      " " + (dir / "model.o").string() + " -lm -o " + (dir / "driver").string());
+  std::string input;
+  char buf[40];
+  for (const Eigen::VectorXd& w : points) {
+    for (Eigen::Index i = 0; i < w.size(); ++i) {
+      std::snprintf(buf, sizeof buf, "%.17g ", w[i]);
+      input += buf;
+    }
+    input += '\n';
+  }
+  write(dir / "points.txt", input);
+  std::istringstream in(run((dir / "driver").string() + " < " + (dir / "points.txt").string()));
+  std::vector<double> values;
+  for (double v; in >> v;) values.push_back(v);
+  std::filesystem::remove_all(dir);
+  return values;
+}
+
+// At random (x, z, u) the exported ẋ, y and g equal the library's evaluate() to 1e-12 relative;
+// the exported Jacobian of [f; g] equals central differences of the library's [f; g], step
+// h = 1e-6 max(1, |w_j|), to 1e-6 relative (the differences' own error is O(h²) here). Errors
+// are relative to max(1, |reference|); the largest are reported (doctest -s shows them).
+void check_dae_export(const EquationSystem& s, const std::string& name, unsigned seed) {
+  REQUIRE(s.is_dae());
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> d(-1.5, 1.5);
+  const auto n = static_cast<Eigen::Index>(s.states().size());
+  const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
+  const auto m = static_cast<Eigen::Index>(s.inputs().size());
+  const auto p = static_cast<Eigen::Index>(s.outputs().size());
+  const Eigen::Index nw = n + nz;
+  std::vector<Eigen::VectorXd> points(4, Eigen::VectorXd(nw + m));
+  for (Eigen::VectorXd& w : points) {
+    for (Eigen::Index i = 0; i < w.size(); ++i) w[i] = d(rng);
+  }
+  const std::vector<double> c = run_exported_dae(s, points, name);
+  const auto per_point = static_cast<std::size_t>(n + p + nz + nw * nw);
+  REQUIRE(c.size() == points.size() * per_point);
+  // [f; g] of the library at w = [x; z].
+  auto library = [&](const Eigen::VectorXd& w, const Eigen::VectorXd& u, Eigen::VectorXd* y) {
+    Eigen::VectorXd xdot, residual;
+    s.evaluate(w.head(n), w.segment(n, nz), u, 0.0, xdot, residual, y);
+    Eigen::VectorXd fg(nw);
+    fg << xdot, residual;
+    return fg;
+  };
+  struct {
+    double values = 0.0, jacobian = 0.0;
+  } worst;
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    CAPTURE(k);
+    const Eigen::VectorXd w = points[k].head(nw), u = points[k].tail(m);
+    const double* out = c.data() + k * per_point;
+    Eigen::VectorXd y;
+    const Eigen::VectorXd fg = library(w, u, &y);
+    Eigen::VectorXd expected(n + p + nz);
+    expected << fg.head(n), y, fg.tail(nz);
+    for (Eigen::Index i = 0; i < expected.size(); ++i) {
+      INFO("value ", i, " of xdot, y, g");
+      const double err = std::abs(out[i] - expected[i]) / std::max(1.0, std::abs(expected[i]));
+      worst.values = std::max(worst.values, err);
+      CHECK(err < 1e-12);
+    }
+    const double* jac = out + n + p + nz;
+    for (Eigen::Index j = 0; j < nw; ++j) {
+      const double h = 1e-6 * std::max(1.0, std::abs(w[j]));
+      Eigen::VectorXd wp = w, wm = w;
+      wp[j] += h;
+      wm[j] -= h;
+      const Eigen::VectorXd fd = (library(wp, u, nullptr) - library(wm, u, nullptr)) / (2 * h);
+      for (Eigen::Index i = 0; i < nw; ++i) {
+        INFO("d F", i, " / d w", j);
+        const double err = std::abs(jac[i * nw + j] - fd[i]) / std::max(1.0, std::abs(fd[i]));
+        worst.jacobian = std::max(worst.jacobian, err);
+        CHECK(err < 1e-6);
+      }
+    }
+  }
+  MESSAGE(name << ": max relative error of xdot, y, g " << worst.values << ", of the Jacobian "
+               << worst.jacobian);
+}
+
+std::string read_text(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  REQUIRE(in);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// The DAE examples of tests/core/dae_test.cpp.
+std::string loop_model(const std::string& r2_law) {
+  return "bondgraph 1\n"
+         "param R1 = 1\nparam k = 2\nparam R3 = 3\nparam L = 0.5\n"
+         "input E = 1\n"
+         "Se source = E\n1 a\nR r1 = R1\n0 b\nR r2 : " +
+         r2_law +
+         "\n1 c\nR r3 = R3\nI coil = L\n"
+         "bond source -> a -> r1\nbond a -> b -> r2\nbond b -> c -> r3\nbond c -> coil\n"
+         "output i = flow(coil)\n";
+}
+const char* const kDiodeModel =
+    "bondgraph 1\n"
+    "param C0 = 0.5\nparam V0 = 0.2\nparam I0 = 0.1\n"
+    "C cap = C0\n0 node\nR diode : e = V0*sinh(f/I0)\n"
+    "bond node -> cap\nbond node -> diode\n"
+    "init cap = 1\n"
+    "output v = effort(cap)\n";
+const char* const kNonlinearCapacitorModel =
+    "bondgraph 1\n"
+    "param I = 2\nparam C1 = 0.5\nparam E0 = 1\nparam Q0 = 0.25\n"
+    "Sf source = I\n0 node\nC c1 = C1\nC c2 : e = E0*sinh(q/Q0)\n"
+    "bond source -> node -> c1\nbond node -> c2\n"
+    "output e = effort(c1)\n";
+const char* const kNonlinearInertiaModel =
+    "bondgraph 1\n"
+    "param F = 3\nparam m1 = 2\nparam v0 = 0.5\nparam P0 = 1\n"
+    "Se force = F\n1 body\nI m1 = m1\nI m2 : f = v0*sinh(p/P0)\n"
+    "bond force -> body -> m1\nbond body -> m2\n"
+    "output v = flow(m1)\n";
+// A nonlinear inertia whose flow a source sets: its other port variable reads the input's rate
+// (the driver passes du = NULL, zero rates, as evaluate() takes them).
+const char* const kDrivenInertiaModel =
+    "bondgraph 1\n"
+    "param v0 = 0.5\nparam P0 = 1\ninput vin = sin(t)\n"
+    "Sf drive = vin\n1 body\nI m : f = v0*sinh(p/P0)\nC k = 2\n"
+    "bond drive -> body -> m\nbond body -> k\n"
+    "output force = effort(m)\n";
+// No state at all: a source sets the effort of an R whose law gives the effort, e = f².
+const char* const kNoStateModel =
+    "bondgraph 1\ninput u = 1 - 2*step(t - 0.55)\n"
+    "Se source = u\nR r : e = f*f\n"
+    "bond source -> r\n"
+    "output i = flow(r)\n";
+
 }  // namespace
 
 TEST_CASE("Export: C identifiers") {
@@ -229,4 +402,168 @@ TEST_CASE("Export: Octave function file") {
   CHECK(m.find("  e_b1 = u(1);\n") != std::string::npos);
   CHECK(m.find("  %   x(1) p_L\n") != std::string::npos);
   CHECK(m.substr(m.size() - 4) == "end\n");
+}
+
+TEST_CASE("Export: the C pair of a DAE takes z, gives the residual and the full Jacobian") {
+  using test::parse_and_derive;
+  const std::string loop_file =
+      read_text(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/examples/nonlinear_loop.bg");
+  SUBCASE("nonlinear resistor loop, torn (models/examples/nonlinear_loop.bg)") {
+    const EquationSystem s = parse_and_derive(loop_file).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kLoop);
+    check_dae_export(s, "loop_torn", 11);
+  }
+  SUBCASE("the same loop on the program path (no explicit forms)") {
+    DerivationOptions o;
+    o.symbolic_limit = 0;
+    const EquationSystem s = parse_and_derive(loop_file, o).system;
+    REQUIRE_FALSE(s.has_explicit_form());
+    check_dae_export(s, "loop_program", 12);
+  }
+  SUBCASE("the loop's R law written for the other causality") {
+    const EquationSystem s = parse_and_derive(loop_model("e = k*f*abs(f)")).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kInvertedLaw);
+    check_dae_export(s, "loop_inverted", 13);
+  }
+  SUBCASE("a capacitor discharging through a sinh diode (inverted R law)") {
+    const EquationSystem s = parse_and_derive(kDiodeModel).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kInvertedLaw);
+    check_dae_export(s, "diode", 14);
+  }
+  SUBCASE("a nonlinear capacitor in derivative causality") {
+    const EquationSystem s = parse_and_derive(kNonlinearCapacitorModel).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kStorageState);
+    check_dae_export(s, "nonlinear_capacitor", 15);
+  }
+  SUBCASE("a nonlinear inertia rigidly joined to a linear one") {
+    const EquationSystem s = parse_and_derive(kNonlinearInertiaModel).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kStorageState);
+    check_dae_export(s, "nonlinear_inertia", 16);
+  }
+  SUBCASE("a nonlinear inertia driven by a flow source (reads the input rate)") {
+    const EquationSystem s = parse_and_derive(kDrivenInertiaModel).system;
+    REQUIRE(s.algebraic().at(0).kind == AlgebraicVariable::Kind::kStorageState);
+    REQUIRE(s.uses_input_rates());
+    check_dae_export(s, "driven_inertia", 18);
+  }
+  SUBCASE("no states, one algebraic variable") {
+    const EquationSystem s = parse_and_derive(kNoStateModel).system;
+    REQUIRE(s.states().empty());
+    check_dae_export(s, "no_state", 17);
+  }
+}
+
+TEST_CASE("Export: the C header of a DAE names z and keeps the ODE signatures apart") {
+  const EquationSystem s = test::parse_and_derive(loop_model("f = sign(e)*sqrt(abs(e)/k)")).system;
+  const CExport c = export_c(s, "loop");
+  CHECK(c.header.find("#define LOOP_NUM_STATES 1\n#define LOOP_NUM_ALGEBRAIC 1\n") !=
+        std::string::npos);
+  CHECK(c.header.find(" * x[0] p_coil\n * z[0] f_b4 (algebraic, nonlinear loop torn at 'r2')\n") !=
+        std::string::npos);
+  CHECK(c.header.find("void loop_rhs(double t, const double* x, const double* z, const double* "
+                      "u,\n    const double* du, const loop_params* p, double* xdot, double* "
+                      "y);\n") != std::string::npos);
+  CHECK(c.header.find("void loop_residual(") != std::string::npos);
+  CHECK(c.header.find("jac[i*(n + nz) + j] = d F_i / d w_j") != std::string::npos);
+  // The algebraic variable is read from z, never computed as a local.
+  CHECK(c.source.find("const double f_b4 ") == std::string::npos);
+  CHECK(c.source.find("z[0]") != std::string::npos);
+  // An ODE keeps its signatures and has no algebraic count.
+  const CExport ode = export_c(derive(series_rlc()), "rlc");
+  CHECK(ode.header.find("NUM_ALGEBRAIC") == std::string::npos);
+  CHECK(ode.header.find("rlc_residual") == std::string::npos);
+  CHECK(ode.header.find("void rlc_rhs(double t, const double* x, const double* u, const double* "
+                        "du,\n") != std::string::npos);
+}
+
+namespace {
+
+// Every e_/f_/der_ variable an Octave line reads was assigned on an earlier line, and every
+// x(i), z(k), y(i), yp(i) index is in range: the file runs top to bottom without an undefined
+// name. (Octave is not installed on the build machine, so the file is checked as text; its
+// expressions come from the same printer as the C export, which is checked numerically.)
+void check_octave_structure(const std::string& m, std::size_t n, std::size_t nz) {
+  std::set<std::string> assigned;
+  std::istringstream lines(m);
+  std::size_t res_lines = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const auto first = line.find_first_not_of(' ');
+    if (first == std::string::npos || line[first] == '%') continue;
+    const auto eq = line.find(" = ");
+    if (line.rfind("function", 0) == 0 || eq == std::string::npos) continue;
+    const std::string lhs = line.substr(first, eq - first);
+    const std::string rhs = line.substr(eq + 3);
+    if (lhs.rfind("res(", 0) == 0) ++res_lines;
+    for (std::size_t i = 0; i < rhs.size();) {
+      if (!(std::isalpha(static_cast<unsigned char>(rhs[i])) || rhs[i] == '_') ||
+          (i > 0 && (std::isalnum(static_cast<unsigned char>(rhs[i - 1])) || rhs[i - 1] == '.' ||
+                     rhs[i - 1] == '_'))) {
+        ++i;
+        continue;
+      }
+      std::size_t e = i;
+      while (e < rhs.size() && (std::isalnum(static_cast<unsigned char>(rhs[e])) || rhs[e] == '_'))
+        ++e;
+      const std::string word = rhs.substr(i, e - i);
+      INFO(line);
+      if (word.rfind("e_", 0) == 0 || word.rfind("f_", 0) == 0 || word.rfind("der_", 0) == 0) {
+        CHECK(assigned.count(word) == 1);
+      }
+      if ((word == "x" || word == "z" || word == "y" || word == "yp") && e < rhs.size() &&
+          rhs[e] == '(') {
+        const std::size_t limit = word == "x" ? n : word == "z" ? nz : n + nz;
+        const auto close = rhs.find_first_of(":)", e);
+        const int index = std::stoi(rhs.substr(e + 1, close - e - 1));
+        CHECK(index >= 1);
+        CHECK(static_cast<std::size_t>(index) <= limit);
+      }
+      i = e;
+    }
+    assigned.insert(lhs);
+  }
+  CHECK(res_lines == nz + (n > 0 ? 1 : 0));
+}
+
+}  // namespace
+
+TEST_CASE("Export: the Octave file of a DAE is an ode15i residual with a decic recipe") {
+  SUBCASE("nonlinear loop") {
+    const EquationSystem s =
+        test::parse_and_derive(loop_model("f = sign(e)*sqrt(abs(e)/k)")).system;
+    const std::string m = export_octave(s, "loop_res");
+    CHECK(m.rfind("function [res, out] = loop_res(t, y, yp, u, p)\n", 0) == 0);
+    CHECK(m.find("  %   y(1) p_coil (state x(1))\n"
+                 "  %   y(2) f_b4 (algebraic z(1), nonlinear loop torn at 'r2')\n"
+                 "  %   u(1) source (signal: E)\n"
+                 "  %   out(1) i\n") != std::string::npos);
+    CHECK(m.find("  %   [y0, yp0] = decic(@loop_res, 0, y0, [ones(1, 1); zeros(1, 1)], yp0, "
+                 "zeros(2, 1));\n") != std::string::npos);
+    CHECK(m.find("  %   [t, y] = ode15i(@loop_res, [0, t_end], y0, yp0);\n") != std::string::npos);
+    CHECK(m.find("  if nargin < 4 || isempty(u)\n") != std::string::npos);
+    CHECK(m.find("  x = y(1:1);\n  z = y(2:2);\n") != std::string::npos);
+    CHECK(m.find("  res(1:1) = yp(1:1) - xdot;\n") != std::string::npos);
+    // The residual line is the library's residual in Octave syntax, reading z(1).
+    const auto at = m.find("  res(2) = ");
+    REQUIRE(at != std::string::npos);
+    CHECK(m.find("z(1)", at) < m.find('\n', at));
+    const auto listed = m.find("f_b4 (algebraic");
+    CHECK(m.find("f_b4", listed + 1) == std::string::npos);  // read as z(1), only listed
+    CHECK(m.substr(m.size() - 4) == "end\n");
+    check_octave_structure(m, 1, 1);
+  }
+  SUBCASE("nonlinear capacitor in derivative causality") {
+    const EquationSystem s = test::parse_and_derive(kNonlinearCapacitorModel).system;
+    const std::string m = export_octave(s, "caps");
+    CHECK(m.find("decic(@caps, 0, y0, [ones(1, 1); zeros(1, 1)], yp0, zeros(2, 1))") !=
+          std::string::npos);
+    check_octave_structure(m, s.states().size(), s.algebraic().size());
+  }
+  SUBCASE("no states") {
+    const EquationSystem s = test::parse_and_derive(kNoStateModel).system;
+    const std::string m = export_octave(s, "direct");
+    CHECK(m.find("decic(@direct, 0, y0, [ones(0, 1); zeros(1, 1)], yp0, zeros(1, 1))") !=
+          std::string::npos);
+    CHECK(m.find("res(1:0)") == std::string::npos);
+    check_octave_structure(m, 0, 1);
+  }
 }
