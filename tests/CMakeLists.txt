@@ -9,6 +9,7 @@ add_executable(core_tests
   core/comfort_test.cpp
   core/compiled_test.cpp
   core/dae_test.cpp
+  core/dimensions_test.cpp
   core/diagram_test.cpp
   core/equations_test.cpp
   core/export_test.cpp
@@ -21,6 +22,7 @@ add_executable(core_tests
   parser/parser_test.cpp
   parser/table_test.cpp
   parser/loop_test.cpp
+  parser/units_test.cpp
   truck/study_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -477,6 +477,7 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
 
   // One-port elements: the domains their value or law fits.
   std::vector<std::optional<Domain>> fits_alone(n_elements);
+  std::vector<bool> no_fit(n_elements, false);
   for (ElementId id = 0; id < n_elements; ++id) {
     const Element& el = graph.element(id);
     if (!is_one_port(el.kind) || graph.bonds_of(id).size() != 1) continue;
@@ -506,30 +507,36 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
         assign(classes.find(bond), domains()[k].domain, id, verdicts[k].why, bond);
       }
     } else if (matches == 0 && undetermined == 0) {
-      const Expectation x = expectation(el, domains()[0]);
-      std::string list;
-      for (const DomainInfo& d : domains())
-        list += (list.empty() ? "" : ", ") + std::string(d.name) + " " +
-                expectation(el, d).needed.to_string();
-      if (x.variable == nullptr) {
-        const Quantity q = decl != nullptr ? Quantity::known(*decl) : [&] {
-          std::string ignored;
-          return infer(value_of(el), symbols, ignored);
-        }();
-        std::string hint;
-        for (const DomainInfo& d : domains()) {
-          if (is_source(el.kind) && q.dimension == expectation(el, d).needed * kSecond)
-            hint = "; it is the integral of a " + std::string(x.what) + " of " +
-                   article_domain(d) + " bond: drive the source with its rate, rate(SIGNAL)";
-        }
-        fail(id, "its " + std::string(x.what) + " is in " + q.dimension.to_string() +
-                     ", which is not the " + x.what + " of any domain (" + list + ")" + hint);
-      } else {
-        fail(id, "its law fits no domain: " + verdicts[0].message + "; the " + x.result +
-                     " of each domain: " + list);
-      }
+      no_fit[id] = true;  // reported at the end, against its bond's domain when that is known
     }
   }
+  auto report_no_fit = [&](ElementId id) {
+    const Element& el = graph.element(id);
+    const Dimension* decl = declared_of(el);
+    const Expectation x = expectation(el, domains()[0]);
+    std::string list;
+    for (const DomainInfo& d : domains())
+      list += (list.empty() ? "" : ", ") + std::string(d.name) + " " +
+              expectation(el, d).needed.to_string();
+    if (x.variable != nullptr) {
+      const Verdict v =
+          one_port_verdict(el, domains()[0], symbols, decl, graph, graph.bonds_of(id)[0]);
+      fail(id, "its law fits no domain: " + v.message + "; the " + x.result + " of each domain: " +
+                   list);
+      return;
+    }
+    std::string ignored;
+    const Quantity q =
+        decl != nullptr ? Quantity::known(*decl) : infer(value_of(el), symbols, ignored);
+    std::string hint;
+    for (const DomainInfo& d : domains()) {
+      if (is_source(el.kind) && q.dimension == expectation(el, d).needed * kSecond)
+        hint = "; it is the integral of " + article_domain(d).substr(0, 2) + x.what + " of " +
+               article_domain(d) + " bond: drive the source with its rate, rate(SIGNAL)";
+    }
+    fail(id, "its " + std::string(x.what) + " is in " + q.dimension.to_string() +
+                 ", which is not the " + x.what + " of any domain (" + list + ")" + hint);
+  };
 
   // Two-ports whose modulus has a unit carry a domain from one port to the other.
   std::vector<std::optional<Dimension>> modulus(n_elements);
@@ -612,6 +619,7 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     if (reported[id] || !is_one_port(el.kind) || graph.bonds_of(id).size() != 1) continue;
     const BondId bond = graph.bonds_of(id)[0];
     const auto d = out.bond_domains[bond];
+    if (!d && no_fit[id]) report_no_fit(id);
     if (!d || fits_alone[id] == d) continue;
     const Verdict v = one_port_verdict(el, domain_info(*d), symbols, declared_of(el), graph, bond);
     if (v.fit == Fit::kMismatch) fail(id, v.message);

@@ -2179,6 +2179,7 @@ Model Parser::finish() {
         error("--set " + key + "=" + text + ": '" + key + "' is in " + p.unit->to_string() +
                   ", not " + unit->to_string(),
               {}, {{Severity::kNote, "'" + key + "' declared here", p.location, {}}});
+        continue;  // one error: the model is checked in the declared unit
       }
       p.unit = unit;
     }
@@ -2661,6 +2662,7 @@ Quantity Parser::signal_quantity(const std::string& name) {
 }
 
 void Parser::check_dimensions(Model& model) {
+  const std::size_t first_error = errors_.size();
   for (std::size_t i = 0; i < signals_.size(); ++i) signal_index_.emplace(signals_[i].name, i);
   const QuantityLookup lookup = [this](const std::string& n) { return symbol_quantity(n); };
   const Dimension second = Dimension::of(0, 0, 1);
@@ -2755,6 +2757,13 @@ void Parser::check_dimensions(Model& model) {
   for (const auto& [name, q] : signal_quantities_) {
     if (q.is_known()) model.dimensions.emplace(name, q.dimension);
   }
+  // Found in the order of the check; reported in the order of the text.
+  const auto by_place = [](const Diagnostic& a, const Diagnostic& b) {
+    return std::tie(a.location.file, a.location.line, a.location.column) <
+           std::tie(b.location.file, b.location.line, b.location.column);
+  };
+  const auto begin = errors_.begin() + static_cast<std::ptrdiff_t>(first_error);
+  if (errors_.size() <= kMaxErrors) std::stable_sort(begin, errors_.end(), by_place);
 }
 
 }  // namespace

@@ -1,0 +1,104 @@
+// The units of a model as the language reads them: the dimension of every named quantity, the
+// domains of the bonds of the project's own models, and --set overrides with units.
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "bondgraph/parser.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path kSource = BONDGRAPH_SOURCE_DIR;
+
+std::string unit_of(const Model& m, const std::string& name) {
+  const auto d = quantity_dimension(m, name);
+  return d ? d->to_string() : "?";
+}
+
+std::string parse_error(const std::string& text, ParseOptions options = {}) {
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources, options);
+  } catch (const ModelError& e) {
+    return sources.render(e.diagnostics());
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("Units: every quantity of the quarter car has its unit, derived from the parameters'") {
+  SourceManager sources;
+  const Model m = load_model(kSource / "models" / "examples" / "quarter_car.bg", sources);
+  for (const auto& d : m.bond_domains) CHECK(d == Domain::kTranslation);
+  // By hand: ṗ/m is an acceleration, the tyre force an effort, p a momentum, q a length.
+  CHECK(unit_of(m, "body_acc") == "m/s^2");
+  CHECK(unit_of(m, "p_body_mass") == "N*s");
+  CHECK(unit_of(m, "q_spring") == "m");
+  CHECK(unit_of(m, "der_q_spring") == "m/s");
+  CHECK(unit_of(m, "ks") == "N/m");  // [kN/m]: a scale of N/m
+  CHECK(unit_of(m, "t") == "s");
+  CHECK(unit_of(m, "zdot") == "?");  // an input written without units
+}
+
+TEST_CASE("Units: the DC motor's gyrator joins its electrical and rotational halves") {
+  SourceManager sources;
+  const Model m = load_model(kSource / "models" / "examples" / "dc_motor.bg", sources);
+  CHECK(unit_of(m, "speed") == "1/s");    // rad/s: angles are pure numbers
+  CHECK(unit_of(m, "current") == "A");
+  CHECK(unit_of(m, "p_rotor") == "N*m*s");
+  CHECK(unit_of(m, "p_armature_inductance") == "V*s");
+}
+
+TEST_CASE("Units: the generated truck model has a domain on every bond") {
+  SourceManager sources;
+  const Model m = load_model(kSource / "models" / "truck" / "paper.bg", sources);
+  std::size_t rotation = 0;
+  for (const auto& d : m.bond_domains) {
+    REQUIRE(d.has_value());
+    rotation += *d == Domain::kRotation ? 1 : 0;
+  }
+  // Pitch is the one rotation: its inertia, its junction, and the two pitch transformers' and
+  // the dead load's pitch-side bonds.
+  CHECK(rotation > 0);
+  CHECK(rotation < m.bond_domains.size() / 4);
+  CHECK(unit_of(m, "cg.acc") == "m/s^2");
+  CHECK(unit_of(m, "pitch.acc") == "1/s^2");
+}
+
+TEST_CASE("Units: --set keeps a parameter's unit, and says so when another is given") {
+  const std::string model =
+      "bondgraph 1\nparam m = 2 [kg]\nparam k = 400 [N/m]\nSe F = 1 [N]\n1 v\nI mass = m\n"
+      "C spring = 1 / k\nbond F -> v -> mass\nbond v -> spring\n";
+  ParseOptions ok;
+  ok.overrides = {{"k", "16 [kN/m]"}, {"m", "3"}};
+  SourceManager sources;
+  const Model m = parse_model(model, "m.bg", sources, ok);
+  CHECK(m.graph.parameter_value("k") == doctest::Approx(16e3));
+  CHECK(unit_of(m, "k") == "N/m");
+  CHECK(unit_of(m, "m") == "kg");  // a plain number is taken in the declared unit's SI
+  ParseOptions wrong;
+  wrong.overrides = {{"k", "16 [kg]"}};
+  CHECK(parse_error(model, wrong) ==
+        "error: --set k=16 [kg]: 'k' is in N/m, not kg\n"
+        "m.bg:3:7: note: 'k' declared here\n"
+        "  param k = 400 [N/m]\n"
+        "        ^\n");
+}
+
+TEST_CASE("Units: a model written without units is not checked") {
+  SourceManager sources;
+  const Model m = parse_model(
+      "bondgraph 1\nparam m = 2\nparam k = 400\nSe F = 1\n1 v\nI mass = m\nC spring = 1 / k\n"
+      "R d : e = 3 * f^2\nbond F -> v -> mass\nbond v -> spring\nbond v -> d\n"
+      "output x = state(spring) + der(mass)\n",
+      "m.bg", sources);
+  for (const auto& d : m.bond_domains) CHECK_FALSE(d.has_value());
+  CHECK(unit_of(m, "x") == "?");
+}
