@@ -335,25 +335,34 @@ std::string article_domain(const DomainInfo& d) {
   return (d.name[0] == 'e' ? "an " : "a ") + std::string(d.name);
 }
 
+// How the element's value or law fits domain `d`; with `explain`, in words. `value` is the
+// quantity of a value (not a law), when the caller has it already.
 Verdict one_port_verdict(const Element& el, const DomainInfo& d, const QuantityLookup& symbols,
-                         const Dimension* declared, const BondGraph& graph, BondId bond) {
+                         const Dimension* declared, const BondGraph& graph, BondId bond,
+                         bool explain, const Quantity* value = nullptr) {
   const Expectation x = expectation(el, d);
   Verdict v;
   Quantity q;
   std::string error;
   if (x.variable == nullptr) {
-    q = declared != nullptr ? Quantity::known(*declared) : infer(value_of(el), symbols, error);
+    if (value != nullptr) {
+      q = *value;
+    } else {
+      q = declared != nullptr ? Quantity::known(*declared) : infer(value_of(el), symbols, error);
+    }
     if (!q.has_dimension()) return v;
     if (q.dimension == x.needed) {
       v.fit = Fit::kMatch;
-      v.why = std::string("its ") + x.what + " in " + q.dimension.to_string();
+      if (explain) v.why = std::string("its ") + x.what + " in " + q.dimension.to_string();
       return v;
     }
     if (!q.is_known()) return v;  // soft: its numbers may carry the difference
     v.fit = Fit::kMismatch;
-    v.message = std::string("its ") + x.what + " is in " + q.dimension.to_string() + ", but the " +
-                x.what + " on " + article_domain(d) + " bond (" + graph.describe_bond(bond) +
-                ") is in " + x.needed.to_string();
+    if (explain) {
+      v.message = std::string("its ") + x.what + " is in " + q.dimension.to_string() +
+                  ", but the " + x.what + " on " + article_domain(d) + " bond (" +
+                  graph.describe_bond(bond) + ") is in " + x.needed.to_string();
+    }
     return v;
   }
   const std::string var = x.variable;
@@ -372,22 +381,25 @@ Verdict one_port_verdict(const Element& el, const DomainInfo& d, const QuantityL
       }))
     return v;
   q = infer(el.law.expression, with_port, error);
-  const std::string law = std::string(x.result)[0] + std::string(" = ") + el.law.expression.to_string();
+  const std::string law =
+      explain ? std::string(x.result)[0] + std::string(" = ") + el.law.expression.to_string() : "";
   if (!error.empty()) {
     v.fit = Fit::kMismatch;
-    v.message = "with " + var + " in " + var_dim.to_string() + " (" + article_domain(d) +
+    if (explain)
+      v.message = "with " + var + " in " + var_dim.to_string() + " (" + article_domain(d) +
                 " bond), its law " + law + " is inconsistent: " + error;
     return v;
   }
   if (!q.has_dimension()) return v;
   if (q.dimension == x.needed) {
     v.fit = Fit::kMatch;
-    v.why = "its law " + law + " with " + var + " in " + var_dim.to_string();
+    if (explain) v.why = "its law " + law + " with " + var + " in " + var_dim.to_string();
     return v;
   }
   if (!q.is_known()) return v;
   v.fit = Fit::kMismatch;
-  v.message = "its law " + law + " gives " + q.dimension.to_string() + " with " + var + " in " +
+  if (explain)
+    v.message = "its law " + law + " gives " + q.dimension.to_string() + " with " + var + " in " +
               var_dim.to_string() + ", but the " + x.result + " of " + article_domain(d) +
               " bond (" + graph.describe_bond(bond) + ") is in " + x.needed.to_string();
   return v;
@@ -439,8 +451,7 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
   }
   struct ClassDomain {
     std::optional<Domain> domain;
-    ElementId by = kInvalidId;
-    std::string why;
+    ElementId by = kInvalidId;  // the element whose unit decided it
   };
   std::vector<ClassDomain> cls(n_bonds);
   std::vector<bool> reported(n_elements, false);
@@ -454,21 +465,30 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     return it == declared.end() ? nullptr : &it->second;
   };
   std::vector<BondId> queue;  // classes whose domain became known, to carry over two-ports
+  std::vector<std::optional<Dimension>> modulus(n_elements);  // of two-ports, when known
+  // Why element `by` makes its bond (or a two-port its port) domain `d`, in words: worked out
+  // again only for a message.
+  auto why = [&](ElementId by, Domain d) -> std::string {
+    const Element& el = graph.element(by);
+    if (is_two_port(el.kind)) return "its modulus in " + modulus[by]->to_string();
+    return one_port_verdict(el, domain_info(d), symbols, declared_of(el), graph,
+                            graph.bonds_of(by)[0], true)
+        .why;
+  };
   // Gives class `c` domain `d`, or reports that it already has another.
-  auto assign = [&](std::uint32_t c, Domain d, ElementId by, const std::string& why,
-                    BondId bond) {
+  auto assign = [&](std::uint32_t c, Domain d, ElementId by, BondId bond) {
     ClassDomain& k = cls[c];
     if (!k.domain) {
-      k = {d, by, why};
+      k = {d, by};
       queue.push_back(c);
       return;
     }
     if (*k.domain == d) return;
     const std::string other = graph.describe_element(k.by);
     fail(by,
-         why + " makes " + graph.describe_bond(bond) + " " + std::string(domain_info(d).name) +
+         why(by, d) + " makes " + graph.describe_bond(bond) + " " + std::string(domain_info(d).name) +
              ", but element " + other + " makes it " + std::string(domain_info(*k.domain).name) +
-             " (" + k.why + "); they are joined through junctions or two-ports",
+             " (" + why(k.by, *k.domain) + "); they are joined through junctions or two-ports",
          {{Severity::kNote,
            "element " + other + " is " + std::string(domain_info(*k.domain).name) + " here",
            graph.element(k.by).location,
@@ -483,28 +503,33 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     if (!is_one_port(el.kind) || graph.bonds_of(id).size() != 1) continue;
     const BondId bond = graph.bonds_of(id)[0];
     const Dimension* decl = declared_of(el);
-    if (decl == nullptr && expectation(el, domains()[0]).variable == nullptr) {
+    const bool is_law = expectation(el, domains()[0]).variable != nullptr;
+    Quantity value;  // of a value (not a law), the same for every domain
+    if (!is_law) {
       std::string error;
-      (void)infer(value_of(el), symbols, error);
+      value = decl != nullptr ? Quantity::known(*decl) : infer(value_of(el), symbols, error);
       if (!error.empty()) {
         fail(id, "its " + std::string(expectation(el, domains()[0]).what) + " " +
                      value_of(el).to_string() + " is inconsistent: " + error);
         continue;
       }
+      if (!value.has_dimension()) continue;  // fits every domain
     }
-    std::vector<Verdict> verdicts;
+    std::array<Fit, kNumDomains> fits{};
     int matches = 0;
     int undetermined = 0;
-    for (const DomainInfo& d : domains()) {
-      verdicts.push_back(one_port_verdict(el, d, symbols, decl, graph, bond));
-      matches += verdicts.back().fit == Fit::kMatch ? 1 : 0;
-      undetermined += verdicts.back().fit == Fit::kUndetermined ? 1 : 0;
+    for (std::size_t k = 0; k < kNumDomains; ++k) {
+      fits[k] = one_port_verdict(el, domains()[k], symbols, decl, graph, bond, false,
+                                 is_law ? nullptr : &value)
+                    .fit;
+      matches += fits[k] == Fit::kMatch ? 1 : 0;
+      undetermined += fits[k] == Fit::kUndetermined ? 1 : 0;
     }
     if (matches == 1) {
       for (std::size_t k = 0; k < kNumDomains; ++k) {
-        if (verdicts[k].fit != Fit::kMatch) continue;
+        if (fits[k] != Fit::kMatch) continue;
         fits_alone[id] = domains()[k].domain;
-        assign(classes.find(bond), domains()[k].domain, id, verdicts[k].why, bond);
+        assign(classes.find(bond), domains()[k].domain, id, bond);
       }
     } else if (matches == 0 && undetermined == 0) {
       no_fit[id] = true;  // reported at the end, against its bond's domain when that is known
@@ -520,7 +545,7 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
               expectation(el, d).needed.to_string();
     if (x.variable != nullptr) {
       const Verdict v =
-          one_port_verdict(el, domains()[0], symbols, decl, graph, graph.bonds_of(id)[0]);
+          one_port_verdict(el, domains()[0], symbols, decl, graph, graph.bonds_of(id)[0], true);
       fail(id, "its law fits no domain: " + v.message + "; the " + x.result + " of each domain: " +
                    list);
       return;
@@ -539,7 +564,6 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
   };
 
   // Two-ports whose modulus has a unit carry a domain from one port to the other.
-  std::vector<std::optional<Dimension>> modulus(n_elements);
   std::vector<std::vector<ElementId>> two_ports_at(n_bonds);  // by class
   for (ElementId id = 0; id < n_elements; ++id) {
     const Element& el = graph.element(id);
@@ -569,7 +593,6 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
       const BondId b2 = graph.bond_at(id, Port::kP2);
       const std::uint32_t c1 = classes.find(b1);
       const std::uint32_t c2 = classes.find(b2);
-      const std::string unit = modulus[id]->to_string();
       if (cls[c1].domain && cls[c2].domain) {
         two_port_done[id] = true;
         const Domain d1 = *cls[c1].domain;
@@ -578,7 +601,7 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
           const Dimension need = is_transformer(el.kind)
                                      ? domain_info(d1).effort / domain_info(d2).effort
                                      : domain_info(d1).effort / domain_info(d2).flow;
-          fail(id, "its modulus is in " + unit + ", but it joins " +
+          fail(id, "its modulus is in " + modulus[id]->to_string() + ", but it joins " +
                        std::string(domain_info(d1).name) + " at p1 (" + graph.describe_bond(b1) +
                        ") to " + std::string(domain_info(d2).name) + " at p2 (" +
                        graph.describe_bond(b2) + "), which needs a modulus " +
@@ -597,16 +620,13 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
       }
       two_port_done[id] = true;
       if (candidates.empty()) {
-        fail(id, "its modulus is in " + unit + ", which joins " +
+        fail(id, "its modulus is in " + modulus[id]->to_string() + ", which joins " +
                      std::string(domain_info(known).name) + " at " + (forward ? "p1" : "p2") +
                      " to no domain at " + (forward ? "p2" : "p1"));
         continue;
       }
       if (candidates.size() == 1) {
-        assign(forward ? c2 : c1, candidates[0], id,
-               "its modulus in " + unit + " from the " + std::string(domain_info(known).name) +
-                   " at " + (forward ? "p1" : "p2"),
-               forward ? b2 : b1);
+        assign(forward ? c2 : c1, candidates[0], id, forward ? b2 : b1);
       }
     }
   }
@@ -621,8 +641,10 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     const auto d = out.bond_domains[bond];
     if (!d && no_fit[id]) report_no_fit(id);
     if (!d || fits_alone[id] == d) continue;
-    const Verdict v = one_port_verdict(el, domain_info(*d), symbols, declared_of(el), graph, bond);
-    if (v.fit == Fit::kMismatch) fail(id, v.message);
+    const Dimension* decl = declared_of(el);
+    if (one_port_verdict(el, domain_info(*d), symbols, decl, graph, bond, false).fit ==
+        Fit::kMismatch)
+      fail(id, one_port_verdict(el, domain_info(*d), symbols, decl, graph, bond, true).message);
   }
   std::stable_sort(out.errors.begin(), out.errors.end(), [](const Diagnostic& a, const Diagnostic& b) {
     return std::tie(a.location.file, a.location.line, a.location.column) <
