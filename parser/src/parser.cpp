@@ -80,7 +80,55 @@ std::string SourceManager::render(const std::vector<Diagnostic>& ds) const {
 
 namespace {
 
-using Node = tao::pegtl::parse_tree::node;
+// A parse-tree node that refers to its input's name instead of holding a copy: lines of loop
+// iterations are read from inputs named "FILE[n=1234]", and a copy of that in every node of
+// every line was most of the cost of reading a large loop. Nodes never outlive their input.
+//
+// The parser makes and drops a node for every attempt at a selected rule, and allocation was
+// about a third of the cost of reading a large model: nodes come from a per-thread free list
+// (bounded), except under AddressSanitizer, which should see every node's life.
+#if defined(__SANITIZE_ADDRESS__)
+#define BONDGRAPH_ADDRESS_SANITIZER 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define BONDGRAPH_ADDRESS_SANITIZER 1
+#endif
+#endif
+struct Node : tao::pegtl::parse_tree::basic_node<Node, std::string_view> {
+#if !defined(BONDGRAPH_ADDRESS_SANITIZER)
+  static void* operator new(std::size_t size) {
+    std::vector<void*>& free = free_list();
+    if (size != sizeof(Node) || free.empty()) return ::operator new(size);
+    void* p = free.back();
+    free.pop_back();
+    return p;
+  }
+  static void operator delete(void* p, std::size_t size) noexcept {
+    std::vector<void*>& free = free_list();
+    if (size != sizeof(Node) || free.size() >= kMaxFree) {
+      ::operator delete(p);
+      return;
+    }
+    free.push_back(p);  // capacity reserved: never throws
+  }
+
+ private:
+  static constexpr std::size_t kMaxFree = 4096;
+  // Nodes kept for reuse; freed with the thread.
+  struct FreeList : std::vector<void*> {
+    FreeList() { reserve(kMaxFree); }
+    ~FreeList() {
+      for (void* p : *this) ::operator delete(p);
+    }
+    FreeList(const FreeList&) = delete;
+    FreeList& operator=(const FreeList&) = delete;
+  };
+  static std::vector<void*>& free_list() {
+    thread_local FreeList list;
+    return list;
+  }
+#endif
+};
 namespace g = bg;
 
 // Conversions that report overflow instead of throwing.
@@ -476,7 +524,7 @@ bool Parser::parse_line(std::string_view text, const std::string& file, std::siz
   try {
     g::nesting depth;
     auto root =
-        tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+        tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
             in, depth);
     if (root && !root->children.empty()) {
       const Node& st = *root->children.front();
@@ -1029,7 +1077,7 @@ std::optional<double> Parser::constant_expression(std::string_view text, const s
   std::unique_ptr<Node> root;
   try {
     g::nesting depth;
-    root = tao::pegtl::parse_tree::parse<tao::pegtl::seq<g::expression, tao::pegtl::eof>,
+    root = tao::pegtl::parse_tree::parse<tao::pegtl::seq<g::expression, tao::pegtl::eof>, Node,
                                          g::selector, tao::pegtl::nothing, g::control>(in, depth);
   } catch (const tao::pegtl::parse_error& pe) {
     const auto& pos = pe.positions().front();
@@ -1064,7 +1112,7 @@ std::optional<std::pair<Expr, double>> Parser::early_override(const std::string&
     try {
       g::nesting depth;
       const auto root =
-          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+          tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
               in, depth);
       if (!root || root->children.empty() || !is<g::param_stmt>(*root->children[0])) continue;
       const std::size_t errors_before = errors_.size();
@@ -2155,7 +2203,7 @@ Model Parser::finish() {
     try {
       g::nesting depth;
       root =
-          tao::pegtl::parse_tree::parse<g::statement, g::selector, tao::pegtl::nothing, g::control>(
+          tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
               in, depth);
     } catch (const tao::pegtl::parse_error& pe) {
       error("--set " + key + "=" + text + ": " + std::string(pe.message()), {});
