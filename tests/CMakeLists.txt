@@ -68,6 +68,9 @@ add_test(NAME bgsim.simulate_failure_exit_3
 # Octave export is an ode15i residual.
 add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
 set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n# units: s,A,V\\*s,A\n0,0,0,0\.5\n")
+# Results carry the SI units the model's units give each column, in CSV and JSON alike.
+add_test(NAME bgsim.simulate_units_json
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --t-end 0.1 -o units.json && grep -q '\"units\":{\"t\":\"s\",\"body_acc\":\"m/s^2\",\"deflection_rate\":\"m/s\",\"tyre_force\":\"N\"' units.json")
 add_test(NAME bgsim.simulate_dae_kinsol
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
 set_tests_properties(bgsim.simulate_dae_kinsol PROPERTIES PASS_REGULAR_EXPRESSION "KINSOL: [0-9]+ solves")
