@@ -68,6 +68,9 @@ add_test(NAME bgsim.simulate_failure_exit_3
 # Octave export is an ode15i residual.
 add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
 set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n# units: s,A,V\\*s,A\n0,0,0,0\.5\n")
+# A file name that is not a C identifier: the pair still finds its header.
+add_test(NAME bgsim.equations_c_file_names
+  COMMAND sh -c "rm -rf c-names && mkdir c-names && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format c -o c-names/my-model.c && cc -std=c99 -Wall -Werror -c c-names/my-model.c -o c-names/my-model.o && grep -q 'my_model_rhs' c-names/my-model.h")
 # Results carry the SI units the model's units give each column, in CSV and JSON alike.
 add_test(NAME bgsim.simulate_units_json
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --t-end 0.1 -o units.json && grep -q '\"units\":{\"t\":\"s\",\"body_acc\":\"m/s^2\",\"deflection_rate\":\"m/s\",\"tyre_force\":\"N\"' units.json")

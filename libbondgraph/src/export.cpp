@@ -732,8 +732,10 @@ std::string comment_names(const EquationSystem& s, const std::string& lead, bool
 
 }  // namespace
 
-CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
+CExport export_c(const EquationSystem& s, std::string_view prefix_view,
+                 std::string_view header_file) {
   const std::string prefix = c_identifier(prefix_view);
+  const std::string header_name = header_file.empty() ? prefix + ".h" : std::string(header_file);
   std::string upper;
   for (char c : prefix) upper += static_cast<char>(c >= 'a' && c <= 'z' ? c - 'a' + 'A' : c);
   const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
@@ -802,7 +804,7 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view) {
 
   std::string& c = out.source;
   c += "/* " + prefix + ".c: state equations exported by libbondgraph. Self-contained C99. */\n";
-  c += "#include \"" + prefix + ".h\"\n\n#include <math.h>\n#include <stddef.h>\n\n";
+  c += "#include \"" + header_name + "\"\n\n#include <math.h>\n#include <stddef.h>\n\n";
   c += "const " + prefix + "_params " + prefix + "_default_params = {";
   if (s.parameters().empty()) c += "0.0";
   for (std::size_t i = 0; i < s.parameters().size(); ++i) {

@@ -116,7 +116,8 @@ int write_equations(const bondgraph::EquationSystem& system, const Options& o,
   const std::string stem = o.file ? std::filesystem::path(*o.file).stem().string()
                                   : (o.format == "c" ? "model" : "model_rhs");
   if (o.format == "octave") return emit(bondgraph::export_octave(system, stem), o.file);
-  const bondgraph::CExport c = bondgraph::export_c(system, stem);
+  const std::string header_file = o.file ? stem + ".h" : std::string();
+  const bondgraph::CExport c = bondgraph::export_c(system, stem, header_file);
   if (!o.file) {
     std::cout << c.header << '\n' << c.source;
     return 0;

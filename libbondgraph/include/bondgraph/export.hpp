@@ -35,9 +35,13 @@ namespace bondgraph {
 /// or a Newton solve for z with them (docs/equations.md, "Exports").
 struct CExport {
   std::string header;  ///< contents of <prefix>.h
-  std::string source;  ///< contents of <prefix>.c, which includes "<prefix>.h"
+  std::string source;  ///< contents of <prefix>.c, which includes the header
 };
-[[nodiscard]] CExport export_c(const EquationSystem& system, std::string_view prefix = "model");
+/// `prefix` names the functions and types (made a C identifier: `my-model` gives `my_model_rhs`);
+/// the source includes `header_file`, or `<prefix>.h` when that is empty, so that a pair written
+/// as `my-model.c`/`my-model.h` finds its header.
+[[nodiscard]] CExport export_c(const EquationSystem& system, std::string_view prefix = "model",
+                               std::string_view header_file = {});
 
 /// An Octave/MATLAB function file `<name>.m`: `xdot = name(t, x, u, p)`, with `u` and `p`
 /// optional (zero inputs, default parameters), so that `ode45(@(t, x) name(t, x), ...)` works;
