@@ -71,6 +71,9 @@ set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "
 # A file name that is not a C identifier: the pair still finds its header.
 add_test(NAME bgsim.equations_c_file_names
   COMMAND sh -c "rm -rf c-names && mkdir c-names && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format c -o c-names/my-model.c && cc -std=c99 -Wall -Werror -c c-names/my-model.c -o c-names/my-model.o && grep -q 'my_model_rhs' c-names/my-model.h")
+# The JSON results name each table a run read, with its span and settings.
+add_test(NAME bgsim.simulate_json_tables
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/tables/driven.bg' -o tables.json && grep -q '\"tables\":\\[{\"signal\":\"push\",\"file\":\"force.csv\",\"rows\":4,\"t_first\":0.0,\"t_last\":3.0,\"interpolation\":\"linear\",\"extrapolate\":\"error\"}\\]' tables.json")
 # Results carry the SI units the model's units give each column, in CSV and JSON alike.
 add_test(NAME bgsim.simulate_units_json
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --t-end 0.1 -o units.json && grep -q '\"units\":{\"t\":\"s\",\"body_acc\":\"m/s^2\",\"deflection_rate\":\"m/s\",\"tyre_force\":\"N\"' units.json")

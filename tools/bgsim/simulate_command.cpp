@@ -91,6 +91,22 @@ std::string json(const bondgraph::SimulationResult& r, const std::vector<std::si
          {"length_m", s.road.length_m},
          {"harmonics", s.road.harmonics}});
   }
+  j["tables"] = nlohmann::ordered_json::array();
+  for (const bondgraph::Signal& s : d.model.signals) {
+    if (s.kind != bondgraph::Signal::Kind::kTable || !s.table) continue;
+    using T = bondgraph::TimeTable;
+    const T& t = *s.table;
+    j["tables"].push_back(
+        {{"signal", s.name},
+         {"file", s.table_file},
+         {"rows", t.size()},
+         {"t_first", t.t_first()},
+         {"t_last", t.t_last()},
+         {"interpolation", t.interpolation() == T::Interpolation::kLinear ? "linear" : "hold"},
+         {"extrapolate", t.extrapolation() == T::Extrapolation::kError  ? "error"
+                         : t.extrapolation() == T::Extrapolation::kHold ? "hold"
+                                                                        : "linear"}});
+  }
   j["initial_state"] = nlohmann::ordered_json::object();
   for (std::size_t i = 0; i < d.system.states().size(); ++i) {
     j["initial_state"][d.system.states()[i].name] = so.x0.empty() ? 0.0 : so.x0[i];
