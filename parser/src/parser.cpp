@@ -423,6 +423,15 @@ class Parser {
   void check_dimensions(Model& model);
   std::unordered_map<std::string, std::size_t> signal_index_;
   std::unordered_map<std::string, Quantity> signal_quantities_;
+  static constexpr int kMaxQuantityDepth = 500;
+  int quantity_depth_ = 0;
+  struct DepthGuard {
+    explicit DepthGuard(int& depth) : depth_(depth) { ++depth_; }
+    ~DepthGuard() { --depth_; }
+    DepthGuard(const DepthGuard&) = delete;
+    DepthGuard& operator=(const DepthGuard&) = delete;
+    int& depth_;
+  };
   std::unordered_set<std::string> signals_inferring_;
   double parameter_value(ParamDecl& p);
   // A declared parameter's value, for evaluating an expression: without building a map of all
@@ -1158,7 +1167,7 @@ std::optional<std::string> Parser::interpolate(std::string_view text, const std:
       out.append(text.substr(i));
       break;
     }
-    if (c != '{' || in_string) {
+    if (c != '{') {  // in names and in strings alike: table("force{n}.csv")
       out += c;
       continue;
     }
@@ -1166,7 +1175,8 @@ std::optional<std::string> Parser::interpolate(std::string_view text, const std:
                                static_cast<std::uint32_t>(i + 1)};
     const std::size_t close = text.find_first_of("{}", i + 1);
     if (close == std::string_view::npos || text[close] != '}') {
-      error("'{' in a name needs its '}'", where);
+      error(std::string("'{' ") + (in_string ? "in a string" : "in a name") + " needs its '}'",
+            where);
       return std::nullopt;
     }
     const std::string_view inside = text.substr(i + 1, close - i - 1);
@@ -2656,6 +2666,10 @@ Quantity Parser::value_quantity(const Expr& expression, const std::optional<Dime
 
 Quantity Parser::parameter_quantity(ParamDecl& p) {
   if (p.quantity) return *p.quantity;
+  // Parameters and inputs defined through others, this deep, are not checked: the call stack
+  // stays bounded whatever the order of a long chain.
+  if (quantity_depth_ >= kMaxQuantityDepth) return Quantity::unknown();
+  const DepthGuard guard(quantity_depth_);
   p.quantity = Quantity::unknown();  // while it is worked out: a cycle (reported already) stops
   Quantity q = value_quantity(p.expression, p.unit, p.location, "parameter '" + p.name + "'",
                               [this](const std::string& n) { return symbol_quantity(n); });
@@ -2678,6 +2692,11 @@ Quantity Parser::signal_quantity(const std::string& name) {
   const auto at_index = signal_index_.find(name);
   if (at_index == signal_index_.end() || !signals_inferring_.insert(name).second)
     return Quantity::unknown();  // not a signal, or a cycle (reported already)
+  if (quantity_depth_ >= kMaxQuantityDepth) {
+    signals_inferring_.erase(name);
+    return Quantity::unknown();  // as for parameters: not checked, not cached
+  }
+  const DepthGuard guard(quantity_depth_);
   const Signal& sig = signals_[at_index->second];
   const QuantityLookup lookup = [this](const std::string& n) { return symbol_quantity(n); };
   const std::string what = "input '" + sig.name + "'";
@@ -2720,8 +2739,75 @@ void Parser::check_dimensions(Model& model) {
       error(what + " is in " + q.dimension.to_string() + ", not " + needed.to_string(), where);
     }
   };
-  for (ParamDecl& p : params_) (void)parameter_quantity(p);
-  for (const Signal& sig : signals_) (void)signal_quantity(sig.name);
+  // Each parameter and input after the ones it reads, so that a long chain of definitions is
+  // worked out one link at a time, not by recursion down the chain.
+  {
+    std::vector<std::size_t> order;  // into params_
+    std::vector<char> mark(params_.size(), 0);  // 1 on the stack, 2 done
+    for (std::size_t root = 0; root < params_.size(); ++root) {
+      if (mark[root] != 0) continue;
+      std::vector<std::pair<std::size_t, std::vector<std::size_t>>> stack;
+      auto push = [&](std::size_t i) {
+        mark[i] = 1;
+        std::vector<std::size_t> deps;
+        for (const std::string& n : params_[i].expression.symbols()) {
+          const auto it = param_index_.find(n);
+          if (it != param_index_.end() && mark[it->second] == 0) deps.push_back(it->second);
+        }
+        stack.emplace_back(i, std::move(deps));
+      };
+      push(root);
+      while (!stack.empty()) {
+        auto& [i, deps] = stack.back();
+        if (deps.empty()) {
+          mark[i] = 2;
+          order.push_back(i);
+          stack.pop_back();
+          continue;
+        }
+        const std::size_t next = deps.back();
+        deps.pop_back();
+        if (mark[next] == 0) push(next);
+      }
+    }
+    for (const std::size_t i : order) (void)parameter_quantity(params_[i]);
+  }
+  {
+    std::vector<std::size_t> order;  // into signals_
+    std::vector<char> mark(signals_.size(), 0);
+    auto deps_of = [&](std::size_t i) {
+      std::vector<std::size_t> deps;
+      const Signal& sig = signals_[i];
+      std::set<std::string> names = sig.expression.symbols();
+      if (!sig.source.empty()) names.insert(sig.source);
+      for (const std::string& n : names) {
+        const auto it = signal_index_.find(n);
+        if (it != signal_index_.end() && mark[it->second] == 0) deps.push_back(it->second);
+      }
+      return deps;
+    };
+    for (std::size_t root = 0; root < signals_.size(); ++root) {
+      if (mark[root] != 0) continue;
+      std::vector<std::pair<std::size_t, std::vector<std::size_t>>> stack;
+      mark[root] = 1;
+      stack.emplace_back(root, deps_of(root));
+      while (!stack.empty()) {
+        auto& [i, deps] = stack.back();
+        if (deps.empty()) {
+          mark[i] = 2;
+          order.push_back(i);
+          stack.pop_back();
+          continue;
+        }
+        const std::size_t next = deps.back();
+        deps.pop_back();
+        if (mark[next] != 0) continue;
+        mark[next] = 1;
+        stack.emplace_back(next, deps_of(next));
+      }
+    }
+    for (const std::size_t i : order) (void)signal_quantity(signals_[i].name);
+  }
   for (const SettingDecl& sd : settings_) {
     if (sd.name == "solver" || kSettings.count(sd.name) == 0) continue;
     const std::string what = "simulation setting '" + sd.name + "'";

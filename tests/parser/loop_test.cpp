@@ -203,5 +203,13 @@ TEST_SUITE("loops") {
     text += "Se F = s100000\nI m = 1\nbond F -> m\n";
     const Model m = test::parse_and_derive(text).model;
     CHECK(m.signals.size() == 100001);
+    // The same chain the other way round: each input reads the next one, so the dimensional
+    // check meets the longest chain first. It stays bounded and the model reads.
+    std::string reversed =
+        "bondgraph 1\nparam v = 1 [m/s]\nfor n = 1 .. 100000\n  input s{n} = s{n+1}\nend\n";
+    reversed += "input s100001 = v\nSf F = s1\nI m = 1 [kg]\nbond F -> m\n";
+    const Model r = test::parse_and_derive(reversed).model;
+    CHECK(r.signals.size() == 100001);
+    CHECK(quantity_dimension(r, "s100000")->to_string() == "m/s");
   }
 }
