@@ -756,11 +756,27 @@ std::string substitute_variable(std::string_view line, const std::string& var,
     }
   }
   std::size_t i = 0;
+  int string_brace = 0;  // inside `{...}` of a string: the variable is replaced there too
   while (i < line.size()) {
     const char c = line[i];
     if (in_string) {
+      if (string_brace > 0 && is_ident_start(c) && !is_ident(line[i - 1])) {
+        std::size_t j = i;
+        while (j < line.size() && is_ident(line[j])) ++j;
+        const std::string_view word = line.substr(i, j - i);
+        if (word == var) {
+          out += value;
+        } else {
+          out.append(word);
+        }
+        i = j;
+        continue;
+      }
+      if (c == '{') ++string_brace;
+      if (c == '}' && string_brace > 0) --string_brace;
       out += c;
       in_string = c != '"';
+      if (!in_string) string_brace = 0;
       ++i;
     } else if (c == '"') {
       in_string = true;

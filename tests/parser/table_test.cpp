@@ -181,6 +181,26 @@ TEST_SUITE("tables") {
     CHECK(v == std::vector<double>{8.0, 40.0, 3.0, 56.0});
   }
 
+  TEST_CASE("a loop reads one file per iteration: {n} in the file's name and the column's") {
+    const Folder folder("bondgraph_table_loop");
+    folder.write("axle1.csv", "time,load1\n0,1\n10,1\n");
+    folder.write("axle2.csv", "time,load2\n0,2\n10,4\n");
+    folder.write("m.bg",
+                 "bondgraph 1\n"
+                 "0 j\nC k = 1\nbond j -> k\n"
+                 "for n = 1 .. 2\n"
+                 "  input f{n} = table(\"axle{n}.csv\", column = \"load{n}\")\n"
+                 "  Sf F{n} = f{n}\n"
+                 "  bond F{n} -> j\n"
+                 "end\n");
+    SourceManager sources;
+    const Model m = load_model(folder.path("m.bg"), sources);
+    const EquationSystem s = test::derive(m.graph);
+    std::vector<double> v(2);
+    signal_inputs(m, s)(5.0, v);
+    CHECK(v == std::vector<double>{1.0, 3.0});
+  }
+
   TEST_CASE("a mass driven by a tabulated force follows the closed form") {
     const Folder folder("bondgraph_table_mass");
     folder.write("ramp.csv", kRamp);
