@@ -71,6 +71,9 @@ set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "
 # A file name that is not a C identifier: the pair still finds its header.
 add_test(NAME bgsim.equations_c_file_names
   COMMAND sh -c "rm -rf c-names && mkdir c-names && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format c -o c-names/my-model.c && cc -std=c99 -Wall -Werror -c c-names/my-model.c -o c-names/my-model.o && grep -q 'my_model_rhs' c-names/my-model.h")
+# A chain of 10^5 inputs: refused with its length, exit 1, never a stack overflow.
+add_test(NAME bgsim.simulate_deep_inputs
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/deep_inputs.bg' -o deep.csv 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'is defined through a chain of more than 1000 inputs' deep.err && test ! -e deep.csv")
 # The JSON results name each table a run read, with its span and settings.
 add_test(NAME bgsim.simulate_json_tables
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/tables/driven.bg' -o tables.json && grep -q '\"tables\":\\[{\"signal\":\"push\",\"file\":\"force.csv\",\"rows\":4,\"t_first\":0.0,\"t_last\":3.0,\"interpolation\":\"linear\",\"extrapolate\":\"error\"}\\]' tables.json")

@@ -2932,10 +2932,56 @@ class SignalBank {
         throw Error("error: input '" + sig.name + "' is a table input without its table");
       signals_.emplace(sig.name, std::move(e));
     }
+    check_depth();
     // Delays are constants of the parameters (the parser checked): evaluate them once, now that
     // every signal is known.
     for (auto& [name, e] : signals_) {
       if (e.signal.kind == Signal::Kind::kDelay) e.delay = evaluate(e.signal.expression, 0.0);
+    }
+  }
+
+  // Evaluation follows a signal's definition down to t by recursion, one level per input it
+  // reads: a chain deeper than this is refused with its length, not left to overflow the stack.
+  static constexpr std::size_t kMaxDepth = 1000;
+
+  // The longest chain of inputs under each input, worked out without recursion (the parser
+  // refused cycles); throws Error naming the input at the top of a chain that is too long.
+  void check_depth() const {
+    std::unordered_map<std::string, std::size_t> depth;
+    auto deps = [&](const Signal& sig) {
+      std::vector<std::string> out;
+      if (sig.kind == Signal::Kind::kExpression || sig.kind == Signal::Kind::kDelay) {
+        for (const std::string& n : sig.expression.symbols()) {
+          if (signals_.count(n) != 0) out.push_back(n);
+        }
+      }
+      if (!sig.source.empty() && signals_.count(sig.source) != 0) out.push_back(sig.source);
+      return out;
+    };
+    for (const auto& [root, unused] : signals_) {
+      if (depth.count(root) != 0) continue;
+      std::vector<std::pair<std::string, std::vector<std::string>>> stack;
+      stack.emplace_back(root, deps(signals_.at(root).signal));
+      while (!stack.empty()) {
+        auto& [name, pending] = stack.back();
+        while (!pending.empty() && depth.count(pending.back()) != 0) pending.pop_back();
+        if (pending.empty()) {
+          std::size_t d = 1;
+          for (const std::string& n : deps(signals_.at(name).signal)) d = std::max(d, depth[n] + 1);
+          if (d > kMaxDepth) {
+            throw Error("error: input '" + name + "' is defined through a chain of more than " +
+                        std::to_string(kMaxDepth) +
+                        " inputs, each reading the next; write it through fewer levels");
+          }
+          depth[name] = d;
+          stack.pop_back();
+          continue;
+        }
+        const std::string next = pending.back();
+        pending.pop_back();
+        if (stack.size() > signals_.size()) break;  // a cycle: the parser reports those
+        stack.emplace_back(next, deps(signals_.at(next).signal));
+      }
     }
   }
 
