@@ -1353,8 +1353,29 @@ void Deriver::build_linear_model() {
 }
 
 void Deriver::build_explicit() {
-  for (const Expr& f : sys_.state_derivatives_) sys_.explicit_f_.push_back(expand(f));
-  for (const Expr& y : sys_.output_values_) sys_.explicit_g_.push_back(expand(y));
+  // Over one denominator with like terms collected, where that is smaller: two rigidly joined
+  // inertias give J1*T/(J2 + J1), not T - J2*T/(J2 + J1).
+  // Smaller as written: every occurrence counted, as a reader sees them (the quarter car's
+  // kt*q_kt - ks*q_ks - cs*(p_mu/mu - p_ms/ms) stays; over mu*ms it would be longer).
+  const auto written_size = [](const Expr& e) {
+    std::size_t size = 0;
+    std::vector<const Expr*> todo{&e};
+    while (!todo.empty() && size < 10000) {
+      const Expr* x = todo.back();
+      todo.pop_back();
+      ++size;
+      for (const Expr& op : x->operands()) todo.push_back(&op);
+    }
+    return size;
+  };
+  const auto simplest = [&](const Expr& e) {
+    const Expr plain = expand(e);
+    if (written_size(plain) > 200) return plain;  // a large expression is left as it is
+    const Expr joined = together(plain);
+    return written_size(joined) < written_size(plain) ? joined : plain;
+  };
+  for (const Expr& f : sys_.state_derivatives_) sys_.explicit_f_.push_back(simplest(f));
+  for (const Expr& y : sys_.output_values_) sys_.explicit_g_.push_back(simplest(y));
   for (std::size_t k = 0; k < sys_.algebraic_.size(); ++k) {
     sys_.algebraic_[k].residual =
         expand(sys_.generals_[static_cast<std::size_t>(sys_.residual_generals_[k])].expression);

@@ -426,6 +426,74 @@ Expr operator/(const Expr& a, const Expr& b) {
   return product({a, pow(b, -1.0)});
 }
 
+namespace {
+
+// `e` as a list of monomials (products with no sum inside), or nullopt when there would be more
+// than `limit`: products distributed over sums, small whole powers of sums multiplied out.
+std::optional<std::vector<Expr>> monomials(const Expr& e, std::size_t limit) {
+  switch (e.kind()) {
+    case Kind::kAdd: {
+      std::vector<Expr> out;
+      for (const Expr& t : e.operands()) {
+        auto m = monomials(t, limit);
+        if (!m || out.size() + m->size() > limit) return std::nullopt;
+        out.insert(out.end(), m->begin(), m->end());
+      }
+      return out;
+    }
+    case Kind::kMul: {
+      std::vector<Expr> out{Expr(1.0)};
+      for (const Expr& f : e.operands()) {
+        auto m = monomials(f, limit);
+        if (!m || out.size() * m->size() > limit) return std::nullopt;
+        std::vector<Expr> next;
+        for (const Expr& a : out) {
+          for (const Expr& b : *m) next.push_back(a * b);
+        }
+        out = std::move(next);
+      }
+      return out;
+    }
+    case Kind::kPow: {
+      const Expr& base = e.operands()[0];
+      const Expr& exponent = e.operands()[1];
+      if (base.kind() != Kind::kAdd || !exponent.is_number() || !is_integer(exponent.value()) ||
+          exponent.value() < 2.0 || exponent.value() > 4.0)
+        return std::vector<Expr>{e};
+      std::vector<Expr> factors(static_cast<std::size_t>(exponent.value()), base);
+      return monomials(make_nary(Kind::kMul, std::move(factors)), limit);
+    }
+    default: return std::vector<Expr>{e};
+  }
+}
+
+// A monomial with its factors in one order (numbers first, then by text), so that equal
+// monomials are the same tree and a sum collects them: T*J2 and J2*T.
+Expr sorted_monomial(const Expr& m) {
+  if (m.kind() != Kind::kMul) return m;
+  std::vector<std::pair<std::string, Expr>> keyed;
+  for (const Expr& f : m.operands()) keyed.emplace_back(f.is_number() ? "" : f.to_string(), f);
+  std::stable_sort(keyed.begin(), keyed.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Expr> factors;
+  for (auto& [key, f] : keyed) factors.push_back(std::move(f));
+  return product(std::move(factors));
+}
+
+// The numerator of a sum put over one denominator, multiplied out and its like terms collected
+// when that is smaller: T*(J2 + J1) - J2*T → J1*T.
+Expr collected(const Expr& numerator) {
+  constexpr std::size_t kMaxMonomials = 32;
+  const auto m = monomials(numerator, kMaxMonomials);
+  if (!m || m->size() < 2) return numerator;
+  std::vector<Expr> terms;
+  for (const Expr& t : *m) terms.push_back(sorted_monomial(t));
+  Expr expanded = sum(std::move(terms));
+  return expanded.node_count() < numerator.node_count() ? expanded : numerator;
+}
+
+}  // namespace
+
 Expr together(const Expr& e) {
   switch (e.kind()) {
     case Kind::kNumber:
@@ -492,7 +560,7 @@ Expr together(const Expr& e) {
   }
   std::vector<Expr> denominator;
   for (const auto& [base, power] : common) denominator.push_back(pow(base, power));
-  return sum(std::move(numerator)) / product(std::move(denominator));
+  return collected(sum(std::move(numerator))) / product(std::move(denominator));
 }
 Expr operator-(const Expr& a) {
   return product({Expr(-1.0), a});

@@ -138,4 +138,13 @@ TEST_CASE("Expressions: together puts a sum of fractions over one denominator") 
   CHECK(mixed.to_string() == "(b + a)/(a^2*b)");
   // Nothing to join: unchanged.
   CHECK(together(a + b).identical(a + b));
+  // Like terms of the numerator cancel once it is multiplied out: t - b*t/(b + a) is a*t/(b + a),
+  // whatever order the factors were written in.
+  const Expr cancelled = together(t - b * t / (b + a));
+  CHECK(cancelled.to_string() == "a*t/(b + a)");
+  CHECK(cancelled.evaluate(at) == doctest::Approx((t - b * t / (b + a)).evaluate(at)).epsilon(1e-14));
+  // A square of a sum is multiplied out too: ((a + b)^2 - a^2)/b is (2*a*b + b^2)/b over b.
+  const Expr square = together(pow(a + b, 2.0) / b - a * a / b);
+  CHECK(square.to_string() == "(2*a*b + b^2)/b");
+  CHECK(square.evaluate(at) == doctest::Approx(2 * 0.7 + -2.3).epsilon(1e-14));
 }
