@@ -144,6 +144,8 @@ add_test(NAME fmt.docs_examples
 # The truck: the committed model is what its spec generates; the analysis commands and the study.
 add_test(NAME truck.paper_bg_fresh
   COMMAND bgsim beam ${PROJECT_SOURCE_DIR}/models/truck/paper.json -o ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --check --quiet)
+add_test(NAME truck.full_bg_fresh
+  COMMAND bgsim beam ${PROJECT_SOURCE_DIR}/models/truck/full.json -o ${PROJECT_SOURCE_DIR}/models/truck/full.bg --check --quiet)
 add_test(NAME truck.bad_spec COMMAND bgsim beam ${CMAKE_CURRENT_SOURCE_DIR}/truck/bad-spec.json)
 set_tests_properties(truck.bad_spec PROPERTIES
   PASS_REGULAR_EXPRESSION "bad-spec.json: beam: unknown key 'lenght'; did you mean 'length'\\?")
