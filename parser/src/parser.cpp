@@ -411,7 +411,9 @@ class Parser {
   double unit_scale(const Node& unit);
   // The dimension of the unit written after a value ("expression [unit]"), if any; unknown unit
   // names are reported by unit_scale and skipped here.
-  static std::optional<Dimension> value_unit(const Node& value);
+  std::optional<Dimension> value_unit(const Node& value);
+  // A unit's scale to SI and its dimension; `report`: say what is wrong with it.
+  std::pair<double, Dimension> unit_value(const Node& unit, bool report);
   // The dimensional check (docs/language.md, Units): quantities of parameters and inputs, worked
   // out on demand and reported once.
   Quantity parameter_quantity(ParamDecl& p);
@@ -1984,8 +1986,16 @@ std::pair<Expr, double> Parser::value(const Node& n) {
   return {expr, scale};
 }
 
-double Parser::unit_scale(const Node& unit) {
+double Parser::unit_scale(const Node& unit) { return unit_value(unit, true).first; }
+
+std::optional<Dimension> Parser::value_unit(const Node& value) {
+  if (value.children.size() < 2) return std::nullopt;
+  return unit_value(*value.children[1], false).second;
+}
+
+std::pair<double, Dimension> Parser::unit_value(const Node& unit, bool report) {
   double scale = 1.0;
+  Dimension dimension;
   bool divide = false;
   for (std::size_t k = 0; k < unit.children.size(); ++k) {
     const Node& f = *unit.children[k];
@@ -1998,7 +2008,7 @@ double Parser::unit_scale(const Node& unit) {
     if (k + 1 < unit.children.size() && is<g::unit_power>(*unit.children[k + 1])) {
       const auto p = to_int(unit.children[k + 1]->string().substr(1));
       if (!p || *p > 64 || *p < -64) {
-        error("unit power out of range (at most 64)", at(*unit.children[k + 1]));
+        if (report) error("unit power out of range (at most 64)", at(*unit.children[k + 1]));
         continue;
       }
       power = *p;
@@ -2006,6 +2016,7 @@ double Parser::unit_scale(const Node& unit) {
     const std::string name = f.string();
     const auto u = units::find(name);
     if (!u) {
+      if (!report) continue;
       std::vector<std::string> names = units::names();
       std::string msg = "unknown unit '" + name + "'";
       if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
@@ -2013,35 +2024,11 @@ double Parser::unit_scale(const Node& unit) {
       continue;
     }
     const double factor = std::pow(u->scale, power);
+    const Dimension d = *u->dimension.pow(power);  // |power| <= 64 of a base unit: fits
     scale = divide ? scale / factor : scale * factor;
+    dimension = divide ? dimension / d : dimension * d;
   }
-  return scale;
-}
-
-std::optional<Dimension> Parser::value_unit(const Node& value) {
-  if (value.children.size() < 2) return std::nullopt;
-  const Node& unit = *value.children[1];
-  Dimension d;
-  bool divide = false;
-  for (std::size_t k = 0; k < unit.children.size(); ++k) {
-    const Node& f = *unit.children[k];
-    if (is<g::unit_operator>(f)) {
-      divide = f.string() == "/";
-      continue;
-    }
-    if (!is<g::unit_name>(f)) continue;
-    int power = 1;
-    if (k + 1 < unit.children.size() && is<g::unit_power>(*unit.children[k + 1])) {
-      const auto p = to_int(unit.children[k + 1]->string().substr(1));
-      if (!p || *p > 64 || *p < -64) continue;
-      power = *p;
-    }
-    const auto u = units::find(f.string());
-    if (!u) continue;
-    const Dimension factor = *u->dimension.pow(power);  // |power| <= 64 of a base unit: fits
-    d = divide ? d / factor : d * factor;
-  }
-  return d;
+  return {scale, dimension};
 }
 
 Expr Parser::expression(const Node& n) {
