@@ -3,10 +3,14 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "bondgraph/causality.hpp"
+#include "bondgraph/compiled.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
@@ -82,6 +86,54 @@ inline const std::vector<double>& column(const SimulationResult& r, const std::s
   }
   FAIL("no column " << name);
   throw;
+}
+
+/// The largest deviation of the compiled sparse Jacobian ∂(f, g)/∂(x, z) at y = (x, z) from
+/// central differences of (f, g) with steps h · max(1, |y_j|), over every entry of the full matrix
+/// (an entry outside the pattern counts as zero), each relative to 1 + |entry|.
+inline double sparse_jacobian_error(const CompiledSystem& c, const std::vector<double>& y,
+                                    const std::vector<double>& u, double t, double h = 1e-6) {
+  const std::size_t n = c.num_states(), nz = c.num_algebraic(), dim = n + nz;
+  REQUIRE(c.has_sparse_jacobian());
+  REQUIRE(y.size() == dim);
+  EvaluationWorkspace w = c.workspace();
+  auto f = [&](const std::vector<double>& at, std::vector<double>& out) {
+    out.assign(dim, 0.0);
+    const std::span<const double> x(at.data(), n), z(at.data() + n, nz);
+    const std::span<double> xdot(out.data(), n), g(out.data() + n, nz);
+    if (nz > 0) {
+      c.rhs(t, x, z, u, {}, xdot, g, w);
+    } else {
+      c.rhs(t, x, u, {}, xdot, w);
+    }
+  };
+  std::vector<double> values(c.jacobian_columns().size());
+  if (nz > 0) {
+    c.sparse_jacobian(t, {y.data(), n}, {y.data() + n, nz}, u, {}, values, w);
+  } else {
+    c.sparse_jacobian(t, y, u, {}, values, w);
+  }
+  std::vector<double> jac(dim * dim, 0.0);  // row-major
+  for (std::size_t i = 0; i < dim; ++i) {
+    for (std::size_t k = c.jacobian_row_begin()[i]; k < c.jacobian_row_begin()[i + 1]; ++k)
+      jac[i * dim + c.jacobian_columns()[k]] = values[k];
+  }
+  double worst = 0.0;
+  std::vector<double> fp, fm;
+  for (std::size_t j = 0; j < dim; ++j) {
+    const double step = h * std::max(1.0, std::abs(y[j]));
+    std::vector<double> yp = y, ym = y;
+    yp[j] += step;
+    ym[j] -= step;
+    f(yp, fp);
+    f(ym, fm);
+    for (std::size_t i = 0; i < dim; ++i) {
+      const double exact = jac[i * dim + j], difference = (fp[i] - fm[i]) / (2 * step);
+      const double e = std::abs(exact - difference) / (1.0 + std::abs(exact));
+      worst = std::max(worst, e);
+    }
+  }
+  return worst;
 }
 
 /// Series RLC on a voltage source V: R = 2, L = 1, C = 0.25 as parameters R, L, C.

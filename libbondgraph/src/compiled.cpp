@@ -154,6 +154,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
   };
   std::vector<Pending> pending;
   pending.reserve(s.steps_.size());
+  std::vector<std::int32_t> general_sources;  // per compiled general: its index in s.generals_
   for (const EquationSystem::Step& st : s.steps_) {
     Pending p{st.target, {}, {}, -1};
     std::vector<std::pair<std::uint32_t, double>> terms;
@@ -193,6 +194,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
       p.general = static_cast<std::int32_t>(generals_.size());
       generals_.push_back(
           compile(s.generals_[static_cast<std::size_t>(st.general)].expression, names, params));
+      general_sources.push_back(st.general);
     }
     pending.push_back(std::move(p));
   }
@@ -326,6 +328,180 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
     terms_.push_back({alias[slot], c});
     steps_.back().end = static_cast<std::uint32_t>(terms_.size());
   }
+  if (!s.linear_ && n_ + algebraic_slots_.size() > 0) {
+    ensure_names();
+    has_sparse_jacobian_ = build_sparse_jacobian(s, names, params, general_sources);
+  }
+}
+
+// The sparse Jacobian, by the chain rule through the program instead of expanding the
+// equations: a slot's gradient row is Σ c · (row of each operand) + Σ ∂φ/∂s · (row of each slot s
+// its law φ reads), with ∂φ/∂s the symbolic derivative of that one law, compiled. The rows are
+// sparse, so building and evaluating them costs about the number of nonzeros they hold, which for
+// a model of local couplings grows linearly with the number of bonds.
+bool CompiledSystem::build_sparse_jacobian(
+    const EquationSystem& s, const std::unordered_map<std::string, std::uint32_t>& names,
+    const std::unordered_map<std::string, double>& params,
+    const std::vector<std::int32_t>& general_sources) {
+  const std::size_t nz = algebraic_slots_.size();
+  const auto dim = static_cast<std::uint32_t>(n_ + nz);
+  // A dense coupling (one junction joining every state) would hold n² entries in every row past
+  // it; past this budget the caller keeps the dense or difference-quotient Jacobian instead.
+  const std::size_t budget = 64 * (terms_.size() + ops_.size() + dim) + (std::size_t{1} << 22);
+
+  // Liveness, backwards: the steps that ẋ or the residuals depend on.
+  std::vector<bool> live(num_slots_, false);
+  auto mark = [&](const Program& p) {
+    for (std::uint32_t k = p.begin; k < p.end; ++k) {
+      if (ops_[k].code == Op::Code::kSlot) live[ops_[k].arg] = true;
+    }
+  };
+  for (const Term& t : xdot_) live[t.slot] = true;
+  for (const Program& p : residuals_) mark(p);
+  std::vector<bool> step_live(steps_.size(), false);
+  for (std::size_t k = steps_.size(); k-- > 0;) {
+    const Step& st = steps_[k];
+    if (!live[st.target]) continue;
+    step_live[k] = true;
+    live[st.target] = false;
+    for (std::uint32_t q = st.begin; q < st.end; ++q) live[terms_[q].slot] = true;
+    if (st.general >= 0) mark(generals_[static_cast<std::size_t>(st.general)]);
+  }
+
+  struct Row {
+    std::uint32_t begin = 0, size = 0;  // size 0: the slot does not depend on x or z
+  };
+  std::vector<Row> row_of(num_slots_);
+  std::vector<std::uint32_t> pattern;  // the column of each gradient entry
+  for (std::uint32_t i = 0; i < n_; ++i) {
+    row_of[x_slot_ + i] = {static_cast<std::uint32_t>(pattern.size()), 1};
+    pattern.push_back(i);
+  }
+  for (std::size_t k = 0; k < nz; ++k) {
+    row_of[algebraic_slots_[k]] = {static_cast<std::uint32_t>(pattern.size()), 1};
+    pattern.push_back(static_cast<std::uint32_t>(n_ + k));
+  }
+  gradient_leaves_ = static_cast<std::uint32_t>(pattern.size());
+
+  struct Source {
+    bool partial;
+    std::uint32_t index;
+    Row row;
+  };
+  std::vector<Source> sources;
+  constexpr std::uint32_t kUnseen = 0xffffffffU;
+  std::vector<std::uint32_t> seen(dim, kUnseen), position(dim, 0), columns;
+  std::uint32_t stamp = 0;
+  // Emits the gradient step that builds a row from `sources` (and the diagonal entry `diagonal`
+  // when it is a Jacobian row): the union of their patterns, and where each entry lands.
+  auto emit = [&](std::uint32_t diagonal) {
+    columns.clear();
+    auto see = [&](std::uint32_t c) {
+      if (seen[c] == stamp) return;
+      seen[c] = stamp;
+      columns.push_back(c);
+    };
+    if (diagonal != kUnseen) see(diagonal);
+    for (const Source& src : sources) {
+      for (std::uint32_t e = src.row.begin; e < src.row.begin + src.row.size; ++e) see(pattern[e]);
+    }
+    ++stamp;
+    const Row target{static_cast<std::uint32_t>(pattern.size()),
+                     static_cast<std::uint32_t>(columns.size())};
+    if (target.size == 0) return target;
+    std::sort(columns.begin(), columns.end());
+    for (std::uint32_t j = 0; j < target.size; ++j) {
+      position[columns[j]] = j;
+      pattern.push_back(columns[j]);
+    }
+    GradientStep step{target.begin, target.size, static_cast<std::uint32_t>(contributions_.size()),
+                      0};
+    for (const Source& src : sources) {
+      contributions_.push_back({src.partial, src.index, src.row.begin, src.row.size,
+                                static_cast<std::uint32_t>(map_.size())});
+      for (std::uint32_t e = src.row.begin; e < src.row.begin + src.row.size; ++e)
+        map_.push_back(position[pattern[e]]);
+    }
+    step.last = static_cast<std::uint32_t>(contributions_.size());
+    gradient_steps_.push_back(step);
+    return target;
+  };
+  // ∂e/∂s for every slot s that e reads and that depends on x or z, as sources; false when e
+  // names something that is neither a parameter nor a slot.
+  auto add_partials = [&](const Expr& e) {
+    for (const std::string& name : e.symbols()) {
+      if (params.count(name) != 0) continue;
+      const auto it = names.find(name);
+      if (it == names.end()) return false;
+      const Row row = row_of[it->second];
+      if (row.size == 0) continue;
+      const Expr d = e.derivative(name);
+      if (d.is_number(0.0)) continue;
+      partials_.push_back(compile(d, names, params));
+      sources.push_back({true, static_cast<std::uint32_t>(partials_.size() - 1), row});
+    }
+    return true;
+  };
+  auto fail = [&] {
+    gradient_leaves_ = 0;
+    jacobian_row_begin_.clear();
+    gradient_steps_.clear();
+    contributions_.clear();
+    map_.clear();
+    partials_.clear();
+    return false;
+  };
+  // Modulated coefficients of the terms are taken as constants of the step: they read inputs
+  // and time in every model the derivation makes. One that reads a state or an algebraic
+  // variable in a term ẋ depends on leaves the model without a sparse Jacobian rather than
+  // with a wrong one. (Coefficients that only feed expressions of their own, such as the
+  // factor of nonlinear storage in derivative causality, are differentiated there.)
+  std::vector<bool> variable(constant_coefficients_.size(), false), reads_leaves = variable;
+  for (const auto& [c, program] : variable_coefficients_) {
+    variable[c] = true;
+    for (std::uint32_t k = program.begin; k < program.end; ++k) {
+      if (ops_[k].code == Op::Code::kSlot && row_of[ops_[k].arg].size > 0) reads_leaves[c] = true;
+    }
+  }
+  for (std::size_t k = 0; k < steps_.size(); ++k) {
+    if (!step_live[k]) continue;
+    const Step& st = steps_[k];
+    sources.clear();
+    for (std::uint32_t q = st.begin; q < st.end; ++q) {
+      const Term& term = terms_[q];
+      if (reads_leaves[term.coefficient]) return fail();
+      const Row row = row_of[term.slot];
+      if (row.size > 0 &&
+          (variable[term.coefficient] || constant_coefficients_[term.coefficient] != 0.0))
+        sources.push_back({false, term.coefficient, row});
+    }
+    if (st.general >= 0) {
+      const auto source = general_sources[static_cast<std::size_t>(st.general)];
+      if (!add_partials(s.generals_[static_cast<std::size_t>(source)].expression)) return fail();
+    }
+    row_of[st.target] = emit(kUnseen);
+    if (pattern.size() + map_.size() > budget) return fail();
+  }
+  // The rows of the Jacobian: c · (row of ẋ_i's slot), then the residuals' partials.
+  jacobian_begin_ = static_cast<std::uint32_t>(pattern.size());
+  jacobian_row_begin_.assign(1, 0);
+  for (std::uint32_t i = 0; i < n_; ++i) {
+    sources.clear();
+    const Row row = row_of[xdot_[i].slot];
+    if (row.size > 0) sources.push_back({false, xdot_[i].coefficient, row});
+    jacobian_row_begin_.push_back(jacobian_row_begin_.back() + emit(i).size);
+  }
+  for (std::size_t k = 0; k < nz; ++k) {
+    sources.clear();
+    const Expr& g = s.generals_[static_cast<std::size_t>(s.residual_generals_[k])].expression;
+    if (!add_partials(g)) return fail();
+    jacobian_row_begin_.push_back(jacobian_row_begin_.back() +
+                                  emit(static_cast<std::uint32_t>(n_ + k)).size);
+  }
+  if (pattern.size() + map_.size() > budget) return fail();
+  gradient_size_ = static_cast<std::uint32_t>(pattern.size());
+  jacobian_columns_.assign(pattern.begin() + jacobian_begin_, pattern.end());
+  return true;
 }
 
 EvaluationWorkspace CompiledSystem::workspace() const {
@@ -336,6 +512,9 @@ EvaluationWorkspace CompiledSystem::workspace() const {
   for (const Op& op : ops_)
     depth += op.code == Op::Code::kConst || op.code == Op::Code::kSlot ? 1 : 0;
   w.stack.assign(std::min<std::size_t>(depth, 1 << 16) + 8, 0.0);
+  // The rows of x and z are their unit vectors, set once.
+  w.gradients.assign(gradient_size_, 0.0);
+  std::fill(w.gradients.begin(), w.gradients.begin() + gradient_leaves_, 1.0);
   return w;
 }
 
@@ -343,7 +522,10 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
                          std::span<const double> du, std::span<double> xdot,
                          EvaluationWorkspace& w) const {
   assert(algebraic_slots_.empty() && "a DAE needs its algebraic values");
-  run_steps(t, x, u, du, xdot, w);
+  assert(xdot.size() == n_);
+  run_steps(t, x, u, du, w);
+  for (std::size_t i = 0; i < n_; ++i)
+    xdot[i] = w.coefficients[xdot_[i].coefficient] * w.slots[xdot_[i].slot];
 }
 
 void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> z,
@@ -351,8 +533,11 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
                          std::span<double> xdot, std::span<double> residual,
                          EvaluationWorkspace& w) const {
   assert(z.size() == algebraic_slots_.size() && residual.size() == algebraic_slots_.size());
+  assert(xdot.size() == n_);
   for (std::size_t k = 0; k < z.size(); ++k) w.slots[algebraic_slots_[k]] = z[k];
-  run_steps(t, x, u, du, xdot, w);
+  run_steps(t, x, u, du, w);
+  for (std::size_t i = 0; i < n_; ++i)
+    xdot[i] = w.coefficients[xdot_[i].coefficient] * w.slots[xdot_[i].slot];
   for (std::size_t k = 0; k < residuals_.size(); ++k) residual[k] = run(residuals_[k], w);
 }
 
@@ -370,9 +555,8 @@ void CompiledSystem::load_leaves(double t, std::span<const double> x, std::span<
 }
 
 void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<const double> u,
-                               std::span<const double> du, std::span<double> xdot,
-                               EvaluationWorkspace& w) const {
-  assert(x.size() == n_ && u.size() == m_ && xdot.size() == n_);
+                               std::span<const double> du, EvaluationWorkspace& w) const {
+  assert(x.size() == n_ && u.size() == m_);
   load_leaves(t, x, u, du, w);
   double* slots = w.slots.data();
   for (const auto& [c, p] : variable_coefficients_) w.coefficients[c] = run(p, w);
@@ -385,17 +569,64 @@ void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<co
     if (st.general >= 0) v += run(generals_[static_cast<std::size_t>(st.general)], w);
     slots[st.target] = v;
   }
-  for (std::size_t i = 0; i < n_; ++i)
-    xdot[i] = coefficients[xdot_[i].coefficient] * slots[xdot_[i].slot];
+}
+
+void CompiledSystem::run_gradients(EvaluationWorkspace& w) const {
+  double* g = w.gradients.data();
+  std::fill(g + gradient_leaves_, g + gradient_size_, 0.0);
+  const double* coefficients = w.coefficients.data();
+  for (const GradientStep& st : gradient_steps_) {
+    double* target = g + st.begin;
+    for (std::uint32_t k = st.first; k < st.last; ++k) {
+      const Contribution& c = contributions_[k];
+      const double weight = c.partial ? run(partials_[c.index], w) : coefficients[c.index];
+      const double* source = g + c.source;
+      const std::uint32_t* map = map_.data() + c.map;
+      for (std::uint32_t j = 0; j < c.size; ++j) target[map[j]] += weight * source[j];
+    }
+  }
 }
 
 void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<const double> u,
                               std::span<const double> du, std::span<double> jac,
                               EvaluationWorkspace& w) const {
-  assert(has_jacobian_ && jac.size() == n_ * n_);
-  load_leaves(t, x, u, du, w);
+  assert(has_jacobian() && jac.size() == n_ * n_);
   std::fill(jac.begin(), jac.end(), 0.0);
-  for (const JacobianEntry& e : jacobian_) jac[e.index] = run(e.program, w);
+  if (has_jacobian_) {
+    load_leaves(t, x, u, du, w);
+    for (const JacobianEntry& e : jacobian_) jac[e.index] = run(e.program, w);
+    return;
+  }
+  run_steps(t, x, u, du, w);
+  run_gradients(w);
+  const double* values = w.gradients.data() + jacobian_begin_;
+  for (std::size_t i = 0; i < n_; ++i) {
+    for (std::size_t k = jacobian_row_begin_[i]; k < jacobian_row_begin_[i + 1]; ++k)
+      jac[jacobian_columns_[k] * n_ + i] = values[k];
+  }
+}
+
+void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::span<const double> u,
+                                     std::span<const double> du, std::span<double> values,
+                                     EvaluationWorkspace& w) const {
+  assert(has_sparse_jacobian_ && algebraic_slots_.empty() && "a DAE needs its algebraic values");
+  assert(values.size() == jacobian_columns_.size());
+  run_steps(t, x, u, du, w);
+  run_gradients(w);
+  std::copy(w.gradients.begin() + jacobian_begin_, w.gradients.begin() + gradient_size_,
+            values.begin());
+}
+
+void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::span<const double> z,
+                                     std::span<const double> u, std::span<const double> du,
+                                     std::span<double> values, EvaluationWorkspace& w) const {
+  assert(has_sparse_jacobian_ && z.size() == algebraic_slots_.size());
+  assert(values.size() == jacobian_columns_.size());
+  for (std::size_t k = 0; k < z.size(); ++k) w.slots[algebraic_slots_[k]] = z[k];
+  run_steps(t, x, u, du, w);
+  run_gradients(w);
+  std::copy(w.gradients.begin() + jacobian_begin_, w.gradients.begin() + gradient_size_,
+            values.begin());
 }
 
 void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {

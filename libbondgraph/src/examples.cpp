@@ -38,28 +38,54 @@ BondGraph quarter_car() {
   return std::move(b).build();
 }
 
-BondGraph mass_spring_damper_chain(std::size_t cells) {
+namespace {
+
+// A chain of `cells` masses on 1-junctions, neighbours joined by a spring and a damper on a
+// 1-junction of their velocity difference, the first mass driven by the force F.
+BondGraph chain(std::size_t cells, BondGraphBuilder b, const ConstitutiveLaw& mass,
+                const ConstitutiveLaw& spring, const ConstitutiveLaw& damper) {
   using K = ElementKind;
-  BondGraphBuilder b;
-  b.add_parameter("m", 1.0).add_parameter("k", 1e4).add_parameter("c", 10.0);
-  const Expr m = Expr::symbol("m"), compliance = 1.0 / Expr::symbol("k"), c = Expr::symbol("c");
   b.add_element("F", K::kSe, Expr::symbol("F"));
   std::string previous = "F";
   for (std::size_t i = 1; i <= cells; ++i) {
     const std::string n = std::to_string(i);
-    // mass i on its 1-junction; spring and damper to mass i+1 on a 0-junction and a 1-junction
-    b.add_junction("v" + n, K::kOne).add_storage_or_r("m" + n, K::kI, ConstitutiveLaw::linear(m));
+    b.add_junction("v" + n, K::kOne).add_storage_or_r("m" + n, K::kI, mass);
     b.add_bond(previous, "v" + n).add_bond("v" + n, "m" + n);
     if (i == cells) break;
     b.add_junction("F" + n, K::kZero)
         .add_junction("dv" + n, K::kOne)
-        .add_storage_or_r("k" + n, K::kC, ConstitutiveLaw::linear(compliance))
-        .add_storage_or_r("c" + n, K::kR, ConstitutiveLaw::linear(c));
+        .add_storage_or_r("k" + n, K::kC, spring)
+        .add_storage_or_r("c" + n, K::kR, damper);
     b.add_bond("v" + n, "F" + n).add_bond("F" + n, "dv" + n).add_bond("dv" + n, "k" + n);
     b.add_bond("dv" + n, "c" + n);
     previous = "F" + n;
   }
   return std::move(b).build();
+}
+
+}  // namespace
+
+BondGraph mass_spring_damper_chain(std::size_t cells) {
+  BondGraphBuilder b;
+  b.add_parameter("m", 1.0).add_parameter("k", 1e4).add_parameter("c", 10.0);
+  return chain(cells, std::move(b), ConstitutiveLaw::linear(Expr::symbol("m")),
+               ConstitutiveLaw::linear(1.0 / Expr::symbol("k")),
+               ConstitutiveLaw::linear(Expr::symbol("c")));
+}
+
+BondGraph nonlinear_chain(std::size_t cells) {
+  BondGraphBuilder b;
+  b.add_parameter("m", 1.0)         // [kg]
+      .add_parameter("k", 1e4)      // [N/m]
+      .add_parameter("k3", 1e10)    // [N/m³]
+      .add_parameter("c", 10.0)     // [N s/m]
+      .add_parameter("c2", 100.0);  // [N s²/m²]
+  const Expr q = Expr::symbol("q"), f = Expr::symbol("f");
+  const Expr k = Expr::symbol("k"), k3 = Expr::symbol("k3");
+  const Expr c = Expr::symbol("c"), c2 = Expr::symbol("c2");
+  return chain(cells, std::move(b), ConstitutiveLaw::linear(Expr::symbol("m")),
+               ConstitutiveLaw::effort(k * q + k3 * pow(q, 3.0)),
+               ConstitutiveLaw::effort(c * f + c2 * f * abs(f)));
 }
 
 }  // namespace bondgraph::examples

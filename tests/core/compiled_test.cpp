@@ -103,3 +103,127 @@ TEST_CASE("Compiled: parameters can be overridden by name, and unknown names are
   CHECK(xdot[3] == doctest::Approx(32e3 * 0.01));  // spring force on the body
   CHECK_THROWS_WITH_AS(CompiledSystem(s, {{"kss", 1.0}}), "unknown parameter 'kss'", Error);
 }
+
+namespace {
+
+// A random state of the nonlinear chain in its working range: spring deflections up to 2 mm
+// (where the cubic term is 8 times the linear one) and momenta up to 0.5 kg m/s.
+std::vector<double> chain_state(const EquationSystem& s, std::mt19937& rng) {
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  std::vector<double> x;
+  for (const StateVariable& st : s.states()) x.push_back(d(rng) * (st.name[0] == 'q' ? 2e-3 : 0.5));
+  return x;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "Compiled: the sparse Jacobian of a 300-cell nonlinear chain equals central differences") {
+  const std::size_t cells = 300;
+  DerivationOptions no_explicit;
+  no_explicit.symbolic_limit = 0;  // the assignment program only, as in models past 2000 bonds
+  for (const DerivationOptions& o : {DerivationOptions{}, no_explicit}) {
+    const EquationSystem s = derive(examples::nonlinear_chain(cells), o);
+    CAPTURE(s.has_explicit_form());
+    const CompiledSystem c(s);
+    REQUIRE(c.has_sparse_jacobian());
+    const std::size_t n = s.states().size();
+    REQUIRE(n == 2 * cells - 1);
+    REQUIRE(c.jacobian_dimension() == n);
+    // ṗ_i = F_{i−1} − F_i with F_i = φ(q_i) + ψ((p_i − p_{i+1})/m) reads q_{i−1}, p_{i−1}, p_i,
+    // q_i, p_{i+1} (three at either end); q̇_i = (p_i − p_{i+1})/m two, plus its diagonal zero.
+    CHECK(c.jacobian_columns().size() == 8 * cells - 7);
+    const auto& rows = c.jacobian_row_begin();
+    REQUIRE(rows.size() == n + 1);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto first = c.jacobian_columns().begin() + static_cast<std::ptrdiff_t>(rows[i]);
+      const auto last = c.jacobian_columns().begin() + static_cast<std::ptrdiff_t>(rows[i + 1]);
+      CHECK(std::is_sorted(first, last));
+      CHECK(std::binary_search(first, last, static_cast<std::uint32_t>(i)));
+    }
+    // Central differences with steps of 1e-7 (m or kg m/s): truncation k3 h² = 1e-4 N/m on
+    // entries of 1e4 N/m and more, rounding 1e-16 · 100 N / 1e-7 = 1e-7; so 1e-6 relative to
+    // 1 + |entry| holds with a margin of 100.
+    std::mt19937 rng(5);
+    const std::vector<double> u{20.0};
+    for (int trial = 0; trial < 3; ++trial) {
+      const std::vector<double> x = chain_state(s, rng);
+      const double error = sparse_jacobian_error(c, x, u, 0.0, 1e-7);
+      MESSAGE("300 cells, max |J - central difference| / (1 + |J|) = " << error);
+      CHECK(error < 1e-6);
+    }
+    // Past 400 states jacobian() has no explicit equations to differentiate: it scatters the
+    // sparse one.
+    REQUIRE(c.has_jacobian());
+    EvaluationWorkspace w = c.workspace();
+    const std::vector<double> x = chain_state(s, rng);
+    std::vector<double> dense(n * n), values(c.jacobian_columns().size());
+    c.jacobian(0.0, x, u, {}, dense, w);
+    c.sparse_jacobian(0.0, x, u, {}, values, w);
+    std::vector<double> scattered(n * n, 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t k = rows[i]; k < rows[i + 1]; ++k)
+        scattered[c.jacobian_columns()[k] * n + i] = values[k];
+    }
+    CHECK(dense == scattered);
+  }
+}
+
+TEST_CASE("Compiled: the sparse Jacobian equals the derivatives of the explicit equations") {
+  // Two independent derivations of ∂f/∂x: the explicit equations differentiated symbolically,
+  // and the laws' own derivatives chained through the program.
+  BondGraphBuilder lever;
+  const Expr q = sym("q"), f = sym("f");
+  lever.add_parameter("m", 1.5)
+      .add_parameter("k", 4.0)
+      .add_parameter("k3", 2.0)
+      .add_parameter("c", 0.2)
+      .add_parameter("c2", 0.1);
+  lever.add_element("F", K::kSe, sym("force"))
+      .add_junction("v", K::kOne)
+      .add_storage_or_r("m", K::kI, lin("m"))
+      .add_element("lever", K::kMTF, 0.8 + 0.5 * sym("theta"))
+      .add_junction("tip", K::kOne)
+      .add_storage_or_r("k", K::kC, ConstitutiveLaw::effort(sym("k") * q + sym("k3") * pow(q, 3.0)))
+      .add_storage_or_r("d", K::kR, ConstitutiveLaw::effort(sym("c") * f + sym("c2") * f * abs(f)))
+      .add_bond("F", "v")
+      .add_bond("v", "m")
+      .add_bond("v", "lever")
+      .add_bond("lever", "tip")
+      .add_bond("tip", "k")
+      .add_bond("tip", "d");
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  for (const EquationSystem& s : {derive(examples::nonlinear_chain(12)), derive(lever.build())}) {
+    const CompiledSystem c(s);
+    REQUIRE(c.has_jacobian());
+    REQUIRE(c.has_sparse_jacobian());
+    const std::size_t n = s.states().size();
+    EvaluationWorkspace w = c.workspace();
+    for (int trial = 0; trial < 3; ++trial) {
+      std::vector<double> x(n), u(s.inputs().size());
+      for (double& v : x) v = 1e-3 * d(rng);
+      for (double& v : u) v = d(rng);
+      std::vector<double> dense(n * n), values(c.jacobian_columns().size());
+      c.jacobian(0.1, x, u, {}, dense, w);  // the explicit equations' derivatives
+      c.sparse_jacobian(0.1, x, u, {}, values, w);
+      std::vector<double> scattered(n * n, 0.0);
+      for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t k = c.jacobian_row_begin()[i]; k < c.jacobian_row_begin()[i + 1]; ++k)
+          scattered[c.jacobian_columns()[k] * n + i] = values[k];
+      }
+      for (std::size_t k = 0; k < n * n; ++k) {
+        CAPTURE(k);
+        CHECK(scattered[k] == doctest::Approx(dense[k]).epsilon(1e-12).scale(1.0));
+      }
+      CHECK(sparse_jacobian_error(c, x, u, 0.1) < 1e-6);
+    }
+  }
+}
+
+TEST_CASE("Compiled: linear models have no sparse Jacobian of their own; A serves") {
+  const CompiledSystem c(derive(examples::mass_spring_damper_chain(200)));
+  CHECK_FALSE(c.has_sparse_jacobian());
+  CHECK_FALSE(c.has_jacobian());
+  CHECK(c.jacobian_columns().empty());
+}

@@ -396,3 +396,36 @@ TEST_CASE("DAE: the JSON and LaTeX exports carry the residuals; C and Octave ref
       test::parse_and_derive("bondgraph 1\nSe f = 1\nI m = 2\nbond f -> m\n");
   CHECK(nlohmann::json::parse(export_json(ode.system))["algebraic"].empty());
 }
+
+TEST_CASE("DAE: the sparse Jacobian ∂(f, g)/∂(x, z) equals central differences") {
+  // Every kind of algebraic variable: a torn loop, an inverted law, a diode-like inverted law,
+  // and nonlinear storage in derivative causality (capacitor and inertia).
+  const std::vector<std::string> models = {
+      kLoopTorn, kLoopInverted,
+      "bondgraph 1\nparam C0 = 0.5\nparam V0 = 0.2\nparam I0 = 0.1\n"
+      "C cap = C0\n0 node\nR diode : e = V0*sinh(f/I0)\nbond node -> cap\nbond node -> diode\n",
+      "bondgraph 1\nparam I = 2\nparam C1 = 0.5\nparam E0 = 1\nparam Q0 = 0.25\n"
+      "Sf source = I\n0 node\nC c1 = C1\nC c2 : e = E0*sinh(q/Q0)\n"
+      "bond source -> node -> c1\nbond node -> c2\n",
+      "bondgraph 1\nparam F = 3\nparam m1 = 2\nparam v0 = 0.5\nparam P0 = 1\n"
+      "Se force = F\n1 body\nI m1 = m1\nI m2 : f = v0*sinh(p/P0)\n"
+      "bond force -> body -> m1\nbond body -> m2\n"};
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  for (const std::string& model : models) {
+    CAPTURE(model);
+    const test::ParsedModel p = test::parse_and_derive(model);
+    REQUIRE(p.system.is_dae());
+    const CompiledSystem c(p.system);
+    REQUIRE(c.has_sparse_jacobian());
+    CHECK_FALSE(c.has_jacobian());  // no ∂f/∂x alone: z moves with x
+    REQUIRE(c.jacobian_dimension() == p.system.states().size() + p.system.algebraic().size());
+    for (int trial = 0; trial < 3; ++trial) {
+      std::vector<double> y(c.jacobian_dimension()), u(p.system.inputs().size());
+      for (double& v : y) v = 0.2 + 0.5 * d(rng);  // away from the kinks of sign and abs at 0
+      for (double& v : u) v = 1.0 + 0.5 * d(rng);
+      const double error = test::sparse_jacobian_error(c, y, u, 0.0);
+      CHECK(error < 1e-6);
+    }
+  }
+}
