@@ -1,6 +1,7 @@
 #include "bondgraph/simulation.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <cstdlib>
 #include <memory>
@@ -35,6 +36,16 @@ const char* to_string(Solver s) {
     case Solver::kIda: return "ida";
   }
   return "cvode-bdf";
+}
+
+const char* to_string(JacobianMethod m) {
+  switch (m) {
+    case JacobianMethod::kNone: return "none";
+    case JacobianMethod::kDenseDifferenceQuotients: return "dense difference quotients";
+    case JacobianMethod::kDense: return "dense analytic";
+    case JacobianMethod::kSparse: return "sparse analytic (KLU)";
+  }
+  return "none";
 }
 
 namespace {
@@ -133,7 +144,15 @@ struct Problem {
   std::vector<double> up, um;  // scratch for the input rates, kept to avoid allocating per call
   bool needs_rates = false;
   const Eigen::MatrixXd* dense_a = nullptr;
-  const Eigen::SparseMatrix<double, Eigen::RowMajor>* sparse_a = nullptr;
+  // A sparse Jacobian in compressed sparse rows: of a linear model (A, with its values) or of a
+  // nonlinear one (the compiled tape's pattern; the values computed on each call). The pattern
+  // goes to SUNDIALS on every evaluation because SUNMatZero clears the index arrays too.
+  struct Sparse {
+    std::vector<sunindextype> rows, columns;
+    std::vector<sunindextype> diagonal;  // where each row's diagonal entry is
+    std::vector<double> values;          // linear: A's entries; nonlinear: scratch
+    bool linear = false;
+  } sparse;
   std::string last_error;
 
   // DAEs. z holds the algebraic values: the last solution, and the next KINSOL solve's guess.
@@ -295,17 +314,71 @@ int ida_dense_jacobian(sunrealtype, sunrealtype cj, N_Vector, N_Vector, N_Vector
   return 0;
 }
 
-int sparse_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector,
-                    N_Vector) {
-  const auto* p = static_cast<Problem*>(data);
-  const auto& a = *p->sparse_a;  // row-major: CSR, as the SUNDIALS matrix
-  sunindextype* row_ptr = SUNSparseMatrix_IndexPointers(jac);
-  sunindextype* cols = SUNSparseMatrix_IndexValues(jac);
-  sunrealtype* values = SUNSparseMatrix_Data(jac);
-  for (Eigen::Index i = 0; i <= a.rows(); ++i) row_ptr[i] = a.outerIndexPtr()[i];
-  for (Eigen::Index k = 0; k < a.nonZeros(); ++k) {
-    cols[k] = a.innerIndexPtr()[k];
-    values[k] = a.valuePtr()[k];
+// Hands the pattern to a SUNDIALS CSR matrix of exactly that many entries.
+void write_pattern(const Problem::Sparse& sp, SUNMatrix jac) {
+  std::copy(sp.rows.begin(), sp.rows.end(), SUNSparseMatrix_IndexPointers(jac));
+  std::copy(sp.columns.begin(), sp.columns.end(), SUNSparseMatrix_IndexValues(jac));
+}
+
+// The values of the sparse ∂(f, g)/∂(x, z) into `values`; false when one is not finite.
+bool sparse_values(Problem& p, double t, const double* y, double* values) {
+  const Problem::Sparse& sp = p.sparse;
+  const std::size_t count = sp.columns.size();
+  if (sp.linear) {
+    std::copy(sp.values.begin(), sp.values.end(), values);
+    return true;
+  }
+  const std::size_t n = p.xdot.size(), nz = p.z.size();
+  p.eval_inputs(t);
+  if (nz > 0) {
+    p.compiled->sparse_jacobian(t, {y, n}, {y + n, nz}, p.u, p.du, {values, count}, p.workspace);
+  } else {
+    p.compiled->sparse_jacobian(t, {y, n}, p.u, p.du, {values, count}, p.workspace);
+  }
+  return std::all_of(values, values + count, [](double v) { return std::isfinite(v); });
+}
+
+// CVODE's sparse ∂f/∂x, for KLU.
+int sparse_jacobian(sunrealtype t, N_Vector y, N_Vector, SUNMatrix jac, void* data, N_Vector,
+                    N_Vector, N_Vector) {
+  auto* p = static_cast<Problem*>(data);
+  write_pattern(p->sparse, jac);
+  return sparse_values(*p, t, N_VGetArrayPointer(y), SUNSparseMatrix_Data(jac)) ? 0 : 1;
+}
+
+// IDA's sparse iteration matrix ∂F/∂y + cj ∂F/∂ẏ: cj I − ∂f/∂(x, z) in the rows of the states,
+// ∂g/∂(x, z) in those of the algebraic variables.
+int ida_sparse_jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector, N_Vector,
+                        SUNMatrix jac, void* data, N_Vector, N_Vector, N_Vector) {
+  auto* p = static_cast<Problem*>(data);
+  const Problem::Sparse& sp = p->sparse;
+  write_pattern(sp, jac);
+  double* values = SUNSparseMatrix_Data(jac);
+  if (!sparse_values(*p, t, N_VGetArrayPointer(yy), values)) return 1;
+  const std::size_t n = p->xdot.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto row = static_cast<std::size_t>(sp.rows[i]),
+               next = static_cast<std::size_t>(sp.rows[i + 1]);
+    for (std::size_t k = row; k < next; ++k) values[k] = -values[k];
+    values[sp.diagonal[i]] += cj;
+  }
+  return 0;
+}
+
+// The same iteration matrix dense, for a small DAE.
+int ida_dae_dense_jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector, N_Vector,
+                           SUNMatrix jac, void* data, N_Vector, N_Vector, N_Vector) {
+  auto* p = static_cast<Problem*>(data);
+  const Problem::Sparse& sp = p->sparse;
+  if (!sparse_values(*p, t, N_VGetArrayPointer(yy), p->sparse.values.data())) return 1;
+  SUNMatZero(jac);
+  const std::size_t n = p->xdot.size(), ny = sp.rows.size() - 1;
+  for (std::size_t i = 0; i < ny; ++i) {
+    const double sign = i < n ? -1.0 : 1.0;
+    for (auto k = static_cast<std::size_t>(sp.rows[i]);
+         k < static_cast<std::size_t>(sp.rows[i + 1]); ++k)
+      SUNDenseMatrix_Column(jac, sp.columns[k])[i] = sign * sp.values[k];
+    if (i < n) SUNDenseMatrix_Column(jac, static_cast<sunindextype>(i))[i] += cj;
   }
   return 0;
 }
@@ -313,6 +386,55 @@ int sparse_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, 
 void error_handler(int, const char* module, const char* function, char* msg, void* data) {
   auto* p = static_cast<Problem*>(data);
   p->last_error = std::string(module) + "/" + function + ": " + msg;
+}
+
+// Sparse LU (KLU) pays once a matrix is large and sparse: dense LU costs n³/3 a factorisation,
+// 2.7 GFLOP at 2000 states, where the chain benchmark spent 4.4 s of a 1 s run in it.
+bool worth_klu(std::size_t dimension, std::size_t nonzeros) {
+  return dimension > 100 && nonzeros <= dimension * dimension / 10;
+}
+
+// The pattern of a linear model's A with every diagonal entry, explicit zeros included: CVODE
+// forms I − γJ in place, and SUNDIALS 6.4's SUNMatScaleAddI_Sparse rebuilds the whole matrix for
+// each missing diagonal (92 % of a 10⁴-cell chain's run before this, quadratic in N).
+void linear_pattern(const Eigen::SparseMatrix<double, Eigen::RowMajor>& a, Problem::Sparse& sp) {
+  sp = {};
+  sp.linear = true;
+  sp.rows.push_back(0);
+  for (Eigen::Index i = 0; i < a.outerSize(); ++i) {
+    bool diagonal = false;
+    auto add = [&](Eigen::Index column, double value) {
+      if (column == i) sp.diagonal.push_back(static_cast<sunindextype>(sp.columns.size()));
+      sp.columns.push_back(column);
+      sp.values.push_back(value);
+    };
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(a, i); it; ++it) {
+      if (!diagonal && it.col() >= i) {
+        if (it.col() > i) add(i, 0.0);
+        diagonal = true;
+      }
+      add(it.col(), it.value());
+    }
+    if (!diagonal) add(i, 0.0);
+    sp.rows.push_back(static_cast<sunindextype>(sp.columns.size()));
+  }
+}
+
+// The pattern of a nonlinear model's compiled Jacobian (which holds the diagonal already).
+void tape_pattern(const CompiledSystem& c, Problem::Sparse& sp) {
+  sp = {};
+  const auto& rows = c.jacobian_row_begin();
+  const auto& columns = c.jacobian_columns();
+  sp.rows.assign(rows.begin(), rows.end());
+  sp.columns.assign(columns.begin(), columns.end());
+  sp.values.assign(columns.size(), 0.0);
+  for (std::size_t i = 0; i + 1 < rows.size(); ++i) {
+    const auto* first = columns.data() + rows[i];
+    const auto* last = columns.data() + rows[i + 1];
+    const auto* d = std::lower_bound(first, last, static_cast<std::uint32_t>(i));
+    assert(d != last && *d == i);
+    sp.diagonal.push_back(static_cast<sunindextype>(d - columns.data()));
+  }
 }
 
 }  // namespace
@@ -509,18 +631,49 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       check(IDASetMaxStep(ida.mem, o.max_step), "IDASetMaxStep", IDAGetReturnFlagName);
     if (o.initial_step > 0.0)
       check(IDASetInitStep(ida.mem, o.initial_step), "IDASetInitStep", IDAGetReturnFlagName);
+    // The iteration matrix: from A (linear) or the compiled Jacobian (nonlinear, DAEs too),
+    // sparse KLU when large and sparse, dense otherwise; IDA's difference quotients when asked
+    // for or when neither exists.
     Matrix jac;
     LinearSolver ls;
-    jac.h = SUNDenseMatrix(ny, ny, ctx.ctx);
-    ls.h = SUNLinSol_Dense(yy.v, jac.h, ctx.ctx);
-    if (jac.h == nullptr || ls.h == nullptr)
-      throw Error("SUNDIALS dense linear solver setup failed");
-    check(IDASetLinearSolver(ida.mem, ls.h, jac.h), "IDASetLinearSolver", IDAGetReturnFlagName);
-    if (nz == 0 && system.is_linear() && system.linear().A.size() > 0) {
-      p.dense_a = &system.linear().A;
-      check(IDASetJacFn(ida.mem, ida_dense_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
-    } else if (compiled.has_jacobian()) {
-      check(IDASetJacFn(ida.mem, ida_nonlinear_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+    const auto dimension = static_cast<std::size_t>(ny);
+    const bool linear = nz == 0 && system.is_linear();
+    const bool tape = !linear && !o.difference_quotients && compiled.has_sparse_jacobian();
+    const bool sparse =
+        (linear &&
+         worth_klu(dimension, static_cast<std::size_t>(system.linear().A_sparse.nonZeros()))) ||
+        (tape && worth_klu(dimension, compiled.jacobian_columns().size()));
+    if (sparse) {
+      if (linear) {
+        linear_pattern(system.linear().A_sparse, p.sparse);
+      } else {
+        tape_pattern(compiled, p.sparse);
+      }
+      jac.h = SUNSparseMatrix(ny, ny, static_cast<sunindextype>(p.sparse.columns.size()), CSR_MAT,
+                              ctx.ctx);
+      ls.h = SUNLinSol_KLU(yy.v, jac.h, ctx.ctx);
+      if (jac.h == nullptr || ls.h == nullptr) throw Error("SUNDIALS KLU setup failed");
+      check(IDASetLinearSolver(ida.mem, ls.h, jac.h), "IDASetLinearSolver", IDAGetReturnFlagName);
+      check(IDASetJacFn(ida.mem, ida_sparse_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+      r.statistics.jacobian = JacobianMethod::kSparse;
+    } else {
+      jac.h = SUNDenseMatrix(ny, ny, ctx.ctx);
+      ls.h = SUNLinSol_Dense(yy.v, jac.h, ctx.ctx);
+      if (jac.h == nullptr || ls.h == nullptr)
+        throw Error("SUNDIALS dense linear solver setup failed");
+      check(IDASetLinearSolver(ida.mem, ls.h, jac.h), "IDASetLinearSolver", IDAGetReturnFlagName);
+      r.statistics.jacobian = JacobianMethod::kDense;
+      if (linear && system.linear().A.size() > 0) {
+        p.dense_a = &system.linear().A;
+        check(IDASetJacFn(ida.mem, ida_dense_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+      } else if (!linear && !o.difference_quotients && nz == 0 && compiled.has_jacobian()) {
+        check(IDASetJacFn(ida.mem, ida_nonlinear_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+      } else if (tape) {
+        tape_pattern(compiled, p.sparse);
+        check(IDASetJacFn(ida.mem, ida_dae_dense_jacobian), "IDASetJacFn", IDAGetReturnFlagName);
+      } else {
+        r.statistics.jacobian = JacobianMethod::kDenseDifferenceQuotients;
+      }
     }
     auto sync_ida = [&] {
       std::copy(yy.data(), yy.data() + n, x.begin());
@@ -649,50 +802,45 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   Matrix jac;
   LinearSolver ls;
   NonlinearSolver nls;
-  Eigen::SparseMatrix<double, Eigen::RowMajor> jacobian_pattern;  // lives as long as CVODE
   if (o.solver == Solver::kCvodeBdf) {
-    // Newton iteration needs a Jacobian: the analytic A of linear models (dense when small,
-    // sparse KLU when large); for nonlinear models the compiled symbolic ∂f/∂x where it exists
-    // (explicit ODEs up to 400 states), CVODE's difference quotients otherwise.
+    // Newton iteration needs a Jacobian: the analytic A of linear models, the compiled ∂f/∂x of
+    // nonlinear explicit ODEs (the symbolic derivatives of the explicit equations for small
+    // models, the sparse one chained through the program otherwise), each sparse with KLU when
+    // large and sparse, dense otherwise; CVODE's difference quotients for DAEs (the algebraic
+    // solve sits inside f) and when asked for.
     const bool linear = system.is_linear();
-    // Dense LU costs n³/3 a factorisation: 2.7 GFLOP at 2000 states, where the chain benchmark
-    // spent 4.4 s of a 1 s run in it. KLU takes over once the matrix is large and sparse.
+    const bool tape =
+        !linear && nz == 0 && !o.difference_quotients && compiled.has_sparse_jacobian();
     const bool sparse =
-        linear && n > 100 &&
-        system.linear().A_sparse.nonZeros() <= static_cast<Eigen::Index>(n * n / 10);
+        (linear && worth_klu(n, static_cast<std::size_t>(system.linear().A_sparse.nonZeros()))) ||
+        (tape && worth_klu(n, compiled.jacobian_columns().size()));
     if (sparse) {
-      // The pattern holds every diagonal entry, explicit zeros included: CVODE forms I − γJ in
-      // place, and SUNDIALS 6.4's SUNMatScaleAddI_Sparse rebuilds the whole matrix for each
-      // missing diagonal (92 % of a 10⁴-cell chain's run before this, quadratic in N).
-      const auto& a = system.linear().A_sparse;
-      std::vector<Eigen::Triplet<double>> entries;
-      entries.reserve(static_cast<std::size_t>(a.nonZeros()) + n);
-      for (Eigen::Index i = 0; i < a.outerSize(); ++i) {
-        entries.emplace_back(i, i, 0.0);
-        for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(a, i); it; ++it) {
-          entries.emplace_back(i, it.col(), it.value());
-        }
+      if (linear) {
+        linear_pattern(system.linear().A_sparse, p.sparse);
+      } else {
+        tape_pattern(compiled, p.sparse);
       }
-      jacobian_pattern.resize(a.rows(), a.cols());
-      jacobian_pattern.setFromTriplets(entries.begin(), entries.end());
-      p.sparse_a = &jacobian_pattern;
       jac.h = SUNSparseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n),
-                              std::max<sunindextype>(1, p.sparse_a->nonZeros()), CSR_MAT, ctx.ctx);
+                              static_cast<sunindextype>(p.sparse.columns.size()), CSR_MAT, ctx.ctx);
       ls.h = SUNLinSol_KLU(state.v, jac.h, ctx.ctx);
       if (jac.h == nullptr || ls.h == nullptr) throw Error("SUNDIALS KLU setup failed");
       check(CVodeSetLinearSolver(cvode.mem, ls.h, jac.h), "CVodeSetLinearSolver");
       check(CVodeSetJacFn(cvode.mem, sparse_jacobian), "CVodeSetJacFn");
+      r.statistics.jacobian = JacobianMethod::kSparse;
     } else {
       jac.h = SUNDenseMatrix(static_cast<sunindextype>(n), static_cast<sunindextype>(n), ctx.ctx);
       ls.h = SUNLinSol_Dense(state.v, jac.h, ctx.ctx);
       if (jac.h == nullptr || ls.h == nullptr)
         throw Error("SUNDIALS dense linear solver setup failed");
       check(CVodeSetLinearSolver(cvode.mem, ls.h, jac.h), "CVodeSetLinearSolver");
+      r.statistics.jacobian = JacobianMethod::kDense;
       if (linear && system.linear().A.size() > 0) {
         p.dense_a = &system.linear().A;
         check(CVodeSetJacFn(cvode.mem, dense_jacobian), "CVodeSetJacFn");
-      } else if (compiled.has_jacobian() && !o.difference_quotients) {
+      } else if (!linear && nz == 0 && compiled.has_jacobian() && !o.difference_quotients) {
         check(CVodeSetJacFn(cvode.mem, nonlinear_jacobian), "CVodeSetJacFn");
+      } else {
+        r.statistics.jacobian = JacobianMethod::kDenseDifferenceQuotients;
       }
     }
   } else {

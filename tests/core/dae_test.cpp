@@ -429,3 +429,57 @@ TEST_CASE("DAE: the sparse Jacobian ∂(f, g)/∂(x, z) equals central differenc
     }
   }
 }
+
+TEST_CASE("DAE: IDA takes the analytic Jacobian of a DAE, dense when small, KLU when large") {
+  // N cells of the nonlinear chain whose damper law gives the flow, f = e/c + e³/c3, while
+  // causality needs its effort: one algebraic variable per cell, 3N − 2 unknowns.
+  auto chain = [](int cells) {
+    return "bondgraph 1\nparam cells = " + std::to_string(cells) +
+           "\nparam m = 1\nparam k = 1e4\nparam k3 = 1e10\nparam c = 10\nparam c3 = 1000\n"
+           "input force = 20*sin(12*t)\n"
+           "Se F0 = force\n"
+           "for n = 1 .. cells - 1\n"
+           "  1 v{n}\n  I m{n} = m\n  bond F{n-1} -> v{n} -> m{n}\n"
+           "  0 F{n}\n  1 dv{n}\n  C k{n} : e = k*q + k3*q^3\n  R c{n} : f = e/c + e^3/c3\n"
+           "  bond v{n} -> F{n} -> dv{n} -> k{n}\n  bond dv{n} -> c{n}\n"
+           "end\n"
+           "for n = cells .. cells\n  1 v{n}\n  I m{n} = m\n  bond F{n-1} -> v{n} -> m{n}\nend\n";
+  };
+  for (const int cells : {5, 100}) {
+    CAPTURE(cells);
+    const test::ParsedModel p = test::parse_and_derive(chain(cells));
+    REQUIRE(p.system.algebraic().size() == static_cast<std::size_t>(cells - 1));
+    SimulationOptions o;
+    o.t_end = 0.5;
+    o.dt = 0.01;
+    o.solver = Solver::kIda;
+    o.rtol = 1e-8;
+    o.atol = 1e-10;
+    const InputFunction inputs = signal_inputs(p.model, p.system);
+    const SimulationResult analytic = simulate(p.system, inputs, o);
+    o.difference_quotients = true;
+    const SimulationResult dq = simulate(p.system, inputs, o);
+    REQUIRE_MESSAGE(analytic.ok, analytic.message);
+    REQUIRE_MESSAGE(dq.ok, dq.message);
+    CHECK(analytic.statistics.jacobian ==
+          (cells > 50 ? JacobianMethod::kSparse : JacobianMethod::kDense));
+    CHECK(dq.statistics.jacobian == JacobianMethod::kDenseDifferenceQuotients);
+    CHECK(analytic.statistics.jacobian_evaluations > 0);
+    // Every state and algebraic variable agrees to 1e-6 of its column's largest magnitude: two
+    // runs at rtol 1e-8 whose step sequences differ only through their Jacobians.
+    double worst = 0.0;
+    REQUIRE(analytic.names == dq.names);
+    for (std::size_t k = 0; k < analytic.columns.size(); ++k) {
+      double scale = 1e-12, deviation = 0.0;
+      for (std::size_t i = 0; i < analytic.time.size(); ++i) {
+        scale = std::max(scale, std::abs(dq.columns[k][i]));
+        deviation = std::max(deviation, std::abs(analytic.columns[k][i] - dq.columns[k][i]));
+      }
+      worst = std::max(worst, deviation / scale);
+    }
+    MESSAGE(cells << " cells under IDA: analytic vs difference quotients, max relative deviation "
+                  << worst << "; Jacobian evaluations " << analytic.statistics.jacobian_evaluations
+                  << " vs " << dq.statistics.jacobian_evaluations);
+    CHECK(worst < 1e-6);
+  }
+}

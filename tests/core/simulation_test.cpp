@@ -1,6 +1,8 @@
 #include "bondgraph/simulation.hpp"
 
 #include <cmath>
+#include <map>
+#include <span>
 
 #include <doctest/doctest.h>
 
@@ -344,4 +346,109 @@ TEST_CASE("Simulation: nonlinear models get the symbolic Jacobian, equal to diff
   REQUIRE(ida.ok);
   const auto& xi = column(ida, "x");
   for (std::size_t k = 0; k < xs.size(); ++k) CHECK(std::abs(xi[k] - xs[k]) < 1e-7);
+}
+
+namespace {
+
+// The largest deviation between two runs over every column, relative to the largest magnitude
+// of its kind (the columns whose names share the first two letters: all momenta "p_", all
+// deflections "q_"), so that a cell the wave has not reached yet, at 1e-12 of the rest, is
+// measured on the scale of the motion.
+double max_relative_deviation(const SimulationResult& a, const SimulationResult& b) {
+  REQUIRE(a.names == b.names);
+  REQUIRE(a.time.size() == b.time.size());
+  std::map<std::string, double> scale;
+  for (std::size_t k = 0; k < b.columns.size(); ++k) {
+    double& s = scale[b.names[k].substr(0, 2)];
+    for (double v : b.columns[k]) s = std::max(s, std::abs(v));
+  }
+  double worst = 0.0;
+  for (std::size_t k = 0; k < a.columns.size(); ++k) {
+    const double s = std::max(1e-300, scale[b.names[k].substr(0, 2)]);
+    for (std::size_t i = 0; i < a.time.size(); ++i)
+      worst = std::max(worst, std::abs(a.columns[k][i] - b.columns[k][i]) / s);
+  }
+  return worst;
+}
+
+}  // namespace
+
+TEST_CASE("Simulation: a large nonlinear chain runs on KLU with the sparse analytic Jacobian") {
+  // 300 cells with cubic springs and quadratic dampers, 30 N at 2 Hz on the first mass for 0.3 s:
+  // the first springs pass 1 mm, where the cubic force overtakes the linear one.
+  DerivationOptions d;
+  d.symbolic_limit = 0;
+  const EquationSystem s = test::derive(examples::nonlinear_chain(300), d);
+  REQUIRE_FALSE(s.is_linear());
+  const InputFunction force = [](double t, std::span<double> u) {
+    u[0] = 30.0 * std::sin(2 * 3.141592653589793 * 2.0 * t);
+  };
+  SimulationOptions o;
+  o.t_end = 0.3;
+  o.dt = 0.01;
+  o.rtol = 1e-11;
+  o.atol = 1e-13;
+  const SimulationResult reference = simulate(s, force, o);
+  o.rtol = 1e-8;
+  o.atol = 1e-10;
+  const SimulationResult sparse = simulate(s, force, o);
+  REQUIRE_MESSAGE(reference.ok, reference.message);
+  REQUIRE_MESSAGE(sparse.ok, sparse.message);
+  CHECK(sparse.statistics.jacobian == JacobianMethod::kSparse);
+  CHECK(sparse.statistics.jacobian_evaluations > 0);
+  double q1 = 0.0;
+  for (double v : column(sparse, "q_k1")) q1 = std::max(q1, std::abs(v));
+  MESSAGE("largest deflection of the first spring: " << q1 << " m");
+  CHECK(q1 > 1e-3);
+  o.difference_quotients = true;
+  const SimulationResult dq = simulate(s, force, o);
+  REQUIRE_MESSAGE(dq.ok, dq.message);
+  CHECK(dq.statistics.jacobian == JacobianMethod::kDenseDifferenceQuotients);
+  o.difference_quotients = false;
+  o.solver = Solver::kIda;
+  const SimulationResult ida = simulate(s, force, o);
+  REQUIRE_MESSAGE(ida.ok, ida.message);
+  CHECK(ida.statistics.jacobian == JacobianMethod::kSparse);
+  CHECK(ida.statistics.jacobian_evaluations > 0);
+  // The Jacobian only steers Newton's iteration, so every run at rtol 1e-8 carries the same
+  // kind of integration error, measured against the run at rtol 1e-11: each within 2e-5 of the
+  // largest momentum or deflection, and the sparse run no worse than twice the dense one.
+  const double e_sparse = max_relative_deviation(sparse, reference);
+  const double e_dq = max_relative_deviation(dq, reference);
+  const double e_ida = max_relative_deviation(ida, reference);
+  MESSAGE("deviation from rtol 1e-11: CVODE sparse "
+          << e_sparse << ", CVODE difference quotients " << e_dq << ", IDA sparse " << e_ida
+          << "; sparse vs difference quotients " << max_relative_deviation(sparse, dq));
+  MESSAGE("Jacobian evaluations: sparse " << sparse.statistics.jacobian_evaluations
+                                          << ", difference quotients "
+                                          << dq.statistics.jacobian_evaluations);
+  CHECK(e_sparse < 2e-5);
+  CHECK(e_dq < 2e-5);
+  CHECK(e_ida < 2e-5);
+  CHECK(e_sparse < 2 * e_dq);
+}
+
+TEST_CASE("Simulation: small nonlinear models keep the dense analytic Jacobian") {
+  // 40 cells: 79 states, below the 100 where KLU takes over; with and without explicit equations.
+  DerivationOptions no_explicit;
+  no_explicit.symbolic_limit = 0;
+  const InputFunction force = [](double t, std::span<double> u) { u[0] = 20.0 * std::sin(12 * t); };
+  SimulationOptions o;
+  o.t_end = 0.5;
+  o.dt = 0.01;
+  o.rtol = 1e-8;
+  o.atol = 1e-10;
+  for (const DerivationOptions& d : {DerivationOptions{}, no_explicit}) {
+    const EquationSystem s = test::derive(examples::nonlinear_chain(40), d);
+    CAPTURE(s.has_explicit_form());
+    o.difference_quotients = false;
+    const SimulationResult analytic = simulate(s, force, o);
+    o.difference_quotients = true;
+    const SimulationResult dq = simulate(s, force, o);
+    REQUIRE(analytic.ok);
+    REQUIRE(dq.ok);
+    CHECK(analytic.statistics.jacobian == JacobianMethod::kDense);
+    CHECK(dq.statistics.jacobian == JacobianMethod::kDenseDifferenceQuotients);
+    CHECK(max_relative_deviation(analytic, dq) < 1e-6);
+  }
 }

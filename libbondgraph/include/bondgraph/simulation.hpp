@@ -30,13 +30,14 @@ struct SimulationOptions {
   double t_end = 10.0;   ///< [s]
   double dt = 1e-3;      ///< [s] output step; results are interpolated by the solver there
   Solver solver = Solver::kCvodeBdf;
-  double rtol = 1e-6;         ///< relative tolerance
-  double atol = 1e-9;         ///< absolute tolerance, every state
+  double rtol = 1e-6;  ///< relative tolerance
+  double atol = 1e-9;  ///< absolute tolerance, every state not in state_atol
   double max_step = 0.0;      ///< [s] 0: no limit
   double initial_step = 0.0;  ///< [s] 0: the solver's estimate
   long max_steps = 100000;    ///< internal steps allowed between two output times
-  /// CVODE BDF on a nonlinear model: use CVODE's difference-quotient Jacobian instead of the
-  /// symbolic one (for comparison; the symbolic one is used whenever it exists).
+  /// CVODE BDF or IDA on a nonlinear model: use the solver's difference-quotient Jacobian
+  /// (always dense) instead of the analytic one (for comparison; the analytic one is used
+  /// whenever it exists: dense up to 100 states, sparse with KLU above when at most a tenth full).
   bool difference_quotients = false;
   std::vector<double> x0;  ///< initial state; empty means zero
   /// Initial guesses of a DAE's algebraic variables (EquationSystem::algebraic() order); empty
@@ -48,7 +49,19 @@ struct SimulationOptions {
   std::function<void(double t)> progress;
 };
 
+/// How an implicit solver forms the matrix of its Newton iteration.
+enum class JacobianMethod : std::uint8_t {
+  kNone,                      ///< no Newton iteration: explicit solvers, CVODE Adams
+  kDenseDifferenceQuotients,  ///< the solver's difference quotients, dense LU
+  kDense,                     ///< analytic (A, or the compiled derivatives), dense LU
+  kSparse,                    ///< analytic and sparse, KLU
+};
+
+/// "none", "dense difference quotients", "dense analytic", "sparse analytic (KLU)".
+[[nodiscard]] const char* to_string(JacobianMethod m);
+
 struct SolverStatistics {
+  JacobianMethod jacobian = JacobianMethod::kNone;
   long steps = 0;
   long rhs_evaluations = 0;
   long jacobian_evaluations = 0;
