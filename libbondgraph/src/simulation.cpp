@@ -7,6 +7,7 @@
 #include <memory>
 #include <optional>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 
 #include <arkode/arkode_arkstep.h>
@@ -24,6 +25,7 @@
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
 #include "bondgraph/compiled.hpp"
+#include "bondgraph/suggest.hpp"
 
 namespace bondgraph {
 
@@ -455,6 +457,35 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     throw Error("simulate: " + std::to_string(o.z0.size()) + " initial guesses for " +
                 std::to_string(nz) + " algebraic variables");
   }
+  // Absolute tolerances per state, in state order; empty when one atol serves every state.
+  std::vector<double> abstol;
+  if (!o.state_atol.empty()) {
+    abstol.assign(n, o.atol);
+    std::unordered_map<std::string_view, std::size_t> index;
+    for (std::size_t i = 0; i < n; ++i) index.emplace(system.states()[i].name, i);
+    for (const auto& [name, value] : o.state_atol) {
+      const auto it = index.find(name);
+      if (it == index.end()) {
+        std::vector<std::string> names;
+        for (const StateVariable& st : system.states()) names.push_back(st.name);
+        std::string message = "simulate: state_atol names '" + name + "', which is not a state";
+        if (const auto close = closest_match(name, names)) {
+          message += "; did you mean '" + *close + "'?";
+        } else if (names.empty()) {
+          message += "; the model has no states";
+        } else if (names.size() <= 10) {
+          message += "; the states are: ";
+          for (std::size_t i = 0; i < names.size(); ++i) message += (i > 0 ? ", " : "") + names[i];
+        }
+        throw Error(message);
+      }
+      if (!(value > 0.0) || !std::isfinite(value)) {
+        throw Error("simulate: state_atol of '" + name + "' is " + format_number(value) +
+                    "; it must be positive and finite");
+      }
+      abstol[it->second] = value;
+    }
+  }
   const CompiledSystem compiled(system);
   Problem p;
   p.system = &system;
@@ -623,7 +654,15 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     check(IDASetUserData(ida.mem, &p), "IDASetUserData", IDAGetReturnFlagName);
     check(IDASetErrHandlerFn(ida.mem, error_handler, &p), "IDASetErrHandlerFn",
           IDAGetReturnFlagName);
-    check(IDASStolerances(ida.mem, o.rtol, o.atol), "IDASStolerances", IDAGetReturnFlagName);
+    if (abstol.empty()) {
+      check(IDASStolerances(ida.mem, o.rtol, o.atol), "IDASStolerances", IDAGetReturnFlagName);
+    } else {
+      Vector tolerances(ny, ctx.ctx);  // IDA keeps a copy
+      std::copy(abstol.begin(), abstol.end(), tolerances.data());
+      std::fill(tolerances.data() + n, tolerances.data() + n + nz, o.atol);
+      check(IDASVtolerances(ida.mem, o.rtol, tolerances.v), "IDASVtolerances",
+            IDAGetReturnFlagName);
+    }
     check(IDASetMaxNumSteps(ida.mem, o.max_steps), "IDASetMaxNumSteps", IDAGetReturnFlagName);
     check(IDASetStopTime(ida.mem, o.t_end), "IDASetStopTime", IDAGetReturnFlagName);
     check(IDASetId(ida.mem, id.v), "IDASetId", IDAGetReturnFlagName);
@@ -745,8 +784,15 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       check(ERKStepSetMaxNumSteps(erk.mem, o.max_steps), "ERKStepSetMaxNumSteps",
             ERKStepGetReturnFlagName);
       check(ERKStepSetStopTime(erk.mem, o.t_end), "ERKStepSetStopTime", ERKStepGetReturnFlagName);
-      check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances",
-            ERKStepGetReturnFlagName);
+      if (abstol.empty()) {
+        check(ERKStepSStolerances(erk.mem, o.rtol, o.atol), "ERKStepSStolerances",
+              ERKStepGetReturnFlagName);
+      } else {
+        Vector tolerances(static_cast<sunindextype>(n), ctx.ctx);  // ERKStep keeps a copy
+        std::copy(abstol.begin(), abstol.end(), tolerances.data());
+        check(ERKStepSVtolerances(erk.mem, o.rtol, tolerances.v), "ERKStepSVtolerances",
+              ERKStepGetReturnFlagName);
+      }
       if (o.max_step > 0.0)
         check(ERKStepSetMaxStep(erk.mem, o.max_step), "ERKStepSetMaxStep",
               ERKStepGetReturnFlagName);
@@ -794,7 +840,13 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   check(CVodeInit(cvode.mem, rhs, o.t_start, state.v), "CVodeInit");
   check(CVodeSetUserData(cvode.mem, &p), "CVodeSetUserData");
   check(CVodeSetErrHandlerFn(cvode.mem, error_handler, &p), "CVodeSetErrHandlerFn");
-  check(CVodeSStolerances(cvode.mem, o.rtol, o.atol), "CVodeSStolerances");
+  if (abstol.empty()) {
+    check(CVodeSStolerances(cvode.mem, o.rtol, o.atol), "CVodeSStolerances");
+  } else {
+    Vector tolerances(static_cast<sunindextype>(n), ctx.ctx);  // CVODE keeps a copy
+    std::copy(abstol.begin(), abstol.end(), tolerances.data());
+    check(CVodeSVtolerances(cvode.mem, o.rtol, tolerances.v), "CVodeSVtolerances");
+  }
   check(CVodeSetMaxNumSteps(cvode.mem, o.max_steps), "CVodeSetMaxNumSteps");
   check(CVodeSetStopTime(cvode.mem, o.t_end), "CVodeSetStopTime");
   if (o.max_step > 0.0) check(CVodeSetMaxStep(cvode.mem, o.max_step), "CVodeSetMaxStep");

@@ -1,6 +1,7 @@
 #include "bondgraph/simulation.hpp"
 
 #include <cmath>
+#include <limits>
 #include <map>
 #include <span>
 
@@ -451,4 +452,100 @@ TEST_CASE("Simulation: small nonlinear models keep the dense analytic Jacobian")
     CHECK(dq.statistics.jacobian == JacobianMethod::kDenseDifferenceQuotients);
     CHECK(max_relative_deviation(analytic, dq) < 1e-6);
   }
+}
+
+TEST_CASE("Simulation: per-state absolute tolerances reach every adaptive solver") {
+  // States of the series RLC: p_inductor, q_capacitor.
+  for (Solver solver : {Solver::kCvodeBdf, Solver::kCvodeAdams, Solver::kArkodeErk, Solver::kIda}) {
+    const std::string name = to_string(solver);
+    CAPTURE(name);
+    SimulationOptions o;
+    o.t_end = 5.0;
+    o.dt = 0.05;
+    o.solver = solver;
+    o.rtol = 1e-4;
+    o.atol = 1e-9;
+    const Run scalar = run(kSeriesRlc, o);
+    // The same tolerance given per state: the same run, step for step.
+    o.state_atol = {{"p_inductor", 1e-9}, {"q_capacitor", 1e-9}};
+    const Run same = run(kSeriesRlc, o);
+    // Loose on both states (1e-2 against values near 0.25): far fewer steps.
+    o.state_atol = {{"p_inductor", 1e-2}, {"q_capacitor", 1e-2}};
+    const Run loose = run(kSeriesRlc, o);
+    REQUIRE(scalar.result.ok);
+    REQUIRE(same.result.ok);
+    REQUIRE(loose.result.ok);
+    CHECK(same.result.statistics.steps == scalar.result.statistics.steps);
+    CHECK(column(same.result, "v_C") == column(scalar.result, "v_C"));
+    MESSAGE(name << " steps: atol 1e-9 " << scalar.result.statistics.steps << ", 1e-2 per state "
+                 << loose.result.statistics.steps);
+    CHECK(loose.result.statistics.steps < scalar.result.statistics.steps);
+  }
+}
+
+TEST_CASE("Simulation: a per-state absolute tolerance keeps a small state accurate") {
+  // Two separate RC discharges, q1 from 1 C (τ = 1 s) and q2 from 1 µC (τ = 0.05 s): one atol of
+  // 1e-6 leaves q2 almost uncontrolled; 1e-14 on q2 alone makes it as accurate as q1.
+  const char* model =
+      "bondgraph 1\n"
+      "C c1 = 1\n0 n1\nR r1 = 1\nbond n1 -> c1\nbond n1 -> r1\n"
+      "C c2 = 0.05\n0 n2\nR r2 = 1\nbond n2 -> c2\nbond n2 -> r2\n"
+      "init c1 = 1\ninit c2 = 1e-6\n";
+  const test::ParsedModel p = test::parse_and_derive(model);
+  // The larger error of either charge over 0.5 s, relative to its initial value.
+  auto errors = [&](const SimulationOptions& o) {
+    const SimulationResult r = simulate(p.system, signal_inputs(p.model, p.system), o);
+    REQUIRE_MESSAGE(r.ok, r.message);
+    double e1 = 0.0, e2 = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k) {
+      const double t = r.time[k];
+      e1 = std::max(e1, std::abs(column(r, "q_c1")[k] - std::exp(-t)));
+      e2 = std::max(e2, std::abs(column(r, "q_c2")[k] - 1e-6 * std::exp(-t / 0.05)) / 1e-6);
+    }
+    return std::pair{e1, e2};
+  };
+  for (Solver solver : {Solver::kCvodeBdf, Solver::kCvodeAdams, Solver::kArkodeErk, Solver::kIda}) {
+    const std::string name = to_string(solver);
+    CAPTURE(name);
+    SimulationOptions o;
+    o.t_end = 0.5;
+    o.dt = 0.01;
+    o.solver = solver;
+    o.rtol = 1e-6;
+    o.atol = 1e-6;
+    o.x0 = initial_state(p.model, p.system);
+    const auto [q1_scalar, q2_scalar] = errors(o);
+    o.state_atol = {{"q_c2", 1e-14}};
+    const auto [q1_per_state, q2_per_state] = errors(o);
+    MESSAGE(name << ": relative error of q2 with atol 1e-6 " << q2_scalar << ", with 1e-14 on q2 "
+                 << q2_per_state << "; of q1 " << q1_scalar << ", " << q1_per_state);
+    CHECK(q2_per_state < 1e-4);
+    CHECK(q2_scalar > 10 * q2_per_state);
+    CHECK(q1_per_state < 1e-4);
+  }
+}
+
+TEST_CASE("Simulation: per-state absolute tolerances are checked") {
+  SimulationOptions o;
+  o.t_end = 1.0;
+  o.state_atol = {{"q_capacitr", 1e-6}};
+  CHECK_THROWS_WITH_AS(run(kSeriesRlc, o),
+                       "simulate: state_atol names 'q_capacitr', which is not a state; did you "
+                       "mean 'q_capacitor'?",
+                       Error);
+  o.state_atol = {{"v_C", 1e-6}};  // an output, not a state
+  CHECK_THROWS_WITH_AS(run(kSeriesRlc, o),
+                       "simulate: state_atol names 'v_C', which is not a state; the states are: "
+                       "p_inductor, q_capacitor",
+                       Error);
+  o.state_atol = {{"q_capacitor", -1.0}};
+  CHECK_THROWS_WITH_AS(
+      run(kSeriesRlc, o),
+      "simulate: state_atol of 'q_capacitor' is -1; it must be positive and finite", Error);
+  o.state_atol = {{"p_inductor", 0.0}};
+  CHECK_THROWS_WITH_AS(run(kSeriesRlc, o),
+                       "simulate: state_atol of 'p_inductor' is 0; it must be positive and finite",
+                       Error);
+  o.state_atol = {{"p_inductor", std::numeric_limits<double>::infinity()}};
+  CHECK_THROWS_AS(run(kSeriesRlc, o), Error);
 }

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <span>
 #include <string>
 #include <vector>
@@ -32,6 +33,12 @@ struct SimulationOptions {
   Solver solver = Solver::kCvodeBdf;
   double rtol = 1e-6;  ///< relative tolerance
   double atol = 1e-9;  ///< absolute tolerance, every state not in state_atol
+  /// Absolute tolerances of single states, by name (EquationSystem::states(): "q_spring",
+  /// "p_mass"), in the states' own units; every other state (and a DAE's algebraic variables)
+  /// keeps `atol`. For states whose scale differs from the rest by orders of magnitude (a
+  /// displacement in metres next to a momentum in kN s). Each value must be positive and finite
+  /// and each name a state, or simulate() throws Error. The fixed-step kRk4 ignores tolerances.
+  std::map<std::string, double> state_atol;
   double max_step = 0.0;      ///< [s] 0: no limit
   double initial_step = 0.0;  ///< [s] 0: the solver's estimate
   long max_steps = 100000;    ///< internal steps allowed between two output times
