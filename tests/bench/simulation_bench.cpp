@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <span>
 
 #include <benchmark/benchmark.h>
 
@@ -92,6 +93,44 @@ BENCHMARK(BM_Chain1s)
     ->Arg(1000)
     ->Arg(10000)
     ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+// The nonlinear chain (cubic springs, quadratic dampers; examples::nonlinear_chain) driven at
+// 30 N, 2 Hz into the nonlinear range, 1 s, outputs every 10 ms, BDF: the sparse analytic
+// Jacobian with KLU (second argument 0) against CVODE's dense difference quotients (1), which
+// cost n right-hand sides and an n³/3 LU each: about a minute at 1000 cells, so not run at 10⁴.
+void BM_NonlinearChain1s(benchmark::State& state) {
+  const auto cells = static_cast<std::size_t>(state.range(0));
+  const bool dq = state.range(1) != 0;
+  const bondgraph::BondGraph g = bondgraph::examples::nonlinear_chain(cells);
+  bondgraph::DerivationOptions d;
+  d.symbolic_limit = 0;
+  const bondgraph::EquationSystem s =
+      bondgraph::derive_equations(g, bondgraph::assign_causality(g), d);
+  bondgraph::SimulationOptions o;
+  o.t_end = 1.0;
+  o.dt = 1e-2;
+  o.difference_quotients = dq;
+  const bondgraph::InputFunction force = [](double t, std::span<double> u) {
+    u[0] = 30.0 * std::sin(2 * std::numbers::pi * 2.0 * t);
+  };
+  bondgraph::SimulationResult r;
+  for (auto _ : state) {
+    r = bondgraph::simulate(s, force, o);
+    benchmark::DoNotOptimize(r.columns.data());
+  }
+  report(state, r);
+  state.counters["states"] = static_cast<double>(s.states().size());
+  state.counters["jac"] = static_cast<double>(r.statistics.jacobian_evaluations);
+  state.SetLabel(bondgraph::to_string(r.statistics.jacobian));
+}
+BENCHMARK(BM_NonlinearChain1s)
+    ->Args({100, 0})
+    ->Args({100, 1})
+    ->Args({1000, 0})
+    ->Args({1000, 1})
+    ->Args({10000, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 
