@@ -397,3 +397,90 @@ TEST_CASE("DAE: every export carries the residuals") {
       test::parse_and_derive("bondgraph 1\nSe f = 1\nI m = 2\nbond f -> m\n");
   CHECK(nlohmann::json::parse(export_json(ode.system))["algebraic"].empty());
 }
+
+TEST_CASE("DAE: the sparse Jacobian ∂(f, g)/∂(x, z) equals central differences") {
+  // Every kind of algebraic variable: a torn loop, an inverted law, a diode-like inverted law,
+  // and nonlinear storage in derivative causality (capacitor and inertia).
+  const std::vector<std::string> models = {
+      kLoopTorn, kLoopInverted,
+      "bondgraph 1\nparam C0 = 0.5\nparam V0 = 0.2\nparam I0 = 0.1\n"
+      "C cap = C0\n0 node\nR diode : e = V0*sinh(f/I0)\nbond node -> cap\nbond node -> diode\n",
+      "bondgraph 1\nparam I = 2\nparam C1 = 0.5\nparam E0 = 1\nparam Q0 = 0.25\n"
+      "Sf source = I\n0 node\nC c1 = C1\nC c2 : e = E0*sinh(q/Q0)\n"
+      "bond source -> node -> c1\nbond node -> c2\n",
+      "bondgraph 1\nparam F = 3\nparam m1 = 2\nparam v0 = 0.5\nparam P0 = 1\n"
+      "Se force = F\n1 body\nI m1 = m1\nI m2 : f = v0*sinh(p/P0)\n"
+      "bond force -> body -> m1\nbond body -> m2\n"};
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  for (const std::string& model : models) {
+    CAPTURE(model);
+    const test::ParsedModel p = test::parse_and_derive(model);
+    REQUIRE(p.system.is_dae());
+    const CompiledSystem c(p.system);
+    REQUIRE(c.has_sparse_jacobian());
+    CHECK_FALSE(c.has_jacobian());  // no ∂f/∂x alone: z moves with x
+    REQUIRE(c.jacobian_dimension() == p.system.states().size() + p.system.algebraic().size());
+    for (int trial = 0; trial < 3; ++trial) {
+      std::vector<double> y(c.jacobian_dimension()), u(p.system.inputs().size());
+      for (double& v : y) v = 0.2 + 0.5 * d(rng);  // away from the kinks of sign and abs at 0
+      for (double& v : u) v = 1.0 + 0.5 * d(rng);
+      const double error = test::sparse_jacobian_error(c, y, u, 0.0);
+      CHECK(error < 1e-6);
+    }
+  }
+}
+
+TEST_CASE("DAE: IDA takes the analytic Jacobian of a DAE, dense when small, KLU when large") {
+  // N cells of the nonlinear chain whose damper law gives the flow, f = e/c + e³/c3, while
+  // causality needs its effort: one algebraic variable per cell, 3N − 2 unknowns.
+  auto chain = [](int cells) {
+    return "bondgraph 1\nparam cells = " + std::to_string(cells) +
+           "\nparam m = 1\nparam k = 1e4\nparam k3 = 1e10\nparam c = 10\nparam c3 = 1000\n"
+           "input force = 20*sin(12*t)\n"
+           "Se F0 = force\n"
+           "for n = 1 .. cells - 1\n"
+           "  1 v{n}\n  I m{n} = m\n  bond F{n-1} -> v{n} -> m{n}\n"
+           "  0 F{n}\n  1 dv{n}\n  C k{n} : e = k*q + k3*q^3\n  R c{n} : f = e/c + e^3/c3\n"
+           "  bond v{n} -> F{n} -> dv{n} -> k{n}\n  bond dv{n} -> c{n}\n"
+           "end\n"
+           "for n = cells .. cells\n  1 v{n}\n  I m{n} = m\n  bond F{n-1} -> v{n} -> m{n}\nend\n";
+  };
+  for (const int cells : {5, 100}) {
+    CAPTURE(cells);
+    const test::ParsedModel p = test::parse_and_derive(chain(cells));
+    REQUIRE(p.system.algebraic().size() == static_cast<std::size_t>(cells - 1));
+    SimulationOptions o;
+    o.t_end = 0.5;
+    o.dt = 0.01;
+    o.solver = Solver::kIda;
+    o.rtol = 1e-8;
+    o.atol = 1e-10;
+    const InputFunction inputs = signal_inputs(p.model, p.system);
+    const SimulationResult analytic = simulate(p.system, inputs, o);
+    o.difference_quotients = true;
+    const SimulationResult dq = simulate(p.system, inputs, o);
+    REQUIRE_MESSAGE(analytic.ok, analytic.message);
+    REQUIRE_MESSAGE(dq.ok, dq.message);
+    CHECK(analytic.statistics.jacobian ==
+          (cells > 50 ? JacobianMethod::kSparse : JacobianMethod::kDense));
+    CHECK(dq.statistics.jacobian == JacobianMethod::kDenseDifferenceQuotients);
+    CHECK(analytic.statistics.jacobian_evaluations > 0);
+    // Every state and algebraic variable agrees to 1e-6 of its column's largest magnitude: two
+    // runs at rtol 1e-8 whose step sequences differ only through their Jacobians.
+    double worst = 0.0;
+    REQUIRE(analytic.names == dq.names);
+    for (std::size_t k = 0; k < analytic.columns.size(); ++k) {
+      double scale = 1e-12, deviation = 0.0;
+      for (std::size_t i = 0; i < analytic.time.size(); ++i) {
+        scale = std::max(scale, std::abs(dq.columns[k][i]));
+        deviation = std::max(deviation, std::abs(analytic.columns[k][i] - dq.columns[k][i]));
+      }
+      worst = std::max(worst, deviation / scale);
+    }
+    MESSAGE(cells << " cells under IDA: analytic vs difference quotients, max relative deviation "
+                  << worst << "; Jacobian evaluations " << analytic.statistics.jacobian_evaluations
+                  << " vs " << dq.statistics.jacobian_evaluations);
+    CHECK(worst < 1e-6);
+  }
+}
