@@ -71,6 +71,14 @@ set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "
 # A file name that is not a C identifier: the pair still finds its header.
 add_test(NAME bgsim.equations_c_file_names
   COMMAND sh -c "rm -rf c-names && mkdir c-names && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format c -o c-names/my-model.c && cc -std=c99 -Wall -Werror -c c-names/my-model.c -o c-names/my-model.o && grep -q 'my_model_rhs' c-names/my-model.h")
+# A tolerance per state from the command line; --stats names the Jacobian used.
+add_test(NAME bgsim.simulate_state_atol
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --t-end 1 --state-atol spring=1e-12 --state-atol p_body_mass=1e-10 --stats -o sa.csv)
+set_tests_properties(bgsim.simulate_state_atol PROPERTIES PASS_REGULAR_EXPRESSION "Jacobian: dense analytic")
+add_test(NAME bgsim.simulate_state_atol_unknown
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --state-atol sprin=1e-12 -o sa2.csv)
+set_tests_properties(bgsim.simulate_state_atol_unknown PROPERTIES
+  PASS_REGULAR_EXPRESSION "--state-atol: no state 'sprin'. did you mean 'spring'")
 # A chain of 10^5 inputs: refused with its length, exit 1, never a stack overflow.
 add_test(NAME bgsim.simulate_deep_inputs
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/deep_inputs.bg' -o deep.csv 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'is defined through a chain of more than 1000 inputs' deep.err && test ! -e deep.csv")

@@ -48,7 +48,8 @@ commands:
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
-           [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--set NAME=VALUE]...
+           [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
+           [--set NAME=VALUE]...
            [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
         simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and the
         outputs and states (all, or those of --output) as CSV to stdout or FILE, or as JSON with

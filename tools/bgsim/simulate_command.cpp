@@ -162,7 +162,7 @@ class Progress {
 int simulate_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(args,
                                 {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step",
-                                 "initial-step", "init", "output", "plot", "settle"},
+                                 "initial-step", "init", "state-atol", "output", "plot", "settle"},
                                 {"stats", "summary", "overlay", "no-progress"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
@@ -189,26 +189,36 @@ int simulate_command(const std::vector<std::string>& args) {
   so.max_step = a.number("max-step").value_or(0.0);
   so.initial_step = a.number("initial-step").value_or(0.0);
   so.x0 = bondgraph::initial_state(model, system);
-  // --init NAME=VALUE: a state by its name (p_mass, q_spring) or its element's (mass, spring).
+  // --init NAME=VALUE and --state-atol NAME=VALUE: a state by its name (p_mass, q_spring) or
+  // its element's (mass, spring).
   for (const auto& [key, value] : a.values) {
-    if (key != "init") continue;
+    if (key != "init" && key != "state-atol") continue;
     const auto eq = value.find('=');
     if (eq == std::string::npos || eq == 0)
-      throw UsageError{"--init needs NAME=VALUE, got '" + value + "'"};
+      throw UsageError{"--" + key + " needs NAME=VALUE, got '" + value + "'"};
     const std::string name = value.substr(0, eq);
     std::vector<std::string> names;
     std::size_t found = system.states().size();
     for (std::size_t i = 0; i < system.states().size(); ++i) {
       const std::string& s = system.states()[i].name;
       names.push_back(s);
+      names.push_back(s.substr(2));  // the element's name: spring for q_spring
       if (s == name || s == "p_" + name || s == "q_" + name) found = i;
     }
     if (found == system.states().size()) {
-      std::string msg = "--init: no state '" + name + "'";
+      std::string msg = "--" + key + ": no state '" + name + "'";
       if (auto m = bondgraph::closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
       throw UsageError{msg};
     }
-    so.x0[found] = parse_quantity(value.substr(eq + 1), "--init " + name);
+    const double v = parse_quantity(value.substr(eq + 1), "--" + key + " " + name);
+    if (key == "init") {
+      so.x0[found] = v;
+    } else {
+      if (!(v > 0.0) || !std::isfinite(v))
+        throw UsageError{"--state-atol " + name + ": a tolerance is positive, got '" +
+                         value.substr(eq + 1) + "'"};
+      so.state_atol[system.states()[found].name] = v;
+    }
   }
   if (const auto s = solver_from_name(model.simulation.solver)) {
     so.solver = *s;
@@ -244,7 +254,8 @@ int simulate_command(const std::vector<std::string>& args) {
     std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
               << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
               << " Jacobians, " << st.error_test_failures << " error-test failures, "
-              << st.nonlinear_failures << " nonlinear failures\n";
+              << st.nonlinear_failures << " nonlinear failures; Jacobian: "
+              << bondgraph::to_string(st.jacobian) << "\n";
     if (st.algebraic_solves > 0) {
       std::cerr << "KINSOL: " << st.algebraic_solves << " solves of the algebraic equations, "
                 << st.algebraic_iterations << " Newton iterations\n";
