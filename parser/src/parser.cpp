@@ -578,11 +578,12 @@ std::string_view code_of(std::string_view s) {
   return trim(s);
 }
 
+// ASCII, as the grammar's identifiers (and not the locale's letters).
 bool is_ident_start(char c) {
-  return std::isalpha(static_cast<unsigned char>(c)) != 0 || c == '_';
+  return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_';
 }
 bool is_ident(char c) {
-  return std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '_';
+  return is_ident_start(c) || (c >= '0' && c <= '9');
 }
 
 // "word rest": the leading identifier and what follows it.
@@ -1198,6 +1199,14 @@ std::optional<std::string> Parser::interpolate(std::string_view text, const std:
       return std::nullopt;
     }
     const std::string_view inside = text.substr(i + 1, close - i - 1);
+    // Most braces hold a plain whole number once the loop variable is replaced ({12}).
+    if (!inside.empty() && inside.size() <= 15 &&
+        std::all_of(inside.begin(), inside.end(), [](char d) { return d >= '0' && d <= '9'; })) {
+      const std::size_t nonzero = inside.find_first_not_of('0');
+      out.append(nonzero == std::string_view::npos ? std::string_view("0") : inside.substr(nonzero));
+      i = close;
+      continue;
+    }
     double v = 0.0;
     try {
       v = NameArithmetic(inside, lookup).run();
