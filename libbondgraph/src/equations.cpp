@@ -509,6 +509,8 @@ void Deriver::collect_states_and_inputs() {
   for (const Bond& b : g_.bonds()) sys_.bond_names_.push_back(b.name);
   nb_ = static_cast<std::uint32_t>(2 * g_.num_bonds());
   state_of_element_.assign(g_.num_elements(), kInvalidId);
+  sys_.states_.reserve(c_.integral_storage.size());
+  sys_.storage_laws_.reserve(c_.integral_storage.size());
   for (ElementId e : c_.integral_storage) {
     const Element& el = g_.element(e);
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
@@ -793,6 +795,7 @@ void Deriver::order_and_solve() {
   tear_nonlinear_loops(components, edges);
 
   rows_ = detail::RowStore(2 * nm);
+  rows_.reserve(sys_.operands_.size() + 2 * n_);  // about one entry per operand, plus ẋ rows
   row_.assign(nb_, {});
   auto& steps = sys_.steps_;
   auto& ops = sys_.operands_;  // definitions' operands are reused as program operands in place
@@ -1059,12 +1062,13 @@ void Deriver::solve_derivative_coupling() {
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
   // State derivatives: ṗ = e (port effort) for I, q̇ = s f (port flow) for C.
   std::vector<detail::Row> xrow(n_);
+  sys_.state_derivatives_.reserve(n_);
   for (std::uint32_t i = 0; i < n_; ++i) {
     const StateVariable& st = sys_.states_[i];
     const bool inertia = g_.element(st.element).kind == ElementKind::kI;
     const std::uint32_t v = inertia ? effort(st.bond) : flow(st.bond);
     const double s = inertia ? 1.0 : into(st.bond, st.element);
-    sys_.state_derivatives_.push_back(s * symbol(v));
+    sys_.state_derivatives_.push_back(s == 1.0 ? symbol(v) : s * symbol(v));
     if (lti_) {
       rows_.add(row_[v], s);
       xrow[i] = rows_.commit();
@@ -1208,6 +1212,7 @@ void Deriver::report_eliminated() {
 }
 
 void Deriver::build_outputs() {
+  if (sys_.outputs_.empty()) return;
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
   std::unordered_map<std::string, std::uint32_t> state_index;
   for (std::uint32_t i = 0; i < n_; ++i) state_index.emplace(sys_.states_[i].name, i);
@@ -1372,6 +1377,9 @@ void Deriver::build_explicit() {
 
 void Deriver::build_energy() {
   using Kind = EquationSystem::PowerTerm::Kind;
+  std::size_t one_ports = 0;
+  for (const Element& el : g_.elements()) one_ports += is_one_port(el.kind) ? 1 : 0;
+  sys_.power_terms_.reserve(one_ports);
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
     if (!is_one_port(el.kind)) continue;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -25,19 +26,33 @@ class RowStore {
  public:
   explicit RowStore(std::size_t leaves = 0) : acc_(leaves, 0.0), mark_(leaves, 0) {}
 
+  /// Room for `entries` entries in all, so that a large derivation grows the arena once.
+  void reserve(std::size_t entries) { entries_.reserve(entries); }
+
   void add_leaf(std::uint32_t leaf, double c) {
-    if (mark_[leaf] == 0) {
-      mark_[leaf] = 1;
-      touched_.push_back(leaf);
-    }
-    acc_[leaf] += c;
+    flush();
+    accumulate(leaf, c);
   }
   void add(Row r, double c) {
     if (c == 0.0) return;
-    for (std::uint32_t k = r.begin; k < r.end; ++k) add_leaf(entries_[k].leaf, c * entries_[k].value);
+    if (c == 1.0 && touched_.empty() && !pending_) {
+      // Maybe a plain copy (a junction passing its common effort or flow on): held back so that
+      // commit() can hand out `r` itself instead of storing its entries again.
+      pending_ = r;
+      return;
+    }
+    flush();
+    for (std::uint32_t k = r.begin; k < r.end; ++k)
+      accumulate(entries_[k].leaf, c * entries_[k].value);
   }
   /// Appends the accumulated row (sorted by leaf, exact zeros dropped) and clears the accumulator.
+  /// A row that is exactly one committed row taken once is that row, shared rather than copied.
   Row commit() {
+    if (pending_) {
+      const Row r = *pending_;
+      pending_.reset();
+      return r;
+    }
     std::sort(touched_.begin(), touched_.end());
     Row r{static_cast<std::uint32_t>(entries_.size()), 0};
     for (std::uint32_t leaf : touched_) {
@@ -54,10 +69,26 @@ class RowStore {
   }
 
  private:
+  void accumulate(std::uint32_t leaf, double c) {
+    if (mark_[leaf] == 0) {
+      mark_[leaf] = 1;
+      touched_.push_back(leaf);
+    }
+    acc_[leaf] += c;
+  }
+  // A held-back add(r, 1.0) meets another term: accumulate it first, in the order it came.
+  void flush() {
+    if (!pending_) return;
+    const Row r = *pending_;
+    pending_.reset();
+    for (std::uint32_t k = r.begin; k < r.end; ++k) accumulate(entries_[k].leaf, entries_[k].value);
+  }
+
   std::vector<RowEntry> entries_;
   std::vector<double> acc_;
   std::vector<char> mark_;
   std::vector<std::uint32_t> touched_;
+  std::optional<Row> pending_;
 };
 
 }  // namespace bondgraph::detail
