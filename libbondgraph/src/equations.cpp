@@ -50,6 +50,42 @@ constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+// LinearModel
+
+LinearModel::LinearModel(LinearModel&& other) noexcept
+    : A(std::move(other.A)),
+      B(std::move(other.B)),
+      C(std::move(other.C)),
+      D(std::move(other.D)),
+      F(std::move(other.F)),
+      G(std::move(other.G)),
+      nonlinear_outputs(std::move(other.nonlinear_outputs)) {
+  A_sparse.swap(other.A_sparse);
+  B_sparse.swap(other.B_sparse);
+  C_sparse.swap(other.C_sparse);
+  D_sparse.swap(other.D_sparse);
+  F_sparse.swap(other.F_sparse);
+  G_sparse.swap(other.G_sparse);
+}
+
+LinearModel& LinearModel::operator=(LinearModel&& other) noexcept {
+  A = std::move(other.A);
+  B = std::move(other.B);
+  C = std::move(other.C);
+  D = std::move(other.D);
+  F = std::move(other.F);
+  G = std::move(other.G);
+  A_sparse.swap(other.A_sparse);
+  B_sparse.swap(other.B_sparse);
+  C_sparse.swap(other.C_sparse);
+  D_sparse.swap(other.D_sparse);
+  F_sparse.swap(other.F_sparse);
+  G_sparse.swap(other.G_sparse);
+  nonlinear_outputs = std::move(other.nonlinear_outputs);
+  return *this;
+}
+
+// ---------------------------------------------------------------------------------------------
 // EquationSystem
 
 std::unordered_map<std::string, double> EquationSystem::parameter_values() const {
@@ -1309,42 +1345,47 @@ void Deriver::build_outputs() {
 }
 
 void Deriver::build_linear_model() {
-  LinearModel lm;
+  LinearModel& lm = sys_.linear_.emplace();
   const auto n = static_cast<Eigen::Index>(n_);
   const auto m = static_cast<Eigen::Index>(m_);
-  const auto p = static_cast<Eigen::Index>(sys_.outputs_.size());
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
-  using Triplets = std::vector<Eigen::Triplet<double>>;
-  auto split = [&](const std::vector<detail::Row>& rows, Triplets& x, Triplets& u, Triplets& du) {
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      const auto r = static_cast<Eigen::Index>(i);
-      for (const detail::RowEntry& en : rows_.entries(rows[i])) {
-        if (en.leaf < n_) {
-          x.emplace_back(r, en.leaf, en.value);
-        } else if (en.leaf < nm) {
-          u.emplace_back(r, en.leaf - n_, en.value);
-        } else if (en.leaf >= nm + n_) {
-          du.emplace_back(r, en.leaf - nm - n_, en.value);
-        } else {
-          assert(false && "state derivatives were eliminated from the rows");
-        }
+  // Rows are sorted by leaf, so a row's x, u and u̇ parts are consecutive runs of it, already in
+  // column order: each matrix is written in compressed row-major form directly, with no triplets
+  // to sort and no transposed copy.
+  using Sparse = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+  auto fill = [&](const std::vector<detail::Row>& rows, std::uint32_t first, Eigen::Index cols,
+                  Sparse& mat) {
+    const auto last = first + static_cast<std::uint32_t>(cols);
+    auto in_block = [&](const detail::RowEntry& en) { return en.leaf >= first && en.leaf < last; };
+    Eigen::Index nonzeros = 0;
+    for (const detail::Row& r : rows) {
+      for (const detail::RowEntry& en : rows_.entries(r)) {
+        assert((en.leaf < nm || en.leaf >= nm + n_) &&
+               "state derivatives were eliminated from the rows");
+        nonzeros += in_block(en) ? 1 : 0;
       }
     }
+    mat.resize(static_cast<Eigen::Index>(rows.size()), cols);
+    mat.resizeNonZeros(nonzeros);
+    Eigen::Index k = 0;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      mat.outerIndexPtr()[i] = static_cast<Sparse::StorageIndex>(k);
+      for (const detail::RowEntry& en : rows_.entries(rows[i])) {
+        if (!in_block(en)) continue;
+        mat.innerIndexPtr()[k] = static_cast<Sparse::StorageIndex>(en.leaf - first);
+        mat.valuePtr()[k] = en.value;
+        ++k;
+      }
+    }
+    mat.outerIndexPtr()[rows.size()] = static_cast<Sparse::StorageIndex>(k);
   };
-  Triplets ta, tb, tf, tc, td, tg;
-  ta.reserve(3 * n_);
-  split(xdot_rows_, ta, tb, tf);
-  split(output_rows_, tc, td, tg);
-  auto make = [](auto& mat, Eigen::Index rows, Eigen::Index cols, const Triplets& t) {
-    mat.resize(rows, cols);
-    mat.setFromTriplets(t.begin(), t.end());
-  };
-  make(lm.A_sparse, n, n, ta);
-  make(lm.B_sparse, n, m, tb);
-  make(lm.F_sparse, n, m, tf);
-  make(lm.C_sparse, p, n, tc);
-  make(lm.D_sparse, p, m, td);
-  make(lm.G_sparse, p, m, tg);
+  const auto rates = nm + static_cast<std::uint32_t>(n_);  // leaves of u̇ follow those of ẋ
+  fill(xdot_rows_, 0, n, lm.A_sparse);
+  fill(xdot_rows_, static_cast<std::uint32_t>(n_), m, lm.B_sparse);
+  fill(xdot_rows_, rates, m, lm.F_sparse);
+  fill(output_rows_, 0, n, lm.C_sparse);
+  fill(output_rows_, static_cast<std::uint32_t>(n_), m, lm.D_sparse);
+  fill(output_rows_, rates, m, lm.G_sparse);
   if (n_ <= o_.dense_limit) {
     lm.A = Eigen::MatrixXd(lm.A_sparse);
     lm.B = Eigen::MatrixXd(lm.B_sparse);
@@ -1354,7 +1395,6 @@ void Deriver::build_linear_model() {
     lm.G = Eigen::MatrixXd(lm.G_sparse);
   }
   lm.nonlinear_outputs = nonlinear_outputs_;
-  sys_.linear_ = std::move(lm);
 }
 
 void Deriver::build_explicit() {

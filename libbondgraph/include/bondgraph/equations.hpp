@@ -110,6 +110,15 @@ struct LinearModel {
   [[nodiscard]] bool has_input_derivatives() const {
     return F_sparse.nonZeros() != 0 || G_sparse.nonZeros() != 0;
   }
+
+  LinearModel() = default;
+  LinearModel(const LinearModel&) = default;
+  LinearModel& operator=(const LinearModel&) = default;
+  /// Moves swap the sparse matrices: Eigen 3.4's SparseMatrix has no move of its own, so a
+  /// defaulted move would copy them (megabytes for a large model).
+  LinearModel(LinearModel&& other) noexcept;
+  LinearModel& operator=(LinearModel&& other) noexcept;
+  ~LinearModel() = default;
 };
 
 struct DerivationOptions {
