@@ -12,8 +12,6 @@
 #include <string_view>
 
 #include <Eigen/LU>
-#include <boost/graph/compressed_sparse_row_graph.hpp>
-#include <boost/graph/strong_components.hpp>
 
 #include "linear_rows.hpp"
 #include "symbolic_solve.hpp"
@@ -132,7 +130,7 @@ Expr EquationSystem::power_sum(PowerTerm::Kind kind) const {
   std::vector<Expr> terms;
   for (const PowerTerm& p : power_terms_) {
     if (p.kind != kind) continue;
-    terms.push_back(p.sign * Expr::symbol(symbol_name(2 * p.bond)) *
+    terms.push_back(static_cast<double>(p.sign) * Expr::symbol(symbol_name(2 * p.bond)) *
                     Expr::symbol(symbol_name(2 * p.bond + 1)));
   }
   return sum(std::move(terms));
@@ -244,7 +242,7 @@ namespace {
 
 // The energy ∫₀ˣ φ(ξ) dξ stored at state x by a storage law; exact for linear laws, 20-point
 // Gauss–Legendre for nonlinear ones.
-double storage_energy(const ConstitutiveLaw& law, const std::string& port_variable, double x,
+double storage_energy(const ConstitutiveLaw& law, std::string_view port_variable, double x,
                       const std::unordered_map<std::string, double>& params) {
   if (law.form == ConstitutiveLaw::Form::kLinear)
     return 0.5 * x * x / law.expression.evaluate(params);
@@ -298,28 +296,137 @@ struct Components {
   std::vector<std::uint32_t> begin;
 };
 
-Components ordered_components(std::size_t n,
-                              const std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
-  using Graph = boost::compressed_sparse_row_graph<boost::directedS>;
-  const Graph graph(boost::edges_are_unsorted_multi_pass, edges.begin(), edges.end(), n);
-  std::vector<std::uint32_t> component(n);
-  const auto count = static_cast<std::uint32_t>(boost::strong_components(
-      graph, boost::make_iterator_property_map(component.begin(),
-                                               boost::get(boost::vertex_index, graph))));
-  // Kahn's algorithm on the condensation, with its edges in CSR form.
-  std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
-  for (const auto& [from, to] : edges) {
-    if (component[from] != component[to]) ++succ_begin[component[from] + 1];
+// Strong components by Pearce's space-efficient variant of Tarjan's algorithm (one index per
+// vertex instead of three), iterative. Depth-first from each vertex in index order, each
+// vertex's edges in CSR order, so components are numbered 0, 1, ... in the order they complete,
+// as boost::strong_components numbers them. Returns the number of components; `component` gets
+// each vertex's.
+std::uint32_t strong_components(const std::vector<std::uint32_t>& first,
+                                const std::vector<std::uint32_t>& target,
+                                std::vector<std::uint32_t>& component) {
+  constexpr std::uint32_t kUnvisited = std::numeric_limits<std::uint32_t>::max();
+  const auto n = static_cast<std::uint32_t>(first.size() - 1);
+  // While a vertex is open: its depth-first index, lowered to the least index it reaches; once
+  // its component is complete: n − 1 − the component's number, above every index still in use.
+  std::vector<std::uint32_t>& rindex = component;
+  rindex.assign(n, kUnvisited);
+  struct Frame {
+    std::uint32_t vertex;
+    std::uint32_t next;  // position in `target` of the edge to follow next
+    bool root;           // no edge has led below the vertex's own index so far
+  };
+  std::vector<Frame> frames;
+  std::vector<std::uint32_t> open;  // vertices left behind by their component's root
+  std::uint32_t index = 0, count = 0;
+  for (std::uint32_t start = 0; start < n; ++start) {
+    if (rindex[start] != kUnvisited) continue;
+    rindex[start] = index++;
+    frames.push_back({start, first[start], true});
+    while (!frames.empty()) {
+      Frame& f = frames.back();
+      const std::uint32_t v = f.vertex;
+      if (f.next < first[v + 1]) {
+        const std::uint32_t w = target[f.next];
+        if (rindex[w] == kUnvisited) {  // descend; the edge is looked at again on return
+          rindex[w] = index++;
+          frames.push_back({w, first[w], true});
+          continue;
+        }
+        ++f.next;
+        if (rindex[w] < rindex[v]) {
+          rindex[v] = rindex[w];
+          f.root = false;
+        }
+        continue;
+      }
+      const bool root = f.root;
+      frames.pop_back();
+      if (!root) {
+        open.push_back(v);
+        continue;
+      }
+      const std::uint32_t done = n - 1 - count++;
+      --index;
+      while (!open.empty() && rindex[v] <= rindex[open.back()]) {
+        rindex[open.back()] = done;
+        open.pop_back();
+        --index;
+      }
+      rindex[v] = done;
+    }
   }
+  for (std::uint32_t& c : rindex) c = n - 1 - c;
+  return count;
+}
+
+// The components in topological order: Kahn's algorithm on the condensation, taking the last
+// ready component first. `for_each_edge(f)` calls f(from, to) for every edge of the graph on `n`
+// vertices, in the same order each time.
+template <class ForEachEdge>
+Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
+  std::vector<std::uint32_t> component;
+  std::uint32_t count = 0;
+  std::vector<std::uint32_t> first(n + 1, 0), target;  // the edges by source, in order
+  {
+    for_each_edge([&](std::uint32_t from, std::uint32_t) { ++first[from + 1]; });
+    for (std::size_t v = 0; v < n; ++v) first[v + 1] += first[v];
+    target.resize(first.back());
+    std::vector<std::uint32_t> fill(first.begin(), first.end() - 1);
+    for_each_edge([&](std::uint32_t from, std::uint32_t to) { target[fill[from]++] = to; });
+    count = strong_components(first, target, component);
+  }
+  Components out;
+  std::vector<std::uint32_t> ready;
+  if (count == n) {
+    // No cycles (the common case): the condensation is the graph itself, component c the vertex
+    // `vertex_of[c]`, and its edges are at hand by source. The component numbers are done with
+    // once vertex_of is built: their array holds the in-degrees.
+    std::vector<std::uint32_t>& indegree = component;
+    {
+      std::vector<std::uint32_t> vertex_of(n);
+      for (std::uint32_t v = 0; v < n; ++v) vertex_of[component[v]] = v;
+      std::fill(indegree.begin(), indegree.end(), 0);
+      for (std::uint32_t v = 0; v < n; ++v) {
+        for (std::uint32_t k = first[v]; k < first[v + 1]; ++k) {
+          if (target[k] != v) ++indegree[target[k]];  // a self-loop is no dependency on another
+        }
+      }
+      for (std::uint32_t c = 0; c < count; ++c) {
+        if (indegree[vertex_of[c]] == 0) ready.push_back(vertex_of[c]);
+      }
+    }
+    out.members.reserve(n);
+    out.begin.reserve(n + 1);
+    while (!ready.empty()) {
+      const std::uint32_t v = ready.back();
+      ready.pop_back();
+      out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+      out.members.push_back(v);
+      for (std::uint32_t k = first[v]; k < first[v + 1]; ++k) {
+        const std::uint32_t t = target[k];
+        if (t != v && --indegree[t] == 0) ready.push_back(t);
+      }
+    }
+    assert(out.begin.size() == count);
+    out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+    return out;
+  }
+  first = {};
+  target = {};
+  // The condensation's edges by source component, in edge order.
+  std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
+  for_each_edge([&](std::uint32_t from, std::uint32_t to) {
+    if (component[from] != component[to]) ++succ_begin[component[from] + 1];
+  });
   for (std::uint32_t c = 0; c < count; ++c) succ_begin[c + 1] += succ_begin[c];
   succ.resize(succ_begin.back());
   {
     std::vector<std::uint32_t> fill(succ_begin.begin(), succ_begin.end() - 1);
-    for (const auto& [from, to] : edges) {
-      if (component[from] == component[to]) continue;
+    for_each_edge([&](std::uint32_t from, std::uint32_t to) {
+      if (component[from] == component[to]) return;
       succ[fill[component[from]]++] = component[to];
       ++indegree[component[to]];
-    }
+    });
   }
   std::vector<std::uint32_t> member_begin(count + 1, 0), members(n);
   for (std::uint32_t v = 0; v < n; ++v) ++member_begin[component[v] + 1];
@@ -328,10 +435,8 @@ Components ordered_components(std::size_t n,
     std::vector<std::uint32_t> fill(member_begin.begin(), member_begin.end() - 1);
     for (std::uint32_t v = 0; v < n; ++v) members[fill[component[v]]++] = v;
   }
-  Components out;
   out.members.reserve(n);
   out.begin.reserve(count + 1);
-  std::vector<std::uint32_t> ready;
   for (std::uint32_t c = 0; c < count; ++c) {
     if (indegree[c] == 0) ready.push_back(c);
   }
@@ -365,16 +470,24 @@ class Deriver {
   using Step = EquationSystem::Step;
 
   // The definition of one bond variable: Σ coefficient · symbol over operands_[begin, end),
-  // or factor · d/dt(derivative_of), or a nonlinear `general` expression (its bond-variable
-  // dependencies listed as operands with coefficient kDependency).
+  // or factor · d/dt(of) (a Derivative, kept apart), or a nonlinear `general` expression (its
+  // bond-variable dependencies listed as operands with coefficient kDependency). 16 bytes: there
+  // are two per bond.
   struct Definition {
     ElementId by = kInvalidId;
     std::uint32_t begin = 0, end = 0;
-    std::uint32_t derivative_of = kInvalidId;
-    std::uint32_t factor = 0;
     std::int32_t general = -1;
-    bool algebraic = false;  // an unknown of the DAE: no step computes it
   };
+  // A storage element in derivative causality: its output is factor · d/dt(of). Rare.
+  struct Derivative {
+    std::uint32_t of = kInvalidId;
+    std::uint32_t factor = 0;
+  };
+  const Derivative* derivative(std::uint32_t v) const {
+    if (derivatives_.empty()) return nullptr;
+    auto it = derivatives_.find(v);
+    return it == derivatives_.end() ? nullptr : &it->second;
+  }
   static constexpr std::uint32_t kDependency = EquationSystem::kDependency;
 
   static std::uint32_t effort(BondId b) { return 2 * b; }
@@ -406,8 +519,22 @@ class Deriver {
   // Makes `v` (a bond variable, or a new symbol when v is kInvalidId) an algebraic variable
   // determined by 0 = residual; returns its symbol.
   std::uint32_t add_algebraic(std::uint32_t v, AlgebraicVariable var);
-  void tear_nonlinear_loops(Components& components,
-                            std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges);
+  void tear_nonlinear_loops(Components& components);
+  // The dependency graph over bond variables, edges dependency → dependent, as a generator for
+  // ordered_components: by dependent, then in operand order. Algebraic variables depend on
+  // nothing here (the DAE solver supplies them).
+  auto dependencies() const {
+    return [this](const auto& edge) {
+      for (std::uint32_t v = 0; v < nb_; ++v) {
+        if (algebraic_[v]) continue;
+        const Definition& d = defs_[v];
+        for (std::uint32_t k = d.begin; k < d.end; ++k) {
+          if (sys_.operands_[k].symbol < nb_) edge(sys_.operands_[k].symbol, v);
+        }
+        if (const Derivative* der = derivative(v)) edge(der->of, v);
+      }
+    };
+  }
   bool depends_on_algebraic(const Expr& e) const {
     for (const std::string& s : e.symbols()) {
       if (algebraic_names_.count(s) != 0) return true;
@@ -435,6 +562,8 @@ class Deriver {
   std::uint32_t nb_ = 0;  // number of bond variables, 2B
   std::size_t n_ = 0, m_ = 0;
   std::vector<Definition> defs_;
+  std::unordered_map<std::uint32_t, Derivative> derivatives_;  // by bond variable
+  std::vector<bool> algebraic_;  // per bond variable: an unknown of the DAE, no step computes it
   std::vector<std::uint32_t> state_of_element_;  // kInvalidId if none
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
@@ -532,8 +661,7 @@ void Deriver::emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, E
   Definition& d = defs_[v];
   assert(d.by == kInvalidId);
   d.by = by;
-  d.derivative_of = of;
-  d.factor = intern(factor);
+  derivatives_.emplace(v, Derivative{of, intern(factor)});
 }
 
 void Deriver::collect_states_and_inputs() {
@@ -552,7 +680,7 @@ void Deriver::collect_states_and_inputs() {
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
     sys_.states_.push_back(
         {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
-    sys_.storage_laws_.push_back({el.law, std::string(port_variable(el.kind, el.law.form))});
+    sys_.storage_laws_.push_back({el.law, port_variable(el.kind, el.law.form)});
   }
   input_of_source_.assign(g_.num_elements(), kInvalidId);
   auto add_input = [this](const std::string& name, ElementId e, Expr signal) {
@@ -574,6 +702,7 @@ void Deriver::collect_states_and_inputs() {
   n_ = sys_.states_.size();
   m_ = sys_.inputs_.size();
   defs_.assign(nb_, {});
+  algebraic_.assign(nb_, false);
 }
 
 void Deriver::define_element(ElementId e) {
@@ -636,7 +765,8 @@ void Deriver::define_element(ElementId e) {
                      " is an algebraic variable, " + "fixed by its law and the " +
                      (inertia ? "flow" : "effort") + " the graph imposes";
         add_algebraic(kInvalidId, std::move(av));
-        sys_.algebraic_storage_.push_back({sys_.algebraic_.size() - 1, el.law, var});
+        sys_.algebraic_storage_.push_back(
+            {sys_.algebraic_.size() - 1, el.law, port_variable(el.kind, el.law.form)});
         emit_derivative(out, e, inertia ? flow(b) : effort(b), s / phi.derivative(name));
         return;
       }
@@ -669,7 +799,7 @@ void Deriver::define_element(ElementId e) {
         Definition& d = defs_[unknown];
         d.by = e;
         d.begin = d.end = static_cast<std::uint32_t>(sys_.operands_.size());
-        d.algebraic = true;
+        algebraic_[unknown] = true;
         AlgebraicVariable av;
         av.kind = AlgebraicVariable::Kind::kInvertedLaw;
         av.element = e;
@@ -766,12 +896,23 @@ EquationSystem Deriver::run() {
   collect_states_and_inputs();
   sys_.outputs_ = o_.outputs;
   symbolic_ = g_.num_bonds() <= o_.symbolic_limit;
+  // A junction of k bonds defines k − 1 variables by one operand each and one by k − 1; every
+  // other element at most one operand per bond.
+  std::size_t operands = 0;
+  for (ElementId e = 0; e < g_.num_elements(); ++e) {
+    const std::size_t k = g_.bonds_of(e).size();
+    operands += !is_junction(g_.element(e).kind) ? k : k > 0 ? 2 * (k - 1) : 0;
+  }
+  sys_.operands_.reserve(operands);
   for (ElementId e = 0; e < g_.num_elements(); ++e) define_element(e);
   for (const Definition& d : defs_) {
     (void)d;
     assert(d.by != kInvalidId && "causality leaves no bond variable undefined");
   }
   order_and_solve();
+  // Working data is released as soon as it is done with, so that the parts of the result built
+  // later reuse its memory instead of growing the process (in a large model they are tens of MB).
+  defs_ = {};
   solve_derivative_coupling();
   report_eliminated();
   // Resolve the symbols of nonlinear expressions to indices for the numeric program.
@@ -790,7 +931,11 @@ EquationSystem Deriver::run() {
     }
   }
   build_outputs();
+  row_ = {};
   if (lti_) build_linear_model();
+  rows_ = detail::RowStore();
+  xdot_rows_ = {};
+  output_rows_ = {};
   if (symbolic_) build_explicit();
   build_energy();
   // Input rates: read by a program operand or a nonlinear expression.
@@ -818,17 +963,8 @@ EquationSystem Deriver::run() {
 
 void Deriver::order_and_solve() {
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> edges;
-  edges.reserve(sys_.operands_.size() + 16);
-  for (std::uint32_t v = 0; v < nb_; ++v) {
-    const Definition& d = defs_[v];
-    for (std::uint32_t k = d.begin; k < d.end; ++k) {
-      if (sys_.operands_[k].symbol < nb_) edges.emplace_back(sys_.operands_[k].symbol, v);
-    }
-    if (d.derivative_of != kInvalidId) edges.emplace_back(d.derivative_of, v);
-  }
-  Components components = ordered_components(nb_, edges);
-  tear_nonlinear_loops(components, edges);
+  Components components = ordered_components(nb_, dependencies());
+  tear_nonlinear_loops(components);
 
   rows_ = detail::RowStore(2 * nm);
   rows_.reserve(sys_.operands_.size() + 2 * n_);  // about one entry per operand, plus ẋ rows
@@ -865,11 +1001,11 @@ void Deriver::order_and_solve() {
     bool self_loop = false;
     for (std::uint32_t k = d0.begin; k < d0.end; ++k)
       self_loop = self_loop || sys_.operands_[k].symbol == v0;
-    if (comp.size() == 1 && d0.algebraic) continue;  // supplied by the DAE solver
+    if (comp.size() == 1 && algebraic_[v0]) continue;  // supplied by the DAE solver
     if (comp.size() == 1 && !self_loop) {
       const Definition& d = d0;
       Step step{v0, static_cast<std::uint32_t>(ops.size()), 0, d.general};
-      if (d.derivative_of != kInvalidId) {
+      if (const Derivative* der = derivative(v0)) {
         // value = factor · Σ (∂ source/∂ leaf) · d(leaf)/dt, from the source's row (numeric) or
         // its expansion (symbolic).
         if (!lti_ && !symbolic_) {
@@ -879,27 +1015,27 @@ void Deriver::order_and_solve() {
               d.by);
         }
         if (lti_) {
-          for (const detail::RowEntry& en : rows_.entries(row_[d.derivative_of])) {
+          for (const detail::RowEntry& en : rows_.entries(row_[der->of])) {
             if (en.leaf >= nm) {
               unsupported(
                   "derivative causality whose flow or effort depends on another "
                   "derivative-causality element (index above 1) is not supported",
                   d.by);
             }
-            rows_.add_leaf(en.leaf + nm, value_of(d.factor) * en.value);
+            rows_.add_leaf(en.leaf + nm, value_of(der->factor) * en.value);
           }
           row_[v0] = rows_.commit();
         }
         if (symbolic_) {
-          const auto source = expansion_.find(sys_.symbol_name(d.derivative_of));
+          const auto source = expansion_.find(sys_.symbol_name(der->of));
           if (source == expansion_.end() || depends_on_algebraic(source->second)) {
-            unsupported("derivative causality whose " + sys_.symbol_name(d.derivative_of) +
+            unsupported("derivative causality whose " + sys_.symbol_name(der->of) +
                             " depends on an algebraic variable of the DAE (a nonlinear loop, an "
                             "inverted law or another nonlinear storage element) has index above "
                             "one, which this version does not reduce",
                         d.by);
           }
-          Expr value = sys_.coefficients_[d.factor] * time_derivative(source->second);
+          Expr value = sys_.coefficients_[der->factor] * time_derivative(source->second);
           expansion_.emplace(sys_.symbol_name(v0), value);
           step.general = add_general(std::move(value));
         } else {
@@ -940,7 +1076,7 @@ void Deriver::order_and_solve() {
     std::vector<std::string> unknowns;
     for (std::uint32_t v : comp) {
       const Definition& d = defs_[v];
-      if (d.general >= 0 || d.derivative_of != kInvalidId) {
+      if (d.general >= 0 || derivative(v) != nullptr) {
         unsupported("it takes part in a nonlinear algebraic loop (" + sys_.symbol_name(v) +
                         "); this version solves linear loops only",
                     d.by);
@@ -1045,8 +1181,7 @@ void Deriver::order_and_solve() {
   }
 }
 
-void Deriver::tear_nonlinear_loops(Components& components,
-                                   std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
+void Deriver::tear_nonlinear_loops(Components& components) {
   // A loop that contains a nonlinear definition is torn there: each nonlinear member becomes an
   // algebraic variable (its definition the residual), which cuts every cycle through it. What
   // remains of the loop is linear and solved exactly below.
@@ -1076,7 +1211,7 @@ void Deriver::tear_nonlinear_loops(Components& components,
           terms.push_back(sys_.coefficients_[op.coefficient] * symbol(op.symbol));
       }
       terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
-      d.algebraic = true;
+      algebraic_[v] = true;
       AlgebraicVariable av;
       av.kind = AlgebraicVariable::Kind::kLoop;
       av.element = d.by;
@@ -1090,8 +1225,7 @@ void Deriver::tear_nonlinear_loops(Components& components,
     }
   }
   if (!torn) return;
-  std::erase_if(edges, [&](const auto& edge) { return defs_[edge.second].algebraic; });
-  components = ordered_components(nb_, edges);
+  components = ordered_components(nb_, dependencies());  // without the edges into the torn ones
 }
 
 void Deriver::solve_derivative_coupling() {
@@ -1104,7 +1238,10 @@ void Deriver::solve_derivative_coupling() {
     const bool inertia = g_.element(st.element).kind == ElementKind::kI;
     const std::uint32_t v = inertia ? effort(st.bond) : flow(st.bond);
     const double s = inertia ? 1.0 : into(st.bond, st.element);
-    sys_.state_derivatives_.push_back(s == 1.0 ? symbol(v) : s * symbol(v));
+    // Above symbolic_limit nothing is expanded, so nothing gains from sharing these symbols'
+    // nodes: they are made without the cache, which they would otherwise double.
+    const Expr x = symbolic_ ? symbol(v) : Expr::symbol(sys_.symbol_name(v));
+    sys_.state_derivatives_.push_back(s == 1.0 ? x : s * x);
     if (lti_) {
       rows_.add(row_[v], s);
       xrow[i] = rows_.commit();
@@ -1112,9 +1249,7 @@ void Deriver::solve_derivative_coupling() {
   }
   xdot_rows_ = xrow;
   coupled_.assign(n_, false);
-  bool any = false;
-  for (const Definition& d : defs_) any = any || d.derivative_of != kInvalidId;
-  if (!any) return;
+  if (derivatives_.empty()) return;
 
   // Derivative causality: the state derivatives depend on each other, (I − E) ẋ = R.
   std::vector<Step> head;
@@ -1425,10 +1560,11 @@ void Deriver::build_energy() {
     if (!is_one_port(el.kind)) continue;
     const BondId b = g_.bonds_of(e)[0];
     if (is_source(el.kind)) {
-      sys_.power_terms_.push_back({Kind::kSupplied, b, g_.bond(b).tail == e ? 1.0 : -1.0});
+      sys_.power_terms_.push_back(
+          {Kind::kSupplied, static_cast<std::int8_t>(g_.bond(b).tail == e ? 1 : -1), b});
     } else {
       sys_.power_terms_.push_back({el.kind == ElementKind::kR ? Kind::kDissipated : Kind::kStorage,
-                                   b, static_cast<double>(into(b, e))});
+                                   static_cast<std::int8_t>(into(b, e)), b});
     }
   }
 }

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 #include <vector>
 
@@ -228,10 +229,10 @@ class EquationSystem {
     Expr expression;
     std::vector<std::pair<std::string, std::uint32_t>> symbols;  // sorted by name; params excluded
   };
-  struct PowerTerm {
+  struct PowerTerm {  // 8 bytes: there is one per one-port
     enum class Kind : std::uint8_t { kStorage, kDissipated, kSupplied } kind;
+    std::int8_t sign;  // +1 or −1
     std::uint32_t bond;
-    double sign;
   };
   [[nodiscard]] std::string symbol_name(std::uint32_t symbol) const;
   [[nodiscard]] Expr power_sum(PowerTerm::Kind kind) const;
@@ -265,12 +266,12 @@ class EquationSystem {
   struct AlgebraicStorage {  // energy of kStorageState variables
     std::size_t algebraic;
     ConstitutiveLaw law;
-    std::string port_variable;
+    std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
   std::vector<AlgebraicStorage> algebraic_storage_;
   struct StorageLaw {
-    ConstitutiveLaw law;  // of the storage element
-    std::string port_variable;
+    ConstitutiveLaw law;             // of the storage element
+    std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
   std::vector<StorageLaw> storage_laws_;  // per state
 };
