@@ -510,9 +510,12 @@ class Deriver {
     }
     return false;
   }
-  // Emits the definition of `v`: Σ c·s over `terms`.
-  void emit(std::uint32_t v, ElementId by,
-            std::initializer_list<std::pair<std::uint32_t, Expr>> terms);
+  // s·c, or s/c when `divide`, for a law or modulus c, interned. Remembered by c: the elements of
+  // a large model mostly share their laws, and building the same product again for each one
+  // only to find it interned already costs several allocations per element.
+  std::uint32_t scaled(double s, const Expr& c, bool divide);
+  // Emits the definition of `v`: Σ coefficient·symbol over `terms` (coefficients interned).
+  void emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms);
   void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
   void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
   std::int32_t add_general(Expr e);
@@ -568,6 +571,14 @@ class Deriver {
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
   std::unordered_multimap<std::size_t, std::uint32_t> coefficient_index_;
+  struct Scaled {
+    Expr of;
+    double s;
+    bool divide;
+    std::uint32_t coefficient;
+  };
+  std::unordered_multimap<std::size_t, Scaled> scaled_;  // by the hash of `of`
+
   std::unordered_map<std::uint32_t, Expr> symbols_;  // made on first use; few in large models
   bool lti_ = true;                                  // linear with constant coefficients so far
   bool symbolic_ = false;                            // build symbolic forms
@@ -608,13 +619,23 @@ const Expr& Deriver::symbol(std::uint32_t s) {
   return it->second;
 }
 
-void Deriver::emit(std::uint32_t v, ElementId by,
-                   std::initializer_list<std::pair<std::uint32_t, Expr>> terms) {
+std::uint32_t Deriver::scaled(double s, const Expr& c, bool divide) {
+  auto [first, last] = scaled_.equal_range(c.hash());
+  for (auto it = first; it != last; ++it) {
+    const Scaled& k = it->second;
+    if (k.s == s && k.divide == divide && k.of.identical(c)) return k.coefficient;
+  }
+  const std::uint32_t index = intern(divide ? s / c : s * c);
+  scaled_.emplace(c.hash(), Scaled{c, s, divide, index});
+  return index;
+}
+
+void Deriver::emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms) {
   Definition& d = defs_[v];
   assert(d.by == kInvalidId && "each bond variable has exactly one defining element");
   d.by = by;
   d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
-  for (const auto& [s, c] : terms) sys_.operands_.push_back({s, intern(c)});
+  sys_.operands_.insert(sys_.operands_.end(), terms);
   d.end = static_cast<std::uint32_t>(sys_.operands_.size());
 }
 
@@ -712,12 +733,12 @@ void Deriver::define_element(ElementId e) {
   switch (el.kind) {
     case ElementKind::kSe:
     case ElementKind::kMSe:
-      emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(1.0)}});
+      emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(1.0)}});
       return;
     case ElementKind::kSf:
     case ElementKind::kMSf: {
       const double s = g_.bond(bonds[0]).tail == e ? 1.0 : -1.0;  // sources deliver power outwards
-      emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(s)}});
+      emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(s)}});
       return;
     }
     case ElementKind::kI:
@@ -731,13 +752,13 @@ void Deriver::define_element(ElementId e) {
       const double port_sign = out == flow(b) ? s : 1.0;  // port flow = s · bond flow
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
-          emit(out, e, {{state_symbol(state), port_sign / el.law.expression}});
+          emit(out, e, {{state_symbol(state), scaled(port_sign, el.law.expression, true)}});
         } else if (const auto k =
                        linear_coefficient(el.law.expression, port_variable(el.kind, el.law.form));
                    k && !depends_on_signals(*k)) {
           // A law written as an expression but linear in its variable (`e = k*q`, even `e = 0*q`)
           // keeps the model linear.
-          emit(out, e, {{state_symbol(state), port_sign * *k}});
+          emit(out, e, {{state_symbol(state), intern(port_sign * *k)}});
         } else {
           const Expr phi =
               el.law.expression.substitute({{std::string(port_variable(el.kind, el.law.form)),
@@ -780,12 +801,12 @@ void Deriver::define_element(ElementId e) {
       const bool resistance = c_.effort_setter[b] == e;
       if (el.law.form == F::kLinear) {
         if (resistance) {
-          emit(effort(b), e, {{flow(b), s * el.law.expression}});
+          emit(effort(b), e, {{flow(b), scaled(s, el.law.expression, false)}});
         } else {
           if (el.law.expression.evaluate(param_values_) == 0.0) {
             unsupported("zero resistance in conductance causality (f = e/R)", e);
           }
-          emit(flow(b), e, {{effort(b), s / el.law.expression}});
+          emit(flow(b), e, {{effort(b), scaled(s, el.law.expression, true)}});
         }
         return;
       }
@@ -815,7 +836,8 @@ void Deriver::define_element(ElementId e) {
         return;
       }
       if (const auto k = linear_coefficient(el.law.expression, var); k && !depends_on_signals(*k)) {
-        emit(resistance ? effort(b) : flow(b), e, {{resistance ? flow(b) : effort(b), s * *k}});
+        emit(resistance ? effort(b) : flow(b), e,
+             {{resistance ? flow(b) : effort(b), intern(s * *k)}});
       } else if (resistance) {
         emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}),
                      {flow(b)});
@@ -839,9 +861,9 @@ void Deriver::define_element(ElementId e) {
       for (BondId b : bonds) {
         if (b == strong) continue;
         if (zero) {
-          emit(effort(b), e, {{effort(strong), Expr(1.0)}});
+          emit(effort(b), e, {{effort(strong), intern(1.0)}});
         } else {
-          emit(flow(b), e, {{flow(strong), Expr(1.0)}});
+          emit(flow(b), e, {{flow(strong), intern(1.0)}});
         }
       }
       Definition& d = defs_[zero ? flow(strong) : effort(strong)];
@@ -866,18 +888,18 @@ void Deriver::define_element(ElementId e) {
       if (depends_on_signals(m)) lti_ = false;
       if (is_transformer(el.kind)) {
         if (c_.effort_setter[b1] != e) {  // effort enters on p1
-          emit(effort(b2), e, {{effort(b1), 1.0 / m}});
-          emit(flow(b1), e, {{flow(b2), s1 * s2 / m}});
+          emit(effort(b2), e, {{effort(b1), scaled(1.0, m, true)}});
+          emit(flow(b1), e, {{flow(b2), scaled(s1 * s2, m, true)}});
         } else {
-          emit(effort(b1), e, {{effort(b2), m}});
-          emit(flow(b2), e, {{flow(b1), s1 * s2 * m}});
+          emit(effort(b1), e, {{effort(b2), intern(m)}});
+          emit(flow(b2), e, {{flow(b1), scaled(s1 * s2, m, false)}});
         }
       } else if (c_.effort_setter[b1] == e) {  // the gyrator sets both efforts
-        emit(effort(b1), e, {{flow(b2), s2 * m}});
-        emit(effort(b2), e, {{flow(b1), s1 * m}});
+        emit(effort(b1), e, {{flow(b2), scaled(s2, m, false)}});
+        emit(effort(b2), e, {{flow(b1), scaled(s1, m, false)}});
       } else {
-        emit(flow(b1), e, {{effort(b2), s1 / m}});
-        emit(flow(b2), e, {{effort(b1), s2 / m}});
+        emit(flow(b1), e, {{effort(b2), scaled(s1, m, true)}});
+        emit(flow(b2), e, {{effort(b1), scaled(s2, m, true)}});
       }
       return;
     }
