@@ -12,8 +12,6 @@
 #include <string_view>
 
 #include <Eigen/LU>
-#include <boost/graph/compressed_sparse_row_graph.hpp>
-#include <boost/graph/strong_components.hpp>
 
 #include "linear_rows.hpp"
 #include "symbolic_solve.hpp"
@@ -48,6 +46,42 @@ constexpr std::array<double, 10> kGaussWeights = {
 constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// LinearModel
+
+LinearModel::LinearModel(LinearModel&& other) noexcept
+    : A(std::move(other.A)),
+      B(std::move(other.B)),
+      C(std::move(other.C)),
+      D(std::move(other.D)),
+      F(std::move(other.F)),
+      G(std::move(other.G)),
+      nonlinear_outputs(std::move(other.nonlinear_outputs)) {
+  A_sparse.swap(other.A_sparse);
+  B_sparse.swap(other.B_sparse);
+  C_sparse.swap(other.C_sparse);
+  D_sparse.swap(other.D_sparse);
+  F_sparse.swap(other.F_sparse);
+  G_sparse.swap(other.G_sparse);
+}
+
+LinearModel& LinearModel::operator=(LinearModel&& other) noexcept {
+  A = std::move(other.A);
+  B = std::move(other.B);
+  C = std::move(other.C);
+  D = std::move(other.D);
+  F = std::move(other.F);
+  G = std::move(other.G);
+  A_sparse.swap(other.A_sparse);
+  B_sparse.swap(other.B_sparse);
+  C_sparse.swap(other.C_sparse);
+  D_sparse.swap(other.D_sparse);
+  F_sparse.swap(other.F_sparse);
+  G_sparse.swap(other.G_sparse);
+  nonlinear_outputs = std::move(other.nonlinear_outputs);
+  return *this;
+}
 
 // ---------------------------------------------------------------------------------------------
 // EquationSystem
@@ -96,7 +130,7 @@ Expr EquationSystem::power_sum(PowerTerm::Kind kind) const {
   std::vector<Expr> terms;
   for (const PowerTerm& p : power_terms_) {
     if (p.kind != kind) continue;
-    terms.push_back(p.sign * Expr::symbol(symbol_name(2 * p.bond)) *
+    terms.push_back(static_cast<double>(p.sign) * Expr::symbol(symbol_name(2 * p.bond)) *
                     Expr::symbol(symbol_name(2 * p.bond + 1)));
   }
   return sum(std::move(terms));
@@ -208,7 +242,7 @@ namespace {
 
 // The energy ∫₀ˣ φ(ξ) dξ stored at state x by a storage law; exact for linear laws, 20-point
 // Gauss–Legendre for nonlinear ones.
-double storage_energy(const ConstitutiveLaw& law, const std::string& port_variable, double x,
+double storage_energy(const ConstitutiveLaw& law, std::string_view port_variable, double x,
                       const std::unordered_map<std::string, double>& params) {
   if (law.form == ConstitutiveLaw::Form::kLinear)
     return 0.5 * x * x / law.expression.evaluate(params);
@@ -262,28 +296,137 @@ struct Components {
   std::vector<std::uint32_t> begin;
 };
 
-Components ordered_components(std::size_t n,
-                              const std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
-  using Graph = boost::compressed_sparse_row_graph<boost::directedS>;
-  const Graph graph(boost::edges_are_unsorted_multi_pass, edges.begin(), edges.end(), n);
-  std::vector<std::uint32_t> component(n);
-  const auto count = static_cast<std::uint32_t>(boost::strong_components(
-      graph, boost::make_iterator_property_map(component.begin(),
-                                               boost::get(boost::vertex_index, graph))));
-  // Kahn's algorithm on the condensation, with its edges in CSR form.
-  std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
-  for (const auto& [from, to] : edges) {
-    if (component[from] != component[to]) ++succ_begin[component[from] + 1];
+// Strong components by Pearce's space-efficient variant of Tarjan's algorithm (one index per
+// vertex instead of three), iterative. Depth-first from each vertex in index order, each
+// vertex's edges in CSR order, so components are numbered 0, 1, ... in the order they complete,
+// as boost::strong_components numbers them. Returns the number of components; `component` gets
+// each vertex's.
+std::uint32_t strong_components(const std::vector<std::uint32_t>& first,
+                                const std::vector<std::uint32_t>& target,
+                                std::vector<std::uint32_t>& component) {
+  constexpr std::uint32_t kUnvisited = std::numeric_limits<std::uint32_t>::max();
+  const auto n = static_cast<std::uint32_t>(first.size() - 1);
+  // While a vertex is open: its depth-first index, lowered to the least index it reaches; once
+  // its component is complete: n − 1 − the component's number, above every index still in use.
+  std::vector<std::uint32_t>& rindex = component;
+  rindex.assign(n, kUnvisited);
+  struct Frame {
+    std::uint32_t vertex;
+    std::uint32_t next;  // position in `target` of the edge to follow next
+    bool root;           // no edge has led below the vertex's own index so far
+  };
+  std::vector<Frame> frames;
+  std::vector<std::uint32_t> open;  // vertices left behind by their component's root
+  std::uint32_t index = 0, count = 0;
+  for (std::uint32_t start = 0; start < n; ++start) {
+    if (rindex[start] != kUnvisited) continue;
+    rindex[start] = index++;
+    frames.push_back({start, first[start], true});
+    while (!frames.empty()) {
+      Frame& f = frames.back();
+      const std::uint32_t v = f.vertex;
+      if (f.next < first[v + 1]) {
+        const std::uint32_t w = target[f.next];
+        if (rindex[w] == kUnvisited) {  // descend; the edge is looked at again on return
+          rindex[w] = index++;
+          frames.push_back({w, first[w], true});
+          continue;
+        }
+        ++f.next;
+        if (rindex[w] < rindex[v]) {
+          rindex[v] = rindex[w];
+          f.root = false;
+        }
+        continue;
+      }
+      const bool root = f.root;
+      frames.pop_back();
+      if (!root) {
+        open.push_back(v);
+        continue;
+      }
+      const std::uint32_t done = n - 1 - count++;
+      --index;
+      while (!open.empty() && rindex[v] <= rindex[open.back()]) {
+        rindex[open.back()] = done;
+        open.pop_back();
+        --index;
+      }
+      rindex[v] = done;
+    }
   }
+  for (std::uint32_t& c : rindex) c = n - 1 - c;
+  return count;
+}
+
+// The components in topological order: Kahn's algorithm on the condensation, taking the last
+// ready component first. `for_each_edge(f)` calls f(from, to) for every edge of the graph on `n`
+// vertices, in the same order each time.
+template <class ForEachEdge>
+Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
+  std::vector<std::uint32_t> component;
+  std::uint32_t count = 0;
+  std::vector<std::uint32_t> first(n + 1, 0), target;  // the edges by source, in order
+  {
+    for_each_edge([&](std::uint32_t from, std::uint32_t) { ++first[from + 1]; });
+    for (std::size_t v = 0; v < n; ++v) first[v + 1] += first[v];
+    target.resize(first.back());
+    std::vector<std::uint32_t> fill(first.begin(), first.end() - 1);
+    for_each_edge([&](std::uint32_t from, std::uint32_t to) { target[fill[from]++] = to; });
+    count = strong_components(first, target, component);
+  }
+  Components out;
+  std::vector<std::uint32_t> ready;
+  if (count == n) {
+    // No cycles (the common case): the condensation is the graph itself, component c the vertex
+    // `vertex_of[c]`, and its edges are at hand by source. The component numbers are done with
+    // once vertex_of is built: their array holds the in-degrees.
+    std::vector<std::uint32_t>& indegree = component;
+    {
+      std::vector<std::uint32_t> vertex_of(n);
+      for (std::uint32_t v = 0; v < n; ++v) vertex_of[component[v]] = v;
+      std::fill(indegree.begin(), indegree.end(), 0);
+      for (std::uint32_t v = 0; v < n; ++v) {
+        for (std::uint32_t k = first[v]; k < first[v + 1]; ++k) {
+          if (target[k] != v) ++indegree[target[k]];  // a self-loop is no dependency on another
+        }
+      }
+      for (std::uint32_t c = 0; c < count; ++c) {
+        if (indegree[vertex_of[c]] == 0) ready.push_back(vertex_of[c]);
+      }
+    }
+    out.members.reserve(n);
+    out.begin.reserve(n + 1);
+    while (!ready.empty()) {
+      const std::uint32_t v = ready.back();
+      ready.pop_back();
+      out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+      out.members.push_back(v);
+      for (std::uint32_t k = first[v]; k < first[v + 1]; ++k) {
+        const std::uint32_t t = target[k];
+        if (t != v && --indegree[t] == 0) ready.push_back(t);
+      }
+    }
+    assert(out.begin.size() == count);
+    out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+    return out;
+  }
+  first = {};
+  target = {};
+  // The condensation's edges by source component, in edge order.
+  std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
+  for_each_edge([&](std::uint32_t from, std::uint32_t to) {
+    if (component[from] != component[to]) ++succ_begin[component[from] + 1];
+  });
   for (std::uint32_t c = 0; c < count; ++c) succ_begin[c + 1] += succ_begin[c];
   succ.resize(succ_begin.back());
   {
     std::vector<std::uint32_t> fill(succ_begin.begin(), succ_begin.end() - 1);
-    for (const auto& [from, to] : edges) {
-      if (component[from] == component[to]) continue;
+    for_each_edge([&](std::uint32_t from, std::uint32_t to) {
+      if (component[from] == component[to]) return;
       succ[fill[component[from]]++] = component[to];
       ++indegree[component[to]];
-    }
+    });
   }
   std::vector<std::uint32_t> member_begin(count + 1, 0), members(n);
   for (std::uint32_t v = 0; v < n; ++v) ++member_begin[component[v] + 1];
@@ -292,10 +435,8 @@ Components ordered_components(std::size_t n,
     std::vector<std::uint32_t> fill(member_begin.begin(), member_begin.end() - 1);
     for (std::uint32_t v = 0; v < n; ++v) members[fill[component[v]]++] = v;
   }
-  Components out;
   out.members.reserve(n);
   out.begin.reserve(count + 1);
-  std::vector<std::uint32_t> ready;
   for (std::uint32_t c = 0; c < count; ++c) {
     if (indegree[c] == 0) ready.push_back(c);
   }
@@ -329,16 +470,24 @@ class Deriver {
   using Step = EquationSystem::Step;
 
   // The definition of one bond variable: Σ coefficient · symbol over operands_[begin, end),
-  // or factor · d/dt(derivative_of), or a nonlinear `general` expression (its bond-variable
-  // dependencies listed as operands with coefficient kDependency).
+  // or factor · d/dt(of) (a Derivative, kept apart), or a nonlinear `general` expression (its
+  // bond-variable dependencies listed as operands with coefficient kDependency). 16 bytes: there
+  // are two per bond.
   struct Definition {
     ElementId by = kInvalidId;
     std::uint32_t begin = 0, end = 0;
-    std::uint32_t derivative_of = kInvalidId;
-    std::uint32_t factor = 0;
     std::int32_t general = -1;
-    bool algebraic = false;  // an unknown of the DAE: no step computes it
   };
+  // A storage element in derivative causality: its output is factor · d/dt(of). Rare.
+  struct Derivative {
+    std::uint32_t of = kInvalidId;
+    std::uint32_t factor = 0;
+  };
+  const Derivative* derivative(std::uint32_t v) const {
+    if (derivatives_.empty()) return nullptr;
+    auto it = derivatives_.find(v);
+    return it == derivatives_.end() ? nullptr : &it->second;
+  }
   static constexpr std::uint32_t kDependency = EquationSystem::kDependency;
 
   static std::uint32_t effort(BondId b) { return 2 * b; }
@@ -361,17 +510,34 @@ class Deriver {
     }
     return false;
   }
-  // Emits the definition of `v`: Σ c·s over `terms`.
-  void emit(std::uint32_t v, ElementId by,
-            std::initializer_list<std::pair<std::uint32_t, Expr>> terms);
+  // s·c, or s/c when `divide`, for a law or modulus c, interned. Remembered by c: the elements of
+  // a large model mostly share their laws, and building the same product again for each one
+  // only to find it interned already costs several allocations per element.
+  std::uint32_t scaled(double s, const Expr& c, bool divide);
+  // Emits the definition of `v`: Σ coefficient·symbol over `terms` (coefficients interned).
+  void emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms);
   void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
   void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
   std::int32_t add_general(Expr e);
   // Makes `v` (a bond variable, or a new symbol when v is kInvalidId) an algebraic variable
   // determined by 0 = residual; returns its symbol.
   std::uint32_t add_algebraic(std::uint32_t v, AlgebraicVariable var);
-  void tear_nonlinear_loops(Components& components,
-                            std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges);
+  void tear_nonlinear_loops(Components& components);
+  // The dependency graph over bond variables, edges dependency → dependent, as a generator for
+  // ordered_components: by dependent, then in operand order. Algebraic variables depend on
+  // nothing here (the DAE solver supplies them).
+  auto dependencies() const {
+    return [this](const auto& edge) {
+      for (std::uint32_t v = 0; v < nb_; ++v) {
+        if (algebraic_[v]) continue;
+        const Definition& d = defs_[v];
+        for (std::uint32_t k = d.begin; k < d.end; ++k) {
+          if (sys_.operands_[k].symbol < nb_) edge(sys_.operands_[k].symbol, v);
+        }
+        if (const Derivative* der = derivative(v)) edge(der->of, v);
+      }
+    };
+  }
   bool depends_on_algebraic(const Expr& e) const {
     for (const std::string& s : e.symbols()) {
       if (algebraic_names_.count(s) != 0) return true;
@@ -399,10 +565,20 @@ class Deriver {
   std::uint32_t nb_ = 0;  // number of bond variables, 2B
   std::size_t n_ = 0, m_ = 0;
   std::vector<Definition> defs_;
+  std::unordered_map<std::uint32_t, Derivative> derivatives_;  // by bond variable
+  std::vector<bool> algebraic_;  // per bond variable: an unknown of the DAE, no step computes it
   std::vector<std::uint32_t> state_of_element_;  // kInvalidId if none
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
   std::unordered_multimap<std::size_t, std::uint32_t> coefficient_index_;
+  struct Scaled {
+    Expr of;
+    double s;
+    bool divide;
+    std::uint32_t coefficient;
+  };
+  std::unordered_multimap<std::size_t, Scaled> scaled_;  // by the hash of `of`
+
   std::unordered_map<std::uint32_t, Expr> symbols_;  // made on first use; few in large models
   bool lti_ = true;                                  // linear with constant coefficients so far
   bool symbolic_ = false;                            // build symbolic forms
@@ -443,13 +619,23 @@ const Expr& Deriver::symbol(std::uint32_t s) {
   return it->second;
 }
 
-void Deriver::emit(std::uint32_t v, ElementId by,
-                   std::initializer_list<std::pair<std::uint32_t, Expr>> terms) {
+std::uint32_t Deriver::scaled(double s, const Expr& c, bool divide) {
+  auto [first, last] = scaled_.equal_range(c.hash());
+  for (auto it = first; it != last; ++it) {
+    const Scaled& k = it->second;
+    if (k.s == s && k.divide == divide && k.of.identical(c)) return k.coefficient;
+  }
+  const std::uint32_t index = intern(divide ? s / c : s * c);
+  scaled_.emplace(c.hash(), Scaled{c, s, divide, index});
+  return index;
+}
+
+void Deriver::emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms) {
   Definition& d = defs_[v];
   assert(d.by == kInvalidId && "each bond variable has exactly one defining element");
   d.by = by;
   d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
-  for (const auto& [s, c] : terms) sys_.operands_.push_back({s, intern(c)});
+  sys_.operands_.insert(sys_.operands_.end(), terms);
   d.end = static_cast<std::uint32_t>(sys_.operands_.size());
 }
 
@@ -496,8 +682,7 @@ void Deriver::emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, E
   Definition& d = defs_[v];
   assert(d.by == kInvalidId);
   d.by = by;
-  d.derivative_of = of;
-  d.factor = intern(factor);
+  derivatives_.emplace(v, Derivative{of, intern(factor)});
 }
 
 void Deriver::collect_states_and_inputs() {
@@ -509,12 +694,14 @@ void Deriver::collect_states_and_inputs() {
   for (const Bond& b : g_.bonds()) sys_.bond_names_.push_back(b.name);
   nb_ = static_cast<std::uint32_t>(2 * g_.num_bonds());
   state_of_element_.assign(g_.num_elements(), kInvalidId);
+  sys_.states_.reserve(c_.integral_storage.size());
+  sys_.storage_laws_.reserve(c_.integral_storage.size());
   for (ElementId e : c_.integral_storage) {
     const Element& el = g_.element(e);
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
     sys_.states_.push_back(
         {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
-    sys_.storage_laws_.push_back({el.law, std::string(port_variable(el.kind, el.law.form))});
+    sys_.storage_laws_.push_back({el.law, port_variable(el.kind, el.law.form)});
   }
   input_of_source_.assign(g_.num_elements(), kInvalidId);
   auto add_input = [this](const std::string& name, ElementId e, Expr signal) {
@@ -536,6 +723,7 @@ void Deriver::collect_states_and_inputs() {
   n_ = sys_.states_.size();
   m_ = sys_.inputs_.size();
   defs_.assign(nb_, {});
+  algebraic_.assign(nb_, false);
 }
 
 void Deriver::define_element(ElementId e) {
@@ -545,12 +733,12 @@ void Deriver::define_element(ElementId e) {
   switch (el.kind) {
     case ElementKind::kSe:
     case ElementKind::kMSe:
-      emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(1.0)}});
+      emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(1.0)}});
       return;
     case ElementKind::kSf:
     case ElementKind::kMSf: {
       const double s = g_.bond(bonds[0]).tail == e ? 1.0 : -1.0;  // sources deliver power outwards
-      emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), Expr(s)}});
+      emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(s)}});
       return;
     }
     case ElementKind::kI:
@@ -564,13 +752,13 @@ void Deriver::define_element(ElementId e) {
       const double port_sign = out == flow(b) ? s : 1.0;  // port flow = s · bond flow
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
-          emit(out, e, {{state_symbol(state), port_sign / el.law.expression}});
+          emit(out, e, {{state_symbol(state), scaled(port_sign, el.law.expression, true)}});
         } else if (const auto k =
                        linear_coefficient(el.law.expression, port_variable(el.kind, el.law.form));
                    k && !depends_on_signals(*k)) {
           // A law written as an expression but linear in its variable (`e = k*q`, even `e = 0*q`)
           // keeps the model linear.
-          emit(out, e, {{state_symbol(state), port_sign * *k}});
+          emit(out, e, {{state_symbol(state), intern(port_sign * *k)}});
         } else {
           const Expr phi =
               el.law.expression.substitute({{std::string(port_variable(el.kind, el.law.form)),
@@ -598,7 +786,8 @@ void Deriver::define_element(ElementId e) {
                      " is an algebraic variable, " + "fixed by its law and the " +
                      (inertia ? "flow" : "effort") + " the graph imposes";
         add_algebraic(kInvalidId, std::move(av));
-        sys_.algebraic_storage_.push_back({sys_.algebraic_.size() - 1, el.law, var});
+        sys_.algebraic_storage_.push_back(
+            {sys_.algebraic_.size() - 1, el.law, port_variable(el.kind, el.law.form)});
         emit_derivative(out, e, inertia ? flow(b) : effort(b), s / phi.derivative(name));
         return;
       }
@@ -612,12 +801,12 @@ void Deriver::define_element(ElementId e) {
       const bool resistance = c_.effort_setter[b] == e;
       if (el.law.form == F::kLinear) {
         if (resistance) {
-          emit(effort(b), e, {{flow(b), s * el.law.expression}});
+          emit(effort(b), e, {{flow(b), scaled(s, el.law.expression, false)}});
         } else {
           if (el.law.expression.evaluate(param_values_) == 0.0) {
             unsupported("zero resistance in conductance causality (f = e/R)", e);
           }
-          emit(flow(b), e, {{effort(b), s / el.law.expression}});
+          emit(flow(b), e, {{effort(b), scaled(s, el.law.expression, true)}});
         }
         return;
       }
@@ -631,7 +820,7 @@ void Deriver::define_element(ElementId e) {
         Definition& d = defs_[unknown];
         d.by = e;
         d.begin = d.end = static_cast<std::uint32_t>(sys_.operands_.size());
-        d.algebraic = true;
+        algebraic_[unknown] = true;
         AlgebraicVariable av;
         av.kind = AlgebraicVariable::Kind::kInvertedLaw;
         av.element = e;
@@ -647,7 +836,8 @@ void Deriver::define_element(ElementId e) {
         return;
       }
       if (const auto k = linear_coefficient(el.law.expression, var); k && !depends_on_signals(*k)) {
-        emit(resistance ? effort(b) : flow(b), e, {{resistance ? flow(b) : effort(b), s * *k}});
+        emit(resistance ? effort(b) : flow(b), e,
+             {{resistance ? flow(b) : effort(b), intern(s * *k)}});
       } else if (resistance) {
         emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}),
                      {flow(b)});
@@ -671,9 +861,9 @@ void Deriver::define_element(ElementId e) {
       for (BondId b : bonds) {
         if (b == strong) continue;
         if (zero) {
-          emit(effort(b), e, {{effort(strong), Expr(1.0)}});
+          emit(effort(b), e, {{effort(strong), intern(1.0)}});
         } else {
-          emit(flow(b), e, {{flow(strong), Expr(1.0)}});
+          emit(flow(b), e, {{flow(strong), intern(1.0)}});
         }
       }
       Definition& d = defs_[zero ? flow(strong) : effort(strong)];
@@ -698,18 +888,18 @@ void Deriver::define_element(ElementId e) {
       if (depends_on_signals(m)) lti_ = false;
       if (is_transformer(el.kind)) {
         if (c_.effort_setter[b1] != e) {  // effort enters on p1
-          emit(effort(b2), e, {{effort(b1), 1.0 / m}});
-          emit(flow(b1), e, {{flow(b2), s1 * s2 / m}});
+          emit(effort(b2), e, {{effort(b1), scaled(1.0, m, true)}});
+          emit(flow(b1), e, {{flow(b2), scaled(s1 * s2, m, true)}});
         } else {
-          emit(effort(b1), e, {{effort(b2), m}});
-          emit(flow(b2), e, {{flow(b1), s1 * s2 * m}});
+          emit(effort(b1), e, {{effort(b2), intern(m)}});
+          emit(flow(b2), e, {{flow(b1), scaled(s1 * s2, m, false)}});
         }
       } else if (c_.effort_setter[b1] == e) {  // the gyrator sets both efforts
-        emit(effort(b1), e, {{flow(b2), s2 * m}});
-        emit(effort(b2), e, {{flow(b1), s1 * m}});
+        emit(effort(b1), e, {{flow(b2), scaled(s2, m, false)}});
+        emit(effort(b2), e, {{flow(b1), scaled(s1, m, false)}});
       } else {
-        emit(flow(b1), e, {{effort(b2), s1 / m}});
-        emit(flow(b2), e, {{effort(b1), s2 / m}});
+        emit(flow(b1), e, {{effort(b2), scaled(s1, m, true)}});
+        emit(flow(b2), e, {{effort(b1), scaled(s2, m, true)}});
       }
       return;
     }
@@ -728,12 +918,23 @@ EquationSystem Deriver::run() {
   collect_states_and_inputs();
   sys_.outputs_ = o_.outputs;
   symbolic_ = g_.num_bonds() <= o_.symbolic_limit;
+  // A junction of k bonds defines k − 1 variables by one operand each and one by k − 1; every
+  // other element at most one operand per bond.
+  std::size_t operands = 0;
+  for (ElementId e = 0; e < g_.num_elements(); ++e) {
+    const std::size_t k = g_.bonds_of(e).size();
+    operands += !is_junction(g_.element(e).kind) ? k : k > 0 ? 2 * (k - 1) : 0;
+  }
+  sys_.operands_.reserve(operands);
   for (ElementId e = 0; e < g_.num_elements(); ++e) define_element(e);
   for (const Definition& d : defs_) {
     (void)d;
     assert(d.by != kInvalidId && "causality leaves no bond variable undefined");
   }
   order_and_solve();
+  // Working data is released as soon as it is done with, so that the parts of the result built
+  // later reuse its memory instead of growing the process (in a large model they are tens of MB).
+  defs_ = {};
   solve_derivative_coupling();
   report_eliminated();
   // Resolve the symbols of nonlinear expressions to indices for the numeric program.
@@ -752,7 +953,11 @@ EquationSystem Deriver::run() {
     }
   }
   build_outputs();
+  row_ = {};
   if (lti_) build_linear_model();
+  rows_ = detail::RowStore();
+  xdot_rows_ = {};
+  output_rows_ = {};
   if (symbolic_) build_explicit();
   build_energy();
   // Input rates: read by a program operand or a nonlinear expression.
@@ -780,19 +985,11 @@ EquationSystem Deriver::run() {
 
 void Deriver::order_and_solve() {
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> edges;
-  edges.reserve(sys_.operands_.size() + 16);
-  for (std::uint32_t v = 0; v < nb_; ++v) {
-    const Definition& d = defs_[v];
-    for (std::uint32_t k = d.begin; k < d.end; ++k) {
-      if (sys_.operands_[k].symbol < nb_) edges.emplace_back(sys_.operands_[k].symbol, v);
-    }
-    if (d.derivative_of != kInvalidId) edges.emplace_back(d.derivative_of, v);
-  }
-  Components components = ordered_components(nb_, edges);
-  tear_nonlinear_loops(components, edges);
+  Components components = ordered_components(nb_, dependencies());
+  tear_nonlinear_loops(components);
 
   rows_ = detail::RowStore(2 * nm);
+  rows_.reserve(sys_.operands_.size() + 2 * n_);  // about one entry per operand, plus ẋ rows
   row_.assign(nb_, {});
   auto& steps = sys_.steps_;
   auto& ops = sys_.operands_;  // definitions' operands are reused as program operands in place
@@ -826,11 +1023,11 @@ void Deriver::order_and_solve() {
     bool self_loop = false;
     for (std::uint32_t k = d0.begin; k < d0.end; ++k)
       self_loop = self_loop || sys_.operands_[k].symbol == v0;
-    if (comp.size() == 1 && d0.algebraic) continue;  // supplied by the DAE solver
+    if (comp.size() == 1 && algebraic_[v0]) continue;  // supplied by the DAE solver
     if (comp.size() == 1 && !self_loop) {
       const Definition& d = d0;
       Step step{v0, static_cast<std::uint32_t>(ops.size()), 0, d.general};
-      if (d.derivative_of != kInvalidId) {
+      if (const Derivative* der = derivative(v0)) {
         // value = factor · Σ (∂ source/∂ leaf) · d(leaf)/dt, from the source's row (numeric) or
         // its expansion (symbolic).
         if (!lti_ && !symbolic_) {
@@ -840,27 +1037,27 @@ void Deriver::order_and_solve() {
               d.by);
         }
         if (lti_) {
-          for (const detail::RowEntry& en : rows_.entries(row_[d.derivative_of])) {
+          for (const detail::RowEntry& en : rows_.entries(row_[der->of])) {
             if (en.leaf >= nm) {
               unsupported(
                   "derivative causality whose flow or effort depends on another "
                   "derivative-causality element (index above 1) is not supported",
                   d.by);
             }
-            rows_.add_leaf(en.leaf + nm, value_of(d.factor) * en.value);
+            rows_.add_leaf(en.leaf + nm, value_of(der->factor) * en.value);
           }
           row_[v0] = rows_.commit();
         }
         if (symbolic_) {
-          const auto source = expansion_.find(sys_.symbol_name(d.derivative_of));
+          const auto source = expansion_.find(sys_.symbol_name(der->of));
           if (source == expansion_.end() || depends_on_algebraic(source->second)) {
-            unsupported("derivative causality whose " + sys_.symbol_name(d.derivative_of) +
+            unsupported("derivative causality whose " + sys_.symbol_name(der->of) +
                             " depends on an algebraic variable of the DAE (a nonlinear loop, an "
                             "inverted law or another nonlinear storage element) has index above "
                             "one, which this version does not reduce",
                         d.by);
           }
-          Expr value = sys_.coefficients_[d.factor] * time_derivative(source->second);
+          Expr value = sys_.coefficients_[der->factor] * time_derivative(source->second);
           expansion_.emplace(sys_.symbol_name(v0), value);
           step.general = add_general(std::move(value));
         } else {
@@ -901,7 +1098,7 @@ void Deriver::order_and_solve() {
     std::vector<std::string> unknowns;
     for (std::uint32_t v : comp) {
       const Definition& d = defs_[v];
-      if (d.general >= 0 || d.derivative_of != kInvalidId) {
+      if (d.general >= 0 || derivative(v) != nullptr) {
         unsupported("it takes part in a nonlinear algebraic loop (" + sys_.symbol_name(v) +
                         "); this version solves linear loops only",
                     d.by);
@@ -1006,8 +1203,7 @@ void Deriver::order_and_solve() {
   }
 }
 
-void Deriver::tear_nonlinear_loops(Components& components,
-                                   std::vector<std::pair<std::uint32_t, std::uint32_t>>& edges) {
+void Deriver::tear_nonlinear_loops(Components& components) {
   // A loop that contains a nonlinear definition is torn there: each nonlinear member becomes an
   // algebraic variable (its definition the residual), which cuts every cycle through it. What
   // remains of the loop is linear and solved exactly below.
@@ -1037,7 +1233,7 @@ void Deriver::tear_nonlinear_loops(Components& components,
           terms.push_back(sys_.coefficients_[op.coefficient] * symbol(op.symbol));
       }
       terms.push_back(sys_.generals_[static_cast<std::size_t>(d.general)].expression);
-      d.algebraic = true;
+      algebraic_[v] = true;
       AlgebraicVariable av;
       av.kind = AlgebraicVariable::Kind::kLoop;
       av.element = d.by;
@@ -1051,20 +1247,23 @@ void Deriver::tear_nonlinear_loops(Components& components,
     }
   }
   if (!torn) return;
-  std::erase_if(edges, [&](const auto& edge) { return defs_[edge.second].algebraic; });
-  components = ordered_components(nb_, edges);
+  components = ordered_components(nb_, dependencies());  // without the edges into the torn ones
 }
 
 void Deriver::solve_derivative_coupling() {
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
   // State derivatives: ṗ = e (port effort) for I, q̇ = s f (port flow) for C.
   std::vector<detail::Row> xrow(n_);
+  sys_.state_derivatives_.reserve(n_);
   for (std::uint32_t i = 0; i < n_; ++i) {
     const StateVariable& st = sys_.states_[i];
     const bool inertia = g_.element(st.element).kind == ElementKind::kI;
     const std::uint32_t v = inertia ? effort(st.bond) : flow(st.bond);
     const double s = inertia ? 1.0 : into(st.bond, st.element);
-    sys_.state_derivatives_.push_back(s * symbol(v));
+    // Above symbolic_limit nothing is expanded, so nothing gains from sharing these symbols'
+    // nodes: they are made without the cache, which they would otherwise double.
+    const Expr x = symbolic_ ? symbol(v) : Expr::symbol(sys_.symbol_name(v));
+    sys_.state_derivatives_.push_back(s == 1.0 ? x : s * x);
     if (lti_) {
       rows_.add(row_[v], s);
       xrow[i] = rows_.commit();
@@ -1072,9 +1271,7 @@ void Deriver::solve_derivative_coupling() {
   }
   xdot_rows_ = xrow;
   coupled_.assign(n_, false);
-  bool any = false;
-  for (const Definition& d : defs_) any = any || d.derivative_of != kInvalidId;
-  if (!any) return;
+  if (derivatives_.empty()) return;
 
   // Derivative causality: the state derivatives depend on each other, (I − E) ẋ = R.
   std::vector<Step> head;
@@ -1208,6 +1405,7 @@ void Deriver::report_eliminated() {
 }
 
 void Deriver::build_outputs() {
+  if (sys_.outputs_.empty()) return;
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
   std::unordered_map<std::string, std::uint32_t> state_index;
   for (std::uint32_t i = 0; i < n_; ++i) state_index.emplace(sys_.states_[i].name, i);
@@ -1304,42 +1502,47 @@ void Deriver::build_outputs() {
 }
 
 void Deriver::build_linear_model() {
-  LinearModel lm;
+  LinearModel& lm = sys_.linear_.emplace();
   const auto n = static_cast<Eigen::Index>(n_);
   const auto m = static_cast<Eigen::Index>(m_);
-  const auto p = static_cast<Eigen::Index>(sys_.outputs_.size());
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
-  using Triplets = std::vector<Eigen::Triplet<double>>;
-  auto split = [&](const std::vector<detail::Row>& rows, Triplets& x, Triplets& u, Triplets& du) {
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      const auto r = static_cast<Eigen::Index>(i);
-      for (const detail::RowEntry& en : rows_.entries(rows[i])) {
-        if (en.leaf < n_) {
-          x.emplace_back(r, en.leaf, en.value);
-        } else if (en.leaf < nm) {
-          u.emplace_back(r, en.leaf - n_, en.value);
-        } else if (en.leaf >= nm + n_) {
-          du.emplace_back(r, en.leaf - nm - n_, en.value);
-        } else {
-          assert(false && "state derivatives were eliminated from the rows");
-        }
+  // Rows are sorted by leaf, so a row's x, u and u̇ parts are consecutive runs of it, already in
+  // column order: each matrix is written in compressed row-major form directly, with no triplets
+  // to sort and no transposed copy.
+  using Sparse = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+  auto fill = [&](const std::vector<detail::Row>& rows, std::uint32_t first, Eigen::Index cols,
+                  Sparse& mat) {
+    const auto last = first + static_cast<std::uint32_t>(cols);
+    auto in_block = [&](const detail::RowEntry& en) { return en.leaf >= first && en.leaf < last; };
+    Eigen::Index nonzeros = 0;
+    for (const detail::Row& r : rows) {
+      for (const detail::RowEntry& en : rows_.entries(r)) {
+        assert((en.leaf < nm || en.leaf >= nm + n_) &&
+               "state derivatives were eliminated from the rows");
+        nonzeros += in_block(en) ? 1 : 0;
       }
     }
+    mat.resize(static_cast<Eigen::Index>(rows.size()), cols);
+    mat.resizeNonZeros(nonzeros);
+    Eigen::Index k = 0;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      mat.outerIndexPtr()[i] = static_cast<Sparse::StorageIndex>(k);
+      for (const detail::RowEntry& en : rows_.entries(rows[i])) {
+        if (!in_block(en)) continue;
+        mat.innerIndexPtr()[k] = static_cast<Sparse::StorageIndex>(en.leaf - first);
+        mat.valuePtr()[k] = en.value;
+        ++k;
+      }
+    }
+    mat.outerIndexPtr()[rows.size()] = static_cast<Sparse::StorageIndex>(k);
   };
-  Triplets ta, tb, tf, tc, td, tg;
-  ta.reserve(3 * n_);
-  split(xdot_rows_, ta, tb, tf);
-  split(output_rows_, tc, td, tg);
-  auto make = [](auto& mat, Eigen::Index rows, Eigen::Index cols, const Triplets& t) {
-    mat.resize(rows, cols);
-    mat.setFromTriplets(t.begin(), t.end());
-  };
-  make(lm.A_sparse, n, n, ta);
-  make(lm.B_sparse, n, m, tb);
-  make(lm.F_sparse, n, m, tf);
-  make(lm.C_sparse, p, n, tc);
-  make(lm.D_sparse, p, m, td);
-  make(lm.G_sparse, p, m, tg);
+  const auto rates = nm + static_cast<std::uint32_t>(n_);  // leaves of u̇ follow those of ẋ
+  fill(xdot_rows_, 0, n, lm.A_sparse);
+  fill(xdot_rows_, static_cast<std::uint32_t>(n_), m, lm.B_sparse);
+  fill(xdot_rows_, rates, m, lm.F_sparse);
+  fill(output_rows_, 0, n, lm.C_sparse);
+  fill(output_rows_, static_cast<std::uint32_t>(n_), m, lm.D_sparse);
+  fill(output_rows_, rates, m, lm.G_sparse);
   if (n_ <= o_.dense_limit) {
     lm.A = Eigen::MatrixXd(lm.A_sparse);
     lm.B = Eigen::MatrixXd(lm.B_sparse);
@@ -1349,7 +1552,6 @@ void Deriver::build_linear_model() {
     lm.G = Eigen::MatrixXd(lm.G_sparse);
   }
   lm.nonlinear_outputs = nonlinear_outputs_;
-  sys_.linear_ = std::move(lm);
 }
 
 void Deriver::build_explicit() {
@@ -1393,15 +1595,19 @@ void Deriver::build_explicit() {
 
 void Deriver::build_energy() {
   using Kind = EquationSystem::PowerTerm::Kind;
+  std::size_t one_ports = 0;
+  for (const Element& el : g_.elements()) one_ports += is_one_port(el.kind) ? 1 : 0;
+  sys_.power_terms_.reserve(one_ports);
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
     if (!is_one_port(el.kind)) continue;
     const BondId b = g_.bonds_of(e)[0];
     if (is_source(el.kind)) {
-      sys_.power_terms_.push_back({Kind::kSupplied, b, g_.bond(b).tail == e ? 1.0 : -1.0});
+      sys_.power_terms_.push_back(
+          {Kind::kSupplied, static_cast<std::int8_t>(g_.bond(b).tail == e ? 1 : -1), b});
     } else {
       sys_.power_terms_.push_back({el.kind == ElementKind::kR ? Kind::kDissipated : Kind::kStorage,
-                                   b, static_cast<double>(into(b, e))});
+                                   static_cast<std::int8_t>(into(b, e)), b});
     }
   }
 }

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 #include <vector>
 
@@ -110,6 +111,15 @@ struct LinearModel {
   [[nodiscard]] bool has_input_derivatives() const {
     return F_sparse.nonZeros() != 0 || G_sparse.nonZeros() != 0;
   }
+
+  LinearModel() = default;
+  LinearModel(const LinearModel&) = default;
+  LinearModel& operator=(const LinearModel&) = default;
+  /// Moves swap the sparse matrices: Eigen 3.4's SparseMatrix has no move of its own, so a
+  /// defaulted move would copy them (megabytes for a large model).
+  LinearModel(LinearModel&& other) noexcept;
+  LinearModel& operator=(LinearModel&& other) noexcept;
+  ~LinearModel() = default;
 };
 
 struct DerivationOptions {
@@ -219,10 +229,10 @@ class EquationSystem {
     Expr expression;
     std::vector<std::pair<std::string, std::uint32_t>> symbols;  // sorted by name; params excluded
   };
-  struct PowerTerm {
+  struct PowerTerm {  // 8 bytes: there is one per one-port
     enum class Kind : std::uint8_t { kStorage, kDissipated, kSupplied } kind;
+    std::int8_t sign;  // +1 or −1
     std::uint32_t bond;
-    double sign;
   };
   [[nodiscard]] std::string symbol_name(std::uint32_t symbol) const;
   [[nodiscard]] Expr power_sum(PowerTerm::Kind kind) const;
@@ -256,12 +266,12 @@ class EquationSystem {
   struct AlgebraicStorage {  // energy of kStorageState variables
     std::size_t algebraic;
     ConstitutiveLaw law;
-    std::string port_variable;
+    std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
   std::vector<AlgebraicStorage> algebraic_storage_;
   struct StorageLaw {
-    ConstitutiveLaw law;  // of the storage element
-    std::string port_variable;
+    ConstitutiveLaw law;             // of the storage element
+    std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
   std::vector<StorageLaw> storage_laws_;  // per state
 };
