@@ -2740,6 +2740,36 @@ Quantity Parser::signal_quantity(const std::string& name) {
   return q;
 }
 
+// 0 .. n−1 with every item after the items `deps_of` says it reads (depth first, by an explicit
+// stack: chains of any length); items in a cycle come in some order.
+std::vector<std::size_t> dependency_order(
+    std::size_t n, const std::function<std::vector<std::size_t>(std::size_t)>& deps_of) {
+  std::vector<std::size_t> order;
+  order.reserve(n);
+  std::vector<char> mark(n, 0);  // 1 on the stack, 2 placed
+  std::vector<std::pair<std::size_t, std::vector<std::size_t>>> stack;
+  for (std::size_t root = 0; root < n; ++root) {
+    if (mark[root] != 0) continue;
+    mark[root] = 1;
+    stack.emplace_back(root, deps_of(root));
+    while (!stack.empty()) {
+      auto& [i, deps] = stack.back();
+      if (deps.empty()) {
+        mark[i] = 2;
+        order.push_back(i);
+        stack.pop_back();
+        continue;
+      }
+      const std::size_t next = deps.back();
+      deps.pop_back();
+      if (mark[next] != 0) continue;
+      mark[next] = 1;
+      stack.emplace_back(next, deps_of(next));  // invalidates i and deps: not used after
+    }
+  }
+  return order;
+}
+
 void Parser::check_dimensions(Model& model) {
   const std::size_t first_error = errors_.size();
   for (std::size_t i = 0; i < signals_.size(); ++i) signal_index_.emplace(signals_[i].name, i);
@@ -2753,73 +2783,26 @@ void Parser::check_dimensions(Model& model) {
   };
   // Each parameter and input after the ones it reads, so that a long chain of definitions is
   // worked out one link at a time, not by recursion down the chain.
-  {
-    std::vector<std::size_t> order;  // into params_
-    std::vector<char> mark(params_.size(), 0);  // 1 on the stack, 2 done
-    for (std::size_t root = 0; root < params_.size(); ++root) {
-      if (mark[root] != 0) continue;
-      std::vector<std::pair<std::size_t, std::vector<std::size_t>>> stack;
-      auto push = [&](std::size_t i) {
-        mark[i] = 1;
-        std::vector<std::size_t> deps;
-        for (const std::string& n : params_[i].expression.symbols()) {
-          const auto it = param_index_.find(n);
-          if (it != param_index_.end() && mark[it->second] == 0) deps.push_back(it->second);
-        }
-        stack.emplace_back(i, std::move(deps));
-      };
-      push(root);
-      while (!stack.empty()) {
-        auto& [i, deps] = stack.back();
-        if (deps.empty()) {
-          mark[i] = 2;
-          order.push_back(i);
-          stack.pop_back();
-          continue;
-        }
-        const std::size_t next = deps.back();
-        deps.pop_back();
-        if (mark[next] == 0) push(next);
-      }
+  const auto param_deps = [&](std::size_t i) {
+    std::vector<std::size_t> deps;
+    for (const std::string& n : params_[i].expression.symbols()) {
+      if (const auto it = param_index_.find(n); it != param_index_.end()) deps.push_back(it->second);
     }
-    for (const std::size_t i : order) (void)parameter_quantity(params_[i]);
-  }
-  {
-    std::vector<std::size_t> order;  // into signals_
-    std::vector<char> mark(signals_.size(), 0);
-    auto deps_of = [&](std::size_t i) {
-      std::vector<std::size_t> deps;
-      const Signal& sig = signals_[i];
-      std::set<std::string> names = sig.expression.symbols();
-      if (!sig.source.empty()) names.insert(sig.source);
-      for (const std::string& n : names) {
-        const auto it = signal_index_.find(n);
-        if (it != signal_index_.end() && mark[it->second] == 0) deps.push_back(it->second);
-      }
-      return deps;
-    };
-    for (std::size_t root = 0; root < signals_.size(); ++root) {
-      if (mark[root] != 0) continue;
-      std::vector<std::pair<std::size_t, std::vector<std::size_t>>> stack;
-      mark[root] = 1;
-      stack.emplace_back(root, deps_of(root));
-      while (!stack.empty()) {
-        auto& [i, deps] = stack.back();
-        if (deps.empty()) {
-          mark[i] = 2;
-          order.push_back(i);
-          stack.pop_back();
-          continue;
-        }
-        const std::size_t next = deps.back();
-        deps.pop_back();
-        if (mark[next] != 0) continue;
-        mark[next] = 1;
-        stack.emplace_back(next, deps_of(next));
-      }
+    return deps;
+  };
+  for (const std::size_t i : dependency_order(params_.size(), param_deps))
+    (void)parameter_quantity(params_[i]);
+  const auto signal_deps = [&](std::size_t i) {
+    std::vector<std::size_t> deps;
+    std::set<std::string> names = signals_[i].expression.symbols();
+    if (!signals_[i].source.empty()) names.insert(signals_[i].source);
+    for (const std::string& n : names) {
+      if (const auto it = signal_index_.find(n); it != signal_index_.end()) deps.push_back(it->second);
     }
-    for (const std::size_t i : order) (void)signal_quantity(signals_[i].name);
-  }
+    return deps;
+  };
+  for (const std::size_t i : dependency_order(signals_.size(), signal_deps))
+    (void)signal_quantity(signals_[i].name);
   for (const SettingDecl& sd : settings_) {
     if (sd.name == "solver" || kSettings.count(sd.name) == 0) continue;
     const std::string what = "simulation setting '" + sd.name + "'";
