@@ -4,8 +4,6 @@
 #include <cmath>
 #include <set>
 
-#include <boost/graph/connected_components.hpp>
-
 #include "bondgraph/suggest.hpp"
 #include "topology.hpp"
 
@@ -31,16 +29,58 @@ BondId BondGraph::bond_at(ElementId element, Port port) const {
   return kInvalidId;
 }
 
+namespace {
+
+std::size_t slot_count(std::size_t names) {
+  std::size_t n = 8;
+  while (n < 2 * names) n *= 2;
+  return n;
+}
+
+// The id called `name` in an index of `slots` (see BondGraph), or kInvalidId; name_of(id) is the
+// name of an id.
+template <class NameOf>
+std::uint32_t find_name(const std::vector<std::uint32_t>& slots, std::string_view name,
+                        const NameOf& name_of) {
+  if (slots.empty()) return kInvalidId;
+  const std::size_t mask = slots.size() - 1;
+  const std::size_t hash = std::hash<std::string_view>{}(name);
+  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
+    const std::uint32_t id = slots[i];
+    if (id == kInvalidId || name_of(id) == name) return id;
+  }
+}
+
+// Adds `id` under its name unless an id has that name already; returns the id that has it.
+template <class NameOf>
+std::uint32_t insert_name(std::vector<std::uint32_t>& slots, std::uint32_t id,
+                          const NameOf& name_of) {
+  const std::string_view name = name_of(id);
+  const std::size_t mask = slots.size() - 1;
+  const std::size_t hash = std::hash<std::string_view>{}(name);
+  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
+    if (slots[i] == kInvalidId) {
+      slots[i] = id;
+      return id;
+    }
+    if (name_of(slots[i]) == name) return slots[i];
+  }
+}
+
+}  // namespace
+
 std::optional<ElementId> BondGraph::find_element(std::string_view name) const {
-  auto it = element_index_.find(std::string(name));
-  if (it == element_index_.end()) return std::nullopt;
-  return it->second;
+  const ElementId id = find_name(
+      element_slots_, name, [this](ElementId e) -> std::string_view { return elements_[e].name; });
+  if (id == kInvalidId) return std::nullopt;
+  return id;
 }
 
 std::optional<BondId> BondGraph::find_bond(std::string_view name) const {
-  auto it = bond_index_.find(std::string(name));
-  if (it == bond_index_.end()) return std::nullopt;
-  return it->second;
+  const BondId id =
+      find_name(bond_slots_, name, [this](BondId b) -> std::string_view { return bonds_[b].name; });
+  if (id == kInvalidId) return std::nullopt;
+  return id;
 }
 
 std::optional<double> BondGraph::parameter_value(std::string_view name) const {
@@ -67,6 +107,12 @@ std::string BondGraph::describe_bond(BondId id) const {
   };
   return "bond '" + b.name + "' (" + end(b.tail, b.tail_port) + " -> " + end(b.head, b.head_port) +
          ")";
+}
+
+BondGraphBuilder& BondGraphBuilder::reserve(std::size_t elements, std::size_t bonds) {
+  elements_.reserve(elements);
+  bonds_.reserve(bonds);
+  return *this;
 }
 
 BondGraphBuilder& BondGraphBuilder::add_parameter(std::string name, double value,
@@ -181,7 +227,8 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
 
 }  // namespace
 
-std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Element> elements) const {
+std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Element> elements,
+                                                   std::vector<PendingBond> bonds) const {
   Reporter report;
 
   // Parameters.
@@ -211,7 +258,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // Elements: names must be present and unique.
   g.elements_ = std::move(elements);
-  g.element_index_.reserve(g.elements_.size());
+  g.element_slots_.assign(slot_count(g.elements_.size()), kInvalidId);
+  auto element_name = [&g](ElementId e) -> std::string_view { return g.elements_[e].name; };
   std::vector<bool> named(g.elements_.size(), false);  // later checks skip badly named elements
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
     const Element& e = g.elements_[id];
@@ -221,31 +269,32 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                    e.location);
       continue;
     }
-    auto [it, fresh] = g.element_index_.emplace(e.name, id);
-    if (!fresh) {
-      report.error("duplicate element name '" + e.name + "'", e.location,
-                   {Reporter::note("'" + e.name + "' first defined here",
-                                   g.elements_[it->second].location)});
+    if (const ElementId first = insert_name(g.element_slots_, id, element_name); first != id) {
+      report.error(
+          "duplicate element name '" + e.name + "'", e.location,
+          {Reporter::note("'" + e.name + "' first defined here", g.elements_[first].location)});
       continue;
     }
     named[id] = true;
   }
+  // `context()`: the start of the message, made only when there is an error to report.
   auto lookup = [&](const std::string& name, const SourceLocation& where,
-                    const std::string& context) -> std::optional<ElementId> {
-    auto it = g.element_index_.find(name);
-    if (it != g.element_index_.end()) return it->second;
+                    const auto& context) -> std::optional<ElementId> {
+    if (const ElementId id = find_name(g.element_slots_, name, element_name); id != kInvalidId) {
+      return id;
+    }
     std::vector<std::string> candidates;  // only on this error path: suggestions cost a full scan
     for (ElementId e = 0; e < g.elements_.size(); ++e) {
       if (named[e]) candidates.push_back(g.elements_[e].name);
     }
-    report.error(with_suggestion(context + "unknown element '" + name + "'", name, candidates),
+    report.error(with_suggestion(context() + "unknown element '" + name + "'", name, candidates),
                  where);
     return std::nullopt;
   };
 
   // Hints.
   for (const PendingHint& h : hints_) {
-    auto id = lookup(h.element, {}, "causality hint: ");
+    auto id = lookup(h.element, {}, [] { return std::string("causality hint: "); });
     if (!id) continue;
     Element& e = g.elements_[*id];
     if (!is_storage(e.kind) && e.kind != ElementKind::kR) {
@@ -267,32 +316,30 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     bool is_head;
   };
   std::vector<Unported> unported;
-  std::vector<bool> attached(bonds_.size(), false);  // both ends resolved and ports valid
-  g.bonds_.reserve(bonds_.size());
-  g.bond_index_.reserve(bonds_.size());
-  for (const PendingBond& pending : bonds_) {
+  std::vector<bool> attached(bonds.size(), false);  // both ends resolved and ports valid
+  g.bonds_.reserve(bonds.size());                   // no reallocation below: `b` stays valid
+  g.bond_slots_.assign(slot_count(bonds.size()), kInvalidId);
+  auto bond_name = [&g](BondId b) -> std::string_view { return g.bonds_[b].name; };
+  for (PendingBond& pending : bonds) {
     const BondId id = static_cast<BondId>(g.bonds_.size());
-    Bond bond;
-    bond.name = pending.options.name;
-    if (bond.name.empty()) bond.name = std::string("b").append(std::to_string(id + 1));
-    bond.hint = pending.options.hint;
-    bond.location = pending.options.location;
-    const std::string context = "bond '" + bond.name + "': ";
-    if (auto [it, fresh] = g.bond_index_.emplace(bond.name, id); !fresh) {
-      report.error("duplicate bond name '" + bond.name + "'", bond.location,
-                   {Reporter::note("'" + bond.name + "' first defined here",
-                                   g.bonds_[it->second].location)});
+    Bond& b = g.bonds_.emplace_back();
+    b.name = std::move(pending.options.name);
+    if (b.name.empty()) b.name = std::string("b").append(std::to_string(id + 1));
+    b.hint = pending.options.hint;
+    b.location = std::move(pending.options.location);
+    auto context = [&b] { return "bond '" + b.name + "': "; };
+    if (const BondId first = insert_name(g.bond_slots_, id, bond_name); first != id) {
+      report.error(
+          "duplicate bond name '" + b.name + "'", b.location,
+          {Reporter::note("'" + b.name + "' first defined here", g.bonds_[first].location)});
     }
-    auto tail = lookup(pending.tail.element, bond.location, context);
-    auto head = lookup(pending.head.element, bond.location, context);
-    g.bonds_.push_back(std::move(bond));
+    auto tail = lookup(pending.tail.element, b.location, context);
+    auto head = lookup(pending.head.element, b.location, context);
     if (!tail || !head) continue;
-    Bond& b = g.bonds_.back();
     b.tail = *tail;
     b.head = *head;
     if (b.tail == b.head) {
-      report.error(context + "connects " + g.describe_element(b.tail) + " to itself",
-                   b.location);
+      report.error(context() + "connects " + g.describe_element(b.tail) + " to itself", b.location);
       continue;
     }
     bool ports_ok = true;
@@ -303,7 +350,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
         return Port::kNoPort;
       }
       if (!is_two_port(el.kind)) {
-        report.error(context + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
+        report.error(context() + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
                          ") has no port '" + port + "'; it has no named ports",
                      b.location);
         ports_ok = false;
@@ -311,7 +358,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       }
       if (port == "p1") return Port::kP1;
       if (port == "p2") return Port::kP2;
-      report.error(context + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
+      report.error(context() + "element '" + el.name + "' (" + std::string(kind_name(el.kind)) +
                        ") has no port '" + port + "'; ports are: p1, p2",
                    b.location);
       ports_ok = false;
@@ -328,6 +375,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     ++port_use[b.tail][static_cast<std::size_t>(b.tail_port)];
     ++port_use[b.head][static_cast<std::size_t>(b.head_port)];
   }
+
+  bonds = {};  // all converted: a large graph's pending bonds are gone before its topology is built
 
   // Unnamed ports of two-ports: power in goes to p1, power out to p2, else the free one.
   for (const Unported& u : unported) {
@@ -454,15 +503,32 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                                [](const Diagnostic& d) { return d.severity == Severity::kError; });
   if (has_error) return std::move(report.out);
 
-  // Topology: the Boost.Graph view, and its connected parts.
-  auto topology = std::make_shared<detail::Topology>(g.elements_.size());
-  for (BondId b = 0; b < g.bonds_.size(); ++b) {
-    boost::add_edge(g.bonds_[b].tail, g.bonds_[b].head, b, topology->graph);
+  // Topology: the Boost.Graph view.
+  auto topology = std::make_shared<detail::Topology>(g);
+  // Connected parts, numbered in the order of their first element as a depth-first search in
+  // element order numbers them, found breadth-first over the incidence lists: the depth-first
+  // stack of boost::connected_components grows with the length of a chain (tens of MB at 10^5
+  // cells), a queue only with the width of the search.
+  std::vector<int> component(g.elements_.size(), -1);
+  int parts = 0;
+  {
+    std::vector<ElementId> queue;
+    for (ElementId start = 0; start < g.elements_.size(); ++start) {
+      if (component[start] >= 0) continue;
+      component[start] = parts;
+      queue.assign(1, start);
+      for (std::size_t k = 0; k < queue.size(); ++k) {
+        for (BondId b : g.bonds_of(queue[k])) {
+          const ElementId o = g.bonds_[b].other(queue[k]);
+          if (component[o] < 0) {
+            component[o] = parts;
+            queue.push_back(o);
+          }
+        }
+      }
+      ++parts;
+    }
   }
-  std::vector<int> component(g.elements_.size());
-  const int parts = g.elements_.empty()
-                        ? 0
-                        : boost::connected_components(topology->graph, component.data());
   if (parts > 1) {
     // Name the members of each part after the first, so the user sees what is cut off.
     std::string detail;
@@ -488,18 +554,18 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
 std::vector<Diagnostic> BondGraphBuilder::check() const {
   BondGraph g;
-  return assemble(g, elements_);
+  return assemble(g, elements_, bonds_);
 }
 
 BondGraph BondGraphBuilder::build() const& {
   BondGraph g;
-  std::vector<Diagnostic> diagnostics = assemble(g, elements_);
+  std::vector<Diagnostic> diagnostics = assemble(g, elements_, bonds_);
   return finish(std::move(g), std::move(diagnostics));
 }
 
 BondGraph BondGraphBuilder::build() && {
   BondGraph g;
-  std::vector<Diagnostic> diagnostics = assemble(g, std::move(elements_));
+  std::vector<Diagnostic> diagnostics = assemble(g, std::move(elements_), std::move(bonds_));
   return finish(std::move(g), std::move(diagnostics));
 }
 

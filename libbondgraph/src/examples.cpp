@@ -41,6 +41,7 @@ BondGraph quarter_car() {
 BondGraph mass_spring_damper_chain(std::size_t cells) {
   using K = ElementKind;
   BondGraphBuilder b;
+  b.reserve(6 * cells, 6 * cells);  // six elements and six bonds per cell, a few fewer in all
   b.add_parameter("m", 1.0).add_parameter("k", 1e4).add_parameter("c", 10.0);
   const Expr m = Expr::symbol("m"), compliance = 1.0 / Expr::symbol("k"), c = Expr::symbol("c");
   b.add_element("F", K::kSe, Expr::symbol("F"));

@@ -95,8 +95,11 @@ class BondGraph {
   std::vector<Parameter> parameters_;
   std::vector<std::uint32_t> offsets_;  // CSR offsets into incidence_, one per element plus one
   std::vector<BondId> incidence_;
-  std::unordered_map<std::string, ElementId> element_index_;
-  std::unordered_map<std::string, BondId> bond_index_;
+  // Names to ids by open addressing over the ids (linear probing, kInvalidId for an empty slot,
+  // a power-of-two size at least twice the number of names): the names themselves stay in
+  // elements_ and bonds_, so an index costs 8 bytes or so per name.
+  std::vector<std::uint32_t> element_slots_;
+  std::vector<std::uint32_t> bond_slots_;
   std::vector<Diagnostic> warnings_;
   // Shared, not copied: the graph is immutable, so copies of a BondGraph can share it safely.
   std::shared_ptr<const detail::Topology> topology_;
@@ -123,6 +126,8 @@ class BondGraphBuilder {
     SourceLocation location;
   };
 
+  /// Room for this many elements and bonds in all, for callers that know the size in advance.
+  BondGraphBuilder& reserve(std::size_t elements, std::size_t bonds);
   /// Adds a parameter that laws and moduli may name.
   BondGraphBuilder& add_parameter(std::string name, double value, SourceLocation location = {});
   /// Adds an element; checks happen in build().
@@ -156,8 +161,10 @@ class BondGraphBuilder {
     std::string element;
     CausalityHint hint;
   };
-  // Does all the checking; fills `graph` as far as the input allows.
-  std::vector<Diagnostic> assemble(BondGraph& graph, std::vector<Element> elements) const;
+  // Does all the checking; fills `graph` as far as the input allows. Takes the elements and the
+  // pending bonds to use up (copies, or the builder's own in build() &&).
+  std::vector<Diagnostic> assemble(BondGraph& graph, std::vector<Element> elements,
+                                   std::vector<PendingBond> bonds) const;
   static BondGraph finish(BondGraph graph, std::vector<Diagnostic> diagnostics);
 
   std::vector<Parameter> parameters_;
