@@ -101,7 +101,8 @@ std::string EquationSystem::symbol_name(std::uint32_t symbol) const {
   const auto nb = static_cast<std::uint32_t>(2 * bond_names_.size());
   const auto n = static_cast<std::uint32_t>(states_.size());
   const auto m = static_cast<std::uint32_t>(inputs_.size());
-  if (symbol < nb) return (symbol % 2 == 0 ? "e_" : "f_") + bond_names_[symbol / 2];
+  if (symbol < nb)
+    return std::string(symbol % 2 == 0 ? "e_" : "f_").append(bond_names_[symbol / 2]);
   symbol -= nb;
   if (symbol < n) return states_[symbol].name;
   if (symbol < n + m) return inputs_[symbol - n].name;
@@ -278,7 +279,7 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
   const auto params = parameter_values();
   double h = 0.0;
   for (std::size_t i = 0; i < states_.size(); ++i) {
-    const StorageLaw& s = storage_laws_[i];
+    const StorageLaw& s = storage_laws_[storage_law_of_[i]];
     h += storage_energy(s.law, s.port_variable, x[static_cast<Eigen::Index>(i)], params);
   }
   return h;
@@ -290,10 +291,19 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
 namespace {
 
 // Strongly connected components of the dependency graph (edges dependency → dependent) in
-// topological order, as one flat array: members[begin[c] .. begin[c + 1]) is component c.
+// topological order, as one flat array: members[begin[c] .. begin[c + 1]) is component c. With
+// no cycle every component is one vertex and `begin` stays empty.
 struct Components {
   std::vector<std::uint32_t> members;
   std::vector<std::uint32_t> begin;
+
+  [[nodiscard]] std::size_t size() const {
+    return begin.empty() ? members.size() : begin.size() - 1;
+  }
+  [[nodiscard]] std::span<const std::uint32_t> operator[](std::size_t c) const {
+    if (begin.empty()) return {members.data() + c, 1};
+    return {members.data() + begin[c], begin[c + 1] - begin[c]};
+  }
 };
 
 // Strong components by Pearce's space-efficient variant of Tarjan's algorithm (one index per
@@ -371,8 +381,10 @@ Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
     for_each_edge([&](std::uint32_t from, std::uint32_t) { ++first[from + 1]; });
     for (std::size_t v = 0; v < n; ++v) first[v + 1] += first[v];
     target.resize(first.back());
-    std::vector<std::uint32_t> fill(first.begin(), first.end() - 1);
-    for_each_edge([&](std::uint32_t from, std::uint32_t to) { target[fill[from]++] = to; });
+    // first[v] serves as v's fill position, ending up at first[v + 1]; shifted back after.
+    for_each_edge([&](std::uint32_t from, std::uint32_t to) { target[first[from]++] = to; });
+    for (std::size_t v = n; v > 0; --v) first[v] = first[v - 1];
+    first[0] = 0;
     count = strong_components(first, target, component);
   }
   Components out;
@@ -396,19 +408,16 @@ Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
       }
     }
     out.members.reserve(n);
-    out.begin.reserve(n + 1);
     while (!ready.empty()) {
       const std::uint32_t v = ready.back();
       ready.pop_back();
-      out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
       out.members.push_back(v);
       for (std::uint32_t k = first[v]; k < first[v + 1]; ++k) {
         const std::uint32_t t = target[k];
         if (t != v && --indegree[t] == 0) ready.push_back(t);
       }
     }
-    assert(out.begin.size() == count);
-    out.begin.push_back(static_cast<std::uint32_t>(out.members.size()));
+    assert(out.members.size() == count);
     return out;
   }
   first = {};
@@ -690,18 +699,34 @@ void Deriver::collect_states_and_inputs() {
     sys_.parameters_.push_back(p);
     param_values_.emplace(p.name, p.value);
   }
-  sys_.bond_names_.reserve(g_.num_bonds());
+  std::size_t chars = 0;
+  for (const Bond& b : g_.bonds()) chars += b.name.size();
+  sys_.bond_names_.reserve(g_.num_bonds(), chars);
   for (const Bond& b : g_.bonds()) sys_.bond_names_.push_back(b.name);
   nb_ = static_cast<std::uint32_t>(2 * g_.num_bonds());
   state_of_element_.assign(g_.num_elements(), kInvalidId);
   sys_.states_.reserve(c_.integral_storage.size());
-  sys_.storage_laws_.reserve(c_.integral_storage.size());
+  sys_.storage_law_of_.reserve(c_.integral_storage.size());
+  std::unordered_multimap<std::size_t, std::uint32_t> law_index;  // by the law's hash
   for (ElementId e : c_.integral_storage) {
     const Element& el = g_.element(e);
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
     sys_.states_.push_back(
         {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
-    sys_.storage_laws_.push_back({el.law, port_variable(el.kind, el.law.form)});
+    // Storage laws are mostly shared between elements: each distinct one is kept once.
+    const EquationSystem::StorageLaw law{el.law, port_variable(el.kind, el.law.form)};
+    auto [first, last] = law_index.equal_range(el.law.expression.hash());
+    auto same = std::find_if(first, last, [&](const auto& entry) {
+      const EquationSystem::StorageLaw& known = sys_.storage_laws_[entry.second];
+      return known.law.form == law.law.form && known.port_variable == law.port_variable &&
+             known.law.expression.identical(law.law.expression);
+    });
+    if (same == last) {
+      same = law_index.emplace(el.law.expression.hash(),
+                               static_cast<std::uint32_t>(sys_.storage_laws_.size()));
+      sys_.storage_laws_.push_back(law);
+    }
+    sys_.storage_law_of_.push_back(same->second);
   }
   input_of_source_.assign(g_.num_elements(), kInvalidId);
   auto add_input = [this](const std::string& name, ElementId e, Expr signal) {
@@ -1015,9 +1040,8 @@ void Deriver::order_and_solve() {
     }
   };
 
-  for (std::size_t ci = 0; ci + 1 < components.begin.size(); ++ci) {
-    const std::span<const std::uint32_t> comp(components.members.data() + components.begin[ci],
-                                              components.begin[ci + 1] - components.begin[ci]);
+  for (std::size_t ci = 0; ci < components.size(); ++ci) {
+    const std::span<const std::uint32_t> comp = components[ci];
     const std::uint32_t v0 = comp.front();
     const Definition& d0 = defs_[v0];
     bool self_loop = false;
@@ -1208,9 +1232,8 @@ void Deriver::tear_nonlinear_loops(Components& components) {
   // algebraic variable (its definition the residual), which cuts every cycle through it. What
   // remains of the loop is linear and solved exactly below.
   bool torn = false;
-  for (std::size_t ci = 0; ci + 1 < components.begin.size(); ++ci) {
-    const std::span<const std::uint32_t> comp(components.members.data() + components.begin[ci],
-                                              components.begin[ci + 1] - components.begin[ci]);
+  for (std::size_t ci = 0; ci < components.size(); ++ci) {
+    const std::span<const std::uint32_t> comp = components[ci];
     const Definition& d0 = defs_[comp.front()];
     bool cyclic = comp.size() > 1;
     for (std::uint32_t k = d0.begin; k < d0.end && !cyclic; ++k)
@@ -1220,7 +1243,7 @@ void Deriver::tear_nonlinear_loops(Components& components) {
                      [&](std::uint32_t v) { return defs_[v].general >= 0; }))
       continue;
     std::set<std::string> bond_set;
-    for (std::uint32_t v : comp) bond_set.insert(sys_.bond_names_[v / 2]);
+    for (std::uint32_t v : comp) bond_set.insert(std::string(sys_.bond_names_[v / 2]));
     std::string list;
     for (const std::string& b : bond_set) list += (list.empty() ? "" : ", ") + b;
     for (std::uint32_t v : comp) {

@@ -4,9 +4,9 @@
 // bonds costs a handful of allocations, not one per variable.
 
 #include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
-#include <span>
 #include <vector>
 
 namespace bondgraph::detail {
@@ -22,12 +22,44 @@ struct Row {
   [[nodiscard]] bool empty() const { return begin == end; }
 };
 
+/// The entries of a row, read as RowEntry values.
+class RowEntries {
+ public:
+  class Iterator {
+   public:
+    Iterator(const std::uint32_t* leaf, const double* value) : leaf_(leaf), value_(value) {}
+    RowEntry operator*() const { return {*leaf_, *value_}; }
+    Iterator& operator++() {
+      ++leaf_;
+      ++value_;
+      return *this;
+    }
+    bool operator==(const Iterator& other) const { return leaf_ == other.leaf_; }
+
+   private:
+    const std::uint32_t* leaf_;
+    const double* value_;
+  };
+  RowEntries(const std::uint32_t* leaf, const double* value, std::size_t size)
+      : leaf_(leaf), value_(value), size_(size) {}
+  [[nodiscard]] Iterator begin() const { return {leaf_, value_}; }
+  [[nodiscard]] Iterator end() const { return {leaf_ + size_, value_ + size_}; }
+
+ private:
+  const std::uint32_t* leaf_;
+  const double* value_;
+  std::size_t size_;
+};
+
 class RowStore {
  public:
   explicit RowStore(std::size_t leaves = 0) : acc_(leaves, 0.0), mark_(leaves, 0) {}
 
   /// Room for `entries` entries in all, so that a large derivation grows the arena once.
-  void reserve(std::size_t entries) { entries_.reserve(entries); }
+  void reserve(std::size_t entries) {
+    leaves_.reserve(entries);
+    values_.reserve(entries);
+  }
 
   void add_leaf(std::uint32_t leaf, double c) {
     flush();
@@ -42,8 +74,7 @@ class RowStore {
       return;
     }
     flush();
-    for (std::uint32_t k = r.begin; k < r.end; ++k)
-      accumulate(entries_[k].leaf, c * entries_[k].value);
+    for (std::uint32_t k = r.begin; k < r.end; ++k) accumulate(leaves_[k], c * values_[k]);
   }
   /// Appends the accumulated row (sorted by leaf, exact zeros dropped) and clears the accumulator.
   /// A row that is exactly one committed row taken once is that row, shared rather than copied.
@@ -54,18 +85,21 @@ class RowStore {
       return r;
     }
     std::sort(touched_.begin(), touched_.end());
-    Row r{static_cast<std::uint32_t>(entries_.size()), 0};
+    Row r{static_cast<std::uint32_t>(leaves_.size()), 0};
     for (std::uint32_t leaf : touched_) {
-      if (acc_[leaf] != 0.0) entries_.push_back({leaf, acc_[leaf]});
+      if (acc_[leaf] != 0.0) {
+        leaves_.push_back(leaf);
+        values_.push_back(acc_[leaf]);
+      }
       acc_[leaf] = 0.0;
       mark_[leaf] = 0;
     }
     touched_.clear();
-    r.end = static_cast<std::uint32_t>(entries_.size());
+    r.end = static_cast<std::uint32_t>(leaves_.size());
     return r;
   }
-  [[nodiscard]] std::span<const RowEntry> entries(Row r) const {
-    return {entries_.data() + r.begin, entries_.data() + r.end};
+  [[nodiscard]] RowEntries entries(Row r) const {
+    return {leaves_.data() + r.begin, values_.data() + r.begin, r.end - r.begin};
   }
 
  private:
@@ -81,10 +115,12 @@ class RowStore {
     if (!pending_) return;
     const Row r = *pending_;
     pending_.reset();
-    for (std::uint32_t k = r.begin; k < r.end; ++k) accumulate(entries_[k].leaf, entries_[k].value);
+    for (std::uint32_t k = r.begin; k < r.end; ++k) accumulate(leaves_[k], values_[k]);
   }
 
-  std::vector<RowEntry> entries_;
+  // The entries of all rows, as two arrays: 12 bytes an entry where a struct would pad to 16.
+  std::vector<std::uint32_t> leaves_;
+  std::vector<double> values_;
   std::vector<double> acc_;
   std::vector<char> mark_;
   std::vector<std::uint32_t> touched_;

@@ -242,7 +242,28 @@ class EquationSystem {
   std::vector<InputVariable> inputs_;
   std::vector<OutputRequest> outputs_;
   std::vector<Parameter> parameters_;
-  std::vector<std::string> bond_names_;
+  // Names packed end to end in one buffer: a std::string each would take 32 bytes per bond.
+  class Names {
+   public:
+    void reserve(std::size_t names, std::size_t chars) {
+      ends_.reserve(names);
+      chars_.reserve(chars);
+    }
+    void push_back(std::string_view name) {
+      chars_.append(name);
+      ends_.push_back(static_cast<std::uint32_t>(chars_.size()));
+    }
+    [[nodiscard]] std::size_t size() const { return ends_.size(); }
+    [[nodiscard]] std::string_view operator[](std::size_t i) const {
+      const std::uint32_t begin = i == 0 ? 0 : ends_[i - 1];
+      return std::string_view(chars_).substr(begin, ends_[i] - begin);
+    }
+
+   private:
+    std::string chars_;
+    std::vector<std::uint32_t> ends_;
+  };
+  Names bond_names_;
   std::vector<Expr> coefficients_;
   std::vector<double> coefficient_values_;  // NaN where a coefficient is not a constant
   std::vector<Operand> operands_;
@@ -273,7 +294,8 @@ class EquationSystem {
     ConstitutiveLaw law;             // of the storage element
     std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
-  std::vector<StorageLaw> storage_laws_;  // per state
+  std::vector<StorageLaw> storage_laws_;       // the distinct laws of the states
+  std::vector<std::uint32_t> storage_law_of_;  // per state, into storage_laws_
 };
 
 /// Derives the state equations. Nonlinear algebraic loops, R laws written for the other
