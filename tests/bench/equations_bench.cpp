@@ -3,8 +3,25 @@
 //   build/release/tests/bench/equations_bench
 //
 // Issue target: under 1 s at N = 10^5, memory linear in N.
+//
+// BM_DeriveChain's memory counters (Linux; absent elsewhere), in MiB:
+//   graph_rss_MiB     resident set with the graph built, before the first iteration
+//   peak_rss_MiB      peak resident set during the iterations (the kernel's high-water mark,
+//                     reset to the current resident set just before them)
+//   peak_growth_MiB   peak_rss_MiB − graph_rss_MiB: what causality + derivation add at most,
+//                     working memory and results together; 0 when they fit in memory the
+//                     process already holds (the smaller N, after the first trial run)
+// Meant for a run of one size, e.g. --benchmark_filter=BM_DeriveChain/100000. At that size a
+// single iteration runs, so its time includes the first touch of all the memory it uses and
+// moves with whatever memory earlier work left for malloc to reuse.
 
 #include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <optional>
+#include <string>
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/compiled.hpp"
@@ -13,15 +30,38 @@
 
 namespace {
 
+// A line "VmRSS:   1234 kB" of /proc/self/status, in MiB; nothing where there is no such file.
+std::optional<double> status_mib(const char* key) {
+  std::ifstream status("/proc/self/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind(key, 0) == 0) return std::atof(line.c_str() + std::strlen(key)) / 1024.0;
+  }
+  return std::nullopt;
+}
+
+// Resets the peak resident set (VmHWM) to the current one (Linux 4.0 and later).
+bool reset_peak_rss() {
+  std::ofstream clear_refs("/proc/self/clear_refs");
+  clear_refs << "5";
+  return static_cast<bool>(clear_refs.flush());
+}
+
 void BM_DeriveChain(benchmark::State& state) {
   const auto cells = static_cast<std::size_t>(state.range(0));
   const bondgraph::BondGraph graph = bondgraph::examples::mass_spring_damper_chain(cells);
   std::size_t nonzeros = 0;
+  const std::optional<double> graph_rss = status_mib("VmRSS:");
+  const bool measured = graph_rss && reset_peak_rss();
   for (auto _ : state) {
     const bondgraph::CausalityResult causality = bondgraph::assign_causality(graph);
     const bondgraph::EquationSystem system = bondgraph::derive_equations(graph, causality);
     nonzeros = static_cast<std::size_t>(system.linear().A_sparse.nonZeros());
     benchmark::DoNotOptimize(nonzeros);
+  }
+  if (const std::optional<double> peak = status_mib("VmHWM:"); measured && peak) {
+    state.counters["graph_rss_MiB"] = *graph_rss;
+    state.counters["peak_rss_MiB"] = *peak;
+    state.counters["peak_growth_MiB"] = *peak - *graph_rss;
   }
   state.counters["bonds"] = static_cast<double>(graph.num_bonds());
   state.counters["A_nonzeros"] = static_cast<double>(nonzeros);
