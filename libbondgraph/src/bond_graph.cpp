@@ -376,7 +376,9 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     ++port_use[b.head][static_cast<std::size_t>(b.head_port)];
   }
 
-  bonds = {};  // all converted: a large graph's pending bonds are gone before its topology is built
+  // All converted: a large graph's pending bonds are freed before its topology is built. (Not
+  // `bonds = {}`, which picks the initializer_list assignment and keeps the memory.)
+  std::vector<PendingBond>().swap(bonds);
 
   // Unnamed ports of two-ports: power in goes to p1, power out to p2, else the free one.
   for (const Unported& u : unported) {

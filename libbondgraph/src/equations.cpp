@@ -45,6 +45,12 @@ constexpr std::array<double, 10> kGaussWeights = {
 
 constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 
+// Frees the memory of `v`; `v = {}` would pick the initializer_list assignment, which only clears.
+template <class T>
+void release(std::vector<T>& v) {
+  std::vector<T>().swap(v);
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -420,8 +426,8 @@ Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
     assert(out.members.size() == count);
     return out;
   }
-  first = {};
-  target = {};
+  release(first);
+  release(target);
   // The condensation's edges by source component, in edge order.
   std::vector<std::uint32_t> indegree(count, 0), succ_begin(count + 1, 0), succ;
   for_each_edge([&](std::uint32_t from, std::uint32_t to) {
@@ -959,7 +965,7 @@ EquationSystem Deriver::run() {
   order_and_solve();
   // Working data is released as soon as it is done with, so that the parts of the result built
   // later reuse its memory instead of growing the process (in a large model they are tens of MB).
-  defs_ = {};
+  release(defs_);
   solve_derivative_coupling();
   report_eliminated();
   // Resolve the symbols of nonlinear expressions to indices for the numeric program.
@@ -978,11 +984,11 @@ EquationSystem Deriver::run() {
     }
   }
   build_outputs();
-  row_ = {};
+  release(row_);
   if (lti_) build_linear_model();
   rows_ = detail::RowStore();
-  xdot_rows_ = {};
-  output_rows_ = {};
+  release(xdot_rows_);
+  release(output_rows_);
   if (symbolic_) build_explicit();
   build_energy();
   // Input rates: read by a program operand or a nonlinear expression.
