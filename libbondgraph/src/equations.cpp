@@ -1329,13 +1329,16 @@ void Deriver::solve_derivative_coupling() {
       }
       rest[static_cast<std::size_t>(a)] = rows_.commit();
     }
-    Eigen::FullPivLU<Eigen::MatrixXd> lu(ie);
-    if (!lu.isInvertible()) {
-      throw Error(
-          "error: the storage elements in derivative causality make the state equations "
-          "singular");
+    Eigen::MatrixXd inv;  // stays empty when no state is coupled (Eigen's LU asserts on 0×0)
+    if (kk > 0) {
+      Eigen::FullPivLU<Eigen::MatrixXd> lu(ie);
+      if (!lu.isInvertible()) {
+        throw Error(
+            "error: the storage elements in derivative causality make the state equations "
+            "singular");
+      }
+      inv = lu.inverse();
     }
-    const Eigen::MatrixXd inv = lu.inverse();
     for (Eigen::Index a = 0; a < kk; ++a) {
       for (Eigen::Index b = 0; b < kk; ++b) rows_.add(rest[static_cast<std::size_t>(b)], inv(a, b));
       const std::uint32_t i = kset[static_cast<std::size_t>(a)];
