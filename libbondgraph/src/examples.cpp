@@ -45,6 +45,7 @@ namespace {
 BondGraph chain(std::size_t cells, BondGraphBuilder b, const ConstitutiveLaw& mass,
                 const ConstitutiveLaw& spring, const ConstitutiveLaw& damper) {
   using K = ElementKind;
+  b.reserve(6 * cells, 6 * cells);  // six elements and six bonds per cell, a few fewer in all
   b.add_element("F", K::kSe, Expr::symbol("F"));
   std::string previous = "F";
   for (std::size_t i = 1; i <= cells; ++i) {
