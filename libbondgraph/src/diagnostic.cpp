@@ -2,9 +2,17 @@
 
 namespace bondgraph {
 
+SourceFile::SourceFile(std::string name)
+    : name_(name.empty() ? nullptr : std::make_shared<const std::string>(std::move(name))) {}
+
+const std::string& SourceFile::empty_name() {
+  static const std::string kEmpty;
+  return kEmpty;
+}
+
 std::string SourceLocation::to_string() const {
   if (file.empty() && line == 0) return {};
-  std::string out = file.empty() ? "<input>" : file;
+  std::string out = file.empty() ? "<input>" : file.str();
   if (line != 0) {
     out += ':' + std::to_string(line);
     if (column != 0) out += ':' + std::to_string(column);

@@ -4,6 +4,7 @@
 #include <array>
 #include <charconv>
 #include <cmath>
+#include <deque>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -299,9 +300,12 @@ class Parser {
 
  private:
   SourceLocation at(const Node& n) const {
-    const auto p = n.begin();
-    return {p.source, static_cast<std::uint32_t>(p.line), static_cast<std::uint32_t>(p.column)};
+    // The nodes of one statement share their input's name: it is made a SourceFile once.
+    if (n.source != at_file_.str()) at_file_ = SourceFile(std::string(n.source));
+    return {at_file_, static_cast<std::uint32_t>(n.m_begin.line),
+            static_cast<std::uint32_t>(n.m_begin.column)};
   }
+  mutable SourceFile at_file_;  // the file name of the last location made by at()
   // Errors beyond this many are counted, not kept: a file of a million mistakes still ends fast
   // (and the did-you-mean searches, linear in the names each, stop too).
   static constexpr std::size_t kMaxErrors = 200;
@@ -454,8 +458,9 @@ class Parser {
   std::vector<std::string> include_stack_;
   std::vector<ParamDecl> params_;
   std::unordered_map<std::string, std::size_t> param_index_;  // name → first declaration in params_
-  std::vector<ElementDecl> elements_;
-  std::vector<BondDecl> bonds_;
+  // Deques: a 10^5-element model grows these without ever moving what they hold.
+  std::deque<ElementDecl> elements_;
+  std::deque<BondDecl> bonds_;
   std::vector<HintDecl> hints_;
   std::vector<OutputDecl> outputs_;
   std::vector<Signal> signals_;
@@ -1591,7 +1596,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
                    at(n)};
       return ep;
     };
-    std::vector<BondDecl> chain;
+    const std::size_t first_bond = bonds_.size();  // the chain goes straight onto bonds_
     bool any_stroke = false;
     for (std::size_t k = i; k + 2 < last + 1 && k + 1 < last; k += 2) {
       BondDecl bd;
@@ -1605,21 +1610,20 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         bd.hint.sets_effort = is<g::link_stroke_head>(link);
       }
       any_stroke = any_stroke || !is<g::link_plain>(link);
-      chain.push_back(std::move(bd));
+      bonds_.push_back(std::move(bd));
     }
     if (fixed && !any_stroke) {
       error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'",
             at(*c.back()));
     }
     if (!bond_name.empty()) {
-      if (chain.size() != 1) {
-        error("a bond name names one bond; this chain has " + std::to_string(chain.size()),
-              name_loc);
+      const std::size_t in_chain = bonds_.size() - first_bond;
+      if (in_chain != 1) {
+        error("a bond name names one bond; this chain has " + std::to_string(in_chain), name_loc);
       } else {
-        chain[0].name = bond_name;
+        bonds_.back().name = std::move(bond_name);
       }
     }
-    bonds_.insert(bonds_.end(), std::make_move_iterator(chain.begin()), std::make_move_iterator(chain.end()));
     return;
   }
   if (is<g::hint_stmt>(st)) {
@@ -2278,6 +2282,7 @@ Model Parser::finish() {
     for (ParamDecl& p : params_) p.value.reset();
   }
   BondGraphBuilder b;
+  b.reserve(elements_.size(), bonds_.size());
   for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
   for (const ElementDecl& d : elements_) {
     const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
@@ -2364,9 +2369,11 @@ Model Parser::finish() {
       end->port.clear();
     }
     if (bad_port) continue;
-    b.add_bond({bd.tail.element, bd.tail.port}, {bd.head.element, bd.head.port},
-               {bd.name, bd.hint, bd.location});
+    b.add_bond({std::move(bd.tail.element), std::move(bd.tail.port)},
+               {std::move(bd.head.element), std::move(bd.head.port)},
+               {std::move(bd.name), bd.hint, std::move(bd.location)});
   }
+  std::deque<BondDecl>().swap(bonds_);  // the builder holds the bonds now
   std::unordered_map<std::string, const ElementDecl*> by_name;
   for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
   for (const HintDecl& h : hints_) {

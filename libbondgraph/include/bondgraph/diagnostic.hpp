@@ -2,16 +2,44 @@
 /// @file
 /// Source locations, diagnostics and the library's error hierarchy.
 
+#include <compare>
 #include <cstdint>
+#include <memory>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace bondgraph {
 
+/// The name of a source file, shared: the locations of one file point at one copy of its name,
+/// so copying a location costs no allocation. Reads as the `std::string` it holds.
+class SourceFile {
+ public:
+  SourceFile() = default;
+  SourceFile(std::string name);  // NOLINT(google-explicit-constructor): a name is a file
+  SourceFile(const char* name) : SourceFile(std::string(name)) {}  // NOLINT(google-explicit-constructor)
+
+  [[nodiscard]] const std::string& str() const { return name_ ? *name_ : empty_name(); }
+  operator const std::string&() const { return str(); }  // NOLINT(google-explicit-constructor)
+  [[nodiscard]] bool empty() const { return str().empty(); }
+
+  friend bool operator==(const SourceFile& a, const SourceFile& b) {
+    return a.name_ == b.name_ || a.str() == b.str();
+  }
+  friend bool operator==(const SourceFile& a, std::string_view b) { return a.str() == b; }
+  friend std::strong_ordering operator<=>(const SourceFile& a, const SourceFile& b) {
+    return a.str() <=> b.str();
+  }
+
+ private:
+  static const std::string& empty_name();
+  std::shared_ptr<const std::string> name_;  // null for no name
+};
+
 /// Where a model element came from. A default-constructed location means "built in code".
 struct SourceLocation {
-  std::string file;          ///< path as the user gave it; empty when built in code
+  SourceFile file;           ///< path as the user gave it; empty when built in code
   std::uint32_t line = 0;    ///< 1-based; 0 when unknown
   std::uint32_t column = 0;  ///< 1-based; 0 when unknown
 
