@@ -5,8 +5,10 @@
 #include <cstdio>
 #include <numeric>
 #include <set>
+#include <span>
 #include <tuple>
 #include <utility>
+#include <vector>
 
 namespace bondgraph {
 
@@ -149,7 +151,7 @@ void note(std::string& error, std::string message) {
 
 // The quantities of a sum's terms (or of min/max's arguments) combined: every known one must have
 // the same dimension; soft ones agree with anything.
-Quantity combine(const std::vector<Quantity>& terms, const Expr& e, std::string& error) {
+Quantity combine(std::span<const Quantity> terms, const Expr& e, std::string& error) {
   const Quantity* known = nullptr;
   const Quantity* soft = nullptr;
   bool unknown = false;
@@ -171,7 +173,9 @@ Quantity combine(const std::vector<Quantity>& terms, const Expr& e, std::string&
   return soft != nullptr ? *soft : Quantity::number();
 }
 
-Quantity infer(const Expr& e, const QuantityLookup& lookup, std::string& error) {
+// The quantity of `e` from those of its operands, `args` (one per operand, in order).
+Quantity node_quantity(const Expr& e, std::span<const Quantity> args,
+                       const QuantityLookup& lookup, std::string& error) {
   switch (e.kind()) {
     case Expr::Kind::kNumber: return Quantity::number();
     case Expr::Kind::kSymbol: {
@@ -180,21 +184,20 @@ Quantity infer(const Expr& e, const QuantityLookup& lookup, std::string& error) 
       return Quantity::unknown();
     }
     case Expr::Kind::kAdd: {
-      std::vector<Quantity> terms;
-      for (const Expr& term : e.operands()) terms.push_back(infer(term, lookup, error));
-      return combine(terms, e, error);
+      return combine(args, e, error);
     }
     case Expr::Kind::kMul: {
       Dimension d;
       bool dimensional = false;
       bool soft = false;
       bool unknown = false;
-      for (const Expr& factor : e.operands()) {
-        if (factor.is_number()) {
-          soft = soft || std::abs(factor.value()) != 1.0;  // a sign is not a unit
+      const std::span<const Expr> factors = e.operands();
+      for (std::size_t i = 0; i < factors.size(); ++i) {
+        if (factors[i].is_number()) {
+          soft = soft || std::abs(factors[i].value()) != 1.0;  // a sign is not a unit
           continue;
         }
-        const Quantity q = infer(factor, lookup, error);
+        const Quantity& q = args[i];
         if (q.kind == Quantity::Kind::kUnknown) unknown = true;
         if (q.has_dimension()) {
           dimensional = true;
@@ -207,10 +210,9 @@ Quantity infer(const Expr& e, const QuantityLookup& lookup, std::string& error) 
       return soft ? Quantity::soft(d) : Quantity::known(d);
     }
     case Expr::Kind::kPow: {
-      const Expr& base = e.operands()[0];
       const Expr& exponent = e.operands()[1];
-      const Quantity b = infer(base, lookup, error);
-      const Quantity x = infer(exponent, lookup, error);
+      const Quantity& b = args[0];
+      const Quantity& x = args[1];
       if (x.is_known() && !x.dimension.dimensionless()) {
         note(error, "the exponent of '" + e.to_string() + "' has unit " +
                         x.dimension.to_string() + "; an exponent is a number");
@@ -228,8 +230,6 @@ Quantity infer(const Expr& e, const QuantityLookup& lookup, std::string& error) 
       return Quantity::unknown();
     }
     case Expr::Kind::kCall: {
-      std::vector<Quantity> args;
-      for (const Expr& a : e.operands()) args.push_back(infer(a, lookup, error));
       const Quantity& a = args[0];
       switch (e.function()) {
         case Function::kAbs: return a;
@@ -258,6 +258,33 @@ Quantity infer(const Expr& e, const QuantityLookup& lookup, std::string& error) 
     }
   }
   return Quantity::unknown();
+}
+
+// Post-order over an explicit stack: an expression as deep as the parser allows must not take a
+// call frame per level (sanitizer builds give each frame kilobytes).
+Quantity infer(const Expr& root, const QuantityLookup& lookup, std::string& error) {
+  struct Pending {
+    const Expr* expr;
+    std::size_t next = 0;  // the next operand to infer
+  };
+  std::vector<Pending> stack{{&root}};
+  std::vector<Quantity> values;  // of the operands inferred so far, innermost last
+  while (!stack.empty()) {
+    const Expr& e = *stack.back().expr;
+    const std::span<const Expr> operands = e.operands();
+    if (stack.back().next < operands.size()) {
+      const Expr* operand = &operands[stack.back().next++];
+      stack.push_back({operand});
+      continue;
+    }
+    const std::size_t n = operands.size();
+    const Quantity q =
+        node_quantity(e, std::span<const Quantity>(values).last(n), lookup, error);
+    values.erase(values.end() - static_cast<std::ptrdiff_t>(n), values.end());
+    values.push_back(q);
+    stack.pop_back();
+  }
+  return values.back();
 }
 
 }  // namespace
