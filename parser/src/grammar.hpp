@@ -133,8 +133,9 @@ struct setting_text : string_literal {};
 struct table_setting : seq<expect_name, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
 struct table_call : seq<keyword<TAO_PEGTL_STRING("table")>, sp, open_paren, sp, table_file,
                         star<sp, one<','>, sp, table_setting>, sp, must<close_paren>> {};
+// An expression or a table may carry a unit: `input F = table("f.csv") [kN]`.
 struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp,
-                            sor<road_call, table_call, expect_expression>> {};
+                            sor<road_call, table_call, expect_expression>, opt<sp, unit>> {};
 
 struct simulate_stmt
     : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};

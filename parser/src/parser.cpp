@@ -400,7 +400,7 @@ class Parser {
     std::optional<Dimension> unit;
   };
   std::vector<PendingRoadSetting> pending_road_;
-  void table_signal(const Node& call, const std::string& file, Signal& sig);
+  void table_signal(const Node& call, const std::string& file, Signal& sig, double to_si);
   std::shared_ptr<const CsvData> read_table_file(const std::string& path,
                                                  const SourceLocation& named_at, const Signal& sig);
   // Each CSV file is read once, however many inputs use it (nullptr: it had errors).
@@ -429,6 +429,8 @@ class Parser {
   void check_dimensions(Model& model);
   std::unordered_map<std::string, std::size_t> signal_index_;
   std::unordered_map<std::string, Quantity> signal_quantities_;
+  // Inputs whose unit scales them (`... [kN]`): the expression as written, for the check.
+  std::unordered_map<std::string, Expr> written_inputs_;
   static constexpr int kMaxQuantityDepth = 500;
   int quantity_depth_ = 0;
   struct DepthGuard {
@@ -1650,10 +1652,25 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     Signal sig;
     sig.name = c[0]->string();
     sig.location = at(*c[0]);
+    // A unit after the value: the scale converts a table's column or an expression to SI.
+    const Node* unit = c.size() > 2 ? c[2].get() : nullptr;
+    double scale = 1.0;
+    if (unit != nullptr) {
+      const auto [factor, dimension] = unit_value(*unit, true);
+      scale = factor;
+      sig.unit = dimension;
+    }
+    if (unit != nullptr && is<g::road_call>(*c[1])) {
+      error("input '" + sig.name +
+                "': an iso8608 road is a height in m and takes no unit; scale it in an "
+                "expression of another input",
+            at(*unit));
+      return;
+    }
     if (is<g::road_call>(*c[1])) {
       road_signal(*c[1], sig);
     } else if (is<g::table_call>(*c[1])) {
-      table_signal(*c[1], file, sig);
+      table_signal(*c[1], file, sig, scale);
     } else if (const Node* call = lone_call(*c[1]);
                call != nullptr &&
                (call->children[0]->string() == "delay" || call->children[0]->string() == "rate")) {
@@ -1664,6 +1681,13 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         error(delay ? "delay() takes a signal name and a delay: delay(front, wheelbase / speed)"
                     : "rate() takes one signal name: rate(front)",
               at(*call));
+        return;
+      }
+      if (unit != nullptr) {
+        error("input '" + sig.name + "': a " + (delay ? "delayed signal" : "rate") +
+                  " has the unit of its signal" + (delay ? "" : " per second") +
+                  "; write the unit where '" + first.name() + "' is defined",
+              at(*unit));
         return;
       }
       sig.kind = delay ? Signal::Kind::kDelay : Signal::Kind::kRate;
@@ -1682,6 +1706,10 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
       }
     } else {
       sig.expression = expression(*c[1]);
+      if (unit != nullptr) {
+        if (scale != 1.0) written_inputs_.emplace(sig.name, sig.expression);
+        if (scale != 1.0) sig.expression = sig.expression * scale;
+      }
     }
     signals_.push_back(std::move(sig));
     return;
@@ -1838,7 +1866,7 @@ std::shared_ptr<const CsvData> Parser::read_table_file(const std::string& path,
   return cached;
 }
 
-void Parser::table_signal(const Node& call, const std::string& file, Signal& sig) {
+void Parser::table_signal(const Node& call, const std::string& file, Signal& sig, double to_si) {
   static const std::vector<std::string> keys = {"column", "interpolation", "extrapolate"};
   sig.kind = Signal::Kind::kTable;
   const Node& file_node = *call.children[0];
@@ -1983,7 +2011,11 @@ void Parser::table_signal(const Node& call, const std::string& file, Signal& sig
     return;
   }
   try {
-    sig.table = std::make_shared<const TimeTable>(data->columns[0], data->columns[column],
+    std::vector<double> values = data->columns[column];
+    if (to_si != 1.0) {
+      for (double& v : values) v *= to_si;  // to SI, as the unit after the table says
+    }
+    sig.table = std::make_shared<const TimeTable>(data->columns[0], std::move(values),
                                                   interpolation, extrapolation);
   } catch (const Error& e) {
     error(e.what(), at(call));  // read_csv checked the rows: not expected
@@ -2721,9 +2753,13 @@ Quantity Parser::signal_quantity(const std::string& name) {
   const std::string what = "input '" + sig.name + "'";
   Quantity q = Quantity::unknown();
   switch (sig.kind) {
-    case Signal::Kind::kExpression:
-      q = value_quantity(sig.expression, std::nullopt, sig.location, what, lookup);
+    case Signal::Kind::kExpression: {
+      // Checked as written, before the unit's scale: `F0 * step(t) [kN]` is F0's unit.
+      const auto written = written_inputs_.find(sig.name);
+      q = value_quantity(written == written_inputs_.end() ? sig.expression : written->second,
+                         sig.unit, sig.location, what, lookup);
       break;
+    }
     case Signal::Kind::kRoad: q = Quantity::known(Dimension::of(0, 1, 0)); break;
     case Signal::Kind::kDelay: {
       q = signal_quantity(sig.source);
@@ -2740,7 +2776,9 @@ Quantity Parser::signal_quantity(const std::string& name) {
       q = signal_quantity(sig.source);
       if (q.has_dimension()) q.dimension = q.dimension / Dimension::of(0, 0, 1);
       break;
-    case Signal::Kind::kTable: break;  // a CSV column carries no unit
+    case Signal::Kind::kTable:  // a CSV column has the unit written after the table, if any
+      if (sig.unit) q = Quantity::known(*sig.unit);
+      break;
   }
   signals_inferring_.erase(name);
   signal_quantities_.emplace(name, q);

@@ -181,6 +181,41 @@ TEST_SUITE("tables") {
     CHECK(v == std::vector<double>{8.0, 40.0, 3.0, 56.0});
   }
 
+  TEST_CASE("a unit after a table or an expression converts it to SI and is the input's unit") {
+    const Folder folder("bondgraph_table_units");
+    folder.write("forces.csv", "time,front\n0,0\n1,2\n3,8\n");
+    folder.write("m.bg",
+                 "bondgraph 1\n"
+                 "input push = table(\"forces.csv\", column = \"front\") [kN]\n"
+                 "input kick = 3 * step(t - 1) [kN]\n"
+                 "input slope = rate(push)\n"
+                 "input lift = 5 * sin(t) [mm]\n"
+                 "input speed = rate(lift)\n"
+                 "param tau = 1 [s]\n"
+                 "Se A = push\nSe B = kick\nSe C = slope * tau\nSf D = speed\n"
+                 "1 v\nI mass = 2 [kg]\n0 w\nC k = 1 [m/N]\n"
+                 "bond A -> v\nbond B -> v\nbond C -> v\nbond v -> mass\nbond D -> w -> k\n"
+                 "simulate t_end = 3 [s]\n");
+    SourceManager sources;
+    const Model m = load_model(folder.path("m.bg"), sources);
+    const Dimension newton = Dimension::of(1, 1, -2);
+    CHECK(quantity_dimension(m, "push") == newton);
+    CHECK(quantity_dimension(m, "kick") == newton);
+    CHECK(quantity_dimension(m, "slope") == newton / Dimension::of(0, 0, 1));
+    CHECK(quantity_dimension(m, "lift") == Dimension::of(0, 1, 0));
+    CHECK(quantity_dimension(m, "speed") == Dimension::of(0, 1, -1));
+    // every bond's domain follows, the flow source's from rate(lift) in m/s
+    for (const auto& d : m.bond_domains) CHECK(d == Domain::kTranslation);
+    const EquationSystem s = test::derive(m.graph);
+    std::vector<double> v(4);
+    signal_inputs(m, s)(2.0, v);
+    // 5 kN at t = 2 (front is 5 there), 3 kN after t = 1, 3 kN/s of slope, 5 mm/s * cos(2)
+    CHECK(v[0] == doctest::Approx(5000.0));
+    CHECK(v[1] == doctest::Approx(3000.0));
+    CHECK(v[2] == doctest::Approx(3000.0));
+    CHECK(v[3] == doctest::Approx(5e-3 * std::cos(2.0)));
+  }
+
   TEST_CASE("a loop reads one file per iteration: {n} in the file's name and the column's") {
     const Folder folder("bondgraph_table_loop");
     folder.write("axle1.csv", "time,load1\n0,1\n10,1\n");

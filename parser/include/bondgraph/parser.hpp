@@ -66,6 +66,9 @@ struct Signal {
   double speed = 0.0;  ///< kRoad [m/s]
   std::shared_ptr<const TimeTable> table;  ///< kTable
   std::string table_file;                  ///< kTable: the file as the model names it
+  /// The unit written after an expression or a table (`[kN]`), as a dimension. The value is
+  /// converted to SI already: `expression` and `table` hold newtons.
+  std::optional<Dimension> unit;
   SourceLocation location;
 };
 
