@@ -212,7 +212,6 @@ struct SettingDecl {
 
 constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;  // a model larger than this is not a model
 constexpr std::size_t kMaxIncludeDepth = 64;
-constexpr int kMaxParameterDepth = 1000;  // parameters defined through parameters, this deep
 
 const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
 const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
@@ -475,7 +474,6 @@ class Parser {
   std::vector<InitDecl> inits_;
   std::vector<SettingDecl> settings_;
   int version_ = kFormatVersion;
-  int parameter_depth_ = 0;
 };
 
 void Parser::missing_format(const std::string& file, int line, std::string_view text) {
@@ -2180,35 +2178,60 @@ Expr Parser::operand(const Node& n) {
   return 0.0;
 }
 
-double Parser::parameter_value(ParamDecl& p) {
-  if (p.value) return *p.value;
-  if (p.evaluating) {
-    error("parameter '" + p.name + "' depends on itself", p.location);
-    p.value = 0.0;
-    return 0.0;
+double Parser::parameter_value(ParamDecl& root) {
+  if (root.value) return *root.value;
+  // Depth first over the parameters `root` is defined through, on an explicit stack: each is
+  // evaluated once every parameter it names has a value, so evaluation never recurses into
+  // another parameter and a chain of any length takes no call stack.
+  struct Pending {
+    ParamDecl* param;
+    std::vector<ParamDecl*> reads;  // the parameters its expression names
+    std::size_t next = 0;
+  };
+  std::vector<Pending> stack;
+  const auto push = [&](ParamDecl& p) {
+    p.evaluating = true;
+    Pending pending{&p, {}};
+    for (const std::string& name : p.expression.symbols()) {
+      if (const auto it = param_index_.find(name); it != param_index_.end())
+        pending.reads.push_back(&params_[it->second]);
+    }
+    stack.push_back(std::move(pending));
+  };
+  push(root);
+  try {
+    while (!stack.empty()) {
+      Pending& top = stack.back();
+      if (top.next < top.reads.size()) {
+        ParamDecl& read = *top.reads[top.next++];
+        if (read.value) continue;
+        if (read.evaluating) {
+          error("parameter '" + read.name + "' depends on itself", read.location);
+          read.value = 0.0;
+          continue;
+        }
+        push(read);
+        continue;
+      }
+      ParamDecl& p = *top.param;
+      p.value = p.expression.evaluate([&](const std::string& name) {
+        if (const auto it = param_index_.find(name); it != param_index_.end())
+          return params_[it->second].value.value_or(0.0);  // valued above
+        std::vector<std::string> names;
+        for (const ParamDecl& q : params_) names.push_back(q.name);
+        std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
+        if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
+        error(msg, p.location);
+        return 0.0;
+      }) * p.scale;
+      p.evaluating = false;
+      stack.pop_back();
+    }
+  } catch (...) {
+    for (const Pending& pending : stack) pending.param->evaluating = false;
+    throw;
   }
-  if (++parameter_depth_ > kMaxParameterDepth) {
-    error("parameter '" + p.name + "' is defined through more than 1000 levels of other parameters",
-          p.location);
-    p.value = 0.0;
-    --parameter_depth_;
-    return 0.0;
-  }
-  p.evaluating = true;
-  const double v = p.expression.evaluate([&](const std::string& name) {
-    if (const auto it = param_index_.find(name); it != param_index_.end())
-      return parameter_value(params_[it->second]);
-    std::vector<std::string> names;
-    for (const ParamDecl& q : params_) names.push_back(q.name);
-    std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
-    if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
-    error(msg, p.location);
-    return 0.0;
-  }) * p.scale;
-  p.evaluating = false;
-  p.value = v;
-  --parameter_depth_;
-  return v;
+  return *root.value;
 }
 
 Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph,

@@ -212,4 +212,23 @@ TEST_SUITE("loops") {
     CHECK(r.signals.size() == 100001);
     CHECK(quantity_dimension(r, "s100000")->to_string() == "m/s");
   }
+
+  TEST_CASE("a long chain of parameters is evaluated in either order without recursion") {
+    // p{n} = p{n+1} + 1 declared from the top down: evaluating p1 first meets the whole chain.
+    std::string text = "bondgraph 1\nfor n = 1 .. 100000\n  param p{n} = p{n+1} + 1 [N]\nend\n";
+    text += "param p100001 = 0.5 [N]\nSe F = p1\nI m = 1 [kg]\nbond F -> m\n";
+    const Model m = test::parse_and_derive(text).model;
+    CHECK(m.graph.parameter_value("p1") == 100000.5);  // exact in binary
+    CHECK(quantity_dimension(m, "p1")->to_string() == "N");
+    // A cycle through the chain is still one error, at the parameter met again.
+    const std::string cycle = "bondgraph 1\nparam a = c + 1\nparam b = a * 2\nparam c = b\n";
+    SourceManager sources;
+    try {
+      (void)parse_model(cycle + "Se F = a\nI m = 1\nbond F -> m\n", "m.bg", sources);
+      FAIL("a cycle of parameters must be refused");
+    } catch (const ModelError& e) {
+      CHECK(sources.render(e.diagnostics()) ==
+            "m.bg:2:7: error: parameter 'a' depends on itself\n  param a = c + 1\n        ^\n");
+    }
+  }
 }
