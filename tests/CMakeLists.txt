@@ -98,6 +98,10 @@ set_tests_properties(bgsim.equations_c_dae PROPERTIES PASS_REGULAR_EXPRESSION
 add_test(NAME bgsim.equations_c_dae_compiles
   COMMAND sh -c "rm -rf dae-c && mkdir dae-c && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg' --format c -o dae-c/loop.c && test -s dae-c/loop.h && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c dae-c/loop.c -o dae-c/loop.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.equations_text_dae
+  COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg)
+set_tests_properties(bgsim.equations_text_dae PROPERTIES PASS_REGULAR_EXPRESSION
+  "dp_coil/dt = .*algebraic equations:\n  f_b4: 0 = f_b4 - sign\\(E - R1\\*\\(f_b4 \\+ p_coil/L\\)\\)")
 add_test(NAME bgsim.equations_octave_dae
   COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --format octave)
 set_tests_properties(bgsim.equations_octave_dae PROPERTIES PASS_REGULAR_EXPRESSION

@@ -113,18 +113,19 @@ TEST_CASE("Dimensions: inference over expressions, known, soft, plain and unknow
 }
 
 TEST_CASE("Dimensions: inference walks a deep expression without a call frame per level") {
-  // 3000 levels of abs(... + x): far deeper than the parser's nesting limit of 200, and deeper
-  // than a recursive walk survives in a sanitizer build's frames.
+  // 1000 levels of abs(... + x): five times the parser's nesting limit of 200, deeper than a
+  // recursive walk survived in a Debug + ASan build's 8 MiB stack. (Not far deeper: destroying
+  // the expression recurses.)
   const Expr x = Expr::symbol("x");
   const QuantityLookup q = table({{"x", Quantity::known(kM)}});
   Expr deep = sin(x);  // the error is at the bottom, reported once
-  for (int level = 0; level < 3000; ++level) deep = abs(deep + x);
+  for (int level = 0; level < 1000; ++level) deep = abs(deep + x);
   std::string error;
   const Quantity got = infer(deep, q, &error);
   CHECK(got.dimension == kM);
   CHECK(error == "'sin(x)' takes sin of a quantity in m; its argument must be a pure number");
   deep = x;
-  for (int level = 0; level < 3000; ++level) deep = sqrt(deep * deep);
+  for (int level = 0; level < 1000; ++level) deep = sqrt(deep * deep);
   CHECK(infer(deep, q).dimension == kM);
 }
 

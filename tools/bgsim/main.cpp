@@ -103,6 +103,9 @@ std::string equations_text(const bondgraph::EquationSystem& s) {
         s.has_explicit_form() ? s.explicit_outputs()[k] : s.output_values()[k];
     out += "  " + s.outputs()[k].name + " = " + y.to_string() + "\n";
   }
+  if (s.is_dae()) out += "algebraic equations:\n";
+  for (const bondgraph::AlgebraicVariable& z : s.algebraic())
+    out += "  " + z.name + ": 0 = " + z.residual.to_string() + "\n";
   for (const auto& e : s.eliminated_storage()) out += "note: " + e.message + "\n";
   for (const auto& l : s.solved_loops()) out += "note: " + l.message + "\n";
   return out;
