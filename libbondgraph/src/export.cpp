@@ -1,6 +1,8 @@
 #include "bondgraph/export.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <cstdio>
 #include <functional>
 #include <map>
@@ -11,6 +13,34 @@
 
 namespace bondgraph {
 
+namespace {
+
+// Words an exported name must not be: keywords of C (to C23) and C++ (a C++ program includes the
+// header), macros of the headers the C includes, and keywords of Octave/MATLAB. Sorted.
+constexpr std::string_view kReservedWords[] = {
+    "EOF", "HUGE_VAL", "INFINITY", "NAN", "NULL", "_Alignas", "_Alignof", "_Atomic", "_BitInt",
+    "_Bool", "_Complex", "_Decimal128", "_Decimal32", "_Decimal64", "_Generic", "_Imaginary",
+    "_Noreturn", "_Pragma", "_Static_assert", "_Thread_local", "__FILE__", "__LINE__",
+    "alignas", "alignof", "and", "and_eq", "asm", "auto", "bitand", "bitor", "bool", "break",
+    "case", "catch", "char", "char16_t", "char32_t", "char8_t", "class", "classdef", "co_await",
+    "co_return", "co_yield", "compl", "concept", "const", "const_cast", "consteval", "constexpr",
+    "constinit", "continue", "decltype", "default", "delete", "do", "double", "dynamic_cast",
+    "else", "elseif", "end", "end_try_catch", "end_unwind_protect", "endclassdef",
+    "endenumeration", "endevents", "endfor", "endfunction", "endif", "endmethods", "endparfor",
+    "endproperties", "endswitch", "endwhile", "enum", "enumeration", "errno", "events",
+    "explicit", "export", "extern", "false", "float", "for", "friend", "function", "global",
+    "goto", "if", "inline", "int", "long", "methods", "mutable", "namespace", "new", "noexcept",
+    "not", "not_eq", "nullptr", "offsetof", "operator", "or", "or_eq", "otherwise", "parfor",
+    "persistent", "private", "properties", "protected", "public", "register",
+    "reinterpret_cast", "requires", "restrict", "return", "short", "signed", "sizeof", "static",
+    "static_assert", "static_cast", "struct", "switch", "template", "this", "thread_local",
+    "throw", "true", "try", "typedef", "typeid", "typename", "typeof", "typeof_unqual", "union",
+    "unsigned", "until", "unwind_protect", "unwind_protect_cleanup", "using", "virtual", "void",
+    "volatile", "wchar_t", "while", "xor", "xor_eq"};
+static_assert(std::is_sorted(std::begin(kReservedWords), std::end(kReservedWords)));
+
+}  // namespace
+
 std::string c_identifier(std::string_view name) {
   std::string out;
   out.reserve(name.size() + 1);
@@ -20,6 +50,7 @@ std::string c_identifier(std::string_view name) {
     out += ok ? c : '_';
   }
   if (out.empty() || (out[0] >= '0' && out[0] <= '9')) out.insert(out.begin(), '_');
+  if (std::binary_search(std::begin(kReservedWords), std::end(kReservedWords), out)) out += '_';
   return out;
 }
 

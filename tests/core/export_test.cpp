@@ -320,6 +320,12 @@ TEST_CASE("Export: C identifiers") {
   CHECK(c_identifier("1a") == "_1a");
   CHECK(c_identifier("p_m") == "p_m");
   CHECK(c_identifier("") == "_");
+  // keywords of C, C++ and Octave, and macros of the headers, are kept out
+  CHECK(c_identifier("long") == "long_");
+  CHECK(c_identifier("class") == "class_");
+  CHECK(c_identifier("end") == "end_");
+  CHECK(c_identifier("NAN") == "NAN_");
+  CHECK(c_identifier("longer") == "longer");
 }
 
 TEST_CASE("Export: LaTeX of the series RLC") {
@@ -386,6 +392,17 @@ TEST_CASE("Export: the C pair compiles with cc -std=c99 -Wall -Werror and matche
         .add_bond("F", "v").add_bond("v", "m1").add_bond("v", "m2").add_bond("v", "s")
         .add_bond("s", "k").add_bond("ground", "s");
     check_c_export(derive(g.build()), "inertias");
+  }
+  SUBCASE("parameters named like C and C++ keywords") {
+    BondGraphBuilder g;
+    g.add_parameter("long", 2.0).add_parameter("double", 3.0).add_parameter("class", 40.0);
+    g.add_element("F", K::kSe, sym("class")).add_junction("v", K::kOne)
+        .add_storage_or_r("mass", K::kI, ConstitutiveLaw::linear(sym("long") * sym("double")))
+        .add_storage_or_r("damper", K::kR, lin("double"))
+        .add_bond("F", "v").add_bond("v", "mass").add_bond("v", "damper");
+    const EquationSystem s = derive(g.build());
+    CHECK(export_c(s, "model").header.find("double long_;") != std::string::npos);
+    check_c_export(s, "keywords");
   }
   SUBCASE("a large model on the program path") {
     DerivationOptions o;

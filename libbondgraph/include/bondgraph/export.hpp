@@ -14,7 +14,9 @@
 namespace bondgraph {
 
 /// A valid C (and Octave) identifier for `name`: characters outside [A-Za-z0-9_] become '_',
-/// and a leading digit gets a leading '_'. "front.spring" → "front_spring", "1a" → "_1a".
+/// a leading digit gets a leading '_', and a keyword of C, C++ or Octave (or a macro of the
+/// headers the C includes) gets a trailing '_'. "front.spring" → "front_spring", "1a" → "_1a",
+/// "long" → "long_", "end" → "end_".
 [[nodiscard]] std::string c_identifier(std::string_view name);
 
 /// JSON with the schema of docs/equations-json.md.
