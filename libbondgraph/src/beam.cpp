@@ -14,15 +14,17 @@ namespace bondgraph {
 BeamTheory parse_beam_theory(std::string_view name) {
   if (name == "euler-bernoulli") return BeamTheory::kEulerBernoulli;
   if (name == "rayleigh") return BeamTheory::kRayleigh;
-  throw Error("error: beam theory '" + std::string(name) + "' is unknown; use 'euler-bernoulli' or 'rayleigh'");
+  throw Error("error: beam theory '" + std::string(name) +
+              "' is unknown; use 'euler-bernoulli' or 'rayleigh'");
 }
 
 ShapeNormalization parse_shape_normalization(std::string_view name) {
   if (name == "length") return ShapeNormalization::kLength;
   if (name == "mass") return ShapeNormalization::kUnitMass;
   if (name == "end") return ShapeNormalization::kUnitEnd;
-  throw Error("error: mode-shape normalisation '" + std::string(name) +
-              "' is unknown; use 'length' (∫W² dx = L), 'mass' (modal mass 1 kg) or 'end' (W(0) = 1)");
+  throw Error(
+      "error: mode-shape normalisation '" + std::string(name) +
+      "' is unknown; use 'length' (∫W² dx = L), 'mass' (modal mass 1 kg) or 'end' (W(0) = 1)");
 }
 
 const char* to_string(BeamTheory t) {
@@ -38,7 +40,9 @@ const char* to_string(ShapeNormalization n) {
   return "length";
 }
 
-double FlexibleMode::frequency_hz() const { return omega / (2.0 * std::numbers::pi); }
+double FlexibleMode::frequency_hz() const {
+  return omega / (2.0 * std::numbers::pi);
+}
 
 double free_free_root(int n) {
   if (n < 1) throw Error("error: free-free mode numbers start at 1, got " + std::to_string(n));
@@ -59,7 +63,8 @@ namespace {
 
 // Composite Gauss–Legendre nodes and weights on [0, L]: exact far beyond the polynomial degree
 // the shapes need (a 20-point rule per panel, enough panels for the highest wavenumber).
-void quadrature(double length, int panels, std::vector<double>& nodes, std::vector<double>& weights) {
+void quadrature(double length, int panels, std::vector<double>& nodes,
+                std::vector<double>& weights) {
   using Rule = boost::math::quadrature::gauss<double, 20>;
   const auto& abscissa = Rule::abscissa();  // non-negative half of the symmetric rule
   const auto& weight = Rule::weights();
@@ -123,8 +128,11 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
   if (!(beam.length > 0.0) || !(beam.mass > 0.0) || !(beam.EI > 0.0)) {
     throw Error("error: beam length, mass and EI must be positive");
   }
-  if (!(beam.radius_of_gyration >= 0.0)) throw Error("error: beam radius of gyration must be zero or positive");
-  if (count < 0 || count > 100) throw Error("error: the number of flexible modes must be 0 to 100, got " + std::to_string(count));
+  if (!(beam.radius_of_gyration >= 0.0))
+    throw Error("error: beam radius of gyration must be zero or positive");
+  if (count < 0 || count > 100)
+    throw Error("error: the number of flexible modes must be 0 to 100, got " +
+                std::to_string(count));
   const bool rayleigh = beam.theory == BeamTheory::kRayleigh && beam.radius_of_gyration > 0.0;
   const int basis = rayleigh ? count + kExtraRitzShapes : count;
   for (int m = 1; m <= basis; ++m) beta_.push_back(free_free_root(m) / beam.length);
@@ -138,7 +146,8 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
     coefficients_ = Eigen::MatrixXd::Identity(size, size).rightCols(count);
     for (int m = 1; m <= count; ++m) {
       mass(m + 1, m + 1) = m_per_length * beam.length;
-      stiffness(m + 1, m + 1) = beam.EI * std::pow(beta_[static_cast<std::size_t>(m - 1)], 4) * beam.length;
+      stiffness(m + 1, m + 1) =
+          beam.EI * std::pow(beta_[static_cast<std::size_t>(m - 1)], 4) * beam.length;
     }
   } else {
     std::vector<double> nodes, weights;
@@ -157,12 +166,14 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
         slope(m + 1) = eb_shape(m, x, 1);
         curvature(m + 1) = eb_shape(m, x, 2);
       }
-      mass.noalias() += weights[q] * m_per_length * (value * value.transpose() + r2 * slope * slope.transpose());
+      mass.noalias() +=
+          weights[q] * m_per_length * (value * value.transpose() + r2 * slope * slope.transpose());
       stiffness.noalias() += weights[q] * beam.EI * curvature * curvature.transpose();
     }
     // Ritz: K c = ω² M c over the basis; the two smallest eigenvalues are the rigid modes.
     const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> solver(stiffness, mass);
-    if (solver.info() != Eigen::Success) throw Error("error: the Rayleigh-Ritz eigenproblem did not converge");
+    if (solver.info() != Eigen::Success)
+      throw Error("error: the Rayleigh-Ritz eigenproblem did not converge");
     coefficients_ = solver.eigenvectors().middleCols(2, count);
   }
   for (int n = 1; n <= count; ++n) {
@@ -172,7 +183,8 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
     switch (normalization) {
       case ShapeNormalization::kLength: {
         // ∫Φ² dx over the basis: the E–B shapes are orthonormal to L, the rigid shapes to them.
-        const double rigid = c(0) * c(0) * beam.length + c(1) * c(1) * std::pow(beam.length, 3) / 12.0;
+        const double rigid =
+            c(0) * c(0) * beam.length + c(1) * c(1) * std::pow(beam.length, 3) / 12.0;
         const double flexible = c.tail(c.size() - 2).squaredNorm() * beam.length;
         scale = std::sqrt(beam.length / (rigid + flexible));
         break;
@@ -190,7 +202,11 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
   }
 }
 
-double FreeFreeBeam::shape(int n, double x) const { return combined(n, x, 0); }
-double FreeFreeBeam::slope(int n, double x) const { return combined(n, x, 1); }
+double FreeFreeBeam::shape(int n, double x) const {
+  return combined(n, x, 0);
+}
+double FreeFreeBeam::slope(int n, double x) const {
+  return combined(n, x, 1);
+}
 
 }  // namespace bondgraph

@@ -214,11 +214,11 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
   bool ok = true;
   for (const std::string& s : e.symbols()) {
     if (s == port_var || values.count(s) != 0) continue;
-    report.error(with_suggestion("element '" + element.name + "' (" +
-                                     std::string(kind_name(element.kind)) +
-                                     "): unknown parameter '" + s + "'",
-                                 s, parameter_names),
-                 element.location);
+    report.error(
+        with_suggestion("element '" + element.name + "' (" + std::string(kind_name(element.kind)) +
+                            "): unknown parameter '" + s + "'",
+                        s, parameter_names),
+        element.location);
     ok = false;
   }
   if (!ok || !port_var.empty()) return std::nullopt;
@@ -385,7 +385,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     auto& use = port_use[u.element];
     Port chosen = u.is_head ? Port::kP1 : Port::kP2;
     const Port alternative = chosen == Port::kP1 ? Port::kP2 : Port::kP1;
-    if (use[static_cast<std::size_t>(chosen)] != 0 && use[static_cast<std::size_t>(alternative)] == 0) {
+    if (use[static_cast<std::size_t>(chosen)] != 0 &&
+        use[static_cast<std::size_t>(alternative)] == 0) {
       chosen = alternative;
     }
     --use[0];
@@ -436,9 +437,10 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                    e.location);
     } else if (is_two_port(e.kind)) {
       if (n != 2) {
-        report.error(who + " has " + (n == 0 ? std::string("no bond") : std::to_string(n) +
-                                      (n == 1 ? " bond (" : " bonds (") +
-                                      list_bonds(mine(), g.bonds_) + ")") +
+        report.error(who + " has " +
+                         (n == 0 ? std::string("no bond")
+                                 : std::to_string(n) + (n == 1 ? " bond (" : " bonds (") +
+                                       list_bonds(mine(), g.bonds_) + ")") +
                          "; " + kind_phrase(e.kind) + " takes exactly two, one on p1 and one on p2",
                      e.location);
       } else {
@@ -467,14 +469,16 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       const ConstitutiveLaw& law = e.law;
       const std::string_view var = port_variable(e.kind, law.form);
       if (law.form == ConstitutiveLaw::Form::kEffortOf && e.kind == ElementKind::kI) {
-        report.error(who + ": a nonlinear I law gives the flow as a function of the momentum "
-                           "(f = phi(p))",
+        report.error(who +
+                         ": a nonlinear I law gives the flow as a function of the momentum "
+                         "(f = phi(p))",
                      e.location);
         continue;
       }
       if (law.form == ConstitutiveLaw::Form::kFlowOf && e.kind == ElementKind::kC) {
-        report.error(who + ": a nonlinear C law gives the effort as a function of the "
-                           "displacement (e = phi(q))",
+        report.error(who +
+                         ": a nonlinear C law gives the effort as a function of the "
+                         "displacement (e = phi(q))",
                      e.location);
         continue;
       }
@@ -486,8 +490,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       if (!std::isfinite(*v)) {
         report.error(who + ": " + what + " must be finite, got " + format_number(*v), e.location);
       } else if (is_storage(e.kind) && *v <= 0.0) {
-        report.error(who + ": " + what + " must be positive, got " + format_number(*v),
-                     e.location);
+        report.error(who + ": " + what + " must be positive, got " + format_number(*v), e.location);
       } else if (e.kind == ElementKind::kR && *v < 0.0) {
         report.warning(who + ": negative resistance " + format_number(*v) +
                            " generates power instead of dissipating it",

@@ -22,7 +22,9 @@ namespace {
 // Choices made in later phases are the arbitrary ones that make algebraic loops.
 enum class Phase : std::uint8_t { kUnassigned, kFixed, kPreferred, kStorage, kLoop };
 
-std::string junction_word(ElementKind k) { return k == ElementKind::kZero ? "0-junction" : "1-junction"; }
+std::string junction_word(ElementKind k) {
+  return k == ElementKind::kZero ? "0-junction" : "1-junction";
+}
 
 // Where a conflict is reported, in words: "0-junction 'J'", "TF 'lever'", "Se 'S'".
 std::string place(const BondGraph& g, ElementId e) {
@@ -67,7 +69,8 @@ class Assigner {
     apply_hints(HintStrength::kPreferred, CauseKind::kPreferredHint, Phase::kPreferred);
     // 3. Integral causality on each remaining storage element.
     for (ElementId e = 0; e < elements.size(); ++e) {
-      if (!is_storage(elements[e].kind) || elements[e].hint.strength == HintStrength::kIndifferent) {
+      if (!is_storage(elements[e].kind) ||
+          elements[e].hint.strength == HintStrength::kIndifferent) {
         continue;
       }
       const BondId b = g_.bonds_of(e)[0];
@@ -106,7 +109,8 @@ class Assigner {
   ElementId resistor_setter(BondId b, ElementId e) const {
     const Element& el = g_.element(e);
     if (el.hint.active()) return el.hint.sets_effort ? e : other(b, e);
-    // A law written as f = φ(e) is explicit in conductance causality; everything else in resistance.
+    // A law written as f = φ(e) is explicit in conductance causality; everything else in
+    // resistance.
     return el.law.form == ConstitutiveLaw::Form::kFlowOf ? other(b, e) : e;
   }
 
@@ -146,7 +150,8 @@ class Assigner {
       last_assigned_[e] = b;
       const ElementKind k = g_.element(e).kind;
       if (setter == e) ++effort_out_[e];
-      const bool strong = (k == ElementKind::kZero && setter != e) || (k == ElementKind::kOne && setter == e);
+      const bool strong =
+          (k == ElementKind::kZero && setter != e) || (k == ElementKind::kOne && setter == e);
       if (strong) {
         if (++strong_[e] == 1) {
           first_strong_[e] = b;
@@ -178,7 +183,8 @@ class Assigner {
       } else if (strong_[e] == 1 && unassigned_[e] > 0) {
         const BondCause cause{CauseKind::kPropagated, e, first_strong_[e]};
         for (BondId b : g_.bonds_of(e)) {
-          if (setter_[b] == kInvalidId) assign(b, zero ? e : other(b, e), cause, phase_[first_strong_[e]]);
+          if (setter_[b] == kInvalidId)
+            assign(b, zero ? e : other(b, e), cause, phase_[first_strong_[e]]);
         }
       } else if (strong_[e] == 0 && unassigned_[e] == 1) {
         const BondId b = open_xor_[e];
@@ -208,7 +214,8 @@ class Assigner {
       const bool wants_effort_out = is_effort_source(k);
       if ((setter_[b] == e) != wants_effort_out) {
         conflicted_[e] = true;
-        conflict_against(b, wants_effort_out ? e : other(b, e), {CauseKind::kSource, e, kInvalidId});
+        conflict_against(b, wants_effort_out ? e : other(b, e),
+                         {CauseKind::kSource, e, kInvalidId});
       }
     }
   }
@@ -245,7 +252,8 @@ class Assigner {
              "derivative causality";
     }
     if (all([](const Element& e) { return is_effort_source(e.kind); })) {
-      return "two effort sources cannot both impose the effort: remove one, or put a resistance (R) "
+      return "two effort sources cannot both impose the effort: remove one, or put a resistance "
+             "(R) "
              "or an inertia (I) between them";
     }
     if (all([](const Element& e) { return is_source(e.kind) && !is_effort_source(e.kind); })) {
@@ -257,9 +265,11 @@ class Assigner {
              "storage or R element between them";
     }
     if (std::any_of(origins.begin(), origins.end(), [](ElementId o) { return o == kInvalidId; })) {
-      return "a fixed hint on a bond contradicts the rest of the graph: make it preferred or drop it";
+      return "a fixed hint on a bond contradicts the rest of the graph: make it preferred or drop "
+             "it";
     }
-    return "check the hints and sources that meet here; a storage or R element between them usually "
+    return "check the hints and sources that meet here; a storage or R element between them "
+           "usually "
            "resolves it";
   }
 
@@ -340,16 +350,16 @@ class Assigner {
         c.rule = "a " + junction_word(el.kind) + " takes its " + var + " from exactly one bond";
         // Would the demanded causality make `b` a second strong bond, or leave none?
         const bool demand_strong = zero ? wanted_setter != at : wanted_setter == at;
-        c.message = demand_strong ? here + "both " + describe_origin(got.from) + " and " + demander +
-                                        " impose " + var + bonds
-                                  : here + "no bond sets its " + var + " (" +
-                                        describe_origin(got.from) + " and " + demander +
-                                        " both take it from the junction)" + bonds;
+        c.message = demand_strong
+                        ? here + "both " + describe_origin(got.from) + " and " + demander +
+                              " impose " + var + bonds
+                        : here + "no bond sets its " + var + " (" + describe_origin(got.from) +
+                              " and " + demander + " both take it from the junction)" + bonds;
       } else {
-        c.rule = is_transformer(el.kind)
-                     ? "a " + std::string(kind_name(el.kind)) + " takes effort in on exactly one port"
-                     : "a " + std::string(kind_name(el.kind)) +
-                           " takes effort in on both ports or on neither";
+        c.rule = is_transformer(el.kind) ? "a " + std::string(kind_name(el.kind)) +
+                                               " takes effort in on exactly one port"
+                                         : "a " + std::string(kind_name(el.kind)) +
+                                               " takes effort in on both ports or on neither";
         const ElementId first = c.origins[0];
         const bool same_sources = first != kInvalidId && demand.via != kInvalidId &&
                                   is_source(g_.element(first).kind) &&
@@ -412,13 +422,16 @@ class Assigner {
       d.origin = cause_[d.chain.front()].via;
       std::string via;
       for (BondId c : d.chain) {
-        if (cause_[c].kind == CauseKind::kPropagated) via += (via.empty() ? "" : ", ") + place(g_, cause_[c].via);
+        if (cause_[c].kind == CauseKind::kPropagated)
+          via += (via.empty() ? "" : ", ") + place(g_, cause_[c].via);
       }
       const bool inertia = el.kind == ElementKind::kI;
-      d.message = "storage " + g_.describe_element(e) + " is in derivative causality: its " +
-                  (inertia ? "flow" : "effort") + " is set by " +
-                  (d.origin == kInvalidId ? std::string("a bond hint") : g_.describe_element(d.origin)) +
-                  (via.empty() ? std::string() : " through " + via) + " (bonds " + chain_text(d.chain) + ")";
+      d.message =
+          "storage " + g_.describe_element(e) + " is in derivative causality: its " +
+          (inertia ? "flow" : "effort") + " is set by " +
+          (d.origin == kInvalidId ? std::string("a bond hint") : g_.describe_element(d.origin)) +
+          (via.empty() ? std::string() : " through " + via) + " (bonds " + chain_text(d.chain) +
+          ")";
       r.derivative_storage.push_back(std::move(d));
     }
 
@@ -449,12 +462,16 @@ class Assigner {
     }
     for (AlgebraicLoop& loop : r.algebraic_loops) {
       std::sort(loop.resistors.begin(), loop.resistors.end());
-      loop.resistors.erase(std::unique(loop.resistors.begin(), loop.resistors.end()), loop.resistors.end());
+      loop.resistors.erase(std::unique(loop.resistors.begin(), loop.resistors.end()),
+                           loop.resistors.end());
       std::string names;
-      for (ElementId e : loop.resistors) names += (names.empty() ? "" : ", ") + g_.describe_element(e);
-      loop.message = loop.resistors.empty()
-                         ? "junction structure with undetermined causality (bonds " + chain_text(loop.bonds) + ")"
-                         : "algebraic loop through " + names + " (bonds " + chain_text(loop.bonds) + ")";
+      for (ElementId e : loop.resistors)
+        names += (names.empty() ? "" : ", ") + g_.describe_element(e);
+      loop.message =
+          loop.resistors.empty()
+              ? "junction structure with undetermined causality (bonds " + chain_text(loop.bonds) +
+                    ")"
+              : "algebraic loop through " + names + " (bonds " + chain_text(loop.bonds) + ")";
     }
 
     r.conflicts = std::move(conflicts_);
@@ -490,7 +507,9 @@ class Assigner {
 
 }  // namespace
 
-CausalityResult assign_causality(const BondGraph& graph) { return Assigner(graph).run(); }
+CausalityResult assign_causality(const BondGraph& graph) {
+  return Assigner(graph).run();
+}
 
 std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) const {
   std::vector<Diagnostic> out;
@@ -499,8 +518,10 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
     d.notes.push_back({Severity::kNote, c.rule, {}, {}});
     for (ElementId o : c.origins) {
       if (o == kInvalidId) continue;
-      d.notes.push_back({Severity::kNote, graph.describe_element(o) + " is declared here",
-                         graph.element(o).location, {}});
+      d.notes.push_back({Severity::kNote,
+                         graph.describe_element(o) + " is declared here",
+                         graph.element(o).location,
+                         {}});
     }
     d.notes.push_back({Severity::kNote, "help: " + c.suggestion, {}, {}});
     out.push_back(std::move(d));
@@ -509,7 +530,8 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
     out.push_back({Severity::kWarning, s.message, graph.element(s.element).location, {}});
   }
   for (const AlgebraicLoop& l : algebraic_loops) {
-    SourceLocation where = l.resistors.empty() ? SourceLocation{} : graph.element(l.resistors.front()).location;
+    SourceLocation where =
+        l.resistors.empty() ? SourceLocation{} : graph.element(l.resistors.front()).location;
     out.push_back({Severity::kWarning, l.message, where, {}});
   }
   return out;
@@ -539,10 +561,12 @@ std::string format_causality(const BondGraph& graph, const CausalityResult& resu
   out += "causality: " + std::string(to_string(result.classification)) + "; " +
          std::to_string(result.num_states()) + " state(s) from " + std::to_string(storage) +
          " storage element(s)\n";
-  for (const DerivativeStorage& d : result.derivative_storage) out += "  derivative: " + d.message + "\n";
+  for (const DerivativeStorage& d : result.derivative_storage)
+    out += "  derivative: " + d.message + "\n";
   for (const AlgebraicLoop& l : result.algebraic_loops) out += "  loop: " + l.message + "\n";
   for (const CausalityConflict& c : result.conflicts) {
-    out += "  conflict: " + c.message + "\n    rule: " + c.rule + "\n    help: " + c.suggestion + "\n";
+    out +=
+        "  conflict: " + c.message + "\n    rule: " + c.rule + "\n    help: " + c.suggestion + "\n";
   }
   return out;
 }

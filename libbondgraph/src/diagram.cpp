@@ -25,8 +25,10 @@ std::string quoted(const std::string& s) {
 std::string to_dot(const BondGraph& g, const CausalityResult* causality) {
   std::set<BondId> conflicting, forcing;
   if (causality != nullptr) {
-    for (const CausalityConflict& c : causality->conflicts) conflicting.insert(c.bonds.begin(), c.bonds.end());
-    for (const DerivativeStorage& d : causality->derivative_storage) forcing.insert(d.chain.begin(), d.chain.end());
+    for (const CausalityConflict& c : causality->conflicts)
+      conflicting.insert(c.bonds.begin(), c.bonds.end());
+    for (const DerivativeStorage& d : causality->derivative_storage)
+      forcing.insert(d.chain.begin(), d.chain.end());
   }
   std::string out = "digraph bondgraph {\n";
   out += "  graph [rankdir=LR, nodesep=0.4, ranksep=0.5, fontname=\"Helvetica\"];\n";
@@ -37,7 +39,8 @@ std::string to_dot(const BondGraph& g, const CausalityResult* causality) {
     const std::string kind(kind_name(el.kind));
     // Junctions show their symbol, with the name beneath; other elements "KIND:name", as usual.
     const std::string label = is_junction(el.kind) ? kind + "\n" + el.name : kind + ":" + el.name;
-    out += "  n" + std::to_string(e) + " [label=" + quoted(label) + ", tooltip=" + quoted(el.name) + "];\n";
+    out += "  n" + std::to_string(e) + " [label=" + quoted(label) + ", tooltip=" + quoted(el.name) +
+           "];\n";
   }
   for (BondId b = 0; b < g.num_bonds(); ++b) {
     const Bond& bond = g.bond(b);
@@ -50,13 +53,15 @@ std::string to_dot(const BondGraph& g, const CausalityResult* causality) {
         tail = "tee";
       }
     }
-    std::string attributes = "dir=both, arrowhead=" + head + ", arrowtail=" + tail + ", label=" + quoted(bond.name);
+    std::string attributes =
+        "dir=both, arrowhead=" + head + ", arrowtail=" + tail + ", label=" + quoted(bond.name);
     if (conflicting.count(b) != 0) {
       attributes += ", color=red, fontcolor=red, penwidth=2";
     } else if (forcing.count(b) != 0) {
       attributes += ", color=darkorange";
     }
-    out += "  n" + std::to_string(bond.tail) + " -> n" + std::to_string(bond.head) + " [" + attributes + "];\n";
+    out += "  n" + std::to_string(bond.tail) + " -> n" + std::to_string(bond.head) + " [" +
+           attributes + "];\n";
   }
   out += "}\n";
   return out;

@@ -33,14 +33,16 @@ bool Dimension::dimensionless() const {
 Dimension Dimension::operator*(const Dimension& other) const {
   Dimension d;
   for (std::size_t i = 0; i < kBases; ++i)
-    d.twice_[i] = static_cast<std::int16_t>(std::clamp(twice_[i] + other.twice_[i], -kLimit, kLimit));
+    d.twice_[i] =
+        static_cast<std::int16_t>(std::clamp(twice_[i] + other.twice_[i], -kLimit, kLimit));
   return d;
 }
 
 Dimension Dimension::operator/(const Dimension& other) const {
   Dimension d;
   for (std::size_t i = 0; i < kBases; ++i)
-    d.twice_[i] = static_cast<std::int16_t>(std::clamp(twice_[i] - other.twice_[i], -kLimit, kLimit));
+    d.twice_[i] =
+        static_cast<std::int16_t>(std::clamp(twice_[i] - other.twice_[i], -kLimit, kLimit));
   return d;
 }
 
@@ -174,8 +176,8 @@ Quantity combine(std::span<const Quantity> terms, const Expr& e, std::string& er
 }
 
 // The quantity of `e` from those of its operands, `args` (one per operand, in order).
-Quantity node_quantity(const Expr& e, std::span<const Quantity> args,
-                       const QuantityLookup& lookup, std::string& error) {
+Quantity node_quantity(const Expr& e, std::span<const Quantity> args, const QuantityLookup& lookup,
+                       std::string& error) {
   switch (e.kind()) {
     case Expr::Kind::kNumber: return Quantity::number();
     case Expr::Kind::kSymbol: {
@@ -214,8 +216,8 @@ Quantity node_quantity(const Expr& e, std::span<const Quantity> args,
       const Quantity& b = args[0];
       const Quantity& x = args[1];
       if (x.is_known() && !x.dimension.dimensionless()) {
-        note(error, "the exponent of '" + e.to_string() + "' has unit " +
-                        x.dimension.to_string() + "; an exponent is a number");
+        note(error, "the exponent of '" + e.to_string() + "' has unit " + x.dimension.to_string() +
+                        "; an exponent is a number");
       }
       if (!b.has_dimension() || b.dimension.dimensionless()) return b;
       const std::optional<Dimension> d =
@@ -249,9 +251,9 @@ Quantity node_quantity(const Expr& e, std::span<const Quantity> args,
         case Function::kAtan2: (void)combine(args, e, error); return Quantity::number();
         default:  // sin, cos, exp, log, ...: of a pure number
           if (a.is_known() && !a.dimension.dimensionless()) {
-            note(error, "'" + e.to_string() + "' takes " + std::string(function_name(e.function())) +
-                            " of a quantity in " + a.dimension.to_string() +
-                            "; its argument must be a pure number");
+            note(error, "'" + e.to_string() + "' takes " +
+                            std::string(function_name(e.function())) + " of a quantity in " +
+                            a.dimension.to_string() + "; its argument must be a pure number");
           }
           return Quantity::number();
       }
@@ -278,8 +280,7 @@ Quantity infer(const Expr& root, const QuantityLookup& lookup, std::string& erro
       continue;
     }
     const std::size_t n = operands.size();
-    const Quantity q =
-        node_quantity(e, std::span<const Quantity>(values).last(n), lookup, error);
+    const Quantity q = node_quantity(e, std::span<const Quantity>(values).last(n), lookup, error);
     values.erase(values.end() - static_cast<std::ptrdiff_t>(n), values.end());
     values.push_back(q);
     stack.pop_back();
@@ -307,7 +308,9 @@ std::span<const DomainInfo> domains() {
   return table;
 }
 
-const DomainInfo& domain_info(Domain domain) { return domains()[static_cast<std::size_t>(domain)]; }
+const DomainInfo& domain_info(Domain domain) {
+  return domains()[static_cast<std::size_t>(domain)];
+}
 
 namespace {
 
@@ -414,7 +417,7 @@ Verdict one_port_verdict(const Element& el, const DomainInfo& d, const QuantityL
     v.fit = Fit::kMismatch;
     if (explain)
       v.message = "with " + var + " in " + var_dim.to_string() + " (" + article_domain(d) +
-                " bond), its law " + law + " is inconsistent: " + error;
+                  " bond), its law " + law + " is inconsistent: " + error;
     return v;
   }
   if (!q.has_dimension()) return v;
@@ -427,8 +430,8 @@ Verdict one_port_verdict(const Element& el, const DomainInfo& d, const QuantityL
   v.fit = Fit::kMismatch;
   if (explain)
     v.message = "its law " + law + " gives " + q.dimension.to_string() + " with " + var + " in " +
-              var_dim.to_string() + ", but the " + x.result + " of " + article_domain(d) +
-              " bond (" + graph.describe_bond(bond) + ") is in " + x.needed.to_string();
+                var_dim.to_string() + ", but the " + x.result + " of " + article_domain(d) +
+                " bond (" + graph.describe_bond(bond) + ") is in " + x.needed.to_string();
   return v;
 }
 
@@ -484,7 +487,8 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
   std::vector<bool> reported(n_elements, false);
   auto fail = [&](ElementId id, std::string message, std::vector<Diagnostic> notes = {}) {
     reported[id] = true;
-    out.errors.push_back({Severity::kError, "element " + graph.describe_element(id) + ": " + message,
+    out.errors.push_back({Severity::kError,
+                          "element " + graph.describe_element(id) + ": " + message,
                           graph.element(id).location, std::move(notes)});
   };
   const auto declared_of = [&](const Element& el) -> const Dimension* {
@@ -513,9 +517,10 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     if (*k.domain == d) return;
     const std::string other = graph.describe_element(k.by);
     fail(by,
-         why(by, d) + " makes " + graph.describe_bond(bond) + " " + std::string(domain_info(d).name) +
-             ", but element " + other + " makes it " + std::string(domain_info(*k.domain).name) +
-             " (" + why(k.by, *k.domain) + "); they are joined through junctions or two-ports",
+         why(by, d) + " makes " + graph.describe_bond(bond) + " " +
+             std::string(domain_info(d).name) + ", but element " + other + " makes it " +
+             std::string(domain_info(*k.domain).name) + " (" + why(k.by, *k.domain) +
+             "); they are joined through junctions or two-ports",
          {{Severity::kNote,
            "element " + other + " is " + std::string(domain_info(*k.domain).name) + " here",
            graph.element(k.by).location,
@@ -573,8 +578,8 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
     if (x.variable != nullptr) {
       const Verdict v =
           one_port_verdict(el, domains()[0], symbols, decl, graph, graph.bonds_of(id)[0], true);
-      fail(id, "its law fits no domain: " + v.message + "; the " + x.result + " of each domain: " +
-                   list);
+      fail(id, "its law fits no domain: " + v.message + "; the " + x.result +
+                   " of each domain: " + list);
       return;
     }
     std::string ignored;
@@ -673,10 +678,11 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
         Fit::kMismatch)
       fail(id, one_port_verdict(el, domain_info(*d), symbols, decl, graph, bond, true).message);
   }
-  std::stable_sort(out.errors.begin(), out.errors.end(), [](const Diagnostic& a, const Diagnostic& b) {
-    return std::tie(a.location.file, a.location.line, a.location.column) <
-           std::tie(b.location.file, b.location.line, b.location.column);
-  });
+  std::stable_sort(out.errors.begin(), out.errors.end(),
+                   [](const Diagnostic& a, const Diagnostic& b) {
+                     return std::tie(a.location.file, a.location.line, a.location.column) <
+                            std::tie(b.location.file, b.location.line, b.location.column);
+                   });
   return out;
 }
 

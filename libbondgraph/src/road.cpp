@@ -24,11 +24,15 @@ double iso8608_gd(char road_class, RoadSpec::Convention convention) {
   return 16e-6 * std::ldexp(1.0, 2 * index);  // class mean: 16·4^index·10⁻⁶
 }
 
-RoadProfile::RoadProfile(const RoadSpec& spec) : spec_(spec), gd0_(iso8608_gd(spec.road_class, spec.convention)) {
-  if (!(spec.length_m > 0.0) || !std::isfinite(spec.length_m)) throw Error("road length must be positive");
-  if (spec.harmonics < 1 || spec.harmonics > 1000000) throw Error("road harmonics must be from 1 to 1000000");
+RoadProfile::RoadProfile(const RoadSpec& spec)
+    : spec_(spec), gd0_(iso8608_gd(spec.road_class, spec.convention)) {
+  if (!(spec.length_m > 0.0) || !std::isfinite(spec.length_m))
+    throw Error("road length must be positive");
+  if (spec.harmonics < 1 || spec.harmonics > 1000000)
+    throw Error("road harmonics must be from 1 to 1000000");
   if (!(spec.waviness > 0.0)) throw Error("road waviness must be positive");
-  if (spec.n_max > 0.0 && spec.n_min >= spec.n_max) throw Error("road band: n_min must be below n_max");
+  if (spec.n_max > 0.0 && spec.n_min >= spec.n_max)
+    throw Error("road band: n_min must be below n_max");
   const double dn = 1.0 / spec.length_m;
   // Phases from a 64-bit Mersenne Twister, whose sequence the C++ standard fixes, turned into
   // [0, 2π) by integer arithmetic: the same seed gives bit-identical roads on every machine.
@@ -46,7 +50,9 @@ RoadProfile::RoadProfile(const RoadSpec& spec) : spec_(spec), gd0_(iso8608_gd(sp
   }
 }
 
-double RoadProfile::psd(double n) const { return gd0_ * std::pow(n / kN0, -spec_.waviness); }
+double RoadProfile::psd(double n) const {
+  return gd0_ * std::pow(n / kN0, -spec_.waviness);
+}
 
 // Σ a_i e^{j(k_i x + φ_i)}. The harmonics are consecutive multiples of Δn, so e^{j k_i x} follows
 // from its predecessor by one complex multiplication instead of a sine and a cosine; the rotation
@@ -72,9 +78,13 @@ std::complex<double> RoadProfile::phasor_sum(double x, bool slope) const {
   return sum;
 }
 
-double RoadProfile::height(double x) const { return phasor_sum(x, false).real(); }
+double RoadProfile::height(double x) const {
+  return phasor_sum(x, false).real();
+}
 
 // d/dx Re(c e^{jkx}) = Re(j k c e^{jkx}) = −Im(k c e^{jkx}).
-double RoadProfile::slope(double x) const { return -phasor_sum(x, true).imag(); }
+double RoadProfile::slope(double x) const {
+  return -phasor_sum(x, true).imag();
+}
 
 }  // namespace bondgraph

@@ -241,7 +241,8 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
                 beam.text("support") + "'");
   }
 
-  const TruckSpec::Damping damping = read_damping(ObjectReader(top.at("damping"), "damping", file_name, kDampingKeys));
+  const TruckSpec::Damping damping =
+      read_damping(ObjectReader(top.at("damping"), "damping", file_name, kDampingKeys));
 
   std::set<std::string> names;
   auto on_beam = [&](const ObjectReader& r) {
@@ -473,8 +474,8 @@ std::string generate_truck_model(const TruckSpec& spec) {
     o << "input " << first.name << " = rate(road)\n";
     for (std::size_t i = 1; i < spec.suspensions.size(); ++i) {
       const auto& s = spec.suspensions[i];
-      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]  # behind '"
-        << first.name << "'\n";
+      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]  # behind '" << first.name
+        << "'\n";
       o << "input " << s.name << " = delay(" << first.name << ", " << s.name << "_lag / speed)\n";
     }
   }

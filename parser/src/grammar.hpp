@@ -19,14 +19,16 @@ struct comment : seq<one<'#'>, until<eolf>> {};
 struct sp : star<blank> {};
 struct sp1 : plus<blank> {};
 
-struct identifier : seq<ranges<'a', 'z', 'A', 'Z', '_'>, star<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
+struct identifier
+    : seq<ranges<'a', 'z', 'A', 'Z', '_'>, star<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
 template <typename Key>
 struct keyword : seq<Key, not_at<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
 
 struct digits : plus<digit> {};
 struct expect_digits : digits {};
 struct exponent : seq<one<'e', 'E'>, opt<one<'+', '-'>>, expect_digits> {};
-struct number : seq<sor<seq<digits, opt<one<'.'>, star<digit>>>, seq<one<'.'>, digits>>, opt<exponent>> {};
+struct number
+    : seq<sor<seq<digits, opt<one<'.'>, star<digit>>>, seq<one<'.'>, digits>>, opt<exponent>> {};
 
 // --- units: [kg], [N/m], [N*s/m], [m/s^2], [km/h] -------------------------------------------
 struct unit_name : plus<ranges<'a', 'z', 'A', 'Z'>> {};
@@ -79,7 +81,8 @@ struct name : identifier {};
 struct expect_name : name {};
 struct assign : one<'='> {};
 struct expect_equals : assign {};
-struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, sp1, expect_name, sp, expect_equals, sp, expect_value> {};
+struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, sp1, expect_name, sp, expect_equals,
+                            sp, expect_value> {};
 
 struct kind : sor<TAO_PEGTL_STRING("MSe"), TAO_PEGTL_STRING("MSf"), TAO_PEGTL_STRING("MTF"),
                   TAO_PEGTL_STRING("MGY"), TAO_PEGTL_STRING("Se"), TAO_PEGTL_STRING("Sf"),
@@ -103,24 +106,27 @@ struct bond_name : seq<identifier, sp, colon> {};
 struct fixed : keyword<TAO_PEGTL_STRING("fixed")> {};
 struct bond_chain : seq<expect_endpoint, plus<sp, link, sp, expect_endpoint>> {};
 struct expect_bond_chain : bond_chain {};
-struct bond_stmt
-    : if_must<keyword<TAO_PEGTL_STRING("bond")>, sp1, opt<bond_name, sp>, expect_bond_chain, opt<sp1, fixed>> {};
+struct bond_stmt : if_must<keyword<TAO_PEGTL_STRING("bond")>, sp1, opt<bond_name, sp>,
+                           expect_bond_chain, opt<sp1, fixed>> {};
 
-struct hint_causality : sor<keyword<TAO_PEGTL_STRING("integral")>, keyword<TAO_PEGTL_STRING("derivative")>,
-                            keyword<TAO_PEGTL_STRING("resistance")>, keyword<TAO_PEGTL_STRING("conductance")>> {};
+struct hint_causality
+    : sor<keyword<TAO_PEGTL_STRING("integral")>, keyword<TAO_PEGTL_STRING("derivative")>,
+          keyword<TAO_PEGTL_STRING("resistance")>, keyword<TAO_PEGTL_STRING("conductance")>> {};
 struct expect_hint_causality : hint_causality {};
-struct hint_strength : sor<keyword<TAO_PEGTL_STRING("fixed")>, keyword<TAO_PEGTL_STRING("preferred")>,
-                           keyword<TAO_PEGTL_STRING("indifferent")>> {};
-struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1, expect_hint_causality,
-                           opt<sp1, hint_strength>> {};
+struct hint_strength
+    : sor<keyword<TAO_PEGTL_STRING("fixed")>, keyword<TAO_PEGTL_STRING("preferred")>,
+          keyword<TAO_PEGTL_STRING("indifferent")>> {};
+struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1,
+                           expect_hint_causality, opt<sp1, hint_strength>> {};
 
-struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_name, sp, expect_equals, sp, expect_value> {};
+struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_name, sp, expect_equals,
+                           sp, expect_value> {};
 
 // Output names may be dotted ("cab.acc"): generated models group outputs by point.
 struct output_name : seq<identifier, star<one<'.'>, identifier>> {};
 struct expect_output_name : output_name {};
-struct output_stmt
-    : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_output_name, sp, expect_equals, sp, expect_expression> {};
+struct output_stmt : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_output_name, sp,
+                             expect_equals, sp, expect_expression> {};
 
 struct setting_value : value {};
 struct expect_setting_value : setting_value {};
@@ -130,19 +136,19 @@ struct road_call : seq<keyword<TAO_PEGTL_STRING("iso8608")>, sp, open_paren, sp,
 // table("file.csv", column = "force", interpolation = hold, extrapolate = error)
 struct table_file : string_literal {};
 struct setting_text : string_literal {};
-struct table_setting : seq<expect_name, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
+struct table_setting
+    : seq<expect_name, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
 struct table_call : seq<keyword<TAO_PEGTL_STRING("table")>, sp, open_paren, sp, table_file,
                         star<sp, one<','>, sp, table_setting>, sp, must<close_paren>> {};
 // An expression or a table may carry a unit: `input F = table("f.csv") [kN]`.
-struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals, sp,
-                            sor<road_call, table_call, expect_expression>, opt<sp, unit>> {};
+struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals,
+                            sp, sor<road_call, table_call, expect_expression>, opt<sp, unit>> {};
 
-struct simulate_stmt
-    : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting, star<sp, one<','>, sp, setting>> {};
+struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting,
+                               star<sp, one<','>, sp, setting>> {};
 
-struct statement_body
-    : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
-          simulate_stmt, element_stmt> {};
+struct statement_body : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt,
+                            input_stmt, init_stmt, simulate_stmt, element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -150,28 +156,58 @@ struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
 // --- error messages, one table ---------------------------------------------------------------
 template <typename>
 inline constexpr const char* error_message = nullptr;
-template <> inline constexpr auto error_message<expect_version> = "expected the format version after 'bondgraph' (e.g. 'bondgraph 1')";
-template <> inline constexpr auto error_message<include_path> = "expected a quoted file name after 'include'";
-template <> inline constexpr auto error_message<table_file> = "expected the quoted name of a CSV file: table(\"file.csv\", column = \"name\")";
-template <> inline constexpr auto error_message<expect_name> = "expected a name";
-template <> inline constexpr auto error_message<expect_output_name> = "expected an output name (letters, digits, '_', parts joined by '.')";
-template <> inline constexpr auto error_message<expect_equals> = "expected '='";
-template <> inline constexpr auto error_message<expect_value> = "expected an expression";
-template <> inline constexpr auto error_message<expect_expression> = "expected an expression";
-template <> inline constexpr auto error_message<expect_operand> = "expected an operand: a number, a name, a call or '('";
-template <> inline constexpr auto error_message<expect_product> = "expected an operand: a number, a name, a call or '('";
-template <> inline constexpr auto error_message<close_paren> = "expected ')'";
-template <> inline constexpr auto error_message<unit_body> = "expected a unit, e.g. [kg], [N/m], [m/s^2]";
-template <> inline constexpr auto error_message<unit_close> = "expected ']' to close the unit (powers are written m^2, products N*s)";
-template <> inline constexpr auto error_message<expect_digits> = "expected digits";
-template <> inline constexpr auto error_message<expect_law> = "expected a law 'e = ...' or 'f = ...'";
-template <> inline constexpr auto error_message<expect_port> = "expected a port name after '.'";
-template <> inline constexpr auto error_message<expect_endpoint> = "expected an element name";
-template <> inline constexpr auto error_message<expect_bond_chain> = "expected a bond 'a -> b', optionally chained 'a -> b -> c'";
-template <> inline constexpr auto error_message<expect_hint_causality> = "expected integral, derivative, resistance or conductance";
-template <> inline constexpr auto error_message<expect_setting_value> = "expected a value";
-template <> inline constexpr auto error_message<expect_statement_end> =
-    "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf I C R "
+template <>
+inline constexpr auto error_message<expect_version> =
+    "expected the format version after 'bondgraph' (e.g. 'bondgraph 1')";
+template <>
+inline constexpr auto error_message<include_path> = "expected a quoted file name after 'include'";
+template <>
+inline constexpr auto error_message<table_file> =
+    "expected the quoted name of a CSV file: table(\"file.csv\", column = \"name\")";
+template <>
+inline constexpr auto error_message<expect_name> = "expected a name";
+template <>
+inline constexpr auto error_message<expect_output_name> =
+    "expected an output name (letters, digits, '_', parts joined by '.')";
+template <>
+inline constexpr auto error_message<expect_equals> = "expected '='";
+template <>
+inline constexpr auto error_message<expect_value> = "expected an expression";
+template <>
+inline constexpr auto error_message<expect_expression> = "expected an expression";
+template <>
+inline constexpr auto error_message<expect_operand> =
+    "expected an operand: a number, a name, a call or '('";
+template <>
+inline constexpr auto error_message<expect_product> =
+    "expected an operand: a number, a name, a call or '('";
+template <>
+inline constexpr auto error_message<close_paren> = "expected ')'";
+template <>
+inline constexpr auto error_message<unit_body> = "expected a unit, e.g. [kg], [N/m], [m/s^2]";
+template <>
+inline constexpr auto error_message<unit_close> =
+    "expected ']' to close the unit (powers are written m^2, products N*s)";
+template <>
+inline constexpr auto error_message<expect_digits> = "expected digits";
+template <>
+inline constexpr auto error_message<expect_law> = "expected a law 'e = ...' or 'f = ...'";
+template <>
+inline constexpr auto error_message<expect_port> = "expected a port name after '.'";
+template <>
+inline constexpr auto error_message<expect_endpoint> = "expected an element name";
+template <>
+inline constexpr auto error_message<expect_bond_chain> =
+    "expected a bond 'a -> b', optionally chained 'a -> b -> c'";
+template <>
+inline constexpr auto error_message<expect_hint_causality> =
+    "expected integral, derivative, resistance or conductance";
+template <>
+inline constexpr auto error_message<expect_setting_value> = "expected a value";
+template <>
+inline constexpr auto error_message<expect_statement_end> =
+    "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf "
+    "I C R "
     "TF MTF GY MGY 0 1), bond, hint, input, init, output, simulate";
 
 struct errors {
@@ -200,7 +236,8 @@ T* find_state(First& first, Rest&... rest) {
 template <typename Rule>
 struct control : must_if<errors, normal, false>::control<Rule> {
   using base = must_if<errors, normal, false>::control<Rule>;
-  static constexpr bool counted = std::is_same_v<Rule, unary> || std::is_same_v<Rule, expect_operand>;
+  static constexpr bool counted =
+      std::is_same_v<Rule, unary> || std::is_same_v<Rule, expect_operand>;
 
   template <typename ParseInput, typename... States>
   static void start(const ParseInput& in, States&... st) {
@@ -234,17 +271,16 @@ struct control : must_if<errors, normal, false>::control<Rule> {
 template <typename Rule>
 using selector = parse_tree::selector<
     Rule,
-    parse_tree::store_content::on<version, expect_version, include_path, name, expect_name, expect_output_name, kind, law_variable,
-                                  value, expect_value, setting_value, expect_setting_value, unit, unit_name,
-                                  unit_power, unit_operator, number, symbol, call, identifier, negate, power,
-                                  product, expect_product, sum, product_operator, sum_operator, endpoint,
-                                  expect_endpoint, port, expect_port, expect_hint_causality,
-                                  link_stroke_head, link_stroke_tail, link_plain, bond_name, fixed,
-                                  hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
-                                  element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt, road_call,
-                                  simulate_stmt, law, table_call, table_file, table_setting, setting_text,
-                                  expect_law,
-                                  assign, colon>,
+    parse_tree::store_content::on<
+        version, expect_version, include_path, name, expect_name, expect_output_name, kind,
+        law_variable, value, expect_value, setting_value, expect_setting_value, unit, unit_name,
+        unit_power, unit_operator, number, symbol, call, identifier, negate, power, product,
+        expect_product, sum, product_operator, sum_operator, endpoint, expect_endpoint, port,
+        expect_port, expect_hint_causality, link_stroke_head, link_stroke_tail, link_plain,
+        bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
+        element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt, road_call,
+        simulate_stmt, law, table_call, table_file, table_setting, setting_text, expect_law, assign,
+        colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.
     parse_tree::fold_one::on<unary, expect_operand>>;

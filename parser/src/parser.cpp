@@ -157,9 +157,9 @@ bool is(const Node& n) {
 struct ElementDecl {
   std::string name;
   ElementKind kind;
-  std::optional<Expr> value;    // "= expr [unit]"
+  std::optional<Expr> value;      // "= expr [unit]"
   std::optional<Dimension> unit;  // of the value, when written
-  std::optional<char> law_var;  // ": e = ..." or ": f = ..."
+  std::optional<char> law_var;    // ": e = ..." or ": f = ..."
   std::optional<Expr> law;
   SourceLocation location;
 };
@@ -539,9 +539,8 @@ bool Parser::parse_line(std::string_view text, const std::string& file, std::siz
   tao::pegtl::memory_input<> in(b, e, file, byte, static_cast<std::size_t>(line), 1);
   try {
     g::nesting depth;
-    auto root =
-        tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
-            in, depth);
+    auto root = tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing,
+                                              g::control>(in, depth);
     if (root && !root->children.empty()) {
       const Node& st = *root->children.front();
       if (first_statement && !is<g::header>(st)) {
@@ -1144,9 +1143,8 @@ std::optional<std::pair<Expr, double>> Parser::early_override(const std::string&
     tao::pegtl::memory_input<> in(line, "--set");
     try {
       g::nesting depth;
-      const auto root =
-          tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
-              in, depth);
+      const auto root = tao::pegtl::parse_tree::parse<g::statement, Node, g::selector,
+                                                      tao::pegtl::nothing, g::control>(in, depth);
       if (!root || root->children.empty() || !is<g::param_stmt>(*root->children[0])) continue;
       const std::size_t errors_before = errors_.size();
       auto v = value(*root->children[0]->children[1]);
@@ -1208,7 +1206,8 @@ std::optional<std::string> Parser::interpolate(std::string_view text, const std:
     if (!inside.empty() && inside.size() <= 15 &&
         std::all_of(inside.begin(), inside.end(), [](char d) { return d >= '0' && d <= '9'; })) {
       const std::size_t nonzero = inside.find_first_not_of('0');
-      out.append(nonzero == std::string_view::npos ? std::string_view("0") : inside.substr(nonzero));
+      out.append(nonzero == std::string_view::npos ? std::string_view("0")
+                                                   : inside.substr(nonzero));
       i = close;
       continue;
     }
@@ -2029,7 +2028,9 @@ std::pair<Expr, double> Parser::value(const Node& n) {
   return {expr, scale};
 }
 
-double Parser::unit_scale(const Node& unit) { return unit_value(unit, true).first; }
+double Parser::unit_scale(const Node& unit) {
+  return unit_value(unit, true).first;
+}
 
 std::optional<Dimension> Parser::value_unit(const Node& value) {
   if (value.children.size() < 2) return std::nullopt;
@@ -2283,9 +2284,8 @@ Model Parser::finish() {
     std::unique_ptr<Node> root;
     try {
       g::nesting depth;
-      root =
-          tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing, g::control>(
-              in, depth);
+      root = tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing,
+                                           g::control>(in, depth);
     } catch (const tao::pegtl::parse_error& pe) {
       error("--set " + key + "=" + text + ": " + std::string(pe.message()), {});
       continue;
@@ -2854,7 +2854,8 @@ void Parser::check_dimensions(Model& model) {
   const auto param_deps = [&](std::size_t i) {
     std::vector<std::size_t> deps;
     for (const std::string& n : params_[i].expression.symbols()) {
-      if (const auto it = param_index_.find(n); it != param_index_.end()) deps.push_back(it->second);
+      if (const auto it = param_index_.find(n); it != param_index_.end())
+        deps.push_back(it->second);
     }
     return deps;
   };
@@ -2865,7 +2866,8 @@ void Parser::check_dimensions(Model& model) {
     std::set<std::string> names = signals_[i].expression.symbols();
     if (!signals_[i].source.empty()) names.insert(signals_[i].source);
     for (const std::string& n : names) {
-      if (const auto it = signal_index_.find(n); it != signal_index_.end()) deps.push_back(it->second);
+      if (const auto it = signal_index_.find(n); it != signal_index_.end())
+        deps.push_back(it->second);
     }
     return deps;
   };
@@ -2929,13 +2931,15 @@ void Parser::check_dimensions(Model& model) {
         if (auto el = graph.find_element(r.target); !b && el && graph.bonds_of(*el).size() == 1)
           b = graph.bonds_of(*el)[0];
         if (b) {
-          d = variable_dimension(graph, bond_domains,
-                                 (r.kind == OutputRequest::Kind::kEffort ? "e_" : "f_") +
-                                     graph.bond(*b).name);
+          d = variable_dimension(
+              graph, bond_domains,
+              (r.kind == OutputRequest::Kind::kEffort ? "e_" : "f_") + graph.bond(*b).name);
         }
         break;
       }
-      case OutputRequest::Kind::kState: d = variable_dimension(graph, bond_domains, r.target); break;
+      case OutputRequest::Kind::kState:
+        d = variable_dimension(graph, bond_domains, r.target);
+        break;
       case OutputRequest::Kind::kStateDerivative:
         d = variable_dimension(graph, bond_domains, "der_" + r.target);
         break;
@@ -2949,7 +2953,8 @@ void Parser::check_dimensions(Model& model) {
     if (d) model.dimensions.emplace(r.name, *d);
   }
   for (ParamDecl& p : params_) {
-    if (p.quantity && p.quantity->is_known()) model.dimensions.emplace(p.name, p.quantity->dimension);
+    if (p.quantity && p.quantity->is_known())
+      model.dimensions.emplace(p.name, p.quantity->dimension);
   }
   for (const auto& [name, q] : signal_quantities_) {
     if (q.is_known()) model.dimensions.emplace(name, q.dimension);

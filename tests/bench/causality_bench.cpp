@@ -24,7 +24,11 @@ void BM_AssignCausality(benchmark::State& state) {
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
   state.SetComplexityN(static_cast<benchmark::IterationCount>(graph.num_bonds()));
 }
-BENCHMARK(BM_AssignCausality)->RangeMultiplier(10)->Range(1000, 100000)->Unit(benchmark::kMillisecond)->Complexity();
+BENCHMARK(BM_AssignCausality)
+    ->RangeMultiplier(10)
+    ->Range(1000, 100000)
+    ->Unit(benchmark::kMillisecond)
+    ->Complexity();
 
 void BM_BuildGraph(benchmark::State& state) {
   const auto cells = static_cast<std::size_t>(state.range(0));

@@ -117,7 +117,10 @@ void BM_EigenSparseRhs(benchmark::State& state) {
   }
   state.counters["nonzeros"] = static_cast<double>(lm.A_sparse.nonZeros() + lm.B_sparse.nonZeros());
 }
-BENCHMARK(BM_EigenSparseRhs)->RangeMultiplier(10)->Range(1000, 100000)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EigenSparseRhs)
+    ->RangeMultiplier(10)
+    ->Range(1000, 100000)
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -27,7 +27,8 @@ void BM_PaperGrid(benchmark::State& state) {
   c.sine.enabled = false;
   c.damping_sweep_zeta1.clear();
   c.plots = false;
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "bondgraph-truck-bench";
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / "bondgraph-truck-bench";
   bgsim::StudyOptions o;
   o.output_dir = dir;
   o.jobs = static_cast<unsigned>(state.range(0));
@@ -45,12 +46,15 @@ struct Truck {
 };
 
 Truck paper_truck() {
-  bondgraph::TruckSpec spec = bondgraph::load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/paper.json");
+  bondgraph::TruckSpec spec =
+      bondgraph::load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/paper.json");
   bondgraph::SourceManager sources;
-  bondgraph::Model m = bondgraph::parse_model(bondgraph::generate_truck_model(spec), "paper.bg", sources);
+  bondgraph::Model m =
+      bondgraph::parse_model(bondgraph::generate_truck_model(spec), "paper.bg", sources);
   bondgraph::DerivationOptions d;
   d.outputs = m.outputs;
-  bondgraph::EquationSystem s = bondgraph::derive_equations(m.graph, bondgraph::assign_causality(m.graph), d);
+  bondgraph::EquationSystem s =
+      bondgraph::derive_equations(m.graph, bondgraph::assign_causality(m.graph), d);
   return {std::move(m), std::move(s)};
 }
 
@@ -74,7 +78,8 @@ void BM_SpectralRms(benchmark::State& state) {
   const Truck t = paper_truck();
   bgsim::RoadCase c;
   if (state.range(0) == 1) c.band = std::pair{0.011, 2.83};
-  for (auto _ : state) benchmark::DoNotOptimize(bgsim::random_road_rms(t.model, t.system, c).rms.data());
+  for (auto _ : state)
+    benchmark::DoNotOptimize(bgsim::random_road_rms(t.model, t.system, c).rms.data());
 }
 BENCHMARK(BM_SpectralRms)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 

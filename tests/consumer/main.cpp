@@ -25,8 +25,9 @@ int main() {
     const bondgraph::EquationSystem eq = bondgraph::derive_equations(model.graph, result);
     // ẋ = A x + B u with A = [[-R/L, -1/C], [1/L, 0]] = [[-2, -4], [1, 0]].
     const auto& a = eq.linear().A;
-    const bool ok = result.classification == bondgraph::CausalityClass::kIntegral && result.num_states() == 2 &&
-                    a(0, 0) == -2.0 && a(0, 1) == -4.0 && a(1, 0) == 1.0 && a(1, 1) == 0.0;
+    const bool ok = result.classification == bondgraph::CausalityClass::kIntegral &&
+                    result.num_states() == 2 && a(0, 0) == -2.0 && a(0, 1) == -4.0 &&
+                    a(1, 0) == 1.0 && a(1, 1) == 0.0;
     return ok ? 0 : 1;
   } catch (const bondgraph::ModelError& e) {
     std::cerr << sources.render(e.diagnostics());

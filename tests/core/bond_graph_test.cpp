@@ -24,7 +24,9 @@ std::vector<std::string> errors_of(const BondGraphBuilder& b) {
   return out;
 }
 
-SourceLocation at(std::uint32_t line, std::uint32_t column) { return {"m.bg", line, column}; }
+SourceLocation at(std::uint32_t line, std::uint32_t column) {
+  return {"m.bg", line, column};
+}
 
 // Se -> 1 <- I, the smallest valid graph.
 BondGraphBuilder small() {
@@ -92,12 +94,13 @@ TEST_CASE("Validation: wrong number of bonds names the element and the rule") {
       .add_bond({"tf", "p2"}, "J2")
       .add_bond("J2", "tf")
       .add_bond("J2", "k");
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "m.bg:1:1: error: element 'S' (Se) has 2 bonds (b1, b2); an Se takes exactly one",
-                            "m.bg:4:1: error: element 'tf' (TF) has 3 bonds (b3, b4, b5); a TF takes exactly "
-                            "two, one on p1 and one on p2",
-                            "m.bg:5:1: error: element 'm' (I) has no bond; an I takes exactly one",
-                        });
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "m.bg:1:1: error: element 'S' (Se) has 2 bonds (b1, b2); an Se takes exactly one",
+            "m.bg:4:1: error: element 'tf' (TF) has 3 bonds (b3, b4, b5); a TF takes exactly "
+            "two, one on p1 and one on p2",
+            "m.bg:5:1: error: element 'm' (I) has no bond; an I takes exactly one",
+        });
 }
 
 TEST_CASE("Validation: a two-port with both bonds on one port") {
@@ -107,9 +110,10 @@ TEST_CASE("Validation: a two-port with both bonds on one port") {
       .add_storage_or_r("k", K::kC, ConstitutiveLaw::linear(1.0))
       .add_bond("S", {"gy", "p1"})
       .add_bond({"gy", "p1"}, "k");
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "error: element 'gy' (GY): port p1 has 2 bonds (b1, b2); each port takes "
-                            "exactly one"});
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "error: element 'gy' (GY): port p1 has 2 bonds (b1, b2); each port takes "
+            "exactly one"});
 }
 
 TEST_CASE("Validation: names must be present and unique, with a note at the first one") {
@@ -123,8 +127,9 @@ TEST_CASE("Validation: names must be present and unique, with a note at the firs
 
   BondGraphBuilder p = small();
   p.add_parameter("k", 1.0, at(1, 1)).add_parameter("k", 2.0, at(2, 1));
-  CHECK(errors_of(p) == std::vector<std::string>{
-                            "m.bg:2:1: error: duplicate parameter 'k'\nm.bg:1:1: note: 'k' first defined here"});
+  CHECK(errors_of(p) ==
+        std::vector<std::string>{
+            "m.bg:2:1: error: duplicate parameter 'k'\nm.bg:1:1: note: 'k' first defined here"});
 }
 
 TEST_CASE("Validation: bonds to unknown elements suggest the closest name") {
@@ -132,11 +137,12 @@ TEST_CASE("Validation: bonds to unknown elements suggest the closest name") {
   b.add_storage_or_r("spring", K::kC, ConstitutiveLaw::linear(1.0));
   b.add_bond("J", "sprng", {.name = "", .hint = {}, .location = at(9, 5)});
   b.add_bond("J", "zzz");
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "m.bg:9:5: error: bond 'b3': unknown element 'sprng'; did you mean 'spring'?",
-                            "error: bond 'b4': unknown element 'zzz'",
-                            "error: element 'spring' (C) has no bond; a C takes exactly one",
-                        });
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "m.bg:9:5: error: bond 'b3': unknown element 'sprng'; did you mean 'spring'?",
+            "error: bond 'b4': unknown element 'zzz'",
+            "error: element 'spring' (C) has no bond; a C takes exactly one",
+        });
 }
 
 TEST_CASE("Validation: a bond from an element to itself") {
@@ -152,14 +158,15 @@ TEST_CASE("Validation: ports that do not exist list the valid ones") {
       .add_storage_or_r("k", K::kC, ConstitutiveLaw::linear(1.0))
       .add_bond("S", {"tf", "p3"})
       .add_bond({"tf", "p2"}, {"k", "p1"});
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "error: bond 'b1': element 'tf' (TF) has no port 'p3'; ports are: p1, p2",
-                            "error: bond 'b2': element 'k' (C) has no port 'p1'; it has no named ports",
-                            "error: element 'S' (Sf) has no bond; an Sf takes exactly one",
-                            "error: element 'tf' (TF) has no bond; a TF takes exactly two, one on p1 and "
-                            "one on p2",
-                            "error: element 'k' (C) has no bond; a C takes exactly one",
-                        });
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "error: bond 'b1': element 'tf' (TF) has no port 'p3'; ports are: p1, p2",
+            "error: bond 'b2': element 'k' (C) has no port 'p1'; it has no named ports",
+            "error: element 'S' (Sf) has no bond; an Sf takes exactly one",
+            "error: element 'tf' (TF) has no bond; a TF takes exactly two, one on p1 and "
+            "one on p2",
+            "error: element 'k' (C) has no bond; a C takes exactly one",
+        });
 }
 
 TEST_CASE("Validation: inertia and compliance must be positive and finite") {
@@ -195,12 +202,13 @@ TEST_CASE("Validation: unknown parameters in laws, and wrong law forms") {
       .add_bond("J", "m")
       .add_bond("J", "k")
       .add_bond("J", "r");
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "error: element 'm' (I): unknown parameter 'mas'; did you mean 'mass'?",
-                            "error: element 'k' (C): a nonlinear C law gives the effort as a function of "
-                            "the displacement (e = phi(q))",
-                            "error: element 'r' (R): unknown parameter 'c'",
-                        });
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "error: element 'm' (I): unknown parameter 'mas'; did you mean 'mass'?",
+            "error: element 'k' (C): a nonlinear C law gives the effort as a function of "
+            "the displacement (e = phi(q))",
+            "error: element 'r' (R): unknown parameter 'c'",
+        });
 }
 
 TEST_CASE("Validation: a nonlinear law in its port variable is accepted") {
@@ -209,15 +217,17 @@ TEST_CASE("Validation: a nonlinear law in its port variable is accepted") {
   b.add_parameter("c", 100.0)
       .add_parameter("c2", 5.0)
       .add_element("S", K::kSf, 1.0)
-      .add_storage_or_r("d", K::kR,
-                        ConstitutiveLaw::effort(Expr::symbol("c") * f + Expr::symbol("c2") * f * abs(f)))
+      .add_storage_or_r(
+          "d", K::kR,
+          ConstitutiveLaw::effort(Expr::symbol("c") * f + Expr::symbol("c2") * f * abs(f)))
       .add_bond("S", "d");
   BondGraph g = b.build();
   CHECK(g.element(1).law.expression.to_string() == "c*f + c2*f*abs(f)");
   CHECK(g.parameter_value("c2") == 5.0);
 }
 
-TEST_CASE("Validation: warnings for disconnected parts, negative resistance, single-bond junctions") {
+TEST_CASE(
+    "Validation: warnings for disconnected parts, negative resistance, single-bond junctions") {
   BondGraphBuilder b = small();
   b.add_element("S2", K::kSf, 1.0)
       .add_storage_or_r("r", K::kR, ConstitutiveLaw::linear(-3.0))
@@ -228,24 +238,26 @@ TEST_CASE("Validation: warnings for disconnected parts, negative resistance, sin
   BondGraph g = b.build();
   std::vector<std::string> warnings;
   for (const Diagnostic& d : g.warnings()) warnings.push_back(d.to_string());
-  CHECK(warnings == std::vector<std::string>{
-                        "warning: element 'r' (R): negative resistance -3 generates power instead of "
-                        "dissipating it",
-                        "warning: junction 'lonely' (0) has a single bond (b4); it forces that bond's flow "
-                        "to zero",
-                        "warning: the graph has 3 disconnected parts; part 2: S2, r; part 3: lonely, k",
-                    });
+  CHECK(warnings ==
+        std::vector<std::string>{
+            "warning: element 'r' (R): negative resistance -3 generates power instead of "
+            "dissipating it",
+            "warning: junction 'lonely' (0) has a single bond (b4); it forces that bond's flow "
+            "to zero",
+            "warning: the graph has 3 disconnected parts; part 2: S2, r; part 3: lonely, k",
+        });
 }
 
 TEST_CASE("Validation: element hints only on I, C and R") {
   BondGraphBuilder b = small();
   b.set_hint("J", CausalityHint{HintStrength::kFixed, true});
   b.set_hint("mm", CausalityHint{HintStrength::kFixed, true});
-  CHECK(errors_of(b) == std::vector<std::string>{
-                            "error: causality hint on 'J' (1): only I, C and R elements take element "
-                            "hints; put the hint on a bond",
-                            "error: causality hint: unknown element 'mm'; did you mean 'm'?",
-                        });
+  CHECK(errors_of(b) ==
+        std::vector<std::string>{
+            "error: causality hint on 'J' (1): only I, C and R elements take element "
+            "hints; put the hint on a bond",
+            "error: causality hint: unknown element 'mm'; did you mean 'm'?",
+        });
 }
 
 TEST_CASE("Suggestions: edit distance and closest match") {

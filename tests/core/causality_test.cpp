@@ -11,7 +11,6 @@ using K = ElementKind;
 
 namespace {
 
-
 // Name of the element that sets the effort on the bond named `bond`.
 std::string setter(const BondGraph& g, const CausalityResult& r, std::string_view bond) {
   const auto b = g.find_bond(bond);
@@ -373,21 +372,24 @@ TEST_CASE("Conflict: two flow sources on one 1-junction") {
   CHECK(g.element(c.where).name == "J");
   CHECK(bond_names(g, c.bonds) == std::vector<std::string>{"a", "b"});
   CHECK(names(g, c.origins) == std::vector<std::string>{"v1", "v2"});
-  CHECK(c.message == "causality conflict at 1-junction 'J': both 'v1' (Sf) and 'v2' (Sf) impose flow "
-                     "(bonds a, b)");
+  CHECK(c.message ==
+        "causality conflict at 1-junction 'J': both 'v1' (Sf) and 'v2' (Sf) impose flow "
+        "(bonds a, b)");
   CHECK(c.rule == "a 1-junction takes its flow from exactly one bond");
-  CHECK(c.suggestion == "two flow sources cannot both impose the flow: remove one, or put a "
-                        "resistance (R) or a compliance (C) between them");
+  CHECK(c.suggestion ==
+        "two flow sources cannot both impose the flow: remove one, or put a "
+        "resistance (R) or a compliance (C) between them");
   const auto d = r.diagnostics(g);
   REQUIRE(d.size() == 1);
-  CHECK(d[0].to_string() ==
-        "m.bg:4:1: error: causality conflict at 1-junction 'J': both 'v1' (Sf) and 'v2' (Sf) impose "
-        "flow (bonds a, b)\n"
-        "note: a 1-junction takes its flow from exactly one bond\n"
-        "m.bg:2:1: note: 'v1' (Sf) is declared here\n"
-        "m.bg:3:1: note: 'v2' (Sf) is declared here\n"
-        "note: help: two flow sources cannot both impose the flow: remove one, or put a resistance "
-        "(R) or a compliance (C) between them");
+  CHECK(
+      d[0].to_string() ==
+      "m.bg:4:1: error: causality conflict at 1-junction 'J': both 'v1' (Sf) and 'v2' (Sf) impose "
+      "flow (bonds a, b)\n"
+      "note: a 1-junction takes its flow from exactly one bond\n"
+      "m.bg:2:1: note: 'v1' (Sf) is declared here\n"
+      "m.bg:3:1: note: 'v2' (Sf) is declared here\n"
+      "note: help: two flow sources cannot both impose the flow: remove one, or put a resistance "
+      "(R) or a compliance (C) between them");
 }
 
 TEST_CASE("Conflict: two effort sources on one 0-junction") {
@@ -404,7 +406,8 @@ TEST_CASE("Conflict: two effort sources on one 0-junction") {
   CHECK(r.classification == CausalityClass::kConflict);
   REQUIRE(r.conflicts.size() == 1);
   CHECK(r.conflicts[0].message ==
-        "causality conflict at 0-junction 'n': both 'E1' (Se) and 'E2' (Se) impose effort (bonds a, b)");
+        "causality conflict at 0-junction 'n': both 'E1' (Se) and 'E2' (Se) impose effort (bonds "
+        "a, b)");
   CHECK(r.conflicts[0].rule == "a 0-junction takes its effort from exactly one bond");
   CHECK(r.conflicts[0].suggestion ==
         "two effort sources cannot both impose the effort: remove one, or put a resistance (R) or "
@@ -421,9 +424,10 @@ TEST_CASE("Conflict: two flow sources alone on a 0-junction leave its effort und
   const BondGraph g = b.build();
   const CausalityResult r = assign_causality(g);
   REQUIRE(r.conflicts.size() == 1);
-  CHECK(r.conflicts[0].message ==
-        "causality conflict at 0-junction 'n': no bond sets its effort ('F1' (Sf) and 'F2' (Sf) both "
-        "take it from the junction) (bonds a, b)");
+  CHECK(
+      r.conflicts[0].message ==
+      "causality conflict at 0-junction 'n': no bond sets its effort ('F1' (Sf) and 'F2' (Sf) both "
+      "take it from the junction) (bonds a, b)");
 }
 
 TEST_CASE("Conflict: fixed integral hints on two rigidly joined inertias") {
@@ -443,10 +447,12 @@ TEST_CASE("Conflict: fixed integral hints on two rigidly joined inertias") {
   REQUIRE(r.conflicts.size() == 1);
   const CausalityConflict& c = r.conflicts[0];
   CHECK(g.element(c.where).name == "shaft");
-  CHECK(c.message == "causality conflict at 1-junction 'shaft': both 'J1' (I) and 'J2' (I) impose "
-                     "flow (bonds j1, j2)");
-  CHECK(c.suggestion == "the inertias are rigidly joined: put a compliance (C) between them, or drop "
-                        "the fixed hint so that one of them takes derivative causality");
+  CHECK(c.message ==
+        "causality conflict at 1-junction 'shaft': both 'J1' (I) and 'J2' (I) impose "
+        "flow (bonds j1, j2)");
+  CHECK(c.suggestion ==
+        "the inertias are rigidly joined: put a compliance (C) between them, or drop "
+        "the fixed hint so that one of them takes derivative causality");
 
   // Without the hints, the same graph is a plain derivative-causality case.
   BondGraphBuilder plain;
@@ -500,8 +506,9 @@ TEST_CASE("Conflict: two effort sources joined by one bond") {
   const BondGraph g = b.build();
   const CausalityResult r = assign_causality(g);
   REQUIRE(r.conflicts.size() == 1);
-  CHECK(r.conflicts[0].message ==
-        "causality conflict on bond 'x' (E1 -> E2): 'E1' (Se) and 'E2' (Se) both impose its effort");
+  CHECK(
+      r.conflicts[0].message ==
+      "causality conflict on bond 'x' (E1 -> E2): 'E1' (Se) and 'E2' (Se) both impose its effort");
   CHECK(r.conflicts[0].rule == "one end of a bond sets the effort and the other the flow");
 }
 
@@ -532,11 +539,13 @@ TEST_CASE("Conflict: an effort source and a flow source across a gyrator") {
   const CausalityResult r = assign_causality(g);
   REQUIRE(r.conflicts.size() == 1);
   CHECK(r.conflicts[0].message ==
-        "causality conflict at GY 'gy': 'E' (Se) and 'F' (Sf) demand incompatible causality (bonds a, b)");
+        "causality conflict at GY 'gy': 'E' (Se) and 'F' (Sf) demand incompatible causality (bonds "
+        "a, b)");
   CHECK(r.conflicts[0].rule == "a GY takes effort in on both ports or on neither");
-  CHECK(r.conflicts[0].suggestion ==
-        "these sources fix both the effort and the flow of one port: remove one, or put a storage or "
-        "R element between them");
+  CHECK(
+      r.conflicts[0].suggestion ==
+      "these sources fix both the effort and the flow of one port: remove one, or put a storage or "
+      "R element between them");
 }
 
 TEST_CASE("Hints: a preferred derivative hint is honoured when the graph allows it") {
@@ -584,5 +593,6 @@ TEST_CASE("Causality: the report names every bond's effort setter and the verdic
   const BondGraph g = examples::quarter_car();
   const std::string text = format_causality(g, assign_causality(g));
   CHECK(text.find("b2    tyre        kt          kt\n") != std::string::npos);
-  CHECK(text.find("causality: integral; 4 state(s) from 4 storage element(s)\n") != std::string::npos);
+  CHECK(text.find("causality: integral; 4 state(s) from 4 storage element(s)\n") !=
+        std::string::npos);
 }

@@ -14,11 +14,14 @@ TEST_CASE("Diagram: half-arrows for power, strokes where the effort is received"
   CHECK(dot.find("n0 [label=\"Sf:road\", tooltip=\"road\"];") != std::string::npos);
   CHECK(dot.find("n1 [label=\"0\\ntyre\", tooltip=\"tyre\"];") != std::string::npos);
   // b1 road -> tyre: the tyre junction sets the effort, so the road end (tail) gets the stroke.
-  CHECK(dot.find("n0 -> n1 [dir=both, arrowhead=lnormal, arrowtail=tee, label=\"b1\"];") != std::string::npos);
+  CHECK(dot.find("n0 -> n1 [dir=both, arrowhead=lnormal, arrowtail=tee, label=\"b1\"];") !=
+        std::string::npos);
   // b4 wheel -> mu: the junction sets the effort on the mass (integral), the stroke is at the mass.
-  CHECK(dot.find("n3 -> n4 [dir=both, arrowhead=teelnormal, arrowtail=none, label=\"b4\"];") != std::string::npos);
+  CHECK(dot.find("n3 -> n4 [dir=both, arrowhead=teelnormal, arrowtail=none, label=\"b4\"];") !=
+        std::string::npos);
   // Without causality only the power direction is drawn.
-  CHECK(to_dot(g).find("n0 -> n1 [dir=both, arrowhead=lnormal, arrowtail=none, label=\"b1\"];") != std::string::npos);
+  CHECK(to_dot(g).find("n0 -> n1 [dir=both, arrowhead=lnormal, arrowtail=none, label=\"b1\"];") !=
+        std::string::npos);
 }
 
 TEST_CASE("Diagram: conflicting bonds are red") {
@@ -27,7 +30,9 @@ TEST_CASE("Diagram: conflicting bonds are red") {
       .add_element("v2", ElementKind::kSf, 2.0)
       .add_junction("J", ElementKind::kOne)
       .add_storage_or_r("R", ElementKind::kR, ConstitutiveLaw::linear(1.0))
-      .add_bond("v1", "J").add_bond("v2", "J").add_bond("J", "R");
+      .add_bond("v1", "J")
+      .add_bond("v2", "J")
+      .add_bond("J", "R");
   const BondGraph g = b.build();
   const CausalityResult r = assign_causality(g);
   const std::string dot = to_dot(g, &r);

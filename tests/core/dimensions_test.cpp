@@ -228,9 +228,9 @@ TEST_CASE("Domains: a pulley's radius maps torque to force, and laws are checked
       .add_element("pulley", K::kTF, Expr::symbol("r"))
       .add_junction("rim", K::kOne)
       .add_storage_or_r("rope", K::kC, ConstitutiveLaw::linear(1.0 / Expr::symbol("k")))
-      .add_storage_or_r("drag", K::kR,
-                        ConstitutiveLaw::effort(Expr::symbol("c2") * Expr::symbol("f") *
-                                                abs(Expr::symbol("f"))));
+      .add_storage_or_r(
+          "drag", K::kR,
+          ConstitutiveLaw::effort(Expr::symbol("c2") * Expr::symbol("f") * abs(Expr::symbol("f"))));
   b.add_bond("T", "axle").add_bond("axle", "pulley").add_bond("pulley", "rim");
   b.add_bond("rim", "rope").add_bond("rim", "drag");
   const BondGraph g = std::move(b).build();

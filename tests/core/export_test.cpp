@@ -27,8 +27,12 @@ namespace {
 BondGraph nonlinear_model() {
   BondGraphBuilder g;
   const Expr q = sym("q"), f = sym("f");
-  g.add_parameter("m", 1.5).add_parameter("k", 4.0).add_parameter("k3", 2.0)
-      .add_parameter("c", 0.2).add_parameter("c2", 0.1).add_parameter("front.ratio", 0.8);
+  g.add_parameter("m", 1.5)
+      .add_parameter("k", 4.0)
+      .add_parameter("k3", 2.0)
+      .add_parameter("c", 0.2)
+      .add_parameter("c2", 0.1)
+      .add_parameter("front.ratio", 0.8);
   g.add_element("F", K::kSe, sym("force"))
       .add_junction("v", K::kOne)
       .add_storage_or_r("m", K::kI, lin("m"))
@@ -36,14 +40,18 @@ BondGraph nonlinear_model() {
       .add_junction("tip", K::kOne)
       .add_storage_or_r("k", K::kC, ConstitutiveLaw::effort(sym("k") * q + sym("k3") * pow(q, 3.0)))
       .add_storage_or_r("d", K::kR, ConstitutiveLaw::effort(sym("c") * f + sym("c2") * f * abs(f)))
-      .add_bond("F", "v").add_bond("v", "m").add_bond("v", "lever").add_bond("lever", "tip")
-      .add_bond("tip", "k").add_bond("tip", "d");
+      .add_bond("F", "v")
+      .add_bond("v", "m")
+      .add_bond("v", "lever")
+      .add_bond("lever", "tip")
+      .add_bond("tip", "k")
+      .add_bond("tip", "d");
   return g.build();
 }
 
 std::filesystem::path temp_dir(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("bondgraph_export_test_" + name + "_" +
-                                                       std::to_string(std::random_device{}()));
+  auto dir = std::filesystem::temp_directory_path() /
+             ("bondgraph_export_test_" + name + "_" + std::to_string(std::random_device{}()));
   std::filesystem::create_directories(dir);
   return dir;
 }
@@ -66,15 +74,15 @@ std::string run(const std::string& command) {
 
 // Compiles the exported C with a small driver that reads x and u from argv and prints ẋ, y and
 // the Jacobian; returns the numbers printed.
-std::vector<double> run_exported_c(const EquationSystem& s, const Eigen::VectorXd& x, const Eigen::VectorXd& u,
-                                   const std::string& name) {
+std::vector<double> run_exported_c(const EquationSystem& s, const Eigen::VectorXd& x,
+                                   const Eigen::VectorXd& u, const std::string& name) {
   const auto dir = temp_dir(name);
   const CExport c = export_c(s, "model");
   write(dir / "model.h", c.header);
   write(dir / "model.c", c.source);
   // The issue's own acceptance line: the pair compiles with nothing but a C99 compiler.
-  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Wextra -Werror -pedantic -c " + (dir / "model.c").string() +
-      " -o " + (dir / "model.o").string());
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Wextra -Werror -pedantic -c " +
+      (dir / "model.c").string() + " -o " + (dir / "model.o").string());
   write(dir / "driver.c", R"(#include <stdio.h>
 #include <stdlib.h>
 #include "model.h"
@@ -93,8 +101,8 @@ int main(int argc, char** argv) {
   return 0;
 }
 )");
-  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Werror -O1 " + (dir / "driver.c").string() + " " +
-      (dir / "model.o").string() + " -lm -o " + (dir / "driver").string());
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Werror -O1 " + (dir / "driver.c").string() +
+      " " + (dir / "model.o").string() + " -lm -o " + (dir / "driver").string());
   std::string args;
   char buf[40];
   for (Eigen::Index i = 0; i < x.size(); ++i) {
@@ -127,8 +135,10 @@ void check_c_export(const EquationSystem& s, const std::string& name) {
   REQUIRE(c.size() == static_cast<std::size_t>(n + p + n * n));
   Eigen::VectorXd xdot, y;
   s.evaluate(x, u, 0.0, xdot, &y);
-  for (Eigen::Index i = 0; i < n; ++i) CHECK(c[static_cast<std::size_t>(i)] == doctest::Approx(xdot[i]).epsilon(1e-13));
-  for (Eigen::Index k = 0; k < p; ++k) CHECK(c[static_cast<std::size_t>(n + k)] == doctest::Approx(y[k]).epsilon(1e-13));
+  for (Eigen::Index i = 0; i < n; ++i)
+    CHECK(c[static_cast<std::size_t>(i)] == doctest::Approx(xdot[i]).epsilon(1e-13));
+  for (Eigen::Index k = 0; k < p; ++k)
+    CHECK(c[static_cast<std::size_t>(n + k)] == doctest::Approx(y[k]).epsilon(1e-13));
   for (Eigen::Index j = 0; j < n; ++j) {
     const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
     Eigen::VectorXd xp = x, xm = x, fp, fm;
@@ -139,7 +149,8 @@ void check_c_export(const EquationSystem& s, const std::string& name) {
     for (Eigen::Index i = 0; i < n; ++i) {
       const double fd = (fp[i] - fm[i]) / (2 * h);
       INFO("d f", i, " / d x", j);
-      CHECK(c[static_cast<std::size_t>(n + p + i * n + j)] == doctest::Approx(fd).epsilon(1e-6).scale(1.0));
+      CHECK(c[static_cast<std::size_t>(n + p + i * n + j)] ==
+            doctest::Approx(fd).epsilon(1e-6).scale(1.0));
     }
   }
 }
@@ -351,8 +362,8 @@ TEST_CASE("Export: JSON carries names, equations, trees and matrices") {
   CHECK(j["state_equations"][1]["explicit"] == "kt*q_kt - ks*q_ks - cs*(p_mu/mu - p_ms/ms)");
   for (Eigen::Index r = 0; r < 4; ++r) {
     for (Eigen::Index c = 0; c < 4; ++c) {
-      CHECK(j["linear"]["A"][static_cast<std::size_t>(r)][static_cast<std::size_t>(c)].get<double>() ==
-            s.linear().A(r, c));
+      CHECK(j["linear"]["A"][static_cast<std::size_t>(r)][static_cast<std::size_t>(c)]
+                .get<double>() == s.linear().A(r, c));
     }
   }
   CHECK(j["linear"]["symbolic"]["A"][1][1] == "-cs/mu");
@@ -376,7 +387,9 @@ TEST_CASE("Export: JSON carries names, equations, trees and matrices") {
 }
 
 TEST_CASE("Export: the C pair compiles with cc -std=c99 -Wall -Werror and matches the library") {
-  SUBCASE("quarter car") { check_c_export(derive(examples::quarter_car()), "quarter_car"); }
+  SUBCASE("quarter car") {
+    check_c_export(derive(examples::quarter_car()), "quarter_car");
+  }
   SUBCASE("nonlinear laws and a modulated transformer") {
     DerivationOptions o;
     o.outputs = {{"spring_force", OutputRequest::Kind::kEffort, "k", {}}};
@@ -385,21 +398,31 @@ TEST_CASE("Export: the C pair compiles with cc -std=c99 -Wall -Werror and matche
   SUBCASE("two rigidly joined inertias (derivative causality)") {
     BondGraphBuilder g;
     g.add_parameter("m1", 1.5).add_parameter("m2", 3.5).add_parameter("k", 10.0);
-    g.add_element("F", K::kSe, sym("F")).add_junction("v", K::kOne)
-        .add_storage_or_r("m1", K::kI, lin("m1")).add_storage_or_r("m2", K::kI, lin("m2"))
-        .add_junction("s", K::kZero).add_storage_or_r("k", K::kC, ConstitutiveLaw::linear(0.1))
+    g.add_element("F", K::kSe, sym("F"))
+        .add_junction("v", K::kOne)
+        .add_storage_or_r("m1", K::kI, lin("m1"))
+        .add_storage_or_r("m2", K::kI, lin("m2"))
+        .add_junction("s", K::kZero)
+        .add_storage_or_r("k", K::kC, ConstitutiveLaw::linear(0.1))
         .add_element("ground", K::kSf, 0.0)
-        .add_bond("F", "v").add_bond("v", "m1").add_bond("v", "m2").add_bond("v", "s")
-        .add_bond("s", "k").add_bond("ground", "s");
+        .add_bond("F", "v")
+        .add_bond("v", "m1")
+        .add_bond("v", "m2")
+        .add_bond("v", "s")
+        .add_bond("s", "k")
+        .add_bond("ground", "s");
     check_c_export(derive(g.build()), "inertias");
   }
   SUBCASE("parameters named like C and C++ keywords") {
     BondGraphBuilder g;
     g.add_parameter("long", 2.0).add_parameter("double", 3.0).add_parameter("class", 40.0);
-    g.add_element("F", K::kSe, sym("class")).add_junction("v", K::kOne)
+    g.add_element("F", K::kSe, sym("class"))
+        .add_junction("v", K::kOne)
         .add_storage_or_r("mass", K::kI, ConstitutiveLaw::linear(sym("long") * sym("double")))
         .add_storage_or_r("damper", K::kR, lin("double"))
-        .add_bond("F", "v").add_bond("v", "mass").add_bond("v", "damper");
+        .add_bond("F", "v")
+        .add_bond("v", "mass")
+        .add_bond("v", "damper");
     const EquationSystem s = derive(g.build());
     CHECK(export_c(s, "model").header.find("double long_;") != std::string::npos);
     check_c_export(s, "keywords");

@@ -142,7 +142,8 @@ TEST_CASE("Expressions: together puts a sum of fractions over one denominator") 
   // whatever order the factors were written in.
   const Expr cancelled = together(t - b * t / (b + a));
   CHECK(cancelled.to_string() == "a*t/(b + a)");
-  CHECK(cancelled.evaluate(at) == doctest::Approx((t - b * t / (b + a)).evaluate(at)).epsilon(1e-14));
+  CHECK(cancelled.evaluate(at) ==
+        doctest::Approx((t - b * t / (b + a)).evaluate(at)).epsilon(1e-14));
   // A square of a sum is multiplied out too: ((a + b)^2 - a^2)/b is (2*a*b + b^2)/b over b.
   const Expr square = together(pow(a + b, 2.0) / b - a * a / b);
   CHECK(square.to_string() == "(2*a*b + b^2)/b");

@@ -23,7 +23,8 @@ TEST_CASE("Road: class limits and means map to Gd(n0)") {
   CHECK(iso8608_gd('A', C::kMean) == 16e-6);
   CHECK(iso8608_gd('B', C::kMean) == 64e-6);
   CHECK(iso8608_gd('E', C::kMean) == 4096e-6);
-  CHECK_THROWS_WITH_AS((void)iso8608_gd('I', C::kPaper), "ISO 8608 road class 'I': classes are A to H", Error);
+  CHECK_THROWS_WITH_AS((void)iso8608_gd('I', C::kPaper),
+                       "ISO 8608 road class 'I': classes are A to H", Error);
 }
 
 TEST_CASE("Road: amplitudes are the paper's Eq. 49 with the i = 0 term skipped") {
@@ -34,7 +35,8 @@ TEST_CASE("Road: amplitudes are the paper's Eq. 49 with the i = 0 term skipped")
   for (int i = 1; i <= 100; ++i) {
     // A_i = sqrt(Δn) · 2^k · 10⁻³ · n0/(i Δn), k = 3
     const double eq49 = std::sqrt(dn) * 8.0 * 1e-3 * (0.1 / (i * dn));
-    CHECK(road.amplitudes()[static_cast<std::size_t>(i - 1)] == doctest::Approx(eq49).epsilon(1e-14));
+    CHECK(road.amplitudes()[static_cast<std::size_t>(i - 1)] ==
+          doctest::Approx(eq49).epsilon(1e-14));
   }
   CHECK(road.frequencies().back() == doctest::Approx(0.4));
 }
@@ -53,7 +55,8 @@ TEST_CASE("Road: the periodogram of a sampled profile is Gd(n) at every harmonic
   double worst = 0.0;
   for (int i = 1; i <= spec.harmonics; ++i) {
     std::complex<double> x = 0.0;
-    for (int k = 0; k < m; ++k) x += h[static_cast<std::size_t>(k)] * std::polar(1.0, -2.0 * M_PI * i * k / m);
+    for (int k = 0; k < m; ++k)
+      x += h[static_cast<std::size_t>(k)] * std::polar(1.0, -2.0 * M_PI * i * k / m);
     const double amplitude = 2.0 * std::abs(x) / m;
     const double periodogram = amplitude * amplitude / (2.0 * dn);  // one-sided PSD estimate [m³]
     worst = std::max(worst, std::abs(periodogram / road.psd(i * dn) - 1.0));
@@ -124,18 +127,21 @@ TEST_CASE("Road: signals in the language — profile, delayed rear axle, exact r
 TEST_CASE("Road: mistakes in a road signal are located errors") {
   SourceManager sources;
   try {
-    (void)parse_model("bondgraph 1\ninput z = iso8608(class = J, seed = 1, lenght = 100)\n", "m.bg", sources);
+    (void)parse_model("bondgraph 1\ninput z = iso8608(class = J, seed = 1, lenght = 100)\n", "m.bg",
+                      sources);
     FAIL("expected errors");
   } catch (const ModelError& e) {
     CHECK(sources.render(e.diagnostics()) ==
           "m.bg:2:19: error: iso8608 class must be a letter from A to H, got 'J'\n"
           "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
           "                    ^\n"
-          "m.bg:2:40: error: iso8608: unknown setting 'lenght'; did you mean 'length'?; settings are: class, speed, "
+          "m.bg:2:40: error: iso8608: unknown setting 'lenght'; did you mean 'length'?; settings "
+          "are: class, speed, "
           "seed, length, harmonics, waviness, n_min, n_max, convention\n"
           "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
           "                                         ^\n"
-          "m.bg:2:11: error: iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])\n"
+          "m.bg:2:11: error: iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 "
+          "[km/h])\n"
           "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
           "            ^\n");
   }

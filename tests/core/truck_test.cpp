@@ -18,8 +18,8 @@
 #include <unordered_map>
 #include <vector>
 
-#include <Eigen/Eigenvalues>
 #include <doctest/doctest.h>
+#include <Eigen/Eigenvalues>
 #include <nlohmann/json.hpp>
 
 #include "bondgraph/analysis.hpp"
@@ -38,7 +38,9 @@ constexpr double kPi = std::numbers::pi;
 constexpr std::array<double, 5> kBetaL = {4.730040744862704, 7.853204624095838, 10.995607838001671,
                                           14.137165491257464, 17.278759657399480};
 
-double relative(double got, double expected) { return std::abs(got - expected) / std::abs(expected); }
+double relative(double got, double expected) {
+  return std::abs(got - expected) / std::abs(expected);
+}
 
 // x as the generated .bg carries it: the generator prints parameters with 12 significant digits
 // ("%.12g"), so a model parameter differs from the library's double by up to 5e-12 relative.
@@ -75,13 +77,19 @@ Built build(const std::string& json) {
   return {std::move(spec), std::move(text), std::move(m), std::move(s)};
 }
 
-Built build(const Json& json) { return build(json.dump()); }
+Built build(const Json& json) {
+  return build(json.dump());
+}
 
 // The truck-study beam alone: L = 10 m, 4350 kg, EI = 1.05e8 N m², no suspensions, undamped.
 Json bare_beam(int modes = 5) {
   Json j;
   j["name"] = "bare";
-  j["beam"] = {{"length", 10.0}, {"mass", 4350.0}, {"pitch_inertia", 24000.0}, {"EI", 1.05e8}, {"modes", modes}};
+  j["beam"] = {{"length", 10.0},
+               {"mass", 4350.0},
+               {"pitch_inertia", 24000.0},
+               {"EI", 1.05e8},
+               {"modes", modes}};
   j["damping"] = {{"eta", 0.0}};
   j["suspensions"] = Json::array();
   return j;
@@ -98,7 +106,9 @@ std::string read_file(const std::string& path) {
 const std::string kPaperJson = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/paper.json";
 const std::string kPaperBg = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/paper.bg";
 
-Json paper_spec() { return Json::parse(read_file(kPaperJson)); }
+Json paper_spec() {
+  return Json::parse(read_file(kPaperJson));
+}
 
 std::size_t index_of_output(const EquationSystem& s, const std::string& name) {
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
@@ -137,7 +147,8 @@ std::size_t zero_eigenvalues(const LinearModel& lin) {
   const Eigen::VectorXcd lambda = solver.eigenvalues();
   const double scale = std::max(1.0, lambda.cwiseAbs().maxCoeff());
   std::size_t count = 0;
-  for (Eigen::Index i = 0; i < lambda.size(); ++i) count += std::abs(lambda(i)) <= 1e-9 * scale ? 1 : 0;
+  for (Eigen::Index i = 0; i < lambda.size(); ++i)
+    count += std::abs(lambda(i)) <= 1e-9 * scale ? 1 : 0;
   return count;
 }
 
@@ -158,401 +169,438 @@ std::string spec_error(const std::string& json) {
   FAIL("no error for the spec " << json);
   return {};
 }
-std::string spec_error(const Json& json) { return spec_error(json.dump()); }
+std::string spec_error(const Json& json) {
+  return spec_error(json.dump());
+}
 
 }  // namespace
 
 TEST_SUITE("truck") {
+  // ---- 1. Bare beam: the free–free Euler–Bernoulli frequencies
+  // -------------------------------------
 
-// ---- 1. Bare beam: the free–free Euler–Bernoulli frequencies -------------------------------------
-
-TEST_CASE("bare Euler-Bernoulli beam: eigenvalues of A are ±i ω_n of the free-free beam (rel 1e-9)") {
-  const Built b = build(bare_beam(5));
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  // Bounce and pitch momenta (no force on a free beam) and their displacement integrators.
-  CHECK(ma.zero_modes.size() == 4);
-  REQUIRE(ma.modes.size() == 5);
-  const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
-  for (std::size_t n = 0; n < 5; ++n) {
-    const double omega = kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
-    const std::complex<double> lambda = ma.modes[n].eigenvalue;
-    INFO("mode ", n + 1, ": lambda = ", lambda.real(), " + ", lambda.imag(), "i, omega_n = ", omega);
-    CHECK(ma.modes[n].oscillatory);
-    CHECK(std::abs(lambda.real()) <= 1e-9 * omega);  // undamped: imaginary
-    CHECK(relative(lambda.imag(), omega) < 1e-9);
-    CHECK(relative(ma.modes[n].natural_frequency_hz, omega / (2.0 * kPi)) < 1e-9);
-  }
-  // 17.494 Hz for the first mode (physics brief §3).
-  CHECK(ma.modes[0].natural_frequency_hz == doctest::Approx(17.4944).epsilon(1e-5));
-}
-
-// ---- 2. Rayleigh beam -------------------------------------------------------------------------
-
-TEST_CASE("bare Rayleigh beam: the model's frequencies are FreeFreeBeam's (rel 1e-9), below Euler-Bernoulli") {
-  Json j = bare_beam(5);
-  j["beam"]["theory"] = "rayleigh";
-  j["beam"]["radius_of_gyration"] = 0.5;
-  const Built b = build(j);
-  const FreeFreeBeam beam = truck_beam(b.spec);
-  REQUIRE(beam.modes().size() == 5);
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  CHECK(ma.zero_modes.size() == 4);
-  REQUIRE(ma.modes.size() == 5);
-  const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
-  for (std::size_t n = 0; n < 5; ++n) {
-    const double omega = beam.modes()[n].omega;
-    const double omega_eb = kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
-    const std::complex<double> lambda = ma.modes[n].eigenvalue;
-    INFO("mode ", n + 1, ": model ", lambda.imag(), ", FreeFreeBeam ", omega, ", Euler-Bernoulli ", omega_eb);
-    CHECK(std::abs(lambda.real()) <= 1e-9 * omega);
-    CHECK(relative(lambda.imag(), omega) < 1e-9);
-    CHECK(lambda.imag() < omega_eb);
-  }
-}
-
-// ---- 3. The shapes' normalisation does not change the physics ---------------------------------
-
-TEST_CASE("paper spec: normalisations 'length', 'mass', 'end' give the same eigenvalues and responses") {
-  std::vector<Built> built;
-  for (const char* normalization : {"length", "mass", "end"}) {
-    Json j = paper_spec();
-    j["beam"]["normalization"] = normalization;
-    built.push_back(build(j));
-  }
-  // The modal masses differ (4350 kg, 1 kg, ...): the models really are different.
-  CHECK(built[1].model.graph.parameter_value("m1").value() == doctest::Approx(1.0).epsilon(1e-12));
-  CHECK(built[0].model.graph.parameter_value("m1").value() == doctest::Approx(4350.0).epsilon(1e-12));
-
-  const ModalAnalysis reference = modal_analysis(built[0].system.linear());
-  CHECK(zero_eigenvalues(built[0].system.linear()) == 2);
-  REQUIRE(reference.modes.size() == 5);  // bounce, pitch and three flexible modes
-  const std::vector<std::string> outputs = {"cg.acc", "cab.acc", "cab.disp"};
-  const LinearModel& lin0 = built[0].system.linear();
-  const FrequencyResponse fr0(lin0);
-  for (std::size_t k = 1; k < built.size(); ++k) {
-    INFO("normalisation ", to_string(built[k].spec.normalization));
-    const ModalAnalysis ma = modal_analysis(built[k].system.linear());
-    // Two zero eigenvalues each (the displacement integrators), counted with multiplicity.
-    CHECK(zero_eigenvalues(built[k].system.linear()) == 2);
-    CHECK(ma.zero_modes.size() == 2);
-    REQUIRE(ma.modes.size() == reference.modes.size());
-    for (std::size_t i = 0; i < ma.modes.size(); ++i) {
-      const std::complex<double> a = reference.modes[i].eigenvalue, e = ma.modes[i].eigenvalue;
-      INFO("eigenvalue ", i, ": ", a.real(), " + ", a.imag(), "i vs ", e.real(), " + ", e.imag(), "i");
-      CHECK(std::abs(a - e) <= 1e-9 * std::abs(a));
-    }
-    const FrequencyResponse fr(built[k].system.linear());
-    const std::size_t in0 = index_of_input(built[0].system, "front_road");
-    const std::size_t in = index_of_input(built[k].system, "front_road");
-    for (const double f : {0.5, 5.0, 20.0, 50.0}) {
-      const Eigen::MatrixXcd h0 = fr0.matrix(f), h = fr.matrix(f);
-      for (const std::string& name : outputs) {
-        const std::complex<double> a = h0(static_cast<Eigen::Index>(index_of_output(built[0].system, name)),
-                                          static_cast<Eigen::Index>(in0));
-        const std::complex<double> e = h(static_cast<Eigen::Index>(index_of_output(built[k].system, name)),
-                                         static_cast<Eigen::Index>(in));
-        INFO(name, " at ", f, " Hz: ", std::abs(a), " vs ", std::abs(e));
-        CHECK(std::abs(a) > 0.0);
-        CHECK(std::abs(a - e) <= 1e-8 * std::abs(a));
-      }
-    }
-  }
-}
-
-// A double zero eigenvalue that rounding returns as a tiny complex pair (±5.8e-14 i here) must
-// still count twice: zeros are recognised before pairs are halved.
-TEST_CASE("modal_analysis lists both zero eigenvalues of the paper model, 'mass' normalisation") {
-  Json j = paper_spec();
-  j["beam"]["normalization"] = "mass";
-  const Built b = build(j);
-  REQUIRE(zero_eigenvalues(b.system.linear()) == 2);
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  CHECK(ma.modes.size() == 5);
-  CHECK(ma.zero_modes.size() == 2);
-}
-
-// ---- 4. Kelvin–Voigt damping ------------------------------------------------------------------
-
-TEST_CASE("damping 'eta': ζ_n/ω_n = η/2 on every mode (rel 1e-9), R_n = η k_n (rel 1e-12 of the printed k_n)") {
-  const double eta = 1e-4;  // [s]: ζ_1 ≈ 0.0055 ... ζ_5 ≈ 0.073
-  Json j = bare_beam(5);
-  j["damping"] = {{"eta", eta}};
-  const Built b = build(j);
-  const FreeFreeBeam beam = truck_beam(b.spec);
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  CHECK(ma.zero_modes.size() == 4);
-  REQUIRE(ma.modes.size() == 5);
-  const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
-  const auto params = graph_parameters(b.model);
-  for (std::size_t n = 0; n < 5; ++n) {
-    const Mode& mode = ma.modes[n];
-    const double omega = 2.0 * kPi * mode.natural_frequency_hz;  // |λ| = ω_n, damped or not
-    const double omega_eb = kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
-    INFO("mode ", n + 1, ": zeta ", mode.damping_ratio, ", omega ", omega);
-    CHECK(relative(omega, omega_eb) < 1e-9);
-    CHECK(relative(mode.damping_ratio / omega, eta / 2.0) < 1e-9);
-
-    const std::string r_name = "mode" + std::to_string(n + 1) + "_r";
-    const auto id = b.model.graph.find_element(r_name);
-    REQUIRE(id.has_value());
-    const Element& r = b.model.graph.element(*id);
-    CHECK(r.kind == ElementKind::kR);
-    const double resistance = r.law.expression.evaluate(params);
-    const double k_n = beam.modes()[n].modal_stiffness;
-    INFO("R = ", resistance, ", eta k_n = ", eta * k_n);
-    // Exactly η times k_n as the .bg prints it; within the 12-digit printing of k_n's double.
-    CHECK(relative(resistance, eta * printed(k_n)) < 1e-12);
-    CHECK(relative(resistance, eta * k_n) <= kPrintedPrecision);
-  }
-}
-
-TEST_CASE("damping 'zeta1' gives ζ_1 as asked; 'mu_I' with 'E' gives η = μ_I/E") {
-  SUBCASE("zeta1") {
-    const double zeta1 = 0.02;
-    Json j = bare_beam(5);
-    j["damping"] = {{"zeta1", zeta1}};
-    const Built b = build(j);
+  TEST_CASE(
+      "bare Euler-Bernoulli beam: eigenvalues of A are ±i ω_n of the free-free beam (rel 1e-9)") {
+    const Built b = build(bare_beam(5));
     const ModalAnalysis ma = modal_analysis(b.system.linear());
+    // Bounce and pitch momenta (no force on a free beam) and their displacement integrators.
+    CHECK(ma.zero_modes.size() == 4);
     REQUIRE(ma.modes.size() == 5);
-    CHECK(relative(ma.modes[0].damping_ratio, zeta1) < 1e-9);
-    // Stiffness-proportional: the higher modes are damped in proportion to ω_n.
-    const double w1 = ma.modes[0].natural_frequency_hz;
-    for (std::size_t n = 1; n < 5; ++n) {
-      CHECK(relative(ma.modes[n].damping_ratio, zeta1 * ma.modes[n].natural_frequency_hz / w1) < 1e-9);
+    const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
+    for (std::size_t n = 0; n < 5; ++n) {
+      const double omega = kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
+      const std::complex<double> lambda = ma.modes[n].eigenvalue;
+      INFO("mode ", n + 1, ": lambda = ", lambda.real(), " + ", lambda.imag(),
+           "i, omega_n = ", omega);
+      CHECK(ma.modes[n].oscillatory);
+      CHECK(std::abs(lambda.real()) <= 1e-9 * omega);  // undamped: imaginary
+      CHECK(relative(lambda.imag(), omega) < 1e-9);
+      CHECK(relative(ma.modes[n].natural_frequency_hz, omega / (2.0 * kPi)) < 1e-9);
     }
+    // 17.494 Hz for the first mode (physics brief §3).
+    CHECK(ma.modes[0].natural_frequency_hz == doctest::Approx(17.4944).epsilon(1e-5));
   }
-  SUBCASE("mu_I with E") {
-    const double mu_I = 2.1e7, E = 2.1e11;  // [Pa s], [Pa]: η = 1e-4 s
+
+  // ---- 2. Rayleigh beam -------------------------------------------------------------------------
+
+  TEST_CASE(
+      "bare Rayleigh beam: the model's frequencies are FreeFreeBeam's (rel 1e-9), below "
+      "Euler-Bernoulli") {
     Json j = bare_beam(5);
-    j["damping"] = {{"mu_I", mu_I}, {"E", E}};
+    j["beam"]["theory"] = "rayleigh";
+    j["beam"]["radius_of_gyration"] = 0.5;
     const Built b = build(j);
-    CHECK(b.spec.damping.given == TruckSpec::Damping::Given::kMuIWithE);
-    CHECK(relative(b.spec.damping.eta, mu_I / E) < 1e-15);
-    CHECK(relative(b.model.graph.parameter_value("eta").value(), mu_I / E) < 1e-12);
+    const FreeFreeBeam beam = truck_beam(b.spec);
+    REQUIRE(beam.modes().size() == 5);
     const ModalAnalysis ma = modal_analysis(b.system.linear());
+    CHECK(ma.zero_modes.size() == 4);
     REQUIRE(ma.modes.size() == 5);
-    for (const Mode& mode : ma.modes) {
-      CHECK(relative(mode.damping_ratio / (2.0 * kPi * mode.natural_frequency_hz), mu_I / E / 2.0) < 1e-9);
+    const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
+    for (std::size_t n = 0; n < 5; ++n) {
+      const double omega = beam.modes()[n].omega;
+      const double omega_eb =
+          kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
+      const std::complex<double> lambda = ma.modes[n].eigenvalue;
+      INFO("mode ", n + 1, ": model ", lambda.imag(), ", FreeFreeBeam ", omega,
+           ", Euler-Bernoulli ", omega_eb);
+      CHECK(std::abs(lambda.real()) <= 1e-9 * omega);
+      CHECK(relative(lambda.imag(), omega) < 1e-9);
+      CHECK(lambda.imag() < omega_eb);
     }
   }
-}
 
-// ---- 5. Rigid frame on two springs: the 2-DOF bounce–pitch closed form ------------------------
+  // ---- 3. The shapes' normalisation does not change the physics ---------------------------------
 
-TEST_CASE("rigid frame on two undamped springs: bounce-pitch frequencies of M^-1 K (rel 1e-9)") {
-  Json j = paper_spec();
-  j["beam"]["modes"] = 0;
-  j["beam"]["cg"] = 5.0;
-  j["suspensions"][0]["c"] = 0.0;
-  j["suspensions"][1]["c"] = 0.0;
-  j.erase("loads");
-  const Built b = build(j);
-  // Bounce, pitch, two springs and the two displacement integrators.
-  CHECK(b.system.states().size() == 6);
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  CHECK(ma.zero_modes.size() == 2);  // the integrators bounce_disp, pitch_disp
-  REQUIRE(ma.modes.size() == 2);
-
-  // M ẍ + K x = 0 with x = (heave at cg, pitch), a_j = x_j − cg; det(K − ω² M) = 0 gives
-  // M J ω⁴ − (K11 J + K22 M) ω² + det K = 0.
-  const double mass = 4350.0, J = 24000.0, cg = 5.0;
-  const double k1 = 375e3, k2 = 870e3, a1 = 2.95 - cg, a2 = 5.75 - cg;
-  const double K11 = k1 + k2, K12 = k1 * a1 + k2 * a2, K22 = k1 * a1 * a1 + k2 * a2 * a2;
-  const double p = (K11 * J + K22 * mass) / (mass * J);
-  const double q = (K11 * K22 - K12 * K12) / (mass * J);
-  const double root = std::sqrt(p * p - 4.0 * q);
-  const double w2_high = (p + root) / 2.0;
-  const double w2_low = q / w2_high;  // the product of the roots is q: no cancellation
-  const std::array<double, 2> omega = {std::sqrt(w2_low), std::sqrt(w2_high)};
-  MESSAGE("2-DOF bounce-pitch: ", omega[0] / (2 * kPi), " Hz and ", omega[1] / (2 * kPi), " Hz");
-  for (std::size_t i = 0; i < 2; ++i) {
-    const std::complex<double> lambda = ma.modes[i].eigenvalue;
-    INFO("mode ", i, ": lambda = ", lambda.real(), " + ", lambda.imag(), "i, omega = ", omega[i]);
-    CHECK(ma.modes[i].oscillatory);
-    CHECK(std::abs(lambda.real()) <= 1e-9 * omega[i]);
-    CHECK(relative(lambda.imag(), omega[i]) < 1e-9);
-  }
-}
-
-// ---- 6. The generator ---------------------------------------------------------------------------
-
-TEST_CASE("generator: deterministic, models/truck/paper.bg is current, the expected inputs and outputs") {
-  const std::string paper = read_file(kPaperJson);
-  const std::string once = generate_truck_model(parse_truck_spec(paper, kPaperJson));
-  const std::string twice = generate_truck_model(parse_truck_spec(paper, kPaperJson));
-  CHECK(once == twice);
-
-  const std::string generated = generate_truck_model(load_truck_spec(kPaperJson));
-  const std::string committed = read_file(kPaperBg);
-  CHECK_MESSAGE(generated == committed,
-                "models/truck/paper.bg is stale (it differs from what models/truck/paper.json generates); "
-                "regenerate it with `bgsim beam models/truck/paper.json -o models/truck/paper.bg`");
-
-  CHECK(generated.find("\ninput front = rate(road)\n") != std::string::npos);
-  CHECK(generated.find("\ninput rear = delay(front, rear_lag / speed)\n") != std::string::npos);
-  CHECK(generated.find("\nparam rear_lag = 2.8 [m]") != std::string::npos);
-
-  const Built b = build(paper);
-  std::set<std::string> outputs;
-  for (const auto& o : b.model.outputs) outputs.insert(o.name);
-  for (const char* name : {"cg.acc", "cg.vel", "cg.disp", "cab.acc", "cab.vel", "cab.disp", "pitch.acc",
-                           "bounce.acc", "mode1.acc", "mode2.acc", "mode3.acc"}) {
-    INFO("output ", name);
-    CHECK(outputs.count(name) == 1);
-    (void)index_of_output(b.system, name);  // and the derived system has it
-  }
-  CHECK(outputs.size() == 11);
-  std::set<std::string> inputs;
-  for (const auto& in : b.system.inputs()) inputs.insert(in.name);
-  CHECK(inputs == std::set<std::string>{"front_road", "rear_road", "dead"});
-  // 4 rigid (bounce, pitch and their integrators), 2 per flexible mode, one spring per suspension.
-  CHECK(b.system.states().size() == 4 + 2 * 3 + 2);
-}
-
-TEST_CASE("generator: unsprung_mass with tyre_k adds a wheel mass and a tyre spring per axle") {
-  Json j = paper_spec();
-  j["suspensions"][0]["unsprung_mass"] = 50.0;
-  j["suspensions"][0]["tyre_k"] = 1.2e6;
-  j["suspensions"][1]["unsprung_mass"] = 50.0;
-  j["suspensions"][1]["tyre_k"] = 1.2e6;
-  j["suspensions"][1]["tyre_c"] = 500.0;
-  const Built b = build(j);
-  const std::set<std::string> states = state_names(b.system);
-  for (const char* name : {"p_front_wheel_mass", "q_front_tyre_spring", "p_rear_wheel_mass", "q_rear_tyre_spring",
-                           "q_front_spring", "q_rear_spring", "p_bounce", "p_pitch", "p_mode1", "q_mode3_k"}) {
-    INFO("state ", name);
-    CHECK(states.count(name) == 1);
-  }
-  CHECK(b.system.states().size() == 4 + 2 * 3 + 2 + 4);
-  // Both axles come from one wheel_suspension submodel; without tyre_c the tyre damper is 0.
-  CHECK(b.model.graph.find_element("rear_tyre_damper").has_value());
-  CHECK(b.system.parameter_values().at("front_ct") == 0.0);
-  CHECK(b.system.parameter_values().at("rear_ct") > 0.0);
-  // On springs and dampers every nonzero eigenvalue is damped.
-  const ModalAnalysis ma = modal_analysis(b.system.linear());
-  CHECK(ma.zero_modes.size() == 2);
-  for (const Mode& m : ma.modes) CHECK(m.eigenvalue.real() < 0.0);
-}
-
-// ---- 7. Spec errors -----------------------------------------------------------------------------
-
-TEST_CASE("spec errors name the key") {
-  SUBCASE("unknown key, with a suggestion") {
-    Json j = bare_beam();
-    j["beam"]["lenght"] = 10.0;
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("beam: unknown key 'lenght'; did you mean 'length'?") != std::string::npos, e);
-  }
-  SUBCASE("missing required key") {
-    Json j = bare_beam();
-    j["beam"].erase("EI");
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("beam: missing required key 'EI'") != std::string::npos, e);
-  }
-  SUBCASE("wrong type") {
-    Json j = bare_beam();
-    j["beam"]["EI"] = "stiff";
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("spec.json: beam.EI: expected a number") != std::string::npos, e);
-    j = bare_beam();
-    j["suspensions"] = Json::object();
-    const std::string e2 = spec_error(j);
-    CHECK_MESSAGE(e2.find("suspensions: expected an array") != std::string::npos, e2);
-    j = bare_beam();
-    j["beam"]["modes"] = 2.5;
-    const std::string e3 = spec_error(j);
-    CHECK_MESSAGE(e3.find("beam.modes: expected an integer") != std::string::npos, e3);
-  }
-  SUBCASE("two ways of giving the damping at once") {
-    Json j = bare_beam();
-    j["damping"] = {{"eta", 1e-4}, {"zeta1", 0.02}};
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("damping: give exactly one of") != std::string::npos, e);
-  }
-  SUBCASE("unsprung_mass without tyre_k") {
-    Json j = paper_spec();
-    j["suspensions"][1]["unsprung_mass"] = 50.0;
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("suspensions[1]: 'unsprung_mass' and 'tyre_k' go together") != std::string::npos, e);
-  }
-  SUBCASE("a point off the beam") {
-    Json j = paper_spec();
-    j["outputs"][1]["x"] = 10.5;
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("outputs[1].x: must lie on the beam") != std::string::npos, e);
-    j = paper_spec();
-    j["suspensions"][0]["x"] = -0.1;
-    const std::string e2 = spec_error(j);
-    CHECK_MESSAGE(e2.find("suspensions[0].x: must lie on the beam") != std::string::npos, e2);
-  }
-  SUBCASE("duplicate names") {
-    Json j = paper_spec();
-    j["outputs"][1]["name"] = "front";
-    const std::string e = spec_error(j);
-    CHECK_MESSAGE(e.find("outputs[1].name: the name 'front' is used twice") != std::string::npos, e);
-  }
-  SUBCASE("reserved names") {
-    for (const char* name : {"pitch", "mode2", "speed"}) {
-      Json j = paper_spec();
-      j["outputs"][0]["name"] = name;
-      const std::string e = spec_error(j);
-      CHECK_MESSAGE(e.find(std::string("outputs[0].name: '") + name + "' is reserved") != std::string::npos, e);
-    }
-  }
-  SUBCASE("invalid JSON gives file:line:col") {
-    // The stray '@' is on line 3, column 3.
-    const std::string e = spec_error(std::string("{\n  \"name\": \"t\",\n  @\n}\n"));
-    CHECK_MESSAGE(e.find("spec.json:3:3: error: invalid JSON") != std::string::npos, e);
-  }
-}
-
-// ---- 8. Output point velocity -----------------------------------------------------------------
-
-TEST_CASE("cab.vel is bounce + arm pitch + Σ W_n(x_cab) U̇_n at random states (rel 1e-12)") {
-  std::mt19937_64 rng(20240611);
-  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
-  for (const std::string normalization : {"length", "mass", "end"}) {
-    for (const std::string theory : {"euler-bernoulli", "rayleigh"}) {
+  TEST_CASE(
+      "paper spec: normalisations 'length', 'mass', 'end' give the same eigenvalues and "
+      "responses") {
+    std::vector<Built> built;
+    for (const char* normalization : {"length", "mass", "end"}) {
       Json j = paper_spec();
       j["beam"]["normalization"] = normalization;
-      j["beam"]["theory"] = theory;
-      j["beam"]["radius_of_gyration"] = 0.3;
-      const Built b = build(j);
-      const FreeFreeBeam beam = truck_beam(b.spec);
-      const EquationSystem& s = b.system;
-      const auto out = static_cast<Eigen::Index>(index_of_output(s, "cab.vel"));
-      const LinearModel& lin = s.linear();
-      const double x_cab = 3.0, cg = 5.0, mass = 4350.0, J = 24000.0;
-      for (int trial = 0; trial < 5; ++trial) {
-        Eigen::VectorXd x(static_cast<Eigen::Index>(s.states().size()));
-        Eigen::VectorXd u(static_cast<Eigen::Index>(s.inputs().size()));
-        for (Eigen::Index i = 0; i < x.size(); ++i) x(i) = 1e3 * uniform(rng);
-        for (Eigen::Index i = 0; i < u.size(); ++i) u(i) = uniform(rng);
-        auto state = [&](const std::string& name) { return x(static_cast<Eigen::Index>(index_of_state(s, name))); };
-        // Velocities are momentum over inertia: bounce, pitch about the cg, each flexible mode,
-        // with the shapes and modal masses of FreeFreeBeam (exact) and as the .bg prints them.
-        double exact = state("p_bounce") / mass + (x_cab - cg) * state("p_pitch") / J;
-        double as_printed = exact, scale = std::abs(state("p_bounce") / mass) + std::abs((x_cab - cg) * state("p_pitch") / J);
-        for (const FlexibleMode& m : beam.modes()) {
-          const double p = state("p_mode" + std::to_string(m.index));
-          const double w = beam.shape(m.index, x_cab);
-          exact += w * p / m.modal_mass;
-          as_printed += printed(w) * p / printed(m.modal_mass);
-          scale += std::abs(w * p / m.modal_mass);
+      built.push_back(build(j));
+    }
+    // The modal masses differ (4350 kg, 1 kg, ...): the models really are different.
+    CHECK(built[1].model.graph.parameter_value("m1").value() ==
+          doctest::Approx(1.0).epsilon(1e-12));
+    CHECK(built[0].model.graph.parameter_value("m1").value() ==
+          doctest::Approx(4350.0).epsilon(1e-12));
+
+    const ModalAnalysis reference = modal_analysis(built[0].system.linear());
+    CHECK(zero_eigenvalues(built[0].system.linear()) == 2);
+    REQUIRE(reference.modes.size() == 5);  // bounce, pitch and three flexible modes
+    const std::vector<std::string> outputs = {"cg.acc", "cab.acc", "cab.disp"};
+    const LinearModel& lin0 = built[0].system.linear();
+    const FrequencyResponse fr0(lin0);
+    for (std::size_t k = 1; k < built.size(); ++k) {
+      INFO("normalisation ", to_string(built[k].spec.normalization));
+      const ModalAnalysis ma = modal_analysis(built[k].system.linear());
+      // Two zero eigenvalues each (the displacement integrators), counted with multiplicity.
+      CHECK(zero_eigenvalues(built[k].system.linear()) == 2);
+      CHECK(ma.zero_modes.size() == 2);
+      REQUIRE(ma.modes.size() == reference.modes.size());
+      for (std::size_t i = 0; i < ma.modes.size(); ++i) {
+        const std::complex<double> a = reference.modes[i].eigenvalue, e = ma.modes[i].eigenvalue;
+        INFO("eigenvalue ", i, ": ", a.real(), " + ", a.imag(), "i vs ", e.real(), " + ", e.imag(),
+             "i");
+        CHECK(std::abs(a - e) <= 1e-9 * std::abs(a));
+      }
+      const FrequencyResponse fr(built[k].system.linear());
+      const std::size_t in0 = index_of_input(built[0].system, "front_road");
+      const std::size_t in = index_of_input(built[k].system, "front_road");
+      for (const double f : {0.5, 5.0, 20.0, 50.0}) {
+        const Eigen::MatrixXcd h0 = fr0.matrix(f), h = fr.matrix(f);
+        for (const std::string& name : outputs) {
+          const std::complex<double> a =
+              h0(static_cast<Eigen::Index>(index_of_output(built[0].system, name)),
+                 static_cast<Eigen::Index>(in0));
+          const std::complex<double> e =
+              h(static_cast<Eigen::Index>(index_of_output(built[k].system, name)),
+                static_cast<Eigen::Index>(in));
+          INFO(name, " at ", f, " Hz: ", std::abs(a), " vs ", std::abs(e));
+          CHECK(std::abs(a) > 0.0);
+          CHECK(std::abs(a - e) <= 1e-8 * std::abs(a));
         }
-        Eigen::VectorXd xdot, y;
-        s.evaluate(x, u, 0.0, xdot, &y);
-        const double linear = lin.C.row(out).dot(x) + lin.D.row(out).dot(u);
-        INFO(normalization, " ", theory, " trial ", trial, ": evaluate ", y(out), ", C x + D u ", linear,
-             ", expected ", exact, ", error ", (y(out) - exact) / scale, " of the sum of |terms|");
-        CHECK(std::abs(y(out) - as_printed) <= 1e-12 * scale);
-        CHECK(std::abs(linear - as_printed) <= 1e-12 * scale);
-        // Against the unrounded shapes: each coefficient is off by at most 5e-12 relative.
-        CHECK(std::abs(y(out) - exact) <= 2.0 * kPrintedPrecision * scale);
-        CHECK(std::abs(linear - exact) <= 2.0 * kPrintedPrecision * scale);
       }
     }
   }
-}
+
+  // A double zero eigenvalue that rounding returns as a tiny complex pair (±5.8e-14 i here) must
+  // still count twice: zeros are recognised before pairs are halved.
+  TEST_CASE("modal_analysis lists both zero eigenvalues of the paper model, 'mass' normalisation") {
+    Json j = paper_spec();
+    j["beam"]["normalization"] = "mass";
+    const Built b = build(j);
+    REQUIRE(zero_eigenvalues(b.system.linear()) == 2);
+    const ModalAnalysis ma = modal_analysis(b.system.linear());
+    CHECK(ma.modes.size() == 5);
+    CHECK(ma.zero_modes.size() == 2);
+  }
+
+  // ---- 4. Kelvin–Voigt damping ------------------------------------------------------------------
+
+  TEST_CASE(
+      "damping 'eta': ζ_n/ω_n = η/2 on every mode (rel 1e-9), R_n = η k_n (rel 1e-12 of the "
+      "printed k_n)") {
+    const double eta = 1e-4;  // [s]: ζ_1 ≈ 0.0055 ... ζ_5 ≈ 0.073
+    Json j = bare_beam(5);
+    j["damping"] = {{"eta", eta}};
+    const Built b = build(j);
+    const FreeFreeBeam beam = truck_beam(b.spec);
+    const ModalAnalysis ma = modal_analysis(b.system.linear());
+    CHECK(ma.zero_modes.size() == 4);
+    REQUIRE(ma.modes.size() == 5);
+    const double L = 10.0, m_per_length = 4350.0 / L, EI = 1.05e8;
+    const auto params = graph_parameters(b.model);
+    for (std::size_t n = 0; n < 5; ++n) {
+      const Mode& mode = ma.modes[n];
+      const double omega = 2.0 * kPi * mode.natural_frequency_hz;  // |λ| = ω_n, damped or not
+      const double omega_eb =
+          kBetaL[n] * kBetaL[n] * std::sqrt(EI / (m_per_length * std::pow(L, 4)));
+      INFO("mode ", n + 1, ": zeta ", mode.damping_ratio, ", omega ", omega);
+      CHECK(relative(omega, omega_eb) < 1e-9);
+      CHECK(relative(mode.damping_ratio / omega, eta / 2.0) < 1e-9);
+
+      const std::string r_name = "mode" + std::to_string(n + 1) + "_r";
+      const auto id = b.model.graph.find_element(r_name);
+      REQUIRE(id.has_value());
+      const Element& r = b.model.graph.element(*id);
+      CHECK(r.kind == ElementKind::kR);
+      const double resistance = r.law.expression.evaluate(params);
+      const double k_n = beam.modes()[n].modal_stiffness;
+      INFO("R = ", resistance, ", eta k_n = ", eta * k_n);
+      // Exactly η times k_n as the .bg prints it; within the 12-digit printing of k_n's double.
+      CHECK(relative(resistance, eta * printed(k_n)) < 1e-12);
+      CHECK(relative(resistance, eta * k_n) <= kPrintedPrecision);
+    }
+  }
+
+  TEST_CASE("damping 'zeta1' gives ζ_1 as asked; 'mu_I' with 'E' gives η = μ_I/E") {
+    SUBCASE("zeta1") {
+      const double zeta1 = 0.02;
+      Json j = bare_beam(5);
+      j["damping"] = {{"zeta1", zeta1}};
+      const Built b = build(j);
+      const ModalAnalysis ma = modal_analysis(b.system.linear());
+      REQUIRE(ma.modes.size() == 5);
+      CHECK(relative(ma.modes[0].damping_ratio, zeta1) < 1e-9);
+      // Stiffness-proportional: the higher modes are damped in proportion to ω_n.
+      const double w1 = ma.modes[0].natural_frequency_hz;
+      for (std::size_t n = 1; n < 5; ++n) {
+        CHECK(relative(ma.modes[n].damping_ratio, zeta1 * ma.modes[n].natural_frequency_hz / w1) <
+              1e-9);
+      }
+    }
+    SUBCASE("mu_I with E") {
+      const double mu_I = 2.1e7, E = 2.1e11;  // [Pa s], [Pa]: η = 1e-4 s
+      Json j = bare_beam(5);
+      j["damping"] = {{"mu_I", mu_I}, {"E", E}};
+      const Built b = build(j);
+      CHECK(b.spec.damping.given == TruckSpec::Damping::Given::kMuIWithE);
+      CHECK(relative(b.spec.damping.eta, mu_I / E) < 1e-15);
+      CHECK(relative(b.model.graph.parameter_value("eta").value(), mu_I / E) < 1e-12);
+      const ModalAnalysis ma = modal_analysis(b.system.linear());
+      REQUIRE(ma.modes.size() == 5);
+      for (const Mode& mode : ma.modes) {
+        CHECK(relative(mode.damping_ratio / (2.0 * kPi * mode.natural_frequency_hz),
+                       mu_I / E / 2.0) < 1e-9);
+      }
+    }
+  }
+
+  // ---- 5. Rigid frame on two springs: the 2-DOF bounce–pitch closed form ------------------------
+
+  TEST_CASE("rigid frame on two undamped springs: bounce-pitch frequencies of M^-1 K (rel 1e-9)") {
+    Json j = paper_spec();
+    j["beam"]["modes"] = 0;
+    j["beam"]["cg"] = 5.0;
+    j["suspensions"][0]["c"] = 0.0;
+    j["suspensions"][1]["c"] = 0.0;
+    j.erase("loads");
+    const Built b = build(j);
+    // Bounce, pitch, two springs and the two displacement integrators.
+    CHECK(b.system.states().size() == 6);
+    const ModalAnalysis ma = modal_analysis(b.system.linear());
+    CHECK(ma.zero_modes.size() == 2);  // the integrators bounce_disp, pitch_disp
+    REQUIRE(ma.modes.size() == 2);
+
+    // M ẍ + K x = 0 with x = (heave at cg, pitch), a_j = x_j − cg; det(K − ω² M) = 0 gives
+    // M J ω⁴ − (K11 J + K22 M) ω² + det K = 0.
+    const double mass = 4350.0, J = 24000.0, cg = 5.0;
+    const double k1 = 375e3, k2 = 870e3, a1 = 2.95 - cg, a2 = 5.75 - cg;
+    const double K11 = k1 + k2, K12 = k1 * a1 + k2 * a2, K22 = k1 * a1 * a1 + k2 * a2 * a2;
+    const double p = (K11 * J + K22 * mass) / (mass * J);
+    const double q = (K11 * K22 - K12 * K12) / (mass * J);
+    const double root = std::sqrt(p * p - 4.0 * q);
+    const double w2_high = (p + root) / 2.0;
+    const double w2_low = q / w2_high;  // the product of the roots is q: no cancellation
+    const std::array<double, 2> omega = {std::sqrt(w2_low), std::sqrt(w2_high)};
+    MESSAGE("2-DOF bounce-pitch: ", omega[0] / (2 * kPi), " Hz and ", omega[1] / (2 * kPi), " Hz");
+    for (std::size_t i = 0; i < 2; ++i) {
+      const std::complex<double> lambda = ma.modes[i].eigenvalue;
+      INFO("mode ", i, ": lambda = ", lambda.real(), " + ", lambda.imag(), "i, omega = ", omega[i]);
+      CHECK(ma.modes[i].oscillatory);
+      CHECK(std::abs(lambda.real()) <= 1e-9 * omega[i]);
+      CHECK(relative(lambda.imag(), omega[i]) < 1e-9);
+    }
+  }
+
+  // ---- 6. The generator
+  // ---------------------------------------------------------------------------
+
+  TEST_CASE(
+      "generator: deterministic, models/truck/paper.bg is current, the expected inputs and "
+      "outputs") {
+    const std::string paper = read_file(kPaperJson);
+    const std::string once = generate_truck_model(parse_truck_spec(paper, kPaperJson));
+    const std::string twice = generate_truck_model(parse_truck_spec(paper, kPaperJson));
+    CHECK(once == twice);
+
+    const std::string generated = generate_truck_model(load_truck_spec(kPaperJson));
+    const std::string committed = read_file(kPaperBg);
+    CHECK_MESSAGE(
+        generated == committed,
+        "models/truck/paper.bg is stale (it differs from what models/truck/paper.json generates); "
+        "regenerate it with `bgsim beam models/truck/paper.json -o models/truck/paper.bg`");
+
+    CHECK(generated.find("\ninput front = rate(road)\n") != std::string::npos);
+    CHECK(generated.find("\ninput rear = delay(front, rear_lag / speed)\n") != std::string::npos);
+    CHECK(generated.find("\nparam rear_lag = 2.8 [m]") != std::string::npos);
+
+    const Built b = build(paper);
+    std::set<std::string> outputs;
+    for (const auto& o : b.model.outputs) outputs.insert(o.name);
+    for (const char* name : {"cg.acc", "cg.vel", "cg.disp", "cab.acc", "cab.vel", "cab.disp",
+                             "pitch.acc", "bounce.acc", "mode1.acc", "mode2.acc", "mode3.acc"}) {
+      INFO("output ", name);
+      CHECK(outputs.count(name) == 1);
+      (void)index_of_output(b.system, name);  // and the derived system has it
+    }
+    CHECK(outputs.size() == 11);
+    std::set<std::string> inputs;
+    for (const auto& in : b.system.inputs()) inputs.insert(in.name);
+    CHECK(inputs == std::set<std::string>{"front_road", "rear_road", "dead"});
+    // 4 rigid (bounce, pitch and their integrators), 2 per flexible mode, one spring per
+    // suspension.
+    CHECK(b.system.states().size() == 4 + 2 * 3 + 2);
+  }
+
+  TEST_CASE("generator: unsprung_mass with tyre_k adds a wheel mass and a tyre spring per axle") {
+    Json j = paper_spec();
+    j["suspensions"][0]["unsprung_mass"] = 50.0;
+    j["suspensions"][0]["tyre_k"] = 1.2e6;
+    j["suspensions"][1]["unsprung_mass"] = 50.0;
+    j["suspensions"][1]["tyre_k"] = 1.2e6;
+    j["suspensions"][1]["tyre_c"] = 500.0;
+    const Built b = build(j);
+    const std::set<std::string> states = state_names(b.system);
+    for (const char* name :
+         {"p_front_wheel_mass", "q_front_tyre_spring", "p_rear_wheel_mass", "q_rear_tyre_spring",
+          "q_front_spring", "q_rear_spring", "p_bounce", "p_pitch", "p_mode1", "q_mode3_k"}) {
+      INFO("state ", name);
+      CHECK(states.count(name) == 1);
+    }
+    CHECK(b.system.states().size() == 4 + 2 * 3 + 2 + 4);
+    // Both axles come from one wheel_suspension submodel; without tyre_c the tyre damper is 0.
+    CHECK(b.model.graph.find_element("rear_tyre_damper").has_value());
+    CHECK(b.system.parameter_values().at("front_ct") == 0.0);
+    CHECK(b.system.parameter_values().at("rear_ct") > 0.0);
+    // On springs and dampers every nonzero eigenvalue is damped.
+    const ModalAnalysis ma = modal_analysis(b.system.linear());
+    CHECK(ma.zero_modes.size() == 2);
+    for (const Mode& m : ma.modes) CHECK(m.eigenvalue.real() < 0.0);
+  }
+
+  // ---- 7. Spec errors
+  // -----------------------------------------------------------------------------
+
+  TEST_CASE("spec errors name the key") {
+    SUBCASE("unknown key, with a suggestion") {
+      Json j = bare_beam();
+      j["beam"]["lenght"] = 10.0;
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(
+          e.find("beam: unknown key 'lenght'; did you mean 'length'?") != std::string::npos, e);
+    }
+    SUBCASE("missing required key") {
+      Json j = bare_beam();
+      j["beam"].erase("EI");
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("beam: missing required key 'EI'") != std::string::npos, e);
+    }
+    SUBCASE("wrong type") {
+      Json j = bare_beam();
+      j["beam"]["EI"] = "stiff";
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("spec.json: beam.EI: expected a number") != std::string::npos, e);
+      j = bare_beam();
+      j["suspensions"] = Json::object();
+      const std::string e2 = spec_error(j);
+      CHECK_MESSAGE(e2.find("suspensions: expected an array") != std::string::npos, e2);
+      j = bare_beam();
+      j["beam"]["modes"] = 2.5;
+      const std::string e3 = spec_error(j);
+      CHECK_MESSAGE(e3.find("beam.modes: expected an integer") != std::string::npos, e3);
+    }
+    SUBCASE("two ways of giving the damping at once") {
+      Json j = bare_beam();
+      j["damping"] = {{"eta", 1e-4}, {"zeta1", 0.02}};
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("damping: give exactly one of") != std::string::npos, e);
+    }
+    SUBCASE("unsprung_mass without tyre_k") {
+      Json j = paper_spec();
+      j["suspensions"][1]["unsprung_mass"] = 50.0;
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(
+          e.find("suspensions[1]: 'unsprung_mass' and 'tyre_k' go together") != std::string::npos,
+          e);
+    }
+    SUBCASE("a point off the beam") {
+      Json j = paper_spec();
+      j["outputs"][1]["x"] = 10.5;
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("outputs[1].x: must lie on the beam") != std::string::npos, e);
+      j = paper_spec();
+      j["suspensions"][0]["x"] = -0.1;
+      const std::string e2 = spec_error(j);
+      CHECK_MESSAGE(e2.find("suspensions[0].x: must lie on the beam") != std::string::npos, e2);
+    }
+    SUBCASE("duplicate names") {
+      Json j = paper_spec();
+      j["outputs"][1]["name"] = "front";
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("outputs[1].name: the name 'front' is used twice") != std::string::npos,
+                    e);
+    }
+    SUBCASE("reserved names") {
+      for (const char* name : {"pitch", "mode2", "speed"}) {
+        Json j = paper_spec();
+        j["outputs"][0]["name"] = name;
+        const std::string e = spec_error(j);
+        CHECK_MESSAGE(
+            e.find(std::string("outputs[0].name: '") + name + "' is reserved") != std::string::npos,
+            e);
+      }
+    }
+    SUBCASE("invalid JSON gives file:line:col") {
+      // The stray '@' is on line 3, column 3.
+      const std::string e = spec_error(std::string("{\n  \"name\": \"t\",\n  @\n}\n"));
+      CHECK_MESSAGE(e.find("spec.json:3:3: error: invalid JSON") != std::string::npos, e);
+    }
+  }
+
+  // ---- 8. Output point velocity -----------------------------------------------------------------
+
+  TEST_CASE("cab.vel is bounce + arm pitch + Σ W_n(x_cab) U̇_n at random states (rel 1e-12)") {
+    std::mt19937_64 rng(20240611);
+    std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+    for (const std::string normalization : {"length", "mass", "end"}) {
+      for (const std::string theory : {"euler-bernoulli", "rayleigh"}) {
+        Json j = paper_spec();
+        j["beam"]["normalization"] = normalization;
+        j["beam"]["theory"] = theory;
+        j["beam"]["radius_of_gyration"] = 0.3;
+        const Built b = build(j);
+        const FreeFreeBeam beam = truck_beam(b.spec);
+        const EquationSystem& s = b.system;
+        const auto out = static_cast<Eigen::Index>(index_of_output(s, "cab.vel"));
+        const LinearModel& lin = s.linear();
+        const double x_cab = 3.0, cg = 5.0, mass = 4350.0, J = 24000.0;
+        for (int trial = 0; trial < 5; ++trial) {
+          Eigen::VectorXd x(static_cast<Eigen::Index>(s.states().size()));
+          Eigen::VectorXd u(static_cast<Eigen::Index>(s.inputs().size()));
+          for (Eigen::Index i = 0; i < x.size(); ++i) x(i) = 1e3 * uniform(rng);
+          for (Eigen::Index i = 0; i < u.size(); ++i) u(i) = uniform(rng);
+          auto state = [&](const std::string& name) {
+            return x(static_cast<Eigen::Index>(index_of_state(s, name)));
+          };
+          // Velocities are momentum over inertia: bounce, pitch about the cg, each flexible mode,
+          // with the shapes and modal masses of FreeFreeBeam (exact) and as the .bg prints them.
+          double exact = state("p_bounce") / mass + (x_cab - cg) * state("p_pitch") / J;
+          double as_printed = exact, scale = std::abs(state("p_bounce") / mass) +
+                                             std::abs((x_cab - cg) * state("p_pitch") / J);
+          for (const FlexibleMode& m : beam.modes()) {
+            const double p = state("p_mode" + std::to_string(m.index));
+            const double w = beam.shape(m.index, x_cab);
+            exact += w * p / m.modal_mass;
+            as_printed += printed(w) * p / printed(m.modal_mass);
+            scale += std::abs(w * p / m.modal_mass);
+          }
+          Eigen::VectorXd xdot, y;
+          s.evaluate(x, u, 0.0, xdot, &y);
+          const double linear = lin.C.row(out).dot(x) + lin.D.row(out).dot(u);
+          INFO(normalization, " ", theory, " trial ", trial, ": evaluate ", y(out), ", C x + D u ",
+               linear, ", expected ", exact, ", error ", (y(out) - exact) / scale,
+               " of the sum of |terms|");
+          CHECK(std::abs(y(out) - as_printed) <= 1e-12 * scale);
+          CHECK(std::abs(linear - as_printed) <= 1e-12 * scale);
+          // Against the unrounded shapes: each coefficient is off by at most 5e-12 relative.
+          CHECK(std::abs(y(out) - exact) <= 2.0 * kPrintedPrecision * scale);
+          CHECK(std::abs(linear - exact) <= 2.0 * kPrintedPrecision * scale);
+        }
+      }
+    }
+  }
 
 }  // TEST_SUITE("truck")

@@ -434,7 +434,8 @@ TEST_CASE("submodels: instances that multiply without bound are stopped with one
 
 TEST_CASE("Language: a file with CRLF line endings is the same model as with LF") {
   const std::string lf =
-      "bondgraph 1\nparam k = 2\nSe F = 1\n1 v\nI m = 3\nC s = 1 / k\nbond F -> v -> m\nbond v -> s\n"
+      "bondgraph 1\nparam k = 2\nSe F = 1\n1 v\nI m = 3\nC s = 1 / k\nbond F -> v -> m\nbond v -> "
+      "s\n"
       "output x = state(s)\n";
   std::string crlf;
   for (char c : lf) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);

@@ -50,7 +50,7 @@ TEST_CASE("Units: every quantity of the quarter car has its unit, derived from t
 TEST_CASE("Units: the DC motor's gyrator joins its electrical and rotational halves") {
   SourceManager sources;
   const Model m = load_model(kSource / "models" / "examples" / "dc_motor.bg", sources);
-  CHECK(unit_of(m, "speed") == "1/s");    // rad/s: angles are pure numbers
+  CHECK(unit_of(m, "speed") == "1/s");  // rad/s: angles are pure numbers
   CHECK(unit_of(m, "current") == "A");
   CHECK(unit_of(m, "p_rotor") == "N*m*s");
   CHECK(unit_of(m, "p_armature_inductance") == "V*s");

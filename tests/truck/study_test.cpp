@@ -26,7 +26,8 @@ struct Built {
   EquationSystem system;
 };
 
-Built build_text(const std::string& text, const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
+Built build_text(const std::string& text,
+                 const std::vector<std::pair<std::string, std::string>>& overrides = {}) {
   ParseOptions po;
   po.overrides = overrides;
   test::ParsedModel p = test::parse_and_derive(text, {}, po);
@@ -83,7 +84,8 @@ TEST_SUITE("truck study") {
     }
     REQUIRE(delay.size() == 2);
     CHECK(delay.at("front_road") == 0.0);
-    CHECK(delay.at("rear_road") == doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));  // 72 km/h
+    CHECK(delay.at("rear_road") ==
+          doctest::Approx((5.75 - 2.95) / 20.0).epsilon(1e-14));  // 72 km/h
     CHECK(ex.other_inputs == std::vector<std::string>{"dead"});
   }
 
@@ -287,18 +289,20 @@ TEST_SUITE("truck study") {
     TruckSpec spec = paper_spec();
     spec.beam.theory = BeamTheory::kRayleigh;
     spec.beam.radius_of_gyration = 0.5;  // ω₁ below the Euler–Bernoulli one
-    const TruckSpec damped = with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "study: damped"));
+    const TruckSpec damped =
+        with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "study: damped"));
     const double omega1 = truck_beam(spec).modes().front().omega;
     CHECK(omega1 < 2.0 * std::numbers::pi * 17.49);
     CHECK(damped.damping.eta * omega1 / 2.0 == doctest::Approx(0.05).epsilon(1e-14));
     CHECK(with_damping(spec, parse_truck_damping(R"({"mu_I": 2e8, "E": 2e11})", "d")).damping.eta ==
           doctest::Approx(1e-3).epsilon(1e-15));
-    CHECK_THROWS_WITH_AS((void)parse_truck_damping(R"({"eta": 1, "zeta1": 0.1})", "study: damped"),
-                         "study: damped: give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'", Error);
+    CHECK_THROWS_WITH_AS(
+        (void)parse_truck_damping(R"({"eta": 1, "zeta1": 0.1})", "study: damped"),
+        "study: damped: give exactly one of 'eta' [s], 'mu_I' with 'E', or 'zeta1'", Error);
     CHECK_THROWS_WITH_AS((void)parse_truck_damping(R"({"zeta_1": 0.1})", "study: damped"),
                          doctest::Contains("unknown key 'zeta_1'; did you mean 'zeta1'?"), Error);
     spec.modes = 0;
-    CHECK_THROWS_AS((void)with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "d")), Error);
+    CHECK_THROWS_AS((void)with_damping(spec, parse_truck_damping(R"({"zeta1": 0.05})", "d")),
+                    Error);
   }
 }
-

@@ -3,8 +3,8 @@
 // Exit codes: 0 success, 1 the model has errors (diagnostics printed), 2 bad command line,
 // 4 an output file could not be written.
 
-#include <array>
 #include <unistd.h>
+#include <array>
 
 #include <algorithm>
 #include <cmath>
@@ -150,17 +150,20 @@ int check(const std::vector<std::string>& args) {
   std::array<std::size_t, bondgraph::kNumDomains> per_domain{};
   std::size_t undetermined = 0;
   for (const auto& d : model->bond_domains) {
-    if (d) ++per_domain[static_cast<std::size_t>(*d)];
-    else ++undetermined;
+    if (d)
+      ++per_domain[static_cast<std::size_t>(*d)];
+    else
+      ++undetermined;
   }
   std::string domains;
   for (const bondgraph::DomainInfo& d : bondgraph::domains()) {
     const std::size_t n = per_domain[static_cast<std::size_t>(d.domain)];
-    if (n != 0) domains += (domains.empty() ? "" : ", ") + std::to_string(n) + " " + std::string(d.name);
+    if (n != 0)
+      domains += (domains.empty() ? "" : ", ") + std::to_string(n) + " " + std::string(d.name);
   }
   if (undetermined != 0)
-    domains += (domains.empty() ? "" : ", ") + std::to_string(undetermined) +
-               " not determined by units";
+    domains +=
+        (domains.empty() ? "" : ", ") + std::to_string(undetermined) + " not determined by units";
   std::cout << "bond domains: " << domains << "\n";
   if (r.has_conflicts()) return 1;
   // What the derivation leaves implicit, one line per algebraic variable.

@@ -254,8 +254,8 @@ int simulate_command(const std::vector<std::string>& args) {
     std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
               << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
               << " Jacobians, " << st.error_test_failures << " error-test failures, "
-              << st.nonlinear_failures << " nonlinear failures; Jacobian: "
-              << bondgraph::to_string(st.jacobian) << "\n";
+              << st.nonlinear_failures
+              << " nonlinear failures; Jacobian: " << bondgraph::to_string(st.jacobian) << "\n";
     if (st.algebraic_solves > 0) {
       std::cerr << "KINSOL: " << st.algebraic_solves << " solves of the algebraic equations, "
                 << st.algebraic_iterations << " Newton iterations\n";
@@ -316,9 +316,8 @@ int simulate_command(const std::vector<std::string>& args) {
   const bool wants_file = file && *file != "-";
   if (!a.flag("summary") || file) {
     const bool as_json = wants_file && std::filesystem::path(*file).extension() == ".json";
-    const std::string text =
-        as_json ? json(result, columns, units, *derived, so, o.positional[0])
-                : csv(result, columns, units);
+    const std::string text = as_json ? json(result, columns, units, *derived, so, o.positional[0])
+                                     : csv(result, columns, units);
     const int written = emit(text, wants_file ? file : std::nullopt);
     rc = rc != 0 ? rc : written;
   }

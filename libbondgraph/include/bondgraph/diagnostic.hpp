@@ -18,7 +18,8 @@ class SourceFile {
  public:
   SourceFile() = default;
   SourceFile(std::string name);  // NOLINT(google-explicit-constructor): a name is a file
-  SourceFile(const char* name) : SourceFile(std::string(name)) {}  // NOLINT(google-explicit-constructor)
+  SourceFile(const char* name)
+      : SourceFile(std::string(name)) {}  // NOLINT(google-explicit-constructor)
 
   [[nodiscard]] const std::string& str() const { return name_ ? *name_ : empty_name(); }
   operator const std::string&() const { return str(); }  // NOLINT(google-explicit-constructor)

@@ -4,10 +4,11 @@
 /// graph: that every value and law has the dimension its element and its bond's domain need.
 ///
 /// The check uses what the model says and nothing more. A value written without a unit is not
-/// checked; a plain number fits beside any unit in a sum (`t - 1`), and multiplies as a pure number.
-/// The domain of a bond (mechanical translation, rotation, electrical, hydraulic, thermal) follows
-/// from the units of the elements on it, through the junctions (all bonds of a junction share a
-/// domain) and the transformers and gyrators (whose modulus' unit maps one domain to another).
+/// checked; a plain number fits beside any unit in a sum (`t - 1`), and multiplies as a pure
+/// number. The domain of a bond (mechanical translation, rotation, electrical, hydraulic, thermal)
+/// follows from the units of the elements on it, through the junctions (all bonds of a junction
+/// share a domain) and the transformers and gyrators (whose modulus' unit maps one domain to
+/// another).
 
 #include <array>
 #include <cstdint>

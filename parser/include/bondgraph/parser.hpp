@@ -42,11 +42,11 @@ class SourceManager {
 
 /// The simulation block of a model, every value overridable with --set. SI units.
 struct SimulationSettings {
-  double t_end = 10.0;              ///< [s] end time; 10 s, the length of the paper's runs
-  double dt = 1e-3;                 ///< [s] output step; 1 ms resolves the truck's modes (< 100 Hz)
-  std::string solver = "cvode-bdf"; ///< stiff BDF by default: bond graphs are often stiff
-  double rtol = 1e-6;               ///< relative tolerance
-  double atol = 1e-9;               ///< absolute tolerance
+  double t_end = 10.0;  ///< [s] end time; 10 s, the length of the paper's runs
+  double dt = 1e-3;     ///< [s] output step; 1 ms resolves the truck's modes (< 100 Hz)
+  std::string solver = "cvode-bdf";  ///< stiff BDF by default: bond graphs are often stiff
+  double rtol = 1e-6;                ///< relative tolerance
+  double atol = 1e-9;                ///< absolute tolerance
 };
 
 /// A named input signal (`input NAME = ...`).
@@ -60,10 +60,10 @@ struct Signal {
   };
   Kind kind = Kind::kExpression;
   std::string name;
-  Expr expression;     ///< kExpression: the value; kDelay: the delay [s]
-  std::string source;  ///< kDelay, kRate: the signal delayed or differentiated
-  RoadSpec road;       ///< kRoad
-  double speed = 0.0;  ///< kRoad [m/s]
+  Expr expression;                         ///< kExpression: the value; kDelay: the delay [s]
+  std::string source;                      ///< kDelay, kRate: the signal delayed or differentiated
+  RoadSpec road;                           ///< kRoad
+  double speed = 0.0;                      ///< kRoad [m/s]
   std::shared_ptr<const TimeTable> table;  ///< kTable
   std::string table_file;                  ///< kTable: the file as the model names it
   /// The unit written after an expression or a table (`[kN]`), as a dimension. The value is
@@ -92,7 +92,8 @@ struct Model {
 /// The dimension of a quantity of `model` by name: `t`, a parameter, an input, an output, a
 /// state (`p_X`, `q_X`), a state derivative (`der_p_X`), a bond variable (`e_B`, `f_B`); nullopt
 /// when the model's units do not say.
-[[nodiscard]] std::optional<Dimension> quantity_dimension(const Model& model, std::string_view name);
+[[nodiscard]] std::optional<Dimension> quantity_dimension(const Model& model,
+                                                          std::string_view name);
 
 struct ParseOptions {
   /// `--set name=value` overrides of parameters and simulation settings, in order. A value is an
@@ -105,8 +106,8 @@ inline constexpr int kFormatVersion = 1;
 
 /// Parses a model from text; `file_name` names it in diagnostics and resolves includes.
 /// Throws ModelError carrying every error found (render them with `sources`).
-[[nodiscard]] Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
-                                const ParseOptions& options = {});
+[[nodiscard]] Model parse_model(std::string_view text, const std::string& file_name,
+                                SourceManager& sources, const ParseOptions& options = {});
 
 /// The inputs of `system` as functions of time, from the model's `input` statements: each
 /// source's value, with signal names replaced by their expressions, must come down to an
