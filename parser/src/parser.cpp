@@ -2434,7 +2434,12 @@ Model Parser::finish() {
   for (const HintDecl& h : hints_) {
     auto it = by_name.find(h.element);
     if (it == by_name.end()) {
-      b.set_hint(h.element, {});  // the builder reports the unknown name with a suggestion
+      std::vector<std::string> names;
+      names.reserve(elements_.size());
+      for (const ElementDecl& d : elements_) names.push_back(d.name);
+      std::string msg = "hint: unknown element '" + h.element + "'";
+      if (auto m = suggest(h.element, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, h.location);
       continue;
     }
     const ElementKind k = it->second->kind;
@@ -2521,11 +2526,41 @@ Model Parser::finish() {
             {{Severity::kNote, "'" + sig.name + "' first defined here", it->second->location, {}}});
       }
     }
+    // An input may not take a parameter's name: expressions would read the parameter.
+    for (const Signal& sig : signals_) {
+      if (const auto p = param_index_.find(sig.name); p != param_index_.end()) {
+        error("input '" + sig.name + "' has the name of a parameter; expressions would read the "
+                  "parameter, so give the input another name",
+              sig.location,
+              {{Severity::kNote, "parameter '" + sig.name + "' is defined here",
+                params_[p->second].location, {}}});
+      }
+    }
     std::vector<std::string> known;
     for (const ParamDecl& p : params_) known.push_back(p.name);
     for (const Signal& sig : signals_) known.push_back(sig.name);
     known.emplace_back("t");
     const std::unordered_set<std::string> known_set(known.begin(), known.end());
+    // A source's value or a modulus may name an input no statement defines: the caller
+    // supplies it (frequency responses, the library). One that is a near miss of a declared
+    // name is most likely a typo, and is said so.
+    std::vector<std::string> inputs;
+    for (const Signal& sig : signals_) inputs.push_back(sig.name);
+    for (const ElementDecl& d : elements_) {
+      if (!d.value || !(is_source(d.kind) || is_modulated(d.kind))) continue;
+      for (const std::string& name : d.value->symbols()) {
+        if (known_set.count(name) != 0 || name.starts_with('@') || name.size() < 3) continue;
+        if (auto m = suggest(name, inputs)) {
+          warnings_.push_back({Severity::kWarning,
+                               "element '" + d.name + "' (" + std::string(kind_name(d.kind)) +
+                                   "): '" + name + "' is not a parameter or an input, so it is "
+                                   "left to the caller as an external input; did you mean '" +
+                                   *m + "'?",
+                               d.location,
+                               {}});
+        }
+      }
+    }
     auto deps = [](const Signal& sig) {
       std::set<std::string> d = sig.expression.symbols();
       if (!sig.source.empty()) d.insert(sig.source);
@@ -2720,6 +2755,7 @@ Model Parser::finish() {
   check_dimensions(model);
   if (!errors_.empty()) throw ModelError(std::move(errors_));
   model.warnings = model.graph.warnings();
+  model.warnings.insert(model.warnings.end(), warnings_.begin(), warnings_.end());
   return model;
 }
 
@@ -3108,8 +3144,18 @@ std::vector<double> initial_state(const Model& model, const EquationSystem& syst
     const auto it = std::find_if(system.states().begin(), system.states().end(),
                                  [&name](const StateVariable& s) { return s.name == name; });
     if (it == system.states().end()) {
-      throw Error("error: init '" + name +
-                  "': this element is in derivative causality, so it has no state of its own");
+      // The storage element (p_X, q_X) is where the model can be changed.
+      SourceLocation where;
+      if (name.size() > 2) {
+        if (auto el = model.graph.find_element(name.substr(2)))
+          where = model.graph.element(*el).location;
+      }
+      throw ModelError({{Severity::kError,
+                         "init '" + name +
+                             "': this element is in derivative causality, so it has no state of "
+                             "its own; its value follows from the states it is tied to",
+                         where,
+                         {}}});
     }
     x0[static_cast<std::size_t>(it - system.states().begin())] = init.second;
   }
@@ -3119,16 +3165,26 @@ std::vector<double> initial_state(const Model& model, const EquationSystem& syst
 InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   auto bank = std::make_shared<const SignalBank>(model);
   std::vector<Expr> expressions;
+  std::vector<Diagnostic> undefined;
   for (const InputVariable& in : system.inputs()) {
     for (const std::string& name : in.signal.symbols()) {
       if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
-      throw Error("error: input '" + in.name + "' uses the signal '" + name +
-                  "', which no 'input' statement defines; "
-                  "add 'input " +
-                  name + " = <expression of t>'");
+      std::string msg = "'" + in.name + "' reads the signal '" + name +
+                        "', which no 'input' statement defines";
+      std::vector<std::string> inputs;
+      for (const Signal& sig : model.signals) inputs.push_back(sig.name);
+      if (auto m = closest_match(name, inputs)) {
+        msg += "; did you mean '" + *m + "'?";
+      } else {
+        msg += "; add 'input " + name + " = <expression of t>'";
+      }
+      const SourceLocation where =
+          in.element != kInvalidId ? model.graph.element(in.element).location : SourceLocation{};
+      undefined.push_back({Severity::kError, std::move(msg), where, {}});
     }
     expressions.push_back(in.signal);
   }
+  if (!undefined.empty()) throw ModelError(std::move(undefined));
   for (const Signal& sig : model.signals) {
     if (sig.kind == Signal::Kind::kRate) {
       const auto it = std::find_if(model.signals.begin(), model.signals.end(),

@@ -230,11 +230,16 @@ TEST_CASE("Simulation: undefined signals and bad options are errors") {
   const Model m =
       parse_model("bondgraph 1\nSf road = zdot\nI m = 1\nbond road -> m\n", "m.bg", sources);
   const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph));
-  CHECK_THROWS_WITH_AS(
-      (void)signal_inputs(m, s),
-      "error: input 'road' uses the signal 'zdot', which no 'input' statement defines; add "
-      "'input zdot = <expression of t>'",
-      Error);
+  try {
+    (void)signal_inputs(m, s);
+    FAIL("an undefined signal must be refused");
+  } catch (const ModelError& e) {  // at the source that reads it
+    CHECK(sources.render(e.diagnostics()) ==
+          "m.bg:2:4: error: 'road' reads the signal 'zdot', which no 'input' statement defines; "
+          "add 'input zdot = <expression of t>'\n"
+          "  Sf road = zdot\n"
+          "     ^\n");
+  }
   SimulationOptions o;
   o.dt = 0.0;
   CHECK_THROWS_AS((void)simulate(

@@ -210,7 +210,7 @@ std::optional<Derived> derive(const Options& o) {
   bondgraph::DerivationOptions d;
   d.outputs = model->outputs;
   bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
-  return Derived{std::move(*model), std::move(system)};
+  return Derived{std::move(*model), std::move(system), std::move(sources)};
 }
 
 std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {

@@ -68,6 +68,7 @@ std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& 
 struct Derived {
   bondgraph::Model model;
   bondgraph::EquationSystem system;
+  bondgraph::SourceManager sources;  // the model's text, for diagnostics found later
 };
 /// Loads o.positional[0] and derives it; nothing (diagnostics printed) on model errors.
 std::optional<Derived> derive(const Options& o);

@@ -180,7 +180,15 @@ int simulate_command(const std::vector<std::string>& args) {
   if (!derived) return 1;
   const bondgraph::Model& model = derived->model;
   const bondgraph::EquationSystem& system = derived->system;
-  const bondgraph::InputFunction inputs = bondgraph::signal_inputs(model, system);
+  bondgraph::InputFunction inputs;
+  std::vector<double> x0;
+  try {  // model errors that only simulation meets: undefined signals, init without a state
+    inputs = bondgraph::signal_inputs(model, system);
+    x0 = bondgraph::initial_state(model, system);
+  } catch (const bondgraph::ModelError& e) {
+    std::cerr << derived->sources.render(e.diagnostics());
+    return 1;
+  }
   bondgraph::SimulationOptions so;
   so.t_end = model.simulation.t_end;
   so.dt = model.simulation.dt;
@@ -188,7 +196,7 @@ int simulate_command(const std::vector<std::string>& args) {
   so.atol = model.simulation.atol;
   so.max_step = a.number("max-step").value_or(0.0);
   so.initial_step = a.number("initial-step").value_or(0.0);
-  so.x0 = bondgraph::initial_state(model, system);
+  so.x0 = std::move(x0);
   // --init NAME=VALUE and --state-atol NAME=VALUE: a state by its name (p_mass, q_spring) or
   // its element's (mass, spring).
   for (const auto& [key, value] : a.values) {
