@@ -6,6 +6,7 @@
 #include <cassert>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <span>
 #include <unordered_set>
 
@@ -360,10 +361,15 @@ Expr product(std::vector<Expr> factors) {
   double coefficient = 1.0;
   Grouper bases;
   boost::container::small_vector<Expr, 8> exponents;
+  bool divides_by_zero = false;  // 0^-n, kept as it is: 0 times it is no number, not 0
   auto add_factor = [&](const Expr& f) {
     if (f.is_number()) {
       coefficient *= f.value();
       return;
+    }
+    if (f.kind() == Kind::kPow && f.operands()[0].is_number(0.0) && f.operands()[1].is_number() &&
+        f.operands()[1].value() < 0.0) {
+      divides_by_zero = true;
     }
     auto [b, e] = split_power(f);
     std::size_t g = bases.index_of(b);
@@ -380,7 +386,7 @@ Expr product(std::vector<Expr> factors) {
       add_factor(f);
     }
   }
-  if (coefficient == 0.0) return 0.0;
+  if (coefficient == 0.0) return divides_by_zero ? std::numeric_limits<double>::quiet_NaN() : 0.0;
   std::vector<Expr> out;
   out.reserve(exponents.size() + 1);
   for (std::size_t g = 0; g < exponents.size(); ++g) {

@@ -2612,6 +2612,23 @@ Model Parser::finish() {
       if (mark[sig.name] == 0 && !visit(sig))
         error("input '" + sig.name + "' depends on itself", sig.location);
     }
+    // A delay looks back: a negative one would read the signal ahead of time.
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kDelay) continue;
+      double delay = 0.0;
+      try {
+        delay = sig.expression.evaluate(
+            [this](const std::string& name) { return known_parameter(name); });
+      } catch (const EvaluationError&) {
+        continue;  // a name that is not a parameter: reported at the delay's statement
+      }
+      if (!(delay >= 0.0)) {
+        error("input '" + sig.name + "': the delay '" + sig.expression.to_string() + "' is " +
+                  format_number(delay) +
+                  " s; a delay must be zero or positive (it reads the signal's past)",
+              sig.location);
+      }
+    }
     // A hold table jumps: the rate of a signal made from one does not exist.
     for (const Signal& sig : signals_) {
       if (sig.kind != Signal::Kind::kRate) continue;
