@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <unordered_set>
 
 #include "bondgraph/suggest.hpp"
 #include "topology.hpp"
@@ -320,11 +321,22 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   g.bonds_.reserve(bonds.size());                   // no reallocation below: `b` stays valid
   g.bond_slots_.assign(slot_count(bonds.size()), kInvalidId);
   auto bond_name = [&g](BondId b) -> std::string_view { return g.bonds_[b].name; };
+  // An unnamed bond is b<position>, unless a bond is given that name: then b<position>_2, ....
+  std::unordered_set<std::string> given;
+  for (const PendingBond& pending : bonds) {
+    const std::string& name = pending.options.name;
+    if (name.size() > 1 && name[0] == 'b') given.insert(name);  // only these can clash
+  }
   for (PendingBond& pending : bonds) {
     const BondId id = static_cast<BondId>(g.bonds_.size());
     Bond& b = g.bonds_.emplace_back();
     b.name = std::move(pending.options.name);
-    if (b.name.empty()) b.name = std::string("b").append(std::to_string(id + 1));
+    if (b.name.empty()) {
+      b.name = std::string("b").append(std::to_string(id + 1));
+      for (int k = 2; given.count(b.name) != 0; ++k)
+        b.name =
+            std::string("b").append(std::to_string(id + 1)).append("_").append(std::to_string(k));
+    }
     b.hint = pending.options.hint;
     b.location = std::move(pending.options.location);
     auto context = [&b] { return "bond '" + b.name + "': "; };

@@ -56,6 +56,21 @@ TEST_CASE("BondGraph: a valid graph keeps its elements, bonds and incidence") {
   CHECK_FALSE(g.find_element("nope").has_value());
 }
 
+TEST_CASE("BondGraph: an unnamed bond does not take a name given to another bond") {
+  BondGraphBuilder b;
+  b.add_element("S", K::kSe, 1.0)
+      .add_junction("J", K::kOne)
+      .add_storage_or_r("m", K::kI, ConstitutiveLaw::linear(2.0))
+      .add_storage_or_r("r", K::kR, ConstitutiveLaw::linear(1.0))
+      .add_bond("S", "J", {"b2", {}, {}})  // the first bond, named like the second's default
+      .add_bond("J", "m")
+      .add_bond("J", "r");
+  const BondGraph g = std::move(b).build();
+  CHECK(g.bond(0).name == "b2");
+  CHECK(g.bond(1).name == "b2_2");
+  CHECK(g.bond(2).name == "b3");
+}
+
 TEST_CASE("BondGraph: two-port ports default to p1 for power in and p2 for power out") {
   BondGraphBuilder b;
   b.add_element("S", K::kSf, 1.0)

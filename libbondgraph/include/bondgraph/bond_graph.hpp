@@ -121,7 +121,7 @@ class BondGraphBuilder {
  public:
   /// Optional extras of a bond.
   struct BondOptions {
-    std::string name;    ///< empty: "b<n>", n counting bonds from 1
+    std::string name;    ///< empty: "b<n>", n counting bonds from 1 ("b<n>_2" if "b<n>" is given)
     CausalityHint hint;  ///< `sets_effort` refers to the tail
     SourceLocation location;
   };
