@@ -76,6 +76,8 @@ struct header : seq<keyword<TAO_PEGTL_STRING("bondgraph")>, sp1, expect_version>
 struct string_literal : seq<one<'"'>, star<not_one<'"', '\n'>>, one<'"'>> {};
 struct include_path : string_literal {};
 struct include_stmt : if_must<keyword<TAO_PEGTL_STRING("include")>, sp, include_path> {};
+// `import` reads a file once however often it is imported or included: shared definitions.
+struct import_stmt : if_must<keyword<TAO_PEGTL_STRING("import")>, sp, include_path> {};
 
 struct name : identifier {};
 struct expect_name : name {};
@@ -147,8 +149,8 @@ struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name
 struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting,
                                star<sp, one<','>, sp, setting>> {};
 
-struct statement_body : sor<header, include_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt,
-                            input_stmt, init_stmt, simulate_stmt, element_stmt> {};
+struct statement_body : sor<header, include_stmt, import_stmt, param_stmt, bond_stmt, hint_stmt,
+                            output_stmt, input_stmt, init_stmt, simulate_stmt, element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -206,9 +208,9 @@ template <>
 inline constexpr auto error_message<expect_setting_value> = "expected a value";
 template <>
 inline constexpr auto error_message<expect_statement_end> =
-    "unexpected text; a statement is one of: bondgraph, include, param, an element (Se Sf MSe MSf "
-    "I C R "
-    "TF MTF GY MGY 0 1), bond, hint, input, init, output, simulate";
+    "unexpected text; a statement is one of: bondgraph, include, import, param, an element (Se "
+    "Sf MSe MSf I C R TF MTF GY MGY 0 1), bond, hint, input, init, output, simulate, submodel, "
+    "instance, for";
 
 struct errors {
   template <typename Rule>
@@ -277,10 +279,10 @@ using selector = parse_tree::selector<
         unit_power, unit_operator, number, symbol, call, identifier, negate, power, product,
         expect_product, sum, product_operator, sum_operator, endpoint, expect_endpoint, port,
         expect_port, expect_hint_causality, link_stroke_head, link_stroke_tail, link_plain,
-        bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, param_stmt,
-        element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt, road_call,
-        simulate_stmt, law, table_call, table_file, table_setting, setting_text, expect_law, assign,
-        colon>,
+        bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, import_stmt,
+        param_stmt, element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
+        road_call, simulate_stmt, law, table_call, table_file, table_setting, setting_text,
+        expect_law, assign, colon>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.
     parse_tree::fold_one::on<unary, expect_operand>>;

@@ -457,6 +457,9 @@ class Parser {
   std::vector<Diagnostic> errors_;
   std::vector<Diagnostic> warnings_;
   std::vector<std::string> include_stack_;
+  // Files read so far (normalised), with the include or import that read each (none: the model).
+  std::unordered_map<std::string, SourceLocation> files_read_;
+  SourceLocation include_at_;  // the include or import whose file parse_file() reads next
   std::vector<ParamDecl> params_;
   std::unordered_map<std::string, std::size_t> param_index_;  // name → first declaration in params_
   // Deques: a 10^5-element model grows these without ever moving what they hold.
@@ -497,6 +500,8 @@ void Parser::missing_format(const std::string& file, int line, std::string_view 
 }
 
 void Parser::parse_file(const std::string& text, const std::string& file) {
+  files_read_.emplace(std::filesystem::path(file).lexically_normal().string(), include_at_);
+  include_at_ = {};
   sources_.add(file, text);
   include_stack_.push_back(file);
   Stream stream;
@@ -532,6 +537,17 @@ void Parser::parse_file(const std::string& text, const std::string& file) {
   include_stack_.pop_back();
 }
 
+namespace {
+
+// The number of blanks before a line's first word.
+std::size_t trimmed_start(std::string_view line) {
+  std::size_t i = 0;
+  while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+  return i;
+}
+
+}  // namespace
+
 bool Parser::parse_line(std::string_view text, const std::string& file, std::size_t byte, int line,
                         bool& first_statement, bool& header_seen) {
   const char* b = text.data();
@@ -557,7 +573,22 @@ bool Parser::parse_line(std::string_view text, const std::string& file, std::siz
       missing_format(file, line, text);
       return false;
     }
-    error(std::string(pe.message()),
+    std::string message(pe.message());
+    // A misspelt statement word at the start of the line: name the statement meant.
+    if (pos.byte == byte + trimmed_start(text) &&
+        message.starts_with("unexpected text; a statement is one of")) {
+      static const std::vector<std::string> kWords = {
+          "bondgraph", "include",  "import",   "param",    "bond", "hint", "input", "init",
+          "output",    "simulate", "submodel", "instance", "for",  "port", "end"};
+      std::string_view word = text.substr(trimmed_start(text));
+      word = word.substr(
+          0,
+          std::min(word.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_"),
+                   word.size()));
+      if (auto m = suggest(word, kWords))
+        message = "unknown statement '" + std::string(word) + "'; did you mean '" + *m + "'?";
+    }
+    error(std::move(message),
           {file, static_cast<std::uint32_t>(pos.line), static_cast<std::uint32_t>(pos.column)});
   }
   return true;
@@ -1512,7 +1543,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     version_ = v;
     return;
   }
-  if (is<g::include_stmt>(st)) {
+  if (is<g::include_stmt, g::import_stmt>(st)) {
     const std::string quoted = c[0]->string();
     const std::string rel = quoted.substr(1, quoted.size() - 2);
     const std::filesystem::path path = std::filesystem::path(file).parent_path() / rel;
@@ -1524,6 +1555,18 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
         error("include cycle: " + chain + key, at(*c[0]));
         return;
       }
+    }
+    if (const auto read = files_read_.find(key); read != files_read_.end()) {
+      if (is<g::import_stmt>(st)) return;  // read already: import reads a file once
+      // Everything a file defines has a name: reading it again would define each twice.
+      std::vector<Diagnostic> notes;
+      if (read->second.known())
+        notes.push_back({Severity::kNote, "'" + key + "' is read here", read->second, {}});
+      error("'" + key +
+                "' is read already; 'include' reads a file each time, 'import' once: import a "
+                "file that several others share",
+            at(*c[0]), std::move(notes));
+      return;
     }
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) {
@@ -1543,6 +1586,7 @@ void Parser::statement(const Node& st, const std::string& file, bool& header_see
     }
     std::stringstream buffer;
     buffer << in.rdbuf();
+    include_at_ = at(st);
     parse_file(buffer.str(), key);
     return;
   }
@@ -2529,11 +2573,14 @@ Model Parser::finish() {
     // An input may not take a parameter's name: expressions would read the parameter.
     for (const Signal& sig : signals_) {
       if (const auto p = param_index_.find(sig.name); p != param_index_.end()) {
-        error("input '" + sig.name + "' has the name of a parameter; expressions would read the "
+        error("input '" + sig.name +
+                  "' has the name of a parameter; expressions would read the "
                   "parameter, so give the input another name",
               sig.location,
-              {{Severity::kNote, "parameter '" + sig.name + "' is defined here",
-                params_[p->second].location, {}}});
+              {{Severity::kNote,
+                "parameter '" + sig.name + "' is defined here",
+                params_[p->second].location,
+                {}}});
       }
     }
     std::vector<std::string> known;
@@ -2553,7 +2600,8 @@ Model Parser::finish() {
         if (auto m = suggest(name, inputs)) {
           warnings_.push_back({Severity::kWarning,
                                "element '" + d.name + "' (" + std::string(kind_name(d.kind)) +
-                                   "): '" + name + "' is not a parameter or an input, so it is "
+                                   "): '" + name +
+                                   "' is not a parameter or an input, so it is "
                                    "left to the caller as an external input; did you mean '" +
                                    *m + "'?",
                                d.location,
@@ -3186,8 +3234,8 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   for (const InputVariable& in : system.inputs()) {
     for (const std::string& name : in.signal.symbols()) {
       if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
-      std::string msg = "'" + in.name + "' reads the signal '" + name +
-                        "', which no 'input' statement defines";
+      std::string msg =
+          "'" + in.name + "' reads the signal '" + name + "', which no 'input' statement defines";
       std::vector<std::string> inputs;
       for (const Signal& sig : model.signals) inputs.push_back(sig.name);
       if (auto m = closest_match(name, inputs)) {
