@@ -135,6 +135,10 @@ set_tests_properties(fmt.check_messy PROPERTIES PASS_REGULAR_EXPRESSION
 add_test(NAME fmt.rewrite
   COMMAND sh -c "rm -rf fmt-rewrite && mkdir fmt-rewrite && cp '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' fmt-rewrite/ && '$<TARGET_FILE:bgsim>' fmt fmt-rewrite/messy.bg && '$<TARGET_FILE:bgsim>' fmt --check fmt-rewrite/messy.bg && cmp fmt-rewrite/messy.bg '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.canonical' && test $(ls fmt-rewrite | wc -l) -eq 1 && '$<TARGET_FILE:bgsim>' check fmt-rewrite/messy.bg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# Rewriting keeps the file's permissions and writes through a symbolic link, which stays a link.
+add_test(NAME fmt.rewrite_keeps_mode_and_link
+  COMMAND sh -c "rm -rf fmt-link && mkdir fmt-link && cp '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' fmt-link/model.bg && chmod 600 fmt-link/model.bg && ln -s model.bg fmt-link/link.bg && '$<TARGET_FILE:bgsim>' fmt fmt-link/link.bg && test -L fmt-link/link.bg && test $(stat -c %a fmt-link/model.bg) = 600 && cmp fmt-link/model.bg '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.canonical' && test $(ls fmt-link | wc -l) -eq 2"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME fmt.stdout
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.bg' -o - | cmp - '${CMAKE_CURRENT_SOURCE_DIR}/format/messy.canonical'")
 add_test(NAME fmt.broken

@@ -150,8 +150,19 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
 
 // Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
 // failure never leaves a half-written file where a good one was expected.
-bool write_atomically(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp" + std::to_string(::getpid());
+bool write_atomically(const std::filesystem::path& given, const std::string& text) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  // A symbolic link is written through: its target gets the text, the link stays a link.
+  fs::path path = given;
+  if (fs::is_symlink(fs::symlink_status(given, ec))) {
+    const fs::path target = fs::weakly_canonical(given, ec);
+    if (!ec) path = target;
+  }
+  // A file that exists keeps its permissions (a 0600 model stays 0600).
+  const fs::file_status before = fs::status(path, ec);
+  const bool existed = !ec && fs::exists(before);
+  const fs::path tmp = path.string() + ".tmp" + std::to_string(::getpid());
   {
     std::ofstream out(tmp, std::ios::binary);
     out << text;
@@ -162,9 +173,12 @@ bool write_atomically(const std::filesystem::path& path, const std::string& text
       return false;
     }
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) std::filesystem::remove(tmp, ec);
+  if (existed) fs::permissions(tmp, before.permissions(), fs::perm_options::replace, ec);
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+  }
   return !ec;
 }
 
