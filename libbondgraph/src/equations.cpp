@@ -1441,8 +1441,22 @@ void Deriver::build_outputs() {
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
   std::unordered_map<std::string, std::uint32_t> state_index;
   for (std::uint32_t i = 0; i < n_; ++i) state_index.emplace(sys_.states_[i].name, i);
-  auto fail = [](const OutputRequest& r, const std::string& why) -> Error {
-    return Error("error: output '" + r.name + "': " + why);
+  auto fail = [](const OutputRequest& r, const std::string& why) -> ModelError {
+    return ModelError({{Severity::kError, "output '" + r.name + "': " + why, r.location, {}}});
+  };
+  // "no state ..., and why": a storage element in derivative causality has none of its own.
+  auto no_state = [&](const std::string& state) {
+    std::string why = "no state is called '" + state + "'";
+    const std::string element =
+        state.size() > 2 && (state[0] == 'p' || state[0] == 'q') && state[1] == '_'
+            ? state.substr(2)
+            : state;
+    if (auto e = g_.find_element(element); e && is_storage(g_.element(*e).kind)) {
+      why = "storage " + g_.describe_element(*e) +
+            " is in derivative causality, so it has no state and no der() of its own; ask for "
+            "its effort or flow, or for the state it is tied to";
+    }
+    return why;
   };
   auto bond_of = [&](const OutputRequest& r) -> BondId {
     if (auto b = g_.find_bond(r.target)) return *b;
@@ -1460,7 +1474,7 @@ void Deriver::build_outputs() {
     if (auto e = g_.find_element(r.target); e && state_of_element_[*e] != kInvalidId) {
       return state_of_element_[*e];
     }
-    throw fail(r, "no state is called '" + r.target + "'");
+    throw fail(r, no_state(r.target));
   };
   // der_<state> of uncoupled states is not in the program: it is the state derivative itself.
   auto resolve_der = [&](const Expr& e) {
@@ -1482,6 +1496,13 @@ void Deriver::build_outputs() {
         value = sys_.state_derivatives_[state_named(r)];
         break;
       case OutputRequest::Kind::kExpression: value = resolve_der(r.expression); break;
+    }
+    // der() of a storage element without a state is left over from resolve_der: no value.
+    for (const std::string& sym : value.symbols()) {
+      if (sym.rfind("der_", 0) != 0 || state_index.count(sym.substr(4)) != 0 ||
+          input_index_.count(sym.substr(4)) != 0)
+        continue;
+      throw fail(r, "der(" + sym.substr(4) + "): " + no_state(sym.substr(4)));
     }
     sys_.output_values_.push_back(value);
     if (!lti_) continue;

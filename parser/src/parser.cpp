@@ -449,6 +449,7 @@ class Parser {
     return parameter_value(params_[it->second]);
   }
   Model finish();
+  void check_output_names(const Model& model);
   static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
   Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
 
@@ -2815,13 +2816,53 @@ Model Parser::finish() {
       r.kind = OutputRequest::Kind::kExpression;
       r.expression = resolve_placeholders(e, model.graph, o.location);
     }
+    r.location = o.location;
     model.outputs.push_back(std::move(r));
   }
+  check_output_names(model);
   check_dimensions(model);
   if (!errors_.empty()) throw ModelError(std::move(errors_));
   model.warnings = model.graph.warnings();
   model.warnings.insert(model.warnings.end(), warnings_.begin(), warnings_.end());
   return model;
+}
+
+// Every name in an output expression is a parameter, an input, t, a source (its input), a
+// storage element's state or derivative (p_X, q_X, der_p_X, der_q_X) or a bond variable (e_B,
+// f_B); anything else is reported at the output, with the name meant.
+void Parser::check_output_names(const Model& model) {
+  const BondGraph& g = model.graph;
+  std::unordered_set<std::string> inputs;
+  for (const Signal& sig : signals_) inputs.insert(sig.name);
+  auto storage = [&g](std::string_view element) {
+    const auto e = g.find_element(element);
+    return e && is_storage(g.element(*e).kind);
+  };
+  auto known = [&](const std::string& n) {
+    if (n == "t" || param_index_.count(n) != 0 || inputs.count(n) != 0) return true;
+    if (const auto e = g.find_element(n); e && is_source(g.element(*e).kind)) return true;
+    std::string_view v = n;
+    if (v.starts_with("der_")) v.remove_prefix(4);
+    if ((v.starts_with("p_") || v.starts_with("q_")) && storage(v.substr(2))) return true;
+    return n.size() > 2 && (n.starts_with("e_") || n.starts_with("f_")) &&
+           g.find_bond(std::string_view(n).substr(2)).has_value();
+  };
+  std::vector<std::string> candidates;  // built at the first unknown name
+  for (const OutputRequest& r : model.outputs) {
+    if (r.kind != OutputRequest::Kind::kExpression) continue;
+    for (const std::string& name : r.expression.symbols()) {
+      if (known(name)) continue;
+      if (candidates.empty()) {
+        for (const ParamDecl& p : params_) candidates.push_back(p.name);
+        for (const Signal& sig : signals_) candidates.push_back(sig.name);
+      }
+      std::string msg = "output '" + r.name + "': unknown name '" + name +
+                        "' (an output reads parameters, inputs, t, and the model through "
+                        "effort(), flow(), state() and der())";
+      if (auto m = suggest(name, candidates)) msg += "; did you mean '" + *m + "'?";
+      error(msg, r.location);
+    }
+  }
 }
 
 Quantity Parser::value_quantity(const Expr& expression, const std::optional<Dimension>& unit,

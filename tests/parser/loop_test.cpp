@@ -213,6 +213,25 @@ TEST_SUITE("loops") {
     CHECK(quantity_dimension(r, "s100000")->to_string() == "m/s");
   }
 
+  TEST_CASE("der() of a storage element in derivative causality is a located error") {
+    const std::string text =
+        "bondgraph 1\nSe T = 1\n1 j\nI rotor1 = 1\nI rotor2 = 2\nR fr : e = f*abs(f)\n"
+        "bond T -> j -> rotor1\nbond j -> rotor2\nbond j -> fr\noutput a2 = der(rotor2) / 2\n";
+    SourceManager sources;
+    const Model m = parse_model(text, "m.bg", sources);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    try {
+      (void)derive_equations(m.graph, assign_causality(m.graph), d);
+      FAIL("der() of a storage element without a state must be refused");
+    } catch (const ModelError& e) {
+      CHECK(sources.render(e.diagnostics()) ==
+            "m.bg:10:8: error: output 'a2': der(p_rotor2): storage 'rotor2' (I) is in derivative "
+            "causality, so it has no state and no der() of its own; ask for its effort or flow, or "
+            "for the state it is tied to\n  output a2 = der(rotor2) / 2\n         ^\n");
+    }
+  }
+
   TEST_CASE("a long chain of parameters is evaluated in either order without recursion") {
     // p{n} = p{n+1} + 1 declared from the top down: evaluating p1 first meets the whole chain.
     std::string text = "bondgraph 1\nfor n = 1 .. 100000\n  param p{n} = p{n+1} + 1 [N]\nend\n";

@@ -223,8 +223,13 @@ std::optional<Derived> derive(const Options& o) {
   if (!r) return std::nullopt;
   bondgraph::DerivationOptions d;
   d.outputs = model->outputs;
-  bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
-  return Derived{std::move(*model), std::move(system), std::move(sources)};
+  try {
+    bondgraph::EquationSystem system = bondgraph::derive_equations(model->graph, *r, d);
+    return Derived{std::move(*model), std::move(system), std::move(sources)};
+  } catch (const bondgraph::ModelError& e) {  // an output the equations cannot give, ...
+    std::cerr << sources.render(e.diagnostics());
+    return std::nullopt;
+  }
 }
 
 std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {

@@ -142,10 +142,15 @@ int check(const std::vector<std::string>& args) {
   std::cerr << sources.render(r.diagnostics(g));
   std::size_t storage = 0;
   for (const auto& e : g.elements()) storage += bondgraph::is_storage(e.kind) ? 1 : 0;
-  std::cout << o.positional[0] << ": " << g.num_elements() << " elements, " << g.num_bonds()
-            << " bonds, " << storage << " storage elements, " << r.num_states() << " states, "
-            << model->outputs.size()
-            << " outputs; causality: " << bondgraph::to_string(r.classification) << "\n";
+  auto count = [](std::size_t n, const char* one, const char* many) {
+    return std::to_string(n) + " " + (n == 1 ? one : many);
+  };
+  std::cout << o.positional[0] << ": " << count(g.num_elements(), "element", "elements") << ", "
+            << count(g.num_bonds(), "bond", "bonds") << ", "
+            << count(storage, "storage element", "storage elements") << ", "
+            << count(r.num_states(), "state", "states") << ", "
+            << count(model->outputs.size(), "output", "outputs")
+            << "; causality: " << bondgraph::to_string(r.classification) << "\n";
   // The bonds' physical domains, as far as the model's units determine them.
   std::array<std::size_t, bondgraph::kNumDomains> per_domain{};
   std::size_t undetermined = 0;
@@ -164,12 +169,19 @@ int check(const std::vector<std::string>& args) {
   if (undetermined != 0)
     domains +=
         (domains.empty() ? "" : ", ") + std::to_string(undetermined) + " not determined by units";
-  std::cout << "bond domains: " << domains << "\n";
+  std::cout << "bond domains: " << (domains.empty() ? "none (no bonds)" : domains) << "\n";
   if (r.has_conflicts()) return 1;
   // What the derivation leaves implicit, one line per algebraic variable.
   bondgraph::DerivationOptions d;
   d.outputs = model->outputs;
-  const bondgraph::EquationSystem system = bondgraph::derive_equations(g, r, d);
+  std::optional<bondgraph::EquationSystem> derived;
+  try {
+    derived = bondgraph::derive_equations(g, r, d);
+  } catch (const bondgraph::ModelError& e) {  // an output the equations cannot give, ...
+    std::cerr << sources.render(e.diagnostics());
+    return 1;
+  }
+  const bondgraph::EquationSystem& system = *derived;
   if (system.is_dae()) {
     std::cout << "semi-explicit DAE, " << system.algebraic().size() << " algebraic variable"
               << (system.algebraic().size() == 1 ? "" : "s") << ":\n";

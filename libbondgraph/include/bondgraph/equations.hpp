@@ -54,6 +54,8 @@ struct OutputRequest {
   Kind kind = Kind::kEffort;
   std::string target;
   Expr expression;
+  SourceLocation location =
+      {};  ///< where the model asks for it; errors about it are reported there
 };
 
 /// One step of the assignment program: `name := value`, in evaluation order.
