@@ -98,6 +98,10 @@ set_tests_properties(bgsim.equations_c_dae PROPERTIES PASS_REGULAR_EXPRESSION
 add_test(NAME bgsim.equations_c_dae_compiles
   COMMAND sh -c "rm -rf dae-c && mkdir dae-c && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg' --format c -o dae-c/loop.c && test -s dae-c/loop.h && '${BONDGRAPH_CC}' -std=c99 -Wall -Wextra -Werror -c dae-c/loop.c -o dae-c/loop.o"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A misspelt command or option is a usage error (2) naming the one meant.
+add_test(NAME bgsim.did_you_mean_command
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' chek m.bg 2> err; test $? -eq 2 && grep -q \"unknown command 'chek'; did you mean 'check'?\" err && '$<TARGET_FILE:bgsim>' check --fromat json m.bg 2> err; test $? -eq 2 && grep -q \"did you mean '--format'?\" err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.equations_text_dae
   COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg)
 set_tests_properties(bgsim.equations_text_dae PROPERTIES PASS_REGULAR_EXPRESSION

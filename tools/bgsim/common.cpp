@@ -135,7 +135,16 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
         throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
       o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
     } else if (a.size() > 1 && a[0] == '-') {
-      throw UsageError{"unknown option '" + a + "'"};
+      std::vector<std::string> known = {"--format", "--output"};
+      if (allow_set) {
+        for (const char* k :
+             {"--t-end", "--dt", "--solver", "--rtol", "--atol", "--stats", "--summary", "--set"})
+          known.emplace_back(k);
+      }
+      std::string msg = "unknown option '" + a + "'";
+      if (auto m = bondgraph::closest_match(a.substr(0, a.find('=')), known))
+        msg += "; did you mean '" + *m + "'?";
+      throw UsageError{msg};
     } else {
       o.positional.push_back(a);
     }

@@ -27,6 +27,7 @@
 #include "bondgraph/parser.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
+#include "bondgraph/suggest.hpp"
 #include "common.hpp"
 #include "plot.hpp"
 
@@ -88,6 +89,8 @@ commands:
 
 exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line,
             3 the solver failed, 4 an output file could not be written (or Graphviz failed)
+            (a value given with --set, --t-end, --dt, --solver, ... is part of the model: its
+            mistakes are model errors, 1, reported like the model's own)
 )";
 
 std::string equations_text(const bondgraph::EquationSystem& s) {
@@ -421,12 +424,21 @@ int main(int argc, char** argv) {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
-    throw UsageError{"unknown command '" + command +
-                     "'; commands are: check, fmt, equations, simulate, road, draw, demo, beam, "
-                     "modes, response, rms, study, help, version"};
+    const std::vector<std::string> commands = {
+        "check", "fmt",   "equations", "simulate", "road",  "draw", "demo",
+        "beam",  "modes", "response",  "rms",      "study", "help", "version"};
+    std::string msg = "unknown command '" + command + "'";
+    if (auto m = bondgraph::closest_match(command, commands)) {
+      msg += "; did you mean '" + *m + "'?";
+    } else {
+      msg +=
+          "; commands are: check, fmt, equations, simulate, road, draw, demo, beam, modes, "
+          "response, rms, study, help, version";
+    }
+    throw UsageError{msg};
   } catch (const UsageError& e) {
     // The whole usage for a missing or unknown command; one line pointing at it otherwise.
-    const bool no_command = args.empty() || e.message.rfind("unknown command", 0) == 0;
+    const bool no_command = args.empty();
     std::cerr << "bgsim: error: " << e.message << "\n";
     if (no_command) {
       std::cerr << "\n" << kUsage;
