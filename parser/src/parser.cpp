@@ -2827,7 +2827,7 @@ Model Parser::finish() {
   return model;
 }
 
-// Every name in an output expression is a parameter, an input, t, a source (its input), a
+// Every name in an output expression is a parameter, t, a source (its input), a
 // storage element's state or derivative (p_X, q_X, der_p_X, der_q_X) or a bond variable (e_B,
 // f_B); anything else is reported at the output, with the name meant.
 void Parser::check_output_names(const Model& model) {
@@ -2839,7 +2839,7 @@ void Parser::check_output_names(const Model& model) {
     return e && is_storage(g.element(*e).kind);
   };
   auto known = [&](const std::string& n) {
-    if (n == "t" || param_index_.count(n) != 0 || inputs.count(n) != 0) return true;
+    if (n == "t" || param_index_.count(n) != 0) return true;
     if (const auto e = g.find_element(n); e && is_source(g.element(*e).kind)) return true;
     std::string_view v = n;
     if (v.starts_with("der_")) v.remove_prefix(4);
@@ -2852,13 +2852,20 @@ void Parser::check_output_names(const Model& model) {
     if (r.kind != OutputRequest::Kind::kExpression) continue;
     for (const std::string& name : r.expression.symbols()) {
       if (known(name)) continue;
+      if (inputs.count(name) != 0) {
+        error("output '" + r.name + "': '" + name +
+                  "' is an input; an output reads it through the source it drives, effort(S) "
+                  "or flow(S)",
+              r.location);
+        continue;
+      }
       if (candidates.empty()) {
         for (const ParamDecl& p : params_) candidates.push_back(p.name);
         for (const Signal& sig : signals_) candidates.push_back(sig.name);
       }
       std::string msg = "output '" + r.name + "': unknown name '" + name +
-                        "' (an output reads parameters, inputs, t, and the model through "
-                        "effort(), flow(), state() and der())";
+                        "' (an output reads parameters, t, and the model through effort(), "
+                        "flow(), state() and der())";
       if (auto m = suggest(name, candidates)) msg += "; did you mean '" + *m + "'?";
       error(msg, r.location);
     }

@@ -10,6 +10,7 @@
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/simulation.hpp"
 #include "test_util.hpp"
 
 using namespace bondgraph;
@@ -452,5 +453,71 @@ TEST_CASE("Language: a file with CRLF line endings is the same model as with LF"
     const std::string text = sources.render(e.diagnostics());
     CHECK(text.find('\r') == std::string::npos);
     CHECK(text.rfind("crlf.bg:2:", 0) == 0);
+  }
+}
+
+// The tutorial's files (docs/tutorial.md, models/tutorial/): each is loaded and simulated as the
+// tutorial says, and the driven mass-spring-damper follows its closed form.
+TEST_CASE("Tutorial: every step is a file that runs, the step response as the closed form") {
+  SUBCASE("step 2: a force step on the mass-spring-damper, imported") {
+    SourceManager sources;
+    const Model m = load_model(kSource / "models" / "tutorial" / "driven_msd.bg", sources);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+    SimulationOptions o;
+    o.t_end = m.simulation.t_end;
+    o.dt = m.simulation.dt;
+    o.rtol = 1e-9;
+    o.atol = 1e-12;
+    const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+    REQUIRE(r.ok);
+    REQUIRE(r.names.front() == "x");
+    CHECK(r.time.back() == doctest::Approx(5.0));
+    // m x'' + c x' + k x = F step(t - t0), from rest: x = F/k (1 - e^(-z w τ) (cos wd τ +
+    // z/sqrt(1 - z²) sin wd τ)), τ = t - t0, with m = 1, k = 100, c = 2, F = 10, t0 = 0.5.
+    const double w = 10.0, z = 0.1, wd = w * std::sqrt(1.0 - z * z), t0 = 0.5;
+    double worst = 0.0;
+    for (std::size_t i = 0; i < r.time.size(); ++i) {
+      const double tau = r.time[i] - t0;
+      const double x = tau <= 0.0
+                           ? 0.0
+                           : 0.1 * (1.0 - std::exp(-z * w * tau) *
+                                              (std::cos(wd * tau) +
+                                               z / std::sqrt(1.0 - z * z) * std::sin(wd * tau)));
+      worst = std::max(worst, std::abs(r.columns[0][i] - x));
+    }
+    CHECK(worst < 1e-6);  // the step at t0 falls on an output time, so no smearing
+  }
+  SUBCASE("step 3: the quarter car on a random road, and the road under the rear axle") {
+    SourceManager sources;
+    const Model m = load_model(kSource / "models" / "tutorial" / "quarter_car_road.bg", sources);
+    const auto rear = std::find_if(m.signals.begin(), m.signals.end(),
+                                   [](const Signal& sig) { return sig.name == "z_rear"; });
+    REQUIRE(rear != m.signals.end());
+    CHECK(rear->kind == Signal::Kind::kDelay);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+    SimulationOptions o;
+    o.t_end = m.simulation.t_end;
+    o.dt = m.simulation.dt;
+    const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+    REQUIRE(r.ok);
+    CHECK(r.time.back() == doctest::Approx(2.0));
+    // The tyre force is kt times the tyre's deflection, q_kt_spring: the two columns agree.
+    const auto col = [&r](const std::string& name) {
+      const auto it = std::find(r.names.begin(), r.names.end(), name);
+      REQUIRE(it != r.names.end());
+      return r.columns[static_cast<std::size_t>(it - r.names.begin())];
+    };
+    const std::vector<double> force = col("tyre_force"), q = col("q_kt_spring");
+    double worst = 0.0, peak = 0.0;
+    for (std::size_t i = 0; i < force.size(); ++i) {
+      worst = std::max(worst, std::abs(force[i] - 160e3 * q[i]));
+      peak = std::max(peak, std::abs(force[i]));
+    }
+    CHECK(peak > 10.0);  // a class C road at 72 km/h moves the wheel
+    CHECK(worst < 1e-9 * peak);
   }
 }
