@@ -67,6 +67,20 @@ inline ParsedModel parse_and_derive(const std::string& text, DerivationOptions d
   return {std::move(m), std::move(s)};
 }
 
+/// A loaded model derived with its outputs and simulated with its own inputs over its simulate
+/// block; rtol and atol replace the model's when they are given.
+inline SimulationResult simulate_loaded(const Model& m, double rtol = 0.0, double atol = 0.0) {
+  DerivationOptions d;
+  d.outputs = m.outputs;
+  const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+  SimulationOptions o;
+  o.t_end = m.simulation.t_end;
+  o.dt = m.simulation.dt;
+  o.rtol = rtol > 0.0 ? rtol : m.simulation.rtol;
+  o.atol = atol > 0.0 ? atol : m.simulation.atol;
+  return simulate(s, signal_inputs(m, s), o);
+}
+
 /// A model text parsed, derived and simulated with its own inputs.
 struct SimulatedModel {
   Model model;

@@ -1502,7 +1502,10 @@ void Deriver::build_outputs() {
       if (sym.rfind("der_", 0) != 0 || state_index.count(sym.substr(4)) != 0 ||
           input_index_.count(sym.substr(4)) != 0)
         continue;
-      throw fail(r, "der(" + sym.substr(4) + "): " + no_state(sym.substr(4)));
+      const std::string state = sym.substr(4);  // p_X or q_X: der(X) as the model writes it
+      const bool named =
+          state.size() > 2 && (state[0] == 'p' || state[0] == 'q') && state[1] == '_';
+      throw fail(r, "der(" + (named ? state.substr(2) : state) + "): " + no_state(state));
     }
     sys_.output_values_.push_back(value);
     if (!lti_) continue;

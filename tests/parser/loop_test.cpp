@@ -226,7 +226,7 @@ TEST_SUITE("loops") {
       FAIL("der() of a storage element without a state must be refused");
     } catch (const ModelError& e) {
       CHECK(sources.render(e.diagnostics()) ==
-            "m.bg:10:8: error: output 'a2': der(p_rotor2): storage 'rotor2' (I) is in derivative "
+            "m.bg:10:8: error: output 'a2': der(rotor2): storage 'rotor2' (I) is in derivative "
             "causality, so it has no state and no der() of its own; ask for its effort or flow, or "
             "for the state it is tied to\n  output a2 = der(rotor2) / 2\n         ^\n");
     }

@@ -462,15 +462,7 @@ TEST_CASE("Tutorial: every step is a file that runs, the step response as the cl
   SUBCASE("step 2: a force step on the mass-spring-damper, imported") {
     SourceManager sources;
     const Model m = load_model(kSource / "models" / "tutorial" / "driven_msd.bg", sources);
-    DerivationOptions d;
-    d.outputs = m.outputs;
-    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-    SimulationOptions o;
-    o.t_end = m.simulation.t_end;
-    o.dt = m.simulation.dt;
-    o.rtol = 1e-9;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+    const SimulationResult r = test::simulate_loaded(m, 1e-9, 1e-12);
     REQUIRE(r.ok);
     REQUIRE(r.names.front() == "x");
     CHECK(r.time.back() == doctest::Approx(5.0));
@@ -496,13 +488,7 @@ TEST_CASE("Tutorial: every step is a file that runs, the step response as the cl
                                    [](const Signal& sig) { return sig.name == "z_rear"; });
     REQUIRE(rear != m.signals.end());
     CHECK(rear->kind == Signal::Kind::kDelay);
-    DerivationOptions d;
-    d.outputs = m.outputs;
-    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-    SimulationOptions o;
-    o.t_end = m.simulation.t_end;
-    o.dt = m.simulation.dt;
-    const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+    const SimulationResult r = test::simulate_loaded(m);
     REQUIRE(r.ok);
     CHECK(r.time.back() == doctest::Approx(2.0));
     // The tyre force is kt times the tyre's deflection, q_kt_spring: the two columns agree.

@@ -250,15 +250,7 @@ TEST_SUITE("tables") {
                  "simulate t_end = 4 [s], dt = 10 [ms]\n");
     SourceManager sources;
     const Model m = load_model(folder.path("mass.bg"), sources);
-    DerivationOptions d;
-    d.outputs = m.outputs;
-    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
-    SimulationOptions o;
-    o.t_end = m.simulation.t_end;
-    o.dt = m.simulation.dt;
-    o.rtol = 1e-10;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(s, signal_inputs(m, s), o);
+    const SimulationResult r = test::simulate_loaded(m, 1e-10, 1e-12);
     REQUIRE(r.ok);
     REQUIRE(r.names.front() == "v");
     // p = ∫F dt: t² up to 2 s, then 4 + 4 (t − 2); v = p / m.
