@@ -390,6 +390,7 @@ class Parser {
   static const Node* lone_call(const Node& sum);
   void road_signal(const Node& call, Signal& sig);
   static void apply_road_setting(Signal& sig, const std::string& key, double x);
+  bool road_setting_fits(const std::string& key, double x, const SourceLocation& where);
   // A numeric iso8608 setting, re-evaluated once --set overrides are applied.
   struct PendingRoadSetting {
     std::string signal;
@@ -1784,6 +1785,14 @@ const Node* Parser::lone_call(const Node& sum) {
   return power.children[0].get();
 }
 
+// A seed and a number of harmonics are counts: whole numbers, not negative.
+bool Parser::road_setting_fits(const std::string& key, double x, const SourceLocation& where) {
+  if (key != "seed" && key != "harmonics") return true;
+  if (x >= 0.0 && x == std::floor(x)) return true;
+  error("iso8608 " + key + " is a whole number, 0 or more; got " + format_number(x), where);
+  return false;
+}
+
 void Parser::apply_road_setting(Signal& sig, const std::string& key, double x) {
   if (key == "speed") sig.speed = x;
   if (key == "seed")
@@ -1838,7 +1847,7 @@ void Parser::road_signal(const Node& call, Signal& sig) {
           text == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
     } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
       const auto x = number();
-      if (!x) continue;
+      if (!x || !road_setting_fits(key, *x, at(setting))) continue;
       has_speed = has_speed || key == "speed";
       apply_road_setting(sig, key, *x);
       auto [expr, scale] = value(v);
@@ -2723,6 +2732,7 @@ Model Parser::finish() {
         error("iso8608 " + r.key + ": " + e.what(), r.where);
         continue;
       }
+      if (!road_setting_fits(r.key, x, r.where)) continue;
       apply_road_setting(*it, r.key, x);
     }
     for (const Signal& sig : signals_) {
