@@ -1445,13 +1445,14 @@ void Deriver::build_outputs() {
     return ModelError({{Severity::kError, "output '" + r.name + "': " + why, r.location, {}}});
   };
   // "no state ..., and why": a storage element in derivative causality has none of its own.
+  // The element a state name p_X / q_X speaks of (X), or the name itself.
+  auto element_of = [](const std::string& state) {
+    const bool named = state.size() > 2 && (state[0] == 'p' || state[0] == 'q') && state[1] == '_';
+    return named ? state.substr(2) : state;
+  };
   auto no_state = [&](const std::string& state) {
     std::string why = "no state is called '" + state + "'";
-    const std::string element =
-        state.size() > 2 && (state[0] == 'p' || state[0] == 'q') && state[1] == '_'
-            ? state.substr(2)
-            : state;
-    if (auto e = g_.find_element(element); e && is_storage(g_.element(*e).kind)) {
+    if (auto e = g_.find_element(element_of(state)); e && is_storage(g_.element(*e).kind)) {
       why = "storage " + g_.describe_element(*e) +
             " is in derivative causality, so it has no state and no der() of its own; ask for "
             "its effort or flow, or for the state it is tied to";
@@ -1503,9 +1504,7 @@ void Deriver::build_outputs() {
           input_index_.count(sym.substr(4)) != 0)
         continue;
       const std::string state = sym.substr(4);  // p_X or q_X: der(X) as the model writes it
-      const bool named =
-          state.size() > 2 && (state[0] == 'p' || state[0] == 'q') && state[1] == '_';
-      throw fail(r, "der(" + (named ? state.substr(2) : state) + "): " + no_state(state));
+      throw fail(r, "der(" + element_of(state) + "): " + no_state(state));
     }
     sys_.output_values_.push_back(value);
     if (!lti_) continue;

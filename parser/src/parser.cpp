@@ -3289,14 +3289,16 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
   auto bank = std::make_shared<const SignalBank>(model);
   std::vector<Expr> expressions;
   std::vector<Diagnostic> undefined;
+  std::vector<std::string> declared;  // the inputs' names, for did-you-mean: at the first error
   for (const InputVariable& in : system.inputs()) {
     for (const std::string& name : in.signal.symbols()) {
       if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
       std::string msg =
           "'" + in.name + "' reads the signal '" + name + "', which no 'input' statement defines";
-      std::vector<std::string> inputs;
-      for (const Signal& sig : model.signals) inputs.push_back(sig.name);
-      if (auto m = closest_match(name, inputs)) {
+      if (declared.empty()) {
+        for (const Signal& sig : model.signals) declared.push_back(sig.name);
+      }
+      if (auto m = closest_match(name, declared)) {
         msg += "; did you mean '" + *m + "'?";
       } else {
         msg += "; add 'input " + name + " = <expression of t>'";
