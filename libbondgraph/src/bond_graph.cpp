@@ -122,6 +122,11 @@ BondGraphBuilder& BondGraphBuilder::add_parameter(std::string name, double value
   return *this;
 }
 
+BondGraphBuilder& BondGraphBuilder::add_signal(std::string name) {
+  signals_.push_back(std::move(name));
+  return *this;
+}
+
 BondGraphBuilder& BondGraphBuilder::add_element(Element element) {
   elements_.push_back(std::move(element));
   return *this;
@@ -207,14 +212,23 @@ std::string list_bonds(const std::vector<BondId>& ids, const std::vector<Bond>& 
   return out;
 }
 
-// Value of a coefficient whose symbols must all be parameters; reports unknown names.
+// Value of a coefficient over parameters; reports unknown names. A name for which `variable`
+// holds (t, a signal, a state or bond variable) is allowed, but then the coefficient has no
+// constant value and nothing is returned.
+template <class IsVariable>
 std::optional<double> evaluate_coefficient(const Expr& e, const Element& element,
                                            const std::unordered_map<std::string, double>& values,
                                            std::span<const std::string> parameter_names,
-                                           std::string_view port_var, Reporter& report) {
+                                           std::string_view port_var, Reporter& report,
+                                           const IsVariable& variable) {
   bool ok = true;
+  bool constant = port_var.empty();
   for (const std::string& s : e.symbols()) {
     if (s == port_var || values.count(s) != 0) continue;
+    if (variable(s)) {
+      constant = false;
+      continue;
+    }
     report.error(
         with_suggestion("element '" + element.name + "' (" + std::string(kind_name(element.kind)) +
                             "): unknown parameter '" + s + "'",
@@ -222,8 +236,30 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
         element.location);
     ok = false;
   }
-  if (!ok || !port_var.empty()) return std::nullopt;
+  if (!ok || !constant) return std::nullopt;
   return e.evaluate(values);
+}
+
+// Whether `e` names state(X), effort(X) or flow(X) anywhere; no allocation on the common path.
+bool has_accessor(const Expr& e) {
+  std::vector<const Expr*> todo{&e};
+  while (!todo.empty()) {
+    const Expr* x = todo.back();
+    todo.pop_back();
+    if (x->is_symbol() && !x->name().empty() && x->name().back() == ')') return true;
+    for (const Expr& op : x->operands()) todo.push_back(&op);
+  }
+  return false;
+}
+
+// {"state", "X"} for the symbol "state(X)", likewise effort and flow; nothing for other names.
+std::optional<std::pair<std::string, std::string>> split_accessor(const std::string& name) {
+  if (name.empty() || name.back() != ')') return std::nullopt;
+  const auto open = name.find('(');
+  if (open == std::string::npos) return std::nullopt;
+  std::string fn = name.substr(0, open);
+  if (fn != "state" && fn != "effort" && fn != "flow") return std::nullopt;
+  return std::make_pair(std::move(fn), name.substr(open + 1, name.size() - open - 2));
 }
 
 }  // namespace
@@ -433,6 +469,107 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     return out;
   };
 
+  // The system's own variables. A name p_X / q_X is the state of storage element X, e_B / f_B
+  // the effort / flow of bond B; a parameter may not take one (expressions would read it).
+  auto state_element = [&](std::string_view name) -> std::optional<ElementId> {
+    if (name.size() < 3 || name[1] != '_' || (name[0] != 'p' && name[0] != 'q'))
+      return std::nullopt;
+    const ElementId id = find_name(g.element_slots_, name.substr(2), element_name);
+    if (id == kInvalidId) return std::nullopt;
+    const ElementKind want = name[0] == 'p' ? ElementKind::kI : ElementKind::kC;
+    if (g.elements_[id].kind != want) return std::nullopt;
+    return id;
+  };
+  auto variable_bond = [&](std::string_view name) -> std::optional<BondId> {
+    if (name.size() < 3 || name[1] != '_' || (name[0] != 'e' && name[0] != 'f'))
+      return std::nullopt;
+    const BondId id = find_name(g.bond_slots_, name.substr(2), bond_name);
+    if (id == kInvalidId) return std::nullopt;
+    return id;
+  };
+  for (const Parameter& p : g.parameters_) {
+    if (const auto e = state_element(p.name)) {
+      report.error(
+          "parameter '" + p.name + "' has the name of the state of " + g.describe_element(*e) +
+              "; expressions would read the parameter, so give it another name",
+          p.location,
+          {Reporter::note(g.describe_element(*e) + " is defined here", g.elements_[*e].location)});
+    } else if (const auto b = variable_bond(p.name)) {
+      report.error("parameter '" + p.name + "' has the name of the " +
+                       (p.name[0] == 'e' ? "effort" : "flow") + " of " + g.describe_bond(*b) +
+                       "; expressions would read the parameter, so give it another name",
+                   p.location, {Reporter::note("the bond is defined here", g.bonds_[*b].location)});
+    }
+  }
+  const std::unordered_set<std::string> signal_names(signals_.begin(), signals_.end());
+  auto is_variable = [&](const std::string& name) {
+    return name == "t" || signal_names.count(name) != 0 || state_element(name) ||
+           variable_bond(name);
+  };
+  // state(X), effort(X) and flow(X) become the names of the variables they read. Each reading
+  // is a signal link from the element read to the reader (for the connectivity check below).
+  std::vector<std::pair<ElementId, ElementId>> signal_links;
+  for (ElementId id = 0; id < g.elements_.size(); ++id) {
+    if (!named[id]) continue;
+    Element& el = g.elements_[id];
+    for (Expr* expr : {&el.parameter, &el.law.expression}) {
+      if (!has_accessor(*expr)) continue;
+      *expr = expr->substitute([&](const std::string& name) -> std::optional<Expr> {
+        const auto accessor = split_accessor(name);
+        if (!accessor) return std::nullopt;
+        const auto& [fn, target] = *accessor;
+        const std::string who = g.describe_element(id) + ": " + name + ": ";
+        if (fn == "state") {
+          if (const auto read = state_element(target)) {
+            signal_links.emplace_back(*read, id);
+            return Expr::symbol(target);
+          }
+          const ElementId x = find_name(g.element_slots_, target, element_name);
+          if (x != kInvalidId && is_storage(g.elements_[x].kind)) {
+            signal_links.emplace_back(x, id);
+            return Expr::symbol((g.elements_[x].kind == ElementKind::kI ? "p_" : "q_") + target);
+          }
+          std::vector<std::string> storage;
+          for (const Element& other : g.elements_) {
+            if (is_storage(other.kind)) storage.push_back(other.name);
+          }
+          report.error(
+              with_suggestion(
+                  who + (x != kInvalidId ? g.describe_element(x) + " has no state; "
+                                                                   "only I and C do"
+                                         : "no storage element is called '" + target + "'"),
+                  target, storage),
+              el.location);
+          return Expr(0.0);
+        }
+        const std::string prefix = fn == "effort" ? "e_" : "f_";
+        if (const BondId b = find_name(g.bond_slots_, target, bond_name); b != kInvalidId) {
+          if (g.bonds_[b].tail != kInvalidId) signal_links.emplace_back(g.bonds_[b].tail, id);
+          return Expr::symbol(prefix + target);
+        }
+        const ElementId x = find_name(g.element_slots_, target, element_name);
+        if (x != kInvalidId && g.bonds_of(x).size() == 1) {
+          signal_links.emplace_back(x, id);
+          return Expr::symbol(prefix + g.bonds_[g.bonds_of(x)[0]].name);
+        }
+        if (x != kInvalidId) {
+          report.error(who + g.describe_element(x) + " has " +
+                           std::to_string(g.bonds_of(x).size()) +
+                           " bonds: name one of its bonds instead",
+                       el.location);
+        } else {
+          std::vector<std::string> names;
+          for (const Bond& bond : g.bonds_) names.push_back(bond.name);
+          for (const Element& other : g.elements_) names.push_back(other.name);
+          report.error(
+              with_suggestion(who + "no bond or element is called '" + target + "'", target, names),
+              el.location);
+        }
+        return Expr(0.0);
+      });
+    }
+  }
+
   // Per-element checks: bond counts, ports, laws.
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
     if (!named[id]) continue;
@@ -494,7 +631,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                      e.location);
         continue;
       }
-      auto v = evaluate_coefficient(law.expression, e, values, parameter_names, var, report);
+      auto v = evaluate_coefficient(law.expression, e, values, parameter_names, var, report,
+                                    is_variable);
       if (!v) continue;
       const char* what = e.kind == ElementKind::kI   ? "inertia"
                          : e.kind == ElementKind::kC ? "compliance"
@@ -509,9 +647,30 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                        e.location);
       }
     } else if (e.kind == ElementKind::kTF || e.kind == ElementKind::kGY) {
-      auto v = evaluate_coefficient(e.parameter, e, values, parameter_names, {}, report);
-      if (v && !std::isfinite(*v)) {
+      std::string variable;
+      auto v = evaluate_coefficient(e.parameter, e, values, parameter_names, {}, report,
+                                    [&](const std::string& name) {
+                                      if (!state_element(name) && !variable_bond(name))
+                                        return false;
+                                      variable = name;
+                                      return true;
+                                    });
+      if (!variable.empty()) {
+        report.error(who + ": its modulus reads '" + variable + "', but the modulus of " +
+                         article(kind) + " is a constant; " + article("M" + kind) +
+                         "'s may read states, bond variables, inputs and t",
+                     e.location);
+      } else if (v && !std::isfinite(*v)) {
         report.error(who + ": modulus must be finite, got " + format_number(*v), e.location);
+      }
+    } else if (e.kind == ElementKind::kSe || e.kind == ElementKind::kSf) {
+      for (const std::string& name : e.parameter.symbols()) {
+        if (!state_element(name) && !variable_bond(name)) continue;
+        report.error(who + ": its value reads '" + name + "', a variable of the system; " +
+                         article("M" + kind) + " (a modulated source) may, " + article(kind) +
+                         " may not",
+                     e.location);
+        break;
       }
     }
   }
@@ -545,6 +704,29 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       }
       ++parts;
     }
+  }
+  // Parts joined by a state-modulated element's reading are one system (a coil's current
+  // modulating a force on a mechanical part): merged into the lower-numbered part.
+  if (parts > 1 && !signal_links.empty()) {
+    std::vector<int> parent(static_cast<std::size_t>(parts));
+    for (int k = 0; k < parts; ++k) parent[static_cast<std::size_t>(k)] = k;
+    auto root = [&](int k) {
+      while (parent[static_cast<std::size_t>(k)] != k)
+        k = parent[static_cast<std::size_t>(k)] =
+            parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(k)])];
+      return k;
+    };
+    for (const auto& [from, to] : signal_links) {
+      const int a = root(component[from]), b = root(component[to]);
+      if (a != b) parent[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
+    }
+    std::vector<int> renumber(static_cast<std::size_t>(parts), -1);
+    int merged = 0;
+    for (int k = 0; k < parts; ++k) {
+      if (root(k) == k) renumber[static_cast<std::size_t>(k)] = merged++;
+    }
+    for (int& c : component) c = renumber[static_cast<std::size_t>(root(c))];
+    parts = merged;
   }
   if (parts > 1) {
     // Name the members of each part after the first, so the user sees what is cut off.

@@ -44,4 +44,14 @@ std::string_view port_variable(ElementKind kind, ConstitutiveLaw::Form form) {
   }
 }
 
+Expr state_of(std::string_view element) {
+  return Expr::symbol("state(" + std::string(element) + ")");
+}
+Expr effort_of(std::string_view target) {
+  return Expr::symbol("effort(" + std::string(target) + ")");
+}
+Expr flow_of(std::string_view target) {
+  return Expr::symbol("flow(" + std::string(target) + ")");
+}
+
 }  // namespace bondgraph

@@ -248,17 +248,23 @@ void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u
 namespace {
 
 // The energy ∫₀ˣ φ(ξ) dξ stored at state x by a storage law; exact for linear laws, 20-point
-// Gauss–Legendre for nonlinear ones.
+// Gauss–Legendre for nonlinear ones. A law that reads other states (state-modulated) is
+// integrated with them held at their values in `others`.
 double storage_energy(const ConstitutiveLaw& law, std::string_view port_variable, double x,
-                      const std::unordered_map<std::string, double>& params) {
+                      const std::unordered_map<std::string, double>& params,
+                      const std::unordered_map<std::string, double>& others = {}) {
+  auto lookup = [&](const std::string& name) {
+    if (auto it = params.find(name); it != params.end()) return it->second;
+    if (auto it = others.find(name); it != others.end()) return it->second;
+    throw Error("error: the stored energy of a law that reads '" + name +
+                "' is not defined (only states and parameters have values here)");
+  };
   if (law.form == ConstitutiveLaw::Form::kLinear)
-    return 0.5 * x * x / law.expression.evaluate(params);
+    return 0.5 * x * x / law.expression.evaluate(lookup);
   auto phi = [&](double xi) {
     return law.expression.evaluate([&](const std::string& name) {
       if (name == port_variable) return xi;
-      auto it = params.find(name);
-      if (it == params.end()) throw EvaluationError("unknown symbol '" + name + "'");
-      return it->second;
+      return lookup(name);
     });
   };
   const double half = 0.5 * x;
@@ -283,10 +289,19 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::Vect
 
 double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
   const auto params = parameter_values();
+  std::unordered_map<std::string, double> states;  // for laws that read other states
+  for (const StorageLaw& s : storage_laws_) {
+    for (const std::string& name : s.law.expression.symbols()) {
+      if (name != s.port_variable && params.count(name) == 0 && states.empty()) {
+        for (std::size_t i = 0; i < states_.size(); ++i)
+          states.emplace(states_[i].name, x[static_cast<Eigen::Index>(i)]);
+      }
+    }
+  }
   double h = 0.0;
   for (std::size_t i = 0; i < states_.size(); ++i) {
     const StorageLaw& s = storage_laws_[storage_law_of_[i]];
-    h += storage_energy(s.law, s.port_variable, x[static_cast<Eigen::Index>(i)], params);
+    h += storage_energy(s.law, s.port_variable, x[static_cast<Eigen::Index>(i)], params, states);
   }
   return h;
 }
@@ -533,6 +548,10 @@ class Deriver {
   void emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms);
   void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
   void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
+  // Emits v := value for an element that reads the system's variables or signals: a general
+  // expression over the program's variables, with the bond variables it reads as dependencies.
+  void emit_modulated(std::uint32_t v, ElementId by, const Expr& value,
+                      std::vector<std::uint32_t> deps);
   std::int32_t add_general(Expr e);
   // Makes `v` (a bond variable, or a new symbol when v is kInvalidId) an algebraic variable
   // determined by 0 = residual; returns its symbol.
@@ -605,7 +624,72 @@ class Deriver {
   std::unordered_map<std::string, Expr> expansion_;  // symbolic values (small models)
   std::vector<bool> coupled_;                        // states whose derivatives are solved jointly
   std::set<std::string, std::less<>> algebraic_names_;
+
+  // The system's own variables that values, moduli and laws may read (state-modulation): a
+  // state, a bond variable, or the momentum / displacement of a storage element in derivative
+  // causality, which is an expression of its bond variable (linear law) or an algebraic variable
+  // (nonlinear law).
+  struct SystemRead {
+    Expr value;                       // the expression over program variables it stands for
+    std::vector<std::uint32_t> deps;  // the bond variables that expression reads
+  };
+  std::optional<SystemRead> system_variable(const std::string& name) const;
+  // `e` with the system's variables resolved, and the bond variables it reads added to `deps`;
+  // nothing when `e` reads none of them (the common case, which allocates nothing more).
+  std::optional<Expr> resolve_system(const Expr& e, std::vector<std::uint32_t>& deps) const;
+  bool reads_system(const Expr& e) const;
+  // Names of the storage elements in derivative causality, by their state names (p_X / q_X).
+  std::unordered_map<std::string, ElementId> derivative_storage_;
+  std::set<ElementId> state_modulated_;  // elements whose value, modulus or law reads the system
+  std::set<ElementId> law_modulated_;    // I, C, R whose law reads anything but parameters
 };
+
+std::optional<Deriver::SystemRead> Deriver::system_variable(const std::string& name) const {
+  if (name.size() < 3 || name[1] != '_') return std::nullopt;
+  const char c = name[0];
+  if (c == 'e' || c == 'f') {
+    const auto b = g_.find_bond(std::string_view(name).substr(2));
+    if (!b) return std::nullopt;
+    const std::uint32_t v = c == 'e' ? effort(*b) : flow(*b);
+    return SystemRead{Expr::symbol(name), {v}};
+  }
+  if (c != 'p' && c != 'q') return std::nullopt;
+  const auto el = g_.find_element(std::string_view(name).substr(2));
+  if (!el) return std::nullopt;
+  const Element& x = g_.element(*el);
+  if (x.kind != (c == 'p' ? ElementKind::kI : ElementKind::kC)) return std::nullopt;
+  if (state_of_element_[*el] != kInvalidId) return SystemRead{Expr::symbol(name), {}};
+  // Derivative causality. Nonlinear law: the state is an algebraic variable of that name.
+  if (x.law.form != ConstitutiveLaw::Form::kLinear) return SystemRead{Expr::symbol(name), {}};
+  // Linear: p = I·(s f), q = C·e over its bond variables.
+  const BondId b = g_.bonds_of(*el)[0];
+  if (x.kind == ElementKind::kI) {
+    const double s = into(b, *el);
+    return SystemRead{s * x.law.expression * Expr::symbol(sys_.symbol_name(flow(b))), {flow(b)}};
+  }
+  return SystemRead{x.law.expression * Expr::symbol(sys_.symbol_name(effort(b))), {effort(b)}};
+}
+
+bool Deriver::reads_system(const Expr& e) const {
+  if (e.is_number()) return false;
+  for (const std::string& name : e.symbols()) {
+    if (param_values_.count(name) == 0 && system_variable(name)) return true;
+  }
+  return false;
+}
+
+std::optional<Expr> Deriver::resolve_system(const Expr& e, std::vector<std::uint32_t>& deps) const {
+  if (!reads_system(e)) return std::nullopt;
+  return e.substitute([&](const std::string& name) -> std::optional<Expr> {
+    if (param_values_.count(name) != 0) return std::nullopt;
+    auto read = system_variable(name);
+    if (!read) return std::nullopt;
+    for (std::uint32_t v : read->deps) {
+      if (std::find(deps.begin(), deps.end(), v) == deps.end()) deps.push_back(v);
+    }
+    return read->value;
+  });
+}
 
 void Deriver::unsupported(const std::string& what, ElementId e) const {
   const Element& el = g_.element(e);
@@ -700,6 +784,12 @@ void Deriver::emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, E
   derivatives_.emplace(v, Derivative{of, intern(factor)});
 }
 
+void Deriver::emit_modulated(std::uint32_t v, ElementId by, const Expr& value,
+                             std::vector<std::uint32_t> deps) {
+  Expr resolved = resolve_system(value, deps).value_or(value);
+  emit_general(v, by, std::move(resolved), std::move(deps));
+}
+
 void Deriver::collect_states_and_inputs() {
   for (const Parameter& p : g_.parameters()) {
     sys_.parameters_.push_back(p);
@@ -740,15 +830,45 @@ void Deriver::collect_states_and_inputs() {
     if (fresh) sys_.inputs_.push_back({name, e, std::move(signal)});
     return it->second;
   };
+  // A source is an input, unless its value reads the system's own variables (a controlled
+  // source): then it is defined by that expression, and the signals it reads are inputs.
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
-    if (is_source(el.kind)) input_of_source_[e] = add_input(el.name, e, el.parameter);
+    if (!is_source(el.kind)) continue;
+    if (reads_system(el.parameter)) {
+      state_modulated_.insert(e);
+      continue;
+    }
+    input_of_source_[e] = add_input(el.name, e, el.parameter);
   }
+  // Signals that modulate: the names a modulus, a controlled source's value or a law reads that
+  // are neither parameters nor the system's variables (nor t, nor a law's port variable).
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
-    if (el.kind != ElementKind::kMTF && el.kind != ElementKind::kMGY) continue;
-    for (const std::string& s : el.parameter.symbols()) {
-      if (param_values_.count(s) == 0 && s != "t") add_input(s, e, Expr::symbol(s));
+    const Expr* read = nullptr;
+    std::string_view own;
+    if (el.kind == ElementKind::kMTF || el.kind == ElementKind::kMGY ||
+        state_modulated_.count(e) != 0) {
+      read = &el.parameter;
+    } else if (is_storage(el.kind) || el.kind == ElementKind::kR) {
+      if (el.law.expression.is_number()) continue;
+      read = &el.law.expression;
+      own = port_variable(el.kind, el.law.form);
+    } else {
+      continue;
+    }
+    if (read->is_number()) continue;
+    bool modulated = false;
+    for (const std::string& s : read->symbols()) {
+      if (param_values_.count(s) != 0 || s == own) continue;
+      modulated = true;
+      if (s != "t" && !system_variable(s)) add_input(s, e, Expr::symbol(s));
+    }
+    if (!modulated) continue;
+    if (is_storage(el.kind) || el.kind == ElementKind::kR) {
+      law_modulated_.insert(e);
+    } else if (is_two_port(el.kind) && reads_system(*read)) {
+      state_modulated_.insert(e);
     }
   }
   n_ = sys_.states_.size();
@@ -764,11 +884,19 @@ void Deriver::define_element(ElementId e) {
   switch (el.kind) {
     case ElementKind::kSe:
     case ElementKind::kMSe:
+      if (state_modulated_.count(e) != 0) {
+        emit_modulated(effort(bonds[0]), e, el.parameter, {});
+        return;
+      }
       emit(effort(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(1.0)}});
       return;
     case ElementKind::kSf:
     case ElementKind::kMSf: {
       const double s = g_.bond(bonds[0]).tail == e ? 1.0 : -1.0;  // sources deliver power outwards
+      if (state_modulated_.count(e) != 0) {
+        emit_modulated(flow(bonds[0]), e, s * el.parameter, {});
+        return;
+      }
       emit(flow(bonds[0]), e, {{input_symbol(input_of_source_[e]), intern(s)}});
       return;
     }
@@ -781,6 +909,26 @@ void Deriver::define_element(ElementId e) {
       // Integral: I gives the flow f = φ(p), C the effort e = φ(q). Derivative: the other one.
       const std::uint32_t out = inertia == (state != kInvalidId) ? flow(b) : effort(b);
       const double port_sign = out == flow(b) ? s : 1.0;  // port flow = s · bond flow
+      const bool modulated = law_modulated_.count(e) != 0;
+      if (state != kInvalidId && modulated) {
+        // A law that reads inputs, t or the system's variables: evaluated at every instant.
+        const Expr x = Expr::symbol(sys_.states_[state].name);
+        const std::string var(port_variable(el.kind, el.law.form));
+        emit_modulated(out, e,
+                       el.law.form == F::kLinear
+                           ? port_sign * x / el.law.expression
+                           : port_sign * el.law.expression.substitute({{var, x}}),
+                       {});
+        return;
+      }
+      if (modulated) {
+        unsupported(
+            "it is in derivative causality and its law reads inputs, t or the system's own "
+            "variables; its momentum or displacement would change with them, which this version "
+            "does not derive: give it integral causality (a hint, or a small compliance or "
+            "inertia beside it)",
+            e);
+      }
       if (state != kInvalidId) {
         if (el.law.form == F::kLinear) {
           emit(out, e, {{state_symbol(state), scaled(port_sign, el.law.expression, true)}});
@@ -830,6 +978,14 @@ void Deriver::define_element(ElementId e) {
       const BondId b = bonds[0];
       const double s = into(b, e);
       const bool resistance = c_.effort_setter[b] == e;
+      if (el.law.form == F::kLinear && law_modulated_.count(e) != 0) {
+        if (resistance) {
+          emit_modulated(effort(b), e, s * el.law.expression * symbol(flow(b)), {flow(b)});
+        } else {
+          emit_modulated(flow(b), e, s * symbol(effort(b)) / el.law.expression, {effort(b)});
+        }
+        return;
+      }
       if (el.law.form == F::kLinear) {
         if (resistance) {
           emit(effort(b), e, {{flow(b), scaled(s, el.law.expression, false)}});
@@ -859,6 +1015,8 @@ void Deriver::define_element(ElementId e) {
             resistance
                 ? s * symbol(flow(b)) - el.law.expression.substitute({{var, symbol(effort(b))}})
                 : symbol(effort(b)) - el.law.expression.substitute({{var, s * symbol(flow(b))}});
+        std::vector<std::uint32_t> unused;
+        if (auto r = resolve_system(av.residual, unused)) av.residual = *r;
         av.message = g_.describe_element(e) + ": its law gives the " +
                      (resistance ? "flow" : "effort") + " but causality needs the " +
                      (resistance ? "effort" : "flow") + ", so " + sys_.symbol_name(unknown) +
@@ -870,11 +1028,11 @@ void Deriver::define_element(ElementId e) {
         emit(resistance ? effort(b) : flow(b), e,
              {{resistance ? flow(b) : effort(b), intern(s * *k)}});
       } else if (resistance) {
-        emit_general(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}),
-                     {flow(b)});
+        emit_modulated(effort(b), e, el.law.expression.substitute({{var, s * symbol(flow(b))}}),
+                       {flow(b)});
       } else {
-        emit_general(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}),
-                     {effort(b)});
+        emit_modulated(flow(b), e, s * el.law.expression.substitute({{var, symbol(effort(b))}}),
+                       {effort(b)});
       }
       return;
     }
@@ -917,6 +1075,27 @@ void Deriver::define_element(ElementId e) {
       const double s2 = g_.bond(b2).tail == e ? 1.0 : -1.0;  // p2 is standard when power leaves
       const Expr& m = el.parameter;
       if (depends_on_signals(m)) lti_ = false;
+      if (state_modulated_.count(e) != 0) {
+        // The modulus reads the system's variables: each relation is evaluated on them.
+        const Expr e1 = symbol(effort(b1)), e2 = symbol(effort(b2));
+        const Expr f1 = symbol(flow(b1)), f2 = symbol(flow(b2));
+        if (is_transformer(el.kind)) {
+          if (c_.effort_setter[b1] != e) {
+            emit_modulated(effort(b2), e, e1 / m, {effort(b1)});
+            emit_modulated(flow(b1), e, s1 * s2 * f2 / m, {flow(b2)});
+          } else {
+            emit_modulated(effort(b1), e, m * e2, {effort(b2)});
+            emit_modulated(flow(b2), e, s1 * s2 * m * f1, {flow(b1)});
+          }
+        } else if (c_.effort_setter[b1] == e) {
+          emit_modulated(effort(b1), e, s2 * m * f2, {flow(b2)});
+          emit_modulated(effort(b2), e, s1 * m * f1, {flow(b1)});
+        } else {
+          emit_modulated(flow(b1), e, s1 * e2 / m, {effort(b2)});
+          emit_modulated(flow(b2), e, s2 * e1 / m, {effort(b1)});
+        }
+        return;
+      }
       if (is_transformer(el.kind)) {
         if (c_.effort_setter[b1] != e) {  // effort enters on p1
           emit(effort(b2), e, {{effort(b1), scaled(1.0, m, true)}});
@@ -980,7 +1159,12 @@ EquationSystem Deriver::run() {
       if (it != names.end()) it->second = s;
     }
     for (auto& gen : sys_.generals_) {
-      for (auto& [name, index] : gen.symbols) index = names.at(name);
+      for (auto& [name, index] : gen.symbols) {
+        index = names.at(name);
+        if (index == kInvalidId)
+          throw Error("error: internal: the derived equations read '" + name +
+                      "', which is no variable of the system");
+      }
     }
   }
   build_outputs();
@@ -1033,6 +1217,7 @@ void Deriver::order_and_solve() {
       if (!e.depends_on(s.name())) continue;
       terms.push_back(e.derivative(s.name()) * symbol(leaf(l + nm)));
     }
+    if (e.depends_on("t")) terms.push_back(e.derivative("t"));  // a modulus that reads t
     return sum(std::move(terms));
   };
   auto program_term = [&](const Operand& op) {
@@ -1411,6 +1596,16 @@ void Deriver::report_eliminated() {
       }
     }
     es.coupled_states.assign(coupled_names.begin(), coupled_names.end());
+    // Through state-modulated elements the coupling depends on the configuration: the tied
+    // state derivatives then solve a state-dependent mass matrix, M(x) ẋ = r(x, u).
+    bool configuration = false;
+    if (!lti_ && symbolic_) {
+      const Expr& imposed = expansion_.at(sys_.symbol_name(v));
+      for (const std::string& a : es.coupled_states) {
+        const Expr slope = imposed.derivative(a);
+        for (const StateVariable& st : sys_.states_) configuration |= slope.depends_on(st.name);
+      }
+    }
     std::string list;
     for (const std::string& sname : es.coupled_states) list += (list.empty() ? "" : ", ") + sname;
     const std::string stored = (inertia ? "p_" : "q_") + el.name;
@@ -1419,6 +1614,12 @@ void Deriver::report_eliminated() {
                  (inertia ? "flow" : "effort") + " follows " +
                  (list.empty() ? "the inputs" : list) + "; its " +
                  (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
+    if (configuration) {
+      es.message +=
+          "; the tie passes through state-modulated elements, so the inertia it adds depends on "
+          "the configuration: the tied state derivatives solve M(x) ẋ = r(x, u), derived "
+          "symbolically and exact at every state";
+    }
     if (el.law.form != ConstitutiveLaw::Form::kLinear) {
       es.message = "storage " + g_.describe_element(ds.element) +
                    " is in derivative causality with a nonlinear law: its " +

@@ -453,6 +453,8 @@ class Parser {
   void check_output_names(const Model& model);
   static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
   Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
+  // The accessors of an element's value or law as the library names them (state_of(), ...).
+  Expr element_accessors(const Expr& e, const std::string& who, const SourceLocation& where);
 
   SourceManager& sources_;
   const ParseOptions& options_;
@@ -2320,6 +2322,24 @@ Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph,
   });
 }
 
+Expr Parser::element_accessors(const Expr& e, const std::string& who, const SourceLocation& where) {
+  return e.substitute([&](const std::string& name) -> std::optional<Expr> {
+    if (name.empty() || name[0] != '@') return std::nullopt;
+    const auto c1 = name.find(':');
+    const auto c2 = name.find(':', c1 + 1);
+    const std::string fn = name.substr(1, c1 - 1);
+    const std::string target = name.substr(c1 + 1, c2 - c1 - 1);
+    if (fn == "state") return state_of(target);
+    if (fn == "effort") return effort_of(target);
+    if (fn == "flow") return flow_of(target);
+    error(who + ": der(" + target +
+              ") is a state's rate, which only outputs may read; an element reads "
+              "state(), effort() and flow()",
+          where);
+    return Expr(0.0);
+  });
+}
+
 // An element whose declaration had an error still exists for the bonds that name it, so that
 // one mistake gives one message; the model is rejected anyway.
 void Parser::placeholder(BondGraphBuilder& b, const ElementDecl& d) {
@@ -2393,8 +2413,14 @@ Model Parser::finish() {
   BondGraphBuilder b;
   b.reserve(elements_.size(), bonds_.size());
   for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
-  for (const ElementDecl& d : elements_) {
+  for (const Signal& sig : signals_) b.add_signal(sig.name);
+  for (ElementDecl& d : elements_) {
     const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
+    // state(X), effort(X), flow(X) in a value or law read the system's own variables; the
+    // builder resolves them once the bonds exist.
+    for (std::optional<Expr>* expr : {&d.value, &d.law}) {
+      if (*expr) **expr = element_accessors(**expr, who, d.location);
+    }
     if (is_storage(d.kind) || d.kind == ElementKind::kR) {
       ConstitutiveLaw law;
       if (d.value) {
@@ -2593,6 +2619,34 @@ Model Parser::finish() {
                 {}}});
       }
     }
+    // Nor the name of a state or a bond variable: an element that reads it would read the state.
+    for (const Signal& sig : signals_) {
+      const std::string& n = sig.name;
+      if (n.size() < 3 || n[1] != '_') continue;
+      const std::string rest = n.substr(2);
+      if (n[0] == 'p' || n[0] == 'q') {
+        const auto el = graph->find_element(rest);
+        if (!el || graph->element(*el).kind != (n[0] == 'p' ? ElementKind::kI : ElementKind::kC))
+          continue;
+        error("input '" + n + "' has the name of the state of " + graph->describe_element(*el) +
+                  "; outputs and modulated elements would read the state, so give the input "
+                  "another name",
+              sig.location,
+              {{Severity::kNote,
+                "'" + rest + "' is defined here",
+                graph->element(*el).location,
+                {}}});
+      } else if (n[0] == 'e' || n[0] == 'f') {
+        const auto bond = graph->find_bond(rest);
+        if (!bond) continue;
+        error("input '" + n + "' has the name of the " + (n[0] == 'e' ? "effort" : "flow") +
+                  " of " + graph->describe_bond(*bond) +
+                  "; outputs and modulated elements would read the bond variable, so give the "
+                  "input another name",
+              sig.location,
+              {{Severity::kNote, "the bond is defined here", graph->bond(*bond).location, {}}});
+      }
+    }
     std::vector<std::string> known;
     for (const ParamDecl& p : params_) known.push_back(p.name);
     for (const Signal& sig : signals_) known.push_back(sig.name);
@@ -2606,7 +2660,9 @@ Model Parser::finish() {
     for (const ElementDecl& d : elements_) {
       if (!d.value || !(is_source(d.kind) || is_modulated(d.kind))) continue;
       for (const std::string& name : d.value->symbols()) {
-        if (known_set.count(name) != 0 || name.starts_with('@') || name.size() < 3) continue;
+        if (known_set.count(name) != 0 || name.starts_with('@') || name.ends_with(')') ||
+            name.size() < 3)
+          continue;
         if (auto m = suggest(name, inputs)) {
           warnings_.push_back({Severity::kWarning,
                                "element '" + d.name + "' (" + std::string(kind_name(d.kind)) +

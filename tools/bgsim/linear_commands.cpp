@@ -11,6 +11,7 @@
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/comfort.hpp"
 #include "bondgraph/diagnostic.hpp"
+#include "bondgraph/linearize.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
@@ -21,18 +22,112 @@ namespace bgsim {
 
 namespace {
 
-std::optional<Derived> derive_linear(const Arguments& a, const char* command) {
+std::string g(double x, int digits = 6);
+
+// A model's linear form: its own A, B, C, D when it is linear; otherwise its linearisation about
+// an operating point, `--at NAME=VALUE,...` (states by state or element name, units allowed) over
+// the initial state, with the inputs at t = 0. The point is said on stderr and kept for JSON.
+struct LinearDerived {
+  Derived d;
+  bondgraph::LinearModel lin;
+  nlohmann::ordered_json point;  // null for a linear model
+};
+
+std::optional<LinearDerived> derive_linear(const Arguments& a, const char* command) {
   if (a.positional.size() != 1)
     throw UsageError{std::string(command) + ": expected exactly one MODEL file"};
   Options o;
   o.positional = a.positional;
   o.parse = a.parse;
   auto d = derive(o);
-  if (d && !d->system.is_linear()) {
-    throw bondgraph::Error("error: " + std::string(command) + " needs a linear model; '" +
-                           a.positional[0] + "' has nonlinear laws or modulations");
+  if (!d) return std::nullopt;
+  const bondgraph::EquationSystem& s = d->system;
+  if (s.is_linear()) {
+    if (a.value("at")) {
+      std::cerr << "note: " << a.positional[0]
+                << " is linear with constant coefficients; --at changes nothing\n";
+    }
+    bondgraph::LinearModel lin = s.linear();
+    return LinearDerived{std::move(*d), std::move(lin), nullptr};
   }
-  return d;
+  const std::vector<double> initial = bondgraph::initial_state(d->model, s);
+  bondgraph::OperatingPoint point;
+  point.x =
+      Eigen::Map<const Eigen::VectorXd>(initial.data(), static_cast<Eigen::Index>(initial.size()));
+  std::vector<std::string> states;
+  for (const auto& st : s.states()) states.push_back(st.name);
+  std::vector<bool> given(states.size(), false);
+  if (const auto at = a.value("at")) {
+    for (const std::string& item : split_list(*at)) {
+      const auto eq = item.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw UsageError{"--at takes NAME=VALUE[,NAME=VALUE...], got '" + item + "'"};
+      std::string name = item.substr(0, eq);
+      name.erase(std::remove(name.begin(), name.end(), ' '), name.end());
+      auto it = std::find(states.begin(), states.end(), name);
+      if (it == states.end()) it = std::find(states.begin(), states.end(), "p_" + name);
+      if (it == states.end()) it = std::find(states.begin(), states.end(), "q_" + name);
+      if (it == states.end()) {
+        std::string msg = "--at: no state is called '" + name + "'";
+        if (auto m = bondgraph::closest_match(name, states)) msg += "; did you mean '" + *m + "'?";
+        std::string all;
+        for (const auto& n : states) all += (all.empty() ? "" : ", ") + n;
+        throw UsageError{msg + " (states: " + all + ")"};
+      }
+      const auto k = static_cast<std::size_t>(it - states.begin());
+      point.x[static_cast<Eigen::Index>(k)] = parse_quantity(item.substr(eq + 1), "--at " + name);
+      given[k] = true;
+    }
+  }
+  point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(s.inputs().size()));
+  if (!s.inputs().empty()) {
+    const bondgraph::InputFunction inputs = bondgraph::signal_inputs(d->model, s);
+    inputs(0.0, {point.u.data(), static_cast<std::size_t>(point.u.size())});
+  }
+  Eigen::VectorXd rate;
+  bondgraph::LinearModel lin = bondgraph::linearize(s, point, &rate);
+  nlohmann::ordered_json j;
+  std::string text;
+  for (std::size_t k = 0; k < states.size(); ++k) {
+    const double v = point.x[static_cast<Eigen::Index>(k)];
+    j["states"][states[k]] = v;
+    text += (text.empty() ? "" : ", ") + states[k] + " = " + g(v, 10);
+  }
+  std::string inputs_text;
+  for (std::size_t k = 0; k < s.inputs().size(); ++k) {
+    const double v = point.u[static_cast<Eigen::Index>(k)];
+    j["inputs"][s.inputs()[k].name] = v;
+    inputs_text += (inputs_text.empty() ? "" : ", ") + s.inputs()[k].name + " = " + g(v, 10);
+  }
+  const bool any_given = std::find(given.begin(), given.end(), true) != given.end();
+  j["source"] = any_given ? "--at over the initial state" : "the initial state";
+  // An equilibrium up to rounding: each rate small beside the terms that make it up (to first
+  // order, the magnitudes of A x and B u in its row).
+  const Eigen::VectorXd scale =
+      (lin.A.cwiseAbs() * point.x.cwiseAbs() + lin.B.cwiseAbs() * point.u.cwiseAbs()).eval();
+  double largest = 0.0;
+  Eigen::Index worst = 0;
+  for (Eigen::Index i = 0; i < rate.size(); ++i) {
+    if (std::abs(rate[i]) <= 1e-9 * scale[i]) continue;
+    if (std::abs(rate[i]) > largest) {
+      largest = std::abs(rate[i]);
+      worst = i;
+    }
+  }
+  j["equilibrium"] = largest == 0.0;
+  j["largest_rate"] = largest;
+  std::cerr << "note: " << a.positional[0]
+            << " is nonlinear; linearised about the operating point ("
+            << (any_given ? "--at over the initial state" : "the initial state; --at to change it")
+            << "): " << text;
+  if (!inputs_text.empty()) std::cerr << "; inputs at t = 0: " << inputs_text;
+  std::cerr << "\n";
+  if (largest != 0.0) {
+    std::cerr << "note: the point is not an equilibrium: d"
+              << states[static_cast<std::size_t>(worst)] << "/dt = " << g(rate[worst])
+              << " there\n";
+  }
+  return LinearDerived{std::move(*d), std::move(lin), std::move(j)};
 }
 
 std::size_t find_name(const std::vector<std::string>& names, const std::string& name,
@@ -63,7 +158,7 @@ bool ends_with(const std::string& s, const std::string& suffix) {
          s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-std::string g(double x, int digits = 6) {
+std::string g(double x, int digits) {
   char buf[48];
   std::snprintf(buf, sizeof buf, "%.*g", digits, x);
   return buf;
@@ -73,7 +168,11 @@ std::string g(double x, int digits = 6) {
 
 std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
                                    const bondgraph::Mode& mode) {
-  const bondgraph::LinearModel& lin = system.linear();
+  return mode_shapes(system, system.linear(), mode);
+}
+
+std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
+                                   const bondgraph::LinearModel& lin, const bondgraph::Mode& mode) {
   std::vector<ModeShape> shape;
   const Eigen::VectorXcd y = lin.C_sparse.cast<std::complex<double>>() * mode.vector;
   double largest = 0.0;
@@ -96,17 +195,30 @@ std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
 }
 
 int modes_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file"}, {"json"});
-  const auto d = derive_linear(a, "modes");
-  if (!d) return 1;
+  const Arguments a = parse_arguments(args, {"output-file", "at"}, {"json"});
+  const auto ld = derive_linear(a, "modes");
+  if (!ld) return 1;
+  const Derived* d = &ld->d;
   const bondgraph::EquationSystem& s = d->system;
   bondgraph::ModalOptions mo;
-  mo.state_weights = bondgraph::storage_weights(s);  // dominance by energy, not by raw units
-  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(s.linear(), mo);
+  if (s.is_linear()) {
+    mo.state_weights = bondgraph::storage_weights(s);  // dominance by energy, not by raw units
+  } else {
+    // By energy at the operating point where the stored energy is defined there.
+    try {
+      mo.state_weights = bondgraph::storage_weights(s);
+      if (!mo.state_weights.allFinite() || (mo.state_weights.array() <= 0.0).any())
+        mo.state_weights = {};
+    } catch (const bondgraph::Error&) {
+      mo.state_weights = {};
+    }
+  }
+  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(ld->lin, mo);
   if (a.flag("json")) {
     nlohmann::ordered_json j;
     j["model"] = a.positional[0];
     j["states"] = s.states().size();
+    if (!ld->point.is_null()) j["operating_point"] = ld->point;
     j["modes"] = nlohmann::ordered_json::array();
     for (const auto& mode : m.modes) {
       nlohmann::ordered_json e;
@@ -116,7 +228,7 @@ int modes_command(const std::vector<std::string>& args) {
       e["oscillatory"] = mode.oscillatory;
       e["eigenvalue"] = {mode.eigenvalue.real(), mode.eigenvalue.imag()};
       e["dominant_state"] = s.states()[mode.dominant_state].name;
-      const auto shape = mode_shapes(s, mode);
+      const auto shape = mode_shapes(s, ld->lin, mode);
       if (!shape.empty()) {
         nlohmann::ordered_json sh;
         for (const auto& p : shape) sh[p.output] = p.value;
@@ -152,7 +264,7 @@ int modes_command(const std::vector<std::string>& args) {
   bool header = false;
   for (std::size_t i = 0; i < m.modes.size(); ++i) {
     if (!m.modes[i].oscillatory) continue;
-    const auto shape = mode_shapes(s, m.modes[i]);
+    const auto shape = mode_shapes(s, ld->lin, m.modes[i]);
     if (shape.empty()) break;
     if (!header) {
       out += "mode shapes at the displacement outputs (largest = 1):\n    #";
@@ -176,9 +288,10 @@ int modes_command(const std::vector<std::string>& args) {
 
 int response_command(const std::vector<std::string>& args) {
   const Arguments a = parse_arguments(
-      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot"}, {"json"});
-  const auto d = derive_linear(a, "response");
-  if (!d) return 1;
+      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot", "at"}, {"json"});
+  const auto ld = derive_linear(a, "response");
+  if (!ld) return 1;
+  const Derived* d = &ld->d;
   const bondgraph::EquationSystem& s = d->system;
   if (!a.value("input")) throw UsageError{"response needs --input NAME (a source of the model)"};
   const std::size_t input = find_name(input_names(s), *a.value("input"), "input");
@@ -192,7 +305,7 @@ int response_command(const std::vector<std::string>& args) {
   if (!(f_min > 0.0) || !(f_max > f_min)) throw UsageError{"response needs 0 < --f-min < --f-max"};
   if (!(points_value >= 2 && points_value <= 1e6)) throw UsageError{"--points must be 2 to 10^6"};
   const auto points = static_cast<std::size_t>(points_value);
-  const bondgraph::FrequencyResponse fr(s.linear());
+  const bondgraph::FrequencyResponse fr(ld->lin);
   const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()),
                                                        static_cast<Eigen::Index>(input));
   std::vector<double> f(points);
@@ -291,7 +404,8 @@ RoadCase road_case_from(const Arguments& a) {
 
 RandomRoadResult random_road_rms(const bondgraph::Model& model,
                                  const bondgraph::EquationSystem& system, const RoadCase& c,
-                                 const std::vector<double>& psd_frequencies) {
+                                 const std::vector<double>& psd_frequencies,
+                                 const bondgraph::LinearModel* linear) {
   const bondgraph::RoadExcitation ex = bondgraph::road_excitation(model, system);
   bondgraph::RoadSpec spec = ex.road->road;
   if (c.road_class) spec.road_class = *c.road_class;
@@ -317,7 +431,7 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
     const auto w = c.weighting;
     weighting = [w](double f) { return std::norm(bondgraph::weighting_response(w, f)); };
   }
-  const bondgraph::LinearModel& lin = system.linear();
+  const bondgraph::LinearModel& lin = linear != nullptr ? *linear : system.linear();
   if (c.harmonics) {
     spec.n_min = n_lo;
     spec.n_max = n_hi;
@@ -344,15 +458,16 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
 int rms_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(args,
                                 {"output-file", "road", "class", "speed", "convention", "band",
-                                 "output", "weighting", "method", "psd", "psd-plot"},
+                                 "output", "weighting", "method", "psd", "psd-plot", "at"},
                                 {"json"});
   const RoadCase c = road_case_from(a);
   if (c.speed) {
     // The speed is the model's `speed` parameter: it sets the road's speed and the axle delays.
     a.parse.overrides.emplace_back("speed", g(*c.speed, 17));
   }
-  const auto d = derive_linear(a, "rms");
-  if (!d) return 1;
+  const auto ld = derive_linear(a, "rms");
+  if (!ld) return 1;
+  const Derived* d = &ld->d;
   const bondgraph::EquationSystem& s = d->system;
   if (c.speed && std::none_of(s.parameters().begin(), s.parameters().end(),
                               [](const bondgraph::Parameter& p) { return p.name == "speed"; })) {
@@ -372,7 +487,7 @@ int rms_command(const std::vector<std::string>& args) {
     for (int k = 0; k <= 600; ++k)
       psd_f.push_back(0.1 * std::pow(1000.0, k / 600.0));  // 0.1 to 100 Hz
   }
-  const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f);
+  const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f, &ld->lin);
   const bool comfort = c.weighting != bondgraph::Weighting::kNone;
   if (!psd_f.empty()) {
     if (const auto file = a.value("psd")) {
@@ -408,6 +523,7 @@ int rms_command(const std::vector<std::string>& args) {
                  {"band_cycles_per_m", {r.band.first, r.band.second}},
                  {"band_hz", {r.band.first * r.speed, r.band.second * r.speed}}};
     j["method"] = c.harmonics ? "harmonics" : "integral";
+    if (!ld->point.is_null()) j["operating_point"] = ld->point;
     j["weighting"] = bondgraph::to_string(c.weighting);
     for (std::size_t k : selected) j["rms"][s.outputs()[k].name] = r.rms[k];
     if (comfort) {

@@ -21,6 +21,9 @@ struct ModeShape {
 };
 std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
                                    const bondgraph::Mode& mode);
+/// The same for the modes of `lin`, the system's linearisation.
+std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
+                                   const bondgraph::LinearModel& lin, const bondgraph::Mode& mode);
 
 /// What `bgsim rms` was asked for; unset members keep the model's own road.
 struct RoadCase {
@@ -42,9 +45,11 @@ struct RandomRoadResult {
   bondgraph::RoadExcitation excitation;
 };
 /// The stationary RMS of every output of a linear model on its ISO 8608 road, exactly in the
-/// frequency domain (the axles' delays and cross-spectra included).
+/// frequency domain (the axles' delays and cross-spectra included). `linear`: the linear form to
+/// use (a nonlinear model's linearisation); null: the system's own.
 RandomRoadResult random_road_rms(const bondgraph::Model& model,
                                  const bondgraph::EquationSystem& system, const RoadCase& c,
-                                 const std::vector<double>& psd_frequencies = {});
+                                 const std::vector<double>& psd_frequencies = {},
+                                 const bondgraph::LinearModel* linear = nullptr);
 
 }  // namespace bgsim

@@ -130,6 +130,9 @@ class BondGraphBuilder {
   BondGraphBuilder& reserve(std::size_t elements, std::size_t bonds);
   /// Adds a parameter that laws and moduli may name.
   BondGraphBuilder& add_parameter(std::string name, double value, SourceLocation location = {});
+  /// Declares a signal (an input the caller supplies at run time) that laws may read; sources and
+  /// moduli may read any name that is not a parameter, and it becomes an input.
+  BondGraphBuilder& add_signal(std::string name);
   /// Adds an element; checks happen in build().
   BondGraphBuilder& add_element(Element element);
   BondGraphBuilder& add_element(std::string name, ElementKind kind, Expr parameter = {},
@@ -171,6 +174,7 @@ class BondGraphBuilder {
   std::vector<Element> elements_;
   std::vector<PendingBond> bonds_;
   std::vector<PendingHint> hints_;
+  std::vector<std::string> signals_;
 };
 
 }  // namespace bondgraph

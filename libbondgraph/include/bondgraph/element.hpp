@@ -69,7 +69,10 @@ enum class ElementKind : std::uint8_t {
 /// Linear laws take one coefficient: inertia I in f = p/I, compliance C in e = q/C, resistance R
 /// in e = R f. Nonlinear laws are expressions in the element's port variable, whose symbol is
 /// given by port_variable(): I `f = φ(p)`, C `e = φ(q)`, R `e = φ(f)` (resistance form) or
-/// `f = φ(e)` (conductance form).
+/// `f = φ(e)` (conductance form). Besides parameters, a coefficient or law may read `t`, the
+/// signals declared with BondGraphBuilder::add_signal() and the system's own variables
+/// (state_of(), effort_of(), flow_of()): a resistance that depends on a valve's opening, an
+/// inductance that depends on an armature's position.
 struct ConstitutiveLaw {
   enum class Form : std::uint8_t {
     kLinear,    ///< `expression` is the coefficient (inertia, compliance, resistance)
@@ -115,12 +118,25 @@ struct CausalityHint {
   [[nodiscard]] bool active() const { return strength != HintStrength::kNone; }
 };
 
+/// The system's own variables, as an element's value, modulus or law reads them:
+/// `state_of("angle")` is the state (momentum or displacement) of the storage element `angle`,
+/// `effort_of(X)` and `flow_of(X)` the effort and flow of bond X, or of the one bond of element X.
+/// They are symbols named as written ("state(angle)", "effort(b3)"); BondGraphBuilder::build()
+/// replaces them by the names the derivation uses: `p_X` / `q_X` for a state, `e_B` / `f_B` for
+/// bond B's variables (which an expression may also name directly). An element that reads them is
+/// *state-modulated*: its modulus or law is evaluated on the state at every instant, and the
+/// equations are nonlinear.
+[[nodiscard]] Expr state_of(std::string_view element);
+[[nodiscard]] Expr effort_of(std::string_view target);
+[[nodiscard]] Expr flow_of(std::string_view target);
+
 /// One node of a bond graph.
 struct Element {
   std::string name;
   ElementKind kind = ElementKind::kOne;
   /// Sources: their effort or flow (a number, a parameter or an input name); TF/GY: the modulus;
-  /// modulated elements: the modulating expression. Unused for I, C, R and junctions.
+  /// modulated elements: the modulating expression, which may read inputs, `t` and the system's
+  /// own variables (state_of(), effort_of(), flow_of()). Unused for I, C, R and junctions.
   Expr parameter;
   /// I, C and R only.
   ConstitutiveLaw law;
