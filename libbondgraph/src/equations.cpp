@@ -98,6 +98,18 @@ std::unordered_map<std::string, double> EquationSystem::parameter_values() const
   return v;
 }
 
+std::optional<std::string> EquationSystem::parameters_fixed() const {
+  // Above symbolic_limit, storage in derivative causality is eliminated on the numeric rows:
+  // the steps of its elimination hold numbers (docs/equations.md, Derivation, 5).
+  if (has_explicit_ || eliminated_.empty()) return std::nullopt;
+  const std::size_t k = eliminated_.size();
+  return "storage in derivative causality (" + std::to_string(k) + " element" +
+         (k == 1 ? "" : "s") +
+         ") is eliminated numerically in a model above symbolic_limit: the coefficients of the "
+         "elimination are numbers computed from the parameters' values, which other values do "
+         "not change; derive the model again with the values wanted (--set)";
+}
+
 const LinearModel& EquationSystem::linear() const {
   if (!linear_) throw Error("the model is not linear with constant coefficients");
   return *linear_;
@@ -1227,9 +1239,32 @@ void Deriver::order_and_solve() {
     }
     std::string names;
     for (const std::string& u : unknowns) names += (names.empty() ? "" : ", ") + u;
-    sys_.loops_.push_back({unknowns, symbolic_solution,
-                           "algebraic loop in " + names + " solved " +
-                               (symbolic_solution ? "symbolically" : "numerically")});
+    SolvedLoop solved{unknowns,
+                      symbolic_solution,
+                      "algebraic loop in " + names + " solved " +
+                          (symbolic_solution ? "symbolically" : "numerically"),
+                      {},
+                      {}};
+    if (!symbolic_solution) {
+      // The steps above hold M⁻¹ r at these parameter values; M and r are kept beside them, so
+      // that the loop can be solved again at others (CompiledSystem, the C and Octave exports).
+      EquationSystem::NumericLoop numeric{sys_.loops_.size(), {comp.begin(), comp.end()}, {}};
+      for (std::size_t i = 0; i < k; ++i) {
+        for (std::size_t j = 0; j < k; ++j) {
+          if (!a[i][j].is_number(0.0)) solved.matrix.push_back({i, j, a[i][j]});
+        }
+        numeric.rhs_begin.push_back(static_cast<std::uint32_t>(sys_.loop_operands_.size()));
+        std::vector<Expr> terms;
+        for (const Operand& op : outside[i]) {
+          sys_.loop_operands_.push_back(op);
+          terms.push_back(program_term(op));
+        }
+        solved.rhs.push_back(sum(std::move(terms)));
+      }
+      numeric.rhs_begin.push_back(static_cast<std::uint32_t>(sys_.loop_operands_.size()));
+      sys_.numeric_loops_.push_back(std::move(numeric));
+    }
+    sys_.loops_.push_back(std::move(solved));
   }
 }
 

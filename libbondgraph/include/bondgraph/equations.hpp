@@ -76,6 +76,19 @@ struct SolvedLoop {
   std::vector<std::string> unknowns;  ///< bond variables solved for together
   bool symbolic = false;              ///< solved symbolically (small loops) or numerically
   std::string message;
+  /// A nonzero entry of `matrix`.
+  struct Entry {
+    std::size_t row = 0, column = 0;
+    Expr value;
+  };
+  /// A numerically solved loop (symbolic false) as the linear system M v = r, v the `unknowns`:
+  /// the program's steps for v hold M⁻¹ r with M⁻¹ evaluated at the parameters' values, and
+  /// these keep what it takes to solve it again at other values (CompiledSystem does with its
+  /// overrides, the C and Octave exports at run time from their parameters): the nonzero entries
+  /// of M, over parameters only, and each r_i, over the program's other variables, states,
+  /// inputs and parameters. Empty for a symbolic loop, whose solution is over the parameters.
+  std::vector<Entry> matrix;
+  std::vector<Expr> rhs;
 };
 
 /// An algebraic variable of a semi-explicit DAE: a quantity the derivation cannot write
@@ -172,6 +185,15 @@ class EquationSystem {
     return eliminated_;
   }
   [[nodiscard]] const std::vector<SolvedLoop>& solved_loops() const { return loops_; }
+
+  /// Why the program holds numbers computed from the parameters' values that it keeps nothing
+  /// to compute again from other values, or nothing when every parameter reaches it (as a
+  /// symbol, or beside the numbers, as for numerically solved loops). This is the case of
+  /// storage in derivative causality in a model above symbolic_limit, eliminated numerically.
+  /// Such a system holds at its own parameter values only: CompiledSystem refuses overrides that
+  /// change them, and the C and Octave exports refuse other values at run time (NaN, error());
+  /// derive the model again with the values wanted instead (the parser's --set).
+  [[nodiscard]] std::optional<std::string> parameters_fixed() const;
 
   /// The algebraic variables z when the equations are a semi-explicit DAE
   /// ẋ = f(x, z, u), 0 = g(x, z, u); empty for an explicit ODE.
@@ -281,6 +303,16 @@ class EquationSystem {
   std::vector<std::vector<Expr>> sym_a_, sym_b_;
   std::vector<EliminatedStorage> eliminated_;
   std::vector<SolvedLoop> loops_;
+  // The numerically solved loops in the program's own terms, for CompiledSystem to solve them
+  // again at overridden parameters: r_i is Σ coefficient · symbol over loop_operands_[rhs_begin[i],
+  // rhs_begin[i + 1]), and the steps whose targets are `unknowns` hold row i of M⁻¹ r.
+  struct NumericLoop {
+    std::size_t loop = 0;                  // into loops_
+    std::vector<std::uint32_t> unknowns;   // symbols, in row order
+    std::vector<std::uint32_t> rhs_begin;  // k + 1 offsets
+  };
+  std::vector<NumericLoop> numeric_loops_;
+  std::vector<Operand> loop_operands_;
   std::vector<AlgebraicVariable> algebraic_;
   std::vector<std::uint32_t> algebraic_symbols_;  // per algebraic variable
   std::vector<std::int32_t> residual_generals_;   // per algebraic variable, into generals_
