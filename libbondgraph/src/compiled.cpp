@@ -4,7 +4,11 @@
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <optional>
 #include <set>
+
+#include <Eigen/LU>
 
 namespace bondgraph {
 
@@ -94,9 +98,14 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
                                const std::unordered_map<std::string, double>& overrides)
     : n_(s.states_.size()), m_(s.inputs_.size()) {
   std::unordered_map<std::string, double> params = s.parameter_values();
+  const std::optional<std::string> fixed = s.parameters_fixed();
   for (const auto& [name, value] : overrides) {
     auto it = params.find(name);
     if (it == params.end()) throw Error("unknown parameter '" + name + "'");
+    // Not NaN-safe on purpose: an override of NaN is a change too.
+    if (fixed && !(value == it->second)) {
+      throw Error("cannot override parameter '" + name + "': " + *fixed);
+    }
     it->second = value;
   }
   const auto nb = static_cast<std::uint32_t>(2 * s.bond_names_.size());
@@ -141,6 +150,42 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
   std::vector<bool> variable(s.coefficients_.size(), false);
   for (const auto& [c, prog] : variable_coefficients_) variable[c] = true;
 
+  // A numerically solved loop's steps hold M⁻¹ r at the system's parameter values: with
+  // overrides it is solved again, and its steps take these terms (symbol, coefficient) instead.
+  std::unordered_map<std::uint32_t, std::vector<std::pair<std::uint32_t, double>>> loop_terms;
+  if (!overrides.empty()) {
+    for (const EquationSystem::NumericLoop& nl : s.numeric_loops_) {
+      const SolvedLoop& loop = s.loops_[nl.loop];
+      const auto k = static_cast<Eigen::Index>(nl.unknowns.size());
+      Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
+      for (const SolvedLoop::Entry& en : loop.matrix) {
+        a(static_cast<Eigen::Index>(en.row), static_cast<Eigen::Index>(en.column)) =
+            en.value.evaluate(params);
+      }
+      Eigen::FullPivLU<Eigen::MatrixXd> lu(a);
+      if (!lu.isInvertible()) {
+        std::string list;
+        for (const std::string& u : loop.unknowns) list += (list.empty() ? "" : ", ") + u;
+        throw Error("the algebraic loop in " + list + " is singular at the parameter values given");
+      }
+      const Eigen::MatrixXd inverse = lu.inverse();
+      for (Eigen::Index i = 0; i < k; ++i) {
+        std::map<std::uint32_t, double> merged;
+        for (Eigen::Index j = 0; j < k; ++j) {
+          const auto row = static_cast<std::size_t>(j);
+          for (std::uint32_t q = nl.rhs_begin[row]; q < nl.rhs_begin[row + 1]; ++q) {
+            const EquationSystem::Operand& op = s.loop_operands_[q];
+            merged[op.symbol] += inverse(i, j) * constant_coefficients_[op.coefficient];
+          }
+        }
+        auto& terms = loop_terms[nl.unknowns[static_cast<std::size_t>(i)]];
+        for (const auto& [symbol, c] : merged) {
+          if (c != 0.0) terms.emplace_back(symbol, c);
+        }
+      }
+    }
+  }
+
   // Aliases: a step v := c · w (constant c, nothing else) makes v an alias of w scaled by c.
   std::vector<std::uint32_t> alias(num_slots_);
   std::vector<double> scale(num_slots_, 1.0);
@@ -159,23 +204,30 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
     Pending p{st.target, {}, {}, -1};
     std::vector<std::pair<std::uint32_t, double>> terms;
     bool has_variable = false;
-    for (std::uint32_t k = st.begin; k < st.end; ++k) {
-      const EquationSystem::Operand& op = s.operands_[k];
-      if (op.coefficient == EquationSystem::kDependency) continue;
-      const std::uint32_t base = alias[op.symbol];
-      if (variable[op.coefficient]) {
-        // A modulated coefficient reads its operand's own slot, materialised below if aliased.
-        p.variable_terms.emplace_back(op.symbol, op.coefficient);
-        has_variable = true;
-        continue;
-      }
-      const double c = constant_coefficients_[op.coefficient] * scale[op.symbol];
+    auto add_term = [&](std::uint32_t symbol, double value) {
+      const std::uint32_t base = alias[symbol];
+      const double c = value * scale[symbol];
       auto it = std::find_if(terms.begin(), terms.end(),
                              [base](const auto& t) { return t.first == base; });
       if (it == terms.end()) {
         terms.emplace_back(base, c);
       } else {
         it->second += c;
+      }
+    };
+    if (const auto solved = loop_terms.find(st.target); solved != loop_terms.end()) {
+      for (const auto& [symbol, value] : solved->second) add_term(symbol, value);
+    } else {
+      for (std::uint32_t k = st.begin; k < st.end; ++k) {
+        const EquationSystem::Operand& op = s.operands_[k];
+        if (op.coefficient == EquationSystem::kDependency) continue;
+        if (variable[op.coefficient]) {
+          // A modulated coefficient reads its operand's own slot, materialised below if aliased.
+          p.variable_terms.emplace_back(op.symbol, op.coefficient);
+          has_variable = true;
+          continue;
+        }
+        add_term(op.symbol, constant_coefficients_[op.coefficient]);
       }
     }
     if (st.general < 0 && !has_variable && terms.size() == 1) {
@@ -328,7 +380,9 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
     terms_.push_back({alias[slot], c});
     steps_.back().end = static_cast<std::uint32_t>(terms_.size());
   }
-  if (!s.linear_ && n_ + algebraic_slots_.size() > 0) {
+  // A linear model has A itself, at the system's parameter values: with overrides, the
+  // Jacobian comes from the tape as for a nonlinear one.
+  if ((!s.linear_ || !overrides.empty()) && n_ + algebraic_slots_.size() > 0) {
     ensure_names();
     has_sparse_jacobian_ = build_sparse_jacobian(s, names, params, general_sources);
   }

@@ -33,7 +33,10 @@ class EvaluationWorkspace {
 class CompiledSystem {
  public:
   /// Compiles `system`; the parameters are bound at their values in the system unless
-  /// `parameters` overrides some of them by name. Throws Error for an unknown parameter name.
+  /// `parameters` overrides some of them by name. Every parameter can be overridden: numerically
+  /// solved algebraic loops are solved again at the values given. Throws Error for an unknown
+  /// parameter name, for a loop that is singular at the values given, and for an override that
+  /// changes a value when system.parameters_fixed() says why it cannot.
   explicit CompiledSystem(const EquationSystem& system,
                           const std::unordered_map<std::string, double>& parameters = {});
 
@@ -57,7 +60,8 @@ class CompiledSystem {
            std::span<double> residual, EvaluationWorkspace& w) const;
   /// Whether jacobian() is available: an explicit nonlinear ODE of at most 400 states small
   /// enough to have explicit equations (EquationSystem::has_explicit_form()), or any nonlinear
-  /// explicit ODE with a sparse Jacobian. Linear models use A itself.
+  /// explicit ODE with a sparse Jacobian. Linear models use A itself, unless compiled with
+  /// overrides (A is of the system's values): then they have the sparse Jacobian too.
   [[nodiscard]] bool has_jacobian() const {
     return has_jacobian_ || (has_sparse_jacobian_ && algebraic_slots_.empty());
   }
@@ -68,7 +72,7 @@ class CompiledSystem {
 
   /// Whether the sparse Jacobian is available: for every nonlinear model, ODE or DAE, unless its
   /// derivatives fill more than a budget linear in the size of the tape (a dense coupling).
-  /// Linear models use A itself.
+  /// Linear models use A itself, unless compiled with overrides.
   [[nodiscard]] bool has_sparse_jacobian() const { return has_sparse_jacobian_; }
   /// Rows and columns of the sparse Jacobian: the states, then a DAE's algebraic variables.
   [[nodiscard]] std::size_t jacobian_dimension() const { return n_ + algebraic_slots_.size(); }
