@@ -6,7 +6,9 @@
 #include <functional>
 #include <iterator>
 #include <map>
+#include <optional>
 #include <set>
+#include <sstream>
 #include <unordered_map>
 
 #include <nlohmann/json.hpp>
@@ -587,17 +589,72 @@ nlohmann::json sparse(const Eigen::SparseMatrix<double, Eigen::RowMajor>& m) {
   return {{"rows", m.rows()}, {"cols", m.cols()}, {"entries", entries}};
 }
 
+// The program as the C and Octave exports run it: its steps in order, except that the steps of a
+// numerically solved loop hold M⁻¹ r at the parameters' values, so the loop is one unit instead,
+// solved at run time from the parameters (SolvedLoop::matrix, rhs), at its first member's place.
+struct Unit {
+  const Assignment* step = nullptr;  // a step, or
+  const SolvedLoop* loop = nullptr;  // a loop and
+  std::size_t index = 0;             // its index among the units that are loops
+};
+
+std::vector<Unit> program_units(const EquationSystem& s, const std::vector<Assignment>& program) {
+  std::unordered_map<std::string, const SolvedLoop*> member;
+  for (const SolvedLoop& l : s.solved_loops()) {
+    if (l.symbolic) continue;
+    for (const std::string& u : l.unknowns) member.emplace(u, &l);
+  }
+  std::vector<Unit> units;
+  std::set<const SolvedLoop*> placed;
+  for (const Assignment& a : program) {
+    const auto it = member.find(a.name);
+    if (it == member.end()) {
+      units.push_back({&a, nullptr, 0});
+    } else if (placed.insert(it->second).second) {
+      units.push_back({nullptr, it->second, placed.size() - 1});
+    }
+  }
+  return units;
+}
+
+// The names a unit reads and assigns.
+std::set<std::string> unit_reads(const Unit& u) {
+  if (u.step != nullptr) return u.step->value.symbols();
+  std::set<std::string> reads;
+  for (const Expr& r : u.loop->rhs) {
+    for (const std::string& name : r.symbols()) reads.insert(name);
+  }
+  for (const SolvedLoop::Entry& en : u.loop->matrix) {
+    for (const std::string& name : en.value.symbols()) reads.insert(name);
+  }
+  return reads;
+}
+std::vector<std::string> unit_writes(const Unit& u) {
+  if (u.step != nullptr) return {u.step->name};
+  return u.loop->unknowns;
+}
+
 // Forward-mode derivatives of the program with respect to the independent variables `wrt` (the
 // states, and for a DAE the algebraic variables after them): for each program variable v and
 // column j with ∂v/∂w_j ≠ 0, an assignment d_<v>_<j> := expression over earlier d_ symbols,
 // program variables, states, inputs and parameters. Sparse: the work is proportional to the
 // number of nonzero partials, which for bond graphs of local structure is linear in bonds.
+// A numerically solved loop M v = r gives M ∂v/∂w_j = ∂r/∂w_j (M is over parameters only),
+// solved together for the columns j where some ∂r_i/∂w_j is not zero.
+struct TangentStep {
+  Assignment assignment;               // a step d_<v>_<j> := value, unless `loop`
+  const Unit* loop = nullptr;          // or the tangents of a loop's unknowns:
+  std::vector<std::size_t> columns;    //   the columns j solved for
+  std::vector<std::vector<Expr>> rhs;  //   rhs[i][c] = ∂r_i/∂w_columns[c]
+  std::vector<std::string> names;      //   d_<v_i>_<columns[c]> at i · columns.size() + c
+  std::vector<bool> used;              //   per name: whether the Jacobian reads it
+};
 struct Tangents {
-  std::vector<Assignment> steps;
+  std::vector<TangentStep> steps;
   std::vector<std::map<std::size_t, Expr>> jacobian;  // per row of `rows`: column → ∂row/∂w_j
 };
 
-Tangents tangents(const std::vector<Assignment>& program, const std::vector<std::string>& wrt,
+Tangents tangents(const std::vector<Unit>& program, const std::vector<std::string>& wrt,
                   const std::vector<Expr>& rows) {
   std::unordered_map<std::string, std::size_t> state_index;
   for (std::size_t j = 0; j < wrt.size(); ++j) state_index.emplace(wrt[j], j);
@@ -623,15 +680,39 @@ Tangents tangents(const std::vector<Assignment>& program, const std::vector<std:
     return out;
   };
   Tangents t;
-  for (const Assignment& a : program) {
-    std::map<std::size_t, Expr> row = gradient_of(a.value);
-    std::map<std::size_t, Expr> named;
-    for (const auto& [j, d] : row) {
-      const std::string name = "d_" + c_identifier(a.name) + "_" + std::to_string(j);
-      t.steps.push_back({name, d});
-      named.emplace(j, Expr::symbol(name));
+  for (const Unit& u : program) {
+    if (u.step != nullptr) {
+      const Assignment& a = *u.step;
+      std::map<std::size_t, Expr> row = gradient_of(a.value);
+      std::map<std::size_t, Expr> named;
+      for (const auto& [j, d] : row) {
+        const std::string name = "d_" + c_identifier(a.name) + "_" + std::to_string(j);
+        t.steps.push_back({{name, d}, nullptr, {}, {}, {}, {}});
+        named.emplace(j, Expr::symbol(name));
+      }
+      grad.emplace(a.name, std::move(named));
+      continue;
     }
-    grad.emplace(a.name, std::move(named));
+    std::vector<std::map<std::size_t, Expr>> rhs;
+    std::set<std::size_t> columns;
+    for (const Expr& r : u.loop->rhs) {
+      rhs.push_back(gradient_of(r));
+      for (const auto& [j, d] : rhs.back()) columns.insert(j);
+    }
+    TangentStep step{{}, &u, {columns.begin(), columns.end()}, {}, {}, {}};
+    for (std::size_t i = 0; i < rhs.size(); ++i) {
+      std::vector<Expr> row;
+      std::map<std::size_t, Expr> named;
+      for (std::size_t j : step.columns) {
+        auto it = rhs[i].find(j);
+        row.push_back(it == rhs[i].end() ? Expr(0.0) : it->second);
+        step.names.push_back("d_" + c_identifier(u.loop->unknowns[i]) + "_" + std::to_string(j));
+        named.emplace(j, Expr::symbol(step.names.back()));
+      }
+      step.rhs.push_back(std::move(row));
+      grad.emplace(u.loop->unknowns[i], std::move(named));
+    }
+    if (!step.columns.empty()) t.steps.push_back(std::move(step));
   }
   for (const Expr& f : rows) t.jacobian.push_back(gradient_of(f));
   // Keep only the tangent steps the Jacobian entries need, walking back from them.
@@ -641,13 +722,23 @@ Tangents tangents(const std::vector<Assignment>& program, const std::vector<std:
       for (const std::string& name : e.symbols()) needed.insert(name);
     }
   }
-  std::vector<Assignment> kept;
+  std::vector<TangentStep> kept;
   for (auto it = t.steps.rbegin(); it != t.steps.rend(); ++it) {
-    if (needed.count(it->name) == 0) continue;
-    for (const std::string& name : it->value.symbols()) needed.insert(name);
-    kept.push_back(*it);
+    if (it->loop == nullptr) {
+      if (needed.count(it->assignment.name) == 0) continue;
+      for (const std::string& name : it->assignment.value.symbols()) needed.insert(name);
+    } else {
+      for (const std::string& name : it->names) it->used.push_back(needed.count(name) != 0);
+      if (std::find(it->used.begin(), it->used.end(), true) == it->used.end()) continue;
+      for (const auto& row : it->rhs) {
+        for (const Expr& e : row) {
+          for (const std::string& name : e.symbols()) needed.insert(name);
+        }
+      }
+    }
+    kept.push_back(std::move(*it));
   }
-  t.steps.assign(kept.rbegin(), kept.rend());
+  t.steps.assign(std::make_move_iterator(kept.rbegin()), std::make_move_iterator(kept.rend()));
   return t;
 }
 
@@ -841,6 +932,27 @@ std::string comment_text(std::string_view text) {
   return out;
 }
 
+// `text` as comment lines of at most 96 characters where its words allow, broken at spaces: the
+// first line after `first`, the others after `lead`, and `last` after the text ("/* ", " * ",
+// " */" in C).
+std::string wrapped(const std::string& text, const std::string& first, const std::string& lead,
+                    const std::string& last) {
+  constexpr std::size_t kWidth = 96;
+  std::string out, line = first;
+  bool empty = true;  // no word on `line` yet
+  std::istringstream words(comment_text(text) + last);
+  for (std::string word; words >> word;) {
+    if (!empty && line.size() + 1 + word.size() > kWidth) {
+      out += line + "\n";
+      line = lead;
+      empty = true;
+    }
+    line += (empty ? "" : " ") + word;
+    empty = false;
+  }
+  return out + line + "\n";
+}
+
 // "x[0]" in C, "x(1)" in Octave.
 std::string comment_index(const char* array, std::size_t i, bool octave) {
   return std::string(array) +
@@ -958,6 +1070,22 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
          "*/\n";
     h += "void " + prefix + "_jacobian(" + args + ", double* jac);\n\n";
   }
+  if (std::any_of(s.solved_loops().begin(), s.solved_loops().end(),
+                  [](const SolvedLoop& l) { return !l.symbolic; })) {
+    h += "/* Algebraic loops solved numerically are solved at every call, from p, by LU\n"
+         " * decomposition with partial pivoting; a loop singular at p gives NaN in what depends "
+         "on it. */\n\n";
+  }
+  if (!s.parameters().empty()) {
+    if (const auto fixed = s.parameters_fixed()) {
+      h +=
+          wrapped("The parameters are fixed at " + prefix +
+                      "_default_params: every function gives NaN for other values. Why: " + *fixed +
+                      ".",
+                  "/* ", " * ", " */") +
+          "\n";
+    }
+  }
   h += "#endif\n";
 
   std::string& c = out.source;
@@ -969,20 +1097,64 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
     c += (i ? ", " : "") + c_number(s.parameters()[i].value);
   }
   c += "};\n\n";
-  c +=
-      "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n";
-  c += "static inline double bg_step(double v) { return v >= 0.0 ? 1.0 : 0.0; }\n\n";
   const std::vector<Assignment> program = s.program();
+  const std::vector<Unit> units = program_units(s, program);
+  // A model whose parameters are fixed (EquationSystem::parameters_fixed()) refuses other values:
+  // every function then gives NaN.
+  const std::optional<std::string> fixed =
+      s.parameters().empty() ? std::nullopt : s.parameters_fixed();
+  auto refuse = [&](std::string& o, const std::string& array, std::size_t size, bool optional) {
+    const std::string fill =
+        "for (int k = 0; k < " + std::to_string(size) + "; ++k) " + array + "[k] = NAN;\n";
+    if (size == 0) return;
+    if (optional) {
+      o += "    if (" + array + " != NULL) {\n      " + fill + "    }\n";
+    } else {
+      o += "    " + fill;
+    }
+  };
+  auto guard = [&](std::string& o, const std::vector<std::pair<std::string, std::size_t>>& arrays,
+                   const std::string& optional) {
+    if (!fixed) return;
+    o += "  if (bg_other_params(p)) {\n";
+    for (const auto& [array, size] : arrays) refuse(o, array, size, array == optional);
+    o += "    return;\n  }\n";
+  };
+  std::vector<bool> loop_used;
+  for (const Unit& u : units) {
+    if (u.loop != nullptr) loop_used.push_back(false);
+  }
+  // A loop solved in place: its right-hand sides, then bg_loop<i>, then its unknowns.
+  auto emit_loop = [&](std::string& o, const Unit& u, const std::set<std::string>& needed) {
+    const SolvedLoop& l = *u.loop;
+    const std::string k = std::to_string(l.unknowns.size()), i = std::to_string(u.index);
+    const std::string r = "bg_r" + i;
+    o += "  double " + r + "[" + k + "] = {0.0};\n";
+    for (std::size_t row = 0; row < l.rhs.size(); ++row) {
+      if (l.rhs[row].is_number(0.0)) continue;
+      o += "  " + r + "[" + std::to_string(row) + "] = " + print_c(l.rhs[row], sym) + ";\n";
+    }
+    o += "  bg_loop" + i + "(p, " + r + ", 1);\n";
+    for (std::size_t row = 0; row < l.unknowns.size(); ++row) {
+      if (needed.count(l.unknowns[row]) == 0) continue;
+      o += "  const double " + c_identifier(l.unknowns[row]) + " = " + r + "[" +
+           std::to_string(row) + "];\n";
+    }
+    loop_used[u.index] = true;
+  };
   // Emits the program steps that the expressions in `uses` need, in order.
   auto body = [&](std::string& o, const std::vector<Expr>& uses) {
     std::set<std::string> needed;
     for (const Expr& e : uses) {
       for (const std::string& name : e.symbols()) needed.insert(name);
     }
-    std::vector<const Assignment*> kept;
-    for (auto it = program.rbegin(); it != program.rend(); ++it) {
-      if (needed.count(it->name) == 0) continue;
-      for (const std::string& name : it->value.symbols()) needed.insert(name);
+    std::vector<const Unit*> kept;
+    for (auto it = units.rbegin(); it != units.rend(); ++it) {
+      const std::vector<std::string> writes = unit_writes(*it);
+      if (std::none_of(writes.begin(), writes.end(),
+                       [&](const std::string& name) { return needed.count(name) != 0; }))
+        continue;
+      for (const std::string& name : unit_reads(*it)) needed.insert(name);
       kept.push_back(&*it);
     }
     bool uses_rates = false;
@@ -995,39 +1167,48 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
     o += dae ? "  (void)t;\n  (void)x;\n  (void)z;\n  (void)u;\n  (void)du;\n  (void)p;\n"
              : "  (void)t;\n  (void)x;\n  (void)u;\n  (void)du;\n  (void)p;\n";
     for (auto it = kept.rbegin(); it != kept.rend(); ++it) {
-      o += "  const double " + c_identifier((*it)->name) + " = " + print_c((*it)->value, sym) +
-           ";\n";
+      if ((*it)->loop != nullptr) {
+        emit_loop(o, **it, needed);
+        continue;
+      }
+      o += "  const double " + c_identifier((*it)->step->name) + " = " +
+           print_c((*it)->step->value, sym) + ";\n";
     }
   };
-  c += "void " + prefix + "_rhs(" + args + ", double* xdot, double* y) {\n";
+  std::string functions;
+  functions += "void " + prefix + "_rhs(" + args + ", double* xdot, double* y) {\n";
+  guard(functions, {{"xdot", n}, {"y", p}}, "y");
   {
     std::vector<Expr> uses = s.state_derivatives();
     uses.insert(uses.end(), s.output_values().begin(), s.output_values().end());
-    body(c, uses);
+    body(functions, uses);
   }
   for (std::size_t i = 0; i < n; ++i) {
-    c += "  xdot[" + std::to_string(i) + "] = " + print_c(s.state_derivatives()[i], sym) + ";\n";
+    functions +=
+        "  xdot[" + std::to_string(i) + "] = " + print_c(s.state_derivatives()[i], sym) + ";\n";
   }
-  if (n == 0 && dae) c += "  (void)xdot;\n";
+  if (n == 0 && dae) functions += "  (void)xdot;\n";
   if (p > 0) {
-    c += "  if (y != NULL) {\n";
+    functions += "  if (y != NULL) {\n";
     for (std::size_t k = 0; k < p; ++k) {
-      c += "    y[" + std::to_string(k) + "] = " + print_c(s.output_values()[k], sym) + ";\n";
+      functions +=
+          "    y[" + std::to_string(k) + "] = " + print_c(s.output_values()[k], sym) + ";\n";
     }
-    c += "  }\n";
+    functions += "  }\n";
   } else {
-    c += "  (void)y;\n";
+    functions += "  (void)y;\n";
   }
-  c += "}\n\n";
+  functions += "}\n\n";
 
   std::vector<Expr> residuals;
   for (const AlgebraicVariable& z : s.algebraic()) residuals.push_back(z.residual);
   if (dae) {
-    c += "void " + prefix + "_residual(" + args + ", double* res) {\n";
-    body(c, residuals);
+    functions += "void " + prefix + "_residual(" + args + ", double* res) {\n";
+    guard(functions, {{"res", nz}}, {});
+    body(functions, residuals);
     for (std::size_t k = 0; k < nz; ++k)
-      c += "  res[" + std::to_string(k) + "] = " + print_c(residuals[k], sym) + ";\n";
-    c += "}\n\n";
+      functions += "  res[" + std::to_string(k) + "] = " + print_c(residuals[k], sym) + ";\n";
+    functions += "}\n\n";
   }
 
   // The Jacobian of f with respect to x; for a DAE of [f; g] with respect to [x; z].
@@ -1036,31 +1217,141 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
   for (const AlgebraicVariable& z : s.algebraic()) wrt.push_back(z.name);
   std::vector<Expr> rows = s.state_derivatives();
   rows.insert(rows.end(), residuals.begin(), residuals.end());
-  const Tangents tg = tangents(program, wrt, rows);
+  const Tangents tg = tangents(units, wrt, rows);
   const std::size_t cols = wrt.size();
-  c += "void " + prefix + "_jacobian(" + args + ", double* jac) {\n";
+  functions += "void " + prefix + "_jacobian(" + args + ", double* jac) {\n";
+  guard(functions, {{"jac", cols * cols}}, {});
   {
     std::vector<Expr> uses;
-    for (const Assignment& a : tg.steps) uses.push_back(a.value);
+    for (const TangentStep& ts : tg.steps) {
+      if (ts.loop == nullptr) uses.push_back(ts.assignment.value);
+      for (const auto& row : ts.rhs) uses.insert(uses.end(), row.begin(), row.end());
+    }
     for (const auto& row : tg.jacobian) {
       for (const auto& [j, e] : row) uses.push_back(e);
     }
-    body(c, uses);
+    body(functions, uses);
   }
-  for (const Assignment& a : tg.steps) {
-    c += "  const double " + a.name + " = " + print_c(a.value, sym) + ";\n";
+  for (const TangentStep& ts : tg.steps) {
+    if (ts.loop == nullptr) {
+      functions += "  const double " + ts.assignment.name + " = " +
+                   print_c(ts.assignment.value, sym) + ";\n";
+      continue;
+    }
+    // The loop's tangents: M dv/dw_j = dr/dw_j for every column j at once.
+    const std::string i = std::to_string(ts.loop->index), d = "bg_dr" + i;
+    const std::size_t k = ts.rhs.size(), nc = ts.columns.size();
+    functions += "  double " + d + "[" + std::to_string(k * nc) + "] = {0.0};\n";
+    for (std::size_t row = 0; row < k; ++row) {
+      for (std::size_t col = 0; col < nc; ++col) {
+        if (ts.rhs[row][col].is_number(0.0)) continue;
+        functions += "  " + d + "[" + std::to_string(row * nc + col) +
+                     "] = " + print_c(ts.rhs[row][col], sym) + ";\n";
+      }
+    }
+    functions += "  bg_loop" + i + "(p, " + d + ", " + std::to_string(nc) + ");\n";
+    for (std::size_t e = 0; e < ts.names.size(); ++e) {
+      if (!ts.used[e]) continue;
+      functions += "  const double " + ts.names[e] + " = " + d + "[" + std::to_string(e) + "];\n";
+    }
+    loop_used[ts.loop->index] = true;
   }
   if (cols > 0) {
-    c += "  for (int k = 0; k < " + std::to_string(cols * cols) + "; ++k) jac[k] = 0.0;\n";
+    functions += "  for (int k = 0; k < " + std::to_string(cols * cols) + "; ++k) jac[k] = 0.0;\n";
   } else {
-    c += "  (void)jac;\n";
+    functions += "  (void)jac;\n";
   }
   for (std::size_t i = 0; i < rows.size(); ++i) {
     for (const auto& [j, e] : tg.jacobian[i]) {
-      c += "  jac[" + std::to_string(i * cols + j) + "] = " + print_c(e, sym) + ";\n";
+      functions += "  jac[" + std::to_string(i * cols + j) + "] = " + print_c(e, sym) + ";\n";
     }
   }
-  c += "}\n";
+  functions += "}\n";
+
+  c +=
+      "static inline double bg_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }\n";
+  c += "static inline double bg_step(double v) { return v >= 0.0 ? 1.0 : 0.0; }\n\n";
+  if (fixed) {
+    c += "/* Whether p differs from " + prefix +
+         "_default_params, which this model's parameters are fixed at\n"
+         " * (see " +
+         comment_text(header_name) + "). */\n";
+    c += "static int bg_other_params(const " + prefix + "_params* p) {\n  return ";
+    for (std::size_t i = 0; i < s.parameters().size(); ++i) {
+      const std::string field = c_identifier(s.parameters()[i].name);
+      c += (i ? " ||\n         " : "") + std::string("p->") + field + " != " + prefix +
+           "_default_params." + field;
+    }
+    c += ";\n}\n\n";
+  }
+  if (std::find(loop_used.begin(), loop_used.end(), true) != loop_used.end()) {
+    c += "/* Solves a x = b in place by LU decomposition with partial pivoting: a is n x n, "
+         "row-major,\n"
+         " * and is overwritten; b holds nrhs right-hand sides, b[i*nrhs + c], and receives the\n"
+         " * solutions. A zero pivot (a singular matrix) makes every solution NaN. */\n";
+    c += R"(static void bg_lu_solve(int n, double* a, double* b, int nrhs) {
+  for (int k = 0; k < n; ++k) {
+    int pivot = k;
+    for (int i = k + 1; i < n; ++i) {
+      if (fabs(a[i * n + k]) > fabs(a[pivot * n + k])) pivot = i;
+    }
+    if (!(fabs(a[pivot * n + k]) > 0.0)) {
+      for (int i = 0; i < n * nrhs; ++i) b[i] = NAN;
+      return;
+    }
+    if (pivot != k) {
+      for (int j = 0; j < n; ++j) {
+        const double s = a[k * n + j];
+        a[k * n + j] = a[pivot * n + j];
+        a[pivot * n + j] = s;
+      }
+      for (int c = 0; c < nrhs; ++c) {
+        const double s = b[k * nrhs + c];
+        b[k * nrhs + c] = b[pivot * nrhs + c];
+        b[pivot * nrhs + c] = s;
+      }
+    }
+    for (int i = k + 1; i < n; ++i) {
+      const double l = a[i * n + k] / a[k * n + k];
+      if (l == 0.0) continue;
+      for (int j = k + 1; j < n; ++j) a[i * n + j] -= l * a[k * n + j];
+      for (int c = 0; c < nrhs; ++c) b[i * nrhs + c] -= l * b[k * nrhs + c];
+    }
+  }
+  for (int k = n - 1; k >= 0; --k) {
+    for (int c = 0; c < nrhs; ++c) {
+      double v = b[k * nrhs + c];
+      for (int j = k + 1; j < n; ++j) v -= a[k * n + j] * b[j * nrhs + c];
+      b[k * nrhs + c] = v / a[k * n + k];
+    }
+  }
+}
+
+)";
+    for (const Unit& u : units) {
+      if (u.loop == nullptr || !loop_used[u.index]) continue;
+      const SolvedLoop& l = *u.loop;
+      const std::size_t k = l.unknowns.size();
+      std::string names;
+      for (const std::string& v : l.unknowns) names += (names.empty() ? "" : ", ") + v;
+      c += wrapped("The algebraic loop in " + names +
+                       ", solved numerically: M v = r with M over the parameters, for nrhs "
+                       "right-hand sides b[i*nrhs + c] in place.",
+                   "/* ", " * ", " */");
+      c += "static void bg_loop" + std::to_string(u.index) + "(const " + prefix +
+           "_params* p, double* b, int nrhs) {\n";
+      c += "  double m[" + std::to_string(k * k) + "] = {0.0};\n";
+      bool reads_p = false;
+      for (const SolvedLoop::Entry& en : l.matrix) {
+        reads_p = reads_p || !en.value.symbols().empty();
+        c += "  m[" + std::to_string(en.row * k + en.column) + "] = " + print_c(en.value, sym) +
+             ";\n";
+      }
+      if (!reads_p) c += "  (void)p;\n";
+      c += "  bg_lu_solve(" + std::to_string(k) + ", m, b, nrhs);\n}\n\n";
+    }
+  }
+  c += functions;
   return out;
 }
 
@@ -1116,9 +1407,50 @@ std::string export_octave(const EquationSystem& s, std::string_view function_nam
     o += "  x = y(1:" + std::to_string(n) + ");\n";
     o += "  z = y(" + std::to_string(n + 1) + ":" + std::to_string(n + nz) + ");\n";
   }
+  if (!s.parameters().empty()) {
+    if (const auto fixed = s.parameters_fixed()) {
+      // Other values would not reach the program: refused.
+      std::string differs;
+      for (const Parameter& par : s.parameters()) {
+        differs += (differs.empty() ? "" : " || ") + std::string("p.") + c_identifier(par.name) +
+                   " ~= " + format_number(par.value);
+      }
+      std::string why;
+      for (char ch : *fixed) why += ch == '\'' ? std::string("''") : std::string(1, ch);
+      o += "  if " + differs + "\n";
+      o += "    error('" + name + ": the parameters are fixed at their defaults: " + why + "');\n";
+      o += "  end\n";
+    }
+  }
   if (m > 0) o += "  du = zeros(" + std::to_string(m) + ", 1);\n";
-  for (const Assignment& a : s.program())
-    o += "  " + c_identifier(a.name) + " = " + print_octave(a.value, sym) + ";\n";
+  const std::vector<Assignment> program = s.program();
+  for (const Unit& u : program_units(s, program)) {
+    if (u.step != nullptr) {
+      o += "  " + c_identifier(u.step->name) + " = " + print_octave(u.step->value, sym) + ";\n";
+      continue;
+    }
+    // A numerically solved loop, solved here from p: M v = r.
+    const SolvedLoop& l = *u.loop;
+    const std::string k = std::to_string(l.unknowns.size());
+    std::string names;
+    for (const std::string& v : l.unknowns) names += (names.empty() ? "" : ", ") + v;
+    o += wrapped("The algebraic loop in " + names + ": M v = r, M over the parameters.", "  % ",
+                 "  % ", "");
+    o += "  bg_M = zeros(" + k + ", " + k + ");\n";
+    for (const SolvedLoop::Entry& en : l.matrix) {
+      o += "  bg_M(" + std::to_string(en.row + 1) + ", " + std::to_string(en.column + 1) +
+           ") = " + print_octave(en.value, sym) + ";\n";
+    }
+    o += "  bg_r = zeros(" + k + ", 1);\n";
+    for (std::size_t i = 0; i < l.rhs.size(); ++i) {
+      if (l.rhs[i].is_number(0.0)) continue;
+      o += "  bg_r(" + std::to_string(i + 1) + ") = " + print_octave(l.rhs[i], sym) + ";\n";
+    }
+    o += "  bg_v = bg_M \\ bg_r;\n";
+    for (std::size_t i = 0; i < l.unknowns.size(); ++i) {
+      o += "  " + c_identifier(l.unknowns[i]) + " = bg_v(" + std::to_string(i + 1) + ");\n";
+    }
+  }
   o += "  xdot = zeros(" + std::to_string(n) + ", 1);\n";
   for (std::size_t i = 0; i < n; ++i) {
     o += "  xdot(" + std::to_string(i + 1) + ") = " + print_octave(s.state_derivatives()[i], sym) +
