@@ -561,7 +561,7 @@ void check_octave_structure(const std::string& m, std::size_t n, std::size_t nz)
     }
     assigned.insert(lhs);
   }
-  CHECK(res_lines == nz + (n > 0 ? 1 : 0));
+  CHECK(res_lines == (nz > 0 ? nz + (n > 0 ? 1 : 0) : 0));  // an ODE has none
 }
 
 }  // namespace
@@ -606,4 +606,427 @@ TEST_CASE("Export: the Octave file of a DAE is an ode15i residual with a decic r
     CHECK(m.find("res(1:0)") == std::string::npos);
     check_octave_structure(m, 0, 1);
   }
+}
+
+namespace {
+
+// A model read from a file, or from text, with `--set` overrides.
+struct ModelSource {
+  std::string name;
+  std::filesystem::path file;  // empty: `text`
+  std::string text;
+};
+Model read_model(const ModelSource& src, const ParseOptions& po = {}) {
+  SourceManager sources;
+  try {
+    return src.file.empty() ? parse_model(src.text, src.name + ".bg", sources, po)
+                            : load_model(src.file, sources, po);
+  } catch (const ModelError& e) {
+    FAIL(sources.render(e.diagnostics()));
+    throw;
+  }
+}
+EquationSystem derive_model(const Model& m, DerivationOptions d) {
+  d.outputs = m.outputs;
+  return derive_equations(m.graph, assign_causality(m.graph), d);
+}
+
+// A resistor ladder with no storage between its rungs: one algebraic loop of 8·rungs − 2
+// unknowns (the junctions' copies among them), every resistance a parameter of its own.
+std::string ladder_model(int rungs) {
+  std::string t = "bondgraph 1\nparam L = 0.5 [H]\nparam Rc = 0.75 [Ohm]\ninput source = 1\n";
+  t += "Se E = source\n";
+  std::string previous = "E";
+  for (int i = 1; i <= rungs; ++i) {
+    const std::string k = std::to_string(i);
+    t += "param R" + k + " = " + std::to_string(i) + ".5 [Ohm]\nparam G" + k + " = " +
+         std::to_string(2 * i) + ".25 [Ohm]\n";
+    t += "1 a" + k + "\nR r" + k + " = R" + k + "\n0 b" + k + "\nR g" + k + " = G" + k + "\n";
+    t += "bond " + previous + " -> a" + k + " -> r" + k + "\nbond a" + k + " -> b" + k + " -> g" +
+         k + "\n";
+    previous = "b" + k;
+  }
+  t += "1 c\nR rc = Rc\nI coil = L\nbond " + previous + " -> c -> rc\nbond c -> coil\n";
+  t += "output i = flow(coil)\noutput v = effort(g1)\n";
+  return t;
+}
+
+// The C pair of `s` compiled with a driver that reads records "count (index value)... x z u"
+// from a file, sets those parameters of a copy of the defaults, and prints ẋ, y, the residuals
+// of a DAE and the Jacobian. Returns the numbers printed, NaN as NaN.
+std::vector<double> run_exported_with_params(const EquationSystem& s, const std::string& records,
+                                             const std::string& name) {
+  const auto dir = temp_dir(name);
+  const CExport c = export_c(s, "model");
+  write(dir / "model.h", c.header);
+  write(dir / "model.c", c.source);
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Wextra -Werror -pedantic -c " +
+      (dir / "model.c").string() + " -o " + (dir / "model.o").string());
+  const bool dae = s.is_dae();
+  std::string set;
+  for (std::size_t k = 0; k < s.parameters().size(); ++k) {
+    set += "    case " + std::to_string(k) + ": p->" + c_identifier(s.parameters()[k].name) +
+           " = v; break;\n";
+  }
+  // The sizes' macros are not parameter names (the truck has a parameter M).
+  std::string driver = "#include <stdio.h>\n#include \"model.h\"\n#define BG_N MODEL_NUM_STATES\n";
+  driver += dae ? "#define BG_NZ MODEL_NUM_ALGEBRAIC\n" : "#define BG_NZ 0\n";
+  driver += "#define BG_M MODEL_NUM_INPUTS\n#define BG_P MODEL_NUM_OUTPUTS\n";
+  driver +=
+      "static void set(model_params* p, int k, double v) {\n  (void)p;\n  (void)v;\n"
+      "  switch (k) {\n" +
+      set + "    default: break;\n  }\n}\n";
+  driver += R"(int main(void) {
+  double in[BG_N + BG_NZ + BG_M + 1], xdot[BG_N + 1], y[BG_P + 1], res[BG_NZ + 1], jac[(BG_N + BG_NZ) * (BG_N + BG_NZ) + 1];
+  (void)res;
+  for (;;) {
+    int count;
+    if (scanf("%d", &count) != 1) return 0;
+    model_params p = model_default_params;
+    for (int c = 0; c < count; ++c) {
+      int k;
+      double v;
+      if (scanf("%d %lf", &k, &v) != 2) return 1;
+      set(&p, k, v);
+    }
+    for (int k = 0; k < BG_N + BG_NZ + BG_M; ++k) {
+      if (scanf("%lf", &in[k]) != 1) return 1;
+    }
+)";
+  driver += dae ? "    model_rhs(0.0, in, in + BG_N, in + BG_N + BG_NZ, NULL, &p, xdot, y);\n"
+                  "    model_residual(0.0, in, in + BG_N, in + BG_N + BG_NZ, NULL, &p, res);\n"
+                  "    model_jacobian(0.0, in, in + BG_N, in + BG_N + BG_NZ, NULL, &p, jac);\n"
+                : "    model_rhs(0.0, in, in + BG_N, NULL, &p, xdot, y);\n"
+                  "    model_jacobian(0.0, in, in + BG_N, NULL, &p, jac);\n";
+  driver += R"(    for (int i = 0; i < BG_N; ++i) printf("%.17g\n", xdot[i]);
+    for (int k = 0; k < BG_P; ++k) printf("%.17g\n", y[k]);
+    for (int k = 0; k < BG_NZ; ++k) printf("%.17g\n", res[k]);
+    for (int k = 0; k < (BG_N + BG_NZ) * (BG_N + BG_NZ); ++k) printf("%.17g\n", jac[k]);
+  }
+}
+)";
+  write(dir / "driver.c", driver);
+  run(std::string(BONDGRAPH_CC) + " -std=c99 -Wall -Werror -O1 " + (dir / "driver.c").string() +
+      " " + (dir / "model.o").string() + " -lm -o " + (dir / "driver").string());
+  write(dir / "records.txt", records);
+  std::istringstream in(run((dir / "driver").string() + " < " + (dir / "records.txt").string()));
+  std::vector<double> values;
+  for (std::string word; in >> word;) values.push_back(std::strtod(word.c_str(), nullptr));
+  std::filesystem::remove_all(dir);
+  return values;
+}
+
+// ẋ, y and the residuals of `s` at w = [x; z], inputs u.
+Eigen::VectorXd library_values(const EquationSystem& s, const Eigen::VectorXd& w,
+                               const Eigen::VectorXd& u) {
+  const auto n = static_cast<Eigen::Index>(s.states().size());
+  const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
+  Eigen::VectorXd xdot, y, residual;
+  if (s.is_dae()) {
+    s.evaluate(w.head(n), w.segment(n, nz), u, 0.0, xdot, residual, &y);
+  } else {
+    s.evaluate(w.head(n), u, 0.0, xdot, &y);
+  }
+  Eigen::VectorXd out(xdot.size() + y.size() + residual.size());
+  out << xdot, y, residual;
+  return out;
+}
+
+// [f; g] of `s` and its Jacobian in w = [x; z]: A itself for a linear model, else central
+// differences with steps 1e-6 max(1, |w_j|). Row-major.
+std::vector<double> library_jacobian(const EquationSystem& s, const Eigen::VectorXd& w,
+                                     const Eigen::VectorXd& u) {
+  const auto n = static_cast<Eigen::Index>(s.states().size());
+  const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
+  const Eigen::Index nw = n + nz, p = static_cast<Eigen::Index>(s.outputs().size());
+  std::vector<double> jac(static_cast<std::size_t>(nw * nw));
+  if (s.is_linear()) {
+    const Eigen::MatrixXd a(s.linear().A_sparse);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      for (Eigen::Index j = 0; j < n; ++j) jac[static_cast<std::size_t>(i * n + j)] = a(i, j);
+    }
+    return jac;
+  }
+  auto fg = [&](const Eigen::VectorXd& at) {
+    const Eigen::VectorXd v = library_values(s, at, u);
+    Eigen::VectorXd out(nw);
+    out << v.head(n), v.tail(nz);
+    (void)p;
+    return out;
+  };
+  for (Eigen::Index j = 0; j < nw; ++j) {
+    const double h = 1e-6 * std::max(1.0, std::abs(w[j]));
+    Eigen::VectorXd wp = w, wm = w;
+    wp[j] += h;
+    wm[j] -= h;
+    const Eigen::VectorXd d = (fg(wp) - fg(wm)) / (2 * h);
+    for (Eigen::Index i = 0; i < nw; ++i) jac[static_cast<std::size_t>(i * nw + j)] = d[i];
+  }
+  return jac;
+}
+
+std::string number_text(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+// Every parameter of the model reaches the exported C, the compiled form and the Octave file:
+// each is set alone to 1.1·value + 0.01 (and the parameters that depend on it follow, as they do
+// when the model is read with --set), and at random (x, z, u) the exported C with that value in
+// its parameter struct, and CompiledSystem with that override, agree to 1e-12 (relative to
+// max(1, |value|)) with the library's derivation of the model read with --set. A model whose
+// parameters are fixed (EquationSystem::parameters_fixed()) gives NaN instead, and
+// CompiledSystem refuses the override.
+void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
+                           const std::string& label) {
+  CAPTURE(label);
+  const Model base = read_model(src);
+  const EquationSystem s = derive_model(base, d);
+  const std::vector<Parameter>& params = s.parameters();
+  const auto n = static_cast<Eigen::Index>(s.states().size());
+  const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
+  const auto m = static_cast<Eigen::Index>(s.inputs().size());
+  const auto p = static_cast<Eigen::Index>(s.outputs().size());
+  const Eigen::Index nw = n + nz, per_record = n + p + nz + nw * nw;
+  const bool fixed = !params.empty() && s.parameters_fixed().has_value();
+  constexpr int kPoints = 2;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uniform(-1.5, 1.5);
+
+  // One case per parameter, and the defaults first; each with the parameters it changes.
+  struct Case {
+    std::vector<std::pair<std::size_t, double>> changed;
+    EquationSystem system;
+    std::vector<Eigen::VectorXd> w, u;
+  };
+  std::vector<Case> cases;
+  cases.push_back({{}, s, {}, {}});
+  for (std::size_t k = 0; k < params.size(); ++k) {
+    ParseOptions po;
+    po.overrides = {{params[k].name, number_text(1.1 * params[k].value + 0.01)}};
+    Case c{{}, derive_model(read_model(src, po), d), {}, {}};
+    REQUIRE(c.system.parameters().size() == params.size());
+    for (std::size_t j = 0; j < params.size(); ++j) {
+      REQUIRE(c.system.parameters()[j].name == params[j].name);
+      if (c.system.parameters()[j].value != params[j].value)
+        c.changed.emplace_back(j, c.system.parameters()[j].value);
+    }
+    REQUIRE(!c.changed.empty());
+    cases.push_back(std::move(c));
+  }
+  std::string records;
+  for (Case& c : cases) {
+    REQUIRE(c.system.states().size() == s.states().size());
+    REQUIRE(c.system.algebraic().size() == s.algebraic().size());
+    REQUIRE(c.system.outputs().size() == s.outputs().size());
+    for (int k = 0; k < kPoints; ++k) {
+      Eigen::VectorXd w(nw), u(m);
+      for (Eigen::Index i = 0; i < nw; ++i) w[i] = uniform(rng);
+      for (Eigen::Index j = 0; j < m; ++j) u[j] = uniform(rng);
+      // (appended piecewise: GCC 12 warns falsely of `" " + std::string` here, -Wrestrict)
+      records.append(std::to_string(c.changed.size()));
+      for (const auto& [j, v] : c.changed)
+        records.append(" ").append(std::to_string(j)).append(" ").append(number_text(v));
+      for (Eigen::Index i = 0; i < nw; ++i) records.append(" ").append(number_text(w[i]));
+      for (Eigen::Index j = 0; j < m; ++j) records.append(" ").append(number_text(u[j]));
+      records.append("\n");
+      c.w.push_back(w);
+      c.u.push_back(u);
+    }
+  }
+  const std::vector<double> out = run_exported_with_params(s, records, label);
+  REQUIRE(out.size() == cases.size() * kPoints * static_cast<std::size_t>(per_record));
+
+  struct {
+    double c = 0.0, compiled = 0.0, jacobian = 0.0;
+  } worst;
+  std::size_t reaching = 0;  // parameters whose value changes ẋ, y or g
+  const std::string octave = export_octave(s, "model_rhs");
+  for (std::size_t ci = 0; ci < cases.size(); ++ci) {
+    const Case& c = cases[ci];
+    CAPTURE(ci);
+    const bool refused = fixed && !c.changed.empty();
+    std::unordered_map<std::string, double> overrides;
+    for (const auto& [j, v] : c.changed) overrides.emplace(params[j].name, v);
+    std::optional<CompiledSystem> compiled;
+    if (refused) {
+      CHECK_THROWS_WITH_AS(CompiledSystem(s, overrides),
+                           doctest::Contains("cannot override parameter"), Error);
+    } else {
+      compiled.emplace(s, overrides);
+    }
+    bool changes = false;
+    for (int k = 0; k < kPoints; ++k) {
+      const double* got = out.data() + (ci * kPoints + static_cast<std::size_t>(k)) *
+                                           static_cast<std::size_t>(per_record);
+      const Eigen::VectorXd expected = library_values(c.system, c.w[k], c.u[k]);
+      const Eigen::VectorXd at_defaults = library_values(s, c.w[k], c.u[k]);
+      changes = changes || !(expected - at_defaults).isZero(0.0);
+      if (refused) {
+        for (Eigen::Index i = 0; i < per_record; ++i) CHECK(std::isnan(got[i]));
+        continue;
+      }
+      for (Eigen::Index i = 0; i < expected.size(); ++i) {
+        INFO("value ", i, " of xdot, y, g");
+        const double err = std::abs(got[i] - expected[i]) / std::max(1.0, std::abs(expected[i]));
+        worst.c = std::max(worst.c, err);
+        CHECK(err < 1e-12);
+      }
+      const std::vector<double> jac = library_jacobian(c.system, c.w[k], c.u[k]);
+      const double jac_tolerance = c.system.is_linear() ? 1e-12 : 1e-6;
+      for (std::size_t e = 0; e < jac.size(); ++e) {
+        INFO("Jacobian entry ", e);
+        const double err = std::abs(got[static_cast<std::size_t>(n + p + nz) + e] - jac[e]) /
+                           std::max(1.0, std::abs(jac[e]));
+        worst.jacobian = std::max(worst.jacobian, err);
+        CHECK(err < jac_tolerance);
+      }
+      // The compiled form with the same values as overrides.
+      EvaluationWorkspace ws = compiled->workspace();
+      std::vector<double> xdot(static_cast<std::size_t>(n)), y(static_cast<std::size_t>(p)),
+          res(static_cast<std::size_t>(nz));
+      const std::vector<double> x(c.w[k].data(), c.w[k].data() + n),
+          z(c.w[k].data() + n, c.w[k].data() + nw), u(c.u[k].data(), c.u[k].data() + m);
+      if (nz > 0) {
+        compiled->rhs(0.0, x, z, u, {}, xdot, res, ws);
+      } else {
+        compiled->rhs(0.0, x, u, {}, xdot, ws);
+      }
+      compiled->outputs(y, ws);
+      std::vector<double> mine(xdot);
+      mine.insert(mine.end(), y.begin(), y.end());
+      mine.insert(mine.end(), res.begin(), res.end());
+      for (Eigen::Index i = 0; i < expected.size(); ++i) {
+        INFO("compiled value ", i, " of xdot, y, g");
+        const double err = std::abs(mine[static_cast<std::size_t>(i)] - expected[i]) /
+                           std::max(1.0, std::abs(expected[i]));
+        worst.compiled = std::max(worst.compiled, err);
+        CHECK(err < 1e-12);
+      }
+      // A linear model compiled with overrides has the Jacobian of its values, not the system's A.
+      if (s.is_linear() && !overrides.empty() && n > 0) {
+        REQUIRE(compiled->has_sparse_jacobian());
+        std::vector<double> values(compiled->jacobian_columns().size());
+        compiled->sparse_jacobian(0.0, x, u, {}, values, ws);
+        Eigen::MatrixXd a = Eigen::MatrixXd::Zero(n, n);
+        for (Eigen::Index i = 0; i < n; ++i) {
+          const auto row = static_cast<std::size_t>(i);
+          for (std::size_t e = compiled->jacobian_row_begin()[row];
+               e < compiled->jacobian_row_begin()[row + 1]; ++e)
+            a(i, compiled->jacobian_columns()[e]) = values[e];
+        }
+        const Eigen::MatrixXd exact(c.system.linear().A_sparse);
+        for (Eigen::Index i = 0; i < n; ++i) {
+          for (Eigen::Index j = 0; j < n; ++j) {
+            const double err =
+                std::abs(a(i, j) - exact(i, j)) / std::max(1.0, std::abs(exact(i, j)));
+            worst.compiled = std::max(worst.compiled, err);
+            CHECK(err < 1e-12);
+          }
+        }
+      }
+    }
+    if (ci == 0 || !changes) continue;
+    ++reaching;
+    // The Octave file reads every parameter that matters where the program runs, not only
+    // where the defaults are filled in.
+    for (const auto& [j, v] : c.changed) {
+      const std::string field = "p." + c_identifier(params[j].name);
+      bool read = false;
+      std::istringstream lines(octave);
+      for (std::string line; std::getline(lines, line);) {
+        if (line.rfind("    " + field + " = ", 0) == 0) continue;  // the default
+        read = read || line.find(field) != std::string::npos;
+      }
+      INFO("parameter ", params[j].name);
+      CHECK(read);
+    }
+  }
+  // The Octave file: the structure checks, and each numerically solved loop assembled from p.
+  check_octave_structure(octave, s.states().size(), s.algebraic().size());
+  std::size_t numeric_loops = 0;
+  for (const SolvedLoop& l : s.solved_loops()) {
+    if (l.symbolic) continue;
+    ++numeric_loops;
+    for (const SolvedLoop::Entry& en : l.matrix) {
+      const std::string line =
+          "  bg_M(" + std::to_string(en.row + 1) + ", " + std::to_string(en.column + 1) + ") = ";
+      const auto at = octave.find(line);
+      REQUIRE(at != std::string::npos);
+      for (const std::string& name : en.value.symbols()) {
+        CHECK(octave.substr(at, octave.find('\n', at) - at).find("p." + c_identifier(name)) !=
+              std::string::npos);
+      }
+    }
+  }
+  CHECK(octave.find("bg_M \\ bg_r") ==
+        (numeric_loops > 0 ? octave.find("bg_M \\ bg_r") : std::string::npos));
+  if (fixed) CHECK(octave.find("error('model_rhs: the parameters are fixed") != std::string::npos);
+  MESSAGE(label << ": " << params.size() << " parameters, " << reaching << " change f, y or g; "
+                << numeric_loops << " numeric loops"
+                << std::string(fixed ? ", parameters fixed" : "") << "; max relative error C "
+                << worst.c << ", compiled " << worst.compiled << ", Jacobian " << worst.jacobian);
+}
+
+}  // namespace
+
+TEST_CASE("Export: every parameter reaches the exported C, the compiled form and the Octave file") {
+  const std::filesystem::path root(BONDGRAPH_SOURCE_DIR);
+  std::vector<ModelSource> models;
+  for (const auto& entry : std::filesystem::directory_iterator(root / "models/examples")) {
+    if (entry.path().extension() == ".bg")
+      models.push_back({entry.path().stem().string(), entry.path(), {}});
+  }
+  std::sort(models.begin(), models.end(),
+            [](const ModelSource& a, const ModelSource& b) { return a.name < b.name; });
+  models.push_back({"tutorial_driven_msd", root / "models/tutorial/driven_msd.bg", {}});
+  models.push_back({"tutorial_quarter_car_road", root / "models/tutorial/quarter_car_road.bg", {}});
+  models.push_back({"truck_paper", root / "models/truck/paper.bg", {}});
+  models.push_back({"ladder", {}, ladder_model(3)});
+  {
+    // More than 8 unknowns: solved numerically in a small model too.
+    const EquationSystem ladder = derive_model(read_model(models.back()), {});
+    REQUIRE(ladder.solved_loops().size() == 1);
+    CHECK(ladder.solved_loops()[0].unknowns.size() == 22);
+    CHECK_FALSE(ladder.solved_loops()[0].symbolic);
+    CHECK(ladder.has_explicit_form());
+  }
+  DerivationOptions program_path;
+  program_path.symbolic_limit = 0;  // as above 2000 bonds: the program only, loops numerically
+  for (const ModelSource& src : models) {
+    SUBCASE(src.name.c_str()) {
+      check_every_parameter(src, {}, src.name);
+      check_every_parameter(src, program_path, src.name + "_program");
+    }
+  }
+}
+
+TEST_CASE(
+    "Export: a numerically solved loop singular at the parameters given is NaN, not a number") {
+  // The resistor loop's currents are (E − R1 i)/(R1 + R2): singular at R2 = −R1.
+  const std::filesystem::path file =
+      std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/examples/resistor_loop.bg";
+  DerivationOptions o;
+  o.symbolic_limit = 0;
+  const EquationSystem s = derive_model(read_model({"resistor_loop", file, {}}), o);
+  REQUIRE(s.solved_loops().size() == 1);
+  REQUIRE_FALSE(s.solved_loops()[0].symbolic);
+  std::size_t r2 = 0;
+  while (s.parameters()[r2].name != "R2") ++r2;
+  const double r1 = s.parameter_values().at("R1");
+  // The defaults, then R2 = −R1: the driver prints ẋ and the Jacobian for each.
+  const std::vector<double> out = run_exported_with_params(
+      s, "0 0.25 1\n1 " + std::to_string(r2) + " " + number_text(-r1) + " 0.25 1\n", "singular");
+  REQUIRE(out.size() == 4);
+  Eigen::VectorXd xdot;
+  s.evaluate(Eigen::VectorXd::Constant(1, 0.25), Eigen::VectorXd::Constant(1, 1.0), 0.0, xdot);
+  CHECK(out[0] == doctest::Approx(xdot[0]).epsilon(1e-13));
+  CHECK(std::isnan(out[2]));
+  CHECK(std::isnan(out[3]));
+  CHECK_THROWS_WITH_AS(
+      CompiledSystem(s, {{"R2", -r1}}),
+      "the algebraic loop in e_b2, f_b2, e_b3, f_b3, e_b4, f_b4 is singular at the "
+      "parameter values given",
+      Error);
 }
