@@ -844,9 +844,21 @@ std::string export_json(const EquationSystem& s) {
   j["eliminated_storage"] = eliminated;
   json loops = json::array();
   for (const SolvedLoop& l : s.solved_loops()) {
-    loops.push_back({{"unknowns", l.unknowns}, {"symbolic", l.symbolic}, {"message", l.message}});
+    json loop = {{"unknowns", l.unknowns}, {"symbolic", l.symbolic}, {"message", l.message}};
+    if (!l.symbolic) {
+      // The program's steps for the unknowns hold numbers at the parameters' values: M and r
+      // let a reader solve the loop at others.
+      json entries = json::array(), rhs = json::array();
+      for (const SolvedLoop::Entry& en : l.matrix)
+        entries.push_back({en.row, en.column, en.value.to_string()});
+      for (const Expr& r : l.rhs) rhs.push_back(r.to_string());
+      loop["matrix"] = entries;
+      loop["rhs"] = rhs;
+    }
+    loops.push_back(loop);
   }
   j["algebraic_loops"] = loops;
+  if (const auto fixed = s.parameters_fixed()) j["parameters_fixed"] = *fixed;
   json algebraic = json::array();
   for (const AlgebraicVariable& z : s.algebraic()) {
     algebraic.push_back({{"name", z.name},

@@ -1030,3 +1030,27 @@ TEST_CASE(
       "parameter values given",
       Error);
 }
+
+TEST_CASE("Export: JSON carries a numerically solved loop's M and r, and fixed parameters") {
+  const std::filesystem::path dir = std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/examples";
+  DerivationOptions o;
+  o.symbolic_limit = 0;
+  const EquationSystem loop =
+      derive_model(read_model({"resistor_loop", dir / "resistor_loop.bg", {}}), o);
+  const nlohmann::json j = nlohmann::json::parse(export_json(loop));
+  REQUIRE(j["algebraic_loops"].size() == 1);
+  const nlohmann::json& l = j["algebraic_loops"][0];
+  CHECK(l["symbolic"] == false);
+  CHECK(l["rhs"].size() == l["unknowns"].size());
+  CHECK(l["matrix"].size() == loop.solved_loops()[0].matrix.size());
+  CHECK(l["matrix"][1] == nlohmann::json::array({0, 1, "-R1"}));
+  CHECK_FALSE(j.contains("parameters_fixed"));
+  // Symbolic loops keep the short form.
+  const nlohmann::json small = nlohmann::json::parse(
+      export_json(derive_model(read_model({"resistor_loop", dir / "resistor_loop.bg", {}}), {})));
+  CHECK_FALSE(small["algebraic_loops"][0].contains("matrix"));
+  const EquationSystem fixed =
+      derive_model(read_model({"two_inertias", dir / "two_inertias.bg", {}}), o);
+  REQUIRE(fixed.parameters_fixed());
+  CHECK(nlohmann::json::parse(export_json(fixed))["parameters_fixed"] == *fixed.parameters_fixed());
+}
