@@ -1,4 +1,5 @@
 #include "bondgraph/export.hpp"
+#include "bondgraph/linearize.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -747,6 +748,16 @@ std::vector<double> library_jacobian(const EquationSystem& s, const Eigen::Vecto
     }
     return jac;
   }
+  if (s.has_explicit_form() && nz == 0) {
+    // The symbolic derivatives of the explicit form: independent of the program's forward mode,
+    // and exact where difference quotients are not (a law with a pole near the point).
+    OperatingPoint point{w, u, 0.0};
+    const Eigen::MatrixXd a = linearize(s, point).A;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      for (Eigen::Index j = 0; j < n; ++j) jac[static_cast<std::size_t>(i * n + j)] = a(i, j);
+    }
+    return jac;
+  }
   auto fg = [&](const Eigen::VectorXd& at) {
     const Eigen::VectorXd v = library_values(s, at, u);
     Eigen::VectorXd out(nw);
@@ -782,7 +793,18 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
                            const std::string& label) {
   CAPTURE(label);
   const Model base = read_model(src);
-  const EquationSystem s = derive_model(base, d);
+  std::optional<EquationSystem> derived;
+  try {
+    derived = derive_model(base, d);
+  } catch (const Error& e) {
+    // Derivative causality through state-modulated elements needs the symbolic form: refused
+    // (with this message) on the program path, which is what is checked here.
+    REQUIRE(std::string(e.what()).find("small enough to derive symbolically") !=
+            std::string::npos);
+    MESSAGE(label << ": not derived on this path: " << e.what());
+    return;
+  }
+  const EquationSystem& s = *derived;
   const std::vector<Parameter>& params = s.parameters();
   const auto n = static_cast<Eigen::Index>(s.states().size());
   const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
@@ -799,13 +821,23 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
     std::vector<std::pair<std::size_t, double>> changed;
     EquationSystem system;
     std::vector<Eigen::VectorXd> w, u;
+    // On the program path, the same model derived with its symbolic form: the Jacobian's
+    // reference (symbolic, where difference quotients would be inexact near a law's pole).
+    std::optional<EquationSystem> symbolic;
+  };
+  auto symbolic_of = [&](const Model& model) -> std::optional<EquationSystem> {
+    if (d.symbolic_limit >= model.graph.num_bonds()) return std::nullopt;
+    EquationSystem full = derive_model(model, {});
+    if (!full.has_explicit_form() || full.is_dae()) return std::nullopt;
+    return full;
   };
   std::vector<Case> cases;
-  cases.push_back({{}, s, {}, {}});
+  cases.push_back({{}, s, {}, {}, symbolic_of(base)});
   for (std::size_t k = 0; k < params.size(); ++k) {
     ParseOptions po;
     po.overrides = {{params[k].name, number_text(1.1 * params[k].value + 0.01)}};
-    Case c{{}, derive_model(read_model(src, po), d), {}, {}};
+    const Model changed = read_model(src, po);
+    Case c{{}, derive_model(changed, d), {}, {}, symbolic_of(changed)};
     REQUIRE(c.system.parameters().size() == params.size());
     for (std::size_t j = 0; j < params.size(); ++j) {
       REQUIRE(c.system.parameters()[j].name == params[j].name);
@@ -843,6 +875,19 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
   } worst;
   std::size_t reaching = 0;  // parameters whose value changes ẋ, y or g
   const std::string octave = export_octave(s, "model_rhs");
+  // Parameters the equations read. Others only value a source (an input, which the caller of
+  // the export supplies) or an initial state, and so need not appear in the exported code.
+  std::set<std::string> read_by_equations;
+  auto note_symbols = [&](const Expr& e) {
+    for (const std::string& name : e.symbols()) read_by_equations.insert(name);
+  };
+  for (const Assignment& a : s.program()) note_symbols(a.value);
+  for (const Expr& e : s.state_derivatives()) note_symbols(e);
+  for (const Expr& e : s.output_values()) note_symbols(e);
+  for (const AlgebraicVariable& z : s.algebraic()) note_symbols(z.residual);
+  for (const SolvedLoop& l : s.solved_loops()) {
+    for (const SolvedLoop::Entry& en : l.matrix) note_symbols(en.value);
+  }
   for (std::size_t ci = 0; ci < cases.size(); ++ci) {
     const Case& c = cases[ci];
     CAPTURE(ci);
@@ -873,7 +918,8 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
         worst.c = std::max(worst.c, err);
         CHECK(err < 1e-12);
       }
-      const std::vector<double> jac = library_jacobian(c.system, c.w[k], c.u[k]);
+      const std::vector<double> jac =
+          library_jacobian(c.symbolic ? *c.symbolic : c.system, c.w[k], c.u[k]);
       const double jac_tolerance = c.system.is_linear() ? 1e-12 : 1e-6;
       for (std::size_t e = 0; e < jac.size(); ++e) {
         INFO("Jacobian entry ", e);
@@ -932,6 +978,7 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
     // The Octave file reads every parameter that matters where the program runs, not only
     // where the defaults are filled in.
     for (const auto& [j, v] : c.changed) {
+      if (read_by_equations.count(params[j].name) == 0) continue;
       const std::string field = "p." + c_identifier(params[j].name);
       bool read = false;
       std::istringstream lines(octave);
