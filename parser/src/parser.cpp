@@ -2767,6 +2767,36 @@ Model Parser::finish() {
                 sig.location);
           break;
         }
+        if (s.kind == Signal::Kind::kExpression) {
+          // step() and sign() jump where their argument crosses zero: a rate through them would
+          // lose the impulse (their derivative is taken as 0), so it is refused.
+          std::string jump;
+          std::vector<const Expr*> nodes{&s.expression};
+          while (!nodes.empty() && jump.empty()) {
+            const Expr* x = nodes.back();
+            nodes.pop_back();
+            if (x->kind() == Expr::Kind::kCall &&
+                (x->function() == Function::kStep || x->function() == Function::kSign)) {
+              const Expr& arg = x->operands()[0];
+              bool moves = false;
+              for (const std::string& n : arg.symbols())
+                moves = moves || n == "t" || by_signal.count(n) != 0;
+              if (moves) jump = x->to_string();
+            }
+            for (const Expr& op : x->operands()) nodes.push_back(&op);
+          }
+          if (!jump.empty()) {
+            error("input '" + sig.name + "': " +
+                      (s.name == sig.source
+                           ? "the rate of '" + s.name + "'"
+                           : "the rate of '" + sig.source + "' needs the rate of '" + s.name + "'") +
+                      ", which jumps at '" + jump +
+                      "' (its rate there is an impulse, which a signal cannot carry); write the "
+                      "rate out as an input of its own, or smooth the jump (tanh, a ramp)",
+                  sig.location);
+            break;
+          }
+        }
         if (s.kind == Signal::Kind::kRate) continue;  // a rate of a rate is refused on its own
         for (const std::string& n : deps(s)) todo.push_back(n);
       }
