@@ -193,3 +193,16 @@ endif()
 if(BONDGRAPH_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# State-modulated examples simulate as shipped; the linear analyses linearise them about the
+# operating point they print (the initial state, or --at).
+add_test(NAME bgsim.simulate_modulated_examples
+  COMMAND sh -c "for m in pendulum slider_crank planar_arm maglev; do '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}'/models/examples/$m.bg -o $m.csv || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; done"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.modes_linearised COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/maglev.bg)
+set_tests_properties(bgsim.modes_linearised PROPERTIES PASS_REGULAR_EXPRESSION
+  "linearised about the operating point \\(the initial state; --at to change it\\): p_coil = 0.39151[0-9]*, p_ball_mass = 0, q_gap = 0.01")
+add_test(NAME bgsim.modes_at COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/pendulum.bg --at angle=0deg --json)
+set_tests_properties(bgsim.modes_at PROPERTIES PASS_REGULAR_EXPRESSION "\"frequency_hz\": 0.49848")
+add_test(NAME bgsim.modes_at_unknown COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/pendulum.bg --at angel=0)
+set_tests_properties(bgsim.modes_at_unknown PROPERTIES PASS_REGULAR_EXPRESSION "no state is called 'angel'; did you mean 'q_angle'")

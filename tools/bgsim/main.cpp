@@ -72,6 +72,9 @@ commands:
   modes MODEL [--json] [-o FILE] [--set NAME=VALUE]...
         eigenvalues of A: natural and damped frequencies, damping ratios, the dominant state,
         mode shapes at the displacement outputs; zero eigenvalues listed apart
+        modes, response and rms take [--at NAME=VALUE,...]: a nonlinear model is linearised
+        about that operating point (states by name, units allowed; the initial state
+        elsewhere; inputs at t = 0), which is printed
   response MODEL --input NAME --output NAME[,NAME...] [--f-min F] [--f-max F] [--points N]
            [--json] [-o FILE] [--plot FILE.svg|png|pdf]
         frequency response (magnitude, phase) on a logarithmic grid, CSV by default
