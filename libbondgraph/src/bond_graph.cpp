@@ -242,6 +242,10 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
 
 // Whether `e` names state(X), effort(X) or flow(X) anywhere; no allocation on the common path.
 bool has_accessor(const Expr& e) {
+  auto is_accessor = [](const Expr& x) {
+    return x.is_symbol() && !x.name().empty() && x.name().back() == ')';
+  };
+  if (e.is_number() || e.is_symbol()) return is_accessor(e);  // most values: no walk
   std::vector<const Expr*> todo{&e};
   while (!todo.empty()) {
     const Expr* x = todo.back();

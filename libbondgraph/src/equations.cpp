@@ -650,6 +650,8 @@ class Deriver {
   // nothing when `e` reads none of them (the common case, which allocates nothing more).
   std::optional<Expr> resolve_system(const Expr& e, std::vector<std::uint32_t>& deps) const;
   bool reads_system(const Expr& e) const;
+  // Whether `e` names nothing but parameters (and `own`, a law's port variable).
+  bool only_parameters(const Expr& e, std::string_view own) const;
   // Names of the storage elements in derivative causality, by their state names (p_X / q_X).
   std::unordered_map<std::string, ElementId> derivative_storage_;
   std::set<ElementId> state_modulated_;  // elements whose value, modulus or law reads the system
@@ -683,11 +685,27 @@ std::optional<Deriver::SystemRead> Deriver::system_variable(const std::string& n
 }
 
 bool Deriver::reads_system(const Expr& e) const {
-  if (e.is_number()) return false;
-  for (const std::string& name : e.symbols()) {
-    if (param_values_.count(name) == 0 && system_variable(name)) return true;
+  if (only_parameters(e, {})) return false;
+  const std::set<std::string> names = e.symbols();
+  return std::any_of(names.begin(), names.end(), [&](const std::string& name) {
+    return param_values_.count(name) == 0 && system_variable(name).has_value();
+  });
+}
+
+bool Deriver::only_parameters(const Expr& e, std::string_view own) const {
+  // Without allocating for the common shapes (a number, a parameter, k/p, ...).
+  auto fits = [&](const Expr& x) {
+    return !x.is_symbol() || x.name() == own || param_values_.count(x.name()) != 0;
+  };
+  if (e.is_number() || e.is_symbol()) return fits(e);
+  std::vector<const Expr*> todo{&e};
+  while (!todo.empty()) {
+    const Expr* x = todo.back();
+    todo.pop_back();
+    if (!fits(*x)) return false;
+    for (const Expr& op : x->operands()) todo.push_back(&op);
   }
-  return false;
+  return true;
 }
 
 std::optional<Expr> Deriver::resolve_system(const Expr& e, std::vector<std::uint32_t>& deps) const {
@@ -869,7 +887,7 @@ void Deriver::collect_states_and_inputs() {
     } else {
       continue;
     }
-    if (read->is_number()) continue;
+    if (only_parameters(*read, own)) continue;
     bool modulated = false;
     for (const std::string& s : read->symbols()) {
       if (param_values_.count(s) != 0 || s == own) continue;
