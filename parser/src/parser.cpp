@@ -2787,9 +2787,9 @@ Model Parser::finish() {
           }
           if (!jump.empty()) {
             error("input '" + sig.name + "': " +
-                      (s.name == sig.source
-                           ? "the rate of '" + s.name + "'"
-                           : "the rate of '" + sig.source + "' needs the rate of '" + s.name + "'") +
+                      (s.name == sig.source ? "the rate of '" + s.name + "'"
+                                            : "the rate of '" + sig.source +
+                                                  "' needs the rate of '" + s.name + "'") +
                       ", which jumps at '" + jump +
                       "' (its rate there is an impulse, which a signal cannot carry); write the "
                       "rate out as an input of its own, or smooth the jump (tanh, a ramp)",

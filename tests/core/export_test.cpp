@@ -799,8 +799,7 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
   } catch (const Error& e) {
     // Derivative causality through state-modulated elements needs the symbolic form: refused
     // (with this message) on the program path, which is what is checked here.
-    REQUIRE(std::string(e.what()).find("small enough to derive symbolically") !=
-            std::string::npos);
+    REQUIRE(std::string(e.what()).find("small enough to derive symbolically") != std::string::npos);
     MESSAGE(label << ": not derived on this path: " << e.what());
     return;
   }

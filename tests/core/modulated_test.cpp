@@ -8,6 +8,7 @@
 #include <fstream>
 #include <memory>
 #include <numbers>
+#include <random>
 #include <sstream>
 
 #include <Eigen/Eigenvalues>
@@ -298,4 +299,58 @@ bond v -> damper
   // The compiled form and its analytic Jacobian agree.
   const CompiledSystem c(s);
   CHECK(test::sparse_jacobian_error(c, {pm, q}, {}, 0.0) < 1e-7);
+}
+
+TEST_CASE("Modulated: the compiled analytic Jacobian includes the moduli's derivatives exactly") {
+  // Against the symbolic partial derivatives of the explicit form (linearize()), at random
+  // states: a different route to the same derivatives, so agreement to rounding.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  for (const char* file : {"pendulum.bg", "slider_crank.bg", "planar_arm.bg", "maglev.bg"}) {
+    CAPTURE(std::string(file));
+    const Loaded l = load_example(file);
+    const CompiledSystem c(l.system);
+    REQUIRE(c.has_sparse_jacobian());
+    const std::size_t n = l.system.states().size(), m = l.system.inputs().size();
+    EvaluationWorkspace w = c.workspace();
+    const std::vector<double> x0 = initial_state(l.model, l.system);
+    for (int trial = 0; trial < 5; ++trial) {
+      OperatingPoint point;
+      point.x.resize(static_cast<Eigen::Index>(n));
+      for (std::size_t i = 0; i < n; ++i)  // about the initial state, within 10 %
+        point.x[static_cast<Eigen::Index>(i)] =
+            x0[i] * (1.0 + 0.1 * uniform(rng)) + 0.1 * uniform(rng) * (x0[i] == 0.0);
+      point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m));
+      signal_inputs(l.model, l.system)(0.0, {point.u.data(), m});
+      const Eigen::MatrixXd exact = linearize(l.system, point).A;
+      std::vector<double> values(c.jacobian_columns().size());
+      c.sparse_jacobian(0.0, {point.x.data(), n}, {point.u.data(), m}, {}, values, w);
+      Eigen::MatrixXd got = Eigen::MatrixXd::Zero(exact.rows(), exact.cols());
+      for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t k = c.jacobian_row_begin()[i]; k < c.jacobian_row_begin()[i + 1]; ++k)
+          got(static_cast<Eigen::Index>(i), c.jacobian_columns()[k]) = values[k];
+      }
+      const double err = (got - exact).cwiseAbs().maxCoeff() / (1.0 + exact.cwiseAbs().maxCoeff());
+      CAPTURE(err);
+      CHECK(err < 1e-12);
+    }
+  }
+}
+
+TEST_CASE("Modulated: linearize() gives a linear model's own matrices and refuses a DAE") {
+  const Loaded lin = load_example("quarter_car.bg");
+  REQUIRE(lin.system.is_linear());
+  OperatingPoint point;
+  point.x = Eigen::VectorXd::Constant(static_cast<Eigen::Index>(lin.system.states().size()), 0.3);
+  point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(lin.system.inputs().size()));
+  CHECK(linearize(lin.system, point).A.isApprox(lin.system.linear().A, 0.0));
+  point.u.resize(0);
+  CHECK_THROWS_WITH_AS(linearize(lin.system, point), doctest::Contains("expected 4 states and 1"),
+                       Error);
+  const Loaded dae = load_example("nonlinear_loop.bg");
+  REQUIRE(dae.system.is_dae());
+  OperatingPoint p2;
+  p2.x = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dae.system.states().size()));
+  p2.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dae.system.inputs().size()));
+  CHECK_THROWS_WITH_AS(linearize(dae.system, p2), doctest::Contains("DAE is not supported"), Error);
 }
