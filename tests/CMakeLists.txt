@@ -194,10 +194,12 @@ if(BONDGRAPH_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
-# State-modulated examples simulate as shipped; the linear analyses linearise them about the
-# operating point they print (the initial state, or --at).
-add_test(NAME bgsim.simulate_modulated_examples
-  COMMAND sh -c "for m in pendulum slider_crank planar_arm maglev; do '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}'/models/examples/$m.bg -o $m.csv || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; done"
+# Every shipped example simulates as shipped (the state-modulated ones too), except the
+# tutorial's step 1, mass_spring_damper.bg, which leaves its force open for step 2
+# (models/tutorial/driven_msd.bg, simulated instead); the linear analyses linearise a nonlinear
+# model about the operating point they print (the initial state, or --at).
+add_test(NAME bgsim.simulate_examples
+  COMMAND sh -c "for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg '${PROJECT_SOURCE_DIR}'/models/tutorial/driven_msd.bg; do m=$(basename $f .bg); test $m = mass_spring_damper && continue; '$<TARGET_FILE:bgsim>' simulate $f -o $m.csv || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; done"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.modes_linearised COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/maglev.bg)
 set_tests_properties(bgsim.modes_linearised PROPERTIES PASS_REGULAR_EXPRESSION
