@@ -208,3 +208,8 @@ add_test(NAME bgsim.modes_at COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/ex
 set_tests_properties(bgsim.modes_at PROPERTIES PASS_REGULAR_EXPRESSION "\"frequency_hz\": 0.49848")
 add_test(NAME bgsim.modes_at_unknown COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/pendulum.bg --at angel=0)
 set_tests_properties(bgsim.modes_at_unknown PROPERTIES PASS_REGULAR_EXPRESSION "no state is called 'angel'; did you mean 'q_angle'")
+# A random excitation gives an unstable model no stationary RMS: refused, not a number.
+add_test(NAME bgsim.rms_unstable
+  COMMAND sh -c "sed 's/^bond strut -> body -> body_mass$/bond strut -> body -> body_mass\\nMSe neg = 2 * ks * state(spring)\\nbond neg -> deflection/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > unstable.bg && grep -q 'MSe neg' unstable.bg && '$<TARGET_FILE:bgsim>' rms unstable.bg"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.rms_unstable PROPERTIES PASS_REGULAR_EXPRESSION "is unstable \\(poles [0-9.]+ 1/s\\): a random excitation gives it no stationary RMS")

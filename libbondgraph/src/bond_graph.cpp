@@ -516,6 +516,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
     if (!named[id]) continue;
     Element& el = g.elements_[id];
+    bool own_state = false;  // a storage law that reads its own state: it is nonlinear in it
     for (Expr* expr : {&el.parameter, &el.law.expression}) {
       if (!has_accessor(*expr)) continue;
       *expr = expr->substitute([&](const std::string& name) -> std::optional<Expr> {
@@ -524,11 +525,16 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
         const auto& [fn, target] = *accessor;
         const std::string who = g.describe_element(id) + ": " + name + ": ";
         if (fn == "state") {
+          const ElementId x = find_name(g.element_slots_, target, element_name);
+          const auto read_state = state_element(target);
+          if ((read_state == id || x == id) && is_storage(el.kind) && expr == &el.law.expression) {
+            own_state = true;
+            return Expr::symbol(el.kind == ElementKind::kI ? "p" : "q");
+          }
           if (const auto read = state_element(target)) {
             signal_links.emplace_back(*read, id);
             return Expr::symbol(target);
           }
-          const ElementId x = find_name(g.element_slots_, target, element_name);
           if (x != kInvalidId && is_storage(g.elements_[x].kind)) {
             signal_links.emplace_back(x, id);
             return Expr::symbol((g.elements_[x].kind == ElementKind::kI ? "p_" : "q_") + target);
@@ -547,6 +553,20 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
           return Expr(0.0);
         }
         const std::string prefix = fn == "effort" ? "e_" : "f_";
+        // A controlled source that reads what it sets defines nothing (e = φ(e)).
+        const ElementId read_element = find_name(g.element_slots_, target, element_name);
+        BondId own = kInvalidId;
+        if (g.bonds_of(id).size() == 1) own = g.bonds_of(id)[0];
+        const BondId reads = read_element != kInvalidId && g.bonds_of(read_element).size() == 1
+                                 ? g.bonds_of(read_element)[0]
+                                 : find_name(g.bond_slots_, target, bond_name);
+        if (is_source(el.kind) && own != kInvalidId && reads == own &&
+            (fn == "effort") == is_effort_source(el.kind)) {
+          report.error(who + "a source that reads the " + fn +
+                           " it sets defines nothing; read another variable",
+                       el.location);
+          return Expr(0.0);
+        }
         if (const BondId b = find_name(g.bond_slots_, target, bond_name); b != kInvalidId) {
           if (g.bonds_[b].tail != kInvalidId) signal_links.emplace_back(g.bonds_[b].tail, id);
           return Expr::symbol(prefix + target);
@@ -571,6 +591,13 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
         }
         return Expr(0.0);
       });
+    }
+    if (own_state && el.law.form == ConstitutiveLaw::Form::kLinear) {
+      // A coefficient that reads the element's own state, I(p) or C(q): the law f = p / I(p),
+      // e = q / C(q), in the port variable, so that its energy is integrated along it.
+      el.law = el.kind == ElementKind::kI
+                   ? ConstitutiveLaw::flow(Expr::symbol("p") / el.law.expression)
+                   : ConstitutiveLaw::effort(Expr::symbol("q") / el.law.expression);
     }
   }
 

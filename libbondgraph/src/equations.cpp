@@ -45,6 +45,26 @@ constexpr std::array<double, 10> kGaussWeights = {
 
 constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 
+// The first step() or sign() in `e` whose argument moves (reads anything but `fixed` names and
+// numbers), as text; empty when there is none. Its time derivative would be an impulse, which
+// a symbolic derivative drops (d step/dx is taken as 0).
+template <class IsFixed>
+std::string jump_in(const Expr& e, const IsFixed& fixed) {
+  std::vector<const Expr*> todo{&e};
+  while (!todo.empty()) {
+    const Expr* x = todo.back();
+    todo.pop_back();
+    if (x->kind() == Expr::Kind::kCall &&
+        (x->function() == Function::kStep || x->function() == Function::kSign)) {
+      const std::set<std::string> names = x->operands()[0].symbols();
+      if (std::any_of(names.begin(), names.end(), [&](const std::string& n) { return !fixed(n); }))
+        return x->to_string();
+    }
+    for (const Expr& op : x->operands()) todo.push_back(&op);
+  }
+  return {};
+}
+
 // Frees the memory of `v`; `v = {}` would pick the initializer_list assignment, which only clears.
 template <class T>
 void release(std::vector<T>& v) {
@@ -1302,6 +1322,28 @@ void Deriver::order_and_solve() {
                             "one, which this version does not reduce",
                         d.by);
           }
+          // Index above one through the system's own readings: the imposed flow (effort) already
+          // reads a rate (an element reading the effort of a storage element in derivative
+          // causality); its derivative would need the second derivative.
+          for (const std::string& name : source->second.symbols()) {
+            if (name.rfind("der_", 0) != 0) continue;
+            unsupported("derivative causality whose " + sys_.symbol_name(der->of) +
+                            " reads the rate " + name +
+                            " (through an element that reads the effort or flow of a storage "
+                            "element in derivative causality) has index above one, which this "
+                            "version does not reduce",
+                        d.by);
+          }
+          if (const std::string jump =
+                  jump_in(source->second,
+                          [&](const std::string& n) { return param_values_.count(n) != 0; });
+              !jump.empty()) {
+            unsupported("derivative causality ties it through '" + jump +
+                            "', which jumps: its rate there is an impulse that the state "
+                            "equations cannot carry, and a momentum (displacement) that jumps "
+                            "would be lost without a word; smooth the jump (tanh, a ramp)",
+                        d.by);
+          }
           Expr value = sys_.coefficients_[der->factor] * time_derivative(source->second);
           expansion_.emplace(sys_.symbol_name(v0), value);
           step.general = add_general(std::move(value));
@@ -1613,6 +1655,18 @@ void Deriver::solve_derivative_coupling() {
     for (std::size_t r = 0; r < ks.size(); ++r) {
       for (std::size_t c = 0; c < ks.size(); ++c) {
         const Expr dfdx = f[ks[r]].derivative(symbol(leaf(nm + ks[c])).name());
+        // The rates must enter linearly (a mass matrix): an element that reads a tied effort
+        // through a nonlinear function would make them implicit.
+        for (std::uint32_t j : ks) {
+          if (!dfdx.depends_on(symbol(leaf(nm + j)).name())) continue;
+          unsupported("the state derivatives tied by derivative causality enter d" +
+                          sys_.states_[ks[r]].name + "/dt nonlinearly (through " +
+                          symbol(leaf(nm + j)).name() +
+                          ", an element reading the effort or flow of a storage element in "
+                          "derivative causality through a nonlinear function); this version "
+                          "solves a mass matrix linear in the rates only",
+                      sys_.states_[ks[r]].element);
+        }
         a[r][c] = (r == c ? Expr(1.0) : Expr(0.0)) - dfdx;
       }
       b[r] = f[ks[r]].substitute(zero);
@@ -1667,11 +1721,12 @@ void Deriver::report_eliminated() {
                  (inertia ? "flow" : "effort") + " follows " +
                  (list.empty() ? "the inputs" : list) + "; its " +
                  (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
+    es.configuration_dependent = configuration;
     if (configuration) {
-      es.message +=
-          "; the tie passes through state-modulated elements, so the inertia it adds depends on "
-          "the configuration: the tied state derivatives solve M(x) ẋ = r(x, u), derived "
-          "symbolically and exact at every state";
+      es.message += std::string("; the tie passes through state-modulated elements, so the ") +
+                    (inertia ? "inertia" : "compliance") +
+                    " it adds depends on the configuration: the tied state derivatives solve "
+                    "M(x) ẋ = r(x, u), derived symbolically and exact at every state";
     }
     if (el.law.form != ConstitutiveLaw::Form::kLinear) {
       es.message = "storage " + g_.describe_element(ds.element) +

@@ -58,6 +58,16 @@ LinearModel linearize(const EquationSystem& system, const OperatingPoint& point,
         "error: linearisation needs the explicit state equations, which are built for models up "
         "to DerivationOptions::symbolic_limit bonds");
   }
+  // Equations that read t change with time: a linearisation at one instant says nothing of
+  // their modes or of a stationary response (a parametrically excited oscillator grows where
+  // its frozen linearisation decays).
+  for (std::size_t i = 0; i < n; ++i) {
+    if (system.explicit_state_equations()[i].depends_on("t")) {
+      throw Error("error: linearisation: d" + system.states()[i].name +
+                  "/dt reads t: the equations vary in time, and a linearisation at one instant "
+                  "does not describe them");
+    }
+  }
   std::unordered_map<std::string, double> values = system.parameter_values();
   values["t"] = point.t;
   std::vector<std::string> xs, us, rates;

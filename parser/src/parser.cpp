@@ -317,7 +317,32 @@ class Parser {
                          {}});
       return;
     }
-    errors_.push_back({Severity::kError, std::move(message), std::move(loc), std::move(notes)});
+    errors_.push_back({Severity::kError, readable_accessors(std::move(message)), std::move(loc),
+                       std::move(notes)});
+  }
+  // An accessor the parser holds as '@state:X:LINE:COL' until the graph exists reads, in a
+  // message, as written: 'state(X)'. Where one is not allowed (a parameter, an init, an input),
+  // the message says where accessors belong.
+  static std::string readable_accessors(std::string message) {
+    bool found = false;
+    for (std::size_t at = message.find("'@"); at != std::string::npos;
+         at = message.find("'@", at + 1)) {
+      const std::size_t end = message.find('\'', at + 1);
+      if (end == std::string::npos) break;
+      const std::string inner = message.substr(at + 2, end - at - 2);
+      const auto c1 = inner.find(':');
+      const auto c2 = inner.find(':', c1 == std::string::npos ? c1 : c1 + 1);
+      if (c1 == std::string::npos || c2 == std::string::npos) continue;
+      const std::string text = inner.substr(0, c1) + "(" + inner.substr(c1 + 1, c2 - c1 - 1) + ")";
+      message.replace(at + 1, end - at - 1, text);
+      found = true;
+    }
+    if (found && message.find("unknown name") != std::string::npos) {
+      message +=
+          "; state(), effort(), flow() and der() are read by outputs, and all but der() "
+          "by elements";
+    }
+    return message;
   }
   [[nodiscard]] std::optional<std::string> suggest(std::string_view name,
                                                    std::span<const std::string> candidates) const {
@@ -2205,7 +2230,7 @@ Expr Parser::operand(const Node& n) {
     for (std::size_t k = 1; k < n.children.size(); ++k) args.push_back(expression(*n.children[k]));
     // Bond-graph accessors, resolved once the graph exists: effort(x), flow(x), state(x), der(x).
     if (fname == "effort" || fname == "flow" || fname == "state" || fname == "der") {
-      if (args.size() != 1 || !args[0].is_symbol()) {
+      if (args.size() != 1 || !args[0].is_symbol() || args[0].name().starts_with('@')) {
         error(fname + "() takes one name: a bond, an element or a state", at(n));
         return 0.0;
       }

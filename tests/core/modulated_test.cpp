@@ -354,3 +354,74 @@ TEST_CASE("Modulated: linearize() gives a linear model's own matrices and refuse
   p2.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dae.system.inputs().size()));
   CHECK_THROWS_WITH_AS(linearize(dae.system, p2), doctest::Contains("DAE is not supported"), Error);
 }
+
+namespace {
+
+// The derivation's error for a model text, or "" when it derives.
+std::string derivation_error(const std::string& text) {
+  SourceManager sources;
+  const Model m = parse_model(text, "m.bg", sources);
+  DerivationOptions d;
+  d.outputs = m.outputs;
+  try {
+    (void)derive_equations(m.graph, assign_causality(m.graph), d);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return {};
+}
+
+// Two inertias rigidly joined (m2 in derivative causality) and `extra` lines.
+std::string tied(const std::string& extra) {
+  return "bondgraph 1\nparam I1 = 1\nparam I2 = 3\nSe F = 1\n1 a\nI m1 = I1\nI m2 = I2\n"
+         "bond F -> a\nbond a -> m1\nbond a -> m2\n" +
+         extra;
+}
+
+}  // namespace
+
+TEST_CASE("Modulated: what the derivation cannot do right is a located error, never a number") {
+  // A controlled source reading a tied effort through a nonlinear function: the rates would
+  // enter their own equations nonlinearly (no mass matrix).
+  CHECK(derivation_error(tied("MSe ctl = 0.5 * sin(effort(m2))\nbond ctl -> a\n"))
+            .find("m.bg:6:3: error: 'm1' (I): the state derivatives tied by derivative "
+                  "causality enter dp_m1/dt nonlinearly") != std::string::npos);
+  // ... linearly, it is a mass matrix and derives.
+  CHECK(derivation_error(tied("MSe ctl = 0.5 * effort(m2)\nbond ctl -> a\n")).empty());
+  // An imposed flow that reads a tied effort: index two.
+  CHECK(derivation_error(tied("MSf src = 0.5 * effort(m2)\n1 b\nI m3 = 2\nbond src -> b\n"
+                              "bond b -> m3\n"))
+            .find("'m3' (I): derivative causality whose f_b5 reads the rate der_p_m1") !=
+        std::string::npos);
+  // A modulus that jumps in derivative causality would lose the momentum's jump.
+  CHECK(derivation_error("bondgraph 1\nSe F = 1\n1 a\nI m1 = 1\nMTF tr = 1 + step(t - 1)\n"
+                         "1 b\nI m2 = 2\nbond F -> a\nbond a -> m1\nbond a -> tr.p1\n"
+                         "bond tr.p2 -> b\nbond b -> m2\n")
+            .find("derivative causality ties it through 'step(t - 1)', which jumps") !=
+        std::string::npos);
+}
+
+TEST_CASE("Modulated: a law that reads its own state is nonlinear in it, energy included") {
+  // C c = 1 + state(c)^2 is the law e = q / (1 + q^2), whose energy is ln(1 + q^2) / 2.
+  const auto p = test::parse_and_derive(
+      "bondgraph 1\nSe F = 1\n1 v\nI m = 1\nC c = 1 + state(c)^2\nbond F -> v -> m\n"
+      "bond v -> c\n");
+  Eigen::VectorXd x(2);
+  x << 0.0, 2.0;  // p_m, q_c
+  CHECK(p.system.stored_energy(x) == doctest::Approx(0.5 * std::log(5.0)).epsilon(1e-12));
+  Eigen::VectorXd xdot;
+  p.system.evaluate(x, Eigen::VectorXd::Constant(1, 1.0), 0.0, xdot);
+  CHECK(xdot[0] == doctest::Approx(1.0 - 2.0 / 5.0).epsilon(1e-14));
+}
+
+TEST_CASE("Modulated: equations that read t are not linearised at one instant") {
+  // A Mathieu oscillator: frozen at t = 0 it would look stable; pumped, it grows.
+  const auto p = test::parse_and_derive(
+      "bondgraph 1\nI m = 1\n1 v\nR d = 0.05\nC k : e = (1 + 0.8 * sin(2 * t)) * q\n"
+      "bond v -> m\nbond v -> d\nbond v -> k\n");
+  OperatingPoint point;
+  point.x = Eigen::VectorXd::Zero(2);
+  point.u = Eigen::VectorXd::Zero(0);
+  CHECK_THROWS_WITH_AS(linearize(p.system, point), doctest::Contains("reads t: the equations vary"),
+                       Error);
+}

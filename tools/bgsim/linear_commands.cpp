@@ -75,6 +75,7 @@ std::optional<LinearDerived> derive_linear(const Arguments& a, const char* comma
         throw UsageError{msg + " (states: " + all + ")"};
       }
       const auto k = static_cast<std::size_t>(it - states.begin());
+      if (given[k]) throw UsageError{"--at gives " + states[k] + " twice"};
       point.x[static_cast<Eigen::Index>(k)] = parse_quantity(item.substr(eq + 1), "--at " + name);
       given[k] = true;
     }
@@ -128,6 +129,23 @@ std::optional<LinearDerived> derive_linear(const Arguments& a, const char* comma
               << " there\n";
   }
   return LinearDerived{std::move(*d), std::move(lin), std::move(j)};
+}
+
+// The poles of `lin` in the right half-plane, as text ("" when none); for models up to 400
+// states (an eigen-solve above that costs more than the analysis). `checked` says whether it ran.
+std::string unstable_poles(const bondgraph::LinearModel& lin, bool& checked) {
+  checked = lin.A.rows() == lin.A_sparse.rows() && lin.A.rows() <= 400;
+  if (!checked || lin.A.rows() == 0) return {};
+  const bondgraph::ModalAnalysis m = bondgraph::modal_analysis(lin);
+  std::string out;
+  for (const bondgraph::Mode& mode : m.modes) {
+    const double re = mode.eigenvalue.real();
+    if (re > 1e-9 * std::max(1.0, std::abs(mode.eigenvalue))) {
+      out += (out.empty() ? "" : ", ") + g(re) +
+             (mode.eigenvalue.imag() != 0.0 ? " ± " + g(mode.eigenvalue.imag()) + "i" : "");
+    }
+  }
+  return out;
 }
 
 std::size_t find_name(const std::vector<std::string>& names, const std::string& name,
@@ -305,6 +323,12 @@ int response_command(const std::vector<std::string>& args) {
   if (!(f_min > 0.0) || !(f_max > f_min)) throw UsageError{"response needs 0 < --f-min < --f-max"};
   if (!(points_value >= 2 && points_value <= 1e6)) throw UsageError{"--points must be 2 to 10^6"};
   const auto points = static_cast<std::size_t>(points_value);
+  bool checked = false;
+  if (const std::string poles = unstable_poles(ld->lin, checked); !poles.empty()) {
+    std::cerr << "warning: " << a.positional[0] << " is unstable (poles " << poles
+              << " 1/s): its frequency response describes no steady state that a test would "
+                 "measure\n";
+  }
   const bondgraph::FrequencyResponse fr(ld->lin);
   const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()),
                                                        static_cast<Eigen::Index>(input));
@@ -345,6 +369,7 @@ int response_command(const std::vector<std::string>& args) {
   if (a.flag("json")) {
     nlohmann::ordered_json j;
     j["input"] = input_name;
+    if (!ld->point.is_null()) j["operating_point"] = ld->point;
     j["frequency_hz"] = f;
     for (std::size_t k = 0; k < outputs.size(); ++k) {
       j["outputs"][s.outputs()[outputs[k]].name] = {{"magnitude", magnitude[k]},
@@ -486,6 +511,14 @@ int rms_command(const std::vector<std::string>& args) {
     if (c.harmonics) throw UsageError{"--psd needs --method integral"};
     for (int k = 0; k <= 600; ++k)
       psd_f.push_back(0.1 * std::pow(1000.0, k / 600.0));  // 0.1 to 100 Hz
+  }
+  bool checked = false;
+  if (const std::string poles = unstable_poles(ld->lin, checked); !poles.empty()) {
+    throw bondgraph::Error("error: " + a.positional[0] + " is unstable (poles " + poles +
+                           " 1/s): a random excitation gives it no stationary RMS");
+  }
+  if (!checked) {
+    std::cerr << "note: stability not checked (more than 400 states): the RMS assumes it\n";
   }
   const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f, &ld->lin);
   const bool comfort = c.weighting != bondgraph::Weighting::kNone;

@@ -188,6 +188,10 @@ int check(const std::vector<std::string>& args) {
     return 1;
   }
   const bondgraph::EquationSystem& system = *derived;
+  for (const bondgraph::EliminatedStorage& es : system.eliminated_storage()) {
+    if (es.configuration_dependent)
+      std::cout << "configuration-dependent mass matrix: " << es.message << "\n";
+  }
   if (system.is_dae()) {
     std::cout << "semi-explicit DAE, " << system.algebraic().size() << " algebraic variable"
               << (system.algebraic().size() == 1 ? "" : "s") << ":\n";

@@ -68,6 +68,9 @@ struct Assignment {
 struct EliminatedStorage {
   ElementId element = kInvalidId;
   std::vector<std::string> coupled_states;  ///< the states its momentum or charge follows
+  /// The tie passes through state-modulated elements: the inertia (compliance) it adds depends
+  /// on the configuration, and the tied state derivatives solve a mass matrix M(x).
+  bool configuration_dependent = false;
   std::string message;
 };
 

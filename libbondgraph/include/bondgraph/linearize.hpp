@@ -26,8 +26,9 @@ struct OperatingPoint {
 /// linearisation then describes small deviations from the trajectory through it, and
 /// `residual_rate` (ẋ there) says how far it is from one.
 ///
-/// Throws Error for a DAE (its algebraic variables would need eliminating first) and for a
-/// model without the explicit form (above DerivationOptions::symbolic_limit bonds), and when
+/// Throws Error for state equations that read t (time-varying: a linearisation at one instant
+/// does not describe them), for a DAE (its algebraic variables would need eliminating first) and
+/// for a model without the explicit form (above DerivationOptions::symbolic_limit bonds), and when
 /// the point's sizes do not match the system's or a derivative is not finite there.
 [[nodiscard]] LinearModel linearize(const EquationSystem& system, const OperatingPoint& point,
                                     Eigen::VectorXd* residual_rate = nullptr);
