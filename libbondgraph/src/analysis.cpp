@@ -5,6 +5,8 @@
 #include <numbers>
 #include <queue>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -20,6 +22,121 @@ namespace {
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 using Complex = std::complex<double>;
 
+// A diagonal similarity D⁻¹ A D that brings each state's row and column to comparable norms
+// (Parlett and Reinsch's balancing, the scheme of LAPACK's dgebal without its permutations).
+// The states of a bond graph mix units — a momentum's row of A holds stiffnesses (10¹³ N/m for
+// a high beam mode), a displacement's holds reciprocal masses (10⁻⁴/kg) — so ‖A‖ is far above
+// the eigenvalues, and QR's backward error, about ε‖A‖, is then a large relative error in the
+// small ones. D holds powers of two: the scaling is exact, and D⁻¹ A D has A's eigenvalues.
+struct Balanced {
+  Eigen::MatrixXd matrix;  // D⁻¹ A D
+  Eigen::VectorXd scale;   // diag D: an eigenvector of A is D times one of the balanced matrix
+};
+
+Balanced balance(const Eigen::MatrixXd& a) {
+  const Eigen::Index n = a.rows();
+  Balanced b{a, Eigen::VectorXd::Ones(n)};
+  Eigen::MatrixXd& m = b.matrix;
+  constexpr double kRadix = 2.0;
+  // Stay well inside the exponent range: a scale never takes an entry near under- or overflow.
+  constexpr double kSmall = 0x1p-500, kLarge = 0x1p500;
+  bool changed = true;
+  for (int sweep = 0; changed && sweep < 100; ++sweep) {
+    changed = false;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      // Off-diagonal norms of column i and row i; the diagonal does not change under scaling.
+      double c = 0.0, r = 0.0;
+      for (Eigen::Index k = 0; k < n; ++k) {
+        if (k == i) continue;
+        c += m(k, i) * m(k, i);
+        r += m(i, k) * m(i, k);
+      }
+      c = std::sqrt(c);
+      r = std::sqrt(r);
+      // A zero row or column decouples the state (an isolated eigenvalue): nothing to balance.
+      if (c == 0.0 || r == 0.0) continue;
+      // The power of two f nearest to √(r/c): column i times f and row i over f equalises them.
+      double f = 1.0;
+      const double sum = c + r;
+      while (c * kRadix < r && f < kLarge && b.scale(i) * f < kLarge) {
+        f *= kRadix;
+        c *= kRadix;
+        r /= kRadix;
+      }
+      while (c > r * kRadix && f > kSmall && b.scale(i) * f > kSmall) {
+        f /= kRadix;
+        c /= kRadix;
+        r *= kRadix;
+      }
+      // Only a real improvement, so that the sweeps end.
+      if (c + r >= 0.95 * sum) continue;
+      b.scale(i) *= f;
+      m.col(i) *= f;
+      m.row(i) /= f;
+      changed = true;
+    }
+  }
+  return b;
+}
+
+// The eigenvalues of A (and, when asked for, its right eigenvectors), from the balanced matrix B,
+// each refined there by one Newton step: λ + zᵀ(Bx − λx) / (zᵀx) with x the right eigenvector
+// and zᵀ the left one (an eigenvector z of Bᵀ for λ), i.e. the two-sided Rayleigh quotient
+// zᵀBx / zᵀx. Its error is second order in the eigenvectors' errors, so it is as accurate as the
+// residual Bx − λx, which is summed in long double to get below the ε‖B‖ of a double product.
+// Eigenvalues that are ill-conditioned (|zᵀx| tiny against ‖z‖‖x‖: multiple or defective ones,
+// such as the zero eigenvalue of an integrator behind a free mass) keep QR's value, as does a
+// step larger than QR's error could be (a left vector paired with the wrong eigenvalue).
+struct Eigenpairs {
+  Eigen::VectorXcd values;
+  Eigen::MatrixXcd vectors;  // columns, of A (not of B); empty when not asked for
+};
+
+Eigenpairs balanced_eigen(const Eigen::MatrixXd& a, bool vectors) {
+  Eigenpairs out;
+  const Eigen::Index n = a.rows();
+  if (n == 0) return out;
+  const Balanced b = balance(a);
+  const Eigen::EigenSolver<Eigen::MatrixXd> right(b.matrix, true);
+  if (right.info() != Eigen::Success) throw Error("error: the eigenvalues of A did not converge");
+  out.values = right.eigenvalues();
+  const Eigen::MatrixXcd& x = right.eigenvectors();
+  const Eigen::EigenSolver<Eigen::MatrixXd> left(b.matrix.transpose(), true);
+  if (left.info() == Eigen::Success) {
+    using Wide = std::complex<long double>;
+    const Eigen::VectorXcd& mu = left.eigenvalues();
+    const Eigen::MatrixXcd& z = left.eigenvectors();
+    const double bound = 1e-10 * b.matrix.norm();  // QR's error is about n ε ‖B‖
+    // B's nonzeros by row, for the residuals.
+    std::vector<std::vector<std::pair<Eigen::Index, long double>>> rows(
+        static_cast<std::size_t>(n));
+    for (Eigen::Index row = 0; row < n; ++row) {
+      for (Eigen::Index k = 0; k < n; ++k) {
+        if (b.matrix(row, k) != 0.0)
+          rows[static_cast<std::size_t>(row)].emplace_back(k, b.matrix(row, k));
+      }
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Complex lambda = out.values(i);
+      Eigen::Index j = 0;  // the eigenvalue of Bᵀ nearest to λ
+      (mu.array() - lambda).abs().minCoeff(&j);
+      const Complex s = z.col(j).transpose() * x.col(i);
+      if (!(z.col(j).norm() * x.col(i).norm() < 1e8 * std::abs(s))) continue;
+      Wide numerator = 0.0L;  // zᵀ (B x − λ x)
+      for (Eigen::Index row = 0; row < n; ++row) {
+        Wide r = -Wide(lambda) * Wide(x(row, i));
+        for (const auto& [k, value] : rows[static_cast<std::size_t>(row)])
+          r += value * Wide(x(k, i));
+        numerator += Wide(z(row, j)) * r;
+      }
+      const auto delta = static_cast<Complex>(numerator / Wide(s));
+      if (std::abs(delta) <= bound) out.values(i) += delta;
+    }
+  }
+  if (vectors) out.vectors = b.scale.asDiagonal() * x;
+  return out;
+}
+
 }  // namespace
 
 ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& options) {
@@ -30,9 +147,8 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
   }
   ModalAnalysis result;
   if (n == 0) return result;
-  const Eigen::EigenSolver<Eigen::MatrixXd> solver(model.A, true);
-  if (solver.info() != Eigen::Success) throw Error("error: the eigenvalues of A did not converge");
-  const Eigen::VectorXcd& lambda = solver.eigenvalues();
+  const Eigenpairs eigen = balanced_eigen(model.A, true);
+  const Eigen::VectorXcd& lambda = eigen.values;
   const double scale = std::max(1.0, lambda.cwiseAbs().maxCoeff());
   const bool weighted = options.state_weights.size() == n;
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -49,7 +165,7 @@ ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& optio
     mode.natural_frequency_hz = magnitude / kTwoPi;
     mode.damped_frequency_hz = pair ? l.imag() / kTwoPi : 0.0;
     mode.damping_ratio = magnitude > 0.0 ? -l.real() / magnitude : 0.0;
-    mode.vector = solver.eigenvectors().col(i);
+    mode.vector = eigen.vectors.col(i);
     Eigen::Index k = 0;
     mode.vector.cwiseAbs().maxCoeff(&k);
     mode.vector /= mode.vector(k);  // largest component 1
@@ -126,8 +242,11 @@ FrequencyResponse::FrequencyResponse(const LinearModel& model)
   // The poles, to refuse a frequency on one; an eigen-solve is O(n³) with a large constant, so
   // only for small models (the LU's non-finite result catches an exact pole on the others).
   if (dense_ && model.A.rows() > 0 && model.A.rows() <= 400) {
-    const Eigen::EigenSolver<Eigen::MatrixXd> solver(model.A, false);
-    if (solver.info() == Eigen::Success) poles_ = solver.eigenvalues();
+    try {
+      poles_ = balanced_eigen(model.A, false).values;
+    } catch (const Error&) {
+      // No poles known: the LU's non-finite result still catches an exact one.
+    }
   }
 }
 

@@ -9,6 +9,7 @@
 #include <complex>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <numbers>
 #include <random>
@@ -20,12 +21,14 @@
 
 #include <doctest/doctest.h>
 #include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <nlohmann/json.hpp>
 
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/beam.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/parser.hpp"
+#include "common.hpp"
 
 using namespace bondgraph;
 
@@ -173,6 +176,91 @@ std::string spec_error(const Json& json) {
   return spec_error(json.dump());
 }
 
+// ---- Independent truth for the modal accuracy tests ---------------------------------------------
+
+// β_n L, the n-th positive root of cos x cosh x = 1, solved here in long double as
+// cos x = 1/cosh x by Newton from (n + 1/2)π (independent of free_free_root).
+long double beta_l(int n) {
+  long double x = (static_cast<long double>(n) + 0.5L) * std::numbers::pi_v<long double>;
+  for (int it = 0; it < 100; ++it) {
+    const long double g = std::cos(x) - 1.0L / std::cosh(x);
+    const long double dg = -std::sin(x) + std::tanh(x) / std::cosh(x);
+    const long double step = g / dg;
+    x -= step;
+    if (std::abs(step) <= 1e-18L * x) break;
+  }
+  return x;
+}
+
+// ω_n of the free-free Euler-Bernoulli beam: (β_n L)² √(EI / (m' L⁴)).
+long double beam_omega(int n, long double L, long double mass, long double EI) {
+  const long double b = beta_l(n);
+  return b * b * std::sqrt(EI / (mass / L * L * L * L * L));
+}
+
+using WideComplex = std::complex<long double>;
+using WideMatrix = Eigen::Matrix<WideComplex, Eigen::Dynamic, Eigen::Dynamic>;
+
+// The truck as the second-order system Q(λ) q = 0 in its own coordinates q = (bounce, pitch,
+// U_1 .. U_N), Q(λ) = λ² M + λ C + K with M = diag(M, J, m_n), K = diag(0, 0, k_n) + Σ_s k_s w_s
+// w_sᵀ, C = η diag(0, 0, k_n) + Σ_s c_s w_s w_sᵀ and w_s = (1, arm_s, W_n(x_s)): the physics of
+// docs/truck-study.md built from the model's own parameter values, not from A. det Q(λ) = 0 is
+// the exact frequency equation (its roots are A's eigenvalues but for the two zeros of the
+// displacement integrators).
+struct SecondOrder {
+  WideMatrix mass, damping, stiffness;
+  [[nodiscard]] WideMatrix q(WideComplex lambda) const {
+    return lambda * lambda * mass + lambda * damping + stiffness;
+  }
+  // The root of det Q nearest `start`, by Newton: d/dλ log det Q = tr(Q⁻¹ Q').
+  [[nodiscard]] WideComplex root(WideComplex lambda) const {
+    for (int it = 0; it < 60; ++it) {
+      const WideMatrix dq = 2.0L * lambda * mass + damping;
+      const WideComplex trace = Eigen::PartialPivLU<WideMatrix>(q(lambda)).solve(dq).trace();
+      const WideComplex step = 1.0L / trace;
+      lambda -= step;
+      if (std::abs(step) <= 1e-17L * std::abs(lambda)) break;
+    }
+    return lambda;
+  }
+};
+
+SecondOrder second_order(const Built& b) {
+  const auto p = b.system.parameter_values();
+  auto value = [&](const std::string& name) -> long double {
+    const auto it = p.find(name);
+    REQUIRE_MESSAGE(it != p.end(), "no parameter " << name);
+    return it->second;
+  };
+  const int modes = b.spec.modes;
+  const auto n = static_cast<Eigen::Index>(2 + modes);
+  SecondOrder s{WideMatrix::Zero(n, n), WideMatrix::Zero(n, n), WideMatrix::Zero(n, n)};
+  s.mass(0, 0) = value("M");
+  s.mass(1, 1) = value("J");
+  for (int m = 1; m <= modes; ++m) {
+    const std::string k = std::to_string(m);
+    s.mass(1 + m, 1 + m) = value("m" + k);
+    s.stiffness(1 + m, 1 + m) = value("k" + k);
+    s.damping(1 + m, 1 + m) = value("eta") * value("k" + k);
+  }
+  for (const TruckSpec::Suspension& susp : b.spec.suspensions) {
+    REQUIRE(!susp.unsprung_mass);
+    Eigen::Matrix<long double, Eigen::Dynamic, 1> w(n);
+    w(0) = 1.0L;
+    w(1) = value(susp.name + "_arm");
+    for (int m = 1; m <= modes; ++m) {
+      std::string shape = "W";  // appended, not "W" + ...: GCC 12's -Wrestrict misfires on that
+      shape += std::to_string(m);
+      shape += '_';
+      shape += susp.name;
+      w(1 + m) = value(shape);
+    }
+    const Eigen::Matrix<long double, Eigen::Dynamic, Eigen::Dynamic> ww = w * w.transpose();
+    s.stiffness += value(susp.name + "_k") * ww.cast<WideComplex>();
+    s.damping += value(susp.name + "_c") * ww.cast<WideComplex>();
+  }
+  return s;
+}
 }  // namespace
 
 TEST_SUITE("truck") {
@@ -601,6 +689,140 @@ TEST_SUITE("truck") {
         }
       }
     }
+  }
+
+  // ---- 9. Modal accuracy with many modes (issue 13) ---------------------------------------------
+  // A's rows mix stiffnesses up to 10¹³ N/m with reciprocal masses of 10⁻⁴/kg; unbalanced, the
+  // eigen-solve lost the small eigenvalues (relative error 2e-2 on 20 modes). Balanced and
+  // refined, every frequency and damping ratio is within 1e-9 of the closed form.
+
+  TEST_CASE("20 and 40 flexible modes, bare beam: f_n and ζ_n = η ω_n / 2 (rel 1e-9)") {
+    for (const int count : {20, 40}) {
+      for (const double eta : {0.0, 1e-5}) {  // 1e-5 s: ζ_1 = 5.5e-4 ... ζ_40 = 0.40
+        Json j = bare_beam(count);
+        j["damping"] = {{"eta", eta}};
+        const Built b = build(j);
+        const ModalAnalysis ma = modal_analysis(b.system.linear());
+        CHECK(ma.zero_modes.size() == 4);
+        REQUIRE(ma.modes.size() == static_cast<std::size_t>(count));
+        double worst_f = 0.0, worst_zeta = 0.0;
+        for (int n = 1; n <= count; ++n) {
+          const Mode& mode = ma.modes[static_cast<std::size_t>(n - 1)];
+          const auto omega = static_cast<double>(beam_omega(n, 10.0L, 4350.0L, 1.05e8L));
+          const double zeta = eta * omega / 2.0;
+          INFO(count, " modes, eta ", eta, ", mode ", n, ": f ", mode.natural_frequency_hz, " vs ",
+               omega / (2 * kPi), ", zeta ", mode.damping_ratio, " vs ", zeta);
+          CHECK(mode.oscillatory);
+          const double ef = relative(mode.natural_frequency_hz, omega / (2.0 * kPi));
+          CHECK(ef < 1e-9);
+          worst_f = std::max(worst_f, ef);
+          if (eta == 0.0) {
+            CHECK(std::abs(mode.damping_ratio) < 1e-12);
+            worst_zeta = std::max(worst_zeta, std::abs(mode.damping_ratio));
+          } else {
+            const double ez = relative(mode.damping_ratio, zeta);
+            CHECK(ez < 1e-9);
+            worst_zeta = std::max(worst_zeta, ez);
+          }
+        }
+        MESSAGE(count, " modes, eta = ", eta, ": worst relative error of f_n ", worst_f,
+                ", of zeta_n ", worst_zeta, std::string(eta == 0.0 ? " (absolute)" : ""));
+      }
+    }
+  }
+
+  TEST_CASE("20 and 40 flexible modes on the paper's suspensions: f and ζ are roots of det Q(λ)") {
+    for (const int count : {6, 10, 20, 40}) {
+      for (const double eta : {0.0, 1e-5}) {
+        Json j = paper_spec();
+        j["beam"]["modes"] = count;
+        j["damping"] = {{"eta", eta}};
+        const Built b = build(j);
+        const SecondOrder q = second_order(b);
+        const ModalAnalysis ma = modal_analysis(b.system.linear());
+        CHECK(ma.zero_modes.size() == 2);  // the displacement integrators
+        REQUIRE(ma.modes.size() == static_cast<std::size_t>(count + 2));
+        std::vector<WideComplex> roots;
+        double worst_f = 0.0, worst_zeta = 0.0;
+        for (const Mode& mode : ma.modes) {
+          REQUIRE(mode.oscillatory);
+          const WideComplex root = q.root(WideComplex(mode.eigenvalue));
+          for (const WideComplex& other : roots) {
+            // Every computed eigenvalue leads to its own root: none is missing.
+            CHECK(std::abs(root - other) > 1e-6L * std::abs(root));
+          }
+          roots.push_back(root);
+          const double f = static_cast<double>(std::abs(root)) / (2.0 * kPi);
+          const double zeta = static_cast<double>(-root.real() / std::abs(root));
+          INFO(count, " modes, eta ", eta, ": f ", mode.natural_frequency_hz, " vs ", f, ", zeta ",
+               mode.damping_ratio, " vs ", zeta);
+          const double ef = relative(mode.natural_frequency_hz, f);
+          const double ez = relative(mode.damping_ratio, zeta);
+          CHECK(ef < 1e-9);
+          CHECK(ez < 1e-9);
+          worst_f = std::max(worst_f, ef);
+          worst_zeta = std::max(worst_zeta, ez);
+        }
+        MESSAGE(count, " modes on suspensions, eta = ", eta, ": worst relative error of f ",
+                worst_f, ", of zeta ", worst_zeta);
+      }
+    }
+  }
+
+  // The issue's "done when": the command itself, on models it generated, to 1e-9.
+  TEST_CASE("bgsim beam + bgsim modes --json, 40 modes: the closed form and det Q(λ) = 0 (1e-9)") {
+    const std::filesystem::path dir =
+        std::filesystem::temp_directory_path() /
+        ("bondgraph_truck_modes_" + std::to_string(std::random_device{}()));
+    std::filesystem::create_directories(dir);
+    // Runs `bgsim beam` on the spec, then `bgsim modes --json` on the model it wrote.
+    auto modes = [&](const Json& spec, const std::string& name) {
+      const std::string json = (dir / (name + ".json")).string();
+      const std::string bg = (dir / (name + ".bg")).string();
+      const std::string result = (dir / (name + ".modes.json")).string();
+      std::ofstream(json) << spec.dump();
+      REQUIRE(bgsim::beam_command({json, "-o", bg, "--quiet"}) == 0);
+      REQUIRE(bgsim::modes_command({bg, "--json", "-o", result}) == 0);
+      return Json::parse(read_file(result));
+    };
+
+    SUBCASE("bare beam, eta = 1e-5 s: f_n and zeta_n = eta omega_n / 2") {
+      Json spec = bare_beam(40);
+      spec["damping"] = {{"eta", 1e-5}};
+      const Json m = modes(spec, "bare40");
+      REQUIRE(m["modes"].size() == 40);
+      CHECK(m["zero_modes"].size() == 4);
+      for (int n = 1; n <= 40; ++n) {
+        const Json& mode = m["modes"][static_cast<std::size_t>(n - 1)];
+        const auto omega = static_cast<double>(beam_omega(n, 10.0L, 4350.0L, 1.05e8L));
+        INFO("mode ", n, ": ", mode.dump());
+        CHECK(relative(mode["frequency_hz"].get<double>(), omega / (2.0 * kPi)) < 1e-9);
+        CHECK(relative(mode["damping_ratio"].get<double>(), 1e-5 * omega / 2.0) < 1e-9);
+      }
+    }
+    SUBCASE("the paper's truck with 40 modes: every (f, zeta) a root of det Q") {
+      Json spec = paper_spec();
+      spec["beam"]["modes"] = 40;
+      const Json m = modes(spec, "paper40");
+      const SecondOrder q = second_order(build(spec));
+      REQUIRE(m["modes"].size() == 42);
+      CHECK(m["zero_modes"].size() == 2);
+      std::vector<WideComplex> roots;
+      for (const Json& mode : m["modes"]) {
+        const WideComplex lambda(mode["eigenvalue"][0].get<double>(),
+                                 mode["eigenvalue"][1].get<double>());
+        const WideComplex root = q.root(lambda);
+        for (const WideComplex& other : roots)
+          CHECK(std::abs(root - other) > 1e-6L * std::abs(root));
+        roots.push_back(root);
+        INFO(mode.dump());
+        CHECK(relative(mode["frequency_hz"].get<double>(),
+                       static_cast<double>(std::abs(root)) / (2.0 * kPi)) < 1e-9);
+        CHECK(relative(mode["damping_ratio"].get<double>(),
+                       static_cast<double>(-root.real() / std::abs(root))) < 1e-9);
+      }
+    }
+    std::filesystem::remove_all(dir);
   }
 
 }  // TEST_SUITE("truck")

@@ -47,7 +47,11 @@ struct ModalAnalysis {
   std::vector<Mode> zero_modes;  ///< zero eigenvalues, listed apart
 };
 
-/// Eigen-analysis of the dense A. Throws Error when A is not available densely (more states than
+/// Eigen-analysis of the dense A. A is balanced first (an exact diagonal similarity by powers of
+/// two that evens out the rows and columns of states in different units) and each simple
+/// eigenvalue is refined by one Newton step with an extended-precision residual, so that
+/// eigenvalues far below ‖A‖ keep their relative accuracy (docs/truck-study.md, "Accuracy with
+/// many modes"). Throws Error when A is not available densely (more states than
 /// DerivationOptions::dense_limit) or the eigensolver fails.
 [[nodiscard]] ModalAnalysis modal_analysis(const LinearModel& model,
                                            const ModalOptions& options = {});
