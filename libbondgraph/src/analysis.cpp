@@ -237,7 +237,12 @@ FrequencyResponse::FrequencyResponse(const LinearModel& model)
       f_(model.F_sparse.cast<Complex>()),
       g_(model.G_sparse.cast<Complex>()) {
   if (dense_ && model.A.rows() > 0) {
-    a_ = model.A.cast<Complex>();
+    // Balanced, as for the eigenvalues: (sI − A)⁻¹ = D (sI − D⁻¹AD)⁻¹ D⁻¹ with D exact powers of
+    // two, and the LU's error is then relative to the balanced matrix's norm, not to the 10¹³ of
+    // a stiff mode's row (2e-10 of |H| at 5 kHz on the 40-mode truck before, 4e-14 after).
+    const Balanced balanced = balance(model.A);
+    a_ = balanced.matrix.cast<Complex>();
+    scale_ = balanced.scale;
   }
   // The poles, to refuse a frequency on one; an eigen-solve is O(n³) with a large constant, so
   // only for small models (the LU's non-finite result catches an exact pole on the others).
@@ -279,11 +284,13 @@ Eigen::VectorXcd FrequencyResponse::response(double frequency_hz,
   if (n == 0) {
     x.resize(0);
   } else if (dense_) {
-    // No condition-number test: the states' units (momenta and displacements) make the matrix
-    // badly scaled although the solve is accurate; a true pole was recognised above.
+    // No condition-number test: the states' units (momenta and displacements) leave the matrix
+    // badly conditioned, balanced or not, although the solve is accurate; a true pole was
+    // recognised above.
     Eigen::MatrixXcd m = -a_;
     m.diagonal().array() += s;
-    x = Eigen::PartialPivLU<Eigen::MatrixXcd>(m).solve(rhs);
+    x = scale_.asDiagonal() *
+        Eigen::PartialPivLU<Eigen::MatrixXcd>(m).solve(scale_.cwiseInverse().asDiagonal() * rhs);
   } else {
     Eigen::SparseMatrix<Complex> m = -model_.A_sparse.cast<Complex>();
     for (Eigen::Index i = 0; i < n; ++i) m.coeffRef(i, i) += s;

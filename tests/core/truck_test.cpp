@@ -769,6 +769,54 @@ TEST_SUITE("truck") {
     }
   }
 
+  // The response path shares the balancing: the dense LU of (sI − A) had an error of 2.6e-10 of
+  // |H| at 5 kHz (3 to 40 modes) unbalanced; balanced, 4e-14.
+  TEST_CASE(
+      "FrequencyResponse, 3 to 40 modes: cab.disp / front_road is c_cabᵀ Q(jω)⁻¹ w_front "
+      "(k + jω c)/(jω) (rel 1e-12)") {
+    for (const int count : {3, 20, 40}) {
+      const Built b = build([&] {
+        Json j = paper_spec();
+        j["beam"]["modes"] = count;
+        return j;
+      }());
+      const SecondOrder q = second_order(b);
+      const auto p = b.system.parameter_values();
+      const auto n = static_cast<Eigen::Index>(2 + count);
+      // The front axle's and the cab's coordinates: (1, arm, W_n(x)).
+      WideMatrix w(n, 1), c(n, 1);
+      w(0) = c(0) = 1.0L;
+      w(1) = p.at("front_arm");
+      c(1) = p.at("cab_arm");
+      for (int m = 1; m <= count; ++m) {
+        std::string shape = "W";
+        shape += std::to_string(m);
+        w(1 + m) = p.at(shape + "_front");
+        c(1 + m) = p.at(shape + "_cab");
+      }
+      const FrequencyResponse fr(b.system.linear());
+      const auto in = static_cast<Eigen::Index>(index_of_input(b.system, "front_road"));
+      const auto out = static_cast<Eigen::Index>(index_of_output(b.system, "cab.disp"));
+      double worst = 0.0;
+      for (const double f : {0.3, 1.0, 3.0, 17.5, 48.2, 100.0, 1000.0, 5000.0}) {
+        // The road velocity V drives the axle through its spring and damper: the force on the
+        // frame is (k/s + c) V along w_front.
+        const WideComplex s(0.0L, 2.0L * std::numbers::pi_v<long double> * f);
+        const WideComplex gain = static_cast<long double>(p.at("front_k")) / s +
+                                 static_cast<long double>(p.at("front_c"));
+        const WideMatrix x = Eigen::PartialPivLU<WideMatrix>(q.q(s)).solve(w * gain);
+        const WideComplex exact = (c.transpose() * x)(0, 0);
+        const WideComplex got(fr.matrix(f)(out, in));
+        const auto e = static_cast<double>(std::abs(got - exact) / std::abs(exact));
+        INFO(count, " modes at ", f, " Hz: |H| ", static_cast<double>(std::abs(got)), " vs ",
+             static_cast<double>(std::abs(exact)));
+        CHECK(e < 1e-12);
+        worst = std::max(worst, e);
+      }
+      MESSAGE(count, " modes: worst relative error of H(cab.disp, front_road) ", worst);
+    }
+  }
+
   // The "done when": the command itself, on models it generated, to 1e-9.
   TEST_CASE("bgsim beam + bgsim modes --json, 40 modes: the closed form and det Q(λ) = 0 (1e-9)") {
     const std::filesystem::path dir =

@@ -77,7 +77,8 @@ class FrequencyResponse {
  private:
   const LinearModel& model_;
   bool dense_ = false;
-  Eigen::MatrixXcd a_;  // dense A, when the model has it
+  Eigen::MatrixXcd a_;     // dense A balanced, D⁻¹ A D, when the model has it
+  Eigen::VectorXd scale_;  // diag D (powers of two)
   Eigen::SparseMatrix<std::complex<double>, Eigen::RowMajor> b_, c_, d_, f_, g_;
   Eigen::VectorXcd poles_;
 };
