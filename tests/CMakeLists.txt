@@ -79,6 +79,14 @@ add_test(NAME bgsim.simulate_state_atol_unknown
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --state-atol sprin=1e-12 -o sa2.csv)
 set_tests_properties(bgsim.simulate_state_atol_unknown PROPERTIES
   PASS_REGULAR_EXPRESSION "--state-atol: no state 'sprin'. did you mean 'spring'")
+# Output grids that floating point cannot represent (issue 13: they exited 0 with only the t = 0
+# row), and grids past the row cap, are refused before integrating: exit 1, no file written.
+add_test(NAME bgsim.simulate_grid_unrepresentable
+  COMMAND sh -c "rm -f grid.csv; for g in '--t-end 1e19 --dt 1' '--t-end 1e300 --dt 1e-3'; do '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' $g -o grid.csv 2> grid.err; rc=$?; cat grid.err; test $rc -eq 1 && grep -q 'rows) cannot be represented: at t = 1e+[0-9]* s consecutive doubles are .* apart, so t + dt is t or nearly; make dt at least' grid.err && test ! -e grid.csv || exit 1; done"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.simulate_grid_cap
+  COMMAND sh -c "rm -f cap.csv; '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1e9 --dt 1e-3 -o cap.csv 2> cap.err; rc=$?; cat cap.err; test $rc -eq 1 && grep -q '(1e+12 rows) has more rows than max_output_rows = 1e+07 .*raise the cap (bgsim simulate --max-rows N)' cap.err && test ! -e cap.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1 --dt 1e-3 --max-rows 1000 -o cap.csv 2> cap.err; test $? -eq 1 && test ! -e cap.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1 --dt 1e-3 --max-rows 1001 -o cap.csv && test $(wc -l < cap.csv) -eq 1003 && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --max-rows 1.5 -o cap.csv 2> cap.err; test $? -eq 2 && grep -q 'max-rows takes a whole number of rows' cap.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A chain of 10^5 inputs: refused with its length, exit 1, never a stack overflow.
 add_test(NAME bgsim.simulate_deep_inputs
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/deep_inputs.bg' -o deep.csv 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'is defined through a chain of more than 1000 inputs' deep.err && test ! -e deep.csv")

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <memory>
 #include <optional>
@@ -441,13 +442,69 @@ void tape_pattern(const CompiledSystem& c, Problem::Sparse& sp) {
 
 }  // namespace
 
+std::uint64_t output_rows(const SimulationOptions& o) {
+  auto seconds = [](double t) { return format_number(t) + " s"; };
+  for (const auto& [name, value] :
+       {std::pair{"t_start", o.t_start}, std::pair{"t_end", o.t_end}, std::pair{"dt", o.dt}}) {
+    if (!std::isfinite(value))
+      throw Error(std::string("simulate: ") + name + " = " + format_number(value) +
+                  " is not a finite time");
+  }
+  if (!(o.dt > 0.0)) throw Error("simulate: dt = " + seconds(o.dt) + "; it must be positive");
+  if (!(o.t_end > o.t_start)) {
+    throw Error("simulate: t_end = " + seconds(o.t_end) +
+                " is not after t_start = " + seconds(o.t_start));
+  }
+  const double intervals = (o.t_end - o.t_start) / o.dt;
+  char count[32];
+  std::snprintf(count, sizeof count, "%.3g", std::floor(intervals + 1e-9) + 1.0);
+  const std::string grid = "the output grid from t = " + seconds(o.t_start) + " to " +
+                           seconds(o.t_end) + " in steps of dt = " + seconds(o.dt) + " (" + count +
+                           " rows)";
+  // Consecutive times must differ in floating point, and by enough for the solvers, which need a
+  // step of a few units in the last place: at least 8 ulps of the grid's largest |t|. That also
+  // bounds the steps below 2^51, so k and k·dt are exact enough in a double.
+  const double largest = std::max(std::abs(o.t_start), std::abs(o.t_end));
+  const double ulp = std::nextafter(largest, INFINITY) - largest;
+  if (o.dt < 8.0 * ulp) {
+    // Four significant digits, the least step rounded up so that it is enough.
+    auto digits = [](double x, bool up) {
+      const double unit = std::pow(10.0, std::floor(std::log10(x)) - 3.0);
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.4g s", up ? std::ceil(x / unit) * unit : x);
+      return std::string(buf);
+    };
+    throw Error("simulate: " + grid + " cannot be represented: at t = " + seconds(largest) +
+                " consecutive doubles are " + digits(ulp, false) +
+                " apart, so t + dt is t or nearly; make dt at least " + digits(8.0 * ulp, true) +
+                " (or t_end smaller, or start the run nearer t = 0)");
+  }
+  const auto steps = static_cast<std::uint64_t>(std::floor(intervals + 1e-9));
+  if (steps == 0) {
+    throw Error("simulate: dt = " + seconds(o.dt) +
+                " is longer than the run, t_end - t_start = " + seconds(o.t_end - o.t_start) +
+                ", so the only output would be the initial row; make dt at most " +
+                seconds(o.t_end - o.t_start));
+  }
+  if (steps >= o.max_output_rows) {  // steps + 1 rows
+    char cap[32];
+    std::snprintf(cap, sizeof cap, "%.3g", static_cast<double>(o.max_output_rows));
+    throw Error("simulate: " + grid + " has more rows than max_output_rows = " + cap +
+                " (each row holds every output and state in memory); make dt larger or t_end "
+                "smaller, or raise the cap (bgsim simulate --max-rows N)");
+  }
+  return steps + 1;
+}
+
 SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
                           const SimulationOptions& o) {
   const std::size_t n = system.states().size();
   const std::size_t m = system.inputs().size();
   const std::size_t nz = system.algebraic().size();
-  if (!(o.dt > 0.0) || !(o.t_end > o.t_start) || !(o.rtol > 0.0) || !(o.atol > 0.0)) {
-    throw Error("simulate: need dt > 0, t_end > t_start, rtol > 0 and atol > 0");
+  // The output grid first: an impossible or runaway one is refused before any work.
+  const auto steps = static_cast<long>(output_rows(o) - 1);
+  if (!(o.rtol > 0.0) || !(o.atol > 0.0)) {
+    throw Error("simulate: need rtol > 0 and atol > 0");
   }
   if (!o.x0.empty() && o.x0.size() != n) {
     throw Error("simulate: " + std::to_string(o.x0.size()) + " initial values for " +
@@ -587,8 +644,8 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     r.statistics.algebraic_solves = p.algebraic_solves;
     r.statistics.algebraic_iterations = p.algebraic_iterations;
   };
-  // Output times t_start + k dt, computed by multiplication so that they do not drift.
-  const auto steps = static_cast<long>(std::floor((o.t_end - o.t_start) / o.dt + 1e-9));
+  // Output times t_start + k dt (k up to `steps`), computed by multiplication so that they do not
+  // drift.
   r.t_reached = o.t_start;
   if (!use_ida && !record(o.t_start)) {
     fail_algebraic(o.t_start);

@@ -554,3 +554,99 @@ TEST_CASE("Simulation: per-state absolute tolerances are checked") {
   o.state_atol = {{"p_inductor", std::numeric_limits<double>::infinity()}};
   CHECK_THROWS_AS(run(kSeriesRlc, o), Error);
 }
+
+// Issue 13: t_end = 1e300 with dt = 1 ms, or t_end = 1e19 with dt = 1 s, ran with only the t = 0
+// row and exited as a success (the step count overflowed a long); 1e18 rows ran without end.
+TEST_CASE("Simulation: output grids that cannot be represented, or pass the row cap, are refused") {
+  auto grid = [](double t_start, double t_end, double dt) {
+    SimulationOptions o;
+    o.t_start = t_start;
+    o.t_end = t_end;
+    o.dt = dt;
+    return o;
+  };
+  // The message of output_rows(o), which must throw.
+  auto refusal = [](const SimulationOptions& o) {
+    try {
+      (void)output_rows(o);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    FAIL("no error for t_start = " << o.t_start << ", t_end = " << o.t_end << ", dt = " << o.dt);
+    return std::string();
+  };
+  auto contains = [](const std::string& text, const std::string& part) {
+    INFO(text);
+    CHECK(text.find(part) != std::string::npos);
+  };
+
+  SUBCASE("representable grids: rows = floor((t_end - t_start) / dt) + 1, to 1e-9 of a step") {
+    CHECK(output_rows(grid(0.0, 10.0, 1e-3)) == 10001);
+    CHECK(output_rows(grid(0.0, 1.0, 0.1)) == 11);  // 1/0.1 = 9.999999999999998
+    CHECK(output_rows(grid(0.0, 1.0, 0.3)) == 4);   // 0, 0.3, 0.6, 0.9
+    CHECK(output_rows(grid(-5.0, 5.0, 1.0)) == 11);
+    CHECK(output_rows(grid(1e9, 1e9 + 1.0, 1e-3)) == 1001);  // epoch-like times, ms steps
+  }
+  SUBCASE("not finite, not positive, not after t_start") {
+    contains(refusal(grid(0.0, INFINITY, 1e-3)), "simulate: t_end = inf is not a finite time");
+    contains(refusal(grid(0.0, 1.0, NAN)), "simulate: dt = nan is not a finite time");
+    contains(refusal(grid(-INFINITY, 1.0, 1e-3)), "simulate: t_start = -inf is not a finite time");
+    contains(refusal(grid(0.0, 1.0, 0.0)), "simulate: dt = 0 s; it must be positive");
+    contains(refusal(grid(0.0, 1.0, -1e-3)), "simulate: dt = -0.001 s; it must be positive");
+    contains(refusal(grid(1.0, 1.0, 1e-3)), "simulate: t_end = 1 s is not after t_start = 1 s");
+  }
+  SUBCASE("t + dt == t: the issue's 1e300 / 1 ms and 1e19 / 1 s") {
+    const std::string a = refusal(grid(0.0, 1e300, 1e-3));
+    contains(a,
+             "simulate: the output grid from t = 0 s to 1e+300 s in steps of dt = 0.001 s "
+             "(1e+303 rows) cannot be represented: at t = 1e+300 s consecutive doubles are ");
+    contains(a, "make dt at least ");
+    const std::string b = refusal(grid(0.0, 1e19, 1.0));
+    contains(b,
+             "(1e+19 rows) cannot be represented: at t = 1e+19 s consecutive doubles are 2048 s "
+             "apart, so t + dt is t or nearly; make dt at least 1.639e+04 s");
+    // Far from 0, a step that rounding cannot resolve: 1e-9 s at t = 1e10 s (ulp 1.9e-6 s).
+    contains(refusal(grid(1e10, 1e10 + 1e-3, 1e-9)), "or start the run nearer t = 0");
+    // 8 ulps is the least step accepted.
+    const double ulp = std::nextafter(1e10, INFINITY) - 1e10;
+    SimulationOptions o = grid(1e10, 1e10 + 100 * ulp, 8 * ulp);
+    CHECK(output_rows(o) == 13);
+    o.dt = 7 * ulp;
+    (void)refusal(o);
+  }
+  SUBCASE("a step longer than the run leaves only the initial row") {
+    contains(refusal(grid(0.0, 1.0, 2.0)),
+             "simulate: dt = 2 s is longer than the run, t_end - t_start = 1 s, so the only output "
+             "would be the initial row; make dt at most 1 s");
+  }
+  SUBCASE("the row cap: 10^7 by default, overridable") {
+    CHECK(SimulationOptions{}.max_output_rows == 10'000'000);
+    // 1e18 rows (t_end = 1e15 s at 1 ms, which ran without end before) are 8 times finer than
+    // time at 1e15 s can be told apart; 1e12 rows (1e9 s at 1 ms) are representable, and capped.
+    contains(refusal(grid(0.0, 1e15, 1e-3)), "(1e+18 rows) cannot be represented");
+    contains(refusal(grid(0.0, 1e9, 1e-3)),
+             "simulate: the output grid from t = 0 s to 1e+09 s in steps of dt = 0.001 s "
+             "(1e+12 rows) has more rows than max_output_rows = 1e+07 (each row holds every "
+             "output and state in memory); make dt larger or t_end smaller, or raise the cap "
+             "(bgsim simulate --max-rows N)");
+    CHECK(output_rows(grid(0.0, 9999.999, 1e-3)) == 10'000'000);  // exactly the cap
+    SimulationOptions o = grid(0.0, 1e4, 1e-3);                   // one row more
+    contains(refusal(o), "(1e+07 rows) has more rows than max_output_rows = 1e+07");
+    o.max_output_rows = 10'000'001;
+    CHECK(output_rows(o) == 10'000'001);
+  }
+  SUBCASE("simulate() refuses before integrating, and honours a raised cap") {
+    SimulationOptions o = grid(0.0, 1e9, 1e-3);
+    CHECK_THROWS_WITH_AS(run(kSeriesRlc, o), doctest::Contains("(1e+12 rows) has more rows"),
+                         Error);
+    o = grid(0.0, 1e300, 1e-3);
+    CHECK_THROWS_WITH_AS(run(kSeriesRlc, o), doctest::Contains("cannot be represented"), Error);
+    o = grid(0.0, 1.0, 0.1);
+    o.max_output_rows = 10;
+    CHECK_THROWS_WITH_AS(run(kSeriesRlc, o), doctest::Contains("max_output_rows = 10 "), Error);
+    o.max_output_rows = 11;
+    const Run r = run(kSeriesRlc, o);
+    CHECK(r.result.ok);
+    CHECK(r.result.time.size() == 11);
+  }
+}

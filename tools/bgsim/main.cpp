@@ -50,13 +50,15 @@ commands:
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
-           [--set NAME=VALUE]...
+           [--set NAME=VALUE]... [--max-rows N]
            [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
         simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and the
         outputs and states (all, or those of --output) as CSV to stdout or FILE, or as JSON with
         the run's metadata for FILE.json; a solver failure keeps the results so far and exits with 3;
         --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one
-        panel per column or overlaid; a progress bar on a terminal for runs over a second
+        panel per column or overlaid; a progress bar on a terminal for runs over a second;
+        an output grid (t_end / dt) that floating point cannot represent, or of more than N rows
+        (--max-rows, default 10000000), is refused before integrating (exit 1)
   road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
        [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
         an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with

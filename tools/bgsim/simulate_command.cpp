@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
 
@@ -160,10 +161,11 @@ class Progress {
 }  // namespace
 
 int simulate_command(const std::vector<std::string>& args) {
-  Arguments a = parse_arguments(args,
-                                {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step",
-                                 "initial-step", "init", "state-atol", "output", "plot", "settle"},
-                                {"stats", "summary", "overlay", "no-progress"});
+  Arguments a = parse_arguments(
+      args,
+      {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
+       "state-atol", "output", "plot", "settle", "max-rows"},
+      {"stats", "summary", "overlay", "no-progress"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
     if (key == "t-end" || key == "dt" || key == "solver" || key == "rtol" || key == "atol") {
@@ -196,6 +198,13 @@ int simulate_command(const std::vector<std::string>& args) {
   so.atol = model.simulation.atol;
   so.max_step = a.number("max-step").value_or(0.0);
   so.initial_step = a.number("initial-step").value_or(0.0);
+  if (const auto rows = a.value("max-rows")) {
+    // The cap on output rows (SimulationOptions::max_output_rows): a whole number, 1e9 allowed.
+    const double v = parse_quantity(*rows, "--max-rows");
+    if (!(v >= 1.0) || v != std::floor(v) || !(v <= 0x1p53))
+      throw UsageError{"--max-rows takes a whole number of rows, 1 or more, got '" + *rows + "'"};
+    so.max_output_rows = static_cast<std::uint64_t>(v);
+  }
   so.x0 = std::move(x0);
   // --init NAME=VALUE and --state-atol NAME=VALUE: a state by its name (p_mass, q_spring) or
   // its element's (mass, spring).

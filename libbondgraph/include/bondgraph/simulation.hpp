@@ -42,6 +42,11 @@ struct SimulationOptions {
   double max_step = 0.0;      ///< [s] 0: no limit
   double initial_step = 0.0;  ///< [s] 0: the solver's estimate
   long max_steps = 100000;    ///< internal steps allowed between two output times
+  /// The most output rows (times t_start + k·dt) a run may have. Every row holds every output and
+  /// state in memory (8 bytes each), so a grid beyond this is refused before integrating, as is
+  /// one that cannot be represented at all (output_rows()). The default, 10⁷ rows, is 10⁴ s at
+  /// 1 ms; raise it for a longer run (`bgsim simulate --max-rows N`).
+  std::uint64_t max_output_rows = 10'000'000;
   /// CVODE BDF or IDA on a nonlinear model: use the solver's difference-quotient Jacobian
   /// (always dense) instead of the analytic one (for comparison; the analytic one is used
   /// whenever it exists: dense up to 100 states, sparse with KLU above when at most a tenth full).
@@ -90,6 +95,15 @@ struct SimulationResult {
   double t_reached = 0.0;  ///< [s] the last time the solution is known
   SolverStatistics statistics;
 };
+
+/// The number of output rows of the options' grid, t_start + k·dt for k = 0 … ⌊(t_end −
+/// t_start)/dt⌋ (to 10⁻⁹ of a step). Throws Error, saying what to change, for a grid that cannot
+/// be represented: t_start, t_end or dt not finite, dt not positive, t_end not after t_start, dt
+/// longer than the run (only the initial row), or dt below 8 units in the last place of the
+/// grid's largest |t| (consecutive times that floating point cannot tell apart: t_end + dt ==
+/// t_end; this also keeps the steps below 2⁵¹); and for a grid of more than max_output_rows
+/// rows. simulate() calls it before integrating.
+[[nodiscard]] std::uint64_t output_rows(const SimulationOptions& options);
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;
