@@ -87,6 +87,14 @@ add_test(NAME bgsim.simulate_grid_unrepresentable
 add_test(NAME bgsim.simulate_grid_cap
   COMMAND sh -c "rm -f cap.csv; '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1e9 --dt 1e-3 -o cap.csv 2> cap.err; rc=$?; cat cap.err; test $rc -eq 1 && grep -q '(1e+12 rows) has more rows than max_output_rows = 1e+07 .*raise the cap (bgsim simulate --max-rows N)' cap.err && test ! -e cap.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1 --dt 1e-3 --max-rows 1000 -o cap.csv 2> cap.err; test $? -eq 1 && test ! -e cap.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --t-end 1 --dt 1e-3 --max-rows 1001 -o cap.csv && test $(wc -l < cap.csv) -eq 1003 && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --max-rows 1.5 -o cap.csv 2> cap.err; test $? -eq 2 && grep -q 'max-rows takes a whole number of rows' cap.err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A stiff spring whose states sit below the default atol: warned of, located at the element, with
+# the --state-atol that fixes it; with those, no warning. The shipped models raise none.
+add_test(NAME bgsim.simulate_stiff_warning
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/stiff_spring.bg' -o stiff.csv 2> stiff.err || exit 1; cat stiff.err; grep -q 'stiff_spring.bg:13:3: warning: state .q_spring. is about 9.97e-13 in size .*below its absolute tolerance 1e-09.*bgsim simulate --state-atol q_spring=1e-19$' stiff.err && grep -q 'stiff_spring.bg:12:3: warning: state .p_mass. is about' stiff.err && '$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/stiff_spring.bg' --state-atol q_spring=1e-19 --state-atol p_mass=1e-16 -o stiff.csv 2> stiff.err && ! grep -q warning stiff.err && '$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/stiff_spring.bg' -o stiff.json 2> /dev/null && grep -q '\"warnings\":\\[{\"state\":\"p_mass\",\"scale\":' stiff.json"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.simulate_shipped_no_tolerance_warning
+  COMMAND sh -c "rm -f shipped.err; for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg '${PROJECT_SOURCE_DIR}'/models/tutorial/*.bg '${PROJECT_SOURCE_DIR}'/models/truck/paper.bg; do '$<TARGET_FILE:bgsim>' simulate \"$f\" --no-progress -o shipped.csv 2>> shipped.err; done; grep 'warning: state' shipped.err; test $? -eq 1"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A chain of 10^5 inputs: refused with its length, exit 1, never a stack overflow.
 add_test(NAME bgsim.simulate_deep_inputs
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/deep_inputs.bg' -o deep.csv 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'is defined through a chain of more than 1000 inputs' deep.err && test ! -e deep.csv")

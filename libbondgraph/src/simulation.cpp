@@ -6,7 +6,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <numbers>
 #include <optional>
+#include <string>
 #include <string_view>
 #include <unordered_map>
 #include <utility>
@@ -24,6 +26,7 @@
 #include <sunmatrix/sunmatrix_dense.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
+#include <Eigen/LU>
 
 #include "bondgraph/compiled.hpp"
 #include "bondgraph/suggest.hpp"
@@ -496,8 +499,11 @@ std::uint64_t output_rows(const SimulationOptions& o) {
   return steps + 1;
 }
 
-SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
-                          const SimulationOptions& o) {
+namespace {
+
+// The run itself, options checked; simulate() adds the tolerance warnings around it.
+SimulationResult integrate(const EquationSystem& system, const InputFunction& inputs,
+                           const SimulationOptions& o) {
   const std::size_t n = system.states().size();
   const std::size_t m = system.inputs().size();
   const std::size_t nz = system.algebraic().size();
@@ -978,6 +984,155 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
     r.statistics.jacobian_evaluations = value;
   }
   finish_statistics();
+  return r;
+}
+
+// A tolerance is "far above" a state's scale when it exceeds this fraction of it: the error test
+// then lets the state be wrong by more than 1 % of its size, whatever rtol says.
+constexpr double kScaleFraction = 1e-2;
+
+std::string short_number(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", x);
+  return buf;
+}
+
+// The tolerance to suggest for a state of size `size`: rtol × size, down to a power of ten.
+double suggested_atol(double size, double rtol) {
+  return std::pow(10.0, std::floor(std::log10(size * rtol) + 1e-9));
+}
+
+double state_tolerance(const SimulationOptions& o, const std::string& name) {
+  const auto it = o.state_atol.find(name);
+  return it == o.state_atol.end() ? o.atol : it->second;
+}
+
+}  // namespace
+
+std::vector<double> state_scales(const EquationSystem& system, const InputFunction& inputs,
+                                 const SimulationOptions& o) {
+  const std::size_t n = system.states().size();
+  const std::size_t m = system.inputs().size();
+  if (n == 0 || n > kStateScaleLimit || !system.is_linear() || system.is_dae()) return {};
+  const LinearModel& lin = system.linear();
+  if (static_cast<std::size_t>(lin.A.rows()) != n) return {};
+  const auto rows = static_cast<Eigen::Index>(n);
+  // The inputs' sizes: their largest magnitudes at 1001 times of the run, the ends and a
+  // golden-ratio sequence between (no aliasing with periodic inputs).
+  Eigen::VectorXd size = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m));
+  std::vector<double> u(m, 0.0);
+  const double span = o.t_end - o.t_start;
+  constexpr int kSamples = 1000;
+  const double golden = (std::sqrt(5.0) - 1.0) / 2.0;
+  for (int k = 0; k <= kSamples && m > 0; ++k) {
+    const double fraction = k == kSamples ? 1.0 : std::fmod(k * golden, 1.0);
+    inputs(o.t_start + fraction * span, u);
+    for (std::size_t j = 0; j < m; ++j) {
+      const double v = std::isnan(u[j]) ? INFINITY : std::abs(u[j]);
+      size(static_cast<Eigen::Index>(j)) = std::max(size(static_cast<Eigen::Index>(j)), v);
+    }
+  }
+  Eigen::VectorXd x0 = Eigen::VectorXd::Zero(rows);
+  if (o.x0.size() == n) {
+    for (std::size_t i = 0; i < n; ++i) x0(static_cast<Eigen::Index>(i)) = std::abs(o.x0[i]);
+  }
+  std::vector<double> scale(x0.data(), x0.data() + n);
+  if (size.isZero() && x0.isZero()) return scale;  // at rest, and left at rest
+  std::vector<Eigen::Index> excited;               // the states with an initial value
+  for (Eigen::Index k = 0; k < rows; ++k) {
+    if (x0(k) != 0.0) excited.push_back(k);
+  }
+  const Eigen::MatrixXcd a = lin.A.cast<std::complex<double>>();
+  const Eigen::MatrixXcd b = Eigen::MatrixXd(lin.B_sparse).cast<std::complex<double>>();
+  const Eigen::MatrixXcd f = Eigen::MatrixXd(lin.F_sparse).cast<std::complex<double>>();
+  const auto columns = static_cast<Eigen::Index>(m + excited.size());
+  const double w_low = 1.0 / span;
+  const double w_high = std::max(w_low, lin.A.cwiseAbs().colwise().sum().maxCoeff());
+  const int points =
+      1 + static_cast<int>(std::min(120.0, std::ceil(2.0 * std::log10(w_high / w_low))));
+  const std::complex<double> direction = std::polar(1.0, std::numbers::pi / 4.0);
+  for (int p = 0; p < points; ++p) {
+    const std::complex<double> s = w_low * std::pow(10.0, p / 2.0) * direction;
+    Eigen::MatrixXcd shifted = -a;
+    shifted.diagonal().array() += s;
+    Eigen::MatrixXcd rhs = Eigen::MatrixXcd::Zero(rows, columns);
+    if (m > 0) rhs.leftCols(static_cast<Eigen::Index>(m)) = b + s * f;
+    for (std::size_t c = 0; c < excited.size(); ++c)
+      rhs(excited[c], static_cast<Eigen::Index>(m + c)) = s;
+    const Eigen::MatrixXcd x = Eigen::PartialPivLU<Eigen::MatrixXcd>(shifted).solve(rhs);
+    for (Eigen::Index i = 0; i < rows; ++i) {
+      double value = 0.0;
+      for (Eigen::Index j = 0; j < static_cast<Eigen::Index>(m); ++j) {
+        if (size(j) != 0.0) value += std::abs(x(i, j)) * size(j);
+      }
+      for (std::size_t c = 0; c < excited.size(); ++c)
+        value += std::abs(x(i, static_cast<Eigen::Index>(m + c))) * x0(excited[c]);
+      // A pole on s (an unstable model): no estimate, and so no warning.
+      if (!std::isfinite(value)) value = INFINITY;
+      scale[static_cast<std::size_t>(i)] = std::max(scale[static_cast<std::size_t>(i)], value);
+    }
+  }
+  return scale;
+}
+
+SimulationResult simulate(const EquationSystem& system, const InputFunction& inputs,
+                          const SimulationOptions& o) {
+  (void)output_rows(o);  // a grid that cannot be run is refused before the checks below
+  const std::size_t n = system.states().size();
+  std::vector<StateWarning> warnings;
+  std::vector<bool> warned(n, false);
+  // A warning about state i of size `size`, with the tolerance that would fix it.
+  auto warn = [&](std::size_t i, double size, bool after_run, const std::string& what) {
+    const std::string& name = system.states()[i].name;
+    const double suggested = suggested_atol(size, o.rtol);
+    warned[i] = true;
+    warnings.push_back({i,
+                        size,
+                        suggested,
+                        after_run,
+                        {Severity::kWarning,
+                         "state '" + name + "' " + what + "; give it an absolute tolerance of " +
+                             short_number(suggested) +
+                             " or less (rtol times its size): state_atol, or bgsim simulate "
+                             "--state-atol " +
+                             name + "=" + short_number(suggested),
+                         {},
+                         {}}});
+  };
+  if (o.check_tolerances) {
+    const std::vector<double> scales = state_scales(system, inputs, o);
+    for (std::size_t i = 0; i < scales.size(); ++i) {
+      const double atol = state_tolerance(o, system.states()[i].name);
+      if (!(scales[i] > 0.0) || !std::isfinite(scales[i]) || atol <= kScaleFraction * scales[i])
+        continue;
+      warn(i, scales[i], false,
+           "is about " + short_number(scales[i]) +
+               " in size (its response to the inputs' sizes and the initial state), " +
+               (atol >= scales[i]
+                    ? "below its absolute tolerance " + short_number(atol) +
+                          ", so the solver's error test does not control it"
+                    : "and its absolute tolerance " + short_number(atol) + " is " +
+                          short_number(100.0 * atol / scales[i]) +
+                          " % of that, so the solver's error test lets it be off by as much"));
+    }
+  }
+  SimulationResult r = integrate(system, inputs, o);
+  if (o.check_tolerances) {
+    // After the run: a state that moved but stayed below its tolerance throughout.
+    const std::size_t first = system.outputs().size();
+    for (std::size_t i = 0; i < n && first + i < r.columns.size(); ++i) {
+      if (warned[i]) continue;
+      double peak = 0.0;
+      for (const double v : r.columns[first + i]) peak = std::max(peak, std::abs(v));
+      const double atol = state_tolerance(o, system.states()[i].name);
+      if (!(peak > 0.0) || !(peak < atol)) continue;
+      warn(i, peak, true,
+           "stayed below its absolute tolerance " + short_number(atol) +
+               " for the whole run (largest |value| " + short_number(peak) +
+               "), so the solver's error test did not control it");
+    }
+  }
+  r.warnings = std::move(warnings);
   return r;
 }
 

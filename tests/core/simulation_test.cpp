@@ -1,9 +1,13 @@
 #include "bondgraph/simulation.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <span>
+#include <string>
+#include <vector>
 
 #include <doctest/doctest.h>
 
@@ -648,5 +652,181 @@ TEST_CASE("Simulation: output grids that cannot be represented, or pass the row 
     const Run r = run(kSeriesRlc, o);
     CHECK(r.result.ok);
     CHECK(r.result.time.size() == 11);
+  }
+}
+
+namespace {
+
+// The stiff mass-spring-damper of issue 13 (tests/parser/stiff_spring.bg): k = 1e12 N/m,
+// m = 1e-6 kg, ζ = 0.1, a 1 N force from rest; ω_n = 1e9 rad/s, deflection F/k = 1e-12 m.
+std::string stiff_spring(const std::string& spring_law = "C spring = 1 / k\n") {
+  return "bondgraph 1\nparam k = 1e12 [N/m]\nparam m = 1e-6 [kg]\nparam c = 200 [N*s/m]\n"
+         "input force = 1 [N]\nSe F = force\n1 v\nI mass = m\n" +
+         spring_law +
+         "R damper = c\nbond F -> v -> mass\nbond v -> spring\nbond v -> damper\n"
+         "output x = state(spring)\nsimulate t_end = 5e-8 [s], dt = 1e-9 [s]\n";
+}
+
+// x(t) = F/k (1 − e^(−ζω t) (cos ω_d t + ζ/√(1−ζ²) sin ω_d t)), the closed form.
+double stiff_deflection(double t) {
+  const double k = 1e12, m = 1e-6, c = 200.0, force = 1.0;
+  const double wn = std::sqrt(k / m), zeta = c / (2.0 * std::sqrt(k * m));
+  const double wd = wn * std::sqrt(1.0 - zeta * zeta);
+  return force / k *
+         (1.0 - std::exp(-zeta * wn * t) *
+                    (std::cos(wd * t) + zeta / std::sqrt(1.0 - zeta * zeta) * std::sin(wd * t)));
+}
+
+SimulationOptions model_options(const Model& m) {
+  SimulationOptions o;
+  o.t_end = m.simulation.t_end;
+  o.dt = m.simulation.dt;
+  o.rtol = m.simulation.rtol;
+  o.atol = m.simulation.atol;
+  return o;
+}
+
+std::vector<std::string> warning_texts(const SimulationResult& r) {
+  std::vector<std::string> out;
+  for (const StateWarning& w : r.warnings) out.push_back(w.diagnostic.message);
+  return out;
+}
+
+}  // namespace
+
+// Issue 13: at the default atol (1e-9) the stiff spring's states (1e-12 m, 1e-9 N s) are below the
+// tolerance, the error test ignores them and the answer is 93 % wrong without a word.
+TEST_CASE("Simulation: states far below their absolute tolerance are warned of, with the fix") {
+  const test::ParsedModel p = test::parse_and_derive(stiff_spring());
+  const InputFunction inputs = signal_inputs(p.model, p.system);
+  SimulationOptions o = model_options(p.model);
+  REQUIRE(o.atol == 1e-9);
+  auto error = [&](const SimulationResult& r) {  // the worst error of x, relative to F/k
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      worst = std::max(worst, std::abs(column(r, "x")[k] - stiff_deflection(r.time[k])) / 1e-12);
+    return worst;
+  };
+
+  // The scales: the deflection's is its static value F/k, the momentum's the transient's √(mk)
+  // times it (equal energies), within the estimate's factor √2.
+  const std::vector<double> scales = state_scales(p.system, inputs, o);
+  REQUIRE(scales.size() == 2);
+  const std::size_t iq = p.system.states()[0].name == "q_spring" ? 0 : 1, ip = 1 - iq;
+  REQUIRE(p.system.states()[iq].name == "q_spring");
+  CHECK(scales[iq] == doctest::Approx(1e-12).epsilon(0.01));
+  CHECK(scales[ip] > 1e-9 / std::sqrt(2.0) / 2.0);
+  CHECK(scales[ip] < 1e-9 * std::sqrt(2.0));
+
+  const SimulationResult loose = simulate(p.system, inputs, o);
+  REQUIRE(loose.ok);
+  const double loose_error = error(loose);
+  MESSAGE("stiff spring at atol 1e-9: error of x " << loose_error << " of F/k, "
+                                                   << loose.warnings.size() << " warnings");
+  CHECK(loose_error > 0.5);  // the warning is warranted: the answer is wrong
+  REQUIRE(loose.warnings.size() == 2);
+  bool spring = false, mass = false;
+  for (const StateWarning& w : loose.warnings) {
+    const std::string& text = w.diagnostic.message;
+    CHECK(w.diagnostic.severity == Severity::kWarning);
+    CHECK(w.diagnostic.location.file.empty());  // bgsim locates it; the library cannot
+    if (w.state == iq) {
+      spring = true;
+      CHECK(text ==
+            "state 'q_spring' is about 9.97e-13 in size (its response to the inputs' sizes and "
+            "the initial state), below its absolute tolerance 1e-09, so the solver's error test "
+            "does not control it; give it an absolute tolerance of 1e-19 or less (rtol times its "
+            "size): state_atol, or bgsim simulate --state-atol q_spring=1e-19");
+    } else {
+      mass = true;
+      CHECK(text.find("state 'p_mass' is about ") == 0);
+      CHECK(text.find("--state-atol p_mass=1e-16") != std::string::npos);
+    }
+  }
+  CHECK((spring && mass));
+
+  // With the tolerances the warnings name, no warning and the closed form to 1e-4 of F/k.
+  o.state_atol = {{"q_spring", 1e-19}, {"p_mass", 1e-16}};
+  const SimulationResult tight = simulate(p.system, inputs, o);
+  REQUIRE(tight.ok);
+  CHECK(tight.warnings.empty());
+  MESSAGE("with the suggested state_atol: error of x " << error(tight) << " of F/k");
+  CHECK(error(tight) < 1e-4);
+
+  // check_tolerances = false: silent.
+  o.state_atol.clear();
+  o.check_tolerances = false;
+  CHECK(simulate(p.system, inputs, o).warnings.empty());
+}
+
+// A nonlinear model has no a-priori scale (no A): the check after the run finds the state that
+// stayed below its tolerance.
+TEST_CASE("Simulation: after the run, a state that stayed below its atol is warned of") {
+  const test::ParsedModel p = test::parse_and_derive(
+      stiff_spring("param k3 = 1 [N/m^3]\nC spring : e = k * q + k3 * q^3\n"));
+  REQUIRE(!p.system.is_linear());
+  const InputFunction inputs = signal_inputs(p.model, p.system);
+  SimulationOptions o = model_options(p.model);
+  CHECK(state_scales(p.system, inputs, o).empty());
+  const SimulationResult r = simulate(p.system, inputs, o);
+  REQUIRE(r.ok);
+  const std::vector<std::string> texts = warning_texts(r);
+  INFO(texts);
+  REQUIRE(r.warnings.size() >= 1);
+  bool spring = false;
+  for (const std::string& text : texts) {
+    if (text.find("state 'q_spring' stayed below its absolute tolerance 1e-09 for the whole run "
+                  "(largest |value| ") == 0) {
+      spring = true;
+      CHECK(text.find("so the solver's error test did not control it; give it an absolute "
+                      "tolerance of ") != std::string::npos);
+      CHECK(text.find("bgsim simulate --state-atol q_spring=1e-1") != std::string::npos);
+    }
+  }
+  CHECK(spring);
+}
+
+// No false alarms: every shipped model at its own settings (external inputs, which bgsim cannot
+// simulate, driven by 1 in SI units, a unit step).
+TEST_CASE("Simulation: the shipped models raise no tolerance warning") {
+  std::vector<std::filesystem::path> files = {std::filesystem::path(BONDGRAPH_SOURCE_DIR) /
+                                              "models/truck/paper.bg"};
+  for (const char* folder : {"models/examples", "models/tutorial"}) {
+    for (const auto& entry :
+         std::filesystem::directory_iterator(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / folder))
+      if (entry.path().extension() == ".bg") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  CHECK(files.size() >= 10);
+  for (const auto& file : files) {
+    CAPTURE(file.string());
+    SourceManager sources;
+    const Model m = load_model(file, sources);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+    InputFunction inputs;
+    try {
+      inputs = signal_inputs(m, s);
+    } catch (const ModelError&) {
+      inputs = [](double, std::span<double> u) { std::fill(u.begin(), u.end(), 1.0); };
+    }
+    SimulationOptions o = model_options(m);
+    o.x0 = initial_state(m, s);
+    const SimulationResult r = simulate(s, inputs, o);
+    CHECK(r.ok);
+    CHECK(warning_texts(r) == std::vector<std::string>{});
+    // How far the states are from a warning: the smallest scale / atol (warned below 100).
+    const std::vector<double> scales = state_scales(s, inputs, o);
+    double margin = INFINITY;
+    std::string closest;
+    for (std::size_t i = 0; i < scales.size(); ++i) {
+      if (scales[i] > 0.0 && scales[i] / o.atol < margin) {
+        margin = scales[i] / o.atol;
+        closest = s.states()[i].name;
+      }
+    }
+    MESSAGE(file.filename().string()
+            << ": smallest scale/atol " << margin << " (" << closest << ")");
   }
 }

@@ -77,6 +77,13 @@ std::string json(const bondgraph::SimulationResult& r, const std::vector<std::si
                      {"jacobian_evaluations", st.jacobian_evaluations},
                      {"error_test_failures", st.error_test_failures},
                      {"nonlinear_failures", st.nonlinear_failures}};
+  j["warnings"] = nlohmann::ordered_json::array();
+  for (const bondgraph::StateWarning& w : r.warnings) {
+    j["warnings"].push_back({{"state", d.system.states()[w.state].name},
+                             {"scale", w.scale},
+                             {"suggested_atol", w.suggested_atol},
+                             {"message", w.diagnostic.message}});
+  }
   j["parameters"] = nlohmann::ordered_json::object();
   for (const auto& p : d.system.parameters()) j["parameters"][p.name] = p.value;
   j["roads"] = nlohmann::ordered_json::array();
@@ -246,8 +253,32 @@ int simulate_command(const std::vector<std::string>& args) {
   }
   Progress progress(so.t_start, so.t_end);
   if (!a.flag("no-progress")) so.progress = [&progress](double t) { progress(t); };
-  const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
+  bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
   so.progress = nullptr;
+  // Tolerance warnings, located at the state's storage element like the model's own warnings;
+  // past a few, one line names the rest and the --atol that covers every one.
+  constexpr std::size_t kShown = 5;
+  double covering = so.atol;
+  std::string rest;
+  for (std::size_t k = 0; k < result.warnings.size(); ++k) {
+    bondgraph::StateWarning& w = result.warnings[k];
+    covering = std::min(covering, w.suggested_atol);
+    if (k >= kShown) {
+      rest += (rest.empty() ? "" : ", ") + system.states()[w.state].name;
+      continue;
+    }
+    const bondgraph::ElementId element = system.states()[w.state].element;
+    if (element < model.graph.num_elements())
+      w.diagnostic.location = model.graph.element(element).location;
+    std::cerr << derived->sources.render(w.diagnostic);
+  }
+  if (!rest.empty()) {
+    char atol[32];
+    std::snprintf(atol, sizeof atol, "%.3g", covering);
+    std::cerr << "bgsim: warning: " << result.warnings.size() - kShown
+              << " more states have an absolute tolerance above 1 % of their size: " << rest
+              << "; --atol " << atol << " covers all " << result.warnings.size() << "\n";
+  }
 
   // Columns: --output NAMES (outputs or states), else every output and state.
   std::vector<std::size_t> columns;

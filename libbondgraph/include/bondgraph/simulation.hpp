@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "bondgraph/diagnostic.hpp"
 #include "bondgraph/equations.hpp"
 
 namespace bondgraph {
@@ -59,6 +60,9 @@ struct SimulationOptions {
   /// Called after each output time with that time (a progress bar); empty: nothing. Must not
   /// throw.
   std::function<void(double t)> progress;
+  /// Warn (SimulationResult::warnings) of states whose absolute tolerance is far above their
+  /// scale: before the run from state_scales() (linear models), after it from the values reached.
+  bool check_tolerances = true;
 };
 
 /// How an implicit solver forms the matrix of its Newton iteration.
@@ -84,6 +88,17 @@ struct SolverStatistics {
   long algebraic_iterations = 0;
 };
 
+/// A warning about one state of a run.
+struct StateWarning {
+  std::size_t state = 0;        ///< index into EquationSystem::states()
+  double scale = 0.0;           ///< its size: state_scales(), or after the run its largest |value|
+  double suggested_atol = 0.0;  ///< rtol × scale, down to a power of ten
+  bool after_run = false;       ///< found from the values reached rather than state_scales()
+  /// Severity kWarning, one line. Its location is empty (simulate() does not see the source): a
+  /// caller that has the model sets it to the state's element (`bgsim simulate` does).
+  Diagnostic diagnostic;
+};
+
 /// Results at the output times: time, then one column per output, per state and per algebraic
 /// variable not already an output.
 struct SimulationResult {
@@ -94,6 +109,11 @@ struct SimulationResult {
   std::string message;     ///< on failure: "CVODE failed at t = 0.4999 s in CVode: ..."
   double t_reached = 0.0;  ///< [s] the last time the solution is known
   SolverStatistics statistics;
+  /// States whose absolute tolerance is far above their scale, so that the solver's error test
+  /// does not control them and their values may be anything below the tolerance (a stiff spring's
+  /// deflection of 1e-12 m under atol = 1e-9); each names the state, its scale and the tolerance
+  /// that would fix it (docs/simulation.md, "Tolerances and the states' scales").
+  std::vector<StateWarning> warnings;
 };
 
 /// The number of output rows of the options' grid, t_start + k·dt for k = 0 … ⌊(t_end −
@@ -107,6 +127,21 @@ struct SimulationResult {
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;
+
+/// The natural scale of each state of a linear model (dense A, up to kStateScaleLimit states):
+/// how large the state gets for inputs of the sizes they take over the run and for the initial
+/// state, estimated without integrating. For each state i,
+///   scale_i = max(|x0_i|, max over s of Σ_j |G_ij(s)| ū_j + Σ_k |s R_ik(s)| |x0_k|)
+/// with R(s) = (sI − A)⁻¹, G(s) = R(s) (B + sF), ū_j = max |u_j| over 1001 times of the run, and
+/// s = ω e^{jπ/4} for ω two per decade from 1/(t_end − t_start) to ‖A‖₁. |G(s) ū| is the response
+/// to steps of the inputs' sizes weighted by e^{−st} over a window 1/|s| (at small s the static
+/// response −A⁻¹B ū, at s = ω_n e^{jπ/4} a mode's transient: a spring's momentum √(mk) times its
+/// deflection), and s stays 45° off the imaginary axis, clear of the poles of a stable model.
+/// Empty for nonlinear models, DAEs and larger ones.
+[[nodiscard]] std::vector<double> state_scales(const EquationSystem& system,
+                                               const InputFunction& inputs,
+                                               const SimulationOptions& options);
+inline constexpr std::size_t kStateScaleLimit = 100;
 
 /// Simulates from t_start to t_end. A DAE (EquationSystem::is_dae()) runs under IDA, or under an
 /// ODE solver with KINSOL solving the algebraic equations at every right-hand-side evaluation
