@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
 
@@ -76,6 +77,13 @@ std::string json(const bondgraph::SimulationResult& r, const std::vector<std::si
                      {"jacobian_evaluations", st.jacobian_evaluations},
                      {"error_test_failures", st.error_test_failures},
                      {"nonlinear_failures", st.nonlinear_failures}};
+  j["warnings"] = nlohmann::ordered_json::array();
+  for (const bondgraph::StateWarning& w : r.warnings) {
+    j["warnings"].push_back({{"state", d.system.states()[w.state].name},
+                             {"scale", w.scale},
+                             {"suggested_atol", w.suggested_atol},
+                             {"message", w.diagnostic.message}});
+  }
   j["parameters"] = nlohmann::ordered_json::object();
   for (const auto& p : d.system.parameters()) j["parameters"][p.name] = p.value;
   j["roads"] = nlohmann::ordered_json::array();
@@ -160,10 +168,11 @@ class Progress {
 }  // namespace
 
 int simulate_command(const std::vector<std::string>& args) {
-  Arguments a = parse_arguments(args,
-                                {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step",
-                                 "initial-step", "init", "state-atol", "output", "plot", "settle"},
-                                {"stats", "summary", "overlay", "no-progress"});
+  Arguments a = parse_arguments(
+      args,
+      {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
+       "state-atol", "output", "plot", "settle", "max-rows"},
+      {"stats", "summary", "overlay", "no-progress"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
     if (key == "t-end" || key == "dt" || key == "solver" || key == "rtol" || key == "atol") {
@@ -196,6 +205,13 @@ int simulate_command(const std::vector<std::string>& args) {
   so.atol = model.simulation.atol;
   so.max_step = a.number("max-step").value_or(0.0);
   so.initial_step = a.number("initial-step").value_or(0.0);
+  if (const auto rows = a.value("max-rows")) {
+    // The cap on output rows (SimulationOptions::max_output_rows): a whole number, 1e9 allowed.
+    const double v = parse_quantity(*rows, "--max-rows");
+    if (!(v >= 1.0) || v != std::floor(v) || !(v <= 0x1p53))
+      throw UsageError{"--max-rows takes a whole number of rows, 1 or more, got '" + *rows + "'"};
+    so.max_output_rows = static_cast<std::uint64_t>(v);
+  }
   so.x0 = std::move(x0);
   // --init NAME=VALUE and --state-atol NAME=VALUE: a state by its name (p_mass, q_spring) or
   // its element's (mass, spring).
@@ -237,8 +253,32 @@ int simulate_command(const std::vector<std::string>& args) {
   }
   Progress progress(so.t_start, so.t_end);
   if (!a.flag("no-progress")) so.progress = [&progress](double t) { progress(t); };
-  const bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
+  bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
   so.progress = nullptr;
+  // Tolerance warnings, located at the state's storage element like the model's own warnings;
+  // past a few, one line names the rest and the --atol that covers every one.
+  constexpr std::size_t kShown = 5;
+  double covering = so.atol;
+  std::string rest;
+  for (std::size_t k = 0; k < result.warnings.size(); ++k) {
+    bondgraph::StateWarning& w = result.warnings[k];
+    covering = std::min(covering, w.suggested_atol);
+    if (k >= kShown) {
+      rest += (rest.empty() ? "" : ", ") + system.states()[w.state].name;
+      continue;
+    }
+    const bondgraph::ElementId element = system.states()[w.state].element;
+    if (element < model.graph.num_elements())
+      w.diagnostic.location = model.graph.element(element).location;
+    std::cerr << derived->sources.render(w.diagnostic);
+  }
+  if (!rest.empty()) {
+    char atol[32];
+    std::snprintf(atol, sizeof atol, "%.3g", covering);
+    std::cerr << "bgsim: warning: " << result.warnings.size() - kShown
+              << " more states have an absolute tolerance above 1 % of their size: " << rest
+              << "; --atol " << atol << " covers all " << result.warnings.size() << "\n";
+  }
 
   // Columns: --output NAMES (outputs or states), else every output and state.
   std::vector<std::size_t> columns;
