@@ -1125,7 +1125,9 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
       double peak = 0.0;
       for (const double v : r.columns[first + i]) peak = std::max(peak, std::abs(v));
       const double atol = state_tolerance(o, system.states()[i].name);
-      if (!(peak > 0.0) || !(peak < atol)) continue;
+      // Below a millionth of its tolerance a state is taken to rest at zero, its values the
+      // rounding of forces in balance (a body held at an equilibrium), not a motion lost.
+      if (!(peak > 1e-6 * atol) || !(peak < atol)) continue;
       warn(i, peak, true,
            "stayed below its absolute tolerance " + short_number(atol) +
                " for the whole run (largest |value| " + short_number(peak) +
