@@ -2316,14 +2316,27 @@ double Parser::parameter_value(ParamDecl& root) {
   return *root.value;
 }
 
+namespace {
+
+// The accessor a placeholder symbol '@FN:TARGET:LINE:COL' stands for: {FN, TARGET}.
+struct Accessor {
+  std::string fn, target;
+};
+std::optional<Accessor> accessor_of(const std::string& name) {
+  if (name.empty() || name[0] != '@') return std::nullopt;
+  const auto c1 = name.find(':');
+  const auto c2 = name.find(':', c1 + 1);
+  return Accessor{name.substr(1, c1 - 1), name.substr(c1 + 1, c2 - c1 - 1)};
+}
+
+}  // namespace
+
 Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph,
                                   const SourceLocation& where) {
   return e.substitute([&](const std::string& name) -> std::optional<Expr> {
-    if (name.empty() || name[0] != '@') return std::nullopt;
-    const auto c1 = name.find(':');
-    const auto c2 = name.find(':', c1 + 1);
-    const std::string fn = name.substr(1, c1 - 1);
-    const std::string target = name.substr(c1 + 1, c2 - c1 - 1);
+    const auto accessor = accessor_of(name);
+    if (!accessor) return std::nullopt;
+    const auto& [fn, target] = *accessor;
     if (fn == "effort" || fn == "flow") {
       std::optional<BondId> b = graph.find_bond(target);
       if (!b) {
@@ -2349,11 +2362,9 @@ Expr Parser::resolve_placeholders(const Expr& e, const BondGraph& graph,
 
 Expr Parser::element_accessors(const Expr& e, const std::string& who, const SourceLocation& where) {
   return e.substitute([&](const std::string& name) -> std::optional<Expr> {
-    if (name.empty() || name[0] != '@') return std::nullopt;
-    const auto c1 = name.find(':');
-    const auto c2 = name.find(':', c1 + 1);
-    const std::string fn = name.substr(1, c1 - 1);
-    const std::string target = name.substr(c1 + 1, c2 - c1 - 1);
+    const auto accessor = accessor_of(name);
+    if (!accessor) return std::nullopt;
+    const auto& [fn, target] = *accessor;
     if (fn == "state") return state_of(target);
     if (fn == "effort") return effort_of(target);
     if (fn == "flow") return flow_of(target);

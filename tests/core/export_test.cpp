@@ -976,7 +976,8 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
     ++reaching;
     // The Octave file reads every parameter that matters where the program runs, not only
     // where the defaults are filled in.
-    for (const auto& [j, v] : c.changed) {
+    for (const auto& change : c.changed) {
+      const std::size_t j = change.first;  // not a structured binding: INFO captures it
       if (read_by_equations.count(params[j].name) == 0) continue;
       const std::string field = "p." + c_identifier(params[j].name);
       bool read = false;
