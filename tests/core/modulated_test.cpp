@@ -345,14 +345,15 @@ TEST_CASE("Modulated: linearize() gives a linear model's own matrices and refuse
   point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(lin.system.inputs().size()));
   CHECK(linearize(lin.system, point).A.isApprox(lin.system.linear().A, 0.0));
   point.u.resize(0);
-  CHECK_THROWS_WITH_AS(linearize(lin.system, point), doctest::Contains("expected 4 states and 1"),
-                       Error);
+  CHECK_THROWS_WITH_AS((void)linearize(lin.system, point),
+                       doctest::Contains("expected 4 states and 1"), Error);
   const Loaded dae = load_example("nonlinear_loop.bg");
   REQUIRE(dae.system.is_dae());
   OperatingPoint p2;
   p2.x = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dae.system.states().size()));
   p2.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(dae.system.inputs().size()));
-  CHECK_THROWS_WITH_AS(linearize(dae.system, p2), doctest::Contains("DAE is not supported"), Error);
+  CHECK_THROWS_WITH_AS((void)linearize(dae.system, p2), doctest::Contains("DAE is not supported"),
+                       Error);
 }
 
 namespace {
@@ -422,6 +423,6 @@ TEST_CASE("Modulated: equations that read t are not linearised at one instant") 
   OperatingPoint point;
   point.x = Eigen::VectorXd::Zero(2);
   point.u = Eigen::VectorXd::Zero(0);
-  CHECK_THROWS_WITH_AS(linearize(p.system, point), doctest::Contains("reads t: the equations vary"),
-                       Error);
+  CHECK_THROWS_WITH_AS((void)linearize(p.system, point),
+                       doctest::Contains("reads t: the equations vary"), Error);
 }
