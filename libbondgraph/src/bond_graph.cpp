@@ -499,8 +499,11 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
           p.location,
           {Reporter::note(g.describe_element(*e) + " is defined here", g.elements_[*e].location)});
     } else if (const auto b = variable_bond(p.name)) {
+      // A bond whose ends did not resolve is named alone (its ends are not elements).
+      const std::string bond = attached[*b] ? g.describe_bond(*b)
+                                            : "bond '" + g.bonds_[*b].name + "'";
       report.error("parameter '" + p.name + "' has the name of the " +
-                       (p.name[0] == 'e' ? "effort" : "flow") + " of " + g.describe_bond(*b) +
+                       (p.name[0] == 'e' ? "effort" : "flow") + " of " + bond +
                        "; expressions would read the parameter, so give it another name",
                    p.location, {Reporter::note("the bond is defined here", g.bonds_[*b].location)});
     }
