@@ -45,26 +45,6 @@ constexpr std::array<double, 10> kGaussWeights = {
 
 constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 
-// The first step() or sign() in `e` whose argument moves (reads anything but `fixed` names and
-// numbers), as text; empty when there is none. Its time derivative would be an impulse, which
-// a symbolic derivative drops (d step/dx is taken as 0).
-template <class IsFixed>
-std::string jump_in(const Expr& e, const IsFixed& fixed) {
-  std::vector<const Expr*> todo{&e};
-  while (!todo.empty()) {
-    const Expr* x = todo.back();
-    todo.pop_back();
-    if (x->kind() == Expr::Kind::kCall &&
-        (x->function() == Function::kStep || x->function() == Function::kSign)) {
-      const std::set<std::string> names = x->operands()[0].symbols();
-      if (std::any_of(names.begin(), names.end(), [&](const std::string& n) { return !fixed(n); }))
-        return x->to_string();
-    }
-    for (const Expr& op : x->operands()) todo.push_back(&op);
-  }
-  return {};
-}
-
 // Frees the memory of `v`; `v = {}` would pick the initializer_list assignment, which only clears.
 template <class T>
 void release(std::vector<T>& v) {
@@ -1335,8 +1315,8 @@ void Deriver::order_and_solve() {
                         d.by);
           }
           if (const std::string jump =
-                  jump_in(source->second,
-                          [&](const std::string& n) { return param_values_.count(n) != 0; });
+                  first_jump(source->second,
+                             [&](const std::string& n) { return param_values_.count(n) == 0; });
               !jump.empty()) {
             unsupported("derivative causality ties it through '" + jump +
                             "', which jumps: its rate there is an impulse that the state "

@@ -955,4 +955,19 @@ std::string Expr::to_string() const {
   return out;
 }
 
+std::string first_jump(const Expr& e, const std::function<bool(const std::string&)>& moves) {
+  std::vector<const Expr*> todo{&e};
+  while (!todo.empty()) {
+    const Expr* x = todo.back();
+    todo.pop_back();
+    if (x->kind() == Expr::Kind::kCall &&
+        (x->function() == Function::kStep || x->function() == Function::kSign)) {
+      const std::set<std::string> names = x->operands()[0].symbols();
+      if (std::any_of(names.begin(), names.end(), moves)) return x->to_string();
+    }
+    for (const Expr& op : x->operands()) todo.push_back(&op);
+  }
+  return {};
+}
+
 }  // namespace bondgraph

@@ -2806,21 +2806,9 @@ Model Parser::finish() {
         if (s.kind == Signal::Kind::kExpression) {
           // step() and sign() jump where their argument crosses zero: a rate through them would
           // lose the impulse (their derivative is taken as 0), so it is refused.
-          std::string jump;
-          std::vector<const Expr*> nodes{&s.expression};
-          while (!nodes.empty() && jump.empty()) {
-            const Expr* x = nodes.back();
-            nodes.pop_back();
-            if (x->kind() == Expr::Kind::kCall &&
-                (x->function() == Function::kStep || x->function() == Function::kSign)) {
-              const Expr& arg = x->operands()[0];
-              bool moves = false;
-              for (const std::string& n : arg.symbols())
-                moves = moves || n == "t" || by_signal.count(n) != 0;
-              if (moves) jump = x->to_string();
-            }
-            for (const Expr& op : x->operands()) nodes.push_back(&op);
-          }
+          const std::string jump = first_jump(s.expression, [&](const std::string& n) {
+            return n == "t" || by_signal.count(n) != 0;
+          });
           if (!jump.empty()) {
             error("input '" + sig.name + "': " +
                       (s.name == sig.source ? "the rate of '" + s.name + "'"

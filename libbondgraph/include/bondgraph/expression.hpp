@@ -141,6 +141,12 @@ class Expr {
 [[nodiscard]] Expr sign(const Expr& x);
 [[nodiscard]] Expr tanh(const Expr& x);
 
+/// The first step() or sign() call in `e` whose argument reads a name for which `moves` holds,
+/// as text ("step(t - 1)"); empty when there is none. Its time derivative would be an impulse,
+/// which derivative() drops (d step/dx is taken as 0), so callers refuse to differentiate it.
+[[nodiscard]] std::string first_jump(const Expr& e,
+                                     const std::function<bool(const std::string&)>& moves);
+
 /// Shortest text that reads back as exactly `value` ("0.1", "4350", "1.05e+08").
 [[nodiscard]] std::string format_number(double value);
 
