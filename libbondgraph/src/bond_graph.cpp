@@ -5,6 +5,8 @@
 #include <set>
 #include <unordered_set>
 
+#include <Eigen/Eigenvalues>
+
 #include "bondgraph/suggest.hpp"
 #include "topology.hpp"
 
@@ -28,6 +30,27 @@ BondId BondGraph::bond_at(ElementId element, Port port) const {
     }
   }
   return kInvalidId;
+}
+
+Port BondGraph::port_of(BondId bond, ElementId element) const {
+  const Bond& b = bonds_.at(bond);
+  return b.tail == element ? b.tail_port : b.head_port;
+}
+
+std::string BondGraph::port_label(ElementId element, Port port) const {
+  const Element& el = elements_.at(element);
+  if (is_field(el.kind) && port != Port::kNoPort) return el.field.port_name(field_port_index(port));
+  return std::string(port_name(port));
+}
+
+std::vector<BondId> BondGraph::field_bonds(ElementId element) const {
+  const Element& el = elements_.at(element);
+  std::vector<BondId> out(el.field.size(), kInvalidId);
+  for (BondId b : bonds_of(element)) {
+    const std::size_t i = field_port_index(port_of(b, element));
+    if (i < out.size()) out[i] = b;
+  }
+  return out;
 }
 
 namespace {
@@ -102,7 +125,7 @@ std::string BondGraph::describe_bond(BondId id) const {
     std::string s = elements_[e].name;
     if (p != Port::kNoPort) {
       s += '.';
-      s += port_name(p);
+      s += port_label(e, p);
     }
     return s;
   };
@@ -148,6 +171,16 @@ BondGraphBuilder& BondGraphBuilder::add_storage_or_r(std::string name, ElementKi
   e.name = std::move(name);
   e.kind = kind;
   e.law = std::move(law);
+  e.location = std::move(location);
+  return add_element(std::move(e));
+}
+
+BondGraphBuilder& BondGraphBuilder::add_field(std::string name, ElementKind kind, FieldLaw law,
+                                              SourceLocation location) {
+  Element e;
+  e.name = std::move(name);
+  e.kind = kind;
+  e.field = std::move(law);
   e.location = std::move(location);
   return add_element(std::move(e));
 }
@@ -256,6 +289,178 @@ bool has_accessor(const Expr& e) {
   return false;
 }
 
+// The checks of a field's law at the parameters' values (see FieldLaw): form against kind, a
+// square matrix over parameters, reciprocity (symmetry), and definiteness. A matrix symmetric in
+// value but written differently above and below the diagonal is made symmetric from the upper
+// triangle, with a warning, so that the derived equations are symmetric by construction.
+template <class IsVariable>
+void check_field(Element& el, const std::unordered_map<std::string, double>& values,
+                 std::span<const std::string> parameter_names, Reporter& report,
+                 const IsVariable& variable) {
+  FieldLaw& law = el.field;
+  const std::string kind(kind_name(el.kind));
+  const std::string who = "element '" + el.name + "' (" + kind + ")";
+  using Form = FieldLaw::Form;
+  const bool energy = law.form == Form::kEnergy;
+  if (energy ? el.kind == ElementKind::kRField : field_kind_of(law.form) != el.kind) {
+    const char* takes = el.kind == ElementKind::kCField   ? "a stiffness, a compliance or an energy"
+                        : el.kind == ElementKind::kIField ? "an inverse mass, a mass or an energy"
+                                                          : "a resistance or a conductance matrix";
+    report.error(who + ": " + (energy ? std::string("an energy") :
+                                        "a " + std::string(field_form_name(law.form)) + " matrix") +
+                     " is not the law of " + article(kind) + "; " + article(kind) + " takes " +
+                     takes,
+                 el.location);
+    return;
+  }
+  const std::size_t n = law.size();
+  if (n == 0) {
+    report.error(who + ": a field needs at least one port", el.location);
+    return;
+  }
+  if (n > kMaxFieldPorts) {
+    report.error(who + ": " + std::to_string(n) + " ports; a field takes at most " +
+                     std::to_string(kMaxFieldPorts),
+                 el.location);
+    return;
+  }
+  if (!law.ports.empty()) {
+    if (law.ports.size() != n) {
+      report.error(who + ": " + std::to_string(law.ports.size()) + " port names for " +
+                       std::to_string(n) + " ports",
+                   el.location);
+      return;
+    }
+    std::set<std::string> seen;
+    for (const std::string& p : law.ports) {
+      if (p.empty() || !seen.insert(p).second) {
+        report.error(who + ": " + (p.empty() ? "a port name is empty" : "port '" + p + "' is named twice"),
+                     el.location);
+        return;
+      }
+    }
+  }
+  if (energy) {
+    std::set<std::string> own;
+    for (std::size_t i = 0; i < n; ++i) own.insert(field_port_variable(el.kind, i));
+    for (const std::string& s : law.energy.symbols()) {
+      if (own.count(s) != 0) {
+        if (values.count(s) != 0) {
+          report.error(who + ": parameter '" + s + "' has the name of a port variable of its energy; "
+                           "give the parameter another name",
+                       el.location);
+        }
+        continue;
+      }
+      if (values.count(s) != 0) continue;
+      std::string vars;
+      for (std::size_t i = 0; i < n && i < 8; ++i)
+        vars += (i == 0 ? "" : ", ") + field_port_variable(el.kind, i);
+      if (n > 8) vars += ", ...";
+      report.error(who + ": its energy reads '" + s + "', which is " +
+                       (variable(s) ? "a variable of the system" : "unknown") +
+                       "; an energy may read its port variables (" + vars +
+                       ") and parameters only",
+                   el.location);
+    }
+    return;
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (law.matrix[i].size() != n) {
+      report.error(who + ": its " + std::string(field_form_name(law.form)) + " matrix has " +
+                       std::to_string(n) + " rows but row " + std::to_string(i + 1) + " has " +
+                       std::to_string(law.matrix[i].size()) + " entries; it must be square",
+                   el.location);
+      return;
+    }
+  }
+  const std::string what = std::string(field_form_name(law.form)) + " matrix";
+  Eigen::MatrixXd a(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+  bool ok = true;
+  for (std::size_t i = 0; i < n && ok; ++i) {
+    for (std::size_t j = 0; j < n && ok; ++j) {
+      const Expr& x = law.matrix[i][j];
+      for (const std::string& s : x.symbols()) {
+        if (values.count(s) != 0) continue;
+        report.error(with_suggestion(who + ": entry (" + std::to_string(i + 1) + ", " +
+                                         std::to_string(j + 1) + ") of its " + what + " reads '" +
+                                         s + "', which is " +
+                                         (variable(s) ? "a variable of the system" : "unknown") +
+                                         "; field entries may read parameters only",
+                                     s, parameter_names),
+                     el.location);
+        ok = false;
+        break;
+      }
+      if (!ok) break;
+      const double v = x.evaluate(values);
+      if (!std::isfinite(v)) {
+        report.error(who + ": entry (" + std::to_string(i + 1) + ", " + std::to_string(j + 1) +
+                         ") of its " + what + " is not finite (" + format_number(v) + ")",
+                     el.location);
+        ok = false;
+      }
+      a(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = v;
+    }
+  }
+  if (!ok) return;
+  const double scale = a.cwiseAbs().maxCoeff();
+  bool rewritten = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const auto ii = static_cast<Eigen::Index>(i), jj = static_cast<Eigen::Index>(j);
+      if (std::abs(a(ii, jj) - a(jj, ii)) > 1e-12 * scale) {
+        report.error(who + ": its " + what + " is not symmetric: entry (" + std::to_string(i + 1) +
+                         ", " + std::to_string(j + 1) + ") is " + format_number(a(ii, jj)) +
+                         " but (" + std::to_string(j + 1) + ", " + std::to_string(i + 1) + ") is " +
+                         format_number(a(jj, ii)) + " (ports " + law.port_name(i) + ", " +
+                         law.port_name(j) + "); " +
+                         (el.kind == ElementKind::kRField
+                              ? "a resistive field must be reciprocal (Onsager): put the "
+                                "skew-symmetric part into a GY"
+                              : "a storage field must be reciprocal (Maxwell), or it has no "
+                                "energy"),
+                     el.location);
+        return;
+      }
+      if (!law.matrix[i][j].identical(law.matrix[j][i])) {
+        law.matrix[j][i] = law.matrix[i][j];
+        rewritten = true;
+      }
+    }
+  }
+  if (rewritten) {
+    report.warning(who + ": its " + what + " is symmetric at the parameters' values but written "
+                       "differently above and below the diagonal; the entries above it are used "
+                       "for both",
+                   el.location);
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(a, Eigen::EigenvaluesOnly);
+  const double lo = n == 0 ? 0.0 : eig.eigenvalues()(0);
+  const double hi = eig.eigenvalues().cwiseAbs().maxCoeff();
+  const double tol = 1e-12 * hi;
+  const bool definite = law.form == Form::kCompliance || law.form == Form::kMass;
+  if (el.kind == ElementKind::kRField) {
+    if (lo < -tol) {
+      report.warning(who + ": its " + what + " has the negative eigenvalue " + format_number(lo) +
+                         ": the field generates power instead of dissipating it",
+                     el.location);
+    }
+  } else if (definite && !(lo > tol)) {
+    report.error(who + ": its " + what + " is not positive definite: its smallest eigenvalue is " +
+                     format_number(lo) + " (largest " + format_number(hi) + "); " +
+                     (law.form == Form::kMass
+                          ? "a mass matrix must be, or some motion has no inertia"
+                          : "a compliance matrix must be, or some port is rigid"),
+                 el.location);
+  } else if (!definite && lo < -tol) {
+    report.error(who + ": its " + what + " is not positive semidefinite: it has the eigenvalue " +
+                     format_number(lo) + " (largest " + format_number(hi) +
+                     "), so some state would store negative energy",
+                 el.location);
+  }
+}
+
 // {"state", "X"} for the symbol "state(X)", likewise effort and flow; nothing for other names.
 std::optional<std::pair<std::string, std::string>> split_accessor(const std::string& name) {
   if (name.empty() || name.back() != ')') return std::nullopt;
@@ -357,6 +562,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     bool is_head;
   };
   std::vector<Unported> unported;
+  // Per field: bonds on each port (fields have more ports than port_use has room for).
+  std::unordered_map<ElementId, std::vector<std::uint32_t>> field_use;
   std::vector<bool> attached(bonds.size(), false);  // both ends resolved and ports valid
   g.bonds_.reserve(bonds.size());                   // no reallocation below: `b` stays valid
   g.bond_slots_.assign(slot_count(bonds.size()), kInvalidId);
@@ -398,7 +605,26 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     auto resolve_port = [&](ElementId e, const std::string& port, bool is_head) -> Port {
       const Element& el = g.elements_[e];
       if (port.empty()) {
-        if (is_two_port(el.kind)) unported.push_back({e, id, is_head});
+        if (is_two_port(el.kind) || is_field(el.kind)) unported.push_back({e, id, is_head});
+        return Port::kNoPort;
+      }
+      if (is_field(el.kind)) {
+        const std::size_t n = std::min(el.field.size(), kMaxFieldPorts);
+        for (std::size_t i = 0; i < n; ++i) {
+          if (el.field.port_name(i) == port) return field_port(i);
+        }
+        std::string names;
+        for (std::size_t i = 0; i < n && i < 12; ++i)
+          names += (i == 0 ? "" : ", ") + el.field.port_name(i);
+        if (n > 12) names += ", ...";
+        std::vector<std::string> all;
+        for (std::size_t i = 0; i < n; ++i) all.push_back(el.field.port_name(i));
+        report.error(with_suggestion(context() + "element '" + el.name + "' (" +
+                                         std::string(kind_name(el.kind)) + ") has no port '" +
+                                         port + "'; ports are: " + names,
+                                     port, all),
+                     b.location);
+        ports_ok = false;
         return Port::kNoPort;
       }
       if (!is_two_port(el.kind)) {
@@ -424,8 +650,16 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       continue;
     }
     attached[id] = true;
-    ++port_use[b.tail][static_cast<std::size_t>(b.tail_port)];
-    ++port_use[b.head][static_cast<std::size_t>(b.head_port)];
+    for (const auto& [end, port] : {std::pair{b.tail, b.tail_port}, std::pair{b.head, b.head_port}}) {
+      if (is_field(g.elements_[end].kind)) {
+        if (port == Port::kNoPort) continue;  // counted when the free port is chosen below
+        auto& use = field_use[end];
+        use.resize(std::max(use.size(), g.elements_[end].field.size()), 0);
+        ++use[field_port_index(port)];
+      } else {
+        ++port_use[end][static_cast<std::size_t>(port)];
+      }
+    }
   }
 
   // All converted: a large graph's pending bonds are freed before its topology is built. (Not
@@ -433,7 +667,25 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   std::vector<PendingBond>().swap(bonds);
 
   // Unnamed ports of two-ports: power in goes to p1, power out to p2, else the free one.
+  // Unnamed ports of fields: the first free port, in port order.
   for (const Unported& u : unported) {
+    const Element& el = g.elements_[u.element];
+    if (!is_field(el.kind)) continue;
+    auto& use = field_use[u.element];
+    use.resize(std::max(use.size(), el.field.size()), 0);
+    std::size_t free = 0;
+    while (free < use.size() && use[free] != 0) ++free;
+    Bond& b = g.bonds_[u.bond];
+    if (free == use.size()) {
+      // More bonds than ports: reported with the bond count below; not attached to a port.
+      (u.is_head ? b.head_port : b.tail_port) = field_port(el.field.size());
+      continue;
+    }
+    ++use[free];
+    (u.is_head ? b.head_port : b.tail_port) = field_port(free);
+  }
+  for (const Unported& u : unported) {
+    if (is_field(g.elements_[u.element].kind)) continue;
     auto& use = port_use[u.element];
     Port chosen = u.is_head ? Port::kP1 : Port::kP2;
     const Port alternative = chosen == Port::kP1 ? Port::kP2 : Port::kP1;
@@ -475,11 +727,31 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // The system's own variables. A name p_X / q_X is the state of storage element X, e_B / f_B
   // the effort / flow of bond B; a parameter may not take one (expressions would read it).
+  // "K.p1": field K's port p1 (the last '.' separates them: submodel elements have dotted names).
+  auto field_port_named = [&](std::string_view target) -> std::optional<std::pair<ElementId, Port>> {
+    const auto dot = target.rfind('.');
+    if (dot == std::string_view::npos) return std::nullopt;
+    const ElementId id = find_name(g.element_slots_, target.substr(0, dot), element_name);
+    if (id == kInvalidId || !is_field(g.elements_[id].kind)) return std::nullopt;
+    const FieldLaw& law = g.elements_[id].field;
+    const std::string_view port = target.substr(dot + 1);
+    for (std::size_t i = 0; i < law.size() && i < kMaxFieldPorts; ++i) {
+      if (law.port_name(i) == port) return std::make_pair(id, field_port(i));
+    }
+    return std::nullopt;
+  };
   auto state_element = [&](std::string_view name) -> std::optional<ElementId> {
     if (name.size() < 3 || name[1] != '_' || (name[0] != 'p' && name[0] != 'q'))
       return std::nullopt;
     const ElementId id = find_name(g.element_slots_, name.substr(2), element_name);
-    if (id == kInvalidId) return std::nullopt;
+    if (id == kInvalidId) {
+      // p_K.port / q_K.port: the state of a storage field's port.
+      const auto fp = field_port_named(name.substr(2));
+      if (!fp) return std::nullopt;
+      const ElementKind want = name[0] == 'p' ? ElementKind::kIField : ElementKind::kCField;
+      if (g.elements_[fp->first].kind != want) return std::nullopt;
+      return fp->first;
+    }
     const ElementKind want = name[0] == 'p' ? ElementKind::kI : ElementKind::kC;
     if (g.elements_[id].kind != want) return std::nullopt;
     return id;
@@ -520,7 +792,13 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     if (!named[id]) continue;
     Element& el = g.elements_[id];
     bool own_state = false;  // a storage law that reads its own state: it is nonlinear in it
-    for (Expr* expr : {&el.parameter, &el.law.expression}) {
+    std::vector<Expr*> readers{&el.parameter, &el.law.expression};
+    if (is_field(el.kind)) {  // read only to be refused by check_field, by their names
+      readers.push_back(&el.field.energy);
+      for (auto& row : el.field.matrix)
+        for (Expr& x : row) readers.push_back(&x);
+    }
+    for (Expr* expr : readers) {
       if (!has_accessor(*expr)) continue;
       *expr = expr->substitute([&](const std::string& name) -> std::optional<Expr> {
         const auto accessor = split_accessor(name);
@@ -541,6 +819,12 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
           if (x != kInvalidId && is_storage(g.elements_[x].kind)) {
             signal_links.emplace_back(x, id);
             return Expr::symbol((g.elements_[x].kind == ElementKind::kI ? "p_" : "q_") + target);
+          }
+          if (const auto fp = field_port_named(target);
+              fp && is_storage_field(g.elements_[fp->first].kind)) {
+            signal_links.emplace_back(fp->first, id);
+            return Expr::symbol(
+                (g.elements_[fp->first].kind == ElementKind::kIField ? "p_" : "q_") + target);
           }
           std::vector<std::string> storage;
           for (const Element& other : g.elements_) {
@@ -578,6 +862,12 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
         if (x != kInvalidId && g.bonds_of(x).size() == 1) {
           signal_links.emplace_back(x, id);
           return Expr::symbol(prefix + g.bonds_[g.bonds_of(x)[0]].name);
+        }
+        if (const auto fp = field_port_named(target)) {  // K.p1: the bond on a field's port
+          if (const BondId b = g.bond_at(fp->first, fp->second); b != kInvalidId) {
+            signal_links.emplace_back(fp->first, id);
+            return Expr::symbol(prefix + g.bonds_[b].name);
+          }
         }
         if (x != kInvalidId) {
           report.error(who + g.describe_element(x) + " has " +
@@ -637,6 +927,40 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
           }
         }
       }
+    } else if (is_field(e.kind)) {
+      const std::size_t ports = e.field.size();
+      if (n != ports) {
+        report.error(who + " has " +
+                         (n == 0 ? std::string("no bond")
+                                 : std::to_string(n) + (n == 1 ? " bond (" : " bonds (") +
+                                       list_bonds(mine(), g.bonds_) + ")") +
+                         "; it has " + std::to_string(ports) + (ports == 1 ? " port" : " ports") +
+                         " and takes one bond on each",
+                     e.location);
+      } else if (const auto it = field_use.find(id); it != field_use.end()) {
+        for (std::size_t i = 0; i < it->second.size(); ++i) {
+          if (it->second[i] <= 1) continue;
+          const auto on = bonds_on(id, field_port(i));
+          report.error(who + ": port " + e.field.port_name(i) + " has " +
+                           std::to_string(on.size()) + " bonds (" + list_bonds(on, g.bonds_) +
+                           "); each port takes exactly one",
+                       e.location);
+        }
+      }
+      check_field(g.elements_[id], values, parameter_names, report, is_variable);
+      // The state of port P is p_K.P / q_K.P: no element may be called K.P as well.
+      for (std::size_t i = 0; is_storage_field(e.kind) && i < ports && i < kMaxFieldPorts; ++i) {
+        const std::string dotted = e.name + "." + e.field.port_name(i);
+        if (const ElementId other = find_name(g.element_slots_, dotted, element_name);
+            other != kInvalidId) {
+          report.error(who + ": the state of its port " + e.field.port_name(i) + " would have "
+                           "the name of the state of element '" + dotted + "'; rename one",
+                       e.location,
+                       {Reporter::note("'" + dotted + "' is defined here",
+                                       g.elements_[other].location)});
+        }
+      }
+      continue;
     } else if (is_junction(e.kind)) {
       if (n == 0) {
         report.error("junction '" + e.name + "' (" + kind + ") has no bond", e.location);

@@ -6,7 +6,7 @@
 namespace bondgraph {
 
 namespace {
-constexpr std::array<std::pair<ElementKind, std::string_view>, 13> kKindNames = {{
+constexpr std::array<std::pair<ElementKind, std::string_view>, 16> kKindNames = {{
     {ElementKind::kSe, "Se"},
     {ElementKind::kSf, "Sf"},
     {ElementKind::kMSe, "MSe"},
@@ -20,6 +20,9 @@ constexpr std::array<std::pair<ElementKind, std::string_view>, 13> kKindNames = 
     {ElementKind::kMGY, "MGY"},
     {ElementKind::kZero, "0"},
     {ElementKind::kOne, "1"},
+    {ElementKind::kCField, "C-field"},
+    {ElementKind::kIField, "I-field"},
+    {ElementKind::kRField, "R-field"},
 }};
 }  // namespace
 
@@ -42,6 +45,60 @@ std::string_view port_variable(ElementKind kind, ConstitutiveLaw::Form form) {
     case ElementKind::kR: return form == ConstitutiveLaw::Form::kEffortOf ? "f" : "e";
     default: return {};
   }
+}
+
+std::string FieldLaw::port_name(std::size_t i) const {
+  if (i < ports.size()) return ports[i];
+  std::string name(1, 'p');  // not "p" + ...: g++ 12 warns falsely (-Wrestrict) on that
+  name += std::to_string(i + 1);
+  return name;
+}
+
+FieldLaw FieldLaw::linear(Form form, std::vector<std::vector<Expr>> matrix,
+                          std::vector<std::string> ports) {
+  FieldLaw law;
+  law.form = form;
+  law.matrix = std::move(matrix);
+  law.ports = std::move(ports);
+  return law;
+}
+
+FieldLaw FieldLaw::from_energy(Expr energy, std::size_t ports, std::vector<std::string> port_names) {
+  FieldLaw law;
+  law.form = Form::kEnergy;
+  law.energy = std::move(energy);
+  law.energy_ports = ports;
+  law.ports = std::move(port_names);
+  return law;
+}
+
+std::string_view field_form_name(FieldLaw::Form form) {
+  switch (form) {
+    case FieldLaw::Form::kStiffness: return "stiffness";
+    case FieldLaw::Form::kCompliance: return "compliance";
+    case FieldLaw::Form::kInverseMass: return "inverse mass";
+    case FieldLaw::Form::kMass: return "mass";
+    case FieldLaw::Form::kResistance: return "resistance";
+    case FieldLaw::Form::kConductance: return "conductance";
+    case FieldLaw::Form::kEnergy: return "energy";
+  }
+  return "energy";
+}
+
+ElementKind field_kind_of(FieldLaw::Form form) {
+  switch (form) {
+    case FieldLaw::Form::kInverseMass:
+    case FieldLaw::Form::kMass: return ElementKind::kIField;
+    case FieldLaw::Form::kResistance:
+    case FieldLaw::Form::kConductance: return ElementKind::kRField;
+    default: return ElementKind::kCField;
+  }
+}
+
+std::string field_port_variable(ElementKind kind, std::size_t i) {
+  std::string name(1, kind == ElementKind::kIField ? 'p' : 'q');
+  name += std::to_string(i + 1);
+  return name;
 }
 
 Expr state_of(std::string_view element) {

@@ -22,11 +22,22 @@ using ElementId = std::uint32_t;
 using BondId = std::uint32_t;
 inline constexpr std::uint32_t kInvalidId = std::numeric_limits<std::uint32_t>::max();
 
-/// Port numbers of two-port elements. One-port elements and junctions have kNoPort.
-enum class Port : std::uint8_t { kNoPort = 0, kP1 = 1, kP2 = 2 };
+/// Port numbers of two-ports (p1, p2) and fields (port i, 0-based, is Port(i + 1): field_port()).
+/// One-port elements and junctions have kNoPort.
+enum class Port : std::uint16_t { kNoPort = 0, kP1 = 1, kP2 = 2 };
 
-/// "p1", "p2", or "" for kNoPort.
+/// The most ports a field may have.
+inline constexpr std::size_t kMaxFieldPorts = 65535;
+
+/// "p1", "p2", or "" for kNoPort and ports above p2 (a field's ports have names of their own:
+/// BondGraph::port_label() gives them).
 [[nodiscard]] std::string_view port_name(Port port);
+/// Port i (0-based) of a field.
+[[nodiscard]] constexpr Port field_port(std::size_t i) { return static_cast<Port>(i + 1); }
+/// The 0-based index of a field's port.
+[[nodiscard]] constexpr std::size_t field_port_index(Port port) {
+  return static_cast<std::size_t>(port) - 1;
+}
 
 /// A power bond. Power is positive from `tail` to `head` (the half-arrow is at the head).
 struct Bond {
@@ -68,8 +79,14 @@ class BondGraph {
   [[nodiscard]] std::span<const BondId> bonds_of(ElementId element) const {
     return {incidence_.data() + offsets_.at(element), incidence_.data() + offsets_.at(element + 1)};
   }
-  /// The bond on `port` of a two-port element (p1 or p2).
+  /// The bond on `port` of a two-port element (p1 or p2) or a field; kInvalidId if none.
   [[nodiscard]] BondId bond_at(ElementId element, Port port) const;
+  /// The port of `element` that `bond` is attached to (kNoPort for one-ports and junctions).
+  [[nodiscard]] Port port_of(BondId bond, ElementId element) const;
+  /// The name of `port` of `element`: a field's own port name, "p1"/"p2" for a two-port.
+  [[nodiscard]] std::string port_label(ElementId element, Port port) const;
+  /// The bonds of a field in port order (port i's bond at index i).
+  [[nodiscard]] std::vector<BondId> field_bonds(ElementId element) const;
 
   [[nodiscard]] std::optional<ElementId> find_element(std::string_view name) const;
   [[nodiscard]] std::optional<BondId> find_bond(std::string_view name) const;
@@ -105,10 +122,11 @@ class BondGraph {
   std::shared_ptr<const detail::Topology> topology_;
 };
 
-/// One end of a bond as the user names it: an element and, for TF/GY, its port ("p1"/"p2").
+/// One end of a bond as the user names it: an element and, for TF/GY, its port ("p1"/"p2"), for
+/// a field one of its ports' names.
 struct Endpoint {
   std::string element;
-  std::string port;  ///< empty: the only port, or for a two-port the next free one
+  std::string port;  ///< empty: the only port, or for a two-port or a field the next free one
   Endpoint(const char* name) : element(name) {}             // NOLINT(google-explicit-constructor)
   Endpoint(std::string name) : element(std::move(name)) {}  // NOLINT(google-explicit-constructor)
   Endpoint(std::string name, std::string port_name)
@@ -140,6 +158,12 @@ class BondGraphBuilder {
   /// Adds an I, C or R with a constitutive law.
   BondGraphBuilder& add_storage_or_r(std::string name, ElementKind kind, ConstitutiveLaw law,
                                      SourceLocation location = {});
+  /// Adds a multiport field: kind kCField, kIField or kRField with its law (FieldLaw). The
+  /// checks happen in build(): the law's form fits the kind, the matrix is square, symmetric and
+  /// (for storage) positive definite or semidefinite at the parameters' values as
+  /// FieldLaw describes, and every port has exactly one bond.
+  BondGraphBuilder& add_field(std::string name, ElementKind kind, FieldLaw law,
+                              SourceLocation location = {});
   /// Adds a junction.
   BondGraphBuilder& add_junction(std::string name, ElementKind kind, SourceLocation location = {});
   /// Adds a bond with power flowing from `tail` to `head`.

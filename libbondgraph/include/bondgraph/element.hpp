@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/expression.hpp"
@@ -26,6 +27,9 @@ enum class ElementKind : std::uint8_t {
   kMGY,   ///< modulated gyrator
   kZero,  ///< 0-junction: common effort, flows sum to zero
   kOne,   ///< 1-junction: common flow, efforts sum to zero
+  kCField,  ///< multiport C-field: coupled displacement stores, one state per port (FieldLaw)
+  kIField,  ///< multiport I-field: coupled momentum stores, one state per port (FieldLaw)
+  kRField,  ///< multiport R-field: coupled resistances (FieldLaw)
 };
 
 /// "Se", "MTF", "0", "1", ...
@@ -54,6 +58,14 @@ enum class ElementKind : std::uint8_t {
 }
 [[nodiscard]] constexpr bool is_two_port(ElementKind k) {
   return is_transformer(k) || is_gyrator(k);
+}
+/// C-, I- and R-fields: n ports, a FieldLaw, bonded on named ports like a TF's p1/p2.
+[[nodiscard]] constexpr bool is_field(ElementKind k) {
+  return k == ElementKind::kCField || k == ElementKind::kIField || k == ElementKind::kRField;
+}
+/// C- and I-fields: each port in integral causality is a state.
+[[nodiscard]] constexpr bool is_storage_field(ElementKind k) {
+  return k == ElementKind::kCField || k == ElementKind::kIField;
 }
 [[nodiscard]] constexpr bool is_modulated(ElementKind k) {
   return k == ElementKind::kMSe || k == ElementKind::kMSf || k == ElementKind::kMTF ||
@@ -90,6 +102,73 @@ struct ConstitutiveLaw {
   }
   [[nodiscard]] static ConstitutiveLaw flow(Expr law) { return {Form::kFlowOf, std::move(law)}; }
 };
+
+/// The constitutive law of a multiport field (ElementKind::kCField, kIField, kRField): a
+/// symmetric n × n matrix of expressions over parameters, or (C- and I-fields) an energy.
+///
+/// Port i's variables follow the one-port conventions: its flow is the bond flow when the bond
+/// points into the field, its effort the bond effort; its state is the displacement q_i (q̇_i =
+/// port flow) of a C-field or the momentum p_i (ṗ_i = port effort) of an I-field. The matrix
+/// forms relate the port vectors:
+///
+/// | form | law | field | requirement at the parameters' values |
+/// |---|---|---|---|
+/// | kStiffness   | e = K q     | C | symmetric, positive semidefinite (an element stiffness with rigid-body modes is) |
+/// | kCompliance  | q = C e     | C | symmetric, positive definite |
+/// | kInverseMass | f = M⁻¹ p   | I | symmetric, positive semidefinite |
+/// | kMass        | p = M f     | I | symmetric, positive definite |
+/// | kResistance  | e = R f     | R | symmetric; positive semidefinite for passivity (else a warning) |
+/// | kConductance | f = G e     | R | symmetric; positive semidefinite for passivity (else a warning) |
+/// | kEnergy      | e_i = ∂H/∂q_i (C), f_i = ∂H/∂p_i (I) | C, I | reads its port variables and parameters only |
+///
+/// A non-symmetric matrix is refused (Maxwell reciprocity for storage, Onsager for R: put the
+/// skew-symmetric part of a resistance into a GY). Entries may read parameters only; moduli that
+/// read states are not supported in fields. The energy's port variables are
+/// field_port_variable(kind, i): `q1`, `q2`, ... for a C-field, `p1`, `p2`, ... for an I-field.
+struct FieldLaw {
+  enum class Form : std::uint8_t {
+    kStiffness,
+    kCompliance,
+    kInverseMass,
+    kMass,
+    kResistance,
+    kConductance,
+    kEnergy,
+  };
+  Form form = Form::kStiffness;
+  /// n × n, row i for port i; empty for kEnergy.
+  std::vector<std::vector<Expr>> matrix;
+  /// kEnergy: H over the port variables and parameters [J].
+  Expr energy;
+  /// Port names, in port order ("p1", "p2", ... when empty). A bond names its port as
+  /// Endpoint{field, name}; a bond without a port name takes the next free port in order.
+  std::vector<std::string> ports;
+  /// kEnergy: the number of ports (the matrix forms take it from the matrix).
+  std::size_t energy_ports = 0;
+
+  /// Number of ports.
+  [[nodiscard]] std::size_t size() const {
+    return form == Form::kEnergy ? energy_ports : matrix.size();
+  }
+  /// The name of port i (0-based): ports[i], or "p<i+1>".
+  [[nodiscard]] std::string port_name(std::size_t i) const;
+
+  /// A matrix law; `form` must not be kEnergy.
+  [[nodiscard]] static FieldLaw linear(Form form, std::vector<std::vector<Expr>> matrix,
+                                       std::vector<std::string> ports = {});
+  /// An energy H over `ports` port variables (q1.. or p1..).
+  [[nodiscard]] static FieldLaw from_energy(Expr energy, std::size_t ports,
+                                            std::vector<std::string> port_names = {});
+};
+
+/// "stiffness", "compliance", "inverse mass", "mass", "resistance", "conductance", "energy".
+[[nodiscard]] std::string_view field_form_name(FieldLaw::Form form);
+/// The field kind a form belongs to (kCField for kStiffness, ...); kEnergy gives kCField, though
+/// an I-field takes it too.
+[[nodiscard]] ElementKind field_kind_of(FieldLaw::Form form);
+/// The symbol of port i's (0-based) state in a field's energy: "q<i+1>" for a C-field,
+/// "p<i+1>" for an I-field.
+[[nodiscard]] std::string field_port_variable(ElementKind kind, std::size_t i);
 
 /// The symbol that stands for the element's own port variable in a nonlinear law:
 /// "p" for I, "q" for C, "f" for an R in effort form and "e" for an R in flow form; "" otherwise.
@@ -140,6 +219,8 @@ struct Element {
   Expr parameter;
   /// I, C and R only.
   ConstitutiveLaw law;
+  /// C-, I- and R-fields only.
+  FieldLaw field;
   CausalityHint hint;
   SourceLocation location;
 };
