@@ -76,7 +76,22 @@ class Assigner {
       const BondId b = g_.bonds_of(e)[0];
       choose(b, integral_setter(b, e), {CauseKind::kStorage, e}, Phase::kStorage);
     }
-    // 4. Remaining R elements: each choice here means an algebraic loop.
+    // ... and each open port of a storage field: a field takes any causality on any port (a
+    // linear one by block inversion), so its ports are chosen one by one like one-ports.
+    for (ElementId e = 0; e < elements.size(); ++e) {
+      if (!is_storage_field(elements[e].kind)) continue;
+      for (BondId b : g_.bonds_of(e)) {
+        choose(b, field_integral_setter(b, e), {CauseKind::kStorage, e}, Phase::kStorage);
+      }
+    }
+    // 4. Remaining R elements and R-field ports: each choice here means an algebraic loop.
+    for (ElementId e = 0; e < elements.size(); ++e) {
+      if (elements[e].kind != ElementKind::kRField) continue;
+      const bool conductance = elements[e].field.form == FieldLaw::Form::kConductance;
+      for (BondId b : g_.bonds_of(e)) {
+        choose(b, conductance ? other(b, e) : e, {CauseKind::kResistor, e}, Phase::kLoop);
+      }
+    }
     for (ElementId e = 0; e < elements.size(); ++e) {
       if (elements[e].kind != ElementKind::kR ||
           elements[e].hint.strength == HintStrength::kIndifferent) {
@@ -105,6 +120,10 @@ class Assigner {
 
   ElementId integral_setter(BondId b, ElementId e) const {
     return g_.element(e).kind == ElementKind::kC ? e : other(b, e);
+  }
+  // A C-field port in integral causality sets the effort (e from q), an I-field port the flow.
+  ElementId field_integral_setter(BondId b, ElementId e) const {
+    return g_.element(e).kind == ElementKind::kCField ? e : other(b, e);
   }
   ElementId resistor_setter(BondId b, ElementId e) const {
     const Element& el = g_.element(e);
@@ -406,14 +425,37 @@ class Assigner {
     CausalityResult r;
     for (ElementId e = 0; e < g_.num_elements(); ++e) {
       const Element& el = g_.element(e);
+      if (is_storage_field(el.kind)) {
+        for (BondId b : g_.field_bonds(e)) {
+          if (setter_[b] == field_integral_setter(b, e)) {
+            r.integral_storage.push_back(e);
+            r.integral_ports.push_back(g_.port_of(b, e));
+          } else {
+            r.derivative_storage.push_back(derivative_storage(e, b));
+          }
+        }
+        continue;
+      }
       if (!is_storage(el.kind)) continue;
       const BondId b = g_.bonds_of(e)[0];
       if (setter_[b] == integral_setter(b, e)) {
         r.integral_storage.push_back(e);
+        r.integral_ports.push_back(Port::kNoPort);
         continue;
       }
+      r.derivative_storage.push_back(derivative_storage(e, b));
+    }
+    finish_loops(r);
+    return r;
+  }
+
+  // The chain that forced storage `e` (on its bond `b`) into derivative causality.
+  DerivativeStorage derivative_storage(ElementId e, BondId b) const {
+    const Element& el = g_.element(e);
+    {
       DerivativeStorage d;
       d.element = e;
+      d.port = g_.port_of(b, e);
       for (BondId c = b;; c = cause_[c].from) {
         d.chain.push_back(c);
         if (cause_[c].kind != CauseKind::kPropagated) break;
@@ -425,15 +467,22 @@ class Assigner {
         if (cause_[c].kind == CauseKind::kPropagated)
           via += (via.empty() ? "" : ", ") + place(g_, cause_[c].via);
       }
-      const bool inertia = el.kind == ElementKind::kI;
+      const bool inertia = el.kind == ElementKind::kI || el.kind == ElementKind::kIField;
+      const std::string what = d.port == Port::kNoPort
+                                   ? "storage " + g_.describe_element(e)
+                                   : "port " + g_.port_label(e, d.port) + " of storage field " +
+                                         g_.describe_element(e);
       d.message =
-          "storage " + g_.describe_element(e) + " is in derivative causality: its " +
-          (inertia ? "flow" : "effort") + " is set by " +
+          what + " is in derivative causality: its " + (inertia ? "flow" : "effort") +
+          " is set by " +
           (d.origin == kInvalidId ? std::string("a bond hint") : g_.describe_element(d.origin)) +
           (via.empty() ? std::string() : " through " + via) + " (bonds " + chain_text(d.chain) +
           ")";
-      r.derivative_storage.push_back(std::move(d));
+      return d;
     }
+  }
+
+  void finish_loops(CausalityResult& r) {
 
     // Algebraic loops: bonds decided by arbitrary choices, grouped by the elements they join.
     std::vector<ElementId> parent(g_.num_elements());
@@ -457,7 +506,8 @@ class Assigner {
       AlgebraicLoop& loop = r.algebraic_loops[group_of[root_element]];
       loop.bonds.push_back(b);
       for (ElementId e : {g_.bond(b).tail, g_.bond(b).head}) {
-        if (g_.element(e).kind == ElementKind::kR) loop.resistors.push_back(e);
+        const ElementKind k = g_.element(e).kind;
+        if (k == ElementKind::kR || k == ElementKind::kRField) loop.resistors.push_back(e);
       }
     }
     for (AlgebraicLoop& loop : r.algebraic_loops) {
@@ -484,7 +534,6 @@ class Assigner {
     } else if (!r.derivative_storage.empty()) {
       r.classification = CausalityClass::kDerivative;
     }
-    return r;
   }
 
   const BondGraph& g_;
@@ -557,7 +606,9 @@ std::string format_causality(const BondGraph& graph, const CausalityResult& resu
            (s == kInvalidId ? std::string("?") : graph.element(s).name) + "\n";
   }
   std::size_t storage = 0;
-  for (const Element& e : graph.elements()) storage += is_storage(e.kind) ? 1 : 0;
+  for (const Element& e : graph.elements()) {
+    storage += is_storage(e.kind) ? 1 : is_storage_field(e.kind) ? e.field.size() : 0;
+  }
   out += "causality: " + std::string(to_string(result.classification)) + "; " +
          std::to_string(result.num_states()) + " state(s) from " + std::to_string(storage) +
          " storage element(s)\n";

@@ -42,9 +42,11 @@ struct BondCause {
   BondId from = kInvalidId;  ///< kPropagated: the bond whose causality forced this one
 };
 
-/// A storage element in derivative causality and the chain of bonds that forced it.
+/// A storage element (or one port of a C- or I-field) in derivative causality and the chain of
+/// bonds that forced it.
 struct DerivativeStorage {
   ElementId element = kInvalidId;
+  Port port = Port::kNoPort;      ///< the field's port; kNoPort for a one-port
   ElementId origin = kInvalidId;  ///< the element whose choice started the chain
   std::vector<BondId> chain;      ///< from the origin's bond to the element's own bond
   std::string message;
@@ -74,7 +76,11 @@ struct CausalityResult {
   std::vector<ElementId> effort_setter;
   std::vector<BondCause> cause;  ///< per bond
   CausalityClass classification = CausalityClass::kIntegral;
-  std::vector<ElementId> integral_storage;  ///< in element order: these are the states
+  /// In element order: these are the states. A C- or I-field appears once for each of its
+  /// ports in integral causality, in port order; integral_ports says which.
+  std::vector<ElementId> integral_storage;
+  /// Per entry of integral_storage: the field's port, or kNoPort for a one-port.
+  std::vector<Port> integral_ports;
   std::vector<DerivativeStorage> derivative_storage;
   std::vector<AlgebraicLoop> algebraic_loops;
   std::vector<CausalityConflict> conflicts;
@@ -92,7 +98,8 @@ struct CausalityResult {
 /// Assigns causality to every bond. Cost is linear in the number of bonds.
 ///
 /// Order of choices: sources, then fixed hints; preferred hints; integral causality on each
-/// remaining storage element; the remaining R elements (resistance causality unless the law or a
+/// remaining storage element and each open port of a C- or I-field; the remaining R elements and
+/// R-field ports (resistance causality unless the law or a
 /// hint says conductance); then indifferent elements and any bond still open. Each choice is
 /// propagated through the junction (exactly one strong bond), TF and GY rules before the next.
 [[nodiscard]] CausalityResult assign_causality(const BondGraph& graph);
