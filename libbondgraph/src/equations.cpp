@@ -312,8 +312,28 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
   }
   double h = 0.0;
   for (std::size_t i = 0; i < states_.size(); ++i) {
+    if (storage_law_of_[i] == kFieldState) continue;
     const StorageLaw& s = storage_laws_[storage_law_of_[i]];
     h += storage_energy(s.law, s.port_variable, x[static_cast<Eigen::Index>(i)], params, states);
+  }
+  for (const FieldEnergy& f : field_energy_) {
+    const std::size_t k = f.states.size();
+    if (!f.quadratic.empty()) {
+      for (std::size_t a = 0; a < k; ++a) {
+        for (std::size_t b = 0; b < k; ++b) {
+          h += 0.5 * x[static_cast<Eigen::Index>(f.states[a])] *
+               f.quadratic[a][b].evaluate(params) * x[static_cast<Eigen::Index>(f.states[b])];
+        }
+      }
+      continue;
+    }
+    h += f.energy.evaluate([&](const std::string& name) {
+      for (std::uint32_t i : f.states) {
+        if (states_[i].name == name) return x[static_cast<Eigen::Index>(i)];
+      }
+      if (auto it = params.find(name); it != params.end()) return it->second;
+      throw Error("error: the energy of a field reads '" + name + "', which has no value here");
+    });
   }
   return h;
 }
@@ -520,10 +540,11 @@ class Deriver {
     std::uint32_t begin = 0, end = 0;
     std::int32_t general = -1;
   };
-  // A storage element in derivative causality: its output is factor · d/dt(of). Rare.
+  // A storage element in derivative causality: its output is Σ factor · d/dt(of), plus the
+  // operands of its Definition (a field's port in derivative causality also reads the rates of
+  // the field's states). Rare.
   struct Derivative {
-    std::uint32_t of = kInvalidId;
-    std::uint32_t factor = 0;
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> terms;  // (of, factor coefficient)
   };
   const Derivative* derivative(std::uint32_t v) const {
     if (derivatives_.empty()) return nullptr;
@@ -558,6 +579,10 @@ class Deriver {
   std::uint32_t scaled(double s, const Expr& c, bool divide);
   // Emits the definition of `v`: Σ coefficient·symbol over `terms` (coefficients interned).
   void emit(std::uint32_t v, ElementId by, std::initializer_list<Operand> terms);
+  void emit(std::uint32_t v, ElementId by, const std::vector<Operand>& terms);
+  // v := Σ operands + Σ factor · d/dt(of) over `rates` (a field port in derivative causality).
+  void emit_rates(std::uint32_t v, ElementId by, const std::vector<Operand>& operands,
+                  std::vector<std::pair<std::uint32_t, std::uint32_t>> rates);
   void emit_general(std::uint32_t v, ElementId by, Expr general, std::vector<std::uint32_t> deps);
   void emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, Expr factor);
   // Emits v := value for an element that reads the system's variables or signals: a general
@@ -580,7 +605,9 @@ class Deriver {
         for (std::uint32_t k = d.begin; k < d.end; ++k) {
           if (sys_.operands_[k].symbol < nb_) edge(sys_.operands_[k].symbol, v);
         }
-        if (const Derivative* der = derivative(v)) edge(der->of, v);
+        if (const Derivative* der = derivative(v)) {
+          for (const auto& term : der->terms) edge(term.first, v);
+        }
       }
     };
   }
@@ -614,6 +641,15 @@ class Deriver {
   std::unordered_map<std::uint32_t, Derivative> derivatives_;  // by bond variable
   std::vector<bool> algebraic_;  // per bond variable: an unknown of the DAE, no step computes it
   std::vector<std::uint32_t> state_of_element_;  // kInvalidId if none
+  std::unordered_map<BondId, std::uint32_t> field_state_of_bond_;  // a field port's state
+  // A field port in derivative causality: its momentum (displacement) as an expression over the
+  // program's variables, for the output that carries it.
+  std::unordered_map<BondId, Expr> field_eliminated_;
+  void define_field(ElementId e);
+  bool is_momentum(const StateVariable& st) const {
+    const ElementKind k = g_.element(st.element).kind;
+    return k == ElementKind::kI || k == ElementKind::kIField;
+  }
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
   std::unordered_multimap<std::size_t, std::uint32_t> coefficient_index_;
@@ -669,7 +705,23 @@ std::optional<Deriver::SystemRead> Deriver::system_variable(const std::string& n
   }
   if (c != 'p' && c != 'q') return std::nullopt;
   const auto el = g_.find_element(std::string_view(name).substr(2));
-  if (!el) return std::nullopt;
+  if (!el) {
+    // p_K.port / q_K.port: a storage field's port.
+    const auto dot = name.rfind('.');
+    if (dot == std::string::npos || dot < 2) return std::nullopt;
+    const auto f = g_.find_element(std::string_view(name).substr(2, dot - 2));
+    if (!f) return std::nullopt;
+    const Element& x = g_.element(*f);
+    if (x.kind != (c == 'p' ? ElementKind::kIField : ElementKind::kCField)) return std::nullopt;
+    for (BondId b : g_.bonds_of(*f)) {
+      if (g_.port_label(*f, g_.port_of(b, *f)) != std::string_view(name).substr(dot + 1)) continue;
+      if (field_state_of_bond_.count(b) != 0) return SystemRead{Expr::symbol(name), {}};
+      unsupported("'" + name + "' is read, but that port is in derivative causality, so it has "
+                  "no state; read the effort or flow of its bond instead",
+                  *f);
+    }
+    return std::nullopt;
+  }
   const Element& x = g_.element(*el);
   if (x.kind != (c == 'p' ? ElementKind::kI : ElementKind::kC)) return std::nullopt;
   if (state_of_element_[*el] != kInvalidId) return SystemRead{Expr::symbol(name), {}};
@@ -768,6 +820,21 @@ void Deriver::emit(std::uint32_t v, ElementId by, std::initializer_list<Operand>
   d.end = static_cast<std::uint32_t>(sys_.operands_.size());
 }
 
+void Deriver::emit(std::uint32_t v, ElementId by, const std::vector<Operand>& terms) {
+  Definition& d = defs_[v];
+  assert(d.by == kInvalidId && "each bond variable has exactly one defining element");
+  d.by = by;
+  d.begin = static_cast<std::uint32_t>(sys_.operands_.size());
+  sys_.operands_.insert(sys_.operands_.end(), terms.begin(), terms.end());
+  d.end = static_cast<std::uint32_t>(sys_.operands_.size());
+}
+
+void Deriver::emit_rates(std::uint32_t v, ElementId by, const std::vector<Operand>& operands,
+                         std::vector<std::pair<std::uint32_t, std::uint32_t>> rates) {
+  emit(v, by, operands);
+  derivatives_.emplace(v, Derivative{std::move(rates)});
+}
+
 std::int32_t Deriver::add_general(Expr e) {
   EquationSystem::General gen;
   for (const std::string& name : e.symbols()) {
@@ -811,7 +878,7 @@ void Deriver::emit_derivative(std::uint32_t v, ElementId by, std::uint32_t of, E
   Definition& d = defs_[v];
   assert(d.by == kInvalidId);
   d.by = by;
-  derivatives_.emplace(v, Derivative{of, intern(factor)});
+  derivatives_.emplace(v, Derivative{{{of, intern(factor)}}});
 }
 
 void Deriver::emit_modulated(std::uint32_t v, ElementId by, const Expr& value,
@@ -834,11 +901,24 @@ void Deriver::collect_states_and_inputs() {
   sys_.states_.reserve(c_.integral_storage.size());
   sys_.storage_law_of_.reserve(c_.integral_storage.size());
   std::unordered_multimap<std::size_t, std::uint32_t> law_index;  // by the law's hash
-  for (ElementId e : c_.integral_storage) {
+  for (std::size_t k = 0; k < c_.integral_storage.size(); ++k) {
+    const ElementId e = c_.integral_storage[k];
     const Element& el = g_.element(e);
+    if (is_storage_field(el.kind)) {
+      // One state per port in integral causality, named p_K.port / q_K.port; the field's
+      // energy is made when its law is (define_field).
+      const Port port = c_.integral_ports.at(k);
+      const BondId b = g_.bond_at(e, port);
+      const std::string label = g_.port_label(e, port);
+      field_state_of_bond_.emplace(b, static_cast<std::uint32_t>(sys_.states_.size()));
+      sys_.states_.push_back(
+          {(el.kind == ElementKind::kIField ? "p_" : "q_") + el.name + "." + label, e, b, label});
+      sys_.storage_law_of_.push_back(EquationSystem::kFieldState);
+      continue;
+    }
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
     sys_.states_.push_back(
-        {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0]});
+        {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0], {}});
     // Storage laws are mostly shared between elements: each distinct one is kept once.
     const EquationSystem::StorageLaw law{el.law, port_variable(el.kind, el.law.form)};
     auto [first, last] = law_index.equal_range(el.law.expression.hash());
@@ -1095,6 +1175,9 @@ void Deriver::define_element(ElementId e) {
       d.end = static_cast<std::uint32_t>(sys_.operands_.size());
       return;
     }
+    case ElementKind::kCField:
+    case ElementKind::kIField:
+    case ElementKind::kRField: define_field(e); return;
     case ElementKind::kTF:
     case ElementKind::kMTF:
     case ElementKind::kGY:
@@ -1143,6 +1226,282 @@ void Deriver::define_element(ElementId e) {
       }
       return;
     }
+  }
+}
+
+namespace {
+
+using ExprMatrix = std::vector<std::vector<Expr>>;
+
+ExprMatrix sub_matrix(const ExprMatrix& m, const std::vector<std::size_t>& rows,
+                      const std::vector<std::size_t>& cols) {
+  ExprMatrix out(rows.size(), std::vector<Expr>(cols.size()));
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    for (std::size_t j = 0; j < cols.size(); ++j) out[i][j] = m[rows[i]][cols[j]];
+  }
+  return out;
+}
+
+// a · b, scaled by `sign`.
+ExprMatrix multiply(const ExprMatrix& a, const ExprMatrix& b, double sign = 1.0) {
+  const std::size_t inner = b.size(), cols = b.empty() ? 0 : b[0].size();
+  ExprMatrix out(a.size(), std::vector<Expr>(cols));
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    for (std::size_t j = 0; j < cols; ++j) {
+      std::vector<Expr> terms;
+      for (std::size_t k = 0; k < inner; ++k) {
+        if (a[i][k].is_number(0.0) || b[k][j].is_number(0.0)) continue;
+        terms.push_back(a[i][k] * b[k][j]);
+      }
+      out[i][j] = sign * sum(std::move(terms));
+    }
+  }
+  return out;
+}
+
+ExprMatrix add(const ExprMatrix& a, const ExprMatrix& b) {
+  ExprMatrix out = a;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    for (std::size_t j = 0; j < a[i].size(); ++j) out[i][j] = a[i][j] + b[i][j];
+  }
+  return out;
+}
+
+}  // namespace
+
+void Deriver::define_field(ElementId e) {
+  const Element& el = g_.element(e);
+  const FieldLaw& law = el.field;
+  using Form = FieldLaw::Form;
+  const std::vector<BondId> bonds = g_.field_bonds(e);
+  const std::size_t n = bonds.size();
+  const bool c_field = el.kind == ElementKind::kCField;
+  const bool i_field = el.kind == ElementKind::kIField;
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
+  // "Natural" ports: the field computes its W-side variable there (C: the effort from q, I: the
+  // flow from p, R: the effort from f); on the others it receives that variable.
+  std::vector<std::size_t> natural, inverted;
+  for (std::size_t i = 0; i < n; ++i) {
+    const bool sets_effort = c_.effort_setter[bonds[i]] == e;
+    (i_field ? !sets_effort : sets_effort) ? natural.push_back(i) : inverted.push_back(i);
+  }
+  auto ports = [&](const std::vector<std::size_t>& idx) {
+    std::string out;
+    for (std::size_t i : idx) out += (out.empty() ? "" : ", ") + law.port_name(i);
+    return out;
+  };
+  auto sign = [&](std::size_t i) { return static_cast<double>(into(bonds[i], e)); };
+  auto state_of_port = [&](std::size_t i) { return field_state_of_bond_.at(bonds[i]); };
+  std::vector<std::string> port_vars;
+  for (std::size_t i = 0; i < n; ++i) port_vars.push_back(field_port_variable(el.kind, i));
+
+  ExprMatrix w;  // the law as y = W x, or as x = Z y when !w_form
+  bool w_form = law.form == Form::kStiffness || law.form == Form::kInverseMass ||
+                law.form == Form::kResistance;
+  if (law.form == Form::kEnergy) {
+    // A quadratic energy (constant Hessian over parameters, no linear term) is a linear field
+    // with its Hessian as stiffness (inverse mass): every causality works. Otherwise the
+    // gradient is evaluated on the states, in integral causality only.
+    std::map<std::string, Expr, std::less<>> at_zero;
+    for (const std::string& v : port_vars) at_zero.emplace(v, Expr(0.0));
+    bool quadratic = true;
+    ExprMatrix hessian(n, std::vector<Expr>(n));
+    std::vector<Expr> gradient(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      gradient[i] = law.energy.derivative(port_vars[i]);
+      const Expr g0 = gradient[i].substitute(at_zero);
+      if (!g0.is_number(0.0)) quadratic = false;
+      for (std::size_t j = 0; j < n; ++j) {
+        hessian[i][j] = gradient[i].derivative(port_vars[j]);
+        if (!only_parameters(hessian[i][j], {})) quadratic = false;
+      }
+    }
+    if (!quadratic) {
+      if (!inverted.empty()) {
+        unsupported("port" + std::string(inverted.size() == 1 ? " " : "s ") + ports(inverted) +
+                        (inverted.size() == 1 ? " is" : " are") +
+                        " in derivative causality, and its energy is not quadratic, so its "
+                        "law cannot be inverted there; give " +
+                        (inverted.size() == 1 ? "it" : "them") +
+                        " integral causality (a compliance or inertia between the port and what "
+                        "imposes its " +
+                        (i_field ? "flow" : "effort") + ")",
+                    e);
+      }
+      std::map<std::string, Expr, std::less<>> to_state;
+      EquationSystem::FieldEnergy energy;
+      for (std::size_t i = 0; i < n; ++i) {
+        to_state.emplace(port_vars[i], symbol(state_symbol(state_of_port(i))));
+        energy.states.push_back(state_of_port(i));
+      }
+      for (std::size_t i = 0; i < n; ++i) {
+        const Expr out = gradient[i].substitute(to_state);
+        if (c_field) {
+          emit_general(effort(bonds[i]), e, out, {});
+        } else {
+          emit_general(flow(bonds[i]), e, sign(i) * out, {});
+        }
+      }
+      energy.energy = law.energy.substitute(to_state);
+      sys_.field_energy_.push_back(std::move(energy));
+      return;
+    }
+    w = std::move(hessian);
+    w_form = true;
+  } else {
+    w = law.matrix;
+  }
+
+  // The block to invert, symbolically where it reads parameters (at most 12 ports), exactly in
+  // numbers otherwise; singular at the parameters' values is an error naming the ports.
+  auto invert = [&](const ExprMatrix& m, const std::vector<std::size_t>& idx,
+                    const std::string& why) -> ExprMatrix {
+    const auto k = static_cast<Eigen::Index>(m.size());
+    Eigen::MatrixXd a(k, k);
+    bool numbers = true;
+    for (Eigen::Index i = 0; i < k; ++i) {
+      for (Eigen::Index j = 0; j < k; ++j) {
+        const Expr& x = m[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)];
+        numbers = numbers && x.is_number();
+        a(i, j) = x.evaluate(param_values_);
+      }
+    }
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(a);
+    const std::string block = "the block of its " + std::string(field_form_name(law.form)) +
+                              " matrix on port" + (idx.size() == 1 ? " " : "s ") + ports(idx);
+    if (!lu.isInvertible()) {
+      unsupported(why + ", which needs the inverse of " + block + ", and that block is singular (rank " +
+                      std::to_string(lu.rank()) + " of " + std::to_string(k) + ")",
+                  e);
+    }
+    const Eigen::MatrixXd inv = lu.inverse();
+    ExprMatrix out(m.size(), std::vector<Expr>(m.size()));
+    if (numbers) {
+      for (Eigen::Index i = 0; i < k; ++i)
+        for (Eigen::Index j = 0; j < k; ++j)
+          out[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)] = Expr(inv(i, j));
+      return out;
+    }
+    if (k > 12) {
+      unsupported(why + ", which needs the inverse of " + block + ": " + std::to_string(k) +
+                      " ports whose entries read parameters, more than the 12 inverted "
+                      "symbolically; give the field in the other form or in numbers",
+                  e);
+    }
+    for (std::size_t j = 0; j < m.size(); ++j) {
+      std::vector<Expr> unit(m.size(), Expr(0.0));
+      unit[j] = Expr(1.0);
+      const std::vector<Expr> column = detail::solve_linear(m, unit);
+      for (std::size_t i = 0; i < m.size(); ++i) {
+        // Checked against the numeric inverse: the symbolic elimination pivots on structure.
+        const double v = column[i].evaluate(param_values_);
+        const double want = inv(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+        if (!(std::abs(v - want) <= 1e-9 * std::max(1.0, inv.cwiseAbs().maxCoeff()))) {
+          unsupported(why + ": the symbolic inverse of " + block +
+                          " does not hold at the parameters' values (a pivot vanishes there)",
+                      e);
+        }
+        out[i][j] = column[i];
+      }
+    }
+    return out;
+  };
+
+  // y_A = S x_A + T y_D, x_D = T' x_A + U y_D (see docs/equations.md, "Fields").
+  ExprMatrix S, T, Tp, U;
+  const std::string inverted_why =
+      "port" + std::string(inverted.size() == 1 ? " " : "s ") + ports(inverted) + " " +
+      (inverted.size() == 1 ? "is" : "are") + " in " +
+      (el.kind == ElementKind::kRField ? "conductance causality" : "derivative causality");
+  const std::string natural_why =
+      "port" + std::string(natural.size() == 1 ? " " : "s ") + ports(natural) + " " +
+      (natural.size() == 1 ? "is" : "are") + " in " +
+      (el.kind == ElementKind::kRField ? "resistance" : "integral") + " causality";
+  if (w_form) {
+    if (inverted.empty()) {
+      S = w;
+    } else {
+      U = invert(sub_matrix(w, inverted, inverted), inverted, inverted_why);
+      T = multiply(sub_matrix(w, natural, inverted), U);
+      Tp = multiply(U, sub_matrix(w, inverted, natural), -1.0);
+      S = add(sub_matrix(w, natural, natural), multiply(sub_matrix(w, natural, inverted), Tp));
+    }
+  } else if (natural.empty()) {
+    U = w;
+  } else {
+    S = invert(sub_matrix(w, natural, natural), natural, natural_why);
+    T = multiply(S, sub_matrix(w, natural, inverted), -1.0);
+    Tp = multiply(sub_matrix(w, inverted, natural), S);
+    U = add(sub_matrix(w, inverted, inverted), multiply(sub_matrix(w, inverted, natural), T));
+  }
+
+  // The variables: x on natural ports (a state, or an R's port flow), y on inverted ports (the
+  // variable the graph imposes), each as (bond variable or leaf, sign).
+  auto x_operand = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
+    if (el.kind == ElementKind::kRField) return {flow(bonds[i]), sign(i)};
+    return {state_symbol(state_of_port(i)), 1.0};
+  };
+  auto y_operand = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
+    if (i_field) return {flow(bonds[i]), sign(i)};
+    return {effort(bonds[i]), 1.0};
+  };
+  auto add_operand = [&](std::vector<Operand>& ops, std::uint32_t symbol, const Expr& c) {
+    if (!c.is_number(0.0)) ops.push_back({symbol, intern(c)});
+  };
+  for (std::size_t a = 0; a < natural.size(); ++a) {
+    const std::size_t i = natural[a];
+    const double out_sign = i_field ? sign(i) : 1.0;
+    std::vector<Operand> ops;
+    for (std::size_t j = 0; j < natural.size(); ++j) {
+      const auto [sym, sg] = x_operand(natural[j]);
+      add_operand(ops, sym, out_sign * sg * S[a][j]);
+    }
+    for (std::size_t k = 0; k < inverted.size(); ++k) {
+      const auto [sym, sg] = y_operand(inverted[k]);
+      add_operand(ops, sym, out_sign * sg * T[a][k]);
+    }
+    emit(i_field ? flow(bonds[i]) : effort(bonds[i]), e, ops);
+  }
+  for (std::size_t d = 0; d < inverted.size(); ++d) {
+    const std::size_t i = inverted[d];
+    // C: the port flow q̇_d (bond flow s·q̇); I: the effort ṗ_d; R: the port flow (bond s·f).
+    const double out_sign = i_field ? 1.0 : sign(i);
+    const std::uint32_t out = i_field ? effort(bonds[i]) : flow(bonds[i]);
+    std::vector<Operand> ops;
+    if (el.kind == ElementKind::kRField) {
+      for (std::size_t j = 0; j < natural.size(); ++j) {
+        const auto [sym, sg] = x_operand(natural[j]);
+        add_operand(ops, sym, out_sign * sg * Tp[d][j]);
+      }
+      for (std::size_t k = 0; k < inverted.size(); ++k) {
+        const auto [sym, sg] = y_operand(inverted[k]);
+        add_operand(ops, sym, out_sign * sg * U[d][k]);
+      }
+      emit(out, e, ops);
+      continue;
+    }
+    // Storage: x_d = T' x_A + U y_D, and the output is its rate.
+    std::vector<Expr> stored;
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> rates;
+    for (std::size_t j = 0; j < natural.size(); ++j) {
+      const std::uint32_t st = state_of_port(natural[j]);
+      add_operand(ops, leaf(nm + st), out_sign * Tp[d][j]);
+      if (!Tp[d][j].is_number(0.0)) stored.push_back(Tp[d][j] * symbol(state_symbol(st)));
+    }
+    for (std::size_t k = 0; k < inverted.size(); ++k) {
+      const auto [sym, sg] = y_operand(inverted[k]);
+      if (U[d][k].is_number(0.0)) continue;
+      rates.emplace_back(sym, intern(out_sign * sg * U[d][k]));
+      stored.push_back(sg * U[d][k] * symbol(sym));
+    }
+    emit_rates(out, e, ops, std::move(rates));
+    field_eliminated_.emplace(bonds[i], sum(std::move(stored)));
+  }
+  if (el.kind != ElementKind::kRField && !natural.empty()) {
+    EquationSystem::FieldEnergy energy;
+    for (std::size_t i : natural) energy.states.push_back(state_of_port(i));
+    energy.quadratic = S;
+    sys_.field_energy_.push_back(std::move(energy));
   }
 }
 
@@ -1282,21 +1641,30 @@ void Deriver::order_and_solve() {
               d.by);
         }
         if (lti_) {
-          for (const detail::RowEntry& en : rows_.entries(row_[der->of])) {
-            if (en.leaf >= nm) {
-              unsupported(
-                  "derivative causality whose flow or effort depends on another "
-                  "derivative-causality element (index above 1) is not supported",
-                  d.by);
+          for (std::uint32_t k = d.begin; k < d.end; ++k)
+            add_row(sys_.operands_[k], value_of(sys_.operands_[k].coefficient));
+          for (const auto& [of, factor] : der->terms) {
+            for (const detail::RowEntry& en : rows_.entries(row_[of])) {
+              if (en.leaf >= nm) {
+                unsupported(
+                    "derivative causality whose flow or effort depends on another "
+                    "derivative-causality element (index above 1) is not supported",
+                    d.by);
+              }
+              rows_.add_leaf(en.leaf + nm, value_of(factor) * en.value);
             }
-            rows_.add_leaf(en.leaf + nm, value_of(der->factor) * en.value);
           }
           row_[v0] = rows_.commit();
         }
         if (symbolic_) {
-          const auto source = expansion_.find(sys_.symbol_name(der->of));
+          std::vector<Expr> terms;
+          for (std::uint32_t k = d.begin; k < d.end; ++k) {
+            if (ops[k].coefficient != kDependency) terms.push_back(program_term(ops[k]));
+          }
+          for (const auto& [of, factor] : der->terms) {
+          const auto source = expansion_.find(sys_.symbol_name(of));
           if (source == expansion_.end() || depends_on_algebraic(source->second)) {
-            unsupported("derivative causality whose " + sys_.symbol_name(der->of) +
+            unsupported("derivative causality whose " + sys_.symbol_name(of) +
                             " depends on an algebraic variable of the DAE (a nonlinear loop, an "
                             "inverted law or another nonlinear storage element) has index above "
                             "one, which this version does not reduce",
@@ -1307,7 +1675,7 @@ void Deriver::order_and_solve() {
           // causality); its derivative would need the second derivative.
           for (const std::string& name : source->second.symbols()) {
             if (name.rfind("der_", 0) != 0) continue;
-            unsupported("derivative causality whose " + sys_.symbol_name(der->of) +
+            unsupported("derivative causality whose " + sys_.symbol_name(of) +
                             " reads the rate " + name +
                             " (through an element that reads the effort or flow of a storage "
                             "element in derivative causality) has index above one, which this "
@@ -1324,7 +1692,9 @@ void Deriver::order_and_solve() {
                             "would be lost without a word; smooth the jump (tanh, a ramp)",
                         d.by);
           }
-          Expr value = sys_.coefficients_[der->factor] * time_derivative(source->second);
+          terms.push_back(sys_.coefficients_[factor] * time_derivative(source->second));
+          }
+          Expr value = sum(std::move(terms));
           expansion_.emplace(sys_.symbol_name(v0), value);
           step.general = add_general(std::move(value));
         } else {
@@ -1546,7 +1916,7 @@ void Deriver::solve_derivative_coupling() {
   sys_.state_derivatives_.reserve(n_);
   for (std::uint32_t i = 0; i < n_; ++i) {
     const StateVariable& st = sys_.states_[i];
-    const bool inertia = g_.element(st.element).kind == ElementKind::kI;
+    const bool inertia = is_momentum(st);
     const std::uint32_t v = inertia ? effort(st.bond) : flow(st.bond);
     const double s = inertia ? 1.0 : into(st.bond, st.element);
     // Above symbolic_limit nothing is expanded, so nothing gains from sharing these symbols'
@@ -1667,11 +2037,13 @@ void Deriver::solve_derivative_coupling() {
 void Deriver::report_eliminated() {
   for (const DerivativeStorage& ds : c_.derivative_storage) {
     const Element& el = g_.element(ds.element);
-    const BondId b = g_.bonds_of(ds.element)[0];
-    const bool inertia = el.kind == ElementKind::kI;
+    const BondId b = ds.chain.back();  // the element's own bond (its port's, for a field)
+    const bool field = is_storage_field(el.kind);
+    const bool inertia = el.kind == ElementKind::kI || el.kind == ElementKind::kIField;
     const std::uint32_t v = inertia ? flow(b) : effort(b);
     EliminatedStorage es;
     es.element = ds.element;
+    if (field) es.port = g_.port_label(ds.element, ds.port);
     std::set<std::string> coupled_names;
     if (lti_) {
       for (const detail::RowEntry& en : rows_.entries(row_[v])) {
@@ -1695,9 +2067,12 @@ void Deriver::report_eliminated() {
     }
     std::string list;
     for (const std::string& sname : es.coupled_states) list += (list.empty() ? "" : ", ") + sname;
-    const std::string stored = (inertia ? "p_" : "q_") + el.name;
-    es.message = "storage " + g_.describe_element(ds.element) +
-                 " is in derivative causality and eliminated exactly: its " +
+    const std::string stored =
+        (inertia ? "p_" : "q_") + el.name + (field ? "." + es.port : std::string());
+    const std::string what = field ? "port " + es.port + " of storage field " +
+                                         g_.describe_element(ds.element)
+                                   : "storage " + g_.describe_element(ds.element);
+    es.message = what + " is in derivative causality and eliminated exactly: its " +
                  (inertia ? "flow" : "effort") + " follows " +
                  (list.empty() ? "the inputs" : list) + "; its " +
                  (inertia ? "momentum" : "displacement") + " is the output '" + stored + "'";
@@ -1707,6 +2082,13 @@ void Deriver::report_eliminated() {
                     (inertia ? "inertia" : "compliance") +
                     " it adds depends on the configuration: the tied state derivatives solve "
                     "M(x) ẋ = r(x, u), derived symbolically and exact at every state";
+    }
+    if (field) {
+      es.message += "; the field's matrix is inverted in blocks";
+      sys_.eliminated_.push_back(std::move(es));
+      sys_.outputs_.push_back(
+          {stored, OutputRequest::Kind::kExpression, {}, field_eliminated_.at(b)});
+      continue;
     }
     if (el.law.form != ConstitutiveLaw::Form::kLinear) {
       es.message = "storage " + g_.describe_element(ds.element) +
@@ -1944,6 +2326,14 @@ void Deriver::build_energy() {
   sys_.power_terms_.reserve(one_ports);
   for (ElementId e = 0; e < g_.num_elements(); ++e) {
     const Element& el = g_.element(e);
+    if (is_field(el.kind)) {
+      for (BondId b : g_.bonds_of(e)) {
+        sys_.power_terms_.push_back(
+            {el.kind == ElementKind::kRField ? Kind::kDissipated : Kind::kStorage,
+             static_cast<std::int8_t>(into(b, e)), b});
+      }
+      continue;
+    }
     if (!is_one_port(el.kind)) continue;
     const BondId b = g_.bonds_of(e)[0];
     if (is_source(el.kind)) {

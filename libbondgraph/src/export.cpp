@@ -756,10 +756,15 @@ std::string export_json(const EquationSystem& s) {
   json states = json::array();
   for (const StateVariable& st : s.states()) {
     const bool momentum = st.name.rfind("p_", 0) == 0;
-    states.push_back({{"name", st.name},
-                      {"c_name", c_identifier(st.name)},
-                      {"element", st.name.substr(2)},
-                      {"kind", momentum ? "momentum" : "displacement"}});
+    // A field's state p_K.port names the element K and its port.
+    const std::size_t element_chars =
+        st.port.empty() ? st.name.size() - 2 : st.name.size() - 3 - st.port.size();
+    json state = {{"name", st.name},
+                  {"c_name", c_identifier(st.name)},
+                  {"element", st.name.substr(2, element_chars)},
+                  {"kind", momentum ? "momentum" : "displacement"}};
+    if (!st.port.empty()) state["port"] = st.port;
+    states.push_back(state);
   }
   j["states"] = states;
   json inputs = json::array();

@@ -25,11 +25,13 @@
 
 namespace bondgraph {
 
-/// A state: the momentum of an I or the displacement of a C in integral causality.
+/// A state: the momentum of an I or the displacement of a C in integral causality, or of one
+/// port of an I- or C-field in integral causality.
 struct StateVariable {
-  std::string name;  ///< "p_<element>" or "q_<element>"
+  std::string name;  ///< "p_<element>" or "q_<element>"; "p_<field>.<port>", "q_<field>.<port>"
   ElementId element = kInvalidId;
   BondId bond = kInvalidId;
+  std::string port;  ///< the field's port name; empty for a one-port
 };
 
 /// An input: a source's effort or flow, or a signal that modulates an element.
@@ -64,9 +66,10 @@ struct Assignment {
   Expr value;        ///< over parameters, states, inputs and earlier assignments
 };
 
-/// A storage element in derivative causality, eliminated exactly.
+/// A storage element (or a port of a storage field) in derivative causality, eliminated exactly.
 struct EliminatedStorage {
   ElementId element = kInvalidId;
+  std::string port;  ///< the field's port name; empty for a one-port
   std::vector<std::string> coupled_states;  ///< the states its momentum or charge follows
   /// The tie passes through state-modulated elements: the inertia (compliance) it adds depends
   /// on the configuration, and the tied state derivatives solve a mass matrix M(x).
@@ -206,7 +209,12 @@ class EquationSystem {
   [[nodiscard]] bool uses_input_rates() const { return uses_input_rates_; }
 
   /// Stored energy H(x) [J]. Symbolic for linear laws; nonlinear laws are integrated
-  /// numerically (20-point Gauss–Legendre) from 0 to the state.
+  /// numerically (20-point Gauss–Legendre) from 0 to the state. A C- or I-field adds ½ xᵀ S x
+  /// over its states, S its matrix (stiffness, inverse mass) on the ports in integral causality
+  /// with the imposed variables of its ports in derivative causality at zero (the Schur
+  /// complement of the block inversion), or its energy function at the states. Storage in
+  /// derivative causality adds nothing, one-ports and fields alike: its energy depends on the
+  /// flow (effort) the graph imposes, not on x alone.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
   /// H(x, z) of a DAE: storage whose state is algebraic (kStorageState) adds its energy at z.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const;
@@ -332,7 +340,14 @@ class EquationSystem {
     std::string_view port_variable;  // a literal, from bondgraph::port_variable()
   };
   std::vector<StorageLaw> storage_laws_;       // the distinct laws of the states
-  std::vector<std::uint32_t> storage_law_of_;  // per state, into storage_laws_
+  std::vector<std::uint32_t> storage_law_of_;  // per state, into storage_laws_; kFieldState
+  static constexpr std::uint32_t kFieldState = 0xffffffffU;  // a field's state: field_energy_
+  struct FieldEnergy {  // H of a storage field over its states
+    std::vector<std::uint32_t> states;       // the field's states, in port order
+    std::vector<std::vector<Expr>> quadratic;  // S over parameters: H = ½ xᵀ S x; or empty,
+    Expr energy;                               // then H over the states' names
+  };
+  std::vector<FieldEnergy> field_energy_;
 };
 
 /// Derives the state equations. Nonlinear algebraic loops, R laws written for the other
