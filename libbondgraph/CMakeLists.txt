@@ -15,6 +15,7 @@ add_library(bondgraph
   src/simulation.cpp
   src/export.cpp
   src/expression.cpp
+  src/fe_beam.cpp
   src/linearize.cpp
   src/suggest.cpp
   src/truck.cpp
