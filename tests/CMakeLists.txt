@@ -14,6 +14,7 @@ add_executable(core_tests
   core/equations_test.cpp
   core/export_test.cpp
   core/expression_test.cpp
+  core/field_test.cpp
   core/modulated_test.cpp
   core/road_test.cpp
   core/simulation_test.cpp
