@@ -29,15 +29,41 @@ const char* to_string(Severity severity) {
   return "error";
 }
 
-std::string Diagnostic::to_string() const {
-  std::string out = location.to_string();
+namespace {
+// A diagnostic and its notes; the instantiation stack of the diagnostic itself only (a note's
+// place is shown, not how it was made).
+std::string render(const Diagnostic& d, bool with_context) {
+  std::string out = d.location.to_string();
   if (!out.empty()) out += ": ";
-  out += bondgraph::to_string(severity);
+  out += to_string(d.severity);
   out += ": ";
-  out += message;
-  for (const Diagnostic& note : notes) {
+  out += d.message;
+  if (with_context) {
+    for (const Diagnostic& note : Diagnostic::context_notes(d.location)) {
+      out += '\n';
+      out += render(note, false);
+    }
+  }
+  for (const Diagnostic& note : d.notes) {
     out += '\n';
-    out += note.to_string();
+    out += render(note, false);
+  }
+  return out;
+}
+}  // namespace
+
+std::string Diagnostic::to_string() const { return render(*this, true); }
+
+std::vector<Diagnostic> Diagnostic::context_notes(const SourceLocation& location) {
+  std::vector<Diagnostic> out;
+  // Bounded: instances nest at most 16 deep and loops 16, so a chain is short; the bound only
+  // guards against a cycle that cannot be built through the public API anyway.
+  const Instantiation* c = location.context.get();
+  for (int depth = 0; c != nullptr && depth < 64; ++depth) {
+    SourceLocation at = c->location;
+    at.context.reset();
+    out.push_back({Severity::kNote, c->description, std::move(at), {}});
+    c = c->location.context.get();
   }
   return out;
 }

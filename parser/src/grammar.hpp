@@ -1,7 +1,9 @@
 #pragma once
 // The .bg grammar (PEGTL). One statement per line; each line is parsed on its own, so that a
 // file with several syntax errors reports all of them. Error messages live in one table below,
-// keyed by rule: a rule with a message raises it when it fails (PEGTL must_if).
+// keyed by rule: a rule with a message raises it when it fails (PEGTL must_if). Blocks
+// (`submodel` ... `end`, `for` ... `end`) are a statement each for their opening and closing
+// lines; parse.cpp gathers the lines between into the block's body.
 
 #include <type_traits>
 
@@ -19,8 +21,16 @@ struct comment : seq<one<'#'>, until<eolf>> {};
 struct sp : star<blank> {};
 struct sp1 : plus<blank> {};
 
-struct identifier
+// A word of the language, a function, a setting's key: letters, digits and '_'.
+struct plain_identifier
     : seq<ranges<'a', 'z', 'A', 'Z', '_'>, star<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
+// A name, which may hold `{EXPR}` parts that a loop fills in: m{n}, c{i}_{j + 1}.
+struct expression;
+struct expect_expression;
+struct brace_close : one<'}'> {};
+struct name_expression : if_must<one<'{'>, star<blank>, expect_expression, star<blank>, brace_close> {};
+struct identifier : seq<ranges<'a', 'z', 'A', 'Z', '_'>,
+                        star<sor<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>, name_expression>>> {};
 template <typename Key>
 struct keyword : seq<Key, not_at<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>>> {};
 
@@ -28,7 +38,9 @@ struct digits : plus<digit> {};
 struct expect_digits : digits {};
 struct exponent : seq<one<'e', 'E'>, opt<one<'+', '-'>>, expect_digits> {};
 struct number
-    : seq<sor<seq<digits, opt<one<'.'>, star<digit>>>, seq<one<'.'>, digits>>, opt<exponent>> {};
+    : seq<sor<seq<digits, opt<not_at<TAO_PEGTL_STRING("..")>, one<'.'>, star<digit>>>,
+              seq<one<'.'>, digits>>,
+          opt<exponent>> {};
 
 // --- units: [kg], [N/m], [N*s/m], [m/s^2], [km/h] -------------------------------------------
 struct unit_name : plus<ranges<'a', 'z', 'A', 'Z'>> {};
@@ -40,12 +52,11 @@ struct unit_close : one<']'> {};
 struct unit : if_must<one<'['>, unit_body, unit_close> {};
 
 // --- expressions -----------------------------------------------------------------------------
-struct expression;
-struct expect_expression;
 struct open_paren : one<'('> {};
 struct close_paren : one<')'> {};
 struct argument_list : opt<expression, star<sp, one<','>, sp, expect_expression>> {};
-struct call : seq<identifier, sp, open_paren, sp, argument_list, sp, must<close_paren>> {};
+struct function_name : plain_identifier {};
+struct call : seq<function_name, sp, open_paren, sp, argument_list, sp, must<close_paren>> {};
 struct symbol : identifier {};
 struct parenthesised : if_must<open_paren, sp, expect_expression, sp, close_paren> {};
 struct operand : sor<number, call, symbol, parenthesised> {};
@@ -132,14 +143,16 @@ struct output_stmt : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_ou
 
 struct setting_value : value {};
 struct expect_setting_value : setting_value {};
-struct setting : seq<expect_name, sp, expect_equals, sp, expect_setting_value> {};
+struct setting_key : plain_identifier {};
+struct expect_setting_key : setting_key {};
+struct setting : seq<expect_setting_key, sp, expect_equals, sp, expect_setting_value> {};
 struct road_call : seq<keyword<TAO_PEGTL_STRING("iso8608")>, sp, open_paren, sp,
                        opt<setting, star<sp, one<','>, sp, setting>>, sp, must<close_paren>> {};
 // table("file.csv", column = "force", interpolation = hold, extrapolate = error)
 struct table_file : string_literal {};
 struct setting_text : string_literal {};
 struct table_setting
-    : seq<expect_name, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
+    : seq<expect_setting_key, sp, expect_equals, sp, sor<setting_text, expect_setting_value>> {};
 struct table_call : seq<keyword<TAO_PEGTL_STRING("table")>, sp, open_paren, sp, table_file,
                         star<sp, one<','>, sp, table_setting>, sp, must<close_paren>> {};
 // An expression or a table may carry a unit: `input F = table("f.csv") [kN]`.
@@ -149,8 +162,45 @@ struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name
 struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting,
                                star<sp, one<','>, sp, setting>> {};
 
-struct statement_body : sor<header, include_stmt, import_stmt, param_stmt, bond_stmt, hint_stmt,
-                            output_stmt, input_stmt, init_stmt, simulate_stmt, element_stmt> {};
+// submodel NAME(P, Q = DEFAULT) ... end
+struct submodel_name : plain_identifier {};
+struct expect_submodel_name : submodel_name {};
+struct submodel_param : seq<name, opt<sp, assign, sp, expect_value>> {};
+struct expect_submodel_param : submodel_param {};
+struct submodel_params : seq<open_paren, sp,
+                             opt<submodel_param, star<sp, one<','>, sp, expect_submodel_param>>,
+                             sp, must<close_paren>> {};
+struct expect_submodel_params : sor<submodel_params, at<sp, sor<comment, eolf>>> {};
+struct submodel_stmt
+    : if_must<keyword<TAO_PEGTL_STRING("submodel")>, sp, expect_submodel_name, sp,
+              expect_submodel_params> {};
+// for VAR = FIRST .. LAST ... end
+struct loop_variable : plain_identifier {};
+struct loop_first : expression {};
+struct loop_last : expression {};
+struct for_header : seq<loop_variable, sp, one<'='>, sp, loop_first, sp, TAO_PEGTL_STRING(".."), sp,
+                        loop_last> {};
+struct expect_for_header : for_header {};
+struct for_stmt : if_must<keyword<TAO_PEGTL_STRING("for")>, sp, expect_for_header> {};
+struct end_stmt : keyword<TAO_PEGTL_STRING("end")> {};
+// instance X = SUBMODEL(P = VALUE, ...)
+struct submodel_ref : plain_identifier {};
+struct expect_submodel_ref : submodel_ref {};
+struct argument : seq<name, sp, assign, sp, expect_value> {};
+struct expect_argument : argument {};
+struct arguments
+    : if_must<open_paren, sp, opt<argument, star<sp, one<','>, sp, expect_argument>>, sp,
+              close_paren> {};
+struct instance_stmt : if_must<keyword<TAO_PEGTL_STRING("instance")>, sp1, expect_name, sp,
+                               expect_equals, sp, expect_submodel_ref, sp, opt<arguments>> {};
+// port A, B: the elements of a submodel that bonds outside it may reach
+struct port_stmt : if_must<keyword<TAO_PEGTL_STRING("port")>, sp1, expect_name,
+                           star<sp, one<','>, sp, expect_name>> {};
+
+struct statement_body
+    : sor<header, include_stmt, import_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt,
+          input_stmt, init_stmt, simulate_stmt, submodel_stmt, for_stmt, end_stmt, instance_stmt,
+          port_stmt, element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -168,6 +218,26 @@ inline constexpr auto error_message<table_file> =
     "expected the quoted name of a CSV file: table(\"file.csv\", column = \"name\")";
 template <>
 inline constexpr auto error_message<expect_name> = "expected a name";
+template <>
+inline constexpr auto error_message<expect_setting_key> = "expected a name";
+template <>
+inline constexpr auto error_message<brace_close> = "'{' in a name needs its '}'";
+template <>
+inline constexpr auto error_message<expect_submodel_name> =
+    "expected a submodel name: submodel NAME(PARAM, PARAM = DEFAULT)";
+template <>
+inline constexpr auto error_message<expect_submodel_param> =
+    "expected a parameter: NAME or NAME = DEFAULT";
+template <>
+inline constexpr auto error_message<expect_submodel_params> =
+    "expected the parameters in parentheses after the submodel name";
+template <>
+inline constexpr auto error_message<expect_for_header> = "expected 'for NAME = FIRST .. LAST'";
+template <>
+inline constexpr auto error_message<expect_submodel_ref> =
+    "expected the submodel: instance NAME = SUBMODEL(PARAM = VALUE, ...)";
+template <>
+inline constexpr auto error_message<expect_argument> = "arguments are named: PARAM = VALUE";
 template <>
 inline constexpr auto error_message<expect_output_name> =
     "expected an output name (letters, digits, '_', parts joined by '.')";
@@ -282,7 +352,10 @@ using selector = parse_tree::selector<
         bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, import_stmt,
         param_stmt, element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
         road_call, simulate_stmt, law, table_call, table_file, table_setting, setting_text,
-        expect_law, assign, colon>,
+        expect_law, assign, colon, name_expression, function_name, setting_key, expect_setting_key,
+        submodel_stmt, submodel_name, expect_submodel_name, submodel_param, expect_submodel_param,
+        for_stmt, loop_variable, loop_first, loop_last, end_stmt, instance_stmt, submodel_ref,
+        expect_submodel_ref, argument, expect_argument, port_stmt>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.
     parse_tree::fold_one::on<unary, expect_operand>>;

@@ -177,7 +177,7 @@ TEST_SUITE("loops") {
     check_same(a, b);
   }
 
-  TEST_CASE("a diagnostic inside a loop names the iteration and shows the expanded line") {
+  TEST_CASE("a diagnostic inside a loop shows the body's line and names the iteration") {
     SourceManager sources;
     try {
       (void)parse_model(
@@ -188,12 +188,18 @@ TEST_SUITE("loops") {
       FAIL("expected an error");
     } catch (const ModelError& e) {
       CHECK(sources.render(e.diagnostics()) ==
-            "model.bg[n=1]:6:5: error: element 'k1' (C): unknown parameter 'stif'\n"
-            "    C k1 = 1 / stif\n"
+            "model.bg:6:5: error: element 'k1' (C): unknown parameter 'stif'\n"
+            "    C k{n} = 1 / stif\n"
             "      ^\n"
-            "model.bg[n=2]:6:5: error: element 'k2' (C): unknown parameter 'stif'\n"
-            "    C k2 = 1 / stif\n"
-            "      ^\n");
+            "model.bg:5:1: note: in iteration n = 1\n"
+            "  for n = 1 .. 2\n"
+            "  ^\n"
+            "model.bg:6:5: error: element 'k2' (C): unknown parameter 'stif'\n"
+            "    C k{n} = 1 / stif\n"
+            "      ^\n"
+            "model.bg:5:1: note: in iteration n = 2\n"
+            "  for n = 1 .. 2\n"
+            "  ^\n");
     }
   }
 

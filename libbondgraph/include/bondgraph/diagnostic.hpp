@@ -38,15 +38,32 @@ class SourceFile {
   std::shared_ptr<const std::string> name_;  // null for no name
 };
 
+struct Instantiation;
+
 /// Where a model element came from. A default-constructed location means "built in code".
 struct SourceLocation {
+  SourceLocation() = default;
+  SourceLocation(SourceFile file_, std::uint32_t line_ = 0, std::uint32_t column_ = 0,
+                 std::shared_ptr<const Instantiation> context_ = {})
+      : file(std::move(file_)), line(line_), column(column_), context(std::move(context_)) {}
+
   SourceFile file;           ///< path as the user gave it; empty when built in code
   std::uint32_t line = 0;    ///< 1-based; 0 when unknown
   std::uint32_t column = 0;  ///< 1-based; 0 when unknown
+  /// Inside a submodel's body or a loop: the instance or iteration the statement was made for
+  /// (the body's own line is `line`); null at the top level of a file.
+  std::shared_ptr<const Instantiation> context;
 
   [[nodiscard]] bool known() const { return line != 0; }
   /// "file:line:col", "file", or "" when nothing is known.
   [[nodiscard]] std::string to_string() const;
+};
+
+/// An instance of a submodel or an iteration of a loop, as diagnostics inside it name it: the
+/// stack of these (innermost first) follows a diagnostic as notes.
+struct Instantiation {
+  std::string description;  ///< "in instance 'front' of submodel 'corner'", "in iteration n = 2"
+  SourceLocation location;  ///< the `instance` or `for` statement, with the context around it
 };
 
 enum class Severity : std::uint8_t { kNote, kWarning, kError };
@@ -58,9 +75,13 @@ struct Diagnostic {
   SourceLocation location;        ///< of the element or bond concerned
   std::vector<Diagnostic> notes;  ///< follow-up notes ("note: first declared here")
 
-  /// "file:line:col: error: message", followed by the notes on their own lines. The source line
-  /// and caret are added by whoever holds the source text (the parser's renderer).
+  /// "file:line:col: error: message", followed by the notes on their own lines (the location's
+  /// instantiation stack first). The source line and caret are added by whoever holds the source
+  /// text (the parser's renderer).
   [[nodiscard]] std::string to_string() const;
+
+  /// The notes that name the instances and iterations `location` lies in, innermost first.
+  [[nodiscard]] static std::vector<Diagnostic> context_notes(const SourceLocation& location);
 };
 
 [[nodiscard]] const char* to_string(Severity severity);

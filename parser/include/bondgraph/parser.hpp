@@ -32,11 +32,14 @@ class SourceManager {
   /// The text of `path` (its first part), or nullptr if it was never added.
   [[nodiscard]] const std::string* text(const std::string& path) const;
   /// The diagnostic as a compiler prints it: "file:line:col: error: message", then the source
-  /// line and a caret under the column; notes likewise.
+  /// line and a caret under the column; then, inside an instance or a loop, where it was made
+  /// ("note: in instance 'front' of submodel 'corner'"), and the notes likewise.
   [[nodiscard]] std::string render(const Diagnostic& d) const;
   [[nodiscard]] std::string render(const std::vector<Diagnostic>& ds) const;
 
  private:
+  [[nodiscard]] std::string render_one(const Diagnostic& d) const;   // without its notes
+  [[nodiscard]] std::string render_note(const Diagnostic& d) const;  // no instantiation stack
   std::map<std::string, std::map<std::uint32_t, std::string>> files_;  // path → first line → text
 };
 
@@ -95,10 +98,19 @@ struct Model {
 [[nodiscard]] std::optional<Dimension> quantity_dimension(const Model& model,
                                                           std::string_view name);
 
+/// Bounds on what a model may expand to through loops and instances (docs/language.md, Loops).
+struct ParseLimits {
+  /// Statements made in all (parameters, elements, bonds, ...), counting each iteration and each
+  /// instance: a 10⁶-cell chain written with a loop of five statements takes 5·10⁶.
+  std::size_t max_statements = 10'000'000;
+  std::size_t max_instances = 100'000;  ///< instances of submodels, in all
+};
+
 struct ParseOptions {
   /// `--set name=value` overrides of parameters and simulation settings, in order. A value is an
   /// expression with an optional unit ("2.5", "100 [km/h]", "cvode-adams" for the solver).
   std::vector<std::pair<std::string, std::string>> overrides;
+  ParseLimits limits;
 };
 
 /// The format version this library reads and writes.

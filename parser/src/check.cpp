@@ -1,0 +1,450 @@
+// check(): the elaborated statements one by one, in the order of the model: parameters,
+// elements, bonds, hints, outputs, inits, inputs (roads, tables, delays, rates), settings.
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <set>
+
+#include "bondgraph/suggest.hpp"
+#include "checker.hpp"
+#include "csv.hpp"
+
+namespace bondgraph {
+
+Model Checker::run(elaborated::Model model) {
+  version_ = model.version;
+  overrides_ = std::move(model.overrides);
+  instance_ports_ = std::move(model.instance_ports);
+  instances_ = std::move(model.instances);
+  for (elaborated::Statement& st : model.statements) {
+    std::visit([this](auto& s) { on(s); }, st);
+  }
+  std::vector<elaborated::Statement>().swap(model.statements);
+  return finish();
+}
+
+void Checker::on(std::unique_ptr<elaborated::Report>& r) {
+  Diagnostic& d = r->diagnostic;
+  if (!d.message.empty()) error(std::move(d.message), std::move(d.location), std::move(d.notes));
+  // Stopped by a budget: what was not expanded would only add errors about its missing names.
+  if (r->stop) throw_if_errors();
+}
+
+void Checker::on(elaborated::Param& p) {
+  param_index_.emplace(p.name, params_.size());  // the first declaration wins
+  params_.push_back({std::move(p.name), std::move(p.expression), p.scale, std::move(p.location),
+                     std::nullopt, false, p.unit, std::nullopt});
+}
+
+void Checker::on(elaborated::Element& e) { elements_.push_back(std::move(e)); }
+void Checker::on(elaborated::Bond& b) { bonds_.push_back(std::move(b)); }
+void Checker::on(elaborated::Hint& h) { hints_.push_back(std::move(h)); }
+void Checker::on(elaborated::Output& o) { outputs_.push_back(std::move(o)); }
+void Checker::on(elaborated::Init& i) { inits_.push_back(std::move(i)); }
+
+void Checker::on(std::unique_ptr<elaborated::Simulate>& s) {
+  for (SettingDecl& sd : s->settings) settings_.push_back(std::move(sd));
+}
+
+void Checker::on(std::unique_ptr<elaborated::Input>& input) {
+  const elaborated::Input& in = *input;
+  using Form = elaborated::Input::Form;
+  Signal sig;
+  sig.name = in.name;
+  sig.location = in.location;
+  // A unit after the value: the scale converts a table's column or an expression to SI.
+  double scale = 1.0;
+  if (in.has_unit) {
+    scale = in.unit_scale;
+    sig.unit = in.unit_dimension;
+  }
+  if (in.has_unit && in.form == Form::kRoad) {
+    error("input '" + sig.name +
+              "': an iso8608 road is a height in m and takes no unit; scale it in an "
+              "expression of another input",
+          in.unit_location);
+    return;
+  }
+  if (in.form == Form::kRoad) {
+    road_signal(in, sig);
+  } else if (in.form == Form::kTable) {
+    table_signal(in, sig, scale);
+  } else if (in.form == Form::kDelay || in.form == Form::kRate) {
+    const bool delay = in.form == Form::kDelay;
+    const std::size_t args = in.arguments.size();
+    const Expr first = args >= 1 ? in.arguments[0] : Expr(0.0);
+    if (args != (delay ? 2U : 1U) || !first.is_symbol()) {
+      error(delay ? "delay() takes a signal name and a delay: delay(front, wheelbase / speed)"
+                  : "rate() takes one signal name: rate(front)",
+            in.call_location);
+      return;
+    }
+    if (in.has_unit) {
+      error("input '" + sig.name + "': a " + (delay ? "delayed signal" : "rate") +
+                " has the unit of its signal" + (delay ? "" : " per second") +
+                "; write the unit where '" + first.name() + "' is defined",
+            in.unit_location);
+      return;
+    }
+    sig.kind = delay ? Signal::Kind::kDelay : Signal::Kind::kRate;
+    sig.source = first.name();
+    if (delay) {
+      sig.expression = in.arguments[1];
+      for (const std::string& name : sig.expression.symbols()) {
+        if (std::none_of(params_.begin(), params_.end(),
+                         [&](const ParamDecl& p) { return p.name == name; })) {
+          error("delay of '" + sig.name +
+                    "': the delay must be an expression of parameters, and '" + name +
+                    "' is not a parameter (declared before this line)",
+                in.argument_locations[1]);
+        }
+      }
+    }
+  } else {
+    sig.expression = in.expression;
+    if (in.has_unit && scale != 1.0) {
+      written_inputs_.emplace(sig.name, sig.expression);
+      sig.expression = sig.expression * scale;
+    }
+  }
+  signals_.push_back(std::move(sig));
+}
+
+bool Checker::road_setting_fits(const std::string& key, double x, const SourceLocation& where) {
+  if (key != "seed" && key != "harmonics") return true;
+  if (x >= 0.0 && x == std::floor(x)) return true;
+  error("iso8608 " + key + " is a whole number, 0 or more; got " + format_number(x), where);
+  return false;
+}
+
+void Checker::apply_road_setting(Signal& sig, const std::string& key, double x) {
+  if (key == "speed") sig.speed = x;
+  if (key == "seed")
+    sig.road.seed = static_cast<std::uint64_t>(std::llround(std::clamp(x, 0.0, 9e18)));
+  if (key == "length") sig.road.length_m = x;
+  if (key == "harmonics")
+    sig.road.harmonics = static_cast<int>(std::llround(std::clamp(x, 0.0, 2e6)));
+  if (key == "waviness") sig.road.waviness = x;
+  if (key == "n_min") sig.road.n_min = x;
+  if (key == "n_max") sig.road.n_max = x;
+}
+
+void Checker::road_signal(const elaborated::Input& call, Signal& sig) {
+  static const std::vector<std::string> keys = {
+      "class", "speed", "seed", "length", "harmonics", "waviness", "n_min", "n_max", "convention"};
+  sig.kind = Signal::Kind::kRoad;
+  bool has_speed = false;
+  for (const elaborated::Setting& setting : call.settings) {
+    const std::string& key = setting.name;
+    const SourceLocation& where = setting.location;
+    std::string text = setting.text;
+    text.erase(
+        std::remove_if(text.begin(), text.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+        text.end());
+    auto number = [&]() -> std::optional<double> {
+      try {
+        return setting.expression.evaluate(
+                   [this](const std::string& n) { return known_parameter(n); }) *
+               setting.scale;
+      } catch (const EvaluationError& e) {
+        error("iso8608 " + key + ": " + e.what(), where);
+        return std::nullopt;
+      }
+    };
+    if (key == "class") {
+      if (text.size() != 1 || text[0] < 'A' || text[0] > 'H') {
+        error("iso8608 class must be a letter from A to H, got '" + text + "'", where);
+        continue;
+      }
+      sig.road.road_class = text[0];
+    } else if (key == "convention") {
+      if (text != "paper" && text != "mean") {
+        error(
+            "iso8608 convention is 'paper' (class upper bound, the paper's reading) or 'mean' (ISO "
+            "class mean), got '" +
+                text + "'",
+            where);
+        continue;
+      }
+      sig.road.convention =
+          text == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
+    } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
+      const auto x = number();
+      if (!x || !road_setting_fits(key, *x, where)) continue;
+      has_speed = has_speed || key == "speed";
+      apply_road_setting(sig, key, *x);
+      pending_road_.push_back(
+          {sig.name, key, setting.expression * setting.scale, where, setting.unit});
+    } else {
+      std::string msg = "iso8608: unknown setting '" + key + "'";
+      if (auto m = suggest(key, keys)) msg += "; did you mean '" + *m + "'?";
+      error(msg +
+                "; settings are: class, speed, seed, length, harmonics, waviness, n_min, n_max, "
+                "convention",
+            where);
+    }
+  }
+  if (!has_speed)
+    error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", call.call_location);
+  if (has_speed && !(sig.speed > 0.0)) error("iso8608: the speed must be positive", call.call_location);
+  try {
+    const RoadProfile check(sig.road);  // validates the spec now, with the location
+    (void)check;
+  } catch (const Error& e) {
+    error(std::string("iso8608: ") + e.what(), call.call_location);
+  }
+}
+
+std::shared_ptr<const CsvData> Checker::read_table_file(const std::string& path,
+                                                       const SourceLocation& named_at,
+                                                       const Signal& sig) {
+  if (const auto it = csv_files_.find(path); it != csv_files_.end()) return it->second;
+  std::shared_ptr<const CsvData>& cached = csv_files_[path];  // nullptr until read
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(status)) {
+    error("cannot read the table '" + path + "': no such file", named_at);
+    return nullptr;
+  }
+  if (!std::filesystem::is_regular_file(status)) {
+    error("cannot read the table '" + path + "': not a regular file", named_at);
+    return nullptr;
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    error("cannot read the table '" + path + "': it cannot be opened", named_at);
+    return nullptr;
+  }
+  // Read in pieces, to the limit: some files (in /proc) claim a size of zero and never end.
+  std::string text;
+  std::array<char, 1 << 16> buffer{};
+  while (in.read(buffer.data(), buffer.size()) || in.gcount() > 0) {
+    text.append(buffer.data(), static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxFileBytes) {
+      error("cannot read the table '" + path + "': larger than 64 MiB", named_at);
+      return nullptr;
+    }
+  }
+  if (in.bad()) {
+    error("cannot read the table '" + path + "': a read error", named_at);
+    return nullptr;
+  }
+  sources_.add(path, text);
+  std::vector<Diagnostic> found;
+  std::optional<CsvData> data = read_csv(text, path, found);
+  for (Diagnostic& d : found) {
+    d.notes.push_back({Severity::kNote, "in the table of input '" + sig.name + "'", named_at, {}});
+    error(std::move(d.message), std::move(d.location), std::move(d.notes));
+  }
+  if (data) cached = std::make_shared<const CsvData>(std::move(*data));
+  return cached;
+}
+
+void Checker::table_signal(const elaborated::Input& call, Signal& sig, double to_si) {
+  static const std::vector<std::string> keys = {"column", "interpolation", "extrapolate"};
+  sig.kind = Signal::Kind::kTable;
+  sig.table_file = call.table_file;
+  const std::string& name = sig.table_file;
+  const SourceLocation& file_at = call.file_location;
+  auto interpolation = TimeTable::Interpolation::kLinear;
+  auto extrapolation = TimeTable::Extrapolation::kError;
+  std::optional<std::string> column_name;
+  std::optional<std::size_t> column_number;
+  SourceLocation column_at;
+  bool ok = true;
+  std::set<std::string> seen;
+  for (const elaborated::Setting& setting : call.settings) {
+    const std::string& key = setting.name;
+    const SourceLocation& where = setting.location;
+    const bool quoted_value = setting.quoted;
+    std::string word = setting.text;
+    word.erase(
+        std::remove_if(word.begin(), word.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+        word.end());
+    if (std::find(keys.begin(), keys.end(), key) == keys.end()) {
+      std::string msg = "table: unknown setting '" + key + "'";
+      if (auto m = suggest(key, keys)) msg += "; did you mean '" + *m + "'?";
+      error(msg + "; settings are: column, interpolation, extrapolate", where);
+      ok = false;
+      continue;
+    }
+    if (!seen.insert(key).second) {
+      error("table: the setting '" + key + "' is given twice", where);
+      ok = false;
+      continue;
+    }
+    if (key == "column") {
+      column_at = where;
+      if (quoted_value) {
+        column_name = word.substr(1, word.size() - 2);
+        continue;
+      }
+      double x = 0.0;
+      try {
+        x = setting.expression.evaluate(
+                [this](const std::string& n) { return known_parameter(n); }) *
+            setting.scale;
+      } catch (const EvaluationError&) {
+        x = -1.0;  // a name that is not a parameter: said below
+      }
+      if (!(x >= 1.0 && x <= 1e9 && x == std::floor(x))) {
+        error("table column is a quoted header name or a column number (1 is the time), got '" +
+                  word + "'",
+              where);
+        ok = false;
+        continue;
+      }
+      column_number = static_cast<std::size_t>(x);
+    } else if (key == "interpolation") {
+      if (quoted_value || (word != "linear" && word != "hold")) {
+        error("table interpolation is 'linear' (the default) or 'hold', got '" + word + "'", where);
+        ok = false;
+        continue;
+      }
+      interpolation =
+          word == "hold" ? TimeTable::Interpolation::kHold : TimeTable::Interpolation::kLinear;
+    } else {  // extrapolate
+      if (quoted_value || (word != "error" && word != "hold" && word != "linear")) {
+        error("table extrapolate is 'error' (the default), 'hold' or 'linear', got '" + word + "'",
+              where);
+        ok = false;
+        continue;
+      }
+      extrapolation = word == "hold"     ? TimeTable::Extrapolation::kHold
+                      : word == "linear" ? TimeTable::Extrapolation::kLinear
+                                         : TimeTable::Extrapolation::kError;
+    }
+  }
+  if (interpolation == TimeTable::Interpolation::kHold &&
+      extrapolation == TimeTable::Extrapolation::kLinear) {
+    error("table: extrapolate = linear needs interpolation = linear", call.call_location);
+    ok = false;
+  }
+  // The file, relative to the model file that names it.
+  const std::shared_ptr<const CsvData> data = read_table_file(call.table_path, file_at, sig);
+  if (!data || !ok) return;
+  const std::size_t columns = data->columns.size();
+  if (columns < 2) {
+    error("table '" + name + "' has one column; the first column is the time, the next the values",
+          file_at);
+    return;
+  }
+  if (data->rows < 2) {
+    error("table '" + name + "' has " + std::to_string(data->rows) + " row" +
+              (data->rows == 1 ? "" : "s") + " of data; a table needs at least 2",
+          file_at);
+    return;
+  }
+  std::string names;  // "time, force, torque" or "" without a header
+  for (const std::string& h : data->header) names += (names.empty() ? "" : ", ") + h;
+  std::size_t column = 1;  // 0-based: the first value column
+  if (column_name) {
+    if (data->header.empty()) {
+      error("table '" + name +
+                "' has no header row, so its columns have no names; choose one by number: "
+                "column = 2",
+            column_at);
+      return;
+    }
+    const auto it = std::find(data->header.begin() + 1, data->header.end(), *column_name);
+    if (it == data->header.end()) {
+      std::string msg = *column_name == data->header[0]
+                            ? "table '" + name + "': '" + *column_name +
+                                  "' is the time column; the values are in the columns after it"
+                            : "table '" + name + "' has no column '" + *column_name + "'";
+      const std::vector<std::string> values(data->header.begin() + 1, data->header.end());
+      if (*column_name != data->header[0]) {
+        if (auto m = suggest(*column_name, values)) msg += "; did you mean '" + *m + "'?";
+      }
+      error(msg + " (columns: " + names + ")", column_at);
+      return;
+    }
+    column = static_cast<std::size_t>(it - data->header.begin());
+  } else if (column_number) {
+    if (*column_number == 1 || *column_number > columns) {
+      error("table '" + name + "': column " + std::to_string(*column_number) +
+                (*column_number == 1 ? " is the time" : " does not exist") +
+                "; the values are in columns 2 to " + std::to_string(columns),
+            column_at);
+      return;
+    }
+    column = *column_number - 1;
+  } else if (columns > 2) {
+    const std::string example =
+        data->header.empty() ? "column = 2" : "column = \"" + data->header[1] + "\" or column = 2";
+    error("table '" + name + "' has " + std::to_string(columns - 1) + " value columns" +
+              (names.empty() ? "" : " (" + names.substr(names.find(", ") + 2) + ")") +
+              "; choose one: " + example,
+          call.call_location);
+    return;
+  }
+  try {
+    std::vector<double> values = data->columns[column];
+    if (to_si != 1.0) {
+      for (double& v : values) v *= to_si;  // to SI, as the unit after the table says
+    }
+    sig.table = std::make_shared<const TimeTable>(data->columns[0], std::move(values),
+                                                  interpolation, extrapolation);
+  } catch (const Error& e) {
+    error(e.what(), call.call_location);  // read_csv checked the rows: not expected
+  }
+}
+double Checker::parameter_value(ParamDecl& root) {
+  if (root.value) return *root.value;
+  // Depth first over the parameters `root` is defined through, on an explicit stack: each is
+  // evaluated once every parameter it names has a value, so evaluation never recurses into
+  // another parameter and a chain of any length takes no call stack.
+  struct Pending {
+    ParamDecl* param;
+    std::vector<ParamDecl*> reads;  // the parameters its expression names
+    std::size_t next = 0;
+  };
+  std::vector<Pending> stack;
+  const auto push = [&](ParamDecl& p) {
+    p.evaluating = true;
+    Pending pending{&p, {}};
+    for (const std::string& name : p.expression.symbols()) {
+      if (const auto it = param_index_.find(name); it != param_index_.end())
+        pending.reads.push_back(&params_[it->second]);
+    }
+    stack.push_back(std::move(pending));
+  };
+  push(root);
+  try {
+    while (!stack.empty()) {
+      Pending& top = stack.back();
+      if (top.next < top.reads.size()) {
+        ParamDecl& read = *top.reads[top.next++];
+        if (read.value) continue;
+        if (read.evaluating) {
+          error("parameter '" + read.name + "' depends on itself", read.location);
+          read.value = 0.0;
+          continue;
+        }
+        push(read);
+        continue;
+      }
+      ParamDecl& p = *top.param;
+      p.value = p.expression.evaluate([&](const std::string& name) {
+        if (const auto it = param_index_.find(name); it != param_index_.end())
+          return params_[it->second].value.value_or(0.0);  // valued above
+        std::vector<std::string> names;
+        for (const ParamDecl& q : params_) names.push_back(q.name);
+        std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
+        if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
+        error(msg, p.location);
+        return 0.0;
+      }) * p.scale;
+      p.evaluating = false;
+      stack.pop_back();
+    }
+  } catch (...) {
+    for (const Pending& pending : stack) pending.param->evaluating = false;
+    throw;
+  }
+  return *root.value;
+}
+
+}  // namespace bondgraph

@@ -1,0 +1,141 @@
+#pragma once
+// What elaborate() gives check(): the model's statements in order, flat, every name its full
+// name (`front_spring`), every expression built (loop variables as numbers, units as SI
+// scales), each located at its source with the instance and iteration it was made for. The
+// diagnostics of elaboration stand in the list where they arose, so that a model's errors are
+// reported in the order of its text.
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "bondgraph/bond_graph.hpp"
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/dimensions.hpp"
+#include "bondgraph/expression.hpp"
+
+namespace bondgraph::elaborated {
+
+struct Param {
+  std::string name;
+  Expr expression;
+  double scale = 1.0;
+  SourceLocation location;
+  std::optional<Dimension> unit;  // as written: [kg]
+};
+
+struct Element {
+  std::string name;
+  ElementKind kind = ElementKind::kZero;
+  std::optional<Expr> value;      // "= expr [unit]", in SI
+  std::optional<Dimension> unit;  // of the value, when written
+  std::optional<char> law_var;    // ": e = ..." or ": f = ..."
+  std::optional<Expr> law;
+  SourceLocation location;
+};
+
+struct Endpoint {
+  std::string element;
+  std::string port;
+  SourceLocation location;
+};
+
+struct Bond {
+  Endpoint tail, head;
+  std::string name;
+  CausalityHint hint;
+  SourceLocation location;
+};
+
+struct Hint {
+  std::string element;
+  std::string causality;
+  HintStrength strength = HintStrength::kPreferred;
+  SourceLocation location;
+};
+
+struct Output {
+  std::string name;
+  Expr expression;
+  SourceLocation location;
+};
+
+struct Init {
+  std::string name;
+  Expr value;  // in SI
+  SourceLocation location;
+  std::optional<Dimension> unit;
+};
+
+/// `KEY = VALUE` of `simulate`, `iso8608(...)` or `table(...)`.
+struct Setting {
+  std::string name;
+  Expr expression;  // 0 for a quoted text
+  double scale = 1.0;
+  std::optional<Dimension> unit;
+  std::string text;  // as written, blanks removed; a quoted text with its quotes
+  bool quoted = false;
+  SourceLocation location;  // of the key (simulate) or of the whole setting (calls)
+};
+
+struct Input {
+  enum class Form : std::uint8_t { kExpression, kRoad, kTable, kDelay, kRate };
+  std::string name;
+  SourceLocation location;
+  Form form = Form::kExpression;
+  Expr expression;  // kExpression, as written (before the unit's scale)
+  // The unit after the value, if any: its SI scale and dimension.
+  bool has_unit = false;
+  double unit_scale = 1.0;
+  Dimension unit_dimension;
+  SourceLocation unit_location;
+  // kDelay, kRate: the call's arguments as written.
+  std::vector<Expr> arguments;
+  std::vector<SourceLocation> argument_locations;
+  SourceLocation call_location;   // of `iso8608(`, `table(`, `delay(`, `rate(`
+  std::vector<Setting> settings;  // kRoad, kTable
+  std::string table_file;         // kTable: as the model names it
+  std::string table_path;         // kTable: relative to the model file that names it
+  SourceLocation file_location;   // kTable: of the quoted name
+};
+
+/// A diagnostic of elaboration, in its place; `stop`: the model is refused here (a budget was
+/// spent), and nothing after it is checked.
+struct Report {
+  Diagnostic diagnostic;
+  bool stop = false;
+};
+
+/// The settings of one `simulate` statement.
+struct Simulate {
+  std::vector<Setting> settings;
+};
+
+// The rare, large statements are held by pointer, so that a model of a million elements and
+// bonds does not pay their size for each.
+using Statement = std::variant<Param, Element, Bond, Hint, Output, Init, std::unique_ptr<Input>,
+                               std::unique_ptr<Simulate>, std::unique_ptr<Report>>;
+
+/// A `--set NAME=VALUE`, read as `param NAME = VALUE` is (in the model's top-level scope).
+struct Override {
+  std::string key, text;
+  std::string problem;  // why it does not parse; empty when it does
+  Expr expression;
+  double scale = 1.0;
+  std::optional<Dimension> unit;
+  std::string value_text;               // the value as written, for a setting that is a word
+  std::vector<Diagnostic> diagnostics;  // of its expression and unit
+};
+
+struct Model {
+  std::vector<Statement> statements;
+  std::vector<Override> overrides;  // in the order given
+  int version = 1;
+  std::map<std::string, std::map<std::string, std::string>> instance_ports;  // instance → port → element
+  std::map<std::string, SourceLocation> instances;
+};
+
+}  // namespace bondgraph::elaborated

@@ -1,0 +1,799 @@
+// Lowering: the checked statements into a BondGraphBuilder, and the checks that need the graph
+// (inputs against states and bonds, outputs, initial states).
+
+#include <algorithm>
+#include <deque>
+#include <map>
+#include <set>
+#include <tuple>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "bondgraph/suggest.hpp"
+#include "checker.hpp"
+
+namespace bondgraph {
+
+namespace {
+
+// "in instance 'front' of submodel 'corner'": {front, corner}.
+std::pair<std::string, std::string> instance_names(const Instantiation& c) {
+  const std::string& d = c.description;
+  const std::size_t a = d.find('\'') + 1;
+  const std::size_t b = d.find('\'', a);
+  const std::size_t c1 = d.find('\'', b + 1) + 1;
+  return {d.substr(a, b - a), d.substr(c1, d.size() - c1 - 1)};
+}
+
+// The message as the submodel's body reads: the instance's names without its prefix.
+std::string in_body(const std::string& message, const std::string& instance) {
+  const std::string underscore = "'" + instance + "_";
+  const std::string dot = "'" + instance + ".";
+  std::string out;
+  out.reserve(message.size());
+  for (std::size_t i = 0; i < message.size();) {
+    if (message.compare(i, underscore.size(), underscore) == 0 ||
+        message.compare(i, dot.size(), dot) == 0) {
+      out += '\'';
+      i += underscore.size();
+    } else {
+      out += message[i++];
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<Diagnostic> merge_instances(std::vector<Diagnostic> diagnostics) {
+  struct Group {
+    std::size_t first;
+    std::vector<const Instantiation*> places;
+  };
+  // An error of a loop's body that does not depend on the iteration is grouped by the loop
+  // around it (the iteration's own context); one in a submodel's body by the place alone.
+  using Key = std::tuple<int, std::string, std::uint32_t, std::uint32_t, std::string,
+                         const Instantiation*>;
+  std::map<Key, Group> groups;
+  std::vector<bool> keep(diagnostics.size(), true);
+  for (std::size_t i = 0; i < diagnostics.size(); ++i) {
+    const Diagnostic& d = diagnostics[i];
+    const Instantiation* c = d.location.context.get();
+    if (c == nullptr) continue;
+    const bool instance = c->description.starts_with("in instance '");
+    const Key key{static_cast<int>(d.severity),
+                  d.location.file.str(),
+                  d.location.line,
+                  d.location.column,
+                  instance ? in_body(d.message, instance_names(*c).first) : d.message,
+                  instance ? nullptr : c->location.context.get()};
+    auto [it, fresh] = groups.try_emplace(key, Group{i, {}});
+    it->second.places.push_back(c);
+    if (!fresh) keep[i] = false;
+  }
+  constexpr std::size_t kListed = 5;
+  for (auto& [key, group] : groups) {
+    if (group.places.size() < 2) continue;
+    Diagnostic& d = diagnostics[group.first];
+    const Instantiation& first = *group.places.front();
+    std::string names;
+    std::string note;
+    if (first.description.starts_with("in instance '")) {
+      for (std::size_t k = 0; k < group.places.size() && k < kListed; ++k)
+        names += (k == 0 ? "'" : ", '") + instance_names(*group.places[k]).first + "'";
+      if (group.places.size() > kListed)
+        names += " and " + std::to_string(group.places.size() - kListed) + " more";
+      note = "in instances " + names + " of submodel '" + instance_names(first).second + "'";
+      // Said once, in the body's words, at the body: the instances are the note's.
+      d.message = std::get<4>(key);
+      d.location.context.reset();
+    } else {
+      // "in iteration n = 3": the values of each.
+      const std::string prefix = "in iteration ";
+      const std::string var = first.description.substr(
+          prefix.size(), first.description.find(" = ") - prefix.size());
+      for (std::size_t k = 0; k < group.places.size() && k < kListed; ++k) {
+        const std::string& dsc = group.places[k]->description;
+        names += (k == 0 ? "" : ", ") + dsc.substr(dsc.find(" = ") + 3);
+      }
+      if (group.places.size() > kListed)
+        names += " and " + std::to_string(group.places.size() - kListed) + " more";
+      note = "in iterations " + var + " = " + names;
+      d.location.context = first.location.context;  // the loop's own place, and around it
+    }
+    SourceLocation at = first.location;
+    at.context.reset();
+    d.notes.insert(d.notes.begin(), {Severity::kNote, std::move(note), std::move(at), {}});
+  }
+  std::vector<Diagnostic> out;
+  out.reserve(diagnostics.size());
+  for (std::size_t i = 0; i < diagnostics.size(); ++i) {
+    if (keep[i]) out.push_back(std::move(diagnostics[i]));
+  }
+  return out;
+}
+
+void Checker::throw_if_errors() {
+  if (errors_.empty()) return;
+  throw ModelError(merge_instances(std::move(errors_)));
+}
+
+namespace {
+
+const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
+const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
+
+}  // namespace
+
+namespace {
+
+// The accessor a placeholder symbol '@FN:TARGET:LINE:COL' stands for: {FN, TARGET}.
+struct Accessor {
+  std::string fn, target;
+};
+std::optional<Accessor> accessor_of(const std::string& name) {
+  if (name.empty() || name[0] != '@') return std::nullopt;
+  const auto c1 = name.find(':');
+  const auto c2 = name.find(':', c1 + 1);
+  return Accessor{name.substr(1, c1 - 1), name.substr(c1 + 1, c2 - c1 - 1)};
+}
+
+}  // namespace
+
+Expr Checker::resolve_placeholders(const Expr& e, const BondGraph& graph,
+                                  const SourceLocation& where) {
+  return e.substitute([&](const std::string& name) -> std::optional<Expr> {
+    const auto accessor = accessor_of(name);
+    if (!accessor) return std::nullopt;
+    const auto& [fn, target] = *accessor;
+    if (fn == "effort" || fn == "flow") {
+      std::optional<BondId> b = graph.find_bond(target);
+      if (!b) {
+        if (auto el = graph.find_element(target); el && graph.bonds_of(*el).size() == 1)
+          b = graph.bonds_of(*el)[0];
+      }
+      if (!b) {
+        error(fn + "(" + target + "): no bond, and no element with a single bond, is called '" +
+                  target + "'",
+              where);
+        return Expr(0.0);
+      }
+      return Expr::symbol((fn == "effort" ? "e_" : "f_") + graph.bond(*b).name);
+    }
+    // state(x) and der(x): x is a state name or a storage element's name.
+    std::string state = target;
+    if (auto el = graph.find_element(target); el && is_storage(graph.element(*el).kind)) {
+      state = (graph.element(*el).kind == ElementKind::kI ? "p_" : "q_") + target;
+    }
+    return Expr::symbol(fn == "der" ? "der_" + state : state);
+  });
+}
+
+Expr Checker::element_accessors(const Expr& e, const std::string& who, const SourceLocation& where) {
+  return e.substitute([&](const std::string& name) -> std::optional<Expr> {
+    const auto accessor = accessor_of(name);
+    if (!accessor) return std::nullopt;
+    const auto& [fn, target] = *accessor;
+    if (fn == "state") return state_of(target);
+    if (fn == "effort") return effort_of(target);
+    if (fn == "flow") return flow_of(target);
+    error(who + ": der(" + target +
+              ") is a state's rate, which only outputs may read; an element reads "
+              "state(), effort() and flow()",
+          where);
+    return Expr(0.0);
+  });
+}
+
+// An element whose declaration had an error still exists for the bonds that name it, so that
+// one mistake gives one message; the model is rejected anyway.
+void Checker::placeholder(BondGraphBuilder& b, const ElementDecl& d) {
+  if (is_storage(d.kind) || d.kind == ElementKind::kR) {
+    b.add_storage_or_r(d.name, d.kind, ConstitutiveLaw::linear(1.0), d.location);
+  } else {
+    b.add_element(d.name, d.kind, 1.0, d.location);
+  }
+}
+
+Model Checker::finish() {
+  // Overrides: parameters and settings.
+  for (elaborated::Override& o : overrides_) {
+    const std::string& key = o.key;
+    const std::string& text = o.text;
+    if (!o.problem.empty()) {
+      error("--set " + key + "=" + text + ": " + o.problem, {});
+      continue;
+    }
+    bool found = false;
+    for (ParamDecl& p : params_) {
+      if (p.name != key) continue;
+      p.expression = o.expression;
+      p.scale = o.scale;
+      found = true;
+      const auto& unit = o.unit;
+      if (!unit) continue;  // a plain number: in SI, of the declared unit
+      if (p.unit && !(*p.unit == *unit)) {
+        error("--set " + key + "=" + text + ": '" + key + "' is in " + p.unit->to_string() +
+                  ", not " + unit->to_string(),
+              {}, {{Severity::kNote, "'" + key + "' declared here", p.location, {}}});
+        continue;  // one error: the model is checked in the declared unit
+      }
+      p.unit = unit;
+    }
+    if (!found && kSettings.count(key) != 0) {
+      SettingDecl sd;
+      sd.name = key;
+      sd.text = o.value_text;
+      sd.expression = o.expression;
+      sd.scale = o.scale;
+      sd.unit = o.unit;
+      settings_.push_back(std::move(sd));
+      found = true;
+    }
+    if (found) {
+      for (Diagnostic& d : o.diagnostics)
+        error(std::move(d.message), std::move(d.location), std::move(d.notes));
+    } else {
+      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+      for (const ParamDecl& p : params_) names.push_back(p.name);
+      std::string msg = "--set: no parameter or setting is called '" + key + "'";
+      if (auto m = suggest(key, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, {});
+    }
+  }
+
+  // Values computed while reading (road settings, delays) predate the overrides: recompute all.
+  if (!overrides_.empty()) {
+    for (ParamDecl& p : params_) p.value.reset();
+  }
+  BondGraphBuilder b;
+  b.reserve(elements_.size(), bonds_.size());
+  for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
+  for (const Signal& sig : signals_) b.add_signal(sig.name);
+  for (ElementDecl& d : elements_) {
+    const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
+    // state(X), effort(X), flow(X) in a value or law read the system's own variables; the
+    // builder resolves them once the bonds exist.
+    for (std::optional<Expr>* expr : {&d.value, &d.law}) {
+      if (*expr) **expr = element_accessors(**expr, who, d.location);
+    }
+    if (is_storage(d.kind) || d.kind == ElementKind::kR) {
+      ConstitutiveLaw law;
+      if (d.value) {
+        law = ConstitutiveLaw::linear(*d.value);
+      } else if (d.law) {
+        const char var = *d.law_var;
+        if (d.kind == ElementKind::kI && var != 'f') {
+          error(who + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'",
+                d.location);
+          placeholder(b, d);
+          continue;
+        }
+        if (d.kind == ElementKind::kC && var != 'e') {
+          error(who + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'",
+                d.location);
+          placeholder(b, d);
+          continue;
+        }
+        law = var == 'e' ? ConstitutiveLaw::effort(*d.law) : ConstitutiveLaw::flow(*d.law);
+      } else {
+        const char* what = d.kind == ElementKind::kI   ? "inertia"
+                           : d.kind == ElementKind::kC ? "compliance"
+                                                       : "resistance";
+        error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+                  what + ">' or a law '" + std::string(kind_name(d.kind)) + " " + d.name + " : " +
+                  (d.kind == ElementKind::kI ? "f" : "e") + " = ...'",
+              d.location);
+        placeholder(b, d);
+        continue;
+      }
+      b.add_storage_or_r(d.name, d.kind, law, d.location);
+      continue;
+    }
+    if (d.law) {
+      error(who + " takes a value '= ...', not a law", d.location);
+      placeholder(b, d);
+      continue;
+    }
+    if (is_junction(d.kind)) {
+      if (d.value) error("junction '" + d.name + "' takes no value", d.location);
+      b.add_junction(d.name, d.kind, d.location);
+      continue;
+    }
+    if (!d.value) {
+      error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+                (is_source(d.kind) ? "source value or signal" : "modulus") + ">'",
+            d.location);
+      placeholder(b, d);
+      continue;
+    }
+    b.add_element(d.name, d.kind, *d.value, d.location);
+  }
+  for (BondDecl& bd : bonds_) {
+    // INSTANCE.PORT names the instance's port element.
+    bool bad_port = false;
+    for (elaborated::Endpoint* end : {&bd.tail, &bd.head}) {
+      const auto inst = instance_ports_.find(end->element);
+      if (inst == instance_ports_.end() && instances_.count(end->element) == 0) continue;
+      const std::map<std::string, std::string> none;
+      const auto& ports = inst == instance_ports_.end() ? none : inst->second;
+      const auto port = ports.find(end->port);
+      if (port == ports.end()) {
+        std::vector<std::string> names;
+        for (const auto& [n, unused] : ports) names.push_back(n);
+        std::string list;
+        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+        std::string msg = "'" + end->element +
+                          "' is an instance; its ports are: " + (list.empty() ? "(none)" : list);
+        if (end->port.empty()) {
+          msg = "bond to instance '" + end->element + "' needs a port, " + end->element +
+                ".PORT; ports: " + (list.empty() ? "(none)" : list);
+        } else if (auto m = suggest(end->port, names)) {
+          msg = "instance '" + end->element + "' has no port '" + end->port + "'; did you mean '" +
+                *m + "'?";
+        }
+        error(msg, end->location);
+        bad_port = true;
+        continue;
+      }
+      end->element = port->second;
+      end->port.clear();
+    }
+    if (bad_port) continue;
+    b.add_bond({std::move(bd.tail.element), std::move(bd.tail.port)},
+               {std::move(bd.head.element), std::move(bd.head.port)},
+               {std::move(bd.name), bd.hint, std::move(bd.location)});
+  }
+  std::deque<BondDecl>().swap(bonds_);  // the builder holds the bonds now
+  std::unordered_map<std::string, const ElementDecl*> by_name;
+  for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
+  for (const HintDecl& h : hints_) {
+    auto it = by_name.find(h.element);
+    if (it == by_name.end()) {
+      std::vector<std::string> names;
+      names.reserve(elements_.size());
+      for (const ElementDecl& d : elements_) names.push_back(d.name);
+      std::string msg = "hint: unknown element '" + h.element + "'";
+      if (auto m = suggest(h.element, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, h.location);
+      continue;
+    }
+    const ElementKind k = it->second->kind;
+    const bool storage_word = h.causality == "integral" || h.causality == "derivative";
+    if ((is_storage(k) && !storage_word) || (k == ElementKind::kR && storage_word) ||
+        (!is_storage(k) && k != ElementKind::kR)) {
+      error("hint '" + h.causality + "' does not apply to '" + h.element + "' (" +
+                std::string(kind_name(k)) +
+                "); I and C take integral or derivative, R takes resistance or conductance",
+            h.location);
+      continue;
+    }
+    CausalityHint hint;
+    if (h.causality == "integral") hint = CausalityHint::integral(k, h.strength);
+    if (h.causality == "derivative") hint = CausalityHint::derivative(k, h.strength);
+    if (h.causality == "resistance") hint = {h.strength, true};
+    if (h.causality == "conductance") hint = {h.strength, false};
+    b.set_hint(h.element, hint);
+  }
+
+  SimulationSettings simulation;
+  for (const SettingDecl& s : settings_) {
+    if (kSettings.count(s.name) == 0) {
+      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+      std::string msg = "unknown simulation setting '" + s.name + "'";
+      if (auto m = suggest(s.name, names)) msg += "; did you mean '" + *m + "'?";
+      error(msg, s.location);
+      continue;
+    }
+    if (s.name == "solver") {
+      // A solver name like cvode-bdf parses as the expression cvode − bdf: take the text.
+      std::string name = s.text;
+      name.erase(
+          std::remove_if(name.begin(), name.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
+          name.end());
+      if (kSolvers.count(name) == 0) {
+        std::vector<std::string> names(kSolvers.begin(), kSolvers.end());
+        std::string msg = "unknown solver '" + name +
+                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida";
+        error(msg, s.location);
+        continue;
+      }
+      simulation.solver = name;
+      continue;
+    }
+    double v = 0.0;
+    try {
+      v = s.expression.evaluate([this](const std::string& n) { return known_parameter(n); }) *
+          s.scale;
+    } catch (const EvaluationError& e) {
+      error("simulation setting '" + s.name + "': " + e.what(), s.location);
+      continue;
+    }
+    if (!std::isfinite(v) || v <= 0.0) {
+      error("simulation setting '" + s.name + "' must be positive, got " + format_number(v),
+            s.location);
+      continue;
+    }
+    if (s.name == "t_end") simulation.t_end = v;
+    if (s.name == "dt") simulation.dt = v;
+    if (s.name == "rtol") simulation.rtol = v;
+    if (s.name == "atol") simulation.atol = v;
+  }
+  std::optional<BondGraph> graph;
+  try {
+    graph = std::move(b).build();
+  } catch (const ModelError& e) {
+    for (const Diagnostic& d : e.diagnostics()) {
+      if (errors_.size() >= kMaxErrors) {
+        error("", d.location);  // the "too many errors" line, once
+        break;
+      }
+      errors_.push_back(d);
+    }
+  }
+  if (!graph) {
+    throw_if_errors();
+    throw ModelError({{Severity::kError, "internal: the graph was not built", {}, {}}});
+  }
+  // Signals: expressions of t, the parameters and other signals, without cycles.
+  {
+    std::unordered_map<std::string, const Signal*> by_signal;
+    for (const Signal& sig : signals_) {
+      if (auto [it, fresh] = by_signal.emplace(sig.name, &sig); !fresh) {
+        error(
+            "duplicate input '" + sig.name + "'", sig.location,
+            {{Severity::kNote, "'" + sig.name + "' first defined here", it->second->location, {}}});
+      }
+    }
+    // An input may not take a parameter's name: expressions would read the parameter.
+    for (const Signal& sig : signals_) {
+      if (const auto p = param_index_.find(sig.name); p != param_index_.end()) {
+        error("input '" + sig.name +
+                  "' has the name of a parameter; expressions would read the "
+                  "parameter, so give the input another name",
+              sig.location,
+              {{Severity::kNote,
+                "parameter '" + sig.name + "' is defined here",
+                params_[p->second].location,
+                {}}});
+      }
+    }
+    // Nor the name of a state or a bond variable: an element that reads it would read the state.
+    for (const Signal& sig : signals_) {
+      const std::string& n = sig.name;
+      if (n.size() < 3 || n[1] != '_') continue;
+      const std::string rest = n.substr(2);
+      if (n[0] == 'p' || n[0] == 'q') {
+        const auto el = graph->find_element(rest);
+        if (!el || graph->element(*el).kind != (n[0] == 'p' ? ElementKind::kI : ElementKind::kC))
+          continue;
+        error("input '" + n + "' has the name of the state of " + graph->describe_element(*el) +
+                  "; outputs and modulated elements would read the state, so give the input "
+                  "another name",
+              sig.location,
+              {{Severity::kNote,
+                "'" + rest + "' is defined here",
+                graph->element(*el).location,
+                {}}});
+      } else if (n[0] == 'e' || n[0] == 'f') {
+        const auto bond = graph->find_bond(rest);
+        if (!bond) continue;
+        error("input '" + n + "' has the name of the " + (n[0] == 'e' ? "effort" : "flow") +
+                  " of " + graph->describe_bond(*bond) +
+                  "; outputs and modulated elements would read the bond variable, so give the "
+                  "input another name",
+              sig.location,
+              {{Severity::kNote, "the bond is defined here", graph->bond(*bond).location, {}}});
+      }
+    }
+    std::vector<std::string> known;
+    for (const ParamDecl& p : params_) known.push_back(p.name);
+    for (const Signal& sig : signals_) known.push_back(sig.name);
+    known.emplace_back("t");
+    const std::unordered_set<std::string> known_set(known.begin(), known.end());
+    // A source's value or a modulus may name an input no statement defines: the caller
+    // supplies it (frequency responses, the library). One that is a near miss of a declared
+    // name is most likely a typo, and is said so.
+    std::vector<std::string> inputs;
+    for (const Signal& sig : signals_) inputs.push_back(sig.name);
+    for (const ElementDecl& d : elements_) {
+      if (!d.value || !(is_source(d.kind) || is_modulated(d.kind))) continue;
+      for (const std::string& name : d.value->symbols()) {
+        if (known_set.count(name) != 0 || name.starts_with('@') || name.ends_with(')') ||
+            name.size() < 3)
+          continue;
+        if (auto m = suggest(name, inputs)) {
+          warnings_.push_back({Severity::kWarning,
+                               "element '" + d.name + "' (" + std::string(kind_name(d.kind)) +
+                                   "): '" + name +
+                                   "' is not a parameter or an input, so it is "
+                                   "left to the caller as an external input; did you mean '" +
+                                   *m + "'?",
+                               d.location,
+                               {}});
+        }
+      }
+    }
+    auto deps = [](const Signal& sig) {
+      std::set<std::string> d = sig.expression.symbols();
+      if (!sig.source.empty()) d.insert(sig.source);
+      return d;
+    };
+    for (const Signal& sig : signals_) {
+      for (const std::string& name : deps(sig)) {
+        if (known_set.count(name) != 0) continue;
+        std::string msg = "input '" + sig.name + "': unknown name '" + name +
+                          "' (an input is an expression of t, "
+                          "the parameters and other inputs)";
+        if (auto m = suggest(name, known)) msg += "; did you mean '" + *m + "'?";
+        error(msg, sig.location);
+      }
+    }
+    // Cycles: depth-first over the signal references.
+    // An explicit stack: a loop can write a chain of inputs far longer than the call stack.
+    std::unordered_map<std::string, int> mark;  // 1 visiting, 2 done
+    auto visit = [&](const Signal& root) {
+      struct Frame {
+        const Signal* signal;
+        std::vector<std::string> deps;
+        std::size_t next = 0;
+      };
+      std::vector<Frame> stack;
+      mark[root.name] = 1;
+      stack.push_back({&root, {}, 0});
+      const std::set<std::string> root_deps = deps(root);
+      stack.back().deps.assign(root_deps.begin(), root_deps.end());
+      while (!stack.empty()) {
+        Frame& f = stack.back();
+        if (f.next == f.deps.size()) {
+          mark[f.signal->name] = 2;
+          stack.pop_back();
+          continue;
+        }
+        const auto it = by_signal.find(f.deps[f.next++]);
+        if (it == by_signal.end()) continue;
+        int& m = mark[it->second->name];
+        if (m == 2) continue;
+        if (m == 1) return false;
+        m = 1;
+        const std::set<std::string> d = deps(*it->second);
+        stack.push_back({it->second, {d.begin(), d.end()}, 0});
+      }
+      return true;
+    };
+    for (const Signal& sig : signals_) {
+      if (mark[sig.name] == 0 && !visit(sig))
+        error("input '" + sig.name + "' depends on itself", sig.location);
+    }
+    // A delay looks back: a negative one would read the signal ahead of time.
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kDelay) continue;
+      double delay = 0.0;
+      try {
+        delay = sig.expression.evaluate(
+            [this](const std::string& name) { return known_parameter(name); });
+      } catch (const EvaluationError&) {
+        continue;  // a name that is not a parameter: reported at the delay's statement
+      }
+      if (!(delay >= 0.0)) {
+        error("input '" + sig.name + "': the delay '" + sig.expression.to_string() + "' is " +
+                  format_number(delay) +
+                  " s; a delay must be zero or positive (it reads the signal's past)",
+              sig.location);
+      }
+    }
+    // A hold table jumps: the rate of a signal made from one does not exist.
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kRate) continue;
+      std::vector<std::string> todo{sig.source};
+      std::set<std::string> seen;
+      while (!todo.empty()) {
+        const std::string name = todo.back();
+        todo.pop_back();
+        const auto it = by_signal.find(name);
+        if (!seen.insert(name).second || it == by_signal.end()) continue;
+        const Signal& s = *it->second;
+        if (s.kind == Signal::Kind::kTable && s.table &&
+            s.table->interpolation() == TimeTable::Interpolation::kHold) {
+          error("input '" + sig.name + "': " +
+                    (s.name == sig.source ? "the rate of the table '" + s.name + "'"
+                                          : "the rate of '" + sig.source +
+                                                "' needs the rate of "
+                                                "the table '" +
+                                                s.name + "'") +
+                    ", which holds its values (interpolation = hold) and so jumps; a rate needs "
+                    "interpolation = linear",
+                sig.location);
+          break;
+        }
+        if (s.kind == Signal::Kind::kExpression) {
+          // step() and sign() jump where their argument crosses zero: a rate through them would
+          // lose the impulse (their derivative is taken as 0), so it is refused.
+          const std::string jump = first_jump(s.expression, [&](const std::string& n) {
+            return n == "t" || by_signal.count(n) != 0;
+          });
+          if (!jump.empty()) {
+            error("input '" + sig.name + "': " +
+                      (s.name == sig.source ? "the rate of '" + s.name + "'"
+                                            : "the rate of '" + sig.source +
+                                                  "' needs the rate of '" + s.name + "'") +
+                      ", which jumps at '" + jump +
+                      "' (its rate there is an impulse, which a signal cannot carry); write the "
+                      "rate out as an input of its own, or smooth the jump (tanh, a ramp)",
+                  sig.location);
+            break;
+          }
+        }
+        if (s.kind == Signal::Kind::kRate) continue;  // a rate of a rate is refused on its own
+        for (const std::string& n : deps(s)) todo.push_back(n);
+      }
+    }
+  }
+  // Road settings that are expressions of parameters take the parameters' final values, after
+  // --set: `iso8608(speed = speed)` follows `--set speed=80 [km/h]`.
+  if (!pending_road_.empty() && !overrides_.empty()) {
+    std::unordered_map<std::string, double> values;
+    for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+    for (const PendingRoadSetting& r : pending_road_) {
+      const auto it = std::find_if(signals_.begin(), signals_.end(),
+                                   [&](const Signal& sig) { return sig.name == r.signal; });
+      if (it == signals_.end()) continue;
+      double x = 0.0;
+      try {
+        x = r.value.evaluate(values);
+      } catch (const EvaluationError& e) {
+        error("iso8608 " + r.key + ": " + e.what(), r.where);
+        continue;
+      }
+      if (!road_setting_fits(r.key, x, r.where)) continue;
+      apply_road_setting(*it, r.key, x);
+    }
+    for (const Signal& sig : signals_) {
+      if (sig.kind != Signal::Kind::kRoad) continue;
+      try {
+        const RoadProfile check(sig.road);
+        (void)check;
+      } catch (const Error& e) {
+        error(std::string("iso8608: ") + e.what(), sig.location);
+      }
+      if (!(sig.speed > 0.0))
+        error("iso8608: the speed must be positive, got " + std::to_string(sig.speed) + " m/s",
+              sig.location);
+    }
+    throw_if_errors();
+  }
+  // Tables that do not extrapolate cover the simulation's span, from 0 to t_end.
+  {
+    std::unordered_map<std::string, double> values;
+    for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
+    for (Diagnostic& d : table_span_errors(signals_, values, 0.0, simulation.t_end))
+      error(std::move(d.message), std::move(d.location));
+  }
+  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}, {}, {}};
+  std::unordered_map<std::string, double> init_values;  // the parameters, once
+  for (const InitDecl& init : inits_) {
+    std::string state = init.name;
+    if (auto el = model.graph.find_element(init.name)) {
+      const Element& e = model.graph.element(*el);
+      if (!is_storage(e.kind)) {
+        error("init: '" + init.name + "' (" + std::string(kind_name(e.kind)) +
+                  ") has no state; only I and C elements do",
+              init.location);
+        continue;
+      }
+      state = (e.kind == ElementKind::kI ? "p_" : "q_") + init.name;
+    } else if (!((state.rfind("p_", 0) == 0 || state.rfind("q_", 0) == 0) &&
+                 model.graph.find_element(state.substr(2)))) {
+      error("init: no storage element or state is called '" + init.name + "'", init.location);
+      continue;
+    }
+    if (init_values.empty()) {
+      for (const Parameter& p : model.graph.parameters()) init_values.emplace(p.name, p.value);
+    }
+    try {
+      model.initial.emplace_back(state, init.value.evaluate(init_values));
+    } catch (const EvaluationError& e) {
+      error("init '" + init.name + "': " + e.what(), init.location);
+    }
+  }
+  std::unordered_map<std::string, const OutputDecl*> output_names;
+  for (const OutputDecl& o : outputs_) {
+    if (auto [it, fresh] = output_names.emplace(o.name, &o); !fresh) {
+      error("duplicate output '" + o.name + "'", o.location,
+            {{Severity::kNote, "'" + o.name + "' first defined here", it->second->location, {}}});
+      continue;
+    }
+    OutputRequest r;
+    r.name = o.name;
+    const Expr& e = o.expression;
+    if (e.is_symbol() && e.name()[0] == '@') {
+      const std::string& n = e.name();
+      const auto c1 = n.find(':');
+      const auto c2 = n.find(':', c1 + 1);
+      const std::string fn = n.substr(1, c1 - 1);
+      r.target = n.substr(c1 + 1, c2 - c1 - 1);
+      r.kind = fn == "effort"  ? OutputRequest::Kind::kEffort
+               : fn == "flow"  ? OutputRequest::Kind::kFlow
+               : fn == "state" ? OutputRequest::Kind::kState
+                               : OutputRequest::Kind::kStateDerivative;
+      const BondGraph& g = model.graph;
+      if (r.kind == OutputRequest::Kind::kState ||
+          r.kind == OutputRequest::Kind::kStateDerivative) {
+        if (auto el = g.find_element(r.target); el && is_storage(g.element(*el).kind)) {
+          r.target = (g.element(*el).kind == ElementKind::kI ? "p_" : "q_") + r.target;
+        } else if (!((r.target.rfind("p_", 0) == 0 || r.target.rfind("q_", 0) == 0) &&
+                     g.find_element(r.target.substr(2)) &&
+                     is_storage(g.element(*g.find_element(r.target.substr(2))).kind))) {
+          error(fn + "(" + r.target + "): no storage element or state is called '" + r.target + "'",
+                o.location);
+        }
+      } else {
+        const auto el = g.find_element(r.target);
+        if (!g.find_bond(r.target) && !(el && g.bonds_of(*el).size() == 1)) {
+          error(fn + "(" + r.target + "): no bond, and no element with a single bond, is called '" +
+                    r.target + "'",
+                o.location);
+        }
+      }
+    } else {
+      r.kind = OutputRequest::Kind::kExpression;
+      r.expression = resolve_placeholders(e, model.graph, o.location);
+    }
+    r.location = o.location;
+    model.outputs.push_back(std::move(r));
+  }
+  check_output_names(model);
+  check_dimensions(model);
+  throw_if_errors();
+  model.warnings = model.graph.warnings();
+  model.warnings.insert(model.warnings.end(), warnings_.begin(), warnings_.end());
+  model.warnings = merge_instances(std::move(model.warnings));
+  return model;
+}
+
+// Every name in an output expression is a parameter, t, a source (its input), a
+// storage element's state or derivative (p_X, q_X, der_p_X, der_q_X) or a bond variable (e_B,
+// f_B); anything else is reported at the output, with the name meant.
+void Checker::check_output_names(const Model& model) {
+  const BondGraph& g = model.graph;
+  std::unordered_set<std::string> inputs;
+  for (const Signal& sig : signals_) inputs.insert(sig.name);
+  auto storage = [&g](std::string_view element) {
+    const auto e = g.find_element(element);
+    return e && is_storage(g.element(*e).kind);
+  };
+  auto known = [&](const std::string& n) {
+    if (n == "t" || param_index_.count(n) != 0) return true;
+    if (const auto e = g.find_element(n); e && is_source(g.element(*e).kind)) return true;
+    std::string_view v = n;
+    if (v.starts_with("der_")) v.remove_prefix(4);
+    if ((v.starts_with("p_") || v.starts_with("q_")) && storage(v.substr(2))) return true;
+    return n.size() > 2 && (n.starts_with("e_") || n.starts_with("f_")) &&
+           g.find_bond(std::string_view(n).substr(2)).has_value();
+  };
+  std::vector<std::string> candidates;  // built at the first unknown name
+  for (const OutputRequest& r : model.outputs) {
+    if (r.kind != OutputRequest::Kind::kExpression) continue;
+    for (const std::string& name : r.expression.symbols()) {
+      if (known(name)) continue;
+      if (inputs.count(name) != 0) {
+        error("output '" + r.name + "': '" + name +
+                  "' is an input; an output reads it through the source it drives, effort(S) "
+                  "or flow(S)",
+              r.location);
+        continue;
+      }
+      if (candidates.empty()) {
+        for (const ParamDecl& p : params_) candidates.push_back(p.name);
+        for (const Signal& sig : signals_) candidates.push_back(sig.name);
+      }
+      std::string msg = "output '" + r.name + "': unknown name '" + name +
+                        "' (an output reads parameters, t, and the model through effort(), "
+                        "flow(), state() and der())";
+      if (auto m = suggest(name, candidates)) msg += "; did you mean '" + *m + "'?";
+      error(msg, r.location);
+    }
+  }
+}
+
+}  // namespace bondgraph

@@ -1,0 +1,376 @@
+// The model's signals after parsing: evaluation by name (values and exact rates), the inputs of
+// a derived system, initial states, table spans, and the road excitation of frequency-domain
+// analysis.
+
+#include <algorithm>
+#include <functional>
+#include <set>
+#include <unordered_map>
+
+#include "bondgraph/parser.hpp"
+#include "bondgraph/suggest.hpp"
+#include "checker.hpp"
+
+namespace bondgraph {
+
+// The tables that do not extrapolate and are read outside their rows by a simulation from t0 to
+// t1: every signal is read over [t0, t1], and a delay reads its source over the span it is read
+// over, shifted by the delay. In order from the signals nobody reads to the ones they read.
+std::vector<Diagnostic> table_span_errors(const std::vector<Signal>& signals,
+                                          const std::unordered_map<std::string, double>& params,
+                                          double t0, double t1) {
+  const std::size_t n = signals.size();
+  std::unordered_map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < n; ++i) index.emplace(signals[i].name, i);
+  std::vector<std::vector<std::pair<std::size_t, double>>> reads(n);  // signal read, delay
+  std::vector<std::size_t> readers(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Signal& s = signals[i];
+    std::set<std::string> names;
+    if (s.kind == Signal::Kind::kExpression) names = s.expression.symbols();
+    if (!s.source.empty()) names.insert(s.source);
+    double delay = 0.0;
+    if (s.kind == Signal::Kind::kDelay) {
+      try {
+        delay = s.expression.evaluate(params);
+      } catch (const EvaluationError&) {
+        delay = 0.0;  // reported with the delay's own statement
+      }
+      if (!std::isfinite(delay)) delay = 0.0;
+    }
+    for (const std::string& name : names) {
+      const auto it = index.find(name);
+      if (it == index.end() || it->second == i) continue;
+      reads[i].emplace_back(it->second, delay);
+      ++readers[it->second];
+    }
+  }
+  std::vector<double> lo(n, t0);
+  std::vector<double> hi(n, t1);
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (readers[i] == 0) order.push_back(i);
+  }
+  for (std::size_t q = 0; q < order.size(); ++q) {  // signals in a cycle are never reached
+    const std::size_t i = order[q];
+    for (const auto& [j, delay] : reads[i]) {
+      lo[j] = std::min(lo[j], lo[i] - delay);
+      hi[j] = std::max(hi[j], hi[i] - delay);
+      if (--readers[j] == 0) order.push_back(j);
+    }
+  }
+  std::vector<Diagnostic> out;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Signal& s = signals[i];
+    if (s.kind != Signal::Kind::kTable || !s.table ||
+        s.table->extrapolation() != TimeTable::Extrapolation::kError)
+      continue;
+    const TimeTable& table = *s.table;
+    const double slack = 1e-12 * std::max({1.0, std::abs(lo[i]), std::abs(hi[i])});
+    if (lo[i] >= table.t_first() - slack && hi[i] <= table.t_last() + slack) continue;
+    std::string message = "input '" + s.name + "': the table '" + s.table_file +
+                          "' covers t = " + format_number(table.t_first()) + " .. " +
+                          format_number(table.t_last()) + " s, but the simulation ";
+    if (lo[i] == t0 && hi[i] == t1) {
+      message += "runs over t = " + format_number(t0) + " .. " + format_number(t1) + " s";
+    } else {
+      message += "(t = " + format_number(t0) + " .. " + format_number(t1) +
+                 " s) reads it over t = " + format_number(lo[i]) + " .. " + format_number(hi[i]) +
+                 " s through delays";
+    }
+    message += "; extend the table, shorten the simulation, or choose extrapolate = hold or linear";
+    out.push_back({Severity::kError, std::move(message), s.location, {}});
+  }
+  return out;
+}
+
+namespace {
+
+// Evaluates a model's signals by name at a time: values and exact time derivatives.
+class SignalBank {
+ public:
+  SignalBank(const Model& model) {
+    for (const Parameter& p : model.graph.parameters()) params_.emplace(p.name, p.value);
+    for (const Signal& sig : model.signals) {
+      Entry e{sig, std::nullopt, 0.0};
+      if (sig.kind == Signal::Kind::kRoad) e.road.emplace(sig.road);
+      if (sig.kind == Signal::Kind::kTable && !sig.table)
+        throw Error("error: input '" + sig.name + "' is a table input without its table");
+      signals_.emplace(sig.name, std::move(e));
+    }
+    check_depth();
+    // Delays are constants of the parameters (the parser checked): evaluate them once, now that
+    // every signal is known.
+    for (auto& [name, e] : signals_) {
+      if (e.signal.kind == Signal::Kind::kDelay) e.delay = evaluate(e.signal.expression, 0.0);
+    }
+  }
+
+  // Evaluation follows a signal's definition down to t by recursion, one level per input it
+  // reads: a chain deeper than this is refused with its length, not left to overflow the stack.
+  static constexpr std::size_t kMaxDepth = 1000;
+
+  // The longest chain of inputs under each input, worked out without recursion (the parser
+  // refused cycles); throws Error naming the input at the top of a chain that is too long.
+  void check_depth() const {
+    std::unordered_map<std::string, std::size_t> depth;
+    auto deps = [&](const Signal& sig) {
+      std::vector<std::string> out;
+      if (sig.kind == Signal::Kind::kExpression || sig.kind == Signal::Kind::kDelay) {
+        for (const std::string& n : sig.expression.symbols()) {
+          if (signals_.count(n) != 0) out.push_back(n);
+        }
+      }
+      if (!sig.source.empty() && signals_.count(sig.source) != 0) out.push_back(sig.source);
+      return out;
+    };
+    for (const auto& [root, unused] : signals_) {
+      if (depth.count(root) != 0) continue;
+      std::vector<std::pair<std::string, std::vector<std::string>>> stack;
+      stack.emplace_back(root, deps(signals_.at(root).signal));
+      while (!stack.empty()) {
+        auto& [name, pending] = stack.back();
+        while (!pending.empty() && depth.count(pending.back()) != 0) pending.pop_back();
+        if (pending.empty()) {
+          std::size_t d = 1;
+          for (const std::string& n : deps(signals_.at(name).signal)) d = std::max(d, depth[n] + 1);
+          if (d > kMaxDepth) {
+            throw Error("error: input '" + name + "' is defined through a chain of more than " +
+                        std::to_string(kMaxDepth) +
+                        " inputs, each reading the next; write it through fewer levels");
+          }
+          depth[name] = d;
+          stack.pop_back();
+          continue;
+        }
+        const std::string next = pending.back();
+        pending.pop_back();
+        if (stack.size() > signals_.size()) break;  // a cycle: the parser reports those
+        stack.emplace_back(next, deps(signals_.at(next).signal));
+      }
+    }
+  }
+
+  [[nodiscard]] bool has(const std::string& name) const { return signals_.count(name) != 0; }
+  [[nodiscard]] bool has_param(const std::string& name) const { return params_.count(name) != 0; }
+
+  double value(const std::string& name, double t) const {
+    const Entry& e = signals_.at(name);
+    switch (e.signal.kind) {
+      case Signal::Kind::kExpression: return evaluate(e.signal.expression, t);
+      case Signal::Kind::kRoad: return e.road->height(e.signal.speed * t);
+      case Signal::Kind::kDelay: return value(e.signal.source, t - e.delay);
+      case Signal::Kind::kRate: return rate(e.signal.source, t);
+      case Signal::Kind::kTable: return e.signal.table->value(t);
+    }
+    return 0.0;
+  }
+
+  double rate(const std::string& name, double t) const {
+    const Entry& e = signals_.at(name);
+    switch (e.signal.kind) {
+      case Signal::Kind::kExpression: return rate_of(e.signal.expression, t);
+      case Signal::Kind::kRoad: return e.signal.speed * e.road->slope(e.signal.speed * t);
+      case Signal::Kind::kDelay: return rate(e.signal.source, t - e.delay);
+      case Signal::Kind::kRate:
+        throw Error("error: input '" + name + "': the rate of a rate is not available");
+      case Signal::Kind::kTable: return e.signal.table->rate(t);
+    }
+    return 0.0;
+  }
+
+  double evaluate(const Expr& e, double t) const {
+    return e.evaluate([&](const std::string& n) {
+      if (n == "t") return t;
+      if (auto p = params_.find(n); p != params_.end()) return p->second;
+      return value(n, t);
+    });
+  }
+
+  // d/dt E(t, s1(t), ...) = ∂E/∂t + Σ ∂E/∂s_j · ṡ_j.
+  double rate_of(const Expr& e, double t) const {
+    double r = evaluate(e.derivative("t"), t);
+    for (const std::string& n : e.symbols()) {
+      if (signals_.count(n) != 0) r += evaluate(e.derivative(n), t) * rate(n, t);
+    }
+    return r;
+  }
+
+ private:
+  struct Entry {
+    Signal signal;
+    std::optional<RoadProfile> road;
+    double delay;
+  };
+  std::unordered_map<std::string, Entry> signals_;
+  std::unordered_map<std::string, double> params_;
+};
+
+}  // namespace
+
+std::optional<Dimension> quantity_dimension(const Model& model, std::string_view name) {
+  if (const auto it = model.dimensions.find(std::string(name)); it != model.dimensions.end())
+    return it->second;
+  if (name == "t") return Dimension::of(0, 0, 1);
+  return variable_dimension(model.graph, model.bond_domains, name);
+}
+
+std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
+  std::vector<double> x0(system.states().size(), 0.0);
+  for (const auto& init : model.initial) {  // not a structured binding: clang 14 cannot capture one
+    const std::string& name = init.first;
+    const auto it = std::find_if(system.states().begin(), system.states().end(),
+                                 [&name](const StateVariable& s) { return s.name == name; });
+    if (it == system.states().end()) {
+      // The storage element (p_X, q_X) is where the model can be changed.
+      SourceLocation where;
+      if (name.size() > 2) {
+        if (auto el = model.graph.find_element(name.substr(2)))
+          where = model.graph.element(*el).location;
+      }
+      throw ModelError({{Severity::kError,
+                         "init '" + name +
+                             "': this element is in derivative causality, so it has no state of "
+                             "its own; its value follows from the states it is tied to",
+                         where,
+                         {}}});
+    }
+    x0[static_cast<std::size_t>(it - system.states().begin())] = init.second;
+  }
+  return x0;
+}
+
+InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
+  auto bank = std::make_shared<const SignalBank>(model);
+  std::vector<Expr> expressions;
+  std::vector<Diagnostic> undefined;
+  std::vector<std::string> declared;  // the inputs' names, for did-you-mean: at the first error
+  for (const InputVariable& in : system.inputs()) {
+    for (const std::string& name : in.signal.symbols()) {
+      if (name == "t" || bank->has_param(name) || bank->has(name)) continue;
+      std::string msg =
+          "'" + in.name + "' reads the signal '" + name + "', which no 'input' statement defines";
+      if (declared.empty()) {
+        for (const Signal& sig : model.signals) declared.push_back(sig.name);
+      }
+      if (auto m = closest_match(name, declared)) {
+        msg += "; did you mean '" + *m + "'?";
+      } else {
+        msg += "; add 'input " + name + " = <expression of t>'";
+      }
+      const SourceLocation where =
+          in.element != kInvalidId ? model.graph.element(in.element).location : SourceLocation{};
+      undefined.push_back({Severity::kError, std::move(msg), where, {}});
+    }
+    expressions.push_back(in.signal);
+  }
+  if (!undefined.empty()) throw ModelError(std::move(undefined));
+  for (const Signal& sig : model.signals) {
+    if (sig.kind == Signal::Kind::kRate) {
+      const auto it = std::find_if(model.signals.begin(), model.signals.end(),
+                                   [&](const Signal& other) { return other.name == sig.source; });
+      if (it != model.signals.end() && it->kind == Signal::Kind::kRate) {
+        throw Error("error: input '" + sig.name + "': the rate of a rate is not available");
+      }
+    }
+  }
+  return [expressions, bank](double t, std::span<double> u) {
+    for (std::size_t j = 0; j < expressions.size(); ++j) u[j] = bank->evaluate(expressions[j], t);
+  };
+}
+
+void check_table_spans(const Model& model, double t_start, double t_end) {
+  std::unordered_map<std::string, double> params;
+  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  std::vector<Diagnostic> errors = table_span_errors(model.signals, params, t_start, t_end);
+  if (!errors.empty()) throw ModelError(std::move(errors));
+}
+
+RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
+                               const std::string& base) {
+  RoadExcitation result;
+  for (const Signal& sig : model.signals) {
+    if (!base.empty()) {
+      if (sig.name == base) result.road = &sig;
+      continue;
+    }
+    if (sig.kind != Signal::Kind::kRoad) continue;
+    if (result.road != nullptr) {
+      throw Error("error: the model has two iso8608 roads, '" + result.road->name + "' and '" +
+                  sig.name + "'; frequency-domain analysis needs the axles on one road");
+    }
+    result.road = &sig;
+  }
+  if (result.road == nullptr && !base.empty())
+    throw Error("error: the model has no input '" + base + "'");
+  if (result.road == nullptr)
+    throw Error("error: the model has no iso8608 road input (input z = iso8608(...))");
+  std::unordered_map<std::string, double> params;
+  for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
+  auto find = [&](const std::string& name) -> const Signal* {
+    for (const Signal& sig : model.signals) {
+      if (sig.name == name) return &sig;
+    }
+    return nullptr;
+  };
+  // Whether the input reaches the road through any chain of signals.
+  std::function<bool(const std::string&, int)> reaches = [&](const std::string& name, int depth) {
+    if (name == result.road->name) return true;
+    const Signal* s = find(name);
+    if (s == nullptr || depth > 64) return false;
+    if (!s->source.empty() && reaches(s->source, depth + 1)) return true;
+    for (const std::string& n : s->expression.symbols()) {
+      if (reaches(n, depth + 1)) return true;
+    }
+    return false;
+  };
+  auto refuse_if_road = [&](const InputVariable& in, const std::string& path) {
+    for (const std::string& n : in.signal.symbols()) {
+      if (reaches(n, 0)) {
+        throw Error("error: input '" + in.name + "' uses the road through an expression (" + path +
+                    "); frequency-domain analysis takes only delays and rates of the road");
+      }
+    }
+  };
+  for (std::size_t k = 0; k < system.inputs().size(); ++k) {
+    const InputVariable& in = system.inputs()[k];
+    const Expr& e = in.signal;
+    if (e.kind() != Expr::Kind::kSymbol || find(e.name()) == nullptr) {
+      refuse_if_road(in, in.name + " = " + e.to_string());
+      result.other_inputs.push_back(in.name);
+      continue;
+    }
+    ExcitationChannel channel;
+    channel.input = k;
+    const Signal* sig = find(e.name());
+    std::string path = in.name;
+    for (int guard = 0; sig != nullptr && guard < 64; ++guard) {
+      path += " <- " + sig->name;
+      if (sig == result.road) break;
+      if (sig->kind == Signal::Kind::kRate) {
+        ++channel.derivative;
+      } else if (sig->kind == Signal::Kind::kDelay) {
+        channel.delay += sig->expression.evaluate(params);
+      } else if (sig->expression.kind() == Expr::Kind::kSymbol &&
+                 find(sig->expression.name()) != nullptr) {
+        sig = find(sig->expression.name());
+        continue;
+      } else {
+        sig = nullptr;
+        break;
+      }
+      sig = find(sig->source);
+    }
+    if (sig == nullptr) {
+      // Not the road: a constant load or a function of time. It shifts the mean, not the spectrum,
+      // unless it uses the road: then the analysis cannot represent it.
+      refuse_if_road(in, path);
+      result.other_inputs.push_back(in.name);
+      continue;
+    }
+    result.channels.push_back(channel);
+  }
+  return result;
+}
+
+}  // namespace bondgraph
