@@ -220,15 +220,10 @@ class Elaborator {
 
   // --- names ------------------------------------------------------------------------------
   // The text of a name or string, its `{EXPR}` parts evaluated in the scope's loops.
+  // Outside a loop a name's `{EXPR}` reads the parameters declared before it (`effort(C{N})`
+  // after the loop that made C1 .. CN); a string's braces are only characters there.
   std::optional<std::string> text_of(const syntax::Template& t, const Scope& s, bool string) {
-    if (t.plain()) return t.text;
-    if (s.loops.empty()) {
-      if (string) return t.text;  // outside a loop, braces in a string are only characters
-      const auto part = std::find_if(t.parts.begin(), t.parts.end(),
-                                     [](const syntax::Template::Part& p) { return p.expr; });
-      error("'{...}' in a name is read only inside a for loop", in(part->location, s));
-      return std::nullopt;
-    }
+    if (t.plain() || (string && s.loops.empty())) return t.text;
     std::string out;
     for (const syntax::Template::Part& part : t.parts) {
       if (!part.expr) {
@@ -237,7 +232,10 @@ class Elaborator {
       }
       const std::string what = "{" + part.text + "}";
       const auto v = constant(*part.expr, s, what, in(part.location, s),
-                              "is not a loop variable or a parameter declared before this line");
+                              s.loops.empty()
+                                  ? "is not a parameter declared before this line"
+                                  : "is not a loop variable or a parameter declared before this "
+                                    "line");
       if (!v) return std::nullopt;
       if (!(*v >= 0.0 && *v < 1e15) || *v != std::floor(*v)) {
         error(what + " is " + format_number(*v) + "; a name takes whole numbers from 0",

@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <string>
+#include <tuple>
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
@@ -255,5 +256,64 @@ TEST_SUITE("loops") {
       CHECK(sources.render(e.diagnostics()) ==
             "m.bg:2:7: error: parameter 'a' depends on itself\n  param a = c + 1\n        ^\n");
     }
+  }
+}
+
+TEST_CASE("names a loop makes are read after it, by {EXPR} of the parameters, and follow --set") {
+  const std::string text =
+      "bondgraph 1\nparam N = 3\nSe F = 1\n0 shaft\nbond F -> shaft\nfor n = 1 .. N\n  1 j{n}\n"
+      "  C k{n} = 1\n  R r{n} = 1\n  bond shaft -> j{n}\n  bond j{n} -> k{n}\n  bond j{n} -> r{n}\n"
+      "end\noutput last = state(k{N})\noutput before = effort(r{N - 1})\n";
+  for (const auto& [n, last, before] : {std::tuple{3, "q_k3", "r2"}, std::tuple{5, "q_k5", "r4"}}) {
+    ParseOptions o;
+    o.overrides = {{"N", std::to_string(n)}};
+    SourceManager sources;
+    const Model m = parse_model(text, "m.bg", sources, o);
+    REQUIRE(m.outputs.size() == 2);
+    CHECK(m.outputs[0].target == last);
+    CHECK(m.outputs[1].target == before);
+    // The same outputs written out by hand derive the same equations.
+    std::string by_hand = text.substr(0, text.find("output last"));
+    by_hand += "output last = state(k";
+    by_hand += std::to_string(n);
+    by_hand += ")\noutput before = effort(r";
+    by_hand += std::to_string(n - 1);
+    by_hand += ")\n";
+    check_same(derived(text, o), derived(by_hand, o));
+  }
+  // Outside a loop, `{EXPR}` reads only parameters declared before it.
+  SourceManager sources;
+  try {
+    (void)parse_model("bondgraph 1\nC c{M} = 1\n", "m.bg", sources);
+    FAIL("expected an error");
+  } catch (const ModelError& e) {
+    CHECK(e.diagnostics().front().message ==
+          "{M}: 'M' is not a parameter declared before this line");
+  }
+}
+
+TEST_CASE("an error in a submodel's body that no instance changes is reported once") {
+  const std::string text =
+      "bondgraph 1\nsubmodel cell(m)\n  I mass = m\n  R damper = cc\n  0 node\n  bond node -> mass\n"
+      "  bond node -> damper\n  port node\nend\nfor n = 1 .. 4\n  instance c{n} = cell(m = n)\n"
+      "end\n";
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources);
+    FAIL("expected an error");
+  } catch (const ModelError& e) {
+    // One error for the unknown 'cc' in the body, in the body's words, naming the instances.
+    std::size_t unknown = 0;
+    for (const Diagnostic& d : e.diagnostics()) {
+      if (d.message.find("unknown parameter 'cc'") == std::string::npos) continue;
+      ++unknown;
+      CHECK(d.message == "element 'damper' (R): unknown parameter 'cc'");
+      CHECK(d.location.line == 4);
+      REQUIRE(!d.notes.empty());
+      CHECK(d.notes.front().message == "in instances 'c1', 'c2', 'c3', 'c4' of submodel 'cell'");
+    }
+    CHECK(unknown == 1);
+    // The rendering shows the body's line as written.
+    CHECK(sources.render(e.diagnostics()).find("    R damper = cc\n") != std::string::npos);
   }
 }
