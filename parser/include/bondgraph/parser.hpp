@@ -100,9 +100,9 @@ struct Model {
 
 /// Bounds on what a model may expand to through loops and instances (docs/language.md, Loops).
 struct ParseLimits {
-  /// Statements made in all (parameters, elements, bonds, ...), counting each iteration and each
-  /// instance: a 10⁶-cell chain written with a loop of five statements takes 5·10⁶.
-  std::size_t max_statements = 10'000'000;
+  /// Statements made in all (parameters, elements, a bond per link of a chain, ...), counting
+  /// each iteration and each instance: a 10⁶-cell chain of 12 a cell takes 1.2·10⁷.
+  std::size_t max_statements = 20'000'000;
   std::size_t max_instances = 100'000;  ///< instances of submodels, in all
 };
 
