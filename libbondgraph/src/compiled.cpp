@@ -688,4 +688,92 @@ void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const 
   for (std::size_t k = 0; k < outputs_.size(); ++k) y[k] = run(outputs_[k], w);
 }
 
+// Backward liveness from the selected outputs' reads: a step is kept when its target is read
+// by a kept step or an output. Every slot is the target of one step at most, so one pass in
+// reverse program order finds them all.
+OutputSelection CompiledSystem::select_outputs(std::span<const std::size_t> which) const {
+  assert(algebraic_slots_.empty() && "a DAE's outputs need its algebraic values");
+  OutputSelection sel;
+  std::vector<bool> live(num_slots_, false);
+  auto mark = [&](const Program& p) {
+    for (std::uint32_t k = p.begin; k < p.end; ++k) {
+      if (ops_[k].code == Op::Code::kSlot) live[ops_[k].arg] = true;
+    }
+  };
+  for (const std::size_t k : which) {
+    assert(k < outputs_.size());
+    sel.outputs_.push_back(static_cast<std::uint32_t>(k));
+    mark(outputs_[k]);
+  }
+  std::vector<std::int64_t> variable_index(constant_coefficients_.size(), -1);
+  for (std::size_t v = 0; v < variable_coefficients_.size(); ++v)
+    variable_index[variable_coefficients_[v].first] = static_cast<std::int64_t>(v);
+  std::vector<bool> coefficient_used(variable_coefficients_.size(), false);
+  std::vector<bool> written(num_slots_, false);
+  for (const Step& st : steps_) written[st.target] = true;
+  for (std::size_t k = steps_.size(); k-- > 0;) {
+    const Step& st = steps_[k];
+    if (!live[st.target]) continue;
+    sel.steps_.push_back(static_cast<std::uint32_t>(k));
+    for (std::uint32_t q = st.begin; q < st.end; ++q) {
+      live[terms_[q].slot] = true;
+      const std::int64_t v = variable_index[terms_[q].coefficient];
+      if (v >= 0) coefficient_used[static_cast<std::size_t>(v)] = true;
+    }
+    if (st.general >= 0) mark(generals_[static_cast<std::size_t>(st.general)]);
+  }
+  std::reverse(sel.steps_.begin(), sel.steps_.end());
+  for (std::size_t v = 0; v < variable_coefficients_.size(); ++v) {
+    if (!coefficient_used[v]) continue;
+    sel.coefficients_.push_back(static_cast<std::uint32_t>(v));
+    const Program& p = variable_coefficients_[v].second;
+    for (std::uint32_t k = p.begin; k < p.end; ++k) {
+      if (ops_[k].code != Op::Code::kSlot) continue;
+      live[ops_[k].arg] = true;
+      // rhs() computes the modulated coefficients before the steps: one that reads a step's
+      // target reads the value it had before, which only the whole program reproduces.
+      if (written[ops_[k].arg]) sel.all_steps_ = true;
+    }
+  }
+  if (sel.all_steps_) {
+    sel.steps_.clear();
+    sel.coefficients_.clear();
+    sel.inputs_ = m_ > 0;
+    sel.rates_ = m_ > 0;
+    return sel;
+  }
+  for (std::size_t j = 0; j < m_; ++j) {
+    sel.inputs_ = sel.inputs_ || live[u_slot_ + j];
+    sel.rates_ = sel.rates_ || live[du_slot_ + j];
+  }
+  return sel;
+}
+
+void CompiledSystem::outputs(const OutputSelection& sel, double t, std::span<const double> x,
+                             std::span<const double> u, std::span<const double> du,
+                             std::span<double> y, EvaluationWorkspace& w) const {
+  assert(y.size() == sel.outputs_.size());
+  if (sel.all_steps_) {
+    run_steps(t, x, u, du, w);
+  } else {
+    load_leaves(t, x, u, du, w);
+    for (const std::uint32_t v : sel.coefficients_) {
+      const auto& [c, p] = variable_coefficients_[v];
+      w.coefficients[c] = run(p, w);
+    }
+    double* slots = w.slots.data();
+    const double* coefficients = w.coefficients.data();
+    const Term* terms = terms_.data();
+    for (const std::uint32_t k : sel.steps_) {
+      const Step& st = steps_[k];
+      double v = 0.0;
+      for (std::uint32_t q = st.begin; q < st.end; ++q)
+        v += coefficients[terms[q].coefficient] * slots[terms[q].slot];
+      if (st.general >= 0) v += run(generals_[static_cast<std::size_t>(st.general)], w);
+      slots[st.target] = v;
+    }
+  }
+  for (std::size_t k = 0; k < sel.outputs_.size(); ++k) y[k] = run(outputs_[sel.outputs_[k]], w);
+}
+
 }  // namespace bondgraph

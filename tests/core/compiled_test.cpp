@@ -1,10 +1,13 @@
 #include "bondgraph/compiled.hpp"
 
+#include <algorithm>
+#include <filesystem>
 #include <random>
 
 #include <doctest/doctest.h>
 
 #include "bondgraph/examples.hpp"
+#include "bondgraph/parser.hpp"
 #include "test_util.hpp"
 
 using namespace bondgraph;
@@ -247,4 +250,73 @@ TEST_CASE("Compiled: linear models have no sparse Jacobian of their own; A serve
   CHECK_FALSE(c.has_sparse_jacobian());
   CHECK_FALSE(c.has_jacobian());
   CHECK(c.jacobian_columns().empty());
+}
+
+// Every shipped ODE with its outputs: each output alone, and all of them in reverse order, from
+// only the steps they read, equal bit for bit to the whole program's outputs.
+TEST_CASE("Compiled: a selection of outputs runs only the steps they read, bit for bit") {
+  std::vector<std::filesystem::path> files;
+  for (const auto& entry : std::filesystem::directory_iterator(
+           std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/examples")) {
+    if (entry.path().extension() == ".bg") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  std::size_t checked = 0;
+  for (const auto& file : files) {
+    CAPTURE(file.string());
+    SourceManager sources;
+    const Model m = load_model(file, sources);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+    if (s.is_dae() || s.outputs().empty()) continue;
+    const CompiledSystem c(s);
+    EvaluationWorkspace whole = c.workspace(), part = c.workspace();
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> dist(-1.5, 1.5);
+    std::vector<double> x(s.states().size()), u(s.inputs().size()), du(s.inputs().size());
+    std::vector<double> xdot(x.size()), y(s.outputs().size());
+    std::vector<std::vector<std::size_t>> selections;
+    for (std::size_t k = 0; k < y.size(); ++k) selections.push_back({k});
+    selections.emplace_back();
+    for (std::size_t k = y.size(); k-- > 0;) selections.back().push_back(k);
+    for (int trial = 0; trial < 3; ++trial) {
+      for (double& v : x) v = dist(rng);
+      for (double& v : u) v = dist(rng);
+      for (double& v : du) v = dist(rng);
+      const double t = 0.3 + trial;
+      c.rhs(t, x, u, du, xdot, whole);
+      c.outputs(y, whole);
+      for (const auto& which : selections) {
+        const OutputSelection sel = c.select_outputs(which);
+        CHECK(sel.steps() <= c.tape_size());
+        std::vector<double> got(which.size());
+        c.outputs(sel, t, x, u, du, got, part);
+        for (std::size_t k = 0; k < which.size(); ++k) {
+          CAPTURE(s.outputs()[which[k]].name);
+          CHECK(got[k] == y[which[k]]);
+        }
+      }
+    }
+    ++checked;
+  }
+  CHECK(checked >= 8);
+}
+
+TEST_CASE("Compiled: a state output reads no step and no input; a far bond reads its path") {
+  const ParsedModel p = parse_and_derive(
+      "bondgraph 1\nparam m = 1\nparam k = 100\nparam c = 2\ninput push = sin(t)\n"
+      "Se F = push\n1 v1\nI m1 = m\n0 j1\nC k1 = 1 / k\n1 v2\nI m2 = m\nR c2 = c\n"
+      "bond F -> v1 -> m1\nbond v1 -> j1 -> k1\nbond j1 -> v2 -> m2\nbond v2 -> c2\n"
+      "output x1 = state(k1)\noutput damper = effort(c2)\noutput a1 = der(m1)\n");
+  const CompiledSystem c(p.system);
+  const std::vector<std::size_t> state_only = {0}, damper = {1}, accel = {2};
+  const OutputSelection s0 = c.select_outputs(state_only);
+  CHECK(s0.steps() == 0);
+  CHECK(!s0.reads_inputs());
+  CHECK(!c.select_outputs(damper).reads_inputs());
+  // der(m1) is the effort balance at v1: it reads the force source.
+  const OutputSelection s2 = c.select_outputs(accel);
+  CHECK(s2.reads_inputs());
+  CHECK(!s2.reads_input_rates());
 }

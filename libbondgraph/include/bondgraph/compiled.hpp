@@ -30,6 +30,27 @@ class EvaluationWorkspace {
   std::vector<double> gradients;  // the sparse Jacobian's intermediate rows, then its rows
 };
 
+/// The part of a compiled program that some of its outputs read: CompiledSystem::select_outputs()
+/// makes it, CompiledSystem::outputs(selection, ...) evaluates it.
+class OutputSelection {
+ public:
+  OutputSelection() = default;
+  /// Whether the selected outputs read the inputs u, or their rates u̇ (directly or through the
+  /// program steps they need): when not, the caller need not compute them.
+  [[nodiscard]] bool reads_inputs() const { return inputs_; }
+  [[nodiscard]] bool reads_input_rates() const { return rates_; }
+  /// The number of program steps one evaluation runs (for reporting).
+  [[nodiscard]] std::size_t steps() const { return steps_.size(); }
+
+ private:
+  friend class CompiledSystem;
+  std::vector<std::uint32_t> outputs_;       // into CompiledSystem's outputs
+  std::vector<std::uint32_t> steps_;         // into its steps, in program order
+  std::vector<std::uint32_t> coefficients_;  // into its variable coefficients
+  bool all_steps_ = false;  // a modulated coefficient reads a computed slot: run every step
+  bool inputs_ = false, rates_ = false;
+};
+
 class CompiledSystem {
  public:
   /// Compiles `system`; the parameters are bound at their values in the system unless
@@ -99,6 +120,17 @@ class CompiledSystem {
                        std::span<double> values, EvaluationWorkspace& w) const;
   /// y = g(t, x, u, u̇), after rhs() on the same workspace and arguments.
   void outputs(std::span<double> y, EvaluationWorkspace& w) const;
+  /// The outputs `which` (indices into EquationSystem::outputs(), in the order wanted) with just
+  /// the program steps they read: a state's value reads none, a bond variable the steps on its
+  /// path from the states and inputs. For an explicit ODE (num_algebraic() == 0).
+  [[nodiscard]] OutputSelection select_outputs(std::span<const std::size_t> which) const;
+  /// The selected outputs at (t, x, u, u̇), in the selection's order, without running the rest of
+  /// the program (bit for bit what rhs() then outputs() give). `u` and `du` are read only when
+  /// the selection reads_inputs() and reads_input_rates(); otherwise they may hold anything of
+  /// the right size (`du` may be empty).
+  void outputs(const OutputSelection& selection, double t, std::span<const double> x,
+               std::span<const double> u, std::span<const double> du, std::span<double> y,
+               EvaluationWorkspace& w) const;
 
  private:
   struct Op {  // bytecode of a nonlinear expression
