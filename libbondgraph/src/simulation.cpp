@@ -170,9 +170,10 @@ struct Problem {
   long algebraic_solves = 0, algebraic_iterations = 0;
   std::string algebraic_error;  // why the last failed KINSOL solve failed
 
-  void eval_inputs(double t) {
+  // The inputs at t, and their rates when the equations read them and `rates` asks for them.
+  void eval_inputs(double t, bool rates = true) {
     (*inputs)(t, u);
-    if (!needs_rates) return;
+    if (!needs_rates || !rates) return;
     // Input rates by a central difference of the input functions: exact for the linear and
     // polynomial signals of the language to rounding, and only used by derivative causality.
     const double h = 1e-6 * std::max(1.0, std::abs(t));
@@ -445,6 +446,18 @@ void tape_pattern(const CompiledSystem& c, Problem::Sparse& sp) {
 
 }  // namespace
 
+std::vector<std::string> result_names(const EquationSystem& system) {
+  std::vector<std::string> names;
+  for (const OutputRequest& out : system.outputs()) names.push_back(out.name);
+  for (const StateVariable& st : system.states()) names.push_back(st.name);
+  const std::size_t named = names.size();  // an algebraic variable may be an output already
+  for (const AlgebraicVariable& z : system.algebraic()) {
+    const auto end = names.begin() + static_cast<std::ptrdiff_t>(named);
+    if (std::find(names.begin(), end, z.name) == end) names.push_back(z.name);
+  }
+  return names;
+}
+
 std::uint64_t output_rows(const SimulationOptions& o) {
   auto seconds = [](double t) { return format_number(t) + " s"; };
   for (const auto& [name, value] :
@@ -493,7 +506,7 @@ std::uint64_t output_rows(const SimulationOptions& o) {
     char cap[32];
     std::snprintf(cap, sizeof cap, "%.3g", static_cast<double>(o.max_output_rows));
     throw Error("simulate: " + grid + " has more rows than max_output_rows = " + cap +
-                " (each row holds every output and state in memory); make dt larger or t_end "
+                " (each row is held in memory or written out); make dt larger or t_end "
                 "smaller, or raise the cap (bgsim simulate --max-rows N)");
   }
   return steps + 1;
@@ -501,9 +514,11 @@ std::uint64_t output_rows(const SimulationOptions& o) {
 
 namespace {
 
-// The run itself, options checked; simulate() adds the tolerance warnings around it.
+// The run itself, options checked; simulate() adds the tolerance warnings around it. `peaks`
+// receives each state's largest |value| at the output times (for the warnings after the run),
+// whichever columns are recorded.
 SimulationResult integrate(const EquationSystem& system, const InputFunction& inputs,
-                           const SimulationOptions& o) {
+                           const SimulationOptions& o, std::vector<double>& peaks) {
   const std::size_t n = system.states().size();
   const std::size_t m = system.inputs().size();
   const std::size_t nz = system.algebraic().size();
@@ -564,18 +579,50 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
   p.xdot.assign(n, 0.0);
 
   SimulationResult r;
-  for (const OutputRequest& out : system.outputs()) r.names.push_back(out.name);
-  for (const StateVariable& st : system.states()) r.names.push_back(st.name);
-  std::vector<std::size_t> z_columns;  // algebraic variables that are not outputs already
+  // The recorded columns, each an output, a state or an algebraic variable (its index among
+  // those), in the order asked for.
+  const std::size_t n_out = system.outputs().size();
+  const std::vector<std::string> all = result_names(system);
+  std::vector<std::size_t> z_columns;  // the algebraic variables among them, in order
   for (std::size_t k = 0; k < nz; ++k) {
-    const std::string& name = system.algebraic()[k].name;
-    if (std::find(r.names.begin(), r.names.end(), name) != r.names.end()) continue;
-    z_columns.push_back(k);
-    r.names.push_back(name);
+    const auto first = all.begin() + static_cast<std::ptrdiff_t>(n_out + n);
+    if (std::find(first, all.end(), system.algebraic()[k].name) != all.end()) z_columns.push_back(k);
   }
-  r.columns.assign(r.names.size(), {});
+  std::vector<std::size_t> selected;  // into `all`
+  if (o.columns.empty()) {
+    for (std::size_t k = 0; k < all.size(); ++k) selected.push_back(k);
+  } else {
+    std::unordered_map<std::string_view, std::size_t> index;
+    for (std::size_t k = 0; k < all.size(); ++k) index.emplace(all[k], k);
+    std::vector<bool> taken(all.size(), false);
+    for (const std::string& name : o.columns) {
+      const auto it = index.find(name);
+      if (it == index.end()) {
+        std::string message = "simulate: columns names '" + name +
+                              "', which is not an output, a state or an algebraic variable";
+        if (const auto close = closest_match(name, all)) message += "; did you mean '" + *close + "'?";
+        throw Error(message);
+      }
+      if (taken[it->second]) throw Error("simulate: columns names '" + name + "' twice");
+      taken[it->second] = true;
+      selected.push_back(it->second);
+    }
+  }
+  for (const std::size_t k : selected) r.names.push_back(all[k]);
+  std::vector<std::size_t> selected_outputs;  // the recorded outputs, in `selected` order
+  for (const std::size_t k : selected) {
+    if (k < n_out) selected_outputs.push_back(k);
+  }
+  // An explicit ODE evaluates only what its recorded outputs read; a DAE solves for z and runs
+  // the whole program, as every output may read z.
+  std::optional<OutputSelection> output_plan;
+  if (nz == 0 && !selected_outputs.empty()) output_plan = compiled.select_outputs(selected_outputs);
+  if (!o.sink) r.columns.assign(r.names.size(), {});
   std::vector<double> x = o.x0.empty() ? std::vector<double>(n, 0.0) : o.x0;
-  std::vector<double> y(system.outputs().size()), xdot(n);
+  std::vector<double> y(n_out), y_selected(selected_outputs.size()), xdot(n), row(selected.size());
+  peaks.assign(n, 0.0);
+  std::size_t rows = 0;  // recorded so far
+  double t_recorded = o.t_start;
   Context ctx;
   // With an ODE solver (or no states), KINSOL solves a DAE's algebraic equations wherever the
   // right-hand side or the outputs are evaluated.
@@ -627,23 +674,41 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
   // last recorded time.
   auto fail_algebraic = [&](double t) {
     fail("KINSOL", "KINSol", t, p.algebraic_error);
-    r.t_reached = r.time.empty() ? o.t_start : r.time.back();
+    r.t_reached = rows == 0 ? o.t_start : t_recorded;
   };
-  // Appends the row at time t from x (and z); false if a DAE's algebraic solve fails there.
+  // Records the row at time t from x (and z); false if a DAE's algebraic solve fails there.
+  // The outputs come from the selected part of the program (nothing for states alone), with the
+  // inputs only when they read them; a DAE solves for z and runs the whole program.
   auto record = [&](double t) {
-    p.eval_inputs(t);
     if (nz > 0) {
+      p.eval_inputs(t);
       if (p.kinsol != nullptr && !p.solve_algebraic(t, x.data())) return false;
       compiled.rhs(t, x, p.z, p.u, p.du, xdot, p.residual, p.workspace);
-    } else {
-      compiled.rhs(t, x, p.u, p.du, xdot, p.workspace);
+      compiled.outputs(y, p.workspace);
+      for (std::size_t k = 0; k < selected_outputs.size(); ++k)
+        y_selected[k] = y[selected_outputs[k]];
+    } else if (output_plan) {
+      if (output_plan->reads_inputs()) p.eval_inputs(t, output_plan->reads_input_rates());
+      compiled.outputs(*output_plan, t, x, p.u, p.du, y_selected, p.workspace);
     }
-    compiled.outputs(y, p.workspace);
-    r.time.push_back(t);
-    for (std::size_t k = 0; k < y.size(); ++k) r.columns[k].push_back(y[k]);
-    for (std::size_t i = 0; i < n; ++i) r.columns[y.size() + i].push_back(x[i]);
-    for (std::size_t c = 0; c < z_columns.size(); ++c)
-      r.columns[y.size() + n + c].push_back(p.z[z_columns[c]]);
+    std::size_t next_output = 0;
+    for (std::size_t c = 0; c < selected.size(); ++c) {
+      const std::size_t k = selected[c];
+      row[c] = k < n_out       ? y_selected[next_output++]
+               : k < n_out + n ? x[k - n_out]
+                            : p.z[z_columns[k - n_out - n]];
+    }
+    if (o.check_tolerances) {
+      for (std::size_t i = 0; i < n; ++i) peaks[i] = std::max(peaks[i], std::abs(x[i]));
+    }
+    ++rows;
+    t_recorded = t;
+    if (o.sink) {
+      o.sink(t, row);
+    } else {
+      r.time.push_back(t);
+      for (std::size_t c = 0; c < row.size(); ++c) r.columns[c].push_back(row[c]);
+    }
     return true;
   };
   auto finish_statistics = [&] {
@@ -1116,14 +1181,13 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
                           " % of that, so the solver's error test lets it be off by as much"));
     }
   }
-  SimulationResult r = integrate(system, inputs, o);
+  std::vector<double> peaks;
+  SimulationResult r = integrate(system, inputs, o, peaks);
   if (o.check_tolerances) {
     // After the run: a state that moved but stayed below its tolerance throughout.
-    const std::size_t first = system.outputs().size();
-    for (std::size_t i = 0; i < n && first + i < r.columns.size(); ++i) {
+    for (std::size_t i = 0; i < n && i < peaks.size(); ++i) {
       if (warned[i]) continue;
-      double peak = 0.0;
-      for (const double v : r.columns[first + i]) peak = std::max(peak, std::abs(v));
+      const double peak = peaks[i];
       const double atol = state_tolerance(o, system.states()[i].name);
       // Below a millionth of its tolerance a state is taken to rest at zero, its values the
       // rounding of forces in balance (a body held at an equilibrium), not a motion lost.

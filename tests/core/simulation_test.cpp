@@ -630,8 +630,8 @@ TEST_CASE("Simulation: output grids that cannot be represented, or pass the row 
     contains(refusal(grid(0.0, 1e15, 1e-3)), "(1e+18 rows) cannot be represented");
     contains(refusal(grid(0.0, 1e9, 1e-3)),
              "simulate: the output grid from t = 0 s to 1e+09 s in steps of dt = 0.001 s "
-             "(1e+12 rows) has more rows than max_output_rows = 1e+07 (each row holds every "
-             "output and state in memory); make dt larger or t_end smaller, or raise the cap "
+             "(1e+12 rows) has more rows than max_output_rows = 1e+07 (each row is held in "
+             "memory or written out); make dt larger or t_end smaller, or raise the cap "
              "(bgsim simulate --max-rows N)");
     CHECK(output_rows(grid(0.0, 9999.999, 1e-3)) == 10'000'000);  // exactly the cap
     SimulationOptions o = grid(0.0, 1e4, 1e-3);                   // one row more
@@ -784,6 +784,113 @@ TEST_CASE("Simulation: after the run, a state that stayed below its atol is warn
     }
   }
   CHECK(spring);
+}
+
+TEST_CASE("Simulation: after the run, the warning comes whichever columns are recorded") {
+  const test::ParsedModel p = test::parse_and_derive(
+      stiff_spring("param k3 = 1 [N/m^3]\nC spring : e = k * q + k3 * q^3\n"));
+  const InputFunction inputs = signal_inputs(p.model, p.system);
+  SimulationOptions o = model_options(p.model);
+  const SimulationResult all = simulate(p.system, inputs, o);
+  REQUIRE(!p.system.outputs().empty());
+  o.columns = {p.system.outputs()[0].name};  // no state among them
+  std::size_t rows = 0;
+  o.sink = [&](double, std::span<const double>) { ++rows; };
+  const SimulationResult some = simulate(p.system, inputs, o);
+  CHECK(rows == all.time.size());
+  CHECK(warning_texts(some) == warning_texts(all));
+  CHECK(!some.warnings.empty());
+}
+
+namespace {
+
+SimulationResult simulate_file(const std::string& name, const SimulationOptions& changes,
+                               bool use_model_solver = true) {
+  SourceManager sources;
+  const Model m = load_model(std::string(BONDGRAPH_SOURCE_DIR) + "/models/examples/" + name,
+                             sources);
+  DerivationOptions d;
+  d.outputs = m.outputs;
+  const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+  SimulationOptions o = changes;
+  o.t_end = m.simulation.t_end;
+  o.dt = m.simulation.dt;
+  if (use_model_solver && m.simulation.solver == "ida") o.solver = Solver::kIda;
+  o.x0 = initial_state(m, s);
+  return simulate(s, signal_inputs(m, s), o);
+}
+
+// The columns of `part` are those of `whole` of the same names, bit for bit.
+void check_same_columns(const SimulationResult& whole, const SimulationResult& part) {
+  REQUIRE(part.time == whole.time);
+  for (std::size_t c = 0; c < part.names.size(); ++c) {
+    CAPTURE(part.names[c]);
+    const auto it = std::find(whole.names.begin(), whole.names.end(), part.names[c]);
+    REQUIRE(it != whole.names.end());
+    CHECK(part.columns[c] == whole.columns[static_cast<std::size_t>(it - whole.names.begin())]);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("Simulation: only the columns asked for are recorded, equal to the whole run's") {
+  for (const Solver solver : {Solver::kCvodeBdf, Solver::kIda, Solver::kArkodeErk}) {
+    CAPTURE(to_string(solver));
+    SimulationOptions o;
+    o.solver = solver;
+    const SimulationResult whole = simulate_file("quarter_car.bg", o, false);
+    REQUIRE(whole.ok);
+    CHECK(whole.names == std::vector<std::string>{"body_acc", "deflection_rate", "tyre_force",
+                                                  "q_kt_spring", "p_wheel_mass", "q_spring",
+                                                  "p_body_mass"});
+    o.columns = {"tyre_force", "q_spring", "body_acc"};
+    const SimulationResult part = simulate_file("quarter_car.bg", o, false);
+    CHECK(part.names == o.columns);
+    check_same_columns(whole, part);
+    // Rows handed over as they come: nothing kept in the result.
+    std::vector<double> times;
+    std::vector<std::vector<double>> rows;
+    o.sink = [&](double t, std::span<const double> v) {
+      times.push_back(t);
+      rows.emplace_back(v.begin(), v.end());
+    };
+    const SimulationResult streamed = simulate_file("quarter_car.bg", o, false);
+    CHECK(streamed.time.empty());
+    CHECK(streamed.columns.empty());
+    CHECK(streamed.names == o.columns);
+    CHECK(times == whole.time);
+    REQUIRE(rows.size() == part.time.size());
+    bool same = true;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      for (std::size_t c = 0; c < rows[i].size(); ++c) same = same && rows[i][c] == part.columns[c][i];
+    }
+    CHECK(same);
+  }
+  // A DAE, under IDA and under CVODE with KINSOL: the algebraic variable alone, or with a state.
+  for (const Solver solver : {Solver::kIda, Solver::kCvodeBdf}) {
+    CAPTURE(to_string(solver));
+    SimulationOptions o;
+    o.solver = solver;
+    const SimulationResult whole = simulate_file("nonlinear_loop.bg", o, false);
+    REQUIRE(whole.ok);
+    for (const std::vector<std::string>& columns :
+         {std::vector<std::string>{"f_b4"}, std::vector<std::string>{"p_coil", "i"}}) {
+      o.columns = columns;
+      check_same_columns(whole, simulate_file("nonlinear_loop.bg", o, false));
+    }
+  }
+}
+
+TEST_CASE("Simulation: columns that are not results are errors") {
+  SimulationOptions o;
+  o.columns = {"tyre_forc"};
+  CHECK_THROWS_WITH_AS((void)simulate_file("quarter_car.bg", o),
+                       "simulate: columns names 'tyre_forc', which is not an output, a state or "
+                       "an algebraic variable; did you mean 'tyre_force'?",
+                       Error);
+  o.columns = {"q_spring", "q_spring"};
+  CHECK_THROWS_WITH_AS((void)simulate_file("quarter_car.bg", o),
+                       "simulate: columns names 'q_spring' twice", Error);
 }
 
 // No false alarms: every shipped model at its own settings (external inputs, which bgsim cannot

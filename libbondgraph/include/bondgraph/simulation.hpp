@@ -43,8 +43,9 @@ struct SimulationOptions {
   double max_step = 0.0;      ///< [s] 0: no limit
   double initial_step = 0.0;  ///< [s] 0: the solver's estimate
   long max_steps = 100000;    ///< internal steps allowed between two output times
-  /// The most output rows (times t_start + k·dt) a run may have. Every row holds every output and
-  /// state in memory (8 bytes each), so a grid beyond this is refused before integrating, as is
+  /// The most output rows (times t_start + k·dt) a run may have. Each row is held in memory (8
+  /// bytes a recorded column) or, with a `sink`, written out, so a runaway grid would fill one or
+  /// the other after running for days: a grid beyond this is refused before integrating, as is
   /// one that cannot be represented at all (output_rows()). The default, 10⁷ rows, is 10⁴ s at
   /// 1 ms; raise it for a longer run (`bgsim simulate --max-rows N`).
   std::uint64_t max_output_rows = 10'000'000;
@@ -60,6 +61,18 @@ struct SimulationOptions {
   /// Called after each output time with that time (a progress bar); empty: nothing. Must not
   /// throw.
   std::function<void(double t)> progress;
+  /// The result columns to record, by name (result_names(): outputs, states, a DAE's algebraic
+  /// variables), in the order wanted; empty: every one. Only these are computed at the output
+  /// times: an output not named is not evaluated, and of the program only the steps that the
+  /// named outputs read are run (none for states, a few for a bond variable; the right-hand side
+  /// itself only for what a der() output reads). A DAE still solves its algebraic equations at
+  /// every output time. A name that is not a column, or one named twice, throws Error.
+  std::vector<std::string> columns;
+  /// Receives each output row as it is produced: its time [s] and the recorded columns' values,
+  /// in SimulationResult::names order. When set, SimulationResult::time and columns stay empty,
+  /// so that a run's memory does not grow with its length (bgsim simulate streams its CSV this
+  /// way). An exception it throws ends the run and leaves simulate().
+  std::function<void(double t, std::span<const double> values)> sink;
   /// Warn (SimulationResult::warnings) of states whose absolute tolerance is far above their
   /// scale: before the run from state_scales() (linear models), after it from the values reached.
   bool check_tolerances = true;
@@ -100,9 +113,11 @@ struct StateWarning {
 };
 
 /// Results at the output times: time, then one column per output, per state and per algebraic
-/// variable not already an output.
+/// variable not already an output (or those of SimulationOptions::columns).
 struct SimulationResult {
-  std::vector<std::string> names;  ///< outputs first, then states, then algebraic variables
+  /// The recorded columns: SimulationOptions::columns, or else result_names(): outputs first,
+  /// then states, then algebraic variables.
+  std::vector<std::string> names;
   std::vector<double> time;        ///< [s]
   std::vector<std::vector<double>> columns;  ///< columns[k][i] is names[k] at time[i]
   bool ok = true;
@@ -124,6 +139,10 @@ struct SimulationResult {
 /// t_end; this also keeps the steps below 2⁵¹); and for a grid of more than max_output_rows
 /// rows. simulate() calls it before integrating.
 [[nodiscard]] std::uint64_t output_rows(const SimulationOptions& options);
+
+/// The columns a run can record, in the order simulate() records them by default: every output,
+/// then every state, then each algebraic variable that is not already an output.
+[[nodiscard]] std::vector<std::string> result_names(const EquationSystem& system);
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;
