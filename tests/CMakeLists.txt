@@ -26,6 +26,7 @@ add_executable(core_tests
   parser/loop_test.cpp
   parser/units_test.cpp
   truck/study_test.cpp
+  bgsim/simulate_command_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
@@ -106,6 +107,10 @@ add_test(NAME bgsim.simulate_json_tables
 # Results carry the SI units the model's units give each column, in CSV and JSON alike.
 add_test(NAME bgsim.simulate_units_json
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --t-end 0.1 -o units.json && grep -q '\"units\":{\"t\":\"s\",\"body_acc\":\"m/s^2\",\"deflection_rate\":\"m/s\",\"tyre_force\":\"N\"' units.json")
+# --summary with the CSV on stdout: the table first, then the CSV (gathered meanwhile).
+add_test(NAME bgsim.simulate_summary_then_csv
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --summary --output v_C -o - > summary.out && head -1 summary.out | grep -q '^output  *min  *max  *mean  *rms$' && sed -n 3p summary.out | grep -q '^t,v_C$' && test $(grep -c '^[0-9]' summary.out) -eq $(wc -l < summary.out | awk '{print $1 - 4}')"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_dae_kinsol
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
 set_tests_properties(bgsim.simulate_dae_kinsol PROPERTIES PASS_REGULAR_EXPRESSION "KINSOL: [0-9]+ solves")

@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <streambuf>
 
 #include <unistd.h>
 
@@ -157,38 +160,62 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
   return o;
 }
 
-// Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
-// failure never leaves a half-written file where a good one was expected.
-bool write_atomically(const std::filesystem::path& given, const std::string& text) {
+AtomicFile::AtomicFile(const std::filesystem::path& given) {
   namespace fs = std::filesystem;
   std::error_code ec;
   // A symbolic link is written through: its target gets the text, the link stays a link.
-  fs::path path = given;
+  path_ = given;
   if (fs::is_symlink(fs::symlink_status(given, ec))) {
     const fs::path target = fs::weakly_canonical(given, ec);
-    if (!ec) path = target;
+    if (!ec) path_ = target;
   }
   // A file that exists keeps its permissions (a 0600 model stays 0600).
-  const fs::file_status before = fs::status(path, ec);
-  const bool existed = !ec && fs::exists(before);
-  const fs::path tmp = path.string() + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.flush();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      return false;
-    }
+  const fs::file_status before = fs::status(path_, ec);
+  existed_ = !ec && fs::exists(before);
+  permissions_ = before.permissions();
+  tmp_ = path_.string() + ".tmp" + std::to_string(::getpid());
+  file_ = std::fopen(tmp_.c_str(), "wb");
+  if (file_ != nullptr) std::setvbuf(file_, nullptr, _IOFBF, std::size_t{1} << 16);
+}
+
+AtomicFile::~AtomicFile() {
+  if (file_ == nullptr) return;
+  std::fclose(file_);
+  std::error_code ignored;
+  std::filesystem::remove(tmp_, ignored);
+}
+
+void AtomicFile::write(std::string_view text) {
+  if (file_ == nullptr || failed_ || text.empty()) return;
+  if (std::fwrite(text.data(), 1, text.size(), file_) != text.size()) failed_ = true;
+}
+
+bool AtomicFile::commit() {
+  namespace fs = std::filesystem;
+  if (file_ == nullptr) return false;
+  const bool written = !failed_ && std::fflush(file_) == 0 && std::ferror(file_) == 0;
+  const bool closed = std::fclose(file_) == 0;
+  file_ = nullptr;
+  std::error_code ec;
+  if (!written || !closed) {
+    fs::remove(tmp_, ec);
+    return false;
   }
-  if (existed) fs::permissions(tmp, before.permissions(), fs::perm_options::replace, ec);
-  fs::rename(tmp, path, ec);
+  if (existed_) fs::permissions(tmp_, permissions_, fs::perm_options::replace, ec);
+  fs::rename(tmp_, path_, ec);
   if (ec) {
     std::error_code ignored;
-    fs::remove(tmp, ignored);
+    fs::remove(tmp_, ignored);
   }
   return !ec;
+}
+
+// Writes `text` to `path` through a temporary file in the same folder and a rename, so that a
+// failure never leaves a half-written file where a good one was expected.
+bool write_atomically(const std::filesystem::path& given, const std::string& text) {
+  AtomicFile out(given);
+  out.write(text);
+  return out.commit();
 }
 
 int emit(const std::string& text, const std::optional<std::string>& file) {
@@ -201,6 +228,98 @@ int emit(const std::string& text, const std::optional<std::string>& file) {
     return 4;
   }
   return 0;
+}
+
+namespace {
+
+// An ostream over a stdio stream, without a copy of what passes through.
+class FileBuffer : public std::streambuf {
+ public:
+  explicit FileBuffer(std::FILE* f) : file_(f) { setp(buffer_, buffer_ + sizeof buffer_); }
+  FileBuffer(const FileBuffer&) = delete;
+  FileBuffer& operator=(const FileBuffer&) = delete;
+  ~FileBuffer() override { sync(); }
+  int sync() override { return drain() ? 0 : -1; }
+
+ protected:
+  int_type overflow(int_type c) override {
+    if (!drain()) return traits_type::eof();
+    if (!traits_type::eq_int_type(c, traits_type::eof())) {
+      *pptr() = traits_type::to_char_type(c);
+      pbump(1);
+    }
+    return traits_type::not_eof(c);
+  }
+  std::streamsize xsputn(const char* s, std::streamsize n) override {
+    if (n >= static_cast<std::streamsize>(sizeof buffer_)) {
+      if (!drain()) return 0;
+      return static_cast<std::streamsize>(std::fwrite(s, 1, static_cast<std::size_t>(n), file_));
+    }
+    return std::streambuf::xsputn(s, n);
+  }
+
+ private:
+  bool drain() {
+    const auto size = static_cast<std::size_t>(pptr() - pbase());
+    const bool ok = size == 0 || std::fwrite(pbase(), 1, size, file_) == size;
+    setp(buffer_, buffer_ + sizeof buffer_);
+    return ok;
+  }
+  std::FILE* file_;
+  char buffer_[1 << 16];
+};
+
+}  // namespace
+
+int emit_stream(const std::function<bool(std::ostream&)>& write,
+                const std::optional<std::string>& file) {
+  if (!file) {
+    std::cout.flush();
+    bool ok = false;
+    {
+      FileBuffer buffer(stdout);
+      std::ostream out(&buffer);
+      ok = write(out);
+      out.flush();
+    }
+    std::fflush(stdout);
+    (void)ok;  // as emit(): what reaches stdout is the reader's to check
+    return 0;
+  }
+  AtomicFile target(*file);
+  bool ok = target.ok();
+  if (ok) {
+    FileBuffer buffer(target.stream());
+    std::ostream out(&buffer);
+    ok = write(out);
+    out.flush();
+    ok = ok && !out.fail();
+  }
+  if (!ok || !target.commit()) {
+    std::cerr << "bgsim: error: cannot write '" << *file << "'\n";
+    return 4;
+  }
+  return 0;
+}
+
+char* write_number(char* first, char* last, double x, int precision) {
+  const std::to_chars_result r =
+      precision > 0 ? std::to_chars(first, last, x, std::chars_format::general, precision)
+                    : std::to_chars(first, last, x);
+  return r.ptr;
+}
+
+int precision_option(const Arguments& a) {
+  const auto text = a.value("precision");
+  if (!text) return 0;
+  int digits = 0;
+  const char* end = text->data() + text->size();
+  const auto [ptr, ec] = std::from_chars(text->data(), end, digits);
+  if (ec != std::errc() || ptr != end || digits < 1 || digits > 17) {
+    throw UsageError{"--precision takes a number of significant digits from 1 to 17, got '" +
+                     *text + "'"};
+  }
+  return digits;
 }
 
 std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {

@@ -1,9 +1,13 @@
 #pragma once
 // Shared pieces of the bgsim commands: options, atomic output, loading and deriving a model.
 
+#include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <iosfwd>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -53,10 +57,48 @@ double parse_quantity(const std::string& text, const std::string& what);
 /// Splits "a,b,c".
 std::vector<std::string> split_list(const std::string& text);
 
+/// A file written through a temporary beside it (`<path>.tmp<pid>`) and renamed into place by
+/// commit(), so that a failure never leaves half a file where a good one was expected: destroyed
+/// without a commit (an exception, a failed write), it removes the temporary. A symbolic link
+/// is written through (its target gets the text, the link stays a link), and a file that exists
+/// keeps its permissions.
+class AtomicFile {
+ public:
+  explicit AtomicFile(const std::filesystem::path& path);
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+  /// Whether the temporary is open and every write so far succeeded.
+  [[nodiscard]] bool ok() const { return file_ != nullptr && !failed_; }
+  /// The temporary's stream (nullptr when it could not be created); buffered by stdio.
+  [[nodiscard]] std::FILE* stream() const { return file_; }
+  void write(std::string_view text);
+  /// Flushes, closes and renames into place; false (and the temporary removed) on any failure.
+  [[nodiscard]] bool commit();
+
+ private:
+  std::filesystem::path path_, tmp_;
+  std::FILE* file_ = nullptr;
+  bool failed_ = false;
+  bool existed_ = false;
+  std::filesystem::perms permissions_{};
+};
+
 /// Writes `text` to `path` through a temporary file in the same folder and a rename.
 bool write_atomically(const std::filesystem::path& path, const std::string& text);
 /// `text` to stdout, or atomically to `file`; 4 when the file cannot be written.
 int emit(const std::string& text, const std::optional<std::string>& file);
+/// What `write(out)` writes (it returns false on a failure of its own), streamed to stdout, or
+/// atomically to `file`; 4 when the file cannot be written. Nothing is held in memory whole.
+int emit_stream(const std::function<bool(std::ostream&)>& write,
+                const std::optional<std::string>& file);
+
+/// Writes x at `first` with std::to_chars and returns the end: the shortest text that reads
+/// back as exactly x when `precision` is 0, otherwise as printf's %.<precision>g would (same
+/// digits and form). "nan", "inf", "-inf" for the non-finite. Needs 32 characters at most.
+char* write_number(char* first, char* last, double x, int precision);
+/// The `--precision N` option: 0 (shortest round-trip) when absent, else 1 to 17.
+int precision_option(const Arguments& a);
 
 /// Loads o.positional[0]; on errors prints them with their source lines and returns nothing.
 std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources);

@@ -50,11 +50,13 @@ commands:
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
-           [--set NAME=VALUE]... [--max-rows N]
+           [--set NAME=VALUE]... [--max-rows N] [--precision N]
            [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
         simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and the
-        outputs and states (all, or those of --output) as CSV to stdout or FILE, or as JSON with
-        the run's metadata for FILE.json; a solver failure keeps the results so far and exits with 3;
+        outputs and states (all, or only those of --output, which alone are computed) as CSV to
+        stdout or FILE, or as JSON with the run's metadata for FILE.json, streamed as the run goes;
+        numbers are the shortest text that reads back exactly, or N significant digits (like
+        %.Ng) with --precision N; a solver failure keeps the results so far and exits with 3;
         --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one
         panel per column or overlaid; a progress bar on a terminal for runs over a second;
         an output grid (t_end / dt) that floating point cannot represent, or of more than N rows

@@ -2,12 +2,18 @@
 
 #include <unistd.h>
 
+#include <sys/types.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <iostream>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -21,41 +27,128 @@ namespace bgsim {
 namespace {
 
 // The SI unit of each result column, as far as the model's units determine it ("" otherwise).
-std::vector<std::string> column_units(const bondgraph::SimulationResult& r,
+std::vector<std::string> column_units(const std::vector<std::string>& names,
                                       const bondgraph::Model& model) {
   std::vector<std::string> units;
-  for (const std::string& name : r.names) {
+  for (const std::string& name : names) {
     const auto d = bondgraph::quantity_dimension(model, name);
     units.push_back(d ? d->to_string() : "");
   }
   return units;
 }
 
-// A header row of names, then a comment row of their units ("# units: s,m/s^2,,N"; empty where
-// the model gives none), then the data.
-std::string csv(const bondgraph::SimulationResult& r, const std::vector<std::size_t>& columns,
-                const std::vector<std::string>& units) {
-  std::string out = "t";
-  for (std::size_t k : columns) out.append(",").append(r.names[k]);
-  out += "\n# units: s";
-  for (std::size_t k : columns) out.append(",").append(units[k]);
-  out += "\n";
-  char buf[32];
-  for (std::size_t i = 0; i < r.time.size(); ++i) {
-    std::snprintf(buf, sizeof buf, "%.10g", r.time[i]);
-    out += buf;
-    for (std::size_t k : columns) {
-      std::snprintf(buf, sizeof buf, ",%.10g", r.columns[k][i]);
-      out += buf;
-    }
-    out += "\n";
+// Rows as CSV text into a stdio stream, through one buffer: the time to `time_digits`
+// significant digits, the values shortest round-trip or to `precision` digits.
+class CsvWriter {
+ public:
+  CsvWriter(std::FILE* out, int precision, int time_digits)
+      : out_(out), precision_(precision), time_digits_(time_digits) {
+    buffer_.reserve(kFlush + 4096);
   }
-  return out;
-}
+  ~CsvWriter() { flush(); }
+  CsvWriter(const CsvWriter&) = delete;
+  CsvWriter& operator=(const CsvWriter&) = delete;
+  // A header row of names, then a comment row of their units ("# units: s,m/s^2,,N"; empty
+  // where the model gives none).
+  void header(const std::vector<std::string>& names, const std::vector<std::string>& units) {
+    buffer_ += "t";
+    for (const std::string& name : names) buffer_.append(",").append(name);
+    buffer_ += "\n# units: s";
+    for (const std::string& unit : units) buffer_.append(",").append(unit);
+    buffer_ += "\n";
+  }
+  void row(double t, std::span<const double> values) {
+    char text[32];
+    buffer_.append(text, write_number(text, text + sizeof text, t, time_digits_));
+    for (const double v : values) {
+      text[0] = ',';
+      buffer_.append(text, write_number(text + 1, text + sizeof text, v, precision_));
+    }
+    buffer_ += '\n';
+    if (buffer_.size() >= kFlush) flush();
+  }
+  void flush() {
+    if (!buffer_.empty() && std::fwrite(buffer_.data(), 1, buffer_.size(), out_) != buffer_.size())
+      failed_ = true;
+    buffer_.clear();
+  }
+  [[nodiscard]] bool failed() const { return failed_; }
 
-std::string json(const bondgraph::SimulationResult& r, const std::vector<std::size_t>& columns,
-                 const std::vector<std::string>& units, const Derived& d,
-                 const bondgraph::SimulationOptions& so, const std::string& model_file) {
+ private:
+  static constexpr std::size_t kFlush = std::size_t{1} << 16;
+  std::FILE* out_;
+  int precision_, time_digits_;
+  std::string buffer_;
+  bool failed_ = false;
+};
+
+// The rows of a JSON result, whose arrays run column by column, kept in memory of a fixed size
+// whatever the run's length: rows are gathered into blocks of about 8 MB, and each full block
+// goes to an unnamed temporary file column by column; each column is then read back block by
+// block, in row order. A run that fits one block never touches the file.
+class ColumnSpill {
+ public:
+  explicit ColumnSpill(std::size_t width)
+      : width_(width), block_rows_(std::max<std::size_t>(64, (std::size_t{1} << 20) / width)) {
+    block_.reserve(block_rows_ * width_);
+  }
+  ~ColumnSpill() {
+    if (file_ != nullptr) std::fclose(file_);
+  }
+  ColumnSpill(const ColumnSpill&) = delete;
+  ColumnSpill& operator=(const ColumnSpill&) = delete;
+  void add(double t, std::span<const double> values) {
+    block_.push_back(t);
+    block_.insert(block_.end(), values.begin(), values.end());
+    if (block_.size() == block_rows_ * width_) spill();
+  }
+  [[nodiscard]] bool failed() const { return failed_; }
+  // Calls f(value) for column c (0 is the time) in row order.
+  template <typename F>
+  void for_each(std::size_t c, const F& f) {
+    std::vector<double> run(block_rows_);
+    for (std::size_t b = 0; b < spilled_blocks_ && !failed_; ++b) {
+      const auto offset = static_cast<off_t>((b * width_ + c) * block_rows_ * sizeof(double));
+      if (::fseeko(file_, offset, SEEK_SET) != 0 ||
+          std::fread(run.data(), sizeof(double), block_rows_, file_) != block_rows_) {
+        failed_ = true;
+        return;
+      }
+      for (const double v : run) f(v);
+    }
+    const std::size_t rows = block_.size() / width_;
+    for (std::size_t i = 0; i < rows; ++i) f(block_[i * width_ + c]);
+  }
+
+ private:
+  void spill() {
+    if (file_ == nullptr) file_ = std::tmpfile();
+    if (file_ == nullptr) {
+      failed_ = true;
+    } else {
+      std::vector<double> column(block_rows_);
+      for (std::size_t c = 0; c < width_ && !failed_; ++c) {
+        for (std::size_t i = 0; i < block_rows_; ++i) column[i] = block_[i * width_ + c];
+        if (std::fwrite(column.data(), sizeof(double), block_rows_, file_) != block_rows_)
+          failed_ = true;
+      }
+      ++spilled_blocks_;
+    }
+    block_.clear();
+  }
+  std::size_t width_, block_rows_;
+  std::vector<double> block_;
+  std::FILE* file_ = nullptr;
+  std::size_t spilled_blocks_ = 0;
+  bool failed_ = false;
+};
+
+// The JSON result: the run's metadata, then "time", "columns" and "units", written to `out`.
+// Numbers in the arrays as in CSV (non-finite ones as null); the rest by nlohmann::json.
+bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
+                const std::vector<std::string>& units, const Derived& d,
+                const bondgraph::SimulationOptions& so, const std::string& model_file,
+                ColumnSpill& spill, int precision, int time_digits) {
   nlohmann::ordered_json j;
   j["format"] = "bondgraph-results";
   j["version"] = 1;
@@ -119,16 +212,62 @@ std::string json(const bondgraph::SimulationResult& r, const std::vector<std::si
   for (std::size_t i = 0; i < d.system.states().size(); ++i) {
     j["initial_state"][d.system.states()[i].name] = so.x0.empty() ? 0.0 : so.x0[i];
   }
-  j["time"] = r.time;
-  j["columns"] = nlohmann::ordered_json::object();
-  for (std::size_t k : columns) j["columns"][r.names[k]] = r.columns[k];
-  j["units"] = nlohmann::ordered_json::object();
-  j["units"]["t"] = "s";
-  for (std::size_t k : columns) {
-    if (!units[k].empty()) j["units"][r.names[k]] = units[k];
+  std::string head = j.dump();
+  head.pop_back();  // the closing brace: the arrays follow
+  out.write(head);
+  std::string text;
+  auto array = [&](std::size_t c, int digits) {
+    text = "[";
+    bool first = true;
+    spill.for_each(c, [&](double v) {
+      if (!first) text += ',';
+      first = false;
+      char buf[32];
+      if (std::isfinite(v)) {
+        text.append(buf, write_number(buf, buf + sizeof buf, v, digits));
+      } else {
+        text += "null";
+      }
+      if (text.size() >= (std::size_t{1} << 16)) {
+        out.write(text);
+        text.clear();
+      }
+    });
+    text += ']';
+    out.write(text);
+  };
+  out.write(",\"time\":");
+  array(0, time_digits);
+  out.write(",\"columns\":{");
+  for (std::size_t k = 0; k < r.names.size(); ++k) {
+    // A column named twice in --output is one key of the object.
+    if (std::find(r.names.begin(), r.names.begin() + static_cast<std::ptrdiff_t>(k), r.names[k]) !=
+        r.names.begin() + static_cast<std::ptrdiff_t>(k))
+      continue;
+    out.write((k == 0 ? "" : ",") + nlohmann::json(r.names[k]).dump() + ":");
+    array(k + 1, precision);
   }
-  return j.dump() + "\n";
+  nlohmann::ordered_json u = nlohmann::ordered_json::object();
+  u["t"] = "s";
+  for (std::size_t k = 0; k < r.names.size(); ++k) {
+    if (!units[k].empty()) u[r.names[k]] = units[k];
+  }
+  out.write("},\"units\":" + u.dump() + "}\n");
+  return !spill.failed();
 }
+
+// min, max, mean and RMS of one column from t = settle on, accumulated row by row.
+struct ColumnSummary {
+  double lo = INFINITY, hi = -INFINITY, sum = 0.0, sq = 0.0;
+  std::size_t count = 0;
+  void add(double x) {
+    lo = std::min(lo, x);
+    hi = std::max(hi, x);
+    sum += x;
+    sq += x * x;
+    ++count;
+  }
+};
 
 // A progress bar on stderr for runs that last more than about a second, only on a terminal.
 class Progress {
@@ -171,7 +310,7 @@ int simulate_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(
       args,
       {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
-       "state-atol", "output", "plot", "settle", "max-rows"},
+       "state-atol", "output", "plot", "settle", "max-rows", "precision"},
       {"stats", "summary", "overlay", "no-progress"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
@@ -251,10 +390,88 @@ int simulate_command(const std::vector<std::string>& args) {
               << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4 or ida\n";
     return 2;
   }
+  // Columns: --output NAMES (outputs or states), else every output and state; only they are
+  // computed, and before the run, so that a misspelt name costs nothing.
+  const std::vector<std::string> all_names = bondgraph::result_names(system);
+  std::vector<std::string> names;
+  if (const auto list = a.value("output")) {
+    for (const std::string& name : split_list(*list)) {
+      if (std::find(all_names.begin(), all_names.end(), name) == all_names.end()) {
+        std::string msg = "--output: no output or state '" + name + "'";
+        if (auto m = bondgraph::closest_match(name, all_names))
+          msg += "; did you mean '" + *m + "'?";
+        throw UsageError{msg};
+      }
+      // A column named twice is written twice, as it always was; it is computed once.
+      if (std::find(so.columns.begin(), so.columns.end(), name) == so.columns.end())
+        so.columns.push_back(name);
+      names.push_back(name);
+    }
+  } else {
+    names = all_names;
+  }
+  const std::vector<std::string> units = column_units(names, model);
+  // Where each written column's values are in the rows the run produces.
+  std::vector<std::size_t> position;
+  for (const std::string& name : names) {
+    const std::vector<std::string>& recorded = so.columns.empty() ? all_names : so.columns;
+    position.push_back(static_cast<std::size_t>(
+        std::find(recorded.begin(), recorded.end(), name) - recorded.begin()));
+  }
+  const int precision = precision_option(a);
+  // The time is the grid's, t_start + k dt, whose double can be an ulp off the decimal: written to
+  // 15 significant digits it reads as the decimal (0.009, not 0.009000000000000001); 17 when the
+  // step is so small against t that 15 digits could not tell consecutive rows apart.
+  const double largest_t = std::max(std::abs(so.t_start), std::abs(so.t_end));
+  const int time_digits = std::max(precision, so.dt >= 1e-13 * largest_t ? 15 : 17);
+
+  // Where the rows go, as they are produced: CSV to the file (through a temporary renamed into
+  // place at the end) or to stdout, JSON through a spill of fixed memory; --summary and --plot
+  // take what they need on the way.
+  const auto file = a.value("output-file");
+  const bool wants_file = file && *file != "-";
+  const bool writes_data = !a.flag("summary") || file;
+  const bool as_json = wants_file && std::filesystem::path(*file).extension() == ".json";
+  std::optional<AtomicFile> target;
+  if (writes_data && wants_file) target.emplace(*file);
+  // CSV on stdout after a --summary table: gathered in an unnamed temporary file meanwhile.
+  std::FILE* deferred = writes_data && !wants_file && a.flag("summary") ? std::tmpfile() : nullptr;
+  std::optional<CsvWriter> csv;
+  std::optional<ColumnSpill> spill;
+  if (writes_data && !as_json) {
+    std::FILE* out = wants_file ? (target->ok() ? target->stream() : nullptr)
+                                : (deferred != nullptr ? deferred : stdout);
+    if (out != nullptr) {
+      csv.emplace(out, precision, time_digits);
+      csv->header(names, units);
+    }
+  }
+  if (as_json) spill.emplace(names.size() + 1);
+  const double settle = a.number("settle").value_or(so.t_start);
+  std::vector<ColumnSummary> summary(a.flag("summary") ? names.size() : 0);
+  const auto plot_file = a.value("plot");
+  std::vector<double> plot_time;
+  std::vector<std::vector<double>> plot_columns(plot_file ? names.size() : 0);
+  std::vector<double> values(names.size());
+  so.sink = [&](double t, std::span<const double> recorded) {
+    for (std::size_t c = 0; c < names.size(); ++c) values[c] = recorded[position[c]];
+    if (csv) csv->row(t, values);
+    if (spill) spill->add(t, values);
+    if (!summary.empty() && t >= settle) {
+      for (std::size_t c = 0; c < names.size(); ++c) summary[c].add(values[c]);
+    }
+    if (plot_file) {
+      plot_time.push_back(t);
+      for (std::size_t c = 0; c < names.size(); ++c) plot_columns[c].push_back(values[c]);
+    }
+  };
+
   Progress progress(so.t_start, so.t_end);
   if (!a.flag("no-progress")) so.progress = [&progress](double t) { progress(t); };
   bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
   so.progress = nullptr;
+  so.sink = nullptr;
+  if (csv) csv->flush();
   // Tolerance warnings, located at the state's storage element like the model's own warnings;
   // past a few, one line names the rest and the --atol that covers every one.
   constexpr std::size_t kShown = 5;
@@ -280,23 +497,6 @@ int simulate_command(const std::vector<std::string>& args) {
               << "; --atol " << atol << " covers all " << result.warnings.size() << "\n";
   }
 
-  // Columns: --output NAMES (outputs or states), else every output and state.
-  std::vector<std::size_t> columns;
-  if (const auto list = a.value("output")) {
-    for (const std::string& name : split_list(*list)) {
-      const auto it = std::find(result.names.begin(), result.names.end(), name);
-      if (it == result.names.end()) {
-        std::string msg = "--output: no output or state '" + name + "'";
-        if (auto m = bondgraph::closest_match(name, result.names))
-          msg += "; did you mean '" + *m + "'?";
-        throw UsageError{msg};
-      }
-      columns.push_back(static_cast<std::size_t>(it - result.names.begin()));
-    }
-  } else {
-    for (std::size_t k = 0; k < result.names.size(); ++k) columns.push_back(k);
-  }
-
   if (a.flag("stats")) {
     const auto& st = result.statistics;
     std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
@@ -309,65 +509,65 @@ int simulate_command(const std::vector<std::string>& args) {
                 << st.algebraic_iterations << " Newton iterations\n";
     }
   }
-  const double settle = a.number("settle").value_or(so.t_start);
   if (a.flag("summary")) {
     std::printf("%-24s %14s %14s %14s %14s\n", "output", "min", "max", "mean", "rms");
-    for (std::size_t k : columns) {
-      double lo = INFINITY, hi = -INFINITY, sum = 0.0, sq = 0.0;
-      std::size_t count = 0;
-      for (std::size_t i = 0; i < result.time.size(); ++i) {
-        if (result.time[i] < settle) continue;
-        const double x = result.columns[k][i];
-        lo = std::min(lo, x);
-        hi = std::max(hi, x);
-        sum += x;
-        sq += x * x;
-        ++count;
-      }
-      if (count == 0) continue;
-      const auto c = static_cast<double>(count);
-      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", result.names[k].c_str(), lo, hi, sum / c,
-                  std::sqrt(sq / c));
+    for (std::size_t c = 0; c < names.size(); ++c) {
+      const ColumnSummary& m = summary[c];
+      if (m.count == 0) continue;
+      const auto n = static_cast<double>(m.count);
+      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", names[c].c_str(), m.lo, m.hi, m.sum / n,
+                  std::sqrt(m.sq / n));
     }
     if (settle > so.t_start) std::printf("(statistics from t = %g s)\n", settle);
     std::fflush(stdout);
   }
-  const std::vector<std::string> units = column_units(result, model);
-  auto label = [&](std::size_t k) {
-    return units[k].empty() ? result.names[k] : result.names[k] + " [" + units[k] + "]";
+  auto label = [&](std::size_t c) {
+    return units[c].empty() ? names[c] : names[c] + " [" + units[c] + "]";
   };
   int rc = 0;
-  if (const auto file = a.value("plot")) {
+  if (plot_file) {
     Figure fig;
     fig.title = o.positional[0];
     if (a.flag("overlay")) {
       // One y axis for every series: labelled with their unit when they share one.
-      std::string unit = columns.empty() ? "" : units[columns[0]];
-      for (std::size_t k : columns) unit = units[k] == unit ? unit : "";
+      std::string unit = names.empty() ? "" : units[0];
+      for (const std::string& u : units) unit = u == unit ? unit : "";
       Panel p{"", "time [s]", unit.empty() ? "" : "[" + unit + "]", false, false, {}};
-      for (std::size_t k : columns) p.series.push_back({label(k), result.time, result.columns[k]});
+      for (std::size_t c = 0; c < names.size(); ++c)
+        p.series.push_back({label(c), plot_time, plot_columns[c]});
       fig.panels.push_back(p);
     } else {
-      fig.panel_height = columns.size() > 4 ? 180 : 260;
-      for (std::size_t k : columns) {
-        fig.panels.push_back({"",
-                              "time [s]",
-                              label(k),
-                              false,
-                              false,
-                              {{result.names[k], result.time, result.columns[k]}}});
+      fig.panel_height = names.size() > 4 ? 180 : 260;
+      for (std::size_t c = 0; c < names.size(); ++c) {
+        fig.panels.push_back(
+            {"", "time [s]", label(c), false, false, {{names[c], plot_time, plot_columns[c]}}});
       }
     }
-    rc = plot_or_report(fig, *file);  // the data are still written below
+    rc = plot_or_report(fig, *plot_file);  // the data are still written below
   }
-  const auto file = a.value("output-file");
-  const bool wants_file = file && *file != "-";
-  if (!a.flag("summary") || file) {
-    const bool as_json = wants_file && std::filesystem::path(*file).extension() == ".json";
-    const std::string text = as_json ? json(result, columns, units, *derived, so, o.positional[0])
-                                     : csv(result, columns, units);
-    const int written = emit(text, wants_file ? file : std::nullopt);
-    rc = rc != 0 ? rc : written;
+  if (deferred != nullptr) {  // the CSV gathered behind the summary
+    std::rewind(deferred);
+    char buf[1 << 16];
+    for (std::size_t got; (got = std::fread(buf, 1, sizeof buf, deferred)) > 0;)
+      std::fwrite(buf, 1, got, stdout);
+    std::fclose(deferred);
+    std::fflush(stdout);
+  } else if (writes_data && !wants_file) {
+    std::fflush(stdout);
+  }
+  if (target) {
+    // The results so far are written on a solver failure too (the message says up to when).
+    bool written = target->ok() && !(csv && csv->failed());
+    if (written && as_json) {
+      result.names = names;
+      written = write_json(*target, result, units, *derived, so, o.positional[0], *spill,
+                           precision, time_digits);
+    }
+    csv.reset();
+    if (!written || !target->ok() || !target->commit()) {
+      std::cerr << "bgsim: error: cannot write '" << *file << "'\n";
+      rc = rc != 0 ? rc : 4;
+    }
   }
   if (!result.ok) {
     std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached
