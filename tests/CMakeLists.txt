@@ -69,7 +69,7 @@ add_test(NAME bgsim.simulate_failure_exit_3
 # A DAE end to end: IDA (the model's solver) and CVODE with KINSOL; the algebraic variable is a
 # column; the C export of the DAE takes z and compiles as a user would compile it, and the
 # Octave export is an ode15i residual.
-add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg -o -)
+add_test(NAME bgsim.simulate_dae_ida COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --states -o -)
 set_tests_properties(bgsim.simulate_dae_ida PROPERTIES PASS_REGULAR_EXPRESSION "t,i,p_coil,f_b4\n# units: s,A,V\\*s,A\n0,0,0,0\.5\n")
 # A file name that is not a C identifier: the pair still finds its header.
 add_test(NAME bgsim.equations_c_file_names

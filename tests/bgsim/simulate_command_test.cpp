@@ -86,7 +86,7 @@ bool no_temporaries(const std::filesystem::path& dir) {
 TEST_CASE("bgsim simulate: CSV numbers read back as exactly the values computed") {
   const auto dir = scratch("exact");
   const std::string model = kExamples + "quarter_car.bg";
-  REQUIRE(bgsim::simulate_command({model, "--t-end", "1", "--no-progress", "-o",
+  REQUIRE(bgsim::simulate_command({model, "--t-end", "1", "--no-progress", "--states", "-o",
                                    (dir / "all.csv").string()}) == 0);
   const SimulationResult r = library_run(model, 1.0);
   const Csv csv = read_csv(dir / "all.csv");
@@ -105,6 +105,55 @@ TEST_CASE("bgsim simulate: CSV numbers read back as exactly the values computed"
   }
   CHECK(exact == total);
   CHECK(no_temporaries(dir));
+}
+
+TEST_CASE("bgsim simulate: the time column is the grid time as %.15g writes it") {
+  const auto dir = scratch("time");
+  const std::string model = kExamples + "series_rlc.bg";
+  for (const auto& [dt, t_end] : std::vector<std::pair<std::string, std::string>>{
+           {"0.001", "3"}, {"0.0007", "2"}, {"0.25", "100"}, {"1e-05", "0.01"},
+           {"0.1", "1000"}, {"0.3", "3e4"}, {"0.123456789", "50"}}) {
+    CAPTURE(dt);
+    REQUIRE(bgsim::simulate_command({model, "--dt", dt, "--t-end", t_end, "--solver", "rk4",
+                                     "--no-progress", "--output", "v_C", "-o",
+                                     (dir / "t.csv").string()}) == 0);
+    const Csv csv = read_csv(dir / "t.csv");
+    const double step = std::strtod(dt.c_str(), nullptr);
+    std::size_t same = 0;
+    for (std::size_t k = 0; k < csv.fields.size(); ++k) {
+      char want[32];
+      std::snprintf(want, sizeof want, "%.15g", static_cast<double>(k) * step);
+      same += csv.fields[k][0] == want ? 1 : 0;
+      if (csv.fields[k][0] != want) CHECK(csv.fields[k][0] == want);
+    }
+    CHECK(same == csv.fields.size());
+    CHECK(csv.fields.size() > 100);
+  }
+}
+
+TEST_CASE("bgsim simulate: the model's outputs by default, its states with --states") {
+  const auto dir = scratch("default-columns");
+  const auto out = (dir / "r.csv").string();
+  REQUIRE(bgsim::simulate_command({kExamples + "quarter_car.bg", "--t-end", "0.1", "-o", out}) ==
+          0);
+  CHECK(read_csv(out).names ==
+        std::vector<std::string>{"body_acc", "deflection_rate", "tyre_force"});
+  REQUIRE(bgsim::simulate_command(
+              {kExamples + "quarter_car.bg", "--t-end", "0.1", "--states", "-o", out}) == 0);
+  CHECK(read_csv(out).names ==
+        std::vector<std::string>{"body_acc", "deflection_rate", "tyre_force", "q_kt_spring",
+                                 "p_wheel_mass", "q_spring", "p_body_mass"});
+  REQUIRE(bgsim::simulate_command({kExamples + "quarter_car.bg", "--t-end", "0.1", "--output",
+                                   "q_spring,tyre_force", "--states", "-o", out}) == 0);
+  CHECK(read_csv(out).names ==
+        std::vector<std::string>{"q_spring", "tyre_force", "q_kt_spring", "p_wheel_mass",
+                                 "p_body_mass"});
+  // A model without outputs writes its states; a DAE's algebraic variable comes with them.
+  REQUIRE(bgsim::simulate_command({kExamples + "two_inertias.bg", "-o", out}) == 0);
+  CHECK(!read_csv(out).names.empty());
+  CHECK(read_csv(out).names.front().rfind("p_", 0) == 0);
+  REQUIRE(bgsim::simulate_command({kExamples + "nonlinear_loop.bg", "--states", "-o", out}) == 0);
+  CHECK(read_csv(out).names == std::vector<std::string>{"i", "p_coil", "f_b4"});
 }
 
 TEST_CASE("bgsim simulate: --precision N writes %.Ng, and --output only its columns") {

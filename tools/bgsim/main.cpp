@@ -50,11 +50,12 @@ commands:
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
-           [--set NAME=VALUE]... [--max-rows N] [--precision N]
-           [--output NAME,...] [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and the
-        outputs and states (all, or only those of --output, which alone are computed) as CSV to
-        stdout or FILE, or as JSON with the run's metadata for FILE.json, streamed as the run goes;
+           [--set NAME=VALUE]... [--max-rows N] [--precision N] [--output NAME,...] [--states]
+           [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and
+        the model's outputs (its states when it has none), or the outputs and states of --output,
+        and with --states every state and algebraic variable too; only those are computed; as CSV
+        to stdout or FILE, or as JSON with the run's metadata for FILE.json, streamed as the run goes;
         numbers are the shortest text that reads back exactly, or N significant digits (like
         %.Ng) with --precision N; a solver failure keeps the results so far and exits with 3;
         --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one

@@ -5,6 +5,7 @@
 #include <sys/types.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -37,12 +38,84 @@ std::vector<std::string> column_units(const std::vector<std::string>& names,
   return units;
 }
 
-// Rows as CSV text into a stdio stream, through one buffer: the time to `time_digits`
-// significant digits, the values shortest round-trip or to `precision` digits.
+// The time column: the grid time t_start + k dt to `digits` significant digits, as %.<digits>g
+// writes it. When t_start and dt are decimals of at most 9 places (0, 1e-3), the text is made
+// from the whole numbers t_start·10^d + k·dt·10^d instead, which is the same text at a fraction
+// of to_chars' cost, for times of 1e-4 to 1e14 with at most 14 significant digits (there the
+// double t, a few ulps off the decimal, rounds to it at 15 digits).
+class TimeFormat {
+ public:
+  TimeFormat(double t_start, double dt, int digits) : t_start_(t_start), dt_(dt), digits_(digits) {
+    if (digits < 15 || t_start < 0.0) return;
+    for (int d = 0; d <= 9; ++d) {
+      const double scale = std::pow(10.0, d);
+      const double step = std::round(dt * scale), start = std::round(t_start * scale);
+      if (std::abs(step - dt * scale) <= 1e-9 * step && std::abs(start - t_start * scale) <= 1e-9 &&
+          step >= 1.0 && step < 0x1p52 && start < 0x1p52) {
+        places_ = d;
+        step_ = static_cast<std::int64_t>(step);
+        start_ = static_cast<std::int64_t>(start);
+        return;
+      }
+    }
+  }
+  char* write(char* first, char* last, double t) const {
+    if (places_ >= 0) {
+      const double k = std::round((t - t_start_) / dt_);
+      if (k >= 0.0 && k < 0x1p52) {
+        const auto ticks = static_cast<std::int64_t>(k);
+        if (ticks <= (std::int64_t{1} << 52) / step_) {
+          if (char* end = write_decimal(first, start_ + ticks * step_); end != nullptr) return end;
+        }
+      }
+    }
+    return write_number(first, last, t, digits_);
+  }
+
+ private:
+  // value / 10^places_ in fixed notation without trailing zeros; nullptr outside the range where
+  // that is what %.15g writes.
+  char* write_decimal(char* first, std::int64_t value) const {
+    if (value == 0) {
+      *first = '0';
+      return first + 1;
+    }
+    char digits[24];
+    const auto [end, ec] = std::to_chars(digits, digits + sizeof digits, value);
+    const auto count = static_cast<int>(end - digits);
+    int significant = count;
+    while (significant > 0 && digits[significant - 1] == '0') --significant;
+    // Digits before the point (≤ 0: a fraction with -integer zeros after the point); %.15g
+    // writes fixed notation for 1e-4 ≤ t < 1e15, and this text for at most 14 digits.
+    const int integer = count - places_;
+    if (significant > 14 || integer > 14 || integer < -3) return nullptr;
+    char* out = first;
+    if (integer <= 0) {
+      *out++ = '0';
+      *out++ = '.';
+      for (int z = 0; z < -integer; ++z) *out++ = '0';
+      for (int k = 0; k < significant; ++k) *out++ = digits[k];
+      return out;
+    }
+    for (int k = 0; k < integer; ++k) *out++ = digits[k];
+    if (significant > integer) {
+      *out++ = '.';
+      for (int k = integer; k < significant; ++k) *out++ = digits[k];
+    }
+    return out;
+  }
+  double t_start_, dt_;
+  int digits_;
+  int places_ = -1;
+  std::int64_t step_ = 0, start_ = 0;
+};
+
+// Rows as CSV text into a stdio stream, through one buffer: the time as TimeFormat writes it,
+// the values shortest round-trip or to `precision` digits.
 class CsvWriter {
  public:
-  CsvWriter(std::FILE* out, int precision, int time_digits)
-      : out_(out), precision_(precision), time_digits_(time_digits) {
+  CsvWriter(std::FILE* out, int precision, const TimeFormat& time)
+      : out_(out), precision_(precision), time_(time) {
     buffer_.reserve(kFlush + 4096);
   }
   ~CsvWriter() { flush(); }
@@ -59,7 +132,7 @@ class CsvWriter {
   }
   void row(double t, std::span<const double> values) {
     char text[32];
-    buffer_.append(text, write_number(text, text + sizeof text, t, time_digits_));
+    buffer_.append(text, time_.write(text, text + sizeof text, t));
     for (const double v : values) {
       text[0] = ',';
       buffer_.append(text, write_number(text + 1, text + sizeof text, v, precision_));
@@ -77,7 +150,8 @@ class CsvWriter {
  private:
   static constexpr std::size_t kFlush = std::size_t{1} << 16;
   std::FILE* out_;
-  int precision_, time_digits_;
+  int precision_;
+  TimeFormat time_;
   std::string buffer_;
   bool failed_ = false;
 };
@@ -148,7 +222,7 @@ class ColumnSpill {
 bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
                 const std::vector<std::string>& units, const Derived& d,
                 const bondgraph::SimulationOptions& so, const std::string& model_file,
-                ColumnSpill& spill, int precision, int time_digits) {
+                ColumnSpill& spill, int precision, const TimeFormat& time_format) {
   nlohmann::ordered_json j;
   j["format"] = "bondgraph-results";
   j["version"] = 1;
@@ -216,7 +290,7 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
   head.pop_back();  // the closing brace: the arrays follow
   out.write(head);
   std::string text;
-  auto array = [&](std::size_t c, int digits) {
+  auto array = [&](std::size_t c) {
     text = "[";
     bool first = true;
     spill.for_each(c, [&](double v) {
@@ -224,7 +298,8 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
       first = false;
       char buf[32];
       if (std::isfinite(v)) {
-        text.append(buf, write_number(buf, buf + sizeof buf, v, digits));
+        text.append(buf, c == 0 ? time_format.write(buf, buf + sizeof buf, v)
+                                : write_number(buf, buf + sizeof buf, v, precision));
       } else {
         text += "null";
       }
@@ -237,7 +312,7 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
     out.write(text);
   };
   out.write(",\"time\":");
-  array(0, time_digits);
+  array(0);
   out.write(",\"columns\":{");
   for (std::size_t k = 0; k < r.names.size(); ++k) {
     // A column named twice in --output is one key of the object.
@@ -245,7 +320,7 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
         r.names.begin() + static_cast<std::ptrdiff_t>(k))
       continue;
     out.write((k == 0 ? "" : ",") + nlohmann::json(r.names[k]).dump() + ":");
-    array(k + 1, precision);
+    array(k + 1);
   }
   nlohmann::ordered_json u = nlohmann::ordered_json::object();
   u["t"] = "s";
@@ -311,7 +386,7 @@ int simulate_command(const std::vector<std::string>& args) {
       args,
       {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
        "state-atol", "output", "plot", "settle", "max-rows", "precision"},
-      {"stats", "summary", "overlay", "no-progress"});
+      {"stats", "summary", "overlay", "no-progress", "states"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
     if (key == "t-end" || key == "dt" || key == "solver" || key == "rtol" || key == "atol") {
@@ -390,9 +465,11 @@ int simulate_command(const std::vector<std::string>& args) {
               << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4 or ida\n";
     return 2;
   }
-  // Columns: --output NAMES (outputs or states), else every output and state; only they are
-  // computed, and before the run, so that a misspelt name costs nothing.
+  // Columns: --output NAMES (outputs or states), else the model's outputs (its states when it
+  // has none); --states adds every state and algebraic variable. Only they are computed, and
+  // the names are checked before the run, so that a misspelt one costs nothing.
   const std::vector<std::string> all_names = bondgraph::result_names(system);
+  const std::size_t num_outputs = system.outputs().size();
   std::vector<std::string> names;
   if (const auto list = a.value("output")) {
     for (const std::string& name : split_list(*list)) {
@@ -402,28 +479,36 @@ int simulate_command(const std::vector<std::string>& args) {
           msg += "; did you mean '" + *m + "'?";
         throw UsageError{msg};
       }
-      // A column named twice is written twice, as it always was; it is computed once.
-      if (std::find(so.columns.begin(), so.columns.end(), name) == so.columns.end())
-        so.columns.push_back(name);
-      names.push_back(name);
+      names.push_back(name);  // a column named twice is written twice; it is computed once
     }
   } else {
-    names = all_names;
+    names.assign(all_names.begin(),
+                 all_names.begin() + static_cast<std::ptrdiff_t>(num_outputs));
+  }
+  if (a.flag("states") || (!a.value("output") && num_outputs == 0)) {
+    for (std::size_t k = num_outputs; k < all_names.size(); ++k) {
+      if (std::find(names.begin(), names.end(), all_names[k]) == names.end())
+        names.push_back(all_names[k]);
+    }
+  }
+  for (const std::string& name : names) {
+    if (std::find(so.columns.begin(), so.columns.end(), name) == so.columns.end())
+      so.columns.push_back(name);
   }
   const std::vector<std::string> units = column_units(names, model);
   // Where each written column's values are in the rows the run produces.
   std::vector<std::size_t> position;
   for (const std::string& name : names) {
-    const std::vector<std::string>& recorded = so.columns.empty() ? all_names : so.columns;
     position.push_back(static_cast<std::size_t>(
-        std::find(recorded.begin(), recorded.end(), name) - recorded.begin()));
+        std::find(so.columns.begin(), so.columns.end(), name) - so.columns.begin()));
   }
   const int precision = precision_option(a);
   // The time is the grid's, t_start + k dt, whose double can be an ulp off the decimal: written to
   // 15 significant digits it reads as the decimal (0.009, not 0.009000000000000001); 17 when the
   // step is so small against t that 15 digits could not tell consecutive rows apart.
   const double largest_t = std::max(std::abs(so.t_start), std::abs(so.t_end));
-  const int time_digits = std::max(precision, so.dt >= 1e-13 * largest_t ? 15 : 17);
+  const TimeFormat time_format(so.t_start, so.dt,
+                               std::max(precision, so.dt >= 1e-13 * largest_t ? 15 : 17));
 
   // Where the rows go, as they are produced: CSV to the file (through a temporary renamed into
   // place at the end) or to stdout, JSON through a spill of fixed memory; --summary and --plot
@@ -442,7 +527,7 @@ int simulate_command(const std::vector<std::string>& args) {
     std::FILE* out = wants_file ? (target->ok() ? target->stream() : nullptr)
                                 : (deferred != nullptr ? deferred : stdout);
     if (out != nullptr) {
-      csv.emplace(out, precision, time_digits);
+      csv.emplace(out, precision, time_format);
       csv->header(names, units);
     }
   }
@@ -561,7 +646,7 @@ int simulate_command(const std::vector<std::string>& args) {
     if (written && as_json) {
       result.names = names;
       written = write_json(*target, result, units, *derived, so, o.positional[0], *spill,
-                           precision, time_digits);
+                           precision, time_format);
     }
     csv.reset();
     if (!written || !target->ok() || !target->commit()) {
