@@ -27,10 +27,37 @@ target_include_directories(bondgraph
 target_compile_features(bondgraph PUBLIC cxx_std_20)
 # Boost.Graph stays out of the public headers, so consumers do not need Boost.
 # SUNDIALS stays out of the public headers; the static library still needs it at link time.
-target_link_libraries(bondgraph PUBLIC Eigen3::Eigen
-  PRIVATE SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::ida_shared SUNDIALS::kinsol_shared SUNDIALS::nvecserial_shared SUNDIALS::sunmatrixdense_shared
-          SUNDIALS::sunmatrixsparse_shared SUNDIALS::sunlinsoldense_shared SUNDIALS::sunlinsolklu_shared
-          SUNDIALS::sunnonlinsolfixedpoint_shared)
+# The shared libraries, unless the executable being linked sets the target property
+# BONDGRAPH_STATIC_SUNDIALS (bgsim does): then the static archives of SUNDIALS and KLU, when the
+# system has them, so that a run does not load eleven libraries before main() (issue 14,
+# start-up). The choice is made per executable ($<TARGET_PROPERTY> is read on the target that
+# links), so tests and consumers keep the shared ones.
+set(bondgraph_sundials_components cvode arkode ida kinsol nvecserial sunmatrixdense sunmatrixsparse
+    sunlinsoldense sunlinsolklu sunnonlinsolfixedpoint)
+set(bondgraph_sundials_shared)
+foreach(c IN LISTS bondgraph_sundials_components)
+  list(APPEND bondgraph_sundials_shared SUNDIALS::${c}_shared)
+endforeach()
+set(bondgraph_sundials_static)
+set(BONDGRAPH_HAVE_STATIC_SUNDIALS ON CACHE INTERNAL "")
+foreach(name IN LISTS bondgraph_sundials_components ITEMS sunnonlinsolnewton generic)
+  list(APPEND bondgraph_static_archives sundials_${name})
+endforeach()
+foreach(name IN LISTS bondgraph_static_archives ITEMS klu amd colamd btf suitesparseconfig)
+  find_library(BONDGRAPH_ARCHIVE_${name} NAMES lib${name}.a)
+  if(BONDGRAPH_ARCHIVE_${name})
+    list(APPEND bondgraph_sundials_static ${BONDGRAPH_ARCHIVE_${name}})
+  else()
+    set(BONDGRAPH_HAVE_STATIC_SUNDIALS OFF CACHE INTERNAL "")
+  endif()
+endforeach()
+if(BONDGRAPH_HAVE_STATIC_SUNDIALS)
+  set(bondgraph_sundials
+      "$<IF:$<BOOL:$<TARGET_PROPERTY:BONDGRAPH_STATIC_SUNDIALS>>,${bondgraph_sundials_static};m,${bondgraph_sundials_shared}>")
+else()
+  set(bondgraph_sundials ${bondgraph_sundials_shared})
+endif()
+target_link_libraries(bondgraph PUBLIC Eigen3::Eigen PRIVATE "${bondgraph_sundials}")
 target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)
 set_target_properties(bondgraph PROPERTIES EXPORT_NAME bondgraph POSITION_INDEPENDENT_CODE ON)
 

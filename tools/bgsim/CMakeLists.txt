@@ -7,5 +7,14 @@ target_link_libraries(bgsim_commands PUBLIC Threads::Threads)
 
 add_executable(bgsim main.cpp)
 target_link_libraries(bgsim PRIVATE bgsim_commands bondgraph_warnings)
+# Start-up (issue 14): linked dynamically, bgsim maps 15 shared libraries and the loader resolves about
+# 4100 relocations before main() (3.7 of the 4.2 million instructions of `bgsim --version`, and
+# 195 page faults); linked statically, `--version` is 0.14 million instructions and 63 page
+# faults (docs/performance.md). Sanitizers need the dynamic runtime, so they keep it.
+option(BONDGRAPH_STATIC_BGSIM "Link the bgsim executable statically (SUNDIALS, KLU, libstdc++, libc)" ON)
+if(BONDGRAPH_STATIC_BGSIM AND BONDGRAPH_HAVE_STATIC_SUNDIALS AND NOT BONDGRAPH_SANITIZE)
+  set_target_properties(bgsim PROPERTIES BONDGRAPH_STATIC_SUNDIALS ON)
+  target_link_options(bgsim PRIVATE -static)
+endif()
 target_compile_definitions(bgsim PRIVATE BGSIM_VERSION="${PROJECT_VERSION}")
 install(TARGETS bgsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
