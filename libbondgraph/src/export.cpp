@@ -7,8 +7,10 @@
 #include <iterator>
 #include <map>
 #include <optional>
+#include <ostream>
 #include <set>
 #include <sstream>
+#include <string_view>
 #include <unordered_map>
 
 #include <nlohmann/json.hpp>
@@ -569,26 +571,6 @@ const char* output_kind(OutputRequest::Kind k) {
   return "expression";
 }
 
-nlohmann::json matrix(const Eigen::MatrixXd& m) {
-  nlohmann::json rows = nlohmann::json::array();
-  for (Eigen::Index i = 0; i < m.rows(); ++i) {
-    nlohmann::json row = nlohmann::json::array();
-    for (Eigen::Index j = 0; j < m.cols(); ++j) row.push_back(m(i, j));
-    rows.push_back(row);
-  }
-  return rows;
-}
-
-nlohmann::json sparse(const Eigen::SparseMatrix<double, Eigen::RowMajor>& m) {
-  nlohmann::json entries = nlohmann::json::array();
-  for (Eigen::Index i = 0; i < m.outerSize(); ++i) {
-    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(m, i); it; ++it) {
-      entries.push_back({it.row(), it.col(), it.value()});
-    }
-  }
-  return {{"rows", m.rows()}, {"cols", m.cols()}, {"entries", entries}};
-}
-
 // The program as the C and Octave exports run it: its steps in order, except that the steps of a
 // numerically solved loop hold M⁻¹ r at the parameters' values, so the loop is one unit instead,
 // solved at run time from the parameters (SolvedLoop::matrix, rhs), at its first member's place.
@@ -744,111 +726,125 @@ Tangents tangents(const std::vector<Unit>& program, const std::vector<std::strin
 
 }  // namespace
 
-std::string export_json(const EquationSystem& s) {
+namespace {
+
+// A streaming writer of the document nlohmann::json::dump(2) writes, key by key and element by
+// element: each element is built as a small json value and dumped, then indented to its depth,
+// so that the whole document is never held (a 10⁵-cell chain's program alone is 6·10⁵ elements)
+// and the text is byte for byte what dump(2) of the whole would give. nlohmann::json keeps
+// object keys sorted, so the keys are written in sorted order.
+class JsonWriter {
+ public:
+  explicit JsonWriter(std::ostream& out) : out_(out) {}
+  // `value`'s dump(2) at the current depth.
+  void value(const nlohmann::json& v) {
+    const std::string text = v.dump(2);
+    std::size_t from = 0;
+    for (std::size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', from)) {
+      out_.write(text.data() + from, static_cast<std::streamsize>(at + 1 - from));
+      indent();
+      from = at + 1;
+    }
+    out_.write(text.data() + from, static_cast<std::streamsize>(text.size() - from));
+  }
+  void raw(std::string_view text) { out_.write(text.data(), static_cast<std::streamsize>(text.size())); }
+  // Objects and arrays opened and closed as dump(2) writes them: "{}" or "[]" when empty.
+  void open(char bracket) {
+    raw(std::string_view(&bracket, 1));
+    ++depth_;
+    first_.push_back(true);
+  }
+  void close(char bracket) {
+    --depth_;
+    if (!first_.back()) {
+      raw("\n");
+      indent();
+    }
+    first_.pop_back();
+    raw(std::string_view(&bracket, 1));
+  }
+  // The separator before the next member or element, and a member's key.
+  void next() {
+    raw(first_.back() ? "\n" : ",\n");
+    first_.back() = false;
+    indent();
+  }
+  void key(std::string_view k) {
+    next();
+    raw(nlohmann::json(k).dump());
+    raw(": ");
+  }
+  template <typename F>
+  void array(std::string_view k, std::size_t count, const F& element) {
+    key(k);
+    open('[');
+    for (std::size_t i = 0; i < count; ++i) {
+      next();
+      element(i);
+    }
+    close(']');
+  }
+
+ private:
+  void indent() {
+    for (int i = 0; i < depth_; ++i) raw("  ");
+  }
+  std::ostream& out_;
+  int depth_ = 0;
+  std::vector<bool> first_;
+};
+
+// Dense matrices are written up to this many states (A alone is n² numbers, 55 MB of text for
+// the 2000 states of a 1000-cell chain); the sparse forms always.
+constexpr Eigen::Index kDenseJsonStates = 100;
+
+void dense_matrix(JsonWriter& w, std::string_view name, const Eigen::MatrixXd& m) {
+  w.array(name, static_cast<std::size_t>(m.rows()), [&](std::size_t i) {
+    nlohmann::json row = nlohmann::json::array();
+    for (Eigen::Index j = 0; j < m.cols(); ++j) row.push_back(m(static_cast<Eigen::Index>(i), j));
+    w.value(row);
+  });
+}
+
+void sparse_matrix(JsonWriter& w, std::string_view name,
+                   const Eigen::SparseMatrix<double, Eigen::RowMajor>& m) {
+  w.key(name);
+  w.open('{');
+  w.key("cols");
+  w.value(m.cols());
+  w.key("entries");
+  w.open('[');
+  for (Eigen::Index i = 0; i < m.outerSize(); ++i) {
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(m, i); it; ++it) {
+      w.next();
+      w.value(nlohmann::json::array({it.row(), it.col(), it.value()}));
+    }
+  }
+  w.close(']');
+  w.key("rows");
+  w.value(m.rows());
+  w.close('}');
+}
+
+}  // namespace
+
+void export_json(const EquationSystem& s, std::ostream& out) {
   using nlohmann::json;
-  json j;
-  j["format"] = "bondgraph-equations";
-  j["version"] = 1;
-  json params = json::array();
-  for (const Parameter& p : s.parameters())
-    params.push_back({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
-  j["parameters"] = params;
-  json states = json::array();
-  for (const StateVariable& st : s.states()) {
-    const bool momentum = st.name.rfind("p_", 0) == 0;
-    // A field's state p_K.port names the element K and its port.
-    const std::size_t element_chars =
-        st.port.empty() ? st.name.size() - 2 : st.name.size() - 3 - st.port.size();
-    json state = {{"name", st.name},
-                  {"c_name", c_identifier(st.name)},
-                  {"element", st.name.substr(2, element_chars)},
-                  {"kind", momentum ? "momentum" : "displacement"}};
-    if (!st.port.empty()) state["port"] = st.port;
-    states.push_back(state);
-  }
-  j["states"] = states;
-  json inputs = json::array();
-  for (const InputVariable& in : s.inputs()) {
-    inputs.push_back(
-        {{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
-  }
-  j["inputs"] = inputs;
-  json outputs = json::array();
-  for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-    const OutputRequest& o = s.outputs()[k];
-    outputs.push_back({{"name", o.name},
-                       {"c_name", c_identifier(o.name)},
-                       {"kind", output_kind(o.kind)},
-                       {"target", o.target},
-                       {"value", s.output_values()[k].to_string()},
-                       {"tree", tree(s.output_values()[k])}});
-  }
-  j["outputs"] = outputs;
-  json program = json::array();
-  for (const Assignment& a : s.program()) {
-    program.push_back({{"name", a.name}, {"value", a.value.to_string()}, {"tree", tree(a.value)}});
-  }
-  j["program"] = program;
-  json equations = json::array();
-  for (std::size_t i = 0; i < s.states().size(); ++i) {
-    json eq = {{"state", s.states()[i].name},
-               {"value", s.state_derivatives()[i].to_string()},
-               {"tree", tree(s.state_derivatives()[i])}};
-    if (s.has_explicit_form()) {
-      eq["explicit"] = s.explicit_state_equations()[i].to_string();
-      eq["explicit_tree"] = tree(s.explicit_state_equations()[i]);
-    }
-    equations.push_back(eq);
-  }
-  j["state_equations"] = equations;
-  if (s.has_explicit_form()) {
-    json ys = json::array();
-    for (std::size_t k = 0; k < s.outputs().size(); ++k) {
-      ys.push_back(
-          {{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
-    }
-    j["explicit_outputs"] = ys;
-  }
-  if (s.is_linear()) {
-    const LinearModel& lm = s.linear();
-    json lin;
-    if (lm.A.size() == lm.A_sparse.rows() * lm.A_sparse.cols()) {
-      lin["A"] = matrix(lm.A);
-      lin["B"] = matrix(lm.B);
-      lin["C"] = matrix(lm.C);
-      lin["D"] = matrix(lm.D);
-      if (lm.has_input_derivatives()) {
-        lin["F"] = matrix(lm.F);
-        lin["G"] = matrix(lm.G);
-      }
-    }
-    lin["sparse"] = {{"A", sparse(lm.A_sparse)}, {"B", sparse(lm.B_sparse)},
-                     {"C", sparse(lm.C_sparse)}, {"D", sparse(lm.D_sparse)},
-                     {"F", sparse(lm.F_sparse)}, {"G", sparse(lm.G_sparse)}};
-    lin["nonlinear_outputs"] = lm.nonlinear_outputs;
-    if (!s.symbolic_A().empty()) {
-      json a = json::array(), b = json::array();
-      for (const auto& row : s.symbolic_A()) {
-        json r = json::array();
-        for (const Expr& e : row) r.push_back(e.to_string());
-        a.push_back(r);
-      }
-      for (const auto& row : s.symbolic_B()) {
-        json r = json::array();
-        for (const Expr& e : row) r.push_back(e.to_string());
-        b.push_back(r);
-      }
-      lin["symbolic"] = {{"A", a}, {"B", b}};
-    }
-    j["linear"] = lin;
-  }
-  json eliminated = json::array();
-  for (const EliminatedStorage& e : s.eliminated_storage()) {
-    eliminated.push_back({{"coupled_states", e.coupled_states}, {"message", e.message}});
-  }
-  j["eliminated_storage"] = eliminated;
-  json loops = json::array();
-  for (const SolvedLoop& l : s.solved_loops()) {
+  JsonWriter w(out);
+  w.open('{');
+  w.array("algebraic", s.algebraic().size(), [&](std::size_t k) {
+    const AlgebraicVariable& z = s.algebraic()[k];
+    w.value({{"name", z.name},
+             {"c_name", c_identifier(z.name)},
+             {"kind", algebraic_kind(z.kind)},
+             {"element", z.element_name},
+             {"bonds", z.bonds},
+             {"residual", z.residual.to_string()},
+             {"tree", tree(z.residual)},
+             {"message", z.message}});
+  });
+  w.array("algebraic_loops", s.solved_loops().size(), [&](std::size_t k) {
+    const SolvedLoop& l = s.solved_loops()[k];
     json loop = {{"unknowns", l.unknowns}, {"symbolic", l.symbolic}, {"message", l.message}};
     if (!l.symbolic) {
       // The program's steps for the unknowns hold numbers at the parameters' values: M and r
@@ -860,26 +856,125 @@ std::string export_json(const EquationSystem& s) {
       loop["matrix"] = entries;
       loop["rhs"] = rhs;
     }
-    loops.push_back(loop);
+    w.value(loop);
+  });
+  w.array("eliminated_storage", s.eliminated_storage().size(), [&](std::size_t k) {
+    const EliminatedStorage& e = s.eliminated_storage()[k];
+    w.value({{"coupled_states", e.coupled_states}, {"message", e.message}});
+  });
+  w.key("energy");
+  w.value({{"storage_power", s.storage_power().to_string()},
+           {"dissipated_power", s.dissipated_power().to_string()},
+           {"supplied_power", s.supplied_power().to_string()}});
+  if (s.has_explicit_form()) {
+    w.array("explicit_outputs", s.outputs().size(), [&](std::size_t k) {
+      w.value({{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
+    });
   }
-  j["algebraic_loops"] = loops;
-  if (const auto fixed = s.parameters_fixed()) j["parameters_fixed"] = *fixed;
-  json algebraic = json::array();
-  for (const AlgebraicVariable& z : s.algebraic()) {
-    algebraic.push_back({{"name", z.name},
-                         {"c_name", c_identifier(z.name)},
-                         {"kind", algebraic_kind(z.kind)},
-                         {"element", z.element_name},
-                         {"bonds", z.bonds},
-                         {"residual", z.residual.to_string()},
-                         {"tree", tree(z.residual)},
-                         {"message", z.message}});
+  w.key("format");
+  w.value("bondgraph-equations");
+  w.array("inputs", s.inputs().size(), [&](std::size_t k) {
+    const InputVariable& in = s.inputs()[k];
+    w.value({{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
+  });
+  if (s.is_linear()) {
+    const LinearModel& lm = s.linear();
+    w.key("linear");
+    w.open('{');
+    if (lm.A.size() == lm.A_sparse.rows() * lm.A_sparse.cols() &&
+        lm.A_sparse.rows() <= kDenseJsonStates) {
+      dense_matrix(w, "A", lm.A);
+      dense_matrix(w, "B", lm.B);
+      dense_matrix(w, "C", lm.C);
+      dense_matrix(w, "D", lm.D);
+      if (lm.has_input_derivatives()) {
+        dense_matrix(w, "F", lm.F);
+        dense_matrix(w, "G", lm.G);
+      }
+    }
+    w.key("nonlinear_outputs");
+    w.value(lm.nonlinear_outputs);
+    w.key("sparse");
+    w.open('{');
+    sparse_matrix(w, "A", lm.A_sparse);
+    sparse_matrix(w, "B", lm.B_sparse);
+    sparse_matrix(w, "C", lm.C_sparse);
+    sparse_matrix(w, "D", lm.D_sparse);
+    sparse_matrix(w, "F", lm.F_sparse);
+    sparse_matrix(w, "G", lm.G_sparse);
+    w.close('}');
+    if (!s.symbolic_A().empty()) {
+      auto rows = [&](const std::vector<std::vector<Expr>>& m) {
+        return [&m, &w](std::size_t i) {
+          json r = json::array();
+          for (const Expr& e : m[i]) r.push_back(e.to_string());
+          w.value(r);
+        };
+      };
+      w.key("symbolic");
+      w.open('{');
+      w.array("A", s.symbolic_A().size(), rows(s.symbolic_A()));
+      w.array("B", s.symbolic_B().size(), rows(s.symbolic_B()));
+      w.close('}');
+    }
+    w.close('}');
   }
-  j["algebraic"] = algebraic;
-  j["energy"] = {{"storage_power", s.storage_power().to_string()},
-                 {"dissipated_power", s.dissipated_power().to_string()},
-                 {"supplied_power", s.supplied_power().to_string()}};
-  return j.dump(2) + "\n";
+  w.array("outputs", s.outputs().size(), [&](std::size_t k) {
+    const OutputRequest& o = s.outputs()[k];
+    w.value({{"name", o.name},
+             {"c_name", c_identifier(o.name)},
+             {"kind", output_kind(o.kind)},
+             {"target", o.target},
+             {"value", s.output_values()[k].to_string()},
+             {"tree", tree(s.output_values()[k])}});
+  });
+  w.array("parameters", s.parameters().size(), [&](std::size_t k) {
+    const Parameter& p = s.parameters()[k];
+    w.value({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
+  });
+  if (const auto fixed = s.parameters_fixed()) {
+    w.key("parameters_fixed");
+    w.value(*fixed);
+  }
+  // Each step's element is built, written and dropped in turn.
+  const std::vector<Assignment> program = s.program();
+  w.array("program", program.size(), [&](std::size_t k) {
+    const Assignment& a = program[k];
+    w.value({{"name", a.name}, {"value", a.value.to_string()}, {"tree", tree(a.value)}});
+  });
+  w.array("state_equations", s.states().size(), [&](std::size_t i) {
+    json eq = {{"state", s.states()[i].name},
+               {"value", s.state_derivatives()[i].to_string()},
+               {"tree", tree(s.state_derivatives()[i])}};
+    if (s.has_explicit_form()) {
+      eq["explicit"] = s.explicit_state_equations()[i].to_string();
+      eq["explicit_tree"] = tree(s.explicit_state_equations()[i]);
+    }
+    w.value(eq);
+  });
+  w.array("states", s.states().size(), [&](std::size_t i) {
+    const StateVariable& st = s.states()[i];
+    const bool momentum = st.name.rfind("p_", 0) == 0;
+    // A field's state p_K.port names the element K and its port.
+    const std::size_t element_chars =
+        st.port.empty() ? st.name.size() - 2 : st.name.size() - 3 - st.port.size();
+    json state = {{"name", st.name},
+                  {"c_name", c_identifier(st.name)},
+                  {"element", st.name.substr(2, element_chars)},
+                  {"kind", momentum ? "momentum" : "displacement"}};
+    if (!st.port.empty()) state["port"] = st.port;
+    w.value(state);
+  });
+  w.key("version");
+  w.value(1);
+  w.close('}');
+  w.raw("\n");
+}
+
+std::string export_json(const EquationSystem& s) {
+  std::ostringstream out;
+  export_json(s, out);
+  return std::move(out).str();
 }
 
 std::string export_latex(const EquationSystem& s) {

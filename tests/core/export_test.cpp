@@ -348,6 +348,53 @@ TEST_CASE("Export: LaTeX of the series RLC") {
         "\\end{align}\n");
 }
 
+// The export is streamed element by element; its text must stay what nlohmann's dump(2) of the
+// whole document writes (the format before streaming), for every shipped model, a DAE among them.
+TEST_CASE("Export: streamed JSON is byte for byte the document's dump(2)") {
+  std::vector<std::filesystem::path> files;
+  for (const char* folder : {"models/examples", "models/truck"}) {
+    for (const auto& entry :
+         std::filesystem::directory_iterator(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / folder))
+      if (entry.path().extension() == ".bg") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  REQUIRE(files.size() >= 10);
+  for (const auto& file : files) {
+    CAPTURE(file.string());
+    SourceManager sources;
+    const Model m = load_model(file, sources);
+    DerivationOptions d;
+    d.outputs = m.outputs;
+    const EquationSystem s = derive_equations(m.graph, assign_causality(m.graph), d);
+    std::ostringstream streamed;
+    export_json(s, streamed);
+    CHECK(streamed.str() == export_json(s));
+    CHECK(nlohmann::json::parse(streamed.str()).dump(2) + "\n" == streamed.str());
+  }
+}
+
+TEST_CASE("Export: JSON writes dense matrices up to 100 states, sparse ones always") {
+  DerivationOptions d;
+  d.symbolic_limit = 0;
+  for (const std::size_t cells : {50U, 51U}) {  // 99 and 101 states
+    CAPTURE(cells);
+    const EquationSystem s = derive(examples::mass_spring_damper_chain(cells), d);
+    const std::string text = export_json(s);
+    const nlohmann::json j = nlohmann::json::parse(text);
+    CHECK(j.dump(2) + "\n" == text);
+    const auto n = s.states().size();
+    CHECK(j["linear"]["sparse"]["A"]["rows"] == n);
+    CHECK(j["linear"]["sparse"]["A"]["entries"].size() ==
+          static_cast<std::size_t>(s.linear().A_sparse.nonZeros()));
+    CHECK(j["linear"].contains("A") == (n <= 100));
+    CHECK(j["linear"].contains("D") == (n <= 100));
+    if (n <= 100) {
+      CHECK(j["linear"]["A"].size() == n);
+      CHECK(j["linear"]["A"][0].size() == n);
+    }
+  }
+}
+
 TEST_CASE("Export: JSON carries names, equations, trees and matrices") {
   const EquationSystem s = derive(examples::quarter_car());
   const nlohmann::json j = nlohmann::json::parse(export_json(s));

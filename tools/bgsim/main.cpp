@@ -126,7 +126,14 @@ std::string equations_text(const bondgraph::EquationSystem& s) {
 int write_equations(const bondgraph::EquationSystem& system, const Options& o,
                     const std::string& text_header) {
   if (o.format == "text") return emit(text_header + equations_text(system), o.file);
-  if (o.format == "json") return emit(bondgraph::export_json(system), o.file);
+  if (o.format == "json") {
+    return emit_stream(
+        [&](std::ostream& out) {
+          bondgraph::export_json(system, out);
+          return true;
+        },
+        o.file);
+  }
   if (o.format == "latex") return emit(bondgraph::export_latex(system), o.file);
   const std::string stem = o.file ? std::filesystem::path(*o.file).stem().string()
                                   : (o.format == "c" ? "model" : "model_rhs");

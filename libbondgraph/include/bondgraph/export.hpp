@@ -6,6 +6,7 @@
 /// names; where a target language needs identifiers, the name is mapped by c_identifier() and
 /// the original is kept beside it (JSON field "c_name", comments in C and Octave).
 
+#include <iosfwd>
 #include <string>
 #include <string_view>
 
@@ -21,6 +22,9 @@ namespace bondgraph {
 
 /// JSON with the schema of docs/equations-json.md.
 [[nodiscard]] std::string export_json(const EquationSystem& system);
+/// The same text written to `out` as it is made, element by element, without holding the
+/// document (for large models: `bgsim equations --format json -o FILE` streams to the file).
+void export_json(const EquationSystem& system, std::ostream& out);
 
 /// A LaTeX `align` environment: the explicit state equations and outputs when they exist,
 /// otherwise the assignment program followed by the state equations.
