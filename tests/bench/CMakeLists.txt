@@ -11,3 +11,5 @@ target_link_libraries(truck_bench PRIVATE bgsim_commands benchmark::benchmark bo
 target_compile_definitions(truck_bench PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(simulation_bench simulation_bench.cpp)
 target_link_libraries(simulation_bench PRIVATE bondgraph::bondgraph benchmark::benchmark bondgraph_warnings)
+add_executable(output_bench output_bench.cpp)
+target_link_libraries(output_bench PRIVATE bgsim_commands benchmark::benchmark bondgraph_warnings)

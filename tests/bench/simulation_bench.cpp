@@ -49,6 +49,32 @@ void BM_QuarterCar10s(benchmark::State& state) {
 }
 BENCHMARK(BM_QuarterCar10s)->Unit(benchmark::kMillisecond);
 
+// As bgsim simulate runs it: the model's three outputs only, each row handed to a sink as it
+// comes (nothing kept), so no right-hand side per output time (issue 14).
+void BM_QuarterCar10sOutputsStreamed(benchmark::State& state) {
+  bondgraph::DerivationOptions d;
+  d.outputs = {{"body_acc", bondgraph::OutputRequest::Kind::kStateDerivative, "p_ms", {}},
+               {"deflection_rate", bondgraph::OutputRequest::Kind::kFlow, "ks", {}},
+               {"tyre_force", bondgraph::OutputRequest::Kind::kEffort, "kt", {}}};
+  const bondgraph::BondGraph g = bondgraph::examples::quarter_car();
+  const bondgraph::EquationSystem s =
+      bondgraph::derive_equations(g, bondgraph::assign_causality(g), d);
+  bondgraph::SimulationOptions o;
+  o.t_end = 10.0;
+  o.dt = 1e-3;
+  o.columns = bondgraph::result_names(s);
+  o.columns.resize(s.outputs().size());
+  double checksum = 0.0;
+  o.sink = [&](double, std::span<const double> v) { checksum += v[0]; };
+  bondgraph::SimulationResult r;
+  for (auto _ : state) {
+    r = bondgraph::simulate(s, harmonic_inputs, o);
+    benchmark::DoNotOptimize(checksum);
+  }
+  report(state, r);
+}
+BENCHMARK(BM_QuarterCar10sOutputsStreamed)->Unit(benchmark::kMillisecond);
+
 // End to end after parsing: causality, derivation, compilation and the run.
 void BM_QuarterCar10sWithDerivation(benchmark::State& state) {
   const bondgraph::BondGraph g = bondgraph::examples::quarter_car();
