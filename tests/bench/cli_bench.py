@@ -20,18 +20,27 @@ import time
 
 
 def measure(argv, runs):
-    walls, cpus, rss = [], [], 0
+    # posix_spawn (vfork) rather than fork, so that the child's CPU time does not include
+    # copying this interpreter's page tables; the largest resident set from /usr/bin/time, as a
+    # child forked from Python would start with Python's.
+    walls, cpus = [], []
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    actions = [(os.POSIX_SPAWN_DUP2, devnull, 1), (os.POSIX_SPAWN_DUP2, devnull, 2)]
     for _ in range(runs):
         start = time.perf_counter()
-        child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        _, status, usage = os.wait4(child.pid, 0)
+        pid = os.posix_spawn(argv[0], argv, os.environ, file_actions=actions)
+        _, status, usage = os.wait4(pid, 0)
         walls.append(time.perf_counter() - start)
         cpus.append(usage.ru_utime + usage.ru_stime)
-        rss = max(rss, usage.ru_maxrss)  # kB on Linux
         code = os.waitstatus_to_exitcode(status)
         if code != 0:
             sys.exit(f"{' '.join(argv)}: exit {code}")
-    return statistics.median(walls), statistics.median(cpus), rss
+    os.close(devnull)
+    with tempfile.NamedTemporaryFile("r") as rss:
+        subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, *argv], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        kilobytes = int(rss.read().split()[-1])
+    return statistics.median(walls), statistics.median(cpus), kilobytes
 
 
 def main():
@@ -49,6 +58,7 @@ def main():
     b = args.bgsim
     outputs = "--output=" + ",".join(f"v{j}" for j in range(1, 11))
     cases = [
+        ("/bin/true (process start-up of this machine)", ["/bin/true"], args.runs),
         ("version", [b, "--version"], args.runs),
         ("check quarter car", [b, "check", qcar], args.runs),
         ("quarter car 10 s at 1 ms, outputs",

@@ -115,44 +115,59 @@ class TimeFormat {
 class CsvWriter {
  public:
   CsvWriter(std::FILE* out, int precision, const TimeFormat& time)
-      : out_(out), precision_(precision), time_(time) {
-    buffer_.reserve(kFlush + 4096);
-  }
+      : out_(out), precision_(precision), time_(time), buffer_(kSize) {}
   ~CsvWriter() { flush(); }
   CsvWriter(const CsvWriter&) = delete;
   CsvWriter& operator=(const CsvWriter&) = delete;
   // A header row of names, then a comment row of their units ("# units: s,m/s^2,,N"; empty
   // where the model gives none).
   void header(const std::vector<std::string>& names, const std::vector<std::string>& units) {
-    buffer_ += "t";
-    for (const std::string& name : names) buffer_.append(",").append(name);
-    buffer_ += "\n# units: s";
-    for (const std::string& unit : units) buffer_.append(",").append(unit);
-    buffer_ += "\n";
+    std::string text = "t";
+    for (const std::string& name : names) text.append(",").append(name);
+    text += "\n# units: s";
+    for (const std::string& unit : units) text.append(",").append(unit);
+    text += "\n";
+    flush();
+    if (std::fwrite(text.data(), 1, text.size(), out_) != text.size()) failed_ = true;
   }
   void row(double t, std::span<const double> values) {
-    char text[32];
-    buffer_.append(text, time_.write(text, text + sizeof text, t));
-    for (const double v : values) {
-      text[0] = ',';
-      buffer_.append(text, write_number(text + 1, text + sizeof text, v, precision_));
+    // A row needs at most 32 characters a number; flush first when that might not fit.
+    if (kSize - used_ < 32 * (values.size() + 1)) flush();
+    if (kSize - used_ < 32 * (values.size() + 1)) {  // a row wider than the buffer
+      std::vector<char> wide(32 * (values.size() + 1));
+      write(wide.data(), t, values);
+      return;
     }
-    buffer_ += '\n';
-    if (buffer_.size() >= kFlush) flush();
+    used_ = static_cast<std::size_t>(write(buffer_.data() + used_, t, values) - buffer_.data());
   }
   void flush() {
-    if (!buffer_.empty() && std::fwrite(buffer_.data(), 1, buffer_.size(), out_) != buffer_.size())
-      failed_ = true;
-    buffer_.clear();
+    if (used_ > 0 && std::fwrite(buffer_.data(), 1, used_, out_) != used_) failed_ = true;
+    used_ = 0;
   }
   [[nodiscard]] bool failed() const { return failed_; }
 
  private:
-  static constexpr std::size_t kFlush = std::size_t{1} << 16;
+  static constexpr std::size_t kSize = std::size_t{1} << 16;
+  // Writes the row at `p` and returns its end; a row into `wide` storage goes out at once.
+  char* write(char* p, double t, std::span<const double> values) {
+    char* const begin = p;
+    p = time_.write(p, p + 32, t);
+    for (const double v : values) {
+      *p++ = ',';
+      p = write_number(p, p + 31, v, precision_);
+    }
+    *p++ = '\n';
+    if (begin != buffer_.data() + used_) {
+      const auto size = static_cast<std::size_t>(p - begin);
+      if (std::fwrite(begin, 1, size, out_) != size) failed_ = true;
+    }
+    return p;
+  }
   std::FILE* out_;
   int precision_;
   TimeFormat time_;
-  std::string buffer_;
+  std::vector<char> buffer_;
+  std::size_t used_ = 0;
   bool failed_ = false;
 };
 
