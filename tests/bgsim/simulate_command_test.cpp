@@ -110,9 +110,11 @@ TEST_CASE("bgsim simulate: CSV numbers read back as exactly the values computed"
 TEST_CASE("bgsim simulate: the time column is the grid time as %.15g writes it") {
   const auto dir = scratch("time");
   const std::string model = kExamples + "series_rlc.bg";
-  for (const auto& [dt, t_end] : std::vector<std::pair<std::string, std::string>>{
+  for (const auto& grid : std::vector<std::pair<std::string, std::string>>{
            {"0.001", "3"}, {"0.0007", "2"}, {"0.25", "100"}, {"1e-05", "0.01"},
            {"0.1", "1000"}, {"0.3", "3e4"}, {"0.123456789", "50"}}) {
+    const std::string& dt = grid.first;  // not a structured binding: CAPTURE is a lambda
+    const std::string& t_end = grid.second;
     CAPTURE(dt);
     REQUIRE(bgsim::simulate_command({model, "--dt", dt, "--t-end", t_end, "--solver", "rk4",
                                      "--no-progress", "--output", "v_C", "-o",
