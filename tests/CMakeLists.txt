@@ -25,6 +25,7 @@ add_executable(core_tests
   parser/table_test.cpp
   parser/loop_test.cpp
   parser/units_test.cpp
+  parser/field_syntax_test.cpp
   truck/study_test.cpp
   bgsim/simulate_command_test.cpp
 )

@@ -421,3 +421,75 @@ std::string Elaborator::submodel_of(const Scope& s) {
 }
 
 }  // namespace bondgraph::detail
+
+namespace bondgraph::detail {
+
+void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const Scope& s) {
+  const auto name = resolve(f.name, s);
+  if (!name) return;
+  elaborated::Element d;
+  d.kind = f.kind == 'C'   ? ElementKind::kCField
+           : f.kind == 'I' ? ElementKind::kIField
+                           : ElementKind::kRField;
+  d.name = *name;
+  d.location = in(f.name.location, s);
+  static const std::vector<std::pair<std::string, FieldLaw::Form>> kForms = {
+      {"stiffness", FieldLaw::Form::kStiffness},     {"compliance", FieldLaw::Form::kCompliance},
+      {"mass", FieldLaw::Form::kMass},               {"inverse_mass", FieldLaw::Form::kInverseMass},
+      {"resistance", FieldLaw::Form::kResistance},   {"conductance", FieldLaw::Form::kConductance},
+      {"energy", FieldLaw::Form::kEnergy}};
+  const auto form = std::find_if(kForms.begin(), kForms.end(),
+                                 [&](const auto& entry) { return entry.first == f.form; });
+  const std::string who = std::string(1, f.kind) + " field '" + *name + "'";
+  if (form == kForms.end()) {
+    std::vector<std::string> names;
+    for (const auto& entry : kForms) names.push_back(entry.first);
+    std::string msg = who + ": unknown form '" + f.form + "'";
+    if (auto m = suggest(f.form, names)) msg += "; did you mean '" + *m + "'?";
+    error(msg + " (forms: stiffness, compliance, mass, inverse_mass, resistance, conductance, "
+                "energy)",
+          in(f.form_location, s));
+    return;
+  }
+  if (form->second == FieldLaw::Form::kEnergy) {
+    if (!f.energy || f.kind == 'R') {
+      error(who + ": " +
+                (f.kind == 'R' ? std::string("an R-field takes a matrix: resistance = [[...]] or "
+                                             "conductance = [[...]]")
+                               : std::string("an energy is an expression, not a matrix")),
+            in(f.form_location, s));
+      return;
+    }
+    if (f.ports.empty()) {
+      error(who + ": a field given by its energy names its ports, which the energy reads as " +
+                (f.kind == 'C' ? "q1, q2, ..." : "p1, p2, ...") + ": " + std::string(1, f.kind) +
+                " field " + f.name.text + " ports (a, b) : energy = ...",
+            in(f.form_location, s));
+      return;
+    }
+    Expr energy = lower(*f.energy, s, Mode::kEnergy);
+    d.field = FieldLaw::from_energy(std::move(energy), f.ports.size(), f.ports);
+  } else {
+    if (f.matrix.empty()) {
+      error(who + ": the " + f.form + " is a matrix, written by rows: [[a, b], [c, d]]",
+            in(f.form_location, s));
+      return;
+    }
+    std::vector<std::vector<Expr>> rows;
+    for (const auto& row : f.matrix) {
+      std::vector<Expr> entries;
+      for (const syntax::Expr& e : row) entries.push_back(lower(e, s));
+      rows.push_back(std::move(entries));
+    }
+    if (!f.ports.empty() && f.ports.size() != rows.size()) {
+      error(who + " names " + std::to_string(f.ports.size()) + " ports, but its " + f.form +
+                " has " + std::to_string(rows.size()) + " rows",
+            in(st.location, s));
+      return;
+    }
+    d.field = FieldLaw::linear(form->second, std::move(rows), f.ports);
+  }
+  emit(std::move(d));
+}
+
+}  // namespace bondgraph::detail

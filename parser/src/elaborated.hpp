@@ -34,6 +34,7 @@ struct Element {
   std::optional<Dimension> unit;  // of the value, when written
   std::optional<char> law_var;    // ": e = ..." or ": f = ..."
   std::optional<Expr> law;
+  std::optional<FieldLaw> field;  // a C-, I- or R-field's law
   SourceLocation location;
 };
 

@@ -96,7 +96,7 @@ struct LocalNames {
           [this](const auto& n) {
             using T = std::decay_t<decltype(n)>;
             if constexpr (std::is_same_v<T, syntax::Param> || std::is_same_v<T, syntax::Element> ||
-                          std::is_same_v<T, syntax::Input>) {
+                          std::is_same_v<T, syntax::Field> || std::is_same_v<T, syntax::Input>) {
               declare(n.name, false);
             } else if constexpr (std::is_same_v<T, syntax::Instance>) {
               declare(n.name, true);
@@ -262,11 +262,19 @@ class Elaborator {
   std::optional<std::string> resolve(const syntax::Template& t, const Scope& s) {
     auto raw = text_of(t, s, false);
     if (!raw) return std::nullopt;
-    return full(*raw, s, &t);
+    return dotted(*raw, s, &t);
+  }
+  // A name that may be a field's port, `K.a`: the field's name is resolved, the port is its own.
+  static std::string dotted(const std::string& raw, const Scope& s,
+                            const syntax::Template* written) {
+    const std::size_t dot = raw.find('.');
+    if (dot == std::string::npos) return full(raw, s, written);
+    return full(raw.substr(0, dot), s, nullptr) + raw.substr(dot);
   }
 
   // --- expressions ------------------------------------------------------------------------
-  enum class Mode : std::uint8_t { kValue, kLaw };
+  // kLaw: e f p q are the law's variables; kEnergy: q1.. and p1.. are a field's port variables.
+  enum class Mode : std::uint8_t { kValue, kLaw, kEnergy };
 
   Expr lower(const syntax::Expr& e, const Scope& s, Mode mode = Mode::kValue) {
     using K = syntax::Expr::Kind;
@@ -292,7 +300,10 @@ class Elaborator {
         if (*raw == "pi") return M_PI;  // the one built-in constant
         if (mode == Mode::kLaw && (*raw == "e" || *raw == "f" || *raw == "p" || *raw == "q"))
           return Expr::symbol(*raw);
-        return Expr::symbol(full(*raw, s, &e.name));
+        if (mode == Mode::kEnergy && raw->size() > 1 && (raw->front() == 'p' || raw->front() == 'q') &&
+            raw->find_first_not_of("0123456789", 1) == std::string::npos)
+          return Expr::symbol(*raw);
+        return Expr::symbol(dotted(*raw, s, &e.name));
       }
       case K::kCall: return call(e, s, mode);
       case K::kNegate: return -lower(e.operands[0], s, mode);
@@ -571,6 +582,7 @@ class Elaborator {
   void on(const syntax::Statement& st, const syntax::Include& inc, const Scope& s);
   void on(const syntax::Statement& /*st*/, const syntax::Param& p, const Scope& s);
   void on(const syntax::Statement& /*st*/, const syntax::Element& e, const Scope& s);
+  void on(const syntax::Statement& st, const syntax::Field& f, const Scope& s);
   void on(const syntax::Statement& /*st*/, const syntax::Bond& b, const Scope& s);
   void on(const syntax::Statement& /*st*/, const syntax::Hint& h, const Scope& s);
   void on(const syntax::Statement& /*st*/, const syntax::Output& o, const Scope& s);

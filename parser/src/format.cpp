@@ -81,7 +81,8 @@ bool is_name_char(char c) {
 constexpr std::array<std::string_view, 4> kLongPunctuation = {"->|", "|->", "->", ".."};
 // The punctuation the spacing rules know; any other character keeps the blanks it had.
 const std::set<std::string, std::less<>> kKnownPunctuation = {
-    "->|", "|->", "->", "..", "+", "-", "*", "/", "^", "=", ",", ":", "(", ")", ".", "{", "}"};
+    "->|", "|->", "->", "..", "+", "-", "*", "/", "^", "=", ",", ":", "(", ")", ".", "{", "}",
+    "[", "]"};  // brackets of a field's matrix (a unit is a token of its own)
 
 // A unit's text without blanks ("[ N * s / m ]" is "[N*s/m]"), except one between two letters
 // or digits, where removing it would join two words into another.
@@ -153,6 +154,12 @@ Line lex(std::string_view s, std::uint32_t number) {
       }
       i = close + 1;
       push(Kind::kString, begin, std::string(s.substr(begin, i - begin)));
+    } else if (c == '[' && !line.tokens.empty() && line.tokens.back().kind == Kind::kPunct &&
+               (line.tokens.back().text == "=" || line.tokens.back().text == "[" ||
+                line.tokens.back().text == ",")) {
+      // A field's matrix, [[a, b], [c, d]]: a unit never follows '=', '[' or ','.
+      ++i;
+      push(Kind::kPunct, begin, "[");
     } else if (c == '[') {
       const std::size_t close = s.find(']', i + 1);
       if (close == std::string_view::npos) {
@@ -227,7 +234,7 @@ bool space_before(const Line& line, std::size_t i, const std::vector<bool>& tigh
   const Token& c = t[i];
   if (!known(p) || !known(c)) return c.space_before;
   if (tight[i]) return false;
-  if (is(c, ",") || is(c, ")") || is(p, "(")) return false;
+  if (is(c, ",") || is(c, ")") || is(p, "(") || is(c, "]") || is(p, "[")) return false;
   if (is(p, ",")) return true;
   // Ports and dotted names, lever.p2 and cab.acc, tight; any other '.' keeps its blanks, lest
   // "1 . 5" become the number 1.5.
@@ -239,7 +246,8 @@ bool space_before(const Line& line, std::size_t i, const std::vector<bool>& tigh
   if (is(p, "{") || is(c, "}")) return false;
   if (is(c, "^") || is(p, "^")) return false;  // powers tight, as in units: x^2, [m/s^2]
   if (unary_sign(t, i - 1)) return false;
-  if (is(c, "(")) return p.kind != Kind::kName;  // calls: f(x), iso8608(...), submodel s(k)
+  // calls: f(x), iso8608(...), submodel s(k); a field's `ports (a, b)` is not a call
+  if (is(c, "(")) return p.kind != Kind::kName || p.text == "ports";
   if (is(c, ":") && line.starts_with("bond")) return false;  // a bond's name: bond b5: a -> b
   return true;
 }

@@ -57,7 +57,8 @@ struct close_paren : one<')'> {};
 struct argument_list : opt<expression, star<sp, one<','>, sp, expect_expression>> {};
 struct function_name : plain_identifier {};
 struct call : seq<function_name, sp, open_paren, sp, argument_list, sp, must<close_paren>> {};
-struct symbol : identifier {};
+// A name, or a field's port: `K.a` (state(K.a), effort(K.a)).
+struct symbol : seq<identifier, opt<one<'.'>, identifier>> {};
 struct parenthesised : if_must<open_paren, sp, expect_expression, sp, close_paren> {};
 struct operand : sor<number, call, symbol, parenthesised> {};
 struct unary;
@@ -104,6 +105,7 @@ struct law_variable : one<'e', 'f'> {};
 struct law : seq<law_variable, sp, expect_equals, sp, expect_expression> {};
 struct expect_law : law {};
 struct colon : one<':'> {};
+struct expect_colon : colon {};
 struct element_value : sor<seq<assign, sp, expect_value>, seq<colon, sp, expect_law>> {};
 struct element_stmt : seq<kind, sp1, expect_name, sp, opt<element_value>> {};
 
@@ -132,7 +134,10 @@ struct hint_strength
 struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1,
                            expect_hint_causality, opt<sp1, hint_strength>> {};
 
-struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_name, sp, expect_equals,
+// `init K.a = ...`: a field's port is named with its field.
+struct init_name : seq<identifier, opt<one<'.'>, identifier>> {};
+struct expect_init_name : init_name {};
+struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_init_name, sp, expect_equals,
                            sp, expect_value> {};
 
 // Output names may be dotted ("cab.acc"): generated models group outputs by point.
@@ -161,6 +166,29 @@ struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name
 
 struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting,
                                star<sp, one<','>, sp, setting>> {};
+
+// C field K ports (a, b) : stiffness = [[k1 + k2, -k2], [-k2, k2]]
+// I field M : mass = [[m, 0], [0, m]]      R field D : resistance = [[...]]
+// C field H ports (a, b) : energy = k / 2 * (q1^2 + q2^2)     (q1.., p1.. by port position)
+struct field_kind : one<'C', 'I', 'R'> {};
+struct field_port : plain_identifier {};
+struct expect_field_port : field_port {};
+struct field_ports : if_must<keyword<TAO_PEGTL_STRING("ports")>, sp, open_paren, sp,
+                             expect_field_port, star<sp, one<','>, sp, expect_field_port>, sp,
+                             close_paren> {};
+struct field_form : plain_identifier {};
+struct expect_field_form : field_form {};
+struct bracket_close : one<']'> {};
+struct matrix_row : if_must<one<'['>, sp, expect_expression,
+                            star<sp, one<','>, sp, expect_expression>, sp, bracket_close> {};
+struct expect_matrix_row : matrix_row {};
+struct matrix : seq<one<'['>, sp, expect_matrix_row, star<sp, one<','>, sp, expect_matrix_row>, sp,
+                    must<bracket_close>> {};
+struct field_law : sor<matrix, expect_expression> {};
+struct field_stmt
+    : seq<field_kind, sp1, keyword<TAO_PEGTL_STRING("field")>, sp1, name,
+          must<sp, opt<field_ports, sp>, expect_colon, sp, expect_field_form, sp, expect_equals,
+               sp, field_law>> {};
 
 // submodel NAME(P, Q = DEFAULT) ... end
 struct submodel_name : plain_identifier {};
@@ -200,7 +228,7 @@ struct port_stmt : if_must<keyword<TAO_PEGTL_STRING("port")>, sp1, expect_name,
 struct statement_body
     : sor<header, include_stmt, import_stmt, param_stmt, bond_stmt, hint_stmt, output_stmt,
           input_stmt, init_stmt, simulate_stmt, submodel_stmt, for_stmt, end_stmt, instance_stmt,
-          port_stmt, element_stmt> {};
+          port_stmt, field_stmt, element_stmt> {};
 struct statement_end : seq<sp, sor<comment, eolf>> {};
 struct expect_statement_end : statement_end {};
 struct statement : seq<sp, opt<statement_body>, expect_statement_end> {};
@@ -221,6 +249,8 @@ inline constexpr auto error_message<expect_name> = "expected a name";
 template <>
 inline constexpr auto error_message<expect_setting_key> = "expected a name";
 template <>
+inline constexpr auto error_message<expect_init_name> = "expected a name";
+template <>
 inline constexpr auto error_message<brace_close> = "'{' in a name needs its '}'";
 template <>
 inline constexpr auto error_message<expect_submodel_name> =
@@ -238,6 +268,20 @@ inline constexpr auto error_message<expect_submodel_ref> =
     "expected the submodel: instance NAME = SUBMODEL(PARAM = VALUE, ...)";
 template <>
 inline constexpr auto error_message<expect_argument> = "arguments are named: PARAM = VALUE";
+template <>
+inline constexpr auto error_message<expect_field_port> = "expected a port name";
+template <>
+inline constexpr auto error_message<expect_colon> =
+    "expected ': FORM = ...' after the field's name (or its ports)";
+template <>
+inline constexpr auto error_message<expect_field_form> =
+    "expected the field's form: stiffness, compliance, mass, inverse_mass, resistance, "
+    "conductance or energy";
+template <>
+inline constexpr auto error_message<bracket_close> = "expected ']'";
+template <>
+inline constexpr auto error_message<expect_matrix_row> =
+    "expected a row of the matrix in brackets: [a, b]";
 template <>
 inline constexpr auto error_message<expect_output_name> =
     "expected an output name (letters, digits, '_', parts joined by '.')";
@@ -355,7 +399,9 @@ using selector = parse_tree::selector<
         expect_law, assign, colon, name_expression, function_name, setting_key, expect_setting_key,
         submodel_stmt, submodel_name, expect_submodel_name, submodel_param, expect_submodel_param,
         for_stmt, loop_variable, loop_first, loop_last, end_stmt, instance_stmt, submodel_ref,
-        expect_submodel_ref, argument, expect_argument, port_stmt>,
+        expect_submodel_ref, argument, expect_argument, port_stmt, field_stmt, field_kind,
+        field_port, expect_field_port, field_form, expect_field_form, matrix, matrix_row,
+        expect_matrix_row, expect_init_name>,
     // Selected so that the nesting counter in `control` sees them; folded away when they hold a
     // single child, so that the tree keeps its shape.
     parse_tree::fold_one::on<unary, expect_operand>>;

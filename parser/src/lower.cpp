@@ -45,6 +45,32 @@ std::string in_body(const std::string& message, const std::string& instance) {
 
 }  // namespace
 
+namespace {
+
+// The port `K.a` of a field: its bond, and the state's name if it stores ("q_K.a", "p_K.a").
+struct FieldPort {
+  BondId bond = kInvalidId;
+  std::string state;
+};
+std::optional<FieldPort> field_port_named(const BondGraph& g, std::string_view target) {
+  const std::size_t dot = target.find('.');
+  if (dot == std::string_view::npos) return std::nullopt;
+  const auto el = g.find_element(target.substr(0, dot));
+  if (!el || !is_field(g.element(*el).kind)) return std::nullopt;
+  const std::vector<BondId> bonds = g.field_bonds(*el);
+  for (std::size_t i = 0; i < bonds.size(); ++i) {
+    if (g.port_label(*el, field_port(i)) != target.substr(dot + 1)) continue;
+    const ElementKind k = g.element(*el).kind;
+    FieldPort out{bonds[i], {}};
+    if (k != ElementKind::kRField)
+      out.state = (k == ElementKind::kIField ? "p_" : "q_") + std::string(target);
+    return out;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 std::vector<Diagnostic> merge_instances(std::vector<Diagnostic> diagnostics) {
   struct Group {
     std::size_t first;
@@ -153,6 +179,9 @@ Expr Checker::resolve_placeholders(const Expr& e, const BondGraph& graph,
           b = graph.bonds_of(*el)[0];
       }
       if (!b) {
+        if (const auto port = field_port_named(graph, target)) b = port->bond;
+      }
+      if (!b) {
         error(fn + "(" + target + "): no bond, and no element with a single bond, is called '" +
                   target + "'",
               where);
@@ -164,6 +193,8 @@ Expr Checker::resolve_placeholders(const Expr& e, const BondGraph& graph,
     std::string state = target;
     if (auto el = graph.find_element(target); el && is_storage(graph.element(*el).kind)) {
       state = (graph.element(*el).kind == ElementKind::kI ? "p_" : "q_") + target;
+    } else if (const auto port = field_port_named(graph, target); port && !port->state.empty()) {
+      state = port->state;
     }
     return Expr::symbol(fn == "der" ? "der_" + state : state);
   });
@@ -256,6 +287,10 @@ Model Checker::finish() {
     // builder resolves them once the bonds exist.
     for (std::optional<Expr>* expr : {&d.value, &d.law}) {
       if (*expr) **expr = element_accessors(**expr, who, d.location);
+    }
+    if (d.field) {  // the builder checks the law: form, shape, symmetry, definiteness
+      b.add_field(d.name, d.kind, std::move(*d.field), d.location);
+      continue;
     }
     if (is_storage(d.kind) || d.kind == ElementKind::kR) {
       ConstitutiveLaw law;
@@ -682,8 +717,12 @@ Model Checker::finish() {
         continue;
       }
       state = (e.kind == ElementKind::kI ? "p_" : "q_") + init.name;
+    } else if (const auto port = field_port_named(model.graph, init.name);
+               port && !port->state.empty()) {
+      state = port->state;
     } else if (!((state.rfind("p_", 0) == 0 || state.rfind("q_", 0) == 0) &&
-                 model.graph.find_element(state.substr(2)))) {
+                 (model.graph.find_element(state.substr(2)) ||
+                  field_port_named(model.graph, state.substr(2))))) {
       error("init: no storage element or state is called '" + init.name + "'", init.location);
       continue;
     }
@@ -721,6 +760,12 @@ Model Checker::finish() {
           r.kind == OutputRequest::Kind::kStateDerivative) {
         if (auto el = g.find_element(r.target); el && is_storage(g.element(*el).kind)) {
           r.target = (g.element(*el).kind == ElementKind::kI ? "p_" : "q_") + r.target;
+        } else if (const auto port = field_port_named(g, r.target); port && !port->state.empty()) {
+          r.target = port->state;
+        } else if (const auto port2 = field_port_named(g, std::string_view(r.target).substr(
+                       std::min<std::size_t>(2, r.target.size())));
+                   port2 && port2->state == r.target) {
+          // q_K.a, p_M.a: a field port's state by its name
         } else if (!((r.target.rfind("p_", 0) == 0 || r.target.rfind("q_", 0) == 0) &&
                      g.find_element(r.target.substr(2)) &&
                      is_storage(g.element(*g.find_element(r.target.substr(2))).kind))) {
@@ -729,7 +774,9 @@ Model Checker::finish() {
         }
       } else {
         const auto el = g.find_element(r.target);
-        if (!g.find_bond(r.target) && !(el && g.bonds_of(*el).size() == 1)) {
+        if (const auto port = field_port_named(g, r.target)) {
+          r.target = g.bond(port->bond).name;  // the bond on the field's port
+        } else if (!g.find_bond(r.target) && !(el && g.bonds_of(*el).size() == 1)) {
           error(fn + "(" + r.target + "): no bond, and no element with a single bond, is called '" +
                     r.target + "'",
                 o.location);
@@ -768,6 +815,9 @@ void Checker::check_output_names(const Model& model) {
     std::string_view v = n;
     if (v.starts_with("der_")) v.remove_prefix(4);
     if ((v.starts_with("p_") || v.starts_with("q_")) && storage(v.substr(2))) return true;
+    if (const auto port = field_port_named(g, v.substr(std::min<std::size_t>(2, v.size())));
+        port && port->state == v)
+      return true;
     return n.size() > 2 && (n.starts_with("e_") || n.starts_with("f_")) &&
            g.find_bond(std::string_view(n).substr(2)).has_value();
   };

@@ -345,6 +345,28 @@ syntax::Statement Converter::statement(const Node& st) const {
       }
     }
     out.node = std::move(e);
+  } else if (is<g::field_stmt>(st)) {
+    syntax::Field f;
+    f.kind = c[0]->string()[0];
+    f.name = name(*c[1]);
+    for (std::size_t k = 2; k < c.size(); ++k) {
+      const Node& n = *c[k];
+      if (is<g::field_port, g::expect_field_port>(n)) {
+        f.ports.push_back(n.string());
+      } else if (is<g::field_form, g::expect_field_form>(n)) {
+        f.form = n.string();
+        f.form_location = at(n);
+      } else if (is<g::matrix>(n)) {
+        for (const auto& row : n.children) {
+          std::vector<syntax::Expr> entries;
+          for (const auto& entry : row->children) entries.push_back(expression(*entry));
+          f.matrix.push_back(std::move(entries));
+        }
+      } else {
+        f.energy = expression(n);
+      }
+    }
+    out.node = std::move(f);
   } else if (is<g::bond_stmt>(st)) {
     syntax::Bond b;
     std::size_t i = 0;

@@ -104,6 +104,16 @@ struct Element {
   char law_variable = 0;       ///< `: e = ...` or `: f = ...`; 0 without a law
   std::optional<Expr> law;
 };
+/// `C field K ports (a, b) : stiffness = [[...], [...]]`, or `: energy = EXPR`.
+struct Field {
+  char kind = 'C';  ///< 'C', 'I' or 'R'
+  Template name;
+  std::vector<std::string> ports;  ///< empty: p1, p2, ...
+  std::string form;                ///< "stiffness", "mass", "energy", ...
+  SourceLocation form_location;
+  std::vector<std::vector<Expr>> matrix;  ///< rows; empty for an energy
+  std::optional<Expr> energy;
+};
 struct Endpoint {
   Template element;
   std::optional<Template> port;
@@ -184,7 +194,7 @@ struct Broken {
 };
 
 struct Statement {
-  std::variant<Header, Include, Param, Element, Bond, Hint, Output, Init, Input, Simulate,
+  std::variant<Header, Include, Param, Element, Field, Bond, Hint, Output, Init, Input, Simulate,
                Submodel, For, Instance, Port, Broken>
       node;
   SourceLocation location;  ///< of the statement's first word

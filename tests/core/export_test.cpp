@@ -674,6 +674,22 @@ Model read_model(const ModelSource& src, const ParseOptions& po = {}) {
     throw;
   }
 }
+// Why `po` makes `src` another model rather than the same one at other values: a loop bound or
+// a name's {EXPR} that stops being a whole number. Empty when it does not.
+std::string structural(const ModelSource& src, const ParseOptions& po) {
+  SourceManager sources;
+  try {
+    (void)(src.file.empty() ? parse_model(src.text, src.name + ".bg", sources, po)
+                            : load_model(src.file, sources, po));
+  } catch (const ModelError& e) {
+    for (const Diagnostic& d : e.diagnostics()) {
+      if (d.message.find("is not a whole number") != std::string::npos ||
+          d.message.find("a name takes whole numbers") != std::string::npos)
+        return d.message;
+    }
+  }
+  return {};
+}
 EquationSystem derive_model(const Model& m, DerivationOptions d) {
   d.outputs = m.outputs;
   return derive_equations(m.graph, assign_causality(m.graph), d);
@@ -882,6 +898,12 @@ void check_every_parameter(const ModelSource& src, const DerivationOptions& d,
   for (std::size_t k = 0; k < params.size(); ++k) {
     ParseOptions po;
     po.overrides = {{params[k].name, number_text(1.1 * params[k].value + 0.01)}};
+    // A loop's bound (the FE beam's element count) shapes the model instead of valuing it: not
+    // a parameter this test can move.
+    if (std::string problem = structural(src, po); !problem.empty()) {
+      MESSAGE(src.name, ": '", params[k].name, "' is structural: ", problem);
+      continue;
+    }
     const Model changed = read_model(src, po);
     Case c{{}, derive_model(changed, d), {}, {}, symbolic_of(changed)};
     REQUIRE(c.system.parameters().size() == params.size());

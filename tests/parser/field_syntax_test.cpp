@@ -1,0 +1,184 @@
+// Fields in the language: `C field`, `I field`, `R field` parse into the library's FieldLaw, so
+// a model written in a .bg file derives exactly what the same model built through the API does;
+// the shipped FE beam (models/examples/fe_beam.bg, written with loops) against the library's own
+// FE beam and the Euler-Bernoulli closed form.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+
+#include "bondgraph/analysis.hpp"
+#include "bondgraph/fe_beam.hpp"
+#include "bondgraph/parser.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+
+namespace {
+
+const std::filesystem::path kSource = BONDGRAPH_SOURCE_DIR;
+
+// The lowest `count` flexible natural frequencies [Hz] (the element fields' invariant
+// combinations are zero eigenvalues).
+std::vector<double> frequencies(const EquationSystem& s, std::size_t count) {
+  const ModalAnalysis modes = modal_analysis(s.linear());
+  std::vector<double> out;
+  for (const Mode& m : modes.modes) {
+    if (m.oscillatory && m.natural_frequency_hz > 1.0 && out.size() < count)
+      out.push_back(m.natural_frequency_hz);
+  }
+  REQUIRE(out.size() == count);
+  return out;
+}
+
+std::string parse_errors(const std::string& text) {
+  SourceManager sources;
+  try {
+    (void)parse_model(text, "m.bg", sources);
+  } catch (const ModelError& e) {
+    return sources.render(e.diagnostics());
+  }
+  return "";
+}
+
+const char* const kTwoMasses =
+    "bondgraph 1\nparam m1 = 2\nparam m2 = 0.5\nparam k1 = 300\nparam k2 = 120\nparam c = 3\n"
+    "Se F = 1\n1 v1\n1 v2\nI m1 = m1\nI m2 = m2\nR c = c\n"
+    "bond F -> v2\nbond v1 -> m1\nbond v2 -> m2\nbond v1 -> c\n";
+
+}  // namespace
+
+TEST_CASE("Field syntax: a 2-port C-field in a .bg file derives what the API's field does") {
+  const std::string text = std::string(kTwoMasses) +
+                           "C field K ports (a, b) : stiffness = [[k1 + k2, -k2], [-k2, k2]]\n"
+                           "bond v1 -> K.a\nbond v2 -> K.b\n"
+                           "output x1 = state(K.a)\noutput f2 = effort(K.b)\n"
+                           "output v = flow(K.a) - flow(m1)\n";
+  const test::ParsedModel parsed = test::parse_and_derive(text);
+  // The same through the builder.
+  BondGraphBuilder b;
+  b.add_parameter("m1", 2.0).add_parameter("m2", 0.5).add_parameter("k1", 300.0);
+  b.add_parameter("k2", 120.0).add_parameter("c", 3.0);
+  b.add_element("F", ElementKind::kSe, Expr(1.0));
+  b.add_junction("v1", ElementKind::kOne).add_junction("v2", ElementKind::kOne);
+  b.add_storage_or_r("m1", ElementKind::kI, test::lin("m1"));
+  b.add_storage_or_r("m2", ElementKind::kI, test::lin("m2"));
+  b.add_storage_or_r("c", ElementKind::kR, test::lin("c"));
+  b.add_bond("F", "v2").add_bond("v1", "m1").add_bond("v2", "m2").add_bond("v1", "c");
+  const Expr k1 = Expr::symbol("k1"), k2 = Expr::symbol("k2");
+  b.add_field("K", ElementKind::kCField,
+              FieldLaw::linear(FieldLaw::Form::kStiffness, {{k1 + k2, -k2}, {-k2, k2}}, {"a", "b"}));
+  b.add_bond("v1", Endpoint{"K", "a"}).add_bond("v2", Endpoint{"K", "b"});
+  const EquationSystem api = test::derive(b.build());
+  const EquationSystem& bg = parsed.system;
+  REQUIRE(bg.states().size() == api.states().size());
+  for (std::size_t i = 0; i < bg.states().size(); ++i)
+    CHECK(bg.states()[i].name == api.states()[i].name);
+  CHECK((bg.linear().A - api.linear().A).cwiseAbs().maxCoeff() == 0.0);
+  // The outputs read the field's ports: x1 = q_K.a, f2 = k2 (q_K.b − q_K.a), v = 0.
+  REQUIRE(parsed.model.outputs.size() == 3);
+  CHECK(parsed.model.outputs[0].target == "q_K.a");
+  const Eigen::MatrixXd& C = bg.linear().C;
+  const auto col = [&](const std::string& state) {
+    for (std::size_t i = 0; i < bg.states().size(); ++i) {
+      if (bg.states()[i].name == state) return static_cast<Eigen::Index>(i);
+    }
+    FAIL("no state " << state);
+    return Eigen::Index{0};
+  };
+  CHECK(C(0, col("q_K.a")) == 1.0);
+  CHECK(C(1, col("q_K.b")) == doctest::Approx(120.0).epsilon(1e-15));
+  CHECK(C(1, col("q_K.a")) == doctest::Approx(-120.0).epsilon(1e-15));
+  CHECK(C.row(2).cwiseAbs().maxCoeff() < 1e-15);
+}
+
+TEST_CASE("Field syntax: the shipped FE beam, written with loops, is the library's FE beam") {
+  std::ifstream in(kSource / "models" / "examples" / "fe_beam.bg");
+  std::stringstream text;
+  text << in.rdbuf();
+  const test::ParsedModel parsed = test::parse_and_derive(text.str());
+  const std::vector<double> bg = frequencies(parsed.system, 6);
+  FeBeamOptions o;
+  o.elements = 16;
+  o.length = Expr(10.0);
+  o.EI = Expr(1.05e8);
+  o.mass_per_length = Expr(435.0);
+  o.mass = BeamMassMatrix::kLumped;
+  o.support = BeamSupport::kFree;
+  BondGraphBuilder b;
+  add_fe_beam(b, o);
+  const std::vector<double> api = frequencies(test::derive(b.build()), 6);
+  for (std::size_t k = 0; k < bg.size(); ++k) {
+    CAPTURE(k);
+    CHECK(bg[k] == doctest::Approx(api[k]).epsilon(1e-9));
+    // Free-free: ω_k = (β_k L)² / L² √(EI/m'), cos βL cosh βL = 1; lumped mass converges as
+    // h², 1.4e-2 low at k = 1 on 16 elements, 3.6e-2 at k = 3.
+    static constexpr std::array<double, 6> kBetaL = {4.730041, 7.853205, 10.995608,
+                                                     14.137165, 17.278760, 20.420352};
+    const double exact = kBetaL[k] * kBetaL[k] / 100.0 * std::sqrt(1.05e8 / 435.0) /
+                         (2.0 * std::numbers::pi);
+    CHECK(std::abs(bg[k] / exact - 1.0) < 2e-2 * static_cast<double>(k + 1));
+  }
+}
+
+TEST_CASE("Field syntax: an energy field in a submodel reads its own port variables") {
+  // A 2-port C-field of energy ½ k (q1² + q2²) + ¼ b q1⁴, inside an instance: q1 and q2 are the
+  // field's port variables, k and b the instance's parameters.
+  const std::string text =
+      "bondgraph 1\nsubmodel pair(k, b = 0)\n  1 v1\n  1 v2\n  I m1 = 1\n  I m2 = 1\n"
+      "  C field H ports (x, y) : energy = k / 2 * (q1^2 + q2^2) + b / 4 * q1^4\n"
+      "  bond v1 -> m1\n  bond v2 -> m2\n  bond v1 -> H.x\n  bond v2 -> H.y\n"
+      "  output x = state(H.x)\nend\ninstance p = pair(k = 4, b = 2)\n";
+  const test::ParsedModel parsed = test::parse_and_derive(text);
+  const EquationSystem& s = parsed.system;
+  REQUIRE(s.states().size() == 4);
+  // dp_m1/dt = −∂H/∂q1 = −(k q1 + b q1³): at q1 = 0.5, −(2 + 0.25).
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(4);
+  std::size_t ip = 0, iq = 0;
+  for (std::size_t i = 0; i < 4; ++i) {
+    if (s.states()[i].name == "p_p_m1") ip = i;
+    if (s.states()[i].name == "q_p_H.x") iq = i;
+  }
+  REQUIRE(s.states()[iq].name == "q_p_H.x");
+  x[static_cast<Eigen::Index>(iq)] = 0.5;
+  Eigen::VectorXd dx(4);
+  s.evaluate(x, Eigen::VectorXd(), 0.0, dx);
+  CHECK(dx[static_cast<Eigen::Index>(ip)] == doctest::Approx(-(4.0 * 0.5 + 2.0 * 0.125)).epsilon(1e-14));
+  CHECK(parsed.model.outputs.front().name == "p.x");
+  CHECK(parsed.model.outputs.front().target == "q_p_H.x");
+}
+
+TEST_CASE("Field syntax: mistakes are located") {
+  const std::string two = kTwoMasses;
+  CHECK(parse_errors(two + "C field K : stifness = [[1, 0], [0, 1]]\n") ==
+        "m.bg:17:13: error: C field 'K': unknown form 'stifness'; did you mean 'stiffness'? "
+        "(forms: stiffness, compliance, mass, inverse_mass, resistance, conductance, energy)\n"
+        "  C field K : stifness = [[1, 0], [0, 1]]\n"
+        "              ^\n");
+  CHECK(parse_errors(two + "C field K ports (a, b, c) : stiffness = [[1, 0], [0, 1]]\n")
+            .starts_with("m.bg:17:1: error: C field 'K' names 3 ports, but its stiffness has 2 "
+                         "rows\n"));
+  CHECK(parse_errors(two + "C field K : stiffness = [[1, 0], [0, 1]\n")
+            .starts_with("m.bg:17:40: error: expected ']'\n"));
+  CHECK(parse_errors(two + "C field H : energy = q1^2\n")
+            .starts_with("m.bg:17:13: error: C field 'H': a field given by its energy names its "
+                         "ports"));
+  // The library's checks, located at the field: a stiffness that is not symmetric.
+  const std::string asym = parse_errors(two +
+                                        "C field K : stiffness = [[k1, 1], [0, k2]]\n"
+                                        "bond v1 -> K.p1\nbond v2 -> K.p2\n");
+  CHECK(asym.starts_with("m.bg:17:9: error: "));
+  CHECK(asym.find("symmetric") != std::string::npos);
+  // A port that the field does not have.
+  const std::string port = parse_errors(two +
+                                        "C field K : stiffness = [[k1, 0], [0, k2]]\n"
+                                        "bond v1 -> K.p1\nbond v2 -> K.p2\n"
+                                        "output x = state(K.p3)\n");
+  CHECK(port.find("state(K.p3): no storage element or state is called 'K.p3'") !=
+        std::string::npos);
+}
