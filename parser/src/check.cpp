@@ -21,7 +21,7 @@ Model Checker::run(elaborated::Model model) {
   for (elaborated::Statement& st : model.statements) {
     std::visit([this](auto& s) { on(s); }, st);
   }
-  std::vector<elaborated::Statement>().swap(model.statements);
+  std::deque<elaborated::Statement>().swap(model.statements);
   return finish();
 }
 

@@ -32,7 +32,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Include& inc, con
 
 void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Param& p, const Scope& s) {
   const auto name = resolve(p.name, s);
-  Lowered v = value(p.value, s);
+  Lowered v = value(*p.value, s);
   if (!name) return;
   if (*name == "pi") {
     error("'pi' is a built-in constant and cannot be redefined", in(p.name.location, s));
@@ -121,13 +121,13 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Output& o, co
   if (!name) return;
   // Outputs of an instance are named INSTANCE.NAME.
   if (!s.instance.empty()) name = s.instance + "." + *name;
-  Expr e = lower(o.expression, s);
+  Expr e = lower(*o.expression, s);
   emit(elaborated::Output{std::move(*name), std::move(e), in(o.name.location, s)});
 }
 
 void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Init& i, const Scope& s) {
   const auto name = resolve(i.name, s);
-  Lowered v = value(i.value, s);
+  Lowered v = value(*i.value, s);
   if (!name) return;
   emit(elaborated::Init{*name, v.expression * v.scale, in(i.name.location, s), v.unit});
 }
@@ -179,7 +179,7 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Input& i, con
       break;
     }
     case syntax::Input::Form::kExpression: {
-      const syntax::Expr& e = i.expression;
+      const syntax::Expr& e = *i.expression;
       if (e.kind == syntax::Expr::Kind::kCall && (e.text == "delay" || e.text == "rate")) {
         sig.form = e.text == "delay" ? elaborated::Input::Form::kDelay
                                      : elaborated::Input::Form::kRate;
@@ -268,11 +268,11 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
   const std::string what = "for " + var;
   const std::string unknown = "is not a parameter declared before this line";
   const auto first =
-      constant(loop.first, s, what, in(loop.first.location, s), unknown);
-  const auto last = constant(loop.last, s, what, in(loop.last.location, s), unknown);
+      constant(*loop.first, s, what, in(loop.first->location, s), unknown);
+  const auto last = constant(*loop.last, s, what, in(loop.last->location, s), unknown);
   if (!first || !last) return;
   for (const auto& [bound, at] :
-       {std::pair{*first, loop.first.location}, {*last, loop.last.location}}) {
+       {std::pair{*first, loop.first->location}, {*last, loop.last->location}}) {
     if (bound != std::floor(bound) || std::abs(bound) > 1e9) {
       error(what + ": the bound " + format_number(bound) +
                 (std::abs(bound) > 1e9 ? " is out of range (at most 10^9 in size)"

@@ -5,6 +5,7 @@
 // diagnostics of elaboration stand in the list where they arose, so that a model's errors are
 // reported in the order of its text.
 
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -132,7 +133,7 @@ struct Override {
 };
 
 struct Model {
-  std::vector<Statement> statements;
+  std::deque<Statement> statements;  // a deque: a model of 10⁷ statements grows without moving any
   std::vector<Override> overrides;  // in the order given
   int version = 1;
   std::map<std::string, std::map<std::string, std::string>> instance_ports;  // instance → port → element

@@ -159,12 +159,12 @@ class Elaborator {
       elaborated::Override o{key, text, {}, Expr(0.0), 1.0, std::nullopt, {}, {}};
       if (const auto p = parse_override(key, text, o.problem)) {
         sink_ = &o.diagnostics;
-        Lowered v = value(p->value, Scope{});
+        Lowered v = value(*p->value, Scope{});
         sink_ = nullptr;
         o.expression = std::move(v.expression);
         o.scale = v.scale;
         o.unit = v.unit;
-        o.value_text = p->value.text;
+        o.value_text = p->value->text;
       }
       out_.overrides.push_back(std::move(o));
     }
@@ -478,7 +478,7 @@ class Elaborator {
       if (!p) continue;
       std::vector<Diagnostic> quiet;
       sink_ = &quiet;
-      Lowered v = value(p->value, Scope{});
+      Lowered v = value(*p->value, Scope{});
       sink_ = nullptr;
       if (quiet.empty()) found = std::move(v);
     }

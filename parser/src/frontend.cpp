@@ -14,8 +14,11 @@ namespace bondgraph {
 Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
                   const ParseOptions& options) {
   sources.add(file_name, std::string(text));
-  const syntax::File tree = parse_text(text, file_name);
-  elaborated::Model flat = elaborate(tree, sources, options);
+  elaborated::Model flat;
+  {  // the syntax tree is done with once elaborated: freed before the checks
+    const syntax::File tree = parse_text(text, file_name);
+    flat = elaborate(tree, sources, options);
+  }
   return Checker(sources, options).run(std::move(flat));
 }
 

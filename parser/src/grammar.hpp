@@ -58,7 +58,10 @@ struct argument_list : opt<expression, star<sp, one<','>, sp, expect_expression>
 struct function_name : plain_identifier {};
 struct call : seq<function_name, sp, open_paren, sp, argument_list, sp, must<close_paren>> {};
 // A name, or a field's port: `K.a` (state(K.a), effort(K.a)).
-struct symbol : seq<identifier, opt<one<'.'>, identifier>> {};
+// (Its parts are not nodes of their own: a symbol is the commonest node of a model.)
+struct symbol_part : seq<ranges<'a', 'z', 'A', 'Z', '_'>,
+                         star<sor<ranges<'a', 'z', 'A', 'Z', '0', '9', '_'>, name_expression>>> {};
+struct symbol : seq<symbol_part, opt<one<'.'>, symbol_part>> {};
 struct parenthesised : if_must<open_paren, sp, expect_expression, sp, close_paren> {};
 struct operand : sor<number, call, symbol, parenthesised> {};
 struct unary;

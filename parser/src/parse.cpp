@@ -118,9 +118,9 @@ class Converter {
                          at(*b)});
       pos = end;
     }
-    if (pos < t.text.size() || t.parts.empty())
+    if (!t.parts.empty() && pos < t.text.size())
       t.parts.push_back({t.text.substr(pos), nullptr, {}});
-    return t;
+    return t;  // a plain name has no parts: its text is all
   }
 
   // A quoted string, without its quotes; inside a loop its `{EXPR}` parts are read.
@@ -153,7 +153,7 @@ class Converter {
            where});
       pos = close + 1;
     }
-    if (pos < t.text.size() || t.parts.empty())
+    if (!t.parts.empty() && pos < t.text.size())
       t.parts.push_back({t.text.substr(pos), nullptr, {}});
     return t;
   }
@@ -179,12 +179,12 @@ class Converter {
     return u;
   }
 
-  // value: expression [unit]
-  syntax::Value value(const Node& n) const {
+  // value: expression [unit]; `text`: keep it as written (a setting's value may be a word)
+  syntax::Value value(const Node& n, bool text = false) const {
     syntax::Value v;
     v.expression = expression(*n.children[0]);
     if (n.children.size() > 1) v.unit = unit(*n.children[1]);
-    v.text = n.string();
+    if (text) v.text = n.string();
     v.location = at(n);
     return v;
   }
@@ -211,7 +211,7 @@ class Converter {
     if (is<g::setting_text>(v)) {
       out.quoted = quoted(v);
     } else {
-      out.value = value(v);
+      out.value = value(v, true);
     }
     return out;
   }
@@ -330,18 +330,18 @@ syntax::Statement Converter::statement(const Node& st) const {
   } else if (is<g::include_stmt, g::import_stmt>(st)) {
     out.node = syntax::Include{is<g::import_stmt>(st), quoted(*c[0]), at(*c[0])};
   } else if (is<g::param_stmt>(st)) {
-    out.node = syntax::Param{name(*c[0]), value(*c[1])};
+    out.node = syntax::Param{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1]))};
   } else if (is<g::element_stmt>(st)) {
     syntax::Element e;
     e.kind = c[0]->string();
     e.name = name(*c[1]);
     if (c.size() > 2) {
       if (is<g::assign>(*c[2])) {
-        e.value = value(*c[3]);
+        e.value = std::make_unique<syntax::Value>(value(*c[3]));
       } else {  // colon, law
         const Node& law = *c[3];
         e.law_variable = law.children[0]->string()[0];
-        e.law = expression(*law.children[1]);
+        e.law = std::make_unique<syntax::Expr>(expression(*law.children[1]));
       }
     }
     out.node = std::move(e);
@@ -363,7 +363,7 @@ syntax::Statement Converter::statement(const Node& st) const {
           f.matrix.push_back(std::move(entries));
         }
       } else {
-        f.energy = expression(n);
+        f.energy = std::make_unique<syntax::Expr>(expression(n));
       }
     }
     out.node = std::move(f);
@@ -392,9 +392,9 @@ syntax::Statement Converter::statement(const Node& st) const {
   } else if (is<g::hint_stmt>(st)) {
     out.node = syntax::Hint{name(*c[0]), c[1]->string(), c.size() > 2 ? c[2]->string() : ""};
   } else if (is<g::output_stmt>(st)) {
-    out.node = syntax::Output{name(*c[0]), expression(*c[1])};
+    out.node = syntax::Output{name(*c[0]), std::make_unique<syntax::Expr>(expression(*c[1]))};
   } else if (is<g::init_stmt>(st)) {
-    out.node = syntax::Init{name(*c[0]), value(*c[1])};
+    out.node = syntax::Init{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1]))};
   } else if (is<g::input_stmt>(st)) {
     syntax::Input in;
     in.name = name(*c[0]);
@@ -410,7 +410,7 @@ syntax::Statement Converter::statement(const Node& st) const {
         }
       }
     } else {
-      in.expression = expression(v);
+      in.expression = std::make_unique<syntax::Expr>(expression(v));
     }
     if (c.size() > 2) in.unit = unit(*c[2]);
     out.node = std::move(in);
@@ -432,8 +432,8 @@ syntax::Statement Converter::statement(const Node& st) const {
     syntax::For f;
     f.variable = c[0]->string();
     f.variable_location = at(*c[0]);
-    f.first = expression(*c[1]->children[0]);
-    f.last = expression(*c[2]->children[0]);
+    f.first = std::make_unique<syntax::Expr>(expression(*c[1]->children[0]));
+    f.last = std::make_unique<syntax::Expr>(expression(*c[2]->children[0]));
     out.node = std::move(f);
   } else if (is<g::instance_stmt>(st)) {
     syntax::Instance inst;
@@ -576,6 +576,8 @@ class BlockStack {
 syntax::File parse_text(std::string_view text, const std::string& file_name) {
   syntax::File file;
   file.name = file_name;
+  // A statement a line, at most: the file's list is never moved while it is read.
+  file.statements.reserve(static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')) + 1);
   const SourceFile source(file_name);
   BlockStack blocks(file.statements);
   bool first_statement = true;
@@ -679,7 +681,9 @@ std::optional<syntax::Param> parse_override(const std::string& name, const std::
     }
     const Converter convert(source, false);
     syntax::Statement st = convert.statement(*root->children[0]);
-    return std::get<syntax::Param>(std::move(st.node));
+    auto param = std::get<syntax::Param>(std::move(st.node));
+    param.value->text = root->children[0]->children[1]->string();  // a setting may be a word
+    return param;
   } catch (const tao::pegtl::parse_error& pe) {
     error = std::string(pe.message());
     return std::nullopt;

@@ -17,7 +17,7 @@ namespace bondgraph::syntax {
 struct Expr;
 
 /// A name or a string as written, with the `{EXPR}` parts a loop fills in: `m{n+1}_x`,
-/// "force{n}.csv". A plain name is one literal part.
+/// "force{n}.csv". A plain name has no parts (its text is all).
 struct Template {
   struct Part {
     std::string text;                  ///< the literal text, or the braces' expression as written
@@ -28,9 +28,7 @@ struct Template {
   std::string text;  ///< the whole, as written (a string without its quotes)
   SourceLocation location;
 
-  [[nodiscard]] bool plain() const {
-    return parts.empty() || (parts.size() == 1 && !parts[0].expr);
-  }
+  [[nodiscard]] bool plain() const { return parts.empty(); }
 };
 
 /// An expression as written. Operators keep the source's grouping (`a - b - c` is
@@ -95,14 +93,15 @@ struct Include {
 };
 struct Param {
   Template name;
-  Value value;
+  std::unique_ptr<Value> value;  // by pointer: the statement's size is its smallest kinds'
 };
 struct Element {
   std::string kind;  ///< as written: "C", "MTF", "0"
   Template name;
-  std::optional<Value> value;  ///< `= VALUE`
-  char law_variable = 0;       ///< `: e = ...` or `: f = ...`; 0 without a law
-  std::optional<Expr> law;
+  // By pointer: most elements have one of the two, and a model is mostly elements.
+  std::unique_ptr<Value> value;  ///< `= VALUE`
+  char law_variable = 0;         ///< `: e = ...` or `: f = ...`; 0 without a law
+  std::unique_ptr<Expr> law;
 };
 /// `C field K ports (a, b) : stiffness = [[...], [...]]`, or `: energy = EXPR`.
 struct Field {
@@ -112,7 +111,7 @@ struct Field {
   std::string form;                ///< "stiffness", "mass", "energy", ...
   SourceLocation form_location;
   std::vector<std::vector<Expr>> matrix;  ///< rows; empty for an energy
-  std::optional<Expr> energy;
+  std::unique_ptr<Expr> energy;
 };
 struct Endpoint {
   Template element;
@@ -135,17 +134,17 @@ struct Hint {
 };
 struct Output {
   Template name;  ///< may be dotted: `cab.acc`
-  Expr expression;
+  std::unique_ptr<Expr> expression;
 };
 struct Init {
   Template name;
-  Value value;
+  std::unique_ptr<Value> value;
 };
 struct Input {
   enum class Form : std::uint8_t { kExpression, kRoad, kTable };
   Template name;
   Form form = Form::kExpression;
-  Expr expression;                ///< kExpression
+  std::unique_ptr<Expr> expression;  ///< kExpression
   std::vector<Setting> settings;  ///< kRoad, kTable
   Template table_file;            ///< kTable, without the quotes
   SourceLocation call_location;   ///< of `iso8608(` or `table(`
@@ -169,7 +168,7 @@ struct Submodel {
 struct For {
   std::string variable;
   SourceLocation variable_location;
-  Expr first, last;
+  std::unique_ptr<Expr> first, last;
   std::vector<Statement> body;
   bool closed = false;
 };
@@ -196,7 +195,7 @@ struct Broken {
 struct Statement {
   std::variant<Header, Include, Param, Element, Field, Bond, Hint, Output, Init, Input, Simulate,
                Submodel, For, Instance, Port, Broken>
-      node;
+      node;  // NOLINT: a model's statements are mostly elements and bonds, of about one size
   SourceLocation location;  ///< of the statement's first word
 };
 
