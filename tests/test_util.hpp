@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "bondgraph/analysis.hpp"
 #include "bondgraph/causality.hpp"
 #include "bondgraph/compiled.hpp"
 #include "bondgraph/equations.hpp"
@@ -43,6 +44,20 @@ inline ConstitutiveLaw lin(double value) {
 /// Causality and state equations in one call.
 inline EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
   return derive_equations(g, assign_causality(g), o);
+}
+
+/// The lowest `count` oscillating natural frequencies [Hz] above 1 Hz of a linear system: a
+/// beam's flexible modes, without its rigid-body modes and the zero eigenvalues of element
+/// fields' invariant combinations.
+inline std::vector<double> flexible_frequencies(const EquationSystem& s, std::size_t count) {
+  const ModalAnalysis modes = modal_analysis(s.linear());
+  std::vector<double> out;
+  for (const Mode& m : modes.modes) {
+    if (m.oscillatory && m.natural_frequency_hz > 1.0 && out.size() < count)
+      out.push_back(m.natural_frequency_hz);
+  }
+  REQUIRE(out.size() == count);
+  return out;
 }
 
 /// A .bg text parsed (a failed parse fails the test with the rendered diagnostics) and derived

@@ -576,17 +576,8 @@ FeBeam fe_beam(int elements, BeamSupport support, BeamMassMatrix mass,
   return {std::move(g), std::move(s)};
 }
 
-// The lowest `count` flexible natural frequencies [Hz] of the model (rigid-body modes and the
-// element fields' invariant combinations are zero eigenvalues).
 std::vector<double> fe_frequencies(const EquationSystem& s, std::size_t count) {
-  const ModalAnalysis modes = modal_analysis(s.linear());
-  std::vector<double> out;
-  for (const Mode& m : modes.modes) {
-    if (m.oscillatory && m.natural_frequency_hz > 1.0 && out.size() < count)
-      out.push_back(m.natural_frequency_hz);
-  }
-  REQUIRE(out.size() == count);
-  return out;
+  return test::flexible_frequencies(s, count);
 }
 
 // Euler–Bernoulli closed forms: ω = (βL)² / L² · √(EI/m').

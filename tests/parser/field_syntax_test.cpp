@@ -23,17 +23,8 @@ namespace {
 
 const std::filesystem::path kSource = BONDGRAPH_SOURCE_DIR;
 
-// The lowest `count` flexible natural frequencies [Hz] (the element fields' invariant
-// combinations are zero eigenvalues).
 std::vector<double> frequencies(const EquationSystem& s, std::size_t count) {
-  const ModalAnalysis modes = modal_analysis(s.linear());
-  std::vector<double> out;
-  for (const Mode& m : modes.modes) {
-    if (m.oscillatory && m.natural_frequency_hz > 1.0 && out.size() < count)
-      out.push_back(m.natural_frequency_hz);
-  }
-  REQUIRE(out.size() == count);
-  return out;
+  return test::flexible_frequencies(s, count);
 }
 
 std::string parse_errors(const std::string& text) {
