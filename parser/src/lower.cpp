@@ -101,6 +101,8 @@ std::vector<Diagnostic> merge_instances(std::vector<Diagnostic> diagnostics) {
   for (auto& [key, group] : groups) {
     if (group.places.size() < 2) continue;
     Diagnostic& d = diagnostics[group.first];
+    // The first place is d's own context: held here, since d's location is given another below.
+    const std::shared_ptr<const Instantiation> hold = d.location.context;
     const Instantiation& first = *group.places.front();
     std::string names;
     std::string note;

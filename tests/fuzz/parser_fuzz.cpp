@@ -12,8 +12,13 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
   bondgraph::SourceManager sources;
+  // Budgets small enough that no input expands for long: the real limits are tested on their
+  // own (tests/parser/fail/loop_budget.bg, the instance budget's doctest).
+  bondgraph::ParseOptions parse;
+  parse.limits.max_statements = 20'000;
+  parse.limits.max_instances = 1'000;
   try {
-    const bondgraph::Model model = bondgraph::parse_model(text, "fuzz.bg", sources);
+    const bondgraph::Model model = bondgraph::parse_model(text, "fuzz.bg", sources, parse);
     (void)sources.render(model.warnings);
     const bondgraph::CausalityResult causality = bondgraph::assign_causality(model.graph);
     (void)sources.render(causality.diagnostics(model.graph));
