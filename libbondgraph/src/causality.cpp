@@ -76,8 +76,22 @@ class Assigner {
       const BondId b = g_.bonds_of(e)[0];
       choose(b, integral_setter(b, e), {CauseKind::kStorage, e}, Phase::kStorage);
     }
-    // ... and each open port of a storage field: a field takes any causality on any port (a
-    // linear one by block inversion), so its ports are chosen one by one like one-ports.
+    // ... and the storage fields: a field takes any causality on any port (a linear one by
+    // block inversion). First every field whose ports are all still open takes integral
+    // causality on all of them, so that fields sharing junctions alternate, one whole in
+    // integral causality and its neighbour in derivative causality. Taken port by port in
+    // order, each field of a chain (finite elements sharing nodes) would instead be mixed and
+    // pass its neighbour's flows on through its matrix, and rounding would grow along the
+    // chain as the product of those blocks (1.77 per Hermite element).
+    for (ElementId e = 0; e < elements.size(); ++e) {
+      if (!is_storage_field(elements[e].kind) || unassigned_[e] != g_.bonds_of(e).size()) {
+        continue;
+      }
+      for (BondId b : g_.bonds_of(e)) {
+        choose(b, field_integral_setter(b, e), {CauseKind::kStorage, e}, Phase::kStorage);
+      }
+    }
+    // Then each port still open, one by one like one-ports.
     for (ElementId e = 0; e < elements.size(); ++e) {
       if (!is_storage_field(elements[e].kind)) continue;
       for (BondId b : g_.bonds_of(e)) {

@@ -4,6 +4,7 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <optional>
@@ -646,6 +647,15 @@ class Deriver {
   // program's variables, for the output that carries it.
   std::unordered_map<BondId, Expr> field_eliminated_;
   void define_field(ElementId e);
+  // A storage field in mixed causality that passes the variables imposed on its inverted ports
+  // on to its natural ports (y_A = S x_A + T y_D with T ≠ 0). Fields of this kind that feed each
+  // other through junctions multiply their |T| along the chain, and so does the rounding.
+  struct MixedField {
+    std::vector<BondId> natural, inverted;
+    Eigen::MatrixXd gain;  // |T| at the parameters' values, natural × inverted
+  };
+  std::unordered_map<ElementId, MixedField> mixed_fields_;
+  void check_field_chains() const;
   bool is_momentum(const StateVariable& st) const {
     const ElementKind k = g_.element(st.element).kind;
     return k == ElementKind::kI || k == ElementKind::kIField;
@@ -1435,6 +1445,23 @@ void Deriver::define_field(ElementId e) {
     U = add(sub_matrix(w, inverted, inverted), multiply(sub_matrix(w, inverted, natural), T));
   }
 
+  if (el.kind != ElementKind::kRField && !natural.empty() && !inverted.empty()) {
+    MixedField mixed;
+    mixed.gain.resize(static_cast<Eigen::Index>(natural.size()),
+                      static_cast<Eigen::Index>(inverted.size()));
+    bool passes = false;
+    for (std::size_t a = 0; a < natural.size(); ++a) {
+      mixed.natural.push_back(bonds[natural[a]]);
+      for (std::size_t d = 0; d < inverted.size(); ++d) {
+        const double g = std::abs(T[a][d].evaluate(param_values_));
+        mixed.gain(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(d)) = g;
+        passes = passes || g != 0.0;
+      }
+    }
+    for (std::size_t i : inverted) mixed.inverted.push_back(bonds[i]);
+    if (passes) mixed_fields_.emplace(e, std::move(mixed));
+  }
+
   // The variables: x on natural ports (a state, or an R's port flow), y on inverted ports (the
   // variable the graph imposes), each as (bond variable or leaf, sign).
   auto x_operand = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
@@ -1505,6 +1532,108 @@ void Deriver::define_field(ElementId e) {
   }
 }
 
+// Rounding along chains of mixed fields. A mixed I-field passes the flows imposed on its
+// inverted ports on to the flows of its natural ports through T; where an inverted port's
+// 1-junction takes its flow from another mixed I-field's natural port, an error there reaches
+// this field multiplied by |T| (for C-fields: efforts and 0-junctions). The amplification of
+// each natural port is 1 + Σ_d |T_ad| · (the amplification of what sets port d), in order along
+// the chains; above 1e6 the equations would lose more than six digits, so they are refused.
+void Deriver::check_field_chains() const {
+  if (mixed_fields_.empty()) return;
+  constexpr double kLimit = 1e6;
+  // What sets the variable imposed on `b`, an inverted port of field `f`: the mixed field and
+  // its natural port index, when the junction at b's other end takes it from one.
+  auto source = [&](ElementId f, BondId b) -> std::optional<std::pair<ElementId, std::size_t>> {
+    const bool inertia = g_.element(f).kind == ElementKind::kIField;
+    const ElementId j = g_.bond(b).other(f);
+    if (g_.element(j).kind != (inertia ? ElementKind::kOne : ElementKind::kZero)) return {};
+    for (BondId s : g_.bonds_of(j)) {
+      if (s == b || (c_.effort_setter[s] == j) != inertia) continue;
+      const ElementId g = g_.bond(s).other(j);
+      auto it = mixed_fields_.find(g);
+      if (it == mixed_fields_.end() || g_.element(g).kind != g_.element(f).kind) return {};
+      const auto& nat = it->second.natural;
+      const auto at = std::find(nat.begin(), nat.end(), s);
+      if (at == nat.end()) return {};
+      return std::make_pair(g, static_cast<std::size_t>(at - nat.begin()));
+    }
+    return {};
+  };
+  // Amplification per field and natural port, by a depth-first walk with an explicit stack (a
+  // chain may be long); a cycle, which the ordering reports as a loop, counts as no gain.
+  std::unordered_map<ElementId, Eigen::VectorXd> amp;
+  std::unordered_map<ElementId, std::size_t> length;  // fields along the longest chain
+  std::unordered_map<ElementId, ElementId> next;      // the field that chain continues with
+  std::set<ElementId> open;
+  for (const auto& entry : mixed_fields_) {
+    std::vector<ElementId> stack{entry.first};
+    while (!stack.empty()) {
+      const ElementId f = stack.back();
+      if (amp.count(f) != 0) {
+        stack.pop_back();
+        continue;
+      }
+      const MixedField& mf = mixed_fields_.at(f);
+      bool ready = true;
+      if (open.insert(f).second) {
+        for (BondId b : mf.inverted) {
+          if (auto src = source(f, b); src && amp.count(src->first) == 0 &&
+                                       open.count(src->first) == 0) {
+            stack.push_back(src->first);
+            ready = false;
+          }
+        }
+        if (!ready) continue;
+      }
+      Eigen::VectorXd in(static_cast<Eigen::Index>(mf.inverted.size()));
+      std::size_t longest = 0;
+      ElementId via = kInvalidId;
+      for (std::size_t d = 0; d < mf.inverted.size(); ++d) {
+        const auto src = source(f, mf.inverted[d]);
+        const bool known = src && amp.count(src->first) != 0;
+        in(static_cast<Eigen::Index>(d)) =
+            known ? amp.at(src->first)(static_cast<Eigen::Index>(src->second)) : 1.0;
+        if (known && length.at(src->first) > longest) {
+          longest = length.at(src->first);
+          via = src->first;
+        }
+      }
+      amp.emplace(f, (mf.gain * in).array() + 1.0);
+      length.emplace(f, longest + 1);
+      next.emplace(f, via);
+      stack.pop_back();
+    }
+  }
+  ElementId worst = kInvalidId;
+  double worst_amp = 0.0;
+  for (const auto& [f, a] : amp) {
+    const double m = a.maxCoeff();
+    if (m > worst_amp || (m == worst_amp && f < worst)) {
+      worst_amp = m;
+      worst = f;
+    }
+  }
+  if (!(worst_amp > kLimit)) return;
+  const std::size_t k = length.at(worst);
+  std::string chain = "'" + g_.element(worst).name + "'";
+  ElementId last = worst;
+  while (next.at(last) != kInvalidId) last = next.at(last);
+  if (last != worst) chain += " … '" + g_.element(last).name + "'";
+  const bool inertia = g_.element(worst).kind == ElementKind::kIField;
+  char gain[64];
+  std::snprintf(gain, sizeof gain, "%.2g in all, about %.3g per field", worst_amp,
+                std::pow(worst_amp, 1.0 / static_cast<double>(k)));
+  unsupported(std::to_string(k) + " storage fields in mixed causality (" + chain +
+                  ") pass the " + (inertia ? "flows" : "efforts") +
+                  " imposed on their derivative-causality ports on to their neighbours "
+                  "through their matrices, and rounding grows along the chain by " + gain +
+                  ": the equations would lose more than six digits. Give the shared " +
+                  (inertia ? "1" : "0") + "-junctions states of their own (" +
+                  (inertia ? "an inertia" : "a compliance") +
+                  " at each), or write the assembled matrix as one field",
+              worst);
+}
+
 Expr Deriver::expand(const Expr& e) const {
   return e.substitute([this](const std::string& name) -> std::optional<Expr> {
     auto it = expansion_.find(name);
@@ -1526,6 +1655,7 @@ EquationSystem Deriver::run() {
   }
   sys_.operands_.reserve(operands);
   for (ElementId e = 0; e < g_.num_elements(); ++e) define_element(e);
+  check_field_chains();
   for (const Definition& d : defs_) {
     (void)d;
     assert(d.by != kInvalidId && "causality leaves no bond variable undefined");

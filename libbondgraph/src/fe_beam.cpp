@@ -44,13 +44,6 @@ void add_fe_beam(BondGraphBuilder& builder, const FeBeamOptions& options) {
   const int n = options.elements;
   if (n < 1) throw Error("add_fe_beam: a beam needs at least one element, got " + std::to_string(n));
   const bool element_fields = options.assembly == BeamMassAssembly::kElementFields;
-  if (element_fields && options.mass == BeamMassMatrix::kConsistent && n > 16) {
-    throw Error("add_fe_beam: " + std::to_string(n) +
-                " elements of consistent mass as element fields: the nodal velocities would be "
-                "propagated through the chain of derivative causality, amplified 1.77 times per "
-                "element, which rounding does not survive beyond 16 elements; assemble the mass "
-                "(BeamMassAssembly::kAssembled)");
-  }
   const Expr l = options.length / static_cast<double>(n);
   const std::vector<std::string> ports{"w1", "th1", "w2", "th2"};
   const auto stiffness = beam_element_stiffness(options.EI, l);

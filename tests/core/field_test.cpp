@@ -4,6 +4,7 @@
 // equations written by hand, a block inversion done by hand, an energy function and its gradient
 // coded here, and the Euler–Bernoulli closed forms for the finite-element beam.
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -649,20 +650,22 @@ TEST_CASE("Fields: a finite-element beam of C- and I-fields converges to Euler-B
   }
   // 40 consistent elements on the paper's free-free beam: 17.4944, 48.2241, 94.5385 Hz within
   // 1e-5 of the closed form.
-  CHECK_THROWS_WITH_AS((void)fe_beam(17, BeamSupport::kFree, BeamMassMatrix::kConsistent,
-                                     BeamMassAssembly::kElementFields),
-                       "add_fe_beam: 17 elements of consistent mass as element fields: the nodal "
-                       "velocities would be propagated through the chain of derivative causality, "
-                       "amplified 1.77 times per element, which rounding does not survive beyond "
-                       "16 elements; assemble the mass (BeamMassAssembly::kAssembled)",
-                       Error);
-  const FeBeam fine = fe_beam(40, BeamSupport::kFree, BeamMassMatrix::kConsistent);
-  const std::vector<double> f = fe_frequencies(fine.system, 3);
+  // The same with one consistent-mass I-field per element: causality gives every other field
+  // integral causality on all its ports (the fields between take derivative causality), so no
+  // mixed field passes its neighbour's velocities on and rounding does not grow along the beam.
+  const FeBeam assembled = fe_beam(40, BeamSupport::kFree, BeamMassMatrix::kConsistent);
+  const FeBeam element_fields = fe_beam(40, BeamSupport::kFree, BeamMassMatrix::kConsistent,
+                                        BeamMassAssembly::kElementFields);
+  const std::vector<double> fa = fe_frequencies(assembled.system, 3);
+  const std::vector<double> fe = fe_frequencies(element_fields.system, 3);
   for (int k = 0; k < 3; ++k) {
+    const auto i = static_cast<std::size_t>(k);
     const double exact = closed_form_hz(free_free_root(k + 1));
-    MESSAGE("free-free, 40 consistent elements: mode " << k + 1 << " " << f[static_cast<std::size_t>(k)]
-                                                       << " Hz, closed form " << exact << " Hz");
-    CHECK(std::abs(f[static_cast<std::size_t>(k)] - exact) / exact <= 1e-5);
+    MESSAGE("free-free, 40 consistent elements: mode " << k + 1 << " " << fa[i]
+                                                       << " Hz (element fields " << fe[i]
+                                                       << " Hz), closed form " << exact << " Hz");
+    CHECK(std::abs(fa[i] - exact) / exact <= 1e-5);
+    CHECK(std::abs(fe[i] - fa[i]) / fa[i] <= 1e-11);
   }
   CHECK(closed_form_hz(free_free_root(1)) == doctest::Approx(17.4944).epsilon(1e-5));
 }
@@ -890,4 +893,94 @@ TEST_CASE("Fields: what the derivation refuses is an error naming the field and 
                          "matrix on port p2, and that block is singular (rank 0 of 1)",
                          Error);
   }
+}
+
+namespace {
+
+// A chain of n 3-port I-fields: field j has ports a and b on the shared nodes v_{j−1} and v_j
+// and port c on a node u_j of its own, which a plain inertia holds. No field has all its ports
+// open, so each takes its ports one by one and is mixed: port b integral, a and c in derivative
+// causality, and the flow of v_j is v_{j−1}'s passed on through T = −M_ba / M_bb = −4·coupling.
+// Each node v_i has a spring k to the ground and each u_j a spring k_u.
+struct FieldChain {
+  BondGraph graph;
+  Eigen::MatrixXd mass, stiffness;  // assembled by hand over v_0..v_n, u_1..u_n
+};
+FieldChain field_chain(int n, double coupling) {
+  const double k = 1000.0, ku = 400.0, mu = 2.0;
+  BondGraphBuilder b;
+  for (int i = 0; i <= n; ++i) {
+    b.add_junction(numbered("v", i), ElementKind::kOne);
+    b.add_storage_or_r(numbered("k", i), ElementKind::kC, test::lin(1.0 / k));
+    b.add_bond(numbered("v", i), numbered("k", i));
+  }
+  const Matrix m{{Expr(1.0), Expr(coupling), Expr(0.0)},
+                 {Expr(coupling), Expr(0.25), Expr(0.0)},
+                 {Expr(0.0), Expr(0.0), Expr(0.5)}};
+  const auto dofs = static_cast<Eigen::Index>(2 * n + 1);
+  Eigen::MatrixXd mass = Eigen::MatrixXd::Zero(dofs, dofs);
+  Eigen::MatrixXd stiffness = Eigen::MatrixXd::Zero(dofs, dofs);
+  for (Eigen::Index i = 0; i <= n; ++i) stiffness(i, i) = k;
+  for (int j = 1; j <= n; ++j) {
+    const std::string f = numbered("F", j), u = numbered("u", j);
+    b.add_field(f, ElementKind::kIField, FieldLaw::linear(Form::kMass, m, {"a", "b", "c"}));
+    b.add_junction(u, ElementKind::kOne);
+    b.add_storage_or_r(numbered("mu", j), ElementKind::kI, test::lin(mu));
+    b.add_storage_or_r(numbered("ku", j), ElementKind::kC, test::lin(1.0 / ku));
+    b.add_bond(u, numbered("mu", j)).add_bond(u, numbered("ku", j));
+    b.add_bond(numbered("v", j - 1), Endpoint{f, "a"});
+    b.add_bond(numbered("v", j), Endpoint{f, "b"});
+    b.add_bond(u, Endpoint{f, "c"});
+    const Eigen::Index a = j - 1, bb = j, c = n + j;
+    mass(a, a) += 1.0;
+    mass(bb, bb) += 0.25;
+    mass(a, bb) += coupling;
+    mass(bb, a) += coupling;
+    mass(c, c) += 0.5 + mu;
+    stiffness(c, c) = ku;
+  }
+  return {b.build(), std::move(mass), std::move(stiffness)};
+}
+
+}  // namespace
+
+TEST_CASE("Fields: a chain of mixed I-fields is derived while rounding allows, refused beyond") {
+  // |T| = 1.8 per field: 9 mixed fields amplify rounding about 1.8⁹ ≈ 200 times (accepted, and
+  // the frequencies agree with the assembled generalised eigenproblem K x = ω² M x).
+  const FieldChain short_chain = field_chain(10, 0.45);
+  const EquationSystem s = derive(short_chain.graph);
+  REQUIRE(s.is_linear());
+  const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> exact(short_chain.stiffness,
+                                                                        short_chain.mass);
+  const ModalAnalysis modes = modal_analysis(s.linear());
+  std::vector<double> derived;
+  for (const Mode& md : modes.modes) {
+    if (md.oscillatory) derived.push_back(md.natural_frequency_hz);
+  }
+  std::sort(derived.begin(), derived.end());
+  REQUIRE(derived.size() == static_cast<std::size_t>(exact.eigenvalues().size()));
+  double worst = 0.0;
+  for (std::size_t i = 0; i < derived.size(); ++i) {
+    const double f = std::sqrt(exact.eigenvalues()(static_cast<Eigen::Index>(i))) /
+                     (2.0 * std::numbers::pi);
+    worst = std::max(worst, std::abs(derived[i] - f) / f);
+  }
+  MESSAGE("9 mixed I-fields in a chain: worst relative frequency error " << worst);
+  CHECK(worst <= 1e-10);
+  // 29 mixed fields: 1.8²⁹ ≈ 2.5e7, more than six digits: refused, naming the chain.
+  const FieldChain long_chain = field_chain(30, 0.45);
+  const CausalityResult c = assign_causality(long_chain.graph);
+  try {
+    (void)derive_equations(long_chain.graph, c, {});
+    FAIL("a chain of 29 mixed I-fields was derived");
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    CHECK(what.find("29 storage fields in mixed causality ('F30' … 'F2')") != std::string::npos);
+    // 1.8 per field, and a little more from the rounding each field adds itself.
+    CHECK(what.find("in all, about 1.85 per field") != std::string::npos);
+    CHECK(what.find("or write the assembled matrix as one field") != std::string::npos);
+  }
+  // With a weak coupling (|T| = 0.4) the same long chain loses nothing and is derived.
+  const FieldChain weak = field_chain(30, 0.1);
+  CHECK(derive(weak.graph).is_linear());
 }

@@ -35,12 +35,12 @@ enum class BeamMassMatrix : std::uint8_t {
 /// How the element masses enter the bond graph.
 enum class BeamMassAssembly : std::uint8_t {
   /// One 4-port I-field per element, like the stiffness. Where two elements meet, one field's
-  /// ports take integral causality and the other's derivative causality, so that the nodal
-  /// velocities are propagated from element to element through M_aa⁻¹ M_ad. For the lumped mass
-  /// that block is zero (rigidly joined inertias); for the consistent mass its spectral radius is
-  /// 1.77 per element, so rounding grows as 1.77ⁿ: add_fe_beam() refuses more than 16 consistent
-  /// elements this way (at 16 the lowest frequencies are still within 2e-4 of the mesh's own;
-  /// at 40 they would be wrong by tens of percent).
+  /// ports take integral causality and the other's derivative causality. Causality gives every
+  /// other field integral causality on all its ports, so that the fields between are wholly in
+  /// derivative causality: their momenta follow their neighbours' velocities and nothing is
+  /// passed along the beam. (A field in mixed causality at each node instead would pass the
+  /// nodal velocities on through M_aa⁻¹ M_ad, whose spectral radius for the consistent mass is
+  /// 1.77, and rounding would grow as 1.77ⁿ; the derivation refuses such chains.)
   kElementFields,
   /// One I-field of all 2(n + 1) nodal degrees of freedom with the assembled (banded) mass
   /// matrix: every port in integral causality, the states the nodal momenta M v, and the
@@ -80,8 +80,7 @@ struct FeBeamOptions {
                                                                BeamMassMatrix kind);
 /// Adds the beam to `builder`: its junctions, fields, bonds and supports, named as
 /// FeBeamOptions::prefix says. Parameters that the expressions read must be added to the builder
-/// by the caller. Throws Error for fewer than one element, and for more than 16 elements of
-/// consistent mass as element fields (BeamMassAssembly::kElementFields says why).
+/// by the caller. Throws Error for fewer than one element.
 void add_fe_beam(BondGraphBuilder& builder, const FeBeamOptions& options);
 
 /// The junction names of node i's degrees of freedom: {"<prefix>_w<i>", "<prefix>_th<i>"}.
