@@ -230,7 +230,7 @@ set_tests_properties(bgsim.modes_linearised PROPERTIES PASS_REGULAR_EXPRESSION
 add_test(NAME bgsim.modes_at COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/pendulum.bg --at angle=0deg --json)
 set_tests_properties(bgsim.modes_at PROPERTIES PASS_REGULAR_EXPRESSION "\"frequency_hz\": 0.49848")
 add_test(NAME bgsim.modes_at_unknown COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/pendulum.bg --at angel=0)
-set_tests_properties(bgsim.modes_at_unknown PROPERTIES PASS_REGULAR_EXPRESSION "no state is called 'angel'; did you mean 'q_angle'")
+set_tests_properties(bgsim.modes_at_unknown PROPERTIES PASS_REGULAR_EXPRESSION "no state is called 'angel'. did you mean 'q_angle'")  # no ';': CMake splits there
 # A random excitation gives an unstable model no stationary RMS: refused, not a number.
 add_test(NAME bgsim.rms_unstable
   COMMAND sh -c "sed 's/^bond strut -> body -> body_mass$/bond strut -> body -> body_mass\\nMSe neg = 2 * ks * state(spring)\\nbond neg -> deflection/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > unstable.bg && grep -q 'MSe neg' unstable.bg && '$<TARGET_FILE:bgsim>' rms unstable.bg"

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <map>
 #include <numeric>
 #include <set>
 
@@ -589,8 +590,66 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
     d.notes.push_back({Severity::kNote, "help: " + c.suggestion, {}, {}});
     out.push_back(std::move(d));
   }
+  // Field ports whose variable another storage field sets (element fields sharing the nodes of
+  // a mesh) are told per field, and in one warning when there are many; the rest port by port.
+  std::vector<ElementId> tied_fields;
+  std::map<ElementId, std::vector<std::string>> tied_ports;
+  std::map<ElementId, std::set<ElementId>> tied_by;
   for (const DerivativeStorage& s : derivative_storage) {
-    out.push_back({Severity::kWarning, s.message, graph.element(s.element).location, {}});
+    const bool by_field = s.port != Port::kNoPort && s.origin != kInvalidId &&
+                          is_storage_field(graph.element(s.origin).kind);
+    if (!by_field) {
+      out.push_back({Severity::kWarning, s.message, graph.element(s.element).location, {}});
+      continue;
+    }
+    auto& ports = tied_ports[s.element];
+    if (ports.empty()) tied_fields.push_back(s.element);
+    ports.push_back(graph.port_label(s.element, s.port));
+    tied_by[s.element].insert(s.origin);
+  }
+  auto names = [&](const std::vector<std::string>& list) {
+    std::string text;
+    for (const std::string& n : list) text += (text.empty() ? "" : ", ") + n;
+    return text;
+  };
+  auto set_by = [&](ElementId f) {
+    std::string text;
+    for (ElementId o : tied_by.at(f)) text += (text.empty() ? "'" : ", '") + graph.element(o).name + "'";
+    return text;
+  };
+  constexpr std::size_t kFieldsTold = 3;
+  if (tied_fields.size() <= kFieldsTold) {
+    for (ElementId f : tied_fields) {
+      const auto& ports = tied_ports.at(f);
+      const bool inertia = graph.element(f).kind == ElementKind::kIField;
+      out.push_back({Severity::kWarning,
+                     std::string(ports.size() == 1 ? "port " : "ports ") + names(ports) +
+                         " of storage field " + graph.describe_element(f) +
+                         (ports.size() == 1 ? " is" : " are") + " in derivative causality: " +
+                         (inertia ? "flows" : "efforts") + " set by " + set_by(f) +
+                         " at the junctions they share",
+                     graph.element(f).location,
+                     {}});
+    }
+  } else {
+    std::size_t ports = 0;
+    std::string list;
+    for (std::size_t k = 0; k < tied_fields.size(); ++k) {
+      ports += tied_ports.at(tied_fields[k]).size();
+      if (k < kFieldsTold) {
+        list += (k == 0 ? "'" : "; '") + graph.element(tied_fields[k]).name + "' (" +
+                names(tied_ports.at(tied_fields[k])) + ")";
+      }
+    }
+    const ElementId first = tied_fields.front();
+    const bool inertia = graph.element(first).kind == ElementKind::kIField;
+    out.push_back({Severity::kWarning,
+                   std::to_string(tied_fields.size()) + " storage fields take derivative "
+                   "causality on " + std::to_string(ports) + " ports where they share junctions "
+                   "with other fields, which set their " + (inertia ? "flows" : "efforts") +
+                   " (as the element fields of a mesh do; eliminated exactly): " + list + "; …",
+                   graph.element(first).location,
+                   {}});
   }
   for (const AlgebraicLoop& l : algebraic_loops) {
     SourceLocation where =

@@ -45,6 +45,9 @@ constexpr std::array<double, 10> kGaussWeights = {
     0.0406014298003869, 0.0176140071391521};
 
 constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
+// The most state derivatives tied by derivative causality that a linear model solves
+// symbolically.
+constexpr std::size_t kSymbolicCouplingLimit = 8;
 
 // Frees the memory of `v`; `v = {}` would pick the initializer_list assignment, which only clears.
 template <class T>
@@ -100,13 +103,17 @@ std::unordered_map<std::string, double> EquationSystem::parameter_values() const
 }
 
 std::optional<std::string> EquationSystem::parameters_fixed() const {
-  // Above symbolic_limit, storage in derivative causality is eliminated on the numeric rows:
-  // the steps of its elimination hold numbers (docs/equations.md, Derivation, 5).
+  // Above symbolic_limit, or with more tied state derivatives than a symbolic solve is made
+  // for, storage in derivative causality is eliminated on the numeric rows: the steps of its
+  // elimination hold numbers (docs/equations.md, Derivation, 5).
   if (has_explicit_ || eliminated_.empty()) return std::nullopt;
   const std::size_t k = eliminated_.size();
-  return "storage in derivative causality (" + std::to_string(k) + " element" +
-         (k == 1 ? "" : "s") +
-         ") is eliminated numerically in a model above symbolic_limit: the coefficients of the "
+  return "storage in derivative causality (" + std::to_string(k) +
+         (k == 1 ? " element or field port" : " elements or field ports") +
+         ") is eliminated numerically (in a model above symbolic_limit, or one that ties more "
+         "than " +
+         std::to_string(kSymbolicCouplingLimit) +
+         " state derivatives): the coefficients of the "
          "elimination are numbers computed from the parameters' values, which other values do "
          "not change; derive the model again with the values wanted (--set)";
 }
@@ -2074,6 +2081,10 @@ void Deriver::solve_derivative_coupling() {
     for (std::uint32_t i = 0; i < n_; ++i) {
       if (coupled_[i]) kset.push_back(i);
     }
+    // A symbolic solve of many tied rates swells past use (a 40-element beam of consistent-mass
+    // fields ties 80): above the limit the linear model's numbers are the equations, as above
+    // symbolic_limit (parameters_fixed() says so).
+    if (symbolic_ && kset.size() > kSymbolicCouplingLimit) symbolic_ = false;
     const auto kk = static_cast<Eigen::Index>(kset.size());
     std::vector<Eigen::Index> pos(n_, -1);
     for (Eigen::Index a = 0; a < kk; ++a) pos[kset[static_cast<std::size_t>(a)]] = a;

@@ -1091,8 +1091,19 @@ TEST_CASE("Export: every parameter reaches the exported C, the compiled form and
   const std::filesystem::path root(BONDGRAPH_SOURCE_DIR);
   std::vector<ModelSource> models;
   for (const auto& entry : std::filesystem::directory_iterator(root / "models/examples")) {
-    if (entry.path().extension() == ".bg")
-      models.push_back({entry.path().stem().string(), entry.path(), {}});
+    if (entry.path().extension() != ".bg") continue;
+    const std::string name = entry.path().stem().string();
+    if (name == "fe_beam_consistent") {
+      // 40 elements (242 states) export 20 MB of C, which takes a compiler minutes and GB: the
+      // same model on 4 elements carries every parameter the same way.
+      std::string text = read_text(entry.path());
+      const std::string mesh = "param n = 40";
+      REQUIRE(text.find(mesh) != std::string::npos);
+      text.replace(text.find(mesh), mesh.size(), "param n = 4");
+      models.push_back({name + "_4", {}, std::move(text)});
+      continue;
+    }
+    models.push_back({name, entry.path(), {}});
   }
   std::sort(models.begin(), models.end(),
             [](const ModelSource& a, const ModelSource& b) { return a.name < b.name; });

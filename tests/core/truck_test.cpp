@@ -27,6 +27,7 @@
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/beam.hpp"
 #include "bondgraph/diagnostic.hpp"
+#include "bondgraph/fe_beam.hpp"
 #include "bondgraph/parser.hpp"
 #include "common.hpp"
 
@@ -874,3 +875,118 @@ TEST_SUITE("truck") {
   }
 
 }  // TEST_SUITE("truck")
+
+namespace {
+
+// The paper's beam as 40 consistent-mass Euler–Bernoulli elements on its two suspensions (springs
+// to a fixed ground, undamped), each attached at its x through the Hermite shape functions of the
+// element there: a 0-junction whose flow is Σ N_i v_i over the element's four nodal velocities,
+// one TF of modulus N_i per node variable, and the spring on a 1-junction of that flow.
+std::vector<double> fe_truck_frequencies(const TruckSpec& spec, int elements, std::size_t count) {
+  const double length = spec.beam.length;
+  const double l = length / elements;
+  BondGraphBuilder b;
+  FeBeamOptions o;
+  o.elements = elements;
+  o.length = Expr(length);
+  o.EI = Expr(spec.beam.EI);
+  o.mass_per_length = Expr(spec.beam.mass / length);
+  o.prefix = "B";
+  add_fe_beam(b, o);
+  for (const TruckSpec::Suspension& s : spec.suspensions) {
+    const int e = std::min(elements - 1, static_cast<int>(std::floor(s.x / l + 1e-12)));
+    const double xi = s.x / l - e;
+    const std::array<double, 4> shape{1 - 3 * xi * xi + 2 * xi * xi * xi,
+                                      l * (xi - 2 * xi * xi + xi * xi * xi),
+                                      3 * xi * xi - 2 * xi * xi * xi, l * (xi * xi * xi - xi * xi)};
+    const std::vector<std::string> left = fe_beam_node_junctions(o, e);
+    const std::vector<std::string> right = fe_beam_node_junctions(o, e + 1);
+    const std::array<std::string, 4> node{left[0], left[1], right[0], right[1]};
+    const std::string point = s.name + "_point", spring = s.name + "_spring";
+    b.add_junction(point, ElementKind::kZero).add_junction(s.name, ElementKind::kOne);
+    b.add_storage_or_r(spring, ElementKind::kC, ConstitutiveLaw::linear(Expr(1.0 / s.k)));
+    b.add_bond(point, s.name).add_bond(s.name, spring);
+    for (std::size_t i = 0; i < 4; ++i) {
+      if (std::abs(shape[i]) < 1e-14) continue;  // at a node: the other shapes vanish there
+      const std::string tf = s.name + "_N" + std::to_string(i + 1);
+      b.add_element(tf, ElementKind::kTF, Expr(shape[i]));
+      b.add_bond(node[i], tf).add_bond(tf, point);
+    }
+  }
+  const BondGraph g = b.build();
+  const EquationSystem s = derive_equations(g, assign_causality(g), {});
+  std::vector<double> out;
+  for (const Mode& m : modal_analysis(s.linear()).modes) {
+    if (m.oscillatory && m.natural_frequency_hz > 0.1 && out.size() < count)
+      out.push_back(m.natural_frequency_hz);
+  }
+  REQUIRE(out.size() == count);
+  return out;
+}
+
+std::vector<double> modal_truck_frequencies(const Json& spec, std::size_t count) {
+  const Built t = build(spec);
+  std::vector<double> out;
+  for (const Mode& m : modal_analysis(t.system.linear()).modes) {
+    if (m.oscillatory && m.natural_frequency_hz > 0.1 && out.size() < count)
+      out.push_back(m.natural_frequency_hz);
+  }
+  REQUIRE(out.size() == count);
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("Truck: the FE beam on the paper's suspensions against the modal truck of 3 modes") {
+  std::ifstream in(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models" / "truck" / "paper.json");
+  Json paper = Json::parse(in);
+  for (Json& s : paper["suspensions"]) s["c"] = 0.0;  // undamped: Ritz bounds hold
+  paper["loads"] = Json::array();
+  // The uniform beam's own pitch inertia about its centre, m'L³/12 = 36 250 kg m², for the
+  // like-for-like comparison (the paper gives J = 24 000 kg m² on its own).
+  const double uniform_j = 4350.0 * 100.0 / 12.0;
+  paper["beam"]["pitch_inertia"] = uniform_j;
+  const TruckSpec spec = parse_truck_spec(paper.dump(), "paper.json");
+  const std::vector<double> fe = fe_truck_frequencies(spec, 40, 5);
+  const std::vector<double> fe20 = fe_truck_frequencies(spec, 20, 5);
+  Json modal3 = paper, modal8 = paper;
+  modal3["beam"]["modes"] = 3;
+  modal8["beam"]["modes"] = 8;
+  const std::vector<double> m3 = modal_truck_frequencies(modal3, 5);
+  const std::vector<double> m8 = modal_truck_frequencies(modal8, 5);
+  // The reference: the FE frequencies extrapolated to a zero element size (Richardson, h⁴),
+  // f40 − (f20 − f40)/15; the mesh error of f40 itself is 1e-6–4e-6 in the flexible modes,
+  // more than the truncation of the modal truck there.
+  std::vector<double> ref(5);
+  for (std::size_t k = 0; k < 5; ++k) ref[k] = fe[k] - (fe20[k] - fe[k]) / 15.0;
+  for (std::size_t k = 0; k < 5; ++k) {
+    CAPTURE(k);
+    MESSAGE("mode " << k + 1 << ": FE 20/40 elements " << fe20[k] << " / " << fe[k]
+                    << " Hz, extrapolated " << ref[k] << " Hz; modal truck 3 modes " << m3[k]
+                    << " Hz (" << (m3[k] / ref[k] - 1.0) << "), 8 modes " << m8[k] << " Hz ("
+                    << (m8[k] / ref[k] - 1.0) << ")");
+    CHECK(std::abs(fe[k] / ref[k] - 1.0) < 5e-6);
+    // Both are Ritz approximations of the same beam: the modal truck's truncation can only
+    // raise a frequency, and keeping more modes brings it down towards the beam's.
+    CHECK(m3[k] >= ref[k] * (1.0 - 2e-7));
+    CHECK(m8[k] >= ref[k] * (1.0 - 2e-7));
+    CHECK(m8[k] - ref[k] <= m3[k] - ref[k] + 2e-7 * ref[k]);
+  }
+  // Truncation to 3 flexible modes: within 2e-4 here (the rigid modes, which the flexible ones
+  // the truncation drops would soften), and 8 modes within 2e-5.
+  for (std::size_t k = 0; k < 5; ++k) {
+    CHECK(m3[k] / ref[k] - 1.0 < 2e-4);
+    CHECK(m8[k] / ref[k] - 1.0 < 2e-5);
+  }
+  // With the paper's J the pitch mode of the modal truck moves (J is an input of its own there,
+  // not the uniform beam's m'L³/12): the rigid modes differ from the FE beam's by far more than
+  // the truncation does.
+  Json given = modal3;
+  given["beam"]["pitch_inertia"] = 24000.0;
+  const std::vector<double> mj = modal_truck_frequencies(given, 5);
+  MESSAGE("with the paper's J = 24 000 kg m²: rigid modes " << mj[0] << ", " << mj[1]
+                                                           << " Hz against the FE beam's "
+                                                           << fe[0] << ", " << fe[1] << " Hz");
+  CHECK(std::max(std::abs(mj[0] / fe[0] - 1.0), std::abs(mj[1] / fe[1] - 1.0)) >
+        10.0 * std::max(std::abs(m3[0] / fe[0] - 1.0), std::abs(m3[1] / fe[1] - 1.0)));
+}

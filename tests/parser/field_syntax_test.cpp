@@ -117,6 +117,64 @@ TEST_CASE("Field syntax: the shipped FE beam, written with loops, is the library
   }
 }
 
+TEST_CASE("Field syntax: the shipped consistent-mass FE beam converges as h^4 to Euler-Bernoulli") {
+  std::ifstream in(kSource / "models" / "examples" / "fe_beam_consistent.bg");
+  std::stringstream text;
+  text << in.rdbuf();
+  // Free-free: omega_k = (beta_k L)^2 / L^2 sqrt(EI/m'), cos(beta L) cosh(beta L) = 1.
+  static constexpr std::array<double, 3> kBetaL = {4.7300407448627040, 7.8532046240958376,
+                                                   10.995607838001671};
+  auto exact = [](std::size_t k) {
+    return kBetaL[k] * kBetaL[k] / 100.0 * std::sqrt(1.05e8 / 435.0) / (2.0 * std::numbers::pi);
+  };
+  auto undamped = [&](int n) {
+    ParseOptions po;
+    po.overrides = {{"n", std::to_string(n)}, {"beta", "0"}};
+    return frequencies(test::parse_and_derive(text.str(), {}, po).system, 3);
+  };
+  // 40 elements: within 1e-5 of the closed form, and the library's element-field beam.
+  const std::vector<double> f40 = undamped(40);
+  FeBeamOptions o;
+  o.elements = 40;
+  o.length = Expr(10.0);
+  o.EI = Expr(1.05e8);
+  o.mass_per_length = Expr(435.0);
+  o.mass = BeamMassMatrix::kConsistent;
+  o.assembly = BeamMassAssembly::kAssembled;
+  BondGraphBuilder b;
+  add_fe_beam(b, o);
+  const std::vector<double> api = frequencies(test::derive(b.build()), 3);
+  for (std::size_t k = 0; k < 3; ++k) {
+    CAPTURE(k);
+    MESSAGE("fe_beam_consistent.bg, 40 elements: mode " << k + 1 << " " << f40[k]
+                                                        << " Hz, relative error "
+                                                        << f40[k] / exact(k) - 1.0);
+    CHECK(std::abs(f40[k] / exact(k) - 1.0) < 1e-5);
+    CHECK(f40[k] == doctest::Approx(api[k]).epsilon(1e-10));
+  }
+  // The observed order from 12 to 24 elements: 4 (Hermite cubics with consistent mass).
+  const std::vector<double> f12 = undamped(12), f24 = undamped(24);
+  for (std::size_t k = 0; k < 3; ++k) {
+    const double order = std::log2((f12[k] - exact(k)) / (f24[k] - exact(k)));
+    MESSAGE("mode " << k + 1 << ": observed order " << order);
+    CHECK(order == doctest::Approx(4.0).epsilon(0.04));
+  }
+  // As shipped, damped in proportion to the stiffness: zeta_k = beta omega_k / 2 exactly, with
+  // the undamped natural frequencies.
+  const test::ParsedModel shipped = test::parse_and_derive(text.str());
+  const ModalAnalysis modes = modal_analysis(shipped.system.linear());
+  std::vector<const Mode*> flexible;
+  for (const Mode& md : modes.modes) {
+    if (md.oscillatory && md.natural_frequency_hz > 1.0) flexible.push_back(&md);
+  }
+  REQUIRE(flexible.size() >= 3);
+  for (std::size_t k = 0; k < 3; ++k) {
+    const double omega = 2.0 * std::numbers::pi * flexible[k]->natural_frequency_hz;
+    CHECK(flexible[k]->natural_frequency_hz == doctest::Approx(f40[k]).epsilon(1e-9));
+    CHECK(flexible[k]->damping_ratio == doctest::Approx(1.8e-4 * omega / 2.0).epsilon(1e-9));
+  }
+}
+
 TEST_CASE("Field syntax: an energy field in a submodel reads its own port variables") {
   // A 2-port C-field of energy ½ k (q1² + q2²) + ¼ b q1⁴, inside an instance: q1 and q2 are the
   // field's port variables, k and b the instance's parameters.

@@ -61,6 +61,11 @@ std::string describe(const Model& m) {
   DerivationOptions o;
   o.outputs = m.outputs;
   const EquationSystem s = derive_equations(m.graph, c, o);
+  if (!s.has_explicit_form()) {
+    // Large tied systems are eliminated in numbers (docs/equations.md, "Fields"): the physics
+    // is checked where the model is tested (the FE beam: tests/parser/field_syntax_test.cpp).
+    return out + "no explicit form: " + s.parameters_fixed().value_or("(no reason given)") + "\n";
+  }
   for (std::size_t i = 0; i < s.states().size(); ++i) {
     out += "d" + s.states()[i].name + "/dt = " + s.explicit_state_equations()[i].to_string() + "\n";
   }

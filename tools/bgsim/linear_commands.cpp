@@ -69,7 +69,16 @@ std::optional<LinearDerived> derive_linear(const Arguments& a, const char* comma
       if (it == states.end()) it = std::find(states.begin(), states.end(), "q_" + name);
       if (it == states.end()) {
         std::string msg = "--at: no state is called '" + name + "'";
-        if (auto m = bondgraph::closest_match(name, states)) msg += "; did you mean '" + *m + "'?";
+        // Against the state names, and against the elements they belong to (p_X, q_X: X).
+        auto m = bondgraph::closest_match(name, states);
+        if (!m) {
+          std::vector<std::string> elements;
+          for (const auto& n : states) elements.push_back(n.size() > 2 ? n.substr(2) : n);
+          if (auto e = bondgraph::closest_match(name, elements))
+            m = states[static_cast<std::size_t>(
+                std::find(elements.begin(), elements.end(), *e) - elements.begin())];
+        }
+        if (m) msg += "; did you mean '" + *m + "'?";
         std::string all;
         for (const auto& n : states) all += (all.empty() ? "" : ", ") + n;
         throw UsageError{msg + " (states: " + all + ")"};

@@ -158,14 +158,24 @@ int check(const std::vector<std::string>& args) {
   const bondgraph::BondGraph& g = model->graph;
   const bondgraph::CausalityResult r = bondgraph::assign_causality(g);
   std::cerr << sources.render(r.diagnostics(g));
-  std::size_t storage = 0;
-  for (const auto& e : g.elements()) storage += bondgraph::is_storage(e.kind) ? 1 : 0;
+  std::size_t storage = 0, fields = 0, field_ports = 0;
+  for (const auto& e : g.elements()) {
+    storage += bondgraph::is_storage(e.kind) ? 1 : 0;
+    if (bondgraph::is_storage_field(e.kind)) {
+      ++fields;
+      field_ports += e.field.size();
+    }
+  }
   auto count = [](std::size_t n, const char* one, const char* many) {
     return std::to_string(n) + " " + (n == 1 ? one : many);
   };
+  std::string storage_text = count(storage, "storage element", "storage elements");
+  if (fields > 0) {
+    storage_text += " and " + count(fields, "storage field", "storage fields") + " (" +
+                    count(field_ports, "port", "ports") + ")";
+  }
   std::cout << o.positional[0] << ": " << count(g.num_elements(), "element", "elements") << ", "
-            << count(g.num_bonds(), "bond", "bonds") << ", "
-            << count(storage, "storage element", "storage elements") << ", "
+            << count(g.num_bonds(), "bond", "bonds") << ", " << storage_text << ", "
             << count(r.num_states(), "state", "states") << ", "
             << count(model->outputs.size(), "output", "outputs")
             << "; causality: " << bondgraph::to_string(r.classification) << "\n";
