@@ -18,3 +18,5 @@ if(BONDGRAPH_STATIC_BGSIM AND BONDGRAPH_HAVE_STATIC_SUNDIALS AND NOT BONDGRAPH_S
 endif()
 target_compile_definitions(bgsim PRIVATE BGSIM_VERSION="${PROJECT_VERSION}")
 install(TARGETS bgsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# The text form of equations, which the Python module shares (tools/python).
+target_sources(bgsim_commands PRIVATE equations_text.cpp)
