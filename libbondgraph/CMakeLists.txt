@@ -75,3 +75,37 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfigVers
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfig.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/bondgraphConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bondgraph)
+
+# bondgraph/version.hpp: the project version as macros, generated beside the other headers.
+configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/include/bondgraph/version.hpp @ONLY)
+target_include_directories(bondgraph PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/bondgraph/version.hpp
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/bondgraph)
+
+# bondgraph.pc for pkg-config, relocatable (its prefix is found from where it lies, so
+# `cmake --install --prefix DIR` works). Static libraries (the default) list SUNDIALS in Libs,
+# since every program that links them needs it; shared ones in Libs.private.
+set(bondgraph_pc_dir ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+file(RELATIVE_PATH BONDGRAPH_PC_PREFIX /root/${bondgraph_pc_dir} /root)
+string(REGEX REPLACE "/$" "" BONDGRAPH_PC_PREFIX "${BONDGRAPH_PC_PREFIX}")
+foreach(kind LIBDIR INCLUDEDIR)
+  if(IS_ABSOLUTE "${CMAKE_INSTALL_${kind}}")
+    set(BONDGRAPH_PC_${kind} "${CMAKE_INSTALL_${kind}}")
+  else()
+    set(BONDGRAPH_PC_${kind} "\${prefix}/${CMAKE_INSTALL_${kind}}")
+  endif()
+endforeach()
+set(bondgraph_pc_sundials)
+foreach(c IN LISTS bondgraph_sundials_components)
+  string(APPEND bondgraph_pc_sundials " -lsundials_${c}")
+endforeach()
+string(STRIP "${bondgraph_pc_sundials}" bondgraph_pc_sundials)
+if(BUILD_SHARED_LIBS)
+  set(BONDGRAPH_PC_LIBS "")
+  set(BONDGRAPH_PC_LIBS_PRIVATE "${bondgraph_pc_sundials}")
+else()
+  set(BONDGRAPH_PC_LIBS "${bondgraph_pc_sundials}")
+  set(BONDGRAPH_PC_LIBS_PRIVATE "")
+endif()
+configure_file(cmake/bondgraph.pc.in ${CMAKE_CURRENT_BINARY_DIR}/bondgraph.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bondgraph.pc DESTINATION ${bondgraph_pc_dir})

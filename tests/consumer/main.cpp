@@ -1,12 +1,28 @@
 // Uses the installed package as an outside project would: parses a series RLC circuit written in
-// the .bg language, checks its causality and derives its state equations.
+// the .bg language, checks its causality and derives its state equations. Built twice by run.cmake:
+// with find_package(bondgraph CONFIG) and with pkg-config's bondgraph.pc.
 #include <bondgraph/causality.hpp>
 #include <bondgraph/equations.hpp>
 #include <bondgraph/parser.hpp>
+#include <bondgraph/version.hpp>
 
+#include <cstring>
 #include <iostream>
 
+static_assert(BONDGRAPH_VERSION == BONDGRAPH_VERSION_MAJOR * 10000 + BONDGRAPH_VERSION_MINOR * 100 +
+                                       BONDGRAPH_VERSION_PATCH);
+
 int main() {
+#ifdef EXPECTED_VERSION
+  // The header's version is the package's (find_package's bondgraph_VERSION, pkg-config's
+  // --modversion).
+  if (std::strcmp(BONDGRAPH_VERSION_STRING, EXPECTED_VERSION) != 0) {
+    std::cerr << "bondgraph/version.hpp says " << BONDGRAPH_VERSION_STRING << ", the package "
+              << EXPECTED_VERSION << "\n";
+    return 1;
+  }
+#endif
+  std::cout << "libbondgraph " << BONDGRAPH_VERSION_STRING << "\n";
   const char* text =
       "bondgraph 1\n"
       "Se V = u\n"

@@ -17,3 +17,25 @@ run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/build
     -DCMAKE_CXX_FLAGS=${flags} -DCMAKE_EXE_LINKER_FLAGS=${flags} -DCMAKE_BUILD_TYPE=Release)
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
 run(${WORK_DIR}/build/consumer)
+
+# The same program through the installed bondgraph.pc, as a Makefile would build it with
+# `c++ main.cpp $(pkg-config --cflags --libs bondgraph)`.
+find_program(PKG_CONFIG NAMES pkg-config pkgconf REQUIRED)
+file(GLOB pc_dirs LIST_DIRECTORIES true ${WORK_DIR}/prefix/lib*/pkgconfig ${WORK_DIR}/prefix/lib/*/pkgconfig)
+string(REPLACE ";" ":" pc_path "${pc_dirs}")
+set(ENV{PKG_CONFIG_PATH} "${pc_path}")
+function(pkg_config out)
+  execute_process(COMMAND ${PKG_CONFIG} ${ARGN} bondgraph RESULT_VARIABLE rc OUTPUT_VARIABLE text
+                  ERROR_VARIABLE err OUTPUT_STRIP_TRAILING_WHITESPACE)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "pkg-config ${ARGN} bondgraph failed (PKG_CONFIG_PATH=${pc_path}): ${err}")
+  endif()
+  set(${out} "${text}" PARENT_SCOPE)
+endfunction()
+pkg_config(pc_version --modversion)
+pkg_config(pc_flags --cflags --libs)
+separate_arguments(pc_flags UNIX_COMMAND "${pc_flags}")
+separate_arguments(sanitize_flags UNIX_COMMAND "${flags}")
+run(${CXX_COMPILER} ${sanitize_flags} -O1 ${SOURCE_DIR}/main.cpp "-DEXPECTED_VERSION=\"${pc_version}\""
+    ${pc_flags} -o ${WORK_DIR}/consumer-pkg-config)
+run(${WORK_DIR}/consumer-pkg-config)
