@@ -39,7 +39,12 @@ target_link_libraries(core_tests PRIVATE nlohmann_json::nlohmann_json)
 doctest_discover_tests(core_tests)
 
 # The installed package must work for a consumer: install into the build tree, then configure,
-# build and run tests/consumer against it with find_package(bondgraph CONFIG REQUIRED).
+# build and run tests/consumer against it with find_package(bondgraph CONFIG REQUIRED), then with
+# pkg-config; and import the installed Python package when the build has it.
+set(consumer_python)
+if(TARGET bondgraph_python)
+  set(consumer_python -DPYTHON=${BONDGRAPH_PYTHON_EXECUTABLE} -DPYTHON_SITE=${BONDGRAPH_PYTHON_INSTALL_DIR})
+endif()
 add_test(NAME install.consumer
   COMMAND ${CMAKE_COMMAND}
     -DBUILD_DIR=${PROJECT_BINARY_DIR}
@@ -47,8 +52,21 @@ add_test(NAME install.consumer
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer
     -DCXX_COMPILER=${CMAKE_CXX_COMPILER}
     -DSANITIZE=${BONDGRAPH_SANITIZE}
+    ${consumer_python}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install.consumer PROPERTIES TIMEOUT 300)
+
+# The Python module (tools/python, docs/python.md), with Python's unittest: one ctest per file of
+# tests/python, importing the build tree's package and running this build's bgsim to compare.
+if(TARGET bondgraph_python)
+  foreach(suite model linear simulate docs)
+    add_test(NAME python.${suite}
+      COMMAND ${BONDGRAPH_PYTHON_EXECUTABLE} -m unittest -v test_${suite}
+      WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+    set_tests_properties(python.${suite} PROPERTIES ENVIRONMENT
+      "PYTHONPATH=${BONDGRAPH_PYTHON_BUILD_DIR};PYTHONDONTWRITEBYTECODE=1;BONDGRAPH_SOURCE_DIR=${PROJECT_SOURCE_DIR};BGSIM=$<TARGET_FILE:bgsim>")
+  endforeach()
+endif()
 
 add_test(NAME bgsim.check_examples
   COMMAND sh -c "for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg; do '$<TARGET_FILE:bgsim>' check \"$f\" || exit 1; done")

@@ -1,1 +1,2 @@
 add_subdirectory(bgsim)
+add_subdirectory(python)

@@ -39,3 +39,9 @@ separate_arguments(sanitize_flags UNIX_COMMAND "${flags}")
 run(${CXX_COMPILER} ${sanitize_flags} -O1 ${SOURCE_DIR}/main.cpp "-DEXPECTED_VERSION=\"${pc_version}\""
     ${pc_flags} -o ${WORK_DIR}/consumer-pkg-config)
 run(${WORK_DIR}/consumer-pkg-config)
+
+# The Python package, where `cmake --install` put it under the prefix (when the build has it).
+if(PYTHON AND PYTHON_SITE AND NOT IS_ABSOLUTE "${PYTHON_SITE}")
+  set(ENV{PYTHONPATH} "${WORK_DIR}/prefix/${PYTHON_SITE}")
+  run(${PYTHON} ${SOURCE_DIR}/installed_python.py "${WORK_DIR}/prefix/${PYTHON_SITE}")
+endif()
