@@ -41,7 +41,9 @@ namespace py = pybind11;
 namespace {
 
 // The package's Python side: exceptions and result classes.
-py::object package_attr(const char* name) { return py::module_::import("bondgraph").attr(name); }
+py::object package_attr(const char* name) {
+  return py::module_::import("bondgraph").attr(name);
+}
 
 std::string number_text(double x) {
   char buf[40];
@@ -49,7 +51,9 @@ std::string number_text(double x) {
   return buf;
 }
 
-const char* severity_name(bondgraph::Severity s) { return bondgraph::to_string(s); }
+const char* severity_name(bondgraph::Severity s) {
+  return bondgraph::to_string(s);
+}
 
 py::object diagnostic_object(const bondgraph::Diagnostic& d,
                              const bondgraph::SourceManager& sources) {
@@ -134,7 +138,8 @@ std::vector<std::string> string_list(const py::handle& value, const char* what) 
   try {
     return value.cast<std::vector<std::string>>();
   } catch (const py::cast_error&) {
-    throw py::type_error(std::string(what) + " is a name, a comma-separated text or a list of names");
+    throw py::type_error(std::string(what) +
+                         " is a name, a comma-separated text or a list of names");
   }
 }
 
@@ -161,7 +166,7 @@ std::string joined(const std::vector<std::string>& names) {
 // A loaded model: its text (or file), the overrides it was read with, and the parse.
 
 struct Loaded {
-  std::string name;           // the file name diagnostics use
+  std::string name;                 // the file name diagnostics use
   std::optional<std::string> text;  // loaded from text; else from the file `name`
   bondgraph::ParseOptions options;
   bondgraph::SourceManager sources;
@@ -187,7 +192,8 @@ std::shared_ptr<const Loaded> parse(std::string name, std::optional<std::string>
   return l;
 }
 
-bondgraph::ParseOptions options_with(bondgraph::ParseOptions options, const py::object& parameters) {
+bondgraph::ParseOptions options_with(bondgraph::ParseOptions options,
+                                     const py::object& parameters) {
   if (parameters.is_none()) return options;
   if (!py::isinstance<py::dict>(parameters))
     throw py::type_error("parameters is a dict of name -> value (a number or a text with a unit)");
@@ -252,9 +258,7 @@ class Model {
     for (const auto& s : model().signals) out.push_back(s.name);
     return out;
   }
-  [[nodiscard]] py::list warnings() const {
-    return diagnostic_list(model().warnings, sources());
-  }
+  [[nodiscard]] py::list warnings() const { return diagnostic_list(model().warnings, sources()); }
   [[nodiscard]] std::optional<std::string> unit(const std::string& quantity) const {
     const auto d = bondgraph::quantity_dimension(model(), quantity);
     if (!d) return std::nullopt;
@@ -447,7 +451,8 @@ class Equations {
       }
       if (format == "c") {
         const std::string prefix = name.is_none() ? std::string("model") : name.cast<std::string>();
-        const std::string header = header_file.is_none() ? std::string() : header_file.cast<std::string>();
+        const std::string header =
+            header_file.is_none() ? std::string() : header_file.cast<std::string>();
         const bondgraph::CExport c = bondgraph::export_c(s, prefix, header);
         py::dict out;
         out["header"] = c.header;
@@ -508,7 +513,8 @@ py::object Model::simulate(const py::object& t_end, const py::object& dt, const 
       throw py::value_error("max_rows is a whole number of rows, 1 or more");
     so.max_output_rows = static_cast<std::uint64_t>(v);
   }
-  const std::string solver_name = solver.is_none() ? m.simulation.solver : solver.cast<std::string>();
+  const std::string solver_name =
+      solver.is_none() ? m.simulation.solver : solver.cast<std::string>();
   if (const auto s = bgsim::solver_from_name(solver_name)) {
     so.solver = *s;
   } else {
@@ -634,13 +640,13 @@ py::object Model::modes(const py::object& at) const {
     auto mode_object = [&](const bondgraph::Mode& mode) {
       py::dict shape;
       for (const auto& p : bgsim::mode_shapes(s, f.lin, mode)) shape[py::str(p.output)] = p.value;
-      return package_attr("Mode")(
-          py::arg("eigenvalue") = mode.eigenvalue,
-          py::arg("frequency_hz") = mode.natural_frequency_hz,
-          py::arg("damped_frequency_hz") = mode.damped_frequency_hz,
-          py::arg("damping_ratio") = mode.damping_ratio, py::arg("oscillatory") = mode.oscillatory,
-          py::arg("dominant_state") = s.states()[mode.dominant_state].name,
-          py::arg("vector") = mode.vector, py::arg("shape") = shape);
+      return package_attr("Mode")(py::arg("eigenvalue") = mode.eigenvalue,
+                                  py::arg("frequency_hz") = mode.natural_frequency_hz,
+                                  py::arg("damped_frequency_hz") = mode.damped_frequency_hz,
+                                  py::arg("damping_ratio") = mode.damping_ratio,
+                                  py::arg("oscillatory") = mode.oscillatory,
+                                  py::arg("dominant_state") = s.states()[mode.dominant_state].name,
+                                  py::arg("vector") = mode.vector, py::arg("shape") = shape);
     };
     py::list modes, zero;
     for (const auto& mode : ma.modes) modes.append(mode_object(mode));
@@ -648,8 +654,7 @@ py::object Model::modes(const py::object& at) const {
     std::vector<std::string> states;
     for (const auto& st : s.states()) states.push_back(st.name);
     return package_attr("Modes")(py::arg("modes") = modes, py::arg("zero_modes") = zero,
-                                 py::arg("states") = states,
-                                 py::arg("operating_point") = f.point);
+                                 py::arg("states") = states, py::arg("operating_point") = f.point);
   });
 }
 
@@ -692,17 +697,19 @@ py::object Model::response(const std::string& input, const py::object& outputs,
       }
     } else {
       // The grid of bgsim response: `points` log-spaced from f_min to f_max.
-      if (!(f_min > 0.0) || !(f_max > f_min)) throw py::value_error("response needs 0 < f_min < f_max");
+      if (!(f_min > 0.0) || !(f_max > f_min))
+        throw py::value_error("response needs 0 < f_min < f_max");
       if (points < 2 || points > 1'000'000) throw py::value_error("points must be 2 to 10^6");
       for (std::size_t k = 0; k < points; ++k) {
-        freq.push_back(f_min * std::pow(f_max / f_min, static_cast<double>(k) /
-                                                           static_cast<double>(points - 1)));
+        freq.push_back(f_min * std::pow(f_max / f_min,
+                                        static_cast<double>(k) / static_cast<double>(points - 1)));
       }
     }
     const bondgraph::FrequencyResponse fr(f.lin);
     const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()),
                                                          static_cast<Eigen::Index>(in));
-    std::vector<Eigen::VectorXcd> h(selected.size(), Eigen::VectorXcd(static_cast<Eigen::Index>(freq.size())));
+    std::vector<Eigen::VectorXcd> h(selected.size(),
+                                    Eigen::VectorXcd(static_cast<Eigen::Index>(freq.size())));
     for (std::size_t k = 0; k < freq.size(); ++k) {
       const Eigen::VectorXcd y = fr.response(freq[k], unit);
       for (std::size_t j = 0; j < selected.size(); ++j)
@@ -828,7 +835,8 @@ py::object Model::rms(const py::object& road_class, const py::object& speed,
     }
     py::dict road;
     road["class"] = std::string(1, r.road.road_class);
-    road["convention"] = r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean";
+    road["convention"] =
+        r.road.convention == bondgraph::RoadSpec::Convention::kPaper ? "paper" : "mean";
     road["gd_n0_m3"] = bondgraph::iso8608_gd(r.road.road_class, r.road.convention);
     road["speed_m_s"] = r.speed;
     road["band_cycles_per_m"] = py::make_tuple(r.band.first, r.band.second);
@@ -878,8 +886,8 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("D", [](const Equations& e) { return e.linear().D; })
       .def_property_readonly("F", [](const Equations& e) { return e.linear().F; })
       .def_property_readonly("G", [](const Equations& e) { return e.linear().G; })
-      .def("export", &Equations::export_as, py::arg("format") = "text", py::arg("name") = py::none(),
-           py::arg("header_file") = py::none(),
+      .def("export", &Equations::export_as, py::arg("format") = "text",
+           py::arg("name") = py::none(), py::arg("header_file") = py::none(),
            "The equations as `bgsim equations --format FORMAT` writes them: 'text', 'json', "
            "'latex', 'octave' (a str) or 'c' (a dict with 'header' and 'source').")
       .def("__str__", [](const Equations& e) { return bgsim::equations_text(e.system()); })
@@ -911,8 +919,8 @@ PYBIND11_MODULE(_core, m) {
             return self.with_parameters(all);
           },
           py::arg("parameters") = py::none(),
-           "The model read again with these overrides added (name -> number [SI] or text with "
-           "a unit, as bgsim --set NAME=VALUE; simulation settings too: t_end, dt, solver, ...).")
+          "The model read again with these overrides added (name -> number [SI] or text with "
+          "a unit, as bgsim --set NAME=VALUE; simulation settings too: t_end, dt, solver, ...).")
       .def("__repr__",
            [](const Model& self) {
              std::string out = "<bondgraph.Model '";
@@ -934,9 +942,9 @@ PYBIND11_MODULE(_core, m) {
       .def("unit", &Model::unit, py::arg("quantity"),
            "The SI unit of a parameter, input, output, state or bond variable, or None.")
       .def("causality", &Model::causality)
-      .def("equations",
-           [](const Model& self) { return Equations(self.derived()); },
-           "Causality and state equations; ModelError for conflicts.")
+      .def(
+          "equations", [](const Model& self) { return Equations(self.derived()); },
+          "Causality and state equations; ModelError for conflicts.")
       .def(
           "linearize",
           [](const Model& self, const py::object& at) {
