@@ -18,6 +18,7 @@ add_library(bondgraph
   src/fe_beam.cpp
   src/linearize.cpp
   src/suggest.cpp
+  src/sweep.cpp
   src/truck.cpp
 )
 add_library(bondgraph::bondgraph ALIAS bondgraph)
@@ -25,6 +26,9 @@ target_include_directories(bondgraph
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE src)
 target_compile_features(bondgraph PUBLIC cxx_std_20)
+# The sweep's thread pool (sweep.cpp).
+find_package(Threads REQUIRED)
+target_link_libraries(bondgraph PUBLIC Threads::Threads)
 # Boost.Graph stays out of the public headers, so consumers do not need Boost.
 # SUNDIALS stays out of the public headers; the static library still needs it at link time.
 # The shared libraries, unless the executable being linked sets the target property

@@ -28,6 +28,7 @@ add_executable(core_tests
   parser/field_syntax_test.cpp
   truck/study_test.cpp
   bgsim/simulate_command_test.cpp
+  core/sweep_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
