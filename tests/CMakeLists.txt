@@ -29,6 +29,9 @@ add_executable(core_tests
   truck/study_test.cpp
   bgsim/simulate_command_test.cpp
   core/sweep_test.cpp
+  bgsim/sweep_command_test.cpp
+  # the sweep's processes: this one (bgsim's choice, sweep_ranks.hpp)
+  ${PROJECT_SOURCE_DIR}/tools/bgsim/sweep_ranks_local.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
@@ -237,3 +240,12 @@ add_test(NAME bgsim.rms_unstable
   COMMAND sh -c "sed 's/^bond strut -> body -> body_mass$/bond strut -> body -> body_mass\\nMSe neg = 2 * ks * state(spring)\\nbond neg -> deflection/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > unstable.bg && grep -q 'MSe neg' unstable.bg && '$<TARGET_FILE:bgsim>' rms unstable.bg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.rms_unstable PROPERTIES PASS_REGULAR_EXPRESSION "is unstable \\(poles [0-9.]+ 1/s\\): a random excitation gives it no stationary RMS")
+
+# bgsim sweep: a two-axis grid draws heat maps; the folder appears whole, nothing left beside it.
+add_test(NAME sweep.heatmaps
+  COMMAND sh -c "rm -rf sweep-grid2 && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/grid2.json' -o sweep-grid2 --no-progress && test $(wc -l < sweep-grid2/table.csv) -eq 14 && grep -q '<svg' sweep-grid2/heatmap_q.spectral_rms.svg && grep -q '<svg' sweep-grid2/heatmap_mode1.f_n.svg && ! ls sweep-grid2.tmp* 2>/dev/null"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A failed case: exit 3, its row in the table with its error, the other rows computed.
+add_test(NAME sweep.failed_cases_exit_3
+  COMMAND sh -c "rm -rf sweep-fail && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-fail --no-plots --jobs 2; rc=$?; test $rc -eq 3 && test $(grep -c ',failed,' sweep-fail/table.csv) -eq 30 && test $(grep -c ',ok,' sweep-fail/table.csv) -eq 60"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

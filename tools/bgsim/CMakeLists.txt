@@ -1,11 +1,14 @@
 # The commands live in a static library so that tests can call them; main.cpp only dispatches.
-add_library(bgsim_commands STATIC common.cpp plot.cpp simulate_command.cpp beam_command.cpp linear_commands.cpp study.cpp fmt_command.cpp)
+add_library(bgsim_commands STATIC common.cpp plot.cpp simulate_command.cpp beam_command.cpp linear_commands.cpp study.cpp fmt_command.cpp
+            sweep_command.cpp sweep_model.cpp)
 target_include_directories(bgsim_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bgsim_commands PUBLIC bondgraph::bondgraph bondgraph::parser PRIVATE nlohmann_json::nlohmann_json bondgraph_warnings)
 find_package(Threads REQUIRED)
 target_link_libraries(bgsim_commands PUBLIC Threads::Threads)
 
-add_executable(bgsim main.cpp)
+# Which processes a sweep runs on is the executable's choice (sweep_ranks.hpp): bgsim runs them in
+# its own process; bgsim-mpi, below, over the ranks of mpirun.
+add_executable(bgsim main.cpp sweep_ranks_local.cpp)
 target_link_libraries(bgsim PRIVATE bgsim_commands bondgraph_warnings)
 # Start-up (issue 14): linked dynamically, bgsim maps 15 shared libraries and the loader resolves about
 # 4100 relocations before main() (3.7 of the 4.2 million instructions of `bgsim --version`, and

@@ -125,6 +125,7 @@ int modes_command(const std::vector<std::string>& args);     // linear_commands.
 int response_command(const std::vector<std::string>& args);  // linear_commands.cpp
 int rms_command(const std::vector<std::string>& args);       // linear_commands.cpp
 int study_command(const std::vector<std::string>& args);     // study.cpp
+int sweep_command(const std::vector<std::string>& args);     // sweep_command.cpp
 int fmt_command(const std::vector<std::string>& args);       // fmt_command.cpp
 
 }  // namespace bgsim

@@ -92,6 +92,13 @@ commands:
   study STUDY.json [-o DIR] [--jobs N]
         the truck study: sine test, random-road grid (time domain and spectral), comfort;
         writes CSV, Markdown tables, plots and report.md into DIR
+  sweep SWEEP.json [-o DIR] [--jobs N] [--no-progress] [--no-plots]
+        a sweep of a .bg model (docs/sweeps.md): axes of parameters, settings, road class and
+        seeds (lists, grids, Latin hypercube and random samples); per case spectral RMS, modes,
+        ISO 2631-1 comfort, time-domain RMS/peak/min/max over a window; writes table.csv,
+        table.json (units, metadata, groups), summary.csv (mean and 95 % interval over the
+        seeds) and plots for one or two axes into DIR, atomically; N threads; bgsim-mpi under
+        mpirun spreads the cases over the ranks (the same files); 3 when a case failed
   help [COMMAND]    show this text, or a command's
   version           print the version
 
@@ -439,20 +446,21 @@ int main(int argc, char** argv) {
     if (command == "response") return response_command(rest);
     if (command == "rms") return rms_command(rest);
     if (command == "study") return study_command(rest);
+    if (command == "sweep") return sweep_command(rest);
     if (command == "version" || command == "--version") {
       std::cout << "bgsim " BGSIM_VERSION "\n";
       return 0;
     }
     const std::vector<std::string> commands = {
         "check", "fmt",   "equations", "simulate", "road",  "draw", "demo",
-        "beam",  "modes", "response",  "rms",      "study", "help", "version"};
+        "beam",  "modes", "response",  "rms",      "study", "sweep", "help", "version"};
     std::string msg = "unknown command '" + command + "'";
     if (auto m = bondgraph::closest_match(command, commands)) {
       msg += "; did you mean '" + *m + "'?";
     } else {
       msg +=
           "; commands are: check, fmt, equations, simulate, road, draw, demo, beam, modes, "
-          "response, rms, study, help, version";
+          "response, rms, study, sweep, help, version";
     }
     throw UsageError{msg};
   } catch (const UsageError& e) {

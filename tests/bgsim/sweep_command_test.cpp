@@ -1,0 +1,256 @@
+// bgsim sweep: a .bg model swept, against closed forms (a mass–spring–damper's white-noise RMS,
+// natural frequency and damping ratio, the steady-state sine amplitude); the same table on 1 and
+// 2 threads; a failing case as a row; the files of the command; the sweep file's errors.
+
+#include <doctest/doctest.h>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/road.hpp"
+#include "bondgraph/sweep.hpp"
+#include "common.hpp"
+#include "sweep_command.hpp"
+#include "sweep_model.hpp"
+
+using namespace bondgraph;
+
+namespace {
+
+const std::string kModels = std::string(BONDGRAPH_SOURCE_DIR) + "/tests/bgsim/sweep/";
+constexpr double kPi = std::numbers::pi;
+
+std::filesystem::path scratch(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("bgsim-sweep-test-" + std::to_string(::getpid()) + "-" + name);
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+std::filesystem::path write_sweep(const std::filesystem::path& dir, const nlohmann::json& j) {
+  const auto path = dir / "sweep.json";
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
+struct Run {
+  bgsim::SweepConfig config;
+  std::optional<SweepPlan> plan;
+  bgsim::ModelEvaluator evaluator;
+  SweepTable table;
+};
+
+// Runs the sweep file on `threads` threads. The config must outlive the evaluator: both in Run.
+std::unique_ptr<Run> run(const std::filesystem::path& file, unsigned threads) {
+  auto r = std::make_unique<Run>();
+  r->config = bgsim::load_sweep(file);
+  r->plan.emplace(r->config.factors, r->config.seed);
+  r->evaluator = bgsim::make_model_evaluator(r->config, *r->plan);
+  SweepRunOptions o;
+  o.threads = threads;
+  r->table = run_sweep(*r->plan, r->evaluator.evaluator, o);
+  return r;
+}
+
+std::size_t column(const SweepTable& t, const std::string& name) {
+  for (std::size_t c = 0; c < t.columns.size(); ++c) {
+    if (t.columns[c].name == name) return c;
+  }
+  FAIL("no column " << name);
+  return 0;
+}
+
+std::string read(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+TEST_CASE("bgsim sweep: white-noise RMS, natural frequency and damping of a mass-spring-damper") {
+  // The road's velocity is white (w = 2): one-sided PSD S0 = (2π n0)² Gd(n0) V. Through
+  // H_q = m s / (m s² + c s + k) and H_v = (c s + k) / (m s² + c s + k) the variances over all
+  // frequencies are S0 m / (4c) and S0 (c² + k m) / (4 c m) (the standard integral
+  // ∫|(b1 s + b0)/(a2 s² + a1 s + a0)|² dω/2π = (b1² a0 + b0² a2) / (2 a0 a1 a2), halved for a
+  // one-sided PSD). The band stops at f2 = 2000 Hz: the tails above it, 1/(4π² f2) and
+  // c²/(4π² m² f2) to leading order, are taken off; below f1 = 10⁻³ Hz they are below 10⁻¹⁵.
+  const auto dir = scratch("white");
+  nlohmann::json j = {
+      {"model", kModels + "base_msd.bg"},
+      {"axes", {{{"parameter", "c"}, {"values", {6.283185307179586, 12.566370614359172, 31.41592653589793}}}}},
+      {"results", {{"spectral", {{"outputs", {"q", "vel"}}, {"band", {0.001, 2000.0}}}}, {"modes", 1}}}};
+  const auto r = run(write_sweep(dir, j), 2);
+  const SweepTable& t = r->table;
+  REQUIRE(t.rows.size() == 3);
+  CHECK(t.failed() == 0);
+  const double m = 1.0, k = 3947.8417604357433, V = 1.0, f2 = 2000.0;
+  const double n0 = 0.1;
+  const double s0 = std::pow(2.0 * kPi * n0, 2) * iso8608_gd('A', RoadSpec::Convention::kPaper) * V;
+  for (const SweepRow& row : t.rows) {
+    const double c = row.point[0];
+    CAPTURE(c);
+    const double var_q = s0 * (m / (4.0 * c) - 1.0 / (4.0 * kPi * kPi * f2));
+    const double var_v = s0 * ((c * c + k * m) / (4.0 * c * m) - c * c / (4.0 * kPi * kPi * m * m * f2));
+    CHECK(row.values[column(t, "q.spectral_rms")] == doctest::Approx(std::sqrt(var_q)).epsilon(2e-6));
+    CHECK(row.values[column(t, "vel.spectral_rms")] == doctest::Approx(std::sqrt(var_v)).epsilon(2e-6));
+    // |λ| = sqrt(k/m) whatever the damping; ζ = c / (2 sqrt(k m)).
+    CHECK(row.values[column(t, "mode1.f_n")] == doctest::Approx(std::sqrt(k / m) / (2.0 * kPi)).epsilon(1e-12));
+    CHECK(row.values[column(t, "mode1.zeta")] == doctest::Approx(c / (2.0 * std::sqrt(k * m))).epsilon(1e-12));
+  }
+  CHECK(t.columns[column(t, "q.spectral_rms")].unit == "m");
+  CHECK(t.columns[column(t, "mode1.f_n")].unit == "Hz");
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: time-domain RMS, peak, min and max of a sine response over a window") {
+  // Steady state after 4 s (the transient is e^(-6.28 t), below 1e-10 of X): x = X sin(ωt + φ),
+  // X = F0 / sqrt((k - m ω²)² + (c ω)²). The window [4, 6] s holds whole periods at 3, 5 and
+  // 8 Hz and 20001 samples (both ends), so the sampled RMS is X/√2 within 1/20001 of the mean
+  // square; the sampled peak is within (ω dt)²/8 < 2e-6 of X.
+  const auto dir = scratch("sine");
+  nlohmann::json j = {
+      {"model", kModels + "sine_msd.bg"},
+      {"axes", {{{"parameter", "f"}, {"values", {3.0, 5.0, 8.0}}, {"unit", "Hz"}}}},
+      {"results", {{"time", {{"outputs", {"x"}}, {"statistics", {"rms", "peak", "min", "max", "mean"}}, {"window", {4.0, 6.0}}}}}}};
+  const auto r = run(write_sweep(dir, j), 2);
+  const SweepTable& t = r->table;
+  REQUIRE(t.rows.size() == 3);
+  for (const SweepRow& row : t.rows) {
+    REQUIRE_MESSAGE(row.ok, row.error);
+    const double m = 1.0, k = 3947.8417604357433, c = 12.566370614359172, f0 = 1.0;
+    const double w = 2.0 * kPi * row.point[0];
+    const double x = f0 / std::sqrt(std::pow(k - m * w * w, 2) + std::pow(c * w, 2));
+    CAPTURE(row.point[0]);
+    CHECK(row.values[column(t, "x.rms")] == doctest::Approx(x / std::sqrt(2.0)).epsilon(5e-5));
+    CHECK(row.values[column(t, "x.peak")] == doctest::Approx(x).epsilon(1e-5));
+    CHECK(row.values[column(t, "x.max")] == doctest::Approx(x).epsilon(1e-5));
+    CHECK(row.values[column(t, "x.min")] == doctest::Approx(-x).epsilon(1e-5));
+    CHECK(std::abs(row.values[column(t, "x.mean")]) < 1e-4 * x);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: the same table on 1 and 2 threads, seeds applied to the road") {
+  const auto dir = scratch("threads");
+  nlohmann::json j = {
+      {"model", kModels + "base_msd.bg"},
+      {"seed", 11},
+      {"axes", {{{"parameter", "c"}, {"values", {6.0, 12.0}}}, {{"road_class", {"A", "C"}}}, {{"seeds", 4}}}},
+      {"results", {{"time", {{"outputs", {"q"}}, {"window", {0.5, 1.0}}}}, {"spectral", {{"outputs", {"q"}}}}}}};
+  const auto path = write_sweep(dir, j);
+  const auto one = run(path, 1);
+  const auto two = run(path, 2);
+  REQUIRE(one->table.rows.size() == 16);
+  CHECK(one->table.failed() == 0);
+  const std::string a = bgsim::sweep_csv(one->table, one->evaluator.comfort_column);
+  const std::string b = bgsim::sweep_csv(two->table, two->evaluator.comfort_column);
+  CHECK(a == b);
+  const SweepTable& t = one->table;
+  const std::size_t rms = column(t, "q.rms");
+  const std::size_t spectral = column(t, "q.spectral_rms");
+  // The seed changes the time-domain RMS (another road), not the spectral one (the same PSD).
+  CHECK(t.rows[0].values[rms] != t.rows[1].values[rms]);
+  CHECK(t.rows[0].values[spectral] == t.rows[1].values[spectral]);
+  // Class C is class A with Gd(n0) 16 times larger: every RMS 4 times (the response is linear,
+  // the phases are the seed's).
+  CHECK(t.rows[4].values[rms] == doctest::Approx(4.0 * t.rows[0].values[rms]).epsilon(1e-4));
+  CHECK(t.rows[4].values[spectral] == doctest::Approx(4.0 * t.rows[0].values[spectral]).epsilon(1e-9));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: an unstable case is a row with its error, the others computed") {
+  const auto dir = scratch("fail");
+  nlohmann::json j = {
+      {"model", kModels + "base_msd.bg"},
+      {"axes", {{{"parameter", "c"}, {"values", {12.0, -3.0, 6.0}}}}},
+      {"results", {{"spectral", {{"outputs", {"q"}}}}}}};
+  const auto r = run(write_sweep(dir, j), 2);
+  const SweepTable& t = r->table;
+  REQUIRE(t.rows.size() == 3);
+  CHECK(t.failed() == 1);
+  CHECK(t.rows[0].ok);
+  CHECK(t.rows[2].ok);
+  CHECK_FALSE(t.rows[1].ok);
+  CHECK(t.rows[1].error.rfind("the model is unstable (a pole at 1.5", 0) == 0);
+  const std::string csv = bgsim::sweep_csv(t, r->evaluator.comfort_column);
+  CHECK(csv.find("\n1,-3,failed,,the model is unstable (a pole at 1.5") != std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: the command writes the table, the summary over seeds, JSON and plots") {
+  const auto dir = scratch("command");
+  nlohmann::json j = {
+      {"name", "msd"},
+      {"model", kModels + "base_msd.bg"},
+      {"axes", {{{"parameter", "c"}, {"from", 6.0}, {"to", 18.0}, {"count", 3}, {"unit", "N*s/m"}}, {{"seeds", 3}}}},
+      {"results", {{"time", {{"outputs", {"vel"}}, {"statistics", {"rms"}}}}}}};
+  const auto path = write_sweep(dir, j);
+  const auto out = dir / "out";
+  const int rc = bgsim::sweep_command({path.string(), "-o", out.string(), "--jobs", "2"});
+  CHECK(rc == 0);
+  const std::string csv = read(out / "table.csv");
+  CHECK(csv.rfind("case,c,seed,status,vel.rms,error\n# units: ,N*s/m,,,m/s,\n0,6,", 0) == 0);
+  const std::string summary = read(out / "summary.csv");
+  CHECK(summary.rfind("group,c,rows,vel.rms.n,vel.rms.mean,vel.rms.ci95_low,vel.rms.ci95_high\n0,6,3,3,", 0) == 0);
+  const nlohmann::json table = nlohmann::json::parse(read(out / "table.json"));
+  CHECK(table["format"] == "bondgraph-sweep");
+  CHECK(table["cases"] == 9);
+  CHECK(table["axes"][0]["unit"] == "N*s/m");
+  CHECK(table["columns"][0]["unit"] == "m/s");
+  CHECK(table["groups"].size() == 3);
+  // The group's mean is the mean of its three rows.
+  double sum = 0.0;
+  for (int s = 0; s < 3; ++s) sum += table["rows"][s]["values"]["vel.rms"].get<double>();
+  CHECK(table["groups"][0]["statistics"]["vel.rms"]["mean"].get<double>() == doctest::Approx(sum / 3.0).epsilon(1e-15));
+  CHECK(std::filesystem::exists(out / "sweep.svg"));
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    CHECK(e.path().filename().string().find(".tmp") == std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: mistakes in the sweep file are named with their key") {
+  const auto dir = scratch("errors");
+  auto fails_with = [&](const nlohmann::json& j, const std::string& expected) {
+    const auto path = write_sweep(dir, j);
+    std::string message;
+    try {
+      const bgsim::SweepConfig config = bgsim::load_sweep(path);
+      const SweepPlan plan(config.factors, config.seed);
+      (void)bgsim::make_model_evaluator(config, plan);
+    } catch (const Error& e) {
+      message = e.what();
+    }
+    CHECK(message.find(expected) != std::string::npos);
+    if (message.find(expected) == std::string::npos) MESSAGE(message);
+  };
+  const std::string model = kModels + "base_msd.bg";
+  const nlohmann::json results = {{"spectral", {{"outputs", {"q"}}}}};
+  fails_with({{"model", model}, {"axis", nlohmann::json::array()}, {"results", results}},
+             "sweep.json: unknown key 'axis'; did you mean 'axes'?");
+  fails_with({{"model", model}, {"axes", {{{"parameter", "cc"}, {"values", {1}}}}}, {"results", results}},
+             "--set: no parameter or setting is called 'cc'; did you mean 'c'?");
+  fails_with({{"model", model}, {"axes", {{{"road_class", {"Z"}}}}}, {"results", results}},
+             "sweep.json.axes[0].road_class: 'Z' is not an ISO 8608 class A to H");
+  fails_with({{"model", model}, {"axes", {{{"seeds", 2}}}}, {"results", {{"spectral", {{"outputs", {"qq"}}}}}}},
+             "sweep.json.results.spectral.outputs: the model has no output 'qq'; did you mean 'q'?");
+  fails_with({{"model", model}, {"axes", {{{"seeds", 2}}}}, {"results", {{"time", {{"outputs", {"q"}}, {"statistics", {"rsm"}}}}}}},
+             "unknown statistic 'rsm'; did you mean 'rms'?");
+  fails_with({{"model", model}, {"axes", {{{"latin_hypercube", 4}, {"ranges", {{{"parameter", "c"}, {"from", 2}, {"to", 1}}}}}}}, {"results", results}},
+             "range 'c' needs finite bounds with low < high");
+  fails_with({{"model", kModels + "sine_msd.bg"}, {"axes", {{{"seeds", 2}}}}, {"results", {{"modes", 1}}}},
+             "the sweep sets or analyses the road, but the model has no iso8608 input");
+  std::filesystem::remove_all(dir);
+}

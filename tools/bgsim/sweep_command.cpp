@@ -1,0 +1,515 @@
+// bgsim sweep SWEEP.json -o DIR: the cases of a sweep file on threads (or MPI ranks), the table
+// as CSV and JSON, statistics per group over the seeds, plots (docs/sweeps.md).
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "bondgraph/comfort.hpp"
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/sweep.hpp"
+#include "common.hpp"
+#include "plot.hpp"
+#include "sweep_command.hpp"
+#include "sweep_model.hpp"
+#include "sweep_ranks.hpp"
+
+namespace bgsim {
+
+namespace {
+
+using bondgraph::AxisRole;
+using bondgraph::Error;
+using bondgraph::SweepTable;
+using Json = nlohmann::ordered_json;
+
+std::string number_text(double x) {
+  char buf[40];
+  char* end = write_number(buf, buf + sizeof buf, x, 0);
+  return std::string(buf, end);
+}
+
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
+  std::string out = "\"";
+  for (const char c : text) {
+    out += c;
+    if (c == '"') out += '"';
+  }
+  out += '"';
+  return out;
+}
+
+std::string axis_value_text(const bondgraph::SweepAxis& axis, double v) {
+  if (!axis.labels.empty()) return axis.labels.at(static_cast<std::size_t>(v));
+  return number_text(v);
+}
+
+const char* sampling_name(const bondgraph::SweepPlan& plan, std::size_t axis) {
+  std::size_t first = 0;
+  for (const bondgraph::SweepFactor& f : plan.factors()) {
+    const std::size_t n = f.kind == bondgraph::SweepFactor::Kind::kLatinHypercube ||
+                                  f.kind == bondgraph::SweepFactor::Kind::kRandom
+                              ? f.ranges.size()
+                              : 1;
+    if (axis < first + n) {
+      switch (f.kind) {
+        case bondgraph::SweepFactor::Kind::kAxis:
+          return f.axis.labels.empty() ? "values" : "labels";
+        case bondgraph::SweepFactor::Kind::kLatinHypercube:
+          return "latin_hypercube";
+        case bondgraph::SweepFactor::Kind::kRandom:
+          return "random";
+        case bondgraph::SweepFactor::Kind::kReplicates:
+          return "seeds";
+      }
+    }
+    first += n;
+  }
+  return "?";
+}
+
+}  // namespace
+
+std::string sweep_csv(const SweepTable& table, const std::vector<bool>& comfort_column) {
+  std::string out = "case";
+  std::string units = "# units: ";
+  for (const auto& a : table.axes) {
+    out += ",";
+    out += csv_field(a.name);
+    units += ",";
+    units += csv_field(a.unit);
+  }
+  out += ",status";
+  units += ",";
+  for (std::size_t c = 0; c < table.columns.size(); ++c) {
+    out += ",";
+    out += csv_field(table.columns[c].name);
+    units += ",";
+    units += csv_field(table.columns[c].unit);
+    if (c < comfort_column.size() && comfort_column[c]) {
+      out += ",";
+      out += csv_field(table.columns[c].name + ".comfort");
+      units += ",";
+    }
+  }
+  out += ",error\n";
+  units += ",\n";
+  out += units;
+  for (const bondgraph::SweepRow& row : table.rows) {
+    out += std::to_string(row.index);
+    for (std::size_t k = 0; k < table.axes.size(); ++k) {
+      out += ",";
+      out += csv_field(axis_value_text(table.axes[k], row.point[k]));
+    }
+    out += row.ok ? ",ok" : ",failed";
+    for (std::size_t c = 0; c < table.columns.size(); ++c) {
+      out += ",";
+      if (row.ok) out += number_text(row.values[c]);
+      if (c < comfort_column.size() && comfort_column[c]) {
+        out += ",";
+        if (row.ok) out += csv_field(bondgraph::comfort_reaction(row.values[c]));
+      }
+    }
+    out += ",";
+    out += csv_field(row.error);
+    out += "\n";
+  }
+  return out;
+}
+
+std::string sweep_summary_csv(const SweepTable& table,
+                              const std::vector<bondgraph::GroupSummary>& groups) {
+  std::string out = "group";
+  for (const auto& a : table.axes) {
+    if (a.role == AxisRole::kSeed) continue;
+    out += ",";
+    out += csv_field(a.name);
+  }
+  out += ",rows";
+  for (const auto& c : table.columns) {
+    for (const char* s : {".n", ".mean", ".ci95_low", ".ci95_high"}) {
+      out += ",";
+      out += csv_field(c.name + s);
+    }
+  }
+  out += "\n";
+  auto num = [](double x) { return std::isnan(x) ? std::string() : number_text(x); };
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    out += std::to_string(g);
+    for (std::size_t k = 0; k < table.axes.size(); ++k) {
+      if (table.axes[k].role == AxisRole::kSeed) continue;
+      out += ",";
+      out += csv_field(axis_value_text(table.axes[k], groups[g].point[k]));
+    }
+    out += ",";
+    out += std::to_string(groups[g].rows);
+    for (const bondgraph::ColumnSummary& s : groups[g].columns) {
+      out += ",";
+      out += std::to_string(s.count);
+      out += ",";
+      out += num(s.mean);
+      out += ",";
+      out += num(s.ci95_low);
+      out += ",";
+      out += num(s.ci95_high);
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+namespace {
+
+Json json_number(double x) {
+  return std::isfinite(x) ? Json(x) : Json(nullptr);
+}
+
+std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& plan,
+                       const SweepTable& table, const std::vector<bool>& comfort_column,
+                       const std::vector<bondgraph::GroupSummary>& groups) {
+  Json j;
+  j["format"] = "bondgraph-sweep";
+  j["version"] = 1;
+  j["name"] = config.name;
+  j["model"] = config.model_path.string();
+  j["seed"] = config.seed;
+  j["cases"] = table.rows.size();
+  j["failed"] = table.failed();
+  Json set = Json::object();
+  for (const auto& [k, v] : config.set) set[k] = v;
+  j["set"] = set;
+  j["axes"] = Json::array();
+  for (std::size_t k = 0; k < table.axes.size(); ++k) {
+    const auto& a = table.axes[k];
+    Json e;
+    e["name"] = a.name;
+    e["role"] = bondgraph::to_string(a.role);
+    e["unit"] = a.unit;
+    e["sampling"] = sampling_name(plan, k);
+    if (!a.labels.empty()) e["labels"] = a.labels;
+    j["axes"].push_back(e);
+  }
+  j["columns"] = Json::array();
+  for (const auto& c : table.columns) j["columns"].push_back({{"name", c.name}, {"unit", c.unit}});
+  j["rows"] = Json::array();
+  for (const bondgraph::SweepRow& row : table.rows) {
+    Json r;
+    r["case"] = row.index;
+    Json point = Json::object();
+    for (std::size_t k = 0; k < table.axes.size(); ++k) {
+      if (table.axes[k].labels.empty()) {
+        point[table.axes[k].name] = row.point[k];
+      } else {
+        point[table.axes[k].name] = axis_value_text(table.axes[k], row.point[k]);
+      }
+    }
+    r["point"] = point;
+    r["ok"] = row.ok;
+    if (row.ok) {
+      Json values = Json::object();
+      for (std::size_t c = 0; c < table.columns.size(); ++c)
+        values[table.columns[c].name] = json_number(row.values[c]);
+      r["values"] = values;
+      Json comfort = Json::object();
+      for (std::size_t c = 0; c < table.columns.size(); ++c) {
+        if (c < comfort_column.size() && comfort_column[c])
+          comfort[table.columns[c].name] = bondgraph::comfort_reaction(row.values[c]);
+      }
+      if (!comfort.empty()) r["comfort"] = comfort;
+    } else {
+      r["error"] = row.error;
+    }
+    j["rows"].push_back(r);
+  }
+  j["groups"] = Json::array();
+  for (const bondgraph::GroupSummary& g : groups) {
+    Json e;
+    Json point = Json::object();
+    for (std::size_t k = 0; k < table.axes.size(); ++k) {
+      if (table.axes[k].role == AxisRole::kSeed) continue;
+      if (table.axes[k].labels.empty()) {
+        point[table.axes[k].name] = g.point[k];
+      } else {
+        point[table.axes[k].name] = axis_value_text(table.axes[k], g.point[k]);
+      }
+    }
+    e["point"] = point;
+    e["rows"] = g.rows;
+    Json stats = Json::object();
+    for (std::size_t c = 0; c < table.columns.size(); ++c) {
+      const bondgraph::ColumnSummary& s = g.columns[c];
+      stats[table.columns[c].name] = {{"n", s.count},
+                                      {"mean", json_number(s.mean)},
+                                      {"ci95", {json_number(s.ci95_low), json_number(s.ci95_high)}}};
+    }
+    e["statistics"] = stats;
+    j["groups"].push_back(e);
+  }
+  return j.dump(1) + "\n";
+}
+
+// gnuplot's string syntax: single quotes, a quote written twice.
+std::string quoted(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) {
+    out += c;
+    if (c == '\'') out += '\'';
+  }
+  return out + "'";
+}
+
+std::string with_unit(const std::string& name, const std::string& unit) {
+  return unit.empty() ? name : name + " [" + unit + "]";
+}
+
+// A heat map of one column's group means over two grid axes, drawn by gnuplot into `path`
+// through a temporary renamed into place. An error message, or "".
+std::string heat_map(const SweepTable& table, const std::vector<bondgraph::GroupSummary>& groups,
+                     std::size_t ax, std::size_t ay, std::size_t column,
+                     const std::filesystem::path& path) {
+  const std::string pid = std::to_string(::getpid());
+  const std::filesystem::path target = path.string() + ".tmp" + pid + ".svg";
+  const std::filesystem::path script = path.string() + ".tmp" + pid + ".gp";
+  const auto& x = table.axes[ax];
+  const auto& y = table.axes[ay];
+  std::string s = "set terminal svg size 800,600 dynamic noenhanced font 'sans,11' background rgb 'white'\n";
+  s += "set output " + quoted(target.string()) + "\n";
+  s += "set title " + quoted(with_unit(table.columns[column].name, table.columns[column].unit) +
+                             " (mean over the seeds)") + "\n";
+  s += "set xlabel " + quoted(with_unit(x.name, x.unit)) + "\n";
+  s += "set ylabel " + quoted(with_unit(y.name, y.unit)) + "\n";
+  s += "set view map\nset palette rgbformulae 33,13,10\nset key off\n";
+  // Cells indexed by position, so uneven and log grids and label axes all draw as even cells.
+  std::map<double, int> xi, yi;
+  for (const auto& g : groups) {
+    xi.emplace(g.point[ax], 0);
+    yi.emplace(g.point[ay], 0);
+  }
+  int n = 0;
+  std::string xt, yt;
+  for (auto& [v, i] : xi) {
+    i = n++;
+    xt += (xt.empty() ? "" : ", ") + quoted(axis_value_text(x, v)) + " " + std::to_string(i);
+  }
+  n = 0;
+  for (auto& [v, i] : yi) {
+    i = n++;
+    yt += (yt.empty() ? "" : ", ") + quoted(axis_value_text(y, v)) + " " + std::to_string(i);
+  }
+  s += "set xtics (" + xt + ") rotate by -45\nset ytics (" + yt + ")\n";
+  s += "set xrange [-0.5:" + std::to_string(xi.size()) + "-0.5]\n";
+  s += "set yrange [-0.5:" + std::to_string(yi.size()) + "-0.5]\n";
+  s += "$d << EOD\n";
+  std::map<std::pair<int, int>, double> cells;
+  for (const auto& g : groups) cells[{xi[g.point[ax]], yi[g.point[ay]]}] = g.columns[column].mean;
+  for (int i = 0; i < static_cast<int>(xi.size()); ++i) {
+    for (int k = 0; k < static_cast<int>(yi.size()); ++k) {
+      const auto it = cells.find({i, k});
+      const double v = it == cells.end() ? std::nan("") : it->second;
+      s += std::to_string(i) + " " + std::to_string(k) + " " + (std::isnan(v) ? "NaN" : number_text(v)) + "\n";
+    }
+    s += "\n";
+  }
+  s += "EOD\nplot $d using 1:2:3 with image\nset output\n";
+  if (!write_atomically(script, s)) return "cannot write '" + script.string() + "'";
+  const int status = run_program({"gnuplot", script.string()});
+  std::error_code ec;
+  std::filesystem::remove(script, ec);
+  if (status != 0) {
+    std::filesystem::remove(target, ec);
+    return status < 0 ? "cannot run gnuplot" : "gnuplot failed drawing '" + path.string() + "'";
+  }
+  std::filesystem::rename(target, path, ec);
+  if (ec) return "cannot write '" + path.string() + "'";
+  return "";
+}
+
+bool have_gnuplot() {
+  const char* path = std::getenv("PATH");
+  if (path == nullptr) return false;
+  std::string p = path;
+  std::size_t start = 0;
+  while (start <= p.size()) {
+    const std::size_t colon = std::min(p.find(':', start), p.size());
+    const std::filesystem::path candidate = std::filesystem::path(p.substr(start, colon - start)) / "gnuplot";
+    if (::access(candidate.c_str(), X_OK) == 0) return true;
+    start = colon + 1;
+  }
+  return false;
+}
+
+// The plots of a sweep of one or two grid axes (seeds aside): lines or heat maps of the group
+// means. The names of the files drawn; a note on stderr where nothing is drawn, and why.
+std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const SweepTable& table,
+                                    const std::vector<bondgraph::GroupSummary>& groups,
+                                    const std::filesystem::path& dir) {
+  std::vector<std::size_t> design;  // the non-seed axes
+  for (std::size_t k = 0; k < table.axes.size(); ++k) {
+    if (table.axes[k].role != AxisRole::kSeed) design.push_back(k);
+  }
+  for (const bondgraph::SweepFactor& f : plan.factors()) {
+    if (f.kind == bondgraph::SweepFactor::Kind::kLatinHypercube ||
+        f.kind == bondgraph::SweepFactor::Kind::kRandom) {
+      std::cerr << "note: no plots: sampled axes are not a grid (the table has every point)\n";
+      return {};
+    }
+  }
+  if (design.empty() || design.size() > 2) {
+    if (design.size() > 2)
+      std::cerr << "note: no plots: plots are drawn for one or two axes (seeds aside), this sweep has "
+                << design.size() << "\n";
+    return {};
+  }
+  if (!have_gnuplot()) {
+    std::cerr << "note: no plots: gnuplot is not on PATH (tools/setup.sh installs gnuplot-nox)\n";
+    return {};
+  }
+  std::vector<std::string> files;
+  constexpr std::size_t kMaxPlots = 12;
+  if (design.size() == 1) {
+    const auto& a = table.axes[design[0]];
+    Figure fig;
+    fig.title = "sweep over " + a.name + (a.labels.empty() ? "" : " (0 = " + a.labels.front() + ", ...)");
+    for (std::size_t c = 0; c < table.columns.size() && c < kMaxPlots; ++c) {
+      Panel p;
+      p.x_label = with_unit(a.name, a.unit);
+      p.y_label = with_unit(table.columns[c].name, table.columns[c].unit);
+      Series mean{"mean", {}, {}}, low{"95 % interval", {}, {}}, high{"", {}, {}};
+      bool interval = false;
+      for (const auto& g : groups) {
+        if (std::isnan(g.columns[c].mean)) continue;
+        mean.x.push_back(g.point[design[0]]);
+        mean.y.push_back(g.columns[c].mean);
+        if (!std::isnan(g.columns[c].ci95_low)) {
+          interval = true;
+          low.x.push_back(g.point[design[0]]);
+          low.y.push_back(g.columns[c].ci95_low);
+          high.x.push_back(g.point[design[0]]);
+          high.y.push_back(g.columns[c].ci95_high);
+        }
+      }
+      p.series.push_back(mean);
+      if (interval) {
+        p.series.push_back(low);
+        p.series.push_back(high);
+      }
+      fig.panels.push_back(p);
+    }
+    const std::string err = plot(fig, dir / "sweep.svg");
+    if (!err.empty()) throw Error("error: " + err);
+    files.push_back("sweep.svg");
+    return files;
+  }
+  for (std::size_t c = 0; c < table.columns.size() && c < kMaxPlots; ++c) {
+    std::string name = "heatmap_" + table.columns[c].name + ".svg";
+    for (char& ch : name) {
+      if (ch == '/' || ch == ' ') ch = '_';
+    }
+    const std::string err = heat_map(table, groups, design[0], design[1], c, dir / name);
+    if (!err.empty()) throw Error("error: " + err);
+    files.push_back(name);
+  }
+  return files;
+}
+
+}  // namespace
+
+int sweep_command(const std::vector<std::string>& args) {
+  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress", "no-plots"});
+  if (a.positional.size() != 1) throw UsageError{"sweep: expected exactly one SWEEP.json"};
+  unsigned jobs = 0;
+  if (const auto j = a.number("jobs")) {
+    if (!(*j >= 1 && *j <= 256 && *j == std::floor(*j))) throw UsageError{"--jobs must be 1 to 256"};
+    jobs = static_cast<unsigned>(*j);
+  }
+  const SweepRanks ranks;  // MPI_Init under mpirun, first of all
+  const SweepConfig config = load_sweep(a.positional[0]);
+  const std::filesystem::path target = a.value("output-file").value_or(config.name + "-results");
+  std::optional<bondgraph::SweepPlan> plan;
+  try {
+    plan.emplace(config.factors, config.seed);
+  } catch (const Error& e) {
+    throw Error(config.file.string() + ".axes: " + e.what());
+  }
+  const ModelEvaluator me = make_model_evaluator(config, *plan);
+  if (jobs == 0) jobs = std::max(1U, std::thread::hardware_concurrency());
+  const bool bar = ranks.rank() == 0 && !a.flag("no-progress") && ::isatty(STDERR_FILENO) != 0;
+  std::function<void(std::size_t, std::size_t)> progress;
+  if (bar) {
+    progress = [](std::size_t done, std::size_t total) {
+      const int width = 40;
+      const auto filled = static_cast<int>(width * done / total);
+      std::fprintf(stderr, "\r  [%s%s] %zu/%zu", std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                   std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), done, total);
+      std::fflush(stderr);
+    };
+  }
+  const auto start = std::chrono::steady_clock::now();
+  const std::optional<SweepTable> table = ranks.run(*plan, me.evaluator, jobs, progress);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (bar) std::fprintf(stderr, "\n");
+  if (!table) return 0;  // a worker rank: rank 0 writes
+
+  // The folder, built beside the target and renamed into place.
+  const std::vector<bondgraph::GroupSummary> groups = bondgraph::summarize(*table);
+  std::error_code ec;
+  const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
+  std::filesystem::remove_all(tmp, ec);
+  if (!std::filesystem::create_directories(tmp, ec) || ec) {
+    std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
+    return 4;
+  }
+  try {
+    auto write = [&](const std::string& name, const std::string& text) {
+      if (!write_atomically(tmp / name, text))
+        throw Error("bgsim: error: cannot write '" + (tmp / name).string() + "'");
+    };
+    write("table.csv", sweep_csv(*table, me.comfort_column));
+    write("summary.csv", sweep_summary_csv(*table, groups));
+    write("table.json", sweep_json(config, *plan, *table, me.comfort_column, groups));
+    if (!a.flag("no-plots")) (void)draw_plots(*plan, *table, groups, tmp);
+  } catch (const Error& e) {
+    std::filesystem::remove_all(tmp, ec);
+    std::cerr << e.what() << "\n";
+    return 4;
+  }
+  const std::filesystem::path old = target.string() + ".old" + std::to_string(::getpid());
+  if (std::filesystem::exists(target)) std::filesystem::rename(target, old, ec);
+  std::filesystem::rename(tmp, target, ec);
+  if (ec) {
+    std::filesystem::remove_all(tmp, ec);
+    std::cerr << "bgsim: error: cannot move the results into '" << target.string() << "'\n";
+    return 4;
+  }
+  std::filesystem::remove_all(old, ec);
+
+  const std::size_t failed = table->failed();
+  const std::size_t n = table->rows.size();
+  std::printf("%s: %zu cases (%zu failed) in %.3f s, %.1f cases/s, on %s -> %s/table.csv\n",
+              config.name.c_str(), n, failed, seconds, seconds > 0 ? static_cast<double>(n) / seconds : 0.0,
+              ranks.size() > 1 ? (std::to_string(ranks.size()) + " ranks").c_str()
+                               : (std::to_string(jobs) + (jobs == 1 ? " thread" : " threads")).c_str(),
+              target.string().c_str());
+  if (failed > 0) {
+    std::size_t shown = 0;
+    for (const bondgraph::SweepRow& row : table->rows) {
+      if (row.ok) continue;
+      std::cerr << "case " << row.index << " failed: " << row.error << "\n";
+      if (++shown == 5) break;
+    }
+    if (failed > shown) std::cerr << "(" << failed - shown << " more failed cases in table.csv)\n";
+    return 3;
+  }
+  return 0;
+}
+
+}  // namespace bgsim
