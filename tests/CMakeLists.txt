@@ -249,3 +249,19 @@ add_test(NAME sweep.heatmaps
 add_test(NAME sweep.failed_cases_exit_3
   COMMAND sh -c "rm -rf sweep-fail && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-fail --no-plots --jobs 2; rc=$?; test $rc -eq 3 && test $(grep -c ',failed,' sweep-fail/table.csv) -eq 30 && test $(grep -c ',ok,' sweep-fail/table.csv) -eq 60"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# Under mpirun, the static bgsim (no MPI) refuses rather than run the sweep once per rank.
+find_program(BONDGRAPH_MPIRUN NAMES mpirun)
+if(BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)
+  add_test(NAME sweep.bgsim_refuses_ranks
+    COMMAND sh -c "'${BONDGRAPH_MPIRUN}' -n 2 --oversubscribe --allow-run-as-root '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/grid2.json' -o sweep-refused 2>&1; test ! -e sweep-refused"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(sweep.bgsim_refuses_ranks PROPERTIES PASS_REGULAR_EXPRESSION "this bgsim was built without MPI")
+endif()
+# bgsim-mpi over 2 ranks writes byte for byte the files of bgsim on 2 threads (failed rows too).
+# Not under the sanitizers: OpenMPI's own allocations would be reported as leaks.
+if(TARGET bgsim-mpi AND BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)
+  add_test(NAME sweep.mpi_matches_threads
+    COMMAND sh -c "rm -rf sweep-threads sweep-ranks; '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-threads --no-plots --jobs 2; test $? -eq 3 || exit 1; '${BONDGRAPH_MPIRUN}' -n 2 --oversubscribe --allow-run-as-root '$<TARGET_FILE:bgsim-mpi>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-ranks --no-plots; test $? -eq 3 || exit 1; for f in table.csv table.json summary.csv; do cmp sweep-threads/$f sweep-ranks/$f || exit 1; done; echo mpi-ok"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(sweep.mpi_matches_threads PROPERTIES PASS_REGULAR_EXPRESSION "on 2 ranks.*mpi-ok" TIMEOUT 120)
+endif()

@@ -10,6 +10,9 @@ packages=(
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks
   graphviz gnuplot-nox libbenchmark-dev
+  # bgsim-mpi: `bgsim sweep` over the ranks of mpirun (libsundials-dev pulls it in already;
+  # named so that a machine without it gets it); openmpi-bin is mpirun
+  libopenmpi-dev openmpi-bin
 )
 
 missing=()

@@ -21,3 +21,19 @@ if(BONDGRAPH_STATIC_BGSIM AND BONDGRAPH_HAVE_STATIC_SUNDIALS AND NOT BONDGRAPH_S
 endif()
 target_compile_definitions(bgsim PRIVATE BGSIM_VERSION="${PROJECT_VERSION}")
 install(TARGETS bgsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# bgsim-mpi: the same program with `bgsim sweep` spread over the ranks of mpirun (docs/sweeps.md).
+# An executable of its own so that bgsim keeps its static link and its start-up (issue 14):
+# OpenMPI is a dozen shared libraries, and mpirun starts every rank through them.
+option(BONDGRAPH_MPI "Build bgsim-mpi when MPI is found" ON)
+if(BONDGRAPH_MPI)
+  find_package(MPI COMPONENTS CXX)
+  if(MPI_CXX_FOUND)
+    add_executable(bgsim-mpi main.cpp sweep_ranks_mpi.cpp)
+    target_link_libraries(bgsim-mpi PRIVATE bgsim_commands MPI::MPI_CXX bondgraph_warnings)
+    target_compile_definitions(bgsim-mpi PRIVATE BGSIM_VERSION="${PROJECT_VERSION}")
+    install(TARGETS bgsim-mpi RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  else()
+    message(STATUS "MPI not found: bgsim-mpi is not built (Debian: libopenmpi-dev)")
+  endif()
+endif()
