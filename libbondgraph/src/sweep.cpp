@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -131,7 +133,14 @@ std::vector<double> grid_values(double low, double high, std::size_t count, bool
     } else if (i == count - 1) {
       v[i] = high;
     } else if (log_scale) {
-      v[i] = std::exp(std::log(low) + u * (std::log(high) - std::log(low)));
+      // In powers of ten, to 14 significant digits: a decade grid is 1e7, not the
+      // 1.0000000000000002e7 or 9.9999999999999985e7 that the logarithms round to (these are
+      // the grid's own points, not measurements: nothing is lost).
+      const double x =
+          std::pow(10.0, std::log10(low) + u * (std::log10(high) - std::log10(low)));
+      char text[32];
+      std::snprintf(text, sizeof text, "%.14g", x);
+      v[i] = std::strtod(text, nullptr);
     } else {
       v[i] = low + u * (high - low);
     }

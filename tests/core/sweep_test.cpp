@@ -71,8 +71,9 @@ TEST_CASE("Sweep: a grid keeps its ends exactly and spaces its points evenly") {
   const std::vector<double> lg = grid_values(1e6, 1e9, 4, true);
   CHECK(lg.front() == 1e6);
   CHECK(lg.back() == 1e9);
-  CHECK(lg[1] == doctest::Approx(1e7).epsilon(1e-14));
-  CHECK(lg[2] == doctest::Approx(1e8).epsilon(1e-14));
+  CHECK(lg[1] == 1e7);  // to 15 digits: not the 1.0000000000000002e7 of exp(log(...))
+  CHECK(lg[2] == 1e8);
+  CHECK(grid_values(5.25e7, 2.1e8, 3, true)[1] == 1.05e8);
   CHECK_THROWS_WITH_AS((void)grid_values(0.0, 1.0, 3, true),
                        "a logarithmic grid's bounds must be above zero", Error);
   CHECK_THROWS_AS((void)grid_values(0.0, 1.0, 0, false), Error);

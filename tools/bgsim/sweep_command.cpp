@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -351,9 +352,11 @@ bool have_gnuplot() {
 std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const SweepTable& table,
                                     const std::vector<bondgraph::GroupSummary>& groups,
                                     const std::filesystem::path& dir) {
-  std::vector<std::size_t> design;  // the non-seed axes
+  std::vector<std::size_t> design;  // the axes that vary, seeds aside
   for (std::size_t k = 0; k < table.axes.size(); ++k) {
-    if (table.axes[k].role != AxisRole::kSeed) design.push_back(k);
+    const auto& a = table.axes[k];
+    if (a.role != AxisRole::kSeed && std::max(a.values.size(), a.labels.size()) > 1)
+      design.push_back(k);
   }
   for (const bondgraph::SweepFactor& f : plan.factors()) {
     if (f.kind == bondgraph::SweepFactor::Kind::kLatinHypercube ||

@@ -69,7 +69,7 @@ struct SweepFactor {
 };
 
 /// Axis values of `count` points from `low` to `high` inclusive, evenly spaced (or evenly in
-/// the logarithm). Throws Error for count 0, a non-finite bound, or a log grid not above zero.
+/// the logarithm, each point rounded to 14 significant digits). Throws Error for count 0, a non-finite bound, or a log grid not above zero.
 [[nodiscard]] std::vector<double> grid_values(double low, double high, std::size_t count,
                                               bool log_scale);
 
