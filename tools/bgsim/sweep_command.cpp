@@ -407,7 +407,7 @@ std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const Swee
       fig.panels.push_back(p);
     }
     const std::string err = plot(fig, dir / "sweep.svg");
-    if (!err.empty()) throw Error("error: " + err);
+    if (!err.empty()) throw Error("bgsim: error: " + err);
     files.push_back("sweep.svg");
     return files;
   }
@@ -417,7 +417,7 @@ std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const Swee
       if (ch == '/' || ch == ' ') ch = '_';
     }
     const std::string err = heat_map(table, groups, design[0], design[1], c, dir / name);
-    if (!err.empty()) throw Error("error: " + err);
+    if (!err.empty()) throw Error("bgsim: error: " + err);
     files.push_back(name);
   }
   return files;
@@ -479,11 +479,21 @@ int sweep_command(const std::vector<std::string>& args) {
     write("table.csv", sweep_csv(*table, me.comfort_column));
     write("summary.csv", sweep_summary_csv(*table, groups));
     write("table.json", sweep_json(config, *plan, *table, me.comfort_column, groups));
-    if (!a.flag("no-plots")) (void)draw_plots(*plan, *table, groups, tmp);
   } catch (const Error& e) {
     std::filesystem::remove_all(tmp, ec);
     std::cerr << e.what() << "\n";
     return 4;
+  }
+  // A plot that cannot be drawn costs the plot, not the table a long sweep computed: the folder
+  // goes into place without it, and the exit code says 4.
+  int plot_status = 0;
+  if (!a.flag("no-plots")) {
+    try {
+      (void)draw_plots(*plan, *table, groups, tmp);
+    } catch (const Error& e) {
+      std::cerr << e.what() << " (the tables are written; the plots are not)\n";
+      plot_status = 4;
+    }
   }
   const std::filesystem::path old = target.string() + ".old" + std::to_string(::getpid());
   if (std::filesystem::exists(target)) std::filesystem::rename(target, old, ec);
@@ -512,7 +522,7 @@ int sweep_command(const std::vector<std::string>& args) {
     if (failed > shown) std::cerr << "(" << failed - shown << " more failed cases in table.csv)\n";
     return 3;
   }
-  return 0;
+  return plot_status;
 }
 
 }  // namespace bgsim
