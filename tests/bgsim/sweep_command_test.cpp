@@ -250,6 +250,8 @@ TEST_CASE("bgsim sweep: mistakes in the sweep file are named with their key") {
              "unknown statistic 'rsm'; did you mean 'rms'?");
   fails_with({{"model", model}, {"axes", {{{"latin_hypercube", 4}, {"ranges", {{{"parameter", "c"}, {"from", 2}, {"to", 1}}}}}}}, {"results", results}},
              "range 'c' needs finite bounds with low < high");
+  fails_with({{"model", model}, {"axes", {{{"parameter", "c"}, {"values", {1}}}}}, {"results", {{"time", {{"outputs", {"q"}}, {"window", {5, 6}}}}}}},
+             "sweep.json.results.time.window: [5, 6] s is not within the run, 0 to 1 s");
   fails_with({{"model", kModels + "sine_msd.bg"}, {"axes", {{{"seeds", 2}}}}, {"results", {{"modes", 1}}}},
              "the sweep sets or analyses the road, but the model has no iso8608 input");
   std::filesystem::remove_all(dir);

@@ -613,6 +613,18 @@ ModelEvaluator make_model_evaluator(const SweepConfig& config, const bondgraph::
   for (std::size_t k = 0; k < config.comfort.size(); ++k)
     me.comfort_column[me.comfort_column.size() - 1 - k] = true;
   if (config.time) {
+    // A window past the end of the run would fail every case: say so once, here (unless an
+    // axis sets t_end, when each case's own run decides).
+    bool t_end_axis = false;
+    for (const auto& a : plan.axes()) t_end_axis = t_end_axis || a.name == "t_end";
+    const double t_end = config.time->t_end.value_or(probe->model->simulation.t_end);
+    const double to = config.time->to.value_or(t_end);
+    if (!t_end_axis && (config.time->from > t_end || to > t_end * (1.0 + 1e-12))) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, ".results.time.window: [%g, %g] s is not within the run, 0 to %g s",
+                    config.time->from, to, t_end);
+      throw Error(file + buf);
+    }
     const std::vector<std::string> columns = bondgraph::result_names(s);
     for (const std::string& o : config.time->outputs) {
       (void)find_output(o, "time.outputs", columns);
