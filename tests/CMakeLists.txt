@@ -28,6 +28,10 @@ add_executable(core_tests
   parser/field_syntax_test.cpp
   truck/study_test.cpp
   bgsim/simulate_command_test.cpp
+  core/sweep_test.cpp
+  bgsim/sweep_command_test.cpp
+  # the sweep's processes: this one (bgsim's choice, sweep_ranks.hpp)
+  ${PROJECT_SOURCE_DIR}/tools/bgsim/sweep_ranks_local.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
@@ -254,3 +258,28 @@ add_test(NAME bgsim.rms_unstable
   COMMAND sh -c "sed 's/^bond strut -> body -> body_mass$/bond strut -> body -> body_mass\\nMSe neg = 2 * ks * state(spring)\\nbond neg -> deflection/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > unstable.bg && grep -q 'MSe neg' unstable.bg && '$<TARGET_FILE:bgsim>' rms unstable.bg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.rms_unstable PROPERTIES PASS_REGULAR_EXPRESSION "is unstable \\(poles [0-9.]+ 1/s\\): a random excitation gives it no stationary RMS")
+
+# bgsim sweep: a two-axis grid draws heat maps; the folder appears whole, nothing left beside it.
+add_test(NAME sweep.heatmaps
+  COMMAND sh -c "rm -rf sweep-grid2 && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/grid2.json' -o sweep-grid2 --no-progress && test $(wc -l < sweep-grid2/table.csv) -eq 14 && grep -q '<svg' sweep-grid2/heatmap_q.spectral_rms.svg && grep -q '<svg' sweep-grid2/heatmap_mode1.f_n.svg && ! ls sweep-grid2.tmp* 2>/dev/null"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A failed case: exit 3, its row in the table with its error, the other rows computed.
+add_test(NAME sweep.failed_cases_exit_3
+  COMMAND sh -c "rm -rf sweep-fail && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-fail --no-plots --jobs 2; rc=$?; test $rc -eq 3 && test $(grep -c ',failed,' sweep-fail/table.csv) -eq 30 && test $(grep -c ',ok,' sweep-fail/table.csv) -eq 60"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# Under mpirun, the static bgsim (no MPI) refuses rather than run the sweep once per rank.
+find_program(BONDGRAPH_MPIRUN NAMES mpirun)
+if(BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)
+  add_test(NAME sweep.bgsim_refuses_ranks
+    COMMAND sh -c "'${BONDGRAPH_MPIRUN}' -n 2 --oversubscribe --allow-run-as-root '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/grid2.json' -o sweep-refused 2>&1; test ! -e sweep-refused"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(sweep.bgsim_refuses_ranks PROPERTIES PASS_REGULAR_EXPRESSION "this bgsim was built without MPI")
+endif()
+# bgsim-mpi over 2 ranks writes byte for byte the files of bgsim on 2 threads (failed rows too).
+# Not under the sanitizers: OpenMPI's own allocations would be reported as leaks.
+if(TARGET bgsim-mpi AND BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)
+  add_test(NAME sweep.mpi_matches_threads
+    COMMAND sh -c "rm -rf sweep-threads sweep-ranks; '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-threads --no-plots --jobs 2; test $? -eq 3 || exit 1; '${BONDGRAPH_MPIRUN}' -n 2 --oversubscribe --allow-run-as-root '$<TARGET_FILE:bgsim-mpi>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-ranks --no-plots; test $? -eq 3 || exit 1; for f in table.csv table.json summary.csv; do cmp sweep-threads/$f sweep-ranks/$f || exit 1; done; echo mpi-ok"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(sweep.mpi_matches_threads PROPERTIES PASS_REGULAR_EXPRESSION "on 2 ranks.*mpi-ok" TIMEOUT 120)
+endif()

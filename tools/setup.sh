@@ -12,6 +12,9 @@ packages=(
   graphviz gnuplot-nox libbenchmark-dev
   # the Python module (tools/python): pybind11, NumPy and the headers of Debian's python3
   pybind11-dev python3-dev python3-numpy
+  # bgsim-mpi: `bgsim sweep` over the ranks of mpirun (libsundials-dev pulls it in already;
+  # named so that a machine without it gets it); openmpi-bin is mpirun
+  libopenmpi-dev openmpi-bin
 )
 
 missing=()
