@@ -27,6 +27,23 @@ std::vector<double> frequencies(const EquationSystem& s, std::size_t count) {
   return test::flexible_frequencies(s, count);
 }
 
+// The paper's beam (L = 10 m, 435 kg/m, EI = 1.05e8 N m²), free–free, from the library's
+// add_fe_beam with assembled mass: the lowest `count` flexible frequencies.
+std::vector<double> library_beam_frequencies(int elements, BeamMassMatrix mass,
+                                             std::size_t count) {
+  FeBeamOptions o;
+  o.elements = elements;
+  o.length = Expr(10.0);
+  o.EI = Expr(1.05e8);
+  o.mass_per_length = Expr(435.0);
+  o.mass = mass;
+  o.support = BeamSupport::kFree;
+  o.assembly = BeamMassAssembly::kAssembled;
+  BondGraphBuilder b;
+  add_fe_beam(b, o);
+  return frequencies(test::derive(b.build()), count);
+}
+
 std::string parse_errors(const std::string& text) {
   SourceManager sources;
   try {
@@ -94,16 +111,7 @@ TEST_CASE("Field syntax: the shipped FE beam, written with loops, is the library
   text << in.rdbuf();
   const test::ParsedModel parsed = test::parse_and_derive(text.str());
   const std::vector<double> bg = frequencies(parsed.system, 6);
-  FeBeamOptions o;
-  o.elements = 16;
-  o.length = Expr(10.0);
-  o.EI = Expr(1.05e8);
-  o.mass_per_length = Expr(435.0);
-  o.mass = BeamMassMatrix::kLumped;
-  o.support = BeamSupport::kFree;
-  BondGraphBuilder b;
-  add_fe_beam(b, o);
-  const std::vector<double> api = frequencies(test::derive(b.build()), 6);
+  const std::vector<double> api = library_beam_frequencies(16, BeamMassMatrix::kLumped, 6);
   for (std::size_t k = 0; k < bg.size(); ++k) {
     CAPTURE(k);
     CHECK(bg[k] == doctest::Approx(api[k]).epsilon(1e-9));
@@ -132,18 +140,9 @@ TEST_CASE("Field syntax: the shipped consistent-mass FE beam converges as h^4 to
     po.overrides = {{"n", std::to_string(n)}, {"beta", "0"}};
     return frequencies(test::parse_and_derive(text.str(), {}, po).system, 3);
   };
-  // 40 elements: within 1e-5 of the closed form, and the library's element-field beam.
+  // 40 elements: within 1e-5 of the closed form, and the library's beam with assembled mass.
   const std::vector<double> f40 = undamped(40);
-  FeBeamOptions o;
-  o.elements = 40;
-  o.length = Expr(10.0);
-  o.EI = Expr(1.05e8);
-  o.mass_per_length = Expr(435.0);
-  o.mass = BeamMassMatrix::kConsistent;
-  o.assembly = BeamMassAssembly::kAssembled;
-  BondGraphBuilder b;
-  add_fe_beam(b, o);
-  const std::vector<double> api = frequencies(test::derive(b.build()), 3);
+  const std::vector<double> api = library_beam_frequencies(40, BeamMassMatrix::kConsistent, 3);
   for (std::size_t k = 0; k < 3; ++k) {
     CAPTURE(k);
     MESSAGE("fe_beam_consistent.bg, 40 elements: mode " << k + 1 << " " << f40[k]
