@@ -34,6 +34,14 @@ add_executable(core_tests
   ${PROJECT_SOURCE_DIR}/tools/bgsim/sweep_ranks_local.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# Built a few files to a translation unit: every test file includes doctest, Eigen and the
+# library's headers, and compiling those (and the Eigen solvers the tests instantiate) once per
+# batch instead of once per file is most of the suite's build time. Batches of 7 keep both cores
+# busy; a file's helpers live in an anonymous namespace, so their names must differ between files.
+set_target_properties(core_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 7)
+# main.cpp defines doctest's implementation, which must see doctest.h first; expression_test's
+# one-letter symbols at file scope would shadow the other files' locals.
+set_source_files_properties(main.cpp core/expression_test.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.

@@ -5,9 +5,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <numbers>
+#include <sstream>
 #include <span>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/causality.hpp"
@@ -41,6 +48,42 @@ inline ConstitutiveLaw lin(const std::string& parameter) {
 inline ConstitutiveLaw lin(double value) {
   return ConstitutiveLaw::linear(value);
 }
+inline constexpr double kPi = std::numbers::pi;
+
+/// The whole file as text ("" when it cannot be read).
+inline std::string read_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// A fresh, empty folder for one test's files, in the system's temporary folder.
+inline std::filesystem::path scratch(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("bondgraph-test-" + std::to_string(::getpid()) + "-" + name);
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+#ifdef BONDGRAPH_SOURCE_DIR
+/// The source tree.
+inline const std::filesystem::path kSource{BONDGRAPH_SOURCE_DIR};
+
+/// The .bg files in these folders of the source tree ("models/examples"), sorted.
+inline std::vector<std::filesystem::path> shipped_models(std::initializer_list<const char*> folders) {
+  std::vector<std::filesystem::path> files;
+  for (const char* folder : folders) {
+    for (const auto& entry :
+         std::filesystem::directory_iterator(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / folder))
+      if (entry.path().extension() == ".bg") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+#endif
+
 /// Causality and state equations in one call.
 inline EquationSystem derive(const BondGraph& g, DerivationOptions o = {}) {
   return derive_equations(g, assign_causality(g), o);

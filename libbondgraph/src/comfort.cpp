@@ -13,7 +13,7 @@ namespace {
 
 using Complex = std::complex<double>;
 
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kRadPerHz = 2.0 * std::numbers::pi;  // ω per Hz
 constexpr double kF1 = 0.4;    // [Hz] band limit, high pass
 constexpr double kF2 = 100.0;  // [Hz] band limit, low pass
 
@@ -33,8 +33,8 @@ Complex monic(Complex s, double omega, double q) {
 }
 
 Complex weighting(const WeightingParameters& p, double frequency_hz) {
-  const Complex s(0.0, kTwoPi * frequency_hz);
-  const double w1 = kTwoPi * kF1, w2 = kTwoPi * kF2, w3 = kTwoPi * p.f3, w4 = kTwoPi * p.f4;
+  const Complex s(0.0, kRadPerHz * frequency_hz);
+  const double w1 = kRadPerHz * kF1, w2 = kRadPerHz * kF2, w3 = kRadPerHz * p.f3, w4 = kRadPerHz * p.f4;
   // Butterworth (Q = 1/√2) band limits.
   const Complex hh = s * s / monic(s, w1, std::numbers::sqrt2 / 2.0);
   const Complex hl = w2 * w2 / monic(s, w2, std::numbers::sqrt2 / 2.0);
@@ -43,7 +43,7 @@ Complex weighting(const WeightingParameters& p, double frequency_hz) {
   Complex w = hh * hl * ht;
   if (p.step) {
     // (s² + s ω5/Q5 + ω5²) / (s² + s ω6/Q6 + ω6²): gain (f5/f6)² at 0, 1 at ∞ (Table 3's form).
-    w *= monic(s, kTwoPi * p.f5, p.q5) / monic(s, kTwoPi * p.f6, p.q6);
+    w *= monic(s, kRadPerHz * p.f5, p.q5) / monic(s, kRadPerHz * p.f6, p.q6);
   }
   return w;
 }

@@ -214,20 +214,10 @@ std::string c_number(double v) {
   return s;
 }
 
-int precedence(const Expr& e) {
-  switch (e.kind()) {
-    case Kind::kAdd: return 1;
-    case Kind::kMul: return 2;
-    case Kind::kPow: return 3;
-    case Kind::kNumber: return e.value() < 0 ? 1 : 4;
-    default: return 4;
-  }
-}
-
 void print(const Expr& e, const Dialect& d, std::string& out);
 
 void print_at(const Expr& e, int min_prec, const Dialect& d, std::string& out) {
-  if (precedence(e) < min_prec) {
+  if (print_precedence(e) < min_prec) {
     out += '(';
     print(e, d, out);
     out += ')';
@@ -414,7 +404,7 @@ std::string latex_symbol(const std::string& name) {
 void latex(const Expr& e, std::string& out);
 
 void latex_at(const Expr& e, int min_prec, std::string& out) {
-  if (precedence(e) < min_prec) {
+  if (print_precedence(e) < min_prec) {
     out += "\\left(";
     latex(e, out);
     out += "\\right)";

@@ -789,7 +789,9 @@ constexpr int kPrecProduct = 2;
 constexpr int kPrecPower = 3;
 constexpr int kPrecAtom = 4;
 
-int precedence(const Expr& e) {
+}  // namespace
+
+int print_precedence(const Expr& e) {
   switch (e.kind()) {
     case Kind::kAdd: return kPrecSum;
     case Kind::kMul: return kPrecProduct;
@@ -799,10 +801,12 @@ int precedence(const Expr& e) {
   }
 }
 
+namespace {
+
 void print(const Expr& e, std::string& out);
 
 void print_at(const Expr& e, int min_prec, std::string& out) {
-  if (precedence(e) < min_prec) {
+  if (print_precedence(e) < min_prec) {
     out += '(';
     print(e, out);
     out += ')';

@@ -10,7 +10,6 @@
 namespace bondgraph {
 
 namespace {
-const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
 }  // namespace
 
 Quantity Checker::value_quantity(const Expr& expression, const std::optional<Dimension>& unit,
@@ -164,7 +163,7 @@ void Checker::check_dimensions(Model& model) {
   for (const std::size_t i : dependency_order(signals_.size(), signal_deps))
     (void)signal_quantity(signals_[i].name);
   for (const SettingDecl& sd : settings_) {
-    if (sd.name == "solver" || kSettings.count(sd.name) == 0) continue;
+    if (sd.name == "solver" || kSimulationSettings.count(sd.name) == 0) continue;
     const std::string what = "simulation setting '" + sd.name + "'";
     const Quantity q = value_quantity(sd.expression, sd.unit, sd.location, what, lookup);
     if (sd.name == "t_end" || sd.name == "dt") expect(q, second, what, sd.location);

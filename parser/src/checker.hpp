@@ -8,6 +8,7 @@
 #include <deque>
 #include <map>
 #include <optional>
+#include <set>
 #include <span>
 #include <string>
 #include <unordered_map>
@@ -20,6 +21,10 @@
 #include "elaborated.hpp"
 
 namespace bondgraph {
+
+/// The settings of a `simulate` block.
+inline const std::set<std::string> kSimulationSettings = {"t_end", "dt", "solver", "rtol",
+                                                         "atol"};
 
 /// The tables that do not extrapolate and are read outside their rows by a simulation from t0 to
 /// t1: every signal is read over [t0, t1], and a delay reads its source over the span it is read

@@ -208,14 +208,11 @@ class Elaborator {
   template <typename T>
   void emit(T statement) {
     if (++statements_ > options_.limits.max_statements) {
-      if (!budget_reported_) {
-        budget_reported_ = true;
-        fatal("instances and loops expand to more than " +
-                  std::to_string(options_.limits.max_statements) +
-                  " statements; a model this large is more likely a mistake in nesting (the "
-                  "limit is ParseLimits::max_statements)",
-              current_);
-      }
+      fatal("instances and loops expand to more than " +
+                std::to_string(options_.limits.max_statements) +
+                " statements; a model this large is more likely a mistake in nesting (the "
+                "limit is ParseLimits::max_statements)",
+            current_);
     }
     out_.statements.emplace_back(std::move(statement));
   }
@@ -601,7 +598,6 @@ class Elaborator {
   std::vector<Diagnostic>* sink_ = nullptr;  // set: diagnostics go here, not into the model
   std::size_t errors_ = 0;
   std::size_t statements_ = 0;
-  bool budget_reported_ = false;
   SourceLocation current_;  // the statement being elaborated
   std::deque<syntax::File> files_;  // the included files' trees, which submodels point into
   std::map<std::string, SubmodelDef> submodels_;

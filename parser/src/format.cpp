@@ -279,9 +279,9 @@ std::vector<std::string_view> split_lines(std::string_view text) {
   return lines;
 }
 
-class Checker {
+class GrammarChecker {
  public:
-  explicit Checker(const std::string& file) : file_(file) {}
+  explicit GrammarChecker(const std::string& file) : file_(file) {}
 
   void error(std::string message, std::uint32_t line, std::uint32_t column) {
     if (errors_.size() > kMaxErrors) return;
@@ -354,7 +354,7 @@ std::string format_model(std::string_view text, const std::string& file_name,
   const std::vector<std::string_view> raw = split_lines(text);
   std::vector<Line> lines;
   lines.reserve(raw.size());
-  Checker check(file_name);
+  GrammarChecker check(file_name);
   bool header_seen = false;
   std::vector<std::size_t> blocks;  // the lines opening the blocks still open, innermost last
   for (std::size_t k = 0; k < raw.size(); ++k) {

@@ -148,7 +148,6 @@ void Checker::throw_if_errors() {
 
 namespace {
 
-const std::set<std::string> kSettings = {"t_end", "dt", "solver", "rtol", "atol"};
 const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
 
 }  // namespace
@@ -253,7 +252,7 @@ Model Checker::finish() {
       }
       p.unit = unit;
     }
-    if (!found && kSettings.count(key) != 0) {
+    if (!found && kSimulationSettings.count(key) != 0) {
       SettingDecl sd;
       sd.name = key;
       sd.text = o.value_text;
@@ -267,7 +266,7 @@ Model Checker::finish() {
       for (Diagnostic& d : o.diagnostics)
         error(std::move(d.message), std::move(d.location), std::move(d.notes));
     } else {
-      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+      std::vector<std::string> names(kSimulationSettings.begin(), kSimulationSettings.end());
       for (const ParamDecl& p : params_) names.push_back(p.name);
       std::string msg = "--set: no parameter or setting is called '" + key + "'";
       if (auto m = suggest(key, names)) msg += "; did you mean '" + *m + "'?";
@@ -415,8 +414,8 @@ Model Checker::finish() {
 
   SimulationSettings simulation;
   for (const SettingDecl& s : settings_) {
-    if (kSettings.count(s.name) == 0) {
-      std::vector<std::string> names(kSettings.begin(), kSettings.end());
+    if (kSimulationSettings.count(s.name) == 0) {
+      std::vector<std::string> names(kSimulationSettings.begin(), kSimulationSettings.end());
       std::string msg = "unknown simulation setting '" + s.name + "'";
       if (auto m = suggest(s.name, names)) msg += "; did you mean '" + *m + "'?";
       error(msg, s.location);

@@ -1,16 +1,17 @@
+#include <algorithm>
 #include <map>
 
 #include "bondgraph/parser.hpp"
 
 namespace bondgraph {
 
-void SourceManager::add(std::string path, std::string text, std::uint32_t first_line) {
-  files_[std::move(path)][std::max<std::uint32_t>(first_line, 1)] = std::move(text);
+void SourceManager::add(std::string path, std::string text) {
+  files_[std::move(path)] = std::move(text);
 }
 
 const std::string* SourceManager::text(const std::string& path) const {
   auto it = files_.find(path);
-  return it == files_.end() || it->second.empty() ? nullptr : &it->second.begin()->second;
+  return it == files_.end() ? nullptr : &it->second;
 }
 
 std::string SourceManager::render(const Diagnostic& d) const {
@@ -33,32 +34,23 @@ std::string SourceManager::render_one(const Diagnostic& d) const {
   out += to_string(d.severity);
   out += ": " + d.message + "\n";
   const auto file = files_.find(d.location.file);
-  // The part of the file that holds the line: the last one that starts at or before it.
-  const auto part = file == files_.end() ? std::map<std::uint32_t, std::string>::const_iterator{}
-                                         : file->second.upper_bound(d.location.line);
-  if (d.location.known() && file != files_.end() && part != file->second.begin()) {
-    const auto& [first_line, text_of_part] = *std::prev(part);
-    const std::string* t = &text_of_part;
-    {
-      std::size_t begin = 0;
-      for (std::uint32_t line = first_line; line < d.location.line && begin != std::string::npos;
-           ++line) {
-        begin = t->find('\n', begin);
-        if (begin != std::string::npos) ++begin;
-      }
-      if (begin != std::string::npos && begin <= t->size()) {
-        const std::size_t end = std::min(t->find('\n', begin), t->size());
-        std::string line = t->substr(begin, end - begin);
-        if (!line.empty() && line.back() == '\r') line.pop_back();
-        out += "  " + line + "\n  ";
-        // Keep tabs so the caret lines up under the column in a terminal.
-        for (std::uint32_t c = 1; c < d.location.column && c - 1 < line.size(); ++c) {
-          out += line[c - 1] == '\t' ? '\t' : ' ';
-        }
-        out += "^\n";
-      }
-    }
+  if (!d.location.known() || file == files_.end()) return out;
+  const std::string& t = file->second;
+  std::size_t begin = 0;
+  for (std::uint32_t line = 1; line < d.location.line && begin != std::string::npos; ++line) {
+    begin = t.find('\n', begin);
+    if (begin != std::string::npos) ++begin;
   }
+  if (begin == std::string::npos || begin > t.size()) return out;
+  const std::size_t end = std::min(t.find('\n', begin), t.size());
+  std::string line = t.substr(begin, end - begin);
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  out += "  " + line + "\n  ";
+  // Keep tabs so the caret lines up under the column in a terminal.
+  for (std::uint32_t c = 1; c < d.location.column && c - 1 < line.size(); ++c) {
+    out += line[c - 1] == '\t' ? '\t' : ' ';
+  }
+  out += "^\n";
   return out;
 }
 

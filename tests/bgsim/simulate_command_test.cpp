@@ -19,6 +19,7 @@
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 #include "common.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 
@@ -26,14 +27,7 @@ namespace {
 
 const std::string kExamples = std::string(BONDGRAPH_SOURCE_DIR) + "/models/examples/";
 
-// A fresh folder for one test's files.
-std::filesystem::path scratch(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("bgsim-test-" + std::to_string(::getpid()) + "-" + name);
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
-}
+using bondgraph::test::scratch;
 
 struct Csv {
   std::vector<std::string> names;                  // after "t"

@@ -22,21 +22,18 @@
 #include "common.hpp"
 #include "sweep_command.hpp"
 #include "sweep_model.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 
 namespace {
 
-const std::string kModels = std::string(BONDGRAPH_SOURCE_DIR) + "/tests/bgsim/sweep/";
-constexpr double kPi = std::numbers::pi;
+using bondgraph::test::read_file;
 
-std::filesystem::path scratch(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("bgsim-sweep-test-" + std::to_string(::getpid()) + "-" + name);
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
-}
+const std::string kModels = std::string(BONDGRAPH_SOURCE_DIR) + "/tests/bgsim/sweep/";
+using bondgraph::test::kPi;
+
+using bondgraph::test::scratch;
 
 std::filesystem::path write_sweep(const std::filesystem::path& dir, const nlohmann::json& j) {
   const auto path = dir / "sweep.json";
@@ -71,12 +68,6 @@ std::size_t column(const SweepTable& t, const std::string& name) {
   return 0;
 }
 
-std::string read(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 }  // namespace
 
@@ -201,11 +192,11 @@ TEST_CASE("bgsim sweep: the command writes the table, the summary over seeds, JS
   const auto out = dir / "out";
   const int rc = bgsim::sweep_command({path.string(), "-o", out.string(), "--jobs", "2"});
   CHECK(rc == 0);
-  const std::string csv = read(out / "table.csv");
+  const std::string csv = read_file(out / "table.csv");
   CHECK(csv.rfind("case,c,seed,status,vel.rms,error\n# units: ,N*s/m,,,m/s,\n0,6,", 0) == 0);
-  const std::string summary = read(out / "summary.csv");
+  const std::string summary = read_file(out / "summary.csv");
   CHECK(summary.rfind("group,c,rows,vel.rms.n,vel.rms.mean,vel.rms.ci95_low,vel.rms.ci95_high\n0,6,3,3,", 0) == 0);
-  const nlohmann::json table = nlohmann::json::parse(read(out / "table.json"));
+  const nlohmann::json table = nlohmann::json::parse(read_file(out / "table.json"));
   CHECK(table["format"] == "bondgraph-sweep");
   CHECK(table["cases"] == 9);
   CHECK(table["axes"][0]["unit"] == "N*s/m");

@@ -19,7 +19,7 @@ using namespace bondgraph;
 namespace {
 
 using Complex = std::complex<double>;
-constexpr double kPi = std::numbers::pi;
+using bondgraph::test::kPi;
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 
 struct Derived {

@@ -14,12 +14,13 @@
 #include <Eigen/LU>
 
 #include "bondgraph/diagnostic.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using bondgraph::test::kPi;
 
 // The truck-study beam: L = 10 m, 4350 kg, EI = 1.05e8 N m².
 BeamProperties truck_beam(BeamTheory theory = BeamTheory::kEulerBernoulli, double radius = 0.0) {

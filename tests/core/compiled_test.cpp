@@ -255,12 +255,7 @@ TEST_CASE("Compiled: linear models have no sparse Jacobian of their own; A serve
 // Every shipped ODE with its outputs: each output alone, and all of them in reverse order, from
 // only the steps they read, equal bit for bit to the whole program's outputs.
 TEST_CASE("Compiled: a selection of outputs runs only the steps they read, bit for bit") {
-  std::vector<std::filesystem::path> files;
-  for (const auto& entry : std::filesystem::directory_iterator(
-           std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/examples")) {
-    if (entry.path().extension() == ".bg") files.push_back(entry.path());
-  }
-  std::sort(files.begin(), files.end());
+  const std::vector<std::filesystem::path> files = test::shipped_models({"models/examples"});
   std::size_t checked = 0;
   for (const auto& file : files) {
     CAPTURE(file.string());

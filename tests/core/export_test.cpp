@@ -351,13 +351,8 @@ TEST_CASE("Export: LaTeX of the series RLC") {
 // The export is streamed element by element; its text must stay what nlohmann's dump(2) of the
 // whole document writes (the format before streaming), for every shipped model, a DAE among them.
 TEST_CASE("Export: streamed JSON is byte for byte the document's dump(2)") {
-  std::vector<std::filesystem::path> files;
-  for (const char* folder : {"models/examples", "models/truck"}) {
-    for (const auto& entry :
-         std::filesystem::directory_iterator(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / folder))
-      if (entry.path().extension() == ".bg") files.push_back(entry.path());
-  }
-  std::sort(files.begin(), files.end());
+  const std::vector<std::filesystem::path> files =
+      test::shipped_models({"models/examples", "models/truck"});
   REQUIRE(files.size() >= 10);
   for (const auto& file : files) {
     CAPTURE(file.string());

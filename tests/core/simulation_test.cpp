@@ -896,14 +896,9 @@ TEST_CASE("Simulation: columns that are not results are errors") {
 // No false alarms: every shipped model at its own settings (external inputs, which bgsim cannot
 // simulate, driven by 1 in SI units, a unit step).
 TEST_CASE("Simulation: the shipped models raise no tolerance warning") {
-  std::vector<std::filesystem::path> files = {std::filesystem::path(BONDGRAPH_SOURCE_DIR) /
-                                              "models/truck/paper.bg"};
-  for (const char* folder : {"models/examples", "models/tutorial"}) {
-    for (const auto& entry :
-         std::filesystem::directory_iterator(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / folder))
-      if (entry.path().extension() == ".bg") files.push_back(entry.path());
-  }
-  std::sort(files.begin(), files.end());
+  std::vector<std::filesystem::path> files =
+      test::shipped_models({"models/examples", "models/tutorial"});
+  files.push_back(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models/truck/paper.bg");
   CHECK(files.size() >= 10);
   for (const auto& file : files) {
     CAPTURE(file.string());

@@ -30,13 +30,14 @@
 #include "bondgraph/fe_beam.hpp"
 #include "bondgraph/parser.hpp"
 #include "common.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 
 namespace {
 
 using Json = nlohmann::json;
-constexpr double kPi = std::numbers::pi;
+using bondgraph::test::kPi;
 
 // β_n L of the free–free Euler–Bernoulli beam, the roots of cos x cosh x = 1 (physics brief §2).
 constexpr std::array<double, 5> kBetaL = {4.730040744862704, 7.853204624095838, 10.995607838001671,

@@ -21,7 +21,7 @@ using namespace bondgraph;
 
 namespace {
 
-const std::filesystem::path kSource = BONDGRAPH_SOURCE_DIR;
+using bondgraph::test::kSource;
 
 std::vector<double> frequencies(const EquationSystem& s, std::size_t count) {
   return test::flexible_frequencies(s, count);

@@ -12,20 +12,17 @@
 #include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/parser.hpp"
+#include "test_util.hpp"
 
 using namespace bondgraph;
 namespace fs = std::filesystem;
 
 namespace {
 
-const fs::path kSource = BONDGRAPH_SOURCE_DIR;
+using bondgraph::test::read_file;
 
-std::string read(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using bondgraph::test::kSource;
+
 
 std::string format(const std::string& text) {
   SourceManager sources;
@@ -147,7 +144,7 @@ TEST_CASE("fmt: every model in the repository formats to the identical model, id
   std::size_t compared = 0;
   for (const fs::path& path : files) {
     CAPTURE(path.string());
-    const std::string text = read(path);
+    const std::string text = read_file(path);
     // Formatted text is parsed under the original's name, so that includes resolve alike.
     const std::string name = path.string();
     SourceManager s1;
@@ -207,7 +204,7 @@ TEST_CASE("fmt: any spelling of a repository model formats back to the committed
   };
   for (const fs::path& path : models_under(kSource / "models")) {
     CAPTURE(path.string());
-    const std::string committed = read(path);
+    const std::string committed = read_file(path);
     for (int round = 0; round < 4; ++round) {
       std::string respelled;
       const bool crlf = chance(50);
@@ -242,7 +239,7 @@ TEST_CASE("fmt: any spelling of a repository model formats back to the committed
 TEST_CASE("fmt: the model comparison sees any change of meaning") {
   // The round trip above compares fingerprints; they must tell apart models a printer could
   // confuse: a number's last digit, a causal stroke, a solver, a sign, an output's expression.
-  const std::string base = read(kSource / "models" / "examples" / "quarter_car.bg");
+  const std::string base = read_file(kSource / "models" / "examples" / "quarter_car.bg");
   SourceManager s0;
   const std::string reference = fingerprint(parse_model(base, "q.bg", s0));
   for (const auto& change : std::vector<std::pair<std::string, std::string>>{

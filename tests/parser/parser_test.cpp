@@ -18,14 +18,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const fs::path kSource = BONDGRAPH_SOURCE_DIR;
+using bondgraph::test::read_file;
 
-std::string read(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using bondgraph::test::kSource;
+
 
 Model parse(const std::string& text, ParseOptions o = {}) {
   SourceManager sources;
@@ -221,7 +217,7 @@ TEST_CASE("Language: the failing models give exactly their expected diagnostics"
       got = sources.render(e.diagnostics());
     }
     INFO("model ", name);
-    CHECK(got == read(entry.path().parent_path() / (entry.path().stem().string() + ".expected")));
+    CHECK(got == read_file(entry.path().parent_path() / (entry.path().stem().string() + ".expected")));
   }
   fs::current_path(saved);
   CHECK(count >= 19);
@@ -240,7 +236,7 @@ TEST_CASE("Language: the example models give their expected equations") {
     INFO("model ", entry.path().filename().string());
     try {
       const Model m = load_model(entry.path(), sources);
-      CHECK(describe(m) == read(kSource / "tests" / "parser" / "expected" /
+      CHECK(describe(m) == read_file(kSource / "tests" / "parser" / "expected" /
                                 (entry.path().stem().string() + ".txt")));
     } catch (const ModelError& e) {
       FAIL(sources.render(e.diagnostics()));
@@ -269,7 +265,7 @@ TEST_CASE("Language: fuzz regressions parse or fail cleanly") {
     SourceManager sources;
     INFO("input ", entry.path().filename().string());
     try {
-      const Model m = parse_model(read(entry.path()), entry.path().filename().string(), sources);
+      const Model m = parse_model(read_file(entry.path()), entry.path().filename().string(), sources);
       (void)assign_causality(m.graph);
     } catch (const ModelError& e) {
       CHECK_FALSE(e.diagnostics().empty());

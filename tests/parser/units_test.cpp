@@ -14,7 +14,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const fs::path kSource = BONDGRAPH_SOURCE_DIR;
+using bondgraph::test::kSource;
 
 std::string unit_of(const Model& m, const std::string& name) {
   const auto d = quantity_dimension(m, name);

@@ -24,10 +24,7 @@ int run_program(const std::vector<std::string>& argv_strings) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
 }
 
-namespace {
-
-// gnuplot's string syntax: single quotes, a quote written twice.
-std::string quoted(const std::string& text) {
+std::string gnuplot_quoted(const std::string& text) {
   std::string out = "'";
   for (char c : text) {
     out += c;
@@ -36,7 +33,29 @@ std::string quoted(const std::string& text) {
   return out + "'";
 }
 
-}  // namespace
+std::string draw_with_gnuplot(const std::string& terminal, const std::string& body,
+                              const std::filesystem::path& path) {
+  const std::string pid = std::to_string(::getpid());
+  const std::filesystem::path target = path.string() + ".tmp" + pid + path.extension().string();
+  const std::filesystem::path script_path = path.string() + ".tmp" + pid + ".gp";
+  const std::string script = "set terminal " + terminal + "\nset output " +
+                             gnuplot_quoted(target.string()) + "\n" + body + "set output\n";
+  if (!write_atomically(script_path, script)) return "cannot write '" + script_path.string() + "'";
+  const int status = run_program({"gnuplot", script_path.string()});
+  std::error_code ec;
+  std::filesystem::remove(script_path, ec);
+  if (status != 0) {
+    std::filesystem::remove(target, ec);
+    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)"
+                      : "gnuplot failed drawing '" + path.string() + "'";
+  }
+  std::filesystem::rename(target, path, ec);
+  if (ec) {
+    std::filesystem::remove(target, ec);
+    return "cannot write '" + path.string() + "'";
+  }
+  return "";
+}
 
 std::string plot(const Figure& figure, const std::filesystem::path& path) {
   const std::string ext = path.extension().string();
@@ -54,12 +73,7 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
   } else {
     return "unknown plot type '" + ext + "'; use .svg, .png or .pdf";
   }
-  const std::string pid = std::to_string(::getpid());
-  const std::filesystem::path target = path.string() + ".tmp" + pid + ext;
-  const std::filesystem::path script_path = path.string() + ".tmp" + pid + ".gp";
   std::string s;
-  s += "set terminal " + terminal + "\n";
-  s += "set output " + quoted(target.string()) + "\n";
   s += "set grid\nset key top right opaque\nset mxtics\n";
   // The data travel inside the script as datablocks: one file, nothing to clean up but it.
   std::size_t block = 0;
@@ -76,12 +90,12 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
   }
   s += "set multiplot layout " + std::to_string(std::max<std::size_t>(1, figure.panels.size())) +
        ",1";
-  if (!figure.title.empty()) s += " title " + quoted(figure.title) + " font 'sans,13'";
+  if (!figure.title.empty()) s += " title " + gnuplot_quoted(figure.title) + " font 'sans,13'";
   s += "\n";
   block = 0;
   for (const Panel& p : figure.panels) {
-    s += "set title " + quoted(p.title) + "\n";
-    s += "set xlabel " + quoted(p.x_label) + "\nset ylabel " + quoted(p.y_label) + "\n";
+    s += "set title " + gnuplot_quoted(p.title) + "\n";
+    s += "set xlabel " + gnuplot_quoted(p.x_label) + "\nset ylabel " + gnuplot_quoted(p.y_label) + "\n";
     s += p.log_x ? "set logscale x\nset format x '%g'\n" : "unset logscale x\nset format x '% h'\n";
     s += p.log_y ? "set logscale y\nset format y '%.0e'\n"
                  : "unset logscale y\nset format y '% h'\n";
@@ -89,27 +103,13 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     for (std::size_t k = 0; k < p.series.size(); ++k) {
       if (k != 0) s += ", ";
       s += "$d" + std::to_string(block++) + " using 1:2 with lines lw 1.5 title " +
-           quoted(p.series[k].title);
+           gnuplot_quoted(p.series[k].title);
     }
     if (p.series.empty()) s += "NaN notitle";
     s += "\n";
   }
-  s += "unset multiplot\nset output\n";
-  if (!write_atomically(script_path, s)) return "cannot write '" + script_path.string() + "'";
-  const int status = run_program({"gnuplot", script_path.string()});
-  std::error_code ec;
-  std::filesystem::remove(script_path, ec);
-  if (status != 0) {
-    std::filesystem::remove(target, ec);
-    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)"
-                      : "gnuplot failed drawing '" + path.string() + "'";
-  }
-  std::filesystem::rename(target, path, ec);
-  if (ec) {
-    std::filesystem::remove(target, ec);
-    return "cannot write '" + path.string() + "'";
-  }
-  return "";
+  s += "unset multiplot\n";
+  return draw_with_gnuplot(terminal, s, path);
 }
 
 int plot_or_report(const Figure& figure, const std::filesystem::path& path) {

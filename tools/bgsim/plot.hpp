@@ -35,6 +35,15 @@ struct Figure {
 /// plot(), with a failure printed as "bgsim: error: ..." on stderr: 0, or the exit code 4.
 int plot_or_report(const Figure& figure, const std::filesystem::path& path);
 
+/// Runs the gnuplot commands `body` on terminal `terminal` ("svg size 800,600 ...") with the output
+/// going to a temporary beside `path`, renamed into place only when gnuplot succeeded; the script
+/// is a temporary file too. Returns an error message, or an empty string on success.
+[[nodiscard]] std::string draw_with_gnuplot(const std::string& terminal, const std::string& body,
+                                            const std::filesystem::path& path);
+
+/// `text` in gnuplot's string syntax: single quotes, a quote written twice.
+std::string gnuplot_quoted(const std::string& text);
+
 /// Runs a program found on PATH with these arguments and waits; its exit status, or -1 when it
 /// could not be started.
 int run_program(const std::vector<std::string>& argv);

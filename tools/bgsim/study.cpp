@@ -9,7 +9,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 #include <map>
 #include <mutex>
@@ -27,6 +26,7 @@
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
+#include "json_config.hpp"
 #include "linear_commands.hpp"
 #include "plot.hpp"
 
@@ -39,16 +39,6 @@ using bondgraph::Error;
 
 // ---------------------------------------------------------------------------------------------
 // The study file
-
-void check_keys(const Json& j, const std::string& where, const std::vector<std::string>& keys) {
-  if (!j.is_object()) throw Error(where + ": expected an object");
-  for (const auto& item : j.items()) {
-    if (std::find(keys.begin(), keys.end(), item.key()) != keys.end()) continue;
-    std::string msg = where + ": unknown key '" + item.key() + "'";
-    if (auto m = bondgraph::closest_match(item.key(), keys)) msg += "; did you mean '" + *m + "'?";
-    throw Error(msg);
-  }
-}
 
 double number(const Json& j, const std::string& key, const std::string& where, double fallback,
               bool positive = true) {
@@ -79,17 +69,8 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
 }  // namespace
 
 StudyConfig load_study(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("error: cannot open '" + path.string() + "'");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
+  const Json j = read_json_file(path);
   const std::string file = path.string();
-  Json j;
-  try {
-    j = Json::parse(buffer.str());
-  } catch (const Json::parse_error& e) {
-    throw Error(file + ": error: invalid JSON: " + e.what());
-  }
   StudyConfig c;
   check_keys(j, file,
              {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs",

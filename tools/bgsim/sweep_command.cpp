@@ -29,7 +29,7 @@ namespace {
 using bondgraph::AxisRole;
 using bondgraph::Error;
 using bondgraph::SweepTable;
-using Json = nlohmann::ordered_json;
+using OrderedJson = nlohmann::ordered_json;
 
 std::string number_text(double x) {
   char buf[40];
@@ -169,14 +169,14 @@ std::string sweep_summary_csv(const SweepTable& table,
 
 namespace {
 
-Json json_number(double x) {
-  return std::isfinite(x) ? Json(x) : Json(nullptr);
+OrderedJson json_number(double x) {
+  return std::isfinite(x) ? OrderedJson(x) : OrderedJson(nullptr);
 }
 
 std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& plan,
                        const SweepTable& table, const std::vector<bool>& comfort_column,
                        const std::vector<bondgraph::GroupSummary>& groups) {
-  Json j;
+  OrderedJson j;
   j["format"] = "bondgraph-sweep";
   j["version"] = 1;
   j["name"] = config.name;
@@ -184,13 +184,13 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
   j["seed"] = config.seed;
   j["cases"] = table.rows.size();
   j["failed"] = table.failed();
-  Json set = Json::object();
+  OrderedJson set = OrderedJson::object();
   for (const auto& [k, v] : config.set) set[k] = v;
   j["set"] = set;
-  j["axes"] = Json::array();
+  j["axes"] = OrderedJson::array();
   for (std::size_t k = 0; k < table.axes.size(); ++k) {
     const auto& a = table.axes[k];
-    Json e;
+    OrderedJson e;
     e["name"] = a.name;
     e["role"] = bondgraph::to_string(a.role);
     e["unit"] = a.unit;
@@ -198,13 +198,13 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
     if (!a.labels.empty()) e["labels"] = a.labels;
     j["axes"].push_back(e);
   }
-  j["columns"] = Json::array();
+  j["columns"] = OrderedJson::array();
   for (const auto& c : table.columns) j["columns"].push_back({{"name", c.name}, {"unit", c.unit}});
-  j["rows"] = Json::array();
+  j["rows"] = OrderedJson::array();
   for (const bondgraph::SweepRow& row : table.rows) {
-    Json r;
+    OrderedJson r;
     r["case"] = row.index;
-    Json point = Json::object();
+    OrderedJson point = OrderedJson::object();
     for (std::size_t k = 0; k < table.axes.size(); ++k) {
       if (table.axes[k].labels.empty()) {
         point[table.axes[k].name] = row.point[k];
@@ -215,11 +215,11 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
     r["point"] = point;
     r["ok"] = row.ok;
     if (row.ok) {
-      Json values = Json::object();
+      OrderedJson values = OrderedJson::object();
       for (std::size_t c = 0; c < table.columns.size(); ++c)
         values[table.columns[c].name] = json_number(row.values[c]);
       r["values"] = values;
-      Json comfort = Json::object();
+      OrderedJson comfort = OrderedJson::object();
       for (std::size_t c = 0; c < table.columns.size(); ++c) {
         if (c < comfort_column.size() && comfort_column[c])
           comfort[table.columns[c].name] = bondgraph::comfort_reaction(row.values[c]);
@@ -230,10 +230,10 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
     }
     j["rows"].push_back(r);
   }
-  j["groups"] = Json::array();
+  j["groups"] = OrderedJson::array();
   for (const bondgraph::GroupSummary& g : groups) {
-    Json e;
-    Json point = Json::object();
+    OrderedJson e;
+    OrderedJson point = OrderedJson::object();
     for (std::size_t k = 0; k < table.axes.size(); ++k) {
       if (table.axes[k].role == AxisRole::kSeed) continue;
       if (table.axes[k].labels.empty()) {
@@ -244,7 +244,7 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
     }
     e["point"] = point;
     e["rows"] = g.rows;
-    Json stats = Json::object();
+    OrderedJson stats = OrderedJson::object();
     for (std::size_t c = 0; c < table.columns.size(); ++c) {
       const bondgraph::ColumnSummary& s = g.columns[c];
       stats[table.columns[c].name] = {{"n", s.count},
@@ -257,16 +257,6 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
   return j.dump(1) + "\n";
 }
 
-// gnuplot's string syntax: single quotes, a quote written twice.
-std::string quoted(const std::string& text) {
-  std::string out = "'";
-  for (char c : text) {
-    out += c;
-    if (c == '\'') out += '\'';
-  }
-  return out + "'";
-}
-
 std::string with_unit(const std::string& name, const std::string& unit) {
   return unit.empty() ? name : name + " [" + unit + "]";
 }
@@ -276,17 +266,12 @@ std::string with_unit(const std::string& name, const std::string& unit) {
 std::string heat_map(const SweepTable& table, const std::vector<bondgraph::GroupSummary>& groups,
                      std::size_t ax, std::size_t ay, std::size_t column,
                      const std::filesystem::path& path) {
-  const std::string pid = std::to_string(::getpid());
-  const std::filesystem::path target = path.string() + ".tmp" + pid + ".svg";
-  const std::filesystem::path script = path.string() + ".tmp" + pid + ".gp";
   const auto& x = table.axes[ax];
   const auto& y = table.axes[ay];
-  std::string s = "set terminal svg size 800,600 dynamic noenhanced font 'sans,11' background rgb 'white'\n";
-  s += "set output " + quoted(target.string()) + "\n";
-  s += "set title " + quoted(with_unit(table.columns[column].name, table.columns[column].unit) +
+  std::string s = "set title " + gnuplot_quoted(with_unit(table.columns[column].name, table.columns[column].unit) +
                              " (mean over the seeds)") + "\n";
-  s += "set xlabel " + quoted(with_unit(x.name, x.unit)) + "\n";
-  s += "set ylabel " + quoted(with_unit(y.name, y.unit)) + "\n";
+  s += "set xlabel " + gnuplot_quoted(with_unit(x.name, x.unit)) + "\n";
+  s += "set ylabel " + gnuplot_quoted(with_unit(y.name, y.unit)) + "\n";
   s += "set view map\nset palette rgbformulae 33,13,10\nset key off\n";
   // Cells indexed by position, so uneven and log grids and label axes all draw as even cells.
   std::map<double, int> xi, yi;
@@ -298,12 +283,12 @@ std::string heat_map(const SweepTable& table, const std::vector<bondgraph::Group
   std::string xt, yt;
   for (auto& [v, i] : xi) {
     i = n++;
-    xt += (xt.empty() ? "" : ", ") + quoted(axis_value_text(x, v)) + " " + std::to_string(i);
+    xt += (xt.empty() ? "" : ", ") + gnuplot_quoted(axis_value_text(x, v)) + " " + std::to_string(i);
   }
   n = 0;
   for (auto& [v, i] : yi) {
     i = n++;
-    yt += (yt.empty() ? "" : ", ") + quoted(axis_value_text(y, v)) + " " + std::to_string(i);
+    yt += (yt.empty() ? "" : ", ") + gnuplot_quoted(axis_value_text(y, v)) + " " + std::to_string(i);
   }
   s += "set xtics (" + xt + ") rotate by -45\nset ytics (" + yt + ")\n";
   s += "set xrange [-0.5:" + std::to_string(xi.size()) + "-0.5]\n";
@@ -319,18 +304,9 @@ std::string heat_map(const SweepTable& table, const std::vector<bondgraph::Group
     }
     s += "\n";
   }
-  s += "EOD\nplot $d using 1:2:3 with image\nset output\n";
-  if (!write_atomically(script, s)) return "cannot write '" + script.string() + "'";
-  const int status = run_program({"gnuplot", script.string()});
-  std::error_code ec;
-  std::filesystem::remove(script, ec);
-  if (status != 0) {
-    std::filesystem::remove(target, ec);
-    return status < 0 ? "cannot run gnuplot" : "gnuplot failed drawing '" + path.string() + "'";
-  }
-  std::filesystem::rename(target, path, ec);
-  if (ec) return "cannot write '" + path.string() + "'";
-  return "";
+  s += "EOD\nplot $d using 1:2:3 with image\n";
+  return draw_with_gnuplot("svg size 800,600 dynamic noenhanced font 'sans,11' background rgb 'white'",
+                           s, path);
 }
 
 bool have_gnuplot() {

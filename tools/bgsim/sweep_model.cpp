@@ -5,13 +5,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <thread>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -22,6 +20,7 @@
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
+#include "json_config.hpp"
 #include "linear_commands.hpp"
 
 namespace bgsim {
@@ -32,22 +31,6 @@ using Json = nlohmann::json;
 using bondgraph::AxisRole;
 using bondgraph::Error;
 using bondgraph::SweepFactor;
-
-void check_keys(const Json& j, const std::string& where, const std::vector<std::string>& keys) {
-  if (!j.is_object()) throw Error(where + ": expected an object, got " + j.dump());
-  for (const auto& item : j.items()) {
-    if (std::find(keys.begin(), keys.end(), item.key()) != keys.end()) continue;
-    std::string msg = where + ": unknown key '" + item.key() + "'";
-    if (auto m = bondgraph::closest_match(item.key(), keys)) {
-      msg += "; did you mean '" + *m + "'?";
-    } else {
-      std::string all;
-      for (const std::string& k : keys) all += (all.empty() ? "" : ", ") + k;
-      msg += " (keys: " + all + ")";
-    }
-    throw Error(msg);
-  }
-}
 
 double number_at(const Json& j, const std::string& key, const std::string& where) {
   if (!j.contains(key)) throw Error(where + ": missing key '" + key + "'");
@@ -430,17 +413,8 @@ std::vector<double> evaluate(Plan& plan, const bondgraph::SweepCase& c) {
 }  // namespace
 
 SweepConfig load_sweep(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("error: cannot open '" + path.string() + "'");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
+  const Json j = read_json_file(path);
   const std::string file = path.string();
-  Json j;
-  try {
-    j = Json::parse(buffer.str());
-  } catch (const Json::parse_error& e) {
-    throw Error(file + ": error: invalid JSON: " + e.what());
-  }
   SweepConfig c;
   c.file = path;
   check_keys(j, file, {"name", "description", "model", "seed", "set", "axes", "results"});
@@ -452,13 +426,7 @@ SweepConfig load_sweep(const std::filesystem::path& path) {
   if (!j.contains("model") || !j.at("model").is_string())
     throw Error(file + ": missing key 'model' (the .bg file, relative to the sweep file)");
   c.model_path = path.parent_path() / j.at("model").get<std::string>();
-  {
-    std::ifstream m(c.model_path, std::ios::binary);
-    if (!m) throw Error(file + ".model: cannot open '" + c.model_path.string() + "'");
-    std::stringstream text;
-    text << m.rdbuf();
-    c.model_text = text.str();
-  }
+  c.model_text = read_text_file(c.model_path, file + ".model");
   if (j.contains("seed")) {
     const Json& s = j.at("seed");
     if (!s.is_number_unsigned())

@@ -147,6 +147,10 @@ class Expr {
 [[nodiscard]] std::string first_jump(const Expr& e,
                                      const std::function<bool(const std::string&)>& moves);
 
+/// How tightly `e` binds in printed text, for the printers' parentheses: 1 a sum (or a negative
+/// number), 2 a product, 3 a power, 4 an atom.
+[[nodiscard]] int print_precedence(const Expr& e);
+
 /// Shortest text that reads back as exactly `value` ("0.1", "4350", "1.05e+08").
 [[nodiscard]] std::string format_number(double value);
 

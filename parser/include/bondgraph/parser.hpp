@@ -26,10 +26,9 @@ namespace bondgraph {
 /// The texts of every file read, so that diagnostics can show their lines.
 class SourceManager {
  public:
-  /// `text` holds the lines of `path` from `first_line` on: a part of a file (a loop's body),
-  /// kept beside the file's other parts. Adding a part at the same line again replaces it.
-  void add(std::string path, std::string text, std::uint32_t first_line = 1);
-  /// The text of `path` (its first part), or nullptr if it was never added.
+  /// Keeps `text` as the contents of `path`; adding the same path again replaces it.
+  void add(std::string path, std::string text);
+  /// The text of `path`, or nullptr if it was never added.
   [[nodiscard]] const std::string* text(const std::string& path) const;
   /// The diagnostic as a compiler prints it: "file:line:col: error: message", then the source
   /// line and a caret under the column; then, inside an instance or a loop, where it was made
@@ -40,7 +39,7 @@ class SourceManager {
  private:
   [[nodiscard]] std::string render_one(const Diagnostic& d) const;   // without its notes
   [[nodiscard]] std::string render_note(const Diagnostic& d) const;  // no instantiation stack
-  std::map<std::string, std::map<std::uint32_t, std::string>> files_;  // path → first line → text
+  std::map<std::string, std::string> files_;  // path → text
 };
 
 /// The simulation block of a model, every value overridable with --set. SI units.

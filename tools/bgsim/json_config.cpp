@@ -1,0 +1,51 @@
+#include "json_config.hpp"
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/suggest.hpp"
+
+namespace bgsim {
+
+using bondgraph::Error;
+using Json = nlohmann::json;
+
+std::string read_text_file(const std::filesystem::path& path, const std::string& where) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(where + ": cannot open '" + path.string() + "'");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+Json read_json_file(const std::filesystem::path& path) {
+  const std::string text = read_text_file(path, "error");
+  try {
+    return Json::parse(text);
+  } catch (const Json::parse_error& e) {
+    throw Error(path.string() + ": error: invalid JSON: " + e.what());
+  }
+}
+
+void check_keys(const Json& j, const std::string& where, const std::vector<std::string>& keys) {
+  if (!j.is_object()) throw Error(where + ": expected an object, got " + j.dump());
+  for (const auto& item : j.items()) {
+    if (std::find(keys.begin(), keys.end(), item.key()) != keys.end()) continue;
+    std::string msg = where + ": unknown key '" + item.key() + "'";
+    if (auto m = bondgraph::closest_match(item.key(), keys)) {
+      msg += "; did you mean '" + *m + "'?";
+    } else {
+      std::string all;
+      for (const std::string& k : keys) {
+        if (!all.empty()) all += ", ";
+        all += k;
+      }
+      msg += " (keys: " + all + ")";
+    }
+    throw Error(msg);
+  }
+}
+
+}  // namespace bgsim
