@@ -30,8 +30,6 @@ add_executable(core_tests
   bgsim/simulate_command_test.cpp
   core/sweep_test.cpp
   bgsim/sweep_command_test.cpp
-  # the sweep's processes: this one (bgsim's choice, sweep_ranks.hpp)
-  ${PROJECT_SOURCE_DIR}/tools/bgsim/sweep_ranks_local.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 # Built a few files to a translation unit: every test file includes doctest, Eigen and the
@@ -42,7 +40,7 @@ set_target_properties(core_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZ
 # main.cpp defines doctest's implementation, which must see doctest.h first; expression_test's
 # one-letter symbols at file scope would shadow the other files' locals.
 set_source_files_properties(main.cpp core/expression_test.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
-target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands doctest::doctest bondgraph_warnings)
+target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_ranks_local doctest::doctest bondgraph_warnings)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.
 find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)

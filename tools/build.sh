@@ -15,6 +15,11 @@ esac
 tools/setup.sh
 
 build() {  # configure (once) and build one preset
+  # A build folder another generator made (the presets chose Ninja later) is made afresh.
+  local cache=build/$1/CMakeCache.txt
+  if [[ -f $cache ]] && ! grep -q '^CMAKE_GENERATOR:INTERNAL=Ninja$' "$cache"; then
+    rm -rf "build/$1"
+  fi
   cmake --preset "$1" >/dev/null
   cmake --build --preset "$1"
 }

@@ -5,7 +5,7 @@ set -euo pipefail
 
 packages=(
   # toolchain: g++ for the Release build, clang for the sanitized one
-  g++ make cmake clang libclang-rt-14-dev
+  g++ make cmake ninja-build clang libclang-rt-14-dev
   # the design card's libraries
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks

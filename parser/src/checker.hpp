@@ -59,8 +59,7 @@ constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;  // a model larger than th
 
 class Checker {
  public:
-  Checker(SourceManager& sources, const ParseOptions& options)
-      : sources_(sources), options_(options) {}
+  explicit Checker(SourceManager& sources) : sources_(sources) {}
 
   /// The model, or ModelError with every error found (elaboration's among them, in order).
   Model run(elaborated::Model model);
@@ -182,7 +181,6 @@ class Checker {
   Expr element_accessors(const Expr& e, const std::string& who, const SourceLocation& where);
 
   SourceManager& sources_;
-  const ParseOptions& options_;
   std::vector<Diagnostic> errors_;
   std::vector<Diagnostic> warnings_;
   std::vector<elaborated::Override> overrides_;

@@ -19,7 +19,7 @@ Model parse_model(std::string_view text, const std::string& file_name, SourceMan
     const syntax::File tree = parse_text(text, file_name);
     flat = elaborate(tree, sources, options);
   }
-  return Checker(sources, options).run(std::move(flat));
+  return Checker(sources).run(std::move(flat));
 }
 
 Model load_model(const std::filesystem::path& path, SourceManager& sources,

@@ -6,10 +6,13 @@ target_link_libraries(bgsim_commands PUBLIC bondgraph::bondgraph bondgraph::pars
 find_package(Threads REQUIRED)
 target_link_libraries(bgsim_commands PUBLIC Threads::Threads)
 
-# Which processes a sweep runs on is the executable's choice (sweep_ranks.hpp): bgsim runs them in
-# its own process; bgsim-mpi, below, over the ranks of mpirun.
-add_executable(bgsim main.cpp sweep_ranks_local.cpp)
-target_link_libraries(bgsim PRIVATE bgsim_commands bondgraph_warnings)
+# Which processes a sweep runs on is the executable's choice (sweep_ranks.hpp): bgsim (and the
+# tests, the benchmarks and the Python module) run them in their own process; bgsim-mpi, below,
+# over the ranks of mpirun.
+add_library(bgsim_ranks_local OBJECT sweep_ranks_local.cpp)
+target_link_libraries(bgsim_ranks_local PUBLIC bgsim_commands PRIVATE bondgraph_warnings)
+add_executable(bgsim main.cpp)
+target_link_libraries(bgsim PRIVATE bgsim_ranks_local bondgraph_warnings)
 # Start-up (issue 14): linked dynamically, bgsim maps 15 shared libraries and the loader resolves about
 # 4100 relocations before main() (3.7 of the 4.2 million instructions of `bgsim --version`, and
 # 195 page faults); linked statically, `--version` is 0.14 million instructions and 63 page

@@ -45,12 +45,12 @@ pybind11_add_module(bondgraph_python MODULE NO_EXTRAS bindings.cpp)
 set_target_properties(bondgraph_python PROPERTIES
   OUTPUT_NAME _core
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/bondgraph)
-target_link_libraries(bondgraph_python PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_commands
+target_link_libraries(bondgraph_python PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_ranks_local
                                                bondgraph_warnings)
 target_compile_definitions(bondgraph_python PRIVATE BONDGRAPH_PYTHON_VERSION="${PROJECT_VERSION}")
 # The module shares the commands' random-road RMS and equations text, so their static library is
 # linked into a shared object and needs position-independent code.
-set_property(TARGET bgsim_commands PROPERTY POSITION_INDEPENDENT_CODE ON)
+set_property(TARGET bgsim_commands bgsim_ranks_local PROPERTY POSITION_INDEPENDENT_CODE ON)
 set(bondgraph_python_sources __init__.py)
 foreach(f IN LISTS bondgraph_python_sources)
   configure_file(bondgraph/${f} ${CMAKE_CURRENT_BINARY_DIR}/bondgraph/${f} COPYONLY)
