@@ -182,6 +182,14 @@ BondGraphBuilder& BondGraphBuilder::add_field(std::string name, ElementKind kind
   e.kind = kind;
   e.field = std::move(law);
   e.location = std::move(location);
+  if (kind == ElementKind::kICField && e.field.momentum.empty() &&
+      e.field.form == FieldLaw::Form::kEnergy) {
+    // The ports' kinds from the energy's variables (p<i> or q<i>); check_field refuses a port
+    // read as both or as neither.
+    const std::set<std::string> read = e.field.energy.symbols();
+    for (std::size_t i = 0; i < e.field.size(); ++i)
+      e.field.momentum.push_back(read.count(field_port_variable(ElementKind::kIField, i)) != 0);
+  }
   return add_element(std::move(e));
 }
 
@@ -302,9 +310,11 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
   const std::string who = "element '" + el.name + "' (" + kind + ")";
   using Form = FieldLaw::Form;
   const bool energy = law.form == Form::kEnergy;
-  if (energy ? el.kind == ElementKind::kRField : field_kind_of(law.form) != el.kind) {
+  const bool ic = el.kind == ElementKind::kICField;
+  if (energy ? el.kind == ElementKind::kRField : ic || field_kind_of(law.form) != el.kind) {
     const char* takes = el.kind == ElementKind::kCField   ? "a stiffness, a compliance or an energy"
                         : el.kind == ElementKind::kIField ? "an inverse mass, a mass or an energy"
+                        : ic                              ? "an energy"
                                                           : "a resistance or a conductance matrix";
     report.error(who + ": " + (energy ? std::string("an energy") :
                                         "a " + std::string(field_form_name(law.form)) + " matrix") +
@@ -341,9 +351,48 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
     }
   }
   if (energy) {
+    const std::set<std::string> read = law.energy.symbols();
+    if (ic) {
+      // Each port is a momentum port (its energy reads p<i>) or a displacement port (q<i>).
+      if (law.momentum.size() != n) {
+        report.error(who + ": " + std::to_string(law.momentum.size()) +
+                         " port kinds (momentum or displacement) for " + std::to_string(n) +
+                         " ports",
+                     el.location);
+        return;
+      }
+      bool ok = true;
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::string p = field_port_variable(ElementKind::kIField, i);
+        const std::string q = field_port_variable(ElementKind::kCField, i);
+        const bool reads_p = read.count(p) != 0;
+        const bool reads_q = read.count(q) != 0;
+        const std::string port = "port " + std::to_string(i + 1) + " ('" + law.port_name(i) + "')";
+        if (reads_p && reads_q) {
+          report.error(who + ": its energy reads both " + p + " and " + q + ", but " + port +
+                           " is either a momentum port (read as " + p +
+                           ") or a displacement port (read as " + q + ")",
+                       el.location);
+          ok = false;
+        } else if (!reads_p && !reads_q) {
+          report.error(who + ": its energy reads neither " + p + " nor " + q + ", so " + port +
+                           " stores nothing; an IC-field's energy reads each port's momentum (" +
+                           p + ") or displacement (" + q + ")",
+                       el.location);
+          ok = false;
+        } else if (reads_p != law.momentum[i]) {
+          report.error(who + ": its energy reads " + (reads_p ? p : q) + ", but " + port +
+                           " is a " + (law.momentum[i] ? "momentum" : "displacement") +
+                           " port (FieldLaw::momentum), read as " + (law.momentum[i] ? p : q),
+                       el.location);
+          ok = false;
+        }
+      }
+      if (!ok) return;
+    }
     std::set<std::string> own;
-    for (std::size_t i = 0; i < n; ++i) own.insert(field_port_variable(el.kind, i));
-    for (const std::string& s : law.energy.symbols()) {
+    for (std::size_t i = 0; i < n; ++i) own.insert(law.port_variable(el.kind, i));
+    for (const std::string& s : read) {
       if (own.count(s) != 0) {
         if (values.count(s) != 0) {
           report.error(who + ": parameter '" + s + "' has the name of a port variable of its energy; "
@@ -355,7 +404,7 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
       if (values.count(s) != 0) continue;
       std::string vars;
       for (std::size_t i = 0; i < n && i < 8; ++i)
-        vars += (i == 0 ? "" : ", ") + field_port_variable(el.kind, i);
+        vars += (i == 0 ? "" : ", ") + law.port_variable(el.kind, i);
       if (n > 8) vars += ", ...";
       report.error(who + ": its energy reads '" + s + "', which is " +
                        (variable(s) ? "a variable of the system" : "unknown") +
@@ -748,8 +797,10 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       // p_K.port / q_K.port: the state of a storage field's port.
       const auto fp = field_port_named(name.substr(2));
       if (!fp) return std::nullopt;
-      const ElementKind want = name[0] == 'p' ? ElementKind::kIField : ElementKind::kCField;
-      if (g.elements_[fp->first].kind != want) return std::nullopt;
+      const Element& f = g.elements_[fp->first];
+      if (!is_storage_field(f.kind) ||
+          f.field.momentum_port(f.kind, field_port_index(fp->second)) != (name[0] == 'p'))
+        return std::nullopt;
       return fp->first;
     }
     const ElementKind want = name[0] == 'p' ? ElementKind::kI : ElementKind::kC;
@@ -823,8 +874,10 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
           if (const auto fp = field_port_named(target);
               fp && is_storage_field(g.elements_[fp->first].kind)) {
             signal_links.emplace_back(fp->first, id);
+            const Element& f = g.elements_[fp->first];
             return Expr::symbol(
-                (g.elements_[fp->first].kind == ElementKind::kIField ? "p_" : "q_") + target);
+                (f.field.momentum_port(f.kind, field_port_index(fp->second)) ? "p_" : "q_") +
+                target);
           }
           std::vector<std::string> storage;
           for (const Element& other : g.elements_) {

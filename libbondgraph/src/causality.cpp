@@ -136,9 +136,11 @@ class Assigner {
   ElementId integral_setter(BondId b, ElementId e) const {
     return g_.element(e).kind == ElementKind::kC ? e : other(b, e);
   }
-  // A C-field port in integral causality sets the effort (e from q), an I-field port the flow.
+  // A field's displacement port in integral causality sets the effort (e from q), its momentum
+  // port the flow (f from p).
   ElementId field_integral_setter(BondId b, ElementId e) const {
-    return g_.element(e).kind == ElementKind::kCField ? e : other(b, e);
+    const Element& el = g_.element(e);
+    return el.field.momentum_port(el.kind, field_port_index(g_.port_of(b, e))) ? other(b, e) : e;
   }
   ElementId resistor_setter(BondId b, ElementId e) const {
     const Element& el = g_.element(e);
@@ -482,7 +484,9 @@ class Assigner {
         if (cause_[c].kind == CauseKind::kPropagated)
           via += (via.empty() ? "" : ", ") + place(g_, cause_[c].via);
       }
-      const bool inertia = el.kind == ElementKind::kI || el.kind == ElementKind::kIField;
+      const bool inertia =
+          el.kind == ElementKind::kI ||
+          (d.port != Port::kNoPort && el.field.momentum_port(el.kind, field_port_index(d.port)));
       const std::string what = d.port == Port::kNoPort
                                    ? "storage " + g_.describe_element(e)
                                    : "port " + g_.port_label(e, d.port) + " of storage field " +
@@ -621,12 +625,15 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
   if (tied_fields.size() <= kFieldsTold) {
     for (ElementId f : tied_fields) {
       const auto& ports = tied_ports.at(f);
-      const bool inertia = graph.element(f).kind == ElementKind::kIField;
+      const ElementKind kind = graph.element(f).kind;
+      const std::string imposed = kind == ElementKind::kIField    ? "flows"
+                            : kind == ElementKind::kICField ? "efforts and flows"
+                                                            : "efforts";
       out.push_back({Severity::kWarning,
                      std::string(ports.size() == 1 ? "port " : "ports ") + names(ports) +
                          " of storage field " + graph.describe_element(f) +
                          (ports.size() == 1 ? " is" : " are") + " in derivative causality: " +
-                         (inertia ? "flows" : "efforts") + " set by " + set_by(f) +
+                         imposed + " set by " + set_by(f) +
                          " at the junctions they share",
                      graph.element(f).location,
                      {}});
@@ -642,11 +649,14 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
       }
     }
     const ElementId first = tied_fields.front();
-    const bool inertia = graph.element(first).kind == ElementKind::kIField;
+    const ElementKind kind = graph.element(first).kind;
+    const std::string imposed = kind == ElementKind::kIField    ? "flows"
+                          : kind == ElementKind::kICField ? "efforts and flows"
+                                                          : "efforts";
     out.push_back({Severity::kWarning,
                    std::to_string(tied_fields.size()) + " storage fields take derivative "
                    "causality on " + std::to_string(ports) + " ports where they share junctions "
-                   "with other fields, which set their " + (inertia ? "flows" : "efforts") +
+                   "with other fields, which set their " + imposed +
                    " (as the element fields of a mesh do; eliminated exactly): " + list + "; …",
                    graph.element(first).location,
                    {}});

@@ -6,7 +6,7 @@
 namespace bondgraph {
 
 namespace {
-constexpr std::array<std::pair<ElementKind, std::string_view>, 16> kKindNames = {{
+constexpr std::array<std::pair<ElementKind, std::string_view>, 17> kKindNames = {{
     {ElementKind::kSe, "Se"},
     {ElementKind::kSf, "Sf"},
     {ElementKind::kMSe, "MSe"},
@@ -23,6 +23,7 @@ constexpr std::array<std::pair<ElementKind, std::string_view>, 16> kKindNames = 
     {ElementKind::kCField, "C-field"},
     {ElementKind::kIField, "I-field"},
     {ElementKind::kRField, "R-field"},
+    {ElementKind::kICField, "IC-field"},
 }};
 }  // namespace
 
@@ -97,6 +98,12 @@ ElementKind field_kind_of(FieldLaw::Form form) {
 
 std::string field_port_variable(ElementKind kind, std::size_t i) {
   std::string name(1, kind == ElementKind::kIField ? 'p' : 'q');
+  name += std::to_string(i + 1);
+  return name;
+}
+
+std::string FieldLaw::port_variable(ElementKind kind, std::size_t i) const {
+  std::string name(1, momentum_port(kind, i) ? 'p' : 'q');
   name += std::to_string(i + 1);
   return name;
 }

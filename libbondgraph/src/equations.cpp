@@ -664,8 +664,14 @@ class Deriver {
   std::unordered_map<ElementId, MixedField> mixed_fields_;
   void check_field_chains() const;
   bool is_momentum(const StateVariable& st) const {
-    const ElementKind k = g_.element(st.element).kind;
-    return k == ElementKind::kI || k == ElementKind::kIField;
+    const Element& el = g_.element(st.element);
+    if (!is_storage_field(el.kind)) return el.kind == ElementKind::kI;
+    return el.field.momentum_port(el.kind, field_port_index(g_.port_of(st.bond, st.element)));
+  }
+  // Whether `b` is on a momentum port of field `f` (an I-field's, or an IC-field's p-port).
+  bool momentum_bond(ElementId f, BondId b) const {
+    const Element& el = g_.element(f);
+    return el.field.momentum_port(el.kind, field_port_index(g_.port_of(b, f)));
   }
   std::unordered_map<std::string, std::uint32_t> input_index_;
   std::vector<std::uint32_t> input_of_source_;
@@ -729,9 +735,10 @@ std::optional<Deriver::SystemRead> Deriver::system_variable(const std::string& n
     const auto f = g_.find_element(std::string_view(name).substr(2, dot - 2));
     if (!f) return std::nullopt;
     const Element& x = g_.element(*f);
-    if (x.kind != (c == 'p' ? ElementKind::kIField : ElementKind::kCField)) return std::nullopt;
+    if (!is_storage_field(x.kind)) return std::nullopt;
     for (BondId b : g_.bonds_of(*f)) {
       if (g_.port_label(*f, g_.port_of(b, *f)) != std::string_view(name).substr(dot + 1)) continue;
+      if (momentum_bond(*f, b) != (c == 'p')) return std::nullopt;
       if (field_state_of_bond_.count(b) != 0) return SystemRead{Expr::symbol(name), {}};
       unsupported("'" + name + "' is read, but that port is in derivative causality, so it has "
                   "no state; read the effort or flow of its bond instead",
@@ -929,7 +936,9 @@ void Deriver::collect_states_and_inputs() {
       const std::string label = g_.port_label(e, port);
       field_state_of_bond_.emplace(b, static_cast<std::uint32_t>(sys_.states_.size()));
       sys_.states_.push_back(
-          {(el.kind == ElementKind::kIField ? "p_" : "q_") + el.name + "." + label, e, b, label});
+          {(el.field.momentum_port(el.kind, field_port_index(port)) ? "p_" : "q_") + el.name +
+               "." + label,
+           e, b, label});
       sys_.storage_law_of_.push_back(EquationSystem::kFieldState);
       continue;
     }
@@ -1194,6 +1203,7 @@ void Deriver::define_element(ElementId e) {
     }
     case ElementKind::kCField:
     case ElementKind::kIField:
+    case ElementKind::kICField:
     case ElementKind::kRField: define_field(e); return;
     case ElementKind::kTF:
     case ElementKind::kMTF:
@@ -1292,15 +1302,17 @@ void Deriver::define_field(ElementId e) {
   using Form = FieldLaw::Form;
   const std::vector<BondId> bonds = g_.field_bonds(e);
   const std::size_t n = bonds.size();
-  const bool c_field = el.kind == ElementKind::kCField;
-  const bool i_field = el.kind == ElementKind::kIField;
   const auto nm = static_cast<std::uint32_t>(n_ + m_);
-  // "Natural" ports: the field computes its W-side variable there (C: the effort from q, I: the
-  // flow from p, R: the effort from f); on the others it receives that variable.
+  // Port i stores momentum (every port of an I-field, the p-ports of an IC-field): its state
+  // gives the flow. The others are displacement ports (C) or an R-field's.
+  auto momentum = [&](std::size_t i) { return law.momentum_port(el.kind, i); };
+  // "Natural" ports: the field computes its W-side variable there (a displacement port: the
+  // effort from q, a momentum port: the flow from p, R: the effort from f); on the others it
+  // receives that variable.
   std::vector<std::size_t> natural, inverted;
   for (std::size_t i = 0; i < n; ++i) {
     const bool sets_effort = c_.effort_setter[bonds[i]] == e;
-    (i_field ? !sets_effort : sets_effort) ? natural.push_back(i) : inverted.push_back(i);
+    (momentum(i) ? !sets_effort : sets_effort) ? natural.push_back(i) : inverted.push_back(i);
   }
   auto ports = [&](const std::vector<std::size_t>& idx) {
     std::string out;
@@ -1310,7 +1322,7 @@ void Deriver::define_field(ElementId e) {
   auto sign = [&](std::size_t i) { return static_cast<double>(into(bonds[i], e)); };
   auto state_of_port = [&](std::size_t i) { return field_state_of_bond_.at(bonds[i]); };
   std::vector<std::string> port_vars;
-  for (std::size_t i = 0; i < n; ++i) port_vars.push_back(field_port_variable(el.kind, i));
+  for (std::size_t i = 0; i < n; ++i) port_vars.push_back(law.port_variable(el.kind, i));
 
   ExprMatrix w;  // the law as y = W x, or as x = Z y when !w_form
   bool w_form = law.form == Form::kStiffness || law.form == Form::kInverseMass ||
@@ -1342,7 +1354,7 @@ void Deriver::define_field(ElementId e) {
                         (inverted.size() == 1 ? "it" : "them") +
                         " integral causality (a compliance or inertia between the port and what "
                         "imposes its " +
-                        (i_field ? "flow" : "effort") + ")",
+                        (momentum(inverted.front()) ? "flow" : "effort") + ")",
                     e);
       }
       std::map<std::string, Expr, std::less<>> to_state;
@@ -1353,10 +1365,10 @@ void Deriver::define_field(ElementId e) {
       }
       for (std::size_t i = 0; i < n; ++i) {
         const Expr out = gradient[i].substitute(to_state);
-        if (c_field) {
-          emit_general(effort(bonds[i]), e, out, {});
-        } else {
+        if (momentum(i)) {
           emit_general(flow(bonds[i]), e, sign(i) * out, {});
+        } else {
+          emit_general(effort(bonds[i]), e, out, {});
         }
       }
       energy.energy = law.energy.substitute(to_state);
@@ -1476,7 +1488,7 @@ void Deriver::define_field(ElementId e) {
     return {state_symbol(state_of_port(i)), 1.0};
   };
   auto y_operand = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
-    if (i_field) return {flow(bonds[i]), sign(i)};
+    if (momentum(i)) return {flow(bonds[i]), sign(i)};
     return {effort(bonds[i]), 1.0};
   };
   auto add_operand = [&](std::vector<Operand>& ops, std::uint32_t symbol, const Expr& c) {
@@ -1484,7 +1496,7 @@ void Deriver::define_field(ElementId e) {
   };
   for (std::size_t a = 0; a < natural.size(); ++a) {
     const std::size_t i = natural[a];
-    const double out_sign = i_field ? sign(i) : 1.0;
+    const double out_sign = momentum(i) ? sign(i) : 1.0;
     std::vector<Operand> ops;
     for (std::size_t j = 0; j < natural.size(); ++j) {
       const auto [sym, sg] = x_operand(natural[j]);
@@ -1494,13 +1506,13 @@ void Deriver::define_field(ElementId e) {
       const auto [sym, sg] = y_operand(inverted[k]);
       add_operand(ops, sym, out_sign * sg * T[a][k]);
     }
-    emit(i_field ? flow(bonds[i]) : effort(bonds[i]), e, ops);
+    emit(momentum(i) ? flow(bonds[i]) : effort(bonds[i]), e, ops);
   }
   for (std::size_t d = 0; d < inverted.size(); ++d) {
     const std::size_t i = inverted[d];
     // C: the port flow q̇_d (bond flow s·q̇); I: the effort ṗ_d; R: the port flow (bond s·f).
-    const double out_sign = i_field ? 1.0 : sign(i);
-    const std::uint32_t out = i_field ? effort(bonds[i]) : flow(bonds[i]);
+    const double out_sign = momentum(i) ? 1.0 : sign(i);
+    const std::uint32_t out = momentum(i) ? effort(bonds[i]) : flow(bonds[i]);
     std::vector<Operand> ops;
     if (el.kind == ElementKind::kRField) {
       for (std::size_t j = 0; j < natural.size(); ++j) {
@@ -1551,14 +1563,14 @@ void Deriver::check_field_chains() const {
   // What sets the variable imposed on `b`, an inverted port of field `f`: the mixed field and
   // its natural port index, when the junction at b's other end takes it from one.
   auto source = [&](ElementId f, BondId b) -> std::optional<std::pair<ElementId, std::size_t>> {
-    const bool inertia = g_.element(f).kind == ElementKind::kIField;
+    const bool inertia = momentum_bond(f, b);
     const ElementId j = g_.bond(b).other(f);
     if (g_.element(j).kind != (inertia ? ElementKind::kOne : ElementKind::kZero)) return {};
     for (BondId s : g_.bonds_of(j)) {
       if (s == b || (c_.effort_setter[s] == j) != inertia) continue;
       const ElementId g = g_.bond(s).other(j);
       auto it = mixed_fields_.find(g);
-      if (it == mixed_fields_.end() || g_.element(g).kind != g_.element(f).kind) return {};
+      if (it == mixed_fields_.end() || momentum_bond(g, s) != inertia) return {};
       const auto& nat = it->second.natural;
       const auto at = std::find(nat.begin(), nat.end(), s);
       if (at == nat.end()) return {};
@@ -1626,7 +1638,7 @@ void Deriver::check_field_chains() const {
   ElementId last = worst;
   while (next.at(last) != kInvalidId) last = next.at(last);
   if (last != worst) chain += " … '" + g_.element(last).name + "'";
-  const bool inertia = g_.element(worst).kind == ElementKind::kIField;
+  const bool inertia = momentum_bond(worst, mixed_fields_.at(worst).inverted.front());
   char gain[64];
   std::snprintf(gain, sizeof gain, "%.2g in all, about %.3g per field", worst_amp,
                 std::pow(worst_amp, 1.0 / static_cast<double>(k)));
@@ -2180,7 +2192,7 @@ void Deriver::report_eliminated() {
     const Element& el = g_.element(ds.element);
     const BondId b = ds.chain.back();  // the element's own bond (its port's, for a field)
     const bool field = is_storage_field(el.kind);
-    const bool inertia = el.kind == ElementKind::kI || el.kind == ElementKind::kIField;
+    const bool inertia = field ? momentum_bond(ds.element, b) : el.kind == ElementKind::kI;
     const std::uint32_t v = inertia ? flow(b) : effort(b);
     EliminatedStorage es;
     es.element = ds.element;

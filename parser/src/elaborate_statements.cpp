@@ -428,9 +428,10 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
   const auto name = resolve(f.name, s);
   if (!name) return;
   elaborated::Element d;
-  d.kind = f.kind == 'C'   ? ElementKind::kCField
-           : f.kind == 'I' ? ElementKind::kIField
-                           : ElementKind::kRField;
+  d.kind = f.kind == "C"    ? ElementKind::kCField
+           : f.kind == "I"  ? ElementKind::kIField
+           : f.kind == "IC" ? ElementKind::kICField
+                            : ElementKind::kRField;
   d.name = *name;
   d.location = in(f.name.location, s);
   static const std::vector<std::pair<std::string, FieldLaw::Form>> kForms = {
@@ -440,7 +441,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
       {"energy", FieldLaw::Form::kEnergy}};
   const auto form = std::find_if(kForms.begin(), kForms.end(),
                                  [&](const auto& entry) { return entry.first == f.form; });
-  const std::string who = std::string(1, f.kind) + " field '" + *name + "'";
+  const std::string who = f.kind + " field '" + *name + "'";
   if (form == kForms.end()) {
     std::vector<std::string> names;
     for (const auto& entry : kForms) names.push_back(entry.first);
@@ -452,9 +453,9 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
     return;
   }
   if (form->second == FieldLaw::Form::kEnergy) {
-    if (!f.energy || f.kind == 'R') {
+    if (!f.energy || f.kind == "R") {
       error(who + ": " +
-                (f.kind == 'R' ? std::string("an R-field takes a matrix: resistance = [[...]] or "
+                (f.kind == "R" ? std::string("an R-field takes a matrix: resistance = [[...]] or "
                                              "conductance = [[...]]")
                                : std::string("an energy is an expression, not a matrix")),
             in(f.form_location, s));
@@ -462,7 +463,10 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
     }
     if (f.ports.empty()) {
       error(who + ": a field given by its energy names its ports, which the energy reads as " +
-                (f.kind == 'C' ? "q1, q2, ..." : "p1, p2, ...") + ": " + std::string(1, f.kind) +
+                (f.kind == "C"   ? "q1, q2, ..."
+                 : f.kind == "I" ? "p1, p2, ..."
+                                 : "p1 or q1, p2 or q2, ...") +
+                ": " + f.kind +
                 " field " + f.name.text + " ports (a, b) : energy = ...",
             in(f.form_location, s));
       return;

@@ -173,7 +173,7 @@ struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setti
 // C field K ports (a, b) : stiffness = [[k1 + k2, -k2], [-k2, k2]]
 // I field M : mass = [[m, 0], [0, m]]      R field D : resistance = [[...]]
 // C field H ports (a, b) : energy = k / 2 * (q1^2 + q2^2)     (q1.., p1.. by port position)
-struct field_kind : one<'C', 'I', 'R'> {};
+struct field_kind : sor<TAO_PEGTL_STRING("IC"), one<'C', 'I', 'R'>> {};
 struct field_port : plain_identifier {};
 struct expect_field_port : field_port {};
 struct field_ports : if_must<keyword<TAO_PEGTL_STRING("ports")>, sp, open_paren, sp,

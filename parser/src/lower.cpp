@@ -60,10 +60,10 @@ std::optional<FieldPort> field_port_named(const BondGraph& g, std::string_view t
   const std::vector<BondId> bonds = g.field_bonds(*el);
   for (std::size_t i = 0; i < bonds.size(); ++i) {
     if (g.port_label(*el, field_port(i)) != target.substr(dot + 1)) continue;
-    const ElementKind k = g.element(*el).kind;
+    const Element& f = g.element(*el);
     FieldPort out{bonds[i], {}};
-    if (k != ElementKind::kRField)
-      out.state = (k == ElementKind::kIField ? "p_" : "q_") + std::string(target);
+    if (is_storage_field(f.kind))
+      out.state = (f.field.momentum_port(f.kind, i) ? "p_" : "q_") + std::string(target);
     return out;
   }
   return std::nullopt;

@@ -347,7 +347,7 @@ syntax::Statement Converter::statement(const Node& st) const {
     out.node = std::move(e);
   } else if (is<g::field_stmt>(st)) {
     syntax::Field f;
-    f.kind = c[0]->string()[0];
+    f.kind = c[0]->string();
     f.name = name(*c[1]);
     for (std::size_t k = 2; k < c.size(); ++k) {
       const Node& n = *c[k];

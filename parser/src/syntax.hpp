@@ -105,7 +105,7 @@ struct Element {
 };
 /// `C field K ports (a, b) : stiffness = [[...], [...]]`, or `: energy = EXPR`.
 struct Field {
-  char kind = 'C';  ///< 'C', 'I' or 'R'
+  std::string kind = "C";  ///< "C", "I", "IC" or "R"
   Template name;
   std::vector<std::string> ports;  ///< empty: p1, p2, ...
   std::string form;                ///< "stiffness", "mass", "energy", ...

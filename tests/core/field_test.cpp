@@ -984,3 +984,281 @@ TEST_CASE("Fields: a chain of mixed I-fields is derived while rounding allows, r
   const FieldChain weak = field_chain(30, 0.1);
   CHECK(derive(weak.graph).is_linear());
 }
+
+// ---------------------------------------------------------------------------------------------
+// IC-fields: one energy over momentum ports (p_i) and displacement ports (q_i).
+
+namespace {
+
+// A force F on a mass m held by a spring k and a damper c, on one 1-junction. `field`: the mass
+// and the spring as one IC-field of energy p1²/(2m) + k q2²/2, else as a one-port I and C.
+BondGraph oscillator(bool field) {
+  BondGraphBuilder b;
+  b.add_parameter("m", 3.0).add_parameter("k", 250.0).add_parameter("c", 4.0);
+  b.add_element("F", ElementKind::kSe, sym("F"));
+  b.add_junction("v", ElementKind::kOne);
+  b.add_storage_or_r("c", ElementKind::kR, test::lin("c"));
+  b.add_bond("F", "v").add_bond("v", "c");
+  if (field) {
+    const Expr h = pow(sym("p1"), Expr(2.0)) / (2.0 * sym("m")) +
+                   0.5 * sym("k") * pow(sym("q2"), Expr(2.0));
+    b.add_field("H", ElementKind::kICField, FieldLaw::from_energy(h, 2, {"mass", "spring"}));
+    b.add_bond("v", Endpoint{"H", "mass"}).add_bond("v", Endpoint{"H", "spring"});
+  } else {
+    b.add_storage_or_r("mass", ElementKind::kI, test::lin("m"));
+    b.add_storage_or_r("spring", ElementKind::kC, ConstitutiveLaw::linear(1.0 / sym("k")));
+    b.add_bond("v", "mass").add_bond("v", "spring");
+  }
+  return b.build();
+}
+
+}  // namespace
+
+TEST_CASE("IC-fields: a decoupled quadratic energy equals a one-port I and C") {
+  DerivationOptions o;
+  o.outputs.push_back({"velocity", OutputRequest::Kind::kFlow, "c", {}, {}});
+  o.outputs.push_back({"damper", OutputRequest::Kind::kEffort, "c", {}, {}});
+  const EquationSystem plain = derive(oscillator(false), o);
+  const EquationSystem field = derive(oscillator(true), o);
+  REQUIRE(field.is_linear());
+  REQUIRE(field.states().size() == 2);
+  // The momentum port's state is p_H.mass, the displacement port's q_H.spring.
+  Eigen::MatrixXd t = Eigen::MatrixXd::Zero(2, 2);
+  t(state_index(field, "p_H.mass"), state_index(plain, "p_mass")) = 1.0;
+  t(state_index(field, "q_H.spring"), state_index(plain, "q_spring")) = 1.0;
+  const LinearModel& p = plain.linear();
+  const LinearModel& f = field.linear();
+  CHECK(relative_difference(f.A * t, t * p.A) <= 1e-12);
+  CHECK(relative_difference(f.B, t * p.B) <= 1e-12);
+  CHECK(relative_difference(f.C * t, p.C) <= 1e-12);
+  CHECK(relative_difference(f.D, p.D) <= 1e-12);
+  // The closed form: ω² = k/m, 2ζω = c/m.
+  const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(f.A).eigenvalues();
+  CHECK(std::abs(ev[0] * ev[1] - std::complex<double>(250.0 / 3.0)) <= 1e-12 * 250.0 / 3.0);
+  CHECK(std::abs(ev[0] + ev[1] + std::complex<double>(4.0 / 3.0)) <= 1e-12);
+  Eigen::VectorXd x(2);
+  x << 0.4, -0.02;
+  CHECK(field.stored_energy(t * x) == doctest::Approx(plain.stored_energy(x)).epsilon(1e-14));
+}
+
+TEST_CASE("IC-fields: a momentum port in derivative causality is eliminated exactly") {
+  // A mass m1 and the field's momentum port (mass m2) share one velocity: one of them follows
+  // the other in derivative causality, and the system is one mass m1 + m2 on the spring k.
+  BondGraphBuilder b;
+  b.add_parameter("m1", 2.0).add_parameter("m2", 0.5).add_parameter("k", 90.0);
+  b.add_junction("v", ElementKind::kOne);
+  b.add_storage_or_r("m1", ElementKind::kI, test::lin("m1"));
+  const Expr h = pow(sym("p1"), Expr(2.0)) / (2.0 * sym("m2")) +
+                 0.5 * sym("k") * pow(sym("q2"), Expr(2.0));
+  b.add_field("H", ElementKind::kICField, FieldLaw::from_energy(h, 2, {"mass", "spring"}));
+  b.add_bond("v", "m1").add_bond("v", Endpoint{"H", "mass"}).add_bond("v", Endpoint{"H", "spring"});
+  const EquationSystem s = derive(b.build());
+  REQUIRE(s.is_linear());
+  REQUIRE(s.states().size() == 2);
+  const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(s.linear().A).eigenvalues();
+  const double omega = std::sqrt(90.0 / 2.5);
+  CHECK(std::abs(ev[0].real()) <= 1e-12 * omega);
+  CHECK(std::abs(std::abs(ev[0].imag()) - omega) <= 1e-12 * omega);
+  CHECK(std::abs(std::abs(ev[1].imag()) - omega) <= 1e-12 * omega);
+}
+
+TEST_CASE("IC-fields: an LC circuit that moves a mass conserves the field's energy") {
+  // A coil whose inductance depends on an armature's position, H = p1² / (2 L(q2)) with
+  // L(x) = L0 (1 + x² / b²), discharging a capacitor C and pushing a mass M held by a spring
+  // k: energy H + q_C²/(2C) + p_M²/(2M) + k x²/2 is conserved, and the equations are the hand
+  // ones, λ̇ = q_C/C, q̇_C = −i, ṗ = −∂H/∂x − k x, ẋ = p/M with i = λ/L.
+  const double l0 = 0.2, bb = 0.05, cap = 1e-3, mass = 0.3, k = 80.0;
+  BondGraphBuilder b;
+  b.add_parameter("L0", l0).add_parameter("b", bb);
+  const Expr ind = sym("L0") * (1.0 + pow(sym("q2"), Expr(2.0)) / pow(sym("b"), Expr(2.0)));
+  b.add_field("coil", ElementKind::kICField,
+              FieldLaw::from_energy(pow(sym("p1"), Expr(2.0)) / (2.0 * ind), 2, {"flux", "gap"}));
+  b.add_junction("loop", ElementKind::kOne).add_junction("arm", ElementKind::kOne);
+  b.add_storage_or_r("C", ElementKind::kC, test::lin(cap));
+  b.add_storage_or_r("M", ElementKind::kI, test::lin(mass));
+  b.add_storage_or_r("k", ElementKind::kC, test::lin(1.0 / k));
+  b.add_bond("C", "loop").add_bond("loop", Endpoint{"coil", "flux"});
+  b.add_bond("arm", "M").add_bond("arm", "k").add_bond("arm", Endpoint{"coil", "gap"});
+  const EquationSystem s = derive(b.build());
+  REQUIRE_FALSE(s.is_linear());
+  REQUIRE(s.states().size() == 5);
+  const std::size_t il = state_index(s, "p_coil.flux"), ix = state_index(s, "q_coil.gap");
+  const std::size_t iq = state_index(s, "q_C"), ip = state_index(s, "p_M");
+  const std::size_t ik = state_index(s, "q_k");
+  auto energy = [&](const Eigen::VectorXd& x) {
+    const double lx = l0 * (1.0 + x[ix] * x[ix] / (bb * bb));
+    return x[il] * x[il] / (2.0 * lx) + x[iq] * x[iq] / (2.0 * cap) +
+           x[ip] * x[ip] / (2.0 * mass) + 0.5 * k * x[ik] * x[ik];
+  };
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  for (int trial = 0; trial < 5; ++trial) {
+    Eigen::VectorXd x(5);
+    for (Eigen::Index i = 0; i < 5; ++i) x[i] = 0.05 * d(rng);
+    const double lx = l0 * (1.0 + x[ix] * x[ix] / (bb * bb));
+    const double i = x[il] / lx;
+    const double dh_dx = -0.5 * i * i * l0 * 2.0 * x[ix] / (bb * bb);  // −½ i² L'(x)
+    // The bonds point from the storage into the junctions and from the junctions into the
+    // field: the capacitor's voltage drives the coil, the arm's velocity opens the gap.
+    Eigen::VectorXd xdot;
+    s.evaluate(x, Eigen::VectorXd(0), 0.0, xdot);
+    CHECK(xdot[il] == doctest::Approx(x[iq] / cap).epsilon(1e-13));
+    CHECK(xdot[iq] == doctest::Approx(-i).epsilon(1e-13));
+    CHECK(xdot[ix] == doctest::Approx(x[ip] / mass).epsilon(1e-13));
+    CHECK(xdot[ik] == doctest::Approx(x[ip] / mass).epsilon(1e-13));
+    CHECK(xdot[ip] == doctest::Approx(-k * x[ik] - dh_dx).epsilon(1e-13));
+    CHECK(s.stored_energy(x) == doctest::Approx(energy(x)).epsilon(1e-13));
+  }
+  Eigen::VectorXd x0 = Eigen::VectorXd::Zero(5);
+  x0[iq] = 2e-3;  // 2 V on the capacitor
+  x0[ix] = 0.01;
+  SimulationOptions opt;
+  opt.t_end = 2.0;
+  opt.dt = 1e-3;
+  opt.rtol = 1e-12;
+  opt.atol = 1e-15;
+  opt.solver = Solver::kCvodeAdams;
+  opt.max_steps = 1000000;
+  opt.x0.assign(x0.data(), x0.data() + 5);
+  const SimulationResult r = simulate(s, [](double, std::span<double>) {}, opt);
+  REQUIRE(r.ok);
+  const double h0 = energy(x0);
+  double drift = 0.0, moved = 0.0;
+  for (std::size_t t = 0; t < r.time.size(); ++t) {
+    Eigen::VectorXd x(5);
+    for (std::size_t i = 0; i < 5; ++i) x[static_cast<Eigen::Index>(i)] = r.columns[i][t];
+    drift = std::max(drift, std::abs(energy(x) - h0) / h0);
+    moved = std::max(moved, std::abs(x[ip]));
+  }
+  MESSAGE("IC-field LC and armature: largest relative energy change over 2 s: " << drift);
+  CHECK(drift <= 1e-8);
+  CHECK(moved > 1e-6);  // the field did move the mass
+}
+
+TEST_CASE("IC-fields: the maglev coil as an IC-field is the I and force source it replaces") {
+  // models/examples/maglev.bg writes the coil as an I whose law reads the gap and a modulated
+  // force source; maglev_field.bg as one IC-field. The right-hand sides agree at random states,
+  // and both against the hand equations λ̇ = V − R λ/L, ṗ = m g + ½ i² L', ẋ = p/m.
+  const test::ParsedModel plain = test::parse_and_derive(
+      test::read_file(test::kSource / "models/examples/maglev.bg"));
+  const test::ParsedModel field = test::parse_and_derive(
+      test::read_file(test::kSource / "models/examples/maglev_field.bg"));
+  REQUIRE(field.system.states().size() == 3);
+  const Model& m = field.model;
+  auto par = [&](const char* n) { return *m.graph.parameter_value(n); };
+  const double res = par("R"), l1 = par("L1"), l0 = par("L0"), a = par("a"), mass = par("m");
+  const double g = par("g"), v0 = par("V0");
+  const std::size_t fl = state_index(field.system, "p_magnet.coil");
+  const std::size_t fx = state_index(field.system, "q_magnet.gap");
+  const std::size_t fp = state_index(field.system, "p_ball_mass");
+  const std::size_t pl = state_index(plain.system, "p_coil");
+  const std::size_t px = state_index(plain.system, "q_gap");
+  const std::size_t pp = state_index(plain.system, "p_ball_mass");
+  Eigen::VectorXd u_field(static_cast<Eigen::Index>(field.system.inputs().size()));
+  Eigen::VectorXd u_plain(static_cast<Eigen::Index>(plain.system.inputs().size()));
+  signal_inputs(field.model, field.system)(0.0, {u_field.data(), field.system.inputs().size()});
+  signal_inputs(plain.model, plain.system)(0.0, {u_plain.data(), plain.system.inputs().size()});
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> d(0.5, 1.5);
+  for (int trial = 0; trial < 5; ++trial) {
+    const double lam = 0.3 * d(rng), x = 0.01 * d(rng), p = 0.01 * (d(rng) - 1.0);
+    Eigen::VectorXd xf(3), xp(plain.system.states().size());
+    xf[fl] = lam;
+    xf[fx] = x;
+    xf[fp] = p;
+    xp.setZero();
+    xp[pl] = lam;
+    xp[px] = x;
+    xp[pp] = p;
+    Eigen::VectorXd df, dp;
+    field.system.evaluate(xf, u_field, 0.0, df);
+    plain.system.evaluate(xp, u_plain, 0.0, dp);
+    const double u = 1.0 + x / a, ind = l1 + l0 / u, dind = -l0 / (a * u * u), i = lam / ind;
+    CHECK(df[fl] == doctest::Approx(v0 - res * i).epsilon(1e-12));
+    CHECK(df[fp] == doctest::Approx(mass * g + 0.5 * i * i * dind).epsilon(1e-12));
+    CHECK(df[fx] == doctest::Approx(p / mass).epsilon(1e-12));
+    CHECK(df[fl] == doctest::Approx(dp[pl]).epsilon(1e-12));
+    CHECK(df[fp] == doctest::Approx(dp[pp]).epsilon(1e-12));
+    CHECK(df[fx] == doctest::Approx(dp[px]).epsilon(1e-12));
+    // The field's stored energy is the coil's magnetic energy λ²/(2L) plus the ball's.
+    CHECK(field.system.stored_energy(xf) ==
+          doctest::Approx(lam * lam / (2.0 * ind) + p * p / (2.0 * mass)).epsilon(1e-13));
+  }
+  // Linearised about the shipped equilibrium, the same eigenvalues as the I-and-source model.
+  auto eigenvalues = [](const test::ParsedModel& pm) {
+    OperatingPoint point;
+    const std::vector<double> x = initial_state(pm.model, pm.system);
+    point.x = Eigen::Map<const Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
+    point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(pm.system.inputs().size()));
+    signal_inputs(pm.model, pm.system)(0.0, {point.u.data(), pm.system.inputs().size()});
+    Eigen::VectorXcd v = Eigen::EigenSolver<Eigen::MatrixXd>(linearize(pm.system, point).A).eigenvalues();
+    std::vector<std::complex<double>> out;
+    for (Eigen::Index k = 0; k < v.size(); ++k) {
+      if (std::abs(v[k]) > 1e-9) out.push_back(v[k]);  // maglev.bg's gap recorder adds none
+    }
+    std::sort(out.begin(), out.end(), [](auto p, auto q) {
+      return p.real() != q.real() ? p.real() < q.real() : p.imag() < q.imag();
+    });
+    return out;
+  };
+  const auto ef = eigenvalues(field), ep = eigenvalues(plain);
+  REQUIRE(ef.size() == 3);
+  REQUIRE(ep.size() == 3);
+  for (std::size_t k = 0; k < 3; ++k) CHECK(std::abs(ef[k] - ep[k]) <= 1e-9 * std::abs(ep[k]));
+  CHECK(ef.back().real() > 0.0);  // levitation is unstable
+}
+
+TEST_CASE("IC-fields: what cannot be right is an error naming the field and the port") {
+  auto errors_of = [](const Expr& h, std::vector<bool> momentum = {}) {
+    BondGraphBuilder b;
+    FieldLaw law = FieldLaw::from_energy(h, 2, {"coil", "gap"});
+    law.momentum = std::move(momentum);
+    b.add_field("H", ElementKind::kICField, std::move(law));
+    b.add_storage_or_r("m", ElementKind::kI, test::lin(1.0));
+    b.add_storage_or_r("c", ElementKind::kC, test::lin(1.0));
+    b.add_bond("c", Endpoint{"H", "coil"}).add_bond("m", Endpoint{"H", "gap"});
+    return build_errors(b);
+  };
+  const Expr p1 = sym("p1"), q1 = sym("q1"), p2 = sym("p2"), q2 = sym("q2");
+  CHECK(errors_of(p1 * p1 + q1 * q1 + q2 * q2) ==
+        std::vector<std::string>{"element 'H' (IC-field): its energy reads both p1 and q1, but "
+                                 "port 1 ('coil') is either a momentum port (read as p1) or a "
+                                 "displacement port (read as q1)"});
+  CHECK(errors_of(p1 * p1) ==
+        std::vector<std::string>{"element 'H' (IC-field): its energy reads neither p2 nor q2, so "
+                                 "port 2 ('gap') stores nothing; an IC-field's energy reads each "
+                                 "port's momentum (p2) or displacement (q2)"});
+  CHECK(errors_of(p1 * p1 + q2 * q2, {true, true}) ==
+        std::vector<std::string>{"element 'H' (IC-field): its energy reads q2, but port 2 ('gap') "
+                                 "is a momentum port (FieldLaw::momentum), read as p2"});
+  CHECK(errors_of(p1 * p1 + q2 * q2, {true}) ==
+        std::vector<std::string>{"element 'H' (IC-field): 1 port kinds (momentum or displacement) "
+                                 "for 2 ports"});
+  CHECK(errors_of(p1 * p1 + q2 * q2).empty());
+  {
+    BondGraphBuilder b;
+    b.add_field("H", ElementKind::kICField,
+                FieldLaw::linear(Form::kStiffness, {{Expr(1.0), Expr(0.0)}, {Expr(0.0), Expr(1.0)}}));
+    b.add_storage_or_r("m", ElementKind::kI, test::lin(1.0));
+    b.add_storage_or_r("c", ElementKind::kC, test::lin(1.0));
+    b.add_bond("c", Endpoint{"H", "p1"}).add_bond("m", Endpoint{"H", "p2"});
+    CHECK(build_errors(b) ==
+          std::vector<std::string>{"element 'H' (IC-field): a stiffness matrix is not the law of "
+                                   "an IC-field; an IC-field takes an energy"});
+  }
+  // A nonlinear energy with its displacement port's effort imposed: not invertible there.
+  {
+    BondGraphBuilder b;
+    b.add_element("E", ElementKind::kSe, sym("E"));
+    b.add_storage_or_r("c", ElementKind::kC, test::lin(1.0));
+    b.add_field("H", ElementKind::kICField,
+                FieldLaw::from_energy(p1 * p1 * (1.0 + q2 * q2), 2, {"coil", "gap"}));
+    b.add_bond("c", Endpoint{"H", "coil"}).add_bond("E", Endpoint{"H", "gap"});
+    CHECK_THROWS_WITH_AS((void)derive(b.build()),
+                         "error: 'H' (IC-field): port gap is in derivative causality, and its "
+                         "energy is not quadratic, so its law cannot be inverted there; give it "
+                         "integral causality (a compliance or inertia between the port and what "
+                         "imposes its effort)",
+                         Error);
+  }
+}

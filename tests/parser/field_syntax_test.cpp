@@ -14,6 +14,7 @@
 
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/fe_beam.hpp"
+#include "bondgraph/format.hpp"
 #include "bondgraph/parser.hpp"
 #include "test_util.hpp"
 
@@ -229,4 +230,46 @@ TEST_CASE("Field syntax: mistakes are located") {
                                         "output x = state(K.p3)\n");
   CHECK(port.find("state(K.p3): no storage element or state is called 'K.p3'") !=
         std::string::npos);
+}
+
+TEST_CASE("Field syntax: an IC-field's ports are momentum or displacement ports, by its energy") {
+  // A mass and a spring on one velocity as one IC-field, with the spring's state read, set and
+  // printed under its port's name.
+  const std::string text =
+      "bondgraph 1\nparam m = 2\nparam k = 50\nSe F = 1\n1 v\n"
+      "IC field H ports (mass, spring) : energy = p1^2 / (2 * m) + k / 2 * q2^2\n"
+      "bond F -> v\nbond v -> H.mass\nbond v -> H.spring\n"
+      "init H.spring = 0.1\noutput x = state(H.spring)\noutput v = flow(H.mass)\n";
+  const test::ParsedModel parsed = test::parse_and_derive(text);
+  const auto id = parsed.model.graph.find_element("H");
+  REQUIRE(id);
+  const Element& h = parsed.model.graph.element(*id);
+  CHECK(h.kind == ElementKind::kICField);
+  CHECK(h.field.momentum == std::vector<bool>{true, false});
+  const EquationSystem& s = parsed.system;
+  REQUIRE(s.is_linear());
+  REQUIRE(s.states().size() == 2);
+  CHECK(s.states()[0].name == "p_H.mass");
+  CHECK(s.states()[1].name == "q_H.spring");
+  CHECK(parsed.model.outputs.front().target == "q_H.spring");
+  // ṗ = F − k x, ẋ = p/m; ω² = k/m.
+  const LinearModel& lin = s.linear();
+  CHECK(lin.A(0, 1) == doctest::Approx(-50.0).epsilon(1e-14));
+  CHECK(lin.A(1, 0) == doctest::Approx(0.5).epsilon(1e-14));
+  CHECK(initial_state(parsed.model, s) == std::vector<double>{0.0, 0.1});
+  // The field reads as it is written back by the formatter.
+  SourceManager sources;
+  CHECK(format_model(text, "m.bg", sources).find("IC field H ports (mass, spring) : energy = ") !=
+        std::string::npos);
+  // Mistakes are located at the field.
+  CHECK(parse_errors("bondgraph 1\nIC field H : energy = p1^2\n")
+            .starts_with("m.bg:2:14: error: IC field 'H': a field given by its energy names its "
+                         "ports, which the energy reads as p1 or q1, p2 or q2, ...: IC field H "
+                         "ports (a, b) : energy = ...\n"));
+  const std::string both = parse_errors(
+      "bondgraph 1\nI m = 1\nC c = 1\nIC field H ports (a, b) : energy = p1^2 + q1^2 + q2^2\n"
+      "bond m -> H.a\nbond c -> H.b\n");
+  CHECK(both.starts_with("m.bg:4:10: error: element 'H' (IC-field): its energy reads both p1 "
+                         "and q1, but port 1 ('a') is either a momentum port (read as p1) or a "
+                         "displacement port (read as q1)\n"));
 }

@@ -30,6 +30,7 @@ enum class ElementKind : std::uint8_t {
   kCField,  ///< multiport C-field: coupled displacement stores, one state per port (FieldLaw)
   kIField,  ///< multiport I-field: coupled momentum stores, one state per port (FieldLaw)
   kRField,  ///< multiport R-field: coupled resistances (FieldLaw)
+  kICField,  ///< multiport IC-field: one energy over displacement and momentum ports (FieldLaw)
 };
 
 /// "Se", "MTF", "0", "1", ...
@@ -59,13 +60,14 @@ enum class ElementKind : std::uint8_t {
 [[nodiscard]] constexpr bool is_two_port(ElementKind k) {
   return is_transformer(k) || is_gyrator(k);
 }
-/// C-, I- and R-fields: n ports, a FieldLaw, bonded on named ports like a TF's p1/p2.
+/// C-, I-, IC- and R-fields: n ports, a FieldLaw, bonded on named ports like a TF's p1/p2.
 [[nodiscard]] constexpr bool is_field(ElementKind k) {
-  return k == ElementKind::kCField || k == ElementKind::kIField || k == ElementKind::kRField;
+  return k == ElementKind::kCField || k == ElementKind::kIField || k == ElementKind::kRField ||
+         k == ElementKind::kICField;
 }
-/// C- and I-fields: each port in integral causality is a state.
+/// C-, I- and IC-fields: each port in integral causality is a state.
 [[nodiscard]] constexpr bool is_storage_field(ElementKind k) {
-  return k == ElementKind::kCField || k == ElementKind::kIField;
+  return k == ElementKind::kCField || k == ElementKind::kIField || k == ElementKind::kICField;
 }
 [[nodiscard]] constexpr bool is_modulated(ElementKind k) {
   return k == ElementKind::kMSe || k == ElementKind::kMSf || k == ElementKind::kMTF ||
@@ -103,8 +105,8 @@ struct ConstitutiveLaw {
   [[nodiscard]] static ConstitutiveLaw flow(Expr law) { return {Form::kFlowOf, std::move(law)}; }
 };
 
-/// The constitutive law of a multiport field (ElementKind::kCField, kIField, kRField): a
-/// symmetric n × n matrix of expressions over parameters, or (C- and I-fields) an energy.
+/// The constitutive law of a multiport field (ElementKind::kCField, kIField, kRField, kICField):
+/// a symmetric n × n matrix of expressions over parameters, or (C-, I- and IC-fields) an energy.
 ///
 /// Port i's variables follow the one-port conventions: its flow is the bond flow when the bond
 /// points into the field, its effort the bond effort; its state is the displacement q_i (q̇_i =
@@ -119,12 +121,18 @@ struct ConstitutiveLaw {
 /// | kMass        | p = M f     | I | symmetric, positive definite |
 /// | kResistance  | e = R f     | R | symmetric; positive semidefinite for passivity (else a warning) |
 /// | kConductance | f = G e     | R | symmetric; positive semidefinite for passivity (else a warning) |
-/// | kEnergy      | e_i = ∂H/∂q_i (C), f_i = ∂H/∂p_i (I) | C, I | reads its port variables and parameters only |
+/// | kEnergy      | e_i = ∂H/∂q_i (C), f_i = ∂H/∂p_i (I) | C, I, IC | reads its port variables and parameters only |
 ///
 /// A non-symmetric matrix is refused (Maxwell reciprocity for storage, Onsager for R: put the
 /// skew-symmetric part of a resistance into a GY). Entries may read parameters only; moduli that
 /// read states are not supported in fields. The energy's port variables are
 /// field_port_variable(kind, i): `q1`, `q2`, ... for a C-field, `p1`, `p2`, ... for an I-field.
+///
+/// An IC-field (an electromagnet's coil and armature, a moving-plate capacitor's charge and gap
+/// with a momentum port besides) has both kinds of port, told apart by `momentum`: port i is a
+/// momentum port (I-type: ṗ_i = port effort, port flow = ∂H/∂p_i) or a displacement port (C-type:
+/// q̇_i = port flow, port effort = ∂H/∂q_i), and its energy reads p_i or q_i accordingly. It takes
+/// an energy only.
 struct FieldLaw {
   enum class Form : std::uint8_t {
     kStiffness,
@@ -145,6 +153,10 @@ struct FieldLaw {
   std::vector<std::string> ports;
   /// kEnergy: the number of ports (the matrix forms take it from the matrix).
   std::size_t energy_ports = 0;
+  /// IC-fields: per port, whether it is a momentum (I-type) port. Left empty, the field's check
+  /// (BondGraphBuilder::build) fills it from the energy: a port whose variable the energy reads
+  /// as `p<i>` is a momentum port, as `q<i>` a displacement port.
+  std::vector<bool> momentum;
 
   /// Number of ports.
   [[nodiscard]] std::size_t size() const {
@@ -152,6 +164,14 @@ struct FieldLaw {
   }
   /// The name of port i (0-based): ports[i], or "p<i+1>".
   [[nodiscard]] std::string port_name(std::size_t i) const;
+  /// Whether port i of a field of kind `kind` is a momentum port: every port of an I-field, the
+  /// ports `momentum` marks in an IC-field, none of a C- or R-field.
+  [[nodiscard]] bool momentum_port(ElementKind kind, std::size_t i) const {
+    return kind == ElementKind::kIField ||
+           (kind == ElementKind::kICField && i < momentum.size() && momentum[i]);
+  }
+  /// The symbol of port i's state in the energy: "p<i+1>" on a momentum port, else "q<i+1>".
+  [[nodiscard]] std::string port_variable(ElementKind kind, std::size_t i) const;
 
   /// A matrix law; `form` must not be kEnergy.
   [[nodiscard]] static FieldLaw linear(Form form, std::vector<std::vector<Expr>> matrix,
