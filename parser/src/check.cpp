@@ -19,10 +19,96 @@ Model Checker::run(elaborated::Model model) {
   instance_ports_ = std::move(model.instance_ports);
   instances_ = std::move(model.instances);
   for (elaborated::Statement& st : model.statements) {
+    note_reads(st);
     std::visit([this](auto& s) { on(s); }, st);
   }
   std::deque<elaborated::Statement>().swap(model.statements);
   return finish();
+}
+
+void Checker::note_reads(const elaborated::Statement& st) {
+  auto add = [this](const Expr& e) {
+    for (const std::string& s : e.symbols()) reads_.insert(s);
+  };
+  if (const auto* e = std::get_if<elaborated::Element>(&st)) {
+    if (e->value) add(*e->value);
+    if (e->law) add(*e->law);
+    if (e->field) {
+      add(e->field->energy);
+      for (const auto& row : e->field->matrix)
+        for (const Expr& x : row) add(x);
+    }
+  } else if (const auto* o = std::get_if<elaborated::Output>(&st)) {
+    add(o->expression);
+  } else if (const auto* i = std::get_if<elaborated::Init>(&st)) {
+    add(i->value);
+  } else if (const auto* in = std::get_if<std::unique_ptr<elaborated::Input>>(&st)) {
+    add((*in)->expression);
+    for (const Expr& a : (*in)->arguments) add(a);
+    for (const SettingDecl& s : (*in)->settings) add(s.expression);
+  } else if (const auto* sim = std::get_if<std::unique_ptr<elaborated::Simulate>>(&st)) {
+    for (const SettingDecl& s : (*sim)->settings) add(s.expression);
+  }
+}
+
+void Checker::warn_unread_parameters() {
+  // Read: what the statements read, and what a read parameter's expression reads, in turn.
+  std::vector<bool> read(params_.size(), false);
+  std::vector<std::size_t> stack;
+  auto mark = [&](const std::string& name) {
+    const auto it = param_index_.find(name);
+    if (it == param_index_.end() || read[it->second]) return;
+    read[it->second] = true;
+    stack.push_back(it->second);
+  };
+  for (const std::string& name : reads_) mark(name);
+  for (const SettingDecl& s : settings_) {  // --set of a setting may read parameters
+    for (const std::string& name : s.expression.symbols()) mark(name);
+  }
+  while (!stack.empty()) {
+    const std::size_t k = stack.back();
+    stack.pop_back();
+    for (const std::string& name : params_[k].expression.symbols()) mark(name);
+  }
+  std::vector<std::size_t> unread;
+  for (std::size_t k = 0; k < params_.size(); ++k) {
+    // The first declaration of a name is the parameter; a repeated one is an error elsewhere.
+    if (!read[k] && param_index_.at(params_[k].name) == k) unread.push_back(k);
+  }
+  if (unread.empty()) return;
+  auto set_by_option = [&](const std::string& name) {
+    for (const elaborated::Override& o : overrides_) {
+      if (o.key == name) return "; --set " + o.key + "=" + o.text + " changes nothing";
+    }
+    return std::string();
+  };
+  constexpr std::size_t kTold = 3;
+  if (unread.size() <= kTold) {
+    for (std::size_t k : unread) {
+      const ParamDecl& p = params_[k];
+      warnings_.push_back({Severity::kWarning,
+                           "parameter '" + p.name + "' is read by nothing (no element, input, "
+                           "output, init, setting or parameter in use reads it), so its value "
+                           "changes nothing" + set_by_option(p.name),
+                           p.location,
+                           {}});
+    }
+    return;
+  }
+  std::string list, options;
+  for (std::size_t k : unread) {
+    const ParamDecl& p = params_[k];
+    if (!list.empty()) list += ", ";
+    list += "'" + p.name + "' (line " + std::to_string(p.location.line) + ")";
+    const std::string o = set_by_option(p.name);
+    if (!o.empty()) options += o;
+  }
+  warnings_.push_back({Severity::kWarning,
+                       std::to_string(unread.size()) + " parameters are read by nothing (no "
+                       "element, input, output, init, setting or parameter in use reads them), "
+                       "so their values change nothing: " + list + options,
+                       params_[unread.front()].location,
+                       {}});
 }
 
 void Checker::on(std::unique_ptr<elaborated::Report>& r) {

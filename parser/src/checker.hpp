@@ -174,6 +174,10 @@ class Checker {
     return parameter_value(params_[it->second]);
   }
   Model finish();
+  // The names an elaborated statement's expressions read (parameters' own expressions aside).
+  void note_reads(const elaborated::Statement& st);
+  // A warning, with its line, for each parameter that nothing in use reads (docs/language.md).
+  void warn_unread_parameters();
   void check_output_names(const Model& model);
   static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
   Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
@@ -196,6 +200,7 @@ class Checker {
   std::vector<Signal> signals_;
   std::vector<InitDecl> inits_;
   std::vector<SettingDecl> settings_;
+  std::unordered_set<std::string> reads_;  // every name an element, input, output, init or setting reads
   int version_ = kFormatVersion;
 };
 

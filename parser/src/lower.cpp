@@ -274,6 +274,8 @@ Model Checker::finish() {
     }
   }
 
+  warn_unread_parameters();
+
   // Values computed while reading (road settings, delays) predate the overrides: recompute all.
   if (!overrides_.empty()) {
     for (ParamDecl& p : params_) p.value.reset();

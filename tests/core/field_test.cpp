@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -53,6 +54,32 @@ std::size_t state_index(const EquationSystem& s, const std::string& name) {
   }
   FAIL("no state " << name);
   return 0;
+}
+
+// The largest relative change of `energy` along a simulation of the unforced system `s` from
+// `x0` (Adams, rtol 1e-12); `visit` sees the state at every output time.
+double energy_drift(const EquationSystem& s, const Eigen::VectorXd& x0, double t_end, double dt,
+                    double atol, const std::function<double(const Eigen::VectorXd&)>& energy,
+                    const std::function<void(const Eigen::VectorXd&)>& visit = {}) {
+  SimulationOptions opt;
+  opt.t_end = t_end;
+  opt.dt = dt;
+  opt.rtol = 1e-12;
+  opt.atol = atol;
+  opt.solver = Solver::kCvodeAdams;
+  opt.max_steps = 1000000;
+  opt.x0.assign(x0.data(), x0.data() + x0.size());
+  const SimulationResult r = simulate(s, [](double, std::span<double>) {}, opt);
+  REQUIRE(r.ok);
+  const double h0 = energy(x0);
+  double drift = 0.0;
+  Eigen::VectorXd x(x0.size());
+  for (std::size_t t = 0; t < r.time.size(); ++t) {
+    for (Eigen::Index i = 0; i < x.size(); ++i) x[i] = r.columns[static_cast<std::size_t>(i)][t];
+    drift = std::max(drift, std::abs(energy(x) - h0) / h0);
+    if (visit) visit(x);
+  }
+  return drift;
 }
 
 // The error messages of a build that must fail.
@@ -424,23 +451,7 @@ TEST_CASE("Fields: a nonlinear 3-port C-field given by an energy conserves energ
     CHECK(xdot[iq[i]] == doctest::Approx(x0[ip[i]] / m[i]).epsilon(1e-13));
   }
   CHECK(s.stored_energy(x0) == doctest::Approx(energy(x0)).epsilon(1e-13));
-  SimulationOptions opt;
-  opt.t_end = 5.0;
-  opt.dt = 0.01;
-  opt.rtol = 1e-12;
-  opt.atol = 1e-14;
-  opt.solver = Solver::kCvodeAdams;
-  opt.max_steps = 1000000;
-  opt.x0.assign(x0.data(), x0.data() + 6);
-  const SimulationResult r = simulate(s, [](double, std::span<double>) {}, opt);
-  REQUIRE(r.ok);
-  const double h0 = energy(x0);
-  double drift = 0.0;
-  for (std::size_t t = 0; t < r.time.size(); ++t) {
-    Eigen::VectorXd x(6);
-    for (std::size_t i = 0; i < 6; ++i) x[static_cast<Eigen::Index>(i)] = r.columns[i][t];
-    drift = std::max(drift, std::abs(energy(x) - h0) / h0);
-  }
+  const double drift = energy_drift(s, x0, 5.0, 0.01, 1e-14, energy);
   MESSAGE("3-port energy field: largest relative energy change over 5 s: " << drift);
   CHECK(drift <= 1e-8);
   // The linearisation at a point is the Hessian, coded here: ∂e/∂q at x0.
@@ -1112,24 +1123,10 @@ TEST_CASE("IC-fields: an LC circuit that moves a mass conserves the field's ener
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(5);
   x0[iq] = 2e-3;  // 2 V on the capacitor
   x0[ix] = 0.01;
-  SimulationOptions opt;
-  opt.t_end = 2.0;
-  opt.dt = 1e-3;
-  opt.rtol = 1e-12;
-  opt.atol = 1e-15;
-  opt.solver = Solver::kCvodeAdams;
-  opt.max_steps = 1000000;
-  opt.x0.assign(x0.data(), x0.data() + 5);
-  const SimulationResult r = simulate(s, [](double, std::span<double>) {}, opt);
-  REQUIRE(r.ok);
-  const double h0 = energy(x0);
-  double drift = 0.0, moved = 0.0;
-  for (std::size_t t = 0; t < r.time.size(); ++t) {
-    Eigen::VectorXd x(5);
-    for (std::size_t i = 0; i < 5; ++i) x[static_cast<Eigen::Index>(i)] = r.columns[i][t];
-    drift = std::max(drift, std::abs(energy(x) - h0) / h0);
+  double moved = 0.0;
+  const double drift = energy_drift(s, x0, 2.0, 1e-3, 1e-15, energy, [&](const Eigen::VectorXd& x) {
     moved = std::max(moved, std::abs(x[ip]));
-  }
+  });
   MESSAGE("IC-field LC and armature: largest relative energy change over 2 s: " << drift);
   CHECK(drift <= 1e-8);
   CHECK(moved > 1e-6);  // the field did move the mass

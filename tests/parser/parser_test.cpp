@@ -508,3 +508,58 @@ TEST_CASE("Tutorial: every step is a file that runs, the step response as the cl
     CHECK(worst < 1e-9 * peak);
   }
 }
+
+TEST_CASE("Language: a parameter that nothing reads is a warning with its line") {
+  // Read: by elements (m, k), an init (x0), a setting (T), an output (gain), a road's speed (v)
+  // and a parameter in use (w, through v). Not read: unused, and helper, which only dead reads.
+  const std::string text =
+      "bondgraph 1\nparam m = 2\nparam k = 50\nparam unused = 3\nparam helper = 4\n"
+      "param dead = helper * 2\nparam x0 = 0.1\nparam T = 2 [s]\nparam gain = 3\n"
+      "param w = 10 [m/s]\nparam v = 2 * w\n"
+      "input road = iso8608(class = A, speed = v)\n"
+      "MSe F = 1000 * road\n1 v1\nI mass = m\nC spring = 1 / k\n"
+      "bond F -> v1\nbond v1 -> mass\nbond v1 -> spring\n"
+      "init spring = x0\nsimulate t_end = T\noutput y = gain * state(spring)\n";
+  auto warnings = [&](ParseOptions o) {
+    SourceManager sources;
+    const Model m = parse_model(text, "m.bg", sources, o);
+    return sources.render(m.warnings);
+  };
+  CHECK(warnings({}) ==
+        "m.bg:4:7: warning: parameter 'unused' is read by nothing (no element, input, output, "
+        "init, setting or parameter in use reads it), so its value changes nothing\n"
+        "  param unused = 3\n"
+        "        ^\n"
+        "m.bg:5:7: warning: parameter 'helper' is read by nothing (no element, input, output, "
+        "init, setting or parameter in use reads it), so its value changes nothing\n"
+        "  param helper = 4\n"
+        "        ^\n"
+        "m.bg:6:7: warning: parameter 'dead' is read by nothing (no element, input, output, "
+        "init, setting or parameter in use reads it), so its value changes nothing\n"
+        "  param dead = helper * 2\n"
+        "        ^\n");
+  // --set of such a parameter says that it changes nothing; of a read one, nothing is said.
+  ParseOptions set;
+  set.overrides = {{"unused", "5"}, {"w", "12"}};
+  CHECK(warnings(set).find("so its value changes nothing; --set unused=5 changes nothing\n") !=
+        std::string::npos);
+  CHECK(warnings(set).find("'w'") == std::string::npos);
+  // Setting dead to a value that reads k does not make helper read.
+  set.overrides = {{"dead", "k"}};
+  CHECK(warnings(set).find("'helper'") != std::string::npos);
+  // Many: one warning listing them with their lines.
+  SourceManager many_sources;
+  const Model more = parse_model(text + "param a1 = 1\nparam a2 = 2\n", "m.bg", many_sources, {});
+  const std::string many = many_sources.render(more.warnings);
+  CHECK(many.starts_with("m.bg:4:7: warning: 5 parameters are read by nothing (no element, "
+                         "input, output, init, setting or parameter in use reads them), so their "
+                         "values change nothing: 'unused' (line 4), 'helper' (line 5), 'dead' "
+                         "(line 6), 'a1' (line 23), 'a2' (line 24)\n"));
+  // The shipped examples read every parameter they declare.
+  for (const fs::path& file : test::shipped_models({"models/examples", "models/tutorial"})) {
+    CAPTURE(file.string());
+    SourceManager sources;
+    const Model m = load_model(file, sources);
+    CHECK(sources.render(m.warnings).find("read by nothing") == std::string::npos);
+  }
+}
