@@ -33,16 +33,25 @@ if(BONDGRAPH_WERROR)
   target_compile_options(bondgraph_warnings INTERFACE -Werror)
 endif()
 if(BONDGRAPH_SANITIZE)
-  target_compile_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined
-                                                      -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  # The libraries, bgsim and the fuzz targets are instrumented. A target with the property
+  # BONDGRAPH_UNINSTRUMENTED (the doctest suite: its own code is test code) is linked with the
+  # sanitizers' runtime and calls the instrumented libraries, but is not instrumented itself,
+  # which halves the sanitized build's largest part.
+  target_compile_options(bondgraph_warnings INTERFACE
+    $<$<NOT:$<BOOL:$<TARGET_PROPERTY:BONDGRAPH_UNINSTRUMENTED>>>:-fsanitize=address,undefined
+    -fno-sanitize-recover=all> -fno-omit-frame-pointer)
   target_link_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 if(BONDGRAPH_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "BONDGRAPH_FUZZ needs clang (libFuzzer)")
   endif()
-  # Coverage for libFuzzer in the libraries; the fuzz target itself links the fuzzer.
-  target_compile_options(bondgraph_warnings INTERFACE -fsanitize=fuzzer-no-link)
+endif()
+# Coverage for libFuzzer in the two libraries the fuzz targets exercise (they link the fuzzer
+# themselves); the tests and tools are not fuzzed, and instrumenting them costs build time.
+add_library(bondgraph_fuzz_coverage INTERFACE)
+if(BONDGRAPH_FUZZ)
+  target_compile_options(bondgraph_fuzz_coverage INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 
 add_subdirectory(libbondgraph)

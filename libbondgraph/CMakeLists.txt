@@ -62,7 +62,7 @@ else()
   set(bondgraph_sundials ${bondgraph_sundials_shared})
 endif()
 target_link_libraries(bondgraph PUBLIC Eigen3::Eigen PRIVATE "${bondgraph_sundials}")
-target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings>)
+target_link_libraries(bondgraph PRIVATE $<BUILD_INTERFACE:Boost::headers> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:bondgraph_warnings> $<BUILD_INTERFACE:bondgraph_fuzz_coverage>)
 set_target_properties(bondgraph PROPERTIES EXPORT_NAME bondgraph POSITION_INDEPENDENT_CODE ON)
 
 install(TARGETS bondgraph EXPORT bondgraphTargets

@@ -7,7 +7,8 @@ target_include_directories(bondgraph_parser
   PRIVATE src)
 # PEGTL stays out of the public header, so consumers do not need it.
 target_link_libraries(bondgraph_parser PUBLIC bondgraph::bondgraph
-  PRIVATE $<BUILD_INTERFACE:taocpp::pegtl> $<BUILD_INTERFACE:bondgraph_warnings>)
+  PRIVATE $<BUILD_INTERFACE:taocpp::pegtl> $<BUILD_INTERFACE:bondgraph_warnings>
+          $<BUILD_INTERFACE:bondgraph_fuzz_coverage>)
 set_target_properties(bondgraph_parser PROPERTIES EXPORT_NAME parser POSITION_INDEPENDENT_CODE ON)
 install(TARGETS bondgraph_parser EXPORT bondgraphTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

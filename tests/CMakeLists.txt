@@ -40,6 +40,9 @@ set_target_properties(core_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZ
 # main.cpp defines doctest's implementation, which must see doctest.h first; expression_test's
 # one-letter symbols at file scope would shadow the other files' locals.
 set_source_files_properties(main.cpp core/expression_test.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+# Under BONDGRAPH_SANITIZE the libraries the suite calls are instrumented, the suite's own code
+# is not (see bondgraph_warnings).
+set_target_properties(core_tests PROPERTIES BONDGRAPH_UNINSTRUMENTED ON)
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_ranks_local doctest::doctest bondgraph_warnings)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.

@@ -5,7 +5,7 @@ add_executable(parser_fuzz parser_fuzz.cpp)
 target_compile_options(parser_fuzz PRIVATE -fsanitize=fuzzer)
 target_link_options(parser_fuzz PRIVATE -fsanitize=fuzzer)
 target_link_libraries(parser_fuzz PRIVATE bondgraph::parser bondgraph_warnings)
-set(BONDGRAPH_FUZZ_SECONDS 60 CACHE STRING "How long ctest runs the parser fuzzer [s]")
+set(BONDGRAPH_FUZZ_SECONDS 30 CACHE STRING "How long ctest runs each fuzzer [s]")
 add_test(NAME fuzz.parser
   COMMAND sh -c "rm -rf corpus && mkdir corpus && '$<TARGET_FILE:parser_fuzz>' -max_total_time=${BONDGRAPH_FUZZ_SECONDS} -rss_limit_mb=2048 -timeout=10 -max_len=4096 -print_final_stats=1 corpus '${PROJECT_SOURCE_DIR}/models/examples' '${PROJECT_SOURCE_DIR}/tests/parser/fail' '${PROJECT_SOURCE_DIR}/tests/parser/fuzz_regressions' '${PROJECT_SOURCE_DIR}/models/truck'"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -9,8 +9,10 @@
 
 namespace bgsim {
 
+namespace {
 using bondgraph::Error;
 using Json = nlohmann::json;
+}  // namespace
 
 std::string read_text_file(const std::filesystem::path& path, const std::string& where) {
   std::ifstream in(path, std::ios::binary);
