@@ -48,6 +48,14 @@ double relative_difference(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
   return (a - b).cwiseAbs().maxCoeff() / scale;
 }
 
+// The realisations f and p are one system in the coordinates x_f = T x_p: A, B, C, D to 1e-12.
+void check_same_system(const LinearModel& f, const LinearModel& p, const Eigen::MatrixXd& t) {
+  CHECK(relative_difference(f.A * t, t * p.A) <= 1e-12);
+  CHECK(relative_difference(f.B, t * p.B) <= 1e-12);
+  CHECK(relative_difference(f.C * t, p.C) <= 1e-12);
+  CHECK(relative_difference(f.D, p.D) <= 1e-12);
+}
+
 std::size_t state_index(const EquationSystem& s, const std::string& name) {
   for (std::size_t i = 0; i < s.states().size(); ++i) {
     if (s.states()[i].name == name) return i;
@@ -151,10 +159,7 @@ TEST_CASE("Fields: a 2-port C-field of two springs equals the same system of one
   t(state_index(field, "q_K.p2"), state_index(plain, "q_k2")) = -1.0;
   const LinearModel& p = plain.linear();
   const LinearModel& f = field.linear();
-  CHECK(relative_difference(f.A * t, t * p.A) <= 1e-12);
-  CHECK(relative_difference(f.B, t * p.B) <= 1e-12);
-  CHECK(relative_difference(f.C * t, p.C) <= 1e-12);
-  CHECK(relative_difference(f.D, p.D) <= 1e-12);
+  check_same_system(f, p, t);
   // The same eigenvalues, sorted.
   auto sorted = [](const Eigen::MatrixXd& a) {
     Eigen::VectorXcd v = Eigen::EigenSolver<Eigen::MatrixXd>(a).eigenvalues();
@@ -1039,10 +1044,7 @@ TEST_CASE("IC-fields: a decoupled quadratic energy equals a one-port I and C") {
   t(state_index(field, "q_H.spring"), state_index(plain, "q_spring")) = 1.0;
   const LinearModel& p = plain.linear();
   const LinearModel& f = field.linear();
-  CHECK(relative_difference(f.A * t, t * p.A) <= 1e-12);
-  CHECK(relative_difference(f.B, t * p.B) <= 1e-12);
-  CHECK(relative_difference(f.C * t, p.C) <= 1e-12);
-  CHECK(relative_difference(f.D, p.D) <= 1e-12);
+  check_same_system(f, p, t);
   // The closed form: ω² = k/m, 2ζω = c/m.
   const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(f.A).eigenvalues();
   CHECK(std::abs(ev[0] * ev[1] - std::complex<double>(250.0 / 3.0)) <= 1e-12 * 250.0 / 3.0);
