@@ -173,6 +173,22 @@ OrderedJson json_number(double x) {
   return std::isfinite(x) ? OrderedJson(x) : OrderedJson(nullptr);
 }
 
+// A point of the sweep as {axis: value}: numbers as numbers, labels as their text; the seed axes
+// only when `with_seeds`.
+OrderedJson point_json(const SweepTable& table, const std::vector<double>& point, bool with_seeds) {
+  OrderedJson out = OrderedJson::object();
+  for (std::size_t k = 0; k < table.axes.size(); ++k) {
+    const bondgraph::SweepAxis& axis = table.axes[k];
+    if (!with_seeds && axis.role == AxisRole::kSeed) continue;
+    if (axis.labels.empty()) {
+      out[axis.name] = point[k];
+    } else {
+      out[axis.name] = axis_value_text(axis, point[k]);
+    }
+  }
+  return out;
+}
+
 std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& plan,
                        const SweepTable& table, const std::vector<bool>& comfort_column,
                        const std::vector<bondgraph::GroupSummary>& groups) {
@@ -204,15 +220,7 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
   for (const bondgraph::SweepRow& row : table.rows) {
     OrderedJson r;
     r["case"] = row.index;
-    OrderedJson point = OrderedJson::object();
-    for (std::size_t k = 0; k < table.axes.size(); ++k) {
-      if (table.axes[k].labels.empty()) {
-        point[table.axes[k].name] = row.point[k];
-      } else {
-        point[table.axes[k].name] = axis_value_text(table.axes[k], row.point[k]);
-      }
-    }
-    r["point"] = point;
+    r["point"] = point_json(table, row.point, true);
     r["ok"] = row.ok;
     if (row.ok) {
       OrderedJson values = OrderedJson::object();
@@ -233,16 +241,7 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
   j["groups"] = OrderedJson::array();
   for (const bondgraph::GroupSummary& g : groups) {
     OrderedJson e;
-    OrderedJson point = OrderedJson::object();
-    for (std::size_t k = 0; k < table.axes.size(); ++k) {
-      if (table.axes[k].role == AxisRole::kSeed) continue;
-      if (table.axes[k].labels.empty()) {
-        point[table.axes[k].name] = g.point[k];
-      } else {
-        point[table.axes[k].name] = axis_value_text(table.axes[k], g.point[k]);
-      }
-    }
-    e["point"] = point;
+    e["point"] = point_json(table, g.point, false);
     e["rows"] = g.rows;
     OrderedJson stats = OrderedJson::object();
     for (std::size_t c = 0; c < table.columns.size(); ++c) {
