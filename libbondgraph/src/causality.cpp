@@ -579,6 +579,14 @@ CausalityResult assign_causality(const BondGraph& graph) {
   return Assigner(graph).run();
 }
 
+namespace {
+// What the graph imposes on a storage field's ports in derivative causality.
+const char* imposed_on(ElementKind field) {
+  if (field == ElementKind::kIField) return "flows";
+  return field == ElementKind::kICField ? "efforts and flows" : "efforts";
+}
+}  // namespace
+
 std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) const {
   std::vector<Diagnostic> out;
   for (const CausalityConflict& c : conflicts) {
@@ -625,10 +633,7 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
   if (tied_fields.size() <= kFieldsTold) {
     for (ElementId f : tied_fields) {
       const auto& ports = tied_ports.at(f);
-      const ElementKind kind = graph.element(f).kind;
-      const std::string imposed = kind == ElementKind::kIField    ? "flows"
-                            : kind == ElementKind::kICField ? "efforts and flows"
-                                                            : "efforts";
+      const std::string imposed = imposed_on(graph.element(f).kind);
       out.push_back({Severity::kWarning,
                      std::string(ports.size() == 1 ? "port " : "ports ") + names(ports) +
                          " of storage field " + graph.describe_element(f) +
@@ -649,10 +654,7 @@ std::vector<Diagnostic> CausalityResult::diagnostics(const BondGraph& graph) con
       }
     }
     const ElementId first = tied_fields.front();
-    const ElementKind kind = graph.element(first).kind;
-    const std::string imposed = kind == ElementKind::kIField    ? "flows"
-                          : kind == ElementKind::kICField ? "efforts and flows"
-                                                          : "efforts";
+    const std::string imposed = imposed_on(graph.element(first).kind);
     out.push_back({Severity::kWarning,
                    std::to_string(tied_fields.size()) + " storage fields take derivative "
                    "causality on " + std::to_string(ports) + " ports where they share junctions "

@@ -664,9 +664,8 @@ class Deriver {
   std::unordered_map<ElementId, MixedField> mixed_fields_;
   void check_field_chains() const;
   bool is_momentum(const StateVariable& st) const {
-    const Element& el = g_.element(st.element);
-    if (!is_storage_field(el.kind)) return el.kind == ElementKind::kI;
-    return el.field.momentum_port(el.kind, field_port_index(g_.port_of(st.bond, st.element)));
+    const ElementKind k = g_.element(st.element).kind;
+    return is_storage_field(k) ? momentum_bond(st.element, st.bond) : k == ElementKind::kI;
   }
   // Whether `b` is on a momentum port of field `f` (an I-field's, or an IC-field's p-port).
   bool momentum_bond(ElementId f, BondId b) const {
