@@ -15,6 +15,7 @@ add_executable(core_tests
   core/export_test.cpp
   core/expression_test.cpp
   core/field_test.cpp
+  core/field_dae_test.cpp
   core/modulated_test.cpp
   core/road_test.cpp
   core/simulation_test.cpp

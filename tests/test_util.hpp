@@ -151,6 +151,15 @@ inline SimulatedModel parse_and_simulate(const std::string& text, const Simulati
   return {std::move(p.model), std::move(p.system), std::move(r)};
 }
 
+/// The index of the state called `name`; fails the test if there is none.
+inline std::size_t state_index(const EquationSystem& s, const std::string& name) {
+  for (std::size_t i = 0; i < s.states().size(); ++i) {
+    if (s.states()[i].name == name) return i;
+  }
+  FAIL("no state " << name);
+  return 0;
+}
+
 /// The result column called `name`; fails the test if there is none.
 inline const std::vector<double>& column(const SimulationResult& r, const std::string& name) {
   for (std::size_t k = 0; k < r.names.size(); ++k) {

@@ -48,6 +48,9 @@ constexpr double kNotConstant = std::numeric_limits<double>::quiet_NaN();
 // The most state derivatives tied by derivative causality that a linear model solves
 // symbolically.
 constexpr std::size_t kSymbolicCouplingLimit = 8;
+// The most ports of one non-quadratic energy field in derivative causality: their block of the
+// Hessian is inverted symbolically over the state.
+constexpr std::size_t kFieldInvertedEnergyLimit = 4;
 
 // Frees the memory of `v`; `v = {}` would pick the initializer_list assignment, which only clears.
 template <class T>
@@ -299,7 +302,7 @@ double storage_energy(const ConstitutiveLaw& law, std::string_view port_variable
 }  // namespace
 
 double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const {
-  double h = stored_energy(x);
+  double h = stored_energy_at(x, &z);
   const auto params = parameter_values();
   for (const AlgebraicStorage& s : algebraic_storage_) {
     h += storage_energy(s.law, s.port_variable, z[static_cast<Eigen::Index>(s.algebraic)], params);
@@ -308,6 +311,10 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::Vect
 }
 
 double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
+  return stored_energy_at(x, nullptr);
+}
+
+double EquationSystem::stored_energy_at(const Eigen::VectorXd& x, const Eigen::VectorXd* z) const {
   const auto params = parameter_values();
   std::unordered_map<std::string, double> states;  // for laws that read other states
   for (const StorageLaw& s : storage_laws_) {
@@ -338,6 +345,14 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
     h += f.energy.evaluate([&](const std::string& name) {
       for (std::uint32_t i : f.states) {
         if (states_[i].name == name) return x[static_cast<Eigen::Index>(i)];
+      }
+      for (const auto& [zname, index] : f.algebraic) {
+        if (zname != name) continue;
+        if (z == nullptr) {
+          throw Error("error: the energy of a field reads its port's algebraic variable '" +
+                      name + "' (a port in derivative causality): use stored_energy(x, z)");
+        }
+        return (*z)[static_cast<Eigen::Index>(index)];
       }
       if (auto it = params.find(name); it != params.end()) return it->second;
       throw Error("error: the energy of a field reads '" + name + "', which has no value here");
@@ -654,6 +669,12 @@ class Deriver {
   // program's variables, for the output that carries it.
   std::unordered_map<BondId, Expr> field_eliminated_;
   void define_field(ElementId e);
+  // A storage field whose energy is not quadratic (define_field gives its gradient and
+  // Hessian over the port variables, and which ports are natural and which inverted).
+  void define_energy_field(ElementId e, const std::vector<Expr>& gradient,
+                           const std::vector<std::vector<Expr>>& hessian,
+                           const std::vector<std::size_t>& natural,
+                           const std::vector<std::size_t>& inverted);
   // A storage field in mixed causality that passes the variables imposed on its inverted ports
   // on to its natural ports (y_A = S x_A + T y_D with T ≠ 0). Fields of this kind that feed each
   // other through junctions multiply their |T| along the chain, and so does the rounding.
@@ -1345,33 +1366,7 @@ void Deriver::define_field(ElementId e) {
       }
     }
     if (!quadratic) {
-      if (!inverted.empty()) {
-        unsupported("port" + std::string(inverted.size() == 1 ? " " : "s ") + ports(inverted) +
-                        (inverted.size() == 1 ? " is" : " are") +
-                        " in derivative causality, and its energy is not quadratic, so its "
-                        "law cannot be inverted there; give " +
-                        (inverted.size() == 1 ? "it" : "them") +
-                        " integral causality (a compliance or inertia between the port and what "
-                        "imposes its " +
-                        (momentum(inverted.front()) ? "flow" : "effort") + ")",
-                    e);
-      }
-      std::map<std::string, Expr, std::less<>> to_state;
-      EquationSystem::FieldEnergy energy;
-      for (std::size_t i = 0; i < n; ++i) {
-        to_state.emplace(port_vars[i], symbol(state_symbol(state_of_port(i))));
-        energy.states.push_back(state_of_port(i));
-      }
-      for (std::size_t i = 0; i < n; ++i) {
-        const Expr out = gradient[i].substitute(to_state);
-        if (momentum(i)) {
-          emit_general(flow(bonds[i]), e, sign(i) * out, {});
-        } else {
-          emit_general(effort(bonds[i]), e, out, {});
-        }
-      }
-      energy.energy = law.energy.substitute(to_state);
-      sys_.field_energy_.push_back(std::move(energy));
+      define_energy_field(e, gradient, hessian, natural, inverted);
       return;
     }
     w = std::move(hessian);
@@ -1548,6 +1543,151 @@ void Deriver::define_field(ElementId e) {
     energy.quadratic = S;
     sys_.field_energy_.push_back(std::move(energy));
   }
+}
+
+// A storage field whose energy H is not quadratic. Its natural ports compute y_i = ∂H/∂x_i on
+// the states. A port in derivative causality (the set D) has no state: its momentum or
+// displacement x_d is an algebraic variable fixed by ∂H/∂x_d (x_A, x_D) = y_d, the variable the
+// graph imposes there, and its output is the rate ẋ_D = H_DD⁻¹ (ẏ_D − H_DA ẋ_A), linear in the
+// rates with coefficients over (x, z), which the coupled solve of step 5 takes as it takes
+// one-port nonlinear storage in derivative causality (docs/equations.md, "Fields").
+void Deriver::define_energy_field(ElementId e, const std::vector<Expr>& gradient,
+                                  const std::vector<std::vector<Expr>>& hessian,
+                                  const std::vector<std::size_t>& natural,
+                                  const std::vector<std::size_t>& inverted) {
+  const Element& el = g_.element(e);
+  const FieldLaw& law = el.field;
+  const std::vector<BondId> bonds = g_.field_bonds(e);
+  const auto nm = static_cast<std::uint32_t>(n_ + m_);
+  auto momentum = [&](std::size_t i) { return law.momentum_port(el.kind, i); };
+  auto sign = [&](std::size_t i) { return static_cast<double>(into(bonds[i], e)); };
+  auto label = [&](std::size_t i) { return g_.port_label(e, g_.port_of(bonds[i], e)); };
+  auto stored_name = [&](std::size_t i) {
+    return (momentum(i) ? "p_" : "q_") + el.name + "." + label(i);
+  };
+  std::string ports;
+  for (std::size_t i : inverted) ports += (ports.empty() ? "" : ", ") + label(i);
+  const std::string which = "port" + std::string(inverted.size() == 1 ? " " : "s ") + ports +
+                            (inverted.size() == 1 ? " is" : " are") +
+                            " in derivative causality and its energy is not quadratic";
+  if (!inverted.empty() && !symbolic_) {
+    unsupported(which + ", so the rates there need the symbolic derivative of its gradient, "
+                        "which models above symbolic_limit (" +
+                    std::to_string(o_.symbolic_limit) +
+                    " bonds) do not get; give the port integral causality or raise the limit",
+                e);
+  }
+  if (inverted.size() > kFieldInvertedEnergyLimit) {
+    unsupported(which + ": " + std::to_string(inverted.size()) +
+                    " such ports, more than the " + std::to_string(kFieldInvertedEnergyLimit) +
+                    " whose block of the Hessian is inverted symbolically; give some of them "
+                    "integral causality",
+                e);
+  }
+
+  // The port variables as program variables: states on natural ports, algebraic on the others.
+  std::map<std::string, Expr, std::less<>> to_program;
+  EquationSystem::FieldEnergy energy;
+  for (std::size_t i : natural) {
+    const std::uint32_t st = field_state_of_bond_.at(bonds[i]);
+    to_program.emplace(law.port_variable(el.kind, i), symbol(state_symbol(st)));
+    energy.states.push_back(st);
+  }
+  for (std::size_t i : inverted)
+    to_program.emplace(law.port_variable(el.kind, i), Expr::symbol(stored_name(i)));
+  for (std::size_t i : natural) {
+    const Expr out = gradient[i].substitute(to_program);
+    if (momentum(i)) {
+      emit_general(flow(bonds[i]), e, sign(i) * out, {});
+    } else {
+      emit_general(effort(bonds[i]), e, out, {});
+    }
+  }
+  energy.energy = law.energy.substitute(to_program);
+  if (inverted.empty()) {
+    sys_.field_energy_.push_back(std::move(energy));
+    return;
+  }
+
+  // U = H_DD⁻¹ over (x, z), column by column.
+  const std::size_t k = inverted.size();
+  std::vector<std::vector<Expr>> hdd(k, std::vector<Expr>(k));
+  for (std::size_t a = 0; a < k; ++a) {
+    for (std::size_t b = 0; b < k; ++b)
+      hdd[a][b] = hessian[inverted[a]][inverted[b]].substitute(to_program);
+  }
+  std::vector<std::vector<Expr>> u(k, std::vector<Expr>(k));
+  for (std::size_t b = 0; b < k; ++b) {
+    std::vector<Expr> unit(k, Expr(0.0));
+    unit[b] = Expr(1.0);
+    std::vector<Expr> column;
+    try {
+      column = detail::solve_linear(hdd, unit);
+    } catch (const Error&) {
+      std::string vars;
+      for (std::size_t i : inverted) vars += (vars.empty() ? "" : ", ") + std::string(law.port_variable(el.kind, i));
+      unsupported(which + ": " +
+                      (k == 1 ? "its second derivative in " + vars +
+                                    " is zero whatever the state (the energy is linear in " +
+                                    vars + ")"
+                              : "its second derivatives in " + vars +
+                                    " form a singular block whatever the state") +
+                      ", so the imposed " + (momentum(inverted[b]) ? "flow" : "effort") +
+                      " cannot fix the port's " +
+                      (momentum(inverted[b]) ? "momentum" : "displacement") +
+                      "; give the port integral causality",
+                  e);
+    }
+    for (std::size_t a = 0; a < k; ++a) u[a][b] = column[a];
+  }
+
+  // The imposed variable of port i as (bond variable, sign): the port flow of a momentum port,
+  // the effort of a displacement port.
+  auto imposed = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
+    if (momentum(i)) return {flow(bonds[i]), sign(i)};
+    return {effort(bonds[i]), 1.0};
+  };
+  for (std::size_t a = 0; a < k; ++a) {
+    const std::size_t i = inverted[a];
+    const auto [y, ys] = imposed(i);
+    AlgebraicVariable av;
+    av.name = stored_name(i);
+    av.kind = AlgebraicVariable::Kind::kStorageState;
+    av.element = e;
+    av.residual = gradient[i].substitute(to_program) - ys * symbol(y);
+    av.message = "port " + label(i) + " of storage field " + g_.describe_element(e) +
+                 " is in derivative causality with a non-quadratic energy: its " +
+                 (momentum(i) ? "momentum " : "displacement ") + av.name +
+                 " is an algebraic variable, fixed by the energy's gradient and the " +
+                 (momentum(i) ? "flow" : "effort") + " the graph imposes";
+    energy.algebraic.emplace_back(av.name, static_cast<std::uint32_t>(sys_.algebraic_.size()));
+    add_algebraic(kInvalidId, std::move(av));
+  }
+  for (std::size_t a = 0; a < k; ++a) {
+    const std::size_t i = inverted[a];
+    // C: the port flow q̇_d (bond flow s·q̇); I: the effort ṗ_d.
+    const double out_sign = momentum(i) ? 1.0 : sign(i);
+    std::vector<Operand> ops;
+    for (std::size_t j : natural) {
+      std::vector<Expr> terms;
+      for (std::size_t b = 0; b < k; ++b) {
+        const Expr h = hessian[inverted[b]][j].substitute(to_program);
+        if (!h.is_number(0.0) && !u[a][b].is_number(0.0)) terms.push_back(u[a][b] * h);
+      }
+      if (terms.empty()) continue;
+      const std::uint32_t st = field_state_of_bond_.at(bonds[j]);
+      ops.push_back({leaf(nm + st), intern(-out_sign * sum(std::move(terms)))});
+    }
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> rates;
+    for (std::size_t b = 0; b < k; ++b) {
+      if (u[a][b].is_number(0.0)) continue;
+      const auto [y, ys] = imposed(inverted[b]);
+      rates.emplace_back(y, intern(out_sign * ys * u[a][b]));
+    }
+    emit_rates(momentum(i) ? effort(bonds[i]) : flow(bonds[i]), e, ops, std::move(rates));
+    field_eliminated_.emplace(bonds[i], Expr::symbol(stored_name(i)));
+  }
+  sys_.field_energy_.push_back(std::move(energy));
 }
 
 // Rounding along chains of mixed fields. A mixed I-field passes the flows imposed on its
@@ -2079,6 +2219,26 @@ void Deriver::solve_derivative_coupling() {
   xdot_rows_ = xrow;
   coupled_.assign(n_, false);
   if (derivatives_.empty()) return;
+  // The rates that steps of the program read (a field port in derivative causality reads the
+  // rates of the field's states) are solved with the tied ones, so that the program computes
+  // them before it reads them, tied or not.
+  for (const Step& st : sys_.steps_) {
+    for (std::uint32_t k = st.begin; k < st.end; ++k) {
+      const std::uint32_t sym = sys_.operands_[k].symbol;
+      if (sym >= leaf(nm) && sym < leaf(nm) + n_) coupled_[sym - leaf(nm)] = true;
+    }
+  }
+  std::unordered_map<std::string, std::uint32_t> rate_of;
+  for (const Step& st : sys_.steps_) {
+    if (st.general < 0) continue;
+    for (const auto& [name, index] : sys_.generals_[static_cast<std::size_t>(st.general)].symbols) {
+      if (name.rfind("der_", 0) != 0) continue;
+      if (rate_of.empty()) {
+        for (std::uint32_t i = 0; i < n_; ++i) rate_of.emplace(sys_.symbol_name(leaf(nm + i)), i);
+      }
+      if (auto it = rate_of.find(name); it != rate_of.end()) coupled_[it->second] = true;
+    }
+  }
 
   // Derivative causality: the state derivatives depend on each other, (I − E) ẋ = R.
   std::vector<Step> head;
@@ -2234,6 +2394,14 @@ void Deriver::report_eliminated() {
                     (inertia ? "inertia" : "compliance") +
                     " it adds depends on the configuration: the tied state derivatives solve "
                     "M(x) ẋ = r(x, u), derived symbolically and exact at every state";
+    }
+    if (field && algebraic_names_.count(stored) != 0) {
+      es.message = what + " is in derivative causality with a non-quadratic energy: its " +
+                   (inertia ? "momentum" : "displacement") +
+                   " is the algebraic variable and output '" + stored + "'";
+      sys_.eliminated_.push_back(std::move(es));
+      sys_.outputs_.push_back({stored, OutputRequest::Kind::kExpression, {}, Expr::symbol(stored)});
+      continue;
     }
     if (field) {
       es.message += "; the field's matrix is inverted in blocks";

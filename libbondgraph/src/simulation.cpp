@@ -270,6 +270,54 @@ int ida_residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void* dat
   return 0;
 }
 
+// The algebraic variables' rates at a consistent point (t, x, z) with ẋ = xdot: g(t, x, z) = 0
+// along the solution gives ∂g/∂z ż = −(∂g/∂x ẋ + ∂g/∂t), the last term through the inputs and t.
+// Both sides by central differences (a directional one for the right, one column per algebraic
+// variable for ∂g/∂z). Writes ż to `zdot` and returns true; false, leaving it, when there are
+// too many algebraic variables for a dense solve or ∂g/∂z is singular there.
+bool consistent_algebraic_rates(const CompiledSystem& compiled, Problem& p, double t,
+                                const std::vector<double>& x, const double* xdot, double* zdot) {
+  const std::size_t n = x.size(), nz = p.z.size();
+  constexpr std::size_t kMostDense = 400;
+  if (nz == 0 || nz > kMostDense) return false;
+  std::vector<double> xs(n), zs = p.z, gp(nz), gm(nz), scratch(n);
+  auto residual = [&](double ts, const std::vector<double>& xv, const std::vector<double>& zv,
+                      std::vector<double>& g) {
+    p.eval_inputs(ts);
+    compiled.rhs(ts, xv, zv, p.u, p.du, scratch, g, p.workspace);
+  };
+  // The time step of the directional difference: the inputs' (a millionth of max(1, |t|)),
+  // shorter where a state would move by more than a millionth of max(1, |x|) in it.
+  double rate = 0.0;
+  for (std::size_t i = 0; i < n; ++i)
+    rate = std::max(rate, std::abs(xdot[i]) / std::max(std::abs(x[i]), 1.0));
+  const double h = 1e-6 * std::max(std::abs(t), 1.0) / std::max(1.0, rate);
+  for (std::size_t i = 0; i < n; ++i) xs[i] = x[i] + h * xdot[i];
+  residual(t + h, xs, p.z, gp);
+  for (std::size_t i = 0; i < n; ++i) xs[i] = x[i] - h * xdot[i];
+  residual(t - h, xs, p.z, gm);
+  Eigen::VectorXd b(static_cast<Eigen::Index>(nz));
+  for (std::size_t k = 0; k < nz; ++k) b[static_cast<Eigen::Index>(k)] = -(gp[k] - gm[k]) / (2 * h);
+  Eigen::MatrixXd gz(static_cast<Eigen::Index>(nz), static_cast<Eigen::Index>(nz));
+  for (std::size_t j = 0; j < nz; ++j) {
+    const double step = 1e-7 * std::max(1.0, std::abs(p.z[j]));
+    zs[j] = p.z[j] + step;
+    residual(t, x, zs, gp);
+    zs[j] = p.z[j] - step;
+    residual(t, x, zs, gm);
+    zs[j] = p.z[j];
+    for (std::size_t k = 0; k < nz; ++k)
+      gz(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) = (gp[k] - gm[k]) / (2 * step);
+  }
+  p.eval_inputs(t);
+  const Eigen::PartialPivLU<Eigen::MatrixXd> lu(gz);
+  if (!gz.allFinite() || !b.allFinite() || std::abs(lu.determinant()) == 0.0) return false;
+  const Eigen::VectorXd sol = lu.solve(b);
+  if (!sol.allFinite()) return false;
+  for (std::size_t k = 0; k < nz; ++k) zdot[k] = sol[static_cast<Eigen::Index>(k)];
+  return true;
+}
+
 int dense_jacobian(sunrealtype, N_Vector, N_Vector, SUNMatrix jac, void* data, N_Vector, N_Vector,
                    N_Vector) {
   const auto* p = static_cast<Problem*>(data);
@@ -857,6 +905,12 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
       }
       check(IDAGetConsistentIC(ida.mem, yy.v, yp.v), "IDAGetConsistentIC", IDAGetReturnFlagName);
       sync_ida();
+      // IDACalcIC leaves ż at its guess, 0. Where g moves with time (an input, t) or with the
+      // states, that guess makes the first step's error estimate O(h) in z, and IDA cuts h to
+      // nothing under tight tolerances: ż from the time derivative of g = 0 instead.
+      if (consistent_algebraic_rates(compiled, p, o.t_start, x, yp.data(), yp.data() + n)) {
+        check(IDAReInit(ida.mem, o.t_start, yy.v, yp.v), "IDAReInit", IDAGetReturnFlagName);
+      }
     }
     record(o.t_start);
     advance(

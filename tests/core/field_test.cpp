@@ -56,13 +56,7 @@ void check_same_system(const LinearModel& f, const LinearModel& p, const Eigen::
   CHECK(relative_difference(f.D, p.D) <= 1e-12);
 }
 
-std::size_t state_index(const EquationSystem& s, const std::string& name) {
-  for (std::size_t i = 0; i < s.states().size(); ++i) {
-    if (s.states()[i].name == name) return i;
-  }
-  FAIL("no state " << name);
-  return 0;
-}
+using test::state_index;
 
 // The largest relative change of `energy` along a simulation of the unforced system `s` from
 // `x0` (Adams, rtol 1e-12); `visit` sees the state at every output time.
@@ -876,7 +870,24 @@ TEST_CASE("Fields: reciprocity, definiteness and the form of the law are checked
 }
 
 TEST_CASE("Fields: what the derivation refuses is an error naming the field and its ports") {
-  // A nonlinear energy in derivative causality: not invertible.
+  // A nonlinear energy in derivative causality that is linear in the imposed port's variable:
+  // the effort there cannot fix the displacement (a DAE of higher index).
+  {
+    BondGraphBuilder b;
+    b.add_element("E", ElementKind::kSe, sym("E"));
+    b.add_storage_or_r("m", ElementKind::kI, test::lin(1.0));
+    b.add_field("H", ElementKind::kCField,
+                FieldLaw::from_energy(pow(sym("q1"), Expr(4.0)) + sym("q1") * sym("q2"), 2));
+    b.add_bond("m", Endpoint{"H", "p1"}).add_bond("E", Endpoint{"H", "p2"});
+    const BondGraph g = b.build();
+    CHECK_THROWS_WITH_AS((void)derive(g),
+                         "error: 'H' (C-field): port p2 is in derivative causality and its "
+                         "energy is not quadratic: its second derivative in q2 is zero whatever "
+                         "the state (the energy is linear in q2), so the imposed effort cannot "
+                         "fix the port's displacement; give the port integral causality",
+                         Error);
+  }
+  // The same field with a quadratic term in q2 is a DAE, above symbolic_limit an error.
   {
     BondGraphBuilder b;
     b.add_element("E", ElementKind::kSe, sym("E"));
@@ -887,11 +898,14 @@ TEST_CASE("Fields: what the derivation refuses is an error naming the field and 
                                       2));
     b.add_bond("m", Endpoint{"H", "p1"}).add_bond("E", Endpoint{"H", "p2"});
     const BondGraph g = b.build();
-    CHECK_THROWS_WITH_AS((void)derive(g),
-                         "error: 'H' (C-field): port p2 is in derivative causality, and its "
-                         "energy is not quadratic, so its law cannot be inverted there; give it "
-                         "integral causality (a compliance or inertia between the port and what "
-                         "imposes its effort)",
+    CHECK(derive(g).algebraic().size() == 1);
+    DerivationOptions o;
+    o.symbolic_limit = 1;
+    CHECK_THROWS_WITH_AS((void)derive(g, o),
+                         "error: 'H' (C-field): port p2 is in derivative causality and its "
+                         "energy is not quadratic, so the rates there need the symbolic "
+                         "derivative of its gradient, which models above symbolic_limit (1 "
+                         "bonds) do not get; give the port integral causality or raise the limit",
                          Error);
   }
   // A conductance-causality R-field port whose block of R is singular.
@@ -1245,19 +1259,20 @@ TEST_CASE("IC-fields: what cannot be right is an error naming the field and the 
           std::vector<std::string>{"element 'H' (IC-field): a stiffness matrix is not the law of "
                                    "an IC-field; an IC-field takes an energy"});
   }
-  // A nonlinear energy with its displacement port's effort imposed: not invertible there.
+  // A nonlinear energy with its displacement port's effort imposed, linear in that
+  // displacement: the effort cannot fix it.
   {
     BondGraphBuilder b;
     b.add_element("E", ElementKind::kSe, sym("E"));
     b.add_storage_or_r("c", ElementKind::kC, test::lin(1.0));
     b.add_field("H", ElementKind::kICField,
-                FieldLaw::from_energy(p1 * p1 * (1.0 + q2 * q2), 2, {"coil", "gap"}));
+                FieldLaw::from_energy(p1 * p1 * (1.0 + q2), 2, {"coil", "gap"}));
     b.add_bond("c", Endpoint{"H", "coil"}).add_bond("E", Endpoint{"H", "gap"});
     CHECK_THROWS_WITH_AS((void)derive(b.build()),
-                         "error: 'H' (IC-field): port gap is in derivative causality, and its "
-                         "energy is not quadratic, so its law cannot be inverted there; give it "
-                         "integral causality (a compliance or inertia between the port and what "
-                         "imposes its effort)",
+                         "error: 'H' (IC-field): port gap is in derivative causality and its "
+                         "energy is not quadratic: its second derivative in q2 is zero whatever "
+                         "the state (the energy is linear in q2), so the imposed effort cannot "
+                         "fix the port's displacement; give the port integral causality",
                          Error);
   }
 }

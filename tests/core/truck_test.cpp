@@ -131,13 +131,6 @@ std::size_t index_of_input(const EquationSystem& s, const std::string& name) {
   return 0;
 }
 
-std::size_t index_of_state(const EquationSystem& s, const std::string& name) {
-  for (std::size_t k = 0; k < s.states().size(); ++k) {
-    if (s.states()[k].name == name) return k;
-  }
-  FAIL("no state " << name);
-  return 0;
-}
 
 std::set<std::string> state_names(const EquationSystem& s) {
   std::set<std::string> out;
@@ -663,7 +656,7 @@ TEST_SUITE("truck") {
           for (Eigen::Index i = 0; i < x.size(); ++i) x(i) = 1e3 * uniform(rng);
           for (Eigen::Index i = 0; i < u.size(); ++i) u(i) = uniform(rng);
           auto state = [&](const std::string& name) {
-            return x(static_cast<Eigen::Index>(index_of_state(s, name)));
+            return x(static_cast<Eigen::Index>(test::state_index(s, name)));
           };
           // Velocities are momentum over inertia: bounce, pitch about the cg, each flexible mode,
           // with the shapes and modal masses of FreeFreeBeam (exact) and as the .bg prints them.

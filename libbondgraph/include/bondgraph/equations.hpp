@@ -217,6 +217,7 @@ class EquationSystem {
   /// flow (effort) the graph imposes, not on x alone.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
   /// H(x, z) of a DAE: storage whose state is algebraic (kStorageState) adds its energy at z.
+  /// A field with a non-quadratic energy and ports in derivative causality needs this form.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const;
   /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W], over program
   /// variables. Built on each call.
@@ -345,8 +346,11 @@ class EquationSystem {
   struct FieldEnergy {  // H of a storage field over its states
     std::vector<std::uint32_t> states;       // the field's states, in port order
     std::vector<std::vector<Expr>> quadratic;  // S over parameters: H = ½ xᵀ S x; or empty,
-    Expr energy;                               // then H over the states' names
+    Expr energy;                               // then H over the states' names, and over
+    // the algebraic variables of its ports in derivative causality: (name, index into z)
+    std::vector<std::pair<std::string, std::uint32_t>> algebraic;
   };
+  double stored_energy_at(const Eigen::VectorXd& x, const Eigen::VectorXd* z) const;
   std::vector<FieldEnergy> field_energy_;
 };
 
