@@ -678,6 +678,111 @@ DomainAnalysis analyse_domains(const BondGraph& graph, const QuantityLookup& sym
         Fit::kMismatch)
       fail(id, one_port_verdict(el, domain_info(*d), symbols, decl, graph, bond, true).message);
   }
+  // Fields: an entry of a matrix law relates its row's port to its column's (a stiffness entry
+  // K_ij is e_i per q_j), an energy is in the energy unit of every port, with each port's
+  // variable in its port's unit. Ports of unknown domain are not checked; nor are entries
+  // written as bare numbers, as for one-ports.
+  for (ElementId id = 0; id < n_elements; ++id) {
+    const Element& el = graph.element(id);
+    if (!is_field(el.kind) || reported[id]) continue;
+    const FieldLaw& law = el.field;
+    const std::vector<BondId> bonds = graph.field_bonds(id);
+    if (bonds.size() != law.size()) continue;  // the build reported it
+    std::vector<const DomainInfo*> port(bonds.size(), nullptr);
+    for (std::size_t i = 0; i < bonds.size(); ++i) {
+      if (const auto d = out.bond_domains[bonds[i]]) port[i] = &domain_info(*d);
+    }
+    auto describe_port = [&](std::size_t i) {
+      return "port " + law.port_name(i) + " (" + std::string(port[i]->name) + ", " +
+             graph.describe_bond(bonds[i]) + ")";
+    };
+    // The unit of port i's variable in the energy: a momentum in e·s, a displacement in f·s.
+    auto variable_dim = [&](std::size_t i) {
+      return law.momentum_port(el.kind, i) ? port[i]->effort * kSecond : port[i]->flow * kSecond;
+    };
+    using Form = FieldLaw::Form;
+    if (law.form != Form::kEnergy) {
+      auto needed = [&](std::size_t i, std::size_t j) {
+        const DomainInfo& r = *port[i];
+        const DomainInfo& c = *port[j];
+        switch (law.form) {
+          case Form::kStiffness: return r.effort / (c.flow * kSecond);
+          case Form::kCompliance: return r.flow * kSecond / c.effort;
+          case Form::kInverseMass: return r.flow / (c.effort * kSecond);
+          case Form::kMass: return r.effort * kSecond / c.flow;
+          case Form::kResistance: return r.effort / c.flow;
+          case Form::kConductance: return r.flow / c.effort;
+          case Form::kEnergy: break;
+        }
+        return Dimension();
+      };
+      const std::string form(field_form_name(law.form));
+      for (std::size_t i = 0; i < law.matrix.size() && !reported[id]; ++i) {
+        for (std::size_t j = 0; j < law.matrix[i].size() && !reported[id]; ++j) {
+          const Expr& entry = law.matrix[i][j];
+          std::string error;
+          const Quantity q = infer(entry, symbols, error);
+          const std::string which = "its " + form + " entry (" + std::to_string(i + 1) + ", " +
+                                    std::to_string(j + 1) + ") " + entry.to_string();
+          if (!error.empty()) {
+            fail(id, which + " is inconsistent: " + error);
+          } else if (port[i] != nullptr && port[j] != nullptr && q.is_known() &&
+                     !(q.dimension == needed(i, j))) {
+            fail(id, which + " is in " + q.dimension.to_string() + ", but " +
+                         (i == j ? "on " + describe_port(i)
+                                 : "between " + describe_port(i) + " and " + describe_port(j)) +
+                         " a " + form + " entry is in " + needed(i, j).to_string());
+          }
+        }
+      }
+      continue;
+    }
+    // An energy is checked when it reads a quantity with a unit besides its port variables.
+    std::vector<std::string> variables(bonds.size());
+    for (std::size_t i = 0; i < bonds.size(); ++i) variables[i] = law.port_variable(el.kind, i);
+    auto port_of_variable = [&](const std::string& name) -> std::optional<std::size_t> {
+      const auto it = std::find(variables.begin(), variables.end(), name);
+      if (it == variables.end()) return std::nullopt;
+      return static_cast<std::size_t>(it - variables.begin());
+    };
+    const std::set<std::string> used = law.energy.symbols();
+    if (std::none_of(used.begin(), used.end(), [&](const std::string& name) {
+          if (port_of_variable(name)) return false;
+          const auto found = symbols(name);
+          return found && found->has_dimension();
+        }))
+      continue;
+    const QuantityLookup with_ports = [&](const std::string& name) -> std::optional<Quantity> {
+      if (const auto i = port_of_variable(name)) {
+        if (port[*i] == nullptr) return Quantity::unknown();
+        return Quantity::known(variable_dim(*i));
+      }
+      return symbols(name);
+    };
+    std::string error;
+    const Quantity q = infer(law.energy, with_ports, error);
+    std::string units;
+    for (std::size_t i = 0; i < bonds.size(); ++i) {
+      if (port[i] == nullptr) continue;
+      units += (units.empty() ? "" : ", ") + variables[i] + " in " + variable_dim(i).to_string();
+    }
+    if (!error.empty()) {
+      fail(id, "with " + units + ", its energy " + law.energy.to_string() +
+                   " is inconsistent: " + error);
+      continue;
+    }
+    if (!q.is_known()) continue;
+    for (std::size_t i = 0; i < bonds.size(); ++i) {
+      if (port[i] == nullptr) continue;
+      const Dimension energy = port[i]->effort * port[i]->flow * kSecond;
+      if (q.dimension == energy) continue;
+      fail(id, "with " + units + ", its energy " + law.energy.to_string() + " is in " +
+                   q.dimension.to_string() + ", but the energy at " + describe_port(i) +
+                   " is in " + energy.to_string());
+      break;
+    }
+  }
+
   std::stable_sort(out.errors.begin(), out.errors.end(),
                    [](const Diagnostic& a, const Diagnostic& b) {
                      return std::tie(a.location.file, a.location.line, a.location.column) <

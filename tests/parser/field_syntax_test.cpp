@@ -273,3 +273,46 @@ TEST_CASE("Field syntax: an IC-field's ports are momentum or displacement ports,
                          "and q1, but port 1 ('a') is either a momentum port (read as p1) or a "
                          "displacement port (read as q1)\n"));
 }
+
+TEST_CASE("Field syntax: a field's entries and energy are checked against its ports' units") {
+  // Two masses in kg make both ports mechanical (translation): a stiffness entry is in N/m,
+  // the energy in J with q1, q2 in m.
+  const std::string masses =
+      "bondgraph 1\nparam m1 = 2 [kg]\nparam m2 = 0.5 [kg]\nparam k = 300 [N/m]\n"
+      "param c = 3 [N*s/m]\nparam F0 = 5 [N]\n"
+      "Se F = F0\n1 v1\n1 v2\nI m1 = m1\nI m2 = m2\n"
+      "bond F -> v2\nbond v1 -> m1\nbond v2 -> m2\n";
+  const std::string bonds = "bond v1 -> K.a\nbond v2 -> K.b\n";
+  CHECK(parse_errors(masses + "C field K ports (a, b) : stiffness = [[2*k, -k], [-k, k]]\n" +
+                     bonds) == "");
+  CHECK(parse_errors(masses + "C field K ports (a, b) : energy = k/2*(q1^2 + (q1 - q2)^2)\n" +
+                     bonds) == "");
+  CHECK(parse_errors(masses + "C field K ports (a, b) : stiffness = [[k, 0], [0, c]]\n" + bonds) ==
+        "m.bg:15:9: error: element 'K' (C-field): its stiffness entry (2, 2) c is in N*s/m, but on "
+        "port b (mechanical translation, bond 'b5' (v2 -> K.b)) a stiffness entry is in N/m\n"
+        "  C field K ports (a, b) : stiffness = [[k, 0], [0, c]]\n"
+        "          ^\n");
+  CHECK(parse_errors(masses + "C field K ports (a, b) : stiffness = [[k, 0], [0, k + c]]\n" +
+                     bonds)
+            .starts_with("m.bg:15:9: error: element 'K' (C-field): its stiffness entry (2, 2) "
+                         "k + c is inconsistent: 'k + c' adds N/m and N*s/m\n"));
+  CHECK(parse_errors(masses + "R field D ports (a, b) : resistance = [[c, -c], [-c, k]]\n" +
+                     "bond v1 -> D.a\nbond v2 -> D.b\n")
+            .starts_with("m.bg:15:9: error: element 'D' (R-field): its resistance entry (2, 2) k "
+                         "is in N/m, but on port b (mechanical translation, bond 'b5' (v2 -> "
+                         "D.b)) a resistance entry is in N*s/m\n"));
+  CHECK(parse_errors(masses + "C field K ports (a, b) : energy = F0*(q1^2 + q2^2)\n" + bonds) ==
+        "m.bg:15:9: error: element 'K' (C-field): with q1 in m, q2 in m, its energy "
+        "F0*(q1^2 + q2^2) is in kg*m^3/s^2, but the energy at port a (mechanical translation, "
+        "bond 'b4' (v1 -> K.a)) is in N*m\n"
+        "  C field K ports (a, b) : energy = F0*(q1^2 + q2^2)\n"
+        "          ^\n");
+  // An I-field's energy reads momenta in N s.
+  CHECK(parse_errors(masses + "I field M ports (a, b) : energy = p1^2/(2*m1) + p2^2/(2*m2)\n" +
+                     "bond v1 -> M.a\nbond v2 -> M.b\n") == "");
+  CHECK(parse_errors(masses + "I field M ports (a, b) : energy = p1^2*m1 + p2^2/(2*m2)\n" +
+                     "bond v1 -> M.a\nbond v2 -> M.b\n")
+            .starts_with("m.bg:15:9: error: element 'M' (I-field): with p1 in N*s, p2 in N*s, "
+                         "its energy p1^2*m1 + 0.5*p2^2/m2 is in kg^3*m^2/s^2, but the energy at "
+                         "port a (mechanical translation, bond 'b4' (v1 -> M.a)) is in N*m\n"));
+}
