@@ -45,6 +45,9 @@ set_source_files_properties(main.cpp core/expression_test.cpp PROPERTIES SKIP_UN
 # is not (see bondgraph_warnings).
 set_target_properties(core_tests PROPERTIES BONDGRAPH_UNINSTRUMENTED ON)
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_ranks_local doctest::doctest bondgraph_warnings)
+# The suite's own code at -O1 in the optimised builds: its numerics run in the libraries, which
+# keep their level; measured on a batch of 7 files, 84 s to compile against 134 s at -O3.
+target_compile_options(core_tests PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The C export is compiled by a test with the system's C compiler, as a user would.
 find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)
