@@ -11,6 +11,7 @@ add_library(bondgraph
   src/element.cpp
   src/equations.cpp
   src/examples.cpp
+  src/exact_linear.cpp
   src/road.cpp
   src/simulation.cpp
   src/export.cpp

@@ -12,6 +12,7 @@ add_executable(core_tests
   core/dimensions_test.cpp
   core/diagram_test.cpp
   core/equations_test.cpp
+  core/exact_linear_test.cpp
   core/export_test.cpp
   core/expression_test.cpp
   core/field_test.cpp

@@ -3,7 +3,10 @@
 // analysis.
 
 #include <algorithm>
+#include <cmath>
+#include <complex>
 #include <functional>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
@@ -284,6 +287,145 @@ void check_table_spans(const Model& model, double t_start, double t_end) {
   for (const Parameter& p : model.graph.parameters()) params.emplace(p.name, p.value);
   std::vector<Diagnostic> errors = table_span_errors(model.signals, params, t_start, t_end);
   if (!errors.empty()) throw ModelError(std::move(errors));
+}
+
+namespace {
+
+// Signals as constants plus sums of harmonics (harmonic_inputs), by structure: nothing is
+// sampled, so the result is exact wherever it is given.
+class HarmonicReader {
+ public:
+  explicit HarmonicReader(const Model& model) {
+    for (const Parameter& p : model.graph.parameters()) params_.emplace(p.name, p.value);
+    for (const Signal& sig : model.signals) signals_.emplace(sig.name, &sig);
+  }
+
+  std::optional<HarmonicSignal> of_expression(const Expr& e, int depth) {
+    if (depth > kMaxDepth) return std::nullopt;
+    if (only_parameters(e)) return HarmonicSignal{e.evaluate(params_), {}, {}};
+    switch (e.kind()) {
+      case Expr::Kind::kNumber: return HarmonicSignal{e.value(), {}, {}};
+      case Expr::Kind::kSymbol: {
+        const auto it = signals_.find(e.name());
+        if (it == signals_.end()) return std::nullopt;  // t, or a name of the system's own
+        return of_signal(*it->second, depth + 1);
+      }
+      case Expr::Kind::kAdd: {
+        HarmonicSignal sum;
+        for (const Expr& term : e.operands()) {
+          auto h = of_expression(term, depth + 1);
+          if (!h) return std::nullopt;
+          sum.constant += h->constant;
+          sum.omega.insert(sum.omega.end(), h->omega.begin(), h->omega.end());
+          sum.phasor.insert(sum.phasor.end(), h->phasor.begin(), h->phasor.end());
+        }
+        return sum;
+      }
+      case Expr::Kind::kMul: {
+        double factor = 1.0;
+        std::optional<HarmonicSignal> varying;
+        for (const Expr& f : e.operands()) {
+          if (only_parameters(f)) {
+            factor *= f.evaluate(params_);
+            continue;
+          }
+          if (varying) return std::nullopt;  // a product of two signals is not harmonic
+          varying = of_expression(f, depth + 1);
+          if (!varying) return std::nullopt;
+        }
+        if (!varying) return HarmonicSignal{factor, {}, {}};
+        varying->constant *= factor;
+        for (auto& p : varying->phasor) p *= factor;
+        return varying;
+      }
+      case Expr::Kind::kCall: {
+        if (e.function() != Function::kSin && e.function() != Function::kCos) return std::nullopt;
+        // sin or cos of a t + b, a and b constants.
+        const Expr& arg = e.operands()[0];
+        for (const std::string& s : arg.symbols()) {
+          if (s != "t" && params_.count(s) == 0) return std::nullopt;
+        }
+        const Expr slope = arg.derivative("t");
+        if (!only_parameters(slope)) return std::nullopt;
+        const double a = slope.evaluate(params_);
+        const double b = arg.evaluate([&](const std::string& s) {
+          return s == "t" ? 0.0 : params_.at(s);
+        });
+        // cos(a t + b) = Re e^{ib} e^{iat}, sin(a t + b) = Re −i e^{ib} e^{iat}.
+        std::complex<double> p = std::polar(1.0, b);
+        if (e.function() == Function::kSin) p *= std::complex<double>(0.0, -1.0);
+        return HarmonicSignal{0.0, {a}, {p}};
+      }
+      case Expr::Kind::kPow: return std::nullopt;
+    }
+    return std::nullopt;
+  }
+
+ private:
+  static constexpr int kMaxDepth = 1000;
+
+  bool only_parameters(const Expr& e) const {
+    for (const std::string& s : e.symbols()) {
+      if (params_.count(s) == 0) return false;
+    }
+    return true;
+  }
+
+  std::optional<HarmonicSignal> of_signal(const Signal& sig, int depth) {
+    if (depth > kMaxDepth) return std::nullopt;
+    switch (sig.kind) {
+      case Signal::Kind::kExpression: return of_expression(sig.expression, depth + 1);
+      case Signal::Kind::kRoad: {
+        // height(x) = Re Σ a_i e^{iφ_i} e^{i 2π n_i x} at x = v t.
+        const RoadProfile road(sig.road);
+        HarmonicSignal h;
+        for (std::size_t i = 0; i < road.frequencies().size(); ++i) {
+          h.omega.push_back(2.0 * M_PI * road.frequencies()[i] * sig.speed);
+          h.phasor.push_back(std::polar(road.amplitudes()[i], road.phases()[i]));
+        }
+        return h;
+      }
+      case Signal::Kind::kDelay: {
+        const auto source = signals_.find(sig.source);
+        if (source == signals_.end()) return std::nullopt;
+        auto h = of_signal(*source->second, depth + 1);
+        if (!h) return std::nullopt;
+        const double delay = sig.expression.evaluate(params_);
+        for (std::size_t k = 0; k < h->omega.size(); ++k)
+          h->phasor[k] *= std::polar(1.0, -h->omega[k] * delay);
+        return h;
+      }
+      case Signal::Kind::kRate: {
+        const auto source = signals_.find(sig.source);
+        if (source == signals_.end()) return std::nullopt;
+        auto h = of_signal(*source->second, depth + 1);
+        if (!h) return std::nullopt;
+        h->constant = 0.0;
+        for (std::size_t k = 0; k < h->omega.size(); ++k)
+          h->phasor[k] *= std::complex<double>(0.0, h->omega[k]);
+        return h;
+      }
+      case Signal::Kind::kTable: return std::nullopt;
+    }
+    return std::nullopt;
+  }
+
+  std::unordered_map<std::string, double> params_;
+  std::unordered_map<std::string, const Signal*> signals_;
+};
+
+}  // namespace
+
+std::optional<std::vector<HarmonicSignal>> harmonic_inputs(const Model& model,
+                                                           const EquationSystem& system) {
+  HarmonicReader reader(model);
+  std::vector<HarmonicSignal> out;
+  for (const InputVariable& in : system.inputs()) {
+    auto h = reader.of_expression(in.signal, 0);
+    if (!h) return std::nullopt;
+    out.push_back(std::move(*h));
+  }
+  return out;
 }
 
 RoadExcitation road_excitation(const Model& model, const EquationSystem& system,

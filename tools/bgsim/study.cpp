@@ -228,6 +228,7 @@ struct TimeRun {
   std::vector<double> time;
   std::vector<std::vector<double>> series;  // per study output (kept only when asked)
   long steps = 0;
+  bool exact = false;  // by simulate_exact_linear, not a solver
 };
 
 TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end,
@@ -239,14 +240,22 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   so.rtol = sim.rtol;
   so.atol = sim.atol;
   so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
+  for (std::size_t k : outputs) so.columns.push_back(b.system.outputs()[k].name);
+  // A linear model on harmonic inputs (the roads, the sine test) is solved exactly; anything
+  // else by the spec's solver.
+  std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic;
+  if (b.system.is_linear() && b.system.algebraic().empty())
+    harmonic = bondgraph::harmonic_inputs(b.model, b.system);
   const bondgraph::SimulationResult r =
-      bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
+      harmonic ? bondgraph::simulate_exact_linear(b.system, *harmonic, so)
+               : bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
   TimeRun t;
   t.ok = r.ok;
   t.message = r.message;
   t.steps = r.statistics.steps;
-  for (std::size_t k : outputs) {
-    const auto& v = r.columns[k];
+  t.exact = harmonic.has_value();
+  for (std::size_t c = 0; c < outputs.size(); ++c) {
+    const auto& v = r.columns[c];
     double sq = 0.0, peak = 0.0;
     std::size_t n = 0;
     for (std::size_t i = 0; i < v.size(); ++i) {
@@ -737,8 +746,16 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1)
       r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
     r << "; ζ_n = η ω_n / 2.\n";
-    r << "- Solver " << sim.solver << ", rtol " << fmt(sim.rtol) << ", atol " << fmt(sim.atol)
-      << "; the time-domain runs start from rest (zero initial state), as the paper's.\n";
+    if (probe.system.is_linear() && probe.system.algebraic().empty() &&
+        bondgraph::harmonic_inputs(probe.model, probe.system)) {
+      r << "- Time domain: exact, the model being linear and its road a sum of harmonics "
+           "(the matrix exponential over the output step, each harmonic by its particular "
+           "solution; no solver tolerance); the time-domain runs start from rest (zero initial "
+           "state), as the paper's.\n";
+    } else {
+      r << "- Solver " << sim.solver << ", rtol " << fmt(sim.rtol) << ", atol " << fmt(sim.atol)
+        << "; the time-domain runs start from rest (zero initial state), as the paper's.\n";
+    }
     r << "- Models: [model-undamped.bg](model-undamped.bg), "
          "[model-damped.bg](model-damped.bg).\n\n";
 

@@ -2,6 +2,7 @@
 /// @file
 /// Time-domain simulation of derived state equations with SUNDIALS.
 
+#include <complex>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -143,6 +144,29 @@ struct SimulationResult {
 /// The columns a run can record, in the order simulate() records them by default: every output,
 /// then every state, then each algebraic variable that is not already an output.
 [[nodiscard]] std::vector<std::string> result_names(const EquationSystem& system);
+
+/// An input that is a constant plus a sum of harmonics, u(t) = constant + Re Σ_k phasor_k e^{i ω_k t}
+/// (an ISO 8608 road at a constant speed, a sine test, their delays and rates).
+struct HarmonicSignal {
+  double constant = 0.0;
+  std::vector<double> omega;                 ///< [rad/s]
+  std::vector<std::complex<double>> phasor;  ///< one per omega
+};
+
+/// The exact response of a linear time-invariant model, ẋ = A x + B u + F u̇, to inputs that are
+/// constants plus sums of harmonics (one HarmonicSignal per input, EquationSystem::inputs()
+/// order), at the output times of `options`. The solution is the particular one of the harmonics,
+/// x_p(t) = Re Σ (iω I − A)⁻¹ (B + iω F) P e^{iωt}, plus the free response to the rest, stepped
+/// from output time to output time by e^{A dt} (with the constant inputs through the exponential
+/// of the augmented matrix [[A, B c], [0, 0]]): no tolerance, no error but rounding. Honours
+/// x0, columns (outputs and states), sink and progress; rtol, atol and the solver are not used
+/// (statistics.steps counts the output steps). Throws Error when the model is not linear or is a
+/// DAE, when a recorded output is not linear, past 400 states, and when iω I − A is singular at
+/// one of the frequencies (an undamped mode at a forcing frequency: no bounded particular
+/// solution).
+[[nodiscard]] SimulationResult simulate_exact_linear(const EquationSystem& system,
+                                                     std::span<const HarmonicSignal> inputs,
+                                                     const SimulationOptions& options);
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -149,6 +150,13 @@ struct RoadExcitation {
 /// delay or a rate of it (a sum, a product, a function).
 [[nodiscard]] RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
                                              const std::string& base = {});
+
+/// Each input of `system` as a constant plus a sum of harmonics, for simulate_exact_linear, when
+/// every input is one: constants, iso8608 roads, `sin` and `cos` of `a*t + b`, and sums, constant
+/// multiples, delays and rates of these. Nothing when any input is something else (a table, a
+/// step, a ramp, a product of two signals): those need a solver.
+[[nodiscard]] std::optional<std::vector<HarmonicSignal>> harmonic_inputs(
+    const Model& model, const EquationSystem& system);
 
 /// Reads and parses the model file `path`.
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,

@@ -1,0 +1,195 @@
+// simulate_exact_linear and harmonic_inputs: the exact response of a linear model to constant
+// and harmonic inputs, against closed forms, against CVODE at tight tolerances on the paper's
+// truck, and the harmonic reading of the inputs against their evaluation by signal_inputs.
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include <doctest/doctest.h>
+
+#include "bondgraph/parser.hpp"
+#include "bondgraph/simulation.hpp"
+#include "test_util.hpp"
+
+using namespace bondgraph;
+
+namespace exact_linear {
+
+std::vector<HarmonicSignal> harmonic_or_fail(const test::ParsedModel& p) {
+  auto h = harmonic_inputs(p.model, p.system);
+  REQUIRE(h.has_value());
+  return *h;
+}
+
+// The paper's truck with its road, or (`sine`) the road replaced by the sine test's profile.
+std::string truck_text(bool sine) {
+  std::string text = test::read_file(test::kSource / "models/truck/paper.bg");
+  if (!sine) return text;
+  const std::string road_line = "input road = iso8608(";
+  const auto at = text.find(road_line);
+  REQUIRE(at != std::string::npos);
+  const auto end = text.find('\n', at);
+  text.replace(at, end - at,
+               "param a0 = 0.01 [m]\nparam f0 = 50 [Hz]\n"
+               "input road = a0 * (1 - cos(2 * pi * f0 * t))");
+  return text;
+}
+
+}  // namespace exact_linear
+
+TEST_CASE("Exact linear: a damped oscillator forced by a sine from rest, against the closed form") {
+  // m ẍ + c ẋ + k x = F0 sin(w t) + F1, x(0) = ẋ(0) = 0: x = x_p + e^{−ζω₀t}(a cos ω_d t + b sin ω_d t).
+  const double m = 2.0, c = 0.6, k = 50.0, F0 = 3.0, w = 7.0, F1 = 0.5;
+  const std::string text =
+      "bondgraph 1\nparam m = 2\nparam c = 0.6\nparam k = 50\nparam F0 = 3\nparam w = 7\n"
+      "param F1 = 0.5\n"
+      "input force = F0 * sin(w * t) + F1\n"
+      "Se F = force\n1 v\nI mass = m\nR damper = c\nC spring = 1/k\n"
+      "bond F -> v\nbond v -> mass\nbond v -> damper\nbond v -> spring\n"
+      "output x = state(spring)\noutput v = flow(mass)\n";
+  const test::ParsedModel p = test::parse_and_derive(text);
+  const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+  REQUIRE(in.size() == 1);
+  CHECK(in[0].constant == doctest::Approx(F1).epsilon(1e-15));
+  SimulationOptions o;
+  o.t_end = 20.0;
+  o.dt = 0.01;
+  const SimulationResult r = simulate_exact_linear(p.system, in, o);
+  REQUIRE(r.ok);
+  CHECK(r.names == result_names(p.system));
+  REQUIRE(r.names[0] == "x");
+  REQUIRE(r.names[1] == "v");
+  // The closed form.
+  const std::complex<double> xp = F0 / std::complex<double>(k - m * w * w, c * w);  // of e^{iwt}
+  const double w0 = std::sqrt(k / m), zeta = c / (2 * std::sqrt(k * m)),
+               wd = w0 * std::sqrt(1 - zeta * zeta);
+  // x_p(t) = Im(xp e^{iwt}) + F1/k; initial x(0) = 0, ẋ(0) = 0.
+  const double xp0 = xp.imag() + F1 / k, vp0 = w * xp.real();
+  const double a = -xp0, b = (-vp0 + zeta * w0 * a) / wd;
+  double worst = 0.0, worst_v = 0.0;
+  for (std::size_t i = 0; i < r.time.size(); ++i) {
+    const double t = r.time[i], decay = std::exp(-zeta * w0 * t);
+    const std::complex<double> e = xp * std::polar(1.0, w * t);
+    const double x = e.imag() + F1 / k + decay * (a * std::cos(wd * t) + b * std::sin(wd * t));
+    const double v = w * e.real() +
+                     decay * (-zeta * w0 * (a * std::cos(wd * t) + b * std::sin(wd * t)) +
+                              wd * (-a * std::sin(wd * t) + b * std::cos(wd * t)));
+    worst = std::max(worst, std::abs(r.columns[0][i] - x));
+    worst_v = std::max(worst_v, std::abs(r.columns[1][i] - v));
+  }
+  MESSAGE("oscillator: largest error in x " << worst << " m, in v " << worst_v << " m/s");
+  CHECK(worst < 1e-13);
+  CHECK(worst_v < 1e-12);
+}
+
+TEST_CASE("Exact linear: a free mass under a constant force (A singular) and a resonance refused") {
+  const test::ParsedModel p = test::parse_and_derive(
+      "bondgraph 1\nparam m = 4\nparam F = 2\nSe push = F\n1 v\nI mass = m\nC x : e = 0*q\n"
+      "bond push -> v\nbond v -> mass\nbond v -> x\noutput pos = state(x)\n");
+  SimulationOptions o;
+  o.t_end = 3.0;
+  o.dt = 0.1;
+  o.columns = {"pos"};
+  const SimulationResult r = simulate_exact_linear(p.system, exact_linear::harmonic_or_fail(p), o);
+  for (std::size_t i = 0; i < r.time.size(); ++i)
+    CHECK(r.columns[0][i] == doctest::Approx(0.5 * 2.0 / 4.0 * r.time[i] * r.time[i]).epsilon(1e-13));
+  // An undamped oscillator forced at its own frequency has no bounded particular solution.
+  o.columns.clear();
+  const test::ParsedModel q = test::parse_and_derive(
+      "bondgraph 1\nparam m = 1\nparam k = 4\nSe push = sin(2 * t)\n1 v\nI mass = m\n"
+      "C spring = 1/k\nbond push -> v\nbond v -> mass\nbond v -> spring\n");
+  CHECK_THROWS_WITH_AS((void)simulate_exact_linear(q.system, exact_linear::harmonic_or_fail(q), o),
+                       doctest::Contains("iω I − A is singular at ω = 2 rad/s"), Error);
+  // Inputs that are not harmonic: a step, a ramp, a product of two signals.
+  for (const char* signal : {"step(t - 1)", "t", "sin(t) * cos(2 * t)", "sin(t^2)"}) {
+    CAPTURE(signal);
+    const test::ParsedModel s = test::parse_and_derive(
+        std::string("bondgraph 1\nSe push = ") + signal +
+        "\n1 v\nI mass = 1\nR d = 1\nbond push -> v\nbond v -> mass\nbond v -> d\n");
+    CHECK(!harmonic_inputs(s.model, s.system).has_value());
+  }
+}
+
+TEST_CASE("Exact linear: the truck's road inputs read as harmonics equal signal_inputs") {
+  for (const bool sine : {false, true}) {
+    CAPTURE(sine);
+    const test::ParsedModel p = test::parse_and_derive(exact_linear::truck_text(sine));
+    const std::vector<HarmonicSignal> h = exact_linear::harmonic_or_fail(p);
+    const InputFunction u = signal_inputs(p.model, p.system);
+    std::vector<double> values(p.system.inputs().size());
+    std::mt19937_64 gen(7);
+    std::uniform_real_distribution<double> time(0.0, 100.0);
+    double worst = 0.0, scale = 0.0;
+    for (int trial = 0; trial < 200; ++trial) {
+      const double t = time(gen);
+      u(t, values);
+      for (std::size_t j = 0; j < h.size(); ++j) {
+        std::complex<double> sum = h[j].constant;
+        for (std::size_t k = 0; k < h[j].omega.size(); ++k)
+          sum += h[j].phasor[k] * std::polar(1.0, h[j].omega[k] * t);
+        worst = std::max(worst, std::abs(sum.real() - values[j]));
+        scale = std::max(scale, std::abs(values[j]));
+      }
+    }
+    MESSAGE((sine ? "sine" : "road") << ": largest difference " << worst << " of inputs up to "
+                                     << scale);
+    CHECK(worst <= 1e-12 * scale);
+  }
+}
+
+TEST_CASE("Exact linear: the paper's truck on its road against CVODE at tight tolerances") {
+  for (const bool sine : {false, true}) {
+    CAPTURE(sine);
+    const test::ParsedModel p = test::parse_and_derive(exact_linear::truck_text(sine));
+    SimulationOptions o;
+    o.t_end = sine ? 2.0 : 10.0;
+    o.dt = 1e-3;
+    for (const OutputRequest& out : p.system.outputs()) o.columns.push_back(out.name);
+    const SimulationResult exact =
+        simulate_exact_linear(p.system, exact_linear::harmonic_or_fail(p), o);
+    o.rtol = 1e-12;
+    o.atol = 1e-15;
+    o.check_tolerances = false;
+    const SimulationResult cvode = simulate(p.system, signal_inputs(p.model, p.system), o);
+    REQUIRE(cvode.ok);
+    REQUIRE(exact.names == cvode.names);
+    for (std::size_t c = 0; c < exact.names.size(); ++c) {
+      double worst = 0.0, scale = 0.0;
+      for (std::size_t i = 0; i < exact.time.size(); ++i) {
+        worst = std::max(worst, std::abs(exact.columns[c][i] - cvode.columns[c][i]));
+        scale = std::max(scale, std::abs(cvode.columns[c][i]));
+      }
+      MESSAGE(exact.names[c] << ": " << worst / scale);
+      CHECK(worst <= 5e-8 * scale);
+    }
+  }
+}
+TEST_CASE("Exact linear: the truck's run is its own at a quarter of the step, and RK4's at 50 us") {
+  const test::ParsedModel p = test::parse_and_derive(exact_linear::truck_text(false));
+  const std::vector<HarmonicSignal> h = exact_linear::harmonic_or_fail(p);
+  SimulationOptions o;
+  o.t_end = 10.0;
+  o.dt = 1e-3;
+  o.columns = {"cg.disp", "cg.vel", "cab.disp"};
+  const SimulationResult a = simulate_exact_linear(p.system, h, o);
+  o.dt = 2.5e-4;
+  const SimulationResult quarter = simulate_exact_linear(p.system, h, o);
+  o.dt = 1e-3;
+  o.solver = Solver::kRk4;
+  o.max_step = 5e-5;
+  o.check_tolerances = false;
+  const SimulationResult rk4 = simulate(p.system, signal_inputs(p.model, p.system), o);
+  REQUIRE(rk4.ok);
+  for (std::size_t c = 0; c < a.names.size(); ++c) {
+    double self = 0.0, against = 0.0, scale = 0.0;
+    for (std::size_t i = 0; i < a.time.size(); ++i) {
+      self = std::max(self, std::abs(a.columns[c][i] - quarter.columns[c][4 * i]));
+      against = std::max(against, std::abs(a.columns[c][i] - rk4.columns[c][i]));
+      scale = std::max(scale, std::abs(a.columns[c][i]));
+    }
+    MESSAGE(a.names[c] << ": against dt/4 " << self / scale << ", against RK4 " << against / scale);
+    CHECK(self <= 1e-11 * scale);
+    CHECK(against <= 1e-8 * scale);
+  }
+}
