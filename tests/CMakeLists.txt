@@ -257,6 +257,16 @@ endif()
 # tutorial's step 1, mass_spring_damper.bg, which leaves its force open for step 2
 # (models/tutorial/driven_msd.bg, simulated instead); the linear analyses linearise a nonlinear
 # model about the operating point they print (the initial state, or --at).
+# The exact solver: the paper's truck on its harmonic road; refused, saying why, for a model
+# whose input is not harmonic (the quarter car's bump ends with a step).
+add_test(NAME bgsim.simulate_exact
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --solver exact --stats --no-progress -o exact.csv
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_exact PROPERTIES PASS_REGULAR_EXPRESSION
+  "solver exact: 10000 output steps by the matrix exponential of dt")
+add_test(NAME bgsim.simulate_exact_refused
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --solver exact -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 && grep -q 'an input is not a constant or a sum of harmonics' refused.err && test ! -e refused.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_examples
   COMMAND sh -c "for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg '${PROJECT_SOURCE_DIR}'/models/tutorial/driven_msd.bg; do m=$(basename $f .bg); test $m = mass_spring_damper && continue; '$<TARGET_FILE:bgsim>' simulate $f -o $m.csv || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; done"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

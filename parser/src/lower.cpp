@@ -148,7 +148,8 @@ void Checker::throw_if_errors() {
 
 namespace {
 
-const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida"};
+const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida",
+                                        "exact"};
 
 }  // namespace
 
@@ -432,7 +433,7 @@ Model Checker::finish() {
       if (kSolvers.count(name) == 0) {
         std::vector<std::string> names(kSolvers.begin(), kSolvers.end());
         std::string msg = "unknown solver '" + name +
-                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida";
+                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida, exact";
         error(msg, s.location);
         continue;
       }

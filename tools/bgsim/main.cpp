@@ -53,7 +53,8 @@ commands:
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
            [--set NAME=VALUE]... [--max-rows N] [--precision N] [--output NAME,...] [--states]
            [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida); writes t and
+        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida; or exact,
+        a linear model on harmonic inputs solved exactly); writes t and
         the model's outputs (its states when it has none), or the outputs and states of --output,
         and with --states every state and algebraic variable too; only those are computed; as CSV
         to stdout or FILE, or as JSON with the run's metadata for FILE.json, streamed as the run goes;

@@ -245,7 +245,8 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
   j["status"] = r.ok ? "ok" : "failed";
   if (!r.ok) j["message"] = r.message;
   j["t_reached"] = r.t_reached;
-  j["solver"] = {{"name", bondgraph::to_string(so.solver)},
+  j["solver"] = {{"name", d.model.simulation.solver == "exact" ? "exact"
+                                                              : bondgraph::to_string(so.solver)},
                  {"rtol", so.rtol},
                  {"atol", so.atol},
                  {"t_start", so.t_start},
@@ -473,11 +474,28 @@ int simulate_command(const std::vector<std::string>& args) {
       so.state_atol[system.states()[found].name] = v;
     }
   }
-  if (const auto s = solver_from_name(model.simulation.solver)) {
+  // `exact`: a linear time-invariant model on constant and harmonic inputs, solved exactly
+  // (simulate_exact_linear); refused, saying why, for any other model.
+  std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic;
+  if (model.simulation.solver == "exact") {
+    std::string why;
+    if (!system.is_linear() || !system.algebraic().empty()) {
+      why = "the model is not linear time-invariant";
+    } else if (harmonic = bondgraph::harmonic_inputs(model, system); !harmonic) {
+      why = "an input is not a constant or a sum of harmonics (sin, cos of a*t + b, an iso8608 "
+            "road, their sums, multiples, delays and rates)";
+    }
+    if (!why.empty()) {
+      std::cerr << "bgsim: error: the exact solver needs a linear model on constant and harmonic "
+                   "inputs, and "
+                << why << "; use a SUNDIALS solver (cvode-bdf, ...)\n";
+      return 2;
+    }
+  } else if (const auto s = solver_from_name(model.simulation.solver)) {
     so.solver = *s;
   } else {
     std::cerr << "bgsim: error: the solver '" << model.simulation.solver
-              << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4 or ida\n";
+              << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4, ida or exact\n";
     return 2;
   }
   // Columns: --output NAMES (outputs or states), else the model's outputs (its states when it
@@ -568,7 +586,9 @@ int simulate_command(const std::vector<std::string>& args) {
 
   Progress progress(so.t_start, so.t_end);
   if (!a.flag("no-progress")) so.progress = [&progress](double t) { progress(t); };
-  bondgraph::SimulationResult result = bondgraph::simulate(system, inputs, so);
+  bondgraph::SimulationResult result =
+      harmonic ? bondgraph::simulate_exact_linear(system, *harmonic, so)
+               : bondgraph::simulate(system, inputs, so);
   so.progress = nullptr;
   so.sink = nullptr;
   if (csv) csv->flush();
@@ -597,7 +617,11 @@ int simulate_command(const std::vector<std::string>& args) {
               << "; --atol " << atol << " covers all " << result.warnings.size() << "\n";
   }
 
-  if (a.flag("stats")) {
+  if (a.flag("stats") && harmonic) {
+    std::cerr << "solver exact: " << result.statistics.steps
+              << " output steps by the matrix exponential of dt, the inputs' harmonics by their "
+                 "particular solution; no tolerance\n";
+  } else if (a.flag("stats")) {
     const auto& st = result.statistics;
     std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
               << st.rhs_evaluations << " right-hand sides, " << st.jacobian_evaluations
