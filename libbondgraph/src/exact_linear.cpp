@@ -169,13 +169,28 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
                 format_number(o.dt) + " s on eigenvalues this large)");
   }
 
-  auto phasors_at = [&](double t, Eigen::VectorXcd& z) {
-    for (Eigen::Index w = 0; w < nw; ++w)
-      z[w] = std::polar(1.0, omega[static_cast<std::size_t>(w)] * t);
+  // e^{iωt} as its real and imaginary parts (zr, zi), and Re(H z) = Hr zr − Hi zi: real
+  // arithmetic only, most of a step's work on a road of many harmonics.
+  auto phasors_at = [&](double t, Eigen::VectorXd& re, Eigen::VectorXd& im) {
+    for (Eigen::Index w = 0; w < nw; ++w) {
+      const double a = omega[static_cast<std::size_t>(w)] * t;
+      re[w] = std::cos(a);
+      im[w] = std::sin(a);
+    }
   };
-  Eigen::VectorXcd z(nw), rotate(nw);
-  phasors_at(o.t_start, z);
-  phasors_at(o.dt, rotate);
+  // One product per step: [Hr, −Hi] [zr; zi].
+  Eigen::VectorXd zs(2 * nw), cr(nw), ci(nw), zr_next(nw);
+  auto zr = zs.head(nw);
+  auto zi = zs.tail(nw);
+  Eigen::VectorXd re(nw), im(nw);
+  phasors_at(o.t_start, re, im);
+  zr = re;
+  zi = im;
+  phasors_at(o.dt, cr, ci);
+  Eigen::MatrixXd Hs(nc, 2 * nw);
+  Hs << H.real(), -H.imag();
+  Eigen::VectorXcd z(nw);
+  for (Eigen::Index w = 0; w < nw; ++w) z[w] = {zr[w], zi[w]};
   // w = x − x_p, the part stepped by e^{A dt}.
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(ni);
   for (std::size_t i = 0; i < o.x0.size(); ++i) x0[static_cast<Eigen::Index>(i)] = o.x0[i];
@@ -191,9 +206,13 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   Eigen::VectorXd row(nc), next(ni);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
-    if (k > 0 && k % kResync == 0) phasors_at(t, z);
+    if (k > 0 && k % kResync == 0) {
+      phasors_at(t, re, im);
+      zr = re;
+      zi = im;
+    }
     row.noalias() = S * free + offset;
-    if (nw > 0) row += (H * z).real();
+    if (nw > 0) row.noalias() += Hs * zs;
     if (o.sink) {
       o.sink(t, std::span<const double>(row.data(), static_cast<std::size_t>(nc)));
     } else {
@@ -204,7 +223,10 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     if (k > 0 && o.progress) o.progress(t);
     next.noalias() = phi * free;
     free = next + gamma;
-    z = z.cwiseProduct(rotate);
+    // (zr + i zi)(cr + i ci)
+    zr_next = zr.cwiseProduct(cr) - zi.cwiseProduct(ci);
+    zi = zr.cwiseProduct(ci) + zi.cwiseProduct(cr);
+    zr = zr_next;
   }
   r.statistics.steps = steps;
   return r;
