@@ -371,6 +371,13 @@ class HarmonicReader {
     return true;
   }
 
+  // The signal a delay or a rate reads.
+  std::optional<HarmonicSignal> of_source(const Signal& sig, int depth) {
+    const auto source = signals_.find(sig.source);
+    if (source == signals_.end()) return std::nullopt;
+    return of_signal(*source->second, depth + 1);
+  }
+
   std::optional<HarmonicSignal> of_signal(const Signal& sig, int depth) {
     if (depth > kMaxDepth) return std::nullopt;
     switch (sig.kind) {
@@ -386,9 +393,7 @@ class HarmonicReader {
         return h;
       }
       case Signal::Kind::kDelay: {
-        const auto source = signals_.find(sig.source);
-        if (source == signals_.end()) return std::nullopt;
-        auto h = of_signal(*source->second, depth + 1);
+        auto h = of_source(sig, depth);
         if (!h) return std::nullopt;
         const double delay = sig.expression.evaluate(params_);
         for (std::size_t k = 0; k < h->omega.size(); ++k)
@@ -396,9 +401,7 @@ class HarmonicReader {
         return h;
       }
       case Signal::Kind::kRate: {
-        const auto source = signals_.find(sig.source);
-        if (source == signals_.end()) return std::nullopt;
-        auto h = of_signal(*source->second, depth + 1);
+        auto h = of_source(sig, depth);
         if (!h) return std::nullopt;
         h->constant = 0.0;
         for (std::size_t k = 0; k < h->omega.size(); ++k)

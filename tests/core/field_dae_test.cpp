@@ -38,12 +38,35 @@ double simpson(const std::vector<double>& g, double dt) {
   return total;
 }
 
-std::size_t algebraic_index(const EquationSystem& s, const std::string& name) {
-  for (std::size_t i = 0; i < s.algebraic().size(); ++i) {
-    if (s.algebraic()[i].name == name) return i;
+// A run from the model's initial state at tight tolerances.
+SimulationResult run(const test::ParsedModel& p, Solver solver, double t_end) {
+  SimulationOptions o;
+  o.t_end = t_end;
+  o.dt = 0.01;
+  o.solver = solver;
+  o.x0 = initial_state(p.model, p.system);
+  o.rtol = 1e-10;
+  o.atol = 1e-12;
+  return simulate(p.system, signal_inputs(p.model, p.system), o);
+}
+
+// H(end) − H(start) by the library, from the run's columns of every state and algebraic
+// variable.
+double stored_energy_change(const EquationSystem& s, const SimulationResult& r) {
+  const auto n = static_cast<Eigen::Index>(s.states().size());
+  const auto nz = static_cast<Eigen::Index>(s.algebraic().size());
+  Eigen::VectorXd x0(n), xe(n), z0(nz), ze(nz);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto& c = test::column(r, s.states()[static_cast<std::size_t>(i)].name);
+    x0[i] = c.front();
+    xe[i] = c.back();
   }
-  FAIL("no algebraic variable " << name);
-  return 0;
+  for (Eigen::Index i = 0; i < nz; ++i) {
+    const auto& c = test::column(r, s.algebraic()[static_cast<std::size_t>(i)].name);
+    z0[i] = c.front();
+    ze[i] = c.back();
+  }
+  return s.stored_energy(xe, ze) - s.stored_energy(x0, z0);
 }
 
 // A mass on port a of a 2-port spring field whose port b is pulled by a force F(t): b is in
@@ -136,14 +159,7 @@ TEST_CASE("Field DAE: a non-quadratic C-field pulled at one port against the han
   for (const Solver solver : {Solver::kIda, Solver::kCvodeBdf}) {
     const std::string name = to_string(solver);
     CAPTURE(name);
-    SimulationOptions o;
-    o.t_end = 3.0;
-    o.dt = 0.01;
-    o.solver = solver;
-    o.x0 = initial_state(p.model, s);
-    o.rtol = 1e-10;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(s, signal_inputs(p.model, s), o);
+    const SimulationResult r = run(p, solver, 3.0);
     REQUIRE_MESSAGE(r.ok, r.message);
     const auto hand = rk4(pulled_rhs, {0.1, 0.3}, 1e-4, 30000, 100);
     REQUIRE(hand.size() == r.time.size());
@@ -170,17 +186,13 @@ TEST_CASE("Field DAE: a non-quadratic C-field pulled at one port against the han
     CHECK(worst_qb < 1e-9);
     CHECK(worst_rate < 1e-8);
     // Energy: H(end) − H(0) = ∫ (F q̇b − c v²) dt, H at the algebraic q_b from the library.
-    const std::size_t last = r.time.size() - 1;
-    Eigen::VectorXd x0(2), xe(2), z0(1), ze(1);
-    x0[iq] = qa[0];
-    x0[ip] = pm[0];
-    xe[iq] = qa[last];
-    xe[ip] = pm[last];
-    z0 << qb[0];
-    ze << qb[last];
-    CHECK(s.stored_energy(xe, ze) == doctest::Approx(pulled_energy(qa[last], qb[last], pm[last])).epsilon(1e-13));
-    const double delta = s.stored_energy(xe, ze) - s.stored_energy(x0, z0);
-    CHECK(delta == doctest::Approx(simpson(supplied, 0.01)).epsilon(1e-5));
+    Eigen::VectorXd xe(2), ze(1);
+    xe[static_cast<Eigen::Index>(iq)] = qa.back();
+    xe[static_cast<Eigen::Index>(ip)] = pm.back();
+    ze << qb.back();
+    CHECK(s.stored_energy(xe, ze) ==
+          doctest::Approx(pulled_energy(qa.back(), qb.back(), pm.back())).epsilon(1e-13));
+    CHECK(stored_energy_change(s, r) == doctest::Approx(simpson(supplied, 0.01)).epsilon(1e-5));
   }
   // Without z the field's energy is not defined: a clear error, not a number.
   Eigen::VectorXd x = Eigen::VectorXd::Zero(2);
@@ -197,20 +209,12 @@ TEST_CASE("Field DAE: a non-quadratic I-field driven at one port's velocity agai
   REQUIRE(s.states().size() == 2);
   REQUIRE(s.algebraic().size() == 1);
   CHECK(s.algebraic()[0].name == "p_M.b");
-  const std::size_t iq = test::state_index(s, "q_spring"), ip = test::state_index(s, "p_M.a");
-  const std::size_t iz = algebraic_index(s, "p_M.b");
+  CHECK(test::state_index(s, "p_M.a") < 2);
 
   for (const Solver solver : {Solver::kIda, Solver::kCvodeBdf}) {
     const std::string name = to_string(solver);
     CAPTURE(name);
-    SimulationOptions o;
-    o.t_end = 3.0;
-    o.dt = 0.01;
-    o.solver = solver;
-    o.x0 = initial_state(p.model, s);
-    o.rtol = 1e-10;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(s, signal_inputs(p.model, s), o);
+    const SimulationResult r = run(p, solver, 3.0);
     REQUIRE_MESSAGE(r.ok, r.message);
     const auto hand = rk4(driven_rhs, {0.05, 0.4}, 1e-4, 30000, 100);
     REQUIRE(hand.size() == r.time.size());
@@ -236,16 +240,7 @@ TEST_CASE("Field DAE: a non-quadratic I-field driven at one port's velocity agai
     CHECK(worst < 1e-8);
     CHECK(worst_pb < 1e-9);
     CHECK(worst_force < 1e-8);
-    const std::size_t last = r.time.size() - 1;
-    Eigen::VectorXd x0(2), xe(2), z0(1), ze(1);
-    x0[iq] = q[0];
-    x0[ip] = pa[0];
-    xe[iq] = q[last];
-    xe[ip] = pa[last];
-    z0[static_cast<Eigen::Index>(iz)] = pb[0];
-    ze[static_cast<Eigen::Index>(iz)] = pb[last];
-    const double delta = s.stored_energy(xe, ze) - s.stored_energy(x0, z0);
-    CHECK(delta == doctest::Approx(simpson(supplied, 0.01)).epsilon(1e-5));
+    CHECK(stored_energy_change(s, r) == doctest::Approx(simpson(supplied, 0.01)).epsilon(1e-5));
   }
 }
 
@@ -263,14 +258,7 @@ TEST_CASE("Field DAE: a linear field's port in derivative causality gives its ra
   for (const Solver solver : {Solver::kIda, Solver::kCvodeBdf}) {
     const std::string name = to_string(solver);
     CAPTURE(name);
-    SimulationOptions o;
-    o.t_end = 1.0;
-    o.dt = 0.01;
-    o.solver = solver;
-    o.x0 = initial_state(p.model, s);
-    o.rtol = 1e-10;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(s, signal_inputs(p.model, s), o);
+    const SimulationResult r = run(p, solver, 1.0);
     REQUIRE_MESSAGE(r.ok, r.message);
     const auto& qa = test::column(r, "q_K.a");
     const auto& qb = test::column(r, "q_K.b");
@@ -300,13 +288,7 @@ TEST_CASE("Field DAE: IDA starts where the algebraic constraint moves with an in
   for (const Solver solver : {Solver::kIda, Solver::kCvodeBdf}) {
     const std::string name = to_string(solver);
     CAPTURE(name);
-    SimulationOptions o;
-    o.t_end = 0.5;
-    o.dt = 0.01;
-    o.solver = solver;
-    o.rtol = 1e-10;
-    o.atol = 1e-12;
-    const SimulationResult r = simulate(p.system, signal_inputs(p.model, p.system), o);
+    const SimulationResult r = run(p, solver, 0.5);
     REQUIRE_MESSAGE(r.ok, r.message);
     q_b.push_back(test::column(r, "q_K.b"));
     CHECK(test::column(r, "vb")[0] == doctest::Approx(kF0 / kK2).epsilon(1e-9));
