@@ -264,6 +264,18 @@ add_test(NAME bgsim.simulate_exact
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.simulate_exact PROPERTIES PASS_REGULAR_EXPRESSION
   "solver exact: 10000 output steps by the matrix exponential of dt")
+# With nothing naming the integrator, a linear circuit on a sine source is solved exactly, and
+# --stats says it was chosen; naming a tolerance runs CVODE.
+add_test(NAME bgsim.simulate_exact_chosen
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/parallel_rlc.bg --stats --no-progress -o chosen.csv
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_exact_chosen PROPERTIES PASS_REGULAR_EXPRESSION
+  "solver exact \\(chosen: the model is linear and its inputs constant or harmonic")
+add_test(NAME bgsim.simulate_exact_not_chosen
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/parallel_rlc.bg --stats --no-progress --rtol 1e-8 -o not_chosen.csv
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_exact_not_chosen PROPERTIES PASS_REGULAR_EXPRESSION
+  "solver cvode-bdf: [0-9]+ steps")
 add_test(NAME bgsim.simulate_exact_refused
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --solver exact -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 && grep -q 'an input is not a constant or a sum of harmonics' refused.err && test ! -e refused.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -438,6 +438,7 @@ Model Checker::finish() {
         continue;
       }
       simulation.solver = name;
+      simulation.integrator_given = true;
       continue;
     }
     double v = 0.0;
@@ -457,6 +458,7 @@ Model Checker::finish() {
     if (s.name == "dt") simulation.dt = v;
     if (s.name == "rtol") simulation.rtol = v;
     if (s.name == "atol") simulation.atol = v;
+    if (s.name == "rtol" || s.name == "atol") simulation.integrator_given = true;
   }
   std::optional<BondGraph> graph;
   try {

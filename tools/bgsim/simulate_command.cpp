@@ -236,7 +236,7 @@ class ColumnSpill {
 // Numbers in the arrays as in CSV (non-finite ones as null); the rest by nlohmann::json.
 bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
                 const std::vector<std::string>& units, const Derived& d,
-                const bondgraph::SimulationOptions& so, const std::string& model_file,
+                const bondgraph::SimulationOptions& so, bool exact, const std::string& model_file,
                 ColumnSpill& spill, int precision, const TimeFormat& time_format) {
   nlohmann::ordered_json j;
   j["format"] = "bondgraph-results";
@@ -245,8 +245,7 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
   j["status"] = r.ok ? "ok" : "failed";
   if (!r.ok) j["message"] = r.message;
   j["t_reached"] = r.t_reached;
-  j["solver"] = {{"name", d.model.simulation.solver == "exact" ? "exact"
-                                                              : bondgraph::to_string(so.solver)},
+  j["solver"] = {{"name", exact ? "exact" : bondgraph::to_string(so.solver)},
                  {"rtol", so.rtol},
                  {"atol", so.atol},
                  {"t_start", so.t_start},
@@ -477,7 +476,18 @@ int simulate_command(const std::vector<std::string>& args) {
   // `exact`: a linear time-invariant model on constant and harmonic inputs, solved exactly
   // (simulate_exact_linear); refused, saying why, for any other model.
   std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic;
-  if (model.simulation.solver == "exact") {
+  // Nothing names the integrator (no solver, rtol, atol, max-step, initial-step or state-atol,
+  // in the model or on the command line): a linear model on harmonic inputs is solved exactly.
+  const bool integrator_named = model.simulation.integrator_given || a.value("max-step") ||
+                                a.value("initial-step") || !so.state_atol.empty();
+  bool chosen = false;
+  if (!integrator_named && system.is_linear() && system.algebraic().empty()) {
+    harmonic = bondgraph::harmonic_inputs(model, system);
+    chosen = harmonic.has_value();
+  }
+  if (chosen) {
+    // solved exactly below
+  } else if (model.simulation.solver == "exact") {
     std::string why;
     if (!system.is_linear() || !system.algebraic().empty()) {
       why = "the model is not linear time-invariant";
@@ -618,7 +628,10 @@ int simulate_command(const std::vector<std::string>& args) {
   }
 
   if (a.flag("stats") && harmonic) {
-    std::cerr << "solver exact: " << result.statistics.steps
+    std::cerr << "solver exact" << (chosen ? " (chosen: the model is linear and its inputs "
+                                             "constant or harmonic; --solver to integrate)"
+                                           : "")
+              << ": " << result.statistics.steps
               << " output steps by the matrix exponential of dt, the inputs' harmonics by their "
                  "particular solution; no tolerance\n";
   } else if (a.flag("stats")) {
@@ -684,7 +697,8 @@ int simulate_command(const std::vector<std::string>& args) {
     bool written = target->ok() && !(csv && csv->failed());
     if (written && as_json) {
       result.names = names;
-      written = write_json(*target, result, units, *derived, so, o.positional[0], *spill,
+      written = write_json(*target, result, units, *derived, so, harmonic.has_value(),
+                           o.positional[0], *spill,
                            precision, time_format);
     }
     csv.reset();

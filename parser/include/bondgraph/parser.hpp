@@ -50,6 +50,9 @@ struct SimulationSettings {
   std::string solver = "cvode-bdf";  ///< stiff BDF by default: bond graphs are often stiff
   double rtol = 1e-6;                ///< relative tolerance
   double atol = 1e-9;                ///< absolute tolerance
+  /// Whether the model or an override named the solver, rtol or atol. When none is named,
+  /// `bgsim simulate` solves a linear model on harmonic inputs exactly (solver `exact`).
+  bool integrator_given = false;
 };
 
 /// A named input signal (`input NAME = ...`).
