@@ -475,38 +475,25 @@ int simulate_command(const std::vector<std::string>& args) {
   }
   // `exact`: a linear time-invariant model on constant and harmonic inputs, solved exactly
   // (simulate_exact_linear); refused, saying why, for any other model.
-  std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic;
   // Nothing names the integrator (no solver, rtol, atol, max-step, initial-step or state-atol,
   // in the model or on the command line): a linear model on harmonic inputs is solved exactly.
   const bool integrator_named = model.simulation.integrator_given || a.value("max-step") ||
                                 a.value("initial-step") || !so.state_atol.empty();
-  bool chosen = false;
-  if (!integrator_named && system.is_linear() && system.algebraic().empty()) {
-    harmonic = bondgraph::harmonic_inputs(model, system);
-    chosen = harmonic.has_value();
+  const ExactRun exact_run = choose_exact_run(model, system, integrator_named);
+  const std::optional<std::vector<bondgraph::HarmonicSignal>>& harmonic = exact_run.inputs;
+  const bool chosen = exact_run.chosen;
+  if (!exact_run.refused.empty()) {
+    std::cerr << "bgsim: error: " << exact_run.refused << "\n";
+    return 2;
   }
-  if (chosen) {
-    // solved exactly below
-  } else if (model.simulation.solver == "exact") {
-    std::string why;
-    if (!system.is_linear() || !system.algebraic().empty()) {
-      why = "the model is not linear time-invariant";
-    } else if (harmonic = bondgraph::harmonic_inputs(model, system); !harmonic) {
-      why = "an input is not a constant or a sum of harmonics (sin, cos of a*t + b, an iso8608 "
-            "road, their sums, multiples, delays and rates)";
-    }
-    if (!why.empty()) {
-      std::cerr << "bgsim: error: the exact solver needs a linear model on constant and harmonic "
-                   "inputs, and "
-                << why << "; use a SUNDIALS solver (cvode-bdf, ...)\n";
+  if (!harmonic) {
+    if (const auto s = solver_from_name(model.simulation.solver)) {
+      so.solver = *s;
+    } else {
+      std::cerr << "bgsim: error: the solver '" << model.simulation.solver
+                << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4, ida or exact\n";
       return 2;
     }
-  } else if (const auto s = solver_from_name(model.simulation.solver)) {
-    so.solver = *s;
-  } else {
-    std::cerr << "bgsim: error: the solver '" << model.simulation.solver
-              << "' is unknown; use cvode-bdf, cvode-adams, arkode-erk, rk4, ida or exact\n";
-    return 2;
   }
   // Columns: --output NAMES (outputs or states), else the model's outputs (its states when it
   // has none); --states adds every state and algebraic variable. Only they are computed, and

@@ -376,9 +376,15 @@ std::vector<double> evaluate(Plan& plan, const bondgraph::SweepCase& c) {
     so.dt = t.dt.value_or(model.simulation.dt);
     so.rtol = model.simulation.rtol;
     so.atol = model.simulation.atol;
-    const auto solver = solver_from_name(model.simulation.solver);
-    if (!solver) throw Error("the solver '" + model.simulation.solver + "' is unknown");
-    so.solver = *solver;
+    // As bgsim simulate: exact for a linear model on harmonic inputs unless the integrator is
+    // named.
+    const ExactRun exact_run = choose_exact_run(model, system, model.simulation.integrator_given);
+    if (!exact_run.refused.empty()) throw Error(exact_run.refused);
+    if (!exact_run.inputs) {
+      const auto solver = solver_from_name(model.simulation.solver);
+      if (!solver) throw Error("the solver '" + model.simulation.solver + "' is unknown");
+      so.solver = *solver;
+    }
     so.check_tolerances = false;
     so.columns = plan.time_outputs;
     const double from = t.from;
@@ -392,7 +398,9 @@ std::vector<double> evaluate(Plan& plan, const bondgraph::SweepCase& c) {
     try {
       so.x0 = bondgraph::initial_state(model, system);
       const bondgraph::SimulationResult r =
-          bondgraph::simulate(system, bondgraph::signal_inputs(model, system), so);
+          exact_run.inputs
+              ? bondgraph::simulate_exact_linear(system, *exact_run.inputs, so)
+              : bondgraph::simulate(system, bondgraph::signal_inputs(model, system), so);
       if (!r.ok) throw Error(r.message);
     } catch (const bondgraph::ModelError& e) {
       throw Error(rendered(e, p.sources));
