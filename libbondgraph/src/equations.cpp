@@ -688,6 +688,13 @@ class Deriver {
     const ElementKind k = g_.element(st.element).kind;
     return is_storage_field(k) ? momentum_bond(st.element, st.bond) : k == ElementKind::kI;
   }
+  // The variable a field's port on bond `b` receives where it does not compute it (derivative
+  // or conductance causality), as (bond variable, sign): the port flow of a momentum port, the
+  // effort otherwise.
+  std::pair<std::uint32_t, double> imposed_operand(ElementId f, BondId b) const {
+    if (momentum_bond(f, b)) return {flow(b), static_cast<double>(into(b, f))};
+    return {effort(b), 1.0};
+  }
   // Whether `b` is on a momentum port of field `f` (an I-field's, or an IC-field's p-port).
   bool momentum_bond(ElementId f, BondId b) const {
     const Element& el = g_.element(f);
@@ -1411,20 +1418,17 @@ void Deriver::define_field(ElementId e) {
                       "symbolically; give the field in the other form or in numbers",
                   e);
     }
-    for (std::size_t j = 0; j < m.size(); ++j) {
-      std::vector<Expr> unit(m.size(), Expr(0.0));
-      unit[j] = Expr(1.0);
-      const std::vector<Expr> column = detail::solve_linear(m, unit);
-      for (std::size_t i = 0; i < m.size(); ++i) {
+    out = detail::invert(m);
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      for (std::size_t j = 0; j < m.size(); ++j) {
         // Checked against the numeric inverse: the symbolic elimination pivots on structure.
-        const double v = column[i].evaluate(param_values_);
+        const double v = out[i][j].evaluate(param_values_);
         const double want = inv(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
         if (!(std::abs(v - want) <= 1e-9 * std::max(1.0, inv.cwiseAbs().maxCoeff()))) {
           unsupported(why + ": the symbolic inverse of " + block +
                           " does not hold at the parameters' values (a pivot vanishes there)",
                       e);
         }
-        out[i][j] = column[i];
       }
     }
     return out;
@@ -1481,10 +1485,7 @@ void Deriver::define_field(ElementId e) {
     if (el.kind == ElementKind::kRField) return {flow(bonds[i]), sign(i)};
     return {state_symbol(state_of_port(i)), 1.0};
   };
-  auto y_operand = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
-    if (momentum(i)) return {flow(bonds[i]), sign(i)};
-    return {effort(bonds[i]), 1.0};
-  };
+  auto y_operand = [&](std::size_t i) { return imposed_operand(e, bonds[i]); };
   auto add_operand = [&](std::vector<Operand>& ops, std::uint32_t symbol, const Expr& c) {
     if (!c.is_number(0.0)) ops.push_back({symbol, intern(c)});
   };
@@ -1609,44 +1610,36 @@ void Deriver::define_energy_field(ElementId e, const std::vector<Expr>& gradient
     return;
   }
 
-  // U = H_DD⁻¹ over (x, z), column by column.
+  // U = H_DD⁻¹ and H_DA over (x, z).
   const std::size_t k = inverted.size();
-  std::vector<std::vector<Expr>> hdd(k, std::vector<Expr>(k));
+  std::vector<std::vector<Expr>> hdd(k, std::vector<Expr>(k)),
+      hda(k, std::vector<Expr>(natural.size()));
   for (std::size_t a = 0; a < k; ++a) {
     for (std::size_t b = 0; b < k; ++b)
       hdd[a][b] = hessian[inverted[a]][inverted[b]].substitute(to_program);
+    for (std::size_t j = 0; j < natural.size(); ++j)
+      hda[a][j] = hessian[inverted[a]][natural[j]].substitute(to_program);
   }
-  std::vector<std::vector<Expr>> u(k, std::vector<Expr>(k));
-  for (std::size_t b = 0; b < k; ++b) {
-    std::vector<Expr> unit(k, Expr(0.0));
-    unit[b] = Expr(1.0);
-    std::vector<Expr> column;
-    try {
-      column = detail::solve_linear(hdd, unit);
-    } catch (const Error&) {
-      std::string vars;
-      for (std::size_t i : inverted) vars += (vars.empty() ? "" : ", ") + std::string(law.port_variable(el.kind, i));
-      unsupported(which + ": " +
-                      (k == 1 ? "its second derivative in " + vars +
-                                    " is zero whatever the state (the energy is linear in " +
-                                    vars + ")"
-                              : "its second derivatives in " + vars +
-                                    " form a singular block whatever the state") +
-                      ", so the imposed " + (momentum(inverted[b]) ? "flow" : "effort") +
-                      " cannot fix the port's " +
-                      (momentum(inverted[b]) ? "momentum" : "displacement") +
-                      "; give the port integral causality",
-                  e);
-    }
-    for (std::size_t a = 0; a < k; ++a) u[a][b] = column[a];
+  std::vector<std::vector<Expr>> u;
+  try {
+    u = detail::invert(hdd);
+  } catch (const Error&) {
+    std::string vars;
+    for (std::size_t i : inverted)
+      vars += (vars.empty() ? "" : ", ") + std::string(law.port_variable(el.kind, i));
+    const bool p = momentum(inverted.front());
+    unsupported(which + ": " +
+                    (k == 1 ? "its second derivative in " + vars +
+                                  " is zero whatever the state (the energy is linear in " + vars +
+                                  ")"
+                            : "its second derivatives in " + vars +
+                                  " form a singular block whatever the state") +
+                    ", so the imposed " + (p ? "flow" : "effort") + " cannot fix the port's " +
+                    (p ? "momentum" : "displacement") + "; give the port integral causality",
+                e);
   }
 
-  // The imposed variable of port i as (bond variable, sign): the port flow of a momentum port,
-  // the effort of a displacement port.
-  auto imposed = [&](std::size_t i) -> std::pair<std::uint32_t, double> {
-    if (momentum(i)) return {flow(bonds[i]), sign(i)};
-    return {effort(bonds[i]), 1.0};
-  };
+  auto imposed = [&](std::size_t i) { return imposed_operand(e, bonds[i]); };
   for (std::size_t a = 0; a < k; ++a) {
     const std::size_t i = inverted[a];
     const auto [y, ys] = imposed(i);
@@ -1668,14 +1661,13 @@ void Deriver::define_energy_field(ElementId e, const std::vector<Expr>& gradient
     // C: the port flow q̇_d (bond flow s·q̇); I: the effort ṗ_d.
     const double out_sign = momentum(i) ? 1.0 : sign(i);
     std::vector<Operand> ops;
-    for (std::size_t j : natural) {
+    for (std::size_t j = 0; j < natural.size(); ++j) {
       std::vector<Expr> terms;
       for (std::size_t b = 0; b < k; ++b) {
-        const Expr h = hessian[inverted[b]][j].substitute(to_program);
-        if (!h.is_number(0.0) && !u[a][b].is_number(0.0)) terms.push_back(u[a][b] * h);
+        if (!hda[b][j].is_number(0.0) && !u[a][b].is_number(0.0)) terms.push_back(u[a][b] * hda[b][j]);
       }
       if (terms.empty()) continue;
-      const std::uint32_t st = field_state_of_bond_.at(bonds[j]);
+      const std::uint32_t st = field_state_of_bond_.at(bonds[natural[j]]);
       ops.push_back({leaf(nm + st), intern(-out_sign * sum(std::move(terms)))});
     }
     std::vector<std::pair<std::uint32_t, std::uint32_t>> rates;

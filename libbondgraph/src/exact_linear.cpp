@@ -5,14 +5,13 @@
 #include <cmath>
 #include <map>
 #include <numbers>
-#include <unordered_map>
 
-#include <Eigen/LU>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "balance.hpp"
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/simulation.hpp"
+#include "simulation_detail.hpp"
 
 namespace bondgraph {
 
@@ -50,27 +49,14 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   const LinearModel& lm = system.linear();
   const auto ni = static_cast<Eigen::Index>(n);
   // Dense A, B, C, D, F, G (the sparse forms are always there; the dense ones up to a size).
+  // (F, the inputs' rates into ẋ, enters through FrequencyResponse only.)
   const Eigen::MatrixXd A(lm.A_sparse), B(lm.B_sparse), C(lm.C_sparse), D(lm.D_sparse),
-      F(lm.F_sparse), G(lm.G_sparse);
+      G(lm.G_sparse);
 
-  // The recorded columns: outputs (by their rows of C, D, G) and states.
+  // The recorded columns: outputs (by their rows of C, D, G) and states; with no algebraic
+  // variables, result_names() is exactly those.
   const std::vector<std::string> all = result_names(system);
-  std::vector<std::size_t> selected;
-  if (o.columns.empty()) {
-    for (std::size_t k = 0; k < n_out + n; ++k) selected.push_back(k);
-  } else {
-    std::unordered_map<std::string_view, std::size_t> index;
-    for (std::size_t k = 0; k < n_out + n; ++k) index.emplace(all[k], k);
-    for (const std::string& name : o.columns) {
-      const auto it = index.find(name);
-      if (it == index.end())
-        throw Error("simulate_exact_linear: columns names '" + name +
-                    "', which is not an output or a state");
-      if (std::find(selected.begin(), selected.end(), it->second) != selected.end())
-        throw Error("simulate_exact_linear: columns names '" + name + "' twice");
-      selected.push_back(it->second);
-    }
-  }
+  const std::vector<std::size_t> selected = detail::selected_columns(all, o.columns);
   for (const std::size_t k : selected) {
     if (k < n_out && std::find(lm.nonlinear_outputs.begin(), lm.nonlinear_outputs.end(), all[k]) !=
                          lm.nonlinear_outputs.end()) {
@@ -169,32 +155,28 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
                 format_number(o.dt) + " s on eigenvalues this large)");
   }
 
-  // e^{iωt} as its real and imaginary parts (zr, zi), and Re(H z) = Hr zr − Hi zi: real
-  // arithmetic only, most of a step's work on a road of many harmonics.
-  auto phasors_at = [&](double t, Eigen::VectorXd& re, Eigen::VectorXd& im) {
+  // e^{iωt} as its real and imaginary parts zs = [zr; zi], so that Re(H z) = [Hr, −Hi] zs is
+  // one real product per step, most of a step's work on a road of many harmonics.
+  Eigen::VectorXd zs(2 * nw), cs(2 * nw), zr_next(nw);
+  auto phasors_at = [&](double t, Eigen::VectorXd& out) {
     for (Eigen::Index w = 0; w < nw; ++w) {
       const double a = omega[static_cast<std::size_t>(w)] * t;
-      re[w] = std::cos(a);
-      im[w] = std::sin(a);
+      out[w] = std::cos(a);
+      out[nw + w] = std::sin(a);
     }
   };
-  // One product per step: [Hr, −Hi] [zr; zi].
-  Eigen::VectorXd zs(2 * nw), cr(nw), ci(nw), zr_next(nw);
+  phasors_at(o.t_start, zs);
+  phasors_at(o.dt, cs);
   auto zr = zs.head(nw);
   auto zi = zs.tail(nw);
-  Eigen::VectorXd re(nw), im(nw);
-  phasors_at(o.t_start, re, im);
-  zr = re;
-  zi = im;
-  phasors_at(o.dt, cr, ci);
+  const auto cr = cs.head(nw);
+  const auto ci = cs.tail(nw);
   Eigen::MatrixXd Hs(nc, 2 * nw);
   Hs << H.real(), -H.imag();
-  Eigen::VectorXcd z(nw);
-  for (Eigen::Index w = 0; w < nw; ++w) z[w] = {zr[w], zi[w]};
   // w = x − x_p, the part stepped by e^{A dt}.
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(ni);
   for (std::size_t i = 0; i < o.x0.size(); ++i) x0[static_cast<Eigen::Index>(i)] = o.x0[i];
-  Eigen::VectorXd free = x0 - (X * z).real();
+  Eigen::VectorXd free = x0 - X.real() * zr + X.imag() * zi;
 
   SimulationResult r;
   for (const std::size_t k : selected) r.names.push_back(all[k]);
@@ -206,11 +188,7 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   Eigen::VectorXd row(nc), next(ni);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
-    if (k > 0 && k % kResync == 0) {
-      phasors_at(t, re, im);
-      zr = re;
-      zi = im;
-    }
+    if (k > 0 && k % kResync == 0) phasors_at(t, zs);
     row.noalias() = S * free + offset;
     if (nw > 0) row.noalias() += Hs * zs;
     if (o.sink) {

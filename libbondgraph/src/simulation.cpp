@@ -30,6 +30,7 @@
 
 #include "bondgraph/compiled.hpp"
 #include "bondgraph/suggest.hpp"
+#include "simulation_detail.hpp"
 
 namespace bondgraph {
 
@@ -310,9 +311,9 @@ bool consistent_algebraic_rates(const CompiledSystem& compiled, Problem& p, doub
       gz(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) = (gp[k] - gm[k]) / (2 * step);
   }
   p.eval_inputs(t);
-  const Eigen::PartialPivLU<Eigen::MatrixXd> lu(gz);
-  if (!gz.allFinite() || !b.allFinite() || std::abs(lu.determinant()) == 0.0) return false;
-  const Eigen::VectorXd sol = lu.solve(b);
+  if (!gz.allFinite() || !b.allFinite()) return false;
+  // A singular ∂g/∂z leaves a pivot zero, and the solution not finite.
+  const Eigen::VectorXd sol = Eigen::PartialPivLU<Eigen::MatrixXd>(gz).solve(b);
   if (!sol.allFinite()) return false;
   for (std::size_t k = 0; k < nz; ++k) zdot[k] = sol[static_cast<Eigen::Index>(k)];
   return true;
@@ -560,6 +561,31 @@ std::uint64_t output_rows(const SimulationOptions& o) {
   return steps + 1;
 }
 
+std::vector<std::size_t> detail::selected_columns(const std::vector<std::string>& all,
+                                                  const std::vector<std::string>& columns) {
+  std::vector<std::size_t> selected;
+  if (columns.empty()) {
+    for (std::size_t k = 0; k < all.size(); ++k) selected.push_back(k);
+    return selected;
+  }
+  std::unordered_map<std::string_view, std::size_t> index;
+  for (std::size_t k = 0; k < all.size(); ++k) index.emplace(all[k], k);
+  std::vector<bool> taken(all.size(), false);
+  for (const std::string& name : columns) {
+    const auto it = index.find(name);
+    if (it == index.end()) {
+      std::string message = "simulate: columns names '" + name +
+                            "', which is not an output, a state or an algebraic variable";
+      if (const auto close = closest_match(name, all)) message += "; did you mean '" + *close + "'?";
+      throw Error(message);
+    }
+    if (taken[it->second]) throw Error("simulate: columns names '" + name + "' twice");
+    taken[it->second] = true;
+    selected.push_back(it->second);
+  }
+  return selected;
+}
+
 namespace {
 
 // The run itself, options checked; simulate() adds the tolerance warnings around it. `peaks`
@@ -636,26 +662,7 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
     const auto first = all.begin() + static_cast<std::ptrdiff_t>(n_out + n);
     if (std::find(first, all.end(), system.algebraic()[k].name) != all.end()) z_columns.push_back(k);
   }
-  std::vector<std::size_t> selected;  // into `all`
-  if (o.columns.empty()) {
-    for (std::size_t k = 0; k < all.size(); ++k) selected.push_back(k);
-  } else {
-    std::unordered_map<std::string_view, std::size_t> index;
-    for (std::size_t k = 0; k < all.size(); ++k) index.emplace(all[k], k);
-    std::vector<bool> taken(all.size(), false);
-    for (const std::string& name : o.columns) {
-      const auto it = index.find(name);
-      if (it == index.end()) {
-        std::string message = "simulate: columns names '" + name +
-                              "', which is not an output, a state or an algebraic variable";
-        if (const auto close = closest_match(name, all)) message += "; did you mean '" + *close + "'?";
-        throw Error(message);
-      }
-      if (taken[it->second]) throw Error("simulate: columns names '" + name + "' twice");
-      taken[it->second] = true;
-      selected.push_back(it->second);
-    }
-  }
+  const std::vector<std::size_t> selected = detail::selected_columns(all, o.columns);  // into `all`
   for (const std::size_t k : selected) r.names.push_back(all[k]);
   std::vector<std::size_t> selected_outputs;  // the recorded outputs, in `selected` order
   for (const std::size_t k : selected) {

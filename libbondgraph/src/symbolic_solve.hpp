@@ -37,4 +37,18 @@ inline std::vector<Expr> solve_linear(std::vector<std::vector<Expr>> a, std::vec
   return x;
 }
 
+/// The inverse of a, column by column by solve_linear. Throws Error when a is structurally
+/// singular.
+inline std::vector<std::vector<Expr>> invert(const std::vector<std::vector<Expr>>& a) {
+  const std::size_t n = a.size();
+  std::vector<std::vector<Expr>> out(n, std::vector<Expr>(n));
+  for (std::size_t j = 0; j < n; ++j) {
+    std::vector<Expr> unit(n, Expr(0.0));
+    unit[j] = Expr(1.0);
+    const std::vector<Expr> column = solve_linear(a, std::move(unit));
+    for (std::size_t i = 0; i < n; ++i) out[i][j] = column[i];
+  }
+  return out;
+}
+
 }  // namespace bondgraph::detail

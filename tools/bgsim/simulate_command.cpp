@@ -473,10 +473,10 @@ int simulate_command(const std::vector<std::string>& args) {
       so.state_atol[system.states()[found].name] = v;
     }
   }
-  // `exact`: a linear time-invariant model on constant and harmonic inputs, solved exactly
-  // (simulate_exact_linear); refused, saying why, for any other model.
-  // Nothing names the integrator (no solver, rtol, atol, max-step, initial-step or state-atol,
-  // in the model or on the command line): a linear model on harmonic inputs is solved exactly.
+  // `solver = exact` asks for the exact run (simulate_exact_linear), refused with the reason for
+  // a model it cannot solve. With nothing naming the integrator (no solver, rtol, atol,
+  // max-step, initial-step or state-atol, in the model or on the command line), a linear model
+  // on constant or harmonic inputs is solved exactly too.
   const bool integrator_named = model.simulation.integrator_given || a.value("max-step") ||
                                 a.value("initial-step") || !so.state_atol.empty();
   const ExactRun exact_run = choose_exact_run(model, system, integrator_named);

@@ -228,7 +228,6 @@ struct TimeRun {
   std::vector<double> time;
   std::vector<std::vector<double>> series;  // per study output (kept only when asked)
   long steps = 0;
-  bool exact = false;  // by simulate_exact_linear, not a solver
 };
 
 TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end,
@@ -241,11 +240,10 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   so.atol = sim.atol;
   so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
   for (std::size_t k : outputs) so.columns.push_back(b.system.outputs()[k].name);
-  // A linear model on harmonic inputs (the roads, the sine test) is solved exactly; anything
-  // else by the spec's solver.
-  std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic;
-  if (b.system.is_linear() && b.system.algebraic().empty())
-    harmonic = bondgraph::harmonic_inputs(b.model, b.system);
+  // A linear model on harmonic inputs (the roads, the sine test) is solved exactly, whatever the
+  // spec names; anything else by the spec's solver.
+  const std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic =
+      choose_exact_run(b.model, b.system, false).inputs;
   const bondgraph::SimulationResult r =
       harmonic ? bondgraph::simulate_exact_linear(b.system, *harmonic, so)
                : bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
@@ -253,7 +251,6 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   t.ok = r.ok;
   t.message = r.message;
   t.steps = r.statistics.steps;
-  t.exact = harmonic.has_value();
   for (std::size_t c = 0; c < outputs.size(); ++c) {
     const auto& v = r.columns[c];
     double sq = 0.0, peak = 0.0;
@@ -746,8 +743,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1)
       r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
     r << "; ζ_n = η ω_n / 2.\n";
-    if (probe.system.is_linear() && probe.system.algebraic().empty() &&
-        bondgraph::harmonic_inputs(probe.model, probe.system)) {
+    if (choose_exact_run(probe.model, probe.system, false).inputs) {
       r << "- Time domain: exact, the model being linear and its road a sum of harmonics "
            "(the matrix exponential over the output step, each harmonic by its particular "
            "solution; no solver tolerance); the time-domain runs start from rest (zero initial "
