@@ -13,6 +13,7 @@ add_library(bondgraph
   src/examples.cpp
   src/exact_linear.cpp
   src/road.cpp
+  src/same_equations.cpp
   src/simulation.cpp
   src/export.cpp
   src/expression.cpp

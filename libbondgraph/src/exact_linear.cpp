@@ -18,9 +18,41 @@ namespace bondgraph {
 namespace {
 
 constexpr std::size_t kMostStates = 400;
-// e^{iω t} is carried from output time to output time by one multiplication and made afresh
-// from ω t this often, so that rounding does not build up over long runs.
-constexpr long kResync = 64;
+// Output times whose harmonic part is formed by one matrix product (see below), and how many
+// such blocks take their phasors from the one before.
+constexpr long kBlock = 64;
+constexpr long kResyncBlocks = 16;
+
+// The harmonic part of one column over a block of output times, y = T a, most of an exact run's
+// work on a road of many harmonics. T (kChunk·chunks rows, `cols` columns) is stored by chunks
+// of kChunk rows, each chunk's columns one after the other (25 kB for 200 columns: it stays in
+// the first-level cache from column to column), and a chunk's rows stay in four vector registers
+// across the whole sum (GCC's vector extension: AVX where the processor has it, pairs of SSE2
+// registers where not). Compiled twice by GCC, for x86-64-v3 (AVX2, FMA) and for the baseline,
+// the one run chosen at start-up by what the processor has.
+constexpr long kChunk = 16;
+using Lanes = double __attribute__((vector_size(32), aligned(8)));
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+[[gnu::target_clones("arch=x86-64-v3", "default")]]
+#endif
+void columns_of_block(const double* __restrict table, long chunks, long cols,
+                      const double* __restrict a, double* __restrict y) {
+  for (long chunk = 0; chunk < chunks; ++chunk, y += kChunk) {
+    Lanes acc0 = {}, acc1 = {}, acc2 = {}, acc3 = {};
+    for (long w = 0; w < cols; ++w, table += kChunk) {
+      const Lanes aw = {a[w], a[w], a[w], a[w]};
+      acc0 += *reinterpret_cast<const Lanes*>(table) * aw;
+      acc1 += *reinterpret_cast<const Lanes*>(table + 4) * aw;
+      acc2 += *reinterpret_cast<const Lanes*>(table + 8) * aw;
+      acc3 += *reinterpret_cast<const Lanes*>(table + 12) * aw;
+    }
+    *reinterpret_cast<Lanes*>(y) = acc0;
+    *reinterpret_cast<Lanes*>(y + 4) = acc1;
+    *reinterpret_cast<Lanes*>(y + 8) = acc2;
+    *reinterpret_cast<Lanes*>(y + 12) = acc3;
+  }
+}
 
 }  // namespace
 
@@ -102,38 +134,35 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
       it->second[static_cast<Eigen::Index>(j)] += in.phasor[k];
     }
   }
-  // Per frequency: the particular state X(ω) = (iω I − A)⁻¹ (B + iω F) P(ω) and its columns
-  // H(ω) = S X + (D + iω G) P, by FrequencyResponse's balanced solve (the states' mixed units
-  // leave iω I − A badly conditioned unbalanced: on the truck, 2e-7 of a displacement).
-  LinearModel columns_model = lm, states_model = lm;
-  columns_model.C = S;
-  columns_model.D = Dsel;
-  columns_model.G = Gsel;
+  // Per frequency: the particular state X(ω) = (iω I − A)⁻¹ (B + iω F) P(ω), by
+  // FrequencyResponse's balanced solve (the states' mixed units leave iω I − A badly conditioned
+  // unbalanced: on the truck, 2e-7 of a displacement), and its columns H(ω) = S X + (D + iω G) P.
+  LinearModel states_model = lm;
   states_model.C = Eigen::MatrixXd::Identity(ni, ni);
   states_model.D = Eigen::MatrixXd::Zero(ni, static_cast<Eigen::Index>(m));
   states_model.G = states_model.D;
-  for (LinearModel* model : {&columns_model, &states_model}) {
-    model->C_sparse = model->C.sparseView();
-    model->D_sparse = model->D.sparseView();
-    model->G_sparse = model->G.sparseView();
-  }
+  states_model.C_sparse = states_model.C.sparseView();
+  states_model.D_sparse = states_model.D.sparseView();
+  states_model.G_sparse = states_model.G.sparseView();
   const auto nw = static_cast<Eigen::Index>(by_omega.size());
   std::vector<double> omega;
   Eigen::MatrixXcd X(ni, nw), H(nc, nw);
   if (nw > 0) {
-    const FrequencyResponse columns_response(columns_model), states_response(states_model);
+    const FrequencyResponse states_response(states_model);
     Eigen::Index w = 0;
     for (const auto& [om, P] : by_omega) {
       omega.push_back(om);
       const double hz = om / (2.0 * std::numbers::pi);
       try {
-        H.col(w) = columns_response.response(hz, P);
         X.col(w) = states_response.response(hz, P);
       } catch (const Error&) {
         throw Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(om) +
                     " rad/s (an undamped mode at a forcing frequency has no bounded particular "
                     "solution)");
       }
+      H.col(w) = S * X.col(w) + (Dsel.cast<std::complex<double>>() +
+                                 std::complex<double>(0.0, om) * Gsel.cast<std::complex<double>>()) *
+                                    P;
       ++w;
     }
   }
@@ -155,28 +184,63 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
                 format_number(o.dt) + " s on eigenvalues this large)");
   }
 
-  // e^{iωt} as its real and imaginary parts zs = [zr; zi], so that Re(H z) = [Hr, −Hi] zs is
-  // one real product per step, most of a step's work on a road of many harmonics.
-  Eigen::VectorXd zs(2 * nw), cs(2 * nw), zr_next(nw);
-  auto phasors_at = [&](double t, Eigen::VectorXd& out) {
+  // The harmonic part of the columns, a block of kBlock output times at a time: at the block's
+  // first time t0, a(ω) = H(ω) e^{iω t0}, and at t0 + j dt the columns take Re Σ_ω a(ω) e^{iω j dt}
+  // = [Re a, −Im a] · [cos ω j dt; sin ω j dt]: a product per column and block against a table
+  // made once (columns_of_block).
+  const long block = std::min<long>(kBlock, steps + 1);
+  const long chunks = (block + kChunk - 1) / kChunk;
+  std::vector<double> table(static_cast<std::size_t>(chunks * kChunk * 2 * nw), 0.0);
+  for (long j = 0; j < block; ++j) {
+    double* row = table.data() + (j / kChunk) * kChunk * 2 * nw + j % kChunk;
     for (Eigen::Index w = 0; w < nw; ++w) {
-      const double a = omega[static_cast<std::size_t>(w)] * t;
-      out[w] = std::cos(a);
-      out[nw + w] = std::sin(a);
+      const double a = omega[static_cast<std::size_t>(w)] * static_cast<double>(j) * o.dt;
+      row[w * kChunk] = std::cos(a);
+      row[(nw + w) * kChunk] = std::sin(a);
+    }
+  }
+  const Eigen::MatrixXd Hr = H.real(), Hi = H.imag();
+  Eigen::MatrixXd a_block(2 * nw, nc),
+      harmonic = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(chunks * kChunk), nc);
+  // e^{iω t0}: from sincos every kResyncBlocks blocks, between them carried from block to block
+  // by e^{iω block dt} (a few roundings, never more than kResyncBlocks of them).
+  Eigen::ArrayXd c0(nw), s0(nw), cb(nw), sb(nw), c_next(nw);
+  for (Eigen::Index w = 0; w < nw; ++w) {
+    const double a = omega[static_cast<std::size_t>(w)] * static_cast<double>(block) * o.dt;
+    cb[w] = std::cos(a);
+    sb[w] = std::sin(a);
+  }
+  long blocks = 0;
+  auto harmonic_block = [&](double t0) {
+    if (blocks++ % kResyncBlocks == 0) {
+      for (Eigen::Index w = 0; w < nw; ++w) {
+        const double a = omega[static_cast<std::size_t>(w)] * t0;
+        c0[w] = std::cos(a);
+        s0[w] = std::sin(a);
+      }
+    } else {
+      c_next = c0 * cb - s0 * sb;
+      s0 = c0 * sb + s0 * cb;
+      c0 = c_next;
+    }
+    // a = (Hr + i Hi)(c0 + i s0): [Re a, −Im a].
+    a_block.topRows(nw) = (Hr.array().rowwise() * c0.transpose() -
+                           Hi.array().rowwise() * s0.transpose()).matrix().transpose();
+    a_block.bottomRows(nw) = (-(Hr.array().rowwise() * s0.transpose()) -
+                              Hi.array().rowwise() * c0.transpose()).matrix().transpose();
+    for (Eigen::Index c = 0; c < nc; ++c) {
+      columns_of_block(table.data(), chunks, 2 * nw, a_block.col(c).data(),
+                       harmonic.col(c).data());
     }
   };
-  phasors_at(o.t_start, zs);
-  phasors_at(o.dt, cs);
-  auto zr = zs.head(nw);
-  auto zi = zs.tail(nw);
-  const auto cr = cs.head(nw);
-  const auto ci = cs.tail(nw);
-  Eigen::MatrixXd Hs(nc, 2 * nw);
-  Hs << H.real(), -H.imag();
-  // w = x − x_p, the part stepped by e^{A dt}.
+  // w = x − x_p, the part stepped by e^{A dt}; x_p(t_start) = Re X e^{iω t_start}.
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(ni);
   for (std::size_t i = 0; i < o.x0.size(); ++i) x0[static_cast<Eigen::Index>(i)] = o.x0[i];
-  Eigen::VectorXd free = x0 - X.real() * zr + X.imag() * zi;
+  Eigen::VectorXd free = x0;
+  for (Eigen::Index w = 0; w < nw; ++w) {
+    const double a = omega[static_cast<std::size_t>(w)] * o.t_start;
+    free -= X.col(w).real() * std::cos(a) - X.col(w).imag() * std::sin(a);
+  }
 
   SimulationResult r;
   for (const std::size_t k : selected) r.names.push_back(all[k]);
@@ -185,12 +249,17 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     for (auto& c : r.columns) c.reserve(static_cast<std::size_t>(steps) + 1);
     r.time.reserve(static_cast<std::size_t>(steps) + 1);
   }
-  Eigen::VectorXd row(nc), next(ni);
+  // One product a step gives the columns' free part and the next free state: [S; e^{A dt}] w.
+  Eigen::MatrixXd step(nc + ni, ni);
+  step << S, phi;
+  Eigen::VectorXd row(nc), out(nc + ni);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
-    if (k > 0 && k % kResync == 0) phasors_at(t, zs);
-    row.noalias() = S * free + offset;
-    if (nw > 0) row.noalias() += Hs * zs;
+    const long j = k % block;
+    if (j == 0 && nw > 0) harmonic_block(t);
+    out.noalias() = step * free;
+    row = out.head(nc) + offset;
+    if (nw > 0) row += harmonic.row(static_cast<Eigen::Index>(j)).transpose();
     if (o.sink) {
       o.sink(t, std::span<const double>(row.data(), static_cast<std::size_t>(nc)));
     } else {
@@ -199,12 +268,7 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
     r.t_reached = t;
     if (k > 0 && o.progress) o.progress(t);
-    next.noalias() = phi * free;
-    free = next + gamma;
-    // (zr + i zi)(cr + i ci)
-    zr_next = zr.cwiseProduct(cr) - zi.cwiseProduct(ci);
-    zi = zr.cwiseProduct(ci) + zi.cwiseProduct(cr);
-    zr = zr_next;
+    free = out.tail(ni) + gamma;
   }
   r.statistics.steps = steps;
   return r;

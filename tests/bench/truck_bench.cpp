@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "bondgraph/causality.hpp"
+#include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/truck.hpp"
 #include "linear_commands.hpp"
@@ -39,6 +40,22 @@ void BM_PaperGrid(benchmark::State& state) {
   std::filesystem::remove_all(dir);
 }
 BENCHMARK(BM_PaperGrid)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// The main job as it is run: every case of models/truck/paper-study.json, plots included.
+void BM_Study(benchmark::State& state) {
+  const bgsim::StudyConfig c = bgsim::load_study(kStudy);
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / "bondgraph-truck-bench-study";
+  bgsim::StudyOptions o;
+  o.output_dir = dir;
+  o.jobs = static_cast<unsigned>(state.range(0));
+  o.progress = false;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(bgsim::run_study(c, o));
+  }
+  std::filesystem::remove_all(dir);
+}
+BENCHMARK(BM_Study)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 struct Truck {
   bondgraph::Model model;
@@ -73,6 +90,29 @@ void BM_Simulate10s(benchmark::State& state) {
   state.counters["steps"] = static_cast<double>(steps);
 }
 BENCHMARK(BM_Simulate10s)->Unit(benchmark::kMillisecond);
+
+// The study's time-domain runs, solved exactly: range(0) seconds at range(1) microseconds, the
+// two outputs the study records.
+void BM_SimulateExact(benchmark::State& state) {
+  const Truck t = paper_truck();
+  const std::optional<std::vector<bondgraph::HarmonicSignal>> inputs =
+      bondgraph::harmonic_inputs(t.model, t.system);
+  if (!inputs) {
+    state.SkipWithError("the truck's road is not harmonic");
+    return;
+  }
+  bondgraph::SimulationOptions o;
+  o.t_end = static_cast<double>(state.range(0));
+  o.dt = static_cast<double>(state.range(1)) * 1e-6;
+  o.columns = {"cg.acc", "cab.acc"};
+  for (auto _ : state) {
+    const bondgraph::SimulationResult r = bondgraph::simulate_exact_linear(t.system, *inputs, o);
+    benchmark::DoNotOptimize(r.columns.data());
+  }
+  state.counters["ns_per_step"] = benchmark::Counter(
+      o.t_end / o.dt, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_SimulateExact)->Args({10, 1000})->Args({100, 2000})->Unit(benchmark::kMillisecond);
 
 void BM_SpectralRms(benchmark::State& state) {
   const Truck t = paper_truck();

@@ -425,3 +425,76 @@ TEST_CASE("Equations: conflicts and unsupported cases are errors that name the e
                        "linear nor small enough to derive symbolically",
                        Error);
 }
+
+TEST_CASE("same_equations: a road's speed and class change the inputs only; a law's parameter, an "
+          "output, a bond's direction or a parameter becoming an input change the equations") {
+  const std::string truck = read_file(kSource / "models/truck/paper.bg");
+  auto parse = [](const std::string& text, std::vector<std::pair<std::string, std::string>> set) {
+    ParseOptions po;
+    po.overrides = std::move(set);
+    return parse_and_derive(text, {}, po);
+  };
+  auto same = [](const ParsedModel& a, const ParsedModel& b) {
+    DerivationOptions da, db;
+    da.outputs = a.model.outputs;
+    db.outputs = b.model.outputs;
+    return same_equations(a.model.graph, da, b.model.graph, db);
+  };
+  const ParsedModel base = parse(truck, {});
+  std::string class_c = truck;
+  const auto at = class_c.find("class = A");
+  REQUIRE(at != std::string::npos);
+  class_c.replace(at, 9, "class = C");
+  const ParsedModel slower = parse(class_c, {{"speed", "60 [km/h]"}});
+  CHECK(same(base, slower));
+  CHECK(same(slower, base));
+  // The system derived from one serves the other: its run on the other's road is, bit for bit,
+  // the other's own.
+  const auto own_inputs = harmonic_inputs(slower.model, slower.system);
+  const auto shared_inputs = harmonic_inputs(slower.model, base.system);
+  REQUIRE(own_inputs.has_value());
+  REQUIRE(shared_inputs.has_value());
+  SimulationOptions o;
+  o.t_end = 2.0;
+  o.dt = 1e-3;
+  o.columns = {"cg.acc", "cab.disp"};
+  const SimulationResult own = simulate_exact_linear(slower.system, *own_inputs, o);
+  const SimulationResult shared = simulate_exact_linear(base.system, *shared_inputs, o);
+  CHECK(own.columns == shared.columns);
+  // The speed does change the run: the test above is not of two equal roads.
+  const SimulationResult base_run =
+      simulate_exact_linear(base.system, *harmonic_inputs(base.model, base.system), o);
+  CHECK(base_run.columns != shared.columns);
+
+  // A parameter an element reads (eta, in the modes' dampers).
+  CHECK_FALSE(same(base, parse(truck, {{"eta", "1e-4 [s]"}})));
+  CHECK_FALSE(same(base, parse(truck, {{"M", "4351 [kg]"}})));
+
+  // Small models: one change each.
+  const std::string msd =
+      "bondgraph 1\nparam m = 2\nparam k = 50\nparam unread = 1\nSe F = 1\n1 v\nI mass = m\n"
+      "C spring = 1/k\nbond F -> v\nbond v -> mass\nbond v -> spring\noutput x = state(spring)\n";
+  const ParsedModel a = parse(msd, {});
+  CHECK(same(a, parse(msd, {{"unread", "7"}})));
+  CHECK_FALSE(same(a, parse(msd, {{"k", "51"}})));
+  auto edited = [&](const std::string& from, const std::string& to) {
+    std::string text = msd;
+    const auto p = text.find(from);
+    REQUIRE(p != std::string::npos);
+    text.replace(p, from.size(), to);
+    return parse(text, {});
+  };
+  CHECK_FALSE(same(a, edited("output x = state(spring)", "output x = flow(mass)")));
+  CHECK_FALSE(same(a, edited("output x = state(spring)", "output y = state(spring)")));
+  CHECK_FALSE(same(a, edited("bond v -> spring", "bond spring -> v")));  // power reversed
+  // m a parameter in one, an input in the other, read by the same tree (Se F = m).
+  std::string reads_m = msd;
+  reads_m.replace(reads_m.find("Se F = 1"), 8, "Se F = m");
+  std::string input_m = reads_m;
+  input_m.replace(input_m.find("param m = 2\n"), 12, "input m = 2\n");
+  input_m.replace(input_m.find("I mass = m"), 10, "I mass = 2");
+  std::string param_m = reads_m;
+  param_m.replace(param_m.find("I mass = m"), 10, "I mass = 2");
+  CHECK(same(parse(param_m, {}), parse(param_m, {{"unread", "3"}})));
+  CHECK_FALSE(same(parse(param_m, {}), parse(input_m, {})));
+}

@@ -193,3 +193,58 @@ TEST_CASE("Exact linear: the truck's run is its own at a quarter of the step, an
     CHECK(against <= 1e-8 * scale);
   }
 }
+
+TEST_CASE("Exact linear: two harmonics from a late start, runs shorter than a block and of many") {
+  // m ẍ + c ẋ + k x = F1 sin(w1 t) + F2 cos(w2 t) from x = ẋ = 0 at t0 = 0.37 s; the harmonic
+  // part is formed a block of output times at a time, so runs of 7 rows (less than one block),
+  // 64 and 3001 rows (resynchronised many times) are each held against the closed form.
+  const double m = 1.5, c = 0.4, k = 80.0, F1 = 2.0, w1 = 5.0, F2 = 0.7, w2 = 23.0, t0 = 0.37;
+  const test::ParsedModel p = test::parse_and_derive(
+      "bondgraph 1\nparam m = 1.5\nparam c = 0.4\nparam k = 80\n"
+      "input force = 2 * sin(5 * t) + 0.7 * cos(23 * t)\n"
+      "Se F = force\n1 v\nI mass = m\nR damper = c\nC spring = 1/k\n"
+      "bond F -> v\nbond v -> mass\nbond v -> damper\nbond v -> spring\n"
+      "output x = state(spring)\noutput a = der(mass) / m\n");
+  const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+  using C = std::complex<double>;
+  // Particular solution: Re(X1 e^{i w1 t}) with F1 sin = Re(−i F1 e^{i w1 t}), and F2 cos.
+  const C X1 = C(0.0, -F1) / C(k - m * w1 * w1, c * w1), X2 = F2 / C(k - m * w2 * w2, c * w2);
+  auto xp = [&](double t) {
+    return (X1 * std::polar(1.0, w1 * t)).real() + (X2 * std::polar(1.0, w2 * t)).real();
+  };
+  auto vp = [&](double t) {
+    return (C(0.0, w1) * X1 * std::polar(1.0, w1 * t)).real() +
+           (C(0.0, w2) * X2 * std::polar(1.0, w2 * t)).real();
+  };
+  const double w0 = std::sqrt(k / m), zeta = c / (2 * std::sqrt(k * m)),
+               wd = w0 * std::sqrt(1 - zeta * zeta);
+  const double a = -xp(t0), b = (-vp(t0) + zeta * w0 * a) / wd;
+  auto x = [&](double t) {
+    const double s = t - t0;
+    return xp(t) + std::exp(-zeta * w0 * s) * (a * std::cos(wd * s) + b * std::sin(wd * s));
+  };
+  for (const int rows : {7, 64, 3001}) {
+    CAPTURE(rows);
+    SimulationOptions o;
+    o.t_start = t0;
+    o.dt = 0.005;
+    o.t_end = t0 + o.dt * (rows - 1);
+    o.columns = {"x", "a"};
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    REQUIRE(r.time.size() == static_cast<std::size_t>(rows));
+    double worst = 0.0, worst_a = 0.0;
+    for (std::size_t i = 0; i < r.time.size(); ++i) {
+      const double t = r.time[i];
+      // m a = F(t) − c v − k x, with v from the closed form's derivative.
+      const double s = t - t0, decay = std::exp(-zeta * w0 * s);
+      const double v = vp(t) + decay * (-zeta * w0 * (a * std::cos(wd * s) + b * std::sin(wd * s)) +
+                                        wd * (-a * std::sin(wd * s) + b * std::cos(wd * s)));
+      const double force = F1 * std::sin(w1 * t) + F2 * std::cos(w2 * t);
+      worst = std::max(worst, std::abs(r.columns[0][i] - x(t)));
+      worst_a = std::max(worst_a, std::abs(r.columns[1][i] - (force - c * v - k * x(t)) / m));
+    }
+    MESSAGE(rows << " rows: largest error in x " << worst << " m, in a " << worst_a << " m/s²");
+    CHECK(worst < 1e-14);
+    CHECK(worst_a < 1e-12);
+  }
+}

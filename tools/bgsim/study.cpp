@@ -179,10 +179,15 @@ namespace {
 struct Built {
   std::string text;
   bondgraph::Model model;
-  bondgraph::EquationSystem system;
+  std::shared_ptr<const bondgraph::EquationSystem> derived;
+  [[nodiscard]] const bondgraph::EquationSystem& system() const { return *derived; }
 };
 
-Built build(const bondgraph::TruckSpec& spec, const std::string& label) {
+// Parses the generated model; derives it unless `same_as` derives the same equations
+// (bondgraph::same_equations: the cases differ in their road, which only the inputs read), in
+// which case the system is shared, read-only, between the threads.
+Built build(const bondgraph::TruckSpec& spec, const std::string& label,
+            const Built* same_as = nullptr) {
   std::string text = bondgraph::generate_truck_model(spec);
   bondgraph::SourceManager sources;
   auto model = [&]() {
@@ -193,12 +198,19 @@ Built build(const bondgraph::TruckSpec& spec, const std::string& label) {
                   sources.render(e.diagnostics()));
     }
   }();
+  bondgraph::DerivationOptions d;
+  d.outputs = model.outputs;
+  if (same_as != nullptr) {
+    bondgraph::DerivationOptions d_same;
+    d_same.outputs = same_as->model.outputs;
+    if (bondgraph::same_equations(model.graph, d, same_as->model.graph, d_same))
+      return Built{std::move(text), std::move(model), same_as->derived};
+  }
   const bondgraph::CausalityResult r = bondgraph::assign_causality(model.graph);
   if (r.has_conflicts())
     throw Error("error: the generated model '" + label + "' has causality conflicts");
-  bondgraph::DerivationOptions d;
-  d.outputs = model.outputs;
-  bondgraph::EquationSystem system = bondgraph::derive_equations(model.graph, r, d);
+  auto system = std::make_shared<const bondgraph::EquationSystem>(
+      bondgraph::derive_equations(model.graph, r, d));
   return Built{std::move(text), std::move(model), std::move(system)};
 }
 
@@ -239,14 +251,14 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   so.rtol = sim.rtol;
   so.atol = sim.atol;
   so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
-  for (std::size_t k : outputs) so.columns.push_back(b.system.outputs()[k].name);
+  for (std::size_t k : outputs) so.columns.push_back(b.system().outputs()[k].name);
   // A linear model on harmonic inputs (the roads, the sine test) is solved exactly, whatever the
   // spec names; anything else by the spec's solver.
   const std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic =
-      choose_exact_run(b.model, b.system, false).inputs;
+      choose_exact_run(b.model, b.system(), false).inputs;
   const bondgraph::SimulationResult r =
-      harmonic ? bondgraph::simulate_exact_linear(b.system, *harmonic, so)
-               : bondgraph::simulate(b.system, bondgraph::signal_inputs(b.model, b.system), so);
+      harmonic ? bondgraph::simulate_exact_linear(b.system(), *harmonic, so)
+               : bondgraph::simulate(b.system(), bondgraph::signal_inputs(b.model, b.system()), so);
   TimeRun t;
   t.ok = r.ok;
   t.message = r.message;
@@ -401,15 +413,15 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   const Built probe =
       build(with_road(undamped_spec, 'A', c.random.speeds.front()), c.name + "-probe");
   std::vector<std::size_t> outputs, comfort;
-  for (const auto& name : c.outputs) outputs.push_back(output_index(probe.system, name));
-  for (const auto& name : c.comfort_outputs) comfort.push_back(output_index(probe.system, name));
+  for (const auto& name : c.outputs) outputs.push_back(output_index(probe.system(), name));
+  for (const auto& name : c.comfort_outputs) comfort.push_back(output_index(probe.system(), name));
   const std::size_t headline = outputs.front();
 
   // Modal analysis of both models.
-  const bondgraph::ModalAnalysis modes_undamped = modal_analysis_weighted(probe.system);
+  const bondgraph::ModalAnalysis modes_undamped = modal_analysis_weighted(probe.system());
   const Built probe_damped =
       build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
-  const bondgraph::ModalAnalysis modes_damped = modal_analysis_weighted(probe_damped.system);
+  const bondgraph::ModalAnalysis modes_damped = modal_analysis_weighted(probe_damped.system());
 
   // Every case is a task.
   std::vector<RandomCase> grid;
@@ -427,22 +439,23 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       const std::string label = c.name + "-" + std::string(1, p->road_class) + "-" + kmh(p->speed) +
                                 (p->damped ? "-damped" : "");
       const Built b =
-          build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+          build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label,
+                p->damped ? &probe_damped : &probe);
       const bool showcase =
           p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
       p->paper =
           simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
       RoadCase rcase;
-      const RandomRoadResult spectral = random_road_rms(b.model, b.system, rcase);
+      const RandomRoadResult spectral = random_road_rms(b.model, b.system(), rcase);
       rcase.harmonics = true;
-      const RandomRoadResult harmonic = random_road_rms(b.model, b.system, rcase);
+      const RandomRoadResult harmonic = random_road_rms(b.model, b.system(), rcase);
       rcase.harmonics = false;
       rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      const RandomRoadResult wide = random_road_rms(b.model, b.system, rcase);
+      const RandomRoadResult wide = random_road_rms(b.model, b.system(), rcase);
       rcase.weighting = bondgraph::Weighting::kWk;
-      const RandomRoadResult weighted_wide = random_road_rms(b.model, b.system, rcase);
+      const RandomRoadResult weighted_wide = random_road_rms(b.model, b.system(), rcase);
       rcase.band.reset();
-      const RandomRoadResult weighted = random_road_rms(b.model, b.system, rcase);
+      const RandomRoadResult weighted = random_road_rms(b.model, b.system(), rcase);
       for (std::size_t k : outputs) {
         p->spectral.push_back(spectral.rms[k]);
         p->harmonic.push_back(harmonic.rms[k]);
@@ -457,7 +470,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       long_tasks.emplace_back([&, p = &rc]() {
         const std::string label = c.name + "-long";
         const Built b = build(
-            with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label);
+            with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label,
+            p->damped ? &probe_damped : &probe);
         p->longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt,
                                   c.random.long_settle, false, c.spec.simulation);
       });
@@ -465,7 +479,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   }
   for (SineCase& sc : sine) {
     tasks.emplace_back([&, p = &sc]() {
-      const Built b = build(with_sine(p->damped ? damped_spec : undamped_spec), c.name + "-sine");
+      const Built b = build(with_sine(p->damped ? damped_spec : undamped_spec), c.name + "-sine",
+                            p->damped ? &probe_damped : &probe);
       p->run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true,
                              c.spec.simulation);
     });
@@ -488,12 +503,15 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     d.zeta1 = z;
     const bondgraph::TruckSpec s = bondgraph::with_damping(c.spec, d);
     row.eta = s.damping.eta;
+    std::optional<Built> first;  // the point's model, derived once for its classes
     for (char cls : c.random.classes) {
-      const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep");
+      const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep",
+                            first ? &*first : nullptr);
+      if (!first) first = b;
       RoadCase rcase;
-      row.rms.push_back(random_road_rms(b.model, b.system, rcase).rms[headline]);
+      row.rms.push_back(random_road_rms(b.model, b.system(), rcase).rms[headline]);
       rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      row.wide.push_back(random_road_rms(b.model, b.system, rcase).rms[headline]);
+      row.wide.push_back(random_road_rms(b.model, b.system(), rcase).rms[headline]);
     }
     sweep.push_back(std::move(row));
   }
@@ -523,7 +541,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           "model,index,frequency_hz,damped_frequency_hz,damping_ratio,dominant_state\n";
       for (int m = 0; m < 2; ++m) {
         const auto& ma = m == 0 ? modes_undamped : modes_damped;
-        const auto& sys = m == 0 ? probe.system : probe_damped.system;
+        const auto& sys = m == 0 ? probe.system() : probe_damped.system();
         for (std::size_t i = 0; i < ma.modes.size(); ++i) {
           const auto& mode = ma.modes[i];
           csv += std::string(m == 0 ? "undamped" : "damped") + "," + std::to_string(i + 1) + "," +
@@ -695,9 +713,11 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       // Output PSD of the headline at the top speed, first class.
       {
         const Built und = build(
-            with_road(undamped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
-        const Built dam =
-            build(with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd");
+            with_road(undamped_spec, c.random.classes.front(), c.random.speeds.back()), "psd",
+            &probe);
+        const Built dam = build(
+            with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd",
+            &probe_damped);
         std::vector<double> f;
         for (int k = 0; k <= 500; ++k)
           f.push_back(0.1 * std::pow(2000.0, k / 500.0));  // 0.1 to 200 Hz
@@ -709,9 +729,9 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
                     " km/h (ISO band)";
         Panel p{"", "frequency [Hz]", "PSD [(m/s^2)^2/Hz]", true, true, {}};
         p.series.push_back(
-            {"undamped", f, random_road_rms(und.model, und.system, rcase, f).psd[headline]});
+            {"undamped", f, random_road_rms(und.model, und.system(), rcase, f).psd[headline]});
         p.series.push_back(
-            {"damped", f, random_road_rms(dam.model, dam.system, rcase, f).psd[headline]});
+            {"damped", f, random_road_rms(dam.model, dam.system(), rcase, f).psd[headline]});
         fig.panels.push_back(p);
         out.draw("psd" + ext, fig);
         figures.push_back("psd" + ext);
@@ -743,7 +763,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     if (c.damped.given == bondgraph::TruckSpec::Damping::Given::kZeta1)
       r << " (ζ₁ = " << fmt(c.damped.zeta1) << " on the first flexible mode)";
     r << "; ζ_n = η ω_n / 2.\n";
-    if (choose_exact_run(probe.model, probe.system, false).inputs) {
+    if (choose_exact_run(probe.model, probe.system(), false).inputs) {
       r << "- Time domain: exact, the model being linear and its road a sum of harmonics "
            "(the matrix exponential over the output step, each harmonic by its particular "
            "solution; no solver tolerance); the time-domain runs start from rest (zero initial "
@@ -761,7 +781,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
          "|---|---|---|---|---|\n";
     const std::vector<std::string> paper_modes = {"34.4", "86.89", "174.8"};
     for (const auto& mu : modes_undamped.modes) {
-      const std::string state = probe.system.states()[mu.dominant_state].name;
+      const std::string state = probe.system().states()[mu.dominant_state].name;
       // Flexible mode n dominates through its momentum p_mode<n>.
       int n = 0;
       if (state.rfind("p_mode", 0) == 0 || state.rfind("q_mode", 0) == 0)
@@ -773,7 +793,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         << " | " << fixed(mu.natural_frequency_hz, 3) << " (" << fixed(mu.damping_ratio, 4)
         << ") | ";
       for (const auto& md : modes_damped.modes) {
-        if (probe_damped.system.states()[md.dominant_state].name == state) {
+        if (probe_damped.system().states()[md.dominant_state].name == state) {
           r << fixed(md.natural_frequency_hz, 3) << " (" << fixed(md.damping_ratio, 4) << ")";
           break;
         }

@@ -363,4 +363,14 @@ class EquationSystem {
                                               const CausalityResult& causality,
                                               const DerivationOptions& options = {});
 
+/// Whether derive_equations gives graph `a` with `a_options` the equations it gives `b` with
+/// `b_options`, without deriving either: the same elements and bonds in the same order, the same
+/// hints, laws, moduli and outputs as expression trees, and every parameter these read of the
+/// same value in both. Parameters that nothing in the graph or the outputs reads may differ (a
+/// road's speed, read by inputs only): a system derived from `a` then serves `b`, though its
+/// parameters() list `a`'s values. False may be conservative (`x + y` against `y + x`); true is
+/// exact. Linear in the size of the graphs.
+[[nodiscard]] bool same_equations(const BondGraph& a, const DerivationOptions& a_options,
+                                  const BondGraph& b, const DerivationOptions& b_options);
+
 }  // namespace bondgraph
