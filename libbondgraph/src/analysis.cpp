@@ -222,8 +222,9 @@ Eigen::VectorXcd FrequencyResponse::response(double frequency_hz,
                  " Hz: the response is unbounded there");
   };
   // On a pole (to rounding): an undamped mode driven at its frequency.
+  // |s − p| ≤ 1e-12 max(1, |p|), squared: no square root per pole per frequency.
   for (Eigen::Index i = 0; i < poles_.size(); ++i) {
-    if (std::abs(s - poles_(i)) <= 1e-12 * std::max(1.0, std::abs(poles_(i)))) throw singular();
+    if (std::norm(s - poles_(i)) <= 1e-24 * std::max(1.0, std::norm(poles_(i)))) throw singular();
   }
   Eigen::VectorXcd rhs = b_ * input_phasor;
   if (f_.nonZeros() != 0) rhs += s * (f_ * input_phasor);

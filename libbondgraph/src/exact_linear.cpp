@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <numbers>
 
@@ -23,35 +24,56 @@ constexpr std::size_t kMostStates = 400;
 constexpr long kBlock = 64;
 constexpr long kResyncBlocks = 16;
 
-// The harmonic part of one column over a block of output times, y = T a, most of an exact run's
-// work on a road of many harmonics. T (kChunk·chunks rows, `cols` columns) is stored by chunks
-// of kChunk rows, each chunk's columns one after the other (25 kB for 200 columns: it stays in
-// the first-level cache from column to column), and a chunk's rows stay in four vector registers
+// y = M x for a matrix M stored by chunks (by_chunks): the two products of an exact run, the
+// harmonic part of a block of output times (M the table of cos ω j dt, sin ω j dt over 200
+// harmonics or so, most of the run's work on a road) and the step [S; e^{A dt}] w. A chunk is
+// kChunk rows, its columns one after the other (25 kB for 200 columns: it stays in the
+// first-level cache from one product to the next), and its rows stay in four vector registers
 // across the whole sum (GCC's vector extension: AVX where the processor has it, pairs of SSE2
 // registers where not). Compiled twice by GCC, for x86-64-v3 (AVX2, FMA) and for the baseline,
 // the one run chosen at start-up by what the processor has.
 constexpr long kChunk = 16;
-using Lanes = double __attribute__((vector_size(32), aligned(8)));
+using Lanes = double __attribute__((vector_size(32)));
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 [[gnu::target_clones("arch=x86-64-v3", "default")]]
 #endif
-void columns_of_block(const double* __restrict table, long chunks, long cols,
-                      const double* __restrict a, double* __restrict y) {
+void product_by_chunks(const double* __restrict table, long chunks, long cols,
+                       const double* __restrict a, double* __restrict y) {
+  // memcpy for the loads and stores: unaligned, no aliasing assumed, one vector move each.
   for (long chunk = 0; chunk < chunks; ++chunk, y += kChunk) {
-    Lanes acc0 = {}, acc1 = {}, acc2 = {}, acc3 = {};
+    Lanes acc0 = {}, acc1 = {}, acc2 = {}, acc3 = {}, t0, t1, t2, t3;
     for (long w = 0; w < cols; ++w, table += kChunk) {
       const Lanes aw = {a[w], a[w], a[w], a[w]};
-      acc0 += *reinterpret_cast<const Lanes*>(table) * aw;
-      acc1 += *reinterpret_cast<const Lanes*>(table + 4) * aw;
-      acc2 += *reinterpret_cast<const Lanes*>(table + 8) * aw;
-      acc3 += *reinterpret_cast<const Lanes*>(table + 12) * aw;
+      std::memcpy(&t0, table, sizeof t0);
+      std::memcpy(&t1, table + 4, sizeof t1);
+      std::memcpy(&t2, table + 8, sizeof t2);
+      std::memcpy(&t3, table + 12, sizeof t3);
+      acc0 += t0 * aw;
+      acc1 += t1 * aw;
+      acc2 += t2 * aw;
+      acc3 += t3 * aw;
     }
-    *reinterpret_cast<Lanes*>(y) = acc0;
-    *reinterpret_cast<Lanes*>(y + 4) = acc1;
-    *reinterpret_cast<Lanes*>(y + 8) = acc2;
-    *reinterpret_cast<Lanes*>(y + 12) = acc3;
+    std::memcpy(y, &acc0, sizeof acc0);
+    std::memcpy(y + 4, &acc1, sizeof acc1);
+    std::memcpy(y + 8, &acc2, sizeof acc2);
+    std::memcpy(y + 12, &acc3, sizeof acc3);
   }
+}
+
+// M laid out by chunks of kChunk rows (the last padded with zeros), each chunk column-major.
+std::vector<double> by_chunks(const Eigen::MatrixXd& m) {
+  const long rows = m.rows(), cols = m.cols(), chunks = (rows + kChunk - 1) / kChunk;
+  std::vector<double> out(static_cast<std::size_t>(chunks * kChunk * cols), 0.0);
+  for (long i = 0; i < rows; ++i) {
+    double* row = out.data() + (i / kChunk) * kChunk * cols + i % kChunk;
+    for (long j = 0; j < cols; ++j) row[j * kChunk] = m(i, j);
+  }
+  return out;
+}
+
+long chunks_of(Eigen::Index rows) {
+  return (static_cast<long>(rows) + kChunk - 1) / kChunk;
 }
 
 }  // namespace
@@ -187,18 +209,18 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   // The harmonic part of the columns, a block of kBlock output times at a time: at the block's
   // first time t0, a(ω) = H(ω) e^{iω t0}, and at t0 + j dt the columns take Re Σ_ω a(ω) e^{iω j dt}
   // = [Re a, −Im a] · [cos ω j dt; sin ω j dt]: a product per column and block against a table
-  // made once (columns_of_block).
+  // made once (product_by_chunks).
   const long block = std::min<long>(kBlock, steps + 1);
-  const long chunks = (block + kChunk - 1) / kChunk;
-  std::vector<double> table(static_cast<std::size_t>(chunks * kChunk * 2 * nw), 0.0);
-  for (long j = 0; j < block; ++j) {
-    double* row = table.data() + (j / kChunk) * kChunk * 2 * nw + j % kChunk;
-    for (Eigen::Index w = 0; w < nw; ++w) {
+  const long chunks = chunks_of(block);
+  Eigen::MatrixXd phases(block, 2 * nw);
+  for (Eigen::Index w = 0; w < nw; ++w) {
+    for (long j = 0; j < block; ++j) {
       const double a = omega[static_cast<std::size_t>(w)] * static_cast<double>(j) * o.dt;
-      row[w * kChunk] = std::cos(a);
-      row[(nw + w) * kChunk] = std::sin(a);
+      phases(j, w) = std::cos(a);
+      phases(j, nw + w) = std::sin(a);
     }
   }
+  const std::vector<double> table = by_chunks(phases);
   const Eigen::MatrixXd Hr = H.real(), Hi = H.imag();
   Eigen::MatrixXd a_block(2 * nw, nc),
       harmonic = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(chunks * kChunk), nc);
@@ -229,8 +251,8 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     a_block.bottomRows(nw) = (-(Hr.array().rowwise() * s0.transpose()) -
                               Hi.array().rowwise() * c0.transpose()).matrix().transpose();
     for (Eigen::Index c = 0; c < nc; ++c) {
-      columns_of_block(table.data(), chunks, 2 * nw, a_block.col(c).data(),
-                       harmonic.col(c).data());
+      product_by_chunks(table.data(), chunks, 2 * nw, a_block.col(c).data(),
+                        harmonic.col(c).data());
     }
   };
   // w = x − x_p, the part stepped by e^{A dt}; x_p(t_start) = Re X e^{iω t_start}.
@@ -250,14 +272,16 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     r.time.reserve(static_cast<std::size_t>(steps) + 1);
   }
   // One product a step gives the columns' free part and the next free state: [S; e^{A dt}] w.
-  Eigen::MatrixXd step(nc + ni, ni);
-  step << S, phi;
-  Eigen::VectorXd row(nc), out(nc + ni);
+  Eigen::MatrixXd step_matrix(nc + ni, ni);
+  step_matrix << S, phi;
+  const std::vector<double> step = by_chunks(step_matrix);
+  const long step_chunks = chunks_of(nc + ni);
+  Eigen::VectorXd row(nc), out(step_chunks * kChunk);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
     const long j = k % block;
     if (j == 0 && nw > 0) harmonic_block(t);
-    out.noalias() = step * free;
+    product_by_chunks(step.data(), step_chunks, ni, free.data(), out.data());
     row = out.head(nc) + offset;
     if (nw > 0) row += harmonic.row(static_cast<Eigen::Index>(j)).transpose();
     if (o.sink) {
@@ -268,7 +292,7 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
     r.t_reached = t;
     if (k > 0 && o.progress) o.progress(t);
-    free = out.tail(ni) + gamma;
+    free = out.segment(nc, ni) + gamma;
   }
   r.statistics.steps = steps;
   return r;

@@ -436,6 +436,33 @@ RoadCase road_case_from(const Arguments& a) {
   return c;
 }
 
+bondgraph::LinearModel select_outputs(const bondgraph::LinearModel& lin,
+                                      const std::vector<std::size_t>& outputs) {
+  bondgraph::LinearModel out;
+  out.A = lin.A;
+  out.B = lin.B;
+  out.F = lin.F;
+  out.A_sparse = lin.A_sparse;
+  out.B_sparse = lin.B_sparse;
+  out.F_sparse = lin.F_sparse;
+  const auto k = static_cast<Eigen::Index>(outputs.size());
+  Eigen::SparseMatrix<double, Eigen::RowMajor> pick(k, lin.C_sparse.rows());
+  for (Eigen::Index i = 0; i < k; ++i) pick.insert(i, static_cast<Eigen::Index>(outputs[static_cast<std::size_t>(i)])) = 1.0;
+  out.C_sparse = pick * lin.C_sparse;
+  out.D_sparse = pick * lin.D_sparse;
+  out.G_sparse = pick * lin.G_sparse;
+  auto rows = [&](const Eigen::MatrixXd& m) {
+    if (m.size() == 0) return Eigen::MatrixXd();
+    Eigen::MatrixXd r(k, m.cols());
+    for (Eigen::Index i = 0; i < k; ++i) r.row(i) = m.row(static_cast<Eigen::Index>(outputs[static_cast<std::size_t>(i)]));
+    return r;
+  };
+  out.C = rows(lin.C);
+  out.D = rows(lin.D);
+  out.G = rows(lin.G);
+  return out;
+}
+
 RandomRoadResult random_road_rms(const bondgraph::Model& model,
                                  const bondgraph::EquationSystem& system, const RoadCase& c,
                                  const std::vector<double>& psd_frequencies,

@@ -44,6 +44,12 @@ struct RandomRoadResult {
   std::pair<double, double> band;  ///< [cycles/m]
   bondgraph::RoadExcitation excitation;
 };
+/// The rows `outputs` of a linear model's output equations (C, D, G; A, B, F as they are): the
+/// spectral integral refines its intervals until every output has converged, so outputs nobody
+/// asked for (a rigid-body displacement, slow to converge at low frequency) would only cost time.
+bondgraph::LinearModel select_outputs(const bondgraph::LinearModel& lin,
+                                      const std::vector<std::size_t>& outputs);
+
 /// The stationary RMS of every output of a linear model on its ISO 8608 road, exactly in the
 /// frequency domain (the axles' delays and cross-spectra included). `linear`: the linear form to
 /// use (a nonlinear model's linearisation); null: the system's own.

@@ -252,6 +252,25 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   so.atol = sim.atol;
   so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
   for (std::size_t k : outputs) so.columns.push_back(b.system().outputs()[k].name);
+  // The RMS and peak are accumulated row by row as the run gives them (a sink): nothing is
+  // held but the series asked for.
+  const std::size_t nc = outputs.size();
+  TimeRun t;
+  std::vector<double> sq(nc, 0.0), peak(nc, 0.0);
+  std::size_t n = 0;
+  if (keep_series) t.series.assign(nc, {});
+  so.sink = [&](double time, std::span<const double> row) {
+    if (keep_series) {
+      t.time.push_back(time);
+      for (std::size_t c = 0; c < nc; ++c) t.series[c].push_back(row[c]);
+    }
+    if (time < settle - 1e-12) return;
+    for (std::size_t c = 0; c < nc; ++c) {
+      sq[c] += row[c] * row[c];
+      peak[c] = std::max(peak[c], std::abs(row[c]));
+    }
+    ++n;
+  };
   // A linear model on harmonic inputs (the roads, the sine test) is solved exactly, whatever the
   // spec names; anything else by the spec's solver.
   const std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic =
@@ -259,25 +278,13 @@ TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, d
   const bondgraph::SimulationResult r =
       harmonic ? bondgraph::simulate_exact_linear(b.system(), *harmonic, so)
                : bondgraph::simulate(b.system(), bondgraph::signal_inputs(b.model, b.system()), so);
-  TimeRun t;
   t.ok = r.ok;
   t.message = r.message;
   t.steps = r.statistics.steps;
-  for (std::size_t c = 0; c < outputs.size(); ++c) {
-    const auto& v = r.columns[c];
-    double sq = 0.0, peak = 0.0;
-    std::size_t n = 0;
-    for (std::size_t i = 0; i < v.size(); ++i) {
-      if (r.time[i] < settle - 1e-12) continue;
-      sq += v[i] * v[i];
-      peak = std::max(peak, std::abs(v[i]));
-      ++n;
-    }
-    t.rms.push_back(n ? std::sqrt(sq / static_cast<double>(n)) : 0.0);
-    t.peak.push_back(peak);
-    if (keep_series) t.series.push_back(v);
+  for (std::size_t c = 0; c < nc; ++c) {
+    t.rms.push_back(n ? std::sqrt(sq[c] / static_cast<double>(n)) : 0.0);
+    t.peak.push_back(peak[c]);
   }
-  if (keep_series) t.time = r.time;
   return t;
 }
 
@@ -445,25 +452,22 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
           p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
       p->paper =
           simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
+      // The spectral integrals over the outputs the tables show, and the comfort outputs: each
+      // refines until all of its outputs have converged.
+      const bondgraph::LinearModel shown = select_outputs(b.system().linear(), outputs);
+      const bondgraph::LinearModel felt = select_outputs(b.system().linear(), comfort);
       RoadCase rcase;
-      const RandomRoadResult spectral = random_road_rms(b.model, b.system(), rcase);
+      p->spectral = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
       rcase.harmonics = true;
-      const RandomRoadResult harmonic = random_road_rms(b.model, b.system(), rcase);
+      p->harmonic = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
       rcase.harmonics = false;
       rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      const RandomRoadResult wide = random_road_rms(b.model, b.system(), rcase);
+      p->wide = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
       rcase.weighting = bondgraph::Weighting::kWk;
-      const RandomRoadResult weighted_wide = random_road_rms(b.model, b.system(), rcase);
-      rcase.band.reset();
-      const RandomRoadResult weighted = random_road_rms(b.model, b.system(), rcase);
-      for (std::size_t k : outputs) {
-        p->spectral.push_back(spectral.rms[k]);
-        p->harmonic.push_back(harmonic.rms[k]);
-        p->wide.push_back(wide.rms[k]);
-      }
-      for (std::size_t k : comfort) {
-        p->weighted.push_back(weighted.rms[k]);
-        p->weighted_wide.push_back(weighted_wide.rms[k]);
+      if (!comfort.empty()) {
+        p->weighted_wide = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
+        rcase.band.reset();
+        p->weighted = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
       }
     });
     if (c.random.long_t_end > 0.0) {
@@ -509,9 +513,10 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
                             first ? &*first : nullptr);
       if (!first) first = b;
       RoadCase rcase;
-      row.rms.push_back(random_road_rms(b.model, b.system(), rcase).rms[headline]);
+      const bondgraph::LinearModel head = select_outputs(b.system().linear(), {headline});
+      row.rms.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
       rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      row.wide.push_back(random_road_rms(b.model, b.system(), rcase).rms[headline]);
+      row.wide.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
     }
     sweep.push_back(std::move(row));
   }
@@ -718,6 +723,8 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         const Built dam = build(
             with_road(damped_spec, c.random.classes.front(), c.random.speeds.back()), "psd",
             &probe_damped);
+        const bondgraph::LinearModel und_head = select_outputs(und.system().linear(), {headline});
+        const bondgraph::LinearModel dam_head = select_outputs(dam.system().linear(), {headline});
         std::vector<double> f;
         for (int k = 0; k <= 500; ++k)
           f.push_back(0.1 * std::pow(2000.0, k / 500.0));  // 0.1 to 200 Hz
@@ -729,9 +736,9 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
                     " km/h (ISO band)";
         Panel p{"", "frequency [Hz]", "PSD [(m/s^2)^2/Hz]", true, true, {}};
         p.series.push_back(
-            {"undamped", f, random_road_rms(und.model, und.system(), rcase, f).psd[headline]});
+            {"undamped", f, random_road_rms(und.model, und.system(), rcase, f, &und_head).psd[0]});
         p.series.push_back(
-            {"damped", f, random_road_rms(dam.model, dam.system(), rcase, f).psd[headline]});
+            {"damped", f, random_road_rms(dam.model, dam.system(), rcase, f, &dam_head).psd[0]});
         fig.panels.push_back(p);
         out.draw("psd" + ext, fig);
         figures.push_back("psd" + ext);
