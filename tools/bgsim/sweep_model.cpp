@@ -165,12 +165,13 @@ std::string override_text(double value, const std::string& unit) {
 
 // A model parsed and derived with one set of overrides, kept by each thread for the next case:
 // consecutive cases that differ only in the road class or the seed (the fastest axes, typically)
-// share it.
+// share it, and a case whose overrides change only what the inputs read (a speed) shares its
+// equations (bondgraph::same_equations).
 struct Prepared {
   std::vector<std::pair<std::string, std::string>> overrides;
   bondgraph::SourceManager sources;
   std::unique_ptr<bondgraph::Model> model;
-  std::unique_ptr<bondgraph::EquationSystem> system;
+  std::shared_ptr<const bondgraph::EquationSystem> system;
   std::vector<std::pair<char, std::uint64_t>> roads;  // each road's own class and seed
 };
 
@@ -193,7 +194,8 @@ std::string rendered(const bondgraph::ModelError& e, const bondgraph::SourceMana
 }
 
 std::unique_ptr<Prepared> prepare(const SweepConfig& c,
-                                  std::vector<std::pair<std::string, std::string>> overrides) {
+                                  std::vector<std::pair<std::string, std::string>> overrides,
+                                  const Prepared* previous = nullptr) {
   auto p = std::make_unique<Prepared>();
   p->overrides = std::move(overrides);
   bondgraph::ParseOptions po;
@@ -201,21 +203,30 @@ std::unique_ptr<Prepared> prepare(const SweepConfig& c,
   try {
     p->model = std::make_unique<bondgraph::Model>(
         bondgraph::parse_model(c.model_text, c.model_path.string(), p->sources, po));
+    for (const bondgraph::Signal& s : p->model->signals) {
+      if (s.kind == bondgraph::Signal::Kind::kRoad)
+        p->roads.emplace_back(s.road.road_class, s.road.seed);
+    }
+    bondgraph::DerivationOptions d;
+    d.outputs = p->model->outputs;
+    if (previous != nullptr) {
+      bondgraph::DerivationOptions dp;
+      dp.outputs = previous->model->outputs;
+      if (bondgraph::same_equations(previous->model->graph, dp, p->model->graph, d)) {
+        p->system = previous->system;
+        return p;
+      }
+    }
     const bondgraph::CausalityResult r = bondgraph::assign_causality(p->model->graph);
     if (r.has_conflicts()) {
       std::string text = p->sources.render(r.diagnostics(p->model->graph));
       while (!text.empty() && text.back() == '\n') text.pop_back();
       throw Error(text);
     }
-    bondgraph::DerivationOptions d;
-    d.outputs = p->model->outputs;
-    p->system = std::make_unique<bondgraph::EquationSystem>(
+    p->system = std::make_shared<const bondgraph::EquationSystem>(
         bondgraph::derive_equations(p->model->graph, r, d));
   } catch (const bondgraph::ModelError& e) {
     throw Error(rendered(e, p->sources));
-  }
-  for (const bondgraph::Signal& s : p->model->signals) {
-    if (s.kind == bondgraph::Signal::Kind::kRoad) p->roads.emplace_back(s.road.road_class, s.road.seed);
   }
   return p;
 }
@@ -279,8 +290,8 @@ std::vector<double> evaluate(Plan& plan, const bondgraph::SweepCase& c) {
   std::unique_ptr<Prepared>& cached = *slot;
   std::vector<std::pair<std::string, std::string>> overrides = case_overrides(plan, c.values);
   if (!cached || cached->overrides != overrides) {
-    cached.reset();
-    cached = prepare(config, std::move(overrides));
+    std::unique_ptr<Prepared> next = prepare(config, std::move(overrides), cached.get());
+    cached = std::move(next);
   }
   Prepared& p = *cached;
   set_roads(plan, c, p);
