@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <optional>
 
 #include "common.hpp"
 
@@ -33,31 +34,49 @@ std::string gnuplot_quoted(const std::string& text) {
   return out + "'";
 }
 
-std::string draw_with_gnuplot(const std::string& terminal, const std::string& body,
-                              const std::filesystem::path& path) {
+std::string draw_with_gnuplot(const std::vector<Drawing>& drawings) {
+  if (drawings.empty()) return "";
   const std::string pid = std::to_string(::getpid());
-  const std::filesystem::path target = path.string() + ".tmp" + pid + path.extension().string();
-  const std::filesystem::path script_path = path.string() + ".tmp" + pid + ".gp";
-  const std::string script = "set terminal " + terminal + "\nset output " +
-                             gnuplot_quoted(target.string()) + "\n" + body + "set output\n";
+  std::vector<std::filesystem::path> targets;
+  std::string script;
+  for (const Drawing& d : drawings) {
+    targets.push_back(d.path.string() + ".tmp" + pid + d.path.extension().string());
+    // `reset` between drawings: each starts from gnuplot's defaults, as in a process of its own.
+    script += "set terminal " + d.terminal + "\nset output " +
+              gnuplot_quoted(targets.back().string()) + "\n" + d.body + "set output\nreset\n";
+  }
+  const std::filesystem::path& first = drawings.front().path;
+  const std::filesystem::path script_path = first.string() + ".tmp" + pid + ".gp";
   if (!write_atomically(script_path, script)) return "cannot write '" + script_path.string() + "'";
   const int status = run_program({"gnuplot", script_path.string()});
   std::error_code ec;
   std::filesystem::remove(script_path, ec);
+  auto remove_targets = [&]() {
+    for (const auto& t : targets) std::filesystem::remove(t, ec);
+  };
   if (status != 0) {
-    std::filesystem::remove(target, ec);
-    return status < 0 ? "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)"
-                      : "gnuplot failed drawing '" + path.string() + "'";
+    remove_targets();
+    if (status < 0) return "cannot run gnuplot (tools/setup.sh installs gnuplot-nox)";
+    std::string names;
+    for (const Drawing& d : drawings) names += (names.empty() ? "'" : ", '") + d.path.string() + "'";
+    return "gnuplot failed drawing " + names;
   }
-  std::filesystem::rename(target, path, ec);
-  if (ec) {
-    std::filesystem::remove(target, ec);
-    return "cannot write '" + path.string() + "'";
+  for (std::size_t i = 0; i < drawings.size(); ++i) {
+    std::filesystem::rename(targets[i], drawings[i].path, ec);
+    if (ec) {
+      remove_targets();
+      return "cannot write '" + drawings[i].path.string() + "'";
+    }
   }
   return "";
 }
 
-std::string plot(const Figure& figure, const std::filesystem::path& path) {
+std::string draw_with_gnuplot(const std::string& terminal, const std::string& body,
+                              const std::filesystem::path& path) {
+  return draw_with_gnuplot(std::vector<Drawing>{{terminal, body, path}});
+}
+
+std::optional<Drawing> figure_drawing(const Figure& figure, const std::filesystem::path& path) {
   const std::string ext = path.extension().string();
   std::string terminal;
   const int height =
@@ -71,7 +90,7 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     terminal = "pdfcairo size " + std::to_string(figure.width / 100.0) + "in," +
                std::to_string(height / 100.0) + "in noenhanced font 'sans,9'";
   } else {
-    return "unknown plot type '" + ext + "'; use .svg, .png or .pdf";
+    return std::nullopt;
   }
   std::string s;
   s += "set grid\nset key top right opaque\nset mxtics\n";
@@ -109,7 +128,30 @@ std::string plot(const Figure& figure, const std::filesystem::path& path) {
     s += "\n";
   }
   s += "unset multiplot\n";
-  return draw_with_gnuplot(terminal, s, path);
+  return Drawing{terminal, s, path};
+}
+
+std::string unknown_plot_type(const std::filesystem::path& path) {
+  return "unknown plot type '" + path.extension().string() + "'; use .svg, .png or .pdf";
+}
+
+std::string plot(const Figure& figure, const std::filesystem::path& path) {
+  std::optional<Drawing> d = figure_drawing(figure, path);
+  if (!d) return unknown_plot_type(path);
+  return draw_with_gnuplot(std::vector<Drawing>{std::move(*d)});
+}
+
+std::string PlotBatch::add(const Figure& figure, const std::filesystem::path& path) {
+  std::optional<Drawing> d = figure_drawing(figure, path);
+  if (!d) return unknown_plot_type(path);
+  drawings_.push_back(std::move(*d));
+  return "";
+}
+
+std::string PlotBatch::draw() {
+  std::string err = draw_with_gnuplot(drawings_);
+  drawings_.clear();
+  return err;
 }
 
 int plot_or_report(const Figure& figure, const std::filesystem::path& path) {

@@ -376,16 +376,22 @@ class Folder {
       throw Error("error: cannot write '" + (dir_ / name).string() + "'");
     files_.push_back(name);
   }
+  // Figures are queued and drawn together by finish(), in one gnuplot process.
   void draw(const std::string& name, const Figure& figure) {
-    const std::string err = plot(figure, dir_ / name);
+    const std::string err = plots_.add(figure, dir_ / name);
     if (!err.empty()) throw Error("error: " + err);
     files_.push_back(name);
+  }
+  void finish() {
+    const std::string err = plots_.draw();
+    if (!err.empty()) throw Error("error: " + err);
   }
   [[nodiscard]] const std::filesystem::path& dir() const { return dir_; }
 
  private:
   std::filesystem::path dir_;
   std::vector<std::string> files_;
+  PlotBatch plots_;
 };
 
 }  // namespace
@@ -971,6 +977,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       }
     }
     out.write("report.md", r.str());
+    out.finish();
   } catch (const Error& e) {
     std::filesystem::remove_all(tmp, ec);
     std::cerr << e.what() << "\n";
