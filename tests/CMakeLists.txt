@@ -319,3 +319,16 @@ if(TARGET bgsim-mpi AND BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(sweep.mpi_matches_threads PROPERTIES PASS_REGULAR_EXPRESSION "on 2 ranks.*mpi-ok" TIMEOUT 120)
 endif()
+
+# Options that name no time or no column are refused, not run (issue 18).
+add_test(NAME bgsim.simulate_refuses_empty_options
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; for o in '--max-step=-1' '--max-step=0' '--initial-step=-0.1' '--output=' '--output=,'; do '$<TARGET_FILE:bgsim>' simulate \"$m\" $o -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 || exit 1; test ! -e refused.csv || exit 1; done; '$<TARGET_FILE:bgsim>' simulate \"$m\" --output '' -o refused.csv 2> refused.err; test $? -eq 2 && grep -q 'names no column' refused.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# Devices, FIFOs and directories are refused before reading: /dev/zero would never end.
+add_test(NAME bgsim.check_refuses_devices
+  COMMAND sh -c "for f in /dev/zero /tmp; do timeout 10 '$<TARGET_FILE:bgsim>' check $f 2> dev.err; rc=$?; cat dev.err; test $rc -eq 1 || exit 1; done; timeout 10 '$<TARGET_FILE:bgsim>' fmt /dev/zero 2> dev.err; test $? -eq 1 && grep -q 'not a regular file' dev.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A target in a folder that does not exist is named as given, not through its temporary.
+add_test(NAME bgsim.draw_names_the_target
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' draw '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o /nonexistent/x.svg 2> draw.err; rc=$?; cat draw.err; test $rc -eq 4 && grep -q \"cannot write '/nonexistent/x.svg': its folder does not exist\" draw.err && ! grep -q tmp draw.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -601,6 +601,13 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
   if (!(o.rtol > 0.0) || !(o.atol > 0.0)) {
     throw Error("simulate: need rtol > 0 and atol > 0");
   }
+  for (const auto& [name, value] : {std::pair{"max_step", o.max_step},
+                                    std::pair{"initial_step", o.initial_step}}) {
+    if (!(value >= 0.0) || !std::isfinite(value)) {
+      throw Error(std::string("simulate: ") + name + " = " + format_number(value) +
+                  " s; it must be 0 (the solver's choice) or a positive time");
+    }
+  }
   if (!o.x0.empty() && o.x0.size() != n) {
     throw Error("simulate: " + std::to_string(o.x0.size()) + " initial values for " +
                 std::to_string(n) + " states");

@@ -525,8 +525,13 @@ class Elaborator {
       return;
     }
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(path, ec)) {
-      error("cannot include '" + key + "': not a regular file", at);
+    const std::filesystem::file_status status = std::filesystem::status(path, ec);
+    if (!std::filesystem::is_regular_file(status)) {
+      error("cannot include '" + key + "': " +
+                (!std::filesystem::exists(status)      ? "no such file"
+                 : std::filesystem::is_directory(status) ? "it is a directory"
+                                                         : "not a regular file (a device, a FIFO or a socket)"),
+            at);
       return;
     }
     if (std::filesystem::file_size(path, ec) > kMaxFileBytes ||

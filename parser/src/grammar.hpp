@@ -20,6 +20,8 @@ using namespace pegtl;  // NOLINT(google-build-using-namespace): grammar vocabul
 struct comment : seq<one<'#'>, until<eolf>> {};
 struct sp : star<blank> {};
 struct sp1 : plus<blank> {};
+// A keyword's space, where nothing else may follow it (raises its message).
+struct expect_space : sp1 {};
 
 // A word of the language, a function, a setting's key: letters, digits and '_'.
 struct plain_identifier
@@ -98,7 +100,7 @@ struct name : identifier {};
 struct expect_name : name {};
 struct assign : one<'='> {};
 struct expect_equals : assign {};
-struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, sp1, expect_name, sp, expect_equals,
+struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, expect_space, expect_name, sp, expect_equals,
                             sp, expect_value> {};
 
 struct kind : sor<TAO_PEGTL_STRING("MSe"), TAO_PEGTL_STRING("MSf"), TAO_PEGTL_STRING("MTF"),
@@ -124,7 +126,7 @@ struct bond_name : seq<identifier, sp, colon> {};
 struct fixed : keyword<TAO_PEGTL_STRING("fixed")> {};
 struct bond_chain : seq<expect_endpoint, plus<sp, link, sp, expect_endpoint>> {};
 struct expect_bond_chain : bond_chain {};
-struct bond_stmt : if_must<keyword<TAO_PEGTL_STRING("bond")>, sp1, opt<bond_name, sp>,
+struct bond_stmt : if_must<keyword<TAO_PEGTL_STRING("bond")>, expect_space, opt<bond_name, sp>,
                            expect_bond_chain, opt<sp1, fixed>> {};
 
 struct hint_causality
@@ -134,19 +136,19 @@ struct expect_hint_causality : hint_causality {};
 struct hint_strength
     : sor<keyword<TAO_PEGTL_STRING("fixed")>, keyword<TAO_PEGTL_STRING("preferred")>,
           keyword<TAO_PEGTL_STRING("indifferent")>> {};
-struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, sp1, expect_name, sp1,
+struct hint_stmt : if_must<keyword<TAO_PEGTL_STRING("hint")>, expect_space, expect_name, sp1,
                            expect_hint_causality, opt<sp1, hint_strength>> {};
 
 // `init K.a = ...`: a field's port is named with its field.
 struct init_name : seq<identifier, opt<one<'.'>, identifier>> {};
 struct expect_init_name : init_name {};
-struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, sp1, expect_init_name, sp, expect_equals,
+struct init_stmt : if_must<keyword<TAO_PEGTL_STRING("init")>, expect_space, expect_init_name, sp, expect_equals,
                            sp, expect_value> {};
 
 // Output names may be dotted ("cab.acc"): generated models group outputs by point.
 struct output_name : seq<identifier, star<one<'.'>, identifier>> {};
 struct expect_output_name : output_name {};
-struct output_stmt : if_must<keyword<TAO_PEGTL_STRING("output")>, sp1, expect_output_name, sp,
+struct output_stmt : if_must<keyword<TAO_PEGTL_STRING("output")>, expect_space, expect_output_name, sp,
                              expect_equals, sp, expect_expression> {};
 
 struct setting_value : value {};
@@ -164,10 +166,10 @@ struct table_setting
 struct table_call : seq<keyword<TAO_PEGTL_STRING("table")>, sp, open_paren, sp, table_file,
                         star<sp, one<','>, sp, table_setting>, sp, must<close_paren>> {};
 // An expression or a table may carry a unit: `input F = table("f.csv") [kN]`.
-struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, sp1, expect_name, sp, expect_equals,
+struct input_stmt : if_must<keyword<TAO_PEGTL_STRING("input")>, expect_space, expect_name, sp, expect_equals,
                             sp, sor<road_call, table_call, expect_expression>, opt<sp, unit>> {};
 
-struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, sp1, setting,
+struct simulate_stmt : if_must<keyword<TAO_PEGTL_STRING("simulate")>, expect_space, setting,
                                star<sp, one<','>, sp, setting>> {};
 
 // C field K ports (a, b) : stiffness = [[k1 + k2, -k2], [-k2, k2]]
@@ -222,10 +224,10 @@ struct expect_argument : argument {};
 struct arguments
     : if_must<open_paren, sp, opt<argument, star<sp, one<','>, sp, expect_argument>>, sp,
               close_paren> {};
-struct instance_stmt : if_must<keyword<TAO_PEGTL_STRING("instance")>, sp1, expect_name, sp,
+struct instance_stmt : if_must<keyword<TAO_PEGTL_STRING("instance")>, expect_space, expect_name, sp,
                                expect_equals, sp, expect_submodel_ref, sp, opt<arguments>> {};
 // port A, B: the elements of a submodel that bonds outside it may reach
-struct port_stmt : if_must<keyword<TAO_PEGTL_STRING("port")>, sp1, expect_name,
+struct port_stmt : if_must<keyword<TAO_PEGTL_STRING("port")>, expect_space, expect_name,
                            star<sp, one<','>, sp, expect_name>> {};
 
 struct statement_body
@@ -323,6 +325,8 @@ inline constexpr auto error_message<expect_hint_causality> =
     "expected integral, derivative, resistance or conductance";
 template <>
 inline constexpr auto error_message<expect_setting_value> = "expected a value";
+template <>
+inline constexpr auto error_message<expect_space> = "expected a space after the keyword";
 template <>
 inline constexpr auto error_message<expect_statement_end> =
     "unexpected text; a statement is one of: bondgraph, include, import, param, an element (Se "

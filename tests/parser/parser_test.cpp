@@ -280,9 +280,44 @@ TEST_CASE("Language: nesting is bounded with a clear error") {
           .rfind("m.bg:2:211: error: expression nested too deeply (more than 200 levels)\n", 0) ==
       0);
   CHECK(errors("bondgraph 1\ninclude \"/dev/zero\"\n") ==
-        "m.bg:2:9: error: cannot include '/dev/zero': not a regular file\n"
+        "m.bg:2:9: error: cannot include '/dev/zero': not a regular file (a device, a FIFO or a "
+        "socket)\n"
         "  include \"/dev/zero\"\n"
         "          ^\n");
+  CHECK(errors("bondgraph 1\ninclude \"/nonexistent/part.bg\"\n")
+            .rfind("m.bg:2:9: error: cannot include '/nonexistent/part.bg': no such file\n", 0) == 0);
+  CHECK(errors("bondgraph 1\ninclude \"/tmp\"\n")
+            .rfind("m.bg:2:9: error: cannot include '/tmp': it is a directory\n", 0) == 0);
+}
+
+TEST_CASE("Language: a model file is read only when it is a regular file within the size bound") {
+  auto refusal = [](const std::filesystem::path& path, std::uintmax_t max_bytes) {
+    try {
+      (void)read_input_file(path, max_bytes, "model");
+    } catch (const ModelError& e) {
+      REQUIRE(e.diagnostics().size() == 1);
+      return e.diagnostics().front().message;
+    }
+    return std::string("read");
+  };
+  // A device would be read for ever (/dev/zero) or block (a FIFO): refused before reading.
+  CHECK(refusal("/dev/zero", 1 << 30) ==
+        "cannot read the model '/dev/zero': not a regular file (a device, a FIFO or a socket)");
+  CHECK(refusal("/tmp", 1 << 30) == "cannot read the model '/tmp': it is a directory");
+  CHECK(refusal("/nonexistent/m.bg", 1 << 30) ==
+        "cannot read the model '/nonexistent/m.bg': no such file");
+  const std::filesystem::path model = kSource / "models/examples/quarter_car.bg";
+  const auto size = std::filesystem::file_size(model);
+  CHECK(read_input_file(model, size, "model") == read_file(model));
+  CHECK(refusal(model, size - 1).find("bytes, more than the " + std::to_string(size - 1) +
+                                      " read at most (ParseLimits::max_file_bytes") !=
+        std::string::npos);
+  // load_model takes its bound from ParseOptions.
+  SourceManager sources;
+  ParseOptions po;
+  po.limits.max_file_bytes = 10;
+  CHECK_THROWS_AS((void)load_model(model, sources, po), ModelError);
+  CHECK_NOTHROW((void)load_model(model, sources));
 }
 
 TEST_SUITE("submodels") {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "bondgraph/format.hpp"
+#include "bondgraph/parser.hpp"
 #include "common.hpp"
 
 namespace bgsim {
@@ -78,15 +79,14 @@ int fmt_command(const std::vector<std::string>& args) {
   int rc = 0;
   std::vector<std::string> changed;
   for (const std::string& file : a.positional) {
-    std::ifstream in(file, std::ios::binary);
-    std::stringstream buffer;
-    buffer << in.rdbuf();
-    if (!in) {
-      std::cerr << "bgsim: error: cannot open '" << file << "'\n";
+    std::string text;
+    try {
+      text = bondgraph::read_input_file(file, bondgraph::ParseLimits{}.max_file_bytes, "model");
+    } catch (const bondgraph::ModelError& e) {
+      std::cerr << "bgsim: error: " << e.diagnostics().front().message << "\n";
       rc = std::max(rc, 1);
       continue;
     }
-    const std::string text = buffer.str();
     bondgraph::SourceManager sources;
     std::string canonical;
     try {

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "bondgraph/diagnostic.hpp"
+#include "bondgraph/parser.hpp"
 #include "bondgraph/suggest.hpp"
 
 namespace bgsim {
@@ -15,11 +16,11 @@ using Json = nlohmann::json;
 }  // namespace
 
 std::string read_text_file(const std::filesystem::path& path, const std::string& where) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(where + ": cannot open '" + path.string() + "'");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
+  try {
+    return bondgraph::read_input_file(path, bondgraph::ParseLimits{}.max_file_bytes, "file");
+  } catch (const bondgraph::ModelError& e) {
+    throw Error(where + ": " + e.diagnostics().front().message);
+  }
 }
 
 Json read_json_file(const std::filesystem::path& path) {

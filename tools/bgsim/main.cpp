@@ -304,8 +304,9 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
   const std::string pid = std::to_string(::getpid());
   const std::string source = file + ".tmp" + pid + ".dot";
   const std::string target = file + ".tmp" + pid + ext;
-  if (!write_atomically(source, dot_text)) {
-    std::cerr << "bgsim: error: cannot write '" << source << "'\n";
+  if (!write_atomically(source, dot_text)) {  // the temporary beside the target
+    std::cerr << "bgsim: error: cannot write '" << file
+              << "': its folder does not exist or is not writable\n";
     return 4;
   }
   const int status = run_program({"dot", "-T" + ext.substr(1), "-o", target, source});

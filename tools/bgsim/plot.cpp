@@ -47,7 +47,8 @@ std::string draw_with_gnuplot(const std::vector<Drawing>& drawings) {
   }
   const std::filesystem::path& first = drawings.front().path;
   const std::filesystem::path script_path = first.string() + ".tmp" + pid + ".gp";
-  if (!write_atomically(script_path, script)) return "cannot write '" + script_path.string() + "'";
+  if (!write_atomically(script_path, script))  // the script goes beside the first target
+    return "cannot write '" + first.string() + "': its folder does not exist or is not writable";
   const int status = run_program({"gnuplot", script_path.string()});
   std::error_code ec;
   std::filesystem::remove(script_path, ec);

@@ -434,6 +434,14 @@ int simulate_command(const std::vector<std::string>& args) {
   so.atol = model.simulation.atol;
   so.max_step = a.number("max-step").value_or(0.0);
   so.initial_step = a.number("initial-step").value_or(0.0);
+  for (const char* option : {"max-step", "initial-step"}) {
+    const std::optional<std::string> given = a.value(option);
+    const double value = option[0] == 'm' ? so.max_step : so.initial_step;
+    if (given && (!(value > 0.0) || !std::isfinite(value))) {
+      throw UsageError{std::string("--") + option + " takes a positive time in seconds, got '" +
+                       *given + "'"};
+    }
+  }
   if (const auto rows = a.value("max-rows")) {
     // The cap on output rows (SimulationOptions::max_output_rows): a whole number, 1e9 allowed.
     const double v = parse_quantity(*rows, "--max-rows");
@@ -502,6 +510,8 @@ int simulate_command(const std::vector<std::string>& args) {
   const std::size_t num_outputs = system.outputs().size();
   std::vector<std::string> names;
   if (const auto list = a.value("output")) {
+    if (split_list(*list).empty())
+      throw UsageError{"--output names no column: give outputs or states, comma-separated"};
     for (const std::string& name : split_list(*list)) {
       if (std::find(all_names.begin(), all_names.end(), name) == all_names.end()) {
         std::string msg = "--output: no output or state '" + name + "'";

@@ -3,6 +3,7 @@
 /// The .bg model language: parsing text into a checked BondGraph, and diagnostics that show the
 /// source line. See docs/language.md.
 
+#include <cstdint>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -107,6 +108,8 @@ struct ParseLimits {
   /// each iteration and each instance: a 10⁶-cell chain of 12 a cell takes 1.2·10⁷.
   std::size_t max_statements = 20'000'000;
   std::size_t max_instances = 100'000;  ///< instances of submodels, in all
+  /// The largest model file load_model() reads [bytes]: 1 GiB. (Includes: 64 MiB each.)
+  std::uintmax_t max_file_bytes = std::uintmax_t{1} << 30;
 };
 
 struct ParseOptions {
@@ -161,7 +164,14 @@ struct RoadExcitation {
 [[nodiscard]] std::optional<std::vector<HarmonicSignal>> harmonic_inputs(
     const Model& model, const EquationSystem& system);
 
-/// Reads and parses the model file `path`.
+/// The whole of the file `path` as text. Throws ModelError (naming the file, no location) when it
+/// does not exist, is not a regular file (a directory, a device such as /dev/zero, a FIFO: read
+/// whole, these would never end or never come) or is larger than `max_bytes`; `what` names it in
+/// the message ("model", "study file", ...).
+[[nodiscard]] std::string read_input_file(const std::filesystem::path& path,
+                                          std::uintmax_t max_bytes, std::string_view what);
+
+/// Reads and parses the model file `path` (read_input_file, up to options.limits.max_file_bytes).
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,
                                const ParseOptions& options = {});
 
