@@ -22,14 +22,9 @@ namespace {
 
 const std::filesystem::path kStudy = BONDGRAPH_SOURCE_DIR "/models/truck/paper-study.json";
 
-void BM_PaperGrid(benchmark::State& state) {
-  bgsim::StudyConfig c = bgsim::load_study(kStudy);
-  c.random.long_t_end = 0.0;  // the paper's grid only: 10 s runs
-  c.sine.enabled = false;
-  c.damping_sweep_zeta1.clear();
-  c.plots = false;
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / "bondgraph-truck-bench";
+// Runs the study `c` on range(0) threads into a temporary folder.
+void run_study_bench(benchmark::State& state, const bgsim::StudyConfig& c, const char* folder) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / folder;
   bgsim::StudyOptions o;
   o.output_dir = dir;
   o.jobs = static_cast<unsigned>(state.range(0));
@@ -39,21 +34,20 @@ void BM_PaperGrid(benchmark::State& state) {
   }
   std::filesystem::remove_all(dir);
 }
+
+void BM_PaperGrid(benchmark::State& state) {
+  bgsim::StudyConfig c = bgsim::load_study(kStudy);
+  c.random.long_t_end = 0.0;  // the paper's grid only: 10 s runs
+  c.sine.enabled = false;
+  c.damping_sweep_zeta1.clear();
+  c.plots = false;
+  run_study_bench(state, c, "bondgraph-truck-bench");
+}
 BENCHMARK(BM_PaperGrid)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 // The main job as it is run: every case of models/truck/paper-study.json, plots included.
 void BM_Study(benchmark::State& state) {
-  const bgsim::StudyConfig c = bgsim::load_study(kStudy);
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / "bondgraph-truck-bench-study";
-  bgsim::StudyOptions o;
-  o.output_dir = dir;
-  o.jobs = static_cast<unsigned>(state.range(0));
-  o.progress = false;
-  for (auto _ : state) {
-    benchmark::DoNotOptimize(bgsim::run_study(c, o));
-  }
-  std::filesystem::remove_all(dir);
+  run_study_bench(state, bgsim::load_study(kStudy), "bondgraph-truck-bench-study");
 }
 BENCHMARK(BM_Study)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(3);
 
