@@ -65,6 +65,7 @@ void product_by_chunks(const double* __restrict table, long chunks, long cols,
 std::vector<double> by_chunks(const Eigen::MatrixXd& m) {
   const long rows = m.rows(), cols = m.cols(), chunks = (rows + kChunk - 1) / kChunk;
   std::vector<double> out(static_cast<std::size_t>(chunks * kChunk * cols), 0.0);
+  if (out.empty()) return out;  // no harmonics: nothing to lay out (and no pointer to offset)
   for (long i = 0; i < rows; ++i) {
     double* row = out.data() + (i / kChunk) * kChunk * cols + i % kChunk;
     for (long j = 0; j < cols; ++j) row[j * kChunk] = m(i, j);
