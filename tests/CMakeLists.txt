@@ -332,3 +332,8 @@ add_test(NAME bgsim.check_refuses_devices
 add_test(NAME bgsim.draw_names_the_target
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' draw '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o /nonexistent/x.svg 2> draw.err; rc=$?; cat draw.err; test $rc -eq 4 && grep -q \"cannot write '/nonexistent/x.svg': its folder does not exist\" draw.err && ! grep -q tmp draw.err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A FIFO (or a device: -o /dev/null) is written straight; a temporary renamed over it would
+# replace it with a regular file.
+add_test(NAME bgsim.simulate_into_a_fifo
+  COMMAND sh -c "rm -f fifo.csv got.csv && mkfifo fifo.csv && (cat fifo.csv > got.csv &) && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o fifo.csv && sleep 1 && test -p fifo.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' > direct.csv && cmp got.csv direct.csv && ! ls fifo.csv.tmp* 2>/dev/null"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -173,7 +173,10 @@ AtomicFile::AtomicFile(const std::filesystem::path& given) {
   const fs::file_status before = fs::status(path_, ec);
   existed_ = !ec && fs::exists(before);
   permissions_ = before.permissions();
-  tmp_ = path_.string() + ".tmp" + std::to_string(::getpid());
+  // A device, a FIFO or a socket (-o /dev/null, a pipe) is written straight: renaming a
+  // temporary over it would replace the device with a regular file.
+  direct_ = existed_ && !fs::is_regular_file(before) && !fs::is_directory(before);
+  tmp_ = direct_ ? path_ : fs::path(path_.string() + ".tmp" + std::to_string(::getpid()));
   file_ = std::fopen(tmp_.c_str(), "wb");
   if (file_ != nullptr) std::setvbuf(file_, nullptr, _IOFBF, std::size_t{1} << 16);
 }
@@ -182,7 +185,7 @@ AtomicFile::~AtomicFile() {
   if (file_ == nullptr) return;
   std::fclose(file_);
   std::error_code ignored;
-  std::filesystem::remove(tmp_, ignored);
+  if (!direct_) std::filesystem::remove(tmp_, ignored);
 }
 
 void AtomicFile::write(std::string_view text) {
@@ -197,6 +200,7 @@ bool AtomicFile::commit() {
   const bool closed = std::fclose(file_) == 0;
   file_ = nullptr;
   std::error_code ec;
+  if (direct_) return written && closed;
   if (!written || !closed) {
     fs::remove(tmp_, ec);
     return false;

@@ -61,7 +61,8 @@ std::vector<std::string> split_list(const std::string& text);
 /// commit(), so that a failure never leaves half a file where a good one was expected: destroyed
 /// without a commit (an exception, a failed write), it removes the temporary. A symbolic link
 /// is written through (its target gets the text, the link stays a link), and a file that exists
-/// keeps its permissions.
+/// keeps its permissions. A device, a FIFO or a socket that exists (`-o /dev/null`, a named
+/// pipe) is written straight, without a temporary: a rename would replace it with a file.
 class AtomicFile {
  public:
   explicit AtomicFile(const std::filesystem::path& path);
@@ -81,6 +82,7 @@ class AtomicFile {
   std::FILE* file_ = nullptr;
   bool failed_ = false;
   bool existed_ = false;
+  bool direct_ = false;  // written straight to path_ (tmp_ == path_), not renamed
   std::filesystem::perms permissions_{};
 };
 
