@@ -27,10 +27,10 @@ constexpr long kResyncBlocks = 16;
 // y = M x for a matrix M stored by chunks (by_chunks): the two products of an exact run, the
 // harmonic part of a block of output times (M the table of cos ω j dt, sin ω j dt over 200
 // harmonics or so, most of the run's work on a road) and the step [S; e^{A dt}] w. A chunk is
-// kChunk rows, its columns one after the other (25 kB for 200 columns: it stays in the
-// first-level cache from one product to the next), and its rows stay in four vector registers
-// across the whole sum (GCC's vector extension: AVX where the processor has it, pairs of SSE2
-// registers where not). Compiled twice by GCC, for x86-64-v3 (AVX2, FMA) and for the baseline,
+// kChunk rows, its columns one after the other, read in order; its rows stay in four vector
+// registers across the whole sum (GCC's vector extension: AVX where the processor has it, pairs
+// of SSE2 registers where not). On the truck the table (100 kB) is read from the second-level
+// cache, which sets the speed: more sums in flight gained nothing. Compiled twice by GCC, for x86-64-v3 (AVX2, FMA) and for the baseline,
 // the one run chosen at start-up by what the processor has.
 constexpr long kChunk = 16;
 using Lanes = double __attribute__((vector_size(32)));
@@ -61,20 +61,20 @@ void product_by_chunks(const double* __restrict table, long chunks, long cols,
   }
 }
 
+long chunks_of(Eigen::Index rows) {
+  return (static_cast<long>(rows) + kChunk - 1) / kChunk;
+}
+
 // M laid out by chunks of kChunk rows (the last padded with zeros), each chunk column-major.
 std::vector<double> by_chunks(const Eigen::MatrixXd& m) {
-  const long rows = m.rows(), cols = m.cols(), chunks = (rows + kChunk - 1) / kChunk;
-  std::vector<double> out(static_cast<std::size_t>(chunks * kChunk * cols), 0.0);
+  const long rows = m.rows(), cols = m.cols();
+  std::vector<double> out(static_cast<std::size_t>(chunks_of(rows) * kChunk * cols), 0.0);
   if (out.empty()) return out;  // no harmonics: nothing to lay out (and no pointer to offset)
   for (long i = 0; i < rows; ++i) {
     double* row = out.data() + (i / kChunk) * kChunk * cols + i % kChunk;
     for (long j = 0; j < cols; ++j) row[j * kChunk] = m(i, j);
   }
   return out;
-}
-
-long chunks_of(Eigen::Index rows) {
-  return (static_cast<long>(rows) + kChunk - 1) / kChunk;
 }
 
 }  // namespace

@@ -2,13 +2,12 @@
 // elements, bonds, hints, outputs, inits, inputs (roads, tables, delays, rates), settings.
 
 #include <algorithm>
-#include <array>
 #include <cmath>
-#include <fstream>
 #include <set>
 
 #include "bondgraph/suggest.hpp"
 #include "checker.hpp"
+#include "files.hpp"
 #include "csv.hpp"
 
 namespace bondgraph {
@@ -288,35 +287,12 @@ std::shared_ptr<const CsvData> Checker::read_table_file(const std::string& path,
                                                        const Signal& sig) {
   if (const auto it = csv_files_.find(path); it != csv_files_.end()) return it->second;
   std::shared_ptr<const CsvData>& cached = csv_files_[path];  // nullptr until read
-  std::error_code ec;
-  const auto status = std::filesystem::status(path, ec);
-  if (!std::filesystem::exists(status)) {
-    error("cannot read the table '" + path + "': no such file", named_at);
+  detail::FileText file = detail::read_bounded(path, detail::kMaxFileBytes);
+  if (!file.refusal.empty()) {
+    error("cannot read the table '" + path + "': " + file.refusal, named_at);
     return nullptr;
   }
-  if (!std::filesystem::is_regular_file(status)) {
-    error("cannot read the table '" + path + "': not a regular file", named_at);
-    return nullptr;
-  }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    error("cannot read the table '" + path + "': it cannot be opened", named_at);
-    return nullptr;
-  }
-  // Read in pieces, to the limit: some files (in /proc) claim a size of zero and never end.
-  std::string text;
-  std::array<char, 1 << 16> buffer{};
-  while (in.read(buffer.data(), buffer.size()) || in.gcount() > 0) {
-    text.append(buffer.data(), static_cast<std::size_t>(in.gcount()));
-    if (text.size() > kMaxFileBytes) {
-      error("cannot read the table '" + path + "': larger than 64 MiB", named_at);
-      return nullptr;
-    }
-  }
-  if (in.bad()) {
-    error("cannot read the table '" + path + "': a read error", named_at);
-    return nullptr;
-  }
+  std::string text = std::move(file.text);
   sources_.add(path, text);
   std::vector<Diagnostic> found;
   std::optional<CsvData> data = read_csv(text, path, found);

@@ -55,8 +55,6 @@ using OutputDecl = elaborated::Output;
 using InitDecl = elaborated::Init;
 using SettingDecl = elaborated::Setting;
 
-constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;  // a model larger than this is not a model
-
 class Checker {
  public:
   explicit Checker(SourceManager& sources) : sources_(sources) {}

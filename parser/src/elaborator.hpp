@@ -7,22 +7,20 @@
 #include <cmath>
 #include <deque>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <set>
 #include <span>
-#include <sstream>
 #include <unordered_map>
 #include <unordered_set>
 
 #include "bondgraph/suggest.hpp"
 #include "elaborate.hpp"
+#include "files.hpp"
 #include "parse.hpp"
 #include "units.hpp"
 
 namespace bondgraph::detail {
 
-inline constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;  // a model larger than this is not a model
 inline constexpr std::size_t kMaxIncludeDepth = 64;
 inline constexpr std::size_t kMaxErrors = 200;  // past this the model is refused without reading on
 inline constexpr int kMaxInstanceDepth = 16;
@@ -524,29 +522,18 @@ class Elaborator {
             at, std::move(notes));
       return;
     }
-    std::error_code ec;
-    const std::filesystem::file_status status = std::filesystem::status(path, ec);
-    if (!std::filesystem::is_regular_file(status)) {
-      error("cannot include '" + key + "': " +
-                (!std::filesystem::exists(status)      ? "no such file"
-                 : std::filesystem::is_directory(status) ? "it is a directory"
-                                                         : "not a regular file (a device, a FIFO or a socket)"),
+    if (include_stack_.size() >= kMaxIncludeDepth) {
+      error("cannot include '" + key + "': includes nested more than " +
+                std::to_string(kMaxIncludeDepth) + " deep",
             at);
       return;
     }
-    if (std::filesystem::file_size(path, ec) > kMaxFileBytes ||
-        include_stack_.size() >= kMaxIncludeDepth) {
-      error("cannot include '" + key + "': larger than 64 MiB or nested more than 64 deep", at);
+    FileText file = read_bounded(path, kMaxFileBytes);
+    if (!file.refusal.empty()) {
+      error("cannot include '" + key + "': " + file.refusal, at);
       return;
     }
-    std::ifstream stream(path, std::ios::binary);
-    if (!stream) {
-      error("cannot open included file '" + key + "'", at);
-      return;
-    }
-    std::stringstream buffer;
-    buffer << stream.rdbuf();
-    std::string text = buffer.str();
+    std::string text = std::move(file.text);
     sources_.add(key, text);
     files_.push_back(parse_text(text, key));
     read_file(files_.back(), in(st.location, s));

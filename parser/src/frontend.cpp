@@ -1,12 +1,14 @@
 // The front end from .bg text to a checked Model, stage by stage (docs/architecture.md):
 // parse (parse.hpp) → elaborate (elaborate.hpp) → check and lower (checker.hpp).
 
+#include <array>
 #include <filesystem>
 #include <fstream>
 
 #include "bondgraph/parser.hpp"
 #include "checker.hpp"
 #include "elaborate.hpp"
+#include "files.hpp"
 #include "parse.hpp"
 
 namespace bondgraph {
@@ -22,32 +24,64 @@ Model parse_model(std::string_view text, const std::string& file_name, SourceMan
   return Checker(sources).run(std::move(flat));
 }
 
-std::string read_input_file(const std::filesystem::path& path, std::uintmax_t max_bytes,
-                            std::string_view what) {
-  auto refuse = [&](const std::string& why) {
-    return ModelError({{Severity::kError,
-                        "cannot read the " + std::string(what) + " '" + path.string() + "': " + why,
-                        {},
-                        {}}});
-  };
+detail::FileText detail::read_bounded(const std::filesystem::path& path, std::uintmax_t max_bytes) {
+  FileText f;
   std::error_code ec;
   const std::filesystem::file_status status = std::filesystem::status(path, ec);
-  if (!std::filesystem::exists(status)) throw refuse("no such file");
-  if (std::filesystem::is_directory(status)) throw refuse("it is a directory");
-  if (!std::filesystem::is_regular_file(status))
-    throw refuse("not a regular file (a device, a FIFO or a socket)");
-  const std::uintmax_t size = std::filesystem::file_size(path, ec);
-  if (ec) throw refuse(ec.message());
-  if (size > max_bytes) {
-    throw refuse(std::to_string(size) + " bytes, more than the " + std::to_string(max_bytes) +
-                 " read at most (ParseLimits::max_file_bytes; docs/language.md, Limits)");
+  if (!std::filesystem::exists(status)) {
+    f.refusal = "no such file";
+  } else if (std::filesystem::is_directory(status)) {
+    f.refusal = "it is a directory";
+  } else if (!std::filesystem::is_regular_file(status)) {
+    f.refusal = "not a regular file (a device, a FIFO or a socket)";
   }
+  if (!f.refusal.empty()) return f;
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw refuse("cannot open it");
-  std::string text(static_cast<std::size_t>(size), '\0');
-  in.read(text.data(), static_cast<std::streamsize>(size));
-  if (static_cast<std::uintmax_t>(in.gcount()) != size) throw refuse("read failed");
-  return text;
+  if (!in) {
+    f.refusal = "it cannot be opened";
+    return f;
+  }
+  std::array<char, 1 << 16> buffer{};
+  while (in.read(buffer.data(), buffer.size()) || in.gcount() > 0) {
+    f.text.append(buffer.data(), static_cast<std::size_t>(in.gcount()));
+    if (f.text.size() > max_bytes) {
+      f.text.clear();
+      f.too_large = true;
+      f.refusal = max_bytes % (1ULL << 20) == 0
+                      ? "larger than " + std::to_string(max_bytes >> 20) + " MiB"
+                      : "larger than " + std::to_string(max_bytes) + " bytes";
+      return f;
+    }
+  }
+  if (in.bad()) {
+    f.text.clear();
+    f.refusal = "a read error";
+  }
+  return f;
+}
+
+std::string read_input_file(const std::filesystem::path& path, std::uintmax_t max_bytes,
+                            std::string_view what) {
+  detail::FileText f = detail::read_bounded(path, max_bytes);
+  if (f.refusal.empty()) return std::move(f.text);
+  if (f.too_large) {
+    std::error_code ec;
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    f.refusal = (ec ? std::string("more") : std::to_string(size) + " bytes, more") + " than the " +
+                std::to_string(max_bytes) +
+                " read at most (ParseLimits::max_file_bytes; docs/language.md, Files read)";
+  }
+  throw ModelError({{Severity::kError,
+                     "cannot read the " + std::string(what) + " '" + path.string() + "': " + f.refusal,
+                     {},
+                     {}}});
+}
+
+bool same_equations(const Model& a, const Model& b) {
+  DerivationOptions da, db;
+  da.outputs = a.outputs;
+  db.outputs = b.outputs;
+  return same_equations(a.graph, da, b.graph, db);
 }
 
 Model load_model(const std::filesystem::path& path, SourceManager& sources,

@@ -435,10 +435,7 @@ TEST_CASE("same_equations: a road's speed and class change the inputs only; a la
     return parse_and_derive(text, {}, po);
   };
   auto same = [](const ParsedModel& a, const ParsedModel& b) {
-    DerivationOptions da, db;
-    da.outputs = a.model.outputs;
-    db.outputs = b.model.outputs;
-    return same_equations(a.model.graph, da, b.model.graph, db);
+    return same_equations(a.model, b.model);
   };
   const ParsedModel base = parse(truck, {});
   std::string class_c = truck;

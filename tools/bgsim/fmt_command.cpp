@@ -1,10 +1,8 @@
 // bgsim fmt: .bg files rewritten in their canonical form (bondgraph/format.hpp).
 
 #include <algorithm>
-#include <fstream>
 #include <iostream>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>

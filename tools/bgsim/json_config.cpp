@@ -1,8 +1,6 @@
 #include "json_config.hpp"
 
 #include <algorithm>
-#include <fstream>
-#include <sstream>
 
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/parser.hpp"

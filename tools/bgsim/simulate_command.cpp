@@ -432,16 +432,17 @@ int simulate_command(const std::vector<std::string>& args) {
   so.dt = model.simulation.dt;
   so.rtol = model.simulation.rtol;
   so.atol = model.simulation.atol;
-  so.max_step = a.number("max-step").value_or(0.0);
-  so.initial_step = a.number("initial-step").value_or(0.0);
-  for (const char* option : {"max-step", "initial-step"}) {
-    const std::optional<std::string> given = a.value(option);
-    const double value = option[0] == 'm' ? so.max_step : so.initial_step;
-    if (given && (!(value > 0.0) || !std::isfinite(value))) {
+  // --max-step and --initial-step: a positive time when given; 0 (the solver's choice) when not.
+  auto positive_time = [&](const char* option) {
+    const double value = a.number(option).value_or(0.0);
+    if (a.value(option) && (!(value > 0.0) || !std::isfinite(value))) {
       throw UsageError{std::string("--") + option + " takes a positive time in seconds, got '" +
-                       *given + "'"};
+                       *a.value(option) + "'"};
     }
-  }
+    return value;
+  };
+  so.max_step = positive_time("max-step");
+  so.initial_step = positive_time("initial-step");
   if (const auto rows = a.value("max-rows")) {
     // The cap on output rows (SimulationOptions::max_output_rows): a whole number, 1e9 allowed.
     const double v = parse_quantity(*rows, "--max-rows");
@@ -510,9 +511,10 @@ int simulate_command(const std::vector<std::string>& args) {
   const std::size_t num_outputs = system.outputs().size();
   std::vector<std::string> names;
   if (const auto list = a.value("output")) {
-    if (split_list(*list).empty())
+    const std::vector<std::string> asked = split_list(*list);
+    if (asked.empty())
       throw UsageError{"--output names no column: give outputs or states, comma-separated"};
-    for (const std::string& name : split_list(*list)) {
+    for (const std::string& name : asked) {
       if (std::find(all_names.begin(), all_names.end(), name) == all_names.end()) {
         std::string msg = "--output: no output or state '" + name + "'";
         if (auto m = bondgraph::closest_match(name, all_names))

@@ -198,14 +198,10 @@ Built build(const bondgraph::TruckSpec& spec, const std::string& label,
                   sources.render(e.diagnostics()));
     }
   }();
+  if (same_as != nullptr && bondgraph::same_equations(model, same_as->model))
+    return Built{std::move(text), std::move(model), same_as->derived};
   bondgraph::DerivationOptions d;
   d.outputs = model.outputs;
-  if (same_as != nullptr) {
-    bondgraph::DerivationOptions d_same;
-    d_same.outputs = same_as->model.outputs;
-    if (bondgraph::same_equations(model.graph, d, same_as->model.graph, d_same))
-      return Built{std::move(text), std::move(model), same_as->derived};
-  }
   const bondgraph::CausalityResult r = bondgraph::assign_causality(model.graph);
   if (r.has_conflicts())
     throw Error("error: the generated model '" + label + "' has causality conflicts");

@@ -207,15 +207,9 @@ std::unique_ptr<Prepared> prepare(const SweepConfig& c,
       if (s.kind == bondgraph::Signal::Kind::kRoad)
         p->roads.emplace_back(s.road.road_class, s.road.seed);
     }
-    bondgraph::DerivationOptions d;
-    d.outputs = p->model->outputs;
-    if (previous != nullptr) {
-      bondgraph::DerivationOptions dp;
-      dp.outputs = previous->model->outputs;
-      if (bondgraph::same_equations(previous->model->graph, dp, p->model->graph, d)) {
-        p->system = previous->system;
-        return p;
-      }
+    if (previous != nullptr && bondgraph::same_equations(*previous->model, *p->model)) {
+      p->system = previous->system;
+      return p;
     }
     const bondgraph::CausalityResult r = bondgraph::assign_causality(p->model->graph);
     if (r.has_conflicts()) {
@@ -223,6 +217,8 @@ std::unique_ptr<Prepared> prepare(const SweepConfig& c,
       while (!text.empty() && text.back() == '\n') text.pop_back();
       throw Error(text);
     }
+    bondgraph::DerivationOptions d;
+    d.outputs = p->model->outputs;
     p->system = std::make_shared<const bondgraph::EquationSystem>(
         bondgraph::derive_equations(p->model->graph, r, d));
   } catch (const bondgraph::ModelError& e) {

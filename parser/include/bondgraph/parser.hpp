@@ -171,6 +171,10 @@ struct RoadExcitation {
 [[nodiscard]] std::string read_input_file(const std::filesystem::path& path,
                                           std::uintmax_t max_bytes, std::string_view what);
 
+/// same_equations (bondgraph/equations.hpp) of two models, each derived with its own outputs:
+/// whether a system derived from `a` serves `b` (a road's class or speed changes the inputs only).
+[[nodiscard]] bool same_equations(const Model& a, const Model& b);
+
 /// Reads and parses the model file `path` (read_input_file, up to options.limits.max_file_bytes).
 [[nodiscard]] Model load_model(const std::filesystem::path& path, SourceManager& sources,
                                const ParseOptions& options = {});
