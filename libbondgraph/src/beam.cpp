@@ -1,6 +1,7 @@
 #include "bondgraph/beam.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <string>
 
@@ -198,6 +199,17 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
     mode.modal_mass = c.dot(mass * c);
     mode.modal_stiffness = c.dot(stiffness * c);
     mode.omega = std::sqrt(mode.modal_stiffness / mode.modal_mass);
+    // Parameters at the ends of double's range (EI = 1e308 over a mass of 1e-308) overflow here.
+    if (!(std::isfinite(mode.omega) && mode.omega > 0.0 && std::isfinite(mode.modal_mass) &&
+          mode.modal_mass > 0.0 && std::isfinite(mode.modal_stiffness))) {
+      char buf[512];
+      std::snprintf(buf, sizeof buf,
+                    "error: flexible mode %d of the beam (length %g m, mass %g kg, EI %g N m^2) "
+                    "has modal mass %g and stiffness %g: not finite positive numbers; the "
+                    "parameters are out of the range this computation can represent",
+                    n, beam.length, beam.mass, beam.EI, mode.modal_mass, mode.modal_stiffness);
+      throw Error(buf);
+    }
     modes_.push_back(mode);
   }
 }

@@ -1,6 +1,7 @@
 #include "bondgraph/truck.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -179,6 +180,11 @@ std::string num(double x, int digits = 12) {
   if (x == 0.0) return "0";
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+  // A product of parameters near double's limits (eta 1e300 times k_n) must not become "inf".
+  if (!std::isfinite(x)) {
+    throw Error(std::string("error: the spec's numbers overflow: the generated model would hold ") +
+                buf + "; the parameters are out of the range of double precision");
+  }
   return buf;
 }
 
@@ -195,17 +201,9 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   try {
     j = Json::parse(text.begin(), text.end());
   } catch (const Json::parse_error& e) {
-    // Turn the byte offset into line:col, as a compiler would.
-    const std::size_t byte = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());
-    const std::size_t line = 1 + static_cast<std::size_t>(std::count(
-                                     text.begin(), text.begin() + static_cast<long>(byte), '\n'));
-    const std::size_t last_newline = text.rfind('\n', byte == 0 ? 0 : byte - 1);
-    const std::size_t col =
-        byte - (last_newline == std::string_view::npos ? 0 : last_newline + 1) + 1;
-    std::string what = e.what();
-    if (auto p = what.find("parse error"); p != std::string::npos) what = what.substr(p);
-    throw Error(file_name + ":" + std::to_string(line) + ":" + std::to_string(col) +
-                ": error: invalid JSON: " + what);
+    throw Error(json_error(text, file_name, e.what(), e.byte));
+  } catch (const Json::exception& e) {  // a number out of range
+    throw Error(json_error(text, file_name, e.what(), 0));
   }
   TruckSpec spec;
   spec.source = file_name;
@@ -214,6 +212,11 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
                           "simulation", "description"});
   spec.name = top.text("name");
   if (spec.name.empty()) throw Error(top.where("name") + "expected a non-empty name");
+  // The name heads the generated file as a comment: a line break would end the comment early.
+  if (std::any_of(spec.name.begin(), spec.name.end(),
+                  [](char c) { return std::iscntrl(static_cast<unsigned char>(c)) != 0; })) {
+    throw Error(top.where("name") + "a control character (a line break, a tab, ...) in the name");
+  }
   const ObjectReader beam(top.at("beam"), "beam", file_name,
                           {"length", "mass", "pitch_inertia", "EI", "radius_of_gyration", "theory",
                            "modes", "normalization", "cg", "support"});
@@ -332,7 +335,9 @@ TruckSpec::Damping parse_truck_damping(std::string_view json, const std::string&
   try {
     j = Json::parse(json.begin(), json.end());
   } catch (const Json::parse_error& e) {
-    throw Error(where + ": error: invalid JSON: " + e.what());
+    throw Error(json_error(json, where, e.what(), e.byte));
+  } catch (const Json::exception& e) {
+    throw Error(json_error(json, where, e.what(), 0));
   }
   return read_damping(ObjectReader(j, "", where, kDampingKeys));
 }
@@ -359,11 +364,21 @@ TruckSpec load_truck_spec(const std::string& path) {
   return parse_truck_spec(buffer.str(), path);
 }
 
-FreeFreeBeam truck_beam(const TruckSpec& spec) {
-  return FreeFreeBeam(spec.beam, spec.modes, spec.normalization);
+namespace {
+
+// The beam's and the generator's errors ("error: ...") named by the spec they came from.
+template <class F>
+auto for_spec(const TruckSpec& spec, F&& f) {
+  try {
+    return f();
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    if (spec.source.empty() || what.rfind("error: ", 0) != 0) throw;
+    throw Error(spec.source + ": " + what);
+  }
 }
 
-std::string generate_truck_model(const TruckSpec& spec) {
+std::string generate_text(const TruckSpec& spec) {
   const FreeFreeBeam beam = truck_beam(spec);
   const auto& modes = beam.modes();
   const double eta = spec.damping.eta;
@@ -608,6 +623,16 @@ std::string generate_truck_model(const TruckSpec& spec) {
     << " [s], solver = " << sim.solver << ", rtol = " << num(sim.rtol)
     << ", atol = " << num(sim.atol) << "\n";
   return o.str();
+}
+
+}  // namespace
+
+FreeFreeBeam truck_beam(const TruckSpec& spec) {
+  return for_spec(spec, [&] { return FreeFreeBeam(spec.beam, spec.modes, spec.normalization); });
+}
+
+std::string generate_truck_model(const TruckSpec& spec) {
+  return for_spec(spec, [&] { return generate_text(spec); });
 }
 
 }  // namespace bondgraph

@@ -160,7 +160,7 @@ std::unordered_map<std::string, double> graph_parameters(const Model& m) {
 // The message parse_truck_spec throws for `json`; fails the test if it does not throw.
 std::string spec_error(const std::string& json) {
   try {
-    (void)parse_truck_spec(json, "spec.json");
+    (void)generate_truck_model(parse_truck_spec(json, "spec.json"));
   } catch (const Error& e) {
     return e.what();
   }
@@ -630,6 +630,32 @@ TEST_SUITE("truck") {
       // The stray '@' is on line 3, column 3.
       const std::string e = spec_error(std::string("{\n  \"name\": \"t\",\n  @\n}\n"));
       CHECK_MESSAGE(e.find("spec.json:3:3: error: invalid JSON") != std::string::npos, e);
+    }
+    SUBCASE("a number past double's range is located, not an uncaught exception") {
+      const std::string e =
+          spec_error(std::string("{\n  \"name\": \"t\",\n  \"beam\": {\"EI\": 1e400}\n}\n"));
+      CHECK_MESSAGE(
+          e.find("spec.json:3:18: error: invalid JSON: number overflow parsing '1e400'") !=
+              std::string::npos,
+          e);
+    }
+    SUBCASE("parameters whose modes overflow are refused, not written as nan") {
+      Json j = paper_spec();
+      j["beam"]["EI"] = 1e308;
+      j["beam"]["mass"] = 1e-308;
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("flexible mode 1 of the beam") != std::string::npos, e);
+      CHECK_MESSAGE(e.find("not finite positive numbers") != std::string::npos, e);
+      j = paper_spec();
+      j["damping"] = {{"eta", 1e300}};
+      const std::string e2 = spec_error(j);
+      CHECK_MESSAGE(e2.find("the spec's numbers overflow") != std::string::npos, e2);
+    }
+    SUBCASE("a line break in the name cannot end the comment it is written in") {
+      Json j = paper_spec();
+      j["name"] = "paper\nparam evil = 1 [kg]\n#";
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("name: a control character") != std::string::npos, e);
     }
   }
 

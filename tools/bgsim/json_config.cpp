@@ -26,7 +26,9 @@ Json read_json_file(const std::filesystem::path& path) {
   try {
     return Json::parse(text);
   } catch (const Json::parse_error& e) {
-    throw Error(path.string() + ": error: invalid JSON: " + e.what());
+    throw Error(bondgraph::json_error(text, path.string(), e.what(), e.byte));
+  } catch (const Json::exception& e) {  // a number out of range
+    throw Error(bondgraph::json_error(text, path.string(), e.what(), 0));
   }
 }
 
