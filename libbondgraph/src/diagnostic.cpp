@@ -1,5 +1,9 @@
 #include "bondgraph/diagnostic.hpp"
 
+#include <algorithm>
+#include <cctype>
+#include <cstdio>
+
 namespace bondgraph {
 
 SourceFile::SourceFile(std::string name)
@@ -27,6 +31,74 @@ const char* to_string(Severity severity) {
     case Severity::kError: return "error";
   }
   return "error";
+}
+
+std::string printable(std::string_view text, bool keep_line_breaks) {
+  std::string out;
+  out.reserve(text.size());
+  char buf[8];
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c == '\n' && keep_line_breaks) {
+      out += '\n';
+    } else if (c < 0x20 || c == 0x7f) {
+      switch (c) {
+        case '\n': out += "\\n"; break;
+        case '\r': out += "\\r"; break;
+        case '\t': out += "\\t"; break;
+        default: std::snprintf(buf, sizeof buf, "\\x%02x", c); out += buf;
+      }
+    } else if (c == 0xc2 && i + 1 < text.size() &&
+               static_cast<unsigned char>(text[i + 1]) >= 0x80 &&
+               static_cast<unsigned char>(text[i + 1]) <= 0x9f) {
+      // U+0080..U+009F in UTF-8: CSI (U+009B) and its kin start sequences in some terminals.
+      std::snprintf(buf, sizeof buf, "\\u%04x", static_cast<unsigned char>(text[++i]));
+      out += buf;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return out;
+}
+
+std::string json_error(std::string_view text, const std::string& file, std::string_view what,
+                       std::size_t byte) {
+  if (what.substr(0, 16) == "[json.exception.") {
+    if (const auto close = what.find("] "); close != std::string_view::npos) {
+      what.remove_prefix(close + 2);
+    }
+  }
+  std::size_t at = byte == 0 ? std::string_view::npos : std::min(byte - 1, text.size());
+  if (at == std::string_view::npos) {
+    // "number overflow parsing '1e400'": the number's first occurrence as a token.
+    const auto open = what.find("parsing '");
+    const auto close = open == std::string_view::npos ? open : what.find('\'', open + 9);
+    if (close != std::string_view::npos && close > open + 9) {
+      const std::string_view literal = what.substr(open + 9, close - open - 9);
+      for (auto p = text.find(literal); p != std::string_view::npos;
+           p = text.find(literal, p + 1)) {
+        const auto boundary = [](char c) {
+          return std::isalnum(static_cast<unsigned char>(c)) == 0 && c != '.' && c != '-' &&
+                 c != '+';
+        };
+        const bool starts = p == 0 || boundary(text[p - 1]);
+        const bool ends = p + literal.size() == text.size() || boundary(text[p + literal.size()]);
+        if (starts && ends) {
+          at = p;
+          break;
+        }
+      }
+    }
+  }
+  std::string where = file;
+  if (at != std::string_view::npos) {
+    const std::string_view before = text.substr(0, at);
+    const auto line = 1 + std::count(before.begin(), before.end(), '\n');
+    const auto last_newline = before.rfind('\n');
+    const auto col = at - (last_newline == std::string_view::npos ? 0 : last_newline + 1) + 1;
+    where += ":" + std::to_string(line) + ":" + std::to_string(col);
+  }
+  return where + ": error: invalid JSON: " + std::string(what);
 }
 
 namespace {

@@ -66,9 +66,8 @@ std::string first_difference(std::string_view before, std::string_view after) {
 }  // namespace
 
 int fmt_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file"}, {"check"});
+  const Arguments a = parse_arguments(args, {"output-file"}, {"check"}, "fmt");
   if (a.positional.empty()) throw UsageError{"fmt: expected one or more .bg files"};
-  if (!a.parse.overrides.empty()) throw UsageError{"fmt takes no --set"};
   const auto out = a.value("output-file");
   const bool check = a.flag("check");
   if (out && a.positional.size() != 1)
@@ -94,7 +93,7 @@ int fmt_command(const std::vector<std::string>& args) {
       rc = std::max(rc, 1);
       continue;
     } catch (const bondgraph::Error& e) {
-      std::cerr << "bgsim: error: " << e.what() << "\n";
+      std::cerr << "bgsim: error: " << bondgraph::printable(e.what(), true) << "\n";
       rc = std::max(rc, 1);
       continue;
     }

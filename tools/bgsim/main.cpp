@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <new>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -458,7 +459,7 @@ int main(int argc, char** argv) {
   } catch (const UsageError& e) {
     // The whole usage for a missing or unknown command; one line pointing at it otherwise.
     const bool no_command = args.empty();
-    std::cerr << "bgsim: error: " << e.message << "\n";
+    std::cerr << "bgsim: error: " << bondgraph::printable(e.message, true) << "\n";
     if (no_command) {
       std::cerr << "\n" << kUsage;
     } else {
@@ -466,7 +467,16 @@ int main(int argc, char** argv) {
     }
     return 2;
   } catch (const bondgraph::Error& e) {
-    std::cerr << e.what() << '\n';
+    std::cerr << bondgraph::printable(e.what(), true) << '\n';
+    return 1;
+  } catch (const std::bad_alloc&) {
+    // Memory ran out where no stage said what it was building (those throw Error naming it).
+    std::string command_line = "bgsim";
+    for (const std::string& a : args) command_line += " " + a;
+    if (command_line.size() > 200) command_line = command_line.substr(0, 200) + "...";
+    std::cerr << "bgsim: error: out of memory running '" << bondgraph::printable(command_line)
+              << "': the model or its output is too large for this machine's memory (no file "
+                 "was written)\n";
     return 1;
   }
 }

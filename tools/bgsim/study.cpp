@@ -976,7 +976,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     out.finish();
   } catch (const Error& e) {
     std::filesystem::remove_all(tmp, ec);
-    std::cerr << e.what() << "\n";
+    std::cerr << bondgraph::printable(e.what(), true) << "\n";
     return 4;
   }
   // Into place: the old folder is moved aside first, so that a reader never sees a mixture.
@@ -1012,7 +1012,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 }
 
 int study_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress"});
+  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress"}, "study");
   if (a.positional.size() != 1) throw UsageError{"study: expected exactly one STUDY.json"};
   const StudyConfig config = load_study(a.positional[0]);
   StudyOptions o;

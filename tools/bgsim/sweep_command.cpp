@@ -401,7 +401,7 @@ std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const Swee
 }  // namespace
 
 int sweep_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress", "no-plots"});
+  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress", "no-plots"}, "sweep");
   if (a.positional.size() != 1) throw UsageError{"sweep: expected exactly one SWEEP.json"};
   unsigned jobs = 0;
   if (const auto j = a.number("jobs")) {
@@ -456,7 +456,7 @@ int sweep_command(const std::vector<std::string>& args) {
     write("table.json", sweep_json(config, *plan, *table, me.comfort_column, groups));
   } catch (const Error& e) {
     std::filesystem::remove_all(tmp, ec);
-    std::cerr << e.what() << "\n";
+    std::cerr << bondgraph::printable(e.what(), true) << "\n";
     return 4;
   }
   // A plot that cannot be drawn costs the plot, not the table a long sweep computed: the folder
@@ -466,7 +466,7 @@ int sweep_command(const std::vector<std::string>& args) {
     try {
       (void)draw_plots(*plan, *table, groups, tmp);
     } catch (const Error& e) {
-      std::cerr << e.what() << " (the tables are written; the plots are not)\n";
+      std::cerr << bondgraph::printable(e.what(), true) << " (the tables are written; the plots are not)\n";
       plot_status = 4;
     }
   }

@@ -86,6 +86,19 @@ struct Diagnostic {
 
 [[nodiscard]] const char* to_string(Severity severity);
 
+/// `text` safe to print on a terminal: control characters (C0, DEL and the C1 range, which
+/// terminals read as escape sequences) written as C escapes ("\n", "\x1b", "\u009b"); with
+/// `keep_line_breaks`, '\n' is kept as a line break. Other bytes, UTF-8 included, are unchanged.
+[[nodiscard]] std::string printable(std::string_view text, bool keep_line_breaks = false);
+
+/// The message for JSON text that could not be read, located as a compiler would:
+/// "file:line:col: error: invalid JSON: <what>". `what` is the JSON library's message (its
+/// "[json.exception...]" tag is dropped); `byte` is the 1-based count of the byte where the reader
+/// stopped, or 0 when it does not say, as for a number out of range, whose literal quoted in `what`
+/// is then looked up in `text`. Without either, the message names the file alone.
+[[nodiscard]] std::string json_error(std::string_view text, const std::string& file,
+                                     std::string_view what, std::size_t byte);
+
 /// Base of everything the library throws for bad input. Internal invariants are asserts, not this.
 class Error : public std::runtime_error {
  public:
