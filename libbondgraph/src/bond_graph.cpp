@@ -222,13 +222,27 @@ class Reporter {
   static Diagnostic note(std::string message, SourceLocation location) {
     return {Severity::kNote, std::move(message), std::move(location), {}};
   }
+  // `message` with "; did you mean 'x'?" for the first kSuggestions misses of a build. Each
+  // costs a scan of the names (`candidates()` makes them), so that a model with thousands of
+  // unknown names stays linear in their number; past these, errors go without.
+  template <typename Candidates>
+  std::string with_suggestion(std::string message, std::string_view name,
+                              const Candidates& candidates) {
+    if (suggestions_ == kSuggestions) return message;
+    ++suggestions_;
+    if (auto m = closest_match(name, candidates())) message += "; did you mean '" + *m + "'?";
+    return message;
+  }
   std::vector<Diagnostic> out;
+
+ private:
+  static constexpr std::size_t kSuggestions = 50;
+  std::size_t suggestions_ = 0;
 };
 
-std::string with_suggestion(std::string message, std::string_view name,
-                            std::span<const std::string> candidates) {
-  if (auto m = closest_match(name, candidates)) message += "; did you mean '" + *m + "'?";
-  return message;
+// The candidates for Reporter::with_suggestion when they are at hand already.
+auto these(std::span<const std::string> names) {
+  return [names] { return names; };
 }
 
 std::string article(std::string_view kind) {
@@ -271,9 +285,10 @@ std::optional<double> evaluate_coefficient(const Expr& e, const Element& element
       continue;
     }
     report.error(
-        with_suggestion("element '" + element.name + "' (" + std::string(kind_name(element.kind)) +
-                            "): unknown parameter '" + s + "'",
-                        s, parameter_names),
+        report.with_suggestion("element '" + element.name + "' (" +
+                                   std::string(kind_name(element.kind)) +
+                                   "): unknown parameter '" + s + "'",
+                               s, these(parameter_names)),
         element.location);
     ok = false;
   }
@@ -431,12 +446,13 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
       const Expr& x = law.matrix[i][j];
       for (const std::string& s : x.symbols()) {
         if (values.count(s) != 0) continue;
-        report.error(with_suggestion(who + ": entry (" + std::to_string(i + 1) + ", " +
-                                         std::to_string(j + 1) + ") of its " + what + " reads '" +
-                                         s + "', which is " +
-                                         (variable(s) ? "a variable of the system" : "unknown") +
-                                         "; field entries may read parameters only",
-                                     s, parameter_names),
+        report.error(report.with_suggestion(
+                         who + ": entry (" + std::to_string(i + 1) + ", " +
+                             std::to_string(j + 1) + ") of its " + what + " reads '" + s +
+                             "', which is " +
+                             (variable(s) ? "a variable of the system" : "unknown") +
+                             "; field entries may read parameters only",
+                         s, these(parameter_names)),
                      el.location);
         ok = false;
         break;
@@ -578,11 +594,14 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     if (const ElementId id = find_name(g.element_slots_, name, element_name); id != kInvalidId) {
       return id;
     }
-    std::vector<std::string> candidates;  // only on this error path: suggestions cost a full scan
-    for (ElementId e = 0; e < g.elements_.size(); ++e) {
-      if (named[e]) candidates.push_back(g.elements_[e].name);
-    }
-    report.error(with_suggestion(context() + "unknown element '" + name + "'", name, candidates),
+    report.error(report.with_suggestion(context() + "unknown element '" + name + "'", name,
+                                        [&] {
+                                          std::vector<std::string> names;
+                                          for (ElementId e = 0; e < g.elements_.size(); ++e) {
+                                            if (named[e]) names.push_back(g.elements_[e].name);
+                                          }
+                                          return names;
+                                        }),
                  where);
     return std::nullopt;
   };
@@ -666,12 +685,15 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
         for (std::size_t i = 0; i < n && i < 12; ++i)
           names += (i == 0 ? "" : ", ") + el.field.port_name(i);
         if (n > 12) names += ", ...";
-        std::vector<std::string> all;
-        for (std::size_t i = 0; i < n; ++i) all.push_back(el.field.port_name(i));
-        report.error(with_suggestion(context() + "element '" + el.name + "' (" +
-                                         std::string(kind_name(el.kind)) + ") has no port '" +
-                                         port + "'; ports are: " + names,
-                                     port, all),
+        auto all = [&] {
+          std::vector<std::string> ports;
+          for (std::size_t i = 0; i < n; ++i) ports.push_back(el.field.port_name(i));
+          return ports;
+        };
+        report.error(report.with_suggestion(context() + "element '" + el.name + "' (" +
+                                                std::string(kind_name(el.kind)) +
+                                                ") has no port '" + port + "'; ports are: " + names,
+                                            port, all),
                      b.location);
         ports_ok = false;
         return Port::kNoPort;
@@ -879,12 +901,15 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                 (f.field.momentum_port(f.kind, field_port_index(fp->second)) ? "p_" : "q_") +
                 target);
           }
-          std::vector<std::string> storage;
-          for (const Element& other : g.elements_) {
-            if (is_storage(other.kind)) storage.push_back(other.name);
-          }
+          auto storage = [&] {
+            std::vector<std::string> names;
+            for (const Element& other : g.elements_) {
+              if (is_storage(other.kind)) names.push_back(other.name);
+            }
+            return names;
+          };
           report.error(
-              with_suggestion(
+              report.with_suggestion(
                   who + (x != kInvalidId ? g.describe_element(x) + " has no state; "
                                                                    "only I and C do"
                                          : "no storage element is called '" + target + "'"),
@@ -928,11 +953,15 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                            " bonds: name one of its bonds instead",
                        el.location);
         } else {
-          std::vector<std::string> names;
-          for (const Bond& bond : g.bonds_) names.push_back(bond.name);
-          for (const Element& other : g.elements_) names.push_back(other.name);
-          report.error(
-              with_suggestion(who + "no bond or element is called '" + target + "'", target, names),
+          auto names = [&] {
+            std::vector<std::string> all;
+            for (const Bond& bond : g.bonds_) all.push_back(bond.name);
+            for (const Element& other : g.elements_) all.push_back(other.name);
+            return all;
+          };
+          report.error(report.with_suggestion(who + "no bond or element is called '" + target +
+                                                  "'",
+                                              target, names),
               el.location);
         }
         return Expr(0.0);

@@ -28,16 +28,21 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
 std::optional<std::string> closest_match(std::string_view name,
                                          std::span<const std::string> candidates) {
   const std::size_t limit = std::max<std::size_t>(1, name.size() / 3);
-  std::optional<std::string> best;
+  const std::string* best = nullptr;
   std::size_t best_distance = limit + 1;
   for (const std::string& c : candidates) {
+    // The distance is at least the difference in length: most candidates stop here.
+    const std::size_t gap =
+        c.size() > name.size() ? c.size() - name.size() : name.size() - c.size();
+    if (gap >= best_distance) continue;
     const std::size_t d = edit_distance(name, c);
     if (d < best_distance) {
       best_distance = d;
-      best = c;
+      best = &c;
     }
   }
-  return best;
+  if (best == nullptr) return std::nullopt;
+  return *best;
 }
 
 }  // namespace bondgraph

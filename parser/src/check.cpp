@@ -492,10 +492,12 @@ double Checker::parameter_value(ParamDecl& root) {
       p.value = p.expression.evaluate([&](const std::string& name) {
         if (const auto it = param_index_.find(name); it != param_index_.end())
           return params_[it->second].value.value_or(0.0);  // valued above
-        std::vector<std::string> names;
-        for (const ParamDecl& q : params_) names.push_back(q.name);
         std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
-        if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
+        if (can_suggest()) {
+          std::vector<std::string> names;
+          for (const ParamDecl& q : params_) names.push_back(q.name);
+          if (auto m = suggest(name, names)) msg += "; did you mean '" + *m + "'?";
+        }
         error(msg, p.location);
         return 0.0;
       }) * p.scale;

@@ -102,11 +102,20 @@ class Checker {
     }
     return message;
   }
+  // A close name, for the first kMaxSuggestions misses: each costs a scan of `candidates`, so
+  // that thousands of unknown names stay linear in their number.
   [[nodiscard]] std::optional<std::string> suggest(std::string_view name,
-                                                   std::span<const std::string> candidates) const {
-    if (errors_.size() >= kMaxErrors) return std::nullopt;
+                                                   std::span<const std::string> candidates) {
+    if (errors_.size() >= kMaxErrors || suggestions_ == kMaxSuggestions) return std::nullopt;
+    ++suggestions_;
     return closest_match(name, candidates);
   }
+  // Whether suggest() would look: call sites that must first gather the names ask this.
+  [[nodiscard]] bool can_suggest() const {
+    return errors_.size() < kMaxErrors && suggestions_ < kMaxSuggestions;
+  }
+  static constexpr std::size_t kMaxSuggestions = 50;
+  std::size_t suggestions_ = 0;
 
   // The errors in the order of the text, an error found in several instances once (with the
   // instances named), and the model refused if there are any.

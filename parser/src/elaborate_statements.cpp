@@ -285,19 +285,17 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
   const auto to = static_cast<long long>(*last);
   if (to < from) return;  // an empty range: no iteration
   const auto count = static_cast<std::size_t>(to - from + 1);
-  // What one iteration makes at least: a statement each, a bond chain a statement per link.
-  std::size_t per_iteration = 0;
-  for (const syntax::Statement& b : loop.body) {
-    const auto* bond = std::get_if<syntax::Bond>(&b.node);
-    per_iteration += bond != nullptr ? std::max<std::size_t>(bond->links.size(), 1) : 1;
-  }
-  per_iteration = std::max<std::size_t>(per_iteration, 1);
   const std::size_t budget = options_.limits.max_statements;
+  const std::size_t per_iteration =
+      std::max<std::size_t>(fewest_statements(loop.body, s, budget + 1), 1);
   if (count > budget / per_iteration || statements_ + count * per_iteration > budget) {
     fatal(what + " = " + std::to_string(from) + " .. " + std::to_string(to) + ": " +
-              std::to_string(count) + " iterations of " + std::to_string(loop.body.size()) +
-              " statements are more than the " + std::to_string(budget) +
-              " statements a model may expand to (the limit is ParseLimits::max_statements)",
+              std::to_string(count) + " iterations of " +
+              (per_iteration > budget ? "more than " + std::to_string(budget)
+                                      : "at least " + std::to_string(per_iteration)) +
+              " statements each are more than the " + std::to_string(budget) +
+              " statements a model may expand to (the limit is ParseLimits::max_statements; "
+              "bgsim --limit statements=N)",
           where);
   }
   Scope iteration = s;
@@ -309,6 +307,29 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
         Instantiation{"in iteration " + var + " = " + std::to_string(v), where});
     walk(loop.body, iteration);
   }
+}
+
+std::size_t Elaborator::fewest_statements(const std::vector<syntax::Statement>& body,
+                                          const Scope& s, std::size_t cap, int depth) {
+  std::size_t n = 0;
+  for (const syntax::Statement& b : body) {
+    std::size_t here = 1;  // a statement, an instance (its submodel is counted when it expands)
+    if (const auto* bond = std::get_if<syntax::Bond>(&b.node)) {
+      here = std::max<std::size_t>(bond->links.size(), 1);  // a chain: a statement per link
+    } else if (const auto* inner = std::get_if<syntax::For>(&b.node);
+               inner != nullptr && depth < static_cast<int>(kMaxLoopDepth)) {
+      const auto first = known_constant(*inner->first, s);
+      const auto last = known_constant(*inner->last, s);
+      if (first && last && *first == std::floor(*first) && *last == std::floor(*last) &&
+          std::abs(*first) <= 1e9 && std::abs(*last) <= 1e9) {
+        const auto count = *last < *first ? 0 : static_cast<std::size_t>(*last - *first + 1);
+        const std::size_t each = fewest_statements(inner->body, s, cap, depth + 1);
+        here = each != 0 && count > cap / each ? cap : count * each;
+      }
+    }
+    n = std::min(cap, n + here);
+  }
+  return n;
 }
 
 void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, const Scope& s) {
@@ -324,11 +345,29 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
     error(msg + " (submodels are defined before use: submodel NAME(...) ... end)", where);
     return;
   }
-  if (s.depth >= kMaxInstanceDepth) {
-    error("instance '" + *name + "': submodels nested more than 16 deep (does '" +
-              inst.submodel + "' contain itself?)",
-          where);
-    return;
+  {
+    // "s0 → s1 → s2": the submodels from the outermost, this one last.
+    std::vector<std::string_view> chain{inst.submodel};
+    bool recursive = false;
+    for (const SubmodelChain* c = s.submodels.get(); c != nullptr; c = c->outer.get()) {
+      chain.push_back(c->name);
+      if (c->name == inst.submodel) {
+        recursive = true;
+        break;
+      }
+    }
+    if (recursive || s.depth >= kMaxInstanceDepth) {
+      std::string path;
+      for (auto c = chain.rbegin(); c != chain.rend(); ++c) {
+        path += (path.empty() ? "" : " -> ") + std::string(*c);
+      }
+      error(recursive ? "instance '" + *name + "': submodel '" + inst.submodel +
+                            "' contains itself (" + path + "); a submodel cannot be recursive"
+                      : "instance '" + *name + "': submodels nested more than " +
+                            std::to_string(kMaxInstanceDepth) + " deep (" + path + ")",
+            where);
+      return;
+    }
   }
   if (auto [prev, fresh] = out_.instances.emplace(*name, where); !fresh) {
     error("duplicate instance '" + *name + "'", where,
@@ -339,7 +378,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
     fatal("instances and loops expand to more than " +
               std::to_string(options_.limits.max_instances) +
               " instances; a model this large is more likely a mistake in nesting (the limit "
-              "is ParseLimits::max_instances)",
+              "is ParseLimits::max_instances; bgsim --limit instances=N)",
           where);
   }
   const SubmodelDef& sub = it->second;
@@ -366,6 +405,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
   body.locals = &sub.locals;
   body.header_seen = &header;
   body.depth = s.depth + 1;
+  body.submodels = std::make_shared<const SubmodelChain>(SubmodelChain{sub_name, s.submodels});
   body.context = std::make_shared<const Instantiation>(
       Instantiation{"in instance '" + *name + "' of submodel '" + sub_name + "'", where});
   // The parameters: arguments are read where the instance stands, defaults in the submodel.

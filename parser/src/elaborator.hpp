@@ -127,6 +127,13 @@ struct SubmodelDef {
 
 // Where a statement is elaborated: the instance whose names it declares, the loop variables
 // bound around it, the context its locations carry.
+// The submodels instantiated around a statement, innermost first: a linked list, so that
+// copying a scope (once per loop iteration) copies a pointer.
+struct SubmodelChain {
+  std::string name;
+  std::shared_ptr<const SubmodelChain> outer;
+};
+
 struct Scope {
   std::string file;      // the file being read: includes and tables are relative to it
   std::string instance;  // "front" inside instance front (its outputs are front.NAME)
@@ -136,7 +143,8 @@ struct Scope {
   std::vector<SourceLocation> loop_locations;
   std::shared_ptr<const Instantiation> context;
   bool* header_seen = nullptr;
-  int depth = 0;  // instances nested around
+  int depth = 0;                                   // instances nested around
+  std::shared_ptr<const SubmodelChain> submodels;  // their submodels
 };
 
 // Thrown to stop elaborating: a budget is spent, or there are too many errors to go on.
@@ -192,10 +200,15 @@ class Elaborator {
         std::make_unique<elaborated::Report>(elaborated::Report{{}, true}));
     throw Stop{};
   }
+  // A close name, for the first kMaxSuggestions misses (each costs a scan of `candidates`).
   [[nodiscard]] std::optional<std::string> suggest(std::string_view name,
-                                                   std::span<const std::string> candidates) const {
+                                                   std::span<const std::string> candidates) {
+    if (suggestions_ == kMaxSuggestions) return std::nullopt;
+    ++suggestions_;
     return closest_match(name, candidates);
   }
+  static constexpr std::size_t kMaxSuggestions = 50;
+  std::size_t suggestions_ = 0;
   static SourceLocation in(const SourceLocation& where, const Scope& s) {
     SourceLocation at = where;
     at.context = s.context;
@@ -209,7 +222,7 @@ class Elaborator {
       fatal("instances and loops expand to more than " +
                 std::to_string(options_.limits.max_statements) +
                 " statements; a model this large is more likely a mistake in nesting (the "
-                "limit is ParseLimits::max_statements)",
+                "limit is ParseLimits::max_statements; bgsim --limit statements=N)",
             current_);
     }
     out_.statements.emplace_back(std::move(statement));
@@ -462,6 +475,29 @@ class Elaborator {
       return std::nullopt;
     }
   }
+  // The value of an expression when it is known before any loop runs (numbers and the
+  // parameters declared before it; not an enclosing loop's variable), found quietly.
+  std::optional<double> known_constant(const syntax::Expr& e, const Scope& s) {
+    std::vector<Diagnostic> quiet;
+    auto* const outer = sink_;
+    sink_ = &quiet;
+    const Expr x = lower(e, s);
+    sink_ = outer;
+    if (!quiet.empty()) return std::nullopt;
+    try {
+      return x.evaluate([&](const std::string& name) {
+        if (const auto v = declared_constant(name)) return *v;
+        throw EvaluationError(name);
+      });
+    } catch (const EvaluationError&) {
+      return std::nullopt;
+    }
+  }
+  // The fewest statements `body` expands to, counting loops inside it whose bounds are known
+  // now: a nest of loops is refused before it runs, not after it has filled the budget.
+  // Saturates at `cap`.
+  std::size_t fewest_statements(const std::vector<syntax::Statement>& body, const Scope& s,
+                                std::size_t cap, int depth = 0);
   // A --set of the parameter `name`, read now so that loops' bounds follow it (check() applies
   // it again, reporting its mistakes).
   std::optional<Lowered> early_override(const std::string& name) {

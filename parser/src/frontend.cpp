@@ -69,7 +69,7 @@ std::string read_input_file(const std::filesystem::path& path, std::uintmax_t ma
     const std::uintmax_t size = std::filesystem::file_size(path, ec);
     f.refusal = (ec ? std::string("more") : std::to_string(size) + " bytes, more") + " than the " +
                 std::to_string(max_bytes) +
-                " read at most (ParseLimits::max_file_bytes; docs/language.md, Files read)";
+                " read at most (ParseLimits::max_file_bytes; docs/limits.md)";
   }
   throw ModelError({{Severity::kError,
                      "cannot read the " + std::string(what) + " '" + path.string() + "': " + f.refusal,

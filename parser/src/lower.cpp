@@ -2,6 +2,7 @@
 // (inputs against states and bonds, outputs, initial states).
 
 #include <algorithm>
+#include <cmath>
 #include <deque>
 #include <map>
 #include <set>
@@ -389,11 +390,13 @@ Model Checker::finish() {
   for (const HintDecl& h : hints_) {
     auto it = by_name.find(h.element);
     if (it == by_name.end()) {
-      std::vector<std::string> names;
-      names.reserve(elements_.size());
-      for (const ElementDecl& d : elements_) names.push_back(d.name);
       std::string msg = "hint: unknown element '" + h.element + "'";
-      if (auto m = suggest(h.element, names)) msg += "; did you mean '" + *m + "'?";
+      if (can_suggest()) {
+        std::vector<std::string> names;
+        names.reserve(elements_.size());
+        for (const ElementDecl& d : elements_) names.push_back(d.name);
+        if (auto m = suggest(h.element, names)) msg += "; did you mean '" + *m + "'?";
+      }
       error(msg, h.location);
       continue;
     }
@@ -736,7 +739,14 @@ Model Checker::finish() {
       for (const Parameter& p : model.graph.parameters()) init_values.emplace(p.name, p.value);
     }
     try {
-      model.initial.emplace_back(state, init.value.evaluate(init_values));
+      const double v = init.value.evaluate(init_values);
+      if (!std::isfinite(v)) {
+        error(
+            "init '" + init.name + "': the initial value is not finite (" + format_number(v) + ")",
+            init.location);
+        continue;
+      }
+      model.initial.emplace_back(state, v);
     } catch (const EvaluationError& e) {
       error("init '" + init.name + "': " + e.what(), init.location);
     }

@@ -256,7 +256,10 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
       if (declared.empty()) {
         for (const Signal& sig : model.signals) declared.push_back(sig.name);
       }
-      if (auto m = closest_match(name, declared)) {
+      // The first 50 get a suggestion (each a scan of the inputs), so that thousands stay linear.
+      std::optional<std::string> m;
+      if (undefined.size() < 50) m = closest_match(name, declared);
+      if (m) {
         msg += "; did you mean '" + *m + "'?";
       } else {
         msg += "; add 'input " + name + " = <expression of t>'";

@@ -421,7 +421,58 @@ TEST_SUITE("submodels") {
     const std::string e = errors(
         "bondgraph 1\nsubmodel loop(k)\n  instance inner = loop(k = k)\n  C c = 1 / "
         "k\nend\ninstance x = loop(k = 1)\n");
-    CHECK(e.find("nested more than 16 deep") != std::string::npos);
+    CHECK_MESSAGE(e.find("instance 'x_inner': submodel 'loop' contains itself (loop -> loop); "
+                         "a submodel cannot be recursive") != std::string::npos,
+                  e);
+    // Stopped at once: one note (the instance x), not sixteen.
+    CHECK(e.find("x_inner_inner") == std::string::npos);
+  }
+
+  TEST_CASE("did-you-mean is computed for the first 50 unknown names, then no more") {
+    // Each suggestion scans every name: bounded, so that 4000 misses cost 50 scans, not 4000.
+    std::string text = "bondgraph 1\nfor i = 1 .. 120\n  C c{i} = 1\n  1 j{i}\n  bond j{i} -> c{i}\n"
+                       "  bond x{i} -> j{i}\nend\n";
+    SourceManager sources;
+    try {
+      (void)parse_model(text, "m.bg", sources);
+      FAIL("accepted");
+    } catch (const ModelError& e) {
+      std::size_t unknown = 0, suggested = 0;
+      for (const Diagnostic& d : e.diagnostics()) {
+        if (d.message.find("unknown element 'x") == std::string::npos) continue;
+        ++unknown;
+        if (d.message.find("did you mean") != std::string::npos) ++suggested;
+      }
+      CHECK(unknown == 120);
+      CHECK(suggested == 50);
+    }
+  }
+
+  TEST_CASE("a nest of 17 distinct submodels is refused with its path, not called recursive") {
+    std::string text = "bondgraph 1\nsubmodel s16(x)\n  C c = x\nend\n";
+    for (int i = 15; i >= 0; --i) {
+      text += "submodel s" + std::to_string(i) + "(x)\n  instance a = s" + std::to_string(i + 1) +
+              "(x = x)\nend\n";
+    }
+    text += "instance top = s0(x = 1)\n";
+    const std::string e = errors(text);
+    CHECK_MESSAGE(e.find("submodels nested more than 16 deep (s0 -> s1 -> s2 -> s3 -> s4 -> s5 -> "
+                         "s6 -> s7 -> s8 -> s9 -> s10 -> s11 -> s12 -> s13 -> s14 -> s15 -> "
+                         "s16)") != std::string::npos,
+                  e);
+    CHECK(e.find("itself") == std::string::npos);
+  }
+
+  TEST_CASE("a nest of loops too large for the budget is refused before it runs") {
+    ParseOptions o;
+    o.limits.max_statements = 1'000'000;
+    const std::string text =
+        "bondgraph 1\nparam n = 10000\nfor i = 1 .. n\n  for j = 1 .. n\n    C c{i}_{j} = 1\n"
+        "  end\nend\n";
+    const std::string e = errors(text, o);
+    CHECK_MESSAGE(e.find("for i = 1 .. 10000: 10000 iterations of at least 10000 statements "
+                         "each are more than the 1000000 statements") != std::string::npos,
+                  e);
   }
 
   TEST_CASE("--set reaches an instance's parameter by its prefixed name") {
