@@ -337,3 +337,26 @@ add_test(NAME bgsim.draw_names_the_target
 add_test(NAME bgsim.simulate_into_a_fifo
   COMMAND sh -c "rm -f fifo.csv got.csv && mkfifo fifo.csv && (cat fifo.csv > got.csv &) && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o fifo.csv && sleep 1 && test -p fifo.csv && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' > direct.csv && cmp got.csv direct.csv && ! ls fifo.csv.tmp* 2>/dev/null"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A value given with --init is read as in the model file: an expression that is not finite is
+# the same error (exit 1); text that is no value at all is a usage mistake (exit 2).
+add_test(NAME bgsim.init_values_as_in_the_file
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; b='$<TARGET_FILE:bgsim>'; \"$b\" simulate \"$m\" --t-end 0.01 --init spring=0/0 -o init.csv 2> init.err; rc=$?; cat init.err; test $rc -eq 1 && grep -q \"'0/0' is not a finite number (nan)\" init.err && test ! -e init.csv && \"$b\" simulate \"$m\" --t-end 0.01 --init 'body_spring=2 * 0.005 [m]' -o init.csv && \"$b\" simulate \"$m\" --t-end 0.01 --init spring=abc -o init.csv 2> init.err; test $? -eq 2"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# --limit sets the model's bounds (docs/limits.md); commands that read no model refuse it.
+add_test(NAME bgsim.limit_option
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; b='$<TARGET_FILE:bgsim>'; \"$b\" check --limit statements=10 \"$m\" 2> limit.err; rc=$?; cat limit.err; test $rc -eq 1 && grep -q 'more than 10 statements' limit.err && \"$b\" check --limit file-bytes=100 \"$m\" 2> limit.err; test $? -eq 1 && grep -q 'bytes, more than the 100 read at most' limit.err && \"$b\" check --limit statements=2e7 \"$m\" && \"$b\" check --limit lines=10 \"$m\" 2> limit.err; test $? -eq 2 && \"$b\" beam '${PROJECT_SOURCE_DIR}/models/truck/paper.json' --limit statements=10 2> limit.err; test $? -eq 2 && grep -q 'beam takes no --limit' limit.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# A number past double's range in a beam spec is located, not an uncaught exception (exit 134).
+add_test(NAME bgsim.beam_spec_number_overflow
+  COMMAND sh -c "sed 's/\"EI\": [0-9.e+]*/\"EI\": 1e400/' '${PROJECT_SOURCE_DIR}/models/truck/paper.json' > overflow.json && '$<TARGET_FILE:bgsim>' beam overflow.json -o overflow.bg 2> overflow.err; rc=$?; cat overflow.err; test $rc -eq 1 && grep -q \"^overflow.json:4:[0-9]*: error: invalid JSON: number overflow parsing '1e400'\" overflow.err && test ! -e overflow.bg"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# User text on stderr has its control characters escaped: a file name cannot drive the terminal.
+add_test(NAME bgsim.messages_escape_control_characters
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' check \"$(printf 'no\\033]0;title\\007.bg')\" 2> esc.err; rc=$?; cat esc.err; test $rc -eq 1 && grep -q 'no\\\\x1b]0;title\\\\x07.bg' esc.err && ! grep -q \"$(printf '\\033')\" esc.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+if(NOT BONDGRAPH_SANITIZE)  # sanitizers reserve terabytes of address space: no ulimit -v
+  # Memory running out is a message and exit 1, not an abort, and leaves no file behind.
+  add_test(NAME bgsim.out_of_memory_is_an_error
+    COMMAND sh -c "printf 'bondgraph 1\\nSe F = 1\\n1 j0\\nbond F -> j0\\nfor i = 1 .. 200000\\n  I m{i} = 1\\n  C c{i} = 1\\n  1 j{i}\\n  0 z{i}\\n  bond j{i-1} -> z{i} -> c{i}\\n  bond z{i} -> j{i} -> m{i}\\nend\\n' > oom.bg && (ulimit -v 150000; '$<TARGET_FILE:bgsim>' equations --format json oom.bg -o oom.json 2> oom.err); rc=$?; cat oom.err; test $rc -eq 1 && grep -q 'out of memory running .bgsim equations' oom.err && ! ls oom.json* 2>/dev/null"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endif()

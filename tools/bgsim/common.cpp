@@ -1,8 +1,10 @@
 #include "common.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -36,39 +38,93 @@ std::optional<double> Arguments::number(const std::string& name) const {
 }
 
 double parse_quantity(const std::string& text, const std::string& what) {
-  // A number with an optional unit: "100", "100km/h", "100 [km/h]". The unit is read by the model
-  // language's own unit grammar, so the command line and .bg files agree on every unit.
+  // A number with an optional unit ("100", "100km/h", "100 [km/h]") or an expression of numbers
+  // ("2 * 60 [s]"), read by the model language itself, so that the command line and .bg files
+  // agree on every unit and every operator.
+  if (std::any_of(text.begin(), text.end(), [](unsigned char c) { return std::iscntrl(c) != 0; })) {
+    throw UsageError{what + ": a control character in '" + bondgraph::printable(text) + "'"};
+  }
   const char* begin = text.c_str();
   char* end = nullptr;
   const double x = std::strtod(begin, &end);
-  if (end == begin) throw UsageError{what + " needs a number, got '" + text + "'"};
   std::string unit(end);
   unit.erase(std::remove_if(unit.begin(), unit.end(),
                             [](unsigned char c) { return std::isspace(c) != 0; }),
              unit.end());
-  if (unit.empty()) return x;
-  if (unit.front() != '[') unit = "[" + unit + "]";
-  bondgraph::SourceManager sources;
-  try {
-    const std::string model =
-        "bondgraph 1\nparam value = " + std::string(begin, static_cast<std::size_t>(end - begin)) +
-        " " + unit + "\n";
-    const bondgraph::Model m = bondgraph::parse_model(model, what, sources);
+  if (end != begin && unit.empty() && std::isfinite(x)) return x;
+  const auto read = [&](const std::string& value) {
+    bondgraph::SourceManager sources;
+    const bondgraph::Model m =
+        bondgraph::parse_model("bondgraph 1\nparam value = " + value + "\n", what, sources);
     return m.graph.parameters().front().value;
-  } catch (const bondgraph::Error&) {
+  };
+  if (end != begin && !unit.empty() && unit.front() != '[' &&
+      unit.find_first_of("[]") == std::string::npos) {
+    try {  // "100km/h"
+      return read(std::string(begin, static_cast<std::size_t>(end - begin)) + " [" + unit + "]");
+    } catch (const bondgraph::Error&) {
+      // Not a unit after all ("0/0"): read as an expression below.
+    }
+  }
+  try {
+    return read(text);
+  } catch (const bondgraph::ModelError& e) {
+    const std::string& first = e.diagnostics().front().message;
+    // A value that reads but is not a number (0/0, 1e300 * 1e300) is wrong as it would be in
+    // the model's file: an error (exit 1), not a usage mistake.
+    if (first.find("is not finite") != std::string::npos) {
+      const auto value = first.rfind(" (");
+      throw bondgraph::Error("bgsim: error: " + what + ": '" + text + "' is not a finite number" +
+                             (value == std::string::npos ? "" : first.substr(value)));
+    }
     throw UsageError{what + ": cannot read '" + text +
-                     "' as a number with a unit (like 100km/h or 2.5 [m])"};
+                     "' as a number with a unit (like 100km/h or 2.5 [m]): " + first};
   }
 }
 
+namespace {
+
+void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
+  const auto eq = kv.find('=');
+  const std::string name = kv.substr(0, eq);
+  struct Limit {
+    const char* name;
+    std::uintmax_t* value;
+  };
+  std::uintmax_t statements = limits.max_statements;
+  std::uintmax_t instances = limits.max_instances;
+  const std::array<Limit, 3> known{{{"file-bytes", &limits.max_file_bytes},
+                                    {"statements", &statements},
+                                    {"instances", &instances}}};
+  const auto it = std::find_if(known.begin(), known.end(),
+                               [&](const Limit& l) { return name == l.name; });
+  if (eq == std::string::npos || it == known.end()) {
+    throw UsageError{"--limit needs NAME=N with NAME one of file-bytes, statements, instances "
+                     "(docs/limits.md), got '" + kv + "'"};
+  }
+  const std::string text = kv.substr(eq + 1);
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);  // 2e9 as well as 2000000000
+  if (end == text.c_str() || *end != '\0' || !(v >= 1.0) || v != std::floor(v) || !(v < 0x1p63)) {
+    throw UsageError{"--limit " + name + " takes a whole number, 1 or more, got '" + text + "'"};
+  }
+  *it->value = static_cast<std::uintmax_t>(v);
+  limits.max_statements = static_cast<std::size_t>(statements);
+  limits.max_instances = static_cast<std::size_t>(instances);
+}
+
+}  // namespace
+
 Arguments parse_arguments(const std::vector<std::string>& args,
                           const std::vector<std::string>& value_options,
-                          const std::vector<std::string>& flag_options) {
+                          const std::vector<std::string>& flag_options,
+                          const char* no_model_options) {
   Arguments a;
   std::vector<std::string> known;
   for (const auto& v : value_options) known.push_back("--" + v);
   for (const auto& f : flag_options) known.push_back("--" + f);
   known.emplace_back("--set");
+  known.emplace_back("--limit");
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& arg = args[i];
     if (arg.size() < 2 || arg[0] != '-' || (arg[1] != '-' && arg != "-o")) {
@@ -86,12 +142,17 @@ Arguments parse_arguments(const std::vector<std::string>& args,
       if (i + 1 == args.size()) throw UsageError{arg + " needs a value"};
       return args[++i];
     };
+    if ((name == "set" || name == "limit") && no_model_options != nullptr) {
+      throw UsageError{std::string(no_model_options) + " takes no --" + name};
+    }
     if (name == "set") {
       const std::string kv = take();
       const auto eq = kv.find('=');
       if (eq == std::string::npos || eq == 0)
         throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
       a.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else if (name == "limit") {
+      apply_limit(a.parse.limits, take());
     } else if (std::find(value_options.begin(), value_options.end(), name) != value_options.end()) {
       a.values.emplace_back(name, take());
     } else if (std::find(flag_options.begin(), flag_options.end(), name) != flag_options.end() &&
@@ -137,8 +198,10 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
       if (eq == std::string::npos || eq == 0)
         throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
       o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else if (a == "--limit" || a.rfind("--limit=", 0) == 0) {
+      apply_limit(o.parse.limits, a == "--limit" ? needs_value(i++) : a.substr(8));
     } else if (a.size() > 1 && a[0] == '-') {
-      std::vector<std::string> known = {"--format", "--output"};
+      std::vector<std::string> known = {"--format", "--output", "--limit"};
       if (allow_set) {
         for (const char* k :
              {"--t-end", "--dt", "--solver", "--rtol", "--atol", "--stats", "--summary", "--set"})

@@ -37,7 +37,8 @@ struct Options {
 Options parse_options(const std::vector<std::string>& args, bool allow_set);
 
 /// A generic command line: positional arguments, `--name value` / `--name=value` options from a
-/// known list, bare flags from another, and any number of `--set NAME=VALUE`.
+/// known list, bare flags from another, and any number of `--set NAME=VALUE` and
+/// `--limit NAME=N` (the model's ParseLimits, docs/limits.md).
 struct Arguments {
   std::vector<std::string> positional;
   std::vector<std::pair<std::string, std::string>> values;  // in order
@@ -49,10 +50,15 @@ struct Arguments {
   [[nodiscard]] std::optional<double> number(const std::string& name) const;
 };
 /// Throws UsageError for an unknown option or a missing value; names a close known option.
+/// A command that reads no model by itself (`no_model_options`: its name) refuses --set and
+/// --limit rather than ignoring them.
 Arguments parse_arguments(const std::vector<std::string>& args,
                           const std::vector<std::string>& value_options,
-                          const std::vector<std::string>& flag_options);
-/// A number with an optional unit ("100", "100km/h", "2.5 [m]") in SI; UsageError naming `what`.
+                          const std::vector<std::string>& flag_options,
+                          const char* no_model_options = nullptr);
+/// A number with an optional unit ("100", "100km/h", "2.5 [m]") or an expression of them
+/// ("2 * 60 [s]") in SI; UsageError naming `what` when it cannot be read, Error (exit 1) when it
+/// reads but is not finite ("0/0"), as the same value in a model file.
 double parse_quantity(const std::string& text, const std::string& what);
 /// Splits "a,b,c".
 std::vector<std::string> split_list(const std::string& text);
