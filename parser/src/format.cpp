@@ -233,7 +233,8 @@ bool space_before(const Line& line, std::size_t i, const std::vector<bool>& tigh
   const Token& p = t[i - 1];
   const Token& c = t[i];
   if (!known(p) || !known(c)) return c.space_before;
-  if (tight[i]) return false;
+  // Two words stay apart even there: `b 1` glued would be the one word `b1`.
+  if (tight[i]) return word(p) && word(c) ? c.space_before : false;
   if (is(c, ",") || is(c, ")") || is(p, "(") || is(c, "]") || is(p, "[")) return false;
   if (is(p, ",")) return true;
   // Ports and dotted names, lever.p2 and cab.acc, tight; any other '.' keeps its blanks, lest

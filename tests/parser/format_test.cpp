@@ -324,6 +324,14 @@ TEST_CASE("fmt: spacing, tabs, CRLF and trailing blanks are normalised") {
   CHECK(format(canonical) == canonical);
 }
 
+TEST_CASE("fmt: a solver's words are glued at their dashes only (found by the fuzzer)") {
+  CHECK(format("bondgraph 1\nsimulate  solver = cvode - bdf,t_end=2\n") ==
+        "bondgraph 1\nsimulate solver = cvode-bdf, t_end = 2\n");
+  // `b 1` glued would be the one word `b1`: the printer refused the file as an internal error.
+  CHECK(format("bondgraph 1\nsimulate{},solver=b 1\n") ==
+        "bondgraph 1\nsimulate{}, solver = b 1\n");
+}
+
 TEST_CASE("fmt: comments and blank lines are kept, runs of blank lines become one") {
   const std::string messy =
       "# header comment\n"
