@@ -360,3 +360,8 @@ if(NOT BONDGRAPH_SANITIZE)  # sanitizers reserve terabytes of address space: no 
     COMMAND sh -c "printf 'bondgraph 1\\nSe F = 1\\n1 j0\\nbond F -> j0\\nfor i = 1 .. 200000\\n  I m{i} = 1\\n  C c{i} = 1\\n  1 j{i}\\n  0 z{i}\\n  bond j{i-1} -> z{i} -> c{i}\\n  bond z{i} -> j{i} -> m{i}\\nend\\n' > oom.bg && (ulimit -v 150000; '$<TARGET_FILE:bgsim>' equations --format json oom.bg -o oom.json 2> oom.err); rc=$?; cat oom.err; test $rc -eq 1 && grep -q 'out of memory running .bgsim equations' oom.err && ! ls oom.json* 2>/dev/null"
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endif()
+# A law that cannot be evaluated stops the run with the element, its equation, the values it
+# read and the time, at the element's line; the rows up to then are kept (issue 18).
+add_test(NAME bgsim.law_evaluation_failure_is_located
+  COMMAND sh -c "b='$<TARGET_FILE:bgsim>'; d='${CMAKE_CURRENT_SOURCE_DIR}/bgsim'; \"$b\" simulate \"$d/law_divides_by_zero.bg\" --t-end 1 -o law0.csv 2> law0.err; rc=$?; cat law0.err; test $rc -eq 3 && grep -q \"law_divides_by_zero.bg:6:3: error: element 'd' (R): its equation e_b3 = f_b3/0 is nan at t = 0 s (f_b3 = 0)\" law0.err && \"$b\" simulate \"$d/law_log_of_negative.bg\" --t-end 10 -o law1.csv 2> law1.err; rc=$?; cat law1.err; test $rc -eq 3 && grep -q \"law_log_of_negative.bg:5:3: error: element 'd' (R): its equation e_b3 = log(-f_b3 + 1) is nan at t = 0.59\" law1.err && grep -q '^0.595,' law1.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -161,6 +161,10 @@ struct Problem {
     bool linear = false;
   } sparse;
   std::string last_error;
+  // The last right-hand side that was not finite: its time, state and inputs, for diagnose().
+  bool rhs_failed = false;
+  double failed_t = 0.0;
+  std::vector<double> failed_x, failed_u;
 
   // DAEs. z holds the algebraic values: the last solution, and the next KINSOL solve's guess.
   std::vector<double> z, residual, xdot;
@@ -245,9 +249,60 @@ int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* data) {
     p->compiled->rhs(t, {N_VGetArrayPointer(y), n}, p->u, p->du, out, p->workspace);
   }
   for (double v : out) {
-    if (!std::isfinite(v)) return 1;  // recoverable: the step is retried smaller
+    if (!std::isfinite(v)) {
+      p->rhs_failed = true;
+      p->failed_t = t;
+      p->failed_x.assign(N_VGetArrayPointer(y), N_VGetArrayPointer(y) + n);
+      p->failed_u = p->u;
+      return 1;  // recoverable: the step is retried smaller
+    }
   }
   return 0;
+}
+
+// The first equation, in evaluation order, that is not finite while all it reads is: the
+// reference evaluator (EquationSystem::evaluate_all) on the state and inputs of the failed call,
+// once, after the run has failed.
+std::optional<EvaluationFailure> diagnose(const EquationSystem& system, double t,
+                                          const std::vector<double>& x,
+                                          const std::vector<double>& u) {
+  if (system.is_dae() || x.size() != system.states().size() || u.size() != system.inputs().size())
+    return std::nullopt;
+  std::unordered_map<std::string, double> values;
+  try {
+    values = system.evaluate_all(Eigen::Map<const Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size())),
+                                 Eigen::Map<const Eigen::VectorXd>(u.data(), static_cast<Eigen::Index>(u.size())), t);
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+  const auto finite_reads = [&](const Expr& e) {
+    std::vector<std::pair<std::string, double>> reads;
+    for (const std::string& name : e.symbols()) {
+      const auto it = values.find(name);
+      if (it == values.end() || !std::isfinite(it->second)) return std::optional<decltype(reads)>{};
+      reads.emplace_back(name, it->second);
+    }
+    return std::optional<decltype(reads)>(std::move(reads));
+  };
+  const auto failure = [&](std::string variable, const Expr& e,
+                           std::optional<std::vector<std::pair<std::string, double>>> reads,
+                           double value) -> std::optional<EvaluationFailure> {
+    if (std::isfinite(value) || !reads) return std::nullopt;
+    return EvaluationFailure{t, std::move(variable), e.to_string(), value, std::move(*reads)};
+  };
+  for (const Assignment& a : system.program()) {
+    const auto it = values.find(a.name);
+    if (it == values.end()) continue;
+    if (auto f = failure(a.name, a.value, finite_reads(a.value), it->second)) return f;
+  }
+  for (std::size_t i = 0; i < system.states().size(); ++i) {
+    const Expr& e = system.state_derivatives()[i];
+    if (auto f = failure("der(" + system.states()[i].name + ")", e, finite_reads(e),
+                         e.evaluate(values))) {
+      return f;
+    }
+  }
+  return std::nullopt;
 }
 
 // IDA's residual F(t, y, ẏ) with y = (x, z): ẋ − f(t, x, z) for the states, g(t, x, z) for the
@@ -728,6 +783,10 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
     r.t_reached = t;
     r.message = std::string(package) + " failed at t = " + format_number(t) + " s in " + function +
                 ": " + why;
+    if (p.rhs_failed) {
+      r.evaluation_failure = diagnose(system, p.failed_t, p.failed_x, p.failed_u);
+      if (r.evaluation_failure) r.message += "; " + r.evaluation_failure->to_string();
+    }
     if (!p.algebraic_error.empty() && std::string_view(package) != "KINSOL") {
       r.message += "; KINSOL: " + p.algebraic_error;
     }
@@ -1268,6 +1327,15 @@ SimulationResult simulate(const EquationSystem& system, const InputFunction& inp
   }
   r.warnings = std::move(warnings);
   return r;
+}
+
+std::string EvaluationFailure::to_string() const {
+  std::string out = variable + " = " + equation + " is " + format_number(value) + " at t = " +
+                    format_number(t) + " s";
+  for (std::size_t k = 0; k < arguments.size(); ++k) {
+    out += (k == 0 ? ", with " : ", ") + arguments[k].first + " = " + format_number(arguments[k].second);
+  }
+  return out;
 }
 
 }  // namespace bondgraph

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstdlib>
 #include <cmath>
 #include <deque>
 #include <filesystem>
@@ -291,7 +292,8 @@ class Elaborator {
         const auto v = to_double(e.text);
         if (!v) {
           error("number out of range: " + e.text, in(e.location, s));
-          return 0.0;
+          // inf for 1e400 (0 for 1e-400), so that what reads it says "not finite", not "0".
+          return std::strtod(e.text.c_str(), nullptr);
         }
         return *v;
       }

@@ -394,6 +394,40 @@ class Progress {
   Clock::time_point last_ = start_;
 };
 
+// The equation that stopped being a number, as a located error at the element whose law it is:
+// the element at the bond's end that is not a junction (the junction's own sum otherwise), or
+// the storage element of a state equation.
+void report_evaluation_failure(const bondgraph::EvaluationFailure& f, const Derived& d) {
+  const bondgraph::BondGraph& g = d.model.graph;
+  bondgraph::ElementId element = bondgraph::kInvalidId;
+  if (f.variable.rfind("der(", 0) == 0) {
+    const std::string state = f.variable.substr(4, f.variable.size() - 5);
+    for (const bondgraph::StateVariable& s : d.system.states()) {
+      if (s.name == state) element = s.element;
+    }
+  } else if (const auto b = g.find_bond(std::string_view(f.variable).substr(2))) {
+    const bondgraph::Bond& bond = g.bond(*b);
+    element = !bondgraph::is_junction(g.element(bond.head).kind) ? bond.head
+              : !bondgraph::is_junction(g.element(bond.tail).kind) ? bond.tail
+                                                                    : bond.head;
+  }
+  if (element >= g.num_elements()) return;
+  const bondgraph::Element& e = g.element(element);
+  std::string values;
+  for (const auto& [name, value] : f.arguments) {
+    values += (values.empty() ? "" : ", ") + name + " = " + bondgraph::format_number(value);
+  }
+  const bondgraph::Diagnostic diagnostic{
+      bondgraph::Severity::kError,
+      "element '" + e.name + "' (" + std::string(bondgraph::kind_name(e.kind)) +
+          "): its equation " + f.variable + " = " + f.equation + " is " +
+          bondgraph::format_number(f.value) + " at t = " + bondgraph::format_number(f.t) + " s" +
+          (values.empty() ? "" : " (" + values + ")"),
+      e.location,
+      {}};
+  std::cerr << d.sources.render(diagnostic);
+}
+
 }  // namespace
 
 int simulate_command(const std::vector<std::string>& args) {
@@ -707,8 +741,9 @@ int simulate_command(const std::vector<std::string>& args) {
     }
   }
   if (!result.ok) {
-    std::cerr << "bgsim: error: " << result.message << "; results up to t = " << result.t_reached
-              << " s kept\n";
+    if (result.evaluation_failure) report_evaluation_failure(*result.evaluation_failure, *derived);
+    std::cerr << "bgsim: error: " << bondgraph::printable(result.message, true)
+              << "; results up to t = " << result.t_reached << " s kept\n";
     return 3;
   }
   return rc;

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -115,6 +116,20 @@ struct StateWarning {
 
 /// Results at the output times: time, then one column per output, per state and per algebraic
 /// variable not already an output (or those of SimulationOptions::columns).
+/// Where a right-hand side stopped being a number: the first step of the equations, in evaluation
+/// order, whose value is not finite while everything it reads is (division by zero, the log of a
+/// negative number, an overflow), at the time and state of the last evaluation that failed.
+struct EvaluationFailure {
+  double t = 0.0;         ///< [s]
+  std::string variable;   ///< "e_<bond>" or "f_<bond>", or "der(<state>)" for a state equation
+  std::string equation;   ///< its expression, in the variables of the equations
+  double value = 0.0;     ///< what it gave: nan or ±inf
+  /// The values it read, by name, sorted (parameters, states, inputs, other bond variables).
+  std::vector<std::pair<std::string, double>> arguments;
+  /// "e_b3 = f_b3/(f_b3 - f_b3) is nan at t = 0 s, with f_b3 = 0"
+  [[nodiscard]] std::string to_string() const;
+};
+
 struct SimulationResult {
   /// The recorded columns: SimulationOptions::columns, or else result_names(): outputs first,
   /// then states, then algebraic variables.
@@ -130,6 +145,9 @@ struct SimulationResult {
   /// deflection of 1e-12 m under atol = 1e-9); each names the state, its scale and the tolerance
   /// that would fix it (docs/simulation.md, "Tolerances and the states' scales").
   std::vector<StateWarning> warnings;
+  /// Set when the run failed because the equations gave a value that is not finite: which one.
+  /// (`bgsim simulate` names the element whose law it is, at its line.)
+  std::optional<EvaluationFailure> evaluation_failure;
 };
 
 /// The number of output rows of the options' grid, t_start + k·dt for k = 0 … ⌊(t_end −
