@@ -365,3 +365,15 @@ endif()
 add_test(NAME bgsim.law_evaluation_failure_is_located
   COMMAND sh -c "b='$<TARGET_FILE:bgsim>'; d='${CMAKE_CURRENT_SOURCE_DIR}/bgsim'; \"$b\" simulate \"$d/law_divides_by_zero.bg\" --t-end 1 -o law0.csv 2> law0.err; rc=$?; cat law0.err; test $rc -eq 3 && grep -q \"law_divides_by_zero.bg:6:3: error: element 'd' (R): its equation e_b3 = f_b3/0 is nan at t = 0 s (f_b3 = 0)\" law0.err && \"$b\" simulate \"$d/law_log_of_negative.bg\" --t-end 10 -o law1.csv 2> law1.err; rc=$?; cat law1.err; test $rc -eq 3 && grep -q \"law_log_of_negative.bg:5:3: error: element 'd' (R): its equation e_b3 = log(-f_b3 + 1) is nan at t = 0.59\" law1.err && grep -q '^0.595,' law1.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# SIGINT and SIGTERM while integrating: the run stops at its next output time, the rows so far
+# are written and said so, no temporary is left, and the exit code is 128 + the signal (130,
+# 143). (timeout --preserve-status sends the signal and returns the program's own status.)
+add_test(NAME bgsim.simulate_interrupted
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; b='$<TARGET_FILE:bgsim>'; for s in INT:130 TERM:143; do rm -f int.csv int.err; timeout --preserve-status -s \${s%:*} 2 \"$b\" simulate \"$m\" --solver cvode-bdf --t-end 1e5 --dt 1e-3 --max-rows 2e8 --no-progress -o int.csv 2> int.err; rc=$?; cat int.err; test $rc -eq \${s#*:} || exit 1; grep -q \"^bgsim: interrupted by SIG\${s%:*}; results up to t = [0-9.e+]* s written to 'int.csv'\" int.err || exit 1; test $(wc -l < int.csv) -gt 100 || exit 1; ! ls int.csv.tmp* 2>/dev/null || exit 1; done"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_interrupted PROPERTIES TIMEOUT 60)
+# A study file whose values have the wrong type is refused naming the key (found by the fuzzer:
+# the JSON library's type errors had ended the process).
+add_test(NAME bgsim.study_file_types
+  COMMAND sh -c "for f in '${CMAKE_CURRENT_SOURCE_DIR}'/bgsim/study_bad/*.json; do '$<TARGET_FILE:bgsim>' study \"$f\" -o study-bad 2> study.err; rc=$?; cat study.err; test $rc -eq 1 || exit 1; grep -q 'expected' study.err || exit 1; test ! -e study-bad || exit 1; done"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

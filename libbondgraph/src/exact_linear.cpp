@@ -293,6 +293,11 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
     r.t_reached = t;
     if (k > 0 && o.progress) o.progress(t);
+    if (o.stop && k < steps && j == block - 1 && o.stop()) {
+      r.ok = false;
+      r.message = "stopped at t = " + format_number(t) + " s";
+      return r;
+    }
     free = out.segment(nc, ni) + gamma;
   }
   r.statistics.steps = steps;

@@ -879,6 +879,11 @@ SimulationResult integrate(const EquationSystem& system, const InputFunction& in
       }
       r.t_reached = tout;
       if (o.progress) o.progress(tout);
+      if (o.stop && k < steps && o.stop()) {
+        r.ok = false;
+        r.message = "stopped at t = " + format_number(tout) + " s";
+        return;
+      }
     }
   };
   auto sync_state = [&] { std::copy(state.data(), state.data() + n, x.begin()); };

@@ -16,6 +16,7 @@
 #include "bondgraph/causality.hpp"
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/suggest.hpp"
+#include "interrupt.hpp"
 
 namespace bgsim {
 
@@ -240,15 +241,18 @@ AtomicFile::AtomicFile(const std::filesystem::path& given) {
   // temporary over it would replace the device with a regular file.
   direct_ = existed_ && !fs::is_regular_file(before) && !fs::is_directory(before);
   tmp_ = direct_ ? path_ : fs::path(path_.string() + ".tmp" + std::to_string(::getpid()));
+  if (!direct_) register_temporary(tmp_);  // before it exists: an interrupt removes it
   file_ = std::fopen(tmp_.c_str(), "wb");
   if (file_ != nullptr) std::setvbuf(file_, nullptr, _IOFBF, std::size_t{1} << 16);
 }
 
 AtomicFile::~AtomicFile() {
-  if (file_ == nullptr) return;
-  std::fclose(file_);
-  std::error_code ignored;
-  if (!direct_) std::filesystem::remove(tmp_, ignored);
+  if (file_ != nullptr) {
+    std::fclose(file_);
+    std::error_code ignored;
+    if (!direct_) std::filesystem::remove(tmp_, ignored);
+  }
+  if (!direct_) unregister_temporary(tmp_);
 }
 
 void AtomicFile::write(std::string_view text) {

@@ -31,6 +31,7 @@
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
 #include "equations_text.hpp"
+#include "interrupt.hpp"
 #include "plot.hpp"
 
 namespace bgsim {
@@ -411,6 +412,7 @@ std::string command_usage(const std::string& command) {
 
 int main(int argc, char** argv) {
   using namespace bgsim;  // NOLINT(google-build-using-namespace): the commands live there
+  handle_interrupts();  // before any thread: they inherit the blocked signals
   const std::vector<std::string> args(argv + 1, argv + argc);
   try {
     if (args.empty()) throw UsageError{"no command given"};

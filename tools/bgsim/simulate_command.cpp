@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <optional>
@@ -21,6 +22,7 @@
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
+#include "interrupt.hpp"
 #include "plot.hpp"
 
 namespace bgsim {
@@ -629,9 +631,15 @@ int simulate_command(const std::vector<std::string>& args) {
 
   Progress progress(so.t_start, so.t_end);
   if (!a.flag("no-progress")) so.progress = [&progress](double t) { progress(t); };
-  bondgraph::SimulationResult result =
-      harmonic ? bondgraph::simulate_exact_linear(system, *harmonic, so)
-               : bondgraph::simulate(system, inputs, so);
+  // Ctrl-C or SIGTERM while integrating: the run stops at its next output time and what it has
+  // is written, as for a solver failure; a second signal ends the process at once.
+  so.stop = [] { return interrupted() != 0; };
+  bondgraph::SimulationResult result = [&] {
+    const InterruptScope scope;
+    return harmonic ? bondgraph::simulate_exact_linear(system, *harmonic, so)
+                    : bondgraph::simulate(system, inputs, so);
+  }();
+  so.stop = nullptr;
   so.progress = nullptr;
   so.sink = nullptr;
   if (csv) csv->flush();
@@ -739,6 +747,14 @@ int simulate_command(const std::vector<std::string>& args) {
       std::cerr << "bgsim: error: cannot write '" << *file << "'\n";
       rc = rc != 0 ? rc : 4;
     }
+  }
+  if (const int signal = interrupted(); signal != 0) {
+    std::cerr << "bgsim: interrupted by " << (signal == SIGINT ? "SIGINT" : "SIGTERM")
+              << "; results up to t = " << result.t_reached << " s "
+              << (target ? (rc == 0 ? "written to '" + *file + "'" : std::string("not written"))
+                         : std::string("written"))
+              << "\n";
+    return interrupted_exit_code(signal);
   }
   if (!result.ok) {
     if (result.evaluation_failure) report_evaluation_failure(*result.evaluation_failure, *derived);

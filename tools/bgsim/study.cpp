@@ -26,6 +26,7 @@
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
+#include "interrupt.hpp"
 #include "json_config.hpp"
 #include "linear_commands.hpp"
 #include "plot.hpp"
@@ -66,6 +67,32 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
   return out;
 }
 
+bool flag(const Json& j, const std::string& key, const std::string& where, bool fallback) {
+  if (!j.contains(key)) return fallback;
+  const Json& v = j.at(key);
+  if (!v.is_boolean()) throw Error(where + "." + key + ": expected true or false, got " + v.dump());
+  return v.get<bool>();
+}
+
+std::string text(const Json& j, const std::string& key, const std::string& where,
+                 std::string fallback) {
+  if (!j.contains(key)) return fallback;
+  const Json& v = j.at(key);
+  if (!v.is_string()) throw Error(where + "." + key + ": expected a string, got " + v.dump());
+  return v.get<std::string>();
+}
+
+// A count in [1, most], as the whole number the file gives.
+int whole(const Json& j, const std::string& key, const std::string& where, int fallback,
+          int most) {
+  const double v = number(j, key, where, fallback);
+  if (v != std::floor(v) || v > most) {
+    throw Error(where + "." + key + ": expected a whole number from 1 to " + std::to_string(most) +
+                ", got " + j.at(key).dump());
+  }
+  return static_cast<int>(v);
+}
+
 }  // namespace
 
 StudyConfig load_study(const std::filesystem::path& path) {
@@ -77,7 +104,7 @@ StudyConfig load_study(const std::filesystem::path& path) {
               "comfort_outputs", "plots", "plot_format", "description"});
   if (!j.contains("spec") || !j.at("spec").is_string())
     throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
-  c.name = j.value("name", path.stem().string());
+  c.name = text(j, "name", file, path.stem().string());
   c.spec_path = path.parent_path() / j.at("spec").get<std::string>();
   c.spec = bondgraph::load_truck_spec(c.spec_path.string());
   if (!j.contains("damped"))
@@ -99,7 +126,7 @@ StudyConfig load_study(const std::filesystem::path& path) {
     const Json& s = j.at("sine");
     const std::string w = file + ": sine";
     check_keys(s, w, {"enabled", "amplitude", "frequency_hz", "speed_kmh", "t_end", "dt"});
-    c.sine.enabled = s.value("enabled", true);
+    c.sine.enabled = flag(s, "enabled", w, true);
     c.sine.amplitude = number(s, "amplitude", w, c.sine.amplitude);
     c.sine.frequency_hz = number(s, "frequency_hz", w, c.sine.frequency_hz);
     c.sine.speed = number(s, "speed_kmh", w, c.sine.speed * 3.6) / 3.6;
@@ -140,9 +167,11 @@ StudyConfig load_study(const std::filesystem::path& path) {
                                                  : bondgraph::RoadSpec::Convention::kMean;
     }
     c.random.road.length_m = number(r, "length", w, c.random.road.length_m);
-    c.random.road.harmonics = static_cast<int>(number(r, "harmonics", w, c.random.road.harmonics));
-    c.random.road.seed = static_cast<std::uint64_t>(
-        number(r, "seed", w, static_cast<double>(c.random.road.seed), false));
+    c.random.road.harmonics = whole(r, "harmonics", w, c.random.road.harmonics, 100000);
+    const double seed = number(r, "seed", w, static_cast<double>(c.random.road.seed), false);
+    if (seed != std::floor(seed) || !(seed < 0x1p64))
+      throw Error(w + ".seed: expected a whole number from 0 to 2^64 - 1, got " + r.at("seed").dump());
+    c.random.road.seed = static_cast<std::uint64_t>(seed);
     c.random.t_end = number(r, "t_end", w, c.random.t_end);
     c.random.dt = number(r, "dt", w, c.random.dt);
     c.random.long_t_end = number(r, "long_t_end", w, c.random.long_t_end, false);
@@ -163,8 +192,8 @@ StudyConfig load_study(const std::filesystem::path& path) {
   }
   c.outputs = strings(j, "outputs", file, c.outputs);
   c.comfort_outputs = strings(j, "comfort_outputs", file, c.comfort_outputs);
-  c.plots = j.value("plots", true);
-  c.plot_format = j.value("plot_format", std::string("svg"));
+  c.plots = flag(j, "plots", file, true);
+  c.plot_format = text(j, "plot_format", file, "svg");
   if (c.plot_format != "svg" && c.plot_format != "png" && c.plot_format != "pdf") {
     throw Error(file + ".plot_format: expected 'svg', 'png' or 'pdf'");
   }
@@ -537,6 +566,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
     return 4;
   }
+  const Temporary removed_on_interrupt(tmp);  // Ctrl-C leaves no half-built folder
   try {
     Folder out(tmp);
     out.write("model-undamped.bg", probe.text);

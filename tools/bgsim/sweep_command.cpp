@@ -17,6 +17,7 @@
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/sweep.hpp"
 #include "common.hpp"
+#include "interrupt.hpp"
 #include "plot.hpp"
 #include "sweep_command.hpp"
 #include "sweep_model.hpp"
@@ -446,6 +447,7 @@ int sweep_command(const std::vector<std::string>& args) {
     std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
     return 4;
   }
+  const Temporary removed_on_interrupt(tmp);  // Ctrl-C leaves no half-built folder
   try {
     auto write = [&](const std::string& name, const std::string& text) {
       if (!write_atomically(tmp / name, text))

@@ -63,6 +63,10 @@ struct SimulationOptions {
   /// Called after each output time with that time (a progress bar); empty: nothing. Must not
   /// throw.
   std::function<void(double t)> progress;
+  /// Asked after each output time (every 64 rows in an exact run); true ends the run there, as a
+  /// failure whose message is "stopped at t = ...", with the rows reached kept (an interrupted
+  /// run: `bgsim simulate` asks whether SIGINT or SIGTERM arrived). Empty: never. Must not throw.
+  std::function<bool()> stop;
   /// The result columns to record, by name (result_names(): outputs, states, a DAE's algebraic
   /// variables), in the order wanted; empty: every one. Only these are computed at the output
   /// times: an output not named is not evaluated, and of the program only the steps that the
