@@ -160,7 +160,7 @@ void read_road(const ObjectReader& r, TruckSpec::Road& road) {
     road.iso.convention =
         convention == "paper" ? RoadSpec::Convention::kPaper : RoadSpec::Convention::kMean;
     road.iso.length_m = r.has("length") ? r.positive("length") : road.iso.length_m;
-    road.iso.harmonics = r.integer("harmonics", road.iso.harmonics, 1, 2000000);
+    road.iso.harmonics = r.integer("harmonics", road.iso.harmonics, 1, 1000000);  // the language's bound
     road.iso.waviness = r.number("waviness", road.iso.waviness);
     road.iso.n_min = r.non_negative("n_min", 0.0);
     road.iso.n_max = r.non_negative("n_max", 0.0);
@@ -320,6 +320,13 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     if (r.has("t_end")) spec.simulation.t_end = r.positive("t_end");
     if (r.has("dt")) spec.simulation.dt = r.positive("dt");
     spec.simulation.solver = r.text("solver", spec.simulation.solver);
+    // The generated model names it: it must be one the model language reads.
+    static const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk",
+                                                   "rk4",       "ida",         "exact"};
+    if (kSolvers.count(spec.simulation.solver) == 0) {
+      throw Error(r.where("solver") + "unknown solver '" + printable(spec.simulation.solver) +
+                  "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida, exact");
+    }
     if (r.has("rtol")) spec.simulation.rtol = r.positive("rtol");
     if (r.has("atol")) spec.simulation.atol = r.positive("atol");
   }

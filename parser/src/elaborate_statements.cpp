@@ -317,7 +317,8 @@ std::size_t Elaborator::fewest_statements(const std::vector<syntax::Statement>& 
     if (const auto* bond = std::get_if<syntax::Bond>(&b.node)) {
       here = std::max<std::size_t>(bond->links.size(), 1);  // a chain: a statement per link
     } else if (const auto* inner = std::get_if<syntax::For>(&b.node);
-               inner != nullptr && depth < static_cast<int>(kMaxLoopDepth)) {
+               inner != nullptr && inner->first && inner->last &&
+               depth < static_cast<int>(kMaxLoopDepth)) {  // a broken header has no bounds
       const auto first = known_constant(*inner->first, s);
       const auto last = known_constant(*inner->last, s);
       if (first && last && *first == std::floor(*first) && *last == std::floor(*last) &&

@@ -651,6 +651,17 @@ TEST_SUITE("truck") {
       const std::string e2 = spec_error(j);
       CHECK_MESSAGE(e2.find("the spec's numbers overflow") != std::string::npos, e2);
     }
+    SUBCASE("what the generated model would refuse is refused in the spec (found by the fuzzer)") {
+      Json j = paper_spec();
+      j["simulation"]["solver"] = "cvkde-bdf";
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("simulation.solver: unknown solver 'cvkde-bdf'") != std::string::npos,
+                    e);
+      j = paper_spec();
+      j["road"]["harmonics"] = 1500000;
+      const std::string e2 = spec_error(j);
+      CHECK_MESSAGE(e2.find("road.harmonics") != std::string::npos, e2);
+    }
     SUBCASE("a line break in the name cannot end the comment it is written in") {
       Json j = paper_spec();
       j["name"] = "paper\nparam evil = 1 [kg]\n#";
