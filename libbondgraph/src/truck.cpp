@@ -165,6 +165,14 @@ void read_road(const ObjectReader& r, TruckSpec::Road& road) {
     road.iso.n_min = r.non_negative("n_min", 0.0);
     road.iso.n_max = r.non_negative("n_max", 0.0);
     road.iso.seed = static_cast<std::uint64_t>(r.integer("seed", 1, 0, 2147483647));
+    try {  // the generated model's iso8608(...) is checked the same way: say so here
+      const RoadProfile check(road.iso);
+      (void)check;
+    } catch (const Error& e) {
+      std::string why = e.what();
+      if (why.rfind("error: ", 0) == 0) why = why.substr(7);
+      r.fail(why);
+    }
   } else if (type == "sine") {
     road.kind = TruckSpec::Road::Kind::kSine;
     road.amplitude = r.has("amplitude") ? r.positive("amplitude") : road.amplitude;

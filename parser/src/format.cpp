@@ -65,7 +65,9 @@ struct Line {
 constexpr std::size_t kMaxBlockDepth = 64;
 
 bool is_blank(char c) {
-  return c == ' ' || c == '\t';
+  // A carriage return inside a line is a blank too: printed at a line's end it would be read
+  // back as the end of a CRLF line, a token lost (found by the fuzzer: "instance\r ").
+  return c == ' ' || c == '\t' || c == '\r';
 }
 bool is_digit(char c) {
   return c >= '0' && c <= '9';

@@ -661,6 +661,15 @@ TEST_SUITE("truck") {
       j["road"]["harmonics"] = 1500000;
       const std::string e2 = spec_error(j);
       CHECK_MESSAGE(e2.find("road.harmonics") != std::string::npos, e2);
+      j = paper_spec();
+      j["road"]["n_min"] = 2;
+      j["road"]["n_max"] = 1;
+      const std::string e3 = spec_error(j);
+      CHECK_MESSAGE(e3.find("n_min") != std::string::npos, e3);
+      j = paper_spec();
+      j["road"]["waviness"] = 0;
+      const std::string e4 = spec_error(j);
+      CHECK_MESSAGE(e4.find("waviness") != std::string::npos, e4);
     }
     SUBCASE("a line break in the name cannot end the comment it is written in") {
       Json j = paper_spec();
