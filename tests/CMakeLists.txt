@@ -367,9 +367,10 @@ add_test(NAME bgsim.law_evaluation_failure_is_located
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # SIGINT and SIGTERM while integrating: the run stops at its next output time, the rows so far
 # are written and said so, no temporary is left, and the exit code is 128 + the signal (130,
-# 143). (timeout --preserve-status sends the signal and returns the program's own status.)
+# 143). (timeout --preserve-status returns the program's own status; --foreground makes it
+# signal the program once, not also its process group: a second signal ends a run at once.)
 add_test(NAME bgsim.simulate_interrupted
-  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; b='$<TARGET_FILE:bgsim>'; for s in INT:130 TERM:143; do rm -f int.csv int.err; timeout --preserve-status -s \${s%:*} 2 \"$b\" simulate \"$m\" --solver cvode-bdf --t-end 1e5 --dt 1e-3 --max-rows 2e8 --no-progress -o int.csv 2> int.err; rc=$?; cat int.err; test $rc -eq \${s#*:} || exit 1; grep -q \"^bgsim: interrupted by SIG\${s%:*}; results up to t = [0-9.e+]* s written to 'int.csv'\" int.err || exit 1; test $(wc -l < int.csv) -gt 100 || exit 1; ! ls int.csv.tmp* 2>/dev/null || exit 1; done"
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; b='$<TARGET_FILE:bgsim>'; for s in INT:130 TERM:143; do rm -f int.csv int.err; timeout --foreground --preserve-status -s \${s%:*} 2 \"$b\" simulate \"$m\" --solver cvode-bdf --t-end 1e5 --dt 1e-3 --max-rows 2e8 --no-progress -o int.csv 2> int.err; rc=$?; cat int.err; test $rc -eq \${s#*:} || exit 1; grep -q \"^bgsim: interrupted by SIG\${s%:*}; results up to t = [0-9.e+]* s written to 'int.csv'\" int.err || exit 1; test $(wc -l < int.csv) -gt 100 || exit 1; ! ls int.csv.tmp* 2>/dev/null || exit 1; done"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.simulate_interrupted PROPERTIES TIMEOUT 60)
 # A study file whose values have the wrong type is refused naming the key (found by the fuzzer:
