@@ -64,10 +64,10 @@ for target in "${targets[@]}"; do
   before=$(ls "$crashes")
   read -ra folders <<<"${seeds[$target]}"
   # libFuzzer stops at the first crash; it is started again on the corpus it kept until the time
-  # is spent (libFuzzer's fork mode goes on by itself, but each of its jobs first runs its share
-  # of the corpus again: a quarter of the parser's executions). At most 20 starts, so that an
-  # input that crashes at once cannot take the whole time.
-  start=$SECONDS execs=0 starts=0
+  # is spent. (Its fork mode goes on by itself, but each of its jobs first runs its share of the
+  # corpus again: the parser made 55 executions a second in 5 minutes so, 87 this way.) At most
+  # 20 starts, so that an input that crashes at once cannot take the whole time.
+  start=$SECONDS starts=0
   while ((SECONDS - start < seconds - 2 && starts < 20)); do
     starts=$((starts + 1))
     "$build/tests/fuzz/$target" -max_total_time=$((seconds - (SECONDS - start))) \
@@ -79,7 +79,11 @@ for target in "${targets[@]}"; do
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | awk '{n += $1} END {print n + 0}')
   # The last progress line: #1234 NEW cov: 5678 ft: 9012 corp: 345/67Kb ...
   last=$(grep -E '^#[0-9]+[[:space:]]+[A-Z]+[[:space:]]+cov: ' "$log" | tail -n 1 || true)
-  field() { sed -nE "s/.* $1: ([0-9]+).*/\1/p" <<<"$last"; }
+  field() {
+    local v
+    v=$(sed -nE "s/.* $1: ([0-9]+).*/\1/p" <<<"$last")
+    echo "${v:-0}"
+  }
   new=$(comm -13 <(echo "$before") <(ls "$crashes") | sed '/^$/d' || true)
   count() { grep -c "^$1-" <<<"$new" || true; }
   printf '%-12s execs %9d  exec/s %5d  cov %6d  ft %7d  corpus %5d  crashes %d  leaks %d  timeouts %d  ooms %d  slow %d\n' \

@@ -1,8 +1,9 @@
 # The libFuzzer targets (clang, the asan preset), one executable each. targets.txt lists them with
 # their dictionaries and seed folders; tools/fuzz.sh reads the same list for longer runs. ctest
 # runs every target for a bounded time, each from a fresh corpus in the build tree. Inputs that
-# once failed are replayed as regression tests: tests/parser/fuzz_regressions, and the finds of
-# every target in found/.
+# once failed are replayed as regression tests: tests/parser/fuzz_regressions, and found/, what
+# the targets found in the library (each <target>-<what>, the input as found; a find added
+# before its fix fails fuzz.found.<target> until the fix lands).
 
 # What CI can spend on fuzzing in all, shared evenly between the targets: the suite's time is
 # bounded whatever their number (an old cache's value only shortens the runs).
@@ -39,7 +40,6 @@ foreach(line IN LISTS lines)
     COMMAND sh -c "rm -rf corpus/${target} && mkdir -p corpus/${target} && '$<TARGET_FILE:${target}>' -max_total_time=${seconds} ${options} -print_final_stats=1 -artifact_prefix=${target}- '-dict=${CMAKE_CURRENT_SOURCE_DIR}/${dict}' corpus/${target}${seeds}"
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(fuzz.${short} PROPERTIES TIMEOUT 300)
-  # What the target found once (found/<target>-<name>): each input run once, as a regression.
   file(GLOB found CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/found/${target}-*)
   if(found)
     add_test(NAME fuzz.found.${short} COMMAND ${target} ${found})

@@ -78,6 +78,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (std::size_t i = 1; i < times.size(); ++i) {
     if (!(times[i] > times[i - 1])) bug("the times of a table do not increase");
   }
+  // A few value columns: a wide table would check the same code once per column.
   for (std::size_t k = 1; k < csv->columns.size() && k <= 4; ++k)
     check_table(times, csv->columns[k]);
   return 0;
