@@ -378,3 +378,35 @@ set_tests_properties(bgsim.simulate_interrupted PROPERTIES TIMEOUT 60)
 add_test(NAME bgsim.study_file_types
   COMMAND sh -c "for f in '${CMAKE_CURRENT_SOURCE_DIR}'/bgsim/study_bad/*.json; do '$<TARGET_FILE:bgsim>' study \"$f\" -o study-bad 2> study.err; rc=$?; cat study.err; test $rc -eq 1 || exit 1; grep -q 'expected' study.err || exit 1; test ! -e study-bad || exit 1; done"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+
+# Issue 15, honest road defaults. The paper's truck keeps its 100 harmonics (to 0.4 cycles/m,
+# 11.1 Hz at 100 km/h), below its three flexible modes: warned of at the road's line, with the
+# modes and the setting that reaches them. The tutorial's road has the default band, ISO 8608's
+# to 2.83 cycles/m (56.6 Hz at 72 km/h), above the wheel hop (11 Hz): no warning. Cut to the
+# paper's 100 harmonics, the same quarter car is warned of its wheel hop, which needs 141.
+add_test(NAME bgsim.road_band_warning
+  COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --output cg.acc)
+set_tests_properties(bgsim.road_band_warning PROPERTIES PASS_REGULAR_EXPRESSION
+  "paper.bg:[0-9]+:[0-9]+: warning: the road 'road' stops at 0.4 cycles/m, 11.11 Hz at 100 km/h, below 3 modes that the outputs see: 1[0-9.]+ Hz")
+add_test(NAME bgsim.road_band_default_covers
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' -o default_band.csv 2> default_band.err; rc=$?; cat default_band.err; test $rc -eq 0 && ! grep -q warning default_band.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.road_band_harmonics
+  COMMAND sh -c "sed 's/seed = 1)/seed = 1, harmonics = 100)/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > band100.bg && grep -q 'harmonics = 100' band100.bg && '$<TARGET_FILE:bgsim>' simulate band100.bg -o band100.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.road_band_harmonics PROPERTIES PASS_REGULAR_EXPRESSION
+  "band100.bg:14:[0-9]+: warning: the road 'z' stops at 0.4 cycles/m, 8 Hz at 72 km/h, below the mode that the outputs see: 1[01].[0-9]+ Hz \\(damping ratio 0.[0-9]+, seen by body_acc, tyre_force\\).*harmonics = 14[0-9] or more reaches it, and leaving harmonics out gives ISO 8608's band")
+# --speed sets the road's speed through the parameter it names (v here), the delays with it:
+# the same numbers as --set v=...; a road whose speed is a number is a located error.
+add_test(NAME bgsim.speed_sets_the_roads_parameter
+  COMMAND sh -c "sed 's/param speed =/param vel =/; s/speed = speed,/speed = vel,/; s/rear_lag \\/ speed)/rear_lag \\/ vel)/' '${PROJECT_SOURCE_DIR}/models/truck/paper.bg' > vel.bg && grep -q 'rear_lag / vel)' vel.bg && ! grep -q 'param speed' vel.bg && B='$<TARGET_FILE:bgsim>' && $B rms vel.bg --speed 80km/h --json > speed_a.json && $B rms vel.bg --set 'vel=80 [km/h]' --json > speed_b.json && cmp speed_a.json speed_b.json && $B rms vel.bg --json > speed_c.json && ! cmp -s speed_a.json speed_c.json && grep -q '\"speed_m_s\": 22.22' speed_a.json && $B simulate '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' --speed 90km/h -o speed_c.csv && $B simulate '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' --set 'v=90 [km/h]' -o speed_d.csv && cmp speed_c.csv speed_d.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.speed_needs_a_parameter
+  COMMAND sh -c "sed 's/speed = v,/speed = 20 [m\\/s],/' '${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg' > fixed_speed.bg && rm -f fixed.csv && grep -q 'speed = 20' fixed_speed.bg && '$<TARGET_FILE:bgsim>' simulate fixed_speed.bg --speed 10 -o fixed.csv 2> fixed.err; rc=$?; cat fixed.err; test $rc -eq 1 && test ! -e fixed.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.speed_needs_a_parameter PROPERTIES PASS_REGULAR_EXPRESSION
+  "fixed_speed.bg:14:[0-9]+: error: --speed: the road 'z' takes its speed from an expression that is not one parameter")
+add_test(NAME bgsim.speed_and_set_conflict
+  COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg --speed 90km/h --set v=20)
+set_tests_properties(bgsim.speed_and_set_conflict PROPERTIES PASS_REGULAR_EXPRESSION
+  "--speed sets 'v' \\(the speed of the model's road\\), which --set v=20 sets too")

@@ -1,10 +1,13 @@
 #include "bondgraph/road.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <random>
+#include <string>
 
 #include "bondgraph/diagnostic.hpp"
+#include "bondgraph/expression.hpp"
 
 namespace bondgraph {
 
@@ -24,12 +27,28 @@ double iso8608_gd(char road_class, RoadSpec::Convention convention) {
   return 16e-6 * std::ldexp(1.0, 2 * index);  // class mean: 16·4^index·10⁻⁶
 }
 
+int road_harmonics(const RoadSpec& spec) {
+  if (spec.harmonics != 0) return spec.harmonics;
+  if (!(spec.length_m > 0.0) || !std::isfinite(spec.length_m))
+    throw Error("road length must be positive");
+  const double top = spec.n_max > 0.0 ? spec.n_max : kIso8608BandHigh;
+  // The fewest i with i/L ≥ top, forgiving the rounding of a product that is a whole number.
+  const double n = std::ceil(top * spec.length_m * (1.0 - 1e-12));
+  if (!(n <= 1e6)) {
+    throw Error("a road of " + format_number(spec.length_m) + " m needs " + format_number(n) +
+                " harmonics to reach " + format_number(top) +
+                " cycles/m, more than 1000000: give harmonics or n_max, or a shorter length");
+  }
+  return std::max(1, static_cast<int>(n));
+}
+
 RoadProfile::RoadProfile(const RoadSpec& spec)
     : spec_(spec), gd0_(iso8608_gd(spec.road_class, spec.convention)) {
   if (!(spec.length_m > 0.0) || !std::isfinite(spec.length_m))
     throw Error("road length must be positive");
-  if (spec.harmonics < 1 || spec.harmonics > 1000000)
-    throw Error("road harmonics must be from 1 to 1000000");
+  if (spec.harmonics < 0 || spec.harmonics > 1000000)
+    throw Error("road harmonics must be from 1 to 1000000 (or 0: automatic)");
+  spec_.harmonics = road_harmonics(spec);
   if (!(spec.waviness > 0.0)) throw Error("road waviness must be positive");
   if (spec.n_max > 0.0 && spec.n_min >= spec.n_max)
     throw Error("road band: n_min must be below n_max");
@@ -37,7 +56,7 @@ RoadProfile::RoadProfile(const RoadSpec& spec)
   // Phases from a 64-bit Mersenne Twister, whose sequence the C++ standard fixes, turned into
   // [0, 2π) by integer arithmetic: the same seed gives bit-identical roads on every machine.
   std::mt19937_64 rng(spec.seed);
-  for (int i = 1; i <= spec.harmonics; ++i) {
+  for (int i = 1; i <= spec_.harmonics; ++i) {
     const double n = i * dn;
     const double u = static_cast<double>(rng() >> 11) * 0x1.0p-53;
     if ((spec.n_min > 0.0 && n < spec.n_min) || (spec.n_max > 0.0 && n > spec.n_max)) continue;

@@ -488,8 +488,8 @@ std::string generate_text(const TruckSpec& spec) {
       const RoadSpec& r = spec.road.iso;
       o << "input road = iso8608(class = " << r.road_class
         << ", convention = " << (r.convention == RoadSpec::Convention::kPaper ? "paper" : "mean")
-        << ", speed = speed, seed = " << r.seed << ", length = " << num(r.length_m)
-        << ", harmonics = " << r.harmonics;
+        << ", speed = speed, seed = " << r.seed << ", length = " << num(r.length_m);
+      if (r.harmonics != 0) o << ", harmonics = " << r.harmonics;  // 0: the language's default
       if (r.waviness != 2.0) o << ", waviness = " << num(r.waviness);
       if (r.n_min > 0.0) o << ", n_min = " << num(r.n_min);
       if (r.n_max > 0.0) o << ", n_max = " << num(r.n_max);

@@ -199,8 +199,13 @@ void Checker::on(std::unique_ptr<elaborated::Input>& input) {
 
 bool Checker::road_setting_fits(const std::string& key, double x, const SourceLocation& where) {
   if (key != "seed" && key != "harmonics") return true;
-  if (x >= 0.0 && x == std::floor(x)) return true;
-  error("iso8608 " + key + " is a whole number, 0 or more; got " + format_number(x), where);
+  // harmonics = 0 would be RoadSpec's "automatic"; the language says that by leaving it out.
+  const double least = key == "harmonics" ? 1.0 : 0.0;
+  if (x >= least && x == std::floor(x)) return true;
+  error("iso8608 " + key + " is a whole number, " + (key == "harmonics" ? "1" : "0") +
+            " or more; got " + format_number(x) +
+            (key == "harmonics" ? " (leave it out for ISO 8608's band up to 2.83 cycles/m)" : ""),
+        where);
   return false;
 }
 
@@ -259,6 +264,11 @@ void Checker::road_signal(const elaborated::Input& call, Signal& sig) {
       const auto x = number();
       if (!x || !road_setting_fits(key, *x, where)) continue;
       has_speed = has_speed || key == "speed";
+      if (key == "speed") {
+        sig.speed_parameter.clear();
+        if (setting.expression.is_symbol() && setting.scale == 1.0)
+          sig.speed_parameter = setting.expression.name();
+      }
       apply_road_setting(sig, key, *x);
       pending_road_.push_back(
           {sig.name, key, setting.expression * setting.scale, where, setting.unit});

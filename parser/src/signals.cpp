@@ -3,6 +3,7 @@
 // analysis.
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <complex>
 #include <functional>
@@ -519,6 +520,39 @@ RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
     result.channels.push_back(channel);
   }
   return result;
+}
+
+std::vector<std::pair<std::string, std::string>> road_speed_overrides(const Model& model,
+                                                                    double speed) {
+  if (!(speed > 0.0) || !std::isfinite(speed))
+    throw Error("a road speed must be positive and finite, got " + format_number(speed) + " m/s");
+  std::vector<std::pair<std::string, std::string>> overrides;
+  std::vector<Diagnostic> errors;
+  char digits[32];
+  const auto written = std::to_chars(digits, digits + sizeof digits, speed);  // round-trips
+  const std::string value = std::string(digits, written.ptr) + " [m/s]";
+  bool any = false;
+  for (const Signal& s : model.signals) {
+    if (s.kind != Signal::Kind::kRoad) continue;
+    any = true;
+    if (s.speed_parameter.empty()) {
+      errors.push_back({Severity::kError,
+                        "the road '" + s.name +
+                            "' takes its speed from an expression that is not one parameter, so "
+                            "setting the road speed cannot know which delays follow it; declare "
+                            "the speed as a parameter (param v = 72 [km/h]), write speed = v and "
+                            "the delays with v, or set that parameter itself",
+                        s.location,
+                        {}});
+      continue;
+    }
+    const bool known = std::any_of(overrides.begin(), overrides.end(),
+                                   [&](const auto& o) { return o.first == s.speed_parameter; });
+    if (!known) overrides.emplace_back(s.speed_parameter, value);
+  }
+  if (!errors.empty()) throw ModelError(std::move(errors));
+  if (!any) throw Error("the model has no iso8608 road whose speed could be set");
+  return overrides;
 }
 
 }  // namespace bondgraph

@@ -28,7 +28,8 @@ TEST_CASE("Road: class limits and means map to Gd(n0)") {
 }
 
 TEST_CASE("Road: amplitudes are the paper's Eq. 49 with the i = 0 term skipped") {
-  RoadSpec spec;  // class A, paper convention, L = 250 m, N = 100
+  RoadSpec spec;  // class A, paper convention, L = 250 m
+  spec.harmonics = 100;  // the paper's N
   const RoadProfile road(spec);
   REQUIRE(road.amplitudes().size() == 100);
   const double dn = 1.0 / 250.0;
@@ -53,7 +54,9 @@ TEST_CASE("Road: the periodogram of a sampled profile is Gd(n) at every harmonic
   for (int k = 0; k < m; ++k) h[static_cast<std::size_t>(k)] = road.height(k * dx);
   const double dn = 1.0 / spec.length_m;
   double worst = 0.0;
-  for (int i = 1; i <= spec.harmonics; ++i) {
+  const int harmonics = road_harmonics(spec);
+  REQUIRE(harmonics == 708);
+  for (int i = 1; i <= harmonics; ++i) {
     std::complex<double> x = 0.0;
     for (int k = 0; k < m; ++k)
       x += h[static_cast<std::size_t>(k)] * std::polar(1.0, -2.0 * M_PI * i * k / m);
@@ -66,6 +69,45 @@ TEST_CASE("Road: the periodogram of a sampled profile is Gd(n) at every harmonic
   // And Gd(n) itself: Gd(n0) (n/n0)^-2 with Gd(n0) = 256e-6 for class C (mean).
   CHECK(road.psd(0.1) == doctest::Approx(256e-6));
   CHECK(road.psd(0.2) == doctest::Approx(64e-6));
+}
+
+TEST_CASE("Road: by default the harmonics reach the top of ISO 8608's classification band") {
+  // ISO 8608 classifies over 0.011 to 2.83 cycles/m. With Δn = 1/L and N = ceil(2.83 L) the
+  // road's harmonics cover it: 1/250 = 0.004 to 708/250 = 2.832 cycles/m.
+  RoadSpec spec;
+  const RoadProfile road(spec);
+  CHECK(road.frequencies().size() == 708);
+  CHECK(road.lowest_frequency() == 1.0 / 250.0);
+  CHECK(road.highest_frequency() == 708.0 / 250.0);
+  CHECK(road.lowest_frequency() <= kIso8608BandLow);
+  CHECK(road.highest_frequency() >= kIso8608BandHigh);
+  // The fewest that reach the top: 283 over 100 m reach 2.83 exactly (no 284th for rounding).
+  spec.length_m = 100.0;
+  CHECK(road_harmonics(spec) == 283);
+  CHECK(RoadProfile(spec).highest_frequency() == doctest::Approx(2.83).epsilon(1e-15));
+  // An n_max of its own: the fewest that reach it, and none above it.
+  spec.n_max = 1.005;
+  CHECK(road_harmonics(spec) == 101);
+  CHECK(RoadProfile(spec).highest_frequency() == doctest::Approx(1.0).epsilon(1e-15));
+  // Harmonics given are kept: the paper's 100 over 250 m stop at 0.4 cycles/m.
+  RoadSpec paper;
+  paper.harmonics = 100;
+  CHECK(road_harmonics(paper) == 100);
+  CHECK(RoadProfile(paper).highest_frequency() == doctest::Approx(0.4));
+  // The first 100 harmonics of the default road are the paper road's: same phases, same
+  // amplitudes (the phases are drawn in harmonic order).
+  const RoadProfile wide{RoadSpec{}}, narrow(paper);
+  for (std::size_t i = 0; i < 100; ++i) {
+    CHECK(wide.phases()[i] == narrow.phases()[i]);
+    CHECK(wide.amplitudes()[i] == narrow.amplitudes()[i]);
+  }
+  // A road so long that the band would need more than 10⁶ harmonics is refused, not built.
+  RoadSpec huge;
+  huge.length_m = 1e6;
+  CHECK_THROWS_WITH_AS((void)RoadProfile(huge),
+                       "a road of 1e+06 m needs 2830000 harmonics to reach 2.83 cycles/m, more "
+                       "than 1000000: give harmonics or n_max, or a shorter length",
+                       Error);
 }
 
 TEST_CASE("Road: the same seed gives the same road, on every machine") {
@@ -145,4 +187,61 @@ TEST_CASE("Road: mistakes in a road signal are located errors") {
           "  input z = iso8608(class = J, seed = 1, lenght = 100)\n"
           "            ^\n");
   }
+}
+
+TEST_CASE("Road: setting the speed of every road through the parameter its speed names") {
+  SourceManager sources;
+  const std::string text =
+      "bondgraph 1\n"
+      "param v = 72 [km/h]\n"
+      "param wheelbase = 2.8 [m]\n"
+      "input front = iso8608(class = B, speed = v, seed = 3)\n"
+      "input rear = delay(front, wheelbase / v)\n"
+      "input other = iso8608(class = C, speed = v, seed = 4)\n"
+      "param per_s = 1 [1/s]\n"
+      "Sf a = per_s * front\nSf b = per_s * rear\nSf c = per_s * other\n"
+      "0 j\nC k = 1\nbond a -> j\nbond b -> j\nbond c -> j\nbond j -> k\n";
+  const Model m = parse_model(text, "m.bg", sources);
+  REQUIRE(m.signals.size() == 3);
+  CHECK(m.signals[0].speed_parameter == "v");
+  // Two roads on one parameter: one override, the speed written exactly.
+  const auto set = road_speed_overrides(m, 25.0 / 0.9);
+  REQUIRE(set.size() == 1);
+  CHECK(set[0].first == "v");
+  ParseOptions options;
+  options.overrides = set;
+  const Model fast = parse_model(text, "m.bg", sources, options);
+  CHECK(fast.signals[0].speed == 25.0 / 0.9);
+  CHECK(fast.signals[2].speed == 25.0 / 0.9);
+  // The delay follows: wheelbase / v at the new speed.
+  const EquationSystem s = test::derive(fast.graph);
+  const InputFunction u = signal_inputs(fast, s);
+  RoadSpec spec;
+  spec.road_class = 'B';
+  spec.seed = 3;
+  const RoadProfile road(spec);
+  std::vector<double> values(3);
+  u(1.25, values);
+  const double speed = 25.0 / 0.9;
+  CHECK(values[1] == doctest::Approx(road.height(speed * (1.25 - 2.8 / speed))).epsilon(1e-13));
+
+  // A speed that is not one parameter: which delays follow it cannot be known; located.
+  const Model literal = parse_model(
+      "bondgraph 1\ninput z = iso8608(class = A, speed = 20 [m/s])\ninput zd = rate(z)\n"
+      "Sf a = zd\nC k = 1\n"
+      "bond a -> k\n",
+      "lit.bg", sources);
+  CHECK(literal.signals[0].speed_parameter.empty());
+  try {
+    (void)road_speed_overrides(literal, 10.0);
+    FAIL("expected a located error");
+  } catch (const ModelError& e) {
+    REQUIRE(e.diagnostics().size() == 1);
+    CHECK(e.diagnostics()[0].location.line == 2);
+    CHECK(e.diagnostics()[0].message.find("the road 'z' takes its speed from an expression") == 0);
+  }
+  const Model no_road =
+      parse_model("bondgraph 1\nSe a = 1\nC k = 1\nbond a -> k\n", "none.bg", sources);
+  CHECK_THROWS_AS((void)road_speed_overrides(no_road, 10.0), Error);
+  CHECK_THROWS_AS((void)road_speed_overrides(m, -1.0), Error);
 }

@@ -38,7 +38,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   if (bondgraph::generate_truck_model(spec) != text) bug("the generator is not deterministic");
   const std::size_t points = spec.suspensions.size() + spec.loads.size() + spec.outputs.size();
-  const int harmonics = spec.road.iso.harmonics;
+  const int harmonics = bondgraph::road_harmonics(spec.road.iso);
   if ((static_cast<std::size_t>(spec.modes) + 2) * points > kMaxModalBonds ||
       (harmonics > bondgraph::fuzz::kMaxHarmonics && harmonics <= kRoadHarmonics)) {
     bondgraph::fuzz::refused("over the target's budget: generated, not parsed");

@@ -27,8 +27,9 @@ inline constexpr std::size_t kDenseStates = 40;    // [states]
 // An iso8608 road is built with its harmonics at parse time and sums them at every evaluation;
 // the language allows 10^6, half a second to parse under ASan and far more to simulate. sim_fuzz
 // does not simulate a model with more, beam_fuzz does not parse the model of a spec with more;
-// parser_fuzz has no such bound (ParseLimits has none). [harmonics]
-inline constexpr int kMaxHarmonics = 200;
+// parser_fuzz has no such bound (ParseLimits has none). The default road has 708 (ISO 8608's band
+// over 250 m), which must stay in. [harmonics]
+inline constexpr int kMaxHarmonics = 1000;
 
 // The name a model input is parsed under: a file beside the parser's failure cases, so that the
 // includes and tables those name (parts/front.bg, tables/forces.csv) are found as they are there.

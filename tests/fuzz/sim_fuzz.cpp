@@ -95,7 +95,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         text, bondgraph::fuzz::kModelFile, sources, bondgraph::fuzz::parse_options());
     for (const bondgraph::Signal& s : model.signals) {
       if (s.kind == bondgraph::Signal::Kind::kRoad &&
-          s.road.harmonics > bondgraph::fuzz::kMaxHarmonics)
+          bondgraph::road_harmonics(s.road) > bondgraph::fuzz::kMaxHarmonics)
         return 0;
     }
     const bondgraph::CausalityResult causality = bondgraph::assign_causality(model.graph);

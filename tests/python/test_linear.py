@@ -153,13 +153,22 @@ class QuarterCarTest(unittest.TestCase):
             sigma = math.sqrt(np.trapz(integrand, f))
             self.assertAlmostEqual(sigma / r.rms[name], 1.0, delta=1e-5, msg=name)
 
-    def test_rms_speed_needs_a_parameter_called_speed(self):
-        with self.assertRaises(bondgraph.Error) as cm:
-            self.car.rms(speed="80 [km/h]")
-        self.assertIn("parameter 'speed'", str(cm.exception))
-        # The same through the model's own parameter v: the road's band moves with the speed.
-        fast = self.car.with_parameters(v="144 [km/h]").rms()
+    def test_rms_speed_sets_the_parameter_the_road_names(self):
+        # The tutorial's road reads its speed from the parameter v: speed= sets v, and the rear
+        # axle's delay (wheelbase / v) with it, exactly as with_parameters(v=...) does.
+        fast = self.car.rms(speed="144 [km/h]")
         self.assertAlmostEqual(fast.road["speed_m_s"], 40.0, delta=1e-12)
+        same = self.car.with_parameters(v="144 [km/h]").rms()
+        self.assertEqual(dict(fast.rms), dict(same.rms))
+        # A road whose speed is a number: which delays follow it cannot be known; located.
+        fixed = bondgraph.loads(
+            "bondgraph 1\ninput z = iso8608(class = A, speed = 20 [m/s])\ninput zd = rate(z)\n"
+            "Sf a = zd\nC k = 1\nR r = 1\n0 j\nbond a -> j\nbond j -> k\nbond j -> r\n",
+            "fixed.bg")
+        with self.assertRaises(bondgraph.ModelError) as cm:
+            fixed.rms(speed=10.0)
+        self.assertIn("takes its speed from an expression that is not one parameter",
+                      str(cm.exception))
         with self.assertRaises(ValueError):
             self.car.rms(road_class="Z")
         with self.assertRaises(bondgraph.Error) as cm:

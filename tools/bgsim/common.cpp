@@ -431,6 +431,40 @@ std::optional<Derived> derive(const Options& o) {
   }
 }
 
+bool apply_speed_option(const std::string& path, const std::string& value,
+                        bondgraph::ParseOptions& parse) {
+  const double speed = parse_quantity(value, "--speed");
+  if (!(speed > 0.0)) throw UsageError{"--speed must be positive, got '" + value + "'"};
+  bondgraph::SourceManager sources;
+  std::optional<bondgraph::Model> model;
+  try {
+    model = bondgraph::load_model(path, sources, parse);
+  } catch (const bondgraph::Error&) {
+    return true;  // the model's own errors: the command's load reports them
+  }
+  std::vector<std::pair<std::string, std::string>> set;
+  try {
+    set = bondgraph::road_speed_overrides(*model, speed);
+  } catch (const bondgraph::ModelError& e) {
+    std::vector<bondgraph::Diagnostic> errors = e.diagnostics();
+    for (bondgraph::Diagnostic& d : errors) d.message = "--speed: " + d.message;
+    std::cerr << sources.render(errors);
+    return false;
+  } catch (const bondgraph::Error& e) {
+    std::cerr << "bgsim: error: --speed: " << path << ": " << e.what() << "\n";
+    return false;
+  }
+  for (const auto& [name, text] : set) {
+    for (const auto& [key, given] : parse.overrides) {
+      if (key == name)
+        throw UsageError{"--speed sets '" + name + "' (the speed of the model's road), which --set " +
+                         name + "=" + given + " sets too: give one of them"};
+    }
+    parse.overrides.emplace_back(name, text);
+  }
+  return true;
+}
+
 std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
   if (solver == "cvode-bdf") return bondgraph::Solver::kCvodeBdf;
   if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;

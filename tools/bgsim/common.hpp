@@ -123,6 +123,16 @@ struct Derived {
 /// Loads o.positional[0] and derives it; nothing (diagnostics printed) on model errors.
 std::optional<Derived> derive(const Options& o);
 
+/// `--speed V` ([m/s], or with a unit: "80km/h"): sets the speed of every ISO 8608 road of the
+/// model at `path` by appending `--set` overrides to `parse` for the parameters their `speed =`
+/// names, so that the delays written with those parameters follow, whatever the model calls
+/// them. Reads the model once to find them (its errors are left to the real load). Throws
+/// UsageError when the value is not a positive speed or a --set already sets that parameter;
+/// prints a located error and returns false when the model has no road, or a road takes its
+/// speed from anything but one parameter (its delays could not be known to follow).
+bool apply_speed_option(const std::string& path, const std::string& value,
+                        bondgraph::ParseOptions& parse);
+
 /// "cvode-bdf" … "rk4"; nothing for an unknown name.
 std::optional<bondgraph::Solver> solver_from_name(const std::string& solver);
 

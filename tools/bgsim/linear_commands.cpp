@@ -6,6 +6,8 @@
 #include <iostream>
 #include <numbers>
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <nlohmann/json.hpp>
 
 #include "bondgraph/analysis.hpp"
@@ -155,6 +157,14 @@ std::string unstable_poles(const bondgraph::LinearModel& lin, bool& checked) {
     }
   }
   return out;
+}
+
+// Σ_j |a_j b_j| against |Σ_j a_j b_j|: whether a product is zero by cancellation (a mode shape
+// with a node at an output point, a mode the inputs cannot reach) rather than small. Relative,
+// so that the states' mixed units do not matter.
+bool not_cancelled(const Eigen::VectorXcd& a, const Eigen::VectorXcd& b) {
+  const double whole = (a.cwiseAbs().array() * b.cwiseAbs().array()).sum();
+  return whole > 0.0 && std::abs((a.array() * b.array()).sum()) > 1e-9 * whole;
 }
 
 std::size_t find_name(const std::vector<std::string>& names, const std::string& name,
@@ -314,8 +324,12 @@ int modes_command(const std::vector<std::string>& args) {
 }
 
 int response_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(
-      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot", "at"}, {"json"});
+  Arguments a = parse_arguments(
+      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot", "at", "speed"},
+      {"json"});
+  if (const auto v = a.value("speed"); v && a.positional.size() == 1 &&
+                                       !apply_speed_option(a.positional[0], *v, a.parse))
+    return 1;
   const auto ld = derive_linear(a, "response");
   if (!ld) return 1;
   const Derived* d = &ld->d;
@@ -338,6 +352,7 @@ int response_command(const std::vector<std::string>& args) {
               << " 1/s): its frequency response describes no steady state that a test would "
                  "measure\n";
   }
+  warn_road_band(*d, ld->lin);
   const bondgraph::FrequencyResponse fr(ld->lin);
   const Eigen::VectorXcd unit = Eigen::VectorXcd::Unit(static_cast<Eigen::Index>(fr.inputs()),
                                                        static_cast<Eigen::Index>(input));
@@ -479,7 +494,7 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
   // The band: the caller's, else the one the model's harmonic road realises, [1/L, N/L] within
   // its own n_min/n_max.
   double n_lo = 1.0 / spec.length_m;
-  double n_hi = spec.harmonics / spec.length_m;
+  double n_hi = bondgraph::road_harmonics(spec) / spec.length_m;
   if (spec.n_min > 0.0) n_lo = std::max(n_lo, spec.n_min);
   if (spec.n_max > 0.0) n_hi = std::min(n_hi, spec.n_max);
   if (c.band) {
@@ -516,25 +531,161 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
   return r;
 }
 
+void warn_road_band(const Derived& d, const bondgraph::LinearModel& lin,
+                    std::optional<double> n_top) {
+  std::vector<const bondgraph::Signal*> roads;
+  for (const bondgraph::Signal& s : d.model.signals)
+    if (s.kind == bondgraph::Signal::Kind::kRoad) roads.push_back(&s);
+  if (roads.empty()) return;
+  const bondgraph::EquationSystem& system = d.system;
+  const auto n = lin.A.rows();
+  if (n == 0) return;
+  if (n > 400 || n != lin.A_sparse.rows()) {
+    std::cerr << "note: the road's band was not checked against the model's modes ("
+              << lin.A_sparse.rows() << " states; the check takes up to 400)\n";
+    return;
+  }
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(lin.A);
+  if (es.info() != Eigen::Success) return;
+  const Eigen::MatrixXcd v = es.eigenvectors();
+  const Eigen::PartialPivLU<Eigen::MatrixXcd> lu(v);
+  // The left eigenvectors, rows of V⁻¹; a defective A (V singular) skips the excitation test.
+  const Eigen::MatrixXcd w = lu.inverse();
+  const bool left = w.allFinite() && (w * v - Eigen::MatrixXcd::Identity(n, n)).norm() < 1e-6;
+  // The outputs' rows; a model without outputs shows its states.
+  std::vector<std::string> names;
+  Eigen::MatrixXd c;
+  if (lin.C.rows() > 0 && !system.outputs().empty()) {
+    c = lin.C;
+    for (const auto& o : system.outputs()) names.push_back(o.name);
+  } else {
+    c = Eigen::MatrixXd::Identity(n, n);
+    for (const auto& s : system.states()) names.push_back(s.name);
+  }
+  for (const bondgraph::Signal* road : roads) {
+    double top = 0.0;
+    try {
+      top = n_top.value_or(bondgraph::RoadProfile(road->road).highest_frequency());
+    } catch (const bondgraph::Error&) {
+      continue;  // an invalid road was refused where it was read
+    }
+    const double f_top = top * road->speed;
+    // The inputs the road drives (its rate and delays), for the excitation test.
+    std::vector<std::size_t> driven;
+    try {
+      for (const auto& ch : bondgraph::road_excitation(d.model, system, road->name).channels)
+        driven.push_back(ch.input);
+    } catch (const bondgraph::Error&) {
+      driven.clear();  // used other than by delay and rate: test no inputs, warn on every mode
+    }
+    struct Missed {
+      double f, zeta;
+      std::string seen_by;
+    };
+    std::vector<Missed> missed;
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const std::complex<double> lambda = es.eigenvalues()[k];
+      if (!(lambda.imag() > 1e-9 * std::abs(lambda))) continue;  // one of a pair, oscillatory
+      const double f = std::abs(lambda) / (2.0 * std::numbers::pi);
+      if (!(f > f_top)) continue;
+      if (left && !driven.empty()) {
+        bool excited = false;
+        const double omega = lambda.imag();
+        for (std::size_t in : driven) {
+          const auto j = static_cast<Eigen::Index>(in);
+          Eigen::VectorXcd b = lin.B.col(j).cast<std::complex<double>>();
+          if (lin.F.cols() > j) b += std::complex<double>(0.0, omega) * lin.F.col(j);
+          excited = excited || not_cancelled(w.row(k).transpose(), b);
+        }
+        if (!excited) continue;
+      }
+      std::string seen;
+      int count = 0;
+      for (Eigen::Index i = 0; i < c.rows(); ++i) {
+        if (!not_cancelled(c.row(i).transpose().cast<std::complex<double>>(), v.col(k))) continue;
+        if (++count <= 3) seen += (seen.empty() ? "" : ", ") + names[static_cast<std::size_t>(i)];
+      }
+      if (count == 0) continue;
+      if (count > 3) seen += " and " + std::to_string(count - 3) + " more";
+      missed.push_back({f, -lambda.real() / std::abs(lambda), seen});
+    }
+    if (missed.empty()) continue;
+    std::sort(missed.begin(), missed.end(), [](const Missed& a, const Missed& b) { return a.f < b.f; });
+    const double v_kmh = road->speed * 3.6;
+    std::string msg = "the road '" + road->name + "' stops at " + g(top, 4) + " cycles/m, " +
+                      g(f_top, 4) + " Hz at " + g(v_kmh, 4) + " km/h, below " +
+                      (missed.size() == 1 ? "the mode" : std::to_string(missed.size()) + " modes") +
+                      " that the outputs see: ";
+    for (std::size_t i = 0; i < missed.size() && i < 3; ++i) {
+      msg += (i == 0 ? "" : "; ") + g(missed[i].f, 4) + " Hz (damping ratio " +
+             g(missed[i].zeta, 3) + ", seen by " + missed[i].seen_by + ")";
+    }
+    if (missed.size() > 3) msg += "; and " + std::to_string(missed.size() - 3) + " more";
+    // What reaches the lowest mode missed: the band's top at f / V cycles/m.
+    const double n_needed = missed.front().f / road->speed;
+    const auto harmonics = static_cast<long long>(std::ceil(n_needed * road->road.length_m));
+    msg += "; runs and RMS on this road leave " + std::string(missed.size() == 1 ? "it" : "them") +
+           " unexcited";
+    if (n_top) {
+      msg += ": raise --band's upper end to " + g(n_needed, 4) + " cycles/m or more";
+    } else if (road->road.n_max > 0.0 && road->road.n_max < n_needed &&
+               bondgraph::road_harmonics(road->road) >= harmonics) {
+      msg += ": n_max = " + g(n_needed, 4) + " or more reaches " +
+             (missed.size() == 1 ? "it" : "the first");
+    } else {
+      msg += ": harmonics = " + std::to_string(harmonics) + " or more reaches " +
+             (missed.size() == 1 ? "it" : "the first");
+      if (road->road.harmonics != 0 && top < bondgraph::kIso8608BandHigh)
+        msg += ", and leaving harmonics out gives ISO 8608's band (to 2.83 cycles/m, " +
+               g(bondgraph::kIso8608BandHigh * road->speed, 4) + " Hz)";
+    }
+    bondgraph::Diagnostic diagnostic{bondgraph::Severity::kWarning, msg, road->location, {}};
+    std::cerr << d.sources.render(std::vector<bondgraph::Diagnostic>{diagnostic});
+  }
+}
+
+void warn_road_band(const Derived& d) {
+  const bool any_road = std::any_of(d.model.signals.begin(), d.model.signals.end(),
+                                    [](const bondgraph::Signal& s) {
+                                      return s.kind == bondgraph::Signal::Kind::kRoad;
+                                    });
+  if (!any_road) return;
+  const bondgraph::EquationSystem& s = d.system;
+  if (s.is_linear()) {
+    warn_road_band(d, s.linear());
+    return;
+  }
+  try {
+    const std::vector<double> initial = bondgraph::initial_state(d.model, s);
+    bondgraph::OperatingPoint point;
+    point.x = Eigen::Map<const Eigen::VectorXd>(initial.data(),
+                                                static_cast<Eigen::Index>(initial.size()));
+    point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(s.inputs().size()));
+    if (!s.inputs().empty()) {
+      const bondgraph::InputFunction inputs = bondgraph::signal_inputs(d.model, s);
+      inputs(0.0, {point.u.data(), static_cast<std::size_t>(point.u.size())});
+    }
+    warn_road_band(d, bondgraph::linearize(s, point));
+  } catch (const bondgraph::Error& e) {
+    std::cerr << "note: the road's band was not checked against the model's modes: " << e.what()
+              << "\n";
+  }
+}
+
 int rms_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(args,
                                 {"output-file", "road", "class", "speed", "convention", "band",
                                  "output", "weighting", "method", "psd", "psd-plot", "at"},
                                 {"json"});
   const RoadCase c = road_case_from(a);
-  if (c.speed) {
-    // The speed is the model's `speed` parameter: it sets the road's speed and the axle delays.
-    a.parse.overrides.emplace_back("speed", g(*c.speed, 17));
-  }
+  // The speed of every road, through the parameter its `speed =` names: the axle delays follow.
+  if (const auto v = a.value("speed"); v && a.positional.size() == 1 &&
+                                       !apply_speed_option(a.positional[0], *v, a.parse))
+    return 1;
   const auto ld = derive_linear(a, "rms");
   if (!ld) return 1;
   const Derived* d = &ld->d;
   const bondgraph::EquationSystem& s = d->system;
-  if (c.speed && std::none_of(s.parameters().begin(), s.parameters().end(),
-                              [](const bondgraph::Parameter& p) { return p.name == "speed"; })) {
-    throw bondgraph::Error(
-        "error: --speed sets the model's parameter 'speed', which this model does not have");
-  }
   std::vector<std::size_t> selected;
   if (const auto list = a.value("output")) {
     for (const auto& name : split_list(*list))
@@ -556,6 +707,8 @@ int rms_command(const std::vector<std::string>& args) {
   if (!checked) {
     std::cerr << "note: stability not checked (more than 400 states): the RMS assumes it\n";
   }
+  warn_road_band(*d, ld->lin,
+                 c.band ? std::optional<double>(c.band->second) : std::optional<double>());
   const RandomRoadResult r = random_road_rms(d->model, s, c, psd_f, &ld->lin);
   const bool comfort = c.weighting != bondgraph::Weighting::kNone;
   if (!psd_f.empty()) {

@@ -29,7 +29,7 @@ std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
 struct RoadCase {
   std::optional<char> road_class;
   std::optional<bondgraph::RoadSpec::Convention> convention;
-  std::optional<double> speed;                    ///< [m/s] applied by the caller as `--set speed=`
+  std::optional<double> speed;  ///< [m/s] applied by the caller (apply_speed_option)
   std::optional<std::pair<double, double>> band;  ///< [cycles/m]
   bool harmonics = false;  ///< sum over the road's harmonics, not the integral
   bondgraph::Weighting weighting = bondgraph::Weighting::kNone;
@@ -57,5 +57,19 @@ RandomRoadResult random_road_rms(const bondgraph::Model& model,
                                  const bondgraph::EquationSystem& system, const RoadCase& c,
                                  const std::vector<double>& psd_frequencies = {},
                                  const bondgraph::LinearModel* linear = nullptr);
+
+/// Warns (on stderr, located at the road) when an ISO 8608 road of the model stops below an
+/// oscillatory mode of `lin` that the road drives and an output sees: its harmonics end at
+/// n_top cycles/m, n_top·V Hz at its speed V, so a run or a spectral RMS on it leaves that mode
+/// unexcited. Names the modes (frequency, damping ratio, the outputs that see them), the road's
+/// upper frequency and the setting that would reach them. `n_top`: the band's upper end in use
+/// (rms --band), else the road's own. Does nothing for a model without a road; notes that it
+/// could not check a model of more than 400 states or without a dense A.
+void warn_road_band(const Derived& d, const bondgraph::LinearModel& lin,
+                    std::optional<double> n_top = std::nullopt);
+/// The same for `bgsim simulate`: with the model's own A for a linear model, else its
+/// linearisation about the initial state (inputs at t = 0); a model that cannot be linearised
+/// (a law that reads t, a DAE) gets a note that the band was not checked.
+void warn_road_band(const Derived& d);
 
 }  // namespace bgsim

@@ -54,7 +54,7 @@ commands:
   simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
            [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
            [--set NAME=VALUE]... [--max-rows N] [--precision N] [--output NAME,...] [--states]
-           [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]]
+           [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]] [--speed V]
         simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida; or exact,
         a linear model on harmonic inputs solved exactly); writes t and
         the model's outputs (its states when it has none), or the outputs and states of --output,
@@ -66,6 +66,10 @@ commands:
         panel per column or overlaid; a progress bar on a terminal for runs over a second;
         an output grid (t_end / dt) that floating point cannot represent, or of more than N rows
         (--max-rows, default 10000000), is refused before integrating (exit 1)
+        simulate, response and rms take --speed V (m/s, or with a unit: 80km/h): the speed of
+        every iso8608 road, set through the parameter its `speed =` names, so that the delays
+        written with it follow; and they warn when a road's band stops below a mode that the
+        outputs see
   road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
        [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
         an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with
@@ -85,13 +89,13 @@ commands:
         about that operating point (states by name, units allowed; the initial state
         elsewhere; inputs at t = 0), which is printed
   response MODEL --input NAME --output NAME[,NAME...] [--f-min F] [--f-max F] [--points N]
-           [--json] [-o FILE] [--plot FILE.svg|png|pdf]
+           [--json] [-o FILE] [--plot FILE.svg|png|pdf] [--speed V]
         frequency response (magnitude, phase) on a logarithmic grid, CSV by default
   rms MODEL [--road iso8608] [--class A..H] [--speed V] [--convention paper|mean]
       [--band N_MIN,N_MAX] [--output NAME,...] [--weighting none|wk|wd]
       [--method integral|harmonics] [--json] [--psd FILE.csv] [--psd-plot FILE.svg]
         stationary RMS of the outputs on the model's ISO 8608 road, exactly in the frequency
-        domain (axle delays included); V may carry a unit (100km/h); with wk or wd the ISO
+        domain (axle delays included); with wk or wd the ISO
         2631-1 weighted RMS and the comfort reaction of acceleration outputs
   study STUDY.json [-o DIR] [--jobs N]
         the truck study: sine test, random-road grid (time domain and spectral), comfort;

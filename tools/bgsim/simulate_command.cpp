@@ -23,6 +23,7 @@
 #include "bondgraph/suggest.hpp"
 #include "common.hpp"
 #include "interrupt.hpp"
+#include "linear_commands.hpp"
 #include "plot.hpp"
 
 namespace bgsim {
@@ -281,7 +282,7 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
          {"speed_m_s", s.speed},
          {"seed", s.road.seed},
          {"length_m", s.road.length_m},
-         {"harmonics", s.road.harmonics}});
+         {"harmonics", bondgraph::road_harmonics(s.road)}});
   }
   j["tables"] = nlohmann::ordered_json::array();
   for (const bondgraph::Signal& s : d.model.signals) {
@@ -436,7 +437,7 @@ int simulate_command(const std::vector<std::string>& args) {
   Arguments a = parse_arguments(
       args,
       {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
-       "state-atol", "output", "plot", "settle", "max-rows", "precision"},
+       "state-atol", "output", "plot", "settle", "max-rows", "precision", "speed"},
       {"stats", "summary", "overlay", "no-progress", "states"});
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
@@ -447,6 +448,8 @@ int simulate_command(const std::vector<std::string>& args) {
     }
   }
   if (a.positional.size() != 1) throw UsageError{"simulate: expected exactly one MODEL file"};
+  if (const auto v = a.value("speed"); v && !apply_speed_option(a.positional[0], *v, a.parse))
+    return 1;
   Options o;
   o.positional = a.positional;
   o.parse = a.parse;
@@ -454,6 +457,7 @@ int simulate_command(const std::vector<std::string>& args) {
   if (!derived) return 1;
   const bondgraph::Model& model = derived->model;
   const bondgraph::EquationSystem& system = derived->system;
+  warn_road_band(*derived);
   bondgraph::InputFunction inputs;
   std::vector<double> x0;
   try {  // model errors that only simulation meets: undefined signals, init without a state

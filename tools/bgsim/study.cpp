@@ -874,9 +874,11 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       << (c.random.road.convention == bondgraph::RoadSpec::Convention::kPaper
               ? "paper (class upper bound)"
               : "mean")
-      << "', road length " << fmt(c.random.road.length_m) << " m, " << c.random.road.harmonics
-      << " harmonics (band " << fmt(1.0 / c.random.road.length_m) << "–"
-      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m), seed "
+      << "', road length " << fmt(c.random.road.length_m) << " m, "
+      << bondgraph::road_harmonics(c.random.road) << " harmonics (band "
+      << fmt(1.0 / c.random.road.length_m) << "–"
+      << fmt(bondgraph::road_harmonics(c.random.road) / c.random.road.length_m)
+      << " cycles/m), seed "
       << c.random.road.seed << ". Time domain: " << fmt(c.random.t_end)
       << " s from rest (the paper's runs)";
     if (c.random.long_t_end > 0.0)
@@ -945,10 +947,11 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
         }
       }
     }
-    r << "\nThe paper's road (" << c.random.road.harmonics << " harmonics over "
+    const int harmonics = bondgraph::road_harmonics(c.random.road);
+    r << "\nThe paper's road (" << harmonics << " harmonics over "
       << fmt(c.random.road.length_m) << " m) stops at "
-      << fmt(c.random.road.harmonics / c.random.road.length_m) << " cycles/m, i.e. "
-      << fmt(c.random.road.harmonics / c.random.road.length_m * c.random.speeds.back(), 3)
+      << fmt(harmonics / c.random.road.length_m) << " cycles/m, i.e. "
+      << fmt(harmonics / c.random.road.length_m * c.random.speeds.back(), 3)
       << " Hz at " << kmh(c.random.speeds.back())
       << " km/h, below the first flexible mode; structural damping can then act only through the "
          "modes' off-resonance response. "

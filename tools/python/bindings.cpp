@@ -769,18 +769,15 @@ py::object Model::rms(const py::object& road_class, const py::object& speed,
     throw py::value_error("method is 'integral' or 'harmonics', got '" + method + "'");
   c.harmonics = method == "harmonics";
   c.weighting = guarded(sources(), [&] { return bondgraph::parse_weighting(weighting); });
-  // The speed is the model's parameter `speed`, as for bgsim rms --speed: it sets the road's
-  // speed and the delays derived from it.
+  // The speed of every road, as bgsim rms --speed sets it: through the parameter each road's
+  // `speed =` names, whatever it is called, so that the delays written with it follow.
   if (!speed.is_none()) {
     c.speed = quantity(speed, "speed");
     if (!(*c.speed > 0.0)) throw py::value_error("speed must be positive");
-    if (std::none_of(model().graph.parameters().begin(), model().graph.parameters().end(),
-                     [](const bondgraph::Parameter& p) { return p.name == "speed"; })) {
-      raise_error("Error", "speed sets the model's parameter 'speed', which " + name() +
-                               " does not have (with_parameters sets another)");
-    }
+    const auto set =
+        guarded(sources(), [&] { return bondgraph::road_speed_overrides(model(), *c.speed); });
     py::dict p;
-    p["speed"] = number_text(*c.speed);
+    for (const auto& [parameter, value] : set) p[py::str(parameter)] = value;
     const Model at_speed = with_parameters(p);
     return at_speed.rms(road_class, py::none(), convention, band, method, weighting, outputs,
                         psd_frequencies, at);

@@ -14,6 +14,10 @@
 
 namespace bondgraph {
 
+/// The spatial frequencies over which ISO 8608 classifies roads [cycles/m]: from 0.011 to 2.83.
+inline constexpr double kIso8608BandLow = 0.011;
+inline constexpr double kIso8608BandHigh = 2.83;
+
 struct RoadSpec {
   /// Which Gd(n0) a class letter means.
   enum class Convention : std::uint8_t {
@@ -23,12 +27,21 @@ struct RoadSpec {
   char road_class = 'A';  ///< 'A' … 'H'
   Convention convention = Convention::kPaper;
   double length_m = 250.0;  ///< [m] road length L; Δn = 1/L; the profile repeats after L
-  int harmonics = 100;      ///< N; the paper's 100 with L = 250 m gives n_max = 0.4 cycles/m
+  /// N, the harmonics n_i = i/L, i = 1..N. 0 (the default) chooses the fewest that reach n_max,
+  /// or the top of ISO 8608's classification band (kIso8608BandHigh) when n_max is 0: 708 with
+  /// L = 250 m, so that the road covers 0.004 to 2.832 cycles/m. (The paper's road is N = 100,
+  /// n up to 0.4 cycles/m: it must say so.)
+  int harmonics = 0;
   double waviness = 2.0;    ///< w
   double n_min = 0.0;       ///< [cycles/m] harmonics below are left out (0: none)
   double n_max = 0.0;       ///< [cycles/m] harmonics above are left out (0: none)
   std::uint64_t seed = 1;   ///< the phases' seed: the same seed gives the same road everywhere
 };
+
+/// The N that RoadProfile uses for `spec`: spec.harmonics when it is set, else the fewest
+/// harmonics i/L that reach n_max (kIso8608BandHigh when n_max is 0). Throws Error when that
+/// would take more than 10⁶ (a road of 10⁶ m).
+[[nodiscard]] int road_harmonics(const RoadSpec& spec);
 
 /// Gd(n0) [m³] of `road_class` under `convention`. Throws Error for a letter outside A–H.
 [[nodiscard]] double iso8608_gd(char road_class, RoadSpec::Convention convention);
@@ -46,6 +59,10 @@ class RoadProfile {
   [[nodiscard]] const std::vector<double>& frequencies() const { return n_; }  ///< [cycles/m]
   [[nodiscard]] const std::vector<double>& amplitudes() const { return a_; }   ///< [m]
   [[nodiscard]] const std::vector<double>& phases() const { return phi_; }     ///< [rad]
+  /// The band the profile realises [cycles/m]: its lowest and highest harmonic (0, 0 when the
+  /// band keeps none).
+  [[nodiscard]] double lowest_frequency() const { return n_.empty() ? 0.0 : n_.front(); }
+  [[nodiscard]] double highest_frequency() const { return n_.empty() ? 0.0 : n_.back(); }
   /// The one-sided displacement PSD the profile realises, Gd(n) [m³].
   [[nodiscard]] double psd(double n) const;
 

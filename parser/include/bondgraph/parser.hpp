@@ -71,6 +71,9 @@ struct Signal {
   std::string source;                      ///< kDelay, kRate: the signal delayed or differentiated
   RoadSpec road;                           ///< kRoad
   double speed = 0.0;                      ///< kRoad [m/s]
+  /// kRoad: the parameter the speed is, when the model writes `speed = NAME` (so that the delays
+  /// written with NAME follow it: `bgsim --speed` sets it); empty for any other expression.
+  std::string speed_parameter;
   std::shared_ptr<const TimeTable> table;  ///< kTable
   std::string table_file;                  ///< kTable: the file as the model names it
   /// The unit written after an expression or a table (`[kN]`), as a dimension. The value is
@@ -170,6 +173,14 @@ struct RoadExcitation {
 /// the message ("model", "study file", ...).
 [[nodiscard]] std::string read_input_file(const std::filesystem::path& path,
                                           std::uintmax_t max_bytes, std::string_view what);
+
+/// The `--set` overrides that give every ISO 8608 road of `model` the speed `speed` [m/s]: one
+/// per parameter that a road's `speed =` names (written "V [m/s]", exactly), so that the delays
+/// written with that parameter follow, whatever the model calls it. Throws ModelError located at
+/// each road whose speed is any other expression (a number, `v / 3.6`: which delays follow it
+/// cannot be known), and Error when the model has no road or the speed is not positive.
+[[nodiscard]] std::vector<std::pair<std::string, std::string>> road_speed_overrides(
+    const Model& model, double speed);
 
 /// same_equations (bondgraph/equations.hpp) of two models, each derived with its own outputs:
 /// whether a system derived from `a` serves `b` (a road's class or speed changes the inputs only).
