@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -19,6 +20,7 @@
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 #include "common.hpp"
+#include "linear_commands.hpp"
 #include "test_util.hpp"
 
 using namespace bondgraph;
@@ -264,4 +266,69 @@ TEST_CASE("bgsim simulate: a file that cannot be written is exit 4, and nothing 
         (std::filesystem::perms::owner_read | std::filesystem::perms::owner_write));
   CHECK(read_csv(kept).names.size() > 1);
   CHECK(no_temporaries(dir));
+}
+
+namespace {
+
+// Two equal masses on equal springs from one moving base, coupled by a spring between them:
+// the in-phase mode, sqrt(k/m)/2π = 5.03 Hz, and the anti-phase mode, sqrt((k + 2kc)/m)/2π =
+// 7.12 Hz. The base drives only the in-phase mode, and the sum of the velocities sees only it;
+// their difference sees only the anti-phase mode, which the base cannot drive. The road stops at
+// 10/250 cycles/m, 0.8 Hz at 20 m/s: below both.
+std::string two_masses(const std::string& outputs) {
+  return "bondgraph 1\n"
+         "param m = 1 [kg]\nparam k = 1000 [N/m]\nparam kc = 500 [N/m]\nparam c = 1 [N*s/m]\n"
+         "param v = 20 [m/s]\n"
+         "input z = iso8608(class = A, speed = v, harmonics = 10)\n"
+         "input zd = rate(z)\n"
+         "Sf road = zd\n1 base\n"
+         "0 s1\n1 d1\nC k1 = 1 / k\nR c1 = c\n1 v1\nI m1 = m\n"
+         "0 s2\n1 d2\nC k2 = 1 / k\nR c2 = c\n1 v2\nI m2 = m\n"
+         "0 cpl\nC kc_s = 1 / kc\n"
+         "bond road -> base\n"
+         "bond base -> s1 -> d1 -> k1\nbond d1 -> c1\nbond s1 -> v1 -> m1\n"
+         "bond base -> s2 -> d2 -> k2\nbond d2 -> c2\nbond s2 -> v2 -> m2\n"
+         "bond v1 -> cpl -> kc_s\nbond cpl -> v2\n" +
+         outputs;
+}
+
+std::string band_warnings(const std::string& name, const std::string& text) {
+  const std::filesystem::path file = scratch(name) / name;
+  std::ofstream(file) << text;
+  bgsim::Options o;
+  o.positional = {file.string()};
+  std::ostringstream captured;
+  std::streambuf* old = std::cerr.rdbuf(captured.rdbuf());
+  const auto d = bgsim::derive(o);
+  if (d) bgsim::warn_road_band(*d);
+  std::cerr.rdbuf(old);
+  REQUIRE(d);
+  return captured.str();
+}
+
+}  // namespace
+
+TEST_CASE("road band warning: only modes that the road drives and an output sees") {
+  const std::string sum =
+      band_warnings("band_sum.bg", two_masses("output sum = flow(m1) + flow(m2)\n"));
+  CHECK(sum.find("band_sum.bg:7:7: warning: the road 'z' stops at 0.04 cycles/m, 0.8 Hz at "
+                 "72 km/h, below the mode that the outputs see: 5.033 Hz") != std::string::npos);
+  CHECK(sum.find("seen by sum)") != std::string::npos);
+  CHECK(sum.find("7.1") == std::string::npos);  // the anti-phase mode: not driven, not seen
+  // harmonics = ceil(5.033 Hz / 20 m/s · 250 m) = 63 reach the in-phase mode.
+  CHECK(sum.find("harmonics = 63 or more reaches it") != std::string::npos);
+  // The difference sees only the mode the road cannot drive: nothing to warn of.
+  const std::string diff =
+      band_warnings("band_diff.bg", two_masses("output diff = flow(m1) - flow(m2)\n"));
+  CHECK(diff.find("warning: the road") == std::string::npos);
+  // Both outputs: still only the in-phase mode, seen by the sum alone.
+  const std::string both = band_warnings(
+      "band_both.bg",
+      two_masses("output sum = flow(m1) + flow(m2)\noutput diff = flow(m1) - flow(m2)\n"));
+  CHECK(both.find("5.033 Hz (damping ratio 0.0") != std::string::npos);
+  CHECK(both.find("seen by sum)") != std::string::npos);
+  // A band that reaches both modes: no warning.
+  std::string wide = two_masses("output sum = flow(m1) + flow(m2)\n");
+  wide.replace(wide.find("harmonics = 10"), 14, "harmonics = 100");
+  CHECK(band_warnings("band_wide.bg", wide).find("warning: the road") == std::string::npos);
 }
