@@ -253,10 +253,9 @@ if(BONDGRAPH_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
-# Every shipped example simulates as shipped (the state-modulated ones too), except the
-# tutorial's step 1, mass_spring_damper.bg, which leaves its force open for step 2
-# (models/tutorial/driven_msd.bg, simulated instead); the linear analyses linearise a nonlinear
-# model about the operating point they print (the initial state, or --at).
+# Every shipped model simulates as shipped (the state-modulated ones too, the trucks on their
+# roads); the linear analyses linearise a nonlinear model about the operating point they print
+# (the initial state, or --at).
 # The exact solver: the paper's truck on its harmonic road; refused, saying why, for a model
 # whose input is not harmonic (the quarter car's bump ends with a step).
 add_test(NAME bgsim.simulate_exact
@@ -280,7 +279,7 @@ add_test(NAME bgsim.simulate_exact_refused
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --solver exact -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 && grep -q 'an input is not a constant or a sum of harmonics' refused.err && test ! -e refused.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_examples
-  COMMAND sh -c "for f in '${PROJECT_SOURCE_DIR}'/models/examples/*.bg '${PROJECT_SOURCE_DIR}'/models/tutorial/driven_msd.bg; do m=$(basename $f .bg); test $m = mass_spring_damper && continue; '$<TARGET_FILE:bgsim>' simulate $f -o $m.csv || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; done"
+  COMMAND sh -c "n=0; for f in '${PROJECT_SOURCE_DIR}'/models/*/*.bg; do m=$(basename $f .bg); '$<TARGET_FILE:bgsim>' simulate $f -o $m.csv --no-progress || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; n=$((n+1)); done; echo simulated $n models"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.modes_linearised COMMAND bgsim modes ${PROJECT_SOURCE_DIR}/models/examples/maglev.bg)
 set_tests_properties(bgsim.modes_linearised PROPERTIES PASS_REGULAR_EXPRESSION
@@ -410,3 +409,16 @@ add_test(NAME bgsim.speed_and_set_conflict
   COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/tutorial/quarter_car_road.bg --speed 90km/h --set v=20)
 set_tests_properties(bgsim.speed_and_set_conflict PROPERTIES PASS_REGULAR_EXPRESSION
   "--speed sets 'v' \\(the speed of the model's road\\), which --set v=20 sets too")
+
+# --input NAME=EXPRESSION: replaces the model's own input (no force: the mass stays at rest),
+# defines one the model leaves open (the same run as the shipped file's), and is checked as the
+# model's input statement is, its mistakes located under the command line's text.
+add_test(NAME bgsim.input_replaces
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' --input 'force=0 [N]' --summary -o rest.csv && test $(cut -d, -f2 rest.csv | sort -u | grep -c -v '^0$') -eq 2"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.input_defines
+  COMMAND sh -c "grep -v '^input force' '${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' > open_msd.bg && ! grep -q '^input' open_msd.bg && B='$<TARGET_FILE:bgsim>' && ! $B simulate open_msd.bg -o open.csv 2> open.err && grep -q 'or give it with --input force=EXPRESSION' open.err && $B simulate open_msd.bg --input 'force=10 * step(t - 0.5) [N]' -o given.csv && $B simulate '${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' -o shipped.csv && cmp given.csv shipped.csv"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.input_checked
+  COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; $B simulate $M --input 'force=3 [m]' -o bad.csv 2> unit.err; a=$?; $B check $M --input 'force=10 * (t' 2> syntax.err; b=$?; $B check $M --input 'forc=1 [N]' 2> typo.err; c=$?; cat unit.err syntax.err typo.err; test $a -eq 1 && test $b -eq 1 && test $c -eq 0 && test ! -e bad.csv && grep -q \"its effort is in m, but the effort on a mechanical translation bond\" unit.err && grep -q \"^--input force:1:22: error: expected ')'\" syntax.err && grep -q '^  input force = 10 [*] (t$' syntax.err && grep -q \"^--input forc:1:7: warning: --input forc: no element, input or output reads the signal 'forc', so it changes nothing. did you mean 'force'\" typo.err"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

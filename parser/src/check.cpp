@@ -50,6 +50,26 @@ void Checker::note_reads(const elaborated::Statement& st) {
   }
 }
 
+// An --input that nothing reads changes nothing: most likely a misspelt name.
+void Checker::warn_unread_command_line_inputs() {
+  std::vector<std::string> candidates;  // what the model reads and inputs it defines
+  for (const auto& [name, where] : command_line_inputs_) {
+    if (reads_.count(name) != 0) continue;
+    if (candidates.empty()) {
+      candidates.assign(reads_.begin(), reads_.end());
+      for (const Signal& s : signals_) candidates.push_back(s.name);
+      std::sort(candidates.begin(), candidates.end());  // reads_ is unordered: be deterministic
+    }
+    std::string msg = "--input " + name + ": no element, input or output reads the signal '" +
+                      name + "', so it changes nothing";
+    std::vector<std::string> others;  // not the name itself, which the inputs hold
+    for (const std::string& c : candidates)
+      if (c != name) others.push_back(c);
+    if (auto m = suggest(name, others)) msg += "; did you mean '" + *m + "'?";
+    warnings_.push_back({Severity::kWarning, std::move(msg), where, {}});
+  }
+}
+
 void Checker::warn_unread_parameters() {
   // Read: what the statements read, and what a read parameter's expression reads, in turn.
   std::vector<bool> read(params_.size(), false);
@@ -135,6 +155,7 @@ void Checker::on(std::unique_ptr<elaborated::Simulate>& s) {
 
 void Checker::on(std::unique_ptr<elaborated::Input>& input) {
   const elaborated::Input& in = *input;
+  if (in.command_line) command_line_inputs_.emplace_back(in.name, in.location);
   using Form = elaborated::Input::Form;
   Signal sig;
   sig.name = in.name;

@@ -208,6 +208,8 @@ class Checker {
   std::vector<InitDecl> inits_;
   std::vector<SettingDecl> settings_;
   std::unordered_set<std::string> reads_;  // every name an element, input, output, init or setting reads
+  std::vector<std::pair<std::string, SourceLocation>> command_line_inputs_;  // --input NAME=...
+  void warn_unread_command_line_inputs();
   int version_ = kFormatVersion;
 };
 

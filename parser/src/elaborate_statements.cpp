@@ -135,11 +135,19 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Init& i, cons
 void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Input& i, const Scope& s) {
   const auto name = resolve(i.name, s);
   if (!name) return;
+  if (InputOverride* o = input_override(*name)) {  // --input NAME=...: in this one's place
+    o->used = true;
+    reading_override_ = true;
+    statement(o->statement, Scope{});
+    reading_override_ = false;
+    return;
+  }
   auto in_ = std::make_unique<elaborated::Input>();
   elaborated::Input& sig = *in_;
   sig.name = *name;
   sig.location = in(i.name.location, s);
   sig.call_location = in(i.call_location, s);
+  sig.command_line = reading_override_;
   if (i.unit) {
     std::tie(sig.unit_scale, sig.unit_dimension) = unit(*i.unit, s);
     sig.has_unit = true;

@@ -102,6 +102,7 @@ struct Input {
   std::string table_file;         // kTable: as the model names it
   std::string table_path;         // kTable: relative to the model file that names it
   SourceLocation file_location;   // kTable: of the quoted name
+  bool command_line = false;      // from --input NAME=EXPR
 };
 
 /// A diagnostic of elaboration, in its place; `stop`: the model is refused here (a budget was

@@ -158,7 +158,16 @@ class Elaborator {
 
   elaborated::Model run(const syntax::File& root) {
     try {
+      read_input_overrides();
       read_file(root, {});
+      // --input signals the model does not define: after it, at its top level.
+      for (InputOverride& o : input_overrides_) {
+        if (o.used) continue;
+        o.used = true;
+        reading_override_ = true;
+        statement(o.statement, Scope{});
+        reading_override_ = false;
+      }
     } catch (const Stop&) {
       // The stop is the last statement: nothing after it would be elaborated anyway.
     }
@@ -518,6 +527,45 @@ class Elaborator {
     return found;
   }
 
+  // --- --input NAME=EXPR ------------------------------------------------------------------
+  struct InputOverride {
+    std::string name;
+    syntax::Statement statement;  // an Input, read as the line "input NAME = EXPR"
+    bool used = false;
+  };
+  // Each --input as its own one-line source ("--input NAME"), so that its mistakes are located
+  // and shown with a caret; the last of a name wins.
+  void read_input_overrides() {
+    for (const auto& [key, text] : options_.inputs) {
+      const std::string& name = key;  // a structured binding cannot be captured (C++20, clang 14)
+      const std::string file = "--input " + name;
+      if (text.find_first_of("\r\n") != std::string::npos) {
+        error("--input " + name + ": the expression is one line", {});
+        continue;
+      }
+      const std::string line = "input " + name + " = " + text;
+      sources_.add(file, line);
+      syntax::Statement st = parse_input_override(line, file);
+      if (std::holds_alternative<syntax::Broken>(st.node)) {
+        statement(st, Scope{});  // reports it
+        continue;
+      }
+      const auto it = std::find_if(input_overrides_.begin(), input_overrides_.end(),
+                                   [&](const InputOverride& o) { return o.name == name; });
+      if (it != input_overrides_.end()) {
+        it->statement = std::move(st);
+      } else {
+        input_overrides_.push_back({name, std::move(st), false});
+      }
+    }
+  }
+  // The --input that takes the place of the model's `input NAME` (its full name), once.
+  InputOverride* input_override(const std::string& name) {
+    for (InputOverride& o : input_overrides_)
+      if (!o.used && o.name == name) return &o;
+    return nullptr;
+  }
+
   // --- files ------------------------------------------------------------------------------
   void read_file(const syntax::File& file, const SourceLocation& included_at) {
     files_read_.emplace(std::filesystem::path(file.name).lexically_normal().string(),
@@ -637,6 +685,8 @@ class Elaborator {
   std::vector<Known> known_;
   std::unordered_map<std::string, std::size_t> known_index_;
   std::unordered_map<std::string, SourceLocation> parameter_locations_;
+  std::deque<InputOverride> input_overrides_;  // a deque: statements point into it
+  bool reading_override_ = false;              // elaborating an --input's statement
 };
 
 }  // namespace bondgraph::detail

@@ -277,6 +277,7 @@ Model Checker::finish() {
   }
 
   warn_unread_parameters();
+  warn_unread_command_line_inputs();
 
   // Values computed while reading (road settings, delays) predate the overrides: recompute all.
   if (!overrides_.empty()) {

@@ -666,6 +666,20 @@ syntax::File parse_text(std::string_view text, const std::string& file_name) {
   return file;
 }
 
+syntax::Statement parse_input_override(const std::string& line, const std::string& file) {
+  const SourceFile source(file);
+  LineResult r = parse_line(line, source, 0, 1, false);
+  if (r.statement && (std::holds_alternative<syntax::Input>(r.statement->node) ||
+                      std::holds_alternative<syntax::Broken>(r.statement->node)))
+    return std::move(*r.statement);
+  return syntax::Statement{
+      syntax::Broken{{Severity::kError,
+                      "--input takes NAME=EXPRESSION, one input statement's worth",
+                      {source, 1, 1},
+                      {}}},
+      {source, 1, 1}};
+}
+
 std::optional<syntax::Param> parse_override(const std::string& name, const std::string& value,
                                             std::string& error) {
   const std::string line = "param " + name + " = " + value;

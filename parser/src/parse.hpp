@@ -23,4 +23,10 @@ namespace bondgraph {
                                                           const std::string& value,
                                                           std::string& error);
 
+/// A `--input NAME=VALUE` read as the line `input NAME = VALUE` of the file `file` (whose text
+/// that line is): the Input statement, or a Broken one with its diagnostic when the line does not
+/// parse or is another statement.
+[[nodiscard]] syntax::Statement parse_input_override(const std::string& line,
+                                                     const std::string& file);
+
 }  // namespace bondgraph

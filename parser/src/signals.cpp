@@ -263,7 +263,8 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
       if (m) {
         msg += "; did you mean '" + *m + "'?";
       } else {
-        msg += "; add 'input " + name + " = <expression of t>'";
+        msg += "; add 'input " + name + " = <expression of t>', or give it with --input " + name +
+               "=EXPRESSION";
       }
       const SourceLocation where =
           in.element != kInvalidId ? model.graph.element(in.element).location : SourceLocation{};

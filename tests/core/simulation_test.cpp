@@ -240,7 +240,7 @@ TEST_CASE("Simulation: undefined signals and bad options are errors") {
   } catch (const ModelError& e) {  // at the source that reads it
     CHECK(sources.render(e.diagnostics()) ==
           "m.bg:2:4: error: 'road' reads the signal 'zdot', which no 'input' statement defines; "
-          "add 'input zdot = <expression of t>'\n"
+          "add 'input zdot = <expression of t>', or give it with --input zdot=EXPRESSION\n"
           "  Sf road = zdot\n"
           "     ^\n");
   }

@@ -47,10 +47,9 @@ class AnalyticTest(unittest.TestCase):
         np.testing.assert_allclose(run["acceleration"][after], a, rtol=0, atol=1e-6 * F0 / M)
 
     def test_free_vibration_from_an_initial_deflection_given_with_a_unit(self):
-        with open(model_path("examples", "mass_spring_damper.bg")) as f:
-            text = f.read()
-        text += "input force = 0 [N]\n"
-        msd = bondgraph.loads(text, name=model_path("examples", "free.bg"))
+        # The shipped force replaced by none, as bgsim --input force="0 [N]" does.
+        msd = bondgraph.load(model_path("examples", "mass_spring_damper.bg"),
+                             inputs={"force": "0 [N]"})
         run = msd.simulate(t_end=2.0, dt=0.01, init={"spring": "1 [cm]"}, rtol=1e-10, atol=1e-14, states=True)
         self.assertEqual(run.names, ["x", "acceleration", "p_mass", "q_spring"])
         wn = math.sqrt(K / M)

@@ -114,6 +114,15 @@ void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
   limits.max_instances = static_cast<std::size_t>(instances);
 }
 
+// "NAME=VALUE" of --set and --input, split at the first '=' (a value may hold more).
+std::pair<std::string, std::string> name_and_value(const std::string& kv, const char* option,
+                                                   const char* value) {
+  const auto eq = kv.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw UsageError{std::string(option) + " needs NAME=" + value + ", got '" + kv + "'"};
+  return {kv.substr(0, eq), kv.substr(eq + 1)};
+}
+
 }  // namespace
 
 Arguments parse_arguments(const std::vector<std::string>& args,
@@ -126,6 +135,11 @@ Arguments parse_arguments(const std::vector<std::string>& args,
   for (const auto& f : flag_options) known.push_back("--" + f);
   known.emplace_back("--set");
   known.emplace_back("--limit");
+  // --input NAME=EXPR defines a signal, except where the command names a source with it
+  // (response --input NAME).
+  const bool inputs = std::find(value_options.begin(), value_options.end(), "input") ==
+                      value_options.end();
+  if (inputs) known.emplace_back("--input");
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& arg = args[i];
     if (arg.size() < 2 || arg[0] != '-' || (arg[1] != '-' && arg != "-o")) {
@@ -143,15 +157,14 @@ Arguments parse_arguments(const std::vector<std::string>& args,
       if (i + 1 == args.size()) throw UsageError{arg + " needs a value"};
       return args[++i];
     };
-    if ((name == "set" || name == "limit") && no_model_options != nullptr) {
+    const bool signal = name == "input" && inputs;
+    if ((name == "set" || name == "limit" || signal) && no_model_options != nullptr) {
       throw UsageError{std::string(no_model_options) + " takes no --" + name};
     }
     if (name == "set") {
-      const std::string kv = take();
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0)
-        throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
-      a.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+      a.parse.overrides.push_back(name_and_value(take(), "--set", "VALUE"));
+    } else if (signal) {
+      a.parse.inputs.push_back(name_and_value(take(), "--input", "EXPRESSION"));
     } else if (name == "limit") {
       apply_limit(a.parse.limits, take());
     } else if (std::find(value_options.begin(), value_options.end(), name) != value_options.end()) {
@@ -194,18 +207,19 @@ Options parse_options(const std::vector<std::string>& args, bool allow_set) {
     } else if (allow_set && a == "--summary") {
       o.summary = true;
     } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
-      const std::string kv = a == "--set" ? needs_value(i++) : a.substr(6);
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0)
-        throw UsageError{"--set needs NAME=VALUE, got '" + kv + "'"};
-      o.parse.overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+      o.parse.overrides.push_back(
+          name_and_value(a == "--set" ? needs_value(i++) : a.substr(6), "--set", "VALUE"));
+    } else if (allow_set && (a == "--input" || a.rfind("--input=", 0) == 0)) {
+      o.parse.inputs.push_back(name_and_value(a == "--input" ? needs_value(i++) : a.substr(8),
+                                              "--input", "EXPRESSION"));
     } else if (a == "--limit" || a.rfind("--limit=", 0) == 0) {
       apply_limit(o.parse.limits, a == "--limit" ? needs_value(i++) : a.substr(8));
     } else if (a.size() > 1 && a[0] == '-') {
       std::vector<std::string> known = {"--format", "--output", "--limit"};
       if (allow_set) {
         for (const char* k :
-             {"--t-end", "--dt", "--solver", "--rtol", "--atol", "--stats", "--summary", "--set"})
+             {"--t-end", "--dt", "--solver", "--rtol", "--atol", "--stats", "--summary", "--set",
+              "--input"})
           known.emplace_back(k);
       }
       std::string msg = "unknown option '" + a + "'";

@@ -66,6 +66,8 @@ commands:
         panel per column or overlaid; a progress bar on a terminal for runs over a second;
         an output grid (t_end / dt) that floating point cannot represent, or of more than N rows
         (--max-rows, default 10000000), is refused before integrating (exit 1)
+        every command that takes --set takes --input NAME=EXPRESSION (repeatable; not
+        response): a signal defined, or the model's own replaced, read as `input NAME = ...`
         simulate, response and rms take --speed V (m/s, or with a unit: 80km/h): the speed of
         every iso8608 road, set through the parameter its `speed =` names, so that the delays
         written with it follow; and they warn when a road's band stops below a mode that the

@@ -193,7 +193,14 @@ std::shared_ptr<const Loaded> parse(std::string name, std::optional<std::string>
 }
 
 bondgraph::ParseOptions options_with(bondgraph::ParseOptions options,
-                                     const py::object& parameters) {
+                                     const py::object& parameters,
+                                     const py::object& inputs = py::none()) {
+  if (!inputs.is_none()) {  // name -> expression text, as bgsim --input NAME=EXPRESSION
+    if (!py::isinstance<py::dict>(inputs))
+      throw py::type_error("inputs is a dict of name -> expression (a text like '5 * step(t) [N]')");
+    for (const auto& [key, value] : inputs.cast<py::dict>())
+      options.inputs.emplace_back(py::str(key).cast<std::string>(), override_text(value));
+  }
   if (parameters.is_none()) return options;
   if (!py::isinstance<py::dict>(parameters))
     throw py::type_error("parameters is a dict of name -> value (a number or a text with a unit)");
@@ -213,12 +220,13 @@ class Model {
  public:
   explicit Model(std::shared_ptr<const Loaded> l) : loaded_(std::move(l)) {}
 
-  static Model load(const std::string& path, const py::object& parameters) {
-    return Model(parse(path, std::nullopt, options_with({}, parameters)));
+  static Model load(const std::string& path, const py::object& parameters,
+                    const py::object& inputs) {
+    return Model(parse(path, std::nullopt, options_with({}, parameters, inputs)));
   }
   static Model loads(const std::string& text, const std::string& name,
-                     const py::object& parameters) {
-    return Model(parse(name, text, options_with({}, parameters)));
+                     const py::object& parameters, const py::object& inputs) {
+    return Model(parse(name, text, options_with({}, parameters, inputs)));
   }
   [[nodiscard]] Model with_parameters(const py::object& parameters) const {
     return Model(parse(loaded_->name, loaded_->text, options_with(loaded_->options, parameters)));
@@ -900,9 +908,10 @@ PYBIND11_MODULE(_core, m) {
       });
 
   py::class_<Model>(m, "Model", "A checked .bg model (bondgraph.load, bondgraph.loads).")
-      .def_static("_load", &Model::load, py::arg("path"), py::arg("parameters") = py::none())
+      .def_static("_load", &Model::load, py::arg("path"), py::arg("parameters") = py::none(),
+                  py::arg("inputs") = py::none())
       .def_static("_loads", &Model::loads, py::arg("text"), py::arg("name"),
-                  py::arg("parameters") = py::none())
+                  py::arg("parameters") = py::none(), py::arg("inputs") = py::none())
       .def(
           "with_parameters",
           [](const Model& self, const py::object& parameters, const py::kwargs& more) {

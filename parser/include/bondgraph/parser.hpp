@@ -119,6 +119,12 @@ struct ParseOptions {
   /// `--set name=value` overrides of parameters and simulation settings, in order. A value is an
   /// expression with an optional unit ("2.5", "100 [km/h]", "cvode-adams" for the solver).
   std::vector<std::pair<std::string, std::string>> overrides;
+  /// `--input NAME=EXPR` signals, in order (the last of a name wins): each is read as the
+  /// statement `input NAME = EXPR` would be at the model's top level (an expression of t with a
+  /// unit, `iso8608(...)`, `table(...)` relative to the working folder, `delay`, `rate`) and
+  /// checked the same way, its diagnostics located in a source named "--input NAME". It takes the
+  /// place of the model's own `input NAME` (by its full name), or is added after the model.
+  std::vector<std::pair<std::string, std::string>> inputs;
   ParseLimits limits;
 };
 

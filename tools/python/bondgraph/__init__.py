@@ -245,17 +245,21 @@ from ._core import (Equations, Model, __version__, comfort_reaction, format_vers
                     version_info)
 
 
-def load(path, parameters: Optional[Dict[str, Any]] = None) -> Model:
+def load(path, parameters: Optional[Dict[str, Any]] = None,
+         inputs: Optional[Dict[str, Any]] = None) -> Model:
     """Reads and checks the model file ``path``.
 
     ``parameters`` overrides parameters and simulation settings as ``bgsim --set NAME=VALUE``
     does: name -> a number in SI units, or a text with a unit (``"16 [kN/m]"``).
+    ``inputs`` defines or replaces signals as ``bgsim --input NAME=EXPRESSION`` does: name -> the
+    right-hand side of an ``input`` statement (``"5 * step(t - 1) [N]"``, ``"iso8608(...)"``).
     Raises :class:`ModelError` with every error located.
     """
-    return Model._load(_os.fspath(path), parameters)
+    return Model._load(_os.fspath(path), parameters, inputs)
 
 
-def loads(text: str, name: str = "<string>", parameters: Optional[Dict[str, Any]] = None) -> Model:
+def loads(text: str, name: str = "<string>", parameters: Optional[Dict[str, Any]] = None,
+          inputs: Optional[Dict[str, Any]] = None) -> Model:
     """Reads and checks a model from ``text``; ``name`` names it in diagnostics (and includes are
-    found beside it)."""
-    return Model._loads(text, name, parameters)
+    found beside it); ``parameters`` and ``inputs`` as for :func:`load`."""
+    return Model._loads(text, name, parameters, inputs)
