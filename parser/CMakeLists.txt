@@ -1,6 +1,6 @@
 add_library(bondgraph_parser
   src/parse.cpp src/elaborate.cpp src/elaborate_statements.cpp src/check.cpp src/lower.cpp src/check_units.cpp src/signals.cpp
-  src/source_manager.cpp src/frontend.cpp src/format.cpp src/table.cpp)
+  src/source_manager.cpp src/frontend.cpp src/format.cpp src/table.cpp src/model_simulation.cpp)
 add_library(bondgraph::parser ALIAS bondgraph_parser)
 target_include_directories(bondgraph_parser
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>

@@ -34,6 +34,34 @@
 
 namespace bondgraph {
 
+std::optional<Solver> solver_from_name(std::string_view name) {
+  for (Solver s : {Solver::kCvodeBdf, Solver::kCvodeAdams, Solver::kArkodeErk, Solver::kRk4,
+                   Solver::kIda}) {
+    if (name == to_string(s)) return s;
+  }
+  return std::nullopt;
+}
+
+std::string solver_names() {
+  std::string out;
+  for (std::string_view n : kSolverNames) {
+    if (!out.empty()) out += ", ";
+    out += n;
+  }
+  return out;
+}
+
+const std::vector<double>& SimulationResult::column(std::string_view name) const {
+  for (std::size_t k = 0; k < names.size() && k < columns.size(); ++k) {
+    if (names[k] == name) return columns[k];
+  }
+  std::string text = "the results have no column '" + printable(name) + "'";
+  if (auto m = closest_match(name, names)) text += "; did you mean '" + *m + "'?";
+  std::string all;
+  for (const std::string& n : names) all += (all.empty() ? "" : ", ") + n;
+  throw Error(text + " (columns: " + (all.empty() ? "none" : all) + ")");
+}
+
 const char* to_string(Solver s) {
   switch (s) {
     case Solver::kCvodeBdf: return "cvode-bdf";

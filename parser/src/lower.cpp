@@ -149,13 +149,6 @@ void Checker::throw_if_errors() {
 
 namespace {
 
-const std::set<std::string> kSolvers = {"cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida",
-                                        "exact"};
-
-}  // namespace
-
-namespace {
-
 // The accessor a placeholder symbol '@FN:TARGET:LINE:COL' stands for: {FN, TARGET}.
 struct Accessor {
   std::string fn, target;
@@ -434,11 +427,8 @@ Model Checker::finish() {
       name.erase(
           std::remove_if(name.begin(), name.end(), [](char ch) { return ch == ' ' || ch == '\t'; }),
           name.end());
-      if (kSolvers.count(name) == 0) {
-        std::vector<std::string> names(kSolvers.begin(), kSolvers.end());
-        std::string msg = "unknown solver '" + name +
-                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida, exact";
-        error(msg, s.location);
+      if (std::find(kSolverNames.begin(), kSolverNames.end(), name) == kSolverNames.end()) {
+        error("unknown solver '" + name + "'; solvers are: " + solver_names(), s.location);
         continue;
       }
       simulation.solver = name;

@@ -3,9 +3,12 @@
 // with find_package(bondgraph CONFIG) and with pkg-config's bondgraph.pc.
 #include <bondgraph/causality.hpp>
 #include <bondgraph/equations.hpp>
+#include <bondgraph/model_simulation.hpp>
 #include <bondgraph/parser.hpp>
 #include <bondgraph/version.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <iostream>
 
@@ -44,7 +47,24 @@ int main() {
     const bool ok = result.classification == bondgraph::CausalityClass::kIntegral &&
                     result.num_states() == 2 && a(0, 0) == -2.0 && a(0, 1) == -4.0 &&
                     a(1, 0) == 1.0 && a(1, 1) == 0.0;
-    return ok ? 0 : 1;
+    if (!ok) return 1;
+    // The one-call path: the same circuit on a 1 V source, its current output, simulated as
+    // the file says (exactly: linear, a constant input). From rest, the current is
+    // e^(-t) sin(√3 t) / √3.
+    const bondgraph::Model driven = bondgraph::parse_model(
+        std::string(text) + "input u = 1 [V]\noutput current = flow(L)\n"
+                            "simulate t_end = 2 [s], dt = 0.5 [s]\n",
+        "rlc_driven.bg", sources);
+    const bondgraph::SimulationResult run = bondgraph::simulate_model(driven);
+    const std::vector<double>& current = run.column("current");
+    double worst = 0.0;
+    for (std::size_t k = 0; k < run.time.size(); ++k) {
+      const double t = run.time[k];
+      worst = std::max(worst, std::abs(current[k] - std::exp(-t) * std::sin(std::sqrt(3.0) * t) /
+                                                        std::sqrt(3.0)));
+    }
+    std::cout << "current at t = 2 s: " << current.back() << " A (error " << worst << ")\n";
+    return run.ok && run.time.size() == 5 && worst < 1e-12 ? 0 : 1;
   } catch (const bondgraph::ModelError& e) {
     std::cerr << sources.render(e.diagnostics());
     return 1;

@@ -13,6 +13,7 @@
 
 #include "bondgraph/compiled.hpp"
 #include "bondgraph/examples.hpp"
+#include "bondgraph/model_simulation.hpp"
 #include "bondgraph/parser.hpp"
 #include "test_util.hpp"
 
@@ -931,4 +932,84 @@ TEST_CASE("Simulation: the shipped models raise no tolerance warning") {
     MESSAGE(file.filename().string()
             << ": smallest scale/atol " << margin << " (" << closest << ")");
   }
+}
+
+TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one call") {
+  // A series RLC loop on a constant source: R = 2, L = 1, C = 0.25, u = 1 V from rest. The
+  // current's step response: i(t) = (u/(L ω_d)) e^(−ζω_n t) sin(ω_d t), ω_n = 2, ζ = 0.5,
+  // ω_d = √3; p_L = L i.
+  const std::string text =
+      "bondgraph 1\n"
+      "input u = 1 [V]\n"
+      "Se V = u\n1 loop\nR R = 2 [Ohm]\nI L = 1 [H]\nC C = 0.25 [F]\n"
+      "bond V -> loop -> R\nbond loop -> L\nbond loop -> C\n"
+      "output current = flow(L)\n"
+      "simulate t_end = 3 [s], dt = 10 [ms]\n";
+  SourceManager sources;
+  const Model model = parse_model(text, "rlc.bg", sources);
+  auto closed_form = [](double t) {
+    const double wd = std::sqrt(3.0);
+    return std::exp(-t) * std::sin(wd * t) / wd;
+  };
+  auto worst = [&](const SimulationResult& r) {
+    double e = 0.0;
+    const std::vector<double>& current = r.column("current");
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      e = std::max(e, std::abs(current[k] - closed_form(r.time[k])));
+    return e;
+  };
+  // Nothing names the integrator and the model is linear on a constant input: exact.
+  const SimulationResult r = simulate_model(model);
+  REQUIRE(r.ok);
+  CHECK(r.names == std::vector<std::string>{"current"});
+  CHECK(r.time.size() == 301);
+  CHECK(r.time.back() == doctest::Approx(3.0));
+  CHECK(worst(r) < 1e-13);
+
+  ModelSimulation sim(model);
+  CHECK(sim.solver() == "exact");
+  CHECK(sim.options().t_end == 3.0);
+  CHECK(sim.options().dt == 0.01);
+  // A solver by name, or a tolerance of its own: a SUNDIALS run, to its tolerance.
+  sim.set_solver("cvode-adams");
+  CHECK(sim.solver() == "cvode-adams");
+  sim.options().rtol = 1e-10;
+  sim.options().atol = 1e-12;
+  const SimulationResult adams = sim.run();
+  REQUIRE(adams.ok);
+  CHECK(adams.statistics.steps > 0);
+  CHECK(worst(adams) < 1e-8);
+  CHECK(worst(adams) > 1e-15);  // integrated, not the exact discretisation
+  sim.set_solver(Solver::kRk4);
+  CHECK(sim.solver() == "rk4");
+  sim.set_solver("exact");
+  CHECK(sim.solver() == "exact");
+  CHECK_THROWS_WITH_AS(sim.set_solver("cvode"),
+                       "unknown solver 'cvode'; solvers are: cvode-bdf, cvode-adams, arkode-erk, "
+                       "rk4, ida, exact",
+                       Error);
+  ModelSimulation tolerant(model);
+  tolerant.options().rtol = 1e-9;  // names the integrator, as --rtol does
+  CHECK(tolerant.solver() == "cvode-bdf");
+  // The initial state from the file's init statements; the columns looked up by name.
+  const Model deflected = parse_model(text + "init C = 0.5\n", "rlc_init.bg", sources);
+  ModelSimulation from_init(deflected);
+  const auto& states = from_init.system().states();
+  REQUIRE(states.size() == 2);
+  for (std::size_t k = 0; k < 2; ++k)
+    CHECK(from_init.options().x0[k] == (states[k].name == "q_C" ? 0.5 : 0.0));
+  CHECK_THROWS_WITH_AS((void)r.column("curent"),
+                       "the results have no column 'curent'; did you mean 'current'? (columns: "
+                       "current)",
+                       Error);
+  // Asked to be exact where it cannot be: refused, saying why.
+  const Model stepped = parse_model(
+      "bondgraph 1\ninput u = step(t - 1) [V]\nSe V = u\n1 loop\nR R = 2 [Ohm]\nI L = 1 [H]\n"
+      "bond V -> loop -> R\nbond loop -> L\nsimulate solver = exact\n",
+      "step.bg", sources);
+  CHECK_THROWS_AS((void)simulate_model(stepped), Error);
+  // A model whose signal no input defines: the located error of signal_inputs.
+  const Model open = parse_model(
+      "bondgraph 1\nSe V = u\n1 loop\nR R = 2 [Ohm]\nbond V -> loop -> R\n", "open.bg", sources);
+  CHECK_THROWS_AS(ModelSimulation{open}, ModelError);
 }

@@ -479,34 +479,6 @@ bool apply_speed_option(const std::string& path, const std::string& value,
   return true;
 }
 
-std::optional<bondgraph::Solver> solver_from_name(const std::string& solver) {
-  if (solver == "cvode-bdf") return bondgraph::Solver::kCvodeBdf;
-  if (solver == "cvode-adams") return bondgraph::Solver::kCvodeAdams;
-  if (solver == "arkode-erk") return bondgraph::Solver::kArkodeErk;
-  if (solver == "rk4") return bondgraph::Solver::kRk4;
-  if (solver == "ida") return bondgraph::Solver::kIda;
-  return std::nullopt;
-}
-
-ExactRun choose_exact_run(const bondgraph::Model& model, const bondgraph::EquationSystem& system,
-                          bool integrator_named) {
-  ExactRun run;
-  const bool asked = model.simulation.solver == "exact";
-  if (!asked && integrator_named) return run;
-  const bool linear = system.is_linear() && system.algebraic().empty();
-  if (linear) run.inputs = bondgraph::harmonic_inputs(model, system);
-  run.chosen = !asked && run.inputs.has_value();
-  if (asked && !run.inputs) {
-    run.refused = std::string("the exact solver needs a linear model on constant and harmonic "
-                              "inputs, and ") +
-                  (linear ? "an input is not a constant or a sum of harmonics (sin, cos of a*t + "
-                            "b, an iso8608 road, their sums, multiples, delays and rates)"
-                          : "the model is not linear time-invariant") +
-                  "; use a SUNDIALS solver (cvode-bdf, ...)";
-  }
-  return run;
-}
-
 std::vector<std::string> split_list(const std::string& text) {
   std::vector<std::string> out;
   std::size_t start = 0;

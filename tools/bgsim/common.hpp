@@ -13,6 +13,7 @@
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/model_simulation.hpp"
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 
@@ -133,21 +134,11 @@ std::optional<Derived> derive(const Options& o);
 bool apply_speed_option(const std::string& path, const std::string& value,
                         bondgraph::ParseOptions& parse);
 
-/// "cvode-bdf" … "rk4"; nothing for an unknown name.
-std::optional<bondgraph::Solver> solver_from_name(const std::string& solver);
-
-/// Whether a run is solved exactly (simulate_exact_linear), and with what inputs: when the model
-/// names `solver = exact`, or when nothing names the integrator (`integrator_named` false) and
-/// the model is linear on constant or harmonic inputs (`chosen`). `refused` says why a model
-/// that names `exact` cannot be solved so; `inputs` is empty when a solver runs instead.
-struct ExactRun {
-  std::optional<std::vector<bondgraph::HarmonicSignal>> inputs;
-  bool chosen = false;
-  std::string refused;
-};
-[[nodiscard]] ExactRun choose_exact_run(const bondgraph::Model& model,
-                                        const bondgraph::EquationSystem& system,
-                                        bool integrator_named);
+// The library's (bondgraph/simulation.hpp, bondgraph/model_simulation.hpp), under the names the
+// commands use.
+using bondgraph::choose_exact_run;
+using bondgraph::ExactRun;
+using bondgraph::solver_from_name;
 
 // Commands in their own files.
 int simulate_command(const std::vector<std::string>& args);  // simulate_command.cpp

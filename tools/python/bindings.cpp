@@ -523,12 +523,20 @@ py::object Model::simulate(const py::object& t_end, const py::object& dt, const 
   }
   const std::string solver_name =
       solver.is_none() ? m.simulation.solver : solver.cast<std::string>();
-  if (const auto s = bgsim::solver_from_name(solver_name)) {
+  if (const auto s = bondgraph::solver_from_name(solver_name)) {
     so.solver = *s;
-  } else {
+  } else if (solver_name != "exact") {
     throw py::value_error("unknown solver '" + solver_name +
-                          "'; solvers are: cvode-bdf, cvode-adams, arkode-erk, rk4, ida");
+                          "'; solvers are: " + bondgraph::solver_names());
   }
+  // Exact as bgsim simulate chooses it: asked for, or nothing names the integrator and the model
+  // is linear on constant or harmonic inputs.
+  const bool integrator_named = m.simulation.integrator_given || !solver.is_none() ||
+                                !rtol.is_none() || !atol.is_none() || !max_step.is_none() ||
+                                !initial_step.is_none() || !state_atol.is_none();
+  const bondgraph::ExactRun exact =
+      bondgraph::choose_exact_run(m, system, integrator_named, solver_name == "exact");
+  if (!exact.refused.empty()) raise_error("Error", exact.refused);
   bondgraph::InputFunction inputs;
   guarded(sources(), [&] {
     if (!t_end.is_none()) bondgraph::check_table_spans(m, so.t_start, so.t_end);
@@ -575,7 +583,8 @@ py::object Model::simulate(const py::object& t_end, const py::object& dt, const 
   so.columns = names;
   bondgraph::SimulationResult r = guarded(sources(), [&] {
     py::gil_scoped_release release;
-    return bondgraph::simulate(system, inputs, so);
+    return exact.inputs ? bondgraph::simulate_exact_linear(system, *exact.inputs, so)
+                        : bondgraph::simulate(system, inputs, so);
   });
   // Rows × columns, and the units of each column as far as the model's units give them.
   const auto rows = static_cast<py::ssize_t>(r.time.size());
@@ -594,7 +603,7 @@ py::object Model::simulate(const py::object& t_end, const py::object& dt, const 
   }
   py::dict stats;
   const auto& st = r.statistics;
-  stats["solver"] = bondgraph::to_string(so.solver);
+  stats["solver"] = exact.inputs ? "exact" : bondgraph::to_string(so.solver);
   stats["jacobian"] = bondgraph::to_string(st.jacobian);
   stats["steps"] = st.steps;
   stats["rhs_evaluations"] = st.rhs_evaluations;

@@ -2,6 +2,7 @@
 /// @file
 /// Time-domain simulation of derived state equations with SUNDIALS.
 
+#include <array>
 #include <complex>
 #include <cstdint>
 #include <functional>
@@ -9,6 +10,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "bondgraph/diagnostic.hpp"
@@ -28,6 +30,16 @@ enum class Solver : std::uint8_t {
 
 /// "cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida".
 [[nodiscard]] const char* to_string(Solver s);
+
+/// Every name a model, a command line or a program may give its solver: the SUNDIALS solvers'
+/// (to_string) and "exact", the exact discretisation of a linear model (simulate_exact_linear).
+inline constexpr std::array<std::string_view, 6> kSolverNames = {
+    "cvode-bdf", "cvode-adams", "arkode-erk", "rk4", "ida", "exact"};
+/// The SUNDIALS solver called `name` (to_string's inverse); nothing for "exact" and for a name
+/// that is not a solver's.
+[[nodiscard]] std::optional<Solver> solver_from_name(std::string_view name);
+/// kSolverNames as "cvode-bdf, cvode-adams, arkode-erk, rk4, ida, exact", for messages.
+[[nodiscard]] std::string solver_names();
 
 struct SimulationOptions {
   double t_start = 0.0;  ///< [s]
@@ -152,6 +164,10 @@ struct SimulationResult {
   /// Set when the run failed because the equations gave a value that is not finite: which one.
   /// (`bgsim simulate` names the element whose law it is, at its line.)
   std::optional<EvaluationFailure> evaluation_failure;
+
+  /// The recorded column called `name` (an output, a state, an algebraic variable), one value
+  /// per time. Throws Error naming the columns, with a close one, when none is called so.
+  [[nodiscard]] const std::vector<double>& column(std::string_view name) const;
 };
 
 /// The number of output rows of the options' grid, t_start + k·dt for k = 0 … ⌊(t_end −
