@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -136,9 +137,19 @@ void check_name(const std::string& name, const std::string& where, std::set<std:
   if (!ok)
     throw Error(where + "'" + name +
                 "' is not a name (letters, digits, '_', not starting with a digit)");
-  static const std::set<std::string> reserved = {"bounce", "pitch", "road", "speed", "t",  "pi",
-                                                 "L",      "M",     "J",    "EI",    "eta"};
-  if (reserved.count(name) != 0 || name.rfind("mode", 0) == 0) {
+  static const std::set<std::string> reserved = {"bounce", "pitch", "road", "speed", "t",   "pi",
+                                                 "L",      "M",     "J",    "EI",    "eta", "xG",
+                                                 "r",      "E",     "mu_I", "zeta1"};
+  // The generated model's own parameters: m1, k1, s1, beta1L, sigma1, kappa1, phi1_x, ritz1_x, ...
+  auto numbered = [&](const char* prefix) {
+    const std::size_t n = std::char_traits<char>::length(prefix);
+    return name.size() > n && name.compare(0, n, prefix) == 0 &&
+           std::isdigit(static_cast<unsigned char>(name[n])) != 0;
+  };
+  const bool generated = numbered("beta") || numbered("sigma") || numbered("kappa") ||
+                         numbered("phi") || numbered("ritz") || numbered("s") ||
+                         name.rfind("x_", 0) == 0 || name.rfind("xi_", 0) == 0;
+  if (reserved.count(name) != 0 || name.rfind("mode", 0) == 0 || generated) {
     throw Error(where + "'" + name + "' is reserved for the generated model; choose another name");
   }
   if (!seen.insert(name).second) throw Error(where + "the name '" + name + "' is used twice");
@@ -196,6 +207,16 @@ std::string num(double x, int digits = 12) {
   return buf;
 }
 
+// The shortest of 12 to 17 significant digits that reads back as x: a spec's values as written
+// (2.95, not 2.9500000000000002), and any other double to its last bit.
+std::string exact(double x) {
+  for (int digits = 12; digits < 17; ++digits) {
+    std::string s = num(x, digits);
+    if (std::strtod(s.c_str(), nullptr) == x) return s;
+  }
+  return num(x, 17);
+}
+
 std::string fixed(double x, int decimals) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", decimals, x == 0.0 ? 0.0 : x);
@@ -244,6 +265,7 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   }
   spec.modes = beam.integer("modes", 3, 0, 100);
   spec.cg = beam.number("cg", spec.beam.length / 2.0);
+  spec.cg_at_midspan = !beam.has("cg");
   if (spec.cg < 0.0 || spec.cg > spec.beam.length)
     throw Error(beam.where("cg") + "must lie on the beam, 0 to length");
   if (beam.has("support") && beam.text("support") != "free-free") {
@@ -430,6 +452,7 @@ std::string generate_text(const TruckSpec& spec) {
   }
   o << "; R_n = eta k_n, zeta_n = eta omega_n / 2.\n#\n";
   if (!modes.empty()) {
+    o << "# At the spec's values (the model computes them from its parameters):\n";
     o << "# mode   f_n [Hz]      m_n [kg]       k_n [N/m]        R_n [N s/m]      zeta_n\n";
     for (const FlexibleMode& m : modes) {
       char line[200];
@@ -452,7 +475,7 @@ std::string generate_text(const TruckSpec& spec) {
   for (const auto& l : spec.loads) points.push_back({l.name, l.x, "load"});
   for (const auto& p : spec.outputs) points.push_back({p.name, p.x, "output point"});
   if (!modes.empty()) {
-    o << "# Mode shapes W_n(x) at the points:\n#          ";
+    o << "# Mode shapes W_n(x) at the points, at the spec's values:\n#          ";
     for (const Point& p : points) {
       char cell[64];
       std::snprintf(cell, sizeof cell, " %14s", (p.name + "(" + num(p.x, 6) + ")").c_str());
@@ -472,12 +495,63 @@ std::string generate_text(const TruckSpec& spec) {
     }
   }
 
-  o << "\nparam L = " << num(spec.beam.length) << " [m]\n";
-  o << "param M = " << num(spec.beam.mass) << " [kg]  # bounce: the whole frame\n";
-  o << "param J = " << num(spec.pitch_inertia) << " [kg*m^2]  # pitch inertia about xG\n";
-  o << "param EI = " << num(spec.beam.EI) << " [N*m^2]\n";
-  o << "param eta = " << num(eta) << " [s]  # structural damping mu_I/E; 0 is undamped\n";
-  if (!spec.suspensions.empty()) o << "param speed = " << num(spec.road.speed * 3.6) << " [km/h]\n";
+  // Parameters. Every number below that depends on them is written as an expression of them, so
+  // that `--set` of any of them gives the model that a spec edited to that value generates; the
+  // Rayleigh-Ritz numbers, which depend on L and r in no closed form, are the exception (L and r
+  // are then read by nothing, and the parser warns at any --set of them).
+  const bool ritz = spec.beam.theory == BeamTheory::kRayleigh && spec.beam.radius_of_gyration > 0.0;
+  const bool rayleigh = spec.beam.theory == BeamTheory::kRayleigh;
+  o << "\nparam L = " << exact(spec.beam.length) << " [m]";
+  if (ritz)
+    o << "  # read by nothing: the Rayleigh-Ritz numbers below hold for this L and r only; "
+         "regenerate from the spec to change either";
+  o << "\n";
+  o << "param M = " << exact(spec.beam.mass) << " [kg]  # bounce: the whole frame\n";
+  o << "param J = " << exact(spec.pitch_inertia) << " [kg*m^2]  # pitch inertia about xG\n";
+  o << "param EI = " << exact(spec.beam.EI) << " [N*m^2]\n";
+  if (rayleigh) {
+    o << "param r = " << exact(spec.beam.radius_of_gyration)
+      << " [m]  # radius of gyration; read by nothing: regenerate from the spec to change it\n";
+  }
+  switch (spec.damping.given) {
+    case TruckSpec::Damping::Given::kEta:
+      o << "param eta = " << exact(eta) << " [s]  # structural damping mu_I/E; 0 is undamped\n";
+      break;
+    case TruckSpec::Damping::Given::kMuIWithE:
+      o << "param mu_I = " << exact(spec.damping.mu_I) << " [Pa*s]\n";
+      o << "param E = " << exact(spec.damping.E) << " [Pa]\n";
+      o << "param eta = mu_I / E [s]  # structural damping; 0 is undamped\n";
+      break;
+    case TruckSpec::Damping::Given::kZeta1:
+      o << "param zeta1 = " << exact(spec.damping.zeta1) << "  # damping ratio of mode 1\n";
+      o << "param eta = 2 * zeta1 / sqrt(k1 / m1) [s]  # structural damping mu_I/E: zeta_n = "
+           "eta omega_n / 2\n";
+      break;
+  }
+  // xG follows L where the spec leaves it at mid-length, as a spec with another L would. Only
+  // the points' arms read it: a bare beam has none.
+  const bool any_point = !spec.suspensions.empty() || !spec.loads.empty() || !spec.outputs.empty();
+  if (any_point && spec.cg_at_midspan && spec.cg == spec.beam.length / 2.0 && !ritz)
+    o << "param xG = L / 2 [m]  # the centre of mass, the pitch axis: mid-length\n";
+  else if (any_point)
+    o << "param xG = " << exact(spec.cg) << " [m]  # the centre of mass, the pitch axis\n";
+  if (!spec.suspensions.empty())
+    o << "param speed = " << exact(spec.road.speed * 3.6) << " [km/h]\n";
+
+  struct Placed {
+    std::string name;
+    double x;
+  };
+  std::vector<Placed> placed;
+  for (const auto& s : spec.suspensions) placed.push_back({s.name, s.x});
+  for (const auto& l : spec.loads) placed.push_back({l.name, l.x});
+  for (const auto& p : spec.outputs) placed.push_back({p.name, p.x});
+  if (!placed.empty()) {
+    o << "\n# Positions from the front end. Moving a point moves its pitch arm and its mode "
+         "shapes, and\n"
+         "# moving an axle the road's delay to it.\n";
+    for (const Placed& p : placed) o << "param x_" << p.name << " = " << exact(p.x) << " [m]\n";
+  }
 
   if (!spec.suspensions.empty()) {
     o << "\n# The road. Its height under the front axle is 'road'; each axle takes its velocity, "
@@ -504,8 +578,8 @@ std::string generate_text(const TruckSpec& spec) {
     o << "input " << first.name << " = rate(road)\n";
     for (std::size_t i = 1; i < spec.suspensions.size(); ++i) {
       const auto& s = spec.suspensions[i];
-      o << "param " << s.name << "_lag = " << num(s.x - first.x) << " [m]  # behind '" << first.name
-        << "'\n";
+      o << "param " << s.name << "_lag = x_" << s.name << " - x_" << first.name
+        << " [m]  # behind '" << first.name << "'\n";
       o << "input " << s.name << " = delay(" << first.name << ", " << s.name << "_lag / speed)\n";
     }
   }
@@ -517,12 +591,116 @@ std::string generate_text(const TruckSpec& spec) {
   o << "I pitch = J\n1 pitch_v\nC pitch_disp : e = 0 * q\n";
   o << "bond pitch_v -> pitch\nbond pitch_v -> pitch_disp\n";
 
+  // The flexible modes' shapes in the 'length' normalisation (∫W² dx = L); the spec's
+  // normalisation is the scale s_n on top of it, written as an expression.
+  const FreeFreeBeam base(spec.beam, spec.modes, ShapeNormalization::kLength);
+  const Eigen::MatrixXd& coefficients = base.coefficients();
+  const int basis = ritz ? static_cast<int>(coefficients.rows()) - 2 : spec.modes;
+  // sigma_m and 1 - sigma_m of Euler-Bernoulli shape m, as the library evaluates them.
+  auto sigmas = [&](int m) {
+    const std::string b = "beta" + std::to_string(m) + "L";
+    o << "param sigma" << m << " = (cosh(" << b << ") - cos(" << b << ")) / (sinh(" << b
+      << ") - sin(" << b << "))\n";
+    o << "param sigma" << m << "c = (cos(" << b << ") - sin(" << b << ") - exp(-" << b
+      << ")) / (sinh(" << b << ") - sin(" << b << "))  # 1 - sigma" << m << "\n";
+  };
+  // Euler-Bernoulli shape m at the argument beta_m x: cosh + cos - sigma (sinh + sin), its
+  // hyperbolic part as (sigma_c e^(b x) + (1 + sigma) e^(-b x)) / 2, which does not cancel.
+  auto eb_shape = [](int m, const std::string& arg) {
+    const std::string s = "sigma" + std::to_string(m);
+    return "(" + s + "c * exp(" + arg + ") + (1 + " + s + ") * exp(-" + arg + ")) / 2 + cos(" +
+           arg + ") - " + s + " * sin(" + arg + ")";
+  };
+  const char* scale_note = nullptr;
+  switch (spec.normalization) {
+    case ShapeNormalization::kLength: break;
+    case ShapeNormalization::kUnitMass:
+      scale_note = "s_n scales the shape so that m_n = 1 kg ('mass' normalisation)";
+      break;
+    case ShapeNormalization::kUnitEnd:
+      scale_note = "s_n scales the shape so that W_n(0) = 1 ('end' normalisation)";
+      break;
+  }
+  if (!modes.empty() && !ritz) {
+    o << "\n# Flexible modes (Euler-Bernoulli, free-free). betanL is the n-th root of cos(x) "
+         "cosh(x) = 1;\n"
+         "# the shape W_n(x) = cosh(b x) + cos(b x) - sigman (sinh(b x) + sin(b x)), b = betanL "
+         "/ L,\n"
+         "# has the integral of W_n^2 over the beam L and of W_n''^2 betanL^4 / L^3: modal mass "
+         "M and\n"
+         "# stiffness EI betanL^4 / L^3";
+    if (scale_note != nullptr) o << ", times sn^2, where " << scale_note;
+    o << ".\n";
+  }
+  if (ritz && !any_point) {
+    o << "\n# Flexible modes (Rayleigh beam, by Rayleigh-Ritz, for L = " << exact(spec.beam.length)
+      << " m and r = " << exact(spec.beam.radius_of_gyration)
+      << " m): m_n = mu_n M and k_n = kappa_n EI.\n";
+  }
+  if (ritz && any_point) {
+    o << "\n# Flexible modes (Rayleigh beam, by Rayleigh-Ritz). Each shape W_n is a combination "
+         "of 1, x and\n"
+         "# the Euler-Bernoulli shapes phi_1 .. phi_"
+      << basis << " (below), its coefficients the solution for L = " << exact(spec.beam.length)
+      << " m\n# and r = " << exact(spec.beam.radius_of_gyration)
+      << " m; so are the numbers in m_n = mu_n M and k_n = kappa_n EI. EI, M, eta, J, the\n"
+         "# positions, loads and suspensions can be set; L and r cannot: regenerate from the "
+         "spec.\n";
+    if (scale_note != nullptr) o << "# " << scale_note << ".\n";
+    o << "# Basis shape m: phi_m(x) = cosh(b x) + cos(b x) - sigmam (sinh(b x) + sin(b x)), b = "
+         "betam,\n"
+         "# betamL the m-th root of cos(x) cosh(x) = 1 and betam = betamL / L at the spec's L.\n";
+    for (int m = 1; m <= basis; ++m) {
+      const double bl = free_free_root(m);
+      o << "param beta" << m << "L = " << exact(bl) << "\n";
+      o << "param beta" << m << " = " << exact(bl / spec.beam.length) << " [1/m]\n";
+      sigmas(m);
+    }
+  }
+
   for (const FlexibleMode& m : modes) {
     const std::string n = std::to_string(m.index);
+    const FlexibleMode& b = base.modes()[static_cast<std::size_t>(m.index - 1)];
     o << "\n# Flexible mode " << n << ": f = " << fixed(m.frequency_hz(), 4)
-      << " Hz undamped, zeta = " << num(eta * m.omega / 2.0, 6) << ".\n";
-    o << "param m" << n << " = " << num(m.modal_mass) << " [kg]\n";
-    o << "param k" << n << " = " << num(m.modal_stiffness) << " [N/m]\n";
+      << " Hz undamped, zeta = " << num(eta * m.omega / 2.0, 6) << " (at the spec's values).\n";
+    // m_n and k_n in the 'length' normalisation, then scaled by s_n^2.
+    std::string mass = "M", stiffness = "EI * beta" + n + "L^4 / L^3";
+    if (ritz) {
+      const double mu = b.modal_mass / spec.beam.mass;
+      mass = exact(mu) + " * M";
+      o << "param kappa" << n << " = " << exact(b.modal_stiffness / spec.beam.EI) << " [1/m^3]  # k"
+        << n << " / EI, for L and r as above\n";
+      stiffness = "kappa" + n + " * EI";
+    } else {
+      o << "param beta" << n << "L = " << exact(free_free_root(m.index)) << "  # root " << n
+        << " of cos(x) cosh(x) = 1\n";
+      if (any_point) sigmas(m.index);  // read by the shapes at the points only
+    }
+    switch (spec.normalization) {
+      case ShapeNormalization::kLength:
+        o << "param m" << n << " = " << mass << " [kg]\n";
+        o << "param k" << n << " = " << stiffness << " [N/m]\n";
+        break;
+      case ShapeNormalization::kUnitMass:
+        o << "param m" << n << " = 1 [kg]\n";
+        o << "param s" << n << " = sqrt(m" << n << " / " << (ritz ? "(" + mass + ")" : mass)
+          << ")\n";
+        o << "param k" << n << " = s" << n << "^2 * " << stiffness << " [N/m]\n";
+        break;
+      case ShapeNormalization::kUnitEnd: {
+        // W_n(0) = 2 for the Euler-Bernoulli shape; the Ritz shape's value there is a number.
+        const double w0 = ritz ? base.shape(m.index, 0.0) : 2.0;
+        o << "param s" << n << " = 1 / " << (ritz ? exact(w0) : std::string("2")) << "\n";
+        o << "param m" << n << " = s" << n << "^2 * " << mass << " [kg]\n";
+        o << "param k" << n << " = s" << n << "^2 * " << stiffness << " [N/m]\n";
+        break;
+      }
+    }
+    if (ritz) {
+      // The rigid part c0 + c1 (x - L/2) as (c0 - c1 L/2) + c1 x: the slope carries 1/m.
+      o << "param ritz" << n << "_x = " << exact(coefficients(1, m.index - 1)) << " [1/m]  # W" << n
+        << "'s slope term\n";
+    }
     o << "I mode" << n << " = m" << n << "\n";
     o << "C mode" << n << "_k = 1 / k" << n << "\n";
     o << "R mode" << n << "_r = eta * k" << n << "\n";
@@ -532,12 +710,39 @@ std::string generate_text(const TruckSpec& spec) {
     o << "bond mode" << n << "_v -> mode" << n << "_r\n";
   }
 
-  // The point's ties to every mode: the TF's p2 side is the point (flow W·U̇), p1 the mode.
-  auto ties = [&](const std::string& name, double x) {
-    o << "param " << name << "_arm = " << num(x - spec.cg) << " [m]  # x - xG\n";
-    for (const FlexibleMode& m : modes) {
-      o << "param W" << m.index << "_" << name << " = " << num(beam.shape(m.index, x)) << "\n";
+  // A point's pitch arm and mode shapes W_n(x), as expressions of its position.
+  auto shapes = [&](const std::string& name) {
+    o << "param " << name << "_arm = x_" << name << " - xG [m]  # x - xG\n";
+    if (modes.empty()) return;
+    if (!ritz) o << "param xi_" << name << " = x_" << name << " / L  # x / L\n";
+    if (ritz) {
+      for (int j = 1; j <= basis; ++j) {
+        o << "param phi" << j << "_" << name << " = "
+          << eb_shape(j, "beta" + std::to_string(j) + " * x_" + name) << "\n";
+      }
     }
+    for (const FlexibleMode& m : modes) {
+      const std::string n = std::to_string(m.index);
+      std::string shape;
+      if (!ritz) {
+        shape = eb_shape(m.index, "beta" + n + "L * xi_" + name);
+      } else {
+        const auto c = coefficients.col(m.index - 1);
+        shape = exact(c(0) - c(1) * spec.beam.length / 2.0) + " + ritz" + n + "_x * x_" + name;
+        for (int j = 1; j <= basis; ++j) {
+          const double cj = c(j + 1);
+          if (cj == 0.0) continue;
+          shape += (cj < 0.0 ? " - " : " + ") + exact(std::abs(cj)) + " * phi" + std::to_string(j) +
+                   "_" + name;
+        }
+      }
+      if (spec.normalization != ShapeNormalization::kLength) shape = "s" + n + " * (" + shape + ")";
+      o << "param W" << n << "_" << name << " = " << shape << "\n";
+    }
+  };
+  // The point's ties to every mode: the TF's p2 side is the point (flow W·U̇), p1 the mode.
+  auto ties = [&](const std::string& name) {
+    shapes(name);
     o << "TF " << name << "_bounce = 1\nTF " << name << "_pitch = " << name << "_arm\n";
     for (const FlexibleMode& m : modes)
       o << "TF " << name << "_mode" << m.index << " = W" << m.index << "_" << name << "\n";
@@ -582,38 +787,35 @@ std::string generate_text(const TruckSpec& spec) {
   }
   for (const auto& s : spec.suspensions) {
     const std::string& n = s.name;
-    o << "\n# Suspension '" << n << "' at x = " << num(s.x) << " m.\n";
+    o << "\n# Suspension '" << n << "' at x_" << n << " (--set " << n << "_k=..., " << n
+      << "_c=... reach its spring and damper).\n";
     o << "Sf " << n << "_road = " << n << "\n";
     if (s.unsprung_mass) {
-      o << "instance " << n << " = wheel_suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c)
-        << " [N*s/m], mu = " << num(*s.unsprung_mass) << " [kg], kt = " << num(*s.tyre_k)
-        << " [N/m]";
-      if (s.tyre_c) o << ", ct = " << num(*s.tyre_c) << " [N*s/m]";
+      o << "instance " << n << " = wheel_suspension(k = " << exact(s.k)
+        << " [N/m], c = " << exact(s.c) << " [N*s/m], mu = " << exact(*s.unsprung_mass)
+        << " [kg], kt = " << exact(*s.tyre_k) << " [N/m]";
+      if (s.tyre_c) o << ", ct = " << exact(*s.tyre_c) << " [N*s/m]";
       o << ")\n";
       o << "bond " << n << "_road -> " << n << ".tyre\n";
     } else {
-      o << "instance " << n << " = suspension(k = " << num(s.k) << " [N/m], c = " << num(s.c)
+      o << "instance " << n << " = suspension(k = " << exact(s.k) << " [N/m], c = " << exact(s.c)
         << " [N*s/m])\n";
       o << "bond " << n << "_road -> " << n << ".point\n";
     }
-    ties(n, s.x);
+    ties(n);
   }
   for (const auto& l : spec.loads) {
-    o << "\n# Load '" << l.name << "' at x = " << num(l.x)
-      << " m: a constant force, positive upward.\n";
-    o << "param " << l.name << "_force = " << num(l.force) << " [N]\n";
+    o << "\n# Load '" << l.name << "' at x_" << l.name << ": a constant force, positive upward.\n";
+    o << "param " << l.name << "_force = " << exact(l.force) << " [N]\n";
     o << "Se " << l.name << " = " << l.name << "_force\n0 " << l.name << "_point\n";
     o << "bond " << l.name << " -> " << l.name << "_point\n";
-    ties(l.name, l.x);
+    ties(l.name);
   }
 
   o << "\n# Outputs: vertical motion of each output point (rigid and flexible parts), the rigid\n"
        "# accelerations and the modal accelerations.\n";
   for (const auto& p : spec.outputs) {
-    o << "param " << p.name << "_arm = " << num(p.x - spec.cg) << " [m]  # x - xG\n";
-    for (const FlexibleMode& m : modes) {
-      o << "param W" << m.index << "_" << p.name << " = " << num(beam.shape(m.index, p.x)) << "\n";
-    }
+    shapes(p.name);
     std::string acc = "der(bounce) / M + " + p.name + "_arm * der(pitch) / J";
     std::string vel = "flow(bounce) + " + p.name + "_arm * flow(pitch)";
     std::string disp = "state(bounce_disp) + " + p.name + "_arm * state(pitch_disp)";

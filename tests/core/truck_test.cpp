@@ -47,15 +47,6 @@ double relative(double got, double expected) {
   return std::abs(got - expected) / std::abs(expected);
 }
 
-// x as the generated .bg carries it: the generator prints parameters with 12 significant digits
-// ("%.12g"), so a model parameter differs from the library's double by up to 5e-12 relative.
-double printed(double x) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.12g", x);
-  return std::strtod(buf, nullptr);
-}
-constexpr double kPrintedPrecision = 5e-12;  // relative rounding bound of "%.12g"
-
 // A spec taken all the way to equations: the spec, the generated text, the model and its system.
 struct Built {
   TruckSpec spec;
@@ -382,9 +373,7 @@ TEST_SUITE("truck") {
 
   // ---- 4. Kelvin–Voigt damping ------------------------------------------------------------------
 
-  TEST_CASE(
-      "damping 'eta': ζ_n/ω_n = η/2 on every mode (rel 1e-9), R_n = η k_n (rel 1e-12 of the "
-      "printed k_n)") {
+  TEST_CASE("damping 'eta': ζ_n/ω_n = η/2 on every mode (rel 1e-9), R_n = η k_n (rel 1e-14)") {
     const double eta = 1e-4;  // [s]: ζ_1 ≈ 0.0055 ... ζ_5 ≈ 0.073
     Json j = bare_beam(5);
     j["damping"] = {{"eta", eta}};
@@ -412,9 +401,8 @@ TEST_SUITE("truck") {
       const double resistance = r.law.expression.evaluate(params);
       const double k_n = beam.modes()[n].modal_stiffness;
       INFO("R = ", resistance, ", eta k_n = ", eta * k_n);
-      // Exactly η times k_n as the .bg prints it; within the 12-digit printing of k_n's double.
-      CHECK(relative(resistance, eta * printed(k_n)) < 1e-12);
-      CHECK(relative(resistance, eta * k_n) <= kPrintedPrecision);
+      // η times k_n, which the .bg writes as the expression EI betanL^4 / L^3 (not a number).
+      CHECK(relative(resistance, eta * k_n) <= 1e-14);
     }
   }
 
@@ -508,7 +496,7 @@ TEST_SUITE("truck") {
 
     CHECK(generated.find("\ninput front = rate(road)\n") != std::string::npos);
     CHECK(generated.find("\ninput rear = delay(front, rear_lag / speed)\n") != std::string::npos);
-    CHECK(generated.find("\nparam rear_lag = 2.8 [m]") != std::string::npos);
+    CHECK(generated.find("\nparam rear_lag = x_rear - x_front [m]") != std::string::npos);
 
     const Built b = build(paper);
     std::set<std::string> outputs;
@@ -681,7 +669,7 @@ TEST_SUITE("truck") {
 
   // ---- 8. Output point velocity -----------------------------------------------------------------
 
-  TEST_CASE("cab.vel is bounce + arm pitch + Σ W_n(x_cab) U̇_n at random states (rel 1e-12)") {
+  TEST_CASE("cab.vel is bounce + arm pitch + Σ W_n(x_cab) U̇_n at random states (rel 1e-14)") {
     std::mt19937_64 rng(20240611);
     std::uniform_real_distribution<double> uniform(-1.0, 1.0);
     for (const std::string normalization : {"length", "mass", "end"}) {
@@ -705,15 +693,14 @@ TEST_SUITE("truck") {
             return x(static_cast<Eigen::Index>(test::state_index(s, name)));
           };
           // Velocities are momentum over inertia: bounce, pitch about the cg, each flexible mode,
-          // with the shapes and modal masses of FreeFreeBeam (exact) and as the .bg prints them.
+          // with the shapes and modal masses of FreeFreeBeam (the .bg writes them as expressions).
           double exact = state("p_bounce") / mass + (x_cab - cg) * state("p_pitch") / J;
-          double as_printed = exact, scale = std::abs(state("p_bounce") / mass) +
-                                             std::abs((x_cab - cg) * state("p_pitch") / J);
+          double scale =
+              std::abs(state("p_bounce") / mass) + std::abs((x_cab - cg) * state("p_pitch") / J);
           for (const FlexibleMode& m : beam.modes()) {
             const double p = state("p_mode" + std::to_string(m.index));
             const double w = beam.shape(m.index, x_cab);
             exact += w * p / m.modal_mass;
-            as_printed += printed(w) * p / printed(m.modal_mass);
             scale += std::abs(w * p / m.modal_mass);
           }
           Eigen::VectorXd xdot, y;
@@ -722,11 +709,8 @@ TEST_SUITE("truck") {
           INFO(normalization, " ", theory, " trial ", trial, ": evaluate ", y(out), ", C x + D u ",
                linear, ", expected ", exact, ", error ", (y(out) - exact) / scale,
                " of the sum of |terms|");
-          CHECK(std::abs(y(out) - as_printed) <= 1e-12 * scale);
-          CHECK(std::abs(linear - as_printed) <= 1e-12 * scale);
-          // Against the unrounded shapes: each coefficient is off by at most 5e-12 relative.
-          CHECK(std::abs(y(out) - exact) <= 2.0 * kPrintedPrecision * scale);
-          CHECK(std::abs(linear - exact) <= 2.0 * kPrintedPrecision * scale);
+          CHECK(std::abs(y(out) - exact) <= 1e-14 * scale);
+          CHECK(std::abs(linear - exact) <= 1e-14 * scale);
         }
       }
     }

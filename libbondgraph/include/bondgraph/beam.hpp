@@ -75,6 +75,12 @@ class FreeFreeBeam {
   /// dW_n/dx at x.
   [[nodiscard]] double slope(int n, double x) const;
 
+  /// The shapes in their basis: column n − 1 is W_n = c₀ + c₁ (x − L/2) + Σ_m c_{m+1} E_m(x),
+  /// E_m the Euler–Bernoulli shape m with ∫E_m² dx = L (the identity's columns for
+  /// Euler–Bernoulli, the Rayleigh–Ritz solution otherwise; β_m L = free_free_root(m)), in the
+  /// chosen normalisation.
+  [[nodiscard]] const Eigen::MatrixXd& coefficients() const { return coefficients_; }
+
   /// The Rayleigh–Ritz basis: the rigid shapes and this many Euler–Bernoulli shapes beyond the
   /// modes kept (more converges the kept frequencies further).
   static constexpr int kExtraRitzShapes = 12;

@@ -22,6 +22,9 @@ struct TruckSpec {
   BeamProperties beam;
   double pitch_inertia = 24000.0;  ///< [kg m²] J of the rigid pitch mode, an input of its own
   double cg = 0.0;                 ///< [m] xG from the front end; the spec's default is L/2
+  /// The spec gives no cg: the generated model writes xG = L / 2, so that `--set L` moves it as a
+  /// spec with that length would (when cg is still L/2; a cg set in code is written as a number).
+  bool cg_at_midspan = false;
   int modes = 3;                   ///< flexible modes kept
   ShapeNormalization normalization = ShapeNormalization::kLength;
 
