@@ -32,6 +32,7 @@ add_executable(core_tests
   bgsim/simulate_command_test.cpp
   core/sweep_test.cpp
   bgsim/sweep_command_test.cpp
+  truck/parametric_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 # Built a few files to a translation unit: every test file includes doctest, Eigen and the
