@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -593,7 +594,11 @@ std::string generate_text(const TruckSpec& spec) {
 
   // The flexible modes' shapes in the 'length' normalisation (∫W² dx = L); the spec's
   // normalisation is the scale s_n on top of it, written as an expression.
-  const FreeFreeBeam base(spec.beam, spec.modes, ShapeNormalization::kLength);
+  // (The Rayleigh-Ritz solution of 100 modes takes a second: solved again only when needed.)
+  std::optional<FreeFreeBeam> length_normalised;
+  if (spec.normalization != ShapeNormalization::kLength)
+    length_normalised.emplace(spec.beam, spec.modes, ShapeNormalization::kLength);
+  const FreeFreeBeam& base = length_normalised ? *length_normalised : beam;
   const Eigen::MatrixXd& coefficients = base.coefficients();
   const int basis = ritz ? static_cast<int>(coefficients.rows()) - 2 : spec.modes;
   // sigma_m and 1 - sigma_m of Euler-Bernoulli shape m, as the library evaluates them.
