@@ -249,6 +249,30 @@ TEST_SUITE("truck: parametric generated models") {
   }
 
   TEST_CASE(
+      "wheel and tyre (models/truck/full.json): --set of the wheel's parameters = regenerated "
+      "(1e-12)") {
+    const TruckSpec base = load_truck_spec(BONDGRAPH_SOURCE_DIR "/models/truck/full.json");
+    const std::string text = generate_truck_model(base);
+    const std::vector<Edit> wheel = {
+        {"front_kt", "1.2e6", [](TruckSpec& s) { axle(s, "front").tyre_k = 1.2e6; }},
+        {"rear_mu", "65", [](TruckSpec& s) { axle(s, "rear").unsprung_mass = 65.0; }},
+        {"rear_ct", "400", [](TruckSpec& s) { axle(s, "rear").tyre_c = 400.0; }},
+        {"x_rear", "6.1", [](TruckSpec& s) { axle(s, "rear").x = 6.1; }},
+        {"EI", "8e7", [](TruckSpec& s) { s.beam.EI = 8e7; }},
+    };
+    for (const Edit& e : wheel) {
+      CAPTURE(e.name);
+      TruckSpec edited = base;
+      e.apply(edited);
+      const Derived set = derive(text, {{e.name, e.value}});
+      CHECK(set.model.warnings.empty());
+      const Derived regenerated = derive(generate_truck_model(edited));
+      CHECK(difference(set, regenerated) <= 1e-12);
+      CHECK(difference(derive(text), regenerated) > 1e-6);
+    }
+  }
+
+  TEST_CASE(
       "bare Euler-Bernoulli beam: --set EI, M, L, eta against omega_n = (beta_n L)^2 "
       "sqrt(EI / (m' L^4)) and zeta_n = eta omega_n / 2 (1e-10)") {
     TruckSpec bare = paper();
