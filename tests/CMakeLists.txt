@@ -32,6 +32,7 @@ add_executable(core_tests
   bgsim/simulate_command_test.cpp
   core/sweep_test.cpp
   bgsim/sweep_command_test.cpp
+  truck/parametric_test.cpp
 )
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 # Built a few files to a translation unit: every test file includes doctest, Eigen and the
@@ -375,7 +376,7 @@ set_tests_properties(bgsim.simulate_interrupted PROPERTIES TIMEOUT 60)
 # A study file whose values have the wrong type is refused naming the key (found by the fuzzer:
 # the JSON library's type errors had ended the process).
 add_test(NAME bgsim.study_file_types
-  COMMAND sh -c "for f in '${CMAKE_CURRENT_SOURCE_DIR}'/bgsim/study_bad/*.json; do '$<TARGET_FILE:bgsim>' study \"$f\" -o study-bad 2> study.err; rc=$?; cat study.err; test $rc -eq 1 || exit 1; grep -q 'expected' study.err || exit 1; test ! -e study-bad || exit 1; done"
+  COMMAND sh -c "n=0; for case in 'enabled_not_bool:json: sine.enabled: expected true or false, got 1' 'name_not_string:json: name: expected a string, got 1' 'plot_format_not_string:json: plot_format: expected a string, got 1' 'plots_not_bool:json: plots: expected true or false, got \"no\"' 'seed_out_of_range:json: random.seed: expected a whole number from 0 to 2^64 - 1, got 1e+300'; do f=${CMAKE_CURRENT_SOURCE_DIR}/bgsim/study_bad/\${case%%:*}.json; '$<TARGET_FILE:bgsim>' study \"\$f\" -o study-bad 2> study.err; rc=$?; cat study.err; test $rc -eq 1 || exit 1; grep -qF \"\${case#*:}\" study.err || exit 1; test ! -e study-bad || exit 1; n=$((n+1)); done; test $n -eq $(ls '${CMAKE_CURRENT_SOURCE_DIR}'/bgsim/study_bad/*.json | wc -l)"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
 # Issue 15, honest road defaults. The paper's truck keeps its 100 harmonics (to 0.4 cycles/m,

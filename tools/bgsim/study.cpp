@@ -41,13 +41,19 @@ using bondgraph::Error;
 // ---------------------------------------------------------------------------------------------
 // The study file
 
+// "FILE: random.seed" for a key of an object, "FILE: name" for one at the top (`where` is then
+// "FILE:").
+std::string key_at(const std::string& where, const std::string& key) {
+  return where + (!where.empty() && where.back() == ':' ? " " : ".") + key;
+}
+
 double number(const Json& j, const std::string& key, const std::string& where, double fallback,
               bool positive = true) {
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
   if (!v.is_number() || (positive && !(v.get<double>() > 0.0)) ||
       (!positive && !(v.get<double>() >= 0.0))) {
-    throw Error(where + "." + key + ": expected a " + (positive ? "positive" : "non-negative") +
+    throw Error(key_at(where, key) + ": expected a " + (positive ? "positive" : "non-negative") +
                 " number, got " + v.dump());
   }
   return v.get<double>();
@@ -58,10 +64,10 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
   if (!v.is_array() || v.empty())
-    throw Error(where + "." + key + ": expected a non-empty array of strings");
+    throw Error(key_at(where, key) + ": expected a non-empty array of strings");
   std::vector<std::string> out;
   for (const Json& e : v) {
-    if (!e.is_string()) throw Error(where + "." + key + ": expected strings, got " + e.dump());
+    if (!e.is_string()) throw Error(key_at(where, key) + ": expected strings, got " + e.dump());
     out.push_back(e.get<std::string>());
   }
   return out;
@@ -70,7 +76,7 @@ std::vector<std::string> strings(const Json& j, const std::string& key, const st
 bool flag(const Json& j, const std::string& key, const std::string& where, bool fallback) {
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
-  if (!v.is_boolean()) throw Error(where + "." + key + ": expected true or false, got " + v.dump());
+  if (!v.is_boolean()) throw Error(key_at(where, key) + ": expected true or false, got " + v.dump());
   return v.get<bool>();
 }
 
@@ -78,7 +84,7 @@ std::string text(const Json& j, const std::string& key, const std::string& where
                  std::string fallback) {
   if (!j.contains(key)) return fallback;
   const Json& v = j.at(key);
-  if (!v.is_string()) throw Error(where + "." + key + ": expected a string, got " + v.dump());
+  if (!v.is_string()) throw Error(key_at(where, key) + ": expected a string, got " + v.dump());
   return v.get<std::string>();
 }
 
@@ -87,7 +93,7 @@ int whole(const Json& j, const std::string& key, const std::string& where, int f
           int most) {
   const double v = number(j, key, where, fallback);
   if (v != std::floor(v) || v > most) {
-    throw Error(where + "." + key + ": expected a whole number from 1 to " + std::to_string(most) +
+    throw Error(key_at(where, key) + ": expected a whole number from 1 to " + std::to_string(most) +
                 ", got " + j.at(key).dump());
   }
   return static_cast<int>(v);
@@ -104,7 +110,7 @@ StudyConfig load_study(const std::filesystem::path& path) {
               "comfort_outputs", "plots", "plot_format", "description"});
   if (!j.contains("spec") || !j.at("spec").is_string())
     throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
-  c.name = text(j, "name", file, path.stem().string());
+  c.name = text(j, "name", file + ":", path.stem().string());
   c.spec_path = path.parent_path() / j.at("spec").get<std::string>();
   c.spec = bondgraph::load_truck_spec(c.spec_path.string());
   if (!j.contains("damped"))
@@ -190,10 +196,10 @@ StudyConfig load_study(const std::filesystem::path& path) {
       c.random.wide_n_max = b[1].get<double>();
     }
   }
-  c.outputs = strings(j, "outputs", file, c.outputs);
-  c.comfort_outputs = strings(j, "comfort_outputs", file, c.comfort_outputs);
-  c.plots = flag(j, "plots", file, true);
-  c.plot_format = text(j, "plot_format", file, "svg");
+  c.outputs = strings(j, "outputs", file + ":", c.outputs);
+  c.comfort_outputs = strings(j, "comfort_outputs", file + ":", c.comfort_outputs);
+  c.plots = flag(j, "plots", file + ":", true);
+  c.plot_format = text(j, "plot_format", file + ":", "svg");
   if (c.plot_format != "svg" && c.plot_format != "png" && c.plot_format != "pdf") {
     throw Error(file + ".plot_format: expected 'svg', 'png' or 'pdf'");
   }
