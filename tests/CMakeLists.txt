@@ -423,3 +423,14 @@ add_test(NAME bgsim.input_defines
 add_test(NAME bgsim.input_checked
   COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; $B simulate $M --input 'force=3 [m]' -o bad.csv 2> unit.err; a=$?; $B check $M --input 'force=10 * (t' 2> syntax.err; b=$?; $B check $M --input 'forc=1 [N]' 2> typo.err; c=$?; cat unit.err syntax.err typo.err; test $a -eq 1 && test $b -eq 1 && test $c -eq 0 && test ! -e bad.csv && grep -q \"its effort is in m, but the effort on a mechanical translation bond\" unit.err && grep -q \"^--input force:1:22: error: expected ')'\" syntax.err && grep -q '^  input force = 10 [*] (t$' syntax.err && grep -q \"^--input forc:1:7: warning: --input forc: no element, input or output reads the signal 'forc', so it changes nothing. did you mean 'force'\" typo.err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+
+# Issue 15, conventions: `-` is stdout for every -o (no file called '-') and stdin for a model;
+# options with units read like the file (road --speed 72km/h); --init and --state-atol checked
+# against the state's unit as the file's init is; a plot type that cannot be drawn refused
+# before the run.
+add_test(NAME bgsim.dash_is_stdin_and_stdout
+  COMMAND sh -c "rm -rf dash && mkdir dash && cd dash && B='$<TARGET_FILE:bgsim>' && M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' && $B modes $M -o - | grep -q 'f_n' && $B response $M --input F --output x --points 5 -o - | grep -q '^frequency' && $B equations $M -o - | grep -q 'dq_spring/dt' && $B draw $M -o - | grep -q '<svg' && test ! -e ./- && cat $M | $B simulate - -o - --output x | sed -n 1p | grep -qx 't,x' && cat $M | $B simulate - --speed 10 2> nospeed.err; test $? -eq 1 && grep -q 'no iso8608 road' nospeed.err && $B road --speed 72km/h --t-end 0.01 -o road.csv && test $(wc -l < road.csv) -eq 12 && test ! -e ./-"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.init_unit_checked
+  COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; rm -f unit_init.csv; $B simulate $M --init 'spring=1 [kg]' -o unit_init.csv 2> unit_init.err; a=$?; $B simulate $M --state-atol 'spring=1e-9 [s]' -o unit_init.csv 2>> unit_init.err; b=$?; $B simulate $M --plot p.jpg -o unit_init.csv 2>> unit_init.err; c=$?; cat unit_init.err; test $a -eq 1 && test $b -eq 1 && test $c -eq 2 && test ! -e unit_init.csv && grep -q -e \"--init spring: '1 \\\\[kg\\\\]' is in kg, but q_spring is in m\" unit_init.err && grep -q 'unknown plot type' unit_init.err && $B simulate $M --init 'spring=1 [cm]' --output x -o - | sed -n 3p | grep -qx '0,0.01'"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -39,6 +39,10 @@ std::optional<double> Arguments::number(const std::string& name) const {
 }
 
 double parse_quantity(const std::string& text, const std::string& what) {
+  return read_quantity(text, what).value;
+}
+
+Quantity read_quantity(const std::string& text, const std::string& what) {
   // A number with an optional unit ("100", "100km/h", "100 [km/h]") or an expression of numbers
   // ("2 * 60 [s]"), read by the model language itself, so that the command line and .bg files
   // agree on every unit and every operator.
@@ -52,12 +56,14 @@ double parse_quantity(const std::string& text, const std::string& what) {
   unit.erase(std::remove_if(unit.begin(), unit.end(),
                             [](unsigned char c) { return std::isspace(c) != 0; }),
              unit.end());
-  if (end != begin && unit.empty() && std::isfinite(x)) return x;
+  if (end != begin && unit.empty() && std::isfinite(x)) return {x, std::nullopt};
   const auto read = [&](const std::string& value) {
     bondgraph::SourceManager sources;
     const bondgraph::Model m =
         bondgraph::parse_model("bondgraph 1\nparam value = " + value + "\n", what, sources);
-    return m.graph.parameters().front().value;
+    Quantity q{m.graph.parameters().front().value, std::nullopt};
+    if (const auto it = m.dimensions.find("value"); it != m.dimensions.end()) q.unit = it->second;
+    return q;
   };
   if (end != begin && !unit.empty() && unit.front() != '[' &&
       unit.find_first_of("[]") == std::string::npos) {
@@ -304,7 +310,7 @@ bool write_atomically(const std::filesystem::path& given, const std::string& tex
 }
 
 int emit(const std::string& text, const std::optional<std::string>& file) {
-  if (!file) {
+  if (!file || *file == "-") {  // `-o -`: stdout, as everywhere
     std::cout << text;
     return 0;
   }
@@ -358,7 +364,7 @@ class FileBuffer : public std::streambuf {
 
 int emit_stream(const std::function<bool(std::ostream&)>& write,
                 const std::optional<std::string>& file) {
-  if (!file) {
+  if (!file || *file == "-") {  // `-o -`: stdout, as everywhere
     std::cout.flush();
     bool ok = false;
     {
@@ -407,10 +413,35 @@ int precision_option(const Arguments& a) {
   return digits;
 }
 
+bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceManager& sources,
+                                     const bondgraph::ParseOptions& options) {
+  if (path != "-") return bondgraph::load_model(path, sources, options);
+  // `-`: the model on stdin, read once (--speed reads the model twice), up to the file limit.
+  static std::optional<std::string> text;
+  if (!text) {
+    std::string all;
+    char buffer[65536];
+    std::size_t n = 0;
+    while ((n = std::fread(buffer, 1, sizeof buffer, stdin)) > 0) {
+      all.append(buffer, n);
+      if (all.size() > options.limits.max_file_bytes) {
+        throw bondgraph::ModelError({{bondgraph::Severity::kError,
+                                      "the model on stdin is larger than " +
+                                          std::to_string(options.limits.max_file_bytes) +
+                                          " bytes (--limit file-bytes=N raises it)",
+                                      {},
+                                      {}}});
+      }
+    }
+    text = std::move(all);
+  }
+  return bondgraph::parse_model(*text, "<stdin>", sources, options);
+}
+
 std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {
   if (o.positional.size() != 1) throw UsageError{"expected exactly one MODEL file"};
   try {
-    bondgraph::Model m = bondgraph::load_model(o.positional[0], sources, o.parse);
+    bondgraph::Model m = load_model_argument(o.positional[0], sources, o.parse);
     std::cerr << sources.render(m.warnings);
     return m;
   } catch (const bondgraph::ModelError& e) {
@@ -452,7 +483,7 @@ bool apply_speed_option(const std::string& path, const std::string& value,
   bondgraph::SourceManager sources;
   std::optional<bondgraph::Model> model;
   try {
-    model = bondgraph::load_model(path, sources, parse);
+    model = load_model_argument(path, sources, parse);
   } catch (const bondgraph::Error&) {
     return true;  // the model's own errors: the command's load reports them
   }

@@ -61,6 +61,13 @@ Arguments parse_arguments(const std::vector<std::string>& args,
 /// ("2 * 60 [s]") in SI; UsageError naming `what` when it cannot be read, Error (exit 1) when it
 /// reads but is not finite ("0/0"), as the same value in a model file.
 double parse_quantity(const std::string& text, const std::string& what);
+/// The same with the dimension of the unit written, if any ("2 [cm]": length), so that a value
+/// for a quantity of known dimension can be checked as the model file checks it.
+struct Quantity {
+  double value = 0.0;
+  std::optional<bondgraph::Dimension> unit;
+};
+Quantity read_quantity(const std::string& text, const std::string& what);
 /// Splits "a,b,c".
 std::vector<std::string> split_list(const std::string& text);
 
@@ -109,7 +116,12 @@ char* write_number(char* first, char* last, double x, int precision);
 /// The `--precision N` option: 0 (shortest round-trip) when absent, else 1 to 17.
 int precision_option(const Arguments& a);
 
-/// Loads o.positional[0]; on errors prints them with their source lines and returns nothing.
+/// load_model(path), or for `-` the model on stdin (read once, named "<stdin>", includes relative
+/// to the working folder, at most options.limits.max_file_bytes).
+bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceManager& sources,
+                                     const bondgraph::ParseOptions& options);
+/// Loads o.positional[0] (`-`: stdin); on errors prints them with their source lines and returns
+/// nothing.
 std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources);
 /// Causality with its diagnostics printed; nothing when it has conflicts.
 std::optional<bondgraph::CausalityResult> causality(const bondgraph::BondGraph& g,

@@ -40,6 +40,8 @@ namespace {
 
 constexpr std::string_view kUsage = R"(usage: bgsim <command> [arguments]
 
+MODEL may be - (the model on stdin); -o - writes to stdout, everything else goes to stderr.
+
 commands:
   check MODEL [--set NAME=VALUE]...
         parse and check a .bg model, assign causality, print a summary
@@ -76,7 +78,7 @@ commands:
        [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
         an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with
         --speed [m/s] the time signal (t, z, zdot) seen by a wheel
-  draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot [--set NAME=VALUE]...
+  draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot|- [--set NAME=VALUE]...
         draw the bond graph with Graphviz: half-arrows for power, causal strokes,
         conflicts in red
   demo [quarter-car | chain N] [--format F] [-o FILE]
@@ -254,19 +256,19 @@ int road(const std::vector<std::string>& args) {
       spec.convention = v == "paper" ? bondgraph::RoadSpec::Convention::kPaper
                                      : bondgraph::RoadSpec::Convention::kMean;
     } else if (a == "--length") {
-      spec.length_m = number(a, v);
+      spec.length_m = parse_quantity(v, a);
     } else if (a == "--harmonics") {
       spec.harmonics = static_cast<int>(number(a, v));
     } else if (a == "--seed") {
       spec.seed = static_cast<std::uint64_t>(number(a, v));
     } else if (a == "--speed") {
-      speed = number(a, v);
+      speed = parse_quantity(v, a);  // units allowed: 72km/h
     } else if (a == "--t-end") {
-      t_end = number(a, v);
+      t_end = parse_quantity(v, a);
     } else if (a == "--dt") {
-      dt = number(a, v);
+      dt = parse_quantity(v, a);
     } else if (a == "--dx") {
-      dx = number(a, v);
+      dx = parse_quantity(v, a);
     } else if (a == "-o") {
       file = v;
     } else {
@@ -303,6 +305,26 @@ int road(const std::vector<std::string>& args) {
 // Runs Graphviz `dot` on `dot_text`, writing FILE atomically (dot writes a temporary file that is
 // renamed into place only when dot succeeded).
 int render_with_dot(const std::string& dot_text, const std::string& file) {
+  if (file == "-") {  // SVG on stdout: dot writes to the stdout it inherits
+    std::error_code ec;
+    const std::filesystem::path source =
+        std::filesystem::temp_directory_path(ec) /
+        ("bgsim-draw-" + std::to_string(::getpid()) + ".dot");
+    if (ec || !write_atomically(source, dot_text)) {
+      std::cerr << "bgsim: error: cannot write a temporary file for Graphviz\n";
+      return 4;
+    }
+    std::cout.flush();
+    const int status = run_program({"dot", "-Tsvg", source.string()});
+    std::filesystem::remove(source, ec);
+    if (status != 0) {
+      std::cerr << (status < 0 ? "bgsim: error: cannot run Graphviz 'dot' (is graphviz "
+                                 "installed? tools/setup.sh installs it)\n"
+                               : "bgsim: error: Graphviz 'dot' failed\n");
+      return 4;
+    }
+    return 0;
+  }
   const std::filesystem::path out(file);
   const std::string ext = out.extension().string();
   if (ext == ".dot" || ext == ".gv") return emit(dot_text, file);
@@ -341,7 +363,7 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
 
 int draw(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
-  if (!o.file) throw UsageError{"draw needs -o FILE (.svg, .png, .pdf or .dot)"};
+  if (!o.file) throw UsageError{"draw needs -o FILE (.svg, .png, .pdf or .dot; - for SVG on stdout)"};
   bondgraph::SourceManager sources;
   const auto model = load(o, sources);
   if (!model) return 1;

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <optional>
 #include <span>
@@ -448,6 +449,12 @@ int simulate_command(const std::vector<std::string>& args) {
     }
   }
   if (a.positional.size() != 1) throw UsageError{"simulate: expected exactly one MODEL file"};
+  // Arguments checked before any work: a plot it could not draw is refused now, not after the run.
+  if (const auto plot = a.value("plot")) {
+    const std::string ext = std::filesystem::path(*plot).extension().string();
+    if (ext != ".svg" && ext != ".png" && ext != ".pdf")
+      throw UsageError{"--plot: unknown plot type '" + ext + "'; use .svg, .png or .pdf"};
+  }
   if (const auto v = a.value("speed"); v && !apply_speed_option(a.positional[0], *v, a.parse))
     return 1;
   Options o;
@@ -512,7 +519,17 @@ int simulate_command(const std::vector<std::string>& args) {
       if (auto m = bondgraph::closest_match(name, names)) msg += "; did you mean '" + *m + "'?";
       throw UsageError{msg};
     }
-    const double v = parse_quantity(value.substr(eq + 1), "--" + key + " " + name);
+    const Quantity q = read_quantity(value.substr(eq + 1), "--" + key + " " + name);
+    const double v = q.value;
+    // A unit is checked as in the model file: a state's value, and its tolerance, are in the
+    // state's unit (a length for q_spring, a momentum for p_mass).
+    const std::string& state = system.states()[found].name;
+    if (const auto dim = bondgraph::quantity_dimension(model, state); q.unit && dim && !(*q.unit == *dim)) {
+      std::cerr << "bgsim: error: --" << key << " " << name << ": '" << value.substr(eq + 1)
+                << "' is in " << q.unit->to_string() << ", but " << state << " is in "
+                << dim->to_string() << "\n";
+      return 1;
+    }
     if (key == "init") {
       so.x0[found] = v;
     } else {
