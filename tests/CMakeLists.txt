@@ -98,7 +98,7 @@ add_test(NAME bgsim.draw_svg
   COMMAND sh -c "rm -f qcar.svg && '$<TARGET_FILE:bgsim>' draw '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' -o qcar.svg && grep -q '<svg' qcar.svg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.road_profile COMMAND bgsim road --class B --length 100 --dx 1)
-set_tests_properties(bgsim.road_profile PROPERTIES PASS_REGULAR_EXPRESSION "^x,h\n0,")
+set_tests_properties(bgsim.road_profile PROPERTIES PASS_REGULAR_EXPRESSION "^x,h\n# units: m,m\n0,")
 add_test(NAME bgsim.road_bad_class COMMAND bgsim road --class Z)
 set_tests_properties(bgsim.road_bad_class PROPERTIES WILL_FAIL TRUE)
 add_test(NAME bgsim.simulate_failure_exit_3
@@ -147,7 +147,7 @@ add_test(NAME bgsim.simulate_units_json
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --t-end 0.1 -o units.json && grep -q '\"units\":{\"t\":\"s\",\"body_acc\":\"m/s^2\",\"deflection_rate\":\"m/s\",\"tyre_force\":\"N\"' units.json")
 # --summary with the CSV on stdout: the table first, then the CSV (gathered meanwhile).
 add_test(NAME bgsim.simulate_summary_then_csv
-  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --summary --output v_C -o - > summary.out && head -1 summary.out | grep -q '^output  *min  *max  *mean  *rms$' && sed -n 3p summary.out | grep -q '^t,v_C$' && test $(grep -c '^[0-9]' summary.out) -eq $(wc -l < summary.out | awk '{print $1 - 4}')"
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/series_rlc.bg' --summary --output v_C -o - > summary.out && head -1 summary.out | grep -q '^output  *min  *max  *mean  *rms  *unit$' && sed -n 3p summary.out | grep -q '^t,v_C$' && test $(grep -c '^[0-9]' summary.out) -eq $(wc -l < summary.out | awk '{print $1 - 4}')"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_dae_kinsol
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg --solver cvode-bdf --stats -o -)
@@ -239,7 +239,7 @@ set_tests_properties(truck.rms_json PROPERTIES PASS_REGULAR_EXPRESSION "\"rms\":
 add_test(NAME truck.rms_unknown_output COMMAND bgsim rms ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --output cg.accel)
 set_tests_properties(truck.rms_unknown_output PROPERTIES PASS_REGULAR_EXPRESSION "did you mean 'cg.acc'")
 add_test(NAME truck.response_plot
-  COMMAND sh -c "rm -f bode.svg && '$<TARGET_FILE:bgsim>' response '${PROJECT_SOURCE_DIR}/models/truck/paper.bg' --input front_road --output cg.acc,cab.acc --points 50 --plot bode.svg -o bode.csv && grep -q '<svg' bode.svg && test $(wc -l < bode.csv) -eq 51"
+  COMMAND sh -c "rm -f bode.svg && '$<TARGET_FILE:bgsim>' response '${PROJECT_SOURCE_DIR}/models/truck/paper.bg' --input front_road --output cg.acc,cab.acc --points 50 --plot bode.svg -o bode.csv && grep -q '<svg' bode.svg && test $(wc -l < bode.csv) -eq 52 && sed -n 2p bode.csv | grep -qx '# units: Hz,1/s,deg,1/s,deg'"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME truck.mini_study
   COMMAND sh -c "rm -rf mini-study && '$<TARGET_FILE:bgsim>' study '${CMAKE_CURRENT_SOURCE_DIR}/truck/mini-study.json' -o mini-study --no-progress && test -s mini-study/report.md && test -s mini-study/rms_vs_speed.svg && test $(wc -l < mini-study/random_grid.csv) -eq 25 && ! ls mini-study.tmp* 2>/dev/null"
@@ -429,7 +429,7 @@ add_test(NAME bgsim.input_checked
 # against the state's unit as the file's init is; a plot type that cannot be drawn refused
 # before the run.
 add_test(NAME bgsim.dash_is_stdin_and_stdout
-  COMMAND sh -c "rm -rf dash && mkdir dash && cd dash && B='$<TARGET_FILE:bgsim>' && M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' && $B modes $M -o - | grep -q 'f_n' && $B response $M --input F --output x --points 5 -o - | grep -q '^frequency' && $B equations $M -o - | grep -q 'dq_spring/dt' && $B draw $M -o - | grep -q '<svg' && test ! -e ./- && cat $M | $B simulate - -o - --output x | sed -n 1p | grep -qx 't,x' && cat $M | $B simulate - --speed 10 2> nospeed.err; test $? -eq 1 && grep -q 'no iso8608 road' nospeed.err && $B road --speed 72km/h --t-end 0.01 -o road.csv && test $(wc -l < road.csv) -eq 12 && test ! -e ./-"
+  COMMAND sh -c "rm -rf dash && mkdir dash && cd dash && B='$<TARGET_FILE:bgsim>' && M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg' && $B modes $M -o - | grep -q 'f_n' && $B response $M --input F --output x --points 5 -o - | grep -q '^frequency' && $B equations $M -o - | grep -q 'dq_spring/dt' && $B draw $M -o - | grep -q '<svg' && test ! -e ./- && cat $M | $B simulate - -o - --output x | sed -n 1p | grep -qx 't,x' && cat $M | $B simulate - --speed 10 2> nospeed.err; test $? -eq 1 && grep -q 'no iso8608 road' nospeed.err && $B road --speed 72km/h --t-end 0.01 -o road.csv && test $(wc -l < road.csv) -eq 13 && test ! -e ./-"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.init_unit_checked
   COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; rm -f unit_init.csv; $B simulate $M --init 'spring=1 [kg]' -o unit_init.csv 2> unit_init.err; a=$?; $B simulate $M --state-atol 'spring=1e-9 [s]' -o unit_init.csv 2>> unit_init.err; b=$?; $B simulate $M --plot p.jpg -o unit_init.csv 2>> unit_init.err; c=$?; cat unit_init.err; test $a -eq 1 && test $b -eq 1 && test $c -eq 2 && test ! -e unit_init.csv && grep -q -e \"--init spring: '1 \\\\[kg\\\\]' is in kg, but q_spring is in m\" unit_init.err && grep -q 'unknown plot type' unit_init.err && $B simulate $M --init 'spring=1 [cm]' --output x -o - | sed -n 3p | grep -qx '0,0.01'"

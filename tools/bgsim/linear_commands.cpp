@@ -159,6 +159,21 @@ std::string unstable_poles(const bondgraph::LinearModel& lin, bool& checked) {
   return out;
 }
 
+// The SI unit of a model quantity (an output, an input) as far as its units say; "" otherwise.
+std::string unit_of(const bondgraph::Model& model, const std::string& name) {
+  const auto d = bondgraph::quantity_dimension(model, name);
+  return d ? d->to_string() : std::string();
+}
+// The unit of a response from `input` to `output`: theirs divided; "" when either is open. A
+// source's input has the unit of the signal it reads.
+std::string ratio_unit(const bondgraph::Model& model, const std::string& output,
+                       const bondgraph::InputVariable& input) {
+  const auto o = bondgraph::quantity_dimension(model, output);
+  auto i = bondgraph::quantity_dimension(model, input.name);
+  if (!i && input.signal.is_symbol()) i = bondgraph::quantity_dimension(model, input.signal.name());
+  return o && i ? (*o / *i).to_string() : std::string();
+}
+
 // Σ_j |a_j b_j| against |Σ_j a_j b_j|: whether a product is zero by cancellation (a mode shape
 // with a node at an output point, a mode the inputs cannot reach) rather than small. Relative,
 // so that the states' mixed units do not matter.
@@ -377,10 +392,18 @@ int response_command(const std::vector<std::string>& args) {
     }
   }
   const std::string input_name = s.inputs()[input].name;
+  std::vector<std::string> units;  // of each magnitude: the output's over the input's
+  for (std::size_t idx : outputs)
+    units.push_back(ratio_unit(d->model, s.outputs()[idx].name, s.inputs()[input]));
+  const bool one_unit =
+      !units.empty() && std::all_of(units.begin(), units.end(),
+                                    [&](const std::string& u) { return u == units.front(); });
   if (const auto plot_file = a.value("plot")) {
     Figure fig;
     fig.title = "Frequency response from " + input_name;
-    Panel mag{"magnitude", "frequency [Hz]", "|H|", true, true, {}};
+    Panel mag{"magnitude", "frequency [Hz]",
+              one_unit && !units.front().empty() ? "|H| [" + units.front() + "]" : "|H|",
+              true, true, {}};
     Panel ph{"phase", "frequency [Hz]", "phase [deg]", true, false, {}};
     for (std::size_t j = 0; j < outputs.size(); ++j) {
       mag.series.push_back({s.outputs()[outputs[j]].name, f, magnitude[j]});
@@ -396,14 +419,16 @@ int response_command(const std::vector<std::string>& args) {
     if (!ld->point.is_null()) j["operating_point"] = ld->point;
     j["frequency_hz"] = f;
     for (std::size_t k = 0; k < outputs.size(); ++k) {
-      j["outputs"][s.outputs()[outputs[k]].name] = {{"magnitude", magnitude[k]},
-                                                    {"phase_deg", phase[k]}};
+      j["outputs"][s.outputs()[outputs[k]].name] = {
+          {"magnitude", magnitude[k]}, {"magnitude_unit", units[k]}, {"phase_deg", phase[k]}};
     }
     out = j.dump(1) + "\n";
   } else {
     out = "frequency_hz";
     for (std::size_t idx : outputs)
       out += "," + s.outputs()[idx].name + ".magnitude," + s.outputs()[idx].name + ".phase_deg";
+    out += "\n# units: Hz";  // a comment line to CSV readers, as simulate's
+    for (const std::string& u : units) out += "," + u + ",deg";
     out += "\n";
     for (std::size_t k = 0; k < points; ++k) {
       out += g(f[k], 10);
@@ -715,6 +740,11 @@ int rms_command(const std::vector<std::string>& args) {
     if (const auto file = a.value("psd")) {
       std::string csv = "frequency_hz";
       for (std::size_t k : selected) csv += "," + s.outputs()[k].name;
+      csv += "\n# units: Hz";  // one-sided PSDs: the output's unit squared per hertz
+      for (std::size_t k : selected) {
+        const auto dim = bondgraph::quantity_dimension(d->model, s.outputs()[k].name);
+        csv += "," + (dim ? (*dim * *dim * bondgraph::Dimension::of(0, 0, 1)).to_string() : "");
+      }
       csv += "\n";
       for (std::size_t i = 0; i < psd_f.size(); ++i) {
         csv += g(psd_f[i], 8);
@@ -748,6 +778,7 @@ int rms_command(const std::vector<std::string>& args) {
     if (!ld->point.is_null()) j["operating_point"] = ld->point;
     j["weighting"] = bondgraph::to_string(c.weighting);
     for (std::size_t k : selected) j["rms"][s.outputs()[k].name] = r.rms[k];
+    for (std::size_t k : selected) j["units"][s.outputs()[k].name] = unit_of(d->model, s.outputs()[k].name);
     if (comfort) {
       for (std::size_t k : selected) {
         if (ends_with(s.outputs()[k].name, ".acc"))
@@ -768,6 +799,7 @@ int rms_command(const std::vector<std::string>& args) {
     for (std::size_t k : selected) {
       std::snprintf(line, sizeof line, "  %-24s %14.6g", s.outputs()[k].name.c_str(), r.rms[k]);
       out += line;
+      if (const std::string u = unit_of(d->model, s.outputs()[k].name); !u.empty()) out += " " + u;
       if (comfort && ends_with(s.outputs()[k].name, ".acc"))
         out += "  " + bondgraph::comfort_reaction(r.rms[k]);
       out += "\n";

@@ -281,7 +281,7 @@ int road(const std::vector<std::string>& args) {
   if (speed) {
     if (!(*speed > 0.0) || !(dt > 0.0) || !(t_end > 0.0))
       throw UsageError{"road: --speed, --dt and --t-end must be positive"};
-    out = "t,z,zdot\n";
+    out = "t,z,zdot\n# units: s,m,m/s\n";
     const auto n = static_cast<long>(std::floor(t_end / dt + 1e-9));
     for (long k = 0; k <= n; ++k) {
       const double t = static_cast<double>(k) * dt;
@@ -291,7 +291,7 @@ int road(const std::vector<std::string>& args) {
     }
   } else {
     if (!(dx > 0.0)) throw UsageError{"road: --dx must be positive"};
-    out = "x,h\n";
+    out = "x,h\n# units: m,m\n";
     const auto n = static_cast<long>(std::floor(spec.length_m / dx + 1e-9));
     for (long k = 0; k <= n; ++k) {
       const double x = static_cast<double>(k) * dx;

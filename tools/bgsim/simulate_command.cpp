@@ -709,13 +709,13 @@ int simulate_command(const std::vector<std::string>& args) {
     }
   }
   if (a.flag("summary")) {
-    std::printf("%-24s %14s %14s %14s %14s\n", "output", "min", "max", "mean", "rms");
+    std::printf("%-24s %14s %14s %14s %14s  %s\n", "output", "min", "max", "mean", "rms", "unit");
     for (std::size_t c = 0; c < names.size(); ++c) {
       const ColumnSummary& m = summary[c];
       if (m.count == 0) continue;
       const auto n = static_cast<double>(m.count);
-      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g\n", names[c].c_str(), m.lo, m.hi, m.sum / n,
-                  std::sqrt(m.sq / n));
+      std::printf("%-24s %14.6g %14.6g %14.6g %14.6g  %s\n", names[c].c_str(), m.lo, m.hi,
+                  m.sum / n, std::sqrt(m.sq / n), units[c].c_str());
     }
     if (settle > so.t_start) std::printf("(statistics from t = %g s)\n", settle);
     std::fflush(stdout);
