@@ -210,7 +210,7 @@ add_test(NAME fmt.broken
   COMMAND sh -c "rm -rf fmt-broken && mkdir fmt-broken && cp '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' fmt-broken/ && '$<TARGET_FILE:bgsim>' fmt fmt-broken/several_syntax_errors.bg 2> fmt-broken/err; rc=$?; cat fmt-broken/err; test $rc -eq 1 && cmp fmt-broken/several_syntax_errors.bg '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' && grep -q '^fmt-broken/several_syntax_errors.bg:[0-9]*:[0-9]*: error: ' fmt-broken/err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME fmt.help COMMAND bgsim fmt --help)
-set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\. \\[--check\\]")
+set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\.\\|- \\[--check\\]")
 add_test(NAME fmt.usage
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt a.bg b.bg -o out.bg; test $? -eq 2 && '$<TARGET_FILE:bgsim>' fmt; test $? -eq 2")
 # The repository's own models, and the models shown in the docs, stay canonical.
@@ -433,4 +433,7 @@ add_test(NAME bgsim.dash_is_stdin_and_stdout
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.init_unit_checked
   COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; rm -f unit_init.csv; $B simulate $M --init 'spring=1 [kg]' -o unit_init.csv 2> unit_init.err; a=$?; $B simulate $M --state-atol 'spring=1e-9 [s]' -o unit_init.csv 2>> unit_init.err; b=$?; $B simulate $M --plot p.jpg -o unit_init.csv 2>> unit_init.err; c=$?; cat unit_init.err; test $a -eq 1 && test $b -eq 1 && test $c -eq 2 && test ! -e unit_init.csv && grep -q -e \"--init spring: '1 \\\\[kg\\\\]' is in kg, but q_spring is in m\" unit_init.err && grep -q 'unknown plot type' unit_init.err && $B simulate $M --init 'spring=1 [cm]' --output x -o - | sed -n 3p | grep -qx '0,0.01'"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME bgsim.fmt_stdin
+  COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; printf 'bondgraph 1\\nparam   m=1 [kg]\\n' | $B fmt - > fmt_stdin.out && grep -qx 'param m = 1 \\\\[kg\\\\]' fmt_stdin.out && printf 'bondgraph 1\\nparam   m=1 [kg]\\n' | $B fmt - --check; test $? -eq 1 && $B fmt - --check < fmt_stdin.out"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -413,21 +413,18 @@ int precision_option(const Arguments& a) {
   return digits;
 }
 
-bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceManager& sources,
-                                     const bondgraph::ParseOptions& options) {
-  if (path != "-") return bondgraph::load_model(path, sources, options);
-  // `-`: the model on stdin, read once (--speed reads the model twice), up to the file limit.
-  static std::optional<std::string> text;
+const std::string& standard_input(std::uintmax_t max_bytes) {
+  static std::optional<std::string> text;  // read once: --speed reads the model twice
   if (!text) {
     std::string all;
     char buffer[65536];
     std::size_t n = 0;
     while ((n = std::fread(buffer, 1, sizeof buffer, stdin)) > 0) {
       all.append(buffer, n);
-      if (all.size() > options.limits.max_file_bytes) {
+      if (all.size() > max_bytes) {
         throw bondgraph::ModelError({{bondgraph::Severity::kError,
                                       "the model on stdin is larger than " +
-                                          std::to_string(options.limits.max_file_bytes) +
+                                          std::to_string(max_bytes) +
                                           " bytes (--limit file-bytes=N raises it)",
                                       {},
                                       {}}});
@@ -435,7 +432,14 @@ bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceM
     }
     text = std::move(all);
   }
-  return bondgraph::parse_model(*text, "<stdin>", sources, options);
+  return *text;
+}
+
+bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceManager& sources,
+                                     const bondgraph::ParseOptions& options) {
+  if (path != "-") return bondgraph::load_model(path, sources, options);
+  return bondgraph::parse_model(standard_input(options.limits.max_file_bytes), "<stdin>", sources,
+                                options);
 }
 
 std::optional<bondgraph::Model> load(const Options& o, bondgraph::SourceManager& sources) {

@@ -116,6 +116,8 @@ char* write_number(char* first, char* last, double x, int precision);
 /// The `--precision N` option: 0 (shortest round-trip) when absent, else 1 to 17.
 int precision_option(const Arguments& a);
 
+/// All of stdin, read once (later calls return the same text); a ModelError past max_bytes.
+const std::string& standard_input(std::uintmax_t max_bytes);
 /// load_model(path), or for `-` the model on stdin (read once, named "<stdin>", includes relative
 /// to the working folder, at most options.limits.max_file_bytes).
 bondgraph::Model load_model_argument(const std::string& path, bondgraph::SourceManager& sources,

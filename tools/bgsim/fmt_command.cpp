@@ -77,8 +77,11 @@ int fmt_command(const std::vector<std::string>& args) {
   std::vector<std::string> changed;
   for (const std::string& file : a.positional) {
     std::string text;
+    const bool from_stdin = file == "-";  // `fmt -`: stdin to stdout, as a filter
     try {
-      text = bondgraph::read_input_file(file, bondgraph::ParseLimits{}.max_file_bytes, "model");
+      text = from_stdin ? standard_input(bondgraph::ParseLimits{}.max_file_bytes)
+                        : bondgraph::read_input_file(file, bondgraph::ParseLimits{}.max_file_bytes,
+                                                     "model");
     } catch (const bondgraph::ModelError& e) {
       std::cerr << "bgsim: error: " << e.diagnostics().front().message << "\n";
       rc = std::max(rc, 1);
@@ -87,7 +90,7 @@ int fmt_command(const std::vector<std::string>& args) {
     bondgraph::SourceManager sources;
     std::string canonical;
     try {
-      canonical = bondgraph::format_model(text, file, sources);
+      canonical = bondgraph::format_model(text, from_stdin ? "<stdin>" : file, sources);
     } catch (const bondgraph::ModelError& e) {
       std::cerr << sources.render(e.diagnostics());
       rc = std::max(rc, 1);
@@ -97,15 +100,16 @@ int fmt_command(const std::vector<std::string>& args) {
       rc = std::max(rc, 1);
       continue;
     }
-    if (out) {
+    if (out || (from_stdin && !check)) {
       std::optional<std::string> target = out;
-      if (*out == "-") target.reset();  // stdout
+      if (from_stdin && !out) target.reset();  // stdout
       rc = std::max(rc, emit(canonical, target));
       continue;
     }
     if (canonical == text) continue;
     if (check) {
-      std::cout << file << ": not in canonical form\n" << first_difference(text, canonical);
+      std::cout << (from_stdin ? "<stdin>" : file) << ": not in canonical form\n"
+                << first_difference(text, canonical);
       changed.push_back(file);
       rc = std::max(rc, 1);
       continue;

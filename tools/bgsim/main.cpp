@@ -45,11 +45,11 @@ MODEL may be - (the model on stdin); -o - writes to stdout, everything else goes
 commands:
   check MODEL [--set NAME=VALUE]...
         parse and check a .bg model, assign causality, print a summary
-  fmt FILE... [--check] [-o OUT|-]
+  fmt FILE...|- [--check] [-o OUT|-]
         rewrite .bg files in canonical form (docs/language.md, "Canonical form"), each in place
         and atomically when it changes; --check writes nothing and exits 1 naming the files that
         would change, with their first differing line; -o writes one FILE's canonical form to
-        OUT, or to stdout for -
+        OUT, or to stdout for -; FILE - reads stdin and writes its canonical form to stdout
   equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
         derive the state equations; F is text (default), json, latex, c or octave;
         with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
