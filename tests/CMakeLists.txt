@@ -437,3 +437,10 @@ add_test(NAME bgsim.init_unit_checked
 add_test(NAME bgsim.fmt_stdin
   COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; printf 'bondgraph 1\\nparam   m=1 [kg]\\n' | $B fmt - > fmt_stdin.out && grep -qx 'param m = 1 \\\\[kg\\\\]' fmt_stdin.out && printf 'bondgraph 1\\nparam   m=1 [kg]\\n' | $B fmt - --check; test $? -eq 1 && $B fmt - --check < fmt_stdin.out"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# The man page says what --help says; the completion offers the commands and a command's options.
+if(BONDGRAPH_HELP2MAN)
+  add_test(NAME bgsim.man_page
+    COMMAND sh -c "grep -q '^[.]TH BGSIM \"1\"' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1' && grep -q 'simulate MODEL' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1' && grep -q 'speed' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1'")
+endif()
+add_test(NAME bgsim.bash_completion
+  COMMAND bash -c "source '${PROJECT_SOURCE_DIR}/tools/bgsim/bgsim-completion.bash' && COMP_WORDS=('$<TARGET_FILE:bgsim>' sim) && COMP_CWORD=1 && _bgsim && test \"\${COMPREPLY[*]}\" = simulate && COMP_WORDS=('$<TARGET_FILE:bgsim>' simulate --sp) && COMP_CWORD=2 && _bgsim && test \"\${COMPREPLY[*]}\" = --speed && COMP_WORDS=('$<TARGET_FILE:bgsim>' rms --cl) && _bgsim && test \"\${COMPREPLY[*]}\" = --class")

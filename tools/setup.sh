@@ -10,6 +10,8 @@ packages=(
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks
   graphviz gnuplot-nox libbenchmark-dev
+  # bgsim's man page, generated from its --help
+  help2man
   # the Python module (tools/python): pybind11, NumPy and the headers of Debian's python3
   pybind11-dev python3-dev python3-numpy
   # bgsim-mpi: `bgsim sweep` over the ranks of mpirun (libsundials-dev pulls it in already;

@@ -16,14 +16,35 @@ target_link_libraries(bgsim PRIVATE bgsim_ranks_local bondgraph_warnings)
 # Start-up (issue 14): linked dynamically, bgsim maps 15 shared libraries and the loader resolves about
 # 4100 relocations before main() (3.7 of the 4.2 million instructions of `bgsim --version`, and
 # 195 page faults); linked statically, `--version` is 0.14 million instructions and 63 page
-# faults (docs/performance.md). Sanitizers need the dynamic runtime, so they keep it.
+# faults (docs/performance.md). Sanitizers need the dynamic runtime, so they keep it; so does a
+# build of shared libraries (BUILD_SHARED_LIBS), whose bgsim links them.
 option(BONDGRAPH_STATIC_BGSIM "Link the bgsim executable statically (SUNDIALS, KLU, libstdc++, libc)" ON)
-if(BONDGRAPH_STATIC_BGSIM AND BONDGRAPH_HAVE_STATIC_SUNDIALS AND NOT BONDGRAPH_SANITIZE)
+if(BONDGRAPH_STATIC_BGSIM AND BONDGRAPH_HAVE_STATIC_SUNDIALS AND NOT BONDGRAPH_SANITIZE AND
+   NOT BUILD_SHARED_LIBS)
   set_target_properties(bgsim PROPERTIES BONDGRAPH_STATIC_SUNDIALS ON)
   target_link_options(bgsim PRIVATE -static)
 endif()
 target_compile_definitions(bgsim PRIVATE BGSIM_VERSION="${PROJECT_VERSION}")
 install(TARGETS bgsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# Bash completion, read from bgsim's help when completing (tools/bgsim/bgsim-completion.bash).
+install(FILES bgsim-completion.bash DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions
+        RENAME bgsim)
+# The man page, generated from `bgsim --help` by help2man (Debian's help2man, which
+# tools/setup.sh installs), so that it says what the program says.
+find_program(BONDGRAPH_HELP2MAN help2man)
+if(BONDGRAPH_HELP2MAN)
+  add_custom_command(
+    OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/bgsim.1
+    COMMAND ${BONDGRAPH_HELP2MAN} --no-info --version-string=${PROJECT_VERSION}
+            "--name=check, derive, simulate and analyse bond-graph models"
+            -o ${CMAKE_CURRENT_BINARY_DIR}/bgsim.1 $<TARGET_FILE:bgsim>
+    DEPENDS bgsim
+    COMMENT "bgsim.1 from bgsim --help (help2man)")
+  add_custom_target(bgsim_man ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/bgsim.1)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bgsim.1 DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+else()
+  message(STATUS "help2man not found: no man page for bgsim (tools/setup.sh installs it)")
+endif()
 # The text form of equations, which the Python module shares (tools/python).
 target_sources(bgsim_commands PRIVATE equations_text.cpp)
 
