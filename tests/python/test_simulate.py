@@ -63,6 +63,30 @@ class AnalyticTest(unittest.TestCase):
         np.testing.assert_allclose(run["p_mass"], M * v, rtol=0, atol=1e-8 * 0.01 * wn * M)
 
 
+class ExactRunTest(unittest.TestCase):
+    def test_a_linear_model_on_a_sine_is_solved_exactly_as_bgsim_does(self):
+        # Parallel RLC on i = 0.1 sin(2 pi 50 t): nothing names the integrator, so the run is the
+        # exact discretisation, as bgsim simulate chooses it; the same numbers as the CLI's.
+        rlc = bondgraph.load(model_path("examples", "parallel_rlc.bg"))
+        exact = rlc.simulate(t_end=0.1, dt=1e-4)
+        self.assertEqual(exact.statistics["solver"], "exact")
+        with TempDir() as d:
+            csv = os.path.join(d, "rlc.csv")
+            bgsim("simulate", model_path("examples", "parallel_rlc.bg"), "--t-end", "0.1",
+                  "--dt", "1e-4", "-o", csv)
+            names, units, rows = read_csv(csv)
+        np.testing.assert_array_equal(np.array(rows)[:, 1], exact["v"])
+        # Asked for a SUNDIALS solver at tight tolerances: the same response to its tolerance.
+        bdf = rlc.simulate(t_end=0.1, dt=1e-4, solver="cvode-bdf", rtol=1e-10, atol=1e-14)
+        self.assertEqual(bdf.statistics["solver"], "cvode-bdf")
+        np.testing.assert_allclose(bdf["v"], exact["v"], rtol=0, atol=1e-8)
+        # Asked for the exact run where it cannot be: refused, saying why.
+        with self.assertRaises(bondgraph.Error) as cm:
+            bondgraph.load(DRIVEN_MSD).simulate(solver="exact")
+        self.assertIn("the exact solver needs a linear model on constant and harmonic inputs",
+                      str(cm.exception))
+
+
 class CommandLineTest(unittest.TestCase):
     def test_the_quarter_car_on_the_road_gives_bgsims_numbers(self):
         car = bondgraph.load(QUARTER_CAR_ROAD)
