@@ -426,6 +426,14 @@ class Elaborator {
   }
 
   // --- constants: loop bounds and `{EXPR}` ------------------------------------------------
+  // Loop bounds and names are whole numbers computed in floating point, where a quotient is a
+  // product by a reciprocal: `j * cells / 10` at cells = 20000 and j = 3 is 6000.000000000001.
+  // A value within 10⁻¹² (relative) of a whole number is that number; anything farther (n / 3
+  // at n = 10) stays what it is, and is refused where a whole number is needed.
+  static double snap_whole(double v) {
+    const double r = std::round(v);
+    return std::abs(v - r) <= 1e-12 * std::max(1.0, std::abs(r)) ? r : v;
+  }
   struct Known {
     Expr expression;  // in SI
     std::optional<double> value;
@@ -477,10 +485,10 @@ class Elaborator {
     const Expr x = lower(e, s);
     if (out_.statements.size() != before) return std::nullopt;  // reported by lower()
     try {
-      return x.evaluate([&](const std::string& name) {
+      return snap_whole(x.evaluate([&](const std::string& name) {
         if (const auto v = declared_constant(name)) return *v;
         throw EvaluationError("'" + name + "' " + unknown);
-      });
+      }));
     } catch (const EvaluationError& ex) {
       error(what + ": " + ex.what(), where);
       return std::nullopt;
@@ -496,10 +504,10 @@ class Elaborator {
     sink_ = outer;
     if (!quiet.empty()) return std::nullopt;
     try {
-      return x.evaluate([&](const std::string& name) {
+      return snap_whole(x.evaluate([&](const std::string& name) {
         if (const auto v = declared_constant(name)) return *v;
         throw EvaluationError(name);
-      });
+      }));
     } catch (const EvaluationError&) {
       return std::nullopt;
     }

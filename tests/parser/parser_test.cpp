@@ -649,3 +649,30 @@ TEST_CASE("Language: a parameter that nothing reads is a warning with its line")
     CHECK(sources.render(m.warnings).find("read by nothing") == std::string::npos);
   }
 }
+
+TEST_CASE("Loops: a whole number computed in floating point is that number in names and bounds") {
+  // j * cells / 10 at cells = 20000 and j = 3 evaluates to 6000.000000000001 (a quotient is a
+  // product by the reciprocal 0.1; tests/bench/chain.bg failed so at cells = 20000): the name is
+  // m6000, and a bound computed the same way is 6000. A value that is not a whole number
+  // (10 / 4) is still refused.
+  const std::string text =
+      "bondgraph 1\nparam cells = 20000\nparam m = 1 [kg]\n"
+      "Se F = 1 [N]\n1 v\nbond F -> v\n"
+      "for j = 1 .. 10\n  I m{j * cells / 10} = m\n  bond v -> m{j * cells / 10}\n"
+      "  output v{j} = flow(m{j * cells / 10})\nend\n"
+      "for n = 3 * cells / 10 .. 3 * cells / 10\n  C k{n} = 1 [m/N]\n  bond v -> k{n}\nend\n";
+  SourceManager sources;
+  const Model m = parse_model(text, "snap.bg", sources);
+  for (int j = 1; j <= 10; ++j)
+    CHECK_MESSAGE(m.graph.find_element("m" + std::to_string(j * 2000)), j);
+  CHECK(m.graph.find_element("k6000"));
+  REQUIRE(m.outputs.size() == 10);
+  try {
+    (void)parse_model(
+        "bondgraph 1\nparam n = 10\nSe F = 1 [N]\nI m{n / 4} = 1 [kg]\nbond F -> m{n / 4}\n",
+        "quarter.bg", sources);
+    FAIL("a name of 2.5 must be refused");
+  } catch (const ModelError& e) {
+    CHECK(e.diagnostics().front().message == "{n / 4} is 2.5; a name takes whole numbers from 0");
+  }
+}
