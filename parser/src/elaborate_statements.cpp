@@ -306,6 +306,21 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
               "bgsim --limit statements=N)",
           where);
   }
+  // A model too large for this machine is refused before it is built, with its estimated size.
+  const std::uintmax_t memory = memory_limit();
+  const auto statements = static_cast<double>(statements_ + count * per_iteration);
+  const double need = statements * static_cast<double>(ParseLimits::kBytesPerStatement);
+  if (need > static_cast<double>(memory)) {
+    auto gb = [](double bytes) { return format_number(std::round(bytes / 1e8) / 10.0) + " GB"; };
+    fatal(what + " = " + std::to_string(from) + " .. " + std::to_string(to) +
+              " makes the model at least " + format_number(statements) +
+              " statements, which need about " + gb(need) + " to build and check (" +
+              std::to_string(ParseLimits::kBytesPerStatement) +
+              " bytes a statement at least); the limit is " + gb(static_cast<double>(memory)) +
+              (options_.limits.max_memory_bytes == 0 ? ", this machine's memory" : "") +
+              " (ParseLimits::max_memory_bytes; bgsim --limit memory=BYTES)",
+          where);
+  }
   Scope iteration = s;
   iteration.loops.emplace_back(var, 0);
   iteration.loop_locations.push_back(where);

@@ -2,12 +2,15 @@
 // The elaborator's state, shared by elaborate.cpp (names, expressions, constants, files) and
 // elaborate_statements.cpp (one handler per kind of statement). Internal to the parser.
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <charconv>
 #include <cstdlib>
 #include <cmath>
 #include <deque>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 #include <span>
@@ -423,6 +426,15 @@ class Elaborator {
     Lowered out{lower(v.expression, s), 1.0, std::nullopt};
     if (v.unit) std::tie(out.scale, out.unit) = unit(*v.unit, s);
     return out;
+  }
+
+  // ParseLimits::max_memory_bytes, or this machine's physical memory when it is 0.
+  std::uintmax_t memory_limit() const {
+    if (options_.limits.max_memory_bytes != 0) return options_.limits.max_memory_bytes;
+    const long pages = ::sysconf(_SC_PHYS_PAGES);
+    const long page = ::sysconf(_SC_PAGE_SIZE);
+    if (pages <= 0 || page <= 0) return std::numeric_limits<std::uintmax_t>::max();
+    return static_cast<std::uintmax_t>(pages) * static_cast<std::uintmax_t>(page);
   }
 
   // --- constants: loop bounds and `{EXPR}` ------------------------------------------------

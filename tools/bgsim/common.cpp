@@ -100,14 +100,15 @@ void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
   };
   std::uintmax_t statements = limits.max_statements;
   std::uintmax_t instances = limits.max_instances;
-  const std::array<Limit, 3> known{{{"file-bytes", &limits.max_file_bytes},
+  const std::array<Limit, 4> known{{{"file-bytes", &limits.max_file_bytes},
                                     {"statements", &statements},
-                                    {"instances", &instances}}};
+                                    {"instances", &instances},
+                                    {"memory", &limits.max_memory_bytes}}};
   const auto it = std::find_if(known.begin(), known.end(),
                                [&](const Limit& l) { return name == l.name; });
   if (eq == std::string::npos || it == known.end()) {
-    throw UsageError{"--limit needs NAME=N with NAME one of file-bytes, statements, instances "
-                     "(docs/limits.md), got '" + kv + "'"};
+    throw UsageError{"--limit needs NAME=N with NAME one of file-bytes, statements, instances, "
+                     "memory (docs/limits.md), got '" + kv + "'"};
   }
   const std::string text = kv.substr(eq + 1);
   char* end = nullptr;

@@ -113,6 +113,13 @@ struct ParseLimits {
   std::size_t max_instances = 100'000;  ///< instances of submodels, in all
   /// The largest model file load_model() reads [bytes]: 1 GiB. (Includes: 64 MiB each.)
   std::uintmax_t max_file_bytes = std::uintmax_t{1} << 30;
+  /// The memory a model may be estimated to need before it is built [bytes]; 0: this machine's
+  /// physical memory. A loop whose expansion is known to need more (kBytesPerStatement for each
+  /// statement it makes, at least) is refused before it runs, with the estimate.
+  std::uintmax_t max_memory_bytes = 0;
+  /// What checking a model takes per statement, at least: measured 0.93 kB on a chain of 10⁵
+  /// cells (1.2·10⁶ statements, 1.1 GB), 2.8 kB on a generated truck of 10⁴ suspensions.
+  static constexpr std::uintmax_t kBytesPerStatement = 900;
 };
 
 struct ParseOptions {
