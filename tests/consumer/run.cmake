@@ -38,7 +38,11 @@ separate_arguments(pc_flags UNIX_COMMAND "${pc_flags}")
 separate_arguments(sanitize_flags UNIX_COMMAND "${flags}")
 run(${CXX_COMPILER} ${sanitize_flags} -O1 ${SOURCE_DIR}/main.cpp "-DEXPECTED_VERSION=\"${pc_version}\""
     ${pc_flags} -o ${WORK_DIR}/consumer-pkg-config)
-run(${WORK_DIR}/consumer-pkg-config)
+# With shared libraries (BUILD_SHARED_LIBS) under a prefix the loader does not search, a program
+# linked by pkg-config finds them as its user would: through LD_LIBRARY_PATH (pkg-config gives
+# no run path; CMake's imported targets do).
+pkg_config(pc_libdir --variable=libdir)
+run(${CMAKE_COMMAND} -E env "LD_LIBRARY_PATH=${pc_libdir}" ${WORK_DIR}/consumer-pkg-config)
 
 # The Python package, where `cmake --install` put it under the prefix (when the build has it).
 if(PYTHON AND PYTHON_SITE AND NOT IS_ABSOLUTE "${PYTHON_SITE}")

@@ -69,6 +69,13 @@ execute_process(
 set(BONDGRAPH_PYTHON_INSTALL_DIR "${bondgraph_python_site}" CACHE STRING
     "Where `cmake --install` puts the Python package bondgraph (relative to the prefix, or absolute)")
 install(TARGETS bondgraph_python LIBRARY DESTINATION ${BONDGRAPH_PYTHON_INSTALL_DIR}/bondgraph)
+# With shared libraries the installed module finds libbondgraph beside it, relative to itself
+# ($ORIGIN up from the package folder to the prefix's library folder), wherever the prefix is.
+if(BUILD_SHARED_LIBS AND NOT IS_ABSOLUTE "${BONDGRAPH_PYTHON_INSTALL_DIR}")
+  file(RELATIVE_PATH bondgraph_python_to_lib "/prefix/${BONDGRAPH_PYTHON_INSTALL_DIR}/bondgraph"
+       "/prefix/${CMAKE_INSTALL_LIBDIR}")
+  set_target_properties(bondgraph_python PROPERTIES INSTALL_RPATH "$ORIGIN/${bondgraph_python_to_lib}")
+endif()
 foreach(f IN LISTS bondgraph_python_sources)
   install(FILES bondgraph/${f} DESTINATION ${BONDGRAPH_PYTHON_INSTALL_DIR}/bondgraph)
 endforeach()
