@@ -148,11 +148,18 @@ void check_name(const std::string& name, const std::string& where, std::set<std:
     return name.size() > n && name.compare(0, n, prefix) == 0 &&
            std::isdigit(static_cast<unsigned char>(name[n])) != 0;
   };
+  // The system's own variables are e_B, f_B (bond B), p_X, q_X (storage X) and der_...: a point
+  // named f_b1 would name its input after bond b1's flow, which the model then reads instead.
+  const bool variable = name.rfind("e_", 0) == 0 || name.rfind("f_", 0) == 0 ||
+                        name.rfind("p_", 0) == 0 || name.rfind("q_", 0) == 0 ||
+                        name.rfind("der_", 0) == 0;
   const bool generated = numbered("beta") || numbered("sigma") || numbered("kappa") ||
                          numbered("phi") || numbered("ritz") || numbered("s") ||
-                         name.rfind("x_", 0) == 0 || name.rfind("xi_", 0) == 0;
+                         name.rfind("x_", 0) == 0 || name.rfind("xi_", 0) == 0 || variable;
   if (reserved.count(name) != 0 || name.rfind("mode", 0) == 0 || generated) {
-    throw Error(where + "'" + name + "' is reserved for the generated model; choose another name");
+    throw Error(where + "'" + name + "' is reserved for the generated model" +
+                (variable ? " (e_, f_, p_, q_ and der_ begin the names of its variables)" : "") +
+                "; choose another name");
   }
   if (!seen.insert(name).second) throw Error(where + "the name '" + name + "' is used twice");
 }

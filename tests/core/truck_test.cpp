@@ -605,7 +605,8 @@ TEST_SUITE("truck") {
                     e);
     }
     SUBCASE("reserved names") {
-      for (const char* name : {"pitch", "mode2", "speed"}) {
+      // f_b1, e_b3, q_x: the names of the system's own variables (fuzz: beam_fuzz-name-bond-variable)
+      for (const char* name : {"pitch", "mode2", "speed", "f_b1", "e_b3", "q_x", "der_p"}) {
         Json j = paper_spec();
         j["outputs"][0]["name"] = name;
         const std::string e = spec_error(j);
