@@ -35,6 +35,22 @@ struct LinearDerived {
   nlohmann::ordered_json point;  // null for a linear model
 };
 
+// The point a nonlinear model is linearised about by default: its initial state (the model's
+// init statements), its inputs at t = 0.
+bondgraph::OperatingPoint start_point(const Derived& d) {
+  const bondgraph::EquationSystem& s = d.system;
+  const std::vector<double> initial = bondgraph::initial_state(d.model, s);
+  bondgraph::OperatingPoint point;
+  point.x =
+      Eigen::Map<const Eigen::VectorXd>(initial.data(), static_cast<Eigen::Index>(initial.size()));
+  point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(s.inputs().size()));
+  if (!s.inputs().empty()) {
+    const bondgraph::InputFunction inputs = bondgraph::signal_inputs(d.model, s);
+    inputs(0.0, {point.u.data(), static_cast<std::size_t>(point.u.size())});
+  }
+  return point;
+}
+
 std::optional<LinearDerived> derive_linear(const Arguments& a, const char* command) {
   if (a.positional.size() != 1)
     throw UsageError{std::string(command) + ": expected exactly one MODEL file"};
@@ -52,10 +68,7 @@ std::optional<LinearDerived> derive_linear(const Arguments& a, const char* comma
     bondgraph::LinearModel lin = s.linear();
     return LinearDerived{std::move(*d), std::move(lin), nullptr};
   }
-  const std::vector<double> initial = bondgraph::initial_state(d->model, s);
-  bondgraph::OperatingPoint point;
-  point.x =
-      Eigen::Map<const Eigen::VectorXd>(initial.data(), static_cast<Eigen::Index>(initial.size()));
+  bondgraph::OperatingPoint point = start_point(*d);
   std::vector<std::string> states;
   for (const auto& st : s.states()) states.push_back(st.name);
   std::vector<bool> given(states.size(), false);
@@ -90,11 +103,6 @@ std::optional<LinearDerived> derive_linear(const Arguments& a, const char* comma
       point.x[static_cast<Eigen::Index>(k)] = parse_quantity(item.substr(eq + 1), "--at " + name);
       given[k] = true;
     }
-  }
-  point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(s.inputs().size()));
-  if (!s.inputs().empty()) {
-    const bondgraph::InputFunction inputs = bondgraph::signal_inputs(d->model, s);
-    inputs(0.0, {point.u.data(), static_cast<std::size_t>(point.u.size())});
   }
   Eigen::VectorXd rate;
   bondgraph::LinearModel lin = bondgraph::linearize(s, point, &rate);
@@ -456,8 +464,6 @@ RoadCase road_case_from(const Arguments& a) {
     c.convention = *conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper
                                     : bondgraph::RoadSpec::Convention::kMean;
   }
-  c.speed = a.number("speed");
-  if (c.speed && !(*c.speed > 0.0)) throw UsageError{"--speed must be positive"};
   if (const auto band = a.value("band")) {
     const auto parts = split_list(*band);
     char* end = nullptr;
@@ -681,16 +687,7 @@ void warn_road_band(const Derived& d) {
     return;
   }
   try {
-    const std::vector<double> initial = bondgraph::initial_state(d.model, s);
-    bondgraph::OperatingPoint point;
-    point.x = Eigen::Map<const Eigen::VectorXd>(initial.data(),
-                                                static_cast<Eigen::Index>(initial.size()));
-    point.u = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(s.inputs().size()));
-    if (!s.inputs().empty()) {
-      const bondgraph::InputFunction inputs = bondgraph::signal_inputs(d.model, s);
-      inputs(0.0, {point.u.data(), static_cast<std::size_t>(point.u.size())});
-    }
-    warn_road_band(d, bondgraph::linearize(s, point));
+    warn_road_band(d, bondgraph::linearize(s, start_point(d)));
   } catch (const bondgraph::Error& e) {
     std::cerr << "note: the road's band was not checked against the model's modes: " << e.what()
               << "\n";

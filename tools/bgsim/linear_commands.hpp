@@ -29,7 +29,6 @@ std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
 struct RoadCase {
   std::optional<char> road_class;
   std::optional<bondgraph::RoadSpec::Convention> convention;
-  std::optional<double> speed;  ///< [m/s] applied by the caller (apply_speed_option)
   std::optional<std::pair<double, double>> band;  ///< [cycles/m]
   bool harmonics = false;  ///< sum over the road's harmonics, not the integral
   bondgraph::Weighting weighting = bondgraph::Weighting::kNone;

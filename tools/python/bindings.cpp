@@ -789,10 +789,9 @@ py::object Model::rms(const py::object& road_class, const py::object& speed,
   // The speed of every road, as bgsim rms --speed sets it: through the parameter each road's
   // `speed =` names, whatever it is called, so that the delays written with it follow.
   if (!speed.is_none()) {
-    c.speed = quantity(speed, "speed");
-    if (!(*c.speed > 0.0)) throw py::value_error("speed must be positive");
-    const auto set =
-        guarded(sources(), [&] { return bondgraph::road_speed_overrides(model(), *c.speed); });
+    const double v = quantity(speed, "speed");
+    if (!(v > 0.0)) throw py::value_error("speed must be positive");
+    const auto set = guarded(sources(), [&] { return bondgraph::road_speed_overrides(model(), v); });
     py::dict p;
     for (const auto& [parameter, value] : set) p[py::str(parameter)] = value;
     const Model at_speed = with_parameters(p);
