@@ -51,6 +51,10 @@ target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser 
 # keep their level; measured on a batch of 7 files, 84 s to compile against 134 s at -O3.
 target_compile_options(core_tests PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The sanitized run samples the heaviest loops (test::kSanitized in test_util.hpp).
+if(BONDGRAPH_SANITIZE)
+  target_compile_definitions(core_tests PRIVATE BONDGRAPH_SANITIZED=1)
+endif()
 # The C export is compiled by a test with the system's C compiler, as a user would.
 find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_CC="${BONDGRAPH_CC}")

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
@@ -49,6 +50,19 @@ inline ConstitutiveLaw lin(double value) {
   return ConstitutiveLaw::linear(value);
 }
 inline constexpr double kPi = std::numbers::pi;
+
+/// True in the sanitized build (the asan preset), where the libraries under test run 10-20 times
+/// slower. There the heaviest loops over every model, parameter or size take a sample: the
+/// Release run covers them all, the sanitized run every code path they reach.
+#ifdef BONDGRAPH_SANITIZED
+inline constexpr bool kSanitized = true;
+#else
+inline constexpr bool kSanitized = false;
+#endif
+/// Every index in the Release run; under the sanitizers only every stride-th, from the first.
+inline bool in_sample(std::size_t index, std::size_t stride) {
+  return !kSanitized || index % stride == 0;
+}
 
 /// The whole file as text ("" when it cannot be read).
 inline std::string read_file(const std::filesystem::path& path) {

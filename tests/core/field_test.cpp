@@ -611,9 +611,11 @@ TEST_CASE("Fields: a finite-element beam of C- and I-fields converges to Euler-B
       {BeamSupport::kCantilever, "cantilever", {1.8751040687119611, 4.6940911329741746, 7.8547574382376126}},
       {BeamSupport::kFree, "free-free", {free_free_root(1), free_free_root(2), free_free_root(3)}},
   };
+  std::size_t index = 0;  // sanitized: every third of the 12 combinations, all 4 of the masses
   for (const Case& c : cases) {
     for (BeamMassAssembly assembly : {BeamMassAssembly::kAssembled, BeamMassAssembly::kElementFields}) {
     for (BeamMassMatrix mass : {BeamMassMatrix::kConsistent, BeamMassMatrix::kLumped}) {
+      if (!test::in_sample(index++, 3)) continue;
       const bool consistent = mass == BeamMassMatrix::kConsistent;
       const std::string what = std::string(c.name) + (consistent ? ", consistent" : ", lumped") +
                                (assembly == BeamMassAssembly::kAssembled ? " assembled mass"

@@ -758,7 +758,9 @@ TEST_SUITE("truck") {
   }
 
   TEST_CASE("20 and 40 flexible modes on the paper's suspensions: f and ζ are roots of det Q(λ)") {
+    std::size_t index = 0;
     for (const int count : {6, 10, 20, 40}) {
+      if (!test::in_sample(index++, 2)) continue;  // sanitized: 6 and 20 modes
       for (const double eta : {0.0, 1e-5}) {
         Json j = paper_spec();
         j["beam"]["modes"] = count;
@@ -962,7 +964,10 @@ std::vector<double> modal_truck_frequencies(const Json& spec, std::size_t count)
 
 }  // namespace
 
-TEST_CASE("Truck: the FE beam on the paper's suspensions against the modal truck of 3 modes") {
+// Sanitized runs skip it: the FE beams of 20 and 40 elements run 40 s there, and the field tests
+// reach the same code on smaller meshes.
+TEST_CASE("Truck: the FE beam on the paper's suspensions against the modal truck of 3 modes" *
+          doctest::skip(test::kSanitized)) {
   std::ifstream in(std::filesystem::path(BONDGRAPH_SOURCE_DIR) / "models" / "truck" / "paper.json");
   Json paper = Json::parse(in);
   for (Json& s : paper["suspensions"]) s["c"] = 0.0;  // undamped: Ritz bounds hold

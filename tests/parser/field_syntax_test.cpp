@@ -126,7 +126,9 @@ TEST_CASE("Field syntax: the shipped FE beam, written with loops, is the library
   }
 }
 
-TEST_CASE("Field syntax: the shipped consistent-mass FE beam converges as h^4 to Euler-Bernoulli") {
+// Sanitized runs skip it (24 s there): the export and simulation tests parse the same model.
+TEST_CASE("Field syntax: the shipped consistent-mass FE beam converges as h^4 to Euler-Bernoulli" *
+          doctest::skip(test::kSanitized)) {
   std::ifstream in(kSource / "models" / "examples" / "fe_beam_consistent.bg");
   std::stringstream text;
   text << in.rdbuf();

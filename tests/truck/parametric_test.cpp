@@ -207,6 +207,8 @@ TEST_SUITE("truck: parametric generated models") {
       ShapeNormalization normalization;
       bool zeta1;
     };
+    // Sanitized: the first and fourth (both theories, one with zeta1).
+    std::size_t index = 0;
     for (const Variant& v :
          {Variant{"E-B, length", BeamTheory::kEulerBernoulli, ShapeNormalization::kLength, false},
           Variant{"E-B, mass, zeta1", BeamTheory::kEulerBernoulli, ShapeNormalization::kUnitMass,
@@ -216,6 +218,7 @@ TEST_SUITE("truck: parametric generated models") {
                   true},
           Variant{"Rayleigh, mass", BeamTheory::kRayleigh, ShapeNormalization::kUnitMass, false},
           Variant{"Rayleigh, end", BeamTheory::kRayleigh, ShapeNormalization::kUnitEnd, false}}) {
+      if (!test::in_sample(index++, 3)) continue;
       TruckSpec base = paper();
       base.beam.theory = v.theory;
       base.beam.radius_of_gyration = v.theory == BeamTheory::kRayleigh ? 0.3 : 0.0;
