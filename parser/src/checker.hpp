@@ -181,6 +181,7 @@ class Checker {
     return parameter_value(params_[it->second]);
   }
   Model finish();
+  bool check_signal_names();
   // The names an elaborated statement's expressions read (parameters' own expressions aside).
   void note_reads(const elaborated::Statement& st);
   // A warning, with its line, for each parameter that nothing in use reads (docs/language.md).

@@ -222,6 +222,55 @@ void Checker::placeholder(BondGraphBuilder& b, const ElementDecl& d) {
   }
 }
 
+// An input may not take the name of a state (p_I, q_C) or a bond variable (e_B, f_B): outputs
+// and modulated elements would read the state. True when one does (each is an error).
+bool Checker::check_signal_names() {
+  std::vector<const Signal*> prefixed;
+  for (const Signal& sig : signals_) {
+    const std::string& n = sig.name;
+    if (n.size() >= 3 && n[1] == '_' && (n[0] == 'p' || n[0] == 'q' || n[0] == 'e' || n[0] == 'f'))
+      prefixed.push_back(&sig);
+  }
+  if (prefixed.empty()) return false;  // the usual case: no table of names
+  std::unordered_map<std::string_view, const ElementDecl*> element_named;
+  std::unordered_map<std::string_view, const BondDecl*> bond_named;
+  for (const ElementDecl& d : elements_) element_named.emplace(d.name, &d);
+  for (const BondDecl& d : bonds_) {
+    if (!d.name.empty()) bond_named.emplace(d.name, &d);
+  }
+  auto end = [](const elaborated::Endpoint& e) {
+    return e.port.empty() ? e.element : e.element + "." + e.port;
+  };
+  bool found = false;
+  for (const Signal* sig : prefixed) {
+    const std::string& n = sig->name;
+    const std::string_view rest = std::string_view(n).substr(2);
+    if (n[0] == 'p' || n[0] == 'q') {
+      const auto it = element_named.find(rest);
+      if (it == element_named.end() ||
+          it->second->kind != (n[0] == 'p' ? ElementKind::kI : ElementKind::kC))
+        continue;
+      const ElementDecl& d = *it->second;
+      error("input '" + n + "' has the name of the state of '" + d.name + "' (" +
+                std::string(kind_name(d.kind)) +
+                "); outputs and modulated elements would read the state, so give the input "
+                "another name",
+            sig->location, {{Severity::kNote, "'" + d.name + "' is defined here", d.location, {}}});
+    } else {
+      const auto it = bond_named.find(rest);
+      if (it == bond_named.end()) continue;
+      const BondDecl& d = *it->second;
+      error("input '" + n + "' has the name of the " + (n[0] == 'e' ? "effort" : "flow") +
+                " of bond '" + d.name + "' (" + end(d.tail) + " -> " + end(d.head) +
+                "); outputs and modulated elements would read the bond variable, so give the "
+                "input another name",
+            sig->location, {{Severity::kNote, "the bond is defined here", d.location, {}}});
+    }
+    found = true;
+  }
+  return found;
+}
+
 Model Checker::finish() {
   // Overrides: parameters and settings.
   for (elaborated::Override& o : overrides_) {
@@ -276,6 +325,9 @@ Model Checker::finish() {
   if (!overrides_.empty()) {
     for (ParamDecl& p : params_) p.value.reset();
   }
+  // Before the graph is built, which would otherwise report an element reading the input as
+  // reading the state.
+  if (check_signal_names()) throw_if_errors();
   BondGraphBuilder b;
   b.reserve(elements_.size(), bonds_.size());
   for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
@@ -491,34 +543,6 @@ Model Checker::finish() {
                 "parameter '" + sig.name + "' is defined here",
                 params_[p->second].location,
                 {}}});
-      }
-    }
-    // Nor the name of a state or a bond variable: an element that reads it would read the state.
-    for (const Signal& sig : signals_) {
-      const std::string& n = sig.name;
-      if (n.size() < 3 || n[1] != '_') continue;
-      const std::string rest = n.substr(2);
-      if (n[0] == 'p' || n[0] == 'q') {
-        const auto el = graph->find_element(rest);
-        if (!el || graph->element(*el).kind != (n[0] == 'p' ? ElementKind::kI : ElementKind::kC))
-          continue;
-        error("input '" + n + "' has the name of the state of " + graph->describe_element(*el) +
-                  "; outputs and modulated elements would read the state, so give the input "
-                  "another name",
-              sig.location,
-              {{Severity::kNote,
-                "'" + rest + "' is defined here",
-                graph->element(*el).location,
-                {}}});
-      } else if (n[0] == 'e' || n[0] == 'f') {
-        const auto bond = graph->find_bond(rest);
-        if (!bond) continue;
-        error("input '" + n + "' has the name of the " + (n[0] == 'e' ? "effort" : "flow") +
-                  " of " + graph->describe_bond(*bond) +
-                  "; outputs and modulated elements would read the bond variable, so give the "
-                  "input another name",
-              sig.location,
-              {{Severity::kNote, "the bond is defined here", graph->bond(*bond).location, {}}});
       }
     }
     std::vector<std::string> known;
