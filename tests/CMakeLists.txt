@@ -96,6 +96,9 @@ add_test(NAME bgsim.check_examples
 add_test(NAME bgsim.check_fails COMMAND bgsim check ${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/causality_conflict.bg)
 set_tests_properties(bgsim.check_fails PROPERTIES WILL_FAIL TRUE)
 add_test(NAME bgsim.equations_json COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg --format json)
+# The model's units reach the exports: a parameter's in the JSON, a state's in the C header.
+add_test(NAME bgsim.equations_units
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format json | grep -A4 '\"name\": \"ks\"' | grep -q '\"unit\": \"N/m\"' && '$<TARGET_FILE:bgsim>' equations '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --format c | grep -qF 'x[3] p_body_mass [N*s]'")
 set_tests_properties(bgsim.equations_json PROPERTIES PASS_REGULAR_EXPRESSION "\"format\": \"bondgraph-equations\"")
 # A real Graphviz run: the SVG exists and is an SVG.
 add_test(NAME bgsim.draw_svg

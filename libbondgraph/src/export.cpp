@@ -818,20 +818,28 @@ void sparse_matrix(JsonWriter& w, std::string_view name,
 
 }  // namespace
 
-void export_json(const EquationSystem& s, std::ostream& out) {
+void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_of) {
   using nlohmann::json;
   JsonWriter w(out);
+  // "unit" beside the name, when it is known.
+  auto with_unit = [&](json object, const std::string& name) {
+    if (unit_of) {
+      if (std::string u = unit_of(name); !u.empty()) object["unit"] = std::move(u);
+    }
+    return object;
+  };
   w.open('{');
   w.array("algebraic", s.algebraic().size(), [&](std::size_t k) {
     const AlgebraicVariable& z = s.algebraic()[k];
-    w.value({{"name", z.name},
-             {"c_name", c_identifier(z.name)},
-             {"kind", algebraic_kind(z.kind)},
-             {"element", z.element_name},
-             {"bonds", z.bonds},
-             {"residual", z.residual.to_string()},
-             {"tree", tree(z.residual)},
-             {"message", z.message}});
+    w.value(with_unit({{"name", z.name},
+                       {"c_name", c_identifier(z.name)},
+                       {"kind", algebraic_kind(z.kind)},
+                       {"element", z.element_name},
+                       {"bonds", z.bonds},
+                       {"residual", z.residual.to_string()},
+                       {"tree", tree(z.residual)},
+                       {"message", z.message}},
+                      z.name));
   });
   w.array("algebraic_loops", s.solved_loops().size(), [&](std::size_t k) {
     const SolvedLoop& l = s.solved_loops()[k];
@@ -865,7 +873,9 @@ void export_json(const EquationSystem& s, std::ostream& out) {
   w.value("bondgraph-equations");
   w.array("inputs", s.inputs().size(), [&](std::size_t k) {
     const InputVariable& in = s.inputs()[k];
-    w.value({{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}});
+    w.value(with_unit(
+        {{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}},
+        in.name));
   });
   if (s.is_linear()) {
     const LinearModel& lm = s.linear();
@@ -911,16 +921,18 @@ void export_json(const EquationSystem& s, std::ostream& out) {
   }
   w.array("outputs", s.outputs().size(), [&](std::size_t k) {
     const OutputRequest& o = s.outputs()[k];
-    w.value({{"name", o.name},
-             {"c_name", c_identifier(o.name)},
-             {"kind", output_kind(o.kind)},
-             {"target", o.target},
-             {"value", s.output_values()[k].to_string()},
-             {"tree", tree(s.output_values()[k])}});
+    w.value(with_unit({{"name", o.name},
+                       {"c_name", c_identifier(o.name)},
+                       {"kind", output_kind(o.kind)},
+                       {"target", o.target},
+                       {"value", s.output_values()[k].to_string()},
+                       {"tree", tree(s.output_values()[k])}},
+                      o.name));
   });
   w.array("parameters", s.parameters().size(), [&](std::size_t k) {
     const Parameter& p = s.parameters()[k];
-    w.value({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}});
+    w.value(with_unit({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}},
+                      p.name));
   });
   if (const auto fixed = s.parameters_fixed()) {
     w.key("parameters_fixed");
@@ -953,7 +965,7 @@ void export_json(const EquationSystem& s, std::ostream& out) {
                   {"element", st.name.substr(2, element_chars)},
                   {"kind", momentum ? "momentum" : "displacement"}};
     if (!st.port.empty()) state["port"] = st.port;
-    w.value(state);
+    w.value(with_unit(std::move(state), st.name));
   });
   w.key("version");
   w.value(1);
@@ -961,9 +973,9 @@ void export_json(const EquationSystem& s, std::ostream& out) {
   w.raw("\n");
 }
 
-std::string export_json(const EquationSystem& s) {
+std::string export_json(const EquationSystem& s, const UnitOf& unit_of) {
   std::ostringstream out;
-  export_json(s, out);
+  export_json(s, out, unit_of);
   return std::move(out).str();
 }
 
@@ -1075,29 +1087,37 @@ std::string algebraic_note(const AlgebraicVariable& z) {
 
 // The listing of states, inputs and outputs for the file comment. A DAE in Octave lists ode15i's
 // y = [x; z] and names the outputs `out`.
-std::string comment_names(const EquationSystem& s, const std::string& lead, bool octave) {
+// " [unit]" after a name in a comment, when its unit is known; "" otherwise.
+std::string comment_unit(const UnitOf& unit_of, const std::string& name) {
+  if (!unit_of) return {};
+  const std::string u = unit_of(name);
+  return u.empty() ? std::string() : " [" + comment_text(u) + "]";
+}
+
+std::string comment_names(const EquationSystem& s, const std::string& lead, bool octave,
+                          const UnitOf& unit_of) {
   const bool dae_octave = octave && s.is_dae();
   const std::size_t n = s.states().size();
   std::string out;
   for (std::size_t i = 0; i < n; ++i) {
     out += lead + comment_index(dae_octave ? "y" : "x", i, octave) + " " +
-           comment_text(s.states()[i].name) +
+           comment_text(s.states()[i].name) + comment_unit(unit_of, s.states()[i].name) +
            (dae_octave ? " (state " + comment_index("x", i, true) + ")" : "") + "\n";
   }
   for (std::size_t k = 0; k < s.algebraic().size(); ++k) {
     const AlgebraicVariable& z = s.algebraic()[k];
     out += lead + comment_index(dae_octave ? "y" : "z", dae_octave ? n + k : k, octave) + " " +
-           comment_text(z.name) + " (algebraic" +
+           comment_text(z.name) + comment_unit(unit_of, z.name) + " (algebraic" +
            (dae_octave ? " " + comment_index("z", k, true) : std::string()) + ", " +
            comment_text(algebraic_note(z)) + ")\n";
   }
   for (std::size_t j = 0; j < s.inputs().size(); ++j) {
     out += lead + comment_index("u", j, octave) + " " + comment_text(s.inputs()[j].name) +
-           " (signal: " + comment_text(s.inputs()[j].signal.to_string()) + ")\n";
+           comment_unit(unit_of, s.inputs()[j].name) + " (signal: " + comment_text(s.inputs()[j].signal.to_string()) + ")\n";
   }
   for (std::size_t k = 0; k < s.outputs().size(); ++k) {
     out += lead + comment_index(dae_octave ? "out" : "y", k, octave) + " " +
-           comment_text(s.outputs()[k].name) + "\n";
+           comment_text(s.outputs()[k].name) + comment_unit(unit_of, s.outputs()[k].name) + "\n";
   }
   return out;
 }
@@ -1105,7 +1125,7 @@ std::string comment_names(const EquationSystem& s, const std::string& lead, bool
 }  // namespace
 
 CExport export_c(const EquationSystem& s, std::string_view prefix_view,
-                 std::string_view header_file) {
+                 std::string_view header_file, const UnitOf& unit_of) {
   const std::string prefix = c_identifier(prefix_view);
   const std::string header_name = header_file.empty() ? prefix + ".h" : std::string(header_file);
   std::string upper;
@@ -1130,11 +1150,12 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
   if (dae) h += "#define " + upper + "_NUM_ALGEBRAIC " + std::to_string(nz) + "\n";
   h += "#define " + upper + "_NUM_INPUTS " + std::to_string(m) + "\n";
   h += "#define " + upper + "_NUM_OUTPUTS " + std::to_string(p) + "\n\n";
-  h += "/*\n" + comment_names(s, " * ", false) + " */\n\n";
+  h += "/*\n" + comment_names(s, " * ", false, unit_of) + " */\n\n";
   h += "typedef struct {\n";
   if (s.parameters().empty()) h += "  double unused; /* the model has no parameters */\n";
   for (const Parameter& par : s.parameters())
-    h += "  double " + c_identifier(par.name) + "; /* " + comment_text(par.name) + " */\n";
+    h += "  double " + c_identifier(par.name) + "; /* " + comment_text(par.name) +
+         comment_unit(unit_of, par.name) + " */\n";
   h += "} " + prefix + "_params;\n\n";
   h += "extern const " + prefix + "_params " + prefix + "_default_params;\n\n";
   if (!dae) {
@@ -1457,7 +1478,8 @@ CExport export_c(const EquationSystem& s, std::string_view prefix_view,
   return out;
 }
 
-std::string export_octave(const EquationSystem& s, std::string_view function_name_view) {
+std::string export_octave(const EquationSystem& s, std::string_view function_name_view,
+                          const UnitOf& unit_of) {
   const std::string name = c_identifier(function_name_view);
   const std::size_t n = s.states().size(), m = s.inputs().size(), p = s.outputs().size();
   const std::size_t nz = s.algebraic().size();
@@ -1496,12 +1518,14 @@ std::string export_octave(const EquationSystem& s, std::string_view function_nam
          "one.\n";
   }
   o += "  %\n";
-  o += comment_names(s, "  %   ", true);
+  o += comment_names(s, "  %   ", true, unit_of);
   o += "  if nargin < " + std::string(dae ? "4" : "3") + " || isempty(u)\n    u = zeros(" +
        std::to_string(m) + ", 1);\n  end\n";
   o += "  if nargin < " + std::string(dae ? "5" : "4") + " || isempty(p)\n";
   for (const Parameter& par : s.parameters()) {
-    o += "    p." + c_identifier(par.name) + " = " + format_number(par.value) + ";\n";
+    const std::string unit = comment_unit(unit_of, par.name);
+    o += "    p." + c_identifier(par.name) + " = " + format_number(par.value) + ";" +
+         (unit.empty() ? "" : "  %" + unit) + "\n";
   }
   if (s.parameters().empty()) o += "    p = struct();\n";
   o += "  end\n";

@@ -219,6 +219,38 @@ std::optional<Dimension> quantity_dimension(const Model& model, std::string_view
   return variable_dimension(model.graph, model.bond_domains, name);
 }
 
+UnitOf quantity_units(const Model& model, const EquationSystem& system) {
+  // An input is a source's value: the effort (Se) or flow (Sf) of its bond, when the bond's
+  // domain is known; else the unit of the signal it reads, when that is a name.
+  std::unordered_map<std::string, Dimension> inputs;
+  for (const InputVariable& in : system.inputs()) {
+    std::optional<Dimension> d;
+    if (in.element != kInvalidId && in.element < model.graph.num_elements()) {
+      const Element& el = model.graph.element(in.element);
+      const auto bonds = model.graph.bonds_of(in.element);
+      const bool effort = el.kind == ElementKind::kSe || el.kind == ElementKind::kMSe;
+      const bool flow = el.kind == ElementKind::kSf || el.kind == ElementKind::kMSf;
+      if (el.name == in.name && (effort || flow) && bonds.size() == 1 &&
+          bonds[0] < model.bond_domains.size() && model.bond_domains[bonds[0]]) {
+        const DomainInfo& info = domain_info(*model.bond_domains[bonds[0]]);
+        d = effort ? info.effort : info.flow;
+      }
+    }
+    if (!d) d = quantity_dimension(model, in.name);
+    if (!d && in.signal.is_symbol()) d = quantity_dimension(model, in.signal.name());
+    if (d) inputs.emplace(in.name, *d);
+  }
+  return [&model, inputs = std::move(inputs)](const std::string& name) {
+    std::optional<Dimension> d;
+    if (const auto it = inputs.find(name); it != inputs.end()) {
+      d = it->second;
+    } else {
+      d = quantity_dimension(model, name);
+    }
+    return d ? d->to_string() : std::string();
+  };
+}
+
 std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
   std::vector<double> x0(system.states().size(), 0.0);
   for (const auto& init : model.initial) {  // not a structured binding: clang 14 cannot capture one

@@ -6,6 +6,9 @@
 #include <filesystem>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
+#include "bondgraph/export.hpp"
 #include "bondgraph/parser.hpp"
 #include "test_util.hpp"
 
@@ -45,6 +48,42 @@ TEST_CASE("Units: every quantity of the quarter car has its unit, derived from t
   CHECK(unit_of(m, "ks") == "N/m");  // [kN/m]: a scale of N/m
   CHECK(unit_of(m, "t") == "s");
   CHECK(unit_of(m, "zdot") == "?");  // an input written without units
+}
+
+TEST_CASE("Units: the exports carry them: JSON unit fields, C and Octave comments") {
+  const test::ParsedModel q = test::parse_and_derive(
+      test::read_file(kSource / "models" / "examples" / "quarter_car.bg"));
+  const UnitOf units = quantity_units(q.model, q.system);
+  const nlohmann::json j = nlohmann::json::parse(export_json(q.system, units));
+  auto unit_in = [&](const char* list, const std::string& name) -> std::string {
+    for (const nlohmann::json& x : j[list]) {
+      if (x["name"] == name) return x.contains("unit") ? x["unit"].get<std::string>() : "-";
+    }
+    return "missing";
+  };
+  // By hand, as above: momenta N*s, displacements m, the parameters as declared (in SI), the
+  // road a velocity (the flow of a translational bond: the source's zdot has no unit itself).
+  CHECK(unit_in("states", "p_body_mass") == "N*s");
+  CHECK(unit_in("states", "q_spring") == "m");
+  CHECK(unit_in("parameters", "ms") == "kg");
+  CHECK(unit_in("parameters", "ks") == "N/m");
+  CHECK(unit_in("parameters", "cs") == "N*s/m");
+  CHECK(unit_in("inputs", "road") == "m/s");
+  CHECK(unit_in("outputs", "body_acc") == "m/s^2");
+  CHECK(unit_in("outputs", "tyre_force") == "N");
+  CHECK(unit_in("outputs", "deflection_rate") == "m/s");
+  // The library alone knows no units: none written.
+  CHECK(export_json(q.system).find("\"unit\"") == std::string::npos);
+  // The same units in the comments of the C header and the Octave function.
+  const CExport c = export_c(q.system, "qc", {}, units);
+  CHECK(c.header.find(" * x[0] q_kt_spring [m]\n") != std::string::npos);
+  CHECK(c.header.find(" * u[0] road [m/s] (signal: zdot)\n") != std::string::npos);
+  CHECK(c.header.find(" * y[0] body_acc [m/s^2]\n") != std::string::npos);
+  CHECK(c.header.find("  double ks; /* ks [N/m] */\n") != std::string::npos);
+  CHECK(export_c(q.system, "qc").header.find("[N/m]") == std::string::npos);
+  const std::string m = export_octave(q.system, "qc_rhs", units);
+  CHECK(m.find("    p.ks = 16000;  % [N/m]\n") != std::string::npos);
+  CHECK(m.find("x(2) p_wheel_mass [N*s]") != std::string::npos);
 }
 
 TEST_CASE("Units: the DC motor's gyrator joins its electrical and rotational halves") {

@@ -120,14 +120,16 @@ exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line
             mistakes are model errors, 1, reported like the model's own)
 )";
 
-// Prints the result of a derivation in the requested format.
-int write_equations(const bondgraph::EquationSystem& system, const Options& o,
-                    const std::string& text_header) {
+// Prints the result of a derivation in the requested format, with the model's units.
+int write_equations(const bondgraph::EquationSystem& system, const bondgraph::Model* model,
+                    const Options& o, const std::string& text_header) {
   if (o.format == "text") return emit(text_header + equations_text(system), o.file);
+  const bondgraph::UnitOf units =
+      model ? bondgraph::quantity_units(*model, system) : bondgraph::UnitOf{};
   if (o.format == "json") {
     return emit_stream(
         [&](std::ostream& out) {
-          bondgraph::export_json(system, out);
+          bondgraph::export_json(system, out, units);
           return true;
         },
         o.file);
@@ -135,9 +137,9 @@ int write_equations(const bondgraph::EquationSystem& system, const Options& o,
   if (o.format == "latex") return emit(bondgraph::export_latex(system), o.file);
   const std::string stem = o.file ? std::filesystem::path(*o.file).stem().string()
                                   : (o.format == "c" ? "model" : "model_rhs");
-  if (o.format == "octave") return emit(bondgraph::export_octave(system, stem), o.file);
+  if (o.format == "octave") return emit(bondgraph::export_octave(system, stem, units), o.file);
   const std::string header_file = o.file ? stem + ".h" : std::string();
-  const bondgraph::CExport c = bondgraph::export_c(system, stem, header_file);
+  const bondgraph::CExport c = bondgraph::export_c(system, stem, header_file, units);
   if (!o.file) {
     std::cout << c.header << '\n' << c.source;
     return 0;
@@ -224,7 +226,7 @@ int check(const std::vector<std::string>& args) {
 int equations(const std::vector<std::string>& args) {
   const Options o = parse_options(args, true);
   const auto d = derive(o);
-  return d ? write_equations(d->system, o, "") : 1;
+  return d ? write_equations(d->system, &d->model, o, "") : 1;
 }
 
 int road(const std::vector<std::string>& args) {
@@ -406,7 +408,7 @@ int demo(const std::vector<std::string>& args) {
   const std::string header = title + ": " + std::to_string(graph->num_elements()) + " elements, " +
                              std::to_string(graph->num_bonds()) + " bonds\n\n" +
                              bondgraph::format_causality(*graph, *r) + "\n";
-  return write_equations(bondgraph::derive_equations(*graph, *r), o, header);
+  return write_equations(bondgraph::derive_equations(*graph, *r), nullptr, o, header);
 }
 
 // The lines of kUsage that describe `command`: from "  command " to the next command's line.

@@ -450,18 +450,20 @@ class Equations {
                                      const py::object& header_file) const {
     const auto& s = system();
     return guarded(d_->loaded->sources, [&]() -> py::object {
+      // The model's units beside the names, as `bgsim equations` writes them.
+      const bondgraph::UnitOf units = bondgraph::quantity_units(*d_->loaded->model, s);
       if (format == "text") return py::str(bgsim::equations_text(s));
-      if (format == "json") return py::str(bondgraph::export_json(s));
+      if (format == "json") return py::str(bondgraph::export_json(s, units));
       if (format == "latex") return py::str(bondgraph::export_latex(s));
       if (format == "octave") {
         return py::str(bondgraph::export_octave(
-            s, name.is_none() ? std::string("model_rhs") : name.cast<std::string>()));
+            s, name.is_none() ? std::string("model_rhs") : name.cast<std::string>(), units));
       }
       if (format == "c") {
         const std::string prefix = name.is_none() ? std::string("model") : name.cast<std::string>();
         const std::string header =
             header_file.is_none() ? std::string() : header_file.cast<std::string>();
-        const bondgraph::CExport c = bondgraph::export_c(s, prefix, header);
+        const bondgraph::CExport c = bondgraph::export_c(s, prefix, header, units);
         py::dict out;
         out["header"] = c.header;
         out["source"] = c.source;

@@ -6,6 +6,7 @@
 /// names; where a target language needs identifiers, the name is mapped by c_identifier() and
 /// the original is kept beside it (JSON field "c_name", comments in C and Octave).
 
+#include <functional>
 #include <iosfwd>
 #include <string>
 #include <string_view>
@@ -20,11 +21,18 @@ namespace bondgraph {
 /// "long" → "long_", "end" → "end_".
 [[nodiscard]] std::string c_identifier(std::string_view name);
 
+/// The SI unit of a quantity of the system by name (a state, algebraic variable, input, output
+/// or parameter) as text, "kg*m/s" or "N/m"; "" when it is not known. The library does not know
+/// units (the model file does): bgsim passes the parser's quantity_dimension(). Given to an
+/// export, the units are written beside the names: a "unit" field in JSON, "[unit]" in the C
+/// and Octave comments.
+using UnitOf = std::function<std::string(const std::string& name)>;
+
 /// JSON with the schema of docs/equations-json.md.
-[[nodiscard]] std::string export_json(const EquationSystem& system);
+[[nodiscard]] std::string export_json(const EquationSystem& system, const UnitOf& unit_of = {});
 /// The same text written to `out` as it is made, element by element, without holding the
 /// document (for large models: `bgsim equations --format json -o FILE` streams to the file).
-void export_json(const EquationSystem& system, std::ostream& out);
+void export_json(const EquationSystem& system, std::ostream& out, const UnitOf& unit_of = {});
 
 /// A LaTeX `align` environment: the explicit state equations and outputs when they exist,
 /// otherwise the assignment program followed by the state equations.
@@ -47,7 +55,7 @@ struct CExport {
 /// the source includes `header_file`, or `<prefix>.h` when that is empty, so that a pair written
 /// as `my-model.c`/`my-model.h` finds its header.
 [[nodiscard]] CExport export_c(const EquationSystem& system, std::string_view prefix = "model",
-                               std::string_view header_file = {});
+                               std::string_view header_file = {}, const UnitOf& unit_of = {});
 
 /// An Octave/MATLAB function file `<name>.m`: `xdot = name(t, x, u, p)`, with `u` and `p`
 /// optional (zero inputs, default parameters), so that `ode45(@(t, x) name(t, x), ...)` works;
@@ -55,6 +63,7 @@ struct CExport {
 /// `[res, out] = name(t, y, yp, u, p)` with y = [x; z] and res = [yp(1:n) − f; g]; its comment
 /// shows the `decic` call that makes initial values consistent.
 [[nodiscard]] std::string export_octave(const EquationSystem& system,
-                                        std::string_view function_name = "model_rhs");
+                                        std::string_view function_name = "model_rhs",
+                                        const UnitOf& unit_of = {});
 
 }  // namespace bondgraph

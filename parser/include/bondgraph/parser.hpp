@@ -19,6 +19,7 @@
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/dimensions.hpp"
 #include "bondgraph/equations.hpp"
+#include "bondgraph/export.hpp"
 #include "bondgraph/road.hpp"
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/table.hpp"
@@ -105,14 +106,23 @@ struct Model {
 [[nodiscard]] std::optional<Dimension> quantity_dimension(const Model& model,
                                                           std::string_view name);
 
+/// The SI units of `system`'s quantities as `model`'s units determine them, for the exports
+/// (export_json, export_c, export_octave): states, algebraic variables, outputs and parameters
+/// by quantity_dimension(); an input (a source) by the signal it reads when that is a name. The
+/// function keeps references to both: use it while they live.
+[[nodiscard]] UnitOf quantity_units(const Model& model, const EquationSystem& system);
+
 /// Bounds on what a model may expand to through loops and instances (docs/language.md, Loops).
 struct ParseLimits {
   /// Statements made in all (parameters, elements, a bond per link of a chain, ...), counting
   /// each iteration and each instance: a 10⁶-cell chain of 12 a cell takes 1.2·10⁷.
   std::size_t max_statements = 20'000'000;
   std::size_t max_instances = 100'000;  ///< instances of submodels, in all
-  /// The largest model file load_model() reads [bytes]: 1 GiB. (Includes: 64 MiB each.)
+  /// The largest model file load_model() reads [bytes]: 1 GiB.
   std::uintmax_t max_file_bytes = std::uintmax_t{1} << 30;
+  /// The largest file an `include` or `import` reads, and the largest `table(...)` CSV [bytes].
+  std::uintmax_t max_include_bytes = std::uintmax_t{64} << 20;
+  std::size_t max_include_depth = 64;  ///< includes nested inside one another
   /// The memory a model may be estimated to need before it is built [bytes]; 0: this machine's
   /// physical memory. A loop whose expansion is known to need more (kBytesPerStatement for each
   /// statement it makes, at least) is refused before it runs, with the estimate.
