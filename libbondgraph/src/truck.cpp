@@ -557,8 +557,9 @@ std::string generate_text(const TruckSpec& spec) {
   if (!placed.empty()) {
     o << "\n# Positions from the front end. Moving a point moves its pitch arm and its mode "
          "shapes, and\n"
-         "# moving an axle the road's delay to it.\n";
-    for (const Placed& p : placed) o << "param x_" << p.name << " = " << exact(p.x) << " [m]\n";
+         "# moving an axle the road's delay to it; on the beam only (its mode shapes end there).\n";
+    for (const Placed& p : placed)
+      o << "param x_" << p.name << " = " << exact(p.x) << " [m] in 0 .. L\n";
   }
 
   if (!spec.suspensions.empty()) {

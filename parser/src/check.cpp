@@ -140,7 +140,7 @@ void Checker::on(std::unique_ptr<elaborated::Report>& r) {
 void Checker::on(elaborated::Param& p) {
   param_index_.emplace(p.name, params_.size());  // the first declaration wins
   params_.push_back({std::move(p.name), std::move(p.expression), p.scale, std::move(p.location),
-                     std::nullopt, false, p.unit, std::nullopt});
+                     std::nullopt, false, p.unit, std::nullopt, std::move(p.range), {}});
 }
 
 void Checker::on(elaborated::Element& e) { elements_.push_back(std::move(e)); }
@@ -318,9 +318,11 @@ std::shared_ptr<const CsvData> Checker::read_table_file(const std::string& path,
                                                        const Signal& sig) {
   if (const auto it = csv_files_.find(path); it != csv_files_.end()) return it->second;
   std::shared_ptr<const CsvData>& cached = csv_files_[path];  // nullptr until read
-  detail::FileText file = detail::read_bounded(path, detail::kMaxFileBytes);
+  detail::FileText file = detail::read_bounded(path, limits_.max_include_bytes);
   if (!file.refusal.empty()) {
-    error("cannot read the table '" + path + "': " + file.refusal, named_at);
+    error("cannot read the table '" + path + "': " + file.refusal +
+              (file.too_large ? " (ParseLimits::max_include_bytes, --limit include-bytes=N)" : ""),
+          named_at);
     return nullptr;
   }
   std::string text = std::move(file.text);

@@ -47,6 +47,8 @@ struct ParamDecl {
   bool evaluating = false;
   std::optional<Dimension> unit;     // as written: [kg]
   std::optional<Quantity> quantity;  // the dimensional check's, once worked out
+  std::shared_ptr<const elaborated::ParamRange> range;  // `in LOW .. HIGH`; null: any value
+  std::string set_by;                                   // "--set NAME=TEXT" when overridden
 };
 using ElementDecl = elaborated::Element;
 using BondDecl = elaborated::Bond;
@@ -57,7 +59,7 @@ using SettingDecl = elaborated::Setting;
 
 class Checker {
  public:
-  explicit Checker(SourceManager& sources) : sources_(sources) {}
+  Checker(SourceManager& sources, const ParseLimits& limits) : sources_(sources), limits_(limits) {}
 
   /// The model, or ModelError with every error found (elaboration's among them, in order).
   Model run(elaborated::Model model);
@@ -182,6 +184,8 @@ class Checker {
   }
   Model finish();
   bool check_signal_names();
+  // A parameter's value against its range (`in LOW .. HIGH`), once the overrides are applied.
+  void check_range(ParamDecl& p, double value);
   // The names an elaborated statement's expressions read (parameters' own expressions aside).
   void note_reads(const elaborated::Statement& st);
   // A warning, with its line, for each parameter that nothing in use reads (docs/language.md).
@@ -193,6 +197,7 @@ class Checker {
   Expr element_accessors(const Expr& e, const std::string& who, const SourceLocation& where);
 
   SourceManager& sources_;
+  ParseLimits limits_;
   std::vector<Diagnostic> errors_;
   std::vector<Diagnostic> warnings_;
   std::vector<elaborated::Override> overrides_;

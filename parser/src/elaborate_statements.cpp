@@ -44,8 +44,27 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Param& p, con
   }
   declare_parameter(*name, v.scale == 1.0 ? v.expression : v.expression * v.scale);
   parameter_locations_.emplace(*name, in(p.name.location, s));
-  emit(elaborated::Param{*name, std::move(v.expression), v.scale, in(p.name.location, s),
-                         v.unit});
+  std::shared_ptr<const elaborated::ParamRange> range;
+  if (p.range) {
+    auto r = std::make_shared<elaborated::ParamRange>();
+    r->location = in(p.range->location, s);
+    if (!p.range->low && !p.range->high) {
+      error("parameter '" + *name + "': a range needs a bound: in LOW .., in .. HIGH or in LOW .. HIGH",
+            r->location);
+    }
+    auto bound = [&](const std::optional<syntax::Value>& b) -> std::optional<elaborated::Bound> {
+      if (!b) return std::nullopt;
+      Lowered lowered = value(*b, s);
+      return elaborated::Bound{lowered.scale == 1.0 ? std::move(lowered.expression)
+                                                    : lowered.expression * lowered.scale,
+                               lowered.unit, in(b->location, s)};
+    };
+    r->low = bound(p.range->low);
+    r->high = bound(p.range->high);
+    range = std::move(r);
+  }
+  emit(elaborated::Param{*name, std::move(v.expression), v.scale, in(p.name.location, s), v.unit,
+                         std::move(range)});
 }
 
 void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Element& e, const Scope& s) {
@@ -451,7 +470,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
     }
     declare_parameter(full_name, v.scale == 1.0 ? v.expression : v.expression * v.scale);
     parameter_locations_.emplace(full_name, at);
-    emit(elaborated::Param{full_name, std::move(v.expression), v.scale, at, v.unit});
+    emit(elaborated::Param{full_name, std::move(v.expression), v.scale, at, v.unit, nullptr});
   }
   walk(sub.syntax->body, body);
 }

@@ -20,12 +20,25 @@
 
 namespace bondgraph::elaborated {
 
+/// One bound of a parameter's range, in SI: `L`, `0.5 [m]`.
+struct Bound {
+  Expr expression;
+  std::optional<Dimension> unit;  // as written
+  SourceLocation location;
+};
+/// `in LOW .. HIGH`: the values a parameter may take, bounds included.
+struct ParamRange {
+  std::optional<Bound> low, high;
+  SourceLocation location;
+};
+
 struct Param {
   std::string name;
   Expr expression;
   double scale = 1.0;
   SourceLocation location;
-  std::optional<Dimension> unit;  // as written: [kg]
+  std::optional<Dimension> unit;      // as written: [kg]
+  std::shared_ptr<const ParamRange> range;  // null: any value
 };
 
 struct Element {

@@ -25,7 +25,6 @@
 
 namespace bondgraph::detail {
 
-inline constexpr std::size_t kMaxIncludeDepth = 64;
 inline constexpr std::size_t kMaxErrors = 200;  // past this the model is refused without reading on
 inline constexpr int kMaxInstanceDepth = 16;
 inline constexpr std::size_t kMaxLoopDepth = 16;
@@ -628,15 +627,19 @@ class Elaborator {
             at, std::move(notes));
       return;
     }
-    if (include_stack_.size() >= kMaxIncludeDepth) {
+    if (include_stack_.size() >= options_.limits.max_include_depth) {
       error("cannot include '" + key + "': includes nested more than " +
-                std::to_string(kMaxIncludeDepth) + " deep",
+                std::to_string(options_.limits.max_include_depth) +
+                " deep (ParseLimits::max_include_depth, --limit include-depth=N)",
             at);
       return;
     }
-    FileText file = read_bounded(path, kMaxFileBytes);
+    FileText file = read_bounded(path, options_.limits.max_include_bytes);
     if (!file.refusal.empty()) {
-      error("cannot include '" + key + "': " + file.refusal, at);
+      error("cannot include '" + key + "': " + file.refusal +
+                (file.too_large ? " (ParseLimits::max_include_bytes, --limit include-bytes=N)"
+                                : ""),
+            at);
       return;
     }
     std::string text = std::move(file.text);

@@ -8,9 +8,6 @@
 
 namespace bondgraph::detail {
 
-/// The bound on an included file and a table [bytes]: a model larger than this is not a model.
-inline constexpr std::uintmax_t kMaxFileBytes = 64ULL << 20;
-
 struct FileText {
   std::string text;
   /// Empty when read; else why not: "no such file", "it is a directory", "not a regular file (a

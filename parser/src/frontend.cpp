@@ -21,7 +21,7 @@ Model parse_model(std::string_view text, const std::string& file_name, SourceMan
     const syntax::File tree = parse_text(text, file_name);
     flat = elaborate(tree, sources, options);
   }
-  return Checker(sources).run(std::move(flat));
+  return Checker(sources, options.limits).run(std::move(flat));
 }
 
 detail::FileText detail::read_bounded(const std::filesystem::path& path, std::uintmax_t max_bytes) {

@@ -100,8 +100,16 @@ struct name : identifier {};
 struct expect_name : name {};
 struct assign : one<'='> {};
 struct expect_equals : assign {};
+// `in LOW .. HIGH` after a parameter's value: the values it may take (either bound may be left
+// out, not both).
+struct range_low : value {};
+struct range_high : value {};
+struct range_dots : TAO_PEGTL_STRING("..") {};
+struct expect_range_dots : range_dots {};
+struct param_range : if_must<keyword<TAO_PEGTL_STRING("in")>, sp, opt<range_low>, sp,
+                             expect_range_dots, sp, opt<range_high>> {};
 struct param_stmt : if_must<keyword<TAO_PEGTL_STRING("param")>, expect_space, expect_name, sp, expect_equals,
-                            sp, expect_value> {};
+                            sp, expect_value, opt<sp, param_range>> {};
 
 struct kind : sor<TAO_PEGTL_STRING("MSe"), TAO_PEGTL_STRING("MSf"), TAO_PEGTL_STRING("MTF"),
                   TAO_PEGTL_STRING("MGY"), TAO_PEGTL_STRING("Se"), TAO_PEGTL_STRING("Sf"),
@@ -252,6 +260,9 @@ inline constexpr auto error_message<table_file> =
 template <>
 inline constexpr auto error_message<expect_name> = "expected a name";
 template <>
+inline constexpr auto error_message<expect_range_dots> =
+    "expected '..' in the parameter's range: in LOW .. HIGH";
+template <>
 inline constexpr auto error_message<expect_setting_key> = "expected a name";
 template <>
 inline constexpr auto error_message<expect_init_name> = "expected a name";
@@ -401,7 +412,7 @@ using selector = parse_tree::selector<
         expect_product, sum, product_operator, sum_operator, endpoint, expect_endpoint, port,
         expect_port, expect_hint_causality, link_stroke_head, link_stroke_tail, link_plain,
         bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, import_stmt,
-        param_stmt, element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
+        param_stmt, param_range, range_low, range_high, element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
         road_call, simulate_stmt, law, table_call, table_file, table_setting, setting_text,
         expect_law, assign, colon, name_expression, function_name, setting_key, expect_setting_key,
         submodel_stmt, submodel_name, expect_submodel_name, submodel_param, expect_submodel_param,

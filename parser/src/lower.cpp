@@ -271,6 +271,61 @@ bool Checker::check_signal_names() {
   return found;
 }
 
+void Checker::check_range(ParamDecl& p, double value) {
+  const elaborated::ParamRange& r = *p.range;
+  // The unit the parameter is written in, for the message (SI: values are in SI).
+  const std::string unit = p.unit ? " " + p.unit->to_string() : std::string();
+  std::string low_text, high_text;
+  bool bounds_known = true;
+  auto bound_value = [&](const elaborated::Bound& b, const char* which, std::string& text) {
+    if (b.unit && p.unit && !(*b.unit == *p.unit)) {
+      error("parameter '" + p.name + "': the " + which + " bound of its range is in " +
+                b.unit->to_string() + ", the parameter in " + p.unit->to_string(),
+            b.location);
+      bounds_known = false;
+      return 0.0;
+    }
+    double v = 0.0;
+    try {
+      v = b.expression.evaluate([this](const std::string& n) { return known_parameter(n); });
+    } catch (const EvaluationError& e) {
+      error("parameter '" + p.name + "': the " + which + " bound of its range: " + e.what(),
+            b.location);
+      bounds_known = false;
+      return 0.0;
+    }
+    if (!std::isfinite(v)) {
+      error("parameter '" + p.name + "': the " + which + " bound of its range is not finite (" +
+                format_number(v) + ")",
+            b.location);
+      bounds_known = false;
+    }
+    text = format_number(v);
+    return v;
+  };
+  const double low = r.low ? bound_value(*r.low, "low", low_text) : 0.0;
+  const double high = r.high ? bound_value(*r.high, "high", high_text) : 0.0;
+  if (!bounds_known) return;
+  if (r.low && r.high && low > high) {
+    error("parameter '" + p.name + "': its range " + low_text + " .. " + high_text + unit +
+              " is empty (the low bound is above the high one)",
+          r.location);
+    return;
+  }
+  if (!std::isfinite(value)) return;  // refused where it is used, with its own message
+  const bool below = r.low && value < low;
+  const bool above = r.high && value > high;
+  if (!below && !above) return;
+  std::vector<Diagnostic> notes;
+  if (!p.set_by.empty()) notes.push_back({Severity::kNote, "the value is given by " + p.set_by, {}, {}});
+  notes.push_back({Severity::kNote, "the range is written here", r.location, {}});
+  error("parameter '" + p.name + "' = " + format_number(value) + unit + " is " +
+            (below ? "below the low bound of its range, " + low_text
+                   : "above the high bound of its range, " + high_text) +
+            unit,
+        p.location, std::move(notes));
+}
+
 Model Checker::finish() {
   // Overrides: parameters and settings.
   for (elaborated::Override& o : overrides_) {
@@ -285,6 +340,7 @@ Model Checker::finish() {
       if (p.name != key) continue;
       p.expression = o.expression;
       p.scale = o.scale;
+      p.set_by = "--set " + key + "=" + text;
       found = true;
       const auto& unit = o.unit;
       if (!unit) continue;  // a plain number: in SI, of the declared unit
@@ -330,7 +386,11 @@ Model Checker::finish() {
   if (check_signal_names()) throw_if_errors();
   BondGraphBuilder b;
   b.reserve(elements_.size(), bonds_.size());
-  for (ParamDecl& p : params_) b.add_parameter(p.name, parameter_value(p), p.location);
+  for (ParamDecl& p : params_) {
+    const double v = parameter_value(p);
+    if (p.range) check_range(p, v);
+    b.add_parameter(p.name, v, p.location);
+  }
   for (const Signal& sig : signals_) b.add_signal(sig.name);
   for (ElementDecl& d : elements_) {
     const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";

@@ -330,7 +330,16 @@ syntax::Statement Converter::statement(const Node& st) const {
   } else if (is<g::include_stmt, g::import_stmt>(st)) {
     out.node = syntax::Include{is<g::import_stmt>(st), quoted(*c[0]), at(*c[0])};
   } else if (is<g::param_stmt>(st)) {
-    out.node = syntax::Param{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1]))};
+    syntax::Param param{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1])), nullptr};
+    if (c.size() > 2) {
+      const Node& r = *c[2];
+      param.range = std::make_unique<syntax::Range>();
+      param.range->location = at(r);
+      for (const auto& bound : r.children) {
+        (is<g::range_low>(*bound) ? param.range->low : param.range->high) = value(*bound);
+      }
+    }
+    out.node = std::move(param);
   } else if (is<g::element_stmt>(st)) {
     syntax::Element e;
     e.kind = c[0]->string();
@@ -696,6 +705,10 @@ std::optional<syntax::Param> parse_override(const std::string& name, const std::
     const Converter convert(source, false);
     syntax::Statement st = convert.statement(*root->children[0]);
     auto param = std::get<syntax::Param>(std::move(st.node));
+    if (param.range) {
+      error = "a value, not a range ('in' belongs to the model's param statement)";
+      return std::nullopt;
+    }
     param.value->text = root->children[0]->children[1]->string();  // a setting may be a word
     return param;
   } catch (const tao::pegtl::parse_error& pe) {

@@ -91,9 +91,15 @@ struct Include {
   Template path;        ///< without the quotes
   SourceLocation path_location;
 };
+/// `in LOW .. HIGH` after a parameter's value; either bound may be absent.
+struct Range {
+  std::optional<Value> low, high;
+  SourceLocation location;  ///< of `in`
+};
 struct Param {
   Template name;
   std::unique_ptr<Value> value;  // by pointer: the statement's size is its smallest kinds'
+  std::unique_ptr<Range> range;  // null: any value
 };
 struct Element {
   std::string kind;  ///< as written: "C", "MTF", "0"

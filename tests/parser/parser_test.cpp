@@ -676,3 +676,56 @@ TEST_CASE("Loops: a whole number computed in floating point is that number in na
     CHECK(e.diagnostics().front().message == "{n / 4} is 2.5; a name takes whole numbers from 0");
   }
 }
+
+TEST_CASE("Language: a parameter's range refuses a value outside it, written or set") {
+  const std::string model =
+      "bondgraph 1\n"
+      "param F = 5 [N] in 0 .. Fmax\n"
+      "param Fmax = 10 [N]\n"
+      "Se s = F\n"
+      "R r = 1 [N*s/m]\n"
+      "bond s -> r\n";
+  CHECK(param(parse(model), "F") == 5.0);
+  auto with = [&](std::vector<std::pair<std::string, std::string>> overrides) {
+    ParseOptions o;
+    o.overrides = std::move(overrides);
+    return errors(model, o);
+  };
+  // The bounds themselves: within, or on one.
+  CHECK(with({{"F", "10"}}).empty());
+  CHECK(with({{"F", "0 [kN]"}}).empty());
+  // Above, by --set: located at the parameter, the --set and the range named.
+  const std::string above = with({{"F", "12"}});
+  CHECK(above.starts_with("m.bg:2:7: error: parameter 'F' = 12 N is above the high bound of its "
+                          "range, 10 N\n"));
+  CHECK(above.find("note: the value is given by --set F=12\n") != std::string::npos);
+  CHECK(above.find("m.bg:2:17: note: the range is written here\n") != std::string::npos);
+  // The range follows the parameters it reads; a unit converts the --set to SI first.
+  CHECK(with({{"Fmax", "4"}}).starts_with(
+      "m.bg:2:7: error: parameter 'F' = 5 N is above the high bound of its range, 4 N\n"));
+  CHECK(with({{"F", "-0.5 [kN]"}}).starts_with(
+      "m.bg:2:7: error: parameter 'F' = -500 N is below the low bound of its range, 0 N\n"));
+  // Written in the file, and one-sided.
+  CHECK(errors("bondgraph 1\nparam c = -1 [N*s/m] in 0 ..\nR r = c\n")
+            .starts_with("m.bg:2:7: error: parameter 'c' = -1 N*s/m is below the low bound of its "
+                         "range, 0 N*s/m\n"));
+  CHECK(errors("bondgraph 1\nparam c = 3 in .. 2\nR r = c\n")
+            .starts_with("m.bg:2:7: error: parameter 'c' = 3 is above the high bound of its range, "
+                         "2\n"));
+  // Ranges that cannot hold: a bound in another unit, an empty range, no bound.
+  CHECK(errors("bondgraph 1\nparam x = 1 [m] in 0 [s] .. 2 [m]\nSe s = 1 [N]\nR r = 1 [N*s/m]\n"
+               "bond s -> r\n")
+            .starts_with("m.bg:2:20: error: parameter 'x': the low bound of its range is in s, "
+                         "the parameter in m\n"));
+  CHECK(errors("bondgraph 1\nparam x = 1 in 3 .. 2\nR r = x\n")
+            .starts_with("m.bg:2:15: error: parameter 'x': its range 3 .. 2 is empty"));
+  CHECK(errors("bondgraph 1\nparam x = 1 in ..\nR r = x\n")
+            .starts_with("m.bg:2:15: error: parameter 'x': a range needs a bound"));
+  CHECK(errors("bondgraph 1\nparam x = 1 in 0 2\nR r = x\n")
+            .starts_with("m.bg:2:19: error: expected '..' in the parameter's range"));
+  CHECK(errors("bondgraph 1\nparam x = 1 in 0 .. y\nR r = x\n").find("unknown symbol 'y'") !=
+        std::string::npos);
+  // A --set gives a value, never a range.
+  CHECK(with({{"F", "5 in 0 .. 1"}}).find("--set F=5 in 0 .. 1: a value, not a range") !=
+        std::string::npos);
+}

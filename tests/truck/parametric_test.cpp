@@ -415,6 +415,35 @@ TEST_SUITE("truck: parametric generated models") {
     CHECK(a["zero_modes"] == b["zero_modes"]);
     std::filesystem::remove_all(dir);
   }
+
+  TEST_CASE("a point moved off the beam is refused at its parameter: 0 <= x <= L") {
+    const std::string text = generate_truck_model(paper());
+    REQUIRE(text.find("param x_front = 2.95 [m] in 0 .. L\n") != std::string::npos);
+    auto refusal = [&](const Overrides& overrides) {
+      SourceManager sources;
+      ParseOptions po;
+      po.overrides = overrides;
+      try {
+        (void)parse_model(text, "paper.bg", sources, po);
+      } catch (const ModelError& e) {
+        return sources.render(e.diagnostics());
+      }
+      return std::string();
+    };
+    CHECK(refusal({{"x_front", "0"}}).empty());  // the ends themselves
+    CHECK(refusal({{"x_rear", "10"}}).empty());
+    const std::string beyond = refusal({{"x_rear", "12"}});
+    CHECK(beyond.find("error: parameter 'x_rear' = 12 m is above the high bound of its range, "
+                      "10 m\n") != std::string::npos);
+    CHECK(beyond.find("note: the value is given by --set x_rear=12\n") != std::string::npos);
+    CHECK(refusal({{"x_front", "-0.1"}})
+              .find("parameter 'x_front' = -0.1 m is below the low bound of its range, 0 m") !=
+          std::string::npos);
+    // A shorter beam leaves the rear points off it: each is named.
+    const std::string short_beam = refusal({{"L", "5"}});
+    CHECK(short_beam.find("parameter 'x_rear' = ") != std::string::npos);
+    CHECK(short_beam.find("parameter 'x_front' = ") == std::string::npos);
+  }
 }
 
 }  // namespace truck_parametric

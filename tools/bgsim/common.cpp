@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <streambuf>
 
@@ -94,21 +95,26 @@ namespace {
 void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
   const auto eq = kv.find('=');
   const std::string name = kv.substr(0, eq);
+  // Each limit sets its field of ParseLimits, whatever the field's integer type.
   struct Limit {
     const char* name;
-    std::uintmax_t* value;
+    std::function<void(std::uintmax_t)> set;
   };
-  std::uintmax_t statements = limits.max_statements;
-  std::uintmax_t instances = limits.max_instances;
-  const std::array<Limit, 4> known{{{"file-bytes", &limits.max_file_bytes},
-                                    {"statements", &statements},
-                                    {"instances", &instances},
-                                    {"memory", &limits.max_memory_bytes}}};
+  const std::array<Limit, 6> known{{
+      {"file-bytes", [&](std::uintmax_t v) { limits.max_file_bytes = v; }},
+      {"include-bytes", [&](std::uintmax_t v) { limits.max_include_bytes = v; }},
+      {"include-depth", [&](std::uintmax_t v) { limits.max_include_depth = v; }},
+      {"statements", [&](std::uintmax_t v) { limits.max_statements = v; }},
+      {"instances", [&](std::uintmax_t v) { limits.max_instances = v; }},
+      {"memory", [&](std::uintmax_t v) { limits.max_memory_bytes = v; }},
+  }};
   const auto it = std::find_if(known.begin(), known.end(),
                                [&](const Limit& l) { return name == l.name; });
   if (eq == std::string::npos || it == known.end()) {
-    throw UsageError{"--limit needs NAME=N with NAME one of file-bytes, statements, instances, "
-                     "memory (docs/limits.md), got '" + kv + "'"};
+    std::string names;
+    for (const Limit& l : known) names += std::string(names.empty() ? "" : ", ") + l.name;
+    throw UsageError{"--limit needs NAME=N with NAME one of " + names + " (docs/limits.md), got '" +
+                     kv + "'"};
   }
   const std::string text = kv.substr(eq + 1);
   char* end = nullptr;
@@ -116,9 +122,7 @@ void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
   if (end == text.c_str() || *end != '\0' || !(v >= 1.0) || v != std::floor(v) || !(v < 0x1p63)) {
     throw UsageError{"--limit " + name + " takes a whole number, 1 or more, got '" + text + "'"};
   }
-  *it->value = static_cast<std::uintmax_t>(v);
-  limits.max_statements = static_cast<std::size_t>(statements);
-  limits.max_instances = static_cast<std::size_t>(instances);
+  it->set(static_cast<std::uintmax_t>(v));
 }
 
 // "NAME=VALUE" of --set and --input, split at the first '=' (a value may hold more).
