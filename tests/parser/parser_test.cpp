@@ -193,6 +193,27 @@ TEST_CASE("Language: includes are read relative to the including file") {
   const Model m = load_model(dir / "model.bg", sources);
   CHECK(param(m, "m") == 2.0);
   CHECK(m.graph.num_bonds() == 1);
+  // The include's bounds are options (ParseLimits; --limit include-bytes=N, include-depth=N).
+  auto refusal = [&](const ParseOptions& o) {
+    SourceManager s;
+    try {
+      (void)load_model(dir / "model.bg", s, o);
+    } catch (const ModelError& e) {
+      return s.render(e.diagnostics());
+    }
+    return std::string();
+  };
+  ParseOptions small;
+  small.limits.max_include_bytes = 10;
+  CHECK(refusal(small).find("parts/params.bg': larger than 10 bytes "
+                            "(ParseLimits::max_include_bytes, --limit include-bytes=N)") !=
+        std::string::npos);
+  ParseOptions shallow;
+  shallow.limits.max_include_depth = 1;  // the model itself is one level
+  CHECK(refusal(shallow).find("includes nested more than 1 deep (ParseLimits::max_include_depth") !=
+        std::string::npos);
+  shallow.limits.max_include_depth = 2;
+  CHECK(refusal(shallow).empty());
   fs::remove_all(dir);
 }
 
