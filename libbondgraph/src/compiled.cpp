@@ -10,9 +10,71 @@
 
 #include <Eigen/LU>
 
+#include "compiled_program.hpp"
+#include "equation_data.hpp"
+
 namespace bondgraph {
 
-CompiledSystem::Program CompiledSystem::compile(
+// CompiledSystem: the interface, forwarded to the program it shares.
+CompiledSystem::CompiledSystem(const EquationSystem& system,
+                               const std::unordered_map<std::string, double>& parameters)
+    : program_(std::make_shared<const detail::CompiledProgram>(system, parameters)) {}
+std::size_t CompiledSystem::num_states() const { return program_->num_states(); }
+std::size_t CompiledSystem::num_inputs() const { return program_->num_inputs(); }
+std::size_t CompiledSystem::num_outputs() const { return program_->num_outputs(); }
+std::size_t CompiledSystem::num_algebraic() const { return program_->num_algebraic(); }
+std::size_t CompiledSystem::tape_size() const { return program_->tape_size(); }
+EvaluationWorkspace CompiledSystem::workspace() const { return program_->workspace(); }
+void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> u,
+                         std::span<const double> du, std::span<double> xdot,
+                         EvaluationWorkspace& w) const {
+  program_->rhs(t, x, u, du, xdot, w);
+}
+void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> z,
+                         std::span<const double> u, std::span<const double> du,
+                         std::span<double> xdot, std::span<double> residual,
+                         EvaluationWorkspace& w) const {
+  program_->rhs(t, x, z, u, du, xdot, residual, w);
+}
+bool CompiledSystem::has_jacobian() const { return program_->has_jacobian(); }
+void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<const double> u,
+                              std::span<const double> du, std::span<double> jac,
+                              EvaluationWorkspace& w) const {
+  program_->jacobian(t, x, u, du, jac, w);
+}
+bool CompiledSystem::has_sparse_jacobian() const { return program_->has_sparse_jacobian(); }
+std::size_t CompiledSystem::jacobian_dimension() const { return program_->jacobian_dimension(); }
+const std::vector<std::size_t>& CompiledSystem::jacobian_row_begin() const {
+  return program_->jacobian_row_begin();
+}
+const std::vector<std::uint32_t>& CompiledSystem::jacobian_columns() const {
+  return program_->jacobian_columns();
+}
+void CompiledSystem::sparse_jacobian(double t, std::span<const double> x,
+                                     std::span<const double> u, std::span<const double> du,
+                                     std::span<double> values, EvaluationWorkspace& w) const {
+  program_->sparse_jacobian(t, x, u, du, values, w);
+}
+void CompiledSystem::sparse_jacobian(double t, std::span<const double> x,
+                                     std::span<const double> z, std::span<const double> u,
+                                     std::span<const double> du, std::span<double> values,
+                                     EvaluationWorkspace& w) const {
+  program_->sparse_jacobian(t, x, z, u, du, values, w);
+}
+void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {
+  program_->outputs(y, w);
+}
+OutputSelection CompiledSystem::select_outputs(std::span<const std::size_t> which) const {
+  return program_->select_outputs(which);
+}
+void CompiledSystem::outputs(const OutputSelection& selection, double t,
+                             std::span<const double> x, std::span<const double> u,
+                             std::span<const double> du, std::span<double> y,
+                             EvaluationWorkspace& w) const {
+  program_->outputs(selection, t, x, u, du, y, w);
+}
+
+detail::CompiledProgram::Program detail::CompiledProgram::compile(
     const Expr& e, const std::unordered_map<std::string, std::uint32_t>& slots,
     const std::unordered_map<std::string, double>& params) {
   Program p{static_cast<std::uint32_t>(ops_.size()), 0};
@@ -52,7 +114,7 @@ CompiledSystem::Program CompiledSystem::compile(
   return p;
 }
 
-double CompiledSystem::run(const Program& p, const EvaluationWorkspace& w) const {
+double detail::CompiledProgram::run(const Program& p, const EvaluationWorkspace& w) const {
   // The stack lives in the workspace, sized at construction for the deepest program.
   double* stack = const_cast<double*>(w.stack.data());  // NOLINT: scratch owned by the caller
   std::size_t top = 0;
@@ -94,9 +156,10 @@ double CompiledSystem::run(const Program& p, const EvaluationWorkspace& w) const
   return stack[0];
 }
 
-CompiledSystem::CompiledSystem(const EquationSystem& s,
+detail::CompiledProgram::CompiledProgram(const EquationSystem& system,
                                const std::unordered_map<std::string, double>& overrides)
-    : n_(s.states_.size()), m_(s.inputs_.size()) {
+    : n_(system.states().size()), m_(system.inputs().size()) {
+  const detail::EquationData& s = *system.data_;
   std::unordered_map<std::string, double> params = s.parameter_values();
   const std::optional<std::string> fixed = s.parameters_fixed();
   for (const auto& [name, value] : overrides) {
@@ -154,7 +217,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
   // overrides it is solved again, and its steps take these terms (symbol, coefficient) instead.
   std::unordered_map<std::uint32_t, std::vector<std::pair<std::uint32_t, double>>> loop_terms;
   if (!overrides.empty()) {
-    for (const EquationSystem::NumericLoop& nl : s.numeric_loops_) {
+    for (const detail::EquationData::NumericLoop& nl : s.numeric_loops_) {
       const SolvedLoop& loop = s.loops_[nl.loop];
       const auto k = static_cast<Eigen::Index>(nl.unknowns.size());
       Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
@@ -174,7 +237,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
         for (Eigen::Index j = 0; j < k; ++j) {
           const auto row = static_cast<std::size_t>(j);
           for (std::uint32_t q = nl.rhs_begin[row]; q < nl.rhs_begin[row + 1]; ++q) {
-            const EquationSystem::Operand& op = s.loop_operands_[q];
+            const detail::EquationData::Operand& op = s.loop_operands_[q];
             merged[op.symbol] += inverse(i, j) * constant_coefficients_[op.coefficient];
           }
         }
@@ -200,7 +263,7 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
   std::vector<Pending> pending;
   pending.reserve(s.steps_.size());
   std::vector<std::int32_t> general_sources;  // per compiled general: its index in s.generals_
-  for (const EquationSystem::Step& st : s.steps_) {
+  for (const detail::EquationData::Step& st : s.steps_) {
     Pending p{st.target, {}, {}, -1};
     std::vector<std::pair<std::uint32_t, double>> terms;
     bool has_variable = false;
@@ -219,8 +282,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
       for (const auto& [symbol, value] : solved->second) add_term(symbol, value);
     } else {
       for (std::uint32_t k = st.begin; k < st.end; ++k) {
-        const EquationSystem::Operand& op = s.operands_[k];
-        if (op.coefficient == EquationSystem::kDependency) continue;
+        const detail::EquationData::Operand& op = s.operands_[k];
+        if (op.coefficient == detail::EquationData::kDependency) continue;
         if (variable[op.coefficient]) {
           // A modulated coefficient reads its operand's own slot, materialised below if aliased.
           p.variable_terms.emplace_back(op.symbol, op.coefficient);
@@ -393,8 +456,8 @@ CompiledSystem::CompiledSystem(const EquationSystem& s,
 // its law φ reads), with ∂φ/∂s the symbolic derivative of that one law, compiled. The rows are
 // sparse, so building and evaluating them costs about the number of nonzeros they hold, which for
 // a model of local couplings grows linearly with the number of bonds.
-bool CompiledSystem::build_sparse_jacobian(
-    const EquationSystem& s, const std::unordered_map<std::string, std::uint32_t>& names,
+bool detail::CompiledProgram::build_sparse_jacobian(
+    const detail::EquationData& s, const std::unordered_map<std::string, std::uint32_t>& names,
     const std::unordered_map<std::string, double>& params,
     const std::vector<std::int32_t>& general_sources) {
   const std::size_t nz = algebraic_slots_.size();
@@ -558,7 +621,7 @@ bool CompiledSystem::build_sparse_jacobian(
   return true;
 }
 
-EvaluationWorkspace CompiledSystem::workspace() const {
+EvaluationWorkspace detail::CompiledProgram::workspace() const {
   EvaluationWorkspace w;
   w.slots.assign(num_slots_, 0.0);
   w.coefficients = constant_coefficients_;
@@ -572,7 +635,7 @@ EvaluationWorkspace CompiledSystem::workspace() const {
   return w;
 }
 
-void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> u,
+void detail::CompiledProgram::rhs(double t, std::span<const double> x, std::span<const double> u,
                          std::span<const double> du, std::span<double> xdot,
                          EvaluationWorkspace& w) const {
   assert(algebraic_slots_.empty() && "a DAE needs its algebraic values");
@@ -582,7 +645,7 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
     xdot[i] = w.coefficients[xdot_[i].coefficient] * w.slots[xdot_[i].slot];
 }
 
-void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const double> z,
+void detail::CompiledProgram::rhs(double t, std::span<const double> x, std::span<const double> z,
                          std::span<const double> u, std::span<const double> du,
                          std::span<double> xdot, std::span<double> residual,
                          EvaluationWorkspace& w) const {
@@ -595,7 +658,7 @@ void CompiledSystem::rhs(double t, std::span<const double> x, std::span<const do
   for (std::size_t k = 0; k < residuals_.size(); ++k) residual[k] = run(residuals_[k], w);
 }
 
-void CompiledSystem::load_leaves(double t, std::span<const double> x, std::span<const double> u,
+void detail::CompiledProgram::load_leaves(double t, std::span<const double> x, std::span<const double> u,
                                  std::span<const double> du, EvaluationWorkspace& w) const {
   double* slots = w.slots.data();
   std::copy(x.begin(), x.end(), slots + x_slot_);
@@ -608,7 +671,7 @@ void CompiledSystem::load_leaves(double t, std::span<const double> x, std::span<
   slots[t_slot_] = t;
 }
 
-void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<const double> u,
+void detail::CompiledProgram::run_steps(double t, std::span<const double> x, std::span<const double> u,
                                std::span<const double> du, EvaluationWorkspace& w) const {
   assert(x.size() == n_ && u.size() == m_);
   load_leaves(t, x, u, du, w);
@@ -625,7 +688,7 @@ void CompiledSystem::run_steps(double t, std::span<const double> x, std::span<co
   }
 }
 
-void CompiledSystem::run_gradients(EvaluationWorkspace& w) const {
+void detail::CompiledProgram::run_gradients(EvaluationWorkspace& w) const {
   double* g = w.gradients.data();
   std::fill(g + gradient_leaves_, g + gradient_size_, 0.0);
   const double* coefficients = w.coefficients.data();
@@ -641,7 +704,7 @@ void CompiledSystem::run_gradients(EvaluationWorkspace& w) const {
   }
 }
 
-void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<const double> u,
+void detail::CompiledProgram::jacobian(double t, std::span<const double> x, std::span<const double> u,
                               std::span<const double> du, std::span<double> jac,
                               EvaluationWorkspace& w) const {
   assert(has_jacobian() && jac.size() == n_ * n_);
@@ -660,7 +723,7 @@ void CompiledSystem::jacobian(double t, std::span<const double> x, std::span<con
   }
 }
 
-void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::span<const double> u,
+void detail::CompiledProgram::sparse_jacobian(double t, std::span<const double> x, std::span<const double> u,
                                      std::span<const double> du, std::span<double> values,
                                      EvaluationWorkspace& w) const {
   assert(has_sparse_jacobian_ && algebraic_slots_.empty() && "a DAE needs its algebraic values");
@@ -671,7 +734,7 @@ void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::s
             values.begin());
 }
 
-void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::span<const double> z,
+void detail::CompiledProgram::sparse_jacobian(double t, std::span<const double> x, std::span<const double> z,
                                      std::span<const double> u, std::span<const double> du,
                                      std::span<double> values, EvaluationWorkspace& w) const {
   assert(has_sparse_jacobian_ && z.size() == algebraic_slots_.size());
@@ -683,7 +746,7 @@ void CompiledSystem::sparse_jacobian(double t, std::span<const double> x, std::s
             values.begin());
 }
 
-void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const {
+void detail::CompiledProgram::outputs(std::span<double> y, EvaluationWorkspace& w) const {
   assert(y.size() == outputs_.size());
   for (std::size_t k = 0; k < outputs_.size(); ++k) y[k] = run(outputs_[k], w);
 }
@@ -691,7 +754,7 @@ void CompiledSystem::outputs(std::span<double> y, EvaluationWorkspace& w) const 
 // Backward liveness from the selected outputs' reads: a step is kept when its target is read
 // by a kept step or an output. Every slot is the target of one step at most, so one pass in
 // reverse program order finds them all.
-OutputSelection CompiledSystem::select_outputs(std::span<const std::size_t> which) const {
+OutputSelection detail::CompiledProgram::select_outputs(std::span<const std::size_t> which) const {
   assert(algebraic_slots_.empty() && "a DAE's outputs need its algebraic values");
   OutputSelection sel;
   std::vector<bool> live(num_slots_, false);
@@ -749,7 +812,7 @@ OutputSelection CompiledSystem::select_outputs(std::span<const std::size_t> whic
   return sel;
 }
 
-void CompiledSystem::outputs(const OutputSelection& sel, double t, std::span<const double> x,
+void detail::CompiledProgram::outputs(const OutputSelection& sel, double t, std::span<const double> x,
                              std::span<const double> u, std::span<const double> du,
                              std::span<double> y, EvaluationWorkspace& w) const {
   assert(y.size() == sel.outputs_.size());

@@ -14,6 +14,7 @@
 
 #include <Eigen/LU>
 
+#include "equation_data.hpp"
 #include "linear_rows.hpp"
 #include "symbolic_solve.hpp"
 
@@ -99,13 +100,74 @@ LinearModel& LinearModel::operator=(LinearModel&& other) noexcept {
 // ---------------------------------------------------------------------------------------------
 // EquationSystem
 
+// EquationSystem: the interface, forwarded to the data it shares.
+EquationSystem::EquationSystem() : data_(std::make_shared<const detail::EquationData>()) {}
+EquationSystem::EquationSystem(std::shared_ptr<const detail::EquationData> data)
+    : data_(std::move(data)) {}
+const std::vector<StateVariable>& EquationSystem::states() const { return data_->states_; }
+const std::vector<InputVariable>& EquationSystem::inputs() const { return data_->inputs_; }
+const std::vector<OutputRequest>& EquationSystem::outputs() const { return data_->outputs_; }
+const std::vector<Parameter>& EquationSystem::parameters() const { return data_->parameters_; }
 std::unordered_map<std::string, double> EquationSystem::parameter_values() const {
+  return data_->parameter_values();
+}
+std::vector<Assignment> EquationSystem::program() const { return data_->program(); }
+std::size_t EquationSystem::program_size() const { return data_->steps_.size(); }
+const std::vector<Expr>& EquationSystem::state_derivatives() const {
+  return data_->state_derivatives_;
+}
+const std::vector<Expr>& EquationSystem::output_values() const { return data_->output_values_; }
+bool EquationSystem::has_explicit_form() const { return data_->has_explicit_; }
+const std::vector<Expr>& EquationSystem::explicit_state_equations() const {
+  return data_->explicit_f_;
+}
+const std::vector<Expr>& EquationSystem::explicit_outputs() const { return data_->explicit_g_; }
+bool EquationSystem::is_linear() const { return data_->linear_.has_value(); }
+const LinearModel& EquationSystem::linear() const { return data_->linear(); }
+const std::vector<std::vector<Expr>>& EquationSystem::symbolic_A() const { return data_->sym_a_; }
+const std::vector<std::vector<Expr>>& EquationSystem::symbolic_B() const { return data_->sym_b_; }
+const std::vector<EliminatedStorage>& EquationSystem::eliminated_storage() const {
+  return data_->eliminated_;
+}
+const std::vector<SolvedLoop>& EquationSystem::solved_loops() const { return data_->loops_; }
+std::optional<std::string> EquationSystem::parameters_fixed() const {
+  return data_->parameters_fixed();
+}
+const std::vector<AlgebraicVariable>& EquationSystem::algebraic() const {
+  return data_->algebraic_;
+}
+bool EquationSystem::is_dae() const { return !data_->algebraic_.empty(); }
+bool EquationSystem::uses_input_rates() const { return data_->uses_input_rates_; }
+double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
+  return data_->stored_energy(x);
+}
+double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const {
+  return data_->stored_energy(x, z);
+}
+Expr EquationSystem::storage_power() const { return data_->storage_power(); }
+Expr EquationSystem::dissipated_power() const { return data_->dissipated_power(); }
+Expr EquationSystem::supplied_power() const { return data_->supplied_power(); }
+void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
+                              Eigen::VectorXd& xdot, Eigen::VectorXd* y) const {
+  data_->evaluate(x, u, t, xdot, y);
+}
+void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z,
+                              const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
+                              Eigen::VectorXd& residual, Eigen::VectorXd* y) const {
+  data_->evaluate(x, z, u, t, xdot, residual, y);
+}
+std::unordered_map<std::string, double> EquationSystem::evaluate_all(
+    const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, const Eigen::VectorXd& z) const {
+  return data_->evaluate_all(x, u, t, z);
+}
+
+std::unordered_map<std::string, double> detail::EquationData::parameter_values() const {
   std::unordered_map<std::string, double> v;
   for (const Parameter& p : parameters_) v.emplace(p.name, p.value);
   return v;
 }
 
-std::optional<std::string> EquationSystem::parameters_fixed() const {
+std::optional<std::string> detail::EquationData::parameters_fixed() const {
   // Above symbolic_limit, or with more tied state derivatives than a symbolic solve is made
   // for, storage in derivative causality is eliminated on the numeric rows: the steps of its
   // elimination hold numbers (docs/equations.md, Derivation, 5).
@@ -121,12 +183,12 @@ std::optional<std::string> EquationSystem::parameters_fixed() const {
          "not change; derive the model again with the values wanted (--set)";
 }
 
-const LinearModel& EquationSystem::linear() const {
+const LinearModel& detail::EquationData::linear() const {
   if (!linear_) throw Error("the model is not linear with constant coefficients");
   return *linear_;
 }
 
-std::string EquationSystem::symbol_name(std::uint32_t symbol) const {
+std::string detail::EquationData::symbol_name(std::uint32_t symbol) const {
   const auto nb = static_cast<std::uint32_t>(2 * bond_names_.size());
   const auto n = static_cast<std::uint32_t>(states_.size());
   const auto m = static_cast<std::uint32_t>(inputs_.size());
@@ -140,7 +202,7 @@ std::string EquationSystem::symbol_name(std::uint32_t symbol) const {
   return extra_names_[symbol - 2 * n - 2 * m];
 }
 
-std::vector<Assignment> EquationSystem::program() const {
+std::vector<Assignment> detail::EquationData::program() const {
   std::vector<Assignment> out;
   out.reserve(steps_.size());
   for (const Step& s : steps_) {
@@ -156,7 +218,7 @@ std::vector<Assignment> EquationSystem::program() const {
   return out;
 }
 
-Expr EquationSystem::power_sum(PowerTerm::Kind kind) const {
+Expr detail::EquationData::power_sum(PowerTerm::Kind kind) const {
   std::vector<Expr> terms;
   for (const PowerTerm& p : power_terms_) {
     if (p.kind != kind) continue;
@@ -166,7 +228,7 @@ Expr EquationSystem::power_sum(PowerTerm::Kind kind) const {
   return sum(std::move(terms));
 }
 
-void EquationSystem::run_program(std::vector<double>& values, double t) const {
+void detail::EquationData::run_program(std::vector<double>& values, double t) const {
   const auto params = parameter_values();
   for (const Step& s : steps_) {
     double v = 0.0;
@@ -201,7 +263,7 @@ void EquationSystem::run_program(std::vector<double>& values, double t) const {
   }
 }
 
-std::unordered_map<std::string, double> EquationSystem::evaluate_all(
+std::unordered_map<std::string, double> detail::EquationData::evaluate_all(
     const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, const Eigen::VectorXd& z) const {
   const std::size_t nb = 2 * bond_names_.size(), n = states_.size(), m = inputs_.size();
   if (static_cast<std::size_t>(x.size()) != n || static_cast<std::size_t>(u.size()) != m) {
@@ -232,7 +294,7 @@ std::unordered_map<std::string, double> EquationSystem::evaluate_all(
   return out;
 }
 
-void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z,
+void detail::EquationData::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z,
                               const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
                               Eigen::VectorXd& residual, Eigen::VectorXd* y) const {
   const auto v = evaluate_all(x, u, t, z);
@@ -253,7 +315,7 @@ void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z
   }
 }
 
-void EquationSystem::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
+void detail::EquationData::evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
                               Eigen::VectorXd& xdot, Eigen::VectorXd* y) const {
   const auto v = evaluate_all(x, u, t);
   xdot.resize(static_cast<Eigen::Index>(states_.size()));
@@ -301,7 +363,7 @@ double storage_energy(const ConstitutiveLaw& law, std::string_view port_variable
 
 }  // namespace
 
-double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const {
+double detail::EquationData::stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const {
   double h = stored_energy_at(x, &z);
   const auto params = parameter_values();
   for (const AlgebraicStorage& s : algebraic_storage_) {
@@ -310,11 +372,11 @@ double EquationSystem::stored_energy(const Eigen::VectorXd& x, const Eigen::Vect
   return h;
 }
 
-double EquationSystem::stored_energy(const Eigen::VectorXd& x) const {
+double detail::EquationData::stored_energy(const Eigen::VectorXd& x) const {
   return stored_energy_at(x, nullptr);
 }
 
-double EquationSystem::stored_energy_at(const Eigen::VectorXd& x, const Eigen::VectorXd* z) const {
+double detail::EquationData::stored_energy_at(const Eigen::VectorXd& x, const Eigen::VectorXd* z) const {
   const auto params = parameter_values();
   std::unordered_map<std::string, double> states;  // for laws that read other states
   for (const StorageLaw& s : storage_laws_) {
@@ -551,8 +613,8 @@ class Deriver {
   EquationSystem run();
 
  private:
-  using Operand = EquationSystem::Operand;
-  using Step = EquationSystem::Step;
+  using Operand = detail::EquationData::Operand;
+  using Step = detail::EquationData::Step;
 
   // The definition of one bond variable: Σ coefficient · symbol over operands_[begin, end),
   // or factor · d/dt(of) (a Derivative, kept apart), or a nonlinear `general` expression (its
@@ -574,7 +636,7 @@ class Deriver {
     auto it = derivatives_.find(v);
     return it == derivatives_.end() ? nullptr : &it->second;
   }
-  static constexpr std::uint32_t kDependency = EquationSystem::kDependency;
+  static constexpr std::uint32_t kDependency = detail::EquationData::kDependency;
 
   static std::uint32_t effort(BondId b) { return 2 * b; }
   static std::uint32_t flow(BondId b) { return 2 * b + 1; }
@@ -656,7 +718,7 @@ class Deriver {
   const BondGraph& g_;
   const CausalityResult& c_;
   const DerivationOptions& o_;
-  EquationSystem sys_;
+  detail::EquationData sys_;
   std::unordered_map<std::string, double> param_values_;
   std::uint32_t nb_ = 0;  // number of bond variables, 2B
   std::size_t n_ = 0, m_ = 0;
@@ -887,7 +949,7 @@ void Deriver::emit_rates(std::uint32_t v, ElementId by, const std::vector<Operan
 }
 
 std::int32_t Deriver::add_general(Expr e) {
-  EquationSystem::General gen;
+  detail::EquationData::General gen;
   for (const std::string& name : e.symbols()) {
     if (param_values_.count(name) != 0 || name == "t") continue;
     gen.symbols.emplace_back(name, kInvalidId);  // resolved once every name has a symbol
@@ -966,17 +1028,17 @@ void Deriver::collect_states_and_inputs() {
           {(el.field.momentum_port(el.kind, field_port_index(port)) ? "p_" : "q_") + el.name +
                "." + label,
            e, b, label});
-      sys_.storage_law_of_.push_back(EquationSystem::kFieldState);
+      sys_.storage_law_of_.push_back(detail::EquationData::kFieldState);
       continue;
     }
     state_of_element_[e] = static_cast<std::uint32_t>(sys_.states_.size());
     sys_.states_.push_back(
         {(el.kind == ElementKind::kI ? "p_" : "q_") + el.name, e, g_.bonds_of(e)[0], {}});
     // Storage laws are mostly shared between elements: each distinct one is kept once.
-    const EquationSystem::StorageLaw law{el.law, port_variable(el.kind, el.law.form)};
+    const detail::EquationData::StorageLaw law{el.law, port_variable(el.kind, el.law.form)};
     auto [first, last] = law_index.equal_range(el.law.expression.hash());
     auto same = std::find_if(first, last, [&](const auto& entry) {
-      const EquationSystem::StorageLaw& known = sys_.storage_laws_[entry.second];
+      const detail::EquationData::StorageLaw& known = sys_.storage_laws_[entry.second];
       return known.law.form == law.law.form && known.port_variable == law.port_variable &&
              known.law.expression.identical(law.law.expression);
     });
@@ -1539,7 +1601,7 @@ void Deriver::define_field(ElementId e) {
     field_eliminated_.emplace(bonds[i], sum(std::move(stored)));
   }
   if (el.kind != ElementKind::kRField && !natural.empty()) {
-    EquationSystem::FieldEnergy energy;
+    detail::EquationData::FieldEnergy energy;
     for (std::size_t i : natural) energy.states.push_back(state_of_port(i));
     energy.quadratic = S;
     sys_.field_energy_.push_back(std::move(energy));
@@ -1588,7 +1650,7 @@ void Deriver::define_energy_field(ElementId e, const std::vector<Expr>& gradient
 
   // The port variables as program variables: states on natural ports, algebraic on the others.
   std::map<std::string, Expr, std::less<>> to_program;
-  EquationSystem::FieldEnergy energy;
+  detail::EquationData::FieldEnergy energy;
   for (std::size_t i : natural) {
     const std::uint32_t st = field_state_of_bond_.at(bonds[i]);
     to_program.emplace(law.port_variable(el.kind, i), symbol(state_symbol(st)));
@@ -1864,7 +1926,7 @@ EquationSystem Deriver::run() {
         sys_.uses_input_rates_ = true;
     }
   }
-  return std::move(sys_);
+  return EquationSystem(std::make_shared<const detail::EquationData>(std::move(sys_)));
 }
 
 void Deriver::order_and_solve() {
@@ -2123,7 +2185,7 @@ void Deriver::order_and_solve() {
     if (!symbolic_solution) {
       // The steps above hold M⁻¹ r at these parameter values; M and r are kept beside them, so
       // that the loop can be solved again at others (CompiledSystem, the C and Octave exports).
-      EquationSystem::NumericLoop numeric{sys_.loops_.size(), {comp.begin(), comp.end()}, {}};
+      detail::EquationData::NumericLoop numeric{sys_.loops_.size(), {comp.begin(), comp.end()}, {}};
       for (std::size_t i = 0; i < k; ++i) {
         for (std::size_t j = 0; j < k; ++j) {
           if (!a[i][j].is_number(0.0)) solved.matrix.push_back({i, j, a[i][j]});
@@ -2632,7 +2694,7 @@ void Deriver::build_explicit() {
 }
 
 void Deriver::build_energy() {
-  using Kind = EquationSystem::PowerTerm::Kind;
+  using Kind = detail::EquationData::PowerTerm::Kind;
   std::size_t one_ports = 0;
   for (const Element& el : g_.elements()) one_ports += is_one_port(el.kind) ? 1 : 0;
   sys_.power_terms_.reserve(one_ports);

@@ -16,6 +16,10 @@
 
 namespace bondgraph {
 
+namespace detail {
+class CompiledProgram;
+}
+
 /// Scratch memory for one evaluation thread. Create one per solver run with
 /// CompiledSystem::workspace(); it is not shared between threads.
 class EvaluationWorkspace {
@@ -23,7 +27,7 @@ class EvaluationWorkspace {
   EvaluationWorkspace() = default;
 
  private:
-  friend class CompiledSystem;
+  friend class detail::CompiledProgram;
   std::vector<double> slots;
   std::vector<double> coefficients;
   std::vector<double> stack;
@@ -43,7 +47,7 @@ class OutputSelection {
   [[nodiscard]] std::size_t steps() const { return steps_.size(); }
 
  private:
-  friend class CompiledSystem;
+  friend class detail::CompiledProgram;
   std::vector<std::uint32_t> outputs_;       // into CompiledSystem's outputs
   std::vector<std::uint32_t> steps_;         // into its steps, in program order
   std::vector<std::uint32_t> coefficients_;  // into its variable coefficients
@@ -61,13 +65,13 @@ class CompiledSystem {
   explicit CompiledSystem(const EquationSystem& system,
                           const std::unordered_map<std::string, double>& parameters = {});
 
-  [[nodiscard]] std::size_t num_states() const { return n_; }
-  [[nodiscard]] std::size_t num_inputs() const { return m_; }
-  [[nodiscard]] std::size_t num_outputs() const { return outputs_.size(); }
+  [[nodiscard]] std::size_t num_states() const;
+  [[nodiscard]] std::size_t num_inputs() const;
+  [[nodiscard]] std::size_t num_outputs() const;
   /// Number of algebraic variables (EquationSystem::algebraic()); 0 for an explicit ODE.
-  [[nodiscard]] std::size_t num_algebraic() const { return algebraic_slots_.size(); }
+  [[nodiscard]] std::size_t num_algebraic() const;
   /// Number of tape operations after compilation (for reporting).
-  [[nodiscard]] std::size_t tape_size() const { return steps_.size(); }
+  [[nodiscard]] std::size_t tape_size() const;
 
   [[nodiscard]] EvaluationWorkspace workspace() const;
 
@@ -83,9 +87,7 @@ class CompiledSystem {
   /// enough to have explicit equations (EquationSystem::has_explicit_form()), or any nonlinear
   /// explicit ODE with a sparse Jacobian. Linear models use A itself, unless compiled with
   /// overrides (A is of the system's values): then they have the sparse Jacobian too.
-  [[nodiscard]] bool has_jacobian() const {
-    return has_jacobian_ || (has_sparse_jacobian_ && algebraic_slots_.empty());
-  }
+  [[nodiscard]] bool has_jacobian() const;
   /// ∂f/∂x at (t, x, u, u̇), column-major n × n into `jac`: from the symbolic derivatives of the
   /// explicit equations where they exist, otherwise from the sparse Jacobian.
   void jacobian(double t, std::span<const double> x, std::span<const double> u,
@@ -94,19 +96,15 @@ class CompiledSystem {
   /// Whether the sparse Jacobian is available: for every nonlinear model, ODE or DAE, unless its
   /// derivatives fill more than a budget linear in the size of the tape (a dense coupling).
   /// Linear models use A itself, unless compiled with overrides.
-  [[nodiscard]] bool has_sparse_jacobian() const { return has_sparse_jacobian_; }
+  [[nodiscard]] bool has_sparse_jacobian() const;
   /// Rows and columns of the sparse Jacobian: the states, then a DAE's algebraic variables.
-  [[nodiscard]] std::size_t jacobian_dimension() const { return n_ + algebraic_slots_.size(); }
+  [[nodiscard]] std::size_t jacobian_dimension() const;
   /// The pattern of ∂(f, g)/∂(x, z) in compressed sparse rows: row i holds the entries
   /// [row_begin[i], row_begin[i + 1]) of jacobian_columns(), columns ascending. Every diagonal
   /// entry is in it, an explicit zero where a row does not depend on its own variable, because
   /// solvers form I − γJ in place. Empty unless has_sparse_jacobian().
-  [[nodiscard]] const std::vector<std::size_t>& jacobian_row_begin() const {
-    return jacobian_row_begin_;
-  }
-  [[nodiscard]] const std::vector<std::uint32_t>& jacobian_columns() const {
-    return jacobian_columns_;
-  }
+  [[nodiscard]] const std::vector<std::size_t>& jacobian_row_begin() const;
+  [[nodiscard]] const std::vector<std::uint32_t>& jacobian_columns() const;
   /// The entries of ∂f/∂x in pattern order (jacobian_columns().size() of them) at (t, x, u, u̇):
   /// the local symbolic derivatives of each nonlinear law, compiled, chained through the
   /// assignment program; no equation is expanded. Precondition: has_sparse_jacobian(), an ODE.
@@ -133,84 +131,7 @@ class CompiledSystem {
                EvaluationWorkspace& w) const;
 
  private:
-  struct Op {  // bytecode of a nonlinear expression
-    enum class Code : std::uint8_t { kConst, kSlot, kAdd, kMul, kPow, kNeg, kCall } code;
-    std::uint8_t function = 0;
-    std::uint32_t arg = 0;  // slot index, constant index, or operand count
-  };
-  struct Program {
-    std::uint32_t begin = 0, end = 0;  // into ops_
-  };
-  struct Step {
-    std::uint32_t target;
-    std::uint32_t begin, end;  // into terms_
-    std::int32_t general;      // into generals_, or −1
-  };
-  struct Term {
-    std::uint32_t slot;
-    std::uint32_t coefficient;  // into the coefficient array
-  };
-
-  Program compile(const Expr& e, const std::unordered_map<std::string, std::uint32_t>& slots,
-                  const std::unordered_map<std::string, double>& params);
-  double run(const Program& p, const EvaluationWorkspace& w) const;
-  // Copies t, x, u and u̇ (zero when du is empty) into their slots.
-  void load_leaves(double t, std::span<const double> x, std::span<const double> u,
-                   std::span<const double> du, EvaluationWorkspace& w) const;
-  // Runs the program: every slot at (t, x, u, u̇), the algebraic slots as loaded.
-  void run_steps(double t, std::span<const double> x, std::span<const double> u,
-                 std::span<const double> du, EvaluationWorkspace& w) const;
-
-  std::size_t n_ = 0, m_ = 0;
-  std::uint32_t x_slot_ = 0, u_slot_ = 0, dx_slot_ = 0, du_slot_ = 0, t_slot_ = 0, num_slots_ = 0;
-  std::vector<Step> steps_;
-  std::vector<Term> terms_;
-  std::vector<double> constant_coefficients_;
-  std::vector<std::pair<std::uint32_t, Program>> variable_coefficients_;  // recomputed per call
-  std::vector<Program> generals_;
-  std::vector<Op> ops_;
-  std::vector<double> constants_;
-  std::vector<Term> xdot_;  // ẋ_i = coefficient · slot
-  std::vector<Program> outputs_;
-  std::vector<std::uint32_t> algebraic_slots_;
-  struct JacobianEntry {
-    std::uint32_t index;  // j·n + i
-    Program program;
-  };
-  bool has_jacobian_ = false;
-  std::vector<JacobianEntry> jacobian_;
-
-  // The sparse Jacobian as a second tape over the first one's values. Every slot that ẋ (or a
-  // residual) depends on has a gradient row: its nonzero derivatives with respect to x (and z),
-  // stored at [begin, begin + size) of the workspace's gradients. A gradient step builds one
-  // such row as Σ weight · (a source row), each source entry landing at its position in the
-  // target (map_). The rows of the Jacobian themselves are the last rows, in row order.
-  struct GradientStep {
-    std::uint32_t begin, size;
-    std::uint32_t first, last;  // into contributions_
-  };
-  struct Contribution {
-    bool partial;  // the weight is partials_[index] (∂ law/∂ source), else coefficient `index`
-    std::uint32_t index;
-    std::uint32_t source, size;  // the source row in gradients
-    std::uint32_t map;           // into map_: size positions relative to the target's begin
-  };
-  bool build_sparse_jacobian(const EquationSystem& s,
-                             const std::unordered_map<std::string, std::uint32_t>& names,
-                             const std::unordered_map<std::string, double>& params,
-                             const std::vector<std::int32_t>& general_sources);
-  void run_gradients(EvaluationWorkspace& w) const;
-  bool has_sparse_jacobian_ = false;
-  std::vector<GradientStep> gradient_steps_;
-  std::vector<Contribution> contributions_;
-  std::vector<std::uint32_t> map_;
-  std::vector<Program> partials_;
-  std::uint32_t gradient_leaves_ = 0;  // rows of x and z (one entry, 1), never recomputed
-  std::uint32_t gradient_size_ = 0;
-  std::uint32_t jacobian_begin_ = 0;  // where the Jacobian's rows start in gradients
-  std::vector<std::size_t> jacobian_row_begin_;
-  std::vector<std::uint32_t> jacobian_columns_;
-  std::vector<Program> residuals_;
+  std::shared_ptr<const detail::CompiledProgram> program_;
 };
 
 }  // namespace bondgraph
