@@ -17,6 +17,7 @@ Model Checker::run(elaborated::Model model) {
   overrides_ = std::move(model.overrides);
   instance_ports_ = std::move(model.instance_ports);
   instances_ = std::move(model.instances);
+  reads_ = std::move(model.constant_reads);
   for (elaborated::Statement& st : model.statements) {
     note_reads(st);
     std::visit([this](auto& s) { on(s); }, st);

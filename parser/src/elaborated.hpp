@@ -8,6 +8,7 @@
 #include <deque>
 #include <map>
 #include <memory>
+#include <unordered_set>
 #include <optional>
 #include <string>
 #include <variant>
@@ -152,6 +153,9 @@ struct Model {
   int version = 1;
   std::map<std::string, std::map<std::string, std::string>> instance_ports;  // instance → port → element
   std::map<std::string, SourceLocation> instances;
+  // Parameters read by loop bounds and `{EXPR}` in names: the model's structure depends on them,
+  // so they are read, though no statement's expression names them.
+  std::unordered_set<std::string> constant_reads;
 };
 
 }  // namespace bondgraph::elaborated

@@ -497,7 +497,10 @@ class Elaborator {
     if (out_.statements.size() != before) return std::nullopt;  // reported by lower()
     try {
       return snap_whole(x.evaluate([&](const std::string& name) {
-        if (const auto v = declared_constant(name)) return *v;
+        if (const auto v = declared_constant(name)) {
+          out_.constant_reads.insert(name);  // the structure depends on it: it is read
+          return *v;
+        }
         throw EvaluationError("'" + name + "' " + unknown);
       }));
     } catch (const EvaluationError& ex) {

@@ -739,14 +739,28 @@ TEST_CASE("Language: a parameter's range refuses a value outside it, written or 
             .starts_with("m.bg:2:20: error: parameter 'x': the low bound of its range is in s, "
                          "the parameter in m\n"));
   CHECK(errors("bondgraph 1\nparam x = 1 in 3 .. 2\nR r = x\n")
-            .starts_with("m.bg:2:15: error: parameter 'x': its range 3 .. 2 is empty"));
+            .starts_with("m.bg:2:13: error: parameter 'x': its range 3 .. 2 is empty"));
   CHECK(errors("bondgraph 1\nparam x = 1 in ..\nR r = x\n")
-            .starts_with("m.bg:2:15: error: parameter 'x': a range needs a bound"));
+            .starts_with("m.bg:2:13: error: parameter 'x': a range needs a bound"));
   CHECK(errors("bondgraph 1\nparam x = 1 in 0 2\nR r = x\n")
-            .starts_with("m.bg:2:19: error: expected '..' in the parameter's range"));
+            .starts_with("m.bg:2:18: error: expected '..' in the parameter's range"));
   CHECK(errors("bondgraph 1\nparam x = 1 in 0 .. y\nR r = x\n").find("unknown symbol 'y'") !=
         std::string::npos);
   // A --set gives a value, never a range.
   CHECK(with({{"F", "5 in 0 .. 1"}}).find("--set F=5 in 0 .. 1: a value, not a range") !=
         std::string::npos);
+}
+
+TEST_CASE("Language: a parameter that a loop bound or a name reads is read") {
+  // cells is read by the loop's bound only, last by a name's {EXPR} only: both change the model.
+  const std::string text =
+      "bondgraph 1\nparam cells = 3\nparam last = cells\nSe F = 1 [N]\n0 j0\nbond F -> j0\n"
+      "for i = 1 .. cells\nC c{i} = 1 [m/N]\n0 j{i}\nbond j{i - 1} -> j{i} -> c{i}\nend\n"
+      "R r{last} = 1 [N*s/m]\nbond j{last} -> r{last}\n";
+  SourceManager sources;
+  ParseOptions o;
+  o.overrides = {{"cells", "5"}};
+  const Model m = parse_model(text, "m.bg", sources, o);
+  CHECK(sources.render(m.warnings).empty());
+  CHECK(m.graph.find_element("r5").has_value());
 }
