@@ -58,6 +58,15 @@ Quantity read_quantity(const std::string& text, const std::string& what) {
                             [](unsigned char c) { return std::isspace(c) != 0; }),
              unit.end());
   if (end != begin && unit.empty() && std::isfinite(x)) return {x, std::nullopt};
+  // Read as a parameter's value, which may not bring the range of a param statement with it.
+  for (std::size_t i = 0; i < text.size();) {
+    std::size_t j = i;
+    while (j < text.size() && (std::isalnum(static_cast<unsigned char>(text[j])) != 0 || text[j] == '_'))
+      ++j;
+    if (text.compare(i, j - i, "in") == 0 && j - i == 2)
+      throw UsageError{what + ": '" + text + "' is a value, not a range"};
+    i = j == i ? i + 1 : j;
+  }
   const auto read = [&](const std::string& value) {
     bondgraph::SourceManager sources;
     const bondgraph::Model m =
@@ -85,8 +94,12 @@ Quantity read_quantity(const std::string& text, const std::string& what) {
       throw bondgraph::Error("bgsim: error: " + what + ": '" + text + "' is not a finite number" +
                              (value == std::string::npos ? "" : first.substr(value)));
     }
+    // The language's account of a statement it cannot read speaks of statements; the text
+    // was a value.
+    const bool statement = first.starts_with("unexpected text; a statement is");
     throw UsageError{what + ": cannot read '" + text +
-                     "' as a number with a unit (like 100km/h or 2.5 [m]): " + first};
+                     "' as a number with a unit (like 100km/h or 2.5 [m])" +
+                     (statement ? std::string() : ": " + first)};
   }
 }
 

@@ -466,10 +466,16 @@ RoadCase road_case_from(const Arguments& a) {
   }
   if (const auto band = a.value("band")) {
     const auto parts = split_list(*band);
-    char* end = nullptr;
     if (parts.size() != 2) throw UsageError{"--band needs n_min,n_max in cycles/m"};
-    const double lo = std::strtod(parts[0].c_str(), &end);
-    const double hi = std::strtod(parts[1].c_str(), &end);
+    // Each a number in cycles/m, or with the unit written: 0.011 [1/m].
+    auto wavenumber = [](const std::string& text) {
+      const Quantity q = read_quantity(text, "--band");
+      if (q.unit && !(*q.unit == bondgraph::Dimension::of(0, -1, 0)))
+        throw UsageError{"--band: '" + text + "' is in " + q.unit->to_string() + ", not 1/m"};
+      return q.value;
+    };
+    const double lo = wavenumber(parts[0]);
+    const double hi = wavenumber(parts[1]);
     if (!(lo >= 0.0) || !(hi > lo)) throw UsageError{"--band needs 0 <= n_min < n_max [cycles/m]"};
     c.band = {lo, hi};
   }
