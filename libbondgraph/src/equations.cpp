@@ -2684,10 +2684,16 @@ void Deriver::build_explicit() {
   }
   sys_.has_explicit_ = true;
   if (!lti_) return;
+  // Each equation differentiated by the names it reads only (a chain's reads two or three of
+  // its hundreds of states): the derivative by any other name is the number 0.
   for (const Expr& f : sys_.explicit_f_) {
     std::vector<Expr> a_row, b_row;
-    for (const StateVariable& st : sys_.states_) a_row.push_back(f.derivative(st.name));
-    for (const InputVariable& in : sys_.inputs_) b_row.push_back(f.derivative(in.name));
+    const std::set<std::string> reads = f.symbols();
+    auto by = [&](const std::string& name) {
+      return reads.count(name) != 0 ? f.derivative(name) : Expr(0.0);
+    };
+    for (const StateVariable& st : sys_.states_) a_row.push_back(by(st.name));
+    for (const InputVariable& in : sys_.inputs_) b_row.push_back(by(in.name));
     sys_.sym_a_.push_back(std::move(a_row));
     sys_.sym_b_.push_back(std::move(b_row));
   }
