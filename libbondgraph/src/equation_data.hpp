@@ -18,34 +18,24 @@ namespace bondgraph::detail {
 /// CompiledSystem. Library-internal; EquationSystem forwards its interface here.
 class EquationData {
  public:
+  // EquationSystem's interface (documented in its header), which forwards here.
   [[nodiscard]] const std::vector<StateVariable>& states() const { return states_; }
   [[nodiscard]] const std::vector<InputVariable>& inputs() const { return inputs_; }
   [[nodiscard]] const std::vector<OutputRequest>& outputs() const { return outputs_; }
   [[nodiscard]] const std::vector<Parameter>& parameters() const { return parameters_; }
   [[nodiscard]] std::unordered_map<std::string, double> parameter_values() const;
 
-  /// Bond-variable assignments in evaluation order (linear in the number of bonds). Built from
-  /// the compact internal program on each call: O(bonds) time and memory.
   [[nodiscard]] std::vector<Assignment> program() const;
-  /// Number of steps in program().
   [[nodiscard]] std::size_t program_size() const { return steps_.size(); }
-  /// ẋ_i over the program's variables, states, inputs and parameters.
   [[nodiscard]] const std::vector<Expr>& state_derivatives() const { return state_derivatives_; }
-  /// y_j, likewise.
   [[nodiscard]] const std::vector<Expr>& output_values() const { return output_values_; }
 
-  /// Whether the symbolic explicit forms below exist (the model is within symbolic_limit).
   [[nodiscard]] bool has_explicit_form() const { return has_explicit_; }
-  /// ẋ = f(x, u) with every bond variable substituted, over states, inputs and parameters.
   [[nodiscard]] const std::vector<Expr>& explicit_state_equations() const { return explicit_f_; }
-  /// y = g(x, u), likewise.
   [[nodiscard]] const std::vector<Expr>& explicit_outputs() const { return explicit_g_; }
 
-  /// Linear with constant coefficients: every law linear, no modulation.
   [[nodiscard]] bool is_linear() const { return linear_.has_value(); }
-  /// Throws Error when the model is not linear.
   [[nodiscard]] const LinearModel& linear() const;
-  /// Symbolic A, B, C, D entries (row-major), for small linear models; empty otherwise.
   [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_A() const { return sym_a_; }
   [[nodiscard]] const std::vector<std::vector<Expr>>& symbolic_B() const { return sym_b_; }
 
@@ -54,56 +44,26 @@ class EquationData {
   }
   [[nodiscard]] const std::vector<SolvedLoop>& solved_loops() const { return loops_; }
 
-  /// Why the program holds numbers computed from the parameters' values that it keeps nothing
-  /// to compute again from other values, or nothing when every parameter reaches it (as a
-  /// symbol, or beside the numbers, as for numerically solved loops). This is the case of
-  /// storage in derivative causality in a model above symbolic_limit, eliminated numerically.
-  /// Such a system holds at its own parameter values only: CompiledSystem refuses overrides that
-  /// change them, and the C and Octave exports refuse other values at run time (NaN, error());
-  /// derive the model again with the values wanted instead (the parser's --set).
   [[nodiscard]] std::optional<std::string> parameters_fixed() const;
 
-  /// The algebraic variables z when the equations are a semi-explicit DAE
-  /// ẋ = f(x, z, u), 0 = g(x, z, u); empty for an explicit ODE.
   [[nodiscard]] const std::vector<AlgebraicVariable>& algebraic() const { return algebraic_; }
   [[nodiscard]] bool is_dae() const { return !algebraic_.empty(); }
-  /// Whether ẋ or y read input rates u̇ (derivative causality tied to a source).
   [[nodiscard]] bool uses_input_rates() const { return uses_input_rates_; }
 
-  /// Stored energy H(x) [J]. Symbolic for linear laws; nonlinear laws are integrated
-  /// numerically (20-point Gauss–Legendre) from 0 to the state. A C- or I-field adds ½ xᵀ S x
-  /// over its states, S its matrix (stiffness, inverse mass) on the ports in integral causality
-  /// with the imposed variables of its ports in derivative causality at zero (the Schur
-  /// complement of the block inversion), or its energy function at the states. Storage in
-  /// derivative causality adds nothing, one-ports and fields alike: its energy depends on the
-  /// flow (effort) the graph imposes, not on x alone.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x) const;
-  /// H(x, z) of a DAE: storage whose state is algebraic (kStorageState) adds its energy at z.
-  /// A field with a non-quadratic energy and ports in derivative causality needs this form.
   [[nodiscard]] double stored_energy(const Eigen::VectorXd& x, const Eigen::VectorXd& z) const;
-  /// Σ over storage of (port effort × port flow) = dH/dt along the trajectory [W], over program
-  /// variables. Built on each call.
   [[nodiscard]] Expr storage_power() const { return power_sum(PowerTerm::Kind::kStorage); }
-  /// Power dissipated by R elements, Σ e f (positive for passive R) [W].
   [[nodiscard]] Expr dissipated_power() const { return power_sum(PowerTerm::Kind::kDissipated); }
-  /// Power delivered by sources into the graph [W].
   [[nodiscard]] Expr supplied_power() const { return power_sum(PowerTerm::Kind::kSupplied); }
 
-  /// Evaluates ẋ and y at (x, u, t) by running the assignment program on numbers; input
-  /// derivatives are taken as zero. A reference path for checks; simulation compiles its own.
   void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t, Eigen::VectorXd& xdot,
                 Eigen::VectorXd* y = nullptr) const;
-  /// The same for a DAE at algebraic values z (in algebraic() order), also giving the residuals.
   void evaluate(const Eigen::VectorXd& x, const Eigen::VectorXd& z, const Eigen::VectorXd& u,
                 double t, Eigen::VectorXd& xdot, Eigen::VectorXd& residual,
                 Eigen::VectorXd* y = nullptr) const;
-  /// Every program variable, state, input, algebraic variable and parameter at (x, z, u, t), by
-  /// name; `z` may be empty for an ODE.
   [[nodiscard]] std::unordered_map<std::string, double> evaluate_all(
       const Eigen::VectorXd& x, const Eigen::VectorXd& u, double t,
       const Eigen::VectorXd& z = {}) const;
-
-
   // The assignment program, compactly: step k sets symbol `target` to
   // Σ coefficient[c] · symbol[s] over its operands, plus generals_[general] if general >= 0.
   // Operands whose coefficient is kDependency only record what a general expression reads.
