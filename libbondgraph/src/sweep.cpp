@@ -305,30 +305,49 @@ SweepTable run_sweep(const SweepPlan& plan, const SweepEvaluator& evaluator,
   SweepTable table;
   table.axes = plan.axes();
   table.columns = evaluator.columns;
-  const std::size_t total = plan.size();
-  table.rows.resize(total);
+  const std::vector<std::size_t>* cases = options.cases ? &*options.cases : nullptr;
+  const std::size_t total = cases != nullptr ? cases->size() : plan.size();
+  if (cases != nullptr) {
+    for (const std::size_t i : *cases) {
+      if (i >= plan.size()) {
+        throw Error("case " + std::to_string(i) + " is out of range (the sweep has " +
+                    std::to_string(plan.size()) + ")");
+      }
+    }
+  }
+  const bool keep = !options.on_row;
+  if (keep) table.rows.resize(total);
   std::atomic<std::size_t> next{0};
   std::size_t done = 0;
   std::mutex progress_mutex;
   auto worker = [&]() {
     for (;;) {
-      const std::size_t i = next.fetch_add(1);
-      if (i >= total) return;
-      table.rows[i] = evaluate_case(plan, evaluator, i);  // each slot written by one thread
-      if (options.progress) {
+      const std::size_t k = next.fetch_add(1);
+      if (k >= total) return;
+      SweepRow row = evaluate_case(plan, evaluator, cases != nullptr ? (*cases)[k] : k);
+      if (keep) table.rows[k] = std::move(row);  // each slot written by one thread
+      if (!keep || options.progress) {
         const std::lock_guard<std::mutex> lock(progress_mutex);
-        options.progress(++done, total);
+        if (!keep) options.on_row(std::move(row));
+        ++done;
+        if (options.progress) options.progress(done, total);
       }
     }
   };
   unsigned threads = options.threads != 0 ? options.threads : std::thread::hardware_concurrency();
   threads = std::max(1U, threads);
-  if (static_cast<std::size_t>(threads) > total) threads = static_cast<unsigned>(std::max<std::size_t>(total, 1));
+  if (static_cast<std::size_t>(threads) > total)
+    threads = static_cast<unsigned>(std::max<std::size_t>(total, 1));
   std::vector<std::thread> pool;
   pool.reserve(threads - 1);
   for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
   worker();
   for (std::thread& t : pool) t.join();
+  if (keep && cases != nullptr) {
+    // In case order, whatever order the cases were given in.
+    std::sort(table.rows.begin(), table.rows.end(),
+              [](const SweepRow& x, const SweepRow& y) { return x.index < y.index; });
+  }
   return table;
 }
 
@@ -358,58 +377,83 @@ double student_t_975(std::size_t dof) {
   return 0.5 * (lo + hi);
 }
 
-std::vector<GroupSummary> summarize(const SweepTable& table) {
-  std::vector<bool> seed_axis;
-  for (const SweepAxis& a : table.axes) seed_axis.push_back(a.role == AxisRole::kSeed);
-  std::map<std::vector<double>, std::size_t> index;
-  std::vector<std::vector<const SweepRow*>> members;
-  std::vector<GroupSummary> groups;
-  for (const SweepRow& row : table.rows) {
-    std::vector<double> key = row.point;
-    for (std::size_t k = 0; k < key.size(); ++k) {
-      if (seed_axis[k]) key[k] = kNaN;
+SweepSummarizer::SweepSummarizer(const std::vector<SweepAxis>& axes, std::size_t columns)
+    : columns_(columns) {
+  for (const SweepAxis& a : axes) seed_axis_.push_back(a.role == AxisRole::kSeed);
+}
+
+void SweepSummarizer::add(const SweepRow& row) {
+  if (row.point.size() != seed_axis_.size() || row.values.size() != columns_)
+    throw Error("internal: a row does not fit the table's axes and columns");
+  std::vector<double> key = row.point;
+  std::vector<double> map_key;  // NaN does not order: leave the seed axes out of the key
+  for (std::size_t k = 0; k < key.size(); ++k) {
+    if (seed_axis_[k]) {
+      key[k] = kNaN;
+    } else {
+      map_key.push_back(key[k]);
     }
-    std::vector<double> map_key;  // NaN does not order: leave the seed axes out of the key
-    for (std::size_t k = 0; k < key.size(); ++k) {
-      if (!seed_axis[k]) map_key.push_back(key[k]);
+  }
+  const auto [it, inserted] = index_.emplace(std::move(map_key), groups_.size());
+  if (inserted) {
+    GroupSummary g;
+    g.point = std::move(key);
+    groups_.push_back(std::move(g));
+  }
+  ++groups_[it->second].rows;
+  group_of_.push_back(it->second);
+  ok_.push_back(row.ok);
+  values_.insert(values_.end(), row.values.begin(), row.values.end());
+}
+
+std::vector<GroupSummary> SweepSummarizer::groups() const {
+  std::vector<GroupSummary> groups = groups_;
+  const std::size_t nc = columns_;
+  // Each group's sums over its rows in the order they came, then the squares about its mean:
+  // two passes, no cancellation.
+  std::vector<double> sum(groups.size() * nc, 0.0), sq(groups.size() * nc, 0.0);
+  std::vector<std::size_t> count(groups.size() * nc, 0);
+  for (std::size_t r = 0; r < group_of_.size(); ++r) {
+    if (!ok_[r]) continue;
+    for (std::size_t c = 0; c < nc; ++c) {
+      sum[group_of_[r] * nc + c] += values_[r * nc + c];
+      ++count[group_of_[r] * nc + c];
     }
-    const auto [it, inserted] = index.emplace(map_key, groups.size());
-    if (inserted) {
-      GroupSummary g;
-      g.point = key;
-      groups.push_back(std::move(g));
-      members.emplace_back();
+  }
+  std::vector<double> mean(groups.size() * nc);
+  for (std::size_t k = 0; k < mean.size(); ++k)
+    mean[k] = count[k] > 0 ? sum[k] / static_cast<double>(count[k]) : kNaN;
+  for (std::size_t r = 0; r < group_of_.size(); ++r) {
+    if (!ok_[r]) continue;
+    for (std::size_t c = 0; c < nc; ++c) {
+      const std::size_t k = group_of_[r] * nc + c;
+      sq[k] += (values_[r * nc + c] - mean[k]) * (values_[r * nc + c] - mean[k]);
     }
-    members[it->second].push_back(&row);
   }
   for (std::size_t gi = 0; gi < groups.size(); ++gi) {
-    GroupSummary& g = groups[gi];
-    g.rows = members[gi].size();
-    for (std::size_t c = 0; c < table.columns.size(); ++c) {
+    for (std::size_t c = 0; c < nc; ++c) {
+      const std::size_t k = gi * nc + c;
       ColumnSummary s;
-      double sum = 0.0;
-      for (const SweepRow* r : members[gi]) {
-        if (!r->ok) continue;
-        sum += r->values[c];
-        ++s.count;
-      }
-      s.mean = s.count > 0 ? sum / static_cast<double>(s.count) : kNaN;
+      s.count = count[k];
+      s.mean = mean[k];
       s.stddev = s.ci95_low = s.ci95_high = kNaN;
       if (s.count >= 2) {
-        double sq = 0.0;  // about the mean: two passes, no cancellation
-        for (const SweepRow* r : members[gi]) {
-          if (r->ok) sq += (r->values[c] - s.mean) * (r->values[c] - s.mean);
-        }
         const double n = static_cast<double>(s.count);
-        s.stddev = std::sqrt(sq / (n - 1.0));
+        s.stddev = std::sqrt(sq[k] / (n - 1.0));
         const double half = student_t_975(s.count - 1) * s.stddev / std::sqrt(n);
         s.ci95_low = s.mean - half;
         s.ci95_high = s.mean + half;
       }
-      g.columns.push_back(s);
+      groups[gi].columns.push_back(s);
     }
   }
   return groups;
+}
+
+std::vector<GroupSummary> summarize(const SweepTable& table) {
+  SweepSummarizer s(table.axes, table.columns.size());
+  for (const SweepRow& row : table.rows) s.add(row);
+  return s.groups();
 }
 
 }  // namespace bondgraph

@@ -16,6 +16,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -162,9 +164,19 @@ struct SweepRunOptions {
   /// Called after each case with (cases done, cases in all), under a lock, from the thread
   /// that finished it. Must not throw.
   std::function<void(std::size_t done, std::size_t total)> progress;
+  /// The indices of the cases to run, in the order they are handed out (a resumed sweep: the
+  /// cases it has not finished); unset: every case of the plan. `total` above is their number.
+  std::optional<std::vector<std::size_t>> cases;
+  /// When set, each row is given here as its case finishes, in the order they finish, under
+  /// the lock `progress` is called under (and before it), and the returned table has no rows:
+  /// the caller writes them out, so a sweep of any size holds only its running cases in memory.
+  /// Must not throw.
+  std::function<void(SweepRow&& row)> on_row;
 };
 
-/// Runs every case of `plan` on a thread pool and returns the table.
+/// Runs every case of `plan` (or `options.cases`) on a thread pool and returns the table, its
+/// rows in case order (none when `options.on_row` takes them). Throws Error for a case index out
+/// of range.
 [[nodiscard]] SweepTable run_sweep(const SweepPlan& plan, const SweepEvaluator& evaluator,
                                    const SweepRunOptions& options = {});
 
@@ -191,5 +203,26 @@ struct GroupSummary {
 
 /// One group per distinct point of the non-seed axes, in order of first appearance.
 [[nodiscard]] std::vector<GroupSummary> summarize(const SweepTable& table);
+
+/// summarize() of rows given one at a time, for a table that is written out as it is computed
+/// rather than held: it keeps each row's values (8 bytes a column) and its group, not the row.
+/// The rows added in case order give summarize()'s groups bit for bit (the same sums in the
+/// same order; it is how summarize() is computed).
+class SweepSummarizer {
+ public:
+  SweepSummarizer(const std::vector<SweepAxis>& axes, std::size_t columns);
+  /// Throws Error when the row's point or values do not fit the axes and columns.
+  void add(const SweepRow& row);
+  [[nodiscard]] std::vector<GroupSummary> groups() const;
+
+ private:
+  std::vector<bool> seed_axis_;
+  std::size_t columns_;
+  std::map<std::vector<double>, std::size_t> index_;  // the non-seed point: its group
+  std::vector<GroupSummary> groups_;                  // point and rows (statistics: groups())
+  std::vector<std::size_t> group_of_;                 // per row added
+  std::vector<bool> ok_;                              // per row added
+  std::vector<double> values_;                        // per row added, `columns_` each
+};
 
 }  // namespace bondgraph
