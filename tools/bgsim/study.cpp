@@ -5,7 +5,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -25,6 +24,7 @@
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 #include "bondgraph/suggest.hpp"
+#include "bondgraph/sweep.hpp"
 #include "common.hpp"
 #include "interrupt.hpp"
 #include "json_config.hpp"
@@ -360,42 +360,129 @@ std::string kmh(double speed) {
   return fmt(speed * 3.6, 4);
 }
 
-// Runs tasks on `jobs` threads with a progress bar on a terminal.
-void run_parallel(std::vector<std::function<void()>>& tasks, unsigned jobs, bool progress) {
-  std::atomic<std::size_t> next{0}, done{0};
-  std::mutex error_mutex;
-  std::string first_error;
-  const bool bar = progress && ::isatty(STDERR_FILENO) != 0;
-  auto worker = [&]() {
-    for (;;) {
-      const std::size_t i = next.fetch_add(1);
-      if (i >= tasks.size()) return;
-      try {
-        tasks[i]();
-      } catch (const std::exception& e) {
-        const std::lock_guard<std::mutex> lock(error_mutex);
-        if (first_error.empty()) first_error = e.what();
-      }
-      const std::size_t d = done.fetch_add(1) + 1;
-      if (bar) {
-        const std::lock_guard<std::mutex> lock(error_mutex);
-        const int width = 40;
-        const auto filled = static_cast<int>(width * d / tasks.size());
-        std::fprintf(stderr, "\r  [%s%s] %zu/%zu",
-                     std::string(static_cast<std::size_t>(filled), '#').c_str(),
-                     std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), d,
-                     tasks.size());
-        std::fflush(stderr);
-      }
-    }
-  };
-  const unsigned n = std::max(1U, std::min<unsigned>(jobs, static_cast<unsigned>(tasks.size())));
-  std::vector<std::thread> threads;
-  for (unsigned t = 1; t < n; ++t) threads.emplace_back(worker);
-  worker();
-  for (auto& t : threads) t.join();
-  if (bar) std::fprintf(stderr, "\n");
-  if (!first_error.empty()) throw Error(first_error);
+// The study's cases run on the sweep module (bondgraph/sweep.hpp), as `bgsim sweep` runs its
+// own: each set of cases is a SweepPlan, each case an evaluation of a SweepEvaluator, and
+// run_sweep the one thread pool. The numbers of a case come back as the columns of its row;
+// what is not a number (a run's solver message, the series the plots draw) is left by the
+// evaluator in the case's own slot of `extras`, which only the thread running the case writes.
+struct RunExtras {
+  bool ok = true;
+  std::string message;
+  std::vector<double> time;
+  std::vector<std::vector<double>> series;
+};
+
+// The bar of run_parallel before it: cases done over all the study's plans, on a terminal.
+class StudyProgress {
+ public:
+  StudyProgress(bool shown, std::size_t total)
+      : shown_(shown && ::isatty(STDERR_FILENO) != 0), total_(total) {}
+  StudyProgress(const StudyProgress&) = delete;
+  StudyProgress& operator=(const StudyProgress&) = delete;
+  // The callback of one plan's run (called under run_sweep's lock): its cases after the ones
+  // of the plans run before it.
+  std::function<void(std::size_t, std::size_t)> callback() {
+    if (!shown_) return {};
+    const std::size_t offset = done_;
+    return [this, offset](std::size_t done, std::size_t) {
+      done_ = offset + done;
+      const int width = 40;
+      const auto filled = static_cast<int>(width * done_ / total_);
+      std::fprintf(
+          stderr, "\r  [%s%s] %zu/%zu", std::string(static_cast<std::size_t>(filled), '#').c_str(),
+          std::string(static_cast<std::size_t>(width - filled), ' ').c_str(), done_, total_);
+      std::fflush(stderr);
+    };
+  }
+  ~StudyProgress() {
+    if (shown_ && done_ > 0) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  bool shown_;
+  std::size_t total_;
+  std::size_t done_ = 0;
+};
+
+// A label axis of a study plan.
+bondgraph::SweepFactor label_factor(std::string name, bondgraph::AxisRole role,
+                                    std::vector<std::string> labels) {
+  bondgraph::SweepFactor f;
+  f.axis.name = std::move(name);
+  f.axis.role = role;
+  f.axis.labels = std::move(labels);
+  return f;
+}
+
+bondgraph::SweepFactor value_factor(std::string name, std::string unit,
+                                    std::vector<double> values) {
+  bondgraph::SweepFactor f;
+  f.axis.name = std::move(name);
+  f.axis.role = bondgraph::AxisRole::kParameter;
+  f.axis.unit = std::move(unit);
+  f.axis.values = std::move(values);
+  return f;
+}
+
+// Runs every case of `plan`; a case that failed (a model that does not build: a generator bug)
+// fails the study with its error, the first in case order.
+bondgraph::SweepTable run_cases(const bondgraph::SweepPlan& plan,
+                                const bondgraph::SweepEvaluator& evaluator, unsigned jobs,
+                                StudyProgress& progress) {
+  bondgraph::SweepRunOptions o;
+  o.threads = jobs;
+  o.progress = progress.callback();
+  bondgraph::SweepTable table = bondgraph::run_sweep(plan, evaluator, o);
+  for (const bondgraph::SweepRow& row : table.rows) {
+    if (!row.ok) throw Error(row.error);
+  }
+  return table;
+}
+
+// The numbers of a time-domain run as columns: RMS and peak per output.
+void append_run(std::vector<double>& out, const TimeRun& t) {
+  out.insert(out.end(), t.rms.begin(), t.rms.end());
+  out.insert(out.end(), t.peak.begin(), t.peak.end());
+}
+
+// A run back from its columns (at `at`, moved past them) and its extras.
+TimeRun take_run(const std::vector<double>& values, std::size_t& at, std::size_t outputs,
+                 RunExtras& extras) {
+  TimeRun t;
+  t.rms.assign(values.begin() + static_cast<std::ptrdiff_t>(at),
+               values.begin() + static_cast<std::ptrdiff_t>(at + outputs));
+  at += outputs;
+  t.peak.assign(values.begin() + static_cast<std::ptrdiff_t>(at),
+                values.begin() + static_cast<std::ptrdiff_t>(at + outputs));
+  at += outputs;
+  t.ok = extras.ok;
+  t.message = std::move(extras.message);
+  t.time = std::move(extras.time);
+  t.series = std::move(extras.series);
+  return t;
+}
+
+void keep_extras(TimeRun& t, RunExtras& extras) {
+  extras.ok = t.ok;
+  extras.message = t.message;
+  extras.time = std::move(t.time);
+  extras.series = std::move(t.series);
+}
+
+std::vector<double> take_values(const std::vector<double>& values, std::size_t& at, std::size_t n) {
+  std::vector<double> out(values.begin() + static_cast<std::ptrdiff_t>(at),
+                          values.begin() + static_cast<std::ptrdiff_t>(at + n));
+  at += n;
+  return out;
+}
+
+std::vector<bondgraph::ResultColumn> run_columns(const std::vector<std::string>& outputs,
+                                                 const std::string& run) {
+  std::vector<bondgraph::ResultColumn> columns;
+  for (const char* stat : {".rms_", ".peak_"}) {
+    for (const std::string& o : outputs) columns.push_back({o + stat + run, ""});
+  }
+  return columns;
 }
 
 // Writes every file of the results folder into `dir`.
@@ -467,95 +554,174 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
   const bondgraph::ModalAnalysis modes_damped = modal_analysis_weighted(probe_damped.system());
 
-  // Every case is a task.
-  std::vector<RandomCase> grid;
-  for (char cls : c.random.classes) {
-    for (double v : c.random.speeds) {
-      for (bool damped : {false, true})
-        grid.push_back({cls, v, damped, {}, {}, {}, {}, {}, {}, {}});
+  // The random-road grid: class × speed × damping, the first slowest (the order of the tables).
+  // A case is the 10 s run from rest, the long run and the spectral RMS of one model.
+  std::vector<std::string> class_labels;
+  for (char cls : c.random.classes) class_labels.emplace_back(1, cls);
+  const bool long_runs = c.random.long_t_end > 0.0;
+  const bondgraph::SweepPlan grid_plan(
+      {label_factor("road_class", bondgraph::AxisRole::kRoadClass, class_labels),
+       value_factor("speed", "m/s", c.random.speeds),
+       label_factor("damping", bondgraph::AxisRole::kParameter, {"undamped", "damped"})},
+      1);  // the plan draws nothing (the road's seed is the spec's): any seed
+
+  bondgraph::SweepEvaluator grid_cases;
+  grid_cases.columns = run_columns(c.outputs, "time_paper");
+  if (long_runs) {
+    for (const std::string& o : c.outputs) grid_cases.columns.push_back({o + ".rms_time_long", ""});
+  }
+  for (const char* what : {".rms_spectral", ".rms_harmonic", ".rms_spectral_iso_band"}) {
+    for (const std::string& o : c.outputs) grid_cases.columns.push_back({o + what, ""});
+  }
+  for (const char* what : {".wk_rms", ".wk_rms_iso_band"}) {
+    for (const std::string& o : c.comfort_outputs) grid_cases.columns.push_back({o + what, ""});
+  }
+  std::vector<RunExtras> grid_extras(grid_plan.size()), long_extras(grid_plan.size());
+  grid_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
+    const char road_class = sc.label(0)[0];
+    const double speed = sc.values[1];
+    const bool damped = sc.values[2] != 0.0;
+    const std::string label =
+        c.name + "-" + std::string(1, road_class) + "-" + kmh(speed) + (damped ? "-damped" : "");
+    const Built b = build(with_road(damped ? damped_spec : undamped_spec, road_class, speed), label,
+                          damped ? &probe_damped : &probe);
+    const bool showcase = road_class == c.random.classes.front() && speed == c.random.speeds.back();
+    std::vector<double> out;
+    TimeRun paper =
+        simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
+    append_run(out, paper);
+    keep_extras(paper, grid_extras[sc.index]);
+    if (long_runs) {
+      TimeRun longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt,
+                                     c.random.long_settle, false, c.spec.simulation);
+      out.insert(out.end(), longer.rms.begin(), longer.rms.end());
+      keep_extras(longer, long_extras[sc.index]);
     }
+    // The spectral integrals over the outputs the tables show, and the comfort outputs: each
+    // refines until all of its outputs have converged.
+    const bondgraph::LinearModel shown = select_outputs(b.system().linear(), outputs);
+    const bondgraph::LinearModel felt = select_outputs(b.system().linear(), comfort);
+    auto rms = [&](const RoadCase& rc, const bondgraph::LinearModel& selected) {
+      const std::vector<double> r = random_road_rms(b.model, b.system(), rc, {}, &selected).rms;
+      out.insert(out.end(), r.begin(), r.end());
+    };
+    RoadCase rcase;
+    rms(rcase, shown);
+    rcase.harmonics = true;
+    rms(rcase, shown);
+    rcase.harmonics = false;
+    rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
+    rms(rcase, shown);
+    rcase.weighting = bondgraph::Weighting::kWk;
+    if (!comfort.empty()) {
+      std::vector<double> wide = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
+      rcase.band.reset();
+      rms(rcase, felt);  // the road's band first in the columns, as in comfort.csv
+      out.insert(out.end(), wide.begin(), wide.end());
+    }
+    return out;
+  };
+
+  // The sine test, undamped and damped.
+  const bondgraph::SweepPlan sine_plan(
+      {label_factor("damping", bondgraph::AxisRole::kParameter, {"undamped", "damped"})}, 1);
+  bondgraph::SweepEvaluator sine_cases;
+  sine_cases.columns = run_columns(c.outputs, "steady");
+  std::vector<RunExtras> sine_extras(sine_plan.size());
+  sine_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
+    const bool damped = sc.values[0] != 0.0;
+    const Built b = build(with_sine(damped ? damped_spec : undamped_spec), c.name + "-sine",
+                          damped ? &probe_damped : &probe);
+    TimeRun run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true,
+                                c.spec.simulation);
+    std::vector<double> out;
+    append_run(out, run);
+    keep_extras(run, sine_extras[sc.index]);
+    return out;
+  };
+
+  StudyProgress progress(options.progress,
+                         grid_plan.size() + (c.sine.enabled ? sine_plan.size() : 0));
+  const bondgraph::SweepTable grid_table = run_cases(grid_plan, grid_cases, jobs, progress);
+  std::vector<RandomCase> grid;
+  for (const bondgraph::SweepRow& row : grid_table.rows) {
+    RandomCase rc;
+    rc.road_class = class_labels.at(static_cast<std::size_t>(row.point[0]))[0];
+    rc.speed = row.point[1];
+    rc.damped = row.point[2] != 0.0;
+    std::size_t at = 0;
+    rc.paper = take_run(row.values, at, outputs.size(), grid_extras[row.index]);
+    if (long_runs) {
+      rc.longer.rms = take_values(row.values, at, outputs.size());
+      rc.longer.ok = long_extras[row.index].ok;
+      rc.longer.message = std::move(long_extras[row.index].message);
+    }
+    rc.spectral = take_values(row.values, at, outputs.size());
+    rc.harmonic = take_values(row.values, at, outputs.size());
+    rc.wide = take_values(row.values, at, outputs.size());
+    rc.weighted = take_values(row.values, at, comfort.size());
+    rc.weighted_wide = take_values(row.values, at, comfort.size());
+    grid.push_back(std::move(rc));
   }
   std::vector<SineCase> sine;
-  if (c.sine.enabled) sine = {{false, {}}, {true, {}}};
-  std::vector<std::function<void()>> tasks, long_tasks;
-  for (RandomCase& rc : grid) {
-    tasks.emplace_back([&, p = &rc]() {
-      const std::string label = c.name + "-" + std::string(1, p->road_class) + "-" + kmh(p->speed) +
-                                (p->damped ? "-damped" : "");
-      const Built b =
-          build(with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label,
-                p->damped ? &probe_damped : &probe);
-      const bool showcase =
-          p->road_class == c.random.classes.front() && p->speed == c.random.speeds.back();
-      p->paper =
-          simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
-      // The spectral integrals over the outputs the tables show, and the comfort outputs: each
-      // refines until all of its outputs have converged.
-      const bondgraph::LinearModel shown = select_outputs(b.system().linear(), outputs);
-      const bondgraph::LinearModel felt = select_outputs(b.system().linear(), comfort);
-      RoadCase rcase;
-      p->spectral = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
-      rcase.harmonics = true;
-      p->harmonic = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
-      rcase.harmonics = false;
-      rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      p->wide = random_road_rms(b.model, b.system(), rcase, {}, &shown).rms;
-      rcase.weighting = bondgraph::Weighting::kWk;
-      if (!comfort.empty()) {
-        p->weighted_wide = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
-        rcase.band.reset();
-        p->weighted = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
-      }
-    });
-    if (c.random.long_t_end > 0.0) {
-      long_tasks.emplace_back([&, p = &rc]() {
-        const std::string label = c.name + "-long";
-        const Built b = build(
-            with_road(p->damped ? damped_spec : undamped_spec, p->road_class, p->speed), label,
-            p->damped ? &probe_damped : &probe);
-        p->longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt,
-                                  c.random.long_settle, false, c.spec.simulation);
-      });
+  if (c.sine.enabled) {
+    const bondgraph::SweepTable sine_table = run_cases(sine_plan, sine_cases, jobs, progress);
+    for (const bondgraph::SweepRow& row : sine_table.rows) {
+      std::size_t at = 0;
+      sine.push_back(
+          {row.point[0] != 0.0, take_run(row.values, at, outputs.size(), sine_extras[row.index])});
     }
   }
-  for (SineCase& sc : sine) {
-    tasks.emplace_back([&, p = &sc]() {
-      const Built b = build(with_sine(p->damped ? damped_spec : undamped_spec), c.name + "-sine",
-                            p->damped ? &probe_damped : &probe);
-      p->run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true,
-                             c.spec.simulation);
-    });
-  }
-  // Long runs first: they take longest, so the threads finish together.
-  tasks.insert(tasks.begin(), long_tasks.begin(), long_tasks.end());
-  run_parallel(tasks, jobs, options.progress);
+  const std::size_t time_runs = grid.size() * (long_runs ? 2 : 1) + sine.size();
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
 
-  // Damping sweep (spectral, headline output, the paper's band and the ISO band), beyond the paper.
+  // Damping sweep (spectral, headline output, the paper's band and the ISO band), beyond the
+  // paper: a case per ζ₁, its model derived once for the classes.
   struct SweepRow {
     double zeta1, eta;
     std::vector<double> rms, wide;  // per class at the top speed
   };
   std::vector<SweepRow> sweep;
-  for (double z : c.damping_sweep_zeta1) {
-    SweepRow row{z, 0.0, {}, {}};
-    bondgraph::TruckSpec::Damping d;
-    d.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
-    d.zeta1 = z;
-    const bondgraph::TruckSpec s = bondgraph::with_damping(c.spec, d);
-    row.eta = s.damping.eta;
-    std::optional<Built> first;  // the point's model, derived once for its classes
-    for (char cls : c.random.classes) {
-      const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep",
-                            first ? &*first : nullptr);
-      if (!first) first = b;
-      RoadCase rcase;
-      const bondgraph::LinearModel head = select_outputs(b.system().linear(), {headline});
-      row.rms.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
-      rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-      row.wide.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
+  if (!c.damping_sweep_zeta1.empty()) {
+    const bondgraph::SweepPlan damping_plan({value_factor("zeta1", "", c.damping_sweep_zeta1)}, 1);
+    bondgraph::SweepEvaluator damping_cases;
+    damping_cases.columns.push_back({"eta", "s"});
+    for (const char* what : {"rms_", "rms_iso_band_"}) {
+      for (char cls : c.random.classes)
+        damping_cases.columns.push_back({what + std::string(1, cls), ""});
     }
-    sweep.push_back(std::move(row));
+    damping_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
+      bondgraph::TruckSpec::Damping d;
+      d.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
+      d.zeta1 = sc.values[0];
+      const bondgraph::TruckSpec s = bondgraph::with_damping(c.spec, d);
+      std::vector<double> rms, wide;
+      std::optional<Built> first;  // the point's model, derived once for its classes
+      for (char cls : c.random.classes) {
+        const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep",
+                              first ? &*first : nullptr);
+        if (!first) first = b;
+        RoadCase rcase;
+        const bondgraph::LinearModel head = select_outputs(b.system().linear(), {headline});
+        rms.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
+        rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
+        wide.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
+      }
+      std::vector<double> out = {s.damping.eta};
+      out.insert(out.end(), rms.begin(), rms.end());
+      out.insert(out.end(), wide.begin(), wide.end());
+      return out;
+    };
+    StudyProgress quiet(false, 0);  // seconds of work: not worth a bar
+    const bondgraph::SweepTable damping_table = run_cases(damping_plan, damping_cases, jobs, quiet);
+    const std::size_t n = c.random.classes.size();
+    for (const bondgraph::SweepRow& row : damping_table.rows) {
+      std::size_t at = 1;
+      SweepRow r{row.point[0], row.values[0], {}, {}};
+      r.rms = take_values(row.values, at, n);
+      r.wide = take_values(row.values, at, n);
+      sweep.push_back(std::move(r));
+    }
   }
 
   bool failed = false;
@@ -1031,7 +1197,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   // Summary on stdout.
   std::printf(
       "%s: %zu time-domain runs and %zu spectral cases in %.2f s on %u threads -> %s/report.md\n",
-      c.name.c_str(), tasks.size(), grid.size(), seconds, jobs, target.string().c_str());
+      c.name.c_str(), time_runs, grid.size(), seconds, jobs, target.string().c_str());
   std::printf("  RMS %s [m/s^2] undamped/damped: 10 s time domain (spectral)\n",
               c.outputs.front().c_str());
   for (char cls : c.random.classes) {
