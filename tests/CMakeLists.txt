@@ -303,6 +303,20 @@ add_test(NAME sweep.heatmaps
 add_test(NAME sweep.failed_cases_exit_3
   COMMAND sh -c "rm -rf sweep-fail && '$<TARGET_FILE:bgsim>' sweep '${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/mpi.json' -o sweep-fail --no-plots --jobs 2; rc=$?; test $rc -eq 3 && test $(grep -c ',failed,' sweep-fail/table.csv) -eq 30 && test $(grep -c ',ok,' sweep-fail/table.csv) -eq 60"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# An interrupted sweep (SIGINT) leaves its checkpoint and no folder; --resume runs the cases it
+# lacks and writes the files of an uninterrupted run byte for byte (on another thread count);
+# a checkpoint cut short mid-line (a killed job) resumes the same. The success removes it.
+add_test(NAME sweep.resume_matches_uninterrupted
+  COMMAND sh -c "s='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/resume.json'; b='$<TARGET_FILE:bgsim>'; rm -rf resume-full resume-part resume-part.checkpoint resume-cut resume-cut.checkpoint; \"$b\" sweep \"$s\" -o resume-full --no-plots --jobs 2; test $? -eq 3 || exit 1; timeout --foreground --preserve-status -s INT 1.5 \"$b\" sweep \"$s\" -o resume-part --no-plots --jobs 1; rc=$?; test $rc -eq 130 || { echo \"not interrupted: $rc\"; exit 1; }; test ! -e resume-part && ! ls resume-part.tmp* 2>/dev/null || exit 1; n=$(($(wc -l < resume-part.checkpoint) - 1)); echo \"interrupted after $n of 60 cases\"; test $n -lt 60 || exit 1; head -n $((n / 2 + 1)) resume-part.checkpoint > resume-cut.checkpoint; sed -n $((n / 2 + 2))p resume-part.checkpoint | head -c 25 >> resume-cut.checkpoint; \"$b\" sweep \"$s\" -o resume-part --no-plots --jobs 2 --resume > resume.log; rc=$?; cat resume.log; test $rc -eq 3 || exit 1; test $n -eq 0 || grep -q ' read from the checkpoint)' resume.log || exit 1; \"$b\" sweep \"$s\" -o resume-cut --no-plots --jobs 1 --resume; test $? -eq 3 || exit 1; for d in resume-part resume-cut; do for f in table.csv table.json summary.csv; do cmp resume-full/$f $d/$f || exit 1; done; test ! -e $d.checkpoint || exit 1; done; echo resume-ok"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(sweep.resume_matches_uninterrupted PROPERTIES
+  PASS_REGULAR_EXPRESSION "interrupted by SIGINT: temporary files removed, the checkpoint 'resume-part.checkpoint' is kept.*interrupted after [0-9]+ of 60 cases.*resume-ok" TIMEOUT 120)
+# A checkpoint of another sweep (or of this one, edited since) is refused, named, and kept.
+add_test(NAME sweep.resume_refuses_foreign_checkpoint
+  COMMAND sh -c "s='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep'; b='$<TARGET_FILE:bgsim>'; rm -rf foreign foreign.checkpoint; timeout --foreground --preserve-status -s INT 1 \"$b\" sweep \"$s/resume.json\" -o foreign --no-plots --jobs 1; test -s foreign.checkpoint || exit 1; cp foreign.checkpoint foreign.kept; \"$b\" sweep \"$s/grid2.json\" -o foreign --no-plots --resume 2> foreign.err; rc=$?; cat foreign.err; test $rc -eq 1 && test ! -e foreign && cmp foreign.checkpoint foreign.kept && echo foreign-ok"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(sweep.resume_refuses_foreign_checkpoint PROPERTIES
+  PASS_REGULAR_EXPRESSION "foreign.checkpoint: error: the checkpoint is of another sweep \\(identity [0-9a-f]+. this sweep file and model give [0-9a-f]+\\).*foreign-ok")
 # Under mpirun, the static bgsim (no MPI) refuses rather than run the sweep once per rank.
 find_program(BONDGRAPH_MPIRUN NAMES mpirun)
 if(BONDGRAPH_MPIRUN AND NOT BONDGRAPH_SANITIZE)

@@ -212,6 +212,36 @@ TEST_CASE("bgsim sweep: the command writes the table, the summary over seeds, JS
   std::filesystem::remove_all(dir);
 }
 
+TEST_CASE(
+    "bgsim sweep: table.json written row by row is the document dumped whole, failed rows too") {
+  // mpi.json: labels, a Latin hypercube, seeds, failed rows (c = -2 is unstable) and NaN-free
+  // values, so every kind of row and group is in the pieces the command writes.
+  const auto dir = scratch("streamed");
+  const auto out = dir / "out";
+  const int rc = bgsim::sweep_command(
+      {kModels + "mpi.json", "-o", out.string(), "--jobs", "2", "--no-plots", "--no-progress"});
+  CHECK(rc == 3);
+  const std::string text = read_file(out / "table.json");
+  const nlohmann::ordered_json whole = nlohmann::ordered_json::parse(text);
+  CHECK(whole["failed"] == 30);
+  CHECK(whole["rows"].size() == 90);
+  CHECK(text == whole.dump(1) + "\n");
+  // The rows are in case order, the CSV's too, whichever thread finished first.
+  for (std::size_t i = 0; i < 90; ++i) CHECK(whole["rows"][i]["case"] == i);
+  std::istringstream csv(read_file(out / "table.csv"));
+  std::string line;
+  std::getline(csv, line);
+  std::getline(csv, line);
+  for (std::size_t i = 0; i < 90 && std::getline(csv, line); ++i)
+    CHECK(line.rfind(std::to_string(i) + ",", 0) == 0);
+  // Finished: no checkpoint, no part file, nothing beside the folder.
+  CHECK(!std::filesystem::exists(dir / "out.checkpoint"));
+  CHECK(!std::filesystem::exists(out / "table.json.rows"));
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    CHECK(e.path().filename().string() == "out");
+  std::filesystem::remove_all(dir);
+}
+
 TEST_CASE("bgsim sweep: mistakes in the sweep file are named with their key") {
   const auto dir = scratch("errors");
   auto fails_with = [&](const nlohmann::json& j, const std::string& expected) {

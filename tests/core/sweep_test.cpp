@@ -230,6 +230,57 @@ TEST_CASE("Sweep: results are bit for bit the same on 1, 2 and 5 threads") {
   CHECK(sd == doctest::Approx(std::sqrt(1.0 / 12.0 / 2000.0)).epsilon(0.2));
 }
 
+TEST_CASE(
+    "Sweep: a list of cases, handed over row by row as they finish, gives the whole run's rows") {
+  const SweepPlan plan({values_factor("x", {0.1, 0.2, 0.3, 0.4, 0.5}), seeds_factor(6)}, 77);
+  const SweepEvaluator e = monte_carlo_evaluator();
+  SweepRunOptions all;
+  all.threads = 1;
+  const SweepTable reference = run_sweep(plan, e, all);
+  REQUIRE(reference.rows.size() == 30);
+  // A resumed sweep's cases: some of them, in any order; the rows go to on_row, not the table.
+  std::vector<std::size_t> cases;
+  for (std::size_t i = 30; i-- > 0;) {
+    if (i % 3 != 1) cases.push_back(i);
+  }
+  SweepRunOptions o;
+  o.threads = 2;
+  o.cases = cases;
+  std::vector<SweepRow> got;
+  std::size_t last_done = 0;
+  o.on_row = [&got](SweepRow&& row) { got.push_back(std::move(row)); };
+  o.progress = [&](std::size_t done, std::size_t total) {
+    CHECK(total == cases.size());
+    CHECK(done == got.size());  // on_row comes first, under the same lock
+    last_done = done;
+  };
+  const SweepTable t = run_sweep(plan, e, o);
+  CHECK(t.rows.empty());
+  CHECK(last_done == cases.size());
+  REQUIRE(got.size() == cases.size());
+  std::set<std::size_t> seen;
+  for (const SweepRow& row : got) {
+    CHECK(row.index % 3 != 1);
+    CHECK(seen.insert(row.index).second);
+    const SweepRow& ref = reference.rows[row.index];
+    REQUIRE(row.values.size() == ref.values.size());
+    for (std::size_t c = 0; c < row.values.size(); ++c)
+      CHECK(same_bits(row.values[c], ref.values[c]));
+    for (std::size_t k = 0; k < row.point.size(); ++k) CHECK(same_bits(row.point[k], ref.point[k]));
+  }
+  // Kept in the table, the listed cases' rows are in case order.
+  SweepRunOptions kept;
+  kept.threads = 2;
+  kept.cases = cases;
+  const SweepTable k = run_sweep(plan, e, kept);
+  REQUIRE(k.rows.size() == cases.size());
+  for (std::size_t i = 1; i < k.rows.size(); ++i) CHECK(k.rows[i - 1].index < k.rows[i].index);
+  SweepRunOptions bad;
+  bad.cases = std::vector<std::size_t>{3, 30};
+  CHECK_THROWS_WITH_AS((void)run_sweep(plan, e, bad), "case 30 is out of range (the sweep has 30)",
+                       Error);
+}
+
 TEST_CASE("Sweep: a failing case is a row with its error; the others go on") {
   const SweepPlan plan({values_factor("k", {1.0, 2.0, 3.0, 4.0, 5.0})}, 1);
   SweepEvaluator e;

@@ -1,6 +1,6 @@
 # The commands live in a static library so that tests can call them; main.cpp only dispatches.
 add_library(bgsim_commands STATIC common.cpp plot.cpp simulate_command.cpp beam_command.cpp linear_commands.cpp study.cpp fmt_command.cpp
-            sweep_command.cpp sweep_model.cpp json_config.cpp interrupt.cpp)
+            sweep_command.cpp sweep_model.cpp sweep_checkpoint.cpp json_config.cpp interrupt.cpp)
 target_include_directories(bgsim_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bgsim_commands PUBLIC bondgraph::bondgraph bondgraph::parser PRIVATE nlohmann_json::nlohmann_json bondgraph_warnings)
 find_package(Threads REQUIRED)

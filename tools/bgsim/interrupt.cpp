@@ -24,6 +24,11 @@ std::set<std::filesystem::path>& temporaries() {
   return paths;
 }
 
+std::string& interrupt_note() {
+  static std::string note;  // NOLINT: process-wide by nature
+  return note;
+}
+
 [[noreturn]] void remove_temporaries_and_exit(int signal) {
   {
     const std::lock_guard<std::mutex> lock(temporaries_mutex);
@@ -33,8 +38,13 @@ std::set<std::filesystem::path>& temporaries() {
     }
   }
   const char* name = signal == SIGINT ? "SIGINT" : "SIGTERM";
-  std::fprintf(stderr, "bgsim: interrupted by %s: temporary files removed, nothing written\n",
-               name);
+  std::string kept;
+  {
+    const std::lock_guard<std::mutex> lock(temporaries_mutex);
+    kept = interrupt_note();
+  }
+  std::fprintf(stderr, "bgsim: interrupted by %s: temporary files removed, %s\n", name,
+               kept.empty() ? "nothing written" : kept.c_str());
   std::fflush(stderr);
   ::_exit(interrupted_exit_code(signal));
 }
@@ -78,6 +88,11 @@ InterruptScope::~InterruptScope() { --scopes; }
 void register_temporary(const std::filesystem::path& path) {
   const std::lock_guard<std::mutex> lock(temporaries_mutex);
   temporaries().insert(path);
+}
+
+void set_interrupt_note(const std::string& note) {
+  const std::lock_guard<std::mutex> lock(temporaries_mutex);
+  interrupt_note() = note;
 }
 
 void unregister_temporary(const std::filesystem::path& path) {

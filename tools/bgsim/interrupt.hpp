@@ -10,6 +10,7 @@
 ///   and ends the process with 128 + the signal's number.
 
 #include <filesystem>
+#include <string>
 #include <utility>
 
 namespace bgsim {
@@ -39,6 +40,10 @@ class InterruptScope {
 /// name does nothing, so a commit renames first and unregisters after.
 void register_temporary(const std::filesystem::path& path);
 void unregister_temporary(const std::filesystem::path& path);
+
+/// What an interrupt leaves on purpose, said in its message instead of "nothing written" (a
+/// sweep's checkpoint: "the checkpoint 'X' is kept: --resume continues the sweep"); "" for none.
+void set_interrupt_note(const std::string& note);
 
 /// Registers `path` for its lifetime.
 class Temporary {

@@ -104,13 +104,15 @@ commands:
   study STUDY.json [-o DIR] [--jobs N]
         the truck study: sine test, random-road grid (time domain and spectral), comfort;
         writes CSV, Markdown tables, plots and report.md into DIR
-  sweep SWEEP.json [-o DIR] [--jobs N] [--no-progress] [--no-plots]
+  sweep SWEEP.json [-o DIR] [--jobs N] [--no-progress] [--no-plots] [--resume]
         a sweep of a .bg model (docs/sweeps.md): axes of parameters, settings, road class and
         seeds (lists, grids, Latin hypercube and random samples); per case spectral RMS, modes,
         ISO 2631-1 comfort, time-domain RMS/peak/min/max over a window; writes table.csv,
         table.json (units, metadata, groups), summary.csv (mean and 95 % interval over the
         seeds) and plots for one or two axes into DIR, atomically; N threads; bgsim-mpi under
-        mpirun spreads the cases over the ranks (the same files); 3 when a case failed
+        mpirun spreads the cases over the ranks (the same files); 3 when a case failed;
+        finished cases go to DIR.checkpoint as they end, and --resume runs only the cases an
+        interrupted run of the same sweep file and model left
   help [COMMAND]    show this text, or a command's
   version           print the version
 

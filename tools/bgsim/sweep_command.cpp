@@ -18,7 +18,9 @@
 #include "bondgraph/sweep.hpp"
 #include "common.hpp"
 #include "interrupt.hpp"
+#include "json_config.hpp"
 #include "plot.hpp"
+#include "sweep_checkpoint.hpp"
 #include "sweep_command.hpp"
 #include "sweep_model.hpp"
 #include "sweep_ranks.hpp"
@@ -80,7 +82,7 @@ const char* sampling_name(const bondgraph::SweepPlan& plan, std::size_t axis) {
 
 }  // namespace
 
-std::string sweep_csv(const SweepTable& table, const std::vector<bool>& comfort_column) {
+std::string sweep_csv_header(const SweepTable& table, const std::vector<bool>& comfort_column) {
   std::string out = "case";
   std::string units = "# units: ";
   for (const auto& a : table.axes) {
@@ -105,25 +107,35 @@ std::string sweep_csv(const SweepTable& table, const std::vector<bool>& comfort_
   out += ",error\n";
   units += ",\n";
   out += units;
-  for (const bondgraph::SweepRow& row : table.rows) {
-    out += std::to_string(row.index);
-    for (std::size_t k = 0; k < table.axes.size(); ++k) {
-      out += ",";
-      out += csv_field(axis_value_text(table.axes[k], row.point[k]));
-    }
-    out += row.ok ? ",ok" : ",failed";
-    for (std::size_t c = 0; c < table.columns.size(); ++c) {
-      out += ",";
-      if (row.ok) out += number_text(row.values[c]);
-      if (c < comfort_column.size() && comfort_column[c]) {
-        out += ",";
-        if (row.ok) out += csv_field(bondgraph::comfort_reaction(row.values[c]));
-      }
-    }
+  return out;
+}
+
+std::string sweep_csv_row(const SweepTable& table, const std::vector<bool>& comfort_column,
+                          const bondgraph::SweepRow& row) {
+  std::string out = std::to_string(row.index);
+  for (std::size_t k = 0; k < table.axes.size(); ++k) {
     out += ",";
-    out += csv_field(row.error);
-    out += "\n";
+    out += csv_field(axis_value_text(table.axes[k], row.point[k]));
   }
+  out += row.ok ? ",ok" : ",failed";
+  for (std::size_t c = 0; c < table.columns.size(); ++c) {
+    out += ",";
+    if (row.ok) out += number_text(row.values[c]);
+    if (c < comfort_column.size() && comfort_column[c]) {
+      out += ",";
+      if (row.ok) out += csv_field(bondgraph::comfort_reaction(row.values[c]));
+    }
+  }
+  out += ",";
+  out += csv_field(row.error);
+  out += "\n";
+  return out;
+}
+
+std::string sweep_csv(const SweepTable& table, const std::vector<bool>& comfort_column) {
+  std::string out = sweep_csv_header(table, comfort_column);
+  for (const bondgraph::SweepRow& row : table.rows)
+    out += sweep_csv_row(table, comfort_column, row);
   return out;
 }
 
@@ -190,17 +202,33 @@ OrderedJson point_json(const SweepTable& table, const std::vector<double>& point
   return out;
 }
 
-std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& plan,
-                       const SweepTable& table, const std::vector<bool>& comfort_column,
-                       const std::vector<bondgraph::GroupSummary>& groups) {
+// table.json is written in pieces, as the rows come, and is byte for byte what one document
+// dumped with an indent of 1 would be: the head (the keys before "rows"), each row and each
+// group dumped alone and indented to its depth (2: in the "rows" array of the top object), and
+// the two arrays' brackets. The head holds the number of failed cases, known only at the end, so
+// the rows go to a part file first, copied behind the head when it is known.
+std::string indented(const OrderedJson& element, std::size_t depth) {
+  const std::string text = element.dump(1);
+  const std::string pad(depth, ' ');
+  std::string out = pad;
+  for (const char c : text) {
+    out += c;
+    if (c == '\n') out += pad;
+  }
+  return out;
+}
+
+// The document up to the "rows" array, opened.
+std::string sweep_json_head(const SweepConfig& config, const bondgraph::SweepPlan& plan,
+                            const SweepTable& table, std::size_t cases, std::size_t failed) {
   OrderedJson j;
   j["format"] = "bondgraph-sweep";
   j["version"] = 1;
   j["name"] = config.name;
   j["model"] = config.model_path.string();
   j["seed"] = config.seed;
-  j["cases"] = table.rows.size();
-  j["failed"] = table.failed();
+  j["cases"] = cases;
+  j["failed"] = failed;
   OrderedJson set = OrderedJson::object();
   for (const auto& [k, v] : config.set) set[k] = v;
   j["set"] = set;
@@ -217,30 +245,40 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
   }
   j["columns"] = OrderedJson::array();
   for (const auto& c : table.columns) j["columns"].push_back({{"name", c.name}, {"unit", c.unit}});
-  j["rows"] = OrderedJson::array();
-  for (const bondgraph::SweepRow& row : table.rows) {
-    OrderedJson r;
-    r["case"] = row.index;
-    r["point"] = point_json(table, row.point, true);
-    r["ok"] = row.ok;
-    if (row.ok) {
-      OrderedJson values = OrderedJson::object();
-      for (std::size_t c = 0; c < table.columns.size(); ++c)
-        values[table.columns[c].name] = json_number(row.values[c]);
-      r["values"] = values;
-      OrderedJson comfort = OrderedJson::object();
-      for (std::size_t c = 0; c < table.columns.size(); ++c) {
-        if (c < comfort_column.size() && comfort_column[c])
-          comfort[table.columns[c].name] = bondgraph::comfort_reaction(row.values[c]);
-      }
-      if (!comfort.empty()) r["comfort"] = comfort;
-    } else {
-      r["error"] = row.error;
+  std::string text = j.dump(1);  // "{\n ...\n}": reopened after its last key
+  text.resize(text.size() - 2);
+  return text + ",\n \"rows\": [";
+}
+
+OrderedJson sweep_json_row(const SweepTable& table, const std::vector<bool>& comfort_column,
+                           const bondgraph::SweepRow& row) {
+  OrderedJson r;
+  r["case"] = row.index;
+  r["point"] = point_json(table, row.point, true);
+  r["ok"] = row.ok;
+  if (row.ok) {
+    OrderedJson values = OrderedJson::object();
+    for (std::size_t c = 0; c < table.columns.size(); ++c)
+      values[table.columns[c].name] = json_number(row.values[c]);
+    r["values"] = values;
+    OrderedJson comfort = OrderedJson::object();
+    for (std::size_t c = 0; c < table.columns.size(); ++c) {
+      if (c < comfort_column.size() && comfort_column[c])
+        comfort[table.columns[c].name] = bondgraph::comfort_reaction(row.values[c]);
     }
-    j["rows"].push_back(r);
+    if (!comfort.empty()) r["comfort"] = comfort;
+  } else {
+    r["error"] = row.error;
   }
-  j["groups"] = OrderedJson::array();
-  for (const bondgraph::GroupSummary& g : groups) {
+  return r;
+}
+
+// After the rows: the groups and the end of the document.
+std::string sweep_json_tail(const SweepTable& table, bool any_rows,
+                            const std::vector<bondgraph::GroupSummary>& groups) {
+  std::string out = any_rows ? "\n ],\n \"groups\": [" : "],\n \"groups\": [";
+  for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+    const bondgraph::GroupSummary& g = groups[gi];
     OrderedJson e;
     e["point"] = point_json(table, g.point, false);
     e["rows"] = g.rows;
@@ -252,10 +290,125 @@ std::string sweep_json(const SweepConfig& config, const bondgraph::SweepPlan& pl
                                       {"ci95", {json_number(s.ci95_low), json_number(s.ci95_high)}}};
     }
     e["statistics"] = stats;
-    j["groups"].push_back(e);
+    out += gi == 0 ? "\n" : ",\n";
+    out += indented(e, 2);
   }
-  return j.dump(1) + "\n";
+  out += groups.empty() ? "]\n}\n" : "\n ]\n}\n";
+  return out;
 }
+
+// The table's files, written as the rows come: table.csv straight (through its AtomicFile's
+// temporary), table.json's rows to a part file; rows that come before the ones ahead of them
+// (threads and ranks finish out of order) wait in `pending_` until those are written, so the
+// files are in case order and memory holds only the rows in flight, and the values the summary
+// needs (SweepSummarizer: 8 bytes a column a row).
+class TableWriter {
+ public:
+  TableWriter(const SweepConfig& config, const bondgraph::SweepPlan& plan, SweepTable shape,
+              std::vector<bool> comfort_column, const std::filesystem::path& dir)
+      : config_(config),
+        plan_(plan),
+        shape_(std::move(shape)),
+        comfort_column_(std::move(comfort_column)),
+        dir_(dir),
+        csv_(dir / "table.csv"),
+        rows_path_(dir / "table.json.rows"),
+        summary_(shape_.axes, shape_.columns.size()) {
+    rows_ = std::fopen(rows_path_.c_str(), "wb");
+    csv_.write(sweep_csv_header(shape_, comfort_column_));
+  }
+  ~TableWriter() {
+    if (rows_ != nullptr) std::fclose(rows_);
+  }
+  TableWriter(const TableWriter&) = delete;
+  TableWriter& operator=(const TableWriter&) = delete;
+
+  // Any order; each case once.
+  void add(bondgraph::SweepRow&& row) {
+    const std::size_t index = row.index;
+    pending_.emplace(index, std::move(row));
+    for (auto it = pending_.find(next_); it != pending_.end(); it = pending_.find(next_)) {
+      write(it->second);
+      pending_.erase(it);
+      ++next_;
+    }
+  }
+
+  [[nodiscard]] std::size_t written() const { return next_; }
+  [[nodiscard]] std::size_t failed() const { return failed_; }
+  // The first failed cases, in case order: (index, error).
+  [[nodiscard]] const std::vector<std::pair<std::size_t, std::string>>& first_failures() const {
+    return failures_;
+  }
+
+  // Writes table.csv, table.json and summary.csv into place in the folder; the groups. Throws
+  // Error when a file cannot be written.
+  std::vector<bondgraph::GroupSummary> finish() {
+    if (next_ != plan_.size() || !pending_.empty())
+      throw Error("internal: the sweep ended with " + std::to_string(next_) + " of " +
+                  std::to_string(plan_.size()) + " rows written");
+    auto cannot = [&](const std::filesystem::path& p) {
+      return Error("bgsim: error: cannot write '" + p.string() + "'");
+    };
+    if (!csv_.commit()) throw cannot(dir_ / "table.csv");
+    const std::vector<bondgraph::GroupSummary> groups = summary_.groups();
+    if (rows_ == nullptr || rows_failed_ || std::fclose(rows_) != 0) {
+      rows_ = nullptr;
+      throw cannot(rows_path_);
+    }
+    rows_ = nullptr;
+    {
+      AtomicFile json(dir_ / "table.json");
+      json.write(sweep_json_head(config_, plan_, shape_, plan_.size(), failed_));
+      std::FILE* in = std::fopen(rows_path_.c_str(), "rb");
+      if (in == nullptr) throw cannot(dir_ / "table.json");
+      std::vector<char> block(1 << 20);
+      for (;;) {
+        const std::size_t n = std::fread(block.data(), 1, block.size(), in);
+        if (n == 0) break;
+        json.write(std::string_view(block.data(), n));
+      }
+      const bool read_ok = std::ferror(in) == 0;
+      std::fclose(in);
+      json.write(sweep_json_tail(shape_, next_ > 0, groups));
+      if (!read_ok || !json.commit()) throw cannot(dir_ / "table.json");
+    }
+    std::error_code ec;
+    std::filesystem::remove(rows_path_, ec);
+    if (!write_atomically(dir_ / "summary.csv", sweep_summary_csv(shape_, groups)))
+      throw cannot(dir_ / "summary.csv");
+    return groups;
+  }
+
+ private:
+  void write(const bondgraph::SweepRow& row) {
+    csv_.write(sweep_csv_row(shape_, comfort_column_, row));
+    const std::string text =
+        (next_ == 0 ? "\n" : ",\n") + indented(sweep_json_row(shape_, comfort_column_, row), 2);
+    if (rows_ != nullptr && std::fwrite(text.data(), 1, text.size(), rows_) != text.size())
+      rows_failed_ = true;
+    summary_.add(row);
+    if (!row.ok) {
+      ++failed_;
+      if (failures_.size() < 5) failures_.emplace_back(row.index, row.error);
+    }
+  }
+
+  const SweepConfig& config_;
+  const bondgraph::SweepPlan& plan_;
+  SweepTable shape_;  // the axes and columns; no rows
+  std::vector<bool> comfort_column_;
+  std::filesystem::path dir_;
+  AtomicFile csv_;
+  std::filesystem::path rows_path_;
+  std::FILE* rows_ = nullptr;
+  bool rows_failed_ = false;
+  bondgraph::SweepSummarizer summary_;
+  std::map<std::size_t, bondgraph::SweepRow> pending_;
+  std::size_t next_ = 0;
+  std::size_t failed_ = 0;
+  std::vector<std::pair<std::size_t, std::string>> failures_;
+};
 
 std::string with_unit(const std::string& name, const std::string& unit) {
   return unit.empty() ? name : name + " [" + unit + "]";
@@ -402,7 +555,8 @@ std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const Swee
 }  // namespace
 
 int sweep_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress", "no-plots"}, "sweep");
+  const Arguments a = parse_arguments(args, {"output-file", "jobs"},
+                                      {"no-progress", "no-plots", "resume"}, "sweep");
   if (a.positional.size() != 1) throw UsageError{"sweep: expected exactly one SWEEP.json"};
   unsigned jobs = 0;
   if (const auto j = a.number("jobs")) {
@@ -420,7 +574,64 @@ int sweep_command(const std::vector<std::string>& args) {
   }
   const ModelEvaluator me = make_model_evaluator(config, *plan);
   if (jobs == 0) jobs = std::max(1U, std::thread::hardware_concurrency());
-  const bool bar = ranks.rank() == 0 && !a.flag("no-progress") && ::isatty(STDERR_FILENO) != 0;
+  if (ranks.rank() != 0) {  // a worker: rank 0 hands out the cases and writes
+    (void)ranks.run(*plan, me.evaluator, jobs, {}, {}, {});
+    return 0;
+  }
+
+  // The checkpoint, beside the folder: rows of an earlier run of this very sweep with --resume
+  // (the others are not run again), and this run's rows as they finish.
+  const std::filesystem::path checkpoint = target.string() + ".checkpoint";
+  const std::string identity =
+      sweep_identity(read_text_file(config.file, config.file.string()), config.model_text);
+  std::vector<bondgraph::SweepRow> resumed;
+  std::uintmax_t resume_at = 0;
+  if (a.flag("resume")) {
+    if (std::filesystem::exists(checkpoint)) {
+      resumed =
+          read_checkpoint(checkpoint, identity, *plan, me.evaluator.columns.size(), resume_at);
+    } else {
+      std::cerr << "note: no checkpoint '" << checkpoint.string() << "': every case runs\n";
+    }
+  } else if (std::filesystem::exists(checkpoint)) {
+    std::cerr << "note: '" << checkpoint.string()
+              << "' (an unfinished run) is started over: --resume would continue it\n";
+  }
+  std::vector<std::size_t> todo;
+  {
+    std::vector<bool> have(plan->size(), false);
+    for (const bondgraph::SweepRow& row : resumed) have[row.index] = true;
+    for (std::size_t i = 0; i < plan->size(); ++i) {
+      if (!have[i]) todo.push_back(i);
+    }
+  }
+
+  // The folder, built beside the target as the rows come, and renamed into place.
+  std::error_code ec;
+  const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
+  std::filesystem::remove_all(tmp, ec);
+  if (!std::filesystem::create_directories(tmp, ec) || ec) {
+    std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
+    return 4;
+  }
+  const Temporary removed_on_interrupt(tmp);  // Ctrl-C leaves no half-built folder (and the
+                                              // checkpoint, which is not registered)
+  SweepTable shape;
+  shape.axes = plan->axes();
+  shape.columns = me.evaluator.columns;
+  TableWriter writer(config, *plan, shape, me.comfort_column, tmp);
+  for (bondgraph::SweepRow& row : resumed) writer.add(std::move(row));
+  resumed.clear();
+  CheckpointWriter saved(checkpoint, identity, *plan, me.evaluator.columns.size(), resume_at);
+  if (saved.ok()) {
+    set_interrupt_note("the checkpoint '" + checkpoint.string() +
+                       "' is kept: the same command with --resume continues the sweep");
+  } else {
+    std::cerr << "warning: cannot write the checkpoint '" << checkpoint.string()
+              << "': the sweep runs without one (it cannot be resumed)\n";
+  }
+
+  const bool bar = !a.flag("no-progress") && ::isatty(STDERR_FILENO) != 0;
   std::function<void(std::size_t, std::size_t)> progress;
   if (bar) {
     progress = [](std::size_t done, std::size_t total) {
@@ -432,30 +643,20 @@ int sweep_command(const std::vector<std::string>& args) {
     };
   }
   const auto start = std::chrono::steady_clock::now();
-  const std::optional<SweepTable> table = ranks.run(*plan, me.evaluator, jobs, progress);
+  (void)ranks.run(
+      *plan, me.evaluator, jobs, todo,
+      [&](bondgraph::SweepRow&& row) {
+        saved.add(row);
+        writer.add(std::move(row));
+      },
+      progress);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (bar) std::fprintf(stderr, "\n");
-  if (!table) return 0;  // a worker rank: rank 0 writes
 
-  // The folder, built beside the target and renamed into place.
-  const std::vector<bondgraph::GroupSummary> groups = bondgraph::summarize(*table);
-  std::error_code ec;
-  const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
-  std::filesystem::remove_all(tmp, ec);
-  if (!std::filesystem::create_directories(tmp, ec) || ec) {
-    std::cerr << "bgsim: error: cannot create '" << tmp.string() << "'\n";
-    return 4;
-  }
-  const Temporary removed_on_interrupt(tmp);  // Ctrl-C leaves no half-built folder
+  std::vector<bondgraph::GroupSummary> groups;
   try {
-    auto write = [&](const std::string& name, const std::string& text) {
-      if (!write_atomically(tmp / name, text))
-        throw Error("bgsim: error: cannot write '" + (tmp / name).string() + "'");
-    };
-    write("table.csv", sweep_csv(*table, me.comfort_column));
-    write("summary.csv", sweep_summary_csv(*table, groups));
-    write("table.json", sweep_json(config, *plan, *table, me.comfort_column, groups));
+    groups = writer.finish();
   } catch (const Error& e) {
     std::filesystem::remove_all(tmp, ec);
     std::cerr << bondgraph::printable(e.what(), true) << "\n";
@@ -466,7 +667,7 @@ int sweep_command(const std::vector<std::string>& args) {
   int plot_status = 0;
   if (!a.flag("no-plots")) {
     try {
-      (void)draw_plots(*plan, *table, groups, tmp);
+      (void)draw_plots(*plan, shape, groups, tmp);
     } catch (const Error& e) {
       std::cerr << bondgraph::printable(e.what(), true) << " (the tables are written; the plots are not)\n";
       plot_status = 4;
@@ -481,21 +682,25 @@ int sweep_command(const std::vector<std::string>& args) {
     return 4;
   }
   std::filesystem::remove_all(old, ec);
+  set_interrupt_note("");
+  saved.remove();  // the results are in place: nothing to resume
 
-  const std::size_t failed = table->failed();
-  const std::size_t n = table->rows.size();
-  std::printf("%s: %zu cases (%zu failed) in %.3f s, %.1f cases/s, on %s -> %s/table.csv\n",
-              config.name.c_str(), n, failed, seconds, seconds > 0 ? static_cast<double>(n) / seconds : 0.0,
-              ranks.size() > 1 ? (std::to_string(ranks.size()) + " ranks").c_str()
-                               : (std::to_string(jobs) + (jobs == 1 ? " thread" : " threads")).c_str(),
+  const std::size_t failed = writer.failed();
+  const std::size_t n = plan->size();
+  const std::size_t ran = todo.size();
+  const std::string from_checkpoint =
+      ran == n ? std::string() : "; " + std::to_string(n - ran) + " read from the checkpoint";
+  std::printf("%s: %zu cases (%zu failed%s) in %.3f s, %.1f cases/s, on %s -> %s/table.csv\n",
+              config.name.c_str(), n, failed, from_checkpoint.c_str(), seconds,
+              seconds > 0 ? static_cast<double>(ran) / seconds : 0.0,
+              ranks.size() > 1
+                  ? (std::to_string(ranks.size()) + " ranks").c_str()
+                  : (std::to_string(jobs) + (jobs == 1 ? " thread" : " threads")).c_str(),
               target.string().c_str());
   if (failed > 0) {
-    std::size_t shown = 0;
-    for (const bondgraph::SweepRow& row : table->rows) {
-      if (row.ok) continue;
-      std::cerr << "case " << row.index << " failed: " << row.error << "\n";
-      if (++shown == 5) break;
-    }
+    for (const auto& [index, error] : writer.first_failures())
+      std::cerr << "case " << index << " failed: " << error << "\n";
+    const std::size_t shown = writer.first_failures().size();
     if (failed > shown) std::cerr << "(" << failed - shown << " more failed cases in table.csv)\n";
     return 3;
   }

@@ -6,7 +6,7 @@
 // rank would run the whole sweep and write the same folder.
 
 #include <functional>
-#include <optional>
+#include <vector>
 
 #include "bondgraph/sweep.hpp"
 
@@ -23,21 +23,24 @@ class SweepRanks {
   SweepRanks& operator=(const SweepRanks&) = delete;
   [[nodiscard]] int rank() const { return rank_; }
   [[nodiscard]] int size() const { return size_; }
-  /// Runs every case over the ranks, cases handed out in chunks as ranks ask for them (dynamic
-  /// load balancing), one thread a rank; rank 0 works too, between answering requests. The
-  /// table on rank 0 (rows gathered there, in case order), nothing on the others. With one
-  /// rank: run_sweep with `threads`.
-  std::optional<bondgraph::SweepTable> run(
-      const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
-      unsigned threads, const std::function<void(std::size_t, std::size_t)>& progress) const;
+  /// Runs the cases `cases` (indices into the plan, ascending) over the ranks, handed out in
+  /// chunks as ranks ask for them (dynamic load balancing), one thread a rank; rank 0 works too,
+  /// between answering requests. On rank 0 each row is given to `on_row` as it comes in (in no
+  /// particular order), and `progress` counts them; the call returns true there and false on the
+  /// others. With one rank: run_sweep with `threads`.
+  bool run(const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
+           unsigned threads, const std::vector<std::size_t>& cases,
+           const std::function<void(bondgraph::SweepRow&&)>& on_row,
+           const std::function<void(std::size_t, std::size_t)>& progress) const;
   /// Whether MPI is part of this executable.
   [[nodiscard]] static bool has_mpi();
 
  private:
   // The protocol over the ranks: defined by sweep_ranks_mpi.cpp only (alone, there are none).
-  std::optional<bondgraph::SweepTable> distribute(
-      const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
-      const std::function<void(std::size_t, std::size_t)>& progress) const;
+  bool distribute(const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
+                  const std::vector<std::size_t>& cases,
+                  const std::function<void(bondgraph::SweepRow&&)>& on_row,
+                  const std::function<void(std::size_t, std::size_t)>& progress) const;
   int rank_ = 0;
   int size_ = 1;
   bool initialised_ = false;

@@ -28,13 +28,17 @@ bool SweepRanks::has_mpi() {
   return false;
 }
 
-std::optional<bondgraph::SweepTable> SweepRanks::run(
-    const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator, unsigned threads,
-    const std::function<void(std::size_t, std::size_t)>& progress) const {
+bool SweepRanks::run(const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
+                     unsigned threads, const std::vector<std::size_t>& cases,
+                     const std::function<void(bondgraph::SweepRow&&)>& on_row,
+                     const std::function<void(std::size_t, std::size_t)>& progress) const {
   bondgraph::SweepRunOptions o;
   o.threads = threads;
   o.progress = progress;
-  return bondgraph::run_sweep(plan, evaluator, o);
+  o.cases = cases;
+  o.on_row = on_row;
+  (void)bondgraph::run_sweep(plan, evaluator, o);
+  return true;
 }
 
 }  // namespace bgsim

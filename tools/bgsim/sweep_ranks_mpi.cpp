@@ -3,7 +3,8 @@
 // Protocol (one thread a rank calls MPI, so MPI_THREAD_FUNNELED is not even needed):
 //   worker → 0, tag kRequest: the rows it finished since its last request (none at first),
 //                             packed as bytes; it asks for more work by sending them;
-//   0 → worker, tag kWork:    two 64-bit case indices [begin, end); begin == end means stop.
+//   0 → worker, tag kWork:    the 64-bit indices of the cases to run next (a resumed sweep runs
+//                             only some); none means stop.
 // Rank 0 evaluates cases too, one at a time, and answers every pending request between two, so
 // a worker waits at most one case for its next chunk. Chunks shrink as the cases run out
 // (a share of what remains), so the ranks finish together whatever the cases cost. A row is the
@@ -65,15 +66,15 @@ void pack(std::vector<char>& out, const bondgraph::SweepRow& row) {
   for (const double v : row.values) put<double>(out, v);  // the bits, NaN included
 }
 
-// Unpacks rows into `table` (whose points come from the plan, not the message).
+// Unpacks rows and gives them to `on_row` (their points come from the plan, not the message).
 std::size_t unpack(const std::vector<char>& in, const bondgraph::SweepPlan& plan,
-                   bondgraph::SweepTable& table) {
+                   const std::function<void(bondgraph::SweepRow&&)>& on_row) {
   std::size_t at = 0;
   std::size_t rows = 0;
   while (at < in.size()) {
     bondgraph::SweepRow row;
     row.index = take<std::uint64_t>(in, at);
-    if (row.index >= table.rows.size()) throw bondgraph::Error("internal: a row out of range");
+    if (row.index >= plan.size()) throw bondgraph::Error("internal: a row out of range");
     row.ok = take<std::uint8_t>(in, at) != 0;
     const auto length = take<std::uint64_t>(in, at);
     if (at + length > in.size()) throw bondgraph::Error("internal: a truncated row message");
@@ -83,7 +84,7 @@ std::size_t unpack(const std::vector<char>& in, const bondgraph::SweepPlan& plan
     row.values.resize(n);
     for (double& v : row.values) v = take<double>(in, at);
     row.point = plan.point(row.index);
-    table.rows[row.index] = std::move(row);
+    on_row(std::move(row));
     ++rows;
   }
   return rows;
@@ -111,51 +112,57 @@ bool SweepRanks::has_mpi() {
   return true;
 }
 
-std::optional<bondgraph::SweepTable> SweepRanks::run(
-    const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator, unsigned threads,
-    const std::function<void(std::size_t, std::size_t)>& progress) const {
+bool SweepRanks::run(const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
+                     unsigned threads, const std::vector<std::size_t>& cases,
+                     const std::function<void(bondgraph::SweepRow&&)>& on_row,
+                     const std::function<void(std::size_t, std::size_t)>& progress) const {
   if (size_ == 1) {
     bondgraph::SweepRunOptions o;
     o.threads = threads;
     o.progress = progress;
-    return bondgraph::run_sweep(plan, evaluator, o);
+    o.cases = cases;
+    o.on_row = on_row;
+    (void)bondgraph::run_sweep(plan, evaluator, o);
+    return true;
   }
   try {
-    return distribute(plan, evaluator, progress);
+    return distribute(plan, evaluator, cases, on_row, progress);
   } catch (const std::exception& e) {
     // The other ranks wait for this one's messages: end the whole job, not this rank alone.
     std::fprintf(stderr, "bgsim-mpi: rank %d: %s\n", rank_, e.what());
     MPI_Abort(MPI_COMM_WORLD, 1);
-    return std::nullopt;
+    return false;
   }
 }
 
-std::optional<bondgraph::SweepTable> SweepRanks::distribute(
-    const bondgraph::SweepPlan& plan, const bondgraph::SweepEvaluator& evaluator,
-    const std::function<void(std::size_t, std::size_t)>& progress) const {
-  const std::size_t total = plan.size();
+bool SweepRanks::distribute(const bondgraph::SweepPlan& plan,
+                            const bondgraph::SweepEvaluator& evaluator,
+                            const std::vector<std::size_t>& cases,
+                            const std::function<void(bondgraph::SweepRow&&)>& on_row,
+                            const std::function<void(std::size_t, std::size_t)>& progress) const {
+  const std::size_t total = cases.size();
   const auto ranks = static_cast<std::size_t>(size_);
   if (rank_ != 0) {
     std::vector<char> finished;
+    std::vector<std::uint64_t> work;
     for (;;) {
       check(MPI_Send(finished.data(), static_cast<int>(finished.size()), MPI_BYTE, 0, kRequest,
                      MPI_COMM_WORLD),
             "MPI_Send");
       finished.clear();
-      std::uint64_t range[2] = {0, 0};
-      check(MPI_Recv(range, 2, MPI_UINT64_T, 0, kWork, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+      MPI_Status status;
+      check(MPI_Probe(0, kWork, MPI_COMM_WORLD, &status), "MPI_Probe");
+      int count = 0;
+      check(MPI_Get_count(&status, MPI_UINT64_T, &count), "MPI_Get_count");
+      work.resize(static_cast<std::size_t>(count));
+      check(MPI_Recv(work.data(), count, MPI_UINT64_T, 0, kWork, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
             "MPI_Recv");
-      if (range[0] == range[1]) return std::nullopt;
-      for (std::uint64_t i = range[0]; i < range[1]; ++i)
-        pack(finished, bondgraph::evaluate_case(plan, evaluator, i));
+      if (work.empty()) return false;
+      for (const std::uint64_t i : work)
+        pack(finished, bondgraph::evaluate_case(plan, evaluator, static_cast<std::size_t>(i)));
     }
   }
-
-  bondgraph::SweepTable table;
-  table.axes = plan.axes();
-  table.columns = evaluator.columns;
-  table.rows.resize(total);
-  std::size_t next = 0;  // the first case not handed out
+  std::size_t next = 0;  // the first of `cases` not handed out
   std::size_t done = 0;
   std::size_t working = ranks - 1;  // workers not yet told to stop
   auto chunk = [&]() {
@@ -169,6 +176,7 @@ std::optional<bondgraph::SweepTable> SweepRanks::distribute(
     }
   };
   std::vector<char> buffer;
+  std::vector<std::uint64_t> work;
   auto answer = [&](const MPI_Status& status) {
     int bytes = 0;
     check(MPI_Get_count(&status, MPI_BYTE, &bytes), "MPI_Get_count");
@@ -176,15 +184,17 @@ std::optional<bondgraph::SweepTable> SweepRanks::distribute(
     check(MPI_Recv(buffer.data(), bytes, MPI_BYTE, status.MPI_SOURCE, kRequest, MPI_COMM_WORLD,
                    MPI_STATUS_IGNORE),
           "MPI_Recv");
-    report(unpack(buffer, plan, table));
-    std::uint64_t range[2] = {next, next};
+    report(unpack(buffer, plan, on_row));
+    work.clear();
     if (next < total) {
-      range[1] = next + chunk();
-      next = range[1];
+      const std::size_t end = next + chunk();
+      for (; next < end; ++next) work.push_back(cases[next]);
     } else {
       --working;
     }
-    check(MPI_Send(range, 2, MPI_UINT64_T, status.MPI_SOURCE, kWork, MPI_COMM_WORLD), "MPI_Send");
+    check(MPI_Send(work.data(), static_cast<int>(work.size()), MPI_UINT64_T, status.MPI_SOURCE,
+                   kWork, MPI_COMM_WORLD),
+          "MPI_Send");
   };
   auto answer_pending = [&]() {
     for (;;) {
@@ -201,8 +211,8 @@ std::optional<bondgraph::SweepTable> SweepRanks::distribute(
     const std::size_t begin = next;
     const std::size_t end = next + chunk();
     next = end;
-    for (std::size_t i = begin; i < end; ++i) {
-      table.rows[i] = bondgraph::evaluate_case(plan, evaluator, i);
+    for (std::size_t k = begin; k < end; ++k) {
+      on_row(bondgraph::evaluate_case(plan, evaluator, cases[k]));
       report(1);
       answer_pending();
     }
@@ -212,7 +222,7 @@ std::optional<bondgraph::SweepTable> SweepRanks::distribute(
     check(MPI_Probe(MPI_ANY_SOURCE, kRequest, MPI_COMM_WORLD, &status), "MPI_Probe");
     answer(status);
   }
-  return table;
+  return true;
 }
 
 }  // namespace bgsim
