@@ -273,10 +273,12 @@ OrderedJson sweep_json_row(const SweepTable& table, const std::vector<bool>& com
   return r;
 }
 
-// After the rows: the groups and the end of the document.
-std::string sweep_json_tail(const SweepTable& table, bool any_rows,
-                            const std::vector<bondgraph::GroupSummary>& groups) {
-  std::string out = any_rows ? "\n ],\n \"groups\": [" : "],\n \"groups\": [";
+// After the rows: the groups and the end of the document, given to `write` a group at a time
+// (a sweep without seeds has as many groups as rows).
+void sweep_json_tail(const SweepTable& table, bool any_rows,
+                     const std::vector<bondgraph::GroupSummary>& groups,
+                     const std::function<void(const std::string&)>& write) {
+  write(any_rows ? "\n ],\n \"groups\": [" : "],\n \"groups\": [");
   for (std::size_t gi = 0; gi < groups.size(); ++gi) {
     const bondgraph::GroupSummary& g = groups[gi];
     OrderedJson e;
@@ -285,16 +287,15 @@ std::string sweep_json_tail(const SweepTable& table, bool any_rows,
     OrderedJson stats = OrderedJson::object();
     for (std::size_t c = 0; c < table.columns.size(); ++c) {
       const bondgraph::ColumnSummary& s = g.columns[c];
-      stats[table.columns[c].name] = {{"n", s.count},
-                                      {"mean", json_number(s.mean)},
-                                      {"ci95", {json_number(s.ci95_low), json_number(s.ci95_high)}}};
+      stats[table.columns[c].name] = {
+          {"n", s.count},
+          {"mean", json_number(s.mean)},
+          {"ci95", {json_number(s.ci95_low), json_number(s.ci95_high)}}};
     }
     e["statistics"] = stats;
-    out += gi == 0 ? "\n" : ",\n";
-    out += indented(e, 2);
+    write((gi == 0 ? "\n" : ",\n") + indented(e, 2));
   }
-  out += groups.empty() ? "]\n}\n" : "\n ]\n}\n";
-  return out;
+  write(groups.empty() ? "]\n}\n" : "\n ]\n}\n");
 }
 
 // The table's files, written as the rows come: table.csv straight (through its AtomicFile's
@@ -370,7 +371,8 @@ class TableWriter {
       }
       const bool read_ok = std::ferror(in) == 0;
       std::fclose(in);
-      json.write(sweep_json_tail(shape_, next_ > 0, groups));
+      sweep_json_tail(shape_, next_ > 0, groups,
+                      [&json](const std::string& text) { json.write(text); });
       if (!read_ok || !json.commit()) throw cannot(dir_ / "table.json");
     }
     std::error_code ec;
