@@ -60,6 +60,10 @@ find_program(BONDGRAPH_CC NAMES cc gcc clang REQUIRED)
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_CC="${BONDGRAPH_CC}")
 target_link_libraries(core_tests PRIVATE nlohmann_json::nlohmann_json)
 doctest_discover_tests(core_tests)
+# ctest splits a test's name at ';' (a CMake list), and the cut name selects no doctest case:
+# such a test would run nothing and pass. No doctest name may hold one.
+add_test(NAME tests.no_semicolon_in_names
+  COMMAND sh -c "'$<TARGET_FILE:core_tests>' --list-test-cases --no-version | grep -n ';' && exit 1 || exit 0")
 
 # The installed package must work for a consumer: install into the build tree, then configure,
 # build and run tests/consumer against it with find_package(bondgraph CONFIG REQUIRED), then with

@@ -245,7 +245,7 @@ TEST_CASE("Compiled: the sparse Jacobian equals the derivatives of the explicit 
   }
 }
 
-TEST_CASE("Compiled: linear models have no sparse Jacobian of their own; A serves") {
+TEST_CASE("Compiled: linear models have no sparse Jacobian of their own, A serves") {
   const CompiledSystem c(derive(examples::mass_spring_damper_chain(200)));
   CHECK_FALSE(c.has_sparse_jacobian());
   CHECK_FALSE(c.has_jacobian());
@@ -298,7 +298,7 @@ TEST_CASE("Compiled: a selection of outputs runs only the steps they read, bit f
   CHECK(checked >= 8);
 }
 
-TEST_CASE("Compiled: a state output reads no step and no input; a far bond reads its path") {
+TEST_CASE("Compiled: a state output reads no step and no input, a far bond reads its path") {
   const ParsedModel p = parse_and_derive(
       "bondgraph 1\nparam m = 1\nparam k = 100\nparam c = 2\ninput push = sin(t)\n"
       "Se F = push\n1 v1\nI m1 = m\n0 j1\nC k1 = 1 / k\n1 v2\nI m2 = m\nR c2 = c\n"

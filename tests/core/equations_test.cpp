@@ -426,7 +426,7 @@ TEST_CASE("Equations: conflicts and unsupported cases are errors that name the e
                        Error);
 }
 
-TEST_CASE("same_equations: a road's speed and class change the inputs only; a law's parameter, an "
+TEST_CASE("same_equations: a road's speed and class change the inputs only, a law's parameter, an "
           "output, a bond's direction or a parameter becoming an input change the equations") {
   const std::string truck = read_file(kSource / "models/truck/paper.bg");
   auto parse = [](const std::string& text, std::vector<std::pair<std::string, std::string>> set) {

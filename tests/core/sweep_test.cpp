@@ -281,7 +281,7 @@ TEST_CASE(
                        Error);
 }
 
-TEST_CASE("Sweep: a failing case is a row with its error; the others go on") {
+TEST_CASE("Sweep: a failing case is a row with its error, the others go on") {
   const SweepPlan plan({values_factor("k", {1.0, 2.0, 3.0, 4.0, 5.0})}, 1);
   SweepEvaluator e;
   e.columns = {{"twice", "N/m"}};

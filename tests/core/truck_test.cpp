@@ -406,7 +406,7 @@ TEST_SUITE("truck") {
     }
   }
 
-  TEST_CASE("damping 'zeta1' gives ζ_1 as asked; 'mu_I' with 'E' gives η = μ_I/E") {
+  TEST_CASE("damping 'zeta1' gives ζ_1 as asked, 'mu_I' with 'E' gives η = μ_I/E") {
     SUBCASE("zeta1") {
       const double zeta1 = 0.02;
       Json j = bare_beam(5);

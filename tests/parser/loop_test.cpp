@@ -81,7 +81,7 @@ TEST_SUITE("loops") {
     check_same(derived(kModalLoop), derived(written));
   }
 
-  TEST_CASE("--set reaches a loop's bound; an empty range gives no iteration") {
+  TEST_CASE("--set reaches a loop's bound, an empty range gives no iteration") {
     ParseOptions five;
     five.overrides = {{"N", "5"}};
     CHECK(derived(kModalLoop, five).states().size() == 10);

@@ -192,7 +192,7 @@ TEST_SUITE("truck study") {
   }
 
   TEST_CASE(
-      "trends: RMS rises with speed and class; structural damping lowers the flexible modes' "
+      "trends: RMS rises with speed and class, structural damping lowers the flexible modes' "
       "response") {
     const TruckSpec base = paper_spec();
     TruckSpec damped = base;
@@ -241,7 +241,7 @@ TEST_SUITE("truck study") {
   }
 
   TEST_CASE(
-      "wheel and tyre: badly scaled but accurate near a lightly damped mode; dominant states by "
+      "wheel and tyre: badly scaled but accurate near a lightly damped mode, dominant states by "
       "energy") {
     // With a wheel between tyre and suspension the first flexible mode keeps ζ ≈ 5e-4: its
     // response 0.26 rad/s off the pole must still come out (the matrix mixes momenta and
