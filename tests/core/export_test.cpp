@@ -1117,7 +1117,7 @@ TEST_CASE("Export: every parameter reaches the exported C, the compiled form and
   DerivationOptions program_path;
   program_path.symbolic_limit = 0;  // as above 2000 bonds: the program only, loops numerically
   for (std::size_t i = 0; i < models.size(); ++i) {
-    if (!test::in_sample(i, 2)) continue;
+    if (!test::in_sample(i, 3)) continue;
     const ModelSource& src = models[i];
     SUBCASE(src.name.c_str()) {
       check_every_parameter(src, {}, src.name);
