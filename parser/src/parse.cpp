@@ -228,20 +228,38 @@ class Converter {
       }
     }
   }
+  // A sum or a product is a chain, grouped as written ((a + b) + c): a chain of 10⁵ terms
+  // would be a tree 10⁵ deep, and the stages after the parser (and the tree's own destructor)
+  // recurse over expressions. Parentheses, signs and powers nest at most nesting::kLimit deep
+  // in the grammar; this bounds the whole.
+  static constexpr std::uint32_t kMaxExpressionDepth = 1000;
+  static void check_depth(const syntax::Expr& e) {
+    if (e.depth <= kMaxExpressionDepth) return;
+    throw StringError{{Severity::kError,
+                       "expression too deep: more than " + std::to_string(kMaxExpressionDepth) +
+                           " operations in a chain (split a long sum or product with "
+                           "parameters)",
+                       e.location,
+                       {}}};
+  }
   static syntax::Expr binary(syntax::Expr::Kind kind, syntax::Expr a, syntax::Expr b,
                              SourceLocation where) {
     syntax::Expr e;
     e.kind = kind;
+    e.depth = std::max(a.depth, b.depth) + 1;
     e.location = std::move(where);
     e.operands.push_back(std::move(a));
     e.operands.push_back(std::move(b));
+    check_depth(e);
     return e;
   }
   static syntax::Expr negate(syntax::Expr a) {
     syntax::Expr e;
     e.kind = syntax::Expr::Kind::kNegate;
+    e.depth = a.depth + 1;
     e.location = a.location;
     e.operands.push_back(std::move(a));
+    check_depth(e);
     return e;
   }
 
@@ -307,8 +325,11 @@ class Converter {
     if (is<g::call>(n)) {
       e.kind = syntax::Expr::Kind::kCall;
       e.text = n.children[0]->string();
-      for (std::size_t k = 1; k < n.children.size(); ++k)
+      for (std::size_t k = 1; k < n.children.size(); ++k) {
         e.operands.push_back(expression(*n.children[k]));
+        e.depth = std::max(e.depth, e.operands.back().depth + 1);
+      }
+      check_depth(e);
       return e;
     }
     // Not reached: the grammar's expressions are the nodes above.
@@ -713,6 +734,9 @@ std::optional<syntax::Param> parse_override(const std::string& name, const std::
     return param;
   } catch (const tao::pegtl::parse_error& pe) {
     error = std::string(pe.message());
+    return std::nullopt;
+  } catch (const StringError& e) {  // an expression too deep
+    error = e.diagnostic.message;
     return std::nullopt;
   }
 }

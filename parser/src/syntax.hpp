@@ -46,6 +46,9 @@ struct Expr {
     kPower,
   };
   Kind kind = Kind::kNumber;
+  /// The longest path from this node to a leaf, in nodes (a number: 1). Bounded by the parser
+  /// (kMaxExpressionDepth, parse.cpp), so that every stage may recurse over an expression.
+  std::uint32_t depth = 1;
   std::string text;
   Template name;
   std::vector<Expr> operands;
