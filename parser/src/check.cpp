@@ -115,14 +115,19 @@ void Checker::warn_unread_parameters() {
     }
     return;
   }
+  // The first few by name and line; a file of a million such parameters gets a line, not
+  // megabytes. Every --set among them is said, wherever it is: the user typed it.
+  constexpr std::size_t kListed = 10;
   std::string list, options;
-  for (std::size_t k : unread) {
-    const ParamDecl& p = params_[k];
-    if (!list.empty()) list += ", ";
-    list += "'" + p.name + "' (line " + std::to_string(p.location.line) + ")";
-    const std::string o = set_by_option(p.name);
-    if (!o.empty()) options += o;
+  for (std::size_t i = 0; i < unread.size(); ++i) {
+    const ParamDecl& p = params_[unread[i]];
+    if (i < kListed) {
+      if (!list.empty()) list += ", ";
+      list += "'" + p.name + "' (line " + std::to_string(p.location.line) + ")";
+    }
+    if (!overrides_.empty()) options += set_by_option(p.name);
   }
+  if (unread.size() > kListed) list += " and " + std::to_string(unread.size() - kListed) + " more";
   warnings_.push_back({Severity::kWarning,
                        std::to_string(unread.size()) + " parameters are read by nothing (no "
                        "element, input, output, init, setting or parameter in use reads them), "

@@ -13,15 +13,27 @@
 
 namespace bondgraph {
 
-Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
-                  const ParseOptions& options) {
-  sources.add(file_name, std::string(text));
+namespace {
+
+// The text is kept by `sources` (for diagnostics) and parsed from there: one copy of a large
+// file, not two.
+Model parse_kept(std::string text, const std::string& file_name, SourceManager& sources,
+                 const ParseOptions& options) {
+  sources.add(file_name, std::move(text));
+  const std::string& kept = *sources.text(file_name);
   elaborated::Model flat;
   {  // the syntax tree is done with once elaborated: freed before the checks
-    const syntax::File tree = parse_text(text, file_name);
+    const syntax::File tree = parse_text(kept, file_name);
     flat = elaborate(tree, sources, options);
   }
   return Checker(sources, options.limits).run(std::move(flat));
+}
+
+}  // namespace
+
+Model parse_model(std::string_view text, const std::string& file_name, SourceManager& sources,
+                  const ParseOptions& options) {
+  return parse_kept(std::string(text), file_name, sources, options);
 }
 
 detail::FileText detail::read_bounded(const std::filesystem::path& path, std::uintmax_t max_bytes) {
@@ -86,8 +98,8 @@ bool same_equations(const Model& a, const Model& b) {
 
 Model load_model(const std::filesystem::path& path, SourceManager& sources,
                  const ParseOptions& options) {
-  return parse_model(read_input_file(path, options.limits.max_file_bytes, "model"),
-                     path.string(), sources, options);
+  return parse_kept(read_input_file(path, options.limits.max_file_bytes, "model"), path.string(),
+                    sources, options);
 }
 
 }  // namespace bondgraph

@@ -300,6 +300,29 @@ TEST_CASE("Language: nesting is bounded with a clear error") {
       errors("bondgraph 1\nparam a = " + std::string(300, '(') + "1" + std::string(300, ')') + "\n")
           .rfind("m.bg:2:211: error: expression nested too deeply (more than 200 levels)\n", 0) ==
       0);
+  // A chain is a tree as deep as it is long: bounded at 1000, wherever an expression is read.
+  auto chain = [](const char* op, int terms) {
+    std::string e = "2";
+    for (int k = 1; k < terms; ++k) e += std::string(" ") + op + " 2";
+    return e;
+  };
+  const std::string model = "\nSe s = x\nC c = 1\n0 j\nbond s -> j -> c\n";
+  CHECK(errors("bondgraph 1\nparam x = " + chain("+", 1000) + model).empty());
+  CHECK(errors("bondgraph 1\nparam x = " + chain("-", 1001) + model)
+            .rfind("m.bg:2:4009: error: expression too deep: more than 1000 operations in a chain "
+                   "(split a long sum or product with parameters)\n",
+                   0) == 0);
+  // 10⁵ terms overflowed the stack (SIGSEGV) before the bound.
+  CHECK(errors("bondgraph 1\nparam x = " + chain("+", 100000) + model).find("too deep") !=
+        std::string::npos);
+  CHECK(errors("bondgraph 1\nparam x = (" + chain("*", 600) + ") - " + chain("-", 500) + model)
+            .find("error: expression too deep") != std::string::npos);
+  CHECK(errors("bondgraph 1\nparam x = -(" + chain("^", 150) + ")" + model)
+            .find("expression too deep") == std::string::npos);  // 200 levels nest before
+  ParseOptions deep;
+  deep.overrides = {{"x", chain("+", 5000)}};
+  CHECK(errors("bondgraph 1\nparam x = 1" + model, deep).find("expression too deep") !=
+        std::string::npos);
   CHECK(errors("bondgraph 1\ninclude \"/dev/zero\"\n") ==
         "m.bg:2:9: error: cannot include '/dev/zero': not a regular file (a device, a FIFO or a "
         "socket)\n"
@@ -662,6 +685,21 @@ TEST_CASE("Language: a parameter that nothing reads is a warning with its line")
                          "input, output, init, setting or parameter in use reads them), so their "
                          "values change nothing: 'unused' (line 4), 'helper' (line 5), 'dead' "
                          "(line 6), 'a1' (line 23), 'a2' (line 24)\n"));
+  // Past ten, the rest are counted, not listed (a generated file may hold millions); a --set
+  // of one past the tenth is still said.
+  std::string lots = text;
+  for (int i = 0; i < 15; ++i) lots += "param b" + std::to_string(i) + " = 1\n";
+  ParseOptions set_late;
+  set_late.overrides = {{"b14", "3"}};
+  SourceManager lots_sources;
+  const std::string listed =
+      lots_sources.render(parse_model(lots, "m.bg", lots_sources, set_late).warnings);
+  CHECK(listed.starts_with("m.bg:4:7: warning: 18 parameters are read by nothing (no element, "
+                           "input, output, init, setting or parameter in use reads them), so "
+                           "their values change nothing: 'unused' (line 4), 'helper' (line 5), "
+                           "'dead' (line 6), 'b0' (line 23), 'b1' (line 24), 'b2' (line 25), "
+                           "'b3' (line 26), 'b4' (line 27), 'b5' (line 28), 'b6' (line 29) and 8 "
+                           "more; --set b14=3 changes nothing\n"));
   // The shipped examples read every parameter they declare.
   for (const fs::path& file : test::shipped_models({"models/examples", "models/tutorial"})) {
     CAPTURE(file.string());
