@@ -375,6 +375,11 @@ add_test(NAME bgsim.limit_option
 add_test(NAME bgsim.beam_spec_number_overflow
   COMMAND sh -c "sed 's/\"EI\": [0-9.e+]*/\"EI\": 1e400/' '${PROJECT_SOURCE_DIR}/models/truck/paper.json' > overflow.json && '$<TARGET_FILE:bgsim>' beam overflow.json -o overflow.bg 2> overflow.err; rc=$?; cat overflow.err; test $rc -eq 1 && grep -q \"^overflow.json:4:[0-9]*: error: invalid JSON: number overflow parsing '1e400'\" overflow.err && test ! -e overflow.bg"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# JSON nested past 100 levels is refused at its bracket by every reader of JSON files (150 levels:
+# 10⁵ overflowed the stack where a message quoted the value).
+add_test(NAME bgsim.json_nesting_is_bounded
+  COMMAND sh -c "f='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/deep_nesting.json'; for c in beam study sweep; do '$<TARGET_FILE:bgsim>' $c \"$f\" -o deep-out 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'deep_nesting.json:1:109: error: invalid JSON: nested more than 100 levels deep' deep.err && test ! -e deep-out || exit 1; done"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # User text on stderr has its control characters escaped: a file name cannot drive the terminal.
 add_test(NAME bgsim.messages_escape_control_characters
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' check \"$(printf 'no\\033]0;title\\007.bg')\" 2> esc.err; rc=$?; cat esc.err; test $rc -eq 1 && grep -q 'no\\\\x1b]0;title\\\\x07.bg' esc.err && ! grep -q \"$(printf '\\033')\" esc.err"

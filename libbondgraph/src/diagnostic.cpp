@@ -101,6 +101,32 @@ std::string json_error(std::string_view text, const std::string& file, std::stri
   return where + ": error: invalid JSON: " + std::string(what);
 }
 
+std::string json_depth_error(std::string_view text, const std::string& file) {
+  std::size_t depth = 0;
+  bool in_string = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (c == '\\') {
+        ++i;  // the escaped character, whatever it is
+      } else if (c == '"') {
+        in_string = false;
+      }
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth) {
+        return json_error(text, file,
+                          "nested more than " + std::to_string(kMaxJsonDepth) + " levels deep",
+                          i + 1);
+      }
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  return "";
+}
+
 namespace {
 // A diagnostic and its notes; the instantiation stack of the diagnostic itself only (a note's
 // place is shown, not how it was made).

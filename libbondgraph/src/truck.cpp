@@ -25,6 +25,15 @@ namespace {
 using Json = nlohmann::json;
 
 // Reads one JSON object strictly: every key must be known, required keys present, values typed.
+// A value as a message quotes it: its JSON, cut to a line's worth.
+std::string brief(const Json& v) {
+  std::string text = v.dump();
+  if (text.size() <= 60) return text;
+  std::size_t cut = 57;
+  while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) --cut;  // UTF-8
+  return text.substr(0, cut) + "...";
+}
+
 class ObjectReader {
  public:
   ObjectReader(const Json& j, std::string path, const std::string& file,
@@ -50,7 +59,7 @@ class ObjectReader {
 
   [[nodiscard]] double number(const std::string& key) const {
     const Json& v = at(key);
-    if (!v.is_number()) throw Error(where(key) + "expected a number, got " + v.dump());
+    if (!v.is_number()) throw Error(where(key) + "expected a number, got " + brief(v));
     const double x = v.get<double>();
     if (!std::isfinite(x)) throw Error(where(key) + "expected a finite number");
     return x;
@@ -60,19 +69,19 @@ class ObjectReader {
   }
   [[nodiscard]] double positive(const std::string& key) const {
     const double x = number(key);
-    if (!(x > 0.0)) throw Error(where(key) + "expected a positive number, got " + at(key).dump());
+    if (!(x > 0.0)) throw Error(where(key) + "expected a positive number, got " + brief(at(key)));
     return x;
   }
   [[nodiscard]] double non_negative(const std::string& key, double fallback) const {
     if (!has(key)) return fallback;
     const double x = number(key);
     if (!(x >= 0.0))
-      throw Error(where(key) + "expected zero or a positive number, got " + at(key).dump());
+      throw Error(where(key) + "expected zero or a positive number, got " + brief(at(key)));
     return x;
   }
   [[nodiscard]] std::string text(const std::string& key) const {
     const Json& v = at(key);
-    if (!v.is_string()) throw Error(where(key) + "expected a string, got " + v.dump());
+    if (!v.is_string()) throw Error(where(key) + "expected a string, got " + brief(v));
     return v.get<std::string>();
   }
   [[nodiscard]] std::string text(const std::string& key, const std::string& fallback) const {
@@ -83,7 +92,7 @@ class ObjectReader {
     const Json& v = at(key);
     if (!v.is_number_integer() || v.get<long long>() < lo || v.get<long long>() > hi) {
       throw Error(where(key) + "expected an integer from " + std::to_string(lo) + " to " +
-                  std::to_string(hi) + ", got " + v.dump());
+                  std::to_string(hi) + ", got " + brief(v));
     }
     return static_cast<int>(v.get<long long>());
   }
@@ -235,6 +244,7 @@ std::string fixed(double x, int decimals) {
 }  // namespace
 
 TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) {
+  if (std::string deep = json_depth_error(text, file_name); !deep.empty()) throw Error(deep);
   Json j;
   try {
     j = Json::parse(text.begin(), text.end());
@@ -376,6 +386,7 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
 }
 
 TruckSpec::Damping parse_truck_damping(std::string_view json, const std::string& where) {
+  if (std::string deep = json_depth_error(json, where); !deep.empty()) throw Error(deep);
   Json j;
   try {
     j = Json::parse(json.begin(), json.end());

@@ -572,6 +572,22 @@ TEST_SUITE("truck") {
       j["beam"]["modes"] = 2.5;
       const std::string e3 = spec_error(j);
       CHECK_MESSAGE(e3.find("beam.modes: expected an integer") != std::string::npos, e3);
+      // A value quoted in a message is cut to a line's worth (a megabyte of it was quoted whole).
+      j = bare_beam();
+      j["beam"]["EI"] = std::string(1 << 20, 'x');
+      const std::string e4 = spec_error(j);
+      CHECK_MESSAGE(e4 == "spec.json: beam.EI: expected a number, got \"" + std::string(56, 'x') +
+                             "...",
+                    e4);
+    }
+    SUBCASE("nesting past kMaxJsonDepth is refused at the bracket, before parsing") {
+      // 10⁵ levels overflowed the stack (SIGSEGV) when a message quoted the value.
+      const std::string deep = "{\"name\": " + std::string(100000, '[') + std::string(100000, ']') + "}";
+      CHECK(spec_error(deep) == "spec.json:1:109: error: invalid JSON: nested more than 100 levels deep");
+      // Brackets inside strings are text, not nesting.
+      const std::string quoted = "{\"name\": \"" + std::string(500, '[') + "\"}";
+      CHECK(spec_error(quoted).find("nested") == std::string::npos);
+      CHECK(json_depth_error(std::string(100, '[') + std::string(100, ']'), "f").empty());
     }
     SUBCASE("two ways of giving the damping at once") {
       Json j = bare_beam();

@@ -23,6 +23,8 @@ std::string read_text_file(const std::filesystem::path& path, const std::string&
 
 Json read_json_file(const std::filesystem::path& path) {
   const std::string text = read_text_file(path, "error");
+  if (std::string deep = bondgraph::json_depth_error(text, path.string()); !deep.empty())
+    throw Error(deep);
   try {
     return Json::parse(text);
   } catch (const Json::parse_error& e) {

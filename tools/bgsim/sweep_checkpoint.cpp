@@ -71,8 +71,9 @@ std::vector<bondgraph::SweepRow> read_checkpoint(const std::filesystem::path& pa
     const std::string where = file + ":" + std::to_string(number);
     Json j;
     try {
+      if (!bondgraph::json_depth_error(line, where).empty()) throw Error("too deep");
       j = Json::parse(line);
-    } catch (const Json::exception&) {
+    } catch (const std::exception&) {  // a JSON error, or nested too deep to be ours
       if (!complete) break;
       throw Error(where + ": error: not a line of a sweep checkpoint");
     }

@@ -99,6 +99,14 @@ struct Diagnostic {
 [[nodiscard]] std::string json_error(std::string_view text, const std::string& file,
                                      std::string_view what, std::size_t byte);
 
+/// JSON input (beam specs, studies, sweeps, checkpoints) nests at most this deep: the readers,
+/// and the messages that quote a value, recurse over it.
+inline constexpr std::size_t kMaxJsonDepth = 100;
+/// json_error's message at the first '[' or '{' that opens a level past kMaxJsonDepth, or ""
+/// when the text nests no deeper. Strings are skipped; the text need not be valid JSON
+/// otherwise (its parser says what else is wrong). Call it before parsing.
+[[nodiscard]] std::string json_depth_error(std::string_view text, const std::string& file);
+
 /// Base of everything the library throws for bad input. Internal invariants are asserts, not this.
 class Error : public std::runtime_error {
  public:
