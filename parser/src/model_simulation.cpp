@@ -8,19 +8,38 @@
 
 namespace bondgraph {
 
+namespace {
+
+// Whether every coefficient of the linear form is finite: a parameter that overflows one (a mass
+// of 1e-320 divides by it) leaves the exponential nothing to work with, while the integrating
+// solvers evaluate the equations and name the element whose law gives the non-finite value.
+bool finite_coefficients(const LinearModel& lm) {
+  for (const auto* m : {&lm.A_sparse, &lm.B_sparse, &lm.C_sparse, &lm.D_sparse, &lm.F_sparse,
+                        &lm.G_sparse}) {
+    const Eigen::Map<const Eigen::VectorXd> values(m->valuePtr(), m->nonZeros());
+    if (!values.allFinite()) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
 ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool integrator_named,
                           bool asked) {
   ExactRun run;
   if (!asked && integrator_named) return run;
   const bool linear = system.is_linear() && system.algebraic().empty();
-  if (linear) run.inputs = harmonic_inputs(model, system);
+  const bool finite = linear && finite_coefficients(system.linear());
+  if (finite) run.inputs = harmonic_inputs(model, system);
   run.chosen = !asked && run.inputs.has_value();
   if (asked && !run.inputs) {
     run.refused = std::string("the exact solver needs a linear model on constant and harmonic "
                               "inputs, and ") +
-                  (linear ? "an input is not a constant or a sum of harmonics (sin, cos of a*t + "
-                            "b, an iso8608 road, their sums, multiples, delays and rates)"
-                          : "the model is not linear time-invariant") +
+                  (!linear   ? "the model is not linear time-invariant"
+                   : finite ? "an input is not a constant or a sum of harmonics (sin, cos of a*t "
+                               "+ b, an iso8608 road, their sums, multiples, delays and rates)"
+                             : "a coefficient of its linear form is not finite (a parameter's "
+                               "value overflows it; cvode-bdf names the element)") +
                   "; use a SUNDIALS solver (cvode-bdf, ...)";
   }
   return run;

@@ -1010,6 +1010,21 @@ TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one ca
       "bond V -> loop -> R\nbond loop -> L\nsimulate solver = exact\n",
       "step.bg", sources);
   CHECK_THROWS_AS((void)simulate_model(stepped), Error);
+  // A coefficient that overflows (1 / 1e-320 is inf): not chosen exact, whose exponential would
+  // fail naming no element; the integrator's failure names the law (bgsim simulate locates it at
+  // the element). Asked to be exact: refused, saying why.
+  const std::string tiny_mass = "bondgraph 1\nSe F = 1\n1 j\nI m = 1e-320\nR r = 1e300\n"
+                                "bond F -> j -> m\nbond j -> r\n";
+  const Model overflow = parse_model(tiny_mass, "tiny.bg", sources);
+  CHECK(ModelSimulation(overflow).solver() == "cvode-bdf");
+  const SimulationResult failed = simulate_model(overflow);
+  CHECK_FALSE(failed.ok);
+  CHECK(failed.message.find("f_b2 = p_m/1e-320 is nan at t = 0 s, with p_m = 0") !=
+        std::string::npos);
+  const Model overflow_exact =
+      parse_model(tiny_mass + "simulate solver = exact\n", "tiny_exact.bg", sources);
+  CHECK_THROWS_WITH_AS((void)simulate_model(overflow_exact),
+                       doctest::Contains("a coefficient of its linear form is not finite"), Error);
   // A model whose signal no input defines: the located error of signal_inputs.
   const Model open = parse_model(
       "bondgraph 1\nSe V = u\n1 loop\nR R = 2 [Ohm]\nbond V -> loop -> R\n", "open.bg", sources);
