@@ -84,9 +84,31 @@ Eigenpairs balanced_eigen(const Eigen::MatrixXd& a, bool vectors) {
   return out;
 }
 
+// A coefficient that is not finite (a parameter's value overflows it: 1 / 1e-320) leaves the
+// eigenvalues and every solve with nothing to work on: said, at the first such entry, before.
+void require_finite(const LinearModel& model) {
+  const std::pair<const char*, const Eigen::SparseMatrix<double, Eigen::RowMajor>*> matrices[] = {
+      {"A", &model.A_sparse}, {"B", &model.B_sparse}, {"C", &model.C_sparse},
+      {"D", &model.D_sparse}, {"F", &model.F_sparse}, {"G", &model.G_sparse}};
+  for (const auto& [name, m] : matrices) {
+    for (Eigen::Index row = 0; row < m->outerSize(); ++row) {
+      for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(*m, row); it; ++it) {
+        if (std::isfinite(it.value())) continue;
+        throw Error(std::string("error: the linear model's ") + name + "(" +
+                    std::to_string(it.row()) + ", " + std::to_string(it.col()) + ") is " +
+                    format_number(it.value()) +
+                    " (rows and columns count from 0, in the order of bgsim equations): a "
+                    "parameter's value overflows it; bgsim simulate --solver cvode-bdf names the "
+                    "element");
+      }
+    }
+  }
+}
+
 }  // namespace
 
 ModalAnalysis modal_analysis(const LinearModel& model, const ModalOptions& options) {
+  require_finite(model);
   const auto n = model.A_sparse.rows();
   if (model.A.rows() != n) {
     throw Error("error: modal analysis needs the dense A matrix; this model has " +
@@ -183,6 +205,7 @@ FrequencyResponse::FrequencyResponse(const LinearModel& model)
       d_(model.D_sparse.cast<Complex>()),
       f_(model.F_sparse.cast<Complex>()),
       g_(model.G_sparse.cast<Complex>()) {
+  require_finite(model);
   if (dense_ && model.A.rows() > 0) {
     // Balanced, as for the eigenvalues: (sI − A)⁻¹ = D (sI − D⁻¹AD)⁻¹ D⁻¹ with D exact powers of
     // two, and the LU's error is then relative to the balanced matrix's norm, not to the 10¹³ of

@@ -11,6 +11,7 @@
 
 #include <doctest/doctest.h>
 
+#include "bondgraph/analysis.hpp"
 #include "bondgraph/compiled.hpp"
 #include "bondgraph/examples.hpp"
 #include "bondgraph/model_simulation.hpp"
@@ -1017,6 +1018,12 @@ TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one ca
                                 "bond F -> j -> m\nbond j -> r\n";
   const Model overflow = parse_model(tiny_mass, "tiny.bg", sources);
   CHECK(ModelSimulation(overflow).solver() == "cvode-bdf");
+  // The linear analyses say which coefficient (QR gave "did not converge").
+  const ModelSimulation overflowing(overflow);
+  CHECK_THROWS_WITH_AS((void)modal_analysis(overflowing.system().linear()),
+                       doctest::Contains("the linear model's A(0, 0) is -inf"), Error);
+  CHECK_THROWS_WITH_AS(FrequencyResponse{overflowing.system().linear()},
+                       doctest::Contains("the linear model's A(0, 0) is -inf"), Error);
   const SimulationResult failed = simulate_model(overflow);
   CHECK_FALSE(failed.ok);
   CHECK(failed.message.find("f_b2 = p_m/1e-320 is nan at t = 0 s, with p_m = 0") !=
