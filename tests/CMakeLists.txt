@@ -288,7 +288,7 @@ add_test(NAME bgsim.simulate_exact_not_chosen
 set_tests_properties(bgsim.simulate_exact_not_chosen PROPERTIES PASS_REGULAR_EXPRESSION
   "solver cvode-bdf: [0-9]+ steps")
 add_test(NAME bgsim.simulate_exact_refused
-  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --solver exact -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 && grep -q 'an input is not a constant or a sum of harmonics' refused.err && test ! -e refused.csv"
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg' --solver exact --input zdot=t -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 && grep -q 'an input is not a constant or a sum of harmonics' refused.err && test ! -e refused.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_examples
   COMMAND sh -c "n=0; for f in '${PROJECT_SOURCE_DIR}'/models/*/*.bg; do m=$(basename $f .bg); '$<TARGET_FILE:bgsim>' simulate $f -o $m.csv --no-progress || exit 1; test $(wc -l < $m.csv) -gt 100 || exit 1; n=$((n+1)); done; echo simulated $n models"

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <map>
 #include <numbers>
+#include <optional>
+#include <utility>
 
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -137,26 +139,53 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
   }
 
-  // The constant part of the inputs, and the harmonics grouped by frequency: P(ω) over inputs.
-  Eigen::VectorXd constant = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m));
-  std::map<double, Eigen::VectorXcd> by_omega;
+  // The switches of piecewise inputs inside the run; one before or at t_start only chooses the
+  // piece the run starts with.
+  const double t_last = o.t_start + static_cast<double>(steps) * o.dt;
+  std::vector<double> switches;
+  // Whether input j's rate enters ẋ (F) or an output (G); either may be empty when none does.
+  auto rate_reaches = [&](std::size_t j) {
+    for (const auto* f : {&lm.F_sparse, &lm.G_sparse}) {
+      for (Eigen::Index row = 0; row < f->outerSize(); ++row) {
+        for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(*f, row); it; ++it) {
+          if (static_cast<std::size_t>(it.col()) == j && it.value() != 0.0) return true;
+        }
+      }
+    }
+    return false;
+  };
   for (std::size_t j = 0; j < m; ++j) {
     const HarmonicSignal& in = inputs[j];
-    if (in.omega.size() != in.phasor.size())
+    if (in.after.size() != in.switch_times.size() ||
+        !std::is_sorted(in.switch_times.begin(), in.switch_times.end()))
       throw Error("simulate_exact_linear: input '" + system.inputs()[j].name + "' has " +
-                  std::to_string(in.omega.size()) + " frequencies and " +
-                  std::to_string(in.phasor.size()) + " phasors");
-    constant[static_cast<Eigen::Index>(j)] = in.constant;
-    for (std::size_t k = 0; k < in.omega.size(); ++k) {
-      if (in.omega[k] == 0.0) {
-        constant[static_cast<Eigen::Index>(j)] += in.phasor[k].real();
-        continue;
+                  std::to_string(in.switch_times.size()) + " switch times, not increasing, or " +
+                  std::to_string(in.after.size()) + " signals after them");
+    bool switches_here = false;
+    for (const double t : in.switch_times) {
+      if (!std::isfinite(t))
+        throw Error("simulate_exact_linear: input '" + system.inputs()[j].name +
+                    "' switches at a time that is not finite");
+      if (t > o.t_start && t <= t_last) {
+        switches.push_back(t);
+        switches_here = true;
       }
-      auto [it, fresh] = by_omega.try_emplace(in.omega[k]);
-      if (fresh) it->second = Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(m));
-      it->second[static_cast<Eigen::Index>(j)] += in.phasor[k];
     }
+    // A switch's rate is a Dirac impulse: nothing to sample where the rate reaches ẋ or y.
+    if (switches_here && rate_reaches(j))
+      throw Error("simulate_exact_linear: input '" + system.inputs()[j].name +
+                  "' switches, and its rate reaches the state equations or the outputs");
   }
+  std::sort(switches.begin(), switches.end());
+  switches.erase(std::unique(switches.begin(), switches.end()), switches.end());
+  // The piece of input j in force at t (right-continuous).
+  auto piece = [&](std::size_t j, double t) -> const HarmonicSignal& {
+    const HarmonicSignal& in = inputs[j];
+    const auto k = std::upper_bound(in.switch_times.begin(), in.switch_times.end(), t) -
+                   in.switch_times.begin();
+    return k == 0 ? in : in.after[static_cast<std::size_t>(k - 1)];
+  };
+
   // Per frequency: the particular state X(ω) = (iω I − A)⁻¹ (B + iω F) P(ω), by
   // FrequencyResponse's balanced solve (the states' mixed units leave iω I − A badly conditioned
   // unbalanced: on the truck, 2e-7 of a displacement), and its columns H(ω) = S X + (D + iω G) P.
@@ -167,103 +196,190 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   states_model.C_sparse = states_model.C.sparseView();
   states_model.D_sparse = states_model.D.sparseView();
   states_model.G_sparse = states_model.G.sparseView();
-  const auto nw = static_cast<Eigen::Index>(by_omega.size());
-  std::vector<double> omega;
-  Eigen::MatrixXcd X(ni, nw), H(nc, nw);
-  if (nw > 0) {
-    const FrequencyResponse states_response(states_model);
+  std::optional<FrequencyResponse> states_response;
+  const long block = std::min<long>(kBlock, steps + 1);
+  const long chunks = chunks_of(block);
+
+  // What a segment of the run (the inputs between two switches, or the whole run) needs: its
+  // constant inputs, its harmonics' particular solution and their table over a block.
+  struct Segment {
+    Eigen::VectorXd constant;
+    std::vector<double> omega;
+    Eigen::MatrixXcd X, H;
+    Eigen::MatrixXd Hr, Hi;
+    std::vector<double> table;
+    Eigen::ArrayXd cb, sb;  // e^{iω block dt}
+    Eigen::VectorXd gamma, offset;
+    [[nodiscard]] Eigen::Index harmonics() const { return static_cast<Eigen::Index>(omega.size()); }
+    // x_p(t) = Re Σ X(ω) e^{iωt}.
+    [[nodiscard]] Eigen::VectorXd particular(double t) const {
+      Eigen::VectorXd x = Eigen::VectorXd::Zero(X.rows());
+      for (Eigen::Index w = 0; w < harmonics(); ++w) {
+        const double a = omega[static_cast<std::size_t>(w)] * t;
+        x += X.col(w).real() * std::cos(a) - X.col(w).imag() * std::sin(a);
+      }
+      return x;
+    }
+  };
+  auto make_segment = [&](double t) {
+    Segment seg;
+    // The constant part of the inputs, and the harmonics grouped by frequency: P(ω) over inputs.
+    seg.constant = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(m));
+    std::map<double, Eigen::VectorXcd> by_omega;
+    for (std::size_t j = 0; j < m; ++j) {
+      const HarmonicSignal& in = piece(j, t);
+      if (in.omega.size() != in.phasor.size())
+        throw Error("simulate_exact_linear: input '" + system.inputs()[j].name + "' has " +
+                    std::to_string(in.omega.size()) + " frequencies and " +
+                    std::to_string(in.phasor.size()) + " phasors");
+      seg.constant[static_cast<Eigen::Index>(j)] = in.constant;
+      for (std::size_t k = 0; k < in.omega.size(); ++k) {
+        if (in.omega[k] == 0.0) {
+          seg.constant[static_cast<Eigen::Index>(j)] += in.phasor[k].real();
+          continue;
+        }
+        auto [it, fresh] = by_omega.try_emplace(in.omega[k]);
+        if (fresh) it->second = Eigen::VectorXcd::Zero(static_cast<Eigen::Index>(m));
+        it->second[static_cast<Eigen::Index>(j)] += in.phasor[k];
+      }
+    }
+    const auto nw = static_cast<Eigen::Index>(by_omega.size());
+    seg.X.resize(ni, nw);
+    seg.H.resize(nc, nw);
+    if (nw > 0 && !states_response) states_response.emplace(states_model);
     Eigen::Index w = 0;
     for (const auto& [om, P] : by_omega) {
-      omega.push_back(om);
+      seg.omega.push_back(om);
       const double hz = om / (2.0 * std::numbers::pi);
       try {
-        X.col(w) = states_response.response(hz, P);
+        seg.X.col(w) = states_response->response(hz, P);
       } catch (const Error&) {
         throw Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(om) +
                     " rad/s (an undamped mode at a forcing frequency has no bounded particular "
                     "solution)");
       }
-      H.col(w) = S * X.col(w) + (Dsel.cast<std::complex<double>>() +
-                                 std::complex<double>(0.0, om) * Gsel.cast<std::complex<double>>()) *
-                                    P;
+      seg.H.col(w) = S * seg.X.col(w) +
+                     (Dsel.cast<std::complex<double>>() +
+                      std::complex<double>(0.0, om) * Gsel.cast<std::complex<double>>()) *
+                         P;
       ++w;
     }
-  }
+    // The harmonic part of the columns, a block of kBlock output times at a time: at the
+    // block's first time t0, a(ω) = H(ω) e^{iω t0}, and at t0 + j dt the columns take
+    // Re Σ_ω a(ω) e^{iω j dt} = [Re a, −Im a] · [cos ω j dt; sin ω j dt]: a product per column
+    // and block against a table made once (product_by_chunks).
+    Eigen::MatrixXd phases(block, 2 * nw);
+    seg.cb.resize(nw);
+    seg.sb.resize(nw);
+    for (Eigen::Index v = 0; v < nw; ++v) {
+      for (long j = 0; j < block; ++j) {
+        const double a = seg.omega[static_cast<std::size_t>(v)] * static_cast<double>(j) * o.dt;
+        phases(j, v) = std::cos(a);
+        phases(j, nw + v) = std::sin(a);
+      }
+      const double a = seg.omega[static_cast<std::size_t>(v)] * static_cast<double>(block) * o.dt;
+      seg.cb[v] = std::cos(a);
+      seg.sb[v] = std::sin(a);
+    }
+    seg.table = by_chunks(phases);
+    seg.Hr = seg.H.real();
+    seg.Hi = seg.H.imag();
+    seg.offset = m > 0 ? Eigen::VectorXd(Dsel * seg.constant) : Eigen::VectorXd::Zero(nc);
+    if (!seg.X.allFinite() || !seg.H.allFinite()) {
+      throw Error("simulate_exact_linear: the step's matrix exponential is not finite (dt = " +
+                  format_number(o.dt) + " s on eigenvalues this large)");
+    }
+    return seg;
+  };
+
   // The free response with the constant inputs, over one output step: the exponential of the
   // augmented matrix [[A, B c], [0, 0]] dt gives e^{A dt} and ∫₀^dt e^{Aσ} dσ B c; formed
-  // balanced, e^{A dt} = D e^{D⁻¹ A D dt} D⁻¹ (D powers of two).
+  // balanced, e^{A dt} = D e^{D⁻¹ A D dt} D⁻¹ (D powers of two). With switches, the constants
+  // change from segment to segment: [[A, B], [0, 0]] dt gives ∫₀^dt e^{Aσ} dσ B once, for all.
   const detail::Balanced balanced = detail::balance(A);
   const Eigen::VectorXd& scale = balanced.scale;
-  Eigen::MatrixXd aug = Eigen::MatrixXd::Zero(ni + 1, ni + 1);
-  aug.topLeftCorner(ni, ni) = balanced.matrix * o.dt;
-  if (m > 0) aug.topRightCorner(ni, 1) = scale.cwiseInverse().asDiagonal() * (B * constant) * o.dt;
-  const Eigen::MatrixXd expo = aug.exp();
-  const Eigen::MatrixXd phi =
-      scale.asDiagonal() * expo.topLeftCorner(ni, ni) * scale.cwiseInverse().asDiagonal();
-  const Eigen::VectorXd gamma = scale.asDiagonal() * expo.topRightCorner(ni, 1);
-  const Eigen::VectorXd offset = m > 0 ? Eigen::VectorXd(Dsel * constant) : Eigen::VectorXd::Zero(nc);
-  if (!phi.allFinite() || !gamma.allFinite() || !X.allFinite() || !H.allFinite()) {
-    throw Error("simulate_exact_linear: the step's matrix exponential is not finite (dt = " +
-                format_number(o.dt) + " s on eigenvalues this large)");
-  }
-
-  // The harmonic part of the columns, a block of kBlock output times at a time: at the block's
-  // first time t0, a(ω) = H(ω) e^{iω t0}, and at t0 + j dt the columns take Re Σ_ω a(ω) e^{iω j dt}
-  // = [Re a, −Im a] · [cos ω j dt; sin ω j dt]: a product per column and block against a table
-  // made once (product_by_chunks).
-  const long block = std::min<long>(kBlock, steps + 1);
-  const long chunks = chunks_of(block);
-  Eigen::MatrixXd phases(block, 2 * nw);
-  for (Eigen::Index w = 0; w < nw; ++w) {
-    for (long j = 0; j < block; ++j) {
-      const double a = omega[static_cast<std::size_t>(w)] * static_cast<double>(j) * o.dt;
-      phases(j, w) = std::cos(a);
-      phases(j, nw + w) = std::sin(a);
+  // e^{A h} and ∫₀^h e^{Aσ} dσ B (columns: `inputs`, the constant vectors to integrate).
+  auto propagator = [&](double h, const Eigen::MatrixXd& inputs_b) {
+    const Eigen::Index k = inputs_b.cols();
+    Eigen::MatrixXd aug = Eigen::MatrixXd::Zero(ni + k, ni + k);
+    aug.topLeftCorner(ni, ni) = balanced.matrix * h;
+    if (k > 0) aug.topRightCorner(ni, k) = scale.cwiseInverse().asDiagonal() * inputs_b * h;
+    const Eigen::MatrixXd expo = aug.exp();
+    std::pair<Eigen::MatrixXd, Eigen::MatrixXd> out{
+        scale.asDiagonal() * expo.topLeftCorner(ni, ni) * scale.cwiseInverse().asDiagonal(),
+        scale.asDiagonal() * expo.topRightCorner(ni, k)};
+    if (!out.first.allFinite() || !out.second.allFinite()) {
+      throw Error("simulate_exact_linear: the step's matrix exponential is not finite (dt = " +
+                  format_number(h) + " s on eigenvalues this large)");
     }
+    return out;
+  };
+  Segment cur = make_segment(o.t_start);
+  Eigen::MatrixXd phi, integral_b;  // integral_b: ∫₀^dt e^{Aσ} dσ B, with switches
+  if (switches.empty()) {
+    // [[A, B c], [0, 0]], a zero column without inputs (as the exponential has always been).
+    auto [p, g] = propagator(o.dt, m > 0 ? Eigen::MatrixXd(B * cur.constant)
+                                         : Eigen::MatrixXd(Eigen::MatrixXd::Zero(ni, 1)));
+    phi = std::move(p);
+    cur.gamma = g.col(0);
+  } else {
+    auto [p, g] = propagator(o.dt, B);
+    phi = std::move(p);
+    integral_b = std::move(g);
   }
-  const std::vector<double> table = by_chunks(phases);
-  const Eigen::MatrixXd Hr = H.real(), Hi = H.imag();
-  Eigen::MatrixXd a_block(2 * nw, nc),
-      harmonic = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(chunks * kChunk), nc);
+  auto with_gamma = [&](Segment seg) {
+    if (!switches.empty()) seg.gamma = integral_b * seg.constant;
+    return seg;
+  };
+  cur = with_gamma(std::move(cur));
+
+  Eigen::MatrixXd a_block, harmonic;
   // e^{iω t0}: from sincos every kResyncBlocks blocks, between them carried from block to block
   // by e^{iω block dt} (a few roundings, never more than kResyncBlocks of them).
-  Eigen::ArrayXd c0(nw), s0(nw), cb(nw), sb(nw), c_next(nw);
-  for (Eigen::Index w = 0; w < nw; ++w) {
-    const double a = omega[static_cast<std::size_t>(w)] * static_cast<double>(block) * o.dt;
-    cb[w] = std::cos(a);
-    sb[w] = std::sin(a);
-  }
+  Eigen::ArrayXd c0, s0, c_next;
   long blocks = 0;
   auto harmonic_block = [&](double t0) {
+    const Eigen::Index nw = cur.harmonics();
     if (blocks++ % kResyncBlocks == 0) {
+      c0.resize(nw);
+      s0.resize(nw);
       for (Eigen::Index w = 0; w < nw; ++w) {
-        const double a = omega[static_cast<std::size_t>(w)] * t0;
+        const double a = cur.omega[static_cast<std::size_t>(w)] * t0;
         c0[w] = std::cos(a);
         s0[w] = std::sin(a);
       }
     } else {
-      c_next = c0 * cb - s0 * sb;
-      s0 = c0 * sb + s0 * cb;
+      c_next = c0 * cur.cb - s0 * cur.sb;
+      s0 = c0 * cur.sb + s0 * cur.cb;
       c0 = c_next;
     }
     // a = (Hr + i Hi)(c0 + i s0): [Re a, −Im a].
-    a_block.topRows(nw) = (Hr.array().rowwise() * c0.transpose() -
-                           Hi.array().rowwise() * s0.transpose()).matrix().transpose();
-    a_block.bottomRows(nw) = (-(Hr.array().rowwise() * s0.transpose()) -
-                              Hi.array().rowwise() * c0.transpose()).matrix().transpose();
+    a_block.resize(2 * nw, nc);
+    harmonic.resize(static_cast<Eigen::Index>(chunks * kChunk), nc);
+    a_block.topRows(nw) = (cur.Hr.array().rowwise() * c0.transpose() -
+                           cur.Hi.array().rowwise() * s0.transpose()).matrix().transpose();
+    a_block.bottomRows(nw) = (-(cur.Hr.array().rowwise() * s0.transpose()) -
+                              cur.Hi.array().rowwise() * c0.transpose()).matrix().transpose();
     for (Eigen::Index c = 0; c < nc; ++c) {
-      product_by_chunks(table.data(), chunks, 2 * nw, a_block.col(c).data(),
+      product_by_chunks(cur.table.data(), chunks, 2 * nw, a_block.col(c).data(),
                         harmonic.col(c).data());
     }
   };
   // w = x − x_p, the part stepped by e^{A dt}; x_p(t_start) = Re X e^{iω t_start}.
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(ni);
   for (std::size_t i = 0; i < o.x0.size(); ++i) x0[static_cast<Eigen::Index>(i)] = o.x0[i];
-  Eigen::VectorXd free = x0;
-  for (Eigen::Index w = 0; w < nw; ++w) {
-    const double a = omega[static_cast<std::size_t>(w)] * o.t_start;
-    free -= X.col(w).real() * std::cos(a) - X.col(w).imag() * std::sin(a);
-  }
+  Eigen::VectorXd free = x0 - cur.particular(o.t_start);
+  // At a switch at τ, x is continuous: w takes the jump x_p,before(τ) − x_p,after(τ).
+  std::size_t next_switch = 0;
+  long segment_start = 0;  // the output step the segment's blocks count from
+  auto switch_at = [&](double tau, long k) {
+    Segment after = with_gamma(make_segment(tau));
+    free += cur.particular(tau) - after.particular(tau);
+    cur = std::move(after);
+    segment_start = k;
+    blocks = 0;
+    ++next_switch;
+  };
 
   SimulationResult r;
   for (const std::size_t k : selected) r.names.push_back(all[k]);
@@ -280,11 +396,14 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   Eigen::VectorXd row(nc), out(step_chunks * kChunk);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
-    const long j = k % block;
-    if (j == 0 && nw > 0) harmonic_block(t);
+    // Switches at this output time: the row is the new segment's (right-continuous).
+    while (next_switch < switches.size() && switches[next_switch] <= t)
+      switch_at(switches[next_switch], k);
+    const long j = (k - segment_start) % block;
+    if (j == 0 && cur.harmonics() > 0) harmonic_block(t);
     product_by_chunks(step.data(), step_chunks, ni, free.data(), out.data());
-    row = out.head(nc) + offset;
-    if (nw > 0) row += harmonic.row(static_cast<Eigen::Index>(j)).transpose();
+    row = out.head(nc) + cur.offset;
+    if (cur.harmonics() > 0) row += harmonic.row(static_cast<Eigen::Index>(j)).transpose();
     if (o.sink) {
       o.sink(t, std::span<const double>(row.data(), static_cast<std::size_t>(nc)));
     } else {
@@ -298,7 +417,23 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
       r.message = "stopped at t = " + format_number(t) + " s";
       return r;
     }
-    free = out.segment(nc, ni) + gamma;
+    const double t_next = o.t_start + static_cast<double>(k + 1) * o.dt;
+    if (k < steps && next_switch < switches.size() && switches[next_switch] < t_next) {
+      // Switches between this output time and the next: stepped to, each by the exponential of
+      // its own fraction of the step.
+      double at = t;
+      while (next_switch < switches.size() && switches[next_switch] < t_next) {
+        const double tau = switches[next_switch];
+        const auto [p, g] = propagator(tau - at, B);
+        free = p * free + g * cur.constant;
+        switch_at(tau, k + 1);
+        at = tau;
+      }
+      const auto [p, g] = propagator(t_next - at, B);
+      free = p * free + g * cur.constant;
+    } else {
+      free = out.segment(nc, ni) + cur.gamma;
+    }
   }
   r.statistics.steps = steps;
   return r;

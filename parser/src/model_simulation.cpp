@@ -37,7 +37,8 @@ ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool
                               "inputs, and ") +
                   (!linear   ? "the model is not linear time-invariant"
                    : finite ? "an input is not a constant or a sum of harmonics (sin, cos of a*t "
-                               "+ b, an iso8608 road, their sums, multiples, delays and rates)"
+                               "+ b, an iso8608 road, their sums, multiples, delays and rates), "
+                               "nor such a signal switched by steps whose rate nothing reads"
                              : "a coefficient of its linear form is not finite (a parameter's "
                                "value overflows it; cvode-bdf names the element)") +
                   "; use a SUNDIALS solver (cvode-bdf, ...)";

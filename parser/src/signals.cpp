@@ -7,6 +7,7 @@
 #include <cmath>
 #include <complex>
 #include <functional>
+#include <iterator>
 #include <optional>
 #include <set>
 #include <unordered_map>
@@ -328,8 +329,55 @@ void check_table_spans(const Model& model, double t_start, double t_end) {
 
 namespace {
 
-// Signals as constants plus sums of harmonics (harmonic_inputs), by structure: nothing is
-// sampled, so the result is exact wherever it is given.
+// Signals as constants plus sums of harmonics, or piecewise such (harmonic_inputs), by
+// structure: nothing is sampled, so the result is exact wherever it is given.
+
+// A signal by pieces: pieces[0] from −∞, pieces[i] from from[i − 1] on (increasing); each piece
+// a plain HarmonicSignal (no `after`).
+struct Piecewise {
+  std::vector<double> from;
+  std::vector<HarmonicSignal> pieces;
+
+  static Piecewise plain(HarmonicSignal h) { return {{}, {std::move(h)}}; }
+  [[nodiscard]] bool constant_pieces() const {
+    return std::all_of(pieces.begin(), pieces.end(),
+                       [](const HarmonicSignal& p) { return p.omega.empty(); });
+  }
+  // The piece in force at t.
+  [[nodiscard]] std::size_t at(double t) const {
+    return static_cast<std::size_t>(std::upper_bound(from.begin(), from.end(), t) - from.begin());
+  }
+};
+
+// a ∘ b piece by piece, over the union of their switch times.
+template <typename Op>
+Piecewise combine(const Piecewise& a, const Piecewise& b, Op op) {
+  std::vector<double> times;
+  std::merge(a.from.begin(), a.from.end(), b.from.begin(), b.from.end(),
+             std::back_inserter(times));
+  times.erase(std::unique(times.begin(), times.end()), times.end());
+  Piecewise out;
+  out.from = times;
+  out.pieces.push_back(op(a.pieces.front(), b.pieces.front()));
+  for (const double t : times) out.pieces.push_back(op(a.pieces[a.at(t)], b.pieces[b.at(t)]));
+  return out;
+}
+
+HarmonicSignal added(const HarmonicSignal& a, const HarmonicSignal& b) {
+  HarmonicSignal s = a;
+  s.constant += b.constant;
+  s.omega.insert(s.omega.end(), b.omega.begin(), b.omega.end());
+  s.phasor.insert(s.phasor.end(), b.phasor.begin(), b.phasor.end());
+  return s;
+}
+
+HarmonicSignal scaled(HarmonicSignal h, double factor) {
+  if (factor == 0.0) return {};  // switched off: no harmonics left to solve for
+  h.constant *= factor;
+  for (auto& p : h.phasor) p *= factor;
+  return h;
+}
+
 class HarmonicReader {
  public:
   explicit HarmonicReader(const Model& model) {
@@ -337,47 +385,49 @@ class HarmonicReader {
     for (const Signal& sig : model.signals) signals_.emplace(sig.name, &sig);
   }
 
-  std::optional<HarmonicSignal> of_expression(const Expr& e, int depth) {
+  std::optional<Piecewise> of_expression(const Expr& e, int depth) {
     if (depth > kMaxDepth) return std::nullopt;
-    if (only_parameters(e)) return HarmonicSignal{e.evaluate(params_), {}, {}};
+    if (only_parameters(e)) return Piecewise::plain({e.evaluate(params_), {}, {}, {}, {}});
     switch (e.kind()) {
-      case Expr::Kind::kNumber: return HarmonicSignal{e.value(), {}, {}};
+      case Expr::Kind::kNumber: return Piecewise::plain({e.value(), {}, {}, {}, {}});
       case Expr::Kind::kSymbol: {
         const auto it = signals_.find(e.name());
         if (it == signals_.end()) return std::nullopt;  // t, or a name of the system's own
         return of_signal(*it->second, depth + 1);
       }
       case Expr::Kind::kAdd: {
-        HarmonicSignal sum;
+        Piecewise total = Piecewise::plain({});
         for (const Expr& term : e.operands()) {
           auto h = of_expression(term, depth + 1);
           if (!h) return std::nullopt;
-          sum.constant += h->constant;
-          sum.omega.insert(sum.omega.end(), h->omega.begin(), h->omega.end());
-          sum.phasor.insert(sum.phasor.end(), h->phasor.begin(), h->phasor.end());
+          total = combine(total, *h, added);
+          if (total.pieces.size() > kMaxPieces) return std::nullopt;
         }
-        return sum;
+        return total;
       }
       case Expr::Kind::kMul: {
-        double factor = 1.0;
-        std::optional<HarmonicSignal> varying;
+        // Constants times at most one harmonic factor; factors that are constant piece by piece
+        // (steps) may multiply anything: a sine switched on or off.
+        Piecewise product = Piecewise::plain({1.0, {}, {}, {}, {}});
         for (const Expr& f : e.operands()) {
-          if (only_parameters(f)) {
-            factor *= f.evaluate(params_);
-            continue;
-          }
-          if (varying) return std::nullopt;  // a product of two signals is not harmonic
-          varying = of_expression(f, depth + 1);
-          if (!varying) return std::nullopt;
+          auto h = only_parameters(f) ? Piecewise::plain({f.evaluate(params_), {}, {}, {}, {}})
+                                      : of_expression(f, depth + 1);
+          if (!h) return std::nullopt;
+          if (!product.constant_pieces() && !h->constant_pieces())
+            return std::nullopt;  // a product of two harmonic signals is not harmonic
+          const bool scale_h = product.constant_pieces();
+          product = combine(product, *h, [scale_h](const HarmonicSignal& a, const HarmonicSignal& b) {
+            return scale_h ? scaled(b, a.constant) : scaled(a, b.constant);
+          });
+          if (product.pieces.size() > kMaxPieces) return std::nullopt;
         }
-        if (!varying) return HarmonicSignal{factor, {}, {}};
-        varying->constant *= factor;
-        for (auto& p : varying->phasor) p *= factor;
-        return varying;
+        return product;
       }
       case Expr::Kind::kCall: {
-        if (e.function() != Function::kSin && e.function() != Function::kCos) return std::nullopt;
-        // sin or cos of a t + b, a and b constants.
+        const bool step = e.function() == Function::kStep;
+        if (!step && e.function() != Function::kSin && e.function() != Function::kCos)
+          return std::nullopt;
+        // sin, cos or step of a t + b, a and b constants.
         const Expr& arg = e.operands()[0];
         for (const std::string& s : arg.symbols()) {
           if (s != "t" && params_.count(s) == 0) return std::nullopt;
@@ -388,10 +438,17 @@ class HarmonicReader {
         const double b = arg.evaluate([&](const std::string& s) {
           return s == "t" ? 0.0 : params_.at(s);
         });
+        if (step) {
+          // step(a t + b) = 1 from t = −b/a on, for a > 0; for a < 0 it is 1 up to and at −b/a,
+          // which no right-continuous switch represents.
+          const double at = -b / a;
+          if (!(a > 0.0) || !std::isfinite(at)) return std::nullopt;
+          return Piecewise{{at}, {HarmonicSignal{}, HarmonicSignal{1.0, {}, {}, {}, {}}}};
+        }
         // cos(a t + b) = Re e^{ib} e^{iat}, sin(a t + b) = Re −i e^{ib} e^{iat}.
         std::complex<double> p = std::polar(1.0, b);
         if (e.function() == Function::kSin) p *= std::complex<double>(0.0, -1.0);
-        return HarmonicSignal{0.0, {a}, {p}};
+        return Piecewise::plain({0.0, {a}, {p}, {}, {}});
       }
       case Expr::Kind::kPow: return std::nullopt;
     }
@@ -400,6 +457,9 @@ class HarmonicReader {
 
  private:
   static constexpr int kMaxDepth = 1000;
+  // Switches of one input: each costs the exact run a jump (and, between output times, two
+  // exponentials); a signal switching more often is left to the integrators.
+  static constexpr std::size_t kMaxPieces = 1000;
 
   bool only_parameters(const Expr& e) const {
     for (const std::string& s : e.symbols()) {
@@ -409,13 +469,13 @@ class HarmonicReader {
   }
 
   // The signal a delay or a rate reads.
-  std::optional<HarmonicSignal> of_source(const Signal& sig, int depth) {
+  std::optional<Piecewise> of_source(const Signal& sig, int depth) {
     const auto source = signals_.find(sig.source);
     if (source == signals_.end()) return std::nullopt;
     return of_signal(*source->second, depth + 1);
   }
 
-  std::optional<HarmonicSignal> of_signal(const Signal& sig, int depth) {
+  std::optional<Piecewise> of_signal(const Signal& sig, int depth) {
     if (depth > kMaxDepth) return std::nullopt;
     switch (sig.kind) {
       case Signal::Kind::kExpression: return of_expression(sig.expression, depth + 1);
@@ -427,22 +487,27 @@ class HarmonicReader {
           h.omega.push_back(2.0 * M_PI * road.frequencies()[i] * sig.speed);
           h.phasor.push_back(std::polar(road.amplitudes()[i], road.phases()[i]));
         }
-        return h;
+        return Piecewise::plain(std::move(h));
       }
       case Signal::Kind::kDelay: {
         auto h = of_source(sig, depth);
         if (!h) return std::nullopt;
         const double delay = sig.expression.evaluate(params_);
-        for (std::size_t k = 0; k < h->omega.size(); ++k)
-          h->phasor[k] *= std::polar(1.0, -h->omega[k] * delay);
+        for (double& t : h->from) t += delay;
+        for (HarmonicSignal& piece : h->pieces) {
+          for (std::size_t k = 0; k < piece.omega.size(); ++k)
+            piece.phasor[k] *= std::polar(1.0, -piece.omega[k] * delay);
+        }
         return h;
       }
       case Signal::Kind::kRate: {
         auto h = of_source(sig, depth);
-        if (!h) return std::nullopt;
-        h->constant = 0.0;
-        for (std::size_t k = 0; k < h->omega.size(); ++k)
-          h->phasor[k] *= std::complex<double>(0.0, h->omega[k]);
+        // A switch's rate holds a Dirac impulse: not a signal to sample.
+        if (!h || h->pieces.size() != 1) return std::nullopt;
+        HarmonicSignal& piece = h->pieces.front();
+        piece.constant = 0.0;
+        for (std::size_t k = 0; k < piece.omega.size(); ++k)
+          piece.phasor[k] *= std::complex<double>(0.0, piece.omega[k]);
         return h;
       }
       case Signal::Kind::kTable: return std::nullopt;
@@ -459,11 +524,25 @@ class HarmonicReader {
 std::optional<std::vector<HarmonicSignal>> harmonic_inputs(const Model& model,
                                                            const EquationSystem& system) {
   HarmonicReader reader(model);
+  // The inputs whose rates reach ẋ (F) or the outputs (G): a switch there is an impulse.
+  std::vector<bool> rate_read(system.inputs().size(), false);
+  for (const auto* m : {&system.linear().F_sparse, &system.linear().G_sparse}) {
+    for (Eigen::Index row = 0; row < m->outerSize(); ++row) {
+      for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(*m, row); it; ++it) {
+        if (it.value() != 0.0 && static_cast<std::size_t>(it.col()) < rate_read.size())
+          rate_read[static_cast<std::size_t>(it.col())] = true;
+      }
+    }
+  }
   std::vector<HarmonicSignal> out;
-  for (const InputVariable& in : system.inputs()) {
-    auto h = reader.of_expression(in.signal, 0);
-    if (!h) return std::nullopt;
-    out.push_back(std::move(*h));
+  for (std::size_t j = 0; j < system.inputs().size(); ++j) {
+    auto h = reader.of_expression(system.inputs()[j].signal, 0);
+    if (!h || (h->pieces.size() > 1 && rate_read[j])) return std::nullopt;
+    HarmonicSignal signal = std::move(h->pieces.front());
+    signal.switch_times = h->from;
+    signal.after.assign(std::make_move_iterator(h->pieces.begin() + 1),
+                        std::make_move_iterator(h->pieces.end()));
+    out.push_back(std::move(signal));
   }
   return out;
 }

@@ -3,6 +3,7 @@
 // truck, and the harmonic reading of the inputs against their evaluation by signal_inputs.
 
 #include <cmath>
+#include <functional>
 #include <numbers>
 #include <random>
 
@@ -101,13 +102,116 @@ TEST_CASE("Exact linear: a free mass under a constant force (A singular) and a r
       "C spring = 1/k\nbond push -> v\nbond v -> mass\nbond v -> spring\n");
   CHECK_THROWS_WITH_AS((void)simulate_exact_linear(q.system, exact_linear::harmonic_or_fail(q), o),
                        doctest::Contains("iω I − A is singular at ω = 2 rad/s"), Error);
-  // Inputs that are not harmonic: a step, a ramp, a product of two signals.
-  for (const char* signal : {"step(t - 1)", "t", "sin(t) * cos(2 * t)", "sin(t^2)"}) {
+  // Inputs that are not harmonic, nor piecewise: a ramp, a product of two signals, a step that
+  // falls (1 up to and at t = 1: not right-continuous), a switched ramp. (The rate of a step is
+  // refused by the language itself: an impulse.)
+  for (const char* signal : {"t", "sin(t) * cos(2 * t)", "sin(t^2)", "step(1 - t)",
+                             "step(t) * t"}) {
     CAPTURE(signal);
     const test::ParsedModel s = test::parse_and_derive(
         std::string("bondgraph 1\nSe push = ") + signal +
         "\n1 v\nI mass = 1\nR d = 1\nbond push -> v\nbond v -> mass\nbond v -> d\n");
     CHECK(!harmonic_inputs(s.model, s.system).has_value());
+  }
+}
+
+TEST_CASE("Exact linear: steps and switched sines, on and between output times, against closed forms") {
+  // An RL loop, L di/dt = u − R i, from rest: for a step of size U at τ, i = U/R (1 − e^{−R(t−τ)/L})
+  // after τ. The state is the inductor's momentum p = L i.
+  const double R = 2.0, L = 0.5;
+  auto rl = [](const std::string& signal) {
+    return "bondgraph 1\nparam R = 2\nparam L = 0.5\ninput u = " + signal +
+           "\nSe V = u\n1 loop\nR r = R\nI coil = L\nbond V -> loop -> r\nbond loop -> coil\n"
+           "output i = flow(coil)\n";
+  };
+  auto step_response = [&](double t, double tau, double size) {
+    return t < tau ? 0.0 : size / R * (1.0 - std::exp(-R * (t - tau) / L));
+  };
+  SimulationOptions o;
+  o.t_end = 3.0;
+  o.dt = 0.01;
+  o.columns = {"i"};
+  struct Case {
+    const char* signal;
+    std::function<double(double)> exact;
+  };
+  const std::vector<Case> cases = {
+      // On the grid (t = 1 is output time 100), off it (1.0037 between 100 and 101), two in one
+      // step, a delayed one, and a step scaled and offset.
+      {"step(t - 1)", [&](double t) { return step_response(t, 1.0, 1.0); }},
+      {"step(t - 1.0037)", [&](double t) { return step_response(t, 1.0037, 1.0); }},
+      {"3 * step(2 * t - 2.0074) - step(t - 1.0052) + 0.5",
+       [&](double t) {
+         return step_response(t, 0.0, 0.5) + step_response(t, 1.0037, 3.0) -
+                step_response(t, 1.0052, 1.0);
+       }},
+  };
+  for (const Case& c : cases) {
+    CAPTURE(c.signal);
+    const test::ParsedModel p = test::parse_and_derive(rl(c.signal));
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    REQUIRE(r.ok);
+    REQUIRE(r.time.size() == 301);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      worst = std::max(worst, std::abs(r.columns[0][k] - c.exact(r.time[k])));
+    MESSAGE(std::string(c.signal) << ": largest error " << worst << " A");
+    CHECK(worst < 1e-13);
+  }
+  // A delay moves the switch: step(t) delayed by 1.0037 s is the second case.
+  {
+    const test::ParsedModel p = test::parse_and_derive(
+        "bondgraph 1\nparam R = 2\nparam L = 0.5\ninput s = step(t)\ninput u = delay(s, 1.0037)\n"
+        "Se V = u\n1 loop\nR r = R\nI coil = L\nbond V -> loop -> r\nbond loop -> coil\n"
+        "output i = flow(coil)\n");
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    REQUIRE(in[0].switch_times.size() == 1);
+    CHECK(in[0].switch_times[0] == doctest::Approx(1.0037).epsilon(1e-15));
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      worst = std::max(worst, std::abs(r.columns[0][k] - step_response(r.time[k], 1.0037, 1.0)));
+    CHECK(worst < 1e-13);
+  }
+  // A sine switched off at t = 1.0037 (between output times): i follows the sine's particular
+  // solution and its transient, then decays freely from where it was. Closed form: for
+  // u = sin(w t), i_p = Im(e^{iwt} / (R + i w L)), and i = i_p − i_p(0) e^{−Rt/L} before the
+  // switch; after it, i(τ) e^{−R(t−τ)/L}.
+  {
+    const double w = 9.0, tau = 1.0037;
+    const test::ParsedModel p = test::parse_and_derive(
+        rl("sin(9 * t) * (1 - step(t - 1.0037))"));
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    REQUIRE(in[0].after.size() == 1);
+    CHECK(in[0].after[0].omega.empty());  // switched off: no harmonics left
+    auto on = [&](double t) {
+      const std::complex<double> z = std::polar(1.0, w * t) / std::complex<double>(R, w * L);
+      const double ip0 = (1.0 / std::complex<double>(R, w * L)).imag();
+      return z.imag() - ip0 * std::exp(-R * t / L);
+    };
+    auto exact = [&](double t) { return t < tau ? on(t) : on(tau) * std::exp(-R * (t - tau) / L); };
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      worst = std::max(worst, std::abs(r.columns[0][k] - exact(r.time[k])));
+    MESSAGE("switched sine: largest error " << worst << " A");
+    CHECK(worst < 1e-13);
+  }
+  // A switch whose rate reaches an output (a velocity source on a mass: its force is m u̇ + k q,
+  // G ≠ 0) is an impulse there: not read as piecewise, and refused when given so.
+  {
+    const test::ParsedModel p = test::parse_and_derive(
+        "bondgraph 1\ninput v = step(t - 1)\nSf drive = v\n1 j\nI mass = 1\nC spring = 1\n"
+        "bond drive -> j\nbond j -> mass\nbond j -> spring\noutput force = effort(drive)\n");
+    REQUIRE(p.system.linear().has_input_derivatives());
+    CHECK(!harmonic_inputs(p.model, p.system).has_value());
+    HarmonicSignal switched;
+    switched.switch_times = {1.0};
+    switched.after = {HarmonicSignal{1.0, {}, {}, {}, {}}};
+    o.columns.clear();
+    CHECK_THROWS_WITH_AS((void)simulate_exact_linear(p.system, std::vector{switched}, o),
+                         doctest::Contains("its rate reaches the state equations"), Error);
   }
 }
 

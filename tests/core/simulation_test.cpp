@@ -1005,12 +1005,27 @@ TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one ca
                        "the results have no column 'curent'; did you mean 'current'? (columns: "
                        "current)",
                        Error);
-  // Asked to be exact where it cannot be: refused, saying why.
+  // A step is exact too: p_L = L i = (1/R)(1 − e^{−R(t−1)/L}) from t = 1 on (R = 2, L = 1).
   const Model stepped = parse_model(
       "bondgraph 1\ninput u = step(t - 1) [V]\nSe V = u\n1 loop\nR R = 2 [Ohm]\nI L = 1 [H]\n"
-      "bond V -> loop -> R\nbond loop -> L\nsimulate solver = exact\n",
+      "bond V -> loop -> R\nbond loop -> L\n",
       "step.bg", sources);
-  CHECK_THROWS_AS((void)simulate_model(stepped), Error);
+  CHECK(ModelSimulation(stepped).solver() == "exact");
+  const SimulationResult step_run = simulate_model(stepped);
+  REQUIRE(step_run.ok);
+  double step_error = 0.0;
+  for (std::size_t k = 0; k < step_run.time.size(); ++k) {
+    const double t = step_run.time[k];
+    const double p = t < 1.0 ? 0.0 : 0.5 * (1.0 - std::exp(-2.0 * (t - 1.0)));
+    step_error = std::max(step_error, std::abs(step_run.column("p_L")[k] - p));
+  }
+  CHECK(step_error < 1e-13);
+  // Asked to be exact where it cannot be (a ramp): refused, saying why.
+  const Model ramped = parse_model(
+      "bondgraph 1\ninput u = t [V]\nSe V = u\n1 loop\nR R = 2 [Ohm]\nI L = 1 [H]\n"
+      "bond V -> loop -> R\nbond loop -> L\nsimulate solver = exact\n",
+      "ramp.bg", sources);
+  CHECK_THROWS_AS((void)simulate_model(ramped), Error);
   // A coefficient that overflows (1 / 1e-320 is inf): not chosen exact, whose exponential would
   // fail naming no element; the integrator's failure names the law (bgsim simulate locates it at
   // the element). Asked to be exact: refused, saying why.

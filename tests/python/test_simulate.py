@@ -80,9 +80,13 @@ class ExactRunTest(unittest.TestCase):
         bdf = rlc.simulate(t_end=0.1, dt=1e-4, solver="cvode-bdf", rtol=1e-10, atol=1e-14)
         self.assertEqual(bdf.statistics["solver"], "cvode-bdf")
         np.testing.assert_allclose(bdf["v"], exact["v"], rtol=0, atol=1e-8)
-        # Asked for the exact run where it cannot be: refused, saying why.
+        # A step is exact too (driven_msd.bg's force steps at t = 0.5 s, on the output grid).
+        stepped = bondgraph.load(DRIVEN_MSD).simulate(solver="exact")
+        np.testing.assert_allclose(stepped["x"], step_response(stepped.time),
+                                   rtol=0, atol=1e-12 * F0 / K)
+        # Asked for the exact run where it cannot be (a ramp): refused, saying why.
         with self.assertRaises(bondgraph.Error) as cm:
-            bondgraph.load(DRIVEN_MSD).simulate(solver="exact")
+            bondgraph.load(DRIVEN_MSD, inputs={"force": "10 * t [N]"}).simulate(solver="exact")
         self.assertIn("the exact solver needs a linear model on constant and harmonic inputs",
                       str(cm.exception))
 

@@ -184,11 +184,16 @@ struct SimulationResult {
 [[nodiscard]] std::vector<std::string> result_names(const EquationSystem& system);
 
 /// An input that is a constant plus a sum of harmonics, u(t) = constant + Re Σ_k phasor_k e^{i ω_k t}
-/// (an ISO 8608 road at a constant speed, a sine test, their delays and rates).
+/// (an ISO 8608 road at a constant speed, a sine test, their delays and rates), or piecewise one
+/// (steps, a sine switched on or off): from each time of `after` on, another such signal.
 struct HarmonicSignal {
   double constant = 0.0;
   std::vector<double> omega;                 ///< [rad/s]
   std::vector<std::complex<double>> phasor;  ///< one per omega
+  /// From `switch_times[i]` on (increasing), the signal is `after[i]`, whose own `after` is
+  /// empty; right-continuous, as step() is. Empty: the fields above hold for all t.
+  std::vector<double> switch_times;
+  std::vector<HarmonicSignal> after;
 };
 
 /// The exact response of a linear time-invariant model, ẋ = A x + B u + F u̇, to inputs that are
@@ -196,7 +201,11 @@ struct HarmonicSignal {
 /// order), at the output times of `options`. The solution is the particular one of the harmonics,
 /// x_p(t) = Re Σ (iω I − A)⁻¹ (B + iω F) P e^{iωt}, plus the free response to the rest, stepped
 /// from output time to output time by e^{A dt} (with the constant inputs through the exponential
-/// of the augmented matrix [[A, B c], [0, 0]]): no tolerance, no error but rounding. Honours
+/// of the augmented matrix [[A, B c], [0, 0]]): no tolerance, no error but rounding. Piecewise
+/// inputs run segment by segment: at a switch x is continuous, so the free part takes the jump of
+/// the particular solution, and a switch between two output times is stepped to by the
+/// exponential of its own fraction of dt. An input that switches must not reach ẋ or the outputs
+/// through its rate (F, G: its rate holds a Dirac impulse there); Error if it does. Honours
 /// x0, columns (outputs and states), sink and progress; rtol, atol and the solver are not used
 /// (statistics.steps counts the output steps). Throws Error when the model is not linear or is a
 /// DAE, when a recorded output is not linear, past 400 states, and when iω I − A is singular at

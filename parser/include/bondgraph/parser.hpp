@@ -183,10 +183,13 @@ struct RoadExcitation {
 [[nodiscard]] RoadExcitation road_excitation(const Model& model, const EquationSystem& system,
                                              const std::string& base = {});
 
-/// Each input of `system` as a constant plus a sum of harmonics, for simulate_exact_linear, when
-/// every input is one: constants, iso8608 roads, `sin` and `cos` of `a*t + b`, and sums, constant
-/// multiples, delays and rates of these. Nothing when any input is something else (a table, a
-/// step, a ramp, a product of two signals): those need a solver.
+/// Each input of `system` as a constant plus a sum of harmonics, or piecewise one, for
+/// simulate_exact_linear, when every input is one: constants, iso8608 roads, `sin` and `cos` of
+/// `a*t + b`, `step(a*t + b)` for a > 0, and sums, constant multiples, delays and rates of
+/// these, and products of steps with any of them (a sine switched on or off). Nothing when any
+/// input is something else (a table, a ramp, a product of two harmonic signals, more than 1000
+/// switches, the rate of a step), or when an input that switches reaches ẋ or an output through
+/// its rate: those need a solver.
 [[nodiscard]] std::optional<std::vector<HarmonicSignal>> harmonic_inputs(
     const Model& model, const EquationSystem& system);
 
