@@ -28,6 +28,7 @@ ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool
                           bool asked) {
   ExactRun run;
   if (!asked && integrator_named) return run;
+  if (!asked && system.states().size() > kMostChosenExactStates) return run;
   const bool linear = system.is_linear() && system.algebraic().empty();
   const bool finite = linear && finite_coefficients(system.linear());
   if (finite) run.inputs = harmonic_inputs(model, system);

@@ -1020,6 +1020,20 @@ TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one ca
     step_error = std::max(step_error, std::abs(step_run.column("p_L")[k] - p));
   }
   CHECK(step_error < 1e-13);
+  // Chosen exact up to kMostChosenExactStates states; above, CVODE's sparse steps cost less than
+  // the dense exponential's n² a step, unless the exact run is asked for.
+  for (const auto& [cells, solver] :
+       std::vector<std::pair<const char*, const char*>>{{"60", "exact"}, {"70", "cvode-bdf"}}) {
+    ParseOptions po;
+    po.overrides = {{"cells", cells}};
+    SourceManager chain_sources;
+    const Model chain = load_model(test::kSource / "tests/bench/chain.bg", chain_sources, po);
+    ModelSimulation chain_run(chain);
+    CAPTURE(chain_run.system().states().size());
+    CHECK(chain_run.solver() == solver);
+    chain_run.set_solver("exact");
+    CHECK(chain_run.solver() == "exact");
+  }
   // Asked to be exact where it cannot be (a ramp): refused, saying why.
   const Model ramped = parse_model(
       "bondgraph 1\ninput u = t [V]\nSe V = u\n1 loop\nR R = 2 [Ohm]\nI L = 1 [H]\n"
