@@ -1,10 +1,20 @@
 # The commands live in a static library so that tests can call them; main.cpp only dispatches.
-add_library(bgsim_commands STATIC common.cpp plot.cpp simulate_command.cpp beam_command.cpp linear_commands.cpp study.cpp fmt_command.cpp
+add_library(bgsim_commands STATIC cli.cpp common.cpp plot.cpp simulate_command.cpp beam_command.cpp linear_commands.cpp study.cpp fmt_command.cpp
             sweep_command.cpp sweep_model.cpp sweep_checkpoint.cpp json_config.cpp interrupt.cpp)
 target_include_directories(bgsim_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bgsim_commands PUBLIC bondgraph::bondgraph bondgraph::parser PRIVATE nlohmann_json::nlohmann_json bondgraph_warnings)
 find_package(Threads REQUIRED)
 target_link_libraries(bgsim_commands PUBLIC Threads::Threads)
+# The command line is declared on CLI11 (header-only; Debian libcli11-dev, which tools/setup.sh
+# installs), in cli.cpp alone: compiled on its own, out of the unity build, so that editing a
+# command does not compile CLI11 again, nor editing the declarations every command.
+find_package(CLI11 2.1 CONFIG QUIET)
+if(NOT CLI11_FOUND)
+  message(FATAL_ERROR "CLI11 not found: bgsim's command line is declared on it "
+                      "(Debian: apt-get install libcli11-dev; tools/setup.sh installs it)")
+endif()
+target_link_libraries(bgsim_commands PRIVATE CLI11::CLI11)
+set_source_files_properties(cli.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 
 # Which processes a sweep runs on is the executable's choice (sweep_ranks.hpp): bgsim (and the
 # tests, the benchmarks and the Python module) run them in their own process; bgsim-mpi, below,

@@ -12,7 +12,7 @@
 namespace bgsim {
 
 int beam_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file"}, {"check", "quiet"}, "beam");
+  const Arguments a = parse_command_line("beam", args);
   if (a.positional.size() != 1) throw UsageError{"beam: expected exactly one SPEC.json"};
   const bondgraph::TruckSpec spec = bondgraph::load_truck_spec(a.positional[0]);
   const std::string text = bondgraph::generate_truck_model(spec);

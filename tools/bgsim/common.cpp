@@ -1,7 +1,6 @@
 #include "common.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cctype>
 #include <charconv>
 #include <cmath>
@@ -10,26 +9,38 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <stdexcept>
 #include <streambuf>
 
 #include <unistd.h>
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/diagnostic.hpp"
-#include "bondgraph/suggest.hpp"
 #include "interrupt.hpp"
 
 namespace bgsim {
 
+bool Arguments::declares(const std::string& name) const {
+  return std::find(declared.begin(), declared.end(), name) != declared.end();
+}
+
 std::optional<std::string> Arguments::value(const std::string& name) const {
+  if (!declares(name))
+    throw std::logic_error("bgsim: the command reads --" + name + ", undeclared");
   std::optional<std::string> v;
   for (const auto& [key, text] : values) {
     if (key == name) v = text;  // the last one wins, as with --set
   }
-  return v;
+  if (v) return v;
+  for (const auto& [key, text] : defaults) {
+    if (key == name) return text;
+  }
+  return std::nullopt;
 }
 
 bool Arguments::flag(const std::string& name) const {
+  if (!declares(name))
+    throw std::logic_error("bgsim: the command reads --" + name + ", undeclared");
   return std::find(flags.begin(), flags.end(), name) != flags.end();
 }
 
@@ -101,165 +112,6 @@ Quantity read_quantity(const std::string& text, const std::string& what) {
                      "' as a number with a unit (like 100km/h or 2.5 [m])" +
                      (statement ? std::string() : ": " + first)};
   }
-}
-
-namespace {
-
-void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
-  const auto eq = kv.find('=');
-  const std::string name = kv.substr(0, eq);
-  // Each limit sets its field of ParseLimits, whatever the field's integer type.
-  struct Limit {
-    const char* name;
-    std::function<void(std::uintmax_t)> set;
-  };
-  const std::array<Limit, 6> known{{
-      {"file-bytes", [&](std::uintmax_t v) { limits.max_file_bytes = v; }},
-      {"include-bytes", [&](std::uintmax_t v) { limits.max_include_bytes = v; }},
-      {"include-depth", [&](std::uintmax_t v) { limits.max_include_depth = v; }},
-      {"statements", [&](std::uintmax_t v) { limits.max_statements = v; }},
-      {"instances", [&](std::uintmax_t v) { limits.max_instances = v; }},
-      {"memory", [&](std::uintmax_t v) { limits.max_memory_bytes = v; }},
-  }};
-  const auto it = std::find_if(known.begin(), known.end(),
-                               [&](const Limit& l) { return name == l.name; });
-  if (eq == std::string::npos || it == known.end()) {
-    std::string names;
-    for (const Limit& l : known) names += std::string(names.empty() ? "" : ", ") + l.name;
-    throw UsageError{"--limit needs NAME=N with NAME one of " + names + " (docs/limits.md), got '" +
-                     kv + "'"};
-  }
-  const std::string text = kv.substr(eq + 1);
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);  // 2e9 as well as 2000000000
-  if (end == text.c_str() || *end != '\0' || !(v >= 1.0) || v != std::floor(v) || !(v < 0x1p63)) {
-    throw UsageError{"--limit " + name + " takes a whole number, 1 or more, got '" + text + "'"};
-  }
-  it->set(static_cast<std::uintmax_t>(v));
-}
-
-// "NAME=VALUE" of --set and --input, split at the first '=' (a value may hold more).
-std::pair<std::string, std::string> name_and_value(const std::string& kv, const char* option,
-                                                   const char* value) {
-  const auto eq = kv.find('=');
-  if (eq == std::string::npos || eq == 0)
-    throw UsageError{std::string(option) + " needs NAME=" + value + ", got '" + kv + "'"};
-  return {kv.substr(0, eq), kv.substr(eq + 1)};
-}
-
-}  // namespace
-
-Arguments parse_arguments(const std::vector<std::string>& args,
-                          const std::vector<std::string>& value_options,
-                          const std::vector<std::string>& flag_options,
-                          const char* no_model_options) {
-  Arguments a;
-  std::vector<std::string> known;
-  for (const auto& v : value_options) known.push_back("--" + v);
-  for (const auto& f : flag_options) known.push_back("--" + f);
-  known.emplace_back("--set");
-  known.emplace_back("--limit");
-  // --input NAME=EXPR defines a signal, except where the command names a source with it
-  // (response --input NAME).
-  const bool inputs = std::find(value_options.begin(), value_options.end(), "input") ==
-                      value_options.end();
-  if (inputs) known.emplace_back("--input");
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& arg = args[i];
-    if (arg.size() < 2 || arg[0] != '-' || (arg[1] != '-' && arg != "-o")) {
-      a.positional.push_back(arg);
-      continue;
-    }
-    std::string name = arg == "-o" ? "output-file" : arg.substr(2);
-    std::optional<std::string> inline_value;
-    if (const auto eq = name.find('='); eq != std::string::npos) {
-      inline_value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-    }
-    auto take = [&]() {
-      if (inline_value) return *inline_value;
-      if (i + 1 == args.size()) throw UsageError{arg + " needs a value"};
-      return args[++i];
-    };
-    const bool signal = name == "input" && inputs;
-    if ((name == "set" || name == "limit" || signal) && no_model_options != nullptr) {
-      throw UsageError{std::string(no_model_options) + " takes no --" + name};
-    }
-    if (name == "set") {
-      a.parse.overrides.push_back(name_and_value(take(), "--set", "VALUE"));
-    } else if (signal) {
-      a.parse.inputs.push_back(name_and_value(take(), "--input", "EXPRESSION"));
-    } else if (name == "limit") {
-      apply_limit(a.parse.limits, take());
-    } else if (std::find(value_options.begin(), value_options.end(), name) != value_options.end()) {
-      a.values.emplace_back(name, take());
-    } else if (std::find(flag_options.begin(), flag_options.end(), name) != flag_options.end() &&
-               !inline_value) {
-      a.flags.push_back(name);
-    } else {
-      std::string msg = "unknown option '" + arg + "'";
-      if (auto m = bondgraph::closest_match("--" + name, known))
-        msg += "; did you mean '" + *m + "'?";
-      throw UsageError{msg};
-    }
-  }
-  return a;
-}
-
-Options parse_options(const std::vector<std::string>& args, bool allow_set) {
-  Options o;
-  auto needs_value = [&](std::size_t i) {
-    if (i + 1 == args.size()) throw UsageError{args[i] + " needs a value"};
-    return args[i + 1];
-  };
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a == "--format") {
-      o.format = needs_value(i++);
-    } else if (a.rfind("--format=", 0) == 0) {
-      o.format = a.substr(9);
-    } else if (a == "-o" || a == "--output") {
-      o.file = needs_value(i++);
-    } else if (allow_set && (a == "--t-end" || a == "--dt" || a == "--solver" || a == "--rtol" ||
-                             a == "--atol")) {
-      // Simulation settings are --set overrides under their own names: t_end, dt, ...
-      std::string key = a.substr(2);
-      std::replace(key.begin(), key.end(), '-', '_');
-      o.parse.overrides.emplace_back(key, needs_value(i++));
-    } else if (allow_set && a == "--stats") {
-      o.stats = true;
-    } else if (allow_set && a == "--summary") {
-      o.summary = true;
-    } else if (allow_set && (a == "--set" || a.rfind("--set=", 0) == 0)) {
-      o.parse.overrides.push_back(
-          name_and_value(a == "--set" ? needs_value(i++) : a.substr(6), "--set", "VALUE"));
-    } else if (allow_set && (a == "--input" || a.rfind("--input=", 0) == 0)) {
-      o.parse.inputs.push_back(name_and_value(a == "--input" ? needs_value(i++) : a.substr(8),
-                                              "--input", "EXPRESSION"));
-    } else if (a == "--limit" || a.rfind("--limit=", 0) == 0) {
-      apply_limit(o.parse.limits, a == "--limit" ? needs_value(i++) : a.substr(8));
-    } else if (a.size() > 1 && a[0] == '-') {
-      std::vector<std::string> known = {"--format", "--output", "--limit"};
-      if (allow_set) {
-        for (const char* k :
-             {"--t-end", "--dt", "--solver", "--rtol", "--atol", "--stats", "--summary", "--set",
-              "--input"})
-          known.emplace_back(k);
-      }
-      std::string msg = "unknown option '" + a + "'";
-      if (auto m = bondgraph::closest_match(a.substr(0, a.find('=')), known))
-        msg += "; did you mean '" + *m + "'?";
-      throw UsageError{msg};
-    } else {
-      o.positional.push_back(a);
-    }
-  }
-  if (o.format != "text" && o.format != "json" && o.format != "latex" && o.format != "c" &&
-      o.format != "octave") {
-    throw UsageError{"unknown format '" + o.format +
-                     "'; formats are: text, json, latex, c, octave"};
-  }
-  return o;
 }
 
 AtomicFile::AtomicFile(const std::filesystem::path& given) {

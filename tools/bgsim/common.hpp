@@ -34,29 +34,41 @@ struct Options {
   bondgraph::ParseOptions parse;
 };
 
-/// The options of check/equations/simulate/draw (`allow_set`: --set and the simulation flags).
-Options parse_options(const std::vector<std::string>& args, bool allow_set);
+/// The options of check, equations, draw and demo: MODEL, --format, -o and the model options.
+/// UsageError for a bad command line (cli.cpp).
+Options parse_options(std::string_view command, const std::vector<std::string>& args);
 
-/// A generic command line: positional arguments, `--name value` / `--name=value` options from a
-/// known list, bare flags from another, and any number of `--set NAME=VALUE` and
-/// `--limit NAME=N` (the model's ParseLimits, docs/limits.md).
+/// A command line as the command's declarations (cli.cpp) read it: the operands, every value
+/// in the order given, the flags, and --set NAME=VALUE, --input NAME=EXPRESSION and
+/// --limit NAME=N (the model's ParseLimits, docs/limits.md) already applied to `parse`.
 struct Arguments {
   std::vector<std::string> positional;
   std::vector<std::pair<std::string, std::string>> values;  // in order
   std::vector<std::string> flags;
   bondgraph::ParseOptions parse;
+  std::vector<std::string> declared;  // the command's options, by long name without "--"
+  std::vector<std::pair<std::string, std::string>> defaults;  // as declared, for the help
+  [[nodiscard]] bool declares(const std::string& name) const;
+  /// The last value given, else the declared default, else nothing. Reading an option the
+  /// command does not declare is a programming error (std::logic_error), so that the
+  /// declarations, and with them the help, cannot miss an option that a command reads.
   [[nodiscard]] std::optional<std::string> value(const std::string& name) const;
   [[nodiscard]] bool flag(const std::string& name) const;
   /// The value as a number, with an optional unit suffix ("100km/h", "2 [m]"); UsageError if bad.
   [[nodiscard]] std::optional<double> number(const std::string& name) const;
 };
-/// Throws UsageError for an unknown option or a missing value; names a close known option.
-/// A command that reads no model by itself (`no_model_options`: its name) refuses --set and
-/// --limit rather than ignoring them.
-Arguments parse_arguments(const std::vector<std::string>& args,
-                          const std::vector<std::string>& value_options,
-                          const std::vector<std::string>& flag_options,
-                          const char* no_model_options = nullptr);
+/// Parses `args` (what follows the command's name) by the declarations of `command`. Throws
+/// UsageError for an unknown option (naming a close known one), a missing value, a bad --set,
+/// --input or --limit; a command that reads no model refuses --set, --input and --limit by name.
+Arguments parse_command_line(std::string_view command, const std::vector<std::string>& args);
+/// The commands, in the order of the help.
+std::vector<std::string> command_names();
+/// The overview (`name` empty) or a command's help, made from the declarations; "" for a name
+/// that is no command.
+std::string help_text(std::string_view name);
+/// `bgsim help [COMMAND] [--all|--commands|--options]`.
+int help_command(const std::vector<std::string>& args);
+
 /// A number with an optional unit ("100", "100km/h", "2.5 [m]") or an expression of them
 /// ("2 * 60 [s]") in SI; UsageError naming `what` when it cannot be read, Error (exit 1) when it
 /// reads but is not finite ("0/0"), as the same value in a model file.

@@ -66,7 +66,7 @@ std::string first_difference(std::string_view before, std::string_view after) {
 }  // namespace
 
 int fmt_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file"}, {"check"}, "fmt");
+  const Arguments a = parse_command_line("fmt", args);
   if (a.positional.empty()) throw UsageError{"fmt: expected one or more .bg files"};
   const auto out = a.value("output-file");
   const bool check = a.flag("check");

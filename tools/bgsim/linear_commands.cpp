@@ -255,7 +255,7 @@ std::vector<ModeShape> mode_shapes(const bondgraph::EquationSystem& system,
 }
 
 int modes_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "at"}, {"json"});
+  const Arguments a = parse_command_line("modes", args);
   const auto ld = derive_linear(a, "modes");
   if (!ld) return 1;
   const Derived* d = &ld->d;
@@ -347,9 +347,7 @@ int modes_command(const std::vector<std::string>& args) {
 }
 
 int response_command(const std::vector<std::string>& args) {
-  Arguments a = parse_arguments(
-      args, {"output-file", "input", "output", "f-min", "f-max", "points", "plot", "at", "speed"},
-      {"json"});
+  Arguments a = parse_command_line("response", args);
   if (const auto v = a.value("speed"); v && a.positional.size() == 1 &&
                                        !apply_speed_option(a.positional[0], *v, a.parse))
     return 1;
@@ -363,9 +361,9 @@ int response_command(const std::vector<std::string>& args) {
   if (!a.value("output")) throw UsageError{"response needs --output NAME[,NAME...]"};
   for (const auto& name : split_list(*a.value("output")))
     outputs.push_back(find_name(output_names(s), name, "output"));
-  const double f_min = a.number("f-min").value_or(0.1);
-  const double f_max = a.number("f-max").value_or(100.0);
-  const double points_value = a.number("points").value_or(400);
+  const double f_min = *a.number("f-min");  // the defaults are the declarations' (cli.cpp)
+  const double f_max = *a.number("f-max");
+  const double points_value = *a.number("points");
   if (!(f_min > 0.0) || !(f_max > f_min)) throw UsageError{"response needs 0 < --f-min < --f-max"};
   if (!(points_value >= 2 && points_value <= 1e6)) throw UsageError{"--points must be 2 to 10^6"};
   const auto points = static_cast<std::size_t>(points_value);
@@ -701,10 +699,7 @@ void warn_road_band(const Derived& d) {
 }
 
 int rms_command(const std::vector<std::string>& args) {
-  Arguments a = parse_arguments(args,
-                                {"output-file", "road", "class", "speed", "convention", "band",
-                                 "output", "weighting", "method", "psd", "psd-plot", "at"},
-                                {"json"});
+  Arguments a = parse_command_line("rms", args);
   const RoadCase c = road_case_from(a);
   // The speed of every road, through the parameter its `speed =` names: the axle delays follow.
   if (const auto v = a.value("speed"); v && a.positional.size() == 1 &&

@@ -38,90 +38,6 @@ namespace bgsim {
 
 namespace {
 
-constexpr std::string_view kUsage = R"(usage: bgsim <command> [arguments]
-
-MODEL may be - (the model on stdin); -o - writes to stdout, everything else goes to stderr.
-
-commands:
-  check MODEL [--set NAME=VALUE]...
-        parse and check a .bg model, assign causality, print a summary
-  fmt FILE...|- [--check] [-o OUT|-]
-        rewrite .bg files in canonical form (docs/language.md, "Canonical form"), each in place
-        and atomically when it changes; --check writes nothing and exits 1 naming the files that
-        would change, with their first differing line; -o writes one FILE's canonical form to
-        OUT, or to stdout for -; FILE - reads stdin and writes its canonical form to stdout
-  equations MODEL [--format F] [-o FILE] [--set NAME=VALUE]...
-        derive the state equations; F is text (default), json, latex, c or octave;
-        with -o the result is written to FILE (for c: FILE.c and FILE.h), atomically
-  simulate MODEL [-o FILE.csv|FILE.json|-] [--t-end T] [--dt DT] [--solver S] [--rtol R] [--atol A]
-           [--max-step H] [--initial-step H] [--init STATE=VALUE]... [--state-atol STATE=A]...
-           [--set NAME=VALUE]... [--max-rows N] [--precision N] [--output NAME,...] [--states]
-           [--plot FILE.svg|png|pdf [--overlay]] [--stats] [--summary [--settle T]] [--speed V]
-        simulate with SUNDIALS (solvers: cvode-bdf, cvode-adams, arkode-erk, rk4, ida; or exact,
-        a linear model on harmonic inputs solved exactly); writes t and
-        the model's outputs (its states when it has none), or the outputs and states of --output,
-        and with --states every state and algebraic variable too; only those are computed; as CSV
-        to stdout or FILE, or as JSON with the run's metadata for FILE.json, streamed as the run goes;
-        numbers are the shortest text that reads back exactly, or N significant digits (like
-        %.Ng) with --precision N; a solver failure keeps the results so far and exits with 3;
-        --summary prints min, max, mean and RMS (from --settle on); --plot draws with gnuplot, one
-        panel per column or overlaid; a progress bar on a terminal for runs over a second;
-        an output grid (t_end / dt) that floating point cannot represent, or of more than N rows
-        (--max-rows, default 10000000), is refused before integrating (exit 1)
-        every command that takes --set takes --input NAME=EXPRESSION (repeatable; not
-        response): a signal defined, or the model's own replaced, read as `input NAME = ...`
-        simulate, response and rms take --speed V (m/s, or with a unit: 80km/h): the speed of
-        every iso8608 road, set through the parameter its `speed =` names, so that the delays
-        written with it follow; and they warn when a road's band stops below a mode that the
-        outputs see
-  road [--class A..H] [--convention paper|mean] [--length L] [--harmonics N] [--seed S]
-       [--speed V [--t-end T] [--dt DT]] [--dx DX] [-o FILE.csv]
-        an ISO 8608 road: the profile (x, h) every DX metres over the road length, or with
-        --speed [m/s] the time signal (t, z, zdot) seen by a wheel
-  draw MODEL -o FILE.svg|FILE.png|FILE.pdf|FILE.dot|- [--set NAME=VALUE]...
-        draw the bond graph with Graphviz: half-arrows for power, causal strokes,
-        conflicts in red
-  demo [quarter-car | chain N] [--format F] [-o FILE]
-        the same for a built-in model
-  beam SPEC.json [-o MODEL.bg] [--check]
-        generate the modal bond graph of a flexible chassis on suspensions from its JSON
-        spec (docs/truck-study.md); --check exits 1 when MODEL.bg is not what SPEC generates
-  modes MODEL [--json] [-o FILE] [--set NAME=VALUE]...
-        eigenvalues of A: natural and damped frequencies, damping ratios, the dominant state,
-        mode shapes at the displacement outputs; zero eigenvalues listed apart
-        modes, response and rms take [--at NAME=VALUE,...]: a nonlinear model is linearised
-        about that operating point (states by name, units allowed; the initial state
-        elsewhere; inputs at t = 0), which is printed
-  response MODEL --input NAME --output NAME[,NAME...] [--f-min F] [--f-max F] [--points N]
-           [--json] [-o FILE] [--plot FILE.svg|png|pdf] [--speed V]
-        frequency response (magnitude, phase) on a logarithmic grid, CSV by default
-  rms MODEL [--road iso8608] [--class A..H] [--speed V] [--convention paper|mean]
-      [--band N_MIN,N_MAX] [--output NAME,...] [--weighting none|wk|wd]
-      [--method integral|harmonics] [--json] [--psd FILE.csv] [--psd-plot FILE.svg]
-        stationary RMS of the outputs on the model's ISO 8608 road, exactly in the frequency
-        domain (axle delays included); with wk or wd the ISO
-        2631-1 weighted RMS and the comfort reaction of acceleration outputs
-  study STUDY.json [-o DIR] [--jobs N]
-        the truck study: sine test, random-road grid (time domain and spectral), comfort;
-        writes CSV, Markdown tables, plots and report.md into DIR
-  sweep SWEEP.json [-o DIR] [--jobs N] [--no-progress] [--no-plots] [--resume]
-        a sweep of a .bg model (docs/sweeps.md): axes of parameters, settings, road class and
-        seeds (lists, grids, Latin hypercube and random samples); per case spectral RMS, modes,
-        ISO 2631-1 comfort, time-domain RMS/peak/min/max over a window; writes table.csv,
-        table.json (units, metadata, groups), summary.csv (mean and 95 % interval over the
-        seeds) and plots for one or two axes into DIR, atomically; N threads; bgsim-mpi under
-        mpirun spreads the cases over the ranks (the same files); 3 when a case failed;
-        finished cases go to DIR.checkpoint as they end, and --resume runs only the cases an
-        interrupted run of the same sweep file and model left
-  help [COMMAND]    show this text, or a command's
-  version           print the version
-
-exit codes: 0 success, 1 model errors or causality conflicts, 2 bad command line,
-            3 the solver failed, 4 an output file could not be written (or Graphviz failed)
-            (a value given with --set, --t-end, --dt, --solver, ... is part of the model: its
-            mistakes are model errors, 1, reported like the model's own)
-)";
-
 // Prints the result of a derivation in the requested format, with the model's units.
 int write_equations(const bondgraph::EquationSystem& system, const bondgraph::Model* model,
                     const Options& o, const std::string& text_header) {
@@ -153,7 +69,7 @@ int write_equations(const bondgraph::EquationSystem& system, const bondgraph::Mo
 
 // Loads a model file; on errors prints them with their source lines and returns nothing.
 int check(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, true);
+  const Options o = parse_options("check", args);
   bondgraph::SourceManager sources;
   const auto model = load(o, sources);
   if (!model) return 1;
@@ -226,17 +142,15 @@ int check(const std::vector<std::string>& args) {
 }
 
 int equations(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, true);
+  const Options o = parse_options("equations", args);
   const auto d = derive(o);
   return d ? write_equations(d->system, &d->model, o, "") : 1;
 }
 
 int road(const std::vector<std::string>& args) {
-  bondgraph::RoadSpec spec;
-  std::optional<std::string> file;
-  std::optional<double> speed;
-  double t_end = 10.0, dt = 1e-3, dx = 0.05;
-  auto number = [](const std::string& option, const std::string& text) {
+  const Arguments a = parse_command_line("road", args);
+  auto number = [&](const std::string& option) {
+    const std::string text = *a.value(option);
     std::size_t pos = 0;
     double v = 0.0;
     try {
@@ -245,40 +159,28 @@ int road(const std::vector<std::string>& args) {
       pos = 0;
     }
     if (pos != text.size() || !std::isfinite(v))
-      throw UsageError{option + " needs a number, got '" + text + "'"};
+      throw UsageError{"--" + option + " needs a number, got '" + text + "'"};
     return v;
   };
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (i + 1 == args.size()) throw UsageError{"road: " + a + " needs a value"};
-    const std::string& v = args[++i];
-    if (a == "--class") {
-      if (v.size() != 1) throw UsageError{"--class takes one letter, A to H"};
-      spec.road_class = v[0];
-    } else if (a == "--convention") {
-      if (v != "paper" && v != "mean") throw UsageError{"--convention is paper or mean"};
-      spec.convention = v == "paper" ? bondgraph::RoadSpec::Convention::kPaper
-                                     : bondgraph::RoadSpec::Convention::kMean;
-    } else if (a == "--length") {
-      spec.length_m = parse_quantity(v, a);
-    } else if (a == "--harmonics") {
-      spec.harmonics = static_cast<int>(number(a, v));
-    } else if (a == "--seed") {
-      spec.seed = static_cast<std::uint64_t>(number(a, v));
-    } else if (a == "--speed") {
-      speed = parse_quantity(v, a);  // units allowed: 72km/h
-    } else if (a == "--t-end") {
-      t_end = parse_quantity(v, a);
-    } else if (a == "--dt") {
-      dt = parse_quantity(v, a);
-    } else if (a == "--dx") {
-      dx = parse_quantity(v, a);
-    } else if (a == "-o") {
-      file = v;
-    } else {
-      throw UsageError{"road: unknown option '" + a + "'"};
-    }
-  }
+  // Values with a unit are read as every option's; the defaults are the declarations' (cli.cpp).
+  auto quantity = [&](const std::string& option) {
+    return parse_quantity(*a.value(option), "--" + option);
+  };
+  bondgraph::RoadSpec spec;
+  const std::string road_class = *a.value("class");
+  if (road_class.size() != 1) throw UsageError{"--class takes one letter, A to H"};
+  spec.road_class = road_class[0];
+  const std::string convention = *a.value("convention");
+  if (convention != "paper" && convention != "mean")
+    throw UsageError{"--convention is paper or mean"};
+  spec.convention = convention == "paper" ? bondgraph::RoadSpec::Convention::kPaper
+                                          : bondgraph::RoadSpec::Convention::kMean;
+  spec.length_m = quantity("length");
+  if (a.value("harmonics")) spec.harmonics = static_cast<int>(number("harmonics"));
+  spec.seed = static_cast<std::uint64_t>(number("seed"));
+  const std::optional<double> speed = a.number("speed");  // units allowed: 72km/h
+  const double t_end = quantity("t-end"), dt = quantity("dt"), dx = quantity("dx");
+  const std::optional<std::string> file = a.value("output-file");
   const bondgraph::RoadProfile profile(spec);
   std::string out;
   char buf[96];
@@ -366,7 +268,7 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
 }
 
 int draw(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, true);
+  const Options o = parse_options("draw", args);
   if (!o.file) throw UsageError{"draw needs -o FILE (.svg, .png, .pdf or .dot; - for SVG on stdout)"};
   bondgraph::SourceManager sources;
   const auto model = load(o, sources);
@@ -378,7 +280,7 @@ int draw(const std::vector<std::string>& args) {
 }
 
 int demo(const std::vector<std::string>& args) {
-  const Options o = parse_options(args, false);
+  const Options o = parse_options("demo", args);
   const std::string which = o.positional.empty() ? "quarter-car" : o.positional[0];
   std::optional<bondgraph::BondGraph> graph;
   std::string title;
@@ -413,31 +315,6 @@ int demo(const std::vector<std::string>& args) {
   return write_equations(bondgraph::derive_equations(*graph, *r), nullptr, o, header);
 }
 
-// The lines of kUsage that describe `command`: from "  command " to the next command's line.
-std::string command_usage(const std::string& command) {
-  if (command.empty()) return "";
-  const std::string_view usage = kUsage;
-  const std::string start = "\n  " + command + " ";
-  std::size_t at = usage.find(start);
-  if (at == std::string_view::npos) at = usage.find("\n  " + command + "\n");
-  if (at == std::string_view::npos) return "";
-  ++at;
-  std::size_t end = at;
-  for (;;) {
-    const std::size_t next = usage.find('\n', end);
-    if (next == std::string_view::npos || next + 1 >= usage.size()) break;
-    const std::string_view line = usage.substr(next + 1, usage.find('\n', next + 1) - next - 1);
-    // A command line starts with two spaces and a letter; continuation lines are indented more.
-    const bool new_command = line.size() > 2 && line[0] == ' ' && line[1] == ' ' && line[2] != ' ';
-    if (line.empty() || new_command) {
-      end = next;
-      break;
-    }
-    end = next + 1 + line.size();
-  }
-  return "usage: bgsim " + std::string(usage.substr(at + 2, end - at - 2)) + "\n";
-}
-
 }  // namespace
 
 }  // namespace bgsim
@@ -450,44 +327,55 @@ int main(int argc, char** argv) {
     if (args.empty()) throw UsageError{"no command given"};
     const std::string& command = args[0];
     const std::vector<std::string> rest(args.begin() + 1, args.end());
+    if (command == "--version" || (command == "version" && rest.empty())) {
+      std::cout << "bgsim " BGSIM_VERSION "\n";  // before any parsing: start-up stays short
+      return 0;
+    }
+    // `bgsim simulate --help` anywhere on the line, even as what looks like an option's value,
+    // prints the command's help: asking for help never runs anything.
     const bool wants_help = std::any_of(
         rest.begin(), rest.end(), [](const std::string& a) { return a == "--help" || a == "-h"; });
-    if (command == "help" || command == "--help" || command == "-h" || wants_help) {
-      // `bgsim help simulate` and `bgsim simulate --help` print that command's part of the usage.
-      const std::string topic = wants_help ? command : (rest.empty() ? "" : rest[0]);
-      const std::string section = command_usage(topic);
-      if (!topic.empty() && section.empty())
-        throw UsageError{"help: unknown command '" + topic + "'"};
-      std::cout << (section.empty() ? std::string(kUsage) : section);
+    if (command == "--help" || command == "-h" || (wants_help && command != "help")) {
+      const std::string topic = command.starts_with("-") ? "" : command;
+      const std::string text = help_text(topic);
+      if (text.empty()) throw UsageError{"help: unknown command '" + topic + "'"};
+      std::cout << text;
       return 0;
     }
-    if (command == "check") return check(rest);
-    if (command == "fmt") return fmt_command(rest);
-    if (command == "equations") return equations(rest);
-    if (command == "simulate") return simulate_command(rest);
-    if (command == "draw") return draw(rest);
-    if (command == "road") return road(rest);
-    if (command == "demo") return demo(rest);
-    if (command == "beam") return beam_command(rest);
-    if (command == "modes") return modes_command(rest);
-    if (command == "response") return response_command(rest);
-    if (command == "rms") return rms_command(rest);
-    if (command == "study") return study_command(rest);
-    if (command == "sweep") return sweep_command(rest);
-    if (command == "version" || command == "--version") {
-      std::cout << "bgsim " BGSIM_VERSION "\n";
-      return 0;
+    using Run = int (*)(const std::vector<std::string>&);
+    const std::array<std::pair<std::string_view, Run>, 15> run{{
+        {"check", check},
+        {"fmt", fmt_command},
+        {"equations", equations},
+        {"simulate", simulate_command},
+        {"road", road},
+        {"draw", draw},
+        {"demo", demo},
+        {"beam", beam_command},
+        {"modes", modes_command},
+        {"response", response_command},
+        {"rms", rms_command},
+        {"study", study_command},
+        {"sweep", sweep_command},
+        {"help", help_command},
+        {"version",
+         [](const std::vector<std::string>& a) {
+           (void)parse_command_line("version", a);  // refuses what it was given
+           std::cout << "bgsim " BGSIM_VERSION "\n";
+           return 0;
+         }},
+    }};
+    for (const auto& [name, function] : run) {
+      if (command == name) return function(rest);
     }
-    const std::vector<std::string> commands = {
-        "check", "fmt",   "equations", "simulate", "road",  "draw", "demo",
-        "beam",  "modes", "response",  "rms",      "study", "sweep", "help", "version"};
     std::string msg = "unknown command '" + command + "'";
+    const std::vector<std::string> commands = command_names();
     if (auto m = bondgraph::closest_match(command, commands)) {
       msg += "; did you mean '" + *m + "'?";
     } else {
-      msg +=
-          "; commands are: check, fmt, equations, simulate, road, draw, demo, beam, modes, "
-          "response, rms, study, sweep, help, version";
+      std::string all;
+      for (const std::string& c : commands) all += (all.empty() ? "" : ", ") + c;
+      msg += "; commands are: " + all;
     }
     throw UsageError{msg};
   } catch (const UsageError& e) {
@@ -495,7 +383,7 @@ int main(int argc, char** argv) {
     const bool no_command = args.empty();
     std::cerr << "bgsim: error: " << bondgraph::printable(e.message, true) << "\n";
     if (no_command) {
-      std::cerr << "\n" << kUsage;
+      std::cerr << "\n" << help_text("");
     } else {
       std::cerr << "(bgsim help lists the commands and their options)\n";
     }

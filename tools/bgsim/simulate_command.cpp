@@ -435,11 +435,7 @@ void report_evaluation_failure(const bondgraph::EvaluationFailure& f, const Deri
 }  // namespace
 
 int simulate_command(const std::vector<std::string>& args) {
-  Arguments a = parse_arguments(
-      args,
-      {"output-file", "t-end", "dt", "solver", "rtol", "atol", "max-step", "initial-step", "init",
-       "state-atol", "output", "plot", "settle", "max-rows", "precision", "speed"},
-      {"stats", "summary", "overlay", "no-progress", "states"});
+  Arguments a = parse_command_line("simulate", args);
   // Simulation settings are --set overrides under their own names: t_end, dt, ...
   for (const auto& [key, value] : a.values) {
     if (key == "t-end" || key == "dt" || key == "solver" || key == "rtol" || key == "atol") {

@@ -1217,7 +1217,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
 }
 
 int study_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "jobs"}, {"no-progress"}, "study");
+  const Arguments a = parse_command_line("study", args);
   if (a.positional.size() != 1) throw UsageError{"study: expected exactly one STUDY.json"};
   const StudyConfig config = load_study(a.positional[0]);
   StudyOptions o;

@@ -557,8 +557,7 @@ std::vector<std::string> draw_plots(const bondgraph::SweepPlan& plan, const Swee
 }  // namespace
 
 int sweep_command(const std::vector<std::string>& args) {
-  const Arguments a = parse_arguments(args, {"output-file", "jobs"},
-                                      {"no-progress", "no-plots", "resume"}, "sweep");
+  const Arguments a = parse_command_line("sweep", args);
   if (a.positional.size() != 1) throw UsageError{"sweep: expected exactly one SWEEP.json"};
   unsigned jobs = 0;
   if (const auto j = a.number("jobs")) {
