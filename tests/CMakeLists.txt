@@ -172,7 +172,7 @@ add_test(NAME bgsim.equations_c_dae_compiles
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # A misspelt command or option is a usage error (2) naming the one meant.
 add_test(NAME bgsim.did_you_mean_command
-  COMMAND sh -c "'$<TARGET_FILE:bgsim>' chek m.bg 2> err; test $? -eq 2 && grep -q \"unknown command 'chek'; did you mean 'check'?\" err && '$<TARGET_FILE:bgsim>' check --fromat json m.bg 2> err; test $? -eq 2 && grep -q \"did you mean '--format'?\" err"
+  COMMAND sh -c "'$<TARGET_FILE:bgsim>' chek m.bg 2> err; test $? -eq 2 && grep -q \"unknown command 'chek'; did you mean 'check'?\" err && '$<TARGET_FILE:bgsim>' equations --fromat json m.bg 2> err; test $? -eq 2 && grep -q \"did you mean '--format'?\" err && '$<TARGET_FILE:bgsim>' simulate m.bg --tend 1 2> err; test $? -eq 2 && grep -q \"unknown option '--tend'; did you mean '--t-end'?\" err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.equations_text_dae
   COMMAND bgsim equations ${PROJECT_SOURCE_DIR}/models/examples/nonlinear_loop.bg)
@@ -221,7 +221,7 @@ add_test(NAME fmt.broken
   COMMAND sh -c "rm -rf fmt-broken && mkdir fmt-broken && cp '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' fmt-broken/ && '$<TARGET_FILE:bgsim>' fmt fmt-broken/several_syntax_errors.bg 2> fmt-broken/err; rc=$?; cat fmt-broken/err; test $rc -eq 1 && cmp fmt-broken/several_syntax_errors.bg '${CMAKE_CURRENT_SOURCE_DIR}/parser/fail/several_syntax_errors.bg' && grep -q '^fmt-broken/several_syntax_errors.bg:[0-9]*:[0-9]*: error: ' fmt-broken/err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME fmt.help COMMAND bgsim fmt --help)
-set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\.\\|- \\[--check\\]")
+set_tests_properties(fmt.help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: bgsim fmt FILE\\.\\.\\. \\[--check\\] \\[-o OUT\\]")
 add_test(NAME fmt.usage
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' fmt a.bg b.bg -o out.bg; test $? -eq 2 && '$<TARGET_FILE:bgsim>' fmt; test $? -eq 2")
 # The repository's own models, and the models shown in the docs, stay canonical.
@@ -467,6 +467,14 @@ if(BONDGRAPH_HELP2MAN)
   add_test(NAME bgsim.man_page
     COMMAND sh -c "grep -q '^[.]TH BGSIM \"1\"' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1' && grep -q 'simulate MODEL' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1' && grep -q 'speed' '${PROJECT_BINARY_DIR}/tools/bgsim/bgsim.1'")
 endif()
+# The help and the parser are made from the same declarations (tools/bgsim/cli.cpp): no option
+# named by a command's help is refused, every listed command dispatches.
+add_test(NAME bgsim.help_matches_parser
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/bgsim/help_matches_parser.sh $<TARGET_FILE:bgsim>)
+# The command line as it was read by hand: values that start with '-', --name=value and
+# --name value, an empty --name=, -o - and the model on stdin, repeated options in order.
+add_test(NAME bgsim.command_line_forms
+  COMMAND sh -c "B='$<TARGET_FILE:bgsim>'; M='${PROJECT_SOURCE_DIR}/models/examples/mass_spring_damper.bg'; $B simulate $M --t-end=0.01 --init spring=-0.001 --init spring=-0.002 --output x -o - | sed -n 3p | grep -qx '0,-0.002' || exit 1; test $($B simulate $M --t-end 0.01 --dt=0.005 --output=x -o- | wc -l) -eq 5 || exit 1; cat $M | $B modes - --at x=-0.1 -o - | grep -q f_n || exit 1; $B simulate $M --output= 2> empty.err; test $? -eq 2 && grep -q 'names no column' empty.err || exit 1; $B simulate $M --set k=1 --set k=-1 -o - 2> set.err; test $? -eq 1 && grep -q 'got -1' set.err || exit 1; test $($B road --length=10 --dx 5 | wc -l) -eq 5 || exit 1; $B road --harmonics 2 extra 2> road.err; test $? -eq 2 && grep -q \"road takes no argument 'extra'\" road.err || exit 1; $B fmt --check=1 $M 2> flag.err; test $? -eq 2 && grep -q -e \"--check takes no value\" flag.err")
 add_test(NAME bgsim.bash_completion
   COMMAND bash -c "source '${PROJECT_SOURCE_DIR}/tools/bgsim/bgsim-completion.bash' && COMP_WORDS=('$<TARGET_FILE:bgsim>' sim) && COMP_CWORD=1 && _bgsim && test \"\${COMPREPLY[*]}\" = simulate && COMP_WORDS=('$<TARGET_FILE:bgsim>' simulate --sp) && COMP_CWORD=2 && _bgsim && test \"\${COMPREPLY[*]}\" = --speed && COMP_WORDS=('$<TARGET_FILE:bgsim>' rms --cl) && _bgsim && test \"\${COMPREPLY[*]}\" = --class")
 # A loop whose expansion would not fit the memory allowed is refused before it runs, with the

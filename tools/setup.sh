@@ -10,8 +10,9 @@ packages=(
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks
   graphviz gnuplot-nox libbenchmark-dev
-  # bgsim's man page, generated from its --help
-  help2man
+  # bgsim's command line, declared on CLI11 (header-only; tools/bgsim/cli.cpp), and its man
+  # page, generated from the help those declarations make
+  libcli11-dev help2man
   # the Python module (tools/python): pybind11, NumPy and the headers of Debian's python3
   pybind11-dev python3-dev python3-numpy
   # bgsim-mpi: `bgsim sweep` over the ranks of mpirun (libsundials-dev pulls it in already;

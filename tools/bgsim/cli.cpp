@@ -350,7 +350,10 @@ const Command* find_command(std::string_view name) {
 
 std::unique_ptr<CLI::App> make_app(const Command& c) {
   auto app = std::make_unique<CLI::App>(c.summary, std::string("bgsim ") + c.name);
-  app->set_help_flag("-h,--help", "print this help");
+  // main() answers --help wherever it is on the line, before any parsing (so that it is never
+  // read as a value); declared here as a flag of each command so that the help lists it.
+  app->set_help_flag();
+  flag(*app, "-h,--help", "print this help");
   app->allow_extras();  // unknown options are ours to word, with a did-you-mean
   c.declare(*app);
   return app;
@@ -359,8 +362,8 @@ std::unique_ptr<CLI::App> make_app(const Command& c) {
 bool is_operands(const CLI::Option& o) {
   return o.get_positional();
 }
-bool is_help(const CLI::App& app, const CLI::Option& o) {
-  return app.get_help_ptr() == &o;
+bool is_help(const CLI::Option& o) {
+  return o.check_lname("help");
 }
 bool is_flag(const CLI::Option& o) {
   return o.get_items_expected_max() == 0;
@@ -376,12 +379,12 @@ std::string key(const CLI::Option& o) {
 // ---------------------------------------------------------------------------------------------
 // Help
 
-// `text` as lines of at most kWidth, the first after `first` (already `first.size()` wide
-// unless it is longer than `indent`), the others indented by `indent`.
+// `text` as lines of at most kWidth indented by `indent`, the first beside `first` when `first`
+// ends before the indent, else below it.
 std::string wrap(const std::string& first, const std::string& text, std::size_t indent) {
   std::string out = first;
   std::size_t column = first.size();
-  if (column > indent && !text.empty()) {
+  if (!first.empty() && column >= indent && !text.empty()) {
     out += "\n";
     column = 0;
   }
@@ -425,7 +428,7 @@ std::string synopsis(const CLI::App& app, const Command& c, std::size_t indent) 
     if (is_operands(*o)) parts.insert(parts.begin(), o->get_type_name());
   }
   for (const CLI::Option* o : app.get_options()) {
-    if (is_operands(*o) || is_help(app, *o)) continue;
+    if (is_operands(*o) || is_help(*o)) continue;
     const std::string name =
         o->get_snames().empty() ? "--" + o->get_lnames().front() : "-" + o->get_snames().front();
     parts.push_back("[" + name + (is_flag(*o) ? "" : " " + o->get_type_name()) + "]" +
@@ -479,6 +482,19 @@ constexpr std::string_view kExitCodes =
     "with --set, --t-end, --dt, --solver, ... is part of the model: its mistakes are model "
     "errors, 1, reported like the model's own.";
 
+// "simulate MODEL [options]": the overview's line of a command, whose help has the rest.
+std::string short_synopsis(const CLI::App& app, const Command& c) {
+  std::string out = c.name;
+  bool options = false;
+  for (const CLI::Option* o : app.get_options()) {
+    if (is_operands(*o))
+      out.append(" ").append(o->get_type_name());
+    else if (!is_help(*o))
+      options = true;
+  }
+  return options ? out + " [options]" : out;
+}
+
 std::string overview() {
   std::string out =
       "usage: bgsim COMMAND [arguments]\n\n" +
@@ -486,13 +502,11 @@ std::string overview() {
            "Checks, derives, simulates and analyses bond-graph models (.bg files). MODEL may "
            "be - (the model on stdin); -o - writes to stdout, everything else goes to "
            "stderr. bgsim help COMMAND, or bgsim COMMAND --help, describes a command's "
-           "options.",
+           "options; bgsim help --all describes them all.",
            0) +
       "\ncommands:\n";
-  for (const Command& c : kCommands) {
-    out += "  " + synopsis(*make_app(c), c, 8);
-    out += wrap("", c.summary, 8);
-  }
+  for (const Command& c : kCommands)
+    out += wrap("  " + short_synopsis(*make_app(c), c), c.summary, kColumn);
   return out + "\n" + wrap("", std::string(kExitCodes), 0);
 }
 
@@ -600,7 +614,7 @@ Arguments parse(const Command& c, const std::vector<std::string>& args) {
 
   Arguments a;
   for (const CLI::Option* o : app->get_options()) {
-    if (o->get_positional() || is_help(*app, *o)) continue;
+    if (o->get_positional() || is_help(*o)) continue;
     a.declared.push_back(key(*o));
     if (!o->get_default_str().empty()) a.defaults.emplace_back(key(*o), o->get_default_str());
   }
@@ -690,7 +704,10 @@ int help_command(const std::vector<std::string>& args) {
     }
   } else if (a.flag("all")) {
     std::cout << overview();
-    for (const Command& c : kCommands) std::cout << "\n" << c.name << "\n" << command_help(c);
+    // Each under a heading at the left margin, ending in ':', its usage line indented: help2man
+    // makes a subsection of each in the man page.
+    for (const Command& c : kCommands)
+      std::cout << "\nbgsim " << c.name << ":\n  " << command_help(c);
   } else {
     std::cout << help_text(topic);
   }

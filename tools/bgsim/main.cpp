@@ -335,7 +335,7 @@ int main(int argc, char** argv) {
     // prints the command's help: asking for help never runs anything.
     const bool wants_help = std::any_of(
         rest.begin(), rest.end(), [](const std::string& a) { return a == "--help" || a == "-h"; });
-    if (command == "--help" || command == "-h" || (wants_help && command != "help")) {
+    if (command == "--help" || command == "-h" || wants_help) {
       const std::string topic = command.starts_with("-") ? "" : command;
       const std::string text = help_text(topic);
       if (text.empty()) throw UsageError{"help: unknown command '" + topic + "'"};
