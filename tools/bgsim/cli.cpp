@@ -74,9 +74,9 @@ void model_options(CLI::App& app, bool signals = true) {
            "a bound of the model reader raised or lowered: file-bytes, include-bytes, "
            "include-depth, statements, instances, memory (docs/limits.md)");
 }
-void output_file(CLI::App& app, const std::string& value_name, const std::string& help,
-                 const std::string& names = "-o,--output-file") {
-  value(app, names, value_name, help + "; - writes to stdout");
+CLI::Option* output_file(CLI::App& app, const std::string& value_name, const std::string& help,
+                         const std::string& names = "-o,--output-file") {
+  return value(app, names, value_name, help + "; - writes to stdout");
 }
 void at_option(CLI::App& app) {
   value(app, "--at", "NAME=VALUE,...",
@@ -187,7 +187,8 @@ void declare_road(CLI::App& app) {
 void declare_draw(CLI::App& app) {
   model_operand(app);
   output_file(app, "FILE.svg|FILE.png|FILE.pdf|FILE.dot",
-              "the drawing (needed), by its extension; - for SVG", "-o,--output");
+              "the drawing, by its extension; - for SVG", "-o,--output")
+      ->required();
   model_options(app);
 }
 
@@ -216,8 +217,8 @@ void declare_modes(CLI::App& app) {
 
 void declare_response(CLI::App& app) {
   model_operand(app);
-  value(app, "--input", "NAME", "the source that drives the model (needed)");
-  value(app, "--output", "NAME,...", "the outputs whose response is computed (needed)");
+  value(app, "--input", "NAME", "the source that drives the model")->required();
+  value(app, "--output", "NAME,...", "the outputs whose response is computed")->required();
   value(app, "--f-min", "F", "the lowest frequency [Hz]")->default_str("0.1");
   value(app, "--f-max", "F", "the highest frequency [Hz]")->default_str("100");
   value(app, "--points", "N", "the number of frequencies, 2 to 10^6")->default_str("400");
@@ -380,11 +381,12 @@ std::string key(const CLI::Option& o) {
 // Help
 
 // `text` as lines of at most kWidth indented by `indent`, the first beside `first` when `first`
-// ends before the indent, else below it.
+// ends two columns before the indent (help2man tells an option from its description by two
+// spaces), else below it.
 std::string wrap(const std::string& first, const std::string& text, std::size_t indent) {
   std::string out = first;
   std::size_t column = first.size();
-  if (!first.empty() && column >= indent && !text.empty()) {
+  if (!first.empty() && column + 2 > indent && !text.empty()) {
     out += "\n";
     column = 0;
   }
@@ -421,23 +423,30 @@ std::string option_names(const CLI::Option& o) {
   return names;
 }
 
-// "bgsim simulate MODEL [-o FILE.csv|FILE.json] [--t-end T] ... [--set NAME=VALUE]...", wrapped.
-std::string synopsis(const CLI::App& app, const Command& c, std::size_t indent) {
+// An option as the synopsis and the messages name it: "-o FILE", "--t-end T", "--json".
+std::string usage_of(const CLI::Option& o) {
+  const std::string name =
+      o.get_snames().empty() ? "--" + o.get_lnames().front() : "-" + o.get_snames().front();
+  return is_flag(o) ? name : name + " " + o.get_type_name();
+}
+
+// "usage: bgsim simulate MODEL [-o FILE.csv|FILE.json] [--t-end T] ... [--set NAME=VALUE]...",
+// wrapped under the operands.
+std::string synopsis(const CLI::App& app, const Command& c) {
   std::vector<std::string> parts;
   for (const CLI::Option* o : app.get_options()) {
     if (is_operands(*o)) parts.insert(parts.begin(), o->get_type_name());
   }
   for (const CLI::Option* o : app.get_options()) {
     if (is_operands(*o) || is_help(*o)) continue;
-    const std::string name =
-        o->get_snames().empty() ? "--" + o->get_lnames().front() : "-" + o->get_snames().front();
-    parts.push_back("[" + name + (is_flag(*o) ? "" : " " + o->get_type_name()) + "]" +
-                    (is_repeated(*o) ? "..." : ""));
+    const std::string part = usage_of(*o);
+    parts.push_back((o->get_required() ? part : "[" + part + "]") + (is_repeated(*o) ? "..." : ""));
   }
-  std::string out = c.name;
+  std::string out = "usage: bgsim " + std::string(c.name);
+  const std::size_t indent = out.size() + 1;
   std::size_t column = out.size();
   for (const std::string& p : parts) {
-    if (column + 1 + p.size() > kWidth - 6 && column > indent) {
+    if (column + 1 + p.size() > kWidth && column > indent) {
       out += "\n" + std::string(indent, ' ');
       column = indent;
     } else {
@@ -451,8 +460,7 @@ std::string synopsis(const CLI::App& app, const Command& c, std::size_t indent) 
 }
 
 std::string command_help(const CLI::App& app, const Command& c) {
-  std::string out = "usage: bgsim " +
-                    synopsis(app, c, std::string("bgsim ").size() + std::string(c.name).size() + 1);
+  std::string out = synopsis(app, c);
   out += "\n" + wrap("", std::string(c.summary) + ".", 0);
   if (!app.get_footer().empty()) out += "\n" + wrap("", app.get_footer(), 0);
   std::string arguments, options;
@@ -463,6 +471,7 @@ std::string command_help(const CLI::App& app, const Command& c) {
     }
     std::string description = o->get_description();
     if (!o->get_default_str().empty()) description += " (default: " + o->get_default_str() + ")";
+    if (o->get_required()) description += " (needed)";
     if (is_repeated(*o)) description += "; repeatable, in order";
     options += wrap("  " + option_names(*o) + (is_flag(*o) ? "" : " " + o->get_type_name()),
                     description, kColumn);
@@ -571,7 +580,7 @@ const CLI::Option* named_option(const CLI::App& app, const std::string& arg) {
     throw UsageError{std::string(c.name) + " takes no " + name};
   std::vector<std::string> known;
   for (const CLI::Option* o : app.get_options()) {
-    if (o->get_positional()) continue;
+    if (o->get_positional() || is_help(*o)) continue;  // -h is no likely meaning of -o or -q
     for (const std::string& s : o->get_snames()) known.push_back("-" + s);
     for (const std::string& l : o->get_lnames()) known.push_back("--" + l);
   }
@@ -597,20 +606,33 @@ Arguments parse(const Command& c, const std::vector<std::string>& args) {
     }
   }
   std::vector<std::string> reversed(given.rbegin(), given.rend());  // as CLI11 takes them
+  // With no operands declared, CLI11 leaves an operand among the unknown options.
+  const auto refuse_extras = [&] {
+    for (const std::string& extra : app->remaining()) {
+      if (extra == "--") continue;  // the end of the options, which CLI11 leaves among the extras
+      if (extra.size() < 2 || extra[0] != '-')
+        throw UsageError{std::string(c.name) + " takes no argument '" + extra + "'"};
+      unknown_option(*app, c, extra);
+    }
+  };
   try {
     app->parse(reversed);
   } catch (const CLI::ArgumentMismatch&) {
     // An option that needs a value was the last argument.
     throw UsageError{args.back() + " needs a value"};
+  } catch (const CLI::RequiredError&) {
+    // A misspelt name of the option that is missing says more (CLI11 checks this first).
+    refuse_extras();
+    for (const CLI::Option* o : app->get_options()) {
+      if (o->get_required() && o->count() == 0) {
+        throw UsageError{std::string(c.name) + " needs " + usage_of(*o)};
+      }
+    }
+    throw;
   } catch (const CLI::ParseError& e) {
     throw UsageError{e.what()};
   }
-  // With no operands declared, CLI11 leaves an operand among the unknown options.
-  for (const std::string& extra : app->remaining()) {
-    if (extra.size() < 2 || extra[0] != '-')
-      throw UsageError{std::string(c.name) + " takes no argument '" + extra + "'"};
-    unknown_option(*app, c, extra);
-  }
+  refuse_extras();
 
   Arguments a;
   for (const CLI::Option* o : app->get_options()) {

@@ -355,10 +355,8 @@ int response_command(const std::vector<std::string>& args) {
   if (!ld) return 1;
   const Derived* d = &ld->d;
   const bondgraph::EquationSystem& s = d->system;
-  if (!a.value("input")) throw UsageError{"response needs --input NAME (a source of the model)"};
   const std::size_t input = find_name(input_names(s), *a.value("input"), "input");
   std::vector<std::size_t> outputs;
-  if (!a.value("output")) throw UsageError{"response needs --output NAME[,NAME...]"};
   for (const auto& name : split_list(*a.value("output")))
     outputs.push_back(find_name(output_names(s), name, "output"));
   const double f_min = *a.number("f-min");  // the defaults are the declarations' (cli.cpp)

@@ -269,7 +269,6 @@ int render_with_dot(const std::string& dot_text, const std::string& file) {
 
 int draw(const std::vector<std::string>& args) {
   const Options o = parse_options("draw", args);
-  if (!o.file) throw UsageError{"draw needs -o FILE (.svg, .png, .pdf or .dot; - for SVG on stdout)"};
   bondgraph::SourceManager sources;
   const auto model = load(o, sources);
   if (!model) return 1;
