@@ -7,6 +7,18 @@
 // than one App with a subcommand each: the command functions are entry points of their own
 // (the tests call simulate_command(args) without a program name or command word), and a run
 // builds only its command's declarations; the whole set is built only to print the overview.
+//
+// Where CLI11 2.1 would do worse, the code here is ours, over CLI11's declarations:
+// - the help text: CLI11's formatter wraps no description, writes a default as "T=10" and has no
+//   synopsis; ours walks the same App (names, value names, defaults, required, repeatable).
+// - the messages: CLI11 says "The following arguments were not expected: --tend" and
+//   "--t-end: 1 required TEXT missing", with no did-you-mean; unknown options are left to us
+//   (allow_extras) and a missing value is reworded.
+// - the values: CLI11's validators (IsMember, Range, PositiveNumber) cannot read "80km/h" or
+//   "2 * 60 [s]" and word their errors their own way, so each command still reads its values
+//   with parse_quantity and its own checks, and counts its operands.
+// - `--name=` (an empty value), which CLI11 reads as "take the next argument", and --help, which
+//   it would take as a preceding option's value (`--t-end --help`): see parse() and main().
 
 #include <CLI/CLI.hpp>
 

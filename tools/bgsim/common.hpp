@@ -47,7 +47,7 @@ struct Arguments {
   std::vector<std::string> flags;
   bondgraph::ParseOptions parse;
   std::vector<std::string> declared;  // the command's options, by long name without "--"
-  std::vector<std::pair<std::string, std::string>> defaults;  // as declared, for the help
+  std::vector<std::pair<std::string, std::string>> defaults;  // declared; value() falls back
   [[nodiscard]] bool declares(const std::string& name) const;
   /// The last value given, else the declared default, else nothing. Reading an option the
   /// command does not declare is a programming error (std::logic_error), so that the
