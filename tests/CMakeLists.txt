@@ -112,6 +112,11 @@ add_test(NAME bgsim.road_profile COMMAND bgsim road --class B --length 100 --dx 
 set_tests_properties(bgsim.road_profile PROPERTIES PASS_REGULAR_EXPRESSION "^x,h\n# units: m,m\n0,")
 add_test(NAME bgsim.road_bad_class COMMAND bgsim road --class Z)
 set_tests_properties(bgsim.road_bad_class PROPERTIES WILL_FAIL TRUE)
+# The rows are counted before anything is made (a nanometre step ran until killed), the spec's
+# whole numbers are range-checked before a cast, and the default road is what it was.
+add_test(NAME bgsim.road_bounds
+  COMMAND sh -c "rm -f rows.csv six.csv; b='$<TARGET_FILE:bgsim>'; \"$b\" road --dx 1e-9 -o rows.csv 2> road.err; rc=$?; cat road.err; test $rc -eq 2 && grep -q 'road: 2.5e+11 rows (--length / --dx + 1), more than the 1e+07 of --max-rows' road.err && test ! -e rows.csv && \"$b\" road --speed 10 --t-end 1e9 2> road.err; test $? -eq 2 && \"$b\" road --harmonics 1e300 2> road.err; test $? -eq 2 && grep -q -- '--harmonics takes a whole number from 1 to 1e+06' road.err && \"$b\" road --seed -1 2> road.err; test $? -eq 2 && grep -q 'from 0 to 2^64 - 1' road.err && \"$b\" road --length 10 --dx 2 --max-rows 6 > six.csv && test $(grep -c '^[0-9]' six.csv) -eq 6 && \"$b\" road --length 10 --dx 2 --max-rows 5 2> road.err; test $? -eq 2"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_failure_exit_3
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/blowup.bg' -o blowup.csv; rc=$?; test $rc -eq 3 && grep -q '^0.4' blowup.csv"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -193,6 +193,8 @@ void declare_road(CLI::App& app) {
   value(app, "--t-end", "T", "with --speed: the signal's length [s]")->default_str("10");
   value(app, "--dt", "DT", "with --speed: the time step [s]")->default_str("0.001");
   value(app, "--dx", "DX", "without --speed: the profile's step [m]")->default_str("0.05");
+  value(app, "--max-rows", "N", "refuse, before writing anything, more than N rows")
+      ->default_str(std::to_string(bondgraph::SimulationOptions{}.max_output_rows));
   output_file(app, "FILE.csv", "where the CSV goes (default: stdout)");
 }
 

@@ -149,7 +149,10 @@ int equations(const std::vector<std::string>& args) {
 
 int road(const std::vector<std::string>& args) {
   const Arguments a = parse_command_line("road", args);
-  auto number = [&](const std::string& option) {
+  // A whole number from `least` to `most`: the spec's integers are never cast from a double out
+  // of their range.
+  auto whole = [&](const std::string& option, double least, double most,
+                   const std::string& most_text = "") {
     const std::string text = *a.value(option);
     std::size_t pos = 0;
     double v = 0.0;
@@ -158,8 +161,12 @@ int road(const std::vector<std::string>& args) {
     } catch (const std::exception&) {
       pos = 0;
     }
-    if (pos != text.size() || !std::isfinite(v))
-      throw UsageError{"--" + option + " needs a number, got '" + text + "'"};
+    if (pos != text.size() || !(v >= least && v <= most) || v != std::floor(v)) {
+      throw UsageError{"--" + option + " takes a whole number from " +
+                       bondgraph::format_number(least) + " to " +
+                       (most_text.empty() ? bondgraph::format_number(most) : most_text) +
+                       ", got '" + text + "'"};
+    }
     return v;
   };
   // Values with a unit are read as every option's; the defaults are the declarations' (cli.cpp).
@@ -176,36 +183,48 @@ int road(const std::vector<std::string>& args) {
   spec.convention = convention == "paper" ? bondgraph::RoadSpec::Convention::kPaper
                                           : bondgraph::RoadSpec::Convention::kMean;
   spec.length_m = quantity("length");
-  if (a.value("harmonics")) spec.harmonics = static_cast<int>(number("harmonics"));
-  spec.seed = static_cast<std::uint64_t>(number("seed"));
+  if (a.value("harmonics")) spec.harmonics = static_cast<int>(whole("harmonics", 1.0, 1e6));
+  // The largest double below 2^64, so that the cast is defined.
+  spec.seed = static_cast<std::uint64_t>(whole("seed", 0.0, 0x1p64 - 0x1p11, "2^64 - 1"));
   const std::optional<double> speed = a.number("speed");  // units allowed: 72km/h
   const double t_end = quantity("t-end"), dt = quantity("dt"), dx = quantity("dx");
+  const double max_rows = whole("max-rows", 1.0, 0x1p53);
   const std::optional<std::string> file = a.value("output-file");
-  const bondgraph::RoadProfile profile(spec);
-  std::string out;
-  char buf[96];
   if (speed) {
     if (!(*speed > 0.0) || !(dt > 0.0) || !(t_end > 0.0))
       throw UsageError{"road: --speed, --dt and --t-end must be positive"};
-    out = "t,z,zdot\n# units: s,m,m/s\n";
-    const auto n = static_cast<long>(std::floor(t_end / dt + 1e-9));
-    for (long k = 0; k <= n; ++k) {
-      const double t = static_cast<double>(k) * dt;
-      std::snprintf(buf, sizeof buf, "%.10g,%.10g,%.10g\n", t, profile.height(*speed * t),
-                    *speed * profile.slope(*speed * t));
-      out += buf;
-    }
-  } else {
-    if (!(dx > 0.0)) throw UsageError{"road: --dx must be positive"};
-    out = "x,h\n# units: m,m\n";
-    const auto n = static_cast<long>(std::floor(spec.length_m / dx + 1e-9));
-    for (long k = 0; k <= n; ++k) {
-      const double x = static_cast<double>(k) * dx;
-      std::snprintf(buf, sizeof buf, "%.10g,%.10g\n", x, profile.height(x));
-      out += buf;
-    }
+  } else if (!(dx > 0.0)) {
+    throw UsageError{"road: --dx must be positive"};
   }
-  return emit(out, file);
+  // The rows are counted before anything is made: a step of a nanometre over the default road
+  // would be 2.5e11 of them.
+  const double span = speed ? t_end : spec.length_m, step = speed ? dt : dx;
+  const double rows = std::floor(span / step + 1e-9) + 1.0;
+  if (!(rows <= max_rows)) {
+    throw UsageError{"road: " + bondgraph::format_number(rows) + " rows (" +
+                     (speed ? "--t-end / --dt" : "--length / --dx") + " + 1), more than the " +
+                     bondgraph::format_number(max_rows) + " of --max-rows"};
+  }
+  const bondgraph::RoadProfile profile(spec);
+  const auto n = static_cast<long>(rows) - 1;
+  return emit_stream(
+      [&](std::ostream& out) {
+        char buf[96];
+        out << (speed ? "t,z,zdot\n# units: s,m,m/s\n" : "x,h\n# units: m,m\n");
+        for (long k = 0; k <= n; ++k) {
+          if (speed) {
+            const double t = static_cast<double>(k) * dt;
+            std::snprintf(buf, sizeof buf, "%.10g,%.10g,%.10g\n", t, profile.height(*speed * t),
+                          *speed * profile.slope(*speed * t));
+          } else {
+            const double x = static_cast<double>(k) * dx;
+            std::snprintf(buf, sizeof buf, "%.10g,%.10g\n", x, profile.height(x));
+          }
+          out << buf;
+        }
+        return static_cast<bool>(out);
+      },
+      file);
 }
 
 // Runs Graphviz `dot` on `dot_text`, writing FILE atomically (dot writes a temporary file that is
