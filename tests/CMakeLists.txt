@@ -286,7 +286,7 @@ add_test(NAME bgsim.simulate_exact_chosen
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/parallel_rlc.bg --stats --no-progress -o chosen.csv
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.simulate_exact_chosen PROPERTIES PASS_REGULAR_EXPRESSION
-  "solver exact \\(chosen: the model is linear and its inputs constant or harmonic")
+  "solver exact \\(chosen: the model is linear and its inputs constant or harmonic, or switched by steps")
 add_test(NAME bgsim.simulate_exact_not_chosen
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/examples/parallel_rlc.bg --stats --no-progress --rtol 1e-8 -o not_chosen.csv
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

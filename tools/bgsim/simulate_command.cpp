@@ -538,7 +538,8 @@ int simulate_command(const std::vector<std::string>& args) {
   // `solver = exact` asks for the exact run (simulate_exact_linear), refused with the reason for
   // a model it cannot solve. With nothing naming the integrator (no solver, rtol, atol,
   // max-step, initial-step or state-atol, in the model or on the command line), a linear model
-  // on constant or harmonic inputs is solved exactly too.
+  // on constant or harmonic inputs, or such inputs switched by steps, is solved exactly too
+  // (up to bondgraph::kMostChosenExactStates states).
   const bool integrator_named = model.simulation.integrator_given || a.value("max-step") ||
                                 a.value("initial-step") || !so.state_atol.empty();
   const ExactRun exact_run = choose_exact_run(model, system, integrator_named);
@@ -686,12 +687,21 @@ int simulate_command(const std::vector<std::string>& args) {
   }
 
   if (a.flag("stats") && harmonic) {
+    std::size_t switches = 0;
+    for (const bondgraph::HarmonicSignal& h : *harmonic) {
+      for (const double t : h.switch_times) switches += t > so.t_start && t <= so.t_end ? 1 : 0;
+    }
     std::cerr << "solver exact" << (chosen ? " (chosen: the model is linear and its inputs "
-                                             "constant or harmonic; --solver to integrate)"
+                                             "constant or harmonic, or switched by steps; "
+                                             "--solver to integrate)"
                                            : "")
               << ": " << result.statistics.steps
               << " output steps by the matrix exponential of dt, the inputs' harmonics by their "
-                 "particular solution; no tolerance\n";
+                 "particular solution"
+              << (switches == 0 ? std::string()
+                                : ", " + std::to_string(switches) + " input switch" +
+                                      (switches == 1 ? "" : "es") + " by their jumps")
+              << "; no tolerance\n";
   } else if (a.flag("stats")) {
     const auto& st = result.statistics;
     std::cerr << "solver " << bondgraph::to_string(so.solver) << ": " << st.steps << " steps, "
