@@ -90,27 +90,25 @@ void quadrature(double length, int panels, std::vector<double>& nodes,
 
 }  // namespace
 
-double FreeFreeBeam::eb_shape(int m, double x, int derivative) const {
-  const double beta = beta_[static_cast<std::size_t>(m - 1)];
-  const double bl = beta * beam_.length;
+void FreeFreeBeam::eb_shape(int m, double x, double (&derivatives)[3]) const {
+  const EbConstants& k = basis_[static_cast<std::size_t>(m - 1)];
+  const double beta = k.beta;
   const double b = beta * x;
-  // σ = (cosh βL − cos βL)/(sinh βL − sin βL) is 1 − O(e^−βL); the hyperbolic part
-  // cosh βx − σ sinh βx is written with exponentials so that it never cancels catastrophically.
-  const double denominator = std::sinh(bl) - std::sin(bl);
-  const double sigma = (std::cosh(bl) - std::cos(bl)) / denominator;
-  const double one_minus_sigma = (std::cos(bl) - std::sin(bl) - std::exp(-bl)) / denominator;
-  const double one_plus_sigma = 1.0 + sigma;
-  const double grow = one_minus_sigma * std::exp(b);
-  const double decay = one_plus_sigma * std::exp(-b);
+  const double grow = k.one_minus_sigma * std::exp(b);
+  const double decay = k.one_plus_sigma * std::exp(-b);
   const double h0 = (grow + decay) / 2.0;  // cosh βx − σ sinh βx
   const double h1 = (grow - decay) / 2.0;  // sinh βx − σ cosh βx
   const double c = std::cos(b);
   const double s = std::sin(b);
-  switch (derivative) {
-    case 0: return h0 + c - sigma * s;
-    case 1: return beta * (h1 - s - sigma * c);
-    default: return beta * beta * (h0 - c + sigma * s);
-  }
+  derivatives[0] = h0 + c - k.sigma * s;
+  derivatives[1] = beta * (h1 - s - k.sigma * c);
+  derivatives[2] = beta * beta * (h0 - c + k.sigma * s);
+}
+
+double FreeFreeBeam::eb_shape(int m, double x, int derivative) const {
+  double derivatives[3];
+  eb_shape(m, x, derivatives);
+  return derivatives[derivative < 2 ? derivative : 2];
 }
 
 double FreeFreeBeam::combined(int n, double x, int derivative) const {
@@ -136,7 +134,18 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
                 std::to_string(count));
   const bool rayleigh = beam.theory == BeamTheory::kRayleigh && beam.radius_of_gyration > 0.0;
   const int basis = rayleigh ? count + kExtraRitzShapes : count;
-  for (int m = 1; m <= basis; ++m) beta_.push_back(free_free_root(m) / beam.length);
+  for (int m = 1; m <= basis; ++m) {
+    EbConstants k;
+    k.beta = free_free_root(m) / beam.length;
+    const double bl = k.beta * beam.length;
+    // σ = (cosh βL − cos βL)/(sinh βL − sin βL) is 1 − O(e^−βL); the hyperbolic part
+    // cosh βx − σ sinh βx is written with exponentials so that it never cancels catastrophically.
+    const double denominator = std::sinh(bl) - std::sin(bl);
+    k.sigma = (std::cosh(bl) - std::cos(bl)) / denominator;
+    k.one_minus_sigma = (std::cos(bl) - std::sin(bl) - std::exp(-bl)) / denominator;
+    k.one_plus_sigma = 1.0 + k.sigma;
+    basis_.push_back(k);
+  }
 
   const double m_per_length = beam.mass / beam.length;
   const Eigen::Index size = basis + 2;
@@ -148,28 +157,48 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
     for (int m = 1; m <= count; ++m) {
       mass(m + 1, m + 1) = m_per_length * beam.length;
       stiffness(m + 1, m + 1) =
-          beam.EI * std::pow(beta_[static_cast<std::size_t>(m - 1)], 4) * beam.length;
+          beam.EI * std::pow(basis_[static_cast<std::size_t>(m - 1)].beta, 4) * beam.length;
     }
   } else {
     std::vector<double> nodes, weights;
     quadrature(beam.length, 4 * (basis + 2), nodes, weights);
     const double r2 = beam.radius_of_gyration * beam.radius_of_gyration;
-    Eigen::MatrixXd value(size, 1), slope(size, 1), curvature(size, 1);
+    // The shapes at one node: the rigid ones (1, x − L/2), then the Euler–Bernoulli ones.
+    std::vector<double> value(static_cast<std::size_t>(size)), slope(value.size()),
+        curvature(value.size());
+    slope[0] = 0.0;
+    slope[1] = 1.0;
+    curvature[0] = curvature[1] = 0.0;
     for (std::size_t q = 0; q < nodes.size(); ++q) {
       const double x = nodes[q];
-      value(0) = 1.0;
-      value(1) = x - beam.length / 2.0;
-      slope(0) = 0.0;
-      slope(1) = 1.0;
-      curvature(0) = curvature(1) = 0.0;
+      value[0] = 1.0;
+      value[1] = x - beam.length / 2.0;
       for (int m = 1; m <= basis; ++m) {
-        value(m + 1) = eb_shape(m, x, 0);
-        slope(m + 1) = eb_shape(m, x, 1);
-        curvature(m + 1) = eb_shape(m, x, 2);
+        double d[3];
+        eb_shape(m, x, d);
+        const auto i = static_cast<std::size_t>(m + 1);
+        value[i] = d[0];
+        slope[i] = d[1];
+        curvature[i] = d[2];
       }
-      mass.noalias() +=
-          weights[q] * m_per_length * (value * value.transpose() + r2 * slope * slope.transpose());
-      stiffness.noalias() += weights[q] * beam.EI * curvature * curvature.transpose();
+      // M += w m' (φ φᵀ + r² φ' φ'ᵀ), K += w EI φ'' φ''ᵀ, one triangle and its mirror: the
+      // products are symmetric to the bit.
+      const double wm = weights[q] * m_per_length;
+      const double wk = weights[q] * beam.EI;
+      for (Eigen::Index j = 0; j < size; ++j) {
+        const auto uj = static_cast<std::size_t>(j);
+        for (Eigen::Index i = j; i < size; ++i) {
+          const auto ui = static_cast<std::size_t>(i);
+          mass(i, j) += wm * (value[ui] * value[uj] + r2 * (slope[ui] * slope[uj]));
+          stiffness(i, j) += wk * (curvature[ui] * curvature[uj]);
+        }
+      }
+    }
+    for (Eigen::Index j = 0; j < size; ++j) {
+      for (Eigen::Index i = j + 1; i < size; ++i) {
+        mass(j, i) = mass(i, j);
+        stiffness(j, i) = stiffness(i, j);
+      }
     }
     // Ritz: K c = ω² M c over the basis; the two smallest eigenvalues are the rigid modes.
     const Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> solver(stiffness, mass);

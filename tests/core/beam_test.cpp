@@ -343,6 +343,37 @@ TEST_SUITE("beam") {
     }
   }
 
+  TEST_CASE("Rayleigh beam: eight modes of the spec beam_fuzz found slow") {
+    // tests/fuzz/found/beam_fuzz-slow-rayleigh: L = 7 m, 3000 kg, EI = 8e7 N m², r = 0.2 m, 8
+    // modes normalised to W(0) = 1. The Ritz basis is 20 Euler–Bernoulli shapes at 1760 nodes;
+    // the assembly took 2.2 s under ASan for the fuzz target's four solutions (each shape's value,
+    // slope and curvature evaluated the exponentials and σ apart, and a matrix product per node).
+    // The frequencies are those bgsim beam printed before the change, which kept every bit.
+    BeamProperties props;
+    props.length = 7.0;
+    props.mass = 3000.0;
+    props.EI = 8e7;
+    props.radius_of_gyration = 0.2;
+    props.theory = BeamTheory::kRayleigh;
+    const FreeFreeBeam beam(props, 8, ShapeNormalization::kUnitEnd);
+    REQUIRE(beam.modes().size() == 8);
+    const std::array<double, 8> hz = {30.7809,  82.9314,  158.0245, 252.6277,
+                                      363.5603, 487.7932, 622.6989, 765.9526};
+    const std::vector<double> exact = exact_rayleigh_omegas(props, 8);
+    REQUIRE(exact.size() == 8);
+    for (int n = 1; n <= 8; ++n) {
+      CAPTURE(n);
+      const auto i = static_cast<std::size_t>(n - 1);
+      const FlexibleMode& mode = beam.modes()[i];
+      CHECK(mode.index == n);
+      CHECK(std::abs(mode.frequency_hz() - hz[i]) < 1e-4);
+      CHECK(std::abs(beam.shape(n, 0.0) - 1.0) < 1e-12);
+      CHECK(mode.omega >= exact[i] * (1.0 - 1e-9));  // a Ritz bound
+      CHECK(relative(mode.omega, exact[i]) < 5e-3);
+      CHECK(mode.omega < eb_omega(props, n));
+    }
+  }
+
   TEST_CASE("Rayleigh beam with r = 0 is exactly Euler-Bernoulli") {
     const FreeFreeBeam eb(truck_beam(BeamTheory::kEulerBernoulli), 6);
     const FreeFreeBeam ray(truck_beam(BeamTheory::kRayleigh, 0.0), 6);

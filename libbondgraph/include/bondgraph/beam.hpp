@@ -86,13 +86,23 @@ class FreeFreeBeam {
   static constexpr int kExtraRitzShapes = 12;
 
  private:
-  // Euler–Bernoulli shape m (1-based), ∫W² = L, and its derivatives of order 0, 1 or 2.
+  // What Euler–Bernoulli shape m's values need that does not depend on x: β, σ, 1 − σ, 1 + σ.
+  struct EbConstants {
+    double beta = 0.0;  // [1/m]
+    double sigma = 0.0;
+    double one_minus_sigma = 0.0;
+    double one_plus_sigma = 0.0;
+  };
+  // Euler–Bernoulli shape m (1-based), ∫W² = L, at x: its value and derivatives of order 1 and 2,
+  // all three from one evaluation of the exponentials and the sine and cosine.
+  void eb_shape(int m, double x, double (&derivatives)[3]) const;
+  // One of them, of order 0, 1 or 2.
   [[nodiscard]] double eb_shape(int m, double x, int derivative) const;
   // Shape n as combination: rigid coefficients (1, x − L/2) then Euler–Bernoulli coefficients.
   [[nodiscard]] double combined(int n, double x, int derivative) const;
 
   BeamProperties beam_;
-  std::vector<double> beta_;  // [1/m] of the Euler–Bernoulli basis
+  std::vector<EbConstants> basis_;  // the Euler–Bernoulli shapes of the basis, shape m at m − 1
   std::vector<FlexibleMode> modes_;
   Eigen::MatrixXd coefficients_;  // column n − 1: shape n in the basis (2 rigid, then E–B)
 };
