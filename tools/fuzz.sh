@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs every fuzz target for a given time each, from the asan build (built if needed), and prints
-# one line per target: executions, executions per second, coverage (cov: edges, ft: features),
-# corpus size, and what it found. The targets, their dictionaries, seeds and libFuzzer options
-# are those of tests/fuzz/targets.txt, as ctest's short runs use them.
+# one line per target: executions, executions per second (of the clock, and of the CPU time it
+# had), coverage (cov: edges, ft: features), corpus size, and what it found. The targets, their
+# dictionaries, seeds and libFuzzer options are those of tests/fuzz/targets.txt, as ctest's short
+# runs use them.
 #
 #   tools/fuzz.sh [SECONDS] [TARGET...] [-- LIBFUZZER_OPTION...]
 #
@@ -67,15 +68,20 @@ for target in "${targets[@]}"; do
   # is spent. (Its fork mode goes on by itself, but each of its jobs first runs its share of the
   # corpus again: the parser made 55 executions a second in 5 minutes so, 87 this way.) At most
   # 20 starts, so that an input that crashes at once cannot take the whole time.
-  start=$SECONDS starts=0
+  # Each start's CPU time (user and system) is kept too: on a loaded machine the rate per second
+  # of CPU is the target's own, the rate per second of the clock is what the machine left it.
+  start=$SECONDS starts=0 cpu_log=$log.cpu
+  : >"$cpu_log"
   while ((SECONDS - start < seconds - 2 && starts < 20)); do
     starts=$((starts + 1))
-    "$build/tests/fuzz/$target" -max_total_time=$((seconds - (SECONDS - start))) \
+    TIMEFORMAT='%3U %3S'
+    { time "$build/tests/fuzz/$target" -max_total_time=$((seconds - (SECONDS - start))) \
       -report_slow_units=1 -print_final_stats=1 "${options[@]}" \
       -dict="tests/fuzz/${dicts[$target]}" -artifact_prefix="$crashes/" "${extra[@]}" \
-      "$corpus" "${folders[@]}" >>"$log" 2>&1 && break
+      "$corpus" "${folders[@]}" >>"$log" 2>&1; } 2>>"$cpu_log" && break
   done
   elapsed=$((SECONDS - start))
+  cpu=$(awk '{t += $1 + $2} END {printf "%d", t + 0.5}' "$cpu_log")
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | awk '{n += $1} END {print n + 0}')
   # The last progress line: #1234 NEW cov: 5678 ft: 9012 corp: 345/67Kb ...
   last=$(grep -E '^#[0-9]+[[:space:]]+[A-Z]+[[:space:]]+cov: ' "$log" | tail -n 1 || true)
@@ -86,8 +92,9 @@ for target in "${targets[@]}"; do
   }
   new=$(comm -13 <(echo "$before") <(ls "$crashes") | sed '/^$/d' || true)
   count() { grep -c "^$1-" <<<"$new" || true; }
-  printf '%-12s execs %9d  exec/s %5d  cov %6d  ft %7d  corpus %5d  crashes %d  leaks %d  timeouts %d  ooms %d  slow %d\n' \
-    "$target" "$execs" $((execs / (elapsed > 0 ? elapsed : 1))) "$(field cov)" "$(field ft)" \
+  printf '%-12s execs %9d  exec/s %5d  cpu %5d s  exec/cpu-s %5d  cov %6d  ft %7d  corpus %5d  crashes %d  leaks %d  timeouts %d  ooms %d  slow %d\n' \
+    "$target" "$execs" $((execs / (elapsed > 0 ? elapsed : 1))) "$cpu" \
+    $((execs / (cpu > 0 ? cpu : 1))) "$(field cov)" "$(field ft)" \
     "$(field corp)" "$(count crash)" "$(count leak)" "$(count timeout)" "$(count oom)" \
     "$(count slow-unit)"
   if [[ -n $new ]]; then
