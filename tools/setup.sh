@@ -6,6 +6,8 @@ set -euo pipefail
 packages=(
   # toolchain: g++ for the Release build, clang for the sanitized one
   g++ make cmake ninja-build clang libclang-rt-14-dev
+  # llvm-profdata-14 and llvm-cov-14, for the fuzz corpora's coverage (tools/fuzz_coverage.sh)
+  llvm-14
   # the design card's libraries
   libeigen3-dev libboost-graph-dev tao-pegtl-dev libsundials-dev nlohmann-json3-dev doctest-dev
   # diagrams and benchmarks
