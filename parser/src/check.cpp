@@ -18,11 +18,14 @@ Model Checker::run(elaborated::Model model) {
   instance_ports_ = std::move(model.instance_ports);
   instances_ = std::move(model.instances);
   reads_ = std::move(model.constant_reads);
-  for (elaborated::Statement& st : model.statements) {
+  // Each statement dropped once taken: the elaborated model and the declarations made from it
+  // are never held whole at once.
+  while (!model.statements.empty()) {
+    elaborated::Statement& st = model.statements.front();
     note_reads(st);
     std::visit([this](auto& s) { on(s); }, st);
+    model.statements.pop_front();
   }
-  std::deque<elaborated::Statement>().swap(model.statements);
   return finish();
 }
 

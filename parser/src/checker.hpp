@@ -203,7 +203,7 @@ class Checker {
   std::vector<elaborated::Override> overrides_;
   std::map<std::string, std::map<std::string, std::string>> instance_ports_;
   std::map<std::string, SourceLocation> instances_;
-  std::vector<ParamDecl> params_;
+  std::deque<ParamDecl> params_;  // a deque: a model of 10^6 parameters grows without moving them
   std::unordered_map<std::string, std::size_t> param_index_;  // name → first declaration in params_
   // Deques: a 10^5-element model grows these without ever moving what they hold.
   std::deque<ElementDecl> elements_;

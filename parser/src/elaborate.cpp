@@ -4,7 +4,7 @@
 
 namespace bondgraph {
 
-elaborated::Model elaborate(const syntax::File& root, SourceManager& sources,
+elaborated::Model elaborate(StatementReader& root, SourceManager& sources,
                             const ParseOptions& options) {
   return detail::Elaborator(sources, options).run(root);
 }

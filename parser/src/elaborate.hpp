@@ -11,14 +11,15 @@
 
 #include "bondgraph/parser.hpp"
 #include "elaborated.hpp"
+#include "parse.hpp"
 #include "syntax.hpp"
 
 namespace bondgraph {
 
-/// The model `root` (the syntax tree of the file `root.name`, whose text `sources` holds) with
+/// The model `root` (the statements of the file `root.name()`, whose text `sources` holds) with
 /// its includes read (and added to `sources`), its instances and loops expanded. Never throws
 /// for bad input: diagnostics are statements of the result.
-[[nodiscard]] elaborated::Model elaborate(const syntax::File& root, SourceManager& sources,
+[[nodiscard]] elaborated::Model elaborate(StatementReader& root, SourceManager& sources,
                                           const ParseOptions& options);
 
 }  // namespace bondgraph

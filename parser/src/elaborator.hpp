@@ -158,7 +158,7 @@ class Elaborator {
   Elaborator(SourceManager& sources, const ParseOptions& options)
       : sources_(sources), options_(options) {}
 
-  elaborated::Model run(const syntax::File& root) {
+  elaborated::Model run(StatementReader& root) {
     try {
       read_input_overrides();
       read_file(root, {});
@@ -589,20 +589,29 @@ class Elaborator {
   }
 
   // --- files ------------------------------------------------------------------------------
-  void read_file(const syntax::File& file, const SourceLocation& included_at) {
-    files_read_.emplace(std::filesystem::path(file.name).lexically_normal().string(),
+  // A file's statements as the reader gives them: each elaborated, then dropped, except the
+  // blocks (submodels are kept for their instances, and diagnostics already reported are known
+  // by their statements' addresses).
+  void read_file(StatementReader& file, const SourceLocation& included_at) {
+    files_read_.emplace(std::filesystem::path(file.name()).lexically_normal().string(),
                         included_at);
-    if (file.not_a_model) {
-      error(file.not_a_model->message, file.not_a_model->location, file.not_a_model->notes);
-      return;
-    }
-    include_stack_.push_back(file.name);
+    include_stack_.push_back(file.name());
     bool header_seen = false;
     Scope top;
-    top.file = file.name;
+    top.file = file.name();
     top.header_seen = &header_seen;
-    walk(file.statements, top);
+    while (std::optional<syntax::Statement> st = file.next()) {
+      if (std::holds_alternative<syntax::Submodel>(st->node) ||
+          std::holds_alternative<syntax::For>(st->node)) {
+        kept_.push_back(std::move(*st));
+        statement(kept_.back(), top);
+      } else {
+        statement(*st, top);
+      }
+    }
     include_stack_.pop_back();
+    if (const std::optional<Diagnostic>& d = file.not_a_model())
+      error(d->message, d->location, d->notes);
   }
 
   void include(const syntax::Statement& st, const syntax::Include& inc, const Scope& s) {
@@ -645,10 +654,9 @@ class Elaborator {
             at);
       return;
     }
-    std::string text = std::move(file.text);
-    sources_.add(key, text);
-    files_.push_back(parse_text(text, key));
-    read_file(files_.back(), in(st.location, s));
+    sources_.add(key, std::move(file.text));
+    StatementReader reader(*sources_.text(key), key);
+    read_file(reader, in(st.location, s));
   }
 
   // --- statements -------------------------------------------------------------------------
@@ -703,7 +711,7 @@ class Elaborator {
   std::size_t errors_ = 0;
   std::size_t statements_ = 0;
   SourceLocation current_;  // the statement being elaborated
-  std::deque<syntax::File> files_;  // the included files' trees, which submodels point into
+  std::deque<syntax::Statement> kept_;  // the files' blocks, which submodels point into
   std::map<std::string, SubmodelDef> submodels_;
   std::vector<std::string> include_stack_;
   std::unordered_map<std::string, SourceLocation> files_read_;

@@ -22,9 +22,9 @@ Model parse_kept(std::string text, const std::string& file_name, SourceManager& 
   sources.add(file_name, std::move(text));
   const std::string& kept = *sources.text(file_name);
   elaborated::Model flat;
-  {  // the syntax tree is done with once elaborated: freed before the checks
-    const syntax::File tree = parse_text(kept, file_name);
-    flat = elaborate(tree, sources, options);
+  {  // read a statement at a time: only the blocks' syntax is held, and none after this
+    StatementReader reader(kept, file_name);
+    flat = elaborate(reader, sources, options);
   }
   return Checker(sources, options.limits).run(std::move(flat));
 }

@@ -782,7 +782,8 @@ Model Checker::finish() {
     throw_if_errors();
   }
   // Tables that do not extrapolate cover the simulation's span, from 0 to t_end.
-  {
+  if (std::any_of(signals_.begin(), signals_.end(),
+                  [](const Signal& sig) { return sig.kind == Signal::Kind::kTable; })) {
     std::unordered_map<std::string, double> values;
     for (ParamDecl& p : params_) values.emplace(p.name, parameter_value(p));
     for (Diagnostic& d : table_span_errors(signals_, values, 0.0, simulation.t_end))

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <deque>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -559,16 +560,21 @@ Diagnostic missing_format(const SourceFile& file, int line, std::string_view tex
   return d;
 }
 
-// The blocks open while a file is read: each gathers the statements up to its `end`.
-class BlockStack {
- public:
-  explicit BlockStack(std::vector<syntax::Statement>& top) : top_(top) {}
+}  // namespace
 
-  std::vector<syntax::Statement>& current() {
-    if (open_.empty()) return top_;
+// The blocks open while a file is read: each gathers the statements up to its `end`.
+class StatementReader::Blocks {
+ public:
+  explicit Blocks(std::deque<syntax::Statement>& top) : top_(top) {}
+
+  // Appends to the innermost open block, or to the top level.
+  syntax::Statement& add(syntax::Statement st) {
+    if (open_.empty()) return top_.emplace_back(std::move(st));
     auto& node = open_.back()->node;
-    if (auto* s = std::get_if<syntax::Submodel>(&node)) return s->body;
-    return std::get<syntax::For>(node).body;
+    auto& body = std::holds_alternative<syntax::Submodel>(node)
+                     ? std::get<syntax::Submodel>(node).body
+                     : std::get<syntax::For>(node).body;
+    return body.emplace_back(std::move(st));
   }
   [[nodiscard]] bool empty() const { return open_.empty(); }
   [[nodiscard]] bool in_loop() const {
@@ -580,119 +586,141 @@ class BlockStack {
   [[nodiscard]] const syntax::Statement* outermost() const {
     return open_.empty() ? nullptr : open_.front();
   }
-  void open(syntax::Statement st) {
-    auto& into = current();
-    into.push_back(std::move(st));
-    open_.push_back(&into.back());
-  }
+  void open(syntax::Statement st) { open_.push_back(&add(std::move(st))); }
   void close() {
     auto& node = open_.back()->node;
     if (auto* s = std::get_if<syntax::Submodel>(&node)) s->closed = true;
     if (auto* f = std::get_if<syntax::For>(&node)) f->closed = true;
     open_.pop_back();
   }
-  // Blocks left open at the end of the file: their headers, outermost first.
-  [[nodiscard]] const std::vector<syntax::Statement*>& open_blocks() const { return open_; }
+  // At the end of the file: the innermost open block given up, not marked closed.
+  void leave_open() { open_.pop_back(); }
 
  private:
-  std::vector<syntax::Statement>& top_;
-  // Pointers into the vectors above them: a block's statement is the last of its parent's
-  // list while it is open, and statements are only appended to the innermost block.
+  // The top level is a deque, which keeps its elements where they are as it grows at the back
+  // and shrinks at the front; a block's statement is the last of its parent's list while it is
+  // open, and statements are only appended to the innermost block.
+  std::deque<syntax::Statement>& top_;
   std::vector<syntax::Statement*> open_;
 };
 
-}  // namespace
+StatementReader::StatementReader(std::string_view text, std::string file)
+    : text_(text), source_(file), name_(std::move(file)),
+      blocks_(std::make_unique<Blocks>(pending_)) {}
+
+StatementReader::~StatementReader() = default;
+
+std::optional<syntax::Statement> StatementReader::next() {
+  // A top-level statement is complete once another follows it, or a block's once it is closed.
+  while (pending_.empty() || (pending_.size() == 1 && !blocks_->empty())) {
+    if (done_) break;
+    read_line();
+  }
+  if (pending_.empty()) return std::nullopt;
+  syntax::Statement st = std::move(pending_.front());
+  pending_.pop_front();
+  return st;
+}
+
+void StatementReader::read_line() {
+  if (begin_ > text_.size()) {
+    finish();
+    return;
+  }
+  std::size_t end = text_.find('\n', begin_);
+  if (end == std::string_view::npos) end = text_.size();
+  // CRLF files (written on Windows) read as LF files: the '\r' is not part of the line.
+  const std::size_t stop = end > begin_ && text_[end - 1] == '\r' ? end - 1 : end;
+  const std::string_view this_line(text_.data() + begin_, stop - begin_);
+  const std::size_t byte = begin_;
+  const int line = line_;
+  begin_ = end + 1;  // past the end after the last line
+  ++line_;
+  LineResult r = parse_line(this_line, source_, byte, line, blocks_->in_loop());
+  if (r.blank) return;
+  syntax::Statement& st = *r.statement;
+  if (first_statement_) {
+    if (!std::holds_alternative<syntax::Header>(st.node)) {
+      // The first statement must be the format line; say that rather than what else went
+      // wrong, and read no further: it would only produce noise.
+      not_a_model_ = missing_format(source_, line, this_line);
+      done_ = true;
+      return;
+    }
+    first_statement_ = false;
+    blocks_->add(std::move(st));
+    return;
+  }
+  const bool is_block = std::holds_alternative<syntax::Submodel>(st.node) ||
+                        std::holds_alternative<syntax::For>(st.node);
+  const std::string_view word = first_word(this_line);
+  const bool broken_block = std::holds_alternative<syntax::Broken>(st.node) && !r.end &&
+                            (word == "for" || word == "submodel");
+  if (r.end) {
+    if (blocks_->empty()) {
+      st.node = syntax::Broken{
+          {Severity::kError, "'end' without a submodel or a for loop", st.location, {}}};
+      blocks_->add(std::move(st));
+    } else {
+      blocks_->close();
+    }
+  } else if (!blocks_->empty() && (word == "submodel" || word == "include")) {
+    // Inside a block: a submodel is defined at the top level, and a block reads no files.
+    const syntax::Statement* outer = blocks_->outermost();
+    const auto* sub = std::get_if<syntax::Submodel>(&outer->node);
+    std::string message;
+    if (word == "include") {
+      message = std::string("'include' inside ") + (sub ? "a submodel" : "a for loop") +
+                " is not allowed";
+    } else if (sub) {
+      message = "a submodel cannot be defined inside another; close '" + sub->name +
+                "' with 'end' first";
+    } else {
+      message = "a submodel cannot be defined inside a for loop";
+    }
+    blocks_->add(syntax::Statement{
+        syntax::Broken{{Severity::kError, std::move(message), st.location, {}}}, st.location});
+  } else if (is_block) {
+    blocks_->open(std::move(st));
+  } else if (broken_block) {
+    // A block header that does not parse still opens its block, so that its body is not read
+    // as statements of the file: the error, then a block that is never used.
+    const SourceLocation where = st.location;
+    blocks_->add(std::move(st));
+    syntax::Statement placeholder;
+    placeholder.location = where;
+    if (word == "for") {
+      syntax::For f;
+      f.variable.clear();  // no variable: elaborate skips the block
+      placeholder.node = std::move(f);
+    } else {
+      placeholder.node = syntax::Submodel{};  // no name: never defined
+    }
+    blocks_->open(std::move(placeholder));
+  } else {
+    blocks_->add(std::move(st));
+  }
+}
+
+void StatementReader::finish() {
+  done_ = true;
+  if (first_statement_ && !not_a_model_) {
+    not_a_model_ = Diagnostic{Severity::kError,
+                              "empty model: a bgsim model starts with 'bondgraph 1'",
+                              {source_, 1, 1},
+                              {}};
+  }
+  // Blocks left open at the end of the file are complete as they are (elaborate reports them).
+  while (!blocks_->empty()) blocks_->leave_open();
+}
 
 syntax::File parse_text(std::string_view text, const std::string& file_name) {
   syntax::File file;
   file.name = file_name;
-  // A statement a line, at most: the file's list is never moved while it is read.
-  file.statements.reserve(static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')) + 1);
-  const SourceFile source(file_name);
-  BlockStack blocks(file.statements);
-  bool first_statement = true;
-  std::size_t begin = 0;
-  int line = 1;
-  while (begin <= text.size()) {
-    std::size_t end = text.find('\n', begin);
-    if (end == std::string_view::npos) end = text.size();
-    // CRLF files (written on Windows) read as LF files: the '\r' is not part of the line.
-    const std::size_t stop = end > begin && text[end - 1] == '\r' ? end - 1 : end;
-    const std::string_view this_line(text.data() + begin, stop - begin);
-    LineResult r = parse_line(this_line, source, begin, line, blocks.in_loop());
-    if (!r.blank) {
-      syntax::Statement& st = *r.statement;
-      if (first_statement) {
-        if (!std::holds_alternative<syntax::Header>(st.node)) {
-          // The first statement must be the format line; say that rather than what else went
-          // wrong, and read no further: it would only produce noise.
-          file.not_a_model = missing_format(source, line, this_line);
-          return file;
-        }
-        first_statement = false;
-        file.statements.push_back(std::move(st));
-      } else {
-        const bool is_block = std::holds_alternative<syntax::Submodel>(st.node) ||
-                              std::holds_alternative<syntax::For>(st.node);
-        const std::string_view word = first_word(this_line);
-        const bool broken_block = std::holds_alternative<syntax::Broken>(st.node) && !r.end &&
-                                  (word == "for" || word == "submodel");
-        if (r.end) {
-          if (blocks.empty()) {
-            st.node = syntax::Broken{
-                {Severity::kError, "'end' without a submodel or a for loop", st.location, {}}};
-            blocks.current().push_back(std::move(st));
-          } else {
-            blocks.close();
-          }
-        } else if (!blocks.empty() && (word == "submodel" || word == "include")) {
-          // Inside a block: a submodel is defined at the top level, and a block reads no files.
-          const syntax::Statement* outer = blocks.outermost();
-          const auto* sub = std::get_if<syntax::Submodel>(&outer->node);
-          std::string message;
-          if (word == "include") {
-            message = std::string("'include' inside ") + (sub ? "a submodel" : "a for loop") +
-                      " is not allowed";
-          } else if (sub) {
-            message = "a submodel cannot be defined inside another; close '" + sub->name +
-                      "' with 'end' first";
-          } else {
-            message = "a submodel cannot be defined inside a for loop";
-          }
-          blocks.current().push_back(syntax::Statement{
-              syntax::Broken{{Severity::kError, std::move(message), st.location, {}}},
-              st.location});
-        } else if (is_block) {
-          blocks.open(std::move(st));
-        } else if (broken_block) {
-          // A block header that does not parse still opens its block, so that its body is not
-          // read as statements of the file: the error, then a block that is never used.
-          blocks.current().push_back(std::move(st));
-          syntax::Statement placeholder;
-          placeholder.location = blocks.current().back().location;
-          if (word == "for") {
-            syntax::For f;
-            f.variable.clear();  // no variable: elaborate skips the block
-            placeholder.node = std::move(f);
-          } else {
-            placeholder.node = syntax::Submodel{};  // no name: never defined
-          }
-          blocks.open(std::move(placeholder));
-        } else {
-          blocks.current().push_back(std::move(st));
-        }
-      }
-    }
-    if (end == text.size()) break;
-    begin = end + 1;
-    ++line;
-  }
-  if (first_statement) {
-    file.not_a_model = Diagnostic{Severity::kError,
-                                  "empty model: a bgsim model starts with 'bondgraph 1'",
-                                  {source, 1, 1},
-                                  {}};
-  }
+  StatementReader reader(text, file_name);
+  while (std::optional<syntax::Statement> st = reader.next())
+    file.statements.push_back(std::move(*st));
+  file.not_a_model = reader.not_a_model();
   return file;
 }
 
