@@ -590,8 +590,8 @@ class Elaborator {
 
   // --- files ------------------------------------------------------------------------------
   // A file's statements as the reader gives them: each elaborated, then dropped, except the
-  // blocks (submodels are kept for their instances, and diagnostics already reported are known
-  // by their statements' addresses).
+  // blocks (submodels are kept for their instances, and the syntax errors of a body already
+  // reported are known by their statements' addresses).
   void read_file(StatementReader& file, const SourceLocation& included_at) {
     files_read_.emplace(std::filesystem::path(file.name()).lexically_normal().string(),
                         included_at);
@@ -607,6 +607,8 @@ class Elaborator {
         statement(kept_.back(), top);
       } else {
         statement(*st, top);
+        // The next statement may take this one's address: it is not the same statement.
+        reported_.erase(&*st);
       }
     }
     include_stack_.pop_back();
