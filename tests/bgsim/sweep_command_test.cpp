@@ -277,3 +277,131 @@ TEST_CASE("bgsim sweep: mistakes in the sweep file are named with their key") {
              "the sweep sets or analyses the road, but the model has no iso8608 input");
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("bgsim sweep: a spec model generated per case agrees with its .bg model --set alike") {
+  // The same design two ways: paper.json generated for every case with the case's EI and rear
+  // damper, and the committed paper.bg (what paper.json generates) with --set EI and rear_c.
+  // The generated model writes its stiffnesses as expressions of EI (docs/truck-study.md), so
+  // the two agree to rounding (tests/truck/parametric_test.cpp: A, B, C, D to 1e-12).
+  const auto dir = scratch("spec-sweep");
+  const std::string truck = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/";
+  const nlohmann::json results = {
+      {"modes", 3},
+      {"spectral", {{{"outputs", {"cg.acc", "cab.acc"}}},
+                    {{"name", "iso_band"}, {"outputs", {"cab.acc"}}, {"band", {0.011, 2.83}}}}}};
+  const nlohmann::json spec_axes = {
+      {{"parameter", "EI"}, {"values", {5.25e7, 2.1e8}}},
+      {{"parameter", "rear_c"}, {"values", {20000, 50000}}}};
+  nlohmann::json spec = {{"spec", truck + "paper.json"},
+                         {"road", {{"class", "C"}, {"speed_kmh", 80}}},
+                         {"axes", spec_axes},
+                         {"results", results}};
+  std::filesystem::create_directories(dir / "spec");
+  const auto spec_run = run(write_sweep(dir / "spec", spec), 2);
+  const auto spec_run_1 = run(write_sweep(dir / "spec", spec), 1);
+  nlohmann::json bg = {{"model", truck + "paper.bg"},
+                       {"set", {{"speed", "80 [km/h]"}}},
+                       {"axes",
+                        {{{"parameter", "EI"}, {"values", {5.25e7, 2.1e8}}, {"unit", "N*m^2"}},
+                         {{"parameter", "rear_c"}, {"values", {20000, 50000}}, {"unit", "N*s/m"}},
+                         {{"road_class", {"C"}}}}},
+                       {"results", results}};
+  std::filesystem::create_directories(dir / "bg");
+  const auto bg_run = run(write_sweep(dir / "bg", bg), 2);
+  const SweepTable& s = spec_run->table;
+  const SweepTable& b = bg_run->table;
+  REQUIRE(s.rows.size() == 4);
+  REQUIRE(b.rows.size() == 4);
+  REQUIRE(s.columns.size() == 9);  // 3 modes × 2, 2 spectral, 1 named spectral
+  CHECK(s.columns.back().name == "cab.acc.spectral_rms_iso_band");
+  for (std::size_t i = 0; i < 4; ++i) {
+    REQUIRE(s.rows[i].ok);
+    REQUIRE(b.rows[i].ok);
+    CHECK(s.rows[i].values == spec_run_1->table.rows[i].values);  // bit for bit on 1 thread
+    for (const ResultColumn& c : s.columns) {
+      const double x = s.rows[i].values[column(s, c.name)];
+      const double y = b.rows[i].values[column(b, c.name)];
+      CHECK(std::abs(x - y) <= 1e-8 * std::abs(y));
+    }
+  }
+  // The stiffer chassis has the higher first flexible mode (mode 3: pitch and bounce first).
+  CHECK(s.rows[2].values[column(s, "mode3.f_n")] > 1.9 * s.rows[0].values[column(s, "mode3.f_n")]);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: a spec sweep's damping variants are the spec's damping") {
+  // zeta1 = 0.05 on the first flexible mode: the mode's damping ratio is 0.05 on the bare beam
+  // and near it on the suspensions (0.054 undamped there: docs/truck-study.md).
+  const auto dir = scratch("spec-damping");
+  const std::string truck = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/";
+  const nlohmann::json j = {
+      {"spec", truck + "paper.json"},
+      {"axes", {{{"damping", {{{"label", "undamped"}}, {{"label", "damped"}, {"zeta1", 0.05}}}}},
+                {{"parameter", "zeta1"}, {"values", {0.1}}}}},
+      {"results", {{"modes", 3}}}};
+  // Two axes that set the damping: the later one's wins, so both rows are zeta1 = 0.1.
+  const auto r = run(write_sweep(dir, j), 1);
+  REQUIRE(r->table.rows.size() == 2);
+  REQUIRE(r->table.rows[0].ok);
+  CHECK(r->table.axes[0].labels == std::vector<std::string>{"undamped", "damped"});
+  CHECK(r->table.rows[0].values == r->table.rows[1].values);
+  const nlohmann::json k = {
+      {"spec", truck + "paper.json"},
+      {"axes", {{{"damping", {{{"label", "undamped"}}, {{"label", "damped"}, {"zeta1", 0.05}}}}}}},
+      {"results", {{"modes", 3}}}};
+  const auto d = run(write_sweep(dir, k), 1);
+  CHECK(d->table.rows[1].values[column(d->table, "mode3.zeta")] <
+        r->table.rows[0].values[column(r->table, "mode3.zeta")]);  // 0.05 below 0.1
+  const double undamped = d->table.rows[0].values[column(d->table, "mode3.zeta")];
+  const double damped = d->table.rows[1].values[column(d->table, "mode3.zeta")];
+  CHECK(undamped < damped);
+  CHECK(damped > 0.09);  // 0.054 from the suspensions plus about 0.05 from the frame
+  CHECK(damped < 0.11);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("bgsim sweep: mistakes in a spec sweep are named with their key") {
+  const auto dir = scratch("spec-errors");
+  const std::string spec = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/paper.json";
+  auto fails_with = [&](const nlohmann::json& j, const std::string& expected) {
+    const auto path = write_sweep(dir, j);
+    std::string message;
+    try {
+      const bgsim::SweepConfig config = bgsim::load_sweep(path);
+      const SweepPlan plan = bgsim::sweep_plan(config);
+      (void)bgsim::make_model_evaluator(config, plan);
+    } catch (const Error& e) {
+      message = e.what();
+    }
+    CHECK(message.find(expected) != std::string::npos);
+    if (message.find(expected) == std::string::npos) MESSAGE(message);
+  };
+  const nlohmann::json results = {{"spectral", {{"outputs", {"cg.acc"}}}}};
+  const nlohmann::json ei = {{{"parameter", "EI"}, {"values", {1e8}}}};
+  fails_with({{"spec", spec}, {"axes", {{{"parameter", "EJ"}, {"values", {1e8}}}}}, {"results", results}},
+             "sweep.json.axes[0]: the spec has no parameter 'EJ'; did you mean 'EI'? (a spec sweep "
+             "sets speed, zeta1, eta, EI, M, L, J, front_k, front_c, rear_k, rear_c)");
+  fails_with({{"spec", spec}, {"axes", {{{"parameter", "speed"}, {"values", {50}}, {"unit", "mph"}}}}, {"results", results}},
+             "sweep.json.axes[0].unit: the speed of a spec sweep is in 'km/h' or 'm/s', not 'mph'");
+  fails_with({{"spec", spec}, {"axes", {{{"parameter", "EI"}, {"values", {1}}, {"unit", "N*m^2"}}}}, {"results", results}},
+             "sweep.json.axes[0].unit: a spec's 'EI' is in the spec's own SI unit");
+  fails_with({{"spec", spec}, {"set", {{"EI", 1e8}}}, {"axes", ei}, {"results", results}},
+             "sweep.json.set: a spec sweep's fixed values are its spec's");
+  fails_with({{"spec", spec}, {"model", "x.bg"}, {"axes", ei}, {"results", results}},
+             "sweep.json: give one of 'model' (a .bg file) or 'spec'");
+  fails_with({{"spec", spec}, {"road", {{"type", "sin"}}}, {"axes", ei}, {"results", results}},
+             "sweep.json.road.type: expected 'iso8608' or 'sine', got \"sin\"");
+  fails_with({{"spec", spec}, {"road", {{"type", "sine"}}}, {"axes", {{{"road_class", {"A"}}}}}, {"results", results}},
+             "sweep.json.axes[0]: the spec's road (with the sweep's 'road') is not an iso8608 road");
+  fails_with({{"spec", spec}, {"axes", {{{"damping", {{{"label", "d"}, {"zeta", 0.1}}}}}}}, {"results", results}},
+             "sweep.json.axes[0].damping[0]: unknown key 'zeta'; did you mean 'eta'? (known keys: "
+             "eta, mu_I, E, zeta1)");
+  fails_with({{"model", kModels + "base_msd.bg"}, {"axes", {{{"damping", {{{"label", "d"}}}}}}}, {"results", {{"modes", 1}}}},
+             "sweep.json.axes[0]: a 'damping' axis is a spec sweep's (give 'spec')");
+  fails_with({{"spec", spec}, {"axes", ei},
+              {"results", {{"spectral", {{{"outputs", {"cg.acc"}}}, {{"outputs", {"cg.acc"}}}}}}}},
+             "sweep.json.results: two results give the column 'cg.acc.spectral_rms': give them different names");
+  fails_with({{"spec", spec}, {"axes", ei}, {"results", {{"time", {{{"name", "a,b"}, {"outputs", {"cg.acc"}}}}}}}},
+             "sweep.json.results.time[0].name: expected a non-empty name without commas or quotes");
+  std::filesystem::remove_all(dir);
+}

@@ -30,6 +30,7 @@
 #include "json_config.hpp"
 #include "linear_commands.hpp"
 #include "plot.hpp"
+#include "sweep_checkpoint.hpp"
 
 namespace bgsim {
 
@@ -99,6 +100,149 @@ int whole(const Json& j, const std::string& key, const std::string& where, int f
   return static_cast<int>(v);
 }
 
+bool same_file(const std::filesystem::path& a, const std::filesystem::path& b) {
+  std::error_code ea, eb;
+  const auto ca = std::filesystem::weakly_canonical(a, ea);
+  const auto cb = std::filesystem::weakly_canonical(b, eb);
+  return !ea && !eb && ca == cb;
+}
+
+bool same_damping(const bondgraph::TruckSpec::Damping& a, const bondgraph::TruckSpec::Damping& b) {
+  return a.given == b.given && a.eta == b.eta && a.mu_I == b.mu_I && a.E == b.E &&
+         a.zeta1 == b.zeta1;
+}
+
+// A study sweep's "damping" axis, [the spec's own, a damping] labelled undamped and damped: the
+// damping.
+bondgraph::TruckSpec::Damping damping_pair(const SweepConfig& s, const bondgraph::SweepFactor& f,
+                                           const std::string& where) {
+  const auto it = s.damping_axes.find("damping");
+  if (f.kind != bondgraph::SweepFactor::Kind::kAxis || f.axis.name != "damping" ||
+      f.axis.labels != std::vector<std::string>{"undamped", "damped"} ||
+      it == s.damping_axes.end() || it->second.size() != 2 || it->second[0] || !it->second[1]) {
+    throw Error(where + ": expected the axis {\"damping\": [{\"label\": \"undamped\"}, "
+                        "{\"label\": \"damped\", ...the damping}]}, the spec's own first");
+  }
+  return *it->second[1];
+}
+
+const SweepConfig::Time* named_time(const SweepConfig& s, const std::string& name) {
+  for (const SweepConfig::Time& t : s.time) {
+    if (t.name == name) return &t;
+  }
+  return nullptr;
+}
+
+// The study read from its sweep files: what the report says of the grids (classes, speeds,
+// road, run lengths, bands, the damping) is what the files say.
+void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem::path& path) {
+  using bondgraph::AxisRole;
+  using Kind = bondgraph::SweepFactor::Kind;
+  const std::string file = path.string();
+  if (!sweeps.is_object() || !sweeps.contains("random"))
+    throw Error(file + ".sweeps: expected {\"random\": FILE, \"sine\": FILE, \"damping\": FILE} "
+                       "(sweep files, relative to the study file; random required)");
+  check_keys(sweeps, file + ".sweeps", {"random", "sine", "damping"});
+  auto load = [&](const char* key) {
+    const Json& v = sweeps.at(key);
+    if (!v.is_string()) throw Error(file + ".sweeps." + key + ": expected a sweep file's path");
+    SweepConfig s = load_sweep(path.parent_path() / v.get<std::string>());
+    const std::string f = s.file.string();
+    if (!s.spec) throw Error(f + ": a study's sweep is a spec sweep ('spec', not 'model')");
+    if (!same_file(s.spec_path, c.spec_path))
+      throw Error(f + ".spec: the study '" + file + "' is of the spec '" + c.spec_path.string() +
+                  "'; its sweeps must be of it too");
+    return s;
+  };
+
+  // The random grid: class × speed [km/h] × damping.
+  c.random_sweep = load("random");
+  const SweepConfig& r = c.random_sweep;
+  const std::string rf = r.file.string();
+  if (r.spec->road.kind != bondgraph::TruckSpec::Road::Kind::kIso8608)
+    throw Error(rf + ".road: the random grid's road is an iso8608 road");
+  c.random.road = r.spec->road.iso;
+  if (r.factors.size() != 3 || r.factors[0].kind != Kind::kAxis ||
+      r.factors[0].axis.role != AxisRole::kRoadClass || r.factors[1].kind != Kind::kAxis ||
+      r.factors[1].axis.name != "speed" || r.factors[1].axis.unit != "km/h")
+    throw Error(rf + ".axes: a study's random grid has the axes road_class, speed [km/h] and "
+                     "damping, in this order");
+  c.random.classes.clear();
+  for (const std::string& l : r.factors[0].axis.labels) c.random.classes.push_back(l[0]);
+  c.random.speeds_kmh = r.factors[1].axis.values;
+  c.random.speeds.clear();
+  for (double v : c.random.speeds_kmh) {
+    if (!(v > 0.0)) throw Error(rf + ".axes[1].values: expected positive speeds");
+    c.random.speeds.push_back(v / 3.6);
+  }
+  c.damped = damping_pair(r, r.factors[2], rf + ".axes[2]");
+  const SweepConfig::Time* paper = named_time(r, "paper");
+  if (paper == nullptr)
+    throw Error(rf + ".results.time: the study reads the run named 'paper' (from rest, as the "
+                     "paper's)");
+  c.random.t_end = paper->t_end.value_or(r.spec->simulation.t_end);
+  c.random.dt = paper->dt.value_or(r.spec->simulation.dt);
+  c.random.long_t_end = 0.0;
+  if (const SweepConfig::Time* longer = named_time(r, "long")) {
+    c.random.long_t_end = longer->t_end.value_or(r.spec->simulation.t_end);
+    c.random.long_dt = longer->dt.value_or(r.spec->simulation.dt);
+    c.random.long_settle = longer->from;
+  }
+  bool band = false;
+  for (const SweepConfig::Spectral& sp : r.spectral) {
+    if (sp.name == "iso_band" && sp.weighting == bondgraph::Weighting::kNone && sp.band) {
+      c.random.wide_n_min = sp.band->first;
+      c.random.wide_n_max = sp.band->second;
+      band = true;
+    }
+  }
+  if (!band)
+    throw Error(rf + ".results.spectral: the study reads the spectral RMS named 'iso_band', with "
+                     "its band");
+
+  // The sine test: undamped and damped.
+  c.sine.enabled = sweeps.contains("sine");
+  if (c.sine.enabled) {
+    c.sine_sweep = load("sine");
+    const SweepConfig& s = *c.sine_sweep;
+    const std::string sf = s.file.string();
+    if (s.spec->road.kind != bondgraph::TruckSpec::Road::Kind::kSine)
+      throw Error(sf + ".road: the sine test's road is a sine (\"type\": \"sine\")");
+    if (s.factors.size() != 1) throw Error(sf + ".axes: the sine test has the damping axis only");
+    if (!same_damping(damping_pair(s, s.factors[0], sf + ".axes[0]"), c.damped))
+      throw Error(sf + ".axes[0]: the damped case is not the random grid's");
+    const SweepConfig::Time* steady = named_time(s, "steady");
+    if (steady == nullptr)
+      throw Error(sf + ".results.time: the study reads the run named 'steady'");
+    c.sine.amplitude = s.spec->road.amplitude;
+    c.sine.frequency_hz = s.spec->road.frequency_hz;
+    c.sine.speed = s.spec->road.speed;
+    c.sine.speed_kmh = c.sine.speed * 3.6;
+    c.sine.t_end = steady->t_end.value_or(s.spec->simulation.t_end);
+    c.sine.dt = steady->dt.value_or(s.spec->simulation.dt);
+    if (steady->from != c.sine.t_end / 2.0 || steady->to.value_or(c.sine.t_end) != c.sine.t_end)
+      throw Error(sf + ".results.time: the report gives the second half of the run, the window "
+                       "[t_end / 2, t_end]");
+  }
+
+  // The damping sweep: zeta1 × class, at the grid's top speed.
+  c.damping_sweep_zeta1.clear();
+  if (sweeps.contains("damping")) {
+    c.damping_sweep = load("damping");
+    const SweepConfig& d = *c.damping_sweep;
+    const std::string df = d.file.string();
+    if (d.factors.size() != 2 || d.factors[0].kind != Kind::kAxis ||
+        d.factors[0].axis.name != "zeta1" || d.factors[1].kind != Kind::kAxis ||
+        d.factors[1].axis.role != AxisRole::kRoadClass ||
+        d.factors[1].axis.labels != r.factors[0].axis.labels)
+      throw Error(df + ".axes: the damping sweep has the axes zeta1 and road_class (the random "
+                       "grid's classes), in this order");
+    if (d.spec->road.speed != c.random.speeds.back())
+      throw Error(df + ".road.speed_kmh: the damping sweep is at the random grid's top speed");
+    c.damping_sweep_zeta1 = d.factors[0].axis.values;
+  }
+}
+
 }  // namespace
 
 StudyConfig load_study(const std::filesystem::path& path) {
@@ -106,13 +250,20 @@ StudyConfig load_study(const std::filesystem::path& path) {
   const std::string file = path.string();
   StudyConfig c;
   check_keys(j, file,
-             {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "outputs",
-              "comfort_outputs", "plots", "plot_format", "description"});
+             {"name", "spec", "damped", "damping_sweep_zeta1", "sine", "random", "sweeps",
+              "outputs", "comfort_outputs", "plots", "plot_format", "description"});
   if (!j.contains("spec") || !j.at("spec").is_string())
     throw Error(file + ": missing required key 'spec' (the truck spec JSON)");
   c.name = text(j, "name", file + ":", path.stem().string());
   c.spec_path = path.parent_path() / j.at("spec").get<std::string>();
   c.spec = bondgraph::load_truck_spec(c.spec_path.string());
+  const bool from_files = j.contains("sweeps");
+  for (const char* key : {"damped", "damping_sweep_zeta1", "sine", "random"}) {
+    if (from_files && j.contains(key))
+      throw Error(key_at(file + ":", key) +
+                  ": the study's grids are in the sweep files 'sweeps' names; give it there");
+  }
+  if (!from_files) {
   if (!j.contains("damped"))
     throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
   c.damped = bondgraph::parse_truck_damping(j.at("damped").dump(), file + ": damped");
@@ -135,7 +286,8 @@ StudyConfig load_study(const std::filesystem::path& path) {
     c.sine.enabled = flag(s, "enabled", w, true);
     c.sine.amplitude = number(s, "amplitude", w, c.sine.amplitude);
     c.sine.frequency_hz = number(s, "frequency_hz", w, c.sine.frequency_hz);
-    c.sine.speed = number(s, "speed_kmh", w, c.sine.speed * 3.6) / 3.6;
+    c.sine.speed_kmh = number(s, "speed_kmh", w, c.sine.speed_kmh);
+    c.sine.speed = c.sine.speed_kmh / 3.6;
     c.sine.t_end = number(s, "t_end", w, c.sine.t_end);
     c.sine.dt = number(s, "dt", w, c.sine.dt);
   }
@@ -156,11 +308,13 @@ StudyConfig load_study(const std::filesystem::path& path) {
     }
     if (r.contains("speeds_kmh")) {
       c.random.speeds.clear();
+      c.random.speeds_kmh.clear();
       const Json& v = r.at("speeds_kmh");
       if (!v.is_array() || v.empty()) throw Error(w + ".speeds_kmh: expected a non-empty array");
       for (const Json& e : v) {
         if (!e.is_number() || !(e.get<double>() > 0.0))
           throw Error(w + ".speeds_kmh: expected positive numbers");
+        c.random.speeds_kmh.push_back(e.get<double>());
         c.random.speeds.push_back(e.get<double>() / 3.6);
       }
     }
@@ -196,6 +350,7 @@ StudyConfig load_study(const std::filesystem::path& path) {
       c.random.wide_n_max = b[1].get<double>();
     }
   }
+  }  // the inline grids
   c.outputs = strings(j, "outputs", file + ":", c.outputs);
   c.comfort_outputs = strings(j, "comfort_outputs", file + ":", c.comfort_outputs);
   c.plots = flag(j, "plots", file + ":", true);
@@ -203,7 +358,148 @@ StudyConfig load_study(const std::filesystem::path& path) {
   if (c.plot_format != "svg" && c.plot_format != "png" && c.plot_format != "pdf") {
     throw Error(file + ".plot_format: expected 'svg', 'png' or 'pdf'");
   }
+  c.file = path;
+  c.sweeps_from_files = from_files;
+  if (from_files) {
+    load_study_sweeps(c, j.at("sweeps"), path);
+  } else {
+    make_study_sweeps(c, path);
+  }
   return c;
+}
+
+namespace {
+
+bondgraph::SweepFactor label_factor(std::string name, bondgraph::AxisRole role,
+                                    std::vector<std::string> labels) {
+  bondgraph::SweepFactor f;
+  f.axis.name = std::move(name);
+  f.axis.role = role;
+  f.axis.labels = std::move(labels);
+  return f;
+}
+
+bondgraph::SweepFactor value_factor(std::string name, std::string unit,
+                                    std::vector<double> values) {
+  bondgraph::SweepFactor f;
+  f.axis.name = std::move(name);
+  f.axis.role = bondgraph::AxisRole::kParameter;
+  f.axis.unit = std::move(unit);
+  f.axis.values = std::move(values);
+  return f;
+}
+
+// A spec sweep of the study's spec, with this road.
+SweepConfig spec_sweep(const StudyConfig& c, const std::filesystem::path& study_file,
+                       const std::string& name, const bondgraph::TruckSpec::Road& road) {
+  SweepConfig s;
+  s.name = c.name + "-" + name;
+  s.file = study_file;
+  s.spec_path = c.spec_path;
+  s.spec_text = read_text_file(c.spec_path, study_file.string() + ": spec");
+  s.spec = c.spec;
+  s.spec->road = road;
+  s.model_path = c.spec_path;
+  s.inputs.emplace_back(c.spec_path, s.spec_text);
+  return s;
+}
+
+std::vector<std::string> class_labels(const StudyConfig& c) {
+  std::vector<std::string> labels;
+  for (char cls : c.random.classes) labels.emplace_back(1, cls);
+  return labels;
+}
+
+}  // namespace
+
+void make_study_sweeps(StudyConfig& c, const std::filesystem::path& study_file) {
+  using bondgraph::AxisRole;
+  // The random-road grid: class × speed × damping, the first slowest (the order of the tables).
+  // A case is the 10 s run from rest, the long run and the spectral RMS of one model.
+  bondgraph::TruckSpec::Road road = c.spec.road;
+  road.kind = bondgraph::TruckSpec::Road::Kind::kIso8608;
+  road.iso = c.random.road;
+  SweepConfig r = spec_sweep(c, study_file, "random", road);
+  r.factors = {label_factor("road_class", AxisRole::kRoadClass, class_labels(c)),
+               value_factor("speed", "km/h", c.random.speeds_kmh),
+               label_factor("damping", AxisRole::kParameter, {"undamped", "damped"})};
+  r.damping_axes["damping"] = {std::nullopt, c.damped};
+  SweepConfig::Time paper;
+  paper.name = "paper";
+  paper.outputs = c.outputs;
+  paper.statistics = {"rms", "peak"};
+  paper.t_end = c.random.t_end;
+  paper.dt = c.random.dt;
+  r.time.push_back(paper);
+  if (c.random.long_t_end > 0.0) {
+    SweepConfig::Time longer;
+    longer.name = "long";
+    longer.outputs = c.outputs;
+    longer.statistics = {"rms"};
+    longer.from = c.random.long_settle;
+    longer.to = c.random.long_t_end;
+    longer.t_end = c.random.long_t_end;
+    longer.dt = c.random.long_dt;
+    r.time.push_back(longer);
+  }
+  const std::pair<double, double> iso_band{c.random.wide_n_min, c.random.wide_n_max};
+  auto spectral = [](std::string name, std::vector<std::string> outputs, bool harmonics,
+                     std::optional<std::pair<double, double>> band, bondgraph::Weighting w) {
+    SweepConfig::Spectral sp;
+    sp.name = std::move(name);
+    sp.outputs = std::move(outputs);
+    sp.harmonics = harmonics;
+    sp.band = band;
+    sp.weighting = w;
+    return sp;
+  };
+  const auto none = bondgraph::Weighting::kNone;
+  r.spectral = {spectral("", c.outputs, false, {}, none),
+                spectral("harmonic", c.outputs, true, {}, none),
+                spectral("iso_band", c.outputs, false, iso_band, none)};
+  if (!c.comfort_outputs.empty()) {
+    r.spectral.push_back(spectral("", c.comfort_outputs, false, {}, bondgraph::Weighting::kWk));
+    r.spectral.push_back(
+        spectral("iso_band", c.comfort_outputs, false, iso_band, bondgraph::Weighting::kWk));
+  }
+  c.random_sweep = std::move(r);
+
+  // The sine test, undamped and damped.
+  if (c.sine.enabled) {
+    road = c.spec.road;
+    road.kind = bondgraph::TruckSpec::Road::Kind::kSine;
+    road.amplitude = c.sine.amplitude;
+    road.frequency_hz = c.sine.frequency_hz;
+    road.speed = c.sine.speed;
+    SweepConfig sine = spec_sweep(c, study_file, "sine", road);
+    sine.factors = {label_factor("damping", AxisRole::kParameter, {"undamped", "damped"})};
+    sine.damping_axes["damping"] = {std::nullopt, c.damped};
+    SweepConfig::Time steady;
+    steady.name = "steady";
+    steady.outputs = c.outputs;
+    steady.statistics = {"rms", "peak"};
+    steady.from = c.sine.t_end / 2.0;
+    steady.to = c.sine.t_end;
+    steady.t_end = c.sine.t_end;
+    steady.dt = c.sine.dt;
+    sine.time.push_back(steady);
+    c.sine_sweep = std::move(sine);
+  }
+
+  // The damping sweep (spectral, the headline output at the top speed, the paper's band and the
+  // ISO band), beyond the paper: ζ₁ × class.
+  if (!c.damping_sweep_zeta1.empty()) {
+    road = c.spec.road;
+    road.kind = bondgraph::TruckSpec::Road::Kind::kIso8608;
+    road.iso = c.random.road;
+    road.speed = c.random.speeds.back();
+    SweepConfig d = spec_sweep(c, study_file, "damping", road);
+    d.factors = {value_factor("zeta1", "", c.damping_sweep_zeta1),
+                 label_factor("road_class", AxisRole::kRoadClass, class_labels(c))};
+    d.spectral = {spectral("", {c.outputs.front()}, false, {}, none),
+                  spectral("iso_band", {c.outputs.front()}, false, iso_band, none)};
+    c.damping_sweep = std::move(d);
+  }
 }
 
 namespace {
@@ -272,52 +568,6 @@ struct TimeRun {
   std::vector<std::vector<double>> series;  // per study output (kept only when asked)
   long steps = 0;
 };
-
-TimeRun simulate_case(const Built& b, const std::vector<std::size_t>& outputs, double t_end,
-                      double dt, double settle, bool keep_series,
-                      const bondgraph::TruckSpec::Simulation& sim) {
-  bondgraph::SimulationOptions so;
-  so.t_end = t_end;
-  so.dt = dt;
-  so.rtol = sim.rtol;
-  so.atol = sim.atol;
-  so.solver = solver_from_name(sim.solver).value_or(bondgraph::Solver::kCvodeBdf);
-  for (std::size_t k : outputs) so.columns.push_back(b.system().outputs()[k].name);
-  // The RMS and peak are accumulated row by row as the run gives them (a sink): nothing is
-  // held but the series asked for.
-  const std::size_t nc = outputs.size();
-  TimeRun t;
-  std::vector<double> sq(nc, 0.0), peak(nc, 0.0);
-  std::size_t n = 0;
-  if (keep_series) t.series.assign(nc, {});
-  so.sink = [&](double time, std::span<const double> row) {
-    if (keep_series) {
-      t.time.push_back(time);
-      for (std::size_t c = 0; c < nc; ++c) t.series[c].push_back(row[c]);
-    }
-    if (time < settle - 1e-12) return;
-    for (std::size_t c = 0; c < nc; ++c) {
-      sq[c] += row[c] * row[c];
-      peak[c] = std::max(peak[c], std::abs(row[c]));
-    }
-    ++n;
-  };
-  // A linear model on harmonic inputs (the roads, the sine test) is solved exactly, whatever the
-  // spec names; anything else by the spec's solver.
-  const std::optional<std::vector<bondgraph::HarmonicSignal>> harmonic =
-      choose_exact_run(b.model, b.system(), false).inputs;
-  const bondgraph::SimulationResult r =
-      harmonic ? bondgraph::simulate_exact_linear(b.system(), *harmonic, so)
-               : bondgraph::simulate(b.system(), bondgraph::signal_inputs(b.model, b.system()), so);
-  t.ok = r.ok;
-  t.message = r.message;
-  t.steps = r.statistics.steps;
-  for (std::size_t c = 0; c < nc; ++c) {
-    t.rms.push_back(n ? std::sqrt(sq[c] / static_cast<double>(n)) : 0.0);
-    t.peak.push_back(peak[c]);
-  }
-  return t;
-}
 
 // ---------------------------------------------------------------------------------------------
 // The cases
@@ -404,86 +654,49 @@ class StudyProgress {
   std::size_t done_ = 0;
 };
 
-// A label axis of a study plan.
-bondgraph::SweepFactor label_factor(std::string name, bondgraph::AxisRole role,
-                                    std::vector<std::string> labels) {
-  bondgraph::SweepFactor f;
-  f.axis.name = std::move(name);
-  f.axis.role = role;
-  f.axis.labels = std::move(labels);
-  return f;
-}
-
-bondgraph::SweepFactor value_factor(std::string name, std::string unit,
-                                    std::vector<double> values) {
-  bondgraph::SweepFactor f;
-  f.axis.name = std::move(name);
-  f.axis.role = bondgraph::AxisRole::kParameter;
-  f.axis.unit = std::move(unit);
-  f.axis.values = std::move(values);
-  return f;
-}
-
 // Runs every case of `plan`; a case that failed (a model that does not build: a generator bug)
 // fails the study with its error, the first in case order.
 bondgraph::SweepTable run_cases(const bondgraph::SweepPlan& plan,
                                 const bondgraph::SweepEvaluator& evaluator, unsigned jobs,
-                                StudyProgress& progress) {
+                                StudyProgress& progress, bool failure_is_error) {
   bondgraph::SweepRunOptions o;
   o.threads = jobs;
   o.progress = progress.callback();
   bondgraph::SweepTable table = bondgraph::run_sweep(plan, evaluator, o);
   for (const bondgraph::SweepRow& row : table.rows) {
-    if (!row.ok) throw Error(row.error);
+    if (!row.ok && failure_is_error) throw Error("error: case " + std::to_string(row.index) + ": " + row.error);
   }
   return table;
 }
 
-// The numbers of a time-domain run as columns: RMS and peak per output.
-void append_run(std::vector<double>& out, const TimeRun& t) {
-  out.insert(out.end(), t.rms.begin(), t.rms.end());
-  out.insert(out.end(), t.peak.begin(), t.peak.end());
-}
-
-// A run back from its columns (at `at`, moved past them) and its extras.
-TimeRun take_run(const std::vector<double>& values, std::size_t& at, std::size_t outputs,
-                 RunExtras& extras) {
-  TimeRun t;
-  t.rms.assign(values.begin() + static_cast<std::ptrdiff_t>(at),
-               values.begin() + static_cast<std::ptrdiff_t>(at + outputs));
-  at += outputs;
-  t.peak.assign(values.begin() + static_cast<std::ptrdiff_t>(at),
-                values.begin() + static_cast<std::ptrdiff_t>(at + outputs));
-  at += outputs;
-  t.ok = extras.ok;
-  t.message = std::move(extras.message);
-  t.time = std::move(extras.time);
-  t.series = std::move(extras.series);
-  return t;
-}
-
-void keep_extras(TimeRun& t, RunExtras& extras) {
-  extras.ok = t.ok;
-  extras.message = t.message;
-  extras.time = std::move(t.time);
-  extras.series = std::move(t.series);
-}
-
-std::vector<double> take_values(const std::vector<double>& values, std::size_t& at, std::size_t n) {
-  std::vector<double> out(values.begin() + static_cast<std::ptrdiff_t>(at),
-                          values.begin() + static_cast<std::ptrdiff_t>(at + n));
-  at += n;
-  return out;
-}
-
-std::vector<bondgraph::ResultColumn> run_columns(const std::vector<std::string>& outputs,
-                                                 const std::string& run) {
-  std::vector<bondgraph::ResultColumn> columns;
-  for (const char* stat : {".rms_", ".peak_"}) {
-    for (const std::string& o : outputs) columns.push_back({o + stat + run, ""});
+// The columns of a study sweep's table by name: the report reads OUT + SUFFIX for its outputs.
+class TableColumns {
+ public:
+  TableColumns(const std::vector<bondgraph::ResultColumn>& columns, const SweepConfig& sweep)
+      : columns_(columns), sweep_(sweep) {}
+  // Throws, naming the sweep file, unless the table has OUT + SUFFIX for every output.
+  void check(const std::vector<std::string>& outputs, const std::string& suffix) const {
+    for (const std::string& o : outputs) (void)column(o + suffix);
   }
-  return columns;
-}
+  [[nodiscard]] std::vector<double> values(const bondgraph::SweepRow& row,
+                                           const std::vector<std::string>& outputs,
+                                           const std::string& suffix) const {
+    std::vector<double> out;
+    for (const std::string& o : outputs) out.push_back(row.values.at(column(o + suffix)));
+    return out;
+  }
+
+ private:
+  [[nodiscard]] std::size_t column(const std::string& name) const {
+    for (std::size_t k = 0; k < columns_.size(); ++k) {
+      if (columns_[k].name == name) return k;
+    }
+    throw Error("error: " + sweep_.file.string() + ": the study reads the column '" + name +
+                "', which the sweep '" + sweep_.name + "' does not give");
+  }
+  const std::vector<bondgraph::ResultColumn>& columns_;
+  const SweepConfig& sweep_;
+};
 
 // Writes every file of the results folder into `dir`.
 class Folder {
@@ -514,9 +727,20 @@ class Folder {
 
 }  // namespace
 
-int run_study(const StudyConfig& c, const StudyOptions& options) {
+int run_study(const StudyConfig& config, const StudyOptions& options) {
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
+  // The sweeps run are what the configuration says now: a program may have changed its fields
+  // since load_study (tests/bench/truck_bench.cpp runs the grid alone). Inline grids are made
+  // again from the fields; the grids of sweep files lose the parts switched off.
+  StudyConfig c = config;
+  if (!c.sweeps_from_files) make_study_sweeps(c, c.file);
+  if (!c.sine.enabled) c.sine_sweep.reset();
+  if (c.damping_sweep_zeta1.empty()) c.damping_sweep.reset();
+  if (!(c.random.long_t_end > 0.0)) {
+    std::erase_if(c.random_sweep.time,
+                  [](const SweepConfig::Time& t) { return t.name == "long"; });
+  }
   const unsigned jobs =
       options.jobs != 0 ? options.jobs : std::max(1U, std::thread::hardware_concurrency());
 
@@ -532,13 +756,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
     spec.road.speed = speed;
     return spec;
   };
-  auto with_sine = [&](bondgraph::TruckSpec spec) {
-    spec.road.kind = bondgraph::TruckSpec::Road::Kind::kSine;
-    spec.road.amplitude = c.sine.amplitude;
-    spec.road.frequency_hz = c.sine.frequency_hz;
-    spec.road.speed = c.sine.speed;
-    return spec;
-  };
+
 
   // Output indices, checked once on a model of the spec.
   const Built probe =
@@ -554,172 +772,123 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
       build(with_road(damped_spec, 'A', c.random.speeds.front()), c.name + "-probe-damped");
   const bondgraph::ModalAnalysis modes_damped = modal_analysis_weighted(probe_damped.system());
 
-  // The random-road grid: class × speed × damping, the first slowest (the order of the tables).
-  // A case is the 10 s run from rest, the long run and the spectral RMS of one model.
-  std::vector<std::string> class_labels;
-  for (char cls : c.random.classes) class_labels.emplace_back(1, cls);
+  // The study's sweeps (make_study_sweeps, or the files its "sweeps" names), run as `bgsim sweep`
+  // runs a sweep file: its plan (sweep_plan), the model evaluator of its spec (generated per
+  // case), run_sweep. The series the plots draw are taken from the runs themselves
+  // (SeriesRequest), each into its case's slot.
   const bool long_runs = c.random.long_t_end > 0.0;
-  const bondgraph::SweepPlan grid_plan(
-      {label_factor("road_class", bondgraph::AxisRole::kRoadClass, class_labels),
-       value_factor("speed", "m/s", c.random.speeds),
-       label_factor("damping", bondgraph::AxisRole::kParameter, {"undamped", "damped"})},
-      1);  // the plan draws nothing (the road's seed is the spec's): any seed
+  const bondgraph::SweepPlan grid_plan = sweep_plan(c.random_sweep);
+  std::vector<RunExtras> grid_extras(grid_plan.size());
+  SeriesRequest grid_series;
+  grid_series.wanted = [&](const bondgraph::SweepCase& sc, std::size_t time_result) {
+    // The showcase: the first class at the top speed, the 10 s run.
+    return time_result == 0 && sc.label(0)[0] == c.random.classes.front() &&
+           sc.values[1] == c.random.speeds_kmh.back();
+  };
+  grid_series.take = [&](const bondgraph::SweepCase& sc, std::size_t, std::vector<double>&& t,
+                         std::vector<std::vector<double>>&& y) {
+    grid_extras[sc.index].time = std::move(t);
+    grid_extras[sc.index].series = std::move(y);
+  };
+  const ModelEvaluator grid_cases = make_model_evaluator(c.random_sweep, grid_plan, grid_series);
+  const TableColumns gc(grid_cases.evaluator.columns, c.random_sweep);
+  for (const char* suffix : {".rms_paper", ".peak_paper", ".spectral_rms", ".spectral_rms_harmonic",
+                             ".spectral_rms_iso_band"})
+    gc.check(c.outputs, suffix);
+  if (long_runs) gc.check(c.outputs, ".rms_long");
+  for (const char* suffix : {".spectral_rms_wk", ".spectral_rms_wk_iso_band"})
+    gc.check(c.comfort_outputs, suffix);
 
-  bondgraph::SweepEvaluator grid_cases;
-  grid_cases.columns = run_columns(c.outputs, "time_paper");
-  if (long_runs) {
-    for (const std::string& o : c.outputs) grid_cases.columns.push_back({o + ".rms_time_long", ""});
-  }
-  for (const char* what : {".rms_spectral", ".rms_harmonic", ".rms_spectral_iso_band"}) {
-    for (const std::string& o : c.outputs) grid_cases.columns.push_back({o + what, ""});
-  }
-  for (const char* what : {".wk_rms", ".wk_rms_iso_band"}) {
-    for (const std::string& o : c.comfort_outputs) grid_cases.columns.push_back({o + what, ""});
-  }
-  std::vector<RunExtras> grid_extras(grid_plan.size()), long_extras(grid_plan.size());
-  grid_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
-    const char road_class = sc.label(0)[0];
-    const double speed = sc.values[1];
-    const bool damped = sc.values[2] != 0.0;
-    const std::string label =
-        c.name + "-" + std::string(1, road_class) + "-" + kmh(speed) + (damped ? "-damped" : "");
-    const Built b = build(with_road(damped ? damped_spec : undamped_spec, road_class, speed), label,
-                          damped ? &probe_damped : &probe);
-    const bool showcase = road_class == c.random.classes.front() && speed == c.random.speeds.back();
-    std::vector<double> out;
-    TimeRun paper =
-        simulate_case(b, outputs, c.random.t_end, c.random.dt, 0.0, showcase, c.spec.simulation);
-    append_run(out, paper);
-    keep_extras(paper, grid_extras[sc.index]);
-    if (long_runs) {
-      TimeRun longer = simulate_case(b, outputs, c.random.long_t_end, c.random.long_dt,
-                                     c.random.long_settle, false, c.spec.simulation);
-      out.insert(out.end(), longer.rms.begin(), longer.rms.end());
-      keep_extras(longer, long_extras[sc.index]);
-    }
-    // The spectral integrals over the outputs the tables show, and the comfort outputs: each
-    // refines until all of its outputs have converged.
-    const bondgraph::LinearModel shown = select_outputs(b.system().linear(), outputs);
-    const bondgraph::LinearModel felt = select_outputs(b.system().linear(), comfort);
-    auto rms = [&](const RoadCase& rc, const bondgraph::LinearModel& selected) {
-      const std::vector<double> r = random_road_rms(b.model, b.system(), rc, {}, &selected).rms;
-      out.insert(out.end(), r.begin(), r.end());
+  std::optional<bondgraph::SweepPlan> sine_plan;
+  std::optional<ModelEvaluator> sine_cases;
+  std::vector<RunExtras> sine_extras;
+  if (c.sine_sweep) {
+    sine_plan.emplace(sweep_plan(*c.sine_sweep));
+    sine_extras.resize(sine_plan->size());
+    SeriesRequest series;
+    series.wanted = [](const bondgraph::SweepCase&, std::size_t) { return true; };
+    series.take = [&](const bondgraph::SweepCase& sc, std::size_t, std::vector<double>&& t,
+                      std::vector<std::vector<double>>&& y) {
+      sine_extras[sc.index].time = std::move(t);
+      sine_extras[sc.index].series = std::move(y);
     };
-    RoadCase rcase;
-    rms(rcase, shown);
-    rcase.harmonics = true;
-    rms(rcase, shown);
-    rcase.harmonics = false;
-    rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-    rms(rcase, shown);
-    rcase.weighting = bondgraph::Weighting::kWk;
-    if (!comfort.empty()) {
-      std::vector<double> wide = random_road_rms(b.model, b.system(), rcase, {}, &felt).rms;
-      rcase.band.reset();
-      rms(rcase, felt);  // the road's band first in the columns, as in comfort.csv
-      out.insert(out.end(), wide.begin(), wide.end());
-    }
-    return out;
-  };
-
-  // The sine test, undamped and damped.
-  const bondgraph::SweepPlan sine_plan(
-      {label_factor("damping", bondgraph::AxisRole::kParameter, {"undamped", "damped"})}, 1);
-  bondgraph::SweepEvaluator sine_cases;
-  sine_cases.columns = run_columns(c.outputs, "steady");
-  std::vector<RunExtras> sine_extras(sine_plan.size());
-  sine_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
-    const bool damped = sc.values[0] != 0.0;
-    const Built b = build(with_sine(damped ? damped_spec : undamped_spec), c.name + "-sine",
-                          damped ? &probe_damped : &probe);
-    TimeRun run = simulate_case(b, outputs, c.sine.t_end, c.sine.dt, c.sine.t_end / 2.0, true,
-                                c.spec.simulation);
-    std::vector<double> out;
-    append_run(out, run);
-    keep_extras(run, sine_extras[sc.index]);
-    return out;
-  };
+    sine_cases.emplace(make_model_evaluator(*c.sine_sweep, *sine_plan, series));
+    const TableColumns sc(sine_cases->evaluator.columns, *c.sine_sweep);
+    sc.check(c.outputs, ".rms_steady");
+    sc.check(c.outputs, ".peak_steady");
+  }
 
   StudyProgress progress(options.progress,
-                         grid_plan.size() + (c.sine.enabled ? sine_plan.size() : 0));
-  const bondgraph::SweepTable grid_table = run_cases(grid_plan, grid_cases, jobs, progress);
+                         grid_plan.size() + (sine_plan ? sine_plan->size() : 0));
+  const bondgraph::SweepTable grid_table =
+      run_cases(grid_plan, grid_cases.evaluator, jobs, progress, false);
   std::vector<RandomCase> grid;
   for (const bondgraph::SweepRow& row : grid_table.rows) {
     RandomCase rc;
-    rc.road_class = class_labels.at(static_cast<std::size_t>(row.point[0]))[0];
-    rc.speed = row.point[1];
+    rc.road_class = grid_table.axes[0].labels.at(static_cast<std::size_t>(row.point[0]))[0];
+    rc.speed = row.point[1] / 3.6;  // the axis is in km/h
     rc.damped = row.point[2] != 0.0;
-    std::size_t at = 0;
-    rc.paper = take_run(row.values, at, outputs.size(), grid_extras[row.index]);
-    if (long_runs) {
-      rc.longer.rms = take_values(row.values, at, outputs.size());
-      rc.longer.ok = long_extras[row.index].ok;
-      rc.longer.message = std::move(long_extras[row.index].message);
-    }
-    rc.spectral = take_values(row.values, at, outputs.size());
-    rc.harmonic = take_values(row.values, at, outputs.size());
-    rc.wide = take_values(row.values, at, outputs.size());
-    rc.weighted = take_values(row.values, at, comfort.size());
-    rc.weighted_wide = take_values(row.values, at, comfort.size());
+    rc.paper.ok = row.ok;
+    rc.paper.message = row.error;
+    rc.paper.rms = gc.values(row, c.outputs, ".rms_paper");
+    rc.paper.peak = gc.values(row, c.outputs, ".peak_paper");
+    rc.paper.time = std::move(grid_extras[row.index].time);
+    rc.paper.series = std::move(grid_extras[row.index].series);
+    if (long_runs) rc.longer.rms = gc.values(row, c.outputs, ".rms_long");
+    rc.spectral = gc.values(row, c.outputs, ".spectral_rms");
+    rc.harmonic = gc.values(row, c.outputs, ".spectral_rms_harmonic");
+    rc.wide = gc.values(row, c.outputs, ".spectral_rms_iso_band");
+    rc.weighted = gc.values(row, c.comfort_outputs, ".spectral_rms_wk");
+    rc.weighted_wide = gc.values(row, c.comfort_outputs, ".spectral_rms_wk_iso_band");
     grid.push_back(std::move(rc));
   }
   std::vector<SineCase> sine;
-  if (c.sine.enabled) {
-    const bondgraph::SweepTable sine_table = run_cases(sine_plan, sine_cases, jobs, progress);
+  if (sine_plan) {
+    const bondgraph::SweepTable sine_table =
+        run_cases(*sine_plan, sine_cases->evaluator, jobs, progress, false);
+    const TableColumns sc(sine_cases->evaluator.columns, *c.sine_sweep);
     for (const bondgraph::SweepRow& row : sine_table.rows) {
-      std::size_t at = 0;
-      sine.push_back(
-          {row.point[0] != 0.0, take_run(row.values, at, outputs.size(), sine_extras[row.index])});
+      TimeRun run;
+      run.ok = row.ok;
+      run.message = row.error;
+      run.rms = sc.values(row, c.outputs, ".rms_steady");
+      run.peak = sc.values(row, c.outputs, ".peak_steady");
+      run.time = std::move(sine_extras[row.index].time);
+      run.series = std::move(sine_extras[row.index].series);
+      sine.push_back({row.point[0] != 0.0, std::move(run)});
     }
   }
   const std::size_t time_runs = grid.size() * (long_runs ? 2 : 1) + sine.size();
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
 
   // Damping sweep (spectral, headline output, the paper's band and the ISO band), beyond the
-  // paper: a case per ζ₁, its model derived once for the classes.
+  // paper: ζ₁ × class, each point's model derived once for its classes.
   struct SweepRow {
     double zeta1, eta;
     std::vector<double> rms, wide;  // per class at the top speed
   };
   std::vector<SweepRow> sweep;
-  if (!c.damping_sweep_zeta1.empty()) {
-    const bondgraph::SweepPlan damping_plan({value_factor("zeta1", "", c.damping_sweep_zeta1)}, 1);
-    bondgraph::SweepEvaluator damping_cases;
-    damping_cases.columns.push_back({"eta", "s"});
-    for (const char* what : {"rms_", "rms_iso_band_"}) {
-      for (char cls : c.random.classes)
-        damping_cases.columns.push_back({what + std::string(1, cls), ""});
-    }
-    damping_cases.evaluate = [&](const bondgraph::SweepCase& sc) {
+  if (c.damping_sweep) {
+    const bondgraph::SweepPlan damping_plan = sweep_plan(*c.damping_sweep);
+    const ModelEvaluator damping_cases = make_model_evaluator(*c.damping_sweep, damping_plan);
+    const TableColumns dc(damping_cases.evaluator.columns, *c.damping_sweep);
+    dc.check({c.outputs.front()}, ".spectral_rms");
+    dc.check({c.outputs.front()}, ".spectral_rms_iso_band");
+    StudyProgress quiet(false, 0);  // seconds of work: not worth a bar
+    const bondgraph::SweepTable damping_table =
+        run_cases(damping_plan, damping_cases.evaluator, jobs, quiet, true);
+    const std::vector<std::string> head = {c.outputs.front()};
+    const std::size_t n = c.random.classes.size();
+    for (std::size_t i = 0; i * n < damping_table.rows.size(); ++i) {
       bondgraph::TruckSpec::Damping d;
       d.given = bondgraph::TruckSpec::Damping::Given::kZeta1;
-      d.zeta1 = sc.values[0];
-      const bondgraph::TruckSpec s = bondgraph::with_damping(c.spec, d);
-      std::vector<double> rms, wide;
-      std::optional<Built> first;  // the point's model, derived once for its classes
-      for (char cls : c.random.classes) {
-        const Built b = build(with_road(s, cls, c.random.speeds.back()), c.name + "-sweep",
-                              first ? &*first : nullptr);
-        if (!first) first = b;
-        RoadCase rcase;
-        const bondgraph::LinearModel head = select_outputs(b.system().linear(), {headline});
-        rms.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
-        rcase.band = std::pair{c.random.wide_n_min, c.random.wide_n_max};
-        wide.push_back(random_road_rms(b.model, b.system(), rcase, {}, &head).rms[0]);
+      d.zeta1 = damping_table.rows[i * n].point[0];
+      SweepRow r{d.zeta1, bondgraph::with_damping(c.spec, d).damping.eta, {}, {}};
+      for (std::size_t k = 0; k < n; ++k) {
+        const bondgraph::SweepRow& row = damping_table.rows[i * n + k];
+        r.rms.push_back(dc.values(row, head, ".spectral_rms").front());
+        r.wide.push_back(dc.values(row, head, ".spectral_rms_iso_band").front());
       }
-      std::vector<double> out = {s.damping.eta};
-      out.insert(out.end(), rms.begin(), rms.end());
-      out.insert(out.end(), wide.begin(), wide.end());
-      return out;
-    };
-    StudyProgress quiet(false, 0);  // seconds of work: not worth a bar
-    const bondgraph::SweepTable damping_table = run_cases(damping_plan, damping_cases, jobs, quiet);
-    const std::size_t n = c.random.classes.size();
-    for (const bondgraph::SweepRow& row : damping_table.rows) {
-      std::size_t at = 1;
-      SweepRow r{row.point[0], row.values[0], {}, {}};
-      r.rms = take_values(row.values, at, n);
-      r.wide = take_values(row.values, at, n);
       sweep.push_back(std::move(r));
     }
   }
@@ -732,6 +901,7 @@ int run_study(const StudyConfig& c, const StudyOptions& options) {
   // Files, built in a sibling folder and renamed into place at the end.
   const std::filesystem::path target = options.output_dir;
   const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
+  remove_stale_temporaries(target);  // what killed runs of the study left
   std::error_code ec;
   std::filesystem::remove_all(tmp, ec);
   if (!std::filesystem::create_directories(tmp, ec) || ec) {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "bondgraph/truck.hpp"
+#include "sweep_model.hpp"
 
 namespace bgsim {
 
@@ -22,13 +23,15 @@ struct StudyConfig {
     bool enabled = true;
     double amplitude = 0.01;     ///< [m]
     double frequency_hz = 50.0;  ///< [Hz]
-    double speed = 60.0 / 3.6;   ///< [m/s] for the rear axle's delay
+    double speed_kmh = 60.0;     ///< [km/h] for the rear axle's delay
+    double speed = 60.0 / 3.6;   ///< [m/s] speed_kmh / 3.6
     double t_end = 20.0;         ///< [s] the paper's run
     double dt = 1e-3;            ///< [s]
   } sine;
 
   struct Random {
     std::vector<char> classes = {'A', 'B', 'C', 'D'};
+    std::vector<double> speeds_kmh = {40, 60, 80, 90, 100};  ///< [km/h]
     std::vector<double> speeds = {40 / 3.6, 60 / 3.6, 80 / 3.6, 90 / 3.6, 100 / 3.6};  ///< [m/s]
     bondgraph::RoadSpec road;   ///< convention, length, harmonics, seed (class set per case)
     double t_end = 10.0;        ///< [s] the paper's run, from zero initial conditions
@@ -48,7 +51,20 @@ struct StudyConfig {
   std::vector<std::string> comfort_outputs = {"cg.acc", "cab.acc"};
   bool plots = true;
   std::string plot_format = "svg";  ///< "svg", "png" or "pdf"
+
+  /// The study's grids as sweeps (docs/sweeps.md), run as `bgsim sweep` runs a sweep file: the
+  /// files the study file's "sweeps" names, or made from its inline "random", "sine",
+  /// "damped" and "damping_sweep_zeta1" (study_sweeps). The report is made from their tables.
+  std::filesystem::path file;     ///< the study file
+  bool sweeps_from_files = false;  ///< "sweeps": the grids are the files', not the inline keys'
+  SweepConfig random_sweep;
+  std::optional<SweepConfig> sine_sweep;     ///< unless the sine test is disabled
+  std::optional<SweepConfig> damping_sweep;  ///< unless damping_sweep_zeta1 is empty
 };
+
+/// The sweeps the inline keys of a study say (the random grid, the sine test, the damping
+/// sweep), as the sweep files of docs/sweeps.md would say them.
+void make_study_sweeps(StudyConfig& config, const std::filesystem::path& study_file);
 
 /// Reads a study file. Throws bondgraph::Error naming the file and key for anything wrong.
 StudyConfig load_study(const std::filesystem::path& path);

@@ -324,15 +324,18 @@ class TableWriter {
   TableWriter(const TableWriter&) = delete;
   TableWriter& operator=(const TableWriter&) = delete;
 
-  // Any order; each case once.
+  // The rows of a checkpoint (a resumed run): each is read from it when its turn comes, so
+  // that they are not held. Writes those that come first.
+  void resume_from(const CheckpointRows* resumed) {
+    resumed_ = resumed;
+    drain();
+  }
+
+  // Any order; each case once (and none the checkpoint has).
   void add(bondgraph::SweepRow&& row) {
     const std::size_t index = row.index;
     pending_.emplace(index, std::move(row));
-    for (auto it = pending_.find(next_); it != pending_.end(); it = pending_.find(next_)) {
-      write(it->second);
-      pending_.erase(it);
-      ++next_;
-    }
+    drain();
   }
 
   [[nodiscard]] std::size_t written() const { return next_; }
@@ -345,6 +348,7 @@ class TableWriter {
   // Writes table.csv, table.json and summary.csv into place in the folder; the groups. Throws
   // Error when a file cannot be written.
   std::vector<bondgraph::GroupSummary> finish() {
+    if (!resume_error_.empty()) throw Error(resume_error_);
     if (next_ != plan_.size() || !pending_.empty())
       throw Error("internal: the sweep ended with " + std::to_string(next_) + " of " +
                   std::to_string(plan_.size()) + " rows written");
@@ -383,6 +387,27 @@ class TableWriter {
   }
 
  private:
+  // Writes the rows that are next in case order: run by this process, or in the checkpoint.
+  void drain() {
+    for (;;) {
+      const auto it = pending_.find(next_);
+      if (it != pending_.end()) {
+        write(it->second);
+        pending_.erase(it);
+      } else if (resumed_ != nullptr && resumed_->has(next_) && resume_error_.empty()) {
+        try {
+          write(resumed_->row(next_));
+        } catch (const Error& e) {  // the checkpoint changed under the run: finish() says so
+          resume_error_ = e.what();
+          return;
+        }
+      } else {
+        return;
+      }
+      ++next_;
+    }
+  }
+
   void write(const bondgraph::SweepRow& row) {
     csv_.write(sweep_csv_row(shape_, comfort_column_, row));
     const std::string text =
@@ -407,6 +432,8 @@ class TableWriter {
   bool rows_failed_ = false;
   bondgraph::SweepSummarizer summary_;
   std::map<std::size_t, bondgraph::SweepRow> pending_;
+  const CheckpointRows* resumed_ = nullptr;
+  std::string resume_error_;
   std::size_t next_ = 0;
   std::size_t failed_ = 0;
   std::vector<std::pair<std::size_t, std::string>> failures_;
@@ -567,12 +594,8 @@ int sweep_command(const std::vector<std::string>& args) {
   const SweepRanks ranks;  // MPI_Init under mpirun, first of all
   const SweepConfig config = load_sweep(a.positional[0]);
   const std::filesystem::path target = a.value("output-file").value_or(config.name + "-results");
-  std::optional<bondgraph::SweepPlan> plan;
-  try {
-    plan.emplace(config.factors, config.seed);
-  } catch (const Error& e) {
-    throw Error(config.file.string() + ".axes: " + e.what());
-  }
+  const bondgraph::SweepPlan plan_made = sweep_plan(config);
+  const bondgraph::SweepPlan* plan = &plan_made;
   const ModelEvaluator me = make_model_evaluator(config, *plan);
   if (jobs == 0) jobs = std::max(1U, std::thread::hardware_concurrency());
   if (ranks.rank() != 0) {  // a worker: rank 0 hands out the cases and writes
@@ -581,16 +604,24 @@ int sweep_command(const std::vector<std::string>& args) {
   }
 
   // The checkpoint, beside the folder: rows of an earlier run of this very sweep with --resume
-  // (the others are not run again), and this run's rows as they finish.
+  // (the others are not run again), and this run's rows as they finish. Its identity covers
+  // every file the sweep reads: the sweep file, the model or spec, and what the model reads.
   const std::filesystem::path checkpoint = target.string() + ".checkpoint";
-  const std::string identity =
-      sweep_identity(read_text_file(config.file, config.file.string()), config.model_text);
-  std::vector<bondgraph::SweepRow> resumed;
+  std::vector<std::pair<std::string, std::string>> files = {
+      {config.file.string(), read_text_file(config.file, config.file.string())}};
+  if (config.spec) {
+    for (const auto& [path, text] : me.inputs) files.emplace_back(path.string(), text);
+  } else {
+    files.emplace_back(config.model_path.string(), config.model_text);
+    for (const auto& [path, text] : me.inputs) files.emplace_back(path.string(), text);
+  }
+  const SweepIdentity identity = sweep_identity(files);
+  std::optional<CheckpointRows> resumed;
   std::uintmax_t resume_at = 0;
   if (a.flag("resume")) {
     if (std::filesystem::exists(checkpoint)) {
-      resumed =
-          read_checkpoint(checkpoint, identity, *plan, me.evaluator.columns.size(), resume_at);
+      resumed.emplace(checkpoint, identity, *plan, me.evaluator.columns.size());
+      resume_at = resumed->complete_bytes();
     } else {
       std::cerr << "note: no checkpoint '" << checkpoint.string() << "': every case runs\n";
     }
@@ -599,15 +630,13 @@ int sweep_command(const std::vector<std::string>& args) {
               << "' (an unfinished run) is started over: --resume would continue it\n";
   }
   std::vector<std::size_t> todo;
-  {
-    std::vector<bool> have(plan->size(), false);
-    for (const bondgraph::SweepRow& row : resumed) have[row.index] = true;
-    for (std::size_t i = 0; i < plan->size(); ++i) {
-      if (!have[i]) todo.push_back(i);
-    }
+  for (std::size_t i = 0; i < plan->size(); ++i) {
+    if (!resumed || !resumed->has(i)) todo.push_back(i);
   }
 
-  // The folder, built beside the target as the rows come, and renamed into place.
+  // The folder, built beside the target as the rows come, and renamed into place; folders that
+  // killed runs of it left beside it go first.
+  remove_stale_temporaries(target);
   std::error_code ec;
   const std::filesystem::path tmp = target.string() + ".tmp" + std::to_string(::getpid());
   std::filesystem::remove_all(tmp, ec);
@@ -621,8 +650,7 @@ int sweep_command(const std::vector<std::string>& args) {
   shape.axes = plan->axes();
   shape.columns = me.evaluator.columns;
   TableWriter writer(config, *plan, shape, me.comfort_column, tmp);
-  for (bondgraph::SweepRow& row : resumed) writer.add(std::move(row));
-  resumed.clear();
+  if (resumed) writer.resume_from(&*resumed);
   CheckpointWriter saved(checkpoint, identity, *plan, me.evaluator.columns.size(), resume_at);
   if (saved.ok()) {
     set_interrupt_note("the checkpoint '" + checkpoint.string() +
