@@ -287,11 +287,11 @@ TEST_CASE("bgsim sweep: a spec model generated per case agrees with its .bg mode
   const std::string truck = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/";
   const nlohmann::json results = {
       {"modes", 3},
-      {"spectral", {{{"outputs", {"cg.acc", "cab.acc"}}},
-                    {{"name", "iso_band"}, {"outputs", {"cab.acc"}}, {"band", {0.011, 2.83}}}}}};
-  const nlohmann::json spec_axes = {
-      {{"parameter", "EI"}, {"values", {5.25e7, 2.1e8}}},
-      {{"parameter", "rear_c"}, {"values", {20000, 50000}}}};
+      {"spectral",
+       {{{"outputs", {"cg.acc", "cab.acc"}}},
+        {{"name", "iso_band"}, {"outputs", {"cab.acc"}}, {"band", {0.011, 2.83}}}}}};
+  const nlohmann::json spec_axes = {{{"parameter", "EI"}, {"values", {5.25e7, 2.1e8}}},
+                                    {{"parameter", "rear_c"}, {"values", {20000, 50000}}}};
   nlohmann::json spec = {{"spec", truck + "paper.json"},
                          {"road", {{"class", "C"}, {"speed_kmh", 80}}},
                          {"axes", spec_axes},
@@ -336,8 +336,9 @@ TEST_CASE("bgsim sweep: a spec sweep's damping variants are the spec's damping")
   const std::string truck = std::string(BONDGRAPH_SOURCE_DIR) + "/models/truck/";
   const nlohmann::json j = {
       {"spec", truck + "paper.json"},
-      {"axes", {{{"damping", {{{"label", "undamped"}}, {{"label", "damped"}, {"zeta1", 0.05}}}}},
-                {{"parameter", "zeta1"}, {"values", {0.1}}}}},
+      {"axes",
+       {{{"damping", {{{"label", "undamped"}}, {{"label", "damped"}, {"zeta1", 0.05}}}}},
+        {{"parameter", "zeta1"}, {"values", {0.1}}}}},
       {"results", {{"modes", 3}}}};
   // Two axes that set the damping: the later one's wins, so both rows are zeta1 = 0.1.
   const auto r = run(write_sweep(dir, j), 1);
@@ -378,12 +379,17 @@ TEST_CASE("bgsim sweep: mistakes in a spec sweep are named with their key") {
   };
   const nlohmann::json results = {{"spectral", {{"outputs", {"cg.acc"}}}}};
   const nlohmann::json ei = {{{"parameter", "EI"}, {"values", {1e8}}}};
-  fails_with({{"spec", spec}, {"axes", {{{"parameter", "EJ"}, {"values", {1e8}}}}}, {"results", results}},
-             "sweep.json.axes[0]: the spec has no parameter 'EJ'; did you mean 'EI'? (a spec sweep "
-             "sets speed, zeta1, eta, EI, M, L, J, front_k, front_c, rear_k, rear_c)");
-  fails_with({{"spec", spec}, {"axes", {{{"parameter", "speed"}, {"values", {50}}, {"unit", "mph"}}}}, {"results", results}},
+  fails_with(
+      {{"spec", spec}, {"axes", {{{"parameter", "EJ"}, {"values", {1e8}}}}}, {"results", results}},
+      "sweep.json.axes[0]: the spec has no parameter 'EJ'; did you mean 'EI'? (a spec sweep "
+      "sets speed, zeta1, eta, EI, M, L, J, front_k, front_c, rear_k, rear_c)");
+  fails_with({{"spec", spec},
+              {"axes", {{{"parameter", "speed"}, {"values", {50}}, {"unit", "mph"}}}},
+              {"results", results}},
              "sweep.json.axes[0].unit: the speed of a spec sweep is in 'km/h' or 'm/s', not 'mph'");
-  fails_with({{"spec", spec}, {"axes", {{{"parameter", "EI"}, {"values", {1}}, {"unit", "N*m^2"}}}}, {"results", results}},
+  fails_with({{"spec", spec},
+              {"axes", {{{"parameter", "EI"}, {"values", {1}}, {"unit", "N*m^2"}}}},
+              {"results", results}},
              "sweep.json.axes[0].unit: a spec's 'EI' is in the spec's own SI unit");
   fails_with({{"spec", spec}, {"set", {{"EI", 1e8}}}, {"axes", ei}, {"results", results}},
              "sweep.json.set: a spec sweep's fixed values are its spec's");
@@ -391,17 +397,29 @@ TEST_CASE("bgsim sweep: mistakes in a spec sweep are named with their key") {
              "sweep.json: give one of 'model' (a .bg file) or 'spec'");
   fails_with({{"spec", spec}, {"road", {{"type", "sin"}}}, {"axes", ei}, {"results", results}},
              "sweep.json.road.type: expected 'iso8608' or 'sine', got \"sin\"");
-  fails_with({{"spec", spec}, {"road", {{"type", "sine"}}}, {"axes", {{{"road_class", {"A"}}}}}, {"results", results}},
-             "sweep.json.axes[0]: the spec's road (with the sweep's 'road') is not an iso8608 road");
-  fails_with({{"spec", spec}, {"axes", {{{"damping", {{{"label", "d"}, {"zeta", 0.1}}}}}}}, {"results", results}},
+  fails_with(
+      {{"spec", spec},
+       {"road", {{"type", "sine"}}},
+       {"axes", {{{"road_class", {"A"}}}}},
+       {"results", results}},
+      "sweep.json.axes[0]: the spec's road (with the sweep's 'road') is not an iso8608 road");
+  fails_with({{"spec", spec},
+              {"axes", {{{"damping", {{{"label", "d"}, {"zeta", 0.1}}}}}}},
+              {"results", results}},
              "sweep.json.axes[0].damping[0]: unknown key 'zeta'; did you mean 'eta'? (known keys: "
              "eta, mu_I, E, zeta1)");
-  fails_with({{"model", kModels + "base_msd.bg"}, {"axes", {{{"damping", {{{"label", "d"}}}}}}}, {"results", {{"modes", 1}}}},
+  fails_with({{"model", kModels + "base_msd.bg"},
+              {"axes", {{{"damping", {{{"label", "d"}}}}}}},
+              {"results", {{"modes", 1}}}},
              "sweep.json.axes[0]: a 'damping' axis is a spec sweep's (give 'spec')");
-  fails_with({{"spec", spec}, {"axes", ei},
+  fails_with({{"spec", spec},
+              {"axes", ei},
               {"results", {{"spectral", {{{"outputs", {"cg.acc"}}}, {{"outputs", {"cg.acc"}}}}}}}},
-             "sweep.json.results: two results give the column 'cg.acc.spectral_rms': give them different names");
-  fails_with({{"spec", spec}, {"axes", ei}, {"results", {{"time", {{{"name", "a,b"}, {"outputs", {"cg.acc"}}}}}}}},
+             "sweep.json.results: two results give the column 'cg.acc.spectral_rms': give them "
+             "different names");
+  fails_with({{"spec", spec},
+              {"axes", ei},
+              {"results", {{"time", {{{"name", "a,b"}, {"outputs", {"cg.acc"}}}}}}}},
              "sweep.json.results.time[0].name: expected a non-empty name without commas or quotes");
   std::filesystem::remove_all(dir);
 }

@@ -120,8 +120,9 @@ bondgraph::TruckSpec::Damping damping_pair(const SweepConfig& s, const bondgraph
   if (f.kind != bondgraph::SweepFactor::Kind::kAxis || f.axis.name != "damping" ||
       f.axis.labels != std::vector<std::string>{"undamped", "damped"} ||
       it == s.damping_axes.end() || it->second.size() != 2 || it->second[0] || !it->second[1]) {
-    throw Error(where + ": expected the axis {\"damping\": [{\"label\": \"undamped\"}, "
-                        "{\"label\": \"damped\", ...the damping}]}, the spec's own first");
+    throw Error(where +
+                ": expected the axis {\"damping\": [{\"label\": \"undamped\"}, "
+                "{\"label\": \"damped\", ...the damping}]}, the spec's own first");
   }
   return *it->second[1];
 }
@@ -140,8 +141,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
   using Kind = bondgraph::SweepFactor::Kind;
   const std::string file = path.string();
   if (!sweeps.is_object() || !sweeps.contains("random"))
-    throw Error(file + ".sweeps: expected {\"random\": FILE, \"sine\": FILE, \"damping\": FILE} "
-                       "(sweep files, relative to the study file; random required)");
+    throw Error(file +
+                ".sweeps: expected {\"random\": FILE, \"sine\": FILE, \"damping\": FILE} "
+                "(sweep files, relative to the study file; random required)");
   check_keys(sweeps, file + ".sweeps", {"random", "sine", "damping"});
   auto load = [&](const char* key) {
     const Json& v = sweeps.at(key);
@@ -165,8 +167,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
   if (r.factors.size() != 3 || r.factors[0].kind != Kind::kAxis ||
       r.factors[0].axis.role != AxisRole::kRoadClass || r.factors[1].kind != Kind::kAxis ||
       r.factors[1].axis.name != "speed" || r.factors[1].axis.unit != "km/h")
-    throw Error(rf + ".axes: a study's random grid has the axes road_class, speed [km/h] and "
-                     "damping, in this order");
+    throw Error(rf +
+                ".axes: a study's random grid has the axes road_class, speed [km/h] and "
+                "damping, in this order");
   c.random.classes.clear();
   for (const std::string& l : r.factors[0].axis.labels) c.random.classes.push_back(l[0]);
   c.random.speeds_kmh = r.factors[1].axis.values;
@@ -178,8 +181,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
   c.damped = damping_pair(r, r.factors[2], rf + ".axes[2]");
   const SweepConfig::Time* paper = named_time(r, "paper");
   if (paper == nullptr)
-    throw Error(rf + ".results.time: the study reads the run named 'paper' (from rest, as the "
-                     "paper's)");
+    throw Error(rf +
+                ".results.time: the study reads the run named 'paper' (from rest, as the "
+                "paper's)");
   c.random.t_end = paper->t_end.value_or(r.spec->simulation.t_end);
   c.random.dt = paper->dt.value_or(r.spec->simulation.dt);
   c.random.long_t_end = 0.0;
@@ -197,8 +201,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
     }
   }
   if (!band)
-    throw Error(rf + ".results.spectral: the study reads the spectral RMS named 'iso_band', with "
-                     "its band");
+    throw Error(rf +
+                ".results.spectral: the study reads the spectral RMS named 'iso_band', with "
+                "its band");
 
   // The sine test: undamped and damped.
   c.sine.enabled = sweeps.contains("sine");
@@ -221,8 +226,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
     c.sine.t_end = steady->t_end.value_or(s.spec->simulation.t_end);
     c.sine.dt = steady->dt.value_or(s.spec->simulation.dt);
     if (steady->from != c.sine.t_end / 2.0 || steady->to.value_or(c.sine.t_end) != c.sine.t_end)
-      throw Error(sf + ".results.time: the report gives the second half of the run, the window "
-                       "[t_end / 2, t_end]");
+      throw Error(sf +
+                  ".results.time: the report gives the second half of the run, the window "
+                  "[t_end / 2, t_end]");
   }
 
   // The damping sweep: zeta1 × class, at the grid's top speed.
@@ -235,8 +241,9 @@ void load_study_sweeps(StudyConfig& c, const Json& sweeps, const std::filesystem
         d.factors[0].axis.name != "zeta1" || d.factors[1].kind != Kind::kAxis ||
         d.factors[1].axis.role != AxisRole::kRoadClass ||
         d.factors[1].axis.labels != r.factors[0].axis.labels)
-      throw Error(df + ".axes: the damping sweep has the axes zeta1 and road_class (the random "
-                       "grid's classes), in this order");
+      throw Error(df +
+                  ".axes: the damping sweep has the axes zeta1 and road_class (the random "
+                  "grid's classes), in this order");
     if (d.spec->road.speed != c.random.speeds.back())
       throw Error(df + ".road.speed_kmh: the damping sweep is at the random grid's top speed");
     c.damping_sweep_zeta1 = d.factors[0].axis.values;
@@ -264,92 +271,93 @@ StudyConfig load_study(const std::filesystem::path& path) {
                   ": the study's grids are in the sweep files 'sweeps' names; give it there");
   }
   if (!from_files) {
-  if (!j.contains("damped"))
-    throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
-  c.damped = bondgraph::parse_truck_damping(j.at("damped").dump(), file + ": damped");
-  (void)bondgraph::with_damping(c.spec, c.damped);  // zeta1 needs a flexible mode: say so now
-  if (j.contains("damping_sweep_zeta1")) {
-    const Json& v = j.at("damping_sweep_zeta1");
-    if (!v.is_array())
-      throw Error(file + ".damping_sweep_zeta1: expected an array of damping ratios");
-    c.damping_sweep_zeta1.clear();
-    for (const Json& e : v) {
-      if (!e.is_number() || !(e.get<double>() >= 0.0))
-        throw Error(file + ".damping_sweep_zeta1: expected non-negative numbers");
-      c.damping_sweep_zeta1.push_back(e.get<double>());
-    }
-  }
-  if (j.contains("sine")) {
-    const Json& s = j.at("sine");
-    const std::string w = file + ": sine";
-    check_keys(s, w, {"enabled", "amplitude", "frequency_hz", "speed_kmh", "t_end", "dt"});
-    c.sine.enabled = flag(s, "enabled", w, true);
-    c.sine.amplitude = number(s, "amplitude", w, c.sine.amplitude);
-    c.sine.frequency_hz = number(s, "frequency_hz", w, c.sine.frequency_hz);
-    c.sine.speed_kmh = number(s, "speed_kmh", w, c.sine.speed_kmh);
-    c.sine.speed = c.sine.speed_kmh / 3.6;
-    c.sine.t_end = number(s, "t_end", w, c.sine.t_end);
-    c.sine.dt = number(s, "dt", w, c.sine.dt);
-  }
-  c.random.road = c.spec.road.iso;
-  if (j.contains("random")) {
-    const Json& r = j.at("random");
-    const std::string w = file + ": random";
-    check_keys(r, w,
-               {"classes", "speeds_kmh", "convention", "length", "harmonics", "seed", "t_end", "dt",
-                "long_t_end", "long_settle", "long_dt", "wide_band"});
-    if (r.contains("classes")) {
-      c.random.classes.clear();
-      for (const std::string& cls : strings(r, "classes", w, {})) {
-        if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H')
-          throw Error(w + ".classes: '" + cls + "' is not a class A to H");
-        c.random.classes.push_back(cls[0]);
-      }
-    }
-    if (r.contains("speeds_kmh")) {
-      c.random.speeds.clear();
-      c.random.speeds_kmh.clear();
-      const Json& v = r.at("speeds_kmh");
-      if (!v.is_array() || v.empty()) throw Error(w + ".speeds_kmh: expected a non-empty array");
+    if (!j.contains("damped"))
+      throw Error(file + ": missing required key 'damped' (the damping of the damped case)");
+    c.damped = bondgraph::parse_truck_damping(j.at("damped").dump(), file + ": damped");
+    (void)bondgraph::with_damping(c.spec, c.damped);  // zeta1 needs a flexible mode: say so now
+    if (j.contains("damping_sweep_zeta1")) {
+      const Json& v = j.at("damping_sweep_zeta1");
+      if (!v.is_array())
+        throw Error(file + ".damping_sweep_zeta1: expected an array of damping ratios");
+      c.damping_sweep_zeta1.clear();
       for (const Json& e : v) {
-        if (!e.is_number() || !(e.get<double>() > 0.0))
-          throw Error(w + ".speeds_kmh: expected positive numbers");
-        c.random.speeds_kmh.push_back(e.get<double>());
-        c.random.speeds.push_back(e.get<double>() / 3.6);
+        if (!e.is_number() || !(e.get<double>() >= 0.0))
+          throw Error(file + ".damping_sweep_zeta1: expected non-negative numbers");
+        c.damping_sweep_zeta1.push_back(e.get<double>());
       }
     }
-    if (r.contains("convention")) {
-      const std::string conv =
-          r.at("convention").is_string() ? r.at("convention").get<std::string>() : "";
-      if (conv != "paper" && conv != "mean")
-        throw Error(w + ".convention: expected 'paper' or 'mean'");
-      c.random.road.convention = conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper
-                                                 : bondgraph::RoadSpec::Convention::kMean;
+    if (j.contains("sine")) {
+      const Json& s = j.at("sine");
+      const std::string w = file + ": sine";
+      check_keys(s, w, {"enabled", "amplitude", "frequency_hz", "speed_kmh", "t_end", "dt"});
+      c.sine.enabled = flag(s, "enabled", w, true);
+      c.sine.amplitude = number(s, "amplitude", w, c.sine.amplitude);
+      c.sine.frequency_hz = number(s, "frequency_hz", w, c.sine.frequency_hz);
+      c.sine.speed_kmh = number(s, "speed_kmh", w, c.sine.speed_kmh);
+      c.sine.speed = c.sine.speed_kmh / 3.6;
+      c.sine.t_end = number(s, "t_end", w, c.sine.t_end);
+      c.sine.dt = number(s, "dt", w, c.sine.dt);
     }
-    c.random.road.length_m = number(r, "length", w, c.random.road.length_m);
-    c.random.road.harmonics = whole(r, "harmonics", w, c.random.road.harmonics, 100000);
-    const double seed = number(r, "seed", w, static_cast<double>(c.random.road.seed), false);
-    if (seed != std::floor(seed) || !(seed < 0x1p64))
-      throw Error(w + ".seed: expected a whole number from 0 to 2^64 - 1, got " + r.at("seed").dump());
-    c.random.road.seed = static_cast<std::uint64_t>(seed);
-    c.random.t_end = number(r, "t_end", w, c.random.t_end);
-    c.random.dt = number(r, "dt", w, c.random.dt);
-    c.random.long_t_end = number(r, "long_t_end", w, c.random.long_t_end, false);
-    c.random.long_settle = number(r, "long_settle", w, c.random.long_settle, false);
-    c.random.long_dt = number(r, "long_dt", w, c.random.long_dt);
-    if (c.random.long_t_end > 0.0 && c.random.long_t_end <= c.random.long_settle) {
-      throw Error(w + ".long_t_end: must exceed long_settle");
-    }
-    if (r.contains("wide_band")) {
-      const Json& b = r.at("wide_band");
-      if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number() ||
-          !(b[0].get<double>() > 0.0) || !(b[1].get<double>() > b[0].get<double>())) {
-        throw Error(w + ".wide_band: expected [n_min, n_max] in cycles/m with 0 < n_min < n_max");
+    c.random.road = c.spec.road.iso;
+    if (j.contains("random")) {
+      const Json& r = j.at("random");
+      const std::string w = file + ": random";
+      check_keys(r, w,
+                 {"classes", "speeds_kmh", "convention", "length", "harmonics", "seed", "t_end",
+                  "dt", "long_t_end", "long_settle", "long_dt", "wide_band"});
+      if (r.contains("classes")) {
+        c.random.classes.clear();
+        for (const std::string& cls : strings(r, "classes", w, {})) {
+          if (cls.size() != 1 || cls[0] < 'A' || cls[0] > 'H')
+            throw Error(w + ".classes: '" + cls + "' is not a class A to H");
+          c.random.classes.push_back(cls[0]);
+        }
       }
-      c.random.wide_n_min = b[0].get<double>();
-      c.random.wide_n_max = b[1].get<double>();
+      if (r.contains("speeds_kmh")) {
+        c.random.speeds.clear();
+        c.random.speeds_kmh.clear();
+        const Json& v = r.at("speeds_kmh");
+        if (!v.is_array() || v.empty()) throw Error(w + ".speeds_kmh: expected a non-empty array");
+        for (const Json& e : v) {
+          if (!e.is_number() || !(e.get<double>() > 0.0))
+            throw Error(w + ".speeds_kmh: expected positive numbers");
+          c.random.speeds_kmh.push_back(e.get<double>());
+          c.random.speeds.push_back(e.get<double>() / 3.6);
+        }
+      }
+      if (r.contains("convention")) {
+        const std::string conv =
+            r.at("convention").is_string() ? r.at("convention").get<std::string>() : "";
+        if (conv != "paper" && conv != "mean")
+          throw Error(w + ".convention: expected 'paper' or 'mean'");
+        c.random.road.convention = conv == "paper" ? bondgraph::RoadSpec::Convention::kPaper
+                                                   : bondgraph::RoadSpec::Convention::kMean;
+      }
+      c.random.road.length_m = number(r, "length", w, c.random.road.length_m);
+      c.random.road.harmonics = whole(r, "harmonics", w, c.random.road.harmonics, 100000);
+      const double seed = number(r, "seed", w, static_cast<double>(c.random.road.seed), false);
+      if (seed != std::floor(seed) || !(seed < 0x1p64))
+        throw Error(w + ".seed: expected a whole number from 0 to 2^64 - 1, got " +
+                    r.at("seed").dump());
+      c.random.road.seed = static_cast<std::uint64_t>(seed);
+      c.random.t_end = number(r, "t_end", w, c.random.t_end);
+      c.random.dt = number(r, "dt", w, c.random.dt);
+      c.random.long_t_end = number(r, "long_t_end", w, c.random.long_t_end, false);
+      c.random.long_settle = number(r, "long_settle", w, c.random.long_settle, false);
+      c.random.long_dt = number(r, "long_dt", w, c.random.long_dt);
+      if (c.random.long_t_end > 0.0 && c.random.long_t_end <= c.random.long_settle) {
+        throw Error(w + ".long_t_end: must exceed long_settle");
+      }
+      if (r.contains("wide_band")) {
+        const Json& b = r.at("wide_band");
+        if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number() ||
+            !(b[0].get<double>() > 0.0) || !(b[1].get<double>() > b[0].get<double>())) {
+          throw Error(w + ".wide_band: expected [n_min, n_max] in cycles/m with 0 < n_min < n_max");
+        }
+        c.random.wide_n_min = b[0].get<double>();
+        c.random.wide_n_max = b[1].get<double>();
+      }
     }
-  }
   }  // the inline grids
   c.outputs = strings(j, "outputs", file + ":", c.outputs);
   c.comfort_outputs = strings(j, "comfort_outputs", file + ":", c.comfort_outputs);
@@ -664,7 +672,8 @@ bondgraph::SweepTable run_cases(const bondgraph::SweepPlan& plan,
   o.progress = progress.callback();
   bondgraph::SweepTable table = bondgraph::run_sweep(plan, evaluator, o);
   for (const bondgraph::SweepRow& row : table.rows) {
-    if (!row.ok && failure_is_error) throw Error("error: case " + std::to_string(row.index) + ": " + row.error);
+    if (!row.ok && failure_is_error)
+      throw Error("error: case " + std::to_string(row.index) + ": " + row.error);
   }
   return table;
 }
@@ -738,8 +747,7 @@ int run_study(const StudyConfig& config, const StudyOptions& options) {
   if (!c.sine.enabled) c.sine_sweep.reset();
   if (c.damping_sweep_zeta1.empty()) c.damping_sweep.reset();
   if (!(c.random.long_t_end > 0.0)) {
-    std::erase_if(c.random_sweep.time,
-                  [](const SweepConfig::Time& t) { return t.name == "long"; });
+    std::erase_if(c.random_sweep.time, [](const SweepConfig::Time& t) { return t.name == "long"; });
   }
   const unsigned jobs =
       options.jobs != 0 ? options.jobs : std::max(1U, std::thread::hardware_concurrency());
@@ -756,7 +764,6 @@ int run_study(const StudyConfig& config, const StudyOptions& options) {
     spec.road.speed = speed;
     return spec;
   };
-
 
   // Output indices, checked once on a model of the spec.
   const Built probe =
@@ -818,8 +825,7 @@ int run_study(const StudyConfig& config, const StudyOptions& options) {
     sc.check(c.outputs, ".peak_steady");
   }
 
-  StudyProgress progress(options.progress,
-                         grid_plan.size() + (sine_plan ? sine_plan->size() : 0));
+  StudyProgress progress(options.progress, grid_plan.size() + (sine_plan ? sine_plan->size() : 0));
   const bondgraph::SweepTable grid_table =
       run_cases(grid_plan, grid_cases.evaluator, jobs, progress, false);
   std::vector<RandomCase> grid;

@@ -31,7 +31,7 @@ struct StudyConfig {
 
   struct Random {
     std::vector<char> classes = {'A', 'B', 'C', 'D'};
-    std::vector<double> speeds_kmh = {40, 60, 80, 90, 100};  ///< [km/h]
+    std::vector<double> speeds_kmh = {40, 60, 80, 90, 100};                            ///< [km/h]
     std::vector<double> speeds = {40 / 3.6, 60 / 3.6, 80 / 3.6, 90 / 3.6, 100 / 3.6};  ///< [m/s]
     bondgraph::RoadSpec road;   ///< convention, length, harmonics, seed (class set per case)
     double t_end = 10.0;        ///< [s] the paper's run, from zero initial conditions
@@ -55,7 +55,7 @@ struct StudyConfig {
   /// The study's grids as sweeps (docs/sweeps.md), run as `bgsim sweep` runs a sweep file: the
   /// files the study file's "sweeps" names, or made from its inline "random", "sine",
   /// "damped" and "damping_sweep_zeta1" (study_sweeps). The report is made from their tables.
-  std::filesystem::path file;     ///< the study file
+  std::filesystem::path file;      ///< the study file
   bool sweeps_from_files = false;  ///< "sweeps": the grids are the files', not the inline keys'
   SweepConfig random_sweep;
   std::optional<SweepConfig> sine_sweep;     ///< unless the sine test is disabled

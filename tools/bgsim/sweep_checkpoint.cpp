@@ -93,7 +93,8 @@ std::string changed_files(const Json& theirs, const SweepIdentity& ours) {
   if (!theirs.is_array()) return "";
   std::map<std::string, std::string> before;
   for (const Json& f : theirs) {
-    if (f.is_object() && f.value("file", "") != "") before[f.value("file", "")] = f.value("hash", "");
+    if (f.is_object() && f.value("file", "") != "")
+      before[f.value("file", "")] = f.value("hash", "");
   }
   std::string changed, added;
   for (const auto& [name, hash] : ours.files) {
@@ -208,7 +209,8 @@ bondgraph::SweepRow CheckpointRows::row(std::size_t index) const {
     throw Error(where + ": error: the checkpoint changed while the sweep ran");
   }
   bondgraph::SweepRow row = parse_row(j, where, plan_, columns_);
-  if (row.index != index) throw Error(where + ": error: the checkpoint changed while the sweep ran");
+  if (row.index != index)
+    throw Error(where + ": error: the checkpoint changed while the sweep ran");
   row.point = plan_.point(index);
   return row;
 }
@@ -227,8 +229,8 @@ CheckpointWriter::CheckpointWriter(std::filesystem::path path, const SweepIdenti
   if (file_ == nullptr) return;
   Json files = Json::array();
   for (const auto& [name, hash] : identity.files) files.push_back({{"file", name}, {"hash", hash}});
-  const Json header = {{"format", kFormat},     {"version", 1},          {"identity", identity.hash},
-                       {"cases", plan.size()},  {"columns", columns},    {"files", files}};
+  const Json header = {{"format", kFormat},    {"version", 1},       {"identity", identity.hash},
+                       {"cases", plan.size()}, {"columns", columns}, {"files", files}};
   const std::string text = header.dump() + "\n";
   failed_ =
       std::fwrite(text.data(), 1, text.size(), file_) != text.size() || std::fflush(file_) != 0;

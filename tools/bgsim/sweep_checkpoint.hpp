@@ -58,7 +58,7 @@ class CheckpointRows {
   std::vector<std::uint64_t> offset_;  // per case: its line's first byte, or kNone
   std::size_t count_ = 0;
   std::uintmax_t complete_bytes_ = 0;
-  mutable std::FILE* file_ = nullptr;  // for row(), opened by its first call
+  mutable std::FILE* file_ = nullptr;                   // for row(), opened by its first call
   mutable std::uint64_t position_ = ~std::uint64_t{0};  // file_'s position after its last line
   mutable char* line_ = nullptr;                        // getline's buffer
   mutable std::size_t capacity_ = 0;

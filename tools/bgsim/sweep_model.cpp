@@ -180,7 +180,6 @@ std::string override_text(double value, const std::string& unit) {
   return text;
 }
 
-
 // ---------------------------------------------------------------------------------------------
 // Spec models: the values a spec sweep sets are the spec's, named as the generated model names
 // its parameters (docs/truck-study.md, "Parameters of a generated model").
@@ -202,8 +201,8 @@ const std::vector<std::string>& spec_settings() {
 // Checks a spec sweep's parameter or setting name and its unit; `where` names the axis.
 void check_spec_target(const bondgraph::TruckSpec& spec, const std::string& name, AxisRole role,
                        const std::string& unit, const std::string& where) {
-  const std::vector<std::string> names = role == AxisRole::kSetting ? spec_settings()
-                                                                    : spec_fields(spec);
+  const std::vector<std::string> names =
+      role == AxisRole::kSetting ? spec_settings() : spec_fields(spec);
   if (std::find(names.begin(), names.end(), name) == names.end()) {
     std::string msg = where + ": the spec has no " +
                       (role == AxisRole::kSetting ? "setting" : "parameter") + " '" + name + "'";
@@ -317,7 +316,6 @@ void apply_road(const Json& r, const std::string& where, bondgraph::TruckSpec::R
     }
   }
 }
-
 
 // A model parsed and derived with one set of overrides, kept by each thread for the next case:
 // consecutive cases that differ only in the road class or the seed (the fastest axes, typically)
@@ -475,8 +473,7 @@ Prepared& prepared_for(Plan& plan, const bondgraph::SweepCase& c) {
       return *kept.front();
     }
   }
-  std::unique_ptr<Prepared> next =
-      prepare(config, std::move(overrides), &kept, std::move(text));
+  std::unique_ptr<Prepared> next = prepare(config, std::move(overrides), &kept, std::move(text));
   if (kept.size() == Plan::kKept) kept.pop_back();
   kept.insert(kept.begin(), std::move(next));
   return *kept.front();
@@ -616,7 +613,8 @@ SweepConfig load_sweep(const std::filesystem::path& path) {
     c.name = j.at("name").get<std::string>();
   }
   if (j.contains("model") == j.contains("spec")) {
-    throw Error(file + ": give one of 'model' (a .bg file) or 'spec' (a truck/beam spec, the "
+    throw Error(file +
+                ": give one of 'model' (a .bg file) or 'spec' (a truck/beam spec, the "
                 "model generated from it per case), relative to the sweep file");
   }
   if (j.contains("model")) {
@@ -650,7 +648,8 @@ SweepConfig load_sweep(const std::filesystem::path& path) {
   if (j.contains("set")) {
     const Json& s = j.at("set");
     if (c.spec)
-      throw Error(file + ".set: a spec sweep's fixed values are its spec's: edit the spec (or "
+      throw Error(file +
+                  ".set: a spec sweep's fixed values are its spec's: edit the spec (or "
                   "give the road in 'road')");
     if (!s.is_object()) throw Error(file + ".set: expected an object of NAME: VALUE");
     for (const auto& item : s.items()) {
@@ -672,8 +671,7 @@ SweepConfig load_sweep(const std::filesystem::path& path) {
     const SweepFactor& f = c.factors.back();
     if (f.axis.name == "damping" && !f.axis.labels.empty() && a.contains("damping")) {
       if (!c.spec) throw Error(where + ": a 'damping' axis is a spec sweep's (give 'spec')");
-      if (c.damping_axes.count("damping") != 0)
-        throw Error(where + ": a second 'damping' axis");
+      if (c.damping_axes.count("damping") != 0) throw Error(where + ": a second 'damping' axis");
       std::vector<std::optional<bondgraph::TruckSpec::Damping>> variants;
       for (std::size_t v = 0; v < a.at("damping").size(); ++v) {
         Json d = a.at("damping")[v];
@@ -946,8 +944,7 @@ ModelEvaluator make_model_evaluator(const SweepConfig& config, const bondgraph::
     me.comfort_column[me.comfort_column.size() - 1 - k] = true;
   for (std::size_t ti = 0; ti < config.time.size(); ++ti) {
     const SweepConfig::Time& tm = config.time[ti];
-    const std::string where =
-        config.time.size() == 1 ? "time" : "time[" + std::to_string(ti) + "]";
+    const std::string where = config.time.size() == 1 ? "time" : "time[" + std::to_string(ti) + "]";
     // A window past the end of the run would fail every case: say so once, here (unless an
     // axis sets t_end, when each case's own run decides).
     bool t_end_axis = false;
