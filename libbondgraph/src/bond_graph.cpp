@@ -546,6 +546,11 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   std::unordered_map<std::string, double> values;
   std::unordered_map<std::string, std::size_t> parameter_at;
   std::vector<std::string> parameter_names;
+  // Reserved: a model of 10^6 parameters would otherwise rehash each table twenty times.
+  values.reserve(parameters_.size());
+  parameter_at.reserve(parameters_.size());
+  parameter_names.reserve(parameters_.size());
+  g.parameters_.reserve(parameters_.size());
   for (std::size_t i = 0; i < parameters_.size(); ++i) {
     const Parameter& p = parameters_[i];
     if (p.name.empty()) {

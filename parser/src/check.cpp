@@ -18,6 +18,10 @@ Model Checker::run(elaborated::Model model) {
   instance_ports_ = std::move(model.instance_ports);
   instances_ = std::move(model.instances);
   reads_ = std::move(model.constant_reads);
+  param_index_.reserve(static_cast<std::size_t>(
+      std::count_if(model.statements.begin(), model.statements.end(), [](const auto& st) {
+        return std::holds_alternative<elaborated::Param>(st);
+      })));
   // Each statement dropped once taken: the elaborated model and the declarations made from it
   // are never held whole at once.
   while (!model.statements.empty()) {
