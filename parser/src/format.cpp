@@ -338,15 +338,13 @@ class GrammarChecker {
   std::vector<Diagnostic> errors_;
 };
 
-// The tokens of a text, one line of them per statement or comment: what the printer must keep.
-std::string token_signature(const std::vector<Line>& lines) {
-  std::string out;
-  for (const Line& l : lines) {
-    if (l.blank()) continue;
-    for (const Token& t : l.tokens) out += t.text + '\x1f';
-    out += l.comment + '\n';
+// Formatting changes only blanks: the printed line has the source line's tokens and comment.
+bool same_tokens(const Line& a, const Line& b) {
+  if (a.tokens.size() != b.tokens.size() || a.comment != b.comment) return false;
+  for (std::size_t i = 0; i < a.tokens.size(); ++i) {
+    if (a.tokens[i].text != b.tokens[i].text) return false;
   }
-  return out;
+  return true;
 }
 
 }  // namespace
@@ -354,103 +352,99 @@ std::string token_signature(const std::vector<Line>& lines) {
 std::string format_model(std::string_view text, const std::string& file_name,
                          SourceManager& sources) {
   sources.add(file_name, std::string(text));
+  // One pass, a line at a time: each line is lexed, checked against the grammar and printed,
+  // and only the printed text is kept, so that memory is the file's size, not its tokens'.
   const std::vector<std::string_view> raw = split_lines(text);
-  std::vector<Line> lines;
-  lines.reserve(raw.size());
   GrammarChecker check(file_name);
   bool header_seen = false;
-  std::vector<std::size_t> blocks;  // the lines opening the blocks still open, innermost last
+  struct Open {  // a block still open: where its keyword is
+    std::string keyword;
+    std::uint32_t line = 0, column = 0;
+  };
+  std::vector<Open> blocks;  // innermost last
+  std::string out;
+  out.reserve(text.size() + text.size() / 8);
+  bool pending_blank = false;
+  bool block_start = true;  // the start of the file, or the line after a block's opening
   for (std::size_t k = 0; k < raw.size(); ++k) {
-    lines.push_back(lex(raw[k], static_cast<std::uint32_t>(k + 1)));
-    const Line& l = lines.back();
-    if (l.tokens.empty() && !l.error) continue;
-    if (!header_seen) {
-      // As in the parser: a file that does not start with the format line is not ours, and
-      // reformatting it (YAML, say) would only damage it.
-      if (!l.starts_with("bondgraph")) {
-        check.error("missing format line: a bgsim model starts with 'bondgraph " +
-                        std::to_string(kFormatVersion) + "'",
-                    l.number, 1);
-        break;
+    const Line l = lex(raw[k], static_cast<std::uint32_t>(k + 1));
+    if (l.blank()) {
+      // Runs of blank lines become one; none at the start of the file or of a block.
+      pending_blank = !block_start;
+      continue;
+    }
+    if (!l.tokens.empty() || l.error) {
+      if (!header_seen) {
+        // As in the parser: a file that does not start with the format line is not ours, and
+        // reformatting it (YAML, say) would only damage it.
+        if (!l.starts_with("bondgraph")) {
+          check.error("missing format line: a bgsim model starts with 'bondgraph " +
+                          std::to_string(kFormatVersion) + "'",
+                      l.number, 1);
+          break;
+        }
+        header_seen = true;
       }
-      header_seen = true;
-    }
-    bool braces = false;
-    for (const Token& t : l.tokens) braces = braces || is(t, "{") || is(t, "}");
-    const bool text_level = l.opens_block() || l.closes_block() || l.starts_with("instance") ||
-                            (l.starts_with("port") && !blocks.empty()) || braces;
-    if (!text_level) {
-      check.statement(raw[k], l.number);
-    } else if (l.error) {
-      check.error(l.error->second, l.number, l.error->first);
-    } else {
-      check.brackets(l);
-    }
-    if (l.opens_block()) {
-      if (blocks.size() == kMaxBlockDepth) {
-        check.error("blocks nested more than " + std::to_string(kMaxBlockDepth) + " deep", l.number,
-                    l.tokens.front().column);
-        blocks.clear();
-        break;
-      }
-      blocks.push_back(k);
-    }
-    if (l.closes_block()) {
-      if (blocks.empty()) {
-        check.error("'end' without a block to close (submodel NAME(...) ... end)", l.number,
-                    l.tokens.front().column);
+      bool braces = false;
+      for (const Token& t : l.tokens) braces = braces || is(t, "{") || is(t, "}");
+      const bool text_level = l.opens_block() || l.closes_block() || l.starts_with("instance") ||
+                              (l.starts_with("port") && !blocks.empty()) || braces;
+      if (!text_level) {
+        check.statement(raw[k], l.number);
+      } else if (l.error) {
+        check.error(l.error->second, l.number, l.error->first);
       } else {
-        blocks.pop_back();
+        check.brackets(l);
+      }
+      if (l.opens_block()) {
+        if (blocks.size() == kMaxBlockDepth) {
+          check.error("blocks nested more than " + std::to_string(kMaxBlockDepth) + " deep",
+                      l.number, l.tokens.front().column);
+          blocks.clear();
+          break;
+        }
+        blocks.push_back({l.tokens.front().text, l.number, l.tokens.front().column});
+      }
+      if (l.closes_block()) {
+        if (blocks.empty()) {
+          check.error("'end' without a block to close (submodel NAME(...) ... end)", l.number,
+                      l.tokens.front().column);
+        } else {
+          blocks.pop_back();
+        }
       }
     }
+    if (check.failed()) continue;  // nothing will be printed: only the errors are wanted now
+
+    // The line printed, indented by the blocks open around it (its own block's, for the line
+    // that opens or closes one), after one blank line if the source had some, except at the
+    // end of a block.
+    if (pending_blank && !l.closes_block()) out += '\n';
+    pending_blank = false;
+    const std::size_t indent = l.opens_block() ? blocks.size() - 1 : blocks.size();
+    const std::size_t begin = out.size();
+    out.append(2 * indent, ' ');
+    const std::string code = code_text(l);
+    out += code;
+    if (!l.comment.empty()) out += (code.empty() ? "" : "  ") + l.comment;
+    // The promise that formatting changes only blanks, checked rather than trusted.
+    if (!same_tokens(lex(std::string_view(out).substr(begin), l.number), l)) {
+      throw Error(file_name +
+                  ": internal error: the canonical form would change the tokens; the "
+                  "file is left as it is");
+    }
+    out += '\n';
+    block_start = l.opens_block();
   }
   if (!header_seen && !check.failed()) {
     check.error(
         "empty model: a bgsim model starts with 'bondgraph " + std::to_string(kFormatVersion) + "'",
         1, 1);
   }
-  for (const std::size_t open : blocks) {
-    const Token& keyword = lines[open].tokens.front();
-    check.error("'" + keyword.text + "' has no 'end'", lines[open].number, keyword.column);
+  for (const Open& open : blocks) {
+    check.error("'" + open.keyword + "' has no 'end'", open.line, open.column);
   }
   if (check.failed()) throw ModelError(check.take());
-
-  std::string out;
-  int depth = 0;
-  bool pending_blank = false;
-  bool block_start = true;  // the start of the file, or the line after a block's opening
-  for (const Line& l : lines) {
-    if (l.blank()) {
-      // Runs of blank lines become one; none at the start of the file or of a block.
-      pending_blank = !block_start;
-      continue;
-    }
-    if (l.closes_block()) {
-      --depth;
-      pending_blank = false;  // nor at the end of a block
-    }
-    if (pending_blank) out += '\n';
-    pending_blank = false;
-    const std::string code = code_text(l);
-    out.append(static_cast<std::size_t>(2 * depth), ' ');
-    out += code;
-    if (!l.comment.empty()) out += (code.empty() ? "" : "  ") + l.comment;
-    out += '\n';
-    block_start = l.opens_block();
-    if (block_start) ++depth;
-  }
-
-  // The promise that formatting changes only blanks, checked rather than trusted.
-  std::vector<Line> printed;
-  const std::vector<std::string_view> out_lines = split_lines(out);
-  for (std::size_t k = 0; k < out_lines.size(); ++k) {
-    printed.push_back(lex(out_lines[k], static_cast<std::uint32_t>(k + 1)));
-  }
-  if (token_signature(printed) != token_signature(lines)) {
-    throw Error(file_name +
-                ": internal error: the canonical form would change the tokens; the "
-                "file is left as it is");
-  }
   return out;
 }
 
