@@ -81,7 +81,9 @@ add_test(NAME install.consumer
     -DSANITIZE=${BONDGRAPH_SANITIZE}
     ${consumer_python}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
-set_tests_properties(install.consumer PROPERTIES TIMEOUT 300)
+# COST: the longest tests first (here and below), since a clean build has no timings of an
+# earlier run and a long test started last would leave one core idle at the end.
+set_tests_properties(install.consumer PROPERTIES TIMEOUT 300 COST 60)
 
 # The Python module (tools/python, docs/python.md), with Python's unittest: one ctest per file of
 # tests/python, importing the build tree's package and running this build's bgsim to compare.
@@ -325,7 +327,7 @@ add_test(NAME sweep.failed_cases_exit_3
 add_test(NAME sweep.resume_matches_uninterrupted
   COMMAND sh -c "s='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/sweep/resume.json'; b='$<TARGET_FILE:bgsim>'; rm -rf resume-full resume-part resume-part.checkpoint resume-cut resume-cut.checkpoint; \"$b\" sweep \"$s\" -o resume-full --no-plots --jobs 2; test $? -eq 3 || exit 1; timeout --foreground --preserve-status -s INT 1.5 \"$b\" sweep \"$s\" -o resume-part --no-plots --jobs 1; rc=$?; test $rc -eq 130 || { echo \"not interrupted: $rc\"; exit 1; }; test ! -e resume-part && ! ls resume-part.tmp* 2>/dev/null || exit 1; n=$(($(wc -l < resume-part.checkpoint) - 1)); echo \"interrupted after $n of 60 cases\"; test $n -lt 60 || exit 1; head -n $((n / 2 + 1)) resume-part.checkpoint > resume-cut.checkpoint; sed -n $((n / 2 + 2))p resume-part.checkpoint | head -c 25 >> resume-cut.checkpoint; \"$b\" sweep \"$s\" -o resume-part --no-plots --jobs 2 --resume > resume.log; rc=$?; cat resume.log; test $rc -eq 3 || exit 1; test $n -eq 0 || grep -q ' read from the checkpoint)' resume.log || exit 1; \"$b\" sweep \"$s\" -o resume-cut --no-plots --jobs 1 --resume; test $? -eq 3 || exit 1; for d in resume-part resume-cut; do for f in table.csv table.json summary.csv; do cmp resume-full/$f $d/$f || exit 1; done; test ! -e $d.checkpoint || exit 1; done; echo resume-ok"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
-set_tests_properties(sweep.resume_matches_uninterrupted PROPERTIES
+set_tests_properties(sweep.resume_matches_uninterrupted PROPERTIES COST 60
   PASS_REGULAR_EXPRESSION "interrupted by SIGINT: temporary files removed, the checkpoint 'resume-part.checkpoint' is kept.*interrupted after [0-9]+ of 60 cases.*resume-ok" TIMEOUT 120)
 # A checkpoint of another sweep (or of this one, edited since) is refused, named, and kept.
 add_test(NAME sweep.resume_refuses_foreign_checkpoint

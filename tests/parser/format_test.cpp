@@ -142,7 +142,10 @@ TEST_CASE("fmt: every model in the repository formats to the identical model, id
   for (const fs::path& p : models_under(kSource / "tests" / "parser")) files.push_back(p);
   REQUIRE(repository_models >= 10);
   std::size_t compared = 0;
-  for (const fs::path& path : files) {
+  for (std::size_t k = 0; k < files.size(); ++k) {
+    const fs::path& path = files[k];
+    // Sanitized: every repository model, every other test model (each is parsed four times).
+    if (k >= repository_models && !test::in_sample(k - repository_models, 2)) continue;
     CAPTURE(path.string());
     const std::string text = read_file(path);
     // Formatted text is parsed under the original's name, so that includes resolve alike.
