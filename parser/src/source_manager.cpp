@@ -9,6 +9,13 @@ void SourceManager::add(std::string path, std::string text) {
   files_[std::move(path)] = std::move(text);
 }
 
+std::vector<std::string> SourceManager::paths() const {
+  std::vector<std::string> out;
+  out.reserve(files_.size());
+  for (const auto& [path, text] : files_) out.push_back(path);
+  return out;
+}
+
 const std::string* SourceManager::text(const std::string& path) const {
   auto it = files_.find(path);
   return it == files_.end() ? nullptr : &it->second;

@@ -801,24 +801,15 @@ SweepConfig load_sweep(const std::filesystem::path& path) {
 
 namespace {
 
-// The files a parsed .bg model was read from besides its own: every file a location of it names
-// (its elements, bonds, parameters, signals, outputs and the instances and loops they were made
-// in: what includes and imports brought in), and the CSV files of its tables.
+// The files a parsed .bg model was read from besides its own: every file its sources hold (what
+// includes and imports brought in, even a file that defines nothing the model keeps, and the CSV
+// files of its tables), and the tables again by the name the model gives them.
 std::vector<std::pair<std::filesystem::path, std::string>> model_inputs(
-    const SweepConfig& config, const bondgraph::Model& model) {
+    const SweepConfig& config, const bondgraph::Model& model,
+    const bondgraph::SourceManager& sources) {
   std::set<std::string> files;
-  auto add = [&files](const bondgraph::SourceLocation& at) {
-    for (const bondgraph::SourceLocation* l = &at; l != nullptr;
-         l = l->context ? &l->context->location : nullptr) {
-      if (!l->file.empty()) files.insert(l->file.str());
-    }
-  };
-  for (const auto& e : model.graph.elements()) add(e.location);
-  for (const auto& b : model.graph.bonds()) add(b.location);
-  for (const auto& p : model.graph.parameters()) add(p.location);
-  for (const auto& o : model.outputs) add(o.location);
+  for (std::string& path : sources.paths()) files.insert(std::move(path));
   for (const auto& s : model.signals) {
-    add(s.location);
     if (s.kind == bondgraph::Signal::Kind::kTable && !s.location.file.empty())
       files.insert((std::filesystem::path(s.location.file.str()).parent_path() / s.table_file)
                        .lexically_normal()
@@ -910,7 +901,7 @@ ModelEvaluator make_model_evaluator(const SweepConfig& config, const bondgraph::
                 ": the sweep sets or analyses the road, but the model has no iso8608 input");
   }
   ModelEvaluator me;
-  me.inputs = config.spec ? config.inputs : model_inputs(config, *probe->model);
+  me.inputs = config.spec ? config.inputs : model_inputs(config, *probe->model, probe->sources);
   auto unit_of = [&](const std::string& name) {
     const auto d = bondgraph::quantity_dimension(*probe->model, name);
     return d ? d->to_string() : std::string();

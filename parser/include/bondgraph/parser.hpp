@@ -33,6 +33,9 @@ class SourceManager {
   void add(std::string path, std::string text);
   /// The text of `path`, or nullptr if it was never added.
   [[nodiscard]] const std::string* text(const std::string& path) const;
+  /// Every path added, in order: the model, the files it includes and imports, its tables, and
+  /// the names given to command-line values ("--input NAME", "--set"), which are not files.
+  [[nodiscard]] std::vector<std::string> paths() const;
   /// The diagnostic as a compiler prints it: "file:line:col: error: message", then the source
   /// line and a caret under the column; then, inside an instance or a loop, where it was made
   /// ("note: in instance 'front' of submodel 'corner'"), and the notes likewise.
