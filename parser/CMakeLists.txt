@@ -1,5 +1,5 @@
 add_library(bondgraph_parser
-  src/parse.cpp src/elaborate.cpp src/elaborate_statements.cpp src/check.cpp src/lower.cpp src/check_units.cpp src/signals.cpp
+  src/parse.cpp src/elaborate.cpp src/elaborate_statements.cpp src/check.cpp src/lower.cpp src/lower_signals.cpp src/check_units.cpp src/signals.cpp
   src/source_manager.cpp src/frontend.cpp src/format.cpp src/table.cpp src/model_simulation.cpp)
 add_library(bondgraph::parser ALIAS bondgraph_parser)
 target_include_directories(bondgraph_parser

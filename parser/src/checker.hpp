@@ -182,8 +182,16 @@ class Checker {
     if (it == param_index_.end()) throw EvaluationError("unknown symbol '" + name + "'");
     return parameter_value(params_[it->second]);
   }
+  // finish() in its phases, in order (lower.cpp; the signals' in lower_signals.cpp).
   Model finish();
+  void apply_overrides();
   bool check_signal_names();
+  BondGraphBuilder lower_statements();
+  SimulationSettings simulation_settings();
+  void check_signals();
+  void recheck_roads_and_tables(double t_end);
+  void lower_inits(Model& model);
+  void lower_outputs(Model& model);
   // A parameter's value against its range (`in LOW .. HIGH`), once the overrides are applied.
   void check_range(ParamDecl& p, double value);
   // The names an elaborated statement's expressions read (parameters' own expressions aside).
