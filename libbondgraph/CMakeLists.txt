@@ -12,6 +12,7 @@ add_library(bondgraph
   src/equations.cpp
   src/examples.cpp
   src/exact_linear.cpp
+  src/sparse_exponential.cpp
   src/road.cpp
   src/same_equations.cpp
   src/simulation.cpp

@@ -15,6 +15,7 @@
 #include "bondgraph/analysis.hpp"
 #include "bondgraph/simulation.hpp"
 #include "simulation_detail.hpp"
+#include "sparse_exponential.hpp"
 
 namespace bondgraph {
 
@@ -79,7 +80,36 @@ std::vector<double> by_chunks(const Eigen::MatrixXd& m) {
   return out;
 }
 
+using detail::inner_form;
+using detail::InnerForm;
+using detail::product;
+using detail::RowSparse;
+using detail::sparse_fills;
+using detail::sparse_propagator;
+using detail::SparseStep;
+using detail::Stretches;
+using detail::stretches_of;
+
 }  // namespace
+
+ExactMethod exact_method_for(const EquationSystem& system, const SimulationOptions& options) {
+  if (!system.is_linear() || !system.algebraic().empty()) {
+    throw Error("simulate_exact_linear: the model is not linear time-invariant");
+  }
+  const std::size_t n = system.states().size();
+  if (n <= kMostDenseExactStates) return ExactMethod::kDense;
+  if (!sparse_fills(inner_form(system.linear().A_sparse), options.dt)) return ExactMethod::kSparse;
+  return n <= kMostStates ? ExactMethod::kDense : ExactMethod::kAuto;
+}
+
+const char* to_string(ExactMethod m) {
+  switch (m) {
+    case ExactMethod::kAuto: return "auto";
+    case ExactMethod::kDense: return "dense";
+    case ExactMethod::kSparse: return "sparse";
+  }
+  return "?";
+}
 
 SimulationResult simulate_exact_linear(const EquationSystem& system,
                                        std::span<const HarmonicSignal> inputs,
@@ -91,9 +121,15 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   if (!system.is_linear() || !system.algebraic().empty()) {
     throw Error("simulate_exact_linear: the model is not linear time-invariant");
   }
-  if (n > kMostStates) {
+  // Dense up to kMostDenseExactStates states unless sparse is asked for; above, sparse unless
+  // asked for dense (or the sparse exponential fills: below).
+  bool sparse = o.exact_method == ExactMethod::kSparse ||
+                (o.exact_method == ExactMethod::kAuto && n > kMostDenseExactStates);
+  if (!sparse && n > kMostStates) {
     throw Error("simulate_exact_linear: " + std::to_string(n) + " states, more than the " +
-                std::to_string(kMostStates) + " whose matrix exponential is formed densely");
+                std::to_string(kMostStates) +
+                " whose matrix exponential is formed densely (the sparse method has no such "
+                "limit)");
   }
   if (inputs.size() != m) {
     throw Error("simulate_exact_linear: " + std::to_string(inputs.size()) + " input signals for " +
@@ -105,10 +141,42 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   }
   const LinearModel& lm = system.linear();
   const auto ni = static_cast<Eigen::Index>(n);
-  // Dense A, B, C, D, F, G (the sparse forms are always there; the dense ones up to a size).
-  // (F, the inputs' rates into ẋ, enters through FrequencyResponse only.)
-  const Eigen::MatrixXd A(lm.A_sparse), B(lm.B_sparse), C(lm.C_sparse), D(lm.D_sparse),
-      G(lm.G_sparse);
+  // The sparse method in the reverse Cuthill–McKee order of the states, A balanced there; its
+  // fill decides, under kAuto, whether it pays.
+  std::vector<Eigen::Index> position;
+  RowSparse a_inner, b_inner;  // D⁻¹ P A Pᵀ D, P B
+  Eigen::VectorXd d_inner;
+  auto to_inner = [&](const Eigen::VectorXd& v) {
+    if (!sparse) return v;
+    Eigen::VectorXd out(v.size());
+    for (Eigen::Index i = 0; i < v.size(); ++i) out(position[static_cast<std::size_t>(i)]) = v(i);
+    return out;
+  };
+  SolverStatistics stats;
+  if (sparse) {
+    InnerForm form = inner_form(lm.A_sparse);
+    // Under kAuto, a step matrix stored past a quarter of the dense one saves too little: dense
+    // (up to kMostStates states).
+    if (o.exact_method == ExactMethod::kAuto && n <= kMostStates && sparse_fills(form, o.dt)) {
+      sparse = false;
+    } else {
+      position = std::move(form.position);
+      a_inner = std::move(form.a);
+      d_inner = std::move(form.d);
+      std::vector<Eigen::Triplet<double>> entries;
+      for (Eigen::Index i = 0; i < lm.B_sparse.outerSize(); ++i) {
+        const Eigen::Index r = position[static_cast<std::size_t>(i)];
+        for (RowSparse::InnerIterator it(lm.B_sparse, i); it; ++it)
+          entries.emplace_back(r, it.col(), it.value());
+      }
+      b_inner.resize(ni, static_cast<Eigen::Index>(m));
+      b_inner.setFromTriplets(entries.begin(), entries.end());
+    }
+  }
+  // Dense A, B (the sparse forms are always there; the dense ones up to a size), for the dense
+  // method only. (F, the inputs' rates into ẋ, enters through FrequencyResponse only.)
+  const Eigen::MatrixXd A = sparse ? Eigen::MatrixXd() : Eigen::MatrixXd(lm.A_sparse);
+  const Eigen::MatrixXd B = sparse ? Eigen::MatrixXd(b_inner) : Eigen::MatrixXd(lm.B_sparse);
 
   // The recorded columns: outputs (by their rows of C, D, G) and states; with no algebraic
   // variables, result_names() is exactly those.
@@ -121,23 +189,26 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
   }
   const auto nc = static_cast<Eigen::Index>(selected.size());
-  // Column c = S.row(c) · x + Dsel.row(c) · u + Gsel.row(c) · u̇.
-  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(nc, ni);
+  // Column c = S.row(c) · x + Dsel.row(c) · u + Gsel.row(c) · u̇ (S sparse: with every state
+  // recorded it is n × n).
   Eigen::MatrixXd Dsel = Eigen::MatrixXd::Zero(nc, static_cast<Eigen::Index>(m));
   Eigen::MatrixXd Gsel = Eigen::MatrixXd::Zero(nc, static_cast<Eigen::Index>(m));
+  std::vector<Eigen::Triplet<double>> s_entries;
   for (Eigen::Index c = 0; c < nc; ++c) {
     const std::size_t k = selected[static_cast<std::size_t>(c)];
     if (k < n_out) {
       const auto r = static_cast<Eigen::Index>(k);
-      S.row(c) = C.row(r);
-      if (m > 0) {
-        Dsel.row(c) = D.row(r);
-        Gsel.row(c) = G.row(r);
-      }
+      for (RowSparse::InnerIterator it(lm.C_sparse, r); it; ++it)
+        s_entries.emplace_back(c, it.col(), it.value());
+      for (RowSparse::InnerIterator it(lm.D_sparse, r); it; ++it) Dsel(c, it.col()) = it.value();
+      for (RowSparse::InnerIterator it(lm.G_sparse, r); it; ++it) Gsel(c, it.col()) = it.value();
     } else {
-      S(c, static_cast<Eigen::Index>(k - n_out)) = 1.0;
+      s_entries.emplace_back(c, static_cast<Eigen::Index>(k - n_out), 1.0);
     }
   }
+  RowSparse S_sparse(nc, ni);
+  S_sparse.setFromTriplets(s_entries.begin(), s_entries.end());
+  const Eigen::MatrixXd S = sparse ? Eigen::MatrixXd() : Eigen::MatrixXd(S_sparse);
 
   // The switches of piecewise inputs inside the run; one before or at t_start only chooses the
   // piece the run starts with.
@@ -189,13 +260,42 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   // Per frequency: the particular state X(ω) = (iω I − A)⁻¹ (B + iω F) P(ω), by
   // FrequencyResponse's balanced solve (the states' mixed units leave iω I − A badly conditioned
   // unbalanced: on the truck, 2e-7 of a displacement), and its columns H(ω) = S X + (D + iω G) P.
-  LinearModel states_model = lm;
-  states_model.C = Eigen::MatrixXd::Identity(ni, ni);
-  states_model.D = Eigen::MatrixXd::Zero(ni, static_cast<Eigen::Index>(m));
-  states_model.G = states_model.D;
-  states_model.C_sparse = states_model.C.sparseView();
-  states_model.D_sparse = states_model.D.sparseView();
-  states_model.G_sparse = states_model.G.sparseView();
+  // (Sparse: the model balanced in the states' own order, D⁻¹ A D, D⁻¹ B, D⁻¹ F, read out by
+  // C = D, with no dense matrices, so that FrequencyResponse solves it by sparse LU.)
+  LinearModel states_model;
+  auto make_states_model = [&]() {
+    states_model = lm;
+    if (!sparse) {
+      states_model.C = Eigen::MatrixXd::Identity(ni, ni);
+      states_model.D = Eigen::MatrixXd::Zero(ni, static_cast<Eigen::Index>(m));
+      states_model.G = states_model.D;
+      states_model.C_sparse = states_model.C.sparseView();
+      states_model.D_sparse = states_model.D.sparseView();
+      states_model.G_sparse = states_model.G.sparseView();
+      return;
+    }
+    Eigen::VectorXd d(ni);  // the balancing's scales in the states' order
+    for (Eigen::Index i = 0; i < ni; ++i) d(i) = d_inner(position[static_cast<std::size_t>(i)]);
+    auto scaled = [&](const RowSparse& x, bool columns) {
+      RowSparse out = x;
+      for (Eigen::Index i = 0; i < out.outerSize(); ++i)
+        for (RowSparse::InnerIterator it(out, i); it; ++it)
+          it.valueRef() = it.value() / d(i) * (columns ? d(it.col()) : 1.0);
+      return out;
+    };
+    states_model.A = states_model.B = states_model.C = states_model.D = states_model.F =
+        states_model.G = Eigen::MatrixXd();
+    states_model.A_sparse = scaled(lm.A_sparse, true);
+    states_model.B_sparse = scaled(lm.B_sparse, false);
+    states_model.F_sparse = scaled(lm.F_sparse, false);
+    std::vector<Eigen::Triplet<double>> diag;
+    for (Eigen::Index i = 0; i < ni; ++i) diag.emplace_back(i, i, d(i));
+    states_model.C_sparse.resize(ni, ni);
+    states_model.C_sparse.setFromTriplets(diag.begin(), diag.end());
+    states_model.D_sparse.resize(ni, static_cast<Eigen::Index>(m));
+    states_model.D_sparse.setZero();
+    states_model.G_sparse = states_model.D_sparse;
+  };
   std::optional<FrequencyResponse> states_response;
   const long block = std::min<long>(kBlock, steps + 1);
   const long chunks = chunks_of(block);
@@ -246,7 +346,10 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     const auto nw = static_cast<Eigen::Index>(by_omega.size());
     seg.X.resize(ni, nw);
     seg.H.resize(nc, nw);
-    if (nw > 0 && !states_response) states_response.emplace(states_model);
+    if (nw > 0 && !states_response) {
+      make_states_model();
+      states_response.emplace(states_model);
+    }
     Eigen::Index w = 0;
     for (const auto& [om, P] : by_omega) {
       seg.omega.push_back(om);
@@ -258,10 +361,12 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
                     " rad/s (an undamped mode at a forcing frequency has no bounded particular "
                     "solution)");
       }
-      seg.H.col(w) = S * seg.X.col(w) +
-                     (Dsel.cast<std::complex<double>>() +
-                      std::complex<double>(0.0, om) * Gsel.cast<std::complex<double>>()) *
-                         P;
+      seg.H.col(w) =
+          (sparse ? Eigen::VectorXcd(S_sparse.cast<std::complex<double>>() * seg.X.col(w))
+                  : Eigen::VectorXcd(S * seg.X.col(w))) +
+          (Dsel.cast<std::complex<double>>() +
+           std::complex<double>(0.0, om) * Gsel.cast<std::complex<double>>()) *
+              P;
       ++w;
     }
     // The harmonic part of the columns, a block of kBlock output times at a time: at the
@@ -296,7 +401,7 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   // augmented matrix [[A, B c], [0, 0]] dt gives e^{A dt} and ∫₀^dt e^{Aσ} dσ B c; formed
   // balanced, e^{A dt} = D e^{D⁻¹ A D dt} D⁻¹ (D powers of two). With switches, the constants
   // change from segment to segment: [[A, B], [0, 0]] dt gives ∫₀^dt e^{Aσ} dσ B once, for all.
-  const detail::Balanced balanced = detail::balance(A);
+  const detail::Balanced balanced = sparse ? detail::Balanced{} : detail::balance(A);
   const Eigen::VectorXd& scale = balanced.scale;
   // e^{A h} and ∫₀^h e^{Aσ} dσ B (columns: `inputs`, the constant vectors to integrate).
   auto propagator = [&](double h, const Eigen::MatrixXd& inputs_b) {
@@ -314,19 +419,47 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     }
     return out;
   };
+  // The sparse method's e^{A h} and ∫₀^h e^{Aσ} dσ B (in its order of the states), and the
+  // bound on its dropped entries over the run's exponentials.
+  auto sparse_propagator_of = [&](double h, const Eigen::MatrixXd& inputs_b) {
+    SparseStep st = sparse_propagator(a_inner, d_inner, inputs_b, h);
+    stats.exact_dropped = std::max(stats.exact_dropped, st.dropped);
+    return st;
+  };
   Segment cur = make_segment(o.t_start);
   Eigen::MatrixXd phi, integral_b;  // integral_b: ∫₀^dt e^{Aσ} dσ B, with switches
-  if (switches.empty()) {
-    // [[A, B c], [0, 0]], a zero column without inputs (as the exponential has always been).
-    auto [p, g] = propagator(o.dt, m > 0 ? Eigen::MatrixXd(B * cur.constant)
-                                         : Eigen::MatrixXd(Eigen::MatrixXd::Zero(ni, 1)));
+  RowSparse phi_sparse;
+  // [[A, B c], [0, 0]], a zero column without inputs (as the exponential has always been).
+  const Eigen::MatrixXd first_inputs = !switches.empty() ? B
+                                       : m > 0           ? Eigen::MatrixXd(B * cur.constant)
+                                               : Eigen::MatrixXd(Eigen::MatrixXd::Zero(ni, 1));
+  if (sparse) {
+    SparseStep st = sparse_propagator_of(o.dt, first_inputs);
+    phi_sparse = std::move(st.phi);
+    if (switches.empty()) {
+      cur.gamma = st.integral.col(0);
+    } else {
+      integral_b = std::move(st.integral);
+    }
+  } else if (switches.empty()) {
+    auto [p, g] = propagator(o.dt, first_inputs);
     phi = std::move(p);
     cur.gamma = g.col(0);
   } else {
-    auto [p, g] = propagator(o.dt, B);
+    auto [p, g] = propagator(o.dt, first_inputs);
     phi = std::move(p);
     integral_b = std::move(g);
   }
+  // The free part over h (a fraction of the step, to or from a switch).
+  auto advance = [&](Eigen::VectorXd& w, double h) {
+    if (sparse) {
+      const SparseStep st = sparse_propagator_of(h, B);
+      w = st.phi * w + st.integral * cur.constant;
+    } else {
+      const auto [p, g] = propagator(h, B);
+      w = p * w + g * cur.constant;
+    }
+  };
   auto with_gamma = [&](Segment seg) {
     if (!switches.empty()) seg.gamma = integral_b * seg.constant;
     return seg;
@@ -368,13 +501,13 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   // w = x − x_p, the part stepped by e^{A dt}; x_p(t_start) = Re X e^{iω t_start}.
   Eigen::VectorXd x0 = Eigen::VectorXd::Zero(ni);
   for (std::size_t i = 0; i < o.x0.size(); ++i) x0[static_cast<Eigen::Index>(i)] = o.x0[i];
-  Eigen::VectorXd free = x0 - cur.particular(o.t_start);
+  Eigen::VectorXd free = to_inner(x0 - cur.particular(o.t_start));
   // At a switch at τ, x is continuous: w takes the jump x_p,before(τ) − x_p,after(τ).
   std::size_t next_switch = 0;
   long segment_start = 0;  // the output step the segment's blocks count from
   auto switch_at = [&](double tau, long k) {
     Segment after = with_gamma(make_segment(tau));
-    free += cur.particular(tau) - after.particular(tau);
+    free += to_inner(cur.particular(tau) - after.particular(tau));
     cur = std::move(after);
     segment_start = k;
     blocks = 0;
@@ -388,11 +521,30 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     for (auto& c : r.columns) c.reserve(static_cast<std::size_t>(steps) + 1);
     r.time.reserve(static_cast<std::size_t>(steps) + 1);
   }
-  // One product a step gives the columns' free part and the next free state: [S; e^{A dt}] w.
-  Eigen::MatrixXd step_matrix(nc + ni, ni);
-  step_matrix << S, phi;
-  const std::vector<double> step = by_chunks(step_matrix);
+  // One product a step gives the columns' free part and the next free state: [S; e^{A dt}] w,
+  // dense by chunks, or sparse by rows' stretches (S's columns in the sparse method's order).
+  std::vector<double> step;
+  Stretches step_stretches;
   const long step_chunks = chunks_of(nc + ni);
+  if (sparse) {
+    std::vector<Eigen::Triplet<double>> entries;
+    for (Eigen::Index c = 0; c < nc; ++c)
+      for (RowSparse::InnerIterator it(S_sparse, c); it; ++it)
+        entries.emplace_back(c, position[static_cast<std::size_t>(it.col())], it.value());
+    for (Eigen::Index i = 0; i < ni; ++i)
+      for (RowSparse::InnerIterator it(phi_sparse, i); it; ++it)
+        entries.emplace_back(nc + i, it.col(), it.value());
+    RowSparse step_matrix(nc + ni, ni);
+    step_matrix.setFromTriplets(entries.begin(), entries.end());
+    step_stretches = stretches_of(step_matrix);
+    stats.exact_method = ExactMethod::kSparse;
+    stats.exact_stored = step_stretches.stored();
+  } else {
+    Eigen::MatrixXd step_matrix(nc + ni, ni);
+    step_matrix << S, phi;
+    step = by_chunks(step_matrix);
+    stats.exact_method = ExactMethod::kDense;
+  }
   Eigen::VectorXd row(nc), out(step_chunks * kChunk);
   for (long k = 0; k <= steps; ++k) {
     const double t = o.t_start + static_cast<double>(k) * o.dt;
@@ -401,7 +553,11 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
       switch_at(switches[next_switch], k);
     const long j = (k - segment_start) % block;
     if (j == 0 && cur.harmonics() > 0) harmonic_block(t);
-    product_by_chunks(step.data(), step_chunks, ni, free.data(), out.data());
+    if (sparse) {
+      product(step_stretches, free.data(), out.data());
+    } else {
+      product_by_chunks(step.data(), step_chunks, ni, free.data(), out.data());
+    }
     row = out.head(nc) + cur.offset;
     if (cur.harmonics() > 0) row += harmonic.row(static_cast<Eigen::Index>(j)).transpose();
     if (o.sink) {
@@ -415,6 +571,7 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     if (o.stop && k < steps && j == block - 1 && o.stop()) {
       r.ok = false;
       r.message = "stopped at t = " + format_number(t) + " s";
+      r.statistics = stats;
       return r;
     }
     const double t_next = o.t_start + static_cast<double>(k + 1) * o.dt;
@@ -424,18 +581,17 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
       double at = t;
       while (next_switch < switches.size() && switches[next_switch] < t_next) {
         const double tau = switches[next_switch];
-        const auto [p, g] = propagator(tau - at, B);
-        free = p * free + g * cur.constant;
+        advance(free, tau - at);
         switch_at(tau, k + 1);
         at = tau;
       }
-      const auto [p, g] = propagator(t_next - at, B);
-      free = p * free + g * cur.constant;
+      advance(free, t_next - at);
     } else {
       free = out.segment(nc, ni) + cur.gamma;
     }
   }
-  r.statistics.steps = steps;
+  stats.steps = steps;
+  r.statistics = stats;
   return r;
 }
 

@@ -41,6 +41,25 @@ inline constexpr std::array<std::string_view, 6> kSolverNames = {
 /// kSolverNames as "cvode-bdf, cvode-adams, arkode-erk, rk4, ida, exact", for messages.
 [[nodiscard]] std::string solver_names();
 
+/// How simulate_exact_linear steps the free response from output time to output time
+/// (docs/simulation.md, "Exact linear runs").
+enum class ExactMethod : std::uint8_t {
+  /// Dense up to kMostDenseExactStates states; above, sparse unless e^{A dt} fills more than a
+  /// quarter of its entries (then dense, up to 400 states, or Error).
+  kAuto,
+  /// The dense matrix exponential e^{A dt}: (outputs + n) × n multiply-adds an output step.
+  kDense,
+  /// e^{A dt} formed sparse (balanced scaling and squaring of the Taylor series on the sparse A,
+  /// entries below 2⁻⁶⁰ of the largest dropped, with a bound on what was dropped) and stepped by
+  /// each row's stretch from its first to its last nonzero, the states put in reverse
+  /// Cuthill–McKee order: about n × (bandwidth of e^{A dt}) a step, any number of states.
+  kSparse,
+};
+/// "auto", "dense", "sparse".
+[[nodiscard]] const char* to_string(ExactMethod m);
+/// Up to this many states ExactMethod::kAuto steps densely (the results of such runs unchanged).
+inline constexpr std::size_t kMostDenseExactStates = 128;
+
 struct SimulationOptions {
   double t_start = 0.0;  ///< [s]
   double t_end = 10.0;   ///< [s]
@@ -94,6 +113,8 @@ struct SimulationOptions {
   /// Warn (SimulationResult::warnings) of states whose absolute tolerance is far above their
   /// scale: before the run from state_scales() (linear models), after it from the values reached.
   bool check_tolerances = true;
+  /// simulate_exact_linear only: how the free response is propagated (ExactMethod).
+  ExactMethod exact_method = ExactMethod::kAuto;
 };
 
 /// How an implicit solver forms the matrix of its Newton iteration.
@@ -117,6 +138,12 @@ struct SolverStatistics {
   /// DAEs under an ODE solver: KINSOL solves of the algebraic equations, and their iterations.
   long algebraic_solves = 0;
   long algebraic_iterations = 0;
+  /// An exact run (simulate_exact_linear): the method that ran (kDense or kSparse; kAuto when
+  /// the run was not exact), and for kSparse the stored entries of the step's matrix and the
+  /// bound on what its dropped entries change a step, relative to the largest |w| (0 otherwise).
+  ExactMethod exact_method = ExactMethod::kAuto;
+  long exact_stored = 0;
+  double exact_dropped = 0.0;
 };
 
 /// A warning about one state of a run.
@@ -206,14 +233,25 @@ struct HarmonicSignal {
 /// the particular solution, and a switch between two output times is stepped to by the
 /// exponential of its own fraction of dt. An input that switches must not reach ẋ or the outputs
 /// through its rate (F, G: its rate holds a Dirac impulse there); Error if it does. Honours
-/// x0, columns (outputs and states), sink and progress; rtol, atol and the solver are not used
-/// (statistics.steps counts the output steps). Throws Error when the model is not linear or is a
-/// DAE, when a recorded output is not linear, past 400 states, and when iω I − A is singular at
-/// one of the frequencies (an undamped mode at a forcing frequency: no bounded particular
-/// solution).
+/// x0, columns (outputs and states), sink, progress and exact_method (ExactMethod: e^{A dt}
+/// dense, or sparse in a banded order of the states); rtol, atol and the solver are not used
+/// (statistics.steps counts the output steps, statistics.exact_method names the method run).
+/// Throws Error when the model is not linear or is a DAE, when a recorded output is not linear,
+/// past 400 states for the dense method, and when iω I − A is singular at one of the frequencies
+/// (an undamped mode at a forcing frequency: no bounded particular solution).
 [[nodiscard]] SimulationResult simulate_exact_linear(const EquationSystem& system,
                                                      std::span<const HarmonicSignal> inputs,
                                                      const SimulationOptions& options);
+
+/// The method simulate_exact_linear runs under ExactMethod::kAuto for this model at options.dt:
+/// kDense up to kMostDenseExactStates states, and above them while e^{A dt} formed sparse stores
+/// more than a quarter of its n² entries (up to 400 states); kSparse otherwise; kAuto (neither)
+/// past 400 states when e^{A dt} is that full, where each exact step costs about n² and a sparse
+/// integrator's far less. Costs one sparse exponential above kMostDenseExactStates states (9 ms
+/// for the 399 states of a 200-cell chain). Error as simulate_exact_linear for a model that is
+/// not linear time-invariant.
+[[nodiscard]] ExactMethod exact_method_for(const EquationSystem& system,
+                                           const SimulationOptions& options);
 
 /// Writes the values of every input at time t into u (in EquationSystem::inputs() order).
 using InputFunction = std::function<void(double t, std::span<double> u)>;

@@ -1,0 +1,337 @@
+// The sparse exact step (sparse_exponential.hpp; docs/simulation.md, "Dense and sparse
+// exponentials").
+
+#include "sparse_exponential.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "bondgraph/diagnostic.hpp"
+#include "bondgraph/expression.hpp"
+
+namespace bondgraph::detail {
+
+namespace {
+
+using ColSparse = Eigen::SparseMatrix<double>;
+// Four doubles in a vector register (GCC's vector extension), as the dense kernel's.
+using Lanes = double __attribute__((vector_size(32)));
+
+}  // namespace
+
+Stretches stretches_of(const RowSparse& m) {
+  Stretches s;
+  for (Eigen::Index i = 0; i < m.outerSize(); ++i) {
+    long lo = 0, hi = -1;
+    for (RowSparse::InnerIterator it(m, i); it; ++it) {
+      if (it.value() == 0.0) continue;
+      const auto c = static_cast<long>(it.col());
+      if (hi < lo) lo = hi = c;
+      lo = std::min(lo, c);
+      hi = std::max(hi, c);
+    }
+    s.first.push_back(hi < lo ? 0 : lo);
+    s.count.push_back(hi < lo ? 0 : hi - lo + 1);
+    s.offset.push_back(s.stored());
+    s.values.resize(s.values.size() + static_cast<std::size_t>(s.count.back()), 0.0);
+    for (RowSparse::InnerIterator it(m, i); it; ++it) {
+      if (it.value() != 0.0)
+        s.values[static_cast<std::size_t>(s.offset.back() + static_cast<long>(it.col()) - lo)] =
+            it.value();
+    }
+  }
+  return s;
+}
+
+namespace {
+
+// Compiled for x86-64-v3 (AVX2, FMA) and for the baseline, chosen at start-up, as the dense
+// kernel (exact_linear.cpp).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+[[gnu::target_clones("arch=x86-64-v3", "default")]]
+#endif
+void stretches_product(const long* __restrict first, const long* __restrict count,
+                       const long* __restrict offset, long rows, const double* __restrict values,
+                       const double* __restrict x, double* __restrict y) {
+  for (long i = 0; i < rows; ++i) {
+    const double* v = values + offset[i];
+    const double* xi = x + first[i];
+    const long c = count[i];
+    Lanes acc0 = {}, acc1 = {}, t0, t1, u0, u1;
+    long j = 0;
+    for (; j + 8 <= c; j += 8) {
+      std::memcpy(&t0, v + j, sizeof t0);
+      std::memcpy(&t1, v + j + 4, sizeof t1);
+      std::memcpy(&u0, xi + j, sizeof u0);
+      std::memcpy(&u1, xi + j + 4, sizeof u1);
+      acc0 += t0 * u0;
+      acc1 += t1 * u1;
+    }
+    acc0 += acc1;
+    double sum = (acc0[0] + acc0[1]) + (acc0[2] + acc0[3]);
+    for (; j < c; ++j) sum += v[j] * xi[j];
+    y[i] = sum;
+  }
+}
+
+}  // namespace
+
+void product(const Stretches& s, const double* x, double* y) {
+  stretches_product(s.first.data(), s.count.data(), s.offset.data(), s.rows(), s.values.data(), x,
+                    y);
+}
+
+namespace {
+
+// The reverse Cuthill–McKee order of the graph of A + Aᵀ (order[new] = old): each component from
+// a pseudo-peripheral node of least degree, neighbours taken by increasing degree. It makes the
+// band of a chain's A (and so of e^{A dt}) narrow whatever order the derivation gave the states.
+std::vector<Eigen::Index> reverse_cuthill_mckee(const RowSparse& a) {
+  const Eigen::Index n = a.rows();
+  std::vector<std::vector<Eigen::Index>> adj(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (RowSparse::InnerIterator it(a, i); it; ++it) {
+      if (it.col() == i || it.value() == 0.0) continue;
+      adj[static_cast<std::size_t>(i)].push_back(it.col());
+      adj[static_cast<std::size_t>(it.col())].push_back(i);
+    }
+  }
+  for (auto& l : adj) {
+    std::sort(l.begin(), l.end());
+    l.erase(std::unique(l.begin(), l.end()), l.end());
+  }
+  auto degree = [&](Eigen::Index v) { return adj[static_cast<std::size_t>(v)].size(); };
+  std::vector<char> placed(static_cast<std::size_t>(n), 0);
+  std::vector<long> mark(static_cast<std::size_t>(n), -1);
+  long stamp = 0;
+  // The last level of a breadth-first search from `root` over the nodes not yet placed.
+  auto last_level = [&](Eigen::Index root) {
+    ++stamp;
+    std::vector<Eigen::Index> level{root}, next;
+    mark[static_cast<std::size_t>(root)] = stamp;
+    while (true) {
+      next.clear();
+      for (const Eigen::Index v : level) {
+        for (const Eigen::Index w : adj[static_cast<std::size_t>(v)]) {
+          if (placed[static_cast<std::size_t>(w)] || mark[static_cast<std::size_t>(w)] == stamp)
+            continue;
+          mark[static_cast<std::size_t>(w)] = stamp;
+          next.push_back(w);
+        }
+      }
+      if (next.empty()) return level;
+      level.swap(next);
+    }
+  };
+  std::vector<Eigen::Index> order;
+  order.reserve(static_cast<std::size_t>(n));
+  std::vector<Eigen::Index> by_degree(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) by_degree[static_cast<std::size_t>(i)] = i;
+  std::stable_sort(by_degree.begin(), by_degree.end(),
+                   [&](Eigen::Index x, Eigen::Index y) { return degree(x) < degree(y); });
+  for (const Eigen::Index start : by_degree) {
+    if (placed[static_cast<std::size_t>(start)]) continue;
+    Eigen::Index root = start;
+    for (int round = 0; round < 2; ++round) {
+      const std::vector<Eigen::Index> last = last_level(root);
+      root = *std::min_element(last.begin(), last.end(), [&](Eigen::Index x, Eigen::Index y) {
+        return degree(x) < degree(y);
+      });
+    }
+    const std::size_t begin = order.size();
+    order.push_back(root);
+    placed[static_cast<std::size_t>(root)] = 1;
+    for (std::size_t q = begin; q < order.size(); ++q) {
+      std::vector<Eigen::Index> fresh;
+      for (const Eigen::Index w : adj[static_cast<std::size_t>(order[q])]) {
+        if (!placed[static_cast<std::size_t>(w)]) {
+          placed[static_cast<std::size_t>(w)] = 1;
+          fresh.push_back(w);
+        }
+      }
+      std::stable_sort(fresh.begin(), fresh.end(),
+                       [&](Eigen::Index x, Eigen::Index y) { return degree(x) < degree(y); });
+      order.insert(order.end(), fresh.begin(), fresh.end());
+    }
+  }
+  std::reverse(order.begin(), order.end());
+  return order;
+}
+
+// detail::balance on a sparse matrix: the same sweeps (Parlett and Reinsch), each state's
+// off-diagonal row and column norms of D⁻¹ A D read from A's entries and the scales so far, so
+// a sweep costs the nonzeros. Returns diag D (powers of two).
+Eigen::VectorXd sparse_balance(const RowSparse& a) {
+  const Eigen::Index n = a.rows();
+  const ColSparse by_col(a);
+  Eigen::VectorXd d = Eigen::VectorXd::Ones(n);
+  constexpr double kRadix = 2.0, kSmall = 0x1p-500, kLarge = 0x1p500;
+  bool changed = true;
+  for (int sweep = 0; changed && sweep < 100; ++sweep) {
+    changed = false;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      double c = 0.0, r = 0.0;
+      for (ColSparse::InnerIterator it(by_col, i); it; ++it) {
+        if (it.row() == i) continue;
+        const double v = it.value() * d(i) / d(it.row());
+        c += v * v;
+      }
+      for (RowSparse::InnerIterator it(a, i); it; ++it) {
+        if (it.col() == i) continue;
+        const double v = it.value() * d(it.col()) / d(i);
+        r += v * v;
+      }
+      c = std::sqrt(c);
+      r = std::sqrt(r);
+      if (c == 0.0 || r == 0.0) continue;
+      double f = 1.0;
+      const double sum = c + r;
+      while (c * kRadix < r && f < kLarge && d(i) * f < kLarge) {
+        f *= kRadix;
+        c *= kRadix;
+        r /= kRadix;
+      }
+      while (c > r * kRadix && f > kSmall && d(i) * f > kSmall) {
+        f /= kRadix;
+        c /= kRadix;
+        r *= kRadix;
+      }
+      if (c + r >= 0.95 * sum) continue;
+      d(i) *= f;
+      changed = true;
+    }
+  }
+  return d;
+}
+
+// The largest column sum of |M|.
+double norm1(const ColSparse& m) {
+  double most = 0.0;
+  for (Eigen::Index j = 0; j < m.outerSize(); ++j) {
+    double sum = 0.0;
+    for (ColSparse::InnerIterator it(m, j); it; ++it) sum += std::abs(it.value());
+    most = std::max(most, sum);
+  }
+  return most;
+}
+
+// Entries of |value| at most 2⁻⁶⁰ of the largest are dropped; returns the largest column sum of
+// what was dropped (a bound on ‖ΔM‖₁).
+double drop_small(ColSparse& m) {
+  double largest = 0.0;
+  for (Eigen::Index j = 0; j < m.outerSize(); ++j)
+    for (ColSparse::InnerIterator it(m, j); it; ++it)
+      largest = std::max(largest, std::abs(it.value()));
+  const double threshold = 0x1p-60 * largest;
+  std::vector<double> dropped(static_cast<std::size_t>(m.cols()), 0.0);
+  m.prune([&](Eigen::Index, Eigen::Index col, double v) {
+    if (std::abs(v) > threshold) return true;
+    dropped[static_cast<std::size_t>(col)] += std::abs(v);
+    return false;
+  });
+  return dropped.empty() ? 0.0 : *std::max_element(dropped.begin(), dropped.end());
+}
+
+}  // namespace
+
+SparseStep sparse_propagator(const RowSparse& ab, const Eigen::VectorXd& d,
+                             const Eigen::MatrixXd& inputs, double h) {
+  const Eigen::Index n = ab.rows(), k = inputs.cols();
+  std::vector<Eigen::Triplet<double>> entries;
+  entries.reserve(static_cast<std::size_t>(ab.nonZeros() + n * k));
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (RowSparse::InnerIterator it(ab, i); it; ++it)
+      entries.emplace_back(i, it.col(), it.value() * h);
+  // Each input column scaled by a power of two to a 1-norm near 1 (exact, and undone below), so
+  // that the entries dropped are small against the exponential's, not against a large input.
+  Eigen::VectorXd column_scale = Eigen::VectorXd::Ones(k);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    double sum = 0.0;
+    for (Eigen::Index i = 0; i < n; ++i) sum += std::abs(inputs(i, j) / d(i) * h);
+    if (sum > 0.0 && std::isfinite(sum)) column_scale(j) = std::ldexp(1.0, std::ilogb(sum));
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (inputs(i, j) != 0.0)
+        entries.emplace_back(i, n + j, inputs(i, j) / d(i) * h / column_scale(j));
+  }
+  ColSparse x(n + k, n + k);
+  x.setFromTriplets(entries.begin(), entries.end());
+  int squarings = 0;
+  const double norm = norm1(x);
+  if (norm > 1.0) squarings = static_cast<int>(std::ceil(std::log2(norm)));
+  x *= std::ldexp(1.0, -squarings);  // exact: a power of two
+  ColSparse identity(n + k, n + k);
+  identity.setIdentity();
+  constexpr int kDegree = 18;
+  ColSparse t = identity;
+  double dropped = 0.0;
+  for (int j = kDegree; j >= 1; --j) {
+    ColSparse xt = x * t;
+    t = identity + xt / static_cast<double>(j);
+    dropped += drop_small(t);
+  }
+  for (int q = 0; q < squarings; ++q) {
+    const double norm_t = norm1(t);
+    ColSparse tt = t * t;
+    t = std::move(tt);
+    dropped = 2.0 * norm_t * dropped + dropped * dropped + drop_small(t);
+  }
+  SparseStep out;
+  out.dropped = dropped;
+  out.integral = Eigen::MatrixXd::Zero(n, k);
+  std::vector<Eigen::Triplet<double>> phi;
+  phi.reserve(static_cast<std::size_t>(t.nonZeros()));
+  for (Eigen::Index j = 0; j < n + k; ++j) {
+    for (ColSparse::InnerIterator it(t, j); it; ++it) {
+      if (it.row() >= n) continue;
+      if (j < n) {
+        phi.emplace_back(it.row(), j, it.value() * d(it.row()) / d(j));
+      } else {
+        out.integral(it.row(), j - n) = it.value() * d(it.row()) * column_scale(j - n);
+      }
+    }
+  }
+  out.phi.resize(n, n);
+  out.phi.setFromTriplets(phi.begin(), phi.end());
+  bool finite = out.integral.allFinite();
+  for (Eigen::Index i = 0; i < n && finite; ++i)
+    for (RowSparse::InnerIterator it(out.phi, i); it; ++it)
+      finite = finite && std::isfinite(it.value());
+  if (!finite || !std::isfinite(dropped)) {
+    throw Error("simulate_exact_linear: the step's matrix exponential is not finite (dt = " +
+                format_number(h) + " s on eigenvalues this large)");
+  }
+  return out;
+}
+
+InnerForm inner_form(const RowSparse& a_states) {
+  InnerForm f;
+  const Eigen::Index n = a_states.rows();
+  f.order = reverse_cuthill_mckee(a_states);
+  f.position.assign(static_cast<std::size_t>(n), 0);
+  for (Eigen::Index i = 0; i < n; ++i)
+    f.position[static_cast<std::size_t>(f.order[static_cast<std::size_t>(i)])] = i;
+  std::vector<Eigen::Triplet<double>> entries;
+  for (Eigen::Index i = 0; i < a_states.outerSize(); ++i)
+    for (RowSparse::InnerIterator it(a_states, i); it; ++it)
+      entries.emplace_back(f.position[static_cast<std::size_t>(i)],
+                           f.position[static_cast<std::size_t>(it.col())], it.value());
+  RowSparse a_perm(n, n);
+  a_perm.setFromTriplets(entries.begin(), entries.end());
+  f.d = sparse_balance(a_perm);
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (RowSparse::InnerIterator it(a_perm, i); it; ++it)
+      it.valueRef() = it.value() * f.d(it.col()) / f.d(i);
+  f.a = std::move(a_perm);
+  return f;
+}
+
+// Whether e^{A dt} formed sparse stores more than a quarter of the dense one's entries.
+bool sparse_fills(const InnerForm& f, double dt) {
+  const SparseStep probe = sparse_propagator(f.a, f.d, Eigen::MatrixXd(f.a.rows(), 0), dt);
+  const auto n = static_cast<long>(f.a.rows());
+  return 4 * stretches_of(probe.phi).stored() > n * n;
+}
+
+}  // namespace bondgraph::detail
