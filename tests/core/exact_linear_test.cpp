@@ -6,6 +6,7 @@
 #include <functional>
 #include <numbers>
 #include <random>
+#include <sstream>
 
 #include <doctest/doctest.h>
 
@@ -37,6 +38,71 @@ std::string truck_text(bool sine) {
   return text;
 }
 
+// A random network of `masses` masses: a chain of spring–damper links, `extra` more links
+// between random pairs (so that A is not banded in the derivation's order), a grounded spring
+// and damper on two masses (no rigid mode), a force c + a sin(w t) on one mass; outputs: three
+// velocities and a link's deflection.
+std::string random_network(std::mt19937& rng, int masses, int extra) {
+  std::uniform_real_distribution<double> mass(0.5, 2.0), stiff(1e2, 1e4), damp(0.5, 20.0);
+  std::uniform_int_distribution<int> pick(1, masses);
+  std::ostringstream t;
+  t.precision(17);
+  t << "bondgraph 1\ninput force = 0.7 + 2 * sin(3.1 * t)\nSe F0 = force\n";
+  for (int i = 1; i <= masses; ++i)
+    t << "1 v" << i << "\nI m" << i << " = " << mass(rng) << "\nbond v" << i << " -> m" << i
+      << "\n";
+  t << "bond F0 -> v" << pick(rng) << "\n";
+  for (const int g : {1, pick(rng)}) {
+    t << "C g" << g << " = " << 1.0 / stiff(rng) << "\nR gd" << g << " = " << damp(rng)
+      << "\nbond v" << g << " -> g" << g << "\nbond v" << g << " -> gd" << g << "\n";
+  }
+  int links = 0;
+  auto link = [&](int a, int b) {
+    ++links;
+    t << "0 F" << links << "\n1 dv" << links << "\nC k" << links << " = " << 1.0 / stiff(rng)
+      << "\nR c" << links << " = " << damp(rng) << "\nbond v" << a << " -> F" << links << " -> dv"
+      << links << " -> k" << links << "\nbond dv" << links << " -> c" << links << "\nbond F"
+      << links << " -> v" << b << "\n";
+  };
+  for (int i = 1; i < masses; ++i) link(i, i + 1);
+  for (int e = 0; e < extra; ++e) {
+    const int a = pick(rng);
+    int b = pick(rng);
+    if (b == a) b = a % masses + 1;
+    link(a, b);
+  }
+  for (int j = 0; j < 3; ++j) t << "output u" << j << " = flow(m" << pick(rng) << ")\n";
+  t << "output defl = state(k" << links / 2 << ")\n";
+  return t.str();
+}
+
+// The largest difference between two runs' columns, each relative to the reference column's
+// largest |value|.
+double relative_difference(const SimulationResult& a, const SimulationResult& ref) {
+  REQUIRE(a.columns.size() == ref.columns.size());
+  double worst = 0.0;
+  for (std::size_t c = 0; c < ref.columns.size(); ++c) {
+    REQUIRE(a.columns[c].size() == ref.columns[c].size());
+    double scale = 0.0, diff = 0.0;
+    for (std::size_t k = 0; k < ref.columns[c].size(); ++k) {
+      scale = std::max(scale, std::abs(ref.columns[c][k]));
+      diff = std::max(diff, std::abs(a.columns[c][k] - ref.columns[c][k]));
+    }
+    if (scale > 0.0) worst = std::max(worst, diff / scale);
+  }
+  return worst;
+}
+
+// tests/bench/chain.bg with `cells` cells.
+std::string chain_text(int cells) {
+  std::string text = test::read_file(test::kSource / "tests/bench/chain.bg");
+  const std::string line = "param cells = 200";
+  const auto at = text.find(line);
+  REQUIRE(at != std::string::npos);
+  text.replace(at, line.size(), "param cells = " + std::to_string(cells));
+  return text;
+}
+
 }  // namespace exact_linear
 
 TEST_CASE("Exact linear: a damped oscillator forced by a sine from rest, against the closed form") {
@@ -53,35 +119,41 @@ TEST_CASE("Exact linear: a damped oscillator forced by a sine from rest, against
   const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
   REQUIRE(in.size() == 1);
   CHECK(in[0].constant == doctest::Approx(F1).epsilon(1e-15));
-  SimulationOptions o;
-  o.t_end = 20.0;
-  o.dt = 0.01;
-  const SimulationResult r = simulate_exact_linear(p.system, in, o);
-  REQUIRE(r.ok);
-  CHECK(r.names == result_names(p.system));
-  REQUIRE(r.names[0] == "x");
-  REQUIRE(r.names[1] == "v");
-  // The closed form.
-  const std::complex<double> xp = F0 / std::complex<double>(k - m * w * w, c * w);  // of e^{iwt}
-  const double w0 = std::sqrt(k / m), zeta = c / (2 * std::sqrt(k * m)),
-               wd = w0 * std::sqrt(1 - zeta * zeta);
-  // x_p(t) = Im(xp e^{iwt}) + F1/k; initial x(0) = 0, ẋ(0) = 0.
-  const double xp0 = xp.imag() + F1 / k, vp0 = w * xp.real();
-  const double a = -xp0, b = (-vp0 + zeta * w0 * a) / wd;
-  double worst = 0.0, worst_v = 0.0;
-  for (std::size_t i = 0; i < r.time.size(); ++i) {
-    const double t = r.time[i], decay = std::exp(-zeta * w0 * t);
-    const std::complex<double> e = xp * std::polar(1.0, w * t);
-    const double x = e.imag() + F1 / k + decay * (a * std::cos(wd * t) + b * std::sin(wd * t));
-    const double v = w * e.real() +
-                     decay * (-zeta * w0 * (a * std::cos(wd * t) + b * std::sin(wd * t)) +
-                              wd * (-a * std::sin(wd * t) + b * std::cos(wd * t)));
-    worst = std::max(worst, std::abs(r.columns[0][i] - x));
-    worst_v = std::max(worst_v, std::abs(r.columns[1][i] - v));
+  for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse}) {
+    CAPTURE(std::string(to_string(method)));
+    SimulationOptions o;
+    o.t_end = 20.0;
+    o.dt = 0.01;
+    o.exact_method = method;
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    REQUIRE(r.ok);
+    CHECK(r.statistics.exact_method == method);
+    CHECK(r.names == result_names(p.system));
+    REQUIRE(r.names[0] == "x");
+    REQUIRE(r.names[1] == "v");
+    // The closed form.
+    const std::complex<double> xp = F0 / std::complex<double>(k - m * w * w, c * w);  // of e^{iwt}
+    const double w0 = std::sqrt(k / m), zeta = c / (2 * std::sqrt(k * m)),
+                 wd = w0 * std::sqrt(1 - zeta * zeta);
+    // x_p(t) = Im(xp e^{iwt}) + F1/k; initial x(0) = 0, ẋ(0) = 0.
+    const double xp0 = xp.imag() + F1 / k, vp0 = w * xp.real();
+    const double a = -xp0, b = (-vp0 + zeta * w0 * a) / wd;
+    double worst = 0.0, worst_v = 0.0;
+    for (std::size_t i = 0; i < r.time.size(); ++i) {
+      const double t = r.time[i], decay = std::exp(-zeta * w0 * t);
+      const std::complex<double> e = xp * std::polar(1.0, w * t);
+      const double x = e.imag() + F1 / k + decay * (a * std::cos(wd * t) + b * std::sin(wd * t));
+      const double v =
+          w * e.real() + decay * (-zeta * w0 * (a * std::cos(wd * t) + b * std::sin(wd * t)) +
+                                  wd * (-a * std::sin(wd * t) + b * std::cos(wd * t)));
+      worst = std::max(worst, std::abs(r.columns[0][i] - x));
+      worst_v = std::max(worst_v, std::abs(r.columns[1][i] - v));
+    }
+    MESSAGE("oscillator (" << std::string(to_string(method)) << "): largest error in x " << worst
+                           << " m, in v " << worst_v << " m/s");
+    CHECK(worst < 1e-13);
+    CHECK(worst_v < 1e-12);
   }
-  MESSAGE("oscillator: largest error in x " << worst << " m, in v " << worst_v << " m/s");
-  CHECK(worst < 1e-13);
-  CHECK(worst_v < 1e-12);
 }
 
 TEST_CASE("Exact linear: a free mass under a constant force (A singular) and a resonance refused") {
@@ -92,9 +164,17 @@ TEST_CASE("Exact linear: a free mass under a constant force (A singular) and a r
   o.t_end = 3.0;
   o.dt = 0.1;
   o.columns = {"pos"};
-  const SimulationResult r = simulate_exact_linear(p.system, exact_linear::harmonic_or_fail(p), o);
-  for (std::size_t i = 0; i < r.time.size(); ++i)
-    CHECK(r.columns[0][i] == doctest::Approx(0.5 * 2.0 / 4.0 * r.time[i] * r.time[i]).epsilon(1e-13));
+  // A is a nilpotent Jordan block: no eigenvectors to speak of, and both exponentials exact.
+  for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse}) {
+    CAPTURE(std::string(to_string(method)));
+    o.exact_method = method;
+    const SimulationResult r =
+        simulate_exact_linear(p.system, exact_linear::harmonic_or_fail(p), o);
+    for (std::size_t i = 0; i < r.time.size(); ++i)
+      CHECK(r.columns[0][i] ==
+            doctest::Approx(0.5 * 2.0 / 4.0 * r.time[i] * r.time[i]).epsilon(1e-13));
+  }
+  o.exact_method = ExactMethod::kAuto;
   // An undamped oscillator forced at its own frequency has no bounded particular solution.
   o.columns.clear();
   const test::ParsedModel q = test::parse_and_derive(
@@ -146,19 +226,22 @@ TEST_CASE("Exact linear: steps and switched sines, on and between output times, 
                 step_response(t, 1.0052, 1.0);
        }},
   };
-  for (const Case& c : cases) {
-    CAPTURE(c.signal);
-    const test::ParsedModel p = test::parse_and_derive(rl(c.signal));
-    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
-    const SimulationResult r = simulate_exact_linear(p.system, in, o);
-    REQUIRE(r.ok);
-    REQUIRE(r.time.size() == 301);
-    double worst = 0.0;
-    for (std::size_t k = 0; k < r.time.size(); ++k)
-      worst = std::max(worst, std::abs(r.columns[0][k] - c.exact(r.time[k])));
-    MESSAGE(std::string(c.signal) << ": largest error " << worst << " A");
-    CHECK(worst < 1e-13);
-  }
+  for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse})
+    for (const Case& c : cases) {
+      CAPTURE(c.signal);
+      CAPTURE(std::string(to_string(method)));
+      o.exact_method = method;
+      const test::ParsedModel p = test::parse_and_derive(rl(c.signal));
+      const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+      const SimulationResult r = simulate_exact_linear(p.system, in, o);
+      REQUIRE(r.ok);
+      REQUIRE(r.time.size() == 301);
+      double worst = 0.0;
+      for (std::size_t k = 0; k < r.time.size(); ++k)
+        worst = std::max(worst, std::abs(r.columns[0][k] - c.exact(r.time[k])));
+      MESSAGE(std::string(c.signal) << ": largest error " << worst << " A");
+      CHECK(worst < 1e-13);
+    }
   // A delay moves the switch: step(t) delayed by 1.0037 s is the second case.
   {
     const test::ParsedModel p = test::parse_and_derive(
@@ -191,12 +274,17 @@ TEST_CASE("Exact linear: steps and switched sines, on and between output times, 
       return z.imag() - ip0 * std::exp(-R * t / L);
     };
     auto exact = [&](double t) { return t < tau ? on(t) : on(tau) * std::exp(-R * (t - tau) / L); };
-    const SimulationResult r = simulate_exact_linear(p.system, in, o);
-    double worst = 0.0;
-    for (std::size_t k = 0; k < r.time.size(); ++k)
-      worst = std::max(worst, std::abs(r.columns[0][k] - exact(r.time[k])));
-    MESSAGE("switched sine: largest error " << worst << " A");
-    CHECK(worst < 1e-13);
+    for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse}) {
+      o.exact_method = method;
+      const SimulationResult r = simulate_exact_linear(p.system, in, o);
+      double worst = 0.0;
+      for (std::size_t k = 0; k < r.time.size(); ++k)
+        worst = std::max(worst, std::abs(r.columns[0][k] - exact(r.time[k])));
+      MESSAGE("switched sine (" << std::string(to_string(method)) << "): largest error " << worst
+                                << " A");
+      CHECK(worst < 1e-13);
+    }
+    o.exact_method = ExactMethod::kAuto;
   }
   // A switch whose rate reaches an output (a velocity source on a mass: its force is m u̇ + k q,
   // G ≠ 0) is an impulse there: not read as piecewise, and refused when given so.
@@ -351,4 +439,121 @@ TEST_CASE("Exact linear: two harmonics from a late start, runs shorter than a bl
     CHECK(worst < 1e-14);
     CHECK(worst_a < 1e-12);
   }
+}
+
+TEST_CASE("Exact linear: the sparse method against the dense one on random networks") {
+  // Random stable networks of 8 to 60 masses (23 to 240 states), a constant and harmonic force,
+  // a random initial state, every output and state recorded: the two methods agree to 1e-9 of
+  // each column's largest value (measured: below 1e-12).
+  std::mt19937 rng(14);
+  double worst = 0.0;
+  for (int trial = 0; trial < 12; ++trial) {
+    const int masses = 8 + static_cast<int>(rng() % 53), extra = static_cast<int>(rng() % 6);
+    CAPTURE(trial);
+    const test::ParsedModel p =
+        test::parse_and_derive(exact_linear::random_network(rng, masses, extra));
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    SimulationOptions o;
+    o.t_end = 2.0;
+    o.dt = 2e-3;
+    std::normal_distribution<double> x0(0.0, 1e-3);
+    for (std::size_t i = 0; i < p.system.states().size(); ++i) o.x0.push_back(x0(rng));
+    o.exact_method = ExactMethod::kDense;
+    const SimulationResult dense = simulate_exact_linear(p.system, in, o);
+    o.exact_method = ExactMethod::kSparse;
+    const SimulationResult sparse = simulate_exact_linear(p.system, in, o);
+    REQUIRE(dense.ok);
+    REQUIRE(sparse.ok);
+    CHECK(dense.statistics.exact_method == ExactMethod::kDense);
+    CHECK(sparse.statistics.exact_method == ExactMethod::kSparse);
+    CHECK(sparse.statistics.exact_stored > 0);
+    CHECK(sparse.statistics.exact_dropped < 1e-14);
+    const double d = exact_linear::relative_difference(sparse, dense);
+    CHECK(d < 1e-9);
+    worst = std::max(worst, d);
+  }
+  MESSAGE("random networks: sparse against dense, largest relative difference " << worst);
+}
+
+TEST_CASE("Exact linear: the benchmark chain, sparse against dense, and past the dense limit") {
+  // 100 cells (199 states), the ten velocities over 2 s at 1 ms: sparse within 1e-9 of dense.
+  {
+    const test::ParsedModel p = test::parse_and_derive(exact_linear::chain_text(100));
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    SimulationOptions o;
+    o.t_end = 2.0;
+    o.exact_method = ExactMethod::kDense;
+    const SimulationResult dense = simulate_exact_linear(p.system, in, o);
+    o.exact_method = ExactMethod::kAuto;  // 199 states: sparse, by itself
+    const SimulationResult sparse = simulate_exact_linear(p.system, in, o);
+    CHECK(sparse.statistics.exact_method == ExactMethod::kSparse);
+    const double d = exact_linear::relative_difference(sparse, dense);
+    MESSAGE("chain of 100 cells: sparse against dense, largest relative difference "
+            << d << "; step matrix " << sparse.statistics.exact_stored << " entries (dense "
+            << (10 + 199) * 199 << ")");
+    CHECK(d < 1e-9);
+    // With a step of 1 s, e^{A dt} fills: under kAuto the dense method runs.
+    o.dt = 1.0;
+    CHECK(simulate_exact_linear(p.system, in, o).statistics.exact_method == ExactMethod::kDense);
+  }
+  // 300 cells (599 states): past the dense method's 400, which refuses; the sparse one runs, and
+  // the chain being free, the sum of its momenta is the impulse of the unit force, t.
+  {
+    const test::ParsedModel p = test::parse_and_derive(exact_linear::chain_text(300));
+    const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+    SimulationOptions o;
+    o.t_end = 1.0;
+    o.exact_method = ExactMethod::kDense;
+    CHECK_THROWS_WITH_AS((void)simulate_exact_linear(p.system, in, o),
+                         doctest::Contains("599 states, more than the 400"), Error);
+    o.exact_method = ExactMethod::kAuto;
+    for (int i = 1; i <= 300; ++i) o.columns.push_back("p_m" + std::to_string(i));
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    REQUIRE(r.ok);
+    CHECK(r.statistics.exact_method == ExactMethod::kSparse);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k) {
+      double sum = 0.0;
+      for (const auto& c : r.columns) sum += c[k];
+      worst = std::max(worst, std::abs(sum - r.time[k]));
+    }
+    MESSAGE("chain of 300 cells: sum of momenta against t, largest error " << worst << " N s");
+    CHECK(worst < 1e-11);
+  }
+}
+
+TEST_CASE("Exact linear: a critically damped oscillator (a Jordan block) against its closed form") {
+  // m = 1, k = 4, c = 4: ζ = 1, A has the double eigenvalue −2 with one eigenvector. From
+  // x(0) = 0.3 at rest, with a force of 2 switched on at τ = 0.5037 s (between output times):
+  // x = 0.3 (1 + 2t) e^{−2t} + [t ≥ τ] (2/4) (1 − (1 + 2(t − τ)) e^{−2(t − τ)}).
+  const test::ParsedModel p = test::parse_and_derive(
+      "bondgraph 1\ninput force = 2 * step(t - 0.5037)\nSe F = force\n1 v\nI mass = 1\n"
+      "R damper = 4\nC spring = 1/4\nbond F -> v\nbond v -> mass\nbond v -> damper\n"
+      "bond v -> spring\ninit spring = 0.3\noutput x = state(spring)\n");
+  const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+  const double tau = 0.5037;
+  auto exact = [&](double t) {
+    double x = 0.3 * (1 + 2 * t) * std::exp(-2 * t);
+    if (t >= tau) x += 0.5 * (1 - (1 + 2 * (t - tau)) * std::exp(-2 * (t - tau)));
+    return x;
+  };
+  for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse}) {
+    CAPTURE(std::string(to_string(method)));
+    SimulationOptions o;
+    o.t_end = 6.0;
+    o.dt = 0.01;
+    o.columns = {"x"};
+    o.x0 = initial_state(p.model, p.system);
+    o.exact_method = method;
+    const SimulationResult r = simulate_exact_linear(p.system, in, o);
+    REQUIRE(r.ok);
+    CHECK(r.statistics.exact_method == method);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < r.time.size(); ++k)
+      worst = std::max(worst, std::abs(r.columns[0][k] - exact(r.time[k])));
+    MESSAGE("critically damped (" << std::string(to_string(method)) << "): largest error " << worst
+                                  << " m");
+    CHECK(worst < 1e-13);
+  }
+  CHECK(std::string(to_string(ExactMethod::kAuto)) == "auto");
 }
