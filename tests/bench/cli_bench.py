@@ -68,6 +68,9 @@ def main():
          [b, "simulate", qcar, "--states", "-o", f"{out}/qs.csv"], args.runs),
         ("chain 200, 10 outputs", [b, "simulate", chain, outputs, "-o", f"{out}/c.csv"], 5),
         ("chain 200, --states", [b, "simulate", chain, "--states", "-o", f"{out}/cs.csv"], 5),
+        # The exact run asked for: above 128 states, the sparse exponential (docs/simulation.md).
+        ("chain 200, 10 outputs, --solver exact",
+         [b, "simulate", chain, outputs, "--solver", "exact", "-o", f"{out}/ce.csv"], 5),
         ("chain 1000 equations JSON",
          [b, "demo", "chain", "1000", "--format", "json", "-o", f"{out}/c.json"], 3),
     ]
@@ -75,6 +78,9 @@ def main():
         cases.append(("chain 10^4, 10 outputs",
                       [b, "simulate", chain, "--set", "cells=10000", outputs, "--no-progress",
                        "-o", f"{out}/c4.csv"], 3))
+        cases.append(("chain 10^4, 10 outputs, --solver exact",
+                      [b, "simulate", chain, "--set", "cells=10000", outputs, "--no-progress",
+                       "--solver", "exact", "-o", f"{out}/c4e.csv"], 3))
     only = [name for name in args.only.split(",") if name]
     print(f"bgsim: {b}")
     print("| case | wall (median) | CPU (median) | max RSS |")
