@@ -83,6 +83,89 @@ void product(const Stretches& s, const double* x, double* y) {
                     y);
 }
 
+Bands bands_of(const RowSparse& m) {
+  Bands b;
+  b.rows = static_cast<long>(m.rows());
+  for (long r0 = 0; r0 < b.rows; r0 += kBandRows) {
+    const long r1 = std::min(b.rows, r0 + kBandRows);
+    long lo = 0, hi = -1;
+    for (long i = r0; i < r1; ++i) {
+      for (RowSparse::InnerIterator it(m, i); it; ++it) {
+        if (it.value() == 0.0) continue;
+        const auto c = static_cast<long>(it.col());
+        if (hi < lo) lo = hi = c;
+        lo = std::min(lo, c);
+        hi = std::max(hi, c);
+      }
+    }
+    b.first.push_back(hi < lo ? 0 : lo);
+    b.count.push_back(hi < lo ? 0 : hi - lo + 1);
+    b.offset.push_back(b.stored());
+    b.values.resize(b.values.size() + static_cast<std::size_t>(b.count.back() * kBandRows), 0.0);
+    for (long i = r0; i < r1; ++i) {
+      for (RowSparse::InnerIterator it(m, i); it; ++it) {
+        if (it.value() == 0.0) continue;
+        const long j = static_cast<long>(it.col()) - lo;
+        b.values[static_cast<std::size_t>(b.offset.back() + j * kBandRows + (i - r0))] = it.value();
+      }
+    }
+  }
+  return b;
+}
+
+namespace {
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+[[gnu::target_clones("arch=x86-64-v3", "default")]]
+#endif
+void bands_product(const long* __restrict first, const long* __restrict count,
+                   const long* __restrict offset, long groups, long rows,
+                   const double* __restrict values, const double* __restrict x,
+                   double* __restrict y) {
+  static_assert(kBandRows == 8, "two vectors of four rows a column");
+  for (long g = 0; g < groups; ++g) {
+    const double* v = values + offset[g];
+    const double* xg = x + first[g];
+    const long c = count[g];
+    // Two columns at a time into separate sums, so that four multiply-adds are in flight.
+    Lanes a0 = {}, a1 = {}, b0 = {}, b1 = {}, t0, t1, t2, t3;
+    long j = 0;
+    for (; j + 2 <= c; j += 2, v += 2 * kBandRows) {
+      const Lanes x0 = {xg[j], xg[j], xg[j], xg[j]};
+      const Lanes x1 = {xg[j + 1], xg[j + 1], xg[j + 1], xg[j + 1]};
+      std::memcpy(&t0, v, sizeof t0);
+      std::memcpy(&t1, v + 4, sizeof t1);
+      std::memcpy(&t2, v + 8, sizeof t2);
+      std::memcpy(&t3, v + 12, sizeof t3);
+      a0 += t0 * x0;
+      a1 += t1 * x0;
+      b0 += t2 * x1;
+      b1 += t3 * x1;
+    }
+    if (j < c) {
+      const Lanes x0 = {xg[j], xg[j], xg[j], xg[j]};
+      std::memcpy(&t0, v, sizeof t0);
+      std::memcpy(&t1, v + 4, sizeof t1);
+      a0 += t0 * x0;
+      a1 += t1 * x0;
+    }
+    a0 += b0;
+    a1 += b1;
+    double out[kBandRows];
+    std::memcpy(out, &a0, sizeof a0);
+    std::memcpy(out + 4, &a1, sizeof a1);
+    const long r0 = g * kBandRows;
+    for (long r = 0; r < kBandRows && r0 + r < rows; ++r) y[r0 + r] = out[r];
+  }
+}
+
+}  // namespace
+
+void product(const Bands& b, const double* x, double* y) {
+  bands_product(b.first.data(), b.count.data(), b.offset.data(), b.groups(), b.rows,
+                b.values.data(), x, y);
+}
+
 namespace {
 
 // The reverse Cuthill–McKee order of the graph of A + Aᵀ (order[new] = old): each component from

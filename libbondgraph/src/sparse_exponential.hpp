@@ -26,6 +26,24 @@ struct Stretches {
 // y = M x (y holds M.rows() values; x and y do not overlap).
 void product(const Stretches& s, const double* x, double* y);
 
+// M stored by groups of kBandRows rows, each group the window of columns from the first to the
+// last nonzero of its rows, column by column (kBandRows values a column, zeros where a row has
+// none): y = M x is then, a group at a time, x_j broadcast times a column's values into vector
+// registers, as the dense kernel does, with no sum across a vector a row. For e^{A dt} in a
+// banded order, whose rows' windows shift by about a column a row, the window of a group is
+// kBandRows − 1 columns wider than a row's band.
+inline constexpr long kBandRows = 8;
+struct Bands {
+  std::vector<long> first, count, offset;  // per group
+  std::vector<double> values;
+  long rows = 0;
+  [[nodiscard]] long groups() const { return static_cast<long>(first.size()); }
+  [[nodiscard]] long stored() const { return static_cast<long>(values.size()); }
+};
+
+[[nodiscard]] Bands bands_of(const RowSparse& m);
+void product(const Bands& b, const double* x, double* y);
+
 // The sparse method's order of the states (order[new] = old, position[old] = new) and A there,
 // balanced (D⁻¹ P A Pᵀ D, diag D).
 struct InnerForm {
