@@ -80,6 +80,8 @@ std::vector<double> by_chunks(const Eigen::MatrixXd& m) {
   return out;
 }
 
+using detail::Bands;
+using detail::bands_of;
 using detail::inner_form;
 using detail::InnerForm;
 using detail::product;
@@ -354,12 +356,31 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     for (const auto& [om, P] : by_omega) {
       seg.omega.push_back(om);
       const double hz = om / (2.0 * std::numbers::pi);
+      auto singular = [&]() {
+        return Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(om) +
+                     " rad/s (an undamped mode at a forcing frequency has no bounded particular "
+                     "solution)");
+      };
       try {
         seg.X.col(w) = states_response->response(hz, P);
       } catch (const Error&) {
-        throw Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(om) +
-                    " rad/s (an undamped mode at a forcing frequency has no bounded particular "
-                    "solution)");
+        throw singular();
+      }
+      if (sparse) {
+        // The sparse LU knows no eigenvalues: in the balanced coordinates, ‖rhs‖ / ‖x‖ bounds
+        // the smallest singular value of iω I − A from above, and below 1e-12 max(1, ω) (the
+        // dense method's distance to a pole) the frequency is on an undamped mode to rounding.
+        const Eigen::VectorXcd rhs =
+            lm.B_sparse.cast<std::complex<double>>() * P +
+            std::complex<double>(0.0, om) * (lm.F_sparse.cast<std::complex<double>>() * P);
+        double rhs_norm = 0.0, x_norm = 0.0;
+        for (Eigen::Index i = 0; i < ni; ++i) {
+          const double d = d_inner(position[static_cast<std::size_t>(i)]);
+          rhs_norm = std::max(rhs_norm, std::abs(rhs(i)) / d);
+          x_norm = std::max(x_norm, std::abs(seg.X(i, w)) / d);
+        }
+        if (x_norm > 0.0 && rhs_norm <= 1e-12 * std::max(1.0, std::abs(om)) * x_norm)
+          throw singular();
       }
       seg.H.col(w) =
           (sparse ? Eigen::VectorXcd(S_sparse.cast<std::complex<double>>() * seg.X.col(w))
@@ -524,21 +545,20 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
   // One product a step gives the columns' free part and the next free state: [S; e^{A dt}] w,
   // dense by chunks, or sparse by rows' stretches (S's columns in the sparse method's order).
   std::vector<double> step;
-  Stretches step_stretches;
+  Stretches columns_stretches;  // S, by rows' stretches (a row or two of a few states each)
+  Bands phi_bands;              // e^{A dt}, by groups of rows
   const long step_chunks = chunks_of(nc + ni);
   if (sparse) {
     std::vector<Eigen::Triplet<double>> entries;
     for (Eigen::Index c = 0; c < nc; ++c)
       for (RowSparse::InnerIterator it(S_sparse, c); it; ++it)
         entries.emplace_back(c, position[static_cast<std::size_t>(it.col())], it.value());
-    for (Eigen::Index i = 0; i < ni; ++i)
-      for (RowSparse::InnerIterator it(phi_sparse, i); it; ++it)
-        entries.emplace_back(nc + i, it.col(), it.value());
-    RowSparse step_matrix(nc + ni, ni);
-    step_matrix.setFromTriplets(entries.begin(), entries.end());
-    step_stretches = stretches_of(step_matrix);
+    RowSparse columns_matrix(nc, ni);
+    columns_matrix.setFromTriplets(entries.begin(), entries.end());
+    columns_stretches = stretches_of(columns_matrix);
+    phi_bands = bands_of(phi_sparse);
     stats.exact_method = ExactMethod::kSparse;
-    stats.exact_stored = step_stretches.stored();
+    stats.exact_stored = columns_stretches.stored() + phi_bands.stored();
   } else {
     Eigen::MatrixXd step_matrix(nc + ni, ni);
     step_matrix << S, phi;
@@ -554,7 +574,8 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     const long j = (k - segment_start) % block;
     if (j == 0 && cur.harmonics() > 0) harmonic_block(t);
     if (sparse) {
-      product(step_stretches, free.data(), out.data());
+      product(columns_stretches, free.data(), out.data());
+      product(phi_bands, free.data(), out.data() + nc);
     } else {
       product_by_chunks(step.data(), step_chunks, ni, free.data(), out.data());
     }

@@ -522,6 +522,47 @@ TEST_CASE("Exact linear: the benchmark chain, sparse against dense, and past the
   }
 }
 
+TEST_CASE(
+    "Exact linear: an undamped chain forced at a natural frequency is refused by both methods") {
+  // 70 cells without dampers: free–free, ω_j = 2 √(k/m) sin(jπ/(2·70)); forced at ω_1 there is
+  // no bounded particular solution, and neither method may give a number.
+  std::string text = exact_linear::chain_text(70);
+  for (const auto& [from, to] :
+       {std::pair<std::string, std::string>{"param c = 10 [N*s/m]", "param c = 0 [N*s/m]"},
+        {"input force = step(t)", "input force = sin(200.0 * sin(pi / 140) * t)"}}) {
+    const auto at = text.find(from);
+    REQUIRE(at != std::string::npos);
+    text.replace(at, from.size(), to);
+  }
+  const test::ParsedModel p = test::parse_and_derive(text);
+  REQUIRE(p.system.states().size() == 139);
+  const std::vector<HarmonicSignal> in = exact_linear::harmonic_or_fail(p);
+  for (const ExactMethod method : {ExactMethod::kDense, ExactMethod::kSparse}) {
+    CAPTURE(std::string(to_string(method)));
+    SimulationOptions o;
+    o.t_end = 0.1;
+    o.exact_method = method;
+    CHECK_THROWS_WITH_AS((void)simulate_exact_linear(p.system, in, o),
+                         doctest::Contains("iω I − A is singular"), Error);
+  }
+  // 1e-6 off the mode the response is large but bounded: both methods run, and agree to 1e-6 of
+  // the columns' size (the solve's condition is about 1e6 there, times the 1e-13 to which the
+  // methods agree elsewhere; measured 4.5e-8). Over 2 s, so that the
+  // far masses move (the wave crosses the chain in 0.7 s): before it, their values are the
+  // rounding of a particular solution and a free part that cancel.
+  std::vector<HarmonicSignal> off = in;
+  for (double& w : off[0].omega) w *= 1.0 + 1e-6;
+  SimulationOptions o;
+  o.t_end = 2.0;
+  o.exact_method = ExactMethod::kDense;
+  const SimulationResult dense = simulate_exact_linear(p.system, off, o);
+  o.exact_method = ExactMethod::kSparse;
+  const SimulationResult sparse = simulate_exact_linear(p.system, off, o);
+  const double d = exact_linear::relative_difference(sparse, dense);
+  MESSAGE("undamped chain 1e-6 off its mode: sparse against dense " << d);
+  CHECK(d < 1e-6);
+}
+
 TEST_CASE("Exact linear: a critically damped oscillator (a Jordan block) against its closed form") {
   // m = 1, k = 4, c = 4: ζ = 1, A has the double eigenvalue −2 with one eigenvector. From
   // x(0) = 0.3 at rest, with a force of 2 switched on at τ = 0.5037 s (between output times):
