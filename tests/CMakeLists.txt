@@ -281,7 +281,14 @@ add_test(NAME bgsim.simulate_exact
   COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/models/truck/paper.bg --solver exact --stats --no-progress -o exact.csv
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.simulate_exact PROPERTIES PASS_REGULAR_EXPRESSION
-  "solver exact: 10000 output steps by the matrix exponential of dt")
+  "solver exact: 10000 output steps by the matrix exponential of dt \\(dense\\)")
+# Above kMostDenseExactStates states the exact run steps a sparse e^{A dt}, and --stats says so
+# with what it stored and the bound on what it dropped (the chain of 100 cells: 199 states).
+add_test(NAME bgsim.simulate_exact_sparse
+  COMMAND bgsim simulate ${PROJECT_SOURCE_DIR}/tests/bench/chain.bg --set cells=100 --solver exact --stats --no-progress -o exact_sparse.csv
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_exact_sparse PROPERTIES PASS_REGULAR_EXPRESSION
+  "solver exact: 10000 output steps by the matrix exponential of dt \\(sparse, [0-9]+ entries stored, the dropped ones bounded by [0-9.e+-]+\\)")
 # With nothing naming the integrator, a linear circuit on a sine source is solved exactly, and
 # --stats says it was chosen; naming a tolerance runs CVODE.
 add_test(NAME bgsim.simulate_exact_chosen

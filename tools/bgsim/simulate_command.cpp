@@ -696,8 +696,14 @@ int simulate_command(const std::vector<std::string>& args) {
                                              "--solver to integrate)"
                                            : "")
               << ": " << result.statistics.steps
-              << " output steps by the matrix exponential of dt, the inputs' harmonics by their "
-                 "particular solution"
+              << " output steps by the matrix exponential of dt ("
+              << bondgraph::to_string(result.statistics.exact_method)
+              << (result.statistics.exact_method == bondgraph::ExactMethod::kSparse
+                      ? ", " + std::to_string(result.statistics.exact_stored) +
+                            " entries stored, the dropped ones bounded by " +
+                            bondgraph::format_number(result.statistics.exact_dropped)
+                      : std::string())
+              << "), the inputs' harmonics by their particular solution"
               << (switches == 0 ? std::string()
                                 : ", " + std::to_string(switches) + " input switch" +
                                       (switches == 1 ? "" : "es") + " by their jumps")
