@@ -356,8 +356,9 @@ SimulationResult simulate_exact_linear(const EquationSystem& system,
     for (const auto& [om, P] : by_omega) {
       seg.omega.push_back(om);
       const double hz = om / (2.0 * std::numbers::pi);
-      auto singular = [&]() {
-        return Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(om) +
+      const double omega = om;  // a structured binding cannot be captured (C++20, clang 14)
+      auto singular = [omega]() {
+        return Error("simulate_exact_linear: iω I − A is singular at ω = " + format_number(omega) +
                      " rad/s (an undamped mode at a forcing frequency has no bounded particular "
                      "solution)");
       };
