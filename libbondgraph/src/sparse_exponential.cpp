@@ -8,6 +8,9 @@
 #include <cstring>
 #include <string>
 
+#include <boost/graph/adjacency_list.hpp>
+#include <boost/graph/cuthill_mckee_ordering.hpp>
+
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/expression.hpp"
 
@@ -168,79 +171,27 @@ void product(const Bands& b, const double* x, double* y) {
 
 namespace {
 
-// The reverse Cuthill–McKee order of the graph of A + Aᵀ (order[new] = old): each component from
-// a pseudo-peripheral node of least degree, neighbours taken by increasing degree. It makes the
-// band of a chain's A (and so of e^{A dt}) narrow whatever order the derivation gave the states.
+// The reverse Cuthill–McKee order of the graph of A + Aᵀ (order[new] = old), by Boost.Graph:
+// each component from a pseudo-peripheral node, neighbours taken by increasing degree. It makes
+// the band of a chain's A (and so of e^{A dt}) narrow whatever order the derivation gave the
+// states.
 std::vector<Eigen::Index> reverse_cuthill_mckee(const RowSparse& a) {
+  using Graph = boost::adjacency_list<
+      boost::setS, boost::vecS, boost::undirectedS,
+      boost::property<boost::vertex_color_t, boost::default_color_type,
+                      boost::property<boost::vertex_degree_t, std::size_t>>>;
   const Eigen::Index n = a.rows();
-  std::vector<std::vector<Eigen::Index>> adj(static_cast<std::size_t>(n));
+  Graph g(static_cast<std::size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) {
     for (RowSparse::InnerIterator it(a, i); it; ++it) {
-      if (it.col() == i || it.value() == 0.0) continue;
-      adj[static_cast<std::size_t>(i)].push_back(it.col());
-      adj[static_cast<std::size_t>(it.col())].push_back(i);
+      if (it.col() != i && it.value() != 0.0)
+        boost::add_edge(static_cast<std::size_t>(i), static_cast<std::size_t>(it.col()), g);
     }
   }
-  for (auto& l : adj) {
-    std::sort(l.begin(), l.end());
-    l.erase(std::unique(l.begin(), l.end()), l.end());
-  }
-  auto degree = [&](Eigen::Index v) { return adj[static_cast<std::size_t>(v)].size(); };
-  std::vector<char> placed(static_cast<std::size_t>(n), 0);
-  std::vector<long> mark(static_cast<std::size_t>(n), -1);
-  long stamp = 0;
-  // The last level of a breadth-first search from `root` over the nodes not yet placed.
-  auto last_level = [&](Eigen::Index root) {
-    ++stamp;
-    std::vector<Eigen::Index> level{root}, next;
-    mark[static_cast<std::size_t>(root)] = stamp;
-    while (true) {
-      next.clear();
-      for (const Eigen::Index v : level) {
-        for (const Eigen::Index w : adj[static_cast<std::size_t>(v)]) {
-          if (placed[static_cast<std::size_t>(w)] || mark[static_cast<std::size_t>(w)] == stamp)
-            continue;
-          mark[static_cast<std::size_t>(w)] = stamp;
-          next.push_back(w);
-        }
-      }
-      if (next.empty()) return level;
-      level.swap(next);
-    }
-  };
-  std::vector<Eigen::Index> order;
-  order.reserve(static_cast<std::size_t>(n));
-  std::vector<Eigen::Index> by_degree(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) by_degree[static_cast<std::size_t>(i)] = i;
-  std::stable_sort(by_degree.begin(), by_degree.end(),
-                   [&](Eigen::Index x, Eigen::Index y) { return degree(x) < degree(y); });
-  for (const Eigen::Index start : by_degree) {
-    if (placed[static_cast<std::size_t>(start)]) continue;
-    Eigen::Index root = start;
-    for (int round = 0; round < 2; ++round) {
-      const std::vector<Eigen::Index> last = last_level(root);
-      root = *std::min_element(last.begin(), last.end(), [&](Eigen::Index x, Eigen::Index y) {
-        return degree(x) < degree(y);
-      });
-    }
-    const std::size_t begin = order.size();
-    order.push_back(root);
-    placed[static_cast<std::size_t>(root)] = 1;
-    for (std::size_t q = begin; q < order.size(); ++q) {
-      std::vector<Eigen::Index> fresh;
-      for (const Eigen::Index w : adj[static_cast<std::size_t>(order[q])]) {
-        if (!placed[static_cast<std::size_t>(w)]) {
-          placed[static_cast<std::size_t>(w)] = 1;
-          fresh.push_back(w);
-        }
-      }
-      std::stable_sort(fresh.begin(), fresh.end(),
-                       [&](Eigen::Index x, Eigen::Index y) { return degree(x) < degree(y); });
-      order.insert(order.end(), fresh.begin(), fresh.end());
-    }
-  }
-  std::reverse(order.begin(), order.end());
-  return order;
+  std::vector<std::size_t> order(static_cast<std::size_t>(n));
+  boost::cuthill_mckee_ordering(g, order.rbegin(), boost::get(boost::vertex_color, g),
+                                boost::make_degree_map(g));
+  return {order.begin(), order.end()};
 }
 
 // detail::balance on a sparse matrix: the same sweeps (Parlett and Reinsch), each state's
