@@ -36,10 +36,11 @@ if(BONDGRAPH_SANITIZE)
   # The libraries, bgsim and the fuzz targets are instrumented. A target with the property
   # BONDGRAPH_UNINSTRUMENTED (the doctest suite: its own code is test code) is linked with the
   # sanitizers' runtime and calls the instrumented libraries, but is not instrumented itself,
-  # which halves the sanitized build's largest part.
+  # which halves the sanitized build's largest part. UBSan's object-size check is left out: ASan
+  # finds every access it would, and with it the parser's largest batch took 150 s against 124.
   target_compile_options(bondgraph_warnings INTERFACE
     $<$<NOT:$<BOOL:$<TARGET_PROPERTY:BONDGRAPH_UNINSTRUMENTED>>>:-fsanitize=address,undefined
-    -fno-sanitize-recover=all> -fno-omit-frame-pointer)
+    -fno-sanitize=object-size -fno-sanitize-recover=all> -fno-omit-frame-pointer)
   target_link_options(bondgraph_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 if(BONDGRAPH_FUZZ)

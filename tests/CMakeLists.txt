@@ -49,7 +49,16 @@ set_target_properties(core_tests PROPERTIES BONDGRAPH_UNINSTRUMENTED ON)
 target_link_libraries(core_tests PRIVATE bondgraph::bondgraph bondgraph::parser bgsim_ranks_local doctest::doctest bondgraph_warnings)
 # The suite's own code at -O1 in the optimised builds: its numerics run in the libraries, which
 # keep their level; measured on a batch of 7 files, 84 s to compile against 134 s at -O3.
-target_compile_options(core_tests PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
+# Under the sanitizers (clang) at -O0: a batch compiles in 33 s against 76 s at -O1, and the
+# suite's CPU time did not grow. The three files whose own loops are numerical (reference
+# solutions in Eigen) keep -O1, compiled alone: at -O0 their tests took 3-10 times as long.
+if(BONDGRAPH_SANITIZE)
+  target_compile_options(core_tests PRIVATE -O0)
+  set_source_files_properties(core/analysis_test.cpp core/field_test.cpp core/exact_linear_test.cpp
+    PROPERTIES COMPILE_OPTIONS -O1)
+else()
+  target_compile_options(core_tests PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
+endif()
 target_compile_definitions(core_tests PRIVATE BONDGRAPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The sanitized run samples the heaviest loops (test::kSanitized in test_util.hpp).
 if(BONDGRAPH_SANITIZE)
@@ -289,6 +298,13 @@ add_test(NAME bgsim.simulate_exact_sparse
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(bgsim.simulate_exact_sparse PROPERTIES PASS_REGULAR_EXPRESSION
   "solver exact: 10000 output steps by the matrix exponential of dt \\(sparse, [0-9]+ entries stored, the dropped ones bounded by [0-9.e+-]+\\)")
+# Above 128 states the exact run is chosen by itself where its step is sparse: the JSON results
+# name the method, what it stores and the bound on what it drops.
+add_test(NAME bgsim.simulate_exact_sparse_chosen
+  COMMAND sh -c "rm -f chosen_sparse.json && '$<TARGET_FILE:bgsim>' simulate '${PROJECT_SOURCE_DIR}/tests/bench/chain.bg' --set cells=100 --stats --no-progress -o chosen_sparse.json && grep -q '\"method\":\"sparse\"' chosen_sparse.json && grep -q '\"stored\":[1-9]' chosen_sparse.json && grep -q '\"dropped_bound\":[0-9]' chosen_sparse.json && echo json-ok"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(bgsim.simulate_exact_sparse_chosen PROPERTIES PASS_REGULAR_EXPRESSION
+  "solver exact \\(chosen: [^)]*\\): 10000 output steps by the matrix exponential of dt \\(sparse, [0-9]+ entries stored, the dropped ones bounded by [0-9.e+-]+\\).*json-ok")
 # With nothing naming the integrator, a linear circuit on a sine source is solved exactly, and
 # --stats says it was chosen; naming a tolerance runs CVODE.
 add_test(NAME bgsim.simulate_exact_chosen

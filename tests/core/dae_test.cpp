@@ -451,7 +451,7 @@ TEST_CASE("DAE: IDA takes the analytic Jacobian of a DAE, dense when small, KLU 
     const test::ParsedModel p = test::parse_and_derive(chain(cells));
     REQUIRE(p.system.algebraic().size() == static_cast<std::size_t>(cells - 1));
     SimulationOptions o;
-    o.t_end = 0.5;
+    o.t_end = test::kSanitized ? 0.2 : 0.5;
     o.dt = 0.01;
     o.solver = Solver::kIda;
     o.rtol = 1e-8;

@@ -335,7 +335,8 @@ TEST_CASE("Exact linear: the paper's truck on its road against CVODE at tight to
     CAPTURE(sine);
     const test::ParsedModel p = test::parse_and_derive(exact_linear::truck_text(sine));
     SimulationOptions o;
-    o.t_end = sine ? 2.0 : 10.0;
+    // Sanitized: 3 s of the road (every axle's delay passed) and 1 s of the sine.
+    o.t_end = sine ? (test::kSanitized ? 1.0 : 2.0) : (test::kSanitized ? 3.0 : 10.0);
     o.dt = 1e-3;
     for (const OutputRequest& out : p.system.outputs()) o.columns.push_back(out.name);
     const SimulationResult exact =
@@ -361,7 +362,7 @@ TEST_CASE("Exact linear: the truck's run is its own at a quarter of the step, an
   const test::ParsedModel p = test::parse_and_derive(exact_linear::truck_text(false));
   const std::vector<HarmonicSignal> h = exact_linear::harmonic_or_fail(p);
   SimulationOptions o;
-  o.t_end = 10.0;
+  o.t_end = test::kSanitized ? 3.0 : 10.0;
   o.dt = 1e-3;
   o.columns = {"cg.disp", "cg.vel", "cab.disp"};
   const SimulationResult a = simulate_exact_linear(p.system, h, o);

@@ -390,7 +390,8 @@ TEST_CASE("Simulation: a large nonlinear chain runs on KLU with the sparse analy
   // the first springs pass 1 mm, where the cubic force overtakes the linear one.
   DerivationOptions d;
   d.symbolic_limit = 0;
-  const EquationSystem s = test::derive(examples::nonlinear_chain(300), d);
+  // Sanitized: 150 cells, still KLU's (above 100 states).
+  const EquationSystem s = test::derive(examples::nonlinear_chain(test::kSanitized ? 150 : 300), d);
   REQUIRE_FALSE(s.is_linear());
   const InputFunction force = [](double t, std::span<double> u) {
     u[0] = 30.0 * std::sin(2 * 3.141592653589793 * 2.0 * t);
@@ -1020,19 +1021,43 @@ TEST_CASE("ModelSimulation: a loaded model simulated as its file says, in one ca
     step_error = std::max(step_error, std::abs(step_run.column("p_L")[k] - p));
   }
   CHECK(step_error < 1e-13);
-  // Chosen exact up to kMostChosenExactStates states; above, CVODE's sparse steps cost less than
-  // the dense exponential's n² a step, unless the exact run is asked for.
-  for (const auto& [cells, solver] :
-       std::vector<std::pair<const char*, const char*>>{{"60", "exact"}, {"70", "cvode-bdf"}}) {
+  // Chosen exact up to kMostChosenExactStates states (dense); above them where the step is
+  // sparse at the run's dt (1 ms: e^{A dt} of the 139-state chain keeps 4650 of its 19321
+  // entries), and CVODE where it fills (10 ms), whose sparse steps then cost less than the dense
+  // exponential's n² a step, unless the exact run is asked for.
+  struct ChainCase {
+    const char* cells;
+    const char* dt;
+    const char* solver;
+    ExactMethod method;
+  };
+  for (const ChainCase& c : {ChainCase{"60", "1e-3", "exact", ExactMethod::kDense},
+                             ChainCase{"70", "1e-3", "exact", ExactMethod::kSparse},
+                             ChainCase{"70", "1e-2", "cvode-bdf", ExactMethod::kDense}}) {
     ParseOptions po;
-    po.overrides = {{"cells", cells}};
+    po.overrides = {{"cells", c.cells}, {"dt", c.dt}, {"t_end", "0.05"}};
     SourceManager chain_sources;
     const Model chain = load_model(test::kSource / "tests/bench/chain.bg", chain_sources, po);
     ModelSimulation chain_run(chain);
     CAPTURE(chain_run.system().states().size());
-    CHECK(chain_run.solver() == solver);
+    CAPTURE(c.dt);
+    CHECK(chain_run.solver() == c.solver);
     chain_run.set_solver("exact");
     CHECK(chain_run.solver() == "exact");
+    const SimulationResult exact = chain_run.run();
+    REQUIRE(exact.ok);
+    CHECK(exact.statistics.exact_method == c.method);
+  }
+  // The choice follows an output step set after loading: at 10 ms, CVODE again.
+  {
+    ParseOptions po;
+    po.overrides = {{"cells", "70"}};
+    SourceManager chain_sources;
+    const Model chain = load_model(test::kSource / "tests/bench/chain.bg", chain_sources, po);
+    ModelSimulation chain_run(chain);
+    CHECK(chain_run.solver() == "exact");
+    chain_run.options().dt = 1e-2;
+    CHECK(chain_run.solver() == "cvode-bdf");
   }
   // Asked to be exact where it cannot be (a ramp): refused, saying why.
   const Model ramped = parse_model(

@@ -7,7 +7,7 @@
 
 # What CI can spend on fuzzing in all, shared evenly between the targets: the suite's time is
 # bounded whatever their number (an old cache's value only shortens the runs).
-set(BONDGRAPH_FUZZ_SECONDS 36 CACHE STRING "How long ctest fuzzes, all targets together [s]")
+set(BONDGRAPH_FUZZ_SECONDS 24 CACHE STRING "How long ctest fuzzes, all targets together [s]")
 
 function(bondgraph_fuzz_target name)
   add_executable(${name} ${name}.cpp)

@@ -205,19 +205,22 @@ TEST_SUITE("loops") {
   }
 
   TEST_CASE("a long chain of inputs written by a loop is checked without deep recursion") {
+    // 10^5 links in the Release run; the sanitized one samples 3*10^4.
+    const std::size_t n = test::kSanitized ? 30000 : 100000;
+    const std::string last = std::to_string(n), past = std::to_string(n + 1);
     std::string text =
-        "bondgraph 1\ninput s0 = t\nfor n = 1 .. 100000\n  input s{n} = s{n-1}\nend\n";
-    text += "Se F = s100000\nI m = 1\nbond F -> m\n";
+        "bondgraph 1\ninput s0 = t\nfor n = 1 .. " + last + "\n  input s{n} = s{n-1}\nend\n";
+    text += "Se F = s" + last + "\nI m = 1\nbond F -> m\n";
     const Model m = test::parse_and_derive(text).model;
-    CHECK(m.signals.size() == 100001);
+    CHECK(m.signals.size() == n + 1);
     // The same chain the other way round: each input reads the next one, so the dimensional
     // check meets the longest chain first. It stays bounded and the model reads.
-    std::string reversed =
-        "bondgraph 1\nparam v = 1 [m/s]\nfor n = 1 .. 100000\n  input s{n} = s{n+1}\nend\n";
-    reversed += "input s100001 = v\nSf F = s1\nI m = 1 [kg]\nbond F -> m\n";
+    std::string reversed = "bondgraph 1\nparam v = 1 [m/s]\nfor n = 1 .. " + last +
+                           "\n  input s{n} = s{n+1}\nend\n";
+    reversed += "input s" + past + " = v\nSf F = s1\nI m = 1 [kg]\nbond F -> m\n";
     const Model r = test::parse_and_derive(reversed).model;
-    CHECK(r.signals.size() == 100001);
-    CHECK(quantity_dimension(r, "s100000")->to_string() == "m/s");
+    CHECK(r.signals.size() == n + 1);
+    CHECK(quantity_dimension(r, "s" + last)->to_string() == "m/s");
   }
 
   TEST_CASE("der() of a storage element in derivative causality is a located error") {
