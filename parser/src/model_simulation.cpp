@@ -1,6 +1,7 @@
 #include "bondgraph/model_simulation.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <utility>
 
 #include "bondgraph/causality.hpp"
@@ -25,13 +26,21 @@ bool finite_coefficients(const LinearModel& lm) {
 }  // namespace
 
 ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool integrator_named,
-                          bool asked) {
+                          bool asked, double dt) {
   ExactRun run;
   if (!asked && integrator_named) return run;
-  if (!asked && system.states().size() > kMostChosenExactStates) return run;
   const bool linear = system.is_linear() && system.algebraic().empty();
   const bool finite = linear && finite_coefficients(system.linear());
   if (finite) run.inputs = harmonic_inputs(model, system);
+  // Above kMostChosenExactStates states only a sparse step beats CVODE's; an output step that is
+  // not positive is left to the run to refuse.
+  if (!asked && run.inputs && system.states().size() > kMostChosenExactStates) {
+    SimulationOptions step;
+    step.dt = dt;
+    if (!(dt > 0.0) || !std::isfinite(dt) ||
+        exact_method_for(system, step) != ExactMethod::kSparse)
+      run.inputs.reset();
+  }
   run.chosen = !asked && run.inputs.has_value();
   if (asked && !run.inputs) {
     run.refused = std::string("the exact solver needs a linear model on constant and harmonic "
@@ -45,6 +54,11 @@ ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool
                   "; use a SUNDIALS solver (cvode-bdf, ...)";
   }
   return run;
+}
+
+ExactRun choose_exact_run(const Model& model, const EquationSystem& system, bool integrator_named,
+                          bool asked) {
+  return choose_exact_run(model, system, integrator_named, asked, model.simulation.dt);
 }
 
 ExactRun choose_exact_run(const Model& model, const EquationSystem& system,
@@ -108,7 +122,7 @@ bool ModelSimulation::integrator_named() const {
 }
 
 ExactRun ModelSimulation::exact_run() const {
-  return choose_exact_run(model_, system_, integrator_named(), exact_asked_);
+  return choose_exact_run(model_, system_, integrator_named(), exact_asked_, options_.dt);
 }
 
 std::string ModelSimulation::solver() const {

@@ -258,6 +258,13 @@ bool write_json(AtomicFile& out, const bondgraph::SimulationResult& r,
                  {"max_step", so.max_step},
                  {"initial_step", so.initial_step}};
   const auto& st = r.statistics;
+  if (exact) {  // the step's method, and for the sparse one what it keeps and drops
+    j["solver"]["method"] = bondgraph::to_string(st.exact_method);
+    if (st.exact_method == bondgraph::ExactMethod::kSparse) {
+      j["solver"]["stored"] = st.exact_stored;
+      j["solver"]["dropped_bound"] = st.exact_dropped;
+    }
+  }
   j["statistics"] = {{"steps", st.steps},
                      {"rhs_evaluations", st.rhs_evaluations},
                      {"jacobian_evaluations", st.jacobian_evaluations},
@@ -539,7 +546,7 @@ int simulate_command(const std::vector<std::string>& args) {
   // a model it cannot solve. With nothing naming the integrator (no solver, rtol, atol,
   // max-step, initial-step or state-atol, in the model or on the command line), a linear model
   // on constant or harmonic inputs, or such inputs switched by steps, is solved exactly too
-  // (up to bondgraph::kMostChosenExactStates states).
+  // (up to bondgraph::kMostChosenExactStates states, above them where its step is sparse).
   const bool integrator_named = model.simulation.integrator_given || a.value("max-step") ||
                                 a.value("initial-step") || !so.state_atol.empty();
   const ExactRun exact_run = choose_exact_run(model, system, integrator_named);
@@ -687,6 +694,8 @@ int simulate_command(const std::vector<std::string>& args) {
   }
 
   if (a.flag("stats") && harmonic) {
+    char dropped[32];  // a bound: three digits say it
+    std::snprintf(dropped, sizeof dropped, "%.3g", result.statistics.exact_dropped);
     std::size_t switches = 0;
     for (const bondgraph::HarmonicSignal& h : *harmonic) {
       for (const double t : h.switch_times) switches += t > so.t_start && t <= so.t_end ? 1 : 0;
@@ -700,8 +709,7 @@ int simulate_command(const std::vector<std::string>& args) {
               << bondgraph::to_string(result.statistics.exact_method)
               << (result.statistics.exact_method == bondgraph::ExactMethod::kSparse
                       ? ", " + std::to_string(result.statistics.exact_stored) +
-                            " entries stored, the dropped ones bounded by " +
-                            bondgraph::format_number(result.statistics.exact_dropped)
+                            " entries stored, the dropped ones bounded by " + dropped
                       : std::string())
               << "), the inputs' harmonics by their particular solution"
               << (switches == 0 ? std::string()

@@ -550,7 +550,8 @@ std::vector<double> evaluate(Plan& plan, const bondgraph::SweepCase& c) {
     // named. A spec model names its spec's solver always, so there (as bgsim study) the exact
     // run is taken whenever it applies, the spec's solver otherwise.
     const ExactRun exact_run =
-        choose_exact_run(model, system, !config.spec && model.simulation.integrator_given);
+        choose_exact_run(model, system, !config.spec && model.simulation.integrator_given,
+                         model.simulation.solver == "exact", so.dt);
     if (!exact_run.refused.empty()) throw Error(exact_run.refused);
     if (!exact_run.inputs) {
       const auto solver = solver_from_name(model.simulation.solver);

@@ -537,7 +537,7 @@ py::object Model::simulate(const py::object& t_end, const py::object& dt, const 
                                 !rtol.is_none() || !atol.is_none() || !max_step.is_none() ||
                                 !initial_step.is_none() || !state_atol.is_none();
   const bondgraph::ExactRun exact =
-      bondgraph::choose_exact_run(m, system, integrator_named, solver_name == "exact");
+      bondgraph::choose_exact_run(m, system, integrator_named, solver_name == "exact", so.dt);
   if (!exact.refused.empty()) raise_error("Error", exact.refused);
   bondgraph::InputFunction inputs;
   guarded(sources(), [&] {

@@ -38,17 +38,23 @@ struct ExactRun {
   bool chosen = false;  ///< exact without being asked: linear, harmonic inputs, no integrator named
   std::string refused;  ///< why a run asked to be exact cannot be (then `inputs` is empty)
 };
-/// The most states a run is chosen exact for without being asked: the exact step costs about
-/// n² a output time (dense e^{A dt}), CVODE's sparse steps about n; on the chain of
-/// tests/bench/chain.bg with 10 outputs the two cost the same near 160 states (0.05 s at 140
-/// states exact against 0.10 s CVODE, 1.44 s against 0.25 s at 399).
+/// The most states a run is chosen exact for without being asked whatever the exact step's
+/// method: the dense step costs about n² an output time, CVODE's sparse steps about n; on the
+/// chain of tests/bench/chain.bg with 10 outputs the two cost the same near 160 states (0.05 s
+/// at 140 states exact against 0.10 s CVODE, 1.44 s against 0.25 s at 399). Above it a run is
+/// chosen exact only where the step is sparse (ExactMethod::kSparse: 0.085 s at 399 states).
 inline constexpr std::size_t kMostChosenExactStates = 128;
 
 /// A run is exact when `asked` (the model's `solver = exact`, or a program's choice), or when
 /// nothing names the integrator (`integrator_named` false: no solver, rtol, atol, step or state
-/// tolerance in the model or its overrides), the model has at most kMostChosenExactStates states
-/// and it is linear time-invariant on constant, harmonic or piecewise such inputs
-/// (harmonic_inputs). `refused` says why a run asked to be exact cannot be.
+/// tolerance in the model or its overrides) and the model is linear time-invariant on constant,
+/// harmonic or piecewise such inputs (harmonic_inputs) with at most kMostChosenExactStates
+/// states, or more where exact_method_for(system) at output step `dt` is ExactMethod::kSparse
+/// (deciding that costs one sparse exponential). `refused` says why a run asked to be exact
+/// cannot be.
+[[nodiscard]] ExactRun choose_exact_run(const Model& model, const EquationSystem& system,
+                                        bool integrator_named, bool asked, double dt);
+/// The same at the model's own output step (its `simulation` dt, with any override applied).
 [[nodiscard]] ExactRun choose_exact_run(const Model& model, const EquationSystem& system,
                                         bool integrator_named, bool asked);
 /// The same with `asked` from the model's own `solver = exact`.
