@@ -146,6 +146,11 @@ class Checker {
     std::optional<Dimension> unit;
   };
   std::vector<PendingRoadSetting> pending_road_;
+  // The harmonics of the roads checked so far, against limits_.max_road_harmonics; the error for
+  // going over it is given once.
+  std::size_t road_harmonics_ = 0;
+  bool road_harmonics_refused_ = false;
+  bool road_harmonics_fit(const Signal& sig, const SourceLocation& where);
   void table_signal(const elaborated::Input& in, Signal& sig, double to_si);
   std::shared_ptr<const CsvData> read_table_file(const std::string& path,
                                                  const SourceLocation& named_at, const Signal& sig);

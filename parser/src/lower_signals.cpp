@@ -250,11 +250,14 @@ void Checker::recheck_roads_and_tables(double t_end) {
       if (!road_setting_fits(r.key, x, r.where)) continue;
       apply_road_setting(*it, r.key, x);
     }
+    road_harmonics_ = 0;  // counted again with the settings' final values
     for (const Signal& sig : signals_) {
       if (sig.kind != Signal::Kind::kRoad) continue;
       try {
-        const RoadProfile check(sig.road);
-        (void)check;
+        if (road_harmonics_fit(sig, sig.location)) {
+          const RoadProfile check(sig.road);
+          (void)check;
+        }
       } catch (const Error& e) {
         error(std::string("iso8608: ") + e.what(), sig.location);
       }

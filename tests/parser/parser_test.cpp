@@ -217,6 +217,46 @@ TEST_CASE("Language: includes are read relative to the including file") {
   fs::remove_all(dir);
 }
 
+// The roads' harmonics are bounded in all (ParseLimits::max_road_harmonics), before any is
+// generated: one error, at the road that goes over, also when --set raises a road's harmonics.
+TEST_CASE("Language: the harmonics of all the roads together are bounded") {
+  const std::string text =
+      "bondgraph 1\nparam n = 100\n"
+      "input z1 = iso8608(class = C, speed = 72 [km/h], seed = 1, harmonics = n)\n"
+      "input z2 = iso8608(class = C, speed = 72 [km/h], seed = 2, harmonics = n)\n"
+      "input z3 = iso8608(class = C, speed = 72 [km/h], seed = 3, harmonics = 100)\n"
+      "Se F = 1 [N]\nI m = 1 [kg]\nbond F -> m\n";
+  auto refusal = [&](const ParseOptions& o) {
+    SourceManager s;
+    try {
+      (void)parse_model(text, "roads.bg", s, o);
+    } catch (const ModelError& e) {
+      return s.render(e.diagnostics());
+    }
+    return std::string();
+  };
+  ParseOptions o;
+  o.limits.max_road_harmonics = 300;
+  CHECK(refusal(o).empty());
+  o.limits.max_road_harmonics = 250;
+  CHECK(refusal(o) ==
+        "roads.bg:5:12: error: iso8608: with this road's 100 harmonics the model's roads have 300, "
+        "more than the 250 allowed in all (each is summed at every evaluation of its road); give "
+        "the roads fewer harmonics, or raise the limit (ParseLimits::max_road_harmonics, bgsim "
+        "--limit road-harmonics=N)\n"
+        "  input z3 = iso8608(class = C, speed = 72 [km/h], seed = 3, harmonics = 100)\n"
+        "             ^\n");
+  // Raised by an override after the check: counted again with the final values, once.
+  o.limits.max_road_harmonics = 300;
+  o.overrides = {{"n", "150"}};
+  const std::string raised = refusal(o);
+  CHECK(raised.find("roads.bg:4:12: error: iso8608: with this road's 150 harmonics the model's "
+                    "roads have 300, more than the 300") == std::string::npos);
+  CHECK(raised.find("roads.bg:5:12: error: iso8608: with this road's 100 harmonics the model's "
+                    "roads have 400, more than the 300 allowed in all") != std::string::npos);
+  CHECK(raised.find("error", raised.find("error") + 1) == std::string::npos);
+}
+
 // Every file in tests/parser/fail is a model with mistakes; beside it, the exact diagnostics.
 TEST_CASE("Language: the failing models give exactly their expected diagnostics") {
   const fs::path dir = kSource / "tests" / "parser" / "fail";

@@ -84,7 +84,7 @@ void model_options(CLI::App& app, bool signals = true) {
   }
   repeated(app, "--limit", "NAME=N",
            "a bound of the model reader raised or lowered: file-bytes, include-bytes, "
-           "include-depth, statements, instances, memory (docs/limits.md)");
+           "include-depth, statements, instances, memory, road-harmonics (docs/limits.md)");
 }
 CLI::Option* output_file(CLI::App& app, const std::string& value_name, const std::string& help,
                          const std::string& names = "-o,--output-file") {
@@ -544,13 +544,14 @@ void apply_limit(bondgraph::ParseLimits& limits, const std::string& kv) {
     const char* name;
     std::function<void(std::uintmax_t)> set;
   };
-  const std::array<Limit, 6> known{{
+  const std::array<Limit, 7> known{{
       {"file-bytes", [&](std::uintmax_t v) { limits.max_file_bytes = v; }},
       {"include-bytes", [&](std::uintmax_t v) { limits.max_include_bytes = v; }},
       {"include-depth", [&](std::uintmax_t v) { limits.max_include_depth = v; }},
       {"statements", [&](std::uintmax_t v) { limits.max_statements = v; }},
       {"instances", [&](std::uintmax_t v) { limits.max_instances = v; }},
       {"memory", [&](std::uintmax_t v) { limits.max_memory_bytes = v; }},
+      {"road-harmonics", [&](std::uintmax_t v) { limits.max_road_harmonics = v; }},
   }};
   const auto it =
       std::find_if(known.begin(), known.end(), [&](const Limit& l) { return name == l.name; });

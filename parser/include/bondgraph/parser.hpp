@@ -126,6 +126,10 @@ struct ParseLimits {
   /// The largest file an `include` or `import` reads, and the largest `table(...)` CSV [bytes].
   std::uintmax_t max_include_bytes = std::uintmax_t{64} << 20;
   std::size_t max_include_depth = 64;  ///< includes nested inside one another
+  /// Harmonics of all the model's iso8608 roads together (each road has at most 10⁶): every one
+  /// is summed at each evaluation of its road, and checking a road generates them (about 0.15 s
+  /// for 10⁶); 10⁷ keep a model's roads within a few seconds to check and 240 MB to hold.
+  std::size_t max_road_harmonics = 10'000'000;
   /// The memory a model may be estimated to need before it is built [bytes]; 0: this machine's
   /// physical memory. A loop whose expansion is known to need more (kBytesPerStatement for each
   /// statement it makes, at least) is refused before it runs, with the estimate.
