@@ -4,9 +4,11 @@
 // for a linear time-invariant model of at most kMaxStates states, its modes, its frequency
 // response at a few frequencies, its stationary response to a random and to a harmonic
 // excitation, and, when its inputs are harmonic, the exact discretisation over a few output steps
-// by the dense and by the sparse matrix exponential, which must agree. Bounded work: a few
-// milliseconds an input under ASan (the caps below). A refusal (Error, ModelError) is a valid
-// outcome; a crash, another exception or a result that breaks its own promise is not.
+// by the dense and by the sparse matrix exponential, which must agree. Bounded work (the caps
+// below): under ASan about 30 ms for a model the size of the quarter car, 100 ms for the largest
+// let through, and most mutated inputs end in the parser far sooner (100-130 executions a
+// second in all). A refusal (Error, ModelError) is a valid outcome; a crash, another exception
+// or a result that breaks its own promise is not.
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -45,12 +47,15 @@ constexpr std::size_t kMaxIntervals = 32;
 // Responses asked for one input at a time (FrequencyResponse::matrix is one solve an input).
 constexpr std::size_t kMaxMatrixInputs = 8;
 // An exact run: output steps (past one block of 64, so that the blocks' phasors are carried
-// from one to the next), and the particular solutions it forms, one complex solve each per
-// harmonic and piece of a piecewise input: harmonics × (n + 1)² at most this. [steps], [-]
+// from one to the next). It forms a particular solution per harmonic and piece of a piecewise
+// input, a complex solve each (a sparse LU in the sparse method: 0.1 ms under ASan), so the
+// inputs are cut to their first harmonics and switches (a road has 708: 0.2 s), and run while
+// harmonics × (n + 1)² stays within a budget. [steps], [harmonics], [switches], [-]
 constexpr long kExactSteps = 80;
-constexpr double kHarmonicBudget = 2.0e4;
-constexpr std::size_t kMaxHarmonics = 32;
-constexpr std::size_t kMaxSwitches = 16;
+constexpr std::size_t kHarmonicsKept = 8;  // of each input and piece
+constexpr std::size_t kSwitchesKept = 4;   // of each input
+constexpr std::size_t kMaxHarmonics = 32;  // in all
+constexpr double kHarmonicBudget = 4.0e4;
 // The exports write every expression out as a tree (JSON twice: as text and as nodes), and the C
 // export derives the Jacobian: about 1 MB of JSON and 0.3 s under ASan for the planar arm of
 // models/examples, whose 42 program steps expand to 470 distinct nodes in the explicit form.
@@ -229,10 +234,17 @@ void spectral(const bondgraph::LinearModel& lm, double centre_hz, std::uint64_t 
   }
 }
 
-std::size_t harmonics_of(const bondgraph::HarmonicSignal& s, std::size_t& switches) {
-  std::size_t count = s.omega.size();
-  switches += s.switch_times.size();
-  for (const bondgraph::HarmonicSignal& piece : s.after) count += harmonics_of(piece, switches);
+// An input cut to its first harmonics and switches, still a signal simulate_exact_linear takes;
+// the harmonics it keeps.
+std::size_t cut(bondgraph::HarmonicSignal& s) {
+  const std::size_t kept = std::min(s.omega.size(), kHarmonicsKept);
+  s.omega.resize(kept);
+  s.phasor.resize(std::min(s.phasor.size(), kept));
+  const std::size_t pieces = std::min(s.switch_times.size(), kSwitchesKept);
+  s.switch_times.resize(pieces);
+  s.after.resize(std::min(s.after.size(), pieces));
+  std::size_t count = kept;
+  for (bondgraph::HarmonicSignal& piece : s.after) count += cut(piece);
   return count;
 }
 
@@ -253,17 +265,16 @@ void check_run(const bondgraph::SimulationResult& r, std::uint64_t rows,
 // the two the same to rounding (the sparse one drops entries below 2⁻⁶⁰ of the largest).
 void exact(const bondgraph::Model& model, const bondgraph::EquationSystem& system,
            const bondgraph::LinearModel& lm) {
-  const bondgraph::ExactRun run = bondgraph::choose_exact_run(model, system, false, true);
+  bondgraph::ExactRun run = bondgraph::choose_exact_run(model, system, false, true);
   if (!run.inputs) {
     if (run.refused.empty()) bug("an exact run asked for is refused without a reason");
     return;
   }
   const std::size_t n = system.states().size();
-  std::size_t harmonics = 0, switches = 0;
-  for (const bondgraph::HarmonicSignal& s : *run.inputs) harmonics += harmonics_of(s, switches);
+  std::size_t harmonics = 0;
+  for (bondgraph::HarmonicSignal& s : *run.inputs) harmonics += cut(s);
   const double size = static_cast<double>(n + 1);
-  if (harmonics > kMaxHarmonics || static_cast<double>(harmonics) * size * size > kHarmonicBudget ||
-      switches > kMaxSwitches)
+  if (harmonics > kMaxHarmonics || static_cast<double>(harmonics) * size * size > kHarmonicBudget)
     return;
 
   bondgraph::SimulationOptions o;
