@@ -317,15 +317,19 @@ void exact(const bondgraph::Model& model, const bondgraph::EquationSystem& syste
     bug("a sparse exact run streamed a row count of its own");
   if (sparse.names != dense.names) bug("dense and sparse runs record other columns");
 
-  // Compared where the numbers are far from overflow, column by column against the column's own
-  // size and, for a column near zero, the run's largest value (states in other units).
+  // Compared where the numbers are finite and far from overflow (an unstable mode may grow past
+  // it), column by column against the column's own size and, for a column near zero, the run's
+  // largest value (states in other units).
   double largest = 0.0;
   std::vector<double> column_scale(dense.names.size(), 0.0);
   for (std::size_t c = 0; c < dense.columns.size(); ++c) {
-    for (const double v : dense.columns[c]) column_scale[c] = std::max(column_scale[c], std::abs(v));
+    for (const double v : dense.columns[c]) {
+      if (!std::isfinite(v)) return;
+      column_scale[c] = std::max(column_scale[c], std::abs(v));
+    }
     largest = std::max(largest, column_scale[c]);
   }
-  if (!std::isfinite(largest) || largest > 1e100) return;
+  if (largest > 1e100) return;
   const double tolerance = 1e-6 + 1e3 * sparse.statistics.exact_dropped;
   for (std::size_t k = 0; k < rows; ++k) {
     if (times[k] != dense.time[k]) bug("dense and sparse runs at other times");
