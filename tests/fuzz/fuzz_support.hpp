@@ -9,9 +9,12 @@
 // instance budget's doctest).
 #include <cstddef>
 #include <cstdio>
+#include <cstdint>
 #include <cstdlib>
+#include <string>
 #include <string_view>
 
+#include "bondgraph/causality.hpp"
 #include "bondgraph/equations.hpp"
 #include "bondgraph/parser.hpp"
 
@@ -25,11 +28,12 @@ inline constexpr std::size_t kMaxInstances = 40;
 inline constexpr std::size_t kSymbolicBonds = 50;  // [bonds]
 inline constexpr std::size_t kDenseStates = 40;    // [states]
 // An iso8608 road is built with its harmonics at parse time and sums them at every evaluation;
-// the language allows 10^6, half a second to parse under ASan and far more to simulate. sim_fuzz
-// does not simulate a model with more, beam_fuzz does not parse the model of a spec with more;
-// parser_fuzz has no such bound (ParseLimits has none). The default road has 708 (ISO 8608's band
-// over 250 m), which must stay in. [harmonics]
+// the language allows 10^6 a road, half a second to parse under ASan and far more to simulate.
+// beam_fuzz does not parse the model of a spec with more than kMaxHarmonics; the model targets
+// parse with at most kMaxRoadHarmonics in all (ParseLimits::max_road_harmonics), room for the
+// default road's 708 (ISO 8608's band over 250 m) on each of a few axles. [harmonics]
 inline constexpr int kMaxHarmonics = 1000;
+inline constexpr std::size_t kMaxRoadHarmonics = 4000;
 
 // The name a model input is parsed under: a file beside the parser's failure cases, so that the
 // includes and tables those name (parts/front.bg, tables/forces.csv) are found as they are there.
@@ -39,6 +43,7 @@ inline ParseOptions parse_options() {
   ParseOptions options;
   options.limits.max_statements = kMaxStatements;
   options.limits.max_instances = kMaxInstances;
+  options.limits.max_road_harmonics = kMaxRoadHarmonics;
   return options;
 }
 
@@ -65,6 +70,28 @@ inline void refused(std::string_view message) {
   std::fprintf(stderr, "fuzz target: %.*s\n%.*s\n", static_cast<int>(what.size()), what.data(),
                static_cast<int>(detail.size()), detail.data());
   __builtin_trap();
+}
+
+// The body of a target that works on derived models: the input parsed as a model with
+// parse_options() and derived (a causality conflict ends the run quietly), then `work` on it;
+// the library's refusals (ModelError, Error) from any of them are valid outcomes.
+template <typename Work>
+int on_derived_model(const std::uint8_t* data, std::size_t size, Work&& work) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  SourceManager sources;
+  try {
+    const Model model = parse_model(text, kModelFile, sources, parse_options());
+    const CausalityResult causality = assign_causality(model.graph);
+    if (causality.has_conflicts()) return 0;
+    const EquationSystem system =
+        derive_equations(model.graph, causality, derivation_options(model));
+    work(model, system, std::string_view(text));
+  } catch (const ModelError& e) {
+    refused(sources.render(e.diagnostics()));
+  } catch (const Error& e) {
+    refused(e.what());
+  }
+  return 0;
 }
 
 }  // namespace bondgraph::fuzz

@@ -375,20 +375,9 @@ void linear(const bondgraph::Model& model, const bondgraph::EquationSystem& syst
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  const std::string text(reinterpret_cast<const char*>(data), size);
-  bondgraph::SourceManager sources;
-  try {
-    const bondgraph::Model model = bondgraph::parse_model(
-        text, bondgraph::fuzz::kModelFile, sources, bondgraph::fuzz::parse_options());
-    for (const bondgraph::Signal& s : model.signals) {
-      if (s.kind == bondgraph::Signal::Kind::kRoad &&
-          bondgraph::road_harmonics(s.road) > bondgraph::fuzz::kMaxHarmonics)
-        return 0;
-    }
-    const bondgraph::CausalityResult causality = bondgraph::assign_causality(model.graph);
-    if (causality.has_conflicts()) return 0;
-    const bondgraph::EquationSystem system = bondgraph::derive_equations(
-        model.graph, causality, bondgraph::fuzz::derivation_options(model));
+  return bondgraph::fuzz::on_derived_model(data, size, [](const bondgraph::Model& model,
+                                                          const bondgraph::EquationSystem& system,
+                                                          std::string_view text) {
     try {
       exports(model, system);
     } catch (const bondgraph::Error& e) {
@@ -396,10 +385,5 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (system.is_linear() && !system.is_dae() && system.states().size() <= kMaxStates)
       linear(model, system, fingerprint(text));
-  } catch (const bondgraph::ModelError& e) {
-    bondgraph::fuzz::refused(sources.render(e.diagnostics()));
-  } catch (const bondgraph::Error& e) {
-    bondgraph::fuzz::refused(e.what());
-  }
-  return 0;
+  });
 }

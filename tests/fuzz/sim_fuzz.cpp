@@ -88,24 +88,14 @@ void check_result(const bondgraph::SimulationResult& r, const bondgraph::Simulat
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  const std::string text(reinterpret_cast<const char*>(data), size);
-  bondgraph::SourceManager sources;
-  try {
-    const bondgraph::Model model = bondgraph::parse_model(
-        text, bondgraph::fuzz::kModelFile, sources, bondgraph::fuzz::parse_options());
-    for (const bondgraph::Signal& s : model.signals) {
-      if (s.kind == bondgraph::Signal::Kind::kRoad &&
-          bondgraph::road_harmonics(s.road) > bondgraph::fuzz::kMaxHarmonics)
-        return 0;
-    }
-    const bondgraph::CausalityResult causality = bondgraph::assign_causality(model.graph);
-    if (causality.has_conflicts()) return 0;
-    const bondgraph::EquationSystem system = bondgraph::derive_equations(
-        model.graph, causality, bondgraph::fuzz::derivation_options(model));
+  // A refusal, an evaluation error, a loop singular at the parameters' values: fine.
+  return bondgraph::fuzz::on_derived_model(data, size, [](const bondgraph::Model& model,
+                                                          const bondgraph::EquationSystem& system,
+                                                          std::string_view) {
     const bondgraph::InputFunction inputs = bondgraph::signal_inputs(model, system);
     const std::vector<double> x0 = bondgraph::initial_state(model, system);
     evaluate(system, inputs, x0);
-    if (system.states().size() + system.algebraic().size() > kMaxIntegrated) return 0;
+    if (system.states().size() + system.algebraic().size() > kMaxIntegrated) return;
 
     bondgraph::SimulationOptions o;
     o.t_end = std::min(model.simulation.t_end, kMaxSpan);
@@ -117,19 +107,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     o.x0 = x0;
     if (model.simulation.solver == "exact") {
       const auto harmonics = bondgraph::harmonic_inputs(model, system);
-      if (!harmonics) return 0;
+      if (!harmonics) return;
       check_result(bondgraph::simulate_exact_linear(system, *harmonics, o), o);
-      return 0;
+      return;
     }
     const auto solver = solver_named(model.simulation.solver);
-    if (!solver) return 0;  // the parser refuses other names; bgsim would say so
+    if (!solver) return;  // the parser refuses other names; bgsim would say so
     o.solver = *solver;
     check_result(bondgraph::simulate(system, inputs, o), o);
-  } catch (const bondgraph::ModelError& e) {
-    bondgraph::fuzz::refused(sources.render(e.diagnostics()));
-  } catch (const bondgraph::Error& e) {
-    // A refusal, an evaluation error, a loop singular at the parameters' values: fine.
-    bondgraph::fuzz::refused(e.what());
-  }
-  return 0;
+  });
 }
