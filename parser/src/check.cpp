@@ -318,31 +318,31 @@ void Checker::road_signal(const elaborated::Input& call, Signal& sig) {
   if (!has_speed)
     error("iso8608 needs the vehicle speed: iso8608(class = A, speed = 100 [km/h])", call.call_location);
   if (has_speed && !(sig.speed > 0.0)) error("iso8608: the speed must be positive", call.call_location);
-  try {
-    if (road_harmonics_fit(sig, call.call_location)) {
-      const RoadProfile check(sig.road);  // validates the spec now, with the location
-      (void)check;
-    }
-  } catch (const Error& e) {
-    error(std::string("iso8608: ") + e.what(), call.call_location);
-  }
+  validate_road(sig, call.call_location);
 }
 
-bool Checker::road_harmonics_fit(const Signal& sig, const SourceLocation& where) {
-  const auto n = static_cast<std::size_t>(road_harmonics(sig.road));  // Error for a bad spec
-  road_harmonics_ += n;
-  if (road_harmonics_ <= limits_.max_road_harmonics) return true;
-  if (!road_harmonics_refused_) {
-    road_harmonics_refused_ = true;
-    error("iso8608: with this road's " + std::to_string(n) + " harmonics the model's roads have " +
-              std::to_string(road_harmonics_) + ", more than the " +
-              std::to_string(limits_.max_road_harmonics) +
-              " allowed in all (each is summed at every evaluation of its road); give the roads "
-              "fewer harmonics, or raise the limit (ParseLimits::max_road_harmonics, bgsim "
-              "--limit road-harmonics=N)",
-          where);
+void Checker::validate_road(const Signal& sig, const SourceLocation& where) {
+  try {
+    const auto n = static_cast<std::size_t>(road_harmonics(sig.road));  // Error for a bad spec
+    road_harmonics_ += n;
+    if (road_harmonics_ > limits_.max_road_harmonics) {
+      if (!road_harmonics_refused_) {
+        road_harmonics_refused_ = true;
+        error("iso8608: with this road's " + std::to_string(n) +
+                  " harmonics the model's roads have " + std::to_string(road_harmonics_) +
+                  ", more than the " + std::to_string(limits_.max_road_harmonics) +
+                  " allowed in all (each is summed at every evaluation of its road); give the "
+                  "roads fewer harmonics, or raise the limit (ParseLimits::max_road_harmonics, "
+                  "bgsim --limit road-harmonics=N)",
+              where);
+      }
+      return;
+    }
+    const RoadProfile check(sig.road);  // the rest of the spec, generating the harmonics
+    (void)check;
+  } catch (const Error& e) {
+    error(std::string("iso8608: ") + e.what(), where);
   }
-  return false;
 }
 
 std::shared_ptr<const CsvData> Checker::read_table_file(const std::string& path,

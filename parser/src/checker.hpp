@@ -150,7 +150,9 @@ class Checker {
   // going over it is given once.
   std::size_t road_harmonics_ = 0;
   bool road_harmonics_refused_ = false;
-  bool road_harmonics_fit(const Signal& sig, const SourceLocation& where);
+  // A road's spec, an error at `where` if it is invalid or its harmonics go over the budget
+  // (counted before any is generated).
+  void validate_road(const Signal& sig, const SourceLocation& where);
   void table_signal(const elaborated::Input& in, Signal& sig, double to_si);
   std::shared_ptr<const CsvData> read_table_file(const std::string& path,
                                                  const SourceLocation& named_at, const Signal& sig);

@@ -253,14 +253,7 @@ void Checker::recheck_roads_and_tables(double t_end) {
     road_harmonics_ = 0;  // counted again with the settings' final values
     for (const Signal& sig : signals_) {
       if (sig.kind != Signal::Kind::kRoad) continue;
-      try {
-        if (road_harmonics_fit(sig, sig.location)) {
-          const RoadProfile check(sig.road);
-          (void)check;
-        }
-      } catch (const Error& e) {
-        error(std::string("iso8608: ") + e.what(), sig.location);
-      }
+      validate_road(sig, sig.location);
       if (!(sig.speed > 0.0))
         error("iso8608: the speed must be positive, got " + std::to_string(sig.speed) + " m/s",
               sig.location);
