@@ -26,7 +26,6 @@
 #include <vector>
 
 #include <tao/pegtl.hpp>
-#include <tao/pegtl/contrib/parse_tree.hpp>  // grammar.hpp names its tree selector
 
 #include "grammar.hpp"
 

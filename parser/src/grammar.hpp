@@ -401,27 +401,48 @@ struct control : must_if<errors, normal, false>::control<Rule> {
   }
 };
 
-// The nodes the parse tree keeps; all other rules are transparent.
+// The nodes the syntax tree keeps (parse.cpp), each rule by its place in one list; all other
+// rules are transparent. A `folded` rule is kept only when it has more than one child, and is
+// otherwise replaced by its child: these two are kept so that the nesting counter in `control`
+// sees them, and folded so that the tree keeps its shape.
+template <typename... Rules>
+struct rule_list {
+  static constexpr int size = sizeof...(Rules);
+};
+using kept_rules = rule_list<
+    version, expect_version, include_path, name, expect_name, expect_output_name, kind,
+    law_variable, value, expect_value, setting_value, expect_setting_value, unit, unit_name,
+    unit_power, unit_operator, number, symbol, call, identifier, negate, power, product,
+    expect_product, sum, product_operator, sum_operator, endpoint, expect_endpoint, port,
+    expect_port, expect_hint_causality, link_stroke_head, link_stroke_tail, link_plain, bond_name,
+    fixed, hint_causality, hint_strength, setting, header, include_stmt, import_stmt, param_stmt,
+    param_range, range_low, range_high, element_stmt, bond_stmt, hint_stmt, output_stmt,
+    input_stmt, init_stmt, road_call, simulate_stmt, law, table_call, table_file, table_setting,
+    setting_text, expect_law, assign, colon, name_expression, function_name, setting_key,
+    expect_setting_key, submodel_stmt, submodel_name, expect_submodel_name, submodel_param,
+    expect_submodel_param, for_stmt, loop_variable, loop_first, loop_last, end_stmt, instance_stmt,
+    submodel_ref, expect_submodel_ref, argument, expect_argument, port_stmt, field_stmt, field_kind,
+    field_port, expect_field_port, field_form, expect_field_form, matrix, matrix_row,
+    expect_matrix_row, expect_init_name>;
+using folded_rules = rule_list<unary, expect_operand>;
+
+template <typename Rule, typename... Rules>
+constexpr int position_in(rule_list<Rules...> /*list*/) {
+  int i = 0;
+  int found = -1;
+  ((std::is_same_v<Rule, Rules> && found < 0 ? (found = i) : 0, ++i), ...);
+  return found;
+}
+/// The node type of `Rule` in the syntax tree: its place among the kept rules, then the folded
+/// ones; −1 for a transparent rule.
 template <typename Rule>
-using selector = parse_tree::selector<
-    Rule,
-    parse_tree::store_content::on<
-        version, expect_version, include_path, name, expect_name, expect_output_name, kind,
-        law_variable, value, expect_value, setting_value, expect_setting_value, unit, unit_name,
-        unit_power, unit_operator, number, symbol, call, identifier, negate, power, product,
-        expect_product, sum, product_operator, sum_operator, endpoint, expect_endpoint, port,
-        expect_port, expect_hint_causality, link_stroke_head, link_stroke_tail, link_plain,
-        bond_name, fixed, hint_causality, hint_strength, setting, header, include_stmt, import_stmt,
-        param_stmt, param_range, range_low, range_high, element_stmt, bond_stmt, hint_stmt, output_stmt, input_stmt, init_stmt,
-        road_call, simulate_stmt, law, table_call, table_file, table_setting, setting_text,
-        expect_law, assign, colon, name_expression, function_name, setting_key, expect_setting_key,
-        submodel_stmt, submodel_name, expect_submodel_name, submodel_param, expect_submodel_param,
-        for_stmt, loop_variable, loop_first, loop_last, end_stmt, instance_stmt, submodel_ref,
-        expect_submodel_ref, argument, expect_argument, port_stmt, field_stmt, field_kind,
-        field_port, expect_field_port, field_form, expect_field_form, matrix, matrix_row,
-        expect_matrix_row, expect_init_name>,
-    // Selected so that the nesting counter in `control` sees them; folded away when they hold a
-    // single child, so that the tree keeps its shape.
-    parse_tree::fold_one::on<unary, expect_operand>>;
+inline constexpr int node_type =
+    position_in<Rule>(kept_rules{}) >= 0
+        ? position_in<Rule>(kept_rules{})
+        : (position_in<Rule>(folded_rules{}) >= 0
+               ? kept_rules::size + position_in<Rule>(folded_rules{})
+               : -1);
+template <typename Rule>
+inline constexpr bool folded = position_in<Rule>(folded_rules{}) >= 0;
 
 }  // namespace bondgraph::bg

@@ -8,65 +8,196 @@
 #include <vector>
 
 #include <tao/pegtl.hpp>
-#include <tao/pegtl/contrib/parse_tree.hpp>
 
 #include "bondgraph/suggest.hpp"
 #include "grammar.hpp"
 
 namespace bondgraph {
 
-namespace {
+// The syntax of one line as the grammar matched it: the nodes of the rules grammar.hpp keeps,
+// in pre-order, each with the range of its text and its children's places. Built by the parse's
+// control (TreeControl, below) as rules start, succeed and fail, in vectors that are reused from
+// line to line: no allocation per node (a tree of nodes on the heap was about a third of the
+// cost of reading a large model).
+class LineTree {
+ public:
+  struct Record {
+    const char* begin = nullptr;
+    const char* end = nullptr;
+    std::uint32_t line = 0, column = 0;
+    std::uint32_t subtree_end = 0;             // one past the last node under this one
+    std::uint32_t first_child = 0, children = 0;  // in children_
+    int type = -1;                             // bg::node_type; kFolded once folded away
+  };
+  static constexpr int kFolded = -2;
 
-// A parse-tree node that refers to its input's name instead of holding a copy. The parser makes
-// and drops a node for every attempt at a selected rule, and allocation was about a third of the
-// cost of reading a large model: nodes come from a per-thread free list (bounded), except under
-// AddressSanitizer, which should see every node's life.
-#if defined(__SANITIZE_ADDRESS__)
-#define BONDGRAPH_ADDRESS_SANITIZER 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define BONDGRAPH_ADDRESS_SANITIZER 1
-#endif
-#endif
-struct Node : tao::pegtl::parse_tree::basic_node<Node, std::string_view> {
-#if !defined(BONDGRAPH_ADDRESS_SANITIZER)
-  static void* operator new(std::size_t size) {
-    std::vector<void*>& free = free_list();
-    if (size != sizeof(Node) || free.empty()) return ::operator new(size);
-    void* p = free.back();
-    free.pop_back();
-    return p;
+  void clear() {
+    records_.clear();
+    children_.clear();
+    open_.clear();
   }
-  static void operator delete(void* p, std::size_t size) noexcept {
-    std::vector<void*>& free = free_list();
-    if (size != sizeof(Node) || free.size() >= kMaxFree) {
-      ::operator delete(p);
-      return;
-    }
-    free.push_back(p);  // capacity reserved: never throws
+
+  // Called by the control, in the order PEGTL calls it.
+  template <typename ParseInput>
+  void start(int type, const ParseInput& in) {
+    open_.push_back({static_cast<std::uint32_t>(records_.size()),
+                     static_cast<std::uint32_t>(children_.size())});
+    const auto& at = in.iterator();
+    records_.push_back({at.data, nullptr, static_cast<std::uint32_t>(at.line),
+                        static_cast<std::uint32_t>(at.column), 0, 0, 0, type});
   }
+  template <typename ParseInput>
+  void success(bool fold, const ParseInput& in) {
+    const std::uint32_t i = open_.back().record;
+    open_.pop_back();
+    close(i, in.current());
+    // Folded away: the parent takes its only child in its place.
+    if (fold && records_[i].children == 1) records_[i].type = kFolded;
+  }
+  void failure() {
+    records_.resize(open_.back().record);
+    children_.resize(open_.back().children);
+    open_.pop_back();
+  }
+
+  // A root above all the nodes of a parse, made once it has succeeded: its children are the
+  // nodes matched at the top.
+  void begin_root(const char* at) {
+    records_.push_back({at, nullptr, 0, 0, 0, 0, 0, -1});
+  }
+  void end_root(const char* at) { close(0, at); }
+
+  [[nodiscard]] const Record& operator[](std::uint32_t i) const { return records_[i]; }
+  [[nodiscard]] std::uint32_t child(std::uint32_t k) const { return children_[k]; }
 
  private:
-  static constexpr std::size_t kMaxFree = 4096;
-  struct FreeList : std::vector<void*> {
-    FreeList() { reserve(kMaxFree); }
-    ~FreeList() {
-      for (void* p : *this) ::operator delete(p);
+  void close(std::uint32_t i, const char* end) {
+    Record& r = records_[i];
+    r.end = end;
+    r.subtree_end = static_cast<std::uint32_t>(records_.size());
+    r.first_child = static_cast<std::uint32_t>(children_.size());
+    for (std::uint32_t c = i + 1; c < r.subtree_end; c = records_[c].subtree_end) {
+      std::uint32_t kept = c;
+      while (records_[kept].type == kFolded) kept = children_[records_[kept].first_child];
+      children_.push_back(kept);
     }
-    FreeList(const FreeList&) = delete;
-    FreeList& operator=(const FreeList&) = delete;
-  };
-  static std::vector<void*>& free_list() {
-    thread_local FreeList list;
-    return list;
+    r.children = static_cast<std::uint32_t>(children_.size()) - r.first_child;
   }
-#endif
+
+  struct Open {
+    std::uint32_t record, children;  // the sizes when the rule started
+  };
+  std::vector<Record> records_;
+  std::vector<std::uint32_t> children_;
+  std::vector<Open> open_;
 };
+
+namespace {
+
 namespace g = bg;
+
+// The grammar's control (error messages, the nesting bound), which also builds the LineTree.
+template <typename Rule>
+struct TreeControl : g::control<Rule> {
+  static constexpr int kType = g::node_type<Rule>;
+
+  template <typename ParseInput, typename... States>
+  static void start(const ParseInput& in, States&... st) {
+    g::control<Rule>::start(in, st...);
+    if constexpr (kType >= 0) g::find_state<LineTree>(st...)->start(kType, in);
+  }
+  template <typename ParseInput, typename... States>
+  static void success(const ParseInput& in, States&... st) {
+    if constexpr (kType >= 0) g::find_state<LineTree>(st...)->success(g::folded<Rule>, in);
+    g::control<Rule>::success(in, st...);
+  }
+  template <typename ParseInput, typename... States>
+  static void failure(const ParseInput& in, States&... st) {
+    if constexpr (kType >= 0) g::find_state<LineTree>(st...)->failure();
+    g::control<Rule>::failure(in, st...);
+  }
+};
+
+// Parses `in` by `Rule` into `tree`: true when it matched.
+template <typename Rule, typename ParseInput>
+bool parse_into(ParseInput& in, LineTree& tree) {
+  tree.clear();
+  tree.begin_root(in.current());
+  g::nesting depth;
+  if (!tao::pegtl::parse<Rule, tao::pegtl::nothing, TreeControl>(in, depth, tree)) return false;
+  tree.end_root(in.current());
+  return true;
+}
+
+class Children;
+
+// One node of a LineTree.
+class Node {
+ public:
+  Node(const LineTree& tree, std::uint32_t index) : tree_(&tree), index_(index) {}
+
+  template <typename... Rules>
+  [[nodiscard]] bool is() const {
+    return ((record().type == g::node_type<Rules>) || ...);
+  }
+  [[nodiscard]] std::string_view view() const {
+    return {record().begin, static_cast<std::size_t>(record().end - record().begin)};
+  }
+  [[nodiscard]] std::string string() const { return std::string(view()); }
+  [[nodiscard]] const char* begin() const { return record().begin; }
+  [[nodiscard]] const char* end() const { return record().end; }
+  [[nodiscard]] std::uint32_t line() const { return record().line; }
+  [[nodiscard]] std::uint32_t column() const { return record().column; }
+  [[nodiscard]] Children children() const;
+
+ private:
+  [[nodiscard]] const LineTree::Record& record() const { return (*tree_)[index_]; }
+  const LineTree* tree_;
+  std::uint32_t index_;
+};
+
+// A node's children, in order.
+class Children {
+ public:
+  class iterator {
+   public:
+    iterator(const LineTree& tree, std::uint32_t k) : tree_(&tree), k_(k) {}
+    Node operator*() const { return {*tree_, tree_->child(k_)}; }
+    iterator& operator++() {
+      ++k_;
+      return *this;
+    }
+    bool operator!=(const iterator& other) const { return k_ != other.k_; }
+
+   private:
+    const LineTree* tree_;
+    std::uint32_t k_;
+  };
+
+  Children(const LineTree& tree, std::uint32_t first, std::uint32_t size)
+      : tree_(&tree), first_(first), size_(size) {}
+  [[nodiscard]] std::size_t size() const { return size_; }
+  [[nodiscard]] bool empty() const { return size_ == 0; }
+  Node operator[](std::size_t k) const {
+    return {*tree_, tree_->child(first_ + static_cast<std::uint32_t>(k))};
+  }
+  [[nodiscard]] Node front() const { return (*this)[0]; }
+  [[nodiscard]] Node back() const { return (*this)[size_ - 1]; }
+  [[nodiscard]] iterator begin() const { return {*tree_, first_}; }
+  [[nodiscard]] iterator end() const { return {*tree_, first_ + size_}; }
+
+ private:
+  const LineTree* tree_;
+  std::uint32_t first_, size_;
+};
+
+Children Node::children() const {
+  return {*tree_, record().first_child, record().children};
+}
 
 template <typename... Rules>
 bool is(const Node& n) {
-  return (n.is_type<Rules>() || ...);
+  return n.is<Rules...>();
 }
 
 std::string_view trim(std::string_view s) {
@@ -96,27 +227,23 @@ class Converter {
  public:
   Converter(const SourceFile& file, bool in_loop) : file_(file), in_loop_(in_loop) {}
 
-  SourceLocation at(const Node& n) const {
-    return {file_, static_cast<std::uint32_t>(n.m_begin.line),
-            static_cast<std::uint32_t>(n.m_begin.column)};
-  }
+  SourceLocation at(const Node n) const { return {file_, n.line(), n.column()}; }
 
   // A name: the node's text, with the `{EXPR}` parts below it.
-  syntax::Template name(const Node& n) const {
+  syntax::Template name(const Node n) const {
     syntax::Template t;
     t.text = n.string();
     t.location = at(n);
-    std::vector<const Node*> braces;
+    std::vector<Node> braces;
     collect_braces(n, braces);
     std::size_t pos = 0;
-    const std::size_t begin = n.m_begin.byte;
-    for (const Node* b : braces) {
-      const std::size_t start = b->m_begin.byte - begin;
-      const std::size_t end = b->m_end.byte - begin;
+    for (const Node b : braces) {
+      const auto start = static_cast<std::size_t>(b.begin() - n.begin());
+      const auto end = static_cast<std::size_t>(b.end() - n.begin());
       if (start > pos) t.parts.push_back({t.text.substr(pos, start - pos), nullptr, {}});
       t.parts.push_back({t.text.substr(start + 1, end - start - 2),
-                         std::make_shared<const syntax::Expr>(expression(*b->children.front())),
-                         at(*b)});
+                         std::make_shared<const syntax::Expr>(expression(b.children().front())),
+                         at(b)});
       pos = end;
     }
     if (!t.parts.empty() && pos < t.text.size())
@@ -125,7 +252,7 @@ class Converter {
   }
 
   // A quoted string, without its quotes; inside a loop its `{EXPR}` parts are read.
-  syntax::Template quoted(const Node& n) const {
+  syntax::Template quoted(const Node n) const {
     const std::string s = n.string();
     syntax::Template t;
     t.text = s.substr(1, s.size() - 2);
@@ -142,15 +269,15 @@ class Converter {
       const std::string inside = t.text.substr(open + 1, close - open - 1);
       tao::pegtl::memory_input<> in(inside.data(), inside.data() + inside.size(), file_.str(), 0,
                                     where.line, where.column + 1);
-      g::nesting depth;
-      auto root = tao::pegtl::parse_tree::parse<
-          tao::pegtl::seq<g::sp, g::expect_expression, g::sp, tao::pegtl::eof>, Node, g::selector,
-          tao::pegtl::nothing, g::control>(in, depth);
-      if (!root || root->children.empty())
+      LineTree tree;  // its own: the line's tree is being read
+      if (!parse_into<tao::pegtl::seq<g::sp, g::expect_expression, g::sp, tao::pegtl::eof>>(
+              in, tree) ||
+          Node(tree, 0).children().empty())
         throw StringError{{Severity::kError, "expected an expression in '{...}'", where, {}}};
+      const Node root(tree, 0);
       if (open > pos) t.parts.push_back({t.text.substr(pos, open - pos), nullptr, {}});
       t.parts.push_back(
-          {inside, std::make_shared<const syntax::Expr>(expression(*root->children.front())),
+          {inside, std::make_shared<const syntax::Expr>(expression(root.children().front())),
            where});
       pos = close + 1;
     }
@@ -159,21 +286,21 @@ class Converter {
     return t;
   }
 
-  syntax::Unit unit(const Node& n) const {
+  syntax::Unit unit(const Node n) const {
     syntax::Unit u;
     u.location = at(n);
     bool divide = false;
-    for (std::size_t k = 0; k < n.children.size(); ++k) {
-      const Node& f = *n.children[k];
+    for (std::size_t k = 0; k < n.children().size(); ++k) {
+      const Node f = n.children()[k];
       if (is<g::unit_operator>(f)) {
         divide = f.string() == "/";
         continue;
       }
       if (!is<g::unit_name>(f)) continue;
       syntax::Unit::Factor factor{f.string(), "", divide, at(f), {}};
-      if (k + 1 < n.children.size() && is<g::unit_power>(*n.children[k + 1])) {
-        factor.power = n.children[k + 1]->string();
-        factor.power_location = at(*n.children[k + 1]);
+      if (k + 1 < n.children().size() && is<g::unit_power>(n.children()[k + 1])) {
+        factor.power = n.children()[k + 1].string();
+        factor.power_location = at(n.children()[k + 1]);
       }
       u.factors.push_back(std::move(factor));
     }
@@ -181,34 +308,34 @@ class Converter {
   }
 
   // value: expression [unit]; `text`: keep it as written (a setting's value may be a word)
-  syntax::Value value(const Node& n, bool text = false) const {
+  syntax::Value value(const Node n, bool text = false) const {
     syntax::Value v;
-    v.expression = expression(*n.children[0]);
-    if (n.children.size() > 1) v.unit = unit(*n.children[1]);
+    v.expression = expression(n.children()[0]);
+    if (n.children().size() > 1) v.unit = unit(n.children()[1]);
     if (text) v.text = n.string();
     v.location = at(n);
     return v;
   }
 
   // sum: product (sum_operator product)*
-  syntax::Expr expression(const Node& n) const {
+  syntax::Expr expression(const Node n) const {
     if (!is<g::sum>(n)) return operand(n);
-    syntax::Expr out = product(*n.children[0]);
-    for (std::size_t k = 1; k + 1 < n.children.size(); k += 2) {
-      syntax::Expr rhs = product(*n.children[k + 1]);
-      out = binary(n.children[k]->string() == "+" ? syntax::Expr::Kind::kAdd
+    syntax::Expr out = product(n.children()[0]);
+    for (std::size_t k = 1; k + 1 < n.children().size(); k += 2) {
+      syntax::Expr rhs = product(n.children()[k + 1]);
+      out = binary(n.children()[k].string() == "+" ? syntax::Expr::Kind::kAdd
                                                   : syntax::Expr::Kind::kSubtract,
-                   std::move(out), std::move(rhs), at(*n.children[k]));
+                   std::move(out), std::move(rhs), at(n.children()[k]));
     }
     return out;
   }
 
-  syntax::Setting setting(const Node& s) const {
+  syntax::Setting setting(const Node s) const {
     syntax::Setting out;
-    out.key = s.children[0]->string();
-    out.key_location = at(*s.children[0]);
+    out.key = s.children()[0].string();
+    out.key_location = at(s.children()[0]);
     out.location = at(s);
-    const Node& v = *s.children[1];
+    const Node v = s.children()[1];
     if (is<g::setting_text>(v)) {
       out.quoted = quoted(v);
     } else {
@@ -217,15 +344,15 @@ class Converter {
     return out;
   }
 
-  syntax::Statement statement(const Node& st) const;
+  syntax::Statement statement(const Node st) const;
 
  private:
-  static void collect_braces(const Node& n, std::vector<const Node*>& out) {
-    for (const auto& c : n.children) {
-      if (is<g::name_expression>(*c)) {
-        out.push_back(c.get());
-      } else if (is<g::identifier>(*c)) {
-        collect_braces(*c, out);
+  static void collect_braces(const Node n, std::vector<Node>& out) {
+    for (const Node c : n.children()) {
+      if (is<g::name_expression>(c)) {
+        out.push_back(c);
+      } else if (is<g::identifier>(c)) {
+        collect_braces(c, out);
       }
     }
   }
@@ -265,42 +392,42 @@ class Converter {
   }
 
   // product: unary (product_operator unary)*, where a unary is negate* power
-  syntax::Expr product(const Node& n) const {
+  syntax::Expr product(const Node n) const {
     std::size_t i = 0;
-    syntax::Expr out = unary(n.children, i);
-    while (i < n.children.size()) {
-      const bool divide = n.children[i]->string() == "/";
-      const SourceLocation where = at(*n.children[i]);
+    syntax::Expr out = unary(n.children(), i);
+    while (i < n.children().size()) {
+      const bool divide = n.children()[i].string() == "/";
+      const SourceLocation where = at(n.children()[i]);
       ++i;
-      syntax::Expr rhs = unary(n.children, i);
+      syntax::Expr rhs = unary(n.children(), i);
       out = binary(divide ? syntax::Expr::Kind::kDivide : syntax::Expr::Kind::kMultiply,
                    std::move(out), std::move(rhs), where);
     }
     return out;
   }
 
-  syntax::Expr unary(const std::vector<std::unique_ptr<Node>>& children, std::size_t& i) const {
+  syntax::Expr unary(const Children children, std::size_t& i) const {
     bool negative = false;
-    while (i < children.size() && is<g::negate>(*children[i])) {
+    while (i < children.size() && is<g::negate>(children[i])) {
       negative = !negative;
       ++i;
     }
-    const Node& p = *children[i++];
+    const Node p = children[i++];
     syntax::Expr base;
     if (is<g::unary, g::expect_operand>(p)) {  // a signed operand kept as a node
       std::size_t j = 0;
-      base = unary(p.children, j);
+      base = unary(p.children(), j);
     } else {  // power: operand [exponent, itself a unary]
-      base = operand(*p.children[0]);
-      if (p.children.size() > 1) {
+      base = operand(p.children()[0]);
+      if (p.children().size() > 1) {
         std::size_t j = 1;
-        base = binary(syntax::Expr::Kind::kPower, std::move(base), unary(p.children, j), at(p));
+        base = binary(syntax::Expr::Kind::kPower, std::move(base), unary(p.children(), j), at(p));
       }
     }
     return negative ? negate(std::move(base)) : base;
   }
 
-  syntax::Expr operand(const Node& n) const {
+  syntax::Expr operand(const Node n) const {
     syntax::Expr e;
     e.location = at(n);
     if (is<g::number>(n)) {
@@ -316,18 +443,18 @@ class Converter {
     if (is<g::sum>(n)) return expression(n);
     if (is<g::product, g::expect_product>(n)) return product(n);
     if (is<g::power>(n)) {
-      syntax::Expr base = operand(*n.children[0]);
-      if (n.children.size() > 1) {
+      syntax::Expr base = operand(n.children()[0]);
+      if (n.children().size() > 1) {
         std::size_t j = 1;
-        base = binary(syntax::Expr::Kind::kPower, std::move(base), unary(n.children, j), at(n));
+        base = binary(syntax::Expr::Kind::kPower, std::move(base), unary(n.children(), j), at(n));
       }
       return base;
     }
     if (is<g::call>(n)) {
       e.kind = syntax::Expr::Kind::kCall;
-      e.text = n.children[0]->string();
-      for (std::size_t k = 1; k < n.children.size(); ++k) {
-        e.operands.push_back(expression(*n.children[k]));
+      e.text = n.children()[0].string();
+      for (std::size_t k = 1; k < n.children().size(); ++k) {
+        e.operands.push_back(expression(n.children()[k]));
         e.depth = std::max(e.depth, e.operands.back().depth + 1);
       }
       check_depth(e);
@@ -343,54 +470,54 @@ class Converter {
   bool in_loop_;
 };
 
-syntax::Statement Converter::statement(const Node& st) const {
-  const auto& c = st.children;
+syntax::Statement Converter::statement(const Node st) const {
+  const Children c = st.children();
   syntax::Statement out;
   out.location = at(st);
   if (is<g::header>(st)) {
-    out.node = syntax::Header{c[0]->string(), at(*c[0])};
+    out.node = syntax::Header{c[0].string(), at(c[0])};
   } else if (is<g::include_stmt, g::import_stmt>(st)) {
-    out.node = syntax::Include{is<g::import_stmt>(st), quoted(*c[0]), at(*c[0])};
+    out.node = syntax::Include{is<g::import_stmt>(st), quoted(c[0]), at(c[0])};
   } else if (is<g::param_stmt>(st)) {
-    syntax::Param param{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1])), nullptr};
+    syntax::Param param{name(c[0]), std::make_unique<syntax::Value>(value(c[1])), nullptr};
     if (c.size() > 2) {
-      const Node& r = *c[2];
+      const Node r = c[2];
       param.range = std::make_unique<syntax::Range>();
       param.range->location = at(r);
-      for (const auto& bound : r.children) {
-        (is<g::range_low>(*bound) ? param.range->low : param.range->high) = value(*bound);
+      for (const Node bound : r.children()) {
+        (is<g::range_low>(bound) ? param.range->low : param.range->high) = value(bound);
       }
     }
     out.node = std::move(param);
   } else if (is<g::element_stmt>(st)) {
     syntax::Element e;
-    e.kind = c[0]->string();
-    e.name = name(*c[1]);
+    e.kind = c[0].string();
+    e.name = name(c[1]);
     if (c.size() > 2) {
-      if (is<g::assign>(*c[2])) {
-        e.value = std::make_unique<syntax::Value>(value(*c[3]));
+      if (is<g::assign>(c[2])) {
+        e.value = std::make_unique<syntax::Value>(value(c[3]));
       } else {  // colon, law
-        const Node& law = *c[3];
-        e.law_variable = law.children[0]->string()[0];
-        e.law = std::make_unique<syntax::Expr>(expression(*law.children[1]));
+        const Node law = c[3];
+        e.law_variable = law.children()[0].string()[0];
+        e.law = std::make_unique<syntax::Expr>(expression(law.children()[1]));
       }
     }
     out.node = std::move(e);
   } else if (is<g::field_stmt>(st)) {
     syntax::Field f;
-    f.kind = c[0]->string();
-    f.name = name(*c[1]);
+    f.kind = c[0].string();
+    f.name = name(c[1]);
     for (std::size_t k = 2; k < c.size(); ++k) {
-      const Node& n = *c[k];
+      const Node n = c[k];
       if (is<g::field_port, g::expect_field_port>(n)) {
         f.ports.push_back(n.string());
       } else if (is<g::field_form, g::expect_field_form>(n)) {
         f.form = n.string();
         f.form_location = at(n);
       } else if (is<g::matrix>(n)) {
-        for (const auto& row : n.children) {
+        for (const Node row : n.children()) {
           std::vector<syntax::Expr> entries;
-          for (const auto& entry : row->children) entries.push_back(expression(*entry));
+          for (const Node entry : row.children()) entries.push_back(expression(entry));
           f.matrix.push_back(std::move(entries));
         }
       } else {
@@ -401,19 +528,19 @@ syntax::Statement Converter::statement(const Node& st) const {
   } else if (is<g::bond_stmt>(st)) {
     syntax::Bond b;
     std::size_t i = 0;
-    if (is<g::bond_name>(*c[0])) {
-      b.name = name(*c[0]->children[0]);
-      b.name_location = at(*c[0]);
+    if (is<g::bond_name>(c[0])) {
+      b.name = name(c[0].children()[0]);
+      b.name_location = at(c[0]);
       i = 1;
     }
-    b.fixed = is<g::fixed>(*c.back());
-    if (b.fixed) b.fixed_location = at(*c.back());
+    b.fixed = is<g::fixed>(c.back());
+    if (b.fixed) b.fixed_location = at(c.back());
     const std::size_t last = b.fixed ? c.size() - 1 : c.size();
     for (std::size_t k = i; k < last; ++k) {
-      const Node& n = *c[k];
+      const Node n = c[k];
       if (is<g::endpoint, g::expect_endpoint>(n)) {
-        syntax::Endpoint ep{name(*n.children[0]), std::nullopt, at(n)};
-        if (n.children.size() > 1) ep.port = name(*n.children[1]);
+        syntax::Endpoint ep{name(n.children()[0]), std::nullopt, at(n)};
+        if (n.children().size() > 1) ep.port = name(n.children()[1]);
         b.ends.push_back(std::move(ep));
       } else {
         b.links.push_back(n.string());
@@ -421,64 +548,64 @@ syntax::Statement Converter::statement(const Node& st) const {
     }
     out.node = std::move(b);
   } else if (is<g::hint_stmt>(st)) {
-    out.node = syntax::Hint{name(*c[0]), c[1]->string(), c.size() > 2 ? c[2]->string() : ""};
+    out.node = syntax::Hint{name(c[0]), c[1].string(), c.size() > 2 ? c[2].string() : ""};
   } else if (is<g::output_stmt>(st)) {
-    out.node = syntax::Output{name(*c[0]), std::make_unique<syntax::Expr>(expression(*c[1]))};
+    out.node = syntax::Output{name(c[0]), std::make_unique<syntax::Expr>(expression(c[1]))};
   } else if (is<g::init_stmt>(st)) {
-    out.node = syntax::Init{name(*c[0]), std::make_unique<syntax::Value>(value(*c[1]))};
+    out.node = syntax::Init{name(c[0]), std::make_unique<syntax::Value>(value(c[1]))};
   } else if (is<g::input_stmt>(st)) {
     syntax::Input in;
-    in.name = name(*c[0]);
-    const Node& v = *c[1];
+    in.name = name(c[0]);
+    const Node v = c[1];
     if (is<g::road_call>(v) || is<g::table_call>(v)) {
       in.form = is<g::road_call>(v) ? syntax::Input::Form::kRoad : syntax::Input::Form::kTable;
       in.call_location = at(v);
-      for (const auto& child : v.children) {
-        if (is<g::setting, g::table_setting>(*child)) {
-          in.settings.push_back(setting(*child));
-        } else if (is<g::table_file>(*child)) {
-          in.table_file = quoted(*child);
+      for (const Node child : v.children()) {
+        if (is<g::setting, g::table_setting>(child)) {
+          in.settings.push_back(setting(child));
+        } else if (is<g::table_file>(child)) {
+          in.table_file = quoted(child);
         }
       }
     } else {
       in.expression = std::make_unique<syntax::Expr>(expression(v));
     }
-    if (c.size() > 2) in.unit = unit(*c[2]);
+    if (c.size() > 2) in.unit = unit(c[2]);
     out.node = std::move(in);
   } else if (is<g::simulate_stmt>(st)) {
     syntax::Simulate s;
-    for (const auto& child : c) s.settings.push_back(setting(*child));
+    for (const Node child : c) s.settings.push_back(setting(child));
     out.node = std::move(s);
   } else if (is<g::submodel_stmt>(st)) {
     syntax::Submodel s;
-    s.name = c[0]->string();
+    s.name = c[0].string();
     for (std::size_t k = 1; k < c.size(); ++k) {
-      const Node& p = *c[k];
-      syntax::Submodel::Parameter param{p.children[0]->string(), std::nullopt, at(p)};
-      if (p.children.size() > 2) param.fallback = value(*p.children[2]);
+      const Node p = c[k];
+      syntax::Submodel::Parameter param{p.children()[0].string(), std::nullopt, at(p)};
+      if (p.children().size() > 2) param.fallback = value(p.children()[2]);
       s.parameters.push_back(std::move(param));
     }
     out.node = std::move(s);
   } else if (is<g::for_stmt>(st)) {
     syntax::For f;
-    f.variable = c[0]->string();
-    f.variable_location = at(*c[0]);
-    f.first = std::make_unique<syntax::Expr>(expression(*c[1]->children[0]));
-    f.last = std::make_unique<syntax::Expr>(expression(*c[2]->children[0]));
+    f.variable = c[0].string();
+    f.variable_location = at(c[0]);
+    f.first = std::make_unique<syntax::Expr>(expression(c[1].children()[0]));
+    f.last = std::make_unique<syntax::Expr>(expression(c[2].children()[0]));
     out.node = std::move(f);
   } else if (is<g::instance_stmt>(st)) {
     syntax::Instance inst;
-    inst.name = name(*c[0]);
-    inst.submodel = c[1]->string();
-    inst.submodel_location = at(*c[1]);
+    inst.name = name(c[0]);
+    inst.submodel = c[1].string();
+    inst.submodel_location = at(c[1]);
     for (std::size_t k = 2; k < c.size(); ++k) {
-      const Node& a = *c[k];
-      inst.arguments.push_back({a.children[0]->string(), value(*a.children[2]), at(a)});
+      const Node a = c[k];
+      inst.arguments.push_back({a.children()[0].string(), value(a.children()[2]), at(a)});
     }
     out.node = std::move(inst);
   } else if (is<g::port_stmt>(st)) {
     syntax::Port p;
-    for (const auto& child : c) p.names.push_back(name(*child));
+    for (const Node child : c) p.names.push_back(name(child));
     out.node = std::move(p);
   }
   return out;
@@ -491,19 +618,19 @@ struct LineResult {
   bool blank = true;
 };
 
+// `tree`: scratch space, reused from line to line.
 LineResult parse_line(std::string_view text, const SourceFile& file, std::size_t byte, int line,
-                      bool in_loop) {
+                      bool in_loop, LineTree& tree) {
   LineResult out;
   tao::pegtl::memory_input<> in(text.data(), text.data() + text.size(), file.str(), byte,
                                 static_cast<std::size_t>(line), 1);
   const Converter convert(file, in_loop);
   try {
-    g::nesting depth;
-    auto root = tao::pegtl::parse_tree::parse<g::statement, Node, g::selector, tao::pegtl::nothing,
-                                              g::control>(in, depth);
-    if (!root || root->children.empty()) return out;
+    if (!parse_into<g::statement>(in, tree)) return out;
+    const Node root(tree, 0);
+    if (root.children().empty()) return out;
     out.blank = false;
-    const Node& st = *root->children.front();
+    const Node st = root.children().front();
     if (is<g::end_stmt>(st)) {
       out.end = true;
       out.statement = syntax::Statement{syntax::Broken{}, convert.at(st)};
@@ -606,7 +733,7 @@ class StatementReader::Blocks {
 
 StatementReader::StatementReader(std::string_view text, std::string file)
     : text_(text), source_(file), name_(std::move(file)),
-      blocks_(std::make_unique<Blocks>(pending_)) {}
+      blocks_(std::make_unique<Blocks>(pending_)), tree_(std::make_unique<LineTree>()) {}
 
 StatementReader::~StatementReader() = default;
 
@@ -636,7 +763,7 @@ void StatementReader::read_line() {
   const int line = line_;
   begin_ = end + 1;  // past the end after the last line
   ++line_;
-  LineResult r = parse_line(this_line, source_, byte, line, blocks_->in_loop());
+  LineResult r = parse_line(this_line, source_, byte, line, blocks_->in_loop(), *tree_);
   if (r.blank) return;
   syntax::Statement& st = *r.statement;
   if (first_statement_) {
@@ -726,7 +853,8 @@ syntax::File parse_text(std::string_view text, const std::string& file_name) {
 
 syntax::Statement parse_input_override(const std::string& line, const std::string& file) {
   const SourceFile source(file);
-  LineResult r = parse_line(line, source, 0, 1, false);
+  LineTree tree;
+  LineResult r = parse_line(line, source, 0, 1, false, tree);
   if (r.statement && (std::holds_alternative<syntax::Input>(r.statement->node) ||
                       std::holds_alternative<syntax::Broken>(r.statement->node)))
     return std::move(*r.statement);
@@ -744,21 +872,21 @@ std::optional<syntax::Param> parse_override(const std::string& name, const std::
   const SourceFile source("--set");
   tao::pegtl::memory_input<> in(line, source.str());
   try {
-    g::nesting depth;
-    const auto root = tao::pegtl::parse_tree::parse<g::statement, Node, g::selector,
-                                                    tao::pegtl::nothing, g::control>(in, depth);
-    if (!root || root->children.empty() || !is<g::param_stmt>(*root->children[0])) {
+    LineTree tree;
+    const bool matched = parse_into<g::statement>(in, tree);
+    const Node root(tree, 0);
+    if (!matched || root.children().empty() || !is<g::param_stmt>(root.children()[0])) {
       error = "expected name=value";
       return std::nullopt;
     }
     const Converter convert(source, false);
-    syntax::Statement st = convert.statement(*root->children[0]);
+    syntax::Statement st = convert.statement(root.children()[0]);
     auto param = std::get<syntax::Param>(std::move(st.node));
     if (param.range) {
       error = "a value, not a range ('in' belongs to the model's param statement)";
       return std::nullopt;
     }
-    param.value->text = root->children[0]->children[1]->string();  // a setting may be a word
+    param.value->text = root.children()[0].children()[1].string();  // a setting may be a word
     return param;
   } catch (const tao::pegtl::parse_error& pe) {
     error = std::string(pe.message());

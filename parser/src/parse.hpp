@@ -19,6 +19,8 @@ namespace bondgraph {
 /// whole, with its body), so that the syntax tree of a large file is never held at once: the
 /// elaborator takes each as it comes and keeps only the blocks. Never throws for bad input: a
 /// line that does not parse is a `syntax::Broken` statement in its place, with its diagnostic.
+class LineTree;
+
 class StatementReader {
  public:
   /// Reads `text` (which must outlive the reader) as the file `file`.
@@ -45,6 +47,7 @@ class StatementReader {
   std::string name_;
   std::deque<syntax::Statement> pending_;  // read, not yet taken; an open block last
   std::unique_ptr<Blocks> blocks_;
+  std::unique_ptr<LineTree> tree_;  // the parse of a line, its storage reused for the next
   std::size_t begin_ = 0;  // of the next line
   int line_ = 1;
   bool first_statement_ = true;
