@@ -209,7 +209,11 @@ class Checker {
   static void placeholder(BondGraphBuilder& b, const ElementDecl& d);
   Expr resolve_placeholders(const Expr& e, const BondGraph& graph, const SourceLocation& where);
   // The accessors of an element's value or law as the library names them (state_of(), ...).
-  Expr element_accessors(const Expr& e, const std::string& who, const SourceLocation& where);
+  Expr element_accessors(const Expr& e, const ElementDecl& d);
+  // "element 'NAME' (KIND)", for messages.
+  static std::string element_description(const ElementDecl& d) {
+    return "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
+  }
 
   SourceManager& sources_;
   ParseLimits limits_;

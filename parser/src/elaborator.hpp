@@ -252,6 +252,11 @@ class Elaborator {
         out += part.text;
         continue;
       }
+      if (const auto w = whole_in_loops(*part.expr, s);
+          w && *w >= 0 && static_cast<double>(*w) < kLargestNameNumber) {
+        out += std::to_string(*w);  // `{n}`, `{n-1}`: what constant() gives, without building it
+        continue;
+      }
       const std::string what = "{" + part.text + "}";
       const auto v = constant(*part.expr, s, what, in(part.location, s),
                               s.loops.empty()
@@ -259,7 +264,7 @@ class Elaborator {
                                   : "is not a loop variable or a parameter declared before this "
                                     "line");
       if (!v) return std::nullopt;
-      if (!(*v >= 0.0 && *v < 1e15) || *v != std::floor(*v)) {
+      if (!(*v >= 0.0 && *v < kLargestNameNumber) || *v != std::floor(*v)) {
         error(what + " is " + format_number(*v) + "; a name takes whole numbers from 0",
               in(part.location, s));
         return std::nullopt;
@@ -267,6 +272,52 @@ class Elaborator {
       out += std::to_string(static_cast<long long>(*v));
     }
     return out;
+  }
+  static constexpr double kLargestNameNumber = 1e15;  // one past the largest `{EXPR}` in a name
+  // `{n}`, `{n - 1}`, `{2*i + 1}`: the loops' variables and whole literals added, subtracted and
+  // multiplied, every value whole and far below 2^53, so that this is exactly what constant()
+  // computes in floating point; nullopt for anything else (which constant() evaluates).
+  static std::optional<long long> whole_in_loops(const syntax::Expr& e, const Scope& s,
+                                                 int depth = 0) {
+    using K = syntax::Expr::Kind;
+    constexpr long long kBound = 1LL << 50;
+    if (depth > 8) return std::nullopt;
+    switch (e.kind) {
+      case K::kNumber: {
+        if (e.text.empty() || e.text.size() > 15 ||
+            e.text.find_first_not_of("0123456789") != std::string::npos)
+          return std::nullopt;
+        return std::stoll(e.text);
+      }
+      case K::kName: {
+        if (!e.name.plain()) return std::nullopt;
+        for (auto it = s.loops.rbegin(); it != s.loops.rend(); ++it) {
+          if (it->first == e.name.text) return it->second;
+        }
+        return std::nullopt;
+      }
+      case K::kNegate: {
+        const auto a = whole_in_loops(e.operands[0], s, depth + 1);
+        if (!a) return std::nullopt;
+        return -*a;
+      }
+      case K::kAdd:
+      case K::kSubtract:
+      case K::kMultiply: {
+        const auto a = whole_in_loops(e.operands[0], s, depth + 1);
+        if (!a || *a <= -kBound || *a >= kBound) return std::nullopt;
+        const auto b = whole_in_loops(e.operands[1], s, depth + 1);
+        if (!b || *b <= -kBound || *b >= kBound) return std::nullopt;
+        if (e.kind == K::kMultiply) {
+          long long r = 0;
+          if (__builtin_mul_overflow(*a, *b, &r) || r <= -kBound || r >= kBound)
+            return std::nullopt;
+          return r;
+        }
+        return e.kind == K::kAdd ? *a + *b : *a - *b;
+      }
+      default: return std::nullopt;
+    }
   }
   // A name as the model knows it: an instance's own names carry its prefix.
   static std::string full(const std::string& raw, const Scope& s, const syntax::Template* written) {

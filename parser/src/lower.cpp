@@ -160,10 +160,28 @@ std::optional<Accessor> accessor_of(const std::string& name) {
   return Accessor{name.substr(1, c1 - 1), name.substr(c1 + 1, c2 - c1 - 1)};
 }
 
+// Whether `e` may read a placeholder: most values and laws read none, and substitute() would
+// rebuild them whole. A walk of a tree; an expression of shared nodes larger than the bound is
+// taken to read one (and substitute() decides).
+bool may_read_accessor(const Expr& e) {
+  std::size_t budget = 4096;
+  auto walk = [&budget](const Expr& x, const auto& self) -> bool {
+    if (budget == 0) return true;
+    --budget;
+    if (x.kind() == Expr::Kind::kSymbol) return !x.name().empty() && x.name()[0] == '@';
+    for (const Expr& op : x.operands()) {
+      if (self(op, self)) return true;
+    }
+    return false;
+  };
+  return walk(e, walk);
+}
+
 }  // namespace
 
 Expr Checker::resolve_placeholders(const Expr& e, const BondGraph& graph,
                                   const SourceLocation& where) {
+  if (!may_read_accessor(e)) return e;
   return e.substitute([&](const std::string& name) -> std::optional<Expr> {
     const auto accessor = accessor_of(name);
     if (!accessor) return std::nullopt;
@@ -196,7 +214,8 @@ Expr Checker::resolve_placeholders(const Expr& e, const BondGraph& graph,
   });
 }
 
-Expr Checker::element_accessors(const Expr& e, const std::string& who, const SourceLocation& where) {
+Expr Checker::element_accessors(const Expr& e, const ElementDecl& d) {
+  if (!may_read_accessor(e)) return e;
   return e.substitute([&](const std::string& name) -> std::optional<Expr> {
     const auto accessor = accessor_of(name);
     if (!accessor) return std::nullopt;
@@ -204,10 +223,10 @@ Expr Checker::element_accessors(const Expr& e, const std::string& who, const Sou
     if (fn == "state") return state_of(target);
     if (fn == "effort") return effort_of(target);
     if (fn == "flow") return flow_of(target);
-    error(who + ": der(" + target +
+    error(element_description(d) + ": der(" + target +
               ") is a state's rate, which only outputs may read; an element reads "
               "state(), effort() and flow()",
-          where);
+          d.location);
     return Expr(0.0);
   });
 }
@@ -337,16 +356,20 @@ BondGraphBuilder Checker::lower_statements() {
   }
   for (const Signal& sig : signals_) b.add_signal(sig.name);
   for (ElementDecl& d : elements_) {
-    const std::string who = "element '" + d.name + "' (" + std::string(kind_name(d.kind)) + ")";
     // state(X), effort(X), flow(X) in a value or law read the system's own variables; the
     // builder resolves them once the bonds exist.
     for (std::optional<Expr>* expr : {&d.value, &d.law}) {
-      if (*expr) **expr = element_accessors(**expr, who, d.location);
+      if (*expr) **expr = element_accessors(**expr, d);
     }
     if (d.field) {  // the builder checks the law: form, shape, symmetry, definiteness
       b.add_field(d.name, d.kind, std::move(*d.field), d.location);
       continue;
     }
+    if (!d.value && !d.law && is_junction(d.kind)) {
+      b.add_junction(d.name, d.kind, d.location);  // the commonest element: nothing to check
+      continue;
+    }
+    auto who = [&d] { return element_description(d); };  // for messages only
     if (is_storage(d.kind) || d.kind == ElementKind::kR) {
       ConstitutiveLaw law;
       if (d.value) {
@@ -354,13 +377,13 @@ BondGraphBuilder Checker::lower_statements() {
       } else if (d.law) {
         const char var = *d.law_var;
         if (d.kind == ElementKind::kI && var != 'f') {
-          error(who + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'",
+          error(who() + ": an I law gives the flow: '" + d.name + " : f = <expression in p>'",
                 d.location);
           placeholder(b, d);
           continue;
         }
         if (d.kind == ElementKind::kC && var != 'e') {
-          error(who + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'",
+          error(who() + ": a C law gives the effort: '" + d.name + " : e = <expression in q>'",
                 d.location);
           placeholder(b, d);
           continue;
@@ -370,7 +393,7 @@ BondGraphBuilder Checker::lower_statements() {
         const char* what = d.kind == ElementKind::kI   ? "inertia"
                            : d.kind == ElementKind::kC ? "compliance"
                                                        : "resistance";
-        error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+        error(who() + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
                   what + ">' or a law '" + std::string(kind_name(d.kind)) + " " + d.name + " : " +
                   (d.kind == ElementKind::kI ? "f" : "e") + " = ...'",
               d.location);
@@ -381,7 +404,7 @@ BondGraphBuilder Checker::lower_statements() {
       continue;
     }
     if (d.law) {
-      error(who + " takes a value '= ...', not a law", d.location);
+      error(who() + " takes a value '= ...', not a law", d.location);
       placeholder(b, d);
       continue;
     }
@@ -391,7 +414,7 @@ BondGraphBuilder Checker::lower_statements() {
       continue;
     }
     if (!d.value) {
-      error(who + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
+      error(who() + " needs a value: '" + std::string(kind_name(d.kind)) + " " + d.name + " = <" +
                 (is_source(d.kind) ? "source value or signal" : "modulus") + ">'",
             d.location);
       placeholder(b, d);
@@ -436,7 +459,10 @@ BondGraphBuilder Checker::lower_statements() {
   }
   std::deque<BondDecl>().swap(bonds_);  // the builder holds the bonds now
   std::unordered_map<std::string, const ElementDecl*> by_name;
-  for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
+  if (!hints_.empty()) {
+    by_name.reserve(elements_.size());
+    for (const ElementDecl& d : elements_) by_name.emplace(d.name, &d);
+  }
   for (const HintDecl& h : hints_) {
     auto it = by_name.find(h.element);
     if (it == by_name.end()) {
