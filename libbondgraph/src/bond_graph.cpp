@@ -544,30 +544,33 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // Parameters.
   std::unordered_map<std::string, double> values;
-  std::unordered_map<std::string, std::size_t> parameter_at;
   std::vector<std::string> parameter_names;
   // Reserved: a model of 10^6 parameters would otherwise rehash each table twenty times.
   values.reserve(parameters_.size());
-  parameter_at.reserve(parameters_.size());
   parameter_names.reserve(parameters_.size());
   g.parameters_.reserve(parameters_.size());
+  // Where each name is first defined, made only when a name is given twice.
+  std::unordered_map<std::string_view, std::size_t> first_defined;
   for (std::size_t i = 0; i < parameters_.size(); ++i) {
     const Parameter& p = parameters_[i];
     if (p.name.empty()) {
       report.error("parameter with an empty name", p.location);
       continue;
     }
-    if (auto [it, fresh] = parameter_at.emplace(p.name, i); !fresh) {
+    if (!values.emplace(p.name, p.value).second) {
+      if (first_defined.empty()) {
+        for (std::size_t j = i; j-- > 0;) first_defined[parameters_[j].name] = j;
+      }
       report.error("duplicate parameter '" + p.name + "'", p.location,
                    {Reporter::note("'" + p.name + "' first defined here",
-                                   parameters_[it->second].location)});
+                                   parameters_[first_defined.at(p.name)].location)});
       continue;
     }
+    if (!first_defined.empty()) first_defined.emplace(p.name, i);
     if (!std::isfinite(p.value)) {
       report.error("parameter '" + p.name + "' is not finite (" + format_number(p.value) + ")",
                    p.location);
     }
-    values.emplace(p.name, p.value);
     parameter_names.push_back(p.name);
     g.parameters_.push_back(p);
   }

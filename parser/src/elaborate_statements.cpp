@@ -555,7 +555,8 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
       return;
     }
     Expr energy = lower(*f.energy, s, Mode::kEnergy);
-    d.field = FieldLaw::from_energy(std::move(energy), f.ports.size(), f.ports);
+    d.field = std::make_unique<FieldLaw>(
+        FieldLaw::from_energy(std::move(energy), f.ports.size(), f.ports));
   } else {
     if (f.matrix.empty()) {
       error(who + ": the " + f.form + " is a matrix, written by rows: [[a, b], [c, d]]",
@@ -574,7 +575,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Field& f, const S
             in(st.location, s));
       return;
     }
-    d.field = FieldLaw::linear(form->second, std::move(rows), f.ports);
+    d.field = std::make_unique<FieldLaw>(FieldLaw::linear(form->second, std::move(rows), f.ports));
   }
   emit(std::move(d));
 }

@@ -49,7 +49,8 @@ struct Element {
   std::optional<Dimension> unit;  // of the value, when written
   std::optional<char> law_var;    // ": e = ..." or ": f = ..."
   std::optional<Expr> law;
-  std::optional<FieldLaw> field;  // a C-, I- or R-field's law
+  // A C-, I- or R-field's law; by pointer: most elements are not fields.
+  std::unique_ptr<FieldLaw> field;
   SourceLocation location;
 };
 

@@ -422,7 +422,9 @@ BondGraphBuilder Checker::lower_statements() {
     }
     b.add_element(d.name, d.kind, *d.value, d.location);
   }
-  for (BondDecl& bd : bonds_) {
+  // Each bond dropped once the builder has it: the two lists are never held whole at once.
+  for (; !bonds_.empty(); bonds_.pop_front()) {
+    BondDecl& bd = bonds_.front();
     // INSTANCE.PORT names the instance's port element.
     bool bad_port = false;
     for (elaborated::Endpoint* end : {&bd.tail, &bd.head}) {
@@ -457,7 +459,7 @@ BondGraphBuilder Checker::lower_statements() {
                {std::move(bd.head.element), std::move(bd.head.port)},
                {std::move(bd.name), bd.hint, std::move(bd.location)});
   }
-  std::deque<BondDecl>().swap(bonds_);  // the builder holds the bonds now
+  std::deque<BondDecl>().swap(bonds_);  // its last block too
   std::unordered_map<std::string, const ElementDecl*> by_name;
   if (!hints_.empty()) {
     by_name.reserve(elements_.size());

@@ -145,6 +145,23 @@ TEST_CASE("Validation: names must be present and unique, with a note at the firs
   CHECK(errors_of(p) ==
         std::vector<std::string>{
             "m.bg:2:1: error: duplicate parameter 'k'\nm.bg:1:1: note: 'k' first defined here"});
+
+  // Each duplicate's note names the first definition, also of a name first defined after the
+  // first duplicate was found.
+  BondGraphBuilder q = small();
+  q.add_parameter("a", 1.0, at(1, 1))
+      .add_parameter("b", 1.0, at(2, 1))
+      .add_parameter("a", 2.0, at(3, 1))
+      .add_parameter("c", 1.0, at(4, 1))
+      .add_parameter("a", 3.0, at(5, 1))
+      .add_parameter("c", 2.0, at(6, 1))
+      .add_parameter("b", 2.0, at(7, 1));
+  CHECK(errors_of(q) ==
+        std::vector<std::string>{
+            "m.bg:3:1: error: duplicate parameter 'a'\nm.bg:1:1: note: 'a' first defined here",
+            "m.bg:5:1: error: duplicate parameter 'a'\nm.bg:1:1: note: 'a' first defined here",
+            "m.bg:6:1: error: duplicate parameter 'c'\nm.bg:4:1: note: 'c' first defined here",
+            "m.bg:7:1: error: duplicate parameter 'b'\nm.bg:2:1: note: 'b' first defined here"});
 }
 
 TEST_CASE("Validation: bonds to unknown elements suggest the closest name") {
