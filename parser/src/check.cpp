@@ -212,8 +212,7 @@ void Checker::on(std::unique_ptr<elaborated::Input>& input) {
     if (delay) {
       sig.expression = in.arguments[1];
       for (const std::string& name : sig.expression.symbols()) {
-        if (std::none_of(params_.begin(), params_.end(),
-                         [&](const ParamDecl& p) { return p.name == name; })) {
+        if (param_index_.count(name) == 0) {  // the parameters declared so far
           error("delay of '" + sig.name +
                     "': the delay must be an expression of parameters, and '" + name +
                     "' is not a parameter (declared before this line)",

@@ -306,11 +306,14 @@ InputFunction signal_inputs(const Model& model, const EquationSystem& system) {
     expressions.push_back(in.signal);
   }
   if (!undefined.empty()) throw ModelError(std::move(undefined));
+  std::unordered_map<std::string_view, const Signal*> by_name;  // made at the first rate
   for (const Signal& sig : model.signals) {
     if (sig.kind == Signal::Kind::kRate) {
-      const auto it = std::find_if(model.signals.begin(), model.signals.end(),
-                                   [&](const Signal& other) { return other.name == sig.source; });
-      if (it != model.signals.end() && it->kind == Signal::Kind::kRate) {
+      if (by_name.empty()) {
+        for (const Signal& other : model.signals) by_name.emplace(other.name, &other);
+      }
+      const auto it = by_name.find(sig.source);
+      if (it != by_name.end() && it->second->kind == Signal::Kind::kRate) {
         throw Error("error: input '" + sig.name + "': the rate of a rate is not available");
       }
     }
