@@ -5,12 +5,17 @@
 //
 // Issue target: 10^5 elements under 1 s, memory linear. Peak memory of one size:
 //   /usr/bin/time -v build/release/tests/bench/parser_bench --benchmark_filter='LoopChain/16667'
+//
+// Also large inputs of other shapes (issue 18): a file of N `param` lines, and the modal truck
+// generated for a beam with N suspensions (each a delayed road input, an instance and a TF per
+// mode), generated and read.
 
 #include <benchmark/benchmark.h>
 
 #include <string>
 
 #include "bondgraph/parser.hpp"
+#include "bondgraph/truck.hpp"
 
 namespace {
 
@@ -87,6 +92,48 @@ BENCHMARK(BM_ParseChain)
     ->Arg(1667)
     ->Arg(16667)
     ->Unit(benchmark::kMillisecond);  // 10^4 and 10^5 elements
+
+void BM_ParseParameters(benchmark::State& state) {
+  const auto count = static_cast<std::size_t>(state.range(0));
+  std::string text = "bondgraph 1\n";
+  for (std::size_t i = 0; i < count; ++i) {
+    text.append("param p").append(std::to_string(i)).append(" = ");
+    text.append(std::to_string(i % 97 + 1)).append(".5 * 2 [kg]\n");
+  }
+  text += "Se s = 1\nR r = 1\nbond s -> r\n";
+  for (auto _ : state) {
+    bondgraph::SourceManager sources;
+    const bondgraph::Model m = bondgraph::parse_model(text, "parameters.bg", sources);
+    benchmark::DoNotOptimize(m.graph.parameters().size());
+  }
+  state.counters["MB"] = static_cast<double>(text.size()) / 1e6;
+}
+BENCHMARK(BM_ParseParameters)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond);
+
+// The paper's beam (docs/truck.md) with N suspensions spread along it.
+void BM_TruckSpecModel(benchmark::State& state) {
+  const auto count = static_cast<std::size_t>(state.range(0));
+  std::string json = R"({"name": "many", "beam": {"length": 10.0, "mass": 4350.0,
+    "pitch_inertia": 24000.0, "EI": 1.05e8, "theory": "euler-bernoulli", "modes": 3},
+    "damping": {"eta": 0.0}, "outputs": [{"name": "cab", "x": 3.0}], "suspensions": [)";
+  for (std::size_t i = 0; i < count; ++i) {
+    const double x = 0.1 + 9.8 * static_cast<double>(i) / static_cast<double>(count);
+    json.append(i == 0 ? "" : ",").append(R"({"name": "axle)").append(std::to_string(i));
+    json.append(R"(", "x": )").append(std::to_string(x)).append(R"(, "k": 1000, "c": 10})");
+  }
+  json += "]}";
+  std::size_t bytes = 0;
+  for (auto _ : state) {
+    const bondgraph::TruckSpec spec = bondgraph::parse_truck_spec(json, "many.json");
+    const std::string text = bondgraph::generate_truck_model(spec);
+    bondgraph::SourceManager sources;
+    const bondgraph::Model m = bondgraph::parse_model(text, "many.bg", sources);
+    benchmark::DoNotOptimize(m.graph.num_elements());
+    bytes = text.size();
+  }
+  state.counters["MB"] = static_cast<double>(bytes) / 1e6;
+}
+BENCHMARK(BM_TruckSpecModel)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
