@@ -641,6 +641,23 @@ double Expr::evaluate(const std::unordered_map<std::string, double>& values) con
 
 std::set<std::string> Expr::symbols() const {
   std::set<std::string> out;
+  // Most expressions are small trees: they are walked as they are, without remembering the
+  // nodes seen (a set of them was most of the cost). One that turns out larger may share nodes,
+  // and a walk of shared nodes can grow exponentially: it is walked again, each node once.
+  {
+    constexpr std::size_t kSmall = 64;
+    boost::container::small_vector<const Node*, 32> pending{node_.get()};
+    std::size_t visited = 0;
+    while (!pending.empty() && visited <= kSmall) {
+      const Node* n = pending.back();
+      pending.pop_back();
+      ++visited;
+      if (n->kind == Kind::kSymbol) out.insert(n->name);
+      for (const Expr& op : n->operands) pending.push_back(op.node_.get());
+    }
+    if (pending.empty()) return out;
+    out.clear();
+  }
   std::unordered_set<const void*> seen;
   std::vector<const Expr*> stack{this};
   while (!stack.empty()) {
