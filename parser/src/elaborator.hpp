@@ -501,8 +501,8 @@ class Elaborator {
     std::optional<double> value;
   };
   void declare_parameter(const std::string& name, const Expr& expression) {
-    if (known_index_.count(name) != 0) return;  // the first declaration wins, as in check()
-    known_index_.emplace(name, known_.size());
+    // The first declaration wins, as in check().
+    if (!known_index_.try_emplace(name, known_.size()).second) return;
     known_.push_back({expression, std::nullopt});
   }
   // A parameter's value, when it and every parameter it reads are declared already.

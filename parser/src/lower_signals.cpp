@@ -85,11 +85,21 @@ void Checker::check_signals() {
               {}}});
     }
   }
+  // What an input's expression may read: t, the parameters, the inputs. The list of their names
+  // is made only for a suggestion.
+  auto is_known = [&](const std::string& name) {
+    return name == "t" || param_index_.count(name) != 0 || by_signal.count(name) != 0;
+  };
   std::vector<std::string> known;
-  for (const ParamDecl& p : params_) known.push_back(p.name);
-  for (const Signal& sig : signals_) known.push_back(sig.name);
-  known.emplace_back("t");
-  const std::unordered_set<std::string> known_set(known.begin(), known.end());
+  auto known_names = [&]() -> const std::vector<std::string>& {
+    if (known.empty()) {
+      known.reserve(params_.size() + signals_.size() + 1);
+      for (const ParamDecl& p : params_) known.push_back(p.name);
+      for (const Signal& sig : signals_) known.push_back(sig.name);
+      known.emplace_back("t");
+    }
+    return known;
+  };
   // A source's value or a modulus may name an input no statement defines: the caller
   // supplies it (frequency responses, the library). One that is a near miss of a declared
   // name is most likely a typo, and is said so.
@@ -98,7 +108,7 @@ void Checker::check_signals() {
   for (const ElementDecl& d : elements_) {
     if (!d.value || !(is_source(d.kind) || is_modulated(d.kind))) continue;
     for (const std::string& name : d.value->symbols()) {
-      if (known_set.count(name) != 0 || name.starts_with('@') || name.ends_with(')') ||
+      if (is_known(name) || name.starts_with('@') || name.ends_with(')') ||
           name.size() < 3)
         continue;
       if (auto m = suggest(name, inputs)) {
@@ -120,11 +130,11 @@ void Checker::check_signals() {
   };
   for (const Signal& sig : signals_) {
     for (const std::string& name : deps(sig)) {
-      if (known_set.count(name) != 0) continue;
+      if (is_known(name)) continue;
       std::string msg = "input '" + sig.name + "': unknown name '" + name +
                         "' (an input is an expression of t, "
                         "the parameters and other inputs)";
-      if (auto m = suggest(name, known)) msg += "; did you mean '" + *m + "'?";
+      if (auto m = suggest(name, known_names())) msg += "; did you mean '" + *m + "'?";
       error(msg, sig.location);
     }
   }
