@@ -254,11 +254,17 @@ UnitOf quantity_units(const Model& model, const EquationSystem& system) {
 
 std::vector<double> initial_state(const Model& model, const EquationSystem& system) {
   std::vector<double> x0(system.states().size(), 0.0);
+  // The states by name, indexed once: a model may give every state its initial value.
+  std::unordered_map<std::string_view, std::size_t> state_at;
+  if (!model.initial.empty()) {
+    state_at.reserve(system.states().size());
+    for (std::size_t i = 0; i < system.states().size(); ++i)
+      state_at.emplace(system.states()[i].name, i);  // the first of a name, as a scan finds it
+  }
   for (const auto& init : model.initial) {  // not a structured binding: clang 14 cannot capture one
     const std::string& name = init.first;
-    const auto it = std::find_if(system.states().begin(), system.states().end(),
-                                 [&name](const StateVariable& s) { return s.name == name; });
-    if (it == system.states().end()) {
+    const auto it = state_at.find(name);
+    if (it == state_at.end()) {
       // The storage element (p_X, q_X) is where the model can be changed.
       SourceLocation where;
       if (name.size() > 2) {
@@ -272,7 +278,7 @@ std::vector<double> initial_state(const Model& model, const EquationSystem& syst
                          where,
                          {}}});
     }
-    x0[static_cast<std::size_t>(it - system.states().begin())] = init.second;
+    x0[it->second] = init.second;
   }
   return x0;
 }
