@@ -382,6 +382,14 @@ SpectralResult random_response(const LinearModel& model,
   }
   std::sort(points.begin(), points.end());
   points.erase(std::unique(points.begin(), points.end()), points.end());
+  // The budget bounds the first intervals too (a model of many modes has five a mode), before
+  // any is evaluated.
+  if (points.size() - 1 > options.max_intervals) {
+    throw Error("error: the spectral integral needs " + std::to_string(points.size() - 1) +
+                " intervals to start (the band's grid and each lightly damped mode's peak), more "
+                "than the " +
+                std::to_string(options.max_intervals) + " of SpectralOptions::max_intervals");
+  }
 
   Eigen::VectorXd total = Eigen::VectorXd::Zero(outputs);
   Eigen::VectorXd total_error = Eigen::VectorXd::Zero(outputs);

@@ -532,6 +532,17 @@ TEST_SUITE("analysis") {
     tight.relative_tolerance = 1e-300;
     tight.max_intervals = 2;
     CHECK_THROWS_AS((void)random_response(d.linear(), one, white, tight), Error);
+    // The budget bounds the first intervals too, also where they would already be accurate
+    // enough: the result never holds more intervals than it allows.
+    SpectralOptions loose = band(0.1, 10.0);
+    loose.relative_tolerance = 0.5;
+    const SpectralResult enough = random_response(d.linear(), one, white, loose);
+    REQUIRE(enough.intervals > 2);
+    loose.max_intervals = enough.intervals;
+    CHECK(random_response(d.linear(), one, white, loose).intervals <= loose.max_intervals);
+    loose.max_intervals = 2;
+    CHECK_THROWS_WITH_AS((void)random_response(d.linear(), one, white, loose),
+                         doctest::Contains("intervals to start"), Error);
   }
 
   // ---------------------------------------------------------------------------------------------

@@ -100,7 +100,9 @@ struct SpectralOptions {
   std::function<double(double frequency_hz)> weighting_squared;
   /// Adaptive Gauss–Kronrod (7–15) until every output's variance is within this relative error.
   double relative_tolerance = 1e-7;
-  std::size_t max_intervals = 200000;  ///< refinement budget; exceeding it is an Error
+  /// The most quadrature intervals, the first ones (the band's grid, the modes' peaks) included;
+  /// needing more is an Error.
+  std::size_t max_intervals = 200000;
   /// Also return the one-sided output PSDs at these frequencies [Hz] (weighted when a weighting
   /// is set; zero outside the band).
   std::vector<double> psd_frequencies;
