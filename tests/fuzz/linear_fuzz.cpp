@@ -212,6 +212,7 @@ void spectral(const bondgraph::LinearModel& lm, double centre_hz, std::uint64_t 
     const bondgraph::SpectralResult r = bondgraph::random_response(lm, channels, psd, so);
     if (r.rms.size() != static_cast<std::size_t>(lm.C_sparse.rows()))
       bug("random_response misses outputs");
+    if (r.intervals > so.max_intervals) bug("random_response used more intervals than allowed");
     for (const double v : r.rms) {
       if (!(v >= 0.0) || !std::isfinite(v)) bug("an RMS is negative or not finite");
     }
