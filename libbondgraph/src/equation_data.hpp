@@ -26,6 +26,7 @@ class EquationData {
   [[nodiscard]] std::unordered_map<std::string, double> parameter_values() const;
 
   [[nodiscard]] std::vector<Assignment> program() const;
+  [[nodiscard]] Assignment program_step(std::size_t k) const;
   [[nodiscard]] std::size_t program_size() const { return steps_.size(); }
   [[nodiscard]] const std::vector<Expr>& state_derivatives() const { return state_derivatives_; }
   [[nodiscard]] const std::vector<Expr>& output_values() const { return output_values_; }

@@ -113,6 +113,10 @@ std::unordered_map<std::string, double> EquationSystem::parameter_values() const
 }
 std::vector<Assignment> EquationSystem::program() const { return data_->program(); }
 std::size_t EquationSystem::program_size() const { return data_->steps_.size(); }
+Assignment EquationSystem::program_step(std::size_t k) const {
+  assert(k < data_->steps_.size());
+  return data_->program_step(k);
+}
 const std::vector<Expr>& EquationSystem::state_derivatives() const {
   return data_->state_derivatives_;
 }
@@ -205,17 +209,20 @@ std::string detail::EquationData::symbol_name(std::uint32_t symbol) const {
 std::vector<Assignment> detail::EquationData::program() const {
   std::vector<Assignment> out;
   out.reserve(steps_.size());
-  for (const Step& s : steps_) {
-    std::vector<Expr> terms;
-    for (std::uint32_t k = s.begin; k < s.end; ++k) {
-      if (operands_[k].coefficient == kDependency) continue;
-      terms.push_back(coefficients_[operands_[k].coefficient] *
-                      Expr::symbol(symbol_name(operands_[k].symbol)));
-    }
-    if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
-    out.push_back({symbol_name(s.target), sum(std::move(terms))});
-  }
+  for (std::size_t k = 0; k < steps_.size(); ++k) out.push_back(program_step(k));
   return out;
+}
+
+Assignment detail::EquationData::program_step(std::size_t k) const {
+  const Step& s = steps_[k];
+  std::vector<Expr> terms;
+  for (std::uint32_t i = s.begin; i < s.end; ++i) {
+    if (operands_[i].coefficient == kDependency) continue;
+    terms.push_back(coefficients_[operands_[i].coefficient] *
+                    Expr::symbol(symbol_name(operands_[i].symbol)));
+  }
+  if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
+  return {symbol_name(s.target), sum(std::move(terms))};
 }
 
 Expr detail::EquationData::power_sum(PowerTerm::Kind kind) const {

@@ -1,7 +1,10 @@
 #include "bondgraph/export.hpp"
 
 #include <algorithm>
+#include <array>
+#include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <functional>
 #include <iterator>
@@ -719,39 +722,79 @@ Tangents tangents(const std::vector<Unit>& program, const std::vector<std::strin
 namespace {
 
 // A streaming writer of the document nlohmann::json::dump(2) writes, key by key and element by
-// element: each element is built as a small json value and dumped, then indented to its depth,
-// so that the whole document is never held (a 10⁵-cell chain's program alone is 6·10⁵ elements)
-// and the text is byte for byte what dump(2) of the whole would give. nlohmann::json keeps
-// object keys sorted, so the keys are written in sorted order.
+// element, so that the whole document is never held (a 10⁵-cell chain's program alone is 6·10⁵
+// elements) and the text is byte for byte what dump(2) of the whole would give. nlohmann::json
+// keeps object keys sorted, so the keys are written in sorted order. The many small values
+// (strings, numbers, expression trees) are written directly, as nlohmann's serializer writes
+// them: building each as a json value and dumping it was most of the export's time (6 s of the
+// 10⁵-cell chain's 6.7 s). The text goes through a buffer of its own to the stream in large
+// blocks, since std::ostream::write costs a sentry per call.
 class JsonWriter {
  public:
-  explicit JsonWriter(std::ostream& out) : out_(out) {}
+  explicit JsonWriter(std::ostream& out) : out_(out) { buffer_.reserve(kBlock + 4096); }
+  JsonWriter(const JsonWriter&) = delete;
+  JsonWriter& operator=(const JsonWriter&) = delete;
+  ~JsonWriter() { flush(); }
   // `value`'s dump(2) at the current depth.
   void value(const nlohmann::json& v) {
     const std::string text = v.dump(2);
     std::size_t from = 0;
     for (std::size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', from)) {
-      out_.write(text.data() + from, static_cast<std::streamsize>(at + 1 - from));
+      raw(std::string_view(text).substr(from, at + 1 - from));
       indent();
       from = at + 1;
     }
-    out_.write(text.data() + from, static_cast<std::streamsize>(text.size() - from));
+    raw(std::string_view(text).substr(from));
   }
-  void raw(std::string_view text) { out_.write(text.data(), static_cast<std::streamsize>(text.size())); }
+  // A string as dump() writes it. Printable ASCII needs no escaping; anything else (escapes,
+  // UTF-8, which dump() checks and refuses when invalid) goes through nlohmann::json itself.
+  void string(std::string_view text) {
+    const bool plain = std::all_of(text.begin(), text.end(), [](char c) {
+      return c >= 0x20 && c < 0x7f && c != '"' && c != '\\';
+    });
+    if (!plain) {
+      raw(nlohmann::json(std::string(text)).dump());
+      return;
+    }
+    buffer_ += '"';
+    buffer_ += text;
+    buffer_ += '"';
+    spill();
+  }
+  // A double as dump() writes it: nlohmann's own shortest round-trip digits, null when not
+  // finite.
+  void number(double x) {
+    if (!std::isfinite(x)) {
+      raw("null");
+      return;
+    }
+    std::array<char, 64> digits{};
+    const char* end = nlohmann::detail::to_chars(digits.data(), digits.data() + digits.size(), x);
+    raw(std::string_view(digits.data(), static_cast<std::size_t>(end - digits.data())));
+  }
+  void integer(std::int64_t k) {
+    std::array<char, 24> digits{};
+    const auto r = std::to_chars(digits.data(), digits.data() + digits.size(), k);
+    raw(std::string_view(digits.data(), static_cast<std::size_t>(r.ptr - digits.data())));
+  }
+  void raw(std::string_view text) {
+    buffer_ += text;
+    spill();
+  }
   // Objects and arrays opened and closed as dump(2) writes them: "{}" or "[]" when empty.
   void open(char bracket) {
-    raw(std::string_view(&bracket, 1));
+    buffer_ += bracket;
     ++depth_;
     first_.push_back(true);
   }
   void close(char bracket) {
     --depth_;
     if (!first_.back()) {
-      raw("\n");
+      buffer_ += '\n';
       indent();
     }
     first_.pop_back();
-    raw(std::string_view(&bracket, 1));
+    buffer_ += bracket;
   }
   // The separator before the next member or element, and a member's key.
   void next() {
@@ -761,8 +804,13 @@ class JsonWriter {
   }
   void key(std::string_view k) {
     next();
-    raw(nlohmann::json(k).dump());
-    raw(": ");
+    string(k);
+    buffer_ += ": ";
+  }
+  // A member whose value is a string.
+  void member(std::string_view k, std::string_view text) {
+    key(k);
+    string(text);
   }
   template <typename F>
   void array(std::string_view k, std::size_t count, const F& element) {
@@ -774,15 +822,57 @@ class JsonWriter {
     }
     close(']');
   }
+  void flush() {
+    out_.write(buffer_.data(), static_cast<std::streamsize>(buffer_.size()));
+    buffer_.clear();
+  }
 
  private:
-  void indent() {
-    for (int i = 0; i < depth_; ++i) raw("  ");
+  static constexpr std::size_t kBlock = std::size_t{1} << 16;
+  void spill() {
+    if (buffer_.size() >= kBlock) flush();
   }
+  void indent() { buffer_.append(2 * static_cast<std::size_t>(depth_), ' '); }
   std::ostream& out_;
+  std::string buffer_;
   int depth_ = 0;
   std::vector<bool> first_;
 };
+
+// An expression's tree ({"num": …}, {"sym": …} or {"args": […], "fn": …, "op": …}), as dump(2)
+// writes the json value tree() makes.
+void write_tree(JsonWriter& w, const Expr& e) {
+  w.open('{');
+  switch (e.kind()) {
+    case Kind::kNumber:
+      w.key("num");
+      w.number(e.value());
+      w.close('}');
+      return;
+    case Kind::kSymbol:
+      w.member("sym", e.name());
+      w.close('}');
+      return;
+    default: break;
+  }
+  w.key("args");
+  w.open('[');
+  for (const Expr& a : e.operands()) {
+    w.next();
+    write_tree(w, a);
+  }
+  w.close(']');
+  switch (e.kind()) {
+    case Kind::kAdd: w.member("op", "add"); break;
+    case Kind::kMul: w.member("op", "mul"); break;
+    case Kind::kPow: w.member("op", "pow"); break;
+    default:
+      w.member("fn", function_name(e.function()));
+      w.member("op", "call");
+      break;
+  }
+  w.close('}');
+}
 
 // Dense matrices are written up to this many states (A alone is n² numbers, 55 MB of text for
 // the 2000 states of a 1000-cell chain); the sparse forms always.
@@ -790,9 +880,12 @@ constexpr Eigen::Index kDenseJsonStates = 100;
 
 void dense_matrix(JsonWriter& w, std::string_view name, const Eigen::MatrixXd& m) {
   w.array(name, static_cast<std::size_t>(m.rows()), [&](std::size_t i) {
-    nlohmann::json row = nlohmann::json::array();
-    for (Eigen::Index j = 0; j < m.cols(); ++j) row.push_back(m(static_cast<Eigen::Index>(i), j));
-    w.value(row);
+    w.open('[');
+    for (Eigen::Index j = 0; j < m.cols(); ++j) {
+      w.next();
+      w.number(m(static_cast<Eigen::Index>(i), j));
+    }
+    w.close(']');
   });
 }
 
@@ -801,18 +894,25 @@ void sparse_matrix(JsonWriter& w, std::string_view name,
   w.key(name);
   w.open('{');
   w.key("cols");
-  w.value(m.cols());
+  w.integer(m.cols());
   w.key("entries");
   w.open('[');
   for (Eigen::Index i = 0; i < m.outerSize(); ++i) {
     for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(m, i); it; ++it) {
       w.next();
-      w.value(nlohmann::json::array({it.row(), it.col(), it.value()}));
+      w.open('[');
+      w.next();
+      w.integer(it.row());
+      w.next();
+      w.integer(it.col());
+      w.next();
+      w.number(it.value());
+      w.close(']');
     }
   }
   w.close(']');
   w.key("rows");
-  w.value(m.rows());
+  w.integer(m.rows());
   w.close('}');
 }
 
@@ -827,6 +927,11 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
       if (std::string u = unit_of(name); !u.empty()) object["unit"] = std::move(u);
     }
     return object;
+  };
+  // The same written directly, at its place in the sorted keys.
+  auto unit_member = [&](const std::string& name) {
+    if (!unit_of) return;
+    if (const std::string u = unit_of(name); !u.empty()) w.member("unit", u);
   };
   w.open('{');
   w.array("algebraic", s.algebraic().size(), [&](std::size_t k) {
@@ -861,21 +966,29 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
     w.value({{"coupled_states", e.coupled_states}, {"message", e.message}});
   });
   w.key("energy");
-  w.value({{"storage_power", s.storage_power().to_string()},
-           {"dissipated_power", s.dissipated_power().to_string()},
-           {"supplied_power", s.supplied_power().to_string()}});
+  w.open('{');
+  w.member("dissipated_power", s.dissipated_power().to_string());
+  w.member("storage_power", s.storage_power().to_string());
+  w.member("supplied_power", s.supplied_power().to_string());
+  w.close('}');
   if (s.has_explicit_form()) {
     w.array("explicit_outputs", s.outputs().size(), [&](std::size_t k) {
-      w.value({{"output", s.outputs()[k].name}, {"explicit", s.explicit_outputs()[k].to_string()}});
+      w.open('{');
+      w.member("explicit", s.explicit_outputs()[k].to_string());
+      w.member("output", s.outputs()[k].name);
+      w.close('}');
     });
   }
   w.key("format");
-  w.value("bondgraph-equations");
+  w.string("bondgraph-equations");
   w.array("inputs", s.inputs().size(), [&](std::size_t k) {
     const InputVariable& in = s.inputs()[k];
-    w.value(with_unit(
-        {{"name", in.name}, {"c_name", c_identifier(in.name)}, {"signal", in.signal.to_string()}},
-        in.name));
+    w.open('{');
+    w.member("c_name", c_identifier(in.name));
+    w.member("name", in.name);
+    w.member("signal", in.signal.to_string());
+    unit_member(in.name);
+    w.close('}');
   });
   if (s.is_linear()) {
     const LinearModel& lm = s.linear();
@@ -906,9 +1019,12 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
     if (!s.symbolic_A().empty()) {
       auto rows = [&](const std::vector<std::vector<Expr>>& m) {
         return [&m, &w](std::size_t i) {
-          json r = json::array();
-          for (const Expr& e : m[i]) r.push_back(e.to_string());
-          w.value(r);
+          w.open('[');
+          for (const Expr& e : m[i]) {
+            w.next();
+            w.string(e.to_string());
+          }
+          w.close(']');
         };
       };
       w.key("symbolic");
@@ -921,38 +1037,54 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
   }
   w.array("outputs", s.outputs().size(), [&](std::size_t k) {
     const OutputRequest& o = s.outputs()[k];
-    w.value(with_unit({{"name", o.name},
-                       {"c_name", c_identifier(o.name)},
-                       {"kind", output_kind(o.kind)},
-                       {"target", o.target},
-                       {"value", s.output_values()[k].to_string()},
-                       {"tree", tree(s.output_values()[k])}},
-                      o.name));
+    w.open('{');
+    w.member("c_name", c_identifier(o.name));
+    w.member("kind", output_kind(o.kind));
+    w.member("name", o.name);
+    w.member("target", o.target);
+    w.key("tree");
+    write_tree(w, s.output_values()[k]);
+    unit_member(o.name);
+    w.member("value", s.output_values()[k].to_string());
+    w.close('}');
   });
   w.array("parameters", s.parameters().size(), [&](std::size_t k) {
     const Parameter& p = s.parameters()[k];
-    w.value(with_unit({{"name", p.name}, {"c_name", c_identifier(p.name)}, {"value", p.value}},
-                      p.name));
+    w.open('{');
+    w.member("c_name", c_identifier(p.name));
+    w.member("name", p.name);
+    unit_member(p.name);
+    w.key("value");
+    w.number(p.value);
+    w.close('}');
   });
   if (const auto fixed = s.parameters_fixed()) {
     w.key("parameters_fixed");
-    w.value(*fixed);
+    w.string(*fixed);
   }
-  // Each step's element is built, written and dropped in turn.
-  const std::vector<Assignment> program = s.program();
-  w.array("program", program.size(), [&](std::size_t k) {
-    const Assignment& a = program[k];
-    w.value({{"name", a.name}, {"value", a.value.to_string()}, {"tree", tree(a.value)}});
+  // Each step is built, written and dropped in turn: the whole program as Assignments would be
+  // most of the export's memory (about 240 MB for a 10⁵-cell chain).
+  w.array("program", s.program_size(), [&](std::size_t k) {
+    const Assignment a = s.program_step(k);
+    w.open('{');
+    w.member("name", a.name);
+    w.key("tree");
+    write_tree(w, a.value);
+    w.member("value", a.value.to_string());
+    w.close('}');
   });
   w.array("state_equations", s.states().size(), [&](std::size_t i) {
-    json eq = {{"state", s.states()[i].name},
-               {"value", s.state_derivatives()[i].to_string()},
-               {"tree", tree(s.state_derivatives()[i])}};
+    w.open('{');
     if (s.has_explicit_form()) {
-      eq["explicit"] = s.explicit_state_equations()[i].to_string();
-      eq["explicit_tree"] = tree(s.explicit_state_equations()[i]);
+      w.member("explicit", s.explicit_state_equations()[i].to_string());
+      w.key("explicit_tree");
+      write_tree(w, s.explicit_state_equations()[i]);
     }
-    w.value(eq);
+    w.member("state", s.states()[i].name);
+    w.key("tree");
+    write_tree(w, s.state_derivatives()[i]);
+    w.member("value", s.state_derivatives()[i].to_string());
+    w.close('}');
   });
   w.array("states", s.states().size(), [&](std::size_t i) {
     const StateVariable& st = s.states()[i];
@@ -960,15 +1092,17 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
     // A field's state p_K.port names the element K and its port.
     const std::size_t element_chars =
         st.port.empty() ? st.name.size() - 2 : st.name.size() - 3 - st.port.size();
-    json state = {{"name", st.name},
-                  {"c_name", c_identifier(st.name)},
-                  {"element", st.name.substr(2, element_chars)},
-                  {"kind", momentum ? "momentum" : "displacement"}};
-    if (!st.port.empty()) state["port"] = st.port;
-    w.value(with_unit(std::move(state), st.name));
+    w.open('{');
+    w.member("c_name", c_identifier(st.name));
+    w.member("element", std::string_view(st.name).substr(2, element_chars));
+    w.member("kind", momentum ? "momentum" : "displacement");
+    w.member("name", st.name);
+    if (!st.port.empty()) w.member("port", st.port);
+    unit_member(st.name);
+    w.close('}');
   });
   w.key("version");
-  w.value(1);
+  w.integer(1);
   w.close('}');
   w.raw("\n");
 }

@@ -175,6 +175,9 @@ class EquationSystem {
   [[nodiscard]] std::vector<Assignment> program() const;
   /// Number of steps in program().
   [[nodiscard]] std::size_t program_size() const;
+  /// program()[k] alone, built on each call: a large program can be read a step at a time
+  /// without holding all of it. Precondition: k < program_size().
+  [[nodiscard]] Assignment program_step(std::size_t k) const;
   /// ẋ_i over the program's variables, states, inputs and parameters.
   [[nodiscard]] const std::vector<Expr>& state_derivatives() const;
   /// y_j, likewise.
