@@ -1,6 +1,7 @@
 #include "bondgraph/bond_graph.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <set>
 #include <unordered_set>
@@ -61,35 +62,98 @@ std::size_t slot_count(std::size_t names) {
   return n;
 }
 
-// The id called `name` in an index of `slots` (see BondGraph), or kInvalidId; name_of(id) is the
-// name of an id.
-template <class NameOf>
-std::uint32_t find_name(const std::vector<std::uint32_t>& slots, std::string_view name,
-                        const NameOf& name_of) {
-  if (slots.empty()) return kInvalidId;
-  const std::size_t mask = slots.size() - 1;
-  const std::size_t hash = std::hash<std::string_view>{}(name);
-  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
-    const std::uint32_t id = slots[i];
-    if (id == kInvalidId || name_of(id) == name) return id;
-  }
+constexpr std::uint64_t kEmptySlot = ~std::uint64_t{0};
+
+std::size_t name_hash(std::string_view name) { return std::hash<std::string_view>{}(name); }
+
+// The slot entry of `id` under a name of hash `hash`: the id and the hash's high bits.
+std::uint64_t slot_entry(std::uint32_t id, std::size_t hash) {
+  return (static_cast<std::uint64_t>(hash) & 0xffffffff00000000ULL) | id;
+}
+bool same_tag(std::uint64_t slot, std::size_t hash) {
+  return (slot >> 32) == (static_cast<std::uint64_t>(hash) >> 32);
 }
 
-// Adds `id` under its name unless an id has that name already; returns the id that has it.
+// Asks for the slot where a name of hash `hash` is looked for first, ahead of its use: in a
+// large graph the index is tens of MB and nearly every first probe would miss the cache.
+void prefetch_slot(const std::vector<std::uint64_t>& slots, std::size_t hash) {
+  if (!slots.empty()) __builtin_prefetch(&slots[hash & (slots.size() - 1)]);
+}
+
+// The id called `name` (of hash `hash`) in an index of `slots` (see BondGraph), or kInvalidId;
+// name_of(id) is the name of an id.
 template <class NameOf>
-std::uint32_t insert_name(std::vector<std::uint32_t>& slots, std::uint32_t id,
+std::uint32_t find_name(const std::vector<std::uint64_t>& slots, std::string_view name,
+                        std::size_t hash, const NameOf& name_of) {
+  if (slots.empty()) return kInvalidId;
+  const std::size_t mask = slots.size() - 1;
+  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
+    const std::uint64_t slot = slots[i];
+    if (slot == kEmptySlot) return kInvalidId;
+    const auto id = static_cast<std::uint32_t>(slot);
+    if (same_tag(slot, hash) && name_of(id) == name) return id;
+  }
+}
+template <class NameOf>
+std::uint32_t find_name(const std::vector<std::uint64_t>& slots, std::string_view name,
+                        const NameOf& name_of) {
+  return find_name(slots, name, name_hash(name), name_of);
+}
+
+// Adds `id` under its name (of hash `hash`) unless an id has that name already; returns the id
+// that has it.
+template <class NameOf>
+std::uint32_t insert_name(std::vector<std::uint64_t>& slots, std::uint32_t id, std::size_t hash,
                           const NameOf& name_of) {
   const std::string_view name = name_of(id);
   const std::size_t mask = slots.size() - 1;
-  const std::size_t hash = std::hash<std::string_view>{}(name);
   for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
-    if (slots[i] == kInvalidId) {
-      slots[i] = id;
+    const std::uint64_t slot = slots[i];
+    if (slot == kEmptySlot) {
+      slots[i] = slot_entry(id, hash);
       return id;
     }
-    if (name_of(slots[i]) == name) return slots[i];
+    const auto other = static_cast<std::uint32_t>(slot);
+    if (same_tag(slot, hash) && name_of(other) == name) return other;
   }
 }
+
+// Hashes of the names a loop over 0 .. count − 1 reads, each made kAhead iterations before it is
+// needed and its slot prefetched then (see prefetch_slot): at(k) is the hash of name_of(k).
+template <std::size_t kWidth>
+class HashesAhead {
+ public:
+  static constexpr std::size_t kAhead = 16;
+  static constexpr std::size_t kRing = 2 * kAhead;  // iterations k .. k + kAhead held at once
+  template <class NamesOf>
+  HashesAhead(std::size_t count, const NamesOf& names_of,
+              const std::array<const std::vector<std::uint64_t>*, kWidth>& slots)
+      : count_(count), slots_(slots) {
+    for (std::size_t k = 0; k < kAhead && k < count; ++k) make(k, names_of);
+  }
+  // Call at iteration k, before at(k): hashes the names of iteration k + kAhead.
+  template <class NamesOf>
+  void advance(std::size_t k, const NamesOf& names_of) {
+    if (k + kAhead < count_) make(k + kAhead, names_of);
+  }
+  [[nodiscard]] std::size_t at(std::size_t k, std::size_t which) const {
+    return ring_[k % kRing][which];
+  }
+
+ private:
+  template <class NamesOf>
+  void make(std::size_t k, const NamesOf& names_of) {
+    const std::array<std::string_view, kWidth> names = names_of(k);
+    for (std::size_t w = 0; w < kWidth; ++w) {
+      const std::size_t h = name_hash(names[w]);
+      ring_[k % kRing][w] = h;
+      prefetch_slot(*slots_[w], h);
+    }
+  }
+  std::size_t count_;
+  std::array<const std::vector<std::uint64_t>*, kWidth> slots_;
+  std::array<std::array<std::size_t, kWidth>, kRing> ring_{};
+};
 
 }  // namespace
 
@@ -574,10 +638,15 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // Elements: names must be present and unique.
   g.elements_ = std::move(elements);
-  g.element_slots_.assign(slot_count(g.elements_.size()), kInvalidId);
+  g.element_slots_.assign(slot_count(g.elements_.size()), kEmptySlot);
   auto element_name = [&g](ElementId e) -> std::string_view { return g.elements_[e].name; };
   std::vector<bool> named(g.elements_.size(), false);  // later checks skip badly named elements
+  auto element_names = [&g](std::size_t k) {
+    return std::array<std::string_view, 1>{g.elements_[k].name};
+  };
+  HashesAhead<1> element_hashes(g.elements_.size(), element_names, {&g.element_slots_});
   for (ElementId id = 0; id < g.elements_.size(); ++id) {
+    element_hashes.advance(id, element_names);
     const Element& e = g.elements_[id];
     if (e.name.empty()) {
       report.error("element #" + std::to_string(id + 1) + " (" + std::string(kind_name(e.kind)) +
@@ -585,7 +654,9 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                    e.location);
       continue;
     }
-    if (const ElementId first = insert_name(g.element_slots_, id, element_name); first != id) {
+    if (const ElementId first =
+            insert_name(g.element_slots_, id, element_hashes.at(id, 0), element_name);
+        first != id) {
       report.error(
           "duplicate element name '" + e.name + "'", e.location,
           {Reporter::note("'" + e.name + "' first defined here", g.elements_[first].location)});
@@ -594,9 +665,10 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     named[id] = true;
   }
   // `context()`: the start of the message, made only when there is an error to report.
-  auto lookup = [&](const std::string& name, const SourceLocation& where,
+  auto lookup = [&](const std::string& name, std::size_t hash, const SourceLocation& where,
                     const auto& context) -> std::optional<ElementId> {
-    if (const ElementId id = find_name(g.element_slots_, name, element_name); id != kInvalidId) {
+    if (const ElementId id = find_name(g.element_slots_, name, hash, element_name);
+        id != kInvalidId) {
       return id;
     }
     report.error(report.with_suggestion(context() + "unknown element '" + name + "'", name,
@@ -613,7 +685,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // Hints.
   for (const PendingHint& h : hints_) {
-    auto id = lookup(h.element, {}, [] { return std::string("causality hint: "); });
+    auto id =
+        lookup(h.element, name_hash(h.element), {}, [] { return std::string("causality hint: "); });
     if (!id) continue;
     Element& e = g.elements_[*id];
     if (!is_storage(e.kind) && e.kind != ElementKind::kR) {
@@ -639,7 +712,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   std::unordered_map<ElementId, std::vector<std::uint32_t>> field_use;
   std::vector<bool> attached(bonds.size(), false);  // both ends resolved and ports valid
   g.bonds_.reserve(bonds.size());                   // no reallocation below: `b` stays valid
-  g.bond_slots_.assign(slot_count(bonds.size()), kInvalidId);
+  g.bond_slots_.assign(slot_count(bonds.size()), kEmptySlot);
   auto bond_name = [&g](BondId b) -> std::string_view { return g.bonds_[b].name; };
   // An unnamed bond is b<position>, unless a bond is given that name: then b<position>_2, ....
   std::unordered_set<std::string> given;
@@ -647,26 +720,36 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     const std::string& name = pending.options.name;
     if (name.size() > 1 && name[0] == 'b') given.insert(name);  // only these can clash
   }
+  // The names first, so that each bond's name and ends can be hashed ahead (HashesAhead).
+  for (std::size_t k = 0; k < bonds.size(); ++k) {
+    std::string& name = bonds[k].options.name;
+    if (!name.empty()) continue;
+    name = std::string("b").append(std::to_string(k + 1));
+    for (int n = 2; given.count(name) != 0; ++n)
+      name = std::string("b").append(std::to_string(k + 1)).append("_").append(std::to_string(n));
+  }
+  auto bond_names = [&bonds](std::size_t k) {
+    const PendingBond& p = bonds[k];
+    return std::array<std::string_view, 3>{p.options.name, p.tail.element, p.head.element};
+  };
+  HashesAhead<3> bond_hashes(bonds.size(), bond_names,
+                             {&g.bond_slots_, &g.element_slots_, &g.element_slots_});
   for (PendingBond& pending : bonds) {
     const BondId id = static_cast<BondId>(g.bonds_.size());
+    bond_hashes.advance(id, bond_names);
     Bond& b = g.bonds_.emplace_back();
     b.name = std::move(pending.options.name);
-    if (b.name.empty()) {
-      b.name = std::string("b").append(std::to_string(id + 1));
-      for (int k = 2; given.count(b.name) != 0; ++k)
-        b.name =
-            std::string("b").append(std::to_string(id + 1)).append("_").append(std::to_string(k));
-    }
     b.hint = pending.options.hint;
     b.location = std::move(pending.options.location);
     auto context = [&b] { return "bond '" + b.name + "': "; };
-    if (const BondId first = insert_name(g.bond_slots_, id, bond_name); first != id) {
+    if (const BondId first = insert_name(g.bond_slots_, id, bond_hashes.at(id, 0), bond_name);
+        first != id) {
       report.error(
           "duplicate bond name '" + b.name + "'", b.location,
           {Reporter::note("'" + b.name + "' first defined here", g.bonds_[first].location)});
     }
-    auto tail = lookup(pending.tail.element, b.location, context);
-    auto head = lookup(pending.head.element, b.location, context);
+    auto tail = lookup(pending.tail.element, bond_hashes.at(id, 1), b.location, context);
+    auto head = lookup(pending.head.element, bond_hashes.at(id, 2), b.location, context);
     if (!tail || !head) continue;
     b.tail = *tail;
     b.head = *head;
