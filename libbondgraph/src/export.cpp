@@ -6,9 +6,11 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <iterator>
 #include <map>
+#include <memory>
 #include <optional>
 #include <ostream>
 #include <set>
@@ -731,7 +733,7 @@ namespace {
 // blocks, since std::ostream::write costs a sentry per call.
 class JsonWriter {
  public:
-  explicit JsonWriter(std::ostream& out) : out_(out) { buffer_.reserve(kBlock + 4096); }
+  explicit JsonWriter(std::ostream& out) : out_(out), buffer_(new char[kBlock]) {}
   JsonWriter(const JsonWriter&) = delete;
   JsonWriter& operator=(const JsonWriter&) = delete;
   ~JsonWriter() { flush(); }
@@ -756,10 +758,9 @@ class JsonWriter {
       raw(nlohmann::json(std::string(text)).dump());
       return;
     }
-    buffer_ += '"';
-    buffer_ += text;
-    buffer_ += '"';
-    spill();
+    put('"');
+    raw(text);
+    put('"');
   }
   // A double as dump() writes it: nlohmann's own shortest round-trip digits, null when not
   // finite.
@@ -778,34 +779,45 @@ class JsonWriter {
     raw(std::string_view(digits.data(), static_cast<std::size_t>(r.ptr - digits.data())));
   }
   void raw(std::string_view text) {
-    buffer_ += text;
-    spill();
+    if (text.size() > kBlock - used_) {
+      flush();
+      if (text.size() > kBlock) {
+        out_.write(text.data(), static_cast<std::streamsize>(text.size()));
+        return;
+      }
+    }
+    std::memcpy(buffer_.get() + used_, text.data(), text.size());
+    used_ += text.size();
   }
   // Objects and arrays opened and closed as dump(2) writes them: "{}" or "[]" when empty.
   void open(char bracket) {
-    buffer_ += bracket;
+    put(bracket);
     ++depth_;
-    first_.push_back(true);
+    first_.push_back(1);
   }
   void close(char bracket) {
     --depth_;
-    if (!first_.back()) {
-      buffer_ += '\n';
+    if (first_.back() == 0) {
+      put('\n');
       indent();
     }
     first_.pop_back();
-    buffer_ += bracket;
+    put(bracket);
   }
   // The separator before the next member or element, and a member's key.
   void next() {
-    raw(first_.back() ? "\n" : ",\n");
-    first_.back() = false;
+    if (first_.back() != 0) {
+      put('\n');
+      first_.back() = 0;
+    } else {
+      raw(",\n");
+    }
     indent();
   }
   void key(std::string_view k) {
     next();
     string(k);
-    buffer_ += ": ";
+    raw(": ");
   }
   // A member whose value is a string.
   void member(std::string_view k, std::string_view text) {
@@ -823,20 +835,29 @@ class JsonWriter {
     close(']');
   }
   void flush() {
-    out_.write(buffer_.data(), static_cast<std::streamsize>(buffer_.size()));
-    buffer_.clear();
+    out_.write(buffer_.get(), static_cast<std::streamsize>(used_));
+    used_ = 0;
   }
 
  private:
   static constexpr std::size_t kBlock = std::size_t{1} << 16;
-  void spill() {
-    if (buffer_.size() >= kBlock) flush();
+  static constexpr std::string_view kSpaces = "                                                  ";
+  void put(char c) {
+    if (used_ == kBlock) flush();
+    buffer_[used_++] = c;
   }
-  void indent() { buffer_.append(2 * static_cast<std::size_t>(depth_), ' '); }
+  void indent() {
+    for (std::size_t left = 2 * static_cast<std::size_t>(depth_); left > 0;) {
+      const std::size_t n = std::min(left, kSpaces.size());
+      raw(kSpaces.substr(0, n));
+      left -= n;
+    }
+  }
   std::ostream& out_;
-  std::string buffer_;
+  std::unique_ptr<char[]> buffer_;  // kBlock bytes, used_ of them written
+  std::size_t used_ = 0;
   int depth_ = 0;
-  std::vector<bool> first_;
+  std::vector<char> first_;  // per open object or array: whether nothing is in it yet
 };
 
 // An expression's tree ({"num": …}, {"sym": …} or {"args": […], "fn": …, "op": …}), as dump(2)
