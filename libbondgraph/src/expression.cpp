@@ -356,7 +356,37 @@ Expr pow(const Expr& base, const Expr& exponent) {
   return make_nary(Kind::kPow, {base, exponent});
 }
 
+namespace {
+
+// What the general product below makes of a · b in the cases the derivation and the exports
+// build by the million (a coefficient times a bond variable), without its grouping: a number,
+// a symbol or a symbol's power (never to the power 0 or 1: pow() folds those) times a symbol
+// that is not that symbol. Nothing otherwise.
+std::optional<Expr> simple_product(const Expr& a, const Expr& b) {
+  if (!b.is_symbol()) return std::nullopt;
+  if (a.is_number()) {
+    const double c = a.value();
+    if (c == 0.0) return Expr(0.0);
+    if (c == 1.0) return b;
+    return make_nary(Kind::kMul, {Expr(c), b});
+  }
+  const Expr* base = &a;
+  if (a.kind() == Kind::kPow) {
+    const Expr& exponent = a.operands()[1];
+    if (!exponent.is_number() || exponent.is_number(0.0) || exponent.is_number(1.0))
+      return std::nullopt;
+    base = &a.operands()[0];
+  }
+  if (!base->is_symbol() || base->identical(b)) return std::nullopt;
+  return make_nary(Kind::kMul, {a, b});
+}
+
+}  // namespace
+
 Expr product(std::vector<Expr> factors) {
+  if (factors.size() == 2) {
+    if (std::optional<Expr> p = simple_product(factors[0], factors[1])) return *std::move(p);
+  }
   // Flatten nested products, multiply numbers, add exponents of equal bases: x * x^2 → x^3.
   double coefficient = 1.0;
   Grouper bases;
