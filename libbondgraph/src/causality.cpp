@@ -5,6 +5,7 @@
 #include <map>
 #include <numeric>
 #include <set>
+#include <string_view>
 
 namespace bondgraph {
 
@@ -677,18 +678,30 @@ std::string format_causality(const BondGraph& graph, const CausalityResult& resu
     w_bond = std::max(w_bond, b.name.size());
     w_end = std::max({w_end, graph.element(b.tail).name.size(), graph.element(b.head).name.size()});
   }
-  auto pad = [](std::string s, std::size_t w) {
-    s.resize(std::max(w, s.size()), ' ');
-    return s;
+  // Written into `out` piece by piece: a line of temporaries per bond was most of the time.
+  std::string out;
+  out.reserve((w_bond + 3 * w_end + 8) * (graph.num_bonds() + 1) + 64);
+  auto padded = [&out](std::string_view s, std::size_t w) {
+    out += s;
+    out.append(w > s.size() ? w - s.size() : 0, ' ');
   };
-  std::string out = pad("bond", w_bond) + "  " + pad("tail", w_end) + "  " + pad("head", w_end) +
-                    "  effort set by\n";
+  padded("bond", w_bond);
+  out += "  ";
+  padded("tail", w_end);
+  out += "  ";
+  padded("head", w_end);
+  out += "  effort set by\n";
   for (BondId b = 0; b < graph.num_bonds(); ++b) {
     const Bond& bond = graph.bond(b);
     const ElementId s = result.effort_setter[b];
-    out += pad(bond.name, w_bond) + "  " + pad(graph.element(bond.tail).name, w_end) + "  " +
-           pad(graph.element(bond.head).name, w_end) + "  " +
-           (s == kInvalidId ? std::string("?") : graph.element(s).name) + "\n";
+    padded(bond.name, w_bond);
+    out += "  ";
+    padded(graph.element(bond.tail).name, w_end);
+    out += "  ";
+    padded(graph.element(bond.head).name, w_end);
+    out += "  ";
+    out += s == kInvalidId ? std::string_view("?") : std::string_view(graph.element(s).name);
+    out += '\n';
   }
   std::size_t storage = 0;
   for (const Element& e : graph.elements()) {

@@ -814,10 +814,12 @@ class JsonWriter {
     }
     indent();
   }
+  // `k` is one of the export's own keys, plain ASCII: no escaping to look for.
   void key(std::string_view k) {
     next();
-    string(k);
-    raw(": ");
+    put('"');
+    raw(k);
+    raw("\": ");
   }
   // A member whose value is a string.
   void member(std::string_view k, std::string_view text) {
