@@ -1948,14 +1948,17 @@ void Deriver::order_and_solve() {
   auto& ops = sys_.operands_;  // definitions' operands are reused as program operands in place
   steps.reserve(nb_);
   // d/dt of an expression over states and inputs, as an expression over der_ symbols.
+  // (The names `e` reads are listed once: a walk of `e` per state and input, depends_on, made
+  // this quadratic in the model.)
   auto time_derivative = [&](const Expr& e) {
     std::vector<Expr> terms;
+    const std::set<std::string> reads = e.symbols();
     for (std::uint32_t l = 0; l < nm; ++l) {
       const Expr& s = symbol(leaf(l));
-      if (!e.depends_on(s.name())) continue;
+      if (reads.count(s.name()) == 0) continue;
       terms.push_back(e.derivative(s.name()) * symbol(leaf(l + nm)));
     }
-    if (e.depends_on("t")) terms.push_back(e.derivative("t"));  // a modulus that reads t
+    if (reads.count("t") != 0) terms.push_back(e.derivative("t"));  // a modulus that reads t
     return sum(std::move(terms));
   };
   auto program_term = [&](const Operand& op) {
@@ -2360,10 +2363,13 @@ void Deriver::solve_derivative_coupling() {
     // The same solve with symbolic coefficients.
     std::vector<Expr> f(n_);
     std::vector<std::uint32_t> ks;
+    // Each expression's names listed once, not walked once per state (depends_on): n² walks of
+    // expressions that grow with the model were most of a large mesh's derivation.
     for (std::uint32_t i = 0; i < n_; ++i) {
       f[i] = expand(sys_.state_derivatives_[i]);
+      const std::set<std::string> reads = f[i].symbols();
       for (std::uint32_t j = 0; j < n_; ++j) {
-        if (f[i].depends_on(symbol(leaf(nm + j)).name())) {
+        if (reads.count(symbol(leaf(nm + j)).name()) != 0) {
           coupled_[i] = coupled_[j] = true;
         }
       }
@@ -2380,8 +2386,10 @@ void Deriver::solve_derivative_coupling() {
         const Expr dfdx = f[ks[r]].derivative(symbol(leaf(nm + ks[c])).name());
         // The rates must enter linearly (a mass matrix): an element that reads a tied effort
         // through a nonlinear function would make them implicit.
+        const std::set<std::string> slope_reads =
+            dfdx.is_number() ? std::set<std::string>() : dfdx.symbols();
         for (std::uint32_t j : ks) {
-          if (!dfdx.depends_on(symbol(leaf(nm + j)).name())) continue;
+          if (slope_reads.count(symbol(leaf(nm + j)).name()) == 0) continue;
           unsupported("the state derivatives tied by derivative causality enter d" +
                           sys_.states_[ks[r]].name + "/dt nonlinearly (through " +
                           symbol(leaf(nm + j)).name() +
@@ -2423,8 +2431,9 @@ void Deriver::report_eliminated() {
         if (en.leaf < n_) coupled_names.insert(sys_.states_[en.leaf].name);
       }
     } else if (symbolic_) {
+      const std::set<std::string> reads = expansion_.at(sys_.symbol_name(v)).symbols();
       for (const StateVariable& st : sys_.states_) {
-        if (expansion_.at(sys_.symbol_name(v)).depends_on(st.name)) coupled_names.insert(st.name);
+        if (reads.count(st.name) != 0) coupled_names.insert(st.name);
       }
     }
     es.coupled_states.assign(coupled_names.begin(), coupled_names.end());
@@ -2434,8 +2443,9 @@ void Deriver::report_eliminated() {
     if (!lti_ && symbolic_) {
       const Expr& imposed = expansion_.at(sys_.symbol_name(v));
       for (const std::string& a : es.coupled_states) {
-        const Expr slope = imposed.derivative(a);
-        for (const StateVariable& st : sys_.states_) configuration |= slope.depends_on(st.name);
+        const std::set<std::string> slope_reads = imposed.derivative(a).symbols();
+        for (const StateVariable& st : sys_.states_)
+          configuration |= slope_reads.count(st.name) != 0;
       }
     }
     std::string list;
