@@ -2,7 +2,9 @@
 //
 //   build/release/tests/bench/causality_bench
 //
-// The time per bond should stay flat from N = 10^3 to 10^5: the assignment is linear in bonds.
+// The time per bond should stay flat from N = 10^3 to 10^6: the assignment is linear in bonds.
+// At 10^6 cells (6·10^6 elements and bonds, about 2.5 GB) a single iteration runs; run that size
+// alone, e.g. --benchmark_filter=/1000000.
 
 #include <benchmark/benchmark.h>
 
@@ -26,18 +28,25 @@ void BM_AssignCausality(benchmark::State& state) {
 }
 BENCHMARK(BM_AssignCausality)
     ->RangeMultiplier(10)
-    ->Range(1000, 100000)
+    ->Range(1000, 1000000)
     ->Unit(benchmark::kMillisecond)
     ->Complexity();
 
+// The builder's calls and BondGraphBuilder::build (name index, checks, topology), and the
+// graph's destruction.
 void BM_BuildGraph(benchmark::State& state) {
   const auto cells = static_cast<std::size_t>(state.range(0));
+  std::size_t bonds = 0;
   for (auto _ : state) {
     bondgraph::BondGraph graph = bondgraph::examples::mass_spring_damper_chain(cells);
-    benchmark::DoNotOptimize(graph.num_bonds());
+    bonds = graph.num_bonds();
+    benchmark::DoNotOptimize(bonds);
   }
+  state.counters["ns_per_bond"] = benchmark::Counter(
+      static_cast<double>(bonds),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
-BENCHMARK(BM_BuildGraph)->RangeMultiplier(10)->Range(1000, 100000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BuildGraph)->RangeMultiplier(10)->Range(1000, 1000000)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -11,9 +11,9 @@
 //   peak_growth_MiB   peak_rss_MiB − graph_rss_MiB: what causality + derivation add at most,
 //                     working memory and results together; 0 when they fit in memory the
 //                     process already holds (the smaller N, after the first trial run)
-// Meant for a run of one size, e.g. --benchmark_filter=BM_DeriveChain/100000. At that size a
-// single iteration runs, so its time includes the first touch of all the memory it uses and
-// moves with whatever memory earlier work left for malloc to reuse.
+// Meant for a run of one size, e.g. --benchmark_filter=BM_DeriveChain/100000 (10^6 cells hold
+// about 3.5 GB). From 10^5 cells a single iteration runs, so its time includes the first touch
+// of all the memory it uses and moves with whatever memory earlier work left for malloc to reuse.
 
 #include <benchmark/benchmark.h>
 
@@ -69,7 +69,7 @@ void BM_DeriveChain(benchmark::State& state) {
       static_cast<double>(graph.num_bonds()),
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
-BENCHMARK(BM_DeriveChain)->RangeMultiplier(10)->Range(1000, 100000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DeriveChain)->RangeMultiplier(10)->Range(1000, 1000000)->Unit(benchmark::kMillisecond);
 
 // Small models take the symbolic path as well (explicit equations, symbolic A and B).
 void BM_DeriveQuarterCar(benchmark::State& state) {
