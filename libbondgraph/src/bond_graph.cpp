@@ -64,7 +64,9 @@ std::size_t slot_count(std::size_t names) {
 
 constexpr std::uint64_t kEmptySlot = ~std::uint64_t{0};
 
-std::size_t name_hash(std::string_view name) { return std::hash<std::string_view>{}(name); }
+std::size_t name_hash(std::string_view name) {
+  return std::hash<std::string_view>{}(name);
+}
 
 // The slot entry of `id` under a name of hash `hash`: the id and the hash's high bits.
 std::uint64_t slot_entry(std::uint32_t id, std::size_t hash) {
@@ -725,8 +727,9 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     std::string& name = bonds[k].options.name;
     if (!name.empty()) continue;
     name = std::string("b").append(std::to_string(k + 1));
-    for (int n = 2; given.count(name) != 0; ++n)
+    for (int n = 2; given.count(name) != 0; ++n) {
       name = std::string("b").append(std::to_string(k + 1)).append("_").append(std::to_string(n));
+    }
   }
   auto bond_names = [&bonds](std::size_t k) {
     const PendingBond& p = bonds[k];

@@ -2444,8 +2444,9 @@ void Deriver::report_eliminated() {
       const Expr& imposed = expansion_.at(sys_.symbol_name(v));
       for (const std::string& a : es.coupled_states) {
         const std::set<std::string> slope_reads = imposed.derivative(a).symbols();
-        for (const StateVariable& st : sys_.states_)
+        for (const StateVariable& st : sys_.states_) {
           configuration |= slope_reads.count(st.name) != 0;
+        }
       }
     }
     std::string list;

@@ -42,9 +42,9 @@ void BM_BuildGraph(benchmark::State& state) {
     bonds = graph.num_bonds();
     benchmark::DoNotOptimize(bonds);
   }
-  state.counters["ns_per_bond"] = benchmark::Counter(
-      static_cast<double>(bonds),
-      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["ns_per_bond"] =
+      benchmark::Counter(static_cast<double>(bonds), benchmark::Counter::kIsIterationInvariantRate |
+                                                         benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_BuildGraph)->RangeMultiplier(10)->Range(1000, 1000000)->Unit(benchmark::kMillisecond);
 
