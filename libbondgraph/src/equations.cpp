@@ -113,6 +113,10 @@ std::unordered_map<std::string, double> EquationSystem::parameter_values() const
 }
 std::vector<Assignment> EquationSystem::program() const { return data_->program(); }
 std::size_t EquationSystem::program_size() const { return data_->steps_.size(); }
+Assignment EquationSystem::program_step(std::size_t k) const {
+  assert(k < data_->steps_.size());
+  return data_->program_step(k);
+}
 const std::vector<Expr>& EquationSystem::state_derivatives() const {
   return data_->state_derivatives_;
 }
@@ -205,17 +209,20 @@ std::string detail::EquationData::symbol_name(std::uint32_t symbol) const {
 std::vector<Assignment> detail::EquationData::program() const {
   std::vector<Assignment> out;
   out.reserve(steps_.size());
-  for (const Step& s : steps_) {
-    std::vector<Expr> terms;
-    for (std::uint32_t k = s.begin; k < s.end; ++k) {
-      if (operands_[k].coefficient == kDependency) continue;
-      terms.push_back(coefficients_[operands_[k].coefficient] *
-                      Expr::symbol(symbol_name(operands_[k].symbol)));
-    }
-    if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
-    out.push_back({symbol_name(s.target), sum(std::move(terms))});
-  }
+  for (std::size_t k = 0; k < steps_.size(); ++k) out.push_back(program_step(k));
   return out;
+}
+
+Assignment detail::EquationData::program_step(std::size_t k) const {
+  const Step& s = steps_[k];
+  std::vector<Expr> terms;
+  for (std::uint32_t i = s.begin; i < s.end; ++i) {
+    if (operands_[i].coefficient == kDependency) continue;
+    terms.push_back(coefficients_[operands_[i].coefficient] *
+                    Expr::symbol(symbol_name(operands_[i].symbol)));
+  }
+  if (s.general >= 0) terms.push_back(generals_[static_cast<std::size_t>(s.general)].expression);
+  return {symbol_name(s.target), sum(std::move(terms))};
 }
 
 Expr detail::EquationData::power_sum(PowerTerm::Kind kind) const {
@@ -1941,14 +1948,17 @@ void Deriver::order_and_solve() {
   auto& ops = sys_.operands_;  // definitions' operands are reused as program operands in place
   steps.reserve(nb_);
   // d/dt of an expression over states and inputs, as an expression over der_ symbols.
+  // (The names `e` reads are listed once: a walk of `e` per state and input, depends_on, made
+  // this quadratic in the model.)
   auto time_derivative = [&](const Expr& e) {
     std::vector<Expr> terms;
+    const std::set<std::string> reads = e.symbols();
     for (std::uint32_t l = 0; l < nm; ++l) {
       const Expr& s = symbol(leaf(l));
-      if (!e.depends_on(s.name())) continue;
+      if (reads.count(s.name()) == 0) continue;
       terms.push_back(e.derivative(s.name()) * symbol(leaf(l + nm)));
     }
-    if (e.depends_on("t")) terms.push_back(e.derivative("t"));  // a modulus that reads t
+    if (reads.count("t") != 0) terms.push_back(e.derivative("t"));  // a modulus that reads t
     return sum(std::move(terms));
   };
   auto program_term = [&](const Operand& op) {
@@ -2353,10 +2363,13 @@ void Deriver::solve_derivative_coupling() {
     // The same solve with symbolic coefficients.
     std::vector<Expr> f(n_);
     std::vector<std::uint32_t> ks;
+    // Each expression's names listed once, not walked once per state (depends_on): n² walks of
+    // expressions that grow with the model were most of a large mesh's derivation.
     for (std::uint32_t i = 0; i < n_; ++i) {
       f[i] = expand(sys_.state_derivatives_[i]);
+      const std::set<std::string> reads = f[i].symbols();
       for (std::uint32_t j = 0; j < n_; ++j) {
-        if (f[i].depends_on(symbol(leaf(nm + j)).name())) {
+        if (reads.count(symbol(leaf(nm + j)).name()) != 0) {
           coupled_[i] = coupled_[j] = true;
         }
       }
@@ -2373,8 +2386,10 @@ void Deriver::solve_derivative_coupling() {
         const Expr dfdx = f[ks[r]].derivative(symbol(leaf(nm + ks[c])).name());
         // The rates must enter linearly (a mass matrix): an element that reads a tied effort
         // through a nonlinear function would make them implicit.
+        const std::set<std::string> slope_reads =
+            dfdx.is_number() ? std::set<std::string>() : dfdx.symbols();
         for (std::uint32_t j : ks) {
-          if (!dfdx.depends_on(symbol(leaf(nm + j)).name())) continue;
+          if (slope_reads.count(symbol(leaf(nm + j)).name()) == 0) continue;
           unsupported("the state derivatives tied by derivative causality enter d" +
                           sys_.states_[ks[r]].name + "/dt nonlinearly (through " +
                           symbol(leaf(nm + j)).name() +
@@ -2416,8 +2431,9 @@ void Deriver::report_eliminated() {
         if (en.leaf < n_) coupled_names.insert(sys_.states_[en.leaf].name);
       }
     } else if (symbolic_) {
+      const std::set<std::string> reads = expansion_.at(sys_.symbol_name(v)).symbols();
       for (const StateVariable& st : sys_.states_) {
-        if (expansion_.at(sys_.symbol_name(v)).depends_on(st.name)) coupled_names.insert(st.name);
+        if (reads.count(st.name) != 0) coupled_names.insert(st.name);
       }
     }
     es.coupled_states.assign(coupled_names.begin(), coupled_names.end());
@@ -2427,8 +2443,10 @@ void Deriver::report_eliminated() {
     if (!lti_ && symbolic_) {
       const Expr& imposed = expansion_.at(sys_.symbol_name(v));
       for (const std::string& a : es.coupled_states) {
-        const Expr slope = imposed.derivative(a);
-        for (const StateVariable& st : sys_.states_) configuration |= slope.depends_on(st.name);
+        const std::set<std::string> slope_reads = imposed.derivative(a).symbols();
+        for (const StateVariable& st : sys_.states_) {
+          configuration |= slope_reads.count(st.name) != 0;
+        }
       }
     }
     std::string list;
