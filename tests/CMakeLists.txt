@@ -126,7 +126,7 @@ set_tests_properties(bgsim.road_bad_class PROPERTIES WILL_FAIL TRUE)
 # The rows are counted before anything is made (a nanometre step ran until killed), the spec's
 # whole numbers are range-checked before a cast, and the default road is what it was.
 add_test(NAME bgsim.road_bounds
-  COMMAND sh -c "rm -f rows.csv six.csv; b='$<TARGET_FILE:bgsim>'; \"$b\" road --dx 1e-9 -o rows.csv 2> road.err; rc=$?; cat road.err; test $rc -eq 2 && grep -q 'road: 2.5e+11 rows (--length / --dx + 1), more than the 1e+07 of --max-rows' road.err && test ! -e rows.csv && \"$b\" road --speed 10 --t-end 1e9 2> road.err; test $? -eq 2 && \"$b\" road --harmonics 1e300 2> road.err; test $? -eq 2 && grep -q -- '--harmonics takes a whole number from 1 to 1e+06' road.err && \"$b\" road --seed -1 2> road.err; test $? -eq 2 && grep -q 'from 0 to 2^64 - 1' road.err && \"$b\" road --length 10 --dx 2 --max-rows 6 > six.csv && test $(grep -c '^[0-9]' six.csv) -eq 6 && \"$b\" road --length 10 --dx 2 --max-rows 5 2> road.err; test $? -eq 2"
+  COMMAND sh -c "rm -f rows.csv six.csv; b='$<TARGET_FILE:bgsim>'; \"$b\" road --dx 1e-9 -o rows.csv 2> road-bounds.err; rc=$?; cat road-bounds.err; test $rc -eq 2 && grep -q 'road: 2.5e+11 rows (--length / --dx + 1), more than the 1e+07 of --max-rows' road-bounds.err && test ! -e rows.csv && \"$b\" road --speed 10 --t-end 1e9 2> road-bounds.err; test $? -eq 2 && \"$b\" road --harmonics 1e300 2> road-bounds.err; test $? -eq 2 && grep -q -- '--harmonics takes a whole number from 1 to 1e+06' road-bounds.err && \"$b\" road --seed -1 2> road-bounds.err; test $? -eq 2 && grep -q 'from 0 to 2^64 - 1' road-bounds.err && \"$b\" road --length 10 --dx 2 --max-rows 6 > six.csv && test $(grep -c '^[0-9]' six.csv) -eq 6 && \"$b\" road --length 10 --dx 2 --max-rows 5 2> road-bounds.err; test $? -eq 2"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME bgsim.simulate_failure_exit_3
   COMMAND sh -c "'$<TARGET_FILE:bgsim>' simulate '${CMAKE_CURRENT_SOURCE_DIR}/parser/blowup.bg' -o blowup.csv; rc=$?; test $rc -eq 3 && grep -q '^0.4' blowup.csv"
@@ -380,7 +380,7 @@ set_tests_properties(study.sweep_files_match_inline PROPERTIES PASS_REGULAR_EXPR
 # A study whose sweep files do not say what its report reads is refused before anything runs,
 # naming the file and what it lacks (tests/bgsim/study_sweeps_bad), exit 1, no folder.
 add_test(NAME study.sweep_files_checked
-  COMMAND sh -c "n=0; for case in \"both_forms:both_forms.json: random: the study's grids are in the sweep files 'sweeps' names\" 'axes_order:axes_order_random.json.axes: a study'\"'\"'s random grid has the axes road_class, speed [km/h] and damping, in this order' \"missing_column:random.json: the study reads the column 'cab.acc.rms_paper', which the sweep 'mini-study-random' does not give\" \"other_spec:random.json.spec: the study '\"; do f=${CMAKE_CURRENT_SOURCE_DIR}/bgsim/study_sweeps_bad/\${case%%:*}.json; '$<TARGET_FILE:bgsim>' study \"\$f\" -o study-bad-sweeps --no-progress 2> study.err; rc=$?; cat study.err; test $rc -eq 1 || exit 1; grep -qF \"\${case#*:}\" study.err || exit 1; test ! -e study-bad-sweeps || exit 1; n=$((n+1)); done; test $n -eq 4 && echo checked-4"
+  COMMAND sh -c "n=0; for case in \"both_forms:both_forms.json: random: the study's grids are in the sweep files 'sweeps' names\" 'axes_order:axes_order_random.json.axes: a study'\"'\"'s random grid has the axes road_class, speed [km/h] and damping, in this order' \"missing_column:random.json: the study reads the column 'cab.acc.rms_paper', which the sweep 'mini-study-random' does not give\" \"other_spec:random.json.spec: the study '\"; do f=${CMAKE_CURRENT_SOURCE_DIR}/bgsim/study_sweeps_bad/\${case%%:*}.json; '$<TARGET_FILE:bgsim>' study \"\$f\" -o study-bad-sweeps --no-progress 2> study-sweeps.err; rc=$?; cat study-sweeps.err; test $rc -eq 1 || exit 1; grep -qF \"\${case#*:}\" study-sweeps.err || exit 1; test ! -e study-bad-sweeps || exit 1; n=$((n+1)); done; test $n -eq 4 && echo checked-4"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(study.sweep_files_checked PROPERTIES PASS_REGULAR_EXPRESSION "checked-4")
 # Under mpirun, the static bgsim (no MPI) refuses rather than run the sweep once per rank.
@@ -402,7 +402,7 @@ endif()
 
 # Options that name no time or no column are refused, not run (issue 18).
 add_test(NAME bgsim.simulate_refuses_empty_options
-  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; for o in '--max-step=-1' '--max-step=0' '--initial-step=-0.1' '--output=' '--output=,'; do '$<TARGET_FILE:bgsim>' simulate \"$m\" $o -o refused.csv 2> refused.err; rc=$?; cat refused.err; test $rc -eq 2 || exit 1; test ! -e refused.csv || exit 1; done; '$<TARGET_FILE:bgsim>' simulate \"$m\" --output '' -o refused.csv 2> refused.err; test $? -eq 2 && grep -q 'names no column' refused.err"
+  COMMAND sh -c "m='${PROJECT_SOURCE_DIR}/models/examples/quarter_car.bg'; for o in '--max-step=-1' '--max-step=0' '--initial-step=-0.1' '--output=' '--output=,'; do '$<TARGET_FILE:bgsim>' simulate \"$m\" $o -o refused.csv 2> empty-options.err; rc=$?; cat empty-options.err; test $rc -eq 2 || exit 1; test ! -e refused.csv || exit 1; done; '$<TARGET_FILE:bgsim>' simulate \"$m\" --output '' -o refused.csv 2> empty-options.err; test $? -eq 2 && grep -q 'names no column' empty-options.err"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # Devices, FIFOs and directories are refused before reading: /dev/zero would never end.
 add_test(NAME bgsim.check_refuses_devices
@@ -433,7 +433,7 @@ add_test(NAME bgsim.beam_spec_number_overflow
 # JSON nested past 100 levels is refused at its bracket by every reader of JSON files (150 levels:
 # 10⁵ overflowed the stack where a message quoted the value).
 add_test(NAME bgsim.json_nesting_is_bounded
-  COMMAND sh -c "f='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/deep_nesting.json'; for c in beam study sweep; do '$<TARGET_FILE:bgsim>' $c \"$f\" -o deep-out 2> deep.err; rc=$?; cat deep.err; test $rc -eq 1 && grep -q 'deep_nesting.json:1:109: error: invalid JSON: nested more than 100 levels deep' deep.err && test ! -e deep-out || exit 1; done"
+  COMMAND sh -c "f='${CMAKE_CURRENT_SOURCE_DIR}/bgsim/deep_nesting.json'; for c in beam study sweep; do '$<TARGET_FILE:bgsim>' $c \"$f\" -o deep-out 2> nesting.err; rc=$?; cat nesting.err; test $rc -eq 1 && grep -q 'deep_nesting.json:1:109: error: invalid JSON: nested more than 100 levels deep' nesting.err && test ! -e deep-out || exit 1; done"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 # User text on stderr has its control characters escaped: a file name cannot drive the terminal.
 add_test(NAME bgsim.messages_escape_control_characters
