@@ -5,6 +5,7 @@ add_executable(core_tests
   main.cpp
   core/beam_test.cpp
   core/bond_graph_test.cpp
+  core/name_index_test.cpp
   core/causality_test.cpp
   core/comfort_test.cpp
   core/compiled_test.cpp

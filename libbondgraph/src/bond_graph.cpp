@@ -8,6 +8,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "bondgraph/name_index.hpp"
 #include "bondgraph/suggest.hpp"
 #include "topology.hpp"
 
@@ -56,72 +57,53 @@ std::vector<BondId> BondGraph::field_bonds(ElementId element) const {
 
 namespace {
 
-std::size_t slot_count(std::size_t names) {
-  std::size_t n = 8;
-  while (n < 2 * names) n *= 2;
-  return n;
-}
-
-constexpr std::uint64_t kEmptySlot = ~std::uint64_t{0};
-
-std::size_t name_hash(std::string_view name) {
-  return std::hash<std::string_view>{}(name);
-}
-
-// The slot entry of `id` under a name of hash `hash`: the id and the hash's high bits.
-std::uint64_t slot_entry(std::uint32_t id, std::size_t hash) {
-  return (static_cast<std::uint64_t>(hash) & 0xffffffff00000000ULL) | id;
-}
-bool same_tag(std::uint64_t slot, std::size_t hash) {
-  return (slot >> 32) == (static_cast<std::uint64_t>(hash) >> 32);
-}
-
-// Asks for the slot where a name of hash `hash` is looked for first, ahead of its use: in a
-// large graph the index is tens of MB and nearly every first probe would miss the cache.
-void prefetch_slot(const std::vector<std::uint64_t>& slots, std::size_t hash) {
-  if (!slots.empty()) __builtin_prefetch(&slots[hash & (slots.size() - 1)]);
-}
-
-// The id called `name` (of hash `hash`) in an index of `slots` (see BondGraph), or kInvalidId;
-// name_of(id) is the name of an id.
-template <class NameOf>
-std::uint32_t find_name(const std::vector<std::uint64_t>& slots, std::string_view name,
-                        std::size_t hash, const NameOf& name_of) {
-  if (slots.empty()) return kInvalidId;
-  const std::size_t mask = slots.size() - 1;
-  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
-    const std::uint64_t slot = slots[i];
-    if (slot == kEmptySlot) return kInvalidId;
-    const auto id = static_cast<std::uint32_t>(slot);
-    if (same_tag(slot, hash) && name_of(id) == name) return id;
-  }
-}
+// The name index's primitives (bondgraph/name_index.hpp); kInvalidId is its kNone.
+static_assert(kInvalidId == name_index::kNone);
+using name_index::kEmptySlot;
+using name_index::slot_count;
 template <class NameOf>
 std::uint32_t find_name(const std::vector<std::uint64_t>& slots, std::string_view name,
                         const NameOf& name_of) {
-  return find_name(slots, name, name_hash(name), name_of);
+  return name_index::find(slots, name, name_index::hash(name), name_of);
 }
 
-// Adds `id` under its name (of hash `hash`) unless an id has that name already; returns the id
-// that has it.
-template <class NameOf>
-std::uint32_t insert_name(std::vector<std::uint64_t>& slots, std::uint32_t id, std::size_t hash,
-                          const NameOf& name_of) {
-  const std::string_view name = name_of(id);
-  const std::size_t mask = slots.size() - 1;
-  for (std::size_t i = hash & mask;; i = (i + 1) & mask) {
-    const std::uint64_t slot = slots[i];
-    if (slot == kEmptySlot) {
-      slots[i] = slot_entry(id, hash);
-      return id;
-    }
-    const auto other = static_cast<std::uint32_t>(slot);
-    if (same_tag(slot, hash) && name_of(other) == name) return other;
+// The graph's parameters by name, through its index: whether a name is one, its value, and
+// (for a suggestion, which is rare) the list of their names, gathered on first use.
+class ParameterTable {
+ public:
+  ParameterTable(const std::vector<Parameter>& parameters, const std::vector<std::uint64_t>& slots)
+      : parameters_(parameters), slots_(slots) {}
+  [[nodiscard]] bool contains(std::string_view name) const { return find(name) != kInvalidId; }
+  [[nodiscard]] double evaluate(const Expr& e) const {
+    return e.evaluate([this](const std::string& name) {
+      const std::uint32_t k = find(name);
+      if (k == kInvalidId) throw EvaluationError("unknown symbol '" + name + "'");
+      return parameters_[k].value;
+    });
   }
-}
+  // For Reporter::with_suggestion.
+  [[nodiscard]] auto names() const {
+    return [this]() -> std::span<const std::string> {
+      if (names_.size() != parameters_.size()) {
+        names_.clear();
+        for (const Parameter& p : parameters_) names_.push_back(p.name);
+      }
+      return names_;
+    };
+  }
+
+ private:
+  [[nodiscard]] std::uint32_t find(std::string_view name) const {
+    return find_name(slots_, name,
+                     [this](std::uint32_t k) -> std::string_view { return parameters_[k].name; });
+  }
+  const std::vector<Parameter>& parameters_;
+  const std::vector<std::uint64_t>& slots_;
+  mutable std::vector<std::string> names_;
+};
 
 // Hashes of the names a loop over 0 .. count − 1 reads, each made kAhead iterations before it is
-// needed and its slot prefetched then (see prefetch_slot): at(k) is the hash of name_of(k).
+// needed and its slot prefetched then (see name_index::prefetch): at(k) is the hash of name_of(k).
 template <std::size_t kWidth>
 class HashesAhead {
  public:
@@ -147,9 +129,9 @@ class HashesAhead {
   void make(std::size_t k, const NamesOf& names_of) {
     const std::array<std::string_view, kWidth> names = names_of(k);
     for (std::size_t w = 0; w < kWidth; ++w) {
-      const std::size_t h = name_hash(names[w]);
+      const std::size_t h = name_index::hash(names[w]);
       ring_[k % kRing][w] = h;
-      prefetch_slot(*slots_[w], h);
+      name_index::prefetch(*slots_[w], h);
     }
   }
   std::size_t count_;
@@ -174,10 +156,11 @@ std::optional<BondId> BondGraph::find_bond(std::string_view name) const {
 }
 
 std::optional<double> BondGraph::parameter_value(std::string_view name) const {
-  for (const Parameter& p : parameters_) {
-    if (p.name == name) return p.value;
-  }
-  return std::nullopt;
+  const std::uint32_t k =
+      find_name(parameter_slots_, name,
+                [this](std::uint32_t i) -> std::string_view { return parameters_[i].name; });
+  if (k == kInvalidId) return std::nullopt;
+  return parameters_[k].value;
 }
 
 std::string BondGraph::describe_element(ElementId id) const {
@@ -307,10 +290,6 @@ class Reporter {
 };
 
 // The candidates for Reporter::with_suggestion when they are at hand already.
-auto these(std::span<const std::string> names) {
-  return [names] { return names; };
-}
-
 std::string article(std::string_view kind) {
   // "an I", "an R", "an MTF", "an Se", "an Sf", "a C", "a TF", "a GY", "a 0-junction"
   const char c = kind.empty() ? 'x' : kind.front();
@@ -338,28 +317,26 @@ std::string list_bonds(const std::vector<BondId>& ids, const std::vector<Bond>& 
 // constant value and nothing is returned.
 template <class IsVariable>
 std::optional<double> evaluate_coefficient(const Expr& e, const Element& element,
-                                           const std::unordered_map<std::string, double>& values,
-                                           std::span<const std::string> parameter_names,
+                                           const ParameterTable& parameters,
                                            std::string_view port_var, Reporter& report,
                                            const IsVariable& variable) {
   bool ok = true;
   bool constant = port_var.empty();
   for (const std::string& s : e.symbols()) {
-    if (s == port_var || values.count(s) != 0) continue;
+    if (s == port_var || parameters.contains(s)) continue;
     if (variable(s)) {
       constant = false;
       continue;
     }
-    report.error(
-        report.with_suggestion("element '" + element.name + "' (" +
-                                   std::string(kind_name(element.kind)) +
-                                   "): unknown parameter '" + s + "'",
-                               s, these(parameter_names)),
-        element.location);
+    report.error(report.with_suggestion("element '" + element.name + "' (" +
+                                            std::string(kind_name(element.kind)) +
+                                            "): unknown parameter '" + s + "'",
+                                        s, parameters.names()),
+                 element.location);
     ok = false;
   }
   if (!ok || !constant) return std::nullopt;
-  return e.evaluate(values);
+  return parameters.evaluate(e);
 }
 
 // Whether `e` names state(X), effort(X) or flow(X) anywhere; no allocation on the common path.
@@ -383,8 +360,7 @@ bool has_accessor(const Expr& e) {
 // value but written differently above and below the diagonal is made symmetric from the upper
 // triangle, with a warning, so that the derived equations are symmetric by construction.
 template <class IsVariable>
-void check_field(Element& el, const std::unordered_map<std::string, double>& values,
-                 std::span<const std::string> parameter_names, Reporter& report,
+void check_field(Element& el, const ParameterTable& parameters, Reporter& report,
                  const IsVariable& variable) {
   FieldLaw& law = el.field;
   const std::string kind(kind_name(el.kind));
@@ -475,14 +451,14 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
     for (std::size_t i = 0; i < n; ++i) own.insert(law.port_variable(el.kind, i));
     for (const std::string& s : read) {
       if (own.count(s) != 0) {
-        if (values.count(s) != 0) {
+        if (parameters.contains(s)) {
           report.error(who + ": parameter '" + s + "' has the name of a port variable of its energy; "
                            "give the parameter another name",
                        el.location);
         }
         continue;
       }
-      if (values.count(s) != 0) continue;
+      if (parameters.contains(s)) continue;
       std::string vars;
       for (std::size_t i = 0; i < n && i < 8; ++i)
         vars += (i == 0 ? "" : ", ") + law.port_variable(el.kind, i);
@@ -511,20 +487,19 @@ void check_field(Element& el, const std::unordered_map<std::string, double>& val
     for (std::size_t j = 0; j < n && ok; ++j) {
       const Expr& x = law.matrix[i][j];
       for (const std::string& s : x.symbols()) {
-        if (values.count(s) != 0) continue;
+        if (parameters.contains(s)) continue;
         report.error(report.with_suggestion(
-                         who + ": entry (" + std::to_string(i + 1) + ", " +
-                             std::to_string(j + 1) + ") of its " + what + " reads '" + s +
-                             "', which is " +
+                         who + ": entry (" + std::to_string(i + 1) + ", " + std::to_string(j + 1) +
+                             ") of its " + what + " reads '" + s + "', which is " +
                              (variable(s) ? "a variable of the system" : "unknown") +
                              "; field entries may read parameters only",
-                         s, these(parameter_names)),
+                         s, parameters.names()),
                      el.location);
         ok = false;
         break;
       }
       if (!ok) break;
-      const double v = x.evaluate(values);
+      const double v = parameters.evaluate(x);
       if (!std::isfinite(v)) {
         report.error(who + ": entry (" + std::to_string(i + 1) + ", " + std::to_string(j + 1) +
                          ") of its " + what + " is not finite (" + format_number(v) + ")",
@@ -608,22 +583,28 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                                                    std::vector<PendingBond> bonds) const {
   Reporter report;
 
-  // Parameters.
-  std::unordered_map<std::string, double> values;
-  std::vector<std::string> parameter_names;
-  // Reserved: a model of 10^6 parameters would otherwise rehash each table twenty times.
-  values.reserve(parameters_.size());
-  parameter_names.reserve(parameters_.size());
+  // Parameters, indexed by name in the graph (its parameter_value(), and the laws' checks).
   g.parameters_.reserve(parameters_.size());
+  g.parameter_slots_.assign(slot_count(parameters_.size()), kEmptySlot);
+  auto parameter_name = [&g](std::uint32_t k) -> std::string_view { return g.parameters_[k].name; };
+  auto given_names = [this](std::size_t k) {
+    return std::array<std::string_view, 1>{parameters_[k].name};
+  };
+  HashesAhead<1> parameter_hashes(parameters_.size(), given_names, {&g.parameter_slots_});
   // Where each name is first defined, made only when a name is given twice.
   std::unordered_map<std::string_view, std::size_t> first_defined;
   for (std::size_t i = 0; i < parameters_.size(); ++i) {
+    parameter_hashes.advance(i, given_names);
     const Parameter& p = parameters_[i];
     if (p.name.empty()) {
       report.error("parameter with an empty name", p.location);
       continue;
     }
-    if (!values.emplace(p.name, p.value).second) {
+    const auto id = static_cast<std::uint32_t>(g.parameters_.size());
+    g.parameters_.push_back(p);
+    if (name_index::insert(g.parameter_slots_, id, parameter_hashes.at(i, 0), parameter_name) !=
+        id) {
+      g.parameters_.pop_back();
       if (first_defined.empty()) {
         for (std::size_t j = i; j-- > 0;) first_defined[parameters_[j].name] = j;
       }
@@ -637,9 +618,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       report.error("parameter '" + p.name + "' is not finite (" + format_number(p.value) + ")",
                    p.location);
     }
-    parameter_names.push_back(p.name);
-    g.parameters_.push_back(p);
   }
+  const ParameterTable parameters(g.parameters_, g.parameter_slots_);
 
   // Elements: names must be present and unique.
   g.elements_ = std::move(elements);
@@ -660,7 +640,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       continue;
     }
     if (const ElementId first =
-            insert_name(g.element_slots_, id, element_hashes.at(id, 0), element_name);
+            name_index::insert(g.element_slots_, id, element_hashes.at(id, 0), element_name);
         first != id) {
       report.error(
           "duplicate element name '" + e.name + "'", e.location,
@@ -672,7 +652,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
   // `context()`: the start of the message, made only when there is an error to report.
   auto lookup = [&](const std::string& name, std::size_t hash, const SourceLocation& where,
                     const auto& context) -> std::optional<ElementId> {
-    if (const ElementId id = find_name(g.element_slots_, name, hash, element_name);
+    if (const ElementId id = name_index::find(g.element_slots_, name, hash, element_name);
         id != kInvalidId) {
       return id;
     }
@@ -690,8 +670,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
   // Hints.
   for (const PendingHint& h : hints_) {
-    auto id =
-        lookup(h.element, name_hash(h.element), {}, [] { return std::string("causality hint: "); });
+    auto id = lookup(h.element, name_index::hash(h.element), {},
+                     [] { return std::string("causality hint: "); });
     if (!id) continue;
     Element& e = g.elements_[*id];
     if (!is_storage(e.kind) && e.kind != ElementKind::kR) {
@@ -748,7 +728,8 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
     b.hint = pending.options.hint;
     b.location = std::move(pending.options.location);
     auto context = [&b] { return "bond '" + b.name + "': "; };
-    if (const BondId first = insert_name(g.bond_slots_, id, bond_hashes.at(id, 0), bond_name);
+    if (const BondId first =
+            name_index::insert(g.bond_slots_, id, bond_hashes.at(id, 0), bond_name);
         first != id) {
       report.error(
           "duplicate bond name '" + b.name + "'", b.location,
@@ -1123,7 +1104,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                        e.location);
         }
       }
-      check_field(g.elements_[id], values, parameter_names, report, is_variable);
+      check_field(g.elements_[id], parameters, report, is_variable);
       // The state of port P is p_K.P / q_K.P: no element may be called K.P as well.
       for (std::size_t i = 0; is_storage_field(e.kind) && i < ports && i < kMaxFieldPorts; ++i) {
         const std::string dotted = e.name + "." + e.field.port_name(i);
@@ -1165,8 +1146,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                      e.location);
         continue;
       }
-      auto v = evaluate_coefficient(law.expression, e, values, parameter_names, var, report,
-                                    is_variable);
+      auto v = evaluate_coefficient(law.expression, e, parameters, var, report, is_variable);
       if (!v) continue;
       const char* what = e.kind == ElementKind::kI   ? "inertia"
                          : e.kind == ElementKind::kC ? "compliance"
@@ -1182,7 +1162,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       }
     } else if (e.kind == ElementKind::kTF || e.kind == ElementKind::kGY) {
       std::string variable;
-      auto v = evaluate_coefficient(e.parameter, e, values, parameter_names, {}, report,
+      auto v = evaluate_coefficient(e.parameter, e, parameters, {}, report,
                                     [&](const std::string& name) {
                                       if (!state_element(name) && !variable_bond(name))
                                         return false;

@@ -18,10 +18,11 @@ Model Checker::run(elaborated::Model model) {
   instance_ports_ = std::move(model.instance_ports);
   instances_ = std::move(model.instances);
   reads_ = std::move(model.constant_reads);
-  param_index_.reserve(static_cast<std::size_t>(
-      std::count_if(model.statements.begin(), model.statements.end(), [](const auto& st) {
-        return std::holds_alternative<elaborated::Param>(st);
-      })));
+  param_index_.reserve(
+      static_cast<std::size_t>(std::count_if(
+          model.statements.begin(), model.statements.end(),
+          [](const auto& st) { return std::holds_alternative<elaborated::Param>(st); })),
+      param_name());
   // Each statement dropped once taken: the elaborated model and the declarations made from it
   // are never held whole at once.
   while (!model.statements.empty()) {
@@ -83,10 +84,10 @@ void Checker::warn_unread_parameters() {
   std::vector<bool> read(params_.size(), false);
   std::vector<std::size_t> stack;
   auto mark = [&](const std::string& name) {
-    const auto it = param_index_.find(name);
-    if (it == param_index_.end() || read[it->second]) return;
-    read[it->second] = true;
-    stack.push_back(it->second);
+    const std::size_t k = find_param(name);
+    if (k == kNoParam || read[k]) return;
+    read[k] = true;
+    stack.push_back(k);
   };
   for (const std::string& name : reads_) mark(name);
   for (const SettingDecl& s : settings_) {  // --set of a setting may read parameters
@@ -100,7 +101,7 @@ void Checker::warn_unread_parameters() {
   std::vector<std::size_t> unread;
   for (std::size_t k = 0; k < params_.size(); ++k) {
     // The first declaration of a name is the parameter; a repeated one is an error elsewhere.
-    if (!read[k] && param_index_.at(params_[k].name) == k) unread.push_back(k);
+    if (!read[k] && params_[k].first) unread.push_back(k);
   }
   if (unread.empty()) return;
   auto set_by_option = [&](const std::string& name) {
@@ -151,9 +152,10 @@ void Checker::on(std::unique_ptr<elaborated::Report>& r) {
 }
 
 void Checker::on(elaborated::Param& p) {
-  param_index_.emplace(p.name, params_.size());  // the first declaration wins
+  const auto k = static_cast<std::uint32_t>(params_.size());
   params_.push_back({std::move(p.name), std::move(p.expression), p.scale, std::move(p.location),
                      std::nullopt, false, p.unit, std::nullopt, std::move(p.range), {}});
+  params_.back().first = param_index_.insert(k, param_name()) == k;  // the first declaration wins
 }
 
 void Checker::on(elaborated::Element& e) { elements_.push_back(std::move(e)); }
@@ -212,7 +214,7 @@ void Checker::on(std::unique_ptr<elaborated::Input>& input) {
     if (delay) {
       sig.expression = in.arguments[1];
       for (const std::string& name : sig.expression.symbols()) {
-        if (param_index_.count(name) == 0) {  // the parameters declared so far
+        if (!is_param(name)) {  // the parameters declared so far
           error("delay of '" + sig.name +
                     "': the delay must be an expression of parameters, and '" + name +
                     "' is not a parameter (declared before this line)",
@@ -532,8 +534,8 @@ double Checker::parameter_value(ParamDecl& root) {
     p.evaluating = true;
     Pending pending{&p, {}};
     for (const std::string& name : p.expression.symbols()) {
-      if (const auto it = param_index_.find(name); it != param_index_.end())
-        pending.reads.push_back(&params_[it->second]);
+      if (const std::size_t k = find_param(name); k != kNoParam)
+        pending.reads.push_back(&params_[k]);
     }
     stack.push_back(std::move(pending));
   };
@@ -554,8 +556,8 @@ double Checker::parameter_value(ParamDecl& root) {
       }
       ParamDecl& p = *top.param;
       p.value = p.expression.evaluate([&](const std::string& name) {
-        if (const auto it = param_index_.find(name); it != param_index_.end())
-          return params_[it->second].value.value_or(0.0);  // valued above
+        if (const std::size_t k = find_param(name); k != kNoParam)
+          return params_[k].value.value_or(0.0);  // valued above
         std::string msg = "parameter '" + p.name + "': unknown name '" + name + "'";
         if (can_suggest()) {
           std::vector<std::string> names;

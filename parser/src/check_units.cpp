@@ -43,8 +43,7 @@ Quantity Checker::parameter_quantity(ParamDecl& p) {
 }
 
 std::optional<Quantity> Checker::symbol_quantity(const std::string& name) {
-  if (const auto it = param_index_.find(name); it != param_index_.end())
-    return parameter_quantity(params_[it->second]);
+  if (const std::size_t k = find_param(name); k != kNoParam) return parameter_quantity(params_[k]);
   if (signal_index_.count(name) != 0) return signal_quantity(name);
   return std::nullopt;
 }
@@ -143,8 +142,7 @@ void Checker::check_dimensions(Model& model) {
   const auto param_deps = [&](std::size_t i) {
     std::vector<std::size_t> deps;
     for (const std::string& n : params_[i].expression.symbols()) {
-      if (const auto it = param_index_.find(n); it != param_index_.end())
-        deps.push_back(it->second);
+      if (const std::size_t k = find_param(n); k != kNoParam) deps.push_back(k);
     }
     return deps;
   };

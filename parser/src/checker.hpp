@@ -15,6 +15,7 @@
 #include <unordered_set>
 #include <vector>
 
+#include "bondgraph/name_index.hpp"
 #include "bondgraph/parser.hpp"
 #include "bondgraph/suggest.hpp"
 #include "csv.hpp"
@@ -49,6 +50,7 @@ struct ParamDecl {
   std::optional<Quantity> quantity;  // the dimensional check's, once worked out
   std::shared_ptr<const elaborated::ParamRange> range;  // `in LOW .. HIGH`; null: any value
   std::string set_by;                                   // "--set NAME=TEXT" when overridden
+  bool first = true;  // the first declaration of its name (a later one is an error)
 };
 using ElementDecl = elaborated::Element;
 using BondDecl = elaborated::Bond;
@@ -185,10 +187,19 @@ class Checker {
   // A declared parameter's value, for evaluating an expression: without building a map of all
   // the parameters for each statement. Throws EvaluationError for another name.
   double known_parameter(const std::string& name) {
-    const auto it = param_index_.find(name);
-    if (it == param_index_.end()) throw EvaluationError("unknown symbol '" + name + "'");
-    return parameter_value(params_[it->second]);
+    const std::size_t k = find_param(name);
+    if (k == kNoParam) throw EvaluationError("unknown symbol '" + name + "'");
+    return parameter_value(params_[k]);
   }
+  // The first declaration of the parameter `name` in params_, or kNoParam.
+  static constexpr std::size_t kNoParam = name_index::kNone;
+  [[nodiscard]] auto param_name() const {
+    return [this](std::uint32_t k) -> std::string_view { return params_[k].name; };
+  }
+  [[nodiscard]] std::size_t find_param(std::string_view name) const {
+    return param_index_.find(name, param_name());
+  }
+  [[nodiscard]] bool is_param(std::string_view name) const { return find_param(name) != kNoParam; }
   // finish() in its phases, in order (lower.cpp; the signals' in lower_signals.cpp).
   Model finish();
   void apply_overrides();
@@ -223,7 +234,7 @@ class Checker {
   std::map<std::string, std::map<std::string, std::string>> instance_ports_;
   std::map<std::string, SourceLocation> instances_;
   std::deque<ParamDecl> params_;  // a deque: a model of 10^6 parameters grows without moving them
-  std::unordered_map<std::string, std::size_t> param_index_;  // name → first declaration in params_
+  name_index::NameIndex param_index_;  // name → its first declaration in params_
   // Deques: a 10^5-element model grows these without ever moving what they hold.
   std::deque<ElementDecl> elements_;
   std::deque<BondDecl> bonds_;

@@ -42,8 +42,8 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Param& p, con
     v.expression = std::move(o->expression);
     v.scale = o->scale;
   }
-  declare_parameter(*name, v.scale == 1.0 ? v.expression : v.expression * v.scale);
-  parameter_locations_.emplace(*name, in(p.name.location, s));
+  declare_parameter(*name, v.scale == 1.0 ? v.expression : v.expression * v.scale,
+                    in(p.name.location, s));
   std::shared_ptr<const elaborated::ParamRange> range;
   if (p.range) {
     auto r = std::make_shared<elaborated::ParamRange>();
@@ -271,9 +271,9 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
     std::string problem;
     if (kReservedWords.count(var) != 0) {
       problem = "'" + var + "' is a word of the language";
-    } else if (const auto p = parameter_locations_.find(var); p != parameter_locations_.end()) {
+    } else if (const Known* p = declared(var)) {
       problem = "'" + var + "' is a parameter";
-      notes.push_back({Severity::kNote, "'" + var + "' is declared here", p->second, {}});
+      notes.push_back({Severity::kNote, "'" + var + "' is declared here", p->location, {}});
     } else {
       for (std::size_t k = 0; k < s.loops.size(); ++k) {
         if (s.loops[k].first != var) continue;
@@ -468,8 +468,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
       v.expression = std::move(o->expression);
       v.scale = o->scale;
     }
-    declare_parameter(full_name, v.scale == 1.0 ? v.expression : v.expression * v.scale);
-    parameter_locations_.emplace(full_name, at);
+    declare_parameter(full_name, v.scale == 1.0 ? v.expression : v.expression * v.scale, at);
     emit(elaborated::Param{full_name, std::move(v.expression), v.scale, at, v.unit, nullptr});
   }
   walk(sub.syntax->body, body);

@@ -17,6 +17,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "bondgraph/name_index.hpp"
 #include "bondgraph/suggest.hpp"
 #include "elaborate.hpp"
 #include "files.hpp"
@@ -497,20 +498,32 @@ class Elaborator {
     return std::abs(v - r) <= 1e-12 * std::max(1.0, std::abs(r)) ? r : v;
   }
   struct Known {
+    std::string name;
     Expr expression;  // in SI
+    SourceLocation location;
     std::optional<double> value;
   };
-  void declare_parameter(const std::string& name, const Expr& expression) {
+  [[nodiscard]] auto known_name() const {
+    return [this](std::uint32_t k) -> std::string_view { return known_[k].name; };
+  }
+  void declare_parameter(const std::string& name, const Expr& expression,
+                         const SourceLocation& location) {
     // The first declaration wins, as in check().
-    if (!known_index_.try_emplace(name, known_.size()).second) return;
-    known_.push_back({expression, std::nullopt});
+    const auto k = static_cast<std::uint32_t>(known_.size());
+    known_.push_back({name, expression, location, std::nullopt});
+    if (known_index_.insert(k, known_name()) != k) known_.pop_back();
+  }
+  // The first declaration of the parameter `name`, or nullptr.
+  [[nodiscard]] const Known* declared(std::string_view name) const {
+    const std::uint32_t k = known_index_.find(name, known_name());
+    return k == name_index::kNone ? nullptr : &known_[k];
   }
   // A parameter's value, when it and every parameter it reads are declared already.
   std::optional<double> declared_constant(const std::string& name) {
-    const auto it = known_index_.find(name);
-    if (it == known_index_.end()) return std::nullopt;
+    const std::uint32_t root = known_index_.find(name, known_name());
+    if (root == name_index::kNone) return std::nullopt;
     // Depth first on an explicit stack: a chain of any length takes no call stack.
-    std::vector<std::pair<std::size_t, bool>> stack{{it->second, false}};
+    std::vector<std::pair<std::size_t, bool>> stack{{root, false}};
     std::unordered_set<std::size_t> open;
     while (!stack.empty()) {
       auto [k, expanded] = stack.back();
@@ -523,15 +536,15 @@ class Elaborator {
         if (!open.insert(k).second) return std::nullopt;  // a cycle: check() reports it
         stack.back().second = true;
         for (const std::string& n : p.expression.symbols()) {
-          const auto j = known_index_.find(n);
-          if (j == known_index_.end()) return std::nullopt;
-          if (!known_[j->second].value) stack.emplace_back(j->second, false);
+          const std::uint32_t j = known_index_.find(n, known_name());
+          if (j == name_index::kNone) return std::nullopt;
+          if (!known_[j].value) stack.emplace_back(j, false);
         }
         continue;
       }
       try {
         p.value = p.expression.evaluate([&](const std::string& n) {
-          return known_[known_index_.at(n)].value.value_or(0.0);
+          return known_[known_index_.find(n, known_name())].value.value_or(0.0);
         });
       } catch (const EvaluationError&) {
         return std::nullopt;
@@ -539,7 +552,7 @@ class Elaborator {
       open.erase(k);
       stack.pop_back();
     }
-    return known_[it->second].value;
+    return known_[root].value;
   }
   std::optional<double> constant(const syntax::Expr& e, const Scope& s, const std::string& what,
                                  const SourceLocation& where, const std::string& unknown) {
@@ -770,8 +783,7 @@ class Elaborator {
   std::unordered_map<std::string, SourceLocation> files_read_;
   std::set<const syntax::Statement*> reported_;
   std::vector<Known> known_;
-  std::unordered_map<std::string, std::size_t> known_index_;
-  std::unordered_map<std::string, SourceLocation> parameter_locations_;
+  name_index::NameIndex known_index_;
   std::deque<InputOverride> input_overrides_;  // a deque: statements point into it
   bool reading_override_ = false;              // elaborating an --input's statement
 };

@@ -701,7 +701,7 @@ void Checker::check_output_names(const Model& model) {
     return e && is_storage(g.element(*e).kind);
   };
   auto known = [&](const std::string& n) {
-    if (n == "t" || param_index_.count(n) != 0) return true;
+    if (n == "t" || is_param(n)) return true;
     if (const auto e = g.find_element(n); e && is_source(g.element(*e).kind)) return true;
     std::string_view v = n;
     if (v.starts_with("der_")) v.remove_prefix(4);

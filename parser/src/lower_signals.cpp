@@ -74,21 +74,21 @@ void Checker::check_signals() {
   }
   // An input may not take a parameter's name: expressions would read the parameter.
   for (const Signal& sig : signals_) {
-    if (const auto p = param_index_.find(sig.name); p != param_index_.end()) {
+    if (const std::size_t p = find_param(sig.name); p != kNoParam) {
       error("input '" + sig.name +
                 "' has the name of a parameter; expressions would read the "
                 "parameter, so give the input another name",
             sig.location,
             {{Severity::kNote,
               "parameter '" + sig.name + "' is defined here",
-              params_[p->second].location,
+              params_[p].location,
               {}}});
     }
   }
   // What an input's expression may read: t, the parameters, the inputs. The list of their names
   // is made only for a suggestion.
   auto is_known = [&](const std::string& name) {
-    return name == "t" || param_index_.count(name) != 0 || by_signal.count(name) != 0;
+    return name == "t" || is_param(name) || by_signal.count(name) != 0;
   };
   std::vector<std::string> known;
   auto known_names = [&]() -> const std::vector<std::string>& {

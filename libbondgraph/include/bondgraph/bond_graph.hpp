@@ -112,13 +112,11 @@ class BondGraph {
   std::vector<Parameter> parameters_;
   std::vector<std::uint32_t> offsets_;  // CSR offsets into incidence_, one per element plus one
   std::vector<BondId> incidence_;
-  // Names to ids by open addressing over the ids (linear probing, a power-of-two size at least
-  // twice the number of names): the names themselves stay in elements_ and bonds_, so an index
-  // costs 16 bytes or so per name. A slot holds the id in its low 32 bits and the high 32 bits
-  // of the name's hash in its high ones (all ones: empty), so that a probe reads a name only
-  // where the hashes agree: in a large graph each name read is a cache miss.
+  // Names to ids (bondgraph/name_index.hpp): open addressing over the ids, the names themselves
+  // staying in elements_, bonds_ and parameters_, so that an index costs 16 bytes or so per name.
   std::vector<std::uint64_t> element_slots_;
   std::vector<std::uint64_t> bond_slots_;
+  std::vector<std::uint64_t> parameter_slots_;
   std::vector<Diagnostic> warnings_;
   // Shared, not copied: the graph is immutable, so copies of a BondGraph can share it safely.
   std::shared_ptr<const detail::Topology> topology_;
