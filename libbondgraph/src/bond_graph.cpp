@@ -155,12 +155,18 @@ std::optional<BondId> BondGraph::find_bond(std::string_view name) const {
   return id;
 }
 
-std::optional<double> BondGraph::parameter_value(std::string_view name) const {
+std::optional<std::size_t> BondGraph::find_parameter(std::string_view name) const {
   const std::uint32_t k =
       find_name(parameter_slots_, name,
                 [this](std::uint32_t i) -> std::string_view { return parameters_[i].name; });
   if (k == kInvalidId) return std::nullopt;
-  return parameters_[k].value;
+  return k;
+}
+
+std::optional<double> BondGraph::parameter_value(std::string_view name) const {
+  const auto k = find_parameter(name);
+  if (!k) return std::nullopt;
+  return parameters_[*k].value;
 }
 
 std::string BondGraph::describe_element(ElementId id) const {
@@ -579,47 +585,47 @@ std::optional<std::pair<std::string, std::string>> split_accessor(const std::str
 
 }  // namespace
 
-std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Element> elements,
+std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Parameter> parameters,
+                                                   std::vector<Element> elements,
                                                    std::vector<PendingBond> bonds) const {
   Reporter report;
 
-  // Parameters, indexed by name in the graph (its parameter_value(), and the laws' checks).
-  g.parameters_.reserve(parameters_.size());
-  g.parameter_slots_.assign(slot_count(parameters_.size()), kEmptySlot);
+  // Parameters, indexed by name in the graph (its parameter_value(), and the laws' checks): the
+  // given ones kept in place, in order, without those that are refused.
+  g.parameters_ = std::move(parameters);
+  const std::size_t count = g.parameters_.size();
+  g.parameter_slots_.assign(slot_count(count), kEmptySlot);
   auto parameter_name = [&g](std::uint32_t k) -> std::string_view { return g.parameters_[k].name; };
-  auto given_names = [this](std::size_t k) {
-    return std::array<std::string_view, 1>{parameters_[k].name};
+  // Ahead of the loop, which moves parameter i to its place at or before i.
+  auto given_names = [&g](std::size_t k) {
+    return std::array<std::string_view, 1>{g.parameters_[k].name};
   };
-  HashesAhead<1> parameter_hashes(parameters_.size(), given_names, {&g.parameter_slots_});
-  // Where each name is first defined, made only when a name is given twice.
-  std::unordered_map<std::string_view, std::size_t> first_defined;
-  for (std::size_t i = 0; i < parameters_.size(); ++i) {
+  HashesAhead<1> parameter_hashes(count, given_names, {&g.parameter_slots_});
+  std::uint32_t kept = 0;
+  for (std::size_t i = 0; i < count; ++i) {
     parameter_hashes.advance(i, given_names);
-    const Parameter& p = parameters_[i];
-    if (p.name.empty()) {
-      report.error("parameter with an empty name", p.location);
+    if (g.parameters_[i].name.empty()) {
+      report.error("parameter with an empty name", g.parameters_[i].location);
       continue;
     }
-    const auto id = static_cast<std::uint32_t>(g.parameters_.size());
-    g.parameters_.push_back(p);
-    if (name_index::insert(g.parameter_slots_, id, parameter_hashes.at(i, 0), parameter_name) !=
-        id) {
-      g.parameters_.pop_back();
-      if (first_defined.empty()) {
-        for (std::size_t j = i; j-- > 0;) first_defined[parameters_[j].name] = j;
-      }
-      report.error("duplicate parameter '" + p.name + "'", p.location,
-                   {Reporter::note("'" + p.name + "' first defined here",
-                                   parameters_[first_defined.at(p.name)].location)});
+    if (kept != i) g.parameters_[kept] = std::move(g.parameters_[i]);
+    const Parameter& p = g.parameters_[kept];
+    const std::uint32_t first =
+        name_index::insert(g.parameter_slots_, kept, parameter_hashes.at(i, 0), parameter_name);
+    if (first != kept) {
+      report.error(
+          "duplicate parameter '" + p.name + "'", p.location,
+          {Reporter::note("'" + p.name + "' first defined here", g.parameters_[first].location)});
       continue;
     }
-    if (!first_defined.empty()) first_defined.emplace(p.name, i);
     if (!std::isfinite(p.value)) {
       report.error("parameter '" + p.name + "' is not finite (" + format_number(p.value) + ")",
                    p.location);
     }
+    ++kept;
   }
-  const ParameterTable parameters(g.parameters_, g.parameter_slots_);
+  g.parameters_.erase(g.parameters_.begin() + kept, g.parameters_.end());
+  const ParameterTable parameter_table(g.parameters_, g.parameter_slots_);
 
   // Elements: names must be present and unique.
   g.elements_ = std::move(elements);
@@ -1104,7 +1110,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                        e.location);
         }
       }
-      check_field(g.elements_[id], parameters, report, is_variable);
+      check_field(g.elements_[id], parameter_table, report, is_variable);
       // The state of port P is p_K.P / q_K.P: no element may be called K.P as well.
       for (std::size_t i = 0; is_storage_field(e.kind) && i < ports && i < kMaxFieldPorts; ++i) {
         const std::string dotted = e.name + "." + e.field.port_name(i);
@@ -1146,7 +1152,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
                      e.location);
         continue;
       }
-      auto v = evaluate_coefficient(law.expression, e, parameters, var, report, is_variable);
+      auto v = evaluate_coefficient(law.expression, e, parameter_table, var, report, is_variable);
       if (!v) continue;
       const char* what = e.kind == ElementKind::kI   ? "inertia"
                          : e.kind == ElementKind::kC ? "compliance"
@@ -1162,7 +1168,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
       }
     } else if (e.kind == ElementKind::kTF || e.kind == ElementKind::kGY) {
       std::string variable;
-      auto v = evaluate_coefficient(e.parameter, e, parameters, {}, report,
+      auto v = evaluate_coefficient(e.parameter, e, parameter_table, {}, report,
                                     [&](const std::string& name) {
                                       if (!state_element(name) && !variable_bond(name))
                                         return false;
@@ -1267,18 +1273,19 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Ele
 
 std::vector<Diagnostic> BondGraphBuilder::check() const {
   BondGraph g;
-  return assemble(g, elements_, bonds_);
+  return assemble(g, parameters_, elements_, bonds_);
 }
 
 BondGraph BondGraphBuilder::build() const& {
   BondGraph g;
-  std::vector<Diagnostic> diagnostics = assemble(g, elements_, bonds_);
+  std::vector<Diagnostic> diagnostics = assemble(g, parameters_, elements_, bonds_);
   return finish(std::move(g), std::move(diagnostics));
 }
 
 BondGraph BondGraphBuilder::build() && {
   BondGraph g;
-  std::vector<Diagnostic> diagnostics = assemble(g, std::move(elements_), std::move(bonds_));
+  std::vector<Diagnostic> diagnostics =
+      assemble(g, std::move(parameters_), std::move(elements_), std::move(bonds_));
   return finish(std::move(g), std::move(diagnostics));
 }
 

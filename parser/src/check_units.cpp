@@ -29,6 +29,10 @@ Quantity Checker::value_quantity(const Expr& expression, const std::optional<Dim
 
 Quantity Checker::parameter_quantity(ParamDecl& p) {
   if (p.quantity) return *p.quantity;
+  if (p.expression.is_number()) {  // most parameters: nothing to infer, nothing to check
+    p.quantity = p.unit ? Quantity::known(*p.unit) : Quantity::unknown();
+    return *p.quantity;
+  }
   // Parameters and inputs defined through others, this deep, are not checked: the call stack
   // stays bounded whatever the order of a long chain.
   if (quantity_depth_ >= kMaxQuantityDepth) return Quantity::unknown();
@@ -239,9 +243,19 @@ void Checker::check_dimensions(Model& model) {
     }
     if (d) model.dimensions.emplace(r.name, *d);
   }
-  for (ParamDecl& p : params_) {
-    if (p.quantity && p.quantity->is_known())
-      model.dimensions.emplace(p.name, p.quantity->dimension);
+  // By the graph's order of parameters: the first declaration of each name, in order (a repeated
+  // one is an error, and then there is no model).
+  model.parameter_dimensions.assign(graph.parameters().size(), std::nullopt);
+  std::size_t k = 0;
+  for (const ParamDecl& p : params_) {
+    if (!p.first) continue;
+    if (k >= graph.parameters().size() || graph.parameters()[k].name != p.name) {
+      const auto at = graph.find_parameter(p.name);
+      if (!at) continue;
+      k = *at;
+    }
+    if (p.quantity && p.quantity->is_known()) model.parameter_dimensions[k] = p.quantity->dimension;
+    ++k;
   }
   for (const auto& [name, q] : signal_quantities_) {
     if (q.is_known()) model.dimensions.emplace(name, q.dimension);

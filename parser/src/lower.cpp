@@ -677,7 +677,7 @@ Model Checker::finish() {
   }
   check_signals();
   recheck_roads_and_tables(simulation.t_end);
-  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}, {}, {}};
+  Model model{std::move(*graph), {}, signals_, {}, simulation, version_, {}, {}, {}, {}};
   lower_inits(model);
   lower_outputs(model);
   check_output_names(model);

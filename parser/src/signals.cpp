@@ -216,6 +216,8 @@ class SignalBank {
 std::optional<Dimension> quantity_dimension(const Model& model, std::string_view name) {
   if (const auto it = model.dimensions.find(std::string(name)); it != model.dimensions.end())
     return it->second;
+  if (const auto k = model.graph.find_parameter(name); k && *k < model.parameter_dimensions.size())
+    return model.parameter_dimensions[*k];
   if (name == "t") return Dimension::of(0, 0, 1);
   return variable_dimension(model.graph, model.bond_domains, name);
 }

@@ -141,3 +141,43 @@ TEST_CASE("Units: a model written without units is not checked") {
   for (const auto& d : m.bond_domains) CHECK_FALSE(d.has_value());
   CHECK(unit_of(m, "x") == "?");
 }
+
+TEST_CASE("Units: each parameter's dimension, by its place among the graph's parameters") {
+  // Parameters with a unit, derived from others, with none, and one that an override changes;
+  // an input's and an output's dimensions sit beside them under their names.
+  SourceManager sources;
+  ParseOptions options;
+  options.overrides = {{"c", "3 [N*s/m]"}};
+  const Model m = parse_model(
+      "bondgraph 1\n"
+      "param k = 1 [kN/m]\n"
+      "param plain = 2\n"
+      "param m = 5 * 1.5 [kg]\n"
+      "param w = k / m\n"
+      "param c = 1 [kg/s]\n"
+      "input F = 2 * step(t - 1) [N]\n"
+      "Se src = F\n"
+      "I mass = m\n"
+      "C spring = 1 / k\n"
+      "R damper = c\n"
+      "1 J\n"
+      "bond src -> J\n"
+      "bond J -> mass\n"
+      "bond J -> spring\n"
+      "bond J -> damper\n"
+      "output power = effort(src) * flow(mass)\n",
+      "m.bg", sources, options);
+  REQUIRE(m.parameter_dimensions.size() == m.graph.parameters().size());
+  CHECK(unit_of(m, "k") == "N/m");
+  CHECK(unit_of(m, "plain") == "?");
+  CHECK(unit_of(m, "m") == "kg");
+  CHECK(unit_of(m, "w") == "1/s^2");
+  CHECK(unit_of(m, "c") == "N*s/m");
+  CHECK(unit_of(m, "F") == "N");
+  CHECK(unit_of(m, "power") == "W");
+  CHECK(unit_of(m, "nothing") == "?");
+  // In the graph's order, which is the model's.
+  for (std::size_t k = 0; k < m.graph.parameters().size(); ++k) {
+    CHECK(quantity_dimension(m, m.graph.parameters()[k].name) == m.parameter_dimensions[k]);
+  }
+}

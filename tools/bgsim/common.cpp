@@ -83,7 +83,7 @@ Quantity read_quantity(const std::string& text, const std::string& what) {
     const bondgraph::Model m =
         bondgraph::parse_model("bondgraph 1\nparam value = " + value + "\n", what, sources);
     Quantity q{m.graph.parameters().front().value, std::nullopt};
-    if (const auto it = m.dimensions.find("value"); it != m.dimensions.end()) q.unit = it->second;
+    q.unit = bondgraph::quantity_dimension(m, "value");
     return q;
   };
   if (end != begin && !unit.empty() && unit.front() != '[' &&

@@ -90,6 +90,8 @@ class BondGraph {
 
   [[nodiscard]] std::optional<ElementId> find_element(std::string_view name) const;
   [[nodiscard]] std::optional<BondId> find_bond(std::string_view name) const;
+  /// The place of the parameter `name` in parameters().
+  [[nodiscard]] std::optional<std::size_t> find_parameter(std::string_view name) const;
   [[nodiscard]] std::optional<double> parameter_value(std::string_view name) const;
 
   /// Warnings found while building (disconnected parts, negative resistance, ...).
@@ -188,9 +190,10 @@ class BondGraphBuilder {
     std::string element;
     CausalityHint hint;
   };
-  // Does all the checking; fills `graph` as far as the input allows. Takes the elements and the
-  // pending bonds to use up (copies, or the builder's own in build() &&).
-  std::vector<Diagnostic> assemble(BondGraph& graph, std::vector<Element> elements,
+  // Does all the checking; fills `graph` as far as the input allows. Takes the parameters, the
+  // elements and the pending bonds to use up (copies, or the builder's own in build() &&).
+  std::vector<Diagnostic> assemble(BondGraph& graph, std::vector<Parameter> parameters,
+                                   std::vector<Element> elements,
                                    std::vector<PendingBond> bonds) const;
   static BondGraph finish(BondGraph graph, std::vector<Diagnostic> diagnostics);
 

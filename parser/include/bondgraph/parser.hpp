@@ -99,8 +99,11 @@ struct Model {
   /// The physical domain of each bond (by BondId), where the model's units determine it; see
   /// docs/language.md, Units.
   std::vector<std::optional<Domain>> bond_domains;
-  /// The dimension of each parameter, input and output whose units the model determines.
+  /// The dimension of each input and output whose units the model determines, by name.
   std::unordered_map<std::string, Dimension> dimensions;
+  /// The dimension of each parameter, in the order of graph.parameters(); nullopt where the
+  /// model's units do not determine it. quantity_dimension() reads both.
+  std::vector<std::optional<Dimension>> parameter_dimensions;
 };
 
 /// The dimension of a quantity of `model` by name: `t`, a parameter, an input, an output, a
