@@ -42,8 +42,6 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Param& p, con
     v.expression = std::move(o->expression);
     v.scale = o->scale;
   }
-  declare_parameter(*name, v.scale == 1.0 ? v.expression : v.expression * v.scale,
-                    in(p.name.location, s));
   std::shared_ptr<const elaborated::ParamRange> range;
   if (p.range) {
     auto r = std::make_shared<elaborated::ParamRange>();
@@ -63,8 +61,8 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Param& p, con
     r->high = bound(p.range->high);
     range = std::move(r);
   }
-  emit(elaborated::Param{*name, std::move(v.expression), v.scale, in(p.name.location, s), v.unit,
-                         std::move(range)});
+  declare_parameter(elaborated::Param{*name, std::move(v.expression), v.scale,
+                                      in(p.name.location, s), v.unit, std::move(range)});
 }
 
 void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Element& e, const Scope& s) {
@@ -271,7 +269,7 @@ void Elaborator::on(const syntax::Statement& st, const syntax::For& loop, const 
     std::string problem;
     if (kReservedWords.count(var) != 0) {
       problem = "'" + var + "' is a word of the language";
-    } else if (const Known* p = declared(var)) {
+    } else if (const elaborated::Param* p = declared(var)) {
       problem = "'" + var + "' is a parameter";
       notes.push_back({Severity::kNote, "'" + var + "' is declared here", p->location, {}});
     } else {
@@ -468,8 +466,8 @@ void Elaborator::on(const syntax::Statement& st, const syntax::Instance& inst, c
       v.expression = std::move(o->expression);
       v.scale = o->scale;
     }
-    declare_parameter(full_name, v.scale == 1.0 ? v.expression : v.expression * v.scale, at);
-    emit(elaborated::Param{full_name, std::move(v.expression), v.scale, at, v.unit, nullptr});
+    declare_parameter(
+        elaborated::Param{full_name, std::move(v.expression), v.scale, at, v.unit, nullptr});
   }
   walk(sub.syntax->body, body);
 }

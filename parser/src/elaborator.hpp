@@ -497,26 +497,30 @@ class Elaborator {
     const double r = std::round(v);
     return std::abs(v - r) <= 1e-12 * std::max(1.0, std::abs(r)) ? r : v;
   }
+  // A parameter declared so far: its statement (in out_.statements, which never moves them)
+  // and its value once declared_constant() has worked it out.
   struct Known {
-    std::string name;
-    Expr expression;  // in SI
-    SourceLocation location;
+    std::size_t statement;
     std::optional<double> value;
   };
-  [[nodiscard]] auto known_name() const {
-    return [this](std::uint32_t k) -> std::string_view { return known_[k].name; };
+  [[nodiscard]] const elaborated::Param& known_param(std::size_t k) const {
+    return std::get<elaborated::Param>(out_.statements[known_[k].statement]);
   }
-  void declare_parameter(const std::string& name, const Expr& expression,
-                         const SourceLocation& location) {
-    // The first declaration wins, as in check().
+  [[nodiscard]] auto known_name() const {
+    return [this](std::uint32_t k) -> std::string_view { return known_param(k).name; };
+  }
+  // Emits the parameter's statement and declares it; the first declaration of a name wins, as
+  // in check().
+  void declare_parameter(elaborated::Param p) {
+    emit(std::move(p));
     const auto k = static_cast<std::uint32_t>(known_.size());
-    known_.push_back({name, expression, location, std::nullopt});
+    known_.push_back({out_.statements.size() - 1, std::nullopt});
     if (known_index_.insert(k, known_name()) != k) known_.pop_back();
   }
   // The first declaration of the parameter `name`, or nullptr.
-  [[nodiscard]] const Known* declared(std::string_view name) const {
+  [[nodiscard]] const elaborated::Param* declared(std::string_view name) const {
     const std::uint32_t k = known_index_.find(name, known_name());
-    return k == name_index::kNone ? nullptr : &known_[k];
+    return k == name_index::kNone ? nullptr : &known_param(k);
   }
   // A parameter's value, when it and every parameter it reads are declared already.
   std::optional<double> declared_constant(const std::string& name) {
@@ -528,6 +532,7 @@ class Elaborator {
     while (!stack.empty()) {
       auto [k, expanded] = stack.back();
       Known& p = known_[k];
+      const elaborated::Param& declaration = known_param(k);
       if (p.value) {
         stack.pop_back();
         continue;
@@ -535,7 +540,7 @@ class Elaborator {
       if (!expanded) {
         if (!open.insert(k).second) return std::nullopt;  // a cycle: check() reports it
         stack.back().second = true;
-        for (const std::string& n : p.expression.symbols()) {
+        for (const std::string& n : declaration.expression.symbols()) {
           const std::uint32_t j = known_index_.find(n, known_name());
           if (j == name_index::kNone) return std::nullopt;
           if (!known_[j].value) stack.emplace_back(j, false);
@@ -543,7 +548,9 @@ class Elaborator {
         continue;
       }
       try {
-        p.value = p.expression.evaluate([&](const std::string& n) {
+        const Expr si = declaration.scale == 1.0 ? declaration.expression
+                                                 : declaration.expression * declaration.scale;
+        p.value = si.evaluate([&](const std::string& n) {
           return known_[known_index_.find(n, known_name())].value.value_or(0.0);
         });
       } catch (const EvaluationError&) {
