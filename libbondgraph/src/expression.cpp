@@ -669,6 +669,38 @@ double Expr::evaluate(const std::unordered_map<std::string, double>& values) con
   });
 }
 
+void Expr::for_each_symbol(const std::function<void(const std::string&)>& visit) const {
+  // As symbols() walks, without gathering the names into a set: a small tree's symbols are
+  // noted as they are met (no allocation below 16), then visited; a larger expression, which may
+  // share nodes, is walked with the nodes seen remembered, each symbol node visited once.
+  {
+    constexpr std::size_t kSmall = 64;
+    boost::container::small_vector<const Node*, 32> pending{node_.get()};
+    boost::container::small_vector<const std::string*, 16> names;
+    std::size_t visited = 0;
+    while (!pending.empty() && visited <= kSmall) {
+      const Node* n = pending.back();
+      pending.pop_back();
+      ++visited;
+      if (n->kind == Kind::kSymbol) names.push_back(&n->name);
+      for (const Expr& op : n->operands) pending.push_back(op.node_.get());
+    }
+    if (pending.empty()) {
+      for (const std::string* name : names) visit(*name);
+      return;
+    }
+  }
+  std::unordered_set<const void*> seen;
+  std::vector<const Expr*> stack{this};
+  while (!stack.empty()) {
+    const Expr* e = stack.back();
+    stack.pop_back();
+    if (!seen.insert(ExprAccess::id(*e)).second) continue;
+    if (e->is_symbol()) visit(e->name());
+    for (const Expr& op : e->operands()) stack.push_back(&op);
+  }
+}
+
 std::set<std::string> Expr::symbols() const {
   std::set<std::string> out;
   // Most expressions are small trees: they are walked as they are, without remembering the

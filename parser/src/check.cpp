@@ -36,7 +36,7 @@ Model Checker::run(elaborated::Model model) {
 
 void Checker::note_reads(const elaborated::Statement& st) {
   auto add = [this](const Expr& e) {
-    for (const std::string& s : e.symbols()) reads_.insert(s);
+    e.for_each_symbol([this](const std::string& s) { reads_.insert(s); });
   };
   if (const auto* e = std::get_if<elaborated::Element>(&st)) {
     if (e->value) add(*e->value);
@@ -91,12 +91,12 @@ void Checker::warn_unread_parameters() {
   };
   for (const std::string& name : reads_) mark(name);
   for (const SettingDecl& s : settings_) {  // --set of a setting may read parameters
-    for (const std::string& name : s.expression.symbols()) mark(name);
+    s.expression.for_each_symbol(mark);
   }
   while (!stack.empty()) {
     const std::size_t k = stack.back();
     stack.pop_back();
-    for (const std::string& name : params_[k].expression.symbols()) mark(name);
+    params_[k].expression.for_each_symbol(mark);
   }
   std::vector<std::size_t> unread;
   for (std::size_t k = 0; k < params_.size(); ++k) {
@@ -533,10 +533,11 @@ double Checker::parameter_value(ParamDecl& root) {
   const auto push = [&](ParamDecl& p) {
     p.evaluating = true;
     Pending pending{&p, {}};
-    for (const std::string& name : p.expression.symbols()) {
+    // A name read twice is pushed twice: the second finds it valued.
+    p.expression.for_each_symbol([&](const std::string& name) {
       if (const std::size_t k = find_param(name); k != kNoParam)
         pending.reads.push_back(&params_[k]);
-    }
+    });
     stack.push_back(std::move(pending));
   };
   push(root);

@@ -149,3 +149,30 @@ TEST_CASE("Expressions: together puts a sum of fractions over one denominator") 
   CHECK(square.to_string() == "(2*a*b + b^2)/b");
   CHECK(square.evaluate(at) == doctest::Approx(2 * 0.7 + -2.3).epsilon(1e-14));
 }
+
+TEST_CASE("Expr::for_each_symbol visits the names symbols() gives, small trees and shared DAGs") {
+  const Expr x = Expr::symbol("x"), y = Expr::symbol("y"), k = Expr::symbol("k");
+  auto visited = [](const Expr& e) {
+    std::set<std::string> names;
+    std::size_t calls = 0;
+    e.for_each_symbol([&](const std::string& n) {
+      names.insert(n);
+      ++calls;
+    });
+    return std::make_pair(names, calls);
+  };
+  // Small: each place a name is read, once.
+  const Expr small = k * x + k * y + sin(x);
+  const auto [names, calls] = visited(small);
+  CHECK(names == small.symbols());
+  CHECK(names == std::set<std::string>{"k", "x", "y"});
+  CHECK(calls >= 3);
+  CHECK(visited(Expr(2.5)).second == 0);
+  // A DAG whose tree would have 2^60 leaves: each shared node walked once.
+  Expr e = x;
+  for (int i = 0; i < 60; ++i) e = e * e + (i % 2 == 0 ? y : k);
+  const auto [dag_names, dag_calls] = visited(e);
+  CHECK(dag_names == e.symbols());
+  CHECK(dag_names == std::set<std::string>{"k", "x", "y"});
+  CHECK(dag_calls <= 200);
+}

@@ -86,6 +86,10 @@ class Expr {
 
   /// Every symbol the expression mentions, sorted.
   [[nodiscard]] std::set<std::string> symbols() const;
+  /// Calls `visit` with the name of each symbol the expression reads, without gathering them: a
+  /// name read in several places may be given more than once. For the many small expressions of
+  /// a large model, where building symbols()' set is most of the cost of a lookup.
+  void for_each_symbol(const std::function<void(const std::string&)>& visit) const;
   [[nodiscard]] bool depends_on(std::string_view symbol) const;
   /// The expression with the given symbols replaced, re-simplified.
   [[nodiscard]] Expr substitute(const std::map<std::string, Expr, std::less<>>& replacements) const;
