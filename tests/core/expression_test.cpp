@@ -151,7 +151,7 @@ TEST_CASE("Expressions: together puts a sum of fractions over one denominator") 
 }
 
 TEST_CASE("Expr::for_each_symbol visits the names symbols() gives, small trees and shared DAGs") {
-  const Expr x = Expr::symbol("x"), y = Expr::symbol("y"), k = Expr::symbol("k");
+  const Expr k = Expr::symbol("k");  // x and y: the file's
   auto visited = [](const Expr& e) {
     std::set<std::string> names;
     std::size_t calls = 0;
