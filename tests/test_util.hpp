@@ -81,6 +81,26 @@ inline std::filesystem::path scratch(const std::string& name) {
   return dir;
 }
 
+/// scratch(name) removed again when it goes out of scope: a test's files do not outlive it.
+class ScratchDir {
+ public:
+  explicit ScratchDir(const std::string& name) : path_(scratch(name)) {}
+  ~ScratchDir() {
+    std::error_code ignored;
+    std::filesystem::remove_all(path_, ignored);
+  }
+  ScratchDir(const ScratchDir&) = delete;
+  ScratchDir& operator=(const ScratchDir&) = delete;
+  [[nodiscard]] const std::filesystem::path& path() const { return path_; }
+  operator const std::filesystem::path&() const { return path_; }  // NOLINT(google-explicit-constructor)
+  friend std::filesystem::path operator/(const ScratchDir& dir, const std::filesystem::path& p) {
+    return dir.path_ / p;
+  }
+
+ private:
+  std::filesystem::path path_;
+};
+
 #ifdef BONDGRAPH_SOURCE_DIR
 /// The source tree.
 inline const std::filesystem::path kSource{BONDGRAPH_SOURCE_DIR};

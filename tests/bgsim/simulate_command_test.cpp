@@ -29,7 +29,7 @@ namespace {
 
 const std::string kExamples = std::string(BONDGRAPH_SOURCE_DIR) + "/models/examples/";
 
-using bondgraph::test::scratch;
+using bondgraph::test::ScratchDir;
 
 struct Csv {
   std::vector<std::string> names;                  // after "t"
@@ -80,7 +80,7 @@ bool no_temporaries(const std::filesystem::path& dir) {
 }  // namespace
 
 TEST_CASE("bgsim simulate: CSV numbers read back as exactly the values computed") {
-  const auto dir = scratch("exact");
+  const ScratchDir dir("exact");
   const std::string model = kExamples + "quarter_car.bg";
   REQUIRE(bgsim::simulate_command({model, "--t-end", "1", "--no-progress", "--states", "-o",
                                    (dir / "all.csv").string()}) == 0);
@@ -104,7 +104,7 @@ TEST_CASE("bgsim simulate: CSV numbers read back as exactly the values computed"
 }
 
 TEST_CASE("bgsim simulate: the time column is the grid time as %.15g writes it") {
-  const auto dir = scratch("time");
+  const ScratchDir dir("time");
   const std::string model = kExamples + "series_rlc.bg";
   for (const auto& grid : std::vector<std::pair<std::string, std::string>>{
            {"0.001", "3"}, {"0.0007", "2"}, {"0.25", "100"}, {"1e-05", "0.01"},
@@ -130,7 +130,7 @@ TEST_CASE("bgsim simulate: the time column is the grid time as %.15g writes it")
 }
 
 TEST_CASE("bgsim simulate: the model's outputs by default, its states with --states") {
-  const auto dir = scratch("default-columns");
+  const ScratchDir dir("default-columns");
   const auto out = (dir / "r.csv").string();
   REQUIRE(bgsim::simulate_command({kExamples + "quarter_car.bg", "--t-end", "0.1", "-o", out}) ==
           0);
@@ -155,7 +155,7 @@ TEST_CASE("bgsim simulate: the model's outputs by default, its states with --sta
 }
 
 TEST_CASE("bgsim simulate: --precision N writes %.Ng, and --output only its columns") {
-  const auto dir = scratch("precision");
+  const ScratchDir dir("precision");
   const std::string model = kExamples + "quarter_car.bg";
   REQUIRE(bgsim::simulate_command({model, "--t-end", "1", "--no-progress", "--precision", "10",
                                    "--output", "q_spring,body_acc", "-o",
@@ -194,7 +194,7 @@ TEST_CASE("bgsim simulate: --precision N writes %.Ng, and --output only its colu
 // 150 s at 1 ms is 150001 rows: more than one 8 MB block of the quarter car's 8 columns, so the
 // JSON arrays are read back from the spill file and the block in memory.
 TEST_CASE("bgsim simulate: JSON results stream through the spill, equal to the CSV") {
-  const auto dir = scratch("json");
+  const ScratchDir dir("json");
   const std::string model = kExamples + "quarter_car.bg";
   const std::vector<std::string> common = {model, "--t-end", "150", "--no-progress", "--output",
                                            "tyre_force,q_spring,tyre_force"};
@@ -232,7 +232,7 @@ TEST_CASE("bgsim simulate: JSON results stream through the spill, equal to the C
 }
 
 TEST_CASE("bgsim simulate: a solver failure writes the rows so far, and says so") {
-  const auto dir = scratch("failure");
+  const ScratchDir dir("failure");
   const std::string model = std::string(BONDGRAPH_SOURCE_DIR) + "/tests/parser/blowup.bg";
   CHECK(bgsim::simulate_command({model, "--no-progress", "-o", (dir / "b.csv").string()}) == 3);
   const Csv csv = read_csv(dir / "b.csv");
@@ -250,7 +250,7 @@ TEST_CASE("bgsim simulate: a solver failure writes the rows so far, and says so"
 }
 
 TEST_CASE("bgsim simulate: a file that cannot be written is exit 4, and nothing is left") {
-  const auto dir = scratch("unwritable");
+  const ScratchDir dir("unwritable");
   const auto target = dir / "missing" / "r.csv";
   CHECK(bgsim::simulate_command({kExamples + "series_rlc.bg", "--no-progress", "-o",
                                  target.string()}) == 4);
@@ -293,7 +293,8 @@ std::string two_masses(const std::string& outputs) {
 }
 
 std::string band_warnings(const std::string& name, const std::string& text) {
-  const std::filesystem::path file = scratch(name) / name;
+  const ScratchDir dir(name);
+  const std::filesystem::path file = dir / name;
   std::ofstream(file) << text;
   bgsim::Options o;
   o.positional = {file.string()};
