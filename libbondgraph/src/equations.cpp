@@ -611,11 +611,29 @@ Components ordered_components(std::size_t n, const ForEachEdge& for_each_edge) {
 
 }  // namespace
 
+// The graph's parameters by name through its own index, without a copy of them: count() and a
+// lookup for Expr::evaluate, as the std::unordered_map it replaces gave.
+class GraphParameters {
+ public:
+  explicit GraphParameters(const BondGraph& g) : g_(&g) {}
+  [[nodiscard]] std::size_t count(const std::string& name) const {
+    return g_->find_parameter(name) ? 1 : 0;
+  }
+  double operator()(const std::string& name) const {
+    const auto k = g_->find_parameter(name);
+    if (!k) throw EvaluationError("unknown symbol '" + name + "'");
+    return g_->parameters()[*k].value;
+  }
+
+ private:
+  const BondGraph* g_;
+};
+
 // Builds an EquationSystem; one use.
 class Deriver {
  public:
   Deriver(const BondGraph& g, const CausalityResult& c, const DerivationOptions& o)
-      : g_(g), c_(c), o_(o) {}
+      : g_(g), c_(c), o_(o), param_values_(g) {}
 
   EquationSystem run();
 
@@ -726,7 +744,7 @@ class Deriver {
   const CausalityResult& c_;
   const DerivationOptions& o_;
   detail::EquationData sys_;
-  std::unordered_map<std::string, double> param_values_;
+  GraphParameters param_values_;
   std::uint32_t nb_ = 0;  // number of bond variables, 2B
   std::size_t n_ = 0, m_ = 0;
   std::vector<Definition> defs_;
@@ -1008,10 +1026,7 @@ void Deriver::emit_modulated(std::uint32_t v, ElementId by, const Expr& value,
 }
 
 void Deriver::collect_states_and_inputs() {
-  for (const Parameter& p : g_.parameters()) {
-    sys_.parameters_.push_back(p);
-    param_values_.emplace(p.name, p.value);
-  }
+  sys_.parameters_.assign(g_.parameters().begin(), g_.parameters().end());
   std::size_t chars = 0;
   for (const Bond& b : g_.bonds()) chars += b.name.size();
   sys_.bond_names_.reserve(g_.num_bonds(), chars);
