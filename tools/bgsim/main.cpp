@@ -325,12 +325,21 @@ int demo(const std::vector<std::string>& args) {
     throw UsageError{"unknown demo '" + which + "'; demos are: quarter-car, chain"};
   }
   const bondgraph::SourceManager none;
-  const auto r = causality(*graph, none);
+  std::optional<bondgraph::CausalityResult> r = causality(*graph, none);
   if (!r) return 1;
-  const std::string header = title + ": " + std::to_string(graph->num_elements()) + " elements, " +
-                             std::to_string(graph->num_bonds()) + " bonds\n\n" +
-                             bondgraph::format_causality(*graph, *r) + "\n";
-  return write_equations(bondgraph::derive_equations(*graph, *r), nullptr, o, header);
+  // The causality table heads the text only (the other formats have no header).
+  std::string header;
+  if (o.format == "text") {
+    header = title + ": " + std::to_string(graph->num_elements()) + " elements, " +
+             std::to_string(graph->num_bonds()) + " bonds\n\n" +
+             bondgraph::format_causality(*graph, *r) + "\n";
+  }
+  const bondgraph::EquationSystem system = bondgraph::derive_equations(*graph, *r);
+  // The equations hold nothing of the graph: freed before the export, whose allocations then
+  // reuse its memory (a 10^5-cell chain's graph is 260 MB, touched again otherwise).
+  r.reset();
+  graph.reset();
+  return write_equations(system, nullptr, o, header);
 }
 
 }  // namespace
