@@ -91,6 +91,17 @@ class EquationData {
     std::uint32_t bond;
   };
   [[nodiscard]] std::string symbol_name(std::uint32_t symbol) const;
+  // symbol_name(symbol) appended to `out`.
+  void append_symbol_name(std::uint32_t symbol, std::string& out) const;
+  // Step k's terms for a writer that prints the step without building it (export_json): false
+  // when the step has a general part or a coefficient that is not a number, a symbol or a
+  // symbol's power with a number exponent; otherwise true, with `terms` its operands in order,
+  // those whose coefficient is the number 0 (and the kDependency ones) left out. Each term's
+  // product coefficient · symbol is then made by product()'s first case (a coefficient of 1 is
+  // the symbol itself; any other a two-factor product), unless the coefficient's symbol is the
+  // operand's; and where no two terms name the same symbol, program_step(k).value is those
+  // products as they are: 0 for none, the product for one, their sum in this order for more.
+  [[nodiscard]] bool simple_step(std::size_t k, std::vector<Operand>& terms) const;
   [[nodiscard]] Expr power_sum(PowerTerm::Kind kind) const;
   void run_program(std::vector<double>& values, double t) const;
 
@@ -172,6 +183,11 @@ class EquationData {
   };
   double stored_energy_at(const Eigen::VectorXd& x, const Eigen::VectorXd* z) const;
   std::vector<FieldEnergy> field_energy_;
+};
+
+// What the library's writers read of an EquationSystem beyond its public interface.
+struct EquationAccess {
+  static const EquationData& data(const EquationSystem& s) { return *s.data_; }
 };
 
 }  // namespace bondgraph::detail

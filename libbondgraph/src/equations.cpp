@@ -206,6 +206,39 @@ std::string detail::EquationData::symbol_name(std::uint32_t symbol) const {
   return extra_names_[symbol - 2 * n - 2 * m];
 }
 
+void detail::EquationData::append_symbol_name(std::uint32_t symbol, std::string& out) const {
+  if (symbol < 2 * bond_names_.size()) {
+    out.append(symbol % 2 == 0 ? "e_" : "f_").append(bond_names_[symbol / 2]);
+    return;
+  }
+  out.append(symbol_name(symbol));
+}
+
+bool detail::EquationData::simple_step(std::size_t k, std::vector<Operand>& terms) const {
+  terms.clear();
+  const Step& s = steps_[k];
+  if (s.general >= 0) return false;
+  for (std::uint32_t i = s.begin; i < s.end; ++i) {
+    const Operand& op = operands_[i];
+    if (op.coefficient == kDependency) continue;
+    const Expr& c = coefficients_[op.coefficient];
+    if (c.is_number()) {
+      if (c.value() == 0.0) continue;  // product() gives the number 0, which sum() drops
+    } else {
+      const Expr* base = &c;
+      if (c.kind() == Expr::Kind::kPow) {
+        const Expr& exponent = c.operands()[1];
+        if (!exponent.is_number() || exponent.is_number(0.0) || exponent.is_number(1.0))
+          return false;
+        base = &c.operands()[0];
+      }
+      if (!base->is_symbol()) return false;
+    }
+    terms.push_back(op);
+  }
+  return true;
+}
+
 std::vector<Assignment> detail::EquationData::program() const {
   std::vector<Assignment> out;
   out.reserve(steps_.size());

@@ -20,6 +20,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "equation_data.hpp"
+
 namespace bondgraph {
 
 namespace {
@@ -941,9 +943,211 @@ void sparse_matrix(JsonWriter& w, std::string_view name,
 
 }  // namespace
 
+namespace {
+
+// Where a template's names go: characters no name of a model has.
+constexpr char kFirstName = '\x01';
+constexpr char kSecondName = '\x02';
+constexpr char kOtherName = '\x03';
+
+// How to_string() writes a term t (over the symbols kFirstName and, if `names` is 2,
+// kSecondName) as a whole expression, as the first term of a sum and as a later one, with those
+// characters where the names go. print() writes a symbol as its name, and a sum's term the same
+// whatever the sum's other terms are; so a term of the same shape over any other symbols prints
+// as the template with their names in place. Nothing when t is not such a term (a number, a sum,
+// a name not once in each text).
+struct TermTemplate {
+  std::string alone, first, later;
+};
+std::optional<TermTemplate> term_template(const Expr& t, int names) {
+  const Expr other = Expr::symbol(std::string(1, kOtherName));
+  TermTemplate out{t.to_string(), sum({t, other}).to_string(), sum({other, t}).to_string()};
+  const std::string tail = std::string(" + ") + kOtherName;
+  if (!out.first.ends_with(tail) || !out.later.starts_with(kOtherName)) return std::nullopt;
+  out.first.resize(out.first.size() - tail.size());
+  out.later.erase(0, 1);
+  for (const std::string* text : {&out.alone, &out.first, &out.later}) {
+    if (std::count(text->begin(), text->end(), kFirstName) != 1 ||
+        std::count(text->begin(), text->end(), kSecondName) != (names == 2 ? 1 : 0) ||
+        std::count(text->begin(), text->end(), kOtherName) != 0)
+      return std::nullopt;
+  }
+  return out;
+}
+
+// `text` with the names in their places.
+void fill_template(std::string& out, std::string_view text, std::string_view first,
+                   std::string_view second = {}) {
+  for (const char c : text) {
+    if (c == kFirstName) {
+      out.append(first);
+    } else if (c == kSecondName) {
+      out.append(second);
+    } else {
+      out.push_back(c);
+    }
+  }
+}
+
+// s.storage_power() (or the others, by kind) as to_string() writes it, without building it where
+// no two of its terms are of one bond: the sum of sign · e_b · f_b over the one-ports' terms is
+// then those products in order, none grouped with another (bond names are distinct), each the
+// template's shape: e_b*f_b, or for sign −1 the product −1 · e_b · f_b.
+std::string power_text(const detail::EquationData& d, detail::EquationData::PowerTerm::Kind kind,
+                       Expr (EquationSystem::*general)() const, const EquationSystem& s) {
+  using Term = detail::EquationData::PowerTerm;
+  std::vector<char> seen(d.bond_names_.size(), 0);
+  std::size_t count = 0;
+  for (const Term& p : d.power_terms_) {
+    if (p.kind != kind) continue;
+    if ((p.sign != 1 && p.sign != -1) || seen[p.bond] != 0) return (s.*general)().to_string();
+    seen[p.bond] = 1;
+    ++count;
+  }
+  if (count == 0) return (s.*general)().to_string();
+  const Expr e = Expr::symbol(std::string(1, kFirstName));
+  const Expr f = Expr::symbol(std::string(1, kSecondName));
+  const std::optional<TermTemplate> plus = term_template(1.0 * e * f, 2);
+  const std::optional<TermTemplate> minus = term_template(-1.0 * e * f, 2);
+  if (!plus || !minus) return (s.*general)().to_string();
+  std::string out, effort, flow;
+  bool first = true;
+  for (const Term& p : d.power_terms_) {
+    if (p.kind != kind) continue;
+    const TermTemplate& t = p.sign == 1 ? *plus : *minus;
+    effort.assign("e_").append(d.bond_names_[p.bond]);
+    flow.assign("f_").append(d.bond_names_[p.bond]);
+    fill_template(out, count == 1 ? t.alone : first ? t.first : t.later, effort, flow);
+    first = false;
+  }
+  return out;
+}
+
+// The program's steps, written as program_step(k) would build them (its tree, its to_string()),
+// from the compact operands where EquationData::simple_step allows: building each step's
+// expression node by node was a third of the 10⁵-cell chain's export.
+class ProgramWriter {
+ public:
+  explicit ProgramWriter(const EquationSystem& s)
+      : s_(s),
+        d_(detail::EquationAccess::data(s)),
+        made_(d_.coefficients_.size(), 0),
+        templates_(d_.coefficients_.size()) {}
+
+  void step(JsonWriter& w, std::size_t k) {
+    if (!simple(k)) {
+      const Assignment a = s_.program_step(k);
+      w.open('{');
+      w.member("name", a.name);
+      w.key("tree");
+      write_tree(w, a.value);
+      w.member("value", a.value.to_string());
+      w.close('}');
+      return;
+    }
+    target_.clear();
+    d_.append_symbol_name(d_.steps_[k].target, target_);
+    w.open('{');
+    w.member("name", target_);
+    w.key("tree");
+    const std::size_t n = terms_.size();
+    if (n == 0) {
+      write_tree(w, Expr(0.0));
+    } else if (n == 1) {
+      term_tree(w, 0);
+    } else {
+      w.open('{');
+      w.key("args");
+      w.open('[');
+      for (std::size_t i = 0; i < n; ++i) {
+        w.next();
+        term_tree(w, i);
+      }
+      w.close(']');
+      w.member("op", "add");
+      w.close('}');
+    }
+    text_.clear();
+    if (n == 0) text_ = Expr(0.0).to_string();
+    for (std::size_t i = 0; i < n; ++i) {
+      const TermTemplate& t = *templates_[terms_[i].coefficient];
+      fill_template(text_, n == 1 ? t.alone : i == 0 ? t.first : t.later, names_[i]);
+    }
+    w.member("value", text_);
+    w.close('}');
+  }
+
+ private:
+  // Whether step k is a simple step whose terms read distinct symbols, none its coefficient's,
+  // each with a template: then terms_ and names_ hold them.
+  bool simple(std::size_t k) {
+    if (!d_.simple_step(k, terms_)) return false;
+    if (names_.size() < terms_.size()) names_.resize(terms_.size());
+    for (std::size_t i = 0; i < terms_.size(); ++i) {
+      std::string& name = names_[i];
+      name.clear();
+      d_.append_symbol_name(terms_[i].symbol, name);
+      const Expr& c = d_.coefficients_[terms_[i].coefficient];
+      if (!c.is_number()) {
+        const Expr& base = c.kind() == Kind::kPow ? c.operands()[0] : c;
+        if (base.name() == name) return false;  // c · its own symbol: product() groups them
+      }
+      for (std::size_t j = 0; j < i; ++j) {
+        if (names_[j] == name) return false;  // sum() would group the two
+      }
+      if (!has_template(terms_[i].coefficient)) return false;
+    }
+    return true;
+  }
+  bool has_template(std::uint32_t c) {
+    if (made_[c] == 0) {
+      templates_[c] =
+          term_template(d_.coefficients_[c] * Expr::symbol(std::string(1, kFirstName)), 1);
+      made_[c] = 1;
+    }
+    return templates_[c].has_value();
+  }
+  // The tree of coefficient · symbol as product() makes it: the symbol for a coefficient 1, else
+  // the product of the two.
+  void term_tree(JsonWriter& w, std::size_t i) {
+    const Expr& c = d_.coefficients_[terms_[i].coefficient];
+    if (c.is_number(1.0)) {
+      symbol_tree(w, names_[i]);
+      return;
+    }
+    w.open('{');
+    w.key("args");
+    w.open('[');
+    w.next();
+    write_tree(w, c);
+    w.next();
+    symbol_tree(w, names_[i]);
+    w.close(']');
+    w.member("op", "mul");
+    w.close('}');
+  }
+  static void symbol_tree(JsonWriter& w, std::string_view name) {
+    w.open('{');
+    w.member("sym", name);
+    w.close('}');
+  }
+
+  const EquationSystem& s_;
+  const detail::EquationData& d_;
+  std::vector<char> made_;  // per coefficient: whether templates_ holds what it can
+  std::vector<std::optional<TermTemplate>> templates_;
+  std::vector<detail::EquationData::Operand> terms_;
+  std::vector<std::string> names_;
+  std::string target_, text_;
+};
+
+}  // namespace
+
 void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_of) {
   using nlohmann::json;
   JsonWriter w(out);
+  const detail::EquationData& data = detail::EquationAccess::data(s);
+  using PowerKind = detail::EquationData::PowerTerm::Kind;
   // "unit" beside the name, when it is known.
   auto with_unit = [&](json object, const std::string& name) {
     if (unit_of) {
@@ -990,9 +1194,12 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
   });
   w.key("energy");
   w.open('{');
-  w.member("dissipated_power", s.dissipated_power().to_string());
-  w.member("storage_power", s.storage_power().to_string());
-  w.member("supplied_power", s.supplied_power().to_string());
+  w.member("dissipated_power",
+           power_text(data, PowerKind::kDissipated, &EquationSystem::dissipated_power, s));
+  w.member("storage_power",
+           power_text(data, PowerKind::kStorage, &EquationSystem::storage_power, s));
+  w.member("supplied_power",
+           power_text(data, PowerKind::kSupplied, &EquationSystem::supplied_power, s));
   w.close('}');
   if (s.has_explicit_form()) {
     w.array("explicit_outputs", s.outputs().size(), [&](std::size_t k) {
@@ -1085,17 +1292,10 @@ void export_json(const EquationSystem& s, std::ostream& out, const UnitOf& unit_
     w.key("parameters_fixed");
     w.string(*fixed);
   }
-  // Each step is built, written and dropped in turn: the whole program as Assignments would be
-  // most of the export's memory (about 240 MB for a 10⁵-cell chain).
-  w.array("program", s.program_size(), [&](std::size_t k) {
-    const Assignment a = s.program_step(k);
-    w.open('{');
-    w.member("name", a.name);
-    w.key("tree");
-    write_tree(w, a.value);
-    w.member("value", a.value.to_string());
-    w.close('}');
-  });
+  // Each step is written in turn, never the whole program as Assignments (about 240 MB for a
+  // 10⁵-cell chain).
+  ProgramWriter program(s);
+  w.array("program", s.program_size(), [&](std::size_t k) { program.step(w, k); });
   w.array("state_equations", s.states().size(), [&](std::size_t i) {
     w.open('{');
     if (s.has_explicit_form()) {

@@ -368,6 +368,60 @@ TEST_CASE("Export: streamed JSON is byte for byte the document's dump(2)") {
   }
 }
 
+// The program's steps and the energy sums are written from the system's compact form, without
+// building their expressions, where their shape allows; the text and trees must be what
+// program_step(k) and the power sums give. Among the models: nonlinear laws (steps with a general
+// part, written the general way), a junction whose sum holds -1, 1 and other coefficients, and a
+// bond between a flow source and an effort source, whose two supplied-power terms are of one
+// bond (sum() groups them: the general way again).
+TEST_CASE("Export: JSON program steps and energy sums are what program_step() prints") {
+  std::function<nlohmann::json(const Expr&)> tree = [&](const Expr& e) -> nlohmann::json {
+    if (e.is_number()) return {{"num", e.value()}};
+    if (e.is_symbol()) return {{"sym", e.name()}};
+    nlohmann::json args = nlohmann::json::array();
+    for (const Expr& a : e.operands()) args.push_back(tree(a));
+    nlohmann::json t = {{"args", args}};
+    switch (e.kind()) {
+      case Expr::Kind::kAdd: t["op"] = "add"; break;
+      case Expr::Kind::kMul: t["op"] = "mul"; break;
+      case Expr::Kind::kPow: t["op"] = "pow"; break;
+      default: t["fn"] = std::string(function_name(e.function())); t["op"] = "call";
+    }
+    return t;
+  };
+  std::vector<EquationSystem> systems;
+  for (const auto& file : test::shipped_models({"models/examples", "models/truck"})) {
+    SourceManager sources;
+    const Model m = load_model(file, sources);
+    systems.push_back(derive_equations(m.graph, assign_causality(m.graph)));
+  }
+  systems.push_back(derive(examples::mass_spring_damper_chain(5)));
+  SourceManager sources;
+  const Model scaled = parse_model(
+      "bondgraph 1\nparam k = 3\nSe F = 2\n1 v\nI m = 0.5\nR r = 1 / k\nR s = 4\n"
+      "C c = k^2\nbond F -> v -> m\nbond v -> r\nbond v -> s\nbond v -> c\n",
+      "scaled.bg", sources);
+  systems.push_back(derive_equations(scaled.graph, assign_causality(scaled.graph)));
+  const Model sources_only =
+      parse_model("bondgraph 1\nSe e = 2\nSf f = 3\nbond e -> f\n", "sources.bg", sources);
+  systems.push_back(derive_equations(sources_only.graph, assign_causality(sources_only.graph)));
+  CHECK(systems.back().supplied_power().to_string() == "0");
+  for (const EquationSystem& s : systems) {
+    const nlohmann::json j = nlohmann::json::parse(export_json(s));
+    REQUIRE(j["program"].size() == s.program_size());
+    for (std::size_t k = 0; k < s.program_size(); ++k) {
+      const Assignment a = s.program_step(k);
+      CAPTURE(a.name);
+      CHECK(j["program"][k]["name"] == a.name);
+      CHECK(j["program"][k]["value"] == a.value.to_string());
+      CHECK(j["program"][k]["tree"] == tree(a.value));
+    }
+    CHECK(j["energy"]["storage_power"] == s.storage_power().to_string());
+    CHECK(j["energy"]["dissipated_power"] == s.dissipated_power().to_string());
+    CHECK(j["energy"]["supplied_power"] == s.supplied_power().to_string());
+  }
+}
+
 TEST_CASE("Export: JSON writes dense matrices up to 100 states, sparse ones always") {
   DerivationOptions d;
   d.symbolic_limit = 0;

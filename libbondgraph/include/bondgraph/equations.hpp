@@ -29,6 +29,7 @@ namespace bondgraph {
 namespace detail {
 class EquationData;
 class CompiledProgram;
+struct EquationAccess;
 }
 
 /// A state: the momentum of an I or the displacement of a C in integral causality, or of one
@@ -253,6 +254,7 @@ class EquationSystem {
  private:
   friend class Deriver;
   friend class detail::CompiledProgram;
+  friend struct detail::EquationAccess;
   explicit EquationSystem(std::shared_ptr<const detail::EquationData> data);
   std::shared_ptr<const detail::EquationData> data_;
 };
