@@ -753,10 +753,24 @@ class JsonWriter {
   // A string as dump() writes it. Printable ASCII needs no escaping; anything else (escapes,
   // UTF-8, which dump() checks and refuses when invalid) goes through nlohmann::json itself.
   void string(std::string_view text) {
-    const bool plain = std::all_of(text.begin(), text.end(), [](char c) {
-      return c >= 0x20 && c < 0x7f && c != '"' && c != '\\';
-    });
-    if (!plain) {
+    auto plain = [](char c) { return c >= 0x20 && c < 0x7f && c != '"' && c != '\\'; };
+    // Checked while copied where it fits in the buffer: one pass over the text.
+    if (text.size() + 2 <= kBlock - used_) {
+      char* const start = buffer_.get() + used_;
+      char* out = start;
+      *out++ = '"';
+      for (const char c : text) {
+        if (!plain(c)) {
+          raw(nlohmann::json(std::string(text)).dump());
+          return;
+        }
+        *out++ = c;
+      }
+      *out++ = '"';
+      used_ += static_cast<std::size_t>(out - start);
+      return;
+    }
+    if (!std::all_of(text.begin(), text.end(), plain)) {
       raw(nlohmann::json(std::string(text)).dump());
       return;
     }
@@ -781,12 +795,15 @@ class JsonWriter {
     raw(std::string_view(digits.data(), static_cast<std::size_t>(r.ptr - digits.data())));
   }
   void raw(std::string_view text) {
-    if (text.size() > kBlock - used_) {
-      flush();
-      if (text.size() > kBlock) {
-        out_.write(text.data(), static_cast<std::streamsize>(text.size()));
-        return;
-      }
+    if (text.size() <= kBlock - used_) {
+      std::memcpy(buffer_.get() + used_, text.data(), text.size());
+      used_ += text.size();
+      return;
+    }
+    flush();
+    if (text.size() > kBlock) {
+      out_.write(text.data(), static_cast<std::streamsize>(text.size()));
+      return;
     }
     std::memcpy(buffer_.get() + used_, text.data(), text.size());
     used_ += text.size();
@@ -799,22 +816,18 @@ class JsonWriter {
   }
   void close(char bracket) {
     --depth_;
-    if (first_.back() == 0) {
-      put('\n');
-      indent();
-    }
+    if (first_.back() == 0) new_line();
     first_.pop_back();
     put(bracket);
   }
   // The separator before the next member or element, and a member's key.
   void next() {
     if (first_.back() != 0) {
-      put('\n');
       first_.back() = 0;
     } else {
-      raw(",\n");
+      put(',');
     }
-    indent();
+    new_line();
   }
   // `k` is one of the export's own keys, plain ASCII: no escaping to look for.
   void key(std::string_view k) {
@@ -850,6 +863,18 @@ class JsonWriter {
     if (used_ == kBlock) flush();
     buffer_[used_++] = c;
   }
+  // A line break and the indentation of the current depth, in one copy up to depth 40.
+  void new_line() {
+    const std::size_t n = 1 + 2 * static_cast<std::size_t>(depth_);
+    if (n <= kNewLine.size()) {
+      raw(kNewLine.substr(0, n));
+      return;
+    }
+    put('\n');
+    indent();
+  }
+  static constexpr std::string_view kNewLine =
+      "\n                                                                                ";
   void indent() {
     for (std::size_t left = 2 * static_cast<std::size_t>(depth_); left > 0;) {
       const std::size_t n = std::min(left, kSpaces.size());
