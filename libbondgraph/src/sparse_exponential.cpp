@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 
 #include <boost/graph/adjacency_list.hpp>
@@ -297,10 +298,9 @@ SparseStep sparse_propagator(const RowSparse& ab, const Eigen::VectorXd& d,
   x *= std::ldexp(1.0, -squarings);  // exact: a power of two
   ColSparse identity(n + k, n + k);
   identity.setIdentity();
-  constexpr int kDegree = 18;
   ColSparse t = identity;
   double dropped = 0.0;
-  for (int j = kDegree; j >= 1; --j) {
+  for (int j = kTaylorDegree; j >= 1; --j) {
     ColSparse xt = x * t;
     t = identity + xt / static_cast<double>(j);
     dropped += drop_small(t);
@@ -361,8 +361,49 @@ InnerForm inner_form(const RowSparse& a_states) {
   return f;
 }
 
-// Whether e^{A dt} formed sparse stores more than a quarter of the dense one's entries.
+double stored_bound(const InnerForm& f, double dt) {
+  const Eigen::Index n = f.a.rows();
+  // The half bandwidths of A's stored entries (zeros stored count: the products read them).
+  Eigen::Index below = 0, above = 0;
+  Eigen::VectorXd column_sums = Eigen::VectorXd::Zero(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (RowSparse::InnerIterator it(f.a, i); it; ++it) {
+      below = std::max(below, i - it.col());
+      above = std::max(above, it.col() - i);
+      const double v = std::abs(it.value() * dt);
+      if (!std::isfinite(v)) return std::numeric_limits<double>::infinity();
+      column_sums(it.col()) += v;
+    }
+  }
+  // sparse_propagator's squarings, or more: its norm is summed in another order, which can round
+  // the other way, so the norm is taken a little larger.
+  const double norm = n > 0 ? column_sums.maxCoeff() * (1.0 + 1e-9) : 0.0;
+  if (!std::isfinite(norm)) return std::numeric_limits<double>::infinity();
+  const int squarings = norm > 1.0 ? static_cast<int>(std::ceil(std::log2(norm))) : 0;
+  // A power p of a matrix of half bandwidths (b, a) has at most (p b, p a); the Taylor sum to
+  // degree kTaylorDegree of I + X is such a power's pattern, and each squaring doubles it. The
+  // dropped entries only take some away. A stretch never leaves the matrix.
+  const double power = kTaylorDegree * std::ldexp(1.0, squarings);
+  const double lower = power * static_cast<double>(below);
+  const double upper = power * static_cast<double>(above);
+  double stored = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    stored += std::min(static_cast<double>(i), lower) +
+              std::min(static_cast<double>(n - 1 - i), upper) + 1.0;
+  }
+  return stored;
+}
+
+// Whether e^{A dt} formed sparse stores more than a quarter of the dense one's entries: where
+// the bound on its band shows that it cannot, without forming it (linear in A's entries; the
+// exponential of a 10^4-cell chain's 2·10^4 states at 1 ms took 0.4 s).
 bool sparse_fills(const InnerForm& f, double dt) {
+  const auto n = static_cast<long>(f.a.rows());
+  if (4.0 * stored_bound(f, dt) <= static_cast<double>(n) * static_cast<double>(n)) return false;
+  return sparse_fills_formed(f, dt);
+}
+
+bool sparse_fills_formed(const InnerForm& f, double dt) {
   const SparseStep probe = sparse_propagator(f.a, f.d, Eigen::MatrixXd(f.a.rows(), 0), dt);
   const auto n = static_cast<long>(f.a.rows());
   return 4 * stretches_of(probe.phi).stored() > n * n;

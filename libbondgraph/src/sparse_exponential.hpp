@@ -70,7 +70,16 @@ struct SparseStep {
 [[nodiscard]] SparseStep sparse_propagator(const RowSparse& ab, const Eigen::VectorXd& d,
                                            const Eigen::MatrixXd& inputs, double h);
 
-// Whether e^{A dt} formed sparse stores more than a quarter of the dense one's n² entries.
+// The degree of sparse_propagator's Taylor sum.
+inline constexpr int kTaylorDegree = 18;
+
+// Whether e^{A dt} formed sparse stores more than a quarter of the dense one's n² entries
+// (stretches_of its e^{A h} with no inputs). Decided by stored_bound where that is at most a
+// quarter, else by forming it (sparse_fills_formed).
 [[nodiscard]] bool sparse_fills(const InnerForm& f, double dt);
+[[nodiscard]] bool sparse_fills_formed(const InnerForm& f, double dt);
+// A bound on the entries the stretches of sparse_propagator's e^{A dt} (no inputs) store, from
+// A's band alone: at most n² (infinite when A dt's norm is not finite).
+[[nodiscard]] double stored_bound(const InnerForm& f, double dt);
 
 }  // namespace bondgraph::detail

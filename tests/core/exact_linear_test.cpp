@@ -10,6 +10,7 @@
 
 #include <doctest/doctest.h>
 
+#include "../../libbondgraph/src/sparse_exponential.hpp"  // the fill's bound, a detail
 #include "bondgraph/parser.hpp"
 #include "bondgraph/simulation.hpp"
 #include "test_util.hpp"
@@ -521,6 +522,53 @@ TEST_CASE("Exact linear: the benchmark chain, sparse against dense, and past the
     MESSAGE("chain of 300 cells: sum of momenta against t, largest error " << worst << " N s");
     CHECK(worst < 1e-11);
   }
+}
+
+TEST_CASE("Exact linear: the fill of e^{A dt} decided by a bound on its band, or by forming it") {
+  // Whether the sparse e^{A dt} fills (stores more than n²/4 entries) is decided without forming
+  // it where a bound from A's band and norm shows that it cannot; the bound must hold, and the
+  // decision be the exponential's: on the chain at 70 cells (139 states: 24 % stored at 1 ms,
+  // close to the quarter) to 1000, and on six random networks.
+  struct Case {
+    std::string text;
+    double dt;
+  };
+  std::vector<Case> cases;
+  for (const auto& [cells, dt] : {std::pair{70, 1e-3},
+                                  {70, 1e-2},
+                                  {100, 1e-4},
+                                  {100, 1e-3},
+                                  {100, 1e-1},
+                                  {300, 1e-3},
+                                  {1000, 1e-3}})
+    cases.push_back({exact_linear::chain_text(cells), dt});
+  std::mt19937 rng(41);
+  for (int trial = 0; trial < 6; ++trial) {
+    const int masses = 8 + static_cast<int>(rng() % 53), extra = static_cast<int>(rng() % 6);
+    cases.push_back({exact_linear::random_network(rng, masses, extra), 2e-3});
+  }
+  int decided_by_bound = 0;
+  for (const Case& c : cases) {
+    const test::ParsedModel p = test::parse_and_derive(c.text);
+    const detail::InnerForm form = detail::inner_form(p.system.linear().A_sparse);
+    const auto n = static_cast<double>(p.system.states().size());
+    CAPTURE(n);
+    CAPTURE(c.dt);
+    const detail::SparseStep step =
+        detail::sparse_propagator(form.a, form.d, Eigen::MatrixXd(form.a.rows(), 0), c.dt);
+    const auto stored = static_cast<double>(detail::stretches_of(step.phi).stored());
+    const double bound = detail::stored_bound(form, c.dt);
+    MESSAGE(n << " states at dt " << c.dt << ": e^{A dt} stores " << stored << ", bound " << bound
+              << ", n^2/4 " << n * n / 4);
+    CHECK(bound >= stored);
+    CHECK(bound <= n * n);
+    const bool formed = detail::sparse_fills_formed(form, c.dt);
+    CHECK(formed == (4.0 * stored > n * n));
+    CHECK(detail::sparse_fills(form, c.dt) == formed);
+    if (4.0 * bound <= n * n) ++decided_by_bound;
+  }
+  // The 300- and 1000-cell chains at 1 ms at least (the bound is 73 entries a row there).
+  CHECK(decided_by_bound >= 2);
 }
 
 TEST_CASE(

@@ -247,9 +247,11 @@ struct HarmonicSignal {
 /// kDense up to kMostDenseExactStates states, and above them while e^{A dt} formed sparse stores
 /// more than a quarter of its n² entries (up to 400 states); kSparse otherwise; kAuto (neither)
 /// past 400 states when e^{A dt} is that full, where each exact step costs about n² and a sparse
-/// integrator's far less. Costs one sparse exponential above kMostDenseExactStates states (9 ms
-/// for the 399 states of a 200-cell chain). Error as simulate_exact_linear for a model that is
-/// not linear time-invariant.
+/// integrator's far less. Above kMostDenseExactStates states it costs A's band and norm (the
+/// states' reverse Cuthill–McKee order and balancing) where they bound e^{A dt}'s stored entries
+/// by a quarter of n² (a chain's 2·10⁴ states at 1 ms: about 73 a row), else one sparse
+/// exponential (9 ms for the 399 states of a 200-cell chain). Error as simulate_exact_linear for
+/// a model that is not linear time-invariant.
 [[nodiscard]] ExactMethod exact_method_for(const EquationSystem& system,
                                            const SimulationOptions& options);
 
