@@ -422,6 +422,21 @@ TEST_CASE("Export: JSON program steps and energy sums are what program_step() pr
   }
 }
 
+// Strings the writer copies as they are (plain printable ASCII) and those it leaves to nlohmann
+// (quotes, backslashes, UTF-8, control characters), short and longer than its 64 kB buffer.
+TEST_CASE("Export: streamed JSON strings are escaped as dump() escapes them") {
+  const EquationSystem s = derive(examples::quarter_car());
+  for (const std::string& unit : {std::string("N*s/m"), std::string("\xce\xa9 \"q\" \\ \t"),
+                                  std::string(70000, 'x'), std::string(70000, 'x') + "\""}) {
+    CAPTURE(unit.size());
+    std::ostringstream out;
+    export_json(s, out, [&](const std::string&) { return unit; });
+    const nlohmann::json j = nlohmann::json::parse(out.str());
+    CHECK(j.dump(2) + "\n" == out.str());
+    CHECK(j["states"][0]["unit"] == unit);
+  }
+}
+
 TEST_CASE("Export: JSON writes dense matrices up to 100 states, sparse ones always") {
   DerivationOptions d;
   d.symbolic_limit = 0;
