@@ -50,7 +50,8 @@ inline constexpr std::size_t kMostChosenExactStates = 128;
 /// tolerance in the model or its overrides) and the model is linear time-invariant on constant,
 /// harmonic or piecewise such inputs (harmonic_inputs) with at most kMostChosenExactStates
 /// states, or more where exact_method_for(system) at output step `dt` is ExactMethod::kSparse
-/// (deciding that costs one sparse exponential). `refused` says why a run asked to be exact
+/// (decided by a bound on the exponential's band where that settles it, else by forming it
+/// once). `refused` says why a run asked to be exact
 /// cannot be.
 [[nodiscard]] ExactRun choose_exact_run(const Model& model, const EquationSystem& system,
                                         bool integrator_named, bool asked, double dt);
