@@ -670,9 +670,10 @@ double Expr::evaluate(const std::unordered_map<std::string, double>& values) con
 }
 
 void Expr::for_each_symbol(const std::function<void(const std::string&)>& visit) const {
-  // As symbols() walks, without gathering the names into a set: a small tree's symbols are
-  // noted as they are met (no allocation below 16), then visited; a larger expression, which may
-  // share nodes, is walked with the nodes seen remembered, each symbol node visited once.
+  // Most expressions are small trees: they are walked as they are, without remembering the
+  // nodes seen (a set of them was most of the cost), their symbols noted on the stack (no
+  // allocation below 16) and visited once the walk is done. One that turns out larger may share
+  // nodes, and a walk of shared nodes can grow exponentially: it is walked again, each node once.
   {
     constexpr std::size_t kSmall = 64;
     boost::container::small_vector<const Node*, 32> pending{node_.get()};
@@ -703,32 +704,7 @@ void Expr::for_each_symbol(const std::function<void(const std::string&)>& visit)
 
 std::set<std::string> Expr::symbols() const {
   std::set<std::string> out;
-  // Most expressions are small trees: they are walked as they are, without remembering the
-  // nodes seen (a set of them was most of the cost). One that turns out larger may share nodes,
-  // and a walk of shared nodes can grow exponentially: it is walked again, each node once.
-  {
-    constexpr std::size_t kSmall = 64;
-    boost::container::small_vector<const Node*, 32> pending{node_.get()};
-    std::size_t visited = 0;
-    while (!pending.empty() && visited <= kSmall) {
-      const Node* n = pending.back();
-      pending.pop_back();
-      ++visited;
-      if (n->kind == Kind::kSymbol) out.insert(n->name);
-      for (const Expr& op : n->operands) pending.push_back(op.node_.get());
-    }
-    if (pending.empty()) return out;
-    out.clear();
-  }
-  std::unordered_set<const void*> seen;
-  std::vector<const Expr*> stack{this};
-  while (!stack.empty()) {
-    const Expr* e = stack.back();
-    stack.pop_back();
-    if (!seen.insert(ExprAccess::id(*e)).second) continue;
-    if (e->is_symbol()) out.insert(e->name());
-    for (const Expr& op : e->operands()) stack.push_back(&op);
-  }
+  for_each_symbol([&out](const std::string& name) { out.insert(name); });
   return out;
 }
 
