@@ -129,9 +129,9 @@ TEST_CASE("Dimensions: inference walks a deep expression without a call frame pe
   CHECK(infer(deep, q).dimension == kM);
 }
 
-namespace {
+using K = ElementKind;  // at file scope, as the other test files have it (they share unity TUs)
 
-using K = ElementKind;
+namespace {
 
 // A DC motor: armature R, L in series, a gyrator to a rotor with friction, with units on the
 // electrical side and on the motor constant only.
