@@ -67,38 +67,35 @@ std::uint32_t find_name(const std::vector<std::uint64_t>& slots, std::string_vie
   return name_index::find(slots, name, name_index::hash(name), name_of);
 }
 
-// The graph's parameters by name, through its index: whether a name is one, its value, and
-// (for a suggestion, which is rare) the list of their names, gathered on first use.
+// The graph's parameters by name (BondGraph::find_parameter, once the builder has indexed them):
+// whether a name is one, an expression's value, and (for a suggestion, which is rare) the list of
+// their names, gathered on first use.
 class ParameterTable {
  public:
-  ParameterTable(const std::vector<Parameter>& parameters, const std::vector<std::uint64_t>& slots)
-      : parameters_(parameters), slots_(slots) {}
-  [[nodiscard]] bool contains(std::string_view name) const { return find(name) != kInvalidId; }
+  explicit ParameterTable(const BondGraph& g) : g_(g) {}
+  [[nodiscard]] bool contains(std::string_view name) const {
+    return g_.find_parameter(name).has_value();
+  }
   [[nodiscard]] double evaluate(const Expr& e) const {
     return e.evaluate([this](const std::string& name) {
-      const std::uint32_t k = find(name);
-      if (k == kInvalidId) throw EvaluationError("unknown symbol '" + name + "'");
-      return parameters_[k].value;
+      const auto value = g_.parameter_value(name);
+      if (!value) throw EvaluationError("unknown symbol '" + name + "'");
+      return *value;
     });
   }
   // For Reporter::with_suggestion.
   [[nodiscard]] auto names() const {
     return [this]() -> std::span<const std::string> {
-      if (names_.size() != parameters_.size()) {
+      if (names_.size() != g_.parameters().size()) {
         names_.clear();
-        for (const Parameter& p : parameters_) names_.push_back(p.name);
+        for (const Parameter& p : g_.parameters()) names_.push_back(p.name);
       }
       return names_;
     };
   }
 
  private:
-  [[nodiscard]] std::uint32_t find(std::string_view name) const {
-    return find_name(slots_, name,
-                     [this](std::uint32_t k) -> std::string_view { return parameters_[k].name; });
-  }
-  const std::vector<Parameter>& parameters_;
-  const std::vector<std::uint64_t>& slots_;
+  const BondGraph& g_;
   mutable std::vector<std::string> names_;
 };
 
@@ -295,7 +292,6 @@ class Reporter {
   std::size_t suggestions_ = 0;
 };
 
-// The candidates for Reporter::with_suggestion when they are at hand already.
 std::string article(std::string_view kind) {
   // "an I", "an R", "an MTF", "an Se", "an Sf", "a C", "a TF", "a GY", "a 0-junction"
   const char c = kind.empty() ? 'x' : kind.front();
@@ -625,7 +621,7 @@ std::vector<Diagnostic> BondGraphBuilder::assemble(BondGraph& g, std::vector<Par
     ++kept;
   }
   g.parameters_.erase(g.parameters_.begin() + kept, g.parameters_.end());
-  const ParameterTable parameter_table(g.parameters_, g.parameter_slots_);
+  const ParameterTable parameter_table(g);
 
   // Elements: names must be present and unique.
   g.elements_ = std::move(elements);
