@@ -133,7 +133,10 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
     throw Error("error: the number of flexible modes must be 0 to 100, got " +
                 std::to_string(count));
   const bool rayleigh = beam.theory == BeamTheory::kRayleigh && beam.radius_of_gyration > 0.0;
-  const int basis = rayleigh ? count + kExtraRitzShapes : count;
+  if (beam.extra_ritz_shapes < 0 || beam.extra_ritz_shapes > 100)
+    throw Error("error: the extra Rayleigh-Ritz shapes must be 0 to 100, got " +
+                std::to_string(beam.extra_ritz_shapes));
+  const int basis = rayleigh ? count + beam.extra_ritz_shapes : count;
   for (int m = 1; m <= basis; ++m) {
     EbConstants k;
     k.beta = free_free_root(m) / beam.length;
@@ -160,8 +163,11 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
           beam.EI * std::pow(basis_[static_cast<std::size_t>(m - 1)].beta, 4) * beam.length;
     }
   } else {
+    // One 20-point panel per shape: the integrands (products of two shapes, the highest
+    // wavenumber 2β_basis ≈ 2π (basis + 1/2)/L, their hyperbolic parts growing as e^{2βx}) vary
+    // by about 2π over a panel, where the rule's error, of order (2π/2)^40/40!, is 1e-28.
     std::vector<double> nodes, weights;
-    quadrature(beam.length, 4 * (basis + 2), nodes, weights);
+    quadrature(beam.length, basis + 2, nodes, weights);
     const double r2 = beam.radius_of_gyration * beam.radius_of_gyration;
     // The shapes at one node: the rigid ones (1, x − L/2), then the Euler–Bernoulli ones.
     std::vector<double> value(static_cast<std::size_t>(size)), slope(value.size()),
@@ -183,14 +189,19 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
       }
       // M += w m' (φ φᵀ + r² φ' φ'ᵀ), K += w EI φ'' φ''ᵀ, one triangle and its mirror: the
       // products are symmetric to the bit.
+      // Through raw pointers: the checked accesses of a hardened or sanitized build cost 30
+      // times the arithmetic in this loop (4·(basis+2)·20 nodes, (basis+2)²/2 entries each).
       const double wm = weights[q] * m_per_length;
       const double wk = weights[q] * beam.EI;
+      const double* v = value.data();
+      const double* s = slope.data();
+      const double* c = curvature.data();
       for (Eigen::Index j = 0; j < size; ++j) {
-        const auto uj = static_cast<std::size_t>(j);
+        double* mass_j = mass.data() + j * size;  // column j (column-major)
+        double* stiffness_j = stiffness.data() + j * size;
         for (Eigen::Index i = j; i < size; ++i) {
-          const auto ui = static_cast<std::size_t>(i);
-          mass(i, j) += wm * (value[ui] * value[uj] + r2 * (slope[ui] * slope[uj]));
-          stiffness(i, j) += wk * (curvature[ui] * curvature[uj]);
+          mass_j[i] += wm * (v[i] * v[j] + r2 * (s[i] * s[j]));
+          stiffness_j[i] += wk * (c[i] * c[j]);
         }
       }
     }

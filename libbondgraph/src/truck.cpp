@@ -267,7 +267,7 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
   }
   const ObjectReader beam(top.at("beam"), "beam", file_name,
                           {"length", "mass", "pitch_inertia", "EI", "radius_of_gyration", "theory",
-                           "modes", "normalization", "cg", "support"});
+                           "modes", "normalization", "cg", "support", "extra_ritz_shapes"});
   spec.beam.length = beam.positive("length");
   spec.beam.mass = beam.positive("mass");
   spec.pitch_inertia = beam.positive("pitch_inertia");
@@ -283,6 +283,11 @@ TruckSpec parse_truck_spec(std::string_view text, const std::string& file_name) 
     throw Error(beam.prefix() + "theory 'rayleigh' needs 'radius_of_gyration'");
   }
   spec.modes = beam.integer("modes", 3, 0, 100);
+  spec.beam.extra_ritz_shapes =
+      beam.integer("extra_ritz_shapes", spec.beam.extra_ritz_shapes, 0, 100);
+  if (beam.has("extra_ritz_shapes") && spec.beam.theory != BeamTheory::kRayleigh)
+    throw Error(beam.where("extra_ritz_shapes") +
+                "sets the Rayleigh-Ritz basis: only with theory 'rayleigh'");
   spec.cg = beam.number("cg", spec.beam.length / 2.0);
   spec.cg_at_midspan = !beam.has("cg");
   if (spec.cg < 0.0 || spec.cg > spec.beam.length)

@@ -345,10 +345,11 @@ TEST_SUITE("beam") {
 
   TEST_CASE("Rayleigh beam: eight modes of the spec beam_fuzz found slow") {
     // tests/fuzz/found/beam_fuzz-slow-rayleigh: L = 7 m, 3000 kg, EI = 8e7 N m², r = 0.2 m, 8
-    // modes normalised to W(0) = 1. The Ritz basis is 20 Euler–Bernoulli shapes at 1760 nodes;
-    // the assembly took 2.2 s under ASan for the fuzz target's four solutions (each shape's value,
-    // slope and curvature evaluated the exponentials and σ apart, and a matrix product per node).
-    // The frequencies are those bgsim beam printed before the change, which kept every bit.
+    // modes normalised to W(0) = 1. The Ritz basis is 20 Euler–Bernoulli shapes, at 1760 nodes
+    // then; the assembly took 2.2 s under ASan for the fuzz target's four solutions (each shape's
+    // value, slope and curvature evaluated the exponentials and σ apart, and a matrix product per
+    // node). The frequencies are those bgsim beam printed before that change, which kept every
+    // bit; the quadrature of 440 nodes since (one panel per shape) keeps them to 1e-4 Hz.
     BeamProperties props;
     props.length = 7.0;
     props.mass = 3000.0;
@@ -372,6 +373,43 @@ TEST_SUITE("beam") {
       CHECK(relative(mode.omega, exact[i]) < 5e-3);
       CHECK(mode.omega < eb_omega(props, n));
     }
+  }
+
+  TEST_CASE("Rayleigh beam: a larger Ritz basis lowers every frequency toward the exact one") {
+    // The bases are nested (the rigid shapes and the first modes + extra Euler–Bernoulli ones), so
+    // each Ritz frequency is an upper bound of the exact one that can only fall as the basis
+    // grows (Cauchy interlacing), and it converges to the frequency equation's root.
+    const BeamProperties base = truck_beam(BeamTheory::kRayleigh, 0.5);  // r/L = 0.05
+    const std::vector<double> exact = exact_rayleigh_omegas(base, 4);
+    REQUIRE(exact.size() == 4);
+    std::vector<double> previous;
+    for (int extra : {0, 1, 3, 12, 40}) {
+      CAPTURE(extra);
+      BeamProperties props = base;
+      props.extra_ritz_shapes = extra;
+      const FreeFreeBeam beam(props, 4);
+      REQUIRE(beam.coefficients().rows() == 2 + 4 + extra);
+      std::vector<double> omegas;
+      std::string report = "extra " + std::to_string(extra) + ", relative errors:";
+      for (std::size_t i = 0; i < 4; ++i) {
+        CAPTURE(i);
+        const double omega = beam.modes()[i].omega;
+        omegas.push_back(omega);
+        char error[32];
+        std::snprintf(error, sizeof error, " %.2g", relative(omega, exact[i]));
+        report += error;
+        CHECK(omega >= exact[i] * (1.0 - 1e-9));
+        if (!previous.empty()) CHECK(omega <= previous[i] * (1.0 + 1e-12));
+        if (extra >= 12) CHECK(relative(omega, exact[i]) < 5e-4);
+      }
+      MESSAGE(report);
+      previous = omegas;
+    }
+    // Measured relative errors of modes 1..4: 2.9e-5 .. 5.0e-3 with no extra shape (the
+    // Euler–Bernoulli modes themselves), 6.6e-7 .. 1.9e-4 with the default 12, 1.1e-5 at most
+    // with 40: converging, if slowly (the Euler–Bernoulli shapes have no shear at the free
+    // ends, the Rayleigh modes do).
+    for (std::size_t i = 0; i < 4; ++i) CHECK(relative(previous[i], exact[i]) < 2e-5);
   }
 
   TEST_CASE("Rayleigh beam with r = 0 is exactly Euler-Bernoulli") {
@@ -457,6 +495,12 @@ TEST_SUITE("beam") {
     CHECK_THROWS_AS(FreeFreeBeam(truck_beam(), -1), Error);
     CHECK_THROWS_AS(FreeFreeBeam(truck_beam(), 101), Error);
     CHECK_NOTHROW(FreeFreeBeam(truck_beam(), 0));
+    for (int extra : {-1, 101}) {
+      BeamProperties p = truck_beam(BeamTheory::kRayleigh, 0.3);
+      p.extra_ritz_shapes = extra;
+      CHECK_THROWS_WITH_AS(FreeFreeBeam(p, 3),
+                           doctest::Contains("extra Rayleigh-Ritz shapes must be 0 to 100"), Error);
+    }
 
     CHECK(parse_beam_theory("euler-bernoulli") == BeamTheory::kEulerBernoulli);
     CHECK(parse_beam_theory("rayleigh") == BeamTheory::kRayleigh);

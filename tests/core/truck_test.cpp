@@ -589,6 +589,28 @@ TEST_SUITE("truck") {
       CHECK(spec_error(quoted).find("nested") == std::string::npos);
       CHECK(json_depth_error(std::string(100, '[') + std::string(100, ']'), "f").empty());
     }
+    SUBCASE("extra_ritz_shapes: Rayleigh only, an integer 0 to 100, the size of the basis") {
+      Json j = bare_beam();
+      j["beam"]["extra_ritz_shapes"] = 4;
+      const std::string e = spec_error(j);
+      CHECK_MESSAGE(e.find("beam.extra_ritz_shapes: sets the Rayleigh-Ritz basis: only with "
+                           "theory 'rayleigh'") != std::string::npos,
+                    e);
+      j["beam"]["theory"] = "rayleigh";
+      j["beam"]["radius_of_gyration"] = 0.5;
+      j["beam"]["extra_ritz_shapes"] = 101;
+      const std::string e2 = spec_error(j);
+      CHECK_MESSAGE(
+          e2.find("beam.extra_ritz_shapes: expected an integer from 0 to 100") != std::string::npos,
+          e2);
+      j["beam"]["extra_ritz_shapes"] = 4;
+      const TruckSpec spec = parse_truck_spec(j.dump(), "spec.json");
+      CHECK(spec.beam.extra_ritz_shapes == 4);
+      CHECK(truck_beam(spec).coefficients().rows() == 2 + 5 + 4);  // rigid, kept, extra
+      j["outputs"] = Json::array({{{"name", "cab"}, {"x", 1.0}}});
+      CHECK(generate_truck_model(parse_truck_spec(j.dump(), "spec.json"))
+                .find("the Euler-Bernoulli shapes phi_1 .. phi_9 (below)") != std::string::npos);
+    }
     SUBCASE("two ways of giving the damping at once") {
       Json j = bare_beam();
       j["damping"] = {{"eta", 1e-4}, {"zeta1", 0.02}};

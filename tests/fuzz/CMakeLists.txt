@@ -50,6 +50,8 @@ endforeach()
 target_include_directories(csv_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/parser/src)
 # The linear target checks that the JSON export parses.
 target_link_libraries(linear_fuzz PRIVATE nlohmann_json::nlohmann_json)
+# The beam target reads a spec's Rayleigh-Ritz basis before the library does (its budget).
+target_link_libraries(beam_fuzz PRIVATE nlohmann_json::nlohmann_json)
 # The study file is bgsim's (tools/bgsim/study.hpp; the commands need a SweepRanks, as bgsim's
 # own); its target copies the truck specs a study names into its scratch folder.
 target_link_libraries(study_fuzz PRIVATE bgsim_ranks_local)

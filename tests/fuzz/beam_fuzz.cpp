@@ -1,10 +1,14 @@
 // libFuzzer target: bytes as a truck spec (JSON) through the beam generator (bgsim beam). A spec
 // may be refused (bondgraph::Error); one that is accepted must generate, deterministically, a
 // model that parses and has no causality conflict: anything else is a generator bug and traps.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
+
+#include <nlohmann/json.hpp>
 
 #include "bondgraph/causality.hpp"
 #include "bondgraph/parser.hpp"
@@ -21,16 +25,52 @@ constexpr std::size_t kMaxModalBonds = 120;
 // harmonics is built in full when the model is parsed, seconds under ASan; above it the model is
 // refused at once, which costs nothing and is a bug to find if the spec let it through.
 constexpr int kRoadHarmonics = 1'000'000;
+// A Rayleigh beam's Rayleigh-Ritz problem costs (its basis + 2)³ quadrature products, 0.2 µs each
+// under ASan, and is solved up to four times an input (two normalisations, and the generator run
+// twice): the target keeps at most this many extra shapes (the spec's default is 12) and
+// generates no larger basis. [Euler-Bernoulli shapes]
+constexpr int kMaxExtraRitzShapes = 2;
+constexpr int kMaxRitzBasis = 8;
+
+// The spec with the target's Rayleigh-Ritz budget applied: its extra shapes lowered to the
+// budget (the spec written again), or nothing when its basis is over it even so. Specs that are
+// not Rayleigh, or do not parse, are the library's to judge and pass as they are.
+std::optional<std::string> within_budget(std::string_view json) {
+  using Json = nlohmann::json;
+  Json spec = Json::parse(json, nullptr, /*allow_exceptions=*/false);
+  if (!spec.is_object()) return std::string(json);
+  const auto beam = spec.find("beam");
+  if (beam == spec.end() || !beam->is_object()) return std::string(json);
+  const auto theory = beam->find("theory");
+  if (theory == beam->end() || *theory != "rayleigh") return std::string(json);
+  const auto integer = [&](const char* key, int fallback) {
+    const auto v = beam->find(key);
+    return v != beam->end() && v->is_number_integer() ? v->get<long long>() : fallback;
+  };
+  const auto given = beam->find("extra_ritz_shapes");
+  if (given != beam->end() && !given->is_number_integer()) return std::string(json);  // refused
+  const long long extra =
+      std::min<long long>(integer("extra_ritz_shapes", 12), kMaxExtraRitzShapes);
+  if (integer("modes", 3) + std::max(0LL, extra) > kMaxRitzBasis) return std::nullopt;
+  if (given != beam->end() && given->get<long long>() <= extra) return std::string(json);
+  (*beam)["extra_ritz_shapes"] = extra;
+  return spec.dump();
+}
 
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using bondgraph::fuzz::bug;
-  const std::string_view json(reinterpret_cast<const char*>(data), size);
+  const std::optional<std::string> json =
+      within_budget(std::string_view(reinterpret_cast<const char*>(data), size));
+  if (!json) {
+    bondgraph::fuzz::refused("a Rayleigh-Ritz basis over the target's budget");
+    return 0;
+  }
   bondgraph::TruckSpec spec;
   std::string text;
   try {
-    spec = bondgraph::parse_truck_spec(json, "fuzz.json");
+    spec = bondgraph::parse_truck_spec(*json, "fuzz.json");
     text = bondgraph::generate_truck_model(spec);
   } catch (const bondgraph::Error& e) {
     bondgraph::fuzz::refused(e.what());  // a refusal with a message: fine

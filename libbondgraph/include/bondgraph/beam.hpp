@@ -47,6 +47,10 @@ struct BeamProperties {
   double EI = 1.05e8;               ///< [N m²] flexural rigidity
   double radius_of_gyration = 0.0;  ///< [m] r of the cross-section (r² = I/A); Rayleigh only
   BeamTheory theory = BeamTheory::kEulerBernoulli;
+  /// Rayleigh only: the Rayleigh–Ritz basis holds the rigid shapes and this many
+  /// Euler–Bernoulli shapes beyond the modes kept (more converges the kept frequencies further;
+  /// the cost grows as the cube of the basis). 0 to 100.
+  int extra_ritz_shapes = 12;
 };
 
 /// β_n L of the n-th (n ≥ 1) free–free flexible mode: the n-th positive root of cos x cosh x = 1,
@@ -64,7 +68,8 @@ struct FlexibleMode {
 /// The first `count` flexible modes of a uniform free–free beam. Immutable.
 class FreeFreeBeam {
  public:
-  /// Throws Error for non-positive length, mass or EI, a negative radius of gyration or count < 0.
+  /// Throws Error for non-positive length, mass or EI, a negative radius of gyration, count or
+  /// extra_ritz_shapes out of 0 to 100.
   FreeFreeBeam(const BeamProperties& beam, int count,
                ShapeNormalization normalization = ShapeNormalization::kLength);
 
@@ -80,10 +85,6 @@ class FreeFreeBeam {
   /// Euler–Bernoulli, the Rayleigh–Ritz solution otherwise; β_m L = free_free_root(m)), in the
   /// chosen normalisation.
   [[nodiscard]] const Eigen::MatrixXd& coefficients() const { return coefficients_; }
-
-  /// The Rayleigh–Ritz basis: the rigid shapes and this many Euler–Bernoulli shapes beyond the
-  /// modes kept (more converges the kept frequencies further).
-  static constexpr int kExtraRitzShapes = 12;
 
  private:
   // What Euler–Bernoulli shape m's values need that does not depend on x: β, σ, 1 − σ, 1 + σ.
