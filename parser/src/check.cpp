@@ -3,7 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <set>
+#include <stdexcept>
 
 #include "bondgraph/suggest.hpp"
 #include "checker.hpp"
@@ -79,15 +81,33 @@ void Checker::warn_unread_command_line_inputs() {
   }
 }
 
+void Checker::index_param_reads() {
+  param_reads_begin_.clear();
+  param_reads_.clear();
+  param_reads_begin_.reserve(params_.size() + 1);
+  param_reads_begin_.push_back(0);
+  for (const ParamDecl& p : params_) {
+    p.expression.for_each_symbol([&](const std::string& name) {
+      if (const std::size_t j = find_param(name); j != kNoParam)
+        param_reads_.push_back(static_cast<std::uint32_t>(j));
+    });
+    if (param_reads_.size() > std::numeric_limits<std::uint32_t>::max())
+      throw std::length_error("the parameters read more than 2^32 names");
+    param_reads_begin_.push_back(static_cast<std::uint32_t>(param_reads_.size()));
+  }
+}
+
 void Checker::warn_unread_parameters() {
   // Read: what the statements read, and what a read parameter's expression reads, in turn.
   std::vector<bool> read(params_.size(), false);
   std::vector<std::size_t> stack;
-  auto mark = [&](const std::string& name) {
-    const std::size_t k = find_param(name);
-    if (k == kNoParam || read[k]) return;
+  auto mark_param = [&](std::size_t k) {
+    if (read[k]) return;
     read[k] = true;
     stack.push_back(k);
+  };
+  auto mark = [&](const std::string& name) {
+    if (const std::size_t k = find_param(name); k != kNoParam) mark_param(k);
   };
   for (const std::string& name : reads_) mark(name);
   for (const SettingDecl& s : settings_) {  // --set of a setting may read parameters
@@ -96,7 +116,7 @@ void Checker::warn_unread_parameters() {
   while (!stack.empty()) {
     const std::size_t k = stack.back();
     stack.pop_back();
-    params_[k].expression.for_each_symbol(mark);
+    for_each_param_read(k, mark_param);
   }
   std::vector<std::size_t> unread;
   for (std::size_t k = 0; k < params_.size(); ++k) {
@@ -153,13 +173,25 @@ void Checker::on(std::unique_ptr<elaborated::Report>& r) {
 
 void Checker::on(elaborated::Param& p) {
   const auto k = static_cast<std::uint32_t>(params_.size());
-  params_.push_back({std::move(p.name), std::move(p.expression), p.scale, std::move(p.location),
-                     std::nullopt, false, p.unit, std::nullopt, std::move(p.range), {}});
+  params_.push_back({std::move(p.name),
+                     std::move(p.expression),
+                     p.scale,
+                     std::move(p.location),
+                     std::nullopt,
+                     false,
+                     p.unit,
+                     std::nullopt,
+                     std::move(p.range),
+                     {},
+                     true,
+                     k});
   params_.back().first = param_index_.insert(k, param_name()) == k;  // the first declaration wins
 }
 
 void Checker::on(elaborated::Element& e) { elements_.push_back(std::move(e)); }
-void Checker::on(elaborated::Bond& b) { bonds_.push_back(std::move(b)); }
+void Checker::on(std::unique_ptr<elaborated::Bond>& b) {
+  bonds_.push_back(std::move(*b));
+}
 void Checker::on(elaborated::Hint& h) { hints_.push_back(std::move(h)); }
 void Checker::on(elaborated::Output& o) { outputs_.push_back(std::move(o)); }
 void Checker::on(elaborated::Init& i) { inits_.push_back(std::move(i)); }
@@ -534,10 +566,7 @@ double Checker::parameter_value(ParamDecl& root) {
     p.evaluating = true;
     Pending pending{&p, {}};
     // A name read twice is pushed twice: the second finds it valued.
-    p.expression.for_each_symbol([&](const std::string& name) {
-      if (const std::size_t k = find_param(name); k != kNoParam)
-        pending.reads.push_back(&params_[k]);
-    });
+    for_each_param_read(p.id, [&](std::size_t k) { pending.reads.push_back(&params_[k]); });
     stack.push_back(std::move(pending));
   };
   push(root);

@@ -145,9 +145,7 @@ void Checker::check_dimensions(Model& model) {
   // worked out one link at a time, not by recursion down the chain.
   const auto param_deps = [&](std::size_t i) {
     std::vector<std::size_t> deps;
-    params_[i].expression.for_each_symbol([&](const std::string& n) {
-      if (const std::size_t k = find_param(n); k != kNoParam) deps.push_back(k);
-    });
+    for_each_param_read(i, [&](std::size_t k) { deps.push_back(k); });
     return deps;
   };
   for (const std::size_t i : dependency_order(params_.size(), param_deps))

@@ -5,7 +5,6 @@
 // inits); check_units.cpp checks units and dimensions; signals.cpp evaluates a parsed model's
 // signals.
 
-#include <deque>
 #include <map>
 #include <optional>
 #include <set>
@@ -18,6 +17,7 @@
 #include "bondgraph/name_index.hpp"
 #include "bondgraph/parser.hpp"
 #include "bondgraph/suggest.hpp"
+#include "chunked.hpp"
 #include "csv.hpp"
 #include "elaborated.hpp"
 
@@ -51,6 +51,7 @@ struct ParamDecl {
   std::shared_ptr<const elaborated::ParamRange> range;  // `in LOW .. HIGH`; null: any value
   std::string set_by;                                   // "--set NAME=TEXT" when overridden
   bool first = true;  // the first declaration of its name (a later one is an error)
+  std::uint32_t id = 0;  // its place in the checker's parameters
 };
 using ElementDecl = elaborated::Element;
 using BondDecl = elaborated::Bond;
@@ -128,7 +129,7 @@ class Checker {
   // The statements, in order.
   void on(elaborated::Param& p);
   void on(elaborated::Element& e);
-  void on(elaborated::Bond& b);
+  void on(std::unique_ptr<elaborated::Bond>& b);
   void on(elaborated::Hint& h);
   void on(elaborated::Output& o);
   void on(elaborated::Init& i);
@@ -233,11 +234,29 @@ class Checker {
   std::vector<elaborated::Override> overrides_;
   std::map<std::string, std::map<std::string, std::string>> instance_ports_;
   std::map<std::string, SourceLocation> instances_;
-  std::deque<ParamDecl> params_;  // a deque: a model of 10^6 parameters grows without moving them
+  ChunkedDeque<ParamDecl> params_;  // a model of 10^6 parameters grows without moving them
+  // The parameters each parameter's expression names (a name read twice, twice): params_[k]'s
+  // are param_reads_[param_reads_begin_[k] .. param_reads_begin_[k + 1]). Found in one walk of
+  // the expressions once the overrides are applied (index_param_reads), for the walks after it
+  // (unread parameters, evaluation order, dimensions); empty before.
+  std::vector<std::uint32_t> param_reads_, param_reads_begin_;
+  void index_param_reads();
+  // f(j) for each parameter j that params_[k]'s expression names.
+  template <class F>
+  void for_each_param_read(std::size_t k, F&& f) const {
+    if (!param_reads_begin_.empty()) {
+      for (std::uint32_t i = param_reads_begin_[k]; i < param_reads_begin_[k + 1]; ++i)
+        f(static_cast<std::size_t>(param_reads_[i]));
+      return;
+    }
+    params_[k].expression.for_each_symbol([&](const std::string& name) {
+      if (const std::size_t j = find_param(name); j != kNoParam) f(j);
+    });
+  }
   name_index::NameIndex param_index_;  // name → its first declaration in params_
   // Deques: a 10^5-element model grows these without ever moving what they hold.
-  std::deque<ElementDecl> elements_;
-  std::deque<BondDecl> bonds_;
+  ChunkedDeque<ElementDecl> elements_;
+  ChunkedDeque<BondDecl> bonds_;
   std::vector<HintDecl> hints_;
   std::vector<OutputDecl> outputs_;
   std::vector<Signal> signals_;

@@ -112,7 +112,7 @@ void Elaborator::on(const syntax::Statement& /*st*/, const syntax::Bond& b, cons
       any_stroke = true;
     }
     if (!bond_name.empty() && ends.size() == 2) bd.name = bond_name;
-    emit(std::move(bd));
+    emit(std::make_unique<elaborated::Bond>(std::move(bd)));
   }
   if (b.fixed && !any_stroke) {
     error("'fixed' needs a causal stroke on the bond: write 'a ->| b' or 'a |-> b'",

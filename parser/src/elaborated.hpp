@@ -5,7 +5,6 @@
 // diagnostics of elaboration stand in the list where they arose, so that a model's errors are
 // reported in the order of its text.
 
-#include <deque>
 #include <map>
 #include <memory>
 #include <unordered_set>
@@ -18,6 +17,7 @@
 #include "bondgraph/diagnostic.hpp"
 #include "bondgraph/dimensions.hpp"
 #include "bondgraph/expression.hpp"
+#include "chunked.hpp"
 
 namespace bondgraph::elaborated {
 
@@ -133,9 +133,11 @@ struct Simulate {
 };
 
 // The rare, large statements are held by pointer, so that a model of a million elements and
-// bonds does not pay their size for each.
-using Statement = std::variant<Param, Element, Bond, Hint, Output, Init, std::unique_ptr<Input>,
-                               std::unique_ptr<Simulate>, std::unique_ptr<Report>>;
+// bonds does not pay their size for each; a bond too (288 bytes, its two ends located), which
+// would make every statement, a parameter's as well, 296 bytes instead of 160.
+using Statement =
+    std::variant<Param, Element, std::unique_ptr<Bond>, Hint, Output, Init, std::unique_ptr<Input>,
+                 std::unique_ptr<Simulate>, std::unique_ptr<Report>>;
 
 /// A `--set NAME=VALUE`, read as `param NAME = VALUE` is (in the model's top-level scope).
 struct Override {
@@ -149,7 +151,7 @@ struct Override {
 };
 
 struct Model {
-  std::deque<Statement> statements;  // a deque: a model of 10⁷ statements grows without moving any
+  ChunkedDeque<Statement> statements;  // a model of 10⁷ statements grows without moving any
   std::vector<Override> overrides;  // in the order given
   int version = 1;
   std::map<std::string, std::map<std::string, std::string>> instance_ports;  // instance → port → element

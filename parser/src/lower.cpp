@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <deque>
 #include <map>
 #include <set>
 #include <tuple>
@@ -459,7 +458,7 @@ BondGraphBuilder Checker::lower_statements() {
                {std::move(bd.head.element), std::move(bd.head.port)},
                {std::move(bd.name), bd.hint, std::move(bd.location)});
   }
-  std::deque<BondDecl>().swap(bonds_);  // its last block too
+  ChunkedDeque<BondDecl>().swap(bonds_);  // its last block too
   std::unordered_map<std::string, const ElementDecl*> by_name;
   if (!hints_.empty()) {
     by_name.reserve(elements_.size());
@@ -646,6 +645,7 @@ void Checker::lower_outputs(Model& model) {
 
 Model Checker::finish() {
   apply_overrides();
+  index_param_reads();  // every parameter declared and its expression final
 
   warn_unread_parameters();
   warn_unread_command_line_inputs();
