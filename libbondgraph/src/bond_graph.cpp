@@ -185,9 +185,11 @@ std::string BondGraph::describe_bond(BondId id) const {
          ")";
 }
 
-BondGraphBuilder& BondGraphBuilder::reserve(std::size_t elements, std::size_t bonds) {
+BondGraphBuilder& BondGraphBuilder::reserve(std::size_t elements, std::size_t bonds,
+                                            std::size_t parameters) {
   elements_.reserve(elements);
   bonds_.reserve(bonds);
+  parameters_.reserve(parameters);
   return *this;
 }
 

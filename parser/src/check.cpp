@@ -173,18 +173,8 @@ void Checker::on(std::unique_ptr<elaborated::Report>& r) {
 
 void Checker::on(elaborated::Param& p) {
   const auto k = static_cast<std::uint32_t>(params_.size());
-  params_.push_back({std::move(p.name),
-                     std::move(p.expression),
-                     p.scale,
-                     std::move(p.location),
-                     std::nullopt,
-                     false,
-                     p.unit,
-                     std::nullopt,
-                     std::move(p.range),
-                     {},
-                     true,
-                     k});
+  params_.push_back({std::move(p.name), std::move(p.expression), p.scale, std::move(p.location),
+                     std::nullopt, p.unit, std::nullopt, std::move(p.range), k});
   params_.back().first = param_index_.insert(k, param_name()) == k;  // the first declaration wins
 }
 

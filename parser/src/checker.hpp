@@ -45,13 +45,13 @@ struct ParamDecl {
   double scale = 1.0;
   SourceLocation location;
   std::optional<double> value;
-  bool evaluating = false;
   std::optional<Dimension> unit;     // as written: [kg]
   std::optional<Quantity> quantity;  // the dimensional check's, once worked out
   std::shared_ptr<const elaborated::ParamRange> range;  // `in LOW .. HIGH`; null: any value
-  std::string set_by;                                   // "--set NAME=TEXT" when overridden
+  std::uint32_t id = 0;                                 // its place in the checker's parameters
+  std::int32_t set_by = -1;  // the --set that gives its value (in the overrides), or -1
+  bool evaluating = false;
   bool first = true;  // the first declaration of its name (a later one is an error)
-  std::uint32_t id = 0;  // its place in the checker's parameters
 };
 using ElementDecl = elaborated::Element;
 using BondDecl = elaborated::Bond;

@@ -286,7 +286,11 @@ void Checker::check_range(ParamDecl& p, double value) {
   const bool above = r.high && value > high;
   if (!below && !above) return;
   std::vector<Diagnostic> notes;
-  if (!p.set_by.empty()) notes.push_back({Severity::kNote, "the value is given by " + p.set_by, {}, {}});
+  if (p.set_by >= 0) {
+    const elaborated::Override& o = overrides_[static_cast<std::size_t>(p.set_by)];
+    notes.push_back(
+        {Severity::kNote, "the value is given by --set " + o.key + "=" + o.text, {}, {}});
+  }
   notes.push_back({Severity::kNote, "the range is written here", r.location, {}});
   error("parameter '" + p.name + "' = " + format_number(value) + unit + " is " +
             (below ? "below the low bound of its range, " + low_text
@@ -297,7 +301,8 @@ void Checker::check_range(ParamDecl& p, double value) {
 
 // --set NAME=VALUE: a parameter takes the value, or a simulation setting is added.
 void Checker::apply_overrides() {
-  for (elaborated::Override& o : overrides_) {
+  for (std::size_t i = 0; i < overrides_.size(); ++i) {
+    elaborated::Override& o = overrides_[i];
     const std::string& key = o.key;
     const std::string& text = o.text;
     if (!o.problem.empty()) {
@@ -309,7 +314,7 @@ void Checker::apply_overrides() {
       if (p.name != key) continue;
       p.expression = o.expression;
       p.scale = o.scale;
-      p.set_by = "--set " + key + "=" + text;
+      p.set_by = static_cast<std::int32_t>(i);
       found = true;
       const auto& unit = o.unit;
       if (!unit) continue;  // a plain number: in SI, of the declared unit
@@ -347,7 +352,7 @@ void Checker::apply_overrides() {
 // The parameters, signals, elements, bonds and hints into a builder (the graph is built after).
 BondGraphBuilder Checker::lower_statements() {
   BondGraphBuilder b;
-  b.reserve(elements_.size(), bonds_.size());
+  b.reserve(elements_.size(), bonds_.size(), params_.size());
   for (ParamDecl& p : params_) {
     const double v = parameter_value(p);
     if (p.range) check_range(p, v);

@@ -146,8 +146,9 @@ class BondGraphBuilder {
     SourceLocation location;
   };
 
-  /// Room for this many elements and bonds in all, for callers that know the size in advance.
-  BondGraphBuilder& reserve(std::size_t elements, std::size_t bonds);
+  /// Room for this many elements, bonds and parameters in all, for callers that know the size in
+  /// advance (a vector grown by doubling holds up to twice its size while it moves).
+  BondGraphBuilder& reserve(std::size_t elements, std::size_t bonds, std::size_t parameters = 0);
   /// Adds a parameter that laws and moduli may name.
   BondGraphBuilder& add_parameter(std::string name, double value, SourceLocation location = {});
   /// Declares a signal (an input the caller supplies at run time) that laws may read; sources and
