@@ -180,7 +180,7 @@ void Checker::on(elaborated::Param& p) {
 
 void Checker::on(elaborated::Element& e) { elements_.push_back(std::move(e)); }
 void Checker::on(std::unique_ptr<elaborated::Bond>& b) {
-  bonds_.push_back(std::move(*b));
+  bonds_.push_back(std::move(b));
 }
 void Checker::on(elaborated::Hint& h) { hints_.push_back(std::move(h)); }
 void Checker::on(elaborated::Output& o) { outputs_.push_back(std::move(o)); }

@@ -256,7 +256,7 @@ class Checker {
   name_index::NameIndex param_index_;  // name → its first declaration in params_
   // Deques: a 10^5-element model grows these without ever moving what they hold.
   ChunkedDeque<ElementDecl> elements_;
-  ChunkedDeque<BondDecl> bonds_;
+  ChunkedDeque<std::unique_ptr<BondDecl>> bonds_;  // as elaborated: moved, not copied
   std::vector<HintDecl> hints_;
   std::vector<OutputDecl> outputs_;
   std::vector<Signal> signals_;

@@ -428,7 +428,7 @@ BondGraphBuilder Checker::lower_statements() {
   }
   // Each bond dropped once the builder has it: the two lists are never held whole at once.
   for (; !bonds_.empty(); bonds_.pop_front()) {
-    BondDecl& bd = bonds_.front();
+    BondDecl& bd = *bonds_.front();
     // INSTANCE.PORT names the instance's port element.
     bool bad_port = false;
     for (elaborated::Endpoint* end : {&bd.tail, &bd.head}) {
@@ -463,7 +463,7 @@ BondGraphBuilder Checker::lower_statements() {
                {std::move(bd.head.element), std::move(bd.head.port)},
                {std::move(bd.name), bd.hint, std::move(bd.location)});
   }
-  ChunkedDeque<BondDecl>().swap(bonds_);  // its last block too
+  decltype(bonds_)().swap(bonds_);  // its last block too
   std::unordered_map<std::string, const ElementDecl*> by_name;
   if (!hints_.empty()) {
     by_name.reserve(elements_.size());

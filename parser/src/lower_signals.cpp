@@ -26,8 +26,8 @@ bool Checker::check_signal_names() {
   std::unordered_map<std::string_view, const ElementDecl*> element_named;
   std::unordered_map<std::string_view, const BondDecl*> bond_named;
   for (const ElementDecl& d : elements_) element_named.emplace(d.name, &d);
-  for (const BondDecl& d : bonds_) {
-    if (!d.name.empty()) bond_named.emplace(d.name, &d);
+  for (const std::unique_ptr<BondDecl>& d : bonds_) {
+    if (!d->name.empty()) bond_named.emplace(d->name, d.get());
   }
   auto end = [](const elaborated::Endpoint& e) {
     return e.port.empty() ? e.element : e.element + "." + e.port;
