@@ -539,8 +539,8 @@ add_test(NAME bgsim.command_line_forms
 add_test(NAME bgsim.bash_completion
   COMMAND bash -c "source '${PROJECT_SOURCE_DIR}/tools/bgsim/bgsim-completion.bash' && COMP_WORDS=('$<TARGET_FILE:bgsim>' sim) && COMP_CWORD=1 && _bgsim && test \"\${COMPREPLY[*]}\" = simulate && COMP_WORDS=('$<TARGET_FILE:bgsim>' simulate --sp) && COMP_CWORD=2 && _bgsim && test \"\${COMPREPLY[*]}\" = --speed && COMP_WORDS=('$<TARGET_FILE:bgsim>' rms --cl) && _bgsim && test \"\${COMPREPLY[*]}\" = --class")
 # A loop whose expansion would not fit the memory allowed is refused before it runs, with the
-# estimate: 2.4e6 statements at 900 bytes each against a limit of 100 MB.
+# estimate: 2.4e6 statements at 400 bytes each against a limit of 100 MB.
 add_test(NAME bgsim.memory_estimate_refuses
   COMMAND bgsim check ${CMAKE_CURRENT_SOURCE_DIR}/bench/chain.bg --set cells=200000 --limit memory=1e8)
 set_tests_properties(bgsim.memory_estimate_refuses PROPERTIES TIMEOUT 20 PASS_REGULAR_EXPRESSION
-  "chain.bg:[0-9]+:1: error: for n = 1 .. 199999 makes the model at least [0-9.e+]+ statements, which need about 2.[0-9] GB to build and check \\(900 bytes a statement at least\\). the limit is 0.1 GB \\(ParseLimits::max_memory_bytes. bgsim --limit memory=BYTES\\)")
+  "chain.bg:[0-9]+:1: error: for n = 1 .. 199999 makes the model at least [0-9.e+]+ statements, which need about 1 GB to build and check \\(400 bytes a statement at least\\). the limit is 0.1 GB \\(ParseLimits::max_memory_bytes. bgsim --limit memory=BYTES\\)")

@@ -618,7 +618,7 @@ std::string generate_text(const TruckSpec& spec) {
 
   // The flexible modes' shapes in the 'length' normalisation (∫W² dx = L); the spec's
   // normalisation is the scale s_n on top of it, written as an expression.
-  // (The Rayleigh-Ritz solution of 100 modes takes 0.2 s: solved again only when needed.)
+  // (The Rayleigh-Ritz solution of 100 modes takes about 0.05 s: solved again only when needed.)
   std::optional<FreeFreeBeam> length_normalised;
   if (spec.normalization != ShapeNormalization::kLength)
     length_normalised.emplace(spec.beam, spec.modes, ShapeNormalization::kLength);

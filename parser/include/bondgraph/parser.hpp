@@ -137,9 +137,10 @@ struct ParseLimits {
   /// physical memory. A loop whose expansion is known to need more (kBytesPerStatement for each
   /// statement it makes, at least) is refused before it runs, with the estimate.
   std::uintmax_t max_memory_bytes = 0;
-  /// What checking a model takes per statement, at least: measured 0.93 kB on a chain of 10⁵
-  /// cells (1.2·10⁶ statements, 1.1 GB), 2.8 kB on a generated truck of 10⁴ suspensions.
-  static constexpr std::uintmax_t kBytesPerStatement = 900;
+  /// What checking a model takes per statement, at least (bgsim check, its peak): measured
+  /// 0.44 kB on 10⁶ parameter lines (442 MB, the cheapest statement), 0.68 kB on a chain of 10⁵
+  /// cells (1.2·10⁶ statements, 815 MB), 1.4 kB on a generated truck of 10⁴ suspensions.
+  static constexpr std::uintmax_t kBytesPerStatement = 400;
 };
 
 struct ParseOptions {
