@@ -16,6 +16,7 @@
 
 #include "equation_data.hpp"
 #include "linear_rows.hpp"
+#include "simple_factor.hpp"
 #include "symbolic_solve.hpp"
 
 namespace bondgraph {
@@ -224,15 +225,8 @@ bool detail::EquationData::simple_step(std::size_t k, std::vector<Operand>& term
     const Expr& c = coefficients_[op.coefficient];
     if (c.is_number()) {
       if (c.value() == 0.0) continue;  // product() gives the number 0, which sum() drops
-    } else {
-      const Expr* base = &c;
-      if (c.kind() == Expr::Kind::kPow) {
-        const Expr& exponent = c.operands()[1];
-        if (!exponent.is_number() || exponent.is_number(0.0) || exponent.is_number(1.0))
-          return false;
-        base = &c.operands()[0];
-      }
-      if (!base->is_symbol()) return false;
+    } else if (detail::symbol_or_power_base(c) == nullptr) {
+      return false;  // product() would group it
     }
     terms.push_back(op);
   }

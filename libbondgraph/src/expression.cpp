@@ -13,6 +13,7 @@
 #include <boost/container/small_vector.hpp>
 
 #include "bondgraph/diagnostic.hpp"
+#include "simple_factor.hpp"
 
 namespace bondgraph {
 
@@ -370,14 +371,8 @@ std::optional<Expr> simple_product(const Expr& a, const Expr& b) {
     if (c == 1.0) return b;
     return make_nary(Kind::kMul, {Expr(c), b});
   }
-  const Expr* base = &a;
-  if (a.kind() == Kind::kPow) {
-    const Expr& exponent = a.operands()[1];
-    if (!exponent.is_number() || exponent.is_number(0.0) || exponent.is_number(1.0))
-      return std::nullopt;
-    base = &a.operands()[0];
-  }
-  if (!base->is_symbol() || base->identical(b)) return std::nullopt;
+  const Expr* base = detail::symbol_or_power_base(a);
+  if (base == nullptr || base->identical(b)) return std::nullopt;
   return make_nary(Kind::kMul, {a, b});
 }
 
