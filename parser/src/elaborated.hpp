@@ -138,6 +138,10 @@ struct Simulate {
 using Statement =
     std::variant<Param, Element, std::unique_ptr<Bond>, Hint, Output, Init, std::unique_ptr<Input>,
                  std::unique_ptr<Simulate>, std::unique_ptr<Report>>;
+// Every statement costs this whatever its kind: a member added to one kind is paid by all (a
+// model of 3.4·10⁶ parameters, 100 MB, holds that many). 64-bit libstdc++'s sizes.
+static_assert(sizeof(void*) != 8 || sizeof(Statement) <= 160,
+              "a statement kind grew: hold its large part by pointer, as Bond's");
 
 /// A `--set NAME=VALUE`, read as `param NAME = VALUE` is (in the model's top-level scope).
 struct Override {
