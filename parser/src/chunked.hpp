@@ -40,8 +40,32 @@ struct BlockAllocator {
 };
 
 template <class T>
-using ChunkedDeque = boost::container::deque<
-    T, BlockAllocator<T>,
-    boost::container::deque_options_t<boost::container::block_bytes<kBlockBytes>>>;
+class ChunkedDeque
+    : public boost::container::deque<
+          T, BlockAllocator<T>,
+          boost::container::deque_options_t<boost::container::block_bytes<kBlockBytes>>> {
+  using Base = boost::container::deque<
+      T, BlockAllocator<T>,
+      boost::container::deque_options_t<boost::container::block_bytes<kBlockBytes>>>;
+
+ public:
+  using Base::Base;
+  ChunkedDeque() = default;
+  ~ChunkedDeque() = default;
+  ChunkedDeque(ChunkedDeque&& other) noexcept = default;
+  ChunkedDeque(const ChunkedDeque& other) = default;
+  // Boost 1.74's assignments clear the target first, which in a deque that never held a block
+  // offsets a null pointer (UBSan: `elaborated::Model flat; flat = elaborate(...)`); a swap
+  // does the same without it.
+  ChunkedDeque& operator=(ChunkedDeque&& other) noexcept {
+    this->swap(other);
+    return *this;
+  }
+  ChunkedDeque& operator=(const ChunkedDeque& other) {
+    ChunkedDeque copy(other);
+    this->swap(copy);
+    return *this;
+  }
+};
 
 }  // namespace bondgraph
