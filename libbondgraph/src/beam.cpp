@@ -189,19 +189,14 @@ FreeFreeBeam::FreeFreeBeam(const BeamProperties& beam, int count, ShapeNormaliza
       }
       // M += w m' (φ φᵀ + r² φ' φ'ᵀ), K += w EI φ'' φ''ᵀ, one triangle and its mirror: the
       // products are symmetric to the bit.
-      // Through raw pointers: the checked accesses of a hardened or sanitized build cost 30
-      // times the arithmetic in this loop (4·(basis+2)·20 nodes, (basis+2)²/2 entries each).
       const double wm = weights[q] * m_per_length;
       const double wk = weights[q] * beam.EI;
-      const double* v = value.data();
-      const double* s = slope.data();
-      const double* c = curvature.data();
       for (Eigen::Index j = 0; j < size; ++j) {
-        double* mass_j = mass.data() + j * size;  // column j (column-major)
-        double* stiffness_j = stiffness.data() + j * size;
+        const auto uj = static_cast<std::size_t>(j);
         for (Eigen::Index i = j; i < size; ++i) {
-          mass_j[i] += wm * (v[i] * v[j] + r2 * (s[i] * s[j]));
-          stiffness_j[i] += wk * (c[i] * c[j]);
+          const auto ui = static_cast<std::size_t>(i);
+          mass(i, j) += wm * (value[ui] * value[uj] + r2 * (slope[ui] * slope[uj]));
+          stiffness(i, j) += wk * (curvature[ui] * curvature[uj]);
         }
       }
     }

@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "equation_data.hpp"
+#include "simple_factor.hpp"
 
 namespace bondgraph {
 
@@ -1112,11 +1113,8 @@ class ProgramWriter {
       std::string& name = names_[i];
       name.clear();
       d_.append_symbol_name(terms_[i].symbol, name);
-      const Expr& c = d_.coefficients_[terms_[i].coefficient];
-      if (!c.is_number()) {
-        const Expr& base = c.kind() == Kind::kPow ? c.operands()[0] : c;
-        if (base.name() == name) return false;  // c · its own symbol: product() groups them
-      }
+      const Expr* base = detail::symbol_or_power_base(d_.coefficients_[terms_[i].coefficient]);
+      if (base != nullptr && base->name() == name) return false;  // product() groups c · its symbol
       for (std::size_t j = 0; j < i; ++j) {
         if (names_[j] == name) return false;  // sum() would group the two
       }

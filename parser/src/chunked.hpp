@@ -25,9 +25,9 @@ template <class T>
 struct BlockAllocator {
   using value_type = T;
   BlockAllocator() = default;
+  // Implicit, as an allocator's rebinding conversion is.
   template <class U>
-  BlockAllocator(const BlockAllocator<U>& /*other*/) noexcept {
-  }  // NOLINT: implicit, as allocators are
+  BlockAllocator(const BlockAllocator<U>& /*other*/) noexcept {}  // NOLINT
   T* allocate(std::size_t n) {
     if (n > static_cast<std::size_t>(-1) / sizeof(T)) throw std::bad_array_new_length();
     return static_cast<T*>(::operator new(bytes(n)));
